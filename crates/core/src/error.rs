@@ -1,0 +1,117 @@
+//! The one error type of vislink-core.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the core: bad input to a feature, a robot, an integrator
+/// or the estimator, and numerical failures a scheme detects.
+///
+/// Every variant names what was wrong and where (the component index, the parameter).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CoreError {
+    /// A point's depth is zero or negative: it is on or behind the camera's optical centre,
+    /// so it cannot be projected (MATH.md §1.1 needs `z > 0`).
+    #[error(
+        "point {index}: depth z = {depth} m is not positive (the point is on or behind the camera)"
+    )]
+    NonPositiveDepth {
+        /// Index of the point within its feature.
+        index: usize,
+        /// The offending depth, in metres.
+        depth: f64,
+    },
+    /// A value that must be finite is NaN or infinite.
+    #[error("{what}[{index}] = {value} is not finite")]
+    NonFinite {
+        /// What the value is (e.g. "state", "inputs", "configuration").
+        what: &'static str,
+        /// Its index in that vector.
+        index: usize,
+        /// The value itself.
+        value: f64,
+    },
+    /// A slice has the wrong length.
+    #[error("{what}: expected length {expected}, got {got}")]
+    DimensionMismatch {
+        /// What the slice is.
+        what: &'static str,
+        /// The length the callee needs.
+        expected: usize,
+        /// The length it was given.
+        got: usize,
+    },
+    /// A scalar parameter is out of its valid range.
+    #[error("{what} = {value} is invalid: {requirement}")]
+    InvalidParameter {
+        /// The parameter's name.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: &'static str,
+    },
+    /// The number of integration sub-steps per control period is zero.
+    #[error("the number of sub-steps per control period must be at least 1, got 0")]
+    ZeroSubsteps,
+    /// An operation is not offered by this feature, robot or system.
+    #[error("{what} is not supported by {by}")]
+    Unsupported {
+        /// The operation that was asked for.
+        what: &'static str,
+        /// The feature, robot or system that cannot do it.
+        by: String,
+    },
+    /// The estimator was asked to predict before it was given an initial state.
+    #[error("the estimator has no state yet: call `initialize` first")]
+    NotInitialized,
+    /// An implicit scheme's Newton iteration did not converge.
+    #[error(
+        "Newton iteration did not converge in {iterations} iterations at t = {t} s \
+         (last correction {correction:e}, tolerance {tolerance:e})"
+    )]
+    NewtonDidNotConverge {
+        /// Iterations performed.
+        iterations: usize,
+        /// Time of the implicit step's end, in seconds.
+        t: f64,
+        /// Largest scaled correction at the last iteration.
+        correction: f64,
+        /// The convergence tolerance.
+        tolerance: f64,
+    },
+    /// A small dense linear system is singular.
+    #[error("singular {size}x{size} linear system ({context})")]
+    Singular {
+        /// Size of the system.
+        size: usize,
+        /// Where it arose.
+        context: &'static str,
+    },
+}
+
+impl CoreError {
+    /// Checks that every entry of `values` is finite, naming the first one that is not.
+    pub fn check_finite(what: &'static str, values: &[f64]) -> Result<(), CoreError> {
+        match values.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(index) => Err(CoreError::NonFinite {
+                what,
+                index,
+                value: values[index],
+            }),
+        }
+    }
+
+    /// Checks that `values` has length `expected`.
+    pub fn check_len(what: &'static str, expected: usize, values: &[f64]) -> Result<(), CoreError> {
+        if values.len() == expected {
+            Ok(())
+        } else {
+            Err(CoreError::DimensionMismatch {
+                what,
+                expected,
+                got: values.len(),
+            })
+        }
+    }
+}

@@ -1,0 +1,332 @@
+//! The `Estimator`: the paper's Algorithm 4, wiring a feature, a robot and a scheme.
+
+use crate::{
+    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics,
+    SystemScratch, TwistMode,
+};
+
+/// Settings of an [`Estimator`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorConfig {
+    /// Sub-steps `N` per control period; the integration step is `h = Ts / N`.
+    pub substeps: usize,
+    /// Whether the twist is held over the period or re-evaluated at every sub-step.
+    pub twist_mode: TwistMode,
+}
+
+impl Default for EstimatorConfig {
+    /// The paper's setting: `N = 10`, twist re-evaluated at every sub-step.
+    fn default() -> Self {
+        EstimatorConfig {
+            substeps: 10,
+            twist_mode: TwistMode::Varying,
+        }
+    }
+}
+
+/// Reconstructs a feature's state from the last measurements and the robot's motion by
+/// integrating the vision/motion link `ψ_dot = L(ψ) J(q) q_dot` (the paper's Algorithm 4).
+///
+/// Each control period `[t_k, t_k + Ts)`:
+/// 1. [`predict`](Estimator::predict) integrates `N` sub-steps with the held inputs
+///    `q_dot_k`, the twist held or re-evaluated per sub-step ([`TwistMode`]), and advances
+///    the robot's configuration;
+/// 2. if an image arrived at `t_{k+1}`, [`measure`](Estimator::measure) re-anchors the
+///    measured components (a point's `X`, `Y`) while the hidden ones (its depth `z`) keep
+///    their integrated values; while the image is lost, nothing is re-anchored and the whole
+///    state is predicted.
+///
+/// All buffers are allocated in [`new`](Estimator::new); `predict` and `measure` allocate
+/// nothing. A failed `predict` leaves the state, time and configuration unchanged.
+pub struct Estimator {
+    feature: Box<dyn Feature>,
+    kinematics: Box<dyn Kinematics>,
+    integrator: Box<dyn Integrator>,
+    config: EstimatorConfig,
+    time: f64,
+    state: Vec<f64>,
+    work: Vec<f64>,
+    configuration: Vec<f64>,
+    next_configuration: Vec<f64>,
+    last_inputs: Vec<f64>,
+    has_last_inputs: bool,
+    measured: Vec<bool>,
+    scratch: SystemScratch,
+    initialized: bool,
+    evaluations: u64,
+}
+
+impl Estimator {
+    /// An estimator of `feature` seen by a camera on `kinematics`, integrated by
+    /// `integrator`.
+    ///
+    /// # Errors
+    /// [`CoreError::ZeroSubsteps`] if `config.substeps == 0`.
+    pub fn new(
+        feature: Box<dyn Feature>,
+        kinematics: Box<dyn Kinematics>,
+        mut integrator: Box<dyn Integrator>,
+        config: EstimatorConfig,
+    ) -> Result<Self, CoreError> {
+        if config.substeps == 0 {
+            return Err(CoreError::ZeroSubsteps);
+        }
+        let dim = feature.dim();
+        integrator.prepare(dim);
+        let measured = (0..dim)
+            .map(|i| feature.component_kind(i) == ComponentKind::Measured)
+            .collect();
+        let scratch = SystemScratch::new(feature.as_ref(), kinematics.as_ref());
+        let qdim = kinematics.configuration_dim();
+        let udim = kinematics.input_dim();
+        Ok(Estimator {
+            feature,
+            kinematics,
+            integrator,
+            config,
+            time: 0.0,
+            state: vec![0.0; dim],
+            work: vec![0.0; dim],
+            configuration: vec![0.0; qdim],
+            next_configuration: vec![0.0; qdim],
+            last_inputs: vec![0.0; udim],
+            has_last_inputs: false,
+            measured,
+            scratch,
+            initialized: false,
+            evaluations: 0,
+        })
+    }
+
+    /// Starts (or restarts) the estimation at time `t` from a full state (measured features
+    /// and hidden components such as depth) and the robot's configuration.
+    ///
+    /// # Errors
+    /// A non-finite `t`, or an invalid state or configuration (named by component).
+    pub fn initialize(
+        &mut self,
+        t: f64,
+        state: &[f64],
+        configuration: &[f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_finite("initial time", &[t])?;
+        self.feature.check_state(state)?;
+        self.kinematics.check_configuration(configuration)?;
+        self.state.copy_from_slice(state);
+        self.configuration.copy_from_slice(configuration);
+        self.time = t;
+        self.has_last_inputs = false;
+        self.integrator.restart();
+        self.initialized = true;
+        Ok(())
+    }
+
+    /// Integrates one control period of length `period` under the held `inputs`: the state
+    /// and configuration move from `t_k` to `t_k + period`.
+    ///
+    /// # Errors
+    /// [`CoreError::NotInitialized`], an invalid `period` (not finite and positive) or
+    /// `inputs`, a failure of the scheme, or a reconstructed state that leaves the
+    /// feature's domain (e.g. a point crossing `z = 0`). On error nothing changes.
+    pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
+        self.predict_observed(inputs, period, &mut |_, _| {})
+    }
+
+    /// Like [`predict`](Estimator::predict), and calls `observer(t_n, ψ_n)` after every
+    /// sub-step with the reconstructed state at `t_n = t_k + n h`, `n = 1..N`.
+    pub fn predict_observed(
+        &mut self,
+        inputs: &[f64],
+        period: f64,
+        observer: &mut dyn FnMut(f64, &[f64]),
+    ) -> Result<(), CoreError> {
+        if !self.initialized {
+            return Err(CoreError::NotInitialized);
+        }
+        if !(period.is_finite() && period > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                what: "control period Ts (s)",
+                value: period,
+                requirement: "must be finite and positive",
+            });
+        }
+        self.kinematics.check_inputs(inputs)?;
+        let boundary = if self.has_last_inputs && self.last_inputs == inputs {
+            Boundary::InputsUnchanged
+        } else {
+            Boundary::InputsChanged
+        };
+        let result = self.integrate_period(inputs, period, boundary, observer);
+        if result.is_err() {
+            // The history may hold part of a failed period.
+            self.integrator.restart();
+            self.has_last_inputs = false;
+            return result;
+        }
+        std::mem::swap(&mut self.state, &mut self.work);
+        std::mem::swap(&mut self.configuration, &mut self.next_configuration);
+        self.time += period;
+        self.last_inputs.copy_from_slice(inputs);
+        self.has_last_inputs = true;
+        Ok(())
+    }
+
+    fn integrate_period(
+        &mut self,
+        inputs: &[f64],
+        period: f64,
+        boundary: Boundary,
+        observer: &mut dyn FnMut(f64, &[f64]),
+    ) -> Result<(), CoreError> {
+        let Estimator {
+            feature,
+            kinematics,
+            integrator,
+            config,
+            time,
+            state,
+            work,
+            configuration,
+            next_configuration,
+            scratch,
+            evaluations,
+            ..
+        } = self;
+        let (feature, kinematics) = (feature.as_ref(), kinematics.as_ref());
+        work.copy_from_slice(state);
+        integrator.begin_period(boundary);
+        let mut system = FeatureSystem::new(
+            feature,
+            kinematics,
+            *time,
+            configuration,
+            inputs,
+            config.twist_mode,
+            scratch,
+        )?;
+        let n = config.substeps;
+        let h = period / n as f64;
+        for i in 0..n {
+            let t = *time + i as f64 * h;
+            integrator.step(&mut system, t, h, work)?;
+            observer(*time + (i + 1) as f64 * h, work);
+        }
+        *evaluations += system.evaluations();
+        feature.check_state(work)?;
+        kinematics.advance(configuration, inputs, period, next_configuration)?;
+        kinematics.check_configuration(next_configuration)
+    }
+
+    /// Re-anchors the measured components (those of kind [`ComponentKind::Measured`]) to an
+    /// image: `measurement` has the state's length; its hidden entries are ignored and the
+    /// integrated hidden values are kept.
+    ///
+    /// # Errors
+    /// A wrong length, a non-finite measured value, or a resulting invalid state. On error
+    /// nothing changes.
+    pub fn measure(&mut self, measurement: &[f64]) -> Result<(), CoreError> {
+        if !self.initialized {
+            return Err(CoreError::NotInitialized);
+        }
+        CoreError::check_len("measurement", self.state.len(), measurement)?;
+        self.work.copy_from_slice(&self.state);
+        for ((w, m), &is_measured) in self.work.iter_mut().zip(measurement).zip(&self.measured) {
+            if is_measured {
+                *w = *m;
+            }
+        }
+        self.commit_reanchor()
+    }
+
+    /// Re-anchors the components where `mask` is true to `values` (both of the state's
+    /// length), e.g. depths from a depth sensor, or a partial image.
+    ///
+    /// # Errors
+    /// Wrong lengths or a resulting invalid state; on error nothing changes.
+    pub fn reanchor(&mut self, values: &[f64], mask: &[bool]) -> Result<(), CoreError> {
+        if !self.initialized {
+            return Err(CoreError::NotInitialized);
+        }
+        let dim = self.state.len();
+        CoreError::check_len("re-anchor values", dim, values)?;
+        if mask.len() != dim {
+            return Err(CoreError::DimensionMismatch {
+                what: "re-anchor mask",
+                expected: dim,
+                got: mask.len(),
+            });
+        }
+        self.work.copy_from_slice(&self.state);
+        for ((w, v), &m) in self.work.iter_mut().zip(values).zip(mask) {
+            if m {
+                *w = *v;
+            }
+        }
+        self.commit_reanchor()
+    }
+
+    fn commit_reanchor(&mut self) -> Result<(), CoreError> {
+        self.feature.check_state(&self.work)?;
+        std::mem::swap(&mut self.state, &mut self.work);
+        self.integrator.restart();
+        Ok(())
+    }
+
+    /// Replaces the robot's configuration by a measured one (e.g. the pan encoder reading).
+    ///
+    /// # Errors
+    /// An invalid configuration; on error nothing changes.
+    pub fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), CoreError> {
+        self.kinematics.check_configuration(configuration)?;
+        if self.configuration != configuration {
+            self.configuration.copy_from_slice(configuration);
+            self.integrator.restart();
+        }
+        Ok(())
+    }
+
+    /// The reconstructed state at [`time`](Estimator::time).
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    /// The current time `t_k`, seconds.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The robot's configuration at [`time`](Estimator::time).
+    pub fn configuration(&self) -> &[f64] {
+        &self.configuration
+    }
+
+    /// The feature.
+    pub fn feature(&self) -> &dyn Feature {
+        self.feature.as_ref()
+    }
+
+    /// The robot.
+    pub fn kinematics(&self) -> &dyn Kinematics {
+        self.kinematics.as_ref()
+    }
+
+    /// The scheme.
+    pub fn integrator(&self) -> &dyn Integrator {
+        self.integrator.as_ref()
+    }
+
+    /// The settings.
+    pub fn config(&self) -> EstimatorConfig {
+        self.config
+    }
+
+    /// Which state components are measured in the image.
+    pub fn measured_mask(&self) -> &[bool] {
+        &self.measured
+    }
+
+    /// Total number of evaluations of `φ` since construction (a cost counter).
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+}

@@ -1,0 +1,309 @@
+//! The `Feature` trait: one visual primitive and the state that makes it integrable.
+
+use crate::{CoreError, Twist};
+use nalgebra::Isometry3;
+
+/// Whether a state component is measured in the image or hidden (integrated only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ComponentKind {
+    /// Measured by the camera while the image is available (e.g. a point's `X`, `Y`).
+    /// The [`Estimator`](crate::Estimator) re-anchors these on every image.
+    Measured,
+    /// Not measured in the image (e.g. a point's depth `z`): always integrated, unless a
+    /// depth sensor or pose estimate re-anchors it explicitly.
+    Hidden,
+}
+
+/// How the Jacobian `∂ψ_dot/∂ψ` of a feature's rate is laid out: block-diagonal, with the
+/// blocks stored one after the other, each row-major.
+///
+/// A point's `(X, Y, z)` rate depends only on that point's state, so a set of `n` points is
+/// `Uniform(3)`: `n` blocks of 3×3, `9 n` numbers (MATH.md §1.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BlockLayout<'a> {
+    /// Blocks of equal size `b` (which divides the state dimension). `Uniform(dim)` is one
+    /// dense `dim × dim` matrix.
+    Uniform(usize),
+    /// Blocks of the listed sizes (they add up to the state dimension).
+    Blocks(&'a [usize]),
+}
+
+impl BlockLayout<'_> {
+    /// Number of stored Jacobian entries for a state of dimension `dim`.
+    pub fn storage_len(&self, dim: usize) -> usize {
+        match self {
+            BlockLayout::Uniform(0) => 0,
+            BlockLayout::Uniform(b) => dim / b * b * b,
+            BlockLayout::Blocks(sizes) => sizes.iter().map(|b| b * b).sum(),
+        }
+    }
+
+    /// Calls `f(offset, size)` for every block, `offset` being its first state index.
+    pub fn for_each_block(&self, dim: usize, mut f: impl FnMut(usize, usize)) {
+        match self {
+            BlockLayout::Uniform(0) => {}
+            BlockLayout::Uniform(b) => (0..dim / b).for_each(|i| f(i * b, *b)),
+            BlockLayout::Blocks(sizes) => {
+                let mut offset = 0;
+                for &b in sizes.iter() {
+                    f(offset, b);
+                    offset += b;
+                }
+            }
+        }
+    }
+
+    /// Checks that the layout covers exactly `dim` state components.
+    pub fn check(&self, dim: usize) -> Result<(), CoreError> {
+        let covered = match self {
+            BlockLayout::Uniform(0) => 0,
+            BlockLayout::Uniform(b) if dim.is_multiple_of(*b) => dim,
+            BlockLayout::Uniform(_) => usize::MAX,
+            BlockLayout::Blocks(sizes) => sizes.iter().sum(),
+        };
+        if covered == dim {
+            Ok(())
+        } else {
+            Err(CoreError::DimensionMismatch {
+                what: "Jacobian block layout",
+                expected: dim,
+                got: covered,
+            })
+        }
+    }
+}
+
+/// One visual primitive: a point with its depth, a set of points, an ellipse with the points
+/// that carry its plane, ... — anything whose image motion is `ψ_dot = L(ψ) v_c`.
+///
+/// The trait is object-safe: a user keeps a `Vec<Box<dyn Feature>>` (see
+/// [`FeatureSet`](crate::FeatureSet)), and every method writes into caller-owned buffers, so
+/// the per-control-period path allocates nothing.
+///
+/// Conventions (MATH.md §0): camera frame x right, y down, z forward; pixel coordinates
+/// relative to the principal point; twist `(V, Ω)` in the camera frame; columns of `L` in
+/// the order `Vx, Vy, Vz, Ωx, Ωy, Ωz`.
+///
+/// # Example: a feature of your own
+///
+/// The inverse depth `w = 1/z` of a point on the optical axis: `z_dot = −Vz` gives
+/// `w_dot = w² Vz`.
+///
+/// ```
+/// use vislink_core::{ComponentKind, CoreError, Feature, Twist};
+///
+/// struct InverseDepth;
+///
+/// impl Feature for InverseDepth {
+///     fn name(&self) -> String { "inverse-depth".into() }
+///     fn dim(&self) -> usize { 1 }
+///     fn component_kind(&self, _: usize) -> ComponentKind { ComponentKind::Hidden }
+///     fn component_name(&self, _: usize) -> String { "w".into() }
+///     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+///         CoreError::check_len("state", 1, state)?;
+///         CoreError::check_finite("state", state)
+///     }
+///     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+///         out[0] = state[0] * state[0] * twist.linear.z;
+///         Ok(())
+///     }
+///     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+///         out.copy_from_slice(&[0.0, 0.0, state[0] * state[0], 0.0, 0.0, 0.0]);
+///         Ok(())
+///     }
+/// }
+///
+/// let feature: Box<dyn Feature> = Box::new(InverseDepth);
+/// let mut rate = [0.0];
+/// feature.rate(&[0.5], &Twist::from_array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0]), &mut rate)?;
+/// assert_eq!(rate[0], 0.5);
+/// // The default `rate_jacobian` differentiates `rate` numerically: d(w² Vz)/dw = 2 w Vz.
+/// let mut jac = [0.0];
+/// let mut scratch = vec![0.0; feature.rate_jacobian_scratch()];
+/// let twist = Twist::from_array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0]);
+/// feature.rate_jacobian(&[0.5], &twist, &mut jac, &mut scratch)?;
+/// assert!((jac[0] - 2.0).abs() < 1e-8);
+/// # Ok::<(), CoreError>(())
+/// ```
+pub trait Feature: Send + Sync {
+    /// A short human-readable name, for messages and tables (e.g. `"points(10)"`).
+    fn name(&self) -> String;
+
+    /// Dimension of the state `ψ` (features plus whatever makes them integrable).
+    fn dim(&self) -> usize;
+
+    /// Whether state component `index` is measured in the image or hidden.
+    fn component_kind(&self, index: usize) -> ComponentKind;
+
+    /// The name of state component `index` (e.g. `"X3"`, `"z3"`), as used in CSV headers.
+    fn component_name(&self, index: usize) -> String;
+
+    /// Checks that `state` is a valid state of this feature (length, finiteness, depths
+    /// positive, ...), naming the first offending component.
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError>;
+
+    /// Writes `ψ_dot = L(ψ) v_c` into `out` (length [`dim`](Feature::dim)), without forming
+    /// `L`. Returns an error if `state` is outside the feature's domain (e.g. `z ≤ 0`).
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError>;
+
+    /// Writes the interaction matrix `L(ψ)` (`dim × 6`, row-major, columns
+    /// `Vx, Vy, Vz, Ωx, Ωy, Ωz`) into `out`, for controllers and checks.
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
+
+    /// The block-diagonal layout of [`rate_jacobian`](Feature::rate_jacobian). Default: one
+    /// dense block.
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        BlockLayout::Uniform(self.dim())
+    }
+
+    /// Scratch length that [`rate_jacobian`](Feature::rate_jacobian) needs. Default: `3 dim`
+    /// (what the finite-difference default uses).
+    fn rate_jacobian_scratch(&self) -> usize {
+        3 * self.dim()
+    }
+
+    /// Writes `∂ψ_dot/∂ψ` at `(state, twist)` into `out`, in the blocks of
+    /// [`jacobian_layout`](Feature::jacobian_layout), for implicit schemes.
+    ///
+    /// Default: central finite differences of [`rate`](Feature::rate)
+    /// ([`finite_difference_jacobian`]). Features that know it analytically override it.
+    fn rate_jacobian(
+        &self,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+        scratch: &mut [f64],
+    ) -> Result<(), CoreError> {
+        finite_difference_jacobian(self, state, twist, out, scratch)
+    }
+
+    /// Moves the state exactly under a rigid displacement of the camera: `motion` is the new
+    /// camera pose in the old camera frame (`T_wc(new) = T_wc(old) · motion`), so a fixed
+    /// point moves as `p_new = motion⁻¹ p_old`.
+    ///
+    /// This is what the closed-form solvers use; features made of points (an ellipse's
+    /// contour, a polygon) implement it through their points. Default: unsupported.
+    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+        let _ = (state, motion);
+        Err(CoreError::Unsupported {
+            what: "exact rigid displacement",
+            by: self.name(),
+        })
+    }
+}
+
+/// Central finite differences of `feature.rate` with respect to the state, written in the
+/// feature's [`BlockLayout`]. Step for component `j`: `ε^(1/3) max(1, |ψ_j|)`.
+///
+/// `scratch` must hold at least `3 dim` numbers. Cost: `2 dim` rate evaluations.
+pub fn finite_difference_jacobian<F: Feature + ?Sized>(
+    feature: &F,
+    state: &[f64],
+    twist: &Twist,
+    out: &mut [f64],
+    scratch: &mut [f64],
+) -> Result<(), CoreError> {
+    let dim = feature.dim();
+    CoreError::check_len("state", dim, state)?;
+    let layout = feature.jacobian_layout();
+    layout.check(dim)?;
+    let needed = layout.storage_len(dim);
+    if out.len() < needed {
+        return Err(CoreError::DimensionMismatch {
+            what: "rate Jacobian output",
+            expected: needed,
+            got: out.len(),
+        });
+    }
+    if scratch.len() < 3 * dim {
+        return Err(CoreError::DimensionMismatch {
+            what: "rate Jacobian scratch",
+            expected: 3 * dim,
+            got: scratch.len(),
+        });
+    }
+    let (probe, rest) = scratch.split_at_mut(dim);
+    let (plus, rest) = rest.split_at_mut(dim);
+    let minus = &mut rest[..dim];
+    probe.copy_from_slice(state);
+    let step_scale = f64::EPSILON.cbrt();
+    let mut result = Ok(());
+    let mut block_start = 0;
+    layout.for_each_block(dim, |offset, size| {
+        if result.is_err() {
+            return;
+        }
+        for col in 0..size {
+            let j = offset + col;
+            let step = step_scale * state[j].abs().max(1.0);
+            probe[j] = state[j] + step;
+            let r = feature.rate(probe, twist, plus);
+            probe[j] = state[j] - step;
+            let r = r.and_then(|_| feature.rate(probe, twist, minus));
+            probe[j] = state[j];
+            if let Err(e) = r {
+                result = Err(e);
+                return;
+            }
+            for row in 0..size {
+                let i = offset + row;
+                out[block_start + row * size + col] = (plus[i] - minus[i]) / (2.0 * step);
+            }
+        }
+        block_start += size * size;
+    });
+    result
+}
+
+macro_rules! forward_feature {
+    ($ptr:ty) => {
+        impl<F: Feature + ?Sized> Feature for $ptr {
+            fn name(&self) -> String {
+                (**self).name()
+            }
+            fn dim(&self) -> usize {
+                (**self).dim()
+            }
+            fn component_kind(&self, index: usize) -> ComponentKind {
+                (**self).component_kind(index)
+            }
+            fn component_name(&self, index: usize) -> String {
+                (**self).component_name(index)
+            }
+            fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+                (**self).check_state(state)
+            }
+            fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+                (**self).rate(state, twist, out)
+            }
+            fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+                (**self).interaction(state, out)
+            }
+            fn jacobian_layout(&self) -> BlockLayout<'_> {
+                (**self).jacobian_layout()
+            }
+            fn rate_jacobian_scratch(&self) -> usize {
+                (**self).rate_jacobian_scratch()
+            }
+            fn rate_jacobian(
+                &self,
+                state: &[f64],
+                twist: &Twist,
+                out: &mut [f64],
+                scratch: &mut [f64],
+            ) -> Result<(), CoreError> {
+                (**self).rate_jacobian(state, twist, out, scratch)
+            }
+            fn displace(
+                &self,
+                state: &mut [f64],
+                motion: &Isometry3<f64>,
+            ) -> Result<(), CoreError> {
+                (**self).displace(state, motion)
+            }
+        }
+    };
+}
+
+forward_feature!(std::sync::Arc<F>);
+forward_feature!(Box<F>);

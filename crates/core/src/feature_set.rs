@@ -1,0 +1,179 @@
+//! A set of features is itself a feature.
+
+use crate::{BlockLayout, ComponentKind, CoreError, Feature, Twist};
+use nalgebra::Isometry3;
+
+/// Several features stacked into one: the state is the concatenation of the members'
+/// states, `L` the stacking of their interaction matrices, the rate Jacobian the
+/// block-diagonal union of theirs (the members are decoupled).
+///
+/// ```
+/// use vislink_core::{Camera, Feature, FeatureSet};
+/// # use vislink_core::{ComponentKind, CoreError, Twist};
+/// # struct Scalar;
+/// # impl Feature for Scalar {
+/// #     fn name(&self) -> String { "scalar".into() }
+/// #     fn dim(&self) -> usize { 1 }
+/// #     fn component_kind(&self, _: usize) -> ComponentKind { ComponentKind::Measured }
+/// #     fn component_name(&self, _: usize) -> String { "s".into() }
+/// #     fn check_state(&self, s: &[f64]) -> Result<(), CoreError> { CoreError::check_finite("state", s) }
+/// #     fn rate(&self, _: &[f64], t: &Twist, out: &mut [f64]) -> Result<(), CoreError> { out[0] = t.linear.x; Ok(()) }
+/// #     fn interaction(&self, _: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+/// #         out.copy_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]); Ok(()) }
+/// # }
+/// let set = FeatureSet::new(vec![Box::new(Scalar), Box::new(Scalar)]);
+/// assert_eq!(set.dim(), 2);
+/// assert_eq!(set.component_name(1), "f1.s");
+/// ```
+pub struct FeatureSet {
+    members: Vec<Box<dyn Feature>>,
+    offsets: Vec<usize>,
+    jacobian_offsets: Vec<usize>,
+    blocks: Vec<usize>,
+    uniform_block: Option<usize>,
+    dim: usize,
+    scratch: usize,
+}
+
+impl FeatureSet {
+    /// Stacks `members` in order.
+    pub fn new(members: Vec<Box<dyn Feature>>) -> Self {
+        let mut offsets = Vec::with_capacity(members.len() + 1);
+        let mut jacobian_offsets = Vec::with_capacity(members.len() + 1);
+        let mut blocks = Vec::new();
+        let (mut dim, mut jac, mut scratch) = (0, 0, 0);
+        for m in &members {
+            offsets.push(dim);
+            jacobian_offsets.push(jac);
+            let d = m.dim();
+            let layout = m.jacobian_layout();
+            layout.for_each_block(d, |_, size| blocks.push(size));
+            jac += layout.storage_len(d);
+            scratch = scratch.max(m.rate_jacobian_scratch());
+            dim += d;
+        }
+        offsets.push(dim);
+        jacobian_offsets.push(jac);
+        let uniform_block = match blocks.first() {
+            Some(&b) if blocks.iter().all(|&s| s == b) => Some(b),
+            None => Some(0),
+            _ => None,
+        };
+        FeatureSet {
+            members,
+            offsets,
+            jacobian_offsets,
+            blocks,
+            uniform_block,
+            dim,
+            scratch,
+        }
+    }
+
+    /// The members, in state order.
+    pub fn members(&self) -> &[Box<dyn Feature>] {
+        &self.members
+    }
+
+    /// The state range of member `k`.
+    pub fn range(&self, k: usize) -> std::ops::Range<usize> {
+        self.offsets[k]..self.offsets[k + 1]
+    }
+
+    fn locate(&self, index: usize) -> (usize, usize) {
+        // offsets is sorted; the member holding `index` is the last offset <= index
+        // among members with a non-empty state.
+        let k = self.offsets[1..].partition_point(|&end| end <= index);
+        (k, index - self.offsets[k])
+    }
+}
+
+impl Feature for FeatureSet {
+    fn name(&self) -> String {
+        let names: Vec<String> = self.members.iter().map(|m| m.name()).collect();
+        format!("set[{}]", names.join(", "))
+    }
+
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        let (k, i) = self.locate(index);
+        self.members[k].component_kind(i)
+    }
+
+    fn component_name(&self, index: usize) -> String {
+        let (k, i) = self.locate(index);
+        let inner = self.members[k].component_name(i);
+        if self.members.len() == 1 {
+            inner
+        } else {
+            format!("f{k}.{inner}")
+        }
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim, state)?;
+        for (k, m) in self.members.iter().enumerate() {
+            m.check_state(&state[self.range(k)])?;
+        }
+        Ok(())
+    }
+
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim, state)?;
+        CoreError::check_len("rate output", self.dim, out)?;
+        for (k, m) in self.members.iter().enumerate() {
+            let r = self.range(k);
+            m.rate(&state[r.clone()], twist, &mut out[r])?;
+        }
+        Ok(())
+    }
+
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim, state)?;
+        CoreError::check_len("interaction output", 6 * self.dim, out)?;
+        for (k, m) in self.members.iter().enumerate() {
+            let r = self.range(k);
+            m.interaction(&state[r.clone()], &mut out[6 * r.start..6 * r.end])?;
+        }
+        Ok(())
+    }
+
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        match self.uniform_block {
+            Some(b) => BlockLayout::Uniform(b),
+            None => BlockLayout::Blocks(&self.blocks),
+        }
+    }
+
+    fn rate_jacobian_scratch(&self) -> usize {
+        self.scratch
+    }
+
+    fn rate_jacobian(
+        &self,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+        scratch: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim, state)?;
+        for (k, m) in self.members.iter().enumerate() {
+            let r = self.range(k);
+            let j = self.jacobian_offsets[k]..self.jacobian_offsets[k + 1];
+            m.rate_jacobian(&state[r], twist, &mut out[j], scratch)?;
+        }
+        Ok(())
+    }
+
+    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim, state)?;
+        for (k, m) in self.members.iter().enumerate() {
+            let r = self.range(k);
+            m.displace(&mut state[r], motion)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,110 @@
+//! A fixed-capacity history of state-sized vectors, for multistep schemes.
+
+/// The last `capacity` vectors of dimension `dim` (states `ψ_n` or rates `φ_n`), newest
+/// first. Storage is allocated once in [`History::new`]; [`push`](History::push) overwrites
+/// the oldest entry and never allocates.
+///
+/// ```
+/// use vislink_core::History;
+/// let mut h = History::new(3, 2);
+/// h.push(&[1.0, 1.0]);
+/// h.push(&[2.0, 2.0]);
+/// assert_eq!(h.len(), 2);
+/// assert_eq!(h.get(0), Some(&[2.0, 2.0][..])); // newest
+/// assert_eq!(h.get(1), Some(&[1.0, 1.0][..]));
+/// h.push(&[3.0, 3.0]);
+/// h.push(&[4.0, 4.0]); // overwrites [1, 1]
+/// assert_eq!(h.get(2), Some(&[2.0, 2.0][..]));
+/// assert_eq!(h.get(3), None);
+/// ```
+#[derive(Debug, Clone)]
+pub struct History {
+    data: Vec<f64>,
+    dim: usize,
+    capacity: usize,
+    /// Slot of the newest entry.
+    head: usize,
+    len: usize,
+}
+
+impl History {
+    /// An empty history of `capacity` vectors of length `dim`.
+    pub fn new(capacity: usize, dim: usize) -> Self {
+        History {
+            data: vec![0.0; capacity * dim],
+            dim,
+            capacity,
+            head: 0,
+            len: 0,
+        }
+    }
+
+    /// Number of stored vectors.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no vector is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Maximum number of stored vectors.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Length of each vector.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Forgets every entry (keeps the storage).
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Appends a copy of `values` as the newest entry, dropping the oldest when full.
+    ///
+    /// # Panics
+    /// Never on a correctly sized input; a `values` of another length is a programming error
+    /// of the scheme and panics.
+    pub fn push(&mut self, values: &[f64]) {
+        self.push_slot().copy_from_slice(values);
+    }
+
+    /// Makes room for a new newest entry and returns it to be written in place.
+    pub fn push_slot(&mut self) -> &mut [f64] {
+        if self.capacity == 0 {
+            return &mut [];
+        }
+        self.head = if self.len == 0 {
+            0
+        } else {
+            (self.head + 1) % self.capacity
+        };
+        self.len = (self.len + 1).min(self.capacity);
+        let start = self.head * self.dim;
+        &mut self.data[start..start + self.dim]
+    }
+
+    /// The entry `age` steps old (0 = newest), if stored.
+    pub fn get(&self, age: usize) -> Option<&[f64]> {
+        if age >= self.len {
+            return None;
+        }
+        let slot = (self.head + self.capacity - age) % self.capacity;
+        let start = slot * self.dim;
+        Some(&self.data[start..start + self.dim])
+    }
+
+    /// Mutable access to the entry `age` steps old (0 = newest), if stored.
+    pub fn get_mut(&mut self, age: usize) -> Option<&mut [f64]> {
+        if age >= self.len {
+            return None;
+        }
+        let slot = (self.head + self.capacity - age) % self.capacity;
+        let start = slot * self.dim;
+        Some(&mut self.data[start..start + self.dim])
+    }
+}

@@ -1,0 +1,172 @@
+//! The `Kinematics` trait: one robot carrying the camera.
+
+use crate::{CoreError, Twist};
+use nalgebra::Isometry3;
+
+/// One robot: maps its held inputs `q_dot` to the camera twist through its Jacobian
+/// `v_c = J(q) q_dot`, advances its configuration `q` under held inputs, and gives the
+/// camera's pose and, where it can, the camera's exact displacement under held inputs.
+///
+/// The trait is object-safe and writes into caller-owned buffers.
+///
+/// # Example: a camera on a linear rail
+///
+/// One input, the rail speed `u` along the optical axis; configuration: the position `s`.
+///
+/// ```
+/// use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+/// use vislink_core::{CoreError, Kinematics, Twist};
+///
+/// struct Rail;
+///
+/// impl Kinematics for Rail {
+///     fn name(&self) -> String { "rail".into() }
+///     fn input_dim(&self) -> usize { 1 }
+///     fn configuration_dim(&self) -> usize { 1 }
+///     fn input_name(&self, _: usize) -> String { "u".into() }
+///     fn configuration_name(&self, _: usize) -> String { "s".into() }
+///     fn jacobian(&self, _q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+///         out.copy_from_slice(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]); // 6 x 1: Vz = u
+///         Ok(())
+///     }
+///     fn twist(&self, _q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+///         Ok(Twist::from_array([0.0, 0.0, q_dot[0], 0.0, 0.0, 0.0]))
+///     }
+///     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
+///         out[0] = q[0] + q_dot[0] * dt;
+///         Ok(())
+///     }
+///     fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
+///         Ok(Isometry3::from_parts(Translation3::new(0.0, 0.0, q[0]), UnitQuaternion::identity()))
+///     }
+///     fn displacement(&self, _q: &[f64], q_dot: &[f64], tau: f64) -> Result<Isometry3<f64>, CoreError> {
+///         Ok(Isometry3::translation(0.0, 0.0, q_dot[0] * tau))
+///     }
+/// }
+///
+/// let robot: Box<dyn Kinematics> = Box::new(Rail);
+/// let mut q = [0.0];
+/// robot.advance(&[1.0], &[0.5], 2.0, &mut q)?;
+/// assert_eq!(q[0], 2.0);
+/// # Ok::<(), CoreError>(())
+/// ```
+pub trait Kinematics: Send + Sync {
+    /// A short human-readable name (e.g. `"superscout"`).
+    fn name(&self) -> String;
+
+    /// Number of inputs `q_dot` (held over each control period).
+    fn input_dim(&self) -> usize;
+
+    /// Number of configuration variables `q`.
+    fn configuration_dim(&self) -> usize;
+
+    /// Name of input `index` (e.g. `"v"`, `"omega"`, `"varpi"`).
+    fn input_name(&self, index: usize) -> String;
+
+    /// Name of configuration variable `index` (e.g. `"pan"`).
+    fn configuration_name(&self, index: usize) -> String;
+
+    /// Checks a configuration: length, finiteness and any constraint of the robot.
+    fn check_configuration(&self, q: &[f64]) -> Result<(), CoreError> {
+        CoreError::check_len("configuration", self.configuration_dim(), q)?;
+        CoreError::check_finite("configuration", q)
+    }
+
+    /// Checks inputs: length and finiteness.
+    fn check_inputs(&self, q_dot: &[f64]) -> Result<(), CoreError> {
+        CoreError::check_len("inputs", self.input_dim(), q_dot)?;
+        CoreError::check_finite("inputs", q_dot)
+    }
+
+    /// Writes the robot Jacobian `J(q)` (`6 × input_dim`, row-major; rows
+    /// `Vx, Vy, Vz, Ωx, Ωy, Ωz` of the camera's body twist) into `out`.
+    fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
+
+    /// The camera twist `v_c = J(q) q_dot`, camera frame.
+    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError>;
+
+    /// Writes into `out` the configuration reached from `q` after `dt` seconds under the held
+    /// inputs `q_dot`.
+    fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError>;
+
+    /// The camera pose `T_wc(q)` in the world frame (forward kinematics): rotation columns
+    /// are the camera axes (x right, y down, z optical) in world coordinates, translation
+    /// the optical centre.
+    fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError>;
+
+    /// The exact camera displacement over `tau` seconds from configuration `q` under the held
+    /// inputs `q_dot`: the camera pose at `t + τ` expressed in the camera frame at `t`,
+    /// `D = T_wc(q(t))⁻¹ T_wc(q(t + τ))`. A fixed point moves as `p_new = D⁻¹ p_old`.
+    ///
+    /// Robots that cannot give it leave the default, which reports it unsupported; the
+    /// `exact` solver then refuses them by name.
+    fn displacement(
+        &self,
+        q: &[f64],
+        q_dot: &[f64],
+        tau: f64,
+    ) -> Result<Isometry3<f64>, CoreError> {
+        let _ = (q, q_dot, tau);
+        Err(CoreError::Unsupported {
+            what: "exact camera displacement",
+            by: self.name(),
+        })
+    }
+}
+
+macro_rules! forward_kinematics {
+    ($ptr:ty) => {
+        impl<K: Kinematics + ?Sized> Kinematics for $ptr {
+            fn name(&self) -> String {
+                (**self).name()
+            }
+            fn input_dim(&self) -> usize {
+                (**self).input_dim()
+            }
+            fn configuration_dim(&self) -> usize {
+                (**self).configuration_dim()
+            }
+            fn input_name(&self, index: usize) -> String {
+                (**self).input_name(index)
+            }
+            fn configuration_name(&self, index: usize) -> String {
+                (**self).configuration_name(index)
+            }
+            fn check_configuration(&self, q: &[f64]) -> Result<(), CoreError> {
+                (**self).check_configuration(q)
+            }
+            fn check_inputs(&self, q_dot: &[f64]) -> Result<(), CoreError> {
+                (**self).check_inputs(q_dot)
+            }
+            fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+                (**self).jacobian(q, out)
+            }
+            fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+                (**self).twist(q, q_dot)
+            }
+            fn advance(
+                &self,
+                q: &[f64],
+                q_dot: &[f64],
+                dt: f64,
+                out: &mut [f64],
+            ) -> Result<(), CoreError> {
+                (**self).advance(q, q_dot, dt, out)
+            }
+            fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
+                (**self).camera_pose(q)
+            }
+            fn displacement(
+                &self,
+                q: &[f64],
+                q_dot: &[f64],
+                tau: f64,
+            ) -> Result<Isometry3<f64>, CoreError> {
+                (**self).displacement(q, q_dot, tau)
+            }
+        }
+    };
+}
+
+forward_kinematics!(std::sync::Arc<K>);
+forward_kinematics!(Box<K>);

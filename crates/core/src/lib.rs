@@ -1,0 +1,44 @@
+//! # vislink-core
+//!
+//! The core of vislink: the types and traits every feature, robot and scheme goes through.
+//!
+//! vislink reconstructs visual features while the camera image is lost, by integrating the
+//! vision/motion link `ψ_dot = L(ψ) J(q) q_dot` (Folio & Cadenat, "Treating image loss by
+//! using the vision/motion link", §2). This crate holds:
+//!
+//! - [`Twist`] (the camera's body twist) and [`Camera`] (pinhole, pixels);
+//! - the three traits: [`Feature`] (a visual primitive and its state), [`Kinematics`] (a robot
+//!   carrying the camera) and [`Integrator`] (a scheme);
+//! - the generic system `ψ_dot = φ(ψ, t)` ([`System`]) and its feature form
+//!   ([`FeatureSystem`]);
+//! - a fixed-capacity [`History`] for multistep schemes;
+//! - the [`Estimator`] (the paper's Algorithm 4);
+//! - the SE(3) exponential ([`se3_exp`], MATH.md §3.5);
+//! - the crate's one error type, [`CoreError`].
+//!
+//! Conventions (MATH.md §0): camera frame x right, y down, z forward; pixel coordinates
+//! relative to the principal point; twists in the camera frame; SI units.
+
+mod camera;
+mod error;
+mod estimator;
+mod feature;
+mod feature_set;
+mod history;
+mod integrator;
+mod kinematics;
+mod rigid;
+mod system;
+mod twist;
+
+pub use camera::Camera;
+pub use error::CoreError;
+pub use estimator::{Estimator, EstimatorConfig};
+pub use feature::{BlockLayout, ComponentKind, Feature, finite_difference_jacobian};
+pub use feature_set::FeatureSet;
+pub use history::History;
+pub use integrator::{Boundary, Integrator};
+pub use kinematics::Kinematics;
+pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
+pub use system::{FeatureSystem, Flow, FnSystem, System, SystemScratch, TwistMode};
+pub use twist::Twist;

@@ -1,0 +1,231 @@
+//! The generic system `ψ_dot = φ(ψ, t)` that integrators advance, and its feature form.
+
+use crate::{BlockLayout, CoreError, Feature, Kinematics, Twist, se3_exp};
+
+/// Which rigid flow a closed-form solver asks a [`System`] for (see [`System::flow`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// The twist at the start of the step held over the step: the SE(3) exponential of
+    /// `h v_c(t)` (MATH.md §3.5, the paper's Algorithm 3, "analytic, v_c constant").
+    HeldTwist,
+    /// The robot's exact motion under its held inputs (MATH.md §3.3, the paper's
+    /// "analytic, v_c variable" solution, for any robot that gives it).
+    ExactMotion,
+}
+
+/// How the twist is evaluated inside a control period (DESIGN.md, MATH.md §7.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TwistMode {
+    /// `v_c(t_k) = J(q_k) q_dot_k` held for the whole period (the paper's Algorithm 4,
+    /// case 1): a modelling error of order `Ts` that no scheme removes.
+    Constant,
+    /// `v_c(t) = J(q(t)) q_dot_k` re-evaluated at every evaluation of `φ`, from the
+    /// configuration advanced under the held inputs (MATH.md §7.1). The default.
+    #[default]
+    Varying,
+}
+
+/// An ordinary differential system `ψ_dot = φ(ψ, t)`: what an
+/// [`Integrator`](crate::Integrator) advances.
+///
+/// Methods take `&mut self` so that a system may keep caller-owned scratch and counters.
+pub trait System {
+    /// Dimension of `ψ`.
+    fn dim(&self) -> usize;
+
+    /// Writes `φ(ψ, t)` into `out`.
+    fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
+
+    /// Block-diagonal layout of [`rate_jacobian`](System::rate_jacobian). Default: dense.
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        BlockLayout::Uniform(self.dim())
+    }
+
+    /// Writes `∂φ/∂ψ (ψ, t)` into `out`, in the blocks of
+    /// [`jacobian_layout`](System::jacobian_layout). Default: unsupported (an implicit scheme
+    /// then falls back to finite differences of [`rate`](System::rate)).
+    fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        let _ = (t, psi, out);
+        Err(CoreError::Unsupported {
+            what: "analytic rate Jacobian",
+            by: "this system".into(),
+        })
+    }
+
+    /// Moves `psi` from `t` to `t + h` by an exact rigid flow, for the closed-form solvers.
+    /// Default: unsupported (a plain ODE has no camera).
+    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+        let _ = (kind, t, h, psi);
+        Err(CoreError::Unsupported {
+            what: "rigid flow",
+            by: "this system".into(),
+        })
+    }
+}
+
+/// A [`System`] from a closure `φ(t, ψ, out)`, for plain ODEs (test problems, user models).
+pub struct FnSystem<F> {
+    dim: usize,
+    rate: F,
+}
+
+impl<F> FnSystem<F>
+where
+    F: FnMut(f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
+{
+    /// A system of dimension `dim` whose rate is `rate(t, ψ, out)`.
+    pub fn new(dim: usize, rate: F) -> Self {
+        FnSystem { dim, rate }
+    }
+}
+
+impl<F> System for FnSystem<F>
+where
+    F: FnMut(f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
+{
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        (self.rate)(t, psi, out)
+    }
+}
+
+/// Caller-owned scratch of a [`FeatureSystem`], allocated once per feature and robot.
+#[derive(Debug, Clone, Default)]
+pub struct SystemScratch {
+    configuration: Vec<f64>,
+    jacobian: Vec<f64>,
+}
+
+impl SystemScratch {
+    /// Scratch sized for `feature` on `kinematics`.
+    pub fn new(feature: &dyn Feature, kinematics: &dyn Kinematics) -> Self {
+        SystemScratch {
+            configuration: vec![0.0; kinematics.configuration_dim()],
+            jacobian: vec![0.0; feature.rate_jacobian_scratch()],
+        }
+    }
+}
+
+/// The vision/motion link over one control period as a [`System`]:
+/// `φ(ψ, t) = L(ψ) v_c(t)`, `v_c(t) = J(q(t)) q_dot_k`, `q(t)` the configuration advanced from
+/// `q_k` (at `t_k`) under the held inputs `q_dot_k` (MATH.md §7.1).
+///
+/// With [`TwistMode::Constant`] the twist is `v_c(t_k)` throughout.
+pub struct FeatureSystem<'a> {
+    feature: &'a dyn Feature,
+    kinematics: &'a dyn Kinematics,
+    start_configuration: &'a [f64],
+    inputs: &'a [f64],
+    start_time: f64,
+    mode: TwistMode,
+    start_twist: Twist,
+    scratch: &'a mut SystemScratch,
+    evaluations: u64,
+}
+
+impl<'a> FeatureSystem<'a> {
+    /// The system of `feature` seen from `kinematics`, over the period starting at
+    /// `start_time` in configuration `start_configuration` with held `inputs`.
+    ///
+    /// # Errors
+    /// Invalid configuration or inputs, or a scratch sized for another feature or robot.
+    pub fn new(
+        feature: &'a dyn Feature,
+        kinematics: &'a dyn Kinematics,
+        start_time: f64,
+        start_configuration: &'a [f64],
+        inputs: &'a [f64],
+        mode: TwistMode,
+        scratch: &'a mut SystemScratch,
+    ) -> Result<Self, CoreError> {
+        kinematics.check_configuration(start_configuration)?;
+        kinematics.check_inputs(inputs)?;
+        CoreError::check_len(
+            "system scratch (configuration)",
+            kinematics.configuration_dim(),
+            &scratch.configuration,
+        )?;
+        if scratch.jacobian.len() < feature.rate_jacobian_scratch() {
+            return Err(CoreError::DimensionMismatch {
+                what: "system scratch (rate Jacobian)",
+                expected: feature.rate_jacobian_scratch(),
+                got: scratch.jacobian.len(),
+            });
+        }
+        let start_twist = kinematics.twist(start_configuration, inputs)?;
+        Ok(FeatureSystem {
+            feature,
+            kinematics,
+            start_configuration,
+            inputs,
+            start_time,
+            mode,
+            start_twist,
+            scratch,
+            evaluations: 0,
+        })
+    }
+
+    /// The camera twist used at time `t`.
+    pub fn twist_at(&mut self, t: f64) -> Result<Twist, CoreError> {
+        match self.mode {
+            TwistMode::Constant => Ok(self.start_twist),
+            TwistMode::Varying => {
+                self.advance_configuration(t)?;
+                self.kinematics
+                    .twist(&self.scratch.configuration, self.inputs)
+            }
+        }
+    }
+
+    /// Number of evaluations of `φ` (calls of [`System::rate`]) so far.
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn advance_configuration(&mut self, t: f64) -> Result<(), CoreError> {
+        self.kinematics.advance(
+            self.start_configuration,
+            self.inputs,
+            t - self.start_time,
+            &mut self.scratch.configuration,
+        )
+    }
+}
+
+impl System for FeatureSystem<'_> {
+    fn dim(&self) -> usize {
+        self.feature.dim()
+    }
+
+    fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.evaluations += 1;
+        let twist = self.twist_at(t)?;
+        self.feature.rate(psi, &twist, out)
+    }
+
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        self.feature.jacobian_layout()
+    }
+
+    fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        let twist = self.twist_at(t)?;
+        self.feature
+            .rate_jacobian(psi, &twist, out, &mut self.scratch.jacobian)
+    }
+
+    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+        let motion = match kind {
+            Flow::HeldTwist => se3_exp(&self.twist_at(t)?, h),
+            Flow::ExactMotion => {
+                self.advance_configuration(t)?;
+                self.kinematics
+                    .displacement(&self.scratch.configuration, self.inputs, h)?
+            }
+        };
+        self.feature.displace(psi, &motion)
+    }
+}

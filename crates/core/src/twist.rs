@@ -1,0 +1,69 @@
+//! The camera's kinematic screw (body twist).
+
+use nalgebra::{Vector3, Vector6};
+
+/// The camera twist `v_c = (V, Ω)`: linear velocity of the optical centre and angular
+/// velocity of the camera frame with respect to the world, **both expressed in the camera
+/// frame** (MATH.md §0.1). Units: m/s and rad/s.
+///
+/// A point fixed in the world, with camera coordinates `p`, moves as `p_dot = −V − Ω × p`
+/// (MATH.md eq. 0.1).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Twist {
+    /// `V = (Vx, Vy, Vz)`, m/s, camera frame.
+    pub linear: Vector3<f64>,
+    /// `Ω = (Ωx, Ωy, Ωz)`, rad/s, camera frame.
+    pub angular: Vector3<f64>,
+}
+
+impl Twist {
+    /// The zero twist.
+    pub const ZERO: Twist = Twist {
+        linear: Vector3::new(0.0, 0.0, 0.0),
+        angular: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    /// A twist from its linear and angular parts.
+    pub fn new(linear: Vector3<f64>, angular: Vector3<f64>) -> Self {
+        Twist { linear, angular }
+    }
+
+    /// A twist from `[Vx, Vy, Vz, Ωx, Ωy, Ωz]`, the column order of every interaction
+    /// matrix in vislink (MATH.md §1.2).
+    pub fn from_array(v: [f64; 6]) -> Self {
+        Twist {
+            linear: Vector3::new(v[0], v[1], v[2]),
+            angular: Vector3::new(v[3], v[4], v[5]),
+        }
+    }
+
+    /// `[Vx, Vy, Vz, Ωx, Ωy, Ωz]`.
+    pub fn to_array(&self) -> [f64; 6] {
+        [
+            self.linear.x,
+            self.linear.y,
+            self.linear.z,
+            self.angular.x,
+            self.angular.y,
+            self.angular.z,
+        ]
+    }
+
+    /// The twist as a 6-vector `(V, Ω)`.
+    pub fn to_vector(&self) -> Vector6<f64> {
+        Vector6::from(self.to_array())
+    }
+
+    /// Whether all six components are finite.
+    pub fn is_finite(&self) -> bool {
+        self.to_array().iter().all(|c| c.is_finite())
+    }
+
+    /// The twist scaled by `s`.
+    pub fn scaled(&self, s: f64) -> Twist {
+        Twist {
+            linear: self.linear * s,
+            angular: self.angular * s,
+        }
+    }
+}

@@ -1,0 +1,261 @@
+//! Image points with depth (MATH.md §1; the paper's §2.1.1, eqs. 3, 4 and 13, corrected).
+
+use nalgebra::{Isometry3, Point3};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+
+/// `n` image points with their depths: state `ψ = (X_1, Y_1, z_1, ..., X_n, Y_n, z_n)`,
+/// `X_i, Y_i` in pixels relative to the principal point, `z_i` in metres (interleaved, like
+/// the replay CSV). `X` and `Y` are measured; `z` is hidden.
+///
+/// Per point, along a camera twist `(V, Ω)` (MATH.md §1.3):
+///
+/// ```text
+/// X_dot = −f Vx/z + X Vz/z + (X Y/f) Ωx − (f + X²/f) Ωy + Y Ωz
+/// Y_dot = −f Vy/z + Y Vz/z + (f + Y²/f) Ωx − (X Y/f) Ωy − X Ωz
+/// z_dot = −Vz − (z Y/f) Ωx + (z X/f) Ωy
+/// ```
+///
+/// The points are decoupled: the rate Jacobian is block-diagonal with 3×3 blocks
+/// ([`BlockLayout::Uniform`]`(3)`), given analytically.
+///
+/// ```
+/// use vislink_core::{Camera, Feature, Twist};
+/// use vislink_features::Points;
+///
+/// let points = Points::new(Camera::new(800.0)?, 1);
+/// // A point on the optical axis, 2 m ahead; the camera moves forward at 1 m/s.
+/// let mut rate = [0.0; 3];
+/// points.rate(&[0.0, 0.0, 2.0], &Twist::from_array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), &mut rate)?;
+/// assert_eq!(rate, [0.0, 0.0, -1.0]);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Points {
+    focal_px: f64,
+    count: usize,
+}
+
+impl Points {
+    /// `count` points seen by `camera` (only its focal length matters to the rates).
+    pub fn new(camera: Camera, count: usize) -> Self {
+        Points {
+            focal_px: camera.focal_px(),
+            count,
+        }
+    }
+
+    /// Number of points.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Focal length `f`, pixels.
+    pub fn focal_px(&self) -> f64 {
+        self.focal_px
+    }
+
+    /// The state of camera-frame points: `(f x/z, f y/z, z)` each.
+    ///
+    /// # Errors
+    /// A wrong output length, or a point not strictly in front of the camera.
+    pub fn state_from_points(
+        &self,
+        points: &[Point3<f64>],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if points.len() != self.count {
+            return Err(CoreError::DimensionMismatch {
+                what: "camera-frame points",
+                expected: self.count,
+                got: points.len(),
+            });
+        }
+        CoreError::check_len("state", 3 * self.count, out)?;
+        for (i, (p, s)) in points.iter().zip(out.chunks_exact_mut(3)).enumerate() {
+            if p.z.is_nan() || p.z <= 0.0 {
+                return Err(CoreError::NonPositiveDepth {
+                    index: i,
+                    depth: p.z,
+                });
+            }
+            s[0] = self.focal_px * p.x / p.z;
+            s[1] = self.focal_px * p.y / p.z;
+            s[2] = p.z;
+        }
+        Ok(())
+    }
+
+    /// The camera-frame point `(X z/f, Y z/f, z)` of point `index` of `state`.
+    pub fn point(&self, state: &[f64], index: usize) -> Point3<f64> {
+        let s = &state[3 * index..3 * index + 3];
+        let k = s[2] / self.focal_px;
+        Point3::new(s[0] * k, s[1] * k, s[2])
+    }
+
+    fn check_depth(index: usize, z: f64) -> Result<(), CoreError> {
+        if z > 0.0 {
+            Ok(())
+        } else if z.is_nan() {
+            Err(CoreError::NonFinite {
+                what: "state",
+                index: 3 * index + 2,
+                value: z,
+            })
+        } else {
+            Err(CoreError::NonPositiveDepth { index, depth: z })
+        }
+    }
+}
+
+impl Feature for Points {
+    fn name(&self) -> String {
+        format!("points({})", self.count)
+    }
+
+    fn dim(&self) -> usize {
+        3 * self.count
+    }
+
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        if index % 3 == 2 {
+            ComponentKind::Hidden
+        } else {
+            ComponentKind::Measured
+        }
+    }
+
+    fn component_name(&self, index: usize) -> String {
+        let axis = ["X", "Y", "Z"][index % 3];
+        format!("{axis}{}", index / 3 + 1)
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_finite("state", state)?;
+        for (i, s) in state.chunks_exact(3).enumerate() {
+            Self::check_depth(i, s[2])?;
+        }
+        Ok(())
+    }
+
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("rate output", self.dim(), out)?;
+        let f = self.focal_px;
+        let inv_f = 1.0 / f;
+        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        for (i, (s, o)) in state
+            .chunks_exact(3)
+            .zip(out.chunks_exact_mut(3))
+            .enumerate()
+        {
+            let (x, y, z) = (s[0], s[1], s[2]);
+            Self::check_depth(i, z)?;
+            let inv_z = 1.0 / z;
+            o[0] =
+                (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
+            o[1] =
+                (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
+            o[2] = -vz + z * inv_f * (x * wy - y * wx);
+        }
+        Ok(())
+    }
+
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("interaction output", 6 * self.dim(), out)?;
+        let f = self.focal_px;
+        for (i, (s, rows)) in state
+            .chunks_exact(3)
+            .zip(out.chunks_exact_mut(18))
+            .enumerate()
+        {
+            let (x, y, z) = (s[0], s[1], s[2]);
+            Self::check_depth(i, z)?;
+            rows.copy_from_slice(&[
+                // L_X
+                -f / z,
+                0.0,
+                x / z,
+                x * y / f,
+                -(f + x * x / f),
+                y,
+                // L_Y
+                0.0,
+                -f / z,
+                y / z,
+                f + y * y / f,
+                -x * y / f,
+                -x,
+                // L_z
+                0.0,
+                0.0,
+                -1.0,
+                -z * y / f,
+                z * x / f,
+                0.0,
+            ]);
+        }
+        Ok(())
+    }
+
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        BlockLayout::Uniform(3)
+    }
+
+    fn rate_jacobian_scratch(&self) -> usize {
+        0
+    }
+
+    /// The analytic 3×3 blocks of MATH.md §1.3.
+    fn rate_jacobian(
+        &self,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+        _scratch: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("rate Jacobian output", 9 * self.count, out)?;
+        let f = self.focal_px;
+        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        for (i, (s, b)) in state
+            .chunks_exact(3)
+            .zip(out.chunks_exact_mut(9))
+            .enumerate()
+        {
+            let (x, y, z) = (s[0], s[1], s[2]);
+            Self::check_depth(i, z)?;
+            let z2 = z * z;
+            b.copy_from_slice(&[
+                vz / z + y * wx / f - 2.0 * x * wy / f,
+                x * wx / f + wz,
+                (f * vx - x * vz) / z2,
+                -y * wy / f - wz,
+                vz / z + 2.0 * y * wx / f - x * wy / f,
+                (f * vy - y * vz) / z2,
+                z * wy / f,
+                -z * wx / f,
+                (x * wy - y * wx) / f,
+            ]);
+        }
+        Ok(())
+    }
+
+    /// Moves every point rigidly: `p_new = motion⁻¹ p_old`, then reprojects.
+    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let f = self.focal_px;
+        let inverse = motion.inverse();
+        for (i, s) in state.chunks_exact_mut(3).enumerate() {
+            Self::check_depth(i, s[2])?;
+            let k = s[2] / f;
+            let p = inverse * Point3::new(s[0] * k, s[1] * k, s[2]);
+            Self::check_depth(i, p.z)?;
+            s[0] = f * p.x / p.z;
+            s[1] = f * p.y / p.z;
+            s[2] = p.z;
+        }
+        Ok(())
+    }
+}

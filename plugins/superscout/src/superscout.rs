@@ -1,0 +1,204 @@
+//! The Super-Scout II: a unicycle cart with a camera on a pan platform.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use vislink_core::{CoreError, Kinematics, Twist, sinc};
+
+/// The Super-Scout II cart with a camera on a pan platform (the paper's §3.1, Fig. 2;
+/// MATH.md §2).
+///
+/// - Configuration `q = (x, y, θ, ϑ)`: the base point `M = (x, y)` in the world (z up), the
+///   heading `θ`, and the pan angle `ϑ` (`pan`) relative to the base.
+/// - Inputs `q_dot = (v, ω, ϖ)`: the cart's linear and angular velocities and the pan
+///   platform's angular velocity (`v`, `omega`, `varpi`).
+/// - Parameters: `Dx`, the distance from `M` to the pan centre `P` along the heading; `Cx`,
+///   `Cy`, the camera centre in the pan frame (along / left of the camera heading); the
+///   camera height `h`.
+///
+/// The camera looks horizontally along `φ = θ + ϑ`. Its Jacobian depends only on `ϑ`
+/// (MATH.md §2.2):
+///
+/// ```text
+///          v          ω                 ϖ
+/// Vx  = [  sin ϑ,   −(Dx cos ϑ + Cx),   −Cx ]
+/// Vy  = [  0,         0,                 0  ]
+/// Vz  = [  cos ϑ,     Dx sin ϑ − Cy,    −Cy ]
+/// Ωx  = [  0,         0,                 0  ]
+/// Ωy  = [  0,        −1,                −1  ]
+/// Ωz  = [  0,         0,                 0  ]
+/// ```
+///
+/// Under held inputs the base follows a circular arc (a line when `ω = 0`), evaluated in the
+/// cancellation-free sinc form of MATH.md §3.1, and the pan angle grows linearly; both
+/// [`advance`](Kinematics::advance) and [`displacement`](Kinematics::displacement) are exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SuperScout {
+    dx: f64,
+    cx: f64,
+    cy: f64,
+    height: f64,
+}
+
+/// Camera axes at `φ = 0` in world coordinates (columns x right, y down, z optical axis):
+/// `x_c = (0, −1, 0)`, `y_c = (0, 0, −1)`, `z_c = (1, 0, 0)` (MATH.md §2.1).
+fn base_camera_rotation() -> UnitQuaternion<f64> {
+    let m = Matrix3::from_columns(&[
+        Vector3::new(0.0, -1.0, 0.0),
+        Vector3::new(0.0, 0.0, -1.0),
+        Vector3::new(1.0, 0.0, 0.0),
+    ]);
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m))
+}
+
+impl SuperScout {
+    /// A Super-Scout with the given parameters (metres).
+    ///
+    /// # Errors
+    /// [`CoreError::NonFinite`] if a parameter is not finite.
+    pub fn new(dx: f64, cx: f64, cy: f64, height: f64) -> Result<Self, CoreError> {
+        CoreError::check_finite(
+            "Super-Scout parameters (dx, cx, cy, height)",
+            &[dx, cx, cy, height],
+        )?;
+        Ok(SuperScout { dx, cx, cy, height })
+    }
+
+    /// `Dx`, metres.
+    pub fn dx(&self) -> f64 {
+        self.dx
+    }
+
+    /// `Cx`, metres.
+    pub fn cx(&self) -> f64 {
+        self.cx
+    }
+
+    /// `Cy`, metres.
+    pub fn cy(&self) -> f64 {
+        self.cy
+    }
+
+    /// Camera height `h`, metres.
+    pub fn height(&self) -> f64 {
+        self.height
+    }
+
+    /// The reduced Jacobian `J_r(ϑ)`: rows `(Vx, Vz, Ωy)` of `J`, row-major 3×3, with
+    /// `det J_r = −Dx` (MATH.md §2.2, §8).
+    pub fn reduced_jacobian(&self, pan: f64) -> [[f64; 3]; 3] {
+        let (s, c) = pan.sin_cos();
+        [
+            [s, -(self.dx * c + self.cx), -self.cx],
+            [c, self.dx * s - self.cy, -self.cy],
+            [0.0, -1.0, -1.0],
+        ]
+    }
+
+    /// The base pose `(x, y, θ)` after `tau` seconds from `(x, y, θ)` under held `(v, ω)`
+    /// (MATH.md §3.1): `x + v τ sinc(ωτ/2) cos(θ + ωτ/2)`, idem with `sin`, `θ + ω τ`.
+    pub fn arc(x: f64, y: f64, theta: f64, v: f64, omega: f64, tau: f64) -> (f64, f64, f64) {
+        let half = 0.5 * omega * tau;
+        let chord = v * tau * sinc(half);
+        let mid = theta + half;
+        (
+            x + chord * mid.cos(),
+            y + chord * mid.sin(),
+            theta + omega * tau,
+        )
+    }
+
+    /// The camera pose for the base `(x, y, θ)` and pan `ϑ` (MATH.md §2.1).
+    fn pose(&self, x: f64, y: f64, theta: f64, pan: f64) -> Isometry3<f64> {
+        let phi = theta + pan;
+        let (sp, cp) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        let centre = Vector3::new(
+            x + self.dx * ct + self.cx * cp - self.cy * sp,
+            y + self.dx * st + self.cx * sp + self.cy * cp,
+            self.height,
+        );
+        let heading = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi);
+        Isometry3::from_parts(Translation3::from(centre), heading * base_camera_rotation())
+    }
+}
+
+impl Kinematics for SuperScout {
+    fn name(&self) -> String {
+        "superscout".into()
+    }
+
+    fn input_dim(&self) -> usize {
+        3
+    }
+
+    fn configuration_dim(&self) -> usize {
+        4
+    }
+
+    fn input_name(&self, index: usize) -> String {
+        ["v", "omega", "varpi"][index].into()
+    }
+
+    fn configuration_name(&self, index: usize) -> String {
+        ["x", "y", "theta", "pan"][index].into()
+    }
+
+    fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.check_configuration(q)?;
+        CoreError::check_len("Jacobian output", 18, out)?;
+        let r = self.reduced_jacobian(q[3]);
+        out.fill(0.0);
+        out[0..3].copy_from_slice(&r[0]); // Vx
+        out[6..9].copy_from_slice(&r[1]); // Vz
+        out[12..15].copy_from_slice(&r[2]); // Ωy
+        Ok(())
+    }
+
+    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+        self.check_configuration(q)?;
+        self.check_inputs(q_dot)?;
+        let r = self.reduced_jacobian(q[3]);
+        let dot = |row: &[f64; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
+        Ok(Twist::from_array([
+            dot(&r[0]),
+            0.0,
+            dot(&r[1]),
+            0.0,
+            dot(&r[2]),
+            0.0,
+        ]))
+    }
+
+    fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
+        self.check_configuration(q)?;
+        self.check_inputs(q_dot)?;
+        CoreError::check_finite("duration", &[dt])?;
+        CoreError::check_len("advanced configuration", 4, out)?;
+        let (x, y, theta) = Self::arc(q[0], q[1], q[2], q_dot[0], q_dot[1], dt);
+        out.copy_from_slice(&[x, y, theta, q[3] + q_dot[2] * dt]);
+        Ok(())
+    }
+
+    fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
+        self.check_configuration(q)?;
+        Ok(self.pose(q[0], q[1], q[2], q[3]))
+    }
+
+    /// MATH.md §3.3: the base frame at `t_k` is taken as the world, so the result depends
+    /// only on `ϑ_k`, the inputs and `τ`, and carries no rounding from large world
+    /// coordinates.
+    fn displacement(
+        &self,
+        q: &[f64],
+        q_dot: &[f64],
+        tau: f64,
+    ) -> Result<Isometry3<f64>, CoreError> {
+        self.check_configuration(q)?;
+        self.check_inputs(q_dot)?;
+        CoreError::check_finite("duration", &[tau])?;
+        let pan = q[3];
+        let start = self.pose(0.0, 0.0, 0.0, pan);
+        let (x, y, theta) = Self::arc(0.0, 0.0, 0.0, q_dot[0], q_dot[1], tau);
+        let end = self.pose(x, y, theta, pan + q_dot[2] * tau);
+        Ok(start.inverse() * end)
+    }
+}

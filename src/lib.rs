@@ -1,0 +1,74 @@
+//! # vislink
+//!
+//! vislink keeps a vision-based robot task running when its camera image is lost. While the
+//! target is visible it tracks the visual features; when the image disappears (occlusion,
+//! camera or image-processing failure, a camera slower than the control loop) it
+//! reconstructs them from the last measured features and the robot's own motion, by
+//! integrating the vision/motion link
+//!
+//! ```text
+//! ψ_dot = L(ψ) J(q) q_dot
+//! ```
+//!
+//! (interaction matrix `L`, robot Jacobian `J`), after Folio & Cadenat, "Treating image loss
+//! by using the vision/motion link: a generic framework".
+//!
+//! This facade re-exports the workspace's crates:
+//!
+//! | module | crate | holds |
+//! |---|---|---|
+//! | [`core`] | `vislink-core` | `Twist`, `Camera`, the `Feature` / `Kinematics` / `Integrator` traits, `Estimator` |
+//! | [`integrators`] | `vislink-integrators` | Euler, RK4 |
+//! | [`features`] | `vislink-features` | points with depth |
+//! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
+//! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
+//! | [`sim`] | `vislink-sim` | exact world, schemes by name, convergence harness |
+//!
+//! The most used items are also at the top level.
+//!
+//! ```
+//! use vislink::{Camera, Estimator, EstimatorConfig, Points, SuperScout};
+//!
+//! // Ten points seen by the Super-Scout's pan camera, reconstructed by RK4.
+//! let camera = Camera::new(800.0)?;
+//! let robot = SuperScout::new(0.1, 0.05, 0.0, 0.5)?;
+//! let scheme = vislink::sim::schemes::by_name("rk4")?;
+//! let mut estimator = Estimator::new(
+//!     Box::new(Points::new(camera, 1)),
+//!     Box::new(robot),
+//!     scheme,
+//!     EstimatorConfig::default(),
+//! )?;
+//! // Last image: a point 10 px right of the centre, 3 m ahead; robot at the origin, pan 0.
+//! estimator.initialize(0.0, &[10.0, 5.0, 3.0], &[0.0, 0.0, 0.0, 0.0])?;
+//! // The image is lost: predict one control period of 50 ms, driving forward at 0.2 m/s.
+//! estimator.predict(&[0.2, 0.0, 0.0], 0.05)?;
+//! let z = estimator.state()[2];
+//! assert!((z - (3.0 - 0.2 * 0.05)).abs() < 1e-12);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub use vislink_closed_form as closed_form;
+pub use vislink_core as core;
+pub use vislink_features as features;
+pub use vislink_integrators as integrators;
+pub use vislink_sim as sim;
+pub use vislink_superscout as robots;
+
+pub use vislink_closed_form::{ExactMotion, HeldTwist};
+pub use vislink_core::{
+    Boundary, Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FeatureSet,
+    History, Integrator, Kinematics, System, Twist, TwistMode,
+};
+pub use vislink_features::Points;
+pub use vislink_integrators::{Euler, Rk4};
+pub use vislink_superscout::{FreeCamera, SuperScout};
+
+/// The book's chapters, compiled and run as doc-tests so that no example can rot.
+#[cfg(doctest)]
+pub mod book {
+    #[doc = include_str!("../book/src/introduction.md")]
+    pub struct Introduction;
+    #[doc = include_str!("../book/src/vision-motion-link.md")]
+    pub struct VisionMotionLink;
+}

@@ -1,0 +1,5 @@
+//! The `vislink` binary: see `vislink-cli`.
+
+fn main() {
+    std::process::exit(vislink_cli::main());
+}

@@ -1,0 +1,212 @@
+//! Bad input returns typed errors; nothing panics, and a failed call changes nothing.
+
+use proptest::prelude::*;
+use vislink::core::CoreError;
+use vislink::sim::{SimError, schemes};
+use vislink::{
+    Camera, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist,
+};
+
+fn estimator(substeps: usize) -> Result<Estimator, CoreError> {
+    Estimator::new(
+        Box::new(Points::new(Camera::new(800.0).unwrap(), 2)),
+        Box::new(SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap()),
+        schemes::by_name("rk4").unwrap(),
+        EstimatorConfig {
+            substeps,
+            ..EstimatorConfig::default()
+        },
+    )
+}
+
+const GOOD: [f64; 6] = [10.0, -5.0, 2.0, -30.0, 12.0, 3.0];
+const Q: [f64; 4] = [0.0, 0.0, 0.0, 0.1];
+
+#[test]
+fn zero_substeps_is_refused() {
+    assert!(matches!(estimator(0), Err(CoreError::ZeroSubsteps)));
+}
+
+#[test]
+fn non_positive_depth_is_refused_with_the_point_index() {
+    let mut e = estimator(10).unwrap();
+    for z in [0.0, -1.0] {
+        let mut s = GOOD;
+        s[5] = z;
+        let err = e.initialize(0.0, &s, &Q).unwrap_err();
+        assert_eq!(err, CoreError::NonPositiveDepth { index: 1, depth: z });
+        assert!(err.to_string().contains("point 1"), "{err}");
+    }
+    let points = Points::new(Camera::new(800.0).unwrap(), 1);
+    let mut out = [0.0; 3];
+    let err = points
+        .rate(&[0.0, 0.0, 0.0], &Twist::ZERO, &mut out)
+        .unwrap_err();
+    assert!(matches!(err, CoreError::NonPositiveDepth { index: 0, .. }));
+}
+
+#[test]
+fn non_finite_state_and_inputs_are_refused() {
+    let mut e = estimator(10).unwrap();
+    for bad in [f64::NAN, f64::INFINITY] {
+        let mut s = GOOD;
+        s[1] = bad;
+        assert!(matches!(
+            e.initialize(0.0, &s, &Q),
+            Err(CoreError::NonFinite {
+                what: "state",
+                index: 1,
+                ..
+            })
+        ));
+    }
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    let err = e.predict(&[0.1, f64::NAN, 0.0], 0.05).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            CoreError::NonFinite {
+                what: "inputs",
+                index: 1,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert_eq!(e.state(), GOOD, "a failed predict changes nothing");
+    let err = e.measure(&[f64::NAN; 6]).unwrap_err();
+    assert!(matches!(err, CoreError::NonFinite { .. }));
+    assert_eq!(e.state(), GOOD);
+}
+
+#[test]
+fn non_positive_or_non_finite_period_is_refused() {
+    let mut e = estimator(10).unwrap();
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    for ts in [0.0, -0.05, f64::NAN, f64::INFINITY] {
+        let err = e.predict(&[0.1, 0.0, 0.0], ts).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CoreError::InvalidParameter {
+                    what: "control period Ts (s)",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+    assert_eq!(e.time(), 0.0);
+}
+
+#[test]
+fn wrong_lengths_and_missing_initialization_are_refused() {
+    let mut e = estimator(10).unwrap();
+    assert_eq!(
+        e.predict(&[0.1, 0.0, 0.0], 0.05),
+        Err(CoreError::NotInitialized)
+    );
+    assert!(matches!(
+        e.initialize(0.0, &GOOD[..3], &Q),
+        Err(CoreError::DimensionMismatch { .. })
+    ));
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    assert!(matches!(
+        e.predict(&[0.1, 0.0], 0.05),
+        Err(CoreError::DimensionMismatch {
+            what: "inputs",
+            expected: 3,
+            got: 2
+        })
+    ));
+    assert!(matches!(
+        e.set_configuration(&[0.0]),
+        Err(CoreError::DimensionMismatch { .. })
+    ));
+}
+
+#[test]
+fn a_point_driven_behind_the_camera_is_reported_and_the_state_kept() {
+    let mut e = estimator(10).unwrap();
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    // 2 m/s forward for 1.5 s: the points 2 m and 3 m ahead end behind the camera.
+    let err = e.predict(&[2.0, 0.0, 0.0], 1.5).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            CoreError::NonPositiveDepth { .. } | CoreError::NonFinite { .. }
+        ),
+        "{err}"
+    );
+    assert_eq!(e.state(), GOOD);
+    assert_eq!(e.time(), 0.0);
+}
+
+#[test]
+fn bad_parameters_are_refused() {
+    assert!(Camera::new(0.0).is_err());
+    assert!(Camera::new(f64::NAN).is_err());
+    assert!(SuperScout::new(f64::NAN, 0.0, 0.0, 0.5).is_err());
+    let err = FreeCamera
+        .check_configuration(&[0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+        .unwrap_err();
+    assert!(err.to_string().contains("quaternion"), "{err}");
+    match schemes::by_name("rk5") {
+        Err(SimError::UnknownScheme { name, known }) => {
+            assert_eq!(name, "rk5");
+            assert!(known.contains("rk4") && known.contains("exact"));
+        }
+        Err(other) => panic!("unexpected error {other}"),
+        Ok(_) => panic!("rk5 is not a scheme"),
+    }
+}
+
+fn any_f64() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(f64::NEG_INFINITY),
+        Just(0.0),
+        Just(-0.0),
+        Just(f64::MAX),
+        Just(f64::MIN_POSITIVE),
+        -1e6..1e6f64,
+    ]
+}
+
+proptest! {
+    #![proptest_config(crate::support::config(2000))]
+
+    /// Whatever numbers come in, the estimator never panics; on error its state, time and
+    /// configuration are unchanged.
+    #[test]
+    fn hostile_numbers_never_panic(
+        state in proptest::array::uniform6(any_f64()),
+        q in proptest::array::uniform4(any_f64()),
+        u in proptest::array::uniform3(any_f64()),
+        ts in any_f64(),
+        name in prop_oneof![Just("euler"), Just("rk4"), Just("held-twist"), Just("exact")],
+    ) {
+        let mut e = Estimator::new(
+            Box::new(Points::new(Camera::new(800.0).unwrap(), 2)),
+            Box::new(SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap()),
+            schemes::by_name(name).unwrap(),
+            EstimatorConfig::default(),
+        ).unwrap();
+        if e.initialize(0.0, &state, &q).is_err() {
+            e.initialize(0.0, &GOOD, &Q).unwrap();
+        }
+        let before = (e.state().to_vec(), e.time(), e.configuration().to_vec());
+        match e.predict(&u, ts) {
+            Ok(()) => {
+                prop_assert!(e.state().iter().all(|v| v.is_finite()));
+                prop_assert!(e.state().chunks(3).all(|p| p[2] > 0.0));
+            }
+            Err(_) => {
+                prop_assert_eq!(e.state(), &before.0[..]);
+                prop_assert_eq!(e.time(), before.1);
+                prop_assert_eq!(e.configuration(), &before.2[..]);
+            }
+        }
+    }
+}

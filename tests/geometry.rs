@@ -1,0 +1,185 @@
+//! Geometry is the judge: every interaction matrix and Jacobian against central finite
+//! differences of exact rigid-body motion (move the 3D object or the robot exactly, then
+//! reproject), over at least 1000 random visible configurations.
+
+use crate::support::{self, assert_close, body_twist_fd, moved_point, visible_point};
+use nalgebra::Point3;
+use proptest::prelude::*;
+use vislink::core::{BlockLayout, se3_exp};
+use vislink::{Camera, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist};
+
+const F: f64 = 800.0;
+const STEP: f64 = 1e-4;
+
+fn project(p: &Point3<f64>) -> [f64; 3] {
+    [F * p.x / p.z, F * p.y / p.z, p.z]
+}
+
+/// The exact rate of `(X, Y, z)` of a fixed world point while the camera moves with
+/// `twist`: central differences of the reprojection of the exactly moved point.
+fn exact_rate(p: &Point3<f64>, twist: &Twist) -> [f64; 3] {
+    let plus = project(&moved_point(p, twist, STEP));
+    let minus = project(&moved_point(p, twist, -STEP));
+    [0, 1, 2].map(|i| (plus[i] - minus[i]) / (2.0 * STEP))
+}
+
+proptest! {
+    #![proptest_config(support::config(1000))]
+
+    /// `rate` (L v without forming L) equals the exact image motion.
+    #[test]
+    fn point_rate_matches_exact_motion(p in visible_point(), twist in support::twist()) {
+        let points = Points::new(Camera::new(F).unwrap(), 1);
+        let state = project(&p);
+        let mut rate = [0.0; 3];
+        points.rate(&state, &twist, &mut rate).unwrap();
+        assert_close("rate", &rate, &exact_rate(&p, &twist), 1e-6, 1e-3);
+    }
+
+    /// Every column of `interaction` (the 2 image rows and the depth row) equals the exact
+    /// image motion under the corresponding unit twist.
+    #[test]
+    fn point_interaction_matches_exact_motion(p in visible_point()) {
+        let points = Points::new(Camera::new(F).unwrap(), 1);
+        let state = project(&p);
+        let mut l = [0.0; 18];
+        points.interaction(&state, &mut l).unwrap();
+        for j in 0..6 {
+            let mut unit = [0.0; 6];
+            unit[j] = 1.0;
+            let exact = exact_rate(&p, &Twist::from_array(unit));
+            let column = [l[j], l[6 + j], l[12 + j]];
+            assert_close(&format!("L column {j}"), &column, &exact, 1e-6, 1e-3);
+        }
+    }
+
+    /// The analytic 3x3 blocks of the rate Jacobian equal finite differences of `rate`.
+    #[test]
+    fn point_rate_jacobian_matches_differences(
+        a in visible_point(), b in visible_point(), twist in support::twist()
+    ) {
+        let points = Points::new(Camera::new(F).unwrap(), 2);
+        let mut state = [0.0; 6];
+        state[..3].copy_from_slice(&project(&a));
+        state[3..].copy_from_slice(&project(&b));
+        assert_eq!(points.jacobian_layout(), BlockLayout::Uniform(3));
+        let mut analytic = [0.0; 18];
+        points.rate_jacobian(&state, &twist, &mut analytic, &mut []).unwrap();
+        let mut numeric = [0.0; 18];
+        let mut scratch = [0.0; 18];
+        vislink::core::finite_difference_jacobian(&points, &state, &twist, &mut numeric, &mut scratch)
+            .unwrap();
+        assert_close("rate Jacobian", &analytic, &numeric, 1e-6, 1e-3);
+    }
+
+    /// The Super-Scout's J equals the body twist of its forward kinematics, differentiated
+    /// along the configuration's own tangent (x_dot = v cos θ, y_dot = v sin θ, θ_dot = ω,
+    /// ϑ_dot = ϖ), for random parameters, configurations and inputs.
+    #[test]
+    fn superscout_jacobian_matches_forward_kinematics(
+        params in proptest::array::uniform3(-0.3..0.3f64),
+        q in (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
+        u in proptest::array::uniform3(-1.0..1.0f64),
+    ) {
+        let robot = SuperScout::new(params[0], params[1], params[2], 0.5).unwrap();
+        let q = [q.0, q.1, q.2, q.3];
+        let tangent = [u[0] * q[2].cos(), u[0] * q[2].sin(), u[1], u[2]];
+        let pose = |d: f64| {
+            let qd: Vec<f64> = q.iter().zip(&tangent).map(|(a, b)| a + d * b).collect();
+            robot.camera_pose(&qd).unwrap()
+        };
+        let exact = body_twist_fd(pose, STEP).to_array();
+        let twist = robot.twist(&q, &u).unwrap().to_array();
+        assert_close("Super-Scout twist", &twist, &exact, 1e-6, 1e-3);
+        // J itself, column by column (J q_dot for the unit inputs).
+        let mut j = [0.0; 18];
+        robot.jacobian(&q, &mut j).unwrap();
+        let jv: Vec<f64> = (0..6).map(|r| (0..3).map(|c| j[3 * r + c] * u[c]).sum()).collect();
+        assert_close("J q_dot", &jv, &twist, 1e-12, 1e-12);
+    }
+
+    /// The Super-Scout's `advance` (the sinc arc of MATH.md §3.1) solves the unicycle ODE:
+    /// its time derivative equals (v cos θ, v sin θ, ω, ϖ) at every τ, and it starts at q.
+    #[test]
+    fn superscout_arc_solves_the_unicycle(
+        q in (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
+        u in (-1.0..1.0f64, prop_oneof![Just(0.0), Just(1e-9), -1.0..1.0f64], -1.0..1.0f64),
+        tau in -2.0..2.0f64,
+    ) {
+        let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5).unwrap();
+        let q = [q.0, q.1, q.2, q.3];
+        let u = [u.0, u.1, u.2];
+        let at = |t: f64| {
+            let mut out = [0.0; 4];
+            robot.advance(&q, &u, t, &mut out).unwrap();
+            out
+        };
+        let (p, m, c) = (at(tau + STEP), at(tau - STEP), at(tau));
+        let derivative: Vec<f64> = (0..4).map(|i| (p[i] - m[i]) / (2.0 * STEP)).collect();
+        let ode = [u[0] * c[2].cos(), u[0] * c[2].sin(), u[1], u[2]];
+        assert_close("arc derivative", &derivative, &ode, 1e-6, 1e-3);
+        assert_close("arc start", &at(0.0), &q, 0.0, 1.0);
+    }
+
+    /// The Super-Scout's exact displacement (MATH.md §3.3, relative to the base at t_k)
+    /// equals the world-frame forward kinematics T(q_k)⁻¹ T(q(t_k + τ)).
+    #[test]
+    fn superscout_displacement_matches_world_geometry(
+        q in (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
+        u in (-1.0..1.0f64, prop_oneof![Just(0.0), -1.0..1.0f64], -1.0..1.0f64),
+        tau in 0.0..2.0f64,
+    ) {
+        let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5).unwrap();
+        let q = [q.0, q.1, q.2, q.3];
+        let u = [u.0, u.1, u.2];
+        let mut q1 = [0.0; 4];
+        robot.advance(&q, &u, tau, &mut q1).unwrap();
+        let world = robot.camera_pose(&q).unwrap().inverse() * robot.camera_pose(&q1).unwrap();
+        let relative = robot.displacement(&q, &u, tau).unwrap();
+        let landmark = Point3::new(3.0, -1.0, 0.7);
+        let a = world.inverse_transform_point(&landmark);
+        let b = relative.inverse_transform_point(&landmark);
+        assert_close("displaced point", a.coords.as_slice(), b.coords.as_slice(), 1e-12, 10.0);
+    }
+
+    /// vislink's SE(3) exponential (closed form with small-angle series) equals nalgebra's
+    /// general matrix exponential, at every scale of rotation down to zero.
+    #[test]
+    fn se3_exponential_matches_matrix_exponential(
+        twist in support::twist(),
+        scale in prop_oneof![Just(1.0), Just(1e-2), Just(1e-5), Just(1e-9), Just(0.0)],
+        tau in -3.0..3.0f64,
+    ) {
+        let twist = Twist::new(twist.linear, twist.angular * scale);
+        let ours = se3_exp(&twist, tau);
+        let reference = support::matrix_exponential_motion(&twist, tau);
+        let p = Point3::new(0.3, -0.2, 2.0);
+        let (a, b) = (ours * p, reference * p);
+        assert_close("exp(τξ) p", a.coords.as_slice(), b.coords.as_slice(), 1e-12, 1.0);
+    }
+
+    /// The free camera's J is the identity and its motion is the matrix exponential.
+    #[test]
+    fn free_camera_moves_by_the_exponential(twist in support::twist(), tau in 0.0..1.0f64) {
+        let camera = FreeCamera;
+        let start = nalgebra::Isometry3::new(
+            nalgebra::Vector3::new(1.0, 2.0, 0.5),
+            nalgebra::Vector3::new(0.1, -0.3, 0.2),
+        );
+        let q = FreeCamera::configuration(&start);
+        let u = twist.to_array();
+        let exact = body_twist_fd(|d| {
+            let mut qd = [0.0; 7];
+            camera.advance(&q, &u, d, &mut qd).unwrap();
+            camera.camera_pose(&qd).unwrap()
+        }, STEP);
+        assert_close("free camera twist", &exact.to_array(), &u, 1e-6, 1e-3);
+        let mut q1 = [0.0; 7];
+        camera.advance(&q, &u, tau, &mut q1).unwrap();
+        let reference = start * support::matrix_exponential_motion(&twist, tau);
+        let p = Point3::new(0.3, -0.2, 2.0);
+        let a = camera.camera_pose(&q1).unwrap() * p;
+        let b = reference * p;
+        assert_close("free camera pose", a.coords.as_slice(), b.coords.as_slice(), 1e-12, 1.0);
+    }
+}

@@ -1,0 +1,95 @@
+//! Shared test support: proptest strategies for visible configurations, the counting
+//! allocator, finite-difference helpers on exact geometry.
+
+#![allow(dead_code)]
+
+pub mod alloc_counter;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngSeed};
+use vislink::Twist;
+
+/// A proptest configuration with a fixed seed (reproducible) and `cases` cases.
+pub fn config(cases: u32) -> Config {
+    Config {
+        cases,
+        rng_seed: RngSeed::Fixed(0x5eed_1ced),
+        failure_persistence: None,
+        ..Config::default()
+    }
+}
+
+/// A camera-frame point that projects inside a 640x480 image (f = 800 px), 0.5 to 10 m away.
+pub fn visible_point() -> impl Strategy<Value = Point3<f64>> {
+    (-320.0..320.0f64, -240.0..240.0f64, 0.5..10.0f64)
+        .prop_map(|(x, y, z)| Point3::new(x * z / 800.0, y * z / 800.0, z))
+}
+
+/// A camera twist with components up to 1 m/s and 1 rad/s.
+pub fn twist() -> impl Strategy<Value = Twist> {
+    proptest::array::uniform6(-1.0..1.0f64).prop_map(Twist::from_array)
+}
+
+/// `p(t)` of a point fixed in the world while the camera moves `tau` seconds with the
+/// constant twist `twist`: `exp(τ ξ^)⁻¹ p`, computed with nalgebra's general matrix
+/// exponential of the 4×4 twist matrix (independent of vislink's closed form).
+pub fn moved_point(p: &Point3<f64>, twist: &Twist, tau: f64) -> Point3<f64> {
+    let motion = matrix_exponential_motion(twist, tau);
+    motion.inverse_transform_point(p)
+}
+
+/// `exp(τ ξ^)` by nalgebra's Padé matrix exponential.
+pub fn matrix_exponential_motion(twist: &Twist, tau: f64) -> Isometry3<f64> {
+    let mut m = nalgebra::Matrix4::<f64>::zeros();
+    let w = twist.angular.cross_matrix();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(w * tau));
+    m.fixed_view_mut::<3, 1>(0, 3)
+        .copy_from(&(twist.linear * tau));
+    let e = m.exp();
+    let r: Matrix3<f64> = e.fixed_view::<3, 3>(0, 0).into();
+    let t: Vector3<f64> = e.fixed_view::<3, 1>(0, 3).into();
+    let rot = nalgebra::Rotation3::from_matrix(&r);
+    Isometry3::from_parts(
+        t.into(),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&rot),
+    )
+}
+
+/// The body twist `(R₀ᵀ Ċ, vee(R₀ᵀ Ṙ))` of a pose curve `pose(δ)` at `δ = 0`, by central
+/// differences with step `step`.
+pub fn body_twist_fd(pose: impl Fn(f64) -> Isometry3<f64>, step: f64) -> Twist {
+    let p0 = pose(0.0);
+    let (pp, pm) = (pose(step), pose(-step));
+    let r0 = p0.rotation.to_rotation_matrix().into_inner();
+    let dr = (pp.rotation.to_rotation_matrix().into_inner()
+        - pm.rotation.to_rotation_matrix().into_inner())
+        / (2.0 * step);
+    let dc = (pp.translation.vector - pm.translation.vector) / (2.0 * step);
+    let w = r0.transpose() * dr;
+    Twist::new(
+        r0.transpose() * dc,
+        Vector3::new(
+            0.5 * (w[(2, 1)] - w[(1, 2)]),
+            0.5 * (w[(0, 2)] - w[(2, 0)]),
+            0.5 * (w[(1, 0)] - w[(0, 1)]),
+        ),
+    )
+}
+
+/// Asserts `|a_i − b_i| ≤ rel · max(‖a‖∞, ‖b‖∞, floor)` for every entry: a norm-wise
+/// relative comparison (entries that cancel to near zero are judged against the vector's
+/// scale, not their own).
+pub fn assert_close(what: &str, a: &[f64], b: &[f64], rel: f64, floor: f64) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    let norm = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let scale = norm(a).max(norm(b)).max(floor);
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            (x - y).abs() <= rel * scale,
+            "{what}[{i}]: {x} vs {y} (difference {:e}, allowed {:e})",
+            (x - y).abs(),
+            rel * scale
+        );
+    }
+}
