@@ -71,4 +71,10 @@ pub mod book {
     pub struct Introduction;
     #[doc = include_str!("../book/src/vision-motion-link.md")]
     pub struct VisionMotionLink;
+    #[doc = include_str!("../book/src/custom-feature.md")]
+    pub struct CustomFeature;
+    #[doc = include_str!("../book/src/swapping-integrators.md")]
+    pub struct SwappingIntegrators;
+    #[doc = include_str!("../book/src/adding-a-robot.md")]
+    pub struct AddingARobot;
 }
