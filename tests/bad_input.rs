@@ -210,3 +210,70 @@ proptest! {
         }
     }
 }
+
+/// A user feature whose `rate` has a sign error that its `interaction` does not have: the
+/// debug-mode consistency check finds it at the first evaluation and names the component.
+#[test]
+fn consistency_check_catches_a_rate_that_disagrees_with_its_interaction() {
+    use vislink::ComponentKind;
+    struct Wrong(Points);
+    impl Feature for Wrong {
+        fn name(&self) -> String {
+            "wrong points".into()
+        }
+        fn dim(&self) -> usize {
+            self.0.dim()
+        }
+        fn component_kind(&self, i: usize) -> ComponentKind {
+            self.0.component_kind(i)
+        }
+        fn component_name(&self, i: usize) -> String {
+            self.0.component_name(i)
+        }
+        fn check_state(&self, s: &[f64]) -> Result<(), CoreError> {
+            self.0.check_state(s)
+        }
+        fn rate(&self, s: &[f64], v: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+            self.0.rate(s, v, out)?;
+            out[4] = -out[4]; // the paper's kind of sign error, on the second point's Y
+            Ok(())
+        }
+        fn interaction(&self, s: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+            self.0.interaction(s, out)
+        }
+    }
+    let build = || {
+        Estimator::new(
+            Box::new(Wrong(Points::new(Camera::new(800.0).unwrap(), 2))),
+            Box::new(SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap()),
+            schemes::by_name("rk4").unwrap(),
+            EstimatorConfig::default(),
+        )
+        .unwrap()
+    };
+    // Off (the default): the wrong feature runs, and is silently wrong.
+    let mut e = build();
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    e.predict(&[0.3, 0.1, 0.2], 0.05).unwrap();
+    // On: the first evaluation is refused, naming the feature and the component.
+    let mut e = build();
+    e.set_consistency_check(Some(1e-9)).unwrap();
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    let err = e.predict(&[0.3, 0.1, 0.2], 0.05).unwrap_err();
+    match &err {
+        CoreError::InconsistentFeature {
+            feature, component, ..
+        } => {
+            assert_eq!(feature, "wrong points");
+            assert_eq!(*component, 4);
+        }
+        other => panic!("unexpected {other}"),
+    }
+    assert!(err.to_string().contains("component 4"), "{err}");
+    assert!(e.set_consistency_check(Some(-1.0)).is_err());
+    // The built-in points pass the check.
+    let mut ok = estimator(10).unwrap();
+    ok.set_consistency_check(Some(1e-12)).unwrap();
+    ok.initialize(0.0, &GOOD, &Q).unwrap();
+    ok.predict(&[0.3, 0.1, 0.2], 0.05).unwrap();
+}

@@ -79,6 +79,22 @@ pub enum CoreError {
         /// The convergence tolerance.
         tolerance: f64,
     },
+    /// A feature's `rate` and `interaction` disagree (`rate ≠ L v`), found by the optional
+    /// consistency check ([`Estimator::set_consistency_check`](crate::Estimator::set_consistency_check)).
+    #[error(
+        "feature `{feature}`, component {component}: rate gives {from_rate}, \
+         but its interaction matrix gives L v = {from_interaction}"
+    )]
+    InconsistentFeature {
+        /// The feature's name.
+        feature: String,
+        /// The state component where they disagree.
+        component: usize,
+        /// The component of `rate`.
+        from_rate: f64,
+        /// The same component of `L v`.
+        from_interaction: f64,
+    },
     /// A small dense linear system is singular.
     #[error("singular {size}x{size} linear system ({context})")]
     Singular {

@@ -285,6 +285,18 @@ impl Estimator {
         Ok(())
     }
 
+    /// Switches on (`Some(tolerance)`) or off the debug-mode check that the feature's `rate`
+    /// agrees with its `interaction` matrix at every evaluation (see
+    /// [`SystemScratch::set_consistency_check`]). Off by default; meant for developing a
+    /// feature of your own.
+    ///
+    /// # Errors
+    /// A tolerance that is not finite and positive.
+    pub fn set_consistency_check(&mut self, tolerance: Option<f64>) -> Result<(), CoreError> {
+        self.scratch
+            .set_consistency_check(self.feature.as_ref(), tolerance)
+    }
+
     /// The reconstructed state at [`time`](Estimator::time).
     pub fn state(&self) -> &[f64] {
         &self.state

@@ -97,6 +97,8 @@ where
 pub struct SystemScratch {
     configuration: Vec<f64>,
     jacobian: Vec<f64>,
+    interaction: Vec<f64>,
+    consistency_tolerance: Option<f64>,
 }
 
 impl SystemScratch {
@@ -105,8 +107,66 @@ impl SystemScratch {
         SystemScratch {
             configuration: vec![0.0; kinematics.configuration_dim()],
             jacobian: vec![0.0; feature.rate_jacobian_scratch()],
+            interaction: Vec::new(),
+            consistency_tolerance: None,
         }
     }
+
+    /// Switches the rate/interaction consistency check on (`Some(tolerance)`) or off.
+    ///
+    /// When on, every evaluation of `φ` also fills the feature's interaction matrix `L` and
+    /// checks `|L v − rate|∞ ≤ tolerance · max(1, |rate|∞)` component by component, returning
+    /// [`CoreError::InconsistentFeature`] on the first disagreement: a debugging aid for a
+    /// user feature whose `rate` and `interaction` disagree. It costs a full `L` per
+    /// evaluation; the buffer is allocated here, not per evaluation.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] if the tolerance is not finite and positive.
+    pub fn set_consistency_check(
+        &mut self,
+        feature: &dyn Feature,
+        tolerance: Option<f64>,
+    ) -> Result<(), CoreError> {
+        if let Some(tol) = tolerance {
+            if !(tol.is_finite() && tol > 0.0) {
+                return Err(CoreError::InvalidParameter {
+                    what: "consistency-check tolerance",
+                    value: tol,
+                    requirement: "must be finite and positive",
+                });
+            }
+            self.interaction.resize(6 * feature.dim(), 0.0);
+        }
+        self.consistency_tolerance = tolerance;
+        Ok(())
+    }
+}
+
+/// Checks `L v` against `rate` (see [`SystemScratch::set_consistency_check`]).
+fn check_consistency(
+    feature: &dyn Feature,
+    psi: &[f64],
+    twist: &Twist,
+    rate: &[f64],
+    interaction: &mut [f64],
+    tolerance: f64,
+) -> Result<(), CoreError> {
+    feature.interaction(psi, interaction)?;
+    let v = twist.to_array();
+    let scale = rate.iter().fold(1.0f64, |m, r| m.max(r.abs()));
+    for (component, (row, &from_rate)) in interaction.chunks_exact(6).zip(rate).enumerate() {
+        let from_interaction: f64 = row.iter().zip(&v).map(|(l, v)| l * v).sum();
+        if (from_interaction - from_rate).abs() > tolerance * scale || !from_interaction.is_finite()
+        {
+            return Err(CoreError::InconsistentFeature {
+                feature: feature.name(),
+                component,
+                from_rate,
+                from_interaction,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The vision/motion link over one control period as a [`System`]:
@@ -204,7 +264,18 @@ impl System for FeatureSystem<'_> {
     fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         self.evaluations += 1;
         let twist = self.twist_at(t)?;
-        self.feature.rate(psi, &twist, out)
+        self.feature.rate(psi, &twist, out)?;
+        match self.scratch.consistency_tolerance {
+            None => Ok(()),
+            Some(tolerance) => check_consistency(
+                self.feature,
+                psi,
+                &twist,
+                out,
+                &mut self.scratch.interaction,
+                tolerance,
+            ),
+        }
     }
 
     fn jacobian_layout(&self) -> BlockLayout<'_> {

@@ -42,6 +42,18 @@ pub struct Motion {
     pub period: f64,
 }
 
+impl std::fmt::Debug for Motion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Motion")
+            .field("kinematics", &self.kinematics.name())
+            .field("world", &self.world)
+            .field("start", &self.start)
+            .field("inputs", &self.inputs)
+            .field("period", &self.period)
+            .finish()
+    }
+}
+
 /// Errors of one run, maxima over the control instants `t_1 .. t_K`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunError {

@@ -31,8 +31,10 @@ impl Integrator for HeldTwist {
         "held-twist"
     }
 
+    /// First order in `h` when the twist varies inside the period (MATH.md §3.5, §7.4);
+    /// exact when it does not.
     fn order(&self) -> Option<u32> {
-        None
+        Some(1)
     }
 
     fn prepare(&mut self, _dim: usize) {}
