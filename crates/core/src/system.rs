@@ -184,6 +184,9 @@ pub struct FeatureSystem<'a> {
     start_twist: Twist,
     scratch: &'a mut SystemScratch,
     evaluations: u64,
+    /// The last twist evaluated and its time: RK4's two half-step stages share one time, and
+    /// a step's last stage is the next step's first, so half of the twist evaluations repeat.
+    cached_twist: Option<(f64, Twist)>,
 }
 
 impl<'a> FeatureSystem<'a> {
@@ -226,17 +229,27 @@ impl<'a> FeatureSystem<'a> {
             start_twist,
             scratch,
             evaluations: 0,
+            cached_twist: None,
         })
     }
 
-    /// The camera twist used at time `t`.
+    /// The camera twist used at time `t`: `v_c(t_k)` with [`TwistMode::Constant`], else
+    /// `J(q(t)) q_dot_k` (evaluated once per distinct `t`).
     pub fn twist_at(&mut self, t: f64) -> Result<Twist, CoreError> {
         match self.mode {
             TwistMode::Constant => Ok(self.start_twist),
             TwistMode::Varying => {
+                if let Some((cached_t, twist)) = self.cached_twist
+                    && cached_t == t
+                {
+                    return Ok(twist);
+                }
                 self.advance_configuration(t)?;
-                self.kinematics
-                    .twist(&self.scratch.configuration, self.inputs)
+                let twist = self
+                    .kinematics
+                    .twist(&self.scratch.configuration, self.inputs)?;
+                self.cached_twist = Some((t, twist));
+                Ok(twist)
             }
         }
     }
