@@ -57,8 +57,8 @@ pub use vislink_superscout as robots;
 
 pub use vislink_closed_form::{ExactMotion, HeldTwist};
 pub use vislink_core::{
-    Boundary, Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FeatureSet,
-    History, Integrator, Kinematics, System, Twist, TwistMode,
+    Boundary, Camera, ComponentKind, CoreError, EstimateStatus, Estimator, EstimatorConfig,
+    Feature, FeatureSet, History, Integrator, Kinematics, System, Twist, TwistMode,
 };
 pub use vislink_features::Points;
 pub use vislink_integrators::{Euler, Rk4};

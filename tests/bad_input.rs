@@ -277,3 +277,64 @@ fn consistency_check_catches_a_rate_that_disagrees_with_its_interaction() {
     ok.initialize(0.0, &GOOD, &Q).unwrap();
     ok.predict(&[0.3, 0.1, 0.2], 0.05).unwrap();
 }
+
+/// Guard rails of the estimate's status: a point driven behind the camera marks the
+/// estimate invalid from then on (until re-initialized), and a reconstructed point leaving
+/// the image is reported, without stopping the reconstruction.
+#[test]
+fn estimate_status_reports_invalid_and_out_of_view() {
+    use vislink::core::EstimateStatus;
+    let camera = Camera::new(800.0)
+        .unwrap()
+        .with_principal_point(320.0, 240.0)
+        .unwrap()
+        .with_image_size(640.0, 480.0)
+        .unwrap();
+    let mut e = Estimator::new(
+        Box::new(Points::new(camera, 2)),
+        Box::new(SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap()),
+        schemes::by_name("rk4").unwrap(),
+        EstimatorConfig::default(),
+    )
+    .unwrap();
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    assert_eq!(e.status(), &EstimateStatus::Valid);
+    // Turning on the spot (pan platform): the points slide out of the 640 px wide image.
+    let mut left_at = None;
+    for k in 0..40 {
+        e.predict(&[0.0, 0.0, 0.5], 0.05).unwrap();
+        if let EstimateStatus::OutOfView { component, since } = e.status() {
+            left_at.get_or_insert((k, *component, *since));
+        }
+    }
+    let (k, component, since) = left_at.expect("the points leave the image");
+    assert!(
+        k > 0 && component % 3 == 0,
+        "left at period {k}, component {component}"
+    );
+    assert!(since > 0.0 && e.status().is_valid());
+    // Driving 2 m/s forward for 1.5 s takes the points (2 m and 3 m ahead) behind the camera.
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    let err = e.predict(&[2.0, 0.0, 0.0], 1.5).unwrap_err();
+    assert!(
+        matches!(e.status(), EstimateStatus::Invalid { since, .. } if *since == 0.0),
+        "{:?}",
+        e.status()
+    );
+    assert!(!e.status().is_valid());
+    // From then on the estimator refuses to go on, naming the failure...
+    let again = e.predict(&[0.0, 0.0, 0.0], 0.05).unwrap_err();
+    assert!(
+        matches!(again, CoreError::EstimateInvalid { .. }),
+        "{again}"
+    );
+    assert!(again.to_string().contains(&err.to_string()), "{again}");
+    assert!(matches!(
+        e.measure(&GOOD),
+        Err(CoreError::EstimateInvalid { .. })
+    ));
+    // ...until it is re-initialized from a full measurement.
+    e.initialize(0.0, &GOOD, &Q).unwrap();
+    assert_eq!(e.status(), &EstimateStatus::Valid);
+    e.predict(&[0.1, 0.0, 0.0], 0.05).unwrap();
+}

@@ -64,6 +64,17 @@ pub enum CoreError {
     /// The estimator was asked to predict before it was given an initial state.
     #[error("the estimator has no state yet: call `initialize` first")]
     NotInitialized,
+    /// The estimate was marked invalid by an earlier failure (e.g. a reconstructed point
+    /// crossing `z = 0`) and cannot be advanced or re-anchored until it is re-initialized.
+    #[error(
+        "the estimate has been invalid since t = {since} s ({reason}); re-initialize it from a full measurement"
+    )]
+    EstimateInvalid {
+        /// Time of the failure, seconds.
+        since: f64,
+        /// What failed then.
+        reason: String,
+    },
     /// An implicit scheme's Newton iteration did not converge.
     #[error(
         "Newton iteration did not converge in {iterations} iterations at t = {t} s \

@@ -5,6 +5,39 @@ use crate::{
     SystemScratch, TwistMode,
 };
 
+/// The health of an [`Estimator`]'s reconstruction, for the controller that uses it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EstimateStatus {
+    /// The reconstruction is valid and every reconstructed feature is in view.
+    Valid,
+    /// The reconstruction is valid, but a reconstructed feature has left the camera's view
+    /// (e.g. a point outside the image bounds, [`Feature::out_of_view`]): the real feature
+    /// would not be measured there either.
+    OutOfView {
+        /// The first state component out of view.
+        component: usize,
+        /// Since when (s) some feature has been out of view.
+        since: f64,
+    },
+    /// A prediction failed at `since` (a reconstructed point crossing `z = 0`, a scheme that
+    /// did not converge, ...): the estimate is invalid from then on. `predict`, `measure` and
+    /// `reanchor` refuse with [`CoreError::EstimateInvalid`] until
+    /// [`initialize`](Estimator::initialize) is called again.
+    Invalid {
+        /// Time of the failure, seconds (the start of the failed period).
+        since: f64,
+        /// What failed.
+        reason: CoreError,
+    },
+}
+
+impl EstimateStatus {
+    /// Whether the estimate can be used (valid, in view or not).
+    pub fn is_valid(&self) -> bool {
+        !matches!(self, EstimateStatus::Invalid { .. })
+    }
+}
+
 /// Settings of an [`Estimator`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorConfig {
@@ -37,7 +70,11 @@ impl Default for EstimatorConfig {
 ///    state is predicted.
 ///
 /// All buffers are allocated in [`new`](Estimator::new); `predict` and `measure` allocate
-/// nothing. A failed `predict` leaves the state, time and configuration unchanged.
+/// nothing. A failed `predict` leaves the state, time and configuration unchanged; if it
+/// failed inside the integration (a reconstructed point crossing `z = 0`, a scheme that did
+/// not converge), the estimate is marked invalid from then on ([`EstimateStatus::Invalid`])
+/// until it is re-initialized. [`status`](Estimator::status) also reports a reconstructed
+/// feature that left the image ([`EstimateStatus::OutOfView`]).
 pub struct Estimator {
     feature: Box<dyn Feature>,
     kinematics: Box<dyn Kinematics>,
@@ -54,6 +91,7 @@ pub struct Estimator {
     scratch: SystemScratch,
     initialized: bool,
     evaluations: u64,
+    status: EstimateStatus,
 }
 
 impl Estimator {
@@ -95,6 +133,7 @@ impl Estimator {
             scratch,
             initialized: false,
             evaluations: 0,
+            status: EstimateStatus::Valid,
         })
     }
 
@@ -118,7 +157,43 @@ impl Estimator {
         self.has_last_inputs = false;
         self.integrator.restart();
         self.initialized = true;
+        self.status = EstimateStatus::Valid;
+        self.update_view_status();
         Ok(())
+    }
+
+    /// Refuses to go on from an invalid estimate.
+    fn check_usable(&self) -> Result<(), CoreError> {
+        if !self.initialized {
+            return Err(CoreError::NotInitialized);
+        }
+        match &self.status {
+            EstimateStatus::Invalid { since, reason } => Err(CoreError::EstimateInvalid {
+                since: *since,
+                reason: reason.to_string(),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Sets [`EstimateStatus::OutOfView`] or [`EstimateStatus::Valid`] from the current
+    /// state (an invalid status is left alone).
+    fn update_view_status(&mut self) {
+        let out = self.feature.out_of_view(&self.state);
+        self.status = match (out, &self.status) {
+            (_, EstimateStatus::Invalid { .. }) => return,
+            (None, _) => EstimateStatus::Valid,
+            (Some(component), EstimateStatus::OutOfView { since, .. }) => {
+                EstimateStatus::OutOfView {
+                    component,
+                    since: *since,
+                }
+            }
+            (Some(component), EstimateStatus::Valid) => EstimateStatus::OutOfView {
+                component,
+                since: self.time,
+            },
+        };
     }
 
     /// Integrates one control period of length `period` under the held `inputs`: the state
@@ -140,9 +215,7 @@ impl Estimator {
         period: f64,
         observer: &mut dyn FnMut(f64, &[f64]),
     ) -> Result<(), CoreError> {
-        if !self.initialized {
-            return Err(CoreError::NotInitialized);
-        }
+        self.check_usable()?;
         if !(period.is_finite() && period > 0.0) {
             return Err(CoreError::InvalidParameter {
                 what: "control period Ts (s)",
@@ -157,17 +230,22 @@ impl Estimator {
             Boundary::InputsChanged
         };
         let result = self.integrate_period(inputs, period, boundary, observer);
-        if result.is_err() {
-            // The history may hold part of a failed period.
+        if let Err(reason) = result {
+            // The history may hold part of a failed period; the estimate cannot go on.
             self.integrator.restart();
             self.has_last_inputs = false;
-            return result;
+            self.status = EstimateStatus::Invalid {
+                since: self.time,
+                reason: reason.clone(),
+            };
+            return Err(reason);
         }
         std::mem::swap(&mut self.state, &mut self.work);
         std::mem::swap(&mut self.configuration, &mut self.next_configuration);
         self.time += period;
         self.last_inputs.copy_from_slice(inputs);
         self.has_last_inputs = true;
+        self.update_view_status();
         Ok(())
     }
 
@@ -225,9 +303,7 @@ impl Estimator {
     /// A wrong length, a non-finite measured value, or a resulting invalid state. On error
     /// nothing changes.
     pub fn measure(&mut self, measurement: &[f64]) -> Result<(), CoreError> {
-        if !self.initialized {
-            return Err(CoreError::NotInitialized);
-        }
+        self.check_usable()?;
         CoreError::check_len("measurement", self.state.len(), measurement)?;
         self.work.copy_from_slice(&self.state);
         for ((w, m), &is_measured) in self.work.iter_mut().zip(measurement).zip(&self.measured) {
@@ -244,9 +320,7 @@ impl Estimator {
     /// # Errors
     /// Wrong lengths or a resulting invalid state; on error nothing changes.
     pub fn reanchor(&mut self, values: &[f64], mask: &[bool]) -> Result<(), CoreError> {
-        if !self.initialized {
-            return Err(CoreError::NotInitialized);
-        }
+        self.check_usable()?;
         let dim = self.state.len();
         CoreError::check_len("re-anchor values", dim, values)?;
         if mask.len() != dim {
@@ -269,6 +343,7 @@ impl Estimator {
         self.feature.check_state(&self.work)?;
         std::mem::swap(&mut self.state, &mut self.work);
         self.integrator.restart();
+        self.update_view_status();
         Ok(())
     }
 
@@ -295,6 +370,11 @@ impl Estimator {
     pub fn set_consistency_check(&mut self, tolerance: Option<f64>) -> Result<(), CoreError> {
         self.scratch
             .set_consistency_check(self.feature.as_ref(), tolerance)
+    }
+
+    /// The health of the reconstruction: valid, out of view, or invalid since a failure.
+    pub fn status(&self) -> &EstimateStatus {
+        &self.status
     }
 
     /// The reconstructed state at [`time`](Estimator::time).

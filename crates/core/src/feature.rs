@@ -177,6 +177,15 @@ pub trait Feature: Send + Sync {
         finite_difference_jacobian(self, state, twist, out, scratch)
     }
 
+    /// The first component whose feature the camera could not see in `state` (e.g. a
+    /// point projecting outside the image bounds), if any. The estimator reports it
+    /// ([`EstimateStatus::OutOfView`](crate::EstimateStatus)) so that the controller knows the
+    /// reconstructed feature left the image. Default: `None` (no image bounds).
+    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        let _ = state;
+        None
+    }
+
     /// Moves the state exactly under a rigid displacement of the camera: `motion` is the new
     /// camera pose in the old camera frame (`T_wc(new) = T_wc(old) · motion`), so a fixed
     /// point moves as `p_new = motion⁻¹ p_old`.
@@ -293,6 +302,9 @@ macro_rules! forward_feature {
                 scratch: &mut [f64],
             ) -> Result<(), CoreError> {
                 (**self).rate_jacobian(state, twist, out, scratch)
+            }
+            fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+                (**self).out_of_view(state)
             }
             fn displace(
                 &self,

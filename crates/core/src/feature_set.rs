@@ -168,6 +168,13 @@ impl Feature for FeatureSet {
         Ok(())
     }
 
+    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        self.members.iter().enumerate().find_map(|(k, m)| {
+            let r = self.range(k);
+            m.out_of_view(state.get(r.clone())?).map(|i| r.start + i)
+        })
+    }
+
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         for (k, m) in self.members.iter().enumerate() {

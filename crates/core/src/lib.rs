@@ -33,7 +33,7 @@ mod twist;
 
 pub use camera::Camera;
 pub use error::CoreError;
-pub use estimator::{Estimator, EstimatorConfig};
+pub use estimator::{EstimateStatus, Estimator, EstimatorConfig};
 pub use feature::{BlockLayout, ComponentKind, Feature, finite_difference_jacobian};
 pub use feature_set::FeatureSet;
 pub use history::History;

@@ -33,14 +33,20 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 pub struct Points {
     focal_px: f64,
     count: usize,
+    /// `(u0, v0, width, height)` when the camera has an image size.
+    bounds: Option<[f64; 4]>,
 }
 
 impl Points {
-    /// `count` points seen by `camera` (only its focal length matters to the rates).
+    /// `count` points seen by `camera`. Only its focal length matters to the rates; if the
+    /// camera has an image size, [`Feature::out_of_view`] reports points that project
+    /// outside `[0, width) × [0, height)` (raw pixels, `X + u0`, `Y + v0`).
     pub fn new(camera: Camera, count: usize) -> Self {
+        let (u0, v0) = camera.principal_point();
         Points {
             focal_px: camera.focal_px(),
             count,
+            bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
         }
     }
 
@@ -201,6 +207,21 @@ impl Feature for Points {
 
     fn jacobian_layout(&self) -> BlockLayout<'_> {
         BlockLayout::Uniform(3)
+    }
+
+    /// The `X` (or `Y`) component of the first point outside the image, if the camera has
+    /// an image size.
+    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        let [u0, v0, w, h] = self.bounds?;
+        state.chunks_exact(3).enumerate().find_map(|(i, s)| {
+            if !(0.0..w).contains(&(s[0] + u0)) {
+                Some(3 * i)
+            } else if !(0.0..h).contains(&(s[1] + v0)) {
+                Some(3 * i + 1)
+            } else {
+                None
+            }
+        })
     }
 
     fn rate_jacobian_scratch(&self) -> usize {
