@@ -8,7 +8,16 @@ use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
 fn a_control_period_allocates_nothing() {
     let m = convergence::strong_superscout_motion().unwrap();
     let truth = convergence::truth(&m).unwrap();
-    for name in ["euler", "rk4", "held-twist", "exact"] {
+    for name in [
+        "euler",
+        "rk4",
+        "abm4",
+        "bdf4",
+        "abm4-cont",
+        "bdf4-cont",
+        "held-twist",
+        "exact",
+    ] {
         for twist_mode in [TwistMode::Varying, TwistMode::Constant] {
             let mut e = Estimator::new(
                 Box::new(Points::new(m.world.camera, m.world.landmarks.len())),

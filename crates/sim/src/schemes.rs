@@ -4,16 +4,20 @@
 use crate::SimError;
 use vislink_closed_form::{ExactMotion, HeldTwist};
 use vislink_core::Integrator;
-use vislink_integrators::{Euler, Rk4};
+use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
 
 /// Every scheme name, in table order.
 pub const NAMES: [&str; 6] = ["euler", "rk4", "abm4", "bdf4", "held-twist", "exact"];
 
-/// Builds the scheme called `name`.
+/// The multistep variants that carry their history across period boundaries (MATH.md §7.3,
+/// "seed-like variant", order 1 when the inputs change), for comparison only; not table
+/// schemes.
+pub const VARIANTS: [&str; 2] = ["abm4-cont", "bdf4-cont"];
+
+/// Builds the scheme called `name`: one of [`NAMES`] or [`VARIANTS`].
 ///
 /// # Errors
-/// [`SimError::UnknownScheme`] (listing the known names) or, for a name of the design that
-/// is not built yet, [`SimError::SchemeNotBuilt`].
+/// [`SimError::UnknownScheme`], listing the known names.
 ///
 /// ```
 /// let rk4 = vislink_sim::schemes::by_name("rk4")?;
@@ -27,10 +31,18 @@ pub fn by_name(name: &str) -> Result<Box<dyn Integrator>, SimError> {
         "rk4" => Ok(Box::new(Rk4::new())),
         "held-twist" => Ok(Box::new(HeldTwist)),
         "exact" => Ok(Box::new(ExactMotion)),
-        "abm4" | "bdf4" => Err(SimError::SchemeNotBuilt { name: name.into() }),
+        "abm4" => Ok(Box::new(Abm4::new())),
+        "bdf4" => Ok(Box::new(Bdf4::new())),
+        "abm4-cont" => Ok(Box::new(Abm4::carried())),
+        "bdf4-cont" => Ok(Box::new(Bdf4::carried())),
         _ => Err(SimError::UnknownScheme {
             name: name.into(),
-            known: NAMES.join(", "),
+            known: NAMES
+                .iter()
+                .chain(&VARIANTS)
+                .copied()
+                .collect::<Vec<_>>()
+                .join(", "),
         }),
     }
 }

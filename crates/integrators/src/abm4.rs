@@ -1,0 +1,229 @@
+//! The fourth-order Adams–Bashforth–Moulton predictor-corrector (PECE).
+
+use crate::multistep::{HistoryPolicy, StepGrid};
+use crate::rk4::Rk4;
+use vislink_core::{Boundary, CoreError, History, Integrator, System};
+
+/// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
+/// (error constants AB4 `251/720`, AM `−19/720`, MATH.md §7.2).
+const MILNE: f64 = 19.0 / 270.0;
+
+/// ABM4 (`abm4`, order 4; `abm4-cont` with [`HistoryPolicy::CarryAcrossPeriods`]), PECE with
+/// one correction (MATH.md §7.2):
+///
+/// ```text
+/// P:  ψ̂       = ψ_n + (h/24)(55 φ_n − 59 φ_{n−1} + 37 φ_{n−2} − 9 φ_{n−3})
+/// E:  φ̂       = φ(ψ̂, t_{n+1})
+/// C:  ψ_{n+1} = ψ_n + (h/24)(9 φ̂ + 19 φ_n − 5 φ_{n−1} + φ_{n−2})
+/// E:  φ_{n+1} = φ(ψ_{n+1}, t_{n+1})
+/// ```
+///
+/// The second E is evaluated at the start of the next step, on the system that step is given
+/// (so a period's last rate is never evaluated with inputs about to change, and `abm4-cont`
+/// evaluates `φ(ψ_k, t_k)` with the **new** input, MATH.md §7.3). Each multistep step thus
+/// costs exactly **2 evaluations** of `φ`.
+///
+/// History (rates `φ_n .. φ_{n−3}`, a fixed-capacity [`History`]): after a (re)start the
+/// first 3 sub-steps are RK4 steps ([`Rk4::step_on`]), whose first stages are the rates
+/// `φ_0, φ_1, φ_2`. A period of `N ≥ 3` sub-steps after a restart costs `3·4 + (N − 3)·2`
+/// evaluations.
+///
+/// The constant-step assumption is checked, never assumed: a step whose `h` differs from the
+/// last one, or that does not start where the last one ended (`t ≠ t_last + h_last`), or from
+/// another state than the last result (a re-anchored state) **restarts** the history (it is
+/// not rescaled). [`Integrator::restart`] restarts it too; [`Integrator::begin_period`]
+/// restarts it on [`Boundary::InputsChanged`] unless the policy carries it across.
+///
+/// After each multistep step, [`Integrator::local_error_estimate`] is Milne's estimate
+/// `(19/270) max_i |ψ_C,i − ψ_P,i|` (in the state's units), `None` after a starter step.
+///
+/// ```
+/// use vislink_core::{FnSystem, Integrator};
+/// use vislink_integrators::Abm4;
+///
+/// // y' = −y from y(0) = 1 over [0, 1] in 20 steps: error ~1e-7.
+/// let mut abm = Abm4::new();
+/// abm.prepare(1);
+/// let mut sys = FnSystem::new(1, |_t, y: &[f64], out: &mut [f64]| { out[0] = -y[0]; Ok(()) });
+/// let mut y = [1.0];
+/// for n in 0..20 {
+///     abm.step(&mut sys, n as f64 * 0.05, 0.05, &mut y)?;
+/// }
+/// assert!((y[0] - (-1.0f64).exp()).abs() < 1e-6);
+/// assert!(abm.local_error_estimate().unwrap() < 1e-7);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct Abm4 {
+    policy: HistoryPolicy,
+    rk4: Rk4,
+    rates: History,
+    grid: Option<StepGrid>,
+    last_state: Vec<f64>,
+    predicted: Vec<f64>,
+    rate_hat: Vec<f64>,
+    estimate: Option<f64>,
+    starts: u64,
+    starter_steps: u64,
+    multistep_steps: u64,
+}
+
+impl Default for Abm4 {
+    fn default() -> Self {
+        Self::with_policy(HistoryPolicy::RestartEachPeriod)
+    }
+}
+
+impl Abm4 {
+    /// ABM4 with the canonical policy, `abm4` (call [`Integrator::prepare`] before stepping).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The seed-like variant `abm4-cont`: history carried across period boundaries (order 1
+    /// on inputs that change, MATH.md §7.3).
+    pub fn carried() -> Self {
+        Self::with_policy(HistoryPolicy::CarryAcrossPeriods)
+    }
+
+    /// ABM4 with the given history policy.
+    pub fn with_policy(policy: HistoryPolicy) -> Self {
+        Abm4 {
+            policy,
+            rk4: Rk4::new(),
+            rates: History::new(4, 0),
+            grid: None,
+            last_state: Vec::new(),
+            predicted: Vec::new(),
+            rate_hat: Vec::new(),
+            estimate: None,
+            starts: 0,
+            starter_steps: 0,
+            multistep_steps: 0,
+        }
+    }
+
+    /// The history policy.
+    pub fn policy(&self) -> HistoryPolicy {
+        self.policy
+    }
+
+    /// Number of times the history was started afresh (each begins with 3 RK4 steps).
+    pub fn starts(&self) -> u64 {
+        self.starts
+    }
+
+    /// Number of RK4 starter steps taken.
+    pub fn starter_steps(&self) -> u64 {
+        self.starter_steps
+    }
+
+    /// Number of ABM4 (PECE) steps taken.
+    pub fn multistep_steps(&self) -> u64 {
+        self.multistep_steps
+    }
+}
+
+impl Integrator for Abm4 {
+    fn name(&self) -> &str {
+        match self.policy {
+            HistoryPolicy::RestartEachPeriod => "abm4",
+            HistoryPolicy::CarryAcrossPeriods => "abm4-cont",
+        }
+    }
+
+    fn order(&self) -> Option<u32> {
+        Some(match self.policy {
+            HistoryPolicy::RestartEachPeriod => 4,
+            HistoryPolicy::CarryAcrossPeriods => 1,
+        })
+    }
+
+    fn prepare(&mut self, dim: usize) {
+        self.rk4.prepare(dim);
+        if self.rates.dim() != dim {
+            self.rates = History::new(4, dim);
+        }
+        for b in [
+            &mut self.last_state,
+            &mut self.predicted,
+            &mut self.rate_hat,
+        ] {
+            b.resize(dim, 0.0);
+        }
+        self.restart();
+    }
+
+    fn restart(&mut self) {
+        self.rates.clear();
+        self.grid = None;
+        self.estimate = None;
+    }
+
+    fn begin_period(&mut self, boundary: Boundary) {
+        if boundary == Boundary::InputsChanged && self.policy == HistoryPolicy::RestartEachPeriod {
+            self.restart();
+        }
+    }
+
+    fn step(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len(
+            "state (ABM4 was prepared for another size)",
+            self.last_state.len(),
+            psi,
+        )?;
+        let continues = self
+            .grid
+            .is_some_and(|g| g.continues(t, h) && psi == self.last_state.as_slice());
+        if !continues {
+            self.restart();
+            self.starts += 1;
+        }
+        // Any failure below leaves a history that must not be reused.
+        self.grid = None;
+        self.estimate = None;
+        if self.rates.len() < 3 {
+            self.rk4.step_on(system, t, h, psi)?;
+            self.rates.push(self.rk4.first_stage());
+            self.starter_steps += 1;
+        } else {
+            // The deferred second E of the previous step: φ_n on this step's system.
+            system.rate(t, psi, self.rates.push_slot())?;
+            let (f0, f1, f2, f3) = match (
+                self.rates.get(0),
+                self.rates.get(1),
+                self.rates.get(2),
+                self.rates.get(3),
+            ) {
+                (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
+                _ => unreachable!("four rates are stored after three starter steps"),
+            };
+            let c = h / 24.0;
+            for i in 0..psi.len() {
+                self.predicted[i] =
+                    psi[i] + c * (55.0 * f0[i] - 59.0 * f1[i] + 37.0 * f2[i] - 9.0 * f3[i]);
+            }
+            system.rate(t + h, &self.predicted, &mut self.rate_hat)?;
+            let mut difference = 0.0f64;
+            for i in 0..psi.len() {
+                psi[i] += c * (9.0 * self.rate_hat[i] + 19.0 * f0[i] - 5.0 * f1[i] + f2[i]);
+                difference = difference.max((psi[i] - self.predicted[i]).abs());
+            }
+            self.estimate = Some(MILNE * difference);
+            self.multistep_steps += 1;
+        }
+        self.last_state.copy_from_slice(psi);
+        self.grid = Some(StepGrid { next_t: t + h, h });
+        Ok(())
+    }
+
+    fn local_error_estimate(&self) -> Option<f64> {
+        self.estimate
+    }
+}

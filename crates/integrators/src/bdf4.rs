@@ -1,0 +1,454 @@
+//! The fourth-order backward differentiation formula, solved by Newton iterations.
+
+use crate::linear::solve_block_diagonal;
+use crate::multistep::{HistoryPolicy, StepGrid};
+use crate::rk4::Rk4;
+use vislink_core::{Boundary, CoreError, History, Integrator, System};
+
+/// BDF4's `β = 12/25`.
+const BETA: f64 = 12.0 / 25.0;
+/// Newton stops when `|Δ_i| ≤ TOLERANCE (1 + |y_i|)` for every component (MATH.md §7.2).
+const TOLERANCE: f64 = 1e-12;
+/// At most this many Newton iterations per step.
+const MAX_ITERATIONS: usize = 20;
+/// The RK4 starter is sub-stepped so that `h_sub ρ ≤ RK4_STABLE`, `ρ` a bound of the
+/// spectral radius of `∂φ/∂ψ` (RK4's stability region holds the left half-disc of radius
+/// ~2.6; 2 keeps a margin).
+const RK4_STABLE: f64 = 2.0;
+/// Upper bound on the starter's sub-steps per step.
+const MAX_STARTER_SUBSTEPS: usize = 1 << 16;
+/// Blocks up to this size fit in the storage reserved by `prepare`.
+const RESERVED_BLOCK: usize = 64;
+const CONTEXT: &str = "BDF4 Newton matrix I - (12/25) h dphi/dpsi";
+
+/// BDF4 (`bdf4`, order 4; `bdf4-cont` with [`HistoryPolicy::CarryAcrossPeriods`]),
+/// implicit (MATH.md §7.2):
+///
+/// ```text
+/// ψ_{n+1} = (48 ψ_n − 36 ψ_{n−1} + 16 ψ_{n−2} − 3 ψ_{n−3})/25 + (12/25) h φ(ψ_{n+1}, t_{n+1})
+/// ```
+///
+/// solved for `y = ψ_{n+1}` by Newton's method on `G(y) = y − r − β h φ(y, t_{n+1})`:
+/// start from the cubic extrapolation `y⁰ = 4ψ_n − 6ψ_{n−1} + 4ψ_{n−2} − ψ_{n−3}`, solve
+/// `(I − β h ∂φ/∂ψ(yᵐ)) Δ = −G(yᵐ)`, stop when `|Δ_i| ≤ 1e-12 (1 + |y_i|)` for every
+/// component; after 20 iterations without that, [`CoreError::NewtonDidNotConverge`].
+/// Each iteration costs one evaluation of `φ` and one Jacobian.
+///
+/// The Jacobian is the system's ([`System::rate_jacobian`]: analytic for points, central
+/// differences of the feature's rate by default for user features), in its block-diagonal
+/// [`BlockLayout`](vislink_core::BlockLayout). A system without one (it answers
+/// [`CoreError::Unsupported`], e.g. an [`FnSystem`](vislink_core::FnSystem)) gets central
+/// differences of [`System::rate`] in its `jacobian_layout`, one perturbed column of every
+/// block at a time (`2 b_max` evaluations); the scheme remembers that until the next
+/// [`Integrator::prepare`]. Each block of the Newton matrix is solved by LU with partial
+/// pivoting ([`crate::linear`]) on storage allocated in `prepare` (room for any layout whose
+/// blocks have at most 64 components, or any layout if the dimension is at most 64; a larger
+/// dense block grows the storage once, at its first step). A singular block is
+/// [`CoreError::Singular`].
+///
+/// History (states `ψ_n .. ψ_{n−3}`, a fixed-capacity [`History`]): after a (re)start the
+/// first 3 sub-steps are RK4 steps ([`Rk4::step_on`]). So that a stiff system cannot blow up
+/// in the starter, each starter step is split into `m = ⌈h ρ / 2⌉` RK4 sub-steps, `ρ` the
+/// largest `min(‖B‖∞, ‖B‖₁)` over the Jacobian's blocks at the restart (a bound of the
+/// spectral radius); on the vision systems here `m = 1`, plain RK4. The restart's Jacobian
+/// costs no evaluation of `φ` when it is analytic.
+///
+/// The constant-step assumption is checked, never assumed: a step whose `h` differs from the
+/// last one, or that does not start where the last one ended (`t ≠ t_last + h_last`), or from
+/// another state than the last result **restarts** the history (it is not rescaled), as do
+/// [`Integrator::restart`] and, unless the policy carries it across,
+/// [`Integrator::begin_period`] on [`Boundary::InputsChanged`].
+///
+/// ```
+/// use vislink_core::{FnSystem, Integrator};
+/// use vislink_integrators::Bdf4;
+///
+/// // y' = −y from y(0) = 1 over [0, 1] in 20 steps.
+/// let mut bdf = Bdf4::new();
+/// bdf.prepare(1);
+/// let mut sys = FnSystem::new(1, |_t, y: &[f64], out: &mut [f64]| { out[0] = -y[0]; Ok(()) });
+/// let mut y = [1.0];
+/// for n in 0..20 {
+///     bdf.step(&mut sys, n as f64 * 0.05, 0.05, &mut y)?;
+/// }
+/// assert!((y[0] - (-1.0f64).exp()).abs() < 1e-6);
+/// assert!(bdf.last_iterations() <= 3);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct Bdf4 {
+    policy: HistoryPolicy,
+    rk4: Rk4,
+    states: History,
+    grid: Option<StepGrid>,
+    starter_substeps: usize,
+    dim: usize,
+    y: Vec<f64>,
+    r: Vec<f64>,
+    rate: Vec<f64>,
+    delta: Vec<f64>,
+    jacobian: Vec<f64>,
+    pivots: Vec<usize>,
+    blocks: Vec<usize>,
+    probe: Vec<f64>,
+    plus: Vec<f64>,
+    minus: Vec<f64>,
+    no_analytic_jacobian: bool,
+    last_iterations: usize,
+    total_iterations: u64,
+    starts: u64,
+    starter_steps: u64,
+    multistep_steps: u64,
+}
+
+impl Default for Bdf4 {
+    fn default() -> Self {
+        Self::with_policy(HistoryPolicy::RestartEachPeriod)
+    }
+}
+
+impl Bdf4 {
+    /// BDF4 with the canonical policy, `bdf4` (call [`Integrator::prepare`] before stepping).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The seed-like variant `bdf4-cont`: history carried across period boundaries (order 1
+    /// on inputs that change, MATH.md §7.3).
+    pub fn carried() -> Self {
+        Self::with_policy(HistoryPolicy::CarryAcrossPeriods)
+    }
+
+    /// BDF4 with the given history policy.
+    pub fn with_policy(policy: HistoryPolicy) -> Self {
+        Bdf4 {
+            policy,
+            rk4: Rk4::new(),
+            states: History::new(4, 0),
+            grid: None,
+            starter_substeps: 1,
+            dim: 0,
+            y: Vec::new(),
+            r: Vec::new(),
+            rate: Vec::new(),
+            delta: Vec::new(),
+            jacobian: Vec::new(),
+            pivots: Vec::new(),
+            blocks: Vec::new(),
+            probe: Vec::new(),
+            plus: Vec::new(),
+            minus: Vec::new(),
+            no_analytic_jacobian: false,
+            last_iterations: 0,
+            total_iterations: 0,
+            starts: 0,
+            starter_steps: 0,
+            multistep_steps: 0,
+        }
+    }
+
+    /// The history policy.
+    pub fn policy(&self) -> HistoryPolicy {
+        self.policy
+    }
+
+    /// Newton iterations of the last step (0 after an RK4 starter step).
+    pub fn last_iterations(&self) -> usize {
+        self.last_iterations
+    }
+
+    /// Newton iterations of every BDF4 step so far.
+    pub fn total_iterations(&self) -> u64 {
+        self.total_iterations
+    }
+
+    /// Number of times the history was started afresh (each begins with 3 RK4 steps).
+    pub fn starts(&self) -> u64 {
+        self.starts
+    }
+
+    /// Number of RK4 starter steps taken (each of one or more RK4 sub-steps).
+    pub fn starter_steps(&self) -> u64 {
+        self.starter_steps
+    }
+
+    /// RK4 sub-steps per starter step chosen at the last restart (1 unless stiff).
+    pub fn starter_substeps(&self) -> usize {
+        self.starter_substeps
+    }
+
+    /// Number of BDF4 (Newton) steps taken.
+    pub fn multistep_steps(&self) -> u64 {
+        self.multistep_steps
+    }
+
+    /// Writes `∂φ/∂ψ (y, t)` into `self.jacobian` in the system's block layout (recorded in
+    /// `self.blocks`): the system's own, or central differences of its rate.
+    fn jacobian_at(&mut self, system: &mut dyn System, t: f64, y: &[f64]) -> Result<(), CoreError> {
+        let layout = system.jacobian_layout();
+        layout.check(self.dim)?;
+        self.blocks.clear();
+        let mut largest = 0;
+        // `blocks` has capacity `dim` and there are at most `dim` non-empty blocks.
+        layout.for_each_block(self.dim, |_, b| {
+            largest = largest.max(b);
+            self.blocks.push(b);
+        });
+        let needed = layout.storage_len(self.dim);
+        if self.jacobian.len() < needed {
+            self.jacobian.resize(needed, 0.0);
+        }
+        if self.pivots.len() < largest {
+            self.pivots.resize(largest, 0);
+        }
+        if !self.no_analytic_jacobian {
+            match system.rate_jacobian(t, y, &mut self.jacobian[..needed]) {
+                Ok(()) => return Ok(()),
+                Err(CoreError::Unsupported { .. }) => self.no_analytic_jacobian = true,
+                Err(e) => return Err(e),
+            }
+        }
+        // Central differences, column `c` of every block at once (the blocks are decoupled).
+        let scale = f64::EPSILON.cbrt();
+        self.probe.copy_from_slice(y);
+        for c in 0..largest {
+            let mut offset = 0;
+            for &b in &self.blocks {
+                if c < b {
+                    let j = offset + c;
+                    self.probe[j] = y[j] + scale * y[j].abs().max(1.0);
+                }
+                offset += b;
+            }
+            system.rate(t, &self.probe, &mut self.plus)?;
+            let mut offset = 0;
+            for &b in &self.blocks {
+                if c < b {
+                    let j = offset + c;
+                    self.probe[j] = y[j] - scale * y[j].abs().max(1.0);
+                }
+                offset += b;
+            }
+            system.rate(t, &self.probe, &mut self.minus)?;
+            let (mut offset, mut start) = (0, 0);
+            for &b in &self.blocks {
+                if c < b {
+                    let j = offset + c;
+                    let step = scale * y[j].abs().max(1.0);
+                    self.probe[j] = y[j];
+                    for row in 0..b {
+                        let i = offset + row;
+                        self.jacobian[start + row * b + c] =
+                            (self.plus[i] - self.minus[i]) / (2.0 * step);
+                    }
+                }
+                offset += b;
+                start += b * b;
+            }
+        }
+        Ok(())
+    }
+
+    /// Chooses the starter's RK4 sub-steps from the Jacobian at the restart.
+    fn choose_starter(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &[f64],
+    ) -> Result<(), CoreError> {
+        self.jacobian_at(system, t, psi)?;
+        let mut rho = 0.0f64;
+        let mut start = 0;
+        for &b in &self.blocks {
+            let block = &self.jacobian[start..start + b * b];
+            let inf = (0..b)
+                .map(|i| {
+                    block[i * b..(i + 1) * b]
+                        .iter()
+                        .map(|v| v.abs())
+                        .sum::<f64>()
+                })
+                .fold(0.0, f64::max);
+            let one = (0..b)
+                .map(|j| (0..b).map(|i| block[i * b + j].abs()).sum::<f64>())
+                .fold(0.0, f64::max);
+            rho = rho.max(inf.min(one));
+            start += b * b;
+        }
+        let m = (h.abs() * rho / RK4_STABLE).ceil();
+        self.starter_substeps = if m.is_finite() && m >= 1.0 {
+            (m as usize).min(MAX_STARTER_SUBSTEPS)
+        } else {
+            1
+        };
+        Ok(())
+    }
+
+    fn newton(&mut self, system: &mut dyn System, t: f64, h: f64) -> Result<(), CoreError> {
+        let (p0, p1, p2, p3) = match (
+            self.states.get(0),
+            self.states.get(1),
+            self.states.get(2),
+            self.states.get(3),
+        ) {
+            (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
+            _ => unreachable!("four states are stored after three starter steps"),
+        };
+        for i in 0..self.dim {
+            self.r[i] = (48.0 * p0[i] - 36.0 * p1[i] + 16.0 * p2[i] - 3.0 * p3[i]) / 25.0;
+            self.y[i] = 4.0 * p0[i] - 6.0 * p1[i] + 4.0 * p2[i] - p3[i];
+        }
+        let t1 = t + h;
+        let bh = BETA * h;
+        let mut correction = f64::NAN;
+        for iteration in 1..=MAX_ITERATIONS {
+            system.rate(t1, &self.y, &mut self.rate)?;
+            for i in 0..self.dim {
+                self.delta[i] = -(self.y[i] - self.r[i] - bh * self.rate[i]);
+            }
+            let y = std::mem::take(&mut self.y);
+            let jacobian = self.jacobian_at(system, t1, &y);
+            self.y = y;
+            jacobian?;
+            let mut reference = 1.0f64;
+            let mut start = 0;
+            for &b in &self.blocks {
+                for row in 0..b {
+                    for col in 0..b {
+                        let v = &mut self.jacobian[start + row * b + col];
+                        reference = reference.max(1.0 + (bh * *v).abs());
+                        *v = if row == col { 1.0 } else { 0.0 } - bh * *v;
+                    }
+                }
+                start += b * b;
+            }
+            solve_block_diagonal(
+                &self.blocks,
+                &mut self.jacobian,
+                &mut self.pivots,
+                &mut self.delta,
+                reference,
+                CONTEXT,
+            )?;
+            correction = 0.0;
+            for i in 0..self.dim {
+                self.y[i] += self.delta[i];
+                let scaled = self.delta[i].abs() / (1.0 + self.y[i].abs());
+                correction = if scaled.is_nan() {
+                    f64::NAN
+                } else {
+                    correction.max(scaled)
+                };
+            }
+            if correction.is_nan() {
+                return Err(CoreError::NewtonDidNotConverge {
+                    iterations: iteration,
+                    t: t1,
+                    correction,
+                    tolerance: TOLERANCE,
+                });
+            }
+            if correction <= TOLERANCE {
+                self.last_iterations = iteration;
+                self.total_iterations += iteration as u64;
+                return Ok(());
+            }
+        }
+        Err(CoreError::NewtonDidNotConverge {
+            iterations: MAX_ITERATIONS,
+            t: t1,
+            correction,
+            tolerance: TOLERANCE,
+        })
+    }
+}
+
+impl Integrator for Bdf4 {
+    fn name(&self) -> &str {
+        match self.policy {
+            HistoryPolicy::RestartEachPeriod => "bdf4",
+            HistoryPolicy::CarryAcrossPeriods => "bdf4-cont",
+        }
+    }
+
+    fn order(&self) -> Option<u32> {
+        Some(match self.policy {
+            HistoryPolicy::RestartEachPeriod => 4,
+            HistoryPolicy::CarryAcrossPeriods => 1,
+        })
+    }
+
+    fn prepare(&mut self, dim: usize) {
+        self.rk4.prepare(dim);
+        if self.states.dim() != dim {
+            self.states = History::new(4, dim);
+        }
+        self.dim = dim;
+        for b in [
+            &mut self.y,
+            &mut self.r,
+            &mut self.rate,
+            &mut self.delta,
+            &mut self.probe,
+            &mut self.plus,
+            &mut self.minus,
+        ] {
+            b.resize(dim, 0.0);
+        }
+        let reserved = dim.min(RESERVED_BLOCK);
+        self.jacobian.resize(dim * reserved, 0.0);
+        self.pivots.resize(reserved, 0);
+        self.blocks = Vec::with_capacity(dim);
+        self.no_analytic_jacobian = false;
+        self.restart();
+    }
+
+    fn restart(&mut self) {
+        self.states.clear();
+        self.grid = None;
+    }
+
+    fn begin_period(&mut self, boundary: Boundary) {
+        if boundary == Boundary::InputsChanged && self.policy == HistoryPolicy::RestartEachPeriod {
+            self.restart();
+        }
+    }
+
+    fn step(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state (BDF4 was prepared for another size)", self.dim, psi)?;
+        let continues = self
+            .grid
+            .is_some_and(|g| g.continues(t, h) && self.states.get(0) == Some(&*psi));
+        if !continues {
+            self.restart();
+            self.starts += 1;
+            self.choose_starter(system, t, h, psi)?;
+            self.states.push(psi);
+        }
+        // Any failure below leaves a history that must not be reused.
+        self.grid = None;
+        self.last_iterations = 0;
+        if self.states.len() < 4 {
+            let m = self.starter_substeps;
+            let hs = h / m as f64;
+            for s in 0..m {
+                self.rk4.step_on(system, t + s as f64 * hs, hs, psi)?;
+            }
+            self.starter_steps += 1;
+        } else {
+            self.newton(system, t, h)?;
+            psi.copy_from_slice(&self.y);
+            self.multistep_steps += 1;
+        }
+        self.states.push(psi);
+        self.grid = Some(StepGrid { next_t: t + h, h });
+        Ok(())
+    }
+}

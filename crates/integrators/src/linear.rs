@@ -1,0 +1,193 @@
+//! Small dense linear solves without allocation: LU with partial pivoting on caller-owned
+//! storage, block by block for block-diagonal matrices (BDF4's Newton matrix, MATH.md §7.2).
+
+use vislink_core::CoreError;
+
+/// Solves `A x = b` in place for one dense `n × n` block: `a` (row-major, at least `n²`
+/// numbers) is overwritten by its LU factors with partial pivoting, `rhs` (length `n`) by
+/// the solution `x`, and `pivots` (at least `n`) by the row interchanges.
+///
+/// A pivot not larger than `n ε max(reference, max|a_ij|)` (or a non-finite entry) is
+/// reported as [`CoreError::Singular`] with `context`; `reference` is the magnitude of the
+/// terms the matrix was formed from (e.g. `1 + β h max|J|` for `I − β h J`, where the entries
+/// can cancel to rounding), `0` to judge by the entries alone. Nothing is allocated.
+///
+/// ```
+/// use vislink_integrators::linear::lu_solve;
+/// // [[0, 2], [1, 1]] x = [2, 3]  →  x = [2, 1] (needs a row interchange).
+/// let mut a = [0.0, 2.0, 1.0, 1.0];
+/// let mut b = [2.0, 3.0];
+/// lu_solve(&mut a, 2, &mut [0; 2], &mut b, 0.0, "example")?;
+/// assert_eq!(b, [2.0, 1.0]);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+///
+/// # Errors
+/// [`CoreError::DimensionMismatch`] for too short buffers, [`CoreError::Singular`] for a
+/// (numerically) singular block.
+pub fn lu_solve(
+    a: &mut [f64],
+    n: usize,
+    pivots: &mut [usize],
+    rhs: &mut [f64],
+    reference: f64,
+    context: &'static str,
+) -> Result<(), CoreError> {
+    if a.len() < n * n {
+        return Err(CoreError::DimensionMismatch {
+            what: "LU block storage",
+            expected: n * n,
+            got: a.len(),
+        });
+    }
+    if pivots.len() < n {
+        return Err(CoreError::DimensionMismatch {
+            what: "LU pivot storage",
+            expected: n,
+            got: pivots.len(),
+        });
+    }
+    CoreError::check_len("LU right-hand side", n, rhs)?;
+    let a = &mut a[..n * n];
+    let mut scale = reference.abs();
+    for v in a.iter() {
+        if !v.is_finite() {
+            return Err(CoreError::Singular { size: n, context });
+        }
+        scale = scale.max(v.abs());
+    }
+    let threshold = n as f64 * f64::EPSILON * scale;
+    for k in 0..n {
+        let mut p = k;
+        for i in k + 1..n {
+            if a[i * n + k].abs() > a[p * n + k].abs() {
+                p = i;
+            }
+        }
+        let pivot = a[p * n + k];
+        if scale == 0.0 || pivot.abs() <= threshold {
+            return Err(CoreError::Singular { size: n, context });
+        }
+        pivots[k] = p;
+        if p != k {
+            for j in 0..n {
+                a.swap(k * n + j, p * n + j);
+            }
+        }
+        for i in k + 1..n {
+            let l = a[i * n + k] / pivot;
+            a[i * n + k] = l;
+            for j in k + 1..n {
+                a[i * n + j] -= l * a[k * n + j];
+            }
+        }
+    }
+    for (k, &p) in pivots[..n].iter().enumerate() {
+        rhs.swap(k, p);
+    }
+    for i in 1..n {
+        let s: f64 = (0..i).map(|j| a[i * n + j] * rhs[j]).sum();
+        rhs[i] -= s;
+    }
+    for i in (0..n).rev() {
+        let s: f64 = (i + 1..n).map(|j| a[i * n + j] * rhs[j]).sum();
+        rhs[i] = (rhs[i] - s) / a[i * n + i];
+    }
+    Ok(())
+}
+
+/// Solves a block-diagonal system in place: the blocks have the sizes `blocks` (adding up to
+/// `rhs.len()`), stored one after the other in `matrix`, each row-major (the layout of
+/// [`vislink_core::BlockLayout`]). Each block is solved by [`lu_solve`]; `pivots` needs the
+/// largest block size.
+///
+/// # Errors
+/// As [`lu_solve`], for the first failing block; sizes that do not add up are a
+/// [`CoreError::DimensionMismatch`].
+pub fn solve_block_diagonal(
+    blocks: &[usize],
+    matrix: &mut [f64],
+    pivots: &mut [usize],
+    rhs: &mut [f64],
+    reference: f64,
+    context: &'static str,
+) -> Result<(), CoreError> {
+    let covered: usize = blocks.iter().sum();
+    CoreError::check_len("block-diagonal right-hand side", covered, rhs)?;
+    let (mut offset, mut start) = (0, 0);
+    for &b in blocks {
+        let end = start + b * b;
+        if matrix.len() < end {
+            return Err(CoreError::DimensionMismatch {
+                what: "block-diagonal matrix storage",
+                expected: end,
+                got: matrix.len(),
+            });
+        }
+        lu_solve(
+            &mut matrix[start..end],
+            b,
+            pivots,
+            &mut rhs[offset..offset + b],
+            reference,
+            context,
+        )?;
+        offset += b;
+        start = end;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 4×4 system with a known integer solution; every column needs pivoting thought.
+    #[test]
+    fn solves_a_system_with_a_known_solution() {
+        let m = [
+            [1e-14, 2.0, -1.0, 3.0],
+            [4.0, 1.0, 0.0, -2.0],
+            [-2.0, 5.0, 3.0, 1.0],
+            [1.0, -1.0, 2.0, 7.0],
+        ];
+        let x = [1.0, -2.0, 3.0, 0.5];
+        let mut b: Vec<f64> = m
+            .iter()
+            .map(|row| row.iter().zip(&x).map(|(a, x)| a * x).sum())
+            .collect();
+        let mut a: Vec<f64> = m.iter().flatten().copied().collect();
+        lu_solve(&mut a, 4, &mut [0; 4], &mut b, 0.0, "test").unwrap();
+        for (got, want) in b.iter().zip(&x) {
+            assert!((got - want).abs() < 1e-13, "{got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn a_singular_block_is_a_typed_error() {
+        // Rank 2: the third row is the sum of the first two.
+        let mut a = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 5.0, 7.0, 9.0];
+        let err = lu_solve(&mut a, 3, &mut [0; 3], &mut [1.0, 2.0, 3.0], 0.0, "test").unwrap_err();
+        assert_eq!(
+            err,
+            CoreError::Singular {
+                size: 3,
+                context: "test"
+            }
+        );
+        let mut zero = [0.0; 4];
+        // 1 − 0.1 · 10 cancels to rounding: singular against the reference magnitude 2.
+        let mut cancelled = [1.0 - 0.1 * (1.0 / 0.1 + 1e-15)];
+        assert!(lu_solve(&mut cancelled, 1, &mut [0], &mut [1.0], 2.0, "test").is_err());
+        assert!(lu_solve(&mut zero, 2, &mut [0; 2], &mut [1.0, 1.0], 0.0, "test").is_err());
+    }
+
+    #[test]
+    fn block_diagonal_solve_is_blockwise() {
+        // diag([[2]], [[0, 1], [1, 0]]) x = [4, 5, 6]  →  x = [2, 6, 5].
+        let mut m = [2.0, 0.0, 1.0, 1.0, 0.0];
+        let mut rhs = [4.0, 5.0, 6.0];
+        solve_block_diagonal(&[1, 2], &mut m, &mut [0; 2], &mut rhs, 0.0, "test").unwrap();
+        assert_eq!(rhs, [2.0, 6.0, 5.0]);
+    }
+}

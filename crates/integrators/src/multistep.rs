@@ -1,0 +1,40 @@
+//! What the multistep schemes share: the history policy across control periods and the
+//! constant-step check (MATH.md §7.3).
+
+/// How a multistep scheme treats its history at a control-period boundary where the inputs
+/// changed (MATH.md §7.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HistoryPolicy {
+    /// The canonical policy (`abm4`, `bdf4`): restart the history at every boundary where the
+    /// inputs changed ([`Boundary::InputsChanged`](vislink_core::Boundary)), so that it never
+    /// straddles the jump of `φ` in `t`; the first 3 sub-steps of each such period are RK4
+    /// steps. Order 4.
+    #[default]
+    RestartEachPeriod,
+    /// The seed-like variant (`abm4-cont`, `bdf4-cont`): bootstrap once, then carry the
+    /// history across every boundary. ABM4 replaces only `φ_n` by `φ(ψ_n, t_k)` evaluated
+    /// with the new input (its newest rate is evaluated at the start of each step, on the
+    /// system of the new period); BDF4 keeps its past states. A history straddling the jump
+    /// drops both schemes to **order 1**; provided to show that loss, not for use.
+    CarryAcrossPeriods,
+}
+
+/// The constant-step grid of the stored history: the history is reused only by a step that
+/// starts where the last one ended, with the same `h`.
+///
+/// Tolerances: `|h − h_last| ≤ 1e-9 h_last` (a relative change below 1e-9 costs nothing in
+/// accuracy, and absorbs the rounding of `Ts` computed from logged times), and
+/// `|t − (t_last + h_last)| ≤ 1e-9 h + 8 ε |t|` (rounding of accumulated times).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StepGrid {
+    pub next_t: f64,
+    pub h: f64,
+}
+
+impl StepGrid {
+    /// Whether a step `(t, h)` continues this grid.
+    pub fn continues(&self, t: f64, h: f64) -> bool {
+        (h - self.h).abs() <= 1e-9 * self.h.abs()
+            && (t - self.next_t).abs() <= 1e-9 * h.abs() + 8.0 * f64::EPSILON * t.abs()
+    }
+}
