@@ -577,3 +577,63 @@ fn the_variants_are_registered_by_name() {
     let err = schemes::by_name("abm5").err().unwrap().to_string();
     assert!(err.contains("abm4-cont"), "{err}");
 }
+
+/// Milne's device: on `y' = e^t` the stored rates are exact whatever the state, so the true
+/// local error of a step is `(ψ_{n+1} − ψ_n) − (e^{t+h} − e^t)`; the estimate
+/// `(19/270)|ψ_C − ψ_P|` must match its size.
+#[test]
+fn milne_estimate_matches_the_local_error() {
+    let mut sys = FnSystem::new(1, |t: f64, _: &[f64], out: &mut [f64]| {
+        out[0] = t.exp();
+        Ok(())
+    });
+    let mut abm = Abm4::new();
+    abm.prepare(1);
+    let h = 0.02;
+    let mut y = [1.0];
+    for n in 0..10 {
+        let t = n as f64 * h;
+        let before = y[0];
+        abm.step(&mut sys, t, h, &mut y).unwrap();
+        if n >= 3 {
+            let local = (y[0] - before) - ((t + h).exp() - t.exp());
+            let estimate = abm.local_error_estimate().unwrap();
+            let ratio = estimate / local.abs();
+            assert!(
+                (ratio - 1.0).abs() < 0.05,
+                "step {n}: estimate {estimate:e}, local error {local:e}"
+            );
+        }
+    }
+}
+
+/// Under inputs that never change there is no jump to straddle: both policies carry the
+/// history across every boundary (bootstrapped once), give identical results, and are
+/// fourth order.
+#[test]
+fn unchanged_inputs_carry_the_history_under_both_policies() {
+    let m = motion();
+    let held = Motion {
+        inputs: vec![m.inputs[0].clone(); m.inputs.len()],
+        ..m
+    };
+    for name in ["abm4", "bdf4"] {
+        let study = |name: &str| {
+            convergence::study(
+                &held,
+                &|| schemes::by_name(name),
+                &[10, 20],
+                TwistMode::Varying,
+            )
+            .unwrap()
+        };
+        let (restarted, carried) = (study(name), study(&format!("{name}-cont")));
+        assert_eq!(restarted, carried, "{name}");
+        let order = restarted[1].order_features.unwrap();
+        println!(
+            "{name}, inputs held over 8 periods: {:.3e} px at N = 10, order {order:.2}",
+            restarted[0].error.features_px
+        );
+        assert!((order - 4.0).abs() < 0.2, "{name}: order {order}");
+    }
+}

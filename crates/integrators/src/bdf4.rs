@@ -189,10 +189,12 @@ impl Bdf4 {
         layout.check(self.dim)?;
         self.blocks.clear();
         let mut largest = 0;
-        // `blocks` has capacity `dim` and there are at most `dim` non-empty blocks.
+        // `blocks` has capacity `dim`, and there are at most `dim` non-empty blocks.
         layout.for_each_block(self.dim, |_, b| {
-            largest = largest.max(b);
-            self.blocks.push(b);
+            if b > 0 {
+                largest = largest.max(b);
+                self.blocks.push(b);
+            }
         });
         let needed = layout.storage_len(self.dim);
         if self.jacobian.len() < needed {
