@@ -250,6 +250,14 @@ fn bdf4_newton_iterations_are_few_and_counted() {
             counting.jacobians
         );
         assert_eq!(bdf.starter_substeps(), 1, "the vision system is not stiff");
+        // Not even with a single sub-step of a whole period (h = 0.5 s).
+        let mut single = Bdf4::new();
+        single.prepare(psi.len());
+        let mut probe = start.clone();
+        single
+            .step(counting.inner, 0.0, period, &mut probe)
+            .unwrap();
+        assert_eq!(single.starter_substeps(), 1, "h = Ts");
         assert!(iterations[3..].iter().all(|&k| (1..=4).contains(&k)));
         assert_eq!(
             bdf.total_iterations(),

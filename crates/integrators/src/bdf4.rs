@@ -49,8 +49,9 @@ const CONTEXT: &str = "BDF4 Newton matrix I - (12/25) h dphi/dpsi";
 /// History (states `ψ_n .. ψ_{n−3}`, a fixed-capacity [`History`]): after a (re)start the
 /// first 3 sub-steps are RK4 steps ([`Rk4::step_on`]). So that a stiff system cannot blow up
 /// in the starter, each starter step is split into `m = ⌈h ρ / 2⌉` RK4 sub-steps, `ρ` the
-/// largest `min(‖B‖∞, ‖B‖₁)` over the Jacobian's blocks at the restart (a bound of the
-/// spectral radius); on the vision systems here `m = 1`, plain RK4. The restart's Jacobian
+/// largest `min(‖B‖∞, ‖B‖₁)` over the diagonally balanced blocks `B` of the Jacobian at the
+/// restart (a bound of the spectral radius, independent of the components' units); on the
+/// vision systems here `ρ` is below 1 s⁻¹, so `m = 1`: plain RK4. The restart's Jacobian
 /// costs no evaluation of `φ` when it is analytic.
 ///
 /// The constant-step assumption is checked, never assumed: a step whose `h` differs from the
@@ -263,19 +264,7 @@ impl Bdf4 {
         let mut rho = 0.0f64;
         let mut start = 0;
         for &b in &self.blocks {
-            let block = &self.jacobian[start..start + b * b];
-            let inf = (0..b)
-                .map(|i| {
-                    block[i * b..(i + 1) * b]
-                        .iter()
-                        .map(|v| v.abs())
-                        .sum::<f64>()
-                })
-                .fold(0.0, f64::max);
-            let one = (0..b)
-                .map(|j| (0..b).map(|i| block[i * b + j].abs()).sum::<f64>())
-                .fold(0.0, f64::max);
-            rho = rho.max(inf.min(one));
+            rho = rho.max(spectral_bound(&mut self.jacobian[start..start + b * b], b));
             start += b * b;
         }
         let m = (h.abs() * rho / RK4_STABLE).ceil();
@@ -366,6 +355,37 @@ impl Bdf4 {
     }
 }
 
+/// An upper bound of the spectral radius of the `b × b` block `a` (row-major): the smaller of
+/// its `∞`- and `1`-norms after a few sweeps of Osborne's diagonal balancing, which
+/// overwrites `a` by a similar matrix. Balancing makes the bound independent of the units of
+/// the state's components (pixels against metres for a point: the raw norms would be
+/// dominated by `∂Ẋ/∂z`, two orders of magnitude above the eigenvalues).
+fn spectral_bound(a: &mut [f64], b: usize) -> f64 {
+    for _ in 0..8 {
+        for i in 0..b {
+            let (mut row, mut col) = (0.0, 0.0);
+            for j in (0..b).filter(|&j| j != i) {
+                row += a[i * b + j].abs();
+                col += a[j * b + i].abs();
+            }
+            if row > 0.0 && col > 0.0 && row.is_finite() && col.is_finite() {
+                let f = (row / col).sqrt();
+                for j in 0..b {
+                    a[i * b + j] /= f;
+                    a[j * b + i] *= f;
+                }
+            }
+        }
+    }
+    let inf = (0..b)
+        .map(|i| a[i * b..(i + 1) * b].iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let one = (0..b)
+        .map(|j| (0..b).map(|i| a[i * b + j].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    inf.min(one)
+}
+
 impl Integrator for Bdf4 {
     fn name(&self) -> &str {
         match self.policy {
@@ -452,5 +472,21 @@ impl Integrator for Bdf4 {
         self.states.push(psi);
         self.grid = Some(StepGrid { next_t: t + h, h });
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spectral_bound;
+
+    #[test]
+    fn balancing_removes_the_units_from_the_spectral_bound() {
+        // Eigenvalues ±i (|λ| = 1), raw norms 1000.
+        let mut a = [0.0, 1e3, -1e-3, 0.0];
+        let bound = spectral_bound(&mut a, 2);
+        assert!((bound - 1.0).abs() < 1e-12, "{bound}");
+        // Triangular: nothing to balance; the bound stays above |λ| = 2.
+        let mut t = [1.0, 100.0, 0.0, 2.0];
+        assert_eq!(spectral_bound(&mut t, 2), 101.0);
     }
 }
