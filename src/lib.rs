@@ -18,7 +18,7 @@
 //! | module | crate | holds |
 //! |---|---|---|
 //! | [`core`] | `vislink-core` | `Twist`, `Camera`, the `Feature` / `Kinematics` / `Integrator` traits, `Estimator` |
-//! | [`integrators`] | `vislink-integrators` | Euler, RK4 |
+//! | [`integrators`] | `vislink-integrators` | Euler, RK4, ABM4, BDF4 |
 //! | [`features`] | `vislink-features` | points with depth |
 //! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
@@ -61,7 +61,7 @@ pub use vislink_core::{
     Feature, FeatureSet, History, Integrator, Kinematics, System, Twist, TwistMode,
 };
 pub use vislink_features::Points;
-pub use vislink_integrators::{Euler, Rk4};
+pub use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
 pub use vislink_superscout::{FreeCamera, SuperScout};
 
 /// The book's chapters, compiled and run as doc-tests so that no example can rot.

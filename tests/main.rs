@@ -7,4 +7,5 @@ mod allocation;
 mod bad_input;
 mod convergence;
 mod geometry;
+mod multistep;
 mod properties;
