@@ -21,6 +21,7 @@
 //! | [`integrators`] | `vislink-integrators` | Euler, RK4 |
 //! | [`features`] | `vislink-features` | points with depth |
 //! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
+//! | [`arm`] | `vislink-arm` | a serial arm (DH parameters) with an eye-in-hand camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
 //! | [`sim`] | `vislink-sim` | exact world, schemes by name, convergence harness |
 //!
@@ -48,6 +49,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub use vislink_arm as arm;
 pub use vislink_closed_form as closed_form;
 pub use vislink_core as core;
 pub use vislink_features as features;
@@ -55,6 +57,7 @@ pub use vislink_integrators as integrators;
 pub use vislink_sim as sim;
 pub use vislink_superscout as robots;
 
+pub use vislink_arm::Arm;
 pub use vislink_closed_form::{ExactMotion, HeldTwist};
 pub use vislink_core::{
     Boundary, Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FeatureSet,
