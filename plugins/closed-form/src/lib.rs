@@ -1,28 +1,105 @@
 //! # vislink-closed-form
 //!
 //! Closed-form solvers, chosen by name exactly like the numerical schemes: each is an
-//! [`vislink_core::Integrator`] that moves the state by an exact rigid flow of the camera
-//! ([`vislink_core::System::flow`]), applied to the feature through
-//! [`vislink_core::Feature::displace`]. Any feature made of points (points, an ellipse's
-//! contour, a polygon for moments) can therefore be propagated by them, on any robot that
-//! gives its exact displacement.
+//! [`Integrator`] that moves the state by an exact rigid flow of the camera
+//! ([`System::flow`]), applied to the feature through
+//! [`Feature::displace`](vislink_core::Feature::displace). The estimator, the simulator and
+//! the command line drive them like any scheme (`N` sub-steps per control period).
 //!
 //! - [`HeldTwist`] (`held-twist`): the twist at the start of each sub-step held over the
 //!   sub-step, through the SE(3) exponential (the paper's Algorithm 3, "analytic, v_c
-//!   constant"; MATH.md §3.5). First order in `h` when the twist varies.
-//! - [`ExactMotion`] (`exact`): the robot's exact displacement under its held inputs (the
-//!   paper's "analytic, v_c variable" solution, MATH.md §3.3, for every robot that
-//!   implements [`vislink_core::Kinematics::displacement`]).
+//!   constant"; MATH.md §3.5). Exact when the twist is constant over the period (a free
+//!   camera; the Super-Scout with `ϖ = 0`), first order in `h = Ts/N` otherwise.
+//! - [`ExactMotion`] (`exact`): the robot's exact camera displacement under its held inputs
+//!   ([`Kinematics::displacement`](vislink_core::Kinematics::displacement): the
+//!   Super-Scout's arc and pan, MATH.md §3.3; the free camera's exponential; an arm's
+//!   forward kinematics at `q + q_dot τ`). The paper's "analytic, v_c variable" solution,
+//!   for every robot that gives its displacement, exact at every sub-step.
+//!
+//! ## Which features they propagate
+//!
+//! Any feature that implements [`Feature::displace`](vislink_core::Feature::displace):
+//! moving the state under a rigid motion of the camera. Features made of points (an
+//! ellipse's contour, a polygon for image moments) implement it by keeping their points'
+//! `(X, Y, z)` in their state and delegating to `vislink_features::Points::displace`; a
+//! feature that cannot (no exact motion known) keeps the default, and both solvers then
+//! fail with [`CoreError::Unsupported`] naming it, instead of returning a wrong number. A
+//! robot without [`Kinematics::displacement`](vislink_core::Kinematics::displacement) is
+//! refused by `exact` the same way (`held-twist` only needs its twist).
+//!
+//! Neither solver keeps a buffer or a history: a step allocates nothing.
 
 use vislink_core::{CoreError, Flow, Integrator, System};
 
-/// The held-twist closed form (`held-twist`): `ψ_{n+1}` is `ψ_n` moved rigidly by
-/// `exp(h ξ^(v_c(t_n)))` (MATH.md §3.5; the paper's Algorithm 3).
+/// The held-twist closed form (`held-twist`): over each sub-step `[t_n, t_n + h]` the
+/// camera twist `v_c(t_n)` is held, and the state is moved rigidly by the camera
+/// displacement `exp(h ξ^(v_c(t_n)))` (MATH.md §3.5; the paper's Algorithm 3, whose printed
+/// case formulas §3.5 replaces). Each point then moves as `p_new = Rᵀ (p_old − t)`.
+///
+/// - The SE(3) exponential ([`vislink_core::se3_exp`]) switches its coefficients to their
+///   Taylor series below [`vislink_core::SMALL_ANGLE`], so tiny and zero rotations are
+///   exact to rounding; with `Ω = 0` this is the pure-translation closed form
+///   `X = (X_n z_n − f Vx h)/z`, `Y = (Y_n z_n − f Vy h)/z`, `z = z_n − Vz h`.
+/// - With [`TwistMode::Varying`](vislink_core::TwistMode) (the default) the twist is
+///   re-evaluated at every sub-step from the advanced configuration: the error is first
+///   order in `h` when the twist varies within the period (the Super-Scout with `ϖ ≠ 0`) and
+///   zero when it does not. With [`TwistMode::Constant`](vislink_core::TwistMode) the result
+///   is the exact flow of the held-period model, `exp(Ts ξ^(v_c(t_k)))`, for any `N`.
+///
+/// ```
+/// use vislink_core::{Camera, Estimator, EstimatorConfig};
+/// use vislink_features::Points;
+/// use vislink_superscout::FreeCamera;
+/// use vislink_closed_form::HeldTwist;
+///
+/// // A point 100 px right of the centre, 4 m ahead; the camera slides right at 0.2 m/s
+/// // and forward at 0.5 m/s for 1 s (pure translation, MATH.md §3.5 case 2).
+/// let f = 800.0;
+/// let mut estimator = Estimator::new(
+///     Box::new(Points::new(Camera::new(f)?, 1)),
+///     Box::new(FreeCamera),
+///     Box::new(HeldTwist),
+///     EstimatorConfig::default(),
+/// )?;
+/// estimator.initialize(0.0, &[100.0, 0.0, 4.0], &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])?;
+/// estimator.predict(&[0.2, 0.0, 0.5, 0.0, 0.0, 0.0], 1.0)?;
+/// let z = 4.0 - 0.5;
+/// let x = (100.0 * 4.0 - f * 0.2) / z;
+/// assert!((estimator.state()[0] - x).abs() < 1e-12 && (estimator.state()[2] - z).abs() < 1e-14);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
 #[derive(Debug, Clone, Copy, Default)]
 pub struct HeldTwist;
 
-/// The exact-motion closed form (`exact`): `ψ_{n+1}` is `ψ_n` moved rigidly by the robot's
-/// exact camera displacement over `[t_n, t_n + h]` under the held inputs (MATH.md §3.3).
+/// The exact-motion closed form (`exact`): over each sub-step `[t_n, t_n + h]` the state is
+/// moved rigidly by the robot's exact camera displacement under the held inputs,
+/// `D = T_wc(q(t_n))⁻¹ T_wc(q(t_n + h))` from
+/// [`Kinematics::displacement`](vislink_core::Kinematics::displacement) at the configuration
+/// advanced to `t_n` (MATH.md §3.3). The result is exact at every sub-step instant (the
+/// sub-steps only serve observers, e.g. `Estimator::predict_observed`), for any twist mode:
+/// this solver follows the robot's true motion, not a held-twist model.
+///
+/// ```
+/// use vislink_core::{Camera, Estimator, EstimatorConfig};
+/// use vislink_features::Points;
+/// use vislink_superscout::SuperScout;
+/// use vislink_closed_form::ExactMotion;
+///
+/// // The Super-Scout's camera looks straight ahead (pan 0) at a point 5 m away on its
+/// // axis; the cart drives straight at 0.4 m/s for 2 s (ω = ϖ = 0): the depth falls by
+/// // 0.8 m and the point stays on the axis.
+/// let mut estimator = Estimator::new(
+///     Box::new(Points::new(Camera::new(800.0)?, 1)),
+///     Box::new(SuperScout::new(0.1, 0.05, 0.0, 0.5)?),
+///     Box::new(ExactMotion),
+///     EstimatorConfig { substeps: 1, ..EstimatorConfig::default() },
+/// )?;
+/// estimator.initialize(0.0, &[0.0, 0.0, 5.0], &[0.0, 0.0, 0.0, 0.0])?;
+/// estimator.predict(&[0.4, 0.0, 0.0], 2.0)?;
+/// let s = estimator.state();
+/// assert!(s[0].abs() < 1e-12 && (s[2] - 4.2).abs() < 1e-14);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ExactMotion;
 
@@ -31,8 +108,10 @@ impl Integrator for HeldTwist {
         "held-twist"
     }
 
+    /// 1: first order in the sub-step when the twist varies within the period (MATH.md
+    /// §3.5, §7.4); exact when it does not.
     fn order(&self) -> Option<u32> {
-        None
+        Some(1)
     }
 
     fn prepare(&mut self, _dim: usize) {}
@@ -55,6 +134,7 @@ impl Integrator for ExactMotion {
         "exact"
     }
 
+    /// `None`: exact, no truncation error in the sub-step.
     fn order(&self) -> Option<u32> {
         None
     }
