@@ -229,3 +229,71 @@ pub fn strong_superscout_motion() -> Result<Motion, SimError> {
         period: 0.5,
     })
 }
+
+/// A long blackout for the exact solvers (MATH.md §9: "over a blackout of hundreds of control
+/// periods"): the Super-Scout of [`strong_superscout_motion`] for 200 periods of
+/// `Ts = 0.1` s (20 s), looking at 8 landmarks 5 to 8 m ahead (`f = 800` px, 640×480).
+///
+/// The inputs are varied and deterministic: the cart drives back and forth
+/// (`v` a sum of two sines, up to 0.75 m/s) while turning (`ω` a sine plus a pull of the
+/// heading back towards 0), and the pan platform keeps the camera heading `φ = θ + ϑ` near
+/// the landmarks while sweeping (`ϖ = −ω − 0.2 φ_k/Ts + 0.4 sin(..)`), computed from the
+/// exact configuration at each `t_k`. Special periods recur: `ω = 0` (a straight line) every
+/// 7th period, `ω + ϖ = 0` (camera heading frozen while the base turns) every 5th, `ϖ = 0`
+/// (constant twist) every 11th, `v = 0` (turning in place) every 13th. Every landmark
+/// stays in front of the camera throughout (the truth would fail otherwise).
+///
+/// # Errors
+/// Never in practice (the parameters are valid); typed for uniformity.
+pub fn long_superscout_motion() -> Result<Motion, SimError> {
+    use std::f64::consts::TAU;
+    let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;
+    let camera = Camera::new(800.0)?
+        .with_principal_point(320.0, 240.0)?
+        .with_image_size(640.0, 480.0)?;
+    let landmarks = vec![
+        Point3::new(6.0, 0.8, 0.9),
+        Point3::new(6.5, -0.6, 0.2),
+        Point3::new(5.5, 0.1, 0.6),
+        Point3::new(7.0, 1.2, 0.4),
+        Point3::new(6.2, -1.1, 0.8),
+        Point3::new(5.8, 0.4, 0.1),
+        Point3::new(8.0, -0.2, 0.7),
+        Point3::new(7.4, 0.6, 0.3),
+    ];
+    let period = 0.1;
+    let start = [0.0, 0.0, 0.0, 0.0];
+    let mut q = start;
+    let mut inputs = Vec::with_capacity(200);
+    for k in 0..200usize {
+        let t = k as f64 * period;
+        let mut v = 0.6 * (TAU * t / 5.0).sin() + 0.15 * (TAU * t / 1.7).cos();
+        let mut omega = 0.5 * (TAU * t / 3.1).sin() - 0.8 * q[2];
+        if k % 7 == 3 {
+            omega = 0.0;
+        }
+        if k % 13 == 9 {
+            v = 0.0;
+        }
+        let phi = q[2] + q[3];
+        let mut varpi = -omega - 0.2 * phi / period + 0.4 * (TAU * t / 2.3).sin();
+        if k % 5 == 1 {
+            varpi = -omega;
+        }
+        if k % 11 == 6 {
+            varpi = 0.0;
+        }
+        let u = [v, omega, varpi];
+        let mut next = [0.0; 4];
+        robot.advance(&q, &u, period, &mut next)?;
+        q = next;
+        inputs.push(u.to_vec());
+    }
+    Ok(Motion {
+        kinematics: Arc::new(robot),
+        world: World { camera, landmarks },
+        start: start.to_vec(),
+        inputs,
+        period,
+    })
+}
