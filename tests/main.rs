@@ -4,6 +4,8 @@
 mod support;
 
 mod allocation;
+mod arm;
 mod bad_input;
+mod closed_form;
 mod convergence;
 mod geometry;
