@@ -131,32 +131,33 @@ fn ur5_table_at_zero_is_the_stretched_arm() {
 }
 
 /// An arm motion: the UR5-like arm from a bent configuration whose camera sees 6 landmarks
-/// 0.8 to 1.5 m away, 8 periods of `Ts = 0.5` s of strong joint velocities (up to
-/// 0.8 rad/s; one period turns only the last joint, one only the first).
+/// 0.8 to 1.5 m away, 8 periods of `Ts = 0.5` s of joint velocities up to 0.48 rad/s
+/// changing direction every period (one period turns only the last joint, one only the
+/// first).
 fn arm_motion() -> Motion {
     let arm = Arm::ur5_like();
     let start = vec![0.2, -1.3, 1.6, -1.9, -1.57, 0.1];
     let camera_pose = arm.camera_pose(&start).unwrap();
     let landmarks = [
-        (-0.3, -0.2, 1.2),
-        (0.25, 0.15, 1.0),
-        (0.0, 0.3, 1.5),
-        (-0.2, 0.25, 0.9),
-        (0.35, -0.25, 1.4),
-        (0.05, -0.05, 0.8),
+        (-0.15, -0.1, 1.2),
+        (0.12, 0.08, 1.0),
+        (0.0, 0.15, 1.5),
+        (-0.1, 0.12, 0.9),
+        (0.18, -0.12, 1.4),
+        (0.03, -0.03, 0.8),
     ]
     .iter()
     .map(|&(x, y, z)| camera_pose * Point3::new(x, y, z))
     .collect();
     let inputs = [
-        [0.3, -0.2, 0.25, 0.4, -0.3, 0.5],
-        [-0.2, 0.3, -0.35, -0.2, 0.4, -0.6],
-        [0.1, -0.1, 0.2, 0.5, 0.2, 0.3],
-        [-0.25, 0.15, -0.1, -0.45, -0.3, -0.4],
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.8],
-        [0.2, 0.25, -0.3, 0.1, -0.2, -0.5],
-        [-0.15, -0.3, 0.3, -0.3, 0.25, 0.2],
-        [0.3, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.18, -0.12, 0.15, 0.24, -0.18, 0.3],
+        [-0.12, 0.18, -0.21, -0.12, 0.24, -0.36],
+        [0.06, -0.06, 0.12, 0.3, 0.12, 0.18],
+        [-0.15, 0.09, -0.06, -0.27, -0.18, -0.24],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.48],
+        [0.12, 0.15, -0.18, 0.06, -0.12, -0.3],
+        [-0.09, -0.18, 0.18, -0.18, 0.15, 0.12],
+        [0.18, 0.0, 0.0, 0.0, 0.0, 0.0],
     ];
     Motion {
         kinematics: Arc::new(arm),
@@ -182,6 +183,9 @@ fn exact_solver_is_exact_on_an_arm_motion() {
         .flat_map(|s| s.chunks_exact(3).map(|p| p[0].abs().max(p[1].abs())))
         .fold(0.0, f64::max);
     println!("arm motion: widest image coordinate {widest:.1} px");
+    // In front of the camera (the truth checks it) and near the view: |x/z| and |y/z| stay
+    // below 0.5 at every control instant.
+    assert!(widest < 400.0, "{widest} px");
     for n in [1, 10] {
         let mut est = points_estimator(&m, "exact", n);
         let (periods, subs) = blackout_errors(&m, &mut est, n, false);

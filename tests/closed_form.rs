@@ -698,3 +698,48 @@ fn exact_solver_refuses_a_robot_without_displacement() {
         1.0,
     );
 }
+
+/// The twist mode: `exact` follows the robot's true motion whatever the mode, while
+/// `held-twist` with the twist held for the period (`TwistMode::Constant`) is the exact flow
+/// of that model, `exp(Ts ξ^(v_c(t_k)))`, whatever the number of sub-steps.
+#[test]
+fn closed_forms_under_a_twist_held_for_the_period() {
+    let m = convergence::strong_superscout_motion().unwrap();
+    let exact = convergence::run(
+        &m,
+        schemes::by_name("exact").unwrap(),
+        5,
+        TwistMode::Constant,
+    )
+    .unwrap();
+    assert!(
+        exact.features_px < 1e-9 && exact.depth_m < 1e-12,
+        "{exact:?}"
+    );
+    let truth = convergence::truth(&m).unwrap();
+    let held = |n: usize| {
+        let mut e = estimator(
+            Box::new(Points::new(m.world.camera, m.world.landmarks.len())),
+            Box::new(m.kinematics.clone()),
+            "held-twist",
+            n,
+            TwistMode::Constant,
+        );
+        e.initialize(0.0, &truth[0], &m.start).unwrap();
+        m.inputs
+            .iter()
+            .map(|u| {
+                e.predict(u, m.period).unwrap();
+                e.state().to_vec()
+            })
+            .collect::<Vec<_>>()
+    };
+    let (one, seven) = (held(1), held(7));
+    let mut modelling: f64 = 0.0;
+    for ((a, b), t) in one.iter().zip(&seven).zip(&truth[1..]) {
+        assert_close("held-twist (Constant), N = 1 vs 7", a, b, 1e-12, 1.0);
+        modelling = modelling.max(convergence::state_error(t, a).features_px);
+    }
+    println!("held-twist (Constant): modelling error {modelling:.3e} px at any N");
+    assert!(modelling > 1.0);
+}
