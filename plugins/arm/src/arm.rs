@@ -133,7 +133,10 @@ impl DhJoint {
 /// displacement is the forward kinematics `T_wc(q)⁻¹ T_wc(q + q_dot τ)` (the `exact` solver's
 /// input; the base pose cancels).
 ///
-/// Every method works in place on the stored chain: nothing allocates after construction.
+/// [`jacobian`](Kinematics::jacobian), [`twist`](Kinematics::twist),
+/// [`advance`](Kinematics::advance), [`camera_pose`](Kinematics::camera_pose) and
+/// [`displacement`](Kinematics::displacement) work in place on the stored chain and
+/// allocate nothing.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arm {
     name: String,

@@ -21,8 +21,8 @@
 //!
 //! let arm = Arm::ur5_like();
 //! assert_eq!((arm.configuration_dim(), arm.input_dim()), (6, 6));
-//! // Only the last joint turns: the camera spins about the flange axis, which is its own
-//! // optical axis here, at 0.5 rad/s.
+//! // Only the last joint turns: the camera spins at 0.5 rad/s about the flange axis, which
+//! // is parallel to its optical axis here.
 //! let q = [0.0, -1.2, 1.5, -1.8, -1.57, 0.3];
 //! let twist = arm.twist(&q, &[0.0, 0.0, 0.0, 0.0, 0.0, 0.5])?;
 //! assert!((twist.angular.z - 0.5).abs() < 1e-12);
