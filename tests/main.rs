@@ -4,7 +4,9 @@
 mod support;
 
 mod allocation;
+mod arm;
 mod bad_input;
+mod closed_form;
 mod convergence;
 mod geometry;
 mod multistep;
