@@ -292,12 +292,15 @@ fn held_twist_is_accurate_across_the_series_switch() {
     let tau = 0.5;
     let mut worst: f64 = 0.0;
     for theta in [
+        2e-4,
+        1e-3 * (1.0 - 1e-9),
+        1e-3 * (1.0 + 1e-9),
+        3e-3,
         0.2 * SMALL_ANGLE,
         0.9 * SMALL_ANGLE,
         SMALL_ANGLE * (1.0 - 1e-9),
         SMALL_ANGLE * (1.0 + 1e-9),
         1.1 * SMALL_ANGLE,
-        5.0 * SMALL_ANGLE,
     ] {
         let twist = vislink::Twist::new(v, axis * (theta / tau));
         let mut est = estimator(

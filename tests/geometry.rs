@@ -183,3 +183,36 @@ proptest! {
         assert_close("free camera pose", a.coords.as_slice(), b.coords.as_slice(), 1e-12, 1.0);
     }
 }
+
+/// The SE(3) exponential's coefficients are accurate to rounding at every angle, including
+/// across the switch between series and closed form: against their Taylor series summed to
+/// 30 terms (no cancellation for θ ≤ 2, so an independent reference).
+#[test]
+fn exponential_coefficients_are_accurate_at_every_angle() {
+    let series = |theta: f64, offset: i32| {
+        // Σ (−1)^k θ^(2k) / (2k + offset)!
+        let mut sum = 0.0;
+        for k in (0..30).rev() {
+            let mut fact = 1.0;
+            for i in 1..=(2 * k + offset) {
+                fact *= i as f64;
+            }
+            sum += (-1f64).powi(k) * theta.powi(2 * k) / fact;
+        }
+        sum
+    };
+    let mut worst: f64 = 0.0;
+    for i in 0..=400 {
+        let theta = 10f64.powf(-8.0 + 8.3 * i as f64 / 400.0);
+        let (a, b, c) = vislink::core::exp_coefficients(theta);
+        for (got, want) in [
+            (a, series(theta, 1)),
+            (b, series(theta, 2)),
+            (c, series(theta, 3)),
+        ] {
+            worst = worst.max(((got - want) / want).abs());
+        }
+    }
+    println!("worst relative error of the exponential's coefficients: {worst:e}");
+    assert!(worst < 1e-14, "{worst:e}");
+}

@@ -3,8 +3,9 @@
 use crate::Twist;
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
-/// Below this rotation angle (rad) the coefficients of [`se3_exp`] use their Taylor series.
-pub const SMALL_ANGLE: f64 = 1e-3;
+/// Below this rotation angle (rad), `(θ − sin θ)/θ³` is evaluated by its Taylor series
+/// (whose closed form cancels: it would lose `ε/(θ²/6)` relative accuracy).
+pub const SMALL_ANGLE: f64 = 0.5;
 
 /// The displacement of a camera that moves with the constant body twist `twist` for `tau`
 /// seconds: `exp(τ ξ^)`, with `ξ^ = [[ [Ω]×, V ], [0, 0]]` (MATH.md §3.5).
@@ -15,9 +16,9 @@ pub const SMALL_ANGLE: f64 = 1e-3;
 ///
 /// With `W = τ [Ω]×` and `θ = τ |Ω|`:
 /// `R = I + (sin θ/θ) W + ((1 − cos θ)/θ²) W²`,
-/// `t = (I + ((1 − cos θ)/θ²) W + ((θ − sin θ)/θ³) W²) τ V`;
-/// below [`SMALL_ANGLE`] the three coefficients are evaluated by their series, so the map is
-/// accurate to rounding for every angle, including 0. Valid for negative `tau`.
+/// `t = (I + ((1 − cos θ)/θ²) W + ((θ − sin θ)/θ³) W²) τ V`.
+/// The coefficients are evaluated without cancellation at every angle, including 0
+/// ([`exp_coefficients`]). Valid for negative `tau`.
 pub fn se3_exp(twist: &Twist, tau: f64) -> Isometry3<f64> {
     let w = twist.angular * tau;
     let theta = w.norm();
@@ -31,23 +32,36 @@ pub fn se3_exp(twist: &Twist, tau: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(t), rotation)
 }
 
-/// `(sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³)`, by series for `θ <` [`SMALL_ANGLE`].
+/// `(sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³)`, each accurate to rounding for every `θ ≥ 0`:
+/// `sin θ/θ` by [`sinc`]; `(1 − cos θ)/θ² = ½ sinc(θ/2)²` (no cancellation); and
+/// `(θ − sin θ)/θ³ = Σ_k (−1)^k θ^(2k)/(2k + 3)!` summed to `k = 6` below [`SMALL_ANGLE`] (the
+/// next term is below 1e-18 there, and the closed form above it loses at most `6ε/θ²`).
 pub fn exp_coefficients(theta: f64) -> (f64, f64, f64) {
-    if theta < SMALL_ANGLE {
+    let half = sinc(0.5 * theta);
+    let c = if theta < SMALL_ANGLE {
+        // Horner on θ², with the factorials (2k + 3)!, k = 0..6 (exact in f64).
+        const FACTORIALS: [f64; 7] = [
+            6.0,
+            120.0,
+            5040.0,
+            362_880.0,
+            39_916_800.0,
+            6_227_020_800.0,
+            1_307_674_368_000.0,
+        ];
         let t2 = theta * theta;
-        (
-            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
-            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
-            1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
-        )
+        FACTORIALS
+            .iter()
+            .enumerate()
+            .rev()
+            .fold(0.0, |sum, (k, f)| {
+                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                sum * t2 + sign / f
+            })
     } else {
-        let (s, c) = theta.sin_cos();
-        (
-            s / theta,
-            (1.0 - c) / (theta * theta),
-            (theta - s) / (theta * theta * theta),
-        )
-    }
+        (theta - theta.sin()) / (theta * theta * theta)
+    };
+    (sinc(theta), 0.5 * half * half, c)
 }
 
 /// `sin(u)/u`, by its series `1 − u²/6 + u⁴/120` for `|u| < 1e-4` (MATH.md §3.1).
