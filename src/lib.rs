@@ -19,7 +19,7 @@
 //! |---|---|---|
 //! | [`core`] | `vislink-core` | `Twist`, `Camera`, the `Feature` / `Kinematics` / `Integrator` traits, `Estimator` |
 //! | [`integrators`] | `vislink-integrators` | Euler, RK4 |
-//! | [`features`] | `vislink-features` | points with depth |
+//! | [`features`] | `vislink-features` | points with depth, plane, ellipse, line, moments, 3D points |
 //! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
 //! | [`sim`] | `vislink-sim` | exact world, schemes by name, convergence harness |
@@ -61,6 +61,10 @@ pub use vislink_core::{
     History, Integrator, Kinematics, System, Twist, TwistMode,
 };
 pub use vislink_features::Points;
+pub use vislink_features::{
+    CameraPoints, EllipseCentred, EllipseQuadric, FeatureError, ImageMoments, PlanarEllipse,
+    PlanarLine, Plane, PlaneDynamics, PlaneFit, Polygon, PolygonMoments,
+};
 pub use vislink_integrators::{Euler, Rk4};
 pub use vislink_superscout::{FreeCamera, SuperScout};
 

@@ -79,6 +79,21 @@ pub enum CoreError {
         /// The convergence tolerance.
         tolerance: f64,
     },
+    /// A least-squares fit that a feature needs (e.g. the plane `1/z = A X + B Y + C`
+    /// identified from its points, MATH.md §4.2) is degenerate: too few points (reported with
+    /// an infinite condition number), image points collinear, or a condition number
+    /// `σ_max/σ_min` above the configured threshold.
+    #[error(
+        "{what}: ill-conditioned fit (condition number {condition:e}, threshold {threshold:e})"
+    )]
+    IllConditioned {
+        /// The fit and the feature (e.g. "plane fit of planar-ellipse(6)").
+        what: &'static str,
+        /// `σ_max/σ_min` of the fit's (scaled) design matrix; infinite if rank-deficient.
+        condition: f64,
+        /// The largest condition number the fit accepts.
+        threshold: f64,
+    },
     /// A small dense linear system is singular.
     #[error("singular {size}x{size} linear system ({context})")]
     Singular {

@@ -5,7 +5,32 @@
 //!
 //! - [`Points`]: `n` image points with their depths, state `(X_1, Y_1, z_1, ..., X_n, Y_n,
 //!   z_n)` in pixels and metres (MATH.md §1; the paper's §2.1.1).
+//! - [`plane`]: the planar depth model `1/z = A X + B Y + C` ([`Plane`]), its least-squares
+//!   identification from points ([`PlaneFit`]) and its dynamics ([`PlaneDynamics`],
+//!   MATH.md §4).
+//! - [`ellipse`]: ellipses in the paper's quadric form ([`EllipseQuadric`], rates 5.2) and in
+//!   ViSP's centre + centred moments form ([`EllipseCentred`]); the paper's Algorithm 1
+//!   ([`PlanarEllipse`], MATH.md §5).
+//! - [`line`]: image lines `(ρ, θ)` with the plane that holds them ([`PlanarLine`]).
+//! - [`moments`]: exact polygon moments ([`Polygon`]), moment rates, and the paper's
+//!   Algorithm 2 ([`PolygonMoments`], MATH.md §6).
+//! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).
+//!
+//! One error type, [`FeatureError`], converts into [`vislink_core::CoreError`].
 
+pub mod ellipse;
+mod error;
+pub mod line;
+mod lstsq;
+pub mod moments;
+pub mod plane;
+pub mod point3d;
 mod points;
 
+pub use ellipse::{EllipseCentred, EllipsePlane, EllipseQuadric, PlanarEllipse};
+pub use error::FeatureError;
+pub use line::{PlanarLine, image_line, line_interaction};
+pub use moments::{ImageMoments, Polygon, PolygonMoments};
+pub use plane::{Plane, PlaneDynamics, PlaneEstimate, PlaneFit};
+pub use point3d::CameraPoints;
 pub use points::Points;

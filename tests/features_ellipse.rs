@@ -1,0 +1,253 @@
+//! Ellipses (MATH.md §5): the rates (5.2) in the quadric form, the centred-moment form of
+//! ViSP, their conversions, the exact displacement through the conic, and the paper's
+//! Algorithm 1 feature, all against the exact image of a 3D ellipse under exact rigid motion.
+
+use crate::features_plane::{plane_frame, plane_through};
+use crate::support::{self, assert_close, matrix_exponential_motion};
+use nalgebra::{Matrix3, Point3, Vector3};
+use proptest::prelude::*;
+use vislink::features::{EllipsePlane, EllipseQuadric};
+use vislink::{Camera, Feature, ImageMoments, PlanarEllipse, Plane, PlaneFit, Polygon, Twist};
+
+const F: f64 = 800.0;
+const STEP: f64 = 1e-5;
+const POINTS: usize = 5;
+
+/// A 3D ellipse: centre, in-plane unit axes, radii (camera frame, metres).
+#[derive(Debug, Clone, Copy)]
+pub struct Ellipse3 {
+    pub centre: Point3<f64>,
+    pub u: Vector3<f64>,
+    pub w: Vector3<f64>,
+    pub r1: f64,
+    pub r2: f64,
+}
+
+impl Ellipse3 {
+    /// The same ellipse seen after the camera moved `tau` seconds with `twist`.
+    pub fn moved(&self, twist: &Twist, tau: f64) -> Ellipse3 {
+        let motion = matrix_exponential_motion(twist, tau);
+        let at = |p: Point3<f64>| motion.inverse_transform_point(&p);
+        let c = at(self.centre);
+        Ellipse3 {
+            centre: c,
+            u: at(self.centre + self.u) - c,
+            w: at(self.centre + self.w) - c,
+            ..*self
+        }
+    }
+
+    /// The point at parameter `t`.
+    pub fn point(&self, t: f64) -> Point3<f64> {
+        self.centre + self.u * (self.r1 * t.cos()) + self.w * (self.r2 * t.sin())
+    }
+
+    /// The exact image conic `Q = G⁻ᵀ diag(1/r1², 1/r2², −1) G⁻¹`, `G = K [u, w, c]`
+    /// (MATH.md §5.2), normalized to `Q11 = 1`, as `E`.
+    pub fn image(&self) -> [f64; 5] {
+        let k = Matrix3::from_diagonal(&Vector3::new(F, F, 1.0));
+        let g = k * Matrix3::from_columns(&[self.u, self.w, self.centre.coords]);
+        let gi = g.try_inverse().unwrap();
+        let d = Matrix3::from_diagonal(&Vector3::new(
+            1.0 / (self.r1 * self.r1),
+            1.0 / (self.r2 * self.r2),
+            -1.0,
+        ));
+        let q = gi.transpose() * d * gi;
+        EllipseQuadric::from_matrix(&q).unwrap().e
+    }
+
+    /// The plane holding the ellipse.
+    pub fn plane(&self) -> Plane {
+        Plane::from_vector(&plane_through([
+            self.centre,
+            self.centre + self.u,
+            self.centre + self.w,
+        ]))
+    }
+
+    /// The Algorithm 1 state: `E` then `POINTS` contour points with depth.
+    pub fn state(&self, count: usize) -> Vec<f64> {
+        let mut s = self.image().to_vec();
+        for k in 0..count {
+            let p = self.point(0.3 + k as f64 * std::f64::consts::TAU / count as f64);
+            s.extend([F * p.x / p.z, F * p.y / p.z, p.z]);
+        }
+        s
+    }
+}
+
+/// A random 3D ellipse entirely in front of the camera (0.3 m at least).
+pub fn ellipse3() -> impl Strategy<Value = Ellipse3> {
+    (plane_frame(), 0.05..0.6f64, 0.05..0.6f64).prop_filter_map(
+        "ellipse crosses the camera plane",
+        |((centre, u, w), r1, r2)| {
+            let e = Ellipse3 {
+                centre,
+                u,
+                w,
+                r1,
+                r2,
+            };
+            let reach = (r1 * u.z).hypot(r2 * w.z);
+            (centre.z - reach > 0.3).then_some(e)
+        },
+    )
+}
+
+/// Central differences with a small step: the conic's coefficients of a small, off-centre
+/// image ellipse vary fast (E5 ~ 1e4 px²), so the step 1e-4 leaves a truncation error of
+/// ~1e-6; 1e-5 leaves ~1e-8, and rounding stays ~1e-10 (relative).
+fn fd(f: impl Fn(f64) -> Vec<f64>) -> Vec<f64> {
+    let (p, m) = (f(STEP), f(-STEP));
+    p.iter()
+        .zip(&m)
+        .map(|(a, b)| (a - b) / (2.0 * STEP))
+        .collect()
+}
+
+fn unit(j: usize) -> Twist {
+    let mut u = [0.0; 6];
+    u[j] = 1.0;
+    Twist::from_array(u)
+}
+
+proptest! {
+    #![proptest_config(support::config(1000))]
+
+    /// The rate (5.2) of the quadric form equals central differences of the exact image
+    /// conic of the moved 3D ellipse.
+    #[test]
+    fn quadric_rate_matches_exact_conic(e in ellipse3(), twist in support::twist()) {
+        let ellipse = EllipseQuadric::new(e.image());
+        let rate = ellipse.rate(&e.plane(), F, &twist);
+        let exact = fd(|tau| e.moved(&twist, tau).image().to_vec());
+        assert_close("E rate", &rate, &exact, 1e-6, 1e-9);
+    }
+
+    /// Algorithm 1's full interaction matrix (ellipse rows with the plane fitted from the
+    /// points, and the points rows) equals the exact motion of the ellipse and its points,
+    /// column by column.
+    #[test]
+    fn algorithm1_interaction_matches_exact_motion(e in ellipse3()) {
+        let feature = PlanarEllipse::with_points(Camera::new(F).unwrap(), POINTS, PlaneFit::default());
+        let state = e.state(POINTS);
+        let mut l = vec![0.0; 6 * feature.dim()];
+        feature.interaction(&state, &mut l).unwrap();
+        for j in 0..6 {
+            let exact = fd(|tau| e.moved(&unit(j), tau).state(POINTS));
+            let column: Vec<f64> = (0..feature.dim()).map(|r| l[6 * r + j]).collect();
+            assert_close(&format!("L_E column {j}"), &column[..5], &exact[..5], 1e-6, 1e-9);
+            assert_close(&format!("points column {j}"), &column[5..], &exact[5..], 1e-6, 1e-9);
+        }
+    }
+
+    /// The variant with the plane propagated by (4.3): its interaction matrix too.
+    #[test]
+    fn propagated_plane_interaction_matches_exact_motion(e in ellipse3()) {
+        let feature = PlanarEllipse::with_propagated_plane(Camera::new(F).unwrap());
+        let state_of = |e: &Ellipse3| {
+            let p = e.plane();
+            let mut s = e.image().to_vec();
+            s.extend([p.a, p.b, p.c]);
+            s
+        };
+        let mut l = vec![0.0; 48];
+        feature.interaction(&state_of(&e), &mut l).unwrap();
+        for j in 0..6 {
+            let exact = fd(|tau| state_of(&e.moved(&unit(j), tau)));
+            let column: Vec<f64> = (0..8).map(|r| l[6 * r + j]).collect();
+            assert_close(&format!("L_E column {j}"), &column[..5], &exact[..5], 1e-6, 1e-9);
+            assert_close(&format!("plane column {j}"), &column[5..], &exact[5..], 1e-6, 1e-9);
+        }
+    }
+
+    /// ViSP's form: the interaction matrix of (xc, yc, n20, n11, n02) (normalized) equals
+    /// central differences of the exact conic converted to that form; the conversion is
+    /// invertible.
+    #[test]
+    fn centred_form_interaction_matches_exact_conic(e in ellipse3()) {
+        let centred = |e: &Ellipse3| {
+            EllipseQuadric::new(e.image()).to_centred().unwrap().rescaled(1.0 / F)
+        };
+        let here = centred(&e);
+        let back = here.rescaled(F).to_quadric().unwrap();
+        assert_close("E -> centred -> E", &back.e, &e.image(), 1e-9, 1e-9);
+        let l = here.interaction(&e.plane());
+        for j in 0..6 {
+            let exact = fd(|tau| centred(&e.moved(&unit(j), tau)).to_array().to_vec());
+            let column: Vec<f64> = l.iter().map(|row| row[j]).collect();
+            assert_close(&format!("centred column {j}"), &column, &exact, 1e-6, 1e-9);
+        }
+    }
+
+    /// `displace` is exact: the ellipse moved through its conic (homography of the plane
+    /// fitted from the points) equals the image of the moved 3D ellipse, for finite motions.
+    #[test]
+    fn displace_moves_the_ellipse_exactly(e in ellipse3(), twist in support::twist(), tau in 0.0..0.5f64) {
+        let moved = e.moved(&twist, tau);
+        prop_assume!(moved.centre.z - moved.r1.max(moved.r2) > 0.3);
+        let feature = PlanarEllipse::with_points(Camera::new(F).unwrap(), POINTS, PlaneFit::default());
+        let mut state = e.state(POINTS);
+        let motion = matrix_exponential_motion(&twist, tau);
+        feature.displace(&mut state, &motion).unwrap();
+        assert_close("displaced E", &state[..5], &moved.image(), 1e-9, 1e-9);
+    }
+}
+
+/// The centred form agrees with the moments of a dense polygon inscribed in the image
+/// ellipse (an independent computation of the same region), and the conic through points of
+/// the image ellipse is that ellipse.
+#[test]
+fn centred_form_matches_dense_polygon_moments() {
+    let e = Ellipse3 {
+        centre: Point3::new(0.3, -0.2, 3.0),
+        u: Vector3::new(1.0, 0.2, 0.3).normalize(),
+        w: Vector3::new(-0.2, 1.0, 0.1).normalize(),
+        r1: 0.5,
+        r2: 0.3,
+    };
+    let w = e.u.cross(&e.w).cross(&e.u).normalize();
+    let e = Ellipse3 { w, ..e };
+    let centred = EllipseQuadric::new(e.image()).to_centred().unwrap();
+    // The image of the ellipse, sampled densely (as pixels).
+    let n = 20000;
+    let xy: Vec<f64> = (0..n)
+        .flat_map(|k| {
+            let p = e.point(k as f64 * std::f64::consts::TAU / n as f64);
+            [F * p.x / p.z, F * p.y / p.z]
+        })
+        .collect();
+    let m = ImageMoments::of_polygon(&Polygon::new(&xy).unwrap()).unwrap();
+    println!("centred form {centred:?}\ndense polygon {m:?}");
+    assert_close(
+        "centre and moments",
+        &centred.to_array(),
+        &[m.xg, m.yg, m.n20, m.n11, m.n02],
+        1e-6,
+        1.0,
+    );
+    assert!((centred.area() - m.area).abs() < 1e-6 * m.area);
+    // A conic through 7 points of the image.
+    let pts: Vec<(f64, f64)> = (0..7)
+        .map(|k| (xy[2 * 2857 * k], xy[2 * 2857 * k + 1]))
+        .collect();
+    let (fit, condition) = EllipseQuadric::through_points(pts.into_iter(), F, 1e10).unwrap();
+    println!("conic fit through 7 points: condition {condition:.3e}");
+    assert_close("conic through points", &fit.e, &e.image(), 1e-8, 1e-9);
+    // The plane source is visible to the user.
+    let feature = PlanarEllipse::with_points(Camera::new(F).unwrap(), 4, PlaneFit::default());
+    assert!(matches!(
+        feature.plane_source(),
+        EllipsePlane::FromPoints { count: 4, .. }
+    ));
+    // A state whose points are collinear is refused, naming the condition number.
+    let mut state = e.state(4);
+    for k in 0..4 {
+        state[5 + 3 * k] = 10.0 * k as f64;
+        state[5 + 3 * k + 1] = 5.0 * k as f64;
+    }
+    let err = feature.check_state(&state).unwrap_err();
+    println!("{err}");
+    assert!(matches!(err, vislink::CoreError::IllConditioned { .. }));
+}
