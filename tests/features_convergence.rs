@@ -4,12 +4,14 @@
 //! through `displace`; and the comparison "propagate the points, then recompute the ellipse"
 //! against "integrate the ellipse" (Algorithm 1).
 
+use crate::support::alloc_counter::count_allocations;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
-use vislink::features::{EllipseQuadric, ImageMoments};
+use vislink::features::{EllipseQuadric, ImageMoments, image_line};
 use vislink::sim::convergence::{self, Motion};
 use vislink::sim::{schemes, world::configurations};
 use vislink::{
-    Estimator, EstimatorConfig, Feature, PlanarEllipse, PlaneFit, Points, PolygonMoments, TwistMode,
+    CameraPoints, Estimator, EstimatorConfig, Feature, PlanarEllipse, PlanarLine, PlaneFit, Points,
+    PolygonMoments, TwistMode,
 };
 
 const POINTS: usize = 6;
@@ -283,4 +285,166 @@ fn algorithm2_moments_converge_at_order_four() {
         exact.0, exact.1
     );
     assert!(exact.0 < 1e-6 && exact.0 < errors[3].0);
+}
+
+/// The line `(ρ, θ)` of a horizontal edge on the circle's wall, with the wall's plane
+/// propagated by (4.3), through the same blackout: order ~4 against the exact image line.
+#[test]
+fn planar_line_converges_at_order_four() {
+    let m = motion();
+    let f = m.world.camera.focal_px();
+    let (c, frames) = (Circle::new(), frames(&m));
+    let (p0, dir) = (c.centre - c.w * 0.25, c.u);
+    let exact = |frame: &Isometry3<f64>, near: f64| {
+        let p = frame * p0;
+        let plane =
+            crate::features_plane::plane_through([p, frame * (p0 + c.u), frame * (p0 + c.w)]);
+        let (rho, theta) = image_line(&p, &(frame.rotation * dir), f, near).unwrap();
+        [rho, theta, plane.x, plane.y, plane.z]
+    };
+    let run = |scheme: &str, n: usize| {
+        let mut est = estimator(&m, Box::new(PlanarLine::new(m.world.camera)), scheme, n);
+        est.initialize(0.0, &exact(&frames[0], 0.0), &m.start)
+            .unwrap();
+        let (mut rho, mut theta) = (0.0f64, 0.0f64);
+        for (u, frame) in m.inputs.iter().zip(&frames[1..]) {
+            est.predict(u, m.period).unwrap();
+            let s = est.state();
+            let e = exact(frame, s[1]);
+            rho = rho.max((s[0] - e[0]).abs());
+            theta = theta.max((s[1] - e[1]).abs());
+        }
+        (rho, theta)
+    };
+    let substeps = [5, 10, 20, 40];
+    let errors: Vec<(f64, f64)> = substeps.iter().map(|&n| run("rk4", n)).collect();
+    for (k, (n, e)) in substeps.iter().zip(&errors).enumerate() {
+        let o = (k > 0).then(|| order(errors[k - 1].0, e.0));
+        println!(
+            "planar line, rk4, N = {n:2}: max |rho - rho~| = {:.3e} px, max |theta - theta~| = {:.3e} rad, order {o:?}",
+            e.0, e.1
+        );
+    }
+    for k in 2..substeps.len() {
+        let o = order(errors[k - 1].0, errors[k].0);
+        assert!((o - 4.0).abs() < 0.3, "order {o:.2} at N = {}", substeps[k]);
+    }
+    let exact_run = run("exact", 1);
+    println!(
+        "planar line, exact: {:.3e} px, {:.3e} rad",
+        exact_run.0, exact_run.1
+    );
+    assert!(exact_run.0 < 1e-9 && exact_run.1 < 1e-12);
+}
+
+/// The ellipse with its plane propagated by (4.3) instead of re-identified from points.
+#[test]
+fn propagated_plane_ellipse_converges_at_order_four() {
+    let m = motion();
+    let f = m.world.camera.focal_px();
+    let (circle, frames) = (Circle::new(), frames(&m));
+    let feature = PlanarEllipse::with_propagated_plane(m.world.camera);
+    let state_at = |frame: &Isometry3<f64>| {
+        let plane = crate::features_plane::plane_through([
+            frame * circle.centre,
+            frame * (circle.centre + circle.u),
+            frame * (circle.centre + circle.w),
+        ]);
+        let mut s = circle.image(frame, f).e.to_vec();
+        s.extend(plane.iter());
+        s
+    };
+    let run = |scheme: &str, n: usize| {
+        let mut est = estimator(&m, Box::new(feature), scheme, n);
+        est.initialize(0.0, &state_at(&frames[0]), &m.start)
+            .unwrap();
+        let mut worst = EllipseError {
+            e: 0.0,
+            centre_px: 0.0,
+        };
+        for (u, frame) in m.inputs.iter().zip(&frames[1..]) {
+            est.predict(u, m.period).unwrap();
+            ellipse_error(
+                &circle.image(frame, f),
+                &feature.ellipse(est.state()),
+                &mut worst,
+            );
+        }
+        worst
+    };
+    let (a, b, c) = (run("rk4", 10), run("rk4", 20), run("rk4", 40));
+    println!(
+        "ellipse + propagated plane, rk4: N = 10: {:.3e} px^2 ({:.3e} px), N = 20: {:.3e} px^2, N = 40: {:.3e} px^2, orders {:.2} {:.2}",
+        a.e,
+        a.centre_px,
+        b.e,
+        c.e,
+        order(a.e, b.e),
+        order(b.e, c.e)
+    );
+    assert!((order(b.e, c.e) - 4.0).abs() < 0.3);
+    let exact = run("exact", 1);
+    assert!(exact.centre_px < 1e-8, "{exact:?}");
+}
+
+/// The per-control-period path of every new feature allocates nothing (the plane fit runs
+/// inside every rate evaluation), nor does computing Algorithm 2's moments.
+#[test]
+fn new_features_allocate_nothing_per_period() {
+    let m = motion();
+    let f = m.world.camera.focal_px();
+    let (circle, frames) = (Circle::new(), frames(&m));
+    let contour = circle.contour(POINTS);
+    let mut ellipse_state = circle.image(&frames[0], f).e.to_vec();
+    ellipse_state.extend(points_state(&contour, &frames[0], f));
+    let hexagon_state = points_state(&hexagon(), &frames[0], f);
+    let camera_points: Vec<f64> = contour
+        .iter()
+        .flat_map(|p| (frames[0] * p).coords.iter().copied().collect::<Vec<_>>())
+        .collect();
+    let camera = m.world.camera;
+    type Make = Box<dyn Fn() -> Box<dyn Feature>>;
+    let cases: Vec<(Make, Vec<f64>)> = vec![
+        (
+            Box::new(move || {
+                Box::new(PlanarEllipse::with_points(
+                    camera,
+                    POINTS,
+                    PlaneFit::default(),
+                ))
+            }),
+            ellipse_state,
+        ),
+        (
+            Box::new(move || Box::new(PolygonMoments::new(camera, 6, PlaneFit::default()))),
+            hexagon_state.clone(),
+        ),
+        (
+            Box::new(|| Box::new(CameraPoints::new(POINTS))),
+            camera_points,
+        ),
+    ];
+    for (make, start) in &cases {
+        for scheme in ["rk4", "exact"] {
+            let name = make().name();
+            let mut est = estimator(&m, make(), scheme, 10);
+            est.initialize(0.0, start, &m.start).unwrap();
+            let (count, result) = count_allocations(|| {
+                for u in &m.inputs {
+                    est.predict(u, m.period)?;
+                }
+                Ok::<(), vislink::CoreError>(())
+            });
+            result.unwrap();
+            assert_eq!(count, 0, "{name} with {scheme} allocated {count} times");
+        }
+    }
+    let feature = PolygonMoments::new(m.world.camera, 6, PlaneFit::default());
+    let (count, result) = count_allocations(|| {
+        feature
+            .moments(&hexagon_state)
+            .and_then(|_| feature.moments_interaction(&hexagon_state))
+    });
+    result.unwrap();
+    assert_eq!(count, 0, "moments allocated {count} times");
 }

@@ -11,4 +11,5 @@ mod features_ellipse;
 mod features_line;
 mod features_moments;
 mod features_plane;
+mod features_point3d;
 mod geometry;
