@@ -251,3 +251,46 @@ fn centred_form_matches_dense_polygon_moments() {
     println!("{err}");
     assert!(matches!(err, vislink::CoreError::IllConditioned { .. }));
 }
+
+/// Conics that are not real ellipses, and states with points behind the camera, are refused.
+#[test]
+fn ellipse_refuses_bad_input() {
+    use vislink::features::FeatureError;
+    // X² − Y² + ... is a hyperbola; X² + Y² + 1 = 0 is imaginary.
+    for e in [[-1.0, 0.0, 0.0, 0.0, -1.0], [1.0, 0.0, 0.0, 0.0, 1.0]] {
+        assert!(matches!(
+            EllipseQuadric::new(e).to_centred(),
+            Err(FeatureError::NotAnEllipse { .. })
+        ));
+    }
+    assert!(
+        EllipseQuadric::from_matrix(&Matrix3::from_diagonal(&Vector3::new(0.0, 1.0, -1.0)))
+            .is_err()
+    );
+    let feature = PlanarEllipse::with_points(Camera::new(F).unwrap(), 3, PlaneFit::default());
+    let mut state = vec![1.0, 0.0, 0.0, 0.0, -100.0];
+    state.extend([-50.0, -20.0, 2.0, 60.0, -30.0, 2.5, 0.0, 70.0, 3.0]);
+    feature.check_state(&state).unwrap();
+    state[10] = -2.5;
+    assert!(matches!(
+        feature.check_state(&state),
+        Err(vislink::CoreError::NonPositiveDepth { index: 1, .. })
+    ));
+    state[10] = 2.5;
+    state[4] = 100.0;
+    assert!(matches!(
+        feature.check_state(&state),
+        Err(vislink::CoreError::InvalidParameter { .. })
+    ));
+    // Too few points for the plane.
+    let two = PlanarEllipse::with_points(Camera::new(F).unwrap(), 2, PlaneFit::default());
+    let err = two
+        .check_state(&[
+            1.0, 0.0, 0.0, 0.0, -100.0, -50.0, -20.0, 2.0, 60.0, -30.0, 2.5,
+        ])
+        .unwrap_err();
+    assert!(
+        matches!(err, vislink::CoreError::IllConditioned { .. }),
+        "{err}"
+    );
+}

@@ -102,3 +102,30 @@ proptest! {
         assert_close("displaced plane", &state[2..], &expected[2..], 1e-9, 1e-3);
     }
 }
+
+/// Lines through the optical centre, planes that do not hold the line and non-finite states
+/// are refused with typed errors.
+#[test]
+fn line_refuses_degenerate_input() {
+    use vislink::features::FeatureError;
+    let line = PlanarLine::new(Camera::new(F).unwrap());
+    let p = Point3::new(0.2, 0.1, 2.0);
+    // Through the optical centre: its image is a point.
+    assert!(matches!(
+        image_line(&p, &p.coords, F, 0.0),
+        Err(FeatureError::Degenerate { .. })
+    ));
+    // The plane z = 4 does not hold a line at z = 2.
+    let err = line
+        .state(&p, &Vector3::x(), &Plane::new(0.0, 0.0, 0.25), 0.0)
+        .unwrap_err();
+    assert!(err.to_string().contains("does not hold"), "{err}");
+    // A plane parallel to the interpretation plane gives no 3D line.
+    let err = line.check_state(&[0.0, 0.0, 1.0, 0.0, 0.0]).unwrap_err();
+    println!("{err}");
+    assert!(matches!(err, vislink::CoreError::InvalidParameter { .. }));
+    assert!(matches!(
+        line.check_state(&[f64::NAN, 0.0, 0.0, 0.0, 0.5]),
+        Err(vislink::CoreError::NonFinite { index: 0, .. })
+    ));
+}

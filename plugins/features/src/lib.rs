@@ -11,7 +11,7 @@
 //! - [`ellipse`]: ellipses in the paper's quadric form ([`EllipseQuadric`], rates 5.2) and in
 //!   ViSP's centre + centred moments form ([`EllipseCentred`]); the paper's Algorithm 1
 //!   ([`PlanarEllipse`], MATH.md §5).
-//! - [`line`]: image lines `(ρ, θ)` with the plane that holds them ([`PlanarLine`]).
+//! - [`line`](mod@line): image lines `(ρ, θ)` with the plane that holds them ([`PlanarLine`]).
 //! - [`moments`]: exact polygon moments ([`Polygon`]), moment rates, and the paper's
 //!   Algorithm 2 ([`PolygonMoments`], MATH.md §6).
 //! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).

@@ -150,6 +150,14 @@ pub struct PlaneEstimate {
 /// condition number of `M` (its singular values are those of the triangular factor) is above
 /// [`max_condition`](PlaneFit::max_condition): collinear image points make `M` rank 2.
 ///
+/// Why not a dense library QR/SVD (faer): the fit runs inside
+/// [`Feature::rate`], which takes `&self` and no scratch, on
+/// the allocation-free per-period path. A dense `l × 3` factorization needs an `l × 3`
+/// workspace (heap or a caller's stack buffer, which `rate` does not have), whereas three
+/// columns are factored exactly by streaming Givens rotations into a 3 × 3 triangle on the
+/// stack, `O(l)` work; the condition number comes from nalgebra's fixed-size SVD of that
+/// triangle (stack only).
+///
 /// ```
 /// use vislink_features::{Plane, PlaneFit};
 ///
