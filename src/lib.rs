@@ -19,7 +19,7 @@
 //! |---|---|---|
 //! | [`core`] | `vislink-core` | `Twist`, `Camera`, the `Feature` / `Kinematics` / `Integrator` traits, `Estimator` |
 //! | [`integrators`] | `vislink-integrators` | Euler, RK4, ABM4, BDF4 |
-//! | [`features`] | `vislink-features` | points with depth |
+//! | [`features`] | `vislink-features` | points with depth, plane, ellipse, line, moments, 3D points |
 //! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
 //! | [`arm`] | `vislink-arm` | a serial arm (DH parameters) with an eye-in-hand camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
@@ -64,6 +64,10 @@ pub use vislink_core::{
     Feature, FeatureSet, History, Integrator, Kinematics, System, Twist, TwistMode,
 };
 pub use vislink_features::Points;
+pub use vislink_features::{
+    CameraPoints, EllipseCentred, EllipseQuadric, FeatureError, ImageMoments, PlanarEllipse,
+    PlanarLine, Plane, PlaneDynamics, PlaneFit, Polygon, PolygonMoments,
+};
 pub use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
 pub use vislink_superscout::{FreeCamera, SuperScout};
 
