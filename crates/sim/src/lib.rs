@@ -10,9 +10,12 @@
 //!   exact projection: the truth.
 //! - [`convergence`]: runs a scheme through a blackout from the exact state and measures its
 //!   error against the truth and its empirical order by halving the sub-step (MATH.md §7.5).
+//! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
+//!   streaming.
 
 pub mod convergence;
 mod error;
+pub mod replay;
 pub mod schemes;
 pub mod world;
 

@@ -1,0 +1,423 @@
+//! Replay: reconstructs the features over a recorded robot log (DESIGN.md, "Replay format";
+//! the `vislink replay` command).
+//!
+//! [`replay_files`] reads a SETUP.toml ([`ReplaySetup`]) and streams a LOG.csv into an
+//! EST.csv; [`replay`] is the same core on any [`Read`] and [`Write`]. Memory does not grow
+//! with the log: one row buffer is reused, and nothing per row is kept.
+//!
+//! # LOG.csv
+//! A header row, then one row per control instant `t_r`. Columns (any order):
+//! - `t` (s, strictly increasing; rows need not be evenly spaced);
+//! - the robot's inputs, held from this row's `t` to the next row's: for `superscout`
+//!   `v` (m/s), `omega` (rad/s), `varpi` (rad/s); for `camera` `vx, vy, vz` (m/s) and
+//!   `wx, wy, wz` (rad/s), the camera's twist in the camera frame. The last row's inputs
+//!   are checked but not used (no period follows);
+//! - the robot's logged configuration: for `superscout` `pan` (rad), the encoder reading at
+//!   this row's `t`; none for `camera`;
+//! - for every point `i = 1..n`: `X<i>`, `Y<i>` (pixels **relative to the principal point**,
+//!   `X = f x / z`, `Y = f y / z` in the camera frame x right, y down, z forward: MATH.md
+//!   §0.1, §1.1; raw image coordinates are `X + u0`, `Y + v0`) and `Z<i>` (depth, m).
+//!
+//! # What a row does
+//! The first row starts the estimator: it needs every `X<i>`, `Y<i>` and `Z<i>`. Each later
+//! row `r`:
+//! 1. predicts over its own period `dt = t_r − t_{r−1}` under the previous row's inputs
+//!    ([`Estimator::predict`]; a multistep scheme restarts its history itself when `dt`
+//!    changes);
+//! 2. re-anchors the configuration entries the log carries (the `pan` encoder) through
+//!    [`Estimator::set_configuration`]. The Super-Scout's `x, y, θ` are not logged: they
+//!    start at 0 and are dead-reckoned by the estimator, which is harmless since neither
+//!    `J` (a function of the pan angle alone, MATH.md §2.2) nor the camera's motion over a
+//!    period relative to its pose at the period's start depends on them. (Resetting them to
+//!    0 at every row would do as well for the features, but would restart a multistep
+//!    scheme's history at every row.) The free camera's pose is not logged either: it
+//!    starts at the identity and is dead-reckoned; `J = I` does not depend on it;
+//! 3. re-anchors whatever the row measured ([`Estimator::reanchor`] with a mask): a point
+//!    whose `X<i>`, `Y<i>` are given gets them (both or neither: an image point), a `Z<i>`
+//!    that is given re-anchors that depth (a depth sensor, a pose estimate); everything else
+//!    keeps its reconstructed value. A row where only some points are measured (a partial
+//!    image) re-anchors those points only. An empty `X<i>`/`Y<i>` means not measured at
+//!    that row (image lost).
+//!
+//! # EST.csv
+//! `t`, the estimated `X<i>, Y<i>, Z<i>` after the row's re-anchoring (so measured values
+//! come back as they were), and `measured`: 1 when every point's `X`, `Y` was measured in
+//! that row (a full image), 0 otherwise. The output is written to a temporary file
+//! `.EST.csv.tmp-<pid>` beside it and renamed on success; on error it is removed, so no
+//! half-written output is ever left.
+//!
+//! ```
+//! use vislink_sim::replay::{ReplayOverrides, ReplaySetup, replay};
+//!
+//! let setup = ReplaySetup::from_toml_str(
+//!     "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\nsubsteps = 4\n",
+//!     "setup.toml",
+//! )?;
+//! // One point 2 m ahead on the optical axis; the camera moves forward at 0.5 m/s; the
+//! // image is lost at t = 1 (4 sub-steps of 0.25 s: exact in binary).
+//! let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n\
+//!            0,0,0,0.5,0,0,0,0,0,2\n\
+//!            1,0,0,0.5,0,0,0,,,\n";
+//! let mut out = Vec::new();
+//! let summary = replay(&setup, &ReplayOverrides::default(), log.as_bytes(), "log.csv", &mut out, "est.csv")?;
+//! assert_eq!(summary.rows, 2);
+//! assert_eq!(String::from_utf8(out).unwrap(), "t,X1,Y1,Z1,measured\n0,0,0,2,1\n1,0,0,1.5,0\n");
+//! # Ok::<(), vislink_sim::replay::ReplayError>(())
+//! ```
+
+mod error;
+mod log;
+mod robot;
+mod setup;
+
+pub use error::{Column, LogProblem, ReplayError};
+pub use log::LogWriter;
+pub use robot::ReplayRobot;
+pub use setup::ReplaySetup;
+
+use crate::schemes;
+use log::{Layout, Row, write_number};
+use setup::Origin;
+use std::fs::File;
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use vislink_core::{Estimator, EstimatorConfig};
+use vislink_features::Points;
+
+/// The command line's overrides of the setup: `--scheme NAME` and `--substeps N`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReplayOverrides {
+    /// A scheme name of [`schemes::NAMES`] replacing `[estimator] scheme`.
+    pub scheme: Option<String>,
+    /// Sub-steps per row replacing `[estimator] substeps`.
+    pub substeps: Option<usize>,
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplaySummary {
+    /// Rows of the log (= rows of the estimates).
+    pub rows: u64,
+    /// Rows where every point's `X`, `Y` was measured.
+    pub measured_rows: u64,
+    /// Number of points.
+    pub points: usize,
+    /// The robot kind.
+    pub robot: String,
+    /// The scheme's name.
+    pub scheme: String,
+    /// Sub-steps per row.
+    pub substeps: usize,
+    /// `t` of the first and last rows, seconds.
+    pub t_first: f64,
+    /// See `t_first`.
+    pub t_last: f64,
+    /// Evaluations of `φ` by the scheme (a cost counter).
+    pub evaluations: u64,
+}
+
+/// Replays the log at `log` with the setup at `setup` and writes the estimates to `out`
+/// (through a temporary file beside it, renamed on success, removed on error).
+///
+/// # Errors
+/// Any [`ReplayError`]: an unreadable file, an invalid setup (file, key, line, column), an
+/// invalid log (file, line, column), an estimator failure (file, line), a failed write.
+pub fn replay_files(
+    setup: &Path,
+    log: &Path,
+    out: &Path,
+    overrides: &ReplayOverrides,
+) -> Result<ReplaySummary, ReplayError> {
+    let setup = ReplaySetup::from_file(setup)?;
+    let log_name = log.display().to_string();
+    let out_name = out.display().to_string();
+    let input = File::open(log).map_err(|source| ReplayError::Io {
+        path: log_name.clone(),
+        action: "open the log",
+        source,
+    })?;
+    if let (Ok(a), Ok(b)) = (log.canonicalize(), out.canonicalize())
+        && a == b
+    {
+        return Err(ReplayError::Flag {
+            flag: "--out",
+            message: format!("{out_name} is the log itself"),
+        });
+    }
+    let temp = temporary_path(out);
+    let temp_name = temp.display().to_string();
+    let file = File::create(&temp).map_err(|source| ReplayError::Io {
+        path: temp_name.clone(),
+        action: "create the temporary output",
+        source,
+    })?;
+    let result = (|| {
+        let mut writer = BufWriter::new(file);
+        let summary = replay(&setup, overrides, input, &log_name, &mut writer, &out_name)?;
+        let file = writer.into_inner().map_err(|e| ReplayError::Io {
+            path: temp_name.clone(),
+            action: "write the estimates",
+            source: e.into_error(),
+        })?;
+        file.sync_all().map_err(|source| ReplayError::Io {
+            path: temp_name.clone(),
+            action: "write the estimates",
+            source,
+        })?;
+        drop(file);
+        std::fs::rename(&temp, out).map_err(|source| ReplayError::Io {
+            path: out_name.clone(),
+            action: "rename the temporary output onto it",
+            source,
+        })?;
+        Ok(summary)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&temp);
+    }
+    result
+}
+
+/// `.NAME.tmp-<pid>` in the folder of `out`.
+fn temporary_path(out: &Path) -> PathBuf {
+    let name = out
+        .file_name()
+        .map_or_else(|| "estimates".into(), |n| n.to_string_lossy().into_owned());
+    let folder = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    folder.join(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Places a csv error in the log.
+fn csv_error(file: &str, e: &csv::Error) -> ReplayError {
+    let line = e.position().map_or(0, csv::Position::line);
+    let problem = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => LogProblem::Csv(format!(
+            "the row has {len} cells, but the header has {expected_len}"
+        )),
+        csv::ErrorKind::Utf8 { err, .. } => {
+            LogProblem::Csv(format!("cell {} is not valid UTF-8", err.field() + 1))
+        }
+        _ => LogProblem::Csv(e.to_string()),
+    };
+    ReplayError::Log {
+        file: file.into(),
+        line,
+        column: None,
+        problem: Box::new(problem),
+    }
+}
+
+/// The streaming core of [`replay_files`]: reads the log from `log` (named `log_name` in
+/// messages), writes the estimates to `out` (named `out_name`), one row at a time.
+///
+/// # Errors
+/// As [`replay_files`]; the output may then be partial (the file version removes it).
+pub fn replay<R: Read, W: Write>(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+    log: R,
+    log_name: &str,
+    out: W,
+    out_name: &str,
+) -> Result<ReplaySummary, ReplayError> {
+    let (scheme_name, origin) = match (&overrides.scheme, &setup.scheme) {
+        (Some(s), _) => (s.clone(), "--scheme".to_string()),
+        (None, Some(s)) => (
+            s.clone(),
+            match setup.scheme_origin {
+                Origin::Setup { line, column } => {
+                    format!("{}:{line}:{column}: key `estimator.scheme`", setup.file)
+                }
+                Origin::Default => setup.file.clone(),
+            },
+        ),
+        (None, None) => {
+            return Err(ReplayError::Setup {
+                file: setup.file.clone(),
+                line: 1,
+                column: 1,
+                key: "estimator.scheme".into(),
+                message: "no scheme: give `scheme` in [estimator] or --scheme NAME".into(),
+            });
+        }
+    };
+    let scheme =
+        schemes::by_name(&scheme_name).map_err(|source| ReplayError::Scheme { origin, source })?;
+    let substeps = match overrides.substeps {
+        Some(0) => {
+            return Err(ReplayError::Flag {
+                flag: "--substeps",
+                message: "must be at least 1, got 0".into(),
+            });
+        }
+        Some(n) => n,
+        None => setup.substeps,
+    };
+
+    let log_error = |line: u64, (column, problem): (Option<Column>, LogProblem)| ReplayError::Log {
+        file: log_name.into(),
+        line,
+        column,
+        problem: Box::new(problem),
+    };
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .from_reader(log);
+    let header = reader
+        .headers()
+        .map_err(|e| csv_error(log_name, &e))?
+        .clone();
+    let layout = Layout::new(&header, &setup.robot).map_err(|p| log_error(1, p))?;
+    let points = layout.points();
+
+    let robot = &setup.robot;
+    let mut estimator = Estimator::new(
+        Box::new(Points::new(setup.camera, points)),
+        Box::new(robot.kinematics.clone()),
+        scheme,
+        EstimatorConfig {
+            substeps,
+            twist_mode: setup.twist_mode,
+        },
+    )
+    .map_err(|source| ReplayError::Build {
+        file: setup.file.clone(),
+        source,
+    })?;
+
+    let output_error = |e: csv::Error| ReplayError::Output {
+        file: out_name.into(),
+        message: e.to_string(),
+    };
+    let mut writer = csv::Writer::from_writer(out);
+    writer.write_field("t").map_err(output_error)?;
+    for i in 1..=points {
+        for axis in ["X", "Y", "Z"] {
+            writer
+                .write_field(format!("{axis}{i}"))
+                .map_err(output_error)?;
+        }
+    }
+    writer.write_field("measured").map_err(output_error)?;
+    writer
+        .write_record(std::iter::empty::<&[u8]>())
+        .map_err(output_error)?;
+
+    let mut record = csv::StringRecord::new();
+    let mut row = Row::new(&layout);
+    let mut previous_inputs = vec![0.0; row.inputs.len()];
+    let mut configuration = robot.start.clone();
+    let mut text = String::new();
+    let mut summary = ReplaySummary {
+        rows: 0,
+        measured_rows: 0,
+        points,
+        robot: robot.kind.into(),
+        scheme: scheme_name,
+        substeps,
+        t_first: 0.0,
+        t_last: 0.0,
+        evaluations: 0,
+    };
+    let mut previous_line = 0;
+    while reader
+        .read_record(&mut record)
+        .map_err(|e| csv_error(log_name, &e))?
+    {
+        let line = record.position().map_or(0, csv::Position::line);
+        row.read(&record, &layout).map_err(|p| log_error(line, p))?;
+        let refused = |e| log_error(line, (None, LogProblem::Refused(e)));
+        if summary.rows == 0 {
+            for i in 0..points {
+                if !row.mask[3 * i] {
+                    return Err(log_error(
+                        line,
+                        (Some(layout.point_column(i, 0)), LogProblem::NoStartFeature),
+                    ));
+                }
+                if !row.mask[3 * i + 2] {
+                    return Err(log_error(
+                        line,
+                        (Some(layout.point_column(i, 2)), LogProblem::NoStartDepth),
+                    ));
+                }
+            }
+            for (v, (_, index)) in row.configuration.iter().zip(&robot.configuration_columns) {
+                configuration[*index] = *v;
+            }
+            estimator
+                .initialize(row.t, &row.values, &configuration)
+                .map_err(refused)?;
+            summary.t_first = row.t;
+        } else {
+            if row.t <= summary.t_last {
+                return Err(log_error(
+                    line,
+                    (
+                        Some(layout.column(layout.time_column())),
+                        LogProblem::TimeNotIncreasing {
+                            t: row.t,
+                            previous: summary.t_last,
+                        },
+                    ),
+                ));
+            }
+            estimator
+                .predict(&previous_inputs, row.t - summary.t_last)
+                .map_err(|source| ReplayError::Estimator {
+                    file: log_name.into(),
+                    line,
+                    inputs_line: previous_line,
+                    t_start: summary.t_last,
+                    t_end: row.t,
+                    source,
+                })?;
+            if !robot.configuration_columns.is_empty() {
+                configuration.copy_from_slice(estimator.configuration());
+                for (v, (_, index)) in row.configuration.iter().zip(&robot.configuration_columns) {
+                    configuration[*index] = *v;
+                }
+                estimator
+                    .set_configuration(&configuration)
+                    .map_err(refused)?;
+            }
+            if row.mask.contains(&true) {
+                estimator
+                    .reanchor(&row.values, &row.mask)
+                    .map_err(refused)?;
+            }
+        }
+        let measured = row.fully_measured();
+        summary.rows += 1;
+        summary.measured_rows += u64::from(measured);
+        summary.t_last = row.t;
+        previous_line = line;
+        std::mem::swap(&mut previous_inputs, &mut row.inputs);
+
+        write_number(&mut writer, &mut text, row.t).map_err(output_error)?;
+        for &v in estimator.state() {
+            write_number(&mut writer, &mut text, v).map_err(output_error)?;
+        }
+        writer
+            .write_field(if measured { "1" } else { "0" })
+            .map_err(output_error)?;
+        writer
+            .write_record(std::iter::empty::<&[u8]>())
+            .map_err(output_error)?;
+    }
+    if summary.rows == 0 {
+        return Err(log_error(2, (None, LogProblem::NoRows)));
+    }
+    writer.flush().map_err(|e| ReplayError::Output {
+        file: out_name.into(),
+        message: e.to_string(),
+    })?;
+    summary.evaluations = estimator.evaluations();
+    Ok(summary)
+}

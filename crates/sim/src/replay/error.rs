@@ -1,0 +1,201 @@
+//! The replay's error type: every message names the file and the line, and the column or
+//! key where there is one.
+
+use crate::SimError;
+use thiserror::Error;
+use vislink_core::CoreError;
+
+/// A column of the log: its 1-based index and its header name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Column {
+    /// 1-based index in the row.
+    pub index: usize,
+    /// Header name (`t`, `v`, `X3`, ...).
+    pub name: String,
+}
+
+impl std::fmt::Display for Column {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "column {} `{}`", self.index, self.name)
+    }
+}
+
+/// What is wrong with a log cell, row or header.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum LogProblem {
+    /// The log has no header row.
+    #[error("the log is empty (it needs a header row and at least one row)")]
+    NoHeader,
+    /// The log has a header but no row.
+    #[error("the log has a header but no row")]
+    NoRows,
+    /// A column the robot or the points need is not in the header.
+    #[error("missing column `{0}`")]
+    MissingColumn(String),
+    /// A header name that is not a column of this robot kind nor a point column.
+    #[error("unknown column (expected `t`, {expected}, and X<i>, Y<i>, Z<i> for i = 1..n)")]
+    UnknownColumn {
+        /// The robot's columns, for the message.
+        expected: String,
+    },
+    /// The log's columns are those of another robot kind.
+    #[error(
+        "this column belongs to a `{found}` robot, but the setup's robot kind is `{expected}` \
+         (expected columns: {columns})"
+    )]
+    WrongRobotKind {
+        /// The setup's kind.
+        expected: String,
+        /// The kind the column belongs to.
+        found: String,
+        /// The setup's kind's columns.
+        columns: String,
+    },
+    /// A header name given twice.
+    #[error("column given twice (first as column {first})")]
+    DuplicateColumn {
+        /// 1-based index of its first occurrence.
+        first: usize,
+    },
+    /// No point columns.
+    #[error("no point columns: the log needs X1, Y1, Z1 (and so on for more points)")]
+    NoPoints,
+    /// A cell that must hold a number is empty.
+    #[error("empty cell: a value is required here")]
+    EmptyCell,
+    /// A cell that is not a number.
+    #[error("`{0}` is not a number")]
+    NotANumber(String),
+    /// A cell that is NaN or infinite.
+    #[error("{0} is not finite")]
+    NonFinite(f64),
+    /// `t` does not increase strictly.
+    #[error("t = {t} s does not increase strictly (previous row: t = {previous} s)")]
+    TimeNotIncreasing {
+        /// This row's t.
+        t: f64,
+        /// The previous row's t.
+        previous: f64,
+    },
+    /// The first row lacks a point's depth.
+    #[error("no depth where the estimator starts: the first row needs every Z<i>")]
+    NoStartDepth,
+    /// The first row lacks a point's image coordinates.
+    #[error("no image where the estimator starts: the first row needs every X<i> and Y<i>")]
+    NoStartFeature,
+    /// One of `X<i>`, `Y<i>` is given and not the other.
+    #[error("X{point} and Y{point} must be both given or both empty")]
+    HalfMeasured {
+        /// The point's 1-based number.
+        point: usize,
+    },
+    /// A depth that is zero or negative: the point would be on or behind the camera.
+    #[error("depth {0} m is not positive: the point would be on or behind the camera")]
+    BehindCamera(f64),
+    /// The CSV itself is malformed (e.g. a row with the wrong number of cells).
+    #[error("{0}")]
+    Csv(String),
+    /// The measurements of a row cannot be taken (e.g. a state the feature refuses).
+    #[error("the row's measurements were refused: {0}")]
+    Refused(CoreError),
+}
+
+/// Everything that can go wrong in a replay. Every message names the file and, where there is
+/// one, the line and the column (log) or key (setup).
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ReplayError {
+    /// A file could not be read, written or renamed.
+    #[error("{path}: could not {action}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What was being done.
+        action: &'static str,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// SETUP.toml is invalid.
+    #[error("{file}:{line}:{column}: key `{key}`: {message}")]
+    Setup {
+        /// The setup's file name.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column (characters).
+        column: usize,
+        /// The key (dotted, e.g. `camera.f`) or table (`[robot]`).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A setting given on the command line is invalid.
+    #[error("{flag}: {message}")]
+    Flag {
+        /// The flag (`--scheme`, `--substeps`).
+        flag: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// The scheme is not given, unknown or not built yet.
+    #[error("{origin}: {source}")]
+    Scheme {
+        /// Where the name came from: `FILE:LINE:COLUMN: key `estimator.scheme``, or the flag.
+        origin: String,
+        /// The lookup's error.
+        #[source]
+        source: SimError,
+    },
+    /// LOG.csv is invalid at a line (and column, if known).
+    #[error("{file}: line {line}{}: {problem}", column.as_ref().map(|c| format!(", {c}")).unwrap_or_default())]
+    Log {
+        /// The log's file name.
+        file: String,
+        /// 1-based line of the file.
+        line: u64,
+        /// The column, if the problem is in one cell.
+        column: Option<Column>,
+        /// What is wrong.
+        problem: Box<LogProblem>,
+    },
+    /// The estimator failed over the period ending at a row (e.g. a reconstructed point
+    /// crossed `z = 0` while the image was lost).
+    #[error(
+        "{file}: line {line}: the estimator failed over t = {t_start} .. {t_end} s \
+         (inputs of line {inputs_line}): {source}"
+    )]
+    Estimator {
+        /// The log's file name.
+        file: String,
+        /// 1-based line of the row at the period's end.
+        line: u64,
+        /// 1-based line of the row whose inputs were held.
+        inputs_line: u64,
+        /// Start of the period, seconds.
+        t_start: f64,
+        /// End of the period, seconds.
+        t_end: f64,
+        /// The estimator's error.
+        #[source]
+        source: CoreError,
+    },
+    /// The estimator could not be built from the setup.
+    #[error("{file}: the estimator could not be built: {source}")]
+    Build {
+        /// The setup's file name.
+        file: String,
+        /// The core's error.
+        #[source]
+        source: CoreError,
+    },
+    /// The estimates could not be written.
+    #[error("{file}: could not write the estimates: {message}")]
+    Output {
+        /// The output's name.
+        file: String,
+        /// The writer's error.
+        message: String,
+    },
+}

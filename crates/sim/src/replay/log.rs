@@ -1,0 +1,381 @@
+//! LOG.csv: its header layout, one reusable row buffer, and a writer of logs.
+
+use super::robot::{self, ReplayRobot};
+use super::{Column, LogProblem, ReplayError};
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::io::Write;
+
+/// What a log column holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Role {
+    Time,
+    Input(usize),
+    Configuration(usize),
+    X(usize),
+    Y(usize),
+    Z(usize),
+}
+
+/// The header of a log: the role of every column, and where each point's columns are.
+pub(crate) struct Layout {
+    roles: Vec<Role>,
+    names: Vec<String>,
+    /// 0-based column index of `X<i>`, `Y<i>`, `Z<i>` for every point.
+    point_columns: Vec<[usize; 3]>,
+    inputs: usize,
+    configuration: usize,
+}
+
+/// A `(X|Y|Z, i)` point column name: `X1`, `Y12`; no sign, no leading zero, `i >= 1`.
+fn point_column(name: &str) -> Option<(usize, usize)> {
+    let axis = match name.as_bytes().first()? {
+        b'X' => 0,
+        b'Y' => 1,
+        b'Z' => 2,
+        _ => return None,
+    };
+    let digits = &name[1..];
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) || digits.starts_with('0') {
+        return None;
+    }
+    Some((axis, digits.parse().ok()?))
+}
+
+impl Layout {
+    /// The layout of `header` for `robot`, or the first problem (line 1 and its column).
+    pub(crate) fn new(
+        header: &csv::StringRecord,
+        robot: &ReplayRobot,
+    ) -> Result<Self, (Option<Column>, LogProblem)> {
+        if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+            return Err((None, LogProblem::NoHeader));
+        }
+        let k = robot.kinematics.as_ref();
+        let inputs: Vec<String> = (0..k.input_dim()).map(|i| k.input_name(i)).collect();
+        let mut expected = vec!["t".to_string()];
+        expected.extend(inputs.iter().cloned());
+        expected.extend(robot.configuration_columns.iter().map(|(c, _)| c.clone()));
+        let mut seen: HashMap<&str, usize> = HashMap::new();
+        let mut roles = Vec::with_capacity(header.len());
+        let mut points = 0;
+        for (j, name) in header.iter().enumerate() {
+            let column = || Column {
+                index: j + 1,
+                name: name.to_string(),
+            };
+            if let Some(first) = seen.insert(name, j + 1) {
+                return Err((Some(column()), LogProblem::DuplicateColumn { first }));
+            }
+            let role = if name == "t" {
+                Role::Time
+            } else if let Some(i) = inputs.iter().position(|c| c == name) {
+                Role::Input(i)
+            } else if let Some(i) = robot
+                .configuration_columns
+                .iter()
+                .position(|(c, _)| c == name)
+            {
+                Role::Configuration(i)
+            } else if let Some((axis, i)) = point_column(name) {
+                points = points.max(i);
+                match axis {
+                    0 => Role::X(i - 1),
+                    1 => Role::Y(i - 1),
+                    _ => Role::Z(i - 1),
+                }
+            } else if let Some(other) = robot::KINDS
+                .iter()
+                .find(|kind| kind.name != robot.kind && kind.log_columns.contains(&name))
+            {
+                return Err((
+                    Some(column()),
+                    LogProblem::WrongRobotKind {
+                        expected: robot.kind.into(),
+                        found: other.name.into(),
+                        columns: expected.join(", "),
+                    },
+                ));
+            } else {
+                return Err((
+                    Some(column()),
+                    LogProblem::UnknownColumn {
+                        expected: expected[1..].join(", "),
+                    },
+                ));
+            };
+            roles.push(role);
+        }
+        for name in &expected {
+            if !seen.contains_key(name.as_str()) {
+                return Err((None, LogProblem::MissingColumn(name.clone())));
+            }
+        }
+        if points == 0 {
+            return Err((None, LogProblem::NoPoints));
+        }
+        // Every point index is at most the number of columns, so this cannot be huge.
+        let mut point_columns = vec![[usize::MAX; 3]; points];
+        for (j, role) in roles.iter().enumerate() {
+            match *role {
+                Role::X(i) => point_columns[i][0] = j,
+                Role::Y(i) => point_columns[i][1] = j,
+                Role::Z(i) => point_columns[i][2] = j,
+                _ => {}
+            }
+        }
+        for (i, cols) in point_columns.iter().enumerate() {
+            for (axis, &c) in ["X", "Y", "Z"].iter().zip(cols) {
+                if c == usize::MAX {
+                    return Err((None, LogProblem::MissingColumn(format!("{axis}{}", i + 1))));
+                }
+            }
+        }
+        Ok(Layout {
+            roles,
+            names: header.iter().map(str::to_string).collect(),
+            point_columns,
+            inputs: inputs.len(),
+            configuration: robot.configuration_columns.len(),
+        })
+    }
+
+    /// Number of points.
+    pub(crate) fn points(&self) -> usize {
+        self.point_columns.len()
+    }
+
+    /// The column at 0-based index `j`.
+    pub(crate) fn column(&self, j: usize) -> Column {
+        Column {
+            index: j + 1,
+            name: self.names[j].clone(),
+        }
+    }
+
+    /// The column of point `i`'s `axis` (0 = X, 1 = Y, 2 = Z).
+    pub(crate) fn point_column(&self, i: usize, axis: usize) -> Column {
+        self.column(self.point_columns[i][axis])
+    }
+
+    /// The 0-based index of column `t`.
+    pub(crate) fn time_column(&self) -> usize {
+        self.roles
+            .iter()
+            .position(|r| *r == Role::Time)
+            .unwrap_or(0)
+    }
+}
+
+/// One row of the log, parsed into buffers allocated once and reused for every row.
+pub(crate) struct Row {
+    /// `t`, seconds.
+    pub t: f64,
+    /// The robot's inputs, held from this row's `t` to the next row's.
+    pub inputs: Vec<f64>,
+    /// The logged configuration entries (in the robot's `configuration_columns` order).
+    pub configuration: Vec<f64>,
+    /// `(X_i, Y_i, Z_i)` interleaved, where measured.
+    pub values: Vec<f64>,
+    /// Which entries of `values` were in the row.
+    pub mask: Vec<bool>,
+}
+
+/// A cell: empty, a finite number, or a problem.
+fn number(cell: &str) -> Result<Option<f64>, LogProblem> {
+    if cell.is_empty() {
+        return Ok(None);
+    }
+    match cell.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(Some(v)),
+        Ok(v) => Err(LogProblem::NonFinite(v)),
+        Err(_) => Err(LogProblem::NotANumber(cell.to_string())),
+    }
+}
+
+impl Row {
+    pub(crate) fn new(layout: &Layout) -> Self {
+        let n = 3 * layout.points();
+        Row {
+            t: 0.0,
+            inputs: vec![0.0; layout.inputs],
+            configuration: vec![0.0; layout.configuration],
+            values: vec![0.0; n],
+            mask: vec![false; n],
+        }
+    }
+
+    /// Parses `record` into the buffers (no allocation unless there is a problem).
+    pub(crate) fn read(
+        &mut self,
+        record: &csv::StringRecord,
+        layout: &Layout,
+    ) -> Result<(), (Option<Column>, LogProblem)> {
+        self.mask.fill(false);
+        for (j, (cell, role)) in record.iter().zip(&layout.roles).enumerate() {
+            let at = |p: LogProblem| (Some(layout.column(j)), p);
+            let value = number(cell).map_err(at)?;
+            let required = || value.ok_or_else(|| at(LogProblem::EmptyCell));
+            match *role {
+                Role::Time => self.t = required()?,
+                Role::Input(i) => self.inputs[i] = required()?,
+                Role::Configuration(i) => self.configuration[i] = required()?,
+                Role::X(i) | Role::Y(i) | Role::Z(i) => {
+                    let Some(v) = value else { continue };
+                    let k = 3 * i
+                        + match *role {
+                            Role::X(_) => 0,
+                            Role::Y(_) => 1,
+                            _ => 2,
+                        };
+                    if k % 3 == 2 && v <= 0.0 {
+                        return Err(at(LogProblem::BehindCamera(v)));
+                    }
+                    self.values[k] = v;
+                    self.mask[k] = true;
+                }
+            }
+        }
+        for i in 0..layout.points() {
+            let (x, y) = (self.mask[3 * i], self.mask[3 * i + 1]);
+            if x != y {
+                let missing = if x { 1 } else { 0 };
+                return Err((
+                    Some(layout.point_column(i, missing)),
+                    LogProblem::HalfMeasured { point: i + 1 },
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether every point's `X`, `Y` was measured.
+    pub(crate) fn fully_measured(&self) -> bool {
+        self.mask.chunks_exact(3).all(|m| m[0] && m[1])
+    }
+}
+
+/// Writes one `f64` as a CSV field through a reused text buffer: the shortest decimal that
+/// reads back to the same `f64`.
+pub(crate) fn write_number<W: Write>(
+    csv: &mut csv::Writer<W>,
+    buf: &mut String,
+    v: f64,
+) -> csv::Result<()> {
+    buf.clear();
+    // Writing to a String cannot fail.
+    let _ = write!(buf, "{v}");
+    csv.write_field(buf.as_bytes())
+}
+
+/// Writes a LOG.csv in the replay format (DESIGN.md "Replay format"), e.g. from a
+/// simulation: header `t`, the robot's input columns, its logged configuration columns, then
+/// `X<i>, Y<i>, Z<i>` for every point; one row per [`write_row`](LogWriter::write_row).
+/// Numbers are written as the shortest decimal that reads back to the same `f64`, so a
+/// replay sees exactly the values given here.
+pub struct LogWriter<W: Write> {
+    csv: csv::Writer<W>,
+    buf: String,
+    name: String,
+    inputs: usize,
+    configuration: usize,
+    points: usize,
+}
+
+impl<W: Write> LogWriter<W> {
+    /// A writer of a log for `robot` and `points` points to `out` (named `name` in
+    /// messages); writes the header.
+    ///
+    /// # Errors
+    /// [`ReplayError::Output`] if the header cannot be written.
+    pub fn new(
+        out: W,
+        name: &str,
+        robot: &ReplayRobot,
+        points: usize,
+    ) -> Result<Self, ReplayError> {
+        let k = robot.kinematics.as_ref();
+        let mut header = vec!["t".to_string()];
+        header.extend((0..k.input_dim()).map(|i| k.input_name(i)));
+        header.extend(robot.configuration_columns.iter().map(|(c, _)| c.clone()));
+        for i in 1..=points {
+            header.extend([format!("X{i}"), format!("Y{i}"), format!("Z{i}")]);
+        }
+        let mut csv = csv::Writer::from_writer(out);
+        let fail = |e: csv::Error| ReplayError::Output {
+            file: name.into(),
+            message: e.to_string(),
+        };
+        csv.write_record(&header).map_err(fail)?;
+        Ok(LogWriter {
+            csv,
+            buf: String::new(),
+            name: name.into(),
+            inputs: k.input_dim(),
+            configuration: robot.configuration_columns.len(),
+            points,
+        })
+    }
+
+    /// Writes one row: time `t` (s), the inputs held from `t` to the next row's time, the
+    /// logged configuration entries at `t` (the robot's `configuration_columns`, e.g. the
+    /// pan angle), and `cells` = `(X_1, Y_1, Z_1, ...)` with `None` for an empty cell.
+    ///
+    /// # Errors
+    /// [`ReplayError::Output`] on wrong lengths or a failed write.
+    pub fn write_row(
+        &mut self,
+        t: f64,
+        inputs: &[f64],
+        configuration: &[f64],
+        cells: &[Option<f64>],
+    ) -> Result<(), ReplayError> {
+        if inputs.len() != self.inputs
+            || configuration.len() != self.configuration
+            || cells.len() != 3 * self.points
+        {
+            return Err(ReplayError::Output {
+                file: self.name.clone(),
+                message: format!(
+                    "row of {} inputs, {} configuration entries and {} point cells; the log \
+                     has {}, {} and {}",
+                    inputs.len(),
+                    configuration.len(),
+                    cells.len(),
+                    self.inputs,
+                    self.configuration,
+                    3 * self.points
+                ),
+            });
+        }
+        let result = (|| {
+            write_number(&mut self.csv, &mut self.buf, t)?;
+            for &v in inputs.iter().chain(configuration) {
+                write_number(&mut self.csv, &mut self.buf, v)?;
+            }
+            for cell in cells {
+                match cell {
+                    Some(v) => write_number(&mut self.csv, &mut self.buf, *v)?,
+                    None => self.csv.write_field(b"")?,
+                }
+            }
+            self.csv.write_record(std::iter::empty::<&[u8]>())
+        })();
+        result.map_err(|e| ReplayError::Output {
+            file: self.name.clone(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Flushes and returns the underlying writer.
+    ///
+    /// # Errors
+    /// [`ReplayError::Output`] if the flush fails.
+    pub fn finish(self) -> Result<W, ReplayError> {
+        let name = self.name;
+        self.csv.into_inner().map_err(|e| ReplayError::Output {
+            file: name,
+            message: e.error().to_string(),
+        })
+    }
+}

@@ -1,0 +1,312 @@
+//! SETUP.toml: the robot, the camera and the estimator of a replay.
+
+use super::ReplayError;
+use super::robot::{self, ReplayRobot};
+use serde::Deserialize;
+use std::ops::Range;
+use std::path::Path;
+use toml::Spanned;
+use toml::de::{DeTable, ValueDeserializer};
+use vislink_core::{Camera, TwistMode};
+
+/// A problem in a setup, before it is placed in its file: a message, the byte span it is
+/// about (toml's spans) and, where known, the key.
+#[derive(Debug)]
+pub(crate) struct SetupProblem {
+    span: Option<Range<usize>>,
+    key: Option<String>,
+    message: String,
+}
+
+impl SetupProblem {
+    /// A problem with no span of its own.
+    pub(crate) fn message(message: String) -> Self {
+        SetupProblem {
+            span: None,
+            key: None,
+            message,
+        }
+    }
+
+    fn at(key: String, span: Range<usize>, message: String) -> Self {
+        SetupProblem {
+            span: Some(span),
+            key: Some(key),
+            message,
+        }
+    }
+
+    /// Places the problem in `file` whose text is `text`: line and column (1-based, in
+    /// characters) of the span's start, and the key found there if none was given.
+    pub(crate) fn into_error(self, file: &str, text: &str) -> ReplayError {
+        let start = self.span.as_ref().map_or(0, |s| s.start.min(text.len()));
+        let (line, column) = line_column(text, start);
+        let key = self.key.or_else(|| key_at(text, start));
+        ReplayError::Setup {
+            file: file.into(),
+            line,
+            column,
+            key: key.unwrap_or_else(|| "(document)".into()),
+            message: self.message,
+        }
+    }
+}
+
+impl From<toml::de::Error> for SetupProblem {
+    fn from(e: toml::de::Error) -> Self {
+        SetupProblem {
+            span: e.span(),
+            key: None,
+            message: e.message().trim_end().to_string(),
+        }
+    }
+}
+
+/// Line and column (1-based; the column counts characters) of byte `offset` in `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let mut offset = offset.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+/// The dotted key written on the line holding byte `offset`, prefixed by the table header
+/// above it (`camera.f`), or the header itself (`[camera]`).
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
+    let line = text[line_start..line_end].trim();
+    if line.starts_with('[') {
+        return Some(line.split('#').next().unwrap_or(line).trim().to_string());
+    }
+    let (key, _) = line.split_once('=')?;
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let key = key.trim();
+    Some(match table {
+        Some(t) => format!("{t}.{key}"),
+        None => key.to_string(),
+    })
+}
+
+/// A finite `f64` at `table.key`, or a problem at its span.
+pub(crate) fn check_finite_key(
+    table: &str,
+    key: &str,
+    value: &Spanned<f64>,
+) -> Result<(), SetupProblem> {
+    if value.get_ref().is_finite() {
+        Ok(())
+    } else {
+        Err(SetupProblem::at(
+            format!("{table}.{key}"),
+            value.span(),
+            format!("{} is not finite", value.get_ref()),
+        ))
+    }
+}
+
+fn check_positive_key(table: &str, key: &str, value: &Spanned<f64>) -> Result<(), SetupProblem> {
+    check_finite_key(table, key, value)?;
+    if *value.get_ref() > 0.0 {
+        Ok(())
+    } else {
+        Err(SetupProblem::at(
+            format!("{table}.{key}"),
+            value.span(),
+            format!("{} must be positive", value.get_ref()),
+        ))
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SetupFile {
+    robot: RobotHead,
+    camera: CameraSection,
+    #[serde(default)]
+    estimator: EstimatorSection,
+}
+
+/// The `[robot]` table as far as the dispatch needs it: its `kind`. The kind's own struct
+/// then reads the whole table with `deny_unknown_fields`.
+#[derive(Deserialize)]
+struct RobotHead {
+    kind: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraSection {
+    f: Spanned<f64>,
+    principal_point: Option<Spanned<[f64; 2]>>,
+    image_size: Option<Spanned<[f64; 2]>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct EstimatorSection {
+    scheme: Option<Spanned<String>>,
+    substeps: Option<Spanned<usize>>,
+    twist: Option<TwistSetting>,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "lowercase")]
+enum TwistSetting {
+    Constant,
+    Varying,
+}
+
+/// Where a setting came from, for messages.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Origin {
+    /// A key of the setup file: its line and column.
+    Setup { line: usize, column: usize },
+    /// Its default.
+    Default,
+}
+
+/// A parsed, validated SETUP.toml:
+///
+/// ```toml
+/// [robot]
+/// kind = "superscout"   # or "camera" (a free-flying camera: no other key)
+/// dx = 0.1              # m, base point M to pan centre P (superscout only)
+/// cx = 0.05             # m, camera centre in the pan frame, along the camera heading
+/// cy = 0.02             # m, idem, to the left
+/// height = 0.5          # m, optional (default 0; it does not enter the features' motion)
+///
+/// [camera]
+/// f = 800.0                       # focal length, px
+/// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it)
+/// image_size = [640.0, 480.0]       # optional, px
+///
+/// [estimator]
+/// scheme = "rk4"        # any name of vislink_sim::schemes::NAMES (or --scheme)
+/// substeps = 10         # N sub-steps per log row (or --substeps); default 10
+/// twist = "varying"     # or "constant"; default "varying"
+/// ```
+///
+/// Unknown keys are refused; every error names the file, the key and its line and column.
+#[derive(Debug, Clone)]
+pub struct ReplaySetup {
+    /// The setup's file name, for messages.
+    pub file: String,
+    /// The robot.
+    pub robot: ReplayRobot,
+    /// The camera. Only its focal length enters the reconstruction; the principal point and
+    /// image size are recorded for the user (the log's `X`, `Y` are relative to the
+    /// principal point).
+    pub camera: Camera,
+    /// The scheme's name, if the setup gives one (`--scheme` may override it or supply it).
+    pub scheme: Option<String>,
+    pub(crate) scheme_origin: Origin,
+    /// Sub-steps per log row `N` (default 10, the paper's).
+    pub substeps: usize,
+    /// Twist held per row or re-evaluated per sub-step (default: re-evaluated).
+    pub twist_mode: TwistMode,
+}
+
+impl ReplaySetup {
+    /// Reads and validates the setup file at `path`.
+    ///
+    /// # Errors
+    /// [`ReplayError::Io`] if it cannot be read, [`ReplayError::Setup`] if it is invalid.
+    pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ReplayError::Io {
+            path: path.display().to_string(),
+            action: "read the setup",
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates the setup `text`, naming it `file` in messages.
+    ///
+    /// # Errors
+    /// [`ReplayError::Setup`] with the file, key, line and column.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ReplayError> {
+        Self::parse(text, file).map_err(|p| p.into_error(file, text))
+    }
+
+    fn parse(text: &str, file: &str) -> Result<Self, SetupProblem> {
+        let setup: SetupFile = toml::from_str(text)?;
+        let kind_name = setup.robot.kind.get_ref().as_str();
+        let Some(kind) = robot::kind(kind_name) else {
+            return Err(SetupProblem::at(
+                "robot.kind".into(),
+                setup.robot.kind.span(),
+                format!(
+                    "unknown robot kind `{kind_name}`; known kinds: {}",
+                    robot::kind_names()
+                ),
+            ));
+        };
+        let document = DeTable::parse(text)?.into_inner();
+        let (_, table) = document
+            .into_iter()
+            .find(|(k, _)| k.get_ref() == "robot")
+            .ok_or_else(|| SetupProblem::message("missing table [robot]".into()))?;
+        let robot = (kind.build)(ValueDeserializer::from(table))?;
+
+        let c = &setup.camera;
+        check_positive_key("camera", "f", &c.f)?;
+        let mut camera = Camera::new(*c.f.get_ref())
+            .map_err(|e| SetupProblem::at("camera.f".into(), c.f.span(), e.to_string()))?;
+        if let Some(pp) = &c.principal_point {
+            let [u0, v0] = *pp.get_ref();
+            camera = camera.with_principal_point(u0, v0).map_err(|e| {
+                SetupProblem::at("camera.principal_point".into(), pp.span(), e.to_string())
+            })?;
+        }
+        if let Some(size) = &c.image_size {
+            let [w, h] = *size.get_ref();
+            camera = camera.with_image_size(w, h).map_err(|e| {
+                SetupProblem::at("camera.image_size".into(), size.span(), e.to_string())
+            })?;
+        }
+
+        let e = &setup.estimator;
+        let (scheme, scheme_origin) = match &e.scheme {
+            Some(s) => {
+                let (line, column) = line_column(text, s.span().start);
+                (Some(s.get_ref().clone()), Origin::Setup { line, column })
+            }
+            None => (None, Origin::Default),
+        };
+        let substeps = match &e.substeps {
+            Some(n) if *n.get_ref() == 0 => {
+                return Err(SetupProblem::at(
+                    "estimator.substeps".into(),
+                    n.span(),
+                    "must be at least 1".into(),
+                ));
+            }
+            Some(n) => *n.get_ref(),
+            None => 10,
+        };
+        let twist_mode = match e.twist {
+            Some(TwistSetting::Constant) => TwistMode::Constant,
+            Some(TwistSetting::Varying) | None => TwistMode::Varying,
+        };
+        Ok(ReplaySetup {
+            file: file.into(),
+            robot,
+            camera,
+            scheme,
+            scheme_origin,
+            substeps,
+            twist_mode,
+        })
+    }
+}
