@@ -7,3 +7,4 @@ mod allocation;
 mod bad_input;
 mod convergence;
 mod geometry;
+mod replay;

@@ -265,10 +265,7 @@ pub fn replay<R: Read, W: Write>(
         column,
         problem: Box::new(problem),
     };
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .from_reader(log);
+    let mut reader = csv::ReaderBuilder::new().has_headers(true).from_reader(log);
     let header = reader
         .headers()
         .map_err(|e| csv_error(log_name, &e))?

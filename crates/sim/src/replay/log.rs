@@ -48,7 +48,7 @@ impl Layout {
         header: &csv::StringRecord,
         robot: &ReplayRobot,
     ) -> Result<Self, (Option<Column>, LogProblem)> {
-        if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+        if header.is_empty() || (header.len() == 1 && header[0].trim().is_empty()) {
             return Err((None, LogProblem::NoHeader));
         }
         let k = robot.kinematics.as_ref();
@@ -59,7 +59,7 @@ impl Layout {
         let mut seen: HashMap<&str, usize> = HashMap::new();
         let mut roles = Vec::with_capacity(header.len());
         let mut points = 0;
-        for (j, name) in header.iter().enumerate() {
+        for (j, name) in header.iter().map(str::trim).enumerate() {
             let column = || Column {
                 index: j + 1,
                 name: name.to_string(),
@@ -133,7 +133,7 @@ impl Layout {
         }
         Ok(Layout {
             roles,
-            names: header.iter().map(str::to_string).collect(),
+            names: header.iter().map(|n| n.trim().to_string()).collect(),
             point_columns,
             inputs: inputs.len(),
             configuration: robot.configuration_columns.len(),
@@ -181,8 +181,9 @@ pub(crate) struct Row {
     pub mask: Vec<bool>,
 }
 
-/// A cell: empty, a finite number, or a problem.
+/// A cell (surrounding blanks ignored): empty, a finite number, or a problem.
 fn number(cell: &str) -> Result<Option<f64>, LogProblem> {
+    let cell = cell.trim();
     if cell.is_empty() {
         return Ok(None);
     }

@@ -1,0 +1,560 @@
+//! Replay (DESIGN.md "Replay format"): a simulated log replayed gives exactly the
+//! reconstruction of the library's own `Estimator` fed the same inputs; the example in
+//! `scenarios/replay-example/` is up to date; a very long log replays with flat memory; bad
+//! input is refused with the file, line and column.
+
+mod bad_input;
+
+use crate::support::alloc_counter::count_allocations;
+use nalgebra::Point3;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use vislink::sim::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink::sim::world::World;
+use vislink::sim::{SimError, convergence, schemes};
+use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points, TwistMode};
+
+/// A fresh, empty folder under the system's temporary folder, removed on drop.
+pub(crate) struct TempDir(PathBuf);
+
+impl TempDir {
+    pub(crate) fn new(tag: &str) -> Self {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let dir =
+            std::env::temp_dir().join(format!("vislink-replay-{tag}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+
+    pub(crate) fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// Names of the files in the folder, sorted.
+    pub(crate) fn files(&self) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(&self.0)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A simulated recording: the exact state at every row, the inputs held after it, the
+/// row's period, and which cells the log shows.
+struct Recording {
+    kinematics: Arc<dyn Kinematics>,
+    camera: Camera,
+    /// `t_r`.
+    times: Vec<f64>,
+    /// Inputs held from `t_r` to `t_{r+1}` (the last row's are not used).
+    inputs: Vec<Vec<f64>>,
+    /// The robot's exact configuration at `t_r`.
+    configurations: Vec<Vec<f64>>,
+    /// The exact `(X, Y, z)` of every landmark at `t_r`.
+    truth: Vec<Vec<f64>>,
+}
+
+/// Moves the robot exactly under held inputs over uneven periods and reprojects the
+/// landmarks at every row (the world of `vislink::sim::world`).
+fn record(
+    kinematics: Arc<dyn Kinematics>,
+    world: &World,
+    start: &[f64],
+    steps: &[(Vec<f64>, f64)],
+) -> Recording {
+    let mut times = vec![0.0];
+    let mut configurations = vec![start.to_vec()];
+    for (u, dt) in steps {
+        let q = configurations.last().unwrap();
+        let mut next = vec![0.0; q.len()];
+        kinematics.advance(q, u, *dt, &mut next).unwrap();
+        configurations.push(next);
+        times.push(times.last().unwrap() + dt);
+    }
+    let truth = configurations
+        .iter()
+        .zip(&times)
+        .map(|(q, &t)| {
+            let mut s = vec![0.0; 3 * world.landmarks.len()];
+            world.observe(kinematics.as_ref(), q, t, &mut s).unwrap();
+            s
+        })
+        .collect();
+    let mut inputs: Vec<Vec<f64>> = steps.iter().map(|(u, _)| u.clone()).collect();
+    inputs.push(vec![0.0; kinematics.input_dim()]);
+    Recording {
+        kinematics,
+        camera: world.camera,
+        times,
+        inputs,
+        configurations,
+        truth,
+    }
+}
+
+/// Which cells a row shows: `(X and Y of point i, Z of point i)`.
+type Shown = dyn Fn(usize, usize) -> (bool, bool);
+
+/// The log's cells at row `r`: the truth where `shown`, empty elsewhere.
+fn cells(rec: &Recording, r: usize, shown: &Shown) -> Vec<Option<f64>> {
+    let mut out = Vec::new();
+    for (i, s) in rec.truth[r].chunks_exact(3).enumerate() {
+        let (xy, z) = shown(r, i);
+        out.extend([xy.then_some(s[0]), xy.then_some(s[1]), z.then_some(s[2])]);
+    }
+    out
+}
+
+/// Writes the recording as a LOG.csv for `setup`'s robot.
+fn write_log(rec: &Recording, setup: &ReplaySetup, shown: &Shown, logged: &[usize]) -> String {
+    let mut w = LogWriter::new(Vec::new(), "log", &setup.robot, rec.truth[0].len() / 3).unwrap();
+    for r in 0..rec.times.len() {
+        let q: Vec<f64> = logged.iter().map(|&i| rec.configurations[r][i]).collect();
+        w.write_row(rec.times[r], &rec.inputs[r], &q, &cells(rec, r, shown))
+            .unwrap();
+    }
+    String::from_utf8(w.finish().unwrap()).unwrap()
+}
+
+/// The library's own path, without the replay: an `Estimator` started from row 0, fed each
+/// row's inputs over its own period, its logged configuration entries, and each row's
+/// measurements (`measure` for a full image, `reanchor` with a mask otherwise). Returns the
+/// state after every row and whether the row was a full image.
+fn reference(
+    rec: &Recording,
+    scheme: &str,
+    substeps: usize,
+    twist_mode: TwistMode,
+    shown: &Shown,
+    logged: &[usize],
+    start: &[f64],
+) -> Vec<(Vec<f64>, bool)> {
+    let n = rec.truth[0].len() / 3;
+    let mut e = Estimator::new(
+        Box::new(Points::new(rec.camera, n)),
+        Box::new(rec.kinematics.clone()),
+        schemes::by_name(scheme).unwrap(),
+        EstimatorConfig {
+            substeps,
+            twist_mode,
+        },
+    )
+    .unwrap();
+    let mut q = start.to_vec();
+    for &i in logged {
+        q[i] = rec.configurations[0][i];
+    }
+    e.initialize(rec.times[0], &rec.truth[0], &q).unwrap();
+    let mut out = vec![(e.state().to_vec(), true)];
+    for r in 1..rec.times.len() {
+        e.predict(&rec.inputs[r - 1], rec.times[r] - rec.times[r - 1])
+            .unwrap();
+        let mut q = e.configuration().to_vec();
+        for &i in logged {
+            q[i] = rec.configurations[r][i];
+        }
+        e.set_configuration(&q).unwrap();
+        let mask: Vec<bool> = (0..3 * n)
+            .map(|k| {
+                let (xy, z) = shown(r, k / 3);
+                if k % 3 == 2 { z } else { xy }
+            })
+            .collect();
+        let full = (0..n).all(|i| shown(r, i).0);
+        if full && (0..n).all(|i| !shown(r, i).1) {
+            e.measure(&rec.truth[r]).unwrap();
+        } else if mask.contains(&true) {
+            e.reanchor(&rec.truth[r], &mask).unwrap();
+        }
+        out.push((e.state().to_vec(), full));
+    }
+    out
+}
+
+/// EST.csv as `(t, state, measured)` rows, checking its header.
+fn read_estimates(text: &str, points: usize) -> Vec<(f64, Vec<f64>, bool)> {
+    let mut lines = text.lines();
+    let mut header = vec!["t".to_string()];
+    for i in 1..=points {
+        header.extend([format!("X{i}"), format!("Y{i}"), format!("Z{i}")]);
+    }
+    header.push("measured".into());
+    assert_eq!(lines.next().unwrap(), header.join(","));
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), 3 * points + 2, "{l}");
+            let values: Vec<f64> = cells[..cells.len() - 1]
+                .iter()
+                .map(|c| c.parse().unwrap())
+                .collect();
+            let measured = match cells[cells.len() - 1] {
+                "1" => true,
+                "0" => false,
+                other => panic!("measured = {other}"),
+            };
+            (values[0], values[1..].to_vec(), measured)
+        })
+        .collect()
+}
+
+fn superscout_setup(twist: &str) -> String {
+    format!(
+        "[robot]\nkind = \"superscout\"\ndx = 0.1\ncx = 0.05\ncy = 0.02\nheight = 0.5\n\n\
+         [camera]\nf = 800.0\nprincipal_point = [320.0, 240.0]\nimage_size = [640.0, 480.0]\n\n\
+         [estimator]\nscheme = \"rk4\"\nsubsteps = 10\ntwist = \"{twist}\"\n"
+    )
+}
+
+/// The strong Super-Scout motion of the convergence study, over uneven periods.
+fn superscout_recording() -> Recording {
+    let m = convergence::strong_superscout_motion().unwrap();
+    let periods = [0.5, 0.3, 0.45, 0.2, 0.5, 0.35, 0.5, 0.25];
+    let steps: Vec<(Vec<f64>, f64)> = m.inputs.iter().cloned().zip(periods).collect();
+    record(m.kinematics.clone(), &m.world, &m.start, &steps)
+}
+
+/// Full images on rows 0, 1, 7, 8; lost on rows 2..=5 (the window); row 6 sees only the
+/// first three points. Depths on row 0, and point 2's depth again on row 4 (a depth sensor
+/// during the blackout).
+fn superscout_shown(r: usize, i: usize) -> (bool, bool) {
+    let xy = match r {
+        2..=5 => false,
+        6 => i < 3,
+        _ => true,
+    };
+    (xy, r == 0 || (r == 4 && i == 1))
+}
+
+/// Replays `log` with `setup` for every built scheme through files, and compares the
+/// estimates with the library's own path.
+fn round_trip(
+    rec: &Recording,
+    setup_text: &str,
+    shown: &Shown,
+    logged: &[usize],
+    start: &[f64],
+    bound: &dyn Fn(&str) -> (f64, f64),
+) -> usize {
+    let dir = TempDir::new("round-trip");
+    let (setup_path, log_path, out_path) = (
+        dir.path("setup.toml"),
+        dir.path("log.csv"),
+        dir.path("est.csv"),
+    );
+    std::fs::write(&setup_path, setup_text).unwrap();
+    let setup = ReplaySetup::from_file(&setup_path).unwrap();
+    std::fs::write(&log_path, write_log(rec, &setup, shown, logged)).unwrap();
+    let points = rec.truth[0].len() / 3;
+    let mut built = 0;
+    for name in schemes::NAMES {
+        match schemes::by_name(name) {
+            Err(SimError::SchemeNotBuilt { .. }) => continue,
+            other => drop(other.unwrap()),
+        }
+        built += 1;
+        let overrides = ReplayOverrides {
+            scheme: Some(name.into()),
+            substeps: Some(8),
+        };
+        let summary = replay::replay_files(&setup_path, &log_path, &out_path, &overrides).unwrap();
+        assert_eq!(summary.rows as usize, rec.times.len());
+        assert_eq!(summary.scheme, name);
+        assert_eq!(summary.substeps, 8);
+        let estimates = read_estimates(&std::fs::read_to_string(&out_path).unwrap(), points);
+        let expected = reference(rec, name, 8, setup.twist_mode, shown, logged, start);
+        assert_eq!(estimates.len(), expected.len());
+        for (r, ((t, state, measured), (exact_state, full))) in
+            estimates.iter().zip(&expected).enumerate()
+        {
+            assert_eq!(*t, rec.times[r], "{name}: t of row {r}");
+            assert_eq!(measured, full, "{name}: measured flag of row {r}");
+            crate::support::assert_close(
+                &format!("{name}: row {r}"),
+                state,
+                exact_state,
+                1e-12,
+                1.0,
+            );
+            // Measured cells come back exactly as logged.
+            for (k, (&got, &logged_value)) in state.iter().zip(&rec.truth[r]).enumerate() {
+                let (xy, z) = shown(r, k / 3);
+                if (k % 3 == 2 && z) || (k % 3 != 2 && xy) {
+                    assert_eq!(got, logged_value, "{name}: row {r} cell {k}");
+                }
+            }
+        }
+        // The reconstruction is the truth's, to the scheme's accuracy: a loose bound, so
+        // that a wrong period or input is caught.
+        let (max_px, max_m) = bound(name);
+        let worst = estimates
+            .iter()
+            .enumerate()
+            .fold((0.0f64, 0.0f64), |w, (r, (_, s, _))| {
+                let e = convergence::state_error(&rec.truth[r], s);
+                (w.0.max(e.features_px), w.1.max(e.depth_m))
+            });
+        println!("{name}: worst {:.3e} px, {:.3e} m", worst.0, worst.1);
+        assert!(
+            worst.0 < max_px && worst.1 < max_m,
+            "{name}: {} px, {} m from the truth",
+            worst.0,
+            worst.1
+        );
+        assert_eq!(dir.files(), ["est.csv", "log.csv", "setup.toml"]);
+    }
+    built
+}
+
+#[test]
+fn superscout_replay_is_the_estimator_fed_the_same_inputs() {
+    let rec = superscout_recording();
+    for twist in ["varying", "constant"] {
+        let built = round_trip(
+            &rec,
+            &superscout_setup(twist),
+            &superscout_shown,
+            &[3],
+            &[0.0; 4],
+            &|name| match (twist, name) {
+                // Holding the twist over a whole row is a modelling error of order Ts.
+                ("constant", _) => (40.0, 0.1),
+                // First order in the sub-step (8 per row) on this strong motion.
+                (_, "euler" | "held-twist") => (5.0, 0.1),
+                _ => (1e-3, 1e-5),
+            },
+        );
+        assert!(built >= 4, "only {built} schemes built");
+    }
+}
+
+#[test]
+fn camera_replay_is_the_estimator_fed_the_same_inputs() {
+    let camera = Camera::new(600.0).unwrap();
+    let world = World {
+        camera,
+        landmarks: vec![
+            Point3::new(0.3, -0.2, 4.0),
+            Point3::new(-0.5, 0.4, 5.0),
+            Point3::new(0.1, 0.6, 3.5),
+            Point3::new(-0.2, -0.3, 4.5),
+        ],
+    };
+    let steps: Vec<(Vec<f64>, f64)> = [
+        ([0.10, 0.05, 0.30, 0.02, -0.05, 0.03], 0.4),
+        ([-0.05, 0.10, 0.20, -0.03, 0.04, 0.10], 0.25),
+        ([0.20, -0.10, 0.40, 0.05, 0.02, -0.08], 0.5),
+        ([0.00, 0.00, 0.10, 0.00, 0.10, 0.00], 0.3),
+        ([0.15, 0.05, -0.10, -0.04, -0.02, 0.05], 0.45),
+        ([0.05, -0.05, 0.25, 0.02, 0.03, -0.02], 0.35),
+    ]
+    .iter()
+    .map(|(u, dt)| (u.to_vec(), *dt))
+    .collect();
+    let start = FreeCamera::configuration(&nalgebra::Isometry3::identity()).to_vec();
+    let rec = record(Arc::new(FreeCamera), &world, &start, &steps);
+    let shown = |r: usize, i: usize| -> (bool, bool) {
+        let xy = match r {
+            2..=4 => false,
+            5 => i.is_multiple_of(2),
+            _ => true,
+        };
+        (xy, r == 0 || (r == 3 && i == 2))
+    };
+    let setup = "[robot]\nkind = \"camera\"\n\n[camera]\nf = 600.0\n\n\
+                 [estimator]\nscheme = \"euler\"\nsubsteps = 3\n";
+    let built = round_trip(&rec, setup, &shown, &[], &start, &|name| match name {
+        "euler" => (2.0, 5e-3),
+        _ => (1e-6, 1e-9),
+    });
+    assert!(built >= 4, "only {built} schemes built");
+}
+
+/// The example of `scenarios/replay-example/`: the strong Super-Scout motion with uneven
+/// periods and an image lost over rows 2..=5. Regenerate with
+/// `VISLINK_BLESS=1 cargo test --test integration replay::example`.
+fn example_files() -> (String, String) {
+    let setup_text = format!(
+        "# A Super-Scout II replay (generated by tests/replay.rs; see README.md).\n{}",
+        superscout_setup("varying")
+    );
+    let setup = ReplaySetup::from_toml_str(&setup_text, "setup.toml").unwrap();
+    let log = write_log(&superscout_recording(), &setup, &superscout_shown, &[3]);
+    (setup_text, log)
+}
+
+fn example_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/replay-example")
+}
+
+#[test]
+fn example_is_up_to_date_and_replays() {
+    let (setup, log) = example_files();
+    let dir = example_dir();
+    if std::env::var_os("VISLINK_BLESS").is_some() {
+        std::fs::write(dir.join("setup.toml"), &setup).unwrap();
+        std::fs::write(dir.join("log.csv"), &log).unwrap();
+    }
+    let stale = |name: &str| {
+        format!("scenarios/replay-example/{name} is stale: rerun with VISLINK_BLESS=1")
+    };
+    let committed = std::fs::read_to_string(dir.join("setup.toml")).unwrap();
+    assert_eq!(committed, setup, "{}", stale("setup.toml"));
+    // The log's numbers come from sines and cosines: compare them to 1e-12, not to the bit.
+    let committed = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+    assert_eq!(
+        committed.lines().count(),
+        log.lines().count(),
+        "{}",
+        stale("log.csv")
+    );
+    for (a, b) in committed.lines().zip(log.lines()) {
+        let (a, b): (Vec<&str>, Vec<&str>) = (a.split(',').collect(), b.split(',').collect());
+        assert_eq!(a.len(), b.len(), "{}", stale("log.csv"));
+        for (x, y) in a.iter().zip(&b) {
+            match (x.parse::<f64>(), y.parse::<f64>()) {
+                (Ok(x), Ok(y)) => assert!(
+                    (x - y).abs() <= 1e-12 * (1.0 + y.abs()),
+                    "{}",
+                    stale("log.csv")
+                ),
+                _ => assert_eq!(x, y, "{}", stale("log.csv")),
+            }
+        }
+    }
+    let out = TempDir::new("example");
+    let summary = replay::replay_files(
+        &dir.join("setup.toml"),
+        &dir.join("log.csv"),
+        &out.path("est.csv"),
+        &ReplayOverrides::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        (summary.rows, summary.measured_rows, summary.points),
+        (9, 4, 6)
+    );
+}
+
+/// A LOG.csv generated on the fly, row by row: nothing is stored. A free camera turning
+/// about its optical axis (so the point stays in front of it for ever) and drifting
+/// sideways, one point; the image is measured on every tenth row.
+struct GeneratedLog {
+    rows: u64,
+    next: u64,
+    line: Vec<u8>,
+    pos: usize,
+}
+
+impl GeneratedLog {
+    fn new(rows: u64) -> Self {
+        GeneratedLog {
+            rows,
+            next: 0,
+            line: b"t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n".to_vec(),
+            pos: 0,
+        }
+    }
+}
+
+impl Read for GeneratedLog {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use std::io::Write;
+        if self.pos == self.line.len() {
+            if self.next == self.rows {
+                return Ok(0);
+            }
+            let r = self.next;
+            self.next += 1;
+            self.line.clear();
+            self.pos = 0;
+            let t = r as f64 * 0.01;
+            let vx = 0.01 * ((r % 7) as f64 - 3.0);
+            write!(self.line, "{t},{vx},0,0,0,0,0.1,")?;
+            if r.is_multiple_of(10) {
+                let a = 0.001 * r as f64;
+                write!(self.line, "{},{},2", 50.0 * a.cos(), 50.0 * a.sin())?;
+            } else {
+                write!(self.line, ",,")?;
+            }
+            self.line.push(b'\n');
+        }
+        let n = buf.len().min(self.line.len() - self.pos);
+        buf[..n].copy_from_slice(&self.line[self.pos..self.pos + n]);
+        self.pos += n;
+        Ok(n)
+    }
+}
+
+/// Peak resident set size of this process, KiB (`VmHWM` of /proc/self/status).
+fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// 1,000,000 rows in release; 20,000 in debug (unoptimised, about 7,000 rows/s).
+#[cfg(not(debug_assertions))]
+const LONG_LOG_ROWS: u64 = 1_000_000;
+#[cfg(debug_assertions)]
+const LONG_LOG_ROWS: u64 = 20_000;
+
+#[test]
+fn a_long_log_replays_with_flat_memory() {
+    let setup = ReplaySetup::from_toml_str(
+        "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\nsubsteps = 2\n",
+        "generated.toml",
+    )
+    .unwrap();
+    let run = |rows: u64| {
+        count_allocations(|| {
+            replay::replay(
+                &setup,
+                &ReplayOverrides::default(),
+                GeneratedLog::new(rows),
+                "generated.csv",
+                std::io::sink(),
+                "sink",
+            )
+        })
+    };
+    let (small_allocations, small) = run(1_000);
+    assert_eq!(small.unwrap().rows, 1_000);
+    let before = peak_rss_kib();
+    let start = std::time::Instant::now();
+    let (allocations, summary) = run(LONG_LOG_ROWS);
+    let seconds = start.elapsed().as_secs_f64();
+    let after = peak_rss_kib();
+    let summary = summary.unwrap();
+    assert_eq!(summary.rows, LONG_LOG_ROWS);
+    assert_eq!(summary.measured_rows, LONG_LOG_ROWS / 10);
+    println!(
+        "{LONG_LOG_ROWS} rows in {seconds:.2} s ({:.0} rows/s); peak RSS {before:?} -> {after:?} KiB; \
+         {allocations} allocations ({small_allocations} for 1,000 rows)",
+        LONG_LOG_ROWS as f64 / seconds
+    );
+    // No allocation per row: the long log allocates no more than a short one.
+    assert!(
+        allocations <= small_allocations + 8,
+        "{allocations} allocations for {LONG_LOG_ROWS} rows, {small_allocations} for 1,000"
+    );
+    if let (Some(before), Some(after)) = (before, after) {
+        assert!(
+            after - before < 4 * 1024,
+            "peak RSS grew by {} KiB over {LONG_LOG_ROWS} rows",
+            after - before
+        );
+    }
+}
