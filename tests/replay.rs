@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use vislink::sim::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
 use vislink::sim::world::World;
 use vislink::sim::{SimError, convergence, schemes};
-use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points, TwistMode};
+use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points};
 
 /// A fresh, empty folder under the system's temporary folder, removed on drop.
 pub(crate) struct TempDir(PathBuf);
@@ -131,25 +131,24 @@ fn write_log(rec: &Recording, setup: &ReplaySetup, shown: &Shown, logged: &[usiz
 /// The library's own path, without the replay: an `Estimator` started from row 0, fed each
 /// row's inputs over its own period, its logged configuration entries, and each row's
 /// measurements (`measure` for a full image, `reanchor` with a mask otherwise). Returns the
-/// state after every row and whether the row was a full image.
+/// state after every row and whether the row was a full image. With `reset`, the
+/// configuration entries that are not logged are reset to `start` at every row instead of
+/// being dead-reckoned.
 fn reference(
     rec: &Recording,
     scheme: &str,
-    substeps: usize,
-    twist_mode: TwistMode,
+    config: EstimatorConfig,
     shown: &Shown,
     logged: &[usize],
     start: &[f64],
+    reset: bool,
 ) -> Vec<(Vec<f64>, bool)> {
     let n = rec.truth[0].len() / 3;
     let mut e = Estimator::new(
         Box::new(Points::new(rec.camera, n)),
         Box::new(rec.kinematics.clone()),
         schemes::by_name(scheme).unwrap(),
-        EstimatorConfig {
-            substeps,
-            twist_mode,
-        },
+        config,
     )
     .unwrap();
     let mut q = start.to_vec();
@@ -161,7 +160,11 @@ fn reference(
     for r in 1..rec.times.len() {
         e.predict(&rec.inputs[r - 1], rec.times[r] - rec.times[r - 1])
             .unwrap();
-        let mut q = e.configuration().to_vec();
+        let mut q = if reset {
+            start.to_vec()
+        } else {
+            e.configuration().to_vec()
+        };
         for &i in logged {
             q[i] = rec.configurations[r][i];
         }
@@ -274,7 +277,26 @@ fn round_trip(
         assert_eq!(summary.scheme, name);
         assert_eq!(summary.substeps, 8);
         let estimates = read_estimates(&std::fs::read_to_string(&out_path).unwrap(), points);
-        let expected = reference(rec, name, 8, setup.twist_mode, shown, logged, start);
+        let config = EstimatorConfig {
+            substeps: 8,
+            twist_mode: setup.twist_mode,
+        };
+        let expected = reference(rec, name, config, shown, logged, start, false);
+        // The unlogged configuration (the Super-Scout's x, y, θ; the camera's pose) does not
+        // enter the features: resetting it at every row changes nothing for a scheme that
+        // keeps no history (a multistep one would only restart its history).
+        if ["euler", "rk4", "held-twist", "exact"].contains(&name) {
+            let reset = reference(rec, name, config, shown, logged, start, true);
+            for (r, (a, b)) in reset.iter().zip(&expected).enumerate() {
+                crate::support::assert_close(
+                    &format!("{name}: reset, row {r}"),
+                    &a.0,
+                    &b.0,
+                    1e-12,
+                    1.0,
+                );
+            }
+        }
         assert_eq!(estimates.len(), expected.len());
         for (r, ((t, state, measured), (exact_state, full))) in
             estimates.iter().zip(&expected).enumerate()
@@ -552,9 +574,9 @@ fn a_long_log_replays_with_flat_memory() {
     );
     if let (Some(before), Some(after)) = (before, after) {
         assert!(
-            after - before < 4 * 1024,
+            after.saturating_sub(before) < 4 * 1024,
             "peak RSS grew by {} KiB over {LONG_LOG_ROWS} rows",
-            after - before
+            after.saturating_sub(before)
         );
     }
 }
