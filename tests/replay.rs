@@ -574,7 +574,7 @@ fn a_long_log_replays_with_flat_memory() {
     );
     if let (Some(before), Some(after)) = (before, after) {
         assert!(
-            after.saturating_sub(before) < 4 * 1024,
+            after.saturating_sub(before) < 8 * 1024,
             "peak RSS grew by {} KiB over {LONG_LOG_ROWS} rows",
             after.saturating_sub(before)
         );

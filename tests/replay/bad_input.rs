@@ -407,3 +407,16 @@ fn a_missing_file_is_named() {
     );
     assert_eq!(dir.files(), ["setup.toml"]);
 }
+
+#[test]
+fn a_missing_table_is_named() {
+    let f = fails(&SETUP.replace("[camera]\nf = 800.0\n", ""), LOG);
+    assert_setup_error(&f, 1, 1, "(top level)", "missing field `camera`");
+    let f = fails(&SETUP.replace("f = 800.0\n", ""), LOG);
+    assert_setup_error(&f, 7, 1, "[camera]", "missing field `f`");
+    let f = fails(
+        &SETUP.replace("[estimator]", "[extra]\nx = 1\n[estimator]"),
+        LOG,
+    );
+    assert_setup_error(&f, 10, 2, "[extra]", "unknown field `extra`");
+}

@@ -39,6 +39,17 @@
 //!    image) re-anchors those points only. An empty `X<i>`/`Y<i>` means not measured at
 //!    that row (image lost).
 //!
+//! # Robot kinds
+//! `[robot] kind` names one entry of a dispatch table (`replay/robot.rs`): `superscout`
+//! ([`SuperScout`](vislink_superscout::SuperScout): `dx`, `cx`, `cy`, optional `height`)
+//! and `camera` ([`FreeCamera`](vislink_superscout::FreeCamera): no parameter). Each entry
+//! is a name, the log columns only that kind has (so that a log of another kind is named as
+//! such), and a function reading the kind's own `[robot]` table through a serde struct with
+//! `deny_unknown_fields` into a [`ReplayRobot`] (its [`Kinematics`](vislink_core::Kinematics),
+//! start configuration and logged configuration columns). The input columns are the
+//! robot's [`Kinematics::input_name`](vislink_core::Kinematics::input_name)s. Adding a
+//! kind is adding one entry.
+//!
 //! # EST.csv
 //! `t`, the estimated `X<i>, Y<i>, Z<i>` after the row's re-anchoring (so measured values
 //! come back as they were), and `measured`: 1 when every point's `X`, `Y` was measured in
@@ -108,9 +119,9 @@ pub struct ReplaySummary {
     pub scheme: String,
     /// Sub-steps per row.
     pub substeps: usize,
-    /// `t` of the first and last rows, seconds.
+    /// `t` of the first row, seconds.
     pub t_first: f64,
-    /// See `t_first`.
+    /// `t` of the last row, seconds.
     pub t_last: f64,
     /// Evaluations of `φ` by the scheme (a cost counter).
     pub evaluations: u64,

@@ -41,12 +41,20 @@ impl SetupProblem {
     pub(crate) fn into_error(self, file: &str, text: &str) -> ReplayError {
         let start = self.span.as_ref().map_or(0, |s| s.start.min(text.len()));
         let (line, column) = line_column(text, start);
-        let key = self.key.or_else(|| key_at(text, start));
+        // No span, or a missing table (toml then points at the document's start): a
+        // problem of the top level, not of a key.
+        let top_level = self.span.is_none()
+            || ["robot", "camera"]
+                .iter()
+                .any(|t| self.message == format!("missing field `{t}`"));
+        let key = self
+            .key
+            .or_else(|| if top_level { None } else { key_at(text, start) });
         ReplayError::Setup {
             file: file.into(),
             line,
             column,
-            key: key.unwrap_or_else(|| "(document)".into()),
+            key: key.unwrap_or_else(|| "(top level)".into()),
             message: self.message,
         }
     }
