@@ -420,3 +420,27 @@ fn a_missing_table_is_named() {
     );
     assert_setup_error(&f, 10, 2, "[extra]", "unknown field `extra`");
 }
+
+#[test]
+fn columns_may_come_in_any_order_with_blanks() {
+    let replay_text = |log: &str| {
+        let dir = TempDir::new("order");
+        let (s, l, o) = (
+            dir.path("setup.toml"),
+            dir.path("log.csv"),
+            dir.path("est.csv"),
+        );
+        std::fs::write(&s, SETUP).unwrap();
+        std::fs::write(&l, log).unwrap();
+        replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+        std::fs::read_to_string(&o).unwrap()
+    };
+    let reversed: String = LOG
+        .lines()
+        .map(|l| {
+            let cells: Vec<String> = l.split(',').rev().map(|c| format!(" {c} ")).collect();
+            cells.join(",") + "\r\n"
+        })
+        .collect();
+    assert_eq!(replay_text(&reversed), replay_text(LOG));
+}
