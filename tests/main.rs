@@ -17,3 +17,4 @@ mod features_point3d;
 mod geometry;
 mod multistep;
 mod properties;
+mod replay;
