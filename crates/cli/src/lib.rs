@@ -1,20 +1,116 @@
 //! # vislink-cli
 //!
-//! The `vislink` command line. Until the simulator lands (the paper's experiment, scenario
-//! files, plots), bare `vislink` runs a built-in example: every built scheme reconstructs six
-//! landmarks through an 8-period blackout of a Super-Scout driven by strong inputs, and the
-//! errors against the exact world are printed as a Markdown table.
+//! The `vislink` command line (DESIGN.md, "Command line"):
+//!
+//! - `vislink` with no arguments runs `vislink simulate` on the bundled default scenario
+//!   (the paper's experiment, `scenarios/paper.toml`, embedded in the binary) and prints the
+//!   accuracy table of every scheme and baseline;
+//! - `vislink simulate [SCENARIO.toml] [--out DIR] [--baseline NAME]...` runs a scenario
+//!   file; with `--out` it writes `summary.json`, one CSV trace per scheme and SVG plots.
+//!
+//! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
-use std::io::Write;
-use vislink_core::TwistMode;
-use vislink_sim::{SimError, convergence, schemes};
+mod plots;
+
+use clap::{Parser, Subcommand};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+use vislink_sim::SimError;
+use vislink_sim::scenario::{Baseline, Scenario};
+use vislink_sim::simulate::{self, Method, Outcome, Run};
+
+/// Errors of the command line: bad arguments, a bad scenario, a failed run, a failed write.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum CliError {
+    /// The arguments could not be parsed (the message is clap's, with usage).
+    #[error("{0}")]
+    Arguments(String),
+    /// A scenario or simulation error.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Writing an output failed.
+    #[error("cannot write {path}: {message}")]
+    Write {
+        /// The file or directory.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+    /// A reconstruction scheme's run stopped before the end (a landmark left the image,
+    /// the controller or the estimator failed): the scenario does not do what it should.
+    #[error("{count} reconstruction run(s) stopped early: {details}")]
+    RunsStopped {
+        /// How many.
+        count: usize,
+        /// Which and why.
+        details: String,
+    },
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "vislink",
+    version,
+    about = "Keeps a vision-based robot task running when the camera image is lost.",
+    long_about = "Keeps a vision-based robot task running when the camera image is lost.\n\
+                  Without a command, runs `vislink simulate` on the bundled paper scenario."
+)]
+#[command(args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Without a command: the arguments of `simulate`.
+    #[command(flatten)]
+    simulate: SimulateArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Runs a closed-loop scenario for every scheme and baseline it lists and prints the
+    /// accuracy table (the paper's Table 1).
+    Simulate(SimulateArgs),
+}
+
+#[derive(clap::Args, Debug, Default)]
+struct SimulateArgs {
+    /// The scenario file (TOML, schema in scenarios/README.md). Default: the bundled paper
+    /// scenario.
+    scenario: Option<PathBuf>,
+    /// A bundled scenario by name instead of a file: paper, four-points, blackout,
+    /// slow-camera.
+    #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
+    bundled: Option<String>,
+    /// Writes summary.json, one CSV trace per scheme and SVG plots into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Runs without reconstruction reported alongside, replacing the scenario's list:
+    /// `hold` (keep the last features), `stop` (stop the robot) or `none`. Repeatable.
+    #[arg(long, value_name = "NAME")]
+    baseline: Vec<String>,
+}
 
 /// Runs the command line with the process arguments; returns the exit code.
 pub fn main() -> i32 {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut stdout = std::io::stdout().lock();
-    match run(&args, &mut stdout) {
+    let progress = std::io::stderr().is_terminal();
+    match run_with(&args, &mut stdout, progress) {
         Ok(()) => 0,
+        Err(CliError::Arguments(message)) => {
+            // clap's own message: usage and help go to stdout with success.
+            if message.starts_with("Usage")
+                || message.starts_with("Keeps")
+                || message.starts_with("vislink ")
+            {
+                print!("{message}");
+                0
+            } else {
+                eprint!("{message}");
+                2
+            }
+        }
         Err(e) => {
             eprintln!("vislink: {e}");
             1
@@ -22,40 +118,233 @@ pub fn main() -> i32 {
     }
 }
 
-/// Runs the command line with `args` (without the program name), writing to `out`.
+/// Runs the command line with `args` (without the program name), writing the table to
+/// `out`, without a progress line.
 ///
 /// # Errors
-/// Unknown arguments, or a failure of a run.
-pub fn run(args: &[String], out: &mut dyn Write) -> Result<(), Box<dyn std::error::Error>> {
-    if let Some(a) = args.first() {
-        return Err(format!("unknown argument `{a}` (the built-in example takes none)").into());
+/// Bad arguments, a bad scenario, an output that cannot be written, or a reconstruction
+/// run that stopped early ([`CliError::RunsStopped`], after the table is printed).
+pub fn run(args: &[String], out: &mut dyn Write) -> Result<(), CliError> {
+    run_with(args, out, false)
+}
+
+fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), CliError> {
+    let cli =
+        Cli::try_parse_from(std::iter::once("vislink".to_string()).chain(args.iter().cloned()))
+            .map_err(|e| CliError::Arguments(e.render().to_string()))?;
+    let args = match cli.command {
+        Some(Command::Simulate(a)) => a,
+        None => cli.simulate,
+    };
+    simulate_command(&args, out, progress)
+}
+
+fn write_error(path: &Path, e: impl std::fmt::Display) -> CliError {
+    CliError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
     }
-    let motion = convergence::strong_superscout_motion()?;
+}
+
+fn simulate_command(
+    args: &SimulateArgs,
+    out: &mut dyn Write,
+    progress: bool,
+) -> Result<(), CliError> {
+    let mut scenario = match (&args.scenario, &args.bundled) {
+        (Some(path), _) => Scenario::from_file(path)?,
+        (None, Some(name)) => Scenario::bundled(name)?,
+        (None, None) => Scenario::bundled("paper")?,
+    };
+    if !args.baseline.is_empty() {
+        scenario.baselines.clear();
+        for name in &args.baseline {
+            match (name.as_str(), Baseline::by_name(name)) {
+                ("none", _) => {}
+                (_, Some(b)) => scenario.baselines.push(b),
+                (_, None) => {
+                    return Err(CliError::Arguments(format!(
+                        "error: unknown baseline `{name}` for --baseline (known: hold, stop, none)\n"
+                    )));
+                }
+            }
+        }
+    }
+    let started = std::time::Instant::now();
+    let mut bar = |done: usize, total: usize| {
+        if progress {
+            let width = 30;
+            let filled = done * width / total.max(1);
+            eprint!(
+                "\r[{}{}] {done}/{total} runs",
+                "#".repeat(filled),
+                " ".repeat(width - filled)
+            );
+            if done == total {
+                eprint!("\r{}\r", " ".repeat(width + 20));
+            }
+        }
+    };
+    let runs = simulate::run_all(&scenario, &mut bar);
+    let elapsed = started.elapsed();
+    let io = |e: std::io::Error| CliError::Write {
+        path: "standard output".into(),
+        message: e.to_string(),
+    };
+    write_table(&scenario, &runs, out).map_err(io)?;
     writeln!(
         out,
-        "Built-in example: {} landmarks, {} periods of Ts = {} s without image, N = 10 sub-steps, twist re-evaluated per sub-step.\n",
-        motion.world.landmarks.len(),
-        motion.inputs.len(),
-        motion.period
-    )?;
-    writeln!(out, "| scheme | max ‖s − s̃‖ (px) | max ‖z − z̃‖ (mm) |")?;
-    writeln!(out, "|---|---|---|")?;
-    for name in schemes::NAMES {
-        match schemes::by_name(name) {
-            Ok(scheme) => {
-                let e = convergence::run(&motion, scheme, 10, TwistMode::Varying)?;
-                writeln!(
-                    out,
-                    "| {name} | {:.3e} | {:.3e} |",
-                    e.features_px,
-                    e.depth_m * 1e3
-                )?;
-            }
-            Err(SimError::SchemeNotBuilt { .. }) => {
-                writeln!(out, "| {name} | not built yet | not built yet |")?;
-            }
-            Err(e) => return Err(e.into()),
+        "\n{} runs in {:.2} s.",
+        runs.len(),
+        elapsed.as_secs_f64()
+    )
+    .map_err(io)?;
+    if let Some(dir) = &args.out {
+        write_outputs(&scenario, &runs, dir)?;
+        writeln!(
+            out,
+            "Wrote summary.json, traces and plots to {}.",
+            dir.display()
+        )
+        .map_err(io)?;
+    }
+    let stopped: Vec<String> = runs
+        .iter()
+        .filter_map(|(m, r)| match (m, r) {
+            (Method::Scheme(name), Ok(run)) => match &run.outcome {
+                Outcome::Converged | Outcome::NotConverged => None,
+                other => Some(format!("{name}: {}", other.describe())),
+            },
+            _ => None,
+        })
+        .collect();
+    if !stopped.is_empty() {
+        return Err(CliError::RunsStopped {
+            count: stopped.len(),
+            details: stopped.join("; "),
+        });
+    }
+    for (m, r) in &runs {
+        if let (Method::Scheme(_), Err(e)) = (m, r)
+            && !matches!(e, SimError::SchemeNotBuilt { .. })
+        {
+            return Err(CliError::Sim(e.clone()));
         }
     }
     Ok(())
+}
+
+/// A number in the table's scientific format (`1.234e-3`), `—` for NaN.
+fn sci(x: f64) -> String {
+    if x.is_nan() {
+        "—".into()
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
+/// The label of a method in the table.
+fn label(method: &Method) -> String {
+    match method {
+        Method::Scheme(name) => name.clone(),
+        Method::Baseline(b) => format!("{} (no reconstruction)", b.name()),
+    }
+}
+
+/// Writes the Markdown table of the runs (the paper's Table 1, one row per scheme, then
+/// the baselines).
+///
+/// # Errors
+/// Any error of `out`.
+pub fn write_table(
+    scenario: &Scenario,
+    runs: &[(Method, Result<Run, SimError>)],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "Scenario `{}` ({}): {} points, {} periods of Ts = {} s, N = {} sub-steps, {}.",
+        scenario.name,
+        scenario.source,
+        scenario.landmarks().len(),
+        scenario.steps,
+        scenario.period,
+        scenario.substeps,
+        scenario.failure.describe()
+    )?;
+    writeln!(
+        out,
+        "Reconstruction errors over the steps without image; task error ‖s − s*‖ at t = {} s (tolerance {} px);\n\
+         s_ref: the true features of the same task with an image at every step.\n",
+        scenario.duration(),
+        scenario.tolerance_px
+    )?;
+    writeln!(
+        out,
+        "| scheme | std ‖s − s̃‖ (px) | max ‖s − s̃‖ (px) | std ‖z − z̃‖ (mm) | max ‖z − z̃‖ (mm) | final ‖s − s*‖ (px) | max ‖s − s_ref‖ (px) | task |"
+    )?;
+    writeln!(out, "|---|---|---|---|---|---|---|---|")?;
+    for (method, result) in runs {
+        match result {
+            Ok(run) => {
+                let m = &run.metrics;
+                writeln!(
+                    out,
+                    "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                    label(method),
+                    sci(m.s_std_px),
+                    sci(m.s_max_px),
+                    sci(m.z_std_mm),
+                    sci(m.z_max_mm),
+                    sci(m.final_error_px),
+                    sci(m.deviation_px),
+                    m.outcome
+                )?;
+            }
+            Err(SimError::SchemeNotBuilt { .. }) => {
+                writeln!(out, "| {} | not built yet | | | | | | |", label(method))?
+            }
+            Err(e) => writeln!(out, "| {} | error: {e} | | | | | | |", label(method))?,
+        }
+    }
+    Ok(())
+}
+
+fn write_outputs(
+    scenario: &Scenario,
+    runs: &[(Method, Result<Run, SimError>)],
+    dir: &Path,
+) -> Result<(), CliError> {
+    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+    let mut objects = Vec::new();
+    for (method, result) in runs {
+        let value = match result {
+            Ok(run) => {
+                let path = dir.join(format!("trace-{}.csv", method.name()));
+                let file = std::fs::File::create(&path).map_err(|e| write_error(&path, e))?;
+                let mut w = std::io::BufWriter::new(file);
+                run.trace
+                    .write_csv(&mut w)
+                    .and_then(|_| w.flush())
+                    .map_err(|e| write_error(&path, e))?;
+                let mut v = serde_json::to_value(&run.metrics).map_err(|e| write_error(dir, e))?;
+                v["scenario"] = serde_json::Value::String(scenario.name.clone());
+                v["baseline"] = serde_json::Value::Bool(matches!(method, Method::Baseline(_)));
+                v["trace"] = serde_json::Value::String(format!("trace-{}.csv", method.name()));
+                v
+            }
+            Err(e) => serde_json::json!({
+                "scheme": method.name(),
+                "scenario": scenario.name,
+                "baseline": matches!(method, Method::Baseline(_)),
+                "error": e.to_string(),
+                "built": !matches!(e, SimError::SchemeNotBuilt { .. }),
+            }),
+        };
+        objects.push(value);
+    }
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&objects).map_err(|e| write_error(&path, e))?;
+    std::fs::write(&path, text + "\n").map_err(|e| write_error(&path, e))?;
+    plots::write_all(scenario, runs, dir)
 }

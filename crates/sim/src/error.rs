@@ -34,7 +34,87 @@ pub enum SimError {
     /// A convergence study was given fewer than two sub-step counts, or a zero.
     #[error("invalid convergence study: {0}")]
     InvalidStudy(String),
+    /// A landmark target is geometrically invalid (e.g. an ellipse facing straight up).
+    #[error("invalid target: {0}")]
+    InvalidTarget(String),
+    /// A scenario file is invalid: a syntax error, an unknown key, a value of the wrong type
+    /// or out of its range. Names the file, the key and, where known, the line and column.
+    #[error("{}", scenario_message(file, *line, *column, key.as_deref(), message))]
+    Scenario {
+        /// The scenario file (its path, or `<bundled NAME>`).
+        file: String,
+        /// Line, 1-based, where the problem is (if known).
+        line: Option<usize>,
+        /// Column, 1-based (if known).
+        column: Option<usize>,
+        /// The key, dotted from the document's root (e.g. `controller.lambda`), if known.
+        key: Option<String>,
+        /// What is wrong.
+        message: String,
+    },
+    /// A scenario file could not be read.
+    #[error("cannot read scenario file {file}: {message}")]
+    Io {
+        /// The path.
+        file: String,
+        /// The operating system's message.
+        message: String,
+    },
+    /// A landmark leaves the image (behind the camera or outside the image bounds) in the
+    /// true world during a closed-loop run.
+    #[error(
+        "landmark {index} leaves the image at t = {t} s (step {step}): pixel ({u:.1}, {v:.1}), depth {depth:.3} m"
+    )]
+    LandmarkOutOfView {
+        /// Index of the landmark (0-based, in scenario order).
+        index: usize,
+        /// Control step `k`.
+        step: usize,
+        /// Time `t_k`, seconds.
+        t: f64,
+        /// Raw pixel column it projects to (NaN when behind the camera).
+        u: f64,
+        /// Raw pixel row.
+        v: f64,
+        /// Its depth in the camera frame, metres.
+        depth: f64,
+    },
+    /// The visual-servoing controller cannot be evaluated: `C L_r J_r` (MATH.md eq. 8.1)
+    /// or the goal's `L_r(s*, z*)` is singular or too ill-conditioned to invert.
+    #[error(
+        "the controller cannot be evaluated ({context}): condition number {condition:e} exceeds {limit:e}"
+    )]
+    IllConditioned {
+        /// Which matrix, and when.
+        context: String,
+        /// Its condition number `σ_max / σ_min` (infinite if singular).
+        condition: f64,
+        /// The largest condition number accepted.
+        limit: f64,
+    },
     /// An error from the core (feature, robot, scheme, estimator).
     #[error(transparent)]
     Core(#[from] CoreError),
+}
+
+fn scenario_message(
+    file: &str,
+    line: Option<usize>,
+    column: Option<usize>,
+    key: Option<&str>,
+    message: &str,
+) -> String {
+    let mut out = file.to_string();
+    if let Some(line) = line {
+        out.push_str(&format!(":{line}"));
+        if let Some(column) = column {
+            out.push_str(&format!(":{column}"));
+        }
+    }
+    out.push_str(": ");
+    if let Some(key) = key {
+        out.push_str(&format!("key `{key}`: "));
+    }
+    out.push_str(message);
+    out
 }

@@ -1,19 +1,30 @@
 //! # vislink-sim
 //!
-//! The exact world simulation every scheme is scored against, the schemes by name, and the
-//! convergence harness.
+//! The exact world simulation every scheme is scored against, the schemes by name, the
+//! convergence harness, and the closed-loop experiment of the paper's §3 (a Super-Scout
+//! servoing its camera to a landmark while the camera fails).
 //!
 //! - [`schemes`]: every scheme name of DESIGN.md and the [`Integrator`](vislink_core::Integrator)
 //!   it builds.
-//! - [`world`]: fixed 3D landmarks, a robot moved exactly under held inputs (its
-//!   [`Kinematics::advance`](vislink_core::Kinematics::advance) and forward kinematics), and
-//!   exact projection: the truth.
+//! - [`world`]: fixed 3D landmarks (points, planar ellipse-shaped targets sampled as points),
+//!   a robot moved exactly under held inputs, exact projection and visibility: the truth.
 //! - [`convergence`]: runs a scheme through a blackout from the exact state and measures its
 //!   error against the truth and its empirical order by halving the sub-step (MATH.md §7.5).
+//! - [`failure`]: when the camera delivers an image (lost from a step on, lost over windows,
+//!   a slow camera).
+//! - [`controller`]: the image-based controller (MATH.md eq. 8.1), σ blending (the paper's
+//!   eq. 25), input saturations.
+//! - [`scenario`]: TOML scenario files, validated, with errors naming file, key and line.
+//! - [`simulate`]: the closed loop, per scheme or baseline, with its [`metrics`].
 
+pub mod controller;
 pub mod convergence;
 mod error;
+pub mod failure;
+pub mod metrics;
+pub mod scenario;
 pub mod schemes;
+pub mod simulate;
 pub mod world;
 
 pub use error::SimError;

@@ -1,7 +1,7 @@
 //! The exact world: fixed landmarks, a robot moved exactly, exact projection.
 
 use crate::SimError;
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use vislink_core::{Camera, Kinematics};
 
 /// Fixed 3D landmarks (world frame) seen by a camera.
@@ -78,4 +78,95 @@ pub fn configurations(
         out.push(next);
     }
     Ok(out)
+}
+
+impl World {
+    /// Checks that every landmark is visible from the camera of `kinematics` in
+    /// configuration `q`: strictly in front of the camera and, if the camera has an image
+    /// size, projecting inside the image ([`Camera::is_visible`]).
+    ///
+    /// # Errors
+    /// [`SimError::LandmarkOutOfView`] naming the first landmark that is not visible, with
+    /// the raw pixel it projects to and its depth; or an invalid configuration.
+    pub fn check_visible(
+        &self,
+        kinematics: &dyn Kinematics,
+        q: &[f64],
+        step: usize,
+        t: f64,
+    ) -> Result<(), SimError> {
+        let world_to_camera = kinematics.camera_pose(q)?.inverse();
+        let (u0, v0) = self.camera.principal_point();
+        for (index, landmark) in self.landmarks.iter().enumerate() {
+            let p = world_to_camera * landmark;
+            if !self.camera.is_visible(&p) {
+                let (u, v) = match self.camera.project(&p) {
+                    Some((x, y)) => (x + u0, y + v0),
+                    None => (f64::NAN, f64::NAN),
+                };
+                return Err(SimError::LandmarkOutOfView {
+                    index,
+                    step,
+                    t,
+                    u,
+                    v,
+                    depth: p.z,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `count` points on a planar ellipse-shaped target (world frame, metres): centre
+/// `centre`, plane normal `facing` (the side the target is seen from), semi-axis
+/// `semi_axes.0` along the horizontal direction `u = facing × z_up` (normalized) and
+/// `semi_axes.1` along `w = u × facing` (vertical when `facing` is horizontal). Point `i`
+/// is `centre + a cos(α_i) u + b sin(α_i) w`, `α_i = phase + 2π i / count`.
+///
+/// # Errors
+/// [`SimError::InvalidTarget`] for a `facing` that is zero, non-finite or vertical, a
+/// non-positive semi-axis, or fewer than one point.
+pub fn ellipse_points(
+    centre: Point3<f64>,
+    facing: Vector3<f64>,
+    semi_axes: (f64, f64),
+    count: usize,
+    phase: f64,
+) -> Result<Vec<Point3<f64>>, SimError> {
+    let invalid = |what: &str| Err(SimError::InvalidTarget(what.to_string()));
+    if count == 0 {
+        return invalid("an ellipse needs at least one point");
+    }
+    if !(semi_axes.0 > 0.0
+        && semi_axes.1 > 0.0
+        && semi_axes.0.is_finite()
+        && semi_axes.1.is_finite())
+    {
+        return invalid("the semi-axes must be finite and positive");
+    }
+    if !centre
+        .coords
+        .iter()
+        .chain(facing.iter())
+        .all(|c| c.is_finite())
+        || !phase.is_finite()
+    {
+        return invalid("centre, facing and phase must be finite");
+    }
+    let n = match facing.try_normalize(1e-12) {
+        Some(n) => n,
+        None => return invalid("the facing direction is zero"),
+    };
+    let u = match n.cross(&Vector3::z()).try_normalize(1e-9) {
+        Some(u) => u,
+        None => return invalid("the facing direction is vertical (the target must not lie flat)"),
+    };
+    let w = u.cross(&n);
+    Ok((0..count)
+        .map(|i| {
+            let alpha = phase + std::f64::consts::TAU * i as f64 / count as f64;
+            centre + u * (semi_axes.0 * alpha.cos()) + w * (semi_axes.1 * alpha.sin())
+        })
+        .collect())
 }

@@ -1,0 +1,758 @@
+//! Scenario files (TOML): the robot, the camera, the landmarks, the controller, the failure
+//! schedule and the schemes of a closed-loop run. The schema is documented in
+//! `scenarios/README.md`.
+//!
+//! Every error names the file and the key (dotted from the document's root), and the line
+//! and column where they are known: syntax errors, unknown keys and wrong types come with
+//! the parser's position; out-of-range values are located by their key.
+//!
+//! ```
+//! use vislink_sim::scenario::Scenario;
+//! let paper = Scenario::bundled("paper")?;
+//! assert_eq!(paper.landmarks().len(), 10);
+//! let err = Scenario::from_toml("perod = 0.05\n", "mine.toml").unwrap_err().to_string();
+//! assert!(err.starts_with("mine.toml:1:1: key `perod`"), "{err}");
+//! # Ok::<(), vislink_sim::SimError>(())
+//! ```
+
+use crate::SimError;
+use crate::controller::{Ibvs, Saturation, Sigma};
+use crate::failure::FailureSchedule;
+use crate::schemes;
+use crate::world::{World, ellipse_points};
+use nalgebra::{Point3, Vector3};
+use serde::Deserialize;
+use vislink_core::{Camera, Kinematics, TwistMode};
+use vislink_features::Points;
+use vislink_superscout::SuperScout;
+
+/// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
+pub const BUNDLED: [(&str, &str); 4] = [
+    ("paper", include_str!("../../../scenarios/paper.toml")),
+    (
+        "four-points",
+        include_str!("../../../scenarios/four-points.toml"),
+    ),
+    ("blackout", include_str!("../../../scenarios/blackout.toml")),
+    (
+        "slow-camera",
+        include_str!("../../../scenarios/slow-camera.toml"),
+    ),
+];
+
+/// A run without reconstruction, reported alongside the schemes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Baseline {
+    /// While the image is lost, the controller keeps using the last measured features.
+    Hold,
+    /// While the image is lost, the robot stops (`q_dot = 0`).
+    Stop,
+}
+
+impl Baseline {
+    /// The name used in tables, flags and files: `hold` or `stop`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Baseline::Hold => "hold",
+            Baseline::Stop => "stop",
+        }
+    }
+
+    /// The baseline called `name`, if any.
+    pub fn by_name(name: &str) -> Option<Baseline> {
+        match name {
+            "hold" => Some(Baseline::Hold),
+            "stop" => Some(Baseline::Stop),
+            _ => None,
+        }
+    }
+}
+
+/// A validated closed-loop scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Short name (tables, file names).
+    pub name: String,
+    /// One-line description.
+    pub description: String,
+    /// Where it was read from (a path, or `<bundled NAME>`).
+    pub source: String,
+    /// Control period `Ts`, seconds.
+    pub period: f64,
+    /// Number of control periods `K`; the run covers `t_0 = 0 .. t_K = K Ts`.
+    pub steps: usize,
+    /// Sub-steps `N` per control period.
+    pub substeps: usize,
+    /// Twist held over the period or re-evaluated per sub-step.
+    pub twist_mode: TwistMode,
+    /// Scheme names, in table order (DESIGN.md names).
+    pub schemes: Vec<String>,
+    /// Runs without reconstruction, reported alongside.
+    pub baselines: Vec<Baseline>,
+    /// The robot.
+    pub robot: SuperScout,
+    /// Start configuration `(x, y, θ, ϑ)` (m, m, rad, rad).
+    pub start: [f64; 4],
+    /// Goal configuration, whose view defines `s*` and `z*`.
+    pub goal: [f64; 4],
+    /// Landmarks and camera.
+    pub world: World,
+    /// Controller gain λ, 1/s.
+    pub lambda: f64,
+    /// Input limits.
+    pub saturation: Saturation,
+    /// How σ returns to 0 when the image comes back.
+    pub sigma: Sigma,
+    /// The task has converged when the final `‖s − s*‖` is below this, pixels.
+    pub tolerance_px: f64,
+    /// When images are available.
+    pub failure: FailureSchedule,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: Option<String>,
+    description: Option<String>,
+    period: f64,
+    duration: f64,
+    #[serde(default = "default_substeps")]
+    substeps: i64,
+    #[serde(default)]
+    twist: RawTwist,
+    schemes: Option<Vec<String>>,
+    #[serde(default)]
+    baselines: Vec<Baseline>,
+    robot: RawRobot,
+    camera: RawCamera,
+    #[serde(default)]
+    ellipse: Vec<RawEllipse>,
+    #[serde(default)]
+    point: Vec<RawPoint>,
+    controller: RawController,
+    failure: RawFailure,
+}
+
+fn default_substeps() -> i64 {
+    10
+}
+
+#[derive(Deserialize, Default, Clone, Copy)]
+#[serde(rename_all = "kebab-case")]
+enum RawTwist {
+    Constant,
+    #[default]
+    Varying,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "kebab-case")]
+enum RobotKind {
+    Superscout,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    kind: RobotKind,
+    dx: f64,
+    cx: f64,
+    cy: f64,
+    height: f64,
+    start: [f64; 4],
+    goal: [f64; 4],
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    f: f64,
+    width: f64,
+    height: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEllipse {
+    centre: [f64; 3],
+    facing: [f64; 3],
+    semi_axes: [f64; 2],
+    points: i64,
+    #[serde(default)]
+    phase: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPoint {
+    at: [f64; 3],
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawController {
+    lambda: f64,
+    max_v: f64,
+    max_omega: f64,
+    max_varpi: f64,
+    #[serde(default)]
+    sigma_ramp: f64,
+    #[serde(default = "default_tolerance")]
+    tolerance_px: f64,
+}
+
+fn default_tolerance() -> f64 {
+    1.0
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFailure {
+    kind: FailureKind,
+    step: Option<i64>,
+    windows: Option<Vec<[i64; 2]>>,
+    every: Option<i64>,
+}
+
+#[derive(Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+enum FailureKind {
+    None,
+    From,
+    Windows,
+    SlowCamera,
+}
+
+/// Where a key sits in the document: its table (and index, for an array of tables) and
+/// its name.
+struct KeyPath<'a> {
+    table: Option<(&'a str, Option<usize>)>,
+    key: &'a str,
+}
+
+impl KeyPath<'_> {
+    fn dotted(&self) -> String {
+        match self.table {
+            None => self.key.to_string(),
+            Some((t, None)) => format!("{t}.{}", self.key),
+            Some((t, Some(i))) => format!("{t}[{i}].{}", self.key),
+        }
+    }
+}
+
+const fn top(key: &str) -> KeyPath<'_> {
+    KeyPath { table: None, key }
+}
+
+const fn in_table<'a>(table: &'a str, key: &'a str) -> KeyPath<'a> {
+    KeyPath {
+        table: Some((table, None)),
+        key,
+    }
+}
+
+struct Parser<'a> {
+    text: &'a str,
+    file: &'a str,
+}
+
+impl Parser<'_> {
+    /// An error at `path`, located by searching the document for the key.
+    fn error(&self, path: KeyPath<'_>, message: impl Into<String>) -> SimError {
+        let position = find_key(self.text, &path);
+        SimError::Scenario {
+            file: self.file.to_string(),
+            line: position.map(|p| p.0),
+            column: position.map(|p| p.1),
+            key: Some(path.dotted()),
+            message: message.into(),
+        }
+    }
+
+    /// Checks `value` against `ok`, or reports `requirement` at `path`.
+    fn check<T: std::fmt::Display + Copy>(
+        &self,
+        path: KeyPath<'_>,
+        value: T,
+        ok: impl Fn(T) -> bool,
+        requirement: &str,
+    ) -> Result<T, SimError> {
+        if ok(value) {
+            Ok(value)
+        } else {
+            Err(self.error(path, format!("{value} is out of range: {requirement}")))
+        }
+    }
+
+    fn finite(&self, path: KeyPath<'_>, values: &[f64]) -> Result<(), SimError> {
+        match values.iter().find(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(v) => Err(self.error(path, format!("{v} is not a finite number"))),
+        }
+    }
+
+    /// The parser's own error (syntax, unknown key, wrong type), with its line, column and
+    /// the key it sits on.
+    fn toml_error(&self, e: &toml::de::Error) -> SimError {
+        let (line, column, key) = match e.span() {
+            Some(span) => {
+                let (line, column) = line_column(self.text, span.start);
+                (Some(line), Some(column), key_at(self.text, span.start))
+            }
+            None => (None, None, None),
+        };
+        SimError::Scenario {
+            file: self.file.to_string(),
+            line,
+            column,
+            key,
+            message: e.message().trim_end().to_string(),
+        }
+    }
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (line, text[line_start..offset].chars().count() + 1)
+}
+
+/// The dotted key of the line holding byte `offset`: the `key = value` on that line (or
+/// the table header it is), prefixed with the enclosing table header.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    if let Some(header) = header_name(line) {
+        return Some(header.to_string());
+    }
+    let key = line.split('=').next()?.trim().trim_matches('"');
+    if key.is_empty() || !line.contains('=') {
+        return None;
+    }
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .find_map(|l| header_name(l.trim()));
+    Some(match table {
+        Some(t) => format!("{t}.{key}"),
+        None => key.to_string(),
+    })
+}
+
+/// `foo` for a line `[foo]` or `[[foo]]`.
+fn header_name(line: &str) -> Option<&str> {
+    let line = line.split('#').next()?.trim();
+    let inner = line.strip_prefix("[[").and_then(|l| l.strip_suffix("]]"));
+    let inner = inner.or_else(|| line.strip_prefix('[').and_then(|l| l.strip_suffix(']')));
+    inner.map(str::trim)
+}
+
+/// 1-based line and column of `path`'s key in `text` (or of its table header when the key
+/// itself is absent), by a line scan of the document.
+fn find_key(text: &str, path: &KeyPath<'_>) -> Option<(usize, usize)> {
+    let mut current: Option<(&str, usize)> = None; // (table, index within same-name arrays)
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    let mut header_line = None;
+    for (number, raw) in text.lines().enumerate() {
+        let line = raw.trim_start();
+        if let Some(name) = header_name(line) {
+            let count = match counts.iter_mut().find(|(n, _)| *n == name) {
+                Some((_, c)) => {
+                    *c += 1;
+                    *c
+                }
+                None => {
+                    counts.push((name, 0));
+                    0
+                }
+            };
+            current = Some((name, count));
+            if let Some((t, index)) = path.table
+                && t == name
+                && index.unwrap_or(0) == count
+            {
+                header_line = Some((number + 1, raw.len() - line.len() + 1));
+            }
+            continue;
+        }
+        let in_place = match (path.table, current) {
+            (None, None) => true,
+            (Some((t, index)), Some((c, count))) => t == c && index.unwrap_or(0) == count,
+            _ => false,
+        };
+        if in_place
+            && let Some(rest) = line.strip_prefix(path.key)
+            && rest.trim_start().starts_with('=')
+        {
+            return Some((number + 1, raw.len() - line.len() + 1));
+        }
+    }
+    header_line
+}
+
+impl Scenario {
+    /// Reads and validates the scenario file at `path`.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] if it cannot be read, [`SimError::Scenario`] if it is invalid.
+    pub fn from_file(path: &std::path::Path) -> Result<Scenario, SimError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        Scenario::from_toml(&text, &file)
+    }
+
+    /// The bundled scenario called `name` (see [`BUNDLED`]).
+    ///
+    /// # Errors
+    /// [`SimError::Scenario`] if there is none of that name.
+    pub fn bundled(name: &str) -> Result<Scenario, SimError> {
+        match BUNDLED.iter().find(|(n, _)| *n == name) {
+            Some((n, text)) => Scenario::from_toml(text, &format!("<bundled {n}>")),
+            None => Err(SimError::Scenario {
+                file: format!("<bundled {name}>"),
+                line: None,
+                column: None,
+                key: None,
+                message: format!(
+                    "no bundled scenario of that name; bundled: {}",
+                    BUNDLED.map(|(n, _)| n).join(", ")
+                ),
+            }),
+        }
+    }
+
+    /// Parses and validates a scenario from its TOML text; `file` names it in messages.
+    ///
+    /// # Errors
+    /// [`SimError::Scenario`], naming the file, the key and where known the line and
+    /// column: a syntax error, an unknown key, a value of the wrong type, a value out of
+    /// range, an unknown scheme, landmarks not visible from the start or goal pose, or a
+    /// goal view the controller cannot use.
+    pub fn from_toml(text: &str, file: &str) -> Result<Scenario, SimError> {
+        let parser = Parser { text, file };
+        let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e))?;
+        parser.validate(raw)
+    }
+
+    /// The landmarks, world frame, metres.
+    pub fn landmarks(&self) -> &[Point3<f64>] {
+        &self.world.landmarks
+    }
+
+    /// The point feature of the scenario's landmarks.
+    pub fn points(&self) -> Points {
+        Points::new(self.world.camera, self.world.landmarks.len())
+    }
+
+    /// The state `(X*_i, Y*_i, z*_i)` seen from the goal configuration.
+    ///
+    /// # Errors
+    /// A landmark behind the camera at the goal (never for a validated scenario).
+    pub fn goal_state(&self) -> Result<Vec<f64>, SimError> {
+        let mut s = vec![0.0; 3 * self.world.landmarks.len()];
+        self.world.observe(&self.robot, &self.goal, 0.0, &mut s)?;
+        Ok(s)
+    }
+
+    /// The controller of the scenario (goal view, gain).
+    ///
+    /// # Errors
+    /// A goal view the controller cannot use (never for a validated scenario).
+    pub fn controller(&self) -> Result<Ibvs, SimError> {
+        Ibvs::new(self.points(), &self.goal_state()?, self.lambda)
+    }
+
+    /// The duration `K Ts`, seconds.
+    pub fn duration(&self) -> f64 {
+        self.steps as f64 * self.period
+    }
+}
+
+impl Parser<'_> {
+    fn validate(&self, raw: RawScenario) -> Result<Scenario, SimError> {
+        let period = self.check(
+            top("period"),
+            raw.period,
+            |p| p.is_finite() && p > 0.0 && p <= 1.0,
+            "the control period must be in (0, 1] seconds",
+        )?;
+        let duration = self.check(
+            top("duration"),
+            raw.duration,
+            |d| d.is_finite() && d >= period && d / period <= 1e6,
+            "the duration must be at least one period and at most 1e6 periods",
+        )?;
+        let steps = (duration / period).round() as usize;
+        let substeps = self.check(
+            top("substeps"),
+            raw.substeps,
+            |n| (1..=10_000).contains(&n),
+            "the number of sub-steps must be in 1..=10000",
+        )? as usize;
+        let twist_mode = match raw.twist {
+            RawTwist::Constant => TwistMode::Constant,
+            RawTwist::Varying => TwistMode::Varying,
+        };
+        let schemes = match raw.schemes {
+            Some(list) => list,
+            None => schemes::NAMES.map(String::from).to_vec(),
+        };
+        for name in &schemes {
+            match schemes::by_name(name) {
+                Ok(_) | Err(SimError::SchemeNotBuilt { .. }) => {}
+                Err(e) => return Err(self.error(top("schemes"), e.to_string())),
+            }
+        }
+
+        let r = &raw.robot;
+        let RobotKind::Superscout = r.kind;
+        self.finite(in_table("robot", "dx"), &[r.dx])?;
+        self.check(
+            in_table("robot", "dx"),
+            r.dx,
+            |d| d.abs() >= 1e-3 && d.abs() <= 10.0,
+            "|dx| must be in [0.001, 10] m (det J_r = -dx: the camera is not controllable at dx = 0)",
+        )?;
+        for (key, v) in [("cx", r.cx), ("cy", r.cy), ("height", r.height)] {
+            self.finite(in_table("robot", key), &[v])?;
+            self.check(
+                in_table("robot", key),
+                v,
+                |v| v.abs() <= 10.0,
+                "|value| must be at most 10 m",
+            )?;
+        }
+        self.finite(in_table("robot", "start"), &r.start)?;
+        self.finite(in_table("robot", "goal"), &r.goal)?;
+        let robot = SuperScout::new(r.dx, r.cx, r.cy, r.height)?;
+
+        let c = &raw.camera;
+        let f = self.check(
+            in_table("camera", "f"),
+            c.f,
+            |f| f.is_finite() && f > 0.0,
+            "the focal length must be positive (pixels)",
+        )?;
+        for (key, v) in [("width", c.width), ("height", c.height)] {
+            self.check(
+                in_table("camera", key),
+                v,
+                |v| v.is_finite() && v >= 1.0,
+                "the image size must be at least 1 pixel",
+            )?;
+        }
+        let camera = Camera::new(f)?
+            .with_principal_point(c.width / 2.0, c.height / 2.0)?
+            .with_image_size(c.width, c.height)?;
+
+        let mut landmarks = Vec::new();
+        for (i, e) in raw.ellipse.iter().enumerate() {
+            let at = |key| KeyPath {
+                table: Some(("ellipse", Some(i))),
+                key,
+            };
+            self.finite(at("centre"), &e.centre)?;
+            self.finite(at("facing"), &e.facing)?;
+            self.finite(at("phase"), &[e.phase])?;
+            self.check(
+                at("points"),
+                e.points,
+                |n| (1..=10_000).contains(&n),
+                "an ellipse carries 1..=10000 points",
+            )?;
+            for s in e.semi_axes {
+                self.check(
+                    at("semi_axes"),
+                    s,
+                    |s| s.is_finite() && s > 0.0,
+                    "semi-axes must be positive (m)",
+                )?;
+            }
+            let points = ellipse_points(
+                Point3::from(e.centre),
+                Vector3::from(e.facing),
+                (e.semi_axes[0], e.semi_axes[1]),
+                e.points as usize,
+                e.phase,
+            )
+            .map_err(|err| self.error(at("facing"), err.to_string()))?;
+            landmarks.extend(points);
+        }
+        for (i, p) in raw.point.iter().enumerate() {
+            let at = KeyPath {
+                table: Some(("point", Some(i))),
+                key: "at",
+            };
+            self.finite(at, &p.at)?;
+            landmarks.push(Point3::from(p.at));
+        }
+        if landmarks.len() < 2 {
+            return Err(self.error(
+                top("ellipse"),
+                format!(
+                    "{} landmark point(s): the controller needs at least 2 (add [[ellipse]] or [[point]] tables)",
+                    landmarks.len()
+                ),
+            ));
+        }
+        let world = World { camera, landmarks };
+
+        let k = &raw.controller;
+        let lambda = self.check(
+            in_table("controller", "lambda"),
+            k.lambda,
+            |l| l.is_finite() && l > 0.0 && l <= 100.0,
+            "the gain must be in (0, 100] 1/s",
+        )?;
+        let mut limits = [0.0; 3];
+        for (slot, (key, v)) in limits.iter_mut().zip([
+            ("max_v", k.max_v),
+            ("max_omega", k.max_omega),
+            ("max_varpi", k.max_varpi),
+        ]) {
+            *slot = self.check(
+                in_table("controller", key),
+                v,
+                |v| v > 0.0 && !v.is_nan(),
+                "an input limit must be positive (use a large value for none)",
+            )?;
+        }
+        let saturation = Saturation {
+            v: limits[0],
+            omega: limits[1],
+            varpi: limits[2],
+        };
+        let ramp = self.check(
+            in_table("controller", "sigma_ramp"),
+            k.sigma_ramp,
+            |r| r.is_finite() && r >= 0.0,
+            "the sigma ramp must be a non-negative duration (s); 0 = step",
+        )?;
+        let sigma = if ramp > 0.0 {
+            Sigma::Ramp { seconds: ramp }
+        } else {
+            Sigma::Step
+        };
+        let tolerance_px = self.check(
+            in_table("controller", "tolerance_px"),
+            k.tolerance_px,
+            |t| t.is_finite() && t > 0.0,
+            "the convergence tolerance must be positive (pixels)",
+        )?;
+
+        let failure = self.failure(&raw.failure, steps)?;
+
+        let scenario = Scenario {
+            name: raw.name.unwrap_or_else(|| "scenario".into()),
+            description: raw.description.unwrap_or_default(),
+            source: self.file.to_string(),
+            period,
+            steps,
+            substeps,
+            twist_mode,
+            schemes,
+            baselines: raw.baselines,
+            robot,
+            start: r.start,
+            goal: r.goal,
+            world,
+            lambda,
+            saturation,
+            sigma,
+            tolerance_px,
+            failure,
+        };
+        for (key, q) in [("start", scenario.start), ("goal", scenario.goal)] {
+            scenario
+                .world
+                .check_visible(&scenario.robot as &dyn Kinematics, &q, 0, 0.0)
+                .map_err(|e| {
+                    self.error(
+                        in_table("robot", key),
+                        format!("not every landmark is in view: {e}"),
+                    )
+                })?;
+        }
+        scenario
+            .controller()
+            .map_err(|e| self.error(in_table("robot", "goal"), e.to_string()))?;
+        Ok(scenario)
+    }
+
+    fn failure(&self, raw: &RawFailure, steps: usize) -> Result<FailureSchedule, SimError> {
+        let at = |key: &'static str| in_table("failure", key);
+        let unexpected = |key: &'static str, present: bool| {
+            if present {
+                Err(self.error(at(key), "not used by this failure kind"))
+            } else {
+                Ok(())
+            }
+        };
+        let require = |key: &'static str, v: Option<i64>| {
+            v.ok_or_else(|| self.error(at(key), "missing: this failure kind needs it"))
+        };
+        let max = steps as i64;
+        Ok(match raw.kind {
+            FailureKind::None => {
+                unexpected("step", raw.step.is_some())?;
+                unexpected("windows", raw.windows.is_some())?;
+                unexpected("every", raw.every.is_some())?;
+                FailureSchedule::Never
+            }
+            FailureKind::From => {
+                unexpected("windows", raw.windows.is_some())?;
+                unexpected("every", raw.every.is_some())?;
+                let step = require("step", raw.step)?;
+                let step = self.check(at("step"), step, |s| s >= 1 && s <= max, &format!("the failure step must be in 1..={max} (step 0 needs an image to start from)"))?;
+                FailureSchedule::From {
+                    step: step as usize,
+                }
+            }
+            FailureKind::Windows => {
+                unexpected("step", raw.step.is_some())?;
+                unexpected("every", raw.every.is_some())?;
+                let list = raw.windows.as_ref().ok_or_else(|| {
+                    self.error(at("windows"), "missing: this failure kind needs it")
+                })?;
+                let mut windows = Vec::with_capacity(list.len());
+                for w in list {
+                    if !(w[0] >= 1 && w[0] < w[1] && w[1] <= max + 1) {
+                        return Err(self.error(
+                            at("windows"),
+                            format!(
+                                "window [{}, {}] is out of range: need 1 <= start < end <= {}",
+                                w[0],
+                                w[1],
+                                max + 1
+                            ),
+                        ));
+                    }
+                    windows.push(w[0] as usize..w[1] as usize);
+                }
+                FailureSchedule::Windows(windows)
+            }
+            FailureKind::SlowCamera => {
+                unexpected("step", raw.step.is_some())?;
+                unexpected("windows", raw.windows.is_some())?;
+                let every = require("every", raw.every)?;
+                let every = self.check(
+                    at("every"),
+                    every,
+                    |e| (1..=10_000).contains(&e),
+                    "one frame every 1..=10000 periods",
+                )?;
+                FailureSchedule::SlowCamera {
+                    every: every as usize,
+                }
+            }
+        })
+    }
+}
