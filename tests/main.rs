@@ -7,3 +7,5 @@ mod allocation;
 mod bad_input;
 mod convergence;
 mod geometry;
+mod scenario_errors;
+mod simulate;

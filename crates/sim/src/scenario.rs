@@ -292,13 +292,22 @@ impl Parser<'_> {
         }
     }
 
-    /// The parser's own error (syntax, unknown key, wrong type), with its line, column and
-    /// the key it sits on.
-    fn toml_error(&self, e: &toml::de::Error) -> SimError {
+    /// The parser's own error (syntax, unknown key, wrong type), with its line, column and,
+    /// for schema errors (`with_key`), the key it sits on.
+    fn toml_error(&self, e: &toml::de::Error, with_key: bool) -> SimError {
         let (line, column, key) = match e.span() {
             Some(span) => {
                 let (line, column) = line_column(self.text, span.start);
-                (Some(line), Some(column), key_at(self.text, span.start))
+                let key = match (with_key, missing_field(e.message())) {
+                    (false, _) => None,
+                    // A missing key: the span is its table's (header or whole document).
+                    (true, Some(field)) => Some(match table_at(self.text, span.start) {
+                        Some(table) => format!("{table}.{field}"),
+                        None => field.to_string(),
+                    }),
+                    (true, None) => key_at(self.text, span.start),
+                };
+                (Some(line), Some(column), key)
             }
             None => (None, None, None),
         };
@@ -310,6 +319,20 @@ impl Parser<'_> {
             message: e.message().trim_end().to_string(),
         }
     }
+}
+
+/// `X` from serde's "missing field `X`".
+fn missing_field(message: &str) -> Option<&str> {
+    let rest = message.strip_prefix("missing field `")?;
+    rest.split('`').next()
+}
+
+/// The table name of the header line holding byte `offset`, if that line is a header.
+fn table_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    header_name(line).map(String::from)
 }
 
 /// 1-based line and column of byte `offset` in `text`.
@@ -334,12 +357,27 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
     if key.is_empty() || !line.contains('=') {
         return None;
     }
-    let table = text[..line_start]
+    let before = &text[..line_start];
+    let table = before
         .lines()
         .rev()
-        .find_map(|l| header_name(l.trim()));
+        .map(str::trim)
+        .find(|l| header_name(l).is_some());
     Some(match table {
-        Some(t) => format!("{t}.{key}"),
+        Some(header) => {
+            let name = header_name(header).unwrap_or_default();
+            if header.starts_with("[[") {
+                // Index within the array of tables of that name.
+                let index = before
+                    .lines()
+                    .filter(|l| l.trim().starts_with("[[") && header_name(l.trim()) == Some(name))
+                    .count()
+                    - 1;
+                format!("{name}[{index}].{key}")
+            } else {
+                format!("{name}.{key}")
+            }
+        }
         None => key.to_string(),
     })
 }
@@ -438,7 +476,10 @@ impl Scenario {
     /// goal view the controller cannot use.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, SimError> {
         let parser = Parser { text, file };
-        let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e))?;
+        // A syntax error first (its position is not a key's), then the schema.
+        text.parse::<toml::Table>()
+            .map_err(|e| parser.toml_error(&e, false))?;
+        let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e, true))?;
         parser.validate(raw)
     }
 

@@ -1,0 +1,360 @@
+//! The paper's experiment end to end (its §3.2–3.3): the closed loop on the bundled
+//! scenarios, the controller against exact geometry, the baselines without reconstruction,
+//! the slow camera, and the command line's outputs.
+
+use std::sync::OnceLock;
+use vislink::sim::SimError;
+use vislink::sim::controller::{Ibvs, Saturation};
+use vislink::sim::scenario::{Baseline, Scenario};
+use vislink::sim::schemes;
+use vislink::sim::simulate::{self, Method, Outcome, Run};
+use vislink::{Camera, Kinematics, Points, SuperScout};
+
+type Runs = Vec<(Method, Result<Run, SimError>)>;
+
+/// The bundled default scenario, simulated once for the whole test binary.
+fn paper() -> &'static (Scenario, Runs) {
+    static PAPER: OnceLock<(Scenario, Runs)> = OnceLock::new();
+    PAPER.get_or_init(|| {
+        let scenario = Scenario::bundled("paper").unwrap();
+        let runs = simulate::run_all(&scenario, &mut |_, _| {});
+        (scenario, runs)
+    })
+}
+
+fn slow_camera() -> &'static (Scenario, Runs) {
+    static SLOW: OnceLock<(Scenario, Runs)> = OnceLock::new();
+    SLOW.get_or_init(|| {
+        let mut scenario = Scenario::bundled("slow-camera").unwrap();
+        scenario.schemes = vec!["rk4".into(), "exact".into()];
+        let runs = simulate::run_all(&scenario, &mut |_, _| {});
+        (scenario, runs)
+    })
+}
+
+fn find<'a>(runs: &'a Runs, name: &str) -> &'a Run {
+    runs.iter()
+        .find(|(m, _)| m.name() == name)
+        .and_then(|(_, r)| r.as_ref().ok())
+        .unwrap_or_else(|| panic!("no completed run `{name}`"))
+}
+
+#[test]
+fn the_task_converges_despite_the_failure_for_every_built_scheme() {
+    let (scenario, runs) = paper();
+    assert_eq!(scenario.failure.first_loss(scenario.steps), Some(50));
+    let mut built = 0;
+    for (method, result) in runs {
+        let Method::Scheme(name) = method else {
+            continue;
+        };
+        match result {
+            Ok(run) => {
+                built += 1;
+                let m = &run.metrics;
+                println!(
+                    "{name}: s std {:.3e} max {:.3e} px, z std {:.3e} max {:.3e} mm, final {:.3e} px",
+                    m.s_std_px, m.s_max_px, m.z_std_mm, m.z_max_mm, m.final_error_px
+                );
+                assert_eq!(run.outcome, Outcome::Converged, "{name}: {}", m.outcome);
+                assert!(m.converged && m.final_error_px <= scenario.tolerance_px);
+                assert!(m.final_error_px < m.initial_error_px / 100.0);
+                // The failure window is the whole run from step 50 on.
+                assert_eq!(m.window_steps, scenario.steps + 1 - 50);
+                assert_eq!(run.trace.len(), scenario.steps + 1);
+            }
+            Err(SimError::SchemeNotBuilt { name: n }) => {
+                // Reported as such exactly when the scheme registry says so.
+                assert_eq!(n, name);
+                assert!(matches!(
+                    schemes::by_name(name),
+                    Err(SimError::SchemeNotBuilt { .. })
+                ));
+            }
+            Err(e) => panic!("{name}: {e}"),
+        }
+    }
+    assert!(built >= 4, "euler, rk4, held-twist and exact are built");
+}
+
+#[test]
+fn the_exact_solver_reconstructs_to_machine_precision() {
+    let (_, runs) = paper();
+    let exact = &find(runs, "exact").metrics;
+    assert!(exact.s_max_px < 1e-9, "{:e} px", exact.s_max_px);
+    assert!(exact.z_max_mm < 1e-9, "{:e} mm", exact.z_max_mm);
+    // The run is indistinguishable from the one where the camera never failed.
+    assert!(exact.deviation_px < 1e-9, "{:e} px", exact.deviation_px);
+    // First-order schemes are visibly worse, and the table tells them apart.
+    for name in ["euler", "held-twist"] {
+        let m = &find(runs, name).metrics;
+        assert!(
+            m.s_max_px > 1e3 * exact.s_max_px.max(1e-12),
+            "{name}: {:e}",
+            m.s_max_px
+        );
+    }
+}
+
+#[test]
+fn the_failure_happens_while_the_robot_still_moves() {
+    let (scenario, runs) = paper();
+    let run = find(runs, "exact");
+    let (x, y) = (
+        run.trace.series("x").unwrap(),
+        run.trace.series("y").unwrap(),
+    );
+    let v = run.trace.series("v").unwrap();
+    let path = |from: usize, to: usize| -> f64 {
+        (from..to)
+            .map(|k| ((x[k + 1] - x[k]).powi(2) + (y[k + 1] - y[k]).powi(2)).sqrt())
+            .sum()
+    };
+    let before = path(0, 50);
+    let after = path(50, scenario.steps);
+    println!(
+        "path before the failure {before:.3} m, after {after:.3} m, v(50) = {}",
+        v[50]
+    );
+    assert!(after > 1.0 && after > before / 2.0);
+    assert!(v[50].abs() > 0.3, "v = {} m/s at the failure", v[50]);
+    let task = run.trace.series("task_error_px").unwrap();
+    assert!(
+        task[50] > 0.5 * task[0],
+        "most of the task remains after the failure"
+    );
+}
+
+#[test]
+fn without_reconstruction_the_task_fails() {
+    let (scenario, runs) = paper();
+    let hold = find(runs, "hold");
+    let stop = find(runs, "stop");
+    println!(
+        "hold: {}; stop: {}",
+        hold.metrics.outcome, stop.metrics.outcome
+    );
+    for run in [hold, stop] {
+        assert_ne!(run.outcome, Outcome::Converged, "{}", run.metrics.outcome);
+        assert!(!run.metrics.converged);
+        assert!(run.metrics.final_error_px > 10.0 * scenario.tolerance_px);
+    }
+    // Driving on the last features takes the landmark out of the image.
+    assert!(
+        matches!(hold.outcome, Outcome::LeftView(_)),
+        "{}",
+        hold.metrics.outcome
+    );
+    // Stopping freezes the robot where the image was lost.
+    let v = stop.trace.series("v").unwrap();
+    assert!(v[50..scenario.steps].iter().all(|&v| v == 0.0));
+}
+
+#[test]
+fn with_a_slow_camera_reconstruction_refreshes_the_control_between_frames() {
+    let (scenario, runs) = slow_camera();
+    let rk4 = find(runs, "rk4");
+    let hold = find(runs, "hold");
+    let image = rk4.trace.series("image").unwrap();
+    let sigma = rk4.trace.series("sigma").unwrap();
+    // One frame every 4 periods; between frames the controller runs on reconstruction.
+    for k in 0..=scenario.steps {
+        assert_eq!(image[k] == 1.0, k % 4 == 0, "step {k}");
+        assert_eq!(sigma[k], if k % 4 == 0 { 0.0 } else { 1.0 }, "step {k}");
+    }
+    let (r, h) = (&rk4.metrics, &hold.metrics);
+    println!(
+        "rk4: s max {:.3e} px, deviation {:.3e} px, final {:.3e}; hold: s max {:.3e} px, deviation {:.3e} px, final {:.3e}",
+        r.s_max_px, r.deviation_px, r.final_error_px, h.s_max_px, h.deviation_px, h.final_error_px
+    );
+    assert_eq!(rk4.outcome, Outcome::Converged);
+    // The features the controller uses between frames are the true ones (to rounding),
+    // while the held frame is pixels off.
+    assert!(r.s_max_px < 1e-6 && h.s_max_px > 1.0);
+    // So the task follows the full-rate camera's trajectory, and holding does not.
+    assert!(r.deviation_px < 1e-6, "{:e}", r.deviation_px);
+    assert!(h.deviation_px > 1e6 * r.deviation_px);
+}
+
+#[test]
+fn every_bundled_scenario_loads_and_its_reconstructions_converge() {
+    for (name, _) in vislink::sim::scenario::BUNDLED {
+        let mut scenario = Scenario::bundled(name).unwrap();
+        scenario.schemes = vec!["exact".into()];
+        scenario.baselines = vec![Baseline::Stop];
+        let runs = simulate::run_all(&scenario, &mut |_, _| {});
+        let exact = find(&runs, "exact");
+        assert_eq!(
+            exact.outcome,
+            Outcome::Converged,
+            "{name}: {}",
+            exact.metrics.outcome
+        );
+        assert!(exact.metrics.s_max_px < 1e-9, "{name}");
+        if scenario.failure.first_loss(scenario.steps).is_some() {
+            let stop = find(&runs, "stop");
+            assert!(
+                stop.metrics.final_error_px > exact.metrics.final_error_px,
+                "{name}"
+            );
+        }
+    }
+}
+
+/// The controller against geometry: along the robot's exact motion under the inputs of
+/// eq. (8.1), the task `e = C (s − s*)` of the exactly reprojected landmarks obeys
+/// `ė = −λ e` at `t_k` (central finite differences, MATH.md §8).
+#[test]
+fn the_controller_imposes_an_exponential_decrease_of_the_task() {
+    let scenario = Scenario::bundled("paper").unwrap();
+    let mut controller = scenario.controller().unwrap();
+    let robot = scenario.robot;
+    let n = scenario.landmarks().len();
+    for q in [
+        [0.0, 0.0, 0.0, 0.22],
+        [1.0, 0.4, 0.3, -0.2],
+        [2.5, 0.9, 0.1, -0.05],
+    ] {
+        let mut s = vec![0.0; 3 * n];
+        scenario.world.observe(&robot, &q, 0.0, &mut s).unwrap();
+        let q_dot = controller
+            .inputs(&s, &robot.reduced_jacobian(q[3]))
+            .unwrap();
+        let e = controller.task(&s);
+        let task_at = |dt: f64| {
+            let mut moved = [0.0; 4];
+            robot.advance(&q, &q_dot, dt, &mut moved).unwrap();
+            let mut s = vec![0.0; 3 * n];
+            scenario.world.observe(&robot, &moved, 0.0, &mut s).unwrap();
+            controller.task(&s)
+        };
+        let delta = 1e-5;
+        let (plus, minus) = (task_at(delta), task_at(-delta));
+        for i in 0..3 {
+            let rate = (plus[i] - minus[i]) / (2.0 * delta);
+            let expected = -controller.lambda() * e[i];
+            assert!(
+                (rate - expected).abs() <= 1e-6 * (1.0 + expected.abs()),
+                "q = {q:?}, component {i}: de/dt = {rate}, -lambda e = {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_rank_deficient_goal_view_is_a_typed_error() {
+    // Points on the optical axis's vertical line, all at the same depth: the Vx and Ωy
+    // columns of L_r are proportional (rank 2), so C L_r J_r cannot be inverted.
+    let points = Points::new(Camera::new(800.0).unwrap(), 3);
+    let goal = [0.0, -50.0, 2.0, 0.0, 0.0, 2.0, 0.0, 50.0, 2.0];
+    let err = Ibvs::new(points, &goal, 0.5).unwrap_err();
+    assert!(matches!(err, SimError::IllConditioned { .. }), "{err}");
+    assert!(err.to_string().contains("condition number"), "{err}");
+    // A state with a depth behind the camera is refused, not inverted.
+    let points = Points::new(Camera::new(800.0).unwrap(), 2);
+    let good = [-100.0, 20.0, 2.0, 100.0, -20.0, 2.5];
+    let mut c = Ibvs::new(points, &good, 0.5).unwrap();
+    let robot = SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap();
+    let bad = [-100.0, 20.0, -2.0, 100.0, -20.0, 2.5];
+    assert!(c.inputs(&bad, &robot.reduced_jacobian(0.0)).is_err());
+    let nan = [f64::NAN, 20.0, 2.0, 100.0, -20.0, 2.5];
+    assert!(c.inputs(&nan, &robot.reduced_jacobian(0.0)).is_err());
+    // The zero error gives zero inputs.
+    let q = c.inputs(&good, &robot.reduced_jacobian(0.3)).unwrap();
+    assert!(q.iter().all(|v| v.abs() < 1e-12), "{q:?}");
+    assert_eq!(robot.input_dim(), 3);
+}
+
+#[test]
+fn saturation_keeps_the_direction_of_the_inputs() {
+    let limits = Saturation {
+        v: 1.0,
+        omega: 0.5,
+        varpi: 0.6,
+    };
+    let (q, scaled) = limits.apply([2.0, 0.2, -0.3]);
+    assert!(scaled);
+    assert!((q[0] - 1.0).abs() < 1e-15 && (q[1] - 0.1).abs() < 1e-15);
+    assert_eq!(limits.apply([0.5, 0.1, 0.1]), ([0.5, 0.1, 0.1], false));
+    // The bundled scenario saturates at the start, as a real robot would.
+    let (scenario, runs) = paper();
+    let exact = &find(runs, "exact").metrics;
+    assert!(exact.saturated_steps > 0);
+    assert!(exact.max_inputs[0] <= scenario.saturation.v + 1e-12);
+    assert!(exact.max_inputs[1] <= scenario.saturation.omega + 1e-12);
+    assert!(exact.max_inputs[2] <= scenario.saturation.varpi + 1e-12);
+}
+
+fn temp_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("vislink-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn the_command_line_prints_the_table_and_writes_summary_traces_and_plots() {
+    let dir = temp_dir("out");
+    let args: Vec<String> = ["simulate", "--bundled", "four-points", "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([dir.display().to_string()])
+        .collect();
+    let mut out = Vec::new();
+    vislink_cli::run(&args, &mut out).unwrap();
+    let table = String::from_utf8(out).unwrap();
+    println!("{table}");
+    for name in schemes::NAMES {
+        assert!(table.contains(&format!("| {name} |")), "row {name}");
+    }
+    assert!(table.contains("| hold (no reconstruction) |"));
+    assert!(table.contains("| stop (no reconstruction) |"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let objects = summary.as_array().unwrap();
+    assert_eq!(objects.len(), schemes::NAMES.len() + 2);
+    let exact = objects.iter().find(|o| o["scheme"] == "exact").unwrap();
+    for key in [
+        "s_std_px",
+        "s_max_px",
+        "z_std_mm",
+        "z_max_mm",
+        "final_error_px",
+        "converged",
+    ] {
+        assert!(!exact[key].is_null(), "summary key {key}");
+    }
+    assert_eq!(exact["converged"], true);
+    let csv = std::fs::read_to_string(dir.join("trace-exact.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("t,step,image,sigma"));
+    assert!(header.contains("X4_est"));
+    assert_eq!(csv.lines().count(), 402);
+    for plot in [
+        "path.svg",
+        "task-error.svg",
+        "reconstruction-error.svg",
+        "features-exact.svg",
+    ] {
+        let svg = std::fs::read_to_string(dir.join(plot)).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("<text"), "{plot}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_command_line_refuses_bad_arguments() {
+    let run = |args: &[&str]| {
+        let args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        vislink_cli::run(&args, &mut Vec::new())
+    };
+    let err = run(&["--baseline", "pray"]).unwrap_err().to_string();
+    assert!(err.contains("unknown baseline `pray`"), "{err}");
+    let err = run(&["simulate", "--frobnicate"]).unwrap_err().to_string();
+    assert!(err.contains("--frobnicate"), "{err}");
+    let err = run(&["simulate", "no/such/file.toml"])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no/such/file.toml"), "{err}");
+    let err = run(&["--bundled", "nope"]).unwrap_err().to_string();
+    assert!(err.contains("nope") && err.contains("paper"), "{err}");
+}
