@@ -22,7 +22,7 @@
 //! | [`features`] | `vislink-features` | points with depth |
 //! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
-//! | [`sim`] | `vislink-sim` | exact world, schemes by name, convergence harness |
+//! | [`sim`] | `vislink-sim` | exact world, schemes by name, convergence harness, the paper's closed-loop experiment |
 //!
 //! The most used items are also at the top level.
 //!

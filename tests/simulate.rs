@@ -358,3 +358,53 @@ fn the_command_line_refuses_bad_arguments() {
     let err = run(&["--bundled", "nope"]).unwrap_err().to_string();
     assert!(err.contains("nope") && err.contains("paper"), "{err}");
 }
+
+#[test]
+fn the_controller_and_the_truth_allocate_nothing_per_period() {
+    use crate::support::alloc_counter::count_allocations;
+    let scenario = Scenario::bundled("paper").unwrap();
+    let mut controller = scenario.controller().unwrap();
+    let robot = scenario.robot;
+    let mut s = vec![0.0; 3 * scenario.landmarks().len()];
+    let mut q = scenario.start.to_vec();
+    let mut next = vec![0.0; 4];
+    let (count, result) = count_allocations(|| {
+        for k in 0..20 {
+            scenario.world.check_visible(&robot, &q, k, 0.0)?;
+            scenario.world.observe(&robot, &q, 0.0, &mut s)?;
+            let u = controller.inputs(&s, &robot.reduced_jacobian(q[3]))?;
+            let (u, _) = scenario.saturation.apply(u);
+            robot.advance(&q, &u, scenario.period, &mut next)?;
+            std::mem::swap(&mut q, &mut next);
+        }
+        Ok::<(), SimError>(())
+    });
+    result.unwrap();
+    assert_eq!(count, 0, "{count} allocations");
+}
+
+#[test]
+fn a_smooth_sigma_blends_measured_and_reconstructed_features_after_a_blackout() {
+    let mut scenario = Scenario::bundled("blackout").unwrap();
+    scenario.schemes = vec!["euler".into()];
+    scenario.baselines.clear();
+    scenario.sigma = vislink::sim::controller::Sigma::Ramp { seconds: 0.5 };
+    let run = find(&simulate::run_all(&scenario, &mut |_, _| {}), "euler").clone();
+    let sigma = run.trace.series("sigma").unwrap();
+    let s_error = run.trace.series("s_error_px").unwrap();
+    // The image comes back at step 200: σ falls from 1 to 0 over 0.5 s (10 periods).
+    assert_eq!(sigma[199], 1.0);
+    assert_eq!(sigma[200], 1.0);
+    assert!(sigma[201] < 1.0 && sigma[201] > sigma[205] && sigma[205] > sigma[209]);
+    assert!(sigma[209] > 0.0 && sigma[210] == 0.0);
+    // Meanwhile the estimate is not re-anchored: Euler's drift is still there at step 205,
+    // and gone after the first re-anchoring.
+    assert!(s_error[205] > 1e-3, "{}", s_error[205]);
+    assert!(
+        s_error[212] < s_error[205] / 10.0,
+        "{} vs {}",
+        s_error[212],
+        s_error[205]
+    );
+    assert_eq!(run.outcome, Outcome::Converged, "{}", run.metrics.outcome);
+}

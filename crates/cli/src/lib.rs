@@ -171,8 +171,9 @@ fn simulate_command(
         }
     }
     let started = std::time::Instant::now();
+    // Drawn only for runs long enough to be watched (after 0.2 s), and only on a terminal.
     let mut bar = |done: usize, total: usize| {
-        if progress {
+        if progress && started.elapsed().as_secs_f64() > 0.2 {
             let width = 30;
             let filled = done * width / total.max(1);
             eprint!(
