@@ -27,6 +27,9 @@ pub enum CliError {
     /// The arguments could not be parsed (the message is clap's, with usage).
     #[error("{0}")]
     Arguments(String),
+    /// `--help` or `--version` was asked for: the text to print on standard output.
+    #[error("{0}")]
+    Help(String),
     /// A scenario or simulation error.
     #[error(transparent)]
     Sim(#[from] SimError),
@@ -98,18 +101,13 @@ pub fn main() -> i32 {
     let progress = std::io::stderr().is_terminal();
     match run_with(&args, &mut stdout, progress) {
         Ok(()) => 0,
+        Err(CliError::Help(text)) => {
+            print!("{text}");
+            0
+        }
         Err(CliError::Arguments(message)) => {
-            // clap's own message: usage and help go to stdout with success.
-            if message.starts_with("Usage")
-                || message.starts_with("Keeps")
-                || message.starts_with("vislink ")
-            {
-                print!("{message}");
-                0
-            } else {
-                eprint!("{message}");
-                2
-            }
+            eprint!("{message}");
+            2
         }
         Err(e) => {
             eprintln!("vislink: {e}");
@@ -131,7 +129,14 @@ pub fn run(args: &[String], out: &mut dyn Write) -> Result<(), CliError> {
 fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), CliError> {
     let cli =
         Cli::try_parse_from(std::iter::once("vislink".to_string()).chain(args.iter().cloned()))
-            .map_err(|e| CliError::Arguments(e.render().to_string()))?;
+            .map_err(|e| {
+                let text = e.render().to_string();
+                match e.kind() {
+                    clap::error::ErrorKind::DisplayHelp
+                    | clap::error::ErrorKind::DisplayVersion => CliError::Help(text),
+                    _ => CliError::Arguments(text),
+                }
+            })?;
     let args = match cli.command {
         Some(Command::Simulate(a)) => a,
         None => cli.simulate,

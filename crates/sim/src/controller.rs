@@ -225,8 +225,9 @@ impl Ibvs {
 
     /// The inputs `q_dot = (v, ω, ϖ)` of MATH.md eq. (8.1) for the points-with-depth state
     /// `state` (measured or reconstructed) and the reduced robot Jacobian
-    /// `reduced_jacobian = J_r(ϑ)` ([`SuperScout::reduced_jacobian`]
-    /// (vislink_superscout::SuperScout::reduced_jacobian)). No saturation is applied.
+    /// `reduced_jacobian = J_r(ϑ)`
+    /// ([`SuperScout::reduced_jacobian`](vislink_superscout::SuperScout::reduced_jacobian)).
+    /// No saturation is applied.
     ///
     /// # Errors
     /// An invalid state (e.g. a depth not positive), or [`SimError::IllConditioned`] if

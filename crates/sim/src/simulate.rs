@@ -210,7 +210,7 @@ pub fn methods(scenario: &Scenario) -> Vec<Method> {
         .collect()
 }
 
-/// Runs the closed loop of `scenario` with `method` (and its [`reference`] run, for
+/// Runs the closed loop of `scenario` with `method` (and its [`reference()`] run, for
 /// [`Metrics::deviation_px`]).
 ///
 /// A landmark leaving the image, a controller or estimator failure end the run early and
@@ -450,7 +450,7 @@ fn control(
     Ok(blend(sigma, from_image, from_estimate))
 }
 
-/// Runs every method of `scenario` ([`methods`]) in order against one [`reference`] run,
+/// Runs every method of `scenario` ([`methods`]) in order against one [`reference()`] run,
 /// calling `progress(done, total)` after each. A method whose scheme is not built yet gives
 /// `Err(SimError::SchemeNotBuilt)` in its slot; the others run.
 pub fn run_all(
