@@ -202,7 +202,8 @@ fn error_over_time(
         })
         .collect();
     let (lo, hi) = span(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
-    let (lo, hi) = (lo.max(FLOOR) / 3.0, hi.max(lo * 10.0) * 3.0);
+    // Room below the data for the legend (about 4 decades).
+    let (lo, hi) = (lo.max(FLOOR) / 1e4, hi.max(lo * 10.0) * 3.0);
     let (title, y_desc) = if only_without_image {
         (
             format!(
@@ -276,8 +277,12 @@ fn features(scenario: &Scenario, run: &Run, path: &Path) -> Result2<()> {
     let mut chart = ChartBuilder::on(&area)
         .caption(
             format!(
-                "Features in the image ({}): true (solid), reconstructed while lost (dashed), goal (x)",
-                run.method.name()
+                "Features in the image ({}): true (solid), {} while lost (dashed), goal (x)",
+                run.method.name(),
+                match run.method {
+                    Method::Scheme(_) => "reconstructed",
+                    Method::Baseline(_) => "used by the controller",
+                }
             ),
             ("sans-serif", 16),
         )
