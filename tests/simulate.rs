@@ -408,3 +408,32 @@ fn a_smooth_sigma_blends_measured_and_reconstructed_features_after_a_blackout() 
     );
     assert_eq!(run.outcome, Outcome::Converged, "{}", run.metrics.outcome);
 }
+
+#[test]
+fn the_command_line_fails_when_a_reconstruction_run_loses_the_landmarks() {
+    // A gain far beyond what a 50 ms loop can take: the camera overshoots at once and the
+    // target leaves the image in the true world, with or without the camera failure.
+    let text = include_str!("../scenarios/paper.toml")
+        .replace("lambda = 0.4 ", "lambda = 60.0 ")
+        .replace("max_v = 1.0 ", "max_v = 100.0 ")
+        .replace("max_omega = 0.6 ", "max_omega = 100.0 ")
+        .replace("max_varpi = 0.6 ", "max_varpi = 100.0 ");
+    let dir = temp_dir("unstable");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("unstable.toml");
+    std::fs::write(&file, text).unwrap();
+    let mut out = Vec::new();
+    let err = vislink_cli::run(&[file.display().to_string()], &mut out).unwrap_err();
+    let message = err.to_string();
+    assert!(
+        matches!(err, vislink_cli::CliError::RunsStopped { .. }),
+        "{message}"
+    );
+    assert!(
+        message.contains("rk4") && message.contains("out of the image"),
+        "{message}"
+    );
+    // The table was printed all the same.
+    assert!(String::from_utf8(out).unwrap().contains("| exact |"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -63,7 +63,7 @@ pub enum SimError {
     /// A landmark leaves the image (behind the camera or outside the image bounds) in the
     /// true world during a closed-loop run.
     #[error(
-        "landmark {index} is out of the image at t = {t} s (step {step}): pixel ({u:.1}, {v:.1}), depth {depth:.3} m"
+        "landmark {index} is out of the image at t = {t:.3} s (step {step}): pixel ({u:.1}, {v:.1}), depth {depth:.3} m"
     )]
     LandmarkOutOfView {
         /// Index of the landmark (0-based, in scenario order).
