@@ -137,6 +137,11 @@ fn inconsistent_values_are_named() {
         message.contains("rk5") && message.contains("euler"),
         "{message}"
     );
+    // A scheme listed twice.
+    let (text, line) = edit("schemes", "schemes = [\"rk4\", \"exact\", \"rk4\"]");
+    let (_, message) = error(&text);
+    assert_names(&message, "schemes", Some(line));
+    assert!(message.contains("twice"), "{message}");
     // A start pose from which the landmarks are behind the camera.
     let (text, line) = edit("start", "start = [0.0, 0.0, 3.1, 0.0]");
     let (_, message) = error(&text);

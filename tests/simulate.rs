@@ -437,3 +437,36 @@ fn the_command_line_fails_when_a_reconstruction_run_loses_the_landmarks() {
     assert!(String::from_utf8(out).unwrap().contains("| exact |"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn ellipse_targets_are_sampled_on_their_plane_and_ellipse() {
+    use nalgebra::{Point3, Vector3};
+    use vislink::sim::world::ellipse_points;
+    let centre = Point3::new(4.0, -1.0, 0.6);
+    let facing = Vector3::new(-0.8, 0.6, 0.0);
+    let (a, b) = (0.3, 0.2);
+    let points = ellipse_points(centre, facing, (a, b), 12, 0.3).unwrap();
+    assert_eq!(points.len(), 12);
+    let n = facing.normalize();
+    // The horizontal axis of the plane, and the vertical one.
+    let u = Vector3::new(-n.y, n.x, 0.0);
+    for p in &points {
+        let d = p - centre;
+        assert!(d.dot(&n).abs() < 1e-15, "on the plane");
+        let (x, y) = (d.dot(&u), d.z);
+        assert!(
+            ((x / a).powi(2) + (y / b).powi(2) - 1.0).abs() < 1e-14,
+            "on the ellipse"
+        );
+    }
+    // A target lying flat, or a degenerate one, is refused by name.
+    for (facing, axes, count) in [
+        (Vector3::new(0.0, 0.0, 1.0), (a, b), 4),
+        (Vector3::zeros(), (a, b), 4),
+        (facing, (0.0, b), 4),
+        (facing, (a, b), 0),
+    ] {
+        let err = ellipse_points(centre, facing, axes, count, 0.0).unwrap_err();
+        assert!(matches!(err, SimError::InvalidTarget(_)), "{err}");
+    }
+}

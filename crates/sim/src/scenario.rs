@@ -546,7 +546,10 @@ impl Parser<'_> {
             Some(list) => list,
             None => schemes::NAMES.map(String::from).to_vec(),
         };
-        for name in &schemes {
+        for (i, name) in schemes.iter().enumerate() {
+            if schemes[..i].contains(name) {
+                return Err(self.error(top("schemes"), format!("scheme `{name}` is listed twice")));
+            }
             match schemes::by_name(name) {
                 Ok(_) | Err(SimError::SchemeNotBuilt { .. }) => {}
                 Err(e) => return Err(self.error(top("schemes"), e.to_string())),
@@ -690,6 +693,14 @@ impl Parser<'_> {
         )?;
 
         let failure = self.failure(&raw.failure, steps)?;
+        for (i, b) in raw.baselines.iter().enumerate() {
+            if raw.baselines[..i].contains(b) {
+                return Err(self.error(
+                    top("baselines"),
+                    format!("baseline `{}` is listed twice", b.name()),
+                ));
+            }
+        }
 
         let scenario = Scenario {
             name: raw.name.unwrap_or_else(|| "scenario".into()),
