@@ -18,3 +18,5 @@ mod geometry;
 mod multistep;
 mod properties;
 mod replay;
+mod scenario_errors;
+mod simulate;
