@@ -257,8 +257,10 @@ pub fn replay<R: Read, W: Write>(
             });
         }
     };
-    let scheme =
-        schemes::by_name(&scheme_name).map_err(|source| ReplayError::Scheme { origin, source })?;
+    let scheme = schemes::by_name(&scheme_name).map_err(|source| ReplayError::Scheme {
+        origin,
+        source: Box::new(source),
+    })?;
     let substeps = match overrides.substeps {
         Some(0) => {
             return Err(ReplayError::Flag {

@@ -144,9 +144,9 @@ pub enum ReplayError {
     Scheme {
         /// Where the name came from: `FILE:LINE:COLUMN: key `estimator.scheme``, or the flag.
         origin: String,
-        /// The lookup's error.
+        /// The lookup's error (boxed: `SimError` is large, and errors travel by value).
         #[source]
-        source: SimError,
+        source: Box<SimError>,
     },
     /// LOG.csv is invalid at a line (and column, if known).
     #[error("{file}: line {line}{}: {problem}", column.as_ref().map(|c| format!(", {c}")).unwrap_or_default())]
