@@ -134,7 +134,7 @@ fn ur5_table_at_zero_is_the_stretched_arm() {
 /// 0.8 to 1.5 m away, 8 periods of `Ts = 0.5` s of joint velocities up to 0.48 rad/s
 /// changing direction every period (one period turns only the last joint, one only the
 /// first).
-fn arm_motion() -> Motion {
+pub(crate) fn arm_motion() -> Motion {
     let arm = Arm::ur5_like();
     let start = vec![0.2, -1.3, 1.6, -1.9, -1.57, 0.1];
     let camera_pose = arm.camera_pose(&start).unwrap();

@@ -611,3 +611,147 @@ fn long_log_body() {
         );
     }
 }
+
+/// The arm kind (a UR5-like arm with an eye-in-hand camera): joint velocities as inputs,
+/// joint encoders re-anchoring the configuration at every row, uneven rows, a blackout.
+#[test]
+fn arm_replay_is_the_estimator_fed_the_same_inputs() {
+    let motion = crate::arm::arm_motion();
+    let steps: Vec<(Vec<f64>, f64)> = motion
+        .inputs
+        .iter()
+        .zip([0.3, 0.2, 0.4, 0.25, 0.35, 0.3, 0.2, 0.3])
+        .map(|(u, dt)| (u.clone(), dt))
+        .collect();
+    let rec = record(
+        motion.kinematics.clone(),
+        &motion.world,
+        &motion.start,
+        &steps,
+    );
+    let shown = |r: usize, _i: usize| -> (bool, bool) { (!(2..=5).contains(&r), r == 0) };
+    let setup = format!(
+        "[robot]\nkind = \"arm\"\nmodel = \"ur5-like\"\n\n[camera]\nf = {}\n\n\
+         [estimator]\nscheme = \"rk4\"\nsubsteps = 4\n",
+        motion.world.camera.focal_px()
+    );
+    let joints: Vec<usize> = (0..motion.start.len()).collect();
+    let built = round_trip(
+        &rec,
+        &setup,
+        &shown,
+        &joints,
+        &motion.start,
+        &|name| match name {
+            "euler" | "held-twist" => (20.0, 0.05),
+            "abm4" | "bdf4" => (1e-3, 1e-5),
+            _ => (1e-4, 1e-6),
+        },
+    );
+    assert!(built >= 4, "only {built} schemes built");
+}
+
+/// An arm setup must name a model or give a DH table; both, neither, or an unknown model
+/// are refused with the key.
+#[test]
+fn arm_setups_are_validated() {
+    let parse = |robot: &str| {
+        ReplaySetup::from_toml_str(
+            &format!(
+                "[robot]\nkind = \"arm\"\n{robot}\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\n"
+            ),
+            "arm.toml",
+        )
+    };
+    assert!(parse("model = \"ur5-like\"").is_ok());
+    assert!(parse("dh = [[0.0, 0.1, 0.3, 0.0], [0.0, 0.0, 0.25, 1.5707963]]\njoints = [\"revolute\", \"prismatic\"]").is_ok());
+    let unknown = parse("model = \"puma\"").unwrap_err().to_string();
+    assert!(
+        unknown.contains("robot.model") && unknown.contains("puma"),
+        "{unknown}"
+    );
+    let neither = parse("").unwrap_err().to_string();
+    assert!(neither.contains("dh"), "{neither}");
+    let both = parse("model = \"ur5-like\"\ndh = [[0.0, 0.1, 0.3, 0.0]]")
+        .unwrap_err()
+        .to_string();
+    assert!(both.contains("not both"), "{both}");
+    let kind = parse("dh = [[0.0, 0.1, 0.3, 0.0]]\njoints = [\"spherical\"]")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        kind.contains("robot.joints") && kind.contains("spherical"),
+        "{kind}"
+    );
+}
+
+/// `vislink replay` end to end, as a user runs it: the bundled example replays, the
+/// flags override the setup, and a bad log ends with a non-zero exit, a message naming
+/// the file, line and column, and no output file.
+#[test]
+fn the_replay_command_runs_and_refuses_bad_logs() {
+    let dir = TempDir::new("cli");
+    let example = example_dir();
+    let out = dir.path("est.csv");
+    let vislink = |args: &[&std::ffi::OsStr]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
+            .args(args)
+            .output()
+            .expect("the vislink binary runs")
+    };
+    let (setup, log) = (example.join("setup.toml"), example.join("log.csv"));
+    let ok = vislink(&[
+        "replay".as_ref(),
+        "--setup".as_ref(),
+        setup.as_os_str(),
+        "--log".as_ref(),
+        log.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--scheme".as_ref(),
+        "exact".as_ref(),
+        "--substeps".as_ref(),
+        "1".as_ref(),
+    ]);
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(
+        ok.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(
+        stdout.contains("scheme `exact`") && stdout.contains("1 sub-steps"),
+        "{stdout}"
+    );
+    let estimates = std::fs::read_to_string(&out).unwrap();
+    assert!(estimates.starts_with("t,X1,Y1,Z1"), "{estimates}");
+    // A log whose third data row has a non-numeric cell.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[3].split(',').map(String::from).collect();
+    cells[1] = "fast".into();
+    lines[3] = cells.join(",");
+    let bad = dir.path("bad.csv");
+    std::fs::write(&bad, lines.join("\n") + "\n").unwrap();
+    let bad_out = dir.path("bad-est.csv");
+    let refused = vislink(&[
+        "replay".as_ref(),
+        "--setup".as_ref(),
+        setup.as_os_str(),
+        "--log".as_ref(),
+        bad.as_os_str(),
+        "--out".as_ref(),
+        bad_out.as_os_str(),
+    ]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("bad.csv") && stderr.contains("line 4") && stderr.contains("fast"),
+        "{stderr}"
+    );
+    assert!(!bad_out.exists(), "no half-written output");
+    assert_eq!(
+        dir.files(),
+        vec!["bad.csv".to_string(), "est.csv".to_string()]
+    );
+}

@@ -6,7 +6,10 @@
 //!   (the paper's experiment, `scenarios/paper.toml`, embedded in the binary) and prints the
 //!   accuracy table of every scheme and baseline;
 //! - `vislink simulate [SCENARIO.toml] [--out DIR] [--baseline NAME]...` runs a scenario
-//!   file; with `--out` it writes `summary.json`, one CSV trace per scheme and SVG plots.
+//!   file; with `--out` it writes `summary.json`, one CSV trace per scheme and SVG plots;
+//! - `vislink replay --setup SETUP.toml --log LOG.csv --out EST.csv [--scheme NAME]
+//!   [--substeps N]` reconstructs the features over a recorded robot log, streaming
+//!   (DESIGN.md, "Replay format"; [`vislink_sim::replay`]).
 //!
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
@@ -17,6 +20,7 @@ use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 use vislink_sim::SimError;
+use vislink_sim::replay::{self, ReplayError, ReplayOverrides};
 use vislink_sim::scenario::{Baseline, Scenario};
 use vislink_sim::simulate::{self, Method, Outcome, Run};
 
@@ -33,6 +37,9 @@ pub enum CliError {
     /// A scenario or simulation error.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// A replay error: the setup, the log (file, line, column), the estimator, the output.
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
     /// Writing an output failed.
     #[error("cannot write {path}: {message}")]
     Write {
@@ -74,6 +81,28 @@ enum Command {
     /// Runs a closed-loop scenario for every scheme and baseline it lists and prints the
     /// accuracy table (the paper's Table 1).
     Simulate(SimulateArgs),
+    /// Reconstructs the features over a recorded robot log (odometry, encoder, features with
+    /// dropouts) and writes the estimates, row by row.
+    Replay(ReplayArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct ReplayArgs {
+    /// The setup: robot, camera, estimator (TOML; DESIGN.md "Replay format").
+    #[arg(long, value_name = "SETUP.toml")]
+    setup: PathBuf,
+    /// The recorded log (CSV with a header row).
+    #[arg(long, value_name = "LOG.csv")]
+    log: PathBuf,
+    /// Where to write the estimates (written to a temporary file beside it, then renamed).
+    #[arg(long, value_name = "EST.csv")]
+    out: PathBuf,
+    /// A scheme name replacing the setup's `[estimator] scheme`.
+    #[arg(long, value_name = "NAME")]
+    scheme: Option<String>,
+    /// Sub-steps per row replacing the setup's `[estimator] substeps`.
+    #[arg(long, value_name = "N")]
+    substeps: Option<usize>,
 }
 
 #[derive(clap::Args, Debug, Default)]
@@ -137,11 +166,34 @@ fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), 
                     _ => CliError::Arguments(text),
                 }
             })?;
-    let args = match cli.command {
-        Some(Command::Simulate(a)) => a,
-        None => cli.simulate,
+    match cli.command {
+        Some(Command::Simulate(a)) => simulate_command(&a, out, progress),
+        Some(Command::Replay(a)) => replay_command(&a, out),
+        None => simulate_command(&cli.simulate, out, progress),
+    }
+}
+
+fn replay_command(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let overrides = ReplayOverrides {
+        scheme: args.scheme.clone(),
+        substeps: args.substeps,
     };
-    simulate_command(&args, out, progress)
+    let summary = replay::replay_files(&args.setup, &args.log, &args.out, &overrides)?;
+    writeln!(
+        out,
+        "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`, {} sub-steps per row, \
+         t = {} .. {} s; estimates written to {}",
+        summary.rows,
+        summary.measured_rows,
+        summary.points,
+        summary.robot,
+        summary.scheme,
+        summary.substeps,
+        summary.t_first,
+        summary.t_last,
+        args.out.display()
+    )
+    .map_err(|e| write_error(Path::new("standard output"), e))
 }
 
 fn write_error(path: &Path, e: impl std::fmt::Display) -> CliError {

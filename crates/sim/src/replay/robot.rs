@@ -5,11 +5,13 @@
 //! its `[robot]` table through a serde struct of its own (`deny_unknown_fields`).
 
 use super::setup::{SetupProblem, check_finite_key};
+use nalgebra::{Isometry3, Vector3};
 use serde::Deserialize;
 use serde::de::IgnoredAny;
 use std::sync::Arc;
 use toml::Spanned;
 use toml::de::ValueDeserializer;
+use vislink_arm::{Arm, JointKind};
 use vislink_core::Kinematics;
 use vislink_superscout::{FreeCamera, SuperScout};
 
@@ -62,6 +64,11 @@ pub(crate) const KINDS: &[KindEntry] = &[
         name: "camera",
         log_columns: &["vx", "vy", "vz", "wx", "wy", "wz"],
         build: build_camera,
+    },
+    KindEntry {
+        name: "arm",
+        log_columns: &["qd1", "q1"],
+        build: build_arm,
     },
 ];
 
@@ -126,5 +133,89 @@ fn build_camera(de: ValueDeserializer<'_>) -> Result<ReplayRobot, SetupProblem> 
         // The pose is not logged; it starts at the identity (J = I does not depend on it).
         start: vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
         configuration_columns: Vec::new(),
+    })
+}
+
+/// `[robot] kind = "arm"`: a serial arm with an eye-in-hand camera ([`vislink_arm::Arm`]),
+/// either a named model (`model = "ur5-like"`) or a Denavit–Hartenberg table
+/// (`dh = [[θ, d, a, α], ...]`, one row per joint, m and rad; `joints = ["revolute" |
+/// "prismatic", ...]`, default all revolute), and optionally the hand-to-camera transform
+/// `hand_to_camera = [tx, ty, tz, rx, ry, rz]` (translation in m, rotation vector in rad;
+/// default: the model's, or the identity for a table). The log carries the joint velocities
+/// `qd1..qdn` as inputs and the joint encoders `q1..qn`, which re-anchor the configuration
+/// at every row.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ArmSetup {
+    #[serde(rename = "kind")]
+    _kind: IgnoredAny,
+    model: Option<Spanned<String>>,
+    dh: Option<Spanned<Vec<[f64; 4]>>>,
+    joints: Option<Spanned<Vec<String>>>,
+    hand_to_camera: Option<Spanned<[f64; 6]>>,
+}
+
+fn build_arm(de: ValueDeserializer<'_>) -> Result<ReplayRobot, SetupProblem> {
+    let s = ArmSetup::deserialize(de)?;
+    let arm_error = |key: &str, span: std::ops::Range<usize>, e: vislink_arm::ArmError| {
+        SetupProblem::at(format!("robot.{key}"), span, e.to_string())
+    };
+    let mut arm = match (&s.model, &s.dh) {
+        (Some(model), None) => match model.get_ref().as_str() {
+            "ur5-like" => Arm::ur5_like(),
+            other => {
+                return Err(SetupProblem::at(
+                    "robot.model".into(),
+                    model.span(),
+                    format!("unknown arm model `{other}` (known: ur5-like)"),
+                ));
+            }
+        },
+        (None, Some(table)) => {
+            let kinds = match &s.joints {
+                None => vec![JointKind::Revolute; table.get_ref().len()],
+                Some(names) => names
+                    .get_ref()
+                    .iter()
+                    .map(|n| match n.as_str() {
+                        "revolute" => Ok(JointKind::Revolute),
+                        "prismatic" => Ok(JointKind::Prismatic),
+                        other => Err(SetupProblem::at(
+                            "robot.joints".into(),
+                            names.span(),
+                            format!("unknown joint kind `{other}` (known: revolute, prismatic)"),
+                        )),
+                    })
+                    .collect::<Result<_, _>>()?,
+            };
+            Arm::from_table(&kinds, table.get_ref(), Isometry3::identity())
+                .map_err(|e| arm_error("dh", table.span(), e))?
+        }
+        (Some(model), Some(_)) => {
+            return Err(SetupProblem::at(
+                "robot.model".into(),
+                model.span(),
+                "give either `model` or a `dh` table, not both".into(),
+            ));
+        }
+        (None, None) => {
+            return Err(SetupProblem::message(
+                "[robot] kind = \"arm\" needs `model = \"ur5-like\"` or a `dh` table".into(),
+            ));
+        }
+    };
+    if let Some(t) = &s.hand_to_camera {
+        let [tx, ty, tz, rx, ry, rz] = *t.get_ref();
+        let pose = Isometry3::new(Vector3::new(tx, ty, tz), Vector3::new(rx, ry, rz));
+        arm = arm
+            .with_hand_to_camera(pose)
+            .map_err(|e| arm_error("hand_to_camera", t.span(), e))?;
+    }
+    let joints = arm.joints().len();
+    Ok(ReplayRobot {
+        kind: "arm",
+        kinematics: Arc::new(arm),
+        start: vec![0.0; joints],
+        configuration_columns: (0..joints).map(|i| (format!("q{}", i + 1), i)).collect(),
     })
 }

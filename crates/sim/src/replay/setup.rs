@@ -28,7 +28,7 @@ impl SetupProblem {
         }
     }
 
-    fn at(key: String, span: Range<usize>, message: String) -> Self {
+    pub(crate) fn at(key: String, span: Range<usize>, message: String) -> Self {
         SetupProblem {
             span: Some(span),
             key: Some(key),
