@@ -17,6 +17,7 @@ mod features_point3d;
 mod geometry;
 mod multistep;
 mod properties;
+mod readme;
 mod replay;
 mod scenario_errors;
 mod simulate;
