@@ -76,6 +76,10 @@ pub use vislink_superscout::{FreeCamera, SuperScout};
 pub mod book {
     #[doc = include_str!("../book/src/introduction.md")]
     pub struct Introduction;
+    #[doc = include_str!("../book/src/getting-started.md")]
+    pub struct GettingStarted;
+    #[doc = include_str!("../book/src/replaying-a-log.md")]
+    pub struct ReplayingALog;
     #[doc = include_str!("../book/src/vision-motion-link.md")]
     pub struct VisionMotionLink;
     #[doc = include_str!("../book/src/custom-feature.md")]
