@@ -29,6 +29,46 @@ pub enum TwistMode {
 /// [`Integrator`](crate::Integrator) advances.
 ///
 /// Methods take `&mut self` so that a system may keep caller-owned scratch and counters.
+///
+/// # Example: a system of your own, with its Jacobian
+///
+/// The harmonic oscillator `x_dot = v`, `v_dot = −x`, integrated by a scheme that only sees
+/// the trait (here a hand-written explicit midpoint step, to keep the example self-contained).
+///
+/// ```
+/// use vislink_core::{BlockLayout, CoreError, System};
+///
+/// struct Oscillator { evaluations: usize }
+///
+/// impl System for Oscillator {
+///     fn dim(&self) -> usize { 2 }
+///     fn rate(&mut self, _t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+///         self.evaluations += 1;
+///         out[0] = y[1];
+///         out[1] = -y[0];
+///         Ok(())
+///     }
+///     fn jacobian_layout(&self) -> BlockLayout<'_> { BlockLayout::Uniform(2) }
+///     fn rate_jacobian(&mut self, _t: f64, _y: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+///         out.copy_from_slice(&[0.0, 1.0, -1.0, 0.0]);
+///         Ok(())
+///     }
+/// }
+///
+/// let mut sys = Oscillator { evaluations: 0 };
+/// let (mut y, h) = ([1.0, 0.0], 1e-3);
+/// let (mut k, mut mid) = ([0.0; 2], [0.0; 2]);
+/// for n in 0..1000 {
+///     let t = n as f64 * h;
+///     sys.rate(t, &y, &mut k)?;
+///     for i in 0..2 { mid[i] = y[i] + 0.5 * h * k[i]; }
+///     sys.rate(t + 0.5 * h, &mid, &mut k)?;
+///     for i in 0..2 { y[i] += h * k[i]; }
+/// }
+/// assert!((y[0] - 1f64.cos()).abs() < 1e-6 && (y[1] + 1f64.sin()).abs() < 1e-6);
+/// assert_eq!(sys.evaluations, 2000);
+/// # Ok::<(), CoreError>(())
+/// ```
 pub trait System {
     /// Dimension of `ψ`.
     fn dim(&self) -> usize;
