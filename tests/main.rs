@@ -21,3 +21,4 @@ mod readme;
 mod replay;
 mod scenario_errors;
 mod simulate;
+mod simulate_features;

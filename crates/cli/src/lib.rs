@@ -20,6 +20,8 @@ use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 use vislink_sim::SimError;
+use vislink_sim::metrics::MomentErrors;
+use vislink_sim::reconstruct::{FeatureKind, Reconstruct};
 use vislink_sim::replay::{self, ReplayError, ReplayOverrides};
 use vislink_sim::scenario::{Baseline, Scenario};
 use vislink_sim::simulate::{self, Method, Outcome, Run};
@@ -310,7 +312,9 @@ fn label(method: &Method) -> String {
 }
 
 /// Writes the Markdown table of the runs (the paper's Table 1, one row per scheme, then
-/// the baselines).
+/// the baselines), then, for a scenario with `[reconstruct]`, the table of the feature
+/// reconstructed alongside (the paper's Table 2 for an ellipse, one row per scheme and
+/// route; its Table 3 for moments, one row per scheme).
 ///
 /// # Errors
 /// Any error of `out`.
@@ -364,6 +368,133 @@ pub fn write_table(
             }
             Err(e) => writeln!(out, "| {} | error: {e} | | | | | | |", label(method))?,
         }
+    }
+    if let Some(reconstruct) = &scenario.reconstruct {
+        writeln!(out)?;
+        match reconstruct.kind {
+            FeatureKind::Ellipse => write_ellipse_table(reconstruct, runs, out)?,
+            FeatureKind::Moments => write_moment_table(reconstruct, runs, out)?,
+        }
+    }
+    Ok(())
+}
+
+/// The scheme runs that carry a reconstructed feature.
+fn feature_runs(runs: &[(Method, Result<Run, SimError>)]) -> impl Iterator<Item = &Run> {
+    runs.iter().filter_map(|(m, r)| match (m, r) {
+        (Method::Scheme(_), Ok(run)) => Some(run),
+        _ => None,
+    })
+}
+
+/// The paper's Table 2: one row per scheme and route (Algorithm 1's integrated ellipse, the
+/// ellipse re-fitted through the same scheme's propagated points).
+fn write_ellipse_table(
+    reconstruct: &Reconstruct,
+    runs: &[(Method, Result<Run, SimError>)],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "Ellipse (the paper's Table 2): {} points on the target, errors over the steps without image.\n\
+         |E_i − Ẽ_i| against the exact image conic of the 3D ellipse (E1, E2 no unit; E3, E4 px; E5 px²);\n\
+         ε_El = max_i |X̃_i² + Ẽ1 Ỹ_i² + Ẽ2 X̃_i Ỹ_i + Ẽ3 X̃_i + 2 Ẽ4 Ỹ_i + Ẽ5| (px²) over the estimated points.\n\
+         Algorithm 1: Ẽ integrated with its rates; re-fit: the conic fitted through the same run's propagated points.\n",
+        reconstruct.world.landmarks.len()
+    )?;
+    writeln!(
+        out,
+        "| scheme | ellipse | std E1 | max E1 | std E2 | max E2 | std E3 | max E3 | std E4 | max E4 | std E5 | max E5 | std ε_El | max ε_El |"
+    )?;
+    writeln!(
+        out,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    )?;
+    let mut notes = Vec::new();
+    for run in feature_runs(runs) {
+        let Some(m) = &run.metrics.ellipse else {
+            continue;
+        };
+        for (route, e) in [("Algorithm 1", &m.integrated), ("re-fit", &m.refit)] {
+            write!(out, "| {} | {route} |", run.method.name())?;
+            for i in 0..5 {
+                write!(out, " {} | {} |", sci(e.e_std[i]), sci(e.e_max[i]))?;
+            }
+            writeln!(out, " {} | {} |", sci(e.eps_std), sci(e.eps_max))?;
+        }
+        if let Some(f) = &m.failed {
+            notes.push(format!(
+                "{}: the ellipse's estimator stopped: {f}",
+                run.method.name()
+            ));
+        }
+        if let Some(f) = &m.refit_failed {
+            notes.push(format!(
+                "{}: the re-fit was refused: {f}",
+                run.method.name()
+            ));
+        }
+    }
+    for note in notes {
+        writeln!(out, "\n{note}")?;
+    }
+    Ok(())
+}
+
+/// The paper's Table 3: one row per scheme (Algorithm 2), then the polygon of the true
+/// points against the true ellipse (on the `exact` run's path, else the first run's).
+fn write_moment_table(
+    reconstruct: &Reconstruct,
+    runs: &[(Method, Result<Run, SimError>)],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "Moments (the paper's Table 3): area m00 (px²) and centre Xg, Yg (px) of the polygon of {} contour points,\n\
+         errors over the steps without image against the polygon of the true points (Algorithm 2);\n\
+         last row: the polygon of the true points against the true image ellipse (on the path of the `exact` run,\n\
+         or of the first run without it: the paths differ slightly as the controller runs on each reconstruction).\n",
+        reconstruct.world.landmarks.len()
+    )?;
+    writeln!(
+        out,
+        "| scheme | std m00 (px²) | max m00 (px²) | std Xg (px) | max Xg (px) | std Yg (px) | max Yg (px) |"
+    )?;
+    writeln!(out, "|---|---|---|---|---|---|---|")?;
+    let row = |out: &mut dyn Write, name: &str, e: &MomentErrors| {
+        writeln!(
+            out,
+            "| {name} | {} | {} | {} | {} | {} | {} |",
+            sci(e.m00_std),
+            sci(e.m00_max),
+            sci(e.xg_std),
+            sci(e.xg_max),
+            sci(e.yg_std),
+            sci(e.yg_max)
+        )
+    };
+    let mut polygon = None;
+    let mut notes = Vec::new();
+    for run in feature_runs(runs) {
+        let Some(m) = &run.metrics.moments else {
+            continue;
+        };
+        row(out, run.method.name(), &m.reconstruction)?;
+        if polygon.is_none() || run.method.name() == "exact" {
+            polygon = Some(m.polygon_vs_ellipse);
+        }
+        if let Some(f) = &m.failed {
+            notes.push(format!(
+                "{}: the moments' estimator stopped: {f}",
+                run.method.name()
+            ));
+        }
+    }
+    if let Some(p) = polygon {
+        row(out, "polygon (true points) vs ellipse", &p)?;
+    }
+    for note in notes {
+        writeln!(out, "\n{note}")?;
     }
     Ok(())
 }

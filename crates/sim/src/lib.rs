@@ -16,6 +16,8 @@
 //!   eq. 25), input saturations.
 //! - [`scenario`]: TOML scenario files, validated, with errors naming file, key and line.
 //! - [`simulate`]: the closed loop, per scheme or baseline, with its [`metrics`].
+//! - [`reconstruct`]: an ellipse or moment feature reconstructed alongside the points (the
+//!   paper's Tables 2 and 3).
 //! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
 //!   streaming.
 
@@ -24,6 +26,7 @@ pub mod convergence;
 mod error;
 pub mod failure;
 pub mod metrics;
+pub mod reconstruct;
 pub mod replay;
 pub mod scenario;
 pub mod schemes;

@@ -1,6 +1,7 @@
 //! Accuracy and task metrics of a closed-loop run (the paper's Table 1 and more).
 
-use serde::Serialize;
+use serde::ser::SerializeMap;
+use serde::{Serialize, Serializer};
 
 /// Running mean, standard deviation (population) and maximum of a sample of non-negative
 /// numbers, by Welford's update (no allocation, stable).
@@ -94,4 +95,121 @@ pub struct Metrics {
     /// same task run with an image at every step (the reference run), i.e. how well the
     /// failure is hidden from the task. NaN without a reference.
     pub deviation_px: f64,
+    /// The ellipse reconstructed alongside (scenario `[reconstruct] feature = "ellipse"`,
+    /// a scheme's run only; absent from JSON otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ellipse: Option<EllipseMetrics>,
+    /// The moments reconstructed alongside (`[reconstruct] feature = "moments"`, a scheme's
+    /// run only; absent from JSON otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub moments: Option<MomentMetrics>,
+}
+
+/// Std and max over the failure window of `|E_i − Ẽ_i|` (i = 1..5; `E1, E2` without unit,
+/// `E3, E4` px, `E5` px²) and of ε_El = `max_j |residual of Ẽ at (X̃_j, Ỹ_j)|` (px²), the
+/// paper's Table 2 (eq. 28 with MATH.md §10's absolute value). In JSON: `E1_std, E1_max,
+/// .., E5_max, eps_std, eps_max` (NaN as `null`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EllipseErrors {
+    /// Std of `|E_i − Ẽ_i|`, i = 1..5.
+    pub e_std: [f64; 5],
+    /// Max of `|E_i − Ẽ_i|`, i = 1..5.
+    pub e_max: [f64; 5],
+    /// Std of ε_El, px².
+    pub eps_std: f64,
+    /// Max of ε_El, px².
+    pub eps_max: f64,
+}
+
+impl EllipseErrors {
+    /// From the statistics of `|E1 − Ẽ1|, .., |E5 − Ẽ5|, ε_El`.
+    pub fn from_statistics(stats: &[Statistic; 6]) -> Self {
+        EllipseErrors {
+            e_std: std::array::from_fn(|i| stats[i].std()),
+            e_max: std::array::from_fn(|i| stats[i].max()),
+            eps_std: stats[5].std(),
+            eps_max: stats[5].max(),
+        }
+    }
+}
+
+impl Serialize for EllipseErrors {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(12))?;
+        for i in 0..5 {
+            map.serialize_entry(&format!("E{}_std", i + 1), &self.e_std[i])?;
+            map.serialize_entry(&format!("E{}_max", i + 1), &self.e_max[i])?;
+        }
+        map.serialize_entry("eps_std", &self.eps_std)?;
+        map.serialize_entry("eps_max", &self.eps_max)?;
+        map.end()
+    }
+}
+
+/// The ellipse reconstructed in a run (the paper's Table 2), by two routes from the same
+/// estimator: Algorithm 1's integrated `Ẽ`, and the conic re-fitted through the estimator's
+/// propagated points (`EllipseQuadric::through_points`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EllipseMetrics {
+    /// Points in the feature's state.
+    pub points: usize,
+    /// Steps measured (the failure window, or until `failed`).
+    pub window_steps: usize,
+    /// Algorithm 1: `Ẽ` integrated with its rates.
+    pub integrated: EllipseErrors,
+    /// The points propagated, the ellipse re-fitted through them.
+    pub refit: EllipseErrors,
+    /// Why the feature's estimator stopped, if it did.
+    pub failed: Option<String>,
+    /// Why the re-fit was refused, if it was.
+    pub refit_failed: Option<String>,
+}
+
+/// Std and max over the failure window of `|m00 − m̃00|` (px²), `|Xg − X̃g|`,
+/// `|Yg − Ỹg|` (px), the paper's Table 3.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MomentErrors {
+    /// Std of `|m00 − m̃00|`, px².
+    pub m00_std: f64,
+    /// Max of `|m00 − m̃00|`, px².
+    pub m00_max: f64,
+    /// Std of `|Xg − X̃g|`, px.
+    pub xg_std: f64,
+    /// Max of `|Xg − X̃g|`, px.
+    pub xg_max: f64,
+    /// Std of `|Yg − Ỹg|`, px.
+    pub yg_std: f64,
+    /// Max of `|Yg − Ỹg|`, px.
+    pub yg_max: f64,
+}
+
+impl MomentErrors {
+    /// From the statistics of `|m00 − m̃00|, |Xg − X̃g|, |Yg − Ỹg|`.
+    pub fn from_statistics(stats: &[Statistic; 3]) -> Self {
+        MomentErrors {
+            m00_std: stats[0].std(),
+            m00_max: stats[0].max(),
+            xg_std: stats[1].std(),
+            xg_max: stats[1].max(),
+            yg_std: stats[2].std(),
+            yg_max: stats[2].max(),
+        }
+    }
+}
+
+/// The moments reconstructed in a run (the paper's Table 3, Algorithm 2).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MomentMetrics {
+    /// Contour points in the feature's state.
+    pub points: usize,
+    /// Steps measured (the failure window, or until `failed`).
+    pub window_steps: usize,
+    /// The moments of the polygon of the reconstructed points against those of the polygon
+    /// of the true points (MATH.md §6.3 caveat).
+    pub reconstruction: MomentErrors,
+    /// The polygon of the true points against the true image ellipse (area `m00`, centre):
+    /// the error of the polygon approximation itself, the same for every scheme.
+    pub polygon_vs_ellipse: MomentErrors,
+    /// Why the feature's estimator stopped, if it did.
+    pub failed: Option<String>,
 }

@@ -18,6 +18,7 @@
 use crate::SimError;
 use crate::controller::{Ibvs, Saturation, Sigma};
 use crate::failure::FailureSchedule;
+use crate::reconstruct::{EllipseTarget, FeatureKind, Reconstruct};
 use crate::schemes;
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
@@ -27,7 +28,7 @@ use vislink_features::Points;
 use vislink_superscout::SuperScout;
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
-pub const BUNDLED: [(&str, &str); 4] = [
+pub const BUNDLED: [(&str, &str); 6] = [
     ("paper", include_str!("../../../scenarios/paper.toml")),
     (
         "four-points",
@@ -38,6 +39,8 @@ pub const BUNDLED: [(&str, &str); 4] = [
         "slow-camera",
         include_str!("../../../scenarios/slow-camera.toml"),
     ),
+    ("ellipse", include_str!("../../../scenarios/ellipse.toml")),
+    ("moments", include_str!("../../../scenarios/moments.toml")),
 ];
 
 /// A run without reconstruction, reported alongside the schemes.
@@ -108,6 +111,9 @@ pub struct Scenario {
     pub tolerance_px: f64,
     /// When images are available.
     pub failure: FailureSchedule,
+    /// A feature reconstructed alongside the points by every scheme (`[reconstruct]`), if
+    /// any: the paper's ellipse or moment experiment.
+    pub reconstruct: Option<Reconstruct>,
 }
 
 #[derive(Deserialize)]
@@ -132,6 +138,23 @@ struct RawScenario {
     point: Vec<RawPoint>,
     controller: RawController,
     failure: RawFailure,
+    reconstruct: Option<RawReconstruct>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawReconstruct {
+    feature: RawFeature,
+    points: i64,
+    #[serde(default)]
+    target: i64,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "kebab-case")]
+enum RawFeature {
+    Ellipse,
+    Moments,
 }
 
 fn default_substeps() -> i64 {
@@ -648,6 +671,10 @@ impl Parser<'_> {
             ));
         }
         let world = World { camera, landmarks };
+        let reconstruct = match &raw.reconstruct {
+            Some(r) => Some(self.reconstruct(r, &raw.ellipse, camera)?),
+            None => None,
+        };
 
         let k = &raw.controller;
         let lambda = self.check(
@@ -721,6 +748,7 @@ impl Parser<'_> {
             sigma,
             tolerance_px,
             failure,
+            reconstruct,
         };
         for (key, q) in [("start", scenario.start), ("goal", scenario.goal)] {
             scenario
@@ -737,6 +765,67 @@ impl Parser<'_> {
             .controller()
             .map_err(|e| self.error(in_table("robot", "goal"), e.to_string()))?;
         Ok(scenario)
+    }
+
+    fn reconstruct(
+        &self,
+        raw: &RawReconstruct,
+        ellipses: &[RawEllipse],
+        camera: Camera,
+    ) -> Result<Reconstruct, SimError> {
+        let at = |key: &'static str| in_table("reconstruct", key);
+        let (kind, least, why) = match raw.feature {
+            RawFeature::Ellipse => (
+                FeatureKind::Ellipse,
+                5,
+                "an ellipse needs at least 5 points (a conic has 5 coefficients)",
+            ),
+            RawFeature::Moments => (
+                FeatureKind::Moments,
+                3,
+                "a polygon's moments need at least 3 contour points",
+            ),
+        };
+        let points = self.check(
+            at("points"),
+            raw.points,
+            |n| (least..=10_000).contains(&n),
+            &format!("{why}, and at most 10000"),
+        )? as usize;
+        if ellipses.is_empty() {
+            return Err(self.error(
+                at("feature"),
+                "the reconstructed feature is that of an [[ellipse]] target, and there is none",
+            ));
+        }
+        let target = self.check(
+            at("target"),
+            raw.target,
+            |t| t >= 0 && (t as usize) < ellipses.len(),
+            &format!(
+                "the index of an [[ellipse]] table, 0..={}",
+                ellipses.len() - 1
+            ),
+        )? as usize;
+        let e = &ellipses[target];
+        let (centre, facing) = (Point3::from(e.centre), Vector3::from(e.facing));
+        let semi_axes = (e.semi_axes[0], e.semi_axes[1]);
+        let located = |err: SimError| {
+            self.error(
+                KeyPath {
+                    table: Some(("ellipse", Some(target))),
+                    key: "facing",
+                },
+                err.to_string(),
+            )
+        };
+        let landmarks =
+            ellipse_points(centre, facing, semi_axes, points, e.phase).map_err(located)?;
+        Ok(Reconstruct {
+            kind,
+            target: EllipseTarget::new(centre, facing, semi_axes).map_err(located)?,
+            world: World { camera, landmarks },
+        })
     }
 
     fn failure(&self, raw: &RawFailure, steps: usize) -> Result<FailureSchedule, SimError> {

@@ -21,6 +21,7 @@ use crate::SimError;
 use crate::controller::{Ibvs, blend};
 use crate::failure::FailureSchedule;
 use crate::metrics::{Metrics, Statistic};
+use crate::reconstruct::Tracker;
 use crate::scenario::{Baseline, Scenario};
 use crate::schemes;
 use std::io::Write;
@@ -246,15 +247,16 @@ fn run_inner(
     let dim = points.dim();
     let period = scenario.period;
     let mut controller = scenario.controller()?;
+    let config = EstimatorConfig {
+        substeps: scenario.substeps,
+        twist_mode: scenario.twist_mode,
+    };
     let mut estimator = match method {
         Method::Scheme(name) => Some(Estimator::new(
             Box::new(points),
             Box::new(robot),
             schemes::by_name(name)?,
-            EstimatorConfig {
-                substeps: scenario.substeps,
-                twist_mode: scenario.twist_mode,
-            },
+            config,
         )?),
         Method::Baseline(_) => None,
     };
@@ -275,6 +277,18 @@ fn run_inner(
     if let Some(e) = estimator.as_mut() {
         e.initialize(0.0, &truth, &q)?;
     }
+    // The feature reconstructed alongside (same scheme, same inputs), if any.
+    let mut tracker = match (method, &scenario.reconstruct) {
+        (Method::Scheme(name), Some(reconstruct)) => Some(Tracker::new(
+            reconstruct,
+            &robot,
+            Box::new(robot),
+            schemes::by_name(name)?,
+            config,
+            &q,
+        )?),
+        _ => None,
+    };
 
     let (mut s_stat, mut z_stat) = (Statistic::default(), Statistic::default());
     let mut q_dot = [0.0; 3];
@@ -306,6 +320,9 @@ fn run_inner(
                 outcome = Some(Outcome::EstimatorFailed(err.into()));
                 break;
             }
+            if let Some(tracker) = tracker.as_mut() {
+                tracker.step(&robot, &q_dot, period, &q, t);
+            }
         }
         end_time = t;
         let image = scenario.failure.image_at(k);
@@ -330,6 +347,9 @@ fn run_inner(
         if !image {
             s_stat.add(s_error);
             z_stat.add(z_error_mm);
+            if let Some(tracker) = tracker.as_mut() {
+                tracker.measure();
+            }
         }
 
         let sigma = if !image {
@@ -374,6 +394,9 @@ fn run_inner(
                 outcome = Some(Outcome::EstimatorFailed(err.into()));
                 break;
             }
+            if let Some(tracker) = tracker.as_mut() {
+                tracker.reanchor();
+            }
         }
         if k == scenario.steps {
             break;
@@ -402,6 +425,7 @@ fn run_inner(
     } else {
         Outcome::NotConverged
     });
+    let (ellipse, moments) = tracker.as_ref().map_or((None, None), Tracker::finish);
     let metrics = Metrics {
         scheme: method.name().to_string(),
         s_std_px: s_stat.std(),
@@ -417,6 +441,8 @@ fn run_inner(
         max_inputs,
         saturated_steps,
         deviation_px: deviation.max(),
+        ellipse,
+        moments,
     };
     Ok(Run {
         method: method.clone(),

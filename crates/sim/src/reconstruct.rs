@@ -1,0 +1,359 @@
+//! A feature reconstructed alongside the points that drive the controller: the paper's
+//! ellipse experiment (its Table 2, Algorithm 1) and moment experiment (its Table 3,
+//! Algorithm 2), §3.3.1.
+//!
+//! In a closed-loop run with a scheme, a second [`Estimator`] with the same scheme, the same
+//! robot and the same inputs reconstructs the chosen feature of a planar ellipse-shaped
+//! target. It is initialized from the exact feature at `t_0`, re-anchored to it at every
+//! step with an image (like the points), and compared with the truth at every step without
+//! image:
+//!
+//! - **ellipse** ([`PlanarEllipse`], state `(E1..E5, X_i, Y_i, z_i)`): the truth `E` is the
+//!   exact image conic of the 3D ellipse ([`EllipseTarget::image_conic`], from the target's
+//!   3D geometry, not from a fit, so that the re-fitted route below is judged by an
+//!   independent reference); ε_El is `max_i |X̃_i² + Ẽ1 Ỹ_i² + Ẽ2 X̃_i Ỹ_i + Ẽ3 X̃_i + 2 Ẽ4 Ỹ_i
+//!   + Ẽ5|` over the estimated points with the estimated ellipse (the paper's eq. 28 with
+//!   the absolute value of MATH.md §10). The second route, "points propagated, ellipse
+//!   re-fitted", fits the conic through the same estimator's points
+//!   ([`EllipseQuadric::through_points`]) and is scored the same way;
+//! - **moments** ([`PolygonMoments`], state: the contour points in order): the truth is the
+//!   moments of the polygon of the **true** projected contour points (MATH.md §6.3 caveat);
+//!   the error of that polygon with respect to the true ellipse (area, centre) is measured
+//!   too, to show how much of a moment error is the polygon's and not the scheme's.
+
+use crate::SimError;
+use crate::metrics::{EllipseErrors, EllipseMetrics, MomentErrors, MomentMetrics, Statistic};
+use crate::world::World;
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use vislink_core::{Estimator, EstimatorConfig, Feature, Integrator, Kinematics};
+use vislink_features::{EllipseQuadric, PlanarEllipse, PlaneFit, PolygonMoments};
+
+/// Which feature is reconstructed alongside the points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FeatureKind {
+    /// The paper's Algorithm 1: `(E1..E5)` integrated with its rates, plus the points
+    /// carrying the plane (the paper's Table 2).
+    Ellipse,
+    /// The paper's Algorithm 2: the contour points integrated, the moments `(m00, Xg, Yg)`
+    /// computed from them (the paper's Table 3).
+    Moments,
+}
+
+impl FeatureKind {
+    /// `ellipse` or `moments` (the scenario key's values).
+    pub fn name(&self) -> &'static str {
+        match self {
+            FeatureKind::Ellipse => "ellipse",
+            FeatureKind::Moments => "moments",
+        }
+    }
+}
+
+/// A planar ellipse-shaped target (world frame, metres): the points `centre + a cos α u +
+/// b sin α w`, `u`, `w` orthonormal (the geometry of
+/// [`ellipse_points`](crate::world::ellipse_points)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EllipseTarget {
+    /// Centre, world frame, m.
+    pub centre: Point3<f64>,
+    /// Unit direction of the first semi-axis (horizontal: `facing × z_up`).
+    pub u: Vector3<f64>,
+    /// Unit direction of the second semi-axis (`u × facing`).
+    pub w: Vector3<f64>,
+    /// Semi-axes `(a, b)` along `u` and `w`, m.
+    pub semi_axes: (f64, f64),
+}
+
+impl EllipseTarget {
+    /// The target of [`ellipse_points`](crate::world::ellipse_points)' parameters.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidTarget`] for a zero, non-finite or vertical `facing`.
+    pub fn new(
+        centre: Point3<f64>,
+        facing: Vector3<f64>,
+        semi_axes: (f64, f64),
+    ) -> Result<Self, SimError> {
+        let invalid = |what: &str| SimError::InvalidTarget(what.to_string());
+        let n = facing
+            .try_normalize(1e-12)
+            .ok_or_else(|| invalid("the facing direction is zero"))?;
+        let u = n
+            .cross(&Vector3::z())
+            .try_normalize(1e-9)
+            .ok_or_else(|| invalid("the facing direction is vertical"))?;
+        Ok(EllipseTarget {
+            centre,
+            u,
+            w: u.cross(&n),
+            semi_axes,
+        })
+    }
+
+    /// The exact image of the target's contour seen by a camera of focal length `focal_px`
+    /// at pose `camera_pose` (camera → world), in the paper's quadric form (pixels relative
+    /// to the principal point, MATH.md §5.1): with `H = K [u_c | w_c | C_c]` the homography
+    /// from the target's plane coordinates `(s, t, 1)` to the pixel `K p`, the contour
+    /// `s²/a² + t²/b² = 1` maps to `Q = H⁻ᵀ diag(1/a², 1/b², −1) H⁻¹`, scaled to `Q11 = 1`.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidTarget`] if the camera's centre is on the target's plane (the
+    /// image is degenerate).
+    pub fn image_conic(
+        &self,
+        camera_pose: &Isometry3<f64>,
+        focal_px: f64,
+    ) -> Result<EllipseQuadric, SimError> {
+        let to_camera = camera_pose.inverse();
+        let c = to_camera * self.centre;
+        let (u, w) = (to_camera * self.u, to_camera * self.w);
+        let k = Matrix3::from_diagonal(&Vector3::new(focal_px, focal_px, 1.0));
+        let h = k * Matrix3::from_columns(&[u, w, c.coords]);
+        let degenerate = || SimError::InvalidTarget("the camera is on the target's plane".into());
+        let h_inv = h.try_inverse().ok_or_else(degenerate)?;
+        let (a, b) = self.semi_axes;
+        let d = Matrix3::from_diagonal(&Vector3::new(1.0 / (a * a), 1.0 / (b * b), -1.0));
+        EllipseQuadric::from_matrix(&(h_inv.transpose() * d * h_inv)).map_err(|_| degenerate())
+    }
+}
+
+/// What a scenario reconstructs alongside its points (`[reconstruct]`, scenarios/README.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reconstruct {
+    /// The feature.
+    pub kind: FeatureKind,
+    /// The target whose feature it is.
+    pub target: EllipseTarget,
+    /// The feature's own points on the target's contour (world frame, m, in contour order)
+    /// and the camera: the paper uses 25 for the ellipse, 15 for the moments.
+    pub world: World,
+}
+
+/// The largest condition number accepted for the re-fitted conic (normalized coordinates;
+/// a well-spread contour gives far less): above it the re-fit route is reported failed.
+const REFIT_MAX_CONDITION: f64 = 1e12;
+
+/// The second estimator of a run and its error statistics.
+pub(crate) struct Tracker {
+    kind: FeatureKind,
+    target: EllipseTarget,
+    world: World,
+    estimator: Estimator,
+    ellipse: Option<PlanarEllipse>,
+    moments: Option<PolygonMoments>,
+    truth: Vec<f64>,
+    pose: Isometry3<f64>,
+    all: Vec<bool>,
+    integrated: [Statistic; 6],
+    refit: [Statistic; 6],
+    reconstruction: [Statistic; 3],
+    polygon: [Statistic; 3],
+    failed: Option<String>,
+    refit_failed: Option<String>,
+}
+
+impl Tracker {
+    /// A tracker of `reconstruct` with the scheme `integrator`, started from the exact
+    /// feature at configuration `q`.
+    pub(crate) fn new(
+        reconstruct: &Reconstruct,
+        robot: &dyn Kinematics,
+        kinematics: Box<dyn Kinematics>,
+        integrator: Box<dyn Integrator>,
+        config: EstimatorConfig,
+        q: &[f64],
+    ) -> Result<Tracker, SimError> {
+        let camera = reconstruct.world.camera;
+        let count = reconstruct.world.landmarks.len();
+        let (feature, ellipse, moments): (Box<dyn Feature>, _, _) = match reconstruct.kind {
+            FeatureKind::Ellipse => {
+                let f = PlanarEllipse::with_points(camera, count, PlaneFit::default());
+                (Box::new(f), Some(f), None)
+            }
+            FeatureKind::Moments => {
+                let f = PolygonMoments::new(camera, count, PlaneFit::default());
+                (Box::new(f), None, Some(f))
+            }
+        };
+        let dim = feature.dim();
+        let mut tracker = Tracker {
+            kind: reconstruct.kind,
+            target: reconstruct.target,
+            world: reconstruct.world.clone(),
+            estimator: Estimator::new(feature, kinematics, integrator, config)?,
+            ellipse,
+            moments,
+            truth: vec![0.0; dim],
+            pose: Isometry3::identity(),
+            all: vec![true; dim],
+            integrated: Default::default(),
+            refit: Default::default(),
+            reconstruction: Default::default(),
+            polygon: Default::default(),
+            failed: None,
+            refit_failed: None,
+        };
+        tracker.observe(robot, q, 0.0)?;
+        tracker.estimator.initialize(0.0, &tracker.truth, q)?;
+        Ok(tracker)
+    }
+
+    /// The exact feature state at `q` into `self.truth`.
+    fn observe(&mut self, robot: &dyn Kinematics, q: &[f64], t: f64) -> Result<(), SimError> {
+        self.pose = robot.camera_pose(q)?;
+        let offset = match self.kind {
+            FeatureKind::Ellipse => {
+                let conic = self
+                    .target
+                    .image_conic(&self.pose, self.world.camera.focal_px())?;
+                self.truth[..5].copy_from_slice(&conic.e);
+                5
+            }
+            FeatureKind::Moments => 0,
+        };
+        self.world.observe(robot, q, t, &mut self.truth[offset..])
+    }
+
+    fn fail(&mut self, e: impl std::fmt::Display) {
+        if self.failed.is_none() {
+            self.failed = Some(e.to_string());
+        }
+    }
+
+    /// Predicts over one period under `q_dot`, then reads the truth at the new `q`.
+    pub(crate) fn step(
+        &mut self,
+        robot: &dyn Kinematics,
+        q_dot: &[f64],
+        period: f64,
+        q: &[f64],
+        t: f64,
+    ) {
+        if self.failed.is_some() {
+            return;
+        }
+        if let Err(e) = self.estimator.predict(q_dot, period) {
+            return self.fail(e);
+        }
+        if let Err(e) = self.observe(robot, q, t) {
+            self.fail(e);
+        }
+    }
+
+    /// Adds the errors of the current estimate to the statistics (a step without image).
+    pub(crate) fn measure(&mut self) {
+        if self.failed.is_some() {
+            return;
+        }
+        let state = self.estimator.state();
+        if let Some(feature) = &self.ellipse {
+            let truth = feature.ellipse(&self.truth);
+            let integrated = feature.ellipse(state);
+            let points = &state[5..];
+            add_ellipse(&mut self.integrated, &truth, &integrated, points);
+            if self.refit_failed.is_none() {
+                let f = self.world.camera.focal_px();
+                match EllipseQuadric::through_points(
+                    points.chunks_exact(3).map(|p| (p[0], p[1])),
+                    f,
+                    REFIT_MAX_CONDITION,
+                ) {
+                    Ok((refit, _)) => add_ellipse(&mut self.refit, &truth, &refit, points),
+                    Err(e) => self.refit_failed = Some(e.to_string()),
+                }
+            }
+        }
+        if let Some(feature) = &self.moments {
+            let (truth, estimate) = match (feature.moments(&self.truth), feature.moments(state)) {
+                (Ok(a), Ok(b)) => (a, b),
+                (Err(e), _) | (_, Err(e)) => return self.fail(e),
+            };
+            for (s, (a, b)) in self.reconstruction.iter_mut().zip([
+                (truth.area, estimate.area),
+                (truth.xg, estimate.xg),
+                (truth.yg, estimate.yg),
+            ]) {
+                s.add((a - b).abs());
+            }
+            match self.exact_ellipse_moments() {
+                Ok((area, xc, yc)) => {
+                    for (s, (a, b)) in self.polygon.iter_mut().zip([
+                        (truth.area, area),
+                        (truth.xg, xc),
+                        (truth.yg, yc),
+                    ]) {
+                        s.add((a - b).abs());
+                    }
+                }
+                Err(e) => self.fail(e),
+            }
+        }
+    }
+
+    /// Area (px²) and centre (px) of the exact image ellipse at the configuration of the
+    /// last truth.
+    fn exact_ellipse_moments(&self) -> Result<(f64, f64, f64), SimError> {
+        let conic = self
+            .target
+            .image_conic(&self.pose, self.world.camera.focal_px())?;
+        let c = conic
+            .to_centred()
+            .map_err(|e| SimError::InvalidTarget(e.to_string()))?;
+        Ok((c.area(), c.xc, c.yc))
+    }
+
+    /// Re-anchors the estimate to the exact feature (a step with an image).
+    pub(crate) fn reanchor(&mut self) {
+        if self.failed.is_some() {
+            return;
+        }
+        if let Err(e) = self.estimator.reanchor(&self.truth, &self.all) {
+            self.fail(e);
+        }
+    }
+
+    /// The metrics of the run: `(ellipse, moments)`, one of them `Some`.
+    pub(crate) fn finish(&self) -> (Option<EllipseMetrics>, Option<MomentMetrics>) {
+        let points = self.world.landmarks.len();
+        match self.kind {
+            FeatureKind::Ellipse => (
+                Some(EllipseMetrics {
+                    points,
+                    window_steps: self.integrated[0].count(),
+                    integrated: EllipseErrors::from_statistics(&self.integrated),
+                    refit: EllipseErrors::from_statistics(&self.refit),
+                    failed: self.failed.clone(),
+                    refit_failed: self.refit_failed.clone(),
+                }),
+                None,
+            ),
+            FeatureKind::Moments => (
+                None,
+                Some(MomentMetrics {
+                    points,
+                    window_steps: self.reconstruction[0].count(),
+                    reconstruction: MomentErrors::from_statistics(&self.reconstruction),
+                    polygon_vs_ellipse: MomentErrors::from_statistics(&self.polygon),
+                    failed: self.failed.clone(),
+                }),
+            ),
+        }
+    }
+}
+
+/// Adds `|E_i − Ẽ_i|` (i = 1..5) and ε_El of `estimate` over `points` (X, Y, z triples).
+fn add_ellipse(
+    stats: &mut [Statistic; 6],
+    truth: &EllipseQuadric,
+    estimate: &EllipseQuadric,
+    points: &[f64],
+) {
+    for (s, (a, b)) in stats.iter_mut().zip(truth.e.iter().zip(&estimate.e)) {
+        s.add((a - b).abs());
+    }
+    let eps = points
+        .chunks_exact(3)
+        .map(|p| estimate.residual(p[0], p[1]).abs())
+        .fold(0.0, f64::max);
+    stats[5].add(eps);
+}
