@@ -113,7 +113,7 @@ struct SimulateArgs {
     /// scenario.
     scenario: Option<PathBuf>,
     /// A bundled scenario by name instead of a file: paper, four-points, blackout,
-    /// slow-camera.
+    /// slow-camera, ellipse, moments.
     #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
     bundled: Option<String>,
     /// Writes summary.json, one CSV trace per scheme and SVG plots into this directory.
