@@ -96,6 +96,23 @@ impl EllipseTarget {
     /// from the target's plane coordinates `(s, t, 1)` to the pixel `K p`, the contour
     /// `s²/a² + t²/b² = 1` maps to `Q = H⁻ᵀ diag(1/a², 1/b², −1) H⁻¹`, scaled to `Q11 = 1`.
     ///
+    /// ```
+    /// use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+    /// use vislink_sim::reconstruct::EllipseTarget;
+    /// // A circle of radius 0.25 m, 2 m straight ahead of a camera looking along world x
+    /// // (camera x = world −y, camera y = world −z): a centred image circle of radius f r / d.
+    /// let circle = EllipseTarget::new(Point3::new(2.0, 0.0, 0.0), -Vector3::x(), (0.25, 0.25))?;
+    /// let axes = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+    /// let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes));
+    /// let pose = Isometry3::from_parts(Translation3::identity(), rotation);
+    /// let e = circle.image_conic(&pose, 800.0)?.e;
+    /// let radius = 800.0 * 0.25 / 2.0;
+    /// for (got, want) in e.iter().zip([1.0, 0.0, 0.0, 0.0, -radius * radius]) {
+    ///     assert!((got - want).abs() < 1e-9 * radius * radius, "{e:?}");
+    /// }
+    /// # Ok::<(), vislink_sim::SimError>(())
+    /// ```
+    ///
     /// # Errors
     /// [`SimError::InvalidTarget`] if the camera's centre is on the target's plane (the
     /// image is degenerate).
