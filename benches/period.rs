@@ -1,10 +1,16 @@
 //! One control period (N = 10 sub-steps, twist re-evaluated per sub-step) for every built
-//! scheme, on the convergence motion's first period with its 6 landmarks.
+//! scheme: on the convergence motion's first period with its 6 landmarks, and on the paper
+//! scenario (10 points on an elliptic planar target, slow inputs, Ts = 0.05 s) with both
+//! point layouts, next to `ode_solvers` on the identical point system.
 //!
 //! `cargo bench --bench period`
 
-use criterion::{Criterion, criterion_group, criterion_main};
+mod common;
+
+use common::{Case, Layout, OdeSystem};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 use vislink::sim::{SimError, convergence, schemes};
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
 
@@ -40,5 +46,55 @@ fn one_period(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, one_period);
+/// Times `iters` control periods, each after an untimed re-initialization.
+fn periods(case: &mut Case, iters: u64) -> Duration {
+    (0..iters).map(|_| case.time_period()).sum()
+}
+
+fn paper_scenario(c: &mut Criterion) {
+    let m = convergence::paper_like_motion().expect("paper-like motion");
+    let mut group = c.benchmark_group("paper scenario, 10 points, N = 10");
+    group.throughput(Throughput::Elements(10 * 10));
+    for layout in [Layout::Points, Layout::Cloud] {
+        for name in schemes::NAMES.iter().chain(&schemes::VARIANTS) {
+            let mut case = Case::new(&m, name, layout, 10);
+            group.bench_function(format!("{name}/{}", layout.name()), |b| {
+                b.iter_custom(|iters| periods(&mut case, iters))
+            });
+        }
+        let mut case = Case::new(&m, "exact", layout, 1);
+        group.bench_function(format!("exact-end-of-period/{}", layout.name()), |b| {
+            b.iter_custom(|iters| periods(&mut case, iters))
+        });
+    }
+    let case = Case::new(&m, "rk4", Layout::Points, 10);
+    let feature = Layout::Points.feature(&m);
+    let sys = || OdeSystem {
+        feature: feature.as_ref(),
+        robot: m.kinematics.as_ref(),
+        configuration: &case.configuration,
+        inputs: &case.inputs,
+    };
+    group.bench_function("ode_solvers-rk4/svector", |b| {
+        b.iter_custom(|iters| {
+            let t0 = Instant::now();
+            for _ in 0..iters {
+                black_box(common::ode_rk4_svector(sys(), &case.start, m.period, 10));
+            }
+            t0.elapsed()
+        })
+    });
+    group.bench_function("ode_solvers-rk4/dvector", |b| {
+        b.iter_custom(|iters| {
+            let t0 = Instant::now();
+            for _ in 0..iters {
+                black_box(common::ode_rk4_dvector(sys(), &case.start, m.period, 10));
+            }
+            t0.elapsed()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, one_period, paper_scenario);
 criterion_main!(benches);

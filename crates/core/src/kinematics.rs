@@ -89,6 +89,30 @@ pub trait Kinematics: Send + Sync {
     /// inputs `q_dot`.
     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError>;
 
+    /// The camera twist `J(q(t + dt)) q_dot` at `dt` seconds after the configuration `q`,
+    /// under the held inputs `q_dot` (MATH.md §7.1): what
+    /// [`FeatureSystem`](crate::FeatureSystem) evaluates at every distinct stage time of a
+    /// control period. `scratch` holds [`configuration_dim`](Kinematics::configuration_dim)
+    /// numbers.
+    ///
+    /// Default: [`advance`](Kinematics::advance) into `scratch`, then
+    /// [`twist`](Kinematics::twist). A robot may override it with a cheaper formula (the
+    /// Super-Scout's twist depends on the pan angle alone). The caller validates `q` and
+    /// `q_dot` once per period (`check_configuration`, `check_inputs`); an override may skip
+    /// re-validating their values on every call (lengths must still be checked), since a
+    /// non-finite result propagates into the state, which the estimator checks at the end of
+    /// the period.
+    fn twist_after(
+        &self,
+        q: &[f64],
+        q_dot: &[f64],
+        dt: f64,
+        scratch: &mut [f64],
+    ) -> Result<Twist, CoreError> {
+        self.advance(q, q_dot, dt, scratch)?;
+        self.twist(scratch, q_dot)
+    }
+
     /// The camera pose `T_wc(q)` in the world frame (forward kinematics): rotation columns
     /// are the camera axes (x right, y down, z optical) in world coordinates, translation
     /// the optical centre.
@@ -152,6 +176,15 @@ macro_rules! forward_kinematics {
                 out: &mut [f64],
             ) -> Result<(), CoreError> {
                 (**self).advance(q, q_dot, dt, out)
+            }
+            fn twist_after(
+                &self,
+                q: &[f64],
+                q_dot: &[f64],
+                dt: f64,
+                scratch: &mut [f64],
+            ) -> Result<Twist, CoreError> {
+                (**self).twist_after(q, q_dot, dt, scratch)
             }
             fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
                 (**self).camera_pose(q)

@@ -244,10 +244,12 @@ impl<'a> FeatureSystem<'a> {
                 {
                     return Ok(twist);
                 }
-                self.advance_configuration(t)?;
-                let twist = self
-                    .kinematics
-                    .twist(&self.scratch.configuration, self.inputs)?;
+                let twist = self.kinematics.twist_after(
+                    self.start_configuration,
+                    self.inputs,
+                    t - self.start_time,
+                    &mut self.scratch.configuration,
+                )?;
                 self.cached_twist = Some((t, twist));
                 Ok(twist)
             }

@@ -205,16 +205,19 @@ impl Integrator for Abm4 {
                 _ => unreachable!("four rates are stored after three starter steps"),
             };
             let c = h / 24.0;
-            for i in 0..psi.len() {
-                self.predicted[i] =
-                    psi[i] + c * (55.0 * f0[i] - 59.0 * f1[i] + 37.0 * f2[i] - 9.0 * f3[i]);
+            let past = f0.iter().zip(f1).zip(f2).zip(f3);
+            for ((p, y), (((f0, f1), f2), f3)) in self.predicted.iter_mut().zip(&*psi).zip(past) {
+                *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
             }
             system.rate(t + h, &self.predicted, &mut self.rate_hat)?;
-            let mut difference = 0.0f64;
-            for i in 0..psi.len() {
-                psi[i] += c * (9.0 * self.rate_hat[i] + 19.0 * f0[i] - 5.0 * f1[i] + f2[i]);
-                difference = difference.max((psi[i] - self.predicted[i]).abs());
+            let rates = self.rate_hat.iter().zip(f0).zip(f1).zip(f2);
+            for (y, (((r, f0), f1), f2)) in psi.iter_mut().zip(rates) {
+                *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
             }
+            let difference = psi
+                .iter()
+                .zip(&self.predicted)
+                .fold(0.0f64, |d, (y, p)| d.max((y - p).abs()));
             self.estimate = Some(MILNE * difference);
             self.multistep_steps += 1;
         }

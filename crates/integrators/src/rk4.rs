@@ -58,8 +58,9 @@ impl Rk4 {
         }
         system.rate(t + h, probe, k4)?;
         let sixth = h / 6.0;
-        for (i, y) in psi.iter_mut().enumerate() {
-            *y += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        let stages = k1.iter().zip(k2.iter()).zip(k3.iter()).zip(k4.iter());
+        for (y, (((k1, k2), k3), k4)) in psi.iter_mut().zip(stages) {
+            *y += sixth * (k1 + 2.0 * (k2 + k3) + k4);
         }
         Ok(())
     }

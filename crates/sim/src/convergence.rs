@@ -309,3 +309,84 @@ pub fn long_superscout_motion() -> Result<Motion, SimError> {
         period,
     })
 }
+
+/// Inputs of the paper-like motions: 20 control periods of `Ts = 0.05` s (1 s) of slow,
+/// smoothly varying inputs, `|v| ≤ 1` m/s, `|ω|, |ϖ| ≤ 0.3` rad/s, the pan moving in every
+/// period (so the twist varies within each period).
+fn paper_like_inputs() -> Vec<Vec<f64>> {
+    use std::f64::consts::TAU;
+    (0..20)
+        .map(|k| {
+            let t = k as f64 * 0.05;
+            vec![
+                0.5 + 0.3 * (TAU * t).sin(),
+                0.25 * (TAU * t / 2.0).cos(),
+                -0.2 + 0.1 * (TAU * t / 1.5).sin(),
+            ]
+        })
+        .collect()
+}
+
+/// The paper-like scenario of the performance benchmarks (book: Performance): a Super-Scout
+/// (`Dx = 0.1`, `Cx = 0.05`, `Cy = 0.02`, `h = 0.5` m; `f = 800` px, 640×480) looking at 10
+/// points on an ellipse (semi-axes 0.6 m across, 0.35 m high) drawn on a tilted planar
+/// target 3.6 to 4.4 m ahead, driven by slow paper-like inputs (`|v| ≤ 1` m/s,
+/// `|ω|, |ϖ| ≤ 0.3` rad/s) for 20 periods of `Ts = 0.05` s.
+///
+/// # Errors
+/// Never in practice (the parameters are valid); typed for uniformity.
+pub fn paper_like_motion() -> Result<Motion, SimError> {
+    use std::f64::consts::TAU;
+    let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;
+    let camera = Camera::new(800.0)?
+        .with_principal_point(320.0, 240.0)?
+        .with_image_size(640.0, 480.0)?;
+    // World x is the camera's optical axis at the start; the target plane leans back
+    // (depth grows with the lateral coordinate y).
+    let landmarks = (0..10)
+        .map(|k| {
+            let a = TAU * k as f64 / 10.0;
+            let (y, up) = (0.6 * a.cos(), 0.35 * a.sin());
+            Point3::new(4.0 + 0.6 * y, y, 0.5 + up)
+        })
+        .collect();
+    Ok(Motion {
+        kinematics: Arc::new(robot),
+        world: World { camera, landmarks },
+        start: vec![0.0, 0.0, 0.0, 0.0],
+        inputs: paper_like_inputs(),
+        period: 0.05,
+    })
+}
+
+/// A dense point set for the performance benchmarks: `n` points of a planar target seen as
+/// a depth image, on the robot, camera and inputs of [`paper_like_motion`]. The points are
+/// the back-projections of a regular grid of pixels covering the 640×480 image
+/// (`n = 307 200` is every pixel of a VGA depth image) onto the plane
+/// `z (1 + 0.3 x/z + 0.2 y/z) = 4` m in the starting camera frame (depths 3.4 to 4.9 m).
+///
+/// # Errors
+/// `n = 0`, or a failure of the robot's forward kinematics (never in practice).
+pub fn dense_plane_motion(n: usize) -> Result<Motion, SimError> {
+    if n == 0 {
+        return Err(SimError::InvalidStudy(
+            "a dense target needs n > 0 points".into(),
+        ));
+    }
+    let mut motion = paper_like_motion()?;
+    let camera = motion.world.camera;
+    let f = camera.focal_px();
+    let pose = motion.kinematics.camera_pose(&motion.start)?;
+    let cols = ((n as f64 * 4.0 / 3.0).sqrt().ceil() as usize).clamp(1, 640);
+    let rows = n.div_ceil(cols);
+    motion.world.landmarks = (0..n)
+        .map(|i| {
+            let (r, c) = (i / cols, i % cols);
+            let x = ((c as f64 + 0.5) * 640.0 / cols as f64 - 320.0) / f;
+            let y = ((r as f64 + 0.5) * 480.0 / rows as f64 - 240.0) / f;
+            let z = 4.0 / (1.0 + 0.3 * x + 0.2 * y);
+            pose * Point3::new(x * z, y * z, z)
+        })
+        .collect();
+    Ok(motion)
+}

@@ -6,6 +6,8 @@
 //! - [`Points`]: `n` image points with their depths, state `(X_1, Y_1, z_1, ..., X_n, Y_n,
 //!   z_n)` in pixels and metres (MATH.md §1; the paper's §2.1.1).
 
+mod batch;
 mod points;
 
+pub use batch::{LANES, PointCloud};
 pub use points::Points;

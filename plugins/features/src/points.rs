@@ -150,13 +150,12 @@ impl Feature for Points {
         let f = self.focal_px;
         let inv_f = 1.0 / f;
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        for (i, (s, o)) in state
-            .chunks_exact(3)
-            .zip(out.chunks_exact_mut(3))
-            .enumerate()
-        {
+        // The domain check first, in its own loop, so that the rate loop has no branch.
+        if let Some(i) = state.chunks_exact(3).position(|s| s[2] <= 0.0 || s[2].is_nan()) {
+            Self::check_depth(i, state[3 * i + 2])?;
+        }
+        for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
             let (x, y, z) = (s[0], s[1], s[2]);
-            Self::check_depth(i, z)?;
             let inv_z = 1.0 / z;
             o[0] =
                 (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;

@@ -83,6 +83,22 @@ impl Kinematics for FreeCamera {
         ]))
     }
 
+    /// The body twist is the input itself, at every instant: no configuration to advance
+    /// (the caller validated `q` and `q_dot` once per period).
+    fn twist_after(
+        &self,
+        q: &[f64],
+        q_dot: &[f64],
+        _dt: f64,
+        _scratch: &mut [f64],
+    ) -> Result<Twist, CoreError> {
+        CoreError::check_len("configuration", 7, q)?;
+        CoreError::check_len("inputs", 6, q_dot)?;
+        Ok(Twist::from_array([
+            q_dot[0], q_dot[1], q_dot[2], q_dot[3], q_dot[4], q_dot[5],
+        ]))
+    }
+
     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_finite("duration", &[dt])?;
         CoreError::check_len("advanced configuration", 7, out)?;

@@ -168,6 +168,29 @@ impl Kinematics for SuperScout {
         ]))
     }
 
+    /// `J(ϑ + ϖ dt) q_dot`: the twist depends on the pan angle alone, so nothing else is
+    /// advanced (the caller validated `q` and `q_dot` once per period; `scratch` is unused).
+    fn twist_after(
+        &self,
+        q: &[f64],
+        q_dot: &[f64],
+        dt: f64,
+        _scratch: &mut [f64],
+    ) -> Result<Twist, CoreError> {
+        CoreError::check_len("configuration", 4, q)?;
+        CoreError::check_len("inputs", 3, q_dot)?;
+        let r = self.reduced_jacobian(q[3] + q_dot[2] * dt);
+        let dot = |row: &[f64; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
+        Ok(Twist::from_array([
+            dot(&r[0]),
+            0.0,
+            dot(&r[1]),
+            0.0,
+            dot(&r[2]),
+            0.0,
+        ]))
+    }
+
     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;

@@ -1,0 +1,204 @@
+//! What the performance benchmarks share: the scenarios as estimators, one timed control
+//! period, and the identical point system for `ode_solvers`.
+
+#![allow(dead_code)]
+
+use std::time::{Duration, Instant};
+use vislink::core::Kinematics;
+use vislink::features::PointCloud;
+use vislink::sim::convergence::Motion;
+use vislink::sim::schemes;
+use vislink::{Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode};
+
+/// Which feature carries the points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Layout {
+    /// `Points`: `(X, Y, z)` per point, 3×3 Jacobian blocks.
+    Points,
+    /// `PointCloud`: blocks of 8 points interleaved by component.
+    Cloud,
+}
+
+impl Layout {
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Points => "points",
+            Layout::Cloud => "cloud",
+        }
+    }
+
+    pub fn feature(self, motion: &Motion) -> Box<dyn Feature> {
+        let n = motion.world.landmarks.len();
+        match self {
+            Layout::Points => Box::new(Points::new(motion.world.camera, n)),
+            Layout::Cloud => Box::new(PointCloud::new(motion.world.camera, n)),
+        }
+    }
+}
+
+/// The exact points-with-depth states at `t_0` and `t_1` in `layout`'s order.
+pub fn exact_states(motion: &Motion, layout: Layout) -> (Vec<f64>, Vec<f64>) {
+    let n = motion.world.landmarks.len();
+    let robot = motion.kinematics.as_ref();
+    let mut q1 = vec![0.0; robot.configuration_dim()];
+    robot
+        .advance(&motion.start, &motion.inputs[0], motion.period, &mut q1)
+        .expect("advance");
+    let mut states = [vec![0.0; 3 * n], vec![0.0; 3 * n]];
+    for (k, (q, s)) in [&motion.start, &q1]
+        .into_iter()
+        .zip(&mut states)
+        .enumerate()
+    {
+        motion
+            .world
+            .observe(robot, q, k as f64 * motion.period, s)
+            .expect("observe");
+    }
+    let [s0, s1] = states;
+    match layout {
+        Layout::Points => (s0, s1),
+        Layout::Cloud => {
+            let cloud = PointCloud::new(motion.world.camera, n);
+            let (mut c0, mut c1) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+            cloud.from_interleaved(&s0, &mut c0).expect("reorder");
+            cloud.from_interleaved(&s1, &mut c1).expect("reorder");
+            (c0, c1)
+        }
+    }
+}
+
+/// One scheme on one scenario: an estimator, its start and the exact end of period 1.
+pub struct Case {
+    pub estimator: Estimator,
+    pub start: Vec<f64>,
+    pub exact_end: Vec<f64>,
+    pub configuration: Vec<f64>,
+    pub inputs: Vec<f64>,
+    pub period: f64,
+}
+
+impl Case {
+    pub fn new(motion: &Motion, scheme: &str, layout: Layout, substeps: usize) -> Case {
+        let (start, exact_end) = exact_states(motion, layout);
+        let estimator = Estimator::new(
+            layout.feature(motion),
+            Box::new(motion.kinematics.clone()),
+            schemes::by_name(scheme).expect("scheme"),
+            EstimatorConfig {
+                substeps,
+                twist_mode: TwistMode::Varying,
+            },
+        )
+        .expect("estimator");
+        Case {
+            estimator,
+            start,
+            exact_end,
+            configuration: motion.start.clone(),
+            inputs: motion.inputs[0].clone(),
+            period: motion.period,
+        }
+    }
+
+    /// Re-initializes at `t_0` (not timed) and times one control period.
+    pub fn time_period(&mut self) -> Duration {
+        self.estimator
+            .initialize(0.0, &self.start, &self.configuration)
+            .expect("initialize");
+        let t0 = Instant::now();
+        self.estimator
+            .predict(std::hint::black_box(&self.inputs), self.period)
+            .expect("predict");
+        let elapsed = t0.elapsed();
+        std::hint::black_box(self.estimator.state()[0]);
+        elapsed
+    }
+
+    /// Max-norm error of the state after one period against the exact state.
+    pub fn error(&mut self) -> f64 {
+        self.time_period();
+        max_error(self.estimator.state(), &self.exact_end)
+    }
+}
+
+pub fn max_error(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+}
+
+/// The point system of a [`Case`] for `ode_solvers`: the same feature's `rate` and the same
+/// robot's `twist_after`, evaluated exactly as vislink's `FeatureSystem` does.
+pub struct OdeSystem<'a> {
+    pub feature: &'a dyn Feature,
+    pub robot: &'a dyn Kinematics,
+    pub configuration: &'a [f64],
+    pub inputs: &'a [f64],
+}
+
+impl OdeSystem<'_> {
+    fn twist(&self, t: f64) -> Twist {
+        let mut scratch = [0.0; 8];
+        let q = self.robot.configuration_dim();
+        self.robot
+            .twist_after(self.configuration, self.inputs, t, &mut scratch[..q])
+            .expect("twist")
+    }
+}
+
+impl ode_solvers::System<f64, ode_solvers::DVector<f64>> for OdeSystem<'_> {
+    fn system(&self, t: f64, y: &ode_solvers::DVector<f64>, dy: &mut ode_solvers::DVector<f64>) {
+        let twist = self.twist(t);
+        self.feature
+            .rate(y.as_slice(), &twist, dy.as_mut_slice())
+            .expect("rate");
+    }
+}
+
+impl ode_solvers::System<f64, ode_solvers::SVector<f64, 30>> for OdeSystem<'_> {
+    fn system(
+        &self,
+        t: f64,
+        y: &ode_solvers::SVector<f64, 30>,
+        dy: &mut ode_solvers::SVector<f64, 30>,
+    ) {
+        let twist = self.twist(t);
+        self.feature
+            .rate(y.as_slice(), &twist, dy.as_mut_slice())
+            .expect("rate");
+    }
+}
+
+/// One control period by `ode_solvers`' `Rk4` with the step `h = Ts / substeps`, as a user
+/// of that crate would run it (a solver per period); returns the end state.
+pub fn ode_rk4_dvector(sys: OdeSystem<'_>, y0: &[f64], period: f64, substeps: usize) -> Vec<f64> {
+    let y = ode_solvers::DVector::from_column_slice(y0);
+    let mut solver = ode_solvers::Rk4::new(sys, 0.0, y, period, period / substeps as f64);
+    solver.integrate().expect("ode_solvers rk4");
+    solver.y_out().last().expect("output").as_slice().to_vec()
+}
+
+/// The same with a stack state of 30 numbers (10 points), `ode_solvers`' fastest form.
+pub fn ode_rk4_svector(sys: OdeSystem<'_>, y0: &[f64], period: f64, substeps: usize) -> f64 {
+    let y = ode_solvers::SVector::<f64, 30>::from_column_slice(y0);
+    let mut solver = ode_solvers::Rk4::new(sys, 0.0, y, period, period / substeps as f64);
+    solver.integrate().expect("ode_solvers rk4");
+    solver.y_out().last().expect("output")[0]
+}
+
+/// One control period by `ode_solvers`' adaptive `Dopri5` at tolerance `tol` (relative and
+/// absolute); returns the end state.
+pub fn ode_dopri5_svector(sys: OdeSystem<'_>, y0: &[f64], period: f64, tol: f64) -> Vec<f64> {
+    let y = ode_solvers::SVector::<f64, 30>::from_column_slice(y0);
+    let mut solver = ode_solvers::Dopri5::new(sys, 0.0, period, period, y, tol, tol);
+    solver.integrate().expect("ode_solvers dopri5");
+    solver.y_out().last().expect("output").as_slice().to_vec()
+}
+
+/// Median of `samples` timings of `f`.
+pub fn median(samples: usize, mut f: impl FnMut() -> Duration) -> Duration {
+    let mut t: Vec<Duration> = (0..samples).map(|_| f()).collect();
+    t.sort();
+    t[t.len() / 2]
+}

@@ -1,0 +1,273 @@
+//! The summary table of the book's Performance chapter, in one run: every scheme on the
+//! paper scenario (10 points, N = 10), the dense point sets, `ode_solvers` on the identical
+//! point system (equal step and equal accuracy), the ratios, and the targets of issue 8.
+//! Medians of repeated single-period timings (each period after an untimed
+//! re-initialization).
+//!
+//! `cargo bench --bench table` (set `VISLINK_TABLE_QUICK=1` for fewer samples)
+
+mod common;
+
+use common::{Case, Layout, OdeSystem, median};
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+use vislink::sim::{convergence, schemes};
+
+fn us(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e6
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn per_point_step(d: Duration, n: usize, substeps: usize) -> f64 {
+    d.as_secs_f64() * 1e9 / (n * substeps) as f64
+}
+
+fn timed(f: impl FnOnce()) -> Duration {
+    let t0 = Instant::now();
+    f();
+    t0.elapsed()
+}
+
+struct Verdict(Vec<(String, bool)>);
+
+impl Verdict {
+    fn check(&mut self, what: String, ok: bool) {
+        self.0.push((what, ok));
+    }
+}
+
+fn main() {
+    let quick = std::env::var_os("VISLINK_TABLE_QUICK").is_some();
+    let small_samples = if quick { 2_000 } else { 20_000 };
+    let mut verdict = Verdict(Vec::new());
+
+    // --- The paper scenario: 10 points, N = 10.
+    let m = convergence::paper_like_motion().expect("paper-like motion");
+    println!("paper scenario: 10 points, N = 10 sub-steps, varying twist, Ts = 0.05 s");
+    println!(
+        "{:<22} {:>8} {:>12} {:>12} {:>11}",
+        "scheme", "layout", "us/period", "ns/pt/step", "max error"
+    );
+    let mut rk4_small = f64::INFINITY;
+    let mut rk4_error = 0.0;
+    for layout in [Layout::Points, Layout::Cloud] {
+        let names = schemes::NAMES.iter().chain(&schemes::VARIANTS);
+        let rows = names.map(|name| (name.to_string(), *name, 10)).chain([(
+            "exact-end-of-period".to_string(),
+            "exact",
+            1,
+        )]);
+        for (label, name, substeps) in rows {
+            let mut case = Case::new(&m, name, layout, substeps);
+            let error = case.error();
+            for _ in 0..small_samples / 10 {
+                case.time_period();
+            }
+            let t = median(small_samples, || case.time_period());
+            if name == "rk4" {
+                rk4_small = rk4_small.min(us(t));
+                rk4_error = error;
+            }
+            println!(
+                "{:<22} {:>8} {:>12.3} {:>12.2} {:>11.2e}",
+                label,
+                layout.name(),
+                us(t),
+                per_point_step(t, 10, 10),
+                error
+            );
+        }
+    }
+
+    // ode_solvers on the identical system.
+    let case = Case::new(&m, "rk4", Layout::Points, 10);
+    let feature = Layout::Points.feature(&m);
+    let sys = || OdeSystem {
+        feature: feature.as_ref(),
+        robot: m.kinematics.as_ref(),
+        configuration: &case.configuration,
+        inputs: &case.inputs,
+    };
+    let ode_rk4 = median(small_samples, || {
+        timed(|| {
+            black_box(common::ode_rk4_svector(sys(), &case.start, m.period, 10));
+        })
+    });
+    let ode_rk4_dv = median(small_samples, || {
+        timed(|| {
+            black_box(common::ode_rk4_dvector(sys(), &case.start, m.period, 10));
+        })
+    });
+    let ode_end = common::ode_rk4_dvector(sys(), &case.start, m.period, 10);
+    let ode_error = common::max_error(&ode_end, &case.exact_end);
+    println!(
+        "{:<22} {:>8} {:>12.3} {:>12.2} {:>11.2e}",
+        "ode_solvers Rk4",
+        "svector",
+        us(ode_rk4),
+        per_point_step(ode_rk4, 10, 10),
+        ode_error
+    );
+    println!(
+        "{:<22} {:>8} {:>12.3} {:>12.2} {:>11.2e}",
+        "ode_solvers Rk4",
+        "dvector",
+        us(ode_rk4_dv),
+        per_point_step(ode_rk4_dv, 10, 10),
+        ode_error
+    );
+    // Dopri5 at equal accuracy: the loosest tolerance whose error is at most RK4's.
+    let mut chosen = None;
+    for exp in 3..=14 {
+        let tol = 10f64.powi(-exp);
+        let end = common::ode_dopri5_svector(sys(), &case.start, m.period, tol);
+        let error = common::max_error(&end, &case.exact_end);
+        if error <= rk4_error.max(f64::MIN_POSITIVE) || exp == 14 {
+            chosen = Some((tol, error));
+            break;
+        }
+    }
+    let (tol, dopri_error) = chosen.expect("a tolerance");
+    let dopri = median(small_samples, || {
+        timed(|| {
+            black_box(common::ode_dopri5_svector(
+                sys(),
+                &case.start,
+                m.period,
+                tol,
+            ));
+        })
+    });
+    println!(
+        "{:<22} {:>8} {:>12.3} {:>12.2} {:>11.2e}   (rtol = atol = {tol:.0e})",
+        "ode_solvers Dopri5",
+        "svector",
+        us(dopri),
+        per_point_step(dopri, 10, 10),
+        dopri_error
+    );
+    println!(
+        "ratios: ode_solvers Rk4 / vislink rk4 = {:.1} (svector), {:.1} (dvector); Dopri5 at equal accuracy / rk4 = {:.1}{}",
+        us(ode_rk4) / rk4_small,
+        us(ode_rk4_dv) / rk4_small,
+        us(dopri) / rk4_small,
+        if dopri_error <= rk4_error {
+            ""
+        } else {
+            " (Dopri5 does not reach RK4's error at any tolerance tried)"
+        }
+    );
+    verdict.check(
+        format!("rk4, paper scenario: {rk4_small:.3} us <= 1.0 us"),
+        rk4_small <= 1.0,
+    );
+    verdict.check(
+        format!(
+            "rk4, paper scenario: {:.1}x >= 5x faster than ode_solvers Rk4",
+            us(ode_rk4) / rk4_small
+        ),
+        us(ode_rk4) / rk4_small >= 5.0,
+    );
+
+    // --- Dense point sets.
+    println!();
+    println!("dense point sets: N = 10, varying twist (ms per period, ns per point per sub-step)");
+    println!(
+        "{:>8} {:<24} {:>8} {:>12} {:>12} {:>11}",
+        "n", "scheme", "layout", "ms/period", "ns/pt/step", "max error"
+    );
+    for n in [1_000usize, 10_000, 100_000, 307_200] {
+        let m = convergence::dense_plane_motion(n).expect("dense motion");
+        let samples = match (quick, n) {
+            (true, _) => 3,
+            (false, n) if n >= 100_000 => 11,
+            _ => 101,
+        };
+        let cases = [
+            ("rk4", "rk4", Layout::Cloud, 10),
+            ("rk4", "rk4", Layout::Points, 10),
+            ("abm4", "abm4", Layout::Cloud, 10),
+            ("abm4", "abm4", Layout::Points, 10),
+            ("bdf4", "bdf4", Layout::Points, 10),
+            ("exact", "exact", Layout::Cloud, 10),
+            ("exact-end-of-period", "exact", Layout::Cloud, 1),
+            ("exact-end-of-period", "exact", Layout::Points, 1),
+        ];
+        let mut times = std::collections::HashMap::new();
+        for (label, name, layout, substeps) in cases {
+            let mut case = Case::new(&m, name, layout, substeps);
+            let error = case.error();
+            let t = median(samples, || case.time_period());
+            times.insert((label, layout), ms(t));
+            println!(
+                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11.2e}",
+                n,
+                label,
+                layout.name(),
+                ms(t),
+                per_point_step(t, n, 10),
+                error
+            );
+        }
+        let case = Case::new(&m, "rk4", Layout::Points, 10);
+        let feature = Layout::Points.feature(&m);
+        let ode = median(samples.min(5), || {
+            let sys = OdeSystem {
+                feature: feature.as_ref(),
+                robot: m.kinematics.as_ref(),
+                configuration: &case.configuration,
+                inputs: &case.inputs,
+            };
+            timed(|| {
+                black_box(common::ode_rk4_dvector(sys, &case.start, m.period, 10));
+            })
+        });
+        let rk4 = times[&("rk4", Layout::Cloud)].min(times[&("rk4", Layout::Points)]);
+        println!(
+            "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   ratio ode_solvers / rk4 = {:.1}",
+            n,
+            "ode_solvers Rk4",
+            "dvector",
+            ms(ode),
+            per_point_step(ode, n, 10),
+            ms(ode) / rk4
+        );
+        if n == 307_200 {
+            let abm4 = times[&("abm4", Layout::Cloud)].min(times[&("abm4", Layout::Points)]);
+            let exact = times[&("exact", Layout::Cloud)];
+            let end = times[&("exact-end-of-period", Layout::Cloud)];
+            verdict.check(
+                format!("rk4, n = 307200: {rk4:.2} ms <= 25 ms"),
+                rk4 <= 25.0,
+            );
+            verdict.check(
+                format!(
+                    "rk4, n = 307200: {:.1}x >= 7x faster than ode_solvers Rk4",
+                    ms(ode) / rk4
+                ),
+                ms(ode) / rk4 >= 7.0,
+            );
+            verdict.check(
+                format!("abm4 / rk4, n = 307200: {:.2} <= 0.7", abm4 / rk4),
+                abm4 / rk4 <= 0.7,
+            );
+            verdict.check(
+                format!("exact end of period, n = 307200: {end:.3} ms <= 1.2 x 0.55 ms"),
+                end <= 0.66,
+            );
+            verdict.check(
+                format!("exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms"),
+                exact <= 6.0,
+            );
+        }
+    }
+
+    println!();
+    println!("targets (issue 8):");
+    for (what, ok) in &verdict.0 {
+        println!("  [{}] {what}", if *ok { "met" } else { "NOT met" });
+    }
+}

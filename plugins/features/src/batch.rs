@@ -1,0 +1,392 @@
+//! Image points with depth in a struct-of-arrays layout, for large point sets (dense depth
+//! images): the same vision/motion link as [`Points`](crate::Points) (MATH.md §1.3), with
+//! loops the compiler vectorizes.
+
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+
+/// Points per block of a [`PointCloud`]'s state.
+pub const LANES: usize = 8;
+
+/// `n` image points with their depths, stored in blocks of [`LANES`] = 8 points interleaved
+/// by component: block `b` holds points `8b .. 8b + k` (`k = 8`, or fewer in the last block)
+/// as `(X_{8b} .. X_{8b+k−1}, Y_{8b} .., z_{8b} ..)`. `X_i, Y_i` are pixels relative to the
+/// principal point (measured), `z_i` metres (hidden), exactly as in
+/// [`Points`](crate::Points); only the order of the components differs
+/// ([`PointCloud::index`], [`PointCloud::from_interleaved`]).
+///
+/// The rates are those of MATH.md §1.3, computed 8 points at a time with no branch in the
+/// loop (the domain check `z > 0` is a separate pass), so that the loop compiles to packed
+/// floating-point instructions; a scheme calls [`Feature::rate`] once per evaluation of `φ`
+/// for the whole cloud (one virtual call, no per-point dispatch).
+///
+/// The rate Jacobian is exact (the 3×3 blocks of MATH.md §1.3), laid out as one dense block
+/// per block of points ([`BlockLayout::Blocks`] of `24`, and `3k` for a short last block),
+/// zero between different points. That layout costs 64 numbers per point instead of 9: for
+/// an implicit scheme on a large cloud, [`Points`](crate::Points) and its `3 × 3` blocks are
+/// the cheaper choice.
+///
+/// ```
+/// use vislink_core::{Camera, Feature, Twist};
+/// use vislink_features::{PointCloud, Points};
+///
+/// let camera = Camera::new(800.0)?;
+/// let (points, cloud) = (Points::new(camera, 3), PointCloud::new(camera, 3));
+/// let interleaved = [10.0, -5.0, 3.0, 0.0, 40.0, 4.0, -70.0, 2.0, 5.0];
+/// let mut soa = [0.0; 9];
+/// cloud.from_interleaved(&interleaved, &mut soa)?;
+/// assert_eq!(soa, [10.0, 0.0, -70.0, -5.0, 40.0, 2.0, 3.0, 4.0, 5.0]);
+///
+/// // The same rates as `Points`, in the cloud's order.
+/// let twist = Twist::from_array([0.1, 0.0, 0.5, 0.0, 0.2, 0.0]);
+/// let (mut a, mut b, mut back) = ([0.0; 9], [0.0; 9], [0.0; 9]);
+/// points.rate(&interleaved, &twist, &mut a)?;
+/// cloud.rate(&soa, &twist, &mut b)?;
+/// cloud.to_interleaved(&b, &mut back)?;
+/// for (x, y) in a.iter().zip(&back) {
+///     assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0));
+/// }
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointCloud {
+    focal_px: f64,
+    count: usize,
+    /// `(u0, v0, width, height)` when the camera has an image size.
+    bounds: Option<[f64; 4]>,
+    /// Jacobian block sizes: `3 · (points in the block)`.
+    blocks: Vec<usize>,
+}
+
+/// The six twist components and the focal length, shared by the lane loops.
+#[derive(Clone, Copy)]
+struct Coefficients {
+    f: f64,
+    inv_f: f64,
+    v: [f64; 6],
+}
+
+impl PointCloud {
+    /// `count` points seen by `camera` (see [`Points::new`](crate::Points::new) for the
+    /// image bounds used by [`Feature::out_of_view`]). Allocates the block layout once.
+    pub fn new(camera: Camera, count: usize) -> Self {
+        let (u0, v0) = camera.principal_point();
+        let mut blocks = vec![3 * LANES; count / LANES];
+        if !count.is_multiple_of(LANES) {
+            blocks.push(3 * (count % LANES));
+        }
+        PointCloud {
+            focal_px: camera.focal_px(),
+            count,
+            bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
+            blocks,
+        }
+    }
+
+    /// Number of points.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Focal length `f`, pixels.
+    pub fn focal_px(&self) -> f64 {
+        self.focal_px
+    }
+
+    /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.
+    pub fn index(&self, point: usize, axis: usize) -> usize {
+        let (block, lane) = (point / LANES, point % LANES);
+        let k = self.block_points(block);
+        3 * LANES * block + axis * k + lane
+    }
+
+    /// The point and axis of state component `index` (the inverse of
+    /// [`index`](PointCloud::index)).
+    pub fn point_of(&self, index: usize) -> (usize, usize) {
+        let block = index / (3 * LANES);
+        let k = self.block_points(block).max(1);
+        let within = index - 3 * LANES * block;
+        (LANES * block + within % k, within / k)
+    }
+
+    fn block_points(&self, block: usize) -> usize {
+        (self.count - (LANES * block).min(self.count)).min(LANES)
+    }
+
+    /// Reorders a state in [`Points`](crate::Points)' layout `(X_1, Y_1, z_1, ...)` into this
+    /// cloud's layout.
+    ///
+    /// # Errors
+    /// Wrong lengths.
+    pub fn from_interleaved(&self, interleaved: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("interleaved state", 3 * self.count, interleaved)?;
+        CoreError::check_len("point-cloud state", 3 * self.count, out)?;
+        for (i, p) in interleaved.chunks_exact(3).enumerate() {
+            for (axis, &v) in p.iter().enumerate() {
+                out[self.index(i, axis)] = v;
+            }
+        }
+        Ok(())
+    }
+
+    /// Reorders a state of this cloud into [`Points`](crate::Points)' layout.
+    ///
+    /// # Errors
+    /// Wrong lengths.
+    pub fn to_interleaved(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("point-cloud state", 3 * self.count, state)?;
+        CoreError::check_len("interleaved state", 3 * self.count, out)?;
+        for (i, p) in out.chunks_exact_mut(3).enumerate() {
+            for (axis, v) in p.iter_mut().enumerate() {
+                *v = state[self.index(i, axis)];
+            }
+        }
+        Ok(())
+    }
+
+    /// The first point whose depth is not strictly positive (or NaN), as a typed error.
+    fn check_depths(&self, state: &[f64]) -> Result<(), CoreError> {
+        // A branch-free pass first (it vectorizes); the offender is searched only on failure.
+        let all_positive = state
+            .chunks(3 * LANES)
+            .flat_map(|block| &block[2 * block.len() / 3..])
+            .fold(true, |ok, &z| ok & (z > 0.0));
+        if all_positive {
+            return Ok(());
+        }
+        for (b, block) in state.chunks(3 * LANES).enumerate() {
+            let k = block.len() / 3;
+            if let Some(lane) = block[2 * k..].iter().position(|z| *z <= 0.0 || z.is_nan()) {
+                let (index, depth) = (LANES * b + lane, block[2 * k + lane]);
+                return Err(if depth.is_nan() {
+                    CoreError::NonFinite {
+                        what: "state",
+                        index: 3 * LANES * b + 2 * k + lane,
+                        value: depth,
+                    }
+                } else {
+                    CoreError::NonPositiveDepth { index, depth }
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn coefficients(&self, twist: &Twist) -> Coefficients {
+        Coefficients {
+            f: self.focal_px,
+            inv_f: 1.0 / self.focal_px,
+            v: twist.to_array(),
+        }
+    }
+}
+
+/// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
+#[inline(always)]
+fn rate_block(c: Coefficients, state: &[f64], out: &mut [f64]) {
+    let k = state.len() / 3;
+    let (x, rest) = state.split_at(k);
+    let (y, z) = rest.split_at(k);
+    let (ox, rest) = out.split_at_mut(k);
+    let (oy, oz) = rest.split_at_mut(k);
+    let Coefficients { f, inv_f, v } = c;
+    let [vx, vy, vz, wx, wy, wz] = v;
+    let lanes = x.iter().zip(y).zip(z).zip(ox).zip(oy).zip(oz);
+    for (((((&x, &y), &z), ox), oy), oz) in lanes {
+        let inv_z = 1.0 / z;
+        *ox = (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
+        *oy = (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
+        *oz = -vz + z * inv_f * (x * wy - y * wx);
+    }
+}
+
+/// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
+#[inline(always)]
+fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
+    let k = state.len() / 3;
+    let (x, rest) = state.split_at_mut(k);
+    let (y, z) = rest.split_at_mut(k);
+    let inv_f = 1.0 / f;
+    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
+        let k = *z * inv_f;
+        let (px, py, pz) = (*x * k, *y * k, *z);
+        let qx = r00 * px + r01 * py + r02 * pz + t.x;
+        let qy = r10 * px + r11 * py + r12 * pz + t.y;
+        let qz = r20 * px + r21 * py + r22 * pz + t.z;
+        let s = f / qz;
+        *x = qx * s;
+        *y = qy * s;
+        *z = qz;
+    }
+}
+
+impl Feature for PointCloud {
+    fn name(&self) -> String {
+        format!("point-cloud({})", self.count)
+    }
+
+    fn dim(&self) -> usize {
+        3 * self.count
+    }
+
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        if self.point_of(index).1 == 2 {
+            ComponentKind::Hidden
+        } else {
+            ComponentKind::Measured
+        }
+    }
+
+    fn component_name(&self, index: usize) -> String {
+        let (point, axis) = self.point_of(index);
+        format!("{}{}", ["X", "Y", "Z"][axis.min(2)], point + 1)
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_finite("state", state)?;
+        self.check_depths(state)
+    }
+
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("rate output", self.dim(), out)?;
+        self.check_depths(state)?;
+        let c = self.coefficients(twist);
+        let mut full_state = state.chunks_exact(3 * LANES);
+        let mut full_out = out.chunks_exact_mut(3 * LANES);
+        for (s, o) in full_state.by_ref().zip(full_out.by_ref()) {
+            rate_block(c, s, o);
+        }
+        rate_block(c, full_state.remainder(), full_out.into_remainder());
+        Ok(())
+    }
+
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("interaction output", 6 * self.dim(), out)?;
+        self.check_depths(state)?;
+        let f = self.focal_px;
+        for i in 0..self.count {
+            let (ix, iy, iz) = (self.index(i, 0), self.index(i, 1), self.index(i, 2));
+            let (x, y, z) = (state[ix], state[iy], state[iz]);
+            out[6 * ix..6 * ix + 6].copy_from_slice(&[
+                -f / z,
+                0.0,
+                x / z,
+                x * y / f,
+                -(f + x * x / f),
+                y,
+            ]);
+            out[6 * iy..6 * iy + 6].copy_from_slice(&[
+                0.0,
+                -f / z,
+                y / z,
+                f + y * y / f,
+                -x * y / f,
+                -x,
+            ]);
+            out[6 * iz..6 * iz + 6].copy_from_slice(&[0.0, 0.0, -1.0, -z * y / f, z * x / f, 0.0]);
+        }
+        Ok(())
+    }
+
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        BlockLayout::Blocks(&self.blocks)
+    }
+
+    fn rate_jacobian_scratch(&self) -> usize {
+        0
+    }
+
+    /// The analytic 3×3 blocks of MATH.md §1.3, placed in each block of points' dense
+    /// `3k × 3k` block (zero between different points).
+    fn rate_jacobian(
+        &self,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+        _scratch: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let needed = self.jacobian_layout().storage_len(self.dim());
+        if out.len() < needed {
+            return Err(CoreError::DimensionMismatch {
+                what: "rate Jacobian output",
+                expected: needed,
+                got: out.len(),
+            });
+        }
+        self.check_depths(state)?;
+        let f = self.focal_px;
+        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let mut start = 0;
+        for s in state.chunks(3 * LANES) {
+            let k = s.len() / 3;
+            let n = 3 * k;
+            let m = &mut out[start..start + n * n];
+            m.fill(0.0);
+            for lane in 0..k {
+                let (x, y, z) = (s[lane], s[k + lane], s[2 * k + lane]);
+                let z2 = z * z;
+                let entries = [
+                    vz / z + y * wx / f - 2.0 * x * wy / f,
+                    x * wx / f + wz,
+                    (f * vx - x * vz) / z2,
+                    -y * wy / f - wz,
+                    vz / z + 2.0 * y * wx / f - x * wy / f,
+                    (f * vy - y * vz) / z2,
+                    z * wy / f,
+                    -z * wx / f,
+                    (x * wy - y * wx) / f,
+                ];
+                for row in 0..3 {
+                    for col in 0..3 {
+                        m[(row * k + lane) * n + col * k + lane] = entries[3 * row + col];
+                    }
+                }
+            }
+            start += n * n;
+        }
+        Ok(())
+    }
+
+    /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
+    /// the camera has an image size.
+    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        let [u0, v0, w, h] = self.bounds?;
+        if state.len() != self.dim() {
+            return None;
+        }
+        (0..self.count).find_map(|i| {
+            let (ix, iy) = (self.index(i, 0), self.index(i, 1));
+            if !(0.0..w).contains(&(state[ix] + u0)) {
+                Some(ix)
+            } else if !(0.0..h).contains(&(state[iy] + v0)) {
+                Some(iy)
+            } else {
+                None
+            }
+        })
+    }
+
+    /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, and reprojects (one rigid
+    /// transform per point, 8 points at a time).
+    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        self.check_depths(state)?;
+        let inverse = motion.inverse();
+        let r = inverse.rotation.to_rotation_matrix().into_inner();
+        let t = inverse.translation.vector;
+        let f = self.focal_px;
+        let mut full = state.chunks_exact_mut(3 * LANES);
+        for s in full.by_ref() {
+            displace_block(f, &r, &t, s);
+        }
+        displace_block(f, &r, &t, full.into_remainder());
+        self.check_depths(state)
+    }
+}
