@@ -1,44 +1,95 @@
-//! The per-control-period path allocates nothing after setup (counting allocator).
+//! The per-control-period path allocates nothing after setup (counting allocator): every
+//! scheme by name (table schemes and variants), both twist modes, both point layouts, on a
+//! small set and on a set large enough for chunked steps.
 
 use crate::support::alloc_counter::count_allocations;
+use vislink::features::PointCloud;
 use vislink::sim::{convergence, schemes};
-use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Feature, Points, TwistMode};
+
+/// Counts the allocations of `periods` control periods (predict, then measure the truth)
+/// after setup, for `scheme` on `motion` with the feature made by `feature`.
+fn allocations(
+    motion: &convergence::Motion,
+    truth: &[Vec<f64>],
+    scheme: &str,
+    twist_mode: TwistMode,
+    cloud: bool,
+    periods: usize,
+) -> u64 {
+    let n = motion.world.landmarks.len();
+    let layout = PointCloud::new(motion.world.camera, n);
+    let feature: Box<dyn Feature> = if cloud {
+        Box::new(layout.clone())
+    } else {
+        Box::new(Points::new(motion.world.camera, n))
+    };
+    let states: Vec<Vec<f64>> = truth
+        .iter()
+        .map(|s| {
+            if cloud {
+                let mut out = vec![0.0; s.len()];
+                layout.from_interleaved(s, &mut out).unwrap();
+                out
+            } else {
+                s.clone()
+            }
+        })
+        .collect();
+    let mut e = Estimator::new(
+        feature,
+        Box::new(motion.kinematics.clone()),
+        schemes::by_name(scheme).unwrap(),
+        EstimatorConfig {
+            substeps: 10,
+            twist_mode,
+        },
+    )
+    .unwrap();
+    e.initialize(0.0, &states[0], &motion.start).unwrap();
+    let (count, result) = count_allocations(|| {
+        for (k, (u, image)) in motion.inputs.iter().zip(&states[1..]).enumerate() {
+            if k == periods {
+                break;
+            }
+            e.predict(u, motion.period)?;
+            // Measure every other period: the blackout periods in between keep histories.
+            if k % 2 == 1 {
+                e.measure(image)?;
+            }
+        }
+        Ok::<(), vislink::CoreError>(())
+    });
+    result.unwrap();
+    count
+}
 
 #[test]
 fn a_control_period_allocates_nothing() {
     let m = convergence::strong_superscout_motion().unwrap();
     let truth = convergence::truth(&m).unwrap();
-    for name in [
-        "euler",
-        "rk4",
-        "abm4",
-        "bdf4",
-        "abm4-cont",
-        "bdf4-cont",
-        "held-twist",
-        "exact",
-    ] {
+    for name in schemes::NAMES.iter().chain(&schemes::VARIANTS) {
         for twist_mode in [TwistMode::Varying, TwistMode::Constant] {
-            let mut e = Estimator::new(
-                Box::new(Points::new(m.world.camera, m.world.landmarks.len())),
-                Box::new(m.kinematics.clone()),
-                schemes::by_name(name).unwrap(),
-                EstimatorConfig {
-                    substeps: 10,
-                    twist_mode,
-                },
-            )
-            .unwrap();
-            e.initialize(0.0, &truth[0], &m.start).unwrap();
-            let (count, result) = count_allocations(|| {
-                for (u, image) in m.inputs.iter().zip(&truth[1..]) {
-                    e.predict(u, m.period)?;
-                    e.measure(image)?;
-                }
-                Ok::<(), vislink::CoreError>(())
-            });
-            result.unwrap();
-            assert_eq!(count, 0, "{name} ({twist_mode:?}) allocated {count} times");
+            for cloud in [false, true] {
+                let count = allocations(&m, &truth, name, twist_mode, cloud, usize::MAX);
+                assert_eq!(
+                    count, 0,
+                    "{name} ({twist_mode:?}, cloud: {cloud}) allocated {count} times"
+                );
+            }
+        }
+    }
+}
+
+/// 400 points: RK4, ABM4 (and BDF4's starter) take their chunked steps.
+#[test]
+fn chunked_control_periods_allocate_nothing() {
+    let m = convergence::dense_plane_motion(400).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    for name in schemes::NAMES.iter().chain(&schemes::VARIANTS) {
+        for cloud in [false, true] {
+            let count = allocations(&m, &truth, name, TwistMode::Varying, cloud, 4);
+            assert_eq!(count, 0, "{name} (cloud: {cloud}) allocated {count} times");
         }
     }
 }

@@ -6,6 +6,7 @@ mod support;
 mod allocation;
 mod arm;
 mod bad_input;
+mod batch;
 mod closed_form;
 mod convergence;
 mod geometry;

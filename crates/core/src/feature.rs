@@ -177,6 +177,37 @@ pub trait Feature: Send + Sync {
         finite_difference_jacobian(self, state, twist, out, scratch)
     }
 
+    /// `Some(g)` if the feature's rate is separable in chunks of `g` components: the rate
+    /// of the components `a .. b` (`a` a multiple of `g`, `b` a multiple of `g` or
+    /// [`dim`](Feature::dim)) depends only on the state in `a .. b` (a point's rate on its own
+    /// `X, Y, z`). Schemes then evaluate `φ` chunk by chunk through
+    /// [`rate_range`](Feature::rate_range), so that a large state is advanced in cache-sized
+    /// pieces (one pass over memory per step instead of one per stage). Default: `None`.
+    fn separable_granule(&self) -> Option<usize> {
+        None
+    }
+
+    /// [`rate`](Feature::rate) restricted to the components `offset .. offset + state.len()`:
+    /// `state` and `out` are that range of the full state and rate, `offset` a multiple of
+    /// the [`separable_granule`](Feature::separable_granule) and the range ending at a
+    /// multiple of it or at [`dim`](Feature::dim). The result equals the same range of the
+    /// full [`rate`](Feature::rate), bit for bit; errors name components and points by
+    /// their index in the full state. Default: unsupported (only called when the granule is
+    /// `Some`).
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let _ = (offset, state, twist, out);
+        Err(CoreError::Unsupported {
+            what: "chunked rate evaluation",
+            by: self.name(),
+        })
+    }
+
     /// The first component whose feature the camera could not see in `state` (e.g. a
     /// point projecting outside the image bounds), if any. The estimator reports it
     /// ([`EstimateStatus::OutOfView`](crate::EstimateStatus)) so that the controller knows the
@@ -305,6 +336,18 @@ macro_rules! forward_feature {
             }
             fn out_of_view(&self, state: &[f64]) -> Option<usize> {
                 (**self).out_of_view(state)
+            }
+            fn separable_granule(&self) -> Option<usize> {
+                (**self).separable_granule()
+            }
+            fn rate_range(
+                &self,
+                offset: usize,
+                state: &[f64],
+                twist: &Twist,
+                out: &mut [f64],
+            ) -> Result<(), CoreError> {
+                (**self).rate_range(offset, state, twist, out)
             }
             fn displace(
                 &self,

@@ -52,6 +52,31 @@ pub trait System {
         })
     }
 
+    /// `Some(g)` if `φ` is separable in chunks of `g` components (see
+    /// [`Feature::separable_granule`]): integrators may then evaluate it chunk by chunk with
+    /// [`rate_range`](System::rate_range). Default: `None`.
+    fn separable_granule(&self) -> Option<usize> {
+        None
+    }
+
+    /// `φ(ψ, t)` on the components `offset .. offset + psi.len()` only (`psi`, `out`: that
+    /// range of the full state and rate; `offset` a multiple of the granule, the range ending
+    /// at a multiple of it or at [`dim`](System::dim)), equal to that range of
+    /// [`rate`](System::rate). Default: unsupported.
+    fn rate_range(
+        &mut self,
+        t: f64,
+        offset: usize,
+        psi: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let _ = (t, offset, psi, out);
+        Err(CoreError::Unsupported {
+            what: "chunked rate evaluation",
+            by: "this system".into(),
+        })
+    }
+
     /// Moves `psi` from `t` to `t + h` by an exact rigid flow, for the closed-form solvers.
     /// Default: unsupported (a plain ODE has no camera).
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
@@ -184,10 +209,15 @@ pub struct FeatureSystem<'a> {
     start_twist: Twist,
     scratch: &'a mut SystemScratch,
     evaluations: u64,
-    /// The last twist evaluated and its time: RK4's two half-step stages share one time, and
-    /// a step's last stage is the next step's first, so half of the twist evaluations repeat.
-    cached_twist: Option<(f64, Twist)>,
+    /// The last twists evaluated and their times (round robin): RK4's two half-step stages
+    /// share one time, and a step's last stage is the next step's first, so half of the
+    /// twist evaluations repeat; a chunked step visits its 3 stage times once per chunk.
+    cached_twists: [(f64, Twist); TWIST_CACHE],
+    cached: usize,
 }
+
+/// Twists remembered by a [`FeatureSystem`] (distinct stage times of one step, and more).
+const TWIST_CACHE: usize = 4;
 
 impl<'a> FeatureSystem<'a> {
     /// The system of `feature` seen from `kinematics`, over the period starting at
@@ -229,7 +259,8 @@ impl<'a> FeatureSystem<'a> {
             start_twist,
             scratch,
             evaluations: 0,
-            cached_twist: None,
+            cached_twists: [(f64::NAN, start_twist); TWIST_CACHE],
+            cached: 0,
         })
     }
 
@@ -239,10 +270,8 @@ impl<'a> FeatureSystem<'a> {
         match self.mode {
             TwistMode::Constant => Ok(self.start_twist),
             TwistMode::Varying => {
-                if let Some((cached_t, twist)) = self.cached_twist
-                    && cached_t == t
-                {
-                    return Ok(twist);
+                if let Some((_, twist)) = self.cached_twists.iter().find(|(ct, _)| *ct == t) {
+                    return Ok(*twist);
                 }
                 let twist = self.kinematics.twist_after(
                     self.start_configuration,
@@ -250,7 +279,8 @@ impl<'a> FeatureSystem<'a> {
                     t - self.start_time,
                     &mut self.scratch.configuration,
                 )?;
-                self.cached_twist = Some((t, twist));
+                self.cached_twists[self.cached % TWIST_CACHE] = (t, twist);
+                self.cached += 1;
                 Ok(twist)
             }
         }
@@ -291,6 +321,30 @@ impl System for FeatureSystem<'_> {
                 tolerance,
             ),
         }
+    }
+
+    /// The feature's granule, unless the consistency check is on (it needs whole
+    /// evaluations).
+    fn separable_granule(&self) -> Option<usize> {
+        match self.scratch.consistency_tolerance {
+            None => self.feature.separable_granule(),
+            Some(_) => None,
+        }
+    }
+
+    /// One chunk of `φ`; the chunk at `offset = 0` counts as one evaluation.
+    fn rate_range(
+        &mut self,
+        t: f64,
+        offset: usize,
+        psi: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if offset == 0 {
+            self.evaluations += 1;
+        }
+        let twist = self.twist_at(t)?;
+        self.feature.rate_range(offset, psi, &twist, out)
     }
 
     fn jacobian_layout(&self) -> BlockLayout<'_> {

@@ -1,7 +1,7 @@
 //! The fourth-order Adams–Bashforth–Moulton predictor-corrector (PECE).
 
 use crate::multistep::{HistoryPolicy, StepGrid};
-use crate::rk4::Rk4;
+use crate::rk4::{CHUNK, Rk4, chunk_len};
 use vislink_core::{Boundary, CoreError, History, Integrator, System};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
@@ -62,6 +62,7 @@ pub struct Abm4 {
     last_state: Vec<f64>,
     predicted: Vec<f64>,
     rate_hat: Vec<f64>,
+    chunk: Vec<f64>,
     estimate: Option<f64>,
     starts: u64,
     starter_steps: u64,
@@ -96,6 +97,7 @@ impl Abm4 {
             last_state: Vec::new(),
             predicted: Vec::new(),
             rate_hat: Vec::new(),
+            chunk: Vec::new(),
             estimate: None,
             starts: 0,
             starter_steps: 0,
@@ -121,6 +123,57 @@ impl Abm4 {
     /// Number of ABM4 (PECE) steps taken.
     pub fn multistep_steps(&self) -> u64 {
         self.multistep_steps
+    }
+}
+
+impl Abm4 {
+    /// One PECE step piece by piece (see [`Rk4`]'s chunked step): the same operations on
+    /// every component as the whole-state step, so the same result bit for bit.
+    fn pece_chunked(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &mut [f64],
+        len: usize,
+    ) -> Result<(), CoreError> {
+        let c = h / 24.0;
+        let (newest, rest) = self.chunk.split_at_mut(CHUNK);
+        let (predicted, rate_hat) = rest.split_at_mut(CHUNK);
+        self.rates.push_slot();
+        let mut difference = 0.0f64;
+        for (index, y) in psi.chunks_mut(len).enumerate() {
+            let offset = index * len;
+            let n = y.len();
+            let (f0, p, r) = (&mut newest[..n], &mut predicted[..n], &mut rate_hat[..n]);
+            // The deferred second E of the previous step: φ_n on this step's system.
+            system.rate_range(t, offset, y, f0)?;
+            if let Some(slot) = self.rates.get_mut(0) {
+                slot[offset..offset + n].copy_from_slice(f0);
+            }
+            let (f1, f2, f3) = match (self.rates.get(1), self.rates.get(2), self.rates.get(3)) {
+                (Some(a), Some(b), Some(c)) => (a, b, c),
+                _ => unreachable!("four rates are stored after three starter steps"),
+            };
+            let range = offset..offset + n;
+            let (f1, f2, f3) = (&f1[range.clone()], &f2[range.clone()], &f3[range]);
+            let past = f0.iter().zip(f1).zip(f2).zip(f3);
+            for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
+                *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
+            }
+            system.rate_range(t + h, offset, p, r)?;
+            let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
+            for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
+                *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
+            }
+            difference = y
+                .iter()
+                .zip(&*p)
+                .fold(difference, |d, (y, p)| d.max((y - p).abs()));
+        }
+        self.estimate = Some(MILNE * difference);
+        self.multistep_steps += 1;
+        Ok(())
     }
 }
 
@@ -151,6 +204,7 @@ impl Integrator for Abm4 {
         ] {
             b.resize(dim, 0.0);
         }
+        self.chunk.resize(3 * CHUNK, 0.0);
         self.restart();
     }
 
@@ -192,6 +246,8 @@ impl Integrator for Abm4 {
             self.rk4.step_on(system, t, h, psi)?;
             self.rates.push(self.rk4.first_stage());
             self.starter_steps += 1;
+        } else if let Some(len) = chunk_len(system.separable_granule(), psi.len()) {
+            self.pece_chunked(system, t, h, psi, len)?;
         } else {
             // The deferred second E of the previous step: φ_n on this step's system.
             system.rate(t, psi, self.rates.push_slot())?;

@@ -49,4 +49,4 @@ pub use abm4::Abm4;
 pub use bdf4::Bdf4;
 pub use euler::Euler;
 pub use multistep::HistoryPolicy;
-pub use rk4::Rk4;
+pub use rk4::{CHUNK, Rk4};

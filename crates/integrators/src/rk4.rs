@@ -14,10 +14,47 @@ use vislink_core::{CoreError, Integrator, System};
 ///
 /// Every stage uses the twist at its own time (the system's job). Four evaluations of `φ`
 /// per step; the stage buffers are allocated in [`Integrator::prepare`].
+///
+/// On a large separable system ([`System::separable_granule`], e.g. points: their rates are
+/// independent) the step is **chunked**: the four stages and the update are done on a
+/// cache-sized piece of the state ([`CHUNK`] components) before the next, through
+/// [`System::rate_range`], so that the state goes through memory once per step instead of
+/// about twenty times. Every component gets exactly the same operations in the same order:
+/// the result is identical, bit for bit, to the unchunked step. (If a rate fails, the error
+/// is the first failing chunk's.)
 #[derive(Debug, Clone, Default)]
 pub struct Rk4 {
     k: [Vec<f64>; 4],
     probe: Vec<f64>,
+    chunk: Vec<f64>,
+}
+
+/// Components per piece of a chunked step (a multiple of the granule 3 of points and 24 of a
+/// point cloud): five stage buffers of this length stay in the L1 cache.
+pub const CHUNK: usize = 480;
+
+/// The chunk length for granule `g`, if chunking applies to a state of length `dim`.
+pub(crate) fn chunk_len(granule: Option<usize>, dim: usize) -> Option<usize> {
+    let g = granule.filter(|&g| g > 0 && g <= CHUNK)?;
+    let len = CHUNK / g * g;
+    (dim > 2 * len).then_some(len)
+}
+
+/// `probe = y + c k`, element by element.
+#[inline(always)]
+fn stage_probe(probe: &mut [f64], y: &[f64], c: f64, k: &[f64]) {
+    for ((p, y), k) in probe.iter_mut().zip(y).zip(k) {
+        *p = y + c * k;
+    }
+}
+
+/// `y += (h/6)(k1 + 2(k2 + k3) + k4)`, element by element.
+#[inline(always)]
+fn combine(y: &mut [f64], sixth: f64, k1: &[f64], k2: &[f64], k3: &[f64], k4: &[f64]) {
+    let stages = k1.iter().zip(k2).zip(k3).zip(k4);
+    for (y, (((k1, k2), k3), k4)) in y.iter_mut().zip(stages) {
+        *y += sixth * (k1 + 2.0 * (k2 + k3) + k4);
+    }
 }
 
 impl Rk4 {
@@ -41,26 +78,68 @@ impl Rk4 {
             self.probe.len(),
             psi,
         )?;
+        if let Some(len) = chunk_len(system.separable_granule(), psi.len()) {
+            return self.step_chunked(system, t, h, psi, len, true);
+        }
+        self.step_whole(system, t, h, psi)
+    }
+
+    fn step_whole(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
         let [k1, k2, k3, k4] = &mut self.k;
         let probe = &mut self.probe;
         let half = 0.5 * h;
         system.rate(t, psi, k1)?;
-        for ((p, y), k) in probe.iter_mut().zip(psi.iter()).zip(k1.iter()) {
-            *p = y + half * k;
-        }
+        stage_probe(probe, psi, half, k1);
         system.rate(t + half, probe, k2)?;
-        for ((p, y), k) in probe.iter_mut().zip(psi.iter()).zip(k2.iter()) {
-            *p = y + half * k;
-        }
+        stage_probe(probe, psi, half, k2);
         system.rate(t + half, probe, k3)?;
-        for ((p, y), k) in probe.iter_mut().zip(psi.iter()).zip(k3.iter()) {
-            *p = y + h * k;
-        }
+        stage_probe(probe, psi, h, k3);
         system.rate(t + h, probe, k4)?;
+        combine(psi, h / 6.0, k1, k2, k3, k4);
+        Ok(())
+    }
+
+    /// The chunked step: every stage of one piece of `len` components, then the next piece.
+    /// With `keep_first_stage`, the first stages are stored for [`Rk4::first_stage`].
+    fn step_chunked(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &mut [f64],
+        len: usize,
+        keep_first_stage: bool,
+    ) -> Result<(), CoreError> {
+        let half = 0.5 * h;
         let sixth = h / 6.0;
-        let stages = k1.iter().zip(k2.iter()).zip(k3.iter()).zip(k4.iter());
-        for (y, (((k1, k2), k3), k4)) in psi.iter_mut().zip(stages) {
-            *y += sixth * (k1 + 2.0 * (k2 + k3) + k4);
+        let (c1, rest) = self.chunk.split_at_mut(CHUNK);
+        let (c2, rest) = rest.split_at_mut(CHUNK);
+        let (c3, rest) = rest.split_at_mut(CHUNK);
+        let (c4, cp) = rest.split_at_mut(CHUNK);
+        let first = &mut self.k[0];
+        for (index, y) in psi.chunks_mut(len).enumerate() {
+            let offset = index * len;
+            let n = y.len();
+            let k1 = if keep_first_stage {
+                &mut first[offset..offset + n]
+            } else {
+                &mut c1[..n]
+            };
+            let (k2, k3, k4, probe) = (&mut c2[..n], &mut c3[..n], &mut c4[..n], &mut cp[..n]);
+            system.rate_range(t, offset, y, k1)?;
+            stage_probe(probe, y, half, k1);
+            system.rate_range(t + half, offset, probe, k2)?;
+            stage_probe(probe, y, half, k2);
+            system.rate_range(t + half, offset, probe, k3)?;
+            stage_probe(probe, y, h, k3);
+            system.rate_range(t + h, offset, probe, k4)?;
+            combine(y, sixth, k1, k2, k3, k4);
         }
         Ok(())
     }
@@ -85,6 +164,7 @@ impl Integrator for Rk4 {
             k.resize(dim, 0.0);
         }
         self.probe.resize(dim, 0.0);
+        self.chunk.resize(5 * CHUNK, 0.0);
     }
 
     fn restart(&mut self) {}
@@ -96,6 +176,15 @@ impl Integrator for Rk4 {
         h: f64,
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
-        self.step_on(system, t, h, psi)
+        CoreError::check_len(
+            "state (RK4 was prepared for another size)",
+            self.probe.len(),
+            psi,
+        )?;
+        match chunk_len(system.separable_granule(), psi.len()) {
+            // Nobody reads the first stage back: it stays in the chunk buffers.
+            Some(len) => self.step_chunked(system, t, h, psi, len, false),
+            None => self.step_whole(system, t, h, psi),
+        }
     }
 }

@@ -144,32 +144,39 @@ impl PointCloud {
         Ok(())
     }
 
-    /// The first point whose depth is not strictly positive (or NaN), as a typed error.
-    fn check_depths(&self, state: &[f64]) -> Result<(), CoreError> {
-        // A branch-free pass first (it vectorizes); the offender is searched only on failure.
-        let all_positive = state
+    /// The rates of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
+    /// starting at block `first`; each block's depths are checked just before its rates
+    /// (while it is in cache), the rate loop itself has no branch.
+    fn rate_blocks(
+        &self,
+        first: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let c = self.coefficients(twist);
+        for (b, (s, o)) in state
             .chunks(3 * LANES)
-            .flat_map(|block| &block[2 * block.len() / 3..])
-            .fold(true, |ok, &z| ok & (z > 0.0));
-        if all_positive {
-            return Ok(());
-        }
-        for (b, block) in state.chunks(3 * LANES).enumerate() {
-            let k = block.len() / 3;
-            if let Some(lane) = block[2 * k..].iter().position(|z| *z <= 0.0 || z.is_nan()) {
-                let (index, depth) = (LANES * b + lane, block[2 * k + lane]);
-                return Err(if depth.is_nan() {
-                    CoreError::NonFinite {
-                        what: "state",
-                        index: 3 * LANES * b + 2 * k + lane,
-                        value: depth,
-                    }
-                } else {
-                    CoreError::NonPositiveDepth { index, depth }
-                });
+            .zip(out.chunks_mut(3 * LANES))
+            .enumerate()
+        {
+            if !depths_positive(s) {
+                return Err(depth_error(first + b, s));
             }
+            rate_block(c, s, o);
         }
         Ok(())
+    }
+
+    /// The first point whose depth is not strictly positive (or NaN), as a typed error.
+    fn check_depths(&self, state: &[f64]) -> Result<(), CoreError> {
+        match state
+            .chunks(3 * LANES)
+            .position(|block| !depths_positive(block))
+        {
+            None => Ok(()),
+            Some(b) => Err(depth_error(b, &state[3 * LANES * b..])),
+        }
     }
 
     fn coefficients(&self, twist: &Twist) -> Coefficients {
@@ -179,6 +186,50 @@ impl PointCloud {
             v: twist.to_array(),
         }
     }
+}
+
+/// Whether every depth of one block (`3k` numbers, `z` last) is strictly positive: a
+/// branch-free reduction, false on NaN.
+#[inline(always)]
+fn depths_positive(block: &[f64]) -> bool {
+    let k = block.len() / 3;
+    block[2 * k..].iter().fold(true, |ok, &z| ok & (z > 0.0))
+}
+
+/// The error for the first bad depth of block `b` (which has one), named by point and
+/// state index.
+#[cold]
+fn depth_error(b: usize, rest: &[f64]) -> CoreError {
+    let block = &rest[..rest.len().min(3 * LANES)];
+    let k = block.len() / 3;
+    let lane = block[2 * k..]
+        .iter()
+        .position(|z| *z <= 0.0 || z.is_nan())
+        .unwrap_or(0);
+    let depth = block[2 * k + lane];
+    if depth.is_nan() {
+        CoreError::NonFinite {
+            what: "state",
+            index: 3 * LANES * b + 2 * k + lane,
+            value: depth,
+        }
+    } else {
+        CoreError::NonPositiveDepth {
+            index: LANES * b + lane,
+            depth,
+        }
+    }
+}
+
+/// Whether every `X, Y` of one block lies in `[0, w) × [0, h)` after adding `(u0, v0)`.
+#[inline(always)]
+fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
+    let k = block.len() / 3;
+    let (x, y) = (&block[..k], &block[k..2 * k]);
+    x.iter().zip(y).fold(true, |ok, (&x, &y)| {
+        let (u, v) = (x + u0, y + v0);
+        ok & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h)
+    })
 }
 
 /// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
@@ -245,8 +296,17 @@ impl Feature for PointCloud {
         format!("{}{}", ["X", "Y", "Z"][axis.min(2)], point + 1)
     }
 
+    /// Length, finiteness and positive depths, in one branch-free pass (the offender is
+    /// searched only on failure).
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
+        let valid = state.chunks(3 * LANES).fold(true, |ok, block| {
+            let finite = block.iter().fold(true, |ok, v| ok & v.is_finite());
+            ok & finite & depths_positive(block)
+        });
+        if valid {
+            return Ok(());
+        }
         CoreError::check_finite("state", state)?;
         self.check_depths(state)
     }
@@ -254,15 +314,33 @@ impl Feature for PointCloud {
     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
-        self.check_depths(state)?;
-        let c = self.coefficients(twist);
-        let mut full_state = state.chunks_exact(3 * LANES);
-        let mut full_out = out.chunks_exact_mut(3 * LANES);
-        for (s, o) in full_state.by_ref().zip(full_out.by_ref()) {
-            rate_block(c, s, o);
+        self.rate_blocks(0, state, twist, out)
+    }
+
+    /// Blocks of 8 points are separable: chunks of 24 components.
+    fn separable_granule(&self) -> Option<usize> {
+        Some(3 * LANES)
+    }
+
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let end = offset.saturating_add(state.len());
+        let aligned = offset.is_multiple_of(3 * LANES)
+            && (state.len().is_multiple_of(3 * LANES) || end == self.dim());
+        if !aligned || end > self.dim() {
+            return Err(CoreError::DimensionMismatch {
+                what: "rate range (whole blocks of 8 points inside the state)",
+                expected: self.dim(),
+                got: end,
+            });
         }
-        rate_block(c, full_state.remainder(), full_out.into_remainder());
-        Ok(())
+        CoreError::check_len("rate range output", state.len(), out)?;
+        self.rate_blocks(offset / (3 * LANES), state, twist, out)
     }
 
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
@@ -357,11 +435,15 @@ impl Feature for PointCloud {
     /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
     /// the camera has an image size.
     fn out_of_view(&self, state: &[f64]) -> Option<usize> {
-        let [u0, v0, w, h] = self.bounds?;
+        let bounds = self.bounds?;
+        let [u0, v0, w, h] = bounds;
         if state.len() != self.dim() {
             return None;
         }
-        (0..self.count).find_map(|i| {
+        let first = state
+            .chunks(3 * LANES)
+            .position(|block| !block_in_view(block, bounds))?;
+        (LANES * first..self.count).find_map(|i| {
             let (ix, iy) = (self.index(i, 0), self.index(i, 1));
             if !(0.0..w).contains(&(state[ix] + u0)) {
                 Some(ix)
@@ -377,16 +459,20 @@ impl Feature for PointCloud {
     /// transform per point, 8 points at a time).
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        self.check_depths(state)?;
         let inverse = motion.inverse();
         let r = inverse.rotation.to_rotation_matrix().into_inner();
         let t = inverse.translation.vector;
         let f = self.focal_px;
-        let mut full = state.chunks_exact_mut(3 * LANES);
-        for s in full.by_ref() {
+        // Each block's depths are checked before and after its move, while it is in cache.
+        for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
+            if !depths_positive(s) {
+                return Err(depth_error(b, s));
+            }
             displace_block(f, &r, &t, s);
+            if !depths_positive(s) {
+                return Err(depth_error(b, s));
+            }
         }
-        displace_block(f, &r, &t, full.into_remainder());
-        self.check_depths(state)
+        Ok(())
     }
 }

@@ -113,6 +113,45 @@ impl Points {
     }
 }
 
+impl Points {
+    /// The rates of the points `first ..` held in `state` (equal lengths, checked by the
+    /// callers), with the domain check in its own pass so that the rate loop has no branch.
+    fn rate_points(
+        &self,
+        first: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if let Some(i) = state
+            .chunks_exact(3)
+            .position(|s| s[2] <= 0.0 || s[2].is_nan())
+        {
+            return Self::check_depth(first + i, state[3 * i + 2]).map_err(|e| match e {
+                CoreError::NonFinite { what, value, .. } => CoreError::NonFinite {
+                    what,
+                    index: 3 * (first + i) + 2,
+                    value,
+                },
+                e => e,
+            });
+        }
+        let f = self.focal_px;
+        let inv_f = 1.0 / f;
+        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
+            let (x, y, z) = (s[0], s[1], s[2]);
+            let inv_z = 1.0 / z;
+            o[0] =
+                (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
+            o[1] =
+                (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
+            o[2] = -vz + z * inv_f * (x * wy - y * wx);
+        }
+        Ok(())
+    }
+}
+
 impl Feature for Points {
     fn name(&self) -> String {
         format!("points({})", self.count)
@@ -147,23 +186,31 @@ impl Feature for Points {
     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
-        let f = self.focal_px;
-        let inv_f = 1.0 / f;
-        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        // The domain check first, in its own loop, so that the rate loop has no branch.
-        if let Some(i) = state.chunks_exact(3).position(|s| s[2] <= 0.0 || s[2].is_nan()) {
-            Self::check_depth(i, state[3 * i + 2])?;
+        self.rate_points(0, state, twist, out)
+    }
+
+    /// Points are separable one by one: chunks of 3 components.
+    fn separable_granule(&self) -> Option<usize> {
+        Some(3)
+    }
+
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let end = offset.saturating_add(state.len());
+        if !offset.is_multiple_of(3) || !state.len().is_multiple_of(3) || end > self.dim() {
+            return Err(CoreError::DimensionMismatch {
+                what: "rate range (whole points inside the state)",
+                expected: self.dim(),
+                got: end,
+            });
         }
-        for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
-            let (x, y, z) = (s[0], s[1], s[2]);
-            let inv_z = 1.0 / z;
-            o[0] =
-                (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
-            o[1] =
-                (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
-            o[2] = -vz + z * inv_f * (x * wy - y * wx);
-        }
-        Ok(())
+        CoreError::check_len("rate range output", state.len(), out)?;
+        self.rate_points(offset / 3, state, twist, out)
     }
 
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {

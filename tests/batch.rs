@@ -1,0 +1,280 @@
+//! The batch point feature (`PointCloud`, blocks of 8 points interleaved by component)
+//! against exact rigid-body geometry and against `Points`; chunked integration against
+//! whole-state integration, bit for bit.
+
+use crate::support::{self, assert_close, moved_point, visible_point};
+use nalgebra::{Isometry3, Point3};
+use proptest::prelude::*;
+use vislink::core::{BlockLayout, se3_exp};
+use vislink::features::PointCloud;
+use vislink::sim::{convergence, schemes};
+use vislink::{
+    Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode,
+};
+
+const F: f64 = 800.0;
+const STEP: f64 = 1e-4;
+
+fn project(p: &Point3<f64>) -> [f64; 3] {
+    [F * p.x / p.z, F * p.y / p.z, p.z]
+}
+
+/// The interleaved `(X, Y, z)` state of `points`, and the cloud's own state.
+fn states(cloud: &PointCloud, points: &[Point3<f64>]) -> (Vec<f64>, Vec<f64>) {
+    let interleaved: Vec<f64> = points.iter().flat_map(project).collect();
+    let mut soa = vec![0.0; interleaved.len()];
+    cloud.from_interleaved(&interleaved, &mut soa).unwrap();
+    (interleaved, soa)
+}
+
+/// A feature that hides the cloud's (or points') separability: schemes then integrate the
+/// whole state at once.
+struct Whole<F>(F);
+
+impl<T: Feature> Feature for Whole<T> {
+    fn name(&self) -> String {
+        self.0.name()
+    }
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        self.0.component_kind(index)
+    }
+    fn component_name(&self, index: usize) -> String {
+        self.0.component_name(index)
+    }
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        self.0.check_state(state)
+    }
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+        self.0.rate(state, twist, out)
+    }
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.0.interaction(state, out)
+    }
+}
+
+proptest! {
+    #![proptest_config(support::config(200))]
+
+    /// Every point's `(X_dot, Y_dot, z_dot)` equals the central difference of its exactly
+    /// moved and reprojected 3D point, for clouds with full and short blocks.
+    #[test]
+    fn cloud_rate_matches_exact_motion(
+        points in proptest::collection::vec(visible_point(), 1..21), twist in support::twist()
+    ) {
+        let cloud = PointCloud::new(Camera::new(F).unwrap(), points.len());
+        let (_, state) = states(&cloud, &points);
+        let mut rate = vec![0.0; state.len()];
+        cloud.rate(&state, &twist, &mut rate).unwrap();
+        for (i, p) in points.iter().enumerate() {
+            let plus = project(&moved_point(p, &twist, STEP));
+            let minus = project(&moved_point(p, &twist, -STEP));
+            let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
+            let got: Vec<f64> = (0..3).map(|a| rate[cloud.index(i, a)]).collect();
+            assert_close(&format!("point {i}"), &got, &exact, 1e-6, 1e-3);
+        }
+    }
+
+    /// The cloud computes exactly `Points`' rates (same formulas, another order), and its
+    /// interaction matrix reproduces its rate (`L v`), row for row equal to `Points`' rows.
+    #[test]
+    fn cloud_equals_points(
+        points in proptest::collection::vec(visible_point(), 1..21), twist in support::twist()
+    ) {
+        let n = points.len();
+        let camera = Camera::new(F).unwrap();
+        let (cloud, reference) = (PointCloud::new(camera, n), Points::new(camera, n));
+        let (interleaved, state) = states(&cloud, &points);
+        let (mut a, mut b) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+        reference.rate(&interleaved, &twist, &mut a).unwrap();
+        cloud.rate(&state, &twist, &mut b).unwrap();
+        let mut back = vec![0.0; 3 * n];
+        cloud.to_interleaved(&b, &mut back).unwrap();
+        prop_assert_eq!(&a, &back);
+        let (mut la, mut lb) = (vec![0.0; 18 * n], vec![0.0; 18 * n]);
+        reference.interaction(&interleaved, &mut la).unwrap();
+        cloud.interaction(&state, &mut lb).unwrap();
+        let v = twist.to_array();
+        for i in 0..n {
+            for axis in 0..3 {
+                let row = cloud.index(i, axis);
+                prop_assert_eq!(&lb[6 * row..6 * row + 6], &la[18 * i + 6 * axis..18 * i + 6 * axis + 6]);
+                let lv: f64 = lb[6 * row..6 * row + 6].iter().zip(&v).map(|(l, v)| l * v).sum();
+                prop_assert!((lv - b[row]).abs() <= 1e-9 * b[row].abs().max(1.0));
+            }
+        }
+        prop_assert_eq!(cloud.component_kind(cloud.index(n - 1, 2)), ComponentKind::Hidden);
+        prop_assert_eq!(cloud.component_name(cloud.index(n - 1, 1)), format!("Y{n}"));
+    }
+
+    /// The analytic Jacobian blocks equal central differences of the rate (zero between
+    /// different points), in the layout the cloud declares.
+    #[test]
+    fn cloud_rate_jacobian_matches_differences(
+        points in proptest::collection::vec(visible_point(), 1..12), twist in support::twist()
+    ) {
+        let cloud = PointCloud::new(Camera::new(F).unwrap(), points.len());
+        let (_, state) = states(&cloud, &points);
+        let layout = cloud.jacobian_layout();
+        layout.check(cloud.dim()).unwrap();
+        let len = layout.storage_len(cloud.dim());
+        let (mut analytic, mut numeric) = (vec![0.0; len], vec![0.0; len]);
+        cloud.rate_jacobian(&state, &twist, &mut analytic, &mut []).unwrap();
+        let mut scratch = vec![0.0; 3 * cloud.dim()];
+        vislink::core::finite_difference_jacobian(&cloud, &state, &twist, &mut numeric, &mut scratch)
+            .unwrap();
+        assert_close("cloud rate Jacobian", &analytic, &numeric, 1e-6, 1e-3);
+    }
+
+    /// `displace` moves every point exactly as rigid geometry does, and as `Points` does.
+    #[test]
+    fn cloud_displacement_is_rigid(
+        points in proptest::collection::vec(visible_point(), 1..21), twist in support::twist()
+    ) {
+        let n = points.len();
+        let camera = Camera::new(F).unwrap();
+        let cloud = PointCloud::new(camera, n);
+        let (mut interleaved, mut state) = states(&cloud, &points);
+        let motion: Isometry3<f64> = se3_exp(&twist, 0.05);
+        cloud.displace(&mut state, &motion).unwrap();
+        Points::new(camera, n).displace(&mut interleaved, &motion).unwrap();
+        let mut back = vec![0.0; 3 * n];
+        cloud.to_interleaved(&state, &mut back).unwrap();
+        assert_close("cloud vs points displace", &back, &interleaved, 1e-12, 1e-9);
+        for (i, p) in points.iter().enumerate() {
+            let exact = project(&moved_point(p, &twist, 0.05));
+            let got: Vec<f64> = (0..3).map(|a| state[cloud.index(i, a)]).collect();
+            assert_close(&format!("moved point {i}"), &got, &exact, 1e-9, 1e-9);
+        }
+    }
+}
+
+#[test]
+fn index_and_point_of_are_inverse_and_cover_the_state() {
+    for n in [1, 7, 8, 9, 23, 24, 25] {
+        let cloud = PointCloud::new(Camera::new(F).unwrap(), n);
+        let mut seen = vec![false; 3 * n];
+        for i in 0..n {
+            for axis in 0..3 {
+                let index = cloud.index(i, axis);
+                assert!(!seen[index], "n = {n}: index {index} used twice");
+                seen[index] = true;
+                assert_eq!(cloud.point_of(index), (i, axis));
+            }
+        }
+        assert!(seen.iter().all(|s| *s));
+        let sizes: usize = match cloud.jacobian_layout() {
+            BlockLayout::Blocks(b) => b.iter().sum(),
+            BlockLayout::Uniform(_) => unreachable!("a cloud declares its blocks"),
+        };
+        assert_eq!(sizes, 3 * n);
+    }
+}
+
+#[test]
+fn bad_states_are_named_like_points() {
+    let camera = Camera::new(F)
+        .unwrap()
+        .with_principal_point(320.0, 240.0)
+        .unwrap()
+        .with_image_size(640.0, 480.0)
+        .unwrap();
+    let n = 19;
+    let (cloud, points) = (PointCloud::new(camera, n), Points::new(camera, n));
+    let base: Vec<Point3<f64>> = (0..n)
+        .map(|i| Point3::new(0.01 * i as f64, -0.02 * i as f64, 2.0 + 0.1 * i as f64))
+        .collect();
+    let (mut interleaved, mut state) = states(&cloud, &base);
+    assert_eq!(cloud.check_state(&state), Ok(()));
+    assert_eq!(cloud.out_of_view(&state), None);
+    // Point 17 behind the camera, point 11 outside the image.
+    interleaved[3 * 17 + 2] = -1.0;
+    interleaved[3 * 11 + 1] = 300.0;
+    cloud.from_interleaved(&interleaved, &mut state).unwrap();
+    assert_eq!(cloud.check_state(&state), points.check_state(&interleaved));
+    assert!(matches!(
+        cloud.check_state(&state),
+        Err(CoreError::NonPositiveDepth { index: 17, .. })
+    ));
+    let twist = Twist::from_array([0.1, 0.0, 0.2, 0.0, 0.1, 0.0]);
+    let mut out = vec![0.0; 3 * n];
+    assert!(matches!(
+        cloud.rate(&state, &twist, &mut out),
+        Err(CoreError::NonPositiveDepth { index: 17, .. })
+    ));
+    assert_eq!(cloud.out_of_view(&state), Some(cloud.index(11, 1)));
+    assert_eq!(points.out_of_view(&interleaved), Some(3 * 11 + 1));
+    state[cloud.index(3, 0)] = f64::NAN;
+    assert!(matches!(
+        cloud.check_state(&state),
+        Err(CoreError::NonFinite { index, .. }) if index == cloud.index(3, 0)
+    ));
+}
+
+/// Runs `scheme` over the first 5 periods of `motion` and returns the final state.
+fn integrate(
+    feature: Box<dyn Feature>,
+    motion: &convergence::Motion,
+    scheme: &str,
+    start: &[f64],
+) -> Vec<f64> {
+    let mut e = Estimator::new(
+        feature,
+        Box::new(motion.kinematics.clone()),
+        schemes::by_name(scheme).unwrap(),
+        EstimatorConfig {
+            substeps: 10,
+            twist_mode: TwistMode::Varying,
+        },
+    )
+    .unwrap();
+    e.initialize(0.0, start, &motion.start).unwrap();
+    for u in &motion.inputs[..5] {
+        e.predict(u, motion.period).unwrap();
+    }
+    e.state().to_vec()
+}
+
+/// A state large enough for chunked steps (n = 1000 points): RK4 and ABM4 chunked equal the
+/// whole-state steps bit for bit, for both layouts; the cloud equals points; BDF4 and the
+/// exact solver agree across layouts to rounding.
+#[test]
+fn chunked_integration_equals_whole_state_integration() {
+    let m = convergence::dense_plane_motion(1000).unwrap();
+    let n = m.world.landmarks.len();
+    let truth = convergence::truth(&m).unwrap();
+    let camera = m.world.camera;
+    let cloud = PointCloud::new(camera, n);
+    let mut start = vec![0.0; 3 * n];
+    cloud.from_interleaved(&truth[0], &mut start).unwrap();
+    for scheme in ["rk4", "abm4"] {
+        let chunked = integrate(Box::new(cloud.clone()), &m, scheme, &start);
+        let whole = integrate(Box::new(Whole(cloud.clone())), &m, scheme, &start);
+        assert_eq!(chunked, whole, "{scheme}: cloud chunked vs whole");
+        let points = integrate(Box::new(Points::new(camera, n)), &m, scheme, &truth[0]);
+        let points_whole = integrate(
+            Box::new(Whole(Points::new(camera, n))),
+            &m,
+            scheme,
+            &truth[0],
+        );
+        assert_eq!(points, points_whole, "{scheme}: points chunked vs whole");
+        let mut back = vec![0.0; 3 * n];
+        cloud.to_interleaved(&chunked, &mut back).unwrap();
+        assert_eq!(back, points, "{scheme}: cloud vs points");
+        let error = convergence::state_error(&truth[5], &points);
+        assert!(
+            error.features_px < 1e-7 && error.depth_m < 1e-10,
+            "{scheme}: {error:?}"
+        );
+    }
+    for scheme in ["bdf4", "exact"] {
+        let c = integrate(Box::new(cloud.clone()), &m, scheme, &start);
+        let p = integrate(Box::new(Points::new(camera, n)), &m, scheme, &truth[0]);
+        let mut back = vec![0.0; 3 * n];
+        cloud.to_interleaved(&c, &mut back).unwrap();
+        assert_close(scheme, &back, &p, 1e-12, 1e-9);
+    }
+}
