@@ -1,9 +1,9 @@
 //! The fourth-order backward differentiation formula, solved by Newton iterations.
 
-use crate::linear::solve_block_diagonal;
+use crate::linear::{solve_block_diagonal, solve_uniform_blocks};
 use crate::multistep::{HistoryPolicy, StepGrid};
 use crate::rk4::Rk4;
-use vislink_core::{Boundary, CoreError, History, Integrator, System};
+use vislink_core::{BlockLayout, Boundary, CoreError, History, Integrator, System};
 
 /// BDF4's `β = 12/25`.
 const BETA: f64 = 12.0 / 25.0;
@@ -91,6 +91,9 @@ pub struct Bdf4 {
     jacobian: Vec<f64>,
     pivots: Vec<usize>,
     blocks: Vec<usize>,
+    /// `Some(b)` when the last Jacobian's layout was `Uniform(b)`: the Newton matrix is then
+    /// formed and solved block by block without the size list (3×3 blocks unrolled).
+    uniform: Option<usize>,
     probe: Vec<f64>,
     plus: Vec<f64>,
     minus: Vec<f64>,
@@ -136,6 +139,7 @@ impl Bdf4 {
             jacobian: Vec::new(),
             pivots: Vec::new(),
             blocks: Vec::new(),
+            uniform: None,
             probe: Vec::new(),
             plus: Vec::new(),
             minus: Vec::new(),
@@ -188,6 +192,10 @@ impl Bdf4 {
     fn jacobian_at(&mut self, system: &mut dyn System, t: f64, y: &[f64]) -> Result<(), CoreError> {
         let layout = system.jacobian_layout();
         layout.check(self.dim)?;
+        self.uniform = match layout {
+            BlockLayout::Uniform(b) if b > 0 => Some(b),
+            _ => None,
+        };
         self.blocks.clear();
         let mut largest = 0;
         // `blocks` has capacity `dim`, and there are at most `dim` non-empty blocks.
@@ -303,25 +311,44 @@ impl Bdf4 {
             self.y = y;
             jacobian?;
             let mut reference = 1.0f64;
-            let mut start = 0;
-            for &b in &self.blocks {
-                for row in 0..b {
-                    for col in 0..b {
-                        let v = &mut self.jacobian[start + row * b + col];
+            if let Some(b) = self.uniform {
+                let used = self.dim / b * b * b;
+                for (index, row) in self.jacobian[..used].chunks_exact_mut(b).enumerate() {
+                    let diagonal = index % b;
+                    for (col, v) in row.iter_mut().enumerate() {
                         reference = reference.max(1.0 + (bh * *v).abs());
-                        *v = if row == col { 1.0 } else { 0.0 } - bh * *v;
+                        *v = if col == diagonal { 1.0 } else { 0.0 } - bh * *v;
                     }
                 }
-                start += b * b;
+                solve_uniform_blocks(
+                    b,
+                    &mut self.jacobian[..used],
+                    &mut self.pivots,
+                    &mut self.delta,
+                    reference,
+                    CONTEXT,
+                )?;
+            } else {
+                let mut start = 0;
+                for &b in &self.blocks {
+                    for row in 0..b {
+                        for col in 0..b {
+                            let v = &mut self.jacobian[start + row * b + col];
+                            reference = reference.max(1.0 + (bh * *v).abs());
+                            *v = if row == col { 1.0 } else { 0.0 } - bh * *v;
+                        }
+                    }
+                    start += b * b;
+                }
+                solve_block_diagonal(
+                    &self.blocks,
+                    &mut self.jacobian,
+                    &mut self.pivots,
+                    &mut self.delta,
+                    reference,
+                    CONTEXT,
+                )?;
             }
-            solve_block_diagonal(
-                &self.blocks,
-                &mut self.jacobian,
-                &mut self.pivots,
-                &mut self.delta,
-                reference,
-                CONTEXT,
-            )?;
             correction = 0.0;
             for i in 0..self.dim {
                 self.y[i] += self.delta[i];

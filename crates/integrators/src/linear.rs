@@ -33,6 +33,20 @@ pub fn lu_solve(
     reference: f64,
     context: &'static str,
 ) -> Result<(), CoreError> {
+    lu_core(a, n, pivots, rhs, reference, context)
+}
+
+/// [`lu_solve`]'s body, inlined so that a constant `n` unrolls it
+/// ([`solve_uniform_blocks`]): the same operations in the same order either way.
+#[inline(always)]
+fn lu_core(
+    a: &mut [f64],
+    n: usize,
+    pivots: &mut [usize],
+    rhs: &mut [f64],
+    reference: f64,
+    context: &'static str,
+) -> Result<(), CoreError> {
     if a.len() < n * n {
         return Err(CoreError::DimensionMismatch {
             what: "LU block storage",
@@ -138,6 +152,40 @@ pub fn solve_block_diagonal(
     Ok(())
 }
 
+/// Solves a block-diagonal system of equal `b × b` blocks in place (the layout
+/// [`vislink_core::BlockLayout::Uniform`]`(b)`), each by [`lu_solve`]'s algorithm, with the
+/// 3×3 blocks of points unrolled; the result equals [`solve_block_diagonal`]'s bit for bit.
+///
+/// # Errors
+/// As [`solve_block_diagonal`].
+pub fn solve_uniform_blocks(
+    b: usize,
+    matrix: &mut [f64],
+    pivots: &mut [usize],
+    rhs: &mut [f64],
+    reference: f64,
+    context: &'static str,
+) -> Result<(), CoreError> {
+    if b == 0 || !rhs.len().is_multiple_of(b) || matrix.len() < rhs.len() * b {
+        return Err(CoreError::DimensionMismatch {
+            what: "uniform block-diagonal matrix storage",
+            expected: rhs.len() * b,
+            got: matrix.len(),
+        });
+    }
+    let blocks = matrix.chunks_exact_mut(b * b).zip(rhs.chunks_exact_mut(b));
+    if b == 3 {
+        for (m, r) in blocks {
+            lu_core(m, 3, &mut [0; 3], r, reference, context)?;
+        }
+    } else {
+        for (m, r) in blocks {
+            lu_core(m, b, pivots, r, reference, context)?;
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,6 +228,29 @@ mod tests {
         let mut cancelled = [1.0 - 0.1 * (1.0 / 0.1 + 1e-15)];
         assert!(lu_solve(&mut cancelled, 1, &mut [0], &mut [1.0], 2.0, "test").is_err());
         assert!(lu_solve(&mut zero, 2, &mut [0; 2], &mut [1.0, 1.0], 0.0, "test").is_err());
+    }
+
+    #[test]
+    fn uniform_blocks_equal_the_general_solve() {
+        // Three 3×3 blocks, one needing a row interchange.
+        let m = [
+            4.0, 1.0, -2.0, 0.5, 3.0, 1.0, -1.0, 2.0, 5.0, //
+            1e-3, 2.0, 1.0, 3.0, -1.0, 0.5, 2.0, 1.0, 4.0, //
+            2.0, 0.0, 0.0, 0.0, 3.0, 0.0, 1.0, 1.0, 1.0,
+        ];
+        let rhs = [1.0, -2.0, 0.5, 3.0, 1.0, -4.0, 2.0, 6.0, 1.0];
+        let (mut a, mut x) = (m, rhs);
+        solve_block_diagonal(&[3, 3, 3], &mut a, &mut [0; 3], &mut x, 0.0, "test").unwrap();
+        let (mut b, mut y) = (m, rhs);
+        solve_uniform_blocks(3, &mut b, &mut [0; 3], &mut y, 0.0, "test").unwrap();
+        assert_eq!(x, y);
+        assert_eq!(a, b);
+        for (k, block) in m.chunks(9).enumerate() {
+            for row in 0..3 {
+                let lhs: f64 = (0..3).map(|j| block[3 * row + j] * x[3 * k + j]).sum();
+                assert!((lhs - rhs[3 * k + row]).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]

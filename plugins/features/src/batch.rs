@@ -163,7 +163,14 @@ impl PointCloud {
             if !depths_positive(s) {
                 return Err(depth_error(first + b, s));
             }
-            rate_block(c, s, o);
+            // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes.
+            match (
+                <&[f64; 3 * LANES]>::try_from(&*s),
+                <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+            ) {
+                (Ok(s), Ok(o)) => rate_full(c, s, o),
+                _ => rate_block(c, s, o),
+            }
         }
         Ok(())
     }
@@ -248,6 +255,41 @@ fn rate_block(c: Coefficients, state: &[f64], out: &mut [f64]) {
         *ox = (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
         *oy = (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
         *oz = -vz + z * inv_f * (x * wy - y * wx);
+    }
+}
+
+/// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
+#[inline(always)]
+fn rate_full(c: Coefficients, s: &[f64; 3 * LANES], o: &mut [f64; 3 * LANES]) {
+    let Coefficients { f, inv_f, v } = c;
+    let [vx, vy, vz, wx, wy, wz] = v;
+    for j in 0..LANES {
+        let (x, y, z) = (s[j], s[LANES + j], s[2 * LANES + j]);
+        let inv_z = 1.0 / z;
+        o[j] = (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
+        o[LANES + j] =
+            (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
+        o[2 * LANES + j] = -vz + z * inv_f * (x * wy - y * wx);
+    }
+}
+
+/// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
+#[inline(always)]
+fn displace_full(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+    let inv_f = 1.0 / f;
+    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    for j in 0..LANES {
+        let k = s[2 * LANES + j] * inv_f;
+        let (px, py, pz) = (s[j] * k, s[LANES + j] * k, s[2 * LANES + j]);
+        let qx = r00 * px + r01 * py + r02 * pz + t.x;
+        let qy = r10 * px + r11 * py + r12 * pz + t.y;
+        let qz = r20 * px + r21 * py + r22 * pz + t.z;
+        let scale = f / qz;
+        s[j] = qx * scale;
+        s[LANES + j] = qy * scale;
+        s[2 * LANES + j] = qz;
     }
 }
 
@@ -468,7 +510,10 @@ impl Feature for PointCloud {
             if !depths_positive(s) {
                 return Err(depth_error(b, s));
             }
-            displace_block(f, &r, &t, s);
+            match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+                Ok(full) => displace_full(f, &r, &t, full),
+                Err(_) => displace_block(f, &r, &t, s),
+            }
             if !depths_positive(s) {
                 return Err(depth_error(b, s));
             }
