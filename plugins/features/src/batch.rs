@@ -165,7 +165,7 @@ impl PointCloud {
             }
             // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes.
             match (
-                <&[f64; 3 * LANES]>::try_from(&*s),
+                <&[f64; 3 * LANES]>::try_from(s),
                 <&mut [f64; 3 * LANES]>::try_from(&mut *o),
             ) {
                 (Ok(s), Ok(o)) => rate_full(c, s, o),
