@@ -2,6 +2,7 @@
 //! images): the same vision/motion link as [`Points`](crate::Points) (MATH.md §1.3), with
 //! loops the compiler vectorizes.
 
+use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
 
@@ -56,14 +57,6 @@ pub struct PointCloud {
     bounds: Option<[f64; 4]>,
     /// Jacobian block sizes: `3 · (points in the block)`.
     blocks: Vec<usize>,
-}
-
-/// The six twist components and the focal length, shared by the lane loops.
-#[derive(Clone, Copy)]
-struct Coefficients {
-    f: f64,
-    inv_f: f64,
-    v: [f64; 6],
 }
 
 impl PointCloud {
@@ -154,7 +147,7 @@ impl PointCloud {
         twist: &Twist,
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        let c = self.coefficients(twist);
+        let c = RateCoefficients::new(self.focal_px, twist);
         for (b, (s, o)) in state
             .chunks(3 * LANES)
             .zip(out.chunks_mut(3 * LANES))
@@ -183,14 +176,6 @@ impl PointCloud {
         {
             None => Ok(()),
             Some(b) => Err(depth_error(b, &state[3 * LANES * b..])),
-        }
-    }
-
-    fn coefficients(&self, twist: &Twist) -> Coefficients {
-        Coefficients {
-            f: self.focal_px,
-            inv_f: 1.0 / self.focal_px,
-            v: twist.to_array(),
         }
     }
 }
@@ -241,35 +226,26 @@ fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
 
 /// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
 #[inline(always)]
-fn rate_block(c: Coefficients, state: &[f64], out: &mut [f64]) {
+fn rate_block(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at(k);
     let (y, z) = rest.split_at(k);
     let (ox, rest) = out.split_at_mut(k);
     let (oy, oz) = rest.split_at_mut(k);
-    let Coefficients { f, inv_f, v } = c;
-    let [vx, vy, vz, wx, wy, wz] = v;
     let lanes = x.iter().zip(y).zip(z).zip(ox).zip(oy).zip(oz);
     for (((((&x, &y), &z), ox), oy), oz) in lanes {
-        let inv_z = 1.0 / z;
-        *ox = (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
-        *oy = (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
-        *oz = -vz + z * inv_f * (x * wy - y * wx);
+        [*ox, *oy, *oz] = c.rate(x, y, z);
     }
 }
 
 /// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn rate_full(c: Coefficients, s: &[f64; 3 * LANES], o: &mut [f64; 3 * LANES]) {
-    let Coefficients { f, inv_f, v } = c;
-    let [vx, vy, vz, wx, wy, wz] = v;
+fn rate_full(c: RateCoefficients, s: &[f64; 3 * LANES], o: &mut [f64; 3 * LANES]) {
     for j in 0..LANES {
-        let (x, y, z) = (s[j], s[LANES + j], s[2 * LANES + j]);
-        let inv_z = 1.0 / z;
-        o[j] = (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
-        o[LANES + j] =
-            (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
-        o[2 * LANES + j] = -vz + z * inv_f * (x * wy - y * wx);
+        let [x_dot, y_dot, z_dot] = c.rate(s[j], s[LANES + j], s[2 * LANES + j]);
+        o[j] = x_dot;
+        o[LANES + j] = y_dot;
+        o[2 * LANES + j] = z_dot;
     }
 }
 

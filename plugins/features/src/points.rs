@@ -113,6 +113,53 @@ impl Points {
     }
 }
 
+/// The per-evaluation constants of the point rate (MATH.md §1.3), shared by [`Points`] and
+/// [`PointCloud`](crate::PointCloud) so that both compute the same numbers, bit for bit.
+///
+/// With `a = (x Ωy − y Ωx)/f` the rates of §1.3 factor as
+/// `X_dot = (x Vz − f Vx)/z − x a − f Ωy + y Ωz`,
+/// `Y_dot = (y Vz − f Vy)/z − y a + f Ωx − x Ωz`, `z_dot = z a − Vz`
+/// (21 operations and one division per point).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RateCoefficients {
+    vz: f64,
+    wz: f64,
+    f_vx: f64,
+    f_vy: f64,
+    f_wx: f64,
+    f_wy: f64,
+    wx_f: f64,
+    wy_f: f64,
+}
+
+impl RateCoefficients {
+    pub(crate) fn new(f: f64, twist: &Twist) -> Self {
+        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        RateCoefficients {
+            vz,
+            wz,
+            f_vx: f * vx,
+            f_vy: f * vy,
+            f_wx: f * wx,
+            f_wy: f * wy,
+            wx_f: wx / f,
+            wy_f: wy / f,
+        }
+    }
+
+    /// `(X_dot, Y_dot, z_dot)` of one point.
+    #[inline(always)]
+    pub(crate) fn rate(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
+        let inv_z = 1.0 / z;
+        let a = x * self.wy_f - y * self.wx_f;
+        [
+            (x * self.vz - self.f_vx) * inv_z - x * a - self.f_wy + y * self.wz,
+            (y * self.vz - self.f_vy) * inv_z - y * a + self.f_wx - x * self.wz,
+            z * a - self.vz,
+        ]
+    }
+}
+
 impl Points {
     /// The rates of the points `first ..` held in `state` (equal lengths, checked by the
     /// callers), with the domain check in its own pass so that the rate loop has no branch.
@@ -136,17 +183,12 @@ impl Points {
                 e => e,
             });
         }
-        let f = self.focal_px;
-        let inv_f = 1.0 / f;
-        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let c = RateCoefficients::new(self.focal_px, twist);
         for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
-            let (x, y, z) = (s[0], s[1], s[2]);
-            let inv_z = 1.0 / z;
-            o[0] =
-                (x * vz - f * vx) * inv_z + x * y * inv_f * wx - (f + x * x * inv_f) * wy + y * wz;
-            o[1] =
-                (y * vz - f * vy) * inv_z + (f + y * y * inv_f) * wx - x * y * inv_f * wy - x * wz;
-            o[2] = -vz + z * inv_f * (x * wy - y * wx);
+            let [x_dot, y_dot, z_dot] = c.rate(s[0], s[1], s[2]);
+            o[0] = x_dot;
+            o[1] = y_dot;
+            o[2] = z_dot;
         }
         Ok(())
     }
@@ -286,6 +328,7 @@ impl Feature for Points {
         CoreError::check_len("rate Jacobian output", 9 * self.count, out)?;
         let f = self.focal_px;
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let (wx_f, wy_f) = (wx / f, wy / f);
         for (i, (s, b)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(9))
@@ -293,17 +336,20 @@ impl Feature for Points {
         {
             let (x, y, z) = (s[0], s[1], s[2]);
             Self::check_depth(i, z)?;
-            let z2 = z * z;
+            // One division per point: the twist's rotation is scaled by 1/f once.
+            let inv_z = 1.0 / z;
+            let vz_z = vz * inv_z;
+            let inv_z2 = inv_z * inv_z;
             b.copy_from_slice(&[
-                vz / z + y * wx / f - 2.0 * x * wy / f,
-                x * wx / f + wz,
-                (f * vx - x * vz) / z2,
-                -y * wy / f - wz,
-                vz / z + 2.0 * y * wx / f - x * wy / f,
-                (f * vy - y * vz) / z2,
-                z * wy / f,
-                -z * wx / f,
-                (x * wy - y * wx) / f,
+                vz_z + y * wx_f - 2.0 * x * wy_f,
+                x * wx_f + wz,
+                (f * vx - x * vz) * inv_z2,
+                -y * wy_f - wz,
+                vz_z + 2.0 * y * wx_f - x * wy_f,
+                (f * vy - y * vz) * inv_z2,
+                z * wy_f,
+                -z * wx_f,
+                x * wy_f - y * wx_f,
             ]);
         }
         Ok(())
