@@ -212,6 +212,26 @@ fn main() {
                 error
             );
         }
+        // The bare rigid transform, one per point: `Feature::displace` on the cloud alone,
+        // without the estimator's copy for an all-or-nothing update and its checks.
+        let cloud = Layout::Cloud.feature(&m);
+        let (mut moving, _) = common::exact_states(&m, Layout::Cloud);
+        let motion = m
+            .kinematics
+            .displacement(&m.start, &m.inputs[0], m.period)
+            .expect("displacement");
+        let bare = median(samples, || {
+            timed(|| cloud.displace(&mut moving, &motion).expect("displace"))
+        });
+        times.insert(("displace", Layout::Cloud), ms(bare));
+        println!(
+            "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (Feature::displace alone, per period)",
+            n,
+            "one rigid transform",
+            "cloud",
+            ms(bare),
+            per_point_step(bare, n, 1) / 10.0,
+        );
         let case = Case::new(&m, "rk4", Layout::Points, 10);
         let feature = Layout::Points.feature(&m);
         let ode = median(samples.min(5), || {
@@ -257,6 +277,11 @@ fn main() {
             verdict.check(
                 format!("exact end of period, n = 307200: {end:.3} ms <= 1.2 x 0.55 ms"),
                 end <= 0.66,
+            );
+            let bare = times[&("displace", Layout::Cloud)];
+            verdict.check(
+                format!("one rigid transform per point (displace alone), n = 307200: {bare:.3} ms <= 1.2 x 0.55 ms"),
+                bare <= 0.66,
             );
             verdict.check(
                 format!("exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms"),

@@ -80,4 +80,6 @@ pub mod book {
     pub struct SwappingIntegrators;
     #[doc = include_str!("../book/src/adding-a-robot.md")]
     pub struct AddingARobot;
+    #[doc = include_str!("../book/src/performance.md")]
+    pub struct Performance;
 }

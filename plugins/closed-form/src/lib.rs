@@ -28,6 +28,45 @@
 //! refused by `exact` the same way (`held-twist` only needs its twist).
 //!
 //! Neither solver keeps a buffer or a history: a step allocates nothing.
+//!
+//! ## `exact` at every sub-step, or only at the end of the period
+//!
+//! `exact` is exact at every sub-step instant, so the number of sub-steps `N` only decides
+//! how many intermediate states a period produces (for an observer of
+//! `Estimator::predict_observed`). Two modes, through the same scheme and the same traits:
+//!
+//! - **every sub-step** (`N` from the configuration, e.g. the default 10): `N` rigid
+//!   transforms of every point per period;
+//! - **end of period** (`EstimatorConfig { substeps: 1, .. }`): one rigid transform of
+//!   every point per period, `D = T_wc(q_k)⁻¹ T_wc(q_{k+1})`, when the caller needs only
+//!   `ψ(t_{k+1})` (the cheapest reconstruction of a dense depth image; the book's
+//!   Performance chapter gives its cost).
+//!
+//! Both give the same `ψ(t_{k+1})` to rounding; no separate scheme name is needed.
+//!
+//! ```
+//! use vislink_core::{Camera, Estimator, EstimatorConfig};
+//! use vislink_features::Points;
+//! use vislink_superscout::SuperScout;
+//! use vislink_closed_form::ExactMotion;
+//!
+//! let run = |substeps| -> Result<Vec<f64>, vislink_core::CoreError> {
+//!     let mut e = Estimator::new(
+//!         Box::new(Points::new(Camera::new(800.0)?, 2)),
+//!         Box::new(SuperScout::new(0.1, 0.05, 0.02, 0.5)?),
+//!         Box::new(ExactMotion),
+//!         EstimatorConfig { substeps, ..EstimatorConfig::default() },
+//!     )?;
+//!     e.initialize(0.0, &[40.0, -20.0, 4.0, -60.0, 10.0, 3.5], &[0.0, 0.0, 0.0, 0.1])?;
+//!     e.predict(&[0.8, 0.3, -0.25], 0.05)?;
+//!     Ok(e.state().to_vec())
+//! };
+//! let (every, end) = (run(10)?, run(1)?);
+//! for (a, b) in every.iter().zip(&end) {
+//!     assert!((a - b).abs() < 1e-12 * a.abs().max(1.0));
+//! }
+//! # Ok::<(), vislink_core::CoreError>(())
+//! ```
 
 use vislink_core::{CoreError, Flow, Integrator, System};
 
