@@ -195,6 +195,8 @@ fn main() {
             ("exact", "exact", Layout::Cloud, 10),
             ("exact-end-of-period", "exact", Layout::Cloud, 1),
             ("exact-end-of-period", "exact", Layout::Points, 1),
+            ("exact", "exact", Layout::CloudParallel, 10),
+            ("exact-end-of-period", "exact", Layout::CloudParallel, 1),
         ];
         let mut times = std::collections::HashMap::new();
         for (label, name, layout, substeps) in cases {
@@ -255,6 +257,16 @@ fn main() {
             per_point_step(ode, n, 10),
             ms(ode) / rk4
         );
+        if n >= 100_000 {
+            for label in ["exact", "exact-end-of-period"] {
+                let speedup =
+                    times[&(label, Layout::Cloud)] / times[&(label, Layout::CloudParallel)];
+                verdict.check(
+                    format!("{label}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread"),
+                    speedup >= 1.7,
+                );
+            }
+        }
         if n == 307_200 {
             let abm4 = times[&("abm4", Layout::Cloud)].min(times[&("abm4", Layout::Points)]);
             let exact = times[&("exact", Layout::Cloud)];
@@ -286,6 +298,11 @@ fn main() {
             verdict.check(
                 format!("exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms"),
                 exact <= 6.0,
+            );
+            let exact_2t = times[&("exact", Layout::CloudParallel)];
+            verdict.check(
+                format!("exact every sub-step, 2 threads, n = 307200: {exact_2t:.2} ms <= 6 ms"),
+                exact_2t <= 6.0,
             );
         }
     }

@@ -93,3 +93,42 @@ fn chunked_control_periods_allocate_nothing() {
         }
     }
 }
+
+/// The parallel cloud's rigid transforms (a caller-provided pool, 20 000 points: above the
+/// parallel threshold) allocate nothing on the calling thread after the first period.
+#[test]
+fn parallel_exact_periods_allocate_nothing() {
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    let m = convergence::dense_plane_motion(20_000).unwrap();
+    let n = m.world.landmarks.len();
+    let cloud = PointCloud::with_pool(m.world.camera, n, pool);
+    let truth = convergence::truth(&m).unwrap();
+    let mut start = vec![0.0; 3 * n];
+    cloud.from_interleaved(&truth[0], &mut start).unwrap();
+    let mut e = Estimator::new(
+        Box::new(cloud),
+        Box::new(m.kinematics.clone()),
+        schemes::by_name("exact").unwrap(),
+        EstimatorConfig {
+            substeps: 1,
+            twist_mode: TwistMode::Varying,
+        },
+    )
+    .unwrap();
+    e.initialize(0.0, &start, &m.start).unwrap();
+    // The first use of the pool from this thread sets up its latch.
+    e.predict(&m.inputs[0], m.period).unwrap();
+    let (count, result) = count_allocations(|| {
+        for u in &m.inputs[1..6] {
+            e.predict(u, m.period)?;
+        }
+        Ok::<(), vislink::CoreError>(())
+    });
+    result.unwrap();
+    assert_eq!(count, 0, "parallel exact allocated {count} times");
+}

@@ -278,3 +278,51 @@ fn chunked_integration_equals_whole_state_integration() {
         assert_close(scheme, &back, &p, 1e-12, 1e-9);
     }
 }
+
+/// The parallel cloud (a caller-provided pool of 2 threads) equals the serial one bit for
+/// bit: rates, rigid transforms, a whole exact-solver run, and the first failing point.
+#[test]
+fn parallel_cloud_equals_serial_cloud() {
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    let m = convergence::dense_plane_motion(40_000).unwrap();
+    let n = m.world.landmarks.len();
+    let camera = m.world.camera;
+    let (serial, parallel) = (
+        PointCloud::new(camera, n),
+        PointCloud::with_pool(camera, n, pool),
+    );
+    let truth = convergence::truth(&m).unwrap();
+    let mut state = vec![0.0; 3 * n];
+    serial.from_interleaved(&truth[0], &mut state).unwrap();
+    let twist = Twist::from_array([0.3, -0.1, 0.8, 0.05, 0.2, -0.1]);
+    let (mut a, mut b) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    serial.rate(&state, &twist, &mut a).unwrap();
+    parallel.rate(&state, &twist, &mut b).unwrap();
+    assert_eq!(a, b);
+    let motion = se3_exp(&twist, 0.05);
+    let (mut sa, mut sb) = (state.clone(), state.clone());
+    serial.displace(&mut sa, &motion).unwrap();
+    parallel.displace(&mut sb, &motion).unwrap();
+    assert_eq!(sa, sb);
+    let ends: Vec<Vec<f64>> = [serial.clone(), parallel.clone()]
+        .into_iter()
+        .map(|cloud| integrate(Box::new(cloud), &m, "exact", &state))
+        .collect();
+    assert_eq!(ends[0], ends[1]);
+    // Two bad points in different tasks: both report the first, by index.
+    let mut bad = state.clone();
+    bad[serial.index(30_000, 2)] = -1.0;
+    bad[serial.index(9_000, 2)] = 0.0;
+    let expected = Err(CoreError::NonPositiveDepth {
+        index: 9_000,
+        depth: 0.0,
+    });
+    assert_eq!(serial.rate(&bad, &twist, &mut a), expected);
+    assert_eq!(parallel.rate(&bad, &twist, &mut b), expected);
+    assert_eq!(parallel.displace(&mut bad.clone(), &motion), expected);
+}

@@ -17,6 +17,23 @@ pub enum Layout {
     Points,
     /// `PointCloud`: blocks of 8 points interleaved by component.
     Cloud,
+    /// `PointCloud::with_pool` on a pool of 2 threads.
+    CloudParallel,
+}
+
+/// The benchmarks' pool of 2 threads (the machine's 2 cores).
+pub fn pool() -> std::sync::Arc<rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<std::sync::Arc<rayon::ThreadPool>> =
+        std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        std::sync::Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .expect("thread pool"),
+        )
+    })
+    .clone()
 }
 
 impl Layout {
@@ -24,6 +41,7 @@ impl Layout {
         match self {
             Layout::Points => "points",
             Layout::Cloud => "cloud",
+            Layout::CloudParallel => "cloud-2t",
         }
     }
 
@@ -32,6 +50,9 @@ impl Layout {
         match self {
             Layout::Points => Box::new(Points::new(motion.world.camera, n)),
             Layout::Cloud => Box::new(PointCloud::new(motion.world.camera, n)),
+            Layout::CloudParallel => {
+                Box::new(PointCloud::with_pool(motion.world.camera, n, pool()))
+            }
         }
     }
 }
@@ -58,7 +79,7 @@ pub fn exact_states(motion: &Motion, layout: Layout) -> (Vec<f64>, Vec<f64>) {
     let [s0, s1] = states;
     match layout {
         Layout::Points => (s0, s1),
-        Layout::Cloud => {
+        Layout::Cloud | Layout::CloudParallel => {
             let cloud = PointCloud::new(motion.world.camera, n);
             let (mut c0, mut c1) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
             cloud.from_interleaved(&s0, &mut c0).expect("reorder");

@@ -57,6 +57,31 @@ pub struct PointCloud {
     bounds: Option<[f64; 4]>,
     /// Jacobian block sizes: `3 · (points in the block)`.
     blocks: Vec<usize>,
+    #[cfg(feature = "parallel")]
+    pool: Option<Pool>,
+}
+
+/// Blocks of points per task of a parallel evaluation (24 576 numbers, 192 KiB).
+#[cfg(feature = "parallel")]
+const PARALLEL_BLOCKS: usize = 1024;
+
+/// A caller-provided rayon pool, compared by identity.
+#[cfg(feature = "parallel")]
+#[derive(Clone)]
+struct Pool(std::sync::Arc<rayon::ThreadPool>);
+
+#[cfg(feature = "parallel")]
+impl PartialEq for Pool {
+    fn eq(&self, other: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+#[cfg(feature = "parallel")]
+impl std::fmt::Debug for Pool {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ThreadPool({} threads)", self.0.current_num_threads())
+    }
 }
 
 impl PointCloud {
@@ -73,6 +98,82 @@ impl PointCloud {
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
             blocks,
+            #[cfg(feature = "parallel")]
+            pool: None,
+        }
+    }
+
+    /// Like [`new`](PointCloud::new), with whole-state rates ([`Feature::rate`]) and rigid
+    /// transforms ([`Feature::displace`]) of large clouds spread over `pool` (feature
+    /// `parallel`). The thread count is the pool's, chosen by the caller
+    /// (`rayon::ThreadPoolBuilder::new().num_threads(2).build()`); nothing uses rayon's
+    /// global pool. The work is split into fixed tasks of 1024 blocks (8192 points)
+    /// whatever the thread count, each block computed exactly as serially, so the results
+    /// equal the serial ones bit for bit, and an error is the first failing block's, as
+    /// serially. Chunked steps ([`Feature::rate_range`]) stay on the calling thread.
+    ///
+    /// ```
+    /// use std::sync::Arc;
+    /// use vislink_core::{Camera, Feature, Twist};
+    /// use vislink_features::PointCloud;
+    ///
+    /// let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap());
+    /// let camera = Camera::new(800.0)?;
+    /// let n = 20_000;
+    /// let (serial, parallel) = (PointCloud::new(camera, n), PointCloud::with_pool(camera, n, pool));
+    /// let interleaved: Vec<f64> = (0..n).flat_map(|i| [i as f64 % 300.0, -50.0, 4.0]).collect();
+    /// let mut state = vec![0.0; 3 * n];
+    /// serial.from_interleaved(&interleaved, &mut state)?;
+    /// let twist = Twist::from_array([0.1, 0.0, 0.4, 0.0, 0.2, 0.0]);
+    /// let (mut a, mut b) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    /// serial.rate(&state, &twist, &mut a)?;
+    /// parallel.rate(&state, &twist, &mut b)?;
+    /// assert_eq!(a, b);
+    /// # Ok::<(), vislink_core::CoreError>(())
+    /// ```
+    #[cfg(feature = "parallel")]
+    pub fn with_pool(
+        camera: Camera,
+        count: usize,
+        pool: std::sync::Arc<rayon::ThreadPool>,
+    ) -> Self {
+        PointCloud {
+            pool: Some(Pool(pool)),
+            ..Self::new(camera, count)
+        }
+    }
+
+    /// The pool to use for a state of length `len`, if any and worth it.
+    #[cfg(feature = "parallel")]
+    fn pool_for(&self, len: usize) -> Option<&rayon::ThreadPool> {
+        self.pool
+            .as_ref()
+            .filter(|_| len > 2 * PARALLEL_BLOCKS * 3 * LANES)
+            .map(|p| p.0.as_ref())
+    }
+
+    /// Runs `task(first block, piece)` on every piece of `PARALLEL_BLOCKS` blocks of
+    /// `state` (and of `out`) on `pool`; the error of the first failing piece, if any.
+    #[cfg(feature = "parallel")]
+    fn in_parallel(
+        pool: &rayon::ThreadPool,
+        state: &[f64],
+        out: &mut [f64],
+        task: impl Fn(usize, &[f64], &mut [f64]) -> Result<(), CoreError> + Sync,
+    ) -> Result<(), CoreError> {
+        use rayon::prelude::*;
+        let span = PARALLEL_BLOCKS * 3 * LANES;
+        let first_error = pool.install(|| {
+            state
+                .par_chunks(span)
+                .zip(out.par_chunks_mut(span))
+                .enumerate()
+                .filter_map(|(i, (s, o))| task(i * PARALLEL_BLOCKS, s, o).err().map(|e| (i, e)))
+                .min_by_key(|(i, _)| *i)
+        });
+        match first_error {
+            None => Ok(()),
+            Some((_, e)) => Err(e),
         }
     }
 
@@ -269,6 +370,30 @@ fn displace_full(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * L
     }
 }
 
+/// Moves whole blocks (the first being block `first`) by `p_new = R p + t` and reprojects
+/// them; each block's depths are checked before and after its move, while it is in cache.
+fn displace_blocks(
+    f: f64,
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    first: usize,
+    state: &mut [f64],
+) -> Result<(), CoreError> {
+    for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
+        if !depths_positive(s) {
+            return Err(depth_error(first + b, s));
+        }
+        match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+            Ok(full) => displace_full(f, r, t, full),
+            Err(_) => displace_block(f, r, t, s),
+        }
+        if !depths_positive(s) {
+            return Err(depth_error(first + b, s));
+        }
+    }
+    Ok(())
+}
+
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
 #[inline(always)]
 fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
@@ -332,6 +457,12 @@ impl Feature for PointCloud {
     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
+        #[cfg(feature = "parallel")]
+        if let Some(pool) = self.pool_for(state.len()) {
+            return Self::in_parallel(pool, state, out, |first, s, o| {
+                self.rate_blocks(first, s, twist, o)
+            });
+        }
         self.rate_blocks(0, state, twist, out)
     }
 
@@ -481,19 +612,26 @@ impl Feature for PointCloud {
         let r = inverse.rotation.to_rotation_matrix().into_inner();
         let t = inverse.translation.vector;
         let f = self.focal_px;
-        // Each block's depths are checked before and after its move, while it is in cache.
-        for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
-            if !depths_positive(s) {
-                return Err(depth_error(b, s));
-            }
-            match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
-                Ok(full) => displace_full(f, &r, &t, full),
-                Err(_) => displace_block(f, &r, &t, s),
-            }
-            if !depths_positive(s) {
-                return Err(depth_error(b, s));
-            }
+        #[cfg(feature = "parallel")]
+        if let Some(pool) = self.pool_for(state.len()) {
+            use rayon::prelude::*;
+            let span = PARALLEL_BLOCKS * 3 * LANES;
+            let first_error = pool.install(|| {
+                state
+                    .par_chunks_mut(span)
+                    .enumerate()
+                    .filter_map(|(i, s)| {
+                        displace_blocks(f, &r, &t, i * PARALLEL_BLOCKS, s)
+                            .err()
+                            .map(|e| (i, e))
+                    })
+                    .min_by_key(|(i, _)| *i)
+            });
+            return match first_error {
+                None => Ok(()),
+                Some((_, e)) => Err(e),
+            };
         }
-        Ok(())
+        displace_blocks(f, &r, &t, 0, state)
     }
 }
