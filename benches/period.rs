@@ -55,6 +55,8 @@ fn paper_scenario(c: &mut Criterion) {
     let m = convergence::paper_like_motion().expect("paper-like motion");
     let mut group = c.benchmark_group("paper scenario, 10 points, N = 10");
     group.throughput(Throughput::Elements(10 * 10));
+    group.warm_up_time(Duration::from_secs(1));
+    group.measurement_time(Duration::from_secs(2));
     for layout in [Layout::Points, Layout::Cloud] {
         for name in schemes::NAMES.iter().chain(&schemes::VARIANTS) {
             let mut case = Case::new(&m, name, layout, 10);

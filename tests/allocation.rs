@@ -7,8 +7,9 @@ use vislink::features::PointCloud;
 use vislink::sim::{convergence, schemes};
 use vislink::{Estimator, EstimatorConfig, Feature, Points, TwistMode};
 
-/// Counts the allocations of `periods` control periods (predict, then measure the truth)
-/// after setup, for `scheme` on `motion` with the feature made by `feature`.
+/// Counts the allocations of at most `periods` control periods (predict, and measure the
+/// truth every other period) after setup, for `scheme` on `motion` with `Points` or, if
+/// `cloud`, a `PointCloud`.
 fn allocations(
     motion: &convergence::Motion,
     truth: &[Vec<f64>],
