@@ -175,9 +175,10 @@ fn main() {
     // --- Dense point sets.
     println!();
     println!("dense point sets: N = 10, varying twist (ms per period, ns per point per sub-step)");
+    println!("(cpu ms: the thread's own CPU time, without the time it waited for a core)");
     println!(
-        "{:>8} {:<24} {:>8} {:>12} {:>12} {:>11}",
-        "n", "scheme", "layout", "ms/period", "ns/pt/step", "max error"
+        "{:>8} {:<24} {:>8} {:>12} {:>12} {:>11} {:>9}",
+        "n", "scheme", "layout", "ms/period", "ns/pt/step", "max error", "cpu ms"
     );
     for n in [1_000usize, 10_000, 100_000, 307_200] {
         let m = convergence::dense_plane_motion(n).expect("dense motion");
@@ -202,16 +203,17 @@ fn main() {
         for (label, name, layout, substeps) in cases {
             let mut case = Case::new(&m, name, layout, substeps);
             let error = case.error();
-            let t = median(samples, || case.time_period());
+            let (t, cpu) = common::median_pair(samples, || case.time_period_cpu());
             times.insert((label, layout), ms(t));
             println!(
-                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11.2e}",
+                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11.2e} {:>9.3}",
                 n,
                 label,
                 layout.name(),
                 ms(t),
                 per_point_step(t, n, 10),
-                error
+                error,
+                ms(cpu)
             );
         }
         // The bare rigid transform, one per point: `Feature::displace` on the cloud alone,

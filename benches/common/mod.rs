@@ -136,6 +136,22 @@ impl Case {
         elapsed
     }
 
+    /// Like [`time_period`](Case::time_period), also returning the thread's CPU time over
+    /// the period (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`): on a
+    /// shared machine, wall time includes the time the thread waited for a core.
+    pub fn time_period_cpu(&mut self) -> (Duration, Duration) {
+        self.estimator
+            .initialize(0.0, &self.start, &self.configuration)
+            .expect("initialize");
+        let (c0, t0) = (cpu_time(), Instant::now());
+        self.estimator
+            .predict(std::hint::black_box(&self.inputs), self.period)
+            .expect("predict");
+        let (elapsed, c1) = (t0.elapsed(), cpu_time());
+        std::hint::black_box(self.estimator.state()[0]);
+        (elapsed, c1.saturating_sub(c0))
+    }
+
     /// Max-norm error of the state after one period against the exact state.
     pub fn error(&mut self) -> f64 {
         self.time_period();
@@ -222,4 +238,31 @@ pub fn median(samples: usize, mut f: impl FnMut() -> Duration) -> Duration {
     let mut t: Vec<Duration> = (0..samples).map(|_| f()).collect();
     t.sort();
     t[t.len() / 2]
+}
+
+/// The calling thread's CPU time so far (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`); zero
+/// if the clock is unavailable.
+#[allow(unsafe_code)]
+pub fn cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `clock_gettime` writes one `timespec` into `ts`, a valid exclusive borrow.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Medians of `samples` (wall, CPU) timings of `f`.
+pub fn median_pair(
+    samples: usize,
+    mut f: impl FnMut() -> (Duration, Duration),
+) -> (Duration, Duration) {
+    let (mut wall, mut cpu): (Vec<Duration>, Vec<Duration>) = (0..samples).map(|_| f()).unzip();
+    wall.sort();
+    cpu.sort();
+    (wall[wall.len() / 2], cpu[cpu.len() / 2])
 }
