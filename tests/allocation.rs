@@ -108,9 +108,12 @@ fn parallel_exact_periods_allocate_nothing() {
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();
     let cloud = PointCloud::with_pool(m.world.camera, n, pool);
-    let truth = convergence::truth(&m).unwrap();
+    let mut exact = vec![0.0; 3 * n];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+        .unwrap();
     let mut start = vec![0.0; 3 * n];
-    cloud.from_interleaved(&truth[0], &mut start).unwrap();
+    cloud.from_interleaved(&exact, &mut start).unwrap();
     let mut e = Estimator::new(
         Box::new(cloud),
         Box::new(m.kinematics.clone()),

@@ -289,16 +289,20 @@ fn parallel_cloud_equals_serial_cloud() {
             .build()
             .unwrap(),
     );
-    let m = convergence::dense_plane_motion(40_000).unwrap();
+    // 20 000 points: three parallel tasks of 8192 points.
+    let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();
     let camera = m.world.camera;
     let (serial, parallel) = (
         PointCloud::new(camera, n),
         PointCloud::with_pool(camera, n, pool),
     );
-    let truth = convergence::truth(&m).unwrap();
+    let mut start = vec![0.0; 3 * n];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut start)
+        .unwrap();
     let mut state = vec![0.0; 3 * n];
-    serial.from_interleaved(&truth[0], &mut state).unwrap();
+    serial.from_interleaved(&start, &mut state).unwrap();
     let twist = Twist::from_array([0.3, -0.1, 0.8, 0.05, 0.2, -0.1]);
     let (mut a, mut b) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
     serial.rate(&state, &twist, &mut a).unwrap();
@@ -316,7 +320,7 @@ fn parallel_cloud_equals_serial_cloud() {
     assert_eq!(ends[0], ends[1]);
     // Two bad points in different tasks: both report the first, by index.
     let mut bad = state.clone();
-    bad[serial.index(30_000, 2)] = -1.0;
+    bad[serial.index(17_000, 2)] = -1.0;
     bad[serial.index(9_000, 2)] = 0.0;
     let expected = Err(CoreError::NonPositiveDepth {
         index: 9_000,
