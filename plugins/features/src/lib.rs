@@ -15,9 +15,12 @@
 //! - [`moments`]: exact polygon moments ([`Polygon`]), moment rates, and the paper's
 //!   Algorithm 2 ([`PolygonMoments`], MATH.md §6).
 //! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).
+//! - [`PointCloud`]: many points in a struct-of-arrays layout (blocks of [`LANES`] points),
+//!   whose rate loop vectorizes, for dense point sets such as a depth image.
 //!
 //! One error type, [`FeatureError`], converts into [`vislink_core::CoreError`].
 
+mod batch;
 pub mod ellipse;
 mod error;
 pub mod line;
@@ -27,6 +30,7 @@ pub mod plane;
 pub mod point3d;
 mod points;
 
+pub use batch::{LANES, PointCloud};
 pub use ellipse::{EllipseCentred, EllipsePlane, EllipseQuadric, PlanarEllipse};
 pub use error::FeatureError;
 pub use line::{PlanarLine, image_line, line_interaction};
