@@ -755,3 +755,92 @@ fn the_replay_command_runs_and_refuses_bad_logs() {
         vec!["bad.csv".to_string(), "est.csv".to_string()]
     );
 }
+
+/// The round trip of issue 7, literally: simulate a scenario (the closed loop of
+/// `vislink simulate`), write its log with the features blanked where the camera failed,
+/// replay it, and get the simulator's own reconstruction, for every scheme.
+#[test]
+fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
+    use vislink::sim::scenario::Scenario;
+    use vislink::sim::simulate::{self, Method};
+    let scenario = Scenario::bundled("blackout").unwrap();
+    let dir = TempDir::new("simulated");
+    let twist = match scenario.twist_mode {
+        vislink::TwistMode::Varying => "varying",
+        vislink::TwistMode::Constant => "constant",
+    };
+    let robot = &scenario.robot;
+    let setup = format!(
+        "[robot]\nkind = \"superscout\"\ndx = {}\ncx = {}\ncy = {}\n\n[camera]\nf = {}\n\n\
+         [estimator]\nscheme = \"rk4\"\nsubsteps = {}\ntwist = \"{twist}\"\n",
+        robot.dx(),
+        robot.cx(),
+        robot.cy(),
+        scenario.world.camera.focal_px(),
+        scenario.substeps
+    );
+    let setup_path = dir.path("setup.toml");
+    std::fs::write(&setup_path, setup).unwrap();
+    let n = scenario.landmarks().len();
+    let mut compared = 0;
+    for name in schemes::NAMES {
+        let run = simulate::run(&scenario, &Method::Scheme(name.into())).unwrap();
+        let trace = &run.trace;
+        let col = |c: &str| trace.column(c).unwrap();
+        let (t, image, pan) = (col("t"), col("image"), col("pan"));
+        let inputs = [col("v"), col("omega"), col("varpi")];
+        let mut log = String::from("t,v,omega,varpi,pan");
+        for i in 1..=n {
+            log += &format!(",X{i},Y{i},Z{i}");
+        }
+        log.push('\n');
+        let rows: Vec<&[f64]> = trace.rows().collect();
+        for (r, row) in rows.iter().enumerate() {
+            let held = if r + 1 < rows.len() {
+                inputs.map(|c| row[c])
+            } else {
+                [0.0; 3]
+            };
+            log += &format!(
+                "{:?},{:?},{:?},{:?},{:?}",
+                row[t], held[0], held[1], held[2], row[pan]
+            );
+            for i in 1..=n {
+                let seen = row[image] == 1.0;
+                for axis in ["X", "Y", "Z"] {
+                    let v = row[col(&format!("{axis}{i}"))];
+                    log += &if seen { format!(",{v:?}") } else { ",".into() };
+                }
+            }
+            log.push('\n');
+        }
+        let (log_path, out_path) = (dir.path("log.csv"), dir.path("est.csv"));
+        std::fs::write(&log_path, log).unwrap();
+        let overrides = ReplayOverrides {
+            scheme: Some(name.into()),
+            substeps: None,
+        };
+        replay::replay_files(&setup_path, &log_path, &out_path, &overrides).unwrap();
+        let estimates = read_estimates(&std::fs::read_to_string(&out_path).unwrap(), n);
+        assert_eq!(estimates.len(), rows.len());
+        let mut worst: f64 = 0.0;
+        for (row, (te, state, measured)) in rows.iter().zip(&estimates) {
+            assert_eq!(*te, row[t]);
+            assert_eq!(*measured, row[image] == 1.0);
+            if row[image] == 0.0 {
+                // Without image, the replay's estimate is the simulator's reconstruction.
+                for i in 1..=n {
+                    for (k, axis) in ["X", "Y", "Z"].iter().enumerate() {
+                        let sim = row[col(&format!("{axis}{i}_est"))];
+                        let rel = (state[3 * (i - 1) + k] - sim).abs() / sim.abs().max(1.0);
+                        worst = worst.max(rel);
+                    }
+                }
+            }
+        }
+        println!("{name}: replay vs simulator, worst relative difference {worst:e}");
+        assert!(worst < 1e-12, "{name}: {worst:e}");
+        compared += 1;
+    }
+    assert_eq!(compared, schemes::NAMES.len());
+}
