@@ -80,6 +80,8 @@ pub mod book {
     pub struct GettingStarted;
     #[doc = include_str!("../book/src/replaying-a-log.md")]
     pub struct ReplayingALog;
+    #[doc = include_str!("../book/src/choosing-a-method.md")]
+    pub struct ChoosingAMethod;
     #[doc = include_str!("../book/src/vision-motion-link.md")]
     pub struct VisionMotionLink;
     #[doc = include_str!("../book/src/custom-feature.md")]
