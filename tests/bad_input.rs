@@ -179,14 +179,14 @@ proptest! {
 
     /// Whatever numbers come in, the estimator never panics; on error its state, time and
     /// configuration are unchanged.
-    #[test]
-    fn hostile_numbers_never_panic(
+    fn hostile_numbers_never_panic_cases(
         state in proptest::array::uniform6(any_f64()),
         q in proptest::array::uniform4(any_f64()),
         u in proptest::array::uniform3(any_f64()),
         ts in any_f64(),
         name in prop_oneof![Just("euler"), Just("rk4"), Just("held-twist"), Just("exact")],
     ) {
+        crate::support::case();
         let mut e = Estimator::new(
             Box::new(Points::new(Camera::new(800.0).unwrap(), 2)),
             Box::new(SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap()),
@@ -209,6 +209,14 @@ proptest! {
             }
         }
     }
+}
+
+#[test]
+fn hostile_numbers_never_panic() {
+    crate::support::counted(
+        "bad_input::hostile_numbers_never_panic",
+        hostile_numbers_never_panic_cases,
+    );
 }
 
 /// A user feature whose `rate` has a sign error that its `interaction` does not have: the

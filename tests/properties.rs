@@ -69,8 +69,8 @@ proptest! {
     /// Forward through the motion, then back with the inputs negated in reverse order: the
     /// robot retraces its path exactly, and every scheme returns to its starting state within
     /// its own error (a small multiple of its forward error against the truth).
-    #[test]
-    fn reversibility(motion in superscout_motion()) {
+    fn reversibility_cases(motion in superscout_motion()) {
+        support::case();
         let truth = convergence::truth(&motion).unwrap();
         for name in built_schemes() {
             let forward = convergence::run(&motion, schemes::by_name(name).unwrap(), 10, TwistMode::Varying)
@@ -95,14 +95,14 @@ proptest! {
     /// A landmark and a robot moved by the same rigid transform give the same features: for the
     /// Super-Scout a planar transform (rotation about the vertical, horizontal translation),
     /// for the free camera any transform of SE(3).
-    #[test]
-    fn frame_invariance(
+    fn frame_invariance_cases(
         motion in superscout_motion(),
         angle in -3.2..3.2f64,
         shift in (-10.0..10.0f64, -10.0..10.0f64),
         axis_angle in proptest::array::uniform3(-2.0..2.0f64),
         translation in proptest::array::uniform3(-10.0..10.0f64),
     ) {
+        support::case();
         // Super-Scout: move the base pose and the landmarks by the planar transform.
         let planar = Isometry3::from_parts(
             Translation3::new(shift.0, shift.1, 0.0),
@@ -136,8 +136,8 @@ proptest! {
 
     /// Every scheme converges to the exact solution as the sub-step shrinks: its error at
     /// N = 40 is far below its error at N = 5 (or, for the exact solver, at rounding).
-    #[test]
-    fn every_scheme_converges(motion in superscout_motion()) {
+    fn every_scheme_converges_cases(motion in superscout_motion()) {
+        support::case();
         for name in built_schemes() {
             let rows = convergence::study(&motion, &|| schemes::by_name(name), &[5, 40], TwistMode::Varying)
                 .unwrap();
@@ -159,12 +159,12 @@ proptest! {
     /// A set of features is itself a feature equal to the union of its parts: rates,
     /// interaction matrices, rate Jacobians and exact displacements agree with one
     /// feature holding all the points.
-    #[test]
-    fn feature_set_is_the_union_of_its_parts(
+    fn feature_set_is_the_union_of_its_parts_cases(
         points in proptest::collection::vec(support::visible_point(), 5),
         twist in support::twist(),
         motion_axis in proptest::array::uniform3(-0.1..0.1f64),
     ) {
+        support::case();
         let camera = Camera::new(800.0).unwrap();
         let whole = Points::new(camera, 5);
         let set = FeatureSet::new(vec![Box::new(Points::new(camera, 2)), Box::new(Points::new(camera, 3))]);
@@ -193,6 +193,32 @@ proptest! {
             prop_assert_eq!(whole.component_kind(i), set.component_kind(i));
         }
     }
+}
+
+#[test]
+fn reversibility() {
+    support::counted("properties::reversibility", reversibility_cases);
+}
+
+#[test]
+fn frame_invariance() {
+    support::counted("properties::frame_invariance", frame_invariance_cases);
+}
+
+#[test]
+fn every_scheme_converges() {
+    support::counted(
+        "properties::every_scheme_converges",
+        every_scheme_converges_cases,
+    );
+}
+
+#[test]
+fn feature_set_is_the_union_of_its_parts() {
+    support::counted(
+        "properties::feature_set_is_the_union_of_its_parts",
+        feature_set_is_the_union_of_its_parts_cases,
+    );
 }
 
 /// A set of features runs through the estimator exactly like the single feature.

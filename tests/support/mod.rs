@@ -93,3 +93,27 @@ pub fn assert_close(what: &str, a: &[f64], b: &[f64], rel: f64, floor: f64) {
         );
     }
 }
+
+thread_local! {
+    static CASES: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// Counts one case of the property test running on this thread (call it first in the
+/// body of a `proptest!` function that [`counted`] runs).
+pub fn case() {
+    CASES.with(|c| c.set(c.get() + 1));
+}
+
+/// Runs the property test `test` (a `proptest!` function without `#[test]`, whose body
+/// calls [`case`]) and prints one line: its name, the number of cases it ran and the time
+/// (seen with `cargo test -- --nocapture`). The runner calls the body on this thread.
+pub fn counted(name: &str, test: impl FnOnce()) {
+    CASES.with(|c| c.set(0));
+    let started = std::time::Instant::now();
+    test();
+    let cases = CASES.with(|c| c.get());
+    println!(
+        "{name}: {cases} cases in {:.2} s",
+        started.elapsed().as_secs_f64()
+    );
+}

@@ -9,10 +9,13 @@
 //!   file; with `--out` it writes `summary.json`, one CSV trace per scheme and SVG plots;
 //! - `vislink replay --setup SETUP.toml --log LOG.csv --out EST.csv [--scheme NAME]
 //!   [--substeps N]` reconstructs the features over a recorded robot log, streaming
-//!   (DESIGN.md, "Replay format"; [`vislink_sim::replay`]).
+//!   (DESIGN.md, "Replay format"; [`vislink_sim::replay`]);
+//! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
+//!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]).
 //!
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
+mod blackout;
 mod plots;
 
 use clap::{Parser, Subcommand};
@@ -84,6 +87,9 @@ enum Command {
     /// Reconstructs the features over a recorded robot log (odometry, encoder, features with
     /// dropouts) and writes the estimates, row by row.
     Replay(ReplayArgs),
+    /// Measures the reconstruction error of every scheme against the length of the image
+    /// loss (1 s to 60 s by default) on the scenario's motion; prints the table.
+    Blackout(blackout::BlackoutArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -169,6 +175,7 @@ fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), 
     match cli.command {
         Some(Command::Simulate(a)) => simulate_command(&a, out, progress),
         Some(Command::Replay(a)) => replay_command(&a, out),
+        Some(Command::Blackout(a)) => blackout::command(&a, out),
         None => simulate_command(&cli.simulate, out, progress),
     }
 }

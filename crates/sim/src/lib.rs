@@ -16,9 +16,11 @@
 //!   eq. 25), input saturations.
 //! - [`scenario`]: TOML scenario files, validated, with errors naming file, key and line.
 //! - [`simulate`]: the closed loop, per scheme or baseline, with its [`metrics`].
+//! - [`blackout`]: reconstruction error against the length of the image loss, per scheme.
 //! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
 //!   streaming.
 
+pub mod blackout;
 pub mod controller;
 pub mod convergence;
 mod error;

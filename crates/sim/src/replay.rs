@@ -100,7 +100,7 @@ use vislink_features::Points;
 pub struct ReplayOverrides {
     /// A scheme name of [`schemes::NAMES`] replacing `[estimator] scheme`.
     pub scheme: Option<String>,
-    /// Sub-steps per row replacing `[estimator] substeps`.
+    /// Sub-steps per row replacing `[estimator] substeps` (1..=10000).
     pub substeps: Option<usize>,
 }
 
@@ -266,6 +266,12 @@ pub fn replay<R: Read, W: Write>(
             return Err(ReplayError::Flag {
                 flag: "--substeps",
                 message: "must be at least 1, got 0".into(),
+            });
+        }
+        Some(n) if n > setup::MAX_SUBSTEPS => {
+            return Err(ReplayError::Flag {
+                flag: "--substeps",
+                message: format!("must be at most {}, got {n}", setup::MAX_SUBSTEPS),
             });
         }
         Some(n) => n,

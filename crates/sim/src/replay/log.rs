@@ -114,7 +114,19 @@ impl Layout {
         if points == 0 {
             return Err((None, LogProblem::NoPoints));
         }
-        // Every point index is at most the number of columns, so this cannot be huge.
+        // A point index beyond a third of the columns (`X99999999999`) leaves some
+        // `X<i>`, `Y<i>` or `Z<i>` below it missing: name the first one without allocating
+        // a buffer per point index (it is bounded by the header's length here).
+        if points > header.len() / 3 {
+            for i in 1.. {
+                for axis in ["X", "Y", "Z"] {
+                    let name = format!("{axis}{i}");
+                    if !seen.contains_key(name.as_str()) {
+                        return Err((None, LogProblem::MissingColumn(name)));
+                    }
+                }
+            }
+        }
         let mut point_columns = vec![[usize::MAX; 3]; points];
         for (j, role) in roles.iter().enumerate() {
             match *role {

@@ -9,6 +9,10 @@ use toml::Spanned;
 use toml::de::{DeTable, ValueDeserializer};
 use vislink_core::{Camera, TwistMode};
 
+/// The most sub-steps per log row a setup or `--substeps` may ask for (as a scenario's
+/// `substeps`): a replay's work grows with it, and a huge count would never finish.
+pub(crate) const MAX_SUBSTEPS: usize = 10_000;
+
 /// A problem in a setup, before it is placed in its file: a message, the byte span it is
 /// about (toml's spans) and, where known, the key.
 #[derive(Debug)]
@@ -100,6 +104,10 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
         .find(|l| l.starts_with('['))
         .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
     let key = key.trim();
+    if key.is_empty() {
+        // `= 1`: no key is written on the line; name its table, if any.
+        return table;
+    }
     Some(match table {
         Some(t) => format!("{t}.{key}"),
         None => key.to_string(),
@@ -201,7 +209,7 @@ pub(crate) enum Origin {
 ///
 /// [estimator]
 /// scheme = "rk4"        # any name of vislink_sim::schemes::NAMES (or --scheme)
-/// substeps = 10         # N sub-steps per log row (or --substeps); default 10
+/// substeps = 10         # N sub-steps per log row (or --substeps), 1..=10000; default 10
 /// twist = "varying"     # or "constant"; default "varying"
 /// ```
 ///
@@ -298,6 +306,16 @@ impl ReplaySetup {
                     "estimator.substeps".into(),
                     n.span(),
                     "must be at least 1".into(),
+                ));
+            }
+            Some(n) if *n.get_ref() > MAX_SUBSTEPS => {
+                return Err(SetupProblem::at(
+                    "estimator.substeps".into(),
+                    n.span(),
+                    format!(
+                        "{} is too many: at most {MAX_SUBSTEPS} sub-steps per row",
+                        n.get_ref()
+                    ),
                 ));
             }
             Some(n) => *n.get_ref(),

@@ -1,0 +1,303 @@
+//! The blackout study: how the reconstruction error of every scheme grows with the length
+//! of the image loss, from 1 s to a minute (the `vislink blackout` command).
+//!
+//! # The motion
+//! The paper's task converges in about 20 s, so "the paper's motion" is taken as:
+//! 1. the closed-loop inputs of the scenario's full-image reference run
+//!    ([`simulate::reference`]: the controller always on measured features), logged from
+//!    the last image before the scenario's failure (`t_0 = (k_f − 1) Ts` for a failure at
+//!    step `k_f`) to the end of the reference run;
+//! 2. after it (the robot is then at the goal, its inputs near zero), a persistent sway
+//!    that keeps the landmarks in view, `τ` seconds after the recorded inputs end:
+//!    `v = 0.1 sin(2π τ / 8 s)` m/s, `ω = 0.1 sin(2π τ / 12 s)` rad/s, `ϖ = −ω` (the pan
+//!    turns back what the base turns, so the camera keeps facing the landmarks).
+//!
+//! The blackout is run **open loop** on these inputs: every scheme sees the same motion,
+//! held per control period `Ts`, and is compared with the exact truth (the robot moved by
+//! [`Kinematics::advance`], the landmarks reprojected by [`World::observe`](crate::world::World::observe)).
+//! The estimator starts from the exact state at `t_0` and predicts, period after period,
+//! with the scenario's sub-steps and twist mode; no image comes back. Since the estimate over
+//! a blackout does not depend on how long the blackout will last, the error of a blackout of
+//! length `L` is the maximum over the first `L / Ts` periods of one run over the longest
+//! length; each scheme is run once.
+//!
+//! A landmark leaving the image (behind the camera, or outside the image bounds) in the
+//! true world is reported in [`BlackoutStudy::out_of_view`], not hidden: the errors are
+//! still measured (a point outside the image still has exact coordinates), until a landmark
+//! goes behind the camera, where the study stops ([`BlackoutStudy::measured_until`]).
+
+use crate::SimError;
+use crate::scenario::Scenario;
+use crate::schemes;
+use crate::simulate;
+use vislink_core::{Estimator, EstimatorConfig, Kinematics};
+
+/// The default blackout lengths of `vislink blackout`, seconds.
+pub const DEFAULT_LENGTHS: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0];
+
+/// The error a reconstruction must stay under to be usable by the controller: 1 pixel.
+pub const THRESHOLD_PX: f64 = 1.0;
+
+/// Amplitude of the sway's forward speed, m/s, and its period, s.
+const SWAY_V: (f64, f64) = (0.1, 8.0);
+/// Amplitude of the sway's turn rate, rad/s (the pan turns back the same), and its period, s.
+const SWAY_OMEGA: (f64, f64) = (0.1, 12.0);
+
+/// The first landmark leaving the image during the blackout (in the true world).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutOfView {
+    /// Time since the last image, seconds.
+    pub after_s: f64,
+    /// What left: landmark, pixel, depth.
+    pub error: SimError,
+}
+
+/// One scheme's errors over the blackout lengths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SchemeBlackout {
+    /// The scheme's name ([`schemes::NAMES`]).
+    pub scheme: String,
+    /// Per length (in [`BlackoutStudy::lengths`] order): `max ‖s − s̃‖` over the blackout,
+    /// pixels (`s` = the `X_i, Y_i` of every point). NaN where it was not measured (the
+    /// estimator failed, or the study stopped before).
+    pub s_max_px: Vec<f64>,
+    /// Per length: `max ‖z − z̃‖` over the blackout, millimetres.
+    pub z_max_mm: Vec<f64>,
+    /// How long the error stays under [`THRESHOLD_PX`]: the time since the last image of
+    /// the last control instant before the first one with `‖s − s̃‖ ≥ 1` px, seconds (the
+    /// whole measured blackout if it never reaches it).
+    pub under_threshold_s: f64,
+    /// Whether the error never reached [`THRESHOLD_PX`] over the measured blackout.
+    pub never_reached: bool,
+    /// If the estimator failed: the time since the last image and the error.
+    pub failed: Option<(f64, SimError)>,
+}
+
+/// The blackout study of a scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlackoutStudy {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The time of the last image `t_0`, seconds.
+    pub start_s: f64,
+    /// The control period `Ts`, seconds.
+    pub period: f64,
+    /// Time since `t_0` at which the recorded closed-loop inputs end and the sway begins.
+    pub recorded_s: f64,
+    /// The blackout lengths, seconds, ascending.
+    pub lengths: Vec<f64>,
+    /// How far the errors were measured (the longest length, unless a landmark went behind
+    /// the camera), seconds since `t_0`.
+    pub measured_until: f64,
+    /// The first landmark leaving the image, if any.
+    pub out_of_view: Option<OutOfView>,
+    /// One entry per scheme, in the order asked.
+    pub schemes: Vec<SchemeBlackout>,
+}
+
+/// The sway's inputs `τ` seconds after the recorded inputs end (see the module's doc).
+pub fn sway(tau: f64) -> [f64; 3] {
+    let v = SWAY_V.0 * (std::f64::consts::TAU * tau / SWAY_V.1).sin();
+    let omega = SWAY_OMEGA.0 * (std::f64::consts::TAU * tau / SWAY_OMEGA.1).sin();
+    [v, omega, -omega]
+}
+
+/// Runs the blackout study of `scenario` for `lengths` (seconds; each rounded to a whole
+/// number of control periods) and the schemes `names`.
+///
+/// # Errors
+/// [`SimError::InvalidStudy`] for no length, a length that is not finite or shorter than
+/// a period, a scenario whose camera never fails (no failure instant to start from) or
+/// fails at step 0; an unknown scheme; a reference run that cannot start.
+pub fn study(
+    scenario: &Scenario,
+    lengths: &[f64],
+    names: &[&str],
+) -> Result<BlackoutStudy, SimError> {
+    let period = scenario.period;
+    if lengths.is_empty() {
+        return Err(SimError::InvalidStudy("no blackout length".into()));
+    }
+    if let Some(l) = lengths
+        .iter()
+        .find(|l| !l.is_finite() || **l < period || **l / period > 1e6)
+    {
+        return Err(SimError::InvalidStudy(format!(
+            "blackout length {l} s: it must be at least one control period ({period} s) and at most 1e6 periods"
+        )));
+    }
+    let mut lengths = lengths.to_vec();
+    lengths.sort_by(f64::total_cmp);
+    lengths.dedup();
+    let steps_of = |l: f64| (l / period).round() as usize;
+    let total = steps_of(lengths[lengths.len() - 1]);
+
+    let failure = scenario.failure.first_loss(scenario.steps).ok_or_else(|| {
+        SimError::InvalidStudy(format!(
+            "scenario `{}`: the camera never fails, so there is no blackout to start from",
+            scenario.name
+        ))
+    })?;
+    if failure == 0 {
+        return Err(SimError::InvalidStudy(
+            "the image is lost at step 0: no last image to start from".into(),
+        ));
+    }
+    let first = failure - 1;
+
+    // The motion: the reference run's inputs from `first` on, then the sway.
+    let reference = simulate::reference(scenario)?;
+    let trace = &reference.trace;
+    let columns = ["x", "y", "theta", "pan", "v", "omega", "varpi"].map(|c| trace.column(c));
+    let [
+        Some(x),
+        Some(y),
+        Some(theta),
+        Some(pan),
+        Some(v),
+        Some(omega),
+        Some(varpi),
+    ] = columns
+    else {
+        return Err(SimError::InvalidStudy(
+            "the reference trace lacks its configuration or input columns".into(),
+        ));
+    };
+    let rows: Vec<&[f64]> = trace.rows().collect();
+    let Some(start_row) = rows.get(first) else {
+        return Err(SimError::InvalidStudy(format!(
+            "the reference run stopped before step {first}"
+        )));
+    };
+    let recorded: Vec<[f64; 3]> = rows[first..]
+        .iter()
+        .map(|r| [r[v], r[omega], r[varpi]])
+        .take_while(|u| u.iter().all(|x| x.is_finite()))
+        .collect();
+    let recorded_steps = recorded.len();
+    let inputs: Vec<[f64; 3]> = (0..total)
+        .map(|k| match recorded.get(k) {
+            Some(u) => *u,
+            None => sway((k - recorded_steps) as f64 * period),
+        })
+        .collect();
+
+    // The truth along the motion.
+    let robot = scenario.robot;
+    let world = &scenario.world;
+    let dim = 3 * world.landmarks.len();
+    let t0 = first as f64 * period;
+    let mut q = vec![start_row[x], start_row[y], start_row[theta], start_row[pan]];
+    let q0 = q.clone();
+    let mut next = vec![0.0; 4];
+    let mut truth = vec![0.0; dim * (total + 1)];
+    world.observe(&robot, &q, t0, &mut truth[..dim])?;
+    let mut out_of_view = None;
+    let mut measured = total;
+    for (k, u) in inputs.iter().enumerate() {
+        robot.advance(&q, u, period, &mut next)?;
+        std::mem::swap(&mut q, &mut next);
+        let t = t0 + (k + 1) as f64 * period;
+        if out_of_view.is_none()
+            && let Err(error) = world.check_visible(&robot, &q, first + k + 1, t)
+        {
+            out_of_view = Some(OutOfView {
+                after_s: (k + 1) as f64 * period,
+                error,
+            });
+        }
+        if world
+            .observe(&robot, &q, t, &mut truth[dim * (k + 1)..dim * (k + 2)])
+            .is_err()
+        {
+            measured = k;
+            break;
+        }
+    }
+
+    let mut results = Vec::with_capacity(names.len());
+    for name in names {
+        let mut estimator = Estimator::new(
+            Box::new(scenario.points()),
+            Box::new(robot),
+            schemes::by_name(name)?,
+            EstimatorConfig {
+                substeps: scenario.substeps,
+                twist_mode: scenario.twist_mode,
+            },
+        )?;
+        estimator.initialize(t0, &truth[..dim], &q0)?;
+        // Errors at the instants 1..=measured (NaN after a failure).
+        let mut s_errors = vec![f64::NAN; measured];
+        let mut z_errors = vec![f64::NAN; measured];
+        let mut failed = None;
+        for k in 0..measured {
+            if let Err(e) = estimator.predict(&inputs[k], period) {
+                failed = Some(((k + 1) as f64 * period, SimError::from(e)));
+                break;
+            }
+            let exact = &truth[dim * (k + 1)..dim * (k + 2)];
+            let (mut s2, mut z2) = (0.0, 0.0);
+            for (a, b) in exact.chunks_exact(3).zip(estimator.state().chunks_exact(3)) {
+                s2 += (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+                z2 += (a[2] - b[2]).powi(2);
+            }
+            s_errors[k] = s2.sqrt();
+            z_errors[k] = z2.sqrt() * 1e3;
+        }
+        let max_over = |errors: &[f64], l: f64| {
+            let n = steps_of(l);
+            if n > measured || errors[..n].iter().any(|e| e.is_nan()) {
+                f64::NAN
+            } else {
+                errors[..n].iter().fold(0.0, |m: f64, e| m.max(*e))
+            }
+        };
+        let valid = s_errors.iter().take_while(|e| !e.is_nan()).count();
+        let crossing = s_errors[..valid].iter().position(|e| *e >= THRESHOLD_PX);
+        results.push(SchemeBlackout {
+            scheme: name.to_string(),
+            s_max_px: lengths.iter().map(|l| max_over(&s_errors, *l)).collect(),
+            z_max_mm: lengths.iter().map(|l| max_over(&z_errors, *l)).collect(),
+            under_threshold_s: crossing.unwrap_or(valid) as f64 * period,
+            never_reached: crossing.is_none(),
+            failed,
+        });
+    }
+    Ok(BlackoutStudy {
+        scenario: scenario.name.clone(),
+        start_s: t0,
+        period,
+        recorded_s: recorded_steps as f64 * period,
+        lengths,
+        measured_until: measured as f64 * period,
+        out_of_view,
+        schemes: results,
+    })
+}
+
+impl BlackoutStudy {
+    /// The study as CSV: `scheme,length_s,s_max_px,z_max_mm` (NaN written as an empty cell).
+    pub fn to_csv(&self) -> String {
+        let mut out = String::from("scheme,length_s,s_max_px,z_max_mm\n");
+        let cell = |v: f64| {
+            if v.is_finite() {
+                v.to_string()
+            } else {
+                String::new()
+            }
+        };
+        for s in &self.schemes {
+            for (i, l) in self.lengths.iter().enumerate() {
+                out.push_str(&format!(
+                    "{},{},{},{}\n",
+                    s.scheme,
+                    l,
+                    cell(s.s_max_px[i]),
+                    cell(s.z_max_mm[i])
+                ));
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,662 @@
+//! Fuzzing the readers, in the test command (proptest-driven, fixed seed, bounded input
+//! sizes; no cargo-fuzz, which needs a nightly compiler): the scenario TOML reader
+//! (`Scenario::from_toml`), the replay setup reader (`ReplaySetup::from_toml_str`) and the
+//! streaming replay (`replay::replay`) over an in-memory LOG.csv.
+//!
+//! Inputs: random bytes (raw, and from the files' own alphabet), mutations of the bundled
+//! valid files (bit flips, byte insertions and deletions, truncations, swapped, duplicated
+//! and deleted lines — a duplicated line is a duplicated key or column —, numbers replaced
+//! by huge, NaN, negative or malformed ones, emptied cells, very long lines) and structured
+//! near-valid logs (rows built point by point, headers with a stray column).
+//!
+//! Properties: no panic, no hang (every input is at most a few tens of kB; each case is
+//! timed), every error names its file (and, where the reader promises it, a line and column
+//! that exist in the input), and an accepted replay writes well-formed CSV of finite
+//! numbers. Each target prints its number of cases (`-- --nocapture`).
+
+use crate::support::{self, case, counted};
+use proptest::prelude::*;
+use proptest::sample::{Index, select};
+use std::time::{Duration, Instant};
+use vislink::sim::SimError;
+use vislink::sim::replay::{self, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink::sim::scenario::{BUNDLED, Scenario};
+
+/// The bundled replay example (a Super-Scout, 6 points).
+pub(crate) const SETUP: &str = include_str!("../scenarios/replay-example/setup.toml");
+pub(crate) const LOG: &str = include_str!("../scenarios/replay-example/log.csv");
+
+/// A free-camera setup and log (2 points), the other robot kind.
+pub(crate) const CAMERA_SETUP: &str = "[robot]\nkind = \"camera\"\n\n[camera]\nf = 800.0\n\
+    principal_point = [320.0, 240.0]\n\n[estimator]\nscheme = \"bdf4\"\nsubsteps = 1\n";
+pub(crate) const CAMERA_LOG: &str = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X2,Y2,Z2\n\
+    0,0.1,0,0.5,0,0.1,0,10,-20,2,-40,30,3\n\
+    0.25,0.1,0,0.5,0,0.1,0,,,,,,\n\
+    0.5,0,0.2,0.4,0.1,0,0,,,,-35,28,\n\
+    0.75,0,0.2,0.4,0.1,0,0,,,,,,2.6\n\
+    1,0,0,0,0,0,0,,,,,,\n";
+
+/// No case may take longer than this (debug build, shared cores): a reader that loops on
+/// an input, or works in proportion to a number written in it, fails here. The slowest
+/// legitimate case found takes ~4 s in debug at 4 sub-steps per row (~0.1 s in release; the
+/// camera setup below uses 1 sub-step to keep the module fast): BDF4 restarting on a
+/// re-anchored point 4e9 px off-centre sub-steps its RK4 starter the most it may (2^16
+/// sub-steps per step, a bound of the scheme), since `∂φ/∂ψ` is huge there.
+const SLOW: Duration = Duration::from_secs(30);
+
+/// What replaces a number or a cell: huge, tiny, non-finite, negative, malformed, empty.
+const HOSTILE: [&str; 28] = [
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "+inf",
+    "1e308",
+    "-1e308",
+    "1e309",
+    "1e-320",
+    "0",
+    "-0",
+    "-1",
+    "-0.5",
+    "99999999999999999999",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "4294967296",
+    "",
+    " ",
+    "0x10",
+    "1_000",
+    "\"1\"",
+    "1.0.0",
+    "e5",
+    "-",
+    "[]",
+    "[1e308, nan]",
+    "true",
+];
+
+/// One edit of a file's bytes.
+#[derive(Debug, Clone)]
+enum Mutation {
+    FlipBit(Index, u8),
+    Insert(Index, u8),
+    Delete(Index, usize),
+    Truncate(Index),
+    SwapLines(Index, Index),
+    DuplicateLine(Index),
+    DeleteLine(Index),
+    /// Replaces a number-like token (`[0-9.eE+-]` with a digit).
+    Number(Index, &'static str),
+    /// Replaces a cell (text between `,` / newlines).
+    Cell(Index, &'static str),
+    /// Inserts a line of that many copies of a byte.
+    LongLine(Index, usize, u8),
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    let index = any::<Index>;
+    prop_oneof![
+        1 => (index(), 0..8u8).prop_map(|(i, b)| Mutation::FlipBit(i, b)),
+        1 => (index(), any::<u8>()).prop_map(|(i, b)| Mutation::Insert(i, b)),
+        1 => (index(), 1..16usize).prop_map(|(i, n)| Mutation::Delete(i, n)),
+        1 => index().prop_map(Mutation::Truncate),
+        1 => (index(), index()).prop_map(|(a, b)| Mutation::SwapLines(a, b)),
+        1 => index().prop_map(Mutation::DuplicateLine),
+        1 => index().prop_map(Mutation::DeleteLine),
+        3 => (index(), select(&HOSTILE[..])).prop_map(|(i, s)| Mutation::Number(i, s)),
+        2 => (index(), select(&HOSTILE[..])).prop_map(|(i, s)| Mutation::Cell(i, s)),
+        1 => (index(), 1..20_000usize, select(&b"a1,=[\"# 9"[..]))
+            .prop_map(|(i, n, b)| Mutation::LongLine(i, n, b)),
+    ]
+}
+
+/// Byte ranges of the maximal runs of bytes where `inside` holds (and `keep` accepts).
+fn runs(
+    bytes: &[u8],
+    inside: impl Fn(u8) -> bool,
+    keep: impl Fn(&[u8]) -> bool,
+) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (i, &b) in bytes.iter().chain(std::iter::once(&b'\n')).enumerate() {
+        match (inside(b) && i < bytes.len(), start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                if keep(&bytes[s..i]) {
+                    out.push((s, i));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Line ranges (without their newline).
+fn lines(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for (i, &b) in bytes.iter().enumerate() {
+        if b == b'\n' {
+            out.push((start, i));
+            start = i + 1;
+        }
+    }
+    out.push((start, bytes.len()));
+    out
+}
+
+fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
+    let len = bytes.len();
+    let at = |i: &Index, n: usize| if n == 0 { 0 } else { i.index(n) };
+    let splice = |bytes: &mut Vec<u8>, (s, e): (usize, usize), with: &[u8]| {
+        bytes.splice(s..e, with.iter().copied());
+    };
+    match m {
+        Mutation::FlipBit(i, bit) if len > 0 => bytes[at(i, len)] ^= 1 << bit,
+        Mutation::Insert(i, b) => bytes.insert(at(i, len + 1), *b),
+        Mutation::Delete(i, n) if len > 0 => {
+            let s = at(i, len);
+            bytes.drain(s..(s + n).min(len));
+        }
+        Mutation::Truncate(i) => bytes.truncate(at(i, len + 1)),
+        Mutation::SwapLines(a, b) => {
+            let l = lines(bytes);
+            let (a, b) = (l[at(a, l.len())], l[at(b, l.len())]);
+            let (first, second) = if a.0 <= b.0 { (a, b) } else { (b, a) };
+            if first.1 <= second.0 {
+                let (x, y) = (
+                    bytes[first.0..first.1].to_vec(),
+                    bytes[second.0..second.1].to_vec(),
+                );
+                splice(bytes, second, &x);
+                splice(bytes, first, &y);
+            }
+        }
+        Mutation::DuplicateLine(i) => {
+            let l = lines(bytes);
+            let (s, e) = l[at(i, l.len())];
+            let mut line = bytes[s..e].to_vec();
+            line.push(b'\n');
+            splice(bytes, (s, s), &line);
+        }
+        Mutation::DeleteLine(i) => {
+            let l = lines(bytes);
+            let (s, e) = l[at(i, l.len())];
+            bytes.drain(s..(e + 1).min(len));
+        }
+        Mutation::Number(i, with) => {
+            let numbers = runs(
+                bytes,
+                |b| b.is_ascii_digit() || b".eE+-".contains(&b),
+                |r| r.iter().any(u8::is_ascii_digit),
+            );
+            if !numbers.is_empty() {
+                splice(bytes, numbers[at(i, numbers.len())], with.as_bytes());
+            }
+        }
+        Mutation::Cell(i, with) => {
+            let cells = runs(bytes, |b| b != b',' && b != b'\n', |_| true);
+            if !cells.is_empty() {
+                splice(bytes, cells[at(i, cells.len())], with.as_bytes());
+            }
+        }
+        Mutation::LongLine(i, n, b) => {
+            let l = lines(bytes);
+            let (s, _) = l[at(i, l.len())];
+            let mut line = vec![*b; *n];
+            line.push(b'\n');
+            splice(bytes, (s, s), &line);
+        }
+        _ => {}
+    }
+}
+
+/// `base` edited by 1 to 4 mutations.
+fn mutated(base: &'static [&'static str]) -> impl Strategy<Value = Vec<u8>> {
+    (select(base), proptest::collection::vec(mutation(), 1..5)).prop_map(|(text, edits)| {
+        let mut bytes = text.as_bytes().to_vec();
+        for m in &edits {
+            apply(&mut bytes, m);
+        }
+        bytes
+    })
+}
+
+/// Random bytes: raw, or drawn from the alphabet of TOML and CSV files.
+fn random_bytes() -> impl Strategy<Value = Vec<u8>> {
+    prop_oneof![
+        proptest::collection::vec(any::<u8>(), 0..512),
+        proptest::collection::vec(
+            select(&b"[]=\"\n ,.0123456789eE-+#_abcdfiklnoprstuvwxyXYZ"[..]),
+            0..512
+        ),
+    ]
+}
+
+/// The 1-based line `line` of `text` exists and `column` (1-based, characters) is at most
+/// one past its end.
+fn position_exists(text: &str, line: usize, column: usize) -> bool {
+    let Some(l) = text.split('\n').nth(line.wrapping_sub(1)) else {
+        return false;
+    };
+    column >= 1 && column <= l.chars().count() + 1
+}
+
+/// The scenario reader on `text`: an accepted scenario is sane; a refused one names the
+/// file, and its line and column exist.
+fn check_scenario(text: &str) -> Result<(), TestCaseError> {
+    let started = Instant::now();
+    let result = Scenario::from_toml(text, "fuzz.toml");
+    prop_assert!(started.elapsed() < SLOW, "slow: {:?}", started.elapsed());
+    match result {
+        Ok(s) => {
+            prop_assert!(s.period.is_finite() && s.period > 0.0 && s.steps >= 1);
+            prop_assert!(s.landmarks().len() >= 2);
+            prop_assert!(
+                s.landmarks()
+                    .iter()
+                    .all(|p| p.coords.iter().all(|c| c.is_finite()))
+            );
+        }
+        Err(e) => {
+            let message = e.to_string();
+            prop_assert!(message.starts_with("fuzz.toml"), "{}", message);
+            match e {
+                SimError::Scenario {
+                    file,
+                    line,
+                    column,
+                    message: what,
+                    ..
+                } => {
+                    prop_assert_eq!(file, "fuzz.toml");
+                    prop_assert!(!what.trim().is_empty(), "empty message: {}", message);
+                    if let Some(line) = line {
+                        prop_assert!(
+                            position_exists(text, line, column.unwrap_or(1)),
+                            "no such position: {}",
+                            message
+                        );
+                    }
+                }
+                other => prop_assert!(false, "not a scenario error: {:?}", other),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The setup reader on `text`: a refused setup names the file, a key, and a line and
+/// column that exist; an accepted one is replayed over a log of its robot kind.
+fn check_setup(text: &str) -> Result<(), TestCaseError> {
+    let started = Instant::now();
+    let result = ReplaySetup::from_toml_str(text, "setup.toml");
+    prop_assert!(started.elapsed() < SLOW, "slow: {:?}", started.elapsed());
+    match result {
+        Ok(setup) => {
+            let log = match setup.robot.kind {
+                "superscout" => LOG,
+                "camera" => CAMERA_LOG,
+                _ => return Ok(()),
+            };
+            check_replay(&setup, log.as_bytes())?;
+        }
+        Err(e) => {
+            let message = e.to_string();
+            match e {
+                ReplayError::Setup {
+                    file,
+                    line,
+                    column,
+                    key,
+                    message: what,
+                } => {
+                    prop_assert_eq!(file, "setup.toml");
+                    prop_assert!(!key.is_empty() && !what.trim().is_empty(), "{}", message);
+                    prop_assert!(
+                        position_exists(text, line, column),
+                        "no such position: {}",
+                        message
+                    );
+                }
+                other => prop_assert!(false, "not a setup error: {:?}", other),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The streaming replay of `log` with `setup`: an accepted log gives one well-formed CSV
+/// row of finite numbers per log row; a refused one names the file, a line that exists
+/// and, for a cell, a column that exists.
+fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
+    let started = Instant::now();
+    let mut out = Vec::new();
+    let result = replay::replay(
+        setup,
+        &ReplayOverrides::default(),
+        log,
+        "log.csv",
+        &mut out,
+        "est.csv",
+    );
+    prop_assert!(
+        started.elapsed() < SLOW,
+        "slow: {:?} on {:?}",
+        started.elapsed(),
+        String::from_utf8_lossy(log)
+    );
+    let log_lines = log.split(|&b| b == b'\n').count() as u64;
+    let max_cells = log
+        .split(|&b| b == b'\n')
+        .map(|l| l.split(|&b| b == b',').count())
+        .max()
+        .unwrap_or(1);
+    match result {
+        Ok(summary) => {
+            let text = String::from_utf8(out).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let mut rows = text.lines();
+            let header: Vec<&str> = rows.next().unwrap_or("").split(',').collect();
+            let n = summary.points;
+            prop_assert_eq!(header.len(), 3 * n + 2);
+            prop_assert_eq!(header[0], "t");
+            prop_assert_eq!(header[3 * n + 1], "measured");
+            let mut count = 0;
+            for row in rows {
+                let cells: Vec<&str> = row.split(',').collect();
+                prop_assert_eq!(cells.len(), 3 * n + 2, "row {:?}", row);
+                for cell in &cells[..3 * n + 1] {
+                    let v: f64 = cell
+                        .parse()
+                        .map_err(|_| TestCaseError::fail(format!("cell {cell:?}")))?;
+                    prop_assert!(v.is_finite(), "cell {:?}", cell);
+                }
+                prop_assert!(matches!(cells[3 * n + 1], "0" | "1"));
+                count += 1;
+            }
+            prop_assert_eq!(count, summary.rows);
+        }
+        Err(e) => {
+            let message = e.to_string();
+            prop_assert!(
+                message.contains("log.csv") || message.contains(&setup.file),
+                "{}",
+                message
+            );
+            match e {
+                ReplayError::Log {
+                    file,
+                    line,
+                    column,
+                    problem,
+                } => {
+                    prop_assert_eq!(file, "log.csv");
+                    prop_assert!(!problem.to_string().trim().is_empty(), "{}", message);
+                    prop_assert!(line >= 1 && line <= log_lines + 1, "{}", message);
+                    if let Some(c) = column {
+                        prop_assert!(c.index >= 1 && c.index <= max_cells, "{}", message);
+                    }
+                }
+                ReplayError::Estimator {
+                    line, inputs_line, ..
+                } => {
+                    prop_assert!(inputs_line < line && line <= log_lines, "{}", message);
+                }
+                ReplayError::Scheme { .. } | ReplayError::Setup { .. } => {}
+                other => prop_assert!(false, "unexpected error: {:?}", other),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The bundled scenarios' texts.
+fn scenarios() -> &'static [&'static str] {
+    static TEXTS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+    TEXTS.get_or_init(|| BUNDLED.iter().map(|(_, t)| *t).collect())
+}
+
+fn superscout_setup() -> ReplaySetup {
+    ReplaySetup::from_toml_str(SETUP, "setup.toml").unwrap()
+}
+
+fn camera_setup() -> ReplaySetup {
+    ReplaySetup::from_toml_str(CAMERA_SETUP, "setup.toml").unwrap()
+}
+
+/// A cell of a near-valid row: mostly a number in `valid`, sometimes empty or hostile.
+fn cell(valid: std::ops::Range<f64>, weight: u32) -> impl Strategy<Value = String> {
+    prop_oneof![
+        weight => valid.prop_map(|v| v.to_string()),
+        1 => Just(String::new()),
+        1 => select(&HOSTILE[..]).prop_map(String::from),
+    ]
+}
+
+/// What a row shows of one point: all of it, the image only, the depth only, nothing, or a
+/// half-measured or hostile cell.
+fn point_cells(first_row: bool) -> impl Strategy<Value = Vec<String>> {
+    let valid = (-300.0..300.0f64, -220.0..220.0f64, 0.5..10.0f64)
+        .prop_map(|(x, y, z)| vec![x.to_string(), y.to_string(), z.to_string()]);
+    let w = if first_row { 40 } else { 3 };
+    prop_oneof![
+        w => valid.clone(),
+        3 => valid.clone().prop_map(|mut c| { c[2].clear(); c }),
+        1 => valid.clone().prop_map(|mut c| { c[0].clear(); c[1].clear(); c }),
+        3 => Just(vec![String::new(); 3]),
+        1 => (valid, 0..3usize, select(&HOSTILE[..])).prop_map(|(mut c, i, h)| { c[i] = h.into(); c }),
+    ]
+}
+
+/// A near-valid Super-Scout log of 1 to 12 rows: `t` mostly increasing, inputs and pan in
+/// range, points shown or not; sometimes a stray header column (a huge point index, a
+/// leading zero, another robot's column, a duplicate), a short or long row.
+fn near_valid_log() -> impl Strategy<Value = Vec<u8>> {
+    const STRAY: [&str; 10] = [
+        "X99999999999999",
+        "Z18446744073709551617",
+        "Y7",
+        "X0",
+        "X01",
+        "x1",
+        "pan",
+        "vx",
+        "",
+        " t ",
+    ];
+    let row = |first: bool| {
+        (
+            prop_oneof![8 => 0.001..1.0f64, 1 => Just(0.0), 1 => -1.0..0.0f64, 1 => Just(1e300)],
+            proptest::collection::vec(cell(-1.0..1.0, 20), 4),
+            proptest::collection::vec(point_cells(first), 6),
+            prop_oneof![20 => Just(0i8), 1 => Just(-1), 1 => Just(1)],
+        )
+    };
+    (
+        proptest::option::weighted(0.15, (select(&STRAY[..]), any::<Index>())),
+        row(true),
+        proptest::collection::vec(row(false), 0..12),
+    )
+        .prop_map(|(stray, first, rest)| {
+            let mut header: Vec<String> = LOG
+                .lines()
+                .next()
+                .unwrap()
+                .split(',')
+                .map(String::from)
+                .collect();
+            let extra = stray.map(|(name, at)| {
+                let j = at.index(header.len() + 1);
+                header.insert(j, name.to_string());
+                j
+            });
+            let mut text = header.join(",");
+            text.push('\n');
+            let mut t = 0.0;
+            for (r, (dt, inputs, points, ragged)) in std::iter::once(first).chain(rest).enumerate()
+            {
+                if r > 0 {
+                    t += dt;
+                }
+                let mut cells = vec![t.to_string()];
+                cells.extend(inputs);
+                cells.extend(points.into_iter().flatten());
+                if let Some(j) = extra {
+                    cells.insert(j, "0.5".into());
+                }
+                match ragged {
+                    -1 => {
+                        cells.pop();
+                    }
+                    1 => cells.push("1".into()),
+                    _ => {}
+                }
+                text.push_str(&cells.join(","));
+                text.push('\n');
+            }
+            text.into_bytes()
+        })
+}
+
+proptest! {
+    #![proptest_config(support::config(cases(3000)))]
+
+    fn scenario_random_bytes_cases(bytes in random_bytes()) {
+        case();
+        check_scenario(&String::from_utf8_lossy(&bytes))?;
+    }
+
+    fn scenario_mutations_cases(bytes in mutated(scenarios())) {
+        case();
+        check_scenario(&String::from_utf8_lossy(&bytes))?;
+    }
+
+    fn setup_mutations_cases(bytes in mutated(&[SETUP, CAMERA_SETUP])) {
+        case();
+        check_setup(&String::from_utf8_lossy(&bytes))?;
+    }
+
+    fn setup_random_bytes_cases(bytes in random_bytes()) {
+        case();
+        check_setup(&String::from_utf8_lossy(&bytes))?;
+    }
+
+    fn log_mutations_cases(bytes in mutated(&[LOG]), camera in any::<bool>()) {
+        case();
+        // The camera setup reads the Super-Scout log as a log of another kind.
+        let setup = if camera { camera_setup() } else { superscout_setup() };
+        check_replay(&setup, &bytes)?;
+    }
+
+    fn log_random_bytes_cases(bytes in random_bytes()) {
+        case();
+        check_replay(&superscout_setup(), &bytes)?;
+    }
+
+    fn near_valid_log_cases(bytes in near_valid_log()) {
+        case();
+        check_replay(&superscout_setup(), &bytes)?;
+    }
+}
+
+proptest! {
+    // The camera setup's BDF4 is the slowest scheme on hostile rows (see `SLOW`).
+    #![proptest_config(support::config(cases(1500)))]
+
+    fn camera_log_mutations_cases(bytes in mutated(&[CAMERA_LOG])) {
+        case();
+        check_replay(&camera_setup(), &bytes)?;
+    }
+}
+
+/// Cases per target: fewer in debug builds (the whole module stays near 10 s there).
+const fn cases(release: u32) -> u32 {
+    if cfg!(debug_assertions) {
+        release / 3
+    } else {
+        release
+    }
+}
+
+#[test]
+fn scenario_reader_survives_random_bytes() {
+    counted("fuzz scenario (random bytes)", scenario_random_bytes_cases);
+}
+
+#[test]
+fn scenario_reader_survives_mutated_scenarios() {
+    counted(
+        "fuzz scenario (mutated bundled files)",
+        scenario_mutations_cases,
+    );
+}
+
+#[test]
+fn setup_reader_survives_mutated_setups() {
+    counted("fuzz replay setup (mutated files)", setup_mutations_cases);
+}
+
+#[test]
+fn setup_reader_survives_random_bytes() {
+    counted("fuzz replay setup (random bytes)", setup_random_bytes_cases);
+}
+
+#[test]
+fn replay_survives_mutated_logs() {
+    counted("fuzz replay log (mutated example log)", log_mutations_cases);
+}
+
+#[test]
+fn replay_survives_mutated_camera_logs() {
+    counted(
+        "fuzz replay log (mutated camera log)",
+        camera_log_mutations_cases,
+    );
+}
+
+#[test]
+fn replay_survives_random_bytes() {
+    counted("fuzz replay log (random bytes)", log_random_bytes_cases);
+}
+
+#[test]
+fn replay_survives_near_valid_logs() {
+    counted("fuzz replay log (near-valid rows)", near_valid_log_cases);
+}
+
+/// The fuzzer's inputs are what they claim: the unmutated files are accepted, and the
+/// mutations change them.
+#[test]
+fn the_fuzzer_starts_from_valid_files() {
+    for text in scenarios() {
+        check_scenario(text).unwrap();
+        assert!(Scenario::from_toml(text, "fuzz.toml").is_ok());
+    }
+    let mut out = Vec::new();
+    for (setup, log) in [(superscout_setup(), LOG), (camera_setup(), CAMERA_LOG)] {
+        let summary = replay::replay(
+            &setup,
+            &ReplayOverrides::default(),
+            log.as_bytes(),
+            "log.csv",
+            &mut out,
+            "est.csv",
+        )
+        .unwrap();
+        assert_eq!(summary.rows as usize, log.lines().count() - 1);
+    }
+    let numbers = runs(
+        LOG.as_bytes(),
+        |b| b.is_ascii_digit() || b".eE+-".contains(&b),
+        |r| r.iter().any(u8::is_ascii_digit),
+    );
+    assert_eq!(
+        &LOG[numbers[0].0..numbers[0].1],
+        "1",
+        "the first number is in `X1`"
+    );
+    assert!(numbers.len() > 100, "{} numbers", numbers.len());
+}

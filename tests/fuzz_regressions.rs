@@ -1,0 +1,101 @@
+//! Inputs the fuzzer (`tests/fuzz.rs`) found that crashed, hung or misreported, minimized,
+//! each named after what it guards.
+
+use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+
+const SETUP: &str = "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\nsubsteps = 4\n";
+
+fn replay_log(
+    setup: &ReplaySetup,
+    log: &str,
+    overrides: &ReplayOverrides,
+) -> Result<String, ReplayError> {
+    let mut out = Vec::new();
+    replay::replay(
+        setup,
+        overrides,
+        log.as_bytes(),
+        "log.csv",
+        &mut out,
+        "est.csv",
+    )?;
+    Ok(String::from_utf8(out).unwrap())
+}
+
+/// A point column with a huge index (`X99999999999999`) used to size a buffer by the index
+/// and abort the process (a 2.4 PB allocation); it is now the first missing point column.
+#[test]
+fn a_huge_point_index_in_the_header_is_a_missing_column() {
+    let setup = ReplaySetup::from_toml_str(SETUP, "setup.toml").unwrap();
+    let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X99999999999999\n0,0,0,0,0,0,0,1,1,1,1\n";
+    let e = replay_log(&setup, log, &ReplayOverrides::default()).unwrap_err();
+    match &e {
+        ReplayError::Log {
+            file,
+            line: 1,
+            column: None,
+            problem,
+        } => {
+            assert_eq!(file, "log.csv");
+            assert_eq!(**problem, LogProblem::MissingColumn("X2".into()), "{e}");
+        }
+        other => panic!("{other}"),
+    }
+    assert_eq!(e.to_string(), "log.csv: line 1: missing column `X2`");
+    // The same within the usual range still names the first gap.
+    let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X3,Y3,Z3\n0,0,0,0,0,0,0,1,1,1,1,1,1\n";
+    let e = replay_log(&setup, log, &ReplayOverrides::default()).unwrap_err();
+    assert_eq!(e.to_string(), "log.csv: line 1: missing column `X2`");
+}
+
+/// A huge `substeps` (accepted as a `usize`) made every log row take ~4e9 sub-steps: the
+/// replay never finished. The setup and `--substeps` now stop at 10000, like a scenario.
+#[test]
+fn a_huge_substep_count_is_refused_not_run() {
+    let text = SETUP.replace("substeps = 4", "substeps = 4294967296");
+    let e = ReplaySetup::from_toml_str(&text, "setup.toml").unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "setup.toml:7:12: key `estimator.substeps`: 4294967296 is too many: at most 10000 sub-steps per row"
+    );
+    let text = SETUP.replace("substeps = 4", "substeps = 10000");
+    assert_eq!(
+        ReplaySetup::from_toml_str(&text, "setup.toml")
+            .unwrap()
+            .substeps,
+        10_000
+    );
+    let setup = ReplaySetup::from_toml_str(SETUP, "setup.toml").unwrap();
+    let overrides = ReplayOverrides {
+        scheme: None,
+        substeps: Some(10_001),
+    };
+    let e = replay_log(
+        &setup,
+        "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n0,0,0,0,0,0,0,1,1,1\n",
+        &overrides,
+    )
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "--substeps: must be at most 10000, got 10001"
+    );
+}
+
+/// A setup line without a key (`= 1`) was reported as key `` (an empty name); it now
+/// names the enclosing table, or the top level.
+#[test]
+fn a_line_without_a_key_is_not_an_empty_key() {
+    let e = ReplaySetup::from_toml_str("= 1\n", "setup.toml").unwrap_err();
+    let message = e.to_string();
+    assert!(
+        message.starts_with("setup.toml:1:1: key `(top level)`: "),
+        "{message}"
+    );
+    let e = ReplaySetup::from_toml_str("[camera]\n= 800.0\n", "setup.toml").unwrap_err();
+    let message = e.to_string();
+    assert!(
+        message.starts_with("setup.toml:2:1: key `camera`: "),
+        "{message}"
+    );
+}
