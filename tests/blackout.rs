@@ -156,3 +156,22 @@ fn the_command_prints_the_table_and_writes_the_csv_and_the_plot() {
     assert!(svg.contains("<svg") && svg.contains("blackout length (s)"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// README.md's "How long a blackout can last" tables are the command's output on the
+/// default lengths.
+#[test]
+fn the_readme_blackout_tables_are_the_commands_output() {
+    let mut out = Vec::new();
+    vislink_cli::run(&["blackout".to_string()], &mut out).unwrap();
+    let printed = String::from_utf8(out).unwrap();
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let rows: Vec<&str> = printed.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows.len(), 2 * (2 + schemes::NAMES.len()));
+    for row in rows {
+        assert!(
+            readme.contains(row),
+            "README.md lacks the row `{row}` of `vislink blackout`; paste the command's tables"
+        );
+    }
+}

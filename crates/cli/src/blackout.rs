@@ -207,6 +207,9 @@ fn plot(study: &BlackoutStudy, path: &Path) -> Result<(), Box<dyn std::error::Er
     chart
         .configure_mesh()
         .x_desc("blackout length (s)")
+        .x_labels(8)
+        .max_light_lines(2)
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .y_desc("max ‖s − s̃‖ (px)")
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()?;
