@@ -19,7 +19,7 @@ use proptest::prelude::*;
 use proptest::sample::{Index, select};
 use std::time::{Duration, Instant};
 use vislink::sim::SimError;
-use vislink::sim::replay::{self, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use vislink::sim::scenario::{BUNDLED, Scenario};
 
 /// The bundled replay example (a Super-Scout, 6 points).
@@ -396,8 +396,34 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                     prop_assert_eq!(file, "log.csv");
                     prop_assert!(!problem.to_string().trim().is_empty(), "{}", message);
                     prop_assert!(line >= 1 && line <= log_lines + 1, "{}", message);
+                    // A problem in one cell or header name names its column.
+                    let in_a_cell = matches!(
+                        *problem,
+                        LogProblem::EmptyCell
+                            | LogProblem::NotANumber(_)
+                            | LogProblem::NonFinite(_)
+                            | LogProblem::BehindCamera(_)
+                            | LogProblem::HalfMeasured { .. }
+                            | LogProblem::DuplicateColumn { .. }
+                            | LogProblem::UnknownColumn { .. }
+                            | LogProblem::WrongRobotKind { .. }
+                            | LogProblem::TimeNotIncreasing { .. }
+                    );
+                    prop_assert!(!in_a_cell || column.is_some(), "no column: {}", message);
                     if let Some(c) = column {
                         prop_assert!(c.index >= 1 && c.index <= max_cells, "{}", message);
+                        // It is the header's name of that column (for an unquoted header).
+                        let header = log
+                            .split(|&b| b == b'\n')
+                            .find(|l| !l.is_empty())
+                            .unwrap_or_default();
+                        if !header.contains(&b'"')
+                            && !header.contains(&b'\r')
+                            && let Ok(header) = std::str::from_utf8(header)
+                            && let Some(name) = header.split(',').nth(c.index - 1)
+                        {
+                            prop_assert_eq!(name.trim(), c.name.as_str(), "{}", message);
+                        }
                     }
                 }
                 ReplayError::Estimator {
