@@ -99,3 +99,51 @@ fn a_line_without_a_key_is_not_an_empty_key() {
         "{message}"
     );
 }
+
+/// The CSV reader skips empty lines but reports a record at the line where it started
+/// looking for it: a log starting with empty lines had its header's problems reported at
+/// line 1, and a row after empty lines at the first empty one (minimized input: `"\n."`).
+/// Rows are now reported at their own line, with LF or CRLF line endings (lines are
+/// counted by `\n`, as the CSV reader does).
+#[test]
+fn rows_after_empty_lines_are_reported_at_their_own_line() {
+    let setup = ReplaySetup::from_toml_str(SETUP, "setup.toml").unwrap();
+    let fails = |log: &str| {
+        replay_log(&setup, log, &ReplayOverrides::default())
+            .unwrap_err()
+            .to_string()
+    };
+    let e = fails("\n.");
+    assert!(
+        e.starts_with("log.csv: line 2, column 1 `.`: unknown column"),
+        "{e}"
+    );
+    let e = fails("\n\nt,vx,vy,vz,wx,wy,wz,X1,Y1\n");
+    assert_eq!(e, "log.csv: line 3: missing column `Z1`");
+    let e = fails("\nt,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n");
+    assert_eq!(e, "log.csv: line 3: the log has a header but no row");
+    let header = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1";
+    let good = "0,0,0,0.1,0,0,0,1,1,1";
+    let bad = "0.5,0,0,0.1,0,0,0,x,1,1";
+    let not_a_number = "column 8 `X1`: `x` is not a number";
+    for (log, line) in [
+        (format!("{header}\n{good}\n\n\n{bad}\n"), 5),
+        (format!("{header}\r\n{good}\r\n\r\n{bad}\r\n"), 4),
+        (format!("{header}\n{good}\n{bad}"), 3),
+        (format!("\n\n{header}\n{good}\n{bad}\n\n"), 5),
+    ] {
+        assert_eq!(
+            fails(&log),
+            format!("log.csv: line {line}, {not_a_number}"),
+            "{log:?}"
+        );
+    }
+    // A row with the wrong number of cells, after an empty line.
+    let e = fails(&format!("{header}\n{good}\n\n0.5,0\n"));
+    assert!(e.starts_with("log.csv: line 4: the row has 2 cells"), "{e}");
+    // A quoted cell holding a newline: the row is reported at the line where it starts.
+    let e = fails(&format!(
+        "{header}\n{good}\n0.5,0,0,0.1,0,0,0,\"x\ny\",1,1\n"
+    ));
+    assert!(e.starts_with("log.csv: line 3, column 8 `X1`"), "{e}");
+}

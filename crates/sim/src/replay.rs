@@ -87,7 +87,7 @@ pub use robot::ReplayRobot;
 pub use setup::ReplaySetup;
 
 use crate::schemes;
-use log::{Layout, Row, write_number};
+use log::{Layout, Recent, Row, embedded_newlines, record_line, write_number};
 use setup::Origin;
 use std::fs::File;
 use std::io::{BufWriter, Read, Write};
@@ -201,9 +201,8 @@ fn temporary_path(out: &Path) -> PathBuf {
     folder.join(format!(".{name}.tmp-{}", std::process::id()))
 }
 
-/// Places a csv error in the log.
-fn csv_error(file: &str, e: &csv::Error) -> ReplayError {
-    let line = e.position().map_or(0, csv::Position::line);
+/// Places a csv error in the log, at `line` (where the faulty row ends).
+fn csv_error(file: &str, e: &csv::Error, line: u64) -> ReplayError {
     let problem = match e.kind() {
         csv::ErrorKind::UnequalLengths {
             expected_len, len, ..
@@ -284,12 +283,17 @@ pub fn replay<R: Read, W: Write>(
         column,
         problem: Box::new(problem),
     };
-    let mut reader = csv::ReaderBuilder::new().has_headers(true).from_reader(log);
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .buffer_capacity(log::CSV_BUFFER)
+        .from_reader(Recent::new(log));
     let header = reader
         .headers()
-        .map_err(|e| csv_error(log_name, &e))?
-        .clone();
-    let layout = Layout::new(&header, &setup.robot).map_err(|p| log_error(1, p))?;
+        .cloned()
+        .map_err(|e| csv_error(log_name, &e, record_line(&reader, 0)))?;
+    // The header is the first non-empty line (empty lines before it are skipped).
+    let header_line = record_line(&reader, embedded_newlines(&header));
+    let layout = Layout::new(&header, &setup.robot).map_err(|p| log_error(header_line, p))?;
     let points = layout.points();
 
     let robot = &setup.robot;
@@ -344,9 +348,9 @@ pub fn replay<R: Read, W: Write>(
     let mut previous_line = 0;
     while reader
         .read_record(&mut record)
-        .map_err(|e| csv_error(log_name, &e))?
+        .map_err(|e| csv_error(log_name, &e, record_line(&reader, 0)))?
     {
-        let line = record.position().map_or(0, csv::Position::line);
+        let line = record_line(&reader, embedded_newlines(&record));
         row.read(&record, &layout).map_err(|p| log_error(line, p))?;
         let refused = |e| log_error(line, (None, LogProblem::Refused(e)));
         if summary.rows == 0 {
@@ -428,7 +432,7 @@ pub fn replay<R: Read, W: Write>(
             .map_err(output_error)?;
     }
     if summary.rows == 0 {
-        return Err(log_error(2, (None, LogProblem::NoRows)));
+        return Err(log_error(header_line + 1, (None, LogProblem::NoRows)));
     }
     writer.flush().map_err(|e| ReplayError::Output {
         file: out_name.into(),

@@ -392,3 +392,71 @@ impl<W: Write> LogWriter<W> {
         })
     }
 }
+
+/// The CSV reader's buffer, bytes (set explicitly: [`Recent`] must hold more than it).
+pub(crate) const CSV_BUFFER: usize = 8 * 1024;
+
+/// The log's bytes as the CSV reader reads them, remembering the last bytes delivered (a
+/// fixed window, larger than the reader's buffer) so that the byte where a record ended
+/// can be looked at: the CSV reader reports a record at the line where it *started
+/// looking* for it, before the empty lines it skips, so the line of a record is found
+/// from where it ended ([`record_line`]).
+pub(crate) struct Recent<R> {
+    inner: R,
+    window: Vec<u8>,
+    delivered: u64,
+}
+
+impl<R> Recent<R> {
+    pub(crate) fn new(inner: R) -> Self {
+        Recent {
+            inner,
+            window: vec![0; 2 * CSV_BUFFER],
+            delivered: 0,
+        }
+    }
+
+    /// The byte at `offset` of the input, if it is still in the window.
+    fn byte_at(&self, offset: u64) -> Option<u8> {
+        let w = self.window.len() as u64;
+        (offset < self.delivered && self.delivered - offset <= w)
+            .then(|| self.window[(offset % w) as usize])
+    }
+}
+
+impl<R: std::io::Read> std::io::Read for Recent<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        let w = self.window.len();
+        let mut rest = &buf[..n];
+        while !rest.is_empty() {
+            let at = (self.delivered % w as u64) as usize;
+            let take = rest.len().min(w - at);
+            self.window[at..at + take].copy_from_slice(&rest[..take]);
+            self.delivered += take as u64;
+            rest = &rest[take..];
+        }
+        Ok(n)
+    }
+}
+
+/// The 1-based line where the record just read by `reader` starts (`embedded`: the
+/// newlines inside its quoted cells): the line where it ends, from the reader's position
+/// after it — one less if its terminator `\n` was consumed (a `\r` or the end of the input
+/// leaves the line count on the record's last line).
+pub(crate) fn record_line<R: std::io::Read>(reader: &csv::Reader<Recent<R>>, embedded: u64) -> u64 {
+    let end = reader.position();
+    let mut line = end.line();
+    if end.byte() > 0 && reader.get_ref().byte_at(end.byte() - 1) == Some(b'\n') {
+        line -= 1;
+    }
+    line.saturating_sub(embedded).max(1)
+}
+
+/// The newlines inside the cells of `record` (quoted cells may hold some).
+pub(crate) fn embedded_newlines(record: &csv::StringRecord) -> u64 {
+    record
+        .iter()
+        .map(|cell| cell.bytes().filter(|&b| b == b'\n').count() as u64)
+        .sum()
+}
