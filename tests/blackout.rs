@@ -99,14 +99,14 @@ fn a_study_without_lengths_or_failure_is_refused() {
     let paper = Scenario::bundled("paper").unwrap();
     for lengths in [&[][..], &[-1.0], &[f64::NAN], &[0.01]] {
         match blackout::study(&paper, lengths, &["rk4"]) {
-            Err(SimError::InvalidStudy(m)) => assert!(!m.is_empty()),
+            Err(SimError::InvalidBlackout(m)) => assert!(!m.is_empty()),
             other => panic!("{lengths:?}: {other:?}"),
         }
     }
     let mut never = paper.clone();
     never.failure = FailureSchedule::Never;
     match blackout::study(&never, &[1.0], &["rk4"]) {
-        Err(SimError::InvalidStudy(m)) => assert!(m.contains("never fails"), "{m}"),
+        Err(SimError::InvalidBlackout(m)) => assert!(m.contains("never fails"), "{m}"),
         other => panic!("{other:?}"),
     }
     assert!(matches!(

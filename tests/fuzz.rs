@@ -410,6 +410,20 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                             | LogProblem::TimeNotIncreasing { .. }
                     );
                     prop_assert!(!in_a_cell || column.is_some(), "no column: {}", message);
+                    // The line reported holds the cell that is not a number.
+                    if let LogProblem::NotANumber(cell) = &*problem
+                        && !cell.contains(['\n', '"'])
+                    {
+                        let text = String::from_utf8_lossy(log);
+                        let held = text.split('\n').nth(line as usize - 1);
+                        prop_assert!(
+                            held.is_some_and(|l| l.contains(cell.as_str())),
+                            "line {} is {:?}: {}",
+                            line,
+                            held,
+                            message
+                        );
+                    }
                     if let Some(c) = column {
                         prop_assert!(c.index >= 1 && c.index <= max_cells, "{}", message);
                         // It is the header's name of that column (for an unquoted header).

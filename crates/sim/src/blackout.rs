@@ -106,7 +106,7 @@ pub fn sway(tau: f64) -> [f64; 3] {
 /// number of control periods) and the schemes `names`.
 ///
 /// # Errors
-/// [`SimError::InvalidStudy`] for no length, a length that is not finite or shorter than
+/// [`SimError::InvalidBlackout`] for no length, a length that is not finite or shorter than
 /// a period, a scenario whose camera never fails (no failure instant to start from) or
 /// fails at step 0; an unknown scheme; a reference run that cannot start.
 pub fn study(
@@ -116,13 +116,13 @@ pub fn study(
 ) -> Result<BlackoutStudy, SimError> {
     let period = scenario.period;
     if lengths.is_empty() {
-        return Err(SimError::InvalidStudy("no blackout length".into()));
+        return Err(SimError::InvalidBlackout("no blackout length".into()));
     }
     if let Some(l) = lengths
         .iter()
         .find(|l| !l.is_finite() || **l < period || **l / period > 1e6)
     {
-        return Err(SimError::InvalidStudy(format!(
+        return Err(SimError::InvalidBlackout(format!(
             "blackout length {l} s: it must be at least one control period ({period} s) and at most 1e6 periods"
         )));
     }
@@ -133,13 +133,13 @@ pub fn study(
     let total = steps_of(lengths[lengths.len() - 1]);
 
     let failure = scenario.failure.first_loss(scenario.steps).ok_or_else(|| {
-        SimError::InvalidStudy(format!(
+        SimError::InvalidBlackout(format!(
             "scenario `{}`: the camera never fails, so there is no blackout to start from",
             scenario.name
         ))
     })?;
     if failure == 0 {
-        return Err(SimError::InvalidStudy(
+        return Err(SimError::InvalidBlackout(
             "the image is lost at step 0: no last image to start from".into(),
         ));
     }
@@ -159,13 +159,13 @@ pub fn study(
         Some(varpi),
     ] = columns
     else {
-        return Err(SimError::InvalidStudy(
+        return Err(SimError::InvalidBlackout(
             "the reference trace lacks its configuration or input columns".into(),
         ));
     };
     let rows: Vec<&[f64]> = trace.rows().collect();
     let Some(start_row) = rows.get(first) else {
-        return Err(SimError::InvalidStudy(format!(
+        return Err(SimError::InvalidBlackout(format!(
             "the reference run stopped before step {first}"
         )));
     };

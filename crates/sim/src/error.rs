@@ -34,6 +34,10 @@ pub enum SimError {
     /// A convergence study was given fewer than two sub-step counts, or a zero.
     #[error("invalid convergence study: {0}")]
     InvalidStudy(String),
+    /// A blackout study was given no length, a length shorter than a control period or not
+    /// finite, or a scenario without a failure to start from.
+    #[error("invalid blackout study: {0}")]
+    InvalidBlackout(String),
     /// A landmark target is geometrically invalid (e.g. an ellipse facing straight up).
     #[error("invalid target: {0}")]
     InvalidTarget(String),
