@@ -12,7 +12,10 @@
 //! Properties: no panic, no hang (every input is at most a few tens of kB; each case is
 //! timed), every error names its file (and, where the reader promises it, a line and column
 //! that exist in the input), and an accepted replay writes well-formed CSV of finite
-//! numbers. Each target prints its number of cases (`-- --nocapture`).
+//! numbers. Each target prints its number of cases (`-- --nocapture`); a deeper run:
+//! `VISLINK_FUZZ_CASES=15000 cargo test --test integration fuzz -- --nocapture` (passes,
+//! 120 000 cases in about a minute in debug). What the fuzzer found is kept, minimized, in
+//! `tests/fuzz_regressions.rs`.
 
 use crate::support::{self, case, counted};
 use proptest::prelude::*;
@@ -92,7 +95,15 @@ enum Mutation {
     Cell(Index, &'static str),
     /// Inserts a line of that many copies of a byte.
     LongLine(Index, usize, u8),
+    /// Inserts a piece of text: multi-byte characters, controls, TOML and CSV syntax.
+    Text(Index, &'static str),
 }
+
+/// What [`Mutation::Text`] inserts.
+const TEXT: [&str; 16] = [
+    "é", "€", "😀", "\u{feff}", "\0", "\r", "\t", "\r\n", "[[", "]]", "[", "=", "\"", "'''",
+    "\"\"\"", ".",
+];
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     let index = any::<Index>;
@@ -108,6 +119,7 @@ fn mutation() -> impl Strategy<Value = Mutation> {
         2 => (index(), select(&HOSTILE[..])).prop_map(|(i, s)| Mutation::Cell(i, s)),
         1 => (index(), 1..20_000usize, select(&b"a1,=[\"# 9"[..]))
             .prop_map(|(i, n, b)| Mutation::LongLine(i, n, b)),
+        2 => (index(), select(&TEXT[..])).prop_map(|(i, t)| Mutation::Text(i, t)),
     ]
 }
 
@@ -209,6 +221,10 @@ fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
             let mut line = vec![*b; *n];
             line.push(b'\n');
             splice(bytes, (s, s), &line);
+        }
+        Mutation::Text(i, text) => {
+            let at = at(i, len + 1);
+            splice(bytes, (at, at), text.as_bytes());
         }
         _ => {}
     }
@@ -434,6 +450,8 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                         if !header.contains(&b'"')
                             && !header.contains(&b'\r')
                             && let Ok(header) = std::str::from_utf8(header)
+                            // (The CSV reader drops the file's byte-order mark.)
+                            && let header = header.strip_prefix('\u{feff}').unwrap_or(header)
                             && let Some(name) = header.split(',').nth(c.index - 1)
                         {
                             prop_assert_eq!(name.trim(), c.name.as_str(), "{}", message);
@@ -612,12 +630,16 @@ proptest! {
     }
 }
 
-/// Cases per target: fewer in debug builds (the whole module stays near 10 s there).
-const fn cases(release: u32) -> u32 {
-    if cfg!(debug_assertions) {
-        release / 3
-    } else {
-        release
+/// Cases per target: fewer in debug builds (the whole module stays near 10 s there);
+/// `VISLINK_FUZZ_CASES=N` runs `N` per target instead (a deeper run, e.g. with `--release`).
+fn cases(release: u32) -> u32 {
+    match std::env::var("VISLINK_FUZZ_CASES")
+        .ok()
+        .and_then(|n| n.parse().ok())
+    {
+        Some(n) => n,
+        None if cfg!(debug_assertions) => release / 3,
+        None => release,
     }
 }
 

@@ -98,6 +98,10 @@ fn a_line_without_a_key_is_not_an_empty_key() {
         message.starts_with("setup.toml:2:1: key `camera`: "),
         "{message}"
     );
+    // Below a header without a name (found by a deeper run, VISLINK_FUZZ_CASES=15000).
+    let e = ReplaySetup::from_toml_str("[robot]\n[\n==\n", "setup.toml").unwrap_err();
+    let message = e.to_string();
+    assert!(!message.contains("key ``"), "{message}");
 }
 
 /// The CSV reader skips empty lines but reports a record at the line where it started

@@ -102,7 +102,8 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
         .rev()
         .map(str::trim)
         .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+        .filter(|t| !t.is_empty());
     let key = key.trim();
     if key.is_empty() {
         // `= 1`: no key is written on the line; name its table, if any.
