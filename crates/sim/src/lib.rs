@@ -16,11 +16,13 @@
 //!   eq. 25), input saturations.
 //! - [`scenario`]: TOML scenario files, validated, with errors naming file, key and line.
 //! - [`simulate`]: the closed loop, per scheme or baseline, with its [`metrics`].
+//! - [`blackout`]: reconstruction error against the length of the image loss, per scheme.
 //! - [`reconstruct`]: an ellipse or moment feature reconstructed alongside the points (the
 //!   paper's Tables 2 and 3).
 //! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
 //!   streaming.
 
+pub mod blackout;
 pub mod controller;
 pub mod convergence;
 mod error;
