@@ -346,3 +346,59 @@ fn estimate_status_reports_invalid_and_out_of_view() {
     assert_eq!(e.status(), &EstimateStatus::Valid);
     e.predict(&[0.1, 0.0, 0.0], 0.05).unwrap();
 }
+
+/// Guard rail: the plane that Algorithm 1 re-identifies from its points at every evaluation
+/// degenerates during a blackout (the camera descends into the floor plane that holds the
+/// target, so its image points become collinear). The estimator refuses with the condition
+/// number and marks the estimate invalid; it never returns a silently wrong ellipse.
+#[test]
+fn a_plane_fit_that_degenerates_during_a_blackout_invalidates_the_estimate() {
+    use nalgebra::Point3;
+    use vislink::core::EstimateStatus;
+    use vislink::{EllipseQuadric, PlanarEllipse, PlaneFit};
+    let f = 800.0;
+    let camera = Camera::new(f).unwrap();
+    // An ellipse of 8 points on the floor, 0.5 m below the camera (camera y axis points down).
+    let points: Vec<Point3<f64>> = (0..8)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            Point3::new(0.4 * a.cos(), 0.5, 3.0 + 0.6 * a.sin())
+        })
+        .collect();
+    let image: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| (f * p.x / p.z, f * p.y / p.z))
+        .collect();
+    let (ellipse, _) = EllipseQuadric::through_points(image.iter().copied(), f, 1e12).unwrap();
+    let mut state = ellipse.e.to_vec();
+    for (p, (x, y)) in points.iter().zip(&image) {
+        state.extend([*x, *y, p.z]);
+    }
+    let mut e = Estimator::new(
+        Box::new(PlanarEllipse::with_points(camera, 8, PlaneFit::default())),
+        Box::new(FreeCamera),
+        schemes::by_name("rk4").unwrap(),
+        EstimatorConfig::default(),
+    )
+    .unwrap();
+    e.initialize(0.0, &state, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        .unwrap();
+    // Descend (+y is down) at 0.25 m/s: at t = 2 s the optical centre is in the floor plane.
+    let down = [0.0, 0.25, 0.0, 0.0, 0.0, 0.0];
+    let mut failure = None;
+    for k in 0..60 {
+        if let Err(err) = e.predict(&down, 0.05) {
+            failure = Some((k, err));
+            break;
+        }
+    }
+    let (k, err) = failure.expect("the plane fit must fail before the camera reaches the plane");
+    assert!(matches!(err, CoreError::IllConditioned { .. }), "{err}");
+    assert!(err.to_string().contains("condition number"), "{err}");
+    assert!(k > 5 && k < 40, "failed at period {k}");
+    assert!(matches!(e.status(), EstimateStatus::Invalid { .. }));
+    assert!(matches!(
+        e.predict(&down, 0.05),
+        Err(CoreError::EstimateInvalid { .. })
+    ));
+}
