@@ -3,6 +3,7 @@
 //! ([`vislink_sim::blackout`]), as a Markdown table; with `--out`, `blackout.csv` and
 //! `blackout.svg` (error against blackout length, log-log, one line per scheme).
 
+use crate::plots::colour;
 use crate::{CliError, write_error};
 use plotters::prelude::*;
 use std::io::Write;
@@ -156,20 +157,6 @@ fn write_table(
         }
     }
     Ok(())
-}
-
-fn colour(i: usize) -> RGBColor {
-    const COLOURS: [RGBColor; 8] = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(127, 127, 127),
-    ];
-    COLOURS[i % COLOURS.len()]
 }
 
 /// `blackout.svg`: `max ‖s − s̃‖` against the blackout length, log-log, one line per scheme,

@@ -25,7 +25,7 @@ fn plot_error(path: &Path, e: impl std::fmt::Display) -> CliError {
     }
 }
 
-fn colour(i: usize) -> RGBColor {
+pub(crate) fn colour(i: usize) -> RGBColor {
     const COLOURS: [RGBColor; 8] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
