@@ -53,6 +53,7 @@ pub use vislink_arm as arm;
 pub use vislink_closed_form as closed_form;
 pub use vislink_core as core;
 pub use vislink_features as features;
+pub use vislink_filter as filter;
 pub use vislink_integrators as integrators;
 pub use vislink_sim as sim;
 pub use vislink_superscout as robots;

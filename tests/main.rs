@@ -16,6 +16,7 @@ mod features_line;
 mod features_moments;
 mod features_plane;
 mod features_point3d;
+mod filter;
 mod fuzz;
 mod fuzz_regressions;
 mod geometry;

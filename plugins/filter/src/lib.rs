@@ -1,0 +1,769 @@
+//! An extended Kalman filter over the vision/motion link `ψ_dot = L(ψ) J(q) q_dot`: noisy
+//! image measurements, noisy odometry, an unknown depth and a fault test on the innovations
+//! (issue 11, "beyond the paper").
+//!
+//! The filter's state is the feature state `ψ` of any [`Feature`] (for
+//! [`Points`](https://docs.rs/vislink-features): `X_i, Y_i` in pixels, `z_i` in metres), seen
+//! by a camera on any [`Kinematics`], and it is advanced by any [`Integrator`] — the same
+//! traits as the plain [`Estimator`](vislink_core::Estimator), so every plug-in works here.
+//!
+//! * [`Ekf::predict`] integrates the mean over one control period with the caller's scheme
+//!   (`N` sub-steps, as Algorithm 4), and propagates the covariance `P` by the transition
+//!   `Φ` of the linearized link, built alongside with the same sub-steps, plus the effect of
+//!   the held inputs' noise.
+//! * [`Ekf::update`] fuses an image (the [`ComponentKind::Measured`] components) with the
+//!   standard EKF update in Joseph form, after testing every group of components (a point's
+//!   `X, Y`) by its normalized innovation squared: a group over the gate is flagged as a
+//!   fault and not fused.
+//!
+//! Everything is allocated in [`Ekf::new`]; `predict` and `update` allocate nothing. The
+//! matrices are dense row-major `Vec<f64>` (the transition is kept in the feature's
+//! Jacobian blocks), which is right for the tens of states of a point target.
+
+#![forbid(unsafe_code)]
+
+mod error;
+mod linalg;
+
+pub use error::FilterError;
+
+use vislink_core::{
+    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, System,
+    SystemScratch, TwistMode,
+};
+
+/// The noise of a vision-based task (the future `[noise]` table of a scenario).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Standard deviation of every measured component (a point's `X`, `Y`), pixels; the image
+    /// noise is white and independent between components.
+    pub features_px: f64,
+    /// Relative standard deviation of the inputs: input `i`, held over a control period, is
+    /// off by a constant error of standard deviation `inputs_rel · |q_dot_i|` (plus the
+    /// filter's floor [`EkfConfig::input_floor`]), independent between periods and inputs.
+    pub inputs_rel: f64,
+    /// Relative standard deviation of the initial hidden components (a point's depth):
+    /// `σ(z_i) = depth_rel · z_i` at [`Ekf::initialize`]. `None`: the hidden components are
+    /// known exactly at the start (zero initial variance).
+    pub depth_rel: Option<f64>,
+}
+
+impl NoiseModel {
+    /// Checks that every level is finite and non-negative.
+    ///
+    /// # Errors
+    /// [`FilterError::InvalidNoise`] naming the first offending field.
+    pub fn validate(&self) -> Result<(), FilterError> {
+        let fields = [
+            ("features_px", Some(self.features_px)),
+            ("inputs_rel", Some(self.inputs_rel)),
+            ("depth_rel", self.depth_rel),
+        ];
+        for (what, value) in fields {
+            if let Some(value) = value
+                && !(value.is_finite() && value >= 0.0)
+            {
+                return Err(FilterError::InvalidNoise {
+                    what,
+                    value,
+                    requirement: "must be finite and non-negative",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The chi-square threshold with 2 degrees of freedom (a point's `X, Y`) that a consistent
+/// innovation exceeds with probability `false_alarm`: `d² = −2 ln(false_alarm)` (the
+/// chi-square distribution with 2 dof is exponential with mean 2). `chi_square_2dof(1e-3)`
+/// is `13.82` (the 99.9 % gate).
+pub fn chi_square_2dof(false_alarm: f64) -> f64 {
+    -2.0 * false_alarm.ln()
+}
+
+/// Settings of an [`Ekf`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfConfig {
+    /// Sub-steps `N` per control period (mean and transition alike).
+    pub substeps: usize,
+    /// Whether the twist is held over the period or re-evaluated at every sub-step.
+    pub twist_mode: TwistMode,
+    /// The fault gate: a group of measured components (a point's `X, Y`) whose normalized
+    /// innovation squared exceeds it is flagged and not fused. It applies to every group
+    /// whatever its size; for 2-dof groups see [`chi_square_2dof`].
+    pub gate: f64,
+    /// Absolute floor added to every input's standard deviation (input units: m/s, rad/s),
+    /// so that a zero input still carries some uncertainty.
+    pub input_floor: f64,
+}
+
+impl Default for EkfConfig {
+    /// `N = 10`, varying twist, the 99.9 % gate for 2 dof (13.82), input floor `1e-4`.
+    fn default() -> Self {
+        EkfConfig {
+            substeps: 10,
+            twist_mode: TwistMode::Varying,
+            gate: chi_square_2dof(1e-3),
+            input_floor: 1e-4,
+        }
+    }
+}
+
+impl EkfConfig {
+    fn validate(&self) -> Result<(), FilterError> {
+        if self.substeps == 0 {
+            return Err(CoreError::ZeroSubsteps.into());
+        }
+        if !(self.gate.is_finite() && self.gate > 0.0) {
+            return Err(FilterError::InvalidSetting {
+                what: "gate",
+                value: self.gate,
+                requirement: "must be finite and positive",
+            });
+        }
+        if !(self.input_floor.is_finite() && self.input_floor >= 0.0) {
+            return Err(FilterError::InvalidSetting {
+                what: "input_floor",
+                value: self.input_floor,
+                requirement: "must be finite and non-negative",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of one [`Ekf::update`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateReport {
+    /// Normalized innovation squared `d² = νᵀ S⁻¹ ν` of the fused components (the groups not
+    /// flagged), dimensionless.
+    pub nis: f64,
+    /// Its degrees of freedom: the number of fused components.
+    pub dof: usize,
+    /// Whether some group was flagged as a fault (its NIS over [`EkfConfig::gate`]).
+    pub fault: bool,
+    /// Number of groups flagged.
+    pub flagged: usize,
+    /// The first flagged group, if any (for points: the point index).
+    pub first_flagged: Option<usize>,
+}
+
+/// An extended Kalman filter of a feature state `ψ` seen by a camera on a robot.
+///
+/// **Prediction** over a control period `[t_k, t_k + Ts)` with held inputs `q_dot_k`: the mean
+/// is integrated by the caller's scheme in `N` sub-steps of `h = Ts / N` (as the plain
+/// estimator). At the start of every sub-step the filter evaluates
+/// `A = ∂φ/∂ψ` ([`System::rate_jacobian`], in the feature's blocks) and
+/// `G = ∂φ/∂q_dot = L(ψ) J(q)` ([`Feature::interaction`], [`Kinematics::jacobian`] at the
+/// configuration advanced to that instant), and accumulates
+///
+/// ```text
+/// Φ ← (I + h A + h² A²/2) Φ,    Γ ← (I + h A + h² A²/2) Γ + h G
+/// ```
+///
+/// so that `Φ = ∂ψ_{k+1}/∂ψ_k` and `Γ = ∂ψ_{k+1}/∂q_dot_k` (second order in `h` for `Φ`,
+/// first order for `Γ`). `Φ` keeps the feature's block-diagonal layout (a point's depth and
+/// image position move independently of the other points for a given motion); `Γ` is dense.
+/// The covariance becomes `P ← Φ P Φᵀ + Γ Σ_u Γᵀ`, `Σ_u = diag(σ_i²)`,
+/// `σ_i = inputs_rel |q_dot_i| + input_floor`. This is exact for the noise model
+/// ([`NoiseModel::inputs_rel`]: an input error *held* over the period, as odometry error
+/// is), where the white-noise form `G Σ Gᵀ h` per sub-step would underestimate it by the
+/// factor `h / Ts`.
+///
+/// **Update** with an image: `H` selects the measured components (optionally masked),
+/// `R = features_px² I`. The measured components are grouped by the feature's Jacobian blocks
+/// (a point's `X, Y`); each group `g` is first tested alone, `d_g² = ν_gᵀ S_g⁻¹ ν_g` with
+/// `S_g = P_gg + R_g`; a group over the gate is **flagged and not fused** (its state keeps
+/// the prediction, its variance keeps growing). The remaining components are fused at once:
+/// `K = P Hᵀ S⁻¹`, `ψ ← ψ + K ν`, and `P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ` (Joseph form,
+/// which keeps `P` symmetric positive semi-definite).
+pub struct Ekf {
+    feature: Box<dyn Feature>,
+    kinematics: Box<dyn Kinematics>,
+    integrator: Box<dyn Integrator>,
+    config: EkfConfig,
+    noise: NoiseModel,
+    dim: usize,
+    udim: usize,
+    time: f64,
+    initialized: bool,
+    has_last_inputs: bool,
+    last_inputs: Vec<f64>,
+    state: Vec<f64>,
+    work: Vec<f64>,
+    configuration: Vec<f64>,
+    next_configuration: Vec<f64>,
+    sub_configuration: Vec<f64>,
+    scratch: SystemScratch,
+    /// Jacobian blocks `(offset, size)` and each block's offset in the block storage.
+    blocks: Vec<(usize, usize, usize)>,
+    jacobian: Vec<f64>,
+    transition: Vec<f64>,
+    step_block: Vec<f64>,
+    block_tmp: Vec<f64>,
+    interaction: Vec<f64>,
+    robot_jacobian: Vec<f64>,
+    input_gain: Vec<f64>,
+    gamma: Vec<f64>,
+    gamma_tmp: Vec<f64>,
+    input_var: Vec<f64>,
+    p: Vec<f64>,
+    p_tmp: Vec<f64>,
+    /// Measured components grouped by block: `groups[g] = (start, len)` into `measured`.
+    measured: Vec<usize>,
+    groups: Vec<(usize, usize)>,
+    group_nis: Vec<f64>,
+    group_flagged: Vec<bool>,
+    selected: Vec<usize>,
+    s: Vec<f64>,
+    kt: Vec<f64>,
+    innovation: Vec<f64>,
+    solved: Vec<f64>,
+}
+
+impl Ekf {
+    /// A filter of `feature` seen by a camera on `kinematics`, its mean integrated by
+    /// `integrator` (any scheme, e.g. `vislink_sim::schemes::by_name("rk4")`).
+    ///
+    /// # Errors
+    /// An invalid `noise` or `config` ([`FilterError::InvalidNoise`],
+    /// [`FilterError::InvalidSetting`], zero sub-steps), or a feature whose Jacobian layout
+    /// does not cover its state.
+    pub fn new(
+        feature: Box<dyn Feature>,
+        kinematics: Box<dyn Kinematics>,
+        mut integrator: Box<dyn Integrator>,
+        config: EkfConfig,
+        noise: NoiseModel,
+    ) -> Result<Self, FilterError> {
+        noise.validate()?;
+        config.validate()?;
+        let dim = feature.dim();
+        let udim = kinematics.input_dim();
+        let qdim = kinematics.configuration_dim();
+        let layout = feature.jacobian_layout();
+        layout.check(dim)?;
+        let mut blocks = Vec::new();
+        let mut storage = 0;
+        layout.for_each_block(dim, |offset, size| {
+            blocks.push((offset, size, storage));
+            storage += size * size;
+        });
+        let max_block = blocks.iter().map(|b| b.1).max().unwrap_or(0);
+        let mut measured = Vec::with_capacity(dim);
+        let mut groups = Vec::new();
+        for &(offset, size, _) in &blocks {
+            let start = measured.len();
+            measured.extend(
+                (offset..offset + size)
+                    .filter(|&i| feature.component_kind(i) == ComponentKind::Measured),
+            );
+            if measured.len() > start {
+                groups.push((start, measured.len() - start));
+            }
+        }
+        integrator.prepare(dim);
+        let scratch = SystemScratch::new(feature.as_ref(), kinematics.as_ref());
+        let ngroups = groups.len();
+        Ok(Ekf {
+            feature,
+            kinematics,
+            integrator,
+            config,
+            noise,
+            dim,
+            udim,
+            time: 0.0,
+            initialized: false,
+            has_last_inputs: false,
+            last_inputs: vec![0.0; udim],
+            state: vec![0.0; dim],
+            work: vec![0.0; dim],
+            configuration: vec![0.0; qdim],
+            next_configuration: vec![0.0; qdim],
+            sub_configuration: vec![0.0; qdim],
+            scratch,
+            blocks,
+            jacobian: vec![0.0; storage],
+            transition: vec![0.0; storage],
+            step_block: vec![0.0; max_block * max_block],
+            block_tmp: vec![0.0; max_block * dim.max(max_block)],
+            interaction: vec![0.0; 6 * dim],
+            robot_jacobian: vec![0.0; 6 * udim],
+            input_gain: vec![0.0; dim * udim],
+            gamma: vec![0.0; dim * udim],
+            gamma_tmp: vec![0.0; max_block * udim],
+            input_var: vec![0.0; udim],
+            p: vec![0.0; dim * dim],
+            p_tmp: vec![0.0; dim * dim],
+            measured,
+            groups,
+            group_nis: vec![0.0; ngroups],
+            group_flagged: vec![false; ngroups],
+            selected: Vec::with_capacity(dim),
+            s: vec![0.0; dim * dim],
+            kt: vec![0.0; dim * dim],
+            innovation: vec![0.0; dim],
+            solved: vec![0.0; dim],
+        })
+    }
+
+    /// Starts (or restarts) the filter at time `t` (s) from a state guess and the robot's
+    /// configuration, with the diagonal covariance of the noise model: `features_px²` on the
+    /// measured components, `(depth_rel · ψ_i)²` on the hidden ones (zero if `depth_rel` is
+    /// `None`).
+    ///
+    /// # Errors
+    /// A non-finite `t`, or an invalid state or configuration (named by component).
+    pub fn initialize(
+        &mut self,
+        t: f64,
+        state: &[f64],
+        configuration: &[f64],
+    ) -> Result<(), FilterError> {
+        CoreError::check_finite("initial time", &[t])?;
+        self.feature.check_state(state)?;
+        self.kinematics.check_configuration(configuration)?;
+        self.state.copy_from_slice(state);
+        self.configuration.copy_from_slice(configuration);
+        self.time = t;
+        self.p.fill(0.0);
+        for i in 0..self.dim {
+            let sigma = match self.feature.component_kind(i) {
+                ComponentKind::Measured => self.noise.features_px,
+                ComponentKind::Hidden => self.noise.depth_rel.unwrap_or(0.0) * state[i].abs(),
+            };
+            self.p[i * self.dim + i] = sigma * sigma;
+        }
+        self.has_last_inputs = false;
+        self.integrator.restart();
+        self.initialized = true;
+        Ok(())
+    }
+
+    /// Replaces the covariance `P` (`dim × dim`, row-major, state units squared).
+    ///
+    /// # Errors
+    /// A wrong length, a non-finite or asymmetric entry (relative tolerance `1e-9`), or a
+    /// negative diagonal entry.
+    pub fn set_covariance(&mut self, covariance: &[f64]) -> Result<(), FilterError> {
+        let n = self.dim;
+        CoreError::check_len("covariance", n * n, covariance)?;
+        for i in 0..n {
+            for j in 0..n {
+                let (a, b) = (covariance[i * n + j], covariance[j * n + i]);
+                let requirement = if !a.is_finite() {
+                    "must be finite"
+                } else if i == j && a < 0.0 {
+                    "a variance must be non-negative"
+                } else if (a - b).abs() > 1e-9 * a.abs().max(b.abs()) {
+                    "the covariance must be symmetric"
+                } else {
+                    continue;
+                };
+                return Err(FilterError::InvalidCovariance {
+                    row: i,
+                    column: j,
+                    value: a,
+                    requirement,
+                });
+            }
+        }
+        self.p.copy_from_slice(covariance);
+        Ok(())
+    }
+
+    /// The state estimate `ψ` (feature units: pixels, metres).
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    /// The covariance `P` of the state estimate, `dim × dim` row-major (units of the
+    /// components' product).
+    pub fn covariance(&self) -> &[f64] {
+        &self.p
+    }
+
+    /// The standard deviation `sqrt(P_ii)` of state component `index` (its units), or `None`
+    /// for an index out of range.
+    pub fn std_dev(&self, index: usize) -> Option<f64> {
+        (index < self.dim).then(|| self.p[index * self.dim + index].max(0.0).sqrt())
+    }
+
+    /// The trace of `P` (sum of the variances; mixed units, for monitoring).
+    pub fn covariance_trace(&self) -> f64 {
+        (0..self.dim).map(|i| self.p[i * self.dim + i]).sum()
+    }
+
+    /// The filter's time, seconds.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The robot's configuration at [`time`](Ekf::time).
+    pub fn configuration(&self) -> &[f64] {
+        &self.configuration
+    }
+
+    /// The feature.
+    pub fn feature(&self) -> &dyn Feature {
+        self.feature.as_ref()
+    }
+
+    /// The noise model.
+    pub fn noise(&self) -> &NoiseModel {
+        &self.noise
+    }
+
+    /// The number of groups of measured components (for points: the number of points).
+    pub fn group_count(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// The state components of measured group `group` (for point `i`: `3i, 3i + 1`).
+    pub fn group_components(&self, group: usize) -> &[usize] {
+        let (start, len) = self.groups[group];
+        &self.measured[start..start + len]
+    }
+
+    /// Every group's normalized innovation squared at the last update (0 for a group that was
+    /// masked out entirely).
+    pub fn group_nis(&self) -> &[f64] {
+        &self.group_nis
+    }
+
+    /// Which groups the last update flagged as faults (and did not fuse).
+    pub fn group_flagged(&self) -> &[bool] {
+        &self.group_flagged
+    }
+
+    fn check_initialized(&self) -> Result<(), FilterError> {
+        if self.initialized {
+            Ok(())
+        } else {
+            Err(CoreError::NotInitialized.into())
+        }
+    }
+
+    /// Predicts one control period of length `period` (s) under the held `inputs`: the mean
+    /// by the scheme, the covariance by `Φ P Φᵀ + Γ Σ_u Γᵀ` (see [`Ekf`]).
+    ///
+    /// # Errors
+    /// Not initialized, an invalid `period` or `inputs`, a failure of the scheme or a state
+    /// leaving the feature's domain. On error nothing changes (the scheme is restarted).
+    pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), FilterError> {
+        self.check_initialized()?;
+        if !(period.is_finite() && period > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                what: "control period Ts (s)",
+                value: period,
+                requirement: "must be finite and positive",
+            }
+            .into());
+        }
+        self.kinematics.check_inputs(inputs)?;
+        let boundary = if self.has_last_inputs && self.last_inputs == inputs {
+            Boundary::InputsUnchanged
+        } else {
+            Boundary::InputsChanged
+        };
+        if let Err(e) = self.propagate(inputs, period, boundary) {
+            self.integrator.restart();
+            self.has_last_inputs = false;
+            return Err(e);
+        }
+        std::mem::swap(&mut self.state, &mut self.work);
+        std::mem::swap(&mut self.configuration, &mut self.next_configuration);
+        std::mem::swap(&mut self.p, &mut self.p_tmp);
+        self.time += period;
+        self.last_inputs.copy_from_slice(inputs);
+        self.has_last_inputs = true;
+        Ok(())
+    }
+
+    /// Integrates the mean into `work`, the configuration into `next_configuration` and the
+    /// covariance into `p_tmp`.
+    fn propagate(
+        &mut self,
+        inputs: &[f64],
+        period: f64,
+        boundary: Boundary,
+    ) -> Result<(), FilterError> {
+        let Ekf {
+            feature,
+            kinematics,
+            integrator,
+            config,
+            noise,
+            dim,
+            udim,
+            time,
+            state,
+            work,
+            configuration,
+            next_configuration,
+            sub_configuration,
+            scratch,
+            blocks,
+            jacobian,
+            transition,
+            step_block,
+            block_tmp,
+            interaction,
+            robot_jacobian,
+            input_gain,
+            gamma,
+            gamma_tmp,
+            input_var,
+            p,
+            p_tmp,
+            ..
+        } = self;
+        let (n, m) = (*dim, *udim);
+        let (feature, kinematics) = (feature.as_ref(), kinematics.as_ref());
+        work.copy_from_slice(state);
+        gamma.fill(0.0);
+        for &(_, size, at) in blocks.iter() {
+            linalg::identity(&mut transition[at..at + size * size], size);
+        }
+        integrator.begin_period(boundary);
+        let mut system = FeatureSystem::new(
+            feature,
+            kinematics,
+            *time,
+            configuration,
+            inputs,
+            config.twist_mode,
+            scratch,
+        )?;
+        let steps = config.substeps;
+        let h = period / steps as f64;
+        for i in 0..steps {
+            let t = *time + i as f64 * h;
+            // Linearization at the sub-step's start.
+            system.rate_jacobian(t, work, jacobian)?;
+            kinematics.advance(configuration, inputs, i as f64 * h, sub_configuration)?;
+            kinematics.jacobian(sub_configuration, robot_jacobian)?;
+            feature.interaction(work, interaction)?;
+            linalg::mul(interaction, robot_jacobian, input_gain, n, 6, m);
+            for &(offset, size, at) in blocks.iter() {
+                let a = &jacobian[at..at + size * size];
+                let step = &mut step_block[..size * size];
+                // step = I + h A + h²/2 A².
+                linalg::mul(a, a, step, size, size, size);
+                for r in 0..size {
+                    for c in 0..size {
+                        let k = r * size + c;
+                        let id = if r == c { 1.0 } else { 0.0 };
+                        step[k] = id + h * a[k] + 0.5 * h * h * step[k];
+                    }
+                }
+                let tmp = &mut block_tmp[..size * size];
+                linalg::mul(step, &transition[at..at + size * size], tmp, size, size, size);
+                transition[at..at + size * size].copy_from_slice(tmp);
+                let rows = offset * m..(offset + size) * m;
+                let gt = &mut gamma_tmp[..size * m];
+                linalg::mul(step, &gamma[rows.clone()], gt, size, size, m);
+                for ((g, t), b) in gamma[rows.clone()]
+                    .iter_mut()
+                    .zip(gt.iter())
+                    .zip(&input_gain[rows])
+                {
+                    *g = t + h * b;
+                }
+            }
+            integrator.step(&mut system, t, h, work)?;
+        }
+        feature.check_state(work)?;
+        kinematics.advance(configuration, inputs, period, next_configuration)?;
+        kinematics.check_configuration(next_configuration)?;
+
+        // P ← Φ P Φᵀ + Γ Σ Γᵀ, Φ block-diagonal.
+        p_tmp.copy_from_slice(p);
+        for &(offset, size, at) in blocks.iter() {
+            // Rows of the block: P[rows, :] ← Φ_b P[rows, :].
+            let phi = &transition[at..at + size * size];
+            let rows = offset * n..(offset + size) * n;
+            let tmp = &mut block_tmp[..size * n];
+            linalg::mul(phi, &p_tmp[rows.clone()], tmp, size, size, n);
+            p_tmp[rows].copy_from_slice(tmp);
+        }
+        for &(offset, size, at) in blocks.iter() {
+            // Columns of the block: P[:, cols] ← P[:, cols] Φ_bᵀ.
+            let phi = &transition[at..at + size * size];
+            for r in 0..n {
+                let row = &mut p_tmp[r * n + offset..r * n + offset + size];
+                let tmp = &mut block_tmp[..size];
+                for (c, t) in tmp.iter_mut().enumerate() {
+                    *t = (0..size).map(|k| row[k] * phi[c * size + k]).sum();
+                }
+                row.copy_from_slice(tmp);
+            }
+        }
+        for (var, u) in input_var.iter_mut().zip(inputs) {
+            let sigma = noise.inputs_rel * u.abs() + config.input_floor;
+            *var = sigma * sigma;
+        }
+        for r in 0..n {
+            for c in r..n {
+                let q: f64 = (0..m)
+                    .map(|k| gamma[r * m + k] * input_var[k] * gamma[c * m + k])
+                    .sum();
+                let v = 0.5 * (p_tmp[r * n + c] + p_tmp[c * n + r]) + q;
+                p_tmp[r * n + c] = v;
+                p_tmp[c * n + r] = v;
+            }
+        }
+        Ok(())
+    }
+
+    /// Fuses an image: `measurement` has the state's length, its measured components (kind
+    /// [`ComponentKind::Measured`], pixels) are used and its hidden entries ignored; `mask`
+    /// (state length), if given, restricts the update to the measured components where it is
+    /// true (a partial image). Every group is tested first; flagged groups are not fused (see
+    /// [`Ekf`]).
+    ///
+    /// # Errors
+    /// Not initialized, wrong lengths, a non-finite used measurement, a singular innovation
+    /// covariance, or an updated state outside the feature's domain. On error nothing
+    /// changes.
+    pub fn update(
+        &mut self,
+        measurement: &[f64],
+        mask: Option<&[bool]>,
+    ) -> Result<UpdateReport, FilterError> {
+        self.check_initialized()?;
+        let n = self.dim;
+        CoreError::check_len("measurement", n, measurement)?;
+        if let Some(mask) = mask
+            && mask.len() != n
+        {
+            return Err(CoreError::DimensionMismatch {
+                what: "measurement mask",
+                expected: n,
+                got: mask.len(),
+            }
+            .into());
+        }
+        let used = |i: usize| mask.is_none_or(|m| m[i]);
+        for &i in &self.measured {
+            if used(i) && !measurement[i].is_finite() {
+                return Err(CoreError::NonFinite {
+                    what: "measurement",
+                    index: i,
+                    value: measurement[i],
+                }
+                .into());
+            }
+        }
+        let r = self.noise.features_px * self.noise.features_px;
+        let mut report = UpdateReport {
+            nis: 0.0,
+            dof: 0,
+            fault: false,
+            flagged: 0,
+            first_flagged: None,
+        };
+        // Per-group tests.
+        self.selected.clear();
+        for g in 0..self.groups.len() {
+            let (start, len) = self.groups[g];
+            let first = self.selected.len();
+            for &i in &self.measured[start..start + len] {
+                if used(i) {
+                    self.selected.push(i);
+                }
+            }
+            let nis = self.nis_of(first, measurement, r)?;
+            self.group_nis[g] = nis;
+            let flagged = nis > self.config.gate;
+            self.group_flagged[g] = flagged;
+            if flagged {
+                self.selected.truncate(first);
+                report.flagged += 1;
+                report.first_flagged.get_or_insert(g);
+            }
+        }
+        report.fault = report.flagged > 0;
+        report.dof = self.selected.len();
+        if self.selected.is_empty() {
+            return Ok(report);
+        }
+        report.nis = self.nis_of(0, measurement, r)?;
+        // Kᵀ = S⁻¹ H P (S factored by nis_of), m × n.
+        let (m, sel) = (self.selected.len(), &self.selected);
+        for (a, &i) in sel.iter().enumerate() {
+            self.kt[a * n..(a + 1) * n].copy_from_slice(&self.p[i * n..(i + 1) * n]);
+        }
+        linalg::cholesky_solve(&self.s[..m * m], &mut self.kt[..m * n], m, n);
+        // Mean.
+        self.work.copy_from_slice(&self.state);
+        for a in 0..m {
+            let nu = self.innovation[a];
+            for (w, k) in self.work.iter_mut().zip(&self.kt[a * n..(a + 1) * n]) {
+                *w += k * nu;
+            }
+        }
+        self.feature.check_state(&self.work)?;
+        // Joseph form: M = I − K H; P ← M P Mᵀ + r K Kᵀ.
+        let (p, tmp, kt) = (&self.p, &mut self.p_tmp, &self.kt);
+        for i in 0..n {
+            for j in 0..n {
+                let kh: f64 = (0..m).map(|a| kt[a * n + i] * p[sel[a] * n + j]).sum();
+                tmp[i * n + j] = p[i * n + j] - kh;
+            }
+        }
+        for i in 0..n {
+            // Row i of (M P) Mᵀ = row_i − Σ_a (M P)[i, sel_a] Kᵀ[a, :].
+            for a in 0..m {
+                self.solved[a] = tmp[i * n + sel[a]];
+            }
+            for j in 0..n {
+                let c: f64 = (0..m).map(|a| self.solved[a] * kt[a * n + j]).sum();
+                tmp[i * n + j] -= c;
+            }
+        }
+        for i in 0..n {
+            for j in i..n {
+                let kk: f64 = (0..m).map(|a| kt[a * n + i] * kt[a * n + j]).sum();
+                let v = 0.5 * (tmp[i * n + j] + tmp[j * n + i]) + r * kk;
+                tmp[i * n + j] = v;
+                tmp[j * n + i] = v;
+            }
+        }
+        std::mem::swap(&mut self.p, &mut self.p_tmp);
+        std::mem::swap(&mut self.state, &mut self.work);
+        self.integrator.restart();
+        self.has_last_inputs = false;
+        Ok(report)
+    }
+
+    /// NIS of the selected components `selected[first..]`: forms `S` (factored in place in
+    /// `s`) and the innovation `ν` (in `innovation`).
+    fn nis_of(&mut self, first: usize, measurement: &[f64], r: f64) -> Result<f64, FilterError> {
+        let n = self.dim;
+        let sel = &self.selected[first..];
+        let m = sel.len();
+        if m == 0 {
+            return Ok(0.0);
+        }
+        for (a, &i) in sel.iter().enumerate() {
+            for (b, &j) in sel.iter().enumerate() {
+                self.s[a * m + b] = self.p[i * n + j] + if a == b { r } else { 0.0 };
+            }
+            self.innovation[a] = measurement[i] - self.state[i];
+        }
+        if let Err((a, pivot)) = linalg::cholesky(&mut self.s[..m * m], m) {
+            return Err(FilterError::SingularInnovation {
+                component: sel[a],
+                pivot,
+            });
+        }
+        self.solved[..m].copy_from_slice(&self.innovation[..m]);
+        linalg::cholesky_solve(&self.s[..m * m], &mut self.solved[..m], m, 1);
+        Ok((0..m)
+            .map(|a| self.innovation[a] * self.solved[a])
+            .sum::<f64>())
+    }
+}
