@@ -55,8 +55,7 @@ fn paper_truth(steps: usize) -> Truth {
     let (v, w, p) = (series("v"), series("omega"), series("varpi"));
     let inputs: Vec<Vec<f64>> = (0..steps).map(|k| vec![v[k], w[k], p[k]]).collect();
     let robot = scenario.robot;
-    let configurations =
-        configurations(&robot, &scenario.start, &inputs, scenario.period).unwrap();
+    let configurations = configurations(&robot, &scenario.start, &inputs, scenario.period).unwrap();
     let states = configurations
         .iter()
         .enumerate()
@@ -141,7 +140,8 @@ fn track(truth: &Truth, noise: NoiseModel, depth_factor: f64, seed: u64) -> (Ekf
     for p in start.chunks_exact_mut(3) {
         p[2] *= depth_factor;
     }
-    ekf.initialize(0.0, &start, &truth.configurations[0]).unwrap();
+    ekf.initialize(0.0, &start, &truth.configurations[0])
+        .unwrap();
     let mut converged = None;
     for k in 0..BLACKOUT {
         let u = noisy_inputs(&truth.inputs[k], noise.inputs_rel, &mut rng);
@@ -198,13 +198,8 @@ fn filter_beats_the_plain_scheme_from_one_noisy_frame_over_a_blackout() {
         ..NOISE
     };
     let s = &truth.scenario;
-    let (mut filter_errors, mut plain_errors) = (Vec::new(), Vec::new());
-    for seed in 0..SEEDS {
-        // Both know the depths at the start (the plain scheme at the blackout, exactly; the
-        // filter at t = 0, within 5 %, and then from its own estimate).
-        let (mut ekf, _) = track(&truth, noise, 1.0, 1000 + seed);
-        let mut rng = Rng::new(5000 + seed);
-        let mut plain = vislink_core::Estimator::new(
+    let plain_estimator = || {
+        vislink_core::Estimator::new(
             Box::new(s.points()),
             Box::new(s.robot),
             schemes::by_name("rk4").unwrap(),
@@ -213,36 +208,77 @@ fn filter_beats_the_plain_scheme_from_one_noisy_frame_over_a_blackout() {
                 twist_mode: s.twist_mode,
             },
         )
-        .unwrap();
-        let frame = noisy_frame(&truth.states[BLACKOUT], noise.features_px, &mut rng);
-        plain
-            .initialize(0.0, &frame, &truth.configurations[BLACKOUT])
+        .unwrap()
+    };
+    // Errors over the blackout, per seed: the filter; the plain scheme run from t = 0 as in
+    // the paper (re-anchored to every noisy frame, depth integrated from the true start
+    // depth); the plain scheme started at the blackout from the last noisy frame and the
+    // *exact* depths (the most generous baseline).
+    let mut errors = [Vec::new(), Vec::new(), Vec::new()];
+    let mut at_start = [0.0; 3];
+    for seed in 0..SEEDS {
+        let mut rng = Rng::new(1000 + seed);
+        let mut ekf = filter(&truth, noise, EkfConfig::default());
+        let mut plain = plain_estimator();
+        let start = noisy_frame(&truth.states[0], noise.features_px, &mut rng);
+        ekf.initialize(0.0, &start, &truth.configurations[0])
             .unwrap();
-        let (mut e_filter, mut e_plain) = (0.0, 0.0);
+        plain
+            .initialize(0.0, &start, &truth.configurations[0])
+            .unwrap();
+        let mut frame = start;
+        for k in 0..BLACKOUT {
+            let u = noisy_inputs(&truth.inputs[k], noise.inputs_rel, &mut rng);
+            ekf.predict(&u, s.period).unwrap();
+            plain.predict(&u, s.period).unwrap();
+            frame = noisy_frame(&truth.states[k + 1], noise.features_px, &mut rng);
+            ekf.update(&frame, None).unwrap();
+            plain.measure(&frame).unwrap();
+        }
+        let mut generous = plain_estimator();
+        let mut exact_depth = frame;
+        for (p, t) in exact_depth
+            .chunks_exact_mut(3)
+            .zip(truth.states[BLACKOUT].chunks_exact(3))
+        {
+            p[2] = t[2];
+        }
+        generous
+            .initialize(0.0, &exact_depth, &truth.configurations[BLACKOUT])
+            .unwrap();
+        at_start[0] += rms_image_error(ekf.state(), &truth.states[BLACKOUT]) / SEEDS as f64;
+        at_start[1] += rms_image_error(plain.state(), &truth.states[BLACKOUT]) / SEEDS as f64;
+        at_start[2] = at_start[1];
+        let mut e = [0.0; 3];
         for k in BLACKOUT..BLACKOUT + HORIZON {
             let u = noisy_inputs(&truth.inputs[k], noise.inputs_rel, &mut rng);
             ekf.predict(&u, s.period).unwrap();
             plain.predict(&u, s.period).unwrap();
-            e_filter += rms_image_error(ekf.state(), &truth.states[k + 1]) / HORIZON as f64;
-            e_plain += rms_image_error(plain.state(), &truth.states[k + 1]) / HORIZON as f64;
+            generous.predict(&u, s.period).unwrap();
+            let exact = &truth.states[k + 1];
+            e[0] += rms_image_error(ekf.state(), exact) / HORIZON as f64;
+            e[1] += rms_image_error(plain.state(), exact) / HORIZON as f64;
+            e[2] += rms_image_error(generous.state(), exact) / HORIZON as f64;
         }
-        filter_errors.push(e_filter);
-        plain_errors.push(e_plain);
+        for (list, e) in errors.iter_mut().zip(e) {
+            list.push(e);
+        }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let (mf, mp) = (mean(&filter_errors), mean(&plain_errors));
-    let (pf, pp) = (
-        percentile(&mut filter_errors, 0.95),
-        percentile(&mut plain_errors, 0.95),
-    );
+    let means = errors.each_ref().map(|v| mean(v));
+    let p95 = errors.map(|mut v| percentile(&mut v, 0.95));
     println!(
-        "blackout of {HORIZON} periods after step {BLACKOUT}, {SEEDS} seeds, 0.5 px / 2 %:\n\
-         | method | mean RMS image error (px) | 95th percentile (px) |\n\
-         | ekf    | {mf:.3} | {pf:.3} |\n\
-         | rk4 from one noisy frame | {mp:.3} | {pp:.3} |"
+        "blackout of {HORIZON} periods after step {BLACKOUT}, {SEEDS} seeds, 0.5 px / 2 %, \
+         mean over the blackout of the RMS image error (px):\n\
+         | method | mean | 95th percentile | at the blackout's start (mean) |\n\
+         | ekf | {:.3} | {:.3} | {:.3} |\n\
+         | rk4, re-anchored to every noisy frame | {:.3} | {:.3} | {:.3} |\n\
+         | rk4 from the last noisy frame, exact depth | {:.3} | {:.3} | {:.3} |",
+        means[0], p95[0], at_start[0], means[1], p95[1], at_start[1], means[2], p95[2], at_start[2]
     );
-    assert!(mf < mp, "mean: filter {mf} vs plain {mp}");
-    assert!(pf < pp, "95th percentile: filter {pf} vs plain {pp}");
+    assert!(means[0] < means[1], "mean: filter {means:?}");
+    assert!(p95[0] < p95[1], "95th percentile: filter {p95:?}");
+    assert!(means[0] < means[2], "mean: filter {means:?}");
 }
 
 /// The gate of the fault tests: a 2-dof false-alarm probability of `1e-6` per point and
@@ -270,7 +306,8 @@ fn a_swapped_point_is_flagged_within_one_period_and_clean_runs_raise_no_alarm() 
         let mut rng = Rng::new(7000 + seed);
         let mut ekf = filter(&truth, noise, fault_config());
         let start = noisy_frame(&truth.states[0], noise.features_px, &mut rng);
-        ekf.initialize(0.0, &start, &truth.configurations[0]).unwrap();
+        ekf.initialize(0.0, &start, &truth.configurations[0])
+            .unwrap();
         for k in 0..BLACKOUT {
             let u = noisy_inputs(&truth.inputs[k], noise.inputs_rel, &mut rng);
             ekf.predict(&u, s.period).unwrap();
@@ -289,9 +326,20 @@ fn a_swapped_point_is_flagged_within_one_period_and_clean_runs_raise_no_alarm() 
                 assert_eq!(report.flagged, 2, "seed {seed}: {:?}", ekf.group_nis());
                 assert!(ekf.group_flagged()[0] && ekf.group_flagged()[5]);
                 assert_eq!(report.first_flagged, Some(0));
-                // Flagged points are not fused: they keep the prediction.
-                assert_eq!(&ekf.state()[0..3], &before[0..3]);
-                assert_eq!(&ekf.state()[15..18], &before[15..18]);
+                // Flagged points are not fused: they move only through their correlation
+                // with the fused points, and stay far from the swapped measurement.
+                for i in [0, 5] {
+                    let moved =
+                        rms_image_error(&ekf.state()[3 * i..3 * i + 3], &before[3 * i..3 * i + 3]);
+                    let error = rms_image_error(
+                        &ekf.state()[3 * i..3 * i + 3],
+                        &truth.states[k + 1][3 * i..3 * i + 3],
+                    );
+                    assert!(
+                        moved < 1.0 && error < 2.0,
+                        "seed {seed}, point {i}: moved {moved} px, error {error} px"
+                    );
+                }
                 assert_eq!(report.dof, 16);
             } else {
                 false_alarms += usize::from(report.fault);
@@ -497,26 +545,6 @@ fn the_covariance_transition_is_the_derivative_of_the_prediction() {
                     );
                 }
             }
-        }
-    }
-}
-
-#[test]
-fn zz_debug_depth() {
-    let truth = paper_truth(BLACKOUT);
-    for noise in [NoiseModel { features_px: 0.01, inputs_rel: 0.0, depth_rel: Some(0.5) }, NOISE] {
-        let mut rng = Rng::new(3);
-        let mut ekf = filter(&truth, noise, EkfConfig::default());
-        let mut start = noisy_frame(&truth.states[0], noise.features_px, &mut rng);
-        for p in start.chunks_exact_mut(3) { p[2] *= 1.5; }
-        ekf.initialize(0.0, &start, &truth.configurations[0]).unwrap();
-        for k in 0..BLACKOUT {
-            let u = noisy_inputs(&truth.inputs[k], noise.inputs_rel, &mut rng);
-            ekf.predict(&u, truth.scenario.period).unwrap();
-            let frame = noisy_frame(&truth.states[k + 1], noise.features_px, &mut rng);
-            let r = ekf.update(&frame, None).unwrap();
-            let t = &truth.states[k+1];
-            println!("k {k} u {:?} err {:.4} z0 {:.3}/{:.3} sd {:.3} nis {:.1}", truth.inputs[k], max_depth_error(ekf.state(), t), ekf.state()[2], t[2], ekf.std_dev(2).unwrap(), r.nis);
         }
     }
 }

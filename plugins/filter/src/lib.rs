@@ -96,16 +96,24 @@ pub struct EkfConfig {
     /// Absolute floor added to every input's standard deviation (input units: m/s, rad/s),
     /// so that a zero input still carries some uncertainty.
     pub input_floor: f64,
+    /// Whether the covariance of the hidden components (a point's depth `z`) is kept in
+    /// inverse coordinates `ρ = 1/z` (the filter's mean stays `z`). A point's image motion is
+    /// linear in `1/z` (MATH.md §1.2), so the update in `ρ` is exact for the depth where one
+    /// in `z` overshoots; with a depth 50 % wrong the difference decides convergence. Needs
+    /// positive hidden components.
+    pub inverse_depth: bool,
 }
 
 impl Default for EkfConfig {
-    /// `N = 10`, varying twist, the 99.9 % gate for 2 dof (13.82), input floor `1e-4`.
+    /// `N = 10`, varying twist, the 99.9 % gate for 2 dof (13.82), input floor `1e-4`,
+    /// inverse depth.
     fn default() -> Self {
         EkfConfig {
             substeps: 10,
             twist_mode: TwistMode::Varying,
             gate: chi_square_2dof(1e-3),
             input_floor: 1e-4,
+            inverse_depth: true,
         }
     }
 }
@@ -153,29 +161,35 @@ pub struct UpdateReport {
 ///
 /// **Prediction** over a control period `[t_k, t_k + Ts)` with held inputs `q_dot_k`: the mean
 /// is integrated by the caller's scheme in `N` sub-steps of `h = Ts / N` (as the plain
-/// estimator). At the start of every sub-step the filter evaluates
-/// `A = ∂φ/∂ψ` ([`System::rate_jacobian`], in the feature's blocks) and
-/// `G = ∂φ/∂q_dot = L(ψ) J(q)` ([`Feature::interaction`], [`Kinematics::jacobian`] at the
-/// configuration advanced to that instant), and accumulates
+/// estimator). After every sub-step `[t_n, t_n + h]` the filter evaluates, at the midpoint
+/// `(t_n + h/2, (ψ_n + ψ_{n+1})/2)`, `A = ∂φ/∂ψ` ([`System::rate_jacobian`], in the
+/// feature's blocks) and `G = ∂φ/∂q_dot = L(ψ) J(q)` ([`Feature::interaction`],
+/// [`Kinematics::jacobian`] at the configuration advanced to that instant), and accumulates
 ///
 /// ```text
-/// Φ ← (I + h A + h² A²/2) Φ,    Γ ← (I + h A + h² A²/2) Γ + h G
+/// Φ ← (I + h A + h² A²/2 + h³ A³/6) Φ,    Γ ← (I + h A + h² A²/2 + h³ A³/6) Γ + h (I + h A/2) G
 /// ```
 ///
-/// so that `Φ = ∂ψ_{k+1}/∂ψ_k` and `Γ = ∂ψ_{k+1}/∂q_dot_k` (second order in `h` for `Φ`,
-/// first order for `Γ`). `Φ` keeps the feature's block-diagonal layout (a point's depth and
-/// image position move independently of the other points for a given motion); `Γ` is dense.
-/// The covariance becomes `P ← Φ P Φᵀ + Γ Σ_u Γᵀ`, `Σ_u = diag(σ_i²)`,
-/// `σ_i = inputs_rel |q_dot_i| + input_floor`. This is exact for the noise model
-/// ([`NoiseModel::inputs_rel`]: an input error *held* over the period, as odometry error
-/// is), where the white-noise form `G Σ Gᵀ h` per sub-step would underestimate it by the
-/// factor `h / Ts`.
+/// so that `Φ ≈ ∂ψ_{k+1}/∂ψ_k` and `Γ ≈ ∂ψ_{k+1}/∂q_dot_k` (the variational equations
+/// `Φ_dot = A Φ`, `Γ_dot = A Γ + G` by a midpoint exponential: second order in `h` over the
+/// period; the tests check `Φ` against central differences of the scheme's prediction).
+/// `Φ` keeps the feature's block-diagonal layout (a point's depth and image position move
+/// independently of the other points for a given motion); `Γ` is dense (the common motion
+/// correlates every point). The covariance becomes `P ← Φ P Φᵀ + Γ Σ_u Γᵀ`,
+/// `Σ_u = diag(σ_i²)`, `σ_i = inputs_rel |q_dot_i| + input_floor`. This is exact for the
+/// noise model ([`NoiseModel::inputs_rel`]: an input error *held* over the period, as an
+/// odometry error is), where the white-noise form `G Σ Gᵀ h` per sub-step would
+/// underestimate it by the factor `h / Ts`. With [`EkfConfig::inverse_depth`] the
+/// covariance is kept in the coordinates `w` where the hidden components are inverted
+/// (`ρ = 1/z`): `Φ` and `Γ` are mapped by `T = diag(dw/dψ)` at both ends of the period, and
+/// [`covariance`](Ekf::covariance) maps `P` back to `ψ` (first order).
 ///
 /// **Update** with an image: `H` selects the measured components (optionally masked),
 /// `R = features_px² I`. The measured components are grouped by the feature's Jacobian blocks
 /// (a point's `X, Y`); each group `g` is first tested alone, `d_g² = ν_gᵀ S_g⁻¹ ν_g` with
-/// `S_g = P_gg + R_g`; a group over the gate is **flagged and not fused** (its state keeps
-/// the prediction, its variance keeps growing). The remaining components are fused at once:
+/// `S_g = P_gg + R_g`; a group over the gate is **flagged and not fused**: its own
+/// measurement is ignored, so its state moves only through its correlation with the fused
+/// groups (the common motion) and its variance is not reduced by it. The remaining components are fused at once:
 /// `K = P Hᵀ S⁻¹`, `ψ ← ψ + K ν`, and `P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ` (Joseph form,
 /// which keeps `P` symmetric positive semi-definite).
 pub struct Ekf {
@@ -208,8 +222,16 @@ pub struct Ekf {
     gamma: Vec<f64>,
     gamma_tmp: Vec<f64>,
     input_var: Vec<f64>,
+    /// The covariance in the filter's coordinates `w` (hidden components inverted if
+    /// `inverse_depth`), and in the state's `ψ` (what [`Ekf::covariance`] shows).
     p: Vec<f64>,
     p_tmp: Vec<f64>,
+    p_state: Vec<f64>,
+    /// `dw_i/dψ_i` at the current state and at the start of a prediction.
+    scale: Vec<f64>,
+    scale_start: Vec<f64>,
+    hidden: Vec<bool>,
+    mid: Vec<f64>,
     /// Measured components grouped by block: `groups[g] = (start, len)` into `measured`.
     measured: Vec<usize>,
     groups: Vec<(usize, usize)>,
@@ -263,6 +285,9 @@ impl Ekf {
                 groups.push((start, measured.len() - start));
             }
         }
+        let hidden = (0..dim)
+            .map(|i| feature.component_kind(i) == ComponentKind::Hidden)
+            .collect();
         integrator.prepare(dim);
         let scratch = SystemScratch::new(feature.as_ref(), kinematics.as_ref());
         let ngroups = groups.len();
@@ -287,7 +312,7 @@ impl Ekf {
             blocks,
             jacobian: vec![0.0; storage],
             transition: vec![0.0; storage],
-            step_block: vec![0.0; max_block * max_block],
+            step_block: vec![0.0; 3 * max_block * max_block],
             block_tmp: vec![0.0; max_block * dim.max(max_block)],
             interaction: vec![0.0; 6 * dim],
             robot_jacobian: vec![0.0; 6 * udim],
@@ -297,6 +322,11 @@ impl Ekf {
             input_var: vec![0.0; udim],
             p: vec![0.0; dim * dim],
             p_tmp: vec![0.0; dim * dim],
+            p_state: vec![0.0; dim * dim],
+            scale: vec![1.0; dim],
+            scale_start: vec![1.0; dim],
+            hidden,
+            mid: vec![0.0; dim],
             measured,
             groups,
             group_nis: vec![0.0; ngroups],
@@ -324,18 +354,20 @@ impl Ekf {
     ) -> Result<(), FilterError> {
         CoreError::check_finite("initial time", &[t])?;
         self.feature.check_state(state)?;
+        self.check_inverse(state)?;
         self.kinematics.check_configuration(configuration)?;
         self.state.copy_from_slice(state);
         self.configuration.copy_from_slice(configuration);
         self.time = t;
-        self.p.fill(0.0);
-        for i in 0..self.dim {
+        self.p_state.fill(0.0);
+        for (i, x) in state.iter().enumerate() {
             let sigma = match self.feature.component_kind(i) {
                 ComponentKind::Measured => self.noise.features_px,
-                ComponentKind::Hidden => self.noise.depth_rel.unwrap_or(0.0) * state[i].abs(),
+                ComponentKind::Hidden => self.noise.depth_rel.unwrap_or(0.0) * x.abs(),
             };
-            self.p[i * self.dim + i] = sigma * sigma;
+            self.p_state[i * self.dim + i] = sigma * sigma;
         }
+        self.load_state_covariance();
         self.has_last_inputs = false;
         self.integrator.restart();
         self.initialized = true;
@@ -370,8 +402,60 @@ impl Ekf {
                 });
             }
         }
-        self.p.copy_from_slice(covariance);
+        self.p_state.copy_from_slice(covariance);
+        self.load_state_covariance();
         Ok(())
+    }
+
+    /// With `inverse_depth`, the hidden components must be positive.
+    fn check_inverse(&self, state: &[f64]) -> Result<(), FilterError> {
+        if self.config.inverse_depth {
+            for (index, (&z, &hidden)) in state.iter().zip(&self.hidden).enumerate() {
+                if hidden && (z.is_nan() || z <= 0.0) {
+                    return Err(CoreError::NonPositiveDepth { index, depth: z }.into());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `scale_i = dw_i/dψ_i` at `state`: `−1/ψ_i²` for an inverted hidden component, else 1.
+    fn coordinate_scale(inverse: bool, hidden: &[bool], state: &[f64], scale: &mut [f64]) {
+        for ((s, &h), &x) in scale.iter_mut().zip(hidden).zip(state) {
+            *s = if inverse && h { -1.0 / (x * x) } else { 1.0 };
+        }
+    }
+
+    /// `p ← T p_state T` at the current state (`T = diag(scale)`).
+    fn load_state_covariance(&mut self) {
+        Self::coordinate_scale(
+            self.config.inverse_depth,
+            &self.hidden,
+            &self.state,
+            &mut self.scale,
+        );
+        let n = self.dim;
+        for i in 0..n {
+            for j in 0..n {
+                self.p[i * n + j] = self.scale[i] * self.p_state[i * n + j] * self.scale[j];
+            }
+        }
+    }
+
+    /// `p_state ← T⁻¹ p T⁻¹` at the current state.
+    fn refresh_state_covariance(&mut self) {
+        Self::coordinate_scale(
+            self.config.inverse_depth,
+            &self.hidden,
+            &self.state,
+            &mut self.scale,
+        );
+        let n = self.dim;
+        for i in 0..n {
+            for j in 0..n {
+                self.p_state[i * n + j] = self.p[i * n + j] / (self.scale[i] * self.scale[j]);
+            }
+        }
     }
 
     /// The state estimate `ψ` (feature units: pixels, metres).
@@ -382,18 +466,18 @@ impl Ekf {
     /// The covariance `P` of the state estimate, `dim × dim` row-major (units of the
     /// components' product).
     pub fn covariance(&self) -> &[f64] {
-        &self.p
+        &self.p_state
     }
 
     /// The standard deviation `sqrt(P_ii)` of state component `index` (its units), or `None`
     /// for an index out of range.
     pub fn std_dev(&self, index: usize) -> Option<f64> {
-        (index < self.dim).then(|| self.p[index * self.dim + index].max(0.0).sqrt())
+        (index < self.dim).then(|| self.p_state[index * self.dim + index].max(0.0).sqrt())
     }
 
     /// The trace of `P` (sum of the variances; mixed units, for monitoring).
     pub fn covariance_trace(&self) -> f64 {
-        (0..self.dim).map(|i| self.p[i * self.dim + i]).sum()
+        (0..self.dim).map(|i| self.p_state[i * self.dim + i]).sum()
     }
 
     /// The filter's time, seconds.
@@ -476,6 +560,7 @@ impl Ekf {
         std::mem::swap(&mut self.state, &mut self.work);
         std::mem::swap(&mut self.configuration, &mut self.next_configuration);
         std::mem::swap(&mut self.p, &mut self.p_tmp);
+        self.refresh_state_covariance();
         self.time += period;
         self.last_inputs.copy_from_slice(inputs);
         self.has_last_inputs = true;
@@ -518,6 +603,10 @@ impl Ekf {
             input_var,
             p,
             p_tmp,
+            scale,
+            scale_start,
+            hidden,
+            mid,
             ..
         } = self;
         let (n, m) = (*dim, *udim);
@@ -541,43 +630,66 @@ impl Ekf {
         let h = period / steps as f64;
         for i in 0..steps {
             let t = *time + i as f64 * h;
-            // Linearization at the sub-step's start.
-            system.rate_jacobian(t, work, jacobian)?;
-            kinematics.advance(configuration, inputs, i as f64 * h, sub_configuration)?;
+            mid.copy_from_slice(work);
+            integrator.step(&mut system, t, h, work)?;
+            // Linearization at the sub-step's midpoint.
+            for (m, w) in mid.iter_mut().zip(work.iter()) {
+                *m = 0.5 * (*m + w);
+            }
+            let t_mid = t + 0.5 * h;
+            system.rate_jacobian(t_mid, mid, jacobian)?;
+            kinematics.advance(configuration, inputs, t_mid - *time, sub_configuration)?;
             kinematics.jacobian(sub_configuration, robot_jacobian)?;
-            feature.interaction(work, interaction)?;
+            feature.interaction(mid, interaction)?;
             linalg::mul(interaction, robot_jacobian, input_gain, n, 6, m);
             for &(offset, size, at) in blocks.iter() {
                 let a = &jacobian[at..at + size * size];
-                let step = &mut step_block[..size * size];
-                // step = I + h A + h²/2 A².
-                linalg::mul(a, a, step, size, size, size);
+                let bb = size * size;
+                let (step, rest) = step_block.split_at_mut(bb);
+                let (a2, a3) = rest.split_at_mut(bb);
+                let a3 = &mut a3[..bb];
+                // step = I + h A + h²/2 A² + h³/6 A³ (midpoint A: third order per sub-step).
+                linalg::mul(a, a, a2, size, size, size);
+                linalg::mul(a2, a, a3, size, size, size);
                 for r in 0..size {
                     for c in 0..size {
                         let k = r * size + c;
                         let id = if r == c { 1.0 } else { 0.0 };
-                        step[k] = id + h * a[k] + 0.5 * h * h * step[k];
+                        step[k] = id + h * a[k] + h * h / 2.0 * a2[k] + h * h * h / 6.0 * a3[k];
+                        // a2 ← I + h A / 2, the midpoint's transition to the sub-step's end.
+                        a2[k] = id + 0.5 * h * a[k];
                     }
                 }
-                let tmp = &mut block_tmp[..size * size];
-                linalg::mul(step, &transition[at..at + size * size], tmp, size, size, size);
-                transition[at..at + size * size].copy_from_slice(tmp);
+                let tmp = &mut block_tmp[..bb];
+                linalg::mul(step, &transition[at..at + bb], tmp, size, size, size);
+                transition[at..at + bb].copy_from_slice(tmp);
                 let rows = offset * m..(offset + size) * m;
                 let gt = &mut gamma_tmp[..size * m];
                 linalg::mul(step, &gamma[rows.clone()], gt, size, size, m);
-                for ((g, t), b) in gamma[rows.clone()]
-                    .iter_mut()
-                    .zip(gt.iter())
-                    .zip(&input_gain[rows])
-                {
-                    *g = t + h * b;
+                gamma[rows.clone()].copy_from_slice(gt);
+                linalg::mul(a2, &input_gain[rows.clone()], gt, size, size, m);
+                for (g, b) in gamma[rows].iter_mut().zip(gt.iter()) {
+                    *g += h * b;
                 }
             }
-            integrator.step(&mut system, t, h, work)?;
         }
         feature.check_state(work)?;
         kinematics.advance(configuration, inputs, period, next_configuration)?;
         kinematics.check_configuration(next_configuration)?;
+
+        // To the filter's coordinates: Φ_w = T(ψ_end) Φ T(ψ_start)⁻¹, Γ_w = T(ψ_end) Γ.
+        Self::coordinate_scale(config.inverse_depth, hidden, state, scale_start);
+        Self::coordinate_scale(config.inverse_depth, hidden, work, scale);
+        for &(offset, size, at) in blocks.iter() {
+            for r in 0..size {
+                for c in 0..size {
+                    transition[at + r * size + c] *= scale[offset + r] / scale_start[offset + c];
+                }
+                for g in &mut gamma[(offset + r) * m..(offset + r + 1) * m] {
+                    *g *= scale[offset + r];
+                }
+            }
+        }
 
         // P ← Φ P Φᵀ + Γ Σ Γᵀ, Φ block-diagonal.
         p_tmp.copy_from_slice(p);
@@ -698,11 +810,20 @@ impl Ekf {
         }
         linalg::cholesky_solve(&self.s[..m * m], &mut self.kt[..m * n], m, n);
         // Mean.
-        self.work.copy_from_slice(&self.state);
+        // In the filter's coordinates (w = ψ, or 1/ψ for an inverted hidden component).
+        let inverse = self.config.inverse_depth;
+        for ((w, &x), &h) in self.work.iter_mut().zip(&self.state).zip(&self.hidden) {
+            *w = if inverse && h { 1.0 / x } else { x };
+        }
         for a in 0..m {
             let nu = self.innovation[a];
             for (w, k) in self.work.iter_mut().zip(&self.kt[a * n..(a + 1) * n]) {
                 *w += k * nu;
+            }
+        }
+        for (w, &h) in self.work.iter_mut().zip(&self.hidden) {
+            if inverse && h {
+                *w = 1.0 / *w;
             }
         }
         self.feature.check_state(&self.work)?;
@@ -734,6 +855,7 @@ impl Ekf {
         }
         std::mem::swap(&mut self.p, &mut self.p_tmp);
         std::mem::swap(&mut self.state, &mut self.work);
+        self.refresh_state_covariance();
         self.integrator.restart();
         self.has_last_inputs = false;
         Ok(report)
