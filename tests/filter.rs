@@ -325,6 +325,9 @@ fn a_swapped_point_is_flagged_within_one_period_and_clean_runs_raise_no_alarm() 
                 assert!(report.fault, "seed {seed}: the swap was not flagged");
                 assert_eq!(report.flagged, 2, "seed {seed}: {:?}", ekf.group_nis());
                 assert!(ekf.group_flagged()[0] && ekf.group_flagged()[5]);
+                assert_eq!(ekf.group_components(5), Some(&[15, 16][..]));
+                assert_eq!(ekf.group_count(), 10);
+                assert_eq!(ekf.group_components(10), None);
                 assert_eq!(report.first_flagged, Some(0));
                 // Flagged points are not fused: they move only through their correlation
                 // with the fused points, and stay far from the swapped measurement.

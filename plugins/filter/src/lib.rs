@@ -16,6 +16,40 @@
 //!   `X, Y`) by its normalized innovation squared: a group over the gate is flagged as a
 //!   fault and not fused.
 //!
+//! ```
+//! use vislink_core::Camera;
+//! use vislink_features::Points;
+//! use vislink_filter::{Ekf, EkfConfig, NoiseModel};
+//! use vislink_integrators::Rk4;
+//! use vislink_superscout::SuperScout;
+//!
+//! let points = Points::new(Camera::new(800.0)?, 1);
+//! let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;
+//! let noise = NoiseModel { features_px: 0.5, inputs_rel: 0.02, depth_rel: Some(0.5) };
+//! let mut ekf = Ekf::new(
+//!     Box::new(points),
+//!     Box::new(robot),
+//!     Box::new(Rk4::new()),
+//!     EkfConfig::default(),
+//!     noise,
+//! )?;
+//! // One point at (40, −20) px, its depth guessed at 6 m ± 50 %.
+//! ekf.initialize(0.0, &[40.0, -20.0, 6.0], &[0.0, 0.0, 0.0, 0.0])?;
+//! ekf.predict(&[0.5, 0.1, 0.0], 0.05)?; // v (m/s), ω, ϖ (rad/s) for 50 ms
+//! assert!(ekf.std_dev(0).unwrap() > 0.5); // the motion added uncertainty
+//! let predicted = ekf.state().to_vec();
+//! // An image 0.3 px from the prediction is fused...
+//! let report = ekf.update(&[predicted[0] + 0.3, predicted[1], 0.0], None)?;
+//! assert!(!report.fault && report.dof == 2);
+//! assert!(ekf.std_dev(0).unwrap() < 0.5);
+//! // ...one 50 px away is flagged as a fault and not fused.
+//! let before = ekf.state().to_vec();
+//! let report = ekf.update(&[before[0] + 50.0, before[1], 0.0], None)?;
+//! assert!(report.fault && report.first_flagged == Some(0));
+//! assert_eq!(ekf.state(), &before[..]);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! Everything is allocated in [`Ekf::new`]; `predict` and `update` allocate nothing. The
 //! matrices are dense row-major `Vec<f64>` (the transition is kept in the feature's
 //! Jacobian blocks), which is right for the tens of states of a point target.
@@ -505,10 +539,11 @@ impl Ekf {
         self.groups.len()
     }
 
-    /// The state components of measured group `group` (for point `i`: `3i, 3i + 1`).
-    pub fn group_components(&self, group: usize) -> &[usize] {
-        let (start, len) = self.groups[group];
-        &self.measured[start..start + len]
+    /// The state components of measured group `group` (for point `i`: `3i, 3i + 1`), or
+    /// `None` for a group out of range.
+    pub fn group_components(&self, group: usize) -> Option<&[usize]> {
+        let &(start, len) = self.groups.get(group)?;
+        Some(&self.measured[start..start + len])
     }
 
     /// Every group's normalized innovation squared at the last update (0 for a group that was
