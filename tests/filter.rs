@@ -133,9 +133,15 @@ fn rms_image_error(estimate: &[f64], truth: &[f64]) -> f64 {
 /// Runs the filter with an image at every step up to `BLACKOUT`, from noisy `X, Y` and every
 /// depth `depth_factor` times the truth; returns the filter and the first step from which
 /// the largest relative depth error stays below 2 % (if any).
-fn track(truth: &Truth, noise: NoiseModel, depth_factor: f64, seed: u64) -> (Ekf, Option<usize>) {
+fn track(
+    truth: &Truth,
+    noise: NoiseModel,
+    config: EkfConfig,
+    depth_factor: f64,
+    seed: u64,
+) -> (Ekf, Option<usize>) {
     let mut rng = Rng::new(seed);
-    let mut ekf = filter(truth, noise, EkfConfig::default());
+    let mut ekf = filter(truth, noise, config);
     let mut start = noisy_frame(&truth.states[0], noise.features_px, &mut rng);
     for p in start.chunks_exact_mut(3) {
         p[2] *= depth_factor;
@@ -160,22 +166,65 @@ fn track(truth: &Truth, noise: NoiseModel, depth_factor: f64, seed: u64) -> (Ekf
 #[test]
 fn depth_wrong_by_half_converges_before_the_blackout() {
     let truth = paper_truth(BLACKOUT);
-    for (factor, seed) in [(1.5, 1), (0.5, 2)] {
-        let (ekf, converged) = track(&truth, NOISE, factor, seed);
-        let final_error = max_depth_error(ekf.state(), &truth.states[BLACKOUT]);
-        println!(
-            "depth x{factor}: largest relative depth error below 2 % from step {converged:?} \
-             on (t = {:?} s), {:.3} % at step {BLACKOUT}",
-            converged.map(|k| k as f64 * truth.scenario.period),
-            100.0 * final_error
-        );
-        let step = converged.expect("the depth estimate converged before the blackout");
-        assert!(step < BLACKOUT, "converged at step {step}");
-        // The filter knows it: its depth standard deviations shrank from 50 %.
-        for i in 0..truth.scenario.landmarks().len() {
-            let sigma = ekf.std_dev(3 * i + 2).unwrap() / truth.states[BLACKOUT][3 * i + 2];
-            assert!(sigma < 0.05, "point {i}: relative depth sigma {sigma}");
+    let seeds: u64 = if cfg!(debug_assertions) { 10 } else { 50 };
+    for factor in [1.5, 0.5] {
+        let mut steps = Vec::new();
+        let mut worst_final = 0.0f64;
+        for seed in 0..seeds {
+            let (ekf, converged) = track(&truth, NOISE, EkfConfig::default(), factor, seed);
+            steps.extend(converged);
+            let error = max_depth_error(ekf.state(), &truth.states[BLACKOUT]);
+            worst_final = worst_final.max(error);
+            // The filter knows it: its depth standard deviations shrank from 50 % to about
+            // 1 %, and every depth error is within 3.5 of them.
+            for (i, (e, t)) in ekf
+                .state()
+                .chunks_exact(3)
+                .zip(truth.states[BLACKOUT].chunks_exact(3))
+                .enumerate()
+            {
+                let sigma = ekf.std_dev(3 * i + 2).unwrap();
+                assert!(
+                    sigma < 0.02 * t[2],
+                    "seed {seed}, point {i}: depth sigma {sigma} m"
+                );
+                assert!(
+                    (e[2] - t[2]).abs() < 3.5 * sigma,
+                    "seed {seed}, point {i}: depth error {} m, sigma {sigma} m",
+                    e[2] - t[2]
+                );
+            }
         }
+        steps.sort_unstable();
+        let median = steps.get(steps.len() / 2).copied().unwrap_or(BLACKOUT);
+        let latest = steps.last().copied().unwrap_or(BLACKOUT);
+        // The same filter with its depth covariance in z instead of 1/z, for the record.
+        let direct = EkfConfig {
+            inverse_depth: false,
+            ..EkfConfig::default()
+        };
+        let (ekf, converged) = track(&truth, NOISE, direct, factor, 1);
+        println!(
+            "depth x{factor}: in {} of {seeds} runs the largest relative depth error stays below \
+             2 % before the blackout, from step {median} (t = {:.2} s) in the median run, step \
+             {latest} at the latest; at most {:.2} % at step {BLACKOUT}. In z coordinates (seed \
+             1): below 2 % from {converged:?}, {:.2} % at step {BLACKOUT}",
+            steps.len(),
+            median as f64 * truth.scenario.period,
+            100.0 * worst_final,
+            100.0 * max_depth_error(ekf.state(), &truth.states[BLACKOUT]),
+        );
+        // The filter's own 1-sigma is about 0.9 % per depth at the blackout, so the 2 % bound
+        // on the largest of 10 errors is about 2.2 sigma: most, not all, runs reach it.
+        assert!(
+            steps.len() as f64 >= 0.8 * seeds as f64,
+            "only {} of {seeds} runs converged",
+            steps.len()
+        );
+        assert!(
+            worst_final < 0.03,
+            "largest final depth error {worst_final}"
+        );
     }
 }
 
@@ -509,12 +558,13 @@ fn the_covariance_transition_is_the_derivative_of_the_prediction() {
         inputs_rel: 0.0,
         depth_rel: None,
     };
-    let config = EkfConfig {
-        input_floor: 0.0,
-        ..EkfConfig::default()
-    };
     let n = truth.states[0].len();
-    for k in [0, 25] {
+    for (inverse_depth, k) in [(true, 0), (true, 25), (false, 25)] {
+        let config = EkfConfig {
+            input_floor: 0.0,
+            inverse_depth,
+            ..EkfConfig::default()
+        };
         let (x0, q0, u) = (&truth.states[k], &truth.configurations[k], &truth.inputs[k]);
         for j in [0, 1, 2, 13, 14] {
             let predict = |delta: f64| {
