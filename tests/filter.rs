@@ -368,9 +368,21 @@ fn a_swapped_point_is_flagged_within_one_period_and_clean_runs_raise_no_alarm() 
                     frame.swap(c, 15 + c);
                 }
             }
+            // A glitch: point 3's X jumps by 6 px for one image (the gate of 27.6 with an
+            // innovation variance near 0.4 px² flags jumps above about 3.3 px).
+            let glitch = seed % 4 == 1 && k + 1 == fault_step + 5;
+            if glitch {
+                frame[9] += 6.0;
+            }
             let before: Vec<f64> = ekf.state().to_vec();
             let report = ekf.update(&frame, None).unwrap();
-            if faulty {
+            if glitch {
+                assert!(
+                    report.fault && report.flagged == 1,
+                    "seed {seed}: glitch missed"
+                );
+                assert_eq!(report.first_flagged, Some(3));
+            } else if faulty {
                 assert!(report.fault, "seed {seed}: the swap was not flagged");
                 assert_eq!(report.flagged, 2, "seed {seed}: {:?}", ekf.group_nis());
                 assert!(ekf.group_flagged()[0] && ekf.group_flagged()[5]);
