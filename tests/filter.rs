@@ -530,6 +530,34 @@ fn bad_noise_settings_and_measurements_get_typed_errors() {
         ekf.predict(&truth.inputs[0], s.period),
         Err(FilterError::Core(CoreError::NotInitialized))
     ));
+    let n = truth.states[0].len();
+    let mut p = vec![0.0; n * n];
+    assert!(matches!(
+        ekf.set_covariance(&p),
+        Err(FilterError::Core(CoreError::NotInitialized))
+    ));
+    ekf.initialize(0.0, &truth.states[0], &truth.configurations[0])
+        .unwrap();
+    p[n + 2] = 1.0; // P[1, 2] without P[2, 1]
+    assert!(matches!(
+        ekf.set_covariance(&p),
+        Err(FilterError::InvalidCovariance {
+            row: 1,
+            column: 2,
+            ..
+        })
+    ));
+    p[2 * n + 1] = 1.0;
+    p[4 * n + 4] = -1.0;
+    assert!(matches!(
+        ekf.set_covariance(&p),
+        Err(FilterError::InvalidCovariance {
+            row: 4,
+            column: 4,
+            ..
+        })
+    ));
+    assert!(ekf.std_dev(n).is_none());
     ekf.initialize(0.0, &truth.states[0], &truth.configurations[0])
         .unwrap();
     let mut frame = truth.states[0].clone();

@@ -111,7 +111,8 @@ impl NoiseModel {
 /// The chi-square threshold with 2 degrees of freedom (a point's `X, Y`) that a consistent
 /// innovation exceeds with probability `false_alarm`: `d² = −2 ln(false_alarm)` (the
 /// chi-square distribution with 2 dof is exponential with mean 2). `chi_square_2dof(1e-3)`
-/// is `13.82` (the 99.9 % gate).
+/// is `13.82` (the 99.9 % gate). `false_alarm` must be in `(0, 1)` (else the result is not a
+/// valid gate, which [`Ekf::new`] refuses).
 pub fn chi_square_2dof(false_alarm: f64) -> f64 {
     -2.0 * false_alarm.ln()
 }
@@ -408,12 +409,14 @@ impl Ekf {
         Ok(())
     }
 
-    /// Replaces the covariance `P` (`dim × dim`, row-major, state units squared).
+    /// Replaces the covariance `P` of the state `ψ` (`dim × dim`, row-major, state units
+    /// squared), e.g. after [`initialize`](Ekf::initialize) with correlated initial errors.
     ///
     /// # Errors
-    /// A wrong length, a non-finite or asymmetric entry (relative tolerance `1e-9`), or a
+    /// Not initialized, a wrong length, a non-finite or asymmetric entry (relative tolerance `1e-9`), or a
     /// negative diagonal entry.
     pub fn set_covariance(&mut self, covariance: &[f64]) -> Result<(), FilterError> {
+        self.check_initialized()?;
         let n = self.dim;
         CoreError::check_len("covariance", n * n, covariance)?;
         for i in 0..n {
@@ -497,8 +500,9 @@ impl Ekf {
         &self.state
     }
 
-    /// The covariance `P` of the state estimate, `dim × dim` row-major (units of the
-    /// components' product).
+    /// The covariance `P` of the state estimate `ψ`, `dim × dim` row-major (units of the
+    /// components' product). With [`EkfConfig::inverse_depth`] the filter keeps it in inverse
+    /// depth and this is its first-order image in `ψ` (`σ_z = z² σ_ρ`).
     pub fn covariance(&self) -> &[f64] {
         &self.p_state
     }
