@@ -330,3 +330,94 @@ fn parallel_cloud_equals_serial_cloud() {
     assert_eq!(parallel.rate(&bad, &twist, &mut b), expected);
     assert_eq!(parallel.displace(&mut bad.clone(), &motion), expected);
 }
+
+/// The expected answer of `Feature::check_state_in_view`: the two calls it stands for.
+fn two_calls(feature: &dyn Feature, state: &[f64]) -> Result<Option<usize>, CoreError> {
+    feature.check_state(state)?;
+    Ok(feature.out_of_view(state))
+}
+
+proptest! {
+    #![proptest_config(support::config(200))]
+
+    /// The one-pass check of a predicted state equals `check_state` then `out_of_view`
+    /// (the same first error, the same component out of view), for both layouts, with and
+    /// without image bounds, on states with a bad depth, a NaN or a point off the image.
+    #[test]
+    fn one_pass_check_equals_the_two_calls(
+        n in 1usize..40,
+        defects in proptest::collection::vec((0usize..40, 0usize..3, 0usize..5), 0..4),
+        bounded in any::<bool>(),
+    ) {
+        let mut camera = Camera::new(F).unwrap();
+        if bounded {
+            camera = camera
+                .with_principal_point(320.0, 240.0)
+                .unwrap()
+                .with_image_size(640.0, 480.0)
+                .unwrap();
+        }
+        let (cloud, points) = (PointCloud::new(camera, n), Points::new(camera, n));
+        let base: Vec<Point3<f64>> = (0..n)
+            .map(|i| Point3::new(0.01 * i as f64, -0.02 * i as f64, 2.0 + 0.1 * i as f64))
+            .collect();
+        let (mut interleaved, mut state) = states(&cloud, &base);
+        for (point, component, kind) in defects {
+            let value = [-1.0, 0.0, f64::NAN, 1e4, -1e4][kind];
+            interleaved[3 * (point % n) + component] = value;
+        }
+        // Written in directly (`from_interleaved` refuses a bad state).
+        for i in 0..n {
+            for c in 0..3 {
+                state[cloud.index(i, c)] = interleaved[3 * i + c];
+            }
+        }
+        // Compared through `Debug`: an error may carry a NaN.
+        let same = |feature: &dyn Feature, state: &[f64]| {
+            format!("{:?}", feature.check_state_in_view(state))
+                == format!("{:?}", two_calls(feature, state))
+        };
+        prop_assert!(same(&points, &interleaved));
+        prop_assert!(same(&cloud, &state));
+        prop_assert!(same(&cloud, &state[..state.len() - 1]));
+    }
+}
+
+proptest! {
+    #![proptest_config(support::config(100))]
+
+    /// The one-pass out-of-place rigid move equals the copy then the in-place move, bit
+    /// for bit, and fails with the same error (a point behind the camera before or after
+    /// the move), for both layouts.
+    #[test]
+    fn out_of_place_displace_equals_copy_then_displace(
+        n in 1usize..40,
+        twist in proptest::array::uniform6(-1.0f64..1.0),
+        behind in proptest::option::of(0usize..40),
+        tau in 0.01f64..3.0,
+    ) {
+        let camera = Camera::new(F).unwrap();
+        let (cloud, points) = (PointCloud::new(camera, n), Points::new(camera, n));
+        let base: Vec<Point3<f64>> = (0..n)
+            .map(|i| Point3::new(0.1 * i as f64 - 1.0, -0.05 * i as f64, 0.5 + 0.1 * i as f64))
+            .collect();
+        let (mut interleaved, mut state) = states(&cloud, &base);
+        if let Some(i) = behind {
+            interleaved[3 * (i % n) + 2] = -0.5;
+            state[cloud.index(i % n, 2)] = -0.5;
+        }
+        // Long moves (tau up to 3 s at up to 1 m/s) carry some points behind the camera.
+        let motion = se3_exp(&Twist::from_array(twist), tau);
+        let features: [(&dyn Feature, &[f64]); 2] = [(&points, &interleaved), (&cloud, &state)];
+        for (feature, start) in features {
+            let mut in_place = start.to_vec();
+            let expected = feature.displace(&mut in_place, &motion);
+            let mut out = vec![0.0; start.len()];
+            let got = feature.displace_from(start, &mut out, &motion);
+            prop_assert_eq!(format!("{got:?}"), format!("{expected:?}"));
+            if expected.is_ok() {
+                prop_assert_eq!(&out, &in_place);
+            }
+        }
+    }
+}

@@ -180,6 +180,12 @@ impl Estimator {
     /// state (an invalid status is left alone).
     fn update_view_status(&mut self) {
         let out = self.feature.out_of_view(&self.state);
+        self.set_view_status(out);
+    }
+
+    /// Sets [`EstimateStatus::OutOfView`] (`out`: the first component out of view) or
+    /// [`EstimateStatus::Valid`] (an invalid status is left alone).
+    fn set_view_status(&mut self, out: Option<usize>) {
         self.status = match (out, &self.status) {
             (_, EstimateStatus::Invalid { .. }) => return,
             (None, _) => EstimateStatus::Valid,
@@ -229,23 +235,25 @@ impl Estimator {
         } else {
             Boundary::InputsChanged
         };
-        let result = self.integrate_period(inputs, period, boundary, observer);
-        if let Err(reason) = result {
-            // The history may hold part of a failed period; the estimate cannot go on.
-            self.integrator.restart();
-            self.has_last_inputs = false;
-            self.status = EstimateStatus::Invalid {
-                since: self.time,
-                reason: reason.clone(),
-            };
-            return Err(reason);
-        }
+        let out_of_view = match self.integrate_period(inputs, period, boundary, observer) {
+            Ok(out_of_view) => out_of_view,
+            Err(reason) => {
+                // The history may hold part of a failed period; the estimate cannot go on.
+                self.integrator.restart();
+                self.has_last_inputs = false;
+                self.status = EstimateStatus::Invalid {
+                    since: self.time,
+                    reason: reason.clone(),
+                };
+                return Err(reason);
+            }
+        };
         std::mem::swap(&mut self.state, &mut self.work);
         std::mem::swap(&mut self.configuration, &mut self.next_configuration);
         self.time += period;
         self.last_inputs.copy_from_slice(inputs);
         self.has_last_inputs = true;
-        self.update_view_status();
+        self.set_view_status(out_of_view);
         Ok(())
     }
 
@@ -255,7 +263,7 @@ impl Estimator {
         period: f64,
         boundary: Boundary,
         observer: &mut dyn FnMut(f64, &[f64]),
-    ) -> Result<(), CoreError> {
+    ) -> Result<Option<usize>, CoreError> {
         let Estimator {
             feature,
             kinematics,
@@ -271,7 +279,6 @@ impl Estimator {
             ..
         } = self;
         let (feature, kinematics) = (feature.as_ref(), kinematics.as_ref());
-        work.copy_from_slice(state);
         integrator.begin_period(boundary);
         let mut system = FeatureSystem::new(
             feature,
@@ -286,13 +293,21 @@ impl Estimator {
         let h = period / n as f64;
         for i in 0..n {
             let t = *time + i as f64 * h;
-            integrator.step(&mut system, t, h, work)?;
+            if i == 0 {
+                // From the state into `work`: the state is left unchanged if the period
+                // fails, without a separate copy.
+                integrator.step_from(&mut system, t, h, state, work)?;
+            } else {
+                integrator.step(&mut system, t, h, work)?;
+            }
             observer(*time + (i + 1) as f64 * h, work);
         }
         *evaluations += system.evaluations();
-        feature.check_state(work)?;
+        // The end state's validity and its view status, in one pass over it.
+        let out_of_view = feature.check_state_in_view(work)?;
         kinematics.advance(configuration, inputs, period, next_configuration)?;
-        kinematics.check_configuration(next_configuration)
+        kinematics.check_configuration(next_configuration)?;
+        Ok(out_of_view)
     }
 
     /// Re-anchors the measured components (those of kind [`ComponentKind::Measured`]) to an

@@ -217,6 +217,16 @@ pub trait Feature: Send + Sync {
         None
     }
 
+    /// [`check_state`](Feature::check_state), then, on a valid state,
+    /// [`out_of_view`](Feature::out_of_view): what the estimator asks of every predicted
+    /// state. A feature may override it to do both in one pass over a large state; the
+    /// result must equal the two calls' (the same first error, the same component).
+    /// Default: the two calls.
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        self.check_state(state)?;
+        Ok(self.out_of_view(state))
+    }
+
     /// Moves the state exactly under a rigid displacement of the camera: `motion` is the new
     /// camera pose in the old camera frame (`T_wc(new) = T_wc(old) · motion`), so a fixed
     /// point moves as `p_new = motion⁻¹ p_old`.
@@ -229,6 +239,21 @@ pub trait Feature: Send + Sync {
             what: "exact rigid displacement",
             by: self.name(),
         })
+    }
+
+    /// [`displace`](Feature::displace) out of place: `out` becomes `state` moved by
+    /// `motion` (equal lengths); the result, and the error if any, must equal copying then
+    /// displacing. Point features override it to read and write in one pass. Default:
+    /// exactly the copy and [`displace`](Feature::displace).
+    fn displace_from(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motion: &Isometry3<f64>,
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("displaced state", state.len(), out)?;
+        out.copy_from_slice(state);
+        self.displace(out, motion)
     }
 }
 
@@ -337,6 +362,9 @@ macro_rules! forward_feature {
             fn out_of_view(&self, state: &[f64]) -> Option<usize> {
                 (**self).out_of_view(state)
             }
+            fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+                (**self).check_state_in_view(state)
+            }
             fn separable_granule(&self) -> Option<usize> {
                 (**self).separable_granule()
             }
@@ -355,6 +383,14 @@ macro_rules! forward_feature {
                 motion: &Isometry3<f64>,
             ) -> Result<(), CoreError> {
                 (**self).displace(state, motion)
+            }
+            fn displace_from(
+                &self,
+                state: &[f64],
+                out: &mut [f64],
+                motion: &Isometry3<f64>,
+            ) -> Result<(), CoreError> {
+                (**self).displace_from(state, out, motion)
             }
         }
     };

@@ -91,6 +91,27 @@ pub trait Integrator: Send {
         psi: &mut [f64],
     ) -> Result<(), CoreError>;
 
+    /// [`step`](Integrator::step) out of place: `psi` becomes the state `from` advanced from
+    /// `t` to `t + h` (equal lengths). The estimator takes a period's first sub-step this
+    /// way, so that `from` (its state) stays unchanged if the period fails; a closed-form
+    /// solver then moves the state in one pass instead of a copy and a pass. The result
+    /// must equal copying `from` into `psi` then stepping. Default: exactly that.
+    ///
+    /// # Errors
+    /// Unequal lengths, or what [`step`](Integrator::step) returns.
+    fn step_from(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state (out-of-place step)", from.len(), psi)?;
+        psi.copy_from_slice(from);
+        self.step(system, t, h, psi)
+    }
+
     /// A local error estimate of the last step, if the scheme gives one (e.g. ABM4's
     /// predictor-corrector difference, Milne's device). Default: `None`.
     fn local_error_estimate(&self) -> Option<f64> {
@@ -122,6 +143,16 @@ impl<T: Integrator + ?Sized> Integrator for Box<T> {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         (**self).step(system, t, h, psi)
+    }
+    fn step_from(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        (**self).step_from(system, t, h, from, psi)
     }
     fn local_error_estimate(&self) -> Option<f64> {
         (**self).local_error_estimate()

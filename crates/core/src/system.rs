@@ -1,6 +1,7 @@
 //! The generic system `ψ_dot = φ(ψ, t)` that integrators advance, and its feature form.
 
 use crate::{BlockLayout, CoreError, Feature, Kinematics, Twist, se3_exp};
+use nalgebra::Isometry3;
 
 /// Which rigid flow a closed-form solver asks a [`System`] for (see [`System::flow`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -125,6 +126,21 @@ pub trait System {
             what: "rigid flow",
             by: "this system".into(),
         })
+    }
+
+    /// [`flow`](System::flow) out of place: `psi` becomes `from` (of equal length) moved
+    /// from `t` to `t + h`, equal to copying then flowing. Default: exactly that.
+    fn flow_from(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
+        psi.copy_from_slice(from);
+        self.flow(kind, t, h, psi)
     }
 }
 
@@ -331,6 +347,18 @@ impl<'a> FeatureSystem<'a> {
         self.evaluations
     }
 
+    /// The camera's displacement over `[t, t + h]` for a closed-form flow.
+    fn motion(&mut self, kind: Flow, t: f64, h: f64) -> Result<Isometry3<f64>, CoreError> {
+        Ok(match kind {
+            Flow::HeldTwist => se3_exp(&self.twist_at(t)?, h),
+            Flow::ExactMotion => {
+                self.advance_configuration(t)?;
+                self.kinematics
+                    .displacement(&self.scratch.configuration, self.inputs, h)?
+            }
+        })
+    }
+
     fn advance_configuration(&mut self, t: f64) -> Result<(), CoreError> {
         self.kinematics.advance(
             self.start_configuration,
@@ -398,14 +426,20 @@ impl System for FeatureSystem<'_> {
     }
 
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
-        let motion = match kind {
-            Flow::HeldTwist => se3_exp(&self.twist_at(t)?, h),
-            Flow::ExactMotion => {
-                self.advance_configuration(t)?;
-                self.kinematics
-                    .displacement(&self.scratch.configuration, self.inputs, h)?
-            }
-        };
+        let motion = self.motion(kind, t, h)?;
         self.feature.displace(psi, &motion)
+    }
+
+    /// Through [`Feature::displace_from`]: one pass over the state.
+    fn flow_from(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let motion = self.motion(kind, t, h)?;
+        self.feature.displace_from(from, psi, &motion)
     }
 }

@@ -166,6 +166,18 @@ impl Integrator for HeldTwist {
     ) -> Result<(), CoreError> {
         system.flow(Flow::HeldTwist, t, h, psi)
     }
+
+    /// One pass: [`System::flow_from`].
+    fn step_from(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        system.flow_from(Flow::HeldTwist, t, h, from, psi)
+    }
 }
 
 impl Integrator for ExactMotion {
@@ -190,5 +202,17 @@ impl Integrator for ExactMotion {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         system.flow(Flow::ExactMotion, t, h, psi)
+    }
+
+    /// One pass: [`System::flow_from`].
+    fn step_from(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        system.flow_from(Flow::ExactMotion, t, h, from, psi)
     }
 }

@@ -394,6 +394,62 @@ fn displace_blocks(
     Ok(())
 }
 
+/// [`displace_full`] from `src` into `dst` (the same operations).
+#[inline(always)]
+fn displace_full_from(
+    f: f64,
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    src: &[f64; 3 * LANES],
+    dst: &mut [f64; 3 * LANES],
+) {
+    let inv_f = 1.0 / f;
+    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    for j in 0..LANES {
+        let k = src[2 * LANES + j] * inv_f;
+        let (px, py, pz) = (src[j] * k, src[LANES + j] * k, src[2 * LANES + j]);
+        let qx = r00 * px + r01 * py + r02 * pz + t.x;
+        let qy = r10 * px + r11 * py + r12 * pz + t.y;
+        let qz = r20 * px + r21 * py + r22 * pz + t.z;
+        let scale = f / qz;
+        dst[j] = qx * scale;
+        dst[LANES + j] = qy * scale;
+        dst[2 * LANES + j] = qz;
+    }
+}
+
+/// [`displace_blocks`] from `state` into `out` (equal lengths), block by block.
+fn displace_blocks_from(
+    f: f64,
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    state: &[f64],
+    out: &mut [f64],
+) -> Result<(), CoreError> {
+    let blocks = state.chunks(3 * LANES).zip(out.chunks_mut(3 * LANES));
+    for (b, (s, o)) in blocks.enumerate() {
+        if !depths_positive(s) {
+            return Err(depth_error(b, s));
+        }
+        match (
+            <&[f64; 3 * LANES]>::try_from(s),
+            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+        ) {
+            (Ok(src), Ok(dst)) => displace_full_from(f, r, t, src, dst),
+            _ => {
+                o.copy_from_slice(s);
+                displace_block(f, r, t, o);
+            }
+        }
+        if !depths_positive(o) {
+            return Err(depth_error(b, o));
+        }
+    }
+    Ok(())
+}
+
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
 #[inline(always)]
 fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
@@ -604,6 +660,34 @@ impl Feature for PointCloud {
         })
     }
 
+    /// One pass over the blocks for both checks (each block's finiteness, depths and
+    /// bounds while it is in cache); only a state failing one of them is looked at again,
+    /// by [`check_state`](Feature::check_state) and [`out_of_view`](Feature::out_of_view).
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        let Some(bounds) = self.bounds else {
+            self.check_state(state)?;
+            return Ok(None);
+        };
+        CoreError::check_len("state", self.dim(), state)?;
+        let (valid, in_view) = state
+            .chunks(3 * LANES)
+            .fold((true, true), |(ok, seen), block| {
+                let finite = block.iter().fold(true, |ok, v| ok & v.is_finite());
+                (
+                    ok & finite & depths_positive(block),
+                    seen & block_in_view(block, bounds),
+                )
+            });
+        if !valid {
+            self.check_state(state)?;
+        }
+        Ok(if in_view {
+            None
+        } else {
+            self.out_of_view(state)
+        })
+    }
+
     /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, and reprojects (one rigid
     /// transform per point, 8 points at a time).
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
@@ -633,5 +717,27 @@ impl Feature for PointCloud {
             };
         }
         displace_blocks(f, &r, &t, 0, state)
+    }
+
+    /// [`displace`](Feature::displace) reading `state` and writing `out` in one pass (the
+    /// same operations and checks, block by block). With a thread pool on a large cloud:
+    /// the copy and the parallel [`displace`](Feature::displace).
+    fn displace_from(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motion: &Isometry3<f64>,
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("displaced state", self.dim(), out)?;
+        #[cfg(feature = "parallel")]
+        if self.pool_for(state.len()).is_some() {
+            out.copy_from_slice(state);
+            return self.displace(out, motion);
+        }
+        let inverse = motion.inverse();
+        let r = inverse.rotation.to_rotation_matrix().into_inner();
+        let t = inverse.translation.vector;
+        displace_blocks_from(self.focal_px, &r, &t, state, out)
     }
 }

@@ -312,6 +312,33 @@ impl Feature for Points {
         })
     }
 
+    /// One pass for both checks (finiteness, depths and bounds of each point); only a
+    /// state failing one of them is looked at again, by [`check_state`](Feature::check_state)
+    /// and [`out_of_view`](Feature::out_of_view).
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        let Some([u0, v0, w, h]) = self.bounds else {
+            self.check_state(state)?;
+            return Ok(None);
+        };
+        CoreError::check_len("state", self.dim(), state)?;
+        let (valid, in_view) = state.chunks_exact(3).fold((true, true), |(ok, seen), s| {
+            let finite = s[0].is_finite() & s[1].is_finite() & s[2].is_finite();
+            let (u, v) = (s[0] + u0, s[1] + v0);
+            (
+                ok & finite & (s[2] > 0.0),
+                seen & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h),
+            )
+        });
+        if !valid {
+            self.check_state(state)?;
+        }
+        Ok(if in_view {
+            None
+        } else {
+            self.out_of_view(state)
+        })
+    }
+
     fn rate_jacobian_scratch(&self) -> usize {
         0
     }
@@ -368,6 +395,34 @@ impl Feature for Points {
             s[0] = f * p.x / p.z;
             s[1] = f * p.y / p.z;
             s[2] = p.z;
+        }
+        Ok(())
+    }
+
+    /// [`displace`](Feature::displace) reading `state` and writing `out` in one pass (the
+    /// same operations, the same checks in the same order).
+    fn displace_from(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motion: &Isometry3<f64>,
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("displaced state", self.dim(), out)?;
+        let f = self.focal_px;
+        let inverse = motion.inverse();
+        for (i, (s, o)) in state
+            .chunks_exact(3)
+            .zip(out.chunks_exact_mut(3))
+            .enumerate()
+        {
+            Self::check_depth(i, s[2])?;
+            let k = s[2] / f;
+            let p = inverse * Point3::new(s[0] * k, s[1] * k, s[2]);
+            Self::check_depth(i, p.z)?;
+            o[0] = f * p.x / p.z;
+            o[1] = f * p.y / p.z;
+            o[2] = p.z;
         }
         Ok(())
     }
