@@ -170,9 +170,12 @@ impl Points {
         twist: &Twist,
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        if let Some(i) = state
-            .chunks_exact(3)
-            .position(|s| s[2] <= 0.0 || s[2].is_nan())
+        // Branch-free: the depths are looked at again only if one is bad.
+        let valid = state.chunks_exact(3).fold(true, |ok, s| ok & (s[2] > 0.0));
+        if !valid
+            && let Some(i) = state
+                .chunks_exact(3)
+                .position(|s| s[2] <= 0.0 || s[2].is_nan())
         {
             return Self::check_depth(first + i, state[3 * i + 2]).map_err(|e| match e {
                 CoreError::NonFinite { what, value, .. } => CoreError::NonFinite {
