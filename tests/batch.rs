@@ -421,3 +421,50 @@ proptest! {
         }
     }
 }
+
+/// A chunked ABM4 step checks chunk by chunk that it continues from its last result: a
+/// state changed between steps (here in its last chunk, after the first chunks were
+/// already advanced) restarts the scheme from the changed state, exactly like a fresh
+/// ABM4 started there, and leaves no trace of the abandoned multistep step.
+#[test]
+fn chunked_abm4_restarts_when_the_state_was_changed_between_steps() {
+    use vislink::core::{FeatureSystem, SystemScratch};
+    use vislink::integrators::Abm4;
+    use vislink::{Integrator, Kinematics};
+    let n = 400; // 1200 components: 3 chunks of 480 or fewer.
+    let m = convergence::dense_plane_motion(n).unwrap();
+    let cloud = PointCloud::new(m.world.camera, n);
+    let truth = convergence::truth(&m).unwrap();
+    let mut start = vec![0.0; 3 * n];
+    cloud.from_interleaved(&truth[0], &mut start).unwrap();
+    let robot: &dyn Kinematics = m.kinematics.as_ref();
+    let mut scratch = SystemScratch::new(&cloud, robot);
+    let mut system = FeatureSystem::new(
+        &cloud,
+        robot,
+        0.0,
+        &m.start,
+        &m.inputs[0],
+        TwistMode::Varying,
+        &mut scratch,
+    )
+    .unwrap();
+    let h = m.period / 10.0;
+    let mut abm = Abm4::new();
+    abm.prepare(start.len());
+    let mut psi = start.clone();
+    for i in 0..5 {
+        abm.step(&mut system, i as f64 * h, h, &mut psi).unwrap();
+    }
+    assert_eq!((abm.starts(), abm.multistep_steps()), (1, 2));
+    let last = psi.len() - 1;
+    psi[last] *= 1.0 + 1e-9;
+    let changed = psi.clone();
+    abm.step(&mut system, 5.0 * h, h, &mut psi).unwrap();
+    assert_eq!((abm.starts(), abm.multistep_steps()), (2, 2));
+    let mut fresh = Abm4::new();
+    fresh.prepare(start.len());
+    let mut expected = changed;
+    fresh.step(&mut system, 5.0 * h, h, &mut expected).unwrap();
+    assert_eq!(psi, expected);
+}

@@ -60,6 +60,8 @@ pub struct Abm4 {
     rates: History,
     grid: Option<StepGrid>,
     last_state: Vec<f64>,
+    /// The chunked step's record of its result (swapped with `last_state`).
+    next_state: Vec<f64>,
     predicted: Vec<f64>,
     rate_hat: Vec<f64>,
     chunk: Vec<f64>,
@@ -95,6 +97,7 @@ impl Abm4 {
             rates: History::new(4, 0),
             grid: None,
             last_state: Vec::new(),
+            next_state: Vec::new(),
             predicted: Vec::new(),
             rate_hat: Vec::new(),
             chunk: Vec::new(),
@@ -129,34 +132,46 @@ impl Abm4 {
 impl Abm4 {
     /// One PECE step piece by piece (see [`Rk4`]'s chunked step): the same operations on
     /// every component as the whole-state step, so the same result bit for bit.
-    fn pece_chunked(
+    ///
+    /// A continuing chunked PECE step that also checks, chunk by chunk, that `psi` is the
+    /// last result, and records the new result, while each chunk is in cache (instead of a
+    /// comparison and a copy over the whole state). On the first chunk that differs, the
+    /// chunks already advanced are put back (they equalled the last result) and `false` is
+    /// returned: the caller then restarts, exactly as if the whole state had been compared
+    /// first.
+    fn pece_chunked_checked(
         &mut self,
         system: &mut dyn System,
         t: f64,
         h: f64,
         psi: &mut [f64],
         len: usize,
-    ) -> Result<(), CoreError> {
+    ) -> Result<bool, CoreError> {
         let c = h / 24.0;
         let (newest, rest) = self.chunk.split_at_mut(CHUNK);
         let (predicted, rate_hat) = rest.split_at_mut(CHUNK);
         self.rates.push_slot();
         let mut difference = 0.0f64;
-        for (index, y) in psi.chunks_mut(len).enumerate() {
-            let offset = index * len;
-            let n = y.len();
+        let dim = psi.len();
+        for offset in (0..dim).step_by(len) {
+            let range = offset..(offset + len).min(dim);
+            let n = range.len();
+            if psi[range.clone()] != self.last_state[range.clone()] {
+                psi[..offset].copy_from_slice(&self.last_state[..offset]);
+                return Ok(false);
+            }
+            let y = &mut psi[range.clone()];
             let (f0, p, r) = (&mut newest[..n], &mut predicted[..n], &mut rate_hat[..n]);
             // The deferred second E of the previous step: φ_n on this step's system.
             system.rate_range(t, offset, y, f0)?;
             if let Some(slot) = self.rates.get_mut(0) {
-                slot[offset..offset + n].copy_from_slice(f0);
+                slot[range.clone()].copy_from_slice(f0);
             }
             let (f1, f2, f3) = match (self.rates.get(1), self.rates.get(2), self.rates.get(3)) {
                 (Some(a), Some(b), Some(c)) => (a, b, c),
                 _ => unreachable!("four rates are stored after three starter steps"),
             };
-            let range = offset..offset + n;
-            let (f1, f2, f3) = (&f1[range.clone()], &f2[range.clone()], &f3[range]);
+            let (f1, f2, f3) = (&f1[range.clone()], &f2[range.clone()], &f3[range.clone()]);
             let past = f0.iter().zip(f1).zip(f2).zip(f3);
             for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
                 *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
@@ -170,10 +185,12 @@ impl Abm4 {
                 .iter()
                 .zip(&*p)
                 .fold(difference, |d, (y, p)| d.max((y - p).abs()));
+            self.next_state[range].copy_from_slice(y);
         }
         self.estimate = Some(MILNE * difference);
         self.multistep_steps += 1;
-        Ok(())
+        std::mem::swap(&mut self.last_state, &mut self.next_state);
+        Ok(true)
     }
 }
 
@@ -199,6 +216,7 @@ impl Integrator for Abm4 {
         }
         for b in [
             &mut self.last_state,
+            &mut self.next_state,
             &mut self.predicted,
             &mut self.rate_hat,
         ] {
@@ -232,6 +250,22 @@ impl Integrator for Abm4 {
             self.last_state.len(),
             psi,
         )?;
+        let chunked = match self.grid {
+            Some(g) if g.continues(t, h) && self.rates.len() >= 3 => {
+                chunk_len(system.separable_granule(), psi.len())
+            }
+            _ => None,
+        };
+        if let Some(len) = chunked {
+            // Any failure below leaves a history that must not be reused.
+            self.grid = None;
+            self.estimate = None;
+            if self.pece_chunked_checked(system, t, h, psi, len)? {
+                self.grid = Some(StepGrid { next_t: t + h, h });
+                return Ok(());
+            }
+            // `psi` is not the last result (and is unchanged): restart below.
+        }
         let continues = self
             .grid
             .is_some_and(|g| g.continues(t, h) && psi == self.last_state.as_slice());
@@ -246,9 +280,8 @@ impl Integrator for Abm4 {
             self.rk4.step_on(system, t, h, psi)?;
             self.rates.push(self.rk4.first_stage());
             self.starter_steps += 1;
-        } else if let Some(len) = chunk_len(system.separable_granule(), psi.len()) {
-            self.pece_chunked(system, t, h, psi, len)?;
         } else {
+            // (A continuing chunked step was taken above.)
             // The deferred second E of the previous step: φ_n on this step's system.
             system.rate(t, psi, self.rates.push_slot())?;
             let (f0, f1, f2, f3) = match (
