@@ -309,23 +309,10 @@ impl EllipseCentred {
         } = *self;
         let Plane { a, b, c } = *plane;
         let z = a * xc + b * yc + c;
+        let [centre_x, centre_y] = crate::moments::centre_rows([xc, yc], [n20, n11, n02], plane);
         [
-            [
-                -z,
-                0.0,
-                xc * z + 4.0 * (a * n20 + b * n11),
-                xc * yc + 4.0 * n11,
-                -(1.0 + xc * xc + 4.0 * n20),
-                yc,
-            ],
-            [
-                0.0,
-                -z,
-                yc * z + 4.0 * (a * n11 + b * n02),
-                1.0 + yc * yc + 4.0 * n02,
-                -xc * yc - 4.0 * n11,
-                -xc,
-            ],
+            centre_x,
+            centre_y,
             [
                 -2.0 * (a * n20 + b * n11),
                 0.0,

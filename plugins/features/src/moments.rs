@@ -331,14 +331,15 @@ pub fn area_interaction(area: f64, xg: f64, yg: f64, plane: &Plane) -> [f64; 6] 
 /// `L_xg = [−ζ_g, 0, xg ζ_g + 4(a n20 + b n11), xg yg + 4 n11, −(1 + xg² + 4 n20), yg]`,
 /// `L_yg = [0, −ζ_g, yg ζ_g + 4(a n11 + b n02), 1 + yg² + 4 n02, −xg yg − 4 n11, −xg]`.
 pub fn centroid_interaction(moments: &ImageMoments, plane: &Plane) -> [[f64; 6]; 2] {
-    let ImageMoments {
-        xg,
-        yg,
-        n20,
-        n11,
-        n02,
-        ..
-    } = *moments;
+    let m = moments;
+    centre_rows([m.xg, m.yg], [m.n20, m.n11, m.n02], plane)
+}
+
+/// `L_xg`, `L_yg` of MATH.md §6.4 from the centre `[xg, yg]` and the normalized centred
+/// moments `[n20, n11, n02]`: shared by [`centroid_interaction`] and the ellipse's centre
+/// rows (they hold for any planar region).
+pub(crate) fn centre_rows(centre: [f64; 2], n: [f64; 3], plane: &Plane) -> [[f64; 6]; 2] {
+    let ([xg, yg], [n20, n11, n02]) = (centre, n);
     let Plane { a, b, c } = *plane;
     let z = a * xg + b * yg + c;
     [
