@@ -2,6 +2,7 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
+use vislink_filter::FilterError;
 
 /// What can go wrong in a simulation, a scheme lookup or a convergence run.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -96,6 +97,9 @@ pub enum SimError {
         /// The largest condition number accepted.
         limit: f64,
     },
+    /// An error of the extended Kalman filter (the `ekf` scheme).
+    #[error(transparent)]
+    Filter(#[from] FilterError),
     /// An error from the core (feature, robot, scheme, estimator).
     #[error(transparent)]
     Core(#[from] CoreError),

@@ -19,6 +19,8 @@
 //! - [`blackout`]: reconstruction error against the length of the image loss, per scheme.
 //! - [`reconstruct`]: an ellipse or moment feature reconstructed alongside the points (the
 //!   paper's Tables 2 and 3).
+//! - [`noise`]: the `[noise]` table, a seeded noise generator, the `ekf` scheme (an
+//!   extended Kalman filter) by name.
 //! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
 //!   streaming.
 
@@ -28,6 +30,7 @@ pub mod convergence;
 mod error;
 pub mod failure;
 pub mod metrics;
+pub mod noise;
 pub mod reconstruct;
 pub mod replay;
 pub mod scenario;

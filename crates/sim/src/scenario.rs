@@ -18,6 +18,7 @@
 use crate::SimError;
 use crate::controller::{Ibvs, Saturation, Sigma};
 use crate::failure::FailureSchedule;
+use crate::noise::{Noise, RawNoise};
 use crate::reconstruct::{EllipseTarget, FeatureKind, Reconstruct};
 use crate::schemes;
 use crate::world::{World, ellipse_points};
@@ -114,6 +115,10 @@ pub struct Scenario {
     /// A feature reconstructed alongside the points by every scheme (`[reconstruct]`), if
     /// any: the paper's ellipse or moment experiment.
     pub reconstruct: Option<Reconstruct>,
+    /// Noise on the images and the odometry (`[noise]`), if any: every method then sees
+    /// noisy images and odometry, and the `ekf` schemes filter them (see
+    /// [`noise`](crate::noise)).
+    pub noise: Option<Noise>,
 }
 
 #[derive(Deserialize)]
@@ -139,6 +144,7 @@ struct RawScenario {
     controller: RawController,
     failure: RawFailure,
     reconstruct: Option<RawReconstruct>,
+    noise: Option<RawNoise>,
 }
 
 #[derive(Deserialize)]
@@ -573,11 +579,27 @@ impl Parser<'_> {
             if schemes[..i].contains(name) {
                 return Err(self.error(top("schemes"), format!("scheme `{name}` is listed twice")));
             }
-            match schemes::by_name(name) {
+            match crate::noise::check_scheme(name) {
                 Ok(_) | Err(SimError::SchemeNotBuilt { .. }) => {}
                 Err(e) => return Err(self.error(top("schemes"), e.to_string())),
             }
+            if raw.noise.is_none() && crate::noise::predictor(name).is_some() {
+                return Err(self.error(
+                    top("schemes"),
+                    format!(
+                        "scheme `{name}` is a filter and needs a [noise] table (at least \
+                         `features_px`, the image noise in px)"
+                    ),
+                ));
+            }
         }
+        let noise = match &raw.noise {
+            Some(n) => Some(
+                n.validate()
+                    .map_err(|p| self.error(in_table("noise", p.key), p.message))?,
+            ),
+            None => None,
+        };
 
         let r = &raw.robot;
         let RobotKind::Superscout = r.kind;
@@ -749,6 +771,7 @@ impl Parser<'_> {
             tolerance_px,
             failure,
             reconstruct,
+            noise,
         };
         for (key, q) in [("start", scenario.start), ("goal", scenario.goal)] {
             scenario

@@ -1,0 +1,253 @@
+//! Noisy measurements and the `ekf` scheme (issue 11): the `[noise]` table shared by
+//! scenario and setup files, a seeded noise generator, and the extended Kalman filter of
+//! [`vislink_filter`] built by scheme name.
+//!
+//! The table (every key but `features_px` optional):
+//!
+//! ```toml
+//! [noise]
+//! features_px = 0.5     # image noise, standard deviation of every X, Y, px (> 0)
+//! inputs_rel = 0.02     # odometry noise: each input off by inputs_rel |q_dot_i| over a period
+//! depth_rel = 0.5       # initial depth uncertainty, relative (absent: depth known at the start)
+//! seed = 7              # simulation only: the noise generator's seed (default 0)
+//! false_alarm = 1e-6    # fault gate: false-alarm probability per point and image (default 1e-6)
+//! ```
+//!
+//! Scheme names: `ekf` is the filter with its mean predicted by `rk4`; `ekf:<scheme>` by any
+//! scheme of [`schemes::NAMES`](crate::schemes::NAMES) or
+//! [`schemes::VARIANTS`](crate::schemes::VARIANTS) (e.g. `ekf:exact`). The other schemes
+//! ignore the table's filter settings; in a simulation they see the same noisy images and
+//! odometry.
+
+use crate::SimError;
+use crate::schemes;
+use serde::Deserialize;
+use vislink_core::{Feature, Kinematics, TwistMode};
+use vislink_filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
+
+/// The scheme given when `ekf` is named without one: the mean is predicted by RK4.
+pub const DEFAULT_PREDICTOR: &str = "rk4";
+
+/// The filter's scheme name, `ekf`; `ekf:<scheme>` names its predictor too.
+pub const FILTER: &str = "ekf";
+
+/// The default fault gate's false-alarm probability per point and image: `1e-6`, the gate
+/// `d² = 27.6` of a 2-dof test, so that 100 runs of 50 images of 10 points expect 0.05 false
+/// alarms (tested).
+pub const DEFAULT_FALSE_ALARM: f64 = 1e-6;
+
+/// If `name` names the filter (`ekf` or `ekf:<scheme>`), the name of the scheme that predicts
+/// its mean (`rk4` for a bare `ekf`); `None` for any other name. The predictor's own name is
+/// not checked here ([`filter`] does).
+///
+/// ```
+/// use vislink_sim::noise::predictor;
+/// assert_eq!(predictor("ekf"), Some("rk4"));
+/// assert_eq!(predictor("ekf:exact"), Some("exact"));
+/// assert_eq!(predictor("rk4"), None);
+/// ```
+pub fn predictor(name: &str) -> Option<&str> {
+    match name.strip_prefix(FILTER) {
+        Some("") => Some(DEFAULT_PREDICTOR),
+        Some(rest) => rest.strip_prefix(':'),
+        None => None,
+    }
+}
+
+/// Checks a scheme name: one of [`schemes::NAMES`] or [`schemes::VARIANTS`], `ekf`, or
+/// `ekf:<scheme>` with a known scheme.
+///
+/// # Errors
+/// [`SimError::UnknownScheme`] listing the known names.
+pub fn check_scheme(name: &str) -> Result<(), SimError> {
+    let inner = predictor(name).unwrap_or(name);
+    if predictor(inner).is_some() {
+        // `ekf:ekf`: a filter cannot predict a filter.
+        return Err(unknown(name));
+    }
+    match schemes::by_name(inner) {
+        Ok(_) => Ok(()),
+        Err(SimError::UnknownScheme { .. }) => Err(unknown(name)),
+        Err(e) => Err(e),
+    }
+}
+
+fn unknown(name: &str) -> SimError {
+    SimError::UnknownScheme {
+        name: name.into(),
+        known: format!(
+            "{}, {FILTER}, {FILTER}:<scheme>",
+            schemes::NAMES
+                .iter()
+                .chain(&schemes::VARIANTS)
+                .copied()
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// The noise of a scenario or setup, from its `[noise]` table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Noise {
+    /// The levels: image, odometry, initial depth.
+    pub model: NoiseModel,
+    /// The simulation's noise seed (a replay does not add noise).
+    pub seed: u64,
+    /// The fault gate's false-alarm probability per point and image, in `(0, 1)`.
+    pub false_alarm: f64,
+}
+
+impl Noise {
+    /// The fault gate: the 2-dof chi-square threshold of [`false_alarm`](Noise::false_alarm)
+    /// ([`chi_square_2dof`]).
+    pub fn gate(&self) -> f64 {
+        chi_square_2dof(self.false_alarm)
+    }
+
+    /// The filter's settings for `substeps` sub-steps in `twist_mode`: this noise's gate,
+    /// the other settings as [`EkfConfig::default`].
+    pub fn filter_config(&self, substeps: usize, twist_mode: TwistMode) -> EkfConfig {
+        EkfConfig {
+            substeps,
+            twist_mode,
+            gate: self.gate(),
+            ..EkfConfig::default()
+        }
+    }
+}
+
+/// The `[noise]` table as written (DESIGN.md names, `deny_unknown_fields`).
+#[derive(Deserialize, Debug, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawNoise {
+    pub(crate) features_px: f64,
+    #[serde(default)]
+    pub(crate) inputs_rel: f64,
+    pub(crate) depth_rel: Option<f64>,
+    pub(crate) seed: Option<i64>,
+    pub(crate) false_alarm: Option<f64>,
+}
+
+/// A key of the `[noise]` table and what is wrong with its value.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct NoiseProblem {
+    pub(crate) key: &'static str,
+    pub(crate) message: String,
+}
+
+impl RawNoise {
+    /// Validates the table: `features_px` finite and positive (the filter needs a
+    /// measurement noise), `inputs_rel` finite and non-negative, `depth_rel` finite and in
+    /// `(0, 10]`, `seed` non-negative, `false_alarm` in `(0, 1)`.
+    pub(crate) fn validate(&self) -> Result<Noise, NoiseProblem> {
+        let problem = |key, message: String| Err(NoiseProblem { key, message });
+        let f = self.features_px;
+        if !(f.is_finite() && f > 0.0 && f <= 1e4) {
+            return problem(
+                "features_px",
+                format!("{f} is out of range: the image noise must be positive and at most 1e4 px"),
+            );
+        }
+        let i = self.inputs_rel;
+        if !(i.is_finite() && (0.0..=10.0).contains(&i)) {
+            return problem(
+                "inputs_rel",
+                format!("{i} is out of range: the relative input noise must be in [0, 10]"),
+            );
+        }
+        if let Some(d) = self.depth_rel
+            && !(d.is_finite() && d > 0.0 && d <= 10.0)
+        {
+            return problem(
+                "depth_rel",
+                format!(
+                    "{d} is out of range: the relative depth uncertainty must be in (0, 10] \
+                     (leave it out when the depth is known)"
+                ),
+            );
+        }
+        let seed = match self.seed {
+            None => 0,
+            Some(s) if s >= 0 => s as u64,
+            Some(s) => return problem("seed", format!("{s} is out of range: must be >= 0")),
+        };
+        let false_alarm = self.false_alarm.unwrap_or(DEFAULT_FALSE_ALARM);
+        if !(false_alarm.is_finite() && false_alarm > 0.0 && false_alarm < 1.0) {
+            return problem(
+                "false_alarm",
+                format!("{false_alarm} is out of range: a probability in (0, 1)"),
+            );
+        }
+        Ok(Noise {
+            model: NoiseModel {
+                features_px: f,
+                inputs_rel: i,
+                depth_rel: self.depth_rel,
+            },
+            seed,
+            false_alarm,
+        })
+    }
+}
+
+/// Builds the filter `name` (`ekf` or `ekf:<scheme>`) of `feature` seen from `kinematics`,
+/// its mean predicted by its scheme in `substeps` sub-steps.
+///
+/// # Errors
+/// [`SimError::UnknownScheme`] if `name` is not a filter name with a known scheme, or the
+/// filter's own error (wrapped in [`SimError::Filter`]).
+pub fn filter(
+    name: &str,
+    feature: Box<dyn Feature>,
+    kinematics: Box<dyn Kinematics>,
+    substeps: usize,
+    twist_mode: TwistMode,
+    noise: &Noise,
+) -> Result<Ekf, SimError> {
+    check_scheme(name)?;
+    let predictor = predictor(name).ok_or_else(|| unknown(name))?;
+    let scheme = schemes::by_name(predictor)?;
+    Ok(Ekf::new(
+        feature,
+        kinematics,
+        scheme,
+        noise.filter_config(substeps, twist_mode),
+        noise.model,
+    )?)
+}
+
+/// A small deterministic noise generator: xorshift64* for uniforms, Box–Muller for normals.
+/// The same seed gives the same sequence on every machine.
+///
+/// ```
+/// use vislink_sim::noise::Rng;
+/// let (mut a, mut b) = (Rng::new(3), Rng::new(3));
+/// assert_eq!(a.normal(), b.normal());
+/// let u = a.uniform();
+/// assert!(u > 0.0 && u < 1.0);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// The generator of `seed` (any value, 0 included).
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+
+    /// A uniform number in the open interval `(0, 1)`.
+    pub fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// A standard normal number (mean 0, variance 1), Box–Muller.
+    pub fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
