@@ -180,17 +180,25 @@ fn with_a_slow_camera_reconstruction_refreshes_the_control_between_frames() {
 fn every_bundled_scenario_loads_and_its_reconstructions_converge() {
     for (name, _) in vislink::sim::scenario::BUNDLED {
         let mut scenario = Scenario::bundled(name).unwrap();
-        scenario.schemes = vec!["exact".into()];
+        // A noisy scenario's task is run on the filter (tests/noise.rs has the rest).
+        let scheme = if scenario.noise.is_some() {
+            "ekf"
+        } else {
+            "exact"
+        };
+        scenario.schemes = vec![scheme.into()];
         scenario.baselines = vec![Baseline::Stop];
         let runs = simulate::run_all(&scenario, &mut |_, _| {});
-        let exact = find(&runs, "exact");
+        let exact = find(&runs, scheme);
         assert_eq!(
             exact.outcome,
             Outcome::Converged,
             "{name}: {}",
             exact.metrics.outcome
         );
-        assert!(exact.metrics.s_max_px < 1e-9, "{name}");
+        if scenario.noise.is_none() {
+            assert!(exact.metrics.s_max_px < 1e-9, "{name}");
+        }
         if scenario.failure.first_loss(scenario.steps).is_some() {
             let stop = find(&runs, "stop");
             assert!(

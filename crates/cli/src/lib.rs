@@ -11,11 +11,14 @@
 //!   [--substeps N]` reconstructs the features over a recorded robot log, streaming
 //!   (DESIGN.md, "Replay format"; [`vislink_sim::replay`]);
 //! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
-//!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]).
+//!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]);
+//! - `vislink noise [SCENARIO.toml] [--seeds 100]` runs a noisy scenario over many noise
+//!   seeds: the plain reconstruction against the filter's ([`vislink_sim::noise_study`]).
 //!
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
 mod blackout;
+mod noise;
 mod plots;
 
 use clap::{Parser, Subcommand};
@@ -92,6 +95,10 @@ enum Command {
     /// Measures the reconstruction error of every scheme against the length of the image
     /// loss (1 s to 60 s by default) on the scenario's motion; prints the table.
     Blackout(blackout::BlackoutArgs),
+    /// Runs a noisy scenario (a `[noise]` table) over many noise seeds and prints the plain
+    /// reconstruction against the filter's (`ekf`), during and after the blackout: mean and
+    /// 95th percentile.
+    Noise(noise::NoiseArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -119,7 +126,7 @@ struct SimulateArgs {
     /// scenario.
     scenario: Option<PathBuf>,
     /// A bundled scenario by name instead of a file: paper, four-points, blackout,
-    /// slow-camera, ellipse, moments.
+    /// slow-camera, ellipse, moments, noisy, faults, unknown-depth.
     #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
     bundled: Option<String>,
     /// Writes summary.json, one CSV trace per scheme and SVG plots into this directory.
@@ -178,6 +185,7 @@ fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), 
         Some(Command::Simulate(a)) => simulate_command(&a, out, progress),
         Some(Command::Replay(a)) => replay_command(&a, out),
         Some(Command::Blackout(a)) => blackout::command(&a, out),
+        Some(Command::Noise(a)) => noise::command(&a, out),
         None => simulate_command(&cli.simulate, out, progress),
     }
 }
@@ -376,6 +384,10 @@ pub fn write_table(
             Err(e) => writeln!(out, "| {} | error: {e} | | | | | | |", label(method))?,
         }
     }
+    if let Some(noise) = &scenario.noise {
+        writeln!(out)?;
+        write_noise_table(noise, runs, out)?;
+    }
     if let Some(reconstruct) = &scenario.reconstruct {
         writeln!(out)?;
         match reconstruct.kind {
@@ -384,6 +396,69 @@ pub fn write_table(
         }
     }
     Ok(())
+}
+
+/// The noise table of a scenario with `[noise]`: per run, the RMS image errors before the
+/// first loss, during the blackout and after it, the depth error when the image is lost and
+/// the steps the innovation test flagged.
+fn write_noise_table(
+    noise: &vislink_sim::noise::Noise,
+    runs: &[(Method, Result<Run, SimError>)],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "Noise: {} px on every X, Y, {} % on every input{} (seed {}). RMS over the points of \
+         ‖(X, Y) − (X̃, Ỹ)‖: before the first loss and after it, of the features the controller \
+         runs on (the noisy image, or the filter's estimate); during the blackout, of the \
+         reconstruction.\n",
+        noise.model.features_px,
+        100.0 * noise.model.inputs_rel,
+        match (noise.model.depth_rel, noise.depth_guess) {
+            (Some(d), Some(g)) => format!(
+                ", depths unknown: guessed {g} × the truth, uncertainty {} %",
+                100.0 * d
+            ),
+            _ => ", depths known".into(),
+        },
+        noise.seed
+    )?;
+    writeln!(
+        out,
+        "| method | before (px) | during (px) | after (px) | max |z − z̃|/z at the loss | steps flagged |"
+    )?;
+    writeln!(out, "|---|---|---|---|---|---|")?;
+    for (method, result) in runs {
+        if let Ok(run) = result
+            && let Some(n) = &run.metrics.noise
+        {
+            let flagged = if n.flagged_steps.is_empty() {
+                "—".to_string()
+            } else {
+                n.flagged_steps
+                    .iter()
+                    .map(usize::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {flagged} |",
+                label(method),
+                sci(n.before_rms_px),
+                sci(n.during_rms_px),
+                sci(n.after_rms_px),
+                sci(n.depth_rel_error_at_loss),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// A method's name as a file-name part: `ekf:exact` becomes `ekf-exact` (a colon is not
+/// allowed in file names everywhere).
+pub(crate) fn file_part(method: &Method) -> String {
+    method.name().replace(':', "-")
 }
 
 /// The scheme runs that carry a reconstructed feature.
@@ -516,7 +591,7 @@ fn write_outputs(
     for (method, result) in runs {
         let value = match result {
             Ok(run) => {
-                let path = dir.join(format!("trace-{}.csv", method.name()));
+                let path = dir.join(format!("trace-{}.csv", file_part(method)));
                 let file = std::fs::File::create(&path).map_err(|e| write_error(&path, e))?;
                 let mut w = std::io::BufWriter::new(file);
                 run.trace
@@ -526,7 +601,7 @@ fn write_outputs(
                 let mut v = serde_json::to_value(&run.metrics).map_err(|e| write_error(dir, e))?;
                 v["scenario"] = serde_json::Value::String(scenario.name.clone());
                 v["baseline"] = serde_json::Value::Bool(matches!(method, Method::Baseline(_)));
-                v["trace"] = serde_json::Value::String(format!("trace-{}.csv", method.name()));
+                v["trace"] = serde_json::Value::String(format!("trace-{}.csv", file_part(method)));
                 v
             }
             Err(e) => serde_json::json!({

@@ -4,7 +4,9 @@
 //! - `path.svg`: the robot's path (base point `M`) per run, the landmarks seen from above,
 //!   the start, the goal and the failure instant (the paper's Fig. 4a, 5, 6);
 //! - `features-<scheme>.svg`: the features' paths in the image: true (measured while the
-//!   image is available) and reconstructed while it is lost, with the goal `s*`;
+//!   image is available) and reconstructed while it is lost, with the goal `s*`; for the
+//!   `ekf` schemes, the 1-σ ellipses of the reconstructed points every 5 steps without
+//!   image, magnified by the factor in the caption;
 //! - `task-error.svg`: `‖s − s*‖` over time per run, log scale;
 //! - `reconstruction-error.svg`: `‖s − s̃‖` over the steps without image per run, log scale.
 
@@ -55,7 +57,7 @@ pub(crate) fn write_all(
     error_over_time(scenario, &done, &path, "s_error_px", true)
         .map_err(|e| plot_error(&path, e))?;
     for run in &done {
-        let path = dir.join(format!("features-{}.svg", run.method.name()));
+        let path = dir.join(format!("features-{}.svg", crate::file_part(&run.method)));
         features(scenario, run, &path).map_err(|e| plot_error(&path, e))?;
     }
     Ok(())
@@ -274,14 +276,19 @@ fn features(scenario: &Scenario, run: &Run, path: &Path) -> Result2<()> {
     let camera = scenario.world.camera;
     let (width, height) = camera.image_size().unwrap_or((640.0, 480.0));
     let (u0, v0) = camera.principal_point();
+    let magnify = ellipse_magnification(run, scenario.landmarks().len());
     let mut chart = ChartBuilder::on(&area)
         .caption(
             format!(
-                "Features in the image ({}): true (solid), {} while lost (dashed), goal (x)",
+                "Features in the image ({}): true (solid), {} while lost (dashed), goal (x){}",
                 run.method.name(),
                 match run.method {
                     Method::Scheme(_) => "reconstructed",
                     Method::Baseline(_) => "used by the controller",
+                },
+                match magnify {
+                    Some(m) => format!(", 1-σ ellipses ×{m}"),
+                    None => String::new(),
                 }
             ),
             ("sans-serif", 16),
@@ -327,6 +334,52 @@ fn features(scenario: &Scenario, run: &Run, path: &Path) -> Result2<()> {
             c.stroke_width(2),
         )))?;
     }
+    if let Some(magnify) = ellipse_magnification(run, n) {
+        for i in 0..n {
+            let get = |name: String| run.trace.series(&name).unwrap_or_default();
+            let columns = [
+                get(format!("X{}_est", i + 1)),
+                get(format!("Y{}_est", i + 1)),
+                get(format!("sigmaX{}", i + 1)),
+                get(format!("sigmaY{}", i + 1)),
+                get(format!("covXY{}", i + 1)),
+            ];
+            let lost_steps = image.iter().enumerate().filter(|(_, im)| **im == 0.0);
+            for (k, _) in lost_steps.step_by(ELLIPSE_EVERY) {
+                let [x, y, sx, sy, cxy] = columns.each_ref().map(|c| c[k]);
+                let outline = vislink_sim::noise::sigma_ellipse(
+                    (x + u0, y + v0),
+                    [sx * sx, cxy, sy * sy],
+                    magnify,
+                );
+                chart.draw_series(std::iter::once(PathElement::new(
+                    outline,
+                    colour(i).stroke_width(1),
+                )))?;
+            }
+        }
+    }
     area.present()?;
     Ok(())
+}
+
+/// Every how many steps without image a 1-σ ellipse is drawn.
+const ELLIPSE_EVERY: usize = 5;
+
+/// For a filter's run (its trace has `sigmaX<i>` columns): the factor that makes the largest
+/// 1-σ ellipse drawn about 12 px across its semi-major axis (at least 1: never shrunk);
+/// `None` for a run without covariance or without image loss.
+fn ellipse_magnification(run: &Run, points: usize) -> Option<f64> {
+    let image = run.trace.series("image")?;
+    let mut largest = 0.0f64;
+    for i in 0..points {
+        let sx = run.trace.series(&format!("sigmaX{}", i + 1))?;
+        let sy = run.trace.series(&format!("sigmaY{}", i + 1))?;
+        for ((a, b), im) in sx.iter().zip(&sy).zip(&image) {
+            if *im == 0.0 && a.is_finite() && b.is_finite() {
+                largest = largest.max(a.max(*b));
+            }
+        }
+    }
+    (largest > 0.0).then(|| (12.0 / largest).max(1.0).round())
 }

@@ -21,6 +21,8 @@
 //!   paper's Tables 2 and 3).
 //! - [`noise`]: the `[noise]` table, a seeded noise generator, the `ekf` scheme (an
 //!   extended Kalman filter) by name.
+//! - [`noise_study`]: a noisy scenario over many seeds, the plain reconstruction against the
+//!   filter's, during and after the blackout.
 //! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
 //!   streaming.
 
@@ -31,6 +33,7 @@ mod error;
 pub mod failure;
 pub mod metrics;
 pub mod noise;
+pub mod noise_study;
 pub mod reconstruct;
 pub mod replay;
 pub mod scenario;

@@ -103,6 +103,33 @@ pub struct Metrics {
     /// run only; absent from JSON otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub moments: Option<MomentMetrics>,
+    /// The noise metrics (a scenario with a `[noise]` table; absent from JSON otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseMetrics>,
+}
+
+/// The metrics of a run with noisy images and odometry (issue 11). Image errors are the RMS
+/// over the points of `‖(X_i, Y_i) − (X̃_i, Ỹ_i)‖` (pixels) at a control instant, averaged
+/// over the instants named; NaN (`null`) without such instants.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NoiseMetrics {
+    /// Mean over the instants without image of the reconstruction's RMS image error (the
+    /// estimate the controller runs on, before any re-anchoring), pixels.
+    pub during_rms_px: f64,
+    /// Mean over the instants with an image, after the first image loss, of the RMS image
+    /// error of the features the controller runs on: the noisy image for a plain scheme or
+    /// a baseline, the filter's estimate fused with it for `ekf`, pixels.
+    pub after_rms_px: f64,
+    /// Mean over the instants with an image before the first loss of the same error,
+    /// pixels (how much a method removes of the image noise).
+    pub before_rms_px: f64,
+    /// Largest relative depth error `max_i |z_i − z̃_i| / z_i` of the estimate at the first
+    /// instant without image (how far the depth has converged when the image is lost); NaN
+    /// without image loss.
+    pub depth_rel_error_at_loss: f64,
+    /// The control steps at which the innovation test flagged a fault (`ekf` only; empty
+    /// otherwise).
+    pub flagged_steps: Vec<usize>,
 }
 
 /// Std and max over the failure window of `|E_i − Ẽ_i|` (i = 1..5; `E1, E2` without unit,

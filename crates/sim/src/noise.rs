@@ -11,6 +11,8 @@
 //! depth_rel = 0.5       # initial depth uncertainty, relative (absent: depth known at the start)
 //! seed = 7              # simulation only: the noise generator's seed (default 0)
 //! false_alarm = 1e-6    # fault gate: false-alarm probability per point and image (default 1e-6)
+//! depth_guess = 1.5     # simulation only: initial depths = depth_guess x the true ones
+//!                       # (needs depth_rel; default 1 + depth_rel)
 //! ```
 //!
 //! Scheme names: `ekf` is the filter with its mean predicted by `rk4`; `ekf:<scheme>` by any
@@ -96,6 +98,10 @@ pub struct Noise {
     pub seed: u64,
     /// The fault gate's false-alarm probability per point and image, in `(0, 1)`.
     pub false_alarm: f64,
+    /// Simulation only: the initial depth guess is `depth_guess` times the true depth when
+    /// [`NoiseModel::depth_rel`] is given (default `1 + depth_rel`: one standard deviation
+    /// too far); `None` when the depth is known.
+    pub depth_guess: Option<f64>,
 }
 
 impl Noise {
@@ -127,6 +133,7 @@ pub(crate) struct RawNoise {
     pub(crate) depth_rel: Option<f64>,
     pub(crate) seed: Option<i64>,
     pub(crate) false_alarm: Option<f64>,
+    pub(crate) depth_guess: Option<f64>,
 }
 
 /// A key of the `[noise]` table and what is wrong with its value.
@@ -137,16 +144,20 @@ pub(crate) struct NoiseProblem {
 }
 
 impl RawNoise {
-    /// Validates the table: `features_px` finite and positive (the filter needs a
-    /// measurement noise), `inputs_rel` finite and non-negative, `depth_rel` finite and in
+    /// Validates the table: `features_px` in `[1e-6, 1e4]` (the filter needs a
+    /// measurement noise it can represent), `inputs_rel` finite and non-negative, `depth_rel` finite and in
     /// `(0, 10]`, `seed` non-negative, `false_alarm` in `(0, 1)`.
     pub(crate) fn validate(&self) -> Result<Noise, NoiseProblem> {
         let problem = |key, message: String| Err(NoiseProblem { key, message });
         let f = self.features_px;
-        if !(f.is_finite() && f > 0.0 && f <= 1e4) {
+        if !(f.is_finite() && (1e-6..=1e4).contains(&f)) {
             return problem(
                 "features_px",
-                format!("{f} is out of range: the image noise must be positive and at most 1e4 px"),
+                format!(
+                    "{f} is out of range: the image noise must be in [1e-6, 1e4] px (below \
+                     1e-6 px the filter's innovation covariance is singular at rounding; \
+                     leave the table out for noiseless images)"
+                ),
             );
         }
         let i = self.inputs_rel;
@@ -179,7 +190,25 @@ impl RawNoise {
                 format!("{false_alarm} is out of range: a probability in (0, 1)"),
             );
         }
+        let depth_guess = match (self.depth_rel, self.depth_guess) {
+            (None, Some(g)) => {
+                return problem(
+                    "depth_guess",
+                    format!("{g}: a depth guess needs `depth_rel`, the depth's uncertainty"),
+                );
+            }
+            (None, None) => None,
+            (Some(d), None) => Some(1.0 + d),
+            (Some(_), Some(g)) if g.is_finite() && g > 0.0 && g <= 100.0 => Some(g),
+            (Some(_), Some(g)) => {
+                return problem(
+                    "depth_guess",
+                    format!("{g} is out of range: the guess's factor must be in (0, 100]"),
+                );
+            }
+        };
         Ok(Noise {
+            depth_guess,
             model: NoiseModel {
                 features_px: f,
                 inputs_rel: i,
@@ -250,4 +279,154 @@ impl Rng {
         let (u1, u2) = (self.uniform(), self.uniform());
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
+}
+
+/// An image-processing fault injected into a simulated image (scenario `[[fault]]`): the
+/// paper's suggested application of the innovation test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ImageFault {
+    /// At control step `step`, points `a` and `b` (0-based) have their image positions
+    /// swapped: a data-association error.
+    Swap {
+        /// The control step `k` whose image is faulty.
+        step: usize,
+        /// One point (0-based).
+        a: usize,
+        /// The other point (0-based).
+        b: usize,
+    },
+    /// At control step `step`, point `point`'s image position jumps by `offset` (px): a
+    /// tracking glitch.
+    Jump {
+        /// The control step `k` whose image is faulty.
+        step: usize,
+        /// The point (0-based).
+        point: usize,
+        /// `(ΔX, ΔY)`, pixels.
+        offset: [f64; 2],
+    },
+}
+
+impl ImageFault {
+    /// The control step whose image is faulty.
+    pub fn step(&self) -> usize {
+        match *self {
+            ImageFault::Swap { step, .. } | ImageFault::Jump { step, .. } => step,
+        }
+    }
+
+    /// Applies the fault to an image `frame` of points (`X, Y, z` per point, pixels and
+    /// metres); a point index beyond the frame is ignored (the scenario checks them).
+    pub fn apply(&self, frame: &mut [f64]) {
+        let n = frame.len() / 3;
+        match *self {
+            ImageFault::Swap { a, b, .. } if a < n && b < n => {
+                for c in 0..2 {
+                    frame.swap(3 * a + c, 3 * b + c);
+                }
+            }
+            ImageFault::Jump { point, offset, .. } if point < n => {
+                frame[3 * point] += offset[0];
+                frame[3 * point + 1] += offset[1];
+            }
+            _ => {}
+        }
+    }
+}
+
+/// A `[[fault]]` table as written: `step`, and either `swap = [a, b]` or `point` and
+/// `offset = [dX, dY]`.
+#[derive(Deserialize, Debug, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawFault {
+    pub(crate) step: i64,
+    pub(crate) swap: Option<[i64; 2]>,
+    pub(crate) point: Option<i64>,
+    pub(crate) offset: Option<[f64; 2]>,
+}
+
+impl RawFault {
+    /// Validates the table against `steps` control steps and `points` points.
+    pub(crate) fn validate(&self, steps: usize, points: usize) -> Result<ImageFault, NoiseProblem> {
+        let problem = |key, message: String| Err(NoiseProblem { key, message });
+        if !(1..=steps as i64).contains(&self.step) {
+            return problem(
+                "step",
+                format!(
+                    "{} is out of range: a fault needs an image step in 1..={steps}",
+                    self.step
+                ),
+            );
+        }
+        let step = self.step as usize;
+        let index = |key, i: i64| {
+            if (0..points as i64).contains(&i) {
+                Ok(i as usize)
+            } else {
+                Err(NoiseProblem {
+                    key,
+                    message: format!(
+                        "{i} is out of range: points are numbered 0..{} (0-based)",
+                        points.saturating_sub(1)
+                    ),
+                })
+            }
+        };
+        match (self.swap, self.point, self.offset) {
+            (Some([a, b]), None, None) => {
+                let (a, b) = (index("swap", a)?, index("swap", b)?);
+                if a == b {
+                    return problem("swap", format!("swaps point {a} with itself"));
+                }
+                Ok(ImageFault::Swap { step, a, b })
+            }
+            (None, Some(point), Some(offset)) => {
+                let point = index("point", point)?;
+                if !offset.iter().all(|o| o.is_finite()) {
+                    return problem("offset", format!("{offset:?} is not finite"));
+                }
+                Ok(ImageFault::Jump {
+                    step,
+                    point,
+                    offset,
+                })
+            }
+            _ => problem(
+                "swap",
+                "a fault is either `swap = [a, b]` or `point = i` with `offset = [dX, dY]`".into(),
+            ),
+        }
+    }
+}
+
+/// The outline (33 points, closed) of the 1-σ ellipse `{p : (p − c)ᵀ Σ⁻¹ (p − c) = 1}` of
+/// the covariance `Σ = [[sxx, sxy], [sxy, syy]]` (px²) about `centre`, its axes scaled by
+/// `magnify`: the semi-axes are `√λ` along the eigenvectors of `Σ` (what the plots draw
+/// for the `ekf` schemes, from a trace's `sigmaX<i>`, `sigmaY<i>`, `covXY<i>`).
+///
+/// ```
+/// // Σ = diag(4, 1): semi-axes 2 along X and 1 along Y.
+/// let outline = vislink_sim::noise::sigma_ellipse((10.0, 20.0), [4.0, 0.0, 1.0], 1.0);
+/// assert_eq!(outline.len(), 33);
+/// assert!((outline[0].0 - 12.0).abs() < 1e-12 && (outline[0].1 - 20.0).abs() < 1e-12);
+/// assert!((outline[8].1 - 21.0).abs() < 1e-12);
+/// ```
+pub fn sigma_ellipse(
+    centre: (f64, f64),
+    [sxx, sxy, syy]: [f64; 3],
+    magnify: f64,
+) -> Vec<(f64, f64)> {
+    let mean = 0.5 * (sxx + syy);
+    let radius = (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+    let (l1, l2) = ((mean + radius).max(0.0), (mean - radius).max(0.0));
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (a, b) = (magnify * l1.sqrt(), magnify * l2.sqrt());
+    let (c, s) = (angle.cos(), angle.sin());
+    (0..=32)
+        .map(|j| {
+            let t = std::f64::consts::TAU * j as f64 / 32.0;
+            let (u, v) = (a * t.cos(), b * t.sin());
+            (centre.0 + c * u - s * v, centre.1 + s * u + c * v)
+        })
+        .collect()
 }

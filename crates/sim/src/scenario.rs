@@ -18,7 +18,7 @@
 use crate::SimError;
 use crate::controller::{Ibvs, Saturation, Sigma};
 use crate::failure::FailureSchedule;
-use crate::noise::{Noise, RawNoise};
+use crate::noise::{ImageFault, Noise, RawFault, RawNoise};
 use crate::reconstruct::{EllipseTarget, FeatureKind, Reconstruct};
 use crate::schemes;
 use crate::world::{World, ellipse_points};
@@ -29,7 +29,7 @@ use vislink_features::Points;
 use vislink_superscout::SuperScout;
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
-pub const BUNDLED: [(&str, &str); 6] = [
+pub const BUNDLED: [(&str, &str); 9] = [
     ("paper", include_str!("../../../scenarios/paper.toml")),
     (
         "four-points",
@@ -42,6 +42,12 @@ pub const BUNDLED: [(&str, &str); 6] = [
     ),
     ("ellipse", include_str!("../../../scenarios/ellipse.toml")),
     ("moments", include_str!("../../../scenarios/moments.toml")),
+    ("noisy", include_str!("../../../scenarios/noisy.toml")),
+    ("faults", include_str!("../../../scenarios/faults.toml")),
+    (
+        "unknown-depth",
+        include_str!("../../../scenarios/unknown-depth.toml"),
+    ),
 ];
 
 /// A run without reconstruction, reported alongside the schemes.
@@ -119,6 +125,8 @@ pub struct Scenario {
     /// noisy images and odometry, and the `ekf` schemes filter them (see
     /// [`noise`](crate::noise)).
     pub noise: Option<Noise>,
+    /// Image-processing faults injected into the images (`[[fault]]`), in step order.
+    pub faults: Vec<ImageFault>,
 }
 
 #[derive(Deserialize)]
@@ -145,6 +153,8 @@ struct RawScenario {
     failure: RawFailure,
     reconstruct: Option<RawReconstruct>,
     noise: Option<RawNoise>,
+    #[serde(default)]
+    fault: Vec<RawFault>,
 }
 
 #[derive(Deserialize)]
@@ -692,6 +702,7 @@ impl Parser<'_> {
                 ),
             ));
         }
+        let landmarks_len = landmarks.len();
         let world = World { camera, landmarks };
         let reconstruct = match &raw.reconstruct {
             Some(r) => Some(self.reconstruct(r, &raw.ellipse, camera)?),
@@ -742,6 +753,20 @@ impl Parser<'_> {
         )?;
 
         let failure = self.failure(&raw.failure, steps)?;
+        let mut faults = Vec::with_capacity(raw.fault.len());
+        for (i, f) in raw.fault.iter().enumerate() {
+            let fault = f.validate(steps, landmarks_len).map_err(|p| {
+                self.error(
+                    KeyPath {
+                        table: Some(("fault", Some(i))),
+                        key: p.key,
+                    },
+                    p.message,
+                )
+            })?;
+            faults.push(fault);
+        }
+        faults.sort_by_key(ImageFault::step);
         for (i, b) in raw.baselines.iter().enumerate() {
             if raw.baselines[..i].contains(b) {
                 return Err(self.error(
@@ -772,6 +797,7 @@ impl Parser<'_> {
             failure,
             reconstruct,
             noise,
+            faults,
         };
         for (key, q) in [("start", scenario.start), ("goal", scenario.goal)] {
             scenario

@@ -11,8 +11,17 @@
 //! 2. the estimator predicts `ψ̃_k` from `ψ̃_{k−1}` over the period (Algorithm 4);
 //! 3. if an image is available (and σ is back to 0) the estimator is re-anchored to it:
 //!    each frame carries the points' `X, Y` and their depths `z` (the paper's simulation
-//!    uses `L(s, z)` with known depth while the image is available);
+//!    uses `L(s, z)` with known depth while the image is available); the `ekf` schemes fuse
+//!    every image instead, and the controller runs on their estimate;
 //! 4. `q_dot_k = sat((1 − σ) q_dot(s_k, z_k) + σ q_dot(s̃_k, z̃_k))`, σ = 1 without image.
+//!
+//! With a `[noise]` table ([`noise`](crate::noise)) the images carry Gaussian noise on every
+//! `X, Y`, the estimator gets the inputs as a noisy odometry reports them (the robot moves
+//! under the true ones) and its configuration is re-read from the encoders at every step;
+//! with `depth_rel` the depths are unknown: the images carry none, every method starts
+//! from `depth_guess` times the true depths and the plain schemes re-anchor `X, Y` only.
+//! `[[fault]]`s corrupt given images. The noise is drawn in the same order whatever the
+//! method, so every method of a scenario sees the same noise.
 //!
 //! Everything runs against the truth: the reconstruction error `ψ_k − ψ̃_k` is measured at
 //! every step without image, the task error `‖s_k − s*‖` at every step.
@@ -20,12 +29,14 @@
 use crate::SimError;
 use crate::controller::{Ibvs, blend};
 use crate::failure::FailureSchedule;
-use crate::metrics::{Metrics, Statistic};
+use crate::metrics::{Metrics, NoiseMetrics, Statistic};
+use crate::noise::{self, Noise, Rng};
 use crate::reconstruct::Tracker;
 use crate::scenario::{Baseline, Scenario};
 use crate::schemes;
 use std::io::Write;
 use vislink_core::{Estimator, EstimatorConfig, Feature, Kinematics};
+use vislink_filter::Ekf;
 
 /// What keeps the controller running while the image is lost.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -62,6 +73,11 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// Whether the run went to the end (converged or not).
+    pub fn completed(&self) -> bool {
+        matches!(self, Outcome::Converged | Outcome::NotConverged)
+    }
+
     /// `converged`, `not converged`, or what stopped the run.
     pub fn describe(&self) -> String {
         match self {
@@ -82,7 +98,14 @@ impl Outcome {
 /// inputs `v, omega, varpi` applied over `[t_k, t_k+1)` (NaN on the last row),
 /// `task_error_px` (`‖s − s*‖`), `s_error_px` (`‖s − s̃‖`), `z_error_mm` (`‖z − z̃‖`), the
 /// true state `X<i>, Y<i>, Z<i>` (pixels, metres) and the estimate `X<i>_est, Y<i>_est,
-/// Z<i>_est` (before re-anchoring to the frame, if any).
+/// Z<i>_est` (before re-anchoring to the frame, if any; for `ekf`, the prediction before
+/// the image is fused).
+///
+/// An `ekf` run adds `fault` (1 when the innovation test flagged a point in this step's
+/// image), `flagged` (how many points), `nis` (the largest point's normalized innovation
+/// squared, empty without image), and per point `sigmaX<i>, sigmaY<i>` (px), `sigmaZ<i>`
+/// (m) and `covXY<i>` (px²): the 1-σ uncertainty of the estimate after this step's image,
+/// if any, was fused.
 #[derive(Debug, Clone)]
 pub struct Trace {
     columns: Vec<String>,
@@ -108,11 +131,17 @@ const FIXED: [&str; 15] = [
 ];
 
 impl Trace {
-    fn new(feature: &dyn Feature, rows: usize) -> Trace {
+    fn new(feature: &dyn Feature, rows: usize, filter: bool) -> Trace {
         let mut columns: Vec<String> = FIXED.iter().map(|c| c.to_string()).collect();
         let dim = feature.dim();
         columns.extend((0..dim).map(|i| feature.component_name(i)));
         columns.extend((0..dim).map(|i| format!("{}_est", feature.component_name(i))));
+        if filter {
+            columns.extend(["fault", "flagged", "nis"].map(String::from));
+            for i in 1..=dim / 3 {
+                columns.extend(["sigmaX", "sigmaY", "sigmaZ", "covXY"].map(|c| format!("{c}{i}")));
+            }
+        }
         let width = columns.len();
         Trace {
             columns,
@@ -225,8 +254,21 @@ pub fn run(scenario: &Scenario, method: &Method) -> Result<Run, SimError> {
     run_inner(scenario, method, Some(&reference))
 }
 
-/// The reference run: the same scenario with an image at every step (no failure), the
-/// controller always on measured features. Its true features `s_k^ref` are what every
+/// Runs `method` on `scenario` against a [`reference()`] run computed once (for studies
+/// that run a scenario many times).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with_reference(
+    scenario: &Scenario,
+    method: &Method,
+    reference: &Run,
+) -> Result<Run, SimError> {
+    run_inner(scenario, method, Some(reference))
+}
+
+/// The reference run: the same scenario with a noiseless, faultless image at every step
+/// (no failure, no `[noise]`, no `[[fault]]`), the controller always on measured features. Its true features `s_k^ref` are what every
 /// other run's are compared with (`deviation_px`).
 ///
 /// # Errors
@@ -234,7 +276,82 @@ pub fn run(scenario: &Scenario, method: &Method) -> Result<Run, SimError> {
 pub fn reference(scenario: &Scenario) -> Result<Run, SimError> {
     let mut never = scenario.clone();
     never.failure = FailureSchedule::Never;
+    never.noise = None;
+    never.faults.clear();
     run_inner(&never, &Method::Baseline(Baseline::Hold), None)
+}
+
+/// What reconstructs the features of a scheme's run: the plain estimator (Algorithm 4) or
+/// the extended Kalman filter (`ekf`, `ekf:<scheme>`).
+enum Reconstruction {
+    Plain(Box<Estimator>),
+    Filter(Box<Ekf>),
+}
+
+impl Reconstruction {
+    fn state(&self) -> &[f64] {
+        match self {
+            Reconstruction::Plain(e) => e.state(),
+            Reconstruction::Filter(f) => f.state(),
+        }
+    }
+
+    fn initialize(&mut self, frame: &[f64], q: &[f64]) -> Result<(), SimError> {
+        match self {
+            Reconstruction::Plain(e) => Ok(e.initialize(0.0, frame, q)?),
+            Reconstruction::Filter(f) => Ok(f.initialize(0.0, frame, q)?),
+        }
+    }
+
+    fn set_configuration(&mut self, q: &[f64]) -> Result<(), SimError> {
+        match self {
+            Reconstruction::Plain(e) => Ok(e.set_configuration(q)?),
+            Reconstruction::Filter(f) => Ok(f.set_configuration(q)?),
+        }
+    }
+
+    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), SimError> {
+        match self {
+            Reconstruction::Plain(e) => Ok(e.predict(inputs, period)?),
+            Reconstruction::Filter(f) => Ok(f.predict(inputs, period)?),
+        }
+    }
+}
+
+/// The noise of one run: the generator and its levels, drawn in the same order whatever
+/// the method (every method of a scenario sees the same noise sequence).
+struct NoiseSource {
+    rng: Rng,
+    noise: Noise,
+}
+
+impl NoiseSource {
+    /// `frame`'s `X, Y` plus the image noise (the depths untouched); drawn at every step.
+    fn image(&mut self, frame: &mut [f64]) {
+        let sigma = self.noise.model.features_px;
+        for p in frame.chunks_exact_mut(3) {
+            p[0] += sigma * self.rng.normal();
+            p[1] += sigma * self.rng.normal();
+        }
+    }
+
+    /// The inputs as odometry reports them: each off by `inputs_rel |u_i|` (held over the
+    /// period).
+    fn odometry(&mut self, u: &[f64; 3]) -> [f64; 3] {
+        let rel = self.noise.model.inputs_rel;
+        u.map(|u| u * (1.0 + rel * self.rng.normal()))
+    }
+}
+
+/// RMS over the points of the image error `‖(X_i, Y_i) − (X̃_i, Ỹ_i)‖`, pixels.
+fn rms_image_error(a: &[f64], b: &[f64]) -> f64 {
+    let (sum, n) = a
+        .chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .fold((0.0, 0usize), |(s, n), (a, b)| {
+            (s + (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2), n + 1)
+        });
+    (sum / n.max(1) as f64).sqrt()
 }
 
 fn run_inner(
@@ -251,31 +368,73 @@ fn run_inner(
         substeps: scenario.substeps,
         twist_mode: scenario.twist_mode,
     };
-    let mut estimator = match method {
-        Method::Scheme(name) => Some(Estimator::new(
+    let filter_name = match method {
+        Method::Scheme(name) => noise::predictor(name).map(|p| (name, p)),
+        Method::Baseline(_) => None,
+    };
+    let mut estimator = match (method, filter_name) {
+        (Method::Scheme(name), Some(_)) => {
+            let noise = scenario.noise.as_ref().ok_or_else(|| SimError::Scenario {
+                file: scenario.source.clone(),
+                line: None,
+                column: None,
+                key: Some("noise".into()),
+                message: format!("scheme `{name}` is a filter and needs a [noise] table"),
+            })?;
+            Some(Reconstruction::Filter(Box::new(noise::filter(
+                name,
+                Box::new(points),
+                Box::new(robot),
+                scenario.substeps,
+                scenario.twist_mode,
+                noise,
+            )?)))
+        }
+        (Method::Scheme(name), None) => Some(Reconstruction::Plain(Box::new(Estimator::new(
             Box::new(points),
             Box::new(robot),
             schemes::by_name(name)?,
             config,
-        )?),
-        Method::Baseline(_) => None,
+        )?))),
+        (Method::Baseline(_), _) => None,
     };
+    let is_filter = filter_name.is_some();
     let stop = matches!(method, Method::Baseline(Baseline::Stop));
+    let mut source = scenario.noise.map(|noise| NoiseSource {
+        rng: Rng::new(noise.seed),
+        noise,
+    });
+    // Whether the depths are known (the paper's assumption): the images then carry them.
+    let depth_guess = scenario.noise.and_then(|n| n.depth_guess);
 
     let mut q = scenario.start.to_vec();
     let mut next_q = vec![0.0; q.len()];
     let mut truth = vec![0.0; dim];
+    // The image as the camera delivers it (noisy `X, Y`; the true depths when known, else
+    // the method's own), and the features the controller runs on while it has an image.
+    let mut frame = vec![0.0; dim];
+    let mut measured = vec![0.0; dim];
     let mut held = vec![0.0; dim];
     let mut estimate = vec![0.0; dim];
     let all = vec![true; dim];
-    let mut trace = Trace::new(&points, scenario.steps + 1);
+    let image_only: Vec<bool> = (0..dim).map(|i| i % 3 != 2).collect();
+    let mut trace = Trace::new(&points, scenario.steps + 1, is_filter);
     let base = FIXED.len();
 
     scenario.world.check_visible(&robot, &q, 0, 0.0)?;
     scenario.world.observe(&robot, &q, 0.0, &mut truth)?;
-    held.copy_from_slice(&truth);
+    frame.copy_from_slice(&truth);
+    if let Some(source) = source.as_mut() {
+        source.image(&mut frame);
+    }
+    if let Some(g) = depth_guess {
+        for p in frame.chunks_exact_mut(3) {
+            p[2] *= g;
+        }
+    }
+    held.copy_from_slice(&frame);
     if let Some(e) = estimator.as_mut() {
-        e.initialize(0.0, &truth, &q)?;
+        e.initialize(&frame, &q)?;
     }
     // The feature reconstructed alongside (same scheme, same inputs), if any.
     let mut tracker = match (method, &scenario.reconstruct) {
@@ -283,7 +442,7 @@ fn run_inner(
             reconstruct,
             &robot,
             Box::new(robot),
-            schemes::by_name(name)?,
+            schemes::by_name(filter_name.map_or(name.as_str(), |(_, p)| p))?,
             config,
             &q,
         )?),
@@ -291,7 +450,16 @@ fn run_inner(
     };
 
     let (mut s_stat, mut z_stat) = (Statistic::default(), Statistic::default());
+    let (mut during, mut before, mut after) = (
+        Statistic::default(),
+        Statistic::default(),
+        Statistic::default(),
+    );
+    let mut depth_at_loss = f64::NAN;
+    let mut lost_once = false;
+    let mut flagged_steps = Vec::new();
     let mut q_dot = [0.0; 3];
+    let mut odometry = [0.0; 3];
     let mut max_inputs = [0.0f64; 3];
     let mut saturated_steps = 0;
     let mut recovered_at: Option<f64> = None;
@@ -303,6 +471,7 @@ fn run_inner(
     let mut deviation = Statistic::default();
     let reference_rows = reference.map(|r| r.trace.rows());
     let mut reference_rows = reference_rows.into_iter().flatten();
+    let mut faults = scenario.faults.iter().peekable();
 
     for k in 0..=scenario.steps {
         let t = k as f64 * period;
@@ -314,14 +483,29 @@ fn run_inner(
                 break;
             }
             scenario.world.observe(&robot, &q, t, &mut truth)?;
-            if let Some(e) = estimator.as_mut()
-                && let Err(err) = e.predict(&q_dot, period)
-            {
-                outcome = Some(Outcome::EstimatorFailed(err.into()));
-                break;
+            if let Some(e) = estimator.as_mut() {
+                // With noisy odometry, the configuration is re-read from the encoders (the
+                // pan angle; the base pose does not enter J) instead of dead-reckoned.
+                let predicted = e.predict(&odometry, period).and_then(|()| match source {
+                    Some(_) => e.set_configuration(&q),
+                    None => Ok(()),
+                });
+                if let Err(err) = predicted {
+                    outcome = Some(Outcome::EstimatorFailed(err));
+                    break;
+                }
             }
             if let Some(tracker) = tracker.as_mut() {
                 tracker.step(&robot, &q_dot, period, &q, t);
+            }
+            frame.copy_from_slice(&truth);
+            if let Some(source) = source.as_mut() {
+                source.image(&mut frame);
+            }
+            while let Some(fault) = faults.next_if(|f| f.step() <= k) {
+                if fault.step() == k {
+                    fault.apply(&mut frame);
+                }
             }
         }
         end_time = t;
@@ -329,6 +513,12 @@ fn run_inner(
         match estimator.as_ref() {
             Some(e) => estimate.copy_from_slice(e.state()),
             None => estimate.copy_from_slice(&held),
+        }
+        if depth_guess.is_some() {
+            // Unknown depths: the image carries none; the method's own stand in.
+            for (f, e) in frame.chunks_exact_mut(3).zip(estimate.chunks_exact(3)) {
+                f[2] = e[2];
+            }
         }
         let (mut s2, mut z2) = (0.0, 0.0);
         for (a, b) in truth.chunks_exact(3).zip(estimate.chunks_exact(3)) {
@@ -347,6 +537,15 @@ fn run_inner(
         if !image {
             s_stat.add(s_error);
             z_stat.add(z_error_mm);
+            during.add(rms_image_error(&truth, &estimate));
+            if !lost_once {
+                lost_once = true;
+                depth_at_loss = truth
+                    .chunks_exact(3)
+                    .zip(estimate.chunks_exact(3))
+                    .map(|(a, b)| ((a[2] - b[2]) / a[2]).abs())
+                    .fold(0.0, f64::max);
+            }
             if let Some(tracker) = tracker.as_mut() {
                 tracker.measure();
             }
@@ -363,6 +562,36 @@ fn run_inner(
         };
         previous_image = image;
         last_error = controller.feature_error(&truth);
+
+        // The filter fuses every image it gets (its estimate is then what the controller
+        // runs on); the plain schemes are re-anchored to the image once σ is back to 0.
+        let mut report = None;
+        if image && let Some(Reconstruction::Filter(f)) = estimator.as_mut() {
+            match f.update(&frame, None) {
+                Ok(r) => report = Some(r),
+                Err(err) => {
+                    outcome = Some(Outcome::EstimatorFailed(err.into()));
+                    break;
+                }
+            }
+        }
+        if let Some(r) = report
+            && r.fault
+        {
+            flagged_steps.push(k);
+        }
+        match estimator.as_ref() {
+            Some(Reconstruction::Filter(f)) => measured.copy_from_slice(f.state()),
+            _ => measured.copy_from_slice(&frame),
+        }
+        if image {
+            let e = rms_image_error(&truth, &measured);
+            if lost_once {
+                after.add(e)
+            } else {
+                before.add(e)
+            }
+        }
 
         let row = trace.push();
         row[..base].copy_from_slice(&[
@@ -383,28 +612,62 @@ fn run_inner(
             z_error_mm,
         ]);
         row[base..base + dim].copy_from_slice(&truth);
-        row[base + dim..].copy_from_slice(&estimate);
+        row[base + dim..base + 2 * dim].copy_from_slice(&estimate);
+        if let Some(Reconstruction::Filter(f)) = estimator.as_ref() {
+            let extra = &mut row[base + 2 * dim..];
+            if let Some(r) = report {
+                let nis = f.group_nis().iter().copied().fold(0.0, f64::max);
+                extra[..3].copy_from_slice(&[f64::from(u8::from(r.fault)), r.flagged as f64, nis]);
+            } else {
+                extra[..3].copy_from_slice(&[0.0, 0.0, f64::NAN]);
+            }
+            let covariance = f.covariance();
+            for (i, out) in extra[3..].chunks_exact_mut(4).enumerate() {
+                let c = |a: usize, b: usize| covariance[(3 * i + a) * dim + 3 * i + b];
+                out.copy_from_slice(&[c(0, 0).sqrt(), c(1, 1).sqrt(), c(2, 2).sqrt(), c(0, 1)]);
+            }
+        }
 
         if image && sigma == 0.0 {
-            held.copy_from_slice(&truth);
-            estimate.copy_from_slice(&truth);
-            if let Some(e) = estimator.as_mut()
-                && let Err(err) = e.reanchor(&truth, &all)
-            {
-                outcome = Some(Outcome::EstimatorFailed(err.into()));
-                break;
+            held.copy_from_slice(&frame);
+            if let Some(Reconstruction::Plain(e)) = estimator.as_mut() {
+                let mask = if depth_guess.is_some() {
+                    &image_only
+                } else {
+                    &all
+                };
+                if let Err(err) = e.reanchor(&frame, mask) {
+                    outcome = Some(Outcome::EstimatorFailed(err.into()));
+                    break;
+                }
             }
             if let Some(tracker) = tracker.as_mut() {
                 tracker.reanchor();
             }
         }
+        match estimator.as_ref() {
+            Some(e) => estimate.copy_from_slice(e.state()),
+            None => estimate.copy_from_slice(&held),
+        }
         if k == scenario.steps {
             break;
         }
-        match control(&mut controller, &robot, &q, sigma, stop, &truth, &estimate) {
+        match control(
+            &mut controller,
+            &robot,
+            &q,
+            sigma,
+            stop,
+            &measured,
+            &estimate,
+        ) {
             Ok(u) => {
                 let (u, saturated) = scenario.saturation.apply(u);
                 q_dot = u;
+                odometry = match source.as_mut() {
+                    Some(source) => source.odometry(&u),
+                    None => u,
+                };
                 for (m, x) in max_inputs.iter_mut().zip(u) {
                     *m = m.max(x.abs());
                 }
@@ -426,6 +689,13 @@ fn run_inner(
         Outcome::NotConverged
     });
     let (ellipse, moments) = tracker.as_ref().map_or((None, None), Tracker::finish);
+    let noise = scenario.noise.map(|_| NoiseMetrics {
+        during_rms_px: during.mean(),
+        after_rms_px: after.mean(),
+        before_rms_px: before.mean(),
+        depth_rel_error_at_loss: depth_at_loss,
+        flagged_steps,
+    });
     let metrics = Metrics {
         scheme: method.name().to_string(),
         s_std_px: s_stat.std(),
@@ -443,6 +713,7 @@ fn run_inner(
         deviation_px: deviation.max(),
         ellipse,
         moments,
+        noise,
     };
     Ok(Run {
         method: method.clone(),

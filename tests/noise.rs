@@ -1,0 +1,451 @@
+//! Issue 11 in the closed loop: noisy images and odometry, the `ekf` scheme against the plain
+//! reconstruction over 100 seeds, depth from motion, injected faults, the `[noise]` and
+//! `[[fault]]` tables' errors, the 1-σ ellipses. The truth is the exact world of the
+//! simulator (landmarks reprojected exactly under the exact motion).
+
+use vislink::sim::SimError;
+use vislink::sim::noise::{self, sigma_ellipse};
+use vislink::sim::noise_study::{self, Spread};
+use vislink::sim::scenario::Scenario;
+use vislink::sim::simulate::{self, Method, Run};
+
+const NOISY: &str = include_str!("../scenarios/noisy.toml");
+const SEEDS: usize = 100;
+
+fn method(name: &str) -> Method {
+    Method::Scheme(name.into())
+}
+
+fn seeded(scenario: &Scenario, seed: u64) -> Scenario {
+    let mut s = scenario.clone();
+    s.noise.as_mut().unwrap().seed = seed;
+    s
+}
+
+fn row<'a>(study: &'a noise_study::NoiseStudy, name: &str) -> &'a noise_study::MethodNoise {
+    study.methods.iter().find(|m| m.method == name).unwrap()
+}
+
+/// The issue's "must show" on noise: 0.5 px on the features, 2 % on the velocities, the
+/// filter's reconstruction error over the blackout is smaller than the plain scheme's
+/// (re-anchored to every noisy image, so started at the blackout from a single noisy frame)
+/// in mean and in the 95th percentile over 100 seeds; after the blackout the features the
+/// controller runs on are better too; and no clean run raises a false alarm.
+#[test]
+fn over_100_seeds_the_filter_beats_the_plain_reconstruction_during_and_after_the_blackout() {
+    let scenario = Scenario::bundled("noisy").unwrap();
+    let n = scenario.noise.unwrap().model;
+    assert_eq!(
+        (n.features_px, n.inputs_rel, n.depth_rel),
+        (0.5, 0.02, None)
+    );
+    let study = noise_study::study(&scenario, SEEDS).unwrap();
+    print!("{}", study.to_markdown());
+    let (rk4, ekf) = (row(&study, "rk4"), row(&study, "ekf"));
+    assert_eq!((rk4.completed, ekf.completed), (SEEDS, SEEDS));
+    assert_eq!((rk4.converged, ekf.converged), (SEEDS, SEEDS));
+    assert!(ekf.during.mean < 0.5 * rk4.during.mean, "{ekf:?} {rk4:?}");
+    assert!(ekf.during.p95 < 0.5 * rk4.during.p95, "{ekf:?} {rk4:?}");
+    assert!(ekf.after.mean < 0.25 * rk4.after.mean, "{ekf:?} {rk4:?}");
+    assert!(ekf.after.p95 < rk4.after.p95);
+    // The plain scheme runs on the noisy image after the blackout: its error is the image
+    // noise itself, RMS over a point's X, Y: 0.5 √2 = 0.707 px.
+    assert!((rk4.after.mean - 0.5 * 2f64.sqrt()).abs() < 0.02, "{rk4:?}");
+    assert_eq!(ekf.runs_flagged, 0, "false alarms on clean runs");
+    // Without reconstruction the target leaves the image in every seed.
+    let hold = row(&study, "hold (no reconstruction)");
+    assert_eq!(hold.completed, 0);
+}
+
+/// README.md's noise table is `vislink noise`'s output (100 seeds).
+#[test]
+fn the_readme_noise_table_is_the_commands_output() {
+    let mut out = Vec::new();
+    vislink_cli::run(&["noise".to_string()], &mut out).unwrap();
+    let printed = String::from_utf8(out).unwrap();
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let rows: Vec<&str> = printed.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows.len(), 5);
+    for row in rows {
+        assert!(
+            readme.contains(row),
+            "README.md lacks the row `{row}` of `vislink noise`; paste the command's table"
+        );
+    }
+}
+
+/// The filter's covariance is consistent with its errors over the blackout: the normalized
+/// estimation error squared of a point's `(X, Y)` (2 dof, expected value 2), averaged over
+/// the points and 100 seeds at the blackout's last step, where the covariance has grown
+/// from the odometry noise alone.
+#[test]
+fn the_filters_covariance_matches_its_errors_at_the_end_of_the_blackout() {
+    let scenario = Scenario::bundled("noisy").unwrap();
+    let reference = simulate::reference(&scenario).unwrap();
+    let (start, end) = (60, 119);
+    let (mut nees_end, mut nees_start, mut grew) = (0.0, 0.0, 0);
+    for seed in 0..SEEDS as u64 {
+        let run =
+            simulate::run_with_reference(&seeded(&scenario, seed), &method("ekf"), &reference)
+                .unwrap();
+        nees_start += nees(&run, start) / SEEDS as f64;
+        nees_end += nees(&run, end) / SEEDS as f64;
+        let s = |k: usize| column(&run, "sigmaX1")[k];
+        // It grows through the blackout and falls back with the first image.
+        grew += usize::from(s(end) > 3.0 * s(start - 1) && s(end + 1) < 0.5 * s(end));
+    }
+    println!(
+        "mean point NEES (2 dof): {nees_start:.2} at step {start}, {nees_end:.2} at step {end}"
+    );
+    assert!((1.2..3.0).contains(&nees_end), "{nees_end}");
+    assert!((1.2..3.0).contains(&nees_start), "{nees_start}");
+    assert_eq!(grew, SEEDS);
+}
+
+fn column(run: &Run, name: &str) -> Vec<f64> {
+    run.trace.series(name).unwrap()
+}
+
+/// Mean over the points of `eᵀ Σ⁻¹ e` at step `k`, `e` the error of the estimate's `(X, Y)`.
+fn nees(run: &Run, k: usize) -> f64 {
+    let points = 10;
+    (1..=points)
+        .map(|i| {
+            let get = |name: String| column(run, &name)[k];
+            let ex = get(format!("X{i}")) - get(format!("X{i}_est"));
+            let ey = get(format!("Y{i}")) - get(format!("Y{i}_est"));
+            let (sx, sy) = (get(format!("sigmaX{i}")), get(format!("sigmaY{i}")));
+            let (a, c, b) = (sx * sx, get(format!("covXY{i}")), sy * sy);
+            (b * ex * ex - 2.0 * c * ex * ey + a * ey * ey) / (a * b - c * c)
+        })
+        .sum::<f64>()
+        / points as f64
+}
+
+/// The issue's "must show" on faults: every injected fault (two swaps, a 6 px jump) is
+/// flagged in the image it corrupts, in each of 100 seeds, and nothing else is flagged.
+#[test]
+fn injected_faults_are_flagged_in_their_own_image_and_nothing_else_is() {
+    let scenario = Scenario::bundled("faults").unwrap();
+    let steps: Vec<usize> = scenario.faults.iter().map(|f| f.step()).collect();
+    assert_eq!(steps, [30, 45, 140]);
+    let reference = simulate::reference(&scenario).unwrap();
+    for seed in 0..SEEDS as u64 {
+        let run =
+            simulate::run_with_reference(&seeded(&scenario, seed), &method("ekf"), &reference)
+                .unwrap();
+        let flagged = &run.metrics.noise.as_ref().unwrap().flagged_steps;
+        assert_eq!(flagged, &steps, "seed {seed}");
+        let count = column(&run, "flagged");
+        assert_eq!(
+            (count[30], count[45], count[140]),
+            (2.0, 1.0, 2.0),
+            "seed {seed}"
+        );
+        assert!(run.metrics.converged);
+    }
+    // The plain scheme re-anchors to the faulty images: at the swap its image error is the
+    // swap's own size, the filter's stays at the noise level.
+    let plain = simulate::run_with_reference(&scenario, &method("rk4"), &reference).unwrap();
+    let ekf = simulate::run_with_reference(&scenario, &method("ekf"), &reference).unwrap();
+    assert!(
+        plain
+            .metrics
+            .noise
+            .as_ref()
+            .unwrap()
+            .flagged_steps
+            .is_empty()
+    );
+    let (p, e) = (
+        plain.metrics.noise.unwrap().before_rms_px,
+        ekf.metrics.noise.unwrap().before_rms_px,
+    );
+    assert!(
+        e < 0.5 * p,
+        "before the blackout: plain {p} px, filter {e} px"
+    );
+}
+
+/// The issue's "must show" on depth: from depths guessed 50 % too far, the filter's depth
+/// estimate converges to within 2 % (RMS over the points) before the blackout (step 60), in
+/// each of 20 seeds, every point within 5 %; the plain schemes, integrating the wrong
+/// depths, lose the target. Prints how fast the estimate converges and how often every
+/// single point is within 2 % (the image noise of 0.5 px leaves each depth a standard
+/// deviation of 1 to 2 % at that point of the motion: the filter's own `sigmaZ`).
+#[test]
+fn from_a_depth_guess_50_percent_off_the_filter_converges_within_2_percent_before_the_blackout() {
+    let scenario = Scenario::bundled("unknown-depth").unwrap();
+    let noise = scenario.noise.unwrap();
+    assert_eq!(
+        (noise.model.depth_rel, noise.depth_guess),
+        (Some(0.5), Some(1.5))
+    );
+    let reference = simulate::reference(&scenario).unwrap();
+    let seeds = 20;
+    let (mut latest, mut all_within) = (0, 0);
+    for seed in 0..seeds {
+        let run =
+            simulate::run_with_reference(&seeded(&scenario, seed), &method("ekf"), &reference)
+                .unwrap();
+        assert!(run.outcome.completed(), "seed {seed}: {:?}", run.outcome);
+        // Per step up to the blackout: the relative depth errors of the 10 points.
+        let errors: Vec<Vec<f64>> = (0..=60)
+            .map(|k| {
+                (1..=10)
+                    .map(|i| {
+                        let z = column(&run, &format!("Z{i}"))[k];
+                        ((column(&run, &format!("Z{i}_est"))[k] - z) / z).abs()
+                    })
+                    .collect()
+            })
+            .collect();
+        let rms = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+        let max = |e: &[f64]| e.iter().copied().fold(0.0, f64::max);
+        assert!(
+            (max(&errors[0]) - 0.5).abs() < 1e-9,
+            "the start is the 1.5 x guess"
+        );
+        let at_loss = &errors[60];
+        let m = run.metrics.noise.as_ref().unwrap();
+        assert!((m.depth_rel_error_at_loss - max(at_loss)).abs() < 1e-12);
+        assert!(rms(at_loss) < 0.02, "seed {seed}: RMS {}", rms(at_loss));
+        assert!(max(at_loss) < 0.05, "seed {seed}: max {}", max(at_loss));
+        all_within += usize::from(max(at_loss) < 0.02);
+        // The first step from which the RMS depth error stays below 2 %.
+        let settled = errors
+            .iter()
+            .rposition(|e| rms(e) >= 0.02)
+            .map_or(0, |k| k + 1);
+        latest = latest.max(settled);
+    }
+    println!(
+        "RMS depth error within 2 % from step {latest} (t = {} s) at the latest over {seeds} \
+         seeds; every point within 2 % at the blackout in {all_within} of {seeds}",
+        latest as f64 * scenario.period
+    );
+    assert!(latest < 60);
+    let plain = simulate::run_with_reference(&scenario, &method("rk4"), &reference).unwrap();
+    assert!(!plain.outcome.completed(), "{:?}", plain.outcome);
+}
+
+/// Without `[noise]` nothing changes: a scenario with the table at a negligible level runs
+/// the plain schemes as before (the same task, within the noise), and every scheme accepts
+/// the table.
+#[test]
+fn every_scheme_accepts_the_table_and_the_filter_needs_it() {
+    let text = NOISY.replace(
+        r#"schemes = ["rk4", "ekf"]"#,
+        r#"schemes = ["euler", "rk4", "abm4", "bdf4", "held-twist", "exact", "ekf", "ekf:exact", "ekf:abm4"]"#,
+    );
+    let scenario = Scenario::from_toml(&text, "all.toml").unwrap();
+    let runs = simulate::run_all(&scenario, &mut |_, _| {});
+    for (m, run) in runs
+        .into_iter()
+        .filter(|(m, _)| matches!(m, Method::Scheme(_)))
+    {
+        let run = run.unwrap();
+        assert!(run.outcome.completed(), "{}: {:?}", m.name(), run.outcome);
+        assert!(run.metrics.noise.is_some());
+    }
+    let without = NOISY.split("[noise]").next().unwrap().replace(
+        r#"schemes = ["rk4", "ekf"]"#,
+        r#"schemes = ["rk4", "ekf:exact"]"#,
+    );
+    let err = Scenario::from_toml(&without, "f.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("f.toml") && err.contains("schemes") && err.contains("[noise]"),
+        "{err}"
+    );
+}
+
+fn scenario_error(text: &str) -> String {
+    let e = Scenario::from_toml(text, "n.toml").unwrap_err();
+    assert!(matches!(e, SimError::Scenario { .. }));
+    let m = e.to_string();
+    println!("{m}");
+    m
+}
+
+/// Every bad `[noise]` or `[[fault]]` value is refused with the file, the line and the key.
+#[test]
+fn bad_noise_and_fault_tables_name_the_file_line_and_key() {
+    let line_of = |text: &str, key: &str| {
+        1 + text
+            .lines()
+            .position(|l| l.starts_with(key))
+            .unwrap_or_else(|| panic!("{key}"))
+    };
+    let cases = [
+        (
+            "features_px = 0.5",
+            "features_px = 0.0",
+            "noise.features_px",
+        ),
+        (
+            "features_px = 0.5",
+            "features_px = nan",
+            "noise.features_px",
+        ),
+        ("inputs_rel = 0.02", "inputs_rel = -0.1", "noise.inputs_rel"),
+        ("seed = 1", "seed = -3", "noise.seed"),
+        ("seed = 1", "seed = 1\ndepth_rel = 0.0", "noise.depth_rel"),
+        (
+            "seed = 1",
+            "seed = 1\ndepth_guess = 1.5",
+            "noise.depth_guess",
+        ),
+        (
+            "seed = 1",
+            "seed = 1\ndepth_rel = 0.5\ndepth_guess = -1.0",
+            "noise.depth_guess",
+        ),
+        (
+            "seed = 1",
+            "seed = 1\nfalse_alarm = 1.0",
+            "noise.false_alarm",
+        ),
+        ("seed = 1", "seed = 1\ngain = 3.0", "noise.gain"),
+        (
+            "seed = 1",
+            "seed = 1\n\n[[fault]]\nstep = 0\nswap = [0, 1]",
+            "fault[0].step",
+        ),
+        (
+            "seed = 1",
+            "seed = 1\n\n[[fault]]\nstep = 5\nswap = [2, 2]",
+            "fault[0].swap",
+        ),
+        (
+            "seed = 1",
+            "seed = 1\n\n[[fault]]\nstep = 5\nswap = [0, 10]",
+            "fault[0].swap",
+        ),
+        (
+            "seed = 1",
+            "seed = 1\n\n[[fault]]\nstep = 5\npoint = 3",
+            "fault[0].swap",
+        ),
+        (
+            "seed = 1",
+            "seed = 1\n\n[[fault]]\nstep = 5\npoint = -1\noffset = [1.0, 0.0]",
+            "fault[0].point",
+        ),
+    ];
+    for (prefix, replacement, key) in cases {
+        let text = NOISY.replacen(prefix, replacement, 1);
+        let m = scenario_error(&text);
+        let last = key.rsplit('.').next().unwrap();
+        let line = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.starts_with(last) || l.starts_with("[[fault]]"))
+            .map(|(i, _)| i + 1)
+            .collect::<Vec<_>>();
+        assert!(m.contains("n.toml") && m.contains(key), "{key}: {m}");
+        assert!(
+            line.iter().any(|l| m.contains(&format!("n.toml:{l}:"))),
+            "{key}: {m} (lines {line:?})"
+        );
+    }
+    for (name, what) in [
+        ("ekf:nope", "unknown scheme `ekf:nope`"),
+        ("ekf:ekf", "unknown scheme `ekf:ekf`"),
+        ("ekfx", "unknown scheme `ekfx`"),
+    ] {
+        let text = NOISY.replace(r#"["rk4", "ekf"]"#, &format!(r#"["{name}"]"#));
+        let m = scenario_error(&text);
+        assert!(m.contains(what) && m.contains("ekf:<scheme>"), "{m}");
+        assert!(
+            m.contains(&format!("n.toml:{}:", line_of(&text, "schemes"))),
+            "{m}"
+        );
+    }
+    assert_eq!(noise::predictor("ekf:bdf4"), Some("bdf4"));
+}
+
+/// The 1-σ ellipse drawn in the image plots: every outline point `p` satisfies
+/// `(p − c)ᵀ Σ⁻¹ (p − c) = m²` for random covariances, and the ellipse's area is
+/// `π m² √det Σ` (shoelace formula over the outline, 32 sides: within 0.7 %).
+#[test]
+fn the_sigma_ellipse_is_the_covariance_level_set() {
+    let mut rng = noise::Rng::new(11);
+    for _ in 0..200 {
+        let (a, b) = (0.1 + 5.0 * rng.uniform(), 0.1 + 5.0 * rng.uniform());
+        let c = (2.0 * rng.uniform() - 1.0) * 0.95 * (a * b).sqrt();
+        let centre = (100.0 * rng.uniform(), 100.0 * rng.uniform());
+        let m = 1.0 + 9.0 * rng.uniform();
+        let outline = sigma_ellipse(centre, [a, c, b], m);
+        let det = a * b - c * c;
+        for &(x, y) in &outline {
+            let (ex, ey) = (x - centre.0, y - centre.1);
+            let level = (b * ex * ex - 2.0 * c * ex * ey + a * ey * ey) / det;
+            assert!((level - m * m).abs() < 1e-9 * m * m, "{level} vs {}", m * m);
+        }
+        let area: f64 = outline
+            .windows(2)
+            .map(|w| w[0].0 * w[1].1 - w[1].0 * w[0].1)
+            .sum::<f64>()
+            .abs()
+            / 2.0;
+        let exact = std::f64::consts::PI * m * m * det.sqrt();
+        assert!((area / exact - 1.0).abs() < 0.007, "{area} vs {exact}");
+    }
+}
+
+/// `--out` on the noisy scenario: the filter's trace has the covariance columns, its image
+/// plot draws the ellipses, and file names carry no colon.
+#[test]
+fn the_filters_outputs_carry_its_covariance() {
+    let dir = std::env::temp_dir().join(format!("vislink-noise-{}", std::process::id()));
+    let text = NOISY.replace(r#"["rk4", "ekf"]"#, r#"["rk4", "ekf:exact"]"#);
+    let path = dir.join("noisy.toml");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(&path, text).unwrap();
+    let out_dir = dir.join("out");
+    let mut out = Vec::new();
+    vislink_cli::run(
+        &[
+            "simulate".into(),
+            path.display().to_string(),
+            "--out".into(),
+            out_dir.display().to_string(),
+        ],
+        &mut out,
+    )
+    .unwrap();
+    let printed = String::from_utf8(out).unwrap();
+    assert!(
+        printed.contains("| ekf:exact |") && printed.contains("steps flagged"),
+        "{printed}"
+    );
+    let trace = std::fs::read_to_string(out_dir.join("trace-ekf-exact.csv")).unwrap();
+    let header = trace.lines().next().unwrap();
+    for c in [
+        "fault", "flagged", "nis", "sigmaX1", "sigmaY10", "sigmaZ5", "covXY3",
+    ] {
+        assert!(header.split(',').any(|h| h == c), "{c}");
+    }
+    let plain = std::fs::read_to_string(out_dir.join("trace-rk4.csv")).unwrap();
+    assert!(!plain.lines().next().unwrap().contains("sigmaX1"));
+    let svg = std::fs::read_to_string(out_dir.join("features-ekf-exact.svg")).unwrap();
+    assert!(svg.contains("1-σ ellipses ×"), "no ellipse caption");
+    let plain_svg = std::fs::read_to_string(out_dir.join("features-rk4.svg")).unwrap();
+    assert!(svg.matches("<polyline").count() > plain_svg.matches("<polyline").count() + 100);
+    let summary = std::fs::read_to_string(out_dir.join("summary.json")).unwrap();
+    assert!(summary.contains("\"during_rms_px\"") && summary.contains("\"flagged_steps\""));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Spread: the nearest-rank percentile on small samples.
+#[test]
+fn spread_takes_the_nearest_rank_percentile() {
+    let s = Spread::of([3.0, 1.0, 2.0]);
+    assert_eq!((s.mean, s.p95), (2.0, 3.0));
+    let s = Spread::of((1..=20).map(f64::from));
+    assert_eq!(s.p95, 19.0);
+    assert!(Spread::of([f64::NAN]).mean.is_nan());
+}
