@@ -93,4 +93,6 @@ pub mod book {
     pub struct AddingARobot;
     #[doc = include_str!("../book/src/performance.md")]
     pub struct Performance;
+    #[doc = include_str!("../book/src/noise-depth-faults.md")]
+    pub struct NoiseDepthFaults;
 }

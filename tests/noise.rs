@@ -184,7 +184,7 @@ fn from_a_depth_guess_50_percent_off_the_filter_converges_within_2_percent_befor
     );
     let reference = simulate::reference(&scenario).unwrap();
     let seeds = 20;
-    let (mut latest, mut all_within) = (0, 0);
+    let (mut settle_steps, mut all_within) = (Vec::new(), 0);
     for seed in 0..seeds {
         let run =
             simulate::run_with_reference(&seeded(&scenario, seed), &method("ekf"), &reference)
@@ -218,11 +218,18 @@ fn from_a_depth_guess_50_percent_off_the_filter_converges_within_2_percent_befor
             .iter()
             .rposition(|e| rms(e) >= 0.02)
             .map_or(0, |k| k + 1);
-        latest = latest.max(settled);
+        settle_steps.push(settled);
     }
+    settle_steps.sort_unstable();
+    let (median, latest) = (
+        settle_steps[seeds as usize / 2],
+        settle_steps[seeds as usize - 1],
+    );
     println!(
-        "RMS depth error within 2 % from step {latest} (t = {} s) at the latest over {seeds} \
-         seeds; every point within 2 % at the blackout in {all_within} of {seeds}",
+        "RMS depth error within 2 % from step {median} (t = {} s) in the median seed, step \
+         {latest} (t = {} s) at the latest over {seeds} seeds; every point within 2 % at the \
+         blackout in {all_within} of {seeds}",
+        median as f64 * scenario.period,
         latest as f64 * scenario.period
     );
     assert!(latest < 60);
