@@ -173,7 +173,8 @@ fn injected_faults_are_flagged_in_their_own_image_and_nothing_else_is() {
 /// each of 20 seeds, every point within 5 %; the plain schemes, integrating the wrong
 /// depths, lose the target. Prints how fast the estimate converges and how often every
 /// single point is within 2 % (the image noise of 0.5 px leaves each depth a standard
-/// deviation of 1 to 2 % at that point of the motion: the filter's own `sigmaZ`).
+/// deviation of 1 to 2 % at that point of the motion: the filter's own `sigmaZ`); with
+/// 0.25 px every point is within 2 % in every seed.
 #[test]
 fn from_a_depth_guess_50_percent_off_the_filter_converges_within_2_percent_before_the_blackout() {
     let scenario = Scenario::bundled("unknown-depth").unwrap();
@@ -233,6 +234,18 @@ fn from_a_depth_guess_50_percent_off_the_filter_converges_within_2_percent_befor
         latest as f64 * scenario.period
     );
     assert!(latest < 60);
+    // With half the image noise (0.25 px) every single depth is within 2 % at the blackout.
+    let mut finer = scenario.clone();
+    finer.noise.as_mut().unwrap().model.features_px = 0.25;
+    let mut worst = 0.0f64;
+    for seed in 0..seeds {
+        let run = simulate::run_with_reference(&seeded(&finer, seed), &method("ekf"), &reference)
+            .unwrap();
+        let at_loss = run.metrics.noise.as_ref().unwrap().depth_rel_error_at_loss;
+        assert!(at_loss < 0.02, "0.25 px, seed {seed}: {at_loss}");
+        worst = worst.max(at_loss);
+    }
+    println!("at 0.25 px: the largest depth error at the blackout over {seeds} seeds: {worst:.4}");
     let plain = simulate::run_with_reference(&scenario, &method("rk4"), &reference).unwrap();
     assert!(!plain.outcome.completed(), "{:?}", plain.outcome);
 }
