@@ -30,11 +30,8 @@ pub(crate) struct BlackoutArgs {
 
 /// Runs the study and prints its table (and writes its files).
 pub(crate) fn command(args: &BlackoutArgs, out: &mut dyn Write) -> Result<(), CliError> {
-    let scenario = match (&args.scenario, &args.bundled) {
-        (Some(path), _) => Scenario::from_file(path)?,
-        (None, Some(name)) => Scenario::bundled(name)?,
-        (None, None) => Scenario::bundled("paper")?,
-    };
+    let scenario =
+        crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "paper")?;
     let started = std::time::Instant::now();
     let study = blackout::study(&scenario, &args.lengths, &schemes::NAMES)?;
     let elapsed = started.elapsed();

@@ -213,6 +213,20 @@ fn replay_command(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), CliError
     .map_err(|e| write_error(Path::new("standard output"), e))
 }
 
+/// The scenario of a command: the file if given, else the bundled one named by `--bundled`,
+/// else the bundled `default`.
+pub(crate) fn load_scenario(
+    file: Option<&Path>,
+    bundled: Option<&str>,
+    default: &str,
+) -> Result<Scenario, SimError> {
+    match (file, bundled) {
+        (Some(path), _) => Scenario::from_file(path),
+        (None, Some(name)) => Scenario::bundled(name),
+        (None, None) => Scenario::bundled(default),
+    }
+}
+
 fn write_error(path: &Path, e: impl std::fmt::Display) -> CliError {
     CliError::Write {
         path: path.display().to_string(),
@@ -225,11 +239,8 @@ fn simulate_command(
     out: &mut dyn Write,
     progress: bool,
 ) -> Result<(), CliError> {
-    let mut scenario = match (&args.scenario, &args.bundled) {
-        (Some(path), _) => Scenario::from_file(path)?,
-        (None, Some(name)) => Scenario::bundled(name)?,
-        (None, None) => Scenario::bundled("paper")?,
-    };
+    let mut scenario =
+        crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "paper")?;
     if !args.baseline.is_empty() {
         scenario.baselines.clear();
         for name in &args.baseline {

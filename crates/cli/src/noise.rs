@@ -6,7 +6,6 @@ use crate::{CliError, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use vislink_sim::noise_study;
-use vislink_sim::scenario::Scenario;
 
 /// The default number of seeds.
 pub(crate) const DEFAULT_SEEDS: usize = 100;
@@ -26,11 +25,8 @@ pub(crate) struct NoiseArgs {
 
 /// Runs the study and prints its table.
 pub(crate) fn command(args: &NoiseArgs, out: &mut dyn Write) -> Result<(), CliError> {
-    let scenario = match (&args.scenario, &args.bundled) {
-        (Some(path), _) => Scenario::from_file(path)?,
-        (None, Some(name)) => Scenario::bundled(name)?,
-        (None, None) => Scenario::bundled("noisy")?,
-    };
+    let scenario =
+        crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "noisy")?;
     let started = std::time::Instant::now();
     let study = noise_study::study(&scenario, args.seeds)?;
     let elapsed = started.elapsed();
