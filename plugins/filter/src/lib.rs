@@ -237,6 +237,7 @@ pub struct Ekf {
     udim: usize,
     time: f64,
     initialized: bool,
+    evaluations: u64,
     has_last_inputs: bool,
     last_inputs: Vec<f64>,
     state: Vec<f64>,
@@ -336,6 +337,7 @@ impl Ekf {
             udim,
             time: 0.0,
             initialized: false,
+            evaluations: 0,
             has_last_inputs: false,
             last_inputs: vec![0.0; udim],
             state: vec![0.0; dim],
@@ -444,6 +446,28 @@ impl Ekf {
         Ok(())
     }
 
+    /// Replaces the robot's configuration by a measured one (e.g. the pan encoder reading
+    /// logged at this instant), as [`Estimator::set_configuration`](vislink_core::Estimator)
+    /// does for the plain estimator. The configuration is not part of the filter's state: it
+    /// is taken as exact, and neither the state `ψ` nor its covariance `P` changes (the
+    /// features' motion over the next period depends on it through `J(q)`). A configuration
+    /// that differs from the current one restarts the scheme's history (a multistep
+    /// scheme's past rates were evaluated along the old one).
+    ///
+    /// # Errors
+    /// Not initialized, or an invalid configuration (named by component); on error nothing
+    /// changes.
+    pub fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), FilterError> {
+        self.check_initialized()?;
+        self.kinematics.check_configuration(configuration)?;
+        if self.configuration != configuration {
+            self.configuration.copy_from_slice(configuration);
+            self.integrator.restart();
+            self.has_last_inputs = false;
+        }
+        Ok(())
+    }
+
     /// With `inverse_depth`, the hidden components must be positive.
     fn check_inverse(&self, state: &[f64]) -> Result<(), FilterError> {
         if self.config.inverse_depth {
@@ -516,6 +540,12 @@ impl Ekf {
     /// The trace of `P` (sum of the variances; mixed units, for monitoring).
     pub fn covariance_trace(&self) -> f64 {
         (0..self.dim).map(|i| self.p_state[i * self.dim + i]).sum()
+    }
+
+    /// Total number of evaluations of `φ` by the scheme in the predictions since
+    /// construction (a cost counter, as [`Estimator::evaluations`](vislink_core::Estimator)).
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
     }
 
     /// The filter's time, seconds.
@@ -591,10 +621,13 @@ impl Ekf {
         } else {
             Boundary::InputsChanged
         };
-        if let Err(e) = self.propagate(inputs, period, boundary) {
-            self.integrator.restart();
-            self.has_last_inputs = false;
-            return Err(e);
+        match self.propagate(inputs, period, boundary) {
+            Ok(evaluations) => self.evaluations += evaluations,
+            Err(e) => {
+                self.integrator.restart();
+                self.has_last_inputs = false;
+                return Err(e);
+            }
         }
         std::mem::swap(&mut self.state, &mut self.work);
         std::mem::swap(&mut self.configuration, &mut self.next_configuration);
@@ -607,13 +640,13 @@ impl Ekf {
     }
 
     /// Integrates the mean into `work`, the configuration into `next_configuration` and the
-    /// covariance into `p_tmp`.
+    /// covariance into `p_tmp`; returns the scheme's evaluations of `φ`.
     fn propagate(
         &mut self,
         inputs: &[f64],
         period: f64,
         boundary: Boundary,
-    ) -> Result<(), FilterError> {
+    ) -> Result<u64, FilterError> {
         let Ekf {
             feature,
             kinematics,
@@ -712,6 +745,7 @@ impl Ekf {
                 }
             }
         }
+        let evaluations = system.evaluations();
         feature.check_state(work)?;
         kinematics.advance(configuration, inputs, period, next_configuration)?;
         kinematics.check_configuration(next_configuration)?;
@@ -766,7 +800,7 @@ impl Ekf {
                 p_tmp[c * n + r] = v;
             }
         }
-        Ok(())
+        Ok(evaluations)
     }
 
     /// Fuses an image: `measurement` has the state's length, its measured components (kind
