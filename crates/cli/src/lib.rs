@@ -105,7 +105,9 @@ struct ReplayArgs {
     /// Where to write the estimates (written to a temporary file beside it, then renamed).
     #[arg(long, value_name = "EST.csv")]
     out: PathBuf,
-    /// A scheme name replacing the setup's `[estimator] scheme`.
+    /// A scheme name replacing the setup's `[estimator] scheme`: a plain scheme (rk4, ...),
+    /// or the Kalman filter `ekf` / `ekf:<scheme>` (needs the setup's [noise] table; adds
+    /// sigma, fault, nis and flagged columns to EST.csv).
     #[arg(long, value_name = "NAME")]
     scheme: Option<String>,
     /// Sub-steps per row replacing the setup's `[estimator] substeps`.
@@ -202,7 +204,16 @@ fn replay_command(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), CliError
         summary.t_last,
         args.out.display()
     )
-    .map_err(|e| write_error(Path::new("standard output"), e))
+    .map_err(|e| write_error(Path::new("standard output"), e))?;
+    if vislink_sim::noise::predictor(&summary.scheme).is_some() {
+        writeln!(
+            out,
+            "the filter flagged a fault on {} of {} rows",
+            summary.fault_rows, summary.rows
+        )
+        .map_err(|e| write_error(Path::new("standard output"), e))?;
+    }
+    Ok(())
 }
 
 fn write_error(path: &Path, e: impl std::fmt::Display) -> CliError {

@@ -39,6 +39,33 @@
 //!    image) re-anchors those points only. An empty `X<i>`/`Y<i>` means not measured at
 //!    that row (image lost).
 //!
+//! # With the filter (`ekf`, `ekf:<scheme>`)
+//! `--scheme ekf` (or `[estimator] scheme = "ekf"`; `ekf:<scheme>` names the scheme that
+//! predicts the mean, `rk4` by default) runs the extended Kalman filter of
+//! [`vislink_filter`] instead, with the setup's `[noise]` table (required; see
+//! [`ReplaySetup`]): `features_px` is the noise of every logged `X<i>`, `Y<i>`,
+//! `inputs_rel` that of the logged inputs, `depth_rel` the uncertainty of the first row's
+//! depths, `false_alarm` the fault gate's false-alarm probability per point and image.
+//! 1. The first row starts the filter ([`Ekf::initialize`]) at its `X<i>`, `Y<i>`, `Z<i>`
+//!    (all needed, as above) with the covariance `features_px²` on every `X`, `Y` and
+//!    `(depth_rel · Z<i>)²` on every depth (zero without `depth_rel`: the depths are known).
+//! 2. Each later row predicts over its own `dt` under the previous row's inputs
+//!    ([`Ekf::predict`]: the mean by the scheme, the covariance by the linearized link and
+//!    the input noise), then re-anchors the logged configuration entries as above
+//!    ([`Ekf::set_configuration`]: the configuration is taken as exact, the state and its
+//!    covariance do not change).
+//! 3. The measured `X<i>`, `Y<i>` of the row are **fused** ([`Ekf::update`] with the row's
+//!    mask: a partial image fuses its points only) after each point's normalized innovation
+//!    squared `d² = νᵀ S⁻¹ ν` is tested against the gate `−2 ln(false_alarm)`; a point over
+//!    it is flagged as a fault and not fused. The estimates are the filter's posterior
+//!    means, so measured values do not come back as logged.
+//! 4. A `Z<i>` on a row after the first is **refused** ([`LogProblem::DepthNotFused`], at
+//!    its line and column): a depth measurement is not in the filter's measurement model,
+//!    and dropping it silently would hide data. Leave `Z<i>` empty after the first row, or
+//!    replay with a plain scheme (which re-anchors it).
+//!
+//! The plain schemes accept a `[noise]` table and ignore it.
+//!
 //! # Robot kinds
 //! `[robot] kind` names one entry of a dispatch table (`replay/robot.rs`): `superscout`
 //! ([`SuperScout`](vislink_superscout::SuperScout): `dx`, `cx`, `cy`, optional `height`)
@@ -53,7 +80,20 @@
 //! # EST.csv
 //! `t`, the estimated `X<i>, Y<i>, Z<i>` after the row's re-anchoring (so measured values
 //! come back as they were), and `measured`: 1 when every point's `X`, `Y` was measured in
-//! that row (a full image), 0 otherwise. The output is written to a temporary file
+//! that row (a full image), 0 otherwise. With a filter scheme the columns continue (plain
+//! schemes' EST.csv is as above):
+//! - `sigmaX<i>`, `sigmaY<i>`, `sigmaZ<i>` for every point: the 1-sigma of the estimate,
+//!   `sqrt(P_kk)` of the posterior covariance after the row (px, px, m; the depth's is the
+//!   first-order image of the filter's inverse-depth covariance, [`Ekf::covariance`]);
+//! - `fault`: 1 on a row where some point was flagged (its innovation over the gate, not
+//!   fused), else 0;
+//! - `nis`: the largest per-point normalized innovation squared of the row's measured
+//!   points, flagged ones included (dimensionless, 2 dof per point: a consistent value
+//!   exceeds `−2 ln p` with probability `p`); empty on the first row and on rows where
+//!   nothing was measured;
+//! - `flagged`: the number of points flagged on the row.
+//!
+//! The output is written to a temporary file
 //! `.EST.csv.tmp-<pid>` beside it and renamed on success; on error it is removed, so no
 //! half-written output is ever left.
 //!
@@ -86,7 +126,7 @@ pub use log::LogWriter;
 pub use robot::ReplayRobot;
 pub use setup::ReplaySetup;
 
-use crate::schemes;
+use crate::{noise, schemes};
 use log::{Layout, Recent, Row, embedded_newlines, record_line, write_number};
 use setup::Origin;
 use std::fs::File;
@@ -94,11 +134,13 @@ use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use vislink_core::{Estimator, EstimatorConfig};
 use vislink_features::Points;
+use vislink_filter::{Ekf, FilterError};
 
 /// The command line's overrides of the setup: `--scheme NAME` and `--substeps N`.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ReplayOverrides {
-    /// A scheme name of [`schemes::NAMES`] replacing `[estimator] scheme`.
+    /// A scheme name of [`schemes::NAMES`] (or a filter, `ekf`, `ekf:<scheme>`) replacing
+    /// `[estimator] scheme`.
     pub scheme: Option<String>,
     /// Sub-steps per row replacing `[estimator] substeps` (1..=10000).
     pub substeps: Option<usize>,
@@ -125,6 +167,9 @@ pub struct ReplaySummary {
     pub t_last: f64,
     /// Evaluations of `φ` by the scheme (a cost counter).
     pub evaluations: u64,
+    /// Rows where the filter flagged some point as a fault (`fault = 1`); 0 for a plain
+    /// scheme.
+    pub fault_rows: u64,
 }
 
 /// Replays the log at `log` with the setup at `setup` and writes the estimates to `out`
@@ -256,10 +301,6 @@ pub fn replay<R: Read, W: Write>(
             });
         }
     };
-    let scheme = schemes::by_name(&scheme_name).map_err(|source| ReplayError::Scheme {
-        origin,
-        source: Box::new(source),
-    })?;
     let substeps = match overrides.substeps {
         Some(0) => {
             return Err(ReplayError::Flag {
@@ -297,19 +338,66 @@ pub fn replay<R: Read, W: Write>(
     let points = layout.points();
 
     let robot = &setup.robot;
-    let mut estimator = Estimator::new(
-        Box::new(Points::new(setup.camera, points)),
-        Box::new(robot.kinematics.clone()),
-        scheme,
-        EstimatorConfig {
+    let feature = Box::new(Points::new(setup.camera, points));
+    let kinematics = Box::new(robot.kinematics.clone());
+    let mut engine = if noise::predictor(&scheme_name).is_some() {
+        noise::check_scheme(&scheme_name).map_err(|source| ReplayError::Scheme {
+            origin: origin.clone(),
+            source: Box::new(source),
+        })?;
+        let Some(model) = &setup.noise else {
+            // Placed at the scheme's key if the setup names it, else at the file's start.
+            let (line, column, from) = match setup.scheme_origin {
+                Origin::Setup { line, column } if overrides.scheme.is_none() => {
+                    (line, column, String::new())
+                }
+                _ => (1, 1, format!(" (from {origin})")),
+            };
+            return Err(ReplayError::Setup {
+                file: setup.file.clone(),
+                line,
+                column,
+                key: "[noise]".into(),
+                message: format!(
+                    "scheme `{scheme_name}`{from} is a filter and needs a [noise] table (at \
+                     least `features_px`, the image noise in px)"
+                ),
+            });
+        };
+        let ekf = noise::filter(
+            &scheme_name,
+            feature,
+            kinematics,
             substeps,
-            twist_mode: setup.twist_mode,
-        },
-    )
-    .map_err(|source| ReplayError::Build {
-        file: setup.file.clone(),
-        source,
-    })?;
+            setup.twist_mode,
+            model,
+        )
+        .map_err(|source| ReplayError::Scheme {
+            origin,
+            source: Box::new(source),
+        })?;
+        Engine::Filter(Box::new(ekf))
+    } else {
+        let scheme = schemes::by_name(&scheme_name).map_err(|source| ReplayError::Scheme {
+            origin,
+            source: Box::new(source),
+        })?;
+        Engine::Plain(
+            Estimator::new(
+                feature,
+                kinematics,
+                scheme,
+                EstimatorConfig {
+                    substeps,
+                    twist_mode: setup.twist_mode,
+                },
+            )
+            .map_err(|source| ReplayError::Build {
+                file: setup.file.clone(),
+                source,
+            })?,
+        )
+    };
 
     let output_error = |e: csv::Error| ReplayError::Output {
         file: out_name.into(),
@@ -325,6 +413,18 @@ pub fn replay<R: Read, W: Write>(
         }
     }
     writer.write_field("measured").map_err(output_error)?;
+    if let Engine::Filter(_) = engine {
+        for i in 1..=points {
+            for axis in ["X", "Y", "Z"] {
+                writer
+                    .write_field(format!("sigma{axis}{i}"))
+                    .map_err(output_error)?;
+            }
+        }
+        for name in ["fault", "nis", "flagged"] {
+            writer.write_field(name).map_err(output_error)?;
+        }
+    }
     writer
         .write_record(std::iter::empty::<&[u8]>())
         .map_err(output_error)?;
@@ -344,6 +444,7 @@ pub fn replay<R: Read, W: Write>(
         t_first: 0.0,
         t_last: 0.0,
         evaluations: 0,
+        fault_rows: 0,
     };
     let mut previous_line = 0;
     while reader
@@ -352,6 +453,8 @@ pub fn replay<R: Read, W: Write>(
     {
         let line = record_line(&reader, embedded_newlines(&record));
         row.read(&record, &layout).map_err(|p| log_error(line, p))?;
+        // The filter's outcome of this row: no image fused yet.
+        let (mut fault, mut flagged, mut nis) = (false, 0usize, None::<f64>);
         let refused = |e| log_error(line, (None, LogProblem::Refused(e)));
         if summary.rows == 0 {
             for i in 0..points {
@@ -371,9 +474,14 @@ pub fn replay<R: Read, W: Write>(
             for (v, (_, index)) in row.configuration.iter().zip(&robot.configuration_columns) {
                 configuration[*index] = *v;
             }
-            estimator
-                .initialize(row.t, &row.values, &configuration)
-                .map_err(refused)?;
+            match &mut engine {
+                Engine::Plain(estimator) => estimator
+                    .initialize(row.t, &row.values, &configuration)
+                    .map_err(refused)?,
+                Engine::Filter(ekf) => ekf
+                    .initialize(row.t, &row.values, &configuration)
+                    .map_err(|e| filter_failed(log_name, line, "start", e))?,
+            }
             summary.t_first = row.t;
         } else {
             if row.t <= summary.t_last {
@@ -388,29 +496,80 @@ pub fn replay<R: Read, W: Write>(
                     ),
                 ));
             }
-            estimator
-                .predict(&previous_inputs, row.t - summary.t_last)
-                .map_err(|source| ReplayError::Estimator {
-                    file: log_name.into(),
-                    line,
-                    inputs_line: previous_line,
-                    t_start: summary.t_last,
-                    t_end: row.t,
-                    source,
-                })?;
-            if !robot.configuration_columns.is_empty() {
-                configuration.copy_from_slice(estimator.configuration());
-                for (v, (_, index)) in row.configuration.iter().zip(&robot.configuration_columns) {
-                    configuration[*index] = *v;
+            let failed = |source| ReplayError::Estimator {
+                file: log_name.into(),
+                line,
+                inputs_line: previous_line,
+                t_start: summary.t_last,
+                t_end: row.t,
+                source,
+            };
+            let dt = row.t - summary.t_last;
+            match &mut engine {
+                Engine::Plain(estimator) => {
+                    estimator.predict(&previous_inputs, dt).map_err(failed)?;
+                    if !robot.configuration_columns.is_empty() {
+                        configuration.copy_from_slice(estimator.configuration());
+                        for (v, (_, index)) in
+                            row.configuration.iter().zip(&robot.configuration_columns)
+                        {
+                            configuration[*index] = *v;
+                        }
+                        estimator
+                            .set_configuration(&configuration)
+                            .map_err(refused)?;
+                    }
+                    if row.mask.contains(&true) {
+                        estimator
+                            .reanchor(&row.values, &row.mask)
+                            .map_err(refused)?;
+                    }
                 }
-                estimator
-                    .set_configuration(&configuration)
-                    .map_err(refused)?;
-            }
-            if row.mask.contains(&true) {
-                estimator
-                    .reanchor(&row.values, &row.mask)
-                    .map_err(refused)?;
+                Engine::Filter(ekf) => {
+                    // A depth is not in the filter's measurement model: refuse it rather
+                    // than drop it.
+                    if let Some(i) = (0..points).find(|&i| row.mask[3 * i + 2]) {
+                        return Err(log_error(
+                            line,
+                            (
+                                Some(layout.point_column(i, 2)),
+                                LogProblem::DepthNotFused {
+                                    scheme: summary.scheme.clone(),
+                                },
+                            ),
+                        ));
+                    }
+                    ekf.predict(&previous_inputs, dt).map_err(|e| match e {
+                        FilterError::Core(source) => failed(source),
+                        other => filter_failed(log_name, line, "predict", other),
+                    })?;
+                    if !robot.configuration_columns.is_empty() {
+                        configuration.copy_from_slice(ekf.configuration());
+                        for (v, (_, index)) in
+                            row.configuration.iter().zip(&robot.configuration_columns)
+                        {
+                            configuration[*index] = *v;
+                        }
+                        ekf.set_configuration(&configuration).map_err(|e| {
+                            filter_failed(log_name, line, "re-anchor the configuration", e)
+                        })?;
+                    }
+                    if row.mask.contains(&true) {
+                        // Only X<i>, Y<i> are in the mask here (a later Z<i> was refused).
+                        let report = ekf
+                            .update(&row.values, Some(&row.mask))
+                            .map_err(|e| filter_failed(log_name, line, "fuse the image", e))?;
+                        fault = report.fault;
+                        flagged = report.flagged;
+                        nis = (0..ekf.group_count())
+                            .filter(|&g| {
+                                ekf.group_components(g)
+                                    .is_some_and(|c| c.iter().any(|&k| row.mask[k]))
+                            })
+                            .map(|g| ekf.group_nis()[g])
+                            .reduce(f64::max);
+                    }
+                }
             }
         }
         let measured = row.fully_measured();
@@ -421,12 +580,28 @@ pub fn replay<R: Read, W: Write>(
         std::mem::swap(&mut previous_inputs, &mut row.inputs);
 
         write_number(&mut writer, &mut text, row.t).map_err(output_error)?;
-        for &v in estimator.state() {
+        for &v in engine.state() {
             write_number(&mut writer, &mut text, v).map_err(output_error)?;
         }
         writer
             .write_field(if measured { "1" } else { "0" })
             .map_err(output_error)?;
+        if let Engine::Filter(ekf) = &engine {
+            for k in 0..3 * points {
+                let sigma = ekf.std_dev(k).unwrap_or(f64::NAN);
+                write_number(&mut writer, &mut text, sigma).map_err(output_error)?;
+            }
+            writer
+                .write_field(if fault { "1" } else { "0" })
+                .map_err(output_error)?;
+            match nis {
+                Some(v) => write_number(&mut writer, &mut text, v),
+                None => writer.write_field(""),
+            }
+            .map_err(output_error)?;
+            write_number(&mut writer, &mut text, flagged as f64).map_err(output_error)?;
+            summary.fault_rows += u64::from(fault);
+        }
         writer
             .write_record(std::iter::empty::<&[u8]>())
             .map_err(output_error)?;
@@ -438,6 +613,43 @@ pub fn replay<R: Read, W: Write>(
         file: out_name.into(),
         message: e.to_string(),
     })?;
-    summary.evaluations = estimator.evaluations();
+    summary.evaluations = match &engine {
+        Engine::Plain(estimator) => estimator.evaluations(),
+        Engine::Filter(ekf) => ekf.evaluations(),
+    };
     Ok(summary)
+}
+
+/// The estimator of a replay: the plain one (Algorithm 4), or the filter.
+enum Engine {
+    Plain(Estimator),
+    Filter(Box<Ekf>),
+}
+
+impl Engine {
+    fn state(&self) -> &[f64] {
+        match self {
+            Engine::Plain(e) => e.state(),
+            Engine::Filter(f) => f.state(),
+        }
+    }
+}
+
+/// A filter error at line `line` of the log: the core's as the plain path reports it
+/// ([`LogProblem::Refused`]), the filter's own as [`ReplayError::Filter`].
+fn filter_failed(log_name: &str, line: u64, stage: &'static str, e: FilterError) -> ReplayError {
+    match e {
+        FilterError::Core(source) => ReplayError::Log {
+            file: log_name.into(),
+            line,
+            column: None,
+            problem: Box::new(LogProblem::Refused(source)),
+        },
+        other => ReplayError::Filter {
+            file: log_name.into(),
+            line,
+            stage,
+            source: Box::new(other),
+        },
+    }
 }

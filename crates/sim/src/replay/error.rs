@@ -4,6 +4,7 @@
 use crate::SimError;
 use thiserror::Error;
 use vislink_core::CoreError;
+use vislink_filter::FilterError;
 
 /// A column of the log: its 1-based index and its header name.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -99,6 +100,18 @@ pub enum LogProblem {
     /// The measurements of a row cannot be taken (e.g. a state the feature refuses).
     #[error("the row's measurements were refused: {0}")]
     Refused(CoreError),
+    /// A depth `Z<i>` on a row after the first, replayed with a filter scheme: the filter's
+    /// update fuses image measurements `X<i>, Y<i>` only (a depth measurement is not in its
+    /// measurement model), and the value is refused rather than dropped silently.
+    #[error(
+        "a depth after the first row is not fused by the filter scheme `{scheme}` (its update \
+         takes the image X<i>, Y<i> only): leave Z<i> empty after the first row, or replay \
+         with a plain scheme, which re-anchors it"
+    )]
+    DepthNotFused {
+        /// The filter's scheme name.
+        scheme: String,
+    },
 }
 
 /// Everything that can go wrong in a replay. Every message names the file and, where there is
@@ -180,6 +193,22 @@ pub enum ReplayError {
         /// The estimator's error.
         #[source]
         source: CoreError,
+    },
+    /// The filter (scheme `ekf`, `ekf:<scheme>`) failed at a row for a reason of its own (an
+    /// innovation covariance that is not positive definite); the core's errors (a bad state,
+    /// a failing scheme) are reported as [`ReplayError::Estimator`] or
+    /// [`LogProblem::Refused`], as for the plain schemes.
+    #[error("{file}: line {line}: the filter failed to {stage}: {source}")]
+    Filter {
+        /// The log's file name.
+        file: String,
+        /// 1-based line of the row.
+        line: u64,
+        /// What the filter was doing: `start`, `predict`, `fuse the image`.
+        stage: &'static str,
+        /// The filter's error (boxed: errors travel by value).
+        #[source]
+        source: Box<FilterError>,
     },
     /// The estimator could not be built from the setup.
     #[error("{file}: the estimator could not be built: {source}")]

@@ -2,6 +2,7 @@
 
 use super::ReplayError;
 use super::robot::{self, ReplayRobot};
+use crate::noise::{Noise, RawNoise};
 use serde::Deserialize;
 use std::ops::Range;
 use std::path::Path;
@@ -152,6 +153,52 @@ struct SetupFile {
     camera: CameraSection,
     #[serde(default)]
     estimator: EstimatorSection,
+    noise: Option<NoiseSection>,
+}
+
+/// The `[noise]` table with the keys' spans (the values are validated by
+/// [`RawNoise::validate`], shared with scenario files). `seed` is read only to be refused:
+/// a replay adds no noise.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NoiseSection {
+    features_px: Spanned<f64>,
+    inputs_rel: Option<Spanned<f64>>,
+    depth_rel: Option<Spanned<f64>>,
+    seed: Option<Spanned<serde::de::IgnoredAny>>,
+    false_alarm: Option<Spanned<f64>>,
+}
+
+impl NoiseSection {
+    /// Validates the table; a problem names `noise.<key>` at its value.
+    fn validate(&self) -> Result<Noise, SetupProblem> {
+        if let Some(seed) = &self.seed {
+            return Err(SetupProblem::at(
+                "noise.seed".into(),
+                seed.span(),
+                "`seed` means nothing in a replay: no noise is added to logged data (it seeds \
+                 a simulation's noise generator); remove it"
+                    .into(),
+            ));
+        }
+        let raw = RawNoise {
+            features_px: *self.features_px.get_ref(),
+            inputs_rel: self.inputs_rel.as_ref().map_or(0.0, |v| *v.get_ref()),
+            depth_rel: self.depth_rel.as_ref().map(|v| *v.get_ref()),
+            seed: None,
+            false_alarm: self.false_alarm.as_ref().map(|v| *v.get_ref()),
+        };
+        raw.validate().map_err(|p| {
+            let span = match p.key {
+                "inputs_rel" => self.inputs_rel.as_ref().map(Spanned::span),
+                "depth_rel" => self.depth_rel.as_ref().map(Spanned::span),
+                "false_alarm" => self.false_alarm.as_ref().map(Spanned::span),
+                _ => None,
+            }
+            .unwrap_or_else(|| self.features_px.span());
+            SetupProblem::at(format!("noise.{}", p.key), span, p.message)
+        })
+    }
 }
 
 /// The `[robot]` table as far as the dispatch needs it: its `kind`. The kind's own struct
@@ -212,9 +259,20 @@ pub(crate) enum Origin {
 /// scheme = "rk4"        # any name of vislink_sim::schemes::NAMES (or --scheme)
 /// substeps = 10         # N sub-steps per log row (or --substeps), 1..=10000; default 10
 /// twist = "varying"     # or "constant"; default "varying"
+///
+/// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
+/// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)
+/// inputs_rel = 0.02     # odometry noise, relative to |q_dot_i| (0..=10); default 0
+/// depth_rel = 0.5       # optional: the first row's depths are uncertain by this fraction
+///                       # (0 < depth_rel <= 10); absent: they are known exactly
+/// false_alarm = 1e-6    # optional: the fault gate's false-alarm probability per point and
+///                       # image, in (0, 1); default 1e-6 (gate d² = 27.6)
 /// ```
 ///
-/// Unknown keys are refused; every error names the file, the key and its line and column.
+/// `[noise]` is the table of scenario files ([`crate::noise`]) except `seed`, which is
+/// refused: a replay adds no noise to logged data. The plain schemes accept the table and
+/// ignore it. Unknown keys are refused; every error names the file, the key and its line
+/// and column.
 #[derive(Debug, Clone)]
 pub struct ReplaySetup {
     /// The setup's file name, for messages.
@@ -232,6 +290,9 @@ pub struct ReplaySetup {
     pub substeps: usize,
     /// Twist held per row or re-evaluated per sub-step (default: re-evaluated).
     pub twist_mode: TwistMode,
+    /// The `[noise]` table, if any (its `seed` is always 0: a replay adds no noise). The
+    /// filter schemes need it; the plain schemes ignore it.
+    pub noise: Option<Noise>,
 }
 
 impl ReplaySetup {
@@ -326,6 +387,11 @@ impl ReplaySetup {
             Some(TwistSetting::Constant) => TwistMode::Constant,
             Some(TwistSetting::Varying) | None => TwistMode::Varying,
         };
+        let noise = setup
+            .noise
+            .as_ref()
+            .map(NoiseSection::validate)
+            .transpose()?;
         Ok(ReplaySetup {
             file: file.into(),
             robot,
@@ -334,6 +400,7 @@ impl ReplaySetup {
             scheme_origin,
             substeps,
             twist_mode,
+            noise,
         })
     }
 }

@@ -1,0 +1,549 @@
+//! Replay with the Kalman filter (`--scheme ekf`, issue 11): noisy logs generated from the
+//! exact truth of a bundled scenario (the simulator's reference run of `blackout`: exact
+//! robot motion under held inputs, landmarks reprojected exactly), with 0.5 px of Gaussian
+//! noise on every X, Y, 2 % on the inputs, and the image blanked over a window.
+//!
+//! Judged by geometry and statistics: the filter's reconstruction over the window is closer
+//! to the truth than the plain RK4 replay's on the same log; its 1-sigma columns grow through
+//! the window and shrink when the image is back; a swapped pair of points is flagged and
+//! nothing else is, on that log and on clean ones; the replay's output is the filter of
+//! `vislink_filter` driven directly with the same rows.
+
+use super::TempDir;
+use std::ops::Range;
+use std::sync::OnceLock;
+use vislink::filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
+use vislink::sim::noise::Rng;
+use vislink::sim::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink::sim::scenario::Scenario;
+use vislink::sim::{schemes, simulate};
+use vislink::{Points, TwistMode};
+
+/// Rows of the log (6 s of the blackout scenario's 20 ms... 50 ms periods).
+const ROWS: usize = 120;
+/// The blanked rows (2 s without image).
+const WINDOW: Range<usize> = 30..70;
+/// Image noise, px, and relative odometry noise.
+const FEATURES_PX: f64 = 0.5;
+const INPUTS_REL: f64 = 0.02;
+
+/// The exact truth of the first [`ROWS`] rows of the blackout scenario's reference run.
+struct Truth {
+    scenario: Scenario,
+    t: Vec<f64>,
+    /// Inputs `v, omega, varpi` held from row `r` to row `r + 1`.
+    inputs: Vec<[f64; 3]>,
+    pan: Vec<f64>,
+    /// `(X_i, Y_i, Z_i)` of every point.
+    states: Vec<Vec<f64>>,
+}
+
+fn truth() -> &'static Truth {
+    static TRUTH: OnceLock<Truth> = OnceLock::new();
+    TRUTH.get_or_init(|| {
+        let scenario = Scenario::bundled("blackout").unwrap();
+        let trace = simulate::reference(&scenario).unwrap().trace;
+        let n = scenario.landmarks().len();
+        let col = |c: &str| trace.column(c).unwrap();
+        let rows: Vec<&[f64]> = trace.rows().take(ROWS).collect();
+        assert_eq!(rows.len(), ROWS);
+        let states = rows
+            .iter()
+            .map(|row| {
+                (1..=n)
+                    .flat_map(|i| ["X", "Y", "Z"].map(|a| row[col(&format!("{a}{i}"))]))
+                    .collect()
+            })
+            .collect();
+        Truth {
+            t: rows.iter().map(|r| r[col("t")]).collect(),
+            inputs: rows
+                .iter()
+                .map(|r| [r[col("v")], r[col("omega")], r[col("varpi")]])
+                .collect(),
+            pan: rows.iter().map(|r| r[col("pan")]).collect(),
+            states,
+            scenario,
+        }
+    })
+}
+
+/// The setup of the scenario's robot and camera, with a `[noise]` table if `noise`.
+fn setup_text(noise: Option<&str>) -> String {
+    let s = &truth().scenario;
+    let twist = match s.twist_mode {
+        TwistMode::Varying => "varying",
+        TwistMode::Constant => "constant",
+    };
+    let mut text = format!(
+        "[robot]\nkind = \"superscout\"\ndx = {}\ncx = {}\ncy = {}\nheight = {}\n\n\
+         [camera]\nf = {}\n\n[estimator]\nscheme = \"ekf\"\nsubsteps = {}\ntwist = \"{twist}\"\n",
+        s.robot.dx(),
+        s.robot.cx(),
+        s.robot.cy(),
+        s.robot.height(),
+        s.world.camera.focal_px(),
+        s.substeps
+    );
+    if let Some(noise) = noise {
+        text += &format!("\n[noise]\n{noise}\n");
+    }
+    text
+}
+
+fn noise_table() -> String {
+    format!("features_px = {FEATURES_PX}\ninputs_rel = {INPUTS_REL}")
+}
+
+/// What to do to a log besides the noise.
+#[derive(Clone)]
+struct Spec {
+    seed: u64,
+    /// Rows without image.
+    window: Range<usize>,
+    /// A row where points 1 and 2 swap their X, Y (an image-processing fault).
+    swap: Option<usize>,
+    /// A row where only the even points are seen.
+    partial: Option<usize>,
+    /// The first row's depths as a multiple of the true ones.
+    depth_scale: f64,
+}
+
+impl Spec {
+    fn clean(seed: u64) -> Spec {
+        Spec {
+            seed,
+            window: WINDOW,
+            swap: None,
+            partial: None,
+            depth_scale: 1.0,
+        }
+    }
+}
+
+/// One logged row: `t`, the (noisy) inputs, the pan encoder, the cells.
+struct LogRow {
+    t: f64,
+    inputs: [f64; 3],
+    pan: f64,
+    cells: Vec<Option<f64>>,
+}
+
+/// The noisy log of `spec` (rows and text). Depths only on the first row.
+fn noisy_log(spec: &Spec, setup: &ReplaySetup) -> (Vec<LogRow>, String) {
+    let truth = truth();
+    let mut rng = Rng::new(spec.seed);
+    let n = truth.states[0].len() / 3;
+    let rows: Vec<LogRow> = (0..ROWS)
+        .map(|r| {
+            let inputs = truth.inputs[r].map(|u| u * (1.0 + INPUTS_REL * rng.normal()));
+            let mut cells = Vec::with_capacity(3 * n);
+            for (i, p) in truth.states[r].chunks_exact(3).enumerate() {
+                let (x, y) = (
+                    p[0] + FEATURES_PX * rng.normal(),
+                    p[1] + FEATURES_PX * rng.normal(),
+                );
+                let seen = !spec.window.contains(&r) && (spec.partial != Some(r) || i % 2 == 0);
+                cells.extend([
+                    seen.then_some(x),
+                    seen.then_some(y),
+                    (r == 0).then_some(p[2] * spec.depth_scale),
+                ]);
+            }
+            if spec.swap == Some(r) {
+                cells.swap(0, 3);
+                cells.swap(1, 4);
+            }
+            LogRow {
+                t: truth.t[r],
+                inputs,
+                pan: truth.pan[r],
+                cells,
+            }
+        })
+        .collect();
+    let mut w = LogWriter::new(Vec::new(), "log", &setup.robot, n).unwrap();
+    for row in &rows {
+        w.write_row(row.t, &row.inputs, &[row.pan], &row.cells)
+            .unwrap();
+    }
+    let text = String::from_utf8(w.finish().unwrap()).unwrap();
+    (rows, text)
+}
+
+/// One row of EST.csv with the filter's columns (plain columns only when `filter` is false).
+#[derive(Debug)]
+struct Estimate {
+    t: f64,
+    state: Vec<f64>,
+    measured: bool,
+    sigma: Vec<f64>,
+    fault: bool,
+    nis: Option<f64>,
+    flagged: usize,
+}
+
+fn read_estimates(text: &str, n: usize, filter: bool) -> Vec<Estimate> {
+    let mut lines = text.lines();
+    let mut header = vec!["t".to_string()];
+    for i in 1..=n {
+        header.extend([format!("X{i}"), format!("Y{i}"), format!("Z{i}")]);
+    }
+    header.push("measured".into());
+    if filter {
+        for i in 1..=n {
+            header.extend([
+                format!("sigmaX{i}"),
+                format!("sigmaY{i}"),
+                format!("sigmaZ{i}"),
+            ]);
+        }
+        header.extend(["fault", "nis", "flagged"].map(String::from));
+    }
+    assert_eq!(lines.next().unwrap(), header.join(","));
+    lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            assert_eq!(c.len(), header.len(), "{l}");
+            let num = |s: &str| s.parse::<f64>().unwrap();
+            let flag = |s: &str| match s {
+                "0" => false,
+                "1" => true,
+                other => panic!("flag {other}"),
+            };
+            let m = 3 * n + 1;
+            Estimate {
+                t: num(c[0]),
+                state: c[1..m].iter().map(|s| num(s)).collect(),
+                measured: flag(c[m]),
+                sigma: if filter {
+                    c[m + 1..m + 1 + 3 * n].iter().map(|s| num(s)).collect()
+                } else {
+                    Vec::new()
+                },
+                fault: filter && flag(c[m + 1 + 3 * n]),
+                nis: (filter && !c[m + 2 + 3 * n].is_empty()).then(|| num(c[m + 2 + 3 * n])),
+                flagged: if filter {
+                    c[m + 3 + 3 * n].parse().unwrap()
+                } else {
+                    0
+                },
+            }
+        })
+        .collect()
+}
+
+/// Replays `log` in memory with `scheme`.
+fn run(setup: &ReplaySetup, log: &str, scheme: &str) -> (replay::ReplaySummary, String) {
+    let mut out = Vec::new();
+    let summary = replay::replay(
+        setup,
+        &ReplayOverrides {
+            scheme: Some(scheme.into()),
+            substeps: None,
+        },
+        log.as_bytes(),
+        "log.csv",
+        &mut out,
+        "est.csv",
+    )
+    .unwrap();
+    (summary, String::from_utf8(out).unwrap())
+}
+
+/// Root mean square over the points of the image error `|(X, Y) − (X, Y)_true|`, px.
+fn image_rms(estimate: &[f64], truth: &[f64]) -> f64 {
+    let (sum, n) = estimate
+        .chunks_exact(3)
+        .zip(truth.chunks_exact(3))
+        .fold((0.0, 0), |(s, n), (e, t)| {
+            (s + (e[0] - t[0]).powi(2) + (e[1] - t[1]).powi(2), n + 1)
+        });
+    (sum / n as f64).sqrt()
+}
+
+/// Seeds of the statistical tests (fewer in debug builds).
+const SEEDS: u64 = if cfg!(debug_assertions) { 12 } else { 40 };
+
+/// (a) Over the blanked window, the filter's reconstruction error is smaller than the plain
+/// RK4 replay's on the same noisy log (mean over seeds), and its 1-sigma columns grow
+/// through the window and shrink when the image is back.
+#[test]
+fn the_filter_beats_the_plain_replay_over_the_window_and_its_sigmas_breathe() {
+    let truth = truth();
+    let setup = ReplaySetup::from_toml_str(&setup_text(Some(&noise_table())), "setup").unwrap();
+    let n = truth.states[0].len() / 3;
+    let (mut ekf_errors, mut rk4_errors) = (Vec::new(), Vec::new());
+    let mut nees = Vec::new();
+    for seed in 0..SEEDS {
+        let (_, log) = noisy_log(&Spec::clean(seed), &setup);
+        let (summary, ekf) = run(&setup, &log, "ekf");
+        assert_eq!(summary.fault_rows, 0, "seed {seed}");
+        let (_, rk4) = run(&setup, &log, "rk4");
+        let ekf = read_estimates(&ekf, n, true);
+        let rk4 = read_estimates(&rk4, n, false);
+        let over_window = |est: &[Estimate]| {
+            WINDOW
+                .map(|r| image_rms(&est[r].state, &truth.states[r]))
+                .sum::<f64>()
+                / WINDOW.len() as f64
+        };
+        ekf_errors.push(over_window(&ekf));
+        rk4_errors.push(over_window(&rk4));
+        // The filter's errors against its own sigmas over the window (X, Y of every point).
+        for r in WINDOW {
+            for k in (0..3 * n).filter(|k| k % 3 != 2) {
+                let e = ekf[r].state[k] - truth.states[r][k];
+                nees.push((e / ekf[r].sigma[k]).powi(2));
+            }
+        }
+        if seed == 0 {
+            // Through the window every point's 1-sigma grows, row by row, in X, Y and Z.
+            let before = WINDOW.start - 1;
+            for r in WINDOW {
+                for k in 0..3 * n {
+                    let (prev, now) = (ekf[r - 1].sigma[k], ekf[r].sigma[k]);
+                    assert!(now > prev, "row {r}, component {k}: sigma {prev} -> {now}");
+                }
+            }
+            let last = WINDOW.end - 1;
+            for k in 0..3 * n {
+                let (a, b, c) = (
+                    ekf[before].sigma[k],
+                    ekf[last].sigma[k],
+                    ekf[WINDOW.end].sigma[k],
+                );
+                println!("component {k}: sigma {a:.4} before, {b:.4} at the end, {c:.4} after");
+                // Grown over the window; the image back: X, Y shrink to below the image
+                // noise (one image fused), the depth does not grow.
+                assert!(b > a, "{k}: {a} {b} {c}");
+                if k % 3 != 2 {
+                    assert!(c < b && c < FEATURES_PX, "{k}: {a} {b} {c}");
+                } else {
+                    assert!(c <= b, "{k}: {a} {b} {c}");
+                }
+            }
+            assert!(!ekf[WINDOW.start].measured && ekf[WINDOW.end].measured);
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (e, p) = (mean(&ekf_errors), mean(&rk4_errors));
+    let wins = ekf_errors
+        .iter()
+        .zip(&rk4_errors)
+        .filter(|(a, b)| a < b)
+        .count();
+    let nees = mean(&nees);
+    println!(
+        "over the window, {SEEDS} seeds: ekf {e:.3} px, rk4 {p:.3} px (ekf better on {wins}); \
+         normalized squared error of the ekf {nees:.2} (1 if its sigmas are right)"
+    );
+    assert!(e < p, "ekf {e} px, rk4 {p} px");
+    // The sigmas describe the errors (a consistent filter gives 1).
+    assert!(
+        (0.3..3.0).contains(&nees),
+        "normalized squared error {nees}"
+    );
+}
+
+/// (b) Points 1 and 2 swapped on one row: that row, and only that one, has fault = 1 and
+/// flagged = 2; clean logs are never flagged at the default false-alarm rate.
+#[test]
+fn a_swapped_pair_is_flagged_and_clean_logs_are_not() {
+    let truth = truth();
+    let setup = ReplaySetup::from_toml_str(&setup_text(Some(&noise_table())), "setup").unwrap();
+    let n = truth.states[0].len() / 3;
+    let swapped = 90;
+    let gap = {
+        let s = &truth.states[swapped];
+        ((s[0] - s[3]).powi(2) + (s[1] - s[4]).powi(2)).sqrt()
+    };
+    let mut largest_clean_nis: f64 = 0.0;
+    for seed in 0..SEEDS {
+        let spec = Spec {
+            swap: Some(swapped),
+            ..Spec::clean(seed)
+        };
+        let (_, log) = noisy_log(&spec, &setup);
+        let (summary, text) = run(&setup, &log, "ekf");
+        let est = read_estimates(&text, n, true);
+        assert_eq!(summary.fault_rows, 1, "seed {seed}");
+        for (r, e) in est.iter().enumerate() {
+            if r == swapped {
+                assert!(e.fault && e.flagged == 2, "seed {seed}: {e:?}");
+                assert!(e.nis.unwrap() > chi_square_2dof(1e-6));
+            } else {
+                assert!(!e.fault && e.flagged == 0, "seed {seed}, row {r}: {e:?}");
+            }
+        }
+        let (_, text) = run(&setup, &noisy_log(&Spec::clean(seed), &setup).1, "ekf");
+        for (r, e) in read_estimates(&text, n, true).iter().enumerate() {
+            assert!(
+                !e.fault && e.flagged == 0,
+                "clean seed {seed}, row {r}: {e:?}"
+            );
+            // No statistic where nothing was measured (the first row starts the filter).
+            assert_eq!(e.nis.is_none(), r == 0 || WINDOW.contains(&r), "row {r}");
+            largest_clean_nis = largest_clean_nis.max(e.nis.unwrap_or(0.0));
+        }
+    }
+    println!(
+        "points 1, 2 are {gap:.1} px apart at row {swapped}: flagged on {SEEDS} seeds; clean \
+         logs: largest per-point NIS {largest_clean_nis:.1} (gate {:.1})",
+        chi_square_2dof(1e-6)
+    );
+}
+
+/// (c) The replay's filter is `vislink_filter::Ekf` driven directly with the same rows: a
+/// wrong initial depth, a partial image, a swapped pair, the blanked window; `ekf` and
+/// `ekf:exact`.
+#[test]
+fn the_replay_is_the_filter_driven_directly() {
+    let truth = truth();
+    let s = &truth.scenario;
+    let table = format!("{}\ndepth_rel = 0.3\nfalse_alarm = 1e-4", noise_table());
+    let setup = ReplaySetup::from_toml_str(&setup_text(Some(&table)), "setup").unwrap();
+    let n = truth.states[0].len() / 3;
+    let spec = Spec {
+        seed: 5,
+        window: 40..60,
+        swap: Some(80),
+        partial: Some(20),
+        depth_scale: 1.2,
+    };
+    let (rows, log) = noisy_log(&spec, &setup);
+    for (name, predictor) in [("ekf", "rk4"), ("ekf:exact", "exact")] {
+        let (summary, text) = run(&setup, &log, name);
+        let est = read_estimates(&text, n, true);
+        let mut ekf = Ekf::new(
+            Box::new(Points::new(s.world.camera, n)),
+            Box::new(s.robot),
+            schemes::by_name(predictor).unwrap(),
+            EkfConfig {
+                substeps: s.substeps,
+                twist_mode: s.twist_mode,
+                gate: chi_square_2dof(1e-4),
+                ..EkfConfig::default()
+            },
+            NoiseModel {
+                features_px: FEATURES_PX,
+                inputs_rel: INPUTS_REL,
+                depth_rel: Some(0.3),
+            },
+        )
+        .unwrap();
+        let values = |row: &LogRow| -> (Vec<f64>, Vec<bool>) {
+            (
+                row.cells.iter().map(|c| c.unwrap_or(0.0)).collect(),
+                row.cells.iter().map(Option::is_some).collect(),
+            )
+        };
+        let (v0, _) = values(&rows[0]);
+        ekf.initialize(rows[0].t, &v0, &[0.0, 0.0, 0.0, rows[0].pan])
+            .unwrap();
+        let mut faults = 0;
+        for (r, row) in rows.iter().enumerate() {
+            let mut report = None;
+            if r > 0 {
+                ekf.predict(&rows[r - 1].inputs, row.t - rows[r - 1].t)
+                    .unwrap();
+                let mut q = ekf.configuration().to_vec();
+                q[3] = row.pan;
+                ekf.set_configuration(&q).unwrap();
+                let (v, mask) = values(row);
+                if mask.contains(&true) {
+                    report = Some(ekf.update(&v, Some(&mask)).unwrap());
+                }
+            }
+            let e = &est[r];
+            let what = format!("{name}, row {r}");
+            assert_eq!(e.t, row.t, "{what}");
+            crate::support::assert_close(&what, &e.state, ekf.state(), 1e-12, 1.0);
+            let sigma: Vec<f64> = (0..3 * n).map(|k| ekf.std_dev(k).unwrap()).collect();
+            crate::support::assert_close(&what, &e.sigma, &sigma, 1e-12, 1e-3);
+            let fault = report.is_some_and(|r| r.fault);
+            faults += usize::from(fault);
+            assert_eq!(e.fault, fault, "{what}");
+            assert_eq!(e.flagged, report.map_or(0, |r| r.flagged), "{what}");
+            let nis = report.map(|_| {
+                (0..n)
+                    .filter(|&i| row.cells[3 * i].is_some())
+                    .map(|i| ekf.group_nis()[i])
+                    .fold(0.0, f64::max)
+            });
+            match (e.nis, nis) {
+                (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-12 * b.max(1.0), "{what}"),
+                (a, b) => assert_eq!(a, b, "{what}"),
+            }
+        }
+        assert_eq!(summary.fault_rows, faults as u64);
+        assert!(est[80].fault, "{name}: the swapped row is flagged");
+        assert_eq!(summary.evaluations, ekf.evaluations());
+        // The depth guessed 20 % wrong is recovered from the motion before the window.
+        let depth_error = |r: usize| {
+            (0..n)
+                .map(|i| {
+                    ((est[r].state[3 * i + 2] - truth.states[r][3 * i + 2]).abs())
+                        / truth.states[r][3 * i + 2]
+                })
+                .fold(0.0, f64::max)
+        };
+        println!(
+            "{name}: depth error {:.3} at the start, {:.4} before the window",
+            depth_error(0),
+            depth_error(spec.window.start - 1)
+        );
+        assert!(depth_error(spec.window.start - 1) < 0.5 * depth_error(0));
+    }
+}
+
+/// A plain scheme ignores the `[noise]` table: its EST.csv is byte for byte the one without
+/// the table.
+#[test]
+fn a_plain_scheme_ignores_the_noise_table() {
+    let with = ReplaySetup::from_toml_str(&setup_text(Some(&noise_table())), "setup").unwrap();
+    let without = ReplaySetup::from_toml_str(&setup_text(None), "setup").unwrap();
+    let (_, log) = noisy_log(&Spec::clean(1), &with);
+    let (summary, a) = run(&with, &log, "rk4");
+    let (_, b) = run(&without, &log, "rk4");
+    assert_eq!(a, b);
+    assert_eq!(summary.fault_rows, 0);
+    assert!(a.starts_with("t,X1,Y1,Z1,") && !a.contains("sigma"));
+}
+
+/// The same replay through files and the `vislink replay` command: the filter's columns and
+/// the fault count are printed.
+#[test]
+fn the_replay_command_runs_the_filter() {
+    let dir = TempDir::new("ekf-cli");
+    let setup_path = dir.path("setup.toml");
+    std::fs::write(&setup_path, setup_text(Some(&noise_table()))).unwrap();
+    let setup = ReplaySetup::from_file(&setup_path).unwrap();
+    let spec = Spec {
+        swap: Some(90),
+        ..Spec::clean(3)
+    };
+    let log_path = dir.path("log.csv");
+    std::fs::write(&log_path, noisy_log(&spec, &setup).1).unwrap();
+    let out = dir.path("est.csv");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
+        .arg("replay")
+        .arg("--setup")
+        .arg(&setup_path)
+        .arg("--log")
+        .arg(&log_path)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}");
+    assert!(
+        stdout.contains("scheme `ekf`") && stdout.contains("flagged a fault on 1 of 120 rows"),
+        "{stdout}"
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    let est = read_estimates(&text, truth().states[0].len() / 3, true);
+    assert_eq!(est.len(), ROWS);
+    assert!(est[90].fault && est[90].flagged == 2);
+}
