@@ -444,3 +444,198 @@ fn columns_may_come_in_any_order_with_blanks() {
         .collect();
     assert_eq!(replay_text(&reversed), replay_text(LOG));
 }
+
+/// [`SETUP`] with the filter and a `[noise]` table (lines 14 to 16).
+fn noisy_setup() -> String {
+    SETUP.replace("\"rk4\"", "\"ekf\"") + "\n[noise]\nfeatures_px = 0.5\ninputs_rel = 0.02\n"
+}
+
+#[test]
+fn the_noisy_setup_replays_with_the_filter() {
+    let dir = TempDir::new("noisy-good");
+    let (s, l, o) = (
+        dir.path("setup.toml"),
+        dir.path("log.csv"),
+        dir.path("est.csv"),
+    );
+    std::fs::write(&s, noisy_setup()).unwrap();
+    std::fs::write(&l, LOG).unwrap();
+    let summary = replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+    assert_eq!((summary.rows, summary.scheme.as_str()), (3, "ekf"));
+    let est = std::fs::read_to_string(&o).unwrap();
+    assert!(
+        est.starts_with(
+            "t,X1,Y1,Z1,X2,Y2,Z2,measured,sigmaX1,sigmaY1,sigmaZ1,sigmaX2,sigmaY2,sigmaZ2,\
+             fault,nis,flagged\n"
+        ),
+        "{est}"
+    );
+}
+
+#[test]
+fn noise_features_px_out_of_range_is_named() {
+    let f = fails(
+        &noisy_setup().replace("features_px = 0.5", "features_px = -1.0"),
+        LOG,
+    );
+    assert_setup_error(&f, 15, 15, "noise.features_px", "-1 is out of range");
+}
+
+#[test]
+fn noise_features_px_zero_is_named() {
+    let f = fails(
+        &noisy_setup().replace("features_px = 0.5", "features_px = 0"),
+        LOG,
+    );
+    assert_setup_error(&f, 15, 15, "noise.features_px", "must be positive");
+}
+
+#[test]
+fn noise_features_px_not_finite_is_named() {
+    let f = fails(
+        &noisy_setup().replace("features_px = 0.5", "features_px = nan"),
+        LOG,
+    );
+    assert_setup_error(&f, 15, 15, "noise.features_px", "NaN is out of range");
+}
+
+#[test]
+fn noise_features_px_of_the_wrong_type_is_named() {
+    let f = fails(
+        &noisy_setup().replace("features_px = 0.5", "features_px = \"half\""),
+        LOG,
+    );
+    assert_setup_error(&f, 15, 15, "noise.features_px", "invalid type: string");
+}
+
+#[test]
+fn noise_features_px_missing_is_named() {
+    let f = fails(&noisy_setup().replace("features_px = 0.5\n", ""), LOG);
+    assert_setup_error(&f, 14, 1, "[noise]", "missing field `features_px`");
+}
+
+#[test]
+fn noise_inputs_rel_out_of_range_is_named() {
+    let f = fails(
+        &noisy_setup().replace("inputs_rel = 0.02", "inputs_rel = -0.1"),
+        LOG,
+    );
+    assert_setup_error(&f, 16, 14, "noise.inputs_rel", "-0.1 is out of range");
+}
+
+#[test]
+fn noise_depth_rel_out_of_range_is_named() {
+    let f = fails(&(noisy_setup() + "depth_rel = 0.0\n"), LOG);
+    assert_setup_error(&f, 17, 13, "noise.depth_rel", "0 is out of range");
+}
+
+#[test]
+fn noise_false_alarm_out_of_range_is_named() {
+    let f = fails(&(noisy_setup() + "false_alarm = 1.5\n"), LOG);
+    assert_setup_error(&f, 17, 15, "noise.false_alarm", "1.5 is out of range");
+}
+
+/// `seed` seeds a simulation's noise; a replay adds none: refused, not ignored.
+#[test]
+fn noise_seed_is_refused_in_a_replay() {
+    let f = fails(&(noisy_setup() + "seed = 7\n"), LOG);
+    assert_setup_error(&f, 17, 8, "noise.seed", "`seed` means nothing in a replay");
+}
+
+#[test]
+fn noise_unknown_key_is_named() {
+    let f = fails(&(noisy_setup() + "sigma = 1.0\n"), LOG);
+    assert_setup_error(&f, 17, 1, "noise.sigma", "unknown field `sigma`");
+}
+
+#[test]
+fn the_filter_without_a_noise_table_is_refused() {
+    let f = fails(&SETUP.replace("\"rk4\"", "\"ekf\""), LOG);
+    assert_setup_error(
+        &f,
+        11,
+        10,
+        "[noise]",
+        "scheme `ekf` is a filter and needs a [noise]",
+    );
+    let f = fails_with(
+        SETUP,
+        LOG,
+        &ReplayOverrides {
+            scheme: Some("ekf:abm4".into()),
+            substeps: None,
+        },
+    );
+    assert_setup_error(
+        &f,
+        1,
+        1,
+        "[noise]",
+        "scheme `ekf:abm4` (from --scheme) is a filter and needs a [noise] table",
+    );
+}
+
+#[test]
+fn an_unknown_filter_predictor_is_named() {
+    let f = fails(&noisy_setup().replace("\"ekf\"", "\"ekf:nope\""), LOG);
+    assert!(
+        f.message.starts_with(&format!(
+            "{}:11:10: key `estimator.scheme`: unknown scheme `ekf:nope`",
+            f.setup
+        )),
+        "{}",
+        f.message
+    );
+    assert!(f.message.contains("ekf:<scheme>"), "{}", f.message);
+    let f = fails_with(
+        &noisy_setup(),
+        LOG,
+        &ReplayOverrides {
+            scheme: Some("ekf:nope".into()),
+            substeps: None,
+        },
+    );
+    assert!(
+        f.message.starts_with("--scheme: unknown scheme `ekf:nope`"),
+        "{}",
+        f.message
+    );
+}
+
+/// A filter cannot predict a filter.
+#[test]
+fn a_filter_of_a_filter_is_refused() {
+    let f = fails(&noisy_setup().replace("\"ekf\"", "\"ekf:ekf\""), LOG);
+    assert!(
+        f.message.starts_with(&format!(
+            "{}:11:10: key `estimator.scheme`: unknown scheme `ekf:ekf`",
+            f.setup
+        )),
+        "{}",
+        f.message
+    );
+}
+
+/// A depth after the first row is not in the filter's measurement model: refused at its
+/// cell, not dropped.
+#[test]
+fn a_later_depth_is_refused_by_the_filter() {
+    let log = with_line(LOG, 4, "0.2,0.2,0.1,0,0.0,11,-5,2.1,,,");
+    let f = fails(&noisy_setup(), &log);
+    assert_log_error(
+        &f,
+        4,
+        Some((8, "Z1")),
+        "not fused by the filter scheme `ekf`",
+    );
+    // The plain scheme re-anchors it.
+    let dir = TempDir::new("later-depth");
+    let (s, l, o) = (
+        dir.path("setup.toml"),
+        dir.path("log.csv"),
+        dir.path("est.csv"),
+    );
+    std::fs::write(&s, SETUP).unwrap();
+    std::fs::write(&l, &log).unwrap();
+    replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+}
