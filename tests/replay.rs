@@ -475,21 +475,24 @@ fn example_is_up_to_date_and_replays() {
 
 /// A LOG.csv generated on the fly, row by row: nothing is stored. A free camera turning
 /// about its optical axis (so the point stays in front of it for ever) and drifting
-/// sideways, one point; the image is measured on every tenth row.
+/// sideways, one point; the image is measured on every tenth row, with its depth (on the
+/// first row only with `depths = false`: the filter fuses no depth).
 struct GeneratedLog {
     rows: u64,
     next: u64,
     line: Vec<u8>,
     pos: usize,
+    depths: bool,
 }
 
 impl GeneratedLog {
-    fn new(rows: u64) -> Self {
+    fn new(rows: u64, depths: bool) -> Self {
         GeneratedLog {
             rows,
             next: 0,
             line: b"t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n".to_vec(),
             pos: 0,
+            depths,
         }
     }
 }
@@ -510,7 +513,10 @@ impl Read for GeneratedLog {
             write!(self.line, "{t},{vx},0,0,0,0,0.1,")?;
             if r.is_multiple_of(10) {
                 let a = 0.001 * r as f64;
-                write!(self.line, "{},{},2", 50.0 * a.cos(), 50.0 * a.sin())?;
+                write!(self.line, "{},{},", 50.0 * a.cos(), 50.0 * a.sin())?;
+                if r == 0 || self.depths {
+                    write!(self.line, "2")?;
+                }
             } else {
                 write!(self.line, ",,")?;
             }
@@ -567,8 +573,18 @@ fn a_long_log_replays_with_flat_memory() {
 }
 
 fn long_log_body() {
+    // The plain scheme, then the filter (which fuses no later depth).
+    for (scheme, depths) in [("rk4", true), ("ekf", false)] {
+        long_log(scheme, depths);
+    }
+}
+
+fn long_log(scheme: &str, depths: bool) {
     let setup = ReplaySetup::from_toml_str(
-        "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\nsubsteps = 2\n",
+        &format!(
+            "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"{scheme}\"\n\
+             substeps = 2\n[noise]\nfeatures_px = 2.0\ninputs_rel = 0.05\n"
+        ),
         "generated.toml",
     )
     .unwrap();
@@ -577,7 +593,7 @@ fn long_log_body() {
             replay::replay(
                 &setup,
                 &ReplayOverrides::default(),
-                GeneratedLog::new(rows),
+                GeneratedLog::new(rows, depths),
                 "generated.csv",
                 std::io::sink(),
                 "sink",
@@ -595,7 +611,7 @@ fn long_log_body() {
     assert_eq!(summary.rows, LONG_LOG_ROWS);
     assert_eq!(summary.measured_rows, LONG_LOG_ROWS / 10);
     println!(
-        "{LONG_LOG_ROWS} rows in {seconds:.2} s ({:.0} rows/s); peak RSS {before:?} -> {after:?} KiB; \
+        "{scheme}: {LONG_LOG_ROWS} rows in {seconds:.2} s ({:.0} rows/s); peak RSS {before:?} -> {after:?} KiB; \
          {allocations} allocations ({small_allocations} for 1,000 rows)",
         LONG_LOG_ROWS as f64 / seconds
     );

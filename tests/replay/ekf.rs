@@ -547,3 +547,41 @@ fn the_replay_command_runs_the_filter() {
     assert_eq!(est.len(), ROWS);
     assert!(est[90].fault && est[90].flagged == 2);
 }
+
+/// No allocation per row with the filter, on ten points with partial images, a blackout and
+/// a flagged row: the whole log allocates as much as its first third.
+#[test]
+fn the_filter_allocates_nothing_per_row() {
+    let setup = ReplaySetup::from_toml_str(&setup_text(Some(&noise_table())), "setup").unwrap();
+    let spec = Spec {
+        swap: Some(90),
+        partial: Some(20),
+        ..Spec::clean(2)
+    };
+    let (_, log) = noisy_log(&spec, &setup);
+    let lines: Vec<&str> = log.lines().collect();
+    let first_third = lines[..=ROWS / 3].join("\n") + "\n";
+    let count = |log: &str| {
+        let mut out = Vec::with_capacity(1 << 20);
+        let (allocations, summary) = crate::support::alloc_counter::count_allocations(|| {
+            replay::replay(
+                &setup,
+                &ReplayOverrides::default(),
+                log.as_bytes(),
+                "log.csv",
+                &mut out,
+                "est.csv",
+            )
+        });
+        (allocations, summary.unwrap())
+    };
+    let (short, summary) = count(&first_third);
+    assert_eq!(summary.rows as usize, ROWS / 3);
+    let (long, summary) = count(&log);
+    assert_eq!((summary.rows as usize, summary.fault_rows), (ROWS, 1));
+    println!(
+        "{short} allocations for {} rows, {long} for {ROWS}",
+        ROWS / 3
+    );
+    assert_eq!(long, short, "allocations grow with the rows");
+}
