@@ -1,7 +1,9 @@
 //! Fuzzing the readers, in the test command (proptest-driven, fixed seed, bounded input
 //! sizes; no cargo-fuzz, which needs a nightly compiler): the scenario TOML reader
-//! (`Scenario::from_toml`), the replay setup reader (`ReplaySetup::from_toml_str`) and the
-//! streaming replay (`replay::replay`) over an in-memory LOG.csv.
+//! (`Scenario::from_toml`), the replay setup reader (`ReplaySetup::from_toml_str`, its
+//! `[noise]` table included) and the streaming replay (`replay::replay`) over an in-memory
+//! LOG.csv, with the plain schemes and with the Kalman filter (`ekf`: its extra columns are
+//! checked too).
 //!
 //! Inputs: random bytes (raw, and from the files' own alphabet), mutations of the bundled
 //! valid files (bit flips, byte insertions and deletions, truncations, swapped, duplicated
@@ -21,9 +23,9 @@ use crate::support::{self, case, counted};
 use proptest::prelude::*;
 use proptest::sample::{Index, select};
 use std::time::{Duration, Instant};
-use vislink::sim::SimError;
 use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use vislink::sim::scenario::{BUNDLED, Scenario};
+use vislink::sim::{SimError, noise};
 
 /// The bundled replay example (a Super-Scout, 6 points).
 pub(crate) const SETUP: &str = include_str!("../scenarios/replay-example/setup.toml");
@@ -37,6 +39,18 @@ pub(crate) const CAMERA_LOG: &str = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X2,Y2,Z2\n\
     0.25,0.1,0,0.5,0,0.1,0,,,,,,\n\
     0.5,0,0.2,0.4,0.1,0,0,,,,-35,28,\n\
     0.75,0,0.2,0.4,0.1,0,0,,,,,,2.6\n\
+    1,0,0,0,0,0,0,,,,,,\n";
+
+/// A free-camera setup with the Kalman filter and every replay key of `[noise]`, and a log
+/// it accepts (no depth after the first row: the filter fuses none).
+pub(crate) const NOISY_CAMERA_SETUP: &str = "[robot]\nkind = \"camera\"\n\n[camera]\nf = 800.0\n\n\
+    [estimator]\nscheme = \"ekf:rk4\"\nsubsteps = 2\n\n[noise]\nfeatures_px = 1.0\n\
+    inputs_rel = 0.05\ndepth_rel = 0.3\nfalse_alarm = 1e-6\n";
+pub(crate) const NOISY_CAMERA_LOG: &str = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X2,Y2,Z2\n\
+    0,0.1,0,0.5,0,0.1,0,10,-20,2,-40,30,3\n\
+    0.25,0.1,0,0.5,0,0.1,0,,,,,,\n\
+    0.5,0,0.2,0.4,0.1,0,0,,,,-35,28,\n\
+    0.75,0,0.2,0.4,0.1,0,0,20,-30,,-30,25,\n\
     1,0,0,0,0,0,0,,,,,,\n";
 
 /// No case may take longer than this (debug build, shared cores): a reader that loops on
@@ -315,6 +329,7 @@ fn check_setup(text: &str) -> Result<(), TestCaseError> {
         Ok(setup) => {
             let log = match setup.robot.kind {
                 "superscout" => LOG,
+                "camera" if is_filter(&setup) => NOISY_CAMERA_LOG,
                 "camera" => CAMERA_LOG,
                 _ => return Ok(()),
             };
@@ -343,6 +358,14 @@ fn check_setup(text: &str) -> Result<(), TestCaseError> {
         }
     }
     Ok(())
+}
+
+/// Whether the setup names a filter scheme (`ekf`, `ekf:<scheme>`).
+fn is_filter(setup: &ReplaySetup) -> bool {
+    setup
+        .scheme
+        .as_deref()
+        .is_some_and(|s| noise::predictor(s).is_some())
 }
 
 /// The streaming replay of `log` with `setup`: an accepted log gives one well-formed CSV
@@ -377,20 +400,48 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
             let mut rows = text.lines();
             let header: Vec<&str> = rows.next().unwrap_or("").split(',').collect();
             let n = summary.points;
-            prop_assert_eq!(header.len(), 3 * n + 2);
+            // The filter adds 3n sigmas, fault, nis and flagged.
+            let filter = is_filter(setup);
+            let width = if filter { 6 * n + 5 } else { 3 * n + 2 };
+            prop_assert_eq!(header.len(), width);
             prop_assert_eq!(header[0], "t");
             prop_assert_eq!(header[3 * n + 1], "measured");
+            if filter {
+                prop_assert_eq!(&header[6 * n + 2..], &["fault", "nis", "flagged"][..]);
+            }
+            let number = |cell: &str| -> Result<f64, TestCaseError> {
+                let v: f64 = cell
+                    .parse()
+                    .map_err(|_| TestCaseError::fail(format!("cell {cell:?}")))?;
+                prop_assert!(v.is_finite(), "cell {:?}", cell);
+                Ok(v)
+            };
             let mut count = 0;
             for row in rows {
                 let cells: Vec<&str> = row.split(',').collect();
-                prop_assert_eq!(cells.len(), 3 * n + 2, "row {:?}", row);
+                prop_assert_eq!(cells.len(), width, "row {:?}", row);
                 for cell in &cells[..3 * n + 1] {
-                    let v: f64 = cell
-                        .parse()
-                        .map_err(|_| TestCaseError::fail(format!("cell {cell:?}")))?;
-                    prop_assert!(v.is_finite(), "cell {:?}", cell);
+                    number(cell)?;
                 }
                 prop_assert!(matches!(cells[3 * n + 1], "0" | "1"));
+                if filter {
+                    for cell in &cells[3 * n + 2..6 * n + 2] {
+                        prop_assert!(number(cell)? >= 0.0, "sigma {:?}", cell);
+                    }
+                    let fault = cells[6 * n + 2];
+                    prop_assert!(matches!(fault, "0" | "1"));
+                    // The statistic: empty, non-negative, `inf` if it overflowed.
+                    let nis = cells[6 * n + 3];
+                    prop_assert!(
+                        nis.is_empty() || nis == "inf" || number(nis)? >= 0.0,
+                        "nis {:?}",
+                        nis
+                    );
+                    let flagged: usize = cells[6 * n + 4]
+                        .parse()
+                        .map_err(|_| TestCaseError::fail(format!("flagged in {row:?}")))?;
+                    prop_assert!(flagged <= n && (flagged > 0) == (fault == "1"), "{:?}", row);
+                }
                 count += 1;
             }
             prop_assert_eq!(count, summary.rows);
@@ -424,6 +475,7 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                             | LogProblem::UnknownColumn { .. }
                             | LogProblem::WrongRobotKind { .. }
                             | LogProblem::TimeNotIncreasing { .. }
+                            | LogProblem::DepthNotFused { .. }
                     );
                     prop_assert!(!in_a_cell || column.is_some(), "no column: {}", message);
                     // The line reported holds the cell that is not a number.
@@ -463,6 +515,9 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                 } => {
                     prop_assert!(inputs_line < line && line <= log_lines, "{}", message);
                 }
+                ReplayError::Filter { line, .. } => {
+                    prop_assert!(line >= 1 && line <= log_lines, "{}", message);
+                }
                 ReplayError::Scheme { .. } | ReplayError::Setup { .. } => {}
                 other => prop_assert!(false, "unexpected error: {:?}", other),
             }
@@ -483,6 +538,10 @@ fn superscout_setup() -> ReplaySetup {
 
 fn camera_setup() -> ReplaySetup {
     ReplaySetup::from_toml_str(CAMERA_SETUP, "setup.toml").unwrap()
+}
+
+fn noisy_camera_setup() -> ReplaySetup {
+    ReplaySetup::from_toml_str(NOISY_CAMERA_SETUP, "setup.toml").unwrap()
 }
 
 /// A cell of a near-valid row: mostly a number in `valid`, sometimes empty or hostile.
@@ -592,7 +651,7 @@ proptest! {
         check_scenario(&String::from_utf8_lossy(&bytes))?;
     }
 
-    fn setup_mutations_cases(bytes in mutated(&[SETUP, CAMERA_SETUP])) {
+    fn setup_mutations_cases(bytes in mutated(&[SETUP, CAMERA_SETUP, NOISY_CAMERA_SETUP])) {
         case();
         check_setup(&String::from_utf8_lossy(&bytes))?;
     }
@@ -627,6 +686,11 @@ proptest! {
     fn camera_log_mutations_cases(bytes in mutated(&[CAMERA_LOG])) {
         case();
         check_replay(&camera_setup(), &bytes)?;
+    }
+
+    fn noisy_log_mutations_cases(bytes in mutated(&[NOISY_CAMERA_LOG])) {
+        case();
+        check_replay(&noisy_camera_setup(), &bytes)?;
     }
 }
 
@@ -680,6 +744,14 @@ fn replay_survives_mutated_camera_logs() {
 }
 
 #[test]
+fn replay_with_the_filter_survives_mutated_logs() {
+    counted(
+        "fuzz replay log (mutated log, ekf)",
+        noisy_log_mutations_cases,
+    );
+}
+
+#[test]
 fn replay_survives_random_bytes() {
     counted("fuzz replay log (random bytes)", log_random_bytes_cases);
 }
@@ -698,7 +770,11 @@ fn the_fuzzer_starts_from_valid_files() {
         assert!(Scenario::from_toml(text, "fuzz.toml").is_ok());
     }
     let mut out = Vec::new();
-    for (setup, log) in [(superscout_setup(), LOG), (camera_setup(), CAMERA_LOG)] {
+    for (setup, log) in [
+        (superscout_setup(), LOG),
+        (camera_setup(), CAMERA_LOG),
+        (noisy_camera_setup(), NOISY_CAMERA_LOG),
+    ] {
         let summary = replay::replay(
             &setup,
             &ReplayOverrides::default(),

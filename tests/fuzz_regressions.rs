@@ -151,3 +151,45 @@ fn rows_after_empty_lines_are_reported_at_their_own_line() {
     ));
     assert!(e.starts_with("log.csv: line 3, column 8 `X1`"), "{e}");
 }
+
+/// The camera setup with the filter.
+const NOISY_SETUP: &str = "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"ekf\"\nsubsteps = 2\n[noise]\nfeatures_px = 1.0\ninputs_rel = 0.05\n";
+
+/// A measurement 1e308 px off overflowed its normalized innovation squared: the filter now
+/// flags a statistic that is not a number, and EST.csv writes the row's `nis` as `inf`.
+#[test]
+fn a_wild_measurement_is_flagged_with_an_infinite_statistic() {
+    let setup = ReplaySetup::from_toml_str(NOISY_SETUP, "setup.toml").unwrap();
+    let log =
+        "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n0,0,0,0.1,0,0,0,10,-20,2\n0.25,0,0,0.1,0,0,0,1e308,-20,\n";
+    let est = replay_log(&setup, log, &ReplayOverrides::default()).unwrap();
+    let last = est.lines().last().unwrap();
+    assert!(last.ends_with(",1,inf,1"), "{est}");
+}
+
+/// Inputs of 1e150 m/s overflowed the predicted covariance, and the next row showed a
+/// sigma of 0 (`sqrt(max(NaN, 0))`): the prediction is now refused, naming the row.
+#[test]
+fn an_overflowing_covariance_is_an_estimator_error() {
+    let setup = ReplaySetup::from_toml_str(NOISY_SETUP, "setup.toml").unwrap();
+    let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n0,1e150,0,0,0,0,0,10,-20,2\n0.25,0,0,0,0,0,0,,,\n";
+    let e = replay_log(&setup, log, &ReplayOverrides::default()).unwrap_err();
+    assert!(
+        matches!(e, ReplayError::Estimator { line: 3, .. })
+            && e.to_string().contains("predicted covariance"),
+        "{e}"
+    );
+}
+
+/// A quoted cell left open runs to the end of the input; its last `\n` was taken for the
+/// row's terminator, and the error was reported one line too early.
+#[test]
+fn an_open_quote_at_the_end_is_reported_at_its_row() {
+    let setup = ReplaySetup::from_toml_str(SETUP, "setup.toml").unwrap();
+    let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n0,0,0,0,0,0,0,10,-20,2\n0.25,0,0,0,0,0,0,,,\"\n1,2\n";
+    let e = replay_log(&setup, log, &ReplayOverrides::default()).unwrap_err();
+    assert!(
+        e.to_string().starts_with("log.csv: line 3, column 10 `Z1`"),
+        "{e}"
+    );
+}

@@ -90,7 +90,7 @@
 //! - `nis`: the largest per-point normalized innovation squared of the row's measured
 //!   points, flagged ones included (dimensionless, 2 dof per point: a consistent value
 //!   exceeds `−2 ln p` with probability `p`); empty on the first row and on rows where
-//!   nothing was measured;
+//!   nothing was measured; `inf` for a measurement so far off that its statistic overflows;
 //! - `flagged`: the number of points flagged on the row.
 //!
 //! The output is written to a temporary file
@@ -566,7 +566,11 @@ pub fn replay<R: Read, W: Write>(
                                 ekf.group_components(g)
                                     .is_some_and(|c| c.iter().any(|&k| row.mask[k]))
                             })
-                            .map(|g| ekf.group_nis()[g])
+                            // A statistic that is not a number overflowed: infinite.
+                            .map(|g| match ekf.group_nis()[g] {
+                                d if d.is_nan() => f64::INFINITY,
+                                d => d,
+                            })
                             .reduce(f64::max);
                     }
                 }

@@ -468,6 +468,20 @@ impl Ekf {
         Ok(())
     }
 
+    /// Every entry of a covariance (row-major) finite, else [`CoreError::NonFinite`] naming
+    /// the first entry that is not.
+    fn check_covariance(what: &'static str, p: &[f64]) -> Result<(), FilterError> {
+        match p.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(index) => Err(CoreError::NonFinite {
+                what,
+                index,
+                value: p[index],
+            }
+            .into()),
+        }
+    }
+
     /// With `inverse_depth`, the hidden components must be positive.
     fn check_inverse(&self, state: &[f64]) -> Result<(), FilterError> {
         if self.config.inverse_depth {
@@ -603,8 +617,10 @@ impl Ekf {
     /// by the scheme, the covariance by `Φ P Φᵀ + Γ Σ_u Γᵀ` (see [`Ekf`]).
     ///
     /// # Errors
-    /// Not initialized, an invalid `period` or `inputs`, a failure of the scheme or a state
-    /// leaving the feature's domain. On error nothing changes (the scheme is restarted).
+    /// Not initialized, an invalid `period` or `inputs`, a failure of the scheme, a state
+    /// leaving the feature's domain, or a predicted covariance that overflows
+    /// ([`CoreError::NonFinite`], e.g. under absurd inputs). On error nothing changes (the
+    /// scheme is restarted).
     pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), FilterError> {
         self.check_initialized()?;
         if !(period.is_finite() && period > 0.0) {
@@ -621,7 +637,14 @@ impl Ekf {
         } else {
             Boundary::InputsChanged
         };
-        match self.propagate(inputs, period, boundary) {
+        let result = self
+            .propagate(inputs, period, boundary)
+            .and_then(|evaluations| {
+                // An overflowing covariance (huge inputs or noise) is an error, not a NaN sigma.
+                Self::check_covariance("predicted covariance", &self.p_tmp)?;
+                Ok(evaluations)
+            });
+        match result {
             Ok(evaluations) => self.evaluations += evaluations,
             Err(e) => {
                 self.integrator.restart();
@@ -811,8 +834,9 @@ impl Ekf {
     ///
     /// # Errors
     /// Not initialized, wrong lengths, a non-finite used measurement, a singular innovation
-    /// covariance, or an updated state outside the feature's domain. On error nothing
-    /// changes.
+    /// covariance, an updated state outside the feature's domain, or an updated covariance
+    /// that is not finite. On error the state and covariance do not change. A group whose
+    /// statistic is not a number (an innovation too large to square) is flagged.
     pub fn update(
         &mut self,
         measurement: &[f64],
@@ -862,7 +886,8 @@ impl Ekf {
             }
             let nis = self.nis_of(first, measurement, r)?;
             self.group_nis[g] = nis;
-            let flagged = nis > self.config.gate;
+            // A NaN statistic (an overflowing innovation) is flagged too.
+            let flagged = nis.is_nan() || nis > self.config.gate;
             self.group_flagged[g] = flagged;
             if flagged {
                 self.selected.truncate(first);
@@ -926,6 +951,7 @@ impl Ekf {
                 tmp[j * n + i] = v;
             }
         }
+        Self::check_covariance("updated covariance", &self.p_tmp)?;
         std::mem::swap(&mut self.p, &mut self.p_tmp);
         std::mem::swap(&mut self.state, &mut self.work);
         self.refresh_state_covariance();

@@ -405,6 +405,8 @@ pub(crate) struct Recent<R> {
     inner: R,
     window: Vec<u8>,
     delivered: u64,
+    /// Whether the input's end was reached (a read of no byte).
+    ended: bool,
 }
 
 impl<R> Recent<R> {
@@ -413,6 +415,7 @@ impl<R> Recent<R> {
             inner,
             window: vec![0; 2 * CSV_BUFFER],
             delivered: 0,
+            ended: false,
         }
     }
 
@@ -427,6 +430,7 @@ impl<R> Recent<R> {
 impl<R: std::io::Read> std::io::Read for Recent<R> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         let n = self.inner.read(buf)?;
+        self.ended |= n == 0 && !buf.is_empty();
         let w = self.window.len();
         let mut rest = &buf[..n];
         while !rest.is_empty() {
@@ -447,7 +451,10 @@ impl<R: std::io::Read> std::io::Read for Recent<R> {
 pub(crate) fn record_line<R: std::io::Read>(reader: &csv::Reader<Recent<R>>, embedded: u64) -> u64 {
     let end = reader.position();
     let mut line = end.line();
-    if end.byte() > 0 && reader.get_ref().byte_at(end.byte() - 1) == Some(b'\n') {
+    // At the end of the input the record was ended by it, not by a `\n` (a quoted cell left
+    // open runs to the end, and its last `\n` is one of the embedded ones).
+    let recent = reader.get_ref();
+    if !recent.ended && end.byte() > 0 && recent.byte_at(end.byte() - 1) == Some(b'\n') {
         line -= 1;
     }
     line.saturating_sub(embedded).max(1)
