@@ -382,7 +382,7 @@ pub fn replay<R: Read, W: Write>(
             origin,
             source: Box::new(source),
         })?;
-        Engine::Plain(
+        Engine::Plain(Box::new(
             Estimator::new(
                 feature,
                 kinematics,
@@ -396,7 +396,7 @@ pub fn replay<R: Read, W: Write>(
                 file: setup.file.clone(),
                 source,
             })?,
-        )
+        ))
     };
 
     let output_error = |e: csv::Error| ReplayError::Output {
@@ -626,7 +626,7 @@ pub fn replay<R: Read, W: Write>(
 
 /// The estimator of a replay: the plain one (Algorithm 4), or the filter.
 enum Engine {
-    Plain(Estimator),
+    Plain(Box<Estimator>),
     Filter(Box<Ekf>),
 }
 
