@@ -704,3 +704,64 @@ fn noisy_example_is_up_to_date_and_replays() {
     }
     assert_eq!(summary.fault_rows, 1);
 }
+
+/// `Ekf::set_configuration` (the replay's re-anchoring of the pan encoder): a filter moved
+/// to the logged configuration predicts exactly as one started there, and the pan matters
+/// (a filter left at the old one predicts elsewhere); the state and covariance are kept.
+#[test]
+fn set_configuration_is_starting_from_the_logged_configuration() {
+    let truth = truth();
+    let s = &truth.scenario;
+    let n = truth.states[0].len() / 3;
+    let build = || {
+        Ekf::new(
+            Box::new(Points::new(s.world.camera, n)),
+            Box::new(s.robot),
+            schemes::by_name("abm4").unwrap(),
+            EkfConfig {
+                substeps: s.substeps,
+                twist_mode: s.twist_mode,
+                ..EkfConfig::default()
+            },
+            NoiseModel {
+                features_px: FEATURES_PX,
+                inputs_rel: INPUTS_REL,
+                depth_rel: Some(0.3),
+            },
+        )
+        .unwrap()
+    };
+    let (r, dt) = (10, truth.t[11] - truth.t[10]);
+    let q = [0.0, 0.0, 0.0, truth.pan[r]];
+    let wrong = [0.0, 0.0, 0.0, truth.pan[r] + 0.3];
+    let (mut moved, mut started, mut stale) = (build(), build(), build());
+    for f in [&mut moved, &mut stale] {
+        f.initialize(truth.t[r], &truth.states[r], &wrong).unwrap();
+    }
+    started
+        .initialize(truth.t[r], &truth.states[r], &q)
+        .unwrap();
+    let (state, covariance) = (moved.state().to_vec(), moved.covariance().to_vec());
+    moved.set_configuration(&q).unwrap();
+    assert_eq!(moved.configuration(), &q[..]);
+    assert_eq!(moved.state(), &state[..]);
+    assert_eq!(moved.covariance(), &covariance[..]);
+    for f in [&mut moved, &mut started, &mut stale] {
+        f.predict(&truth.inputs[r], dt).unwrap();
+    }
+    assert_eq!(moved.state(), started.state());
+    assert_eq!(moved.covariance(), started.covariance());
+    let gap = image_rms(stale.state(), started.state());
+    assert!(gap > 0.1, "the pan makes no difference: {gap} px");
+    // The started one is the exact motion's image (exact inputs), to the scheme's accuracy.
+    let error = image_rms(started.state(), &truth.states[r + 1]);
+    println!("pan 0.3 rad off: {gap:.2} px; from the true pan: {error:.2e} px from the truth");
+    assert!(
+        error < 1e-3 && gap > 100.0 * error,
+        "{error} px from the truth"
+    );
+    // A configuration of the wrong length is refused, and nothing changes.
+    let kept = moved.configuration().to_vec();
+    assert!(moved.set_configuration(&[0.0; 3]).is_err());
+    assert_eq!(moved.configuration(), &kept[..]);
+}
