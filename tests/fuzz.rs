@@ -478,14 +478,21 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                             | LogProblem::DepthNotFused { .. }
                     );
                     prop_assert!(!in_a_cell || column.is_some(), "no column: {}", message);
-                    // The line reported holds the cell that is not a number.
+                    // The line reported holds the cell that is not a number, or opens the
+                    // quoted cell (unquoted, trimmed of its newlines) that holds it.
                     if let LogProblem::NotANumber(cell) = &*problem
                         && !cell.contains(['\n', '"'])
                     {
                         let text = String::from_utf8_lossy(log);
                         let held = text.split('\n').nth(line as usize - 1);
+                        let rest = text
+                            .split_inclusive('\n')
+                            .skip(line as usize - 1)
+                            .collect::<String>()
+                            .replace('"', "");
                         prop_assert!(
-                            held.is_some_and(|l| l.contains(cell.as_str())),
+                            held.is_some_and(|l| l.contains(cell.as_str())
+                                || (l.contains('"') && rest.contains(cell.as_str()))),
                             "line {} is {:?}: {}",
                             line,
                             held,

@@ -262,8 +262,14 @@ fn image_rms(estimate: &[f64], truth: &[f64]) -> f64 {
     (sum / n as f64).sqrt()
 }
 
-/// Seeds of the statistical tests (fewer in debug builds).
-const SEEDS: u64 = if cfg!(debug_assertions) { 12 } else { 40 };
+/// Seeds of the statistical tests: 12 in debug builds, 40 in release, or
+/// `VISLINK_REPLAY_SEEDS` (e.g. 100 for the issue's figure).
+fn seeds() -> u64 {
+    std::env::var("VISLINK_REPLAY_SEEDS")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(if cfg!(debug_assertions) { 12 } else { 40 })
+}
 
 /// (a) Over the blanked window, the filter's reconstruction error is smaller than the plain
 /// RK4 replay's on the same noisy log (mean over seeds), and its 1-sigma columns grow
@@ -275,7 +281,7 @@ fn the_filter_beats_the_plain_replay_over_the_window_and_its_sigmas_breathe() {
     let n = truth.states[0].len() / 3;
     let (mut ekf_errors, mut rk4_errors) = (Vec::new(), Vec::new());
     let mut nees = Vec::new();
-    for seed in 0..SEEDS {
+    for seed in 0..seeds() {
         let (_, log) = noisy_log(&Spec::clean(seed), &setup);
         let (summary, ekf) = run(&setup, &log, "ekf");
         assert_eq!(summary.fault_rows, 0, "seed {seed}");
@@ -334,9 +340,18 @@ fn the_filter_beats_the_plain_replay_over_the_window_and_its_sigmas_breathe() {
         .filter(|(a, b)| a < b)
         .count();
     let nees = mean(&nees);
+    let p95 = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[((0.95 * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+    };
     println!(
-        "over the window, {SEEDS} seeds: ekf {e:.3} px, rk4 {p:.3} px (ekf better on {wins}); \
-         normalized squared error of the ekf {nees:.2} (1 if its sigmas are right)"
+        "over the window, {} seeds: ekf {e:.3} px (95th percentile {:.3}), rk4 {p:.3} px \
+         ({:.3}); ekf better on {wins}; normalized squared error of the ekf {nees:.2} (1 if \
+         its sigmas are right)",
+        seeds(),
+        p95(&ekf_errors),
+        p95(&rk4_errors)
     );
     assert!(e < p, "ekf {e} px, rk4 {p} px");
     // The sigmas describe the errors (a consistent filter gives 1).
@@ -359,7 +374,7 @@ fn a_swapped_pair_is_flagged_and_clean_logs_are_not() {
         ((s[0] - s[3]).powi(2) + (s[1] - s[4]).powi(2)).sqrt()
     };
     let mut largest_clean_nis: f64 = 0.0;
-    for seed in 0..SEEDS {
+    for seed in 0..seeds() {
         let spec = Spec {
             swap: Some(swapped),
             ..Spec::clean(seed)
@@ -388,8 +403,9 @@ fn a_swapped_pair_is_flagged_and_clean_logs_are_not() {
         }
     }
     println!(
-        "points 1, 2 are {gap:.1} px apart at row {swapped}: flagged on {SEEDS} seeds; clean \
+        "points 1, 2 are {gap:.1} px apart at row {swapped}: flagged on {} seeds; clean \
          logs: largest per-point NIS {largest_clean_nis:.1} (gate {:.1})",
+        seeds(),
         chi_square_2dof(1e-6)
     );
 }

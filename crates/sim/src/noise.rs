@@ -13,6 +13,9 @@
 //! false_alarm = 1e-6    # fault gate: false-alarm probability per point and image (default 1e-6)
 //! ```
 //!
+//! A replay's SETUP.toml takes the same table without `seed`, which it refuses (a replay
+//! adds no noise to logged data; see [`ReplaySetup`](crate::replay::ReplaySetup)).
+//!
 //! Scheme names: `ekf` is the filter with its mean predicted by `rk4`; `ekf:<scheme>` by any
 //! scheme of [`schemes::NAMES`](crate::schemes::NAMES) or
 //! [`schemes::VARIANTS`](crate::schemes::VARIANTS) (e.g. `ekf:exact`). The other schemes
