@@ -21,6 +21,7 @@ mod fuzz;
 mod fuzz_regressions;
 mod geometry;
 mod multistep;
+mod period_fusion;
 mod properties;
 mod readme;
 mod replay;

@@ -38,6 +38,9 @@ impl EstimateStatus {
     }
 }
 
+/// A caller's view of every sub-step: `observer(t_n, ψ_n)`.
+type Observer<'o> = dyn FnMut(f64, &[f64]) + 'o;
+
 /// Settings of an [`Estimator`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorConfig {
@@ -209,8 +212,13 @@ impl Estimator {
     /// [`CoreError::NotInitialized`], an invalid `period` (not finite and positive) or
     /// `inputs`, a failure of the scheme, or a reconstructed state that leaves the
     /// feature's domain (e.g. a point crossing `z = 0`). On error nothing changes.
+    ///
+    /// Only the end state is needed, so the scheme takes the whole period at once
+    /// ([`Integrator::step_period`]: on a large separable feature, every sub-step of one
+    /// piece of the state while it is in cache), with the same result as
+    /// [`predict_observed`](Estimator::predict_observed).
     pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
-        self.predict_observed(inputs, period, &mut |_, _| {})
+        self.predict_with(inputs, period, None)
     }
 
     /// Like [`predict`](Estimator::predict), and calls `observer(t_n, ψ_n)` after every
@@ -220,6 +228,17 @@ impl Estimator {
         inputs: &[f64],
         period: f64,
         observer: &mut dyn FnMut(f64, &[f64]),
+    ) -> Result<(), CoreError> {
+        self.predict_with(inputs, period, Some(observer))
+    }
+
+    /// [`predict`](Estimator::predict) (no observer: the period at once) or
+    /// [`predict_observed`](Estimator::predict_observed).
+    fn predict_with(
+        &mut self,
+        inputs: &[f64],
+        period: f64,
+        observer: Option<&mut Observer<'_>>,
     ) -> Result<(), CoreError> {
         self.check_usable()?;
         if !(period.is_finite() && period > 0.0) {
@@ -262,7 +281,7 @@ impl Estimator {
         inputs: &[f64],
         period: f64,
         boundary: Boundary,
-        observer: &mut dyn FnMut(f64, &[f64]),
+        observer: Option<&mut Observer<'_>>,
     ) -> Result<Option<usize>, CoreError> {
         let Estimator {
             feature,
@@ -291,16 +310,21 @@ impl Estimator {
         )?;
         let n = config.substeps;
         let h = period / n as f64;
-        for i in 0..n {
-            let t = *time + i as f64 * h;
-            if i == 0 {
-                // From the state into `work`: the state is left unchanged if the period
-                // fails, without a separate copy.
-                integrator.step_from(&mut system, t, h, state, work)?;
-            } else {
-                integrator.step(&mut system, t, h, work)?;
+        match observer {
+            // From the state into `work`: the state is left unchanged if the period fails,
+            // without a separate copy.
+            None => integrator.step_period(&mut system, *time, h, n, state, work)?,
+            Some(observer) => {
+                for i in 0..n {
+                    let t = *time + i as f64 * h;
+                    if i == 0 {
+                        integrator.step_from(&mut system, t, h, state, work)?;
+                    } else {
+                        integrator.step(&mut system, t, h, work)?;
+                    }
+                    observer(*time + (i + 1) as f64 * h, work);
+                }
             }
-            observer(*time + (i + 1) as f64 * h, work);
         }
         *evaluations += system.evaluations();
         // The end state's validity and its view status, in one pass over it.

@@ -98,6 +98,59 @@ impl History {
         Some(&self.data[start..start + self.dim])
     }
 
+    /// The storage slot (`0 .. capacity`, an index into [`slots_mut`](History::slots_mut))
+    /// that will hold the entry `age` steps old after `pushes` more pushes, if it will be
+    /// stored: for a scheme that writes several future entries in place, piece by piece,
+    /// then records them with [`advance`](History::advance).
+    ///
+    /// ```
+    /// use vislink_core::History;
+    /// let mut h = History::new(3, 1);
+    /// h.push(&[1.0]);
+    /// let (newest, previous) = (h.slot_after(2, 0).unwrap(), h.slot_after(2, 1).unwrap());
+    /// let mut slots: Vec<&mut [f64]> = h.slots_mut().collect();
+    /// slots[previous][0] = 2.0;
+    /// slots[newest][0] = 3.0;
+    /// h.advance(2);
+    /// assert_eq!((h.get(0), h.get(1), h.get(2)), (Some(&[3.0][..]), Some(&[2.0][..]), Some(&[1.0][..])));
+    /// assert_eq!(h.slot_after(0, 3), None);
+    /// ```
+    pub fn slot_after(&self, pushes: usize, age: usize) -> Option<usize> {
+        if self.capacity == 0 {
+            return None;
+        }
+        let (head, len) = match (pushes, self.len) {
+            (0, _) => (self.head, self.len),
+            (p, 0) => ((p - 1) % self.capacity, p.min(self.capacity)),
+            (p, len) => (
+                (self.head + p) % self.capacity,
+                (len + p).min(self.capacity),
+            ),
+        };
+        (age < len).then(|| (head + self.capacity - age % self.capacity) % self.capacity)
+    }
+
+    /// The storage slot by slot (`capacity` slices of length `dim`), to write entries in
+    /// place (see [`slot_after`](History::slot_after)).
+    pub fn slots_mut(&mut self) -> std::slice::ChunksExactMut<'_, f64> {
+        self.data.chunks_exact_mut(self.dim.max(1))
+    }
+
+    /// Records `pushes` pushes whose entries the caller wrote in place, in the slots
+    /// [`slot_after`](History::slot_after) named: the same state as that many
+    /// [`push_slot`](History::push_slot)s.
+    pub fn advance(&mut self, pushes: usize) {
+        if self.capacity == 0 || pushes == 0 {
+            return;
+        }
+        self.head = if self.len == 0 {
+            (pushes - 1) % self.capacity
+        } else {
+            (self.head + pushes) % self.capacity
+        };
+        self.len = (self.len + pushes).min(self.capacity);
+    }
+
     /// Mutable access to the entry `age` steps old (0 = newest), if stored.
     pub fn get_mut(&mut self, age: usize) -> Option<&mut [f64]> {
         if age >= self.len {

@@ -112,11 +112,63 @@ pub trait Integrator: Send {
         self.step(system, t, h, psi)
     }
 
+    /// A whole control period when only its end state is needed
+    /// ([`Estimator::predict`](crate::Estimator::predict)): `psi` becomes `from` advanced
+    /// by `substeps` sub-steps of `h`, sub-step `i` starting at `t + i h`. The result, and
+    /// the scheme's state afterwards (its history), must equal
+    /// [`stepwise_period`]'s: [`step_from`](Integrator::step_from) for the first sub-step,
+    /// then [`step`](Integrator::step). A scheme may instead run every sub-step of one
+    /// piece of a separable system ([`System::separable_granule`]) while it is in cache,
+    /// then the next piece, so that the state goes through memory once per period instead
+    /// of once per sub-step. Default: [`stepwise_period`].
+    ///
+    /// # Errors
+    /// Unequal lengths, or what the sub-steps return.
+    fn step_period(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        stepwise_period(self, system, t, h, substeps, from, psi)
+    }
+
     /// A local error estimate of the last step, if the scheme gives one (e.g. ABM4's
     /// predictor-corrector difference, Milne's device). Default: `None`.
     fn local_error_estimate(&self) -> Option<f64> {
         None
     }
+}
+
+/// One control period sub-step by sub-step, the reference of
+/// [`Integrator::step_period`]: `psi` becomes `from` advanced by `substeps` sub-steps of
+/// `h` ([`Integrator::step_from`] from `t`, then [`Integrator::step`] from `t + i h`,
+/// `i = 1 .. substeps`); with `substeps = 0`, a copy of `from`.
+///
+/// # Errors
+/// Unequal lengths, or the first failing sub-step's error.
+pub fn stepwise_period<I: Integrator + ?Sized>(
+    integrator: &mut I,
+    system: &mut dyn System,
+    t: f64,
+    h: f64,
+    substeps: usize,
+    from: &[f64],
+    psi: &mut [f64],
+) -> Result<(), CoreError> {
+    if substeps == 0 {
+        CoreError::check_len("state (out-of-place period)", from.len(), psi)?;
+        psi.copy_from_slice(from);
+        return Ok(());
+    }
+    integrator.step_from(system, t, h, from, psi)?;
+    for i in 1..substeps {
+        integrator.step(system, t + i as f64 * h, h, psi)?;
+    }
+    Ok(())
 }
 
 impl<T: Integrator + ?Sized> Integrator for Box<T> {
@@ -153,6 +205,17 @@ impl<T: Integrator + ?Sized> Integrator for Box<T> {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         (**self).step_from(system, t, h, from, psi)
+    }
+    fn step_period(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        (**self).step_period(system, t, h, substeps, from, psi)
     }
     fn local_error_estimate(&self) -> Option<f64> {
         (**self).local_error_estimate()

@@ -174,13 +174,22 @@ where
 }
 
 /// Caller-owned scratch of a [`FeatureSystem`], allocated once per feature and robot.
+///
+/// It also holds the table of the twists a period has evaluated (up to [`TWIST_TABLE`]
+/// distinct stage times), allocated by [`SystemScratch::new`] (a `Default` scratch
+/// allocates it at its first use).
 #[derive(Debug, Clone, Default)]
 pub struct SystemScratch {
     configuration: Vec<f64>,
     jacobian: Vec<f64>,
     interaction: Vec<f64>,
     consistency_tolerance: Option<f64>,
+    twists: Vec<(f64, Twist)>,
 }
+
+/// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
+/// with `N` sub-steps visits at most `3N`; beyond, the oldest entries are replaced).
+pub const TWIST_TABLE: usize = 64;
 
 impl SystemScratch {
     /// Scratch sized for `feature` on `kinematics`.
@@ -190,6 +199,7 @@ impl SystemScratch {
             jacobian: vec![0.0; feature.rate_jacobian_scratch()],
             interaction: Vec::new(),
             consistency_tolerance: None,
+            twists: Vec::with_capacity(TWIST_TABLE),
         }
     }
 
@@ -265,15 +275,14 @@ pub struct FeatureSystem<'a> {
     start_twist: Twist,
     scratch: &'a mut SystemScratch,
     evaluations: u64,
-    /// The last twists evaluated and their times (round robin): RK4's two half-step stages
-    /// share one time, and a step's last stage is the next step's first, so half of the
-    /// twist evaluations repeat; a chunked step visits its 3 stage times once per chunk.
-    cached_twists: [(f64, Twist); TWIST_CACHE],
-    cached: usize,
+    /// Where the last twist was found in `scratch.twists` (the period's table of evaluated
+    /// stage times, searched from there: RK4's two half-step stages share one time, and a
+    /// chunked step or period visits the same sequence of times once per chunk, so the
+    /// next time is almost always at the cursor or just after it).
+    cursor: usize,
+    /// The next entry to replace once the table is full (round robin).
+    replace: usize,
 }
-
-/// Twists remembered by a [`FeatureSystem`] (distinct stage times of one step, and more).
-const TWIST_CACHE: usize = 4;
 
 impl<'a> FeatureSystem<'a> {
     /// The system of `feature` seen from `kinematics`, over the period starting at
@@ -305,6 +314,7 @@ impl<'a> FeatureSystem<'a> {
             });
         }
         let start_twist = kinematics.twist(start_configuration, inputs)?;
+        scratch.twists.clear();
         Ok(FeatureSystem {
             feature,
             kinematics,
@@ -315,8 +325,8 @@ impl<'a> FeatureSystem<'a> {
             start_twist,
             scratch,
             evaluations: 0,
-            cached_twists: [(f64::NAN, start_twist); TWIST_CACHE],
-            cached: 0,
+            cursor: 0,
+            replace: 0,
         })
     }
 
@@ -326,8 +336,18 @@ impl<'a> FeatureSystem<'a> {
         match self.mode {
             TwistMode::Constant => Ok(self.start_twist),
             TwistMode::Varying => {
-                if let Some((_, twist)) = self.cached_twists.iter().find(|(ct, _)| *ct == t) {
-                    return Ok(*twist);
+                let table = &self.scratch.twists;
+                let len = table.len();
+                let mut j = self.cursor;
+                for _ in 0..len {
+                    if j >= len {
+                        j = 0;
+                    }
+                    if table[j].0 == t {
+                        self.cursor = j;
+                        return Ok(table[j].1);
+                    }
+                    j += 1;
                 }
                 let twist = self.kinematics.twist_after(
                     self.start_configuration,
@@ -335,8 +355,15 @@ impl<'a> FeatureSystem<'a> {
                     t - self.start_time,
                     &mut self.scratch.configuration,
                 )?;
-                self.cached_twists[self.cached % TWIST_CACHE] = (t, twist);
-                self.cached += 1;
+                let table = &mut self.scratch.twists;
+                if table.len() < TWIST_TABLE {
+                    self.cursor = table.len();
+                    table.push((t, twist));
+                } else {
+                    self.cursor = self.replace;
+                    table[self.replace] = (t, twist);
+                    self.replace = (self.replace + 1) % TWIST_TABLE;
+                }
                 Ok(twist)
             }
         }

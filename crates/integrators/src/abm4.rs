@@ -1,8 +1,8 @@
 //! The fourth-order Adams–Bashforth–Moulton predictor-corrector (PECE).
 
 use crate::multistep::{HistoryPolicy, StepGrid};
-use crate::rk4::{CHUNK, Rk4, chunk_len};
-use vislink_core::{Boundary, CoreError, History, Integrator, System};
+use crate::rk4::{CHUNK, Rk4, chunk_len, chunk_step};
+use vislink_core::{Boundary, CoreError, History, Integrator, System, stepwise_period};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
 /// (error constants AB4 `251/720`, AM `−19/720`, MATH.md §7.2).
@@ -194,6 +194,129 @@ impl Abm4 {
     }
 }
 
+/// The history slots of a period's step `i` (after its push): newest first, `usize::MAX`
+/// where the history holds no such entry. The pattern repeats every 4 steps once the
+/// history is full (from step 3 on), so 8 rows describe any period.
+fn slot_rows(rates: &History) -> [[usize; 4]; 8] {
+    std::array::from_fn(|i| {
+        std::array::from_fn(|age| rates.slot_after(i + 1, age).unwrap_or(usize::MAX))
+    })
+}
+
+impl Abm4 {
+    /// The whole period piece by piece (see [`Integrator::step_period`]): every sub-step of
+    /// one piece of `len` components, RK4 starters and PECE steps, with the piece's part of
+    /// the history, then the next piece. The operations on each component are those of the
+    /// stepwise period, so the result, the history, the last result and the error estimate
+    /// are the stepwise ones bit for bit.
+    ///
+    /// With `continuing`, the history is continued (the caller checked the step grid) and
+    /// each piece of `from` is first compared with the last result: on the first that
+    /// differs, `false` is returned (the pieces already advanced are garbage, to be redone
+    /// after a restart, as the stepwise period would restart).
+    #[allow(clippy::too_many_arguments)]
+    fn period_chunked(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+        len: usize,
+        continuing: bool,
+    ) -> Result<bool, CoreError> {
+        let already = if continuing { self.rates.len() } else { 0 };
+        let starters = 3usize.saturating_sub(already).min(substeps);
+        let rows = slot_rows(&self.rates);
+        let c = h / 24.0;
+        let Abm4 {
+            rates,
+            chunk,
+            last_state,
+            ..
+        } = self;
+        let mut storage = rates.slots_mut();
+        let mut slots: [&mut [f64]; 4] =
+            std::array::from_fn(|_| storage.next().unwrap_or_default());
+        let (b1, rest) = chunk.split_at_mut(CHUNK);
+        let (b2, rest) = rest.split_at_mut(CHUNK);
+        let (b3, b4) = rest.split_at_mut(CHUNK);
+        let mut difference = 0.0f64;
+        let dim = psi.len();
+        for offset in (0..dim).step_by(len) {
+            let range = offset..(offset + len).min(dim);
+            let n = range.len();
+            if continuing && from[range.clone()] != last_state[range.clone()] {
+                return Ok(false);
+            }
+            let y = &mut psi[range.clone()];
+            y.copy_from_slice(&from[range.clone()]);
+            for i in 0..substeps {
+                let ti = t + i as f64 * h;
+                let row = rows[if i < 8 { i } else { 4 + i % 4 }];
+                if i < starters {
+                    // An RK4 starter: its first stage is the history's newest rate.
+                    let k1 = &mut slots[row[0]][range.clone()];
+                    let stages = [k1, &mut b1[..n], &mut b2[..n], &mut b3[..n], &mut b4[..n]];
+                    chunk_step(system, ti, h, offset, y, stages)?;
+                    continue;
+                }
+                let (f0, [f1, f2, f3]) = split_rates(&mut slots, row, range.clone());
+                let (p, r) = (&mut b1[..n], &mut b2[..n]);
+                // The deferred second E of the previous step: φ_n on this step's system.
+                system.rate_range(ti, offset, y, f0)?;
+                let past = f0.iter().zip(f1).zip(f2).zip(f3);
+                for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
+                    *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
+                }
+                system.rate_range(ti + h, offset, p, r)?;
+                let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
+                for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
+                    *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
+                }
+                if i + 1 == substeps {
+                    difference = y
+                        .iter()
+                        .zip(&*p)
+                        .fold(difference, |d, (y, p)| d.max((y - p).abs()));
+                }
+            }
+            last_state[range].copy_from_slice(y);
+        }
+        self.rates.advance(substeps);
+        self.starter_steps += starters as u64;
+        self.multistep_steps += (substeps - starters) as u64;
+        self.estimate = (substeps > starters).then_some(MILNE * difference);
+        let last_t = t + (substeps - 1) as f64 * h;
+        self.grid = Some(StepGrid {
+            next_t: last_t + h,
+            h,
+        });
+        Ok(true)
+    }
+}
+
+/// The piece `range` of the history entries of one PECE step (`row`: their slots, newest
+/// first, all stored and distinct): the newest mutable, the three older ones shared.
+fn split_rates<'s>(
+    slots: &'s mut [&mut [f64]; 4],
+    row: [usize; 4],
+    range: std::ops::Range<usize>,
+) -> (&'s mut [f64], [&'s [f64]; 3]) {
+    let mut newest: &mut [f64] = &mut [];
+    let mut by_slot: [&[f64]; 4] = [&[]; 4];
+    for (slot, values) in slots.iter_mut().enumerate() {
+        if slot == row[0] {
+            newest = &mut values[range.clone()];
+        } else {
+            by_slot[slot] = &values[range.clone()];
+        }
+    }
+    let older = |age: usize| by_slot.get(row[age]).copied().unwrap_or_default();
+    (newest, [older(1), older(2), older(3)])
+}
+
 impl Integrator for Abm4 {
     fn name(&self) -> &str {
         match self.policy {
@@ -222,7 +345,7 @@ impl Integrator for Abm4 {
         ] {
             b.resize(dim, 0.0);
         }
-        self.chunk.resize(3 * CHUNK, 0.0);
+        self.chunk.resize(4 * CHUNK, 0.0);
         self.restart();
     }
 
@@ -313,6 +436,55 @@ impl Integrator for Abm4 {
         self.last_state.copy_from_slice(psi);
         self.grid = Some(StepGrid { next_t: t + h, h });
         Ok(())
+    }
+
+    /// On a separable system large enough for chunked steps, the period piece by piece
+    /// (every sub-step of a piece, with its part of the history, while it is in cache);
+    /// otherwise [`stepwise_period`]. The result and the scheme's state afterwards are the
+    /// stepwise ones bit for bit. If a rate fails in a period that restarted the history,
+    /// the period is run again stepwise (from the unchanged `from`), so the error is the
+    /// stepwise one; in a period that continued it, the error is that of the first piece
+    /// that fails (in the stepwise period, the first sub-step that fails): another failing
+    /// point may be named, the state is unchanged either way.
+    fn step_period(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len(
+            "state (ABM4 was prepared for another size)",
+            self.last_state.len(),
+            psi,
+        )?;
+        CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
+        let len = match chunk_len(system.separable_granule(), psi.len()) {
+            Some(len) if substeps > 0 && self.rates.capacity() == 4 => len,
+            _ => return stepwise_period(self, system, t, h, substeps, from, psi),
+        };
+        if self.grid.is_some_and(|g| g.continues(t, h)) {
+            // Any failure below leaves a history that must not be reused.
+            self.grid = None;
+            self.estimate = None;
+            if self.period_chunked(system, t, h, substeps, from, psi, len, true)? {
+                return Ok(());
+            }
+            // `from` is not the last result: restart, as the first sub-step would.
+        }
+        self.restart();
+        match self.period_chunked(system, t, h, substeps, from, psi, len, false) {
+            Ok(_) => {
+                self.starts += 1;
+                Ok(())
+            }
+            Err(_) => {
+                self.restart();
+                stepwise_period(self, system, t, h, substeps, from, psi)
+            }
+        }
     }
 
     fn local_error_estimate(&self) -> Option<f64> {

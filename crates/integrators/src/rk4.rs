@@ -1,6 +1,6 @@
 //! The classical fourth-order Runge–Kutta scheme.
 
-use vislink_core::{CoreError, Integrator, System};
+use vislink_core::{CoreError, Integrator, System, stepwise_period};
 
 /// Classical RK4 (`rk4`, order 4), MATH.md §7.2:
 ///
@@ -55,6 +55,30 @@ fn combine(y: &mut [f64], sixth: f64, k1: &[f64], k2: &[f64], k3: &[f64], k4: &[
     for (y, (((k1, k2), k3), k4)) in y.iter_mut().zip(stages) {
         *y += sixth * (k1 + 2.0 * (k2 + k3) + k4);
     }
+}
+
+/// One RK4 step of the piece `y` of the state at `offset` (`stages`: `k1 .. k4` and the
+/// probe, of `y`'s length): the operations of the whole-state step on these components.
+#[inline(always)]
+pub(crate) fn chunk_step(
+    system: &mut dyn System,
+    t: f64,
+    h: f64,
+    offset: usize,
+    y: &mut [f64],
+    stages: [&mut [f64]; 5],
+) -> Result<(), CoreError> {
+    let [k1, k2, k3, k4, probe] = stages;
+    let half = 0.5 * h;
+    system.rate_range(t, offset, y, k1)?;
+    stage_probe(probe, y, half, k1);
+    system.rate_range(t + half, offset, probe, k2)?;
+    stage_probe(probe, y, half, k2);
+    system.rate_range(t + half, offset, probe, k3)?;
+    stage_probe(probe, y, h, k3);
+    system.rate_range(t + h, offset, probe, k4)?;
+    combine(y, h / 6.0, k1, k2, k3, k4);
+    Ok(())
 }
 
 impl Rk4 {
@@ -116,8 +140,6 @@ impl Rk4 {
         len: usize,
         keep_first_stage: bool,
     ) -> Result<(), CoreError> {
-        let half = 0.5 * h;
-        let sixth = h / 6.0;
         let (c1, rest) = self.chunk.split_at_mut(CHUNK);
         let (c2, rest) = rest.split_at_mut(CHUNK);
         let (c3, rest) = rest.split_at_mut(CHUNK);
@@ -131,15 +153,44 @@ impl Rk4 {
             } else {
                 &mut c1[..n]
             };
-            let (k2, k3, k4, probe) = (&mut c2[..n], &mut c3[..n], &mut c4[..n], &mut cp[..n]);
-            system.rate_range(t, offset, y, k1)?;
-            stage_probe(probe, y, half, k1);
-            system.rate_range(t + half, offset, probe, k2)?;
-            stage_probe(probe, y, half, k2);
-            system.rate_range(t + half, offset, probe, k3)?;
-            stage_probe(probe, y, h, k3);
-            system.rate_range(t + h, offset, probe, k4)?;
-            combine(y, sixth, k1, k2, k3, k4);
+            let stages = [k1, &mut c2[..n], &mut c3[..n], &mut c4[..n], &mut cp[..n]];
+            chunk_step(system, t, h, offset, y, stages)?;
+        }
+        Ok(())
+    }
+
+    /// The whole period piece by piece: every sub-step of one piece of `len` components
+    /// (in cache), then the next piece; each component gets the operations of
+    /// [`stepwise_period`] over chunked steps, so the result is theirs bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    fn period_chunked(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+        len: usize,
+    ) -> Result<(), CoreError> {
+        let (c1, rest) = self.chunk.split_at_mut(CHUNK);
+        let (c2, rest) = rest.split_at_mut(CHUNK);
+        let (c3, rest) = rest.split_at_mut(CHUNK);
+        let (c4, cp) = rest.split_at_mut(CHUNK);
+        for (index, (y, y0)) in psi.chunks_mut(len).zip(from.chunks(len)).enumerate() {
+            let offset = index * len;
+            let n = y.len();
+            y.copy_from_slice(y0);
+            for i in 0..substeps {
+                let stages = [
+                    &mut c1[..n],
+                    &mut c2[..n],
+                    &mut c3[..n],
+                    &mut c4[..n],
+                    &mut cp[..n],
+                ];
+                chunk_step(system, t + i as f64 * h, h, offset, y, stages)?;
+            }
         }
         Ok(())
     }
@@ -185,6 +236,33 @@ impl Integrator for Rk4 {
             // Nobody reads the first stage back: it stays in the chunk buffers.
             Some(len) => self.step_chunked(system, t, h, psi, len, false),
             None => self.step_whole(system, t, h, psi),
+        }
+    }
+
+    /// On a separable system large enough for chunked steps, the period piece by piece
+    /// (every sub-step of a piece while it is in cache); otherwise [`stepwise_period`].
+    /// Bit for bit the stepwise result; if a rate fails, the period is run again stepwise
+    /// (from the unchanged `from`) so that the error is the stepwise one.
+    fn step_period(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len(
+            "state (RK4 was prepared for another size)",
+            self.probe.len(),
+            psi,
+        )?;
+        CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
+        match chunk_len(system.separable_granule(), psi.len()) {
+            Some(len) => self
+                .period_chunked(system, t, h, substeps, from, psi, len)
+                .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi)),
+            None => stepwise_period(self, system, t, h, substeps, from, psi),
         }
     }
 }

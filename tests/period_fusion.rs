@@ -1,0 +1,161 @@
+//! `Estimator::predict` takes a whole control period at once (`Integrator::step_period`:
+//! RK4 and ABM4 run every sub-step of one piece of a separable state before the next
+//! piece); `predict_observed` goes sub-step by sub-step. Both must give the same states,
+//! histories, error estimates, evaluation counts and errors, bit for bit.
+
+use vislink::features::PointCloud;
+use vislink::sim::{convergence, schemes};
+use vislink::{CoreError, Estimator, EstimatorConfig, Feature, Kinematics, Points, TwistMode};
+
+/// 403 points: 1209 components, three chunks of 480, 480 and 249 (a short last block of
+/// the cloud).
+const N: usize = 403;
+
+fn estimator(m: &convergence::Motion, scheme: &str, cloud: bool, substeps: usize) -> Estimator {
+    let n = m.world.landmarks.len();
+    let feature: Box<dyn Feature> = if cloud {
+        Box::new(PointCloud::new(m.world.camera, n))
+    } else {
+        Box::new(Points::new(m.world.camera, n))
+    };
+    Estimator::new(
+        feature,
+        Box::new(m.kinematics.clone()),
+        schemes::by_name(scheme).unwrap(),
+        EstimatorConfig {
+            substeps,
+            twist_mode: TwistMode::Varying,
+        },
+    )
+    .unwrap()
+}
+
+/// The states of `truth` in the layout of `cloud` or `Points`.
+fn layout(m: &convergence::Motion, cloud: bool, state: &[f64]) -> Vec<f64> {
+    if !cloud {
+        return state.to_vec();
+    }
+    let c = PointCloud::new(m.world.camera, m.world.landmarks.len());
+    let mut out = vec![0.0; state.len()];
+    c.from_interleaved(state, &mut out).unwrap();
+    out
+}
+
+/// Bit-for-bit equality, naming the first differing component.
+fn same(a: &[f64], b: &[f64], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    if let Some(i) = (0..a.len()).find(|&i| a[i].to_bits() != b[i].to_bits()) {
+        panic!("{what}: component {i} differs: {} vs {}", a[i], b[i]);
+    }
+}
+
+/// Every scheme, both layouts, 1, 2 and 10 sub-steps, over periods whose inputs change,
+/// repeat (a continued ABM4 history) and follow a measurement (a restart): `predict`
+/// equals `predict_observed` bit for bit, period after period.
+#[test]
+fn a_period_at_once_equals_the_period_sub_step_by_sub_step() {
+    let m = convergence::dense_plane_motion(N).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let u = &m.inputs;
+    // (inputs, measure the truth after the period)
+    let plan = [
+        (&u[0], false),
+        (&u[1], false),
+        (&u[1], false),
+        (&u[2], true),
+        (&u[2], false),
+        (&u[2], false),
+        (&u[3], false),
+    ];
+    let names = schemes::NAMES.iter().chain(&schemes::VARIANTS);
+    for name in names {
+        for cloud in [false, true] {
+            for substeps in [1, 2, 10] {
+                let start = layout(&m, cloud, &truth[0]);
+                let mut fused = estimator(&m, name, cloud, substeps);
+                let mut stepwise = estimator(&m, name, cloud, substeps);
+                fused.initialize(0.0, &start, &m.start).unwrap();
+                stepwise.initialize(0.0, &start, &m.start).unwrap();
+                for (k, (inputs, measure)) in plan.iter().enumerate() {
+                    let what = format!("{name}, cloud {cloud}, N = {substeps}, period {k}");
+                    fused.predict(inputs, m.period).unwrap();
+                    let mut observed = 0;
+                    stepwise
+                        .predict_observed(inputs, m.period, &mut |_, _| observed += 1)
+                        .unwrap();
+                    assert_eq!(observed, substeps, "{what}");
+                    same(fused.state(), stepwise.state(), &what);
+                    assert_eq!(fused.evaluations(), stepwise.evaluations(), "{what}");
+                    assert_eq!(
+                        fused.integrator().local_error_estimate(),
+                        stepwise.integrator().local_error_estimate(),
+                        "{what}: local error estimate"
+                    );
+                    assert_eq!(fused.status(), stepwise.status(), "{what}: status");
+                    // Still accurate: the comparison is not between two broken runs.
+                    if k == 0 && substeps == 10 && ["rk4", "abm4", "exact"].contains(name) {
+                        let mut end = fused.state().to_vec();
+                        if cloud {
+                            PointCloud::new(m.world.camera, N)
+                                .to_interleaved(fused.state(), &mut end)
+                                .unwrap();
+                        }
+                        let error = convergence::state_error(&truth[1], &end);
+                        assert!(
+                            error.features_px < 1e-8 && error.depth_m < 1e-10,
+                            "{what}: {error:?}"
+                        );
+                    }
+                    if *measure {
+                        let image = layout(&m, cloud, &truth[k + 1]);
+                        fused.measure(&image).unwrap();
+                        stepwise.measure(&image).unwrap();
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Two points cross `z = 0` in one period: one in the second chunk at the third sub-step,
+/// one in the first chunk later. A period at once processes the first chunk first, yet it
+/// reports the stepwise period's error (the first failing sub-step's point) and leaves
+/// the state unchanged.
+#[test]
+fn a_failing_period_at_once_reports_the_stepwise_error() {
+    let m = convergence::dense_plane_motion(N).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let inputs = [0.8, 0.0, 0.0];
+    let twist = m.kinematics.twist(&m.start, &inputs).unwrap().to_array();
+    let vz = twist[2];
+    assert!(vz > 0.1, "the camera moves towards the target: vz = {vz}");
+    let h = m.period / 10.0;
+    let mut state = truth[0].clone();
+    // Point 200 (components 600..603, the second chunk) and point 10 (the first chunk).
+    state[3 * 200 + 2] = 2.5 * vz * h;
+    state[3 * 10 + 2] = 7.5 * vz * h;
+    for name in ["rk4", "abm4", "abm4-cont"] {
+        for cloud in [false, true] {
+            let start = layout(&m, cloud, &state);
+            let mut fused = estimator(&m, name, cloud, 10);
+            let mut stepwise = estimator(&m, name, cloud, 10);
+            fused.initialize(0.0, &start, &m.start).unwrap();
+            stepwise.initialize(0.0, &start, &m.start).unwrap();
+            let a = fused.predict(&inputs, m.period).unwrap_err();
+            let b = stepwise
+                .predict_observed(&inputs, m.period, &mut |_, _| {})
+                .unwrap_err();
+            assert_eq!(a, b, "{name}, cloud {cloud}");
+            let point = match b {
+                CoreError::NonPositiveDepth { index, .. } => index,
+                CoreError::NonFinite { index, .. } if !cloud => index / 3,
+                e => panic!("{name}: unexpected error {e}"),
+            };
+            if !cloud {
+                assert_eq!(point, 200, "{name}: the first failing sub-step's point");
+            }
+            assert_eq!(fused.state(), &start[..], "{name}: state unchanged");
+            assert!(!fused.status().is_valid());
+        }
+    }
+}
