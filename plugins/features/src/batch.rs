@@ -261,9 +261,12 @@ impl PointCloud {
             match (
                 <&[f64; 3 * LANES]>::try_from(s),
                 <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+                c.planar(),
             ) {
-                (Ok(s), Ok(o)) => rate_full(c, s, o),
-                _ => rate_block(c, s, o),
+                (Ok(s), Ok(o), true) => rate_full::<true>(c, s, o),
+                (Ok(s), Ok(o), false) => rate_full::<false>(c, s, o),
+                (_, _, true) => rate_block::<true>(c, s, o),
+                (_, _, false) => rate_block::<false>(c, s, o),
             }
         }
         Ok(())
@@ -327,7 +330,7 @@ fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
 
 /// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
 #[inline(always)]
-fn rate_block(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
+fn rate_block<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at(k);
     let (y, z) = rest.split_at(k);
@@ -335,15 +338,19 @@ fn rate_block(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
     let (oy, oz) = rest.split_at_mut(k);
     let lanes = x.iter().zip(y).zip(z).zip(ox).zip(oy).zip(oz);
     for (((((&x, &y), &z), ox), oy), oz) in lanes {
-        [*ox, *oy, *oz] = c.rate(x, y, z);
+        [*ox, *oy, *oz] = c.rate::<PLANAR>(x, y, z);
     }
 }
 
 /// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn rate_full(c: RateCoefficients, s: &[f64; 3 * LANES], o: &mut [f64; 3 * LANES]) {
+fn rate_full<const PLANAR: bool>(
+    c: RateCoefficients,
+    s: &[f64; 3 * LANES],
+    o: &mut [f64; 3 * LANES],
+) {
     for j in 0..LANES {
-        let [x_dot, y_dot, z_dot] = c.rate(s[j], s[LANES + j], s[2 * LANES + j]);
+        let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[j], s[LANES + j], s[2 * LANES + j]);
         o[j] = x_dot;
         o[LANES + j] = y_dot;
         o[2 * LANES + j] = z_dot;

@@ -119,9 +119,14 @@ impl Points {
 /// With `a = (x Ωy − y Ωx)/f` the rates of §1.3 factor as
 /// `X_dot = (x Vz − f Vx)/z − x a − f Ωy + y Ωz`,
 /// `Y_dot = (y Vz − f Vy)/z − y a + f Ωx − x Ωz`, `z_dot = z a − Vz`
-/// (21 operations and one division per point).
+/// (21 operations and one division per point). When the twist has `Vy = Ωx = Ωz = 0`
+/// exactly (a camera moving in a horizontal plane about a vertical axis, such as the
+/// Super-Scout's), [`RateCoefficients::planar`] is true and the terms that vanish are left
+/// out: `X_dot = (x Vz − f Vx)/z − x a − f Ωy`, `Y_dot = (y Vz)/z − y a`, `a = x Ωy / f`
+/// (13 operations and one division), the same values (the dropped terms are exact zeros).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct RateCoefficients {
+    planar: bool,
     vz: f64,
     wz: f64,
     f_vx: f64,
@@ -136,6 +141,7 @@ impl RateCoefficients {
     pub(crate) fn new(f: f64, twist: &Twist) -> Self {
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
         RateCoefficients {
+            planar: vy == 0.0 && wx == 0.0 && wz == 0.0,
             vz,
             wz,
             f_vx: f * vx,
@@ -147,16 +153,43 @@ impl RateCoefficients {
         }
     }
 
-    /// `(X_dot, Y_dot, z_dot)` of one point.
+    /// Whether `Vy = Ωx = Ωz = 0`: [`rate`](RateCoefficients::rate) may then be called
+    /// with `PLANAR = true`.
     #[inline(always)]
-    pub(crate) fn rate(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
+    pub(crate) fn planar(&self) -> bool {
+        self.planar
+    }
+
+    /// `(X_dot, Y_dot, z_dot)` of one point; with `PLANAR` (only if
+    /// [`planar`](RateCoefficients::planar)), without the terms that are exact zeros.
+    #[inline(always)]
+    pub(crate) fn rate<const PLANAR: bool>(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
         let inv_z = 1.0 / z;
+        if PLANAR {
+            let a = x * self.wy_f;
+            return [
+                (x * self.vz - self.f_vx) * inv_z - x * a - self.f_wy,
+                y * self.vz * inv_z - y * a,
+                z * a - self.vz,
+            ];
+        }
         let a = x * self.wy_f - y * self.wx_f;
         [
             (x * self.vz - self.f_vx) * inv_z - x * a - self.f_wy + y * self.wz,
             (y * self.vz - self.f_vy) * inv_z - y * a + self.f_wx - x * self.wz,
             z * a - self.vz,
         ]
+    }
+}
+
+/// The rates of points held as `(X, Y, z)` triples (equal lengths).
+#[inline(always)]
+fn rate_interleaved<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
+    for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
+        let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[0], s[1], s[2]);
+        o[0] = x_dot;
+        o[1] = y_dot;
+        o[2] = z_dot;
     }
 }
 
@@ -187,11 +220,10 @@ impl Points {
             });
         }
         let c = RateCoefficients::new(self.focal_px, twist);
-        for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
-            let [x_dot, y_dot, z_dot] = c.rate(s[0], s[1], s[2]);
-            o[0] = x_dot;
-            o[1] = y_dot;
-            o[2] = z_dot;
+        if c.planar() {
+            rate_interleaved::<true>(c, state, out);
+        } else {
+            rate_interleaved::<false>(c, state, out);
         }
         Ok(())
     }
