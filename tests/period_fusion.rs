@@ -49,7 +49,8 @@ fn same(a: &[f64], b: &[f64], what: &str) {
     }
 }
 
-/// Every scheme, both layouts, 1, 2 and 10 sub-steps, over periods whose inputs change,
+/// Every scheme, both layouts, 1, 2 and 10 sub-steps (the closed-form solvers also 17 and
+/// 20: more motions than one pass of the cloud's sequence takes), over periods whose inputs change,
 /// repeat (a continued ABM4 history) and follow a measurement (a restart): `predict`
 /// equals `predict_observed` bit for bit, period after period.
 #[test]
@@ -70,7 +71,9 @@ fn a_period_at_once_equals_the_period_sub_step_by_sub_step() {
     let names = schemes::NAMES.iter().chain(&schemes::VARIANTS);
     for name in names {
         for cloud in [false, true] {
-            for substeps in [1, 2, 10] {
+            let closed_form = ["exact", "held-twist"].contains(name);
+            let many: &[usize] = if closed_form { &[17, 20] } else { &[] };
+            for &substeps in [1, 2, 10].iter().chain(many) {
                 let start = layout(&m, cloud, &truth[0]);
                 let mut fused = estimator(&m, name, cloud, substeps);
                 let mut stepwise = estimator(&m, name, cloud, substeps);
@@ -134,7 +137,7 @@ fn a_failing_period_at_once_reports_the_stepwise_error() {
     // Point 200 (components 600..603, the second chunk) and point 10 (the first chunk).
     state[3 * 200 + 2] = 2.5 * vz * h;
     state[3 * 10 + 2] = 7.5 * vz * h;
-    for name in ["rk4", "abm4", "abm4-cont"] {
+    for name in ["rk4", "abm4", "abm4-cont", "exact", "held-twist"] {
         for cloud in [false, true] {
             let start = layout(&m, cloud, &state);
             let mut fused = estimator(&m, name, cloud, 10);
@@ -156,6 +159,59 @@ fn a_failing_period_at_once_reports_the_stepwise_error() {
             }
             assert_eq!(fused.state(), &start[..], "{name}: state unchanged");
             assert!(!fused.status().is_valid());
+        }
+    }
+}
+
+/// The parallel cloud (a pool of 2 threads, 20 000 points): the exact solver's period at
+/// once equals the stepwise period and the serial cloud's, bit for bit.
+#[test]
+fn a_parallel_exact_period_at_once_equals_the_serial_stepwise_one() {
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    let m = convergence::dense_plane_motion(20_000).unwrap();
+    let n = m.world.landmarks.len();
+    let mut exact = vec![0.0; 3 * n];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+        .unwrap();
+    let start = layout(&m, true, &exact);
+    for substeps in [1, 10, 20] {
+        let make = |parallel: bool| {
+            let feature: Box<dyn Feature> = if parallel {
+                Box::new(PointCloud::with_pool(m.world.camera, n, pool.clone()))
+            } else {
+                Box::new(PointCloud::new(m.world.camera, n))
+            };
+            let mut e = Estimator::new(
+                feature,
+                Box::new(m.kinematics.clone()),
+                schemes::by_name("exact").unwrap(),
+                EstimatorConfig {
+                    substeps,
+                    twist_mode: TwistMode::Varying,
+                },
+            )
+            .unwrap();
+            e.initialize(0.0, &start, &m.start).unwrap();
+            e
+        };
+        let (mut fused, mut stepwise, mut serial) = (make(true), make(true), make(false));
+        for u in &m.inputs[..2] {
+            fused.predict(u, m.period).unwrap();
+            stepwise
+                .predict_observed(u, m.period, &mut |_, _| {})
+                .unwrap();
+            serial
+                .predict_observed(u, m.period, &mut |_, _| {})
+                .unwrap();
+            let what = format!("N = {substeps}");
+            same(fused.state(), stepwise.state(), &what);
+            same(fused.state(), serial.state(), &what);
         }
     }
 }

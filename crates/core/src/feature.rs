@@ -255,6 +255,46 @@ pub trait Feature: Send + Sync {
         out.copy_from_slice(state);
         self.displace(out, motion)
     }
+
+    /// The sub-steps of the exact solver over one period: `out` becomes `state` moved by
+    /// `motions[0]`, then by `motions[1]`, and so on; the result, and the error if any,
+    /// must equal [`displace_stepwise`]'s ([`displace_from`](Feature::displace_from), then
+    /// [`displace`](Feature::displace) for each further motion; with no motion, a copy).
+    /// Point features override it to move each piece of the state by every motion while
+    /// it is in cache: one pass over memory per period instead of one per sub-step.
+    /// Default: [`displace_stepwise`].
+    fn displace_sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<(), CoreError> {
+        displace_stepwise(self, state, out, motions)
+    }
+}
+
+/// The reference of [`Feature::displace_sequence`]: `out` becomes `state` moved by each
+/// motion in turn, one [`Feature::displace_from`] then one [`Feature::displace`] per
+/// further motion (with no motion, a copy).
+///
+/// # Errors
+/// Unequal lengths, or the first failing displacement's error.
+pub fn displace_stepwise<F: Feature + ?Sized>(
+    feature: &F,
+    state: &[f64],
+    out: &mut [f64],
+    motions: &[Isometry3<f64>],
+) -> Result<(), CoreError> {
+    let Some((first, rest)) = motions.split_first() else {
+        CoreError::check_len("displaced state", state.len(), out)?;
+        out.copy_from_slice(state);
+        return Ok(());
+    };
+    feature.displace_from(state, out, first)?;
+    for motion in rest {
+        feature.displace(out, motion)?;
+    }
+    Ok(())
 }
 
 /// Central finite differences of `feature.rate` with respect to the state, written in the
@@ -391,6 +431,14 @@ macro_rules! forward_feature {
                 motion: &Isometry3<f64>,
             ) -> Result<(), CoreError> {
                 (**self).displace_from(state, out, motion)
+            }
+            fn displace_sequence(
+                &self,
+                state: &[f64],
+                out: &mut [f64],
+                motions: &[Isometry3<f64>],
+            ) -> Result<(), CoreError> {
+                (**self).displace_sequence(state, out, motions)
             }
         }
     };

@@ -34,11 +34,15 @@ mod twist;
 pub use camera::Camera;
 pub use error::CoreError;
 pub use estimator::{EstimateStatus, Estimator, EstimatorConfig};
-pub use feature::{BlockLayout, ComponentKind, Feature, finite_difference_jacobian};
+pub use feature::{
+    BlockLayout, ComponentKind, Feature, displace_stepwise, finite_difference_jacobian,
+};
 pub use feature_set::FeatureSet;
 pub use history::History;
 pub use integrator::{Boundary, Integrator, stepwise_period};
 pub use kinematics::Kinematics;
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
-pub use system::{FeatureSystem, Flow, FnSystem, System, SystemScratch, TWIST_TABLE, TwistMode};
+pub use system::{
+    FeatureSystem, Flow, FnSystem, System, SystemScratch, TWIST_TABLE, TwistMode, flow_stepwise,
+};
 pub use twist::Twist;

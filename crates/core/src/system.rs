@@ -142,6 +142,50 @@ pub trait System {
         psi.copy_from_slice(from);
         self.flow(kind, t, h, psi)
     }
+
+    /// A closed-form solver's whole period: `psi` becomes `from` moved by `substeps` flows
+    /// of `h`, flow `i` from `t + i h`; the result, and the error if any, must equal
+    /// [`flow_stepwise`]'s ([`flow_from`](System::flow_from), then
+    /// [`flow`](System::flow)). Default: [`flow_stepwise`].
+    #[allow(clippy::too_many_arguments)]
+    fn flow_period(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        flow_stepwise(self, kind, t, h, substeps, from, psi)
+    }
+}
+
+/// The reference of [`System::flow_period`]: [`System::flow_from`] from `t`, then
+/// [`System::flow`] from `t + i h`, `i = 1 .. substeps` (with `substeps = 0`, a copy).
+///
+/// # Errors
+/// Unequal lengths, or the first failing flow's error.
+#[allow(clippy::too_many_arguments)]
+pub fn flow_stepwise<S: System + ?Sized>(
+    system: &mut S,
+    kind: Flow,
+    t: f64,
+    h: f64,
+    substeps: usize,
+    from: &[f64],
+    psi: &mut [f64],
+) -> Result<(), CoreError> {
+    if substeps == 0 {
+        CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
+        psi.copy_from_slice(from);
+        return Ok(());
+    }
+    system.flow_from(kind, t, h, from, psi)?;
+    for i in 1..substeps {
+        system.flow(kind, t + i as f64 * h, h, psi)?;
+    }
+    Ok(())
 }
 
 /// A [`System`] from a closure `φ(t, ψ, out)`, for plain ODEs (test problems, user models).
@@ -185,10 +229,13 @@ pub struct SystemScratch {
     interaction: Vec<f64>,
     consistency_tolerance: Option<f64>,
     twists: Vec<(f64, Twist)>,
+    motions: Vec<Isometry3<f64>>,
 }
 
 /// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
-/// with `N` sub-steps visits at most `3N`; beyond, the oldest entries are replaced).
+/// with `N` sub-steps visits at most `3N`; beyond, the oldest entries are replaced), and
+/// the most sub-steps whose motions [`System::flow_period`] computes at once (beyond, it
+/// flows sub-step by sub-step).
 pub const TWIST_TABLE: usize = 64;
 
 impl SystemScratch {
@@ -200,6 +247,7 @@ impl SystemScratch {
             interaction: Vec::new(),
             consistency_tolerance: None,
             twists: Vec::with_capacity(TWIST_TABLE),
+            motions: Vec::with_capacity(TWIST_TABLE),
         }
     }
 
@@ -455,6 +503,41 @@ impl System for FeatureSystem<'_> {
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
         let motion = self.motion(kind, t, h)?;
         self.feature.displace(psi, &motion)
+    }
+
+    /// The period's motions computed first (up to [`TWIST_TABLE`] sub-steps; beyond,
+    /// [`flow_stepwise`]), then [`Feature::displace_sequence`]: for point features, one
+    /// pass over the state per period. If anything fails, the period is flowed again
+    /// stepwise (from the unchanged `from`), so that the error is the stepwise one.
+    fn flow_period(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if substeps == 0 || substeps > TWIST_TABLE {
+            return flow_stepwise(self, kind, t, h, substeps, from, psi);
+        }
+        self.scratch.motions.clear();
+        let mut fused = Ok(());
+        for i in 0..substeps {
+            match self.motion(kind, t + i as f64 * h, h) {
+                Ok(motion) => self.scratch.motions.push(motion),
+                Err(e) => {
+                    fused = Err(e);
+                    break;
+                }
+            }
+        }
+        if fused.is_ok() {
+            fused = self
+                .feature
+                .displace_sequence(from, psi, &self.scratch.motions);
+        }
+        fused.or_else(|_| flow_stepwise(self, kind, t, h, substeps, from, psi))
     }
 
     /// Through [`Feature::displace_from`]: one pass over the state.

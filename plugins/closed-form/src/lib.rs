@@ -178,6 +178,20 @@ impl Integrator for HeldTwist {
     ) -> Result<(), CoreError> {
         system.flow_from(Flow::HeldTwist, t, h, from, psi)
     }
+
+    /// The whole period through [`System::flow_period`] (for point features: every
+    /// sub-step's rigid transform of one piece of the state while it is in cache).
+    fn step_period(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        system.flow_period(Flow::HeldTwist, t, h, substeps, from, psi)
+    }
 }
 
 impl Integrator for ExactMotion {
@@ -214,5 +228,19 @@ impl Integrator for ExactMotion {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         system.flow_from(Flow::ExactMotion, t, h, from, psi)
+    }
+
+    /// The whole period through [`System::flow_period`] (for point features: every
+    /// sub-step's rigid transform of one piece of the state while it is in cache).
+    fn step_period(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        system.flow_period(Flow::ExactMotion, t, h, substeps, from, psi)
     }
 }

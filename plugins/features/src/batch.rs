@@ -4,7 +4,9 @@
 
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist, displace_stepwise,
+};
 
 /// Points per block of a [`PointCloud`]'s state.
 pub const LANES: usize = 8;
@@ -457,6 +459,61 @@ fn displace_blocks_from(
     Ok(())
 }
 
+/// Motions per pass of [`displace_sequence_blocks`] (their matrices are kept on the stack).
+const SEQUENCE: usize = 16;
+
+/// The rigid transforms `p_new = R p + t` of a motion (the inverse of the camera's).
+fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+    let inverse = motion.inverse();
+    (
+        inverse.rotation.to_rotation_matrix().into_inner(),
+        inverse.translation.vector,
+    )
+}
+
+/// Moves whole blocks of `state` into `out` (equal lengths) by every transform in turn,
+/// block by block (each block in cache for all of them), with the operations of
+/// [`displace_blocks_from`] then [`displace_blocks`]; whether every depth stayed strictly
+/// positive (before and after each move: a false answer means the stepwise moves fail).
+fn displace_sequence_blocks(
+    f: f64,
+    transforms: &[(Matrix3<f64>, Vector3<f64>)],
+    state: &[f64],
+    out: &mut [f64],
+) -> bool {
+    let Some(((r0, t0), rest)) = transforms.split_first() else {
+        out.copy_from_slice(state);
+        return true;
+    };
+    let mut ok = true;
+    for (s, o) in state.chunks(3 * LANES).zip(out.chunks_mut(3 * LANES)) {
+        ok &= depths_positive(s);
+        match (
+            <&[f64; 3 * LANES]>::try_from(s),
+            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+        ) {
+            (Ok(src), Ok(dst)) => {
+                displace_full_from(f, r0, t0, src, dst);
+                ok &= depths_positive(dst);
+                for (r, t) in rest {
+                    displace_full(f, r, t, dst);
+                    ok &= depths_positive(dst);
+                }
+            }
+            _ => {
+                o.copy_from_slice(s);
+                displace_block(f, r0, t0, o);
+                ok &= depths_positive(o);
+                for (r, t) in rest {
+                    displace_block(f, r, t, o);
+                    ok &= depths_positive(o);
+                }
+            }
+        }
+    }
+    ok
+}
+
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
 #[inline(always)]
 fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
@@ -747,4 +804,93 @@ impl Feature for PointCloud {
         let t = inverse.translation.vector;
         displace_blocks_from(self.focal_px, &r, &t, state, out)
     }
+
+    /// Every motion of one block of 8 points while it is in cache, then the next block
+    /// (up to 16 motions per pass over the state; on the pool for a large cloud), with the
+    /// operations of the stepwise moves, so their result bit for bit. If a depth fails,
+    /// the moves are made again stepwise ([`displace_stepwise`]) for the stepwise error.
+    fn displace_sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("displaced state", self.dim(), out)?;
+        let f = self.focal_px;
+        let mut ok = true;
+        let mut first = true;
+        for group in motions.chunks(SEQUENCE) {
+            let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
+            for (tr, motion) in transforms.iter_mut().zip(group) {
+                *tr = transform(motion);
+            }
+            let transforms = &transforms[..group.len()];
+            // The first group reads `state`; a later one moves `out` further in place (its
+            // first move then reads a copy of each block: the same operations).
+            #[cfg(feature = "parallel")]
+            if let Some(pool) = self.pool_for(state.len()) {
+                use rayon::prelude::*;
+                let span = PARALLEL_BLOCKS * 3 * LANES;
+                ok &= if first {
+                    pool.install(|| {
+                        state
+                            .par_chunks(span)
+                            .zip(out.par_chunks_mut(span))
+                            .map(|(s, o)| displace_sequence_blocks(f, transforms, s, o))
+                            .reduce(|| true, |a, b| a & b)
+                    })
+                } else {
+                    pool.install(|| {
+                        out.par_chunks_mut(span)
+                            .map(|o| displace_sequence_in_place(f, transforms, o))
+                            .reduce(|| true, |a, b| a & b)
+                    })
+                };
+                first = false;
+                continue;
+            }
+            ok &= if first {
+                displace_sequence_blocks(f, transforms, state, out)
+            } else {
+                displace_sequence_in_place(f, transforms, out)
+            };
+            first = false;
+        }
+        if motions.is_empty() {
+            out.copy_from_slice(state);
+        }
+        if ok {
+            Ok(())
+        } else {
+            displace_stepwise(self, state, out, motions)
+        }
+    }
+}
+
+/// [`displace_sequence_blocks`] on `state` in place (block by block, every transform).
+fn displace_sequence_in_place(
+    f: f64,
+    transforms: &[(Matrix3<f64>, Vector3<f64>)],
+    state: &mut [f64],
+) -> bool {
+    let mut ok = true;
+    for s in state.chunks_mut(3 * LANES) {
+        ok &= depths_positive(s);
+        match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+            Ok(full) => {
+                for (r, t) in transforms {
+                    displace_full(f, r, t, full);
+                    ok &= depths_positive(full);
+                }
+            }
+            Err(_) => {
+                for (r, t) in transforms {
+                    displace_block(f, r, t, s);
+                    ok &= depths_positive(s);
+                }
+            }
+        }
+    }
+    ok
 }
