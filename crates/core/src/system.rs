@@ -330,6 +330,8 @@ pub struct FeatureSystem<'a> {
     cursor: usize,
     /// The next entry to replace once the table is full (round robin).
     replace: usize,
+    /// The latest time in the table.
+    latest: f64,
 }
 
 impl<'a> FeatureSystem<'a> {
@@ -375,6 +377,7 @@ impl<'a> FeatureSystem<'a> {
             evaluations: 0,
             cursor: 0,
             replace: 0,
+            latest: f64::NEG_INFINITY,
         })
     }
 
@@ -386,17 +389,22 @@ impl<'a> FeatureSystem<'a> {
             TwistMode::Varying => {
                 let table = &self.scratch.twists;
                 let len = table.len();
-                let mut j = self.cursor;
-                for _ in 0..len {
-                    if j >= len {
-                        j = 0;
+                // A time after every one in the table is new (a stepwise period's times
+                // grow): no search.
+                if t <= self.latest {
+                    let mut j = self.cursor;
+                    for _ in 0..len {
+                        if j >= len {
+                            j = 0;
+                        }
+                        if table[j].0 == t {
+                            self.cursor = j;
+                            return Ok(table[j].1);
+                        }
+                        j += 1;
                     }
-                    if table[j].0 == t {
-                        self.cursor = j;
-                        return Ok(table[j].1);
-                    }
-                    j += 1;
                 }
+                self.latest = self.latest.max(t);
                 let twist = self.kinematics.twist_after(
                     self.start_configuration,
                     self.inputs,
