@@ -215,3 +215,47 @@ fn a_parallel_exact_period_at_once_equals_the_serial_stepwise_one() {
         }
     }
 }
+
+/// A point out of the image (and one back in): the exact solvers' period at once checks
+/// the end state in the pass of its last moves; the status (out of view, and which
+/// component) is the stepwise period's.
+#[test]
+fn a_period_at_once_reports_the_stepwise_view_status() {
+    let m = convergence::dense_plane_motion(N).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let mut state = truth[0].clone();
+    state[3 * 150] = 1.0e4; // far right of the image: out of view
+    for name in ["exact", "held-twist", "rk4", "abm4"] {
+        for cloud in [false, true] {
+            for substeps in [1, 10] {
+                let what = format!("{name}, cloud {cloud}, N = {substeps}");
+                let start = layout(&m, cloud, &state);
+                let mut fused = estimator(&m, name, cloud, substeps);
+                let mut stepwise = estimator(&m, name, cloud, substeps);
+                fused.initialize(0.0, &start, &m.start).unwrap();
+                stepwise.initialize(0.0, &start, &m.start).unwrap();
+                fused.predict(&m.inputs[0], m.period).unwrap();
+                stepwise
+                    .predict_observed(&m.inputs[0], m.period, &mut |_, _| {})
+                    .unwrap();
+                same(fused.state(), stepwise.state(), &what);
+                assert!(
+                    matches!(fused.status(), vislink::EstimateStatus::OutOfView { .. }),
+                    "{what}: {:?}",
+                    fused.status()
+                );
+                assert_eq!(fused.status(), stepwise.status(), "{what}");
+                // Back in view: the status follows.
+                let image = layout(&m, cloud, &truth[1]);
+                fused.measure(&image).unwrap();
+                stepwise.measure(&image).unwrap();
+                fused.predict(&m.inputs[1], m.period).unwrap();
+                stepwise
+                    .predict_observed(&m.inputs[1], m.period, &mut |_, _| {})
+                    .unwrap();
+                assert_eq!(fused.status(), &vislink::EstimateStatus::Valid, "{what}");
+                assert_eq!(fused.status(), stepwise.status(), "{what}");
+            }
+        }
+    }
+}

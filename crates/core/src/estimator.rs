@@ -327,8 +327,16 @@ impl Estimator {
             }
         }
         *evaluations += system.evaluations();
-        // The end state's validity and its view status, in one pass over it.
-        let out_of_view = feature.check_state_in_view(work)?;
+        // The end state's validity and its view status, in one pass over it (or already
+        // checked in the pass of the period's last flow).
+        let checked = match integrator.period_ends_with_flow() {
+            true => system.end_check(work),
+            false => None,
+        };
+        let out_of_view = match checked {
+            Some(out_of_view) => out_of_view,
+            None => feature.check_state_in_view(work)?,
+        };
         kinematics.advance(configuration, inputs, period, next_configuration)?;
         kinematics.check_configuration(next_configuration)?;
         Ok(out_of_view)

@@ -271,6 +271,20 @@ pub trait Feature: Send + Sync {
     ) -> Result<(), CoreError> {
         displace_stepwise(self, state, out, motions)
     }
+
+    /// [`displace_sequence`](Feature::displace_sequence), then the end state's
+    /// [`check_state_in_view`](Feature::check_state_in_view): its result, and the error of
+    /// either. Point features make the checks in the same pass as the last moves (one pass
+    /// over the state per period). Default: exactly the two calls.
+    fn displace_sequence_in_view(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<Option<usize>, CoreError> {
+        self.displace_sequence(state, out, motions)?;
+        self.check_state_in_view(out)
+    }
 }
 
 /// The reference of [`Feature::displace_sequence`]: `out` becomes `state` moved by each
@@ -439,6 +453,14 @@ macro_rules! forward_feature {
                 motions: &[Isometry3<f64>],
             ) -> Result<(), CoreError> {
                 (**self).displace_sequence(state, out, motions)
+            }
+            fn displace_sequence_in_view(
+                &self,
+                state: &[f64],
+                out: &mut [f64],
+                motions: &[Isometry3<f64>],
+            ) -> Result<Option<usize>, CoreError> {
+                (**self).displace_sequence_in_view(state, out, motions)
             }
         }
     };

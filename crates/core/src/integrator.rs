@@ -136,6 +136,15 @@ pub trait Integrator: Send {
         stepwise_period(self, system, t, h, substeps, from, psi)
     }
 
+    /// Whether [`step_period`](Integrator::step_period) ends with a call of
+    /// [`System::flow_period`] whose output is its result, unchanged (the closed-form
+    /// solvers). The estimator then uses the end state's check made in that flow's pass
+    /// ([`FeatureSystem::end_check`](crate::FeatureSystem::end_check)) instead of checking
+    /// the state again. Default: `false`.
+    fn period_ends_with_flow(&self) -> bool {
+        false
+    }
+
     /// A local error estimate of the last step, if the scheme gives one (e.g. ABM4's
     /// predictor-corrector difference, Milne's device). Default: `None`.
     fn local_error_estimate(&self) -> Option<f64> {
@@ -216,6 +225,9 @@ impl<T: Integrator + ?Sized> Integrator for Box<T> {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         (**self).step_period(system, t, h, substeps, from, psi)
+    }
+    fn period_ends_with_flow(&self) -> bool {
+        (**self).period_ends_with_flow()
     }
     fn local_error_estimate(&self) -> Option<f64> {
         (**self).local_error_estimate()

@@ -332,6 +332,10 @@ pub struct FeatureSystem<'a> {
     replace: usize,
     /// The latest time in the table.
     latest: f64,
+    /// The end state's check made by the last [`System::flow_period`] (the address of the
+    /// state it wrote, and [`Feature::check_state_in_view`]'s result), cleared by any other
+    /// call of the system.
+    end_check: Option<(usize, Option<usize>)>,
 }
 
 impl<'a> FeatureSystem<'a> {
@@ -378,6 +382,7 @@ impl<'a> FeatureSystem<'a> {
             cursor: 0,
             replace: 0,
             latest: f64::NEG_INFINITY,
+            end_check: None,
         })
     }
 
@@ -425,6 +430,18 @@ impl<'a> FeatureSystem<'a> {
         }
     }
 
+    /// The check of the end state `psi` ([`Feature::check_state_in_view`]'s result: the
+    /// state is valid, and the first component out of view if any), if the last call of
+    /// this system was a [`System::flow_period`] that wrote `psi` and checked it in the same
+    /// pass ([`Feature::displace_sequence_in_view`]). The estimator then skips its own
+    /// check pass for schemes that end their period with that flow
+    /// ([`Integrator::period_ends_with_flow`](crate::Integrator::period_ends_with_flow)).
+    pub fn end_check(&self, psi: &[f64]) -> Option<Option<usize>> {
+        self.end_check
+            .filter(|(address, _)| *address == psi.as_ptr() as usize)
+            .map(|(_, out_of_view)| out_of_view)
+    }
+
     /// Number of evaluations of `φ` (calls of [`System::rate`]) so far.
     pub fn evaluations(&self) -> u64 {
         self.evaluations
@@ -458,6 +475,7 @@ impl System for FeatureSystem<'_> {
     }
 
     fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.end_check = None;
         self.evaluations += 1;
         let twist = self.twist_at(t)?;
         self.feature.rate(psi, &twist, out)?;
@@ -491,6 +509,7 @@ impl System for FeatureSystem<'_> {
         psi: &[f64],
         out: &mut [f64],
     ) -> Result<(), CoreError> {
+        self.end_check = None;
         if offset == 0 {
             self.evaluations += 1;
         }
@@ -503,19 +522,22 @@ impl System for FeatureSystem<'_> {
     }
 
     fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.end_check = None;
         let twist = self.twist_at(t)?;
         self.feature
             .rate_jacobian(psi, &twist, out, &mut self.scratch.jacobian)
     }
 
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+        self.end_check = None;
         let motion = self.motion(kind, t, h)?;
         self.feature.displace(psi, &motion)
     }
 
     /// The period's motions computed first (up to [`TWIST_TABLE`] sub-steps; beyond,
-    /// [`flow_stepwise`]), then [`Feature::displace_sequence`]: for point features, one
-    /// pass over the state per period. If anything fails, the period is flowed again
+    /// [`flow_stepwise`]), then [`Feature::displace_sequence_in_view`]: for point
+    /// features, one pass over the state per period, the end state's check included (kept
+    /// for [`FeatureSystem::end_check`]). If anything fails, the period is flowed again
     /// stepwise (from the unchanged `from`), so that the error is the stepwise one.
     fn flow_period(
         &mut self,
@@ -526,6 +548,7 @@ impl System for FeatureSystem<'_> {
         from: &[f64],
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
+        self.end_check = None;
         if substeps == 0 || substeps > TWIST_TABLE {
             return flow_stepwise(self, kind, t, h, substeps, from, psi);
         }
@@ -540,12 +563,19 @@ impl System for FeatureSystem<'_> {
                 }
             }
         }
-        if fused.is_ok() {
-            fused = self
-                .feature
-                .displace_sequence(from, psi, &self.scratch.motions);
+        let fused = fused.and_then(|()| {
+            self.feature
+                .displace_sequence_in_view(from, psi, &self.scratch.motions)
+        });
+        match fused {
+            Ok(out_of_view) => {
+                self.end_check = Some((psi.as_ptr() as usize, out_of_view));
+                Ok(())
+            }
+            // The moves or the end state's check failed: the stepwise moves give the
+            // stepwise error (or succeed, and the estimator's check names the failure).
+            Err(_) => flow_stepwise(self, kind, t, h, substeps, from, psi),
         }
-        fused.or_else(|_| flow_stepwise(self, kind, t, h, substeps, from, psi))
     }
 
     /// Through [`Feature::displace_from`]: one pass over the state.
@@ -557,6 +587,7 @@ impl System for FeatureSystem<'_> {
         from: &[f64],
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
+        self.end_check = None;
         let motion = self.motion(kind, t, h)?;
         self.feature.displace_from(from, psi, &motion)
     }

@@ -192,6 +192,11 @@ impl Integrator for HeldTwist {
     ) -> Result<(), CoreError> {
         system.flow_period(Flow::HeldTwist, t, h, substeps, from, psi)
     }
+
+    /// `true`: [`step_period`](Integrator::step_period) is one [`System::flow_period`].
+    fn period_ends_with_flow(&self) -> bool {
+        true
+    }
 }
 
 impl Integrator for ExactMotion {
@@ -242,5 +247,10 @@ impl Integrator for ExactMotion {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         system.flow_period(Flow::ExactMotion, t, h, substeps, from, psi)
+    }
+
+    /// `true`: [`step_period`](Integrator::step_period) is one [`System::flow_period`].
+    fn period_ends_with_flow(&self) -> bool {
+        true
     }
 }

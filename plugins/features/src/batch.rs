@@ -330,6 +330,24 @@ fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
     })
 }
 
+/// The checks of [`Feature::check_state_in_view`] on a full block, lane by lane with no
+/// branch (packed comparisons): whether every number is finite and every depth strictly
+/// positive, and whether every point is in view ([`block_in_view`]'s comparisons).
+#[inline(always)]
+fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, bool) {
+    let (mut valid, mut in_view) = ([true; LANES], [true; LANES]);
+    for j in 0..LANES {
+        let (x, y, z) = (b[j], b[LANES + j], b[2 * LANES + j]);
+        valid[j] = x.is_finite() & y.is_finite() & z.is_finite() & (z > 0.0);
+        let (u, v) = (x + u0, y + v0);
+        in_view[j] = (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h);
+    }
+    (
+        valid.iter().fold(true, |a, &b| a & b),
+        in_view.iter().fold(true, |a, &b| a & b),
+    )
+}
+
 /// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
 #[inline(always)]
 fn rate_block<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
@@ -471,47 +489,91 @@ fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
     )
 }
 
-/// Moves whole blocks of `state` into `out` (equal lengths) by every transform in turn,
-/// block by block (each block in cache for all of them), with the operations of
-/// [`displace_blocks_from`] then [`displace_blocks`]; whether every depth stayed strictly
-/// positive (before and after each move: a false answer means the stepwise moves fail).
+/// What one pass of a sequence of moves found: every depth strictly positive before and
+/// after each move (`moved`), and, if asked, the end state's checks
+/// ([`full_block_checks`]: `valid`, `in_view`).
+#[derive(Debug, Clone, Copy)]
+struct Found {
+    moved: bool,
+    valid: bool,
+    in_view: bool,
+}
+
+impl Found {
+    const ALL: Found = Found {
+        moved: true,
+        valid: true,
+        in_view: true,
+    };
+
+    fn and(self, other: Found) -> Found {
+        Found {
+            moved: self.moved & other.moved,
+            valid: self.valid & other.valid,
+            in_view: self.in_view & other.in_view,
+        }
+    }
+}
+
+/// Moves the blocks of `out` by every transform in turn, block by block (each block in
+/// cache for all of them), reading each block first from `state` if given (the
+/// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
+/// checks each moved block as [`Feature::check_state_in_view`] does (`Some(bounds)` of
+/// the image, or `None` for the state's validity alone) while it is in cache.
 fn displace_sequence_blocks(
     f: f64,
     transforms: &[(Matrix3<f64>, Vector3<f64>)],
-    state: &[f64],
+    state: Option<&[f64]>,
     out: &mut [f64],
-) -> bool {
-    let Some(((r0, t0), rest)) = transforms.split_first() else {
-        out.copy_from_slice(state);
-        return true;
-    };
-    let mut ok = true;
-    for (s, o) in state.chunks(3 * LANES).zip(out.chunks_mut(3 * LANES)) {
-        ok &= depths_positive(s);
-        match (
-            <&[f64; 3 * LANES]>::try_from(s),
-            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
-        ) {
-            (Ok(src), Ok(dst)) => {
-                displace_full_from(f, r0, t0, src, dst);
-                ok &= depths_positive(dst);
-                for (r, t) in rest {
+    end: Option<Option<[f64; 4]>>,
+) -> Found {
+    let mut found = Found::ALL;
+    for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
+        let start = 3 * LANES * b;
+        let s = state.map(|s| &s[start..start + o.len()]);
+        let mut moves = transforms.iter();
+        match <&mut [f64; 3 * LANES]>::try_from(&mut *o) {
+            Ok(dst) => {
+                if let Some(src) = s.and_then(|s| <&[f64; 3 * LANES]>::try_from(s).ok()) {
+                    found.moved &= depths_positive(src);
+                    if let Some((r, t)) = moves.next() {
+                        displace_full_from(f, r, t, src, dst);
+                        found.moved &= depths_positive(dst);
+                    }
+                } else {
+                    found.moved &= depths_positive(dst);
+                }
+                for (r, t) in moves {
                     displace_full(f, r, t, dst);
-                    ok &= depths_positive(dst);
+                    found.moved &= depths_positive(dst);
+                }
+                if let Some(bounds) = end {
+                    let (valid, in_view) =
+                        full_block_checks(dst, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0]));
+                    found.valid &= valid;
+                    found.in_view &= in_view | bounds.is_none();
                 }
             }
-            _ => {
-                o.copy_from_slice(s);
-                displace_block(f, r0, t0, o);
-                ok &= depths_positive(o);
-                for (r, t) in rest {
+            Err(_) => {
+                if let Some(s) = s {
+                    o.copy_from_slice(s);
+                }
+                found.moved &= depths_positive(o);
+                for (r, t) in moves {
                     displace_block(f, r, t, o);
-                    ok &= depths_positive(o);
+                    found.moved &= depths_positive(o);
+                }
+                if let Some(bounds) = end {
+                    found.valid &=
+                        o.iter().fold(true, |ok, v| ok & v.is_finite()) & depths_positive(o);
+                    if let Some(bounds) = bounds {
+                        found.in_view &= block_in_view(o, bounds);
+                    }
                 }
             }
         }
     }
-    ok
+    found
 }
 
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
@@ -736,11 +798,15 @@ impl Feature for PointCloud {
         let (valid, in_view) = state
             .chunks(3 * LANES)
             .fold((true, true), |(ok, seen), block| {
-                let finite = block.iter().fold(true, |ok, v| ok & v.is_finite());
-                (
-                    ok & finite & depths_positive(block),
-                    seen & block_in_view(block, bounds),
-                )
+                let (valid, in_view) = match <&[f64; 3 * LANES]>::try_from(block) {
+                    Ok(full) => full_block_checks(full, bounds),
+                    Err(_) => (
+                        block.iter().fold(true, |ok, v| ok & v.is_finite())
+                            & depths_positive(block),
+                        block_in_view(block, bounds),
+                    ),
+                };
+                (ok & valid, seen & in_view)
             });
         if !valid {
             self.check_state(state)?;
@@ -815,82 +881,85 @@ impl Feature for PointCloud {
         out: &mut [f64],
         motions: &[Isometry3<f64>],
     ) -> Result<(), CoreError> {
+        self.sequence(state, out, motions, false).map(|_| ())
+    }
+
+    /// The end state's checks made in the last pass of the moves, block by block while
+    /// each is in cache: one pass over the state for the whole period.
+    fn displace_sequence_in_view(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<Option<usize>, CoreError> {
+        self.sequence(state, out, motions, true)
+    }
+}
+
+impl PointCloud {
+    /// [`Feature::displace_sequence`], and with `check` the end state's
+    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
+    fn sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+        check: bool,
+    ) -> Result<Option<usize>, CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("displaced state", self.dim(), out)?;
+        if motions.is_empty() {
+            out.copy_from_slice(state);
+            return if check {
+                self.check_state_in_view(out)
+            } else {
+                Ok(None)
+            };
+        }
         let f = self.focal_px;
-        let mut ok = true;
-        let mut first = true;
-        for group in motions.chunks(SEQUENCE) {
+        let mut found = Found::ALL;
+        let groups = motions.len().div_ceil(SEQUENCE).max(1);
+        for g in 0..groups {
+            let group = &motions
+                [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
             let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
             for (tr, motion) in transforms.iter_mut().zip(group) {
                 *tr = transform(motion);
             }
             let transforms = &transforms[..group.len()];
-            // The first group reads `state`; a later one moves `out` further in place (its
-            // first move then reads a copy of each block: the same operations).
+            // The first group reads `state`; a later one moves `out` further in place.
+            let source = (g == 0).then_some(state);
+            let end = (check && g + 1 == groups).then_some(self.bounds);
             #[cfg(feature = "parallel")]
             if let Some(pool) = self.pool_for(state.len()) {
                 use rayon::prelude::*;
                 let span = PARALLEL_BLOCKS * 3 * LANES;
-                ok &= if first {
-                    pool.install(|| {
-                        state
-                            .par_chunks(span)
-                            .zip(out.par_chunks_mut(span))
-                            .map(|(s, o)| displace_sequence_blocks(f, transforms, s, o))
-                            .reduce(|| true, |a, b| a & b)
-                    })
-                } else {
-                    pool.install(|| {
-                        out.par_chunks_mut(span)
-                            .map(|o| displace_sequence_in_place(f, transforms, o))
-                            .reduce(|| true, |a, b| a & b)
-                    })
-                };
-                first = false;
+                found = found.and(pool.install(|| {
+                    out.par_chunks_mut(span)
+                        .enumerate()
+                        .map(|(i, o)| {
+                            let s = source.map(|s| &s[i * span..i * span + o.len()]);
+                            displace_sequence_blocks(f, transforms, s, o, end)
+                        })
+                        .reduce(|| Found::ALL, Found::and)
+                }));
                 continue;
             }
-            ok &= if first {
-                displace_sequence_blocks(f, transforms, state, out)
-            } else {
-                displace_sequence_in_place(f, transforms, out)
-            };
-            first = false;
+            found = found.and(displace_sequence_blocks(f, transforms, source, out, end));
         }
-        if motions.is_empty() {
-            out.copy_from_slice(state);
+        if !found.moved {
+            displace_stepwise(self, state, out, motions)?;
         }
-        if ok {
-            Ok(())
+        if !check {
+            return Ok(None);
+        }
+        if !found.valid {
+            self.check_state(out)?;
+        }
+        Ok(if found.in_view || self.bounds.is_none() {
+            None
         } else {
-            displace_stepwise(self, state, out, motions)
-        }
+            self.out_of_view(out)
+        })
     }
-}
-
-/// [`displace_sequence_blocks`] on `state` in place (block by block, every transform).
-fn displace_sequence_in_place(
-    f: f64,
-    transforms: &[(Matrix3<f64>, Vector3<f64>)],
-    state: &mut [f64],
-) -> bool {
-    let mut ok = true;
-    for s in state.chunks_mut(3 * LANES) {
-        ok &= depths_positive(s);
-        match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
-            Ok(full) => {
-                for (r, t) in transforms {
-                    displace_full(f, r, t, full);
-                    ok &= depths_positive(full);
-                }
-            }
-            Err(_) => {
-                for (r, t) in transforms {
-                    displace_block(f, r, t, s);
-                    ok &= depths_positive(s);
-                }
-            }
-        }
-    }
-    ok
 }
