@@ -136,3 +136,49 @@ fn parallel_exact_periods_allocate_nothing() {
     result.unwrap();
     assert_eq!(count, 0, "parallel exact allocated {count} times");
 }
+
+/// Periods at once (`predict`) on 400 points whose inputs repeat: RK4, ABM4 continuing its
+/// history chunk by chunk, and the exact solvers' sequences of moves allocate nothing.
+#[test]
+fn periods_at_once_with_repeated_inputs_allocate_nothing() {
+    let m = convergence::dense_plane_motion(400).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let n = m.world.landmarks.len();
+    for name in ["rk4", "abm4", "abm4-cont", "exact", "held-twist"] {
+        for cloud in [false, true] {
+            let feature: Box<dyn Feature> = if cloud {
+                Box::new(PointCloud::new(m.world.camera, n))
+            } else {
+                Box::new(Points::new(m.world.camera, n))
+            };
+            let start = if cloud {
+                let mut out = vec![0.0; 3 * n];
+                PointCloud::new(m.world.camera, n)
+                    .from_interleaved(&truth[0], &mut out)
+                    .unwrap();
+                out
+            } else {
+                truth[0].clone()
+            };
+            let mut e = Estimator::new(
+                feature,
+                Box::new(m.kinematics.clone()),
+                schemes::by_name(name).unwrap(),
+                EstimatorConfig {
+                    substeps: 10,
+                    twist_mode: TwistMode::Varying,
+                },
+            )
+            .unwrap();
+            e.initialize(0.0, &start, &m.start).unwrap();
+            let (count, result) = count_allocations(|| {
+                for u in [&m.inputs[0], &m.inputs[0], &m.inputs[1], &m.inputs[1]] {
+                    e.predict(u, m.period)?;
+                }
+                Ok::<(), vislink::CoreError>(())
+            });
+            result.unwrap();
+            assert_eq!(count, 0, "{name} (cloud: {cloud}) allocated {count} times");
+        }
+    }
+}
