@@ -259,3 +259,29 @@ fn a_period_at_once_reports_the_stepwise_view_status() {
         }
     }
 }
+
+/// More stage times than the twist table holds (RK4 with 30 sub-steps: 90 times) and more
+/// sub-steps than the exact solvers compute at once (70): still the stepwise period.
+#[test]
+fn long_periods_at_once_equal_the_stepwise_periods() {
+    let m = convergence::dense_plane_motion(N).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    for (name, substeps) in [("rk4", 30), ("abm4", 30), ("exact", 70), ("held-twist", 70)] {
+        for cloud in [false, true] {
+            let start = layout(&m, cloud, &truth[0]);
+            let mut fused = estimator(&m, name, cloud, substeps);
+            let mut stepwise = estimator(&m, name, cloud, substeps);
+            fused.initialize(0.0, &start, &m.start).unwrap();
+            stepwise.initialize(0.0, &start, &m.start).unwrap();
+            for u in &m.inputs[..2] {
+                fused.predict(u, m.period).unwrap();
+                stepwise
+                    .predict_observed(u, m.period, &mut |_, _| {})
+                    .unwrap();
+                let what = format!("{name}, cloud {cloud}, N = {substeps}");
+                same(fused.state(), stepwise.state(), &what);
+                assert_eq!(fused.evaluations(), stepwise.evaluations(), "{what}");
+            }
+        }
+    }
+}

@@ -161,3 +161,50 @@ impl History {
         Some(&mut self.data[start..start + self.dim])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::History;
+
+    /// Writing future entries in the slots `slot_after` names, then `advance`, leaves the
+    /// history exactly as the same pushes would: every capacity, fill and push count.
+    #[test]
+    fn slots_written_in_place_then_advanced_equal_pushes() {
+        for capacity in 1..=5 {
+            for filled in 0..=capacity + 1 {
+                for pushes in 0..=2 * capacity + 1 {
+                    let mut pushed = History::new(capacity, 2);
+                    let mut placed = History::new(capacity, 2);
+                    for k in 0..filled {
+                        pushed.push(&[k as f64, -(k as f64)]);
+                        placed.push(&[k as f64, -(k as f64)]);
+                    }
+                    for k in 0..pushes {
+                        pushed.push(&[100.0 + k as f64, 0.5]);
+                    }
+                    // Entry k of the future pushes is `pushes − 1 − k` steps old at the end.
+                    let slots: Vec<Option<usize>> = (0..pushes)
+                        .map(|k| placed.slot_after(pushes, pushes - 1 - k))
+                        .collect();
+                    {
+                        let mut storage: Vec<&mut [f64]> = placed.slots_mut().collect();
+                        for (k, slot) in slots.iter().enumerate() {
+                            if let Some(slot) = slot {
+                                storage[*slot].copy_from_slice(&[100.0 + k as f64, 0.5]);
+                            }
+                        }
+                    }
+                    placed.advance(pushes);
+                    assert_eq!(placed.len(), pushed.len(), "{capacity} {filled} {pushes}");
+                    for age in 0..=capacity {
+                        assert_eq!(
+                            placed.get(age),
+                            pushed.get(age),
+                            "capacity {capacity}, filled {filled}, pushes {pushes}, age {age}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
