@@ -22,6 +22,7 @@ mod fuzz_regressions;
 mod geometry;
 mod multistep;
 mod noise;
+mod period_fusion;
 mod properties;
 mod readme;
 mod replay;

@@ -98,6 +98,59 @@ impl History {
         Some(&self.data[start..start + self.dim])
     }
 
+    /// The storage slot (`0 .. capacity`, an index into [`slots_mut`](History::slots_mut))
+    /// that will hold the entry `age` steps old after `pushes` more pushes, if it will be
+    /// stored: for a scheme that writes several future entries in place, piece by piece,
+    /// then records them with [`advance`](History::advance).
+    ///
+    /// ```
+    /// use vislink_core::History;
+    /// let mut h = History::new(3, 1);
+    /// h.push(&[1.0]);
+    /// let (newest, previous) = (h.slot_after(2, 0).unwrap(), h.slot_after(2, 1).unwrap());
+    /// let mut slots: Vec<&mut [f64]> = h.slots_mut().collect();
+    /// slots[previous][0] = 2.0;
+    /// slots[newest][0] = 3.0;
+    /// h.advance(2);
+    /// assert_eq!((h.get(0), h.get(1), h.get(2)), (Some(&[3.0][..]), Some(&[2.0][..]), Some(&[1.0][..])));
+    /// assert_eq!(h.slot_after(0, 3), None);
+    /// ```
+    pub fn slot_after(&self, pushes: usize, age: usize) -> Option<usize> {
+        if self.capacity == 0 {
+            return None;
+        }
+        let (head, len) = match (pushes, self.len) {
+            (0, _) => (self.head, self.len),
+            (p, 0) => ((p - 1) % self.capacity, p.min(self.capacity)),
+            (p, len) => (
+                (self.head + p) % self.capacity,
+                (len + p).min(self.capacity),
+            ),
+        };
+        (age < len).then(|| (head + self.capacity - age % self.capacity) % self.capacity)
+    }
+
+    /// The storage slot by slot (`capacity` slices of length `dim`), to write entries in
+    /// place (see [`slot_after`](History::slot_after)).
+    pub fn slots_mut(&mut self) -> std::slice::ChunksExactMut<'_, f64> {
+        self.data.chunks_exact_mut(self.dim.max(1))
+    }
+
+    /// Records `pushes` pushes whose entries the caller wrote in place, in the slots
+    /// [`slot_after`](History::slot_after) named: the same state as that many
+    /// [`push_slot`](History::push_slot)s.
+    pub fn advance(&mut self, pushes: usize) {
+        if self.capacity == 0 || pushes == 0 {
+            return;
+        }
+        self.head = if self.len == 0 {
+            (pushes - 1) % self.capacity
+        } else {
+            (self.head + pushes) % self.capacity
+        };
+        self.len = (self.len + pushes).min(self.capacity);
+    }
+
     /// Mutable access to the entry `age` steps old (0 = newest), if stored.
     pub fn get_mut(&mut self, age: usize) -> Option<&mut [f64]> {
         if age >= self.len {
@@ -106,5 +159,52 @@ impl History {
         let slot = (self.head + self.capacity - age) % self.capacity;
         let start = slot * self.dim;
         Some(&mut self.data[start..start + self.dim])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::History;
+
+    /// Writing future entries in the slots `slot_after` names, then `advance`, leaves the
+    /// history exactly as the same pushes would: every capacity, fill and push count.
+    #[test]
+    fn slots_written_in_place_then_advanced_equal_pushes() {
+        for capacity in 1..=5 {
+            for filled in 0..=capacity + 1 {
+                for pushes in 0..=2 * capacity + 1 {
+                    let mut pushed = History::new(capacity, 2);
+                    let mut placed = History::new(capacity, 2);
+                    for k in 0..filled {
+                        pushed.push(&[k as f64, -(k as f64)]);
+                        placed.push(&[k as f64, -(k as f64)]);
+                    }
+                    for k in 0..pushes {
+                        pushed.push(&[100.0 + k as f64, 0.5]);
+                    }
+                    // Entry k of the future pushes is `pushes − 1 − k` steps old at the end.
+                    let slots: Vec<Option<usize>> = (0..pushes)
+                        .map(|k| placed.slot_after(pushes, pushes - 1 - k))
+                        .collect();
+                    {
+                        let mut storage: Vec<&mut [f64]> = placed.slots_mut().collect();
+                        for (k, slot) in slots.iter().enumerate() {
+                            if let Some(slot) = slot {
+                                storage[*slot].copy_from_slice(&[100.0 + k as f64, 0.5]);
+                            }
+                        }
+                    }
+                    placed.advance(pushes);
+                    assert_eq!(placed.len(), pushed.len(), "{capacity} {filled} {pushes}");
+                    for age in 0..=capacity {
+                        assert_eq!(
+                            placed.get(age),
+                            pushed.get(age),
+                            "capacity {capacity}, filled {filled}, pushes {pushes}, age {age}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

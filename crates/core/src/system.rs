@@ -142,6 +142,50 @@ pub trait System {
         psi.copy_from_slice(from);
         self.flow(kind, t, h, psi)
     }
+
+    /// A closed-form solver's whole period: `psi` becomes `from` moved by `substeps` flows
+    /// of `h`, flow `i` from `t + i h`; the result, and the error if any, must equal
+    /// [`flow_stepwise`]'s ([`flow_from`](System::flow_from), then
+    /// [`flow`](System::flow)). Default: [`flow_stepwise`].
+    #[allow(clippy::too_many_arguments)]
+    fn flow_period(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        flow_stepwise(self, kind, t, h, substeps, from, psi)
+    }
+}
+
+/// The reference of [`System::flow_period`]: [`System::flow_from`] from `t`, then
+/// [`System::flow`] from `t + i h`, `i = 1 .. substeps` (with `substeps = 0`, a copy).
+///
+/// # Errors
+/// Unequal lengths, or the first failing flow's error.
+#[allow(clippy::too_many_arguments)]
+pub fn flow_stepwise<S: System + ?Sized>(
+    system: &mut S,
+    kind: Flow,
+    t: f64,
+    h: f64,
+    substeps: usize,
+    from: &[f64],
+    psi: &mut [f64],
+) -> Result<(), CoreError> {
+    if substeps == 0 {
+        CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
+        psi.copy_from_slice(from);
+        return Ok(());
+    }
+    system.flow_from(kind, t, h, from, psi)?;
+    for i in 1..substeps {
+        system.flow(kind, t + i as f64 * h, h, psi)?;
+    }
+    Ok(())
 }
 
 /// A [`System`] from a closure `φ(t, ψ, out)`, for plain ODEs (test problems, user models).
@@ -174,13 +218,25 @@ where
 }
 
 /// Caller-owned scratch of a [`FeatureSystem`], allocated once per feature and robot.
+///
+/// It also holds the table of the twists a period has evaluated (up to [`TWIST_TABLE`]
+/// distinct stage times), allocated by [`SystemScratch::new`] (a `Default` scratch
+/// allocates it at its first use).
 #[derive(Debug, Clone, Default)]
 pub struct SystemScratch {
     configuration: Vec<f64>,
     jacobian: Vec<f64>,
     interaction: Vec<f64>,
     consistency_tolerance: Option<f64>,
+    twists: Vec<(f64, Twist)>,
+    motions: Vec<Isometry3<f64>>,
 }
+
+/// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
+/// with `N` sub-steps visits at most `3N`; beyond, the oldest entries are replaced), and
+/// the most sub-steps whose motions [`System::flow_period`] computes at once (beyond, it
+/// flows sub-step by sub-step).
+pub const TWIST_TABLE: usize = 64;
 
 impl SystemScratch {
     /// Scratch sized for `feature` on `kinematics`.
@@ -190,6 +246,8 @@ impl SystemScratch {
             jacobian: vec![0.0; feature.rate_jacobian_scratch()],
             interaction: Vec::new(),
             consistency_tolerance: None,
+            twists: Vec::with_capacity(TWIST_TABLE),
+            motions: Vec::with_capacity(TWIST_TABLE),
         }
     }
 
@@ -265,15 +323,20 @@ pub struct FeatureSystem<'a> {
     start_twist: Twist,
     scratch: &'a mut SystemScratch,
     evaluations: u64,
-    /// The last twists evaluated and their times (round robin): RK4's two half-step stages
-    /// share one time, and a step's last stage is the next step's first, so half of the
-    /// twist evaluations repeat; a chunked step visits its 3 stage times once per chunk.
-    cached_twists: [(f64, Twist); TWIST_CACHE],
-    cached: usize,
+    /// Where the last twist was found in `scratch.twists` (the period's table of evaluated
+    /// stage times, searched from there: RK4's two half-step stages share one time, and a
+    /// chunked step or period visits the same sequence of times once per chunk, so the
+    /// next time is almost always at the cursor or just after it).
+    cursor: usize,
+    /// The next entry to replace once the table is full (round robin).
+    replace: usize,
+    /// The latest time in the table.
+    latest: f64,
+    /// The end state's check made by the last [`System::flow_period`] (the address of the
+    /// state it wrote, and [`Feature::check_state_in_view`]'s result), cleared by any other
+    /// call of the system.
+    end_check: Option<(usize, Option<usize>)>,
 }
-
-/// Twists remembered by a [`FeatureSystem`] (distinct stage times of one step, and more).
-const TWIST_CACHE: usize = 4;
 
 impl<'a> FeatureSystem<'a> {
     /// The system of `feature` seen from `kinematics`, over the period starting at
@@ -305,6 +368,7 @@ impl<'a> FeatureSystem<'a> {
             });
         }
         let start_twist = kinematics.twist(start_configuration, inputs)?;
+        scratch.twists.clear();
         Ok(FeatureSystem {
             feature,
             kinematics,
@@ -315,8 +379,10 @@ impl<'a> FeatureSystem<'a> {
             start_twist,
             scratch,
             evaluations: 0,
-            cached_twists: [(f64::NAN, start_twist); TWIST_CACHE],
-            cached: 0,
+            cursor: 0,
+            replace: 0,
+            latest: f64::NEG_INFINITY,
+            end_check: None,
         })
     }
 
@@ -326,20 +392,54 @@ impl<'a> FeatureSystem<'a> {
         match self.mode {
             TwistMode::Constant => Ok(self.start_twist),
             TwistMode::Varying => {
-                if let Some((_, twist)) = self.cached_twists.iter().find(|(ct, _)| *ct == t) {
-                    return Ok(*twist);
+                let table = &self.scratch.twists;
+                let len = table.len();
+                // A time after every one in the table is new (a stepwise period's times
+                // grow): no search.
+                if t <= self.latest {
+                    let mut j = self.cursor;
+                    for _ in 0..len {
+                        if j >= len {
+                            j = 0;
+                        }
+                        if table[j].0 == t {
+                            self.cursor = j;
+                            return Ok(table[j].1);
+                        }
+                        j += 1;
+                    }
                 }
+                self.latest = self.latest.max(t);
                 let twist = self.kinematics.twist_after(
                     self.start_configuration,
                     self.inputs,
                     t - self.start_time,
                     &mut self.scratch.configuration,
                 )?;
-                self.cached_twists[self.cached % TWIST_CACHE] = (t, twist);
-                self.cached += 1;
+                let table = &mut self.scratch.twists;
+                if table.len() < TWIST_TABLE {
+                    self.cursor = table.len();
+                    table.push((t, twist));
+                } else {
+                    self.cursor = self.replace;
+                    table[self.replace] = (t, twist);
+                    self.replace = (self.replace + 1) % TWIST_TABLE;
+                }
                 Ok(twist)
             }
         }
+    }
+
+    /// The check of the end state `psi` ([`Feature::check_state_in_view`]'s result: the
+    /// state is valid, and the first component out of view if any), if the last call of
+    /// this system was a [`System::flow_period`] that wrote `psi` and checked it in the same
+    /// pass ([`Feature::displace_sequence_in_view`]). The estimator then skips its own
+    /// check pass for schemes that end their period with that flow
+    /// ([`Integrator::period_ends_with_flow`](crate::Integrator::period_ends_with_flow)).
+    pub fn end_check(&self, psi: &[f64]) -> Option<Option<usize>> {
+        self.end_check
+            .filter(|(address, _)| *address == psi.as_ptr() as usize)
+            .map(|(_, out_of_view)| out_of_view)
     }
 
     /// Number of evaluations of `φ` (calls of [`System::rate`]) so far.
@@ -375,6 +475,7 @@ impl System for FeatureSystem<'_> {
     }
 
     fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.end_check = None;
         self.evaluations += 1;
         let twist = self.twist_at(t)?;
         self.feature.rate(psi, &twist, out)?;
@@ -408,6 +509,7 @@ impl System for FeatureSystem<'_> {
         psi: &[f64],
         out: &mut [f64],
     ) -> Result<(), CoreError> {
+        self.end_check = None;
         if offset == 0 {
             self.evaluations += 1;
         }
@@ -420,14 +522,60 @@ impl System for FeatureSystem<'_> {
     }
 
     fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.end_check = None;
         let twist = self.twist_at(t)?;
         self.feature
             .rate_jacobian(psi, &twist, out, &mut self.scratch.jacobian)
     }
 
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+        self.end_check = None;
         let motion = self.motion(kind, t, h)?;
         self.feature.displace(psi, &motion)
+    }
+
+    /// The period's motions computed first (up to [`TWIST_TABLE`] sub-steps; beyond,
+    /// [`flow_stepwise`]), then [`Feature::displace_sequence_in_view`]: for point
+    /// features, one pass over the state per period, the end state's check included (kept
+    /// for [`FeatureSystem::end_check`]). If anything fails, the period is flowed again
+    /// stepwise (from the unchanged `from`), so that the error is the stepwise one.
+    fn flow_period(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
+        self.end_check = None;
+        if substeps == 0 || substeps > TWIST_TABLE {
+            return flow_stepwise(self, kind, t, h, substeps, from, psi);
+        }
+        self.scratch.motions.clear();
+        let mut fused = Ok(());
+        for i in 0..substeps {
+            match self.motion(kind, t + i as f64 * h, h) {
+                Ok(motion) => self.scratch.motions.push(motion),
+                Err(e) => {
+                    fused = Err(e);
+                    break;
+                }
+            }
+        }
+        let fused = fused.and_then(|()| {
+            self.feature
+                .displace_sequence_in_view(from, psi, &self.scratch.motions)
+        });
+        match fused {
+            Ok(out_of_view) => {
+                self.end_check = Some((psi.as_ptr() as usize, out_of_view));
+                Ok(())
+            }
+            // The moves or the end state's check failed: the stepwise moves give the
+            // stepwise error (or succeed, and the estimator's check names the failure).
+            Err(_) => flow_stepwise(self, kind, t, h, substeps, from, psi),
+        }
     }
 
     /// Through [`Feature::displace_from`]: one pass over the state.
@@ -439,6 +587,7 @@ impl System for FeatureSystem<'_> {
         from: &[f64],
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
+        self.end_check = None;
         let motion = self.motion(kind, t, h)?;
         self.feature.displace_from(from, psi, &motion)
     }

@@ -4,7 +4,9 @@
 
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist, displace_stepwise,
+};
 
 /// Points per block of a [`PointCloud`]'s state.
 pub const LANES: usize = 8;
@@ -261,9 +263,12 @@ impl PointCloud {
             match (
                 <&[f64; 3 * LANES]>::try_from(s),
                 <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+                c.planar(),
             ) {
-                (Ok(s), Ok(o)) => rate_full(c, s, o),
-                _ => rate_block(c, s, o),
+                (Ok(s), Ok(o), true) => rate_full::<true>(c, s, o),
+                (Ok(s), Ok(o), false) => rate_full::<false>(c, s, o),
+                (_, _, true) => rate_block::<true>(c, s, o),
+                (_, _, false) => rate_block::<false>(c, s, o),
             }
         }
         Ok(())
@@ -325,9 +330,27 @@ fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
     })
 }
 
+/// The checks of [`Feature::check_state_in_view`] on a full block, lane by lane with no
+/// branch (packed comparisons): whether every number is finite and every depth strictly
+/// positive, and whether every point is in view ([`block_in_view`]'s comparisons).
+#[inline(always)]
+fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, bool) {
+    let (mut valid, mut in_view) = ([true; LANES], [true; LANES]);
+    for j in 0..LANES {
+        let (x, y, z) = (b[j], b[LANES + j], b[2 * LANES + j]);
+        valid[j] = x.is_finite() & y.is_finite() & z.is_finite() & (z > 0.0);
+        let (u, v) = (x + u0, y + v0);
+        in_view[j] = (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h);
+    }
+    (
+        valid.iter().fold(true, |a, &b| a & b),
+        in_view.iter().fold(true, |a, &b| a & b),
+    )
+}
+
 /// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
 #[inline(always)]
-fn rate_block(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
+fn rate_block<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at(k);
     let (y, z) = rest.split_at(k);
@@ -335,15 +358,19 @@ fn rate_block(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
     let (oy, oz) = rest.split_at_mut(k);
     let lanes = x.iter().zip(y).zip(z).zip(ox).zip(oy).zip(oz);
     for (((((&x, &y), &z), ox), oy), oz) in lanes {
-        [*ox, *oy, *oz] = c.rate(x, y, z);
+        [*ox, *oy, *oz] = c.rate::<PLANAR>(x, y, z);
     }
 }
 
 /// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn rate_full(c: RateCoefficients, s: &[f64; 3 * LANES], o: &mut [f64; 3 * LANES]) {
+fn rate_full<const PLANAR: bool>(
+    c: RateCoefficients,
+    s: &[f64; 3 * LANES],
+    o: &mut [f64; 3 * LANES],
+) {
     for j in 0..LANES {
-        let [x_dot, y_dot, z_dot] = c.rate(s[j], s[LANES + j], s[2 * LANES + j]);
+        let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[j], s[LANES + j], s[2 * LANES + j]);
         o[j] = x_dot;
         o[LANES + j] = y_dot;
         o[2 * LANES + j] = z_dot;
@@ -448,6 +475,105 @@ fn displace_blocks_from(
         }
     }
     Ok(())
+}
+
+/// Motions per pass of [`displace_sequence_blocks`] (their matrices are kept on the stack).
+const SEQUENCE: usize = 16;
+
+/// The rigid transforms `p_new = R p + t` of a motion (the inverse of the camera's).
+fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+    let inverse = motion.inverse();
+    (
+        inverse.rotation.to_rotation_matrix().into_inner(),
+        inverse.translation.vector,
+    )
+}
+
+/// What one pass of a sequence of moves found: every depth strictly positive before and
+/// after each move (`moved`), and, if asked, the end state's checks
+/// ([`full_block_checks`]: `valid`, `in_view`).
+#[derive(Debug, Clone, Copy)]
+struct Found {
+    moved: bool,
+    valid: bool,
+    in_view: bool,
+}
+
+impl Found {
+    const ALL: Found = Found {
+        moved: true,
+        valid: true,
+        in_view: true,
+    };
+
+    fn and(self, other: Found) -> Found {
+        Found {
+            moved: self.moved & other.moved,
+            valid: self.valid & other.valid,
+            in_view: self.in_view & other.in_view,
+        }
+    }
+}
+
+/// Moves the blocks of `out` by every transform in turn, block by block (each block in
+/// cache for all of them), reading each block first from `state` if given (the
+/// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
+/// checks each moved block as [`Feature::check_state_in_view`] does (`Some(bounds)` of
+/// the image, or `None` for the state's validity alone) while it is in cache.
+fn displace_sequence_blocks(
+    f: f64,
+    transforms: &[(Matrix3<f64>, Vector3<f64>)],
+    state: Option<&[f64]>,
+    out: &mut [f64],
+    end: Option<Option<[f64; 4]>>,
+) -> Found {
+    let mut found = Found::ALL;
+    for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
+        let start = 3 * LANES * b;
+        let s = state.map(|s| &s[start..start + o.len()]);
+        let mut moves = transforms.iter();
+        match <&mut [f64; 3 * LANES]>::try_from(&mut *o) {
+            Ok(dst) => {
+                if let Some(src) = s.and_then(|s| <&[f64; 3 * LANES]>::try_from(s).ok()) {
+                    found.moved &= depths_positive(src);
+                    if let Some((r, t)) = moves.next() {
+                        displace_full_from(f, r, t, src, dst);
+                        found.moved &= depths_positive(dst);
+                    }
+                } else {
+                    found.moved &= depths_positive(dst);
+                }
+                for (r, t) in moves {
+                    displace_full(f, r, t, dst);
+                    found.moved &= depths_positive(dst);
+                }
+                if let Some(bounds) = end {
+                    let (valid, in_view) =
+                        full_block_checks(dst, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0]));
+                    found.valid &= valid;
+                    found.in_view &= in_view | bounds.is_none();
+                }
+            }
+            Err(_) => {
+                if let Some(s) = s {
+                    o.copy_from_slice(s);
+                }
+                found.moved &= depths_positive(o);
+                for (r, t) in moves {
+                    displace_block(f, r, t, o);
+                    found.moved &= depths_positive(o);
+                }
+                if let Some(bounds) = end {
+                    found.valid &=
+                        o.iter().fold(true, |ok, v| ok & v.is_finite()) & depths_positive(o);
+                    if let Some(bounds) = bounds {
+                        found.in_view &= block_in_view(o, bounds);
+                    }
+                }
+            }
+        }
+    }
+    found
 }
 
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
@@ -672,11 +798,15 @@ impl Feature for PointCloud {
         let (valid, in_view) = state
             .chunks(3 * LANES)
             .fold((true, true), |(ok, seen), block| {
-                let finite = block.iter().fold(true, |ok, v| ok & v.is_finite());
-                (
-                    ok & finite & depths_positive(block),
-                    seen & block_in_view(block, bounds),
-                )
+                let (valid, in_view) = match <&[f64; 3 * LANES]>::try_from(block) {
+                    Ok(full) => full_block_checks(full, bounds),
+                    Err(_) => (
+                        block.iter().fold(true, |ok, v| ok & v.is_finite())
+                            & depths_positive(block),
+                        block_in_view(block, bounds),
+                    ),
+                };
+                (ok & valid, seen & in_view)
             });
         if !valid {
             self.check_state(state)?;
@@ -739,5 +869,97 @@ impl Feature for PointCloud {
         let r = inverse.rotation.to_rotation_matrix().into_inner();
         let t = inverse.translation.vector;
         displace_blocks_from(self.focal_px, &r, &t, state, out)
+    }
+
+    /// Every motion of one block of 8 points while it is in cache, then the next block
+    /// (up to 16 motions per pass over the state; on the pool for a large cloud), with the
+    /// operations of the stepwise moves, so their result bit for bit. If a depth fails,
+    /// the moves are made again stepwise ([`displace_stepwise`]) for the stepwise error.
+    fn displace_sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<(), CoreError> {
+        self.sequence(state, out, motions, false).map(|_| ())
+    }
+
+    /// The end state's checks made in the last pass of the moves, block by block while
+    /// each is in cache: one pass over the state for the whole period.
+    fn displace_sequence_in_view(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<Option<usize>, CoreError> {
+        self.sequence(state, out, motions, true)
+    }
+}
+
+impl PointCloud {
+    /// [`Feature::displace_sequence`], and with `check` the end state's
+    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
+    fn sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+        check: bool,
+    ) -> Result<Option<usize>, CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("displaced state", self.dim(), out)?;
+        if motions.is_empty() {
+            out.copy_from_slice(state);
+            return if check {
+                self.check_state_in_view(out)
+            } else {
+                Ok(None)
+            };
+        }
+        let f = self.focal_px;
+        let mut found = Found::ALL;
+        let groups = motions.len().div_ceil(SEQUENCE).max(1);
+        for g in 0..groups {
+            let group = &motions
+                [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
+            let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
+            for (tr, motion) in transforms.iter_mut().zip(group) {
+                *tr = transform(motion);
+            }
+            let transforms = &transforms[..group.len()];
+            // The first group reads `state`; a later one moves `out` further in place.
+            let source = (g == 0).then_some(state);
+            let end = (check && g + 1 == groups).then_some(self.bounds);
+            #[cfg(feature = "parallel")]
+            if let Some(pool) = self.pool_for(state.len()) {
+                use rayon::prelude::*;
+                let span = PARALLEL_BLOCKS * 3 * LANES;
+                found = found.and(pool.install(|| {
+                    out.par_chunks_mut(span)
+                        .enumerate()
+                        .map(|(i, o)| {
+                            let s = source.map(|s| &s[i * span..i * span + o.len()]);
+                            displace_sequence_blocks(f, transforms, s, o, end)
+                        })
+                        .reduce(|| Found::ALL, Found::and)
+                }));
+                continue;
+            }
+            found = found.and(displace_sequence_blocks(f, transforms, source, out, end));
+        }
+        if !found.moved {
+            displace_stepwise(self, state, out, motions)?;
+        }
+        if !check {
+            return Ok(None);
+        }
+        if !found.valid {
+            self.check_state(out)?;
+        }
+        Ok(if found.in_view || self.bounds.is_none() {
+            None
+        } else {
+            self.out_of_view(out)
+        })
     }
 }
