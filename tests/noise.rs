@@ -469,3 +469,17 @@ fn spread_takes_the_nearest_rank_percentile() {
     assert_eq!(s.p95, 19.0);
     assert!(Spread::of([f64::NAN]).mean.is_nan());
 }
+
+/// The study refuses what it cannot run, by name.
+#[test]
+fn the_noise_study_refuses_zero_seeds_and_a_scenario_without_noise() {
+    let noisy = Scenario::bundled("noisy").unwrap();
+    let e = noise_study::study(&noisy, 0).unwrap_err();
+    assert_eq!(e.to_string(), "invalid noise study: zero seeds");
+    let paper = Scenario::bundled("paper").unwrap();
+    let e = noise_study::study(&paper, 10).unwrap_err().to_string();
+    assert!(e.contains("`paper` has no [noise] table"), "{e}");
+    let mut out = Vec::new();
+    let e = vislink_cli::run(&["noise".into(), "--seeds".into(), "0".into()], &mut out);
+    assert!(e.unwrap_err().to_string().contains("zero seeds"));
+}

@@ -35,6 +35,9 @@ pub enum SimError {
     /// A convergence study was given fewer than two sub-step counts, or a zero.
     #[error("invalid convergence study: {0}")]
     InvalidStudy(String),
+    /// A noise study was given zero seeds, or a scenario without a `[noise]` table.
+    #[error("invalid noise study: {0}")]
+    InvalidNoiseStudy(String),
     /// A blackout study was given no length, a length shorter than a control period or not
     /// finite, or a scenario without a failure to start from.
     #[error("invalid blackout study: {0}")]

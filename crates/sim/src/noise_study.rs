@@ -86,17 +86,17 @@ pub struct NoiseStudy {
 /// Runs every method of `scenario` over `seeds` noise seeds, from its `[noise] seed` on.
 ///
 /// # Errors
-/// [`SimError::InvalidStudy`] for a scenario without `[noise]` table or zero seeds; an
+/// [`SimError::InvalidNoiseStudy`] for a scenario without `[noise]` table or zero seeds; an
 /// error that prevents a run from starting (an unknown scheme).
 pub fn study(scenario: &Scenario, seeds: usize) -> Result<NoiseStudy, SimError> {
     let Some(noise) = scenario.noise else {
-        return Err(SimError::InvalidStudy(format!(
+        return Err(SimError::InvalidNoiseStudy(format!(
             "scenario `{}` has no [noise] table: nothing to vary over seeds",
             scenario.name
         )));
     };
     if seeds == 0 {
-        return Err(SimError::InvalidStudy("zero seeds".into()));
+        return Err(SimError::InvalidNoiseStudy("zero seeds".into()));
     }
     let methods = simulate::methods(scenario);
     let reference = simulate::reference(scenario)?;
