@@ -388,7 +388,13 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
         started.elapsed(),
         String::from_utf8_lossy(log)
     );
-    let log_lines = log.split(|&b| b == b'\n').count() as u64;
+    // Lines end at `\n`, `\r\n` or a lone `\r` (the reader counts all three).
+    let lone_cr = log
+        .windows(2)
+        .filter(|w| w[0] == b'\r' && w[1] != b'\n')
+        .count()
+        + usize::from(log.last() == Some(&b'\r'));
+    let log_lines = (log.split(|&b| b == b'\n').count() + lone_cr) as u64;
     let max_cells = log
         .split(|&b| b == b'\n')
         .map(|l| l.split(|&b| b == b',').count())
@@ -483,7 +489,10 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                     if let LogProblem::NotANumber(cell) = &*problem
                         && !cell.contains(['\n', '"'])
                     {
-                        let text = String::from_utf8_lossy(log);
+                        // Lines as the reader counts them (`\r\n`, a lone `\r`, `\n`).
+                        let text = String::from_utf8_lossy(log)
+                            .replace("\r\n", "\n")
+                            .replace('\r', "\n");
                         let held = text.split('\n').nth(line as usize - 1);
                         let rest = text
                             .split_inclusive('\n')

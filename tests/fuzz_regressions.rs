@@ -133,6 +133,10 @@ fn rows_after_empty_lines_are_reported_at_their_own_line() {
     for (log, line) in [
         (format!("{header}\n{good}\n\n\n{bad}\n"), 5),
         (format!("{header}\r\n{good}\r\n\r\n{bad}\r\n"), 4),
+        // Classic Mac line ends (CR only), with and without a last one.
+        (format!("{header}\r{good}\r\r{bad}\r"), 4),
+        (format!("{header}\r{good}\r\r\r{bad}"), 5),
+        (format!("\r{header}\r\n{good}\r{bad}\n"), 4),
         (format!("{header}\n{good}\n{bad}"), 3),
         (format!("\n\n{header}\n{good}\n{bad}\n\n"), 5),
     ] {

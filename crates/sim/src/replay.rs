@@ -6,7 +6,8 @@
 //! with the log: one row buffer is reused, and nothing per row is kept.
 //!
 //! # LOG.csv
-//! A header row, then one row per control instant `t_r`. Columns (any order):
+//! A header row, then one row per control instant `t_r` (lines end with `\n`, `\r\n` or a
+//! lone `\r`, and messages count lines alike). Columns (any order):
 //! - `t` (s, strictly increasing; rows need not be evenly spaced);
 //! - the robot's inputs, held from this row's `t` to the next row's: for `superscout`
 //!   `v` (m/s), `omega` (rad/s), `varpi` (rad/s); for `camera` `vx, vy, vz` (m/s) and

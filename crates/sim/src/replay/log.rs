@@ -405,8 +405,11 @@ pub(crate) struct Recent<R> {
     inner: R,
     window: Vec<u8>,
     delivered: u64,
-    /// Whether the input's end was reached (a read of no byte).
+    /// Whether the input's end was reached (a read of no byte) and everything delivered.
     ended: bool,
+    /// A `\r` read last and held back until the next byte tells whether it ends a line on
+    /// its own (classic Mac line ends) or starts a `\r\n`.
+    held_cr: bool,
 }
 
 impl<R> Recent<R> {
@@ -416,6 +419,7 @@ impl<R> Recent<R> {
             window: vec![0; 2 * CSV_BUFFER],
             delivered: 0,
             ended: false,
+            held_cr: false,
         }
     }
 
@@ -427,12 +431,48 @@ impl<R> Recent<R> {
     }
 }
 
+/// Delivers the log with every lone `\r` (a line end of its own, not followed by `\n`) turned
+/// into `\n`, so that the CSV reader counts the lines of a CR-only log as it counts those of
+/// an LF or CRLF one (it splits records on all three alike, and the cells of a valid log
+/// hold no `\r`).
 impl<R: std::io::Read> std::io::Read for Recent<R> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.inner.read(buf)?;
-        self.ended |= n == 0 && !buf.is_empty();
+        if buf.is_empty() {
+            return Ok(0);
+        }
+        let mut len = 0;
+        if self.held_cr {
+            buf[0] = b'\r';
+            len = 1;
+            self.held_cr = false;
+        }
+        let at_end = loop {
+            if len == buf.len() {
+                break false;
+            }
+            let n = self.inner.read(&mut buf[len..])?;
+            len += n;
+            // Read on while all there is is one `\r` whose successor is unknown.
+            if n == 0 || !(len == 1 && buf[0] == b'\r') {
+                break n == 0;
+            }
+        };
+        for i in 0..len.saturating_sub(1) {
+            if buf[i] == b'\r' && buf[i + 1] != b'\n' {
+                buf[i] = b'\n';
+            }
+        }
+        if len > 0 && buf[len - 1] == b'\r' {
+            if at_end {
+                buf[len - 1] = b'\n';
+            } else if len > 1 {
+                self.held_cr = true;
+                len -= 1;
+            }
+        }
+        self.ended |= at_end && !self.held_cr && len == 0;
         let w = self.window.len();
-        let mut rest = &buf[..n];
+        let mut rest = &buf[..len];
         while !rest.is_empty() {
             let at = (self.delivered % w as u64) as usize;
             let take = rest.len().min(w - at);
@@ -440,7 +480,7 @@ impl<R: std::io::Read> std::io::Read for Recent<R> {
             self.delivered += take as u64;
             rest = &rest[take..];
         }
-        Ok(n)
+        Ok(len)
     }
 }
 
