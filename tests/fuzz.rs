@@ -54,11 +54,10 @@ pub(crate) const NOISY_CAMERA_LOG: &str = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X2,Y2,Z2
     1,0,0,0,0,0,0,,,,,,\n";
 
 /// No case may take longer than this (debug build, shared cores): a reader that loops on
-/// an input, or works in proportion to a number written in it, fails here. The slowest
-/// legitimate case found takes ~4 s in debug at 4 sub-steps per row (~0.1 s in release; the
-/// camera setup below uses 1 sub-step to keep the module fast): BDF4 restarting on a
-/// re-anchored point 4e9 px off-centre sub-steps its RK4 starter the most it may (2^16
-/// sub-steps per step, a bound of the scheme), since `∂φ/∂ψ` is huge there.
+/// an input, or works in proportion to a number written in it, fails here. BDF4 restarting
+/// on a re-anchored point 4e9 px off-centre, where `∂φ/∂ψ` is huge, used to sub-step its RK4
+/// starter 2^16 times per step (~4 s in debug); it now takes at most 4096 and refuses a
+/// stiffer system with `CoreError::TooStiff`.
 const SLOW: Duration = Duration::from_secs(30);
 
 /// What replaces a number or a cell: huge, tiny, non-finite, negative, malformed, empty.

@@ -645,3 +645,36 @@ fn unchanged_inputs_carry_the_history_under_both_policies() {
         assert!((order - 4.0).abs() < 0.2, "{name}: order {order}");
     }
 }
+
+/// BDF4's RK4 starter sub-steps itself up to `h ρ / 2 = 4096` sub-steps per step; a system
+/// stiffer than that is refused with a typed error naming the stiffness (and the state is
+/// left as it was), instead of a starter that would blow up or take seconds per step.
+#[test]
+fn bdf4_refuses_a_system_too_stiff_for_its_starter() {
+    let run = |k: f64| {
+        let mut sys = FnSystem::new(1, move |t: f64, y: &[f64], out: &mut [f64]| {
+            out[0] = -k * (y[0] - t.cos());
+            Ok(())
+        });
+        let mut bdf = Bdf4::new();
+        bdf.prepare(1);
+        let mut y = [0.25];
+        let result = bdf.step(&mut sys, 0.0, 1.0, &mut y);
+        (result, y[0], bdf.starter_substeps())
+    };
+    // h ρ = 8000: 4000 sub-steps, taken; the step stays bounded.
+    let (result, y, m) = run(8000.0);
+    assert!(result.is_ok(), "{result:?}");
+    assert_eq!(m, 4000);
+    assert!(y.is_finite() && y.abs() <= 1.0, "{y}");
+    // h ρ = 1e6: refused.
+    let (result, y, _) = run(1e6);
+    let message = result.unwrap_err().to_string();
+    assert!(
+        message.contains("bdf4's starter would need 500000 sub-steps")
+            && message.contains("h ρ = 1.00e6")
+            && message.contains("at most 4096"),
+        "{message}"
+    );
+    assert_eq!(y, 0.25, "a refused step leaves the state unchanged");
+}

@@ -90,6 +90,23 @@ pub enum CoreError {
         /// The convergence tolerance.
         tolerance: f64,
     },
+    /// An implicit scheme's explicit starter would need more sub-steps than it may take to
+    /// stay stable on a stiff system (BDF4's RK4 starter, MATH.md §7.2).
+    #[error(
+        "{scheme}'s starter would need {needed:.0} sub-steps per step to be stable \
+         (h ρ = {stiffness:.2e}, ρ a bound of the spectral radius of ∂φ/∂ψ); it takes at most \
+         {limit}: use a smaller step (more sub-steps per period) or another scheme"
+    )]
+    TooStiff {
+        /// The scheme's name.
+        scheme: &'static str,
+        /// `h ρ`, dimensionless.
+        stiffness: f64,
+        /// The sub-steps it would need (may be infinite).
+        needed: f64,
+        /// The most it may take.
+        limit: usize,
+    },
     /// A feature's `rate` and `interaction` disagree (`rate ≠ L v`), found by the optional
     /// consistency check ([`Estimator::set_consistency_check`](crate::Estimator::set_consistency_check)).
     #[error(

@@ -15,8 +15,9 @@ const MAX_ITERATIONS: usize = 20;
 /// spectral radius of `∂φ/∂ψ` (RK4's stability region holds the left half-disc of radius
 /// ~2.6; 2 keeps a margin).
 const RK4_STABLE: f64 = 2.0;
-/// Upper bound on the starter's sub-steps per step.
-const MAX_STARTER_SUBSTEPS: usize = 1 << 16;
+/// Upper bound on the starter's sub-steps per step (beyond, the step is refused with
+/// [`CoreError::TooStiff`]: `h ρ` over 8192).
+const MAX_STARTER_SUBSTEPS: usize = 1 << 12;
 /// Blocks up to this size fit in the storage reserved by `prepare`.
 const RESERVED_BLOCK: usize = 64;
 const CONTEXT: &str = "BDF4 Newton matrix I - (12/25) h dphi/dpsi";
@@ -275,12 +276,17 @@ impl Bdf4 {
             rho = rho.max(spectral_bound(&mut self.jacobian[start..start + b * b], b));
             start += b * b;
         }
-        let m = (h.abs() * rho / RK4_STABLE).ceil();
-        self.starter_substeps = if m.is_finite() && m >= 1.0 {
-            (m as usize).min(MAX_STARTER_SUBSTEPS)
-        } else {
-            1
-        };
+        let stiffness = h.abs() * rho;
+        let m = (stiffness / RK4_STABLE).ceil();
+        if !stiffness.is_nan() && m > MAX_STARTER_SUBSTEPS as f64 {
+            return Err(CoreError::TooStiff {
+                scheme: "bdf4",
+                stiffness,
+                needed: m,
+                limit: MAX_STARTER_SUBSTEPS,
+            });
+        }
+        self.starter_substeps = if m >= 1.0 { m as usize } else { 1 };
         Ok(())
     }
 
