@@ -142,115 +142,82 @@ pub struct HeldTwist;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ExactMotion;
 
-impl Integrator for HeldTwist {
-    fn name(&self) -> &str {
-        "held-twist"
-    }
+/// The [`Integrator`] of a closed-form solver: every step, the stepping out of place and the
+/// whole period are the system's own flow ([`System::flow`], [`System::flow_from`],
+/// [`System::flow_period`]) of the given [`Flow`]; the two solvers differ only in their
+/// name, their order and the flow.
+macro_rules! closed_form_integrator {
+    ($solver:ty, $flow:expr, $name:literal, $order:expr, $order_doc:literal) => {
+        impl Integrator for $solver {
+            fn name(&self) -> &str {
+                $name
+            }
 
-    /// 1: first order in the sub-step when the twist varies within the period (MATH.md
-    /// §3.5, §7.4); exact when it does not.
-    fn order(&self) -> Option<u32> {
-        Some(1)
-    }
+            #[doc = $order_doc]
+            fn order(&self) -> Option<u32> {
+                $order
+            }
 
-    fn prepare(&mut self, _dim: usize) {}
+            fn prepare(&mut self, _dim: usize) {}
 
-    fn restart(&mut self) {}
+            fn restart(&mut self) {}
 
-    fn step(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        system.flow(Flow::HeldTwist, t, h, psi)
-    }
+            fn step(
+                &mut self,
+                system: &mut dyn System,
+                t: f64,
+                h: f64,
+                psi: &mut [f64],
+            ) -> Result<(), CoreError> {
+                system.flow($flow, t, h, psi)
+            }
 
-    /// One pass: [`System::flow_from`].
-    fn step_from(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        system.flow_from(Flow::HeldTwist, t, h, from, psi)
-    }
+            /// One pass: [`System::flow_from`].
+            fn step_from(
+                &mut self,
+                system: &mut dyn System,
+                t: f64,
+                h: f64,
+                from: &[f64],
+                psi: &mut [f64],
+            ) -> Result<(), CoreError> {
+                system.flow_from($flow, t, h, from, psi)
+            }
 
-    /// The whole period through [`System::flow_period`] (for point features: every
-    /// sub-step's rigid transform of one piece of the state while it is in cache).
-    fn step_period(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        system.flow_period(Flow::HeldTwist, t, h, substeps, from, psi)
-    }
+            /// The whole period through [`System::flow_period`] (for point features: every
+            /// sub-step's rigid transform of one piece of the state while it is in cache).
+            fn step_period(
+                &mut self,
+                system: &mut dyn System,
+                t: f64,
+                h: f64,
+                substeps: usize,
+                from: &[f64],
+                psi: &mut [f64],
+            ) -> Result<(), CoreError> {
+                system.flow_period($flow, t, h, substeps, from, psi)
+            }
 
-    /// `true`: [`step_period`](Integrator::step_period) is one [`System::flow_period`].
-    fn period_ends_with_flow(&self) -> bool {
-        true
-    }
+            /// `true`: [`step_period`](Integrator::step_period) is one [`System::flow_period`].
+            fn period_ends_with_flow(&self) -> bool {
+                true
+            }
+        }
+    };
 }
 
-impl Integrator for ExactMotion {
-    fn name(&self) -> &str {
-        "exact"
-    }
-
-    /// `None`: exact, no truncation error in the sub-step.
-    fn order(&self) -> Option<u32> {
-        None
-    }
-
-    fn prepare(&mut self, _dim: usize) {}
-
-    fn restart(&mut self) {}
-
-    fn step(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        system.flow(Flow::ExactMotion, t, h, psi)
-    }
-
-    /// One pass: [`System::flow_from`].
-    fn step_from(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        system.flow_from(Flow::ExactMotion, t, h, from, psi)
-    }
-
-    /// The whole period through [`System::flow_period`] (for point features: every
-    /// sub-step's rigid transform of one piece of the state while it is in cache).
-    fn step_period(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        system.flow_period(Flow::ExactMotion, t, h, substeps, from, psi)
-    }
-
-    /// `true`: [`step_period`](Integrator::step_period) is one [`System::flow_period`].
-    fn period_ends_with_flow(&self) -> bool {
-        true
-    }
-}
+closed_form_integrator!(
+    HeldTwist,
+    Flow::HeldTwist,
+    "held-twist",
+    Some(1),
+    "1: first order in the sub-step when the twist varies within the period (MATH.md \
+     §3.5, §7.4); exact when it does not."
+);
+closed_form_integrator!(
+    ExactMotion,
+    Flow::ExactMotion,
+    "exact",
+    None,
+    "`None`: exact, no truncation error in the sub-step."
+);
