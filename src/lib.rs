@@ -64,6 +64,7 @@ pub use vislink_core::{
     Boundary, Camera, ComponentKind, CoreError, EstimateStatus, Estimator, EstimatorConfig,
     Feature, FeatureSet, History, Integrator, Kinematics, System, Twist, TwistMode,
 };
+pub use vislink_features::InverseDepthCloud;
 pub use vislink_features::Points;
 pub use vislink_features::{
     CameraPoints, EllipseCentred, EllipseQuadric, FeatureError, ImageMoments, PlanarEllipse,

@@ -20,6 +20,7 @@ mod filter;
 mod fuzz;
 mod fuzz_regressions;
 mod geometry;
+mod inverse_depth;
 mod multistep;
 mod noise;
 mod period_fusion;

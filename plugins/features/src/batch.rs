@@ -241,8 +241,7 @@ impl PointCloud {
     }
 
     /// The rates of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
-    /// starting at block `first`; each block's depths are checked just before its rates
-    /// (while it is in cache), the rate loop itself has no branch.
+    /// starting at block `first` ([`rate_blocks`] with MATH.md §1.3's rates).
     fn rate_blocks(
         &self,
         first: usize,
@@ -250,28 +249,12 @@ impl PointCloud {
         twist: &Twist,
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        let c = RateCoefficients::new(self.focal_px, twist);
-        for (b, (s, o)) in state
-            .chunks(3 * LANES)
-            .zip(out.chunks_mut(3 * LANES))
-            .enumerate()
-        {
-            if !depths_positive(s) {
-                return Err(depth_error(first + b, s));
-            }
-            // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes.
-            match (
-                <&[f64; 3 * LANES]>::try_from(s),
-                <&mut [f64; 3 * LANES]>::try_from(&mut *o),
-                c.planar(),
-            ) {
-                (Ok(s), Ok(o), true) => rate_full::<true>(c, s, o),
-                (Ok(s), Ok(o), false) => rate_full::<false>(c, s, o),
-                (_, _, true) => rate_block::<true>(c, s, o),
-                (_, _, false) => rate_block::<false>(c, s, o),
-            }
-        }
-        Ok(())
+        rate_blocks(
+            RateCoefficients::new(self.focal_px, twist),
+            first,
+            state,
+            out,
+        )
     }
 
     /// The first point whose depth is not strictly positive (or NaN), as a typed error.
@@ -289,7 +272,7 @@ impl PointCloud {
 /// Whether every depth of one block (`3k` numbers, `z` last) is strictly positive: a
 /// branch-free reduction, false on NaN.
 #[inline(always)]
-fn depths_positive(block: &[f64]) -> bool {
+pub(crate) fn depths_positive(block: &[f64]) -> bool {
     let k = block.len() / 3;
     block[2 * k..].iter().fold(true, |ok, &z| ok & (z > 0.0))
 }
@@ -297,7 +280,7 @@ fn depths_positive(block: &[f64]) -> bool {
 /// The error for the first bad depth of block `b` (which has one), named by point and
 /// state index.
 #[cold]
-fn depth_error(b: usize, rest: &[f64]) -> CoreError {
+pub(crate) fn depth_error(b: usize, rest: &[f64]) -> CoreError {
     let block = &rest[..rest.len().min(3 * LANES)];
     let k = block.len() / 3;
     let lane = block[2 * k..]
@@ -348,9 +331,63 @@ fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, b
     )
 }
 
-/// `(X_dot, Y_dot, z_dot)` of the `k` points of one block (MATH.md §1.3), branch-free.
+/// One point's three rates from its three state components `(X, Y, w)` (`w` the depth
+/// `z` or the inverse depth `ρ`), for the block loops shared by [`PointCloud`] and
+/// [`InverseDepthCloud`](crate::InverseDepthCloud).
+pub(crate) trait PointRate: Copy {
+    /// Whether [`rate`](PointRate::rate) may be called with `PLANAR = true`.
+    fn planar(&self) -> bool;
+    /// The rates of one point; with `PLANAR`, without the terms that are exact zeros.
+    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, w: f64) -> [f64; 3];
+}
+
+impl PointRate for RateCoefficients {
+    #[inline(always)]
+    fn planar(&self) -> bool {
+        RateCoefficients::planar(self)
+    }
+
+    #[inline(always)]
+    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
+        RateCoefficients::rate::<PLANAR>(self, x, y, z)
+    }
+}
+
+/// The rates `c` of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
+/// starting at block `first`; each block's third components (depths) are checked just
+/// before its rates (while it is in cache), the rate loop itself has no branch.
+pub(crate) fn rate_blocks<C: PointRate>(
+    c: C,
+    first: usize,
+    state: &[f64],
+    out: &mut [f64],
+) -> Result<(), CoreError> {
+    for (b, (s, o)) in state
+        .chunks(3 * LANES)
+        .zip(out.chunks_mut(3 * LANES))
+        .enumerate()
+    {
+        if !depths_positive(s) {
+            return Err(depth_error(first + b, s));
+        }
+        // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes.
+        match (
+            <&[f64; 3 * LANES]>::try_from(s),
+            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+            c.planar(),
+        ) {
+            (Ok(s), Ok(o), true) => rate_full::<true, C>(c, s, o),
+            (Ok(s), Ok(o), false) => rate_full::<false, C>(c, s, o),
+            (_, _, true) => rate_block::<true, C>(c, s, o),
+            (_, _, false) => rate_block::<false, C>(c, s, o),
+        }
+    }
+    Ok(())
+}
+
+/// The rates `c` of the `k` points of one block (MATH.md §1.3), branch-free.
 #[inline(always)]
-fn rate_block<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
+fn rate_block<const PLANAR: bool, C: PointRate>(c: C, state: &[f64], out: &mut [f64]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at(k);
     let (y, z) = rest.split_at(k);
@@ -364,8 +401,8 @@ fn rate_block<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut 
 
 /// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn rate_full<const PLANAR: bool>(
-    c: RateCoefficients,
+fn rate_full<const PLANAR: bool, C: PointRate>(
+    c: C,
     s: &[f64; 3 * LANES],
     o: &mut [f64; 3 * LANES],
 ) {

@@ -17,12 +17,15 @@
 //! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).
 //! - [`PointCloud`]: many points in a struct-of-arrays layout (blocks of [`LANES`] points),
 //!   whose rate loop vectorizes, for dense point sets such as a depth image.
+//! - [`InverseDepthCloud`]: the same layout with inverse depths `ρ = 1/z`, whose rates
+//!   need no division.
 //!
 //! One error type, [`FeatureError`], converts into [`vislink_core::CoreError`].
 
 mod batch;
 pub mod ellipse;
 mod error;
+mod inverse_depth;
 pub mod line;
 mod lstsq;
 pub mod moments;
@@ -33,6 +36,7 @@ mod points;
 pub use batch::{LANES, PointCloud};
 pub use ellipse::{EllipseCentred, EllipsePlane, EllipseQuadric, PlanarEllipse};
 pub use error::FeatureError;
+pub use inverse_depth::InverseDepthCloud;
 pub use line::{PlanarLine, image_line, line_interaction};
 pub use moments::{ImageMoments, Polygon, PolygonMoments};
 pub use plane::{Plane, PlaneDynamics, PlaneEstimate, PlaneFit};

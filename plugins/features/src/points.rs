@@ -180,6 +180,28 @@ impl RateCoefficients {
             z * a - self.vz,
         ]
     }
+
+    /// `(X_dot, Y_dot, ρ_dot)` of one point held with its inverse depth `ρ = 1/z`
+    /// (MATH.md §1.3 with `1/z = ρ`, and `ρ_dot = −ż/z² = ρ (ρ Vz − a)`,
+    /// `a = (X Ωy − Y Ωx)/f`): no division. With `PLANAR` (only if
+    /// [`planar`](RateCoefficients::planar)), without the terms that are exact zeros.
+    #[inline(always)]
+    pub(crate) fn rate_inverse<const PLANAR: bool>(&self, x: f64, y: f64, rho: f64) -> [f64; 3] {
+        if PLANAR {
+            let a = x * self.wy_f;
+            return [
+                (x * self.vz - self.f_vx) * rho - x * a - self.f_wy,
+                y * self.vz * rho - y * a,
+                rho * (rho * self.vz - a),
+            ];
+        }
+        let a = x * self.wy_f - y * self.wx_f;
+        [
+            (x * self.vz - self.f_vx) * rho - x * a - self.f_wy + y * self.wz,
+            (y * self.vz - self.f_vy) * rho - y * a + self.f_wx - x * self.wz,
+            rho * (rho * self.vz - a),
+        ]
+    }
 }
 
 /// The rates of points held as `(X, Y, z)` triples (equal lengths).

@@ -1,0 +1,429 @@
+//! Image points with inverse depth in [`PointCloud`]'s struct-of-arrays layout: the rates
+//! are polynomial in the state, so the rate loop has no division.
+
+use crate::batch::{LANES, PointCloud, PointRate, depth_error, depths_positive, rate_blocks};
+use crate::points::RateCoefficients;
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist, displace_stepwise,
+};
+
+/// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
+/// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
+/// to the principal point (measured), `ρ_i = 1/z_i` in 1/m (hidden, finite and `> 0`).
+///
+/// The point `P = (x, y, z)` of the camera frame (x right, y down, z forward, MATH.md §0)
+/// has `X = f x/z`, `Y = f y/z`; a fixed point moves as `Ṗ = −v − ω × P` (MATH.md §1), so
+/// with `a = (X Ωy − Y Ωx)/f`:
+///
+/// - `Ẋ = ρ (X Vz − f Vx) − X a − f Ωy + Y Ωz`,
+/// - `Ẏ = ρ (Y Vz − f Vy) − Y a + f Ωx − X Ωz`,
+/// - `ρ̇ = −ż/z² = ρ (ρ Vz − a)`,
+///
+/// polynomial in `(X, Y, ρ)`: the rate of a point costs no division, where
+/// [`PointCloud`]'s needs `1/z`. The interaction rows are
+/// `[−f ρ, 0, X ρ, XY/f, −(f + X²/f), Y]`, `[0, −f ρ, Y ρ, f + Y²/f, −XY/f, −X]` and
+/// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`]'s
+/// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
+/// point `ρ P = (X/f, Y/f, 1)` by `R (ρ P) + ρ t`, one division per point.
+///
+/// ```
+/// use vislink_core::{Camera, Feature, Twist};
+/// use vislink_features::{InverseDepthCloud, PointCloud};
+///
+/// let camera = Camera::new(800.0)?;
+/// let (cloud, inverse) = (PointCloud::new(camera, 3), InverseDepthCloud::new(camera, 3));
+/// // (X, Y, z) per point, in pixels and metres.
+/// let interleaved = [10.0, -5.0, 2.0, 0.0, 40.0, 4.0, -70.0, 2.0, 5.0];
+/// let mut state = [0.0; 9];
+/// inverse.from_interleaved(&interleaved, &mut state)?;
+/// assert_eq!(state, [10.0, 0.0, -70.0, -5.0, 40.0, 2.0, 0.5, 0.25, 0.2]);
+///
+/// // The image rates are PointCloud's; the third rate is ρ̇ = −ż/z².
+/// let twist = Twist::from_array([0.1, 0.0, 0.5, 0.0, 0.2, 0.0]);
+/// let (mut soa, mut a, mut b) = ([0.0; 9], [0.0; 9], [0.0; 9]);
+/// cloud.from_interleaved(&interleaved, &mut soa)?;
+/// cloud.rate(&soa, &twist, &mut a)?;
+/// inverse.rate(&state, &twist, &mut b)?;
+/// for i in 0..6 {
+///     assert!((a[i] - b[i]).abs() <= 1e-12 * a[i].abs().max(1.0));
+/// }
+/// for i in 6..9 {
+///     let z = soa[i];
+///     assert!((b[i] + a[i] / (z * z)).abs() <= 1e-12);
+/// }
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct InverseDepthCloud {
+    /// The same layout, bounds and Jacobian blocks.
+    layout: PointCloud,
+}
+
+/// The rates of MATH.md §1.3 in inverse depth, for [`rate_blocks`].
+#[derive(Debug, Clone, Copy)]
+struct InverseRate(RateCoefficients);
+
+impl PointRate for InverseRate {
+    #[inline(always)]
+    fn planar(&self) -> bool {
+        self.0.planar()
+    }
+
+    #[inline(always)]
+    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, rho: f64) -> [f64; 3] {
+        self.0.rate_inverse::<PLANAR>(x, y, rho)
+    }
+}
+
+/// The error of a bad inverse depth, from [`depth_error`]'s (which names the point and
+/// reads `ρ` as a depth): a negative `ρ` is a point behind the camera (depth `1/ρ`),
+/// `ρ = 0` a point at infinity; a NaN stays [`CoreError::NonFinite`].
+#[cold]
+fn rho_error(error: CoreError) -> CoreError {
+    match error {
+        CoreError::NonPositiveDepth { depth: rho, .. } if rho == 0.0 => {
+            CoreError::InvalidParameter {
+                what: "inverse depth ρ of a point",
+                value: rho,
+                requirement: "finite and > 0 (ρ = 0 is a point at infinity)",
+            }
+        }
+        CoreError::NonPositiveDepth { index, depth: rho } => CoreError::NonPositiveDepth {
+            index,
+            depth: 1.0 / rho,
+        },
+        e => e,
+    }
+}
+
+impl InverseDepthCloud {
+    /// `count` points seen by `camera` (the image bounds, if any, as for
+    /// [`PointCloud::new`]). Allocates the block layout once.
+    pub fn new(camera: Camera, count: usize) -> Self {
+        InverseDepthCloud {
+            layout: PointCloud::new(camera, count),
+        }
+    }
+
+    /// Number of points.
+    pub fn count(&self) -> usize {
+        self.layout.count()
+    }
+
+    /// Focal length `f`, pixels.
+    pub fn focal_px(&self) -> f64 {
+        self.layout.focal_px()
+    }
+
+    /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `ρ`) of point `point`
+    /// ([`PointCloud::index`]).
+    pub fn index(&self, point: usize, axis: usize) -> usize {
+        self.layout.index(point, axis)
+    }
+
+    /// The point and axis of state component `index` (the inverse of
+    /// [`index`](InverseDepthCloud::index)).
+    pub fn point_of(&self, index: usize) -> (usize, usize) {
+        self.layout.point_of(index)
+    }
+
+    /// Converts a state in [`Points`](crate::Points)' layout `(X_1, Y_1, z_1, ...)`
+    /// (pixels, metres) into this cloud's `(X.., Y.., ρ = 1/z ..)` blocks. The values are
+    /// not checked ([`Feature::check_state`] does).
+    ///
+    /// # Errors
+    /// Wrong lengths.
+    pub fn from_interleaved(&self, interleaved: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.layout.from_interleaved(interleaved, out)?;
+        for block in out.chunks_mut(3 * LANES) {
+            let k = block.len() / 3;
+            block[2 * k..].iter_mut().for_each(|w| *w = 1.0 / *w);
+        }
+        Ok(())
+    }
+
+    /// Converts a state of this cloud into [`Points`](crate::Points)' layout
+    /// `(X_1, Y_1, z_1 = 1/ρ_1, ...)`.
+    ///
+    /// # Errors
+    /// Wrong lengths.
+    pub fn to_interleaved(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.layout.to_interleaved(state, out)?;
+        out.chunks_exact_mut(3).for_each(|p| p[2] = 1.0 / p[2]);
+        Ok(())
+    }
+}
+
+/// Moves the `k` points of one block (`3k` numbers) by `p_new = R p + t`: the homogeneous
+/// point `ρ p = (X/f, Y/f, 1)` goes to `q = R (ρ p) + ρ t = ρ p_new`, so `X = f q_x/q_z`,
+/// `Y = f q_y/q_z`, `ρ_new = ρ/q_z` (one division).
+#[inline(always)]
+fn displace_rho(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
+    let k = state.len() / 3;
+    let (x, rest) = state.split_at_mut(k);
+    let (y, rho) = rest.split_at_mut(k);
+    let inv_f = 1.0 / f;
+    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    for ((x, y), rho) in x.iter_mut().zip(y.iter_mut()).zip(rho.iter_mut()) {
+        let (px, py, w) = (*x * inv_f, *y * inv_f, *rho);
+        let qx = r00 * px + r01 * py + r02 + w * t.x;
+        let qy = r10 * px + r11 * py + r12 + w * t.y;
+        let qz = r20 * px + r21 * py + r22 + w * t.z;
+        let s = 1.0 / qz;
+        *x = f * qx * s;
+        *y = f * qy * s;
+        *rho = w * s;
+    }
+}
+
+/// [`displace_rho`] on a full block (a constant trip count the compiler vectorizes).
+#[inline(always)]
+fn displace_rho_full(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+    displace_rho(f, r, t, s.as_mut_slice());
+}
+
+/// [`displace_rho`] on one block of any size.
+#[inline(always)]
+fn displace_rho_any(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64]) {
+    match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+        Ok(full) => displace_rho_full(f, r, t, full),
+        Err(_) => displace_rho(f, r, t, s),
+    }
+}
+
+/// The rigid transform `p_new = R p + t` of a camera motion (its inverse).
+fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+    let inverse = motion.inverse();
+    (
+        inverse.rotation.to_rotation_matrix().into_inner(),
+        inverse.translation.vector,
+    )
+}
+
+/// Motions per pass of [`InverseDepthCloud::displace_sequence`] (kept on the stack).
+const SEQUENCE: usize = 16;
+
+impl Feature for InverseDepthCloud {
+    fn name(&self) -> String {
+        format!("inverse-depth-cloud({})", self.count())
+    }
+
+    fn dim(&self) -> usize {
+        self.layout.dim()
+    }
+
+    /// `X`, `Y` measured, `ρ` hidden.
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        self.layout.component_kind(index)
+    }
+
+    /// `X<i>`, `Y<i>`, `rho<i>` (points from 1).
+    fn component_name(&self, index: usize) -> String {
+        let (point, axis) = self.point_of(index);
+        format!("{}{}", ["X", "Y", "rho"][axis.min(2)], point + 1)
+    }
+
+    /// Length, finiteness and `ρ > 0`, in one branch-free pass.
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        self.layout.check_state(state).map_err(rho_error)
+    }
+
+    /// The rates of the type's documentation, 8 points at a time with no branch and no
+    /// division in the loop (`ρ > 0` checked per block before).
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("rate output", self.dim(), out)?;
+        let c = InverseRate(RateCoefficients::new(self.focal_px(), twist));
+        rate_blocks(c, 0, state, out).map_err(rho_error)
+    }
+
+    /// Blocks of 8 points are separable: chunks of 24 components.
+    fn separable_granule(&self) -> Option<usize> {
+        Some(3 * LANES)
+    }
+
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let end = offset.saturating_add(state.len());
+        let aligned = offset.is_multiple_of(3 * LANES)
+            && (state.len().is_multiple_of(3 * LANES) || end == self.dim());
+        if !aligned || end > self.dim() {
+            return Err(CoreError::DimensionMismatch {
+                what: "rate range (whole blocks of 8 points inside the state)",
+                expected: self.dim(),
+                got: end,
+            });
+        }
+        CoreError::check_len("rate range output", state.len(), out)?;
+        let c = InverseRate(RateCoefficients::new(self.focal_px(), twist));
+        rate_blocks(c, offset / (3 * LANES), state, out).map_err(rho_error)
+    }
+
+    /// The rows of the type's documentation, in `(X, Y, ρ)`.
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("interaction output", 6 * self.dim(), out)?;
+        self.check_state(state)?;
+        let f = self.focal_px();
+        for i in 0..self.count() {
+            let (ix, iy, ir) = (self.index(i, 0), self.index(i, 1), self.index(i, 2));
+            let (x, y, rho) = (state[ix], state[iy], state[ir]);
+            out[6 * ix..6 * ix + 6].copy_from_slice(&[
+                -f * rho,
+                0.0,
+                x * rho,
+                x * y / f,
+                -(f + x * x / f),
+                y,
+            ]);
+            out[6 * iy..6 * iy + 6].copy_from_slice(&[
+                0.0,
+                -f * rho,
+                y * rho,
+                f + y * y / f,
+                -x * y / f,
+                -x,
+            ]);
+            out[6 * ir..6 * ir + 6].copy_from_slice(&[
+                0.0,
+                0.0,
+                rho * rho,
+                rho * y / f,
+                -rho * x / f,
+                0.0,
+            ]);
+        }
+        Ok(())
+    }
+
+    /// [`PointCloud`]'s: one dense `3k × 3k` block per block of points.
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        self.layout.jacobian_layout()
+    }
+
+    fn rate_jacobian_scratch(&self) -> usize {
+        0
+    }
+
+    /// The analytic `3 × 3` derivatives of `(Ẋ, Ẏ, ρ̇)` with respect to `(X, Y, ρ)` (the
+    /// type's rates differentiated), placed in each block of points' dense block.
+    fn rate_jacobian(
+        &self,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+        _scratch: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let needed = self.jacobian_layout().storage_len(self.dim());
+        if out.len() < needed {
+            return Err(CoreError::DimensionMismatch {
+                what: "rate Jacobian output",
+                expected: needed,
+                got: out.len(),
+            });
+        }
+        self.check_state(state)?;
+        let f = self.focal_px();
+        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let mut start = 0;
+        for s in state.chunks(3 * LANES) {
+            let k = s.len() / 3;
+            let n = 3 * k;
+            let m = &mut out[start..start + n * n];
+            m.fill(0.0);
+            for lane in 0..k {
+                let (x, y, rho) = (s[lane], s[k + lane], s[2 * k + lane]);
+                let a = (x * wy - y * wx) / f;
+                let entries = [
+                    rho * vz - (2.0 * x * wy - y * wx) / f,
+                    x * wx / f + wz,
+                    x * vz - f * vx,
+                    -y * wy / f - wz,
+                    rho * vz - (x * wy - 2.0 * y * wx) / f,
+                    y * vz - f * vy,
+                    -rho * wy / f,
+                    rho * wx / f,
+                    2.0 * rho * vz - a,
+                ];
+                for row in 0..3 {
+                    for col in 0..3 {
+                        m[(row * k + lane) * n + col * k + lane] = entries[3 * row + col];
+                    }
+                }
+            }
+            start += n * n;
+        }
+        Ok(())
+    }
+
+    /// [`PointCloud`]'s (it reads `X, Y` only).
+    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        self.layout.out_of_view(state)
+    }
+
+    /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        self.layout.check_state_in_view(state).map_err(rho_error)
+    }
+
+    /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, in homogeneous coordinates
+    /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
+    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let (r, t) = transform(motion);
+        let f = self.focal_px();
+        for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
+            if !depths_positive(s) {
+                return Err(rho_error(depth_error(b, s)));
+            }
+            displace_rho_any(f, &r, &t, s);
+            if !depths_positive(s) {
+                return Err(rho_error(depth_error(b, s)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every motion of one block of 8 points while it is in cache, then the next block
+    /// (up to 16 motions per pass), with the operations of the stepwise moves, so their
+    /// result bit for bit; if a `ρ` fails, the moves are made again stepwise
+    /// ([`displace_stepwise`]) for the stepwise error.
+    fn displace_sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("displaced state", self.dim(), out)?;
+        out.copy_from_slice(state);
+        let f = self.focal_px();
+        let mut ok = true;
+        for group in motions.chunks(SEQUENCE) {
+            let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
+            for (tr, motion) in transforms.iter_mut().zip(group) {
+                *tr = transform(motion);
+            }
+            for o in out.chunks_mut(3 * LANES) {
+                ok &= depths_positive(o);
+                for (r, t) in &transforms[..group.len()] {
+                    displace_rho_any(f, r, t, o);
+                    ok &= depths_positive(o);
+                }
+            }
+        }
+        if !ok {
+            displace_stepwise(self, state, out, motions)?;
+        }
+        Ok(())
+    }
+}
