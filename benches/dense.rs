@@ -28,10 +28,13 @@ fn dense(c: &mut Criterion) {
         }
         let cases = [
             ("rk4", Layout::Cloud, 10),
+            ("rk4", Layout::InverseCloud, 10),
             ("rk4", Layout::Points, 10),
             ("abm4", Layout::Cloud, 10),
+            ("abm4", Layout::InverseCloud, 10),
             ("bdf4", Layout::Points, 10),
             ("exact", Layout::Cloud, 10),
+            ("exact", Layout::InverseCloud, 10),
             ("exact", Layout::Cloud, 1),
         ];
         for (name, layout, substeps) in cases {

@@ -189,11 +189,14 @@ fn main() {
         };
         let cases = [
             ("rk4", "rk4", Layout::Cloud, 10),
+            ("rk4", "rk4", Layout::InverseCloud, 10),
             ("rk4", "rk4", Layout::Points, 10),
             ("abm4", "abm4", Layout::Cloud, 10),
+            ("abm4", "abm4", Layout::InverseCloud, 10),
             ("abm4", "abm4", Layout::Points, 10),
             ("bdf4", "bdf4", Layout::Points, 10),
             ("exact", "exact", Layout::Cloud, 10),
+            ("exact", "exact", Layout::InverseCloud, 10),
             ("exact-end-of-period", "exact", Layout::Cloud, 1),
             ("exact-end-of-period", "exact", Layout::Points, 1),
             ("exact", "exact", Layout::CloudParallel, 10),
@@ -249,7 +252,16 @@ fn main() {
                 black_box(common::ode_rk4_dvector(sys, &case.start, m.period, 10));
             })
         });
-        let rk4 = times[&("rk4", Layout::Cloud)].min(times[&("rk4", Layout::Points)]);
+        // The best layout's time, and which.
+        let best = |label: &str| {
+            [Layout::Cloud, Layout::InverseCloud, Layout::Points]
+                .into_iter()
+                .filter_map(|layout| times.get(&(label, layout)).map(|&t| (t, layout)))
+                .fold((f64::INFINITY, Layout::Cloud), |a, b| {
+                    if b.0 < a.0 { b } else { a }
+                })
+        };
+        let (rk4, rk4_layout) = best("rk4");
         println!(
             "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   ratio ode_solvers / rk4 = {:.1}",
             n,
@@ -270,11 +282,14 @@ fn main() {
             }
         }
         if n == 307_200 {
-            let abm4 = times[&("abm4", Layout::Cloud)].min(times[&("abm4", Layout::Points)]);
+            let (abm4, abm4_layout) = best("abm4");
             let exact = times[&("exact", Layout::Cloud)];
             let end = times[&("exact-end-of-period", Layout::Cloud)];
             verdict.check(
-                format!("rk4, n = 307200: {rk4:.2} ms <= 25 ms"),
+                format!(
+                    "rk4, n = 307200: {rk4:.2} ms <= 25 ms (best layout: {})",
+                    rk4_layout.name()
+                ),
                 rk4 <= 25.0,
             );
             verdict.check(
@@ -285,7 +300,12 @@ fn main() {
                 ms(ode) / rk4 >= 7.0,
             );
             verdict.check(
-                format!("abm4 / rk4, n = 307200: {:.2} <= 0.7", abm4 / rk4),
+                format!(
+                    "abm4 / rk4, n = 307200: {:.2} <= 0.7 (best layouts: {} / {})",
+                    abm4 / rk4,
+                    abm4_layout.name(),
+                    rk4_layout.name()
+                ),
                 abm4 / rk4 <= 0.7,
             );
             verdict.check(

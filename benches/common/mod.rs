@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 use vislink::core::Kinematics;
-use vislink::features::PointCloud;
+use vislink::features::{InverseDepthCloud, PointCloud};
 use vislink::sim::convergence::Motion;
 use vislink::sim::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode};
@@ -19,6 +19,8 @@ pub enum Layout {
     Cloud,
     /// `PointCloud::with_pool` on a pool of 2 threads.
     CloudParallel,
+    /// `InverseDepthCloud`: `PointCloud`'s blocks with `ρ = 1/z` (no division in the rate).
+    InverseCloud,
 }
 
 /// The benchmarks' pool of 2 threads (the machine's 2 cores).
@@ -42,6 +44,7 @@ impl Layout {
             Layout::Points => "points",
             Layout::Cloud => "cloud",
             Layout::CloudParallel => "cloud-2t",
+            Layout::InverseCloud => "cloud-rho",
         }
     }
 
@@ -53,6 +56,7 @@ impl Layout {
             Layout::CloudParallel => {
                 Box::new(PointCloud::with_pool(motion.world.camera, n, pool()))
             }
+            Layout::InverseCloud => Box::new(InverseDepthCloud::new(motion.world.camera, n)),
         }
     }
 }
@@ -86,6 +90,13 @@ pub fn exact_states(motion: &Motion, layout: Layout) -> (Vec<f64>, Vec<f64>) {
             cloud.from_interleaved(&s1, &mut c1).expect("reorder");
             (c0, c1)
         }
+        Layout::InverseCloud => {
+            let cloud = InverseDepthCloud::new(motion.world.camera, n);
+            let (mut c0, mut c1) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+            cloud.from_interleaved(&s0, &mut c0).expect("reorder");
+            cloud.from_interleaved(&s1, &mut c1).expect("reorder");
+            (c0, c1)
+        }
     }
 }
 
@@ -97,6 +108,8 @@ pub struct Case {
     pub configuration: Vec<f64>,
     pub inputs: Vec<f64>,
     pub period: f64,
+    /// For [`Case::error`]: inverse depths are compared as depths.
+    pub inverse: Option<InverseDepthCloud>,
 }
 
 impl Case {
@@ -119,6 +132,8 @@ impl Case {
             configuration: motion.start.clone(),
             inputs: motion.inputs[0].clone(),
             period: motion.period,
+            inverse: (layout == Layout::InverseCloud)
+                .then(|| InverseDepthCloud::new(motion.world.camera, motion.world.landmarks.len())),
         }
     }
 
@@ -152,10 +167,24 @@ impl Case {
         (elapsed, c1.saturating_sub(c0))
     }
 
-    /// Max-norm error of the state after one period against the exact state.
+    /// Max-norm error of the state after one period against the exact state (pixels and
+    /// metres: an inverse-depth state is compared in `(X, Y, z)`).
     pub fn error(&mut self) -> f64 {
         self.time_period();
-        max_error(self.estimator.state(), &self.exact_end)
+        match &self.inverse {
+            None => max_error(self.estimator.state(), &self.exact_end),
+            Some(cloud) => {
+                let n = self.exact_end.len();
+                let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+                cloud
+                    .to_interleaved(self.estimator.state(), &mut a)
+                    .expect("reorder");
+                cloud
+                    .to_interleaved(&self.exact_end, &mut b)
+                    .expect("reorder");
+                max_error(&a, &b)
+            }
+        }
     }
 }
 
