@@ -68,6 +68,15 @@ proptest! {
             let lv: f64 = l[6 * row..6 * row + 6].iter().zip(&v).map(|(l, v)| l * v).sum();
             prop_assert!((lv - r).abs() <= 1e-9 * r.abs().max(1.0), "row {row}: {lv} vs {r}");
         }
+        // The planar twist (`Vy = Ωx = Ωz = 0`) takes the rate's shorter path: also `L v`.
+        let [vx, _, vz, _, wy, _] = v;
+        let planar = [vx, 0.0, vz, 0.0, wy, 0.0];
+        let mut short = vec![0.0; 3 * n];
+        cloud.rate(&state, &Twist::from_array(planar), &mut short).unwrap();
+        for (row, r) in short.iter().enumerate() {
+            let lv: f64 = l[6 * row..6 * row + 6].iter().zip(&planar).map(|(l, v)| l * v).sum();
+            prop_assert!((lv - r).abs() <= 1e-9 * r.abs().max(1.0), "planar row {row}: {lv} vs {r}");
+        }
         // And the rate itself against the moving point (the twist at once).
         for (i, p) in points.iter().enumerate() {
             let plus = project(&moved_point(p, &twist, STEP));

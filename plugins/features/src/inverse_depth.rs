@@ -25,7 +25,7 @@ use vislink_core::{
 /// `[−f ρ, 0, X ρ, XY/f, −(f + X²/f), Y]`, `[0, −f ρ, Y ρ, f + Y²/f, −XY/f, −X]` and
 /// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`]'s
 /// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
-/// point `ρ P = (X/f, Y/f, 1)` by `R (ρ P) + ρ t`, one division per point.
+/// point `ρ P = (X/f, Y/f, 1)` to `R (ρ P) + ρ t = ρ P_new`, one division per point.
 ///
 /// ```
 /// use vislink_core::{Camera, Feature, Twist};
@@ -155,52 +155,64 @@ impl InverseDepthCloud {
     }
 }
 
-/// Moves the `k` points of one block (`3k` numbers) by `p_new = R p + t`: the homogeneous
-/// point `ρ p = (X/f, Y/f, 1)` goes to `q = R (ρ p) + ρ t = ρ p_new`, so `X = f q_x/q_z`,
-/// `Y = f q_y/q_z`, `ρ_new = ρ/q_z` (one division).
+/// The move `p_new = R p + t` of a camera motion (its inverse), as it acts on a point's
+/// `(X, Y, 1)` scaled by `ρ`: `M = diag(f, f, 1) R diag(1/f, 1/f, 1)` and
+/// `u = (f t_x, f t_y, t_z)`, so that `q = M (X, Y, 1) + ρ u` is `ρ (f x', f y', z')` of
+/// the moved point `p_new = (x', y', z')`.
+fn transform(f: f64, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+    let inverse = motion.inverse();
+    let r = inverse.rotation.to_rotation_matrix().into_inner();
+    let t = inverse.translation.vector;
+    let m = Matrix3::new(
+        r[(0, 0)],
+        r[(0, 1)],
+        f * r[(0, 2)],
+        r[(1, 0)],
+        r[(1, 1)],
+        f * r[(1, 2)],
+        r[(2, 0)] / f,
+        r[(2, 1)] / f,
+        r[(2, 2)],
+    );
+    (m, Vector3::new(f * t.x, f * t.y, t.z))
+}
+
+/// Moves the `k` points of one block (`3k` numbers) by the move `(m, u)` of [`transform`]:
+/// `q = M (X, Y, 1) + ρ u`, then `X = q_x/q_z`, `Y = q_y/q_z`, `ρ = ρ/q_z` (one division,
+/// no projection of the 3D point).
 #[inline(always)]
-fn displace_rho(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
+fn displace_rho(m: &Matrix3<f64>, u: &Vector3<f64>, state: &mut [f64]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, rho) = rest.split_at_mut(k);
-    let inv_f = 1.0 / f;
-    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
-    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
-    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    let (m00, m01, m02) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+    let (m10, m11, m12) = (m[(1, 0)], m[(1, 1)], m[(1, 2)]);
+    let (m20, m21, m22) = (m[(2, 0)], m[(2, 1)], m[(2, 2)]);
     for ((x, y), rho) in x.iter_mut().zip(y.iter_mut()).zip(rho.iter_mut()) {
-        let (px, py, w) = (*x * inv_f, *y * inv_f, *rho);
-        let qx = r00 * px + r01 * py + r02 + w * t.x;
-        let qy = r10 * px + r11 * py + r12 + w * t.y;
-        let qz = r20 * px + r21 * py + r22 + w * t.z;
+        let (px, py, w) = (*x, *y, *rho);
+        let qx = m00 * px + m01 * py + m02 + w * u.x;
+        let qy = m10 * px + m11 * py + m12 + w * u.y;
+        let qz = m20 * px + m21 * py + m22 + w * u.z;
         let s = 1.0 / qz;
-        *x = f * qx * s;
-        *y = f * qy * s;
+        *x = qx * s;
+        *y = qy * s;
         *rho = w * s;
     }
 }
 
 /// [`displace_rho`] on a full block (a constant trip count the compiler vectorizes).
 #[inline(always)]
-fn displace_rho_full(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
-    displace_rho(f, r, t, s.as_mut_slice());
+fn displace_rho_full(m: &Matrix3<f64>, u: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+    displace_rho(m, u, s.as_mut_slice());
 }
 
 /// [`displace_rho`] on one block of any size.
 #[inline(always)]
-fn displace_rho_any(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64]) {
+fn displace_rho_any(m: &Matrix3<f64>, u: &Vector3<f64>, s: &mut [f64]) {
     match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
-        Ok(full) => displace_rho_full(f, r, t, full),
-        Err(_) => displace_rho(f, r, t, s),
+        Ok(full) => displace_rho_full(m, u, full),
+        Err(_) => displace_rho(m, u, s),
     }
-}
-
-/// The rigid transform `p_new = R p + t` of a camera motion (its inverse).
-fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
-    let inverse = motion.inverse();
-    (
-        inverse.rotation.to_rotation_matrix().into_inner(),
-        inverse.translation.vector,
-    )
 }
 
 /// Motions per pass of [`InverseDepthCloud::displace_sequence`] (kept on the stack).
@@ -379,13 +391,12 @@ impl Feature for InverseDepthCloud {
     /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let (r, t) = transform(motion);
-        let f = self.focal_px();
+        let (m, u) = transform(self.focal_px(), motion);
         for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
             if !depths_positive(s) {
                 return Err(rho_error(depth_error(b, s)));
             }
-            displace_rho_any(f, &r, &t, s);
+            displace_rho_any(&m, &u, s);
             if !depths_positive(s) {
                 return Err(rho_error(depth_error(b, s)));
             }
@@ -411,12 +422,12 @@ impl Feature for InverseDepthCloud {
         for group in motions.chunks(SEQUENCE) {
             let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
             for (tr, motion) in transforms.iter_mut().zip(group) {
-                *tr = transform(motion);
+                *tr = transform(f, motion);
             }
             for o in out.chunks_mut(3 * LANES) {
                 ok &= depths_positive(o);
-                for (r, t) in &transforms[..group.len()] {
-                    displace_rho_any(f, r, t, o);
+                for (m, u) in &transforms[..group.len()] {
+                    displace_rho_any(m, u, o);
                     ok &= depths_positive(o);
                 }
             }

@@ -181,25 +181,23 @@ impl RateCoefficients {
         ]
     }
 
-    /// `(X_dot, Y_dot, ρ_dot)` of one point held with its inverse depth `ρ = 1/z`
-    /// (MATH.md §1.3 with `1/z = ρ`, and `ρ_dot = −ż/z² = ρ (ρ Vz − a)`,
-    /// `a = (X Ωy − Y Ωx)/f`): no division. With `PLANAR` (only if
-    /// [`planar`](RateCoefficients::planar)), without the terms that are exact zeros.
+    /// `(X_dot, Y_dot, ρ_dot)` of one point held with its inverse depth `ρ = 1/z`, no
+    /// division: with `a = (X Ωy − Y Ωx)/f` and `b = ρ Vz − a` (`= ρ̇/ρ = −ż/z`),
+    /// `X_dot = X b − f Vx ρ − f Ωy + Y Ωz`, `Y_dot = Y b − f Vy ρ + f Ωx − X Ωz`,
+    /// `ρ_dot = ρ b` (MATH.md §1.3 with `1/z = ρ`, regrouped: 18 operations, 9 with
+    /// `PLANAR`, only if [`planar`](RateCoefficients::planar), where the terms that are
+    /// exact zeros are left out).
     #[inline(always)]
     pub(crate) fn rate_inverse<const PLANAR: bool>(&self, x: f64, y: f64, rho: f64) -> [f64; 3] {
         if PLANAR {
-            let a = x * self.wy_f;
-            return [
-                (x * self.vz - self.f_vx) * rho - x * a - self.f_wy,
-                y * self.vz * rho - y * a,
-                rho * (rho * self.vz - a),
-            ];
+            let b = rho * self.vz - x * self.wy_f;
+            return [x * b - self.f_vx * rho - self.f_wy, y * b, rho * b];
         }
-        let a = x * self.wy_f - y * self.wx_f;
+        let b = rho * self.vz - (x * self.wy_f - y * self.wx_f);
         [
-            (x * self.vz - self.f_vx) * rho - x * a - self.f_wy + y * self.wz,
-            (y * self.vz - self.f_vy) * rho - y * a + self.f_wx - x * self.wz,
-            rho * (rho * self.vz - a),
+            x * b - self.f_vx * rho - self.f_wy + y * self.wz,
+            y * b - self.f_vy * rho + self.f_wx - x * self.wz,
+            rho * b,
         ]
     }
 }
