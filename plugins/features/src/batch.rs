@@ -367,19 +367,37 @@ pub(crate) fn rate_blocks<C: PointRate>(
         .zip(out.chunks_mut(3 * LANES))
         .enumerate()
     {
-        if !depths_positive(s) {
-            return Err(depth_error(first + b, s));
-        }
-        // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes.
-        match (
+        // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes
+        // (the depth check too).
+        let checked = match (
             <&[f64; 3 * LANES]>::try_from(s),
             <&mut [f64; 3 * LANES]>::try_from(&mut *o),
-            c.planar(),
         ) {
-            (Ok(s), Ok(o), true) => rate_full::<true, C>(c, s, o),
-            (Ok(s), Ok(o), false) => rate_full::<false, C>(c, s, o),
-            (_, _, true) => rate_block::<true, C>(c, s, o),
-            (_, _, false) => rate_block::<false, C>(c, s, o),
+            (Ok(s), Ok(o)) => {
+                let positive = s[2 * LANES..].iter().fold(true, |ok, &z| ok & (z > 0.0));
+                if positive {
+                    if c.planar() {
+                        rate_full::<true, C>(c, s, o);
+                    } else {
+                        rate_full::<false, C>(c, s, o);
+                    }
+                }
+                positive
+            }
+            _ => {
+                let positive = depths_positive(s);
+                if positive {
+                    if c.planar() {
+                        rate_block::<true, C>(c, s, o);
+                    } else {
+                        rate_block::<false, C>(c, s, o);
+                    }
+                }
+                positive
+            }
+        };
+        if !checked {
+            return Err(depth_error(first + b, s));
         }
     }
     Ok(())
