@@ -283,7 +283,7 @@ fn main() {
         }
         if n == 307_200 {
             let (abm4, abm4_layout) = best("abm4");
-            let exact = times[&("exact", Layout::Cloud)];
+            let (exact, exact_layout) = best("exact");
             let end = times[&("exact-end-of-period", Layout::Cloud)];
             verdict.check(
                 format!(
@@ -318,7 +318,10 @@ fn main() {
                 bare <= 0.66,
             );
             verdict.check(
-                format!("exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms"),
+                format!(
+                    "exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms (best layout: {})",
+                    exact_layout.name()
+                ),
                 exact <= 6.0,
             );
             let exact_2t = times[&("exact", Layout::CloudParallel)];

@@ -21,7 +21,11 @@ use vislink_core::{
 /// - `ρ̇ = −ż/z² = ρ (ρ Vz − a)`,
 ///
 /// polynomial in `(X, Y, ρ)`: the rate of a point costs no division, where
-/// [`PointCloud`]'s needs `1/z`. The interaction rows are
+/// [`PointCloud`]'s needs `1/z`. They are computed regrouped around `b = ρ Vz − a`
+/// (`= ρ̇/ρ`): `Ẋ = X b − f Vx ρ − f Ωy + Y Ωz`, `Ẏ = Y b − f Vy ρ + f Ωx − X Ωz`,
+/// `ρ̇ = ρ b` (18 operations, 9 when `Vy = Ωx = Ωz = 0`), so they equal
+/// [`PointCloud`]'s at rounding level, not bit for bit. No thread pool (unlike
+/// `PointCloud::with_pool`). The interaction rows are
 /// `[−f ρ, 0, X ρ, XY/f, −(f + X²/f), Y]`, `[0, −f ρ, Y ρ, f + Y²/f, −XY/f, −X]` and
 /// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`]'s
 /// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
