@@ -654,6 +654,45 @@ fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64])
     }
 }
 
+/// Checks that a rate Jacobian's output holds the `needed` numbers of its block storage.
+pub(crate) fn check_block_storage(needed: usize, out: &[f64]) -> Result<(), CoreError> {
+    if out.len() < needed {
+        return Err(CoreError::DimensionMismatch {
+            what: "rate Jacobian output",
+            expected: needed,
+            got: out.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Writes a batch layout's rate Jacobian: for each block of `k` points, its dense
+/// `3k × 3k` block (row-major, zero between different points), with point `lane`'s `3 × 3`
+/// derivatives `entries(c0, c1, c2)` (row-major, from its three components) placed at its
+/// interleaved rows and columns `c k + lane`.
+pub(crate) fn place_point_blocks(
+    state: &[f64],
+    out: &mut [f64],
+    entries: impl Fn(f64, f64, f64) -> [f64; 9],
+) {
+    let mut start = 0;
+    for s in state.chunks(3 * LANES) {
+        let k = s.len() / 3;
+        let n = 3 * k;
+        let m = &mut out[start..start + n * n];
+        m.fill(0.0);
+        for lane in 0..k {
+            let e = entries(s[lane], s[k + lane], s[2 * k + lane]);
+            for row in 0..3 {
+                for col in 0..3 {
+                    m[(row * k + lane) * n + col * k + lane] = e[3 * row + col];
+                }
+            }
+        }
+        start += n * n;
+    }
+}
+
 impl Feature for PointCloud {
     fn name(&self) -> String {
         format!("point-cloud({})", self.count)
@@ -776,45 +815,24 @@ impl Feature for PointCloud {
         _scratch: &mut [f64],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let needed = self.jacobian_layout().storage_len(self.dim());
-        if out.len() < needed {
-            return Err(CoreError::DimensionMismatch {
-                what: "rate Jacobian output",
-                expected: needed,
-                got: out.len(),
-            });
-        }
+        check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
         self.check_depths(state)?;
         let f = self.focal_px;
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let mut start = 0;
-        for s in state.chunks(3 * LANES) {
-            let k = s.len() / 3;
-            let n = 3 * k;
-            let m = &mut out[start..start + n * n];
-            m.fill(0.0);
-            for lane in 0..k {
-                let (x, y, z) = (s[lane], s[k + lane], s[2 * k + lane]);
-                let z2 = z * z;
-                let entries = [
-                    vz / z + y * wx / f - 2.0 * x * wy / f,
-                    x * wx / f + wz,
-                    (f * vx - x * vz) / z2,
-                    -y * wy / f - wz,
-                    vz / z + 2.0 * y * wx / f - x * wy / f,
-                    (f * vy - y * vz) / z2,
-                    z * wy / f,
-                    -z * wx / f,
-                    (x * wy - y * wx) / f,
-                ];
-                for row in 0..3 {
-                    for col in 0..3 {
-                        m[(row * k + lane) * n + col * k + lane] = entries[3 * row + col];
-                    }
-                }
-            }
-            start += n * n;
-        }
+        place_point_blocks(state, out, |x, y, z| {
+            let z2 = z * z;
+            [
+                vz / z + y * wx / f - 2.0 * x * wy / f,
+                x * wx / f + wz,
+                (f * vx - x * vz) / z2,
+                -y * wy / f - wz,
+                vz / z + 2.0 * y * wx / f - x * wy / f,
+                (f * vy - y * vz) / z2,
+                z * wy / f,
+                -z * wx / f,
+                (x * wy - y * wx) / f,
+            ]
+        });
         Ok(())
     }
 

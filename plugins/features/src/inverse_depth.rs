@@ -1,7 +1,10 @@
 //! Image points with inverse depth in [`PointCloud`]'s struct-of-arrays layout: the rates
 //! are polynomial in the state, so the rate loop has no division.
 
-use crate::batch::{LANES, PointCloud, PointRate, depth_error, depths_positive, rate_blocks};
+use crate::batch::{
+    LANES, PointCloud, PointRate, check_block_storage, depth_error, depths_positive,
+    place_point_blocks, rate_blocks,
+};
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::{
@@ -339,45 +342,24 @@ impl Feature for InverseDepthCloud {
         _scratch: &mut [f64],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let needed = self.jacobian_layout().storage_len(self.dim());
-        if out.len() < needed {
-            return Err(CoreError::DimensionMismatch {
-                what: "rate Jacobian output",
-                expected: needed,
-                got: out.len(),
-            });
-        }
+        check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
         self.check_state(state)?;
         let f = self.focal_px();
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let mut start = 0;
-        for s in state.chunks(3 * LANES) {
-            let k = s.len() / 3;
-            let n = 3 * k;
-            let m = &mut out[start..start + n * n];
-            m.fill(0.0);
-            for lane in 0..k {
-                let (x, y, rho) = (s[lane], s[k + lane], s[2 * k + lane]);
-                let a = (x * wy - y * wx) / f;
-                let entries = [
-                    rho * vz - (2.0 * x * wy - y * wx) / f,
-                    x * wx / f + wz,
-                    x * vz - f * vx,
-                    -y * wy / f - wz,
-                    rho * vz - (x * wy - 2.0 * y * wx) / f,
-                    y * vz - f * vy,
-                    -rho * wy / f,
-                    rho * wx / f,
-                    2.0 * rho * vz - a,
-                ];
-                for row in 0..3 {
-                    for col in 0..3 {
-                        m[(row * k + lane) * n + col * k + lane] = entries[3 * row + col];
-                    }
-                }
-            }
-            start += n * n;
-        }
+        place_point_blocks(state, out, |x, y, rho| {
+            let a = (x * wy - y * wx) / f;
+            [
+                rho * vz - (2.0 * x * wy - y * wx) / f,
+                x * wx / f + wz,
+                x * vz - f * vx,
+                -y * wy / f - wz,
+                rho * vz - (x * wy - 2.0 * y * wx) / f,
+                y * vz - f * vy,
+                -rho * wy / f,
+                rho * wx / f,
+                2.0 * rho * vz - a,
+            ]
+        });
         Ok(())
     }
 
