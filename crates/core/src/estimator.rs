@@ -315,14 +315,17 @@ impl Estimator {
             // without a separate copy.
             None => integrator.step_period(&mut system, *time, h, n, state, work)?,
             Some(observer) => {
+                // The times of `stepwise_period`: `t_{i+1} = t_i + h`, so that a step
+                // starts exactly at its predecessor's last stage time.
+                let mut t = *time;
                 for i in 0..n {
-                    let t = *time + i as f64 * h;
                     if i == 0 {
                         integrator.step_from(&mut system, t, h, state, work)?;
                     } else {
                         integrator.step(&mut system, t, h, work)?;
                     }
-                    observer(*time + (i + 1) as f64 * h, work);
+                    t += h;
+                    observer(t, work);
                 }
             }
         }

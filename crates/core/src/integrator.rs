@@ -174,8 +174,10 @@ pub fn stepwise_period<I: Integrator + ?Sized>(
         return Ok(());
     }
     integrator.step_from(system, t, h, from, psi)?;
-    for i in 1..substeps {
-        integrator.step(system, t + i as f64 * h, h, psi)?;
+    let mut ti = t;
+    for _ in 1..substeps {
+        ti += h;
+        integrator.step(system, ti, h, psi)?;
     }
     Ok(())
 }

@@ -182,8 +182,10 @@ pub fn flow_stepwise<S: System + ?Sized>(
         return Ok(());
     }
     system.flow_from(kind, t, h, from, psi)?;
-    for i in 1..substeps {
-        system.flow(kind, t + i as f64 * h, h, psi)?;
+    let mut ti = t;
+    for _ in 1..substeps {
+        ti += h;
+        system.flow(kind, ti, h, psi)?;
     }
     Ok(())
 }
@@ -554,14 +556,16 @@ impl System for FeatureSystem<'_> {
         }
         self.scratch.motions.clear();
         let mut fused = Ok(());
-        for i in 0..substeps {
-            match self.motion(kind, t + i as f64 * h, h) {
+        let mut ti = t;
+        for _ in 0..substeps {
+            match self.motion(kind, ti, h) {
                 Ok(motion) => self.scratch.motions.push(motion),
                 Err(e) => {
                     fused = Err(e);
                     break;
                 }
             }
+            ti += h;
         }
         let fused = fused.and_then(|()| {
             self.feature

@@ -252,8 +252,13 @@ impl Abm4 {
             }
             let y = &mut psi[range.clone()];
             y.copy_from_slice(&from[range.clone()]);
+            let mut ti = t;
             for i in 0..substeps {
-                let ti = t + i as f64 * h;
+                if i > 0 {
+                    // Accumulated, as in `stepwise_period`: each step starts where the
+                    // previous one's last stage ended (`t_i + h`).
+                    ti += h;
+                }
                 let row = rows[if i < 8 { i } else { 4 + i % 4 }];
                 if i < starters {
                     // An RK4 starter: its first stage is the history's newest rate.
@@ -288,11 +293,9 @@ impl Abm4 {
         self.starter_steps += starters as u64;
         self.multistep_steps += (substeps - starters) as u64;
         self.estimate = (substeps > starters).then_some(MILNE * difference);
-        let last_t = t + (substeps - 1) as f64 * h;
-        self.grid = Some(StepGrid {
-            next_t: last_t + h,
-            h,
-        });
+        // The stepwise period's accumulated times: `t_{i+1} = t_i + h`.
+        let next_t = (0..substeps).fold(t, |ti, _| ti + h);
+        self.grid = Some(StepGrid { next_t, h });
         Ok(true)
     }
 }

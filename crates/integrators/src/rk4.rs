@@ -181,7 +181,8 @@ impl Rk4 {
             let offset = index * len;
             let n = y.len();
             y.copy_from_slice(y0);
-            for i in 0..substeps {
+            let mut ti = t;
+            for _ in 0..substeps {
                 let stages = [
                     &mut c1[..n],
                     &mut c2[..n],
@@ -189,7 +190,8 @@ impl Rk4 {
                     &mut c4[..n],
                     &mut cp[..n],
                 ];
-                chunk_step(system, t + i as f64 * h, h, offset, y, stages)?;
+                chunk_step(system, ti, h, offset, y, stages)?;
+                ti += h;
             }
         }
         Ok(())

@@ -723,8 +723,12 @@ impl Ekf {
         )?;
         let steps = config.substeps;
         let h = period / steps as f64;
+        // The estimator's sub-step times: `t_{i+1} = t_i + h` (see `stepwise_period`).
+        let mut t = *time;
         for i in 0..steps {
-            let t = *time + i as f64 * h;
+            if i > 0 {
+                t += h;
+            }
             mid.copy_from_slice(work);
             integrator.step(&mut system, t, h, work)?;
             // Linearization at the sub-step's midpoint.
