@@ -54,6 +54,8 @@ pub const LANES: usize = 8;
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointCloud {
     focal_px: f64,
+    /// `1/f`, so that a rate evaluation multiplies instead of dividing.
+    inverse_focal: f64,
     count: usize,
     /// `(u0, v0, width, height)` when the camera has an image size.
     bounds: Option<[f64; 4]>,
@@ -97,6 +99,7 @@ impl PointCloud {
         }
         PointCloud {
             focal_px: camera.focal_px(),
+            inverse_focal: 1.0 / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
             blocks,
@@ -189,6 +192,16 @@ impl PointCloud {
         self.focal_px
     }
 
+    /// `1/f`, computed once.
+    pub(crate) fn inverse_focal(&self) -> f64 {
+        self.inverse_focal
+    }
+
+    /// `(u0, v0, width, height)` when the camera has an image size.
+    pub(crate) fn bounds(&self) -> Option<[f64; 4]> {
+        self.bounds
+    }
+
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.
     pub fn index(&self, point: usize, axis: usize) -> usize {
         let (block, lane) = (point / LANES, point % LANES);
@@ -250,7 +263,7 @@ impl PointCloud {
         out: &mut [f64],
     ) -> Result<(), CoreError> {
         rate_blocks(
-            RateCoefficients::new(self.focal_px, twist),
+            RateCoefficients::new(self.focal_px, self.inverse_focal, twist),
             first,
             state,
             out,
@@ -304,7 +317,7 @@ pub(crate) fn depth_error(b: usize, rest: &[f64]) -> CoreError {
 
 /// Whether every `X, Y` of one block lies in `[0, w) × [0, h)` after adding `(u0, v0)`.
 #[inline(always)]
-fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
+pub(crate) fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
     let k = block.len() / 3;
     let (x, y) = (&block[..k], &block[k..2 * k]);
     x.iter().zip(y).fold(true, |ok, (&x, &y)| {
@@ -317,7 +330,7 @@ fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
 /// branch (packed comparisons): whether every number is finite and every depth strictly
 /// positive, and whether every point is in view ([`block_in_view`]'s comparisons).
 #[inline(always)]
-fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, bool) {
+pub(crate) fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, bool) {
     let (mut valid, mut in_view) = ([true; LANES], [true; LANES]);
     for j in 0..LANES {
         let (x, y, z) = (b[j], b[LANES + j], b[2 * LANES + j]);
@@ -546,26 +559,27 @@ fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
 
 /// What one pass of a sequence of moves found: every depth strictly positive before and
 /// after each move (`moved`), and, if asked, the end state's checks
-/// ([`full_block_checks`]: `valid`, `in_view`).
+/// ([`full_block_checks`]: `valid`, and the first block with a point out of view,
+/// `first_out`, `usize::MAX` if none).
 #[derive(Debug, Clone, Copy)]
 struct Found {
     moved: bool,
     valid: bool,
-    in_view: bool,
+    first_out: usize,
 }
 
 impl Found {
     const ALL: Found = Found {
         moved: true,
         valid: true,
-        in_view: true,
+        first_out: usize::MAX,
     };
 
     fn and(self, other: Found) -> Found {
         Found {
             moved: self.moved & other.moved,
             valid: self.valid & other.valid,
-            in_view: self.in_view & other.in_view,
+            first_out: self.first_out.min(other.first_out),
         }
     }
 }
@@ -581,9 +595,11 @@ fn displace_sequence_blocks(
     state: Option<&[f64]>,
     out: &mut [f64],
     end: Option<Option<[f64; 4]>>,
+    first_block: usize,
 ) -> Found {
     let mut found = Found::ALL;
     for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
+        let block = first_block + b;
         let start = 3 * LANES * b;
         let s = state.map(|s| &s[start..start + o.len()]);
         let mut moves = transforms.iter();
@@ -606,7 +622,9 @@ fn displace_sequence_blocks(
                     let (valid, in_view) =
                         full_block_checks(dst, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0]));
                     found.valid &= valid;
-                    found.in_view &= in_view | bounds.is_none();
+                    if !(in_view | bounds.is_none()) {
+                        found.first_out = found.first_out.min(block);
+                    }
                 }
             }
             Err(_) => {
@@ -621,8 +639,10 @@ fn displace_sequence_blocks(
                 if let Some(bounds) = end {
                     found.valid &=
                         o.iter().fold(true, |ok, v| ok & v.is_finite()) & depths_positive(o);
-                    if let Some(bounds) = bounds {
-                        found.in_view &= block_in_view(o, bounds);
+                    if let Some(bounds) = bounds
+                        && !block_in_view(o, bounds)
+                    {
+                        found.first_out = found.first_out.min(block);
                     }
                 }
             }
@@ -840,23 +860,13 @@ impl Feature for PointCloud {
     /// the camera has an image size.
     fn out_of_view(&self, state: &[f64]) -> Option<usize> {
         let bounds = self.bounds?;
-        let [u0, v0, w, h] = bounds;
         if state.len() != self.dim() {
             return None;
         }
         let first = state
             .chunks(3 * LANES)
             .position(|block| !block_in_view(block, bounds))?;
-        (LANES * first..self.count).find_map(|i| {
-            let (ix, iy) = (self.index(i, 0), self.index(i, 1));
-            if !(0.0..w).contains(&(state[ix] + u0)) {
-                Some(ix)
-            } else if !(0.0..h).contains(&(state[iy] + v0)) {
-                Some(iy)
-            } else {
-                None
-            }
-        })
+        self.first_out_of_view_from(state, first)
     }
 
     /// One pass over the blocks for both checks (each block's finiteness, depths and
@@ -868,9 +878,11 @@ impl Feature for PointCloud {
             return Ok(None);
         };
         CoreError::check_len("state", self.dim(), state)?;
-        let (valid, in_view) = state
-            .chunks(3 * LANES)
-            .fold((true, true), |(ok, seen), block| {
+        // The first block with a point out of view is kept, so that finding the point
+        // looks at that block only.
+        let (valid, first_out) = state.chunks(3 * LANES).enumerate().fold(
+            (true, usize::MAX),
+            |(ok, first_out), (b, block)| {
                 let (valid, in_view) = match <&[f64; 3 * LANES]>::try_from(block) {
                     Ok(full) => full_block_checks(full, bounds),
                     Err(_) => (
@@ -879,15 +891,18 @@ impl Feature for PointCloud {
                         block_in_view(block, bounds),
                     ),
                 };
-                (ok & valid, seen & in_view)
-            });
+                (
+                    ok & valid,
+                    if in_view { first_out } else { first_out.min(b) },
+                )
+            },
+        );
         if !valid {
             self.check_state(state)?;
         }
-        Ok(if in_view {
-            None
-        } else {
-            self.out_of_view(state)
+        Ok(match first_out {
+            usize::MAX => None,
+            block => self.first_out_of_view_from(state, block),
         })
     }
 
@@ -970,6 +985,22 @@ impl Feature for PointCloud {
 }
 
 impl PointCloud {
+    /// The first component out of view, looking from block `block` on (every block before
+    /// it known to be in view); `state` of the cloud's length, the camera with bounds.
+    pub(crate) fn first_out_of_view_from(&self, state: &[f64], block: usize) -> Option<usize> {
+        let [u0, v0, w, h] = self.bounds?;
+        (LANES * block..self.count).find_map(|i| {
+            let (ix, iy) = (self.index(i, 0), self.index(i, 1));
+            if !(0.0..w).contains(&(state[ix] + u0)) {
+                Some(ix)
+            } else if !(0.0..h).contains(&(state[iy] + v0)) {
+                Some(iy)
+            } else {
+                None
+            }
+        })
+    }
+
     /// [`Feature::displace_sequence`], and with `check` the end state's
     /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
     fn sequence(
@@ -1012,13 +1043,13 @@ impl PointCloud {
                         .enumerate()
                         .map(|(i, o)| {
                             let s = source.map(|s| &s[i * span..i * span + o.len()]);
-                            displace_sequence_blocks(f, transforms, s, o, end)
+                            displace_sequence_blocks(f, transforms, s, o, end, i * PARALLEL_BLOCKS)
                         })
                         .reduce(|| Found::ALL, Found::and)
                 }));
                 continue;
             }
-            found = found.and(displace_sequence_blocks(f, transforms, source, out, end));
+            found = found.and(displace_sequence_blocks(f, transforms, source, out, end, 0));
         }
         if !found.moved {
             displace_stepwise(self, state, out, motions)?;
@@ -1029,10 +1060,9 @@ impl PointCloud {
         if !found.valid {
             self.check_state(out)?;
         }
-        Ok(if found.in_view || self.bounds.is_none() {
-            None
-        } else {
-            self.out_of_view(out)
+        Ok(match found.first_out {
+            usize::MAX => None,
+            block => self.first_out_of_view_from(out, block),
         })
     }
 }

@@ -32,6 +32,8 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Points {
     focal_px: f64,
+    /// `1/f`, so that a rate evaluation multiplies instead of dividing.
+    inverse_focal: f64,
     count: usize,
     /// `(u0, v0, width, height)` when the camera has an image size.
     bounds: Option<[f64; 4]>,
@@ -45,6 +47,7 @@ impl Points {
         let (u0, v0) = camera.principal_point();
         Points {
             focal_px: camera.focal_px(),
+            inverse_focal: 1.0 / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
         }
@@ -138,7 +141,9 @@ pub(crate) struct RateCoefficients {
 }
 
 impl RateCoefficients {
-    pub(crate) fn new(f: f64, twist: &Twist) -> Self {
+    /// The coefficients for a camera of focal length `f` (`inverse_f = 1/f`, kept by the
+    /// feature so that no evaluation divides by `f`).
+    pub(crate) fn new(f: f64, inverse_f: f64, twist: &Twist) -> Self {
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
         RateCoefficients {
             planar: vy == 0.0 && wx == 0.0 && wz == 0.0,
@@ -148,8 +153,8 @@ impl RateCoefficients {
             f_vy: f * vy,
             f_wx: f * wx,
             f_wy: f * wy,
-            wx_f: wx / f,
-            wy_f: wy / f,
+            wx_f: wx * inverse_f,
+            wy_f: wy * inverse_f,
         }
     }
 
@@ -239,7 +244,7 @@ impl Points {
                 e => e,
             });
         }
-        let c = RateCoefficients::new(self.focal_px, twist);
+        let c = RateCoefficients::new(self.focal_px, self.inverse_focal, twist);
         if c.planar() {
             rate_interleaved::<true>(c, state, out);
         } else {
