@@ -138,6 +138,43 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cfg_if_debug(100, 400)))]
+
+    /// The fused period with its end checks (`displace_sequence_in_view`) gives the state,
+    /// the first out-of-view component or the error of the stepwise moves followed by
+    /// `check_state_in_view`: points leave the image and, over long motions, go behind
+    /// the camera.
+    #[test]
+    fn fused_end_checks_are_the_stepwise_ones(
+        points in proptest::collection::vec(visible_point(), 1..40),
+        twist in support::twist(),
+        duration in 0.01..3.0f64,
+        bounded in any::<bool>(),
+    ) {
+        let n = points.len();
+        let mut camera = Camera::new(F).unwrap();
+        if bounded {
+            camera = camera
+                .with_principal_point(320.0, 240.0)
+                .unwrap()
+                .with_image_size(640.0, 480.0)
+                .unwrap();
+        }
+        let cloud = InverseDepthCloud::new(camera, n);
+        let start = state_of(&cloud, &points);
+        let motions: Vec<_> = (0..10).map(|_| se3_exp(&twist, duration / 10.0)).collect();
+        let (mut stepwise, mut fused) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+        let expected = vislink::core::displace_stepwise(&cloud, &start, &mut stepwise, &motions)
+            .and_then(|()| cloud.check_state_in_view(&stepwise));
+        let got = cloud.displace_sequence_in_view(&start, &mut fused, &motions);
+        prop_assert_eq!(&got, &expected);
+        if expected.is_ok() {
+            prop_assert_eq!(&fused, &stepwise);
+        }
+    }
+}
+
 /// 1000 cases with optimizations, 300 in a debug build (test time).
 const fn cfg_if_debug(debug: u32, release: u32) -> u32 {
     if cfg!(debug_assertions) {

@@ -2,8 +2,8 @@
 //! are polynomial in the state, so the rate loop has no division.
 
 use crate::batch::{
-    LANES, PointCloud, PointRate, check_block_storage, depth_error, depths_positive,
-    place_point_blocks, rate_blocks,
+    LANES, PointCloud, PointRate, block_in_view, check_block_storage, depth_error, depths_positive,
+    full_block_checks, place_point_blocks, rate_blocks,
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -255,7 +255,11 @@ impl Feature for InverseDepthCloud {
     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
-        let c = InverseRate(RateCoefficients::new(self.focal_px(), twist));
+        let c = InverseRate(RateCoefficients::new(
+            self.focal_px(),
+            self.layout.inverse_focal(),
+            twist,
+        ));
         rate_blocks(c, 0, state, out).map_err(rho_error)
     }
 
@@ -282,7 +286,11 @@ impl Feature for InverseDepthCloud {
             });
         }
         CoreError::check_len("rate range output", state.len(), out)?;
-        let c = InverseRate(RateCoefficients::new(self.focal_px(), twist));
+        let c = InverseRate(RateCoefficients::new(
+            self.focal_px(),
+            self.layout.inverse_focal(),
+            twist,
+        ));
         rate_blocks(c, offset / (3 * LANES), state, out).map_err(rho_error)
     }
 
@@ -390,37 +398,106 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
-    /// Every motion of one block of 8 points while it is in cache, then the next block
-    /// (up to 16 motions per pass), with the operations of the stepwise moves, so their
-    /// result bit for bit; if a `ρ` fails, the moves are made again stepwise
-    /// ([`displace_stepwise`]) for the stepwise error.
+    /// Every motion of one block of 8 points while it is in cache (the block read from
+    /// `state` first), then the next block: one pass over the state for up to 16 motions,
+    /// with the operations of the stepwise moves, so their result bit for bit; if a `ρ`
+    /// fails, the moves are made again stepwise ([`displace_stepwise`]) for the stepwise
+    /// error.
     fn displace_sequence(
         &self,
         state: &[f64],
         out: &mut [f64],
         motions: &[Isometry3<f64>],
     ) -> Result<(), CoreError> {
+        self.sequence(state, out, motions, false).map(|_| ())
+    }
+
+    /// [`displace_sequence`](Feature::displace_sequence) with the end state's
+    /// [`check_state_in_view`](Feature::check_state_in_view) made on each block after its
+    /// last move, while it is in cache: one pass over the state for the whole period.
+    fn displace_sequence_in_view(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+    ) -> Result<Option<usize>, CoreError> {
+        self.sequence(state, out, motions, true)
+    }
+}
+
+impl InverseDepthCloud {
+    /// [`Feature::displace_sequence`], and with `check` the end state's
+    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
+    fn sequence(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+        check: bool,
+    ) -> Result<Option<usize>, CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("displaced state", self.dim(), out)?;
-        out.copy_from_slice(state);
         let f = self.focal_px();
-        let mut ok = true;
-        for group in motions.chunks(SEQUENCE) {
+        let bounds = self.layout.bounds();
+        let (mut moved, mut valid, mut first_out) = (true, true, usize::MAX);
+        let groups = motions.len().div_ceil(SEQUENCE).max(1);
+        for g in 0..groups {
+            let group = &motions
+                [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
             let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
             for (tr, motion) in transforms.iter_mut().zip(group) {
                 *tr = transform(f, motion);
             }
-            for o in out.chunks_mut(3 * LANES) {
-                ok &= depths_positive(o);
-                for (m, u) in &transforms[..group.len()] {
+            let transforms = &transforms[..group.len()];
+            let end = check && g + 1 == groups;
+            for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
+                if g == 0 {
+                    let s = &state[3 * LANES * b..3 * LANES * b + o.len()];
+                    match (
+                        <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+                        <&[f64; 3 * LANES]>::try_from(s),
+                    ) {
+                        (Ok(dst), Ok(src)) => *dst = *src,
+                        _ => o.copy_from_slice(s),
+                    }
+                }
+                moved &= depths_positive(o);
+                for (m, u) in transforms {
                     displace_rho_any(m, u, o);
-                    ok &= depths_positive(o);
+                    moved &= depths_positive(o);
+                }
+                if end {
+                    let (ok, in_view) = match <&[f64; 3 * LANES]>::try_from(&*o) {
+                        Ok(full) => full_block_checks(full, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0])),
+                        Err(_) => (
+                            o.iter().fold(true, |ok, v| ok & v.is_finite()) & depths_positive(o),
+                            bounds.is_none_or(|bounds| block_in_view(o, bounds)),
+                        ),
+                    };
+                    valid &= ok;
+                    if bounds.is_some() && !in_view {
+                        first_out = first_out.min(b);
+                    }
                 }
             }
         }
-        if !ok {
+        if !moved {
             displace_stepwise(self, state, out, motions)?;
+            return if check {
+                self.check_state_in_view(out)
+            } else {
+                Ok(None)
+            };
         }
-        Ok(())
+        if !check {
+            return Ok(None);
+        }
+        if !valid {
+            self.check_state(out)?;
+        }
+        Ok(match first_out {
+            usize::MAX => None,
+            block => self.layout.first_out_of_view_from(out, block),
+        })
     }
 }
