@@ -219,6 +219,30 @@ fn main() {
                 ms(cpu)
             );
         }
+        // The parallel speed-up, in the steady state of a control loop: a period timed
+        // after an untimed one, so that each thread finds the state where the threads
+        // left it (after a re-initialization on the calling thread, a state that fits in
+        // one core's cache is fetched from that core by the other thread).
+        let mut steady = std::collections::HashMap::new();
+        if n >= 100_000 {
+            for (label, substeps) in [("exact", 10), ("exact-end-of-period", 1)] {
+                for layout in [Layout::Cloud, Layout::CloudParallel] {
+                    let mut case = Case::new(&m, "exact", layout, substeps);
+                    let (t, cpu) = common::median_pair(samples, || case.time_steady_period());
+                    steady.insert((label, layout), ms(t));
+                    println!(
+                        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11} {:>9.3}",
+                        n,
+                        format!("{label}, steady"),
+                        layout.name(),
+                        ms(t),
+                        per_point_step(t, n, 10),
+                        "",
+                        ms(cpu)
+                    );
+                }
+            }
+        }
         // The bare rigid transform, one per point: `Feature::displace` on the cloud alone,
         // without the estimator's copy for an all-or-nothing update and its checks.
         let cloud = Layout::Cloud.feature(&m);
@@ -274,9 +298,13 @@ fn main() {
         if n >= 100_000 {
             for label in ["exact", "exact-end-of-period"] {
                 let speedup =
+                    steady[&(label, Layout::Cloud)] / steady[&(label, Layout::CloudParallel)];
+                let after_init =
                     times[&(label, Layout::Cloud)] / times[&(label, Layout::CloudParallel)];
                 verdict.check(
-                    format!("{label}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread"),
+                    format!(
+                        "{label}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady; {after_init:.2}x after a re-initialization)"
+                    ),
                     speedup >= 1.7,
                 );
             }

@@ -151,6 +151,26 @@ impl Case {
         elapsed
     }
 
+    /// Re-initializes at `t_0`, runs one period (neither timed), then times the next: the
+    /// state is then where the period's own threads left it, as in a running control loop
+    /// (after a re-initialization on the calling thread, a state that fits in one core's
+    /// cache sits in that core's cache, and a pool's other thread fetches it from there).
+    pub fn time_steady_period(&mut self) -> (Duration, Duration) {
+        self.estimator
+            .initialize(0.0, &self.start, &self.configuration)
+            .expect("initialize");
+        self.estimator
+            .predict(&self.inputs, self.period)
+            .expect("predict");
+        let (c0, t0) = (cpu_time(), Instant::now());
+        self.estimator
+            .predict(std::hint::black_box(&self.inputs), self.period)
+            .expect("predict");
+        let (elapsed, c1) = (t0.elapsed(), cpu_time());
+        std::hint::black_box(self.estimator.state()[0]);
+        (elapsed, c1.saturating_sub(c0))
+    }
+
     /// Like [`time_period`](Case::time_period), also returning the thread's CPU time over
     /// the period (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`): on a
     /// shared machine, wall time includes the time the thread waited for a core.
