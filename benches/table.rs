@@ -191,6 +191,7 @@ fn main() {
             ("rk4", "rk4", Layout::Cloud, 10),
             ("rk4", "rk4", Layout::InverseCloud, 10),
             ("rk4", "rk4", Layout::Points, 10),
+            ("rk4-2t", "rk4-2t", Layout::InverseCloud, 10),
             ("abm4", "abm4", Layout::Cloud, 10),
             ("abm4", "abm4", Layout::InverseCloud, 10),
             ("abm4", "abm4", Layout::Points, 10),
@@ -225,22 +226,28 @@ fn main() {
         // one core's cache is fetched from that core by the other thread).
         let mut steady = std::collections::HashMap::new();
         if n >= 100_000 {
-            for (label, substeps) in [("exact", 10), ("exact-end-of-period", 1)] {
-                for layout in [Layout::Cloud, Layout::CloudParallel] {
-                    let mut case = Case::new(&m, "exact", layout, substeps);
-                    let (t, cpu) = common::median_pair(samples, || case.time_steady_period());
-                    steady.insert((label, layout), ms(t));
-                    println!(
-                        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11} {:>9.3}",
-                        n,
-                        format!("{label}, steady"),
-                        layout.name(),
-                        ms(t),
-                        per_point_step(t, n, 10),
-                        "",
-                        ms(cpu)
-                    );
-                }
+            let pairs = [
+                ("exact", "exact", Layout::Cloud, 10),
+                ("exact", "exact", Layout::CloudParallel, 10),
+                ("exact-end-of-period", "exact", Layout::Cloud, 1),
+                ("exact-end-of-period", "exact", Layout::CloudParallel, 1),
+                ("rk4", "rk4", Layout::InverseCloud, 10),
+                ("rk4-2t", "rk4-2t", Layout::InverseCloud, 10),
+            ];
+            for (label, name, layout, substeps) in pairs {
+                let mut case = Case::new(&m, name, layout, substeps);
+                let (t, cpu) = common::median_pair(samples, || case.time_steady_period());
+                steady.insert((label, layout), ms(t));
+                println!(
+                    "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11} {:>9.3}",
+                    n,
+                    format!("{label}, steady"),
+                    layout.name(),
+                    ms(t),
+                    per_point_step(t, n, 10),
+                    "",
+                    ms(cpu)
+                );
             }
         }
         // The bare rigid transform, one per point: `Feature::displace` on the cloud alone,
@@ -296,6 +303,16 @@ fn main() {
             ms(ode) / rk4
         );
         if n >= 100_000 {
+            let speedup =
+                steady[&("rk4", Layout::InverseCloud)] / steady[&("rk4-2t", Layout::InverseCloud)];
+            let after_init =
+                times[&("rk4", Layout::InverseCloud)] / times[&("rk4-2t", Layout::InverseCloud)];
+            verdict.check(
+                format!(
+                    "rk4 (cloud-rho), n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady; {after_init:.2}x after a re-initialization)"
+                ),
+                speedup >= 1.7,
+            );
             for label in ["exact", "exact-end-of-period"] {
                 let speedup =
                     steady[&(label, Layout::Cloud)] / steady[&(label, Layout::CloudParallel)];

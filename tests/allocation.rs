@@ -137,6 +137,67 @@ fn parallel_exact_periods_allocate_nothing() {
     assert_eq!(count, 0, "parallel exact allocated {count} times");
 }
 
+/// RK4 on a pool (`Rk4::with_pool`, 2 threads, 20 000 points in both batch layouts and as
+/// `Points`) allocates nothing on the calling thread after the first period.
+#[test]
+fn parallel_rk4_periods_allocate_nothing() {
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    let m = convergence::dense_plane_motion(20_000).unwrap();
+    let n = m.world.landmarks.len();
+    let mut exact = vec![0.0; 3 * n];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+        .unwrap();
+    for kind in 0..3 {
+        let mut start = vec![0.0; 3 * n];
+        let feature: Box<dyn Feature> = match kind {
+            0 => {
+                start.copy_from_slice(&exact);
+                Box::new(Points::new(m.world.camera, n))
+            }
+            1 => {
+                let cloud = PointCloud::new(m.world.camera, n);
+                cloud.from_interleaved(&exact, &mut start).unwrap();
+                Box::new(cloud)
+            }
+            _ => {
+                let cloud = vislink::InverseDepthCloud::new(m.world.camera, n);
+                cloud.from_interleaved(&exact, &mut start).unwrap();
+                Box::new(cloud)
+            }
+        };
+        let mut e = Estimator::new(
+            feature,
+            Box::new(m.kinematics.clone()),
+            Box::new(vislink::Rk4::with_pool(pool.clone())),
+            EstimatorConfig {
+                substeps: 10,
+                twist_mode: TwistMode::Varying,
+            },
+        )
+        .unwrap();
+        e.initialize(0.0, &start, &m.start).unwrap();
+        // The first use of the pool from this thread sets up its latch.
+        e.predict(&m.inputs[0], m.period).unwrap();
+        let (count, result) = count_allocations(|| {
+            for u in &m.inputs[1..6] {
+                e.predict(u, m.period)?;
+            }
+            Ok::<(), vislink::CoreError>(())
+        });
+        result.unwrap();
+        assert_eq!(
+            count, 0,
+            "parallel rk4 (layout {kind}) allocated {count} times"
+        );
+    }
+}
+
 /// Periods at once (`predict`) on 400 points whose inputs repeat: RK4, ABM4 continuing its
 /// history chunk by chunk, and the exact solvers' sequences of moves allocate nothing.
 #[test]

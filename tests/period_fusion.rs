@@ -285,3 +285,185 @@ fn long_periods_at_once_equal_the_stepwise_periods() {
         }
     }
 }
+
+/// `Rk4::with_pool` (2 threads, 20 000 points, every layout): the period at once equals the
+/// serial period bit for bit, with the same evaluation count, over periods whose inputs
+/// change; a period in which a point crosses `z = 0` gives the serial error and leaves
+/// the state unchanged.
+#[test]
+fn a_parallel_rk4_period_equals_the_serial_one() {
+    use vislink::features::InverseDepthCloud;
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    let m = convergence::dense_plane_motion(20_000).unwrap();
+    let n = m.world.landmarks.len();
+    let mut exact = vec![0.0; 3 * n];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+        .unwrap();
+    let h = m.period / 10.0;
+    let inputs = [0.8, 0.0, 0.0];
+    let vz = m.kinematics.twist(&m.start, &inputs).unwrap().to_array()[2];
+    for kind in ["points", "cloud", "cloud-rho"] {
+        let feature = || -> Box<dyn Feature> {
+            match kind {
+                "points" => Box::new(Points::new(m.world.camera, n)),
+                "cloud" => Box::new(PointCloud::new(m.world.camera, n)),
+                _ => Box::new(InverseDepthCloud::new(m.world.camera, n)),
+            }
+        };
+        let to_layout = |interleaved: &[f64]| -> Vec<f64> {
+            let mut out = vec![0.0; interleaved.len()];
+            match kind {
+                "points" => out.copy_from_slice(interleaved),
+                "cloud" => PointCloud::new(m.world.camera, n)
+                    .from_interleaved(interleaved, &mut out)
+                    .unwrap(),
+                _ => InverseDepthCloud::new(m.world.camera, n)
+                    .from_interleaved(interleaved, &mut out)
+                    .unwrap(),
+            }
+            out
+        };
+        let make = |parallel: bool| {
+            let scheme: Box<dyn vislink::Integrator> = if parallel {
+                Box::new(vislink::Rk4::with_pool(pool.clone()))
+            } else {
+                Box::new(vislink::Rk4::new())
+            };
+            Estimator::new(
+                feature(),
+                Box::new(m.kinematics.clone()),
+                scheme,
+                EstimatorConfig {
+                    substeps: 10,
+                    twist_mode: TwistMode::Varying,
+                },
+            )
+            .unwrap()
+        };
+        let start = to_layout(&exact);
+        let (mut parallel, mut serial) = (make(true), make(false));
+        parallel.initialize(0.0, &start, &m.start).unwrap();
+        serial.initialize(0.0, &start, &m.start).unwrap();
+        for (k, u) in m.inputs[..3].iter().enumerate() {
+            parallel.predict(u, m.period).unwrap();
+            serial.predict(u, m.period).unwrap();
+            same(
+                parallel.state(),
+                serial.state(),
+                &format!("{kind}, period {k}"),
+            );
+            assert_eq!(parallel.evaluations(), serial.evaluations(), "{kind}");
+        }
+        assert_eq!(
+            serial.evaluations(),
+            3 * 40,
+            "{kind}: four rates per sub-step"
+        );
+        // Point 15 000 (late in the state) reaches z = 0 within the period.
+        let mut failing = exact.clone();
+        failing[3 * 15_000 + 2] = 2.5 * vz * h;
+        let failing = to_layout(&failing);
+        parallel.initialize(0.0, &failing, &m.start).unwrap();
+        serial.initialize(0.0, &failing, &m.start).unwrap();
+        let a = parallel.predict(&inputs, m.period).unwrap_err();
+        let b = serial.predict(&inputs, m.period).unwrap_err();
+        // (Compared as text: an inverse depth's error may carry a NaN.)
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{kind}");
+        assert_eq!(parallel.state(), &failing[..], "{kind}: state unchanged");
+    }
+}
+
+/// A cloud that records whether a rate range ran on a rayon worker thread.
+struct Recording {
+    inner: PointCloud,
+    on_pool: std::sync::atomic::AtomicBool,
+}
+
+impl Feature for Recording {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn component_kind(&self, index: usize) -> vislink::ComponentKind {
+        self.inner.component_kind(index)
+    }
+    fn component_name(&self, index: usize) -> String {
+        self.inner.component_name(index)
+    }
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        self.inner.check_state(state)
+    }
+    fn rate(
+        &self,
+        state: &[f64],
+        twist: &vislink::Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        self.inner.rate(state, twist, out)
+    }
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.inner.interaction(state, out)
+    }
+    fn separable_granule(&self) -> Option<usize> {
+        self.inner.separable_granule()
+    }
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &vislink::Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if rayon::current_thread_index().is_some() {
+            self.on_pool
+                .store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        self.inner.rate_range(offset, state, twist, out)
+    }
+}
+
+/// `Rk4::with_pool` evaluates a large separable feature's rates on the pool's threads, a
+/// small one on the caller's.
+#[test]
+fn a_parallel_rk4_period_runs_on_the_pool() {
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    for (n, expected) in [(20_000, true), (N, false)] {
+        let m = convergence::dense_plane_motion(n).unwrap();
+        let mut exact = vec![0.0; 3 * n];
+        m.world
+            .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+            .unwrap();
+        let start = layout(&m, true, &exact);
+        let feature = std::sync::Arc::new(Recording {
+            inner: PointCloud::new(m.world.camera, n),
+            on_pool: false.into(),
+        });
+        let mut e = Estimator::new(
+            Box::new(feature.clone()),
+            Box::new(m.kinematics.clone()),
+            Box::new(vislink::Rk4::with_pool(pool.clone())),
+            EstimatorConfig {
+                substeps: 10,
+                twist_mode: TwistMode::Varying,
+            },
+        )
+        .unwrap();
+        e.initialize(0.0, &start, &m.start).unwrap();
+        e.predict(&m.inputs[0], m.period).unwrap();
+        let on_pool = feature.on_pool.load(std::sync::atomic::Ordering::Relaxed);
+        assert_eq!(on_pool, expected, "n = {n}");
+    }
+}

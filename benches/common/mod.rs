@@ -100,6 +100,15 @@ pub fn exact_states(motion: &Motion, layout: Layout) -> (Vec<f64>, Vec<f64>) {
     }
 }
 
+/// A built-in scheme by name, or `rk4-2t`: RK4 on the benchmarks' pool of 2 threads
+/// (`Rk4::with_pool`).
+pub fn scheme_by_name(name: &str) -> Box<dyn vislink::Integrator> {
+    match name {
+        "rk4-2t" => Box::new(vislink::Rk4::with_pool(pool())),
+        name => schemes::by_name(name).expect("scheme"),
+    }
+}
+
 /// One scheme on one scenario: an estimator, its start and the exact end of period 1.
 pub struct Case {
     pub estimator: Estimator,
@@ -118,7 +127,7 @@ impl Case {
         let estimator = Estimator::new(
             layout.feature(motion),
             Box::new(motion.kinematics.clone()),
-            schemes::by_name(scheme).expect("scheme"),
+            scheme_by_name(scheme),
             EstimatorConfig {
                 substeps,
                 twist_mode: TwistMode::Varying,

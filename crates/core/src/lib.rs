@@ -43,6 +43,7 @@ pub use integrator::{Boundary, Integrator, stepwise_period};
 pub use kinematics::Kinematics;
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
 pub use system::{
-    FeatureSystem, Flow, FnSystem, System, SystemScratch, TWIST_TABLE, TwistMode, flow_stepwise,
+    FeatureSystem, Flow, FnSystem, StageRates, System, SystemScratch, TWIST_TABLE, TwistMode,
+    flow_stepwise,
 };
 pub use twist::Twist;

@@ -2,6 +2,7 @@
 
 use crate::{BlockLayout, CoreError, Feature, Kinematics, Twist, se3_exp};
 use nalgebra::Isometry3;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Which rigid flow a closed-form solver asks a [`System`] for (see [`System::flow`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,6 +119,15 @@ pub trait System {
         })
     }
 
+    /// A view of [`rate_range`](System::rate_range) at the stage times `times` that threads
+    /// may share, for a scheme that runs the pieces of a separable state in parallel (at
+    /// most [`TWIST_TABLE`] times). `None` if the system offers none: the scheme then runs
+    /// serially. Default: `None`.
+    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
+        let _ = times;
+        None
+    }
+
     /// Moves `psi` from `t` to `t + h` by an exact rigid flow, for the closed-form solvers.
     /// Default: unsupported (a plain ODE has no camera).
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
@@ -190,6 +200,22 @@ pub fn flow_stepwise<S: System + ?Sized>(
     Ok(())
 }
 
+/// The rates of a separable [`System`] at a fixed list of stage times, shareable between
+/// threads: what a scheme evaluates in parallel, piece by piece of the state, over one
+/// period (see [`System::stage_rates`]).
+pub trait StageRates: Sync {
+    /// `φ` at the `stage`-th of the times given to [`System::stage_rates`], on the
+    /// components `offset .. offset + psi.len()`: equal, bit for bit, to
+    /// [`System::rate_range`] at that time (same conditions on `offset` and the length).
+    fn rate_at_stage(
+        &self,
+        stage: usize,
+        offset: usize,
+        psi: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError>;
+}
+
 /// A [`System`] from a closure `φ(t, ψ, out)`, for plain ODEs (test problems, user models).
 pub struct FnSystem<F> {
     dim: usize,
@@ -232,6 +258,7 @@ pub struct SystemScratch {
     consistency_tolerance: Option<f64>,
     twists: Vec<(f64, Twist)>,
     motions: Vec<Isometry3<f64>>,
+    stage_twists: Vec<Twist>,
 }
 
 /// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
@@ -250,6 +277,7 @@ impl SystemScratch {
             consistency_tolerance: None,
             twists: Vec::with_capacity(TWIST_TABLE),
             motions: Vec::with_capacity(TWIST_TABLE),
+            stage_twists: Vec::with_capacity(TWIST_TABLE),
         }
     }
 
@@ -325,6 +353,8 @@ pub struct FeatureSystem<'a> {
     start_twist: Twist,
     scratch: &'a mut SystemScratch,
     evaluations: u64,
+    /// Evaluations made through [`StageRates`] (from several threads).
+    stage_evaluations: AtomicU64,
     /// Where the last twist was found in `scratch.twists` (the period's table of evaluated
     /// stage times, searched from there: RK4's two half-step stages share one time, and a
     /// chunked step or period visits the same sequence of times once per chunk, so the
@@ -381,6 +411,7 @@ impl<'a> FeatureSystem<'a> {
             start_twist,
             scratch,
             evaluations: 0,
+            stage_evaluations: AtomicU64::new(0),
             cursor: 0,
             replace: 0,
             latest: f64::NEG_INFINITY,
@@ -444,9 +475,10 @@ impl<'a> FeatureSystem<'a> {
             .map(|(_, out_of_view)| out_of_view)
     }
 
-    /// Number of evaluations of `φ` (calls of [`System::rate`]) so far.
+    /// Number of evaluations of `φ` so far (calls of [`System::rate`], chunked ones counted
+    /// at their first chunk, through [`System::stage_rates`] included).
     pub fn evaluations(&self) -> u64 {
-        self.evaluations
+        self.evaluations + self.stage_evaluations.load(Ordering::Relaxed)
     }
 
     /// The camera's displacement over `[t, t + h]` for a closed-form flow.
@@ -517,6 +549,23 @@ impl System for FeatureSystem<'_> {
         }
         let twist = self.twist_at(t)?;
         self.feature.rate_range(offset, psi, &twist, out)
+    }
+
+    /// The twists of `times` computed now (with [`FeatureSystem::twist_at`], so the values
+    /// of the serial evaluations), then the feature's [`Feature::rate_range`] with them.
+    /// `None` for a feature that is not separable, with the consistency check on, beyond
+    /// [`TWIST_TABLE`] times, or if a twist fails (the serial path then reports it).
+    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
+        self.end_check = None;
+        if self.separable_granule().is_none() || times.len() > TWIST_TABLE {
+            return None;
+        }
+        self.scratch.stage_twists.clear();
+        for &t in times {
+            let twist = self.twist_at(t).ok()?;
+            self.scratch.stage_twists.push(twist);
+        }
+        Some(self)
     }
 
     fn jacobian_layout(&self) -> BlockLayout<'_> {
@@ -594,5 +643,31 @@ impl System for FeatureSystem<'_> {
         self.end_check = None;
         let motion = self.motion(kind, t, h)?;
         self.feature.displace_from(from, psi, &motion)
+    }
+}
+
+/// [`System::stage_rates`]' view: the feature's rates at the stored stage twists; the
+/// chunk at `offset = 0` counts as one evaluation.
+impl StageRates for FeatureSystem<'_> {
+    fn rate_at_stage(
+        &self,
+        stage: usize,
+        offset: usize,
+        psi: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let twist = self
+            .scratch
+            .stage_twists
+            .get(stage)
+            .ok_or(CoreError::DimensionMismatch {
+                what: "stage index (times given to stage_rates)",
+                expected: self.scratch.stage_twists.len(),
+                got: stage,
+            })?;
+        if offset == 0 {
+            self.stage_evaluations.fetch_add(1, Ordering::Relaxed);
+        }
+        self.feature.rate_range(offset, psi, twist, out)
     }
 }

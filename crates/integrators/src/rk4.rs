@@ -27,6 +27,22 @@ pub struct Rk4 {
     k: [Vec<f64>; 4],
     probe: Vec<f64>,
     chunk: Vec<f64>,
+    /// The pool of [`Rk4::with_pool`] and the stage buffers of its spans.
+    #[cfg(feature = "parallel")]
+    pool: Option<(std::sync::Arc<rayon::ThreadPool>, Vec<f64>)>,
+}
+
+/// Spans per thread of a parallel period (the pieces handed out to the pool's threads, so
+/// that a thread slowed by another job is helped by the others).
+#[cfg(feature = "parallel")]
+const SPANS_PER_THREAD: usize = 4;
+
+/// Which stage of a step a rate is evaluated at: `t`, `t + h/2` or `t + h`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Stage {
+    Start = 0,
+    Half = 1,
+    End = 2,
 }
 
 /// Components per piece of a chunked step (a multiple of the granule 3 of points and 24 of a
@@ -57,6 +73,29 @@ fn combine(y: &mut [f64], sixth: f64, k1: &[f64], k2: &[f64], k3: &[f64], k4: &[
     }
 }
 
+/// One RK4 step of a piece `y` of the state (`stages`: `k1 .. k4` and the probe, of `y`'s
+/// length), `rate(stage, ψ, out)` evaluating that piece's rates: the operations of the
+/// whole-state step on these components.
+#[inline(always)]
+fn step_with(
+    mut rate: impl FnMut(Stage, &[f64], &mut [f64]) -> Result<(), CoreError>,
+    h: f64,
+    y: &mut [f64],
+    stages: [&mut [f64]; 5],
+) -> Result<(), CoreError> {
+    let [k1, k2, k3, k4, probe] = stages;
+    let half = 0.5 * h;
+    rate(Stage::Start, y, k1)?;
+    stage_probe(probe, y, half, k1);
+    rate(Stage::Half, probe, k2)?;
+    stage_probe(probe, y, half, k2);
+    rate(Stage::Half, probe, k3)?;
+    stage_probe(probe, y, h, k3);
+    rate(Stage::End, probe, k4)?;
+    combine(y, h / 6.0, k1, k2, k3, k4);
+    Ok(())
+}
+
 /// One RK4 step of the piece `y` of the state at `offset` (`stages`: `k1 .. k4` and the
 /// probe, of `y`'s length): the operations of the whole-state step on these components.
 #[inline(always)]
@@ -68,23 +107,132 @@ pub(crate) fn chunk_step(
     y: &mut [f64],
     stages: [&mut [f64]; 5],
 ) -> Result<(), CoreError> {
-    let [k1, k2, k3, k4, probe] = stages;
     let half = 0.5 * h;
-    system.rate_range(t, offset, y, k1)?;
-    stage_probe(probe, y, half, k1);
-    system.rate_range(t + half, offset, probe, k2)?;
-    stage_probe(probe, y, half, k2);
-    system.rate_range(t + half, offset, probe, k3)?;
-    stage_probe(probe, y, h, k3);
-    system.rate_range(t + h, offset, probe, k4)?;
-    combine(y, h / 6.0, k1, k2, k3, k4);
-    Ok(())
+    let time = |stage| match stage {
+        Stage::Start => t,
+        Stage::Half => t + half,
+        Stage::End => t + h,
+    };
+    step_with(
+        |stage, psi, out| system.rate_range(time(stage), offset, psi, out),
+        h,
+        y,
+        stages,
+    )
 }
 
 impl Rk4 {
     /// A new RK4 scheme (call [`Integrator::prepare`] before stepping).
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// RK4 whose chunked periods ([`Integrator::step_period`] on a large separable system)
+    /// run on `pool` (feature `parallel`): the state is cut into spans of whole chunks,
+    /// [`SPANS_PER_THREAD`] per thread of the pool, each span's chunks stepped through the
+    /// period as serially, with the rates of the system's [`System::stage_rates`]. The
+    /// thread count is the pool's, chosen by the caller; nothing uses rayon's global pool.
+    /// Each component gets the serial operations: the result equals the serial one bit for
+    /// bit, and a failing period is run again serially, so its error is the serial one. A
+    /// system without [`System::stage_rates`], or too small to split, runs serially.
+    ///
+    /// ```
+    /// use std::sync::Arc;
+    /// use vislink_core::{FnSystem, Integrator, System};
+    /// use vislink_integrators::Rk4;
+    ///
+    /// let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap());
+    /// let mut parallel = Rk4::with_pool(pool);
+    /// parallel.prepare(4);
+    /// // A plain ODE offers no stage rates: the period runs serially, with the same result.
+    /// let mut sys = FnSystem::new(4, |_t, y: &[f64], out: &mut [f64]| {
+    ///     for (o, y) in out.iter_mut().zip(y) { *o = -y; }
+    ///     Ok(())
+    /// });
+    /// let mut y = [0.0; 4];
+    /// parallel.step_period(&mut sys, 0.0, 0.1, 10, &[1.0; 4], &mut y)?;
+    /// assert!((y[0] - (-1.0f64).exp()).abs() < 1e-6);
+    /// # Ok::<(), vislink_core::CoreError>(())
+    /// ```
+    #[cfg(feature = "parallel")]
+    pub fn with_pool(pool: std::sync::Arc<rayon::ThreadPool>) -> Self {
+        Rk4 {
+            pool: Some((pool, Vec::new())),
+            ..Self::default()
+        }
+    }
+
+    /// The period's chunks on the pool, if there is one and the state is large enough
+    /// (`None`: run serially). The stage times are the serial period's (`t_{i+1} = t_i +
+    /// h`, `t_i + h/2`), stage `2i + s` of sub-step `i` ([`Stage`] `s`).
+    #[cfg(feature = "parallel")]
+    #[allow(clippy::too_many_arguments)]
+    fn period_parallel(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+        len: usize,
+    ) -> Option<Result<(), CoreError>> {
+        use rayon::prelude::*;
+        use vislink_core::TWIST_TABLE;
+        let (pool, scratch) = self.pool.as_mut()?;
+        let spans = scratch.len() / (5 * CHUNK);
+        let chunks = psi.len().div_ceil(len);
+        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE || spans < 2 || chunks < 2 * spans {
+            return None;
+        }
+        let mut times = [0.0; TWIST_TABLE];
+        let mut ti = t;
+        for i in 0..substeps {
+            times[2 * i] = ti;
+            times[2 * i + 1] = ti + 0.5 * h;
+            ti += h;
+        }
+        times[2 * substeps] = ti;
+        let rates = system.stage_rates(&times[..2 * substeps + 1])?;
+        let span = chunks.div_ceil(spans) * len;
+        let first_error = pool.install(|| {
+            psi.par_chunks_mut(span)
+                .zip(from.par_chunks(span))
+                .zip(scratch.par_chunks_mut(5 * CHUNK))
+                .enumerate()
+                .filter_map(|(s, ((ys, y0s), buffers))| {
+                    let (c1, rest) = buffers.split_at_mut(CHUNK);
+                    let (c2, rest) = rest.split_at_mut(CHUNK);
+                    let (c3, rest) = rest.split_at_mut(CHUNK);
+                    let (c4, cp) = rest.split_at_mut(CHUNK);
+                    for (index, (y, y0)) in ys.chunks_mut(len).zip(y0s.chunks(len)).enumerate() {
+                        let offset = s * span + index * len;
+                        let n = y.len();
+                        y.copy_from_slice(y0);
+                        for i in 0..substeps {
+                            let stages = [
+                                &mut c1[..n],
+                                &mut c2[..n],
+                                &mut c3[..n],
+                                &mut c4[..n],
+                                &mut cp[..n],
+                            ];
+                            let rate = |stage: Stage, p: &[f64], o: &mut [f64]| {
+                                rates.rate_at_stage(2 * i + stage as usize, offset, p, o)
+                            };
+                            if let Err(e) = step_with(rate, h, y, stages) {
+                                return Some((s, e));
+                            }
+                        }
+                    }
+                    None
+                })
+                .min_by_key(|(s, _)| *s)
+        });
+        Some(match first_error {
+            None => Ok(()),
+            Some((_, e)) => Err(e),
+        })
     }
 
     /// One RK4 step on caller-visible buffers, for schemes that start with RK4 (the
@@ -218,6 +366,11 @@ impl Integrator for Rk4 {
         }
         self.probe.resize(dim, 0.0);
         self.chunk.resize(5 * CHUNK, 0.0);
+        #[cfg(feature = "parallel")]
+        if let Some((pool, scratch)) = &mut self.pool {
+            let spans = SPANS_PER_THREAD * pool.current_num_threads();
+            scratch.resize(spans * 5 * CHUNK, 0.0);
+        }
     }
 
     fn restart(&mut self) {}
@@ -261,9 +414,15 @@ impl Integrator for Rk4 {
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
         match chunk_len(system.separable_granule(), psi.len()) {
-            Some(len) => self
-                .period_chunked(system, t, h, substeps, from, psi, len)
-                .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi)),
+            Some(len) => {
+                #[cfg(feature = "parallel")]
+                if let Some(result) = self.period_parallel(system, t, h, substeps, from, psi, len) {
+                    return result
+                        .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi));
+                }
+                self.period_chunked(system, t, h, substeps, from, psi, len)
+                    .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
+            }
             None => stepwise_period(self, system, t, h, substeps, from, psi),
         }
     }
