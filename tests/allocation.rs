@@ -95,8 +95,9 @@ fn chunked_control_periods_allocate_nothing() {
     }
 }
 
-/// The parallel cloud's rigid transforms (a caller-provided pool, 20 000 points: above the
-/// parallel threshold) allocate nothing on the calling thread after the first period.
+/// The parallel cloud's rigid transforms (a caller-provided pool, 20 000 points moved 10
+/// times a period: above the parallel thresholds) allocate nothing on the calling thread
+/// after the first period.
 #[test]
 fn parallel_exact_periods_allocate_nothing() {
     let pool = std::sync::Arc::new(
@@ -119,7 +120,7 @@ fn parallel_exact_periods_allocate_nothing() {
         Box::new(m.kinematics.clone()),
         schemes::by_name("exact").unwrap(),
         EstimatorConfig {
-            substeps: 1,
+            substeps: 10,
             twist_mode: TwistMode::Varying,
         },
     )

@@ -69,6 +69,13 @@ pub struct PointCloud {
 #[cfg(feature = "parallel")]
 const PARALLEL_BLOCKS: usize = 1024;
 
+/// Fewest point moves (points times motions) for which a period's sequence of moves
+/// ([`Feature::displace_sequence`]) goes to the pool: below, the fork-join (waking the
+/// pool's threads: about 0.1 ms on the 2-core build machine) costs more than it saves
+/// (one move of 100 000 points takes about 0.35 ms there, and took 0.5 ms on 2 threads).
+#[cfg(feature = "parallel")]
+const PARALLEL_MIN_MOVES: usize = 200_000;
+
 /// A caller-provided rayon pool, compared by identity.
 #[cfg(feature = "parallel")]
 #[derive(Clone)]
@@ -109,7 +116,9 @@ impl PointCloud {
     }
 
     /// Like [`new`](PointCloud::new), with whole-state rates ([`Feature::rate`]) and rigid
-    /// transforms ([`Feature::displace`]) of large clouds spread over `pool` (feature
+    /// transforms ([`Feature::displace`], and a period's sequence of moves from
+    /// 200 000 point moves on: below, waking the threads costs more) of large clouds spread
+    /// over `pool` (feature
     /// `parallel`). The thread count is the pool's, chosen by the caller
     /// (`rayon::ThreadPoolBuilder::new().num_threads(2).build()`); nothing uses rayon's
     /// global pool. The work is split into fixed tasks of 1024 blocks (8192 points)
@@ -1035,7 +1044,10 @@ impl PointCloud {
             let source = (g == 0).then_some(state);
             let end = (check && g + 1 == groups).then_some(self.bounds);
             #[cfg(feature = "parallel")]
-            if let Some(pool) = self.pool_for(state.len()) {
+            if let Some(pool) = self
+                .pool_for(state.len())
+                .filter(|_| self.count.saturating_mul(motions.len()) >= PARALLEL_MIN_MOVES)
+            {
                 use rayon::prelude::*;
                 let span = PARALLEL_BLOCKS * 3 * LANES;
                 found = found.and(pool.install(|| {
