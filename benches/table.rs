@@ -226,28 +226,46 @@ fn main() {
         // one core's cache is fetched from that core by the other thread).
         let mut steady = std::collections::HashMap::new();
         if n >= 100_000 {
+            // Each pair's periods alternate, one thread then two, so that both see the
+            // host in the same state (its speed drifts over seconds on this machine).
             let pairs = [
-                ("exact", "exact", Layout::Cloud, 10),
-                ("exact", "exact", Layout::CloudParallel, 10),
-                ("exact-end-of-period", "exact", Layout::Cloud, 1),
-                ("exact-end-of-period", "exact", Layout::CloudParallel, 1),
-                ("rk4", "rk4", Layout::InverseCloud, 10),
-                ("rk4-2t", "rk4-2t", Layout::InverseCloud, 10),
+                ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 10),
+                ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 1),
+                (
+                    "rk4",
+                    Layout::InverseCloud,
+                    "rk4-2t",
+                    Layout::InverseCloud,
+                    10,
+                ),
             ];
-            for (label, name, layout, substeps) in pairs {
-                let mut case = Case::new(&m, name, layout, substeps);
-                let (t, cpu) = common::median_pair(samples, || case.time_steady_period());
-                steady.insert((label, layout), ms(t));
-                println!(
-                    "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11} {:>9.3}",
-                    n,
-                    format!("{label}, steady"),
-                    layout.name(),
-                    ms(t),
-                    per_point_step(t, n, 10),
-                    "",
-                    ms(cpu)
-                );
+            for (one, one_layout, two, two_layout, substeps) in pairs {
+                let label = if substeps == 1 {
+                    "exact-end-of-period"
+                } else {
+                    one
+                };
+                let mut serial = Case::new(&m, one, one_layout, substeps);
+                let mut parallel = Case::new(&m, two, two_layout, substeps);
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                for _ in 0..2 * samples + 1 {
+                    a.push(serial.time_steady_period().0);
+                    b.push(parallel.time_steady_period().0);
+                }
+                a.sort();
+                b.sort();
+                let (a, b) = (a[a.len() / 2], b[b.len() / 2]);
+                steady.insert(label, (ms(a), ms(b)));
+                for (name, layout, t) in [(one, one_layout, a), (two, two_layout, b)] {
+                    println!(
+                        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (steady, alternating)",
+                        n,
+                        if substeps == 1 { label } else { name },
+                        layout.name(),
+                        ms(t),
+                        per_point_step(t, n, 10),
+                    );
+                }
             }
         }
         // The bare rigid transform, one per point: `Feature::displace` on the cloud alone,
@@ -303,24 +321,36 @@ fn main() {
             ms(ode) / rk4
         );
         if n >= 100_000 {
-            let speedup =
-                steady[&("rk4", Layout::InverseCloud)] / steady[&("rk4-2t", Layout::InverseCloud)];
-            let after_init =
-                times[&("rk4", Layout::InverseCloud)] / times[&("rk4-2t", Layout::InverseCloud)];
-            verdict.check(
-                format!(
-                    "rk4 (cloud-rho), n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady; {after_init:.2}x after a re-initialization)"
+            let after_init = |one: (&str, Layout), two: (&str, Layout)| times[&one] / times[&two];
+            let ratios = [
+                (
+                    "rk4 (cloud-rho)",
+                    "rk4",
+                    after_init(
+                        ("rk4", Layout::InverseCloud),
+                        ("rk4-2t", Layout::InverseCloud),
+                    ),
                 ),
-                speedup >= 1.7,
-            );
-            for label in ["exact", "exact-end-of-period"] {
-                let speedup =
-                    steady[&(label, Layout::Cloud)] / steady[&(label, Layout::CloudParallel)];
-                let after_init =
-                    times[&(label, Layout::Cloud)] / times[&(label, Layout::CloudParallel)];
+                (
+                    "exact",
+                    "exact",
+                    after_init(("exact", Layout::Cloud), ("exact", Layout::CloudParallel)),
+                ),
+                (
+                    "exact-end-of-period",
+                    "exact-end-of-period",
+                    after_init(
+                        ("exact-end-of-period", Layout::Cloud),
+                        ("exact-end-of-period", Layout::CloudParallel),
+                    ),
+                ),
+            ];
+            for (what, label, after_init) in ratios {
+                let (one, two) = steady[label];
+                let speedup = one / two;
                 verdict.check(
                     format!(
-                        "{label}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady; {after_init:.2}x after a re-initialization)"
+                        "{what}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady, alternating; {after_init:.2}x after a re-initialization)"
                     ),
                     speedup >= 1.7,
                 );
