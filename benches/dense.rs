@@ -31,6 +31,7 @@ fn dense(c: &mut Criterion) {
             ("rk4", Layout::InverseCloud, 10),
             ("rk4", Layout::Points, 10),
             ("rk4-2t", Layout::InverseCloud, 10),
+            ("abm4-2t", Layout::InverseCloud, 10),
             ("abm4", Layout::Cloud, 10),
             ("abm4", Layout::InverseCloud, 10),
             ("bdf4", Layout::Points, 10),

@@ -194,6 +194,7 @@ fn main() {
             ("rk4-2t", "rk4-2t", Layout::InverseCloud, 10),
             ("abm4", "abm4", Layout::Cloud, 10),
             ("abm4", "abm4", Layout::InverseCloud, 10),
+            ("abm4-2t", "abm4-2t", Layout::InverseCloud, 10),
             ("abm4", "abm4", Layout::Points, 10),
             ("bdf4", "bdf4", Layout::Points, 10),
             ("exact", "exact", Layout::Cloud, 10),
@@ -235,6 +236,13 @@ fn main() {
                     "rk4",
                     Layout::InverseCloud,
                     "rk4-2t",
+                    Layout::InverseCloud,
+                    10,
+                ),
+                (
+                    "abm4",
+                    Layout::InverseCloud,
+                    "abm4-2t",
                     Layout::InverseCloud,
                     10,
                 ),
@@ -329,6 +337,14 @@ fn main() {
                     after_init(
                         ("rk4", Layout::InverseCloud),
                         ("rk4-2t", Layout::InverseCloud),
+                    ),
+                ),
+                (
+                    "abm4 (cloud-rho)",
+                    "abm4",
+                    after_init(
+                        ("abm4", Layout::InverseCloud),
+                        ("abm4-2t", Layout::InverseCloud),
                     ),
                 ),
                 (

@@ -138,10 +138,11 @@ fn parallel_exact_periods_allocate_nothing() {
     assert_eq!(count, 0, "parallel exact allocated {count} times");
 }
 
-/// RK4 on a pool (`Rk4::with_pool`, 2 threads, 20 000 points in both batch layouts and as
-/// `Points`) allocates nothing on the calling thread after the first period.
+/// RK4 and ABM4 on a pool (`with_pool`, 2 threads, 20 000 points in both batch layouts and
+/// as `Points`, changing and repeated inputs) allocate nothing on the calling thread after
+/// the first period.
 #[test]
-fn parallel_rk4_periods_allocate_nothing() {
+fn parallel_rk4_and_abm4_periods_allocate_nothing() {
     let pool = std::sync::Arc::new(
         rayon::ThreadPoolBuilder::new()
             .num_threads(2)
@@ -154,7 +155,7 @@ fn parallel_rk4_periods_allocate_nothing() {
     m.world
         .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
         .unwrap();
-    for kind in 0..3 {
+    for (kind, name) in (0..3).flat_map(|k| [(k, "rk4"), (k, "abm4")]) {
         let mut start = vec![0.0; 3 * n];
         let feature: Box<dyn Feature> = match kind {
             0 => {
@@ -175,7 +176,14 @@ fn parallel_rk4_periods_allocate_nothing() {
         let mut e = Estimator::new(
             feature,
             Box::new(m.kinematics.clone()),
-            Box::new(vislink::Rk4::with_pool(pool.clone())),
+            if name == "rk4" {
+                Box::new(vislink::Rk4::with_pool(pool.clone()))
+            } else {
+                Box::new(vislink::Abm4::with_pool(
+                    vislink::integrators::HistoryPolicy::RestartEachPeriod,
+                    pool.clone(),
+                ))
+            },
             EstimatorConfig {
                 substeps: 10,
                 twist_mode: TwistMode::Varying,
@@ -186,7 +194,7 @@ fn parallel_rk4_periods_allocate_nothing() {
         // The first use of the pool from this thread sets up its latch.
         e.predict(&m.inputs[0], m.period).unwrap();
         let (count, result) = count_allocations(|| {
-            for u in &m.inputs[1..6] {
+            for u in m.inputs[1..4].iter().chain([&m.inputs[4]; 3]) {
                 e.predict(u, m.period)?;
             }
             Ok::<(), vislink::CoreError>(())
@@ -194,7 +202,7 @@ fn parallel_rk4_periods_allocate_nothing() {
         result.unwrap();
         assert_eq!(
             count, 0,
-            "parallel rk4 (layout {kind}) allocated {count} times"
+            "parallel {name} (layout {kind}) allocated {count} times"
         );
     }
 }

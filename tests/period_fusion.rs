@@ -286,12 +286,31 @@ fn long_periods_at_once_equal_the_stepwise_periods() {
     }
 }
 
-/// `Rk4::with_pool` (2 threads, 20 000 points, every layout): the period at once equals the
-/// serial period bit for bit, with the same evaluation count, over periods whose inputs
-/// change; a period in which a point crosses `z = 0` gives the serial error and leaves
-/// the state unchanged.
+/// `name` on `pool` (`rk4`, `abm4`, `abm4-cont`), or serially.
+fn pooled(
+    name: &str,
+    pool: Option<&std::sync::Arc<rayon::ThreadPool>>,
+) -> Box<dyn vislink::Integrator> {
+    use vislink::integrators::HistoryPolicy;
+    let policy = match name {
+        "abm4" => HistoryPolicy::RestartEachPeriod,
+        _ => HistoryPolicy::CarryAcrossPeriods,
+    };
+    match (name, pool) {
+        ("rk4", Some(pool)) => Box::new(vislink::Rk4::with_pool(pool.clone())),
+        ("rk4", None) => Box::new(vislink::Rk4::new()),
+        (_, Some(pool)) => Box::new(vislink::Abm4::with_pool(policy, pool.clone())),
+        (_, None) => Box::new(vislink::Abm4::with_policy(policy)),
+    }
+}
+
+/// RK4 and ABM4 on a pool (2 threads, 20 000 points, every layout): the period at once
+/// equals the serial period bit for bit, with the same evaluation count and error
+/// estimate, over periods whose inputs change, repeat (ABM4 continues its history) and
+/// after a re-anchoring; a period in which a point crosses `z = 0` gives the serial error
+/// and leaves the state unchanged.
 #[test]
-fn a_parallel_rk4_period_equals_the_serial_one() {
+fn a_parallel_period_equals_the_serial_one() {
     use vislink::features::InverseDepthCloud;
     let pool = std::sync::Arc::new(
         rayon::ThreadPoolBuilder::new()
@@ -329,53 +348,73 @@ fn a_parallel_rk4_period_equals_the_serial_one() {
             }
             out
         };
-        let make = |parallel: bool| {
-            let scheme: Box<dyn vislink::Integrator> = if parallel {
-                Box::new(vislink::Rk4::with_pool(pool.clone()))
-            } else {
-                Box::new(vislink::Rk4::new())
+        for name in ["rk4", "abm4", "abm4-cont"] {
+            let make = |parallel: bool| {
+                Estimator::new(
+                    feature(),
+                    Box::new(m.kinematics.clone()),
+                    pooled(name, parallel.then_some(&pool)),
+                    EstimatorConfig {
+                        substeps: 10,
+                        twist_mode: TwistMode::Varying,
+                    },
+                )
+                .unwrap()
             };
-            Estimator::new(
-                feature(),
-                Box::new(m.kinematics.clone()),
-                scheme,
-                EstimatorConfig {
-                    substeps: 10,
-                    twist_mode: TwistMode::Varying,
-                },
-            )
-            .unwrap()
-        };
-        let start = to_layout(&exact);
-        let (mut parallel, mut serial) = (make(true), make(false));
-        parallel.initialize(0.0, &start, &m.start).unwrap();
-        serial.initialize(0.0, &start, &m.start).unwrap();
-        for (k, u) in m.inputs[..3].iter().enumerate() {
-            parallel.predict(u, m.period).unwrap();
-            serial.predict(u, m.period).unwrap();
-            same(
-                parallel.state(),
-                serial.state(),
-                &format!("{kind}, period {k}"),
-            );
-            assert_eq!(parallel.evaluations(), serial.evaluations(), "{kind}");
+            let kind = format!("{name}, {kind}");
+            let start = to_layout(&exact);
+            let (mut parallel, mut serial) = (make(true), make(false));
+            parallel.initialize(0.0, &start, &m.start).unwrap();
+            serial.initialize(0.0, &start, &m.start).unwrap();
+            // Changing inputs, a repeated input (ABM4 continues its history), a re-anchored
+            // state, then a repeat again.
+            let sequence = [
+                &m.inputs[0],
+                &m.inputs[1],
+                &m.inputs[1],
+                &m.inputs[1],
+                &m.inputs[2],
+            ];
+            for (k, u) in sequence.into_iter().enumerate() {
+                if k == 3 {
+                    let mut image = parallel.state().to_vec();
+                    image[0] += 1e-3;
+                    parallel.measure(&image).unwrap();
+                    serial.measure(&image).unwrap();
+                }
+                parallel.predict(u, m.period).unwrap();
+                serial.predict(u, m.period).unwrap();
+                same(
+                    parallel.state(),
+                    serial.state(),
+                    &format!("{kind}, period {k}"),
+                );
+                assert_eq!(parallel.evaluations(), serial.evaluations(), "{kind}");
+                assert_eq!(
+                    parallel.integrator().local_error_estimate(),
+                    serial.integrator().local_error_estimate(),
+                    "{kind}"
+                );
+            }
+            if name == "rk4" {
+                assert_eq!(
+                    serial.evaluations(),
+                    5 * 40,
+                    "{kind}: four rates per sub-step"
+                );
+            }
+            // Point 15 000 (late in the state) reaches z = 0 within the period.
+            let mut failing = exact.clone();
+            failing[3 * 15_000 + 2] = 2.5 * vz * h;
+            let failing = to_layout(&failing);
+            parallel.initialize(0.0, &failing, &m.start).unwrap();
+            serial.initialize(0.0, &failing, &m.start).unwrap();
+            let a = parallel.predict(&inputs, m.period).unwrap_err();
+            let b = serial.predict(&inputs, m.period).unwrap_err();
+            // (Compared as text: an inverse depth's error may carry a NaN.)
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "{kind}");
+            assert_eq!(parallel.state(), &failing[..], "{kind}: state unchanged");
         }
-        assert_eq!(
-            serial.evaluations(),
-            3 * 40,
-            "{kind}: four rates per sub-step"
-        );
-        // Point 15 000 (late in the state) reaches z = 0 within the period.
-        let mut failing = exact.clone();
-        failing[3 * 15_000 + 2] = 2.5 * vz * h;
-        let failing = to_layout(&failing);
-        parallel.initialize(0.0, &failing, &m.start).unwrap();
-        serial.initialize(0.0, &failing, &m.start).unwrap();
-        let a = parallel.predict(&inputs, m.period).unwrap_err();
-        let b = serial.predict(&inputs, m.period).unwrap_err();
-        // (Compared as text: an inverse depth's error may carry a NaN.)
-        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{kind}");
-        assert_eq!(parallel.state(), &failing[..], "{kind}: state unchanged");
     }
 }
 
@@ -430,17 +469,22 @@ impl Feature for Recording {
     }
 }
 
-/// `Rk4::with_pool` evaluates a large separable feature's rates on the pool's threads, a
-/// small one on the caller's.
+/// RK4 and ABM4 on a pool evaluate a large separable feature's rates on the pool's threads,
+/// a small one's on the caller's.
 #[test]
-fn a_parallel_rk4_period_runs_on_the_pool() {
+fn a_parallel_period_runs_on_the_pool() {
     let pool = std::sync::Arc::new(
         rayon::ThreadPoolBuilder::new()
             .num_threads(2)
             .build()
             .unwrap(),
     );
-    for (n, expected) in [(20_000, true), (N, false)] {
+    for (name, n, expected) in [
+        ("rk4", 20_000, true),
+        ("rk4", N, false),
+        ("abm4", 20_000, true),
+        ("abm4-cont", N, false),
+    ] {
         let m = convergence::dense_plane_motion(n).unwrap();
         let mut exact = vec![0.0; 3 * n];
         m.world
@@ -454,7 +498,7 @@ fn a_parallel_rk4_period_runs_on_the_pool() {
         let mut e = Estimator::new(
             Box::new(feature.clone()),
             Box::new(m.kinematics.clone()),
-            Box::new(vislink::Rk4::with_pool(pool.clone())),
+            pooled(name, Some(&pool)),
             EstimatorConfig {
                 substeps: 10,
                 twist_mode: TwistMode::Varying,
@@ -464,6 +508,6 @@ fn a_parallel_rk4_period_runs_on_the_pool() {
         e.initialize(0.0, &start, &m.start).unwrap();
         e.predict(&m.inputs[0], m.period).unwrap();
         let on_pool = feature.on_pool.load(std::sync::atomic::Ordering::Relaxed);
-        assert_eq!(on_pool, expected, "n = {n}");
+        assert_eq!(on_pool, expected, "{name}, n = {n}");
     }
 }

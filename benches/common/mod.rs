@@ -100,11 +100,15 @@ pub fn exact_states(motion: &Motion, layout: Layout) -> (Vec<f64>, Vec<f64>) {
     }
 }
 
-/// A built-in scheme by name, or `rk4-2t`: RK4 on the benchmarks' pool of 2 threads
-/// (`Rk4::with_pool`).
+/// A built-in scheme by name, or `rk4-2t` / `abm4-2t`: RK4 / ABM4 on the benchmarks' pool
+/// of 2 threads (`Rk4::with_pool`, `Abm4::with_pool`).
 pub fn scheme_by_name(name: &str) -> Box<dyn vislink::Integrator> {
     match name {
         "rk4-2t" => Box::new(vislink::Rk4::with_pool(pool())),
+        "abm4-2t" => Box::new(vislink::Abm4::with_pool(
+            vislink::integrators::HistoryPolicy::RestartEachPeriod,
+            pool(),
+        )),
         name => schemes::by_name(name).expect("scheme"),
     }
 }

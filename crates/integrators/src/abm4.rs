@@ -1,7 +1,7 @@
 //! The fourth-order Adams–Bashforth–Moulton predictor-corrector (PECE).
 
 use crate::multistep::{HistoryPolicy, StepGrid};
-use crate::rk4::{CHUNK, Rk4, chunk_len, chunk_step};
+use crate::rk4::{CHUNK, Rk4, Stage, chunk_len, step_with};
 use vislink_core::{Boundary, CoreError, History, Integrator, System, stepwise_period};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
@@ -69,7 +69,14 @@ pub struct Abm4 {
     starts: u64,
     starter_steps: u64,
     multistep_steps: u64,
+    /// The pool of [`Abm4::with_pool`] and the buffers of its spans.
+    #[cfg(feature = "parallel")]
+    pool: Option<(std::sync::Arc<rayon::ThreadPool>, Vec<f64>)>,
 }
+
+/// Spans per thread of a parallel period (see [`Abm4::with_pool`]).
+#[cfg(feature = "parallel")]
+const SPANS_PER_THREAD: usize = 4;
 
 impl Default for Abm4 {
     fn default() -> Self {
@@ -105,6 +112,24 @@ impl Abm4 {
             starts: 0,
             starter_steps: 0,
             multistep_steps: 0,
+            #[cfg(feature = "parallel")]
+            pool: None,
+        }
+    }
+
+    /// ABM4 with `policy` whose chunked periods ([`Integrator::step_period`] on a large
+    /// separable system) run on `pool` (feature `parallel`), as [`Rk4::with_pool`]'s do:
+    /// the state, its last result and its history cut into spans of whole chunks, each
+    /// span's chunks stepped through the period (starters, PECE steps and the span's part
+    /// of the history) as serially, with the rates of [`System::stage_rates`]. The
+    /// result, the history, Milne's estimate and the evaluation count equal the serial
+    /// ones bit for bit; a failing period is run again serially (its error is the serial
+    /// one). The thread count is the pool's; nothing uses rayon's global pool.
+    #[cfg(feature = "parallel")]
+    pub fn with_pool(policy: HistoryPolicy, pool: std::sync::Arc<rayon::ThreadPool>) -> Self {
+        Abm4 {
+            pool: Some((pool, Vec::new())),
+            ..Self::with_policy(policy)
         }
     }
 
@@ -228,8 +253,18 @@ impl Abm4 {
     ) -> Result<bool, CoreError> {
         let already = if continuing { self.rates.len() } else { 0 };
         let starters = 3usize.saturating_sub(already).min(substeps);
+        #[cfg(feature = "parallel")]
+        if let Some(found) =
+            self.period_parallel(system, t, h, substeps, from, psi, len, continuing, starters)
+        {
+            match found? {
+                Some(difference) => {
+                    return Ok(self.finish_period(t, h, substeps, starters, difference));
+                }
+                None => return Ok(false),
+            }
+        }
         let rows = slot_rows(&self.rates);
-        let c = h / 24.0;
         let Abm4 {
             rates,
             chunk,
@@ -239,56 +274,51 @@ impl Abm4 {
         let mut storage = rates.slots_mut();
         let mut slots: [&mut [f64]; 4] =
             std::array::from_fn(|_| storage.next().unwrap_or_default());
-        let (b1, rest) = chunk.split_at_mut(CHUNK);
-        let (b2, rest) = rest.split_at_mut(CHUNK);
-        let (b3, b4) = rest.split_at_mut(CHUNK);
-        let mut difference = 0.0f64;
         let dim = psi.len();
+        let mut difference = 0.0f64;
         for offset in (0..dim).step_by(len) {
             let range = offset..(offset + len).min(dim);
-            let n = range.len();
-            if continuing && from[range.clone()] != last_state[range.clone()] {
-                return Ok(false);
+            let mut piece: [&mut [f64]; 4] = std::array::from_fn(|_| <&mut [f64]>::default());
+            for (p, s) in piece.iter_mut().zip(slots.iter_mut()) {
+                *p = &mut s[range.clone()];
             }
-            let y = &mut psi[range.clone()];
-            y.copy_from_slice(&from[range.clone()]);
-            let mut ti = t;
-            for i in 0..substeps {
-                if i > 0 {
-                    // Accumulated, as in `stepwise_period`: each step starts where the
-                    // previous one's last stage ended (`t_i + h`).
-                    ti += h;
-                }
-                let row = rows[if i < 8 { i } else { 4 + i % 4 }];
-                if i < starters {
-                    // An RK4 starter: its first stage is the history's newest rate.
-                    let k1 = &mut slots[row[0]][range.clone()];
-                    let stages = [k1, &mut b1[..n], &mut b2[..n], &mut b3[..n], &mut b4[..n]];
-                    chunk_step(system, ti, h, offset, y, stages)?;
-                    continue;
-                }
-                let (f0, [f1, f2, f3]) = split_rates(&mut slots, row, range.clone());
-                let (p, r) = (&mut b1[..n], &mut b2[..n]);
-                // The deferred second E of the previous step: φ_n on this step's system.
-                system.rate_range(ti, offset, y, f0)?;
-                let past = f0.iter().zip(f1).zip(f2).zip(f3);
-                for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
-                    *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
-                }
-                system.rate_range(ti + h, offset, p, r)?;
-                let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
-                for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
-                    *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
-                }
-                if i + 1 == substeps {
-                    difference = y
-                        .iter()
-                        .zip(&*p)
-                        .fold(difference, |d, (y, p)| d.max((y - p).abs()));
-                }
+            let rate = |_: usize, time: f64, psi: &[f64], out: &mut [f64]| {
+                system.rate_range(time, offset, psi, out)
+            };
+            let found = piece_period(
+                rate,
+                Piece {
+                    from: &from[range.clone()],
+                    last: &mut last_state[range.clone()],
+                    y: &mut psi[range],
+                    slots: piece,
+                    buffers: chunk,
+                },
+                &rows,
+                t,
+                h,
+                substeps,
+                starters,
+                continuing,
+            )?;
+            match found {
+                Some(d) => difference = difference.max(d),
+                None => return Ok(false),
             }
-            last_state[range].copy_from_slice(y);
         }
+        Ok(self.finish_period(t, h, substeps, starters, difference))
+    }
+
+    /// The scheme's state after a period at once whose last sub-step's predictor and
+    /// corrector differ by `difference` at most.
+    fn finish_period(
+        &mut self,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        starters: usize,
+        difference: f64,
+    ) -> bool {
         self.rates.advance(substeps);
         self.starter_steps += starters as u64;
         self.multistep_steps += (substeps - starters) as u64;
@@ -296,7 +326,228 @@ impl Abm4 {
         // The stepwise period's accumulated times: `t_{i+1} = t_i + h`.
         let next_t = (0..substeps).fold(t, |ti, _| ti + h);
         self.grid = Some(StepGrid { next_t, h });
-        Ok(true)
+        true
+    }
+}
+
+/// One piece of the state through a period: its part of the state `y` (to start from
+/// `from`), of the last result and of the history's four slots, and four buffers of
+/// [`CHUNK`] numbers.
+struct Piece<'a> {
+    from: &'a [f64],
+    last: &'a mut [f64],
+    y: &'a mut [f64],
+    slots: [&'a mut [f64]; 4],
+    buffers: &'a mut [f64],
+}
+
+/// Every sub-step of one piece (RK4 starters, then PECE steps), `rate(stage, time, ψ, out)`
+/// evaluating the piece's rates at stage `stage` of the period (`2i` at `t_i`, `2i + 1`
+/// at `t_i + h/2`, `2i + 2` at `t_i + h`; `t_{i+1} = t_i + h`). `Ok(None)` if `continuing`
+/// and the piece of `from` is not the last result; otherwise the largest
+/// `|ψ_C − ψ_P|` of the last sub-step (0 after a starter).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn piece_period(
+    mut rate: impl FnMut(usize, f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
+    piece: Piece<'_>,
+    rows: &[[usize; 4]; 8],
+    t: f64,
+    h: f64,
+    substeps: usize,
+    starters: usize,
+    continuing: bool,
+) -> Result<Option<f64>, CoreError> {
+    let Piece {
+        from,
+        last,
+        y,
+        mut slots,
+        buffers,
+    } = piece;
+    let n = y.len();
+    if continuing && from != &*last {
+        return Ok(None);
+    }
+    y.copy_from_slice(from);
+    let (b1, rest) = buffers.split_at_mut(CHUNK);
+    let (b2, rest) = rest.split_at_mut(CHUNK);
+    let (b3, b4) = rest.split_at_mut(CHUNK);
+    let (c, half) = (h / 24.0, 0.5 * h);
+    let mut difference = 0.0f64;
+    let mut ti = t;
+    for i in 0..substeps {
+        if i > 0 {
+            // Accumulated, as in `stepwise_period`: each step starts where the previous
+            // one's last stage ended (`t_i + h`).
+            ti += h;
+        }
+        let row = rows[if i < 8 { i } else { 4 + i % 4 }];
+        if i < starters {
+            // An RK4 starter: its first stage is the history's newest rate.
+            let k1 = &mut *slots[row[0]];
+            let stages = [k1, &mut b1[..n], &mut b2[..n], &mut b3[..n], &mut b4[..n]];
+            let starter = |stage: Stage, p: &[f64], o: &mut [f64]| {
+                let time = match stage {
+                    Stage::Start => ti,
+                    Stage::Half => ti + half,
+                    Stage::End => ti + h,
+                };
+                rate(2 * i + stage as usize, time, p, o)
+            };
+            step_with(starter, h, y, stages)?;
+            continue;
+        }
+        let (f0, [f1, f2, f3]) = split_rates(&mut slots, row, 0..n);
+        let (p, r) = (&mut b1[..n], &mut b2[..n]);
+        // The deferred second E of the previous step: φ_n on this step's system.
+        rate(2 * i, ti, y, f0)?;
+        let past = f0.iter().zip(f1).zip(f2).zip(f3);
+        for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
+            *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
+        }
+        rate(2 * i + 2, ti + h, p, r)?;
+        let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
+        for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
+            *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
+        }
+        if i + 1 == substeps {
+            difference = y
+                .iter()
+                .zip(&*p)
+                .fold(difference, |d, (y, p)| d.max((y - p).abs()));
+        }
+    }
+    last.copy_from_slice(y);
+    Ok(Some(difference))
+}
+
+/// What one span of a parallel period found first (in the serial order of its chunks),
+/// with the span's index: the period's outcome is the lowest span's event, else the
+/// largest difference.
+#[cfg(feature = "parallel")]
+enum Outcome {
+    Done(f64),
+    Event(usize, Result<(), CoreError>),
+}
+
+#[cfg(feature = "parallel")]
+impl Outcome {
+    fn combine(self, other: Outcome) -> Outcome {
+        match (self, other) {
+            (Outcome::Done(a), Outcome::Done(b)) => Outcome::Done(a.max(b)),
+            (Outcome::Done(_), event) | (event, Outcome::Done(_)) => event,
+            (Outcome::Event(a, x), Outcome::Event(b, y)) => {
+                if a <= b {
+                    Outcome::Event(a, x)
+                } else {
+                    Outcome::Event(b, y)
+                }
+            }
+        }
+    }
+}
+
+#[cfg(feature = "parallel")]
+impl Abm4 {
+    /// The period's chunks on the pool (see [`Abm4::with_pool`]), if there is one and the
+    /// state is large enough (`None`: run serially); the result as [`piece_period`]'s.
+    #[allow(clippy::too_many_arguments)]
+    fn period_parallel(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+        len: usize,
+        continuing: bool,
+        starters: usize,
+    ) -> Option<Result<Option<f64>, CoreError>> {
+        use rayon::prelude::*;
+        use vislink_core::TWIST_TABLE;
+        let rows = slot_rows(&self.rates);
+        let Abm4 {
+            rates,
+            last_state,
+            pool,
+            ..
+        } = self;
+        let (pool, scratch) = pool.as_mut()?;
+        let spans = scratch.len() / (4 * CHUNK);
+        let chunks = psi.len().div_ceil(len);
+        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE || spans < 2 || chunks < 2 * spans {
+            return None;
+        }
+        let mut times = [0.0; TWIST_TABLE];
+        let mut ti = t;
+        for i in 0..substeps {
+            times[2 * i] = ti;
+            times[2 * i + 1] = ti + 0.5 * h;
+            ti += h;
+        }
+        times[2 * substeps] = ti;
+        let stage_rates = system.stage_rates(&times[..2 * substeps + 1])?;
+        let span = chunks.div_ceil(spans) * len;
+        let mut storage = rates.slots_mut();
+        let [s0, s1, s2, s3]: [&mut [f64]; 4] =
+            std::array::from_fn(|_| storage.next().unwrap_or_default());
+        let outcome = pool.install(|| {
+            psi.par_chunks_mut(span)
+                .zip(from.par_chunks(span))
+                .zip(last_state.par_chunks_mut(span))
+                .zip(s0.par_chunks_mut(span))
+                .zip(s1.par_chunks_mut(span))
+                .zip(s2.par_chunks_mut(span))
+                .zip(s3.par_chunks_mut(span))
+                .zip(scratch.par_chunks_mut(4 * CHUNK))
+                .enumerate()
+                .map(|(s, (((((((ys, fs), ls), a), b), c), d), buffers))| {
+                    let mut slots = [a, b, c, d];
+                    let mut difference = 0.0f64;
+                    for start in (0..ys.len()).step_by(len) {
+                        let range = start..(start + len).min(ys.len());
+                        let offset = s * span + start;
+                        let mut piece: [&mut [f64]; 4] =
+                            std::array::from_fn(|_| <&mut [f64]>::default());
+                        for (p, slot) in piece.iter_mut().zip(slots.iter_mut()) {
+                            *p = &mut slot[range.clone()];
+                        }
+                        let rate = |stage: usize, _: f64, p: &[f64], o: &mut [f64]| {
+                            stage_rates.rate_at_stage(stage, offset, p, o)
+                        };
+                        let found = piece_period(
+                            rate,
+                            Piece {
+                                from: &fs[range.clone()],
+                                last: &mut ls[range.clone()],
+                                y: &mut ys[range],
+                                slots: piece,
+                                buffers: &mut *buffers,
+                            },
+                            &rows,
+                            t,
+                            h,
+                            substeps,
+                            starters,
+                            continuing,
+                        );
+                        match found {
+                            Ok(Some(d)) => difference = difference.max(d),
+                            Ok(None) => return Outcome::Event(s, Ok(())),
+                            Err(e) => return Outcome::Event(s, Err(e)),
+                        }
+                    }
+                    Outcome::Done(difference)
+                })
+                .reduce(|| Outcome::Done(0.0), Outcome::combine)
+        });
+        Some(match outcome {
+            Outcome::Done(difference) => Ok(Some(difference)),
+            Outcome::Event(_, Ok(())) => Ok(None),
+            Outcome::Event(_, Err(e)) => Err(e),
+        })
     }
 }
 
@@ -349,6 +600,11 @@ impl Integrator for Abm4 {
             b.resize(dim, 0.0);
         }
         self.chunk.resize(4 * CHUNK, 0.0);
+        #[cfg(feature = "parallel")]
+        if let Some((pool, scratch)) = &mut self.pool {
+            let spans = SPANS_PER_THREAD * pool.current_num_threads();
+            scratch.resize(spans * 4 * CHUNK, 0.0);
+        }
         self.restart();
     }
 

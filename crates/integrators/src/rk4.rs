@@ -77,7 +77,7 @@ fn combine(y: &mut [f64], sixth: f64, k1: &[f64], k2: &[f64], k3: &[f64], k4: &[
 /// length), `rate(stage, ψ, out)` evaluating that piece's rates: the operations of the
 /// whole-state step on these components.
 #[inline(always)]
-fn step_with(
+pub(crate) fn step_with(
     mut rate: impl FnMut(Stage, &[f64], &mut [f64]) -> Result<(), CoreError>,
     h: f64,
     y: &mut [f64],
