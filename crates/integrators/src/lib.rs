@@ -37,6 +37,13 @@
 //! Both assume a constant step and check it: a step with another `h`, or that does not start
 //! where the last one ended (time or state, e.g. after re-anchoring), restarts the history
 //! (it is never rescaled nor silently reused).
+//!
+//! ## On a thread pool (feature `parallel`)
+//!
+//! `Rk4::with_pool` and `Abm4::with_pool` run the chunked period at once of a large
+//! separable system on a caller-provided rayon pool, through the system's thread-shareable
+//! rates at the period's stage times ([`vislink_core::System::stage_rates`]); the result
+//! equals the serial one bit for bit.
 
 mod abm4;
 mod bdf4;

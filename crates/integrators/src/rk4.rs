@@ -129,7 +129,7 @@ impl Rk4 {
 
     /// RK4 whose chunked periods ([`Integrator::step_period`] on a large separable system)
     /// run on `pool` (feature `parallel`): the state is cut into spans of whole chunks,
-    /// [`SPANS_PER_THREAD`] per thread of the pool, each span's chunks stepped through the
+    /// four per thread of the pool, each span's chunks stepped through the
     /// period as serially, with the rates of the system's [`System::stage_rates`]. The
     /// thread count is the pool's, chosen by the caller; nothing uses rayon's global pool.
     /// Each component gets the serial operations: the result equals the serial one bit for
