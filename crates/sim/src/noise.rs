@@ -19,8 +19,8 @@
 //! adds no noise to logged data; see [`ReplaySetup`](crate::replay::ReplaySetup)).
 //!
 //! Scheme names: `ekf` is the filter with its mean predicted by `rk4`; `ekf:<scheme>` by any
-//! scheme of [`schemes::NAMES`](crate::schemes::NAMES) or
-//! [`schemes::VARIANTS`](crate::schemes::VARIANTS) (e.g. `ekf:exact`). The other schemes
+//! scheme of [`schemes::NAMES`] or
+//! [`schemes::VARIANTS`] (e.g. `ekf:exact`). The other schemes
 //! ignore the table's filter settings; in a simulation they see the same noisy images and
 //! odometry.
 

@@ -15,7 +15,7 @@
 //!    every image instead, and the controller runs on their estimate;
 //! 4. `q_dot_k = sat((1 − σ) q_dot(s_k, z_k) + σ q_dot(s̃_k, z̃_k))`, σ = 1 without image.
 //!
-//! With a `[noise]` table ([`noise`](crate::noise)) the images carry Gaussian noise on every
+//! With a `[noise]` table ([`noise`](mod@crate::noise)) the images carry Gaussian noise on every
 //! `X, Y`, the estimator gets the inputs as a noisy odometry reports them (the robot moves
 //! under the true ones) and its configuration is re-read from the encoders at every step;
 //! with `depth_rel` the depths are unknown: the images carry none, every method starts
