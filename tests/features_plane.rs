@@ -79,6 +79,35 @@ proptest! {
         }
     }
 
+    /// `plane_of_state` (the rates' fit) gives `fit_state`'s plane bit for bit and refuses
+    /// exactly what it refuses, with the same error, at thresholds on both sides of the
+    /// fit's condition number (where its cheap bound cannot decide) and for nearly
+    /// collinear points.
+    #[test]
+    fn the_rates_plane_is_the_fits_plane(
+        (c, u, w) in plane_frame(),
+        offsets in proptest::collection::vec((-0.5..0.5f64, -0.5..0.5f64), 3..30),
+        squash in prop_oneof![Just(1.0), 1e-7..1.0f64],
+        scale in 0.5..2.0f64,
+    ) {
+        let points: Vec<Point3<f64>> =
+            offsets.iter().map(|(s, t)| c + u * *s + w * (*t * squash)).collect();
+        prop_assume!(points.iter().all(|p| p.z > 0.2));
+        let state: Vec<f64> = points.iter().flat_map(project).collect();
+        let reference = PlaneFit::default().fit_state(F, &state);
+        let condition = match &reference {
+            Ok(fit) => fit.condition,
+            Err(FeatureError::IllConditioned { condition, .. }) => *condition,
+            Err(e) => panic!("unexpected error {e}"),
+        };
+        let thresholds = [1e6, condition * scale, condition, condition * (1.0 + 1e-12), 1.0];
+        for threshold in thresholds {
+            let fit = PlaneFit::with_max_condition(threshold);
+            let expected = fit.fit_state(F, &state).map(|f| f.plane);
+            prop_assert_eq!(fit.plane_of_state(F, &state), expected, "threshold {}", threshold);
+        }
+    }
+
     /// (4.3) equals central differences of the plane through three exactly moved points,
     /// and `Plane::displaced` equals that plane for a finite motion.
     #[test]
@@ -175,9 +204,20 @@ fn fit_refuses_degenerate_point_sets() {
             .fit_state(F, &good)
             .is_err()
     );
+    // The rates' fit refuses the same sets with the same errors.
+    for state in [&collinear[..], &[0.0, 0.0, 2.0, 10.0, 5.0, 3.0], &good[..5]] {
+        assert_eq!(
+            PlaneFit::default().plane_of_state(F, state),
+            PlaneFit::default().fit_state(F, state).map(|f| f.plane)
+        );
+    }
     // Non-positive depth is named.
     let mut bad = good.clone();
     bad[5] = -1.0;
+    assert_eq!(
+        PlaneFit::default().plane_of_state(F, &bad),
+        PlaneFit::default().fit_state(F, &bad).map(|f| f.plane)
+    );
     assert!(matches!(
         PlaneFit::default().fit_state(F, &bad),
         Err(FeatureError::Core(CoreError::NonPositiveDepth {

@@ -418,9 +418,7 @@ impl PlanarEllipse {
     pub fn plane(&self, state: &[f64]) -> Result<Plane, FeatureError> {
         CoreError::check_len("state", self.dim(), state)?;
         match self.plane {
-            EllipsePlane::FromPoints { fit, .. } => {
-                Ok(fit.fit_state(self.focal_px, &state[5..])?.plane)
-            }
+            EllipsePlane::FromPoints { fit, .. } => fit.plane_of_state(self.focal_px, &state[5..]),
             EllipsePlane::Propagated => Ok(Plane::new(state[5], state[6], state[7])),
         }
     }

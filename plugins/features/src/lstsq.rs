@@ -11,6 +11,38 @@ pub(crate) trait Condition {
     fn condition(&self) -> f64;
 }
 
+/// `sqrt(a² + b²)`, through [`f64::hypot`] only where the squares would overflow or
+/// underflow (a sum of squares that is zero, subnormal, infinite or NaN): within an ulp of
+/// `hypot` elsewhere, and several times cheaper.
+#[inline]
+fn hypot(a: f64, b: f64) -> f64 {
+    let s = a * a + b * b;
+    if s.is_normal() { s.sqrt() } else { a.hypot(b) }
+}
+
+impl StreamingQr<3> {
+    /// Whether the condition number is at most `max`, decided without an SVD when the
+    /// Frobenius bound `‖R‖_F ‖R⁻¹‖_F ≥ κ₂` already proves it (the same decision as
+    /// comparing [`Condition::condition`] with `max`, which is computed only otherwise).
+    pub(crate) fn condition_at_most(&self, max: f64) -> bool {
+        let r = &self.r;
+        let (d0, d1, d2) = (r[0][0], r[1][1], r[2][2]);
+        // R⁻¹ of the upper-triangular R, by back substitution.
+        let (i00, i11, i22) = (1.0 / d0, 1.0 / d1, 1.0 / d2);
+        let i01 = -r[0][1] * i00 * i11;
+        let i12 = -r[1][2] * i11 * i22;
+        let i02 = -(r[0][1] * i12 + r[0][2] * i22) * i00;
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let bound =
+            norm(&[d0, r[0][1], r[0][2], d1, r[1][2], d2]) * norm(&[i00, i01, i02, i11, i12, i22]);
+        if bound <= max {
+            return true;
+        }
+        let condition = self.condition();
+        !condition.is_nan() && condition <= max
+    }
+}
+
 macro_rules! condition_for {
     ($n:literal) => {
         impl Condition for StreamingQr<$n> {
@@ -58,7 +90,7 @@ impl<const N: usize> StreamingQr<N> {
                 continue;
             }
             let (rk, mk) = (self.r[k][k], m[k]);
-            let h = rk.hypot(mk);
+            let h = hypot(rk, mk);
             let (c, s) = (rk / h, mk / h);
             self.r[k][k] = h;
             m[k] = 0.0;

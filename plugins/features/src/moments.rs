@@ -411,7 +411,7 @@ impl PolygonMoments {
     /// A wrong length, a zero area, or a refused plane fit.
     pub fn moments_interaction(&self, state: &[f64]) -> Result<[[f64; 6]; 6], FeatureError> {
         CoreError::check_len("state", self.points.dim(), state)?;
-        let plane = self.fit.fit_state(self.focal_px, state)?.plane;
+        let plane = self.fit.plane_of_state(self.focal_px, state)?;
         let polygon = Polygon::from_points_state(state, self.focal_px)?;
         let mut rows = ImageMoments::interaction(&polygon, &plane)?;
         let f = self.focal_px;

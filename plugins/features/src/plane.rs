@@ -212,6 +212,35 @@ impl PlaneFit {
         self.fit_points(focal_px, state.chunks_exact(3).map(|s| (s[0], s[1], s[2])))
     }
 
+    /// The plane of [`fit_state`](PlaneFit::fit_state) alone, for the rates: the same plane
+    /// and the same refusals (an ill-conditioned fit reports the same condition number),
+    /// without the residual pass, and without the SVD of the triangular factor when the
+    /// bound `‖R‖_F ‖R⁻¹‖_F` (at least the condition number) is already within
+    /// [`max_condition`](PlaneFit::max_condition).
+    ///
+    /// # Errors
+    /// As [`fit_state`](PlaneFit::fit_state).
+    pub fn plane_of_state(&self, focal_px: f64, state: &[f64]) -> Result<Plane, FeatureError> {
+        if !state.len().is_multiple_of(3) {
+            return self.fit_state(focal_px, state).map(|fit| fit.plane);
+        }
+        let mut qr = StreamingQr::<3>::new();
+        let inv_f = 1.0 / focal_px;
+        for (index, s) in state.chunks_exact(3).enumerate() {
+            let (x, y, z) = (s[0], s[1], s[2]);
+            if z.is_nan() || z <= 0.0 {
+                return Err(CoreError::NonPositiveDepth { index, depth: z }.into());
+            }
+            qr.push([x * inv_f, y * inv_f, 1.0], 1.0 / z);
+        }
+        if qr.rows() < 3 || !qr.condition_at_most(self.max_condition) {
+            // The refusal, with its figures.
+            return self.fit_state(focal_px, state).map(|fit| fit.plane);
+        }
+        let [a, b, c] = qr.solve();
+        Ok(Plane { a, b, c })
+    }
+
     /// Fits the plane to points `(X_i, Y_i, z_i)` (pixels, metres).
     ///
     /// # Errors
