@@ -49,70 +49,75 @@ fn same(a: &[f64], b: &[f64], what: &str) {
     }
 }
 
-/// Every scheme, both layouts, 1, 2 and 10 sub-steps (the closed-form solvers also 17 and
-/// 20: more motions than one pass of the cloud's sequence takes), over periods whose inputs change,
+/// Every scheme, both layouts, 403 and 10 points, 1, 2 and 10 sub-steps (the closed-form
+/// solvers also 17 and 20: more motions than one pass of the cloud's sequence takes), over
+/// periods whose inputs change,
 /// repeat (a continued ABM4 history) and follow a measurement (a restart): `predict`
 /// equals `predict_observed` bit for bit, period after period.
 #[test]
 fn a_period_at_once_equals_the_period_sub_step_by_sub_step() {
-    let m = convergence::dense_plane_motion(N).unwrap();
-    let truth = convergence::truth(&m).unwrap();
-    let u = &m.inputs;
-    // (inputs, measure the truth after the period)
-    let plan = [
-        (&u[0], false),
-        (&u[1], false),
-        (&u[1], false),
-        (&u[2], true),
-        (&u[2], false),
-        (&u[2], false),
-        (&u[3], false),
-    ];
-    let names = schemes::NAMES.iter().chain(&schemes::VARIANTS);
-    for name in names {
-        for cloud in [false, true] {
-            let closed_form = ["exact", "held-twist"].contains(name);
-            let many: &[usize] = if closed_form { &[17, 20] } else { &[] };
-            for &substeps in [1, 2, 10].iter().chain(many) {
-                let start = layout(&m, cloud, &truth[0]);
-                let mut fused = estimator(&m, name, cloud, substeps);
-                let mut stepwise = estimator(&m, name, cloud, substeps);
-                fused.initialize(0.0, &start, &m.start).unwrap();
-                stepwise.initialize(0.0, &start, &m.start).unwrap();
-                for (k, (inputs, measure)) in plan.iter().enumerate() {
-                    let what = format!("{name}, cloud {cloud}, N = {substeps}, period {k}");
-                    fused.predict(inputs, m.period).unwrap();
-                    let mut observed = 0;
-                    stepwise
-                        .predict_observed(inputs, m.period, &mut |_, _| observed += 1)
-                        .unwrap();
-                    assert_eq!(observed, substeps, "{what}");
-                    same(fused.state(), stepwise.state(), &what);
-                    assert_eq!(fused.evaluations(), stepwise.evaluations(), "{what}");
-                    assert_eq!(
-                        fused.integrator().local_error_estimate(),
-                        stepwise.integrator().local_error_estimate(),
-                        "{what}: local error estimate"
-                    );
-                    assert_eq!(fused.status(), stepwise.status(), "{what}: status");
-                    // Still accurate: the comparison is not between two broken runs.
-                    if k == 0 && substeps == 10 && ["rk4", "abm4", "exact"].contains(name) {
-                        let mut end = fused.state().to_vec();
-                        if cloud {
-                            PointCloud::new(m.world.camera, N)
-                                .to_interleaved(fused.state(), &mut end)
-                                .unwrap();
-                        }
-                        let error = convergence::state_error(&truth[1], &end);
-                        assert!(
-                            error.features_px < 1e-8 && error.depth_m < 1e-10,
-                            "{what}: {error:?}"
+    // 403 points (chunked periods) and 10 (whole-state periods through the stage rates).
+    for n in [N, 10] {
+        let m = convergence::dense_plane_motion(n).unwrap();
+        let truth = convergence::truth(&m).unwrap();
+        let u = &m.inputs;
+        // (inputs, measure the truth after the period)
+        let plan = [
+            (&u[0], false),
+            (&u[1], false),
+            (&u[1], false),
+            (&u[2], true),
+            (&u[2], false),
+            (&u[2], false),
+            (&u[3], false),
+        ];
+        let names = schemes::NAMES.iter().chain(&schemes::VARIANTS);
+        for name in names {
+            for cloud in [false, true] {
+                let closed_form = ["exact", "held-twist"].contains(name);
+                let many: &[usize] = if closed_form { &[17, 20] } else { &[] };
+                for &substeps in [1, 2, 10].iter().chain(many) {
+                    let start = layout(&m, cloud, &truth[0]);
+                    let mut fused = estimator(&m, name, cloud, substeps);
+                    let mut stepwise = estimator(&m, name, cloud, substeps);
+                    fused.initialize(0.0, &start, &m.start).unwrap();
+                    stepwise.initialize(0.0, &start, &m.start).unwrap();
+                    for (k, (inputs, measure)) in plan.iter().enumerate() {
+                        let what =
+                            format!("n = {n}, {name}, cloud {cloud}, N = {substeps}, period {k}");
+                        fused.predict(inputs, m.period).unwrap();
+                        let mut observed = 0;
+                        stepwise
+                            .predict_observed(inputs, m.period, &mut |_, _| observed += 1)
+                            .unwrap();
+                        assert_eq!(observed, substeps, "{what}");
+                        same(fused.state(), stepwise.state(), &what);
+                        assert_eq!(fused.evaluations(), stepwise.evaluations(), "{what}");
+                        assert_eq!(
+                            fused.integrator().local_error_estimate(),
+                            stepwise.integrator().local_error_estimate(),
+                            "{what}: local error estimate"
                         );
-                    }
-                    if *measure {
-                        let image = layout(&m, cloud, &truth[k + 1]);
-                        fused.measure(&image).unwrap();
-                        stepwise.measure(&image).unwrap();
+                        assert_eq!(fused.status(), stepwise.status(), "{what}: status");
+                        // Still accurate: the comparison is not between two broken runs.
+                        if k == 0 && substeps == 10 && ["rk4", "abm4", "exact"].contains(name) {
+                            let mut end = fused.state().to_vec();
+                            if cloud {
+                                PointCloud::new(m.world.camera, n)
+                                    .to_interleaved(fused.state(), &mut end)
+                                    .unwrap();
+                            }
+                            let error = convergence::state_error(&truth[1], &end);
+                            assert!(
+                                error.features_px < 1e-8 && error.depth_m < 1e-10,
+                                "{what}: {error:?}"
+                            );
+                        }
+                        if *measure {
+                            let image = layout(&m, cloud, &truth[k + 1]);
+                            fused.measure(&image).unwrap();
+                            stepwise.measure(&image).unwrap();
+                        }
                     }
                 }
             }

@@ -551,8 +551,8 @@ impl System for FeatureSystem<'_> {
         self.feature.rate_range(offset, psi, &twist, out)
     }
 
-    /// The twists of `times` computed now (with [`FeatureSystem::twist_at`], so the values
-    /// of the serial evaluations), then the feature's [`Feature::rate_range`] with them.
+    /// The twists of `times` computed now (the values [`FeatureSystem::twist_at`] gives the
+    /// serial evaluations), then the feature's [`Feature::rate_range`] with them.
     /// `None` for a feature that is not separable, with the consistency check on, beyond
     /// [`TWIST_TABLE`] times, or if a twist fails (the serial path then reports it).
     fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
@@ -562,7 +562,19 @@ impl System for FeatureSystem<'_> {
         }
         self.scratch.stage_twists.clear();
         for &t in times {
-            let twist = self.twist_at(t).ok()?;
+            // `twist_at`'s value, without its table (the times are distinct here).
+            let twist = match self.mode {
+                TwistMode::Constant => self.start_twist,
+                TwistMode::Varying => self
+                    .kinematics
+                    .twist_after(
+                        self.start_configuration,
+                        self.inputs,
+                        t - self.start_time,
+                        &mut self.scratch.configuration,
+                    )
+                    .ok()?,
+            };
             self.scratch.stage_twists.push(twist);
         }
         Some(self)

@@ -345,6 +345,52 @@ impl Rk4 {
         Ok(())
     }
 
+    /// A small separable system's period at once through [`System::stage_rates`] (the
+    /// period's twists computed once, no lookup per evaluation): the operations of the
+    /// stepwise period on the whole state. `None` if the system offers no stage rates.
+    fn period_staged(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Option<Result<(), CoreError>> {
+        use vislink_core::TWIST_TABLE;
+        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE {
+            return None;
+        }
+        let mut times = [0.0; TWIST_TABLE];
+        let mut ti = t;
+        for i in 0..substeps {
+            times[2 * i] = ti;
+            times[2 * i + 1] = ti + 0.5 * h;
+            ti += h;
+        }
+        times[2 * substeps] = ti;
+        let rates = system.stage_rates(&times[..2 * substeps + 1])?;
+        let [k1, k2, k3, k4] = &mut self.k;
+        let probe = &mut self.probe;
+        psi.copy_from_slice(from);
+        for i in 0..substeps {
+            let stages = [
+                &mut k1[..],
+                &mut k2[..],
+                &mut k3[..],
+                &mut k4[..],
+                &mut probe[..],
+            ];
+            let rate = |stage: Stage, p: &[f64], o: &mut [f64]| {
+                rates.rate_at_stage(2 * i + stage as usize, 0, p, o)
+            };
+            if let Err(e) = step_with(rate, h, psi, stages) {
+                return Some(Err(e));
+            }
+        }
+        Some(Ok(()))
+    }
+
     /// `φ(ψ_n, t_n)` of the last step (its first stage).
     pub fn first_stage(&self) -> &[f64] {
         &self.k[0]
@@ -423,7 +469,12 @@ impl Integrator for Rk4 {
                 self.period_chunked(system, t, h, substeps, from, psi, len)
                     .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
             }
-            None => stepwise_period(self, system, t, h, substeps, from, psi),
+            None => match self.period_staged(system, t, h, substeps, from, psi) {
+                Some(result) => {
+                    result.or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
+                }
+                None => stepwise_period(self, system, t, h, substeps, from, psi),
+            },
         }
     }
 }
