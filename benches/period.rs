@@ -57,7 +57,7 @@ fn paper_scenario(c: &mut Criterion) {
     group.throughput(Throughput::Elements(10 * 10));
     group.warm_up_time(Duration::from_secs(1));
     group.measurement_time(Duration::from_secs(2));
-    for layout in [Layout::Points, Layout::Cloud] {
+    for layout in [Layout::Points, Layout::Cloud, Layout::InverseCloud] {
         for name in schemes::NAMES.iter().chain(&schemes::VARIANTS) {
             let mut case = Case::new(&m, name, layout, 10);
             group.bench_function(format!("{name}/{}", layout.name()), |b| {

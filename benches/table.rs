@@ -53,7 +53,7 @@ fn main() {
     );
     let mut rk4_small = f64::INFINITY;
     let mut rk4_error = 0.0;
-    for layout in [Layout::Points, Layout::Cloud] {
+    for layout in [Layout::Points, Layout::Cloud, Layout::InverseCloud] {
         let names = schemes::NAMES.iter().chain(&schemes::VARIANTS);
         let rows = names.map(|name| (name.to_string(), *name, 10)).chain([(
             "exact-end-of-period".to_string(),

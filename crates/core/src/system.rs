@@ -659,7 +659,8 @@ impl System for FeatureSystem<'_> {
 }
 
 /// [`System::stage_rates`]' view: the feature's rates at the stored stage twists; the
-/// chunk at `offset = 0` counts as one evaluation.
+/// chunk at `offset = 0` counts as one evaluation (calls at offset 0 made concurrently from
+/// several threads may be counted once).
 impl StageRates for FeatureSystem<'_> {
     fn rate_at_stage(
         &self,
@@ -678,7 +679,12 @@ impl StageRates for FeatureSystem<'_> {
                 got: stage,
             })?;
         if offset == 0 {
-            self.stage_evaluations.fetch_add(1, Ordering::Relaxed);
+            // A relaxed load and store, not an atomic increment (whose locked instruction
+            // cost a tenth of a 10-point period): exact as long as calls at offset 0 are not
+            // concurrent, as in the built-in schemes (one thread steps the piece that holds
+            // offset 0).
+            let count = self.stage_evaluations.load(Ordering::Relaxed);
+            self.stage_evaluations.store(count + 1, Ordering::Relaxed);
         }
         self.feature.rate_range(offset, psi, twist, out)
     }
