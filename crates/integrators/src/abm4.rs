@@ -1,6 +1,8 @@
 //! The fourth-order Adams–Bashforth–Moulton predictor-corrector (PECE).
 
 use crate::multistep::{HistoryPolicy, StepGrid};
+#[cfg(feature = "parallel")]
+use crate::rk4::stage_times;
 use crate::rk4::{CHUNK, Rk4, Stage, chunk_len, step_with};
 use vislink_core::{Boundary, CoreError, History, Integrator, System, stepwise_period};
 
@@ -481,14 +483,7 @@ impl Abm4 {
             return None;
         }
         let mut times = [0.0; TWIST_TABLE];
-        let mut ti = t;
-        for i in 0..substeps {
-            times[2 * i] = ti;
-            times[2 * i + 1] = ti + 0.5 * h;
-            ti += h;
-        }
-        times[2 * substeps] = ti;
-        let stage_rates = system.stage_rates(&times[..2 * substeps + 1])?;
+        let stage_rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
         let span = chunks.div_ceil(spans) * len;
         let mut storage = rates.slots_mut();
         let [s0, s1, s2, s3]: [&mut [f64]; 4] =

@@ -73,6 +73,26 @@ fn combine(y: &mut [f64], sixth: f64, k1: &[f64], k2: &[f64], k3: &[f64], k4: &[
     }
 }
 
+/// The stage times of a period of `substeps` steps of `h` from `t` (at most
+/// `(TWIST_TABLE - 1) / 2` steps, checked by the callers), in `times`: stage `2i` is
+/// `t_i`, `2i + 1` is `t_i + h/2`, `2i + 2` is `t_i + h = t_{i+1}`, with the serial
+/// period's accumulated `t_{i+1} = t_i + h`.
+pub(crate) fn stage_times(
+    t: f64,
+    h: f64,
+    substeps: usize,
+    times: &mut [f64; vislink_core::TWIST_TABLE],
+) -> &[f64] {
+    let mut ti = t;
+    for i in 0..substeps {
+        times[2 * i] = ti;
+        times[2 * i + 1] = ti + 0.5 * h;
+        ti += h;
+    }
+    times[2 * substeps] = ti;
+    &times[..2 * substeps + 1]
+}
+
 /// One RK4 step of a piece `y` of the state (`stages`: `k1 .. k4` and the probe, of `y`'s
 /// length), `rate(stage, ψ, out)` evaluating that piece's rates: the operations of the
 /// whole-state step on these components.
@@ -186,14 +206,7 @@ impl Rk4 {
             return None;
         }
         let mut times = [0.0; TWIST_TABLE];
-        let mut ti = t;
-        for i in 0..substeps {
-            times[2 * i] = ti;
-            times[2 * i + 1] = ti + 0.5 * h;
-            ti += h;
-        }
-        times[2 * substeps] = ti;
-        let rates = system.stage_rates(&times[..2 * substeps + 1])?;
+        let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
         let span = chunks.div_ceil(spans) * len;
         let first_error = pool.install(|| {
             psi.par_chunks_mut(span)
@@ -362,14 +375,7 @@ impl Rk4 {
             return None;
         }
         let mut times = [0.0; TWIST_TABLE];
-        let mut ti = t;
-        for i in 0..substeps {
-            times[2 * i] = ti;
-            times[2 * i + 1] = ti + 0.5 * h;
-            ti += h;
-        }
-        times[2 * substeps] = ti;
-        let rates = system.stage_rates(&times[..2 * substeps + 1])?;
+        let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
         let [k1, k2, k3, k4] = &mut self.k;
         let probe = &mut self.probe;
         psi.copy_from_slice(from);

@@ -683,6 +683,29 @@ fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64])
     }
 }
 
+/// Checks a [`Feature::rate_range`] call on a batch layout of `dim` numbers: the range
+/// `offset .. offset + state.len()` is whole blocks inside the state (the last block may be
+/// short at the state's end) and `out` has its length. Returns the range's first block.
+pub(crate) fn check_block_range(
+    dim: usize,
+    offset: usize,
+    state: &[f64],
+    out: &[f64],
+) -> Result<usize, CoreError> {
+    let end = offset.saturating_add(state.len());
+    let aligned =
+        offset.is_multiple_of(3 * LANES) && (state.len().is_multiple_of(3 * LANES) || end == dim);
+    if !aligned || end > dim {
+        return Err(CoreError::DimensionMismatch {
+            what: "rate range (whole blocks of 8 points inside the state)",
+            expected: dim,
+            got: end,
+        });
+    }
+    CoreError::check_len("rate range output", state.len(), out)?;
+    Ok(offset / (3 * LANES))
+}
+
 /// Checks that a rate Jacobian's output holds the `needed` numbers of its block storage.
 pub(crate) fn check_block_storage(needed: usize, out: &[f64]) -> Result<(), CoreError> {
     if out.len() < needed {
@@ -783,18 +806,8 @@ impl Feature for PointCloud {
         twist: &Twist,
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        let end = offset.saturating_add(state.len());
-        let aligned = offset.is_multiple_of(3 * LANES)
-            && (state.len().is_multiple_of(3 * LANES) || end == self.dim());
-        if !aligned || end > self.dim() {
-            return Err(CoreError::DimensionMismatch {
-                what: "rate range (whole blocks of 8 points inside the state)",
-                expected: self.dim(),
-                got: end,
-            });
-        }
-        CoreError::check_len("rate range output", state.len(), out)?;
-        self.rate_blocks(offset / (3 * LANES), state, twist, out)
+        let first = check_block_range(self.dim(), offset, state, out)?;
+        self.rate_blocks(first, state, twist, out)
     }
 
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {

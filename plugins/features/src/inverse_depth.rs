@@ -2,8 +2,8 @@
 //! are polynomial in the state, so the rate loop has no division.
 
 use crate::batch::{
-    LANES, PointCloud, PointRate, block_in_view, check_block_storage, depth_error, depths_positive,
-    full_block_checks, place_point_blocks, rate_blocks,
+    LANES, PointCloud, PointRate, block_in_view, check_block_range, check_block_storage,
+    depth_error, depths_positive, full_block_checks, place_point_blocks, rate_blocks,
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -275,23 +275,13 @@ impl Feature for InverseDepthCloud {
         twist: &Twist,
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        let end = offset.saturating_add(state.len());
-        let aligned = offset.is_multiple_of(3 * LANES)
-            && (state.len().is_multiple_of(3 * LANES) || end == self.dim());
-        if !aligned || end > self.dim() {
-            return Err(CoreError::DimensionMismatch {
-                what: "rate range (whole blocks of 8 points inside the state)",
-                expected: self.dim(),
-                got: end,
-            });
-        }
-        CoreError::check_len("rate range output", state.len(), out)?;
+        let first = check_block_range(self.dim(), offset, state, out)?;
         let c = InverseRate(RateCoefficients::new(
             self.focal_px(),
             self.layout.inverse_focal(),
             twist,
         ));
-        rate_blocks(c, offset / (3 * LANES), state, out).map_err(rho_error)
+        rate_blocks(c, first, state, out).map_err(rho_error)
     }
 
     /// The rows of the type's documentation, in `(X, Y, ρ)`.
