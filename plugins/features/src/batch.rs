@@ -456,17 +456,9 @@ fn rate_full<const PLANAR: bool, C: PointRate>(
 
 /// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn displace_full(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
-    let inv_f = 1.0 / f;
-    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
-    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
-    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+fn displace_full(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
     for j in 0..LANES {
-        let k = s[2 * LANES + j] * inv_f;
-        let (px, py, pz) = (s[j] * k, s[LANES + j] * k, s[2 * LANES + j]);
-        let qx = r00 * px + r01 * py + r02 * pz + t.x;
-        let qy = r10 * px + r11 * py + r12 * pz + t.y;
-        let qz = r20 * px + r21 * py + r22 * pz + t.z;
+        let [qx, qy, qz] = moved(m, t, s[j], s[LANES + j], s[2 * LANES + j]);
         let scale = f / qz;
         s[j] = qx * scale;
         s[LANES + j] = qy * scale;
@@ -502,21 +494,13 @@ fn displace_blocks(
 #[inline(always)]
 fn displace_full_from(
     f: f64,
-    r: &Matrix3<f64>,
+    m: &Matrix3<f64>,
     t: &Vector3<f64>,
     src: &[f64; 3 * LANES],
     dst: &mut [f64; 3 * LANES],
 ) {
-    let inv_f = 1.0 / f;
-    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
-    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
-    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
     for j in 0..LANES {
-        let k = src[2 * LANES + j] * inv_f;
-        let (px, py, pz) = (src[j] * k, src[LANES + j] * k, src[2 * LANES + j]);
-        let qx = r00 * px + r01 * py + r02 * pz + t.x;
-        let qy = r10 * px + r11 * py + r12 * pz + t.y;
-        let qz = r20 * px + r21 * py + r22 * pz + t.z;
+        let [qx, qy, qz] = moved(m, t, src[j], src[LANES + j], src[2 * LANES + j]);
         let scale = f / qz;
         dst[j] = qx * scale;
         dst[LANES + j] = qy * scale;
@@ -557,13 +541,34 @@ fn displace_blocks_from(
 /// Motions per pass of [`displace_sequence_blocks`] (their matrices are kept on the stack).
 const SEQUENCE: usize = 16;
 
-/// The rigid transforms `p_new = R p + t` of a motion (the inverse of the camera's).
-fn transform(motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+/// The rigid transform `p_new = R p + t` of a motion (the inverse of the camera's), as
+/// `(M, t)` with `M = R diag(1/f, 1/f, 1)`: a point `(X, Y, z)` of the image moves to
+/// `q = z M (X, Y, 1) + t` ([`moved`]), since `p = z (X/f, Y/f, 1)`.
+fn transform(motion: &Isometry3<f64>, f: f64) -> (Matrix3<f64>, Vector3<f64>) {
     let inverse = motion.inverse();
-    (
-        inverse.rotation.to_rotation_matrix().into_inner(),
-        inverse.translation.vector,
-    )
+    let r = inverse.rotation.to_rotation_matrix().into_inner();
+    let m = Matrix3::new(
+        r[(0, 0)] / f,
+        r[(0, 1)] / f,
+        r[(0, 2)],
+        r[(1, 0)] / f,
+        r[(1, 1)] / f,
+        r[(1, 2)],
+        r[(2, 0)] / f,
+        r[(2, 1)] / f,
+        r[(2, 2)],
+    );
+    (m, inverse.translation.vector)
+}
+
+/// The moved 3D point `q = z M (X, Y, 1) + t` of the image point `(X, Y, z)` ([`transform`]'s
+/// `(M, t)`): 11 operations, against 14 for projecting out `p` first.
+#[inline(always)]
+fn moved(m: &Matrix3<f64>, t: &Vector3<f64>, x: f64, y: f64, z: f64) -> [f64; 3] {
+    let ux = m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)];
+    let uy = m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)];
+    let uz = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
+    [z * ux + t.x, z * uy + t.y, z * uz + t.z]
 }
 
 /// What one pass of a sequence of moves found: every depth strictly positive before and
@@ -662,20 +667,12 @@ fn displace_sequence_blocks(
 
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
 #[inline(always)]
-fn displace_block(f: f64, r: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
+fn displace_block(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, z) = rest.split_at_mut(k);
-    let inv_f = 1.0 / f;
-    let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
-    let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
-    let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
     for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
-        let k = *z * inv_f;
-        let (px, py, pz) = (*x * k, *y * k, *z);
-        let qx = r00 * px + r01 * py + r02 * pz + t.x;
-        let qy = r10 * px + r11 * py + r12 * pz + t.y;
-        let qz = r20 * px + r21 * py + r22 * pz + t.z;
+        let [qx, qy, qz] = moved(m, t, *x, *y, *z);
         let s = f / qz;
         *x = qx * s;
         *y = qy * s;
@@ -932,10 +929,8 @@ impl Feature for PointCloud {
     /// transform per point, 8 points at a time).
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let inverse = motion.inverse();
-        let r = inverse.rotation.to_rotation_matrix().into_inner();
-        let t = inverse.translation.vector;
         let f = self.focal_px;
+        let (r, t) = transform(motion, f);
         #[cfg(feature = "parallel")]
         if let Some(pool) = self.pool_for(state.len()) {
             use rayon::prelude::*;
@@ -975,9 +970,7 @@ impl Feature for PointCloud {
             out.copy_from_slice(state);
             return self.displace(out, motion);
         }
-        let inverse = motion.inverse();
-        let r = inverse.rotation.to_rotation_matrix().into_inner();
-        let t = inverse.translation.vector;
+        let (r, t) = transform(motion, self.focal_px);
         displace_blocks_from(self.focal_px, &r, &t, state, out)
     }
 
@@ -1050,7 +1043,7 @@ impl PointCloud {
                 [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
             let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
             for (tr, motion) in transforms.iter_mut().zip(group) {
-                *tr = transform(motion);
+                *tr = transform(motion, f);
             }
             let transforms = &transforms[..group.len()];
             // The first group reads `state`; a later one moves `out` further in place.
