@@ -274,41 +274,22 @@ impl Abm4 {
             ..
         } = self;
         let mut storage = rates.slots_mut();
-        let mut slots: [&mut [f64]; 4] =
-            std::array::from_fn(|_| storage.next().unwrap_or_default());
-        let dim = psi.len();
-        let mut difference = 0.0f64;
-        for offset in (0..dim).step_by(len) {
-            let range = offset..(offset + len).min(dim);
-            let mut piece: [&mut [f64]; 4] = std::array::from_fn(|_| <&mut [f64]>::default());
-            for (p, s) in piece.iter_mut().zip(slots.iter_mut()) {
-                *p = &mut s[range.clone()];
-            }
-            let rate = |_: usize, time: f64, psi: &[f64], out: &mut [f64]| {
-                system.rate_range(time, offset, psi, out)
-            };
-            let found = piece_period(
-                rate,
-                Piece {
-                    from: &from[range.clone()],
-                    last: &mut last_state[range.clone()],
-                    y: &mut psi[range],
-                    slots: piece,
-                    buffers: chunk,
-                },
-                &rows,
-                t,
-                h,
-                substeps,
-                starters,
-                continuing,
-            )?;
-            match found {
-                Some(d) => difference = difference.max(d),
-                None => return Ok(false),
-            }
+        let slots: [&mut [f64]; 4] = std::array::from_fn(|_| storage.next().unwrap_or_default());
+        let rate = |_: usize, time: f64, offset: usize, psi: &[f64], out: &mut [f64]| {
+            system.rate_range(time, offset, psi, out)
+        };
+        let span = Span {
+            offset: 0,
+            from,
+            last: last_state,
+            y: psi,
+            slots,
+            buffers: chunk,
+        };
+        match span_period(rate, span, len, &rows, t, h, substeps, starters, continuing)? {
+            Some(difference) => Ok(self.finish_period(t, h, substeps, starters, difference)),
+            None => Ok(false),
         }
-        Ok(self.finish_period(t, h, substeps, starters, difference))
     }
 
     /// The scheme's state after a period at once whose last sub-step's predictor and
@@ -424,6 +405,74 @@ fn piece_period(
     Ok(Some(difference))
 }
 
+/// A span of whole chunks of the state starting at component `offset`: its part of the
+/// state, of the last result and of the history's four slots, and the buffers of
+/// [`piece_period`].
+struct Span<'a> {
+    offset: usize,
+    from: &'a [f64],
+    last: &'a mut [f64],
+    y: &'a mut [f64],
+    slots: [&'a mut [f64]; 4],
+    buffers: &'a mut [f64],
+}
+
+/// Every piece of `len` components of a span through the period, in order, with
+/// [`piece_period`] (`rate(stage, time, offset, ψ, out)` evaluating a piece at offset
+/// `offset` of the state): the first piece's event (`Ok(None)`, an error) ends it;
+/// otherwise the largest difference of its pieces.
+#[allow(clippy::too_many_arguments)]
+fn span_period(
+    mut rate: impl FnMut(usize, f64, usize, &[f64], &mut [f64]) -> Result<(), CoreError>,
+    span: Span<'_>,
+    len: usize,
+    rows: &[[usize; 4]; 8],
+    t: f64,
+    h: f64,
+    substeps: usize,
+    starters: usize,
+    continuing: bool,
+) -> Result<Option<f64>, CoreError> {
+    let Span {
+        offset,
+        from,
+        last,
+        y,
+        mut slots,
+        buffers,
+    } = span;
+    let mut difference = 0.0f64;
+    for start in (0..y.len()).step_by(len) {
+        let range = start..(start + len).min(y.len());
+        let mut piece: [&mut [f64]; 4] = std::array::from_fn(|_| <&mut [f64]>::default());
+        for (p, slot) in piece.iter_mut().zip(slots.iter_mut()) {
+            *p = &mut slot[range.clone()];
+        }
+        let at = offset + start;
+        let found = piece_period(
+            |stage, time, p: &[f64], o: &mut [f64]| rate(stage, time, at, p, o),
+            Piece {
+                from: &from[range.clone()],
+                last: &mut last[range.clone()],
+                y: &mut y[range],
+                slots: piece,
+                buffers: &mut *buffers,
+            },
+            rows,
+            t,
+            h,
+            substeps,
+            starters,
+            continuing,
+        )?;
+        match found {
+            Some(d) => difference = difference.max(d),
+            None => return Ok(None),
+        }
+    }
+    Ok(Some(difference))
+}
+
 /// What one span of a parallel period found first (in the serial order of its chunks),
 /// with the span's index: the period's outcome is the lowest span's event, else the
 /// largest difference.
@@ -499,42 +548,25 @@ impl Abm4 {
                 .zip(scratch.par_chunks_mut(4 * CHUNK))
                 .enumerate()
                 .map(|(s, (((((((ys, fs), ls), a), b), c), d), buffers))| {
-                    let mut slots = [a, b, c, d];
-                    let mut difference = 0.0f64;
-                    for start in (0..ys.len()).step_by(len) {
-                        let range = start..(start + len).min(ys.len());
-                        let offset = s * span + start;
-                        let mut piece: [&mut [f64]; 4] =
-                            std::array::from_fn(|_| <&mut [f64]>::default());
-                        for (p, slot) in piece.iter_mut().zip(slots.iter_mut()) {
-                            *p = &mut slot[range.clone()];
-                        }
-                        let rate = |stage: usize, _: f64, p: &[f64], o: &mut [f64]| {
-                            stage_rates.rate_at_stage(stage, offset, p, o)
-                        };
-                        let found = piece_period(
-                            rate,
-                            Piece {
-                                from: &fs[range.clone()],
-                                last: &mut ls[range.clone()],
-                                y: &mut ys[range],
-                                slots: piece,
-                                buffers: &mut *buffers,
-                            },
-                            &rows,
-                            t,
-                            h,
-                            substeps,
-                            starters,
-                            continuing,
-                        );
-                        match found {
-                            Ok(Some(d)) => difference = difference.max(d),
-                            Ok(None) => return Outcome::Event(s, Ok(())),
-                            Err(e) => return Outcome::Event(s, Err(e)),
-                        }
+                    let rate = |stage: usize, _: f64, offset: usize, p: &[f64], o: &mut [f64]| {
+                        stage_rates.rate_at_stage(stage, offset, p, o)
+                    };
+                    let span_state = Span {
+                        offset: s * span,
+                        from: fs,
+                        last: ls,
+                        y: ys,
+                        slots: [a, b, c, d],
+                        buffers,
+                    };
+                    let found = span_period(
+                        rate, span_state, len, &rows, t, h, substeps, starters, continuing,
+                    );
+                    match found {
+                        Ok(Some(difference)) => Outcome::Done(difference),
+                        Ok(None) => Outcome::Event(s, Ok(())),
+                        Err(e) => Outcome::Event(s, Err(e)),
                     }
-                    Outcome::Done(difference)
                 })
                 .reduce(|| Outcome::Done(0.0), Outcome::combine)
         });
