@@ -206,11 +206,6 @@ impl PointCloud {
         self.inverse_focal
     }
 
-    /// `(u0, v0, width, height)` when the camera has an image size.
-    pub(crate) fn bounds(&self) -> Option<[f64; 4]> {
-        self.bounds
-    }
-
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.
     pub fn index(&self, point: usize, axis: usize) -> usize {
         let (block, lane) = (point / LANES, point % LANES);
@@ -598,13 +593,68 @@ impl Found {
     }
 }
 
+/// How a batch layout's blocks move rigidly, for [`displace_sequence_blocks`]: the
+/// per-motion transform `(M, t)` and its application to a full block, out of place, and
+/// to a short last block. `PointCloud`'s `(X, Y, z)` blocks ([`DepthMove`]) and
+/// `InverseDepthCloud`'s `(X, Y, ρ)` blocks share the pass, its checks and its pool.
+pub(crate) trait BlockMove: Sync {
+    /// The transform of one motion (the inverse of the camera's).
+    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>);
+    /// Moves a full block in place.
+    fn full(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64; 3 * LANES]);
+    /// Moves `src` into `dst` (the operations of a copy, then [`full`](BlockMove::full)).
+    #[inline(always)]
+    fn full_from(
+        &self,
+        m: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        src: &[f64; 3 * LANES],
+        dst: &mut [f64; 3 * LANES],
+    ) {
+        *dst = *src;
+        self.full(m, t, dst);
+    }
+    /// Moves a short block (fewer than [`LANES`] points) in place.
+    fn partial(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64]);
+}
+
+/// `PointCloud`'s move of `(X, Y, z)` blocks for a camera of focal length `f` ([`transform`],
+/// [`moved`]).
+pub(crate) struct DepthMove {
+    f: f64,
+}
+
+impl BlockMove for DepthMove {
+    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+        transform(motion, self.f)
+    }
+    #[inline(always)]
+    fn full(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64; 3 * LANES]) {
+        displace_full(self.f, m, t, block);
+    }
+    #[inline(always)]
+    fn full_from(
+        &self,
+        m: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        src: &[f64; 3 * LANES],
+        dst: &mut [f64; 3 * LANES],
+    ) {
+        displace_full_from(self.f, m, t, src, dst);
+    }
+    #[inline(always)]
+    fn partial(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64]) {
+        displace_block(self.f, m, t, block);
+    }
+}
+
 /// Moves the blocks of `out` by every transform in turn, block by block (each block in
 /// cache for all of them), reading each block first from `state` if given (the
 /// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
 /// checks each moved block as [`Feature::check_state_in_view`] does (`Some(bounds)` of
 /// the image, or `None` for the state's validity alone) while it is in cache.
-fn displace_sequence_blocks(
-    f: f64,
+fn displace_sequence_blocks<M: BlockMove>(
+    mover: &M,
     transforms: &[(Matrix3<f64>, Vector3<f64>)],
     state: Option<&[f64]>,
     out: &mut [f64],
@@ -622,14 +672,14 @@ fn displace_sequence_blocks(
                 if let Some(src) = s.and_then(|s| <&[f64; 3 * LANES]>::try_from(s).ok()) {
                     found.moved &= depths_positive(src);
                     if let Some((r, t)) = moves.next() {
-                        displace_full_from(f, r, t, src, dst);
+                        mover.full_from(r, t, src, dst);
                         found.moved &= depths_positive(dst);
                     }
                 } else {
                     found.moved &= depths_positive(dst);
                 }
                 for (r, t) in moves {
-                    displace_full(f, r, t, dst);
+                    mover.full(r, t, dst);
                     found.moved &= depths_positive(dst);
                 }
                 if let Some(bounds) = end {
@@ -647,7 +697,7 @@ fn displace_sequence_blocks(
                 }
                 found.moved &= depths_positive(o);
                 for (r, t) in moves {
-                    displace_block(f, r, t, o);
+                    mover.partial(r, t, o);
                     found.moved &= depths_positive(o);
                 }
                 if let Some(bounds) = end {
@@ -1025,17 +1075,33 @@ impl PointCloud {
         motions: &[Isometry3<f64>],
         check: bool,
     ) -> Result<Option<usize>, CoreError> {
+        let mover = DepthMove { f: self.focal_px };
+        self.sequence_with(&mover, self, state, out, motions, check)
+    }
+
+    /// The period's moves of `feature`, a feature in this layout whose blocks `mover` moves
+    /// (on the pool for a large cloud): [`Feature::displace_sequence`], and with `check`
+    /// the end state's [`Feature::check_state_in_view`], in one pass per 16 motions. The
+    /// stepwise fallback and the errors are `feature`'s.
+    pub(crate) fn sequence_with<M: BlockMove, F: Feature + ?Sized>(
+        &self,
+        mover: &M,
+        feature: &F,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+        check: bool,
+    ) -> Result<Option<usize>, CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("displaced state", self.dim(), out)?;
         if motions.is_empty() {
             out.copy_from_slice(state);
             return if check {
-                self.check_state_in_view(out)
+                feature.check_state_in_view(out)
             } else {
                 Ok(None)
             };
         }
-        let f = self.focal_px;
         let mut found = Found::ALL;
         let groups = motions.len().div_ceil(SEQUENCE).max(1);
         for g in 0..groups {
@@ -1043,7 +1109,7 @@ impl PointCloud {
                 [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
             let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
             for (tr, motion) in transforms.iter_mut().zip(group) {
-                *tr = transform(motion, f);
+                *tr = mover.transform(motion);
             }
             let transforms = &transforms[..group.len()];
             // The first group reads `state`; a later one moves `out` further in place.
@@ -1061,22 +1127,31 @@ impl PointCloud {
                         .enumerate()
                         .map(|(i, o)| {
                             let s = source.map(|s| &s[i * span..i * span + o.len()]);
-                            displace_sequence_blocks(f, transforms, s, o, end, i * PARALLEL_BLOCKS)
+                            displace_sequence_blocks(
+                                mover,
+                                transforms,
+                                s,
+                                o,
+                                end,
+                                i * PARALLEL_BLOCKS,
+                            )
                         })
                         .reduce(|| Found::ALL, Found::and)
                 }));
                 continue;
             }
-            found = found.and(displace_sequence_blocks(f, transforms, source, out, end, 0));
+            found = found.and(displace_sequence_blocks(
+                mover, transforms, source, out, end, 0,
+            ));
         }
         if !found.moved {
-            displace_stepwise(self, state, out, motions)?;
+            displace_stepwise(feature, state, out, motions)?;
         }
         if !check {
             return Ok(None);
         }
         if !found.valid {
-            self.check_state(out)?;
+            feature.check_state(out)?;
         }
         Ok(match found.first_out {
             usize::MAX => None,

@@ -2,14 +2,12 @@
 //! are polynomial in the state, so the rate loop has no division.
 
 use crate::batch::{
-    LANES, PointCloud, PointRate, block_in_view, check_block_range, check_block_storage,
-    depth_error, depths_positive, full_block_checks, place_point_blocks, rate_blocks,
+    BlockMove, LANES, PointCloud, PointRate, check_block_range, check_block_storage, depth_error,
+    depths_positive, place_point_blocks, rate_blocks,
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist, displace_stepwise,
-};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
 
 /// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
 /// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
@@ -222,9 +220,6 @@ fn displace_rho_any(m: &Matrix3<f64>, u: &Vector3<f64>, s: &mut [f64]) {
     }
 }
 
-/// Motions per pass of [`InverseDepthCloud::displace_sequence`] (kept on the stack).
-const SEQUENCE: usize = 16;
-
 impl Feature for InverseDepthCloud {
     fn name(&self) -> String {
         format!("inverse-depth-cloud({})", self.count())
@@ -417,7 +412,8 @@ impl Feature for InverseDepthCloud {
 
 impl InverseDepthCloud {
     /// [`Feature::displace_sequence`], and with `check` the end state's
-    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
+    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
+    /// [`PointCloud`]'s pass with the inverse-depth move.
     fn sequence(
         &self,
         state: &[f64],
@@ -425,69 +421,27 @@ impl InverseDepthCloud {
         motions: &[Isometry3<f64>],
         check: bool,
     ) -> Result<Option<usize>, CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        CoreError::check_len("displaced state", self.dim(), out)?;
-        let f = self.focal_px();
-        let bounds = self.layout.bounds();
-        let (mut moved, mut valid, mut first_out) = (true, true, usize::MAX);
-        let groups = motions.len().div_ceil(SEQUENCE).max(1);
-        for g in 0..groups {
-            let group = &motions
-                [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
-            let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
-            for (tr, motion) in transforms.iter_mut().zip(group) {
-                *tr = transform(f, motion);
-            }
-            let transforms = &transforms[..group.len()];
-            let end = check && g + 1 == groups;
-            for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
-                if g == 0 {
-                    let s = &state[3 * LANES * b..3 * LANES * b + o.len()];
-                    match (
-                        <&mut [f64; 3 * LANES]>::try_from(&mut *o),
-                        <&[f64; 3 * LANES]>::try_from(s),
-                    ) {
-                        (Ok(dst), Ok(src)) => *dst = *src,
-                        _ => o.copy_from_slice(s),
-                    }
-                }
-                moved &= depths_positive(o);
-                for (m, u) in transforms {
-                    displace_rho_any(m, u, o);
-                    moved &= depths_positive(o);
-                }
-                if end {
-                    let (ok, in_view) = match <&[f64; 3 * LANES]>::try_from(&*o) {
-                        Ok(full) => full_block_checks(full, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0])),
-                        Err(_) => (
-                            o.iter().fold(true, |ok, v| ok & v.is_finite()) & depths_positive(o),
-                            bounds.is_none_or(|bounds| block_in_view(o, bounds)),
-                        ),
-                    };
-                    valid &= ok;
-                    if bounds.is_some() && !in_view {
-                        first_out = first_out.min(b);
-                    }
-                }
-            }
-        }
-        if !moved {
-            displace_stepwise(self, state, out, motions)?;
-            return if check {
-                self.check_state_in_view(out)
-            } else {
-                Ok(None)
-            };
-        }
-        if !check {
-            return Ok(None);
-        }
-        if !valid {
-            self.check_state(out)?;
-        }
-        Ok(match first_out {
-            usize::MAX => None,
-            block => self.layout.first_out_of_view_from(out, block),
-        })
+        let mover = RhoMove { f: self.focal_px() };
+        self.layout
+            .sequence_with(&mover, self, state, out, motions, check)
+    }
+}
+
+/// The move of `(X, Y, ρ)` blocks ([`transform`], [`displace_rho`]).
+struct RhoMove {
+    f: f64,
+}
+
+impl BlockMove for RhoMove {
+    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+        transform(self.f, motion)
+    }
+    #[inline(always)]
+    fn full(&self, m: &Matrix3<f64>, u: &Vector3<f64>, block: &mut [f64; 3 * LANES]) {
+        displace_rho_full(m, u, block);
+    }
+    #[inline(always)]
+    fn partial(&self, m: &Matrix3<f64>, u: &Vector3<f64>, block: &mut [f64]) {
+        displace_rho(m, u, block);
     }
 }
