@@ -1,5 +1,6 @@
 //! The one error type of vislink-core.
 
+use crate::text::Short;
 use thiserror::Error;
 
 /// Everything that can go wrong in the core: bad input to a feature, a robot, an integrator
@@ -12,7 +13,8 @@ pub enum CoreError {
     /// A point's depth is zero or negative: it is on or behind the camera's optical centre,
     /// so it cannot be projected (MATH.md §1.1 needs `z > 0`).
     #[error(
-        "point {index}: depth z = {depth} m is not positive (the point is on or behind the camera)"
+        "point {index}: depth z = {} m is not positive (the point is on or behind the camera)",
+        Short(*.depth)
     )]
     NonPositiveDepth {
         /// Index of the point within its feature.
@@ -21,7 +23,7 @@ pub enum CoreError {
         depth: f64,
     },
     /// A value that must be finite is NaN or infinite.
-    #[error("{what}[{index}] = {value} is not finite")]
+    #[error("{what}[{index}] = {} is not finite", Short(*.value))]
     NonFinite {
         /// What the value is (e.g. "state", "inputs", "configuration").
         what: &'static str,
@@ -41,7 +43,7 @@ pub enum CoreError {
         got: usize,
     },
     /// A scalar parameter is out of its valid range.
-    #[error("{what} = {value} is invalid: {requirement}")]
+    #[error("{what} = {} is invalid: {requirement}", Short(*.value))]
     InvalidParameter {
         /// The parameter's name.
         what: &'static str,
@@ -67,7 +69,8 @@ pub enum CoreError {
     /// The estimate was marked invalid by an earlier failure (e.g. a reconstructed point
     /// crossing `z = 0`) and cannot be advanced or re-anchored until it is re-initialized.
     #[error(
-        "the estimate has been invalid since t = {since} s ({reason}); re-initialize it from a full measurement"
+        "the estimate has been invalid since t = {} s ({reason}); re-initialize it from a full measurement",
+        Short(*.since)
     )]
     EstimateInvalid {
         /// Time of the failure, seconds.
@@ -77,8 +80,9 @@ pub enum CoreError {
     },
     /// An implicit scheme's Newton iteration did not converge.
     #[error(
-        "Newton iteration did not converge in {iterations} iterations at t = {t} s \
-         (last correction {correction:e}, tolerance {tolerance:e})"
+        "Newton iteration did not converge in {iterations} iterations at t = {} s \
+         (last correction {correction:e}, tolerance {tolerance:e})",
+        Short(*.t)
     )]
     NewtonDidNotConverge {
         /// Iterations performed.
@@ -110,8 +114,10 @@ pub enum CoreError {
     /// A feature's `rate` and `interaction` disagree (`rate ≠ L v`), found by the optional
     /// consistency check ([`Estimator::set_consistency_check`](crate::Estimator::set_consistency_check)).
     #[error(
-        "feature `{feature}`, component {component}: rate gives {from_rate}, \
-         but its interaction matrix gives L v = {from_interaction}"
+        "feature `{feature}`, component {component}: rate gives {}, \
+         but its interaction matrix gives L v = {}",
+        Short(*.from_rate),
+        Short(*.from_interaction)
     )]
     InconsistentFeature {
         /// The feature's name.

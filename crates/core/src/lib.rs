@@ -29,6 +29,7 @@ mod integrator;
 mod kinematics;
 mod rigid;
 mod system;
+pub mod text;
 mod twist;
 
 pub use camera::Camera;
