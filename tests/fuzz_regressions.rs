@@ -56,7 +56,7 @@ fn a_huge_substep_count_is_refused_not_run() {
     let e = ReplaySetup::from_toml_str(&text, "setup.toml").unwrap_err();
     assert_eq!(
         e.to_string(),
-        "setup.toml:7:12: key `estimator.substeps`: 4294967296 is too many: at most 10000 sub-steps per row"
+        "setup.toml:7:12: key `estimator.substeps`: 4294967296 is out of range: the number of sub-steps must be in 1..=10000"
     );
     let text = SETUP.replace("substeps = 4", "substeps = 10000");
     assert_eq!(

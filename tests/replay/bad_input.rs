@@ -333,9 +333,9 @@ fn setup_errors_name_the_file_the_key_and_the_position() {
     );
     assert_setup_error(&f, 3, 1, "robot.dx", "unknown field `dx`");
     let f = fails(&SETUP.replace("substeps = 4", "substeps = 0"), LOG);
-    assert_setup_error(&f, 12, 12, "estimator.substeps", "must be at least 1");
+    assert_setup_error(&f, 12, 12, "estimator.substeps", "must be in 1..=10000");
     let f = fails(&SETUP.replace("substeps = 4", "substeps = -3"), LOG);
-    assert_setup_error(&f, 12, 12, "estimator.substeps", "invalid value");
+    assert_setup_error(&f, 12, 12, "estimator.substeps", "-3 is out of range");
     let f = fails(&SETUP.replace("substeps = 4", "twist = \"sometimes\""), LOG);
     assert_setup_error(&f, 12, 9, "estimator.twist", "unknown variant `sometimes`");
     let f = fails(&SETUP.replace("[camera]", "[camera"), LOG);
@@ -411,9 +411,9 @@ fn a_missing_file_is_named() {
 #[test]
 fn a_missing_table_is_named() {
     let f = fails(&SETUP.replace("[camera]\nf = 800.0\n", ""), LOG);
-    assert_setup_error(&f, 1, 1, "(top level)", "missing field `camera`");
+    assert_setup_error(&f, 1, 1, "camera", "missing field `camera`");
     let f = fails(&SETUP.replace("f = 800.0\n", ""), LOG);
-    assert_setup_error(&f, 7, 1, "[camera]", "missing field `f`");
+    assert_setup_error(&f, 7, 1, "camera.f", "missing field `f`");
     let f = fails(
         &SETUP.replace("[estimator]", "[extra]\nx = 1\n[estimator]"),
         LOG,
@@ -511,7 +511,13 @@ fn noise_features_px_of_the_wrong_type_is_named() {
 #[test]
 fn noise_features_px_missing_is_named() {
     let f = fails(&noisy_setup().replace("features_px = 0.5\n", ""), LOG);
-    assert_setup_error(&f, 14, 1, "[noise]", "missing field `features_px`");
+    assert_setup_error(
+        &f,
+        14,
+        1,
+        "noise.features_px",
+        "missing field `features_px`",
+    );
 }
 
 #[test]

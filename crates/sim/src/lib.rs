@@ -36,9 +36,12 @@ pub mod noise;
 pub mod noise_study;
 pub mod reconstruct;
 pub mod replay;
+pub mod rules;
 pub mod scenario;
 pub mod schemes;
 pub mod simulate;
+mod toml_text;
+mod toml_values;
 pub mod world;
 
 pub use error::SimError;

@@ -26,6 +26,7 @@
 
 use crate::SimError;
 use crate::schemes;
+use crate::toml_values::Exactly;
 use serde::Deserialize;
 use vislink_core::{Feature, Kinematics, TwistMode};
 use vislink_filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
@@ -343,9 +344,9 @@ impl ImageFault {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawFault {
     pub(crate) step: i64,
-    pub(crate) swap: Option<[i64; 2]>,
+    pub(crate) swap: Option<Exactly<2, i64>>,
     pub(crate) point: Option<i64>,
-    pub(crate) offset: Option<[f64; 2]>,
+    pub(crate) offset: Option<Exactly<2>>,
 }
 
 impl RawFault {
@@ -375,7 +376,7 @@ impl RawFault {
                 })
             }
         };
-        match (self.swap, self.point, self.offset) {
+        match (self.swap.map(|e| e.0), self.point, self.offset.map(|e| e.0)) {
             (Some([a, b]), None, None) => {
                 let (a, b) = (index("swap", a)?, index("swap", b)?);
                 if a == b {

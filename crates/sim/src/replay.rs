@@ -94,9 +94,10 @@
 //!   nothing was measured; `inf` for a measurement so far off that its statistic overflows;
 //! - `flagged`: the number of points flagged on the row.
 //!
-//! The output is written to a temporary file
-//! `.EST.csv.tmp-<pid>` beside it and renamed on success; on error it is removed, so no
-//! half-written output is ever left.
+//! The output is written to a temporary file with an unpredictable name, created
+//! exclusively beside it, and renamed on success; on error it is removed, so no half-written
+//! output is ever left ([`vislink_io::Output`]: an `--out` that is the setup or the log, a
+//! directory, a device or a read-only file is refused; a pipe or a terminal is written into).
 //!
 //! ```
 //! use vislink_sim::replay::{ReplayOverrides, ReplaySetup, replay};
@@ -131,11 +132,12 @@ use crate::{noise, schemes};
 use log::{Layout, Recent, Row, embedded_newlines, record_line, write_number};
 use setup::Origin;
 use std::fs::File;
-use std::io::{BufWriter, Read, Write};
-use std::path::{Path, PathBuf};
+use std::io::{Read, Write};
+use std::path::Path;
 use vislink_core::{Estimator, EstimatorConfig};
 use vislink_features::Points;
 use vislink_filter::{Ekf, FilterError};
+use vislink_io::{Input, Output};
 
 /// The command line's overrides of the setup: `--scheme NAME` and `--substeps N`.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -173,19 +175,21 @@ pub struct ReplaySummary {
     pub fault_rows: u64,
 }
 
-/// Replays the log at `log` with the setup at `setup` and writes the estimates to `out`
-/// (through a temporary file beside it, renamed on success, removed on error).
+/// Replays the log at `log` with the setup at `setup_path` and writes the estimates to `out`
+/// through a [`vislink_io::Output`]: a temporary file beside it, renamed on success,
+/// removed on error; an `out` that is the setup or the log, a directory, a device or a
+/// read-only file is refused, and a pipe or terminal is written into.
 ///
 /// # Errors
 /// Any [`ReplayError`]: an unreadable file, an invalid setup (file, key, line, column), an
 /// invalid log (file, line, column), an estimator failure (file, line), a failed write.
 pub fn replay_files(
-    setup: &Path,
+    setup_path: &Path,
     log: &Path,
     out: &Path,
     overrides: &ReplayOverrides,
 ) -> Result<ReplaySummary, ReplayError> {
-    let setup = ReplaySetup::from_file(setup)?;
+    let setup = ReplaySetup::from_file(setup_path)?;
     let log_name = log.display().to_string();
     let out_name = out.display().to_string();
     let input = File::open(log).map_err(|source| ReplayError::Io {
@@ -193,58 +197,11 @@ pub fn replay_files(
         action: "open the log",
         source,
     })?;
-    if let (Ok(a), Ok(b)) = (log.canonicalize(), out.canonicalize())
-        && a == b
-    {
-        return Err(ReplayError::Flag {
-            flag: "--out",
-            message: format!("{out_name} is the log itself"),
-        });
-    }
-    let temp = temporary_path(out);
-    let temp_name = temp.display().to_string();
-    let file = File::create(&temp).map_err(|source| ReplayError::Io {
-        path: temp_name.clone(),
-        action: "create the temporary output",
-        source,
-    })?;
-    let result = (|| {
-        let mut writer = BufWriter::new(file);
-        let summary = replay(&setup, overrides, input, &log_name, &mut writer, &out_name)?;
-        let file = writer.into_inner().map_err(|e| ReplayError::Io {
-            path: temp_name.clone(),
-            action: "write the estimates",
-            source: e.into_error(),
-        })?;
-        file.sync_all().map_err(|source| ReplayError::Io {
-            path: temp_name.clone(),
-            action: "write the estimates",
-            source,
-        })?;
-        drop(file);
-        std::fs::rename(&temp, out).map_err(|source| ReplayError::Io {
-            path: out_name.clone(),
-            action: "rename the temporary output onto it",
-            source,
-        })?;
-        Ok(summary)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temp);
-    }
-    result
-}
-
-/// `.NAME.tmp-<pid>` in the folder of `out`.
-fn temporary_path(out: &Path) -> PathBuf {
-    let name = out
-        .file_name()
-        .map_or_else(|| "estimates".into(), |n| n.to_string_lossy().into_owned());
-    let folder = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    folder.join(format!(".{name}.tmp-{}", std::process::id()))
+    let inputs = [Input::new(setup_path, "setup"), Input::new(log, "log")];
+    let mut output = Output::create(out, &inputs)?;
+    let summary = replay(&setup, overrides, input, &log_name, &mut output, &out_name)?;
+    output.commit()?;
+    Ok(summary)
 }
 
 /// Places a csv error in the log, at `line` (where the faulty row ends).
@@ -309,10 +266,10 @@ pub fn replay<R: Read, W: Write>(
                 message: "must be at least 1, got 0".into(),
             });
         }
-        Some(n) if n > setup::MAX_SUBSTEPS => {
+        Some(n) if n > crate::rules::MAX_SUBSTEPS => {
             return Err(ReplayError::Flag {
                 flag: "--substeps",
-                message: format!("must be at most {}, got {n}", setup::MAX_SUBSTEPS),
+                message: format!("must be at most {}, got {n}", crate::rules::MAX_SUBSTEPS),
             });
         }
         Some(n) => n,

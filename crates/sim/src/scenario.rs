@@ -20,10 +20,14 @@ use crate::controller::{Ibvs, Saturation, Sigma};
 use crate::failure::FailureSchedule;
 use crate::noise::{ImageFault, Noise, RawFault, RawNoise};
 use crate::reconstruct::{EllipseTarget, FeatureKind, Reconstruct};
+use crate::rules;
 use crate::schemes;
+use crate::toml_text::{KeyPath, MESSAGE_CHARS, error_key, find_key, in_table, line_column, top};
+use crate::toml_values::{Exactly, exactly};
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use serde::Deserialize;
+use vislink_core::text::{Short, bounded};
 use vislink_core::{Camera, Kinematics, TwistMode};
 use vislink_features::Points;
 use vislink_superscout::SuperScout;
@@ -199,7 +203,9 @@ struct RawRobot {
     cx: f64,
     cy: f64,
     height: f64,
+    #[serde(deserialize_with = "exactly")]
     start: [f64; 4],
+    #[serde(deserialize_with = "exactly")]
     goal: [f64; 4],
 }
 
@@ -214,8 +220,11 @@ struct RawCamera {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawEllipse {
+    #[serde(deserialize_with = "exactly")]
     centre: [f64; 3],
+    #[serde(deserialize_with = "exactly")]
     facing: [f64; 3],
+    #[serde(deserialize_with = "exactly")]
     semi_axes: [f64; 2],
     points: i64,
     #[serde(default)]
@@ -225,6 +234,7 @@ struct RawEllipse {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawPoint {
+    #[serde(deserialize_with = "exactly")]
     at: [f64; 3],
 }
 
@@ -250,7 +260,7 @@ fn default_tolerance() -> f64 {
 struct RawFailure {
     kind: FailureKind,
     step: Option<i64>,
-    windows: Option<Vec<[i64; 2]>>,
+    windows: Option<Vec<Exactly<2, i64>>>,
     every: Option<i64>,
 }
 
@@ -263,31 +273,20 @@ enum FailureKind {
     SlowCamera,
 }
 
-/// Where a key sits in the document: its table (and index, for an array of tables) and
-/// its name.
-struct KeyPath<'a> {
-    table: Option<(&'a str, Option<usize>)>,
-    key: &'a str,
+/// A value as a message quotes it (a number in its short form, [`Short`]).
+trait Quoted: Copy {
+    fn quoted(self) -> String;
 }
 
-impl KeyPath<'_> {
-    fn dotted(&self) -> String {
-        match self.table {
-            None => self.key.to_string(),
-            Some((t, None)) => format!("{t}.{}", self.key),
-            Some((t, Some(i))) => format!("{t}[{i}].{}", self.key),
-        }
+impl Quoted for f64 {
+    fn quoted(self) -> String {
+        Short(self).to_string()
     }
 }
 
-const fn top(key: &str) -> KeyPath<'_> {
-    KeyPath { table: None, key }
-}
-
-const fn in_table<'a>(table: &'a str, key: &'a str) -> KeyPath<'a> {
-    KeyPath {
-        table: Some((table, None)),
-        key,
+impl Quoted for i64 {
+    fn quoted(self) -> String {
+        self.to_string()
     }
 }
 
@@ -310,7 +309,7 @@ impl Parser<'_> {
     }
 
     /// Checks `value` against `ok`, or reports `requirement` at `path`.
-    fn check<T: std::fmt::Display + Copy>(
+    fn check<T: Quoted>(
         &self,
         path: KeyPath<'_>,
         value: T,
@@ -320,156 +319,43 @@ impl Parser<'_> {
         if ok(value) {
             Ok(value)
         } else {
-            Err(self.error(path, format!("{value} is out of range: {requirement}")))
+            Err(self.error(
+                path,
+                format!("{} is out of range: {requirement}", value.quoted()),
+            ))
         }
+    }
+
+    /// The outcome of a shared rule ([`crate::rules`]), its message placed at `path`.
+    fn rule<T>(&self, path: KeyPath<'_>, outcome: Result<T, String>) -> Result<T, SimError> {
+        outcome.map_err(|message| self.error(path, message))
     }
 
     fn finite(&self, path: KeyPath<'_>, values: &[f64]) -> Result<(), SimError> {
         match values.iter().find(|v| !v.is_finite()) {
             None => Ok(()),
-            Some(v) => Err(self.error(path, format!("{v} is not a finite number"))),
+            Some(v) => Err(self.error(path, format!("{} is not a finite number", Short(*v)))),
         }
     }
 
-    /// The parser's own error (syntax, unknown key, wrong type), with its line, column and,
-    /// for schema errors (`with_key`), the key it sits on.
-    fn toml_error(&self, e: &toml::de::Error, with_key: bool) -> SimError {
-        let (line, column, key) = match e.span() {
+    /// The parser's own error (syntax, unknown key, wrong type, a duplicate key), with its
+    /// line, column and the key it is about.
+    fn toml_error(&self, e: &toml::de::Error) -> SimError {
+        let (line, column) = match e.span() {
             Some(span) => {
                 let (line, column) = line_column(self.text, span.start);
-                let key = match (with_key, missing_field(e.message())) {
-                    (false, _) => None,
-                    // A missing key: the span is its table's (header or whole document).
-                    (true, Some(field)) => Some(match table_at(self.text, span.start) {
-                        Some(table) => format!("{table}.{field}"),
-                        None => field.to_string(),
-                    }),
-                    (true, None) => key_at(self.text, span.start),
-                };
-                (Some(line), Some(column), key)
+                (Some(line), Some(column))
             }
-            None => (None, None, None),
+            None => (None, None),
         };
         SimError::Scenario {
             file: self.file.to_string(),
             line,
             column,
-            key,
-            message: e.message().trim_end().to_string(),
+            key: error_key(self.text, e),
+            message: bounded(e.message().trim_end(), MESSAGE_CHARS),
         }
     }
-}
-
-/// `X` from serde's "missing field `X`".
-fn missing_field(message: &str) -> Option<&str> {
-    let rest = message.strip_prefix("missing field `")?;
-    rest.split('`').next()
-}
-
-/// The table name of the header line holding byte `offset`, if that line is a header.
-fn table_at(text: &str, offset: usize) -> Option<String> {
-    let offset = offset.min(text.len());
-    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
-    let line = text[line_start..].lines().next().unwrap_or("").trim();
-    header_name(line).map(String::from)
-}
-
-/// 1-based line and column of byte `offset` in `text`.
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    (line, text[line_start..offset].chars().count() + 1)
-}
-
-/// The dotted key of the line holding byte `offset`: the `key = value` on that line (or
-/// the table header it is), prefixed with the enclosing table header.
-fn key_at(text: &str, offset: usize) -> Option<String> {
-    let offset = offset.min(text.len());
-    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
-    let line = text[line_start..].lines().next().unwrap_or("").trim();
-    if let Some(header) = header_name(line) {
-        return Some(header.to_string());
-    }
-    let key = line.split('=').next()?.trim().trim_matches('"');
-    if key.is_empty() || !line.contains('=') {
-        return None;
-    }
-    let before = &text[..line_start];
-    let table = before
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| header_name(l).is_some());
-    Some(match table {
-        Some(header) => {
-            let name = header_name(header).unwrap_or_default();
-            if header.starts_with("[[") {
-                // Index within the array of tables of that name.
-                let index = before
-                    .lines()
-                    .filter(|l| l.trim().starts_with("[[") && header_name(l.trim()) == Some(name))
-                    .count()
-                    - 1;
-                format!("{name}[{index}].{key}")
-            } else {
-                format!("{name}.{key}")
-            }
-        }
-        None => key.to_string(),
-    })
-}
-
-/// `foo` for a line `[foo]` or `[[foo]]`.
-fn header_name(line: &str) -> Option<&str> {
-    let line = line.split('#').next()?.trim();
-    let inner = line.strip_prefix("[[").and_then(|l| l.strip_suffix("]]"));
-    let inner = inner.or_else(|| line.strip_prefix('[').and_then(|l| l.strip_suffix(']')));
-    inner.map(str::trim)
-}
-
-/// 1-based line and column of `path`'s key in `text` (or of its table header when the key
-/// itself is absent), by a line scan of the document.
-fn find_key(text: &str, path: &KeyPath<'_>) -> Option<(usize, usize)> {
-    let mut current: Option<(&str, usize)> = None; // (table, index within same-name arrays)
-    let mut counts: Vec<(&str, usize)> = Vec::new();
-    let mut header_line = None;
-    for (number, raw) in text.lines().enumerate() {
-        let line = raw.trim_start();
-        if let Some(name) = header_name(line) {
-            let count = match counts.iter_mut().find(|(n, _)| *n == name) {
-                Some((_, c)) => {
-                    *c += 1;
-                    *c
-                }
-                None => {
-                    counts.push((name, 0));
-                    0
-                }
-            };
-            current = Some((name, count));
-            if let Some((t, index)) = path.table
-                && t == name
-                && index.unwrap_or(0) == count
-            {
-                header_line = Some((number + 1, raw.len() - line.len() + 1));
-            }
-            continue;
-        }
-        let in_place = match (path.table, current) {
-            (None, None) => true,
-            (Some((t, index)), Some((c, count))) => t == c && index.unwrap_or(0) == count,
-            _ => false,
-        };
-        if in_place
-            && let Some(rest) = line.strip_prefix(path.key)
-            && rest.trim_start().starts_with('=')
-        {
-            return Some((number + 1, raw.len() - line.len() + 1));
-        }
-    }
-    header_line
 }
 
 impl Scenario {
@@ -517,8 +403,8 @@ impl Scenario {
         let parser = Parser { text, file };
         // A syntax error first (its position is not a key's), then the schema.
         text.parse::<toml::Table>()
-            .map_err(|e| parser.toml_error(&e, false))?;
-        let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e, true))?;
+            .map_err(|e| parser.toml_error(&e))?;
+        let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e))?;
         parser.validate(raw)
     }
 
@@ -571,12 +457,7 @@ impl Parser<'_> {
             "the duration must be at least one period and at most 1e6 periods",
         )?;
         let steps = (duration / period).round() as usize;
-        let substeps = self.check(
-            top("substeps"),
-            raw.substeps,
-            |n| (1..=10_000).contains(&n),
-            "the number of sub-steps must be in 1..=10000",
-        )? as usize;
+        let substeps = self.rule(top("substeps"), rules::substeps(raw.substeps))?;
         let twist_mode = match raw.twist {
             RawTwist::Constant => TwistMode::Constant,
             RawTwist::Varying => TwistMode::Varying,
@@ -614,39 +495,19 @@ impl Parser<'_> {
         let r = &raw.robot;
         let RobotKind::Superscout = r.kind;
         self.finite(in_table("robot", "dx"), &[r.dx])?;
-        self.check(
-            in_table("robot", "dx"),
-            r.dx,
-            |d| d.abs() >= 1e-3 && d.abs() <= 10.0,
-            "|dx| must be in [0.001, 10] m (det J_r = -dx: the camera is not controllable at dx = 0)",
-        )?;
+        self.rule(in_table("robot", "dx"), rules::superscout_dx(r.dx))?;
         for (key, v) in [("cx", r.cx), ("cy", r.cy), ("height", r.height)] {
             self.finite(in_table("robot", key), &[v])?;
-            self.check(
-                in_table("robot", key),
-                v,
-                |v| v.abs() <= 10.0,
-                "|value| must be at most 10 m",
-            )?;
+            self.rule(in_table("robot", key), rules::offset(v))?;
         }
         self.finite(in_table("robot", "start"), &r.start)?;
         self.finite(in_table("robot", "goal"), &r.goal)?;
         let robot = SuperScout::new(r.dx, r.cx, r.cy, r.height)?;
 
         let c = &raw.camera;
-        let f = self.check(
-            in_table("camera", "f"),
-            c.f,
-            |f| f.is_finite() && f > 0.0,
-            "the focal length must be positive (pixels)",
-        )?;
+        let f = self.rule(in_table("camera", "f"), rules::focal_length(c.f))?;
         for (key, v) in [("width", c.width), ("height", c.height)] {
-            self.check(
-                in_table("camera", key),
-                v,
-                |v| v.is_finite() && v >= 1.0,
-                "the image size must be at least 1 pixel",
-            )?;
+            self.rule(in_table("camera", key), rules::image_dimension(v))?;
         }
         let camera = Camera::new(f)?
             .with_principal_point(c.width / 2.0, c.height / 2.0)?
@@ -913,7 +774,7 @@ impl Parser<'_> {
                     self.error(at("windows"), "missing: this failure kind needs it")
                 })?;
                 let mut windows = Vec::with_capacity(list.len());
-                for w in list {
+                for Exactly(w) in list {
                     if !(w[0] >= 1 && w[0] < w[1] && w[1] <= max + 1) {
                         return Err(self.error(
                             at("windows"),

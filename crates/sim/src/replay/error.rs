@@ -130,6 +130,10 @@ pub enum ReplayError {
         #[source]
         source: std::io::Error,
     },
+    /// An input could not be read or the output could not be written safely (it is an input
+    /// of the run, a directory, a device, read-only; its folder is missing).
+    #[error(transparent)]
+    File(#[from] vislink_io::FileError),
     /// SETUP.toml is invalid.
     #[error("{file}:{line}:{column}: key `{key}`: {message}")]
     Setup {

@@ -4,7 +4,9 @@
 //! to tell a user whose log belongs to another kind), and the function that builds it from
 //! its `[robot]` table through a serde struct of its own (`deny_unknown_fields`).
 
-use super::setup::{SetupProblem, check_finite_key};
+use super::setup::{SetupProblem, check_finite_key, rule};
+use crate::rules;
+use crate::toml_values::Exactly;
 use nalgebra::{Isometry3, Vector3};
 use serde::Deserialize;
 use serde::de::IgnoredAny;
@@ -100,8 +102,13 @@ fn build_superscout(de: ValueDeserializer<'_>) -> Result<ReplayRobot, SetupProbl
     for (key, value) in [("dx", &s.dx), ("cx", &s.cx), ("cy", &s.cy)] {
         check_finite_key("robot", key, value)?;
     }
+    rule("robot.dx", &s.dx, rules::superscout_dx)?;
+    for (key, value) in [("robot.cx", &s.cx), ("robot.cy", &s.cy)] {
+        rule(key, value, rules::offset)?;
+    }
     if let Some(h) = &s.height {
         check_finite_key("robot", "height", h)?;
+        rule("robot.height", h, rules::offset)?;
     }
     let height = s.height.map_or(0.0, |h| *h.get_ref());
     let robot = SuperScout::new(*s.dx.get_ref(), *s.cx.get_ref(), *s.cy.get_ref(), height)
@@ -150,9 +157,9 @@ struct ArmSetup {
     #[serde(rename = "kind")]
     _kind: IgnoredAny,
     model: Option<Spanned<String>>,
-    dh: Option<Spanned<Vec<[f64; 4]>>>,
+    dh: Option<Spanned<Vec<Exactly<4>>>>,
     joints: Option<Spanned<Vec<String>>>,
-    hand_to_camera: Option<Spanned<[f64; 6]>>,
+    hand_to_camera: Option<Spanned<Exactly<6>>>,
 }
 
 fn build_arm(de: ValueDeserializer<'_>) -> Result<ReplayRobot, SetupProblem> {
@@ -188,7 +195,8 @@ fn build_arm(de: ValueDeserializer<'_>) -> Result<ReplayRobot, SetupProblem> {
                     })
                     .collect::<Result<_, _>>()?,
             };
-            Arm::from_table(&kinds, table.get_ref(), Isometry3::identity())
+            let rows: Vec<[f64; 4]> = table.get_ref().iter().map(|r| r.0).collect();
+            Arm::from_table(&kinds, &rows, Isometry3::identity())
                 .map_err(|e| arm_error("dh", table.span(), e))?
         }
         (Some(model), Some(_)) => {
@@ -205,7 +213,7 @@ fn build_arm(de: ValueDeserializer<'_>) -> Result<ReplayRobot, SetupProblem> {
         }
     };
     if let Some(t) = &s.hand_to_camera {
-        let [tx, ty, tz, rx, ry, rz] = *t.get_ref();
+        let [tx, ty, tz, rx, ry, rz] = t.get_ref().0;
         let pose = Isometry3::new(Vector3::new(tx, ty, tz), Vector3::new(rx, ry, rz));
         arm = arm
             .with_hand_to_camera(pose)

@@ -3,16 +3,16 @@
 use super::ReplayError;
 use super::robot::{self, ReplayRobot};
 use crate::noise::{Noise, RawNoise};
+use crate::rules;
+use crate::toml_text::{self, line_column};
+use crate::toml_values::Exactly;
 use serde::Deserialize;
 use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
 use toml::de::{DeTable, ValueDeserializer};
+use vislink_core::text::{Short, bounded};
 use vislink_core::{Camera, TwistMode};
-
-/// The most sub-steps per log row a setup or `--substeps` may ask for (as a scenario's
-/// `substeps`): a replay's work grows with it, and a huge count would never finish.
-pub(crate) const MAX_SUBSTEPS: usize = 10_000;
 
 /// A problem in a setup, before it is placed in its file: a message, the byte span it is
 /// about (toml's spans) and, where known, the key.
@@ -42,25 +42,21 @@ impl SetupProblem {
     }
 
     /// Places the problem in `file` whose text is `text`: line and column (1-based, in
-    /// characters) of the span's start, and the key found there if none was given.
+    /// characters) of the span's start, and the key it is about if none was given
+    /// ([`toml_text::key_for`]).
     pub(crate) fn into_error(self, file: &str, text: &str) -> ReplayError {
-        let start = self.span.as_ref().map_or(0, |s| s.start.min(text.len()));
+        let start = self.span.as_ref().map_or(0, |s| s.start);
         let (line, column) = line_column(text, start);
-        // No span, or a missing table (toml then points at the document's start): a
-        // problem of the top level, not of a key.
-        let top_level = self.span.is_none()
-            || ["robot", "camera"]
-                .iter()
-                .any(|t| self.message == format!("missing field `{t}`"));
-        let key = self
-            .key
-            .or_else(|| if top_level { None } else { key_at(text, start) });
+        let key = self.key.or_else(|| {
+            self.span
+                .and_then(|span| toml_text::key_for(text, span, &self.message))
+        });
         ReplayError::Setup {
             file: file.into(),
             line,
             column,
             key: key.unwrap_or_else(|| "(top level)".into()),
-            message: self.message,
+            message: bounded(&self.message, toml_text::MESSAGE_CHARS),
         }
     }
 }
@@ -75,47 +71,6 @@ impl From<toml::de::Error> for SetupProblem {
     }
 }
 
-/// Line and column (1-based; the column counts characters) of byte `offset` in `text`.
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
-    let mut offset = offset.min(text.len());
-    while !text.is_char_boundary(offset) {
-        offset -= 1;
-    }
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    (line, before[line_start..].chars().count() + 1)
-}
-
-/// The dotted key written on the line holding byte `offset`, prefixed by the table header
-/// above it (`camera.f`), or the header itself (`[camera]`).
-fn key_at(text: &str, offset: usize) -> Option<String> {
-    let offset = offset.min(text.len());
-    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
-    let line_end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
-    let line = text[line_start..line_end].trim();
-    if line.starts_with('[') {
-        return Some(line.split('#').next().unwrap_or(line).trim().to_string());
-    }
-    let (key, _) = line.split_once('=')?;
-    let table = text[..line_start]
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string())
-        .filter(|t| !t.is_empty());
-    let key = key.trim();
-    if key.is_empty() {
-        // `= 1`: no key is written on the line; name its table, if any.
-        return table;
-    }
-    Some(match table {
-        Some(t) => format!("{t}.{key}"),
-        None => key.to_string(),
-    })
-}
-
 /// A finite `f64` at `table.key`, or a problem at its span.
 pub(crate) fn check_finite_key(
     table: &str,
@@ -128,22 +83,18 @@ pub(crate) fn check_finite_key(
         Err(SetupProblem::at(
             format!("{table}.{key}"),
             value.span(),
-            format!("{} is not finite", value.get_ref()),
+            format!("{} is not finite", Short(*value.get_ref())),
         ))
     }
 }
 
-fn check_positive_key(table: &str, key: &str, value: &Spanned<f64>) -> Result<(), SetupProblem> {
-    check_finite_key(table, key, value)?;
-    if *value.get_ref() > 0.0 {
-        Ok(())
-    } else {
-        Err(SetupProblem::at(
-            format!("{table}.{key}"),
-            value.span(),
-            format!("{} must be positive", value.get_ref()),
-        ))
-    }
+/// `value` at `key` checked by one of the shared [`rules`], its message placed at the value.
+pub(crate) fn rule(
+    key: &str,
+    value: &Spanned<f64>,
+    check: fn(f64) -> Result<f64, String>,
+) -> Result<f64, SetupProblem> {
+    check(*value.get_ref()).map_err(|m| SetupProblem::at(key.into(), value.span(), m))
 }
 
 #[derive(Deserialize)]
@@ -223,15 +174,15 @@ struct RobotHead {
 #[serde(deny_unknown_fields)]
 struct CameraSection {
     f: Spanned<f64>,
-    principal_point: Option<Spanned<[f64; 2]>>,
-    image_size: Option<Spanned<[f64; 2]>>,
+    principal_point: Option<Spanned<Exactly<2>>>,
+    image_size: Option<Spanned<Exactly<2>>>,
 }
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 struct EstimatorSection {
     scheme: Option<Spanned<String>>,
-    substeps: Option<Spanned<usize>>,
+    substeps: Option<Spanned<i64>>,
     twist: Option<TwistSetting>,
 }
 
@@ -349,17 +300,25 @@ impl ReplaySetup {
         let robot = (kind.build)(ValueDeserializer::from(table))?;
 
         let c = &setup.camera;
-        check_positive_key("camera", "f", &c.f)?;
-        let mut camera = Camera::new(*c.f.get_ref())
+        let f = rule("camera.f", &c.f, rules::focal_length)?;
+        let mut camera = Camera::new(f)
             .map_err(|e| SetupProblem::at("camera.f".into(), c.f.span(), e.to_string()))?;
         if let Some(pp) = &c.principal_point {
-            let [u0, v0] = *pp.get_ref();
+            let [u0, v0] = pp.get_ref().0;
+            for c in [u0, v0] {
+                rules::principal_point(c)
+                    .map_err(|m| SetupProblem::at("camera.principal_point".into(), pp.span(), m))?;
+            }
             camera = camera.with_principal_point(u0, v0).map_err(|e| {
                 SetupProblem::at("camera.principal_point".into(), pp.span(), e.to_string())
             })?;
         }
         if let Some(size) = &c.image_size {
-            let [w, h] = *size.get_ref();
+            let [w, h] = size.get_ref().0;
+            for v in [w, h] {
+                rules::image_dimension(v)
+                    .map_err(|m| SetupProblem::at("camera.image_size".into(), size.span(), m))?;
+            }
             camera = camera.with_image_size(w, h).map_err(|e| {
                 SetupProblem::at("camera.image_size".into(), size.span(), e.to_string())
             })?;
@@ -374,24 +333,8 @@ impl ReplaySetup {
             None => (None, Origin::Default),
         };
         let substeps = match &e.substeps {
-            Some(n) if *n.get_ref() == 0 => {
-                return Err(SetupProblem::at(
-                    "estimator.substeps".into(),
-                    n.span(),
-                    "must be at least 1".into(),
-                ));
-            }
-            Some(n) if *n.get_ref() > MAX_SUBSTEPS => {
-                return Err(SetupProblem::at(
-                    "estimator.substeps".into(),
-                    n.span(),
-                    format!(
-                        "{} is too many: at most {MAX_SUBSTEPS} sub-steps per row",
-                        n.get_ref()
-                    ),
-                ));
-            }
-            Some(n) => *n.get_ref(),
+            Some(n) => rules::substeps(*n.get_ref())
+                .map_err(|m| SetupProblem::at("estimator.substeps".into(), n.span(), m))?,
             None => 10,
         };
         let twist_mode = match e.twist {
