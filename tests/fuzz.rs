@@ -407,8 +407,13 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
             let n = summary.points;
             // The filter adds 3n sigmas, fault, nis and flagged.
             let filter = is_filter(setup);
-            let width = if filter { 6 * n + 5 } else { 3 * n + 2 };
+            // With an image size, the count of points reconstructed outside it comes last.
+            let image = setup.camera.image_size().is_some();
+            let width = if filter { 6 * n + 5 } else { 3 * n + 2 } + usize::from(image);
             prop_assert_eq!(header.len(), width);
+            if image {
+                prop_assert_eq!(header[width - 1], "out_of_view");
+            }
             prop_assert_eq!(header[0], "t");
             prop_assert_eq!(header[3 * n + 1], "measured");
             if filter {
@@ -429,6 +434,12 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                     number(cell)?;
                 }
                 prop_assert!(matches!(cells[3 * n + 1], "0" | "1"));
+                if image {
+                    let outside: usize = cells[width - 1]
+                        .parse()
+                        .map_err(|_| TestCaseError::fail(format!("out_of_view {row:?}")))?;
+                    prop_assert!(outside <= n, "row {:?}", row);
+                }
                 if filter {
                     for cell in &cells[3 * n + 2..6 * n + 2] {
                         prop_assert!(number(cell)? >= 0.0, "sigma {:?}", cell);

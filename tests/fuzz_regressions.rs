@@ -69,6 +69,7 @@ fn a_huge_substep_count_is_refused_not_run() {
     let overrides = ReplayOverrides {
         scheme: None,
         substeps: Some(10_001),
+        ..Default::default()
     };
     let e = replay_log(
         &setup,

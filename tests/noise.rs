@@ -480,6 +480,8 @@ fn the_noise_study_refuses_zero_seeds_and_a_scenario_without_noise() {
     let e = noise_study::study(&paper, 10).unwrap_err().to_string();
     assert!(e.contains("`paper` has no [noise] table"), "{e}");
     let mut out = Vec::new();
-    let e = vislink_cli::run(&["noise".into(), "--seeds".into(), "0".into()], &mut out);
-    assert!(e.unwrap_err().to_string().contains("zero seeds"));
+    // The command line refuses it before the study: seeds count from 1.
+    let e = vislink_cli::run(["noise", "--seeds", "0"], &mut out).unwrap_err();
+    assert!(matches!(e, vislink_cli::CliError::Arguments(_)), "{e}");
+    assert!(e.to_string().contains("0 is not in 1..=100000"), "{e}");
 }

@@ -195,11 +195,21 @@ fn read_estimates(text: &str, points: usize) -> Vec<(f64, Vec<f64>, bool)> {
         header.extend([format!("X{i}"), format!("Y{i}"), format!("Z{i}")]);
     }
     header.push("measured".into());
-    assert_eq!(lines.next().unwrap(), header.join(","));
+    // With an image size, the count of points reconstructed outside the image follows.
+    let first = lines.next().unwrap();
+    let out_of_view = first.ends_with(",out_of_view");
+    if out_of_view {
+        header.push("out_of_view".into());
+    }
+    assert_eq!(first, header.join(","));
     lines
         .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            assert_eq!(cells.len(), 3 * points + 2, "{l}");
+            let mut cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), 3 * points + 2 + usize::from(out_of_view), "{l}");
+            if out_of_view {
+                let count: usize = cells.pop().unwrap().parse().unwrap();
+                assert!(count <= points, "{l}");
+            }
             let values: Vec<f64> = cells[..cells.len() - 1]
                 .iter()
                 .map(|c| c.parse().unwrap())
@@ -272,6 +282,7 @@ fn round_trip(
         let overrides = ReplayOverrides {
             scheme: Some(name.into()),
             substeps: Some(8),
+            ..Default::default()
         };
         let summary = replay::replay_files(&setup_path, &log_path, &out_path, &overrides).unwrap();
         assert_eq!(summary.rows as usize, rec.times.len());
@@ -836,6 +847,7 @@ fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
         let overrides = ReplayOverrides {
             scheme: Some(name.into()),
             substeps: None,
+            ..Default::default()
         };
         replay::replay_files(&setup_path, &log_path, &out_path, &overrides).unwrap();
         let estimates = read_estimates(&std::fs::read_to_string(&out_path).unwrap(), n);

@@ -363,6 +363,7 @@ fn flags_are_checked() {
         &ReplayOverrides {
             scheme: Some("rk5".into()),
             substeps: None,
+            ..Default::default()
         },
     );
     assert!(
@@ -376,6 +377,7 @@ fn flags_are_checked() {
         &ReplayOverrides {
             scheme: None,
             substeps: Some(0),
+            ..Default::default()
         },
     );
     assert!(
@@ -570,6 +572,7 @@ fn the_filter_without_a_noise_table_is_refused() {
         &ReplayOverrides {
             scheme: Some("ekf:abm4".into()),
             substeps: None,
+            ..Default::default()
         },
     );
     assert_setup_error(
@@ -599,6 +602,7 @@ fn an_unknown_filter_predictor_is_named() {
         &ReplayOverrides {
             scheme: Some("ekf:nope".into()),
             substeps: None,
+            ..Default::default()
         },
     );
     assert!(

@@ -200,7 +200,13 @@ fn read_estimates(text: &str, n: usize, filter: bool) -> Vec<Estimate> {
         }
         header.extend(["fault", "nis", "flagged"].map(String::from));
     }
-    assert_eq!(lines.next().unwrap(), header.join(","));
+    // With an image size, the count of points reconstructed outside the image follows.
+    let first = lines.next().unwrap();
+    let out_of_view = first.ends_with(",out_of_view");
+    if out_of_view {
+        header.push("out_of_view".into());
+    }
+    assert_eq!(first, header.join(","));
     lines
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
@@ -241,6 +247,7 @@ fn run(setup: &ReplaySetup, log: &str, scheme: &str) -> (replay::ReplaySummary, 
         &ReplayOverrides {
             scheme: Some(scheme.into()),
             substeps: None,
+            ..Default::default()
         },
         log.as_bytes(),
         "log.csv",

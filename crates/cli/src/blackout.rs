@@ -3,14 +3,19 @@
 //! ([`vislink_sim::blackout`]), as a Markdown table; with `--out`, `blackout.csv` and
 //! `blackout.svg` (error against blackout length, log-log, one line per scheme).
 
-use crate::plots::colour;
+use crate::plots::{Result2, colour, plot_error, root};
 use crate::{CliError, write_error};
 use plotters::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use vislink_core::text::{Short, echo};
+use vislink_io::Input;
 use vislink_sim::blackout::{self, BlackoutStudy, DEFAULT_LENGTHS, THRESHOLD_PX};
 use vislink_sim::scenario::Scenario;
-use vislink_sim::schemes;
+use vislink_sim::{memory, schemes};
+
+/// The most blackout lengths one study may measure.
+pub(crate) const MAX_LENGTHS: usize = 1000;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct BlackoutArgs {
@@ -20,7 +25,7 @@ pub(crate) struct BlackoutArgs {
     /// A bundled scenario by name instead of a file.
     #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
     bundled: Option<String>,
-    /// Blackout lengths in seconds, comma-separated.
+    /// Blackout lengths in seconds, comma-separated (at most 1000).
     #[arg(long, value_delimiter = ',', value_name = "SECONDS", default_values_t = DEFAULT_LENGTHS)]
     lengths: Vec<f64>,
     /// Writes blackout.csv and blackout.svg into this directory.
@@ -29,9 +34,31 @@ pub(crate) struct BlackoutArgs {
 }
 
 /// Runs the study and prints its table (and writes its files).
-pub(crate) fn command(args: &BlackoutArgs, out: &mut dyn Write) -> Result<(), CliError> {
+pub(crate) fn command(
+    args: &BlackoutArgs,
+    out: &mut dyn Write,
+    limit: u64,
+) -> Result<(), CliError> {
+    if args.lengths.len() > MAX_LENGTHS {
+        return Err(CliError::Arguments(format!(
+            "error: --lengths gives {} blackout lengths; at most {MAX_LENGTHS}\n",
+            args.lengths.len()
+        )));
+    }
     let scenario =
         crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "paper")?;
+    let longest = args.lengths.iter().copied().fold(0.0, f64::max);
+    memory::check(
+        || {
+            format!(
+                "the blackout study of scenario `{}` up to {} s",
+                echo(&scenario.name),
+                Short(longest)
+            )
+        },
+        memory::blackout(&scenario, longest, schemes::NAMES.len()),
+        limit,
+    )?;
     let started = std::time::Instant::now();
     let study = blackout::study(&scenario, &args.lengths, &schemes::NAMES)?;
     let elapsed = started.elapsed();
@@ -47,13 +74,20 @@ pub(crate) fn command(args: &BlackoutArgs, out: &mut dyn Write) -> Result<(), Cl
     .map_err(io)?;
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-        let path = dir.join("blackout.csv");
-        std::fs::write(&path, study.to_csv()).map_err(|e| write_error(&path, e))?;
+        let inputs: Vec<Input<'_>> = args
+            .scenario
+            .iter()
+            .map(|p| Input::new(p, "scenario"))
+            .collect();
+        crate::write_file(
+            &dir.join("blackout.csv"),
+            &inputs,
+            study.to_csv().as_bytes(),
+        )?;
         let path = dir.join("blackout.svg");
-        plot(&study, &path).map_err(|e| CliError::Write {
-            path: path.display().to_string(),
-            message: format!("plot: {e}"),
-        })?;
+        let mut svg = String::new();
+        plot(&study, &mut svg).map_err(|e| plot_error(&path, e))?;
+        crate::write_file(&path, &inputs, svg.as_bytes())?;
         writeln!(
             out,
             "Wrote blackout.csv and blackout.svg to {}.",
@@ -158,9 +192,9 @@ fn write_table(
 
 /// `blackout.svg`: `max ‖s − s̃‖` against the blackout length, log-log, one line per scheme,
 /// the 1 px threshold dashed. Errors below 1e-14 px (rounding) are drawn at 1e-14.
-fn plot(study: &BlackoutStudy, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+fn plot(study: &BlackoutStudy, svg: &mut String) -> Result2<()> {
     const FLOOR: f64 = 1e-14;
-    let area = SVGBackend::new(path, (900, 650)).into_drawing_area();
+    let area = root(svg);
     area.fill(&WHITE)?;
     let values = study
         .schemes

@@ -22,15 +22,18 @@ mod noise;
 mod plots;
 
 use clap::{Parser, Subcommand};
+use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
-use vislink_sim::SimError;
+use vislink_core::text::{Short, echo};
+use vislink_io::{FileError, Input, Output};
 use vislink_sim::metrics::MomentErrors;
 use vislink_sim::reconstruct::{FeatureKind, Reconstruct};
 use vislink_sim::replay::{self, ReplayError, ReplayOverrides};
 use vislink_sim::scenario::{Baseline, Scenario};
 use vislink_sim::simulate::{self, Method, Outcome, Run};
+use vislink_sim::{SimError, memory};
 
 /// Errors of the command line: bad arguments, a bad scenario, a failed run, a failed write.
 #[derive(Debug, Error)]
@@ -48,6 +51,10 @@ pub enum CliError {
     /// A replay error: the setup, the log (file, line, column), the estimator, the output.
     #[error(transparent)]
     Replay(#[from] ReplayError),
+    /// An output refused or not written ([`vislink_io::Output`]: it is an input of the run,
+    /// a directory, a device, read-only; its folder is missing; the disk is full).
+    #[error(transparent)]
+    File(#[from] FileError),
     /// Writing an output failed.
     #[error("cannot write {path}: {message}")]
     Write {
@@ -82,6 +89,15 @@ struct Cli {
     /// Without a command: the arguments of `simulate`.
     #[command(flatten)]
     simulate: SimulateArgs,
+    /// The most memory a run may hold (bytes, or with K, M, G, T: `16G`); a run whose
+    /// estimate is larger is refused before it starts.
+    #[arg(long, global = true, value_name = "SIZE", value_parser = parse_size, default_value = "4G")]
+    max_memory: u64,
+}
+
+/// `--max-memory`'s value.
+fn parse_size(text: &str) -> Result<u64, String> {
+    memory::parse_bytes(text)
 }
 
 #[derive(Subcommand, Debug)]
@@ -140,9 +156,17 @@ struct SimulateArgs {
     baseline: Vec<String>,
 }
 
-/// Runs the command line with the process arguments; returns the exit code.
+/// The most bytes of an error message printed on standard error: a message quotes parts of
+/// its input, and each quote is bounded, but the whole is bounded too.
+const MESSAGE_BYTES: usize = 8 * 1024;
+
+/// Runs the command line with the process arguments (any bytes: paths need not be UTF-8);
+/// returns the exit code: 0, 1 for a failed run, 2 for bad arguments. `SIGINT`, `SIGTERM`
+/// and `SIGHUP` remove the temporary file of an output being written before the process
+/// ends by the signal.
 pub fn main() -> i32 {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    remove_outputs_on_signals();
+    let args: Vec<OsString> = std::env::args_os().skip(1).collect();
     let mut stdout = std::io::stdout().lock();
     let progress = std::io::stderr().is_terminal();
     match run_with(&args, &mut stdout, progress) {
@@ -152,14 +176,53 @@ pub fn main() -> i32 {
             0
         }
         Err(CliError::Arguments(message)) => {
-            eprint!("{message}");
+            eprint!("{}", printable(&message));
             2
         }
         Err(e) => {
-            eprintln!("vislink: {e}");
+            eprintln!("vislink: {}", printable(&e.to_string()));
             1
         }
     }
+}
+
+/// `message` as it may be printed: control characters other than line ends and tabs
+/// escaped, and at most [`MESSAGE_BYTES`] bytes.
+fn printable(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(MESSAGE_BYTES + 64));
+    for c in message.chars() {
+        if out.len() >= MESSAGE_BYTES {
+            out.push_str(&format!(
+                "… (message cut: {} bytes in all)\n",
+                message.len()
+            ));
+            return out;
+        }
+        match c {
+            '\n' | '\t' => out.push(c),
+            '\0' => out.push_str("\\0"),
+            c if c.is_control() => out.extend(c.escape_default()),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A thread that waits for `SIGINT`, `SIGTERM` and `SIGHUP`, removes the temporary files of
+/// the outputs being written, and ends the process as the signal would have.
+fn remove_outputs_on_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            vislink_io::remove_pending_then(|| {
+                let _ = signal_hook::low_level::emulate_default_handler(signal);
+                std::process::exit(128 + signal)
+            });
+        }
+    });
 }
 
 /// Runs the command line with `args` (without the program name), writing the table to
@@ -168,13 +231,18 @@ pub fn main() -> i32 {
 /// # Errors
 /// Bad arguments, a bad scenario, an output that cannot be written, or a reconstruction
 /// run that stopped early ([`CliError::RunsStopped`], after the table is printed).
-pub fn run(args: &[String], out: &mut dyn Write) -> Result<(), CliError> {
-    run_with(args, out, false)
+pub fn run<I, T>(args: I, out: &mut dyn Write) -> Result<(), CliError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    run_with(&args, out, false)
 }
 
-fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), CliError> {
+fn run_with(args: &[OsString], out: &mut dyn Write, progress: bool) -> Result<(), CliError> {
     let cli =
-        Cli::try_parse_from(std::iter::once("vislink".to_string()).chain(args.iter().cloned()))
+        Cli::try_parse_from(std::iter::once(OsString::from("vislink")).chain(args.iter().cloned()))
             .map_err(|e| {
                 let text = e.render().to_string();
                 match e.kind() {
@@ -183,19 +251,30 @@ fn run_with(args: &[String], out: &mut dyn Write, progress: bool) -> Result<(), 
                     _ => CliError::Arguments(text),
                 }
             })?;
+    let limit = cli.max_memory;
     match cli.command {
-        Some(Command::Simulate(a)) => simulate_command(&a, out, progress),
-        Some(Command::Replay(a)) => replay_command(&a, out),
-        Some(Command::Blackout(a)) => blackout::command(&a, out),
-        Some(Command::Noise(a)) => noise::command(&a, out),
-        None => simulate_command(&cli.simulate, out, progress),
+        Some(Command::Simulate(a)) => simulate_command(&a, out, progress, limit),
+        Some(Command::Replay(a)) => replay_command(&a, out, limit),
+        Some(Command::Blackout(a)) => blackout::command(&a, out, limit),
+        Some(Command::Noise(a)) => noise::command(&a, out, limit),
+        None => simulate_command(&cli.simulate, out, progress, limit),
     }
 }
 
-fn replay_command(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), CliError> {
+/// Writes `bytes` to `path` completely or not at all, refusing a path that is one of
+/// `inputs` ([`vislink_io::Output`]).
+pub(crate) fn write_file(path: &Path, inputs: &[Input<'_>], bytes: &[u8]) -> Result<(), CliError> {
+    let mut output = Output::create(path, inputs)?;
+    output.write_all(bytes).map_err(|e| write_error(path, e))?;
+    output.commit()?;
+    Ok(())
+}
+
+fn replay_command(args: &ReplayArgs, out: &mut dyn Write, limit: u64) -> Result<(), CliError> {
     let overrides = ReplayOverrides {
         scheme: args.scheme.clone(),
         substeps: args.substeps,
+        memory_limit: Some(limit),
     };
     let summary = replay::replay_files(&args.setup, &args.log, &args.out, &overrides)?;
     writeln!(
@@ -213,6 +292,22 @@ fn replay_command(args: &ReplayArgs, out: &mut dyn Write) -> Result<(), CliError
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))?;
+    if let Some(o) = &summary.first_out_of_view {
+        eprintln!(
+            "vislink: warning: point {} (X{}, Y{}) was reconstructed outside the image at t = {} s \
+             (line {} of the log, pixel ({:.1}, {:.1})); {} rows have points outside it (column \
+             out_of_view of the estimates): their reconstruction follows points the camera \
+             could not see",
+            o.point,
+            o.point,
+            o.point,
+            Short(o.t),
+            o.line,
+            o.pixel.0,
+            o.pixel.1,
+            summary.out_of_view_rows
+        );
+    }
     if vislink_sim::noise::predictor(&summary.scheme).is_some() {
         writeln!(
             out,
@@ -249,6 +344,7 @@ fn simulate_command(
     args: &SimulateArgs,
     out: &mut dyn Write,
     progress: bool,
+    limit: u64,
 ) -> Result<(), CliError> {
     let mut scenario =
         crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "paper")?;
@@ -266,6 +362,19 @@ fn simulate_command(
             }
         }
     }
+    memory::check(
+        || {
+            format!(
+                "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
+                echo(&scenario.name),
+                simulate::methods(&scenario).len() + 1,
+                scenario.steps,
+                scenario.landmarks().len()
+            )
+        },
+        memory::simulate(&scenario),
+        limit,
+    )?;
     let started = std::time::Instant::now();
     // Drawn only for runs long enough to be watched (after 0.2 s), and only on a terminal.
     let mut bar = |done: usize, total: usize| {
@@ -297,7 +406,12 @@ fn simulate_command(
     )
     .map_err(io)?;
     if let Some(dir) = &args.out {
-        write_outputs(&scenario, &runs, dir)?;
+        let inputs: Vec<Input<'_>> = args
+            .scenario
+            .iter()
+            .map(|p| Input::new(p, "scenario"))
+            .collect();
+        write_outputs(&scenario, &runs, dir, &inputs)?;
         writeln!(
             out,
             "Wrote summary.json, traces and plots to {}.",
@@ -607,6 +721,7 @@ fn write_outputs(
     scenario: &Scenario,
     runs: &[(Method, Result<Run, SimError>)],
     dir: &Path,
+    inputs: &[Input<'_>],
 ) -> Result<(), CliError> {
     std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
     let mut objects = Vec::new();
@@ -614,12 +729,11 @@ fn write_outputs(
         let value = match result {
             Ok(run) => {
                 let path = dir.join(format!("trace-{}.csv", file_part(method)));
-                let file = std::fs::File::create(&path).map_err(|e| write_error(&path, e))?;
-                let mut w = std::io::BufWriter::new(file);
+                let mut output = Output::create(&path, inputs)?;
                 run.trace
-                    .write_csv(&mut w)
-                    .and_then(|_| w.flush())
+                    .write_csv(&mut output)
                     .map_err(|e| write_error(&path, e))?;
+                output.commit()?;
                 let mut v = serde_json::to_value(&run.metrics).map_err(|e| write_error(dir, e))?;
                 v["scenario"] = serde_json::Value::String(scenario.name.clone());
                 v["baseline"] = serde_json::Value::Bool(matches!(method, Method::Baseline(_)));
@@ -638,6 +752,6 @@ fn write_outputs(
     }
     let path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&objects).map_err(|e| write_error(&path, e))?;
-    std::fs::write(&path, text + "\n").map_err(|e| write_error(&path, e))?;
-    plots::write_all(scenario, runs, dir)
+    write_file(&path, inputs, (text + "\n").as_bytes())?;
+    plots::write_all(scenario, runs, dir, inputs)
 }

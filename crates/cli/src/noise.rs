@@ -5,10 +5,14 @@
 use crate::{CliError, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_sim::noise_study;
+use vislink_core::text::echo;
+use vislink_sim::{memory, noise_study};
 
 /// The default number of seeds.
-pub(crate) const DEFAULT_SEEDS: usize = 100;
+pub(crate) const DEFAULT_SEEDS: u64 = 100;
+
+/// The most seeds a study may run: each seed runs every method of the scenario once.
+pub(crate) const MAX_SEEDS: u64 = 100_000;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct NoiseArgs {
@@ -18,17 +22,32 @@ pub(crate) struct NoiseArgs {
     /// A bundled scenario by name instead of a file (`noisy`, `faults`, `unknown-depth`).
     #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
     bundled: Option<String>,
-    /// Number of noise seeds, from the scenario's `[noise] seed` on.
-    #[arg(long, value_name = "N", default_value_t = DEFAULT_SEEDS)]
-    seeds: usize,
+    /// Number of noise seeds, from the scenario's `[noise] seed` on (1 to 100000).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_SEEDS,
+          value_parser = clap::value_parser!(u64).range(1..=MAX_SEEDS))]
+    seeds: u64,
 }
 
 /// Runs the study and prints its table.
-pub(crate) fn command(args: &NoiseArgs, out: &mut dyn Write) -> Result<(), CliError> {
+pub(crate) fn command(args: &NoiseArgs, out: &mut dyn Write, limit: u64) -> Result<(), CliError> {
     let scenario =
         crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "noisy")?;
+    memory::check(
+        || {
+            format!(
+                "the noise study of scenario `{}` over {} seeds",
+                echo(&scenario.name),
+                args.seeds
+            )
+        },
+        memory::noise_study(&scenario, args.seeds),
+        limit,
+    )?;
+    let seeds = usize::try_from(args.seeds).map_err(|_| {
+        CliError::Arguments(format!("error: --seeds {} is too many here\n", args.seeds))
+    })?;
     let started = std::time::Instant::now();
-    let study = noise_study::study(&scenario, args.seeds)?;
+    let study = noise_study::study(&scenario, seeds)?;
     let elapsed = started.elapsed();
     let io = |e: std::io::Error| write_error(Path::new("standard output"), e);
     let noise = scenario

@@ -14,13 +14,14 @@ use crate::CliError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
+use vislink_io::Input;
 use vislink_sim::SimError;
 use vislink_sim::scenario::Scenario;
 use vislink_sim::simulate::{Method, Run};
 
 const SIZE: (u32, u32) = (900, 650);
 
-fn plot_error(path: &Path, e: impl std::fmt::Display) -> CliError {
+pub(crate) fn plot_error(path: &Path, e: impl std::fmt::Display) -> CliError {
     CliError::Write {
         path: path.display().to_string(),
         message: format!("plot: {e}"),
@@ -41,32 +42,42 @@ pub(crate) fn colour(i: usize) -> RGBColor {
     COLOURS[i % COLOURS.len()]
 }
 
-/// Writes every plot of the runs that completed into `dir`.
+/// Writes every plot of the runs that completed into `dir` (each file atomically, none over
+/// one of `inputs`).
 pub(crate) fn write_all(
     scenario: &Scenario,
     runs: &[(Method, Result<Run, SimError>)],
     dir: &Path,
+    inputs: &[Input<'_>],
 ) -> Result<(), CliError> {
     let done: Vec<&Run> = runs.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
-    let path = dir.join("path.svg");
-    robot_path(scenario, &done, &path).map_err(|e| plot_error(&path, e))?;
-    let path = dir.join("task-error.svg");
-    error_over_time(scenario, &done, &path, "task_error_px", false)
-        .map_err(|e| plot_error(&path, e))?;
-    let path = dir.join("reconstruction-error.svg");
-    error_over_time(scenario, &done, &path, "s_error_px", true)
-        .map_err(|e| plot_error(&path, e))?;
+    let plot = |name: String, draw: &dyn Fn(&mut String) -> Result2<()>| {
+        let path = dir.join(name);
+        let mut svg = String::new();
+        draw(&mut svg).map_err(|e| plot_error(&path, e))?;
+        crate::write_file(&path, inputs, svg.as_bytes())
+    };
+    plot("path.svg".into(), &|svg| robot_path(scenario, &done, svg))?;
+    plot("task-error.svg".into(), &|svg| {
+        error_over_time(scenario, &done, svg, "task_error_px", false)
+    })?;
+    plot("reconstruction-error.svg".into(), &|svg| {
+        error_over_time(scenario, &done, svg, "s_error_px", true)
+    })?;
     for run in &done {
-        let path = dir.join(format!("features-{}.svg", crate::file_part(&run.method)));
-        features(scenario, run, &path).map_err(|e| plot_error(&path, e))?;
+        plot(
+            format!("features-{}.svg", crate::file_part(&run.method)),
+            &|svg| features(scenario, run, svg),
+        )?;
     }
     Ok(())
 }
 
-type Result2<T> = Result<T, Box<dyn std::error::Error>>;
+pub(crate) type Result2<T> = Result<T, Box<dyn std::error::Error>>;
 
-fn root(path: &Path) -> DrawingArea<SVGBackend<'_>, Shift> {
-    SVGBackend::new(path, SIZE).into_drawing_area()
+/// A drawing area writing its SVG into `svg` (complete when the area is dropped).
+pub(crate) fn root(svg: &mut String) -> DrawingArea<SVGBackend<'_>, Shift> {
+    SVGBackend::with_string(svg, SIZE).into_drawing_area()
 }
 
 fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -82,8 +93,8 @@ fn first_loss_step(scenario: &Scenario) -> Option<usize> {
     scenario.failure.first_loss(scenario.steps)
 }
 
-fn robot_path(scenario: &Scenario, runs: &[&Run], path: &Path) -> Result2<()> {
-    let area = root(path);
+fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<()> {
+    let area = root(svg);
     area.fill(&WHITE)?;
     let xs = runs
         .iter()
@@ -180,11 +191,11 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], path: &Path) -> Result2<()> {
 fn error_over_time(
     scenario: &Scenario,
     runs: &[&Run],
-    path: &Path,
+    svg: &mut String,
     column: &str,
     only_without_image: bool,
 ) -> Result2<()> {
-    let area = root(path);
+    let area = root(svg);
     area.fill(&WHITE)?;
     const FLOOR: f64 = 1e-14;
     let series: Vec<(String, Vec<(f64, f64)>)> = runs
@@ -270,8 +281,8 @@ fn error_over_time(
     Ok(())
 }
 
-fn features(scenario: &Scenario, run: &Run, path: &Path) -> Result2<()> {
-    let area = root(path);
+fn features(scenario: &Scenario, run: &Run, svg: &mut String) -> Result2<()> {
+    let area = root(svg);
     area.fill(&WHITE)?;
     let camera = scenario.world.camera;
     let (width, height) = camera.image_size().unwrap_or((640.0, 480.0));

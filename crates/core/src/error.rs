@@ -155,6 +155,60 @@ pub enum CoreError {
 }
 
 impl CoreError {
+    /// The message in the terms of `feature`'s user: a state component named as the feature
+    /// names it ([`Feature::component_name`](crate::Feature::component_name): `Y1`, not
+    /// `state[1]`) and a point numbered from 1, as logs and tables number them (`point 1`,
+    /// not `point 0`). Other errors read as their [`Display`](std::fmt::Display).
+    ///
+    /// ```
+    /// use vislink_core::{Camera, CoreError, Feature};
+    /// # struct P;
+    /// # impl vislink_core::Feature for P {
+    /// #   fn name(&self) -> String { "p".into() }
+    /// #   fn dim(&self) -> usize { 3 }
+    /// #   fn component_kind(&self, i: usize) -> vislink_core::ComponentKind { vislink_core::ComponentKind::Measured }
+    /// #   fn component_name(&self, i: usize) -> String { format!("{}1", ["X", "Y", "Z"][i]) }
+    /// #   fn check_state(&self, _: &[f64]) -> Result<(), CoreError> { Ok(()) }
+    /// #   fn rate(&self, _: &[f64], _: &vislink_core::Twist, _: &mut [f64]) -> Result<(), CoreError> { Ok(()) }
+    /// #   fn interaction(&self, _: &[f64], _: &mut [f64]) -> Result<(), CoreError> { Ok(()) }
+    /// # }
+    /// let e = CoreError::NonFinite { what: "state", index: 1, value: f64::NAN };
+    /// assert_eq!(e.describe(&P), "Y1 = NaN is not finite");
+    /// let e = CoreError::NonPositiveDepth { index: 0, depth: -1.0 };
+    /// assert!(e.describe(&P).starts_with("point 1: depth z = -1 m"));
+    /// ```
+    pub fn describe(&self, feature: &dyn crate::Feature) -> String {
+        match self {
+            CoreError::NonFinite {
+                what: "state",
+                index,
+                value,
+            } if *index < feature.dim() => format!(
+                "{} = {} is not finite",
+                feature.component_name(*index),
+                Short(*value)
+            ),
+            CoreError::NonPositiveDepth { index, depth } => format!(
+                "point {}: depth z = {} m is not positive (the point is on or behind the camera)",
+                index + 1,
+                Short(*depth)
+            ),
+            CoreError::InconsistentFeature {
+                feature: name,
+                component,
+                from_rate,
+                from_interaction,
+            } if *component < feature.dim() => format!(
+                "feature `{name}`, component {}: rate gives {}, but its interaction matrix gives \
+                 L v = {}",
+                feature.component_name(*component),
+                Short(*from_rate),
+                Short(*from_interaction)
+            ),
+            other => other.to_string(),
+        }
+    }
+
     /// Checks that every entry of `values` is finite, naming the first one that is not.
     pub fn check_finite(what: &'static str, values: &[f64]) -> Result<(), CoreError> {
         match values.iter().position(|v| !v.is_finite()) {

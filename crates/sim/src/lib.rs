@@ -31,6 +31,7 @@ pub mod controller;
 pub mod convergence;
 mod error;
 pub mod failure;
+pub mod memory;
 pub mod metrics;
 pub mod noise;
 pub mod noise_study;

@@ -94,6 +94,18 @@
 //!   nothing was measured; `inf` for a measurement so far off that its statistic overflows;
 //! - `flagged`: the number of points flagged on the row.
 //!
+//! With `[camera] image_size`, a last column `out_of_view` counts the points not measured in
+//! the row whose reconstruction `(X + u0, Y + v0)` lies outside `[0, width) × [0, height)`:
+//! the estimate then follows a point the camera could not have seen (the summary names the
+//! first, [`ReplaySummary::first_out_of_view`], and the command line warns).
+//!
+//! # Bounds
+//! A row longer than [`MAX_ROW_BYTES`], a row with more cells than the header, a header of
+//! more than [`MAX_POINTS`] points and a quote left open are refused as the log streams in,
+//! before the CSV reader buffers them; a filter whose covariance algebra would exceed the
+//! memory limit ([`ReplayOverrides::memory_limit`]) is refused before it is built. Quoted
+//! input in messages is bounded ([`vislink_core::text::echo`]).
+//!
 //! The output is written to a temporary file with an unpredictable name, created
 //! exclusively beside it, and renamed on success; on error it is removed, so no half-written
 //! output is ever left ([`vislink_io::Output`]: an `--out` that is the setup or the log, a
@@ -124,11 +136,11 @@ mod robot;
 mod setup;
 
 pub use error::{Column, LogProblem, ReplayError};
-pub use log::LogWriter;
+pub use log::{LogWriter, MAX_POINTS, MAX_ROW_BYTES};
 pub use robot::ReplayRobot;
 pub use setup::ReplaySetup;
 
-use crate::{noise, schemes};
+use crate::{memory, noise, schemes};
 use log::{Layout, Recent, Row, embedded_newlines, record_line, write_number};
 use setup::Origin;
 use std::fs::File;
@@ -147,6 +159,10 @@ pub struct ReplayOverrides {
     pub scheme: Option<String>,
     /// Sub-steps per row replacing `[estimator] substeps` (1..=10000).
     pub substeps: Option<usize>,
+    /// The most memory the replay may hold, bytes (default [`memory::DEFAULT_LIMIT`]): a
+    /// filter's dense covariance algebra grows with the square of the point count, and a log
+    /// whose header asks for more is refused before anything is allocated.
+    pub memory_limit: Option<u64>,
 }
 
 /// What a replay did.
@@ -173,6 +189,24 @@ pub struct ReplaySummary {
     /// Rows where the filter flagged some point as a fault (`fault = 1`); 0 for a plain
     /// scheme.
     pub fault_rows: u64,
+    /// Rows where some point not measured in the row was reconstructed outside the image
+    /// (`out_of_view > 0`; only with `[camera] image_size`).
+    pub out_of_view_rows: u64,
+    /// The first such point: where, when and which.
+    pub first_out_of_view: Option<OutOfView>,
+}
+
+/// A point reconstructed outside the image ([`ReplaySummary::first_out_of_view`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutOfView {
+    /// 1-based line of the log's row.
+    pub line: u64,
+    /// The row's `t`, seconds.
+    pub t: f64,
+    /// The point's 1-based number (its columns `X<point>`, `Y<point>`).
+    pub point: usize,
+    /// Its reconstructed raw pixel `(u, v) = (X + u0, Y + v0)`.
+    pub pixel: (f64, f64),
 }
 
 /// Replays the log at `log` with the setup at `setup_path` and writes the estimates to `out`
@@ -202,6 +236,38 @@ pub fn replay_files(
     let summary = replay(&setup, overrides, input, &log_name, &mut output, &out_name)?;
     output.commit()?;
     Ok(summary)
+}
+
+/// A failed read of the log: the record [`Recent`] refused as it streamed by (its own line),
+/// else the csv error placed at the line of the faulty row.
+fn read_failed<R: Read>(
+    reader: &csv::Reader<Recent<R>>,
+    e: &csv::Error,
+    file: &str,
+    header: Option<&csv::StringRecord>,
+) -> ReplayError {
+    match reader.get_ref().problem() {
+        Some((line, problem)) => {
+            // A quote opened in a known column is placed there.
+            let column = match (problem, header) {
+                (LogProblem::UnterminatedQuote { cell }, Some(names)) => {
+                    let index = usize::try_from(*cell).unwrap_or(usize::MAX);
+                    names.get(index.wrapping_sub(1)).map(|name| Column {
+                        index,
+                        name: name.trim().to_string(),
+                    })
+                }
+                _ => None,
+            };
+            ReplayError::Log {
+                file: file.into(),
+                line: *line,
+                column,
+                problem: Box::new(problem.clone()),
+            }
+        }
+        None => csv_error(file, e, record_line(reader, 0)),
+    }
 }
 
 /// Places a csv error in the log, at `line` (where the faulty row ends).
@@ -289,7 +355,8 @@ pub fn replay<R: Read, W: Write>(
     let header = reader
         .headers()
         .cloned()
-        .map_err(|e| csv_error(log_name, &e, record_line(&reader, 0)))?;
+        .map_err(|e| read_failed(&reader, &e, log_name, None))?;
+    reader.get_mut().set_max_cells(header.len());
     // The header is the first non-empty line (empty lines before it are skipped).
     let header_line = record_line(&reader, embedded_newlines(&header));
     let layout = Layout::new(&header, &setup.robot).map_err(|p| log_error(header_line, p))?;
@@ -297,6 +364,23 @@ pub fn replay<R: Read, W: Write>(
 
     let robot = &setup.robot;
     let feature = Box::new(Points::new(setup.camera, points));
+    // The feature's component names are the log's point columns (`X1`, `Y1`, `Z1`, ...):
+    // errors name components by them.
+    let names = Points::new(setup.camera, points);
+    if noise::predictor(&scheme_name).is_some() {
+        let needed =
+            vislink_filter::Ekf::memory_bytes(feature.as_ref(), robot.kinematics.input_dim());
+        memory::check(
+            || format!("the filter `{scheme_name}` over {points} points"),
+            needed,
+            overrides.memory_limit.unwrap_or(memory::DEFAULT_LIMIT),
+        )
+        .map_err(|source| ReplayError::Memory {
+            file: log_name.into(),
+            line: header_line,
+            source: Box::new(source),
+        })?;
+    }
     let kinematics = Box::new(robot.kinematics.clone());
     let mut engine = if noise::predictor(&scheme_name).is_some() {
         noise::check_scheme(&scheme_name).map_err(|source| ReplayError::Scheme {
@@ -383,6 +467,10 @@ pub fn replay<R: Read, W: Write>(
             writer.write_field(name).map_err(output_error)?;
         }
     }
+    let image = setup.camera.image_size();
+    if image.is_some() {
+        writer.write_field("out_of_view").map_err(output_error)?;
+    }
     writer
         .write_record(std::iter::empty::<&[u8]>())
         .map_err(output_error)?;
@@ -403,17 +491,22 @@ pub fn replay<R: Read, W: Write>(
         t_last: 0.0,
         evaluations: 0,
         fault_rows: 0,
+        out_of_view_rows: 0,
+        first_out_of_view: None,
     };
     let mut previous_line = 0;
     while reader
         .read_record(&mut record)
-        .map_err(|e| csv_error(log_name, &e, record_line(&reader, 0)))?
+        .map_err(|e| read_failed(&reader, &e, log_name, Some(&header)))?
     {
         let line = record_line(&reader, embedded_newlines(&record));
         row.read(&record, &layout).map_err(|p| log_error(line, p))?;
         // The filter's outcome of this row: no image fused yet.
         let (mut fault, mut flagged, mut nis) = (false, 0usize, None::<f64>);
-        let refused = |e| log_error(line, (None, LogProblem::Refused(e)));
+        let refused = |e: vislink_core::CoreError| {
+            let message = e.describe(&names);
+            log_error(line, (None, LogProblem::Refused { error: e, message }))
+        };
         if summary.rows == 0 {
             for i in 0..points {
                 if !row.mask[3 * i] {
@@ -438,7 +531,7 @@ pub fn replay<R: Read, W: Write>(
                     .map_err(refused)?,
                 Engine::Filter(ekf) => ekf
                     .initialize(row.t, &row.values, &configuration)
-                    .map_err(|e| filter_failed(log_name, line, "start", e))?,
+                    .map_err(|e| filter_failed(log_name, line, "start", e, &names))?,
             }
             summary.t_first = row.t;
         } else {
@@ -454,13 +547,14 @@ pub fn replay<R: Read, W: Write>(
                     ),
                 ));
             }
-            let failed = |source| ReplayError::Estimator {
+            let failed = |source: vislink_core::CoreError| ReplayError::Estimator {
                 file: log_name.into(),
                 line,
                 inputs_line: previous_line,
                 t_start: summary.t_last,
                 t_end: row.t,
-                source,
+                message: source.describe(&names),
+                source: Box::new(source),
             };
             let dt = row.t - summary.t_last;
             match &mut engine {
@@ -499,7 +593,7 @@ pub fn replay<R: Read, W: Write>(
                     }
                     ekf.predict(&previous_inputs, dt).map_err(|e| match e {
                         FilterError::Core(source) => failed(source),
-                        other => filter_failed(log_name, line, "predict", other),
+                        other => filter_failed(log_name, line, "predict", other, &names),
                     })?;
                     if !robot.configuration_columns.is_empty() {
                         configuration.copy_from_slice(ekf.configuration());
@@ -509,14 +603,14 @@ pub fn replay<R: Read, W: Write>(
                             configuration[*index] = *v;
                         }
                         ekf.set_configuration(&configuration).map_err(|e| {
-                            filter_failed(log_name, line, "re-anchor the configuration", e)
+                            filter_failed(log_name, line, "re-anchor the configuration", e, &names)
                         })?;
                     }
                     if row.mask.contains(&true) {
                         // Only X<i>, Y<i> are in the mask here (a later Z<i> was refused).
-                        let report = ekf
-                            .update(&row.values, Some(&row.mask))
-                            .map_err(|e| filter_failed(log_name, line, "fuse the image", e))?;
+                        let report = ekf.update(&row.values, Some(&row.mask)).map_err(|e| {
+                            filter_failed(log_name, line, "fuse the image", e, &names)
+                        })?;
                         fault = report.fault;
                         flagged = report.flagged;
                         nis = (0..ekf.group_count())
@@ -564,6 +658,25 @@ pub fn replay<R: Read, W: Write>(
             write_number(&mut writer, &mut text, flagged as f64).map_err(output_error)?;
             summary.fault_rows += u64::from(fault);
         }
+        if let Some((width, height)) = image {
+            let (u0, v0) = setup.camera.principal_point();
+            let mut outside = 0u64;
+            for (i, p) in engine.state().chunks_exact(3).enumerate() {
+                let pixel = (p[0] + u0, p[1] + v0);
+                let inside = (0.0..width).contains(&pixel.0) && (0.0..height).contains(&pixel.1);
+                if !row.mask[3 * i] && !inside {
+                    outside += 1;
+                    summary.first_out_of_view.get_or_insert(OutOfView {
+                        line,
+                        t: row.t,
+                        point: i + 1,
+                        pixel,
+                    });
+                }
+            }
+            summary.out_of_view_rows += u64::from(outside > 0);
+            write_number(&mut writer, &mut text, outside as f64).map_err(output_error)?;
+        }
         writer
             .write_record(std::iter::empty::<&[u8]>())
             .map_err(output_error)?;
@@ -599,13 +712,22 @@ impl Engine {
 
 /// A filter error at line `line` of the log: the core's as the plain path reports it
 /// ([`LogProblem::Refused`]), the filter's own as [`ReplayError::Filter`].
-fn filter_failed(log_name: &str, line: u64, stage: &'static str, e: FilterError) -> ReplayError {
+fn filter_failed(
+    log_name: &str,
+    line: u64,
+    stage: &'static str,
+    e: FilterError,
+    names: &dyn vislink_core::Feature,
+) -> ReplayError {
     match e {
-        FilterError::Core(source) => ReplayError::Log {
+        FilterError::Core(error) => ReplayError::Log {
             file: log_name.into(),
             line,
             column: None,
-            problem: Box::new(LogProblem::Refused(source)),
+            problem: Box::new(LogProblem::Refused {
+                message: error.describe(names),
+                error,
+            }),
         },
         other => ReplayError::Filter {
             file: log_name.into(),

@@ -7,6 +7,10 @@
 use std::ops::RangeInclusive;
 use vislink_core::text::Short;
 
+/// The largest scenario or setup file a tool reads, bytes (1 MiB: the bundled scenarios are
+/// a few kB; a larger file is refused before it is buffered).
+pub const MAX_TOML_BYTES: u64 = 1 << 20;
+
 /// The most sub-steps per control period (or per log row): a run's work grows with it.
 pub const MAX_SUBSTEPS: usize = 10_000;
 

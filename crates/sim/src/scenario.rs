@@ -362,13 +362,17 @@ impl Scenario {
     /// Reads and validates the scenario file at `path`.
     ///
     /// # Errors
-    /// [`SimError::Io`] if it cannot be read, [`SimError::Scenario`] if it is invalid.
+    /// [`SimError::Io`] if it cannot be read or is larger than [`rules::MAX_TOML_BYTES`],
+    /// [`SimError::Scenario`] if it is invalid.
     pub fn from_file(path: &std::path::Path) -> Result<Scenario, SimError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
-            file: file.clone(),
-            message: e.to_string(),
-        })?;
+        let text =
+            vislink_io::read_text(path, "scenario file", rules::MAX_TOML_BYTES).map_err(|e| {
+                SimError::Io {
+                    file: file.clone(),
+                    message: e.to_string(),
+                }
+            })?;
         Scenario::from_toml(&text, &file)
     }
 

@@ -130,6 +130,13 @@ const FIXED: [&str; 15] = [
     "z_error_mm",
 ];
 
+/// The number of columns of a closed-loop trace of `points` points: the fixed columns, the
+/// true and the estimated `X, Y, Z` of every point, and with a filter its `fault, flagged,
+/// nis` and every point's `sigmaX, sigmaY, sigmaZ, covXY`.
+pub fn trace_width(points: usize, filter: bool) -> usize {
+    FIXED.len() + 6 * points + if filter { 3 + 4 * points } else { 0 }
+}
+
 impl Trace {
     fn new(feature: &dyn Feature, rows: usize, filter: bool) -> Trace {
         let mut columns: Vec<String> = FIXED.iter().map(|c| c.to_string()).collect();
@@ -143,6 +150,7 @@ impl Trace {
             }
         }
         let width = columns.len();
+        debug_assert_eq!(width, trace_width(dim / 3, filter));
         Trace {
             columns,
             data: Vec::with_capacity(width * rows),

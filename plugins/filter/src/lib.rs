@@ -376,6 +376,31 @@ impl Ekf {
         })
     }
 
+    /// The memory a filter of `feature` on a robot of `inputs` inputs holds, in bytes: the
+    /// five dense `dim × dim` matrices of [`Ekf::new`] (the covariance in the filter's
+    /// coordinates and in the state's, a scratch copy, the innovation covariance and the
+    /// gain), the feature's Jacobian blocks and every `dim`-sized buffer. A tool checks it
+    /// against its memory limit before it builds a filter: at `n` points (`dim = 3n`) the
+    /// dense part is `360 n²` bytes, 36 GB at 10,000 points.
+    pub fn memory_bytes(feature: &dyn Feature, inputs: usize) -> u64 {
+        let dim = feature.dim() as u128;
+        let (mut storage, mut max_block) = (0u128, 0u128);
+        feature
+            .jacobian_layout()
+            .for_each_block(feature.dim(), |_, size| {
+                storage += (size * size) as u128;
+                max_block = max_block.max(size as u128);
+            });
+        let u = inputs as u128;
+        let words = 5 * dim * dim
+            + 2 * storage
+            + 3 * max_block * max_block
+            + max_block * dim.max(max_block)
+            + dim * (6 + 2 * u + 12)
+            + max_block * u;
+        u64::try_from(8 * words).unwrap_or(u64::MAX)
+    }
+
     /// Starts (or restarts) the filter at time `t` (s) from a state guess and the robot's
     /// configuration, with the diagonal covariance of the noise model: `features_px²` on the
     /// measured components, `(depth_rel · ψ_i)²` on the hidden ones (zero if `depth_rel` is

@@ -4,6 +4,7 @@
 use crate::SimError;
 use thiserror::Error;
 use vislink_core::CoreError;
+use vislink_core::text::{Short, echo};
 use vislink_filter::FilterError;
 
 /// A column of the log: its 1-based index and its header name.
@@ -17,7 +18,7 @@ pub struct Column {
 
 impl std::fmt::Display for Column {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "column {} `{}`", self.index, self.name)
+        write!(f, "column {} `{}`", self.index, echo(&self.name))
     }
 }
 
@@ -62,17 +63,29 @@ pub enum LogProblem {
     /// No point columns.
     #[error("no point columns: the log needs X1, Y1, Z1 (and so on for more points)")]
     NoPoints,
+    /// The header names more points than a log may carry.
+    #[error("the header names {points} points; a log carries at most {limit}")]
+    TooManyPoints {
+        /// The highest point number of the header.
+        points: usize,
+        /// The most a log may carry.
+        limit: usize,
+    },
     /// A cell that must hold a number is empty.
     #[error("empty cell: a value is required here")]
     EmptyCell,
     /// A cell that is not a number.
-    #[error("`{0}` is not a number")]
+    #[error("`{}` is not a number", echo(.0))]
     NotANumber(String),
     /// A cell that is NaN or infinite.
-    #[error("{0} is not finite")]
+    #[error("{} is not finite", Short(*.0))]
     NonFinite(f64),
     /// `t` does not increase strictly.
-    #[error("t = {t} s does not increase strictly (previous row: t = {previous} s)")]
+    #[error(
+        "t = {} s does not increase strictly (previous row: t = {} s)",
+        Short(*.t),
+        Short(*.previous)
+    )]
     TimeNotIncreasing {
         /// This row's t.
         t: f64,
@@ -92,14 +105,48 @@ pub enum LogProblem {
         point: usize,
     },
     /// A depth that is zero or negative: the point would be on or behind the camera.
-    #[error("depth {0} m is not positive: the point would be on or behind the camera")]
+    #[error(
+        "depth {} m is not positive: the point would be on or behind the camera",
+        Short(*.0)
+    )]
     BehindCamera(f64),
+    /// A row (or the header) longer than the bound a log's rows may have.
+    #[error("the row is longer than {limit} bytes: refused before it is read whole")]
+    RowTooLong {
+        /// The bound, bytes.
+        limit: u64,
+    },
+    /// A row with more cells than the header, or a header with more cells than a log may
+    /// have.
+    #[error("{}", if *header {
+        format!("the header has more than {limit} cells (at most {} points)", super::log::MAX_POINTS)
+    } else {
+        format!("the row has more cells than the header's {limit}")
+    })]
+    TooManyCells {
+        /// The most cells allowed.
+        limit: u64,
+        /// Whether the row is the header.
+        header: bool,
+    },
+    /// A quoted cell that is never closed: the rest of the log would be read into it.
+    #[error("cell {cell} opens a quote (`\"`) that is never closed")]
+    UnterminatedQuote {
+        /// The 1-based cell (of the row at the error's line) where the quote opens.
+        cell: u64,
+    },
     /// The CSV itself is malformed (e.g. a row with the wrong number of cells).
     #[error("{0}")]
     Csv(String),
     /// The measurements of a row cannot be taken (e.g. a state the feature refuses).
-    #[error("the row's measurements were refused: {0}")]
-    Refused(CoreError),
+    #[error("the row's measurements were refused: {message}")]
+    Refused {
+        /// The core's error.
+        error: CoreError,
+        /// Its message in the log's terms ([`CoreError::describe`]: columns by name,
+        /// points from 1).
+        message: String,
+    },
     /// A depth `Z<i>` on a row after the first, replayed with a filter scheme: the filter's
     /// update fuses image measurements `X<i>, Y<i>` only (a depth measurement is not in its
     /// measurement model), and the value is refused rather than dropped silently.
@@ -135,7 +182,7 @@ pub enum ReplayError {
     #[error(transparent)]
     File(#[from] vislink_io::FileError),
     /// SETUP.toml is invalid.
-    #[error("{file}:{line}:{column}: key `{key}`: {message}")]
+    #[error("{file}:{line}:{column}: key `{}`: {message}", echo(.key))]
     Setup {
         /// The setup's file name.
         file: String,
@@ -181,7 +228,9 @@ pub enum ReplayError {
     /// crossed `z = 0` while the image was lost).
     #[error(
         "{file}: line {line}: the estimator failed over t = {t_start} .. {t_end} s \
-         (inputs of line {inputs_line}): {source}"
+         (inputs of line {inputs_line}): {message}",
+        t_start = Short(*.t_start),
+        t_end = Short(*.t_end)
     )]
     Estimator {
         /// The log's file name.
@@ -194,9 +243,12 @@ pub enum ReplayError {
         t_start: f64,
         /// End of the period, seconds.
         t_end: f64,
-        /// The estimator's error.
+        /// The error in the log's terms ([`CoreError::describe`]: columns by name, points
+        /// from 1).
+        message: String,
+        /// The estimator's error (boxed: errors travel by value).
         #[source]
-        source: CoreError,
+        source: Box<CoreError>,
     },
     /// The filter (scheme `ekf`, `ekf:<scheme>`) failed at a row for a reason of its own (an
     /// innovation covariance that is not positive definite); the core's errors (a bad state,
@@ -222,6 +274,17 @@ pub enum ReplayError {
         /// The core's error.
         #[source]
         source: CoreError,
+    },
+    /// The log's header asks for a run that needs more memory than the limit allows.
+    #[error("{file}: line {line}: {source}")]
+    Memory {
+        /// The log's file name.
+        file: String,
+        /// 1-based line of the header.
+        line: u64,
+        /// The estimate and the limit ([`SimError::TooMuchMemory`]).
+        #[source]
+        source: Box<SimError>,
     },
     /// The estimates could not be written.
     #[error("{file}: could not write the estimates: {message}")]

@@ -114,6 +114,7 @@ impl Layout {
         if points == 0 {
             return Err((None, LogProblem::NoPoints));
         }
+
         // A point index beyond a third of the columns (`X99999999999`) leaves some
         // `X<i>`, `Y<i>` or `Z<i>` below it missing: name the first one without allocating
         // a buffer per point index (it is bounded by the header's length here).
@@ -126,6 +127,15 @@ impl Layout {
                     }
                 }
             }
+        }
+        if points > MAX_POINTS {
+            return Err((
+                None,
+                LogProblem::TooManyPoints {
+                    points,
+                    limit: MAX_POINTS,
+                },
+            ));
         }
         let mut point_columns = vec![[usize::MAX; 3]; points];
         for (j, role) in roles.iter().enumerate() {
@@ -396,11 +406,38 @@ impl<W: Write> LogWriter<W> {
 /// The CSV reader's buffer, bytes (set explicitly: [`Recent`] must hold more than it).
 pub(crate) const CSV_BUFFER: usize = 8 * 1024;
 
+/// The longest row (or header) of a log, bytes: 16 MiB, about 280,000 points of three
+/// 20-character numbers. A longer row is refused as it is read, before the CSV reader has
+/// buffered it whole.
+pub const MAX_ROW_BYTES: u64 = 16 << 20;
+
+/// The most points a log may carry (its header's `X<i>, Y<i>, Z<i>`).
+pub const MAX_POINTS: usize = 100_000;
+
+/// The most cells of the header before it is parsed: the point columns of [`MAX_POINTS`]
+/// points and room for any robot's columns.
+const MAX_HEADER_CELLS: u64 = 3 * MAX_POINTS as u64 + 1024;
+
+/// Where the scanner of [`Recent`] is in the CSV grammar (as the `csv` crate reads it: a
+/// quote opens a quoted cell only as a cell's first byte; `""` inside one is a quote).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Scan {
+    CellStart,
+    InCell,
+    Quoted,
+    QuoteInQuoted,
+}
+
 /// The log's bytes as the CSV reader reads them, remembering the last bytes delivered (a
 /// fixed window, larger than the reader's buffer) so that the byte where a record ended
 /// can be looked at: the CSV reader reports a record at the line where it *started
 /// looking* for it, before the empty lines it skips, so the line of a record is found
 /// from where it ended ([`record_line`]).
+///
+/// It also follows the records as they stream by, so that a row longer than
+/// [`MAX_ROW_BYTES`], a row with more cells than the header (or a header with more than
+/// room for [`MAX_POINTS`] points) and a quote left open at the end are refused with their
+/// line as they are read ([`Recent::problem`]), before the CSV reader buffers them.
 pub(crate) struct Recent<R> {
     inner: R,
     window: Vec<u8>,
@@ -410,6 +447,19 @@ pub(crate) struct Recent<R> {
     /// A `\r` read last and held back until the next byte tells whether it ends a line on
     /// its own (classic Mac line ends) or starts a `\r\n`.
     held_cr: bool,
+    scan: Scan,
+    /// Lines delivered so far (`\n` seen), the line and length (bytes) of the current
+    /// record and its cells so far.
+    lines: u64,
+    record_line: u64,
+    record_bytes: u64,
+    cells: u64,
+    /// The most cells a record may have: the header's count once it is read.
+    max_cells: u64,
+    /// The line and cell where the quoted cell now open started.
+    quote: (u64, u64),
+    /// What was refused, if anything; the read that found it failed.
+    problem: Option<(u64, LogProblem)>,
 }
 
 impl<R> Recent<R> {
@@ -420,6 +470,14 @@ impl<R> Recent<R> {
             delivered: 0,
             ended: false,
             held_cr: false,
+            scan: Scan::CellStart,
+            lines: 0,
+            record_line: 1,
+            record_bytes: 0,
+            cells: 1,
+            max_cells: MAX_HEADER_CELLS,
+            quote: (0, 0),
+            problem: None,
         }
     }
 
@@ -428,6 +486,76 @@ impl<R> Recent<R> {
         let w = self.window.len() as u64;
         (offset < self.delivered && self.delivered - offset <= w)
             .then(|| self.window[(offset % w) as usize])
+    }
+
+    /// Rows after the header may have as many cells as it has.
+    pub(crate) fn set_max_cells(&mut self, cells: usize) {
+        self.max_cells = cells as u64;
+    }
+
+    /// The line and the problem of a record refused while it was read, if any.
+    pub(crate) fn problem(&self) -> Option<&(u64, LogProblem)> {
+        self.problem.as_ref()
+    }
+
+    /// Follows `bytes` through the CSV grammar; the first row over a bound is refused, with
+    /// the index of the byte that went over it.
+    fn scan(&mut self, bytes: &[u8]) -> Result<(), (usize, LogProblem)> {
+        for (i, &b) in bytes.iter().enumerate() {
+            self.record_bytes += 1;
+            let end_of_record = match (self.scan, b) {
+                (Scan::Quoted, b'"') => {
+                    self.scan = Scan::QuoteInQuoted;
+                    false
+                }
+                (Scan::Quoted, _) => false,
+                (Scan::QuoteInQuoted, b'"') => {
+                    self.scan = Scan::Quoted;
+                    false
+                }
+                (Scan::CellStart, b'"') => {
+                    self.scan = Scan::Quoted;
+                    self.quote = (self.lines + 1, self.cells);
+                    false
+                }
+                (_, b',') => {
+                    self.scan = Scan::CellStart;
+                    self.cells += 1;
+                    if self.cells > self.max_cells {
+                        return Err((
+                            i,
+                            LogProblem::TooManyCells {
+                                limit: self.max_cells,
+                                header: self.max_cells == MAX_HEADER_CELLS,
+                            },
+                        ));
+                    }
+                    false
+                }
+                (_, b'\n') => true,
+                _ => {
+                    self.scan = Scan::InCell;
+                    false
+                }
+            };
+            if b == b'\n' {
+                self.lines += 1;
+            }
+            if end_of_record {
+                self.scan = Scan::CellStart;
+                self.record_line = self.lines + 1;
+                self.record_bytes = 0;
+                self.cells = 1;
+            } else if self.record_bytes > MAX_ROW_BYTES {
+                return Err((
+                    i,
+                    LogProblem::RowTooLong {
+                        limit: MAX_ROW_BYTES,
+                    },
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -439,6 +567,12 @@ impl<R: std::io::Read> std::io::Read for Recent<R> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         if buf.is_empty() {
             return Ok(0);
+        }
+        if let Some((_, problem)) = &self.problem {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                problem.to_string(),
+            ));
         }
         let mut len = 0;
         if self.held_cr {
@@ -471,6 +605,25 @@ impl<R: std::io::Read> std::io::Read for Recent<R> {
             }
         }
         self.ended |= at_end && !self.held_cr && len == 0;
+        // A refused record: the bytes before it are delivered (the records before it are
+        // read as usual), the next read fails.
+        if let Err((at, problem)) = self.scan(&buf[..len]) {
+            self.problem = Some((self.record_line, problem));
+            self.held_cr = false;
+            len = at;
+        }
+        if self.ended && matches!(self.scan, Scan::Quoted) && self.problem.is_none() {
+            let (line, cell) = self.quote;
+            self.problem = Some((line, LogProblem::UnterminatedQuote { cell }));
+        }
+        if len == 0
+            && let Some((_, problem)) = &self.problem
+        {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                problem.to_string(),
+            ));
+        }
         let w = self.window.len();
         let mut rest = &buf[..len];
         while !rest.is_empty() {

@@ -261,13 +261,10 @@ impl ReplaySetup {
     /// Reads and validates the setup file at `path`.
     ///
     /// # Errors
-    /// [`ReplayError::Io`] if it cannot be read, [`ReplayError::Setup`] if it is invalid.
+    /// [`ReplayError::File`] if it cannot be read or is larger than
+    /// [`rules::MAX_TOML_BYTES`], [`ReplayError::Setup`] if it is invalid.
     pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ReplayError::Io {
-            path: path.display().to_string(),
-            action: "read the setup",
-            source,
-        })?;
+        let text = vislink_io::read_text(path, "setup file", rules::MAX_TOML_BYTES)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
