@@ -5,6 +5,7 @@ mod support;
 
 mod allocation;
 mod arm;
+mod attacks;
 mod bad_input;
 mod batch;
 mod blackout;

@@ -205,7 +205,11 @@ fn read_estimates(text: &str, points: usize) -> Vec<(f64, Vec<f64>, bool)> {
     lines
         .map(|l| {
             let mut cells: Vec<&str> = l.split(',').collect();
-            assert_eq!(cells.len(), 3 * points + 2 + usize::from(out_of_view), "{l}");
+            assert_eq!(
+                cells.len(),
+                3 * points + 2 + usize::from(out_of_view),
+                "{l}"
+            );
             if out_of_view {
                 let count: usize = cells.pop().unwrap().parse().unwrap();
                 assert!(count <= points, "{l}");
