@@ -19,6 +19,7 @@ mod features_plane;
 mod features_point3d;
 mod filter;
 mod fuzz;
+mod fuzz_cli;
 mod fuzz_regressions;
 mod geometry;
 mod inverse_depth;

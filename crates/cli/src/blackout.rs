@@ -73,7 +73,7 @@ pub(crate) fn command(
     )
     .map_err(io)?;
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+        crate::create_folder(dir)?;
         let inputs: Vec<Input<'_>> = args
             .scenario
             .iter()

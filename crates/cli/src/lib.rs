@@ -169,20 +169,24 @@ pub fn main() -> i32 {
     let args: Vec<OsString> = std::env::args_os().skip(1).collect();
     let mut stdout = std::io::stdout().lock();
     let progress = std::io::stderr().is_terminal();
-    match run_with(&args, &mut stdout, progress) {
-        Ok(()) => 0,
-        Err(CliError::Help(text)) => {
-            print!("{text}");
-            0
-        }
-        Err(CliError::Arguments(message)) => {
-            eprint!("{}", printable(&message));
-            2
-        }
-        Err(e) => {
-            eprintln!("vislink: {}", printable(&e.to_string()));
-            1
-        }
+    let (code, message) = exit(run_with(&args, &mut stdout, progress));
+    match code {
+        0 => print!("{message}"),
+        _ => eprint!("{message}"),
+    }
+    code
+}
+
+/// How a run of the command line ends: its exit code (0; 1 for a failed run; 2 for bad
+/// arguments) and the text to print (the help on standard output for code 0, the message on
+/// standard error otherwise: its control characters other than line ends and tabs
+/// escaped, at most 8 KiB).
+pub fn exit(result: Result<(), CliError>) -> (i32, String) {
+    match result {
+        Ok(()) => (0, String::new()),
+        Err(CliError::Help(text)) => (0, text),
+        Err(CliError::Arguments(message)) => (2, printable(&message)),
+        Err(e) => (1, format!("vislink: {}\n", printable(&e.to_string()))),
     }
 }
 
@@ -259,6 +263,17 @@ fn run_with(args: &[OsString], out: &mut dyn Write, progress: bool) -> Result<()
         Some(Command::Noise(a)) => noise::command(&a, out, limit),
         None => simulate_command(&cli.simulate, out, progress, limit),
     }
+}
+
+/// Creates the output folder `dir` (and its parents) if it is not there.
+pub(crate) fn create_folder(dir: &Path) -> Result<(), CliError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(CliError::Write {
+            path: dir.display().to_string(),
+            message: "it is not a folder (--out names the folder the outputs go to)".into(),
+        });
+    }
+    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))
 }
 
 /// Writes `bytes` to `path` completely or not at all, refusing a path that is one of
@@ -723,7 +738,7 @@ fn write_outputs(
     dir: &Path,
     inputs: &[Input<'_>],
 ) -> Result<(), CliError> {
-    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+    create_folder(dir)?;
     let mut objects = Vec::new();
     for (method, result) in runs {
         let value = match result {

@@ -47,6 +47,17 @@ pub enum FileError {
         /// The bound, bytes.
         limit: u64,
     },
+    /// An input could not be opened or read.
+    #[error("{path}: could not read the {what}: {source}")]
+    Read {
+        /// The input's path.
+        path: String,
+        /// What it is (`setup file`, `scenario file`).
+        what: &'static str,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+    },
     /// An input is not UTF-8 text.
     #[error("{path}: the {what} is not UTF-8 text (invalid byte at offset {offset})")]
     NotText {

@@ -9,30 +9,23 @@ use std::path::Path;
 /// buffered, whatever the file's size (a pipe or a device included).
 ///
 /// # Errors
-/// [`FileError::Io`] if it cannot be opened or read, [`FileError::TooLarge`] above `limit`,
+/// [`FileError::Read`] if it cannot be opened or read, [`FileError::TooLarge`] above `limit`,
 /// [`FileError::NotText`] if it is not UTF-8.
 pub fn read_text(path: &Path, what: &'static str, limit: u64) -> Result<String, FileError> {
     let name = || path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|source| FileError::Io {
+    let read_error = |source| FileError::Read {
         path: name(),
-        action: "open it",
+        what,
         source,
-    })?;
+    };
+    let file = std::fs::File::open(path).map_err(read_error)?;
     if file.metadata().is_ok_and(|m| m.is_dir()) {
-        return Err(FileError::Io {
-            path: name(),
-            action: "read it",
-            source: std::io::Error::other("it is a directory"),
-        });
+        return Err(read_error(std::io::Error::other("it is a directory")));
     }
     let mut bytes = Vec::new();
     file.take(limit.saturating_add(1))
         .read_to_end(&mut bytes)
-        .map_err(|source| FileError::Io {
-            path: name(),
-            action: "read it",
-            source,
-        })?;
+        .map_err(read_error)?;
     if bytes.len() as u64 > limit {
         return Err(FileError::TooLarge {
             path: name(),

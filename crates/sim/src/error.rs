@@ -65,8 +65,8 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
-    /// A scenario file could not be read.
-    #[error("cannot read scenario file {file}: {message}")]
+    /// A scenario file could not be read (missing, too large, not UTF-8 text).
+    #[error("{message}")]
     Io {
         /// The path.
         file: String,
