@@ -1,7 +1,7 @@
 //! The closed-form solvers (`exact`, `held-twist`) against exact world geometry: a long
 //! Super-Scout blackout (every control instant and every sub-step), the held-twist solver's
 //! exactness under a constant twist and its first-order convergence otherwise, its safety
-//! for tiny rotations (MATH.md §3.5), and a user's own feature made of points.
+//! for tiny rotations (math §3.5), and a user's own feature made of points.
 
 use crate::support::{self, assert_close, matrix_exponential_motion};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -123,7 +123,7 @@ pub(crate) fn blackout_errors(
     (at_periods, at_substeps)
 }
 
-/// MATH.md §3.3 and §9: the exact solver reproduces the true features to rounding over a
+/// math §3.3 and §9: the exact solver reproduces the true features to rounding over a
 /// blackout of hundreds of control periods, at the control instants and at every sub-step
 /// (`predict_observed`), on a long, varied motion with straight (`ω = 0`) and
 /// frozen-heading (`ω + ϖ = 0`) periods.
@@ -236,7 +236,7 @@ proptest! {
         }
     }
 
-    /// MATH.md §3.5, small rotations: with `Ω = 0` held-twist is the pure-translation closed
+    /// math §3.5, small rotations: with `Ω = 0` held-twist is the pure-translation closed
     /// form `X = (X_n z_n − f Vx τ)/z`, `Y = (Y_n z_n − f Vy τ)/z`, `z = z_n − Vz τ` to
     /// rounding; with `|Ω| = 1e-9` rad/s it differs from it only by the rotation's own
     /// first-order effect, and equals to rounding the first-order solution of
@@ -336,7 +336,7 @@ fn still_pan_motion() -> Motion {
     m
 }
 
-/// MATH.md §3.5: with `ϖ = 0` the Super-Scout's twist is constant over the period, so
+/// math §3.5: with `ϖ = 0` the Super-Scout's twist is constant over the period, so
 /// held-twist is exact there (at any N, even 1), and equals the exact solver.
 #[test]
 fn held_twist_is_exact_on_the_superscout_with_the_pan_still() {
@@ -445,7 +445,7 @@ impl Polygon {
         }
     }
 
-    /// The polygon's image area `m00` (px²) by the shoelace formula (MATH.md §6.3).
+    /// The polygon's image area `m00` (px²) by the shoelace formula (math §6.3).
     fn image_area(state: &[f64]) -> f64 {
         let v: Vec<&[f64]> = state.chunks_exact(3).collect();
         let twice: f64 = (0..v.len())

@@ -1,4 +1,4 @@
-//! Empirical orders against the exact world (MATH.md §7.5), with the reusable harness of
+//! Empirical orders against the exact world (math §7.5), with the reusable harness of
 //! `vislink::sim::convergence`, and the cost of holding the twist for the whole period.
 
 use vislink::TwistMode;

@@ -58,7 +58,7 @@ impl Circle {
             .collect()
     }
 
-    /// The exact image conic seen through `frame` (MATH.md §5.2).
+    /// The exact image conic seen through `frame` (math §5.2).
     fn image(&self, frame: &Isometry3<f64>, f: f64) -> EllipseQuadric {
         let k = Matrix3::from_diagonal(&Vector3::new(f, f, 1.0));
         let g = k * Matrix3::from_columns(&[

@@ -1,4 +1,4 @@
-//! Ellipses (MATH.md §5): the rates (5.2) in the quadric form, the centred-moment form of
+//! Ellipses (math §5): the rates (5.2) in the quadric form, the centred-moment form of
 //! ViSP, their conversions, the exact displacement through the conic, and the paper's
 //! Algorithm 1 feature, all against the exact image of a 3D ellipse under exact rigid motion.
 
@@ -43,7 +43,7 @@ impl Ellipse3 {
     }
 
     /// The exact image conic `Q = G⁻ᵀ diag(1/r1², 1/r2², −1) G⁻¹`, `G = K [u, w, c]`
-    /// (MATH.md §5.2), normalized to `Q11 = 1`, as `E`.
+    /// (math §5.2), normalized to `Q11 = 1`, as `E`.
     pub fn image(&self) -> [f64; 5] {
         let k = Matrix3::from_diagonal(&Vector3::new(F, F, 1.0));
         let g = k * Matrix3::from_columns(&[self.u, self.w, self.centre.coords]);

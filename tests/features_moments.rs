@@ -1,4 +1,4 @@
-//! Image moments (MATH.md §6): exact polygon moments against hand integration, sign
+//! Image moments (math §6): exact polygon moments against hand integration, sign
 //! handling, and every moment rate against central differences of the exact moments of the
 //! polygon of projected, exactly moved 3D vertices.
 

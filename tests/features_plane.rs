@@ -1,4 +1,4 @@
-//! The planar depth model (MATH.md §4): least-squares identification recovers a noiseless
+//! The planar depth model (math §4): least-squares identification recovers a noiseless
 //! plane and refuses degenerate point sets with the condition number; the plane dynamics
 //! (4.3) and its exact displacement agree with the plane of exactly moved 3D points.
 
@@ -227,7 +227,7 @@ fn fit_refuses_degenerate_point_sets() {
     ));
 }
 
-/// Condition numbers of typical configurations (MATH.md §4.2: ~7 for spread points, ~23 for
+/// Condition numbers of typical configurations (math §4.2: ~7 for spread points, ~23 for
 /// 10 points on a 90×50 px image ellipse), printed for the report.
 #[test]
 fn condition_numbers_of_typical_configurations() {

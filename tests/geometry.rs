@@ -98,7 +98,7 @@ proptest! {
         assert_close("J q_dot", &jv, &twist, 1e-12, 1e-12);
     }
 
-    /// The Super-Scout's `advance` (the sinc arc of MATH.md §3.1) solves the unicycle ODE:
+    /// The Super-Scout's `advance` (the sinc arc of math §3.1) solves the unicycle ODE:
     /// its time derivative equals (v cos θ, v sin θ, ω, ϖ) at every τ, and it starts at q.
     #[test]
     fn superscout_arc_solves_the_unicycle(
@@ -121,7 +121,7 @@ proptest! {
         assert_close("arc start", &at(0.0), &q, 0.0, 1.0);
     }
 
-    /// The Super-Scout's exact displacement (MATH.md §3.3, relative to the base at t_k)
+    /// The Super-Scout's exact displacement (math §3.3, relative to the base at t_k)
     /// equals the world-frame forward kinematics T(q_k)⁻¹ T(q(t_k + τ)).
     #[test]
     fn superscout_displacement_matches_world_geometry(

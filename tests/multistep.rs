@@ -1,4 +1,4 @@
-//! ABM4 and BDF4 (MATH.md §7.2–7.5): orders against the exact world with the per-period
+//! ABM4 and BDF4 (math §7.2–7.5): orders against the exact world with the per-period
 //! restart and with the history carried across the input jumps, cost in evaluations of `φ`,
 //! Newton iterations, stiffness, allocation, and the constant-step checks.
 
@@ -40,7 +40,7 @@ fn orders(name: &str) -> Vec<OrderRow> {
 
 /// With the history restarted at every period, ABM4 and BDF4 are fourth order; they approach
 /// 4 from below because 3 of the N sub-steps of every period are RK4 steps with a much
-/// smaller error constant (MATH.md §7.5: the error behaves like (N − 3)/N⁵, which predicts
+/// smaller error constant (math §7.5: the error behaves like (N − 3)/N⁵, which predicts
 /// 3.19, 3.72, 3.88, 3.94).
 #[test]
 fn abm4_and_bdf4_are_fourth_order_with_the_per_period_restart() {

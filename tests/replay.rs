@@ -1,4 +1,4 @@
-//! Replay (DESIGN.md "Replay format"): a simulated log replayed gives exactly the
+//! Replay (architecture, "Replay format"): a simulated log replayed gives exactly the
 //! reconstruction of the library's own `Estimator` fed the same inputs; the example in
 //! `scenarios/replay-example/` is up to date; a very long log replays with flat memory; bad
 //! input is refused with the file, line and column.

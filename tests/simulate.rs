@@ -211,7 +211,7 @@ fn every_bundled_scenario_loads_and_its_reconstructions_converge() {
 
 /// The controller against geometry: along the robot's exact motion under the inputs of
 /// eq. (8.1), the task `e = C (s − s*)` of the exactly reprojected landmarks obeys
-/// `ė = −λ e` at `t_k` (central finite differences, MATH.md §8).
+/// `ė = −λ e` at `t_k` (central finite differences, math §8).
 #[test]
 fn the_controller_imposes_an_exponential_decrease_of_the_task() {
     let scenario = Scenario::bundled("paper").unwrap();

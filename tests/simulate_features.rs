@@ -234,7 +234,7 @@ fn table_3_exact_is_at_rounding_rk4_small_euler_larger() {
         let m = moments_of(runs, name).reconstruction;
         assert!(m.yg_max < 1e-9 * 1e2, "{name}: {m:?}");
     }
-    // The polygon of 15 points is short of the ellipse by about 2.9 % of its area (MATH.md
+    // The polygon of 15 points is short of the ellipse by about 2.9 % of its area (math
     // §6.3), more than any scheme's error; it depends on the scheme only through the path
     // the robot took (the controller runs on the reconstruction).
     let polygon = moments_of(runs, "exact").polygon_vs_ellipse;

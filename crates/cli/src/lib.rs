@@ -1,6 +1,6 @@
 //! # vislink-cli
 //!
-//! The `vislink` command line (DESIGN.md, "Command line"):
+//! The `vislink` command line (architecture, "Command line"):
 //!
 //! - `vislink` with no arguments runs `vislink simulate` on the bundled default scenario
 //!   (the paper's experiment, `scenarios/paper.toml`, embedded in the binary) and prints the
@@ -9,7 +9,7 @@
 //!   file; with `--out` it writes `summary.json`, one CSV trace per scheme and SVG plots;
 //! - `vislink replay --setup SETUP.toml --log LOG.csv --out EST.csv [--scheme NAME]
 //!   [--substeps N]` reconstructs the features over a recorded robot log, streaming
-//!   (DESIGN.md, "Replay format"; [`vislink_sim::replay`]);
+//!   (architecture, "Replay format"; [`vislink_sim::replay`]);
 //! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
 //!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]);
 //! - `vislink noise [SCENARIO.toml] [--seeds 100]` runs a noisy scenario over many noise
@@ -119,7 +119,7 @@ enum Command {
 
 #[derive(clap::Args, Debug)]
 struct ReplayArgs {
-    /// The setup: robot, camera, estimator (TOML; DESIGN.md "Replay format").
+    /// The setup: robot, camera, estimator (TOML; architecture, "Replay format").
     #[arg(long, value_name = "SETUP.toml")]
     setup: PathBuf,
     /// The recorded log (CSV with a header row).

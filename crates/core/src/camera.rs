@@ -7,7 +7,7 @@ use nalgebra::{Point3, Vector3};
 /// optionally the image size used for visibility tests.
 ///
 /// Feature states use pixel coordinates **relative to the principal point**:
-/// `X = f x / z`, `Y = f y / z` for a camera-frame point `(x, y, z)` (MATH.md §0.1, §1.1).
+/// `X = f x / z`, `Y = f y / z` for a camera-frame point `(x, y, z)` (math §0.1, §1.1).
 /// Raw image coordinates are `(X + u0, Y + v0)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
@@ -81,7 +81,7 @@ impl Camera {
     }
 
     /// Projects a camera-frame point to centred pixel coordinates `(X, Y) = f (x, y) / z`
-    /// (MATH.md §1.1), or `None` if the point is not strictly in front of the camera.
+    /// (math §1.1), or `None` if the point is not strictly in front of the camera.
     pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64)> {
         if p.z > 0.0 && p.coords.iter().all(|c| c.is_finite()) {
             Some((self.focal_px * p.x / p.z, self.focal_px * p.y / p.z))

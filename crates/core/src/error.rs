@@ -11,7 +11,7 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum CoreError {
     /// A point's depth is zero or negative: it is on or behind the camera's optical centre,
-    /// so it cannot be projected (MATH.md §1.1 needs `z > 0`).
+    /// so it cannot be projected (math §1.1 needs `z > 0`).
     #[error(
         "point {index}: depth z = {} m is not positive (the point is on or behind the camera)",
         Short(*.depth)
@@ -95,7 +95,7 @@ pub enum CoreError {
         tolerance: f64,
     },
     /// An implicit scheme's explicit starter would need more sub-steps than it may take to
-    /// stay stable on a stiff system (BDF4's RK4 starter, MATH.md §7.2).
+    /// stay stable on a stiff system (BDF4's RK4 starter, math §7.2).
     #[error(
         "{scheme}'s starter would need {needed:.0} sub-steps per step to be stable \
          (h ρ = {stiffness:.2e}, ρ a bound of the spectral radius of ∂φ/∂ψ); it takes at most \
@@ -130,7 +130,7 @@ pub enum CoreError {
         from_interaction: f64,
     },
     /// A least-squares fit that a feature needs (e.g. the plane `1/z = A X + B Y + C`
-    /// identified from its points, MATH.md §4.2) is degenerate: too few points (reported with
+    /// identified from its points, math §4.2) is degenerate: too few points (reported with
     /// an infinite condition number), image points collinear, or a condition number
     /// `σ_max/σ_min` above the configured threshold.
     #[error(

@@ -18,7 +18,7 @@ pub enum ComponentKind {
 /// blocks stored one after the other, each row-major.
 ///
 /// A point's `(X, Y, z)` rate depends only on that point's state, so a set of `n` points is
-/// `Uniform(3)`: `n` blocks of 3×3, `9 n` numbers (MATH.md §1.3).
+/// `Uniform(3)`: `n` blocks of 3×3, `9 n` numbers (math §1.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BlockLayout<'a> {
     /// Blocks of equal size `b` (which divides the state dimension). `Uniform(dim)` is one
@@ -80,7 +80,7 @@ impl BlockLayout<'_> {
 /// [`FeatureSet`](crate::FeatureSet)), and every method writes into caller-owned buffers, so
 /// the per-control-period path allocates nothing.
 ///
-/// Conventions (MATH.md §0): camera frame x right, y down, z forward; pixel coordinates
+/// Conventions (math §0): camera frame x right, y down, z forward; pixel coordinates
 /// relative to the principal point; twist `(V, Ω)` in the camera frame; columns of `L` in
 /// the order `Vx, Vy, Vz, Ωx, Ωy, Ωz`.
 ///

@@ -7,7 +7,7 @@ use crate::{CoreError, System};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Boundary {
     /// The held inputs `q_dot` changed at this boundary: `φ(ψ, t)` jumps in `t`, so a
-    /// history from the previous period describes another ODE (MATH.md §7.3).
+    /// history from the previous period describes another ODE (math §7.3).
     InputsChanged,
     /// The inputs are the same as over the previous period: the ODE continues smoothly.
     InputsUnchanged,
@@ -57,7 +57,7 @@ pub enum Boundary {
 /// # Ok::<(), CoreError>(())
 /// ```
 pub trait Integrator: Send {
-    /// The scheme's name, as used in scenarios, setups, flags and tables (DESIGN.md).
+    /// The scheme's name, as used in scenarios, setups, flags and tables (the architecture chapter's names).
     fn name(&self) -> &str;
 
     /// Nominal order of accuracy in the sub-step `h`; `None` for a closed-form (exact)
@@ -74,7 +74,7 @@ pub trait Integrator: Send {
     fn restart(&mut self);
 
     /// Called before the first sub-step of each control period. The default restarts the
-    /// history when the inputs changed (MATH.md §7.3, the canonical policy); schemes without
+    /// history when the inputs changed (math §7.3, the canonical policy); schemes without
     /// history ignore it.
     fn begin_period(&mut self, boundary: Boundary) {
         if boundary == Boundary::InputsChanged {

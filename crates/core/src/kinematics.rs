@@ -90,7 +90,7 @@ pub trait Kinematics: Send + Sync {
     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError>;
 
     /// The camera twist `J(q(t + dt)) q_dot` at `dt` seconds after the configuration `q`,
-    /// under the held inputs `q_dot` (MATH.md §7.1): what
+    /// under the held inputs `q_dot` (math §7.1): what
     /// [`FeatureSystem`](crate::FeatureSystem) evaluates at every distinct stage time of a
     /// control period. `scratch` holds [`configuration_dim`](Kinematics::configuration_dim)
     /// numbers.

@@ -13,10 +13,10 @@
 //!   ([`FeatureSystem`]);
 //! - a fixed-capacity [`History`] for multistep schemes;
 //! - the [`Estimator`] (the paper's Algorithm 4);
-//! - the SE(3) exponential ([`se3_exp`], MATH.md §3.5);
+//! - the SE(3) exponential ([`se3_exp`], math §3.5);
 //! - the crate's one error type, [`CoreError`].
 //!
-//! Conventions (MATH.md §0): camera frame x right, y down, z forward; pixel coordinates
+//! Conventions (math §0): camera frame x right, y down, z forward; pixel coordinates
 //! relative to the principal point; twists in the camera frame; SI units.
 
 mod camera;

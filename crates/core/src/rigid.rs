@@ -1,4 +1,4 @@
-//! Exact rigid motion: the SE(3) exponential of a body twist (MATH.md §3.5).
+//! Exact rigid motion: the SE(3) exponential of a body twist (math §3.5).
 
 use crate::Twist;
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 pub const SMALL_ANGLE: f64 = 0.5;
 
 /// The displacement of a camera that moves with the constant body twist `twist` for `tau`
-/// seconds: `exp(τ ξ^)`, with `ξ^ = [[ [Ω]×, V ], [0, 0]]` (MATH.md §3.5).
+/// seconds: `exp(τ ξ^)`, with `ξ^ = [[ [Ω]×, V ], [0, 0]]` (math §3.5).
 ///
 /// The result `D` is the new camera pose expressed in the old camera frame
 /// (`T_wc(t + τ) = T_wc(t) · D`), so a point fixed in the world moves in camera coordinates as
@@ -64,7 +64,7 @@ pub fn exp_coefficients(theta: f64) -> (f64, f64, f64) {
     (sinc(theta), 0.5 * half * half, c)
 }
 
-/// `sin(u)/u`, by its series `1 − u²/6 + u⁴/120` for `|u| < 1e-4` (MATH.md §3.1).
+/// `sin(u)/u`, by its series `1 − u²/6 + u⁴/120` for `|u| < 1e-4` (math §3.1).
 pub fn sinc(u: f64) -> f64 {
     if u.abs() < 1e-4 {
         let u2 = u * u;

@@ -8,21 +8,21 @@ use std::sync::atomic::{AtomicU64, Ordering};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Flow {
     /// The twist at the start of the step held over the step: the SE(3) exponential of
-    /// `h v_c(t)` (MATH.md §3.5, the paper's Algorithm 3, "analytic, v_c constant").
+    /// `h v_c(t)` (math §3.5, the paper's Algorithm 3, "analytic, v_c constant").
     HeldTwist,
-    /// The robot's exact motion under its held inputs (MATH.md §3.3, the paper's
+    /// The robot's exact motion under its held inputs (math §3.3, the paper's
     /// "analytic, v_c variable" solution, for any robot that gives it).
     ExactMotion,
 }
 
-/// How the twist is evaluated inside a control period (DESIGN.md, MATH.md §7.1).
+/// How the twist is evaluated inside a control period (architecture, "The three traits"; math §7.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TwistMode {
     /// `v_c(t_k) = J(q_k) q_dot_k` held for the whole period (the paper's Algorithm 4,
     /// case 1): a modelling error of order `Ts` that no scheme removes.
     Constant,
     /// `v_c(t) = J(q(t)) q_dot_k` re-evaluated at every evaluation of `φ`, from the
-    /// configuration advanced under the held inputs (MATH.md §7.1). The default.
+    /// configuration advanced under the held inputs (math §7.1). The default.
     #[default]
     Varying,
 }
@@ -340,7 +340,7 @@ fn check_consistency(
 
 /// The vision/motion link over one control period as a [`System`]:
 /// `φ(ψ, t) = L(ψ) v_c(t)`, `v_c(t) = J(q(t)) q_dot_k`, `q(t)` the configuration advanced from
-/// `q_k` (at `t_k`) under the held inputs `q_dot_k` (MATH.md §7.1).
+/// `q_k` (at `t_k`) under the held inputs `q_dot_k` (math §7.1).
 ///
 /// With [`TwistMode::Constant`] the twist is `v_c(t_k)` throughout.
 pub struct FeatureSystem<'a> {

@@ -4,10 +4,10 @@ use nalgebra::{Vector3, Vector6};
 
 /// The camera twist `v_c = (V, Ω)`: linear velocity of the optical centre and angular
 /// velocity of the camera frame with respect to the world, **both expressed in the camera
-/// frame** (MATH.md §0.1). Units: m/s and rad/s.
+/// frame** (math §0.1). Units: m/s and rad/s.
 ///
 /// A point fixed in the world, with camera coordinates `p`, moves as `p_dot = −V − Ω × p`
-/// (MATH.md eq. 0.1).
+/// (math eq. 0.1).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Twist {
     /// `V = (Vx, Vy, Vz)`, m/s, camera frame.
@@ -29,7 +29,7 @@ impl Twist {
     }
 
     /// A twist from `[Vx, Vy, Vz, Ωx, Ωy, Ωz]`, the column order of every interaction
-    /// matrix in vislink (MATH.md §1.2).
+    /// matrix in vislink (math §1.2).
     pub fn from_array(v: [f64; 6]) -> Self {
         Twist {
             linear: Vector3::new(v[0], v[1], v[2]),

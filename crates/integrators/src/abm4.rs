@@ -7,11 +7,11 @@ use crate::rk4::{CHUNK, Rk4, Stage, chunk_len, step_with};
 use vislink_core::{Boundary, CoreError, History, Integrator, System, stepwise_period};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
-/// (error constants AB4 `251/720`, AM `−19/720`, MATH.md §7.2).
+/// (error constants AB4 `251/720`, AM `−19/720`, math §7.2).
 const MILNE: f64 = 19.0 / 270.0;
 
 /// ABM4 (`abm4`, order 4; `abm4-cont` with [`HistoryPolicy::CarryAcrossPeriods`]), PECE with
-/// one correction (MATH.md §7.2):
+/// one correction (math §7.2):
 ///
 /// ```text
 /// P:  ψ̂       = ψ_n + (h/24)(55 φ_n − 59 φ_{n−1} + 37 φ_{n−2} − 9 φ_{n−3})
@@ -22,7 +22,7 @@ const MILNE: f64 = 19.0 / 270.0;
 ///
 /// The second E is evaluated at the start of the next step, on the system that step is given
 /// (so a period's last rate is never evaluated with inputs about to change, and `abm4-cont`
-/// evaluates `φ(ψ_k, t_k)` with the **new** input, MATH.md §7.3). Each multistep step thus
+/// evaluates `φ(ψ_k, t_k)` with the **new** input, math §7.3). Each multistep step thus
 /// costs exactly **2 evaluations** of `φ`.
 ///
 /// History (rates `φ_n .. φ_{n−3}`, a fixed-capacity [`History`]): after a (re)start the
@@ -93,7 +93,7 @@ impl Abm4 {
     }
 
     /// The seed-like variant `abm4-cont`: history carried across period boundaries (order 1
-    /// on inputs that change, MATH.md §7.3).
+    /// on inputs that change, math §7.3).
     pub fn carried() -> Self {
         Self::with_policy(HistoryPolicy::CarryAcrossPeriods)
     }

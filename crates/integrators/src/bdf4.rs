@@ -7,7 +7,7 @@ use vislink_core::{BlockLayout, Boundary, CoreError, History, Integrator, System
 
 /// BDF4's `β = 12/25`.
 const BETA: f64 = 12.0 / 25.0;
-/// Newton stops when `|Δ_i| ≤ TOLERANCE (1 + |y_i|)` for every component (MATH.md §7.2).
+/// Newton stops when `|Δ_i| ≤ TOLERANCE (1 + |y_i|)` for every component (math §7.2).
 const TOLERANCE: f64 = 1e-12;
 /// At most this many Newton iterations per step.
 const MAX_ITERATIONS: usize = 20;
@@ -23,7 +23,7 @@ const RESERVED_BLOCK: usize = 64;
 const CONTEXT: &str = "BDF4 Newton matrix I - (12/25) h dphi/dpsi";
 
 /// BDF4 (`bdf4`, order 4; `bdf4-cont` with [`HistoryPolicy::CarryAcrossPeriods`]),
-/// implicit (MATH.md §7.2):
+/// implicit (math §7.2):
 ///
 /// ```text
 /// ψ_{n+1} = (48 ψ_n − 36 ψ_{n−1} + 16 ψ_{n−2} − 3 ψ_{n−3})/25 + (12/25) h φ(ψ_{n+1}, t_{n+1})
@@ -119,7 +119,7 @@ impl Bdf4 {
     }
 
     /// The seed-like variant `bdf4-cont`: history carried across period boundaries (order 1
-    /// on inputs that change, MATH.md §7.3).
+    /// on inputs that change, math §7.3).
     pub fn carried() -> Self {
         Self::with_policy(HistoryPolicy::CarryAcrossPeriods)
     }

@@ -2,7 +2,7 @@
 
 use vislink_core::{CoreError, Integrator, System};
 
-/// Explicit Euler (`euler`, order 1): `ψ_{n+1} = ψ_n + h φ(ψ_n, t_n)` (MATH.md §7.2).
+/// Explicit Euler (`euler`, order 1): `ψ_{n+1} = ψ_n + h φ(ψ_n, t_n)` (math §7.2).
 /// One evaluation of `φ` per step.
 #[derive(Debug, Clone, Default)]
 pub struct Euler {

@@ -1,7 +1,7 @@
 //! # vislink-integrators
 //!
 //! vislink's numerical schemes over the generic system `ψ_dot = φ(ψ, t)`, each an
-//! [`vislink_core::Integrator`] that allocates only in `prepare` (MATH.md §7.2). With
+//! [`vislink_core::Integrator`] that allocates only in `prepare` (math §7.2). With
 //! `φ_n = φ(ψ_n, t_n)` and `h = Ts/N`:
 //!
 //! - [`Euler`] (`euler`, order 1): `ψ_{n+1} = ψ_n + h φ_n`;
@@ -23,7 +23,7 @@
 //!   ψ_{n+1} = (48 ψ_n − 36 ψ_{n−1} + 16 ψ_{n−2} − 3 ψ_{n−3})/25 + (12/25) h φ(ψ_{n+1}, t_{n+1})
 //!   ```
 //!
-//! ## Multistep histories and the input jumps (MATH.md §7.3)
+//! ## Multistep histories and the input jumps (math §7.3)
 //!
 //! The inputs `q_dot` jump at every control period, so `φ` is discontinuous in `t` at each
 //! `t_k`; a history straddling a jump drops ABM4 and BDF4 to first order. By default

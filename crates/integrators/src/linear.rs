@@ -1,5 +1,5 @@
 //! Small dense linear solves without allocation: LU with partial pivoting on caller-owned
-//! storage, block by block for block-diagonal matrices (BDF4's Newton matrix, MATH.md §7.2).
+//! storage, block by block for block-diagonal matrices (BDF4's Newton matrix, math §7.2).
 
 use vislink_core::CoreError;
 

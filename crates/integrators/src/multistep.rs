@@ -1,8 +1,8 @@
 //! What the multistep schemes share: the history policy across control periods and the
-//! constant-step check (MATH.md §7.3).
+//! constant-step check (math §7.3).
 
 /// How a multistep scheme treats its history at a control-period boundary where the inputs
-/// changed (MATH.md §7.3).
+/// changed (math §7.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum HistoryPolicy {
     /// The canonical policy (`abm4`, `bdf4`): restart the history at every boundary where the

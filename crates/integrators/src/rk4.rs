@@ -2,7 +2,7 @@
 
 use vislink_core::{CoreError, Integrator, System, stepwise_period};
 
-/// Classical RK4 (`rk4`, order 4), MATH.md §7.2:
+/// Classical RK4 (`rk4`, order 4), math §7.2:
 ///
 /// ```text
 /// k1 = φ(ψ_n, t_n)

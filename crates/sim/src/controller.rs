@@ -1,4 +1,4 @@
-//! The image-based visual-servoing controller of the paper (its eqs. 24 and 25; MATH.md §8),
+//! The image-based visual-servoing controller of the paper (its eqs. 24 and 25; math §8),
 //! with the blending switch σ and the input saturations of a real robot.
 //!
 //! With `s = (X_1, Y_1, ..., X_n, Y_n)` (pixels), depths `z`, the reduced interaction
@@ -8,7 +8,7 @@
 //! `ė = −λ e` under
 //!
 //! ```text
-//! q_dot(s, z, ϑ) = −λ (C L_r(s, z) J_r(ϑ))⁻¹ C (s − s*)          (MATH.md eq. 8.1)
+//! q_dot(s, z, ϑ) = −λ (C L_r(s, z) J_r(ϑ))⁻¹ C (s − s*)          (math eq. 8.1)
 //! ```
 //!
 //! During a camera failure the global controller is
@@ -106,7 +106,7 @@ pub fn blend(sigma: f64, measured: [f64; 3], reconstructed: [f64; 3]) -> [f64; 3
     std::array::from_fn(|i| (1.0 - sigma) * measured[i] + sigma * reconstructed[i])
 }
 
-/// The controller of MATH.md eq. (8.1) for `n` points seen by a Super-Scout.
+/// The controller of math eq. (8.1) for `n` points seen by a Super-Scout.
 ///
 /// Built once from the goal state `(X*_i, Y*_i, z*_i)`: `C = L_r(s*, z*)⁺` is computed by
 /// SVD and kept; [`inputs`](Ibvs::inputs) then allocates nothing.
@@ -223,7 +223,7 @@ impl Ibvs {
             .sqrt()
     }
 
-    /// The inputs `q_dot = (v, ω, ϖ)` of MATH.md eq. (8.1) for the points-with-depth state
+    /// The inputs `q_dot = (v, ω, ϖ)` of math eq. (8.1) for the points-with-depth state
     /// `state` (measured or reconstructed) and the reduced robot Jacobian
     /// `reduced_jacobian = J_r(ϑ)`
     /// ([`SuperScout::reduced_jacobian`](vislink_superscout::SuperScout::reduced_jacobian)).

@@ -1,5 +1,5 @@
 //! The convergence harness: error of a scheme through a blackout against the exact world,
-//! and its empirical order by halving the sub-step (MATH.md §7.5).
+//! and its empirical order by halving the sub-step (math §7.5).
 //!
 //! A run starts the [`Estimator`] from the exact state at `t_0` (the last image), feeds it
 //! the motion's inputs period after period with no image at all, and compares its state at
@@ -202,7 +202,7 @@ pub fn study(
     Ok(rows)
 }
 
-/// The standard convergence motion (MATH.md §9): a Super-Scout (`Dx = 0.1`, `Cx = 0.05`,
+/// The standard convergence motion (math §9): a Super-Scout (`Dx = 0.1`, `Cx = 0.05`,
 /// `Cy = 0.02`, `h = 0.5` m) on 8 long periods (`Ts = 0.5` s) of strong inputs, including a
 /// period with `ω = 0` and one with `ω + ϖ = 0`, looking at 6 landmarks 5 to 7 m ahead
 /// (`f = 800` px). On the paper's slow motion every fourth-order scheme is at rounding for
@@ -242,7 +242,7 @@ pub fn strong_superscout_motion() -> Result<Motion, SimError> {
     })
 }
 
-/// A long blackout for the exact solvers (MATH.md §9: "over a blackout of hundreds of control
+/// A long blackout for the exact solvers (math §9: "over a blackout of hundreds of control
 /// periods"): the Super-Scout of [`strong_superscout_motion`] for 200 periods of
 /// `Ts = 0.1` s (20 s), looking at 8 landmarks 5 to 8 m ahead (`f = 800` px, 640×480).
 ///

@@ -92,7 +92,7 @@ pub enum SimError {
         /// Its depth in the camera frame, metres.
         depth: f64,
     },
-    /// The visual-servoing controller cannot be evaluated: `C L_r J_r` (MATH.md eq. 8.1)
+    /// The visual-servoing controller cannot be evaluated: `C L_r J_r` (math eq. 8.1)
     /// or the goal's `L_r(s*, z*)` is singular or too ill-conditioned to invert.
     #[error(
         "the controller cannot be evaluated ({context}): condition number {condition:e} exceeds {limit:e}"

@@ -4,15 +4,15 @@
 //! convergence harness, and the closed-loop experiment of the paper's §3 (a Super-Scout
 //! servoing its camera to a landmark while the camera fails).
 //!
-//! - [`schemes`]: every scheme name of DESIGN.md and the [`Integrator`](vislink_core::Integrator)
+//! - [`schemes`]: every scheme name of the architecture chapter and the [`Integrator`](vislink_core::Integrator)
 //!   it builds.
 //! - [`world`]: fixed 3D landmarks (points, planar ellipse-shaped targets sampled as points),
 //!   a robot moved exactly under held inputs, exact projection and visibility: the truth.
 //! - [`convergence`]: runs a scheme through a blackout from the exact state and measures its
-//!   error against the truth and its empirical order by halving the sub-step (MATH.md §7.5).
+//!   error against the truth and its empirical order by halving the sub-step (math §7.5).
 //! - [`failure`]: when the camera delivers an image (lost from a step on, lost over windows,
 //!   a slow camera).
-//! - [`controller`]: the image-based controller (MATH.md eq. 8.1), σ blending (the paper's
+//! - [`controller`]: the image-based controller (math eq. 8.1), σ blending (the paper's
 //!   eq. 25), input saturations.
 //! - [`scenario`]: TOML scenario files, validated, with errors naming file, key and line.
 //! - [`simulate`]: the closed loop, per scheme or baseline, with its [`metrics`].

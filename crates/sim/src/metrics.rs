@@ -55,7 +55,7 @@ impl Statistic {
     }
 }
 
-/// The metrics of one closed-loop run, as written to `summary.json` (DESIGN.md).
+/// The metrics of one closed-loop run, as written to `summary.json` (architecture, "Command line").
 ///
 /// The reconstruction errors are taken at the control instants `t_k` without image (the
 /// failure window): `‖s_k − s̃_k‖` over all points' `(X, Y)` in pixels, `‖z_k − z̃_k‖`
@@ -134,7 +134,7 @@ pub struct NoiseMetrics {
 
 /// Std and max over the failure window of `|E_i − Ẽ_i|` (i = 1..5; `E1, E2` without unit,
 /// `E3, E4` px, `E5` px²) and of ε_El = `max_j |residual of Ẽ at (X̃_j, Ỹ_j)|` (px²), the
-/// paper's Table 2 (eq. 28 with MATH.md §10's absolute value). In JSON: `E1_std, E1_max,
+/// paper's Table 2 (eq. 28 with math §10's absolute value). In JSON: `E1_std, E1_max,
 /// .., E5_max, eps_std, eps_max` (NaN as `null`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EllipseErrors {
@@ -232,7 +232,7 @@ pub struct MomentMetrics {
     /// Steps measured (the failure window, or until `failed`).
     pub window_steps: usize,
     /// The moments of the polygon of the reconstructed points against those of the polygon
-    /// of the true points (MATH.md §6.3 caveat).
+    /// of the true points (math §6.3 caveat).
     pub reconstruction: MomentErrors,
     /// The polygon of the true points against the true image ellipse (area `m00`, centre):
     /// the error of the polygon approximation itself, the same for every scheme.

@@ -127,7 +127,7 @@ impl Noise {
     }
 }
 
-/// The `[noise]` table as written (DESIGN.md names, `deny_unknown_fields`).
+/// The `[noise]` table as written (the architecture chapter's names, `deny_unknown_fields`).
 #[derive(Deserialize, Debug, Clone, Copy)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawNoise {

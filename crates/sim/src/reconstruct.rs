@@ -13,11 +13,11 @@
 //!   3D geometry, not from a fit, so that the re-fitted route below is judged by an
 //!   independent reference); ε_El is `max_i |X̃_i² + Ẽ1 Ỹ_i² + Ẽ2 X̃_i Ỹ_i + Ẽ3 X̃_i + 2 Ẽ4 Ỹ_i
 //!   + Ẽ5|` over the estimated points with the estimated ellipse (the paper's eq. 28 with
-//!   the absolute value of MATH.md §10). The second route, "points propagated, ellipse
+//!   the absolute value of math §10). The second route, "points propagated, ellipse
 //!   re-fitted", fits the conic through the same estimator's points
 //!   ([`EllipseQuadric::through_points`]) and is scored the same way;
 //! - **moments** ([`PolygonMoments`], state: the contour points in order): the truth is the
-//!   moments of the polygon of the **true** projected contour points (MATH.md §6.3 caveat);
+//!   moments of the polygon of the **true** projected contour points (math §6.3 caveat);
 //!   the error of that polygon with respect to the true ellipse (area, centre) is measured
 //!   too, to show how much of a moment error is the polygon's and not the scheme's.
 
@@ -92,7 +92,7 @@ impl EllipseTarget {
 
     /// The exact image of the target's contour seen by a camera of focal length `focal_px`
     /// at pose `camera_pose` (camera → world), in the paper's quadric form (pixels relative
-    /// to the principal point, MATH.md §5.1): with `H = K [u_c | w_c | C_c]` the homography
+    /// to the principal point, math §5.1): with `H = K [u_c | w_c | C_c]` the homography
     /// from the target's plane coordinates `(s, t, 1)` to the pixel `K p`, the contour
     /// `s²/a² + t²/b² = 1` maps to `Q = H⁻ᵀ diag(1/a², 1/b², −1) H⁻¹`, scaled to `Q11 = 1`.
     ///

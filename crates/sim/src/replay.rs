@@ -1,4 +1,4 @@
-//! Replay: reconstructs the features over a recorded robot log (DESIGN.md, "Replay format";
+//! Replay: reconstructs the features over a recorded robot log (architecture, "Replay format";
 //! the `vislink replay` command).
 //!
 //! [`replay_files`] reads a SETUP.toml ([`ReplaySetup`]) and streams a LOG.csv into an
@@ -16,7 +16,7 @@
 //! - the robot's logged configuration: for `superscout` `pan` (rad), the encoder reading at
 //!   this row's `t`; none for `camera`;
 //! - for every point `i = 1..n`: `X<i>`, `Y<i>` (pixels **relative to the principal point**,
-//!   `X = f x / z`, `Y = f y / z` in the camera frame x right, y down, z forward: MATH.md
+//!   `X = f x / z`, `Y = f y / z` in the camera frame x right, y down, z forward: math
 //!   §0.1, §1.1; raw image coordinates are `X + u0`, `Y + v0`) and `Z<i>` (depth, m).
 //!
 //! # What a row does
@@ -28,7 +28,7 @@
 //! 2. re-anchors the configuration entries the log carries (the `pan` encoder) through
 //!    [`Estimator::set_configuration`]. The Super-Scout's `x, y, θ` are not logged: they
 //!    start at 0 and are dead-reckoned by the estimator, which is harmless since neither
-//!    `J` (a function of the pan angle alone, MATH.md §2.2) nor the camera's motion over a
+//!    `J` (a function of the pan angle alone, math §2.2) nor the camera's motion over a
 //!    period relative to its pose at the period's start depends on them. (Resetting them to
 //!    0 at every row would do as well for the features, but would restart a multistep
 //!    scheme's history at every row.) The free camera's pose is not logged either: it

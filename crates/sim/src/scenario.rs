@@ -100,7 +100,7 @@ pub struct Scenario {
     pub substeps: usize,
     /// Twist held over the period or re-evaluated per sub-step.
     pub twist_mode: TwistMode,
-    /// Scheme names, in table order (DESIGN.md names).
+    /// Scheme names, in table order (the names of the architecture chapter).
     pub schemes: Vec<String>,
     /// Runs without reconstruction, reported alongside.
     pub baselines: Vec<Baseline>,

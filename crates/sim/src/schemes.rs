@@ -1,4 +1,4 @@
-//! Schemes by name: the names of DESIGN.md, the same everywhere (scenarios, setups, flags,
+//! Schemes by name: the names of the architecture chapter, the same everywhere (scenarios, setups, flags,
 //! tables).
 
 use crate::SimError;
@@ -9,7 +9,7 @@ use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
 /// Every scheme name, in table order.
 pub const NAMES: [&str; 6] = ["euler", "rk4", "abm4", "bdf4", "held-twist", "exact"];
 
-/// The multistep variants that carry their history across period boundaries (MATH.md §7.3,
+/// The multistep variants that carry their history across period boundaries (math §7.3,
 /// "seed-like variant", order 1 when the inputs change), for comparison only; not table
 /// schemes.
 pub const VARIANTS: [&str; 2] = ["abm4-cont", "bdf4-cont"];

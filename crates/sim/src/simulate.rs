@@ -1,5 +1,5 @@
 //! The closed loop of the paper's §3.2: a Super-Scout servoes its camera to a goal view of
-//! the landmarks with the controller of MATH.md eq. (8.1); while the image is lost the
+//! the landmarks with the controller of math eq. (8.1); while the image is lost the
 //! controller runs on the features reconstructed by a scheme (the paper's eq. 25), or, for
 //! a baseline, on the last frame or not at all.
 //!
@@ -41,7 +41,7 @@ use vislink_filter::Ekf;
 /// What keeps the controller running while the image is lost.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Method {
-    /// Reconstruction by the scheme of this name (DESIGN.md names).
+    /// Reconstruction by the scheme of this name (the names of the architecture chapter).
     Scheme(String),
     /// No reconstruction.
     Baseline(Baseline),

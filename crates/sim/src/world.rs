@@ -16,7 +16,7 @@ pub struct World {
 impl World {
     /// The points-with-depth state `(X_i, Y_i, z_i)` of every landmark seen from the camera
     /// of `kinematics` in configuration `q`: the landmarks expressed in the camera frame by
-    /// the forward kinematics `T_wc(q)⁻¹`, then projected exactly (MATH.md §1.1).
+    /// the forward kinematics `T_wc(q)⁻¹`, then projected exactly (math §1.1).
     ///
     /// # Errors
     /// A landmark on or behind the camera, or an invalid configuration.

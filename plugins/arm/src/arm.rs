@@ -116,7 +116,7 @@ impl DhJoint {
 /// - Geometry: the base pose `T_wb` in the world, the joints' [`DhJoint`] parameters (base
 ///   to flange), and the fixed camera pose in the flange frame `T_fc` (the hand-to-camera
 ///   transform): `T_wc(q) = T_wb · A_1(q_1) ⋯ A_n(q_n) · T_fc`, the camera frame being
-///   vislink's (x right, y down, z along the optical axis; MATH.md §0.1).
+///   vislink's (x right, y down, z along the optical axis; math §0.1).
 ///
 /// **Jacobian** (the geometric Jacobian as the camera's body twist): with, in the base frame,
 /// `z_{i−1}` and `o_{i−1}` the axis and origin of joint `i`, `p` the optical centre and `R`
@@ -127,7 +127,7 @@ impl DhJoint {
 /// prismatic:  V_i = Rᵀ z_{i−1},                     Ω_i = 0
 /// ```
 ///
-/// (`v_c = J(q) q_dot`, rows `Vx, Vy, Vz, Ωx, Ωy, Ωz` in the camera frame, MATH.md §0.1),
+/// (`v_c = J(q) q_dot`, rows `Vx, Vy, Vz, Ωx, Ωy, Ωz` in the camera frame, math §0.1),
 /// from the joint axes, not by differencing. Under held inputs the joints move linearly,
 /// `q(t + τ) = q(t) + q_dot τ`, so [`advance`](Kinematics::advance) is exact and the camera
 /// displacement is the forward kinematics `T_wc(q)⁻¹ T_wc(q + q_dot τ)` (the `exact` solver's

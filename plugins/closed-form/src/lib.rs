@@ -8,11 +8,11 @@
 //!
 //! - [`HeldTwist`] (`held-twist`): the twist at the start of each sub-step held over the
 //!   sub-step, through the SE(3) exponential (the paper's Algorithm 3, "analytic, v_c
-//!   constant"; MATH.md §3.5). Exact when the twist is constant over the period (a free
+//!   constant"; math §3.5). Exact when the twist is constant over the period (a free
 //!   camera; the Super-Scout with `ϖ = 0`), first order in `h = Ts/N` otherwise.
 //! - [`ExactMotion`] (`exact`): the robot's exact camera displacement under its held inputs
 //!   ([`Kinematics::displacement`](vislink_core::Kinematics::displacement): the
-//!   Super-Scout's arc and pan, MATH.md §3.3; the free camera's exponential; an arm's
+//!   Super-Scout's arc and pan, math §3.3; the free camera's exponential; an arm's
 //!   forward kinematics at `q + q_dot τ`). The paper's "analytic, v_c variable" solution,
 //!   for every robot that gives its displacement, exact at every sub-step.
 //!
@@ -72,7 +72,7 @@ use vislink_core::{CoreError, Flow, Integrator, System};
 
 /// The held-twist closed form (`held-twist`): over each sub-step `[t_n, t_n + h]` the
 /// camera twist `v_c(t_n)` is held, and the state is moved rigidly by the camera
-/// displacement `exp(h ξ^(v_c(t_n)))` (MATH.md §3.5; the paper's Algorithm 3, whose printed
+/// displacement `exp(h ξ^(v_c(t_n)))` (math §3.5; the paper's Algorithm 3, whose printed
 /// case formulas §3.5 replaces). Each point then moves as `p_new = Rᵀ (p_old − t)`.
 ///
 /// - The SE(3) exponential ([`vislink_core::se3_exp`]) switches its coefficients to their
@@ -92,7 +92,7 @@ use vislink_core::{CoreError, Flow, Integrator, System};
 /// use vislink_closed_form::HeldTwist;
 ///
 /// // A point 100 px right of the centre, 4 m ahead; the camera slides right at 0.2 m/s
-/// // and forward at 0.5 m/s for 1 s (pure translation, MATH.md §3.5 case 2).
+/// // and forward at 0.5 m/s for 1 s (pure translation, math §3.5 case 2).
 /// let f = 800.0;
 /// let mut estimator = Estimator::new(
 ///     Box::new(Points::new(Camera::new(f)?, 1)),
@@ -114,7 +114,7 @@ pub struct HeldTwist;
 /// moved rigidly by the robot's exact camera displacement under the held inputs,
 /// `D = T_wc(q(t_n))⁻¹ T_wc(q(t_n + h))` from
 /// [`Kinematics::displacement`](vislink_core::Kinematics::displacement) at the configuration
-/// advanced to `t_n` (MATH.md §3.3). The result is exact at every sub-step instant (the
+/// advanced to `t_n` (math §3.3). The result is exact at every sub-step instant (the
 /// sub-steps only serve observers, e.g. `Estimator::predict_observed`), for any twist mode:
 /// this solver follows the robot's true motion, not a held-twist model.
 ///
@@ -211,7 +211,7 @@ closed_form_integrator!(
     Flow::HeldTwist,
     "held-twist",
     Some(1),
-    "1: first order in the sub-step when the twist varies within the period (MATH.md \
+    "1: first order in the sub-step when the twist varies within the period (math \
      §3.5, §7.4); exact when it does not."
 );
 closed_form_integrator!(

@@ -1,5 +1,5 @@
 //! Image points with depth in a struct-of-arrays layout, for large point sets (dense depth
-//! images): the same vision/motion link as [`Points`](crate::Points) (MATH.md §1.3), with
+//! images): the same vision/motion link as [`Points`](crate::Points) (math §1.3), with
 //! loops the compiler vectorizes.
 
 use crate::points::RateCoefficients;
@@ -18,12 +18,12 @@ pub const LANES: usize = 8;
 /// [`Points`](crate::Points); only the order of the components differs
 /// ([`PointCloud::index`], [`PointCloud::from_interleaved`]).
 ///
-/// The rates are those of MATH.md §1.3, computed 8 points at a time with no branch in the
+/// The rates are those of math §1.3, computed 8 points at a time with no branch in the
 /// loop (the domain check `z > 0` is a separate pass), so that the loop compiles to packed
 /// floating-point instructions; a scheme calls [`Feature::rate`] once per evaluation of `φ`
 /// for the whole cloud (one virtual call, no per-point dispatch).
 ///
-/// The rate Jacobian is exact (the 3×3 blocks of MATH.md §1.3), laid out as one dense block
+/// The rate Jacobian is exact (the 3×3 blocks of math §1.3), laid out as one dense block
 /// per block of points ([`BlockLayout::Blocks`] of `24`, and `3k` for a short last block),
 /// zero between different points. That layout costs 64 numbers per point instead of 9: for
 /// an implicit scheme on a large cloud, [`Points`](crate::Points) and its `3 × 3` blocks are
@@ -258,7 +258,7 @@ impl PointCloud {
     }
 
     /// The rates of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
-    /// starting at block `first` ([`rate_blocks`] with MATH.md §1.3's rates).
+    /// starting at block `first` ([`rate_blocks`] with math §1.3's rates).
     fn rate_blocks(
         &self,
         first: usize,
@@ -420,7 +420,7 @@ pub(crate) fn rate_blocks<C: PointRate>(
     Ok(())
 }
 
-/// The rates `c` of the `k` points of one block (MATH.md §1.3), branch-free.
+/// The rates `c` of the `k` points of one block (math §1.3), branch-free.
 #[inline(always)]
 fn rate_block<const PLANAR: bool, C: PointRate>(c: C, state: &[f64], out: &mut [f64]) {
     let k = state.len() / 3;
@@ -894,7 +894,7 @@ impl Feature for PointCloud {
         0
     }
 
-    /// The analytic 3×3 blocks of MATH.md §1.3, placed in each block of points' dense
+    /// The analytic 3×3 blocks of math §1.3, placed in each block of points' dense
     /// `3k × 3k` block (zero between different points).
     fn rate_jacobian(
         &self,

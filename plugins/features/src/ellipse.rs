@@ -1,6 +1,6 @@
 //! Ellipses: the paper's quadric form `E = (E1..E5)` with its rates given the plane
-//! (MATH.md §5.1–5.2; the paper's eqs. 26–27), the centre + normalized centred moments form
-//! `(xc, yc, n20, n11, n02)` used by ViSP (MATH.md §5.3), and the paper's Algorithm 1 as a
+//! (math §5.1–5.2; the paper's eqs. 26–27), the centre + normalized centred moments form
+//! `(xc, yc, n20, n11, n02)` used by ViSP (math §5.3), and the paper's Algorithm 1 as a
 //! feature ([`PlanarEllipse`]).
 
 use crate::lstsq::{Condition, StreamingQr};
@@ -8,7 +8,7 @@ use crate::{FeatureError, Plane, PlaneFit, Points};
 use nalgebra::{Isometry3, Matrix2, Matrix3, Vector2, Vector3};
 use vislink_core::{Camera, ComponentKind, CoreError, Feature, Twist};
 
-/// An image ellipse in the paper's quadric form (MATH.md §5.1):
+/// An image ellipse in the paper's quadric form (math §5.1):
 /// `X² + E1 Y² + E2 X Y + E3 X + 2 E4 Y + E5 = 0`, i.e. `s̄ᵀ Q s̄ = 0` with `s̄ = (X, Y, 1)`,
 ///
 /// ```text
@@ -42,7 +42,7 @@ impl EllipseQuadric {
     ///
     /// # Errors
     /// [`FeatureError::NotAnEllipse`] if `Q11` is zero or the matrix is not finite (no real
-    /// ellipse has `Q11 = 0`, MATH.md §5.1).
+    /// ellipse has `Q11 = 0`, math §5.1).
     pub fn from_matrix(q: &Matrix3<f64>) -> Result<Self, FeatureError> {
         let q = (q + q.transpose()) / 2.0;
         let s = q[(0, 0)];
@@ -118,7 +118,7 @@ impl EllipseQuadric {
     }
 
     /// `Ė` along the camera twist for an ellipse whose 3D contour lies on `plane`, camera of
-    /// focal length `focal_px` (MATH.md eq. 5.2): with `π̄ = (A, B, C)` the pixel plane,
+    /// focal length `focal_px` (math eq. 5.2): with `π̄ = (A, B, C)` the pixel plane,
     /// `H = K V π̄ᵀ + K [Ω]× K⁻¹`, `S = Hᵀ Q + Q H`, `Q̇ = S − S11 Q`,
     /// `Ė = (Q̇22, 2 Q̇12, 2 Q̇13, Q̇23, Q̇33)`. Equals `L_E v_c` with the table of §5.2.
     pub fn rate(&self, plane: &Plane, focal_px: f64, twist: &Twist) -> [f64; 5] {
@@ -148,7 +148,7 @@ impl EllipseQuadric {
         ]
     }
 
-    /// The 5 × 6 interaction matrix `L_E` (pixels; MATH.md §5.2 table), rows `E1..E5`,
+    /// The 5 × 6 interaction matrix `L_E` (pixels; math §5.2 table), rows `E1..E5`,
     /// columns `Vx, Vy, Vz, Ωx, Ωy, Ωz`: the rate (5.2) under each unit twist (the rate is
     /// linear in the twist).
     pub fn interaction(&self, plane: &Plane, focal_px: f64) -> [[f64; 6]; 5] {
@@ -186,7 +186,7 @@ impl EllipseQuadric {
         EllipseQuadric::from_matrix(&(g.transpose() * self.matrix() * g))
     }
 
-    /// The centre + normalized centred moments form, in the same units as `self` (MATH.md
+    /// The centre + normalized centred moments form, in the same units as `self` (math
     /// §5.3): `c = −Qa⁻¹ q`, `k = cᵀ Qa c − Q33`, `N = k Qa⁻¹ / 4`.
     ///
     /// # Errors
@@ -223,7 +223,7 @@ impl EllipseQuadric {
 }
 
 /// An ellipse as its centre and normalized centred moments `(xc, yc, n20, n11, n02)`,
-/// `n_ij = μ_ij / m00` (the parametrization of ViSP's `vpFeatureEllipse`, MATH.md §5.3): the
+/// `n_ij = μ_ij / m00` (the parametrization of ViSP's `vpFeatureEllipse`, math §5.3): the
 /// region `{(p − c)ᵀ (4N)⁻¹ (p − c) ≤ 1}`, `N = [[n20, n11], [n11, n02]]`.
 ///
 /// Units are those of the coordinates (normalized for [`interaction`](Self::interaction);
@@ -264,7 +264,7 @@ impl EllipseCentred {
         4.0 * std::f64::consts::PI * (self.n20 * self.n02 - self.n11 * self.n11).sqrt()
     }
 
-    /// The paper's quadric form, same units (MATH.md §5.3): `E1 = n20/n02`,
+    /// The paper's quadric form, same units (math §5.3): `E1 = n20/n02`,
     /// `E2 = −2 n11/n02`, `E3 = −2 xc + 2 (n11/n02) yc`, `E4 = (n11 xc − n20 yc)/n02`,
     /// `E5 = (n02 xc² − 2 n11 xc yc + n20 yc² − 4 (n20 n02 − n11²))/n02`.
     ///
@@ -297,7 +297,7 @@ impl EllipseCentred {
     }
 
     /// The 5 × 6 interaction matrix of `(xc, yc, n20, n11, n02)` in **normalized**
-    /// coordinates, for an ellipse whose 3D contour lies on `plane` (MATH.md §5.3, the form of
+    /// coordinates, for an ellipse whose 3D contour lies on `plane` (math §5.3, the form of
     /// ViSP's `vpFeatureEllipse`), `ζ = a xc + b yc + c`.
     pub fn interaction(&self, plane: &Plane) -> [[f64; 6]; 5] {
         let EllipseCentred {
@@ -352,13 +352,13 @@ pub enum EllipsePlane {
         /// The identification and its conditioning threshold.
         fit: PlaneFit,
     },
-    /// The state carries the plane `(a, b, c)` itself, propagated by its dynamics (MATH.md
+    /// The state carries the plane `(a, b, c)` itself, propagated by its dynamics (math
     /// eq. 4.3).
     Propagated,
 }
 
 /// The paper's Algorithm 1: an image ellipse in the quadric form `(E1..E5)` (pixels)
-/// integrated with its rates (MATH.md eq. 5.2), the plane of its 3D contour known from the
+/// integrated with its rates (math eq. 5.2), the plane of its 3D contour known from the
 /// rest of the state.
 ///
 /// State layout:

@@ -25,7 +25,7 @@ pub enum FeatureError {
     },
     /// A least-squares fit is ill-conditioned: the condition number `σ_max/σ_min` of its
     /// scaled design matrix is above the threshold (infinite when rank-deficient, e.g. image
-    /// points on one line for the plane fit of MATH.md §4.2).
+    /// points on one line for the plane fit of math §4.2).
     #[error(
         "{what}: ill-conditioned fit, condition number {condition:e} above threshold \
          {threshold:e} (points collinear in the image or too close together)"
@@ -38,7 +38,7 @@ pub enum FeatureError {
         /// The largest condition number accepted.
         threshold: f64,
     },
-    /// A conic is not a real, non-degenerate ellipse (MATH.md §5.1, §5.3).
+    /// A conic is not a real, non-degenerate ellipse (math §5.1, §5.3).
     #[error("{what}: not a real ellipse ({reason})")]
     NotAnEllipse {
         /// Where the conic came from.

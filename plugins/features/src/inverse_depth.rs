@@ -13,8 +13,8 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
 /// to the principal point (measured), `ρ_i = 1/z_i` in 1/m (hidden, finite and `> 0`).
 ///
-/// The point `P = (x, y, z)` of the camera frame (x right, y down, z forward, MATH.md §0)
-/// has `X = f x/z`, `Y = f y/z`; a fixed point moves as `Ṗ = −v − ω × P` (MATH.md §1), so
+/// The point `P = (x, y, z)` of the camera frame (x right, y down, z forward, math §0)
+/// has `X = f x/z`, `Y = f y/z`; a fixed point moves as `Ṗ = −v − ω × P` (math §1), so
 /// with `a = (X Ωy − Y Ωx)/f`:
 ///
 /// - `Ẋ = ρ (X Vz − f Vx) − X a − f Ωy + Y Ωz`,
@@ -65,7 +65,7 @@ pub struct InverseDepthCloud {
     layout: PointCloud,
 }
 
-/// The rates of MATH.md §1.3 in inverse depth, for [`rate_blocks`].
+/// The rates of math §1.3 in inverse depth, for [`rate_blocks`].
 #[derive(Debug, Clone, Copy)]
 struct InverseRate(RateCoefficients);
 

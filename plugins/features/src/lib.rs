@@ -4,16 +4,16 @@
 //! the same public trait a user implements.
 //!
 //! - [`Points`]: `n` image points with their depths, state `(X_1, Y_1, z_1, ..., X_n, Y_n,
-//!   z_n)` in pixels and metres (MATH.md §1; the paper's §2.1.1).
+//!   z_n)` in pixels and metres (math §1; the paper's §2.1.1).
 //! - [`plane`]: the planar depth model `1/z = A X + B Y + C` ([`Plane`]), its least-squares
 //!   identification from points ([`PlaneFit`]) and its dynamics ([`PlaneDynamics`],
-//!   MATH.md §4).
+//!   math §4).
 //! - [`ellipse`]: ellipses in the paper's quadric form ([`EllipseQuadric`], rates 5.2) and in
 //!   ViSP's centre + centred moments form ([`EllipseCentred`]); the paper's Algorithm 1
-//!   ([`PlanarEllipse`], MATH.md §5).
+//!   ([`PlanarEllipse`], math §5).
 //! - [`line`](mod@line): image lines `(ρ, θ)` with the plane that holds them ([`PlanarLine`]).
 //! - [`moments`]: exact polygon moments ([`Polygon`]), moment rates, and the paper's
-//!   Algorithm 2 ([`PolygonMoments`], MATH.md §6).
+//!   Algorithm 2 ([`PolygonMoments`], math §6).
 //! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).
 //! - [`PointCloud`]: many points in a struct-of-arrays layout (blocks of [`LANES`] points),
 //!   whose rate loop vectorizes, for dense point sets such as a depth image.

@@ -1,12 +1,12 @@
 //! Image lines `(ρ, θ)` with the plane that holds the 3D line (the classical form of
-//! Espiau, Chaumette & Rives, derived and checked here against geometry; not in MATH.md).
+//! Espiau, Chaumette & Rives, derived and checked here against geometry; math §11.1).
 //!
 //! The image line is `X cos θ + Y sin θ = ρ` (pixels relative to the principal point; `ρ` in
 //! pixels). The 3D line lies on its interpretation plane (through the optical centre, normal
 //! `(cos θ, sin θ, −ρ/f)` in normalized coordinates) and on a second plane
 //! `1/z = a x_n + b y_n + c` that does **not** hold the optical centre. Writing every image
 //! point of the line as `(x, y) = ρ_n (cos θ, sin θ) + s (−sin θ, cos θ)` (`ρ_n = ρ/f`),
-//! differentiating `x cos θ + y sin θ = ρ_n` along the point rows of MATH.md §1.2 with
+//! differentiating `x cos θ + y sin θ = ρ_n` along the point rows of math §1.2 with
 //! `1/z = a x + b y + c`, and matching the terms in `s⁰` and `s¹` gives, with
 //! `λ = a ρ_n cos θ + b ρ_n sin θ + c` (1/z at the foot of the normal) and
 //! `μ = b cos θ − a sin θ`:
@@ -85,7 +85,7 @@ pub fn line_interaction(rho_px: f64, theta: f64, plane: &Plane, focal_px: f64) -
 
 /// An image line with the plane that holds its 3D line: state `(ρ, θ, a, b, c)`, `ρ` in
 /// pixels, `θ` in radians (measured), the plane `1/z = a x_n + b y_n + c` (m⁻¹, hidden)
-/// propagated by its dynamics (MATH.md eq. 4.3). This makes the system closed: `(ρ̇, θ̇)`
+/// propagated by its dynamics (math eq. 4.3). This makes the system closed: `(ρ̇, θ̇)`
 /// need only `(ρ, θ)` and the plane ([`line_interaction`]).
 ///
 /// ```

@@ -1,6 +1,6 @@
 //! Image moments: exact moments of a polygon from its vertices (Green's theorem, any order),
-//! area, centre of gravity and centred moments (MATH.md §6.3–6.4), the moment rates
-//! (MATH.md §6.2, normalized and pixel), and the paper's Algorithm 2 as a feature
+//! area, centre of gravity and centred moments (math §6.3–6.4), the moment rates
+//! (math §6.2, normalized and pixel), and the paper's Algorithm 2 as a feature
 //! ([`PolygonMoments`]).
 //!
 //! Conventions: `m_ij = ∬_R x^i y^j dx dy` over the region in whatever coordinates the
@@ -79,7 +79,7 @@ impl<'a> Polygon<'a> {
         (self.coords[i] * self.scale, self.coords[i + 1] * self.scale)
     }
 
-    /// The exact signed moment `m_ij` of the polygon region, any order (MATH.md §6.3): every
+    /// The exact signed moment `m_ij` of the polygon region, any order (math §6.3): every
     /// edge `(v_k, v_{k+1})` contributes the triangle `(0, v_k, v_{k+1})`, integrated with the
     /// Dirichlet formula, `c_k = x_k y_{k+1} − x_{k+1} y_k`,
     ///
@@ -129,7 +129,7 @@ impl<'a> Polygon<'a> {
     }
 
     /// The signed centred moment `μ_ij = Σ_{k≤i} Σ_{l≤j} C(i,k) C(j,l) (−xg)^(i−k)
-    /// (−yg)^(j−l) m_kl` (MATH.md §6.4); 0 for a zero area.
+    /// (−yg)^(j−l) m_kl` (math §6.4); 0 for a zero area.
     pub fn centred_moment(&self, i: usize, j: usize) -> f64 {
         let Some((xg, yg)) = self.centroid() else {
             return 0.0;
@@ -158,7 +158,7 @@ fn at(moments: &dyn Fn(usize, usize) -> f64, i: isize, j: isize) -> f64 {
 }
 
 /// The interaction row of `m_ij` in **normalized** coordinates for a planar region on
-/// `plane` (MATH.md §6.2; the paper's eq. 10 with the sign of its first Ωy term corrected).
+/// `plane` (math §6.2; the paper's eq. 10 with the sign of its first Ωy term corrected).
 /// `moments(p, q)` must give `m_pq` up to order `i + j + 1`.
 pub fn moment_interaction(
     moments: &dyn Fn(usize, usize) -> f64,
@@ -182,7 +182,7 @@ pub fn moment_interaction(
 }
 
 /// The interaction row of the **pixel** moment `M_ij = ∬ X^i Y^j dX dY` for a planar region
-/// on `plane` seen with focal length `focal_px` (MATH.md §6.2, pixel form, `A = a/f`,
+/// on `plane` seen with focal length `focal_px` (math §6.2, pixel form, `A = a/f`,
 /// `B = b/f`, `C = c`). `moments(p, q)` must give `M_pq` up to order `i + j + 1`.
 pub fn moment_interaction_px(
     moments: &dyn Fn(usize, usize) -> f64,
@@ -225,7 +225,7 @@ pub struct ImageMoments {
 }
 
 impl ImageMoments {
-    /// The moments of a polygon (MATH.md §6.3–6.4).
+    /// The moments of a polygon (math §6.3–6.4).
     ///
     /// # Errors
     /// [`FeatureError::Degenerate`] for a zero area.
@@ -311,7 +311,7 @@ impl ImageMoments {
 }
 
 /// The closed-form interaction row of the area `m00` of any planar region on `plane`
-/// (normalized, MATH.md §6.4): `L_m00 = m00 [−a, −b, 3ζ_g − c, 3 yg, −3 xg, 0]`,
+/// (normalized, math §6.4): `L_m00 = m00 [−a, −b, 3ζ_g − c, 3 yg, −3 xg, 0]`,
 /// `ζ_g = a xg + b yg + c`.
 pub fn area_interaction(area: f64, xg: f64, yg: f64, plane: &Plane) -> [f64; 6] {
     let Plane { a, b, c } = *plane;
@@ -327,7 +327,7 @@ pub fn area_interaction(area: f64, xg: f64, yg: f64, plane: &Plane) -> [f64; 6] 
 }
 
 /// The closed-form interaction rows of the centre of gravity `(xg, yg)` of any planar region
-/// on `plane` (normalized, MATH.md §6.4), `ζ_g = a xg + b yg + c`:
+/// on `plane` (normalized, math §6.4), `ζ_g = a xg + b yg + c`:
 /// `L_xg = [−ζ_g, 0, xg ζ_g + 4(a n20 + b n11), xg yg + 4 n11, −(1 + xg² + 4 n20), yg]`,
 /// `L_yg = [0, −ζ_g, yg ζ_g + 4(a n11 + b n02), 1 + yg² + 4 n02, −xg yg − 4 n11, −xg]`.
 pub fn centroid_interaction(moments: &ImageMoments, plane: &Plane) -> [[f64; 6]; 2] {
@@ -335,7 +335,7 @@ pub fn centroid_interaction(moments: &ImageMoments, plane: &Plane) -> [[f64; 6];
     centre_rows([m.xg, m.yg], [m.n20, m.n11, m.n02], plane)
 }
 
-/// `L_xg`, `L_yg` of MATH.md §6.4 from the centre `[xg, yg]` and the normalized centred
+/// `L_xg`, `L_yg` of math §6.4 from the centre `[xg, yg]` and the normalized centred
 /// moments `[n20, n11, n02]`: shared by [`centroid_interaction`] and the ellipse's centre
 /// rows (they hold for any planar region).
 pub(crate) fn centre_rows(centre: [f64; 2], n: [f64; 3], plane: &Plane) -> [[f64; 6]; 2] {
@@ -371,7 +371,7 @@ pub(crate) fn centre_rows(centre: [f64; 2], n: [f64; 3], plane: &Plane) -> [[f64
 /// from the same points.
 ///
 /// The moments are those of the polygon of the points: for a curved contour they
-/// underestimate the region (MATH.md §6.3 caveat).
+/// underestimate the region (math §6.3 caveat).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PolygonMoments {
     focal_px: f64,

@@ -1,5 +1,5 @@
 //! The planar depth model `1/z = A X + B Y + C`: identification from points with depth, and
-//! the plane's own dynamics (MATH.md §4; the paper's eq. 6).
+//! the plane's own dynamics (math §4; the paper's eq. 6).
 
 use crate::FeatureError;
 use crate::lstsq::{Condition, StreamingQr};
@@ -8,7 +8,7 @@ use vislink_core::{Camera, ComponentKind, CoreError, Feature, Twist};
 
 /// A plane not through the optical centre, as the inverse-depth model
 /// `1/z = a x_n + b y_n + c` in **normalized** image coordinates (`x_n = X/f`); `(a, b, c) =
-/// n/d` for the camera-frame plane `n·p = d`, `|n| = 1`, `d ≠ 0` (MATH.md §4.1). Units m⁻¹.
+/// n/d` for the camera-frame plane `n·p = d`, `|n| = 1`, `d ≠ 0` (math §4.1). Units m⁻¹.
 ///
 /// The pixel form of the paper's eq. (6), `1/z = A X + B Y + C`, is [`Plane::pixel`]:
 /// `A = a/f`, `B = b/f` (m⁻¹ px⁻¹), `C = c`.
@@ -85,7 +85,7 @@ impl Plane {
         (self.a * x_px + self.b * y_px) / focal_px + self.c
     }
 
-    /// The plane dynamics (MATH.md eq. 4.3) along the camera twist `(V, Ω)`:
+    /// The plane dynamics (math eq. 4.3) along the camera twist `(V, Ω)`:
     /// `π_dot = −Ω × π + π (π · V)`, m⁻¹ s⁻¹.
     pub fn rate(&self, twist: &Twist) -> Plane {
         let p = self.vector();
@@ -142,7 +142,7 @@ pub struct PlaneEstimate {
 }
 
 /// Least-squares identification of the planar depth model from points with depth
-/// (MATH.md §4.2): `min Σ_i (a x_i + b y_i + c − 1/z_i)²` on the scaled columns
+/// (math §4.2): `min Σ_i (a x_i + b y_i + c − 1/z_i)²` on the scaled columns
 /// `M = [X_i/f, Y_i/f, 1]`, solved by a QR factorization (Givens rotations, streamed row
 /// by row, so a fit allocates nothing and can run inside every evaluation of a rate).
 ///
@@ -290,7 +290,7 @@ impl PlaneFit {
 }
 
 /// The plane itself as a feature: state `π = (a, b, c)` (normalized, m⁻¹, all hidden),
-/// propagated by its dynamics (MATH.md eq. 4.3), `π_dot = −Ω × π + π (π · V)`. This is the
+/// propagated by its dynamics (math eq. 4.3), `π_dot = −Ω × π + π (π · V)`. This is the
 /// alternative to re-identifying the plane from points at every step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlaneDynamics;

@@ -7,7 +7,7 @@ use vislink_core::{BlockLayout, ComponentKind, CoreError, Feature, Twist};
 /// `n` points given by their camera-frame coordinates `(x, y, z)` (metres), e.g. from a pose
 /// estimate or a depth camera: state `(x_1, y_1, z_1, ..., x_n, y_n, z_n)`, all measured.
 ///
-/// A world-fixed point moves as `ṗ = −V − Ω × p` (MATH.md eq. 0.1), so
+/// A world-fixed point moves as `ṗ = −V − Ω × p` (math eq. 0.1), so
 /// `L = [−I₃ | [p]×]` and `∂ṗ/∂p = −[Ω]×` (3×3 blocks, [`BlockLayout::Uniform`]`(3)`).
 /// [`displace`](Feature::displace) is exact: `p_new = motion⁻¹ p_old`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,4 +1,4 @@
-//! Image points with depth (MATH.md §1; the paper's §2.1.1, eqs. 3, 4 and 13, corrected).
+//! Image points with depth (math §1; the paper's §2.1.1, eqs. 3, 4 and 13, corrected).
 
 use nalgebra::{Isometry3, Point3};
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
@@ -7,7 +7,7 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// `X_i, Y_i` in pixels relative to the principal point, `z_i` in metres (interleaved, like
 /// the replay CSV). `X` and `Y` are measured; `z` is hidden.
 ///
-/// Per point, along a camera twist `(V, Ω)` (MATH.md §1.3):
+/// Per point, along a camera twist `(V, Ω)` (math §1.3):
 ///
 /// ```text
 /// X_dot = −f Vx/z + X Vz/z + (X Y/f) Ωx − (f + X²/f) Ωy + Y Ωz
@@ -116,7 +116,7 @@ impl Points {
     }
 }
 
-/// The per-evaluation constants of the point rate (MATH.md §1.3), shared by [`Points`] and
+/// The per-evaluation constants of the point rate (math §1.3), shared by [`Points`] and
 /// [`PointCloud`](crate::PointCloud) so that both compute the same numbers, bit for bit.
 ///
 /// With `a = (x Ωy − y Ωx)/f` the rates of §1.3 factor as
@@ -189,7 +189,7 @@ impl RateCoefficients {
     /// `(X_dot, Y_dot, ρ_dot)` of one point held with its inverse depth `ρ = 1/z`, no
     /// division: with `a = (X Ωy − Y Ωx)/f` and `b = ρ Vz − a` (`= ρ̇/ρ = −ż/z`),
     /// `X_dot = X b − f Vx ρ − f Ωy + Y Ωz`, `Y_dot = Y b − f Vy ρ + f Ωx − X Ωz`,
-    /// `ρ_dot = ρ b` (MATH.md §1.3 with `1/z = ρ`, regrouped: 18 operations, 9 with
+    /// `ρ_dot = ρ b` (math §1.3 with `1/z = ρ`, regrouped: 18 operations, 9 with
     /// `PLANAR`, only if [`planar`](RateCoefficients::planar), where the terms that are
     /// exact zeros are left out).
     #[inline(always)]
@@ -403,7 +403,7 @@ impl Feature for Points {
         0
     }
 
-    /// The analytic 3×3 blocks of MATH.md §1.3.
+    /// The analytic 3×3 blocks of math §1.3.
     fn rate_jacobian(
         &self,
         state: &[f64],

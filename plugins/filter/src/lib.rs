@@ -133,7 +133,7 @@ pub struct EkfConfig {
     pub input_floor: f64,
     /// Whether the covariance of the hidden components (a point's depth `z`) is kept in
     /// inverse coordinates `ρ = 1/z` (the filter's mean stays `z`). A point's image motion is
-    /// linear in `1/z` (MATH.md §1.2), so the update in `ρ` is exact for the depth where one
+    /// linear in `1/z` (math §1.2), so the update in `ρ` is exact for the depth where one
     /// in `z` overshoots; with a depth 50 % wrong the difference decides convergence. Needs
     /// positive hidden components.
     pub inverse_depth: bool,

@@ -11,7 +11,7 @@ const UNIT_TOLERANCE: f64 = 1e-9;
 ///
 /// Configuration: the camera pose `T_wc` as `(tx, ty, tz, qw, qx, qy, qz)` (translation, then
 /// a unit quaternion). Under a held twist the pose moves exactly as
-/// `T_wc(t + τ) = T_wc(t) · exp(τ ξ^)` (MATH.md §3.5), so
+/// `T_wc(t + τ) = T_wc(t) · exp(τ ξ^)` (math §3.5), so
 /// [`displacement`](Kinematics::displacement) is the SE(3) exponential itself.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct FreeCamera;

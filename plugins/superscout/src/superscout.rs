@@ -4,7 +4,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use vislink_core::{CoreError, Kinematics, Twist, sinc};
 
 /// The Super-Scout II cart with a camera on a pan platform (the paper's §3.1, Fig. 2;
-/// MATH.md §2).
+/// math §2).
 ///
 /// - Configuration `q = (x, y, θ, ϑ)`: the base point `M = (x, y)` in the world (z up), the
 ///   heading `θ`, and the pan angle `ϑ` (`pan`) relative to the base.
@@ -15,7 +15,7 @@ use vislink_core::{CoreError, Kinematics, Twist, sinc};
 ///   camera height `h`.
 ///
 /// The camera looks horizontally along `φ = θ + ϑ`. Its Jacobian depends only on `ϑ`
-/// (MATH.md §2.2):
+/// (math §2.2):
 ///
 /// ```text
 ///          v          ω                 ϖ
@@ -28,7 +28,7 @@ use vislink_core::{CoreError, Kinematics, Twist, sinc};
 /// ```
 ///
 /// Under held inputs the base follows a circular arc (a line when `ω = 0`), evaluated in the
-/// cancellation-free sinc form of MATH.md §3.1, and the pan angle grows linearly; both
+/// cancellation-free sinc form of math §3.1, and the pan angle grows linearly; both
 /// [`advance`](Kinematics::advance) and [`displacement`](Kinematics::displacement) are exact.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SuperScout {
@@ -39,7 +39,7 @@ pub struct SuperScout {
 }
 
 /// Camera axes at `φ = 0` in world coordinates (columns x right, y down, z optical axis):
-/// `x_c = (0, −1, 0)`, `y_c = (0, 0, −1)`, `z_c = (1, 0, 0)` (MATH.md §2.1).
+/// `x_c = (0, −1, 0)`, `y_c = (0, 0, −1)`, `z_c = (1, 0, 0)` (math §2.1).
 fn base_camera_rotation() -> UnitQuaternion<f64> {
     let m = Matrix3::from_columns(&[
         Vector3::new(0.0, -1.0, 0.0),
@@ -83,7 +83,7 @@ impl SuperScout {
     }
 
     /// The reduced Jacobian `J_r(ϑ)`: rows `(Vx, Vz, Ωy)` of `J`, row-major 3×3, with
-    /// `det J_r = −Dx` (MATH.md §2.2, §8).
+    /// `det J_r = −Dx` (math §2.2, §8).
     pub fn reduced_jacobian(&self, pan: f64) -> [[f64; 3]; 3] {
         let (s, c) = pan.sin_cos();
         [
@@ -94,7 +94,7 @@ impl SuperScout {
     }
 
     /// The base pose `(x, y, θ)` after `tau` seconds from `(x, y, θ)` under held `(v, ω)`
-    /// (MATH.md §3.1): `x + v τ sinc(ωτ/2) cos(θ + ωτ/2)`, idem with `sin`, `θ + ω τ`.
+    /// (math §3.1): `x + v τ sinc(ωτ/2) cos(θ + ωτ/2)`, idem with `sin`, `θ + ω τ`.
     pub fn arc(x: f64, y: f64, theta: f64, v: f64, omega: f64, tau: f64) -> (f64, f64, f64) {
         let half = 0.5 * omega * tau;
         let chord = v * tau * sinc(half);
@@ -106,7 +106,7 @@ impl SuperScout {
         )
     }
 
-    /// The camera pose for the base `(x, y, θ)` and pan `ϑ` (MATH.md §2.1).
+    /// The camera pose for the base `(x, y, θ)` and pan `ϑ` (math §2.1).
     fn pose(&self, x: f64, y: f64, theta: f64, pan: f64) -> Isometry3<f64> {
         let phi = theta + pan;
         let (sp, cp) = phi.sin_cos();
@@ -206,7 +206,7 @@ impl Kinematics for SuperScout {
         Ok(self.pose(q[0], q[1], q[2], q[3]))
     }
 
-    /// MATH.md §3.3: the base frame at `t_k` is taken as the world, so the result depends
+    /// math §3.3: the base frame at `t_k` is taken as the world, so the result depends
     /// only on `ϑ_k`, the inputs and `τ`, and carries no rounding from large world
     /// coordinates.
     fn displacement(

@@ -291,7 +291,7 @@ pub(crate) fn write_number<W: Write>(
     csv.write_field(buf.as_bytes())
 }
 
-/// Writes a LOG.csv in the replay format (DESIGN.md "Replay format"), e.g. from a
+/// Writes a LOG.csv in the replay format (architecture, "Replay format"), e.g. from a
 /// simulation: header `t`, the robot's input columns, its logged configuration columns, then
 /// `X<i>, Y<i>, Z<i>` for every point; one row per [`write_row`](LogWriter::write_row).
 /// Numbers are written as the shortest decimal that reads back to the same `f64`, so a

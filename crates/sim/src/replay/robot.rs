@@ -85,7 +85,7 @@ pub(crate) fn kind_names() -> String {
 }
 
 /// `[robot] kind = "superscout"`: `dx`, `cx`, `cy` (m) and optionally `height` (m, default
-/// 0: the camera height does not enter the features' motion, MATH.md §2.2).
+/// 0: the camera height does not enter the features' motion, math §2.2).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SuperScoutSetup {
