@@ -144,6 +144,15 @@ pub enum CoreError {
         /// The largest condition number the fit accepts.
         threshold: f64,
     },
+    /// A reconstructor's own failure, as [`Reconstructor`](crate::Reconstructor) reports it
+    /// (e.g. a filter's innovation covariance that is not positive definite).
+    #[error("{by}: {message}")]
+    Reconstruction {
+        /// The reconstructor (e.g. `the filter`).
+        by: String,
+        /// What failed.
+        message: String,
+    },
     /// A small dense linear system is singular.
     #[error("singular {size}x{size} linear system ({context})")]
     Singular {

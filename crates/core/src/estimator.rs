@@ -472,3 +472,52 @@ impl Estimator {
         self.evaluations
     }
 }
+
+impl crate::Reconstructor for Estimator {
+    fn initialize(
+        &mut self,
+        t: f64,
+        state: &[f64],
+        configuration: &[f64],
+    ) -> Result<(), CoreError> {
+        Estimator::initialize(self, t, state, configuration)
+    }
+
+    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
+        Estimator::predict(self, inputs, period)
+    }
+
+    fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), CoreError> {
+        Estimator::set_configuration(self, configuration)
+    }
+
+    /// Re-anchors the entries where `mask` is true ([`Estimator::reanchor`]).
+    fn apply_measurement(
+        &mut self,
+        values: &[f64],
+        mask: &[bool],
+    ) -> Result<crate::MeasurementReport, CoreError> {
+        self.reanchor(values, mask)?;
+        Ok(crate::MeasurementReport::default())
+    }
+
+    fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    fn configuration(&self) -> &[f64] {
+        &self.configuration
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn feature(&self) -> &dyn Feature {
+        self.feature.as_ref()
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+}

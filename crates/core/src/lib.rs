@@ -12,7 +12,8 @@
 //! - the generic system `ψ_dot = φ(ψ, t)` ([`System`]) and its feature form
 //!   ([`FeatureSystem`]);
 //! - a fixed-capacity [`History`] for multistep schemes;
-//! - the [`Estimator`] (the paper's Algorithm 4);
+//! - the [`Estimator`] (the paper's Algorithm 4) and the [`Reconstructor`] interface it shares
+//!   with filters built on the same traits;
 //! - the SE(3) exponential ([`se3_exp`], math §3.5);
 //! - the crate's one error type, [`CoreError`].
 //!
@@ -27,6 +28,7 @@ mod feature_set;
 mod history;
 mod integrator;
 mod kinematics;
+mod reconstructor;
 mod rigid;
 mod system;
 pub mod text;
@@ -42,6 +44,7 @@ pub use feature_set::FeatureSet;
 pub use history::History;
 pub use integrator::{Boundary, Integrator, stepwise_period};
 pub use kinematics::Kinematics;
+pub use reconstructor::{MeasurementReport, Reconstructor};
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
 pub use system::{
     FeatureSystem, Flow, FnSystem, StageRates, System, SystemScratch, TWIST_TABLE, TwistMode,

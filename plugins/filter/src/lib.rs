@@ -62,8 +62,8 @@ mod linalg;
 pub use error::FilterError;
 
 use vislink_core::{
-    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, System,
-    SystemScratch, TwistMode,
+    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics,
+    MeasurementReport, Reconstructor, System, SystemScratch, TwistMode,
 };
 
 /// The noise of a vision-based task (the future `[noise]` table of a scenario).
@@ -1015,5 +1015,100 @@ impl Ekf {
         Ok((0..m)
             .map(|a| self.innovation[a] * self.solved[a])
             .sum::<f64>())
+    }
+}
+
+impl FilterError {
+    /// The error as a [`Reconstructor`] reports it: the core's as it is, the filter's own as
+    /// [`CoreError::Reconstruction`].
+    pub fn into_core(self) -> CoreError {
+        match self {
+            FilterError::Core(e) => e,
+            other => CoreError::Reconstruction {
+                by: "the filter".into(),
+                message: other.to_string(),
+            },
+        }
+    }
+}
+
+impl Reconstructor for Ekf {
+    fn initialize(
+        &mut self,
+        t: f64,
+        state: &[f64],
+        configuration: &[f64],
+    ) -> Result<(), CoreError> {
+        Ekf::initialize(self, t, state, configuration).map_err(FilterError::into_core)
+    }
+
+    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
+        Ekf::predict(self, inputs, period).map_err(FilterError::into_core)
+    }
+
+    fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), CoreError> {
+        Ekf::set_configuration(self, configuration).map_err(FilterError::into_core)
+    }
+
+    /// Fuses the measured components where `mask` is true ([`Ekf::update`]); a hidden
+    /// component in the mask (a depth) is refused: the measurement model is the image.
+    fn apply_measurement(
+        &mut self,
+        values: &[f64],
+        mask: &[bool],
+    ) -> Result<MeasurementReport, CoreError> {
+        if let Some(index) = (0..self.dim.min(mask.len()))
+            .find(|&i| mask[i] && self.feature.component_kind(i) == ComponentKind::Hidden)
+        {
+            return Err(CoreError::Unsupported {
+                what: "a measurement of a hidden component (a depth)",
+                by: format!(
+                    "the filter, for component {} (its measurement model is the image)",
+                    self.feature.component_name(index)
+                ),
+            });
+        }
+        let report = self
+            .update(values, Some(mask))
+            .map_err(FilterError::into_core)?;
+        let largest_nis = (0..self.groups.len())
+            .filter(|&g| {
+                self.group_components(g)
+                    .is_some_and(|c| c.iter().any(|&k| mask[k]))
+            })
+            // A statistic that is not a number overflowed: infinite.
+            .map(|g| match self.group_nis[g] {
+                d if d.is_nan() => f64::INFINITY,
+                d => d,
+            })
+            .reduce(f64::max);
+        Ok(MeasurementReport {
+            flagged: report.flagged,
+            largest_nis,
+        })
+    }
+
+    fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    fn configuration(&self) -> &[f64] {
+        &self.configuration
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn feature(&self) -> &dyn Feature {
+        self.feature.as_ref()
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn covariance(&self) -> Option<&[f64]> {
+        Some(&self.p_state)
     }
 }
