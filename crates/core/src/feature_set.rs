@@ -33,6 +33,7 @@ pub struct FeatureSet {
     uniform_block: Option<usize>,
     dim: usize,
     scratch: usize,
+    numbered: bool,
 }
 
 impl FeatureSet {
@@ -67,6 +68,36 @@ impl FeatureSet {
             uniform_block,
             dim,
             scratch,
+            numbered: false,
+        }
+    }
+
+    /// Stacks `members` in order and names each component by its member's name followed by
+    /// the member's number from 1 (`rho1, theta1, ..., rho2, ...`), as a log of several
+    /// single features (lines, ellipses) numbers its columns. [`FeatureSet::new`] prefixes
+    /// them instead (`f0.rho`).
+    ///
+    /// ```
+    /// use vislink_core::{Feature, FeatureSet};
+    /// # use vislink_core::{ComponentKind, CoreError, Twist};
+    /// # struct Scalar;
+    /// # impl Feature for Scalar {
+    /// #     fn name(&self) -> String { "scalar".into() }
+    /// #     fn dim(&self) -> usize { 1 }
+    /// #     fn component_kind(&self, _: usize) -> ComponentKind { ComponentKind::Measured }
+    /// #     fn component_name(&self, _: usize) -> String { "s".into() }
+    /// #     fn check_state(&self, s: &[f64]) -> Result<(), CoreError> { CoreError::check_finite("state", s) }
+    /// #     fn rate(&self, _: &[f64], t: &Twist, out: &mut [f64]) -> Result<(), CoreError> { out[0] = t.linear.x; Ok(()) }
+    /// #     fn interaction(&self, _: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    /// #         out.copy_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]); Ok(()) }
+    /// # }
+    /// let set = FeatureSet::numbered(vec![Box::new(Scalar), Box::new(Scalar)]);
+    /// assert_eq!((set.component_name(0), set.component_name(1)), ("s1".into(), "s2".into()));
+    /// ```
+    pub fn numbered(members: Vec<Box<dyn Feature>>) -> Self {
+        FeatureSet {
+            numbered: true,
+            ..FeatureSet::new(members)
         }
     }
 
@@ -106,7 +137,9 @@ impl Feature for FeatureSet {
     fn component_name(&self, index: usize) -> String {
         let (k, i) = self.locate(index);
         let inner = self.members[k].component_name(i);
-        if self.members.len() == 1 {
+        if self.numbered {
+            format!("{inner}{}", k + 1)
+        } else if self.members.len() == 1 {
             inner
         } else {
             format!("f{k}.{inner}")
