@@ -2,7 +2,7 @@
 //! against exact rigid-body geometry and against `Points`; chunked integration against
 //! whole-state integration, bit for bit.
 
-use crate::support::{self, assert_close, moved_point, visible_point};
+use crate::support::{self, assert_close, matrix_exponential_motion, visible_point};
 use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
 use vislink::core::{BlockLayout, se3_exp};
@@ -56,7 +56,7 @@ impl<T: Feature> Feature for Whole<T> {
 }
 
 proptest! {
-    #![proptest_config(support::config(200))]
+    #![proptest_config(support::config(1000))]
 
     /// Every point's `(X_dot, Y_dot, z_dot)` equals the central difference of its exactly
     /// moved and reprojected 3D point, for clouds with full and short blocks.
@@ -68,9 +68,15 @@ proptest! {
         let (_, state) = states(&cloud, &points);
         let mut rate = vec![0.0; state.len()];
         cloud.rate(&state, &twist, &mut rate).unwrap();
+        // The camera's exact motion over ±STEP (one matrix exponential per side, for every
+        // point).
+        let (plus, minus) = (
+            matrix_exponential_motion(&twist, STEP),
+            matrix_exponential_motion(&twist, -STEP),
+        );
         for (i, p) in points.iter().enumerate() {
-            let plus = project(&moved_point(p, &twist, STEP));
-            let minus = project(&moved_point(p, &twist, -STEP));
+            let plus = project(&plus.inverse_transform_point(p));
+            let minus = project(&minus.inverse_transform_point(p));
             let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
             let got: Vec<f64> = (0..3).map(|a| rate[cloud.index(i, a)]).collect();
             assert_close(&format!("point {i}"), &got, &exact, 1e-6, 1e-3);
@@ -143,8 +149,9 @@ proptest! {
         let mut back = vec![0.0; 3 * n];
         cloud.to_interleaved(&state, &mut back).unwrap();
         assert_close("cloud vs points displace", &back, &interleaved, 1e-12, 1e-9);
+        let exact_motion = matrix_exponential_motion(&twist, 0.05);
         for (i, p) in points.iter().enumerate() {
-            let exact = project(&moved_point(p, &twist, 0.05));
+            let exact = project(&exact_motion.inverse_transform_point(p));
             let got: Vec<f64> = (0..3).map(|a| state[cloud.index(i, a)]).collect();
             assert_close(&format!("moved point {i}"), &got, &exact, 1e-9, 1e-9);
         }

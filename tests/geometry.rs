@@ -184,6 +184,26 @@ proptest! {
     }
 }
 
+/// The closed-form motions of the unit twists the interaction tests use are the matrix
+/// exponential's.
+#[test]
+fn unit_motions_are_the_matrix_exponential() {
+    let p = Point3::new(0.4, -0.3, 2.5);
+    for j in 0..6 {
+        for tau in [-0.7, -1e-4, 0.0, 1e-4, 1.3] {
+            let a = support::unit_motion(j, tau).inverse_transform_point(&p);
+            let b = moved_point(&p, &support::unit_twist(j), tau);
+            assert_close(
+                &format!("unit twist {j}, tau {tau}"),
+                a.coords.as_slice(),
+                b.coords.as_slice(),
+                1e-14,
+                1.0,
+            );
+        }
+    }
+}
+
 /// The SE(3) exponential's coefficients are accurate to rounding at every angle, including
 /// across the switch between series and closed form: against their Taylor series summed to
 /// 30 terms (no cancellation for θ ≤ 2, so an independent reference).

@@ -3,7 +3,7 @@
 //! matrix and Jacobian, and against `PointCloud` on whole control periods.
 
 use crate::support::alloc_counter::count_allocations;
-use crate::support::{self, assert_close, moved_point, visible_point};
+use crate::support::{self, assert_close, matrix_exponential_motion, unit_motion, visible_point};
 use nalgebra::Point3;
 use proptest::prelude::*;
 use vislink::core::se3_exp;
@@ -34,12 +34,12 @@ fn state_of(cloud: &InverseDepthCloud, points: &[Point3<f64>]) -> Vec<f64> {
 }
 
 proptest! {
-    #![proptest_config(support::config(cfg_if_debug(300, 1000)))]
+    #![proptest_config(support::config(1000))]
 
     /// The interaction rows equal central differences of the exact rigid motion of each 3D
     /// point (moved, reprojected, `ρ = 1/z`), column by column (a unit twist per column),
-    /// and the rate equals `L v`: 1000 random visible configurations in release (300 in
-    /// debug), with full and short blocks.
+    /// and the rate equals `L v`: 1000 random visible configurations, with full and short
+    /// blocks.
     #[test]
     fn interaction_matches_exact_motion(
         points in proptest::collection::vec(visible_point(), 1..20), twist in support::twist()
@@ -50,12 +50,11 @@ proptest! {
         let mut l = vec![0.0; 18 * n];
         cloud.interaction(&state, &mut l).unwrap();
         for column in 0..6 {
-            let mut unit = [0.0; 6];
-            unit[column] = 1.0;
-            let unit = Twist::from_array(unit);
+            // The exact motion of the unit twist over ±STEP, once for every point.
+            let (plus, minus) = (unit_motion(column, STEP), unit_motion(column, -STEP));
             for (i, p) in points.iter().enumerate() {
-                let plus = project(&moved_point(p, &unit, STEP));
-                let minus = project(&moved_point(p, &unit, -STEP));
+                let plus = project(&plus.inverse_transform_point(p));
+                let minus = project(&minus.inverse_transform_point(p));
                 let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
                 let got: Vec<f64> = (0..3).map(|a| l[6 * cloud.index(i, a) + column]).collect();
                 assert_close(&format!("point {i}, column {column}"), &got, &exact, 1e-6, 1e-3);
@@ -78,9 +77,13 @@ proptest! {
             prop_assert!((lv - r).abs() <= 1e-9 * r.abs().max(1.0), "planar row {row}: {lv} vs {r}");
         }
         // And the rate itself against the moving point (the twist at once).
+        let (plus, minus) = (
+            matrix_exponential_motion(&twist, STEP),
+            matrix_exponential_motion(&twist, -STEP),
+        );
         for (i, p) in points.iter().enumerate() {
-            let plus = project(&moved_point(p, &twist, STEP));
-            let minus = project(&moved_point(p, &twist, -STEP));
+            let plus = project(&plus.inverse_transform_point(p));
+            let minus = project(&minus.inverse_transform_point(p));
             let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
             let got: Vec<f64> = (0..3).map(|a| rate[cloud.index(i, a)]).collect();
             assert_close(&format!("rate of point {i}"), &got, &exact, 1e-6, 1e-3);
@@ -118,8 +121,9 @@ proptest! {
         let mut state = start.clone();
         let motion = se3_exp(&twist, 0.05);
         cloud.displace(&mut state, &motion).unwrap();
+        let exact_motion = matrix_exponential_motion(&twist, 0.05);
         for (i, p) in points.iter().enumerate() {
-            let exact = project(&moved_point(p, &twist, 0.05));
+            let exact = project(&exact_motion.inverse_transform_point(p));
             let got: Vec<f64> = (0..3).map(|a| state[cloud.index(i, a)]).collect();
             assert_close(&format!("moved point {i}"), &got, &exact, 1e-9, 1e-9);
         }
@@ -139,7 +143,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(cfg_if_debug(100, 400)))]
+    #![proptest_config(support::config(cfg_if_debug(100, 400)))]
 
     /// The fused period with its end checks (`displace_sequence_in_view`) gives the state,
     /// the first out-of-view component or the error of the stepwise moves followed by
@@ -175,7 +179,8 @@ proptest! {
     }
 }
 
-/// 1000 cases with optimizations, 300 in a debug build (test time).
+/// 400 cases with optimizations, 100 in a debug build (test time; not a geometry test: the
+/// fused period against the stepwise one).
 const fn cfg_if_debug(debug: u32, release: u32) -> u32 {
     if cfg!(debug_assertions) {
         debug

@@ -39,6 +39,30 @@ pub fn moved_point(p: &Point3<f64>, twist: &Twist, tau: f64) -> Point3<f64> {
     motion.inverse_transform_point(p)
 }
 
+/// The unit twist along component `j` (`Vx, Vy, Vz, Ωx, Ωy, Ωz` for `j = 0..6`).
+pub fn unit_twist(j: usize) -> Twist {
+    let mut u = [0.0; 6];
+    u[j] = 1.0;
+    Twist::from_array(u)
+}
+
+/// `exp(τ ξ^)` of [`unit_twist`]`(j)` as the elementary rigid motion it is: a translation by
+/// `τ` along axis `j`, or a rotation by `τ` about axis `j − 3` (nalgebra's axis-angle
+/// rotation). Cheaper than [`matrix_exponential_motion`] in a debug build, and equal to it
+/// (tested).
+pub fn unit_motion(j: usize, tau: f64) -> Isometry3<f64> {
+    let mut axis = Vector3::zeros();
+    axis[j % 3] = 1.0;
+    if j < 3 {
+        Isometry3::translation(axis.x * tau, axis.y * tau, axis.z * tau)
+    } else {
+        Isometry3::from_parts(
+            nalgebra::Translation3::identity(),
+            nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), tau),
+        )
+    }
+}
+
 /// `exp(τ ξ^)` by nalgebra's Padé matrix exponential.
 pub fn matrix_exponential_motion(twist: &Twist, tau: f64) -> Isometry3<f64> {
     let mut m = nalgebra::Matrix4::<f64>::zeros();
