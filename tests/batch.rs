@@ -60,10 +60,10 @@ proptest! {
 
     /// Every point's `(X_dot, Y_dot, z_dot)` equals the central difference of its exactly
     /// moved and reprojected 3D point, for clouds with full and short blocks.
-    #[test]
-    fn cloud_rate_matches_exact_motion(
+    fn cloud_rate_matches_exact_motion_cases(
         points in proptest::collection::vec(visible_point(), 1..21), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let cloud = PointCloud::new(Camera::new(F).unwrap(), points.len());
         let (_, state) = states(&cloud, &points);
         let mut rate = vec![0.0; state.len()];
@@ -85,10 +85,10 @@ proptest! {
 
     /// The cloud computes exactly `Points`' rates (same formulas, another order), and its
     /// interaction matrix reproduces its rate (`L v`), row for row equal to `Points`' rows.
-    #[test]
-    fn cloud_equals_points(
+    fn cloud_equals_points_cases(
         points in proptest::collection::vec(visible_point(), 1..21), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let n = points.len();
         let camera = Camera::new(F).unwrap();
         let (cloud, reference) = (PointCloud::new(camera, n), Points::new(camera, n));
@@ -117,10 +117,10 @@ proptest! {
 
     /// The analytic Jacobian blocks equal central differences of the rate (zero between
     /// different points), in the layout the cloud declares.
-    #[test]
-    fn cloud_rate_jacobian_matches_differences(
+    fn cloud_rate_jacobian_matches_differences_cases(
         points in proptest::collection::vec(visible_point(), 1..12), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let cloud = PointCloud::new(Camera::new(F).unwrap(), points.len());
         let (_, state) = states(&cloud, &points);
         let layout = cloud.jacobian_layout();
@@ -135,10 +135,10 @@ proptest! {
     }
 
     /// `displace` moves every point exactly as rigid geometry does, and as `Points` does.
-    #[test]
-    fn cloud_displacement_is_rigid(
+    fn cloud_displacement_is_rigid_cases(
         points in proptest::collection::vec(visible_point(), 1..21), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let n = points.len();
         let camera = Camera::new(F).unwrap();
         let cloud = PointCloud::new(camera, n);
@@ -156,6 +156,35 @@ proptest! {
             assert_close(&format!("moved point {i}"), &got, &exact, 1e-9, 1e-9);
         }
     }
+}
+
+#[test]
+fn cloud_rate_matches_exact_motion() {
+    support::counted_twists(
+        "batch::cloud_rate_matches_exact_motion",
+        cloud_rate_matches_exact_motion_cases,
+    );
+}
+
+#[test]
+fn cloud_equals_points() {
+    support::counted_twists("batch::cloud_equals_points", cloud_equals_points_cases);
+}
+
+#[test]
+fn cloud_rate_jacobian_matches_differences() {
+    support::counted_twists(
+        "batch::cloud_rate_jacobian_matches_differences",
+        cloud_rate_jacobian_matches_differences_cases,
+    );
+}
+
+#[test]
+fn cloud_displacement_is_rigid() {
+    support::counted_twists(
+        "batch::cloud_displacement_is_rigid",
+        cloud_displacement_is_rigid_cases,
+    );
 }
 
 #[test]

@@ -117,8 +117,8 @@ proptest! {
 
     /// The rate (5.2) of the quadric form equals central differences of the exact image
     /// conic of the moved 3D ellipse.
-    #[test]
-    fn quadric_rate_matches_exact_conic(e in ellipse3(), twist in support::twist()) {
+    fn quadric_rate_matches_exact_conic_cases(e in ellipse3(), twist in support::twist()) {
+        support::twist_case(&twist);
         let ellipse = EllipseQuadric::new(e.image());
         let rate = ellipse.rate(&e.plane(), F, &twist);
         let exact = fd(|tau| e.moved(&twist, tau).image().to_vec());
@@ -183,16 +183,32 @@ proptest! {
 
     /// `displace` is exact: the ellipse moved through its conic (homography of the plane
     /// fitted from the points) equals the image of the moved 3D ellipse, for finite motions.
-    #[test]
-    fn displace_moves_the_ellipse_exactly(e in ellipse3(), twist in support::twist(), tau in 0.0..0.5f64) {
+    fn displace_moves_the_ellipse_exactly_cases(e in ellipse3(), twist in support::twist(), tau in 0.0..0.5f64) {
         let moved = e.moved(&twist, tau);
         prop_assume!(moved.centre.z - moved.r1.max(moved.r2) > 0.3);
+        support::twist_case(&twist);
         let feature = PlanarEllipse::with_points(Camera::new(F).unwrap(), POINTS, PlaneFit::default());
         let mut state = e.state(POINTS);
         let motion = matrix_exponential_motion(&twist, tau);
         feature.displace(&mut state, &motion).unwrap();
         assert_close("displaced E", &state[..5], &moved.image(), 1e-9, 1e-9);
     }
+}
+
+#[test]
+fn quadric_rate_matches_exact_conic() {
+    support::counted_twists(
+        "features_ellipse::quadric_rate_matches_exact_conic",
+        quadric_rate_matches_exact_conic_cases,
+    );
+}
+
+#[test]
+fn displace_moves_the_ellipse_exactly() {
+    support::counted_twists(
+        "features_ellipse::displace_moves_the_ellipse_exactly",
+        displace_moves_the_ellipse_exactly_cases,
+    );
 }
 
 /// The centred form agrees with the moments of a dense polygon inscribed in the image

@@ -88,8 +88,7 @@ proptest! {
     }
 
     /// `displace` moves the line exactly (finite motions) and keeps θ continuous.
-    #[test]
-    fn line_displace_is_exact((p, u, r) in line3(), twist in support::twist(), tau in 0.0..0.3f64) {
+    fn line_displace_is_exact_cases((p, u, r) in line3(), twist in support::twist(), tau in 0.0..0.3f64) {
         let line = PlanarLine::new(Camera::new(F).unwrap());
         let mut state = state_of(&p, &u, &r, 0.0);
         let q = moved_point(&p, &twist, tau);
@@ -97,10 +96,19 @@ proptest! {
         let expected = moved(&p, &u, &r, &twist, tau, state[1]);
         let m = q.coords.cross(&(moved_point(&(p + u), &twist, tau) - q));
         prop_assume!(m.x.hypot(m.y) > 0.2 * m.norm());
+        support::twist_case(&twist);
         line.displace(&mut state, &matrix_exponential_motion(&twist, tau)).unwrap();
         assert_close("displaced line", &state[..2], &expected[..2], 1e-9, 1.0);
         assert_close("displaced plane", &state[2..], &expected[2..], 1e-9, 1e-3);
     }
+}
+
+#[test]
+fn line_displace_is_exact() {
+    support::counted_twists(
+        "features_line::line_displace_is_exact",
+        line_displace_is_exact_cases,
+    );
 }
 
 /// Lines through the optical centre, planes that do not hold the line and non-finite states

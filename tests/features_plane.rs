@@ -110,8 +110,8 @@ proptest! {
 
     /// (4.3) equals central differences of the plane through three exactly moved points,
     /// and `Plane::displaced` equals that plane for a finite motion.
-    #[test]
-    fn plane_dynamics_match_exact_motion((c, u, w) in plane_frame(), twist in support::twist()) {
+    fn plane_dynamics_match_exact_motion_cases((c, u, w) in plane_frame(), twist in support::twist()) {
+        support::twist_case(&twist);
         let at = |tau: f64| {
             let motion = matrix_exponential_motion(&twist, tau);
             plane_through([c, c + u, c + w].map(|p| motion.inverse_transform_point(&p)))
@@ -141,6 +141,14 @@ proptest! {
             assert_close("displaced plane", moved.vector().as_slice(), at(1.0).as_slice(), 1e-10, 1e-3);
         }
     }
+}
+
+#[test]
+fn plane_dynamics_match_exact_motion() {
+    support::counted_twists(
+        "features_plane::plane_dynamics_match_exact_motion",
+        plane_dynamics_match_exact_motion_cases,
+    );
 }
 
 /// Collinear image points and fewer than three points are refused with typed errors; the

@@ -29,10 +29,10 @@ fn exact_rate(points: &[Point3<f64>], twist: &Twist) -> Vec<f64> {
 proptest! {
     #![proptest_config(support::config(1000))]
 
-    #[test]
-    fn camera_points_match_exact_motion(
+    fn camera_points_match_exact_motion_cases(
         p in visible_point(), q in visible_point(), twist in support::twist(), tau in 0.0..1.0f64
     ) {
+        support::twist_case(&twist);
         let feature = CameraPoints::new(2);
         let state = [p.x, p.y, p.z, q.x, q.y, q.z];
         let mut l = [0.0; 36];
@@ -58,4 +58,12 @@ proptest! {
         let (mp, mq) = (moved_point(&p, &twist, tau), moved_point(&q, &twist, tau));
         assert_close("displaced", &moved, &[mp.x, mp.y, mp.z, mq.x, mq.y, mq.z], 1e-12, 1.0);
     }
+}
+
+#[test]
+fn camera_points_match_exact_motion() {
+    support::counted_twists(
+        "features_point3d::camera_points_match_exact_motion",
+        camera_points_match_exact_motion_cases,
+    );
 }

@@ -27,8 +27,8 @@ proptest! {
     #![proptest_config(support::config(1000))]
 
     /// `rate` (L v without forming L) equals the exact image motion.
-    #[test]
-    fn point_rate_matches_exact_motion(p in visible_point(), twist in support::twist()) {
+    fn point_rate_matches_exact_motion_cases(p in visible_point(), twist in support::twist()) {
+        support::twist_case(&twist);
         let points = Points::new(Camera::new(F).unwrap(), 1);
         let state = project(&p);
         let mut rate = [0.0; 3];
@@ -54,10 +54,10 @@ proptest! {
     }
 
     /// The analytic 3x3 blocks of the rate Jacobian equal finite differences of `rate`.
-    #[test]
-    fn point_rate_jacobian_matches_differences(
+    fn point_rate_jacobian_matches_differences_cases(
         a in visible_point(), b in visible_point(), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let points = Points::new(Camera::new(F).unwrap(), 2);
         let mut state = [0.0; 6];
         state[..3].copy_from_slice(&project(&a));
@@ -184,6 +184,22 @@ proptest! {
     }
 }
 
+#[test]
+fn point_rate_matches_exact_motion() {
+    support::counted_twists(
+        "geometry::point_rate_matches_exact_motion",
+        point_rate_matches_exact_motion_cases,
+    );
+}
+
+#[test]
+fn point_rate_jacobian_matches_differences() {
+    support::counted_twists(
+        "geometry::point_rate_jacobian_matches_differences",
+        point_rate_jacobian_matches_differences_cases,
+    );
+}
+
 /// The closed-form motions of the unit twists the interaction tests use are the matrix
 /// exponential's.
 #[test]
@@ -202,6 +218,117 @@ fn unit_motions_are_the_matrix_exponential() {
             );
         }
     }
+}
+
+/// The X rate of every point of a probe state whose points have `Y = +∞`: all finite when
+/// the rate left out the terms of a planar twist (`Y Ωz` and `Y Ωx / f`, where `∞ · 0` is
+/// NaN), all not finite when it computed them. `x_index(i)` is point `i`'s `X` component.
+fn took_planar_path(
+    feature: &dyn Feature,
+    state: &[f64],
+    x_index: &dyn Fn(usize) -> usize,
+    twist: &Twist,
+) -> bool {
+    let mut out = vec![0.0; state.len()];
+    feature.rate(state, twist, &mut out).unwrap();
+    let finite: Vec<bool> = (0..state.len() / 3)
+        .map(|i| out[x_index(i)].is_finite())
+        .collect();
+    assert!(
+        finite.iter().all(|f| *f == finite[0]),
+        "{}: points took different paths for {twist:?}: {finite:?}",
+        feature.name()
+    );
+    finite[0]
+}
+
+/// The planar path of the point rates (`Vy = Ωx = Ωz = 0` exactly, every Super-Scout twist)
+/// is what the geometry tests reach: `Points`, `PointCloud` and `InverseDepthCloud` (full
+/// and short blocks) take it exactly for the planar twists of `support::twist()` (a fifth of
+/// them at least, the zero twist included) and for the Super-Scout's own twists `J(ϑ) q_dot`,
+/// and not for the other twists, nor for twists whose `Vy`, `Ωx` or `Ωz` is tiny but not
+/// zero. (Which path ran is seen from outside: points at `Y = +∞` give a finite `X_dot` only
+/// on the planar path, where the terms in `Y Ωx` and `Y Ωz` are left out.)
+#[test]
+fn planar_twists_reach_the_points_fast_path() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::TestRunner;
+    use vislink::InverseDepthCloud;
+    use vislink::features::PointCloud;
+    let camera = Camera::new(F).unwrap();
+    let probe = |i: usize| (10.0 * i as f64 - 35.0, f64::INFINITY, 1.0 + 0.5 * i as f64);
+    // A feature, its probe state and where point i's X is in it.
+    type Probe = (Box<dyn Feature>, Vec<f64>, Box<dyn Fn(usize) -> usize>);
+    let mut features: Vec<Probe> = Vec::new();
+    for n in [1, 5] {
+        let state = (0..n)
+            .flat_map(|i| {
+                let (x, y, z) = probe(i);
+                [x, y, z]
+            })
+            .collect();
+        features.push((Box::new(Points::new(camera, n)), state, Box::new(|i| 3 * i)));
+    }
+    for n in [3, 8, 11, 16] {
+        let (cloud, inverse) = (
+            PointCloud::new(camera, n),
+            InverseDepthCloud::new(camera, n),
+        );
+        let (mut a, mut b) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+        for i in 0..n {
+            let (x, y, z) = probe(i);
+            for (axis, v) in [x, y, z].into_iter().enumerate() {
+                a[cloud.index(i, axis)] = v;
+                b[inverse.index(i, axis)] = if axis == 2 { 1.0 / v } else { v };
+            }
+        }
+        let at = cloud.clone();
+        features.push((Box::new(cloud), a, Box::new(move |i| at.index(i, 0))));
+        let at = inverse.clone();
+        features.push((Box::new(inverse), b, Box::new(move |i| at.index(i, 0))));
+    }
+    let mut runner = TestRunner::new(support::config(1));
+    let strategy = support::twist();
+    let mut twists: Vec<Twist> = (0..400)
+        .map(|_| strategy.new_tree(&mut runner).unwrap().current())
+        .collect();
+    let sampled_planar = twists.iter().filter(|t| support::is_planar(t)).count();
+    assert!(
+        5 * sampled_planar >= twists.len(),
+        "{sampled_planar} planar twists in {}",
+        twists.len()
+    );
+    // The Super-Scout's twists, at random pans and inputs.
+    let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5).unwrap();
+    let inputs = (-1.6..1.6f64, proptest::array::uniform3(-1.0..1.0f64));
+    for _ in 0..50 {
+        let (pan, u) = inputs.new_tree(&mut runner).unwrap().current();
+        twists.push(robot.twist(&[0.3, -0.2, 0.7, pan], &u).unwrap());
+    }
+    // Nearly planar twists: one of Vy, Ωx, Ωz tiny.
+    for k in [1, 3, 5] {
+        let mut v = [0.4, 0.0, -0.3, 0.0, 0.2, 0.0];
+        v[k] = 1e-300;
+        twists.push(Twist::from_array(v));
+    }
+    let mut planar = 0;
+    for twist in &twists {
+        planar += usize::from(support::is_planar(twist));
+        for (feature, state, x_index) in &features {
+            assert_eq!(
+                took_planar_path(feature.as_ref(), state, x_index.as_ref(), twist),
+                support::is_planar(twist),
+                "{} with {twist:?}",
+                feature.name()
+            );
+        }
+    }
+    println!(
+        "{planar} of {} twists took the planar path in {} features",
+        twists.len(),
+        features.len()
+    );
+    assert!(planar >= sampled_planar + 50);
 }
 
 /// The SE(3) exponential's coefficients are accurate to rounding at every angle, including

@@ -40,10 +40,10 @@ proptest! {
     /// point (moved, reprojected, `ρ = 1/z`), column by column (a unit twist per column),
     /// and the rate equals `L v`: 1000 random visible configurations, with full and short
     /// blocks.
-    #[test]
-    fn interaction_matches_exact_motion(
+    fn interaction_matches_exact_motion_cases(
         points in proptest::collection::vec(visible_point(), 1..20), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let n = points.len();
         let cloud = InverseDepthCloud::new(Camera::new(F).unwrap(), n);
         let state = state_of(&cloud, &points);
@@ -92,10 +92,10 @@ proptest! {
 
     /// The analytic Jacobian blocks equal central differences of the rate, in the layout
     /// the cloud declares (`PointCloud`'s).
-    #[test]
-    fn rate_jacobian_matches_differences(
+    fn rate_jacobian_matches_differences_cases(
         points in proptest::collection::vec(visible_point(), 1..12), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let cloud = InverseDepthCloud::new(Camera::new(F).unwrap(), points.len());
         let state = state_of(&cloud, &points);
         let layout = cloud.jacobian_layout();
@@ -111,10 +111,10 @@ proptest! {
 
     /// `displace` moves every point as rigid geometry does; `displace_sequence` equals the
     /// stepwise moves bit for bit; a rate range equals the whole rate's slice bit for bit.
-    #[test]
-    fn displacement_is_rigid(
+    fn displacement_is_rigid_cases(
         points in proptest::collection::vec(visible_point(), 1..20), twist in support::twist()
     ) {
+        support::twist_case(&twist);
         let n = points.len();
         let cloud = InverseDepthCloud::new(Camera::new(F).unwrap(), n);
         let start = state_of(&cloud, &points);
@@ -140,6 +140,30 @@ proptest! {
             prop_assert_eq!(&part[..], &whole[24..]);
         }
     }
+}
+
+#[test]
+fn interaction_matches_exact_motion() {
+    support::counted_twists(
+        "inverse_depth::interaction_matches_exact_motion",
+        interaction_matches_exact_motion_cases,
+    );
+}
+
+#[test]
+fn rate_jacobian_matches_differences() {
+    support::counted_twists(
+        "inverse_depth::rate_jacobian_matches_differences",
+        rate_jacobian_matches_differences_cases,
+    );
+}
+
+#[test]
+fn displacement_is_rigid() {
+    support::counted_twists(
+        "inverse_depth::displacement_is_rigid",
+        displacement_is_rigid_cases,
+    );
 }
 
 proptest! {

@@ -26,9 +26,35 @@ pub fn visible_point() -> impl Strategy<Value = Point3<f64>> {
         .prop_map(|(x, y, z)| Point3::new(x * z / 800.0, y * z / 800.0, z))
 }
 
-/// A camera twist with components up to 1 m/s and 1 rad/s.
+/// A camera twist with components up to 1 m/s and 1 rad/s, with exact zeros often: half
+/// the twists are general (no zero component), a fifth have the Super-Scout's planar pattern
+/// `(Vx, 0, Vz, 0, Ωy, 0)` (the only twists its camera has), a fifth a random subset of
+/// components exactly zero (`+0.0` or `−0.0`), a tenth are the zero twist. Planar twists
+/// take the point features' shorter rate path ([`is_planar`]).
 pub fn twist() -> impl Strategy<Value = Twist> {
-    proptest::array::uniform6(-1.0..1.0f64).prop_map(Twist::from_array)
+    let general = || proptest::array::uniform6(-1.0..1.0f64);
+    prop_oneof![
+        5 => general().prop_map(Twist::from_array),
+        2 => proptest::array::uniform3(-1.0..1.0f64)
+            .prop_map(|[vx, vz, wy]| Twist::from_array([vx, 0.0, vz, 0.0, wy, 0.0])),
+        2 => (general(), 1..64u8, any::<bool>()).prop_map(|(mut v, mask, negative)| {
+            for (i, c) in v.iter_mut().enumerate() {
+                if mask & (1 << i) != 0 {
+                    *c = if negative { -0.0 } else { 0.0 };
+                }
+            }
+            Twist::from_array(v)
+        }),
+        1 => Just(Twist::from_array([0.0; 6])),
+    ]
+}
+
+/// Whether `twist` has `Vy = Ωx = Ωz = 0` exactly (a camera moving in a horizontal plane
+/// about a vertical axis, as the Super-Scout's): the point features' rates then leave out
+/// the terms that are exact zeros.
+pub fn is_planar(twist: &Twist) -> bool {
+    let [_, vy, _, wx, _, wz] = twist.to_array();
+    vy == 0.0 && wx == 0.0 && wz == 0.0
 }
 
 /// `p(t)` of a point fixed in the world while the camera moves `tau` seconds with the
@@ -120,6 +146,78 @@ pub fn assert_close(what: &str, a: &[f64], b: &[f64], rel: f64, floor: f64) {
 
 thread_local! {
     static CASES: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    static TWISTS: std::cell::Cell<TwistCounts> = const { std::cell::Cell::new(TwistCounts::NONE) };
+}
+
+/// The kinds of twists the cases of a property test ran with (see [`twist_case`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TwistCounts {
+    /// Cases.
+    pub cases: usize,
+    /// Twists with `Vy = Ωx = Ωz = 0` exactly ([`is_planar`]), the zero twist included.
+    pub planar: usize,
+    /// Planar twists with `Vx`, `Vz` and `Ωy` all non-zero: the Super-Scout's pattern.
+    pub superscout: usize,
+    /// The zero twist.
+    pub zero: usize,
+    /// Twists without any zero component.
+    pub general: usize,
+}
+
+impl TwistCounts {
+    const NONE: TwistCounts = TwistCounts {
+        cases: 0,
+        planar: 0,
+        superscout: 0,
+        zero: 0,
+        general: 0,
+    };
+}
+
+/// Counts one case of the property test running on this thread and the kind of its twist
+/// (call it first in the body of a `proptest!` function that [`counted_twists`] runs).
+pub fn twist_case(twist: &Twist) {
+    let v = twist.to_array();
+    let planar = is_planar(twist);
+    TWISTS.with(|c| {
+        let mut n = c.get();
+        n.cases += 1;
+        n.planar += usize::from(planar);
+        n.superscout += usize::from(planar && v[0] != 0.0 && v[2] != 0.0 && v[4] != 0.0);
+        n.zero += usize::from(v.iter().all(|x| *x == 0.0));
+        n.general += usize::from(v.iter().all(|x| *x != 0.0));
+        c.set(n);
+    });
+}
+
+/// Runs the property test `test` (a `proptest!` function without `#[test]`, whose body
+/// calls [`twist_case`] with its twist) and asserts that its cases covered every kind of
+/// twist: at least a fifth planar (the points' shorter rate path), a tenth of the
+/// Super-Scout's pattern, 2 % the zero twist, and at least a third general twists. Prints
+/// the counts (`-- --nocapture`) and returns them.
+pub fn counted_twists(name: &str, test: impl FnOnce()) -> TwistCounts {
+    TWISTS.with(|c| c.set(TwistCounts::NONE));
+    test();
+    let n = TWISTS.with(|c| c.get());
+    println!(
+        "{name}: {} cases, {} planar twists ({} of the Super-Scout's pattern, {} zero), {} general",
+        n.cases, n.planar, n.superscout, n.zero, n.general
+    );
+    assert!(n.cases > 0, "{name}: no case ran");
+    assert!(
+        5 * n.planar >= n.cases,
+        "{name}: too few planar twists: {n:?}"
+    );
+    assert!(
+        10 * n.superscout >= n.cases,
+        "{name}: too few Super-Scout twists: {n:?}"
+    );
+    assert!(50 * n.zero >= n.cases, "{name}: too few zero twists: {n:?}");
+    assert!(
+        3 * n.general >= n.cases,
+        "{name}: too few general twists: {n:?}"
+    );
+    n
 }
 
 /// Counts one case of the property test running on this thread (call it first in the
