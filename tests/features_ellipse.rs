@@ -6,6 +6,7 @@ use crate::features_plane::{plane_frame, plane_through};
 use crate::support::{self, assert_close, matrix_exponential_motion};
 use nalgebra::{Matrix3, Point3, Vector3};
 use proptest::prelude::*;
+use std::ops::Range;
 use vislink::features::{EllipsePlane, EllipseQuadric};
 use vislink::{Camera, Feature, ImageMoments, PlanarEllipse, Plane, PlaneFit, Polygon, Twist};
 
@@ -106,6 +107,80 @@ fn fd(f: impl Fn(f64) -> Vec<f64>) -> Vec<f64> {
         .collect()
 }
 
+/// The sizes `(ℓ², ℓ², ℓ, ℓ, 1)` of the monomials `Y², XY, X, 2Y, 1` that multiply `E1..E5`
+/// in the conic equation `X² + E1 Y² + E2 X Y + E3 X + 2 E4 Y + E5 = 0`, `ℓ` the largest
+/// pixel coordinate on the image of `e`: an error `δ` in `E_i` moves the equation by about
+/// `δ w_i` px² on the ellipse. This is each coefficient's sensitivity (E1, E2 have no unit,
+/// E3, E4 are pixels, E5 px²).
+fn monomial_sizes(e: &Ellipse3) -> [f64; 5] {
+    let l = (0..32)
+        .map(|k| e.point(k as f64 * std::f64::consts::TAU / 32.0))
+        .fold(1.0f64, |m, p| {
+            m.max((F * p.x / p.z).abs()).max((F * p.y / p.z).abs())
+        });
+    [l * l, l * l, l, l, 1.0]
+}
+
+/// Compares conic coefficients `E1..E5` (values, rates, or a column of `L_E`) coefficient by
+/// coefficient, each with its own tolerance: `|got_i − want_i| ≤ rel (|want_i| + s / w_i)`,
+/// `w` the monomial sizes ([`monomial_sizes`]) and `s = max_j |want_j| w_j` the largest term
+/// `want` puts in the conic equation. So E1 is judged on the scale of E1 (what its error
+/// does to the conic), not on the scale of E5 (~1e4 px² and more).
+fn assert_conic_close(what: &str, got: &[f64], want: &[f64], w: &[f64; 5], rel: f64) {
+    assert_eq!((got.len(), want.len()), (5, 5), "{what}: lengths");
+    let s = want
+        .iter()
+        .zip(w)
+        .fold(0.0f64, |m, (v, w)| m.max(v.abs() * w));
+    for i in 0..5 {
+        let allowed = rel * (want[i].abs() + s / w[i]);
+        let error = (got[i] - want[i]).abs();
+        assert!(
+            error <= allowed,
+            "{what}: E{} {} vs {} (difference {error:e}, allowed {allowed:e})",
+            i + 1,
+            got[i],
+            want[i]
+        );
+    }
+}
+
+/// Compares interaction matrices (`rows × 6`, row-major) group of rows by group of rows,
+/// each group with its own tolerance: `|got_ij − want_ij| ≤ rel (|want_ij| + s_g)`, `s_g`
+/// the largest `|want|` in the rows of group `g` (rows of one unit and one sensitivity:
+/// a point's `X`, its `z`; the centre `xc, yc`; the moments `n20, n11, n02`). A group is
+/// not judged on the scale of a larger one.
+fn assert_rows_close(what: &str, got: &[f64], want: &[f64], groups: &[Range<usize>], rel: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths");
+    for group in groups {
+        let rows = 6 * group.start..6 * group.end;
+        let scale = want[rows.clone()]
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        for k in rows {
+            let allowed = rel * (want[k].abs() + scale);
+            let error = (got[k] - want[k]).abs();
+            assert!(
+                error <= allowed,
+                "{what}: row {}, column {}: {} vs {} (difference {error:e}, allowed {allowed:e})",
+                k / 6,
+                k % 6,
+                got[k],
+                want[k]
+            );
+        }
+    }
+}
+
+/// One group per row, for `rows` rows.
+fn each_row(rows: usize) -> Vec<Range<usize>> {
+    (0..rows).map(|r| r..r + 1).collect()
+}
+
+/// Per-coefficient tolerance of the rates and interaction rows (relative to each
+/// coefficient's own scale, see [`assert_conic_close`] and [`assert_rows_close`]).
+const REL: f64 = 1e-6;
+
 fn unit(j: usize) -> Twist {
     let mut u = [0.0; 6];
     u[j] = 1.0;
@@ -123,6 +198,8 @@ proptest! {
         let rate = ellipse.rate(&e.plane(), F, &twist);
         let exact = fd(|tau| e.moved(&twist, tau).image().to_vec());
         assert_close("E rate", &rate, &exact, 1e-6, 1e-9);
+        // Each coefficient on its own scale (the norm-wise check above is E5's).
+        assert_conic_close("E rate", &rate, &exact, &monomial_sizes(&e), REL);
     }
 
     /// Algorithm 1's full interaction matrix (ellipse rows with the plane fitted from the
@@ -134,12 +211,20 @@ proptest! {
         let state = e.state(POINTS);
         let mut l = vec![0.0; 6 * feature.dim()];
         feature.interaction(&state, &mut l).unwrap();
+        let w = monomial_sizes(&e);
+        let mut exact_l = vec![0.0; l.len()];
         for j in 0..6 {
             let exact = fd(|tau| e.moved(&unit(j), tau).state(POINTS));
             let column: Vec<f64> = (0..feature.dim()).map(|r| l[6 * r + j]).collect();
             assert_close(&format!("L_E column {j}"), &column[..5], &exact[..5], 1e-6, 1e-9);
             assert_close(&format!("points column {j}"), &column[5..], &exact[5..], 1e-6, 1e-9);
+            assert_conic_close(&format!("L_E column {j}"), &column[..5], &exact[..5], &w, REL);
+            for (r, v) in exact.iter().enumerate() {
+                exact_l[6 * r + j] = *v;
+            }
         }
+        // Each point row on its own scale (z in metres, not judged against pixels).
+        assert_rows_close("points rows", &l[30..], &exact_l[30..], &each_row(3 * POINTS), REL);
     }
 
     /// The variant with the plane propagated by (4.3): its interaction matrix too.
@@ -154,12 +239,19 @@ proptest! {
         };
         let mut l = vec![0.0; 48];
         feature.interaction(&state_of(&e), &mut l).unwrap();
+        let w = monomial_sizes(&e);
+        let mut exact_l = vec![0.0; 48];
         for j in 0..6 {
             let exact = fd(|tau| state_of(&e.moved(&unit(j), tau)));
             let column: Vec<f64> = (0..8).map(|r| l[6 * r + j]).collect();
             assert_close(&format!("L_E column {j}"), &column[..5], &exact[..5], 1e-6, 1e-9);
             assert_close(&format!("plane column {j}"), &column[5..], &exact[5..], 1e-6, 1e-9);
+            assert_conic_close(&format!("L_E column {j}"), &column[..5], &exact[..5], &w, REL);
+            for (r, v) in exact.iter().enumerate() {
+                exact_l[6 * r + j] = *v;
+            }
         }
+        assert_rows_close("plane rows", &l[30..], &exact_l[30..], &each_row(3), REL);
     }
 
     /// ViSP's form: the interaction matrix of (xc, yc, n20, n11, n02) (normalized) equals
@@ -174,11 +266,18 @@ proptest! {
         let back = here.rescaled(F).to_quadric().unwrap();
         assert_close("E -> centred -> E", &back.e, &e.image(), 1e-9, 1e-9);
         let l = here.interaction(&e.plane());
+        let mut exact_l = [0.0; 30];
         for j in 0..6 {
             let exact = fd(|tau| centred(&e.moved(&unit(j), tau)).to_array().to_vec());
             let column: Vec<f64> = l.iter().map(|row| row[j]).collect();
             assert_close(&format!("centred column {j}"), &column, &exact, 1e-6, 1e-9);
+            for (r, v) in exact.iter().enumerate() {
+                exact_l[6 * r + j] = *v;
+            }
         }
+        // The moments' rows (n20, n11, n02 ~ 1e-3) on their own scale, not the centre's: n11's
+        // rounding is relative to the moment matrix (its largest entry), hence the groups.
+        assert_rows_close("centred rows", l.as_flattened(), &exact_l, &[0..2, 2..5], 2.0 * REL);
     }
 
     /// `displace` is exact: the ellipse moved through its conic (homography of the plane
@@ -192,6 +291,7 @@ proptest! {
         let motion = matrix_exponential_motion(&twist, tau);
         feature.displace(&mut state, &motion).unwrap();
         assert_close("displaced E", &state[..5], &moved.image(), 1e-9, 1e-9);
+        assert_conic_close("displaced E", &state[..5], &moved.image(), &monomial_sizes(&moved), 1e-11);
     }
 }
 
