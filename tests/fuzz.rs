@@ -11,18 +11,20 @@
 //! by huge, NaN, negative or malformed ones, emptied cells, very long lines) and structured
 //! near-valid logs (rows built point by point, headers with a stray column).
 //!
-//! Properties: no panic, no hang (every input is at most a few tens of kB; each case is
-//! timed), every error names its file (and, where the reader promises it, a line and column
-//! that exist in the input), and an accepted replay writes well-formed CSV of finite
-//! numbers. Each target prints its number of cases (`-- --nocapture`); a deeper run:
+//! Properties: no panic; bounded work, counted, not timed (every input is at most
+//! `MAX_INPUT` bytes; a reader's allocations and the bytes they ask for are bounded by the
+//! input's size; a replay's evaluations of `φ` are bounded by its rows and sub-steps,
+//! `period_evaluations`, for the rows it accepted, also when it then refused a row); every
+//! error names its file (and, where the reader promises it, a line and column that exist in
+//! the input), and an accepted replay writes well-formed CSV of finite numbers. Each target prints its number of cases (`-- --nocapture`); a deeper run:
 //! `VISLINK_FUZZ_CASES=15000 cargo test --test integration fuzz -- --nocapture` (passes,
 //! 120 000 cases in about a minute in debug). What the fuzzer found is kept, minimized, in
 //! `tests/fuzz_regressions.rs`.
 
+use crate::support::alloc_counter::measure_allocations;
 use crate::support::{self, case, counted};
 use proptest::prelude::*;
 use proptest::sample::{Index, select};
-use std::time::{Duration, Instant};
 use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use vislink::sim::scenario::{BUNDLED, Scenario};
 use vislink::sim::{SimError, noise};
@@ -53,12 +55,73 @@ pub(crate) const NOISY_CAMERA_LOG: &str = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X2,Y2,Z2
     0.75,0,0.2,0.4,0.1,0,0,20,-30,,-30,25,\n\
     1,0,0,0,0,0,0,,,,,,\n";
 
-/// No case may take longer than this (debug build, shared cores): a reader that loops on
-/// an input, or works in proportion to a number written in it, fails here. BDF4 restarting
-/// on a re-anchored point 4e9 px off-centre, where `∂φ/∂ψ` is huge, used to sub-step its RK4
-/// starter 2^16 times per step (~4 s in debug); it now takes at most 4096 and refuses a
-/// stiffer system with `CoreError::TooStiff`.
-const SLOW: Duration = Duration::from_secs(30);
+/// No input is longer than this (the mutations add at most 4 lines of 20 000 bytes to files
+/// of a few kB; random inputs have 512 bytes at most).
+const MAX_INPUT: usize = 100_000;
+
+/// The most allocations a reader may make on an input of `len` bytes, and the most bytes
+/// they may ask for: in proportion to the input, whatever the numbers written in it (a
+/// point column `X99999999999999` once sized a buffer by its index). Measured on the
+/// targets: at most 175 allocations, and 2.6 MB asked for (in total, growing strings
+/// included) on the longest inputs (50 kB).
+fn allocation_bounds(len: usize) -> (u64, u64) {
+    (1_000 + 2 * len as u64, (1 << 20) + 256 * len as u64)
+}
+
+/// The most evaluations of `φ` one log row (a control period of `substeps` sub-steps) may
+/// cost with `scheme` (the filter `ekf:<scheme>` costs its scheme's; `ekf` predicts with
+/// RK4), from the schemes' documented costs: Euler 1 per sub-step; RK4 4; ABM4 at most 4
+/// (its RK4 starter steps, then 2); held-twist and exact none; BDF4 at most 20 Newton
+/// iterations per sub-step plus, for each of its (at most 3) RK4 starter sub-steps after a
+/// restart, at most 4096 RK4 steps (a stiffer period is refused with
+/// `CoreError::TooStiff`); plus 4 for a restart. A reader that sub-steps in proportion to a
+/// number written in the input (a huge `dt`, a stiff point re-anchored 4e9 px off-centre:
+/// BDF4's starter once took 2^16 RK4 steps per sub-step, ~4 s per row in debug) exceeds it.
+pub(crate) fn period_evaluations(scheme: &str, substeps: u64) -> u64 {
+    let scheme = match scheme.strip_prefix("ekf") {
+        Some("") => "rk4",
+        Some(rest) => rest.strip_prefix(':').unwrap_or(rest),
+        None => scheme,
+    };
+    let per_substep = match scheme {
+        "euler" => 1,
+        "rk4" | "abm4" | "abm4-cont" => 4,
+        "held-twist" | "exact" => 0,
+        "bdf4" | "bdf4-cont" => 20,
+        other => panic!("no evaluation bound for the scheme `{other}`"),
+    };
+    let starter = match scheme {
+        "bdf4" | "bdf4-cont" => substeps.min(3) * 4 * 4096,
+        _ => 0,
+    };
+    per_substep * substeps + starter + 4
+}
+
+/// Asserts that `input` is within [`MAX_INPUT`] and that reading it allocated within
+/// [`allocation_bounds`].
+fn check_work(
+    what: &str,
+    input: &[u8],
+    allocated: crate::support::alloc_counter::Allocated,
+) -> Result<(), TestCaseError> {
+    prop_assert!(
+        input.len() <= MAX_INPUT,
+        "{}: {} bytes of input",
+        what,
+        input.len()
+    );
+    let (count, bytes) = allocation_bounds(input.len());
+    prop_assert!(
+        allocated.count <= count && allocated.bytes <= bytes,
+        "{}: {:?} on {} bytes of input (bounds {} allocations, {} bytes)",
+        what,
+        allocated,
+        input.len(),
+        count,
+        bytes
+    );
+    Ok(())
+}
 
 /// What replaces a number or a cell: huge, tiny, non-finite, negative, malformed, empty.
 const HOSTILE: [&str; 28] = [
@@ -277,9 +340,8 @@ fn position_exists(text: &str, line: usize, column: usize) -> bool {
 /// The scenario reader on `text`: an accepted scenario is sane; a refused one names the
 /// file, and its line and column exist.
 fn check_scenario(text: &str) -> Result<(), TestCaseError> {
-    let started = Instant::now();
-    let result = Scenario::from_toml(text, "fuzz.toml");
-    prop_assert!(started.elapsed() < SLOW, "slow: {:?}", started.elapsed());
+    let (allocated, result) = measure_allocations(|| Scenario::from_toml(text, "fuzz.toml"));
+    check_work("scenario reader", text.as_bytes(), allocated)?;
     match result {
         Ok(s) => {
             prop_assert!(s.period.is_finite() && s.period > 0.0 && s.steps >= 1);
@@ -321,9 +383,9 @@ fn check_scenario(text: &str) -> Result<(), TestCaseError> {
 /// The setup reader on `text`: a refused setup names the file, a key, and a line and
 /// column that exist; an accepted one is replayed over a log of its robot kind.
 fn check_setup(text: &str) -> Result<(), TestCaseError> {
-    let started = Instant::now();
-    let result = ReplaySetup::from_toml_str(text, "setup.toml");
-    prop_assert!(started.elapsed() < SLOW, "slow: {:?}", started.elapsed());
+    let (allocated, result) =
+        measure_allocations(|| ReplaySetup::from_toml_str(text, "setup.toml"));
+    check_work("setup reader", text.as_bytes(), allocated)?;
     match result {
         Ok(setup) => {
             let log = match setup.robot.kind {
@@ -371,22 +433,18 @@ fn is_filter(setup: &ReplaySetup) -> bool {
 /// row of finite numbers per log row; a refused one names the file, a line that exists
 /// and, for a cell, a column that exists.
 fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
-    let started = Instant::now();
     let mut out = Vec::new();
-    let result = replay::replay(
-        setup,
-        &ReplayOverrides::default(),
-        log,
-        "log.csv",
-        &mut out,
-        "est.csv",
-    );
-    prop_assert!(
-        started.elapsed() < SLOW,
-        "slow: {:?} on {:?}",
-        started.elapsed(),
-        String::from_utf8_lossy(log)
-    );
+    let (allocated, result) = measure_allocations(|| {
+        replay::replay(
+            setup,
+            &ReplayOverrides::default(),
+            log,
+            "log.csv",
+            &mut out,
+            "est.csv",
+        )
+    });
+    check_work("replay", log, allocated)?;
     // Lines end at `\n`, `\r\n` or a lone `\r` (the reader counts all three).
     let lone_cr = log
         .windows(2)
@@ -401,6 +459,7 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
         .unwrap_or(1);
     match result {
         Ok(summary) => {
+            check_evaluations(&summary, log)?;
             let text = String::from_utf8(out).map_err(|e| TestCaseError::fail(e.to_string()))?;
             let mut rows = text.lines();
             let header: Vec<&str> = rows.next().unwrap_or("").split(',').collect();
@@ -529,6 +588,28 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                     line, inputs_line, ..
                 } => {
                     prop_assert!(inputs_line < line && line <= log_lines, "{}", message);
+                    // The rows before the refused one: accepted on their own, with their
+                    // work within bounds (the refused period itself costs one period's
+                    // bound at most).
+                    let prefix = &log[..line_start(log, line)];
+                    let mut sink = Vec::new();
+                    let accepted = replay::replay(
+                        setup,
+                        &ReplayOverrides::default(),
+                        prefix,
+                        "log.csv",
+                        &mut sink,
+                        "est.csv",
+                    );
+                    match accepted {
+                        Ok(summary) => check_evaluations(&summary, prefix)?,
+                        Err(e) => prop_assert!(
+                            false,
+                            "the rows before line {} are refused on their own: {}",
+                            line,
+                            e
+                        ),
+                    }
                 }
                 ReplayError::Filter { line, .. } => {
                     prop_assert!(line >= 1 && line <= log_lines, "{}", message);
@@ -539,6 +620,40 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
         }
     }
     Ok(())
+}
+
+/// Asserts that an accepted replay evaluated `φ` at most [`period_evaluations`] times per
+/// row.
+fn check_evaluations(summary: &replay::ReplaySummary, log: &[u8]) -> Result<(), TestCaseError> {
+    let bound = summary.rows * period_evaluations(&summary.scheme, summary.substeps as u64);
+    prop_assert!(
+        summary.evaluations <= bound,
+        "{} evaluations of phi for {} rows of {} x {} sub-steps (bound {}) on {:?}",
+        summary.evaluations,
+        summary.rows,
+        summary.scheme,
+        summary.substeps,
+        bound,
+        String::from_utf8_lossy(log)
+    );
+    Ok(())
+}
+
+/// The byte offset where the 1-based line `line` of `log` starts, lines ending at `\n`,
+/// `\r\n` or a lone `\r` as the reader counts them (the end of `log` if it has fewer
+/// lines).
+fn line_start(log: &[u8], line: u64) -> usize {
+    let mut current = 1;
+    let mut i = 0;
+    while current < line && i < log.len() {
+        match log[i] {
+            b'\n' => current += 1,
+            b'\r' if log.get(i + 1) != Some(&b'\n') => current += 1,
+            _ => {}
+        }
+        i += 1;
+    }
+    i
 }
 
 /// The bundled scenarios' texts.
@@ -695,7 +810,8 @@ proptest! {
 }
 
 proptest! {
-    // The camera setup's BDF4 is the slowest scheme on hostile rows (see `SLOW`).
+    // The camera setup's BDF4 is the costliest scheme on hostile rows (see
+    // `period_evaluations`).
     #![proptest_config(support::config(cases(1500)))]
 
     fn camera_log_mutations_cases(bytes in mutated(&[CAMERA_LOG])) {

@@ -197,3 +197,66 @@ fn an_open_quote_at_the_end_is_reported_at_its_row() {
         "{e}"
     );
 }
+
+/// BDF4 restarting on a point re-anchored far off-centre, where `∂φ/∂ψ` is huge, sub-stepped
+/// its RK4 starter up to 2^16 times per step (~4 s per row in debug: the fuzzer's time limit
+/// caught it). Its work is counted now, not timed, against the fuzzer's bound
+/// (`period_evaluations`): re-anchored 4e7 px off-centre the starter takes 1251 RK4 steps
+/// and the replay is accepted within the bound; from 4e8 px on the period is refused with
+/// `CoreError::TooStiff` (it would need more than 4096), and the rows before it are
+/// accepted, cheaply.
+#[test]
+fn a_stiff_restart_costs_bounded_work_or_is_refused() {
+    use crate::fuzz::period_evaluations;
+    let text = SETUP
+        .replace("\"rk4\"", "\"bdf4\"")
+        .replace("substeps = 4", "substeps = 1");
+    let setup = ReplaySetup::from_toml_str(&text, "setup.toml").unwrap();
+    let log = |x: &str| {
+        format!(
+            "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n0,0,0,0.1,0,0.1,0,10,-20,2\n\
+             0.25,0,0,0.1,0,0.1,0,{x},-20,\n0.5,0,0,0,0,0,0,,,\n"
+        )
+    };
+    let run = |log: &str| {
+        let mut out = Vec::new();
+        replay::replay(
+            &setup,
+            &ReplayOverrides::default(),
+            log.as_bytes(),
+            "log.csv",
+            &mut out,
+            "est.csv",
+        )
+    };
+    let bound = |rows: u64| rows * period_evaluations("bdf4", 1);
+    // Not stiff: plain BDF4 (RK4 starter steps of 4 evaluations).
+    let plain = run(&log("10")).unwrap();
+    assert!(plain.evaluations <= 3 * 4 + 4, "{plain:?}");
+    // Stiff: the starter sub-steps, within the bound.
+    let stiff = run(&log("4e7")).unwrap();
+    assert_eq!(stiff.rows, 3);
+    assert!(
+        stiff.evaluations > 4 * 1000 && stiff.evaluations <= bound(3),
+        "{} evaluations (bound {})",
+        stiff.evaluations,
+        bound(3)
+    );
+    // Too stiff: refused at the period's end row, before any sub-step.
+    for x in ["4e8", "4e9"] {
+        match run(&log(x)) {
+            Err(ReplayError::Estimator {
+                line: 4,
+                inputs_line: 3,
+                source: vislink::CoreError::TooStiff { limit: 4096, .. },
+                ..
+            }) => {}
+            other => panic!("{x}: {other:?}"),
+        }
+    }
+    let before = log("4e9");
+    let before = &before[..before.rfind("0.5,").unwrap()];
+    let accepted = run(before).unwrap();
+    assert_eq!(accepted.rows, 2);
+    assert!(accepted.evaluations <= bound(2), "{accepted:?}");
+}
