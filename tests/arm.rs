@@ -245,12 +245,12 @@ fn rk4_is_fourth_order_and_held_twist_first_order_on_the_arm() {
     }
 }
 
-/// A control period on the arm allocates nothing, for every built scheme.
+/// A control period on the arm allocates nothing, for every table scheme.
 #[test]
 fn an_arm_control_period_allocates_nothing() {
     let m = arm_motion();
     let truth = convergence::truth(&m).unwrap();
-    for name in ["euler", "rk4", "held-twist", "exact"] {
+    for name in schemes::NAMES {
         let mut e = points_estimator(&m, name, 10);
         e.initialize(0.0, &truth[0], &m.start).unwrap();
         let (count, result) = count_allocations(|| {

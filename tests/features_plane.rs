@@ -135,11 +135,13 @@ proptest! {
             let fd = (at(STEP) - at(-STEP)) / (2.0 * STEP);
             assert_close(&format!("plane L column {j}"), &[l[j], l[6 + j], l[12 + j]], fd.as_slice(), 1e-6, 1e-6);
         }
-        // Exact displacement over one second of this twist.
-        let moved = plane.displaced(&matrix_exponential_motion(&twist, 1.0));
-        if let Ok(moved) = moved {
-            assert_close("displaced plane", moved.vector().as_slice(), at(1.0).as_slice(), 1e-10, 1e-3);
-        }
+        // Exact displacement over one second of this twist: refused only if the new optical
+        // centre lay on the plane (at 1/|π'| from it, π' the plane of the moved points).
+        let exact = at(1.0);
+        let moved = plane.displaced(&matrix_exponential_motion(&twist, 1.0)).unwrap_or_else(|e| {
+            panic!("the new centre is {:e} m from the plane, yet: {e}", 1.0 / exact.norm())
+        });
+        assert_close("displaced plane", moved.vector().as_slice(), exact.as_slice(), 1e-10, 1e-3);
     }
 }
 

@@ -7,19 +7,21 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
 use vislink::sim::convergence::{self, Motion};
+use vislink::sim::schemes;
 use vislink::sim::world::World;
-use vislink::sim::{SimError, schemes};
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FeatureSet, FreeCamera, Integrator, Kinematics,
     Points, SuperScout, Twist, TwistMode,
 };
 
-/// Every scheme that is built, by its table name.
+/// Every table scheme, by its table name: each of them must build.
 fn built_schemes() -> Vec<&'static str> {
-    schemes::NAMES
-        .into_iter()
-        .filter(|n| !matches!(schemes::by_name(n), Err(SimError::SchemeNotBuilt { .. })))
-        .collect()
+    for name in schemes::NAMES {
+        if let Err(e) = schemes::by_name(name) {
+            panic!("the table scheme `{name}` does not build: {e}");
+        }
+    }
+    schemes::NAMES.to_vec()
 }
 
 /// A random Super-Scout motion: a few periods of bounded inputs, landmarks 4 to 8 m ahead.

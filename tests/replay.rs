@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use vislink::sim::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
 use vislink::sim::world::World;
-use vislink::sim::{SimError, convergence, schemes};
+use vislink::sim::{convergence, schemes};
 use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points};
 
 /// A fresh, empty folder under the system's temporary folder, removed on drop.
@@ -242,8 +242,8 @@ fn superscout_shown(r: usize, i: usize) -> (bool, bool) {
     (xy, r == 0 || (r == 4 && i == 1))
 }
 
-/// Replays `log` with `setup` for every built scheme through files, and compares the
-/// estimates with the library's own path.
+/// Replays `log` with `setup` for every table scheme (each must build) through files, and
+/// compares the estimates with the library's own path.
 fn round_trip(
     rec: &Recording,
     setup_text: &str,
@@ -264,10 +264,8 @@ fn round_trip(
     let points = rec.truth[0].len() / 3;
     let mut built = 0;
     for name in schemes::NAMES {
-        match schemes::by_name(name) {
-            Err(SimError::SchemeNotBuilt { .. }) => continue,
-            other => drop(other.unwrap()),
-        }
+        // Every table scheme builds.
+        drop(schemes::by_name(name).unwrap());
         built += 1;
         let overrides = ReplayOverrides {
             scheme: Some(name.into()),
@@ -359,7 +357,7 @@ fn superscout_replay_is_the_estimator_fed_the_same_inputs() {
                 _ => (1e-3, 1e-5),
             },
         );
-        assert!(built >= 4, "only {built} schemes built");
+        assert_eq!(built, schemes::NAMES.len(), "every scheme replayed");
     }
 }
 
@@ -404,7 +402,7 @@ fn camera_replay_is_the_estimator_fed_the_same_inputs() {
         "abm4" | "bdf4" => (1e-4, 1e-7),
         _ => (1e-6, 1e-9),
     });
-    assert!(built >= 4, "only {built} schemes built");
+    assert_eq!(built, schemes::NAMES.len(), "every scheme replayed");
 }
 
 /// The example of `scenarios/replay-example/`: the strong Super-Scout motion with uneven
@@ -620,6 +618,12 @@ fn long_log(scheme: &str, depths: bool) {
         allocations <= small_allocations + 8,
         "{allocations} allocations for {LONG_LOG_ROWS} rows, {small_allocations} for 1,000"
     );
+    // The peak RSS comes from /proc (Linux): there it must be read, not skipped.
+    #[cfg(target_os = "linux")]
+    assert!(
+        before.is_some() && after.is_some(),
+        "no VmHWM in /proc/self/status"
+    );
     if let (Some(before), Some(after)) = (before, after) {
         assert!(
             after.saturating_sub(before) < 8 * 1024,
@@ -665,7 +669,7 @@ fn arm_replay_is_the_estimator_fed_the_same_inputs() {
             _ => (1e-4, 1e-6),
         },
     );
-    assert!(built >= 4, "only {built} schemes built");
+    assert_eq!(built, schemes::NAMES.len(), "every scheme replayed");
 }
 
 /// An arm setup must name a model or give a DH table; both, neither, or an unknown model

@@ -63,18 +63,12 @@ fn the_task_converges_despite_the_failure_for_every_built_scheme() {
                 assert_eq!(m.window_steps, scenario.steps + 1 - 50);
                 assert_eq!(run.trace.len(), scenario.steps + 1);
             }
-            Err(SimError::SchemeNotBuilt { name: n }) => {
-                // Reported as such exactly when the scheme registry says so.
-                assert_eq!(n, name);
-                assert!(matches!(
-                    schemes::by_name(name),
-                    Err(SimError::SchemeNotBuilt { .. })
-                ));
-            }
             Err(e) => panic!("{name}: {e}"),
         }
     }
-    assert!(built >= 4, "euler, rk4, held-twist and exact are built");
+    // Every table scheme is built and ran.
+    assert_eq!(scenario.schemes, schemes::NAMES);
+    assert_eq!(built, schemes::NAMES.len(), "every scheme ran");
 }
 
 #[test]
