@@ -3,7 +3,7 @@
 //! reproject), over at least 1000 random visible configurations.
 
 use crate::support::{self, assert_close, body_twist_fd, moved_point, visible_point};
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use vislink::core::{BlockLayout, se3_exp};
 use vislink::{Camera, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist};
@@ -217,6 +217,200 @@ fn unit_motions_are_the_matrix_exponential() {
                 1.0,
             );
         }
+    }
+}
+
+/// The Super-Scout's camera pose built from its physical description alone (the plugin's
+/// documentation: the paper's §3.1, Fig. 2), by composing rigid transforms, not from the
+/// plugin's formulas: the cart's base point at `(x, y)` on the floor (world z up), heading
+/// `θ` (a rotation about the vertical); the pan platform's centre `Dx` ahead of the base point
+/// on the cart, turned by the pan angle about its own vertical axis; the camera centre `Cx`
+/// along and `Cy` to the left of the platform's heading, at height `h`, its optical axis (z)
+/// along that heading and its y axis pointing down (x to the right).
+fn superscout_pose_from_parts(
+    [dx, cx, cy, height]: [f64; 4],
+    [x, y, theta, pan]: [f64; 4],
+) -> Isometry3<f64> {
+    let vertical = Vector3::z_axis();
+    let world_cart = Isometry3::from_parts(
+        Translation3::new(x, y, 0.0),
+        UnitQuaternion::from_axis_angle(&vertical, theta),
+    );
+    let cart_platform = Isometry3::from_parts(
+        Translation3::new(dx, 0.0, 0.0),
+        UnitQuaternion::from_axis_angle(&vertical, pan),
+    );
+    // Looking along the platform's x, the camera's y along the platform's −z (down).
+    let platform_camera = Isometry3::from_parts(
+        Translation3::new(cx, cy, height),
+        UnitQuaternion::face_towards(&Vector3::x(), &-Vector3::z()),
+    );
+    world_cart * cart_platform * platform_camera
+}
+
+/// `(x, y, θ)` after `tau` seconds of the unicycle `x_dot = v cos θ`, `y_dot = v sin θ`,
+/// `θ_dot = ω` from `(x, y, θ)`, integrated in closed form: the circular arc of radius `v/ω`
+/// for `|ω τ| ≥ 1`; below (where that form cancels, and for the straight line `ω = 0`) the
+/// integral `∫₀^τ e^{i(θ + ω s)} ds = τ e^{iθ} Σ_k (i ω τ)^k / (k + 1)!`, summed to 30 terms
+/// (no cancellation).
+fn unicycle(x: f64, y: f64, theta: f64, v: f64, omega: f64, tau: f64) -> (f64, f64, f64) {
+    let (s, c) = theta.sin_cos();
+    let end = theta + omega * tau;
+    let u = omega * tau;
+    if u.abs() >= 1.0 {
+        let r = v / omega;
+        return (x + r * (end.sin() - s), y - r * (end.cos() - c), end);
+    }
+    let (mut re, mut im) = (0.0, 0.0);
+    let (mut power, mut factorial) = (1.0, 1.0);
+    for k in 0..30u32 {
+        factorial *= f64::from(k + 1);
+        let term = power / factorial;
+        match k % 4 {
+            0 => re += term,
+            1 => im += term,
+            2 => re -= term,
+            _ => im -= term,
+        }
+        power *= u;
+    }
+    (
+        x + v * tau * (c * re - s * im),
+        y + v * tau * (s * re + c * im),
+        end,
+    )
+}
+
+/// Asserts that two rigid transforms are equal: rotation matrices entry by entry within
+/// `rotation`, translations within `translation` metres.
+fn assert_isometry_close(
+    what: &str,
+    a: &Isometry3<f64>,
+    b: &Isometry3<f64>,
+    rotation: f64,
+    translation: f64,
+) {
+    let (ra, rb) = (
+        a.rotation.to_rotation_matrix().into_inner(),
+        b.rotation.to_rotation_matrix().into_inner(),
+    );
+    assert_close(
+        &format!("{what}: rotation"),
+        ra.as_slice(),
+        rb.as_slice(),
+        rotation,
+        1.0,
+    );
+    let (ta, tb) = (a.translation.vector, b.translation.vector);
+    assert_close(
+        &format!("{what}: translation"),
+        ta.as_slice(),
+        tb.as_slice(),
+        translation,
+        1.0,
+    );
+}
+
+/// The Super-Scout's parameters `(Dx, Cx, Cy, h)` and a configuration `(x, y, θ, pan)`.
+fn superscout_parts() -> impl Strategy<Value = ([f64; 4], [f64; 4])> {
+    (
+        (-0.3..0.3f64, -0.3..0.3f64, -0.3..0.3f64, 0.1..1.5f64),
+        (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
+    )
+        .prop_map(|(p, q)| ([p.0, p.1, p.2, p.3], [q.0, q.1, q.2, q.3]))
+}
+
+proptest! {
+    #![proptest_config(support::config(1000))]
+
+    /// The Super-Scout's camera pose is the composition of its rigid parts (cart, pan
+    /// platform, camera mount) for random parameters and configurations, and its twist
+    /// `J(pan) q_dot` is the body twist of that composed pose along the unicycle's motion.
+    #[test]
+    fn superscout_camera_pose_is_its_rigid_parts(
+        (params, q) in superscout_parts(),
+        u in proptest::array::uniform3(-1.0..1.0f64),
+    ) {
+        let [dx, cx, cy, height] = params;
+        let robot = SuperScout::new(dx, cx, cy, height).unwrap();
+        let parts = superscout_pose_from_parts(params, q);
+        assert_isometry_close("camera pose", &robot.camera_pose(&q).unwrap(), &parts, 1e-14, 1e-13);
+        // The parts mean what they say: the camera at height h, looking horizontally along
+        // θ + pan, its y axis down, its x axis to the right of the heading.
+        let phi = q[2] + q[3];
+        let axes = parts.rotation.to_rotation_matrix().into_inner();
+        let heading = Vector3::new(phi.cos(), phi.sin(), 0.0);
+        assert_close("optical axis", axes.column(2).as_slice(), heading.as_slice(), 1e-15, 1.0);
+        assert_close("down", axes.column(1).as_slice(), (-Vector3::z()).as_slice(), 1e-15, 1.0);
+        assert_close("right", axes.column(0).as_slice(), heading.cross(&Vector3::z()).as_slice(), 1e-15, 1.0);
+        prop_assert!((parts.translation.vector.z - height).abs() < 1e-15);
+        // J q_dot against the composed pose moved along (v cos θ, v sin θ, ω, ϖ).
+        let tangent = [u[0] * q[2].cos(), u[0] * q[2].sin(), u[1], u[2]];
+        let exact = body_twist_fd(|d| {
+            let qd: [f64; 4] = std::array::from_fn(|i| q[i] + d * tangent[i]);
+            superscout_pose_from_parts(params, qd)
+        }, STEP);
+        assert_close("J q_dot", &robot.twist(&q, &u).unwrap().to_array(), &exact.to_array(), 1e-6, 1e-3);
+    }
+
+    /// The Super-Scout's exact motion over a held input is the rigid motion of its parts:
+    /// the cart moved along the unicycle's closed-form arc (radius v/ω, or the line for
+    /// ω = 0), the platform turned by ϖ τ; `advance` reaches that configuration, and
+    /// `displacement` is the composed camera pose at t_k inverted times the one at t_k + τ,
+    /// including ω = 0, tiny ω (the sinc series), ω + ϖ = 0 and v = 0.
+    #[test]
+    fn superscout_displacement_is_the_motion_of_its_parts(
+        (params, q) in superscout_parts(),
+        v in prop_oneof![1 => Just(0.0), 4 => -1.0..1.0f64],
+        omega in prop_oneof![1 => Just(0.0), 1 => Just(1e-9), 1 => -1e-3..1e-3f64, 3 => -1.0..1.0f64],
+        varpi in prop_oneof![1 => Just(0.0), 1 => Just(f64::NAN), 4 => -1.0..1.0f64],
+        tau in 0.0..2.0f64,
+    ) {
+        // NaN: the pan turns back against the cart (ω + ϖ = 0: the camera does not rotate).
+        let varpi = if varpi.is_nan() { -omega } else { varpi };
+        let [dx, cx, cy, height] = params;
+        let robot = SuperScout::new(dx, cx, cy, height).unwrap();
+        let u = [v, omega, varpi];
+        let (x1, y1, theta1) = unicycle(q[0], q[1], q[2], v, omega, tau);
+        let q1 = [x1, y1, theta1, q[3] + varpi * tau];
+        let mut advanced = [0.0; 4];
+        robot.advance(&q, &u, tau, &mut advanced).unwrap();
+        assert_close("advanced configuration", &advanced, &q1, 1e-12, 1.0);
+        let (start, end) = (superscout_pose_from_parts(params, q), superscout_pose_from_parts(params, q1));
+        assert_isometry_close("camera pose at t + tau", &robot.camera_pose(&advanced).unwrap(), &end, 1e-12, 1e-11);
+        assert_isometry_close(
+            "displacement",
+            &robot.displacement(&q, &u, tau).unwrap(),
+            &(start.inverse() * end),
+            1e-12,
+            1e-11,
+        );
+        if omega + varpi == 0.0 {
+            let r = robot.displacement(&q, &u, tau).unwrap().rotation;
+            prop_assert!(r.angle() < 1e-15, "the camera turned by {}", r.angle());
+        }
+    }
+
+    /// The free camera's pose is its configuration (translation, unit quaternion), and its
+    /// `displacement` and `advance` under a held body twist are nalgebra's matrix exponential
+    /// of the twist, from random poses.
+    #[test]
+    fn free_camera_displacement_is_the_matrix_exponential(
+        translation in proptest::array::uniform3(-5.0..5.0f64),
+        axis_angle in proptest::array::uniform3(-2.0..2.0f64),
+        twist in support::twist(),
+        tau in -1.0..1.0f64,
+    ) {
+        let start = Isometry3::new(Vector3::from(translation), Vector3::from(axis_angle));
+        let q = FreeCamera::configuration(&start);
+        let camera = FreeCamera;
+        assert_isometry_close("pose of the configuration", &camera.camera_pose(&q).unwrap(), &start, 1e-15, 1e-15);
+        let u = twist.to_array();
+        let exact = support::matrix_exponential_motion(&twist, tau);
+        assert_isometry_close("displacement", &camera.displacement(&q, &u, tau).unwrap(), &exact, 1e-12, 1e-12);
+        let mut q1 = [0.0; 7];
+        camera.advance(&q, &u, tau, &mut q1).unwrap();
+        assert_isometry_close("advanced pose", &camera.camera_pose(&q1).unwrap(), &(start * exact), 1e-12, 1e-12);
     }
 }
 
