@@ -3,8 +3,8 @@
 //! Algorithm 1 feature, all against the exact image of a 3D ellipse under exact rigid motion.
 
 use crate::features_plane::{plane_frame, plane_through};
-use crate::support::{self, assert_close, matrix_exponential_motion};
-use nalgebra::{Matrix3, Point3, Vector3};
+use crate::support::{self, assert_close, matrix_exponential_motion, unit_motion};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use proptest::prelude::*;
 use std::ops::Range;
 use vislink::features::{EllipsePlane, EllipseQuadric};
@@ -27,7 +27,11 @@ pub struct Ellipse3 {
 impl Ellipse3 {
     /// The same ellipse seen after the camera moved `tau` seconds with `twist`.
     pub fn moved(&self, twist: &Twist, tau: f64) -> Ellipse3 {
-        let motion = matrix_exponential_motion(twist, tau);
+        self.moved_by(&matrix_exponential_motion(twist, tau))
+    }
+
+    /// The same ellipse seen after the camera moved by `motion`.
+    pub fn moved_by(&self, motion: &Isometry3<f64>) -> Ellipse3 {
         let at = |p: Point3<f64>| motion.inverse_transform_point(&p);
         let c = at(self.centre);
         Ellipse3 {
@@ -181,12 +185,6 @@ fn each_row(rows: usize) -> Vec<Range<usize>> {
 /// coefficient's own scale, see [`assert_conic_close`] and [`assert_rows_close`]).
 const REL: f64 = 1e-6;
 
-fn unit(j: usize) -> Twist {
-    let mut u = [0.0; 6];
-    u[j] = 1.0;
-    Twist::from_array(u)
-}
-
 proptest! {
     #![proptest_config(support::config(1000))]
 
@@ -214,7 +212,7 @@ proptest! {
         let w = monomial_sizes(&e);
         let mut exact_l = vec![0.0; l.len()];
         for j in 0..6 {
-            let exact = fd(|tau| e.moved(&unit(j), tau).state(POINTS));
+            let exact = fd(|tau| e.moved_by(&unit_motion(j, tau)).state(POINTS));
             let column: Vec<f64> = (0..feature.dim()).map(|r| l[6 * r + j]).collect();
             assert_close(&format!("L_E column {j}"), &column[..5], &exact[..5], 1e-6, 1e-9);
             assert_close(&format!("points column {j}"), &column[5..], &exact[5..], 1e-6, 1e-9);
@@ -242,7 +240,7 @@ proptest! {
         let w = monomial_sizes(&e);
         let mut exact_l = vec![0.0; 48];
         for j in 0..6 {
-            let exact = fd(|tau| state_of(&e.moved(&unit(j), tau)));
+            let exact = fd(|tau| state_of(&e.moved_by(&unit_motion(j, tau))));
             let column: Vec<f64> = (0..8).map(|r| l[6 * r + j]).collect();
             assert_close(&format!("L_E column {j}"), &column[..5], &exact[..5], 1e-6, 1e-9);
             assert_close(&format!("plane column {j}"), &column[5..], &exact[5..], 1e-6, 1e-9);
@@ -268,7 +266,7 @@ proptest! {
         let l = here.interaction(&e.plane());
         let mut exact_l = [0.0; 30];
         for j in 0..6 {
-            let exact = fd(|tau| centred(&e.moved(&unit(j), tau)).to_array().to_vec());
+            let exact = fd(|tau| centred(&e.moved_by(&unit_motion(j, tau))).to_array().to_vec());
             let column: Vec<f64> = l.iter().map(|row| row[j]).collect();
             assert_close(&format!("centred column {j}"), &column, &exact, 1e-6, 1e-9);
             for (r, v) in exact.iter().enumerate() {

@@ -2,8 +2,8 @@
 //! matrix and the exact displacement against the exact image of a moved 3D line.
 
 use crate::features_plane::plane_through;
-use crate::support::{self, assert_close, matrix_exponential_motion, moved_point};
-use nalgebra::{Point3, Vector3};
+use crate::support::{self, assert_close, matrix_exponential_motion, moved_point, unit_motion};
+use nalgebra::{Isometry3, Point3, Vector3};
 use proptest::prelude::*;
 use vislink::features::image_line;
 use vislink::{Camera, Feature, PlanarLine, Plane, Twist};
@@ -50,7 +50,17 @@ fn moved(
     tau: f64,
     near: f64,
 ) -> Vec<f64> {
-    let motion = matrix_exponential_motion(twist, tau);
+    moved_by(p, u, r, &matrix_exponential_motion(twist, tau), near)
+}
+
+/// The line's state seen after the camera moved by `motion`.
+fn moved_by(
+    p: &Point3<f64>,
+    u: &Vector3<f64>,
+    r: &Vector3<f64>,
+    motion: &Isometry3<f64>,
+    near: f64,
+) -> Vec<f64> {
     let at = |x: Point3<f64>| motion.inverse_transform_point(&x);
     let q = at(*p);
     let (qu, qr) = (at(p + u) - q, at(p + r) - q);
@@ -73,10 +83,10 @@ proptest! {
         line.interaction(&state, &mut l).unwrap();
         let mut exact = [0.0; 30];
         for j in 0..6 {
-            let mut unit = [0.0; 6];
-            unit[j] = 1.0;
-            let twist = Twist::from_array(unit);
-            let (a, b) = (moved(&p, &u, &r, &twist, STEP, state[1]), moved(&p, &u, &r, &twist, -STEP, state[1]));
+            let (a, b) = (
+                moved_by(&p, &u, &r, &unit_motion(j, STEP), state[1]),
+                moved_by(&p, &u, &r, &unit_motion(j, -STEP), state[1]),
+            );
             for i in 0..5 {
                 exact[6 * i + j] = (a[i] - b[i]) / (2.0 * STEP);
             }

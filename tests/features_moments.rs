@@ -3,13 +3,13 @@
 //! polygon of projected, exactly moved 3D vertices.
 
 use crate::features_plane::{plane_frame, plane_through};
-use crate::support::{self, assert_close, matrix_exponential_motion};
+use crate::support::{self, assert_close};
 use nalgebra::Point3;
 use proptest::prelude::*;
 use vislink::features::moments::{
     area_interaction, centroid_interaction, moment_interaction, moment_interaction_px,
 };
-use vislink::{Camera, ImageMoments, Plane, PlaneFit, Polygon, PolygonMoments, Twist};
+use vislink::{Camera, ImageMoments, Plane, PlaneFit, Polygon, PolygonMoments};
 
 const F: f64 = 800.0;
 /// Small enough that the truncation error of central differences (~1e-8 relative) is far
@@ -191,18 +191,14 @@ fn state(points: &[Point3<f64>]) -> Vec<f64> {
         .collect()
 }
 
-fn moved(points: &[Point3<f64>], twist: &Twist, tau: f64) -> Vec<Point3<f64>> {
-    let motion = matrix_exponential_motion(twist, tau);
+/// The points seen after the camera moved `tau` seconds with the unit twist `j` (its
+/// elementary motion, `support::unit_motion`).
+fn moved(points: &[Point3<f64>], j: usize, tau: f64) -> Vec<Point3<f64>> {
+    let motion = crate::support::unit_motion(j, tau);
     points
         .iter()
         .map(|p| motion.inverse_transform_point(p))
         .collect()
-}
-
-fn unit(j: usize) -> Twist {
-    let mut u = [0.0; 6];
-    u[j] = 1.0;
-    Twist::from_array(u)
 }
 
 /// Normalized and pixel moments of the projected polygon, `i + j <= 4`.
@@ -279,7 +275,7 @@ proptest! {
         let mut feature_rows = Rows::new(feature.moments_interaction(&s0).unwrap().to_vec());
         let mut closed_rows = Rows::new(vec![area_interaction(m0.area, m0.xg, m0.yg, &plane), l_centroid[0], l_centroid[1]]);
         for j in 0..6 {
-            let m = [STEP, -STEP].map(|h| moved(&points, &unit(j), h));
+            let m = [STEP, -STEP].map(|h| moved(&points, j, h));
             normalized_rows.set_column(j, &m, &|p| all_moments(p, 1.0 / F));
             pixel_rows.set_column(j, &m, &|p| all_moments(p, 1.0));
             feature_rows.set_column(j, &m, &|p| feature.moments(&state(p)).unwrap().to_array().to_vec());

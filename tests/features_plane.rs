@@ -6,7 +6,7 @@ use crate::support::{self, assert_close, matrix_exponential_motion};
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
 use vislink::features::FeatureError;
-use vislink::{Camera, CoreError, Feature, Plane, PlaneDynamics, PlaneFit, Twist};
+use vislink::{Camera, CoreError, Feature, Plane, PlaneDynamics, PlaneFit};
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-4;
@@ -125,11 +125,8 @@ proptest! {
         let mut l = [0.0; 18];
         feature.interaction(&[plane.a, plane.b, plane.c], &mut l).unwrap();
         for j in 0..6 {
-            let mut unit = [0.0; 6];
-            unit[j] = 1.0;
-            let unit = Twist::from_array(unit);
             let at = |tau: f64| {
-                let motion = matrix_exponential_motion(&unit, tau);
+                let motion = support::unit_motion(j, tau);
                 plane_through([c, c + u, c + w].map(|p| motion.inverse_transform_point(&p)))
             };
             let fd = (at(STEP) - at(-STEP)) / (2.0 * STEP);

@@ -2,8 +2,10 @@
 //! trait only, no change to the core): interaction, rate Jacobian and displacement against
 //! exact rigid motion.
 
-use crate::support::{self, assert_close, matrix_exponential_motion, moved_point, visible_point};
-use nalgebra::Point3;
+use crate::support::{
+    self, assert_close, matrix_exponential_motion, moved_point, unit_motion, visible_point,
+};
+use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
 use vislink::core::finite_difference_jacobian;
 use vislink::{CameraPoints, Feature, Twist};
@@ -12,10 +14,20 @@ const STEP: f64 = 1e-4;
 
 /// Central differences of the exactly moved points (one matrix exponential per side).
 fn exact_rate(points: &[Point3<f64>], twist: &Twist) -> Vec<f64> {
-    let (plus, minus) = (
-        matrix_exponential_motion(twist, STEP),
-        matrix_exponential_motion(twist, -STEP),
-    );
+    exact_rate_by(
+        points,
+        &matrix_exponential_motion(twist, STEP),
+        &matrix_exponential_motion(twist, -STEP),
+    )
+}
+
+/// Central differences of the points moved by `plus` and `minus` (the camera's motions over
+/// `±STEP`).
+fn exact_rate_by(
+    points: &[Point3<f64>],
+    plus: &Isometry3<f64>,
+    minus: &Isometry3<f64>,
+) -> Vec<f64> {
     points
         .iter()
         .flat_map(|x| {
@@ -38,10 +50,7 @@ proptest! {
         let mut l = [0.0; 36];
         feature.interaction(&state, &mut l).unwrap();
         for j in 0..6 {
-            let mut unit = [0.0; 6];
-            unit[j] = 1.0;
-            let unit = Twist::from_array(unit);
-            let exact = exact_rate(&[p, q], &unit);
+            let exact = exact_rate_by(&[p, q], &unit_motion(j, STEP), &unit_motion(j, -STEP));
             let column: Vec<f64> = (0..6).map(|r| l[6 * r + j]).collect();
             assert_close(&format!("L column {j}"), &column, &exact, 1e-6, 1e-3);
         }

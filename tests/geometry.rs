@@ -23,6 +23,14 @@ fn exact_rate(p: &Point3<f64>, twist: &Twist) -> [f64; 3] {
     [0, 1, 2].map(|i| (plus[i] - minus[i]) / (2.0 * STEP))
 }
 
+/// [`exact_rate`] under the unit twist `j`, the point moved by its elementary motion
+/// (`support::unit_motion`).
+fn exact_unit_rate(p: &Point3<f64>, j: usize) -> [f64; 3] {
+    let plus = project(&support::unit_motion(j, STEP).inverse_transform_point(p));
+    let minus = project(&support::unit_motion(j, -STEP).inverse_transform_point(p));
+    [0, 1, 2].map(|i| (plus[i] - minus[i]) / (2.0 * STEP))
+}
+
 proptest! {
     #![proptest_config(support::config(1000))]
 
@@ -45,9 +53,7 @@ proptest! {
         let mut l = [0.0; 18];
         points.interaction(&state, &mut l).unwrap();
         for j in 0..6 {
-            let mut unit = [0.0; 6];
-            unit[j] = 1.0;
-            let exact = exact_rate(&p, &Twist::from_array(unit));
+            let exact = exact_unit_rate(&p, j);
             let column = [l[j], l[6 + j], l[12 + j]];
             assert_close(&format!("L column {j}"), &column, &exact, 1e-6, 1e-3);
         }
