@@ -6,7 +6,7 @@ use crate::support::{self, assert_close, matrix_exponential_motion};
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
 use vislink::features::FeatureError;
-use vislink::{Camera, CoreError, Feature, Plane, PlaneDynamics, PlaneFit, Twist};
+use vislink::{Camera, CoreError, Feature, Plane, PlaneDynamics, PlaneFit};
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-4;
@@ -110,8 +110,8 @@ proptest! {
 
     /// (4.3) equals central differences of the plane through three exactly moved points,
     /// and `Plane::displaced` equals that plane for a finite motion.
-    #[test]
-    fn plane_dynamics_match_exact_motion((c, u, w) in plane_frame(), twist in support::twist()) {
+    fn plane_dynamics_match_exact_motion_cases((c, u, w) in plane_frame(), twist in support::twist()) {
+        support::twist_case(&twist);
         let at = |tau: f64| {
             let motion = matrix_exponential_motion(&twist, tau);
             plane_through([c, c + u, c + w].map(|p| motion.inverse_transform_point(&p)))
@@ -125,22 +125,29 @@ proptest! {
         let mut l = [0.0; 18];
         feature.interaction(&[plane.a, plane.b, plane.c], &mut l).unwrap();
         for j in 0..6 {
-            let mut unit = [0.0; 6];
-            unit[j] = 1.0;
-            let unit = Twist::from_array(unit);
             let at = |tau: f64| {
-                let motion = matrix_exponential_motion(&unit, tau);
+                let motion = support::unit_motion(j, tau);
                 plane_through([c, c + u, c + w].map(|p| motion.inverse_transform_point(&p)))
             };
             let fd = (at(STEP) - at(-STEP)) / (2.0 * STEP);
             assert_close(&format!("plane L column {j}"), &[l[j], l[6 + j], l[12 + j]], fd.as_slice(), 1e-6, 1e-6);
         }
-        // Exact displacement over one second of this twist.
-        let moved = plane.displaced(&matrix_exponential_motion(&twist, 1.0));
-        if let Ok(moved) = moved {
-            assert_close("displaced plane", moved.vector().as_slice(), at(1.0).as_slice(), 1e-10, 1e-3);
-        }
+        // Exact displacement over one second of this twist: refused only if the new optical
+        // centre lay on the plane (at 1/|π'| from it, π' the plane of the moved points).
+        let exact = at(1.0);
+        let moved = plane.displaced(&matrix_exponential_motion(&twist, 1.0)).unwrap_or_else(|e| {
+            panic!("the new centre is {:e} m from the plane, yet: {e}", 1.0 / exact.norm())
+        });
+        assert_close("displaced plane", moved.vector().as_slice(), exact.as_slice(), 1e-10, 1e-3);
     }
+}
+
+#[test]
+fn plane_dynamics_match_exact_motion() {
+    support::counted_twists(
+        "features_plane::plane_dynamics_match_exact_motion",
+        plane_dynamics_match_exact_motion_cases,
+    );
 }
 
 /// Collinear image points and fewer than three points are refused with typed errors; the
