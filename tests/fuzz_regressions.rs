@@ -249,9 +249,9 @@ fn a_stiff_restart_costs_bounded_work_or_is_refused() {
             Err(ReplayError::Estimator {
                 line: 4,
                 inputs_line: 3,
-                source: vislink::CoreError::TooStiff { limit: 4096, .. },
+                source,
                 ..
-            }) => {}
+            }) if matches!(*source, vislink::CoreError::TooStiff { limit: 4096, .. }) => {}
             other => panic!("{x}: {other:?}"),
         }
     }
