@@ -9,7 +9,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use vislink::filter::{Ekf, EkfConfig, NoiseModel};
-use vislink::sim::{convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
 
 fn filter(c: &mut Criterion) {

@@ -11,7 +11,8 @@ use common::{Case, Layout, OdeSystem};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use vislink::sim::{SimError, convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
 
 fn one_period(c: &mut Criterion) {
@@ -19,11 +20,7 @@ fn one_period(c: &mut Criterion) {
     let truth = convergence::truth(&m).expect("truth");
     let mut group = c.benchmark_group("control period, 6 points, N = 10");
     for name in schemes::NAMES {
-        let scheme = match schemes::by_name(name) {
-            Ok(s) => s,
-            Err(SimError::SchemeNotBuilt { .. }) => continue,
-            Err(e) => panic!("{e}"),
-        };
+        let scheme = schemes::by_name(name).expect("a built-in scheme");
         let mut e = Estimator::new(
             Box::new(Points::new(m.world.camera, m.world.landmarks.len())),
             Box::new(m.kinematics.clone()),

@@ -11,7 +11,8 @@ mod common;
 use common::{Case, Layout, OdeSystem, median};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use vislink::sim::{convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 
 fn us(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6

@@ -5,9 +5,10 @@
 //! `cargo run --release --example choose`
 
 use std::time::Instant;
+use vislink::sim::convergence;
 use vislink::sim::scenario::Scenario;
 use vislink::sim::simulate::{self, Method};
-use vislink::sim::{convergence, schemes};
+use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

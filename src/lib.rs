@@ -23,7 +23,11 @@
 //! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
 //! | [`arm`] | `vislink-arm` | a serial arm (DH parameters) with an eye-in-hand camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
-//! | [`sim`] | `vislink-sim` | exact world, schemes by name, convergence harness, the paper's closed-loop experiment |
+//! | [`filter`] | `vislink-filter` | the extended Kalman filter over the same traits |
+//! | [`tools`] | `vislink-tools` | the registry of schemes, robots and features by name; plug-in tables; the `[noise]` table |
+//! | [`replay`] | `vislink-replay` | the replay of a recorded robot log |
+//! | [`sim`] | `vislink-sim` | exact world, convergence harness, the paper's closed-loop experiment and its studies |
+//! | [`io`] | `vislink-io` | outputs written whole, never over an input; bounded reads |
 //!
 //! The most used items are also at the top level.
 //!
@@ -33,7 +37,7 @@
 //! // Ten points seen by the Super-Scout's pan camera, reconstructed by RK4.
 //! let camera = Camera::new(800.0)?;
 //! let robot = SuperScout::new(0.1, 0.05, 0.0, 0.5)?;
-//! let scheme = vislink::sim::schemes::by_name("rk4")?;
+//! let scheme = vislink::Registry::builtin().scheme("rk4")?;
 //! let mut estimator = Estimator::new(
 //!     Box::new(Points::new(camera, 1)),
 //!     Box::new(robot),
@@ -55,14 +59,22 @@ pub use vislink_core as core;
 pub use vislink_features as features;
 pub use vislink_filter as filter;
 pub use vislink_integrators as integrators;
+pub use vislink_io as io;
+pub use vislink_replay as replay;
 pub use vislink_sim as sim;
 pub use vislink_superscout as robots;
+pub use vislink_tools as tools;
+
+/// nalgebra, whose types the traits' signatures use (`Isometry3`, `Point3`, `Vector3`): a
+/// user's crate needs no direct dependency on it to implement a feature or a robot.
+pub use nalgebra;
 
 pub use vislink_arm::Arm;
 pub use vislink_closed_form::{ExactMotion, HeldTwist};
 pub use vislink_core::{
     Boundary, Camera, ComponentKind, CoreError, EstimateStatus, Estimator, EstimatorConfig,
-    Feature, FeatureSet, History, Integrator, Kinematics, System, Twist, TwistMode,
+    Feature, FeatureSet, History, Integrator, Kinematics, MeasurementReport, Reconstructor, System,
+    Twist, TwistMode,
 };
 pub use vislink_features::InverseDepthCloud;
 pub use vislink_features::Points;
@@ -72,6 +84,7 @@ pub use vislink_features::{
 };
 pub use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
 pub use vislink_superscout::{FreeCamera, SuperScout};
+pub use vislink_tools::{FeatureContext, ParamError, Registry, Robot};
 
 /// The book's chapters, compiled and run as doc-tests so that no example can rot.
 #[cfg(doctest)]

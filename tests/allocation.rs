@@ -4,7 +4,8 @@
 
 use crate::support::alloc_counter::count_allocations;
 use vislink::features::PointCloud;
-use vislink::sim::{convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, TwistMode};
 
 /// Counts the allocations of at most `periods` control periods (predict, and measure the

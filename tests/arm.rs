@@ -10,8 +10,8 @@ use std::f64::consts::PI;
 use std::sync::Arc;
 use vislink::arm::{ArmError, DhJoint, JointKind};
 use vislink::sim::convergence::{self, Motion, OrderRow};
-use vislink::sim::schemes;
 use vislink::sim::world::World;
+use vislink::tools::schemes;
 use vislink::{Arm, Camera, CoreError, Kinematics, TwistMode};
 
 const STEP: f64 = 1e-4;

@@ -296,7 +296,9 @@ fn a_filter_over_10000_points_is_refused_before_it_allocates() {
     let o = ends_with(&mut replay(&setup, &log, &est), 1);
     let message = stderr(&o);
     assert!(
-        message.contains("the filter `ekf` over 10000 points needs about 33.5 GiB of memory"),
+        message.contains(
+            "the filter `ekf` over 30000 state components needs about 33.5 GiB of memory"
+        ),
         "{message}"
     );
     assert!(message.contains("limit of 4.00 GiB"), "{message}");
@@ -570,9 +572,8 @@ fn a_point_reconstructed_outside_the_image_is_flagged_and_warned_about() {
     let o = ends_with(&mut replay(&setup, &log, &est), 0);
     let message = stderr(&o);
     assert!(
-        message.contains(
-            "warning: point 1 (X1, Y1) was reconstructed outside the image at t = 0.5 s (line 3"
-        ),
+        message.contains("warning: the reconstructed X1 = ")
+            && message.contains("left the image at t = 0.5 s (line 3 of the log)"),
         "{message}"
     );
     let text = std::fs::read_to_string(&est).unwrap();

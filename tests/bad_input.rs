@@ -2,7 +2,7 @@
 
 use proptest::prelude::*;
 use vislink::core::CoreError;
-use vislink::sim::{SimError, schemes};
+use vislink::tools::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist,
 };
@@ -152,8 +152,8 @@ fn bad_parameters_are_refused() {
         .unwrap_err();
     assert!(err.to_string().contains("quaternion"), "{err}");
     match schemes::by_name("rk5") {
-        Err(SimError::UnknownScheme { name, known }) => {
-            assert_eq!(name, "rk5");
+        Err(vislink::tools::ToolsError::UnknownName { what, name, known }) => {
+            assert_eq!((what, name.as_str()), ("scheme", "rk5"));
             assert!(known.contains("rk4") && known.contains("exact"));
         }
         Err(other) => panic!("unexpected error {other}"),

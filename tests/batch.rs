@@ -7,7 +7,8 @@ use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
 use vislink::core::{BlockLayout, se3_exp};
 use vislink::features::PointCloud;
-use vislink::sim::{convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode,
 };

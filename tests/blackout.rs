@@ -7,7 +7,7 @@ use vislink::sim::SimError;
 use vislink::sim::blackout::{self, THRESHOLD_PX};
 use vislink::sim::failure::FailureSchedule;
 use vislink::sim::scenario::Scenario;
-use vislink::sim::schemes;
+use vislink::tools::schemes;
 
 const LENGTHS: [f64; 4] = [1.0, 2.0, 5.0, 20.0];
 
@@ -111,7 +111,9 @@ fn a_study_without_lengths_or_failure_is_refused() {
     }
     assert!(matches!(
         blackout::study(&paper, &[1.0], &["rk5"]),
-        Err(SimError::UnknownScheme { .. })
+        Err(SimError::Tools(
+            vislink::tools::ToolsError::UnknownName { .. }
+        ))
     ));
 }
 

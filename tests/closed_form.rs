@@ -9,8 +9,8 @@ use proptest::prelude::*;
 use std::sync::Arc;
 use vislink::core::{BlockLayout, SMALL_ANGLE};
 use vislink::sim::convergence::{self, Motion, RunError};
-use vislink::sim::schemes;
 use vislink::sim::world::{World, configurations};
+use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics,
     Points, TwistMode,

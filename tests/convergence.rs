@@ -3,7 +3,7 @@
 
 use vislink::TwistMode;
 use vislink::sim::convergence::{self, Motion, OrderRow};
-use vislink::sim::schemes;
+use vislink::tools::schemes;
 
 fn motion() -> Motion {
     convergence::strong_superscout_motion().unwrap()

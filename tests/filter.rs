@@ -7,12 +7,13 @@
 //! exactly (`World::observe`). Noise comes from a seeded xorshift generator (Box–Muller).
 
 use crate::support::alloc_counter::count_allocations;
+use vislink::tools::schemes;
 use vislink_core::{CoreError, Kinematics};
 use vislink_features::Points;
 use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel, chi_square_2dof};
 use vislink_sim::scenario::Scenario;
+use vislink_sim::simulate;
 use vislink_sim::world::configurations;
-use vislink_sim::{schemes, simulate};
 
 /// The paper scenario's blackout step (`[failure] kind = "from", step = 50`).
 const BLACKOUT: usize = 50;
@@ -54,7 +55,7 @@ fn paper_truth(steps: usize) -> Truth {
     let series = |name: &str| trace.series(name).unwrap();
     let (v, w, p) = (series("v"), series("omega"), series("varpi"));
     let inputs: Vec<Vec<f64>> = (0..steps).map(|k| vec![v[k], w[k], p[k]]).collect();
-    let robot = scenario.robot;
+    let robot = scenario.robot.kinematics.clone();
     let configurations = configurations(&robot, &scenario.start, &inputs, scenario.period).unwrap();
     let states = configurations
         .iter()
@@ -84,7 +85,7 @@ fn filter(truth: &Truth, noise: NoiseModel, config: EkfConfig) -> Ekf {
     let s = &truth.scenario;
     Ekf::new(
         Box::new(s.points()),
-        Box::new(s.robot),
+        Box::new(s.robot.kinematics.clone()),
         schemes::by_name("rk4").unwrap(),
         EkfConfig {
             substeps: s.substeps,
@@ -250,7 +251,7 @@ fn filter_beats_the_plain_scheme_from_one_noisy_frame_over_a_blackout() {
     let plain_estimator = || {
         vislink_core::Estimator::new(
             Box::new(s.points()),
-            Box::new(s.robot),
+            Box::new(s.robot.kinematics.clone()),
             schemes::by_name("rk4").unwrap(),
             vislink_core::EstimatorConfig {
                 substeps: s.substeps,
@@ -501,7 +502,7 @@ fn bad_noise_settings_and_measurements_get_typed_errors() {
     assert!(matches!(
         Ekf::new(
             Box::new(s.points()),
-            Box::new(s.robot),
+            Box::new(s.robot.kinematics.clone()),
             schemes::by_name("rk4").unwrap(),
             EkfConfig::default(),
             nan_depth
@@ -518,7 +519,7 @@ fn bad_noise_settings_and_measurements_get_typed_errors() {
     assert!(matches!(
         Ekf::new(
             Box::new(Points::new(s.world.camera, 2)),
-            Box::new(s.robot),
+            Box::new(s.robot.kinematics.clone()),
             schemes::by_name("euler").unwrap(),
             gate,
             NOISE
@@ -583,7 +584,7 @@ fn bad_noise_settings_and_measurements_get_typed_errors() {
         ekf.update(&truth.states[0], None),
         Err(FilterError::SingularInnovation { component: 0, .. })
     ));
-    assert_eq!(s.robot.input_dim(), 3);
+    assert_eq!(s.robot.kinematics.input_dim(), 3);
 }
 
 /// The covariance transition is the derivative of the prediction: from `P = ε² e_j e_jᵀ` and

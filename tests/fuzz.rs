@@ -25,9 +25,9 @@ use crate::support::alloc_counter::measure_allocations;
 use crate::support::{self, case, counted};
 use proptest::prelude::*;
 use proptest::sample::{Index, select};
-use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink::sim::SimError;
 use vislink::sim::scenario::{BUNDLED, Scenario};
-use vislink::sim::{SimError, noise};
 
 /// The bundled replay example (a Super-Scout, 6 points).
 pub(crate) const SETUP: &str = include_str!("../scenarios/replay-example/setup.toml");
@@ -388,7 +388,7 @@ fn check_setup(text: &str) -> Result<(), TestCaseError> {
     check_work("setup reader", text.as_bytes(), allocated)?;
     match result {
         Ok(setup) => {
-            let log = match setup.robot.kind {
+            let log = match setup.robot_kind.as_str() {
                 "superscout" => LOG,
                 "camera" if is_filter(&setup) => NOISY_CAMERA_LOG,
                 "camera" => CAMERA_LOG,
@@ -426,7 +426,7 @@ fn is_filter(setup: &ReplaySetup) -> bool {
     setup
         .scheme
         .as_deref()
-        .is_some_and(|s| noise::predictor(s).is_some())
+        .is_some_and(|s| vislink::tools::noise::predictor(s).is_some())
 }
 
 /// The streaming replay of `log` with `setup`: an accepted log gives one well-formed CSV
@@ -544,7 +544,6 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
                         LogProblem::EmptyCell
                             | LogProblem::NotANumber(_)
                             | LogProblem::NonFinite(_)
-                            | LogProblem::BehindCamera(_)
                             | LogProblem::HalfMeasured { .. }
                             | LogProblem::DuplicateColumn { .. }
                             | LogProblem::UnknownColumn { .. }

@@ -1,7 +1,7 @@
 //! Inputs the fuzzer (`tests/fuzz.rs`) found that crashed, hung or misreported, minimized,
 //! each named after what it guards.
 
-use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 
 const SETUP: &str = "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\nsubsteps = 4\n";
 
@@ -27,21 +27,22 @@ fn replay_log(
 #[test]
 fn a_huge_point_index_in_the_header_is_a_missing_column() {
     let setup = ReplaySetup::from_toml_str(SETUP, "setup.toml").unwrap();
+    // The points are counted from the columns there are (no buffer per point index): the
+    // huge index is a column the log's points do not have.
     let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X99999999999999\n0,0,0,0,0,0,0,1,1,1,1\n";
     let e = replay_log(&setup, log, &ReplayOverrides::default()).unwrap_err();
     match &e {
         ReplayError::Log {
             file,
             line: 1,
-            column: None,
+            column: Some(c),
             problem,
         } => {
-            assert_eq!(file, "log.csv");
-            assert_eq!(**problem, LogProblem::MissingColumn("X2".into()), "{e}");
+            assert_eq!((file.as_str(), c.index), ("log.csv", 11));
+            assert!(matches!(**problem, LogProblem::UnknownColumn { .. }), "{e}");
         }
         other => panic!("{other}"),
     }
-    assert_eq!(e.to_string(), "log.csv: line 1: missing column `X2`");
     // The same within the usual range still names the first gap.
     let log = "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1,X3,Y3,Z3\n0,0,0,0,0,0,0,1,1,1,1,1,1\n";
     let e = replay_log(&setup, log, &ReplayOverrides::default()).unwrap_err();

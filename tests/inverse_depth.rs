@@ -8,7 +8,8 @@ use nalgebra::Point3;
 use proptest::prelude::*;
 use vislink::core::se3_exp;
 use vislink::features::PointCloud;
-use vislink::sim::{convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, InverseDepthCloud,
     Twist, TwistMode,

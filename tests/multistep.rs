@@ -6,7 +6,7 @@ use crate::support::alloc_counter::count_allocations;
 use vislink::core::{BlockLayout, FeatureSystem, FnSystem, SystemScratch};
 use vislink::integrators::{Abm4, Bdf4};
 use vislink::sim::convergence::{self, Motion, OrderRow};
-use vislink::sim::schemes;
+use vislink::tools::schemes;
 use vislink::{
     Boundary, CoreError, Estimator, EstimatorConfig, Integrator, Points, System, TwistMode,
 };

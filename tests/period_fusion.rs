@@ -4,7 +4,8 @@
 //! histories, error estimates, evaluation counts and errors, bit for bit.
 
 use vislink::features::PointCloud;
-use vislink::sim::{convergence, schemes};
+use vislink::sim::convergence;
+use vislink::tools::schemes;
 use vislink::{CoreError, Estimator, EstimatorConfig, Feature, Kinematics, Points, TwistMode};
 
 /// 403 points: 1209 components, three chunks of 480, 480 and 249 (a short last block of

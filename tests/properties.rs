@@ -7,8 +7,8 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
 use vislink::sim::convergence::{self, Motion};
-use vislink::sim::schemes;
 use vislink::sim::world::World;
+use vislink::tools::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FeatureSet, FreeCamera, Integrator, Kinematics,
     Points, SuperScout, Twist, TwistMode,

@@ -12,9 +12,10 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use vislink::sim::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink::sim::convergence;
 use vislink::sim::world::World;
-use vislink::sim::{convergence, schemes};
+use vislink::tools::schemes;
 use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points};
 
 /// A fresh, empty folder under the system's temporary folder, removed on drop.
@@ -286,7 +287,14 @@ fn round_trip(
             substeps: Some(8),
             ..Default::default()
         };
-        let summary = replay::replay_files(&setup_path, &log_path, &out_path, &overrides).unwrap();
+        let summary = replay::replay_files(
+            &vislink::Registry::builtin(),
+            &setup_path,
+            &log_path,
+            &out_path,
+            &overrides,
+        )
+        .unwrap();
         assert_eq!(summary.rows as usize, rec.times.len());
         assert_eq!(summary.scheme, name);
         assert_eq!(summary.substeps, 8);
@@ -474,6 +482,7 @@ fn example_is_up_to_date_and_replays() {
     }
     let out = TempDir::new("example");
     let summary = replay::replay_files(
+        &vislink::Registry::builtin(),
         &dir.join("setup.toml"),
         &dir.join("log.csv"),
         &out.path("est.csv"),
@@ -805,13 +814,13 @@ fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
         vislink::TwistMode::Varying => "varying",
         vislink::TwistMode::Constant => "constant",
     };
-    let robot = &scenario.robot;
+    let robot_key = |k| crate::support::bundled_robot_key("blackout", k);
     let setup = format!(
         "[robot]\nkind = \"superscout\"\ndx = {}\ncx = {}\ncy = {}\n\n[camera]\nf = {}\n\n\
          [estimator]\nscheme = \"rk4\"\nsubsteps = {}\ntwist = \"{twist}\"\n",
-        robot.dx(),
-        robot.cx(),
-        robot.cy(),
+        robot_key("dx"),
+        robot_key("cx"),
+        robot_key("cy"),
         scenario.world.camera.focal_px(),
         scenario.substeps
     );
@@ -857,7 +866,14 @@ fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
             substeps: None,
             ..Default::default()
         };
-        replay::replay_files(&setup_path, &log_path, &out_path, &overrides).unwrap();
+        replay::replay_files(
+            &vislink::Registry::builtin(),
+            &setup_path,
+            &log_path,
+            &out_path,
+            &overrides,
+        )
+        .unwrap();
         let estimates = read_estimates(&std::fs::read_to_string(&out_path).unwrap(), n);
         assert_eq!(estimates.len(), rows.len());
         let mut worst: f64 = 0.0;

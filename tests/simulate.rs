@@ -6,8 +6,8 @@ use std::sync::OnceLock;
 use vislink::sim::SimError;
 use vislink::sim::controller::{Ibvs, Saturation};
 use vislink::sim::scenario::{Baseline, Scenario};
-use vislink::sim::schemes;
 use vislink::sim::simulate::{self, Method, Outcome, Run};
+use vislink::tools::schemes;
 use vislink::{Camera, Kinematics, Points, SuperScout};
 
 type Runs = Vec<(Method, Result<Run, SimError>)>;
@@ -210,7 +210,7 @@ fn every_bundled_scenario_loads_and_its_reconstructions_converge() {
 fn the_controller_imposes_an_exponential_decrease_of_the_task() {
     let scenario = Scenario::bundled("paper").unwrap();
     let mut controller = scenario.controller().unwrap();
-    let robot = scenario.robot;
+    let robot = scenario.robot.kinematics.as_ref();
     let n = scenario.landmarks().len();
     for q in [
         [0.0, 0.0, 0.0, 0.22],
@@ -218,17 +218,19 @@ fn the_controller_imposes_an_exponential_decrease_of_the_task() {
         [2.5, 0.9, 0.1, -0.05],
     ] {
         let mut s = vec![0.0; 3 * n];
-        scenario.world.observe(&robot, &q, 0.0, &mut s).unwrap();
-        let q_dot = controller
-            .inputs(&s, &robot.reduced_jacobian(q[3]))
-            .unwrap();
-        let e = controller.task(&s);
+        scenario.world.observe(robot, &q, 0.0, &mut s).unwrap();
+        let mut q_dot = [0.0; 3];
+        controller.inputs(&s, robot, &q, &mut q_dot).unwrap();
+        let mut e = [0.0; 3];
+        controller.task(&s, &mut e);
         let task_at = |dt: f64| {
             let mut moved = [0.0; 4];
             robot.advance(&q, &q_dot, dt, &mut moved).unwrap();
             let mut s = vec![0.0; 3 * n];
-            scenario.world.observe(&robot, &moved, 0.0, &mut s).unwrap();
-            controller.task(&s)
+            scenario.world.observe(robot, &moved, 0.0, &mut s).unwrap();
+            let mut e = [0.0; 3];
+            controller.task(&s, &mut e);
+            e
         };
         let delta = 1e-5;
         let (plus, minus) = (task_at(delta), task_at(-delta));
@@ -249,42 +251,44 @@ fn a_rank_deficient_goal_view_is_a_typed_error() {
     // columns of L_r are proportional (rank 2), so C L_r J_r cannot be inverted.
     let points = Points::new(Camera::new(800.0).unwrap(), 3);
     let goal = [0.0, -50.0, 2.0, 0.0, 0.0, 2.0, 0.0, 50.0, 2.0];
-    let err = Ibvs::new(points, &goal, 0.5).unwrap_err();
+    let robot = SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap();
+    let err = Ibvs::new(points, &goal, 0.5, robot.twist_components(), 3).unwrap_err();
     assert!(matches!(err, SimError::IllConditioned { .. }), "{err}");
     assert!(err.to_string().contains("condition number"), "{err}");
     // A state with a depth behind the camera is refused, not inverted.
     let points = Points::new(Camera::new(800.0).unwrap(), 2);
     let good = [-100.0, 20.0, 2.0, 100.0, -20.0, 2.5];
-    let mut c = Ibvs::new(points, &good, 0.5).unwrap();
-    let robot = SuperScout::new(0.1, 0.05, 0.0, 0.5).unwrap();
+    let mut c = Ibvs::new(points, &good, 0.5, robot.twist_components(), 3).unwrap();
+    let mut u = [0.0; 3];
     let bad = [-100.0, 20.0, -2.0, 100.0, -20.0, 2.5];
-    assert!(c.inputs(&bad, &robot.reduced_jacobian(0.0)).is_err());
+    assert!(c.inputs(&bad, &robot, &[0.0; 4], &mut u).is_err());
     let nan = [f64::NAN, 20.0, 2.0, 100.0, -20.0, 2.5];
-    assert!(c.inputs(&nan, &robot.reduced_jacobian(0.0)).is_err());
+    assert!(c.inputs(&nan, &robot, &[0.0; 4], &mut u).is_err());
     // The zero error gives zero inputs.
-    let q = c.inputs(&good, &robot.reduced_jacobian(0.3)).unwrap();
-    assert!(q.iter().all(|v| v.abs() < 1e-12), "{q:?}");
+    c.inputs(&good, &robot, &[0.0, 0.0, 0.0, 0.3], &mut u)
+        .unwrap();
+    assert!(u.iter().all(|v| v.abs() < 1e-12), "{u:?}");
     assert_eq!(robot.input_dim(), 3);
 }
 
 #[test]
 fn saturation_keeps_the_direction_of_the_inputs() {
     let limits = Saturation {
-        v: 1.0,
-        omega: 0.5,
-        varpi: 0.6,
+        limits: vec![1.0, 0.5, 0.6],
     };
-    let (q, scaled) = limits.apply([2.0, 0.2, -0.3]);
-    assert!(scaled);
+    let mut q = [2.0, 0.2, -0.3];
+    assert!(limits.apply(&mut q));
     assert!((q[0] - 1.0).abs() < 1e-15 && (q[1] - 0.1).abs() < 1e-15);
-    assert_eq!(limits.apply([0.5, 0.1, 0.1]), ([0.5, 0.1, 0.1], false));
+    let mut q = [0.5, 0.1, 0.1];
+    assert!(!limits.apply(&mut q));
+    assert_eq!(q, [0.5, 0.1, 0.1]);
     // The bundled scenario saturates at the start, as a real robot would.
     let (scenario, runs) = paper();
     let exact = &find(runs, "exact").metrics;
     assert!(exact.saturated_steps > 0);
-    assert!(exact.max_inputs[0] <= scenario.saturation.v + 1e-12);
-    assert!(exact.max_inputs[1] <= scenario.saturation.omega + 1e-12);
-    assert!(exact.max_inputs[2] <= scenario.saturation.varpi + 1e-12);
+    for (m, l) in exact.max_inputs.iter().zip(&scenario.saturation.limits) {
+        assert!(*m <= l + 1e-12, "{m} over {l}");
+    }
 }
 
 fn temp_dir(tag: &str) -> std::path::PathBuf {
@@ -366,16 +370,17 @@ fn the_controller_and_the_truth_allocate_nothing_per_period() {
     use crate::support::alloc_counter::count_allocations;
     let scenario = Scenario::bundled("paper").unwrap();
     let mut controller = scenario.controller().unwrap();
-    let robot = scenario.robot;
+    let robot = scenario.robot.kinematics.as_ref();
     let mut s = vec![0.0; 3 * scenario.landmarks().len()];
     let mut q = scenario.start.to_vec();
     let mut next = vec![0.0; 4];
+    let mut u = [0.0; 3];
     let (count, result) = count_allocations(|| {
         for k in 0..20 {
-            scenario.world.check_visible(&robot, &q, k, 0.0)?;
-            scenario.world.observe(&robot, &q, 0.0, &mut s)?;
-            let u = controller.inputs(&s, &robot.reduced_jacobian(q[3]))?;
-            let (u, _) = scenario.saturation.apply(u);
+            scenario.world.check_visible(robot, &q, k, 0.0)?;
+            scenario.world.observe(robot, &q, 0.0, &mut s)?;
+            controller.inputs(&s, robot, &q, &mut u)?;
+            scenario.saturation.apply(&mut u);
             robot.advance(&q, &u, scenario.period, &mut next)?;
             std::mem::swap(&mut q, &mut next);
         }

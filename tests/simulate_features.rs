@@ -83,11 +83,11 @@ fn the_bundled_feature_scenarios_are_the_papers_task_with_the_papers_point_count
     ] {
         let s = Scenario::bundled(name).unwrap();
         let r = s.reconstruct.as_ref().unwrap();
-        assert_eq!((r.kind, r.world.landmarks.len()), (kind, points));
+        assert_eq!((r.kind.clone(), r.world.landmarks.len()), (kind, points));
         assert_eq!(s.landmarks(), paper.landmarks(), "{name}: the same task");
         assert_eq!(
-            (s.start, s.goal, s.steps),
-            (paper.start, paper.goal, paper.steps)
+            (&s.start, &s.goal, s.steps),
+            (&paper.start, &paper.goal, paper.steps)
         );
         assert_eq!(s.schemes, paper.schemes);
     }
@@ -101,12 +101,13 @@ fn the_exact_image_conic_passes_through_the_projected_target_points() {
     let s = Scenario::bundled("ellipse").unwrap();
     let r = s.reconstruct.as_ref().unwrap();
     let f = s.world.camera.focal_px();
-    for q in [s.start, s.goal, [1.0, 0.4, 0.2, 0.05]] {
-        let pose = s.robot.camera_pose(&q).unwrap();
+    let robot = s.robot.kinematics.as_ref();
+    for q in [s.start.clone(), s.goal.clone(), vec![1.0, 0.4, 0.2, 0.05]] {
+        let pose = robot.camera_pose(&q).unwrap();
         let conic: EllipseTarget = r.target;
         let conic = conic.image_conic(&pose, f).unwrap();
         let mut state = vec![0.0; 3 * r.world.landmarks.len()];
-        r.world.observe(&s.robot, &q, 0.0, &mut state).unwrap();
+        r.world.observe(robot, &q, 0.0, &mut state).unwrap();
         let scale = state.iter().step_by(3).fold(0.0f64, |m, x| m.max(x * x));
         for p in state.chunks_exact(3) {
             let residual = conic.residual(p[0], p[1]).abs();
@@ -124,7 +125,11 @@ fn the_exact_image_conic_passes_through_the_projected_target_points() {
 /// The ellipse's coefficients at the start (the scale of each `E_i`, at least 1).
 fn ellipse_scale(scenario: &Scenario) -> [f64; 5] {
     let r = scenario.reconstruct.as_ref().unwrap();
-    let pose = scenario.robot.camera_pose(&scenario.start).unwrap();
+    let pose = scenario
+        .robot
+        .kinematics
+        .camera_pose(&scenario.start)
+        .unwrap();
     let e = r
         .target
         .image_conic(&pose, scenario.world.camera.focal_px())
@@ -309,9 +314,9 @@ fn bad_reconstruct_keys_are_refused_with_file_and_key() {
         "at least 3",
     );
     refused(
-        &ellipse.replace("feature = \"ellipse\"", "feature = \"lines\""),
+        &ellipse.replace("feature = \"ellipse\"", "feature = \"hyperbola\""),
         "reconstruct.feature",
-        "unknown variant",
+        "unknown feature `hyperbola`; known features: ellipse, moments, points, lines",
     );
     refused(
         &ellipse.replace("points = 25 ", "points = \"many\" "),

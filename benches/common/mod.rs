@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use vislink::core::Kinematics;
 use vislink::features::{InverseDepthCloud, PointCloud};
 use vislink::sim::convergence::Motion;
-use vislink::sim::schemes;
+use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode};
 
 /// Which feature carries the points.

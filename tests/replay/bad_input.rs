@@ -3,7 +3,7 @@
 //! existing output untouched.
 
 use super::TempDir;
-use vislink::sim::replay::{self, LogProblem, ReplayError, ReplayOverrides};
+use vislink::replay::{self, LogProblem, ReplayError, ReplayOverrides};
 
 const SETUP: &str = "[robot]
 kind = \"superscout\"
@@ -62,7 +62,8 @@ fn fails_with(setup: &str, log: &str, overrides: &ReplayOverrides) -> Failure {
     std::fs::write(&s, setup).unwrap();
     std::fs::write(&l, log).unwrap();
     std::fs::write(&o, "old\n").unwrap();
-    let error = replay::replay_files(&s, &l, &o, overrides).unwrap_err();
+    let error =
+        replay::replay_files(&vislink::Registry::builtin(), &s, &l, &o, overrides).unwrap_err();
     let message = error.to_string();
     println!("{message}");
     assert_eq!(std::fs::read_to_string(&o).unwrap(), "old\n", "{message}");
@@ -135,7 +136,14 @@ fn the_good_log_replays() {
     );
     std::fs::write(&s, SETUP).unwrap();
     std::fs::write(&l, LOG).unwrap();
-    let summary = replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+    let summary = replay::replay_files(
+        &vislink::Registry::builtin(),
+        &s,
+        &l,
+        &o,
+        &ReplayOverrides::default(),
+    )
+    .unwrap();
     assert_eq!((summary.rows, summary.measured_rows), (3, 1));
     let est = std::fs::read_to_string(&o).unwrap();
     let lines: Vec<&str> = est.lines().collect();
@@ -226,9 +234,19 @@ fn the_start_needs_every_depth_and_feature() {
 #[test]
 fn a_point_behind_the_camera_is_refused() {
     let f = fails(SETUP, &with_line(LOG, 3, "0.1,0.2,0.1,0,0.0,,,-1,,,"));
-    assert_log_error(&f, 3, Some((8, "Z1")), "depth -1 m is not positive");
+    assert_log_error(
+        &f,
+        3,
+        Some((8, "Z1")),
+        "point 1: depth z = -1 m is not positive",
+    );
     let f = fails(SETUP, &with_line(LOG, 2, "0,0.2,0.1,0,0,10,-5,0,-30,12,3"));
-    assert_log_error(&f, 2, Some((8, "Z1")), "depth 0 m is not positive");
+    assert_log_error(
+        &f,
+        2,
+        Some((8, "Z1")),
+        "point 1: depth z = 0 m is not positive",
+    );
 }
 
 #[test]
@@ -316,7 +334,7 @@ fn setup_errors_name_the_file_the_key_and_the_position() {
         2,
         8,
         "robot.kind",
-        "unknown robot kind `tank`; known kinds: superscout, camera",
+        "unknown robot kind `tank`; known robot kinds: superscout, camera, arm",
     );
     let f = fails(&SETUP.replace("dx = 0.1", "dz = 0.1"), LOG);
     assert_setup_error(&f, 3, 1, "robot.dz", "unknown field `dz`");
@@ -395,6 +413,7 @@ fn a_missing_file_is_named() {
     std::fs::write(dir.path("setup.toml"), SETUP).unwrap();
     let log = dir.path("nope.csv");
     let error = replay::replay_files(
+        &vislink::Registry::builtin(),
         &dir.path("setup.toml"),
         &log,
         &dir.path("est.csv"),
@@ -434,7 +453,14 @@ fn columns_may_come_in_any_order_with_blanks() {
         );
         std::fs::write(&s, SETUP).unwrap();
         std::fs::write(&l, log).unwrap();
-        replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+        replay::replay_files(
+            &vislink::Registry::builtin(),
+            &s,
+            &l,
+            &o,
+            &ReplayOverrides::default(),
+        )
+        .unwrap();
         std::fs::read_to_string(&o).unwrap()
     };
     let reversed: String = LOG
@@ -462,7 +488,14 @@ fn the_noisy_setup_replays_with_the_filter() {
     );
     std::fs::write(&s, noisy_setup()).unwrap();
     std::fs::write(&l, LOG).unwrap();
-    let summary = replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+    let summary = replay::replay_files(
+        &vislink::Registry::builtin(),
+        &s,
+        &l,
+        &o,
+        &ReplayOverrides::default(),
+    )
+    .unwrap();
     assert_eq!((summary.rows, summary.scheme.as_str()), (3, "ekf"));
     let est = std::fs::read_to_string(&o).unwrap();
     assert!(
@@ -647,5 +680,12 @@ fn a_later_depth_is_refused_by_the_filter() {
     );
     std::fs::write(&s, SETUP).unwrap();
     std::fs::write(&l, &log).unwrap();
-    replay::replay_files(&s, &l, &o, &ReplayOverrides::default()).unwrap();
+    replay::replay_files(
+        &vislink::Registry::builtin(),
+        &s,
+        &l,
+        &o,
+        &ReplayOverrides::default(),
+    )
+    .unwrap();
 }

@@ -13,10 +13,11 @@ use super::TempDir;
 use std::ops::Range;
 use std::sync::OnceLock;
 use vislink::filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
+use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
 use vislink::sim::noise::Rng;
-use vislink::sim::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
 use vislink::sim::scenario::Scenario;
-use vislink::sim::{schemes, simulate};
+use vislink::sim::simulate;
+use vislink::tools::schemes;
 use vislink::{Points, TwistMode};
 
 /// Rows of the log (6 s of the blackout scenario's 20 ms... 50 ms periods).
@@ -78,10 +79,10 @@ fn setup_text(noise: Option<&str>) -> String {
     let mut text = format!(
         "[robot]\nkind = \"superscout\"\ndx = {}\ncx = {}\ncy = {}\nheight = {}\n\n\
          [camera]\nf = {}\n\n[estimator]\nscheme = \"ekf\"\nsubsteps = {}\ntwist = \"{twist}\"\n",
-        s.robot.dx(),
-        s.robot.cx(),
-        s.robot.cy(),
-        s.robot.height(),
+        crate::support::bundled_robot_key("blackout", "dx"),
+        crate::support::bundled_robot_key("blackout", "cx"),
+        crate::support::bundled_robot_key("blackout", "cy"),
+        crate::support::bundled_robot_key("blackout", "height"),
         s.world.camera.focal_px(),
         s.substeps
     );
@@ -440,7 +441,7 @@ fn the_replay_is_the_filter_driven_directly() {
         let est = read_estimates(&text, n, true);
         let mut ekf = Ekf::new(
             Box::new(Points::new(s.world.camera, n)),
-            Box::new(s.robot),
+            Box::new(s.robot.kinematics.clone()),
             schemes::by_name(predictor).unwrap(),
             EkfConfig {
                 substeps: s.substeps,
@@ -694,6 +695,7 @@ fn noisy_example_is_up_to_date_and_replays() {
     }
     let out = TempDir::new("noisy-example");
     let summary = replay::replay_files(
+        &vislink::Registry::builtin(),
         &dir.join("noisy-setup.toml"),
         &dir.join("noisy-log.csv"),
         &out.path("est.csv"),
@@ -739,7 +741,7 @@ fn set_configuration_is_starting_from_the_logged_configuration() {
     let build = || {
         Ekf::new(
             Box::new(Points::new(s.world.camera, n)),
-            Box::new(s.robot),
+            Box::new(s.robot.kinematics.clone()),
             schemes::by_name("abm4").unwrap(),
             EkfConfig {
                 substeps: s.substeps,

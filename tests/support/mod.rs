@@ -239,3 +239,28 @@ pub fn counted(name: &str, test: impl FnOnce()) {
         started.elapsed().as_secs_f64()
     );
 }
+
+/// The number at `key` of the `[robot]` table of the bundled scenario `name` (its
+/// Super-Scout's `dx`, `cx`, `cy`, `height`), for a replay setup of the same robot.
+pub fn bundled_robot_key(name: &str, key: &str) -> f64 {
+    let text = vislink::sim::scenario::BUNDLED
+        .iter()
+        .find(|(n, _)| *n == name)
+        .unwrap_or_else(|| panic!("no bundled scenario {name}"))
+        .1;
+    let mut in_robot = false;
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('[') {
+            in_robot = line == "[robot]";
+        } else if in_robot
+            && let Some((k, v)) = line.split_once('=')
+            && k.trim() == key
+        {
+            let v = v.split('#').next().unwrap_or("").trim();
+            return v
+                .parse()
+                .unwrap_or_else(|_| panic!("{name}: robot.{key} = {v}"));
+        }
+    }
+    panic!("{name}: no robot.{key}")
+}

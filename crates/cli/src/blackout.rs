@@ -12,7 +12,7 @@ use vislink_core::text::{Short, echo};
 use vislink_io::Input;
 use vislink_sim::blackout::{self, BlackoutStudy, DEFAULT_LENGTHS, THRESHOLD_PX};
 use vislink_sim::scenario::Scenario;
-use vislink_sim::{memory, schemes};
+use vislink_tools::memory;
 
 /// The most blackout lengths one study may measure.
 pub(crate) const MAX_LENGTHS: usize = 1000;
@@ -37,16 +37,28 @@ pub(crate) struct BlackoutArgs {
 pub(crate) fn command(
     args: &BlackoutArgs,
     out: &mut dyn Write,
-    limit: u64,
+    context: &crate::Context<'_>,
 ) -> Result<(), CliError> {
+    let limit = context.limit;
     if args.lengths.len() > MAX_LENGTHS {
         return Err(CliError::Arguments(format!(
             "error: --lengths gives {} blackout lengths; at most {MAX_LENGTHS}\n",
             args.lengths.len()
         )));
     }
-    let scenario =
-        crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "paper")?;
+    let scenario = crate::load_scenario(
+        args.scenario.as_deref(),
+        args.bundled.as_deref(),
+        "paper",
+        context.registry,
+    )?;
+    // The table schemes, then the scenario's own plain schemes (a plug-in's).
+    let mut names: Vec<&str> = context.registry.default_schemes();
+    for name in &scenario.schemes {
+        if vislink_tools::noise::predictor(name).is_none() && !names.contains(&name.as_str()) {
+            names.push(name);
+        }
+    }
     let longest = args.lengths.iter().copied().fold(0.0, f64::max);
     memory::check(
         || {
@@ -56,11 +68,11 @@ pub(crate) fn command(
                 Short(longest)
             )
         },
-        memory::blackout(&scenario, longest, schemes::NAMES.len()),
+        vislink_sim::memory::blackout(&scenario, longest, names.len()),
         limit,
     )?;
     let started = std::time::Instant::now();
-    let study = blackout::study(&scenario, &args.lengths, &schemes::NAMES)?;
+    let study = blackout::study(&scenario, &args.lengths, &names)?;
     let elapsed = started.elapsed();
     let io = |e: std::io::Error| write_error(Path::new("standard output"), e);
     write_table(&scenario, &study, out).map_err(io)?;

@@ -1,6 +1,17 @@
 //! # vislink-cli
 //!
-//! The `vislink` command line (architecture, "Command line"):
+//! The `vislink` command line (architecture, "Command line"), as a library: [`main`] runs
+//! it with vislink's built-in schemes, robots and features, and [`main_with`] with a
+//! [`Registry`] of a user's own, so that a binary of a few lines gets the whole command line
+//! with its plug-ins:
+//!
+//! ```no_run
+//! let mut registry = vislink_tools::Registry::builtin();
+//! // registry.add_scheme("ralston3", || Box::new(Ralston3::default()))?; ...
+//! std::process::exit(vislink_cli::main_with(registry));
+//! ```
+//!
+//! The commands:
 //!
 //! - `vislink` with no arguments runs `vislink simulate` on the bundled default scenario
 //!   (the paper's experiment, `scenarios/paper.toml`, embedded in the binary) and prints the
@@ -9,7 +20,7 @@
 //!   file; with `--out` it writes `summary.json`, one CSV trace per scheme and SVG plots;
 //! - `vislink replay --setup SETUP.toml --log LOG.csv --out EST.csv [--scheme NAME]
 //!   [--substeps N]` reconstructs the features over a recorded robot log, streaming
-//!   (architecture, "Replay format"; [`vislink_sim::replay`]);
+//!   (architecture, "Replay format"; [`vislink_replay`]);
 //! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
 //!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]);
 //! - `vislink noise [SCENARIO.toml] [--seeds 100]` runs a noisy scenario over many noise
@@ -28,12 +39,14 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 use vislink_core::text::{Short, echo};
 use vislink_io::{FileError, Input, Output};
+use vislink_replay::{self as replay, ReplayError, ReplayOverrides};
+use vislink_sim::SimError;
 use vislink_sim::metrics::MomentErrors;
 use vislink_sim::reconstruct::{FeatureKind, Reconstruct};
-use vislink_sim::replay::{self, ReplayError, ReplayOverrides};
 use vislink_sim::scenario::{Baseline, Scenario};
 use vislink_sim::simulate::{self, Method, Outcome, Run};
-use vislink_sim::{SimError, memory};
+use vislink_tools::Registry;
+use vislink_tools::memory;
 
 /// Errors of the command line: bad arguments, a bad scenario, a failed run, a failed write.
 #[derive(Debug, Error)]
@@ -48,6 +61,9 @@ pub enum CliError {
     /// A scenario or simulation error.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// An error of the tools' shared layer (a memory limit, an unknown plug-in).
+    #[error(transparent)]
+    Tools(#[from] vislink_tools::ToolsError),
     /// A replay error: the setup, the log (file, line, column), the estimator, the output.
     #[error(transparent)]
     Replay(#[from] ReplayError),
@@ -165,11 +181,17 @@ const MESSAGE_BYTES: usize = 8 * 1024;
 /// and `SIGHUP` remove the temporary file of an output being written before the process
 /// ends by the signal.
 pub fn main() -> i32 {
+    main_with(Registry::builtin())
+}
+
+/// Runs the command line with the process arguments and the schemes, robots and features of
+/// `registry` (a user's plug-ins next to the built-ins); returns the exit code, as [`main`].
+pub fn main_with(registry: Registry) -> i32 {
     remove_outputs_on_signals();
     let args: Vec<OsString> = std::env::args_os().skip(1).collect();
     let mut stdout = std::io::stdout().lock();
     let progress = std::io::stderr().is_terminal();
-    let (code, message) = exit(run_with(&args, &mut stdout, progress));
+    let (code, message) = exit(run_with(&args, &mut stdout, progress, &registry));
     match code {
         0 => print!("{message}"),
         _ => eprint!("{message}"),
@@ -240,11 +262,32 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
-    run_with(&args, out, false)
+    run_registered(args, out, &Registry::builtin())
 }
 
-fn run_with(args: &[OsString], out: &mut dyn Write, progress: bool) -> Result<(), CliError> {
+/// [`run`] with the schemes, robots and features of `registry`.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_registered<I, T>(
+    args: I,
+    out: &mut dyn Write,
+    registry: &Registry,
+) -> Result<(), CliError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    run_with(&args, out, false, registry)
+}
+
+fn run_with(
+    args: &[OsString],
+    out: &mut dyn Write,
+    progress: bool,
+    registry: &Registry,
+) -> Result<(), CliError> {
     let cli =
         Cli::try_parse_from(std::iter::once(OsString::from("vislink")).chain(args.iter().cloned()))
             .map_err(|e| {
@@ -255,14 +298,23 @@ fn run_with(args: &[OsString], out: &mut dyn Write, progress: bool) -> Result<()
                     _ => CliError::Arguments(text),
                 }
             })?;
-    let limit = cli.max_memory;
+    let context = Context {
+        registry,
+        limit: cli.max_memory,
+    };
     match cli.command {
-        Some(Command::Simulate(a)) => simulate_command(&a, out, progress, limit),
-        Some(Command::Replay(a)) => replay_command(&a, out, limit),
-        Some(Command::Blackout(a)) => blackout::command(&a, out, limit),
-        Some(Command::Noise(a)) => noise::command(&a, out, limit),
-        None => simulate_command(&cli.simulate, out, progress, limit),
+        Some(Command::Simulate(a)) => simulate_command(&a, out, progress, &context),
+        Some(Command::Replay(a)) => replay_command(&a, out, &context),
+        Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
+        Some(Command::Noise(a)) => noise::command(&a, out, &context),
+        None => simulate_command(&cli.simulate, out, progress, &context),
     }
+}
+
+/// What every command runs with: the registry and the memory limit.
+pub(crate) struct Context<'a> {
+    pub(crate) registry: &'a Registry,
+    pub(crate) limit: u64,
 }
 
 /// Creates the output folder `dir` (and its parents) if it is not there.
@@ -285,13 +337,23 @@ pub(crate) fn write_file(path: &Path, inputs: &[Input<'_>], bytes: &[u8]) -> Res
     Ok(())
 }
 
-fn replay_command(args: &ReplayArgs, out: &mut dyn Write, limit: u64) -> Result<(), CliError> {
+fn replay_command(
+    args: &ReplayArgs,
+    out: &mut dyn Write,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
     let overrides = ReplayOverrides {
         scheme: args.scheme.clone(),
         substeps: args.substeps,
-        memory_limit: Some(limit),
+        memory_limit: Some(context.limit),
     };
-    let summary = replay::replay_files(&args.setup, &args.log, &args.out, &overrides)?;
+    let summary = replay::replay_files(
+        context.registry,
+        &args.setup,
+        &args.log,
+        &args.out,
+        &overrides,
+    )?;
     writeln!(
         out,
         "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`, {} sub-steps per row, \
@@ -309,21 +371,17 @@ fn replay_command(args: &ReplayArgs, out: &mut dyn Write, limit: u64) -> Result<
     .map_err(|e| write_error(Path::new("standard output"), e))?;
     if let Some(o) = &summary.first_out_of_view {
         eprintln!(
-            "vislink: warning: point {} (X{}, Y{}) was reconstructed outside the image at t = {} s \
-             (line {} of the log, pixel ({:.1}, {:.1})); {} rows have points outside it (column \
-             out_of_view of the estimates): their reconstruction follows points the camera \
-             could not see",
-            o.point,
-            o.point,
-            o.point,
+            "vislink: warning: the reconstructed {} = {} left the image at t = {} s (line {} of \
+             the log); {} rows have the feature outside it (column out_of_view of the \
+             estimates): there the reconstruction follows what the camera could not see",
+            echo(&o.column),
+            Short(o.value),
             Short(o.t),
             o.line,
-            o.pixel.0,
-            o.pixel.1,
             summary.out_of_view_rows
         );
     }
-    if vislink_sim::noise::predictor(&summary.scheme).is_some() {
+    if vislink_tools::noise::predictor(&summary.scheme).is_some() {
         writeln!(
             out,
             "the filter flagged a fault on {} of {} rows",
@@ -340,11 +398,12 @@ pub(crate) fn load_scenario(
     file: Option<&Path>,
     bundled: Option<&str>,
     default: &str,
+    registry: &Registry,
 ) -> Result<Scenario, SimError> {
     match (file, bundled) {
-        (Some(path), _) => Scenario::from_file(path),
-        (None, Some(name)) => Scenario::bundled(name),
-        (None, None) => Scenario::bundled(default),
+        (Some(path), _) => Scenario::from_file_with(path, registry),
+        (None, Some(name)) => Scenario::bundled_with(name, registry),
+        (None, None) => Scenario::bundled_with(default, registry),
     }
 }
 
@@ -359,10 +418,15 @@ fn simulate_command(
     args: &SimulateArgs,
     out: &mut dyn Write,
     progress: bool,
-    limit: u64,
+    context: &Context<'_>,
 ) -> Result<(), CliError> {
-    let mut scenario =
-        crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "paper")?;
+    let limit = context.limit;
+    let mut scenario = crate::load_scenario(
+        args.scenario.as_deref(),
+        args.bundled.as_deref(),
+        "paper",
+        context.registry,
+    )?;
     if !args.baseline.is_empty() {
         scenario.baselines.clear();
         for name in &args.baseline {
@@ -387,7 +451,7 @@ fn simulate_command(
                 scenario.landmarks().len()
             )
         },
-        memory::simulate(&scenario),
+        vislink_sim::memory::simulate(&scenario),
         limit,
     )?;
     let started = std::time::Instant::now();
@@ -451,9 +515,7 @@ fn simulate_command(
         });
     }
     for (m, r) in &runs {
-        if let (Method::Scheme(_), Err(e)) = (m, r)
-            && !matches!(e, SimError::SchemeNotBuilt { .. })
-        {
+        if let (Method::Scheme(_), Err(e)) = (m, r) {
             return Err(CliError::Sim(e.clone()));
         }
     }
@@ -529,9 +591,6 @@ pub fn write_table(
                     m.outcome
                 )?;
             }
-            Err(SimError::SchemeNotBuilt { .. }) => {
-                writeln!(out, "| {} | not built yet | | | | | | |", label(method))?
-            }
             Err(e) => writeln!(out, "| {} | error: {e} | | | | | | |", label(method))?,
         }
     }
@@ -544,6 +603,7 @@ pub fn write_table(
         match reconstruct.kind {
             FeatureKind::Ellipse => write_ellipse_table(reconstruct, runs, out)?,
             FeatureKind::Moments => write_moment_table(reconstruct, runs, out)?,
+            FeatureKind::Registered(_) => write_feature_table(reconstruct, runs, out)?,
         }
     }
     Ok(())
@@ -553,7 +613,7 @@ pub fn write_table(
 /// first loss, during the blackout and after it, the depth error when the image is lost and
 /// the steps the innovation test flagged.
 fn write_noise_table(
-    noise: &vislink_sim::noise::Noise,
+    noise: &vislink_tools::noise::Noise,
     runs: &[(Method, Result<Run, SimError>)],
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
@@ -674,6 +734,50 @@ fn write_ellipse_table(
     Ok(())
 }
 
+/// A registered feature reconstructed alongside: one row per scheme and component, the
+/// standard deviation and the maximum of `|ψ_i − ψ̃_i|` over the steps without image.
+fn write_feature_table(
+    reconstruct: &Reconstruct,
+    runs: &[(Method, Result<Run, SimError>)],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "Feature `{}` reconstructed alongside, seen from {} points of the target: \
+         |ψ_i − ψ̃_i| per component over the steps without image (the component's units).\n",
+        echo(reconstruct.kind.name()),
+        reconstruct.world.landmarks.len()
+    )?;
+    writeln!(out, "| scheme | component | std | max |")?;
+    writeln!(out, "|---|---|---|---|")?;
+    let mut notes = Vec::new();
+    for run in feature_runs(runs) {
+        let Some(m) = &run.metrics.feature else {
+            continue;
+        };
+        for (i, name) in m.components.iter().enumerate() {
+            writeln!(
+                out,
+                "| {} | {} | {} | {} |",
+                run.method.name(),
+                echo(name),
+                sci(m.std[i]),
+                sci(m.max[i])
+            )?;
+        }
+        if let Some(f) = &m.failed {
+            notes.push(format!(
+                "{}: the feature's estimator stopped: {f}",
+                run.method.name()
+            ));
+        }
+    }
+    for note in notes {
+        writeln!(out, "\n{note}")?;
+    }
+    Ok(())
+}
+
 /// The paper's Table 3: one row per scheme (Algorithm 2), then the polygon of the true
 /// points against the true ellipse (on the `exact` run's path, else the first run's).
 fn write_moment_table(
@@ -760,7 +864,6 @@ fn write_outputs(
                 "scenario": scenario.name,
                 "baseline": matches!(method, Method::Baseline(_)),
                 "error": e.to_string(),
-                "built": !matches!(e, SimError::SchemeNotBuilt { .. }),
             }),
         };
         objects.push(value);

@@ -6,7 +6,8 @@ use crate::{CliError, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use vislink_core::text::echo;
-use vislink_sim::{memory, noise_study};
+use vislink_sim::noise_study;
+use vislink_tools::memory;
 
 /// The default number of seeds.
 pub(crate) const DEFAULT_SEEDS: u64 = 100;
@@ -29,9 +30,18 @@ pub(crate) struct NoiseArgs {
 }
 
 /// Runs the study and prints its table.
-pub(crate) fn command(args: &NoiseArgs, out: &mut dyn Write, limit: u64) -> Result<(), CliError> {
-    let scenario =
-        crate::load_scenario(args.scenario.as_deref(), args.bundled.as_deref(), "noisy")?;
+pub(crate) fn command(
+    args: &NoiseArgs,
+    out: &mut dyn Write,
+    context: &crate::Context<'_>,
+) -> Result<(), CliError> {
+    let limit = context.limit;
+    let scenario = crate::load_scenario(
+        args.scenario.as_deref(),
+        args.bundled.as_deref(),
+        "noisy",
+        context.registry,
+    )?;
     memory::check(
         || {
             format!(
@@ -40,7 +50,7 @@ pub(crate) fn command(args: &NoiseArgs, out: &mut dyn Write, limit: u64) -> Resu
                 args.seeds
             )
         },
-        memory::noise_study(&scenario, args.seeds),
+        vislink_sim::memory::noise_study(&scenario, args.seeds),
         limit,
     )?;
     let seeds = usize::try_from(args.seeds).map_err(|_| {

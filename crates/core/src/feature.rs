@@ -1,7 +1,7 @@
 //! The `Feature` trait: one visual primitive and the state that makes it integrable.
 
 use crate::{CoreError, Twist};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 
 /// Whether a state component is measured in the image or hidden (integrated only).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -227,6 +227,18 @@ pub trait Feature: Send + Sync {
         Ok(self.out_of_view(state))
     }
 
+    /// The feature's state seen from `points`, the camera-frame positions (metres) of the
+    /// points that make up its target (a point's own position, a contour's points): what a
+    /// simulation's exact world gives as the truth of a feature reconstructed alongside.
+    /// Features made of points implement it; default: unsupported.
+    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+        let _ = (points, state);
+        Err(CoreError::Unsupported {
+            what: "the state seen from camera-frame points",
+            by: self.name(),
+        })
+    }
+
     /// Moves the state exactly under a rigid displacement of the camera: `motion` is the new
     /// camera pose in the old camera frame (`T_wc(new) = T_wc(old) · motion`), so a fixed
     /// point moves as `p_new = motion⁻¹ p_old`.
@@ -430,6 +442,9 @@ macro_rules! forward_feature {
                 out: &mut [f64],
             ) -> Result<(), CoreError> {
                 (**self).rate_range(offset, state, twist, out)
+            }
+            fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+                (**self).observe(points, state)
             }
             fn displace(
                 &self,

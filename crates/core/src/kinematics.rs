@@ -113,6 +113,14 @@ pub trait Kinematics: Send + Sync {
         self.twist(scratch, q_dot)
     }
 
+    /// The components of the camera twist the inputs can produce at all, in the order
+    /// `Vx, Vy, Vz, Ωx, Ωy, Ωz`: the rows of `J(q)` that are not identically zero whatever
+    /// `q`. A controller works in that subspace (the paper's reduced `L_r J_r`, math §8).
+    /// Default: all six.
+    fn twist_components(&self) -> [bool; 6] {
+        [true; 6]
+    }
+
     /// The camera pose `T_wc(q)` in the world frame (forward kinematics): rotation columns
     /// are the camera axes (x right, y down, z optical) in world coordinates, translation
     /// the optical centre.
@@ -185,6 +193,9 @@ macro_rules! forward_kinematics {
                 scratch: &mut [f64],
             ) -> Result<Twist, CoreError> {
                 (**self).twist_after(q, q_dot, dt, scratch)
+            }
+            fn twist_components(&self) -> [bool; 6] {
+                (**self).twist_components()
             }
             fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
                 (**self).camera_pose(q)

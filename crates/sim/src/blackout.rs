@@ -7,14 +7,17 @@
 //!    ([`simulate::reference`]: the controller always on measured features), logged from
 //!    the last image before the scenario's failure (`t_0 = (k_f − 1) Ts` for a failure at
 //!    step `k_f`) to the end of the reference run;
-//! 2. after it (the robot is then at the goal, its inputs near zero), a persistent sway
-//!    that keeps the landmarks in view, `τ` seconds after the recorded inputs end:
-//!    `v = 0.1 sin(2π τ / 8 s)` m/s, `ω = 0.1 sin(2π τ / 12 s)` rad/s, `ϖ = −ω` (the pan
-//!    turns back what the base turns, so the camera keeps facing the landmarks).
+//! 2. after it (the robot is then at the goal, its inputs near zero), the scenario's
+//!    persistent sway ([`Scenario::sway`], `[blackout] sway`), `τ` seconds after the
+//!    recorded inputs end: input `i` is `a_i sin(2π τ / P_i)`. The bundled scenarios' sway
+//!    keeps the landmarks in view: `v = 0.1 sin(2π τ / 8 s)` m/s, `ω = 0.1 sin(2π τ / 12 s)`
+//!    rad/s, `ϖ = −ω` (the pan turns back what the base turns, so the camera keeps facing
+//!    the landmarks). Without a sway, the study measures up to the end of the recorded
+//!    inputs and refuses longer lengths.
 //!
 //! The blackout is run **open loop** on these inputs: every scheme sees the same motion,
 //! held per control period `Ts`, and is compared with the exact truth (the robot moved by
-//! [`Kinematics::advance`], the landmarks reprojected by [`World::observe`](crate::world::World::observe)).
+//! [`Kinematics::advance`](vislink_core::Kinematics::advance), the landmarks reprojected by [`World::observe`](crate::world::World::observe)).
 //! The estimator starts from the exact state at `t_0` and predicts, period after period,
 //! with the scenario's sub-steps and twist mode; no image comes back. Since the estimate over
 //! a blackout does not depend on how long the blackout will last, the error of a blackout of
@@ -28,20 +31,15 @@
 
 use crate::SimError;
 use crate::scenario::Scenario;
-use crate::schemes;
 use crate::simulate;
-use vislink_core::{Estimator, EstimatorConfig, Kinematics};
+use vislink_core::text::{Short, echo};
+use vislink_core::{Estimator, EstimatorConfig};
 
 /// The default blackout lengths of `vislink blackout`, seconds.
 pub const DEFAULT_LENGTHS: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0];
 
 /// The error a reconstruction must stay under to be usable by the controller: 1 pixel.
 pub const THRESHOLD_PX: f64 = 1.0;
-
-/// Amplitude of the sway's forward speed, m/s, and its period, s.
-const SWAY_V: (f64, f64) = (0.1, 8.0);
-/// Amplitude of the sway's turn rate, rad/s (the pan turns back the same), and its period, s.
-const SWAY_OMEGA: (f64, f64) = (0.1, 12.0);
 
 /// The first landmark leaving the image during the blackout (in the true world).
 #[derive(Debug, Clone, PartialEq)]
@@ -55,7 +53,7 @@ pub struct OutOfView {
 /// One scheme's errors over the blackout lengths.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SchemeBlackout {
-    /// The scheme's name ([`schemes::NAMES`]).
+    /// The scheme's name.
     pub scheme: String,
     /// Per length (in [`BlackoutStudy::lengths`] order): `max ‖s − s̃‖` over the blackout,
     /// pixels (`s` = the `X_i, Y_i` of every point). NaN where it was not measured (the
@@ -95,11 +93,12 @@ pub struct BlackoutStudy {
     pub schemes: Vec<SchemeBlackout>,
 }
 
-/// The sway's inputs `τ` seconds after the recorded inputs end (see the module's doc).
-pub fn sway(tau: f64) -> [f64; 3] {
-    let v = SWAY_V.0 * (std::f64::consts::TAU * tau / SWAY_V.1).sin();
-    let omega = SWAY_OMEGA.0 * (std::f64::consts::TAU * tau / SWAY_OMEGA.1).sin();
-    [v, omega, -omega]
+/// The sway's inputs `τ` seconds after the recorded inputs end: `a_i sin(2π τ / P_i)` for
+/// every `[a_i, P_i]` of `sway` (see the module's doc), into `out`.
+pub fn sway(sway: &[[f64; 2]], tau: f64, out: &mut [f64]) {
+    for (o, [a, p]) in out.iter_mut().zip(sway) {
+        *o = a * (std::f64::consts::TAU * tau / p).sin();
+    }
 }
 
 /// Runs the blackout study of `scenario` for `lengths` (seconds; each rounded to a whole
@@ -108,7 +107,8 @@ pub fn sway(tau: f64) -> [f64; 3] {
 /// # Errors
 /// [`SimError::InvalidBlackout`] for no length, a length that is not finite or shorter than
 /// a period, a scenario whose camera never fails (no failure instant to start from) or
-/// fails at step 0; an unknown scheme; a reference run that cannot start.
+/// fails at step 0, a length beyond the recorded motion of a scenario without a sway; an
+/// unknown scheme (the scenario's registry's); a reference run that cannot start.
 pub fn study(
     scenario: &Scenario,
     lengths: &[f64],
@@ -123,7 +123,10 @@ pub fn study(
         .find(|l| !l.is_finite() || **l < period || **l / period > 1e6)
     {
         return Err(SimError::InvalidBlackout(format!(
-            "blackout length {l} s: it must be at least one control period ({period} s) and at most 1e6 periods"
+            "blackout length {} s: it must be at least one control period ({} s) and at most \
+             1e6 periods",
+            Short(*l),
+            Short(period)
         )));
     }
     let mut lengths = lengths.to_vec();
@@ -135,7 +138,7 @@ pub fn study(
     let failure = scenario.failure.first_loss(scenario.steps).ok_or_else(|| {
         SimError::InvalidBlackout(format!(
             "scenario `{}`: the camera never fails, so there is no blackout to start from",
-            scenario.name
+            echo(&scenario.name)
         ))
     })?;
     if failure == 0 {
@@ -148,50 +151,59 @@ pub fn study(
     // The motion: the reference run's inputs from `first` on, then the sway.
     let reference = simulate::reference(scenario)?;
     let trace = &reference.trace;
-    let columns = ["x", "y", "theta", "pan", "v", "omega", "varpi"].map(|c| trace.column(c));
-    let [
-        Some(x),
-        Some(y),
-        Some(theta),
-        Some(pan),
-        Some(v),
-        Some(omega),
-        Some(varpi),
-    ] = columns
-    else {
-        return Err(SimError::InvalidBlackout(
-            "the reference trace lacks its configuration or input columns".into(),
-        ));
+    let robot = scenario.robot.kinematics.as_ref();
+    let column = |name: String| {
+        trace.column(&name).ok_or_else(|| {
+            SimError::InvalidBlackout(format!("the reference trace lacks its column `{name}`"))
+        })
     };
-    let rows: Vec<&[f64]> = trace.rows().collect();
-    let Some(start_row) = rows.get(first) else {
+    let configuration: Vec<usize> = (0..robot.configuration_dim())
+        .map(|i| column(robot.configuration_name(i)))
+        .collect::<Result<_, _>>()?;
+    let input_columns: Vec<usize> = (0..robot.input_dim())
+        .map(|i| column(robot.input_name(i)))
+        .collect::<Result<_, _>>()?;
+    let Some(start_row) = trace.row(first) else {
         return Err(SimError::InvalidBlackout(format!(
             "the reference run stopped before step {first}"
         )));
     };
-    let recorded: Vec<[f64; 3]> = rows[first..]
-        .iter()
-        .map(|r| [r[v], r[omega], r[varpi]])
+    let recorded: Vec<Vec<f64>> = trace
+        .rows()
+        .skip(first)
+        .map(|r| input_columns.iter().map(|&c| r[c]).collect::<Vec<f64>>())
         .take_while(|u| u.iter().all(|x| x.is_finite()))
         .collect();
     let recorded_steps = recorded.len();
-    let inputs: Vec<[f64; 3]> = (0..total)
+    if total > recorded_steps && scenario.sway.is_none() {
+        return Err(SimError::InvalidBlackout(format!(
+            "blackout length {} s goes past the scenario's recorded motion ({} s after the last \
+             image): give the scenario a `[blackout] sway` to go on",
+            Short(lengths[lengths.len() - 1]),
+            Short(recorded_steps as f64 * period)
+        )));
+    }
+    let sway_terms = scenario.sway.as_deref().unwrap_or(&[]);
+    let inputs: Vec<Vec<f64>> = (0..total)
         .map(|k| match recorded.get(k) {
-            Some(u) => *u,
-            None => sway((k - recorded_steps) as f64 * period),
+            Some(u) => u.clone(),
+            None => {
+                let mut u = vec![0.0; robot.input_dim()];
+                sway(sway_terms, (k - recorded_steps) as f64 * period, &mut u);
+                u
+            }
         })
         .collect();
 
     // The truth along the motion.
-    let robot = scenario.robot;
     let world = &scenario.world;
     let dim = 3 * world.landmarks.len();
     let t0 = first as f64 * period;
-    let mut q = vec![start_row[x], start_row[y], start_row[theta], start_row[pan]];
+    let mut q: Vec<f64> = configuration.iter().map(|&c| start_row[c]).collect();
     let q0 = q.clone();
-    let mut next = vec![0.0; 4];
+    let mut next = vec![0.0; q.len()];
     let mut truth = vec![0.0; dim * (total + 1)];
-    world.observe(&robot, &q, t0, &mut truth[..dim])?;
+    world.observe(robot, &q, t0, &mut truth[..dim])?;
     let mut out_of_view = None;
     let mut measured = total;
     for (k, u) in inputs.iter().enumerate() {
@@ -199,7 +211,7 @@ pub fn study(
         std::mem::swap(&mut q, &mut next);
         let t = t0 + (k + 1) as f64 * period;
         if out_of_view.is_none()
-            && let Err(error) = world.check_visible(&robot, &q, first + k + 1, t)
+            && let Err(error) = world.check_visible(robot, &q, first + k + 1, t)
         {
             out_of_view = Some(OutOfView {
                 after_s: (k + 1) as f64 * period,
@@ -207,7 +219,7 @@ pub fn study(
             });
         }
         if world
-            .observe(&robot, &q, t, &mut truth[dim * (k + 1)..dim * (k + 2)])
+            .observe(robot, &q, t, &mut truth[dim * (k + 1)..dim * (k + 2)])
             .is_err()
         {
             measured = k;
@@ -219,8 +231,8 @@ pub fn study(
     for name in names {
         let mut estimator = Estimator::new(
             Box::new(scenario.points()),
-            Box::new(robot),
-            schemes::by_name(name)?,
+            Box::new(scenario.robot.kinematics.clone()),
+            scenario.registry.scheme(name)?,
             EstimatorConfig {
                 substeps: scenario.substeps,
                 twist_mode: scenario.twist_mode,

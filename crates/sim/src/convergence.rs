@@ -9,7 +9,8 @@
 //!
 //! ```
 //! use vislink_core::TwistMode;
-//! use vislink_sim::{convergence, schemes};
+//! use vislink_sim::convergence;
+//! use vislink_tools::schemes;
 //!
 //! let motion = convergence::strong_superscout_motion()?;
 //! let rows = convergence::study(&motion, &|| schemes::by_name("rk4"), &[4, 8], TwistMode::Varying)?;
@@ -162,14 +163,15 @@ pub fn state_error(exact: &[f64], estimate: &[f64]) -> RunError {
 }
 
 /// A convergence study: one [`run`] per entry of `substeps` (e.g. `[5, 10, 20, 40, 80]`),
-/// each scheme fresh from `make_scheme`, with the empirical orders between consecutive
-/// rows.
+/// each scheme fresh from `make_scheme` (any scheme: a built-in, a registry's
+/// `|| registry.scheme("ralston3")`, a closure of the caller's), with the empirical orders
+/// between consecutive rows.
 ///
 /// # Errors
 /// Fewer than two sub-step counts, a zero, or any error of a run.
-pub fn study(
+pub fn study<E: Into<SimError>>(
     motion: &Motion,
-    make_scheme: &dyn Fn() -> Result<Box<dyn Integrator>, SimError>,
+    make_scheme: &dyn Fn() -> Result<Box<dyn Integrator>, E>,
     substeps: &[usize],
     twist_mode: TwistMode,
 ) -> Result<Vec<OrderRow>, SimError> {
@@ -181,7 +183,13 @@ pub fn study(
     let truth = truth(motion)?;
     let mut rows: Vec<OrderRow> = Vec::with_capacity(substeps.len());
     for &n in substeps {
-        let error = run_against(motion, &truth, make_scheme()?, n, twist_mode)?;
+        let error = run_against(
+            motion,
+            &truth,
+            make_scheme().map_err(Into::into)?,
+            n,
+            twist_mode,
+        )?;
         let (order_features, order_depth) = match rows.last() {
             Some(prev) => {
                 let ratio = n as f64 / prev.substeps as f64;

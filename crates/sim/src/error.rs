@@ -5,24 +5,10 @@ use vislink_core::CoreError;
 use vislink_core::text::{Short, echo};
 use vislink_filter::FilterError;
 
-/// What can go wrong in a simulation, a scheme lookup or a convergence run.
+/// What can go wrong in a simulation, a study or a convergence run.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum SimError {
-    /// A scheme name that vislink does not know.
-    #[error("unknown scheme `{}`; known schemes: {known}", echo(.name))]
-    UnknownScheme {
-        /// The name asked for.
-        name: String,
-        /// The known names, comma-separated.
-        known: String,
-    },
-    /// A scheme that is named in the design but not built yet.
-    #[error("scheme `{}` is not built yet", echo(.name))]
-    SchemeNotBuilt {
-        /// The scheme's name.
-        name: String,
-    },
     /// A landmark is not visible (behind the camera) where the truth needs it.
     #[error(
         "landmark {index} is not in front of the camera at t = {} s (depth {} m)",
@@ -105,22 +91,10 @@ pub enum SimError {
         /// The largest condition number accepted.
         limit: f64,
     },
-    /// A run would need more memory than its limit allows ([`crate::memory`]); refused before
-    /// it starts.
-    #[error(
-        "{what} needs about {} of memory, above the limit of {} (raise it with --max-memory \
-         if the machine has the memory)",
-        crate::memory::format_bytes(*.needed),
-        crate::memory::format_bytes(*.limit)
-    )]
-    TooMuchMemory {
-        /// What would need it (e.g. "scenario `paper`: 9 runs of 1000001 steps × 6015 columns").
-        what: String,
-        /// The estimate, bytes.
-        needed: u64,
-        /// The limit, bytes.
-        limit: u64,
-    },
+    /// An error of the tools' shared layer: an unknown scheme, robot kind or feature (with
+    /// the registered names), a plug-in's parameters, a memory limit.
+    #[error(transparent)]
+    Tools(#[from] vislink_tools::ToolsError),
     /// An error of the extended Kalman filter (the `ekf` scheme).
     #[error(transparent)]
     Filter(#[from] FilterError),

@@ -1,11 +1,10 @@
 //! # vislink-sim
 //!
-//! The exact world simulation every scheme is scored against, the schemes by name, the
-//! convergence harness, and the closed-loop experiment of the paper's §3 (a Super-Scout
-//! servoing its camera to a landmark while the camera fails).
+//! The exact world simulation every scheme is scored against, the convergence harness, and
+//! the closed-loop experiment of the paper's §3 (a robot servoing its camera to a landmark
+//! while the camera fails: the paper's Super-Scout, or any registered robot), with the
+//! schemes, robots and features of a [`vislink_tools::Registry`].
 //!
-//! - [`schemes`]: every scheme name of the architecture chapter and the [`Integrator`](vislink_core::Integrator)
-//!   it builds.
 //! - [`world`]: fixed 3D landmarks (points, planar ellipse-shaped targets sampled as points),
 //!   a robot moved exactly under held inputs, exact projection and visibility: the truth.
 //! - [`convergence`]: runs a scheme through a blackout from the exact state and measures its
@@ -19,12 +18,11 @@
 //! - [`blackout`]: reconstruction error against the length of the image loss, per scheme.
 //! - [`reconstruct`]: an ellipse or moment feature reconstructed alongside the points (the
 //!   paper's Tables 2 and 3).
-//! - [`noise`]: the `[noise]` table, a seeded noise generator, the `ekf` scheme (an
-//!   extended Kalman filter) by name.
+//! - [`noise`]: a simulation's seeded noise generator and image faults (the `[noise]` table
+//!   and the filter are [`vislink_tools::noise`]'s).
 //! - [`noise_study`]: a noisy scenario over many seeds, the plain reconstruction against the
 //!   filter's, during and after the blackout.
-//! - [`replay`]: reconstructs the features over a recorded robot log (LOG.csv, SETUP.toml),
-//!   streaming.
+//! - [`memory`]: what a simulation or study will hold in memory, before it starts.
 
 pub mod blackout;
 pub mod controller;
@@ -36,13 +34,8 @@ pub mod metrics;
 pub mod noise;
 pub mod noise_study;
 pub mod reconstruct;
-pub mod replay;
-pub mod rules;
 pub mod scenario;
-pub mod schemes;
 pub mod simulate;
-mod toml_text;
-mod toml_values;
 pub mod world;
 
 pub use error::SimError;

@@ -87,8 +87,9 @@ pub struct Metrics {
     pub outcome: String,
     /// Time reached, seconds.
     pub end_time_s: f64,
-    /// Largest `|v|` (m/s), `|ω|`, `|ϖ|` (rad/s) applied.
-    pub max_inputs: [f64; 3],
+    /// Largest `|q_dot_i|` applied, per input (the Super-Scout's `|v|` m/s, `|ω|`, `|ϖ|`
+    /// rad/s).
+    pub max_inputs: Vec<f64>,
     /// Control periods in which the inputs were saturated.
     pub saturated_steps: usize,
     /// `max_k ‖s_k − s_k^ref‖`, pixels: how far the true features stray from those of the
@@ -103,12 +104,16 @@ pub struct Metrics {
     /// run only; absent from JSON otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub moments: Option<MomentMetrics>,
+    /// A registered feature reconstructed alongside (`[reconstruct] feature = "<name>"`, a
+    /// scheme's run only; absent from JSON otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feature: Option<FeatureMetrics>,
     /// The noise metrics (a scenario with a `[noise]` table; absent from JSON otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise: Option<NoiseMetrics>,
 }
 
-/// The metrics of a run with noisy images and odometry (issue 11). Image errors are the RMS
+/// The metrics of a run with noisy images and odometry. Image errors are the RMS
 /// over the points of `‖(X_i, Y_i) − (X̃_i, Ỹ_i)‖` (pixels) at a control instant, averaged
 /// over the instants named; NaN (`null`) without such instants.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -222,6 +227,26 @@ impl MomentErrors {
             yg_max: stats[2].max(),
         }
     }
+}
+
+/// The errors of a registered feature reconstructed alongside the points
+/// ([`crate::reconstruct`]): `|ψ_i − ψ̃_i|` per component over the steps without image.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FeatureMetrics {
+    /// The feature's registered name.
+    pub feature: String,
+    /// Points on the target the feature is seen from.
+    pub points: usize,
+    /// Steps without image (or until `failed`).
+    pub window_steps: usize,
+    /// The components' names.
+    pub components: Vec<String>,
+    /// Standard deviation of each component's error (its units).
+    pub std: Vec<f64>,
+    /// Largest error of each component.
+    pub max: Vec<f64>,
+    /// What stopped the feature's estimator, if it stopped.
+    pub failed: Option<String>,
 }
 
 /// The moments reconstructed in a run (the paper's Table 3, Algorithm 2).

@@ -19,17 +19,24 @@
 //! - **moments** ([`PolygonMoments`], state: the contour points in order): the truth is the
 //!   moments of the polygon of the **true** projected contour points (math §6.3 caveat);
 //!   the error of that polygon with respect to the true ellipse (area, centre) is measured
-//!   too, to show how much of a moment error is the polygon's and not the scheme's.
+//!   too, to show how much of a moment error is the polygon's and not the scheme's;
+//! - **a registered feature** (a plug-in's, or a built-in such as `points`): its truth is
+//!   the feature seen from the target's contour points ([`Feature::observe`]); its error is
+//!   `|ψ_i − ψ̃_i|` per component, standard deviation and maximum over the steps without
+//!   image ([`FeatureMetrics`]).
 
 use crate::SimError;
-use crate::metrics::{EllipseErrors, EllipseMetrics, MomentErrors, MomentMetrics, Statistic};
+use crate::metrics::{
+    EllipseErrors, EllipseMetrics, FeatureMetrics, MomentErrors, MomentMetrics, Statistic,
+};
 use crate::world::World;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use std::sync::Arc;
 use vislink_core::{Estimator, EstimatorConfig, Feature, Integrator, Kinematics};
 use vislink_features::{EllipseQuadric, PlanarEllipse, PlaneFit, PolygonMoments};
 
 /// Which feature is reconstructed alongside the points.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum FeatureKind {
     /// The paper's Algorithm 1: `(E1..E5)` integrated with its rates, plus the points
     /// carrying the plane (the paper's Table 2).
@@ -37,14 +44,17 @@ pub enum FeatureKind {
     /// The paper's Algorithm 2: the contour points integrated, the moments `(m00, Xg, Yg)`
     /// computed from them (the paper's Table 3).
     Moments,
+    /// A feature of the registry, by its name.
+    Registered(String),
 }
 
 impl FeatureKind {
-    /// `ellipse` or `moments` (the scenario key's values).
-    pub fn name(&self) -> &'static str {
+    /// `ellipse`, `moments`, or the registered feature's name (the scenario key's values).
+    pub fn name(&self) -> &str {
         match self {
             FeatureKind::Ellipse => "ellipse",
             FeatureKind::Moments => "moments",
+            FeatureKind::Registered(name) => name,
         }
     }
 }
@@ -135,7 +145,7 @@ impl EllipseTarget {
 }
 
 /// What a scenario reconstructs alongside its points (`[reconstruct]`, scenarios/README.md).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone)]
 pub struct Reconstruct {
     /// The feature.
     pub kind: FeatureKind,
@@ -144,6 +154,19 @@ pub struct Reconstruct {
     /// The feature's own points on the target's contour (world frame, m, in contour order)
     /// and the camera: the paper uses 25 for the ellipse, 15 for the moments.
     pub world: World,
+    /// A registered feature, as its constructor built it from the `[reconstruct]` table.
+    pub feature: Option<Arc<dyn Feature>>,
+}
+
+impl std::fmt::Debug for Reconstruct {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Reconstruct")
+            .field("kind", &self.kind)
+            .field("target", &self.target)
+            .field("world", &self.world)
+            .field("feature", &self.feature.as_ref().map(|f| f.name()))
+            .finish()
+    }
 }
 
 /// The largest condition number accepted for the re-fitted conic (normalized coordinates;
@@ -158,6 +181,10 @@ pub(crate) struct Tracker {
     estimator: Estimator,
     ellipse: Option<PlanarEllipse>,
     moments: Option<PolygonMoments>,
+    /// A registered feature's per-component error statistics.
+    components: Vec<Statistic>,
+    /// The target's points in the camera frame (a registered feature's truth).
+    camera_points: Vec<nalgebra::Point3<f64>>,
     truth: Vec<f64>,
     pose: Isometry3<f64>,
     all: Vec<bool>,
@@ -182,7 +209,7 @@ impl Tracker {
     ) -> Result<Tracker, SimError> {
         let camera = reconstruct.world.camera;
         let count = reconstruct.world.landmarks.len();
-        let (feature, ellipse, moments): (Box<dyn Feature>, _, _) = match reconstruct.kind {
+        let (feature, ellipse, moments): (Box<dyn Feature>, _, _) = match &reconstruct.kind {
             FeatureKind::Ellipse => {
                 let f = PlanarEllipse::with_points(camera, count, PlaneFit::default());
                 (Box::new(f), Some(f), None)
@@ -191,15 +218,23 @@ impl Tracker {
                 let f = PolygonMoments::new(camera, count, PlaneFit::default());
                 (Box::new(f), None, Some(f))
             }
+            FeatureKind::Registered(name) => {
+                let f = reconstruct.feature.clone().ok_or_else(|| {
+                    SimError::InvalidTarget(format!("the feature `{name}` was not built"))
+                })?;
+                (Box::new(f), None, None)
+            }
         };
         let dim = feature.dim();
         let mut tracker = Tracker {
-            kind: reconstruct.kind,
+            kind: reconstruct.kind.clone(),
             target: reconstruct.target,
             world: reconstruct.world.clone(),
             estimator: Estimator::new(feature, kinematics, integrator, config)?,
             ellipse,
             moments,
+            components: vec![Statistic::default(); dim],
+            camera_points: Vec::with_capacity(count),
             truth: vec![0.0; dim],
             pose: Isometry3::identity(),
             all: vec![true; dim],
@@ -227,6 +262,20 @@ impl Tracker {
                 5
             }
             FeatureKind::Moments => 0,
+            FeatureKind::Registered(_) => {
+                let world_to_camera = self.pose.inverse();
+                self.camera_points.clear();
+                self.camera_points.extend(
+                    self.world
+                        .landmarks
+                        .iter()
+                        .map(|p| world_to_camera.transform_point(p)),
+                );
+                self.estimator
+                    .feature()
+                    .observe(&self.camera_points, &mut self.truth)?;
+                return Ok(());
+            }
         };
         self.world.observe(robot, q, t, &mut self.truth[offset..])
     }
@@ -263,6 +312,11 @@ impl Tracker {
             return;
         }
         let state = self.estimator.state();
+        if matches!(self.kind, FeatureKind::Registered(_)) {
+            for ((s, a), b) in self.components.iter_mut().zip(&self.truth).zip(state) {
+                s.add((a - b).abs());
+            }
+        }
         if let Some(feature) = &self.ellipse {
             let truth = feature.ellipse(&self.truth);
             let integrated = feature.ellipse(state);
@@ -329,10 +383,16 @@ impl Tracker {
         }
     }
 
-    /// The metrics of the run: `(ellipse, moments)`, one of them `Some`.
-    pub(crate) fn finish(&self) -> (Option<EllipseMetrics>, Option<MomentMetrics>) {
+    /// The metrics of the run: `(ellipse, moments, feature)`, one of them `Some`.
+    pub(crate) fn finish(
+        &self,
+    ) -> (
+        Option<EllipseMetrics>,
+        Option<MomentMetrics>,
+        Option<FeatureMetrics>,
+    ) {
         let points = self.world.landmarks.len();
-        match self.kind {
+        match &self.kind {
             FeatureKind::Ellipse => (
                 Some(EllipseMetrics {
                     points,
@@ -342,6 +402,7 @@ impl Tracker {
                     failed: self.failed.clone(),
                     refit_failed: self.refit_failed.clone(),
                 }),
+                None,
                 None,
             ),
             FeatureKind::Moments => (
@@ -353,7 +414,26 @@ impl Tracker {
                     polygon_vs_ellipse: MomentErrors::from_statistics(&self.polygon),
                     failed: self.failed.clone(),
                 }),
+                None,
             ),
+            FeatureKind::Registered(name) => {
+                let feature = self.estimator.feature();
+                (
+                    None,
+                    None,
+                    Some(FeatureMetrics {
+                        feature: name.clone(),
+                        points,
+                        window_steps: self.components.first().map_or(0, Statistic::count),
+                        components: (0..feature.dim())
+                            .map(|c| feature.component_name(c))
+                            .collect(),
+                        std: self.components.iter().map(Statistic::std).collect(),
+                        max: self.components.iter().map(Statistic::max).collect(),
+                        failed: self.failed.clone(),
+                    }),
+                )
+            }
         }
     }
 }

@@ -18,19 +18,22 @@
 use crate::SimError;
 use crate::controller::{Ibvs, Saturation, Sigma};
 use crate::failure::FailureSchedule;
-use crate::noise::{ImageFault, Noise, RawFault, RawNoise};
+use crate::noise::{ImageFault, RawFault};
 use crate::reconstruct::{EllipseTarget, FeatureKind, Reconstruct};
-use crate::rules;
-use crate::schemes;
-use crate::toml_text::{KeyPath, MESSAGE_CHARS, error_key, find_key, in_table, line_column, top};
-use crate::toml_values::{Exactly, exactly};
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use serde::Deserialize;
-use vislink_core::text::{Short, bounded};
+use serde::de::IgnoredAny;
+use toml::de::DeTable;
+use vislink_core::text::{Short, bounded, echo};
 use vislink_core::{Camera, Kinematics, TwistMode};
 use vislink_features::Points;
-use vislink_superscout::SuperScout;
+use vislink_tools::noise::{Noise, RawNoise};
+use vislink_tools::toml_text::{
+    KeyPath, MESSAGE_CHARS, error_key, find_key, in_table, line_column, top,
+};
+use vislink_tools::toml_values::{Exactly, exactly};
+use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, rules};
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
 pub const BUNDLED: [(&str, &str); 9] = [
@@ -100,16 +103,21 @@ pub struct Scenario {
     pub substeps: usize,
     /// Twist held over the period or re-evaluated per sub-step.
     pub twist_mode: TwistMode,
-    /// Scheme names, in table order (the names of the architecture chapter).
+    /// Scheme names, in table order (registered schemes, `ekf`, `ekf:<scheme>`).
     pub schemes: Vec<String>,
     /// Runs without reconstruction, reported alongside.
     pub baselines: Vec<Baseline>,
+    /// The registry the robot, the schemes and a reconstructed plug-in feature come from.
+    pub registry: Registry,
+    /// The robot kind's name (`superscout`, or a plug-in's).
+    pub robot_kind: String,
     /// The robot.
-    pub robot: SuperScout,
-    /// Start configuration `(x, y, θ, ϑ)` (m, m, rad, rad).
-    pub start: [f64; 4],
+    pub robot: Robot,
+    /// Start configuration (the robot's configuration variables, e.g. the Super-Scout's
+    /// `(x, y, θ, ϑ)`, m and rad).
+    pub start: Vec<f64>,
     /// Goal configuration, whose view defines `s*` and `z*`.
-    pub goal: [f64; 4],
+    pub goal: Vec<f64>,
     /// Landmarks and camera.
     pub world: World,
     /// Controller gain λ, 1/s.
@@ -131,6 +139,9 @@ pub struct Scenario {
     pub noise: Option<Noise>,
     /// Image-processing faults injected into the images (`[[fault]]`), in step order.
     pub faults: Vec<ImageFault>,
+    /// The blackout study's inputs after the reference run's (`[blackout] sway`): input `i`
+    /// is `a_i sin(2π τ / P_i)`, `[a_i, P_i]` (input units, s), one per input.
+    pub sway: Option<Vec<[f64; 2]>>,
 }
 
 #[derive(Deserialize)]
@@ -147,34 +158,30 @@ struct RawScenario {
     schemes: Option<Vec<String>>,
     #[serde(default)]
     baselines: Vec<Baseline>,
-    robot: RawRobot,
+    /// Read from the document by the registry's robot ([`Parser::robot`]).
+    #[serde(rename = "robot")]
+    _robot: IgnoredAny,
     camera: RawCamera,
     #[serde(default)]
     ellipse: Vec<RawEllipse>,
     #[serde(default)]
     point: Vec<RawPoint>,
-    controller: RawController,
+    /// Read from the document with the robot's input limits ([`Parser::controller`]).
+    #[serde(rename = "controller")]
+    _controller: IgnoredAny,
     failure: RawFailure,
-    reconstruct: Option<RawReconstruct>,
+    reconstruct: Option<IgnoredAny>,
     noise: Option<RawNoise>,
     #[serde(default)]
     fault: Vec<RawFault>,
+    blackout: Option<RawBlackout>,
 }
 
+/// `[blackout]`: the study's inputs once the reference run's are spent.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawReconstruct {
-    feature: RawFeature,
-    points: i64,
-    #[serde(default)]
-    target: i64,
-}
-
-#[derive(Deserialize, Clone, Copy)]
-#[serde(rename_all = "kebab-case")]
-enum RawFeature {
-    Ellipse,
-    Moments,
+struct RawBlackout {
+    sway: Vec<Exactly<2>>,
 }
 
 fn default_substeps() -> i64 {
@@ -187,26 +194,6 @@ enum RawTwist {
     Constant,
     #[default]
     Varying,
-}
-
-#[derive(Deserialize, Clone, Copy)]
-#[serde(rename_all = "kebab-case")]
-enum RobotKind {
-    Superscout,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawRobot {
-    kind: RobotKind,
-    dx: f64,
-    cx: f64,
-    cy: f64,
-    height: f64,
-    #[serde(deserialize_with = "exactly")]
-    start: [f64; 4],
-    #[serde(deserialize_with = "exactly")]
-    goal: [f64; 4],
 }
 
 #[derive(Deserialize)]
@@ -236,23 +223,6 @@ struct RawEllipse {
 struct RawPoint {
     #[serde(deserialize_with = "exactly")]
     at: [f64; 3],
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawController {
-    lambda: f64,
-    max_v: f64,
-    max_omega: f64,
-    max_varpi: f64,
-    #[serde(default)]
-    sigma_ramp: f64,
-    #[serde(default = "default_tolerance")]
-    tolerance_px: f64,
-}
-
-fn default_tolerance() -> f64 {
-    1.0
 }
 
 #[derive(Deserialize)]
@@ -293,6 +263,8 @@ impl Quoted for i64 {
 struct Parser<'a> {
     text: &'a str,
     file: &'a str,
+    registry: &'a Registry,
+    document: DeTable<'a>,
 }
 
 impl Parser<'_> {
@@ -365,15 +337,7 @@ impl Scenario {
     /// [`SimError::Io`] if it cannot be read or is larger than [`rules::MAX_TOML_BYTES`],
     /// [`SimError::Scenario`] if it is invalid.
     pub fn from_file(path: &std::path::Path) -> Result<Scenario, SimError> {
-        let file = path.display().to_string();
-        let text =
-            vislink_io::read_text(path, "scenario file", rules::MAX_TOML_BYTES).map_err(|e| {
-                SimError::Io {
-                    file: file.clone(),
-                    message: e.to_string(),
-                }
-            })?;
-        Scenario::from_toml(&text, &file)
+        Scenario::from_file_with(path, &Registry::builtin())
     }
 
     /// The bundled scenario called `name` (see [`BUNDLED`]).
@@ -384,7 +348,7 @@ impl Scenario {
         match BUNDLED.iter().find(|(n, _)| *n == name) {
             Some((n, text)) => Scenario::from_toml(text, &format!("<bundled {n}>")),
             None => Err(SimError::Scenario {
-                file: format!("<bundled {name}>"),
+                file: format!("<bundled {}>", echo(name)),
                 line: None,
                 column: None,
                 key: None,
@@ -404,12 +368,73 @@ impl Scenario {
     /// range, an unknown scheme, landmarks not visible from the start or goal pose, or a
     /// goal view the controller cannot use.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, SimError> {
-        let parser = Parser { text, file };
+        Scenario::from_toml_with(text, file, &Registry::builtin())
+    }
+
+    /// Parses and validates a scenario from its TOML text with the robots, schemes and
+    /// features of `registry` (a user's plug-ins included); `file` names it in messages.
+    ///
+    /// # Errors
+    /// As [`Scenario::from_toml`]; an unknown robot kind, scheme or feature lists the
+    /// registered ones; a plug-in's parameter error is placed at its key.
+    pub fn from_toml_with(
+        text: &str,
+        file: &str,
+        registry: &Registry,
+    ) -> Result<Scenario, SimError> {
         // A syntax error first (its position is not a key's), then the schema.
-        text.parse::<toml::Table>()
-            .map_err(|e| parser.toml_error(&e))?;
+        let document = match DeTable::parse(text) {
+            Ok(d) => d.into_inner(),
+            Err(e) => {
+                let parser = Parser {
+                    text,
+                    file,
+                    registry,
+                    document: DeTable::new(),
+                };
+                return Err(parser.toml_error(&e));
+            }
+        };
+        let parser = Parser {
+            text,
+            file,
+            registry,
+            document,
+        };
         let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e))?;
         parser.validate(raw)
+    }
+
+    /// Reads and validates the scenario file at `path` with the robots, schemes and features
+    /// of `registry`.
+    ///
+    /// # Errors
+    /// As [`Scenario::from_file`].
+    pub fn from_file_with(
+        path: &std::path::Path,
+        registry: &Registry,
+    ) -> Result<Scenario, SimError> {
+        let file = path.display().to_string();
+        let text =
+            vislink_io::read_text(path, "scenario file", rules::MAX_TOML_BYTES).map_err(|e| {
+                SimError::Io {
+                    file: file.clone(),
+                    message: e.to_string(),
+                }
+            })?;
+        Scenario::from_toml_with(&text, &file, registry)
+    }
+
+    /// The bundled scenario called `name` (see [`BUNDLED`]) with the robots, schemes and
+    /// features of `registry`.
+    ///
+    /// # Errors
+    /// As [`Scenario::bundled`].
+    pub fn bundled_with(name: &str, registry: &Registry) -> Result<Scenario, SimError> {
+        match BUNDLED.iter().find(|(n, _)| *n == name) {
+            Some((n, text)) => Scenario::from_toml_with(text, &format!("<bundled {n}>"), registry),
+            None => Scenario::bundled(name),
+        }
     }
 
     /// The landmarks, world frame, metres.
@@ -428,7 +453,8 @@ impl Scenario {
     /// A landmark behind the camera at the goal (never for a validated scenario).
     pub fn goal_state(&self) -> Result<Vec<f64>, SimError> {
         let mut s = vec![0.0; 3 * self.world.landmarks.len()];
-        self.world.observe(&self.robot, &self.goal, 0.0, &mut s)?;
+        self.world
+            .observe(self.robot.kinematics.as_ref(), &self.goal, 0.0, &mut s)?;
         Ok(s)
     }
 
@@ -437,7 +463,14 @@ impl Scenario {
     /// # Errors
     /// A goal view the controller cannot use (never for a validated scenario).
     pub fn controller(&self) -> Result<Ibvs, SimError> {
-        Ibvs::new(self.points(), &self.goal_state()?, self.lambda)
+        let k = self.robot.kinematics.as_ref();
+        Ibvs::new(
+            self.points(),
+            &self.goal_state()?,
+            self.lambda,
+            k.twist_components(),
+            k.input_dim(),
+        )
     }
 
     /// The duration `K Ts`, seconds.
@@ -468,24 +501,25 @@ impl Parser<'_> {
         };
         let schemes = match raw.schemes {
             Some(list) => list,
-            None => schemes::NAMES.map(String::from).to_vec(),
+            None => self
+                .registry
+                .default_schemes()
+                .into_iter()
+                .map(String::from)
+                .collect(),
         };
         for (i, name) in schemes.iter().enumerate() {
             if schemes[..i].contains(name) {
-                return Err(self.error(top("schemes"), format!("scheme `{name}` is listed twice")));
-            }
-            match crate::noise::check_scheme(name) {
-                Ok(_) | Err(SimError::SchemeNotBuilt { .. }) => {}
-                Err(e) => return Err(self.error(top("schemes"), e.to_string())),
-            }
-            if raw.noise.is_none() && crate::noise::predictor(name).is_some() {
                 return Err(self.error(
                     top("schemes"),
-                    format!(
-                        "scheme `{name}` is a filter and needs a [noise] table (at least \
-                         `features_px`, the image noise in px)"
-                    ),
+                    format!("scheme `{}` is listed twice", echo(name)),
                 ));
+            }
+            vislink_tools::noise::check_scheme(self.registry, name)
+                .map_err(|e| self.error(top("schemes"), e.to_string()))?;
+            if raw.noise.is_none() && vislink_tools::noise::predictor(name).is_some() {
+                let e = ToolsError::FilterNeedsNoise { name: name.clone() };
+                return Err(self.error(top("schemes"), e.to_string()));
             }
         }
         let noise = match &raw.noise {
@@ -496,17 +530,7 @@ impl Parser<'_> {
             None => None,
         };
 
-        let r = &raw.robot;
-        let RobotKind::Superscout = r.kind;
-        self.finite(in_table("robot", "dx"), &[r.dx])?;
-        self.rule(in_table("robot", "dx"), rules::superscout_dx(r.dx))?;
-        for (key, v) in [("cx", r.cx), ("cy", r.cy), ("height", r.height)] {
-            self.finite(in_table("robot", key), &[v])?;
-            self.rule(in_table("robot", key), rules::offset(v))?;
-        }
-        self.finite(in_table("robot", "start"), &r.start)?;
-        self.finite(in_table("robot", "goal"), &r.goal)?;
-        let robot = SuperScout::new(r.dx, r.cx, r.cy, r.height)?;
+        let (robot_kind, robot, start, goal) = self.robot()?;
 
         let c = &raw.camera;
         let f = self.rule(in_table("camera", "f"), rules::focal_length(c.f))?;
@@ -570,54 +594,40 @@ impl Parser<'_> {
         let landmarks_len = landmarks.len();
         let world = World { camera, landmarks };
         let reconstruct = match &raw.reconstruct {
-            Some(r) => Some(self.reconstruct(r, &raw.ellipse, camera)?),
+            Some(_) => Some(self.reconstruct(&raw.ellipse, camera)?),
             None => None,
         };
 
-        let k = &raw.controller;
-        let lambda = self.check(
-            in_table("controller", "lambda"),
-            k.lambda,
-            |l| l.is_finite() && l > 0.0 && l <= 100.0,
-            "the gain must be in (0, 100] 1/s",
-        )?;
-        let mut limits = [0.0; 3];
-        for (slot, (key, v)) in limits.iter_mut().zip([
-            ("max_v", k.max_v),
-            ("max_omega", k.max_omega),
-            ("max_varpi", k.max_varpi),
-        ]) {
-            *slot = self.check(
-                in_table("controller", key),
-                v,
-                |v| v > 0.0 && !v.is_nan(),
-                "an input limit must be positive (use a large value for none)",
-            )?;
-        }
-        let saturation = Saturation {
-            v: limits[0],
-            omega: limits[1],
-            varpi: limits[2],
-        };
-        let ramp = self.check(
-            in_table("controller", "sigma_ramp"),
-            k.sigma_ramp,
-            |r| r.is_finite() && r >= 0.0,
-            "the sigma ramp must be a non-negative duration (s); 0 = step",
-        )?;
-        let sigma = if ramp > 0.0 {
-            Sigma::Ramp { seconds: ramp }
-        } else {
-            Sigma::Step
-        };
-        let tolerance_px = self.check(
-            in_table("controller", "tolerance_px"),
-            k.tolerance_px,
-            |t| t.is_finite() && t > 0.0,
-            "the convergence tolerance must be positive (pixels)",
-        )?;
+        let (lambda, saturation, sigma, tolerance_px) =
+            self.controller(robot.kinematics.as_ref())?;
 
         let failure = self.failure(&raw.failure, steps)?;
+        let sway = match &raw.blackout {
+            Some(b) => {
+                let inputs = robot.kinematics.input_dim();
+                if b.sway.len() != inputs {
+                    return Err(self.error(
+                        in_table("blackout", "sway"),
+                        format!(
+                            "{} sway terms; the robot has {inputs} inputs (one [amplitude, \
+                             period] per input)",
+                            b.sway.len()
+                        ),
+                    ));
+                }
+                for Exactly([a, p]) in &b.sway {
+                    self.finite(in_table("blackout", "sway"), &[*a, *p])?;
+                    self.check(
+                        in_table("blackout", "sway"),
+                        *p,
+                        |p| p > 0.0,
+                        "a sway period must be positive (s)",
+                    )?;
+                }
+                Some(b.sway.iter().map(|e| e.0).collect())
+            }
+            None => None,
+        };
         let mut faults = Vec::with_capacity(raw.fault.len());
         for (i, f) in raw.fault.iter().enumerate() {
             let fault = f.validate(steps, landmarks_len).map_err(|p| {
@@ -651,9 +661,11 @@ impl Parser<'_> {
             twist_mode,
             schemes,
             baselines: raw.baselines,
+            registry: self.registry.clone(),
+            robot_kind,
             robot,
-            start: r.start,
-            goal: r.goal,
+            start,
+            goal,
             world,
             lambda,
             saturation,
@@ -663,11 +675,12 @@ impl Parser<'_> {
             reconstruct,
             noise,
             faults,
+            sway,
         };
-        for (key, q) in [("start", scenario.start), ("goal", scenario.goal)] {
+        for (key, q) in [("start", &scenario.start), ("goal", &scenario.goal)] {
             scenario
                 .world
-                .check_visible(&scenario.robot as &dyn Kinematics, &q, 0, 0.0)
+                .check_visible(scenario.robot.kinematics.as_ref(), q, 0, 0.0)
                 .map_err(|e| {
                     self.error(
                         in_table("robot", key),
@@ -681,31 +694,228 @@ impl Parser<'_> {
         Ok(scenario)
     }
 
+    /// A tools error of this file as the scenario's own: placed at a key, it is a
+    /// [`SimError::Scenario`].
+    fn located(&self, e: ToolsError) -> SimError {
+        match e {
+            ToolsError::Located {
+                file,
+                line,
+                column,
+                key,
+                message,
+            } => SimError::Scenario {
+                file,
+                line,
+                column,
+                key,
+                message,
+            },
+            other => SimError::Tools(other),
+        }
+    }
+
+    /// The top-level table `name` of the document.
+    fn table(&self, name: &str) -> Result<Table<'_>, SimError> {
+        let source = Source::new(self.text, self.file);
+        match Table::of_document(source, &self.document, name) {
+            Some(t) => t.map_err(|e| self.located(e)),
+            None => Err(self.error(top(name), format!("missing field `{name}`"))),
+        }
+    }
+
+    /// The `[robot]` table: its `kind` looked up in the registry (which reads the kind's own
+    /// keys), and the tools' `start` and `goal`, one value per configuration variable.
+    fn robot(&self) -> Result<(String, Robot, Vec<f64>, Vec<f64>), SimError> {
+        let mut table = self.table("robot")?;
+        let kind = table
+            .take_string("kind")
+            .map_err(|e| self.located(e))?
+            .ok_or_else(|| self.located(table.missing("kind")))?;
+        let start = table.take("start");
+        let goal = table.take("goal");
+        let robot = self
+            .registry
+            .robot(kind.get_ref(), &table)
+            .map_err(|e| match e {
+                e @ ToolsError::UnknownName { .. } => {
+                    let (line, column) = line_column(self.text, kind.span().start);
+                    SimError::Scenario {
+                        file: self.file.to_string(),
+                        line: Some(line),
+                        column: Some(column),
+                        key: Some("robot.kind".into()),
+                        message: e.to_string(),
+                    }
+                }
+                e => self.located(e),
+            })?;
+        let n = robot.kinematics.configuration_dim();
+        let configuration = |key: &str,
+                             value: Option<toml::Spanned<toml::de::DeValue<'_>>>|
+         -> Result<Vec<f64>, SimError> {
+            let value = value.ok_or_else(|| self.located(table.missing(key)))?;
+            let q: Vec<f64> = table.read(key, value).map_err(|e| self.located(e))?;
+            if q.len() != n {
+                return Err(self.error(
+                    in_table("robot", key),
+                    format!(
+                        "invalid length {}, expected an array of exactly {n} values (the \
+                         robot's configuration: {})",
+                        q.len(),
+                        (0..n)
+                            .map(|i| robot.kinematics.configuration_name(i))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+            self.finite(in_table("robot", key), &q)?;
+            Ok(q)
+        };
+        let start = configuration("start", start)?;
+        let goal = configuration("goal", goal)?;
+        Ok((kind.into_inner(), robot, start, goal))
+    }
+
+    /// The `[controller]` table: the gain, the σ ramp, the tolerance, and one input limit
+    /// `max_<input>` per input of the robot (`max_v`, `max_omega`, `max_varpi` for the
+    /// Super-Scout).
+    fn controller(
+        &self,
+        kinematics: &dyn Kinematics,
+    ) -> Result<(f64, Saturation, Sigma, f64), SimError> {
+        let mut table = self.table("controller")?;
+        let limit_keys: Vec<String> = (0..kinematics.input_dim())
+            .map(|i| format!("max_{}", kinematics.input_name(i)))
+            .collect();
+        let mut known: Vec<String> = ["lambda", "sigma_ramp", "tolerance_px"]
+            .map(String::from)
+            .to_vec();
+        known.extend(limit_keys.iter().cloned());
+        let values: Vec<_> = known.iter().map(|k| table.take(k)).collect();
+        table.refuse_others(&known).map_err(|e| self.located(e))?;
+        let mut read = Vec::with_capacity(known.len());
+        for (key, value) in known.iter().zip(values) {
+            read.push(match value {
+                Some(v) => Some(table.read::<f64>(key, v).map_err(|e| self.located(e))?),
+                None => None,
+            });
+        }
+        let required = |i: usize| read[i].ok_or_else(|| self.located(table.missing(&known[i])));
+        let lambda = self.check(
+            in_table("controller", "lambda"),
+            required(0)?,
+            |l| l.is_finite() && l > 0.0 && l <= 100.0,
+            "the gain must be in (0, 100] 1/s",
+        )?;
+        let mut limits = Vec::with_capacity(limit_keys.len());
+        for (i, key) in limit_keys.iter().enumerate() {
+            limits.push(self.check(
+                in_table("controller", key),
+                required(3 + i)?,
+                |v| v > 0.0 && !v.is_nan(),
+                "an input limit must be positive (use a large value for none)",
+            )?);
+        }
+        let ramp = self.check(
+            in_table("controller", "sigma_ramp"),
+            read[1].unwrap_or(0.0),
+            |r| r.is_finite() && r >= 0.0,
+            "the sigma ramp must be a non-negative duration (s); 0 = step",
+        )?;
+        let sigma = if ramp > 0.0 {
+            Sigma::Ramp { seconds: ramp }
+        } else {
+            Sigma::Step
+        };
+        let tolerance_px = self.check(
+            in_table("controller", "tolerance_px"),
+            read[2].unwrap_or(1.0),
+            |t| t.is_finite() && t > 0.0,
+            "the convergence tolerance must be positive (pixels)",
+        )?;
+        Ok((lambda, Saturation { limits }, sigma, tolerance_px))
+    }
+
+    /// The `[reconstruct]` table: `feature` (`ellipse`, `moments`, or a registered feature,
+    /// which reads the rest of the table), the number of `points` on the target's contour
+    /// and the `target` ellipse.
     fn reconstruct(
         &self,
-        raw: &RawReconstruct,
         ellipses: &[RawEllipse],
         camera: Camera,
     ) -> Result<Reconstruct, SimError> {
         let at = |key: &'static str| in_table("reconstruct", key);
-        let (kind, least, why) = match raw.feature {
-            RawFeature::Ellipse => (
+        let mut table = self.table("reconstruct")?;
+        let feature = table
+            .take_string("feature")
+            .map_err(|e| self.located(e))?
+            .ok_or_else(|| self.located(table.missing("feature")))?;
+        let points = match table.take("points") {
+            Some(v) => table
+                .read::<i64>("points", v)
+                .map_err(|e| self.located(e))?,
+            None => return Err(self.located(table.missing("points"))),
+        };
+        let target = match table.take("target") {
+            Some(v) => table
+                .read::<i64>("target", v)
+                .map_err(|e| self.located(e))?,
+            None => 0,
+        };
+        let (kind, least, why) = match feature.get_ref().as_str() {
+            "ellipse" => (
                 FeatureKind::Ellipse,
                 5,
                 "an ellipse needs at least 5 points (a conic has 5 coefficients)",
             ),
-            RawFeature::Moments => (
+            "moments" => (
                 FeatureKind::Moments,
                 3,
                 "a polygon's moments need at least 3 contour points",
             ),
+            name => (
+                FeatureKind::Registered(name.to_string()),
+                1,
+                "a feature is seen from at least 1 point",
+            ),
         };
+        if !matches!(kind, FeatureKind::Registered(_)) {
+            table
+                .refuse_others(&["feature", "points", "target"].map(String::from))
+                .map_err(|e| self.located(e))?;
+        }
         let points = self.check(
             at("points"),
-            raw.points,
+            points,
             |n| (least..=10_000).contains(&n),
             &format!("{why}, and at most 10000"),
         )? as usize;
+        let built = match &kind {
+            FeatureKind::Registered(name) => {
+                let context = FeatureContext {
+                    camera,
+                    columns: None,
+                    points: Some(points),
+                };
+                let f = self
+                    .registry
+                    .feature(name, &table, &context)
+                    .map_err(|e| match e {
+                        ToolsError::UnknownName { known, .. } => self.error(
+                            at("feature"),
+                            format!(
+                                "unknown feature `{}`; known features: ellipse, moments, {known}",
+                                echo(name)
+                            ),
+                        ),
+                        e => self.located(e),
+                    })?;
+                Some(std::sync::Arc::from(f))
+            }
+            _ => None,
+        };
         if ellipses.is_empty() {
             return Err(self.error(
                 at("feature"),
@@ -714,7 +924,7 @@ impl Parser<'_> {
         }
         let target = self.check(
             at("target"),
-            raw.target,
+            target,
             |t| t >= 0 && (t as usize) < ellipses.len(),
             &format!(
                 "the index of an [[ellipse]] table, 0..={}",
@@ -739,6 +949,7 @@ impl Parser<'_> {
             kind,
             target: EllipseTarget::new(centre, facing, semi_axes).map_err(located)?,
             world: World { camera, landmarks },
+            feature: built,
         })
     }
 

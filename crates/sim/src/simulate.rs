@@ -30,13 +30,12 @@ use crate::SimError;
 use crate::controller::{Ibvs, blend};
 use crate::failure::FailureSchedule;
 use crate::metrics::{Metrics, NoiseMetrics, Statistic};
-use crate::noise::{self, Noise, Rng};
+use crate::noise::{ImageFault, Rng};
 use crate::reconstruct::Tracker;
 use crate::scenario::{Baseline, Scenario};
-use crate::schemes;
 use std::io::Write;
-use vislink_core::{Estimator, EstimatorConfig, Feature, Kinematics};
-use vislink_filter::Ekf;
+use vislink_core::{EstimatorConfig, Feature, Kinematics, Reconstructor};
+use vislink_tools::noise::{self, Noise};
 
 /// What keeps the controller running while the image is lost.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -94,8 +93,9 @@ impl Outcome {
 /// by [`columns`](Trace::columns).
 ///
 /// Columns: `t` (s), `step`, `image` (1 when a frame was available), `sigma`, `saturated`
-/// (1 when the inputs were scaled down), the true configuration `x, y, theta, pan`, the
-/// inputs `v, omega, varpi` applied over `[t_k, t_k+1)` (NaN on the last row),
+/// (1 when the inputs were scaled down), the true configuration (the robot's configuration
+/// names: the Super-Scout's `x, y, theta, pan`), the inputs applied over `[t_k, t_k+1)` (its
+/// input names: `v, omega, varpi`; NaN on the last row),
 /// `task_error_px` (`‖s − s*‖`), `s_error_px` (`‖s − s̃‖`), `z_error_mm` (`‖z − z̃‖`), the
 /// true state `X<i>, Y<i>, Z<i>` (pixels, metres) and the estimate `X<i>_est, Y<i>_est,
 /// Z<i>_est` (before re-anchoring to the frame, if any; for `ekf`, the prediction before
@@ -112,34 +112,32 @@ pub struct Trace {
     data: Vec<f64>,
 }
 
-const FIXED: [&str; 15] = [
-    "t",
-    "step",
-    "image",
-    "sigma",
-    "saturated",
-    "x",
-    "y",
-    "theta",
-    "pan",
-    "v",
-    "omega",
-    "varpi",
-    "task_error_px",
-    "s_error_px",
-    "z_error_mm",
-];
+/// A trace's columns before the robot's configuration and inputs.
+const LEAD: [&str; 5] = ["t", "step", "image", "sigma", "saturated"];
 
-/// The number of columns of a closed-loop trace of `points` points: the fixed columns, the
-/// true and the estimated `X, Y, Z` of every point, and with a filter its `fault, flagged,
-/// nis` and every point's `sigmaX, sigmaY, sigmaZ, covXY`.
-pub fn trace_width(points: usize, filter: bool) -> usize {
-    FIXED.len() + 6 * points + if filter { 3 + 4 * points } else { 0 }
+/// A trace's columns after the robot's configuration and inputs.
+const ERRORS: [&str; 3] = ["task_error_px", "s_error_px", "z_error_mm"];
+
+/// The number of columns of a closed-loop trace of `points` points for a robot of
+/// `configuration` configuration variables and `inputs` inputs: the fixed columns, the true
+/// and the estimated `X, Y, Z` of every point, and with a filter its `fault, flagged, nis`
+/// and every point's `sigmaX, sigmaY, sigmaZ, covXY`.
+pub fn trace_width(points: usize, filter: bool, configuration: usize, inputs: usize) -> usize {
+    LEAD.len()
+        + configuration
+        + inputs
+        + ERRORS.len()
+        + 6 * points
+        + if filter { 3 + 4 * points } else { 0 }
 }
 
 impl Trace {
-    fn new(feature: &dyn Feature, rows: usize, filter: bool) -> Trace {
-        let mut columns: Vec<String> = FIXED.iter().map(|c| c.to_string()).collect();
+    fn new(feature: &dyn Feature, kinematics: &dyn Kinematics, rows: usize, filter: bool) -> Trace {
+        let mut columns: Vec<String> = LEAD.iter().map(|c| c.to_string()).collect();
+        columns
+            .extend((0..kinematics.configuration_dim()).map(|i| kinematics.configuration_name(i)));
+        columns.extend((0..kinematics.input_dim()).map(|i| kinematics.input_name(i)));
+        columns.extend(ERRORS.iter().map(|c| c.to_string()));
         let dim = feature.dim();
         columns.extend((0..dim).map(|i| feature.component_name(i)));
         columns.extend((0..dim).map(|i| format!("{}_est", feature.component_name(i))));
@@ -150,7 +148,15 @@ impl Trace {
             }
         }
         let width = columns.len();
-        debug_assert_eq!(width, trace_width(dim / 3, filter));
+        debug_assert_eq!(
+            width,
+            trace_width(
+                dim / 3,
+                filter,
+                kinematics.configuration_dim(),
+                kinematics.input_dim()
+            )
+        );
         Trace {
             columns,
             data: Vec::with_capacity(width * rows),
@@ -186,6 +192,12 @@ impl Trace {
     pub fn series(&self, name: &str) -> Option<Vec<f64>> {
         let c = self.column(name)?;
         Some(self.rows().map(|r| r[c]).collect())
+    }
+
+    /// Row `k`, if there is one.
+    pub fn row(&self, k: usize) -> Option<&[f64]> {
+        let width = self.columns.len();
+        self.data.get(k * width..(k + 1) * width)
     }
 
     fn push(&mut self) -> &mut [f64] {
@@ -255,8 +267,8 @@ pub fn methods(scenario: &Scenario) -> Vec<Method> {
 /// are reported in [`Run::outcome`]; they are outcomes, not errors.
 ///
 /// # Errors
-/// [`SimError::SchemeNotBuilt`] or [`SimError::UnknownScheme`] for the scheme, an error
-/// building the controller or the estimator, or a landmark not in view at the start.
+/// An unknown scheme ([`SimError::Tools`]), an error building the controller or the
+/// estimator, or a landmark not in view at the start.
 pub fn run(scenario: &Scenario, method: &Method) -> Result<Run, SimError> {
     let reference = reference(scenario)?;
     run_inner(scenario, method, Some(&reference))
@@ -289,43 +301,6 @@ pub fn reference(scenario: &Scenario) -> Result<Run, SimError> {
     run_inner(&never, &Method::Baseline(Baseline::Hold), None)
 }
 
-/// What reconstructs the features of a scheme's run: the plain estimator (Algorithm 4) or
-/// the extended Kalman filter (`ekf`, `ekf:<scheme>`).
-enum Reconstruction {
-    Plain(Box<Estimator>),
-    Filter(Box<Ekf>),
-}
-
-impl Reconstruction {
-    fn state(&self) -> &[f64] {
-        match self {
-            Reconstruction::Plain(e) => e.state(),
-            Reconstruction::Filter(f) => f.state(),
-        }
-    }
-
-    fn initialize(&mut self, frame: &[f64], q: &[f64]) -> Result<(), SimError> {
-        match self {
-            Reconstruction::Plain(e) => Ok(e.initialize(0.0, frame, q)?),
-            Reconstruction::Filter(f) => Ok(f.initialize(0.0, frame, q)?),
-        }
-    }
-
-    fn set_configuration(&mut self, q: &[f64]) -> Result<(), SimError> {
-        match self {
-            Reconstruction::Plain(e) => Ok(e.set_configuration(q)?),
-            Reconstruction::Filter(f) => Ok(f.set_configuration(q)?),
-        }
-    }
-
-    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), SimError> {
-        match self {
-            Reconstruction::Plain(e) => Ok(e.predict(inputs, period)?),
-            Reconstruction::Filter(f) => Ok(f.predict(inputs, period)?),
-        }
-    }
-}
-
 /// The noise of one run: the generator and its levels, drawn in the same order whatever
 /// the method (every method of a scenario sees the same noise sequence).
 struct NoiseSource {
@@ -343,11 +318,13 @@ impl NoiseSource {
         }
     }
 
-    /// The inputs as odometry reports them: each off by `inputs_rel |u_i|` (held over the
-    /// period).
-    fn odometry(&mut self, u: &[f64; 3]) -> [f64; 3] {
+    /// The inputs `u` as odometry reports them, into `out`: each off by `inputs_rel |u_i|`
+    /// (held over the period).
+    fn odometry(&mut self, u: &[f64], out: &mut [f64]) {
         let rel = self.noise.model.inputs_rel;
-        u.map(|u| u * (1.0 + rel * self.rng.normal()))
+        for (o, u) in out.iter_mut().zip(u) {
+            *o = u * (1.0 + rel * self.rng.normal());
+        }
     }
 }
 
@@ -362,402 +339,531 @@ fn rms_image_error(a: &[f64], b: &[f64]) -> f64 {
     (sum / n.max(1) as f64).sqrt()
 }
 
+/// The statistics a run gathers as it goes, for its [`Metrics`].
+#[derive(Default)]
+struct Tally {
+    s: Statistic,
+    z: Statistic,
+    during: Statistic,
+    before: Statistic,
+    after: Statistic,
+    deviation: Statistic,
+    depth_at_loss: Option<f64>,
+    flagged_steps: Vec<usize>,
+    max_inputs: Vec<f64>,
+    saturated_steps: usize,
+    initial_error: f64,
+    last_error: f64,
+    end_time: f64,
+}
+
+/// The image of a step as the camera delivers it and what the estimator then gives.
+struct Buffers {
+    q: Vec<f64>,
+    next_q: Vec<f64>,
+    /// The true features `(X, Y, z)` of every point.
+    truth: Vec<f64>,
+    /// The image as the camera delivers it (noisy `X, Y`; the true depths when known, else
+    /// the method's own).
+    frame: Vec<f64>,
+    /// The features the controller runs on while it has an image (the frame, or the
+    /// filter's estimate).
+    measured: Vec<f64>,
+    /// The last frame (a baseline's features while the image is lost).
+    held: Vec<f64>,
+    /// The reconstruction.
+    estimate: Vec<f64>,
+    /// Every component, and the image components only (`X, Y`).
+    all: Vec<bool>,
+    image_only: Vec<bool>,
+    /// Inputs held over the period, as the odometry reports them, and the controller's
+    /// terms (from the image, from the reconstruction).
+    q_dot: Vec<f64>,
+    odometry: Vec<f64>,
+    from_image: Vec<f64>,
+    from_estimate: Vec<f64>,
+}
+
+/// One closed-loop run under way (the module documentation's steps 1 to 4).
+struct ClosedLoop<'a> {
+    scenario: &'a Scenario,
+    method: &'a Method,
+    reference: Option<&'a Run>,
+    kinematics: &'a dyn Kinematics,
+    controller: Ibvs,
+    reconstructor: Option<Box<dyn Reconstructor>>,
+    filter: bool,
+    stop: bool,
+    source: Option<NoiseSource>,
+    depth_guess: Option<f64>,
+    tracker: Option<Tracker>,
+    trace: Trace,
+    /// The trace's first column of the points' truth.
+    base: usize,
+    b: Buffers,
+    tally: Tally,
+    recovered_at: Option<f64>,
+    previous_image: bool,
+    next_fault: usize,
+}
+
+/// How a step ended: the run goes on, or it stopped (the outcome is set, or it is the last
+/// step).
+enum Step {
+    Continue,
+    Done(Option<Outcome>),
+}
+
+impl<'a> ClosedLoop<'a> {
+    fn new(
+        scenario: &'a Scenario,
+        method: &'a Method,
+        reference: Option<&'a Run>,
+    ) -> Result<Self, SimError> {
+        let kinematics = scenario.robot.kinematics.as_ref();
+        let points = scenario.points();
+        let dim = points.dim();
+        let config = EstimatorConfig {
+            substeps: scenario.substeps,
+            twist_mode: scenario.twist_mode,
+        };
+        let scheme = match method {
+            Method::Scheme(name) => Some(name.as_str()),
+            Method::Baseline(_) => None,
+        };
+        let filter = scheme.is_some_and(|name| noise::predictor(name).is_some());
+        let reconstructor = match scheme {
+            Some(name) => Some(
+                noise::reconstructor(
+                    &scenario.registry,
+                    name,
+                    Box::new(points),
+                    Box::new(scenario.robot.kinematics.clone()),
+                    config,
+                    scenario.noise.as_ref(),
+                )
+                .map_err(|e| match e {
+                    vislink_tools::ToolsError::Core(e) => SimError::Core(e),
+                    vislink_tools::ToolsError::Filter(e) => SimError::Filter(e),
+                    e => SimError::Tools(e),
+                })?,
+            ),
+            None => None,
+        };
+        let inputs = kinematics.input_dim();
+        let q = scenario.start.clone();
+        let trace = Trace::new(&points, kinematics, scenario.steps + 1, filter);
+        let base = LEAD.len() + kinematics.configuration_dim() + inputs + ERRORS.len();
+        let tracker = match (scheme, &scenario.reconstruct) {
+            (Some(name), Some(reconstruct)) => {
+                let predictor = noise::predictor(name).unwrap_or(name);
+                Some(Tracker::new(
+                    reconstruct,
+                    kinematics,
+                    Box::new(scenario.robot.kinematics.clone()),
+                    scenario.registry.scheme(predictor)?,
+                    config,
+                    &q,
+                )?)
+            }
+            _ => None,
+        };
+        Ok(ClosedLoop {
+            scenario,
+            method,
+            reference,
+            kinematics,
+            controller: scenario.controller()?,
+            reconstructor,
+            filter,
+            stop: matches!(method, Method::Baseline(Baseline::Stop)),
+            source: scenario.noise.map(|noise| NoiseSource {
+                rng: Rng::new(noise.seed),
+                noise,
+            }),
+            // Whether the depths are known (the paper's assumption): the images then carry
+            // them.
+            depth_guess: scenario.noise.and_then(|n| n.depth_guess),
+            tracker,
+            trace,
+            base,
+            b: Buffers {
+                next_q: vec![0.0; q.len()],
+                q,
+                truth: vec![0.0; dim],
+                frame: vec![0.0; dim],
+                measured: vec![0.0; dim],
+                held: vec![0.0; dim],
+                estimate: vec![0.0; dim],
+                all: vec![true; dim],
+                image_only: (0..dim).map(|i| i % 3 != 2).collect(),
+                q_dot: vec![0.0; inputs],
+                odometry: vec![0.0; inputs],
+                from_image: vec![0.0; inputs],
+                from_estimate: vec![0.0; inputs],
+            },
+            tally: Tally {
+                max_inputs: vec![0.0; inputs],
+                ..Tally::default()
+            },
+            recovered_at: None,
+            previous_image: true,
+            next_fault: 0,
+        })
+    }
+
+    /// The first image: the truth at the start, the frame, the estimator started on it.
+    fn start(&mut self) -> Result<(), SimError> {
+        let world = &self.scenario.world;
+        let b = &mut self.b;
+        world.check_visible(self.kinematics, &b.q, 0, 0.0)?;
+        world.observe(self.kinematics, &b.q, 0.0, &mut b.truth)?;
+        b.frame.copy_from_slice(&b.truth);
+        if let Some(source) = self.source.as_mut() {
+            source.image(&mut b.frame);
+        }
+        if let Some(g) = self.depth_guess {
+            for p in b.frame.chunks_exact_mut(3) {
+                p[2] *= g;
+            }
+        }
+        b.held.copy_from_slice(&b.frame);
+        if let Some(r) = self.reconstructor.as_mut() {
+            r.initialize(0.0, &b.frame, &b.q)?;
+        }
+        self.tally.initial_error = self.controller.feature_error(&b.truth);
+        self.tally.last_error = self.tally.initial_error;
+        Ok(())
+    }
+
+    /// Step 1 at `t_k`, `k > 0`: the true robot moved under the held inputs, the truth, the
+    /// prediction over the period, the image of the step (noise, faults).
+    fn advance(&mut self, k: usize, t: f64) -> Result<Option<Outcome>, SimError> {
+        let period = self.scenario.period;
+        let b = &mut self.b;
+        self.kinematics
+            .advance(&b.q, &b.q_dot, period, &mut b.next_q)?;
+        std::mem::swap(&mut b.q, &mut b.next_q);
+        let world = &self.scenario.world;
+        if let Err(e) = world.check_visible(self.kinematics, &b.q, k, t) {
+            return Ok(Some(Outcome::LeftView(e)));
+        }
+        world.observe(self.kinematics, &b.q, t, &mut b.truth)?;
+        if let Some(r) = self.reconstructor.as_mut() {
+            // With noisy odometry, the configuration is re-read from the encoders instead of
+            // dead-reckoned.
+            let predicted = r
+                .predict(&b.odometry, period)
+                .and_then(|()| match self.source {
+                    Some(_) => r.set_configuration(&b.q),
+                    None => Ok(()),
+                });
+            if let Err(err) = predicted {
+                return Ok(Some(Outcome::EstimatorFailed(err.into())));
+            }
+        }
+        if let Some(tracker) = self.tracker.as_mut() {
+            tracker.step(self.kinematics, &b.q_dot, period, &b.q, t);
+        }
+        b.frame.copy_from_slice(&b.truth);
+        if let Some(source) = self.source.as_mut() {
+            source.image(&mut b.frame);
+        }
+        let faults: &[ImageFault] = &self.scenario.faults;
+        while let Some(fault) = faults.get(self.next_fault).filter(|f| f.step() <= k) {
+            if fault.step() == k {
+                fault.apply(&mut b.frame);
+            }
+            self.next_fault += 1;
+        }
+        Ok(None)
+    }
+
+    /// The reconstruction errors of step `k` (kept without image) and how far the truth
+    /// strays from the reference run's: `(‖s − s̃‖ px, ‖z − z̃‖ mm)`.
+    fn score(&mut self, k: usize, image: bool) -> (f64, f64) {
+        let b = &mut self.b;
+        match self.reconstructor.as_ref() {
+            Some(r) => b.estimate.copy_from_slice(r.state()),
+            None => b.estimate.copy_from_slice(&b.held),
+        }
+        if self.depth_guess.is_some() {
+            // Unknown depths: the image carries none; the method's own stand in.
+            for (f, e) in b.frame.chunks_exact_mut(3).zip(b.estimate.chunks_exact(3)) {
+                f[2] = e[2];
+            }
+        }
+        let (mut s2, mut z2) = (0.0, 0.0);
+        for (a, e) in b.truth.chunks_exact(3).zip(b.estimate.chunks_exact(3)) {
+            s2 += (a[0] - e[0]).powi(2) + (a[1] - e[1]).powi(2);
+            z2 += (a[2] - e[2]).powi(2);
+        }
+        let (s_error, z_error_mm) = (s2.sqrt(), z2.sqrt() * 1e3);
+        let dim = b.truth.len();
+        if let Some(row) = self.reference.and_then(|r| r.trace.row(k)) {
+            let d2: f64 = b
+                .truth
+                .chunks_exact(3)
+                .zip(row[self.base..self.base + dim].chunks_exact(3))
+                .map(|(a, r)| (a[0] - r[0]).powi(2) + (a[1] - r[1]).powi(2))
+                .sum();
+            self.tally.deviation.add(d2.sqrt());
+        }
+        let tally = &mut self.tally;
+        if !image {
+            tally.s.add(s_error);
+            tally.z.add(z_error_mm);
+            tally.during.add(rms_image_error(&b.truth, &b.estimate));
+            if tally.depth_at_loss.is_none() {
+                tally.depth_at_loss = Some(
+                    b.truth
+                        .chunks_exact(3)
+                        .zip(b.estimate.chunks_exact(3))
+                        .map(|(a, e)| ((a[2] - e[2]) / a[2]).abs())
+                        .fold(0.0, f64::max),
+                );
+            }
+            if let Some(tracker) = self.tracker.as_mut() {
+                tracker.measure();
+            }
+        }
+        self.tally.last_error = self.controller.feature_error(&b.truth);
+        (s_error, z_error_mm)
+    }
+
+    /// σ at `t`: 1 without image, then back to 0 as the scenario's σ says.
+    fn sigma(&mut self, t: f64, image: bool) -> f64 {
+        let sigma = if !image {
+            self.recovered_at = None;
+            1.0
+        } else {
+            if !self.previous_image {
+                self.recovered_at = Some(t);
+            }
+            self.recovered_at
+                .map_or(0.0, |tr| self.scenario.sigma.after_recovery(t - tr))
+        };
+        self.previous_image = image;
+        sigma
+    }
+
+    /// Steps 2 to 4 at `t_k`: the image taken in (the filter fuses it; a plain scheme is
+    /// re-anchored once σ is back to 0), the trace's row, the controller's inputs.
+    fn step(&mut self, k: usize) -> Result<Step, SimError> {
+        let t = k as f64 * self.scenario.period;
+        if k == 0 {
+            self.start()?;
+        } else if let Some(outcome) = self.advance(k, t)? {
+            return Ok(Step::Done(Some(outcome)));
+        }
+        self.tally.end_time = t;
+        let image = self.scenario.failure.image_at(k);
+        let errors = self.score(k, image);
+        let sigma = self.sigma(t, image);
+        let mut report = None;
+        if image
+            && self.filter
+            && let Some(r) = self.reconstructor.as_mut()
+        {
+            match r.apply_measurement(&self.b.frame, &self.b.image_only) {
+                Ok(m) => report = Some(m),
+                Err(err) => return Ok(Step::Done(Some(Outcome::EstimatorFailed(err.into())))),
+            }
+        }
+        if report.is_some_and(|r| r.flagged > 0) {
+            self.tally.flagged_steps.push(k);
+        }
+        let b = &mut self.b;
+        match self.reconstructor.as_ref() {
+            Some(r) if self.filter => b.measured.copy_from_slice(r.state()),
+            _ => b.measured.copy_from_slice(&b.frame),
+        }
+        if image {
+            let e = rms_image_error(&b.truth, &b.measured);
+            match self.tally.depth_at_loss {
+                Some(_) => self.tally.after.add(e),
+                None => self.tally.before.add(e),
+            }
+        }
+        self.record(k, t, image, sigma, errors, report);
+        if image && sigma == 0.0 {
+            let b = &mut self.b;
+            b.held.copy_from_slice(&b.frame);
+            if !self.filter
+                && let Some(r) = self.reconstructor.as_mut()
+            {
+                let mask = if self.depth_guess.is_some() {
+                    &b.image_only
+                } else {
+                    &b.all
+                };
+                if let Err(err) = r.apply_measurement(&b.frame, mask) {
+                    return Ok(Step::Done(Some(Outcome::EstimatorFailed(err.into()))));
+                }
+            }
+            if let Some(tracker) = self.tracker.as_mut() {
+                tracker.reanchor();
+            }
+        }
+        let b = &mut self.b;
+        match self.reconstructor.as_ref() {
+            Some(r) => b.estimate.copy_from_slice(r.state()),
+            None => b.estimate.copy_from_slice(&b.held),
+        }
+        if k == self.scenario.steps {
+            return Ok(Step::Done(None));
+        }
+        match self.control(sigma) {
+            Ok(()) => Ok(Step::Continue),
+            Err(e) => Ok(Step::Done(Some(Outcome::ControllerFailed(e)))),
+        }
+    }
+
+    /// The trace's row of step `k` (the inputs are filled in by [`control`](Self::control)).
+    fn record(
+        &mut self,
+        k: usize,
+        t: f64,
+        image: bool,
+        sigma: f64,
+        (s_error, z_error_mm): (f64, f64),
+        report: Option<vislink_core::MeasurementReport>,
+    ) {
+        let b = &self.b;
+        let dim = b.truth.len();
+        let base = self.base;
+        let configuration = self.kinematics.configuration_dim();
+        let row = self.trace.push();
+        row[..LEAD.len()].copy_from_slice(&[t, k as f64, f64::from(u8::from(image)), sigma, 0.0]);
+        row[LEAD.len()..LEAD.len() + configuration].copy_from_slice(&b.q);
+        // The inputs (NaN until the controller gives them) are left as pushed.
+        row[base - ERRORS.len()..base].copy_from_slice(&[
+            self.tally.last_error,
+            s_error,
+            z_error_mm,
+        ]);
+        row[base..base + dim].copy_from_slice(&b.truth);
+        row[base + dim..base + 2 * dim].copy_from_slice(&b.estimate);
+        if self.filter
+            && let Some(r) = self.reconstructor.as_ref()
+        {
+            let extra = &mut row[base + 2 * dim..];
+            match report {
+                Some(m) => extra[..3].copy_from_slice(&[
+                    f64::from(u8::from(m.flagged > 0)),
+                    m.flagged as f64,
+                    m.largest_nis.unwrap_or(f64::NAN),
+                ]),
+                None => extra[..3].copy_from_slice(&[0.0, 0.0, f64::NAN]),
+            }
+            if let Some(covariance) = r.covariance() {
+                for (i, out) in extra[3..].chunks_exact_mut(4).enumerate() {
+                    let c = |a: usize, b: usize| covariance[(3 * i + a) * dim + 3 * i + b];
+                    out.copy_from_slice(&[c(0, 0).sqrt(), c(1, 1).sqrt(), c(2, 2).sqrt(), c(0, 1)]);
+                }
+            }
+        }
+    }
+
+    /// Step 4: the global controller (the paper's eq. 25), saturated; the inputs held over
+    /// the next period, as the odometry reports them.
+    fn control(&mut self, sigma: f64) -> Result<(), SimError> {
+        let b = &mut self.b;
+        if sigma < 1.0 {
+            self.controller
+                .inputs(&b.measured, self.kinematics, &b.q, &mut b.from_image)?;
+        } else {
+            b.from_image.fill(0.0);
+        }
+        if sigma > 0.0 && !self.stop {
+            self.controller
+                .inputs(&b.estimate, self.kinematics, &b.q, &mut b.from_estimate)?;
+        } else {
+            b.from_estimate.fill(0.0);
+        }
+        blend(sigma, &b.from_image, &b.from_estimate, &mut b.q_dot);
+        let saturated = self.scenario.saturation.apply(&mut b.q_dot);
+        match self.source.as_mut() {
+            Some(source) => source.odometry(&b.q_dot, &mut b.odometry),
+            None => b.odometry.copy_from_slice(&b.q_dot),
+        }
+        for (m, x) in self.tally.max_inputs.iter_mut().zip(&b.q_dot) {
+            *m = m.max(x.abs());
+        }
+        self.tally.saturated_steps += usize::from(saturated);
+        let inputs = b.q_dot.len();
+        let at = self.base - ERRORS.len() - inputs;
+        let row = self.trace.last_mut();
+        row[4] = f64::from(u8::from(saturated));
+        row[at..at + inputs].copy_from_slice(&b.q_dot);
+        Ok(())
+    }
+
+    /// The run's outcome and metrics.
+    fn finish(self, outcome: Option<Outcome>) -> Run {
+        let tally = self.tally;
+        let outcome = outcome.unwrap_or(if tally.last_error <= self.scenario.tolerance_px {
+            Outcome::Converged
+        } else {
+            Outcome::NotConverged
+        });
+        let (ellipse, moments, feature) = self
+            .tracker
+            .as_ref()
+            .map_or((None, None, None), Tracker::finish);
+        let noise = self.scenario.noise.map(|_| NoiseMetrics {
+            during_rms_px: tally.during.mean(),
+            after_rms_px: tally.after.mean(),
+            before_rms_px: tally.before.mean(),
+            depth_rel_error_at_loss: tally.depth_at_loss.unwrap_or(f64::NAN),
+            flagged_steps: tally.flagged_steps,
+        });
+        let metrics = Metrics {
+            scheme: self.method.name().to_string(),
+            s_std_px: tally.s.std(),
+            s_max_px: tally.s.max(),
+            z_std_mm: tally.z.std(),
+            z_max_mm: tally.z.max(),
+            window_steps: tally.s.count(),
+            initial_error_px: tally.initial_error,
+            final_error_px: tally.last_error,
+            converged: outcome == Outcome::Converged,
+            outcome: outcome.describe(),
+            end_time_s: tally.end_time,
+            max_inputs: tally.max_inputs,
+            saturated_steps: tally.saturated_steps,
+            deviation_px: tally.deviation.max(),
+            ellipse,
+            moments,
+            feature,
+            noise,
+        };
+        Run {
+            method: self.method.clone(),
+            metrics,
+            outcome,
+            trace: self.trace,
+        }
+    }
+}
+
 fn run_inner(
     scenario: &Scenario,
     method: &Method,
     reference: Option<&Run>,
 ) -> Result<Run, SimError> {
-    let robot = scenario.robot;
-    let points = scenario.points();
-    let dim = points.dim();
-    let period = scenario.period;
-    let mut controller = scenario.controller()?;
-    let config = EstimatorConfig {
-        substeps: scenario.substeps,
-        twist_mode: scenario.twist_mode,
-    };
-    let filter_name = match method {
-        Method::Scheme(name) => noise::predictor(name).map(|p| (name, p)),
-        Method::Baseline(_) => None,
-    };
-    let mut estimator = match (method, filter_name) {
-        (Method::Scheme(name), Some(_)) => {
-            let noise = scenario.noise.as_ref().ok_or_else(|| SimError::Scenario {
-                file: scenario.source.clone(),
-                line: None,
-                column: None,
-                key: Some("noise".into()),
-                message: format!("scheme `{name}` is a filter and needs a [noise] table"),
-            })?;
-            Some(Reconstruction::Filter(Box::new(noise::filter(
-                name,
-                Box::new(points),
-                Box::new(robot),
-                scenario.substeps,
-                scenario.twist_mode,
-                noise,
-            )?)))
-        }
-        (Method::Scheme(name), None) => Some(Reconstruction::Plain(Box::new(Estimator::new(
-            Box::new(points),
-            Box::new(robot),
-            schemes::by_name(name)?,
-            config,
-        )?))),
-        (Method::Baseline(_), _) => None,
-    };
-    let is_filter = filter_name.is_some();
-    let stop = matches!(method, Method::Baseline(Baseline::Stop));
-    let mut source = scenario.noise.map(|noise| NoiseSource {
-        rng: Rng::new(noise.seed),
-        noise,
-    });
-    // Whether the depths are known (the paper's assumption): the images then carry them.
-    let depth_guess = scenario.noise.and_then(|n| n.depth_guess);
-
-    let mut q = scenario.start.to_vec();
-    let mut next_q = vec![0.0; q.len()];
-    let mut truth = vec![0.0; dim];
-    // The image as the camera delivers it (noisy `X, Y`; the true depths when known, else
-    // the method's own), and the features the controller runs on while it has an image.
-    let mut frame = vec![0.0; dim];
-    let mut measured = vec![0.0; dim];
-    let mut held = vec![0.0; dim];
-    let mut estimate = vec![0.0; dim];
-    let all = vec![true; dim];
-    let image_only: Vec<bool> = (0..dim).map(|i| i % 3 != 2).collect();
-    let mut trace = Trace::new(&points, scenario.steps + 1, is_filter);
-    let base = FIXED.len();
-
-    scenario.world.check_visible(&robot, &q, 0, 0.0)?;
-    scenario.world.observe(&robot, &q, 0.0, &mut truth)?;
-    frame.copy_from_slice(&truth);
-    if let Some(source) = source.as_mut() {
-        source.image(&mut frame);
-    }
-    if let Some(g) = depth_guess {
-        for p in frame.chunks_exact_mut(3) {
-            p[2] *= g;
-        }
-    }
-    held.copy_from_slice(&frame);
-    if let Some(e) = estimator.as_mut() {
-        e.initialize(&frame, &q)?;
-    }
-    // The feature reconstructed alongside (same scheme, same inputs), if any.
-    let mut tracker = match (method, &scenario.reconstruct) {
-        (Method::Scheme(name), Some(reconstruct)) => Some(Tracker::new(
-            reconstruct,
-            &robot,
-            Box::new(robot),
-            schemes::by_name(filter_name.map_or(name.as_str(), |(_, p)| p))?,
-            config,
-            &q,
-        )?),
-        _ => None,
-    };
-
-    let (mut s_stat, mut z_stat) = (Statistic::default(), Statistic::default());
-    let (mut during, mut before, mut after) = (
-        Statistic::default(),
-        Statistic::default(),
-        Statistic::default(),
-    );
-    let mut depth_at_loss = f64::NAN;
-    let mut lost_once = false;
-    let mut flagged_steps = Vec::new();
-    let mut q_dot = [0.0; 3];
-    let mut odometry = [0.0; 3];
-    let mut max_inputs = [0.0f64; 3];
-    let mut saturated_steps = 0;
-    let mut recovered_at: Option<f64> = None;
-    let mut previous_image = true;
-    let mut outcome = None;
-    let initial_error = controller.feature_error(&truth);
-    let mut last_error = initial_error;
-    let mut end_time = 0.0;
-    let mut deviation = Statistic::default();
-    let reference_rows = reference.map(|r| r.trace.rows());
-    let mut reference_rows = reference_rows.into_iter().flatten();
-    let mut faults = scenario.faults.iter().peekable();
-
+    let mut run = ClosedLoop::new(scenario, method, reference)?;
     for k in 0..=scenario.steps {
-        let t = k as f64 * period;
-        if k > 0 {
-            robot.advance(&q, &q_dot, period, &mut next_q)?;
-            std::mem::swap(&mut q, &mut next_q);
-            if let Err(e) = scenario.world.check_visible(&robot, &q, k, t) {
-                outcome = Some(Outcome::LeftView(e));
-                break;
-            }
-            scenario.world.observe(&robot, &q, t, &mut truth)?;
-            if let Some(e) = estimator.as_mut() {
-                // With noisy odometry, the configuration is re-read from the encoders (the
-                // pan angle; the base pose does not enter J) instead of dead-reckoned.
-                let predicted = e.predict(&odometry, period).and_then(|()| match source {
-                    Some(_) => e.set_configuration(&q),
-                    None => Ok(()),
-                });
-                if let Err(err) = predicted {
-                    outcome = Some(Outcome::EstimatorFailed(err));
-                    break;
-                }
-            }
-            if let Some(tracker) = tracker.as_mut() {
-                tracker.step(&robot, &q_dot, period, &q, t);
-            }
-            frame.copy_from_slice(&truth);
-            if let Some(source) = source.as_mut() {
-                source.image(&mut frame);
-            }
-            while let Some(fault) = faults.next_if(|f| f.step() <= k) {
-                if fault.step() == k {
-                    fault.apply(&mut frame);
-                }
-            }
-        }
-        end_time = t;
-        let image = scenario.failure.image_at(k);
-        match estimator.as_ref() {
-            Some(e) => estimate.copy_from_slice(e.state()),
-            None => estimate.copy_from_slice(&held),
-        }
-        if depth_guess.is_some() {
-            // Unknown depths: the image carries none; the method's own stand in.
-            for (f, e) in frame.chunks_exact_mut(3).zip(estimate.chunks_exact(3)) {
-                f[2] = e[2];
-            }
-        }
-        let (mut s2, mut z2) = (0.0, 0.0);
-        for (a, b) in truth.chunks_exact(3).zip(estimate.chunks_exact(3)) {
-            s2 += (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
-            z2 += (a[2] - b[2]).powi(2);
-        }
-        let (s_error, z_error_mm) = (s2.sqrt(), z2.sqrt() * 1e3);
-        if let Some(row) = reference_rows.next() {
-            let d2: f64 = truth
-                .chunks_exact(3)
-                .zip(row[base..base + dim].chunks_exact(3))
-                .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
-                .sum();
-            deviation.add(d2.sqrt());
-        }
-        if !image {
-            s_stat.add(s_error);
-            z_stat.add(z_error_mm);
-            during.add(rms_image_error(&truth, &estimate));
-            if !lost_once {
-                lost_once = true;
-                depth_at_loss = truth
-                    .chunks_exact(3)
-                    .zip(estimate.chunks_exact(3))
-                    .map(|(a, b)| ((a[2] - b[2]) / a[2]).abs())
-                    .fold(0.0, f64::max);
-            }
-            if let Some(tracker) = tracker.as_mut() {
-                tracker.measure();
-            }
-        }
-
-        let sigma = if !image {
-            recovered_at = None;
-            1.0
-        } else {
-            if !previous_image {
-                recovered_at = Some(t);
-            }
-            recovered_at.map_or(0.0, |tr| scenario.sigma.after_recovery(t - tr))
-        };
-        previous_image = image;
-        last_error = controller.feature_error(&truth);
-
-        // The filter fuses every image it gets (its estimate is then what the controller
-        // runs on); the plain schemes are re-anchored to the image once σ is back to 0.
-        let mut report = None;
-        if image && let Some(Reconstruction::Filter(f)) = estimator.as_mut() {
-            match f.update(&frame, None) {
-                Ok(r) => report = Some(r),
-                Err(err) => {
-                    outcome = Some(Outcome::EstimatorFailed(err.into()));
-                    break;
-                }
-            }
-        }
-        if let Some(r) = report
-            && r.fault
-        {
-            flagged_steps.push(k);
-        }
-        match estimator.as_ref() {
-            Some(Reconstruction::Filter(f)) => measured.copy_from_slice(f.state()),
-            _ => measured.copy_from_slice(&frame),
-        }
-        if image {
-            let e = rms_image_error(&truth, &measured);
-            if lost_once {
-                after.add(e)
-            } else {
-                before.add(e)
-            }
-        }
-
-        let row = trace.push();
-        row[..base].copy_from_slice(&[
-            t,
-            k as f64,
-            f64::from(u8::from(image)),
-            sigma,
-            0.0,
-            q[0],
-            q[1],
-            q[2],
-            q[3],
-            f64::NAN,
-            f64::NAN,
-            f64::NAN,
-            last_error,
-            s_error,
-            z_error_mm,
-        ]);
-        row[base..base + dim].copy_from_slice(&truth);
-        row[base + dim..base + 2 * dim].copy_from_slice(&estimate);
-        if let Some(Reconstruction::Filter(f)) = estimator.as_ref() {
-            let extra = &mut row[base + 2 * dim..];
-            if let Some(r) = report {
-                let nis = f.group_nis().iter().copied().fold(0.0, f64::max);
-                extra[..3].copy_from_slice(&[f64::from(u8::from(r.fault)), r.flagged as f64, nis]);
-            } else {
-                extra[..3].copy_from_slice(&[0.0, 0.0, f64::NAN]);
-            }
-            let covariance = f.covariance();
-            for (i, out) in extra[3..].chunks_exact_mut(4).enumerate() {
-                let c = |a: usize, b: usize| covariance[(3 * i + a) * dim + 3 * i + b];
-                out.copy_from_slice(&[c(0, 0).sqrt(), c(1, 1).sqrt(), c(2, 2).sqrt(), c(0, 1)]);
-            }
-        }
-
-        if image && sigma == 0.0 {
-            held.copy_from_slice(&frame);
-            if let Some(Reconstruction::Plain(e)) = estimator.as_mut() {
-                let mask = if depth_guess.is_some() {
-                    &image_only
-                } else {
-                    &all
-                };
-                if let Err(err) = e.reanchor(&frame, mask) {
-                    outcome = Some(Outcome::EstimatorFailed(err.into()));
-                    break;
-                }
-            }
-            if let Some(tracker) = tracker.as_mut() {
-                tracker.reanchor();
-            }
-        }
-        match estimator.as_ref() {
-            Some(e) => estimate.copy_from_slice(e.state()),
-            None => estimate.copy_from_slice(&held),
-        }
-        if k == scenario.steps {
-            break;
-        }
-        match control(
-            &mut controller,
-            &robot,
-            &q,
-            sigma,
-            stop,
-            &measured,
-            &estimate,
-        ) {
-            Ok(u) => {
-                let (u, saturated) = scenario.saturation.apply(u);
-                q_dot = u;
-                odometry = match source.as_mut() {
-                    Some(source) => source.odometry(&u),
-                    None => u,
-                };
-                for (m, x) in max_inputs.iter_mut().zip(u) {
-                    *m = m.max(x.abs());
-                }
-                saturated_steps += usize::from(saturated);
-                let row = trace.last_mut();
-                row[4] = f64::from(u8::from(saturated));
-                row[9..12].copy_from_slice(&u);
-            }
-            Err(e) => {
-                outcome = Some(Outcome::ControllerFailed(e));
-                break;
-            }
+        if let Step::Done(outcome) = run.step(k)? {
+            return Ok(run.finish(outcome));
         }
     }
-
-    let outcome = outcome.unwrap_or(if last_error <= scenario.tolerance_px {
-        Outcome::Converged
-    } else {
-        Outcome::NotConverged
-    });
-    let (ellipse, moments) = tracker.as_ref().map_or((None, None), Tracker::finish);
-    let noise = scenario.noise.map(|_| NoiseMetrics {
-        during_rms_px: during.mean(),
-        after_rms_px: after.mean(),
-        before_rms_px: before.mean(),
-        depth_rel_error_at_loss: depth_at_loss,
-        flagged_steps,
-    });
-    let metrics = Metrics {
-        scheme: method.name().to_string(),
-        s_std_px: s_stat.std(),
-        s_max_px: s_stat.max(),
-        z_std_mm: z_stat.std(),
-        z_max_mm: z_stat.max(),
-        window_steps: s_stat.count(),
-        initial_error_px: initial_error,
-        final_error_px: last_error,
-        converged: outcome == Outcome::Converged,
-        outcome: outcome.describe(),
-        end_time_s: end_time,
-        max_inputs,
-        saturated_steps,
-        deviation_px: deviation.max(),
-        ellipse,
-        moments,
-        noise,
-    };
-    Ok(Run {
-        method: method.clone(),
-        metrics,
-        outcome,
-        trace,
-    })
-}
-
-/// The global controller (the paper's eq. 25) before saturation.
-fn control(
-    controller: &mut Ibvs,
-    robot: &vislink_superscout::SuperScout,
-    q: &[f64],
-    sigma: f64,
-    stop: bool,
-    measured: &[f64],
-    reconstructed: &[f64],
-) -> Result<[f64; 3], SimError> {
-    let jr = robot.reduced_jacobian(q[3]);
-    let from_image = if sigma < 1.0 {
-        controller.inputs(measured, &jr)?
-    } else {
-        [0.0; 3]
-    };
-    let from_estimate = if sigma > 0.0 && !stop {
-        controller.inputs(reconstructed, &jr)?
-    } else {
-        [0.0; 3]
-    };
-    Ok(blend(sigma, from_image, from_estimate))
+    Ok(run.finish(None))
 }
 
 /// Runs every method of `scenario` ([`methods`]) in order against one [`reference()`] run,
-/// calling `progress(done, total)` after each. A method whose scheme is not built yet gives
-/// `Err(SimError::SchemeNotBuilt)` in its slot; the others run.
+/// calling `progress(done, total)` after each. A method that cannot run gives its error in
+/// its slot; the others run.
 pub fn run_all(
     scenario: &Scenario,
     progress: &mut dyn FnMut(usize, usize),

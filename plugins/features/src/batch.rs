@@ -815,6 +815,35 @@ impl Feature for PointCloud {
     }
 
     /// Length, finiteness and positive depths, in one branch-free pass (the offender is
+    /// The points' `X, Y` and `z` in this feature's block layout.
+    fn observe(
+        &self,
+        points: &[nalgebra::Point3<f64>],
+        state: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if points.len() != self.count() {
+            return Err(CoreError::DimensionMismatch {
+                what: "camera-frame points",
+                expected: self.count(),
+                got: points.len(),
+            });
+        }
+        CoreError::check_len("state", self.dim(), state)?;
+        let f = self.focal_px();
+        for (i, p) in points.iter().enumerate() {
+            if p.z.is_nan() || p.z <= 0.0 {
+                return Err(CoreError::NonPositiveDepth {
+                    index: i,
+                    depth: p.z,
+                });
+            }
+            state[self.index(i, 0)] = f * p.x / p.z;
+            state[self.index(i, 1)] = f * p.y / p.z;
+            state[self.index(i, 2)] = p.z;
+        }
+        Ok(())
+    }
+
     /// searched only on failure).
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;

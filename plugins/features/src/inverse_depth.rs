@@ -240,6 +240,35 @@ impl Feature for InverseDepthCloud {
         format!("{}{}", ["X", "Y", "rho"][axis.min(2)], point + 1)
     }
 
+    /// The points' `X, Y` and `ρ = 1/z` in this feature's block layout.
+    fn observe(
+        &self,
+        points: &[nalgebra::Point3<f64>],
+        state: &mut [f64],
+    ) -> Result<(), CoreError> {
+        if points.len() != self.count() {
+            return Err(CoreError::DimensionMismatch {
+                what: "camera-frame points",
+                expected: self.count(),
+                got: points.len(),
+            });
+        }
+        CoreError::check_len("state", self.dim(), state)?;
+        let f = self.focal_px();
+        for (i, p) in points.iter().enumerate() {
+            if p.z.is_nan() || p.z <= 0.0 {
+                return Err(CoreError::NonPositiveDepth {
+                    index: i,
+                    depth: p.z,
+                });
+            }
+            state[self.index(i, 0)] = f * p.x / p.z;
+            state[self.index(i, 1)] = f * p.y / p.z;
+            state[self.index(i, 2)] = 1.0 / p.z;
+        }
+        Ok(())
+    }
+
     /// Length, finiteness and `ρ > 0`, in one branch-free pass.
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
         self.layout.check_state(state).map_err(rho_error)
@@ -386,7 +415,7 @@ impl Feature for InverseDepthCloud {
     /// Every motion of one block of 8 points while it is in cache (the block read from
     /// `state` first), then the next block: one pass over the state for up to 16 motions,
     /// with the operations of the stepwise moves, so their result bit for bit; if a `ρ`
-    /// fails, the moves are made again stepwise ([`displace_stepwise`]) for the stepwise
+    /// fails, the moves are made again stepwise ([`displace_stepwise`](vislink_core::displace_stepwise)) for the stepwise
     /// error.
     fn displace_sequence(
         &self,

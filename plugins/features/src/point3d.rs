@@ -44,6 +44,22 @@ impl Feature for CameraPoints {
         format!("{}{}", ["x", "y", "z"][index % 3], index / 3 + 1)
     }
 
+    /// The points' coordinates themselves.
+    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+        if points.len() != self.count {
+            return Err(CoreError::DimensionMismatch {
+                what: "camera-frame points",
+                expected: self.count,
+                got: points.len(),
+            });
+        }
+        CoreError::check_len("state", self.dim(), state)?;
+        for (p, s) in points.iter().zip(state.chunks_exact_mut(3)) {
+            s.copy_from_slice(&[p.x, p.y, p.z]);
+        }
+        Ok(())
+    }
+
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_finite("state", state)

@@ -276,6 +276,10 @@ impl Feature for Points {
         format!("{axis}{}", index / 3 + 1)
     }
 
+    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+        self.state_from_points(points, state)
+    }
+
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_finite("state", state)?;

@@ -153,6 +153,12 @@ impl Kinematics for SuperScout {
         Ok(())
     }
 
+    /// `Vx`, `Vz` and `Ωy`: a cart with a pan camera moves in the horizontal plane and turns
+    /// about the vertical.
+    fn twist_components(&self) -> [bool; 6] {
+        [true, false, true, false, true, false]
+    }
+
     fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;

@@ -1,64 +1,83 @@
 //! LOG.csv: its header layout, one reusable row buffer, and a writer of logs.
 
-use super::robot::{self, ReplayRobot};
-use super::{Column, LogProblem, ReplayError};
+use crate::{Column, LogProblem, ReplayError};
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::io::Write;
+use vislink_core::{ComponentKind, Feature};
+use vislink_tools::{Registry, Robot};
 
 /// What a log column holds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Role {
     Time,
     Input(usize),
+    /// The robot's logged configuration entry `robot.logged[i]`.
     Configuration(usize),
-    X(usize),
-    Y(usize),
-    Z(usize),
+    /// The feature's state component.
+    Component(usize),
 }
 
-/// The header of a log: the role of every column, and where each point's columns are.
+/// The header of a log: the role of every column, and where each of the feature's
+/// components is.
 pub(crate) struct Layout {
     roles: Vec<Role>,
     names: Vec<String>,
-    /// 0-based column index of `X<i>`, `Y<i>`, `Z<i>` for every point.
-    point_columns: Vec<[usize; 3]>,
+    /// 0-based column of every state component.
+    component_columns: Vec<usize>,
+    /// Whether each component is measured (an image measurement) rather than hidden.
+    measured: Vec<bool>,
+    /// The feature's groups of components (its Jacobian blocks: a point's `X, Y, Z`), whose
+    /// measured components a row gives all or none of.
+    groups: Vec<(usize, usize)>,
     inputs: usize,
     configuration: usize,
 }
 
-/// A `(X|Y|Z, i)` point column name: `X1`, `Y12`; no sign, no leading zero, `i >= 1`.
-fn point_column(name: &str) -> Option<(usize, usize)> {
-    let axis = match name.as_bytes().first()? {
-        b'X' => 0,
-        b'Y' => 1,
-        b'Z' => 2,
-        _ => return None,
-    };
-    let digits = &name[1..];
-    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) || digits.starts_with('0') {
-        return None;
+/// The columns of `feature`, for messages: `X1, Y1, Z1, ..., Z6` (the first three and the
+/// last).
+fn feature_columns(feature: &dyn Feature) -> String {
+    let n = feature.dim();
+    let mut names: Vec<String> = (0..n.min(3)).map(|k| feature.component_name(k)).collect();
+    if n > 4 {
+        names.push("...".into());
     }
-    Some((axis, digits.parse().ok()?))
+    if n > 3 {
+        names.push(feature.component_name(n - 1));
+    }
+    names.join(", ")
 }
 
 impl Layout {
-    /// The layout of `header` for `robot`, or the first problem (line 1 and its column).
+    /// The layout of `header` for `robot` (of kind `kind`, looked up among `registry`'s for
+    /// a column of another kind) and `feature` (of kind `feature_kind`), or the first problem
+    /// (with its column, if one).
     pub(crate) fn new(
         header: &csv::StringRecord,
-        robot: &ReplayRobot,
+        robot: &Robot,
+        kind: &str,
+        registry: &Registry,
+        feature: &dyn Feature,
+        feature_kind: &str,
     ) -> Result<Self, (Option<Column>, LogProblem)> {
         if header.is_empty() || (header.len() == 1 && header[0].trim().is_empty()) {
             return Err((None, LogProblem::NoHeader));
         }
         let k = robot.kinematics.as_ref();
         let inputs: Vec<String> = (0..k.input_dim()).map(|i| k.input_name(i)).collect();
+        let logged: Vec<String> = robot
+            .logged
+            .iter()
+            .map(|&i| k.configuration_name(i))
+            .collect();
         let mut expected = vec!["t".to_string()];
         expected.extend(inputs.iter().cloned());
-        expected.extend(robot.configuration_columns.iter().map(|(c, _)| c.clone()));
+        expected.extend(logged.iter().cloned());
+        let dim = feature.dim();
+        let components: HashMap<String, usize> =
+            (0..dim).map(|c| (feature.component_name(c), c)).collect();
         let mut seen: HashMap<&str, usize> = HashMap::new();
         let mut roles = Vec::with_capacity(header.len());
-        let mut points = 0;
         for (j, name) in header.iter().map(str::trim).enumerate() {
             let column = || Column {
                 index: j + 1,
@@ -71,28 +90,16 @@ impl Layout {
                 Role::Time
             } else if let Some(i) = inputs.iter().position(|c| c == name) {
                 Role::Input(i)
-            } else if let Some(i) = robot
-                .configuration_columns
-                .iter()
-                .position(|(c, _)| c == name)
-            {
+            } else if let Some(i) = logged.iter().position(|c| c == name) {
                 Role::Configuration(i)
-            } else if let Some((axis, i)) = point_column(name) {
-                points = points.max(i);
-                match axis {
-                    0 => Role::X(i - 1),
-                    1 => Role::Y(i - 1),
-                    _ => Role::Z(i - 1),
-                }
-            } else if let Some(other) = robot::KINDS
-                .iter()
-                .find(|kind| kind.name != robot.kind && kind.log_columns.contains(&name))
-            {
+            } else if let Some(&c) = components.get(name) {
+                Role::Component(c)
+            } else if let Some(other) = registry.kind_with_log_column(kind, name) {
                 return Err((
                     Some(column()),
                     LogProblem::WrongRobotKind {
-                        expected: robot.kind.into(),
-                        found: other.name.into(),
+                        expected: kind.into(),
+                        found: other.into(),
                         columns: expected.join(", "),
                     },
                 ));
@@ -100,7 +107,11 @@ impl Layout {
                 return Err((
                     Some(column()),
                     LogProblem::UnknownColumn {
-                        expected: expected[1..].join(", "),
+                        expected: format!(
+                            "{}, and the columns of the feature `{feature_kind}`: {}",
+                            expected[1..].join(", "),
+                            feature_columns(feature)
+                        ),
                     },
                 ));
             };
@@ -111,60 +122,60 @@ impl Layout {
                 return Err((None, LogProblem::MissingColumn(name.clone())));
             }
         }
-        if points == 0 {
-            return Err((None, LogProblem::NoPoints));
-        }
-
-        // A point index beyond a third of the columns (`X99999999999`) leaves some
-        // `X<i>`, `Y<i>` or `Z<i>` below it missing: name the first one without allocating
-        // a buffer per point index (it is bounded by the header's length here).
-        if points > header.len() / 3 {
-            for i in 1.. {
-                for axis in ["X", "Y", "Z"] {
-                    let name = format!("{axis}{i}");
-                    if !seen.contains_key(name.as_str()) {
-                        return Err((None, LogProblem::MissingColumn(name)));
-                    }
-                }
-            }
-        }
-        if points > MAX_POINTS {
+        if dim == 0 {
             return Err((
                 None,
-                LogProblem::TooManyPoints {
-                    points,
-                    limit: MAX_POINTS,
+                LogProblem::NoFeatureColumns {
+                    feature: feature_kind.into(),
                 },
             ));
         }
-        let mut point_columns = vec![[usize::MAX; 3]; points];
+        if dim > MAX_COMPONENTS {
+            return Err((
+                None,
+                LogProblem::TooManyComponents {
+                    components: dim,
+                    limit: MAX_COMPONENTS,
+                },
+            ));
+        }
+        let mut component_columns = vec![usize::MAX; dim];
         for (j, role) in roles.iter().enumerate() {
-            match *role {
-                Role::X(i) => point_columns[i][0] = j,
-                Role::Y(i) => point_columns[i][1] = j,
-                Role::Z(i) => point_columns[i][2] = j,
-                _ => {}
+            if let Role::Component(c) = *role {
+                component_columns[c] = j;
             }
         }
-        for (i, cols) in point_columns.iter().enumerate() {
-            for (axis, &c) in ["X", "Y", "Z"].iter().zip(cols) {
-                if c == usize::MAX {
-                    return Err((None, LogProblem::MissingColumn(format!("{axis}{}", i + 1))));
-                }
-            }
+        if let Some(c) = component_columns.iter().position(|&j| j == usize::MAX) {
+            return Err((None, LogProblem::MissingColumn(feature.component_name(c))));
+        }
+        let mut groups = Vec::new();
+        feature
+            .jacobian_layout()
+            .for_each_block(dim, |offset, size| groups.push((offset, size)));
+        if groups.iter().map(|g| g.1).sum::<usize>() != dim {
+            groups = vec![(0, dim)];
         }
         Ok(Layout {
             roles,
             names: header.iter().map(|n| n.trim().to_string()).collect(),
-            point_columns,
+            component_columns,
+            measured: (0..dim)
+                .map(|c| feature.component_kind(c) == ComponentKind::Measured)
+                .collect(),
+            groups,
             inputs: inputs.len(),
-            configuration: robot.configuration_columns.len(),
+            configuration: logged.len(),
         })
     }
 
-    /// Number of points.
-    pub(crate) fn points(&self) -> usize {
-        self.point_columns.len()
+    /// The feature's state dimension.
+    pub(crate) fn dim(&self) -> usize {
+        self.component_columns.len()
+    }
+
+    /// Whether component `c` is measured (not hidden).
+    pub(crate) fn is_measured(&self, c: usize) -> bool {
+        self.measured[c]
     }
 
     /// The column at 0-based index `j`.
@@ -175,9 +186,14 @@ impl Layout {
         }
     }
 
-    /// The column of point `i`'s `axis` (0 = X, 1 = Y, 2 = Z).
-    pub(crate) fn point_column(&self, i: usize, axis: usize) -> Column {
-        self.column(self.point_columns[i][axis])
+    /// The column of component `c`.
+    pub(crate) fn component_column(&self, c: usize) -> Column {
+        self.column(self.component_columns[c])
+    }
+
+    /// The groups, in state order.
+    pub(crate) fn groups(&self) -> &[(usize, usize)] {
+        &self.groups
     }
 
     /// The 0-based index of column `t`.
@@ -189,15 +205,18 @@ impl Layout {
     }
 }
 
+/// The most state components a log may carry: three per point of [`MAX_POINTS`] points.
+pub const MAX_COMPONENTS: usize = 3 * MAX_POINTS;
+
 /// One row of the log, parsed into buffers allocated once and reused for every row.
 pub(crate) struct Row {
     /// `t`, seconds.
     pub t: f64,
     /// The robot's inputs, held from this row's `t` to the next row's.
     pub inputs: Vec<f64>,
-    /// The logged configuration entries (in the robot's `configuration_columns` order).
+    /// The logged configuration entries (in the robot's `logged` order).
     pub configuration: Vec<f64>,
-    /// `(X_i, Y_i, Z_i)` interleaved, where measured.
+    /// The feature's state components, where given.
     pub values: Vec<f64>,
     /// Which entries of `values` were in the row.
     pub mask: Vec<bool>,
@@ -218,7 +237,7 @@ fn number(cell: &str) -> Result<Option<f64>, LogProblem> {
 
 impl Row {
     pub(crate) fn new(layout: &Layout) -> Self {
-        let n = 3 * layout.points();
+        let n = layout.dim();
         Row {
             t: 0.0,
             inputs: vec![0.0; layout.inputs],
@@ -243,38 +262,38 @@ impl Row {
                 Role::Time => self.t = required()?,
                 Role::Input(i) => self.inputs[i] = required()?,
                 Role::Configuration(i) => self.configuration[i] = required()?,
-                Role::X(i) | Role::Y(i) | Role::Z(i) => {
-                    let Some(v) = value else { continue };
-                    let k = 3 * i
-                        + match *role {
-                            Role::X(_) => 0,
-                            Role::Y(_) => 1,
-                            _ => 2,
-                        };
-                    if k % 3 == 2 && v <= 0.0 {
-                        return Err(at(LogProblem::BehindCamera(v)));
+                Role::Component(c) => {
+                    if let Some(v) = value {
+                        self.values[c] = v;
+                        self.mask[c] = true;
                     }
-                    self.values[k] = v;
-                    self.mask[k] = true;
                 }
             }
         }
-        for i in 0..layout.points() {
-            let (x, y) = (self.mask[3 * i], self.mask[3 * i + 1]);
-            if x != y {
-                let missing = if x { 1 } else { 0 };
+        // A group's measured components (a point's X and Y) are one image measurement.
+        for &(offset, size) in layout.groups() {
+            let measured = || (offset..offset + size).filter(|&c| layout.is_measured(c));
+            let given = measured().filter(|&c| self.mask[c]).count();
+            if given > 0 && given < measured().count() {
+                let missing = measured().find(|&c| !self.mask[c]).unwrap_or(offset);
+                let names: Vec<String> = measured()
+                    .map(|c| layout.names[layout.component_columns[c]].clone())
+                    .collect();
                 return Err((
-                    Some(layout.point_column(i, missing)),
-                    LogProblem::HalfMeasured { point: i + 1 },
+                    Some(layout.component_column(missing)),
+                    LogProblem::HalfMeasured { columns: names },
                 ));
             }
         }
         Ok(())
     }
 
-    /// Whether every point's `X`, `Y` was measured.
-    pub(crate) fn fully_measured(&self) -> bool {
-        self.mask.chunks_exact(3).all(|m| m[0] && m[1])
+    /// Whether every measured component was given.
+    pub(crate) fn fully_measured(&self, layout: &Layout) -> bool {
+        self.mask
+            .iter()
+            .enumerate()
+            .all(|(c, &given)| given || !layout.is_measured(c))
     }
 }
 
@@ -293,7 +312,8 @@ pub(crate) fn write_number<W: Write>(
 
 /// Writes a LOG.csv in the replay format (architecture, "Replay format"), e.g. from a
 /// simulation: header `t`, the robot's input columns, its logged configuration columns, then
-/// `X<i>, Y<i>, Z<i>` for every point; one row per [`write_row`](LogWriter::write_row).
+/// the feature's columns (`X<i>, Y<i>, Z<i>` for every point); one row per
+/// [`write_row`](LogWriter::write_row).
 /// Numbers are written as the shortest decimal that reads back to the same `f64`, so a
 /// replay sees exactly the values given here.
 pub struct LogWriter<W: Write> {
@@ -302,7 +322,7 @@ pub struct LogWriter<W: Write> {
     name: String,
     inputs: usize,
     configuration: usize,
-    points: usize,
+    cells: usize,
 }
 
 impl<W: Write> LogWriter<W> {
@@ -311,19 +331,42 @@ impl<W: Write> LogWriter<W> {
     ///
     /// # Errors
     /// [`ReplayError::Output`] if the header cannot be written.
-    pub fn new(
+    pub fn new(out: W, name: &str, robot: &Robot, points: usize) -> Result<Self, ReplayError> {
+        let columns = (1..=points)
+            .flat_map(|i| [format!("X{i}"), format!("Y{i}"), format!("Z{i}")])
+            .collect();
+        Self::with_columns(out, name, robot, columns)
+    }
+
+    /// A writer of a log for `robot` and `feature` (its columns are the feature's component
+    /// names, [`Feature::component_name`]) to `out`; writes the header.
+    ///
+    /// # Errors
+    /// [`ReplayError::Output`] if the header cannot be written.
+    pub fn for_feature(
         out: W,
         name: &str,
-        robot: &ReplayRobot,
-        points: usize,
+        robot: &Robot,
+        feature: &dyn Feature,
+    ) -> Result<Self, ReplayError> {
+        let columns = (0..feature.dim())
+            .map(|c| feature.component_name(c))
+            .collect();
+        Self::with_columns(out, name, robot, columns)
+    }
+
+    fn with_columns(
+        out: W,
+        name: &str,
+        robot: &Robot,
+        columns: Vec<String>,
     ) -> Result<Self, ReplayError> {
         let k = robot.kinematics.as_ref();
         let mut header = vec!["t".to_string()];
         header.extend((0..k.input_dim()).map(|i| k.input_name(i)));
-        header.extend(robot.configuration_columns.iter().map(|(c, _)| c.clone()));
-        for i in 1..=points {
-            header.extend([format!("X{i}"), format!("Y{i}"), format!("Z{i}")]);
-        }
+        header.extend(robot.logged.iter().map(|&i| k.configuration_name(i)));
+        let cells = columns.len();
+        header.extend(columns);
         let mut csv = csv::Writer::from_writer(out);
         let fail = |e: csv::Error| ReplayError::Output {
             file: name.into(),
@@ -335,14 +378,15 @@ impl<W: Write> LogWriter<W> {
             buf: String::new(),
             name: name.into(),
             inputs: k.input_dim(),
-            configuration: robot.configuration_columns.len(),
-            points,
+            configuration: robot.logged.len(),
+            cells,
         })
     }
 
     /// Writes one row: time `t` (s), the inputs held from `t` to the next row's time, the
-    /// logged configuration entries at `t` (the robot's `configuration_columns`, e.g. the
-    /// pan angle), and `cells` = `(X_1, Y_1, Z_1, ...)` with `None` for an empty cell.
+    /// logged configuration entries at `t` (the robot's `logged` entries, e.g. the pan
+    /// angle), and `cells` = the feature's components `(X_1, Y_1, Z_1, ...)` with `None` for
+    /// an empty cell.
     ///
     /// # Errors
     /// [`ReplayError::Output`] on wrong lengths or a failed write.
@@ -355,7 +399,7 @@ impl<W: Write> LogWriter<W> {
     ) -> Result<(), ReplayError> {
         if inputs.len() != self.inputs
             || configuration.len() != self.configuration
-            || cells.len() != 3 * self.points
+            || cells.len() != self.cells
         {
             return Err(ReplayError::Output {
                 file: self.name.clone(),
@@ -367,7 +411,7 @@ impl<W: Write> LogWriter<W> {
                     cells.len(),
                     self.inputs,
                     self.configuration,
-                    3 * self.points
+                    self.cells
                 ),
             });
         }

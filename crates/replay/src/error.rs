@@ -1,11 +1,10 @@
 //! The replay's error type: every message names the file and the line, and the column or
 //! key where there is one.
 
-use crate::SimError;
 use thiserror::Error;
 use vislink_core::CoreError;
 use vislink_core::text::{Short, echo};
-use vislink_filter::FilterError;
+use vislink_tools::ToolsError;
 
 /// A column of the log: its 1-based index and its header name.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -35,10 +34,10 @@ pub enum LogProblem {
     /// A column the robot or the points need is not in the header.
     #[error("missing column `{0}`")]
     MissingColumn(String),
-    /// A header name that is not a column of this robot kind nor a point column.
-    #[error("unknown column (expected `t`, {expected}, and X<i>, Y<i>, Z<i> for i = 1..n)")]
+    /// A header name that is not a column of this robot kind nor of the feature.
+    #[error("unknown column (expected `t`, {expected})")]
     UnknownColumn {
-        /// The robot's columns, for the message.
+        /// The robot's and the feature's columns, for the message.
         expected: String,
     },
     /// The log's columns are those of another robot kind.
@@ -60,14 +59,20 @@ pub enum LogProblem {
         /// 1-based index of its first occurrence.
         first: usize,
     },
-    /// No point columns.
-    #[error("no point columns: the log needs X1, Y1, Z1 (and so on for more points)")]
-    NoPoints,
-    /// The header names more points than a log may carry.
-    #[error("the header names {points} points; a log carries at most {limit}")]
-    TooManyPoints {
-        /// The highest point number of the header.
-        points: usize,
+    /// No column of the feature (for `points`: no `X1, Y1, Z1`).
+    #[error(
+        "no column of the feature `{feature}` (for points, the log needs X1, Y1, Z1 and so on \
+         for more points)"
+    )]
+    NoFeatureColumns {
+        /// The feature's kind.
+        feature: String,
+    },
+    /// The header names more state components than a log may carry.
+    #[error("the log's feature has {components} components; a log carries at most {limit}")]
+    TooManyComponents {
+        /// The feature's state dimension.
+        components: usize,
         /// The most a log may carry.
         limit: usize,
     },
@@ -92,24 +97,24 @@ pub enum LogProblem {
         /// The previous row's t.
         previous: f64,
     },
-    /// The first row lacks a point's depth.
-    #[error("no depth where the estimator starts: the first row needs every Z<i>")]
-    NoStartDepth,
-    /// The first row lacks a point's image coordinates.
-    #[error("no image where the estimator starts: the first row needs every X<i> and Y<i>")]
-    NoStartFeature,
-    /// One of `X<i>`, `Y<i>` is given and not the other.
-    #[error("X{point} and Y{point} must be both given or both empty")]
-    HalfMeasured {
-        /// The point's 1-based number.
-        point: usize,
-    },
-    /// A depth that is zero or negative: the point would be on or behind the camera.
+    /// The first row lacks a hidden component (a point's depth `Z<i>`, a line's plane).
     #[error(
-        "depth {} m is not positive: the point would be on or behind the camera",
-        Short(*.0)
+        "no depth where the estimator starts: the first row needs every hidden column (every \
+         Z<i> of points)"
     )]
-    BehindCamera(f64),
+    NoStartDepth,
+    /// The first row lacks a measured component (a point's `X<i>`, `Y<i>`).
+    #[error(
+        "no image where the estimator starts: the first row needs every measured column \
+         (every X<i> and Y<i> of points)"
+    )]
+    NoStartFeature,
+    /// Some of a group's measured columns (a point's `X<i>`, `Y<i>`) are given, not all.
+    #[error("{} must be both given or both empty", and_list(columns))]
+    HalfMeasured {
+        /// The group's measured columns.
+        columns: Vec<String>,
+    },
     /// A row (or the header) longer than the bound a log's rows may have.
     #[error("the row is longer than {limit} bytes: refused before it is read whole")]
     RowTooLong {
@@ -147,9 +152,9 @@ pub enum LogProblem {
         /// points from 1).
         message: String,
     },
-    /// A depth `Z<i>` on a row after the first, replayed with a filter scheme: the filter's
-    /// update fuses image measurements `X<i>, Y<i>` only (a depth measurement is not in its
-    /// measurement model), and the value is refused rather than dropped silently.
+    /// A hidden component (a depth `Z<i>`) on a row after the first, replayed with a filter
+    /// scheme: the filter's update fuses image measurements only (a depth measurement is not
+    /// in its measurement model), and the value is refused rather than dropped silently.
     #[error(
         "a depth after the first row is not fused by the filter scheme `{scheme}` (its update \
          takes the image X<i>, Y<i> only): leave Z<i> empty after the first row, or replay \
@@ -177,6 +182,10 @@ pub enum ReplayError {
         #[source]
         source: std::io::Error,
     },
+    /// A scheme, robot kind or feature that is not registered, a plug-in's parameter error
+    /// not placed at a key, a memory limit.
+    #[error(transparent)]
+    Tools(#[from] ToolsError),
     /// An input could not be read or the output could not be written safely (it is an input
     /// of the run, a directory, a device, read-only; its folder is missing).
     #[error(transparent)]
@@ -203,14 +212,14 @@ pub enum ReplayError {
         /// What is wrong.
         message: String,
     },
-    /// The scheme is not given, unknown or not built yet.
+    /// The scheme is unknown or cannot be built here (a filter without `[noise]`).
     #[error("{origin}: {source}")]
     Scheme {
         /// Where the name came from: `FILE:LINE:COLUMN: key `estimator.scheme``, or the flag.
         origin: String,
-        /// The lookup's error (boxed: `SimError` is large, and errors travel by value).
+        /// The lookup's error (boxed: errors travel by value).
         #[source]
-        source: Box<SimError>,
+        source: Box<ToolsError>,
     },
     /// LOG.csv is invalid at a line (and column, if known).
     #[error("{file}: line {line}{}: {problem}", column.as_ref().map(|c| format!(", {c}")).unwrap_or_default())]
@@ -264,7 +273,7 @@ pub enum ReplayError {
         stage: &'static str,
         /// The filter's error (boxed: errors travel by value).
         #[source]
-        source: Box<FilterError>,
+        source: Box<CoreError>,
     },
     /// The estimator could not be built from the setup.
     #[error("{file}: the estimator could not be built: {source}")]
@@ -282,9 +291,9 @@ pub enum ReplayError {
         file: String,
         /// 1-based line of the header.
         line: u64,
-        /// The estimate and the limit ([`SimError::TooMuchMemory`]).
+        /// The estimate and the limit ([`ToolsError::TooMuchMemory`]).
         #[source]
-        source: Box<SimError>,
+        source: Box<ToolsError>,
     },
     /// The estimates could not be written.
     #[error("{file}: could not write the estimates: {message}")]
@@ -294,4 +303,17 @@ pub enum ReplayError {
         /// The writer's error.
         message: String,
     },
+}
+
+/// `A and B`, `A, B and C`.
+fn and_list(names: &[String]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => echo(one),
+        [rest @ .., last] => format!(
+            "{} and {}",
+            rest.iter().map(|n| echo(n)).collect::<Vec<_>>().join(", "),
+            echo(last)
+        ),
+    }
 }

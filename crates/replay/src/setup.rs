@@ -1,18 +1,17 @@
-//! SETUP.toml: the robot, the camera and the estimator of a replay.
+//! SETUP.toml: the robot, the camera, the feature and the estimator of a replay.
 
-use super::ReplayError;
-use super::robot::{self, ReplayRobot};
-use crate::noise::{Noise, RawNoise};
-use crate::rules;
-use crate::toml_text::{self, line_column};
-use crate::toml_values::Exactly;
+use crate::ReplayError;
 use serde::Deserialize;
 use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
-use toml::de::{DeTable, ValueDeserializer};
-use vislink_core::text::{Short, bounded};
-use vislink_core::{Camera, TwistMode};
+use toml::de::DeTable;
+use vislink_core::text::bounded;
+use vislink_core::{Camera, Feature, TwistMode};
+use vislink_tools::noise::{Noise, RawNoise};
+use vislink_tools::toml_text::{self, line_column};
+use vislink_tools::toml_values::Exactly;
+use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, rules};
 
 /// A problem in a setup, before it is placed in its file: a message, the byte span it is
 /// about (toml's spans) and, where known, the key.
@@ -24,15 +23,6 @@ pub(crate) struct SetupProblem {
 }
 
 impl SetupProblem {
-    /// A problem with no span of its own.
-    pub(crate) fn message(message: String) -> Self {
-        SetupProblem {
-            span: None,
-            key: None,
-            message,
-        }
-    }
-
     pub(crate) fn at(key: String, span: Range<usize>, message: String) -> Self {
         SetupProblem {
             span: Some(span),
@@ -71,20 +61,24 @@ impl From<toml::de::Error> for SetupProblem {
     }
 }
 
-/// A finite `f64` at `table.key`, or a problem at its span.
-pub(crate) fn check_finite_key(
-    table: &str,
-    key: &str,
-    value: &Spanned<f64>,
-) -> Result<(), SetupProblem> {
-    if value.get_ref().is_finite() {
-        Ok(())
-    } else {
-        Err(SetupProblem::at(
-            format!("{table}.{key}"),
-            value.span(),
-            format!("{} is not finite", Short(*value.get_ref())),
-        ))
+/// A tools error of the setup as a replay error: one placed at a key of the file is the
+/// setup's own kind of error ([`ReplayError::Setup`]).
+pub(crate) fn setup_error(e: ToolsError) -> ReplayError {
+    match e {
+        ToolsError::Located {
+            file,
+            line: Some(line),
+            column: Some(column),
+            key,
+            message,
+        } => ReplayError::Setup {
+            file,
+            line,
+            column,
+            key: key.unwrap_or_else(|| "(top level)".into()),
+            message,
+        },
+        other => ReplayError::Tools(other),
     }
 }
 
@@ -100,11 +94,12 @@ pub(crate) fn rule(
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SetupFile {
-    robot: RobotHead,
+    robot: KindHead,
     camera: CameraSection,
     #[serde(default)]
     estimator: EstimatorSection,
     noise: Option<NoiseSection>,
+    feature: Option<FeatureHead>,
 }
 
 /// The `[noise]` table with the keys' spans (the values are validated by
@@ -163,11 +158,17 @@ impl NoiseSection {
     }
 }
 
-/// The `[robot]` table as far as the dispatch needs it: its `kind`. The kind's own struct
-/// then reads the whole table with `deny_unknown_fields`.
+/// The `[robot]` table as far as the registry needs it: its `kind`. The kind's own struct
+/// then reads the rest of the table (with `deny_unknown_fields`).
 #[derive(Deserialize)]
-struct RobotHead {
+struct KindHead {
     kind: Spanned<String>,
+}
+
+/// The `[feature]` table as far as the registry needs it: its `kind` (default `points`).
+#[derive(Deserialize)]
+struct FeatureHead {
+    kind: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -206,7 +207,8 @@ pub(crate) enum Origin {
 ///
 /// ```toml
 /// [robot]
-/// kind = "superscout"   # or "camera" (a free-flying camera: no other key)
+/// kind = "superscout"   # or "camera" (a free-flying camera: no other key), "arm", or a
+///                       # registered plug-in with its own keys
 /// dx = 0.1              # m, base point M to pan centre P (superscout only)
 /// cx = 0.05             # m, camera centre in the pan frame, along the camera heading
 /// cy = 0.02             # m, idem, to the left
@@ -217,8 +219,12 @@ pub(crate) enum Origin {
 /// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it)
 /// image_size = [640.0, 480.0]       # optional, px
 ///
+/// [feature]             # optional: the logged feature, default `points`
+/// kind = "points"       # or "lines", "inverse-depth-points", or a registered plug-in;
+///                       # its own keys follow (its log columns are its component names)
+///
 /// [estimator]
-/// scheme = "rk4"        # any name of vislink_sim::schemes::NAMES (or --scheme)
+/// scheme = "rk4"        # any registered scheme (or --scheme)
 /// substeps = 10         # N sub-steps per log row (or --substeps), 1..=10000; default 10
 /// twist = "varying"     # or "constant"; default "varying"
 ///
@@ -231,20 +237,30 @@ pub(crate) enum Origin {
 ///                       # image, in (0, 1); default 1e-6 (gate d² = 27.6)
 /// ```
 ///
-/// `[noise]` is the table of scenario files ([`crate::noise`]) except `seed`, which is
-/// refused: a replay adds no noise to logged data. The plain schemes accept the table and
+/// `[noise]` is the table of scenario files ([`vislink_tools::noise`]) except `seed`, which
+/// is refused: a replay adds no noise to logged data. The plain schemes accept the table and
 /// ignore it. Unknown keys are refused; every error names the file, the key and its line
-/// and column.
+/// and column. Robot kinds, features and schemes are looked up in the setup's
+/// [`Registry`] ([`Registry::builtin`] for [`ReplaySetup::from_toml_str`]).
 #[derive(Debug, Clone)]
 pub struct ReplaySetup {
     /// The setup's file name, for messages.
     pub file: String,
+    /// The registry the robot, the feature and the schemes come from.
+    pub registry: Registry,
+    /// The robot kind's name.
+    pub robot_kind: String,
     /// The robot.
-    pub robot: ReplayRobot,
-    /// The camera. Only its focal length enters the reconstruction; the principal point and
-    /// image size are recorded for the user (the log's `X`, `Y` are relative to the
-    /// principal point).
+    pub robot: Robot,
+    /// The camera. Its focal length enters the reconstruction; the principal point and image
+    /// size tell where the image is (the log's `X`, `Y` are relative to the principal point;
+    /// a point reconstructed outside the image is flagged).
     pub camera: Camera,
+    /// The logged feature's kind (`points` by default).
+    pub feature_kind: String,
+    /// The setup's text (the feature is built from its `[feature]` table once the log's
+    /// header is known).
+    text: String,
     /// The scheme's name, if the setup gives one (`--scheme` may override it or supply it).
     pub scheme: Option<String>,
     pub(crate) scheme_origin: Origin,
@@ -258,44 +274,114 @@ pub struct ReplaySetup {
 }
 
 impl ReplaySetup {
-    /// Reads and validates the setup file at `path`.
+    /// Reads and validates the setup file at `path`, with the built-in registry.
     ///
     /// # Errors
     /// [`ReplayError::File`] if it cannot be read or is larger than
     /// [`rules::MAX_TOML_BYTES`], [`ReplayError::Setup`] if it is invalid.
     pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
-        let text = vislink_io::read_text(path, "setup file", rules::MAX_TOML_BYTES)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        Self::from_file_with(path, &Registry::builtin())
     }
 
-    /// Parses and validates the setup `text`, naming it `file` in messages.
+    /// Reads and validates the setup file at `path`, its robot kind, feature and schemes
+    /// looked up in `registry`.
+    ///
+    /// # Errors
+    /// As [`ReplaySetup::from_file`].
+    pub fn from_file_with(path: &Path, registry: &Registry) -> Result<Self, ReplayError> {
+        let text = vislink_io::read_text(path, "setup file", rules::MAX_TOML_BYTES)?;
+        Self::from_toml_str_with(&text, &path.display().to_string(), registry)
+    }
+
+    /// Parses and validates the setup `text`, naming it `file` in messages, with the
+    /// built-in registry.
     ///
     /// # Errors
     /// [`ReplayError::Setup`] with the file, key, line and column.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ReplayError> {
-        Self::parse(text, file).map_err(|p| p.into_error(file, text))
+        Self::from_toml_str_with(text, file, &Registry::builtin())
     }
 
-    fn parse(text: &str, file: &str) -> Result<Self, SetupProblem> {
-        let setup: SetupFile = toml::from_str(text)?;
-        let kind_name = setup.robot.kind.get_ref().as_str();
-        let Some(kind) = robot::kind(kind_name) else {
-            return Err(SetupProblem::at(
-                "robot.kind".into(),
-                setup.robot.kind.span(),
-                format!(
-                    "unknown robot kind `{kind_name}`; known kinds: {}",
-                    robot::kind_names()
-                ),
-            ));
-        };
-        let document = DeTable::parse(text)?.into_inner();
-        let (_, table) = document
-            .into_iter()
-            .find(|(k, _)| k.get_ref() == "robot")
-            .ok_or_else(|| SetupProblem::message("missing table [robot]".into()))?;
-        let robot = (kind.build)(ValueDeserializer::from(table))?;
+    /// Parses and validates the setup `text`, naming it `file` in messages, its robot kind,
+    /// feature and schemes looked up in `registry`.
+    ///
+    /// # Errors
+    /// [`ReplayError::Setup`] with the file, key, line and column.
+    pub fn from_toml_str_with(
+        text: &str,
+        file: &str,
+        registry: &Registry,
+    ) -> Result<Self, ReplayError> {
+        Self::parse(text, file, registry)
+    }
 
+    /// The logged feature, built from the `[feature]` table for a log of `columns`.
+    ///
+    /// # Errors
+    /// The feature's own parameter errors, placed in the setup; an unknown kind.
+    pub fn feature(&self, columns: &[String]) -> Result<Box<dyn Feature>, ReplayError> {
+        let source = Source::new(&self.text, &self.file);
+        let document = DeTable::parse(&self.text)
+            .map_err(|e| setup_error(source.toml_error(&e)))?
+            .into_inner();
+        let mut table = match Table::of_document(source, &document, "feature") {
+            Some(table) => table.map_err(setup_error)?,
+            None => Table::empty(source, "feature"),
+        };
+        let kind = table.take("kind").map(|v| v.span());
+        let context = FeatureContext {
+            camera: self.camera,
+            columns: Some(columns),
+            points: None,
+        };
+        self.registry
+            .feature(&self.feature_kind, &table, &context)
+            .map_err(|e| match (e, kind) {
+                (e @ ToolsError::UnknownName { .. }, Some(span)) => setup_error(source.error_at(
+                    span.start,
+                    Some("feature.kind".into()),
+                    &e.to_string(),
+                )),
+                (e, _) => setup_error(e),
+            })
+    }
+
+    fn parse(text: &str, file: &str, registry: &Registry) -> Result<Self, ReplayError> {
+        let problem = |p: SetupProblem| p.into_error(file, text);
+        let setup: SetupFile = toml::from_str(text).map_err(|e| problem(e.into()))?;
+        let source = Source::new(text, file);
+        let document = DeTable::parse(text)
+            .map_err(|e| setup_error(source.toml_error(&e)))?
+            .into_inner();
+        let kind = setup.robot.kind.get_ref().clone();
+        let mut table = Table::of_document(source, &document, "robot")
+            .unwrap_or_else(|| Ok(Table::empty(source, "robot")))
+            .map_err(setup_error)?;
+        table.take("kind");
+        let robot = registry.robot(&kind, &table).map_err(|e| match e {
+            e @ ToolsError::UnknownName { .. } => setup_error(source.error_at(
+                setup.robot.kind.span().start,
+                Some("robot.kind".into()),
+                &e.to_string(),
+            )),
+            e => setup_error(e),
+        })?;
+        let feature_kind = match setup.feature.as_ref().and_then(|f| f.kind.as_ref()) {
+            Some(k) => k.get_ref().clone(),
+            None => "points".to_string(),
+        };
+        Self::parse_rest(setup, text, file, registry, kind, robot, feature_kind).map_err(problem)
+    }
+
+    fn parse_rest(
+        setup: SetupFile,
+        text: &str,
+        file: &str,
+        registry: &Registry,
+        robot_kind: String,
+        robot: Robot,
+        feature_kind: String,
+    ) -> Result<Self, SetupProblem> {
         let c = &setup.camera;
         let f = rule("camera.f", &c.f, rules::focal_length)?;
         let mut camera = Camera::new(f)
@@ -345,8 +431,12 @@ impl ReplaySetup {
             .transpose()?;
         Ok(ReplaySetup {
             file: file.into(),
+            registry: registry.clone(),
+            robot_kind,
             robot,
             camera,
+            feature_kind,
+            text: text.to_string(),
             scheme,
             scheme_origin,
             substeps,

@@ -4,14 +4,16 @@
 
 /// Where a key sits in the document: its table (and index, for an array of tables) and
 /// its name.
-pub(crate) struct KeyPath<'a> {
-    pub(crate) table: Option<(&'a str, Option<usize>)>,
-    pub(crate) key: &'a str,
+pub struct KeyPath<'a> {
+    /// The table and, for an array of tables, its index; `None` for the root table.
+    pub table: Option<(&'a str, Option<usize>)>,
+    /// The key.
+    pub key: &'a str,
 }
 
 impl KeyPath<'_> {
     /// `key`, `table.key` or `table[i].key`.
-    pub(crate) fn dotted(&self) -> String {
+    pub fn dotted(&self) -> String {
         match self.table {
             None => self.key.to_string(),
             Some((t, None)) => format!("{t}.{}", self.key),
@@ -21,12 +23,12 @@ impl KeyPath<'_> {
 }
 
 /// A key of the document's root table.
-pub(crate) const fn top(key: &str) -> KeyPath<'_> {
+pub const fn top(key: &str) -> KeyPath<'_> {
     KeyPath { table: None, key }
 }
 
 /// A key of table `[table]`.
-pub(crate) const fn in_table<'a>(table: &'a str, key: &'a str) -> KeyPath<'a> {
+pub const fn in_table<'a>(table: &'a str, key: &'a str) -> KeyPath<'a> {
     KeyPath {
         table: Some((table, None)),
         key,
@@ -34,13 +36,13 @@ pub(crate) const fn in_table<'a>(table: &'a str, key: &'a str) -> KeyPath<'a> {
 }
 
 /// `X` from serde's "missing field `X`".
-pub(crate) fn missing_field(message: &str) -> Option<&str> {
+pub fn missing_field(message: &str) -> Option<&str> {
     let rest = message.strip_prefix("missing field `")?;
     rest.split('`').next()
 }
 
 /// The table name of the header line holding byte `offset`, if that line is a header.
-pub(crate) fn table_at(text: &str, offset: usize) -> Option<String> {
+pub fn table_at(text: &str, offset: usize) -> Option<String> {
     let offset = floor_boundary(text, offset);
     let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
     let line = text[line_start..].lines().next().unwrap_or("").trim();
@@ -48,7 +50,7 @@ pub(crate) fn table_at(text: &str, offset: usize) -> Option<String> {
 }
 
 /// Line and column (1-based; the column counts characters) of byte `offset` in `text`.
-pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
+pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let offset = floor_boundary(text, offset);
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
@@ -59,7 +61,7 @@ pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
 /// The dotted key of the line holding byte `offset`: the `key = value` on that line,
 /// prefixed with the enclosing table header (`camera.f`, `fault[1].step`), or the header
 /// itself when the line is one (`[camera]`).
-pub(crate) fn key_at(text: &str, offset: usize) -> Option<String> {
+pub fn key_at(text: &str, offset: usize) -> Option<String> {
     let offset = floor_boundary(text, offset);
     let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
     let line = text[line_start..].lines().next().unwrap_or("").trim();
@@ -103,7 +105,7 @@ pub(crate) fn key_at(text: &str, offset: usize) -> Option<String> {
 }
 
 /// `foo` for a line `[foo]` or `[[foo]]`.
-pub(crate) fn header_name(line: &str) -> Option<&str> {
+pub fn header_name(line: &str) -> Option<&str> {
     let line = line.split('#').next()?.trim();
     let inner = line.strip_prefix("[[").and_then(|l| l.strip_suffix("]]"));
     let inner = inner.or_else(|| line.strip_prefix('[').and_then(|l| l.strip_suffix(']')));
@@ -112,7 +114,7 @@ pub(crate) fn header_name(line: &str) -> Option<&str> {
 
 /// 1-based line and column of `path`'s key in `text` (or of its table header when the key
 /// itself is absent), by a line scan of the document.
-pub(crate) fn find_key(text: &str, path: &KeyPath<'_>) -> Option<(usize, usize)> {
+pub fn find_key(text: &str, path: &KeyPath<'_>) -> Option<(usize, usize)> {
     let mut current: Option<(&str, usize)> = None; // (table, index within same-name arrays)
     let mut counts: Vec<(&str, usize)> = Vec::new();
     let mut header_line = None;
@@ -164,17 +166,17 @@ fn floor_boundary(text: &str, offset: usize) -> usize {
 
 /// The most characters of a toml parser's message a tool's error shows (the parser may quote
 /// a value of the file).
-pub(crate) const MESSAGE_CHARS: usize = 400;
+pub const MESSAGE_CHARS: usize = 400;
 
 /// The key a toml error is about ([`key_for`] of its span and message).
-pub(crate) fn error_key(text: &str, error: &toml::de::Error) -> Option<String> {
+pub fn error_key(text: &str, error: &toml::de::Error) -> Option<String> {
     key_for(text, error.span()?, error.message())
 }
 
 /// The key a problem spanning `span` of `text` is about: for a missing key (serde's
 /// "missing field `X`", whose span is its table's: the header, or the whole document for the
 /// root table), `table.X` or `X`; otherwise the key written where the span starts.
-pub(crate) fn key_for(text: &str, span: std::ops::Range<usize>, message: &str) -> Option<String> {
+pub fn key_for(text: &str, span: std::ops::Range<usize>, message: &str) -> Option<String> {
     // The root table's span is empty at 0 (or the whole document); another table's starts
     // at its header.
     let whole_document = span.start == 0 && (span.end == 0 || span.end >= text.trim_end().len());

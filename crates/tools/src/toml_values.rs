@@ -8,7 +8,7 @@ use std::marker::PhantomData;
 /// elements of a longer array and drops the rest silently (`principal_point = [320, 240,
 /// "junk"]` would read as `[320, 240]`); this refuses it, naming both lengths.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Exactly<const N: usize, T = f64>(pub [T; N]);
+pub struct Exactly<const N: usize, T = f64>(pub [T; N]);
 
 impl<'de, const N: usize, T: Deserialize<'de> + Copy + Default> Deserialize<'de> for Exactly<N, T> {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
@@ -50,7 +50,7 @@ impl<'de, const N: usize, T: Deserialize<'de> + Copy + Default> Deserialize<'de>
 
 /// Reads an array of exactly `N` values into `[T; N]` (for `#[serde(deserialize_with)]`;
 /// see [`Exactly`]).
-pub(crate) fn exactly<'de, D, T, const N: usize>(deserializer: D) -> Result<[T; N], D::Error>
+pub fn exactly<'de, D, T, const N: usize>(deserializer: D) -> Result<[T; N], D::Error>
 where
     D: Deserializer<'de>,
     T: Deserialize<'de> + Copy + Default,
