@@ -23,6 +23,7 @@ mod fuzz_cli;
 mod fuzz_regressions;
 mod geometry;
 mod inverse_depth;
+mod math_references;
 mod multistep;
 mod noise;
 mod period_fusion;
