@@ -109,4 +109,8 @@ pub mod book {
     pub struct Performance;
     #[doc = include_str!("../book/src/noise-depth-faults.md")]
     pub struct NoiseDepthFaults;
+    #[doc = include_str!("../book/src/architecture.md")]
+    pub struct Architecture;
+    #[doc = include_str!("../book/src/math.md")]
+    pub struct Math;
 }
