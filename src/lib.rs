@@ -54,6 +54,7 @@
 //! ```
 
 pub use vislink_arm as arm;
+pub use vislink_cli as cli;
 pub use vislink_closed_form as closed_form;
 pub use vislink_core as core;
 pub use vislink_features as features;

@@ -27,6 +27,7 @@ mod math_references;
 mod multistep;
 mod noise;
 mod period_fusion;
+mod plugins;
 mod properties;
 mod readme;
 mod replay;

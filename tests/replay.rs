@@ -897,3 +897,121 @@ fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
     }
     assert_eq!(compared, schemes::NAMES.len());
 }
+
+/// A log of image lines `(ρ, θ)` with the planes of their 3D lines replays through the
+/// registry's `lines` feature against exact geometry: the lines are moved by the robot's
+/// exact motion and reprojected at every row ([`vislink::PlanarLine::state`]), the image is
+/// lost after the first row, and the exact solver reproduces the truth at rounding, RK4 to
+/// its accuracy on the strong motion.
+#[test]
+fn a_log_of_lines_replays_against_exact_geometry() {
+    use vislink::nalgebra::{Point3, Vector3};
+    use vislink::{PlanarLine, Plane};
+    let m = convergence::strong_superscout_motion().unwrap();
+    let configurations =
+        vislink::sim::world::configurations(&m.kinematics, &m.start, &m.inputs, m.period).unwrap();
+    // Three 3D lines ahead of the robot (world frame, z up), each on a plane that does not
+    // hold the optical centre: a vertical edge, a horizontal one, a slanted one.
+    let lines = [
+        (Point3::new(5.0, 0.6, 0.2), Vector3::new(0.0, 0.0, 1.0)),
+        (Point3::new(6.0, -0.4, 1.1), Vector3::new(0.0, 1.0, 0.0)),
+        (Point3::new(5.5, 0.1, 0.4), Vector3::new(0.2, 0.7, 0.5)),
+    ];
+    let camera = m.world.camera;
+    let feature = PlanarLine::new(camera);
+    let mut thetas = [0.0; 3];
+    let truth: Vec<Vec<f64>> = configurations
+        .iter()
+        .map(|q| {
+            let pose = m.kinematics.camera_pose(q).unwrap();
+            let mut state = Vec::new();
+            for (k, (p, d)) in lines.iter().enumerate() {
+                let (point, direction) = (pose.inverse() * p, pose.inverse() * d);
+                // The plane holding the line and the world point 1 m below the line's point
+                // shifted sideways: n · x = n · point, written as (a, b, c) · x = 1.
+                let off = pose.inverse() * (p + Vector3::new(0.3, -0.5, -1.0));
+                let n = direction.cross(&(off - point));
+                let plane = n / n.dot(&point.coords);
+                let plane = Plane::new(plane.x, plane.y, plane.z);
+                let s = feature
+                    .state(&point, &direction, &plane, thetas[k])
+                    .unwrap();
+                thetas[k] = s[1];
+                state.extend(s);
+            }
+            state
+        })
+        .collect();
+    let setup_text = "[robot]\nkind = \"superscout\"\ndx = 0.1\ncx = 0.05\ncy = 0.02\nheight = 0.5\n\n\
+        [camera]\nf = 800.0\n\n[feature]\nkind = \"lines\"\n\n[estimator]\nscheme = \"exact\"\nsubsteps = 4\n";
+    let setup = ReplaySetup::from_toml_str(setup_text, "setup.toml").unwrap();
+    let names: Vec<String> = (1..=3)
+        .flat_map(|i| ["rho", "theta", "a", "b", "c"].map(|c| format!("{c}{i}")))
+        .collect();
+    let lines_feature = setup.feature(&names).unwrap();
+    let mut w =
+        LogWriter::for_feature(Vec::new(), "log", &setup.robot, lines_feature.as_ref()).unwrap();
+    for (r, (q, exact)) in configurations.iter().zip(&truth).enumerate() {
+        let u = m.inputs.get(r).cloned().unwrap_or(vec![0.0; 3]);
+        let cells: Vec<Option<f64>> = exact.iter().map(|v| (r == 0).then_some(*v)).collect();
+        w.write_row(r as f64 * m.period, &u, &[q[3]], &cells)
+            .unwrap();
+    }
+    let log = String::from_utf8(w.finish().unwrap()).unwrap();
+    assert!(
+        log.starts_with("t,v,omega,varpi,pan,rho1,theta1,a1,b1,c1,rho2"),
+        "{log}"
+    );
+    let largest = |scheme: &str| {
+        let overrides = ReplayOverrides {
+            scheme: Some(scheme.into()),
+            ..Default::default()
+        };
+        let mut out = Vec::new();
+        let summary = replay::replay(
+            &setup,
+            &overrides,
+            log.as_bytes(),
+            "log.csv",
+            &mut out,
+            "est.csv",
+        )
+        .unwrap();
+        assert_eq!(
+            (summary.rows, summary.points),
+            (configurations.len() as u64, 3)
+        );
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.starts_with("t,rho1,theta1,a1,b1,c1,"), "{text}");
+        let mut worst = [0.0f64; 2];
+        for (row, exact) in text.lines().skip(1).zip(&truth) {
+            let cells: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+            for (k, (e, x)) in cells[1..16].iter().zip(exact).enumerate() {
+                // ρ in px, θ in rad (a px-equivalent: its error times the image size).
+                let scale = if k % 5 == 0 { 1.0 } else { 640.0 };
+                if k % 5 < 2 {
+                    worst[k % 5] = worst[k % 5].max((e - x).abs() * scale);
+                }
+            }
+        }
+        worst
+    };
+    let exact = largest("exact");
+    assert!(
+        exact[0] < 1e-9 && exact[1] < 1e-9,
+        "exact: ρ {} px, θ {} px",
+        exact[0],
+        exact[1]
+    );
+    let rk4 = largest("rk4");
+    assert!(
+        rk4[0] < 1e-3 && rk4[1] < 1e-3,
+        "rk4: ρ {} px, θ {} px",
+        rk4[0],
+        rk4[1]
+    );
+    assert!(
+        rk4[0] > exact[0],
+        "RK4 is not at rounding on the strong motion"
+    );
+}

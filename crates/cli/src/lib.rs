@@ -743,7 +743,7 @@ fn write_feature_table(
 ) -> std::io::Result<()> {
     writeln!(
         out,
-        "Feature `{}` reconstructed alongside, seen from {} points of the target: \
+        "Feature `{}` reconstructed alongside, seen from {} target point(s): \
          |ψ_i − ψ̃_i| per component over the steps without image (the component's units).\n",
         echo(reconstruct.kind.name()),
         reconstruct.world.landmarks.len()

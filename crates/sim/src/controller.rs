@@ -12,8 +12,9 @@
 //! q_dot(s, z, q) = −λ (C L_r(s, z) J_r(q))⁻¹ C (s − s*)          (math eq. 8.1)
 //! ```
 //!
-//! (the pseudo-inverse when `C L_r J_r` is not square: a robot with fewer inputs than twist
-//! components, the least-squares inputs). During a camera failure the global controller is
+//! (the pseudo-inverse when `C L_r J_r` is not square: the least-squares inputs of minimum
+//! norm, for a robot with fewer inputs than twist components or with inputs that produce the
+//! same motion, e.g. a base's turn and a pan). During a camera failure the global controller is
 //! `q_dot = (1 − σ) q_dot(s, z, q) + σ q_dot(s̃, z̃, q)` (the paper's eq. 25), `σ = 1` while
 //! the image is lost; [`Sigma`] says how σ returns to 0 when it comes back.
 
@@ -305,15 +306,21 @@ impl Ibvs {
             out.copy_from_slice(q.as_slice());
             return Ok(());
         }
+        // Not square: the least-squares inputs of minimum norm, the directions of `C L_r J_r`
+        // whose singular value is below `1 / max_condition` of the largest left out (inputs
+        // that produce the same motion, e.g. a base's turn and a pan, share it).
         let m_full = DMatrix::from_fn(k, k, cl) * DMatrix::from_fn(k, inputs, jr);
         let svd = m_full.svd(true, true);
-        let condition = condition_of(svd.singular_values.as_slice());
-        if condition.is_nan() || condition > self.max_condition {
-            return Err(ill(condition, self.max_condition));
+        let largest = svd.singular_values.iter().fold(0.0f64, |a, &s| a.max(s));
+        if !(largest.is_finite() && largest > 0.0) {
+            return Err(ill(
+                condition_of(svd.singular_values.as_slice()),
+                self.max_condition,
+            ));
         }
         let rhs = DVector::from_iterator(k, e[..k].iter().map(|x| x * -self.lambda));
         let q = svd
-            .solve(&rhs, 0.0)
+            .solve(&rhs, largest / self.max_condition)
             .map_err(|_| ill(f64::INFINITY, self.max_condition))?;
         out.copy_from_slice(q.as_slice());
         Ok(())

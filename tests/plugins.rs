@@ -1,0 +1,299 @@
+//! A user's plug-ins in every tool: the worked example `examples/custom_tools.rs` registers
+//! the book's Ralston RK3 (`ralston3`), pan-tilt base (`pan-tilt`) and inverse-depth point
+//! (`inverse-depth-point`) and runs the command line with them. Its replay of a Super-Scout
+//! log is third order against the exact world; a scenario naming the three plug-ins runs;
+//! the built-ins give the same numbers as the `vislink` binary; unknown names list the
+//! registered ones; a plug-in's parameter error is placed at its file, line, column and key.
+
+#[allow(dead_code)]
+#[path = "../examples/custom_tools.rs"]
+mod custom_tools;
+
+use vislink::Registry;
+use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink::sim::convergence;
+
+fn registry() -> Registry {
+    custom_tools::registry().expect("the example's plug-ins register")
+}
+
+/// Runs the command line with the example's registry; `(result, standard output)`.
+fn cli(args: &[&str]) -> (Result<(), vislink::cli::CliError>, String) {
+    let mut out = Vec::new();
+    let result = vislink::cli::run_registered(args, &mut out, &registry());
+    (result, String::from_utf8(out).unwrap())
+}
+
+#[test]
+fn the_example_lists_the_usual_commands() {
+    let (result, _) = cli(&["--help"]);
+    let Err(vislink::cli::CliError::Help(text)) = result else {
+        panic!("--help: {result:?}");
+    };
+    for command in ["simulate", "replay", "blackout", "noise"] {
+        assert!(text.contains(command), "{text}");
+    }
+}
+
+/// The strong Super-Scout motion (8 periods of 0.5 s) as a log: a full image on the first
+/// row, none after; and the exact state at every row.
+fn strong_log(setup: &ReplaySetup) -> (String, Vec<Vec<f64>>) {
+    let m = convergence::strong_superscout_motion().unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let configurations =
+        vislink::sim::world::configurations(&m.kinematics, &m.start, &m.inputs, m.period).unwrap();
+    let n = m.world.landmarks.len();
+    let mut w = LogWriter::new(Vec::new(), "log", &setup.robot, n).unwrap();
+    for (r, (q, exact)) in configurations.iter().zip(&truth).enumerate() {
+        let u = m.inputs.get(r).cloned().unwrap_or(vec![0.0; 3]);
+        let cells: Vec<Option<f64>> = exact.iter().map(|v| (r == 0).then_some(*v)).collect();
+        w.write_row(r as f64 * m.period, &u, &[q[3]], &cells)
+            .unwrap();
+    }
+    (String::from_utf8(w.finish().unwrap()).unwrap(), truth)
+}
+
+/// The largest `‖s − s̃‖` (px) of a replay's estimates against the truth.
+fn largest_error(estimates: &str, truth: &[Vec<f64>]) -> f64 {
+    estimates
+        .lines()
+        .skip(1)
+        .zip(truth)
+        .map(|(row, exact)| {
+            let cells: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+            let state = &cells[1..1 + exact.len()];
+            state
+                .chunks_exact(3)
+                .zip(exact.chunks_exact(3))
+                .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn ralston3_replays_a_superscout_log_at_third_order() {
+    let text = "[robot]\nkind = \"superscout\"\ndx = 0.1\ncx = 0.05\ncy = 0.02\nheight = 0.5\n\n\
+        [camera]\nf = 800.0\n\n[estimator]\nscheme = \"ralston3\"\n";
+    let setup = ReplaySetup::from_toml_str_with(text, "setup.toml", &registry()).unwrap();
+    let (log, truth) = strong_log(&setup);
+    let errors: Vec<f64> = [5, 10, 20, 40]
+        .iter()
+        .map(|&n| {
+            let mut out = Vec::new();
+            let overrides = ReplayOverrides {
+                substeps: Some(n),
+                ..Default::default()
+            };
+            let summary = replay::replay(
+                &setup,
+                &overrides,
+                log.as_bytes(),
+                "log.csv",
+                &mut out,
+                "est.csv",
+            )
+            .unwrap();
+            assert_eq!(summary.scheme, "ralston3");
+            largest_error(&String::from_utf8(out).unwrap(), &truth)
+        })
+        .collect();
+    for pair in errors.windows(2) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!((order - 3.0).abs() < 0.25, "order {order} from {errors:?}");
+    }
+    // RK4 on the same log and setup is fourth order: the plug-in is not a built-in in
+    // disguise.
+    let setup = ReplaySetup::from_toml_str_with(
+        &text.replace("ralston3", "rk4"),
+        "setup.toml",
+        &registry(),
+    )
+    .unwrap();
+    let mut out = Vec::new();
+    let overrides = ReplayOverrides {
+        substeps: Some(20),
+        ..Default::default()
+    };
+    replay::replay(
+        &setup,
+        &overrides,
+        log.as_bytes(),
+        "log.csv",
+        &mut out,
+        "est.csv",
+    )
+    .unwrap();
+    assert!(largest_error(&String::from_utf8(out).unwrap(), &truth) < errors[2] / 100.0);
+}
+
+#[test]
+fn the_builtins_replay_as_the_vislink_binary_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ours, theirs) = (dir.path().join("ours.csv"), dir.path().join("theirs.csv"));
+    let args = |out: &std::path::Path, scheme: &str| {
+        [
+            "replay",
+            "--setup",
+            "scenarios/replay-example/setup.toml",
+            "--log",
+            "scenarios/replay-example/log.csv",
+            "--scheme",
+            scheme,
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.display().to_string()])
+        .collect::<Vec<String>>()
+    };
+    for scheme in ["rk4", "exact", "abm4"] {
+        let mut sink = Vec::new();
+        vislink::cli::run_registered(&args(&ours, scheme), &mut sink, &registry()).unwrap();
+        vislink::cli::run(&args(&theirs, scheme), &mut sink).unwrap();
+        assert_eq!(
+            std::fs::read(&ours).unwrap(),
+            std::fs::read(&theirs).unwrap(),
+            "{scheme}"
+        );
+    }
+    // And ralston3 through the same command, on the bundled example.
+    let mut sink = Vec::new();
+    vislink::cli::run_registered(&args(&ours, "ralston3"), &mut sink, &registry()).unwrap();
+    let out = String::from_utf8(sink).unwrap();
+    assert!(out.contains("scheme `ralston3`"), "{out}");
+}
+
+#[test]
+fn a_scenario_naming_the_three_plug_ins_runs() {
+    let (result, out) = cli(&["simulate", "scenarios/custom-tools.toml"]);
+    // The `hold` baseline loses the target: a run that stops, reported after the table.
+    match result {
+        Err(vislink::cli::CliError::RunsStopped { .. }) | Ok(()) => {}
+        Err(e) => panic!("{e}\n{out}"),
+    }
+    let row = |scheme: &str| {
+        out.lines()
+            .find(|l| l.starts_with(&format!("| {scheme} |")))
+            .unwrap_or_else(|| panic!("no row {scheme}:\n{out}"))
+            .to_string()
+    };
+    for scheme in ["ralston3", "rk4", "exact"] {
+        let r = row(scheme);
+        assert!(r.ends_with("| converged |"), "{r}");
+        let max: f64 = r.split('|').nth(3).unwrap().trim().parse().unwrap();
+        let bound = if scheme == "ralston3" { 1e-6 } else { 1e-8 };
+        assert!(max < bound, "{scheme}: max ‖s − s̃‖ = {max}");
+    }
+    assert!(
+        out.contains("Feature `inverse-depth-point` reconstructed alongside"),
+        "{out}"
+    );
+    assert!(out.contains("| ralston3 | rho |"), "{out}");
+}
+
+#[test]
+fn unknown_plug_in_names_list_the_registered_ones() {
+    let scenario = include_str!("../scenarios/custom-tools.toml");
+    let registry = registry();
+    for (from, to, what) in [
+        (
+            "\"ralston3\"",
+            "\"ralston4\"",
+            "unknown scheme `ralston4`; known schemes: euler",
+        ),
+        (
+            "kind = \"pan-tilt\"",
+            "kind = \"tilt-pan\"",
+            "unknown robot kind `tilt-pan`; known robot kinds: superscout, camera, arm, pan-tilt",
+        ),
+        (
+            "feature = \"inverse-depth-point\"",
+            "feature = \"depth-point\"",
+            "known features: ellipse, moments, points, lines, inverse-depth-points, inverse-depth-point",
+        ),
+    ] {
+        let e = vislink::sim::scenario::Scenario::from_toml_with(
+            &scenario.replace(from, to),
+            "custom.toml",
+            &registry,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("custom.toml:"), "{e}");
+        assert!(e.contains(what), "{e}");
+        assert!(e.contains("ralston3") || !what.contains("scheme"), "{e}");
+    }
+    // The replay's too.
+    let setup = include_str!("../scenarios/replay-example/setup.toml");
+    let e = ReplaySetup::from_toml_str_with(
+        &setup.replace("kind = \"superscout\"", "kind = \"tank\""),
+        "setup.toml",
+        &registry,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("known robot kinds: superscout, camera, arm, pan-tilt"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_plug_in_parameter_error_is_placed_at_its_file_line_column_and_key() {
+    let scenario = include_str!("../scenarios/custom-tools.toml");
+    let line_of =
+        |text: &str, needle: &str| text.lines().position(|l| l.starts_with(needle)).unwrap() + 1;
+    let registry = registry();
+    for (from, to, key, what) in [
+        (
+            "h = 0.5 ",
+            "h = \"high\" ",
+            "robot.h",
+            "invalid type: string \"high\"",
+        ),
+        (
+            "d = 0.05 ",
+            "d = -0.05 ",
+            "robot.d",
+            "the offset must be finite and non-negative",
+        ),
+        (
+            "h = 0.5 ",
+            "hh = 0.5 ",
+            "robot.hh",
+            "unknown field `hh`, expected `h` or `d`",
+        ),
+    ] {
+        let text = scenario.replacen(from, to, 1);
+        let at = line_of(&text, to.split('=').next().unwrap());
+        let e = vislink::sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(&format!("custom.toml:{at}:")) && e.contains(&format!("key `{key}`")),
+            "{e}"
+        );
+        assert!(e.contains(what), "{e}");
+    }
+    // A missing key of the plug-in's, at its table.
+    let text = scenario.replacen("d = 0.05 ", "", 1);
+    let e = vislink::sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("key `robot.d`") && e.contains("missing field `d`"),
+        "{e}"
+    );
+    // The feature's table refuses a key it does not take.
+    let text = scenario.replacen("points = 1\n", "points = 1\nradius = 2.0\n", 1);
+    let at = line_of(&text, "radius");
+    let e = vislink::sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with(&format!("custom.toml:{at}:1: key `reconstruct.radius`")),
+        "{e}"
+    );
+}
