@@ -48,6 +48,8 @@ impl Integrator for Ralston3 {
         }
     }
     fn restart(&mut self) {}
+    // The stages written index by index, as the book's formula is.
+    #[allow(clippy::needless_range_loop)]
     fn step(
         &mut self,
         sys: &mut dyn System,
