@@ -150,8 +150,8 @@ fn the_builtins_replay_as_the_vislink_binary_does() {
     };
     for scheme in ["rk4", "exact", "abm4"] {
         let mut sink = Vec::new();
-        vislink::cli::run_registered(&args(&ours, scheme), &mut sink, &registry()).unwrap();
-        vislink::cli::run(&args(&theirs, scheme), &mut sink).unwrap();
+        vislink::cli::run_registered(args(&ours, scheme), &mut sink, &registry()).unwrap();
+        vislink::cli::run(args(&theirs, scheme), &mut sink).unwrap();
         assert_eq!(
             std::fs::read(&ours).unwrap(),
             std::fs::read(&theirs).unwrap(),
@@ -160,7 +160,7 @@ fn the_builtins_replay_as_the_vislink_binary_does() {
     }
     // And ralston3 through the same command, on the bundled example.
     let mut sink = Vec::new();
-    vislink::cli::run_registered(&args(&ours, "ralston3"), &mut sink, &registry()).unwrap();
+    vislink::cli::run_registered(args(&ours, "ralston3"), &mut sink, &registry()).unwrap();
     let out = String::from_utf8(sink).unwrap();
     assert!(out.contains("scheme `ralston3`"), "{out}");
 }
