@@ -1,7 +1,7 @@
 //! The `Estimator`: the paper's Algorithm 4, wiring a feature, a robot and a scheme.
 
 use crate::{
-    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics,
+    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, System,
     SystemScratch, TwistMode,
 };
 
@@ -38,8 +38,56 @@ impl EstimateStatus {
     }
 }
 
-/// A caller's view of every sub-step: `observer(t_n, ψ_n)`.
-type Observer<'o> = dyn FnMut(f64, &[f64]) + 'o;
+/// One sub-step of a prediction, as [`Estimator::predict_sub_steps`] shows it: the period's
+/// system and what it is made of, and the state before and after the step from `t` to
+/// `t + h`.
+pub struct SubStep<'a> {
+    /// The period's system `φ(ψ, t) = L(ψ) J(q(t)) q_dot` (its rates and rate Jacobians).
+    pub system: &'a mut dyn System,
+    /// The feature.
+    pub feature: &'a dyn Feature,
+    /// The robot.
+    pub kinematics: &'a dyn Kinematics,
+    /// The robot's configuration at the period's start.
+    pub configuration: &'a [f64],
+    /// The inputs held over the period.
+    pub inputs: &'a [f64],
+    /// The period's start time `t_k`, seconds.
+    pub start: f64,
+    /// The sub-step's start time `t`, seconds.
+    pub t: f64,
+    /// The sub-step's length, seconds.
+    pub h: f64,
+    /// Which sub-step, from 0, of how many.
+    pub index: usize,
+    /// The period's number of sub-steps `N`.
+    pub count: usize,
+    /// `ψ(t)`.
+    pub before: &'a [f64],
+    /// `ψ(t + h)`.
+    pub after: &'a [f64],
+}
+
+/// What a caller does after every sub-step of [`Estimator::predict_sub_steps`] (a filter
+/// linearizes the link there); an error ends the prediction, which then fails as a failed
+/// integration does.
+pub trait SubStepObserver {
+    /// Sees one sub-step.
+    ///
+    /// # Errors
+    /// Whatever ends the prediction.
+    fn sub_step(&mut self, step: SubStep<'_>) -> Result<(), CoreError>;
+}
+
+/// `observer(t + h, ψ(t + h))` after every sub-step ([`Estimator::predict_observed`]).
+struct EndStates<'o>(&'o mut dyn FnMut(f64, &[f64]));
+
+impl SubStepObserver for EndStates<'_> {
+    fn sub_step(&mut self, step: SubStep<'_>) -> Result<(), CoreError> {
+        (self.0)(step.t + step.h, step.after);
+        Ok(())
+    }
+}
 
 /// Settings of an [`Estimator`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +134,8 @@ pub struct Estimator {
     time: f64,
     state: Vec<f64>,
     work: Vec<f64>,
+    /// The state before a sub-step, for an observer.
+    previous: Vec<f64>,
     configuration: Vec<f64>,
     next_configuration: Vec<f64>,
     last_inputs: Vec<f64>,
@@ -128,6 +178,7 @@ impl Estimator {
             time: 0.0,
             state: vec![0.0; dim],
             work: vec![0.0; dim],
+            previous: vec![0.0; dim],
             configuration: vec![0.0; qdim],
             next_configuration: vec![0.0; qdim],
             last_inputs: vec![0.0; udim],
@@ -229,16 +280,33 @@ impl Estimator {
         period: f64,
         observer: &mut dyn FnMut(f64, &[f64]),
     ) -> Result<(), CoreError> {
+        self.predict_with(inputs, period, Some(&mut EndStates(observer)))
+    }
+
+    /// Like [`predict`](Estimator::predict), sub-step by sub-step, showing `observer` every
+    /// sub-step with the period's system ([`SubStep`]): what a filter built on the
+    /// estimator needs to linearize the link along the predicted mean. An error of the
+    /// observer ends the prediction (nothing changes, the estimate is invalid as after any
+    /// failed integration).
+    ///
+    /// # Errors
+    /// As [`predict`](Estimator::predict), or the observer's.
+    pub fn predict_sub_steps(
+        &mut self,
+        inputs: &[f64],
+        period: f64,
+        observer: &mut dyn SubStepObserver,
+    ) -> Result<(), CoreError> {
         self.predict_with(inputs, period, Some(observer))
     }
 
-    /// [`predict`](Estimator::predict) (no observer: the period at once) or
-    /// [`predict_observed`](Estimator::predict_observed).
+    /// [`predict`](Estimator::predict) (no observer: the period at once) or sub-step by
+    /// sub-step with an observer.
     fn predict_with(
         &mut self,
         inputs: &[f64],
         period: f64,
-        observer: Option<&mut Observer<'_>>,
+        observer: Option<&mut dyn SubStepObserver>,
     ) -> Result<(), CoreError> {
         self.check_usable()?;
         if !(period.is_finite() && period > 0.0) {
@@ -281,7 +349,7 @@ impl Estimator {
         inputs: &[f64],
         period: f64,
         boundary: Boundary,
-        observer: Option<&mut Observer<'_>>,
+        observer: Option<&mut dyn SubStepObserver>,
     ) -> Result<Option<usize>, CoreError> {
         let Estimator {
             feature,
@@ -293,6 +361,7 @@ impl Estimator {
             work,
             configuration,
             next_configuration,
+            previous,
             scratch,
             evaluations,
             ..
@@ -320,12 +389,27 @@ impl Estimator {
                 let mut t = *time;
                 for i in 0..n {
                     if i == 0 {
+                        previous.copy_from_slice(state);
                         integrator.step_from(&mut system, t, h, state, work)?;
                     } else {
+                        previous.copy_from_slice(work);
                         integrator.step(&mut system, t, h, work)?;
                     }
+                    observer.sub_step(SubStep {
+                        system: &mut system,
+                        feature,
+                        kinematics,
+                        configuration,
+                        inputs,
+                        start: *time,
+                        t,
+                        h,
+                        index: i,
+                        count: n,
+                        before: previous,
+                        after: work,
+                    })?;
                     t += h;
-                    observer(t, work);
                 }
             }
         }
@@ -420,6 +504,11 @@ impl Estimator {
     pub fn set_consistency_check(&mut self, tolerance: Option<f64>) -> Result<(), CoreError> {
         self.scratch
             .set_consistency_check(self.feature.as_ref(), tolerance)
+    }
+
+    /// Whether [`initialize`](Estimator::initialize) has been called.
+    pub fn is_initialized(&self) -> bool {
+        self.initialized
     }
 
     /// The health of the reconstruction: valid, out of view, or invalid since a failure.

@@ -36,7 +36,7 @@ mod twist;
 
 pub use camera::Camera;
 pub use error::CoreError;
-pub use estimator::{EstimateStatus, Estimator, EstimatorConfig};
+pub use estimator::{EstimateStatus, Estimator, EstimatorConfig, SubStep, SubStepObserver};
 pub use feature::{
     BlockLayout, ComponentKind, Feature, displace_stepwise, finite_difference_jacobian,
 };

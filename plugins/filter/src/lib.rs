@@ -62,8 +62,8 @@ mod linalg;
 pub use error::FilterError;
 
 use vislink_core::{
-    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics,
-    MeasurementReport, Reconstructor, System, SystemScratch, TwistMode,
+    ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Integrator, Kinematics,
+    MeasurementReport, Reconstructor, SubStep, SubStepObserver, TwistMode,
 };
 
 /// The noise of a vision-based task (the future `[noise]` table of a scenario).
@@ -197,7 +197,7 @@ pub struct UpdateReport {
 /// **Prediction** over a control period `[t_k, t_k + Ts)` with held inputs `q_dot_k`: the mean
 /// is integrated by the caller's scheme in `N` sub-steps of `h = Ts / N` (as the plain
 /// estimator). After every sub-step `[t_n, t_n + h]` the filter evaluates, at the midpoint
-/// `(t_n + h/2, (ψ_n + ψ_{n+1})/2)`, `A = ∂φ/∂ψ` ([`System::rate_jacobian`], in the
+/// `(t_n + h/2, (ψ_n + ψ_{n+1})/2)`, `A = ∂φ/∂ψ` ([`System::rate_jacobian`](vislink_core::System::rate_jacobian), in the
 /// feature's blocks) and `G = ∂φ/∂q_dot = L(ψ) J(q)` ([`Feature::interaction`],
 /// [`Kinematics::jacobian`] at the configuration advanced to that instant), and accumulates
 ///
@@ -228,24 +228,18 @@ pub struct UpdateReport {
 /// `K = P Hᵀ S⁻¹`, `ψ ← ψ + K ν`, and `P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ` (Joseph form,
 /// which keeps `P` symmetric positive semi-definite).
 pub struct Ekf {
-    feature: Box<dyn Feature>,
-    kinematics: Box<dyn Kinematics>,
-    integrator: Box<dyn Integrator>,
+    /// The mean: the plain estimator of the feature, the robot and the scheme, predicted
+    /// sub-step by sub-step so that the filter linearizes along it.
+    mean: Estimator,
     config: EkfConfig,
     noise: NoiseModel,
     dim: usize,
     udim: usize,
-    time: f64,
-    initialized: bool,
-    evaluations: u64,
-    has_last_inputs: bool,
-    last_inputs: Vec<f64>,
-    state: Vec<f64>,
+    /// The updated state, before it is handed to the mean.
     work: Vec<f64>,
-    configuration: Vec<f64>,
-    next_configuration: Vec<f64>,
+    /// Every component: the mask of an update's re-anchoring of the mean.
+    all: Vec<bool>,
     sub_configuration: Vec<f64>,
-    scratch: SystemScratch,
     /// Jacobian blocks `(offset, size)` and each block's offset in the block storage.
     blocks: Vec<(usize, usize, usize)>,
     jacobian: Vec<f64>,
@@ -291,7 +285,7 @@ impl Ekf {
     pub fn new(
         feature: Box<dyn Feature>,
         kinematics: Box<dyn Kinematics>,
-        mut integrator: Box<dyn Integrator>,
+        integrator: Box<dyn Integrator>,
         config: EkfConfig,
         noise: NoiseModel,
     ) -> Result<Self, FilterError> {
@@ -324,28 +318,25 @@ impl Ekf {
         let hidden = (0..dim)
             .map(|i| feature.component_kind(i) == ComponentKind::Hidden)
             .collect();
-        integrator.prepare(dim);
-        let scratch = SystemScratch::new(feature.as_ref(), kinematics.as_ref());
         let ngroups = groups.len();
-        Ok(Ekf {
+        let mean = Estimator::new(
             feature,
             kinematics,
             integrator,
+            EstimatorConfig {
+                substeps: config.substeps,
+                twist_mode: config.twist_mode,
+            },
+        )?;
+        Ok(Ekf {
+            mean,
             config,
             noise,
             dim,
             udim,
-            time: 0.0,
-            initialized: false,
-            evaluations: 0,
-            has_last_inputs: false,
-            last_inputs: vec![0.0; udim],
-            state: vec![0.0; dim],
             work: vec![0.0; dim],
-            configuration: vec![0.0; qdim],
-            next_configuration: vec![0.0; qdim],
+            all: vec![true; dim],
             sub_configuration: vec![0.0; qdim],
-            scratch,
             blocks,
             jacobian: vec![0.0; storage],
             transition: vec![0.0; storage],
@@ -415,24 +406,18 @@ impl Ekf {
         configuration: &[f64],
     ) -> Result<(), FilterError> {
         CoreError::check_finite("initial time", &[t])?;
-        self.feature.check_state(state)?;
+        self.mean.feature().check_state(state)?;
         self.check_inverse(state)?;
-        self.kinematics.check_configuration(configuration)?;
-        self.state.copy_from_slice(state);
-        self.configuration.copy_from_slice(configuration);
-        self.time = t;
+        self.mean.initialize(t, state, configuration)?;
         self.p_state.fill(0.0);
         for (i, x) in state.iter().enumerate() {
-            let sigma = match self.feature.component_kind(i) {
+            let sigma = match self.mean.feature().component_kind(i) {
                 ComponentKind::Measured => self.noise.features_px,
                 ComponentKind::Hidden => self.noise.depth_rel.unwrap_or(0.0) * x.abs(),
             };
             self.p_state[i * self.dim + i] = sigma * sigma;
         }
         self.load_state_covariance();
-        self.has_last_inputs = false;
-        self.integrator.restart();
-        self.initialized = true;
         Ok(())
     }
 
@@ -484,13 +469,7 @@ impl Ekf {
     /// changes.
     pub fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), FilterError> {
         self.check_initialized()?;
-        self.kinematics.check_configuration(configuration)?;
-        if self.configuration != configuration {
-            self.configuration.copy_from_slice(configuration);
-            self.integrator.restart();
-            self.has_last_inputs = false;
-        }
-        Ok(())
+        Ok(self.mean.set_configuration(configuration)?)
     }
 
     /// Every entry of a covariance (row-major) finite, else [`CoreError::NonFinite`] naming
@@ -531,7 +510,7 @@ impl Ekf {
         Self::coordinate_scale(
             self.config.inverse_depth,
             &self.hidden,
-            &self.state,
+            self.mean.state(),
             &mut self.scale,
         );
         let n = self.dim;
@@ -547,7 +526,7 @@ impl Ekf {
         Self::coordinate_scale(
             self.config.inverse_depth,
             &self.hidden,
-            &self.state,
+            self.mean.state(),
             &mut self.scale,
         );
         let n = self.dim;
@@ -560,7 +539,7 @@ impl Ekf {
 
     /// The state estimate `ψ` (feature units: pixels, metres).
     pub fn state(&self) -> &[f64] {
-        &self.state
+        self.mean.state()
     }
 
     /// The covariance `P` of the state estimate `ψ`, `dim × dim` row-major (units of the
@@ -584,22 +563,22 @@ impl Ekf {
     /// Total number of evaluations of `φ` by the scheme in the predictions since
     /// construction (a cost counter, as [`Estimator::evaluations`](vislink_core::Estimator)).
     pub fn evaluations(&self) -> u64 {
-        self.evaluations
+        self.mean.evaluations()
     }
 
     /// The filter's time, seconds.
     pub fn time(&self) -> f64 {
-        self.time
+        self.mean.time()
     }
 
     /// The robot's configuration at [`time`](Ekf::time).
     pub fn configuration(&self) -> &[f64] {
-        &self.configuration
+        self.mean.configuration()
     }
 
     /// The feature.
     pub fn feature(&self) -> &dyn Feature {
-        self.feature.as_ref()
+        self.mean.feature()
     }
 
     /// The noise model.
@@ -631,7 +610,7 @@ impl Ekf {
     }
 
     fn check_initialized(&self) -> Result<(), FilterError> {
-        if self.initialized {
+        if self.mean.is_initialized() {
             Ok(())
         } else {
             Err(CoreError::NotInitialized.into())
@@ -639,77 +618,25 @@ impl Ekf {
     }
 
     /// Predicts one control period of length `period` (s) under the held `inputs`: the mean
-    /// by the scheme, the covariance by `Φ P Φᵀ + Γ Σ_u Γᵀ` (see [`Ekf`]).
+    /// by the scheme (the plain estimator's prediction, sub-step by sub-step), the
+    /// covariance by `Φ P Φᵀ + Γ Σ_u Γᵀ` (see [`Ekf`]), linearized after every sub-step of
+    /// the mean.
     ///
     /// # Errors
     /// Not initialized, an invalid `period` or `inputs`, a failure of the scheme, a state
     /// leaving the feature's domain, or a predicted covariance that overflows
-    /// ([`CoreError::NonFinite`], e.g. under absurd inputs). On error nothing changes (the
-    /// scheme is restarted).
+    /// ([`CoreError::NonFinite`], e.g. under absurd inputs). On error the state and the
+    /// covariance do not change, and the estimate is invalid until the filter is
+    /// initialized again (as the plain estimator's after a failed integration).
     pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), FilterError> {
         self.check_initialized()?;
-        if !(period.is_finite() && period > 0.0) {
-            return Err(CoreError::InvalidParameter {
-                what: "control period Ts (s)",
-                value: period,
-                requirement: "must be finite and positive",
-            }
-            .into());
-        }
-        self.kinematics.check_inputs(inputs)?;
-        let boundary = if self.has_last_inputs && self.last_inputs == inputs {
-            Boundary::InputsUnchanged
-        } else {
-            Boundary::InputsChanged
-        };
-        let result = self
-            .propagate(inputs, period, boundary)
-            .and_then(|evaluations| {
-                // An overflowing covariance (huge inputs or noise) is an error, not a NaN sigma.
-                Self::check_covariance("predicted covariance", &self.p_tmp)?;
-                Ok(evaluations)
-            });
-        match result {
-            Ok(evaluations) => self.evaluations += evaluations,
-            Err(e) => {
-                self.integrator.restart();
-                self.has_last_inputs = false;
-                return Err(e);
-            }
-        }
-        std::mem::swap(&mut self.state, &mut self.work);
-        std::mem::swap(&mut self.configuration, &mut self.next_configuration);
-        std::mem::swap(&mut self.p, &mut self.p_tmp);
-        self.refresh_state_covariance();
-        self.time += period;
-        self.last_inputs.copy_from_slice(inputs);
-        self.has_last_inputs = true;
-        Ok(())
-    }
-
-    /// Integrates the mean into `work`, the configuration into `next_configuration` and the
-    /// covariance into `p_tmp`; returns the scheme's evaluations of `φ`.
-    fn propagate(
-        &mut self,
-        inputs: &[f64],
-        period: f64,
-        boundary: Boundary,
-    ) -> Result<u64, FilterError> {
         let Ekf {
-            feature,
-            kinematics,
-            integrator,
+            mean,
             config,
             noise,
             dim,
             udim,
-            time,
-            state,
-            work,
-            configuration,
-            next_configuration,
             sub_configuration,
-            scratch,
             blocks,
             jacobian,
             transition,
@@ -729,130 +656,39 @@ impl Ekf {
             mid,
             ..
         } = self;
-        let (n, m) = (*dim, *udim);
-        let (feature, kinematics) = (feature.as_ref(), kinematics.as_ref());
-        work.copy_from_slice(state);
+        Self::coordinate_scale(config.inverse_depth, hidden, mean.state(), scale_start);
         gamma.fill(0.0);
         for &(_, size, at) in blocks.iter() {
             linalg::identity(&mut transition[at..at + size * size], size);
         }
-        integrator.begin_period(boundary);
-        let mut system = FeatureSystem::new(
-            feature,
-            kinematics,
-            *time,
-            configuration,
-            inputs,
-            config.twist_mode,
-            scratch,
-        )?;
-        let steps = config.substeps;
-        let h = period / steps as f64;
-        // The estimator's sub-step times: `t_{i+1} = t_i + h` (see `stepwise_period`).
-        let mut t = *time;
-        for i in 0..steps {
-            if i > 0 {
-                t += h;
-            }
-            mid.copy_from_slice(work);
-            integrator.step(&mut system, t, h, work)?;
-            // Linearization at the sub-step's midpoint.
-            for (m, w) in mid.iter_mut().zip(work.iter()) {
-                *m = 0.5 * (*m + w);
-            }
-            let t_mid = t + 0.5 * h;
-            system.rate_jacobian(t_mid, mid, jacobian)?;
-            kinematics.advance(configuration, inputs, t_mid - *time, sub_configuration)?;
-            kinematics.jacobian(sub_configuration, robot_jacobian)?;
-            feature.interaction(mid, interaction)?;
-            linalg::mul(interaction, robot_jacobian, input_gain, n, 6, m);
-            for &(offset, size, at) in blocks.iter() {
-                let a = &jacobian[at..at + size * size];
-                let bb = size * size;
-                let (step, rest) = step_block.split_at_mut(bb);
-                let (a2, a3) = rest.split_at_mut(bb);
-                let a3 = &mut a3[..bb];
-                // step = I + h A + h²/2 A² + h³/6 A³ (midpoint A: third order per sub-step).
-                linalg::mul(a, a, a2, size, size, size);
-                linalg::mul(a2, a, a3, size, size, size);
-                for r in 0..size {
-                    for c in 0..size {
-                        let k = r * size + c;
-                        let id = if r == c { 1.0 } else { 0.0 };
-                        step[k] = id + h * a[k] + h * h / 2.0 * a2[k] + h * h * h / 6.0 * a3[k];
-                        // a2 ← I + h A / 2, the midpoint's transition to the sub-step's end.
-                        a2[k] = id + 0.5 * h * a[k];
-                    }
-                }
-                let tmp = &mut block_tmp[..bb];
-                linalg::mul(step, &transition[at..at + bb], tmp, size, size, size);
-                transition[at..at + bb].copy_from_slice(tmp);
-                let rows = offset * m..(offset + size) * m;
-                let gt = &mut gamma_tmp[..size * m];
-                linalg::mul(step, &gamma[rows.clone()], gt, size, size, m);
-                gamma[rows.clone()].copy_from_slice(gt);
-                linalg::mul(a2, &input_gain[rows.clone()], gt, size, size, m);
-                for (g, b) in gamma[rows].iter_mut().zip(gt.iter()) {
-                    *g += h * b;
-                }
-            }
-        }
-        let evaluations = system.evaluations();
-        feature.check_state(work)?;
-        kinematics.advance(configuration, inputs, period, next_configuration)?;
-        kinematics.check_configuration(next_configuration)?;
-
-        // To the filter's coordinates: Φ_w = T(ψ_end) Φ T(ψ_start)⁻¹, Γ_w = T(ψ_end) Γ.
-        Self::coordinate_scale(config.inverse_depth, hidden, state, scale_start);
-        Self::coordinate_scale(config.inverse_depth, hidden, work, scale);
-        for &(offset, size, at) in blocks.iter() {
-            for r in 0..size {
-                for c in 0..size {
-                    transition[at + r * size + c] *= scale[offset + r] / scale_start[offset + c];
-                }
-                for g in &mut gamma[(offset + r) * m..(offset + r + 1) * m] {
-                    *g *= scale[offset + r];
-                }
-            }
-        }
-
-        // P ← Φ P Φᵀ + Γ Σ Γᵀ, Φ block-diagonal.
-        p_tmp.copy_from_slice(p);
-        for &(offset, size, at) in blocks.iter() {
-            // Rows of the block: P[rows, :] ← Φ_b P[rows, :].
-            let phi = &transition[at..at + size * size];
-            let rows = offset * n..(offset + size) * n;
-            let tmp = &mut block_tmp[..size * n];
-            linalg::mul(phi, &p_tmp[rows.clone()], tmp, size, size, n);
-            p_tmp[rows].copy_from_slice(tmp);
-        }
-        for &(offset, size, at) in blocks.iter() {
-            // Columns of the block: P[:, cols] ← P[:, cols] Φ_bᵀ.
-            let phi = &transition[at..at + size * size];
-            for r in 0..n {
-                let row = &mut p_tmp[r * n + offset..r * n + offset + size];
-                let tmp = &mut block_tmp[..size];
-                for (c, t) in tmp.iter_mut().enumerate() {
-                    *t = (0..size).map(|k| row[k] * phi[c * size + k]).sum();
-                }
-                row.copy_from_slice(tmp);
-            }
-        }
-        for (var, u) in input_var.iter_mut().zip(inputs) {
-            let sigma = noise.inputs_rel * u.abs() + config.input_floor;
-            *var = sigma * sigma;
-        }
-        for r in 0..n {
-            for c in r..n {
-                let q: f64 = (0..m)
-                    .map(|k| gamma[r * m + k] * input_var[k] * gamma[c * m + k])
-                    .sum();
-                let v = 0.5 * (p_tmp[r * n + c] + p_tmp[c * n + r]) + q;
-                p_tmp[r * n + c] = v;
-                p_tmp[c * n + r] = v;
-            }
-        }
-        Ok(evaluations)
+        let mut linearization = Linearization {
+            n: *dim,
+            m: *udim,
+            config,
+            noise,
+            sub_configuration,
+            blocks,
+            jacobian,
+            transition,
+            step_block,
+            block_tmp,
+            interaction,
+            robot_jacobian,
+            input_gain,
+            gamma,
+            gamma_tmp,
+            input_var,
+            p,
+            p_tmp,
+            scale,
+            scale_start,
+            hidden,
+            mid,
+        };
+        mean.predict_sub_steps(inputs, period, &mut linearization)?;
+        std::mem::swap(&mut self.p, &mut self.p_tmp);
+        self.refresh_state_covariance();
+        Ok(())
     }
 
     /// Fuses an image: `measurement` has the state's length, its measured components (kind
@@ -939,7 +775,12 @@ impl Ekf {
         // Mean.
         // In the filter's coordinates (w = ψ, or 1/ψ for an inverted hidden component).
         let inverse = self.config.inverse_depth;
-        for ((w, &x), &h) in self.work.iter_mut().zip(&self.state).zip(&self.hidden) {
+        for ((w, &x), &h) in self
+            .work
+            .iter_mut()
+            .zip(self.mean.state())
+            .zip(&self.hidden)
+        {
             *w = if inverse && h { 1.0 / x } else { x };
         }
         for a in 0..m {
@@ -953,7 +794,7 @@ impl Ekf {
                 *w = 1.0 / *w;
             }
         }
-        self.feature.check_state(&self.work)?;
+        self.mean.feature().check_state(&self.work)?;
         // Joseph form: M = I − K H; P ← M P Mᵀ + r K Kᵀ.
         let (p, tmp, kt) = (&self.p, &mut self.p_tmp, &self.kt);
         for i in 0..n {
@@ -981,11 +822,10 @@ impl Ekf {
             }
         }
         Self::check_covariance("updated covariance", &self.p_tmp)?;
+        // The mean takes the updated state (and restarts its scheme's history).
+        self.mean.reanchor(&self.work, &self.all)?;
         std::mem::swap(&mut self.p, &mut self.p_tmp);
-        std::mem::swap(&mut self.state, &mut self.work);
         self.refresh_state_covariance();
-        self.integrator.restart();
-        self.has_last_inputs = false;
         Ok(report)
     }
 
@@ -1002,7 +842,7 @@ impl Ekf {
             for (b, &j) in sel.iter().enumerate() {
                 self.s[a * m + b] = self.p[i * n + j] + if a == b { r } else { 0.0 };
             }
-            self.innovation[a] = measurement[i] - self.state[i];
+            self.innovation[a] = measurement[i] - self.mean.state()[i];
         }
         if let Err((a, pivot)) = linalg::cholesky(&mut self.s[..m * m], m) {
             return Err(FilterError::SingularInnovation {
@@ -1015,6 +855,182 @@ impl Ekf {
         Ok((0..m)
             .map(|a| self.innovation[a] * self.solved[a])
             .sum::<f64>())
+    }
+}
+
+/// The filter's linearization of one prediction, after every sub-step of the mean
+/// ([`SubStepObserver`]): the transition `Φ` and the input gain `Γ` accumulated at each
+/// sub-step's midpoint, and at the last sub-step the predicted covariance into `p_tmp`.
+struct Linearization<'a> {
+    n: usize,
+    m: usize,
+    config: &'a EkfConfig,
+    noise: &'a NoiseModel,
+    sub_configuration: &'a mut [f64],
+    blocks: &'a [(usize, usize, usize)],
+    jacobian: &'a mut [f64],
+    transition: &'a mut [f64],
+    step_block: &'a mut [f64],
+    block_tmp: &'a mut [f64],
+    interaction: &'a mut [f64],
+    robot_jacobian: &'a mut [f64],
+    input_gain: &'a mut [f64],
+    gamma: &'a mut [f64],
+    gamma_tmp: &'a mut [f64],
+    input_var: &'a mut [f64],
+    p: &'a [f64],
+    p_tmp: &'a mut [f64],
+    scale: &'a mut [f64],
+    scale_start: &'a [f64],
+    hidden: &'a [bool],
+    mid: &'a mut [f64],
+}
+
+impl SubStepObserver for Linearization<'_> {
+    fn sub_step(&mut self, step: SubStep<'_>) -> Result<(), CoreError> {
+        let (n, m, h) = (self.n, self.m, step.h);
+        let Linearization {
+            blocks,
+            jacobian,
+            transition,
+            step_block,
+            block_tmp,
+            interaction,
+            robot_jacobian,
+            input_gain,
+            gamma,
+            gamma_tmp,
+            mid,
+            sub_configuration,
+            ..
+        } = self;
+        // Linearization at the sub-step's midpoint.
+        for ((c, b), a) in mid.iter_mut().zip(step.before).zip(step.after) {
+            *c = 0.5 * (b + a);
+        }
+        let t_mid = step.t + 0.5 * h;
+        step.system.rate_jacobian(t_mid, mid, jacobian)?;
+        step.kinematics.advance(
+            step.configuration,
+            step.inputs,
+            t_mid - step.start,
+            sub_configuration,
+        )?;
+        step.kinematics
+            .jacobian(sub_configuration, robot_jacobian)?;
+        step.feature.interaction(mid, interaction)?;
+        linalg::mul(interaction, robot_jacobian, input_gain, n, 6, m);
+        for &(offset, size, at) in blocks.iter() {
+            let a = &jacobian[at..at + size * size];
+            let bb = size * size;
+            let (stepped, rest) = step_block.split_at_mut(bb);
+            let (a2, a3) = rest.split_at_mut(bb);
+            let a3 = &mut a3[..bb];
+            // step = I + h A + h²/2 A² + h³/6 A³ (midpoint A: third order per sub-step).
+            linalg::mul(a, a, a2, size, size, size);
+            linalg::mul(a2, a, a3, size, size, size);
+            for r in 0..size {
+                for c in 0..size {
+                    let k = r * size + c;
+                    let id = if r == c { 1.0 } else { 0.0 };
+                    stepped[k] = id + h * a[k] + h * h / 2.0 * a2[k] + h * h * h / 6.0 * a3[k];
+                    // a2 ← I + h A / 2, the midpoint's transition to the sub-step's end.
+                    a2[k] = id + 0.5 * h * a[k];
+                }
+            }
+            let tmp = &mut block_tmp[..bb];
+            linalg::mul(stepped, &transition[at..at + bb], tmp, size, size, size);
+            transition[at..at + bb].copy_from_slice(tmp);
+            let rows = offset * m..(offset + size) * m;
+            let gt = &mut gamma_tmp[..size * m];
+            linalg::mul(stepped, &gamma[rows.clone()], gt, size, size, m);
+            gamma[rows.clone()].copy_from_slice(gt);
+            linalg::mul(a2, &input_gain[rows.clone()], gt, size, size, m);
+            for (g, b) in gamma[rows].iter_mut().zip(gt.iter()) {
+                *g += h * b;
+            }
+        }
+        if step.index + 1 == step.count {
+            // The end state first: its own error before any of the covariance's.
+            step.feature.check_state(step.after)?;
+            self.predict_covariance(step.after, step.inputs)?;
+        }
+        Ok(())
+    }
+}
+
+impl Linearization<'_> {
+    /// `p_tmp ← Φ P Φᵀ + Γ Σ Γᵀ` in the filter's coordinates (`Φ` block-diagonal), with the
+    /// period's end state `end`.
+    ///
+    /// # Errors
+    /// A predicted covariance that is not finite.
+    fn predict_covariance(&mut self, end: &[f64], inputs: &[f64]) -> Result<(), CoreError> {
+        let (n, m) = (self.n, self.m);
+        let Linearization {
+            config,
+            noise,
+            blocks,
+            transition,
+            block_tmp,
+            gamma,
+            input_var,
+            p,
+            p_tmp,
+            scale,
+            scale_start,
+            hidden,
+            ..
+        } = self;
+        // To the filter's coordinates: Φ_w = T(ψ_end) Φ T(ψ_start)⁻¹, Γ_w = T(ψ_end) Γ.
+        Ekf::coordinate_scale(config.inverse_depth, hidden, end, scale);
+        for &(offset, size, at) in blocks.iter() {
+            for r in 0..size {
+                for c in 0..size {
+                    transition[at + r * size + c] *= scale[offset + r] / scale_start[offset + c];
+                }
+                for g in &mut gamma[(offset + r) * m..(offset + r + 1) * m] {
+                    *g *= scale[offset + r];
+                }
+            }
+        }
+        p_tmp.copy_from_slice(p);
+        for &(offset, size, at) in blocks.iter() {
+            // Rows of the block: P[rows, :] ← Φ_b P[rows, :].
+            let phi = &transition[at..at + size * size];
+            let rows = offset * n..(offset + size) * n;
+            let tmp = &mut block_tmp[..size * n];
+            linalg::mul(phi, &p_tmp[rows.clone()], tmp, size, size, n);
+            p_tmp[rows].copy_from_slice(tmp);
+        }
+        for &(offset, size, at) in blocks.iter() {
+            // Columns of the block: P[:, cols] ← P[:, cols] Φ_bᵀ.
+            let phi = &transition[at..at + size * size];
+            for r in 0..n {
+                let row = &mut p_tmp[r * n + offset..r * n + offset + size];
+                let tmp = &mut block_tmp[..size];
+                for (c, t) in tmp.iter_mut().enumerate() {
+                    *t = (0..size).map(|k| row[k] * phi[c * size + k]).sum();
+                }
+                row.copy_from_slice(tmp);
+            }
+        }
+        for (var, u) in input_var.iter_mut().zip(inputs) {
+            let sigma = noise.inputs_rel * u.abs() + config.input_floor;
+            *var = sigma * sigma;
+        }
+        for r in 0..n {
+            for c in r..n {
+                let q: f64 = (0..m)
+                    .map(|k| gamma[r * m + k] * input_var[k] * gamma[c * m + k])
+                    .sum();
+                let v = 0.5 * (p_tmp[r * n + c] + p_tmp[c * n + r]) + q;
+                p_tmp[r * n + c] = v;
+                p_tmp[c * n + r] = v;
+            }
+        }
+        // An overflowing covariance (huge inputs or noise) is an error, not a NaN sigma.
+        Ekf::check_covariance("predicted covariance", p_tmp).map_err(FilterError::into_core)
     }
 }
 
@@ -1058,13 +1074,13 @@ impl Reconstructor for Ekf {
         mask: &[bool],
     ) -> Result<MeasurementReport, CoreError> {
         if let Some(index) = (0..self.dim.min(mask.len()))
-            .find(|&i| mask[i] && self.feature.component_kind(i) == ComponentKind::Hidden)
+            .find(|&i| mask[i] && self.mean.feature().component_kind(i) == ComponentKind::Hidden)
         {
             return Err(CoreError::Unsupported {
                 what: "a measurement of a hidden component (a depth)",
                 by: format!(
                     "the filter, for component {} (its measurement model is the image)",
-                    self.feature.component_name(index)
+                    self.mean.feature().component_name(index)
                 ),
             });
         }
@@ -1089,23 +1105,23 @@ impl Reconstructor for Ekf {
     }
 
     fn state(&self) -> &[f64] {
-        &self.state
+        self.mean.state()
     }
 
     fn configuration(&self) -> &[f64] {
-        &self.configuration
+        self.mean.configuration()
     }
 
     fn time(&self) -> f64 {
-        self.time
+        self.mean.time()
     }
 
     fn feature(&self) -> &dyn Feature {
-        self.feature.as_ref()
+        self.mean.feature()
     }
 
     fn evaluations(&self) -> u64 {
-        self.evaluations
+        self.mean.evaluations()
     }
 
     fn covariance(&self) -> Option<&[f64]> {
