@@ -6,7 +6,7 @@
 //! registered ones; a plug-in's parameter error is placed at its file, line, column and key.
 
 #[allow(dead_code)]
-#[path = "../examples/custom_tools.rs"]
+#[path = "../examples/custom_tools/plugins.rs"]
 mod custom_tools;
 
 use vislink::Registry;

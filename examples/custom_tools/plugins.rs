@@ -1,18 +1,6 @@
-//! A user's own `vislink`: the whole command line (simulate, replay, blackout, noise) with
-//! three plug-ins of the book registered next to the built-ins:
-//!
-//! - the scheme `ralston3`, Ralston's third-order Runge–Kutta (book: "Swapping integrators");
-//! - the robot kind `pan-tilt`, a pan-tilt head on a holonomic base (book: "Adding a robot"),
-//!   with its parameters `h` and `d` read from the `[robot]` table;
-//! - the feature `inverse-depth-point`, one point in inverse-depth form `(X, Y, rho)` (book:
-//!   "Implementing a custom feature").
-//!
-//! ```sh
-//! cargo run --release --example custom_tools -- --help
-//! cargo run --release --example custom_tools -- simulate scenarios/custom-tools.toml
-//! cargo run --release --example custom_tools -- replay --setup scenarios/replay-example/setup.toml \
-//!     --log scenarios/replay-example/log.csv --out est.csv --scheme ralston3
-//! ```
+// The three plug-ins of the book's tutorials, as the chapters write them, and their
+// registration: the module of examples/custom_tools/main.rs (also compiled by the tests and
+// by the book's chapter "Your plug-ins in every tool").
 
 use serde::Deserialize;
 use vislink::core::{System, sinc};
@@ -23,8 +11,6 @@ use vislink::{
     ComponentKind, CoreError, Feature, FeatureContext, Integrator, Kinematics, ParamError,
     Registry, Robot, Twist,
 };
-
-// ---- The plug-ins, as the book writes them. ----
 
 /// Ralston's RK3 (book: "Swapping integrators").
 #[derive(Default)]
@@ -261,8 +247,6 @@ impl Feature for InverseDepthPoint {
     }
 }
 
-// ---- The user's binary: register the plug-ins, run the command line. ----
-
 /// The `[robot]` keys of `kind = "pan-tilt"`.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -278,7 +262,7 @@ struct PanTiltParams {
 #[serde(deny_unknown_fields)]
 struct NoParams {}
 
-/// The built-ins and the three plug-ins.
+/// The built-ins and the three plug-ins, under the names the tools know them by.
 pub fn registry() -> Result<Registry, vislink::tools::ToolsError> {
     let mut registry = Registry::builtin();
     registry.add_scheme("ralston3", || Box::new(Ralston3::default()))?;
@@ -300,14 +284,4 @@ pub fn registry() -> Result<Registry, vislink::tools::ToolsError> {
         },
     )?;
     Ok(registry)
-}
-
-fn main() {
-    match registry() {
-        Ok(registry) => std::process::exit(vislink::cli::main_with(registry)),
-        Err(e) => {
-            eprintln!("custom_tools: {e}");
-            std::process::exit(1);
-        }
-    }
 }
