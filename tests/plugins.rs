@@ -1,4 +1,4 @@
-//! A user's plug-ins in every tool: the worked example `examples/custom_tools.rs` registers
+//! A user's plug-ins in every tool: the worked example `examples/custom_tools/` registers
 //! the book's Ralston RK3 (`ralston3`), pan-tilt base (`pan-tilt`) and inverse-depth point
 //! (`inverse-depth-point`) and runs the command line with them. Its replay of a Super-Scout
 //! log is third order against the exact world; a scenario naming the three plug-ins runs;
@@ -295,5 +295,23 @@ fn a_plug_in_parameter_error_is_placed_at_its_file_line_column_and_key() {
     assert!(
         e.starts_with(&format!("custom.toml:{at}:1: key `reconstruct.radius`")),
         "{e}"
+    );
+}
+
+/// The book's chapter shows the example's registration as the example writes it: the listing
+/// in "Your plug-ins in every tool" is the tail of `plugins.rs`, character for character.
+#[test]
+fn the_book_shows_the_registration_the_example_compiles() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let chapter =
+        std::fs::read_to_string(format!("{root}/book/src/plugins-in-the-tools.md")).unwrap();
+    let source =
+        std::fs::read_to_string(format!("{root}/examples/custom_tools/plugins.rs")).unwrap();
+    let start = chapter.find("```rust,ignore\n").expect("the listing") + "```rust,ignore\n".len();
+    let listing = &chapter[start..start + chapter[start..].find("```\n").unwrap()];
+    assert!(listing.contains("pub fn registry()"), "{listing}");
+    assert!(
+        source.ends_with(listing),
+        "the chapter's listing is not the end of plugins.rs"
     );
 }

@@ -104,8 +104,10 @@
 //!   nothing was measured; `inf` for a measurement so far off that its statistic overflows;
 //! - `flagged`: the number of points flagged on the row.
 //!
-//! With `[camera] image_size`, a last column `out_of_view` counts the points not measured in
-//! the row whose reconstruction `(X + u0, Y + v0)` lies outside `[0, width) × [0, height)`:
+//! With `[camera] image_size`, a last column `out_of_view` is 1 on a row where the feature,
+//! reconstructed where the row did not measure it, lies outside the image
+//! ([`Feature::out_of_view`]: for points, `(X + u0, Y + v0)` outside
+//! `[0, width) × [0, height)`), else 0:
 //! the estimate then follows a point the camera could not have seen (the summary names the
 //! first, [`ReplaySummary::first_out_of_view`], and the command line warns).
 //!
