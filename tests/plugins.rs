@@ -315,3 +315,70 @@ fn the_book_shows_the_registration_the_example_compiles() {
         "the chapter's listing is not the end of plugins.rs"
     );
 }
+
+/// The example binary itself, built with this test's profile: `cargo test` builds the
+/// examples with the tests, and a narrower run (`--test integration`) builds it here.
+fn example_binary() -> std::path::PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let profile_dir = exe.parent().and_then(|deps| deps.parent()).unwrap();
+    let binary = profile_dir
+        .join("examples")
+        .join(format!("custom_tools{}", std::env::consts::EXE_SUFFIX));
+    if !binary.exists() {
+        let mut build = std::process::Command::new(env!("CARGO"));
+        build
+            .args(["build", "--example", "custom_tools"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
+        if profile_dir.ends_with("release") {
+            build.arg("--release");
+        }
+        let status = build.status().unwrap();
+        assert!(status.success(), "building the example: {status}");
+    }
+    binary
+}
+
+#[test]
+fn the_example_binary_runs_every_command_with_its_plug_ins() {
+    let binary = example_binary();
+    let root = env!("CARGO_MANIFEST_DIR");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(&binary)
+            .args(args)
+            .current_dir(root)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8(out.stdout).unwrap(),
+            String::from_utf8(out.stderr).unwrap(),
+        )
+    };
+    let (code, help, _) = run(&["--help"]);
+    assert_eq!(code, Some(0));
+    for command in ["simulate", "replay", "blackout", "noise"] {
+        assert!(help.contains(command), "{help}");
+    }
+    let (code, table, err) = run(&["simulate", "scenarios/custom-tools.toml"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        table.contains("| ralston3 |") && table.contains("inverse-depth"),
+        "{table}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("est.csv");
+    let (code, _, err) = run(&[
+        "replay",
+        "--setup",
+        "scenarios/replay-example/setup.toml",
+        "--log",
+        "scenarios/replay-example/log.csv",
+        "--out",
+        out.to_str().unwrap(),
+        "--scheme",
+        "ralston3",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let estimates = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(estimates.lines().count(), 10, "{estimates}");
+}
