@@ -1,4 +1,4 @@
-//! The extended Kalman filter's cost (`ekf`, issue 11) on the paper scenario's 10 points
+//! The extended Kalman filter's cost (`ekf`) on the paper scenario's 10 points
 //! (30 states), N = 10 sub-steps, varying twist: one prediction over a control period (the
 //! mean by `rk4` or `exact`, the covariance by the sub-stepped transition), one update with
 //! a full image (the per-point fault tests, then the fusion, Joseph form), next to the plain

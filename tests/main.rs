@@ -34,3 +34,4 @@ mod replay;
 mod scenario_errors;
 mod simulate;
 mod simulate_features;
+mod user_crate;

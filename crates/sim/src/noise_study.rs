@@ -1,4 +1,4 @@
-//! The noise study of issue 11: a scenario with a `[noise]` table run over many noise
+//! The noise study: a scenario with a `[noise]` table run over many noise
 //! seeds, the plain reconstruction against the filter's, during the blackout and after it.
 //!
 //! Seed `s` runs the scenario with `[noise] seed = seed + s` ([`study`]); every method of the
