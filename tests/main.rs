@@ -9,6 +9,7 @@ mod attacks;
 mod bad_input;
 mod batch;
 mod blackout;
+mod book_links;
 mod closed_form;
 mod convergence;
 mod features_convergence;
