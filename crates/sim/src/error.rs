@@ -2,7 +2,7 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::Short;
 use vislink_filter::FilterError;
 
 /// What can go wrong in a simulation, a study or a convergence run.
@@ -38,7 +38,7 @@ pub enum SimError {
     InvalidTarget(String),
     /// A scenario file is invalid: a syntax error, an unknown key, a value of the wrong type
     /// or out of its range. Names the file, the key and, where known, the line and column.
-    #[error("{}", scenario_message(file, *line, *column, key.as_deref(), message))]
+    #[error("{}", vislink_tools::located(file, *line, *column, key.as_deref(), message))]
     Scenario {
         /// The scenario file (its path, or `<bundled NAME>`).
         file: String,
@@ -103,24 +103,3 @@ pub enum SimError {
     Core(#[from] CoreError),
 }
 
-fn scenario_message(
-    file: &str,
-    line: Option<usize>,
-    column: Option<usize>,
-    key: Option<&str>,
-    message: &str,
-) -> String {
-    let mut out = file.to_string();
-    if let Some(line) = line {
-        out.push_str(&format!(":{line}"));
-        if let Some(column) = column {
-            out.push_str(&format!(":{column}"));
-        }
-    }
-    out.push_str(": ");
-    if let Some(key) = key {
-        out.push_str(&format!("key `{}`: ", echo(key)));
-    }
-    out.push_str(message);
-    out
-}

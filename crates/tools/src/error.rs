@@ -79,8 +79,9 @@ pub enum ToolsError {
     Core(#[from] CoreError),
 }
 
-/// `file:line:column: key `k`: message`, with what is known.
-pub(crate) fn located(
+/// `file:line:column: key `k`: message`, with what is known: the one form of every located
+/// message of the tools (scenario and setup files, plug-in parameters).
+pub fn located(
     file: &str,
     line: Option<usize>,
     column: Option<usize>,

@@ -36,6 +36,6 @@ mod table;
 pub mod toml_text;
 pub mod toml_values;
 
-pub use error::ToolsError;
+pub use error::{ToolsError, located};
 pub use registry::{FeatureContext, Registry, Robot};
 pub use table::{ParamError, Source, Table};
