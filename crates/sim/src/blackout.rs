@@ -115,6 +115,38 @@ pub fn study(
     names: &[&str],
 ) -> Result<BlackoutStudy, SimError> {
     let period = scenario.period;
+    let lengths = sorted_lengths(lengths, period)?;
+    let total = steps_of(lengths[lengths.len() - 1], period);
+    let first = last_image(scenario)?;
+    let motion = motion(scenario, first, total, lengths[lengths.len() - 1])?;
+    let truth = truth(scenario, &motion, first)?;
+    let t0 = first as f64 * period;
+    let mut results = Vec::with_capacity(names.len());
+    for name in names {
+        results.push(scheme_blackout(
+            scenario, name, &lengths, &motion, &truth, t0,
+        )?);
+    }
+    Ok(BlackoutStudy {
+        scenario: scenario.name.clone(),
+        start_s: t0,
+        period,
+        recorded_s: motion.recorded_steps as f64 * period,
+        lengths,
+        measured_until: truth.measured as f64 * period,
+        out_of_view: truth.out_of_view,
+        schemes: results,
+    })
+}
+
+/// The number of control periods of a blackout `length` seconds long.
+fn steps_of(length: f64, period: f64) -> usize {
+    (length / period).round() as usize
+}
+
+/// The blackout lengths, each at least one `period` and at most 1e6 periods, ascending and
+/// without repeats.
+fn sorted_lengths(lengths: &[f64], period: f64) -> Result<Vec<f64>, SimError> {
     if lengths.is_empty() {
         return Err(SimError::InvalidBlackout("no blackout length".into()));
     }
@@ -132,9 +164,11 @@ pub fn study(
     let mut lengths = lengths.to_vec();
     lengths.sort_by(f64::total_cmp);
     lengths.dedup();
-    let steps_of = |l: f64| (l / period).round() as usize;
-    let total = steps_of(lengths[lengths.len() - 1]);
+    Ok(lengths)
+}
 
+/// The step of the last image before the scenario's first image loss.
+fn last_image(scenario: &Scenario) -> Result<usize, SimError> {
     let failure = scenario.failure.first_loss(scenario.steps).ok_or_else(|| {
         SimError::InvalidBlackout(format!(
             "scenario `{}`: the camera never fails, so there is no blackout to start from",
@@ -146,9 +180,29 @@ pub fn study(
             "the image is lost at step 0: no last image to start from".into(),
         ));
     }
-    let first = failure - 1;
+    Ok(failure - 1)
+}
 
-    // The motion: the reference run's inputs from `first` on, then the sway.
+/// The blackout's motion (see the module's doc).
+struct Motion {
+    /// The robot's configuration at the last image.
+    start: Vec<f64>,
+    /// The number of periods of recorded inputs (the sway follows them).
+    recorded_steps: usize,
+    /// The inputs of every period of the longest blackout.
+    inputs: Vec<Vec<f64>>,
+}
+
+/// The reference run's configuration at step `first` and its inputs from `first` on, then
+/// the sway, over `total` periods (`longest` seconds, for the message of a motion too
+/// short).
+fn motion(
+    scenario: &Scenario,
+    first: usize,
+    total: usize,
+    longest: f64,
+) -> Result<Motion, SimError> {
+    let period = scenario.period;
     let reference = simulate::reference(scenario)?;
     let trace = &reference.trace;
     let robot = scenario.robot.kinematics.as_ref();
@@ -179,7 +233,7 @@ pub fn study(
         return Err(SimError::InvalidBlackout(format!(
             "blackout length {} s goes past the scenario's recorded motion ({} s after the last \
              image): give the scenario a `[blackout] sway` to go on",
-            Short(lengths[lengths.len() - 1]),
+            Short(longest),
             Short(recorded_steps as f64 * period)
         )));
     }
@@ -194,19 +248,48 @@ pub fn study(
             }
         })
         .collect();
+    Ok(Motion {
+        start: configuration.iter().map(|&c| start_row[c]).collect(),
+        recorded_steps,
+        inputs,
+    })
+}
 
-    // The truth along the motion.
+/// The exact world along the motion.
+struct Truth {
+    /// The states `(X_i, Y_i, z_i)` at the instants `0..=measured` after the last image,
+    /// one after the other (room for every period of the motion).
+    states: Vec<f64>,
+    /// The first landmark leaving the image, if any.
+    out_of_view: Option<OutOfView>,
+    /// The number of periods measured: all of them, unless a landmark went behind the
+    /// camera.
+    measured: usize,
+}
+
+impl Truth {
+    /// The exact state at instant `k` after the last image.
+    fn at(&self, k: usize, dim: usize) -> &[f64] {
+        &self.states[dim * k..dim * (k + 1)]
+    }
+}
+
+/// The robot moved exactly along `motion` from the last image at step `first`, and the
+/// landmarks observed after every period.
+fn truth(scenario: &Scenario, motion: &Motion, first: usize) -> Result<Truth, SimError> {
+    let period = scenario.period;
+    let robot = scenario.robot.kinematics.as_ref();
     let world = &scenario.world;
     let dim = 3 * world.landmarks.len();
+    let total = motion.inputs.len();
     let t0 = first as f64 * period;
-    let mut q: Vec<f64> = configuration.iter().map(|&c| start_row[c]).collect();
-    let q0 = q.clone();
+    let mut q = motion.start.clone();
     let mut next = vec![0.0; q.len()];
     let mut truth = vec![0.0; dim * (total + 1)];
     world.observe(robot, &q, t0, &mut truth[..dim])?;
     let mut out_of_view = None;
     let mut measured = total;
-    for (k, u) in inputs.iter().enumerate() {
+    for (k, u) in motion.inputs.iter().enumerate() {
         robot.advance(&q, u, period, &mut next)?;
         std::mem::swap(&mut q, &mut next);
         let t = t0 + (k + 1) as f64 * period;
@@ -226,65 +309,71 @@ pub fn study(
             break;
         }
     }
-
-    let mut results = Vec::with_capacity(names.len());
-    for name in names {
-        let mut estimator = Estimator::new(
-            Box::new(scenario.points()),
-            Box::new(scenario.robot.kinematics.clone()),
-            scenario.registry.scheme(name)?,
-            EstimatorConfig {
-                substeps: scenario.substeps,
-                twist_mode: scenario.twist_mode,
-            },
-        )?;
-        estimator.initialize(t0, &truth[..dim], &q0)?;
-        // Errors at the instants 1..=measured (NaN after a failure).
-        let mut s_errors = vec![f64::NAN; measured];
-        let mut z_errors = vec![f64::NAN; measured];
-        let mut failed = None;
-        for k in 0..measured {
-            if let Err(e) = estimator.predict(&inputs[k], period) {
-                failed = Some(((k + 1) as f64 * period, SimError::from(e)));
-                break;
-            }
-            let exact = &truth[dim * (k + 1)..dim * (k + 2)];
-            let (mut s2, mut z2) = (0.0, 0.0);
-            for (a, b) in exact.chunks_exact(3).zip(estimator.state().chunks_exact(3)) {
-                s2 += (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
-                z2 += (a[2] - b[2]).powi(2);
-            }
-            s_errors[k] = s2.sqrt();
-            z_errors[k] = z2.sqrt() * 1e3;
-        }
-        let max_over = |errors: &[f64], l: f64| {
-            let n = steps_of(l);
-            if n > measured || errors[..n].iter().any(|e| e.is_nan()) {
-                f64::NAN
-            } else {
-                errors[..n].iter().fold(0.0, |m: f64, e| m.max(*e))
-            }
-        };
-        let valid = s_errors.iter().take_while(|e| !e.is_nan()).count();
-        let crossing = s_errors[..valid].iter().position(|e| *e >= THRESHOLD_PX);
-        results.push(SchemeBlackout {
-            scheme: name.to_string(),
-            s_max_px: lengths.iter().map(|l| max_over(&s_errors, *l)).collect(),
-            z_max_mm: lengths.iter().map(|l| max_over(&z_errors, *l)).collect(),
-            under_threshold_s: crossing.unwrap_or(valid) as f64 * period,
-            never_reached: crossing.is_none(),
-            failed,
-        });
-    }
-    Ok(BlackoutStudy {
-        scenario: scenario.name.clone(),
-        start_s: t0,
-        period,
-        recorded_s: recorded_steps as f64 * period,
-        lengths,
-        measured_until: measured as f64 * period,
+    Ok(Truth {
+        states: truth,
         out_of_view,
-        schemes: results,
+        measured,
+    })
+}
+
+/// The scheme `name` run open loop over the motion from the exact state at the last image
+/// (`t0`), its errors against the truth per blackout length.
+fn scheme_blackout(
+    scenario: &Scenario,
+    name: &str,
+    lengths: &[f64],
+    motion: &Motion,
+    truth: &Truth,
+    t0: f64,
+) -> Result<SchemeBlackout, SimError> {
+    let period = scenario.period;
+    let dim = 3 * scenario.world.landmarks.len();
+    let measured = truth.measured;
+    let mut estimator = Estimator::new(
+        Box::new(scenario.points()),
+        Box::new(scenario.robot.kinematics.clone()),
+        scenario.registry.scheme(name)?,
+        EstimatorConfig {
+            substeps: scenario.substeps,
+            twist_mode: scenario.twist_mode,
+        },
+    )?;
+    estimator.initialize(t0, truth.at(0, dim), &motion.start)?;
+    // Errors at the instants 1..=measured (NaN after a failure).
+    let mut s_errors = vec![f64::NAN; measured];
+    let mut z_errors = vec![f64::NAN; measured];
+    let mut failed = None;
+    for k in 0..measured {
+        if let Err(e) = estimator.predict(&motion.inputs[k], period) {
+            failed = Some(((k + 1) as f64 * period, SimError::from(e)));
+            break;
+        }
+        let exact = truth.at(k + 1, dim);
+        let (mut s2, mut z2) = (0.0, 0.0);
+        for (a, b) in exact.chunks_exact(3).zip(estimator.state().chunks_exact(3)) {
+            s2 += (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+            z2 += (a[2] - b[2]).powi(2);
+        }
+        s_errors[k] = s2.sqrt();
+        z_errors[k] = z2.sqrt() * 1e3;
+    }
+    let max_over = |errors: &[f64], l: f64| {
+        let n = steps_of(l, period);
+        if n > measured || errors[..n].iter().any(|e| e.is_nan()) {
+            f64::NAN
+        } else {
+            errors[..n].iter().fold(0.0, |m: f64, e| m.max(*e))
+        }
+    };
+    let valid = s_errors.iter().take_while(|e| !e.is_nan()).count();
+    let crossing = s_errors[..valid].iter().position(|e| *e >= THRESHOLD_PX);
+    Ok(SchemeBlackout {
+        scheme: name.to_string(),
+        s_max_px: lengths.iter().map(|l| max_over(&s_errors, *l)).collect(),
+        z_max_mm: lengths.iter().map(|l| max_over(&z_errors, *l)).collect(),
+        under_threshold_s: crossing.unwrap_or(valid) as f64 * period,
+        never_reached: crossing.is_none(),
+        failed,
     })
 }
 
