@@ -31,20 +31,22 @@
 mod blackout;
 mod noise;
 mod plots;
+mod replay;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use thiserror::Error;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::echo;
 use vislink_io::{FileError, Input, Output};
-use vislink_replay::{self as replay, ReplayError, ReplayOverrides};
+use vislink_replay::ReplayError;
 use vislink_sim::SimError;
 use vislink_sim::metrics::MomentErrors;
 use vislink_sim::reconstruct::{FeatureKind, Reconstruct};
-use vislink_sim::scenario::{Baseline, Scenario};
-use vislink_sim::simulate::{self, Method, Outcome, Run};
+use vislink_sim::scenario::Scenario;
+use vislink_sim::simulate::{Method, Run};
 use vislink_tools::Registry;
 use vislink_tools::memory;
 
@@ -104,7 +106,7 @@ struct Cli {
     command: Option<Command>,
     /// Without a command: the arguments of `simulate`.
     #[command(flatten)]
-    simulate: SimulateArgs,
+    simulate: simulate::SimulateArgs,
     /// The most memory a run may hold (bytes, or with K, M, G, T: `16G`); a run whose
     /// estimate is larger is refused before it starts.
     #[arg(long, global = true, value_name = "SIZE", value_parser = parse_size, default_value = "4G")]
@@ -120,10 +122,10 @@ fn parse_size(text: &str) -> Result<u64, String> {
 enum Command {
     /// Runs a closed-loop scenario for every scheme and baseline it lists and prints the
     /// accuracy table (the paper's Table 1).
-    Simulate(SimulateArgs),
+    Simulate(simulate::SimulateArgs),
     /// Reconstructs the features over a recorded robot log (odometry, encoder, features with
     /// dropouts) and writes the estimates, row by row.
-    Replay(ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// Measures the reconstruction error of every scheme against the length of the image
     /// loss (1 s to 60 s by default) on the scenario's motion; prints the table.
     Blackout(blackout::BlackoutArgs),
@@ -131,45 +133,6 @@ enum Command {
     /// reconstruction against the filter's (`ekf`), during and after the blackout: mean and
     /// 95th percentile.
     Noise(noise::NoiseArgs),
-}
-
-#[derive(clap::Args, Debug)]
-struct ReplayArgs {
-    /// The setup: robot, camera, estimator (TOML; architecture, "Replay format").
-    #[arg(long, value_name = "SETUP.toml")]
-    setup: PathBuf,
-    /// The recorded log (CSV with a header row).
-    #[arg(long, value_name = "LOG.csv")]
-    log: PathBuf,
-    /// Where to write the estimates (written to a temporary file beside it, then renamed).
-    #[arg(long, value_name = "EST.csv")]
-    out: PathBuf,
-    /// A scheme name replacing the setup's `[estimator] scheme`: a plain scheme (rk4, ...),
-    /// or the Kalman filter `ekf` / `ekf:<scheme>` (needs the setup's [noise] table; adds
-    /// sigma, fault, nis and flagged columns to EST.csv).
-    #[arg(long, value_name = "NAME")]
-    scheme: Option<String>,
-    /// Sub-steps per row replacing the setup's `[estimator] substeps`.
-    #[arg(long, value_name = "N")]
-    substeps: Option<usize>,
-}
-
-#[derive(clap::Args, Debug, Default)]
-struct SimulateArgs {
-    /// The scenario file (TOML, schema in scenarios/README.md). Default: the bundled paper
-    /// scenario.
-    scenario: Option<PathBuf>,
-    /// A bundled scenario by name instead of a file: paper, four-points, blackout,
-    /// slow-camera, ellipse, moments, noisy, faults, unknown-depth.
-    #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
-    bundled: Option<String>,
-    /// Writes summary.json, one CSV trace per scheme and SVG plots into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
-    /// Runs without reconstruction reported alongside, replacing the scenario's list:
-    /// `hold` (keep the last features), `stop` (stop the robot) or `none`. Repeatable.
-    #[arg(long, value_name = "NAME")]
-    baseline: Vec<String>,
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -303,11 +266,11 @@ fn run_with(
         limit: cli.max_memory,
     };
     match cli.command {
-        Some(Command::Simulate(a)) => simulate_command(&a, out, progress, &context),
-        Some(Command::Replay(a)) => replay_command(&a, out, &context),
+        Some(Command::Simulate(a)) => simulate::command(&a, out, progress, &context),
+        Some(Command::Replay(a)) => replay::command(&a, out, &context),
         Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
-        None => simulate_command(&cli.simulate, out, progress, &context),
+        None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }
 
@@ -337,61 +300,6 @@ pub(crate) fn write_file(path: &Path, inputs: &[Input<'_>], bytes: &[u8]) -> Res
     Ok(())
 }
 
-fn replay_command(
-    args: &ReplayArgs,
-    out: &mut dyn Write,
-    context: &Context<'_>,
-) -> Result<(), CliError> {
-    let overrides = ReplayOverrides {
-        scheme: args.scheme.clone(),
-        substeps: args.substeps,
-        memory_limit: Some(context.limit),
-    };
-    let summary = replay::replay_files(
-        context.registry,
-        &args.setup,
-        &args.log,
-        &args.out,
-        &overrides,
-    )?;
-    writeln!(
-        out,
-        "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`, {} sub-steps per row, \
-         t = {} .. {} s; estimates written to {}",
-        summary.rows,
-        summary.measured_rows,
-        summary.points,
-        summary.robot,
-        summary.scheme,
-        summary.substeps,
-        summary.t_first,
-        summary.t_last,
-        args.out.display()
-    )
-    .map_err(|e| write_error(Path::new("standard output"), e))?;
-    if let Some(o) = &summary.first_out_of_view {
-        eprintln!(
-            "vislink: warning: the reconstructed {} = {} left the image at t = {} s (line {} of \
-             the log); {} rows have the feature outside it (column out_of_view of the \
-             estimates): there the reconstruction follows what the camera could not see",
-            echo(&o.column),
-            Short(o.value),
-            Short(o.t),
-            o.line,
-            summary.out_of_view_rows
-        );
-    }
-    if vislink_tools::noise::predictor(&summary.scheme).is_some() {
-        writeln!(
-            out,
-            "the filter flagged a fault on {} of {} rows",
-            summary.fault_rows, summary.rows
-        )
-        .map_err(|e| write_error(Path::new("standard output"), e))?;
-    }
-    Ok(())
-}
-
 /// The scenario of a command: the file if given, else the bundled one named by `--bundled`,
 /// else the bundled `default`.
 pub(crate) fn load_scenario(
@@ -412,114 +320,6 @@ fn write_error(path: &Path, e: impl std::fmt::Display) -> CliError {
         path: path.display().to_string(),
         message: e.to_string(),
     }
-}
-
-fn simulate_command(
-    args: &SimulateArgs,
-    out: &mut dyn Write,
-    progress: bool,
-    context: &Context<'_>,
-) -> Result<(), CliError> {
-    let limit = context.limit;
-    let mut scenario = crate::load_scenario(
-        args.scenario.as_deref(),
-        args.bundled.as_deref(),
-        "paper",
-        context.registry,
-    )?;
-    if !args.baseline.is_empty() {
-        scenario.baselines.clear();
-        for name in &args.baseline {
-            match (name.as_str(), Baseline::by_name(name)) {
-                ("none", _) => {}
-                (_, Some(b)) => scenario.baselines.push(b),
-                (_, None) => {
-                    return Err(CliError::Arguments(format!(
-                        "error: unknown baseline `{name}` for --baseline (known: hold, stop, none)\n"
-                    )));
-                }
-            }
-        }
-    }
-    memory::check(
-        || {
-            format!(
-                "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
-                echo(&scenario.name),
-                simulate::methods(&scenario).len() + 1,
-                scenario.steps,
-                scenario.landmarks().len()
-            )
-        },
-        vislink_sim::memory::simulate(&scenario),
-        limit,
-    )?;
-    let started = std::time::Instant::now();
-    // Drawn only for runs long enough to be watched (after 0.2 s), and only on a terminal.
-    let mut bar = |done: usize, total: usize| {
-        if progress && started.elapsed().as_secs_f64() > 0.2 {
-            let width = 30;
-            let filled = done * width / total.max(1);
-            eprint!(
-                "\r[{}{}] {done}/{total} runs",
-                "#".repeat(filled),
-                " ".repeat(width - filled)
-            );
-            if done == total {
-                eprint!("\r{}\r", " ".repeat(width + 20));
-            }
-        }
-    };
-    let runs = simulate::run_all(&scenario, &mut bar);
-    let elapsed = started.elapsed();
-    let io = |e: std::io::Error| CliError::Write {
-        path: "standard output".into(),
-        message: e.to_string(),
-    };
-    write_table(&scenario, &runs, out).map_err(io)?;
-    writeln!(
-        out,
-        "\n{} runs in {:.2} s.",
-        runs.len(),
-        elapsed.as_secs_f64()
-    )
-    .map_err(io)?;
-    if let Some(dir) = &args.out {
-        let inputs: Vec<Input<'_>> = args
-            .scenario
-            .iter()
-            .map(|p| Input::new(p, "scenario"))
-            .collect();
-        write_outputs(&scenario, &runs, dir, &inputs)?;
-        writeln!(
-            out,
-            "Wrote summary.json, traces and plots to {}.",
-            dir.display()
-        )
-        .map_err(io)?;
-    }
-    let stopped: Vec<String> = runs
-        .iter()
-        .filter_map(|(m, r)| match (m, r) {
-            (Method::Scheme(name), Ok(run)) => match &run.outcome {
-                Outcome::Converged | Outcome::NotConverged => None,
-                other => Some(format!("{name}: {}", other.describe())),
-            },
-            _ => None,
-        })
-        .collect();
-    if !stopped.is_empty() {
-        return Err(CliError::RunsStopped {
-            count: stopped.len(),
-            details: stopped.join("; "),
-        });
-    }
-    for (m, r) in &runs {
-        if let (Method::Scheme(_), Err(e)) = (m, r) {
-            return Err(CliError::Sim(e.clone()));
-        }
-    }
-    Ok(())
 }
 
 /// A number in the table's scientific format (`1.234e-3`), `—` for NaN.
@@ -834,42 +634,4 @@ fn write_moment_table(
         writeln!(out, "\n{note}")?;
     }
     Ok(())
-}
-
-fn write_outputs(
-    scenario: &Scenario,
-    runs: &[(Method, Result<Run, SimError>)],
-    dir: &Path,
-    inputs: &[Input<'_>],
-) -> Result<(), CliError> {
-    create_folder(dir)?;
-    let mut objects = Vec::new();
-    for (method, result) in runs {
-        let value = match result {
-            Ok(run) => {
-                let path = dir.join(format!("trace-{}.csv", file_part(method)));
-                let mut output = Output::create(&path, inputs)?;
-                run.trace
-                    .write_csv(&mut output)
-                    .map_err(|e| write_error(&path, e))?;
-                output.commit()?;
-                let mut v = serde_json::to_value(&run.metrics).map_err(|e| write_error(dir, e))?;
-                v["scenario"] = serde_json::Value::String(scenario.name.clone());
-                v["baseline"] = serde_json::Value::Bool(matches!(method, Method::Baseline(_)));
-                v["trace"] = serde_json::Value::String(format!("trace-{}.csv", file_part(method)));
-                v
-            }
-            Err(e) => serde_json::json!({
-                "scheme": method.name(),
-                "scenario": scenario.name,
-                "baseline": matches!(method, Method::Baseline(_)),
-                "error": e.to_string(),
-            }),
-        };
-        objects.push(value);
-    }
-    let path = dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&objects).map_err(|e| write_error(&path, e))?;
-    write_file(&path, inputs, (text + "\n").as_bytes())?;
-    plots::write_all(scenario, runs, dir, inputs)
 }

@@ -1,0 +1,89 @@
+//! `vislink replay --setup SETUP.toml --log LOG.csv --out EST.csv [--scheme NAME]
+//! [--substeps N]`: the features reconstructed over a recorded robot log, streaming
+//! ([`vislink_replay`]).
+
+use crate::{CliError, Context, write_error};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use vislink_core::text::{Short, echo};
+use vislink_replay::{self as replay, ReplayOverrides};
+
+// `vislink replay`'s arguments; a plain comment, since a doc comment would become clap's
+// help text.
+#[derive(clap::Args, Debug)]
+pub(crate) struct ReplayArgs {
+    /// The setup: robot, camera, estimator (TOML; architecture, "Replay format").
+    #[arg(long, value_name = "SETUP.toml")]
+    setup: PathBuf,
+    /// The recorded log (CSV with a header row).
+    #[arg(long, value_name = "LOG.csv")]
+    log: PathBuf,
+    /// Where to write the estimates (written to a temporary file beside it, then renamed).
+    #[arg(long, value_name = "EST.csv")]
+    out: PathBuf,
+    /// A scheme name replacing the setup's `[estimator] scheme`: a plain scheme (rk4, ...),
+    /// or the Kalman filter `ekf` / `ekf:<scheme>` (needs the setup's [noise] table; adds
+    /// sigma, fault, nis and flagged columns to EST.csv).
+    #[arg(long, value_name = "NAME")]
+    scheme: Option<String>,
+    /// Sub-steps per row replacing the setup's `[estimator] substeps`.
+    #[arg(long, value_name = "N")]
+    substeps: Option<usize>,
+}
+
+/// Runs `vislink replay`: the replay of the log through the setup, its summary on `out`
+/// and a warning on stderr when the feature left the image.
+pub(crate) fn command(
+    args: &ReplayArgs,
+    out: &mut dyn Write,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
+    let overrides = ReplayOverrides {
+        scheme: args.scheme.clone(),
+        substeps: args.substeps,
+        memory_limit: Some(context.limit),
+    };
+    let summary = replay::replay_files(
+        context.registry,
+        &args.setup,
+        &args.log,
+        &args.out,
+        &overrides,
+    )?;
+    writeln!(
+        out,
+        "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`, {} sub-steps per row, \
+         t = {} .. {} s; estimates written to {}",
+        summary.rows,
+        summary.measured_rows,
+        summary.points,
+        summary.robot,
+        summary.scheme,
+        summary.substeps,
+        summary.t_first,
+        summary.t_last,
+        args.out.display()
+    )
+    .map_err(|e| write_error(Path::new("standard output"), e))?;
+    if let Some(o) = &summary.first_out_of_view {
+        eprintln!(
+            "vislink: warning: the reconstructed {} = {} left the image at t = {} s (line {} of \
+             the log); {} rows have the feature outside it (column out_of_view of the \
+             estimates): there the reconstruction follows what the camera could not see",
+            echo(&o.column),
+            Short(o.value),
+            Short(o.t),
+            o.line,
+            summary.out_of_view_rows
+        );
+    }
+    if vislink_tools::noise::predictor(&summary.scheme).is_some() {
+        writeln!(
+            out,
+            "the filter flagged a fault on {} of {} rows",
+            summary.fault_rows, summary.rows
+        )
+        .map_err(|e| write_error(Path::new("standard output"), e))?;
+    }
+    Ok(())
+}

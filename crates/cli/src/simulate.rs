@@ -1,0 +1,185 @@
+//! `vislink simulate [SCENARIO.toml] [--out DIR] [--baseline NAME]...`: every scheme and
+//! baseline of a scenario run in closed loop, the accuracy table; with `--out`,
+//! `summary.json`, one CSV trace per run and SVG plots.
+
+use crate::{
+    CliError, Context, create_folder, file_part, plots, write_error, write_file, write_table,
+};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use vislink_core::text::echo;
+use vislink_io::{Input, Output};
+use vislink_sim::SimError;
+use vislink_sim::scenario::{Baseline, Scenario};
+use vislink_sim::simulate::{self, Method, Outcome, Run};
+use vislink_tools::memory;
+
+// `vislink simulate`'s arguments (and `vislink`'s without a command); a plain comment,
+// since a doc comment would become clap's help text.
+#[derive(clap::Args, Debug, Default)]
+pub(crate) struct SimulateArgs {
+    /// The scenario file (TOML, schema in scenarios/README.md). Default: the bundled paper
+    /// scenario.
+    scenario: Option<PathBuf>,
+    /// A bundled scenario by name instead of a file: paper, four-points, blackout,
+    /// slow-camera, ellipse, moments, noisy, faults, unknown-depth.
+    #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
+    bundled: Option<String>,
+    /// Writes summary.json, one CSV trace per scheme and SVG plots into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Runs without reconstruction reported alongside, replacing the scenario's list:
+    /// `hold` (keep the last features), `stop` (stop the robot) or `none`. Repeatable.
+    #[arg(long, value_name = "NAME")]
+    baseline: Vec<String>,
+}
+
+/// Runs `vislink simulate`: every method of the scenario, the table on `out`, with `--out`
+/// the files; a progress bar on stderr if `progress`.
+pub(crate) fn command(
+    args: &SimulateArgs,
+    out: &mut dyn Write,
+    progress: bool,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
+    let limit = context.limit;
+    let mut scenario = crate::load_scenario(
+        args.scenario.as_deref(),
+        args.bundled.as_deref(),
+        "paper",
+        context.registry,
+    )?;
+    if !args.baseline.is_empty() {
+        scenario.baselines.clear();
+        for name in &args.baseline {
+            match (name.as_str(), Baseline::by_name(name)) {
+                ("none", _) => {}
+                (_, Some(b)) => scenario.baselines.push(b),
+                (_, None) => {
+                    return Err(CliError::Arguments(format!(
+                        "error: unknown baseline `{name}` for --baseline (known: hold, stop, none)\n"
+                    )));
+                }
+            }
+        }
+    }
+    memory::check(
+        || {
+            format!(
+                "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
+                echo(&scenario.name),
+                simulate::methods(&scenario).len() + 1,
+                scenario.steps,
+                scenario.landmarks().len()
+            )
+        },
+        vislink_sim::memory::simulate(&scenario),
+        limit,
+    )?;
+    let started = std::time::Instant::now();
+    // Drawn only for runs long enough to be watched (after 0.2 s), and only on a terminal.
+    let mut bar = |done: usize, total: usize| {
+        if progress && started.elapsed().as_secs_f64() > 0.2 {
+            let width = 30;
+            let filled = done * width / total.max(1);
+            eprint!(
+                "\r[{}{}] {done}/{total} runs",
+                "#".repeat(filled),
+                " ".repeat(width - filled)
+            );
+            if done == total {
+                eprint!("\r{}\r", " ".repeat(width + 20));
+            }
+        }
+    };
+    let runs = simulate::run_all(&scenario, &mut bar);
+    let elapsed = started.elapsed();
+    let io = |e: std::io::Error| CliError::Write {
+        path: "standard output".into(),
+        message: e.to_string(),
+    };
+    write_table(&scenario, &runs, out).map_err(io)?;
+    writeln!(
+        out,
+        "\n{} runs in {:.2} s.",
+        runs.len(),
+        elapsed.as_secs_f64()
+    )
+    .map_err(io)?;
+    if let Some(dir) = &args.out {
+        let inputs: Vec<Input<'_>> = args
+            .scenario
+            .iter()
+            .map(|p| Input::new(p, "scenario"))
+            .collect();
+        write_outputs(&scenario, &runs, dir, &inputs)?;
+        writeln!(
+            out,
+            "Wrote summary.json, traces and plots to {}.",
+            dir.display()
+        )
+        .map_err(io)?;
+    }
+    let stopped: Vec<String> = runs
+        .iter()
+        .filter_map(|(m, r)| match (m, r) {
+            (Method::Scheme(name), Ok(run)) => match &run.outcome {
+                Outcome::Converged | Outcome::NotConverged => None,
+                other => Some(format!("{name}: {}", other.describe())),
+            },
+            _ => None,
+        })
+        .collect();
+    if !stopped.is_empty() {
+        return Err(CliError::RunsStopped {
+            count: stopped.len(),
+            details: stopped.join("; "),
+        });
+    }
+    for (m, r) in &runs {
+        if let (Method::Scheme(_), Err(e)) = (m, r) {
+            return Err(CliError::Sim(e.clone()));
+        }
+    }
+    Ok(())
+}
+
+/// Writes `summary.json`, one CSV trace per run and the plots into `dir`, refusing to
+/// overwrite one of `inputs`.
+fn write_outputs(
+    scenario: &Scenario,
+    runs: &[(Method, Result<Run, SimError>)],
+    dir: &Path,
+    inputs: &[Input<'_>],
+) -> Result<(), CliError> {
+    create_folder(dir)?;
+    let mut objects = Vec::new();
+    for (method, result) in runs {
+        let value = match result {
+            Ok(run) => {
+                let path = dir.join(format!("trace-{}.csv", file_part(method)));
+                let mut output = Output::create(&path, inputs)?;
+                run.trace
+                    .write_csv(&mut output)
+                    .map_err(|e| write_error(&path, e))?;
+                output.commit()?;
+                let mut v = serde_json::to_value(&run.metrics).map_err(|e| write_error(dir, e))?;
+                v["scenario"] = serde_json::Value::String(scenario.name.clone());
+                v["baseline"] = serde_json::Value::Bool(matches!(method, Method::Baseline(_)));
+                v["trace"] = serde_json::Value::String(format!("trace-{}.csv", file_part(method)));
+                v
+            }
+            Err(e) => serde_json::json!({
+                "scheme": method.name(),
+                "scenario": scenario.name,
+                "baseline": matches!(method, Method::Baseline(_)),
+                "error": e.to_string(),
+            }),
+        };
+        objects.push(value);
+    }
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&objects).map_err(|e| write_error(&path, e))?;
+    write_file(&path, inputs, (text + "\n").as_bytes())?;
+    plots::write_all(scenario, runs, dir, inputs)
+}
