@@ -143,6 +143,7 @@
 //! ```
 
 mod error;
+mod estimates;
 mod log;
 mod setup;
 
@@ -150,7 +151,8 @@ pub use error::{Column, LogProblem, ReplayError};
 pub use log::{LogWriter, MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
 pub use setup::ReplaySetup;
 
-use log::{Layout, Recent, Row, embedded_newlines, record_line, write_number};
+use estimates::EstimateWriter;
+use log::{Layout, Recent, Row, embedded_newlines, record_line};
 use setup::Origin;
 use std::fs::File;
 use std::io::{Read, Write};
@@ -720,126 +722,4 @@ fn build_reconstructor(
             source: Box::new(other),
         },
     })
-}
-
-/// EST.csv as the replay writes it, one row per log row, through reused buffers.
-struct EstimateWriter<W: Write> {
-    csv: csv::Writer<W>,
-    name: String,
-    text: String,
-    /// The image bounds `(u0, v0, width, height)` when the setup gives an image size.
-    image: Option<(f64, f64, f64, f64)>,
-    filter: bool,
-}
-
-impl<W: Write> EstimateWriter<W> {
-    /// Writes the header: `t`, the feature's columns, `measured`, the filter's columns, and
-    /// `out_of_view` with an image size.
-    fn new(
-        out: W,
-        name: &str,
-        layout: &Layout,
-        feature: &dyn Feature,
-        filter: bool,
-        setup: &ReplaySetup,
-    ) -> Result<Self, ReplayError> {
-        let image = setup.camera.image_size().map(|(w, h)| {
-            let (u0, v0) = setup.camera.principal_point();
-            (u0, v0, w, h)
-        });
-        let mut w = EstimateWriter {
-            csv: csv::Writer::from_writer(out),
-            name: name.into(),
-            text: String::new(),
-            image,
-            filter,
-        };
-        let dim = layout.dim();
-        let mut header = vec!["t".to_string()];
-        header.extend((0..dim).map(|c| feature.component_name(c)));
-        header.push("measured".into());
-        if filter {
-            header.extend((0..dim).map(|c| format!("sigma{}", feature.component_name(c))));
-            header.extend(["fault", "nis", "flagged"].map(String::from));
-        }
-        if image.is_some() {
-            header.push("out_of_view".into());
-        }
-        w.csv.write_record(&header).map_err(|e| w.failed(e))?;
-        Ok(w)
-    }
-
-    fn failed(&self, e: csv::Error) -> ReplayError {
-        ReplayError::Output {
-            file: self.name.clone(),
-            message: e.to_string(),
-        }
-    }
-
-    /// One row of estimates after `run`'s row at `line`.
-    fn write_row(
-        &mut self,
-        run: &mut Run<'_>,
-        line: u64,
-        measured: bool,
-        fusion: &Fusion,
-    ) -> Result<(), ReplayError> {
-        let result = (|| {
-            let state = run.reconstructor.state();
-            write_number(&mut self.csv, &mut self.text, run.row.t)?;
-            for &v in state {
-                write_number(&mut self.csv, &mut self.text, v)?;
-            }
-            self.csv.write_field(if measured { "1" } else { "0" })?;
-            if self.filter {
-                for k in 0..state.len() {
-                    let sigma = run.reconstructor.std_dev(k).unwrap_or(f64::NAN);
-                    write_number(&mut self.csv, &mut self.text, sigma)?;
-                }
-                self.csv
-                    .write_field(if fusion.flagged > 0 { "1" } else { "0" })?;
-                match fusion.nis {
-                    Some(v) => write_number(&mut self.csv, &mut self.text, v)?,
-                    None => self.csv.write_field("")?,
-                }
-                write_number(&mut self.csv, &mut self.text, fusion.flagged as f64)?;
-            }
-            if self.image.is_some() {
-                let outside = out_of_view(run, line);
-                write_number(&mut self.csv, &mut self.text, f64::from(u8::from(outside)))?;
-            }
-            self.csv.write_record(std::iter::empty::<&[u8]>())
-        })();
-        result.map_err(|e| self.failed(e))
-    }
-
-    fn finish(mut self) -> Result<(), ReplayError> {
-        self.csv.flush().map_err(|e| ReplayError::Output {
-            file: self.name.clone(),
-            message: e.to_string(),
-        })
-    }
-}
-
-/// Whether the feature, reconstructed where the row did not measure it, has left the image
-/// ([`Feature::out_of_view`], with the setup's image size); the first such row is kept in
-/// the summary.
-fn out_of_view(run: &mut Run<'_>, line: u64) -> bool {
-    let state = run.reconstructor.state();
-    let Some(component) = run.reconstructor.feature().out_of_view(state) else {
-        return false;
-    };
-    if run.row.mask.get(component).copied().unwrap_or(false) {
-        return false;
-    }
-    run.summary.out_of_view_rows += 1;
-    if run.summary.first_out_of_view.is_none() {
-        run.summary.first_out_of_view = Some(OutOfView {
-            line,
-            t: run.row.t,
-            column: run.reconstructor.feature().component_name(component),
-            value: state[component],
-        });
-    }
-    true
 }
