@@ -9,6 +9,7 @@
 mod common;
 
 use common::{Case, Layout, OdeSystem, median};
+use std::collections::HashMap;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 use vislink::sim::convergence;
@@ -47,6 +48,31 @@ fn main() {
 
     // --- The paper scenario: 10 points, N = 10.
     let m = convergence::paper_like_motion().expect("paper-like motion");
+    let (rk4_small, rk4_error) = paper_schemes(&m, small_samples);
+    paper_ode_solvers(&m, small_samples, rk4_small, rk4_error, &mut verdict);
+
+    // --- Dense point sets.
+    println!();
+    println!("dense point sets: N = 10, varying twist (ms per period, ns per point per sub-step)");
+    println!("(cpu ms: the thread's own CPU time, without the time it waited for a core)");
+    println!(
+        "{:>8} {:<24} {:>8} {:>12} {:>12} {:>11} {:>9}",
+        "n", "scheme", "layout", "ms/period", "ns/pt/step", "max error", "cpu ms"
+    );
+    for n in [1_000usize, 10_000, 100_000, 307_200] {
+        dense(n, quick, &mut verdict);
+    }
+
+    println!();
+    println!("targets (issue 8):");
+    for (what, ok) in &verdict.0 {
+        println!("  [{}] {what}", if *ok { "met" } else { "NOT met" });
+    }
+}
+
+/// Every scheme on the paper's motion, in every layout; returns the best time of `rk4`
+/// (µs per period) and its error.
+fn paper_schemes(m: &convergence::Motion, small_samples: usize) -> (f64, f64) {
     println!("paper scenario: 10 points, N = 10 sub-steps, varying twist, Ts = 0.05 s");
     println!(
         "{:<22} {:>8} {:>12} {:>12} {:>11}",
@@ -62,7 +88,7 @@ fn main() {
             1,
         )]);
         for (label, name, substeps) in rows {
-            let mut case = Case::new(&m, name, layout, substeps);
+            let mut case = Case::new(m, name, layout, substeps);
             let error = case.error();
             for _ in 0..small_samples / 10 {
                 case.time_period();
@@ -82,10 +108,20 @@ fn main() {
             );
         }
     }
+    (rk4_small, rk4_error)
+}
 
-    // ode_solvers on the identical system.
-    let case = Case::new(&m, "rk4", Layout::Points, 10);
-    let feature = Layout::Points.feature(&m);
+/// `ode_solvers` on the identical point system of the paper's motion (Rk4 at equal step,
+/// Dopri5 at equal accuracy), its ratios to `rk4` and the paper scenario's targets.
+fn paper_ode_solvers(
+    m: &convergence::Motion,
+    small_samples: usize,
+    rk4_small: f64,
+    rk4_error: f64,
+    verdict: &mut Verdict,
+) {
+    let case = Case::new(m, "rk4", Layout::Points, 10);
+    let feature = Layout::Points.feature(m);
     let sys = || OdeSystem {
         feature: feature.as_ref(),
         robot: m.kinematics.as_ref(),
@@ -172,261 +208,294 @@ fn main() {
         ),
         us(ode_rk4) / rk4_small >= 5.0,
     );
+}
 
-    // --- Dense point sets.
-    println!();
-    println!("dense point sets: N = 10, varying twist (ms per period, ns per point per sub-step)");
-    println!("(cpu ms: the thread's own CPU time, without the time it waited for a core)");
-    println!(
-        "{:>8} {:<24} {:>8} {:>12} {:>12} {:>11} {:>9}",
-        "n", "scheme", "layout", "ms/period", "ns/pt/step", "max error", "cpu ms"
-    );
-    for n in [1_000usize, 10_000, 100_000, 307_200] {
-        let m = convergence::dense_plane_motion(n).expect("dense motion");
-        let samples = match (quick, n) {
-            (true, _) => 3,
-            (false, n) if n >= 100_000 => 11,
-            _ => 101,
+/// The median period times (ms) of a dense set, by label and layout.
+type Times = HashMap<(&'static str, Layout), f64>;
+
+/// The steady one-thread and two-thread period times (ms) of a dense set, by label.
+type Steady = HashMap<&'static str, (f64, f64)>;
+
+/// The rows and the targets of the dense set of `n` points.
+fn dense(n: usize, quick: bool, verdict: &mut Verdict) {
+    let m = convergence::dense_plane_motion(n).expect("dense motion");
+    let samples = match (quick, n) {
+        (true, _) => 3,
+        (false, n) if n >= 100_000 => 11,
+        _ => 101,
+    };
+    let mut times = dense_cases(&m, n, samples);
+    let steady = if n >= 100_000 {
+        dense_steady(&m, n, samples)
+    } else {
+        HashMap::new()
+    };
+    let bare = dense_displace(&m, n, samples);
+    times.insert(("displace", Layout::Cloud), ms(bare));
+    let ode = dense_ode_solvers(&m, n, samples, &times);
+    if n >= 100_000 {
+        dense_speedups(n, &times, &steady, verdict);
+    }
+    if n == 307_200 {
+        dense_targets(&times, ode, verdict);
+    }
+}
+
+/// Every scheme and layout of the dense table on `m`, timed after a re-initialization.
+fn dense_cases(m: &convergence::Motion, n: usize, samples: usize) -> Times {
+    let cases = [
+        ("rk4", "rk4", Layout::Cloud, 10),
+        ("rk4", "rk4", Layout::InverseCloud, 10),
+        ("rk4", "rk4", Layout::Points, 10),
+        ("rk4-2t", "rk4-2t", Layout::InverseCloud, 10),
+        ("abm4", "abm4", Layout::Cloud, 10),
+        ("abm4", "abm4", Layout::InverseCloud, 10),
+        ("abm4-2t", "abm4-2t", Layout::InverseCloud, 10),
+        ("abm4", "abm4", Layout::Points, 10),
+        ("bdf4", "bdf4", Layout::Points, 10),
+        ("exact", "exact", Layout::Cloud, 10),
+        ("exact", "exact", Layout::InverseCloud, 10),
+        ("exact-end-of-period", "exact", Layout::Cloud, 1),
+        ("exact-end-of-period", "exact", Layout::Points, 1),
+        ("exact", "exact", Layout::CloudParallel, 10),
+        ("exact-end-of-period", "exact", Layout::CloudParallel, 1),
+    ];
+    let mut times = HashMap::new();
+    for (label, name, layout, substeps) in cases {
+        let mut case = Case::new(m, name, layout, substeps);
+        let error = case.error();
+        let (t, cpu) = common::median_pair(samples, || case.time_period_cpu());
+        times.insert((label, layout), ms(t));
+        println!(
+            "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11.2e} {:>9.3}",
+            n,
+            label,
+            layout.name(),
+            ms(t),
+            per_point_step(t, n, 10),
+            error,
+            ms(cpu)
+        );
+    }
+    times
+}
+
+/// The parallel speed-up, in the steady state of a control loop: a period timed after an
+/// untimed one, so that each thread finds the state where the threads left it (after a
+/// re-initialization on the calling thread, a state that fits in one core's cache is
+/// fetched from that core by the other thread).
+fn dense_steady(m: &convergence::Motion, n: usize, samples: usize) -> Steady {
+    let mut steady = HashMap::new();
+    // Each pair's periods alternate, one thread then two, so that both see the host in the
+    // same state (its speed drifts over seconds on this machine).
+    let pairs = [
+        ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 10),
+        ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 1),
+        (
+            "rk4",
+            Layout::InverseCloud,
+            "rk4-2t",
+            Layout::InverseCloud,
+            10,
+        ),
+        (
+            "abm4",
+            Layout::InverseCloud,
+            "abm4-2t",
+            Layout::InverseCloud,
+            10,
+        ),
+    ];
+    for (one, one_layout, two, two_layout, substeps) in pairs {
+        let label = if substeps == 1 {
+            "exact-end-of-period"
+        } else {
+            one
         };
-        let cases = [
-            ("rk4", "rk4", Layout::Cloud, 10),
-            ("rk4", "rk4", Layout::InverseCloud, 10),
-            ("rk4", "rk4", Layout::Points, 10),
-            ("rk4-2t", "rk4-2t", Layout::InverseCloud, 10),
-            ("abm4", "abm4", Layout::Cloud, 10),
-            ("abm4", "abm4", Layout::InverseCloud, 10),
-            ("abm4-2t", "abm4-2t", Layout::InverseCloud, 10),
-            ("abm4", "abm4", Layout::Points, 10),
-            ("bdf4", "bdf4", Layout::Points, 10),
-            ("exact", "exact", Layout::Cloud, 10),
-            ("exact", "exact", Layout::InverseCloud, 10),
-            ("exact-end-of-period", "exact", Layout::Cloud, 1),
-            ("exact-end-of-period", "exact", Layout::Points, 1),
-            ("exact", "exact", Layout::CloudParallel, 10),
-            ("exact-end-of-period", "exact", Layout::CloudParallel, 1),
-        ];
-        let mut times = std::collections::HashMap::new();
-        for (label, name, layout, substeps) in cases {
-            let mut case = Case::new(&m, name, layout, substeps);
-            let error = case.error();
-            let (t, cpu) = common::median_pair(samples, || case.time_period_cpu());
-            times.insert((label, layout), ms(t));
+        let mut serial = Case::new(m, one, one_layout, substeps);
+        let mut parallel = Case::new(m, two, two_layout, substeps);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for _ in 0..2 * samples + 1 {
+            a.push(serial.time_steady_period().0);
+            b.push(parallel.time_steady_period().0);
+        }
+        a.sort();
+        b.sort();
+        let (a, b) = (a[a.len() / 2], b[b.len() / 2]);
+        steady.insert(label, (ms(a), ms(b)));
+        for (name, layout, t) in [(one, one_layout, a), (two, two_layout, b)] {
             println!(
-                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11.2e} {:>9.3}",
+                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (steady, alternating)",
                 n,
-                label,
+                if substeps == 1 { label } else { name },
                 layout.name(),
                 ms(t),
                 per_point_step(t, n, 10),
-                error,
-                ms(cpu)
-            );
-        }
-        // The parallel speed-up, in the steady state of a control loop: a period timed
-        // after an untimed one, so that each thread finds the state where the threads
-        // left it (after a re-initialization on the calling thread, a state that fits in
-        // one core's cache is fetched from that core by the other thread).
-        let mut steady = std::collections::HashMap::new();
-        if n >= 100_000 {
-            // Each pair's periods alternate, one thread then two, so that both see the
-            // host in the same state (its speed drifts over seconds on this machine).
-            let pairs = [
-                ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 10),
-                ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 1),
-                (
-                    "rk4",
-                    Layout::InverseCloud,
-                    "rk4-2t",
-                    Layout::InverseCloud,
-                    10,
-                ),
-                (
-                    "abm4",
-                    Layout::InverseCloud,
-                    "abm4-2t",
-                    Layout::InverseCloud,
-                    10,
-                ),
-            ];
-            for (one, one_layout, two, two_layout, substeps) in pairs {
-                let label = if substeps == 1 {
-                    "exact-end-of-period"
-                } else {
-                    one
-                };
-                let mut serial = Case::new(&m, one, one_layout, substeps);
-                let mut parallel = Case::new(&m, two, two_layout, substeps);
-                let (mut a, mut b) = (Vec::new(), Vec::new());
-                for _ in 0..2 * samples + 1 {
-                    a.push(serial.time_steady_period().0);
-                    b.push(parallel.time_steady_period().0);
-                }
-                a.sort();
-                b.sort();
-                let (a, b) = (a[a.len() / 2], b[b.len() / 2]);
-                steady.insert(label, (ms(a), ms(b)));
-                for (name, layout, t) in [(one, one_layout, a), (two, two_layout, b)] {
-                    println!(
-                        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (steady, alternating)",
-                        n,
-                        if substeps == 1 { label } else { name },
-                        layout.name(),
-                        ms(t),
-                        per_point_step(t, n, 10),
-                    );
-                }
-            }
-        }
-        // The bare rigid transform, one per point: `Feature::displace` on the cloud alone,
-        // without the estimator's copy for an all-or-nothing update and its checks.
-        let cloud = Layout::Cloud.feature(&m);
-        let (mut moving, _) = common::exact_states(&m, Layout::Cloud);
-        let motion = m
-            .kinematics
-            .displacement(&m.start, &m.inputs[0], m.period)
-            .expect("displacement");
-        let bare = median(samples, || {
-            timed(|| cloud.displace(&mut moving, &motion).expect("displace"))
-        });
-        times.insert(("displace", Layout::Cloud), ms(bare));
-        println!(
-            "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (Feature::displace alone, per period)",
-            n,
-            "one rigid transform",
-            "cloud",
-            ms(bare),
-            per_point_step(bare, n, 1) / 10.0,
-        );
-        let case = Case::new(&m, "rk4", Layout::Points, 10);
-        let feature = Layout::Points.feature(&m);
-        let ode = median(samples.min(5), || {
-            let sys = OdeSystem {
-                feature: feature.as_ref(),
-                robot: m.kinematics.as_ref(),
-                configuration: &case.configuration,
-                inputs: &case.inputs,
-            };
-            timed(|| {
-                black_box(common::ode_rk4_dvector(sys, &case.start, m.period, 10));
-            })
-        });
-        // The best layout's time, and which.
-        let best = |label: &str| {
-            [Layout::Cloud, Layout::InverseCloud, Layout::Points]
-                .into_iter()
-                .filter_map(|layout| times.get(&(label, layout)).map(|&t| (t, layout)))
-                .fold((f64::INFINITY, Layout::Cloud), |a, b| {
-                    if b.0 < a.0 { b } else { a }
-                })
-        };
-        let (rk4, rk4_layout) = best("rk4");
-        println!(
-            "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   ratio ode_solvers / rk4 = {:.1}",
-            n,
-            "ode_solvers Rk4",
-            "dvector",
-            ms(ode),
-            per_point_step(ode, n, 10),
-            ms(ode) / rk4
-        );
-        if n >= 100_000 {
-            let after_init = |one: (&str, Layout), two: (&str, Layout)| times[&one] / times[&two];
-            let ratios = [
-                (
-                    "rk4 (cloud-rho)",
-                    "rk4",
-                    after_init(
-                        ("rk4", Layout::InverseCloud),
-                        ("rk4-2t", Layout::InverseCloud),
-                    ),
-                ),
-                (
-                    "abm4 (cloud-rho)",
-                    "abm4",
-                    after_init(
-                        ("abm4", Layout::InverseCloud),
-                        ("abm4-2t", Layout::InverseCloud),
-                    ),
-                ),
-                (
-                    "exact",
-                    "exact",
-                    after_init(("exact", Layout::Cloud), ("exact", Layout::CloudParallel)),
-                ),
-                (
-                    "exact-end-of-period",
-                    "exact-end-of-period",
-                    after_init(
-                        ("exact-end-of-period", Layout::Cloud),
-                        ("exact-end-of-period", Layout::CloudParallel),
-                    ),
-                ),
-            ];
-            for (what, label, after_init) in ratios {
-                let (one, two) = steady[label];
-                let speedup = one / two;
-                verdict.check(
-                    format!(
-                        "{what}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady, alternating; {after_init:.2}x after a re-initialization)"
-                    ),
-                    speedup >= 1.7,
-                );
-            }
-        }
-        if n == 307_200 {
-            let (abm4, abm4_layout) = best("abm4");
-            let (exact, exact_layout) = best("exact");
-            let end = times[&("exact-end-of-period", Layout::Cloud)];
-            verdict.check(
-                format!(
-                    "rk4, n = 307200: {rk4:.2} ms <= 25 ms (best layout: {})",
-                    rk4_layout.name()
-                ),
-                rk4 <= 25.0,
-            );
-            verdict.check(
-                format!(
-                    "rk4, n = 307200: {:.1}x >= 7x faster than ode_solvers Rk4",
-                    ms(ode) / rk4
-                ),
-                ms(ode) / rk4 >= 7.0,
-            );
-            verdict.check(
-                format!(
-                    "abm4 / rk4, n = 307200: {:.2} <= 0.7 (best layouts: {} / {})",
-                    abm4 / rk4,
-                    abm4_layout.name(),
-                    rk4_layout.name()
-                ),
-                abm4 / rk4 <= 0.7,
-            );
-            verdict.check(
-                format!("exact end of period, n = 307200: {end:.3} ms <= 1.2 x 0.55 ms"),
-                end <= 0.66,
-            );
-            let bare = times[&("displace", Layout::Cloud)];
-            verdict.check(
-                format!("one rigid transform per point (displace alone), n = 307200: {bare:.3} ms <= 1.2 x 0.55 ms"),
-                bare <= 0.66,
-            );
-            verdict.check(
-                format!(
-                    "exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms (best layout: {})",
-                    exact_layout.name()
-                ),
-                exact <= 6.0,
-            );
-            let exact_2t = times[&("exact", Layout::CloudParallel)];
-            verdict.check(
-                format!("exact every sub-step, 2 threads, n = 307200: {exact_2t:.2} ms <= 6 ms"),
-                exact_2t <= 6.0,
             );
         }
     }
+    steady
+}
 
-    println!();
-    println!("targets (issue 8):");
-    for (what, ok) in &verdict.0 {
-        println!("  [{}] {what}", if *ok { "met" } else { "NOT met" });
+/// The bare rigid transform, one per point: `Feature::displace` on the cloud alone, without
+/// the estimator's copy for an all-or-nothing update and its checks.
+fn dense_displace(m: &convergence::Motion, n: usize, samples: usize) -> Duration {
+    let cloud = Layout::Cloud.feature(m);
+    let (mut moving, _) = common::exact_states(m, Layout::Cloud);
+    let motion = m
+        .kinematics
+        .displacement(&m.start, &m.inputs[0], m.period)
+        .expect("displacement");
+    let bare = median(samples, || {
+        timed(|| cloud.displace(&mut moving, &motion).expect("displace"))
+    });
+    println!(
+        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (Feature::displace alone, per period)",
+        n,
+        "one rigid transform",
+        "cloud",
+        ms(bare),
+        per_point_step(bare, n, 1) / 10.0,
+    );
+    bare
+}
+
+/// The best layout's time (ms) of `label` among the cloud, inverse-depth cloud and point
+/// layouts, and which.
+fn best<'a>(times: &HashMap<(&'a str, Layout), f64>, label: &'a str) -> (f64, Layout) {
+    [Layout::Cloud, Layout::InverseCloud, Layout::Points]
+        .into_iter()
+        .filter_map(|layout| times.get(&(label, layout)).map(|&t| (t, layout)))
+        .fold((f64::INFINITY, Layout::Cloud), |a, b| {
+            if b.0 < a.0 { b } else { a }
+        })
+}
+
+/// `ode_solvers` Rk4 on the dense set's identical point system, and its ratio to the best
+/// `rk4`; returns its period time.
+fn dense_ode_solvers(m: &convergence::Motion, n: usize, samples: usize, times: &Times) -> Duration {
+    let case = Case::new(m, "rk4", Layout::Points, 10);
+    let feature = Layout::Points.feature(m);
+    let ode = median(samples.min(5), || {
+        let sys = OdeSystem {
+            feature: feature.as_ref(),
+            robot: m.kinematics.as_ref(),
+            configuration: &case.configuration,
+            inputs: &case.inputs,
+        };
+        timed(|| {
+            black_box(common::ode_rk4_dvector(sys, &case.start, m.period, 10));
+        })
+    });
+    let (rk4, _) = best(times, "rk4");
+    println!(
+        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   ratio ode_solvers / rk4 = {:.1}",
+        n,
+        "ode_solvers Rk4",
+        "dvector",
+        ms(ode),
+        per_point_step(ode, n, 10),
+        ms(ode) / rk4
+    );
+    ode
+}
+
+/// The two-thread targets of a large dense set: the steady speed-up of every parallel
+/// scheme, with the speed-up after a re-initialization for comparison.
+fn dense_speedups(n: usize, times: &Times, steady: &Steady, verdict: &mut Verdict) {
+    let after_init = |one: (&str, Layout), two: (&str, Layout)| times[&one] / times[&two];
+    let ratios = [
+        (
+            "rk4 (cloud-rho)",
+            "rk4",
+            after_init(
+                ("rk4", Layout::InverseCloud),
+                ("rk4-2t", Layout::InverseCloud),
+            ),
+        ),
+        (
+            "abm4 (cloud-rho)",
+            "abm4",
+            after_init(
+                ("abm4", Layout::InverseCloud),
+                ("abm4-2t", Layout::InverseCloud),
+            ),
+        ),
+        (
+            "exact",
+            "exact",
+            after_init(("exact", Layout::Cloud), ("exact", Layout::CloudParallel)),
+        ),
+        (
+            "exact-end-of-period",
+            "exact-end-of-period",
+            after_init(
+                ("exact-end-of-period", Layout::Cloud),
+                ("exact-end-of-period", Layout::CloudParallel),
+            ),
+        ),
+    ];
+    for (what, label, after_init) in ratios {
+        let (one, two) = steady[label];
+        let speedup = one / two;
+        verdict.check(
+            format!(
+                "{what}, n = {n}: 2 threads {speedup:.2}x >= 1.7x one thread (steady, alternating; {after_init:.2}x after a re-initialization)"
+            ),
+            speedup >= 1.7,
+        );
     }
+}
+
+/// The targets of the camera-sized dense set (n = 307200), `ode` being `ode_solvers`
+/// Rk4's period time.
+fn dense_targets(times: &Times, ode: Duration, verdict: &mut Verdict) {
+    let (rk4, rk4_layout) = best(times, "rk4");
+    let (abm4, abm4_layout) = best(times, "abm4");
+    let (exact, exact_layout) = best(times, "exact");
+    let end = times[&("exact-end-of-period", Layout::Cloud)];
+    verdict.check(
+        format!(
+            "rk4, n = 307200: {rk4:.2} ms <= 25 ms (best layout: {})",
+            rk4_layout.name()
+        ),
+        rk4 <= 25.0,
+    );
+    verdict.check(
+        format!(
+            "rk4, n = 307200: {:.1}x >= 7x faster than ode_solvers Rk4",
+            ms(ode) / rk4
+        ),
+        ms(ode) / rk4 >= 7.0,
+    );
+    verdict.check(
+        format!(
+            "abm4 / rk4, n = 307200: {:.2} <= 0.7 (best layouts: {} / {})",
+            abm4 / rk4,
+            abm4_layout.name(),
+            rk4_layout.name()
+        ),
+        abm4 / rk4 <= 0.7,
+    );
+    verdict.check(
+        format!("exact end of period, n = 307200: {end:.3} ms <= 1.2 x 0.55 ms"),
+        end <= 0.66,
+    );
+    let bare = times[&("displace", Layout::Cloud)];
+    verdict.check(
+        format!("one rigid transform per point (displace alone), n = 307200: {bare:.3} ms <= 1.2 x 0.55 ms"),
+        bare <= 0.66,
+    );
+    verdict.check(
+        format!(
+            "exact every sub-step, n = 307200: {exact:.2} ms <= 6 ms (best layout: {})",
+            exact_layout.name()
+        ),
+        exact <= 6.0,
+    );
+    let exact_2t = times[&("exact", Layout::CloudParallel)];
+    verdict.check(
+        format!("exact every sub-step, 2 threads, n = 307200: {exact_2t:.2} ms <= 6 ms"),
+        exact_2t <= 6.0,
+    );
 }
