@@ -76,7 +76,7 @@ impl Parser<'_> {
         }
     }
 
-    /// The outcome of a shared rule ([`crate::rules`]), its message placed at `path`.
+    /// The outcome of a shared rule ([`vislink_tools::rules`]), its message placed at `path`.
     pub(super) fn rule<T>(
         &self,
         path: KeyPath<'_>,
