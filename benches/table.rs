@@ -1,6 +1,6 @@
 //! The summary table of the book's Performance chapter, in one run: every scheme on the
 //! paper scenario (10 points, N = 10), the dense point sets, `ode_solvers` on the identical
-//! point system (equal step and equal accuracy), the ratios, and the targets of issue 8.
+//! point system (equal step and equal accuracy), the ratios, and the performance targets with their verdicts.
 //! Medians of repeated single-period timings (each period after an untimed
 //! re-initialization).
 //!
@@ -64,7 +64,7 @@ fn main() {
     }
 
     println!();
-    println!("targets (issue 8):");
+    println!("targets:");
     for (what, ok) in &verdict.0 {
         println!("  [{}] {what}", if *ok { "met" } else { "NOT met" });
     }
@@ -287,7 +287,7 @@ fn dense_cases(m: &convergence::Motion, n: usize, samples: usize) -> Times {
 fn dense_steady(m: &convergence::Motion, n: usize, samples: usize) -> Steady {
     let mut steady = HashMap::new();
     // Each pair's periods alternate, one thread then two, so that both see the host in the
-    // same state (its speed drifts over seconds on this machine).
+    // same state (a shared host's speed drifts over seconds).
     let pairs = [
         ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 10),
         ("exact", Layout::Cloud, "exact", Layout::CloudParallel, 1),

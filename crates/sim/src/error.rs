@@ -102,4 +102,3 @@ pub enum SimError {
     #[error(transparent)]
     Core(#[from] CoreError),
 }
-
