@@ -22,8 +22,8 @@ pub struct Ralston3 {
 }
 
 impl Integrator for Ralston3 {
-    fn name(&self) -> &str {
-        "ralston3"
+    fn name(&self) -> String {
+        "ralston3".into()
     }
     fn order(&self) -> Option<u32> {
         Some(3)

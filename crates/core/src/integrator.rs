@@ -30,7 +30,7 @@ pub enum Boundary {
 /// struct Heun { k1: Vec<f64>, k2: Vec<f64>, probe: Vec<f64> }
 ///
 /// impl Integrator for Heun {
-///     fn name(&self) -> &str { "heun" }
+///     fn name(&self) -> String { "heun".into() }
 ///     fn order(&self) -> Option<u32> { Some(2) }
 ///     fn prepare(&mut self, dim: usize) {
 ///         for b in [&mut self.k1, &mut self.k2, &mut self.probe] { b.resize(dim, 0.0); }
@@ -58,7 +58,7 @@ pub enum Boundary {
 /// ```
 pub trait Integrator: Send {
     /// The scheme's name, as used in scenarios, setups, flags and tables (the architecture chapter's names).
-    fn name(&self) -> &str;
+    fn name(&self) -> String;
 
     /// Nominal order of accuracy in the sub-step `h`; `None` for a closed-form (exact)
     /// solver.
@@ -183,7 +183,7 @@ pub fn stepwise_period<I: Integrator + ?Sized>(
 }
 
 impl<T: Integrator + ?Sized> Integrator for Box<T> {
-    fn name(&self) -> &str {
+    fn name(&self) -> String {
         (**self).name()
     }
     fn order(&self) -> Option<u32> {

@@ -53,7 +53,7 @@ pub struct MeasurementReport {
 /// # }
 /// # struct Euler;
 /// # impl Integrator for Euler {
-/// #     fn name(&self) -> &str { "euler" }
+/// #     fn name(&self) -> String { "euler".into() }
 /// #     fn order(&self) -> Option<u32> { Some(1) }
 /// #     fn prepare(&mut self, _: usize) {}
 /// #     fn restart(&mut self) {}

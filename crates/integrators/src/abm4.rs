@@ -599,11 +599,12 @@ fn split_rates<'s>(
 }
 
 impl Integrator for Abm4 {
-    fn name(&self) -> &str {
+    fn name(&self) -> String {
         match self.policy {
             HistoryPolicy::RestartEachPeriod => "abm4",
             HistoryPolicy::CarryAcrossPeriods => "abm4-cont",
         }
+        .into()
     }
 
     fn order(&self) -> Option<u32> {

@@ -420,11 +420,12 @@ fn spectral_bound(a: &mut [f64], b: usize) -> f64 {
 }
 
 impl Integrator for Bdf4 {
-    fn name(&self) -> &str {
+    fn name(&self) -> String {
         match self.policy {
             HistoryPolicy::RestartEachPeriod => "bdf4",
             HistoryPolicy::CarryAcrossPeriods => "bdf4-cont",
         }
+        .into()
     }
 
     fn order(&self) -> Option<u32> {

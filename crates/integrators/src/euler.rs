@@ -17,8 +17,8 @@ impl Euler {
 }
 
 impl Integrator for Euler {
-    fn name(&self) -> &str {
-        "euler"
+    fn name(&self) -> String {
+        "euler".into()
     }
 
     fn order(&self) -> Option<u32> {

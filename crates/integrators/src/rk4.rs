@@ -404,8 +404,8 @@ impl Rk4 {
 }
 
 impl Integrator for Rk4 {
-    fn name(&self) -> &str {
-        "rk4"
+    fn name(&self) -> String {
+        "rk4".into()
     }
 
     fn order(&self) -> Option<u32> {

@@ -149,8 +149,8 @@ pub struct ExactMotion;
 macro_rules! closed_form_integrator {
     ($solver:ty, $flow:expr, $name:literal, $order:expr, $order_doc:literal) => {
         impl Integrator for $solver {
-            fn name(&self) -> &str {
-                $name
+            fn name(&self) -> String {
+                $name.into()
             }
 
             #[doc = $order_doc]
