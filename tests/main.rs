@@ -35,4 +35,5 @@ mod replay;
 mod scenario_errors;
 mod simulate;
 mod simulate_features;
+mod twist_check;
 mod user_crate;

@@ -7,7 +7,7 @@
 
 #[allow(dead_code)]
 #[path = "../examples/custom_tools/plugins.rs"]
-mod custom_tools;
+pub(crate) mod custom_tools;
 
 use vislink::Registry;
 use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};

@@ -129,6 +129,24 @@ pub enum CoreError {
         /// The same component of `L v`.
         from_interaction: f64,
     },
+    /// A robot's `twist` and `jacobian` disagree (`twist ≠ J q_dot`), found by
+    /// [`check_twist`](crate::check_twist).
+    #[error(
+        "robot `{robot}`, twist component {component}: twist gives {}, \
+         but its Jacobian gives J q_dot = {}",
+        Short(*.from_twist),
+        Short(*.from_jacobian)
+    )]
+    InconsistentKinematics {
+        /// The robot's name.
+        robot: String,
+        /// The twist component (`0..6`: `Vx, Vy, Vz, Ωx, Ωy, Ωz`) where they disagree.
+        component: usize,
+        /// The component of `twist`.
+        from_twist: f64,
+        /// The same component of `J q_dot`.
+        from_jacobian: f64,
+    },
     /// A least-squares fit that a feature needs (e.g. the plane `1/z = A X + B Y + C`
     /// identified from its points, math §4.2) is degenerate: too few points (reported with
     /// an infinite condition number), image points collinear, or a condition number

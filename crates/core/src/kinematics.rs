@@ -12,10 +12,12 @@ use nalgebra::Isometry3;
 /// # Example: a camera on a linear rail
 ///
 /// One input, the rail speed `u` along the optical axis; configuration: the position `s`.
+/// Its `twist` is the trait's default `J q_dot`; [`check_twist`] tests a robot that writes
+/// its own.
 ///
 /// ```
 /// use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-/// use vislink_core::{CoreError, Kinematics, Twist};
+/// use vislink_core::{CoreError, Kinematics, Twist, check_twist};
 ///
 /// struct Rail;
 ///
@@ -29,9 +31,7 @@ use nalgebra::Isometry3;
 ///         out.copy_from_slice(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]); // 6 x 1: Vz = u
 ///         Ok(())
 ///     }
-///     fn twist(&self, _q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
-///         Ok(Twist::from_array([0.0, 0.0, q_dot[0], 0.0, 0.0, 0.0]))
-///     }
+///     // `twist` is the trait's default, J q_dot.
 ///     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
 ///         out[0] = q[0] + q_dot[0] * dt;
 ///         Ok(())
@@ -48,6 +48,8 @@ use nalgebra::Isometry3;
 /// let mut q = [0.0];
 /// robot.advance(&[1.0], &[0.5], 2.0, &mut q)?;
 /// assert_eq!(q[0], 2.0);
+/// assert_eq!(robot.twist(&q, &[0.5])?, Twist::from_array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0]));
+/// check_twist(robot.as_ref(), &q, &[0.5], 1e-15)?;
 /// # Ok::<(), CoreError>(())
 /// ```
 pub trait Kinematics: Send + Sync {
@@ -83,7 +85,25 @@ pub trait Kinematics: Send + Sync {
     fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
 
     /// The camera twist `v_c = J(q) q_dot`, camera frame.
-    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError>;
+    ///
+    /// Default: [`jacobian`](Kinematics::jacobian) into a stack buffer, times `q_dot`, for
+    /// robots of at most [`DEFAULT_TWIST_INPUTS`] inputs (a robot with more overrides it;
+    /// [`CoreError::Unsupported`] otherwise). A robot overrides it with the product written
+    /// out, which is cheaper; [`check_twist`] tests an override against `jacobian`.
+    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+        let m = self.input_dim();
+        CoreError::check_len("inputs", m, q_dot)?;
+        if m > DEFAULT_TWIST_INPUTS {
+            return Err(CoreError::Unsupported {
+                what: "the default twist J q_dot (more than 16 inputs)",
+                by: self.name(),
+            });
+        }
+        let mut jacobian = [0.0; 6 * DEFAULT_TWIST_INPUTS];
+        let jacobian = &mut jacobian[..6 * m];
+        self.jacobian(q, jacobian)?;
+        Ok(Twist::from_array(product(jacobian, q_dot)))
+    }
 
     /// Writes into `out` the configuration reached from `q` after `dt` seconds under the held
     /// inputs `q_dot`.
@@ -214,3 +234,61 @@ macro_rules! forward_kinematics {
 
 forward_kinematics!(std::sync::Arc<K>);
 forward_kinematics!(Box<K>);
+
+/// The most inputs for which [`Kinematics::twist`]'s default forms `J q_dot` on the stack.
+pub const DEFAULT_TWIST_INPUTS: usize = 16;
+
+/// `J q_dot` for a row-major `6 × m` Jacobian.
+fn product(jacobian: &[f64], q_dot: &[f64]) -> [f64; 6] {
+    let m = q_dot.len();
+    let mut v = [0.0; 6];
+    for (row, out) in jacobian.chunks_exact(m.max(1)).zip(&mut v) {
+        *out = row.iter().zip(q_dot).map(|(j, u)| j * u).sum();
+    }
+    v
+}
+
+/// Checks a robot's [`twist`](Kinematics::twist) against its
+/// [`jacobian`](Kinematics::jacobian) at one configuration and input: every component of
+/// `twist(q, q_dot)` must equal that of `J(q) q_dot` within
+/// `tolerance · max(1, |J q_dot|∞)`. The check a robot's tests run over many
+/// configurations, as [`Estimator::set_consistency_check`](crate::Estimator::set_consistency_check)
+/// does for a feature's `rate` and `interaction`. It allocates the `6 × m` Jacobian.
+///
+/// # Errors
+/// [`CoreError::InconsistentKinematics`] at the first component that disagrees; the
+/// robot's own errors for `q` or `q_dot`; [`CoreError::InvalidParameter`] for a tolerance
+/// that is not finite and positive.
+pub fn check_twist(
+    kinematics: &dyn Kinematics,
+    q: &[f64],
+    q_dot: &[f64],
+    tolerance: f64,
+) -> Result<(), CoreError> {
+    if !(tolerance.is_finite() && tolerance > 0.0) {
+        return Err(CoreError::InvalidParameter {
+            what: "twist-check tolerance",
+            value: tolerance,
+            requirement: "must be finite and positive",
+        });
+    }
+    let m = kinematics.input_dim();
+    CoreError::check_len("inputs", m, q_dot)?;
+    let mut jacobian = vec![0.0; 6 * m];
+    kinematics.jacobian(q, &mut jacobian)?;
+    let expected = product(&jacobian, q_dot);
+    let got = kinematics.twist(q, q_dot)?.to_array();
+    let scale = expected.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+    for (component, (&from_twist, &from_jacobian)) in got.iter().zip(&expected).enumerate() {
+        let off = (from_twist - from_jacobian).abs();
+        if off > tolerance * scale || off.is_nan() {
+            return Err(CoreError::InconsistentKinematics {
+                robot: kinematics.name(),
+                component,
+                from_twist,
+                from_jacobian,
+            });
+        }
+    }
+    Ok(())
+}

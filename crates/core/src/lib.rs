@@ -43,7 +43,7 @@ pub use feature::{
 pub use feature_set::FeatureSet;
 pub use history::History;
 pub use integrator::{Boundary, Integrator, stepwise_period};
-pub use kinematics::Kinematics;
+pub use kinematics::{DEFAULT_TWIST_INPUTS, Kinematics, check_twist};
 pub use reconstructor::{MeasurementReport, Reconstructor};
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
 pub use system::{
