@@ -58,3 +58,17 @@ pub enum FilterError {
     #[error(transparent)]
     Core(#[from] CoreError),
 }
+
+impl FilterError {
+    /// The error as a [`Reconstructor`] reports it: the core's as it is, the filter's own as
+    /// [`CoreError::Reconstruction`].
+    pub fn into_core(self) -> CoreError {
+        match self {
+            FilterError::Core(e) => e,
+            other => CoreError::Reconstruction {
+                by: "the filter".into(),
+                message: other.to_string(),
+            },
+        }
+    }
+}

@@ -1,0 +1,240 @@
+//! The prediction: the mean by the plain estimator, the covariance by the transition of the
+//! linearized link accumulated after every sub-step.
+
+use crate::{Ekf, EkfConfig, FilterError, NoiseModel, Workspace, linalg};
+use vislink_core::{CoreError, SubStep, SubStepObserver};
+
+impl Ekf {
+    /// Predicts one control period of length `period` (s) under the held `inputs`: the mean
+    /// by the scheme (the plain estimator's prediction, sub-step by sub-step), the
+    /// covariance by `Φ P Φᵀ + Γ Σ_u Γᵀ` (see [`Ekf`]), linearized after every sub-step of
+    /// the mean.
+    ///
+    /// # Errors
+    /// Not initialized, an invalid `period` or `inputs`, a failure of the scheme, a state
+    /// leaving the feature's domain, or a predicted covariance that overflows
+    /// ([`CoreError::NonFinite`], e.g. under absurd inputs). On error the state and the
+    /// covariance do not change, and the estimate is invalid until the filter is
+    /// initialized again (as the plain estimator's after a failed integration).
+    pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), FilterError> {
+        self.check_initialized()?;
+        let Ekf {
+            mean,
+            config,
+            noise,
+            dim,
+            input_dim,
+            blocks,
+            hidden,
+            filter_covariance,
+            scratch,
+            ..
+        } = self;
+        Self::coordinate_scale(
+            config.inverse_depth,
+            hidden,
+            mean.state(),
+            &mut scratch.scale_start,
+        );
+        scratch.input_transition.fill(0.0);
+        for &(_, size, at) in blocks.iter() {
+            linalg::identity(&mut scratch.transition[at..at + size * size], size);
+        }
+        let mut linearization = Linearization {
+            dim: *dim,
+            input_dim: *input_dim,
+            config,
+            noise,
+            blocks,
+            covariance: filter_covariance,
+            hidden,
+            scratch,
+        };
+        mean.predict_sub_steps(inputs, period, &mut linearization)?;
+        std::mem::swap(
+            &mut self.filter_covariance,
+            &mut self.scratch.next_covariance,
+        );
+        self.refresh_state_covariance();
+        Ok(())
+    }
+}
+
+/// The filter's linearization of one prediction, after every sub-step of the mean
+/// ([`SubStepObserver`]): the transition `Φ` and the input gain `Γ` accumulated at each
+/// sub-step's midpoint, and at the last sub-step the predicted covariance into the next covariance.
+struct Linearization<'a> {
+    /// The state's dimension `n`.
+    dim: usize,
+    /// The robot's number of inputs `m`.
+    input_dim: usize,
+    config: &'a EkfConfig,
+    noise: &'a NoiseModel,
+    /// The feature's Jacobian blocks, as [`Ekf`] keeps them.
+    blocks: &'a [(usize, usize, usize)],
+    /// The covariance `P` at the start of the period, in the filter's coordinates.
+    covariance: &'a [f64],
+    /// Whether each state component is hidden.
+    hidden: &'a [bool],
+    /// The filter's buffers, `Φ` and `Γ` among them.
+    scratch: &'a mut Workspace,
+}
+
+impl SubStepObserver for Linearization<'_> {
+    fn sub_step(&mut self, step: SubStep<'_>) -> Result<(), CoreError> {
+        let (n, m, h) = (self.dim, self.input_dim, step.h);
+        let Linearization {
+            blocks, scratch, ..
+        } = self;
+        let Workspace {
+            jacobian,
+            transition,
+            step_matrices,
+            block_product,
+            interaction,
+            robot_jacobian,
+            input_gain,
+            input_transition,
+            input_transition_block,
+            midpoint,
+            sub_configuration,
+            ..
+        } = &mut **scratch;
+        // Linearization at the sub-step's midpoint.
+        for ((c, b), a) in midpoint.iter_mut().zip(step.before).zip(step.after) {
+            *c = 0.5 * (b + a);
+        }
+        let t_mid = step.t + 0.5 * h;
+        step.system.rate_jacobian(t_mid, midpoint, jacobian)?;
+        step.kinematics.advance(
+            step.configuration,
+            step.inputs,
+            t_mid - step.start,
+            sub_configuration,
+        )?;
+        step.kinematics
+            .jacobian(sub_configuration, robot_jacobian)?;
+        step.feature.interaction(midpoint, interaction)?;
+        linalg::mul(interaction, robot_jacobian, input_gain, n, 6, m);
+        for &(offset, size, at) in blocks.iter() {
+            let a = &jacobian[at..at + size * size];
+            let bb = size * size;
+            let (stepped, rest) = step_matrices.split_at_mut(bb);
+            let (a2, a3) = rest.split_at_mut(bb);
+            let a3 = &mut a3[..bb];
+            // step = I + h A + h²/2 A² + h³/6 A³ (midpoint A: third order per sub-step).
+            linalg::mul(a, a, a2, size, size, size);
+            linalg::mul(a2, a, a3, size, size, size);
+            for r in 0..size {
+                for c in 0..size {
+                    let k = r * size + c;
+                    let id = if r == c { 1.0 } else { 0.0 };
+                    stepped[k] = id + h * a[k] + h * h / 2.0 * a2[k] + h * h * h / 6.0 * a3[k];
+                    // a2 ← I + h A / 2, the midpoint's transition to the sub-step's end.
+                    a2[k] = id + 0.5 * h * a[k];
+                }
+            }
+            let tmp = &mut block_product[..bb];
+            linalg::mul(stepped, &transition[at..at + bb], tmp, size, size, size);
+            transition[at..at + bb].copy_from_slice(tmp);
+            let rows = offset * m..(offset + size) * m;
+            let gt = &mut input_transition_block[..size * m];
+            linalg::mul(stepped, &input_transition[rows.clone()], gt, size, size, m);
+            input_transition[rows.clone()].copy_from_slice(gt);
+            linalg::mul(a2, &input_gain[rows.clone()], gt, size, size, m);
+            for (g, b) in input_transition[rows].iter_mut().zip(gt.iter()) {
+                *g += h * b;
+            }
+        }
+        if step.index + 1 == step.count {
+            // The end state first: its own error before any of the covariance's.
+            step.feature.check_state(step.after)?;
+            self.predict_covariance(step.after, step.inputs)?;
+        }
+        Ok(())
+    }
+}
+
+impl Linearization<'_> {
+    /// `next_covariance ← Φ P Φᵀ + Γ Σ Γᵀ` in the filter's coordinates (`Φ`
+    /// block-diagonal), with the period's end state `end`.
+    ///
+    /// # Errors
+    /// A predicted covariance that is not finite.
+    fn predict_covariance(&mut self, end: &[f64], inputs: &[f64]) -> Result<(), CoreError> {
+        let (n, m) = (self.dim, self.input_dim);
+        let Linearization {
+            config,
+            noise,
+            blocks,
+            covariance,
+            hidden,
+            scratch,
+            ..
+        } = self;
+        let Workspace {
+            transition,
+            block_product,
+            input_transition,
+            input_variance,
+            next_covariance,
+            scale,
+            scale_start,
+            ..
+        } = &mut **scratch;
+        // To the filter's coordinates: Φ_w = T(ψ_end) Φ T(ψ_start)⁻¹, Γ_w = T(ψ_end) Γ.
+        Ekf::coordinate_scale(config.inverse_depth, hidden, end, scale);
+        for &(offset, size, at) in blocks.iter() {
+            for r in 0..size {
+                for c in 0..size {
+                    transition[at + r * size + c] *= scale[offset + r] / scale_start[offset + c];
+                }
+                for g in &mut input_transition[(offset + r) * m..(offset + r + 1) * m] {
+                    *g *= scale[offset + r];
+                }
+            }
+        }
+        next_covariance.copy_from_slice(covariance);
+        for &(offset, size, at) in blocks.iter() {
+            // Rows of the block: P[rows, :] ← Φ_b P[rows, :].
+            let phi = &transition[at..at + size * size];
+            let rows = offset * n..(offset + size) * n;
+            let tmp = &mut block_product[..size * n];
+            linalg::mul(phi, &next_covariance[rows.clone()], tmp, size, size, n);
+            next_covariance[rows].copy_from_slice(tmp);
+        }
+        for &(offset, size, at) in blocks.iter() {
+            // Columns of the block: P[:, cols] ← P[:, cols] Φ_bᵀ.
+            let phi = &transition[at..at + size * size];
+            for r in 0..n {
+                let row = &mut next_covariance[r * n + offset..r * n + offset + size];
+                let tmp = &mut block_product[..size];
+                for (c, t) in tmp.iter_mut().enumerate() {
+                    *t = (0..size).map(|k| row[k] * phi[c * size + k]).sum();
+                }
+                row.copy_from_slice(tmp);
+            }
+        }
+        for (var, u) in input_variance.iter_mut().zip(inputs) {
+            let sigma = noise.inputs_rel * u.abs() + config.input_floor;
+            *var = sigma * sigma;
+        }
+        for r in 0..n {
+            for c in r..n {
+                let q: f64 = (0..m)
+                    .map(|k| {
+                        input_transition[r * m + k]
+                            * input_variance[k]
+                            * input_transition[c * m + k]
+                    })
+                    .sum();
+                let v = 0.5 * (next_covariance[r * n + c] + next_covariance[c * n + r]) + q;
+                next_covariance[r * n + c] = v;
+                next_covariance[c * n + r] = v;
+            }
+        }
+        // An overflowing covariance (huge inputs or noise) is an error, not a NaN sigma.
+        Ekf::check_covariance("predicted covariance", next_covariance)
+            .map_err(FilterError::into_core)
+    }
+}
