@@ -1,15 +1,15 @@
-//! Image points with inverse depth in [`PointCloud`]'s struct-of-arrays layout: the rates
+//! Image points with inverse depth in [`PointCloud`](crate::PointCloud)'s struct-of-arrays layout: the rates
 //! are polynomial in the state, so the rate loop has no division.
 
-use crate::batch::{
-    BlockMove, LANES, PointCloud, PointRate, check_block_range, check_block_storage, depth_error,
+use crate::cloud::{
+    BlockMove, CloudLayout, LANES, PointRate, check_block_range, check_block_storage, depth_error,
     depths_positive, place_point_blocks, rate_blocks,
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
 
-/// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
+/// `n` image points with their inverse depths, in [`PointCloud`](crate::PointCloud)'s blocks of [`LANES`] = 8
 /// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
 /// to the principal point (measured), `ρ_i = 1/z_i` in 1/m (hidden, finite and `> 0`).
 ///
@@ -22,13 +22,13 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// - `ρ̇ = −ż/z² = ρ (ρ Vz − a)`,
 ///
 /// polynomial in `(X, Y, ρ)`: the rate of a point costs no division, where
-/// [`PointCloud`]'s needs `1/z`. They are computed regrouped around `b = ρ Vz − a`
+/// [`PointCloud`](crate::PointCloud)'s needs `1/z`. They are computed regrouped around `b = ρ Vz − a`
 /// (`= ρ̇/ρ`): `Ẋ = X b − f Vx ρ − f Ωy + Y Ωz`, `Ẏ = Y b − f Vy ρ + f Ωx − X Ωz`,
 /// `ρ̇ = ρ b` (18 operations, 9 when `Vy = Ωx = Ωz = 0`), so they equal
-/// [`PointCloud`]'s at rounding level, not bit for bit. No thread pool (unlike
+/// [`PointCloud`](crate::PointCloud)'s at rounding level, not bit for bit. No thread pool (unlike
 /// `PointCloud::with_pool`). The interaction rows are
 /// `[−f ρ, 0, X ρ, XY/f, −(f + X²/f), Y]`, `[0, −f ρ, Y ρ, f + Y²/f, −XY/f, −X]` and
-/// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`]'s
+/// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`](crate::PointCloud)'s
 /// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
 /// point `ρ P = (X/f, Y/f, 1)` to `R (ρ P) + ρ t = ρ P_new`, one division per point.
 ///
@@ -59,10 +59,26 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// }
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct InverseDepthCloud {
-    /// The same layout, bounds and Jacobian blocks.
-    layout: PointCloud,
+    /// [`PointCloud`](crate::PointCloud)'s layout, bounds and Jacobian blocks.
+    layout: CloudLayout,
+}
+
+impl std::fmt::Debug for InverseDepthCloud {
+    /// The layout as a [`PointCloud`](crate::PointCloud) without a pool shows it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        /// The layout, formatted as a pool-less `PointCloud`.
+        struct AsCloud<'a>(&'a CloudLayout);
+        impl std::fmt::Debug for AsCloud<'_> {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                self.0.fmt_as_cloud(None, f)
+            }
+        }
+        f.debug_struct("InverseDepthCloud")
+            .field("layout", &AsCloud(&self.layout))
+            .finish()
+    }
 }
 
 /// The rates of math §1.3 in inverse depth, for [`rate_blocks`].
@@ -104,10 +120,10 @@ fn rho_error(error: CoreError) -> CoreError {
 
 impl InverseDepthCloud {
     /// `count` points seen by `camera` (the image bounds, if any, as for
-    /// [`PointCloud::new`]). Allocates the block layout once.
+    /// [`PointCloud::new`](crate::PointCloud::new)). Allocates the block layout once.
     pub fn new(camera: Camera, count: usize) -> Self {
         InverseDepthCloud {
-            layout: PointCloud::new(camera, count),
+            layout: CloudLayout::new(camera, count),
         }
     }
 
@@ -122,7 +138,7 @@ impl InverseDepthCloud {
     }
 
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `ρ`) of point `point`
-    /// ([`PointCloud::index`]).
+    /// ([`PointCloud::index`](crate::PointCloud::index)).
     pub fn index(&self, point: usize, axis: usize) -> usize {
         self.layout.index(point, axis)
     }
@@ -140,7 +156,7 @@ impl InverseDepthCloud {
     /// # Errors
     /// Wrong lengths.
     pub fn from_interleaved(&self, interleaved: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.layout.from_interleaved(interleaved, out)?;
+        self.layout.interleaved_into_blocks(interleaved, out)?;
         for block in out.chunks_mut(3 * LANES) {
             let k = block.len() / 3;
             block[2 * k..].iter_mut().for_each(|w| *w = 1.0 / *w);
@@ -154,7 +170,7 @@ impl InverseDepthCloud {
     /// # Errors
     /// Wrong lengths.
     pub fn to_interleaved(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.layout.to_interleaved(state, out)?;
+        self.layout.blocks_into_interleaved(state, out)?;
         out.chunks_exact_mut(3).for_each(|p| p[2] = 1.0 / p[2]);
         Ok(())
     }
@@ -345,7 +361,7 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
-    /// [`PointCloud`]'s: one dense `3k × 3k` block per block of points.
+    /// [`PointCloud`](crate::PointCloud)'s: one dense `3k × 3k` block per block of points.
     fn jacobian_layout(&self) -> BlockLayout<'_> {
         self.layout.jacobian_layout()
     }
@@ -385,12 +401,12 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
-    /// [`PointCloud`]'s (it reads `X, Y` only).
+    /// [`PointCloud`](crate::PointCloud)'s (it reads `X, Y` only).
     fn out_of_view(&self, state: &[f64]) -> Option<usize> {
         self.layout.out_of_view(state)
     }
 
-    /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
+    /// [`PointCloud`](crate::PointCloud)'s one pass (finiteness, `ρ > 0`, bounds).
     fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
         self.layout.check_state_in_view(state).map_err(rho_error)
     }
@@ -442,7 +458,7 @@ impl Feature for InverseDepthCloud {
 impl InverseDepthCloud {
     /// [`Feature::displace_sequence`], and with `check` the end state's
     /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
-    /// [`PointCloud`]'s pass with the inverse-depth move.
+    /// [`PointCloud`](crate::PointCloud)'s pass with the inverse-depth move.
     fn sequence(
         &self,
         state: &[f64],
@@ -452,7 +468,7 @@ impl InverseDepthCloud {
     ) -> Result<Option<usize>, CoreError> {
         let mover = RhoMove { f: self.focal_px() };
         self.layout
-            .sequence_with(&mover, self, state, out, motions, check)
+            .sequence_with(None, &mover, self, state, out, motions, check)
     }
 }
 

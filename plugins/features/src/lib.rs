@@ -22,7 +22,7 @@
 //!
 //! One error type, [`FeatureError`], converts into [`vislink_core::CoreError`].
 
-mod batch;
+mod cloud;
 pub mod ellipse;
 mod error;
 mod inverse_depth;
@@ -33,7 +33,7 @@ pub mod plane;
 pub mod point3d;
 mod points;
 
-pub use batch::{LANES, PointCloud};
+pub use cloud::{LANES, PointCloud};
 pub use ellipse::{EllipseCentred, EllipsePlane, EllipseQuadric, PlanarEllipse};
 pub use error::FeatureError;
 pub use inverse_depth::InverseDepthCloud;

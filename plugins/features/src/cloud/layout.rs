@@ -1,0 +1,378 @@
+//! The struct-of-arrays block layout of a point cloud's state (blocks of [`LANES`] points,
+//! interleaved by component), and the branch-free checks on it.
+
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError};
+
+/// Points per block of a [`PointCloud`](crate::PointCloud)'s state.
+pub const LANES: usize = 8;
+
+/// The block layout shared by [`PointCloud`](crate::PointCloud) and
+/// [`InverseDepthCloud`](crate::InverseDepthCloud): the number of points, the camera's focal
+/// length and image bounds, and the rate Jacobian's block sizes. Block `b` holds points
+/// `8b .. 8b + k` (`k = 8`, or fewer in the last block) as `(X.., Y.., w..)`, `w` the
+/// depth or the inverse depth.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct CloudLayout {
+    /// Focal length `f`, pixels.
+    focal_px: f64,
+    /// `1/f`, so that a rate evaluation multiplies instead of dividing.
+    inverse_focal: f64,
+    /// Number of points.
+    count: usize,
+    /// `(u0, v0, width, height)` when the camera has an image size.
+    bounds: Option<[f64; 4]>,
+    /// Jacobian block sizes: `3 · (points in the block)`.
+    blocks: Vec<usize>,
+}
+
+impl CloudLayout {
+    /// The layout of `count` points seen by `camera`. Allocates the block sizes once.
+    pub(crate) fn new(camera: Camera, count: usize) -> Self {
+        let (u0, v0) = camera.principal_point();
+        let mut blocks = vec![3 * LANES; count / LANES];
+        if !count.is_multiple_of(LANES) {
+            blocks.push(3 * (count % LANES));
+        }
+        CloudLayout {
+            focal_px: camera.focal_px(),
+            inverse_focal: 1.0 / camera.focal_px(),
+            count,
+            bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
+            blocks,
+        }
+    }
+
+    /// Writes the layout's fields as a `PointCloud`'s `Debug` shows them, with `pool`
+    /// (feature `parallel`) after them.
+    pub(crate) fn fmt_as_cloud(
+        &self,
+        pool: Option<&super::pool::Pool>,
+        f: &mut std::fmt::Formatter<'_>,
+    ) -> std::fmt::Result {
+        #[cfg(not(feature = "parallel"))]
+        let _ = pool;
+        let mut s = f.debug_struct("PointCloud");
+        s.field("focal_px", &self.focal_px)
+            .field("inverse_focal", &self.inverse_focal)
+            .field("count", &self.count)
+            .field("bounds", &self.bounds)
+            .field("blocks", &self.blocks);
+        #[cfg(feature = "parallel")]
+        s.field("pool", &pool);
+        s.finish()
+    }
+
+    /// Number of points.
+    pub(crate) fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Focal length `f`, pixels.
+    pub(crate) fn focal_px(&self) -> f64 {
+        self.focal_px
+    }
+
+    /// `1/f`, computed once.
+    pub(crate) fn inverse_focal(&self) -> f64 {
+        self.inverse_focal
+    }
+
+    /// `(u0, v0, width, height)` when the camera has an image size.
+    pub(crate) fn bounds(&self) -> Option<[f64; 4]> {
+        self.bounds
+    }
+
+    /// The state's length, `3 · count`.
+    pub(crate) fn dim(&self) -> usize {
+        3 * self.count
+    }
+
+    /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.
+    pub(crate) fn index(&self, point: usize, axis: usize) -> usize {
+        let (block, lane) = (point / LANES, point % LANES);
+        let k = self.block_points(block);
+        3 * LANES * block + axis * k + lane
+    }
+
+    /// The point and axis of state component `index` (the inverse of
+    /// [`index`](CloudLayout::index)).
+    pub(crate) fn point_of(&self, index: usize) -> (usize, usize) {
+        let block = index / (3 * LANES);
+        let k = self.block_points(block).max(1);
+        let within = index - 3 * LANES * block;
+        (LANES * block + within % k, within / k)
+    }
+
+    fn block_points(&self, block: usize) -> usize {
+        (self.count - (LANES * block).min(self.count)).min(LANES)
+    }
+
+    /// Reorders a state in [`Points`](crate::Points)' layout `(X_1, Y_1, z_1, ...)` into this
+    /// layout.
+    ///
+    /// # Errors
+    /// Wrong lengths.
+    pub(crate) fn interleaved_into_blocks(
+        &self,
+        interleaved: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("interleaved state", 3 * self.count, interleaved)?;
+        CoreError::check_len("point-cloud state", 3 * self.count, out)?;
+        for (i, p) in interleaved.chunks_exact(3).enumerate() {
+            for (axis, &v) in p.iter().enumerate() {
+                out[self.index(i, axis)] = v;
+            }
+        }
+        Ok(())
+    }
+
+    /// Reorders a state in this layout into [`Points`](crate::Points)' layout.
+    ///
+    /// # Errors
+    /// Wrong lengths.
+    pub(crate) fn blocks_into_interleaved(
+        &self,
+        state: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("point-cloud state", 3 * self.count, state)?;
+        CoreError::check_len("interleaved state", 3 * self.count, out)?;
+        for (i, p) in out.chunks_exact_mut(3).enumerate() {
+            for (axis, v) in p.iter_mut().enumerate() {
+                *v = state[self.index(i, axis)];
+            }
+        }
+        Ok(())
+    }
+
+    /// The first point whose depth is not strictly positive (or NaN), as a typed error.
+    pub(crate) fn check_depths(&self, state: &[f64]) -> Result<(), CoreError> {
+        match state
+            .chunks(3 * LANES)
+            .position(|block| !depths_positive(block))
+        {
+            None => Ok(()),
+            Some(b) => Err(depth_error(b, &state[3 * LANES * b..])),
+        }
+    }
+
+    /// `X`, `Y` measured, the third component of a point hidden.
+    pub(crate) fn component_kind(&self, index: usize) -> ComponentKind {
+        if self.point_of(index).1 == 2 {
+            ComponentKind::Hidden
+        } else {
+            ComponentKind::Measured
+        }
+    }
+
+    /// One dense `3k × 3k` block per block of points.
+    pub(crate) fn jacobian_layout(&self) -> BlockLayout<'_> {
+        BlockLayout::Blocks(&self.blocks)
+    }
+
+    /// Length, finiteness and positive third components, in one branch-free pass (the
+    /// offender is searched only on failure).
+    pub(crate) fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let valid = state.chunks(3 * LANES).fold(true, |ok, block| {
+            let finite = block.iter().fold(true, |ok, v| ok & v.is_finite());
+            ok & finite & depths_positive(block)
+        });
+        if valid {
+            return Ok(());
+        }
+        CoreError::check_finite("state", state)?;
+        self.check_depths(state)
+    }
+
+    /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
+    /// the camera has an image size.
+    pub(crate) fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        let bounds = self.bounds?;
+        if state.len() != self.dim() {
+            return None;
+        }
+        let first = state
+            .chunks(3 * LANES)
+            .position(|block| !block_in_view(block, bounds))?;
+        self.first_out_of_view_from(state, first)
+    }
+
+    /// One pass over the blocks for both checks (each block's finiteness, depths and
+    /// bounds while it is in cache); only a state failing one of them is looked at again,
+    /// by [`check_state`](CloudLayout::check_state) and [`out_of_view`](CloudLayout::out_of_view).
+    pub(crate) fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        let Some(bounds) = self.bounds else {
+            self.check_state(state)?;
+            return Ok(None);
+        };
+        CoreError::check_len("state", self.dim(), state)?;
+        // The first block with a point out of view is kept, so that finding the point
+        // looks at that block only.
+        let (valid, first_out) = state.chunks(3 * LANES).enumerate().fold(
+            (true, usize::MAX),
+            |(ok, first_out), (b, block)| {
+                let (valid, in_view) = match <&[f64; 3 * LANES]>::try_from(block) {
+                    Ok(full) => full_block_checks(full, bounds),
+                    Err(_) => (
+                        block.iter().fold(true, |ok, v| ok & v.is_finite())
+                            & depths_positive(block),
+                        block_in_view(block, bounds),
+                    ),
+                };
+                (
+                    ok & valid,
+                    if in_view { first_out } else { first_out.min(b) },
+                )
+            },
+        );
+        if !valid {
+            self.check_state(state)?;
+        }
+        Ok(match first_out {
+            usize::MAX => None,
+            block => self.first_out_of_view_from(state, block),
+        })
+    }
+
+    /// The first component out of view, looking from block `block` on (every block before
+    /// it known to be in view); `state` of the cloud's length, the camera with bounds.
+    pub(crate) fn first_out_of_view_from(&self, state: &[f64], block: usize) -> Option<usize> {
+        let [u0, v0, w, h] = self.bounds?;
+        (LANES * block..self.count).find_map(|i| {
+            let (ix, iy) = (self.index(i, 0), self.index(i, 1));
+            if !(0.0..w).contains(&(state[ix] + u0)) {
+                Some(ix)
+            } else if !(0.0..h).contains(&(state[iy] + v0)) {
+                Some(iy)
+            } else {
+                None
+            }
+        })
+    }
+}
+
+/// Whether every depth of one block (`3k` numbers, `z` last) is strictly positive: a
+/// branch-free reduction, false on NaN.
+#[inline(always)]
+pub(crate) fn depths_positive(block: &[f64]) -> bool {
+    let k = block.len() / 3;
+    block[2 * k..].iter().fold(true, |ok, &z| ok & (z > 0.0))
+}
+
+/// The error for the first bad depth of block `b` (which has one), named by point and
+/// state index.
+#[cold]
+pub(crate) fn depth_error(b: usize, rest: &[f64]) -> CoreError {
+    let block = &rest[..rest.len().min(3 * LANES)];
+    let k = block.len() / 3;
+    let lane = block[2 * k..]
+        .iter()
+        .position(|z| *z <= 0.0 || z.is_nan())
+        .unwrap_or(0);
+    let depth = block[2 * k + lane];
+    if depth.is_nan() {
+        CoreError::NonFinite {
+            what: "state",
+            index: 3 * LANES * b + 2 * k + lane,
+            value: depth,
+        }
+    } else {
+        CoreError::NonPositiveDepth {
+            index: LANES * b + lane,
+            depth,
+        }
+    }
+}
+
+/// Whether every `X, Y` of one block lies in `[0, w) × [0, h)` after adding `(u0, v0)`.
+#[inline(always)]
+pub(crate) fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
+    let k = block.len() / 3;
+    let (x, y) = (&block[..k], &block[k..2 * k]);
+    x.iter().zip(y).fold(true, |ok, (&x, &y)| {
+        let (u, v) = (x + u0, y + v0);
+        ok & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h)
+    })
+}
+
+/// The checks of [`Feature::check_state_in_view`](vislink_core::Feature::check_state_in_view) on a full block, lane by lane with no
+/// branch (packed comparisons): whether every number is finite and every depth strictly
+/// positive, and whether every point is in view ([`block_in_view`]'s comparisons).
+#[inline(always)]
+pub(crate) fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, bool) {
+    let (mut valid, mut in_view) = ([true; LANES], [true; LANES]);
+    for j in 0..LANES {
+        let (x, y, z) = (b[j], b[LANES + j], b[2 * LANES + j]);
+        valid[j] = x.is_finite() & y.is_finite() & z.is_finite() & (z > 0.0);
+        let (u, v) = (x + u0, y + v0);
+        in_view[j] = (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h);
+    }
+    (
+        valid.iter().fold(true, |a, &b| a & b),
+        in_view.iter().fold(true, |a, &b| a & b),
+    )
+}
+
+/// Checks a [`Feature::rate_range`](vislink_core::Feature::rate_range) call on a batch layout of `dim` numbers: the range
+/// `offset .. offset + state.len()` is whole blocks inside the state (the last block may be
+/// short at the state's end) and `out` has its length. Returns the range's first block.
+pub(crate) fn check_block_range(
+    dim: usize,
+    offset: usize,
+    state: &[f64],
+    out: &[f64],
+) -> Result<usize, CoreError> {
+    let end = offset.saturating_add(state.len());
+    let aligned =
+        offset.is_multiple_of(3 * LANES) && (state.len().is_multiple_of(3 * LANES) || end == dim);
+    if !aligned || end > dim {
+        return Err(CoreError::DimensionMismatch {
+            what: "rate range (whole blocks of 8 points inside the state)",
+            expected: dim,
+            got: end,
+        });
+    }
+    CoreError::check_len("rate range output", state.len(), out)?;
+    Ok(offset / (3 * LANES))
+}
+
+/// Checks that a rate Jacobian's output holds the `needed` numbers of its block storage.
+pub(crate) fn check_block_storage(needed: usize, out: &[f64]) -> Result<(), CoreError> {
+    if out.len() < needed {
+        return Err(CoreError::DimensionMismatch {
+            what: "rate Jacobian output",
+            expected: needed,
+            got: out.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Writes a batch layout's rate Jacobian: for each block of `k` points, its dense
+/// `3k × 3k` block (row-major, zero between different points), with point `lane`'s `3 × 3`
+/// derivatives `entries(c0, c1, c2)` (row-major, from its three components) placed at its
+/// interleaved rows and columns `c k + lane`.
+pub(crate) fn place_point_blocks(
+    state: &[f64],
+    out: &mut [f64],
+    entries: impl Fn(f64, f64, f64) -> [f64; 9],
+) {
+    let mut start = 0;
+    for s in state.chunks(3 * LANES) {
+        let k = s.len() / 3;
+        let n = 3 * k;
+        let m = &mut out[start..start + n * n];
+        m.fill(0.0);
+        for lane in 0..k {
+            let e = entries(s[lane], s[k + lane], s[2 * k + lane]);
+            for row in 0..3 {
+                for col in 0..3 {
+                    m[(row * k + lane) * n + col * k + lane] = e[3 * row + col];
+                }
+            }
+        }
+        start += n * n;
+    }
+}

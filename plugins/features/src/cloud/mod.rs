@@ -1,0 +1,19 @@
+//! Image points in a struct-of-arrays layout, for large point sets (dense depth images):
+//! the block layout and its checks ([`layout`]), the rate loops ([`rates`]), the rigid moves
+//! ([`moves`]), the thread-pool glue ([`pool`]), and the [`PointCloud`] feature.
+
+mod layout;
+mod moves;
+mod point_cloud;
+mod pool;
+mod rates;
+
+pub use layout::LANES;
+pub use point_cloud::PointCloud;
+
+pub(crate) use layout::{
+    CloudLayout, check_block_range, check_block_storage, depth_error, depths_positive,
+    place_point_blocks,
+};
+pub(crate) use moves::BlockMove;
+pub(crate) use rates::{PointRate, rate_blocks};

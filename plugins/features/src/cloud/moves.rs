@@ -1,0 +1,369 @@
+//! Rigid moves of whole blocks of points: one transform per motion, applied 8 points at a
+//! time, and a period's sequence of moves in one pass per 16 motions.
+
+use super::layout::{
+    CloudLayout, LANES, block_in_view, depth_error, depths_positive, full_block_checks,
+};
+use super::pool::Pool;
+#[cfg(feature = "parallel")]
+use super::pool::{PARALLEL_MIN_MOVES, fold_in_parallel};
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use vislink_core::{CoreError, Feature, displace_stepwise};
+
+/// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
+#[inline(always)]
+fn displace_full(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+    for j in 0..LANES {
+        let [qx, qy, qz] = moved(m, t, s[j], s[LANES + j], s[2 * LANES + j]);
+        let scale = f / qz;
+        s[j] = qx * scale;
+        s[LANES + j] = qy * scale;
+        s[2 * LANES + j] = qz;
+    }
+}
+
+/// Moves whole blocks (the first being block `first`) by `p_new = R p + t` and reprojects
+/// them; each block's depths are checked before and after its move, while it is in cache.
+pub(crate) fn displace_blocks(
+    f: f64,
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    first: usize,
+    state: &mut [f64],
+) -> Result<(), CoreError> {
+    for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
+        if !depths_positive(s) {
+            return Err(depth_error(first + b, s));
+        }
+        match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+            Ok(full) => displace_full(f, r, t, full),
+            Err(_) => displace_block(f, r, t, s),
+        }
+        if !depths_positive(s) {
+            return Err(depth_error(first + b, s));
+        }
+    }
+    Ok(())
+}
+
+/// [`displace_full`] from `src` into `dst` (the same operations).
+#[inline(always)]
+fn displace_full_from(
+    f: f64,
+    m: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    src: &[f64; 3 * LANES],
+    dst: &mut [f64; 3 * LANES],
+) {
+    for j in 0..LANES {
+        let [qx, qy, qz] = moved(m, t, src[j], src[LANES + j], src[2 * LANES + j]);
+        let scale = f / qz;
+        dst[j] = qx * scale;
+        dst[LANES + j] = qy * scale;
+        dst[2 * LANES + j] = qz;
+    }
+}
+
+/// [`displace_blocks`] from `state` into `out` (equal lengths), block by block.
+pub(crate) fn displace_blocks_from(
+    f: f64,
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    state: &[f64],
+    out: &mut [f64],
+) -> Result<(), CoreError> {
+    let blocks = state.chunks(3 * LANES).zip(out.chunks_mut(3 * LANES));
+    for (b, (s, o)) in blocks.enumerate() {
+        if !depths_positive(s) {
+            return Err(depth_error(b, s));
+        }
+        match (
+            <&[f64; 3 * LANES]>::try_from(s),
+            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+        ) {
+            (Ok(src), Ok(dst)) => displace_full_from(f, r, t, src, dst),
+            _ => {
+                o.copy_from_slice(s);
+                displace_block(f, r, t, o);
+            }
+        }
+        if !depths_positive(o) {
+            return Err(depth_error(b, o));
+        }
+    }
+    Ok(())
+}
+
+/// Motions per pass of [`displace_sequence_blocks`] (their matrices are kept on the stack).
+const SEQUENCE: usize = 16;
+
+/// The rigid transform `p_new = R p + t` of a motion (the inverse of the camera's), as
+/// `(M, t)` with `M = R diag(1/f, 1/f, 1)`: a point `(X, Y, z)` of the image moves to
+/// `q = z M (X, Y, 1) + t` ([`moved`]), since `p = z (X/f, Y/f, 1)`.
+pub(crate) fn transform(motion: &Isometry3<f64>, f: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let inverse = motion.inverse();
+    let r = inverse.rotation.to_rotation_matrix().into_inner();
+    let m = Matrix3::new(
+        r[(0, 0)] / f,
+        r[(0, 1)] / f,
+        r[(0, 2)],
+        r[(1, 0)] / f,
+        r[(1, 1)] / f,
+        r[(1, 2)],
+        r[(2, 0)] / f,
+        r[(2, 1)] / f,
+        r[(2, 2)],
+    );
+    (m, inverse.translation.vector)
+}
+
+/// The moved 3D point `q = z M (X, Y, 1) + t` of the image point `(X, Y, z)` ([`transform`]'s
+/// `(M, t)`): 11 operations, against 14 for projecting out `p` first.
+#[inline(always)]
+fn moved(m: &Matrix3<f64>, t: &Vector3<f64>, x: f64, y: f64, z: f64) -> [f64; 3] {
+    let ux = m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)];
+    let uy = m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)];
+    let uz = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
+    [z * ux + t.x, z * uy + t.y, z * uz + t.z]
+}
+
+/// What one pass of a sequence of moves found: every depth strictly positive before and
+/// after each move (`moved`), and, if asked, the end state's checks
+/// ([`full_block_checks`]: `valid`, and the first block with a point out of view,
+/// `first_out`, `usize::MAX` if none).
+#[derive(Debug, Clone, Copy)]
+struct Found {
+    moved: bool,
+    valid: bool,
+    first_out: usize,
+}
+
+impl Found {
+    const ALL: Found = Found {
+        moved: true,
+        valid: true,
+        first_out: usize::MAX,
+    };
+
+    fn and(self, other: Found) -> Found {
+        Found {
+            moved: self.moved & other.moved,
+            valid: self.valid & other.valid,
+            first_out: self.first_out.min(other.first_out),
+        }
+    }
+}
+
+/// How a batch layout's blocks move rigidly, for [`displace_sequence_blocks`]: the
+/// per-motion transform `(M, t)` and its application to a full block, out of place, and
+/// to a short last block. `PointCloud`'s `(X, Y, z)` blocks ([`DepthMove`]) and
+/// `InverseDepthCloud`'s `(X, Y, ρ)` blocks share the pass, its checks and its pool.
+pub(crate) trait BlockMove: Sync {
+    /// The transform of one motion (the inverse of the camera's).
+    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>);
+    /// Moves a full block in place.
+    fn full(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64; 3 * LANES]);
+    /// Moves `src` into `dst` (the operations of a copy, then [`full`](BlockMove::full)).
+    #[inline(always)]
+    fn full_from(
+        &self,
+        m: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        src: &[f64; 3 * LANES],
+        dst: &mut [f64; 3 * LANES],
+    ) {
+        *dst = *src;
+        self.full(m, t, dst);
+    }
+    /// Moves a short block (fewer than [`LANES`] points) in place.
+    fn partial(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64]);
+}
+
+/// `PointCloud`'s move of `(X, Y, z)` blocks for a camera of focal length `f` ([`transform`],
+/// [`moved`]).
+pub(crate) struct DepthMove {
+    /// Focal length `f`, pixels.
+    pub(crate) f: f64,
+}
+
+impl BlockMove for DepthMove {
+    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+        transform(motion, self.f)
+    }
+    #[inline(always)]
+    fn full(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64; 3 * LANES]) {
+        displace_full(self.f, m, t, block);
+    }
+    #[inline(always)]
+    fn full_from(
+        &self,
+        m: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        src: &[f64; 3 * LANES],
+        dst: &mut [f64; 3 * LANES],
+    ) {
+        displace_full_from(self.f, m, t, src, dst);
+    }
+    #[inline(always)]
+    fn partial(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64]) {
+        displace_block(self.f, m, t, block);
+    }
+}
+
+/// Moves the blocks of `out` by every transform in turn, block by block (each block in
+/// cache for all of them), reading each block first from `state` if given (the
+/// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
+/// checks each moved block as [`Feature::check_state_in_view`] does (`Some(bounds)` of
+/// the image, or `None` for the state's validity alone) while it is in cache.
+fn displace_sequence_blocks<M: BlockMove>(
+    mover: &M,
+    transforms: &[(Matrix3<f64>, Vector3<f64>)],
+    state: Option<&[f64]>,
+    out: &mut [f64],
+    end: Option<Option<[f64; 4]>>,
+    first_block: usize,
+) -> Found {
+    let mut found = Found::ALL;
+    for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
+        let block = first_block + b;
+        let start = 3 * LANES * b;
+        let s = state.map(|s| &s[start..start + o.len()]);
+        let mut moves = transforms.iter();
+        match <&mut [f64; 3 * LANES]>::try_from(&mut *o) {
+            Ok(dst) => {
+                if let Some(src) = s.and_then(|s| <&[f64; 3 * LANES]>::try_from(s).ok()) {
+                    found.moved &= depths_positive(src);
+                    if let Some((r, t)) = moves.next() {
+                        mover.full_from(r, t, src, dst);
+                        found.moved &= depths_positive(dst);
+                    }
+                } else {
+                    found.moved &= depths_positive(dst);
+                }
+                for (r, t) in moves {
+                    mover.full(r, t, dst);
+                    found.moved &= depths_positive(dst);
+                }
+                if let Some(bounds) = end {
+                    let (valid, in_view) =
+                        full_block_checks(dst, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0]));
+                    found.valid &= valid;
+                    if !(in_view | bounds.is_none()) {
+                        found.first_out = found.first_out.min(block);
+                    }
+                }
+            }
+            Err(_) => {
+                if let Some(s) = s {
+                    o.copy_from_slice(s);
+                }
+                found.moved &= depths_positive(o);
+                for (r, t) in moves {
+                    mover.partial(r, t, o);
+                    found.moved &= depths_positive(o);
+                }
+                if let Some(bounds) = end {
+                    found.valid &=
+                        o.iter().fold(true, |ok, v| ok & v.is_finite()) & depths_positive(o);
+                    if let Some(bounds) = bounds
+                        && !block_in_view(o, bounds)
+                    {
+                        found.first_out = found.first_out.min(block);
+                    }
+                }
+            }
+        }
+    }
+    found
+}
+
+/// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
+#[inline(always)]
+fn displace_block(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
+    let k = state.len() / 3;
+    let (x, rest) = state.split_at_mut(k);
+    let (y, z) = rest.split_at_mut(k);
+    for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
+        let [qx, qy, qz] = moved(m, t, *x, *y, *z);
+        let s = f / qz;
+        *x = qx * s;
+        *y = qy * s;
+        *z = qz;
+    }
+}
+
+impl CloudLayout {
+    /// The period's moves of `feature`, a feature in this layout whose blocks `mover` moves
+    /// (on the pool for a large cloud): [`Feature::displace_sequence`], and with `check`
+    /// the end state's [`Feature::check_state_in_view`], in one pass per 16 motions. The
+    /// stepwise fallback and the errors are `feature`'s; `pool`, if any, is the caller's
+    /// (feature `parallel`).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn sequence_with<M: BlockMove, F: Feature + ?Sized>(
+        &self,
+        pool: Option<&Pool>,
+        mover: &M,
+        feature: &F,
+        state: &[f64],
+        out: &mut [f64],
+        motions: &[Isometry3<f64>],
+        check: bool,
+    ) -> Result<Option<usize>, CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("displaced state", self.dim(), out)?;
+        #[cfg(not(feature = "parallel"))]
+        let _ = pool;
+        if motions.is_empty() {
+            out.copy_from_slice(state);
+            return if check {
+                feature.check_state_in_view(out)
+            } else {
+                Ok(None)
+            };
+        }
+        let mut found = Found::ALL;
+        let groups = motions.len().div_ceil(SEQUENCE).max(1);
+        for g in 0..groups {
+            let group = &motions
+                [(g * SEQUENCE).min(motions.len())..((g + 1) * SEQUENCE).min(motions.len())];
+            let mut transforms = [(Matrix3::identity(), Vector3::zeros()); SEQUENCE];
+            for (tr, motion) in transforms.iter_mut().zip(group) {
+                *tr = mover.transform(motion);
+            }
+            let transforms = &transforms[..group.len()];
+            // The first group reads `state`; a later one moves `out` further in place.
+            let source = (g == 0).then_some(state);
+            let end = (check && g + 1 == groups).then_some(self.bounds());
+            #[cfg(feature = "parallel")]
+            if let Some(pool) = Pool::for_len(pool, state.len())
+                .filter(|_| self.count().saturating_mul(motions.len()) >= PARALLEL_MIN_MOVES)
+            {
+                found = found.and(fold_in_parallel(
+                    pool,
+                    source,
+                    out,
+                    || Found::ALL,
+                    Found::and,
+                    |first, s, o| displace_sequence_blocks(mover, transforms, s, o, end, first),
+                ));
+                continue;
+            }
+            found = found.and(displace_sequence_blocks(
+                mover, transforms, source, out, end, 0,
+            ));
+        }
+        if !found.moved {
+            displace_stepwise(feature, state, out, motions)?;
+        }
+        if !check {
+            return Ok(None);
+        }
+        if !found.valid {
+            feature.check_state(out)?;
+        }
+        Ok(match found.first_out {
+            usize::MAX => None,
+            block => self.first_out_of_view_from(out, block),
+        })
+    }
+}

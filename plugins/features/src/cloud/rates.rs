@@ -1,0 +1,107 @@
+//! The rate loops over whole blocks of points: branch-free, a constant trip count on full
+//! blocks, so that they compile to packed floating-point instructions.
+
+use super::layout::{LANES, depth_error, depths_positive};
+use crate::points::RateCoefficients;
+use vislink_core::CoreError;
+
+/// One point's three rates from its three state components `(X, Y, w)` (`w` the depth
+/// `z` or the inverse depth `ρ`), for the block loops shared by [`PointCloud`](crate::PointCloud) and
+/// [`InverseDepthCloud`](crate::InverseDepthCloud).
+pub(crate) trait PointRate: Copy {
+    /// Whether [`rate`](PointRate::rate) may be called with `PLANAR = true`.
+    fn planar(&self) -> bool;
+    /// The rates of one point; with `PLANAR`, without the terms that are exact zeros.
+    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, w: f64) -> [f64; 3];
+}
+
+impl PointRate for RateCoefficients {
+    #[inline(always)]
+    fn planar(&self) -> bool {
+        RateCoefficients::planar(self)
+    }
+
+    #[inline(always)]
+    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
+        RateCoefficients::rate::<PLANAR>(self, x, y, z)
+    }
+}
+
+/// The rates `c` of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
+/// starting at block `first`; each block's third components (depths) are checked just
+/// before its rates (while it is in cache), the rate loop itself has no branch.
+pub(crate) fn rate_blocks<C: PointRate>(
+    c: C,
+    first: usize,
+    state: &[f64],
+    out: &mut [f64],
+) -> Result<(), CoreError> {
+    for (b, (s, o)) in state
+        .chunks(3 * LANES)
+        .zip(out.chunks_mut(3 * LANES))
+        .enumerate()
+    {
+        // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes
+        // (the depth check too).
+        let checked = match (
+            <&[f64; 3 * LANES]>::try_from(s),
+            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+        ) {
+            (Ok(s), Ok(o)) => {
+                let positive = s[2 * LANES..].iter().fold(true, |ok, &z| ok & (z > 0.0));
+                if positive {
+                    if c.planar() {
+                        rate_full::<true, C>(c, s, o);
+                    } else {
+                        rate_full::<false, C>(c, s, o);
+                    }
+                }
+                positive
+            }
+            _ => {
+                let positive = depths_positive(s);
+                if positive {
+                    if c.planar() {
+                        rate_block::<true, C>(c, s, o);
+                    } else {
+                        rate_block::<false, C>(c, s, o);
+                    }
+                }
+                positive
+            }
+        };
+        if !checked {
+            return Err(depth_error(first + b, s));
+        }
+    }
+    Ok(())
+}
+
+/// The rates `c` of the `k` points of one block (math §1.3), branch-free.
+#[inline(always)]
+fn rate_block<const PLANAR: bool, C: PointRate>(c: C, state: &[f64], out: &mut [f64]) {
+    let k = state.len() / 3;
+    let (x, rest) = state.split_at(k);
+    let (y, z) = rest.split_at(k);
+    let (ox, rest) = out.split_at_mut(k);
+    let (oy, oz) = rest.split_at_mut(k);
+    let lanes = x.iter().zip(y).zip(z).zip(ox).zip(oy).zip(oz);
+    for (((((&x, &y), &z), ox), oy), oz) in lanes {
+        [*ox, *oy, *oz] = c.rate::<PLANAR>(x, y, z);
+    }
+}
+
+/// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
+#[inline(always)]
+fn rate_full<const PLANAR: bool, C: PointRate>(
+    c: C,
+    s: &[f64; 3 * LANES],
+    o: &mut [f64; 3 * LANES],
+) {
+    for j in 0..LANES {
+        let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[j], s[LANES + j], s[2 * LANES + j]);
+        o[j] = x_dot;
+        o[LANES + j] = y_dot;
+        o[2 * LANES + j] = z_dot;
+    }
+}
