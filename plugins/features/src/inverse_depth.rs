@@ -1,6 +1,8 @@
-//! Image points with inverse depth in [`PointCloud`](crate::PointCloud)'s struct-of-arrays layout: the rates
+//! Image points with inverse depth in [`PointCloud`]'s struct-of-arrays layout: the rates
 //! are polynomial in the state, so the rate loop has no division.
 
+#[cfg(doc)]
+use crate::PointCloud;
 use crate::cloud::{
     BlockMove, CloudLayout, LANES, PointRate, check_block_range, check_block_storage, depth_error,
     depths_positive, place_point_blocks, rate_blocks,
@@ -9,7 +11,7 @@ use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
 
-/// `n` image points with their inverse depths, in [`PointCloud`](crate::PointCloud)'s blocks of [`LANES`] = 8
+/// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
 /// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
 /// to the principal point (measured), `ρ_i = 1/z_i` in 1/m (hidden, finite and `> 0`).
 ///
@@ -22,13 +24,13 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// - `ρ̇ = −ż/z² = ρ (ρ Vz − a)`,
 ///
 /// polynomial in `(X, Y, ρ)`: the rate of a point costs no division, where
-/// [`PointCloud`](crate::PointCloud)'s needs `1/z`. They are computed regrouped around `b = ρ Vz − a`
+/// [`PointCloud`]'s needs `1/z`. They are computed regrouped around `b = ρ Vz − a`
 /// (`= ρ̇/ρ`): `Ẋ = X b − f Vx ρ − f Ωy + Y Ωz`, `Ẏ = Y b − f Vy ρ + f Ωx − X Ωz`,
 /// `ρ̇ = ρ b` (18 operations, 9 when `Vy = Ωx = Ωz = 0`), so they equal
-/// [`PointCloud`](crate::PointCloud)'s at rounding level, not bit for bit. No thread pool (unlike
+/// [`PointCloud`]'s at rounding level, not bit for bit. No thread pool (unlike
 /// `PointCloud::with_pool`). The interaction rows are
 /// `[−f ρ, 0, X ρ, XY/f, −(f + X²/f), Y]`, `[0, −f ρ, Y ρ, f + Y²/f, −XY/f, −X]` and
-/// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`](crate::PointCloud)'s
+/// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`]'s
 /// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
 /// point `ρ P = (X/f, Y/f, 1)` to `R (ρ P) + ρ t = ρ P_new`, one division per point.
 ///
@@ -61,12 +63,12 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// ```
 #[derive(Clone, PartialEq)]
 pub struct InverseDepthCloud {
-    /// [`PointCloud`](crate::PointCloud)'s layout, bounds and Jacobian blocks.
+    /// [`PointCloud`]'s layout, bounds and Jacobian blocks.
     layout: CloudLayout,
 }
 
 impl std::fmt::Debug for InverseDepthCloud {
-    /// The layout as a [`PointCloud`](crate::PointCloud) without a pool shows it.
+    /// The layout as a [`PointCloud`] without a pool shows it.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         /// The layout, formatted as a pool-less `PointCloud`.
         struct AsCloud<'a>(&'a CloudLayout);
@@ -120,7 +122,7 @@ fn rho_error(error: CoreError) -> CoreError {
 
 impl InverseDepthCloud {
     /// `count` points seen by `camera` (the image bounds, if any, as for
-    /// [`PointCloud::new`](crate::PointCloud::new)). Allocates the block layout once.
+    /// [`PointCloud::new`]). Allocates the block layout once.
     pub fn new(camera: Camera, count: usize) -> Self {
         InverseDepthCloud {
             layout: CloudLayout::new(camera, count),
@@ -138,7 +140,7 @@ impl InverseDepthCloud {
     }
 
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `ρ`) of point `point`
-    /// ([`PointCloud::index`](crate::PointCloud::index)).
+    /// ([`PointCloud::index`]).
     pub fn index(&self, point: usize, axis: usize) -> usize {
         self.layout.index(point, axis)
     }
@@ -361,7 +363,7 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
-    /// [`PointCloud`](crate::PointCloud)'s: one dense `3k × 3k` block per block of points.
+    /// [`PointCloud`]'s: one dense `3k × 3k` block per block of points.
     fn jacobian_layout(&self) -> BlockLayout<'_> {
         self.layout.jacobian_layout()
     }
@@ -401,12 +403,12 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
-    /// [`PointCloud`](crate::PointCloud)'s (it reads `X, Y` only).
+    /// [`PointCloud`]'s (it reads `X, Y` only).
     fn out_of_view(&self, state: &[f64]) -> Option<usize> {
         self.layout.out_of_view(state)
     }
 
-    /// [`PointCloud`](crate::PointCloud)'s one pass (finiteness, `ρ > 0`, bounds).
+    /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
     fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
         self.layout.check_state_in_view(state).map_err(rho_error)
     }
@@ -458,7 +460,7 @@ impl Feature for InverseDepthCloud {
 impl InverseDepthCloud {
     /// [`Feature::displace_sequence`], and with `check` the end state's
     /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
-    /// [`PointCloud`](crate::PointCloud)'s pass with the inverse-depth move.
+    /// [`PointCloud`]'s pass with the inverse-depth move.
     fn sequence(
         &self,
         state: &[f64],

@@ -1,5 +1,7 @@
 //! The filter's settings and noise model, and the report of an update.
 
+#[cfg(doc)]
+use crate::Ekf;
 use crate::FilterError;
 use vislink_core::{CoreError, TwistMode};
 

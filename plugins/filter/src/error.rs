@@ -2,6 +2,8 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
+#[cfg(doc)]
+use vislink_core::Reconstructor;
 
 /// Everything that can go wrong in the filter: an invalid noise model or setting, a singular
 /// innovation covariance, or any error of the core (a bad state, inputs of the wrong length,

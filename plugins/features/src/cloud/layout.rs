@@ -1,12 +1,14 @@
 //! The struct-of-arrays block layout of a point cloud's state (blocks of [`LANES`] points,
 //! interleaved by component), and the branch-free checks on it.
 
+#[cfg(doc)]
+use crate::PointCloud;
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError};
 
-/// Points per block of a [`PointCloud`](crate::PointCloud)'s state.
+/// Points per block of a [`PointCloud`]'s state.
 pub const LANES: usize = 8;
 
-/// The block layout shared by [`PointCloud`](crate::PointCloud) and
+/// The block layout shared by [`PointCloud`] and
 /// [`InverseDepthCloud`](crate::InverseDepthCloud): the number of points, the camera's focal
 /// length and image bounds, and the rate Jacobian's block sizes. Block `b` holds points
 /// `8b .. 8b + k` (`k = 8`, or fewer in the last block) as `(X.., Y.., w..)`, `w` the

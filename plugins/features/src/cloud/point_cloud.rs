@@ -391,8 +391,9 @@ impl Feature for PointCloud {
 
     /// Every motion of one block of 8 points while it is in cache, then the next block
     /// (up to 16 motions per pass over the state; on the pool for a large cloud), with the
-    /// operations of the stepwise moves, so their result bit for bit. If a depth fails,
-    /// the moves are made again stepwise ([`displace_stepwise`]) for the stepwise error.
+    /// operations of the stepwise moves, so their result bit for bit. If a depth fails, the
+    /// moves are made again stepwise
+    /// ([`displace_stepwise`](vislink_core::displace_stepwise)) for the stepwise error.
     fn displace_sequence(
         &self,
         state: &[f64],

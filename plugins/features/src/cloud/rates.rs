@@ -2,11 +2,13 @@
 //! blocks, so that they compile to packed floating-point instructions.
 
 use super::layout::{LANES, depth_error, depths_positive};
+#[cfg(doc)]
+use crate::PointCloud;
 use crate::points::RateCoefficients;
 use vislink_core::CoreError;
 
 /// One point's three rates from its three state components `(X, Y, w)` (`w` the depth
-/// `z` or the inverse depth `ρ`), for the block loops shared by [`PointCloud`](crate::PointCloud) and
+/// `z` or the inverse depth `ρ`), for the block loops shared by [`PointCloud`] and
 /// [`InverseDepthCloud`](crate::InverseDepthCloud).
 pub(crate) trait PointRate: Copy {
     /// Whether [`rate`](PointRate::rate) may be called with `PLANAR = true`.
