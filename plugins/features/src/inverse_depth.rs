@@ -1,8 +1,10 @@
 //! Image points with inverse depth in [`PointCloud`]'s struct-of-arrays layout: the rates
 //! are polynomial in the state, so the rate loop has no division.
 
-use crate::batch::{
-    BlockMove, LANES, PointCloud, PointRate, check_block_range, check_block_storage, depth_error,
+#[cfg(doc)]
+use crate::PointCloud;
+use crate::cloud::{
+    BlockMove, CloudLayout, LANES, PointRate, check_block_range, check_block_storage, depth_error,
     depths_positive, place_point_blocks, rate_blocks,
 };
 use crate::points::RateCoefficients;
@@ -59,10 +61,26 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist
 /// }
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct InverseDepthCloud {
-    /// The same layout, bounds and Jacobian blocks.
-    layout: PointCloud,
+    /// [`PointCloud`]'s layout, bounds and Jacobian blocks.
+    layout: CloudLayout,
+}
+
+impl std::fmt::Debug for InverseDepthCloud {
+    /// The layout as a [`PointCloud`] without a pool shows it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        /// The layout, formatted as a pool-less `PointCloud`.
+        struct AsCloud<'a>(&'a CloudLayout);
+        impl std::fmt::Debug for AsCloud<'_> {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                self.0.fmt_as_cloud(None, f)
+            }
+        }
+        f.debug_struct("InverseDepthCloud")
+            .field("layout", &AsCloud(&self.layout))
+            .finish()
+    }
 }
 
 /// The rates of math §1.3 in inverse depth, for [`rate_blocks`].
@@ -107,7 +125,7 @@ impl InverseDepthCloud {
     /// [`PointCloud::new`]). Allocates the block layout once.
     pub fn new(camera: Camera, count: usize) -> Self {
         InverseDepthCloud {
-            layout: PointCloud::new(camera, count),
+            layout: CloudLayout::new(camera, count),
         }
     }
 
@@ -140,7 +158,7 @@ impl InverseDepthCloud {
     /// # Errors
     /// Wrong lengths.
     pub fn from_interleaved(&self, interleaved: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.layout.from_interleaved(interleaved, out)?;
+        self.layout.interleaved_into_blocks(interleaved, out)?;
         for block in out.chunks_mut(3 * LANES) {
             let k = block.len() / 3;
             block[2 * k..].iter_mut().for_each(|w| *w = 1.0 / *w);
@@ -154,7 +172,7 @@ impl InverseDepthCloud {
     /// # Errors
     /// Wrong lengths.
     pub fn to_interleaved(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.layout.to_interleaved(state, out)?;
+        self.layout.blocks_into_interleaved(state, out)?;
         out.chunks_exact_mut(3).for_each(|p| p[2] = 1.0 / p[2]);
         Ok(())
     }
@@ -452,7 +470,7 @@ impl InverseDepthCloud {
     ) -> Result<Option<usize>, CoreError> {
         let mover = RhoMove { f: self.focal_px() };
         self.layout
-            .sequence_with(&mover, self, state, out, motions, check)
+            .sequence_with(None, &mover, self, state, out, motions, check)
     }
 }
 

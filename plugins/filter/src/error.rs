@@ -2,6 +2,8 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
+#[cfg(doc)]
+use vislink_core::Reconstructor;
 
 /// Everything that can go wrong in the filter: an invalid noise model or setting, a singular
 /// innovation covariance, or any error of the core (a bad state, inputs of the wrong length,
@@ -57,4 +59,18 @@ pub enum FilterError {
     /// An error of the core: bad state, configuration or inputs, a failing scheme, ...
     #[error(transparent)]
     Core(#[from] CoreError),
+}
+
+impl FilterError {
+    /// The error as a [`Reconstructor`] reports it: the core's as it is, the filter's own as
+    /// [`CoreError::Reconstruction`].
+    pub fn into_core(self) -> CoreError {
+        match self {
+            FilterError::Core(e) => e,
+            other => CoreError::Reconstruction {
+                by: "the filter".into(),
+                message: other.to_string(),
+            },
+        }
+    }
 }
