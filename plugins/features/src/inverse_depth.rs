@@ -264,27 +264,7 @@ impl Feature for InverseDepthCloud {
         points: &[nalgebra::Point3<f64>],
         state: &mut [f64],
     ) -> Result<(), CoreError> {
-        if points.len() != self.count() {
-            return Err(CoreError::DimensionMismatch {
-                what: "camera-frame points",
-                expected: self.count(),
-                got: points.len(),
-            });
-        }
-        CoreError::check_len("state", self.dim(), state)?;
-        let f = self.focal_px();
-        for (i, p) in points.iter().enumerate() {
-            if p.z.is_nan() || p.z <= 0.0 {
-                return Err(CoreError::NonPositiveDepth {
-                    index: i,
-                    depth: p.z,
-                });
-            }
-            state[self.index(i, 0)] = f * p.x / p.z;
-            state[self.index(i, 1)] = f * p.y / p.z;
-            state[self.index(i, 2)] = 1.0 / p.z;
-        }
-        Ok(())
+        self.layout.observe(points, state, |z| 1.0 / z)
     }
 
     /// Length, finiteness and `ρ > 0`, in one branch-free pass.

@@ -89,6 +89,41 @@ impl CloudLayout {
         3 * self.count
     }
 
+    /// Writes the state of camera-frame `points` in this layout: `X = f x / z`,
+    /// `Y = f y / z` and `depth(z)` as the third component (`z` itself, or `1/z`).
+    ///
+    /// # Errors
+    /// A point count other than the layout's, a state of the wrong length, a depth that is
+    /// not positive (named by its point).
+    pub(crate) fn observe(
+        &self,
+        points: &[nalgebra::Point3<f64>],
+        state: &mut [f64],
+        depth: impl Fn(f64) -> f64,
+    ) -> Result<(), CoreError> {
+        if points.len() != self.count() {
+            return Err(CoreError::DimensionMismatch {
+                what: "camera-frame points",
+                expected: self.count(),
+                got: points.len(),
+            });
+        }
+        CoreError::check_len("state", self.dim(), state)?;
+        let f = self.focal_px();
+        for (i, p) in points.iter().enumerate() {
+            if p.z.is_nan() || p.z <= 0.0 {
+                return Err(CoreError::NonPositiveDepth {
+                    index: i,
+                    depth: p.z,
+                });
+            }
+            state[self.index(i, 0)] = f * p.x / p.z;
+            state[self.index(i, 1)] = f * p.y / p.z;
+            state[self.index(i, 2)] = depth(p.z);
+        }
+        Ok(())
+    }
+
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.
     pub(crate) fn index(&self, point: usize, axis: usize) -> usize {
         let (block, lane) = (point / LANES, point % LANES);

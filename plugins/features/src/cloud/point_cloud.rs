@@ -216,27 +216,7 @@ impl Feature for PointCloud {
         points: &[nalgebra::Point3<f64>],
         state: &mut [f64],
     ) -> Result<(), CoreError> {
-        if points.len() != self.count() {
-            return Err(CoreError::DimensionMismatch {
-                what: "camera-frame points",
-                expected: self.count(),
-                got: points.len(),
-            });
-        }
-        CoreError::check_len("state", self.dim(), state)?;
-        let f = self.focal_px();
-        for (i, p) in points.iter().enumerate() {
-            if p.z.is_nan() || p.z <= 0.0 {
-                return Err(CoreError::NonPositiveDepth {
-                    index: i,
-                    depth: p.z,
-                });
-            }
-            state[self.index(i, 0)] = f * p.x / p.z;
-            state[self.index(i, 1)] = f * p.y / p.z;
-            state[self.index(i, 2)] = p.z;
-        }
-        Ok(())
+        self.layout.observe(points, state, |z| z)
     }
 
     /// Length, finiteness and positive depths, in one branch-free pass (the offender is
