@@ -47,7 +47,7 @@ pub use kinematics::{DEFAULT_TWIST_INPUTS, Kinematics, check_twist};
 pub use reconstructor::{MeasurementReport, Reconstructor};
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
 pub use system::{
-    FeatureSystem, Flow, FnSystem, StageRates, System, SystemScratch, TWIST_TABLE, TwistMode,
-    flow_stepwise,
+    FLOW_PERIOD_SUBSTEPS, FeatureSystem, Flow, FnSystem, StageRates, System, SystemScratch,
+    TWIST_TABLE, TwistMode, flow_stepwise,
 };
 pub use twist::Twist;

@@ -263,9 +263,12 @@ pub struct SystemScratch {
 
 /// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
 /// with `N` sub-steps visits at most `3N`; beyond, the oldest entries are replaced), and
-/// the most sub-steps whose motions [`System::flow_period`] computes at once (beyond, it
-/// flows sub-step by sub-step).
+/// the most stage times [`System::stage_rates`] evaluates at once.
 pub const TWIST_TABLE: usize = 64;
+
+/// The most sub-steps whose motions [`System::flow_period`] computes at once, before one
+/// pass over the state (beyond, it flows sub-step by sub-step).
+pub const FLOW_PERIOD_SUBSTEPS: usize = 64;
 
 impl SystemScratch {
     /// Scratch sized for `feature` on `kinematics`.
@@ -276,7 +279,7 @@ impl SystemScratch {
             interaction: Vec::new(),
             consistency_tolerance: None,
             twists: Vec::with_capacity(TWIST_TABLE),
-            motions: Vec::with_capacity(TWIST_TABLE),
+            motions: Vec::with_capacity(FLOW_PERIOD_SUBSTEPS),
             stage_twists: Vec::with_capacity(TWIST_TABLE),
         }
     }
@@ -597,7 +600,7 @@ impl System for FeatureSystem<'_> {
         self.feature.displace(psi, &motion)
     }
 
-    /// The period's motions computed first (up to [`TWIST_TABLE`] sub-steps; beyond,
+    /// The period's motions computed first (up to [`FLOW_PERIOD_SUBSTEPS`] sub-steps; beyond,
     /// [`flow_stepwise`]), then [`Feature::displace_sequence_in_view`]: for point
     /// features, one pass over the state per period, the end state's check included (kept
     /// for [`FeatureSystem::end_check`]). If anything fails, the period is flowed again
@@ -612,7 +615,7 @@ impl System for FeatureSystem<'_> {
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
         self.end_check = None;
-        if substeps == 0 || substeps > TWIST_TABLE {
+        if substeps == 0 || substeps > FLOW_PERIOD_SUBSTEPS {
             return flow_stepwise(self, kind, t, h, substeps, from, psi);
         }
         self.scratch.motions.clear();
