@@ -457,8 +457,8 @@ impl Feature for Recording {
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         self.inner.interaction(state, out)
     }
-    fn separable_granule(&self) -> Option<usize> {
-        self.inner.separable_granule()
+    fn independent_block_len(&self) -> Option<usize> {
+        self.inner.independent_block_len()
     }
     fn rate_range(
         &self,

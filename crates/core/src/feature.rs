@@ -183,16 +183,16 @@ pub trait Feature: Send + Sync {
     /// `X, Y, z`). Schemes then evaluate `φ` chunk by chunk through
     /// [`rate_range`](Feature::rate_range), so that a large state is advanced in cache-sized
     /// pieces (one pass over memory per step instead of one per stage). Default: `None`.
-    fn separable_granule(&self) -> Option<usize> {
+    fn independent_block_len(&self) -> Option<usize> {
         None
     }
 
     /// [`rate`](Feature::rate) restricted to the components `offset .. offset + state.len()`:
     /// `state` and `out` are that range of the full state and rate, `offset` a multiple of
-    /// the [`separable_granule`](Feature::separable_granule) and the range ending at a
+    /// the [`independent_block_len`](Feature::independent_block_len) and the range ending at a
     /// multiple of it or at [`dim`](Feature::dim). The result equals the same range of the
     /// full [`rate`](Feature::rate), bit for bit; errors name components and points by
-    /// their index in the full state. Default: unsupported (only called when the granule is
+    /// their index in the full state. Default: unsupported (only called when the independent block length is
     /// `Some`).
     fn rate_range(
         &self,
@@ -431,8 +431,8 @@ macro_rules! forward_feature {
             fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
                 (**self).check_state_in_view(state)
             }
-            fn separable_granule(&self) -> Option<usize> {
-                (**self).separable_granule()
+            fn independent_block_len(&self) -> Option<usize> {
+                (**self).independent_block_len()
             }
             fn rate_range(
                 &self,

@@ -118,7 +118,7 @@ pub trait Integrator: Send {
     /// the scheme's state afterwards (its history), must equal
     /// [`stepwise_period`]'s: [`step_from`](Integrator::step_from) for the first sub-step,
     /// then [`step`](Integrator::step). A scheme may instead run every sub-step of one
-    /// piece of a separable system ([`System::separable_granule`]) while it is in cache,
+    /// piece of a separable system ([`System::independent_block_len`]) while it is in cache,
     /// then the next piece, so that the state goes through memory once per period instead
     /// of once per sub-step. Default: [`stepwise_period`].
     ///

@@ -95,14 +95,14 @@ pub trait System {
     }
 
     /// `Some(g)` if `φ` is separable in chunks of `g` components (see
-    /// [`Feature::separable_granule`]): integrators may then evaluate it chunk by chunk with
+    /// [`Feature::independent_block_len`]): integrators may then evaluate it chunk by chunk with
     /// [`rate_range`](System::rate_range). Default: `None`.
-    fn separable_granule(&self) -> Option<usize> {
+    fn independent_block_len(&self) -> Option<usize> {
         None
     }
 
     /// `φ(ψ, t)` on the components `offset .. offset + psi.len()` only (`psi`, `out`: that
-    /// range of the full state and rate; `offset` a multiple of the granule, the range ending
+    /// range of the full state and rate; `offset` a multiple of the independent block length, the range ending
     /// at a multiple of it or at [`dim`](System::dim)), equal to that range of
     /// [`rate`](System::rate). Default: unsupported.
     fn rate_range(
@@ -529,11 +529,11 @@ impl System for FeatureSystem<'_> {
         }
     }
 
-    /// The feature's granule, unless the consistency check is on (it needs whole
+    /// The feature's independent block length, unless the consistency check is on (it needs whole
     /// evaluations).
-    fn separable_granule(&self) -> Option<usize> {
+    fn independent_block_len(&self) -> Option<usize> {
         match self.scratch.consistency_tolerance {
-            None => self.feature.separable_granule(),
+            None => self.feature.independent_block_len(),
             Some(_) => None,
         }
     }
@@ -560,7 +560,7 @@ impl System for FeatureSystem<'_> {
     /// [`TWIST_TABLE`] times, or if a twist fails (the serial path then reports it).
     fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
         self.end_check = None;
-        if self.separable_granule().is_none() || times.len() > TWIST_TABLE {
+        if self.independent_block_len().is_none() || times.len() > TWIST_TABLE {
             return None;
         }
         self.scratch.stage_twists.clear();

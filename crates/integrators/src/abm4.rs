@@ -662,7 +662,7 @@ impl Integrator for Abm4 {
         )?;
         let chunked = match self.grid {
             Some(g) if g.continues(t, h) && self.rates.len() >= 3 => {
-                chunk_len(system.separable_granule(), psi.len())
+                chunk_len(system.independent_block_len(), psi.len())
             }
             _ => None,
         };
@@ -748,7 +748,7 @@ impl Integrator for Abm4 {
             psi,
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
-        let len = match chunk_len(system.separable_granule(), psi.len()) {
+        let len = match chunk_len(system.independent_block_len(), psi.len()) {
             Some(len) if substeps > 0 && self.rates.capacity() == 4 => len,
             _ => return stepwise_period(self, system, t, h, substeps, from, psi),
         };

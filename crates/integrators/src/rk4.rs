@@ -15,7 +15,7 @@ use vislink_core::{CoreError, Integrator, System, stepwise_period};
 /// Every stage uses the twist at its own time (the system's job). Four evaluations of `φ`
 /// per step; the stage buffers are allocated in [`Integrator::prepare`].
 ///
-/// On a large separable system ([`System::separable_granule`], e.g. points: their rates are
+/// On a large separable system ([`System::independent_block_len`], e.g. points: their rates are
 /// independent) the step is **chunked**: the four stages and the update are done on a
 /// cache-sized piece of the state ([`CHUNK`] components) before the next, through
 /// [`System::rate_range`], so that the state goes through memory once per step instead of
@@ -45,13 +45,15 @@ pub(crate) enum Stage {
     End = 2,
 }
 
-/// Components per piece of a chunked step (a multiple of the granule 3 of points and 24 of a
-/// point cloud): five stage buffers of this length stay in the L1 cache.
+/// Components per piece of a chunked step (a multiple of the independent block length, 3
+/// for points and 24 for a point cloud): five stage buffers of this length stay in the L1
+/// cache.
 pub const CHUNK: usize = 480;
 
-/// The chunk length for granule `g`, if chunking applies to a state of length `dim`.
-pub(crate) fn chunk_len(granule: Option<usize>, dim: usize) -> Option<usize> {
-    let g = granule.filter(|&g| g > 0 && g <= CHUNK)?;
+/// The chunk length for independent blocks of `block` components, if chunking applies to a
+/// state of length `dim`.
+pub(crate) fn chunk_len(block: Option<usize>, dim: usize) -> Option<usize> {
+    let g = block.filter(|&g| g > 0 && g <= CHUNK)?;
     let len = CHUNK / g * g;
     (dim > 2 * len).then_some(len)
 }
@@ -263,7 +265,7 @@ impl Rk4 {
             self.probe.len(),
             psi,
         )?;
-        if let Some(len) = chunk_len(system.separable_granule(), psi.len()) {
+        if let Some(len) = chunk_len(system.independent_block_len(), psi.len()) {
             return self.step_chunked(system, t, h, psi, len, true);
         }
         self.step_whole(system, t, h, psi)
@@ -439,7 +441,7 @@ impl Integrator for Rk4 {
             self.probe.len(),
             psi,
         )?;
-        match chunk_len(system.separable_granule(), psi.len()) {
+        match chunk_len(system.independent_block_len(), psi.len()) {
             // Nobody reads the first stage back: it stays in the chunk buffers.
             Some(len) => self.step_chunked(system, t, h, psi, len, false),
             None => self.step_whole(system, t, h, psi),
@@ -465,7 +467,7 @@ impl Integrator for Rk4 {
             psi,
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
-        match chunk_len(system.separable_granule(), psi.len()) {
+        match chunk_len(system.independent_block_len(), psi.len()) {
             Some(len) => {
                 #[cfg(feature = "parallel")]
                 if let Some(result) = self.period_parallel(system, t, h, substeps, from, psi, len) {

@@ -296,7 +296,7 @@ impl Feature for Points {
     }
 
     /// Points are separable one by one: chunks of 3 components.
-    fn separable_granule(&self) -> Option<usize> {
+    fn independent_block_len(&self) -> Option<usize> {
         Some(3)
     }
 

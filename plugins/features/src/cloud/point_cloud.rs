@@ -238,7 +238,7 @@ impl Feature for PointCloud {
     }
 
     /// Blocks of 8 points are separable: chunks of 24 components.
-    fn separable_granule(&self) -> Option<usize> {
+    fn independent_block_len(&self) -> Option<usize> {
         Some(3 * LANES)
     }
 
