@@ -20,7 +20,7 @@
 //! | [`core`] | `vislink-core` | `Twist`, `Camera`, the `Feature` / `Kinematics` / `Integrator` traits, `Estimator` |
 //! | [`integrators`] | `vislink-integrators` | Euler, RK4, ABM4, BDF4 |
 //! | [`features`] | `vislink-features` | points with depth, plane, ellipse, line, moments, 3D points |
-//! | [`robots`] | `vislink-superscout` | the Super-Scout II, a free-flying camera |
+//! | [`robots`] | `vislink-robots` | the Super-Scout II, a free-flying camera |
 //! | [`arm`] | `vislink-arm` | a serial arm (DH parameters) with an eye-in-hand camera |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
 //! | [`filter`] | `vislink-filter` | the extended Kalman filter over the same traits |
@@ -62,8 +62,8 @@ pub use vislink_filter as filter;
 pub use vislink_integrators as integrators;
 pub use vislink_io as io;
 pub use vislink_replay as replay;
+pub use vislink_robots as robots;
 pub use vislink_sim as sim;
-pub use vislink_superscout as robots;
 pub use vislink_tools as tools;
 
 /// nalgebra, whose types the traits' signatures use (`Isometry3`, `Point3`, `Vector3`): a
@@ -84,7 +84,7 @@ pub use vislink_features::{
     PlanarLine, Plane, PlaneDynamics, PlaneFit, Polygon, PolygonMoments,
 };
 pub use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
-pub use vislink_superscout::{FreeCamera, SuperScout};
+pub use vislink_robots::{FreeCamera, SuperScout};
 pub use vislink_tools::{FeatureContext, ParamError, Registry, Robot};
 
 /// The book's chapters, compiled and run as doc-tests so that no example can rot.

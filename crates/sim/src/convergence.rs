@@ -25,7 +25,7 @@ use nalgebra::Point3;
 use std::sync::Arc;
 use vislink_core::{Camera, Estimator, EstimatorConfig, Integrator, Kinematics, TwistMode};
 use vislink_features::Points;
-use vislink_superscout::SuperScout;
+use vislink_robots::SuperScout;
 
 /// An exact reference motion: a robot, the landmarks it sees, its start configuration and
 /// its inputs, held over consecutive control periods.

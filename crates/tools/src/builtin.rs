@@ -12,7 +12,7 @@ use vislink_closed_form::{ExactMotion, HeldTwist};
 use vislink_core::{Feature, FeatureSet, Integrator};
 use vislink_features::{InverseDepthCloud, PlanarLine, Points};
 use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
-use vislink_superscout::{FreeCamera, SuperScout};
+use vislink_robots::{FreeCamera, SuperScout};
 
 /// Registers every built-in.
 pub(crate) fn register(registry: &mut Registry) {

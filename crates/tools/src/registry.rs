@@ -108,7 +108,7 @@ struct FeatureEntry {
 ///
 /// ```
 /// use serde::Deserialize;
-/// use vislink_superscout::SuperScout;
+/// use vislink_robots::SuperScout;
 /// use vislink_tools::{ParamError, Registry, Robot};
 ///
 /// #[derive(Deserialize)]

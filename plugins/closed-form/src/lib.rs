@@ -47,7 +47,7 @@
 //! ```
 //! use vislink_core::{Camera, Estimator, EstimatorConfig};
 //! use vislink_features::Points;
-//! use vislink_superscout::SuperScout;
+//! use vislink_robots::SuperScout;
 //! use vislink_closed_form::ExactMotion;
 //!
 //! let run = |substeps| -> Result<Vec<f64>, vislink_core::CoreError> {
@@ -88,7 +88,7 @@ use vislink_core::{CoreError, Flow, Integrator, System};
 /// ```
 /// use vislink_core::{Camera, Estimator, EstimatorConfig};
 /// use vislink_features::Points;
-/// use vislink_superscout::FreeCamera;
+/// use vislink_robots::FreeCamera;
 /// use vislink_closed_form::HeldTwist;
 ///
 /// // A point 100 px right of the centre, 4 m ahead; the camera slides right at 0.2 m/s
@@ -121,7 +121,7 @@ pub struct HeldTwist;
 /// ```
 /// use vislink_core::{Camera, Estimator, EstimatorConfig};
 /// use vislink_features::Points;
-/// use vislink_superscout::SuperScout;
+/// use vislink_robots::SuperScout;
 /// use vislink_closed_form::ExactMotion;
 ///
 /// // The Super-Scout's camera looks straight ahead (pan 0) at a point 5 m away on its

@@ -21,7 +21,7 @@
 //! use vislink_features::Points;
 //! use vislink_filter::{Ekf, EkfConfig, NoiseModel};
 //! use vislink_integrators::Rk4;
-//! use vislink_superscout::SuperScout;
+//! use vislink_robots::SuperScout;
 //!
 //! let points = Points::new(Camera::new(800.0)?, 1);
 //! let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;

@@ -1,4 +1,4 @@
-//! # vislink-superscout
+//! # vislink-robots
 //!
 //! Robots for vislink, through the public [`vislink_core::Kinematics`] trait:
 //!
