@@ -5,7 +5,7 @@
 use crate::support::{self, assert_close, matrix_exponential_motion, visible_point};
 use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
-use vislink::core::{BlockLayout, se3_exp};
+use vislink::core::{BlockLayout, FeatureKernels, se3_exp};
 use vislink::features::PointCloud;
 use vislink::sim::convergence;
 use vislink::tools::schemes;
@@ -368,7 +368,7 @@ fn parallel_cloud_equals_serial_cloud() {
     assert_eq!(parallel.displace(&mut bad.clone(), &motion), expected);
 }
 
-/// The expected answer of `Feature::check_state_in_view`: the two calls it stands for.
+/// The expected answer of `FeatureKernels::check_state_in_view`: the two calls it stands for.
 fn two_calls(feature: &dyn Feature, state: &[f64]) -> Result<Option<usize>, CoreError> {
     feature.check_state(state)?;
     Ok(feature.out_of_view(state))
@@ -410,7 +410,7 @@ proptest! {
             }
         }
         // Compared through `Debug`: an error may carry a NaN.
-        let same = |feature: &dyn Feature, state: &[f64]| {
+        let same = |feature: &dyn FeatureKernels, state: &[f64]| {
             format!("{:?}", feature.check_state_in_view(state))
                 == format!("{:?}", two_calls(feature, state))
         };
@@ -445,7 +445,8 @@ proptest! {
         }
         // Long moves (tau up to 3 s at up to 1 m/s) carry some points behind the camera.
         let motion = se3_exp(&Twist::from_array(twist), tau);
-        let features: [(&dyn Feature, &[f64]); 2] = [(&points, &interleaved), (&cloud, &state)];
+        let features: [(&dyn FeatureKernels, &[f64]); 2] =
+            [(&points, &interleaved), (&cloud, &state)];
         for (feature, start) in features {
             let mut in_place = start.to_vec();
             let expected = feature.displace(&mut in_place, &motion);

@@ -6,6 +6,7 @@ use crate::support::alloc_counter::count_allocations;
 use crate::support::{self, assert_close, matrix_exponential_motion, unit_motion, visible_point};
 use nalgebra::Point3;
 use proptest::prelude::*;
+use vislink::core::FeatureKernels;
 use vislink::core::se3_exp;
 use vislink::features::PointCloud;
 use vislink::sim::convergence;
@@ -130,7 +131,7 @@ proptest! {
         }
         let motions: Vec<_> = (1..=20).map(|k| se3_exp(&twist, 0.002 * k as f64)).collect();
         let (mut stepwise, mut sequence) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
-        vislink::core::displace_stepwise(&cloud, &start, &mut stepwise, &motions).unwrap();
+        vislink::core::kernels::displace_stepwise(&cloud, &start, &mut stepwise, &motions).unwrap();
         cloud.displace_sequence(&start, &mut sequence, &motions).unwrap();
         prop_assert_eq!(&stepwise, &sequence);
         let mut whole = vec![0.0; 3 * n];
@@ -194,7 +195,7 @@ proptest! {
         let start = state_of(&cloud, &points);
         let motions: Vec<_> = (0..10).map(|_| se3_exp(&twist, duration / 10.0)).collect();
         let (mut stepwise, mut fused) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
-        let expected = vislink::core::displace_stepwise(&cloud, &start, &mut stepwise, &motions)
+        let expected = vislink::core::kernels::displace_stepwise(&cloud, &start, &mut stepwise, &motions)
             .and_then(|()| cloud.check_state_in_view(&stepwise));
         let got = cloud.displace_sequence_in_view(&start, &mut fused, &motions);
         prop_assert_eq!(&got, &expected);

@@ -24,6 +24,7 @@ mod fuzz_cli;
 mod fuzz_regressions;
 mod geometry;
 mod inverse_depth;
+mod kernels;
 mod math_references;
 mod multistep;
 mod noise;

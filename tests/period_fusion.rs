@@ -1,8 +1,9 @@
-//! `Estimator::predict` takes a whole control period at once (`Integrator::step_period`:
+//! `Estimator::predict` takes a whole control period at once (`IntegratorKernels::step_period`:
 //! RK4 and ABM4 run every sub-step of one piece of a separable state before the next
 //! piece); `predict_observed` goes sub-step by sub-step. Both must give the same states,
 //! histories, error estimates, evaluation counts and errors, bit for bit.
 
+use vislink::core::FeatureKernels;
 use vislink::features::PointCloud;
 use vislink::sim::convergence;
 use vislink::tools::schemes;
@@ -457,6 +458,12 @@ impl Feature for Recording {
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         self.inner.interaction(state, out)
     }
+    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+        Some(self)
+    }
+}
+
+impl FeatureKernels for Recording {
     fn independent_block_len(&self) -> Option<usize> {
         self.inner.independent_block_len()
     }

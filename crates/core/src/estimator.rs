@@ -1,5 +1,6 @@
 //! The `Estimator`: the paper's Algorithm 4, wiring a feature, a robot and a scheme.
 
+use crate::kernels::{self, PeriodEnd};
 use crate::{
     Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, System,
     SystemScratch, TwistMode,
@@ -265,7 +266,7 @@ impl Estimator {
     /// feature's domain (e.g. a point crossing `z = 0`). On error nothing changes.
     ///
     /// Only the end state is needed, so the scheme takes the whole period at once
-    /// ([`Integrator::step_period`]: on a large separable feature, every sub-step of one
+    /// ([`kernels::step_period`]: on a large separable feature, every sub-step of one
     /// piece of the state while it is in cache), with the same result as
     /// [`predict_observed`](Estimator::predict_observed).
     pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
@@ -379,10 +380,10 @@ impl Estimator {
         )?;
         let n = config.substeps;
         let h = period / n as f64;
-        match observer {
+        let end = match observer {
             // From the state into `work`: the state is left unchanged if the period fails,
             // without a separate copy.
-            None => integrator.step_period(&mut system, *time, h, n, state, work)?,
+            None => kernels::step_period(integrator, &mut system, *time, h, n, state, work)?,
             Some(observer) => {
                 // The times of `stepwise_period`: `t_{i+1} = t_i + h`, so that a step
                 // starts exactly at its predecessor's last stage time.
@@ -390,7 +391,7 @@ impl Estimator {
                 for i in 0..n {
                     if i == 0 {
                         previous.copy_from_slice(state);
-                        integrator.step_from(&mut system, t, h, state, work)?;
+                        kernels::step_from(integrator, &mut system, t, h, state, work)?;
                     } else {
                         previous.copy_from_slice(work);
                         integrator.step(&mut system, t, h, work)?;
@@ -411,18 +412,15 @@ impl Estimator {
                     })?;
                     t += h;
                 }
+                PeriodEnd::Unchecked
             }
-        }
+        };
         *evaluations += system.evaluations();
         // The end state's validity and its view status, in one pass over it (or already
         // checked in the pass of the period's last flow).
-        let checked = match integrator.period_ends_with_flow() {
-            true => system.end_check(work),
-            false => None,
-        };
-        let out_of_view = match checked {
-            Some(out_of_view) => out_of_view,
-            None => feature.check_state_in_view(work)?,
+        let out_of_view = match end {
+            PeriodEnd::Checked { out_of_view } => out_of_view,
+            PeriodEnd::Unchecked => kernels::check_state_in_view(feature, work)?,
         };
         kinematics.advance(configuration, inputs, period, next_configuration)?;
         kinematics.check_configuration(next_configuration)?;

@@ -1,5 +1,6 @@
 //! The `Feature` trait: one visual primitive and the state that makes it integrable.
 
+use crate::kernels::FeatureKernels;
 use crate::{CoreError, Twist};
 use nalgebra::{Isometry3, Point3};
 
@@ -177,37 +178,6 @@ pub trait Feature: Send + Sync {
         finite_difference_jacobian(self, state, twist, out, scratch)
     }
 
-    /// `Some(g)` if the feature's rate is separable in chunks of `g` components: the rate
-    /// of the components `a .. b` (`a` a multiple of `g`, `b` a multiple of `g` or
-    /// [`dim`](Feature::dim)) depends only on the state in `a .. b` (a point's rate on its own
-    /// `X, Y, z`). Schemes then evaluate `φ` chunk by chunk through
-    /// [`rate_range`](Feature::rate_range), so that a large state is advanced in cache-sized
-    /// pieces (one pass over memory per step instead of one per stage). Default: `None`.
-    fn independent_block_len(&self) -> Option<usize> {
-        None
-    }
-
-    /// [`rate`](Feature::rate) restricted to the components `offset .. offset + state.len()`:
-    /// `state` and `out` are that range of the full state and rate, `offset` a multiple of
-    /// the [`independent_block_len`](Feature::independent_block_len) and the range ending at a
-    /// multiple of it or at [`dim`](Feature::dim). The result equals the same range of the
-    /// full [`rate`](Feature::rate), bit for bit; errors name components and points by
-    /// their index in the full state. Default: unsupported (only called when the independent block length is
-    /// `Some`).
-    fn rate_range(
-        &self,
-        offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
-        let _ = (offset, state, twist, out);
-        Err(CoreError::Unsupported {
-            what: "chunked rate evaluation",
-            by: self.name(),
-        })
-    }
-
     /// The first component whose feature the camera could not see in `state` (e.g. a
     /// point projecting outside the image bounds), if any. The estimator reports it
     /// ([`EstimateStatus::OutOfView`](crate::EstimateStatus)) so that the controller knows the
@@ -215,16 +185,6 @@ pub trait Feature: Send + Sync {
     fn out_of_view(&self, state: &[f64]) -> Option<usize> {
         let _ = state;
         None
-    }
-
-    /// [`check_state`](Feature::check_state), then, on a valid state,
-    /// [`out_of_view`](Feature::out_of_view): what the estimator asks of every predicted
-    /// state. A feature may override it to do both in one pass over a large state; the
-    /// result must equal the two calls' (the same first error, the same component).
-    /// Default: the two calls.
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
-        self.check_state(state)?;
-        Ok(self.out_of_view(state))
     }
 
     /// The feature's state seen from `points`, the camera-frame positions (metres) of the
@@ -253,74 +213,15 @@ pub trait Feature: Send + Sync {
         })
     }
 
-    /// [`displace`](Feature::displace) out of place: `out` becomes `state` moved by
-    /// `motion` (equal lengths); the result, and the error if any, must equal copying then
-    /// displacing. Point features override it to read and write in one pass. Default:
-    /// exactly the copy and [`displace`](Feature::displace).
-    fn displace_from(
-        &self,
-        state: &[f64],
-        out: &mut [f64],
-        motion: &Isometry3<f64>,
-    ) -> Result<(), CoreError> {
-        CoreError::check_len("displaced state", state.len(), out)?;
-        out.copy_from_slice(state);
-        self.displace(out, motion)
+    /// The feature's fused kernels, if it offers any ([`FeatureKernels`]): rates piece by
+    /// piece of a separable state, rigid moves by a whole period's motions in one pass, the
+    /// end state's check in the same pass. Schemes and the estimator use them through the
+    /// functions of [`kernels`](crate::kernels), which fall back to the contract methods
+    /// above. A feature that implements [`FeatureKernels`] returns `Some(self)`. Default:
+    /// `None`.
+    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+        None
     }
-
-    /// The sub-steps of the exact solver over one period: `out` becomes `state` moved by
-    /// `motions[0]`, then by `motions[1]`, and so on; the result, and the error if any,
-    /// must equal [`displace_stepwise`]'s ([`displace_from`](Feature::displace_from), then
-    /// [`displace`](Feature::displace) for each further motion; with no motion, a copy).
-    /// Point features override it to move each piece of the state by every motion while
-    /// it is in cache: one pass over memory per period instead of one per sub-step.
-    /// Default: [`displace_stepwise`].
-    fn displace_sequence(
-        &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
-    ) -> Result<(), CoreError> {
-        displace_stepwise(self, state, out, motions)
-    }
-
-    /// [`displace_sequence`](Feature::displace_sequence), then the end state's
-    /// [`check_state_in_view`](Feature::check_state_in_view): its result, and the error of
-    /// either. Point features make the checks in the same pass as the last moves (one pass
-    /// over the state per period). Default: exactly the two calls.
-    fn displace_sequence_in_view(
-        &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
-    ) -> Result<Option<usize>, CoreError> {
-        self.displace_sequence(state, out, motions)?;
-        self.check_state_in_view(out)
-    }
-}
-
-/// The reference of [`Feature::displace_sequence`]: `out` becomes `state` moved by each
-/// motion in turn, one [`Feature::displace_from`] then one [`Feature::displace`] per
-/// further motion (with no motion, a copy).
-///
-/// # Errors
-/// Unequal lengths, or the first failing displacement's error.
-pub fn displace_stepwise<F: Feature + ?Sized>(
-    feature: &F,
-    state: &[f64],
-    out: &mut [f64],
-    motions: &[Isometry3<f64>],
-) -> Result<(), CoreError> {
-    let Some((first, rest)) = motions.split_first() else {
-        CoreError::check_len("displaced state", state.len(), out)?;
-        out.copy_from_slice(state);
-        return Ok(());
-    };
-    feature.displace_from(state, out, first)?;
-    for motion in rest {
-        feature.displace(out, motion)?;
-    }
-    Ok(())
 }
 
 /// Central finite differences of `feature.rate` with respect to the state, written in the
@@ -428,21 +329,6 @@ macro_rules! forward_feature {
             fn out_of_view(&self, state: &[f64]) -> Option<usize> {
                 (**self).out_of_view(state)
             }
-            fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
-                (**self).check_state_in_view(state)
-            }
-            fn independent_block_len(&self) -> Option<usize> {
-                (**self).independent_block_len()
-            }
-            fn rate_range(
-                &self,
-                offset: usize,
-                state: &[f64],
-                twist: &Twist,
-                out: &mut [f64],
-            ) -> Result<(), CoreError> {
-                (**self).rate_range(offset, state, twist, out)
-            }
             fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
                 (**self).observe(points, state)
             }
@@ -453,29 +339,8 @@ macro_rules! forward_feature {
             ) -> Result<(), CoreError> {
                 (**self).displace(state, motion)
             }
-            fn displace_from(
-                &self,
-                state: &[f64],
-                out: &mut [f64],
-                motion: &Isometry3<f64>,
-            ) -> Result<(), CoreError> {
-                (**self).displace_from(state, out, motion)
-            }
-            fn displace_sequence(
-                &self,
-                state: &[f64],
-                out: &mut [f64],
-                motions: &[Isometry3<f64>],
-            ) -> Result<(), CoreError> {
-                (**self).displace_sequence(state, out, motions)
-            }
-            fn displace_sequence_in_view(
-                &self,
-                state: &[f64],
-                out: &mut [f64],
-                motions: &[Isometry3<f64>],
-            ) -> Result<Option<usize>, CoreError> {
-                (**self).displace_sequence_in_view(state, out, motions)
+            fn kernels(&self) -> Option<&dyn FeatureKernels> {
+                (**self).kernels()
             }
         }
     };

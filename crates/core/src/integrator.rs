@@ -1,5 +1,6 @@
 //! The `Integrator` trait: one scheme advancing a [`System`] by one sub-step.
 
+use crate::kernels::IntegratorKernels;
 use crate::{CoreError, System};
 
 /// What happened at a control-period boundary, as the [`Estimator`](crate::Estimator) tells
@@ -91,95 +92,21 @@ pub trait Integrator: Send {
         psi: &mut [f64],
     ) -> Result<(), CoreError>;
 
-    /// [`step`](Integrator::step) out of place: `psi` becomes the state `from` advanced from
-    /// `t` to `t + h` (equal lengths). The estimator takes a period's first sub-step this
-    /// way, so that `from` (its state) stays unchanged if the period fails; a closed-form
-    /// solver then moves the state in one pass instead of a copy and a pass. The result
-    /// must equal copying `from` into `psi` then stepping. Default: exactly that.
-    ///
-    /// # Errors
-    /// Unequal lengths, or what [`step`](Integrator::step) returns.
-    fn step_from(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        CoreError::check_len("state (out-of-place step)", from.len(), psi)?;
-        psi.copy_from_slice(from);
-        self.step(system, t, h, psi)
-    }
-
-    /// A whole control period when only its end state is needed
-    /// ([`Estimator::predict`](crate::Estimator::predict)): `psi` becomes `from` advanced
-    /// by `substeps` sub-steps of `h`, sub-step `i` starting at `t + i h`. The result, and
-    /// the scheme's state afterwards (its history), must equal
-    /// [`stepwise_period`]'s: [`step_from`](Integrator::step_from) for the first sub-step,
-    /// then [`step`](Integrator::step). A scheme may instead run every sub-step of one
-    /// piece of a separable system ([`System::independent_block_len`]) while it is in cache,
-    /// then the next piece, so that the state goes through memory once per period instead
-    /// of once per sub-step. Default: [`stepwise_period`].
-    ///
-    /// # Errors
-    /// Unequal lengths, or what the sub-steps return.
-    fn step_period(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        stepwise_period(self, system, t, h, substeps, from, psi)
-    }
-
-    /// Whether [`step_period`](Integrator::step_period) ends with a call of
-    /// [`System::flow_period`] whose output is its result, unchanged (the closed-form
-    /// solvers). The estimator then uses the end state's check made in that flow's pass
-    /// ([`FeatureSystem::end_check`](crate::FeatureSystem::end_check)) instead of checking
-    /// the state again. Default: `false`.
-    fn period_ends_with_flow(&self) -> bool {
-        false
-    }
-
     /// A local error estimate of the last step, if the scheme gives one (e.g. ABM4's
     /// predictor-corrector difference, Milne's device). Default: `None`.
     fn local_error_estimate(&self) -> Option<f64> {
         None
     }
-}
 
-/// One control period sub-step by sub-step, the reference of
-/// [`Integrator::step_period`]: `psi` becomes `from` advanced by `substeps` sub-steps of
-/// `h` ([`Integrator::step_from`] from `t`, then [`Integrator::step`] from `t + i h`,
-/// `i = 1 .. substeps`); with `substeps = 0`, a copy of `from`.
-///
-/// # Errors
-/// Unequal lengths, or the first failing sub-step's error.
-pub fn stepwise_period<I: Integrator + ?Sized>(
-    integrator: &mut I,
-    system: &mut dyn System,
-    t: f64,
-    h: f64,
-    substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
-) -> Result<(), CoreError> {
-    if substeps == 0 {
-        CoreError::check_len("state (out-of-place period)", from.len(), psi)?;
-        psi.copy_from_slice(from);
-        return Ok(());
+    /// The scheme's fused kernels, if it offers any ([`IntegratorKernels`]): a step out of
+    /// place, a whole period in one pass over a separable state. The estimator uses them
+    /// through [`kernels::step_period`](crate::kernels::step_period) and
+    /// [`kernels::step_from`](crate::kernels::step_from), which fall back to
+    /// [`step`](Integrator::step). A scheme that implements [`IntegratorKernels`] returns
+    /// `Some(self)`. Default: `None`.
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+        None
     }
-    integrator.step_from(system, t, h, from, psi)?;
-    let mut ti = t;
-    for _ in 1..substeps {
-        ti += h;
-        integrator.step(system, ti, h, psi)?;
-    }
-    Ok(())
 }
 
 impl<T: Integrator + ?Sized> Integrator for Box<T> {
@@ -207,31 +134,10 @@ impl<T: Integrator + ?Sized> Integrator for Box<T> {
     ) -> Result<(), CoreError> {
         (**self).step(system, t, h, psi)
     }
-    fn step_from(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        (**self).step_from(system, t, h, from, psi)
-    }
-    fn step_period(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        h: f64,
-        substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        (**self).step_period(system, t, h, substeps, from, psi)
-    }
-    fn period_ends_with_flow(&self) -> bool {
-        (**self).period_ends_with_flow()
-    }
     fn local_error_estimate(&self) -> Option<f64> {
         (**self).local_error_estimate()
+    }
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+        (**self).kernels()
     }
 }

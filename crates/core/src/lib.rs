@@ -27,6 +27,7 @@ mod feature;
 mod feature_set;
 mod history;
 mod integrator;
+pub mod kernels;
 mod kinematics;
 mod reconstructor;
 mod rigid;
@@ -37,17 +38,16 @@ mod twist;
 pub use camera::Camera;
 pub use error::CoreError;
 pub use estimator::{EstimateStatus, Estimator, EstimatorConfig, SubStep, SubStepObserver};
-pub use feature::{
-    BlockLayout, ComponentKind, Feature, displace_stepwise, finite_difference_jacobian,
-};
+pub use feature::{BlockLayout, ComponentKind, Feature, finite_difference_jacobian};
 pub use feature_set::FeatureSet;
 pub use history::History;
-pub use integrator::{Boundary, Integrator, stepwise_period};
+pub use integrator::{Boundary, Integrator};
+pub use kernels::{FeatureKernels, IntegratorKernels, PeriodEnd, StageRates, SystemKernels};
 pub use kinematics::{DEFAULT_TWIST_INPUTS, Kinematics, check_twist};
 pub use reconstructor::{MeasurementReport, Reconstructor};
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
 pub use system::{
-    FLOW_PERIOD_SUBSTEPS, FeatureSystem, Flow, FnSystem, StageRates, System, SystemScratch,
-    TWIST_TABLE, TwistMode, flow_stepwise,
+    FLOW_PERIOD_SUBSTEPS, FeatureSystem, Flow, FnSystem, System, SystemScratch, TWIST_TABLE,
+    TwistMode,
 };
 pub use twist::Twist;

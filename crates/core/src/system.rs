@@ -1,5 +1,6 @@
 //! The generic system `ψ_dot = φ(ψ, t)` that integrators advance, and its feature form.
 
+use crate::kernels::{self, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
 use crate::{BlockLayout, CoreError, Feature, Kinematics, Twist, se3_exp};
 use nalgebra::Isometry3;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -94,40 +95,6 @@ pub trait System {
         })
     }
 
-    /// `Some(g)` if `φ` is separable in chunks of `g` components (see
-    /// [`Feature::independent_block_len`]): integrators may then evaluate it chunk by chunk with
-    /// [`rate_range`](System::rate_range). Default: `None`.
-    fn independent_block_len(&self) -> Option<usize> {
-        None
-    }
-
-    /// `φ(ψ, t)` on the components `offset .. offset + psi.len()` only (`psi`, `out`: that
-    /// range of the full state and rate; `offset` a multiple of the independent block length, the range ending
-    /// at a multiple of it or at [`dim`](System::dim)), equal to that range of
-    /// [`rate`](System::rate). Default: unsupported.
-    fn rate_range(
-        &mut self,
-        t: f64,
-        offset: usize,
-        psi: &[f64],
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
-        let _ = (t, offset, psi, out);
-        Err(CoreError::Unsupported {
-            what: "chunked rate evaluation",
-            by: "this system".into(),
-        })
-    }
-
-    /// A view of [`rate_range`](System::rate_range) at the stage times `times` that threads
-    /// may share, for a scheme that runs the pieces of a separable state in parallel (at
-    /// most [`TWIST_TABLE`] times). `None` if the system offers none: the scheme then runs
-    /// serially. Default: `None`.
-    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
-        let _ = times;
-        None
-    }
-
     /// Moves `psi` from `t` to `t + h` by an exact rigid flow, for the closed-form solvers.
     /// Default: unsupported (a plain ODE has no camera).
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
@@ -138,82 +105,14 @@ pub trait System {
         })
     }
 
-    /// [`flow`](System::flow) out of place: `psi` becomes `from` (of equal length) moved
-    /// from `t` to `t + h`, equal to copying then flowing. Default: exactly that.
-    fn flow_from(
-        &mut self,
-        kind: Flow,
-        t: f64,
-        h: f64,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
-        psi.copy_from_slice(from);
-        self.flow(kind, t, h, psi)
+    /// The system's fused kernels, if it offers any ([`SystemKernels`]): rates piece by
+    /// piece of a separable state, a closed-form period in one pass. Schemes use them
+    /// through the functions of [`kernels`](crate::kernels), which fall back to the
+    /// contract methods above. A system that implements [`SystemKernels`] returns
+    /// `Some(self)`. Default: `None`.
+    fn kernels(&mut self) -> Option<&mut dyn SystemKernels> {
+        None
     }
-
-    /// A closed-form solver's whole period: `psi` becomes `from` moved by `substeps` flows
-    /// of `h`, flow `i` from `t + i h`; the result, and the error if any, must equal
-    /// [`flow_stepwise`]'s ([`flow_from`](System::flow_from), then
-    /// [`flow`](System::flow)). Default: [`flow_stepwise`].
-    #[allow(clippy::too_many_arguments)]
-    fn flow_period(
-        &mut self,
-        kind: Flow,
-        t: f64,
-        h: f64,
-        substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        flow_stepwise(self, kind, t, h, substeps, from, psi)
-    }
-}
-
-/// The reference of [`System::flow_period`]: [`System::flow_from`] from `t`, then
-/// [`System::flow`] from `t + i h`, `i = 1 .. substeps` (with `substeps = 0`, a copy).
-///
-/// # Errors
-/// Unequal lengths, or the first failing flow's error.
-#[allow(clippy::too_many_arguments)]
-pub fn flow_stepwise<S: System + ?Sized>(
-    system: &mut S,
-    kind: Flow,
-    t: f64,
-    h: f64,
-    substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
-) -> Result<(), CoreError> {
-    if substeps == 0 {
-        CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
-        psi.copy_from_slice(from);
-        return Ok(());
-    }
-    system.flow_from(kind, t, h, from, psi)?;
-    let mut ti = t;
-    for _ in 1..substeps {
-        ti += h;
-        system.flow(kind, ti, h, psi)?;
-    }
-    Ok(())
-}
-
-/// The rates of a separable [`System`] at a fixed list of stage times, shareable between
-/// threads: what a scheme evaluates in parallel, piece by piece of the state, over one
-/// period (see [`System::stage_rates`]).
-pub trait StageRates: Sync {
-    /// `φ` at the `stage`-th of the times given to [`System::stage_rates`], on the
-    /// components `offset .. offset + psi.len()`: equal, bit for bit, to
-    /// [`System::rate_range`] at that time (same conditions on `offset` and the length).
-    fn rate_at_stage(
-        &self,
-        stage: usize,
-        offset: usize,
-        psi: &[f64],
-        out: &mut [f64],
-    ) -> Result<(), CoreError>;
 }
 
 /// A [`System`] from a closure `φ(t, ψ, out)`, for plain ODEs (test problems, user models).
@@ -263,10 +162,10 @@ pub struct SystemScratch {
 
 /// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
 /// with `N` sub-steps visits at most `3N`; beyond, the oldest entries are replaced), and
-/// the most stage times [`System::stage_rates`] evaluates at once.
+/// the most stage times [`SystemKernels::stage_rates`](crate::SystemKernels::stage_rates) evaluates at once.
 pub const TWIST_TABLE: usize = 64;
 
-/// The most sub-steps whose motions [`System::flow_period`] computes at once, before one
+/// The most sub-steps whose motions [`SystemKernels::flow_period`](crate::SystemKernels::flow_period) computes at once, before one
 /// pass over the state (beyond, it flows sub-step by sub-step).
 pub const FLOW_PERIOD_SUBSTEPS: usize = 64;
 
@@ -367,10 +266,6 @@ pub struct FeatureSystem<'a> {
     replace: usize,
     /// The latest time in the table.
     latest: f64,
-    /// The end state's check made by the last [`System::flow_period`] (the address of the
-    /// state it wrote, and [`Feature::check_state_in_view`]'s result), cleared by any other
-    /// call of the system.
-    end_check: Option<(usize, Option<usize>)>,
 }
 
 impl<'a> FeatureSystem<'a> {
@@ -418,7 +313,6 @@ impl<'a> FeatureSystem<'a> {
             cursor: 0,
             replace: 0,
             latest: f64::NEG_INFINITY,
-            end_check: None,
         })
     }
 
@@ -466,20 +360,8 @@ impl<'a> FeatureSystem<'a> {
         }
     }
 
-    /// The check of the end state `psi` ([`Feature::check_state_in_view`]'s result: the
-    /// state is valid, and the first component out of view if any), if the last call of
-    /// this system was a [`System::flow_period`] that wrote `psi` and checked it in the same
-    /// pass ([`Feature::displace_sequence_in_view`]). The estimator then skips its own
-    /// check pass for schemes that end their period with that flow
-    /// ([`Integrator::period_ends_with_flow`](crate::Integrator::period_ends_with_flow)).
-    pub fn end_check(&self, psi: &[f64]) -> Option<Option<usize>> {
-        self.end_check
-            .filter(|(address, _)| *address == psi.as_ptr() as usize)
-            .map(|(_, out_of_view)| out_of_view)
-    }
-
     /// Number of evaluations of `φ` so far (calls of [`System::rate`], chunked ones counted
-    /// at their first chunk, through [`System::stage_rates`] included).
+    /// at their first chunk, through [`SystemKernels::stage_rates`](crate::SystemKernels::stage_rates) included).
     pub fn evaluations(&self) -> u64 {
         self.evaluations + self.stage_evaluations.load(Ordering::Relaxed)
     }
@@ -512,7 +394,6 @@ impl System for FeatureSystem<'_> {
     }
 
     fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.end_check = None;
         self.evaluations += 1;
         let twist = self.twist_at(t)?;
         self.feature.rate(psi, &twist, out)?;
@@ -529,16 +410,39 @@ impl System for FeatureSystem<'_> {
         }
     }
 
-    /// The feature's independent block length, unless the consistency check is on (it needs whole
-    /// evaluations).
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        self.feature.jacobian_layout()
+    }
+
+    fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        let twist = self.twist_at(t)?;
+        self.feature
+            .rate_jacobian(psi, &twist, out, &mut self.scratch.jacobian)
+    }
+
+    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+        let motion = self.motion(kind, t, h)?;
+        self.feature.displace(psi, &motion)
+    }
+
+    /// Always offered: the rates piece by piece when the feature is separable, and the
+    /// closed-form period's motions computed once, whatever the feature.
+    fn kernels(&mut self) -> Option<&mut dyn SystemKernels> {
+        Some(self)
+    }
+}
+
+impl SystemKernels for FeatureSystem<'_> {
+    /// The feature's independent block length, unless the consistency check is on (it needs
+    /// whole evaluations).
     fn independent_block_len(&self) -> Option<usize> {
         match self.scratch.consistency_tolerance {
-            None => self.feature.independent_block_len(),
+            None => kernels::feature_block_len(self.feature),
             Some(_) => None,
         }
     }
 
-    /// One chunk of `φ`; the chunk at `offset = 0` counts as one evaluation.
+    /// One piece of `φ`; the piece at `offset = 0` counts as one evaluation.
     fn rate_range(
         &mut self,
         t: f64,
@@ -546,21 +450,20 @@ impl System for FeatureSystem<'_> {
         psi: &[f64],
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        self.end_check = None;
         if offset == 0 {
             self.evaluations += 1;
         }
         let twist = self.twist_at(t)?;
-        self.feature.rate_range(offset, psi, &twist, out)
+        feature_rate_range(self.feature, offset, psi, &twist, out)
     }
 
     /// The twists of `times` computed now (the values [`FeatureSystem::twist_at`] gives the
-    /// serial evaluations), then the feature's [`Feature::rate_range`] with them.
+    /// serial evaluations), then the feature's
+    /// [`FeatureKernels::rate_range`](crate::kernels::FeatureKernels::rate_range) with them.
     /// `None` for a feature that is not separable, with the consistency check on, beyond
     /// [`TWIST_TABLE`] times, or if a twist fails (the serial path then reports it).
     fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
-        self.end_check = None;
-        if self.independent_block_len().is_none() || times.len() > TWIST_TABLE {
+        if SystemKernels::independent_block_len(self).is_none() || times.len() > TWIST_TABLE {
             return None;
         }
         self.scratch.stage_twists.clear();
@@ -583,28 +486,24 @@ impl System for FeatureSystem<'_> {
         Some(self)
     }
 
-    fn jacobian_layout(&self) -> BlockLayout<'_> {
-        self.feature.jacobian_layout()
-    }
-
-    fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.end_check = None;
-        let twist = self.twist_at(t)?;
-        self.feature
-            .rate_jacobian(psi, &twist, out, &mut self.scratch.jacobian)
-    }
-
-    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
-        self.end_check = None;
+    /// Through [`kernels::displace_from`]: one pass over the state.
+    fn flow_from(
+        &mut self,
+        kind: Flow,
+        t: f64,
+        h: f64,
+        from: &[f64],
+        psi: &mut [f64],
+    ) -> Result<(), CoreError> {
         let motion = self.motion(kind, t, h)?;
-        self.feature.displace(psi, &motion)
+        kernels::displace_from(self.feature, from, psi, &motion)
     }
 
     /// The period's motions computed first (up to [`FLOW_PERIOD_SUBSTEPS`] sub-steps; beyond,
-    /// [`flow_stepwise`]), then [`Feature::displace_sequence_in_view`]: for point
-    /// features, one pass over the state per period, the end state's check included (kept
-    /// for [`FeatureSystem::end_check`]). If anything fails, the period is flowed again
-    /// stepwise (from the unchanged `from`), so that the error is the stepwise one.
+    /// [`flow_stepwise`]), then [`kernels::displace_sequence_in_view`]: for point features,
+    /// one pass over the state per period, the end state's check included (returned as
+    /// [`PeriodEnd::Checked`]). If anything fails, the period is flowed again stepwise (from
+    /// the unchanged `from`), so that the error is the stepwise one.
     fn flow_period(
         &mut self,
         kind: Flow,
@@ -613,10 +512,10 @@ impl System for FeatureSystem<'_> {
         substeps: usize,
         from: &[f64],
         psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        self.end_check = None;
+    ) -> Result<PeriodEnd, CoreError> {
         if substeps == 0 || substeps > FLOW_PERIOD_SUBSTEPS {
-            return flow_stepwise(self, kind, t, h, substeps, from, psi);
+            flow_stepwise(self, kind, t, h, substeps, from, psi)?;
+            return Ok(PeriodEnd::Unchecked);
         }
         self.scratch.motions.clear();
         let mut fused = Ok(());
@@ -632,36 +531,38 @@ impl System for FeatureSystem<'_> {
             ti += h;
         }
         let fused = fused.and_then(|()| {
-            self.feature
-                .displace_sequence_in_view(from, psi, &self.scratch.motions)
+            kernels::displace_sequence_in_view(self.feature, from, psi, &self.scratch.motions)
         });
         match fused {
-            Ok(out_of_view) => {
-                self.end_check = Some((psi.as_ptr() as usize, out_of_view));
-                Ok(())
-            }
+            Ok(out_of_view) => Ok(PeriodEnd::Checked { out_of_view }),
             // The moves or the end state's check failed: the stepwise moves give the
             // stepwise error (or succeed, and the estimator's check names the failure).
-            Err(_) => flow_stepwise(self, kind, t, h, substeps, from, psi),
+            Err(_) => {
+                flow_stepwise(self, kind, t, h, substeps, from, psi)?;
+                Ok(PeriodEnd::Unchecked)
+            }
         }
-    }
-
-    /// Through [`Feature::displace_from`]: one pass over the state.
-    fn flow_from(
-        &mut self,
-        kind: Flow,
-        t: f64,
-        h: f64,
-        from: &[f64],
-        psi: &mut [f64],
-    ) -> Result<(), CoreError> {
-        self.end_check = None;
-        let motion = self.motion(kind, t, h)?;
-        self.feature.displace_from(from, psi, &motion)
     }
 }
 
-/// [`System::stage_rates`]' view: the feature's rates at the stored stage twists; the
+/// [`FeatureKernels::rate_range`](crate::kernels::FeatureKernels::rate_range) of a feature, or the error that it offers none.
+fn feature_rate_range(
+    feature: &dyn Feature,
+    offset: usize,
+    psi: &[f64],
+    twist: &Twist,
+    out: &mut [f64],
+) -> Result<(), CoreError> {
+    match feature.kernels() {
+        Some(kernels) => kernels.rate_range(offset, psi, twist, out),
+        None => Err(CoreError::Unsupported {
+            what: "chunked rate evaluation",
+            by: feature.name(),
+        }),
+    }
+}
+
+/// [`SystemKernels::stage_rates`]' view: the feature's rates at the stored stage twists; the
 /// chunk at `offset = 0` counts as one evaluation (calls at offset 0 made concurrently from
 /// several threads may be counted once).
 impl StageRates for FeatureSystem<'_> {
@@ -689,6 +590,6 @@ impl StageRates for FeatureSystem<'_> {
             let count = self.stage_evaluations.load(Ordering::Relaxed);
             self.stage_evaluations.store(count + 1, Ordering::Relaxed);
         }
-        self.feature.rate_range(offset, psi, twist, out)
+        feature_rate_range(self.feature, offset, psi, twist, out)
     }
 }

@@ -3,8 +3,9 @@
 use crate::multistep::{HistoryPolicy, StepGrid};
 #[cfg(feature = "parallel")]
 use crate::rk4::stage_times;
-use crate::rk4::{CHUNK, Rk4, Stage, chunk_len, step_with};
-use vislink_core::{Boundary, CoreError, History, Integrator, System, stepwise_period};
+use crate::rk4::{CHUNK, Rk4, Stage, pieces, step_with};
+use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
+use vislink_core::{Boundary, CoreError, History, Integrator, System};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
 /// (error constants AB4 `251/720`, AM `−19/720`, math §7.2).
@@ -119,11 +120,11 @@ impl Abm4 {
         }
     }
 
-    /// ABM4 with `policy` whose chunked periods ([`Integrator::step_period`] on a large
+    /// ABM4 with `policy` whose chunked periods ([`IntegratorKernels::step_period`] on a large
     /// separable system) run on `pool` (feature `parallel`), as [`Rk4::with_pool`]'s do:
     /// the state, its last result and its history cut into spans of whole chunks, each
     /// span's chunks stepped through the period (starters, PECE steps and the span's part
-    /// of the history) as serially, with the rates of [`System::stage_rates`]. The
+    /// of the history) as serially, with the rates of [`SystemKernels::stage_rates`]. The
     /// result, the history, Milne's estimate and the evaluation count equal the serial
     /// ones bit for bit; a failing period is run again serially (its error is the serial
     /// one). The thread count is the pool's; nothing uses rayon's global pool.
@@ -168,7 +169,7 @@ impl Abm4 {
     /// first.
     fn pece_chunked_checked(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn SystemKernels,
         t: f64,
         h: f64,
         psi: &mut [f64],
@@ -231,7 +232,7 @@ fn slot_rows(rates: &History) -> [[usize; 4]; 8] {
 }
 
 impl Abm4 {
-    /// The whole period piece by piece (see [`Integrator::step_period`]): every sub-step of
+    /// The whole period piece by piece (see [`IntegratorKernels::step_period`]): every sub-step of
     /// one piece of `len` components, RK4 starters and PECE steps, with the piece's part of
     /// the history, then the next piece. The operations on each component are those of the
     /// stepwise period, so the result, the history, the last result and the error estimate
@@ -244,7 +245,7 @@ impl Abm4 {
     #[allow(clippy::too_many_arguments)]
     fn period_chunked(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn SystemKernels,
         t: f64,
         h: f64,
         substeps: usize,
@@ -506,7 +507,7 @@ impl Abm4 {
     #[allow(clippy::too_many_arguments)]
     fn period_parallel(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn SystemKernels,
         t: f64,
         h: f64,
         substeps: usize,
@@ -660,17 +661,14 @@ impl Integrator for Abm4 {
             self.last_state.len(),
             psi,
         )?;
-        let chunked = match self.grid {
-            Some(g) if g.continues(t, h) && self.rates.len() >= 3 => {
-                chunk_len(system.independent_block_len(), psi.len())
-            }
-            _ => None,
-        };
-        if let Some(len) = chunked {
+        let continuing = self
+            .grid
+            .is_some_and(|g| g.continues(t, h) && self.rates.len() >= 3);
+        if let Some((kernels, len)) = pieces(system, psi.len()).filter(|_| continuing) {
             // Any failure below leaves a history that must not be reused.
             self.grid = None;
             self.estimate = None;
-            if self.pece_chunked_checked(system, t, h, psi, len)? {
+            if self.pece_chunked_checked(kernels, t, h, psi, len)? {
                 self.grid = Some(StepGrid { next_t: t + h, h });
                 return Ok(());
             }
@@ -725,6 +723,16 @@ impl Integrator for Abm4 {
         Ok(())
     }
 
+    fn local_error_estimate(&self) -> Option<f64> {
+        self.estimate
+    }
+
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+        Some(self)
+    }
+}
+
+impl IntegratorKernels for Abm4 {
     /// On a separable system large enough for chunked steps, the period piece by piece
     /// (every sub-step of a piece, with its part of the history, while it is in cache);
     /// otherwise [`stepwise_period`]. The result and the scheme's state afterwards are the
@@ -741,40 +749,37 @@ impl Integrator for Abm4 {
         substeps: usize,
         from: &[f64],
         psi: &mut [f64],
-    ) -> Result<(), CoreError> {
+    ) -> Result<PeriodEnd, CoreError> {
         CoreError::check_len(
             "state (ABM4 was prepared for another size)",
             self.last_state.len(),
             psi,
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
-        let len = match chunk_len(system.independent_block_len(), psi.len()) {
-            Some(len) if substeps > 0 && self.rates.capacity() == 4 => len,
-            _ => return stepwise_period(self, system, t, h, substeps, from, psi),
+        let (kernels, len) = match pieces(system, psi.len()) {
+            Some(pieces) if substeps > 0 && self.rates.capacity() == 4 => pieces,
+            _ => {
+                stepwise_period(self, system, t, h, substeps, from, psi)?;
+                return Ok(PeriodEnd::Unchecked);
+            }
         };
         if self.grid.is_some_and(|g| g.continues(t, h)) {
             // Any failure below leaves a history that must not be reused.
             self.grid = None;
             self.estimate = None;
-            if self.period_chunked(system, t, h, substeps, from, psi, len, true)? {
-                return Ok(());
+            if self.period_chunked(kernels, t, h, substeps, from, psi, len, true)? {
+                return Ok(PeriodEnd::Unchecked);
             }
             // `from` is not the last result: restart, as the first sub-step would.
         }
         self.restart();
-        match self.period_chunked(system, t, h, substeps, from, psi, len, false) {
-            Ok(_) => {
-                self.starts += 1;
-                Ok(())
-            }
+        match self.period_chunked(kernels, t, h, substeps, from, psi, len, false) {
+            Ok(_) => self.starts += 1,
             Err(_) => {
                 self.restart();
-                stepwise_period(self, system, t, h, substeps, from, psi)
+                stepwise_period(self, system, t, h, substeps, from, psi)?;
             }
         }
-    }
-
-    fn local_error_estimate(&self) -> Option<f64> {
-        self.estimate
+        Ok(PeriodEnd::Unchecked)
     }
 }

@@ -42,7 +42,7 @@
 //!
 //! `Rk4::with_pool` and `Abm4::with_pool` run the chunked period at once of a large
 //! separable system on a caller-provided rayon pool, through the system's thread-shareable
-//! rates at the period's stage times ([`vislink_core::System::stage_rates`]); the result
+//! rates at the period's stage times ([`vislink_core::SystemKernels::stage_rates`]); the result
 //! equals the serial one bit for bit.
 
 mod abm4;

@@ -1,6 +1,7 @@
 //! The classical fourth-order Runge–Kutta scheme.
 
-use vislink_core::{CoreError, Integrator, System, stepwise_period};
+use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
+use vislink_core::{CoreError, Integrator, System};
 
 /// Classical RK4 (`rk4`, order 4), math §7.2:
 ///
@@ -15,10 +16,10 @@ use vislink_core::{CoreError, Integrator, System, stepwise_period};
 /// Every stage uses the twist at its own time (the system's job). Four evaluations of `φ`
 /// per step; the stage buffers are allocated in [`Integrator::prepare`].
 ///
-/// On a large separable system ([`System::independent_block_len`], e.g. points: their rates are
+/// On a large separable system ([`SystemKernels::independent_block_len`], e.g. points: their rates are
 /// independent) the step is **chunked**: the four stages and the update are done on a
 /// cache-sized piece of the state ([`CHUNK`] components) before the next, through
-/// [`System::rate_range`], so that the state goes through memory once per step instead of
+/// [`SystemKernels::rate_range`], so that the state goes through memory once per step instead of
 /// about twenty times. Every component gets exactly the same operations in the same order:
 /// the result is identical, bit for bit, to the unchunked step. (If a rate fails, the error
 /// is the first failing chunk's.)
@@ -56,6 +57,18 @@ pub(crate) fn chunk_len(block: Option<usize>, dim: usize) -> Option<usize> {
     let g = block.filter(|&g| g > 0 && g <= CHUNK)?;
     let len = CHUNK / g * g;
     (dim > 2 * len).then_some(len)
+}
+
+/// The system's kernels and the piece length, if `system` is separable
+/// ([`SystemKernels::independent_block_len`]) and its state of length `dim` large enough to
+/// be stepped piece by piece.
+pub(crate) fn pieces(
+    system: &mut dyn System,
+    dim: usize,
+) -> Option<(&mut dyn SystemKernels, usize)> {
+    let kernels = system.kernels()?;
+    let len = chunk_len(kernels.independent_block_len(), dim)?;
+    Some((kernels, len))
 }
 
 /// `probe = y + c k`, element by element.
@@ -122,7 +135,7 @@ pub(crate) fn step_with(
 /// probe, of `y`'s length): the operations of the whole-state step on these components.
 #[inline(always)]
 pub(crate) fn chunk_step(
-    system: &mut dyn System,
+    system: &mut dyn SystemKernels,
     t: f64,
     h: f64,
     offset: usize,
@@ -149,18 +162,18 @@ impl Rk4 {
         Self::default()
     }
 
-    /// RK4 whose chunked periods ([`Integrator::step_period`] on a large separable system)
+    /// RK4 whose chunked periods ([`IntegratorKernels::step_period`] on a large separable system)
     /// run on `pool` (feature `parallel`): the state is cut into spans of whole chunks,
     /// four per thread of the pool, each span's chunks stepped through the
-    /// period as serially, with the rates of the system's [`System::stage_rates`]. The
+    /// period as serially, with the rates of the system's [`SystemKernels::stage_rates`]. The
     /// thread count is the pool's, chosen by the caller; nothing uses rayon's global pool.
     /// Each component gets the serial operations: the result equals the serial one bit for
     /// bit, and a failing period is run again serially, so its error is the serial one. A
-    /// system without [`System::stage_rates`], or too small to split, runs serially.
+    /// system without [`SystemKernels::stage_rates`], or too small to split, runs serially.
     ///
     /// ```
     /// use std::sync::Arc;
-    /// use vislink_core::{FnSystem, Integrator, System};
+    /// use vislink_core::{FnSystem, Integrator, IntegratorKernels, System};
     /// use vislink_integrators::Rk4;
     ///
     /// let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap());
@@ -191,7 +204,7 @@ impl Rk4 {
     #[allow(clippy::too_many_arguments)]
     fn period_parallel(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn SystemKernels,
         t: f64,
         h: f64,
         substeps: usize,
@@ -265,10 +278,10 @@ impl Rk4 {
             self.probe.len(),
             psi,
         )?;
-        if let Some(len) = chunk_len(system.independent_block_len(), psi.len()) {
-            return self.step_chunked(system, t, h, psi, len, true);
+        match pieces(system, psi.len()) {
+            Some((kernels, len)) => self.step_chunked(kernels, t, h, psi, len, true),
+            None => self.step_whole(system, t, h, psi),
         }
-        self.step_whole(system, t, h, psi)
     }
 
     fn step_whole(
@@ -296,7 +309,7 @@ impl Rk4 {
     /// With `keep_first_stage`, the first stages are stored for [`Rk4::first_stage`].
     fn step_chunked(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn SystemKernels,
         t: f64,
         h: f64,
         psi: &mut [f64],
@@ -328,7 +341,7 @@ impl Rk4 {
     #[allow(clippy::too_many_arguments)]
     fn period_chunked(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn SystemKernels,
         t: f64,
         h: f64,
         substeps: usize,
@@ -360,7 +373,7 @@ impl Rk4 {
         Ok(())
     }
 
-    /// A small separable system's period at once through [`System::stage_rates`] (the
+    /// A small separable system's period at once through [`SystemKernels::stage_rates`] (the
     /// period's twists computed once, no lookup per evaluation): the operations of the
     /// stepwise period on the whole state. `None` if the system offers no stage rates.
     fn period_staged(
@@ -377,7 +390,9 @@ impl Rk4 {
             return None;
         }
         let mut times = [0.0; TWIST_TABLE];
-        let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
+        let rates = system
+            .kernels()?
+            .stage_rates(stage_times(t, h, substeps, &mut times))?;
         let [k1, k2, k3, k4] = &mut self.k;
         let probe = &mut self.probe;
         psi.copy_from_slice(from);
@@ -441,13 +456,19 @@ impl Integrator for Rk4 {
             self.probe.len(),
             psi,
         )?;
-        match chunk_len(system.independent_block_len(), psi.len()) {
+        match pieces(system, psi.len()) {
             // Nobody reads the first stage back: it stays in the chunk buffers.
-            Some(len) => self.step_chunked(system, t, h, psi, len, false),
+            Some((kernels, len)) => self.step_chunked(kernels, t, h, psi, len, false),
             None => self.step_whole(system, t, h, psi),
         }
     }
 
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+        Some(self)
+    }
+}
+
+impl IntegratorKernels for Rk4 {
     /// On a separable system large enough for chunked steps, the period piece by piece
     /// (every sub-step of a piece while it is in cache); otherwise [`stepwise_period`].
     /// Bit for bit the stepwise result; if a rate fails, the period is run again stepwise
@@ -460,29 +481,34 @@ impl Integrator for Rk4 {
         substeps: usize,
         from: &[f64],
         psi: &mut [f64],
-    ) -> Result<(), CoreError> {
+    ) -> Result<PeriodEnd, CoreError> {
         CoreError::check_len(
             "state (RK4 was prepared for another size)",
             self.probe.len(),
             psi,
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
-        match chunk_len(system.independent_block_len(), psi.len()) {
-            Some(len) => {
+        let result = match pieces(system, psi.len()) {
+            Some((kernels, len)) => {
                 #[cfg(feature = "parallel")]
-                if let Some(result) = self.period_parallel(system, t, h, substeps, from, psi, len) {
+                if let Some(result) = self.period_parallel(kernels, t, h, substeps, from, psi, len)
+                {
                     return result
-                        .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi));
+                        .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
+                        .map(|()| PeriodEnd::Unchecked);
                 }
-                self.period_chunked(system, t, h, substeps, from, psi, len)
-                    .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
+                self.period_chunked(kernels, t, h, substeps, from, psi, len)
             }
             None => match self.period_staged(system, t, h, substeps, from, psi) {
-                Some(result) => {
-                    result.or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
+                Some(result) => result,
+                None => {
+                    return stepwise_period(self, system, t, h, substeps, from, psi)
+                        .map(|()| PeriodEnd::Unchecked);
                 }
-                None => stepwise_period(self, system, t, h, substeps, from, psi),
             },
-        }
+        };
+        result
+            .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
+            .map(|()| PeriodEnd::Unchecked)
     }
 }

@@ -68,6 +68,7 @@
 //! # Ok::<(), vislink_core::CoreError>(())
 //! ```
 
+use vislink_core::kernels::{self, IntegratorKernels, PeriodEnd};
 use vislink_core::{CoreError, Flow, Integrator, System};
 
 /// The held-twist closed form (`held-twist`): over each sub-step `[t_n, t_n + h]` the
@@ -143,8 +144,8 @@ pub struct HeldTwist;
 pub struct ExactMotion;
 
 /// The [`Integrator`] of a closed-form solver: every step, the stepping out of place and the
-/// whole period are the system's own flow ([`System::flow`], [`System::flow_from`],
-/// [`System::flow_period`]) of the given [`Flow`]; the two solvers differ only in their
+/// whole period are the system's own flow ([`System::flow`], [`SystemKernels::flow_from`](vislink_core::SystemKernels::flow_from),
+/// [`SystemKernels::flow_period`](vislink_core::SystemKernels::flow_period)) of the given [`Flow`]; the two solvers differ only in their
 /// name, their order and the flow.
 macro_rules! closed_form_integrator {
     ($solver:ty, $flow:expr, $name:literal, $order:expr, $order_doc:literal) => {
@@ -172,7 +173,13 @@ macro_rules! closed_form_integrator {
                 system.flow($flow, t, h, psi)
             }
 
-            /// One pass: [`System::flow_from`].
+            fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+                Some(self)
+            }
+        }
+
+        impl IntegratorKernels for $solver {
+            /// One pass: [`SystemKernels::flow_from`](vislink_core::SystemKernels::flow_from).
             fn step_from(
                 &mut self,
                 system: &mut dyn System,
@@ -181,11 +188,12 @@ macro_rules! closed_form_integrator {
                 from: &[f64],
                 psi: &mut [f64],
             ) -> Result<(), CoreError> {
-                system.flow_from($flow, t, h, from, psi)
+                kernels::flow_from(system, $flow, t, h, from, psi)
             }
 
-            /// The whole period through [`System::flow_period`] (for point features: every
-            /// sub-step's rigid transform of one piece of the state while it is in cache).
+            /// The whole period through [`SystemKernels::flow_period`](vislink_core::SystemKernels::flow_period) (for point features:
+            /// every sub-step's rigid transform of one piece of the state while it is in
+            /// cache), with the end state's check made in that pass.
             fn step_period(
                 &mut self,
                 system: &mut dyn System,
@@ -194,13 +202,8 @@ macro_rules! closed_form_integrator {
                 substeps: usize,
                 from: &[f64],
                 psi: &mut [f64],
-            ) -> Result<(), CoreError> {
-                system.flow_period($flow, t, h, substeps, from, psi)
-            }
-
-            /// `true`: [`step_period`](Integrator::step_period) is one [`System::flow_period`].
-            fn period_ends_with_flow(&self) -> bool {
-                true
+            ) -> Result<PeriodEnd, CoreError> {
+                kernels::flow_period(system, $flow, t, h, substeps, from, psi)
             }
         }
     };

@@ -9,7 +9,7 @@ use crate::cloud::{
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Twist};
 
 /// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
 /// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
@@ -285,27 +285,6 @@ impl Feature for InverseDepthCloud {
         rate_blocks(c, 0, state, out).map_err(rho_error)
     }
 
-    /// Blocks of 8 points are separable: chunks of 24 components.
-    fn independent_block_len(&self) -> Option<usize> {
-        Some(3 * LANES)
-    }
-
-    fn rate_range(
-        &self,
-        offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
-        let first = check_block_range(self.dim(), offset, state, out)?;
-        let c = InverseRate(RateCoefficients::new(
-            self.focal_px(),
-            self.layout.inverse_focal(),
-            twist,
-        ));
-        rate_blocks(c, first, state, out).map_err(rho_error)
-    }
-
     /// The rows of the type's documentation, in `(X, Y, ρ)`.
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
@@ -388,11 +367,6 @@ impl Feature for InverseDepthCloud {
         self.layout.out_of_view(state)
     }
 
-    /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
-        self.layout.check_state_in_view(state).map_err(rho_error)
-    }
-
     /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, in homogeneous coordinates
     /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
@@ -410,10 +384,42 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
+    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+        Some(self)
+    }
+}
+
+impl FeatureKernels for InverseDepthCloud {
+    /// Blocks of 8 points are separable: chunks of 24 components.
+    fn independent_block_len(&self) -> Option<usize> {
+        Some(3 * LANES)
+    }
+
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let first = check_block_range(self.dim(), offset, state, out)?;
+        let c = InverseRate(RateCoefficients::new(
+            self.focal_px(),
+            self.layout.inverse_focal(),
+            twist,
+        ));
+        rate_blocks(c, first, state, out).map_err(rho_error)
+    }
+
+    /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        self.layout.check_state_in_view(state).map_err(rho_error)
+    }
+
     /// Every motion of one block of 8 points while it is in cache (the block read from
     /// `state` first), then the next block: one pass over the state for up to 16 motions,
     /// with the operations of the stepwise moves, so their result bit for bit; if a `ρ`
-    /// fails, the moves are made again stepwise ([`displace_stepwise`](vislink_core::displace_stepwise)) for the stepwise
+    /// fails, the moves are made again stepwise ([`displace_stepwise`](vislink_core::kernels::displace_stepwise)) for the stepwise
     /// error.
     fn displace_sequence(
         &self,
@@ -424,8 +430,8 @@ impl Feature for InverseDepthCloud {
         self.sequence(state, out, motions, false).map(|_| ())
     }
 
-    /// [`displace_sequence`](Feature::displace_sequence) with the end state's
-    /// [`check_state_in_view`](Feature::check_state_in_view) made on each block after its
+    /// [`displace_sequence`](vislink_core::FeatureKernels::displace_sequence) with the end state's
+    /// [`check_state_in_view`](vislink_core::FeatureKernels::check_state_in_view) made on each block after its
     /// last move, while it is in cache: one pass over the state for the whole period.
     fn displace_sequence_in_view(
         &self,
@@ -438,8 +444,8 @@ impl Feature for InverseDepthCloud {
 }
 
 impl InverseDepthCloud {
-    /// [`Feature::displace_sequence`], and with `check` the end state's
-    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
+    /// [`FeatureKernels::displace_sequence`], and with `check` the end state's
+    /// [`FeatureKernels::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
     /// [`PointCloud`]'s pass with the inverse-depth move.
     fn sequence(
         &self,

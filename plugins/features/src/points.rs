@@ -1,7 +1,7 @@
 //! Image points with depth (math §1; the paper's §2.1.1, eqs. 3, 4 and 13, corrected).
 
 use nalgebra::{Isometry3, Point3};
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Twist};
 
 /// `n` image points with their depths: state `ψ = (X_1, Y_1, z_1, ..., X_n, Y_n, z_n)`,
 /// `X_i, Y_i` in pixels relative to the principal point, `z_i` in metres (interleaved, like
@@ -295,30 +295,6 @@ impl Feature for Points {
         self.rate_points(0, state, twist, out)
     }
 
-    /// Points are separable one by one: chunks of 3 components.
-    fn independent_block_len(&self) -> Option<usize> {
-        Some(3)
-    }
-
-    fn rate_range(
-        &self,
-        offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
-        let end = offset.saturating_add(state.len());
-        if !offset.is_multiple_of(3) || !state.len().is_multiple_of(3) || end > self.dim() {
-            return Err(CoreError::DimensionMismatch {
-                what: "rate range (whole points inside the state)",
-                expected: self.dim(),
-                got: end,
-            });
-        }
-        CoreError::check_len("rate range output", state.len(), out)?;
-        self.rate_points(offset / 3, state, twist, out)
-    }
-
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
@@ -373,33 +349,6 @@ impl Feature for Points {
             } else {
                 None
             }
-        })
-    }
-
-    /// One pass for both checks (finiteness, depths and bounds of each point); only a
-    /// state failing one of them is looked at again, by [`check_state`](Feature::check_state)
-    /// and [`out_of_view`](Feature::out_of_view).
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
-        let Some([u0, v0, w, h]) = self.bounds else {
-            self.check_state(state)?;
-            return Ok(None);
-        };
-        CoreError::check_len("state", self.dim(), state)?;
-        let (valid, in_view) = state.chunks_exact(3).fold((true, true), |(ok, seen), s| {
-            let finite = s[0].is_finite() & s[1].is_finite() & s[2].is_finite();
-            let (u, v) = (s[0] + u0, s[1] + v0);
-            (
-                ok & finite & (s[2] > 0.0),
-                seen & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h),
-            )
-        });
-        if !valid {
-            self.check_state(state)?;
-        }
-        Ok(if in_view {
-            None
-        } else {
-            self.out_of_view(state)
         })
     }
 
@@ -461,6 +410,63 @@ impl Feature for Points {
             s[2] = p.z;
         }
         Ok(())
+    }
+
+    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+        Some(self)
+    }
+}
+
+impl FeatureKernels for Points {
+    /// Points are separable one by one: chunks of 3 components.
+    fn independent_block_len(&self) -> Option<usize> {
+        Some(3)
+    }
+
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let end = offset.saturating_add(state.len());
+        if !offset.is_multiple_of(3) || !state.len().is_multiple_of(3) || end > self.dim() {
+            return Err(CoreError::DimensionMismatch {
+                what: "rate range (whole points inside the state)",
+                expected: self.dim(),
+                got: end,
+            });
+        }
+        CoreError::check_len("rate range output", state.len(), out)?;
+        self.rate_points(offset / 3, state, twist, out)
+    }
+
+    /// One pass for both checks (finiteness, depths and bounds of each point); only a
+    /// state failing one of them is looked at again, by [`check_state`](Feature::check_state)
+    /// and [`out_of_view`](Feature::out_of_view).
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        let Some([u0, v0, w, h]) = self.bounds else {
+            self.check_state(state)?;
+            return Ok(None);
+        };
+        CoreError::check_len("state", self.dim(), state)?;
+        let (valid, in_view) = state.chunks_exact(3).fold((true, true), |(ok, seen), s| {
+            let finite = s[0].is_finite() & s[1].is_finite() & s[2].is_finite();
+            let (u, v) = (s[0] + u0, s[1] + v0);
+            (
+                ok & finite & (s[2] > 0.0),
+                seen & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h),
+            )
+        });
+        if !valid {
+            self.check_state(state)?;
+        }
+        Ok(if in_view {
+            None
+        } else {
+            self.out_of_view(state)
+        })
     }
 
     /// [`displace`](Feature::displace) reading `state` and writing `out` in one pass (the

@@ -334,7 +334,7 @@ pub(crate) fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
     })
 }
 
-/// The checks of [`Feature::check_state_in_view`](vislink_core::Feature::check_state_in_view) on a full block, lane by lane with no
+/// The checks of [`FeatureKernels::check_state_in_view`](vislink_core::FeatureKernels::check_state_in_view) on a full block, lane by lane with no
 /// branch (packed comparisons): whether every number is finite and every depth strictly
 /// positive, and whether every point is in view ([`block_in_view`]'s comparisons).
 #[inline(always)]
@@ -352,7 +352,7 @@ pub(crate) fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) 
     )
 }
 
-/// Checks a [`Feature::rate_range`](vislink_core::Feature::rate_range) call on a batch layout of `dim` numbers: the range
+/// Checks a [`FeatureKernels::rate_range`](vislink_core::FeatureKernels::rate_range) call on a batch layout of `dim` numbers: the range
 /// `offset .. offset + state.len()` is whole blocks inside the state (the last block may be
 /// short at the state's end) and `out` has its length. Returns the range's first block.
 pub(crate) fn check_block_range(

@@ -8,7 +8,8 @@ use super::pool::Pool;
 #[cfg(feature = "parallel")]
 use super::pool::{PARALLEL_MIN_MOVES, fold_in_parallel};
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::{CoreError, Feature, displace_stepwise};
+use vislink_core::kernels::displace_stepwise;
+use vislink_core::{CoreError, FeatureKernels};
 
 /// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
@@ -213,7 +214,7 @@ impl BlockMove for DepthMove {
 /// Moves the blocks of `out` by every transform in turn, block by block (each block in
 /// cache for all of them), reading each block first from `state` if given (the
 /// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
-/// checks each moved block as [`Feature::check_state_in_view`] does (`Some(bounds)` of
+/// checks each moved block as [`FeatureKernels::check_state_in_view`] does (`Some(bounds)` of
 /// the image, or `None` for the state's validity alone) while it is in cache.
 fn displace_sequence_blocks<M: BlockMove>(
     mover: &M,
@@ -294,12 +295,12 @@ fn displace_block(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64])
 
 impl CloudLayout {
     /// The period's moves of `feature`, a feature in this layout whose blocks `mover` moves
-    /// (on the pool for a large cloud): [`Feature::displace_sequence`], and with `check`
-    /// the end state's [`Feature::check_state_in_view`], in one pass per 16 motions. The
+    /// (on the pool for a large cloud): [`FeatureKernels::displace_sequence`], and with `check`
+    /// the end state's [`FeatureKernels::check_state_in_view`], in one pass per 16 motions. The
     /// stepwise fallback and the errors are `feature`'s; `pool`, if any, is the caller's
     /// (feature `parallel`).
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn sequence_with<M: BlockMove, F: Feature + ?Sized>(
+    pub(crate) fn sequence_with<M: BlockMove, F: FeatureKernels + ?Sized>(
         &self,
         pool: Option<&Pool>,
         mover: &M,

@@ -12,7 +12,7 @@ use super::pool::{in_parallel, in_parallel_in_place};
 use super::rates::rate_blocks;
 use crate::points::RateCoefficients;
 use nalgebra::Isometry3;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Twist};
 
 /// `n` image points with their depths, stored in blocks of [`LANES`] = 8 points interleaved
 /// by component: block `b` holds points `8b .. 8b + k` (`k = 8`, or fewer in the last block)
@@ -89,7 +89,7 @@ impl PointCloud {
     /// global pool. The work is split into fixed tasks of 1024 blocks (8192 points)
     /// whatever the thread count, each block computed exactly as serially, so the results
     /// equal the serial ones bit for bit, and an error is the first failing block's, as
-    /// serially. Chunked steps ([`Feature::rate_range`]) stay on the calling thread.
+    /// serially. Chunked steps ([`FeatureKernels::rate_range`]) stay on the calling thread.
     ///
     /// ```
     /// use std::sync::Arc;
@@ -237,22 +237,6 @@ impl Feature for PointCloud {
         self.rate_blocks(0, state, twist, out)
     }
 
-    /// Blocks of 8 points are separable: chunks of 24 components.
-    fn independent_block_len(&self) -> Option<usize> {
-        Some(3 * LANES)
-    }
-
-    fn rate_range(
-        &self,
-        offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
-        let first = check_block_range(self.dim(), offset, state, out)?;
-        self.rate_blocks(first, state, twist, out)
-    }
-
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
@@ -327,13 +311,6 @@ impl Feature for PointCloud {
         self.layout.out_of_view(state)
     }
 
-    /// One pass over the blocks for both checks (each block's finiteness, depths and
-    /// bounds while it is in cache); only a state failing one of them is looked at again,
-    /// by [`check_state`](Feature::check_state) and [`out_of_view`](Feature::out_of_view).
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
-        self.layout.check_state_in_view(state)
-    }
-
     /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, and reprojects (one rigid
     /// transform per point, 8 points at a time).
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
@@ -347,6 +324,35 @@ impl Feature for PointCloud {
             });
         }
         displace_blocks(f, &r, &t, 0, state)
+    }
+
+    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+        Some(self)
+    }
+}
+
+impl FeatureKernels for PointCloud {
+    /// Blocks of 8 points are separable: chunks of 24 components.
+    fn independent_block_len(&self) -> Option<usize> {
+        Some(3 * LANES)
+    }
+
+    fn rate_range(
+        &self,
+        offset: usize,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let first = check_block_range(self.dim(), offset, state, out)?;
+        self.rate_blocks(first, state, twist, out)
+    }
+
+    /// One pass over the blocks for both checks (each block's finiteness, depths and
+    /// bounds while it is in cache); only a state failing one of them is looked at again,
+    /// by [`check_state`](Feature::check_state) and [`out_of_view`](Feature::out_of_view).
+    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+        self.layout.check_state_in_view(state)
     }
 
     /// [`displace`](Feature::displace) reading `state` and writing `out` in one pass (the
@@ -373,7 +379,7 @@ impl Feature for PointCloud {
     /// (up to 16 motions per pass over the state; on the pool for a large cloud), with the
     /// operations of the stepwise moves, so their result bit for bit. If a depth fails, the
     /// moves are made again stepwise
-    /// ([`displace_stepwise`](vislink_core::displace_stepwise)) for the stepwise error.
+    /// ([`displace_stepwise`](vislink_core::kernels::displace_stepwise)) for the stepwise error.
     fn displace_sequence(
         &self,
         state: &[f64],
@@ -396,8 +402,8 @@ impl Feature for PointCloud {
 }
 
 impl PointCloud {
-    /// [`Feature::displace_sequence`], and with `check` the end state's
-    /// [`Feature::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
+    /// [`FeatureKernels::displace_sequence`], and with `check` the end state's
+    /// [`FeatureKernels::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
     fn sequence(
         &self,
         state: &[f64],

@@ -12,7 +12,7 @@ use vislink_core::CoreError;
 pub(crate) const PARALLEL_BLOCKS: usize = 1024;
 
 /// Fewest point moves (points times motions) for which a period's sequence of moves
-/// ([`Feature::displace_sequence`](vislink_core::Feature::displace_sequence)) goes to the
+/// ([`FeatureKernels::displace_sequence`](vislink_core::FeatureKernels::displace_sequence)) goes to the
 /// pool: below, the fork-join (waking the pool's threads) costs more than it saves.
 #[cfg(feature = "parallel")]
 pub(crate) const PARALLEL_MIN_MOVES: usize = 200_000;
