@@ -503,7 +503,7 @@ fn write_ellipse_table(
         out,
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )?;
-    let mut notes = Vec::new();
+    let mut notes = Notes::default();
     for run in feature_runs(runs) {
         let Some(m) = &run.metrics.ellipse else {
             continue;
@@ -515,23 +515,31 @@ fn write_ellipse_table(
             }
             writeln!(out, " {} | {} |", sci(e.eps_std), sci(e.eps_max))?;
         }
-        if let Some(f) = &m.failed {
-            notes.push(format!(
-                "{}: the ellipse's estimator stopped: {f}",
-                run.method.name()
-            ));
-        }
-        if let Some(f) = &m.refit_failed {
-            notes.push(format!(
-                "{}: the re-fit was refused: {f}",
-                run.method.name()
-            ));
+        notes.note(run, "the ellipse's estimator stopped", &m.failed);
+        notes.note(run, "the re-fit was refused", &m.refit_failed);
+    }
+    notes.write(out)
+}
+
+/// The notes printed under a table: one per run whose estimator stopped or was refused.
+#[derive(Default)]
+struct Notes(Vec<String>);
+
+impl Notes {
+    /// Notes `"<scheme>: <what>: <failure>"` if there is a failure.
+    fn note(&mut self, run: &Run, what: &str, failure: &Option<impl std::fmt::Display>) {
+        if let Some(f) = failure {
+            self.0.push(format!("{}: {what}: {f}", run.method.name()));
         }
     }
-    for note in notes {
-        writeln!(out, "\n{note}")?;
+
+    /// Each note as its own paragraph.
+    fn write(self, out: &mut dyn Write) -> std::io::Result<()> {
+        for note in self.0 {
+            writeln!(out, "\n{note}")?;
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// A registered feature reconstructed alongside: one row per scheme and component, the
@@ -550,7 +558,7 @@ fn write_feature_table(
     )?;
     writeln!(out, "| scheme | component | std | max |")?;
     writeln!(out, "|---|---|---|---|")?;
-    let mut notes = Vec::new();
+    let mut notes = Notes::default();
     for run in feature_runs(runs) {
         let Some(m) = &run.metrics.feature else {
             continue;
@@ -565,17 +573,9 @@ fn write_feature_table(
                 sci(m.max[i])
             )?;
         }
-        if let Some(f) = &m.failed {
-            notes.push(format!(
-                "{}: the feature's estimator stopped: {f}",
-                run.method.name()
-            ));
-        }
+        notes.note(run, "the feature's estimator stopped", &m.failed);
     }
-    for note in notes {
-        writeln!(out, "\n{note}")?;
-    }
-    Ok(())
+    notes.write(out)
 }
 
 /// The paper's Table 3: one row per scheme (Algorithm 2), then the polygon of the true
@@ -611,7 +611,7 @@ fn write_moment_table(
         )
     };
     let mut polygon = None;
-    let mut notes = Vec::new();
+    let mut notes = Notes::default();
     for run in feature_runs(runs) {
         let Some(m) = &run.metrics.moments else {
             continue;
@@ -620,18 +620,10 @@ fn write_moment_table(
         if polygon.is_none() || run.method.name() == "exact" {
             polygon = Some(m.polygon_vs_ellipse);
         }
-        if let Some(f) = &m.failed {
-            notes.push(format!(
-                "{}: the moments' estimator stopped: {f}",
-                run.method.name()
-            ));
-        }
+        notes.note(run, "the moments' estimator stopped", &m.failed);
     }
     if let Some(p) = polygon {
         row(out, "polygon (true points) vs ellipse", &p)?;
     }
-    for note in notes {
-        writeln!(out, "\n{note}")?;
-    }
-    Ok(())
+    notes.write(out)
 }

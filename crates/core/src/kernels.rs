@@ -485,18 +485,17 @@ pub fn flow_stepwise<S: System + ?Sized>(
     from: &[f64],
     psi: &mut [f64],
 ) -> Result<(), CoreError> {
-    if substeps == 0 {
-        CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
-        psi.copy_from_slice(from);
-        return Ok(());
-    }
-    flow_from(system, kind, t, h, from, psi)?;
-    let mut ti = t;
-    for _ in 1..substeps {
-        ti += h;
-        system.flow(kind, ti, h, psi)?;
-    }
-    Ok(())
+    sub_steps(
+        "state (out-of-place flow)",
+        system,
+        t,
+        h,
+        substeps,
+        from,
+        psi,
+        |system, t, from, psi| flow_from(&mut **system, kind, t, h, from, psi),
+        |system, t, psi| system.flow(kind, t, h, psi),
+    )
 }
 
 /// One control period sub-step by sub-step, the reference of
@@ -515,16 +514,46 @@ pub fn stepwise_period<I: Integrator + ?Sized>(
     from: &[f64],
     psi: &mut [f64],
 ) -> Result<(), CoreError> {
+    sub_steps(
+        "state (out-of-place period)",
+        (integrator, system),
+        t,
+        h,
+        substeps,
+        from,
+        psi,
+        |(integrator, system), t, from, psi| {
+            step_from(&mut **integrator, &mut **system, t, h, from, psi)
+        },
+        |(integrator, system), t, psi| integrator.step(&mut **system, t, h, psi),
+    )
+}
+
+/// `substeps` sub-steps of `h` from `t` on `on`: `first` out of place from `from` into
+/// `psi`, then `next` in place from `t + i h` (the times accumulated, `t_{i+1} = t_i + h`);
+/// with no sub-step, a copy (`what` names the state in a length error).
+#[allow(clippy::too_many_arguments)]
+fn sub_steps<O>(
+    what: &'static str,
+    mut on: O,
+    t: f64,
+    h: f64,
+    substeps: usize,
+    from: &[f64],
+    psi: &mut [f64],
+    first: impl FnOnce(&mut O, f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
+    mut next: impl FnMut(&mut O, f64, &mut [f64]) -> Result<(), CoreError>,
+) -> Result<(), CoreError> {
     if substeps == 0 {
-        CoreError::check_len("state (out-of-place period)", from.len(), psi)?;
+        CoreError::check_len(what, from.len(), psi)?;
         psi.copy_from_slice(from);
         return Ok(());
     }
-    step_from(integrator, system, t, h, from, psi)?;
+    first(&mut on, t, from, psi)?;
     let mut ti = t;
     for _ in 1..substeps {
         ti += h;
-        integrator.step(system, ti, h, psi)?;
+        next(&mut on, ti, psi)?;
     }
     Ok(())
 }

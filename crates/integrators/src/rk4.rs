@@ -273,13 +273,26 @@ impl Rk4 {
         h: f64,
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
+        self.step_any(system, t, h, psi, true)
+    }
+
+    /// One step, piece by piece on a large separable system, else on the whole state; with
+    /// `keep_first_stage`, the first stage is kept for [`Rk4::first_stage`].
+    fn step_any(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        h: f64,
+        psi: &mut [f64],
+        keep_first_stage: bool,
+    ) -> Result<(), CoreError> {
         CoreError::check_len(
             "state (RK4 was prepared for another size)",
             self.probe.len(),
             psi,
         )?;
         match pieces(system, psi.len()) {
-            Some((kernels, len)) => self.step_chunked(kernels, t, h, psi, len, true),
+            Some((kernels, len)) => self.step_chunked(kernels, t, h, psi, len, keep_first_stage),
             None => self.step_whole(system, t, h, psi),
         }
     }
@@ -451,16 +464,8 @@ impl Integrator for Rk4 {
         h: f64,
         psi: &mut [f64],
     ) -> Result<(), CoreError> {
-        CoreError::check_len(
-            "state (RK4 was prepared for another size)",
-            self.probe.len(),
-            psi,
-        )?;
-        match pieces(system, psi.len()) {
-            // Nobody reads the first stage back: it stays in the chunk buffers.
-            Some((kernels, len)) => self.step_chunked(kernels, t, h, psi, len, false),
-            None => self.step_whole(system, t, h, psi),
-        }
+        // Nobody reads the first stage back: it stays in the chunk buffers.
+        self.step_any(system, t, h, psi, false)
     }
 
     fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {

@@ -219,18 +219,7 @@ pub fn study<E: Into<SimError>>(
 /// # Errors
 /// Never in practice (the parameters are valid); typed for uniformity.
 pub fn strong_superscout_motion() -> Result<Motion, SimError> {
-    let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;
-    let camera = Camera::new(800.0)?
-        .with_principal_point(320.0, 240.0)?
-        .with_image_size(640.0, 480.0)?;
-    let landmarks = vec![
-        Point3::new(6.0, 0.8, 0.9),
-        Point3::new(6.5, -0.6, 0.2),
-        Point3::new(5.5, 0.1, 0.6),
-        Point3::new(7.0, 1.2, 0.4),
-        Point3::new(6.2, -1.1, 0.8),
-        Point3::new(5.8, 0.4, 0.1),
-    ];
+    let (robot, camera, landmarks) = strong_setup()?;
     let inputs = [
         [0.6, 0.4, -0.3],
         [0.5, 0.0, 0.5],
@@ -250,6 +239,24 @@ pub fn strong_superscout_motion() -> Result<Motion, SimError> {
     })
 }
 
+/// The robot, camera and six landmarks that [`strong_superscout_motion`] and
+/// [`long_superscout_motion`] share.
+fn strong_setup() -> Result<(SuperScout, Camera, Vec<Point3<f64>>), SimError> {
+    let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;
+    let camera = Camera::new(800.0)?
+        .with_principal_point(320.0, 240.0)?
+        .with_image_size(640.0, 480.0)?;
+    let landmarks = vec![
+        Point3::new(6.0, 0.8, 0.9),
+        Point3::new(6.5, -0.6, 0.2),
+        Point3::new(5.5, 0.1, 0.6),
+        Point3::new(7.0, 1.2, 0.4),
+        Point3::new(6.2, -1.1, 0.8),
+        Point3::new(5.8, 0.4, 0.1),
+    ];
+    Ok((robot, camera, landmarks))
+}
+
 /// A long blackout for the exact solvers (math §9: "over a blackout of hundreds of control
 /// periods"): the Super-Scout of [`strong_superscout_motion`] for 200 periods of
 /// `Ts = 0.1` s (20 s), looking at 8 landmarks 5 to 8 m ahead (`f = 800` px, 640×480).
@@ -267,20 +274,8 @@ pub fn strong_superscout_motion() -> Result<Motion, SimError> {
 /// Never in practice (the parameters are valid); typed for uniformity.
 pub fn long_superscout_motion() -> Result<Motion, SimError> {
     use std::f64::consts::TAU;
-    let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5)?;
-    let camera = Camera::new(800.0)?
-        .with_principal_point(320.0, 240.0)?
-        .with_image_size(640.0, 480.0)?;
-    let landmarks = vec![
-        Point3::new(6.0, 0.8, 0.9),
-        Point3::new(6.5, -0.6, 0.2),
-        Point3::new(5.5, 0.1, 0.6),
-        Point3::new(7.0, 1.2, 0.4),
-        Point3::new(6.2, -1.1, 0.8),
-        Point3::new(5.8, 0.4, 0.1),
-        Point3::new(8.0, -0.2, 0.7),
-        Point3::new(7.4, 0.6, 0.3),
-    ];
+    let (robot, camera, mut landmarks) = strong_setup()?;
+    landmarks.extend([Point3::new(8.0, -0.2, 0.7), Point3::new(7.4, 0.6, 0.3)]);
     let period = 0.1;
     let start = [0.0, 0.0, 0.0, 0.0];
     let mut q = start;

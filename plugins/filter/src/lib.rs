@@ -424,39 +424,36 @@ impl Ekf {
         }
     }
 
-    /// `filter_covariance ← T state_covariance T` at the current state (`T = diag(scale)`).
-    fn load_state_covariance(&mut self) {
+    /// `scratch.scale` at the current state ([`coordinate_scale`](Self::coordinate_scale)).
+    fn scale_at_state(&mut self) {
         Self::coordinate_scale(
             self.config.inverse_depth,
             &self.hidden,
             self.mean.state(),
             &mut self.scratch.scale,
         );
-        let n = self.dim;
-        for i in 0..n {
-            for j in 0..n {
-                self.filter_covariance[i * n + j] = self.scratch.scale[i]
-                    * self.state_covariance[i * n + j]
-                    * self.scratch.scale[j];
-            }
-        }
+    }
+
+    /// `filter_covariance ← T state_covariance T` at the current state (`T = diag(scale)`).
+    fn load_state_covariance(&mut self) {
+        self.scale_at_state();
+        congruence(
+            &self.state_covariance,
+            &mut self.filter_covariance,
+            &self.scratch.scale,
+            |si, p, sj| si * p * sj,
+        );
     }
 
     /// `state_covariance ← T⁻¹ filter_covariance T⁻¹` at the current state.
     fn refresh_state_covariance(&mut self) {
-        Self::coordinate_scale(
-            self.config.inverse_depth,
-            &self.hidden,
-            self.mean.state(),
-            &mut self.scratch.scale,
+        self.scale_at_state();
+        congruence(
+            &self.filter_covariance,
+            &mut self.state_covariance,
+            &self.scratch.scale,
+            |si, p, sj| p / (si * sj),
         );
-        let n = self.dim;
-        for i in 0..n {
-            for j in 0..n {
-                self.state_covariance[i * n + j] = self.filter_covariance[i * n + j]
-                    / (self.scratch.scale[i] * self.scratch.scale[j]);
-            }
-        }
     }
 
     /// The state estimate `ψ` (feature units: pixels, metres).
@@ -542,6 +539,18 @@ impl Ekf {
             Ok(())
         } else {
             Err(CoreError::NotInitialized.into())
+        }
+    }
+}
+
+/// `to[i][j] = entry(scale[i], from[i][j], scale[j])` over the `n × n` matrices (`n` the
+/// length of `scale`): a congruence by `diag(scale)` or its inverse, in the entry's own
+/// order of operations.
+fn congruence(from: &[f64], to: &mut [f64], scale: &[f64], entry: impl Fn(f64, f64, f64) -> f64) {
+    let n = scale.len();
+    for ((row_to, row_from), &si) in to.chunks_exact_mut(n).zip(from.chunks_exact(n)).zip(scale) {
+        for ((t, &p), &sj) in row_to.iter_mut().zip(row_from).zip(scale) {
+            *t = entry(si, p, sj);
         }
     }
 }

@@ -82,6 +82,14 @@ impl SuperScout {
         self.height
     }
 
+    /// `J(ϑ) q_dot` at the pan angle `pan`: `(Vx, 0, Vz, 0, Ωy, 0)` from the reduced
+    /// Jacobian's rows.
+    fn twist_at_pan(&self, pan: f64, q_dot: &[f64]) -> Twist {
+        let r = self.reduced_jacobian(pan);
+        let dot = |row: &[f64; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
+        Twist::from_array([dot(&r[0]), 0.0, dot(&r[1]), 0.0, dot(&r[2]), 0.0])
+    }
+
     /// The reduced Jacobian `J_r(ϑ)`: rows `(Vx, Vz, Ωy)` of `J`, row-major 3×3, with
     /// `det J_r = −Dx` (math §2.2, §8).
     pub fn reduced_jacobian(&self, pan: f64) -> [[f64; 3]; 3] {
@@ -162,16 +170,7 @@ impl Kinematics for SuperScout {
     fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;
-        let r = self.reduced_jacobian(q[3]);
-        let dot = |row: &[f64; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
-        Ok(Twist::from_array([
-            dot(&r[0]),
-            0.0,
-            dot(&r[1]),
-            0.0,
-            dot(&r[2]),
-            0.0,
-        ]))
+        Ok(self.twist_at_pan(q[3], q_dot))
     }
 
     /// `J(ϑ + ϖ dt) q_dot`: the twist depends on the pan angle alone, so nothing else is
@@ -185,16 +184,7 @@ impl Kinematics for SuperScout {
     ) -> Result<Twist, CoreError> {
         CoreError::check_len("configuration", 4, q)?;
         CoreError::check_len("inputs", 3, q_dot)?;
-        let r = self.reduced_jacobian(q[3] + q_dot[2] * dt);
-        let dot = |row: &[f64; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
-        Ok(Twist::from_array([
-            dot(&r[0]),
-            0.0,
-            dot(&r[1]),
-            0.0,
-            dot(&r[2]),
-            0.0,
-        ]))
+        Ok(self.twist_at_pan(q[3] + q_dot[2] * dt, q_dot))
     }
 
     fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
