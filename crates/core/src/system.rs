@@ -583,8 +583,9 @@ impl StageRates for FeatureSystem<'_> {
                 got: stage,
             })?;
         if offset == 0 {
-            // A relaxed load and store, not an atomic increment (whose locked instruction
-            // cost a tenth of a 10-point period): exact as long as calls at offset 0 are not
+            // A relaxed load and store, not an atomic increment (a locked instruction per
+            // evaluation is a visible share of a small period; the book's performance
+            // chapter has the measurement): exact as long as calls at offset 0 are not
             // concurrent, as in the built-in schemes (one thread steps the piece that holds
             // offset 0).
             let count = self.stage_evaluations.load(Ordering::Relaxed);

@@ -14,12 +14,27 @@ use vislink_core::{CoreError, FeatureKernels};
 /// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
 fn displace_full(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+    displace_lanes(f, m, t, None, s);
+}
+
+/// A full block moved and reprojected into `dst`, read from `src` (out of place) or from
+/// `dst` itself (`None`, in place): the same operations either way (the choice is a
+/// constant where it is inlined).
+#[inline(always)]
+fn displace_lanes(
+    f: f64,
+    m: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    src: Option<&[f64; 3 * LANES]>,
+    dst: &mut [f64; 3 * LANES],
+) {
     for j in 0..LANES {
+        let s = src.unwrap_or(dst);
         let [qx, qy, qz] = moved(m, t, s[j], s[LANES + j], s[2 * LANES + j]);
         let scale = f / qz;
-        s[j] = qx * scale;
-        s[LANES + j] = qy * scale;
-        s[2 * LANES + j] = qz;
+        dst[j] = qx * scale;
+        dst[LANES + j] = qy * scale;
+        dst[2 * LANES + j] = qz;
     }
 }
 
@@ -56,13 +71,7 @@ fn displace_full_from(
     src: &[f64; 3 * LANES],
     dst: &mut [f64; 3 * LANES],
 ) {
-    for j in 0..LANES {
-        let [qx, qy, qz] = moved(m, t, src[j], src[LANES + j], src[2 * LANES + j]);
-        let scale = f / qz;
-        dst[j] = qx * scale;
-        dst[LANES + j] = qy * scale;
-        dst[2 * LANES + j] = qz;
-    }
+    displace_lanes(f, m, t, Some(src), dst);
 }
 
 /// [`displace_blocks`] from `state` into `out` (equal lengths), block by block.
@@ -133,21 +142,21 @@ fn moved(m: &Matrix3<f64>, t: &Vector3<f64>, x: f64, y: f64, z: f64) -> [f64; 3]
 /// ([`full_block_checks`]: `valid`, and the first block with a point out of view,
 /// `first_out`, `usize::MAX` if none).
 #[derive(Debug, Clone, Copy)]
-struct Found {
+struct PassChecks {
     moved: bool,
     valid: bool,
     first_out: usize,
 }
 
-impl Found {
-    const ALL: Found = Found {
+impl PassChecks {
+    const ALL: PassChecks = PassChecks {
         moved: true,
         valid: true,
         first_out: usize::MAX,
     };
 
-    fn and(self, other: Found) -> Found {
-        Found {
+    fn and(self, other: PassChecks) -> PassChecks {
+        PassChecks {
             moved: self.moved & other.moved,
             valid: self.valid & other.valid,
             first_out: self.first_out.min(other.first_out),
@@ -223,8 +232,8 @@ fn displace_sequence_blocks<M: BlockMove>(
     out: &mut [f64],
     end: Option<Option<[f64; 4]>>,
     first_block: usize,
-) -> Found {
-    let mut found = Found::ALL;
+) -> PassChecks {
+    let mut found = PassChecks::ALL;
     for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
         let block = first_block + b;
         let start = 3 * LANES * b;
@@ -322,7 +331,7 @@ impl CloudLayout {
                 Ok(None)
             };
         }
-        let mut found = Found::ALL;
+        let mut found = PassChecks::ALL;
         let groups = motions.len().div_ceil(SEQUENCE).max(1);
         for g in 0..groups {
             let group = &motions
@@ -343,8 +352,8 @@ impl CloudLayout {
                     pool,
                     source,
                     out,
-                    || Found::ALL,
-                    Found::and,
+                    || PassChecks::ALL,
+                    PassChecks::and,
                     |first, s, o| displace_sequence_blocks(mover, transforms, s, o, end, first),
                 ));
                 continue;
