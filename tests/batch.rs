@@ -2,7 +2,7 @@
 //! against exact rigid-body geometry and against `Points`; chunked integration against
 //! whole-state integration, bit for bit.
 
-use crate::support::{self, assert_close, matrix_exponential_motion, visible_point};
+use crate::support::{self, ContractOnly, assert_close, matrix_exponential_motion, visible_point};
 use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
 use vislink::core::{BlockLayout, FeatureKernels, se3_exp};
@@ -26,34 +26,6 @@ fn states(cloud: &PointCloud, points: &[Point3<f64>]) -> (Vec<f64>, Vec<f64>) {
     let mut soa = vec![0.0; interleaved.len()];
     cloud.from_interleaved(&interleaved, &mut soa).unwrap();
     (interleaved, soa)
-}
-
-/// A feature that hides the cloud's (or points') separability: schemes then integrate the
-/// whole state at once.
-struct Whole<F>(F);
-
-impl<T: Feature> Feature for Whole<T> {
-    fn name(&self) -> String {
-        self.0.name()
-    }
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn component_kind(&self, index: usize) -> ComponentKind {
-        self.0.component_kind(index)
-    }
-    fn component_name(&self, index: usize) -> String {
-        self.0.component_name(index)
-    }
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
-        self.0.check_state(state)
-    }
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
-        self.0.rate(state, twist, out)
-    }
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.0.interaction(state, out)
-    }
 }
 
 proptest! {
@@ -288,11 +260,11 @@ fn chunked_integration_equals_whole_state_integration() {
     cloud.from_interleaved(&truth[0], &mut start).unwrap();
     for scheme in ["rk4", "abm4"] {
         let chunked = integrate(Box::new(cloud.clone()), &m, scheme, &start);
-        let whole = integrate(Box::new(Whole(cloud.clone())), &m, scheme, &start);
+        let whole = integrate(Box::new(ContractOnly(cloud.clone())), &m, scheme, &start);
         assert_eq!(chunked, whole, "{scheme}: cloud chunked vs whole");
         let points = integrate(Box::new(Points::new(camera, n)), &m, scheme, &truth[0]);
         let points_whole = integrate(
-            Box::new(Whole(Points::new(camera, n))),
+            Box::new(ContractOnly(Points::new(camera, n))),
             &m,
             scheme,
             &truth[0],

@@ -3,66 +3,12 @@
 //! built-in feature with its kernels, bit for bit: the states, the statuses, the evaluation
 //! counts, the errors of a failing period.
 
-use vislink::core::BlockLayout;
+use crate::period_fusion::layout;
+use crate::support::ContractOnly;
 use vislink::features::PointCloud;
-use vislink::nalgebra::{Isometry3, Point3};
 use vislink::sim::convergence;
 use vislink::tools::schemes;
-use vislink::{
-    ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Kinematics, Points, Twist,
-    TwistMode,
-};
-
-/// `inner`'s contract and nothing else: what a user's feature without kernels looks like.
-struct ContractOnly(Box<dyn Feature>);
-
-impl Feature for ContractOnly {
-    fn name(&self) -> String {
-        self.0.name()
-    }
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn component_kind(&self, index: usize) -> ComponentKind {
-        self.0.component_kind(index)
-    }
-    fn component_name(&self, index: usize) -> String {
-        self.0.component_name(index)
-    }
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
-        self.0.check_state(state)
-    }
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
-        self.0.rate(state, twist, out)
-    }
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.0.interaction(state, out)
-    }
-    fn jacobian_layout(&self) -> BlockLayout<'_> {
-        self.0.jacobian_layout()
-    }
-    fn rate_jacobian_scratch(&self) -> usize {
-        self.0.rate_jacobian_scratch()
-    }
-    fn rate_jacobian(
-        &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        scratch: &mut [f64],
-    ) -> Result<(), CoreError> {
-        self.0.rate_jacobian(state, twist, out, scratch)
-    }
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
-        self.0.out_of_view(state)
-    }
-    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
-        self.0.observe(points, state)
-    }
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
-        self.0.displace(state, motion)
-    }
-}
+use vislink::{Estimator, EstimatorConfig, Feature, Kinematics, Points, TwistMode};
 
 fn feature(m: &convergence::Motion, cloud: bool, bounded: bool) -> Box<dyn Feature> {
     let n = m.world.landmarks.len();
@@ -98,16 +44,6 @@ fn estimator(
         },
     )
     .unwrap()
-}
-
-fn layout(m: &convergence::Motion, cloud: bool, state: &[f64]) -> Vec<f64> {
-    if !cloud {
-        return state.to_vec();
-    }
-    let c = PointCloud::new(m.world.camera, m.world.landmarks.len());
-    let mut out = vec![0.0; state.len()];
-    c.from_interleaved(state, &mut out).unwrap();
-    out
 }
 
 fn bits(state: &[f64]) -> Vec<u64> {

@@ -33,7 +33,7 @@ fn estimator(m: &convergence::Motion, scheme: &str, cloud: bool, substeps: usize
 }
 
 /// The states of `truth` in the layout of `cloud` or `Points`.
-fn layout(m: &convergence::Motion, cloud: bool, state: &[f64]) -> Vec<f64> {
+pub(crate) fn layout(m: &convergence::Motion, cloud: bool, state: &[f64]) -> Vec<f64> {
     if !cloud {
         return state.to_vec();
     }

@@ -8,7 +8,8 @@ pub mod alloc_counter;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
-use vislink::Twist;
+use vislink::core::BlockLayout;
+use vislink::{ComponentKind, CoreError, Feature, Twist};
 
 /// A proptest configuration with a fixed seed (reproducible) and `cases` cases.
 pub fn config(cases: u32) -> Config {
@@ -263,4 +264,56 @@ pub fn bundled_robot_key(name: &str, key: &str) -> f64 {
         }
     }
     panic!("{name}: no robot.{key}")
+}
+
+/// A feature's contract and nothing else (no kernels: its separability and one-pass moves
+/// hidden), what a user's feature without kernels looks like.
+pub struct ContractOnly<F>(pub F);
+
+impl<F: Feature> Feature for ContractOnly<F> {
+    fn name(&self) -> String {
+        self.0.name()
+    }
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        self.0.component_kind(index)
+    }
+    fn component_name(&self, index: usize) -> String {
+        self.0.component_name(index)
+    }
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        self.0.check_state(state)
+    }
+    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+        self.0.rate(state, twist, out)
+    }
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.0.interaction(state, out)
+    }
+    fn jacobian_layout(&self) -> BlockLayout<'_> {
+        self.0.jacobian_layout()
+    }
+    fn rate_jacobian_scratch(&self) -> usize {
+        self.0.rate_jacobian_scratch()
+    }
+    fn rate_jacobian(
+        &self,
+        state: &[f64],
+        twist: &Twist,
+        out: &mut [f64],
+        scratch: &mut [f64],
+    ) -> Result<(), CoreError> {
+        self.0.rate_jacobian(state, twist, out, scratch)
+    }
+    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+        self.0.out_of_view(state)
+    }
+    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+        self.0.observe(points, state)
+    }
+    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+        self.0.displace(state, motion)
+    }
 }
