@@ -237,19 +237,26 @@ impl CoreError {
     }
 
     /// Checks that every entry of `values` is finite, naming the first one that is not.
-    pub fn check_finite(what: &'static str, values: &[f64]) -> Result<(), CoreError> {
+    pub fn check_finite<T: crate::Scalar>(
+        what: &'static str,
+        values: &[T],
+    ) -> Result<(), CoreError> {
         match values.iter().position(|v| !v.is_finite()) {
             None => Ok(()),
             Some(index) => Err(CoreError::NonFinite {
                 what,
                 index,
-                value: values[index],
+                value: values[index].as_f64(),
             }),
         }
     }
 
     /// Checks that `values` has length `expected`.
-    pub fn check_len(what: &'static str, expected: usize, values: &[f64]) -> Result<(), CoreError> {
+    pub fn check_len<T>(
+        what: &'static str,
+        expected: usize,
+        values: &[T],
+    ) -> Result<(), CoreError> {
         if values.len() == expected {
             Ok(())
         } else {

@@ -2,8 +2,8 @@
 
 use crate::kernels::{self, PeriodEnd};
 use crate::{
-    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, System,
-    SystemScratch, TwistMode,
+    Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, Scalar,
+    System, SystemScratch, TwistMode,
 };
 
 /// The health of an [`Estimator`]'s reconstruction, for the controller that uses it.
@@ -42,17 +42,17 @@ impl EstimateStatus {
 /// One sub-step of a prediction, as [`Estimator::predict_sub_steps`] shows it: the period's
 /// system and what it is made of, and the state before and after the step from `t` to
 /// `t + h`.
-pub struct SubStep<'a> {
+pub struct SubStep<'a, T: Scalar = f64> {
     /// The period's system `φ(ψ, t) = L(ψ) J(q(t)) q_dot` (its rates and rate Jacobians).
-    pub system: &'a mut dyn System,
+    pub system: &'a mut dyn System<T>,
     /// The feature.
-    pub feature: &'a dyn Feature,
+    pub feature: &'a dyn Feature<T>,
     /// The robot.
-    pub kinematics: &'a dyn Kinematics,
+    pub kinematics: &'a dyn Kinematics<T>,
     /// The robot's configuration at the period's start.
-    pub configuration: &'a [f64],
+    pub configuration: &'a [T],
     /// The inputs held over the period.
-    pub inputs: &'a [f64],
+    pub inputs: &'a [T],
     /// The period's start time `t_k`, seconds.
     pub start: f64,
     /// The sub-step's start time `t`, seconds.
@@ -64,27 +64,27 @@ pub struct SubStep<'a> {
     /// The period's number of sub-steps `N`.
     pub count: usize,
     /// `ψ(t)`.
-    pub before: &'a [f64],
+    pub before: &'a [T],
     /// `ψ(t + h)`.
-    pub after: &'a [f64],
+    pub after: &'a [T],
 }
 
 /// What a caller does after every sub-step of [`Estimator::predict_sub_steps`] (a filter
 /// linearizes the link there); an error ends the prediction, which then fails as a failed
 /// integration does.
-pub trait SubStepObserver {
+pub trait SubStepObserver<T: Scalar = f64> {
     /// Sees one sub-step.
     ///
     /// # Errors
     /// Whatever ends the prediction.
-    fn sub_step(&mut self, step: SubStep<'_>) -> Result<(), CoreError>;
+    fn sub_step(&mut self, step: SubStep<'_, T>) -> Result<(), CoreError>;
 }
 
 /// `observer(t + h, ψ(t + h))` after every sub-step ([`Estimator::predict_observed`]).
-struct EndStates<'o>(&'o mut dyn FnMut(f64, &[f64]));
+struct EndStates<'o, T>(&'o mut dyn FnMut(f64, &[T]));
 
-impl SubStepObserver for EndStates<'_> {
-    fn sub_step(&mut self, step: SubStep<'_>) -> Result<(), CoreError> {
+impl<T: Scalar> SubStepObserver<T> for EndStates<'_, T> {
+    fn sub_step(&mut self, step: SubStep<'_, T>) -> Result<(), CoreError> {
         (self.0)(step.t + step.h, step.after);
         Ok(())
     }
@@ -127,37 +127,37 @@ impl Default for EstimatorConfig {
 /// not converge), the estimate is marked invalid from then on ([`EstimateStatus::Invalid`])
 /// until it is re-initialized. [`status`](Estimator::status) also reports a reconstructed
 /// feature that left the image ([`EstimateStatus::OutOfView`]).
-pub struct Estimator {
-    feature: Box<dyn Feature>,
-    kinematics: Box<dyn Kinematics>,
-    integrator: Box<dyn Integrator>,
+pub struct Estimator<T: Scalar = f64> {
+    feature: Box<dyn Feature<T>>,
+    kinematics: Box<dyn Kinematics<T>>,
+    integrator: Box<dyn Integrator<T>>,
     config: EstimatorConfig,
     time: f64,
-    state: Vec<f64>,
-    work: Vec<f64>,
+    state: Vec<T>,
+    work: Vec<T>,
     /// The state before a sub-step, for an observer.
-    previous: Vec<f64>,
-    configuration: Vec<f64>,
-    next_configuration: Vec<f64>,
-    last_inputs: Vec<f64>,
+    previous: Vec<T>,
+    configuration: Vec<T>,
+    next_configuration: Vec<T>,
+    last_inputs: Vec<T>,
     has_last_inputs: bool,
     measured: Vec<bool>,
-    scratch: SystemScratch,
+    scratch: SystemScratch<T>,
     initialized: bool,
     evaluations: u64,
     status: EstimateStatus,
 }
 
-impl Estimator {
+impl<T: Scalar> Estimator<T> {
     /// An estimator of `feature` seen by a camera on `kinematics`, integrated by
     /// `integrator`.
     ///
     /// # Errors
     /// [`CoreError::ZeroSubsteps`] if `config.substeps == 0`.
     pub fn new(
-        feature: Box<dyn Feature>,
-        kinematics: Box<dyn Kinematics>,
-        mut integrator: Box<dyn Integrator>,
+        feature: Box<dyn Feature<T>>,
+        kinematics: Box<dyn Kinematics<T>>,
+        mut integrator: Box<dyn Integrator<T>>,
         config: EstimatorConfig,
     ) -> Result<Self, CoreError> {
         if config.substeps == 0 {
@@ -177,12 +177,12 @@ impl Estimator {
             integrator,
             config,
             time: 0.0,
-            state: vec![0.0; dim],
-            work: vec![0.0; dim],
-            previous: vec![0.0; dim],
-            configuration: vec![0.0; qdim],
-            next_configuration: vec![0.0; qdim],
-            last_inputs: vec![0.0; udim],
+            state: vec![T::zero(); dim],
+            work: vec![T::zero(); dim],
+            previous: vec![T::zero(); dim],
+            configuration: vec![T::zero(); qdim],
+            next_configuration: vec![T::zero(); qdim],
+            last_inputs: vec![T::zero(); udim],
             has_last_inputs: false,
             measured,
             scratch,
@@ -200,8 +200,8 @@ impl Estimator {
     pub fn initialize(
         &mut self,
         t: f64,
-        state: &[f64],
-        configuration: &[f64],
+        state: &[T],
+        configuration: &[T],
     ) -> Result<(), CoreError> {
         CoreError::check_finite("initial time", &[t])?;
         self.feature.check_state(state)?;
@@ -269,7 +269,7 @@ impl Estimator {
     /// ([`kernels::step_period`]: on a large separable feature, every sub-step of one
     /// piece of the state while it is in cache), with the same result as
     /// [`predict_observed`](Estimator::predict_observed).
-    pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
+    pub fn predict(&mut self, inputs: &[T], period: f64) -> Result<(), CoreError> {
         self.predict_with(inputs, period, None)
     }
 
@@ -277,9 +277,9 @@ impl Estimator {
     /// sub-step with the reconstructed state at `t_n = t_k + n h`, `n = 1..N`.
     pub fn predict_observed(
         &mut self,
-        inputs: &[f64],
+        inputs: &[T],
         period: f64,
-        observer: &mut dyn FnMut(f64, &[f64]),
+        observer: &mut dyn FnMut(f64, &[T]),
     ) -> Result<(), CoreError> {
         self.predict_with(inputs, period, Some(&mut EndStates(observer)))
     }
@@ -294,9 +294,9 @@ impl Estimator {
     /// As [`predict`](Estimator::predict), or the observer's.
     pub fn predict_sub_steps(
         &mut self,
-        inputs: &[f64],
+        inputs: &[T],
         period: f64,
-        observer: &mut dyn SubStepObserver,
+        observer: &mut dyn SubStepObserver<T>,
     ) -> Result<(), CoreError> {
         self.predict_with(inputs, period, Some(observer))
     }
@@ -305,9 +305,9 @@ impl Estimator {
     /// sub-step with an observer.
     fn predict_with(
         &mut self,
-        inputs: &[f64],
+        inputs: &[T],
         period: f64,
-        observer: Option<&mut dyn SubStepObserver>,
+        observer: Option<&mut dyn SubStepObserver<T>>,
     ) -> Result<(), CoreError> {
         self.check_usable()?;
         if !(period.is_finite() && period > 0.0) {
@@ -347,10 +347,10 @@ impl Estimator {
 
     fn integrate_period(
         &mut self,
-        inputs: &[f64],
+        inputs: &[T],
         period: f64,
         boundary: Boundary,
-        observer: Option<&mut dyn SubStepObserver>,
+        observer: Option<&mut dyn SubStepObserver<T>>,
     ) -> Result<Option<usize>, CoreError> {
         let Estimator {
             feature,
@@ -422,7 +422,7 @@ impl Estimator {
             PeriodEnd::Checked { out_of_view } => out_of_view,
             PeriodEnd::Unchecked => kernels::check_state_in_view(feature, work)?,
         };
-        kinematics.advance(configuration, inputs, period, next_configuration)?;
+        kinematics.advance(configuration, inputs, T::of(period), next_configuration)?;
         kinematics.check_configuration(next_configuration)?;
         Ok(out_of_view)
     }
@@ -434,7 +434,7 @@ impl Estimator {
     /// # Errors
     /// A wrong length, a non-finite measured value, or a resulting invalid state. On error
     /// nothing changes.
-    pub fn measure(&mut self, measurement: &[f64]) -> Result<(), CoreError> {
+    pub fn measure(&mut self, measurement: &[T]) -> Result<(), CoreError> {
         self.check_usable()?;
         CoreError::check_len("measurement", self.state.len(), measurement)?;
         self.work.copy_from_slice(&self.state);
@@ -451,7 +451,7 @@ impl Estimator {
     ///
     /// # Errors
     /// Wrong lengths or a resulting invalid state; on error nothing changes.
-    pub fn reanchor(&mut self, values: &[f64], mask: &[bool]) -> Result<(), CoreError> {
+    pub fn reanchor(&mut self, values: &[T], mask: &[bool]) -> Result<(), CoreError> {
         self.check_usable()?;
         let dim = self.state.len();
         CoreError::check_len("re-anchor values", dim, values)?;
@@ -483,7 +483,7 @@ impl Estimator {
     ///
     /// # Errors
     /// An invalid configuration; on error nothing changes.
-    pub fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), CoreError> {
+    pub fn set_configuration(&mut self, configuration: &[T]) -> Result<(), CoreError> {
         self.kinematics.check_configuration(configuration)?;
         if self.configuration != configuration {
             self.configuration.copy_from_slice(configuration);
@@ -515,7 +515,7 @@ impl Estimator {
     }
 
     /// The reconstructed state at [`time`](Estimator::time).
-    pub fn state(&self) -> &[f64] {
+    pub fn state(&self) -> &[T] {
         &self.state
     }
 
@@ -525,22 +525,22 @@ impl Estimator {
     }
 
     /// The robot's configuration at [`time`](Estimator::time).
-    pub fn configuration(&self) -> &[f64] {
+    pub fn configuration(&self) -> &[T] {
         &self.configuration
     }
 
     /// The feature.
-    pub fn feature(&self) -> &dyn Feature {
+    pub fn feature(&self) -> &dyn Feature<T> {
         self.feature.as_ref()
     }
 
     /// The robot.
-    pub fn kinematics(&self) -> &dyn Kinematics {
+    pub fn kinematics(&self) -> &dyn Kinematics<T> {
         self.kinematics.as_ref()
     }
 
     /// The scheme.
-    pub fn integrator(&self) -> &dyn Integrator {
+    pub fn integrator(&self) -> &dyn Integrator<T> {
         self.integrator.as_ref()
     }
 
@@ -560,39 +560,34 @@ impl Estimator {
     }
 }
 
-impl crate::Reconstructor for Estimator {
-    fn initialize(
-        &mut self,
-        t: f64,
-        state: &[f64],
-        configuration: &[f64],
-    ) -> Result<(), CoreError> {
+impl<T: Scalar> crate::Reconstructor<T> for Estimator<T> {
+    fn initialize(&mut self, t: f64, state: &[T], configuration: &[T]) -> Result<(), CoreError> {
         Estimator::initialize(self, t, state, configuration)
     }
 
-    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError> {
+    fn predict(&mut self, inputs: &[T], period: f64) -> Result<(), CoreError> {
         Estimator::predict(self, inputs, period)
     }
 
-    fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), CoreError> {
+    fn set_configuration(&mut self, configuration: &[T]) -> Result<(), CoreError> {
         Estimator::set_configuration(self, configuration)
     }
 
     /// Re-anchors the entries where `mask` is true ([`Estimator::reanchor`]).
     fn apply_measurement(
         &mut self,
-        values: &[f64],
+        values: &[T],
         mask: &[bool],
     ) -> Result<crate::MeasurementReport, CoreError> {
         self.reanchor(values, mask)?;
         Ok(crate::MeasurementReport::default())
     }
 
-    fn state(&self) -> &[f64] {
+    fn state(&self) -> &[T] {
         &self.state
     }
 
-    fn configuration(&self) -> &[f64] {
+    fn configuration(&self) -> &[T] {
         &self.configuration
     }
 
@@ -600,7 +595,7 @@ impl crate::Reconstructor for Estimator {
         self.time
     }
 
-    fn feature(&self) -> &dyn Feature {
+    fn feature(&self) -> &dyn Feature<T> {
         self.feature.as_ref()
     }
 

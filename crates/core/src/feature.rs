@@ -1,7 +1,7 @@
 //! The `Feature` trait: one visual primitive and the state that makes it integrable.
 
 use crate::kernels::FeatureKernels;
-use crate::{CoreError, Twist};
+use crate::{CoreError, Scalar, Twist};
 use nalgebra::{Isometry3, Point3};
 
 /// Whether a state component is measured in the image or hidden (integrated only).
@@ -126,7 +126,7 @@ impl BlockLayout<'_> {
 /// assert!((jac[0] - 2.0).abs() < 1e-8);
 /// # Ok::<(), CoreError>(())
 /// ```
-pub trait Feature: Send + Sync {
+pub trait Feature<T: Scalar = f64>: Send + Sync {
     /// A short human-readable name, for messages and tables (e.g. `"points(10)"`).
     fn name(&self) -> String;
 
@@ -141,15 +141,15 @@ pub trait Feature: Send + Sync {
 
     /// Checks that `state` is a valid state of this feature (length, finiteness, depths
     /// positive, ...), naming the first offending component.
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError>;
+    fn check_state(&self, state: &[T]) -> Result<(), CoreError>;
 
     /// Writes `ψ_dot = L(ψ) v_c` into `out` (length [`dim`](Feature::dim)), without forming
     /// `L`. Returns an error if `state` is outside the feature's domain (e.g. `z ≤ 0`).
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError>;
+    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError>;
 
     /// Writes the interaction matrix `L(ψ)` (`dim × 6`, row-major, columns
     /// `Vx, Vy, Vz, Ωx, Ωy, Ωz`) into `out`, for controllers and checks.
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
+    fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError>;
 
     /// The block-diagonal layout of [`rate_jacobian`](Feature::rate_jacobian). Default: one
     /// dense block.
@@ -170,10 +170,10 @@ pub trait Feature: Send + Sync {
     /// ([`finite_difference_jacobian`]). Features that know it analytically override it.
     fn rate_jacobian(
         &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        scratch: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
+        scratch: &mut [T],
     ) -> Result<(), CoreError> {
         finite_difference_jacobian(self, state, twist, out, scratch)
     }
@@ -182,7 +182,7 @@ pub trait Feature: Send + Sync {
     /// point projecting outside the image bounds), if any. The estimator reports it
     /// ([`EstimateStatus::OutOfView`](crate::EstimateStatus)) so that the controller knows the
     /// reconstructed feature left the image. Default: `None` (no image bounds).
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+    fn out_of_view(&self, state: &[T]) -> Option<usize> {
         let _ = state;
         None
     }
@@ -191,7 +191,7 @@ pub trait Feature: Send + Sync {
     /// points that make up its target (a point's own position, a contour's points): what a
     /// simulation's exact world gives as the truth of a feature reconstructed alongside.
     /// Features made of points implement it; default: unsupported.
-    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+    fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
         let _ = (points, state);
         Err(CoreError::Unsupported {
             what: "the state seen from camera-frame points",
@@ -205,7 +205,7 @@ pub trait Feature: Send + Sync {
     ///
     /// This is what the closed-form solvers use; features made of points (an ellipse's
     /// contour, a polygon) implement it through their points. Default: unsupported.
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         let _ = (state, motion);
         Err(CoreError::Unsupported {
             what: "exact rigid displacement",
@@ -219,7 +219,7 @@ pub trait Feature: Send + Sync {
     /// functions of [`kernels`](crate::kernels), which fall back to the contract methods
     /// above. A feature that implements [`FeatureKernels`] returns `Some(self)`. Default:
     /// `None`.
-    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
         None
     }
 }
@@ -228,12 +228,12 @@ pub trait Feature: Send + Sync {
 /// feature's [`BlockLayout`]. Step for component `j`: `ε^(1/3) max(1, |ψ_j|)`.
 ///
 /// `scratch` must hold at least `3 dim` numbers. Cost: `2 dim` rate evaluations.
-pub fn finite_difference_jacobian<F: Feature + ?Sized>(
+pub fn finite_difference_jacobian<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
-    twist: &Twist,
-    out: &mut [f64],
-    scratch: &mut [f64],
+    state: &[T],
+    twist: &Twist<T>,
+    out: &mut [T],
+    scratch: &mut [T],
 ) -> Result<(), CoreError> {
     let dim = feature.dim();
     CoreError::check_len("state", dim, state)?;
@@ -258,7 +258,7 @@ pub fn finite_difference_jacobian<F: Feature + ?Sized>(
     let (plus, rest) = rest.split_at_mut(dim);
     let minus = &mut rest[..dim];
     probe.copy_from_slice(state);
-    let step_scale = f64::EPSILON.cbrt();
+    let step_scale = T::default_epsilon().cbrt();
     let mut result = Ok(());
     let mut block_start = 0;
     layout.for_each_block(dim, |offset, size| {
@@ -267,7 +267,7 @@ pub fn finite_difference_jacobian<F: Feature + ?Sized>(
         }
         for col in 0..size {
             let j = offset + col;
-            let step = step_scale * state[j].abs().max(1.0);
+            let step = step_scale * state[j].abs().max(T::one());
             probe[j] = state[j] + step;
             let r = feature.rate(probe, twist, plus);
             probe[j] = state[j] - step;
@@ -279,7 +279,7 @@ pub fn finite_difference_jacobian<F: Feature + ?Sized>(
             }
             for row in 0..size {
                 let i = offset + row;
-                out[block_start + row * size + col] = (plus[i] - minus[i]) / (2.0 * step);
+                out[block_start + row * size + col] = (plus[i] - minus[i]) / (T::of(2.0) * step);
             }
         }
         block_start += size * size;
@@ -289,7 +289,7 @@ pub fn finite_difference_jacobian<F: Feature + ?Sized>(
 
 macro_rules! forward_feature {
     ($ptr:ty) => {
-        impl<F: Feature + ?Sized> Feature for $ptr {
+        impl<T: Scalar, F: Feature<T> + ?Sized> Feature<T> for $ptr {
             fn name(&self) -> String {
                 (**self).name()
             }
@@ -302,13 +302,13 @@ macro_rules! forward_feature {
             fn component_name(&self, index: usize) -> String {
                 (**self).component_name(index)
             }
-            fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+            fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
                 (**self).check_state(state)
             }
-            fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+            fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
                 (**self).rate(state, twist, out)
             }
-            fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+            fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
                 (**self).interaction(state, out)
             }
             fn jacobian_layout(&self) -> BlockLayout<'_> {
@@ -319,27 +319,23 @@ macro_rules! forward_feature {
             }
             fn rate_jacobian(
                 &self,
-                state: &[f64],
-                twist: &Twist,
-                out: &mut [f64],
-                scratch: &mut [f64],
+                state: &[T],
+                twist: &Twist<T>,
+                out: &mut [T],
+                scratch: &mut [T],
             ) -> Result<(), CoreError> {
                 (**self).rate_jacobian(state, twist, out, scratch)
             }
-            fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+            fn out_of_view(&self, state: &[T]) -> Option<usize> {
                 (**self).out_of_view(state)
             }
-            fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+            fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
                 (**self).observe(points, state)
             }
-            fn displace(
-                &self,
-                state: &mut [f64],
-                motion: &Isometry3<f64>,
-            ) -> Result<(), CoreError> {
+            fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
                 (**self).displace(state, motion)
             }
-            fn kernels(&self) -> Option<&dyn FeatureKernels> {
+            fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
                 (**self).kernels()
             }
         }

@@ -1,6 +1,6 @@
 //! A set of features is itself a feature.
 
-use crate::{BlockLayout, ComponentKind, CoreError, Feature, Twist};
+use crate::{BlockLayout, ComponentKind, CoreError, Feature, Scalar, Twist};
 use nalgebra::Isometry3;
 
 /// Several features stacked into one: the state is the concatenation of the members'
@@ -25,8 +25,8 @@ use nalgebra::Isometry3;
 /// assert_eq!(set.dim(), 2);
 /// assert_eq!(set.component_name(1), "f1.s");
 /// ```
-pub struct FeatureSet {
-    members: Vec<Box<dyn Feature>>,
+pub struct FeatureSet<T: Scalar = f64> {
+    members: Vec<Box<dyn Feature<T>>>,
     offsets: Vec<usize>,
     jacobian_offsets: Vec<usize>,
     blocks: Vec<usize>,
@@ -36,9 +36,9 @@ pub struct FeatureSet {
     numbered: bool,
 }
 
-impl FeatureSet {
+impl<T: Scalar> FeatureSet<T> {
     /// Stacks `members` in order.
-    pub fn new(members: Vec<Box<dyn Feature>>) -> Self {
+    pub fn new(members: Vec<Box<dyn Feature<T>>>) -> Self {
         let mut offsets = Vec::with_capacity(members.len() + 1);
         let mut jacobian_offsets = Vec::with_capacity(members.len() + 1);
         let mut blocks = Vec::new();
@@ -94,7 +94,7 @@ impl FeatureSet {
     /// let set = FeatureSet::numbered(vec![Box::new(Scalar), Box::new(Scalar)]);
     /// assert_eq!((set.component_name(0), set.component_name(1)), ("s1".into(), "s2".into()));
     /// ```
-    pub fn numbered(members: Vec<Box<dyn Feature>>) -> Self {
+    pub fn numbered(members: Vec<Box<dyn Feature<T>>>) -> Self {
         FeatureSet {
             numbered: true,
             ..FeatureSet::new(members)
@@ -102,7 +102,7 @@ impl FeatureSet {
     }
 
     /// The members, in state order.
-    pub fn members(&self) -> &[Box<dyn Feature>] {
+    pub fn members(&self) -> &[Box<dyn Feature<T>>] {
         &self.members
     }
 
@@ -119,7 +119,7 @@ impl FeatureSet {
     }
 }
 
-impl Feature for FeatureSet {
+impl<T: Scalar> Feature<T> for FeatureSet<T> {
     fn name(&self) -> String {
         let names: Vec<String> = self.members.iter().map(|m| m.name()).collect();
         format!("set[{}]", names.join(", "))
@@ -146,7 +146,7 @@ impl Feature for FeatureSet {
         }
     }
 
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+    fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         for (k, m) in self.members.iter().enumerate() {
             m.check_state(&state[self.range(k)])?;
@@ -154,7 +154,7 @@ impl Feature for FeatureSet {
         Ok(())
     }
 
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         CoreError::check_len("rate output", self.dim, out)?;
         for (k, m) in self.members.iter().enumerate() {
@@ -164,7 +164,7 @@ impl Feature for FeatureSet {
         Ok(())
     }
 
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         CoreError::check_len("interaction output", 6 * self.dim, out)?;
         for (k, m) in self.members.iter().enumerate() {
@@ -187,10 +187,10 @@ impl Feature for FeatureSet {
 
     fn rate_jacobian(
         &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        scratch: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
+        scratch: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         for (k, m) in self.members.iter().enumerate() {
@@ -201,14 +201,14 @@ impl Feature for FeatureSet {
         Ok(())
     }
 
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+    fn out_of_view(&self, state: &[T]) -> Option<usize> {
         self.members.iter().enumerate().find_map(|(k, m)| {
             let r = self.range(k);
             m.out_of_view(state.get(r.clone())?).map(|i| r.start + i)
         })
     }
 
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         for (k, m) in self.members.iter().enumerate() {
             let r = self.range(k);

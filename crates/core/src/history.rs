@@ -1,5 +1,7 @@
 //! A fixed-capacity history of state-sized vectors, for multistep schemes.
 
+use crate::Scalar;
+
 /// The last `capacity` vectors of dimension `dim` (states `ψ_n` or rates `φ_n`), newest
 /// first. Storage is allocated once in [`History::new`]; [`push`](History::push) overwrites
 /// the oldest entry and never allocates.
@@ -18,8 +20,8 @@
 /// assert_eq!(h.get(3), None);
 /// ```
 #[derive(Debug, Clone)]
-pub struct History {
-    data: Vec<f64>,
+pub struct History<T: Scalar = f64> {
+    data: Vec<T>,
     dim: usize,
     capacity: usize,
     /// Slot of the newest entry.
@@ -27,11 +29,11 @@ pub struct History {
     len: usize,
 }
 
-impl History {
+impl<T: Scalar> History<T> {
     /// An empty history of `capacity` vectors of length `dim`.
     pub fn new(capacity: usize, dim: usize) -> Self {
         History {
-            data: vec![0.0; capacity * dim],
+            data: vec![T::zero(); capacity * dim],
             dim,
             capacity,
             head: 0,
@@ -69,12 +71,12 @@ impl History {
     /// # Panics
     /// Never on a correctly sized input; a `values` of another length is a programming error
     /// of the scheme and panics.
-    pub fn push(&mut self, values: &[f64]) {
+    pub fn push(&mut self, values: &[T]) {
         self.push_slot().copy_from_slice(values);
     }
 
     /// Makes room for a new newest entry and returns it to be written in place.
-    pub fn push_slot(&mut self) -> &mut [f64] {
+    pub fn push_slot(&mut self) -> &mut [T] {
         if self.capacity == 0 {
             return &mut [];
         }
@@ -89,7 +91,7 @@ impl History {
     }
 
     /// The entry `age` steps old (0 = newest), if stored.
-    pub fn get(&self, age: usize) -> Option<&[f64]> {
+    pub fn get(&self, age: usize) -> Option<&[T]> {
         if age >= self.len {
             return None;
         }
@@ -132,7 +134,7 @@ impl History {
 
     /// The storage slot by slot (`capacity` slices of length `dim`), to write entries in
     /// place (see [`slot_after`](History::slot_after)).
-    pub fn slots_mut(&mut self) -> std::slice::ChunksExactMut<'_, f64> {
+    pub fn slots_mut(&mut self) -> core::slice::ChunksExactMut<'_, T> {
         self.data.chunks_exact_mut(self.dim.max(1))
     }
 
@@ -152,7 +154,7 @@ impl History {
     }
 
     /// Mutable access to the entry `age` steps old (0 = newest), if stored.
-    pub fn get_mut(&mut self, age: usize) -> Option<&mut [f64]> {
+    pub fn get_mut(&mut self, age: usize) -> Option<&mut [T]> {
         if age >= self.len {
             return None;
         }

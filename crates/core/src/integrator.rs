@@ -1,7 +1,7 @@
 //! The `Integrator` trait: one scheme advancing a [`System`] by one sub-step.
 
 use crate::kernels::IntegratorKernels;
-use crate::{CoreError, System};
+use crate::{CoreError, Scalar, System};
 
 /// What happened at a control-period boundary, as the [`Estimator`](crate::Estimator) tells
 /// an integrator before the first sub-step of each period.
@@ -57,7 +57,7 @@ pub enum Boundary {
 /// assert!((y[0] - 1.105).abs() < 1e-15);
 /// # Ok::<(), CoreError>(())
 /// ```
-pub trait Integrator: Send {
+pub trait Integrator<T: Scalar = f64>: Send {
     /// The scheme's name, as used in scenarios, setups, flags and tables (the architecture chapter's names).
     fn name(&self) -> String;
 
@@ -86,10 +86,10 @@ pub trait Integrator: Send {
     /// Advances `psi` from `t` to `t + h` on `system`.
     fn step(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
     ) -> Result<(), CoreError>;
 
     /// A local error estimate of the last step, if the scheme gives one (e.g. ABM4's
@@ -104,12 +104,12 @@ pub trait Integrator: Send {
     /// [`kernels::step_from`](crate::kernels::step_from), which fall back to
     /// [`step`](Integrator::step). A scheme that implements [`IntegratorKernels`] returns
     /// `Some(self)`. Default: `None`.
-    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels<T>> {
         None
     }
 }
 
-impl<T: Integrator + ?Sized> Integrator for Box<T> {
+impl<T: Scalar, I: Integrator<T> + ?Sized> Integrator<T> for Box<I> {
     fn name(&self) -> String {
         (**self).name()
     }
@@ -127,17 +127,17 @@ impl<T: Integrator + ?Sized> Integrator for Box<T> {
     }
     fn step(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         (**self).step(system, t, h, psi)
     }
     fn local_error_estimate(&self) -> Option<f64> {
         (**self).local_error_estimate()
     }
-    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels<T>> {
         (**self).kernels()
     }
 }

@@ -19,7 +19,7 @@
 //! one and the reference otherwise, so that a plug-in without kernels is never a special
 //! case.
 
-use crate::{CoreError, Feature, Flow, Integrator, System, Twist};
+use crate::{CoreError, Feature, Flow, Integrator, Scalar, System, Twist};
 use nalgebra::Isometry3;
 
 /// What a control period's last operation knows of the state it wrote: returned by
@@ -80,7 +80,7 @@ pub enum PeriodEnd {
 /// assert_eq!(piece, [-6.0]);
 /// # Ok::<(), CoreError>(())
 /// ```
-pub trait FeatureKernels: Feature {
+pub trait FeatureKernels<T: Scalar = f64>: Feature<T> {
     /// `Some(g)` if the feature's rate is separable in blocks of `g` components: the rate
     /// of the components `a .. b` (`a` a multiple of `g`, `b` a multiple of `g` or
     /// [`dim`](Feature::dim)) depends only on the state in `a .. b` (a point's rate on its
@@ -101,9 +101,9 @@ pub trait FeatureKernels: Feature {
     fn rate_range(
         &self,
         offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         let _ = (offset, state, twist, out);
         Err(CoreError::Unsupported {
@@ -115,7 +115,7 @@ pub trait FeatureKernels: Feature {
     /// [`check_state`](Feature::check_state), then, on a valid state,
     /// [`out_of_view`](Feature::out_of_view), in one pass over a large state: the same first
     /// error, the same component. Default: the two calls.
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+    fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         check_then_view(self, state)
     }
 
@@ -124,9 +124,9 @@ pub trait FeatureKernels: Feature {
     /// copying then displacing. Default: exactly the copy and the displacement.
     fn displace_from(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motion: &Isometry3<f64>,
+        state: &[T],
+        out: &mut [T],
+        motion: &Isometry3<T>,
     ) -> Result<(), CoreError> {
         copy_then_displace(self, state, out, motion)
     }
@@ -137,9 +137,9 @@ pub trait FeatureKernels: Feature {
     /// [`displace_stepwise`]'s. Default: [`displace_stepwise`].
     fn displace_sequence(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
     ) -> Result<(), CoreError> {
         displace_stepwise(self, state, out, motions)
     }
@@ -150,9 +150,9 @@ pub trait FeatureKernels: Feature {
     /// calls.
     fn displace_sequence_in_view(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
     ) -> Result<Option<usize>, CoreError> {
         self.displace_sequence(state, out, motions)?;
         self.check_state_in_view(out)
@@ -161,7 +161,7 @@ pub trait FeatureKernels: Feature {
 
 /// The fused fast paths of a [`System`]. A system offers them by returning itself from
 /// [`System::kernels`]; every method has the reference composition as its default.
-pub trait SystemKernels: System {
+pub trait SystemKernels<T: Scalar = f64>: System<T> {
     /// `Some(g)` if `φ` is separable in blocks of `g` components (see
     /// [`FeatureKernels::independent_block_len`]): schemes may then evaluate it piece by
     /// piece with [`rate_range`](SystemKernels::rate_range). Default: `None`.
@@ -177,8 +177,8 @@ pub trait SystemKernels: System {
         &mut self,
         t: f64,
         offset: usize,
-        psi: &[f64],
-        out: &mut [f64],
+        psi: &[T],
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         let _ = (t, offset, psi, out);
         Err(CoreError::Unsupported {
@@ -191,7 +191,7 @@ pub trait SystemKernels: System {
     /// threads may share, for a scheme that runs the pieces of a separable state in parallel
     /// (at most [`TWIST_TABLE`](crate::TWIST_TABLE) times). `None` if the system offers none:
     /// the scheme then runs serially. Default: `None`.
-    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
+    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates<T>> {
         let _ = times;
         None
     }
@@ -204,8 +204,8 @@ pub trait SystemKernels: System {
         kind: Flow,
         t: f64,
         h: f64,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         copy_then_flow(self, kind, t, h, from, psi)
     }
@@ -221,8 +221,8 @@ pub trait SystemKernels: System {
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
         flow_stepwise(self, kind, t, h, substeps, from, psi)?;
         Ok(PeriodEnd::Unchecked)
@@ -232,7 +232,7 @@ pub trait SystemKernels: System {
 /// The rates of a separable system at a fixed list of stage times, shareable between
 /// threads: what a scheme evaluates in parallel, piece by piece of the state, over one
 /// period (see [`SystemKernels::stage_rates`]).
-pub trait StageRates: Sync {
+pub trait StageRates<T: Scalar = f64>: Sync {
     /// `φ` at the `stage`-th of the times given to [`SystemKernels::stage_rates`], on the
     /// components `offset .. offset + psi.len()`: equal, bit for bit, to
     /// [`SystemKernels::rate_range`] at that time (same conditions on `offset` and the
@@ -241,14 +241,14 @@ pub trait StageRates: Sync {
         &self,
         stage: usize,
         offset: usize,
-        psi: &[f64],
-        out: &mut [f64],
+        psi: &[T],
+        out: &mut [T],
     ) -> Result<(), CoreError>;
 }
 
 /// The fused fast paths of an [`Integrator`]. A scheme offers them by returning itself from
 /// [`Integrator::kernels`]; every method has the reference composition as its default.
-pub trait IntegratorKernels: Integrator {
+pub trait IntegratorKernels<T: Scalar = f64>: Integrator<T> {
     /// [`step`](Integrator::step) out of place: `psi` becomes the state `from` advanced from
     /// `t` to `t + h` (equal lengths), e.g. a closed-form solver's move in one pass instead
     /// of a copy and a pass. The result equals copying `from` into `psi` then stepping.
@@ -258,11 +258,11 @@ pub trait IntegratorKernels: Integrator {
     /// Unequal lengths, or what [`step`](Integrator::step) returns.
     fn step_from(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state (out-of-place step)", from.len(), psi)?;
         psi.copy_from_slice(from);
@@ -281,12 +281,12 @@ pub trait IntegratorKernels: Integrator {
     /// Unequal lengths, or what the sub-steps return.
     fn step_period(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
         stepwise_period(self, system, t, h, substeps, from, psi)?;
         Ok(PeriodEnd::Unchecked)
@@ -298,9 +298,9 @@ pub trait IntegratorKernels: Integrator {
 ///
 /// # Errors
 /// The feature's first state error.
-pub fn check_state_in_view<F: Feature + ?Sized>(
+pub fn check_state_in_view<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
+    state: &[T],
 ) -> Result<Option<usize>, CoreError> {
     match feature.kernels() {
         Some(kernels) => kernels.check_state_in_view(state),
@@ -313,11 +313,11 @@ pub fn check_state_in_view<F: Feature + ?Sized>(
 ///
 /// # Errors
 /// Unequal lengths, or the displacement's error.
-pub fn displace_from<F: Feature + ?Sized>(
+pub fn displace_from<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
-    out: &mut [f64],
-    motion: &Isometry3<f64>,
+    state: &[T],
+    out: &mut [T],
+    motion: &Isometry3<T>,
 ) -> Result<(), CoreError> {
     match feature.kernels() {
         Some(kernels) => kernels.displace_from(state, out, motion),
@@ -330,11 +330,11 @@ pub fn displace_from<F: Feature + ?Sized>(
 ///
 /// # Errors
 /// The first failing displacement's error, or the end state's.
-pub fn displace_sequence_in_view<F: Feature + ?Sized>(
+pub fn displace_sequence_in_view<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
-    out: &mut [f64],
-    motions: &[Isometry3<f64>],
+    state: &[T],
+    out: &mut [T],
+    motions: &[Isometry3<T>],
 ) -> Result<Option<usize>, CoreError> {
     match feature.kernels() {
         Some(kernels) => kernels.displace_sequence_in_view(state, out, motions),
@@ -347,13 +347,13 @@ pub fn displace_sequence_in_view<F: Feature + ?Sized>(
 
 /// The feature's independent block length ([`FeatureKernels::independent_block_len`]), or
 /// `None` for a feature without kernels.
-pub fn feature_block_len<F: Feature + ?Sized>(feature: &F) -> Option<usize> {
+pub fn feature_block_len<T: Scalar, F: Feature<T> + ?Sized>(feature: &F) -> Option<usize> {
     feature.kernels().and_then(|k| k.independent_block_len())
 }
 
 /// The system's independent block length ([`SystemKernels::independent_block_len`]), or
 /// `None` for a system without kernels.
-pub fn system_block_len<S: System + ?Sized>(system: &mut S) -> Option<usize> {
+pub fn system_block_len<T: Scalar, S: System<T> + ?Sized>(system: &mut S) -> Option<usize> {
     system.kernels().and_then(|k| k.independent_block_len())
 }
 
@@ -362,13 +362,13 @@ pub fn system_block_len<S: System + ?Sized>(system: &mut S) -> Option<usize> {
 ///
 /// # Errors
 /// Unequal lengths, or the flow's error.
-pub fn flow_from<S: System + ?Sized>(
+pub fn flow_from<T: Scalar, S: System<T> + ?Sized>(
     system: &mut S,
     kind: Flow,
     t: f64,
     h: f64,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<(), CoreError> {
     match system.kernels() {
         Some(kernels) => kernels.flow_from(kind, t, h, from, psi),
@@ -382,14 +382,14 @@ pub fn flow_from<S: System + ?Sized>(
 /// # Errors
 /// Unequal lengths, or the first failing flow's error.
 #[allow(clippy::too_many_arguments)]
-pub fn flow_period<S: System + ?Sized>(
+pub fn flow_period<T: Scalar, S: System<T> + ?Sized>(
     system: &mut S,
     kind: Flow,
     t: f64,
     h: f64,
     substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<PeriodEnd, CoreError> {
     match system.kernels() {
         Some(kernels) => kernels.flow_period(kind, t, h, substeps, from, psi),
@@ -405,13 +405,13 @@ pub fn flow_period<S: System + ?Sized>(
 ///
 /// # Errors
 /// Unequal lengths, or the step's error.
-pub fn step_from<I: Integrator + ?Sized>(
+pub fn step_from<T: Scalar, I: Integrator<T> + ?Sized>(
     integrator: &mut I,
-    system: &mut dyn System,
+    system: &mut dyn System<T>,
     t: f64,
     h: f64,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<(), CoreError> {
     match integrator.kernels() {
         Some(kernels) => kernels.step_from(system, t, h, from, psi),
@@ -428,14 +428,14 @@ pub fn step_from<I: Integrator + ?Sized>(
 ///
 /// # Errors
 /// Unequal lengths, or the first failing sub-step's error.
-pub fn step_period<I: Integrator + ?Sized>(
+pub fn step_period<T: Scalar, I: Integrator<T> + ?Sized>(
     integrator: &mut I,
-    system: &mut dyn System,
+    system: &mut dyn System<T>,
     t: f64,
     h: f64,
     substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<PeriodEnd, CoreError> {
     match integrator.kernels() {
         Some(kernels) => kernels.step_period(system, t, h, substeps, from, psi),
@@ -452,11 +452,11 @@ pub fn step_period<I: Integrator + ?Sized>(
 ///
 /// # Errors
 /// Unequal lengths, or the first failing displacement's error.
-pub fn displace_stepwise<F: Feature + ?Sized>(
+pub fn displace_stepwise<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
-    out: &mut [f64],
-    motions: &[Isometry3<f64>],
+    state: &[T],
+    out: &mut [T],
+    motions: &[Isometry3<T>],
 ) -> Result<(), CoreError> {
     let Some((first, rest)) = motions.split_first() else {
         CoreError::check_len("displaced state", state.len(), out)?;
@@ -476,14 +476,14 @@ pub fn displace_stepwise<F: Feature + ?Sized>(
 /// # Errors
 /// Unequal lengths, or the first failing flow's error.
 #[allow(clippy::too_many_arguments)]
-pub fn flow_stepwise<S: System + ?Sized>(
+pub fn flow_stepwise<T: Scalar, S: System<T> + ?Sized>(
     system: &mut S,
     kind: Flow,
     t: f64,
     h: f64,
     substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<(), CoreError> {
     sub_steps(
         "state (out-of-place flow)",
@@ -505,14 +505,14 @@ pub fn flow_stepwise<S: System + ?Sized>(
 ///
 /// # Errors
 /// Unequal lengths, or the first failing sub-step's error.
-pub fn stepwise_period<I: Integrator + ?Sized>(
+pub fn stepwise_period<T: Scalar, I: Integrator<T> + ?Sized>(
     integrator: &mut I,
-    system: &mut dyn System,
+    system: &mut dyn System<T>,
     t: f64,
     h: f64,
     substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<(), CoreError> {
     sub_steps(
         "state (out-of-place period)",
@@ -533,16 +533,16 @@ pub fn stepwise_period<I: Integrator + ?Sized>(
 /// `psi`, then `next` in place from `t + i h` (the times accumulated, `t_{i+1} = t_i + h`);
 /// with no sub-step, a copy (`what` names the state in a length error).
 #[allow(clippy::too_many_arguments)]
-fn sub_steps<O>(
+fn sub_steps<T: Scalar, O>(
     what: &'static str,
     mut on: O,
     t: f64,
     h: f64,
     substeps: usize,
-    from: &[f64],
-    psi: &mut [f64],
-    first: impl FnOnce(&mut O, f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
-    mut next: impl FnMut(&mut O, f64, &mut [f64]) -> Result<(), CoreError>,
+    from: &[T],
+    psi: &mut [T],
+    first: impl FnOnce(&mut O, f64, &[T], &mut [T]) -> Result<(), CoreError>,
+    mut next: impl FnMut(&mut O, f64, &mut [T]) -> Result<(), CoreError>,
 ) -> Result<(), CoreError> {
     if substeps == 0 {
         CoreError::check_len(what, from.len(), psi)?;
@@ -558,32 +558,32 @@ fn sub_steps<O>(
     Ok(())
 }
 
-fn check_then_view<F: Feature + ?Sized>(
+fn check_then_view<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
+    state: &[T],
 ) -> Result<Option<usize>, CoreError> {
     feature.check_state(state)?;
     Ok(feature.out_of_view(state))
 }
 
-fn copy_then_displace<F: Feature + ?Sized>(
+fn copy_then_displace<T: Scalar, F: Feature<T> + ?Sized>(
     feature: &F,
-    state: &[f64],
-    out: &mut [f64],
-    motion: &Isometry3<f64>,
+    state: &[T],
+    out: &mut [T],
+    motion: &Isometry3<T>,
 ) -> Result<(), CoreError> {
     CoreError::check_len("displaced state", state.len(), out)?;
     out.copy_from_slice(state);
     feature.displace(out, motion)
 }
 
-fn copy_then_flow<S: System + ?Sized>(
+fn copy_then_flow<T: Scalar, S: System<T> + ?Sized>(
     system: &mut S,
     kind: Flow,
     t: f64,
     h: f64,
-    from: &[f64],
-    psi: &mut [f64],
+    from: &[T],
+    psi: &mut [T],
 ) -> Result<(), CoreError> {
     CoreError::check_len("state (out-of-place flow)", from.len(), psi)?;
     psi.copy_from_slice(from);

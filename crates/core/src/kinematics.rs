@@ -1,6 +1,6 @@
 //! The `Kinematics` trait: one robot carrying the camera.
 
-use crate::{CoreError, Twist};
+use crate::{CoreError, Scalar, Twist};
 use nalgebra::Isometry3;
 
 /// One robot: maps its held inputs `q_dot` to the camera twist through its Jacobian
@@ -52,7 +52,7 @@ use nalgebra::Isometry3;
 /// check_twist(robot.as_ref(), &q, &[0.5], 1e-15)?;
 /// # Ok::<(), CoreError>(())
 /// ```
-pub trait Kinematics: Send + Sync {
+pub trait Kinematics<T: Scalar = f64>: Send + Sync {
     /// A short human-readable name (e.g. `"superscout"`).
     fn name(&self) -> String;
 
@@ -69,20 +69,20 @@ pub trait Kinematics: Send + Sync {
     fn configuration_name(&self, index: usize) -> String;
 
     /// Checks a configuration: length, finiteness and any constraint of the robot.
-    fn check_configuration(&self, q: &[f64]) -> Result<(), CoreError> {
+    fn check_configuration(&self, q: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("configuration", self.configuration_dim(), q)?;
         CoreError::check_finite("configuration", q)
     }
 
     /// Checks inputs: length and finiteness.
-    fn check_inputs(&self, q_dot: &[f64]) -> Result<(), CoreError> {
+    fn check_inputs(&self, q_dot: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("inputs", self.input_dim(), q_dot)?;
         CoreError::check_finite("inputs", q_dot)
     }
 
     /// Writes the robot Jacobian `J(q)` (`6 × input_dim`, row-major; rows
     /// `Vx, Vy, Vz, Ωx, Ωy, Ωz` of the camera's body twist) into `out`.
-    fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
+    fn jacobian(&self, q: &[T], out: &mut [T]) -> Result<(), CoreError>;
 
     /// The camera twist `v_c = J(q) q_dot`, camera frame.
     ///
@@ -90,7 +90,7 @@ pub trait Kinematics: Send + Sync {
     /// robots of at most [`DEFAULT_TWIST_INPUTS`] inputs (a robot with more overrides it;
     /// [`CoreError::Unsupported`] otherwise). A robot overrides it with the product written
     /// out, which is cheaper; [`check_twist`] tests an override against `jacobian`.
-    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+    fn twist(&self, q: &[T], q_dot: &[T]) -> Result<Twist<T>, CoreError> {
         let m = self.input_dim();
         CoreError::check_len("inputs", m, q_dot)?;
         if m > DEFAULT_TWIST_INPUTS {
@@ -99,7 +99,7 @@ pub trait Kinematics: Send + Sync {
                 by: self.name(),
             });
         }
-        let mut jacobian = [0.0; 6 * DEFAULT_TWIST_INPUTS];
+        let mut jacobian = [T::zero(); 6 * DEFAULT_TWIST_INPUTS];
         let jacobian = &mut jacobian[..6 * m];
         self.jacobian(q, jacobian)?;
         Ok(Twist::from_array(product(jacobian, q_dot)))
@@ -107,7 +107,7 @@ pub trait Kinematics: Send + Sync {
 
     /// Writes into `out` the configuration reached from `q` after `dt` seconds under the held
     /// inputs `q_dot`.
-    fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError>;
+    fn advance(&self, q: &[T], q_dot: &[T], dt: T, out: &mut [T]) -> Result<(), CoreError>;
 
     /// The camera twist `J(q(t + dt)) q_dot` at `dt` seconds after the configuration `q`,
     /// under the held inputs `q_dot` (math §7.1): what
@@ -124,11 +124,11 @@ pub trait Kinematics: Send + Sync {
     /// the period.
     fn twist_after(
         &self,
-        q: &[f64],
-        q_dot: &[f64],
-        dt: f64,
-        scratch: &mut [f64],
-    ) -> Result<Twist, CoreError> {
+        q: &[T],
+        q_dot: &[T],
+        dt: T,
+        scratch: &mut [T],
+    ) -> Result<Twist<T>, CoreError> {
         self.advance(q, q_dot, dt, scratch)?;
         self.twist(scratch, q_dot)
     }
@@ -144,7 +144,7 @@ pub trait Kinematics: Send + Sync {
     /// The camera pose `T_wc(q)` in the world frame (forward kinematics): rotation columns
     /// are the camera axes (x right, y down, z optical) in world coordinates, translation
     /// the optical centre.
-    fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError>;
+    fn camera_pose(&self, q: &[T]) -> Result<Isometry3<T>, CoreError>;
 
     /// The exact camera displacement over `tau` seconds from configuration `q` under the held
     /// inputs `q_dot`: the camera pose at `t + τ` expressed in the camera frame at `t`,
@@ -152,12 +152,7 @@ pub trait Kinematics: Send + Sync {
     ///
     /// Robots that cannot give it leave the default, which reports it unsupported; the
     /// `exact` solver then refuses them by name.
-    fn displacement(
-        &self,
-        q: &[f64],
-        q_dot: &[f64],
-        tau: f64,
-    ) -> Result<Isometry3<f64>, CoreError> {
+    fn displacement(&self, q: &[T], q_dot: &[T], tau: T) -> Result<Isometry3<T>, CoreError> {
         let _ = (q, q_dot, tau);
         Err(CoreError::Unsupported {
             what: "exact camera displacement",
@@ -168,7 +163,7 @@ pub trait Kinematics: Send + Sync {
 
 macro_rules! forward_kinematics {
     ($ptr:ty) => {
-        impl<K: Kinematics + ?Sized> Kinematics for $ptr {
+        impl<T: Scalar, K: Kinematics<T> + ?Sized> Kinematics<T> for $ptr {
             fn name(&self) -> String {
                 (**self).name()
             }
@@ -184,48 +179,42 @@ macro_rules! forward_kinematics {
             fn configuration_name(&self, index: usize) -> String {
                 (**self).configuration_name(index)
             }
-            fn check_configuration(&self, q: &[f64]) -> Result<(), CoreError> {
+            fn check_configuration(&self, q: &[T]) -> Result<(), CoreError> {
                 (**self).check_configuration(q)
             }
-            fn check_inputs(&self, q_dot: &[f64]) -> Result<(), CoreError> {
+            fn check_inputs(&self, q_dot: &[T]) -> Result<(), CoreError> {
                 (**self).check_inputs(q_dot)
             }
-            fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+            fn jacobian(&self, q: &[T], out: &mut [T]) -> Result<(), CoreError> {
                 (**self).jacobian(q, out)
             }
-            fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+            fn twist(&self, q: &[T], q_dot: &[T]) -> Result<Twist<T>, CoreError> {
                 (**self).twist(q, q_dot)
             }
-            fn advance(
-                &self,
-                q: &[f64],
-                q_dot: &[f64],
-                dt: f64,
-                out: &mut [f64],
-            ) -> Result<(), CoreError> {
+            fn advance(&self, q: &[T], q_dot: &[T], dt: T, out: &mut [T]) -> Result<(), CoreError> {
                 (**self).advance(q, q_dot, dt, out)
             }
             fn twist_after(
                 &self,
-                q: &[f64],
-                q_dot: &[f64],
-                dt: f64,
-                scratch: &mut [f64],
-            ) -> Result<Twist, CoreError> {
+                q: &[T],
+                q_dot: &[T],
+                dt: T,
+                scratch: &mut [T],
+            ) -> Result<Twist<T>, CoreError> {
                 (**self).twist_after(q, q_dot, dt, scratch)
             }
             fn twist_components(&self) -> [bool; 6] {
                 (**self).twist_components()
             }
-            fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
+            fn camera_pose(&self, q: &[T]) -> Result<Isometry3<T>, CoreError> {
                 (**self).camera_pose(q)
             }
             fn displacement(
                 &self,
-                q: &[f64],
-                q_dot: &[f64],
-                tau: f64,
-            ) -> Result<Isometry3<f64>, CoreError> {
+                q: &[T],
+                q_dot: &[T],
+                tau: T,
+            ) -> Result<Isometry3<T>, CoreError> {
                 (**self).displacement(q, q_dot, tau)
             }
         }
@@ -239,11 +228,14 @@ forward_kinematics!(Box<K>);
 pub const DEFAULT_TWIST_INPUTS: usize = 16;
 
 /// `J q_dot` for a row-major `6 × m` Jacobian.
-fn product(jacobian: &[f64], q_dot: &[f64]) -> [f64; 6] {
+fn product<T: Scalar>(jacobian: &[T], q_dot: &[T]) -> [T; 6] {
     let m = q_dot.len();
-    let mut v = [0.0; 6];
+    let mut v = [T::zero(); 6];
     for (row, out) in jacobian.chunks_exact(m.max(1)).zip(&mut v) {
-        *out = row.iter().zip(q_dot).map(|(j, u)| j * u).sum();
+        *out = row
+            .iter()
+            .zip(q_dot)
+            .fold(T::zero(), |sum, (&j, &u)| sum + j * u);
     }
     v
 }
@@ -259,10 +251,10 @@ fn product(jacobian: &[f64], q_dot: &[f64]) -> [f64; 6] {
 /// [`CoreError::InconsistentKinematics`] at the first component that disagrees; the
 /// robot's own errors for `q` or `q_dot`; [`CoreError::InvalidParameter`] for a tolerance
 /// that is not finite and positive.
-pub fn check_twist(
-    kinematics: &dyn Kinematics,
-    q: &[f64],
-    q_dot: &[f64],
+pub fn check_twist<T: Scalar>(
+    kinematics: &dyn Kinematics<T>,
+    q: &[T],
+    q_dot: &[T],
     tolerance: f64,
 ) -> Result<(), CoreError> {
     if !(tolerance.is_finite() && tolerance > 0.0) {
@@ -274,19 +266,24 @@ pub fn check_twist(
     }
     let m = kinematics.input_dim();
     CoreError::check_len("inputs", m, q_dot)?;
-    let mut jacobian = vec![0.0; 6 * m];
+    let mut jacobian = vec![T::zero(); 6 * m];
     kinematics.jacobian(q, &mut jacobian)?;
     let expected = product(&jacobian, q_dot);
     let got = kinematics.twist(q, q_dot)?.to_array();
-    let scale = expected.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+    let scale = expected.iter().fold(T::one(), |s, v| s.max(v.abs()));
     for (component, (&from_twist, &from_jacobian)) in got.iter().zip(&expected).enumerate() {
         let off = (from_twist - from_jacobian).abs();
-        if off > tolerance * scale || off.is_nan() {
+        // Beyond the tolerance, or NaN (which compares with nothing).
+        let within = off.partial_cmp(&(T::of(tolerance) * scale));
+        if !matches!(
+            within,
+            Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
+        ) {
             return Err(CoreError::InconsistentKinematics {
                 robot: kinematics.name(),
                 component,
-                from_twist,
-                from_jacobian,
+                from_twist: from_twist.as_f64(),
+                from_jacobian: from_jacobian.as_f64(),
             });
         }
     }

@@ -31,6 +31,7 @@ pub mod kernels;
 mod kinematics;
 mod reconstructor;
 mod rigid;
+mod scalar;
 mod system;
 pub mod text;
 mod twist;
@@ -46,6 +47,7 @@ pub use kernels::{FeatureKernels, IntegratorKernels, PeriodEnd, StageRates, Syst
 pub use kinematics::{DEFAULT_TWIST_INPUTS, Kinematics, check_twist};
 pub use reconstructor::{MeasurementReport, Reconstructor};
 pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
+pub use scalar::{Scalar, convert};
 pub use system::{
     FLOW_PERIOD_SUBSTEPS, FeatureSystem, Flow, FnSystem, System, SystemScratch, TWIST_TABLE,
     TwistMode,

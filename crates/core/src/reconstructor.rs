@@ -3,7 +3,7 @@
 //! traits (e.g. `vislink_filter::Ekf`). The tools (simulation, replay, studies) hold a
 //! `Box<dyn Reconstructor>` and do not care which.
 
-use crate::{CoreError, Feature};
+use crate::{CoreError, Feature, Scalar};
 
 /// What an [`apply_measurement`](Reconstructor::apply_measurement) did with the values it
 /// was given.
@@ -76,26 +76,25 @@ pub struct MeasurementReport {
 /// assert_eq!(r.state(), [1.4]);
 /// # Ok::<(), CoreError>(())
 /// ```
-pub trait Reconstructor {
+pub trait Reconstructor<T: Scalar = f64> {
     /// Starts (or restarts) at time `t` (s) from `state` and the robot's `configuration`.
     ///
     /// # Errors
     /// A non-finite time, an invalid state or configuration.
-    fn initialize(&mut self, t: f64, state: &[f64], configuration: &[f64])
-    -> Result<(), CoreError>;
+    fn initialize(&mut self, t: f64, state: &[T], configuration: &[T]) -> Result<(), CoreError>;
 
     /// Predicts one control period of `period` seconds under the held `inputs`.
     ///
     /// # Errors
     /// Not initialized, an invalid period or inputs, a failing scheme, a state leaving the
     /// feature's domain.
-    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), CoreError>;
+    fn predict(&mut self, inputs: &[T], period: f64) -> Result<(), CoreError>;
 
     /// Replaces the robot's configuration by a measured one (an encoder reading).
     ///
     /// # Errors
     /// An invalid configuration.
-    fn set_configuration(&mut self, configuration: &[f64]) -> Result<(), CoreError>;
+    fn set_configuration(&mut self, configuration: &[T]) -> Result<(), CoreError>;
 
     /// Takes in the measured entries of `values` (both of the state's length) where `mask`
     /// is true: the plain estimator re-anchors them; a filter fuses the measured components
@@ -106,28 +105,28 @@ pub trait Reconstructor {
     /// reconstructor cannot take.
     fn apply_measurement(
         &mut self,
-        values: &[f64],
+        values: &[T],
         mask: &[bool],
     ) -> Result<MeasurementReport, CoreError>;
 
     /// The reconstructed state at [`time`](Reconstructor::time).
-    fn state(&self) -> &[f64];
+    fn state(&self) -> &[T];
 
     /// The robot's configuration at [`time`](Reconstructor::time).
-    fn configuration(&self) -> &[f64];
+    fn configuration(&self) -> &[T];
 
     /// The current time, seconds.
     fn time(&self) -> f64;
 
     /// The feature reconstructed.
-    fn feature(&self) -> &dyn Feature;
+    fn feature(&self) -> &dyn Feature<T>;
 
     /// Evaluations of `φ` since construction (a cost counter).
     fn evaluations(&self) -> u64;
 
     /// The covariance of the state, row-major `dim × dim`, in the state's units, where the
     /// reconstructor has one (a filter); `None` otherwise.
-    fn covariance(&self) -> Option<&[f64]> {
+    fn covariance(&self) -> Option<&[T]> {
         None
     }
 
@@ -135,6 +134,6 @@ pub trait Reconstructor {
     fn std_dev(&self, index: usize) -> Option<f64> {
         let n = self.state().len();
         let p = self.covariance()?;
-        (index < n).then(|| p[index * n + index].max(0.0).sqrt())
+        (index < n).then(|| p[index * n + index].max(T::zero()).sqrt().as_f64())
     }
 }

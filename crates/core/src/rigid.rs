@@ -1,6 +1,6 @@
 //! Exact rigid motion: the SE(3) exponential of a body twist (math §3.5).
 
-use crate::Twist;
+use crate::{Scalar, Twist};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
 /// Below this rotation angle (rad), `(θ − sin θ)/θ³` is evaluated by its Taylor series
@@ -19,7 +19,7 @@ pub const SMALL_ANGLE: f64 = 0.5;
 /// `t = (I + ((1 − cos θ)/θ²) W + ((θ − sin θ)/θ³) W²) τ V`.
 /// The coefficients are evaluated without cancellation at every angle, including 0
 /// ([`exp_coefficients`]). Valid for negative `tau`.
-pub fn se3_exp(twist: &Twist, tau: f64) -> Isometry3<f64> {
+pub fn se3_exp<T: Scalar>(twist: &Twist<T>, tau: T) -> Isometry3<T> {
     let w = twist.angular * tau;
     let theta = w.norm();
     let (_, b, c) = exp_coefficients(theta);
@@ -27,7 +27,7 @@ pub fn se3_exp(twist: &Twist, tau: f64) -> Isometry3<f64> {
     let wx2 = wx * wx;
     // R = exp(W) is built from the scaled axis directly (a unit quaternion).
     let v = Matrix3::identity() + wx * b + wx2 * c;
-    let t: Vector3<f64> = v * (twist.linear * tau);
+    let t: Vector3<T> = v * (twist.linear * tau);
     let rotation = UnitQuaternion::from_scaled_axis(w);
     Isometry3::from_parts(Translation3::from(t), rotation)
 }
@@ -36,9 +36,9 @@ pub fn se3_exp(twist: &Twist, tau: f64) -> Isometry3<f64> {
 /// `sin θ/θ` by [`sinc`]; `(1 − cos θ)/θ² = ½ sinc(θ/2)²` (no cancellation); and
 /// `(θ − sin θ)/θ³ = Σ_k (−1)^k θ^(2k)/(2k + 3)!` summed to `k = 6` below [`SMALL_ANGLE`] (the
 /// next term is below 1e-18 there, and the closed form above it loses at most `6ε/θ²`).
-pub fn exp_coefficients(theta: f64) -> (f64, f64, f64) {
-    let half = sinc(0.5 * theta);
-    let c = if theta < SMALL_ANGLE {
+pub fn exp_coefficients<T: Scalar>(theta: T) -> (T, T, T) {
+    let half = sinc(T::of(0.5) * theta);
+    let c = if theta < T::of(SMALL_ANGLE) {
         // Horner on θ², with the factorials (2k + 3)!, k = 0..6 (exact in f64).
         const FACTORIALS: [f64; 7] = [
             6.0,
@@ -54,21 +54,21 @@ pub fn exp_coefficients(theta: f64) -> (f64, f64, f64) {
             .iter()
             .enumerate()
             .rev()
-            .fold(0.0, |sum, (k, f)| {
-                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-                sum * t2 + sign / f
+            .fold(T::zero(), |sum, (k, &f)| {
+                let sign = if k % 2 == 0 { T::one() } else { -T::one() };
+                sum * t2 + sign / T::of(f)
             })
     } else {
         (theta - theta.sin()) / (theta * theta * theta)
     };
-    (sinc(theta), 0.5 * half * half, c)
+    (sinc(theta), T::of(0.5) * half * half, c)
 }
 
 /// `sin(u)/u`, by its series `1 − u²/6 + u⁴/120` for `|u| < 1e-4` (math §3.1).
-pub fn sinc(u: f64) -> f64 {
-    if u.abs() < 1e-4 {
+pub fn sinc<T: Scalar>(u: T) -> T {
+    if u.abs() < T::of(1e-4) {
         let u2 = u * u;
-        1.0 - u2 / 6.0 + u2 * u2 / 120.0
+        T::one() - u2 / T::of(6.0) + u2 * u2 / T::of(120.0)
     } else {
         u.sin() / u
     }

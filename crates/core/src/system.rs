@@ -1,7 +1,7 @@
 //! The generic system `ψ_dot = φ(ψ, t)` that integrators advance, and its feature form.
 
 use crate::kernels::{self, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
-use crate::{BlockLayout, CoreError, Feature, Kinematics, Twist, se3_exp};
+use crate::{BlockLayout, CoreError, Feature, Kinematics, Scalar, Twist, se3_exp};
 use nalgebra::Isometry3;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -72,12 +72,12 @@ pub enum TwistMode {
 /// assert_eq!(sys.evaluations, 2000);
 /// # Ok::<(), CoreError>(())
 /// ```
-pub trait System {
+pub trait System<T: Scalar = f64> {
     /// Dimension of `ψ`.
     fn dim(&self) -> usize;
 
     /// Writes `φ(ψ, t)` into `out`.
-    fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError>;
+    fn rate(&mut self, t: f64, psi: &[T], out: &mut [T]) -> Result<(), CoreError>;
 
     /// Block-diagonal layout of [`rate_jacobian`](System::rate_jacobian). Default: dense.
     fn jacobian_layout(&self) -> BlockLayout<'_> {
@@ -87,7 +87,7 @@ pub trait System {
     /// Writes `∂φ/∂ψ (ψ, t)` into `out`, in the blocks of
     /// [`jacobian_layout`](System::jacobian_layout). Default: unsupported (an implicit scheme
     /// then falls back to finite differences of [`rate`](System::rate)).
-    fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate_jacobian(&mut self, t: f64, psi: &[T], out: &mut [T]) -> Result<(), CoreError> {
         let _ = (t, psi, out);
         Err(CoreError::Unsupported {
             what: "analytic rate Jacobian",
@@ -97,7 +97,7 @@ pub trait System {
 
     /// Moves `psi` from `t` to `t + h` by an exact rigid flow, for the closed-form solvers.
     /// Default: unsupported (a plain ODE has no camera).
-    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [T]) -> Result<(), CoreError> {
         let _ = (kind, t, h, psi);
         Err(CoreError::Unsupported {
             what: "rigid flow",
@@ -110,7 +110,7 @@ pub trait System {
     /// through the functions of [`kernels`](crate::kernels), which fall back to the
     /// contract methods above. A system that implements [`SystemKernels`] returns
     /// `Some(self)`. Default: `None`.
-    fn kernels(&mut self) -> Option<&mut dyn SystemKernels> {
+    fn kernels(&mut self) -> Option<&mut dyn SystemKernels<T>> {
         None
     }
 }
@@ -121,25 +121,22 @@ pub struct FnSystem<F> {
     rate: F,
 }
 
-impl<F> FnSystem<F>
-where
-    F: FnMut(f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
-{
+impl<F> FnSystem<F> {
     /// A system of dimension `dim` whose rate is `rate(t, ψ, out)`.
     pub fn new(dim: usize, rate: F) -> Self {
         FnSystem { dim, rate }
     }
 }
 
-impl<F> System for FnSystem<F>
+impl<T: Scalar, F> System<T> for FnSystem<F>
 where
-    F: FnMut(f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
+    F: FnMut(f64, &[T], &mut [T]) -> Result<(), CoreError>,
 {
     fn dim(&self) -> usize {
         self.dim
     }
 
-    fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate(&mut self, t: f64, psi: &[T], out: &mut [T]) -> Result<(), CoreError> {
         (self.rate)(t, psi, out)
     }
 }
@@ -150,14 +147,14 @@ where
 /// distinct stage times), allocated by [`SystemScratch::new`] (a `Default` scratch
 /// allocates it at its first use).
 #[derive(Debug, Clone, Default)]
-pub struct SystemScratch {
-    configuration: Vec<f64>,
-    jacobian: Vec<f64>,
-    interaction: Vec<f64>,
+pub struct SystemScratch<T: Scalar = f64> {
+    configuration: Vec<T>,
+    jacobian: Vec<T>,
+    interaction: Vec<T>,
     consistency_tolerance: Option<f64>,
-    twists: Vec<(f64, Twist)>,
-    motions: Vec<Isometry3<f64>>,
-    stage_twists: Vec<Twist>,
+    twists: Vec<(f64, Twist<T>)>,
+    motions: Vec<Isometry3<T>>,
+    stage_twists: Vec<Twist<T>>,
 }
 
 /// Distinct stage times whose twists a [`FeatureSystem`] remembers over one period (RK4
@@ -169,12 +166,12 @@ pub const TWIST_TABLE: usize = 64;
 /// pass over the state (beyond, it flows sub-step by sub-step).
 pub const FLOW_PERIOD_SUBSTEPS: usize = 64;
 
-impl SystemScratch {
+impl<T: Scalar> SystemScratch<T> {
     /// Scratch sized for `feature` on `kinematics`.
-    pub fn new(feature: &dyn Feature, kinematics: &dyn Kinematics) -> Self {
+    pub fn new(feature: &dyn Feature<T>, kinematics: &dyn Kinematics<T>) -> Self {
         SystemScratch {
-            configuration: vec![0.0; kinematics.configuration_dim()],
-            jacobian: vec![0.0; feature.rate_jacobian_scratch()],
+            configuration: vec![T::zero(); kinematics.configuration_dim()],
+            jacobian: vec![T::zero(); feature.rate_jacobian_scratch()],
             interaction: Vec::new(),
             consistency_tolerance: None,
             twists: Vec::with_capacity(TWIST_TABLE),
@@ -195,7 +192,7 @@ impl SystemScratch {
     /// [`CoreError::InvalidParameter`] if the tolerance is not finite and positive.
     pub fn set_consistency_check(
         &mut self,
-        feature: &dyn Feature,
+        feature: &dyn Feature<T>,
         tolerance: Option<f64>,
     ) -> Result<(), CoreError> {
         if let Some(tol) = tolerance {
@@ -206,7 +203,7 @@ impl SystemScratch {
                     requirement: "must be finite and positive",
                 });
             }
-            self.interaction.resize(6 * feature.dim(), 0.0);
+            self.interaction.resize(6 * feature.dim(), T::zero());
         }
         self.consistency_tolerance = tolerance;
         Ok(())
@@ -214,26 +211,30 @@ impl SystemScratch {
 }
 
 /// Checks `L v` against `rate` (see [`SystemScratch::set_consistency_check`]).
-fn check_consistency(
-    feature: &dyn Feature,
-    psi: &[f64],
-    twist: &Twist,
-    rate: &[f64],
-    interaction: &mut [f64],
+fn check_consistency<T: Scalar>(
+    feature: &dyn Feature<T>,
+    psi: &[T],
+    twist: &Twist<T>,
+    rate: &[T],
+    interaction: &mut [T],
     tolerance: f64,
 ) -> Result<(), CoreError> {
     feature.interaction(psi, interaction)?;
     let v = twist.to_array();
-    let scale = rate.iter().fold(1.0f64, |m, r| m.max(r.abs()));
+    let scale = rate.iter().fold(T::one(), |m, r| m.max(r.abs()));
     for (component, (row, &from_rate)) in interaction.chunks_exact(6).zip(rate).enumerate() {
-        let from_interaction: f64 = row.iter().zip(&v).map(|(l, v)| l * v).sum();
-        if (from_interaction - from_rate).abs() > tolerance * scale || !from_interaction.is_finite()
+        let from_interaction = row
+            .iter()
+            .zip(&v)
+            .fold(T::zero(), |sum, (&l, &v)| sum + l * v);
+        if (from_interaction - from_rate).abs() > T::of(tolerance) * scale
+            || !from_interaction.is_finite()
         {
             return Err(CoreError::InconsistentFeature {
                 feature: feature.name(),
                 component,
-                from_rate,
-                from_interaction,
+                from_rate: from_rate.as_f64(),
+                from_interaction: from_interaction.as_f64(),
             });
         }
     }
@@ -245,15 +246,15 @@ fn check_consistency(
 /// `q_k` (at `t_k`) under the held inputs `q_dot_k` (math §7.1).
 ///
 /// With [`TwistMode::Constant`] the twist is `v_c(t_k)` throughout.
-pub struct FeatureSystem<'a> {
-    feature: &'a dyn Feature,
-    kinematics: &'a dyn Kinematics,
-    start_configuration: &'a [f64],
-    inputs: &'a [f64],
+pub struct FeatureSystem<'a, T: Scalar = f64> {
+    feature: &'a dyn Feature<T>,
+    kinematics: &'a dyn Kinematics<T>,
+    start_configuration: &'a [T],
+    inputs: &'a [T],
     start_time: f64,
     mode: TwistMode,
-    start_twist: Twist,
-    scratch: &'a mut SystemScratch,
+    start_twist: Twist<T>,
+    scratch: &'a mut SystemScratch<T>,
     evaluations: u64,
     /// Evaluations made through [`StageRates`] (from several threads).
     stage_evaluations: AtomicU64,
@@ -268,20 +269,20 @@ pub struct FeatureSystem<'a> {
     latest: f64,
 }
 
-impl<'a> FeatureSystem<'a> {
+impl<'a, T: Scalar> FeatureSystem<'a, T> {
     /// The system of `feature` seen from `kinematics`, over the period starting at
     /// `start_time` in configuration `start_configuration` with held `inputs`.
     ///
     /// # Errors
     /// Invalid configuration or inputs, or a scratch sized for another feature or robot.
     pub fn new(
-        feature: &'a dyn Feature,
-        kinematics: &'a dyn Kinematics,
+        feature: &'a dyn Feature<T>,
+        kinematics: &'a dyn Kinematics<T>,
         start_time: f64,
-        start_configuration: &'a [f64],
-        inputs: &'a [f64],
+        start_configuration: &'a [T],
+        inputs: &'a [T],
         mode: TwistMode,
-        scratch: &'a mut SystemScratch,
+        scratch: &'a mut SystemScratch<T>,
     ) -> Result<Self, CoreError> {
         kinematics.check_configuration(start_configuration)?;
         kinematics.check_inputs(inputs)?;
@@ -318,7 +319,7 @@ impl<'a> FeatureSystem<'a> {
 
     /// The camera twist used at time `t`: `v_c(t_k)` with [`TwistMode::Constant`], else
     /// `J(q(t)) q_dot_k` (evaluated once per distinct `t`).
-    pub fn twist_at(&mut self, t: f64) -> Result<Twist, CoreError> {
+    pub fn twist_at(&mut self, t: f64) -> Result<Twist<T>, CoreError> {
         match self.mode {
             TwistMode::Constant => Ok(self.start_twist),
             TwistMode::Varying => {
@@ -343,7 +344,7 @@ impl<'a> FeatureSystem<'a> {
                 let twist = self.kinematics.twist_after(
                     self.start_configuration,
                     self.inputs,
-                    t - self.start_time,
+                    T::of(t - self.start_time),
                     &mut self.scratch.configuration,
                 )?;
                 let table = &mut self.scratch.twists;
@@ -367,13 +368,13 @@ impl<'a> FeatureSystem<'a> {
     }
 
     /// The camera's displacement over `[t, t + h]` for a closed-form flow.
-    fn motion(&mut self, kind: Flow, t: f64, h: f64) -> Result<Isometry3<f64>, CoreError> {
+    fn motion(&mut self, kind: Flow, t: f64, h: f64) -> Result<Isometry3<T>, CoreError> {
         Ok(match kind {
-            Flow::HeldTwist => se3_exp(&self.twist_at(t)?, h),
+            Flow::HeldTwist => se3_exp(&self.twist_at(t)?, T::of(h)),
             Flow::ExactMotion => {
                 self.advance_configuration(t)?;
                 self.kinematics
-                    .displacement(&self.scratch.configuration, self.inputs, h)?
+                    .displacement(&self.scratch.configuration, self.inputs, T::of(h))?
             }
         })
     }
@@ -382,18 +383,18 @@ impl<'a> FeatureSystem<'a> {
         self.kinematics.advance(
             self.start_configuration,
             self.inputs,
-            t - self.start_time,
+            T::of(t - self.start_time),
             &mut self.scratch.configuration,
         )
     }
 }
 
-impl System for FeatureSystem<'_> {
+impl<T: Scalar> System<T> for FeatureSystem<'_, T> {
     fn dim(&self) -> usize {
         self.feature.dim()
     }
 
-    fn rate(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate(&mut self, t: f64, psi: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.evaluations += 1;
         let twist = self.twist_at(t)?;
         self.feature.rate(psi, &twist, out)?;
@@ -414,25 +415,25 @@ impl System for FeatureSystem<'_> {
         self.feature.jacobian_layout()
     }
 
-    fn rate_jacobian(&mut self, t: f64, psi: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate_jacobian(&mut self, t: f64, psi: &[T], out: &mut [T]) -> Result<(), CoreError> {
         let twist = self.twist_at(t)?;
         self.feature
             .rate_jacobian(psi, &twist, out, &mut self.scratch.jacobian)
     }
 
-    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [f64]) -> Result<(), CoreError> {
+    fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [T]) -> Result<(), CoreError> {
         let motion = self.motion(kind, t, h)?;
         self.feature.displace(psi, &motion)
     }
 
     /// Always offered: the rates piece by piece when the feature is separable, and the
     /// closed-form period's motions computed once, whatever the feature.
-    fn kernels(&mut self) -> Option<&mut dyn SystemKernels> {
+    fn kernels(&mut self) -> Option<&mut dyn SystemKernels<T>> {
         Some(self)
     }
 }
 
-impl SystemKernels for FeatureSystem<'_> {
+impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
     /// The feature's independent block length, unless the consistency check is on (it needs
     /// whole evaluations).
     fn independent_block_len(&self) -> Option<usize> {
@@ -447,8 +448,8 @@ impl SystemKernels for FeatureSystem<'_> {
         &mut self,
         t: f64,
         offset: usize,
-        psi: &[f64],
-        out: &mut [f64],
+        psi: &[T],
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         if offset == 0 {
             self.evaluations += 1;
@@ -462,7 +463,7 @@ impl SystemKernels for FeatureSystem<'_> {
     /// [`FeatureKernels::rate_range`](crate::kernels::FeatureKernels::rate_range) with them.
     /// `None` for a feature that is not separable, with the consistency check on, beyond
     /// [`TWIST_TABLE`] times, or if a twist fails (the serial path then reports it).
-    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates> {
+    fn stage_rates(&mut self, times: &[f64]) -> Option<&dyn StageRates<T>> {
         if SystemKernels::independent_block_len(self).is_none() || times.len() > TWIST_TABLE {
             return None;
         }
@@ -476,7 +477,7 @@ impl SystemKernels for FeatureSystem<'_> {
                     .twist_after(
                         self.start_configuration,
                         self.inputs,
-                        t - self.start_time,
+                        T::of(t - self.start_time),
                         &mut self.scratch.configuration,
                     )
                     .ok()?,
@@ -492,8 +493,8 @@ impl SystemKernels for FeatureSystem<'_> {
         kind: Flow,
         t: f64,
         h: f64,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         let motion = self.motion(kind, t, h)?;
         kernels::displace_from(self.feature, from, psi, &motion)
@@ -510,8 +511,8 @@ impl SystemKernels for FeatureSystem<'_> {
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
         if substeps == 0 || substeps > FLOW_PERIOD_SUBSTEPS {
             flow_stepwise(self, kind, t, h, substeps, from, psi)?;
@@ -546,12 +547,12 @@ impl SystemKernels for FeatureSystem<'_> {
 }
 
 /// [`FeatureKernels::rate_range`](crate::kernels::FeatureKernels::rate_range) of a feature, or the error that it offers none.
-fn feature_rate_range(
-    feature: &dyn Feature,
+fn feature_rate_range<T: Scalar>(
+    feature: &dyn Feature<T>,
     offset: usize,
-    psi: &[f64],
-    twist: &Twist,
-    out: &mut [f64],
+    psi: &[T],
+    twist: &Twist<T>,
+    out: &mut [T],
 ) -> Result<(), CoreError> {
     match feature.kernels() {
         Some(kernels) => kernels.rate_range(offset, psi, twist, out),
@@ -565,13 +566,13 @@ fn feature_rate_range(
 /// [`SystemKernels::stage_rates`]' view: the feature's rates at the stored stage twists; the
 /// chunk at `offset = 0` counts as one evaluation (calls at offset 0 made concurrently from
 /// several threads may be counted once).
-impl StageRates for FeatureSystem<'_> {
+impl<T: Scalar> StageRates<T> for FeatureSystem<'_, T> {
     fn rate_at_stage(
         &self,
         stage: usize,
         offset: usize,
-        psi: &[f64],
-        out: &mut [f64],
+        psi: &[T],
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         let twist = self
             .scratch
