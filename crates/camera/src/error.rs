@@ -1,0 +1,185 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+use thiserror::Error;
+
+/// Which bound limits a lens's invertible region (math §14.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RegionLimit {
+    /// The model is invertible everywhere in front of the camera.
+    Unbounded,
+    /// The radial map stops increasing (fast enough) there: beyond it two undistorted radii
+    /// share one distorted radius.
+    Monotonicity,
+    /// The farthest image corner: the calibration saw no point beyond the image.
+    ImageCorners,
+}
+
+impl std::fmt::Display for RegionLimit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RegionLimit::Unbounded => "no limit",
+            RegionLimit::Monotonicity => "the radius where the radial map stops increasing",
+            RegionLimit::ImageCorners => "the farthest image corner",
+        })
+    }
+}
+
+/// Every error of vislink-camera: invalid parameters, points the lens cannot invert or
+/// project, and camera_info files that cannot be read.
+///
+/// Every variant names what was wrong and where (the parameter, the file, its line, the key).
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum CameraError {
+    /// A parameter is out of its domain (not finite, a non-positive focal length, ...).
+    #[error("{what} = {value}: {requirement}")]
+    InvalidParameter {
+        /// What the parameter is.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        requirement: &'static str,
+    },
+    /// A point is outside the region where the lens model is invertible (math §14.3): its
+    /// undistorted normalized radius `r = sqrt(x² + y²)` exceeds the region's radius, or its
+    /// distorted radius exceeds the region's and no undistorted point was found.
+    #[error(
+        "normalized radius {radius} (distorted {distorted_radius}) is outside the invertible \
+         region r <= {limit_radius} (distorted <= {limit_distorted_radius}) of the {lens} \
+         lens, set by {limit}"
+    )]
+    OutsideRegion {
+        /// The lens model's name.
+        lens: &'static str,
+        /// The undistorted normalized radius of the point; NaN if no undistortion was found.
+        radius: f64,
+        /// The distorted normalized radius of the point.
+        distorted_radius: f64,
+        /// The region's undistorted radius.
+        limit_radius: f64,
+        /// The region's distorted radius.
+        limit_distorted_radius: f64,
+        /// What sets the region's radius.
+        limit: RegionLimit,
+    },
+    /// The Newton iteration of an undistortion did not converge within its iteration cap.
+    #[error(
+        "undistorting ({xd}, {yd}) with the {lens} lens did not converge in {iterations} \
+         iterations (last step {last_step} in normalized units)"
+    )]
+    NotConverged {
+        /// The lens model's name.
+        lens: &'static str,
+        /// Distorted normalized coordinates that were to be undistorted.
+        xd: f64,
+        /// See `xd`.
+        yd: f64,
+        /// Iterations done.
+        iterations: usize,
+        /// Size of the last Newton step.
+        last_step: f64,
+    },
+    /// The lens Jacobian became singular during an undistortion.
+    #[error(
+        "undistorting ({xd}, {yd}) with the {lens} lens: the Jacobian is singular at \
+         ({x}, {y}) (determinant {determinant})"
+    )]
+    SingularJacobian {
+        /// The lens model's name.
+        lens: &'static str,
+        /// Distorted normalized coordinates that were to be undistorted.
+        xd: f64,
+        /// See `xd`.
+        yd: f64,
+        /// Undistorted iterate where the Jacobian is singular.
+        x: f64,
+        /// See `x`.
+        y: f64,
+        /// The Jacobian's determinant there.
+        determinant: f64,
+    },
+    /// A point to project is not strictly in front of the camera, or not finite.
+    #[error(
+        "camera-frame point ({x}, {y}, {z}) m is not finite and in front of the camera (z > 0)"
+    )]
+    NotInFront {
+        /// Camera-frame coordinates, metres.
+        x: f64,
+        /// See `x`.
+        y: f64,
+        /// See `x`.
+        z: f64,
+    },
+    /// A calibration file cannot be read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// A calibration file is larger than the reader accepts.
+    #[error("{}: {size} bytes, more than the {limit} bytes a camera_info file may have", path.display())]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Its size, bytes.
+        size: u64,
+        /// The limit, bytes.
+        limit: u64,
+    },
+    /// A calibration file is not valid YAML.
+    #[error("{}: line {line}, column {column}: invalid YAML: {message}", path.display())]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// Line, from 1.
+        line: usize,
+        /// Column, from 1.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A calibration file is valid YAML but not a usable camera_info.
+    #[error("{}: line {line}: `{key}`: {message}", path.display())]
+    Calibration {
+        /// The file.
+        path: PathBuf,
+        /// Line of the key (or of the mapping that lacks it), from 1.
+        line: usize,
+        /// The key, dotted from the document root (`camera_matrix.data`).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl CameraError {
+    /// Checks that `value` is finite.
+    pub(crate) fn check_finite(what: &'static str, value: f64) -> Result<(), CameraError> {
+        if value.is_finite() {
+            Ok(())
+        } else {
+            Err(CameraError::InvalidParameter {
+                what,
+                value,
+                requirement: "must be finite",
+            })
+        }
+    }
+
+    /// Checks that `value` is finite and positive.
+    pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<(), CameraError> {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(CameraError::InvalidParameter {
+                what,
+                value,
+                requirement: "must be finite and positive",
+            })
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! The plumb-bob (radial-tangential) lens of OpenCV and ROS (math §14.2).
+
+use crate::CameraError;
+use crate::error::RegionLimit;
+use crate::lens::{
+    InvertibleRegion, Lens, MIN_RADIAL_SLOPE, Real, first_positive_root, real, wide,
+};
+
+/// The plumb-bob lens of OpenCV and ROS, coefficients `k1 k2 p1 p2 k3` in that order (math
+/// §14.2):
+///
+/// ```text
+/// r² = x² + y²,   a = 1 + k1 r² + k2 r⁴ + k3 r⁶
+/// xd = x a + 2 p1 x y + p2 (r² + 2 x²)
+/// yd = y a + p1 (r² + 2 y²) + 2 p2 x y
+/// ```
+///
+/// Its invertible region is set by the radial part `ρ(r) = r a(r)`: the disc up to the first
+/// radius where `ρ'(r) = 1 + 3 k1 r² + 5 k2 r⁴ + 7 k3 r⁶` falls below
+/// [`MIN_RADIAL_SLOPE`](crate::MIN_RADIAL_SLOPE) (math §14.3). The inverse is the default
+/// Newton iteration ([`newton_undistort`](crate::newton_undistort)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlumbBob<T: Real = f64> {
+    k1: T,
+    k2: T,
+    p1: T,
+    p2: T,
+    k3: T,
+    region: InvertibleRegion<T>,
+}
+
+impl<T: Real> PlumbBob<T> {
+    /// The lens of coefficients `k1 k2 p1 p2 k3` (the order of OpenCV's and ROS's `D`).
+    ///
+    /// # Errors
+    /// [`CameraError::InvalidParameter`] if a coefficient is not finite.
+    pub fn new(k1: T, k2: T, p1: T, p2: T, k3: T) -> Result<Self, CameraError> {
+        for (what, value) in [
+            ("plumb_bob k1", k1),
+            ("plumb_bob k2", k2),
+            ("plumb_bob p1", p1),
+            ("plumb_bob p2", p2),
+            ("plumb_bob k3", k3),
+        ] {
+            CameraError::check_finite(what, wide(value))?;
+        }
+        let (wk1, wk2, wk3) = (wide(k1), wide(k2), wide(k3));
+        // ρ'(r) − floor as a polynomial in s = r².
+        let slope = [1.0 - MIN_RADIAL_SLOPE, 3.0 * wk1, 5.0 * wk2, 7.0 * wk3];
+        let region = match cauchy_bound(&slope).and_then(|hi| first_positive_root(&slope, hi)) {
+            None => InvertibleRegion::unbounded(),
+            Some(s) => {
+                let radius = s.sqrt();
+                InvertibleRegion {
+                    radius: real(radius),
+                    distorted_radius: real(radius * (1.0 + s * (wk1 + s * (wk2 + s * wk3)))),
+                    limit: RegionLimit::Monotonicity,
+                }
+            }
+        };
+        Ok(PlumbBob {
+            k1,
+            k2,
+            p1,
+            p2,
+            k3,
+            region,
+        })
+    }
+
+    /// The coefficients `[k1, k2, p1, p2, k3]`.
+    pub fn coefficients(&self) -> [T; 5] {
+        [self.k1, self.k2, self.p1, self.p2, self.k3]
+    }
+}
+
+/// A bound on the magnitude of every root of `Σ c_i s^i` (Cauchy's: `1 + max |c_i / c_n|`),
+/// or `None` for a constant.
+pub(crate) fn cauchy_bound(coefficients: &[f64]) -> Option<f64> {
+    let n = coefficients.iter().rposition(|&c| c != 0.0)?;
+    if n == 0 {
+        return None;
+    }
+    let lead = coefficients[n].abs();
+    Some(
+        1.0 + coefficients[..n]
+            .iter()
+            .map(|c| c.abs() / lead)
+            .fold(0.0, f64::max),
+    )
+}
+
+impl<T: Real> Lens<T> for PlumbBob<T> {
+    fn name(&self) -> &'static str {
+        "plumb_bob"
+    }
+
+    /// `xd = x a + 2 p1 x y + p2 (r² + 2 x²)`, `yd = y a + p1 (r² + 2 y²) + 2 p2 x y`, with
+    /// `a = 1 + k1 r² + k2 r⁴ + k3 r⁶` (math §14.2).
+    fn distort(&self, x: T, y: T) -> (T, T) {
+        let two = real::<T>(2.0);
+        let r2 = x * x + y * y;
+        let a = T::one() + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        (
+            x * a + two * self.p1 * x * y + self.p2 * (r2 + two * x * x),
+            y * a + self.p1 * (r2 + two * y * y) + two * self.p2 * x * y,
+        )
+    }
+
+    /// With `b = da/d(r²) = k1 + 2 k2 r² + 3 k3 r⁴`:
+    /// `∂xd/∂x = a + 2 b x² + 2 p1 y + 6 p2 x`, `∂xd/∂y = ∂yd/∂x = 2 b x y + 2 p1 x + 2 p2 y`,
+    /// `∂yd/∂y = a + 2 b y² + 6 p1 y + 2 p2 x`.
+    fn jacobian(&self, x: T, y: T) -> [[T; 2]; 2] {
+        let two = real::<T>(2.0);
+        let six = real::<T>(6.0);
+        let r2 = x * x + y * y;
+        let a = T::one() + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        let b = self.k1 + r2 * (two * self.k2 + real::<T>(3.0) * r2 * self.k3);
+        let cross = two * b * x * y + two * self.p1 * x + two * self.p2 * y;
+        [
+            [
+                a + two * b * x * x + two * self.p1 * y + six * self.p2 * x,
+                cross,
+            ],
+            [
+                cross,
+                a + two * b * y * y + six * self.p1 * y + two * self.p2 * x,
+            ],
+        ]
+    }
+
+    fn region(&self) -> InvertibleRegion<T> {
+        self.region
+    }
+}
