@@ -134,7 +134,7 @@ impl<T: Real> Lens<T> for Equidistant<T> {
 
     /// Solves `θd(θ) = ρd = |(xd, yd)|` on `[0, θmax]`, where `θd` increases: Newton steps
     /// `θ ← θ − (θd(θ) − ρd) / θd'(θ)`, replaced by the bisection of the bracket when they
-    /// leave it, until a step is at most `ε^(2/3) max(1, θ)`; then `(x, y) = (tan θ / ρd) (xd, yd)`.
+    /// leave it, until a Newton step is at most `ε^(2/3) max(1, θ)`; then `(x, y) = (tan θ / ρd) (xd, yd)`.
     fn undistort(&self, xd: T, yd: T) -> Result<(T, T), CameraError> {
         CameraError::check_finite("distorted normalized x", wide(xd))?;
         CameraError::check_finite("distorted normalized y", wide(yd))?;
@@ -160,16 +160,19 @@ impl<T: Real> Lens<T> for Equidistant<T> {
                 lo = theta;
             }
             let mut next = theta - f / self.theta_d_slope(theta);
-            if next.is_nan() || next <= lo || next >= hi {
+            let newton = next > lo && next < hi;
+            if !newton {
                 next = (lo + hi) * real(0.5);
             }
             last_step = (next - theta).abs();
             theta = next;
-            if last_step <= tolerance * T::one().max(theta) {
-                break;
+            // Only a Newton step measures the distance to the root.
+            if newton && last_step <= tolerance * T::one().max(theta) {
+                let scale = theta.tan() / rho;
+                return Ok((scale * xd, scale * yd));
             }
         }
-        if last_step <= tolerance * T::one().max(theta) || self.theta_d(theta) == rho {
+        if self.theta_d(theta) == rho {
             let scale = theta.tan() / rho;
             return Ok((scale * xd, scale * yd));
         }

@@ -135,10 +135,11 @@ pub(crate) fn outside<T: Real, L: Lens<T> + ?Sized>(
 ///
 /// Starts from `(x, y) = (xd, yd)`; each iteration solves `J δ = distort(x, y) − (xd, yd)` with
 /// the lens [`Lens::jacobian`] `J` and steps `x ← x − t δ`, halving `t` (up to 30 times) while
-/// the residual does not decrease. It stops when the step is at most `ε^(2/3) max(1, |x|∞)` in
-/// normalized units (`ε` the scalar's machine epsilon; Newton's quadratic convergence then
-/// leaves an error far below the step, about `1e-15` in `f64`), after at most
-/// [`MAX_NEWTON_ITERATIONS`] iterations.
+/// the residual does not decrease. It stops when a full step (`t = 1`) is at most
+/// `ε^(2/3) max(1, |x|∞)` in normalized units (`ε` the scalar's machine epsilon; Newton's
+/// quadratic convergence then leaves an error far below the step, about `1e-15` in `f64`),
+/// or when no step decreases a residual already below `1024 ε max(1, |x|∞)` (its rounding
+/// floor), after at most [`MAX_NEWTON_ITERATIONS`] iterations.
 ///
 /// # Errors
 /// [`CameraError::InvalidParameter`] if `(xd, yd)` is not finite;
@@ -151,6 +152,18 @@ pub fn newton_undistort<T: Real, L: Lens<T> + ?Sized>(
     xd: T,
     yd: T,
 ) -> Result<(T, T), CameraError> {
+    newton_undistort_counted(lens, xd, yd).map(|(point, _)| point)
+}
+
+/// [`newton_undistort`], also returning the number of Newton iterations it took.
+///
+/// # Errors
+/// Those of [`newton_undistort`].
+pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
+    lens: &L,
+    xd: T,
+    yd: T,
+) -> Result<((T, T), usize), CameraError> {
     CameraError::check_finite("distorted normalized x", wide(xd))?;
     CameraError::check_finite("distorted normalized y", wide(yd))?;
     let region = lens.region();
@@ -169,7 +182,7 @@ pub fn newton_undistort<T: Real, L: Lens<T> + ?Sized>(
             error
         }
     };
-    for _ in 0..MAX_NEWTON_ITERATIONS {
+    for iteration in 1..=MAX_NEWTON_ITERATIONS {
         let [[a, b], [c, d]] = lens.jacobian(x, y);
         let determinant = a * d - b * c;
         let scale = (a.abs() + b.abs()) * (c.abs() + d.abs());
@@ -188,27 +201,36 @@ pub fn newton_undistort<T: Real, L: Lens<T> + ?Sized>(
             (a * fy - c * fx) / determinant,
         );
         let before = norm_inf(fx, fy);
+        let scale = T::one().max(norm_inf(x, y));
         let mut t = T::one();
-        let (mut nx, mut ny) = (x - dx, y - dy);
-        let (mut gx, mut gy) = residual(nx, ny);
+        let mut decreased = false;
+        let (mut nx, mut ny, mut gx, mut gy) = (x, y, fx, fy);
         for _ in 0..30 {
+            (nx, ny) = (x - t * dx, y - t * dy);
+            (gx, gy) = residual(nx, ny);
             if norm_inf(gx, gy) < before {
+                decreased = true;
                 break;
             }
             t = t * real(0.5);
-            (nx, ny) = (x - t * dx, y - t * dy);
-            (gx, gy) = residual(nx, ny);
         }
-        last_step = t * norm_inf(dx, dy);
-        (x, y, fx, fy) = (nx, ny, gx, gy);
-        if !last_step.is_finite() {
-            break;
-        }
-        if last_step <= tolerance * T::one().max(norm_inf(x, y)) {
+        let converged = if decreased {
+            last_step = t * norm_inf(dx, dy);
+            (x, y, fx, fy) = (nx, ny, gx, gy);
+            // Only a full Newton step measures the distance to the root.
+            t == T::one() && last_step <= tolerance * scale
+        } else {
+            // No step along δ decreases the residual: it is at its rounding floor.
+            before <= real::<T>(1024.0) * T::epsilon() * scale
+        };
+        if converged {
             if !region.contains(x, y) {
                 return Err(outside(lens, x.hypot(y), xd.hypot(yd)));
             }
-            return Ok((x, y));
+            return Ok(((x, y), iteration));
+        }
+        if !decreased || !last_step.is_finite() {
+            break;
         }
     }
     Err(failure(CameraError::NotConverged {

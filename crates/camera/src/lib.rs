@@ -48,6 +48,6 @@ pub use error::{CameraError, RegionLimit};
 pub use intrinsics::Intrinsics;
 pub use lens::{
     InvertibleRegion, Lens, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE, NoDistortion, Real,
-    newton_undistort,
+    newton_undistort, newton_undistort_counted,
 };
 pub use plumb_bob::PlumbBob;

@@ -1,0 +1,1 @@
+//! OpenCV as an outside reference.

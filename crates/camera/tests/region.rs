@@ -1,0 +1,1 @@
+//! The invertible region: where it ends, and what is refused beyond it.
