@@ -6,7 +6,8 @@ use thiserror::Error;
 /// Which bound limits a lens's invertible region (math §14.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RegionLimit {
-    /// The model is invertible everywhere in front of the camera.
+    /// The model is invertible over its whole domain: every normalized point for a plumb bob,
+    /// every direction up to 90° off the axis for a fisheye.
     Unbounded,
     /// The radial map stops increasing (fast enough) there: beyond it two undistorted radii
     /// share one distorted radius.
@@ -18,7 +19,7 @@ pub enum RegionLimit {
 impl std::fmt::Display for RegionLimit {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
-            RegionLimit::Unbounded => "no limit",
+            RegionLimit::Unbounded => "the edge of the model's domain",
             RegionLimit::Monotonicity => "the radius where the radial map stops increasing",
             RegionLimit::ImageCorners => "the farthest image corner",
         })
