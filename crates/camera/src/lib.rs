@@ -21,7 +21,7 @@
 //! use nalgebra::Point3;
 //! use vislink_camera::{CalibratedCamera, Intrinsics, PlumbBob};
 //!
-//! let camera = CalibratedCamera::new(
+//! let camera: CalibratedCamera = CalibratedCamera::new(
 //!     Intrinsics::new(812.4, 809.1, 331.7, 244.2)?,
 //!     Box::new(PlumbBob::new(-0.28, 0.09, 0.001, -0.0005, -0.01)?),
 //!     Some((640.0, 480.0)),
