@@ -225,3 +225,15 @@ fn unreadable_files_are_refused_with_their_path() {
     assert!(error.to_string().contains("big.yaml"), "{error}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn deeply_nested_input_is_refused_without_overflowing_the_stack() {
+    let depth = 200_000;
+    let text = format!("image_width: {}{}\n", "[".repeat(depth), "]".repeat(depth));
+    let error = CameraInfo::parse(&text, "nested.yaml").unwrap_err();
+    println!("{error}");
+    assert!(
+        error.to_string().starts_with("nested.yaml: line 1"),
+        "{error}"
+    );
+}
