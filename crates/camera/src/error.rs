@@ -20,7 +20,9 @@ impl std::fmt::Display for RegionLimit {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             RegionLimit::Unbounded => "the edge of the model's domain",
-            RegionLimit::Monotonicity => "the radius where the radial map stops increasing",
+            RegionLimit::Monotonicity => {
+                "the fold of the radial map (its slope falls below MIN_RADIAL_SLOPE)"
+            }
             RegionLimit::ImageCorners => "the farthest image corner",
         })
     }
