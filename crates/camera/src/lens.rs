@@ -182,11 +182,22 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
             error
         }
     };
+    let mut iterations = 0;
     for iteration in 1..=MAX_NEWTON_ITERATIONS {
+        iterations = iteration;
+        if fx == T::zero() && fy == T::zero() {
+            // An exact root (the optical axis, or a start that is already the answer).
+            if !region.contains(x, y) {
+                return Err(outside(lens, x.hypot(y), xd.hypot(yd)));
+            }
+            return Ok(((x, y), iteration - 1));
+        }
         let [[a, b], [c, d]] = lens.jacobian(x, y);
         let determinant = a * d - b * c;
-        let scale = (a.abs() + b.abs()) * (c.abs() + d.abs());
-        if !determinant.is_finite() || determinant.abs() <= real::<T>(16.0) * T::epsilon() * scale {
+        let magnitude = (a.abs() + b.abs()) * (c.abs() + d.abs());
+        if !determinant.is_finite()
+            || determinant.abs() <= real::<T>(16.0) * T::epsilon() * magnitude
+        {
             return Err(failure(CameraError::SingularJacobian {
                 lens: lens.name(),
                 xd: wide(xd),
@@ -237,7 +248,7 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
         lens: lens.name(),
         xd: wide(xd),
         yd: wide(yd),
-        iterations: MAX_NEWTON_ITERATIONS,
+        iterations,
         last_step: wide(last_step),
     }))
 }
