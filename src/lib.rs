@@ -22,6 +22,7 @@
 //! | [`features`] | `vislink-features` | points with depth, plane, ellipse, line, moments, 3D points |
 //! | [`robots`] | `vislink-robots` | the Super-Scout II, a free-flying camera |
 //! | [`arm`] | `vislink-arm` | a serial arm (DH parameters) with an eye-in-hand camera |
+//! | [`camera`] | `vislink-camera` | calibrated cameras: intrinsics, lens models and their inverses, ROS camera_info |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
 //! | [`filter`] | `vislink-filter` | the extended Kalman filter over the same traits |
 //! | [`tools`] | `vislink-tools` | the registry of schemes, robots and features by name; plug-in tables; the `[noise]` table |
@@ -54,6 +55,7 @@
 //! ```
 
 pub use vislink_arm as arm;
+pub use vislink_camera as camera;
 pub use vislink_cli as cli;
 pub use vislink_closed_form as closed_form;
 pub use vislink_core as core;
