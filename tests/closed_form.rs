@@ -644,10 +644,10 @@ fn exact_solver_refuses_a_robot_without_displacement() {
             7
         }
         fn input_name(&self, i: usize) -> String {
-            FreeCamera.input_name(i)
+            Kinematics::<f64>::input_name(&FreeCamera, i)
         }
         fn configuration_name(&self, i: usize) -> String {
-            FreeCamera.configuration_name(i)
+            Kinematics::<f64>::configuration_name(&FreeCamera, i)
         }
         fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
             FreeCamera.jacobian(q, out)

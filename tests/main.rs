@@ -30,6 +30,7 @@ mod multistep;
 mod noise;
 mod period_fusion;
 mod plugins;
+mod precision;
 mod properties;
 mod readme;
 mod replay;

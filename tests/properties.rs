@@ -258,5 +258,5 @@ fn feature_set_reconstructs_like_the_whole() {
         assert_eq!(whole, set, "{name}");
     }
     let _ = Twist::ZERO;
-    let _ = FreeCamera.name();
+    let _ = Kinematics::<f64>::name(&FreeCamera);
 }

@@ -148,13 +148,76 @@ pub struct Estimator<T: Scalar = f64> {
     status: EstimateStatus,
 }
 
-impl<T: Scalar> Estimator<T> {
+impl Estimator {
     /// An estimator of `feature` seen by a camera on `kinematics`, integrated by
-    /// `integrator`.
+    /// `integrator`, in `f64` (the default precision; [`Estimator::with_precision`] builds
+    /// one in any precision).
     ///
     /// # Errors
     /// [`CoreError::ZeroSubsteps`] if `config.substeps == 0`.
     pub fn new(
+        feature: Box<dyn Feature>,
+        kinematics: Box<dyn Kinematics>,
+        integrator: Box<dyn Integrator>,
+        config: EstimatorConfig,
+    ) -> Result<Self, CoreError> {
+        Self::with_precision(feature, kinematics, integrator, config)
+    }
+}
+
+impl<T: Scalar> Estimator<T> {
+    /// [`Estimator::new`] in the precision `T` of its feature, robot and scheme, e.g.
+    /// `Estimator::<f32>::with_precision(...)` for a single-precision controller.
+    ///
+    /// ```
+    /// use vislink_core::{Camera, Estimator, EstimatorConfig, Twist};
+    /// # use vislink_core::{ComponentKind, CoreError, Feature, Integrator, Kinematics, System};
+    /// # struct Still;
+    /// # impl Kinematics<f32> for Still {
+    /// #     fn name(&self) -> String { "still".into() }
+    /// #     fn input_dim(&self) -> usize { 0 }
+    /// #     fn configuration_dim(&self) -> usize { 0 }
+    /// #     fn input_name(&self, _: usize) -> String { String::new() }
+    /// #     fn configuration_name(&self, _: usize) -> String { String::new() }
+    /// #     fn jacobian(&self, _: &[f32], _: &mut [f32]) -> Result<(), CoreError> { Ok(()) }
+    /// #     fn advance(&self, _: &[f32], _: &[f32], _: f32, _: &mut [f32]) -> Result<(), CoreError> { Ok(()) }
+    /// #     fn camera_pose(&self, _: &[f32]) -> Result<nalgebra::Isometry3<f32>, CoreError> {
+    /// #         Ok(nalgebra::Isometry3::identity()) }
+    /// # }
+    /// # struct Depth;
+    /// # impl Feature<f32> for Depth {
+    /// #     fn name(&self) -> String { "depth".into() }
+    /// #     fn dim(&self) -> usize { 1 }
+    /// #     fn component_kind(&self, _: usize) -> ComponentKind { ComponentKind::Hidden }
+    /// #     fn component_name(&self, _: usize) -> String { "z".into() }
+    /// #     fn check_state(&self, _: &[f32]) -> Result<(), CoreError> { Ok(()) }
+    /// #     fn rate(&self, _: &[f32], _: &Twist<f32>, out: &mut [f32]) -> Result<(), CoreError> { out[0] = 1.0; Ok(()) }
+    /// #     fn interaction(&self, _: &[f32], out: &mut [f32]) -> Result<(), CoreError> { out.fill(0.0); Ok(()) }
+    /// # }
+    /// # struct Euler1;
+    /// # impl Integrator<f32> for Euler1 {
+    /// #     fn name(&self) -> String { "euler".into() }
+    /// #     fn order(&self) -> Option<u32> { Some(1) }
+    /// #     fn prepare(&mut self, _: usize) {}
+    /// #     fn restart(&mut self) {}
+    /// #     fn step(&mut self, s: &mut dyn System<f32>, t: f64, h: f64, psi: &mut [f32]) -> Result<(), CoreError> {
+    /// #         let mut k = [0.0f32]; s.rate(t, psi, &mut k)?; psi[0] += h as f32 * k[0]; Ok(()) }
+    /// # }
+    /// let mut estimator = Estimator::<f32>::with_precision(
+    ///     Box::new(Depth),
+    ///     Box::new(Still),
+    ///     Box::new(Euler1),
+    ///     EstimatorConfig { substeps: 4, ..EstimatorConfig::default() },
+    /// )?;
+    /// estimator.initialize(0.0, &[2.0], &[])?;
+    /// estimator.predict(&[], 0.5)?;
+    /// assert_eq!(estimator.state(), [2.5f32]);
+    /// # Ok::<(), CoreError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`CoreError::ZeroSubsteps`] if `config.substeps == 0`.
+    pub fn with_precision(
         feature: Box<dyn Feature<T>>,
         kinematics: Box<dyn Kinematics<T>>,
         mut integrator: Box<dyn Integrator<T>>,

@@ -19,6 +19,13 @@ use nalgebra::RealField;
 /// assert_eq!(0.1f32.as_f64(), 0.1f32 as f64);
 /// assert_eq!(<f32 as Scalar>::NAME, "f32");
 /// ```
+///
+/// Mixing precisions does not compile: an `f64` twist is not an `f32` one.
+///
+/// ```compile_fail
+/// use vislink_core::Twist;
+/// let twist: Twist<f32> = Twist::<f64>::zero();
+/// ```
 pub trait Scalar: RealField + Copy + Default {
     /// The precision's name in setups and scenarios (`precision = "f32"`).
     const NAME: &'static str;
@@ -28,6 +35,12 @@ pub trait Scalar: RealField + Copy + Default {
 
     /// The value as an `f64` (exact for both types): what errors and reports carry.
     fn as_f64(self) -> f64;
+
+    /// Whether the value is NaN (the one value unordered with itself).
+    #[inline(always)]
+    fn is_nan(self) -> bool {
+        self.partial_cmp(&self).is_none()
+    }
 }
 
 impl Scalar for f64 {

@@ -5,7 +5,7 @@ use crate::multistep::{HistoryPolicy, StepGrid};
 use crate::rk4::stage_times;
 use crate::rk4::{CHUNK, Rk4, Stage, pieces, step_with};
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
-use vislink_core::{Boundary, CoreError, History, Integrator, System};
+use vislink_core::{Boundary, CoreError, History, Integrator, Scalar, System};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
 /// (error constants AB4 `251/720`, AM `−19/720`, math §7.2).
@@ -57,37 +57,37 @@ const MILNE: f64 = 19.0 / 270.0;
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct Abm4 {
+pub struct Abm4<T: Scalar = f64> {
     policy: HistoryPolicy,
-    rk4: Rk4,
-    rates: History,
+    rk4: Rk4<T>,
+    rates: History<T>,
     grid: Option<StepGrid>,
-    last_state: Vec<f64>,
+    last_state: Vec<T>,
     /// The chunked step's record of its result (swapped with `last_state`).
-    next_state: Vec<f64>,
-    predicted: Vec<f64>,
-    rate_hat: Vec<f64>,
-    chunk: Vec<f64>,
+    next_state: Vec<T>,
+    predicted: Vec<T>,
+    rate_hat: Vec<T>,
+    chunk: Vec<T>,
     estimate: Option<f64>,
     starts: u64,
     starter_steps: u64,
     multistep_steps: u64,
     /// The pool of [`Abm4::with_pool`] and the buffers of its spans.
     #[cfg(feature = "parallel")]
-    pool: Option<(std::sync::Arc<rayon::ThreadPool>, Vec<f64>)>,
+    pool: Option<(std::sync::Arc<rayon::ThreadPool>, Vec<T>)>,
 }
 
 /// Spans per thread of a parallel period (see [`Abm4::with_pool`]).
 #[cfg(feature = "parallel")]
 const SPANS_PER_THREAD: usize = 4;
 
-impl Default for Abm4 {
+impl<T: Scalar> Default for Abm4<T> {
     fn default() -> Self {
         Self::with_policy(HistoryPolicy::RestartEachPeriod)
     }
 }
 
-impl Abm4 {
+impl<T: Scalar> Abm4<T> {
     /// ABM4 with the canonical policy, `abm4` (call [`Integrator::prepare`] before stepping).
     pub fn new() -> Self {
         Self::default()
@@ -157,7 +157,7 @@ impl Abm4 {
     }
 }
 
-impl Abm4 {
+impl<T: Scalar> Abm4<T> {
     /// One PECE step piece by piece (see [`Rk4`]'s chunked step): the same operations on
     /// every component as the whole-state step, so the same result bit for bit.
     ///
@@ -169,13 +169,13 @@ impl Abm4 {
     /// first.
     fn pece_chunked_checked(
         &mut self,
-        system: &mut dyn SystemKernels,
+        system: &mut dyn SystemKernels<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
         len: usize,
     ) -> Result<bool, CoreError> {
-        let c = h / 24.0;
+        let c = T::of(h / 24.0);
         let (newest, rest) = self.chunk.split_at_mut(CHUNK);
         let (predicted, rate_hat) = rest.split_at_mut(CHUNK);
         self.rates.push_slot();
@@ -202,17 +202,19 @@ impl Abm4 {
             let (f1, f2, f3) = (&f1[range.clone()], &f2[range.clone()], &f3[range.clone()]);
             let past = f0.iter().zip(f1).zip(f2).zip(f3);
             for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
-                *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
+                *p = *y
+                    + c * (T::of(55.0) * *f0 - T::of(59.0) * *f1 + T::of(37.0) * *f2
+                        - T::of(9.0) * *f3);
             }
             system.rate_range(t + h, offset, p, r)?;
             let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
             for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
-                *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
+                *y += c * (T::of(9.0) * *r + T::of(19.0) * *f0 - T::of(5.0) * *f1 + *f2);
             }
             difference = y
                 .iter()
                 .zip(&*p)
-                .fold(difference, |d, (y, p)| d.max((y - p).abs()));
+                .fold(difference, |d, (y, p)| d.max((*y - *p).abs().as_f64()));
             self.next_state[range].copy_from_slice(y);
         }
         self.estimate = Some(MILNE * difference);
@@ -225,13 +227,13 @@ impl Abm4 {
 /// The history slots of a period's step `i` (after its push): newest first, `usize::MAX`
 /// where the history holds no such entry. The pattern repeats every 4 steps once the
 /// history is full (from step 3 on), so 8 rows describe any period.
-fn slot_rows(rates: &History) -> [[usize; 4]; 8] {
+fn slot_rows<T: Scalar>(rates: &History<T>) -> [[usize; 4]; 8] {
     std::array::from_fn(|i| {
         std::array::from_fn(|age| rates.slot_after(i + 1, age).unwrap_or(usize::MAX))
     })
 }
 
-impl Abm4 {
+impl<T: Scalar> Abm4<T> {
     /// The whole period piece by piece (see [`IntegratorKernels::step_period`]): every sub-step of
     /// one piece of `len` components, RK4 starters and PECE steps, with the piece's part of
     /// the history, then the next piece. The operations on each component are those of the
@@ -245,12 +247,12 @@ impl Abm4 {
     #[allow(clippy::too_many_arguments)]
     fn period_chunked(
         &mut self,
-        system: &mut dyn SystemKernels,
+        system: &mut dyn SystemKernels<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
         len: usize,
         continuing: bool,
     ) -> Result<bool, CoreError> {
@@ -275,8 +277,8 @@ impl Abm4 {
             ..
         } = self;
         let mut storage = rates.slots_mut();
-        let slots: [&mut [f64]; 4] = std::array::from_fn(|_| storage.next().unwrap_or_default());
-        let rate = |_: usize, time: f64, offset: usize, psi: &[f64], out: &mut [f64]| {
+        let slots: [&mut [T]; 4] = std::array::from_fn(|_| storage.next().unwrap_or_default());
+        let rate = |_: usize, time: f64, offset: usize, psi: &[T], out: &mut [T]| {
             system.rate_range(time, offset, psi, out)
         };
         let span = Span {
@@ -317,12 +319,12 @@ impl Abm4 {
 /// One piece of the state through a period: its part of the state `y` (to start from
 /// `from`), of the last result and of the history's four slots, and four buffers of
 /// [`CHUNK`] numbers.
-struct Piece<'a> {
-    from: &'a [f64],
-    last: &'a mut [f64],
-    y: &'a mut [f64],
-    slots: [&'a mut [f64]; 4],
-    buffers: &'a mut [f64],
+struct Piece<'a, T> {
+    from: &'a [T],
+    last: &'a mut [T],
+    y: &'a mut [T],
+    slots: [&'a mut [T]; 4],
+    buffers: &'a mut [T],
 }
 
 /// Every sub-step of one piece (RK4 starters, then PECE steps), `rate(stage, time, ψ, out)`
@@ -332,9 +334,9 @@ struct Piece<'a> {
 /// `|ψ_C − ψ_P|` of the last sub-step (0 after a starter).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn piece_period(
-    mut rate: impl FnMut(usize, f64, &[f64], &mut [f64]) -> Result<(), CoreError>,
-    piece: Piece<'_>,
+fn piece_period<T: Scalar>(
+    mut rate: impl FnMut(usize, f64, &[T], &mut [T]) -> Result<(), CoreError>,
+    piece: Piece<'_, T>,
     rows: &[[usize; 4]; 8],
     t: f64,
     h: f64,
@@ -357,7 +359,7 @@ fn piece_period(
     let (b1, rest) = buffers.split_at_mut(CHUNK);
     let (b2, rest) = rest.split_at_mut(CHUNK);
     let (b3, b4) = rest.split_at_mut(CHUNK);
-    let (c, half) = (h / 24.0, 0.5 * h);
+    let (c, half) = (T::of(h / 24.0), 0.5 * h);
     let mut difference = 0.0f64;
     let mut ti = t;
     for i in 0..substeps {
@@ -371,7 +373,7 @@ fn piece_period(
             // An RK4 starter: its first stage is the history's newest rate.
             let k1 = &mut *slots[row[0]];
             let stages = [k1, &mut b1[..n], &mut b2[..n], &mut b3[..n], &mut b4[..n]];
-            let starter = |stage: Stage, p: &[f64], o: &mut [f64]| {
+            let starter = |stage: Stage, p: &[T], o: &mut [T]| {
                 let time = match stage {
                     Stage::Start => ti,
                     Stage::Half => ti + half,
@@ -388,18 +390,20 @@ fn piece_period(
         rate(2 * i, ti, y, f0)?;
         let past = f0.iter().zip(f1).zip(f2).zip(f3);
         for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
-            *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
+            *p = *y
+                + c * (T::of(55.0) * *f0 - T::of(59.0) * *f1 + T::of(37.0) * *f2
+                    - T::of(9.0) * *f3);
         }
         rate(2 * i + 2, ti + h, p, r)?;
         let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
         for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
-            *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
+            *y += c * (T::of(9.0) * *r + T::of(19.0) * *f0 - T::of(5.0) * *f1 + *f2);
         }
         if i + 1 == substeps {
             difference = y
                 .iter()
                 .zip(&*p)
-                .fold(difference, |d, (y, p)| d.max((y - p).abs()));
+                .fold(difference, |d, (y, p)| d.max((*y - *p).abs().as_f64()));
         }
     }
     last.copy_from_slice(y);
@@ -409,13 +413,13 @@ fn piece_period(
 /// A span of whole chunks of the state starting at component `offset`: its part of the
 /// state, of the last result and of the history's four slots, and the buffers of
 /// [`piece_period`].
-struct Span<'a> {
+struct Span<'a, T> {
     offset: usize,
-    from: &'a [f64],
-    last: &'a mut [f64],
-    y: &'a mut [f64],
-    slots: [&'a mut [f64]; 4],
-    buffers: &'a mut [f64],
+    from: &'a [T],
+    last: &'a mut [T],
+    y: &'a mut [T],
+    slots: [&'a mut [T]; 4],
+    buffers: &'a mut [T],
 }
 
 /// Every piece of `len` components of a span through the period, in order, with
@@ -423,9 +427,9 @@ struct Span<'a> {
 /// `offset` of the state): the first piece's event (`Ok(None)`, an error) ends it;
 /// otherwise the largest difference of its pieces.
 #[allow(clippy::too_many_arguments)]
-fn span_period(
-    mut rate: impl FnMut(usize, f64, usize, &[f64], &mut [f64]) -> Result<(), CoreError>,
-    span: Span<'_>,
+fn span_period<T: Scalar>(
+    mut rate: impl FnMut(usize, f64, usize, &[T], &mut [T]) -> Result<(), CoreError>,
+    span: Span<'_, T>,
     len: usize,
     rows: &[[usize; 4]; 8],
     t: f64,
@@ -445,13 +449,13 @@ fn span_period(
     let mut difference = 0.0f64;
     for start in (0..y.len()).step_by(len) {
         let range = start..(start + len).min(y.len());
-        let mut piece: [&mut [f64]; 4] = std::array::from_fn(|_| <&mut [f64]>::default());
+        let mut piece: [&mut [T]; 4] = std::array::from_fn(|_| <&mut [T]>::default());
         for (p, slot) in piece.iter_mut().zip(slots.iter_mut()) {
             *p = &mut slot[range.clone()];
         }
         let at = offset + start;
         let found = piece_period(
-            |stage, time, p: &[f64], o: &mut [f64]| rate(stage, time, at, p, o),
+            |stage, time, p: &[T], o: &mut [T]| rate(stage, time, at, p, o),
             Piece {
                 from: &from[range.clone()],
                 last: &mut last[range.clone()],
@@ -501,18 +505,18 @@ impl Outcome {
 }
 
 #[cfg(feature = "parallel")]
-impl Abm4 {
+impl<T: Scalar> Abm4<T> {
     /// The period's chunks on the pool (see [`Abm4::with_pool`]), if there is one and the
     /// state is large enough (`None`: run serially); the result as [`piece_period`]'s.
     #[allow(clippy::too_many_arguments)]
     fn period_parallel(
         &mut self,
-        system: &mut dyn SystemKernels,
+        system: &mut dyn SystemKernels<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
         len: usize,
         continuing: bool,
         starters: usize,
@@ -536,7 +540,7 @@ impl Abm4 {
         let stage_rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
         let span = chunks.div_ceil(spans) * len;
         let mut storage = rates.slots_mut();
-        let [s0, s1, s2, s3]: [&mut [f64]; 4] =
+        let [s0, s1, s2, s3]: [&mut [T]; 4] =
             std::array::from_fn(|_| storage.next().unwrap_or_default());
         let outcome = pool.install(|| {
             psi.par_chunks_mut(span)
@@ -549,7 +553,7 @@ impl Abm4 {
                 .zip(scratch.par_chunks_mut(4 * CHUNK))
                 .enumerate()
                 .map(|(s, (((((((ys, fs), ls), a), b), c), d), buffers))| {
-                    let rate = |stage: usize, _: f64, offset: usize, p: &[f64], o: &mut [f64]| {
+                    let rate = |stage: usize, _: f64, offset: usize, p: &[T], o: &mut [T]| {
                         stage_rates.rate_at_stage(stage, offset, p, o)
                     };
                     let span_state = Span {
@@ -581,13 +585,13 @@ impl Abm4 {
 
 /// The piece `range` of the history entries of one PECE step (`row`: their slots, newest
 /// first, all stored and distinct): the newest mutable, the three older ones shared.
-fn split_rates<'s>(
-    slots: &'s mut [&mut [f64]; 4],
+fn split_rates<'s, T>(
+    slots: &'s mut [&mut [T]; 4],
     row: [usize; 4],
     range: std::ops::Range<usize>,
-) -> (&'s mut [f64], [&'s [f64]; 3]) {
-    let mut newest: &mut [f64] = &mut [];
-    let mut by_slot: [&[f64]; 4] = [&[]; 4];
+) -> (&'s mut [T], [&'s [T]; 3]) {
+    let mut newest: &mut [T] = &mut [];
+    let mut by_slot: [&[T]; 4] = [&[]; 4];
     for (slot, values) in slots.iter_mut().enumerate() {
         if slot == row[0] {
             newest = &mut values[range.clone()];
@@ -599,7 +603,7 @@ fn split_rates<'s>(
     (newest, [older(1), older(2), older(3)])
 }
 
-impl Integrator for Abm4 {
+impl<T: Scalar> Integrator<T> for Abm4<T> {
     fn name(&self) -> String {
         match self.policy {
             HistoryPolicy::RestartEachPeriod => "abm4",
@@ -626,13 +630,13 @@ impl Integrator for Abm4 {
             &mut self.predicted,
             &mut self.rate_hat,
         ] {
-            b.resize(dim, 0.0);
+            b.resize(dim, T::zero());
         }
-        self.chunk.resize(4 * CHUNK, 0.0);
+        self.chunk.resize(4 * CHUNK, T::zero());
         #[cfg(feature = "parallel")]
         if let Some((pool, scratch)) = &mut self.pool {
             let spans = SPANS_PER_THREAD * pool.current_num_threads();
-            scratch.resize(spans * 4 * CHUNK, 0.0);
+            scratch.resize(spans * 4 * CHUNK, T::zero());
         }
         self.restart();
     }
@@ -651,10 +655,10 @@ impl Integrator for Abm4 {
 
     fn step(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len(
             "state (ABM4 was prepared for another size)",
@@ -701,20 +705,22 @@ impl Integrator for Abm4 {
                 (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
                 _ => unreachable!("four rates are stored after three starter steps"),
             };
-            let c = h / 24.0;
+            let c = T::of(h / 24.0);
             let past = f0.iter().zip(f1).zip(f2).zip(f3);
             for ((p, y), (((f0, f1), f2), f3)) in self.predicted.iter_mut().zip(&*psi).zip(past) {
-                *p = y + c * (55.0 * f0 - 59.0 * f1 + 37.0 * f2 - 9.0 * f3);
+                *p = *y
+                    + c * (T::of(55.0) * *f0 - T::of(59.0) * *f1 + T::of(37.0) * *f2
+                        - T::of(9.0) * *f3);
             }
             system.rate(t + h, &self.predicted, &mut self.rate_hat)?;
             let rates = self.rate_hat.iter().zip(f0).zip(f1).zip(f2);
             for (y, (((r, f0), f1), f2)) in psi.iter_mut().zip(rates) {
-                *y += c * (9.0 * r + 19.0 * f0 - 5.0 * f1 + f2);
+                *y += c * (T::of(9.0) * *r + T::of(19.0) * *f0 - T::of(5.0) * *f1 + *f2);
             }
             let difference = psi
                 .iter()
                 .zip(&self.predicted)
-                .fold(0.0f64, |d, (y, p)| d.max((y - p).abs()));
+                .fold(0.0f64, |d, (y, p)| d.max((*y - *p).abs().as_f64()));
             self.estimate = Some(MILNE * difference);
             self.multistep_steps += 1;
         }
@@ -727,12 +733,12 @@ impl Integrator for Abm4 {
         self.estimate
     }
 
-    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels<T>> {
         Some(self)
     }
 }
 
-impl IntegratorKernels for Abm4 {
+impl<T: Scalar> IntegratorKernels<T> for Abm4<T> {
     /// On a separable system large enough for chunked steps, the period piece by piece
     /// (every sub-step of a piece, with its part of the history, while it is in cache);
     /// otherwise [`stepwise_period`]. The result and the scheme's state afterwards are the
@@ -743,12 +749,12 @@ impl IntegratorKernels for Abm4 {
     /// point may be named, the state is unchanged either way.
     fn step_period(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
         CoreError::check_len(
             "state (ABM4 was prepared for another size)",

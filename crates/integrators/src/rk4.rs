@@ -1,7 +1,7 @@
 //! The classical fourth-order Runge–Kutta scheme.
 
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
-use vislink_core::{CoreError, Integrator, System};
+use vislink_core::{CoreError, Integrator, Scalar, System};
 
 /// Classical RK4 (`rk4`, order 4), math §7.2:
 ///
@@ -24,13 +24,13 @@ use vislink_core::{CoreError, Integrator, System};
 /// the result is identical, bit for bit, to the unchunked step. (If a rate fails, the error
 /// is the first failing chunk's.)
 #[derive(Debug, Clone, Default)]
-pub struct Rk4 {
-    k: [Vec<f64>; 4],
-    probe: Vec<f64>,
-    chunk: Vec<f64>,
+pub struct Rk4<T: Scalar = f64> {
+    k: [Vec<T>; 4],
+    probe: Vec<T>,
+    chunk: Vec<T>,
     /// The pool of [`Rk4::with_pool`] and the stage buffers of its spans.
     #[cfg(feature = "parallel")]
-    pool: Option<(std::sync::Arc<rayon::ThreadPool>, Vec<f64>)>,
+    pool: Option<(std::sync::Arc<rayon::ThreadPool>, Vec<T>)>,
 }
 
 /// Spans per thread of a parallel period (the pieces handed out to the pool's threads, so
@@ -62,10 +62,10 @@ pub(crate) fn chunk_len(block: Option<usize>, dim: usize) -> Option<usize> {
 /// The system's kernels and the piece length, if `system` is separable
 /// ([`SystemKernels::independent_block_len`]) and its state of length `dim` large enough to
 /// be stepped piece by piece.
-pub(crate) fn pieces(
-    system: &mut dyn System,
+pub(crate) fn pieces<T: Scalar>(
+    system: &mut dyn System<T>,
     dim: usize,
-) -> Option<(&mut dyn SystemKernels, usize)> {
+) -> Option<(&mut dyn SystemKernels<T>, usize)> {
     let kernels = system.kernels()?;
     let len = chunk_len(kernels.independent_block_len(), dim)?;
     Some((kernels, len))
@@ -73,18 +73,18 @@ pub(crate) fn pieces(
 
 /// `probe = y + c k`, element by element.
 #[inline(always)]
-fn stage_probe(probe: &mut [f64], y: &[f64], c: f64, k: &[f64]) {
+fn stage_probe<T: Scalar>(probe: &mut [T], y: &[T], c: T, k: &[T]) {
     for ((p, y), k) in probe.iter_mut().zip(y).zip(k) {
-        *p = y + c * k;
+        *p = *y + c * *k;
     }
 }
 
 /// `y += (h/6)(k1 + 2(k2 + k3) + k4)`, element by element.
 #[inline(always)]
-fn combine(y: &mut [f64], sixth: f64, k1: &[f64], k2: &[f64], k3: &[f64], k4: &[f64]) {
+fn combine<T: Scalar>(y: &mut [T], sixth: T, k1: &[T], k2: &[T], k3: &[T], k4: &[T]) {
     let stages = k1.iter().zip(k2).zip(k3).zip(k4);
     for (y, (((k1, k2), k3), k4)) in y.iter_mut().zip(stages) {
-        *y += sixth * (k1 + 2.0 * (k2 + k3) + k4);
+        *y += sixth * (*k1 + T::of(2.0) * (*k2 + *k3) + *k4);
     }
 }
 
@@ -112,35 +112,35 @@ pub(crate) fn stage_times(
 /// length), `rate(stage, ψ, out)` evaluating that piece's rates: the operations of the
 /// whole-state step on these components.
 #[inline(always)]
-pub(crate) fn step_with(
-    mut rate: impl FnMut(Stage, &[f64], &mut [f64]) -> Result<(), CoreError>,
+pub(crate) fn step_with<T: Scalar>(
+    mut rate: impl FnMut(Stage, &[T], &mut [T]) -> Result<(), CoreError>,
     h: f64,
-    y: &mut [f64],
-    stages: [&mut [f64]; 5],
+    y: &mut [T],
+    stages: [&mut [T]; 5],
 ) -> Result<(), CoreError> {
     let [k1, k2, k3, k4, probe] = stages;
-    let half = 0.5 * h;
+    let half = T::of(0.5 * h);
     rate(Stage::Start, y, k1)?;
     stage_probe(probe, y, half, k1);
     rate(Stage::Half, probe, k2)?;
     stage_probe(probe, y, half, k2);
     rate(Stage::Half, probe, k3)?;
-    stage_probe(probe, y, h, k3);
+    stage_probe(probe, y, T::of(h), k3);
     rate(Stage::End, probe, k4)?;
-    combine(y, h / 6.0, k1, k2, k3, k4);
+    combine(y, T::of(h / 6.0), k1, k2, k3, k4);
     Ok(())
 }
 
 /// One RK4 step of the piece `y` of the state at `offset` (`stages`: `k1 .. k4` and the
 /// probe, of `y`'s length): the operations of the whole-state step on these components.
 #[inline(always)]
-pub(crate) fn chunk_step(
-    system: &mut dyn SystemKernels,
+pub(crate) fn chunk_step<T: Scalar>(
+    system: &mut dyn SystemKernels<T>,
     t: f64,
     h: f64,
     offset: usize,
-    y: &mut [f64],
-    stages: [&mut [f64]; 5],
+    y: &mut [T],
+    stages: [&mut [T]; 5],
 ) -> Result<(), CoreError> {
     let half = 0.5 * h;
     let time = |stage| match stage {
@@ -156,7 +156,7 @@ pub(crate) fn chunk_step(
     )
 }
 
-impl Rk4 {
+impl<T: Scalar> Rk4<T> {
     /// A new RK4 scheme (call [`Integrator::prepare`] before stepping).
     pub fn new() -> Self {
         Self::default()
@@ -204,12 +204,12 @@ impl Rk4 {
     #[allow(clippy::too_many_arguments)]
     fn period_parallel(
         &mut self,
-        system: &mut dyn SystemKernels,
+        system: &mut dyn SystemKernels<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
         len: usize,
     ) -> Option<Result<(), CoreError>> {
         use rayon::prelude::*;
@@ -245,7 +245,7 @@ impl Rk4 {
                                 &mut c4[..n],
                                 &mut cp[..n],
                             ];
-                            let rate = |stage: Stage, p: &[f64], o: &mut [f64]| {
+                            let rate = |stage: Stage, p: &[T], o: &mut [T]| {
                                 rates.rate_at_stage(2 * i + stage as usize, offset, p, o)
                             };
                             if let Err(e) = step_with(rate, h, y, stages) {
@@ -268,10 +268,10 @@ impl Rk4 {
     /// caller may read back with [`Rk4::first_stage`].
     pub fn step_on(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         self.step_any(system, t, h, psi, true)
     }
@@ -280,10 +280,10 @@ impl Rk4 {
     /// `keep_first_stage`, the first stage is kept for [`Rk4::first_stage`].
     fn step_any(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
         keep_first_stage: bool,
     ) -> Result<(), CoreError> {
         CoreError::check_len(
@@ -299,22 +299,22 @@ impl Rk4 {
 
     fn step_whole(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         let [k1, k2, k3, k4] = &mut self.k;
         let probe = &mut self.probe;
         let half = 0.5 * h;
         system.rate(t, psi, k1)?;
-        stage_probe(probe, psi, half, k1);
+        stage_probe(probe, psi, T::of(half), k1);
         system.rate(t + half, probe, k2)?;
-        stage_probe(probe, psi, half, k2);
+        stage_probe(probe, psi, T::of(half), k2);
         system.rate(t + half, probe, k3)?;
-        stage_probe(probe, psi, h, k3);
+        stage_probe(probe, psi, T::of(h), k3);
         system.rate(t + h, probe, k4)?;
-        combine(psi, h / 6.0, k1, k2, k3, k4);
+        combine(psi, T::of(h / 6.0), k1, k2, k3, k4);
         Ok(())
     }
 
@@ -322,10 +322,10 @@ impl Rk4 {
     /// With `keep_first_stage`, the first stages are stored for [`Rk4::first_stage`].
     fn step_chunked(
         &mut self,
-        system: &mut dyn SystemKernels,
+        system: &mut dyn SystemKernels<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
         len: usize,
         keep_first_stage: bool,
     ) -> Result<(), CoreError> {
@@ -354,12 +354,12 @@ impl Rk4 {
     #[allow(clippy::too_many_arguments)]
     fn period_chunked(
         &mut self,
-        system: &mut dyn SystemKernels,
+        system: &mut dyn SystemKernels<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
         len: usize,
     ) -> Result<(), CoreError> {
         let (c1, rest) = self.chunk.split_at_mut(CHUNK);
@@ -391,12 +391,12 @@ impl Rk4 {
     /// stepwise period on the whole state. `None` if the system offers no stage rates.
     fn period_staged(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Option<Result<(), CoreError>> {
         use vislink_core::TWIST_TABLE;
         if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE {
@@ -417,7 +417,7 @@ impl Rk4 {
                 &mut k4[..],
                 &mut probe[..],
             ];
-            let rate = |stage: Stage, p: &[f64], o: &mut [f64]| {
+            let rate = |stage: Stage, p: &[T], o: &mut [T]| {
                 rates.rate_at_stage(2 * i + stage as usize, 0, p, o)
             };
             if let Err(e) = step_with(rate, h, psi, stages) {
@@ -428,12 +428,12 @@ impl Rk4 {
     }
 
     /// `φ(ψ_n, t_n)` of the last step (its first stage).
-    pub fn first_stage(&self) -> &[f64] {
+    pub fn first_stage(&self) -> &[T] {
         &self.k[0]
     }
 }
 
-impl Integrator for Rk4 {
+impl<T: Scalar> Integrator<T> for Rk4<T> {
     fn name(&self) -> String {
         "rk4".into()
     }
@@ -444,14 +444,14 @@ impl Integrator for Rk4 {
 
     fn prepare(&mut self, dim: usize) {
         for k in &mut self.k {
-            k.resize(dim, 0.0);
+            k.resize(dim, T::zero());
         }
-        self.probe.resize(dim, 0.0);
-        self.chunk.resize(5 * CHUNK, 0.0);
+        self.probe.resize(dim, T::zero());
+        self.chunk.resize(5 * CHUNK, T::zero());
         #[cfg(feature = "parallel")]
         if let Some((pool, scratch)) = &mut self.pool {
             let spans = SPANS_PER_THREAD * pool.current_num_threads();
-            scratch.resize(spans * 5 * CHUNK, 0.0);
+            scratch.resize(spans * 5 * CHUNK, T::zero());
         }
     }
 
@@ -459,33 +459,33 @@ impl Integrator for Rk4 {
 
     fn step(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
-        psi: &mut [f64],
+        psi: &mut [T],
     ) -> Result<(), CoreError> {
         // Nobody reads the first stage back: it stays in the chunk buffers.
         self.step_any(system, t, h, psi, false)
     }
 
-    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+    fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels<T>> {
         Some(self)
     }
 }
 
-impl IntegratorKernels for Rk4 {
+impl<T: Scalar> IntegratorKernels<T> for Rk4<T> {
     /// On a separable system large enough for chunked steps, the period piece by piece
     /// (every sub-step of a piece while it is in cache); otherwise [`stepwise_period`].
     /// Bit for bit the stepwise result; if a rate fails, the period is run again stepwise
     /// (from the unchanged `from`) so that the error is the stepwise one.
     fn step_period(
         &mut self,
-        system: &mut dyn System,
+        system: &mut dyn System<T>,
         t: f64,
         h: f64,
         substeps: usize,
-        from: &[f64],
-        psi: &mut [f64],
+        from: &[T],
+        psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
         CoreError::check_len(
             "state (RK4 was prepared for another size)",

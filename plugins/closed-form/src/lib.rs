@@ -69,7 +69,7 @@
 //! ```
 
 use vislink_core::kernels::{self, IntegratorKernels, PeriodEnd};
-use vislink_core::{CoreError, Flow, Integrator, System};
+use vislink_core::{CoreError, Flow, Integrator, Scalar, System};
 
 /// The held-twist closed form (`held-twist`): over each sub-step `[t_n, t_n + h]` the
 /// camera twist `v_c(t_n)` is held, and the state is moved rigidly by the camera
@@ -149,7 +149,7 @@ pub struct ExactMotion;
 /// name, their order and the flow.
 macro_rules! closed_form_integrator {
     ($solver:ty, $flow:expr, $name:literal, $order:expr, $order_doc:literal) => {
-        impl Integrator for $solver {
+        impl<T: Scalar> Integrator<T> for $solver {
             fn name(&self) -> String {
                 $name.into()
             }
@@ -165,28 +165,28 @@ macro_rules! closed_form_integrator {
 
             fn step(
                 &mut self,
-                system: &mut dyn System,
+                system: &mut dyn System<T>,
                 t: f64,
                 h: f64,
-                psi: &mut [f64],
+                psi: &mut [T],
             ) -> Result<(), CoreError> {
                 system.flow($flow, t, h, psi)
             }
 
-            fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels> {
+            fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels<T>> {
                 Some(self)
             }
         }
 
-        impl IntegratorKernels for $solver {
+        impl<T: Scalar> IntegratorKernels<T> for $solver {
             /// One pass: [`SystemKernels::flow_from`](vislink_core::SystemKernels::flow_from).
             fn step_from(
                 &mut self,
-                system: &mut dyn System,
+                system: &mut dyn System<T>,
                 t: f64,
                 h: f64,
-                from: &[f64],
-                psi: &mut [f64],
+                from: &[T],
+                psi: &mut [T],
             ) -> Result<(), CoreError> {
                 kernels::flow_from(system, $flow, t, h, from, psi)
             }
@@ -196,12 +196,12 @@ macro_rules! closed_form_integrator {
             /// cache), with the end state's check made in that pass.
             fn step_period(
                 &mut self,
-                system: &mut dyn System,
+                system: &mut dyn System<T>,
                 t: f64,
                 h: f64,
                 substeps: usize,
-                from: &[f64],
-                psi: &mut [f64],
+                from: &[T],
+                psi: &mut [T],
             ) -> Result<PeriodEnd, CoreError> {
                 kernels::flow_period(system, $flow, t, h, substeps, from, psi)
             }

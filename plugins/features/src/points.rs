@@ -1,7 +1,9 @@
 //! Image points with depth (math §1; the paper's §2.1.1, eqs. 3, 4 and 13, corrected).
 
 use nalgebra::{Isometry3, Point3};
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Twist};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
+};
 
 /// `n` image points with their depths: state `ψ = (X_1, Y_1, z_1, ..., X_n, Y_n, z_n)`,
 /// `X_i, Y_i` in pixels relative to the principal point, `z_i` in metres (interleaved, like
@@ -30,24 +32,24 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Featu
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Points {
-    focal_px: f64,
+pub struct Points<T: Scalar = f64> {
+    focal_px: T,
     /// `1/f`, so that a rate evaluation multiplies instead of dividing.
-    inverse_focal: f64,
+    inverse_focal: T,
     count: usize,
     /// `(u0, v0, width, height)` when the camera has an image size.
-    bounds: Option<[f64; 4]>,
+    bounds: Option<[T; 4]>,
 }
 
-impl Points {
+impl<T: Scalar> Points<T> {
     /// `count` points seen by `camera`. Only its focal length matters to the rates; if the
     /// camera has an image size, [`Feature::out_of_view`] reports points that project
     /// outside `[0, width) × [0, height)` (raw pixels, `X + u0`, `Y + v0`).
-    pub fn new(camera: Camera, count: usize) -> Self {
+    pub fn new(camera: Camera<T>, count: usize) -> Self {
         let (u0, v0) = camera.principal_point();
         Points {
             focal_px: camera.focal_px(),
-            inverse_focal: 1.0 / camera.focal_px(),
+            inverse_focal: T::one() / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
         }
@@ -59,7 +61,7 @@ impl Points {
     }
 
     /// Focal length `f`, pixels.
-    pub fn focal_px(&self) -> f64 {
+    pub fn focal_px(&self) -> T {
         self.focal_px
     }
 
@@ -67,11 +69,7 @@ impl Points {
     ///
     /// # Errors
     /// A wrong output length, or a point not strictly in front of the camera.
-    pub fn state_from_points(
-        &self,
-        points: &[Point3<f64>],
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
+    pub fn state_from_points(&self, points: &[Point3<T>], out: &mut [T]) -> Result<(), CoreError> {
         if points.len() != self.count {
             return Err(CoreError::DimensionMismatch {
                 what: "camera-frame points",
@@ -81,10 +79,10 @@ impl Points {
         }
         CoreError::check_len("state", 3 * self.count, out)?;
         for (i, (p, s)) in points.iter().zip(out.chunks_exact_mut(3)).enumerate() {
-            if p.z.is_nan() || p.z <= 0.0 {
+            if p.z.is_nan() || p.z <= T::zero() {
                 return Err(CoreError::NonPositiveDepth {
                     index: i,
-                    depth: p.z,
+                    depth: p.z.as_f64(),
                 });
             }
             s[0] = self.focal_px * p.x / p.z;
@@ -95,23 +93,26 @@ impl Points {
     }
 
     /// The camera-frame point `(X z/f, Y z/f, z)` of point `index` of `state`.
-    pub fn point(&self, state: &[f64], index: usize) -> Point3<f64> {
+    pub fn point(&self, state: &[T], index: usize) -> Point3<T> {
         let s = &state[3 * index..3 * index + 3];
         let k = s[2] / self.focal_px;
         Point3::new(s[0] * k, s[1] * k, s[2])
     }
 
-    fn check_depth(index: usize, z: f64) -> Result<(), CoreError> {
-        if z > 0.0 {
+    fn check_depth(index: usize, z: T) -> Result<(), CoreError> {
+        if z > T::zero() {
             Ok(())
         } else if z.is_nan() {
             Err(CoreError::NonFinite {
                 what: "state",
                 index: 3 * index + 2,
-                value: z,
+                value: z.as_f64(),
             })
         } else {
-            Err(CoreError::NonPositiveDepth { index, depth: z })
+            Err(CoreError::NonPositiveDepth {
+                index,
+                depth: z.as_f64(),
+            })
         }
     }
 }
@@ -128,25 +129,26 @@ impl Points {
 /// out: `X_dot = (x Vz − f Vx)/z − x a − f Ωy`, `Y_dot = (y Vz)/z − y a`, `a = x Ωy / f`
 /// (13 operations and one division), the same values (the dropped terms are exact zeros).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct RateCoefficients {
+pub(crate) struct RateCoefficients<T: Scalar = f64> {
     planar: bool,
-    vz: f64,
-    wz: f64,
-    f_vx: f64,
-    f_vy: f64,
-    f_wx: f64,
-    f_wy: f64,
-    wx_f: f64,
-    wy_f: f64,
+    vz: T,
+    wz: T,
+    f_vx: T,
+    f_vy: T,
+    f_wx: T,
+    f_wy: T,
+    wx_f: T,
+    wy_f: T,
 }
 
-impl RateCoefficients {
+impl<T: Scalar> RateCoefficients<T> {
     /// The coefficients for a camera of focal length `f` (`inverse_f = 1/f`, kept by the
     /// feature so that no evaluation divides by `f`).
-    pub(crate) fn new(f: f64, inverse_f: f64, twist: &Twist) -> Self {
+    pub(crate) fn new(f: T, inverse_f: T, twist: &Twist<T>) -> Self {
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let zero = T::zero();
         RateCoefficients {
-            planar: vy == 0.0 && wx == 0.0 && wz == 0.0,
+            planar: vy == zero && wx == zero && wz == zero,
             vz,
             wz,
             f_vx: f * vx,
@@ -168,8 +170,8 @@ impl RateCoefficients {
     /// `(X_dot, Y_dot, z_dot)` of one point; with `PLANAR` (only if
     /// [`planar`](RateCoefficients::planar)), without the terms that are exact zeros.
     #[inline(always)]
-    pub(crate) fn rate<const PLANAR: bool>(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
-        let inv_z = 1.0 / z;
+    pub(crate) fn rate<const PLANAR: bool>(&self, x: T, y: T, z: T) -> [T; 3] {
+        let inv_z = T::one() / z;
         if PLANAR {
             let a = x * self.wy_f;
             return [
@@ -193,7 +195,7 @@ impl RateCoefficients {
     /// `PLANAR`, only if [`planar`](RateCoefficients::planar), where the terms that are
     /// exact zeros are left out).
     #[inline(always)]
-    pub(crate) fn rate_inverse<const PLANAR: bool>(&self, x: f64, y: f64, rho: f64) -> [f64; 3] {
+    pub(crate) fn rate_inverse<const PLANAR: bool>(&self, x: T, y: T, rho: T) -> [T; 3] {
         if PLANAR {
             let b = rho * self.vz - x * self.wy_f;
             return [x * b - self.f_vx * rho - self.f_wy, y * b, rho * b];
@@ -209,7 +211,11 @@ impl RateCoefficients {
 
 /// The rates of points held as `(X, Y, z)` triples (equal lengths).
 #[inline(always)]
-fn rate_interleaved<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out: &mut [f64]) {
+fn rate_interleaved<T: Scalar, const PLANAR: bool>(
+    c: RateCoefficients<T>,
+    state: &[T],
+    out: &mut [T],
+) {
     for (s, o) in state.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
         let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[0], s[1], s[2]);
         o[0] = x_dot;
@@ -218,22 +224,24 @@ fn rate_interleaved<const PLANAR: bool>(c: RateCoefficients, state: &[f64], out:
     }
 }
 
-impl Points {
+impl<T: Scalar> Points<T> {
     /// The rates of the points `first ..` held in `state` (equal lengths, checked by the
     /// callers), with the domain check in its own pass so that the rate loop has no branch.
     fn rate_points(
         &self,
         first: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         // Branch-free: the depths are looked at again only if one is bad.
-        let valid = state.chunks_exact(3).fold(true, |ok, s| ok & (s[2] > 0.0));
+        let valid = state
+            .chunks_exact(3)
+            .fold(true, |ok, s| ok & (s[2] > T::zero()));
         if !valid
             && let Some(i) = state
                 .chunks_exact(3)
-                .position(|s| s[2] <= 0.0 || s[2].is_nan())
+                .position(|s| s[2] <= T::zero() || s[2].is_nan())
         {
             return Self::check_depth(first + i, state[3 * i + 2]).map_err(|e| match e {
                 CoreError::NonFinite { what, value, .. } => CoreError::NonFinite {
@@ -246,15 +254,15 @@ impl Points {
         }
         let c = RateCoefficients::new(self.focal_px, self.inverse_focal, twist);
         if c.planar() {
-            rate_interleaved::<true>(c, state, out);
+            rate_interleaved::<T, true>(c, state, out);
         } else {
-            rate_interleaved::<false>(c, state, out);
+            rate_interleaved::<T, false>(c, state, out);
         }
         Ok(())
     }
 }
 
-impl Feature for Points {
+impl<T: Scalar> Feature<T> for Points<T> {
     fn name(&self) -> String {
         format!("points({})", self.count)
     }
@@ -276,11 +284,11 @@ impl Feature for Points {
         format!("{axis}{}", index / 3 + 1)
     }
 
-    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+    fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
         self.state_from_points(points, state)
     }
 
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+    fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_finite("state", state)?;
         for (i, s) in state.chunks_exact(3).enumerate() {
@@ -289,16 +297,16 @@ impl Feature for Points {
         Ok(())
     }
 
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
         self.rate_points(0, state, twist, out)
     }
 
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
-        let f = self.focal_px;
+        let (f, zero) = (self.focal_px, T::zero());
         for (i, (s, rows)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(18))
@@ -309,25 +317,25 @@ impl Feature for Points {
             rows.copy_from_slice(&[
                 // L_X
                 -f / z,
-                0.0,
+                zero,
                 x / z,
                 x * y / f,
                 -(f + x * x / f),
                 y,
                 // L_Y
-                0.0,
+                zero,
                 -f / z,
                 y / z,
                 f + y * y / f,
                 -x * y / f,
                 -x,
                 // L_z
-                0.0,
-                0.0,
-                -1.0,
+                zero,
+                zero,
+                -T::one(),
                 -z * y / f,
                 z * x / f,
-                0.0,
+                zero,
             ]);
         }
         Ok(())
@@ -339,12 +347,12 @@ impl Feature for Points {
 
     /// The `X` (or `Y`) component of the first point outside the image, if the camera has
     /// an image size.
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+    fn out_of_view(&self, state: &[T]) -> Option<usize> {
         let [u0, v0, w, h] = self.bounds?;
         state.chunks_exact(3).enumerate().find_map(|(i, s)| {
-            if !(0.0..w).contains(&(s[0] + u0)) {
+            if !(T::zero()..w).contains(&(s[0] + u0)) {
                 Some(3 * i)
-            } else if !(0.0..h).contains(&(s[1] + v0)) {
+            } else if !(T::zero()..h).contains(&(s[1] + v0)) {
                 Some(3 * i + 1)
             } else {
                 None
@@ -359,16 +367,16 @@ impl Feature for Points {
     /// The analytic 3×3 blocks of math §1.3.
     fn rate_jacobian(
         &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        _scratch: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
+        _scratch: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate Jacobian output", 9 * self.count, out)?;
         let f = self.focal_px;
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let (wx_f, wy_f) = (wx / f, wy / f);
+        let (wx_f, wy_f, two) = (wx / f, wy / f, T::of(2.0));
         for (i, (s, b)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(9))
@@ -377,15 +385,15 @@ impl Feature for Points {
             let (x, y, z) = (s[0], s[1], s[2]);
             Self::check_depth(i, z)?;
             // One division per point: the twist's rotation is scaled by 1/f once.
-            let inv_z = 1.0 / z;
+            let inv_z = T::one() / z;
             let vz_z = vz * inv_z;
             let inv_z2 = inv_z * inv_z;
             b.copy_from_slice(&[
-                vz_z + y * wx_f - 2.0 * x * wy_f,
+                vz_z + y * wx_f - two * x * wy_f,
                 x * wx_f + wz,
                 (f * vx - x * vz) * inv_z2,
                 -y * wy_f - wz,
-                vz_z + 2.0 * y * wx_f - x * wy_f,
+                vz_z + two * y * wx_f - x * wy_f,
                 (f * vy - y * vz) * inv_z2,
                 z * wy_f,
                 -z * wx_f,
@@ -396,7 +404,7 @@ impl Feature for Points {
     }
 
     /// Moves every point rigidly: `p_new = motion⁻¹ p_old`, then reprojects.
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         let f = self.focal_px;
         let inverse = motion.inverse();
@@ -412,12 +420,12 @@ impl Feature for Points {
         Ok(())
     }
 
-    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
         Some(self)
     }
 }
 
-impl FeatureKernels for Points {
+impl<T: Scalar> FeatureKernels<T> for Points<T> {
     /// Points are separable one by one: chunks of 3 components.
     fn independent_block_len(&self) -> Option<usize> {
         Some(3)
@@ -426,9 +434,9 @@ impl FeatureKernels for Points {
     fn rate_range(
         &self,
         offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         let end = offset.saturating_add(state.len());
         if !offset.is_multiple_of(3) || !state.len().is_multiple_of(3) || end > self.dim() {
@@ -445,7 +453,7 @@ impl FeatureKernels for Points {
     /// One pass for both checks (finiteness, depths and bounds of each point); only a
     /// state failing one of them is looked at again, by [`check_state`](Feature::check_state)
     /// and [`out_of_view`](Feature::out_of_view).
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+    fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         let Some([u0, v0, w, h]) = self.bounds else {
             self.check_state(state)?;
             return Ok(None);
@@ -455,8 +463,8 @@ impl FeatureKernels for Points {
             let finite = s[0].is_finite() & s[1].is_finite() & s[2].is_finite();
             let (u, v) = (s[0] + u0, s[1] + v0);
             (
-                ok & finite & (s[2] > 0.0),
-                seen & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h),
+                ok & finite & (s[2] > T::zero()),
+                seen & (u >= T::zero()) & (u < w) & (v >= T::zero()) & (v < h),
             )
         });
         if !valid {
@@ -473,9 +481,9 @@ impl FeatureKernels for Points {
     /// same operations, the same checks in the same order).
     fn displace_from(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motion: &Isometry3<f64>,
+        state: &[T],
+        out: &mut [T],
+        motion: &Isometry3<T>,
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("displaced state", self.dim(), out)?;

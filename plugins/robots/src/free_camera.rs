@@ -1,10 +1,15 @@
 //! A free-flying camera driven by its own body twist.
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use vislink_core::{CoreError, Kinematics, Twist, se3_exp};
+use vislink_core::{CoreError, Kinematics, Scalar, Twist, se3_exp};
 
 /// Tolerance on `|q| − 1` for the configuration's unit quaternion.
 const UNIT_TOLERANCE: f64 = 1e-9;
+
+/// [`UNIT_TOLERANCE`], or 100 ε of a coarser precision (`f32`: 1.2e-5).
+fn unit_tolerance<T: Scalar>() -> T {
+    T::of(UNIT_TOLERANCE).max(T::default_epsilon() * T::of(100.0))
+}
 
 /// A free-flying camera (6 DOF): its inputs are its body twist `(Vx, Vy, Vz, Ωx, Ωy, Ωz)`
 /// in the camera frame, so `J = I₆`.
@@ -18,19 +23,19 @@ pub struct FreeCamera;
 
 impl FreeCamera {
     /// The configuration vector of a pose.
-    pub fn configuration(pose: &Isometry3<f64>) -> [f64; 7] {
+    pub fn configuration<T: Scalar>(pose: &Isometry3<T>) -> [T; 7] {
         let t = pose.translation.vector;
         let q = pose.rotation.quaternion();
         [t.x, t.y, t.z, q.w, q.i, q.j, q.k]
     }
 
-    fn pose(q: &[f64]) -> Isometry3<f64> {
+    fn pose<T: Scalar>(q: &[T]) -> Isometry3<T> {
         let rotation = UnitQuaternion::new_unchecked(Quaternion::new(q[3], q[4], q[5], q[6]));
         Isometry3::from_parts(Translation3::new(q[0], q[1], q[2]), rotation)
     }
 }
 
-impl Kinematics for FreeCamera {
+impl<T: Scalar> Kinematics<T> for FreeCamera {
     fn name(&self) -> String {
         "camera".into()
     }
@@ -51,31 +56,31 @@ impl Kinematics for FreeCamera {
         ["tx", "ty", "tz", "qw", "qx", "qy", "qz"][index].into()
     }
 
-    fn check_configuration(&self, q: &[f64]) -> Result<(), CoreError> {
+    fn check_configuration(&self, q: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("configuration", 7, q)?;
         CoreError::check_finite("configuration", q)?;
         let norm = (q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6]).sqrt();
-        if (norm - 1.0).abs() > UNIT_TOLERANCE {
+        if (norm - T::one()).abs() > unit_tolerance::<T>() {
             return Err(CoreError::InvalidParameter {
                 what: "norm of the camera orientation quaternion (qw, qx, qy, qz)",
-                value: norm,
+                value: norm.as_f64(),
                 requirement: "must be 1",
             });
         }
         Ok(())
     }
 
-    fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn jacobian(&self, q: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.check_configuration(q)?;
         CoreError::check_len("Jacobian output", 36, out)?;
-        out.fill(0.0);
+        out.fill(T::zero());
         for i in 0..6 {
-            out[7 * i] = 1.0;
+            out[7 * i] = T::one();
         }
         Ok(())
     }
 
-    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+    fn twist(&self, q: &[T], q_dot: &[T]) -> Result<Twist<T>, CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;
         Ok(Twist::from_array([
@@ -87,11 +92,11 @@ impl Kinematics for FreeCamera {
     /// (the caller validated `q` and `q_dot` once per period).
     fn twist_after(
         &self,
-        q: &[f64],
-        q_dot: &[f64],
-        _dt: f64,
-        _scratch: &mut [f64],
-    ) -> Result<Twist, CoreError> {
+        q: &[T],
+        q_dot: &[T],
+        _dt: T,
+        _scratch: &mut [T],
+    ) -> Result<Twist<T>, CoreError> {
         CoreError::check_len("configuration", 7, q)?;
         CoreError::check_len("inputs", 6, q_dot)?;
         Ok(Twist::from_array([
@@ -99,7 +104,7 @@ impl Kinematics for FreeCamera {
         ]))
     }
 
-    fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
+    fn advance(&self, q: &[T], q_dot: &[T], dt: T, out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_finite("duration", &[dt])?;
         CoreError::check_len("advanced configuration", 7, out)?;
         let motion = self.displacement(q, q_dot, dt)?;
@@ -109,17 +114,12 @@ impl Kinematics for FreeCamera {
         Ok(())
     }
 
-    fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
+    fn camera_pose(&self, q: &[T]) -> Result<Isometry3<T>, CoreError> {
         self.check_configuration(q)?;
         Ok(Self::pose(q))
     }
 
-    fn displacement(
-        &self,
-        q: &[f64],
-        q_dot: &[f64],
-        tau: f64,
-    ) -> Result<Isometry3<f64>, CoreError> {
+    fn displacement(&self, q: &[T], q_dot: &[T], tau: T) -> Result<Isometry3<T>, CoreError> {
         let twist = self.twist(q, q_dot)?;
         CoreError::check_finite("duration", &[tau])?;
         Ok(se3_exp(&twist, tau))

@@ -1,7 +1,7 @@
 //! The Super-Scout II: a unicycle cart with a camera on a pan platform.
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use vislink_core::{CoreError, Kinematics, Twist, sinc};
+use vislink_core::{CoreError, Kinematics, Scalar, Twist, sinc};
 
 /// The Super-Scout II cart with a camera on a pan platform (the paper's §3.1, Fig. 2;
 /// math §2).
@@ -31,30 +31,31 @@ use vislink_core::{CoreError, Kinematics, Twist, sinc};
 /// cancellation-free sinc form of math §3.1, and the pan angle grows linearly; both
 /// [`advance`](Kinematics::advance) and [`displacement`](Kinematics::displacement) are exact.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SuperScout {
-    dx: f64,
-    cx: f64,
-    cy: f64,
-    height: f64,
+pub struct SuperScout<T: Scalar = f64> {
+    dx: T,
+    cx: T,
+    cy: T,
+    height: T,
 }
 
 /// Camera axes at `φ = 0` in world coordinates (columns x right, y down, z optical axis):
 /// `x_c = (0, −1, 0)`, `y_c = (0, 0, −1)`, `z_c = (1, 0, 0)` (math §2.1).
-fn base_camera_rotation() -> UnitQuaternion<f64> {
+fn base_camera_rotation<T: Scalar>() -> UnitQuaternion<T> {
+    let (o, z) = (T::one(), T::zero());
     let m = Matrix3::from_columns(&[
-        Vector3::new(0.0, -1.0, 0.0),
-        Vector3::new(0.0, 0.0, -1.0),
-        Vector3::new(1.0, 0.0, 0.0),
+        Vector3::new(z, -o, z),
+        Vector3::new(z, z, -o),
+        Vector3::new(o, z, z),
     ]);
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m))
 }
 
-impl SuperScout {
+impl<T: Scalar> SuperScout<T> {
     /// A Super-Scout with the given parameters (metres).
     ///
     /// # Errors
     /// [`CoreError::NonFinite`] if a parameter is not finite.
-    pub fn new(dx: f64, cx: f64, cy: f64, height: f64) -> Result<Self, CoreError> {
+    pub fn new(dx: T, cx: T, cy: T, height: T) -> Result<Self, CoreError> {
         CoreError::check_finite(
             "Super-Scout parameters (dx, cx, cy, height)",
             &[dx, cx, cy, height],
@@ -63,48 +64,49 @@ impl SuperScout {
     }
 
     /// `Dx`, metres.
-    pub fn dx(&self) -> f64 {
+    pub fn dx(&self) -> T {
         self.dx
     }
 
     /// `Cx`, metres.
-    pub fn cx(&self) -> f64 {
+    pub fn cx(&self) -> T {
         self.cx
     }
 
     /// `Cy`, metres.
-    pub fn cy(&self) -> f64 {
+    pub fn cy(&self) -> T {
         self.cy
     }
 
     /// Camera height `h`, metres.
-    pub fn height(&self) -> f64 {
+    pub fn height(&self) -> T {
         self.height
     }
 
     /// `J(ϑ) q_dot` at the pan angle `pan`: `(Vx, 0, Vz, 0, Ωy, 0)` from the reduced
     /// Jacobian's rows.
-    fn twist_at_pan(&self, pan: f64, q_dot: &[f64]) -> Twist {
+    fn twist_at_pan(&self, pan: T, q_dot: &[T]) -> Twist<T> {
         let r = self.reduced_jacobian(pan);
-        let dot = |row: &[f64; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
-        Twist::from_array([dot(&r[0]), 0.0, dot(&r[1]), 0.0, dot(&r[2]), 0.0])
+        let dot = |row: &[T; 3]| row[0] * q_dot[0] + row[1] * q_dot[1] + row[2] * q_dot[2];
+        let zero = T::zero();
+        Twist::from_array([dot(&r[0]), zero, dot(&r[1]), zero, dot(&r[2]), zero])
     }
 
     /// The reduced Jacobian `J_r(ϑ)`: rows `(Vx, Vz, Ωy)` of `J`, row-major 3×3, with
     /// `det J_r = −Dx` (math §2.2, §8).
-    pub fn reduced_jacobian(&self, pan: f64) -> [[f64; 3]; 3] {
+    pub fn reduced_jacobian(&self, pan: T) -> [[T; 3]; 3] {
         let (s, c) = pan.sin_cos();
         [
             [s, -(self.dx * c + self.cx), -self.cx],
             [c, self.dx * s - self.cy, -self.cy],
-            [0.0, -1.0, -1.0],
+            [T::zero(), -T::one(), -T::one()],
         ]
     }
 
     /// The base pose `(x, y, θ)` after `tau` seconds from `(x, y, θ)` under held `(v, ω)`
     /// (math §3.1): `x + v τ sinc(ωτ/2) cos(θ + ωτ/2)`, idem with `sin`, `θ + ω τ`.
-    pub fn arc(x: f64, y: f64, theta: f64, v: f64, omega: f64, tau: f64) -> (f64, f64, f64) {
-        let half = 0.5 * omega * tau;
+    pub fn arc(x: T, y: T, theta: T, v: T, omega: T, tau: T) -> (T, T, T) {
+        let half = T::of(0.5) * omega * tau;
         let chord = v * tau * sinc(half);
         let mid = theta + half;
         (
@@ -115,7 +117,7 @@ impl SuperScout {
     }
 
     /// The camera pose for the base `(x, y, θ)` and pan `ϑ` (math §2.1).
-    fn pose(&self, x: f64, y: f64, theta: f64, pan: f64) -> Isometry3<f64> {
+    fn pose(&self, x: T, y: T, theta: T, pan: T) -> Isometry3<T> {
         let phi = theta + pan;
         let (sp, cp) = phi.sin_cos();
         let (st, ct) = theta.sin_cos();
@@ -129,7 +131,7 @@ impl SuperScout {
     }
 }
 
-impl Kinematics for SuperScout {
+impl<T: Scalar> Kinematics<T> for SuperScout<T> {
     fn name(&self) -> String {
         "superscout".into()
     }
@@ -150,11 +152,11 @@ impl Kinematics for SuperScout {
         ["x", "y", "theta", "pan"][index].into()
     }
 
-    fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn jacobian(&self, q: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.check_configuration(q)?;
         CoreError::check_len("Jacobian output", 18, out)?;
         let r = self.reduced_jacobian(q[3]);
-        out.fill(0.0);
+        out.fill(T::zero());
         out[0..3].copy_from_slice(&r[0]); // Vx
         out[6..9].copy_from_slice(&r[1]); // Vz
         out[12..15].copy_from_slice(&r[2]); // Ωy
@@ -167,7 +169,7 @@ impl Kinematics for SuperScout {
         [true, false, true, false, true, false]
     }
 
-    fn twist(&self, q: &[f64], q_dot: &[f64]) -> Result<Twist, CoreError> {
+    fn twist(&self, q: &[T], q_dot: &[T]) -> Result<Twist<T>, CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;
         Ok(self.twist_at_pan(q[3], q_dot))
@@ -177,17 +179,17 @@ impl Kinematics for SuperScout {
     /// advanced (the caller validated `q` and `q_dot` once per period; `scratch` is unused).
     fn twist_after(
         &self,
-        q: &[f64],
-        q_dot: &[f64],
-        dt: f64,
-        _scratch: &mut [f64],
-    ) -> Result<Twist, CoreError> {
+        q: &[T],
+        q_dot: &[T],
+        dt: T,
+        _scratch: &mut [T],
+    ) -> Result<Twist<T>, CoreError> {
         CoreError::check_len("configuration", 4, q)?;
         CoreError::check_len("inputs", 3, q_dot)?;
         Ok(self.twist_at_pan(q[3] + q_dot[2] * dt, q_dot))
     }
 
-    fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
+    fn advance(&self, q: &[T], q_dot: &[T], dt: T, out: &mut [T]) -> Result<(), CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;
         CoreError::check_finite("duration", &[dt])?;
@@ -197,7 +199,7 @@ impl Kinematics for SuperScout {
         Ok(())
     }
 
-    fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
+    fn camera_pose(&self, q: &[T]) -> Result<Isometry3<T>, CoreError> {
         self.check_configuration(q)?;
         Ok(self.pose(q[0], q[1], q[2], q[3]))
     }
@@ -205,18 +207,14 @@ impl Kinematics for SuperScout {
     /// math §3.3: the base frame at `t_k` is taken as the world, so the result depends
     /// only on `ϑ_k`, the inputs and `τ`, and carries no rounding from large world
     /// coordinates.
-    fn displacement(
-        &self,
-        q: &[f64],
-        q_dot: &[f64],
-        tau: f64,
-    ) -> Result<Isometry3<f64>, CoreError> {
+    fn displacement(&self, q: &[T], q_dot: &[T], tau: T) -> Result<Isometry3<T>, CoreError> {
         self.check_configuration(q)?;
         self.check_inputs(q_dot)?;
         CoreError::check_finite("duration", &[tau])?;
         let pan = q[3];
-        let start = self.pose(0.0, 0.0, 0.0, pan);
-        let (x, y, theta) = Self::arc(0.0, 0.0, 0.0, q_dot[0], q_dot[1], tau);
+        let zero = T::zero();
+        let start = self.pose(zero, zero, zero, pan);
+        let (x, y, theta) = Self::arc(zero, zero, zero, q_dot[0], q_dot[1], tau);
         let end = self.pose(x, y, theta, pan + q_dot[2] * tau);
         Ok(start.inverse() * end)
     }

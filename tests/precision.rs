@@ -1,0 +1,140 @@
+//! Single precision: the same schemes, points and robot in `f32`, against the exact world
+//! (computed in `f64`), on the paper-like scenario. What `f32` costs in accuracy, measured.
+
+use vislink::closed_form::ExactMotion;
+use vislink::core::{Scalar, convert};
+use vislink::sim::convergence::{self, Motion};
+use vislink::{
+    Abm4, Estimator, EstimatorConfig, Euler, Integrator, Kinematics, Points, Rk4, SuperScout,
+    TwistMode,
+};
+
+/// The largest feature (px) and depth (m) errors against the truth over the motion, without
+/// image, for an estimator of precision `T` built by `make`.
+fn worst<T: Scalar>(m: &Motion, truth: &[Vec<f64>], mut estimator: Estimator<T>) -> (f64, f64) {
+    let mut state = vec![T::zero(); truth[0].len()];
+    let mut start = vec![T::zero(); m.start.len()];
+    convert(&truth[0], &mut state).unwrap();
+    convert(&m.start, &mut start).unwrap();
+    estimator.initialize(0.0, &state, &start).unwrap();
+    let (mut px, mut metres) = (0.0f64, 0.0f64);
+    let mut inputs = vec![T::zero(); m.inputs[0].len()];
+    let mut wide = vec![0.0; truth[0].len()];
+    for (u, exact) in m.inputs.iter().zip(&truth[1..]) {
+        convert(u, &mut inputs).unwrap();
+        estimator.predict(&inputs, m.period).unwrap();
+        convert(estimator.state(), &mut wide).unwrap();
+        let e = convergence::state_error(exact, &wide);
+        px = px.max(e.features_px);
+        metres = metres.max(e.depth_m);
+    }
+    (px, metres)
+}
+
+fn estimator<T: Scalar>(
+    m: &Motion,
+    robot: Box<dyn Kinematics<T>>,
+    scheme: Box<dyn Integrator<T>>,
+) -> Estimator<T> {
+    estimator_with(m, robot, scheme, 10)
+}
+
+fn estimator_with<T: Scalar>(
+    m: &Motion,
+    robot: Box<dyn Kinematics<T>>,
+    scheme: Box<dyn Integrator<T>>,
+    substeps: usize,
+) -> Estimator<T> {
+    let camera = m.world.camera.cast::<T>().unwrap();
+    Estimator::with_precision(
+        Box::new(Points::new(camera, m.world.landmarks.len())),
+        robot,
+        scheme,
+        EstimatorConfig {
+            substeps,
+            twist_mode: TwistMode::Varying,
+        },
+    )
+    .unwrap()
+}
+
+fn schemes<T: Scalar>() -> Vec<(&'static str, Box<dyn Integrator<T>>)> {
+    vec![
+        ("euler", Box::new(Euler::<T>::new())),
+        ("rk4", Box::new(Rk4::<T>::new())),
+        ("abm4", Box::new(Abm4::<T>::new())),
+        ("exact", Box::new(ExactMotion)),
+    ]
+}
+
+/// The paper-like robot (its documented parameters) in precision `T`.
+fn robot<T: Scalar>() -> Box<dyn Kinematics<T>> {
+    Box::new(SuperScout::new(T::of(0.1), T::of(0.05), T::of(0.02), T::of(0.5)).unwrap())
+}
+
+/// In `f32`, RK4, ABM4 and the exact solver reconstruct the paper-like scenario (10 points,
+/// 20 periods without image) to well under 0.01 px of the exact world: they sit at the f32
+/// rounding floor, far above their f64 error (so the run really is single precision).
+/// Euler's error is its own truncation error, which f32 rounding does not move.
+#[test]
+fn f32_schemes_reconstruct_the_paper_scenario_to_a_hundredth_of_a_pixel() {
+    let m = convergence::paper_like_motion().unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    // The f64 robot of the motion is the documented one.
+    let q = [0.0, 0.0, 0.0, 0.3];
+    let u = [0.5, 0.2, -0.1];
+    assert_eq!(
+        m.kinematics.twist(&q, &u).unwrap(),
+        robot::<f64>().twist(&q, &u).unwrap()
+    );
+    for ((name, single), (_, double)) in schemes::<f32>().into_iter().zip(schemes::<f64>()) {
+        let (px32, z32) = worst(&m, &truth, estimator(&m, robot::<f32>(), single));
+        let (px64, z64) = worst(&m, &truth, estimator(&m, robot::<f64>(), double));
+        println!("{name}: f32 {px32:.3e} px, {z32:.3e} m; f64 {px64:.3e} px, {z64:.3e} m");
+        // Really single precision: its rounding shows against f64 (whose error is far below).
+        if name != "euler" {
+            assert!(px32 < 1e-2, "{name}: {px32} px in f32");
+            assert!(z32 < 1e-4, "{name}: {z32} m in f32");
+            assert!(px32 > 10.0 * px64, "{name}: f32 {px32} vs f64 {px64}");
+            assert!(px32 > 1e-6, "{name}: {px32} px is below f32 rounding");
+        } else {
+            assert!((px32 - px64).abs() < 1e-2 * px64, "euler: {px32} vs {px64}");
+        }
+    }
+}
+
+/// The exact solver's f32 error is rounding in its rigid moves (the displacement composed
+/// from two camera poses, whose offsets cancel, and the reprojection of every point), once
+/// per move: one move per period (`N = 1`, the same exact result in f64) is more accurate in
+/// f32 than ten.
+#[test]
+fn the_f32_exact_solver_is_more_accurate_with_one_move_per_period() {
+    let m = convergence::paper_like_motion().unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let run = |n| {
+        worst(
+            &m,
+            &truth,
+            estimator_with(&m, robot::<f32>(), Box::new(ExactMotion), n),
+        )
+    };
+    let (ten, one) = (run(10), run(1));
+    println!("exact f32: N = 10 {:.3e} px, N = 1 {:.3e} px", ten.0, one.0);
+    assert!(one.0 < 0.5 * ten.0, "N = 1: {one:?}, N = 10: {ten:?}");
+}
+
+/// The f64 estimator built through `with_precision` is the `new` one, bit for bit.
+#[test]
+fn with_precision_in_f64_is_new() {
+    let m = convergence::paper_like_motion().unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let generic = estimator::<f64>(&m, robot(), Box::new(Rk4::new()));
+    let plain = Estimator::new(
+        Box::new(Points::new(m.world.camera, m.world.landmarks.len())),
+        robot(),
+        Box::new(Rk4::new()),
+        EstimatorConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(worst(&m, &truth, generic), worst(&m, &truth, plain));
+}
