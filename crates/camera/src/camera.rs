@@ -1,9 +1,10 @@
 //! The calibrated camera: intrinsics, a lens and an image (math §14).
 
 use crate::error::RegionLimit;
-use crate::lens::{InvertibleRegion, Lens, Real, wide};
+use crate::lens::{InvertibleRegion, Lens};
 use crate::{CameraError, Intrinsics};
 use nalgebra::Point3;
+use vislink_core::Scalar;
 
 /// A calibrated camera: [`Intrinsics`], a [`Lens`] and optionally the image size.
 ///
@@ -22,14 +23,14 @@ use nalgebra::Point3;
 /// beyond the image, so the model is not trusted there. Points and pixels outside it are
 /// refused with [`CameraError::OutsideRegion`].
 #[derive(Debug)]
-pub struct CalibratedCamera<T: Real = f64> {
+pub struct CalibratedCamera<T: Scalar = f64> {
     intrinsics: Intrinsics<T>,
     lens: Box<dyn Lens<T>>,
     image_size: Option<(T, T)>,
     region: InvertibleRegion<T>,
 }
 
-impl<T: Real> CalibratedCamera<T> {
+impl<T: Scalar> CalibratedCamera<T> {
     /// A camera of these intrinsics and lens, with the image `[0, width) × [0, height)` raw
     /// pixels if `image_size = Some((width, height))`.
     ///
@@ -44,8 +45,8 @@ impl<T: Real> CalibratedCamera<T> {
     ) -> Result<Self, CameraError> {
         let mut region = lens.region();
         if let Some((width, height)) = image_size {
-            CameraError::check_positive("image width (px)", wide(width))?;
-            CameraError::check_positive("image height (px)", wide(height))?;
+            CameraError::check_positive("image width (px)", width.as_f64())?;
+            CameraError::check_positive("image height (px)", height.as_f64())?;
             let mut corner_radius = T::zero();
             let mut corner_distorted = T::zero();
             let mut all_inside = true;
@@ -108,10 +109,10 @@ impl<T: Real> CalibratedCamera<T> {
         } else {
             Err(CameraError::OutsideRegion {
                 lens: self.lens.name(),
-                radius: wide(x.hypot(y)),
-                distorted_radius: wide(distorted_radius),
-                limit_radius: wide(self.region.radius),
-                limit_distorted_radius: wide(self.region.distorted_radius),
+                radius: (x.hypot(y)).as_f64(),
+                distorted_radius: distorted_radius.as_f64(),
+                limit_radius: self.region.radius.as_f64(),
+                limit_distorted_radius: self.region.distorted_radius.as_f64(),
                 limit: self.region.limit,
             })
         }
@@ -126,9 +127,9 @@ impl<T: Real> CalibratedCamera<T> {
     pub fn project(&self, p: &Point3<T>) -> Result<(T, T), CameraError> {
         if p.z <= T::zero() || !p.iter().all(|c| c.is_finite()) {
             return Err(CameraError::NotInFront {
-                x: wide(p.x),
-                y: wide(p.y),
-                z: wide(p.z),
+                x: p.x.as_f64(),
+                y: p.y.as_f64(),
+                z: p.z.as_f64(),
             });
         }
         self.normalized_to_raw(p.x / p.z, p.y / p.z)
@@ -140,8 +141,8 @@ impl<T: Real> CalibratedCamera<T> {
     /// [`CameraError::OutsideRegion`] if `(x, y)` is outside [`CalibratedCamera::region`];
     /// [`CameraError::InvalidParameter`] if it is not finite.
     pub fn normalized_to_raw(&self, x: T, y: T) -> Result<(T, T), CameraError> {
-        CameraError::check_finite("normalized x", wide(x))?;
-        CameraError::check_finite("normalized y", wide(y))?;
+        CameraError::check_finite("normalized x", x.as_f64())?;
+        CameraError::check_finite("normalized y", y.as_f64())?;
         let (xd, yd) = self.lens.distort(x, y);
         self.check_region(x, y, xd.hypot(yd))?;
         Ok(self.intrinsics.to_pixel(xd, yd))
@@ -155,8 +156,8 @@ impl<T: Real> CalibratedCamera<T> {
     /// the lens's other undistortion errors; [`CameraError::InvalidParameter`] if `(u, v)` is
     /// not finite.
     pub fn raw_to_normalized(&self, u: T, v: T) -> Result<(T, T), CameraError> {
-        CameraError::check_finite("raw pixel u", wide(u))?;
-        CameraError::check_finite("raw pixel v", wide(v))?;
+        CameraError::check_finite("raw pixel u", u.as_f64())?;
+        CameraError::check_finite("raw pixel v", v.as_f64())?;
         let (xd, yd) = self.intrinsics.to_normalized(u, v);
         let (x, y) = self.lens.undistort(xd, yd)?;
         self.check_region(x, y, xd.hypot(yd))?;

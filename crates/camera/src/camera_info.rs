@@ -1,10 +1,10 @@
 //! The reader of ROS camera_info YAML files.
 
-use crate::lens::{Real, real};
 use crate::{CalibratedCamera, CameraError, Equidistant, Intrinsics, Lens, NoDistortion, PlumbBob};
-use saphyr::{LoadableYamlNode, MarkedYaml, Scalar, YamlData};
+use saphyr::{LoadableYamlNode, MarkedYaml, Scalar as YamlScalar, YamlData};
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use vislink_core::Scalar;
 
 /// The largest camera_info file the reader accepts, bytes (1 MiB; a real one is under 1 KiB).
 pub const MAX_CAMERA_INFO_BYTES: u64 = 1 << 20;
@@ -26,19 +26,22 @@ impl LensModel {
     ///
     /// # Errors
     /// [`CameraError::InvalidParameter`] if a coefficient is not finite.
-    pub fn lens<T: Real>(&self) -> Result<Box<dyn Lens<T>>, CameraError> {
+    pub fn lens<T: Scalar>(&self) -> Result<Box<dyn Lens<T>>, CameraError> {
         Ok(match *self {
             LensModel::None => Box::new(NoDistortion),
             LensModel::PlumbBob([k1, k2, p1, p2, k3]) => Box::new(PlumbBob::new(
-                real(k1),
-                real(k2),
-                real(p1),
-                real(p2),
-                real(k3),
+                T::of(k1),
+                T::of(k2),
+                T::of(p1),
+                T::of(p2),
+                T::of(k3),
             )?),
-            LensModel::Equidistant([k1, k2, k3, k4]) => {
-                Box::new(Equidistant::new(real(k1), real(k2), real(k3), real(k4))?)
-            }
+            LensModel::Equidistant([k1, k2, k3, k4]) => Box::new(Equidistant::new(
+                T::of(k1),
+                T::of(k2),
+                T::of(k3),
+                T::of(k4),
+            )?),
         })
     }
 }
@@ -111,8 +114,8 @@ impl Source<'_> {
 
     fn number(&self, node: &MarkedYaml<'_>, key: &str) -> Result<f64, CameraError> {
         let value = match &node.data {
-            YamlData::Value(Scalar::Integer(i)) => Some(*i as f64),
-            YamlData::Value(Scalar::FloatingPoint(f)) => Some(f.into_inner()),
+            YamlData::Value(YamlScalar::Integer(i)) => Some(*i as f64),
+            YamlData::Value(YamlScalar::FloatingPoint(f)) => Some(f.into_inner()),
             YamlData::Representation(s, _, _) => s.trim().parse().ok(),
             _ => None,
         };
@@ -125,7 +128,7 @@ impl Source<'_> {
 
     fn count(&self, node: &MarkedYaml<'_>, key: &str) -> Result<u32, CameraError> {
         match &node.data {
-            YamlData::Value(Scalar::Integer(i)) if *i > 0 && *i <= i64::from(u32::MAX) => {
+            YamlData::Value(YamlScalar::Integer(i)) if *i > 0 && *i <= i64::from(u32::MAX) => {
                 Ok(*i as u32)
             }
             _ => Err(self.error(node, key, "expected a positive integer")),
@@ -258,7 +261,7 @@ impl Source<'_> {
 /// The string of a scalar node.
 fn text<'n>(node: &'n MarkedYaml<'_>) -> Option<&'n str> {
     match &node.data {
-        YamlData::Value(Scalar::String(s)) => Some(s.as_ref()),
+        YamlData::Value(YamlScalar::String(s)) => Some(s.as_ref()),
         YamlData::Representation(s, _, _) => Some(s.as_ref()),
         _ => None,
     }
@@ -345,17 +348,17 @@ impl CameraInfo {
     ///
     /// # Errors
     /// Those of [`LensModel::lens`] and [`CalibratedCamera::new`].
-    pub fn camera<T: Real>(&self) -> Result<CalibratedCamera<T>, CameraError> {
+    pub fn camera<T: Scalar>(&self) -> Result<CalibratedCamera<T>, CameraError> {
         let (u0, v0) = self.intrinsics.principal_point();
         let intrinsics = Intrinsics::new(
-            real(self.intrinsics.fx()),
-            real(self.intrinsics.fy()),
-            real(u0),
-            real(v0),
+            T::of(self.intrinsics.fx()),
+            T::of(self.intrinsics.fy()),
+            T::of(u0),
+            T::of(v0),
         )?;
         let size = (
-            real(f64::from(self.image_size.0)),
-            real(f64::from(self.image_size.1)),
+            T::of(f64::from(self.image_size.0)),
+            T::of(f64::from(self.image_size.1)),
         );
         CalibratedCamera::new(intrinsics, self.lens.lens()?, Some(size))
     }

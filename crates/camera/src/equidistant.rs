@@ -3,10 +3,11 @@
 use crate::CameraError;
 use crate::error::RegionLimit;
 use crate::lens::{
-    InvertibleRegion, Lens, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE, Real, first_positive_root,
-    outside, polynomial, real, wide,
+    InvertibleRegion, Lens, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE, first_positive_root, outside,
+    polynomial,
 };
 use std::f64::consts::FRAC_PI_2;
+use vislink_core::Scalar;
 
 /// The equidistant lens of OpenCV's fisheye module (ROS `"equidistant"`), coefficients
 /// `k1 k2 k3 k4` (math §14.2):
@@ -22,13 +23,13 @@ use std::f64::consts::FRAC_PI_2;
 /// the region's radius is `tan θmax` (math §14.3). Its inverse solves `θd(θ) = |(xd, yd)|`
 /// for `θ` by a Newton iteration kept inside `[0, θmax]` by bisection (math §14.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Equidistant<T: Real = f64> {
+pub struct Equidistant<T: Scalar = f64> {
     k: [T; 4],
     theta_max: T,
     region: InvertibleRegion<T>,
 }
 
-impl<T: Real> Equidistant<T> {
+impl<T: Scalar> Equidistant<T> {
     /// The lens of coefficients `k1 k2 k3 k4` (the order of OpenCV's fisheye `D`).
     ///
     /// # Errors
@@ -40,9 +41,9 @@ impl<T: Real> Equidistant<T> {
             ("equidistant k3", k3),
             ("equidistant k4", k4),
         ] {
-            CameraError::check_finite(what, wide(value))?;
+            CameraError::check_finite(what, value.as_f64())?;
         }
-        let w = [wide(k1), wide(k2), wide(k3), wide(k4)];
+        let w = [k1.as_f64(), k2.as_f64(), k3.as_f64(), k4.as_f64()];
         // dθd/dθ − floor as a polynomial in t = θ².
         let slope = [
             1.0 - MIN_RADIAL_SLOPE,
@@ -55,19 +56,19 @@ impl<T: Real> Equidistant<T> {
             |theta: f64| theta * polynomial(&[1.0, w[0], w[1], w[2], w[3]], theta * theta);
         let region = match first_positive_root(&slope, FRAC_PI_2 * FRAC_PI_2) {
             Some(t) => InvertibleRegion {
-                radius: real(t.sqrt().tan()),
-                distorted_radius: real(theta_d(t.sqrt())),
+                radius: T::of(t.sqrt().tan()),
+                distorted_radius: T::of(theta_d(t.sqrt())),
                 limit: RegionLimit::Monotonicity,
             },
             None => InvertibleRegion {
-                radius: T::infinity(),
-                distorted_radius: real(theta_d(FRAC_PI_2)),
+                radius: T::of(f64::INFINITY),
+                distorted_radius: T::of(theta_d(FRAC_PI_2)),
                 limit: RegionLimit::Unbounded,
             },
         };
         let theta_max = match region.limit {
             RegionLimit::Monotonicity => region.radius.atan(),
-            _ => real(FRAC_PI_2),
+            _ => T::of(FRAC_PI_2),
         };
         Ok(Equidistant {
             k: [k1, k2, k3, k4],
@@ -93,16 +94,16 @@ impl<T: Real> Equidistant<T> {
         let [k1, k2, k3, k4] = self.k;
         let t = theta * theta;
         T::one()
-            + t * (real::<T>(3.0) * k1
-                + t * (real::<T>(5.0) * k2 + t * (real::<T>(7.0) * k3 + t * real::<T>(9.0) * k4)))
+            + t * (T::of(3.0) * k1
+                + t * (T::of(5.0) * k2 + t * (T::of(7.0) * k3 + t * T::of(9.0) * k4)))
     }
 
     /// The scale `s(r) = θd / r` and `q(r) = s'(r) / r`; below `r = sqrt(ε)` their series
     /// `s = 1 + c r²`, `q = 2 c` with `c = k1 − 1/3` (from `atan r = r − r³/3 + ...`).
     fn scale(&self, r: T) -> (T, T) {
-        if r < T::epsilon().sqrt() {
-            let c = self.k[0] - real(1.0 / 3.0);
-            return (T::one() + c * r * r, real::<T>(2.0) * c);
+        if r < T::default_epsilon().sqrt() {
+            let c = self.k[0] - T::of(1.0 / 3.0);
+            return (T::one() + c * r * r, T::of(2.0) * c);
         }
         let theta = r.atan();
         let s = self.theta_d(theta) / r;
@@ -111,7 +112,7 @@ impl<T: Real> Equidistant<T> {
     }
 }
 
-impl<T: Real> Lens<T> for Equidistant<T> {
+impl<T: Scalar> Lens<T> for Equidistant<T> {
     fn name(&self) -> &'static str {
         "equidistant"
     }
@@ -136,19 +137,19 @@ impl<T: Real> Lens<T> for Equidistant<T> {
     /// `θ ← θ − (θd(θ) − ρd) / θd'(θ)`, replaced by the bisection of the bracket when they
     /// leave it, until a Newton step is at most `ε^(2/3) max(1, θ)`; then `(x, y) = (tan θ / ρd) (xd, yd)`.
     fn undistort(&self, xd: T, yd: T) -> Result<(T, T), CameraError> {
-        CameraError::check_finite("distorted normalized x", wide(xd))?;
-        CameraError::check_finite("distorted normalized y", wide(yd))?;
+        CameraError::check_finite("distorted normalized x", xd.as_f64())?;
+        CameraError::check_finite("distorted normalized y", yd.as_f64())?;
         let rho = xd.hypot(yd);
         if rho == T::zero() {
             return Ok((T::zero(), T::zero()));
         }
-        if rho > self.region.distorted_radius * (T::one() + real::<T>(16.0) * T::epsilon()) {
-            return Err(outside(self, T::nan(), rho));
+        if rho > self.region.distorted_radius * (T::one() + T::of(16.0) * T::default_epsilon()) {
+            return Err(outside(self, T::of(f64::NAN), rho));
         }
-        let tolerance = T::epsilon().powf(real(2.0 / 3.0));
+        let tolerance = T::default_epsilon().powf(T::of(2.0 / 3.0));
         let (mut lo, mut hi) = (T::zero(), self.theta_max);
         let mut theta = rho.min(hi);
-        let mut last_step = T::infinity();
+        let mut last_step = T::of(f64::INFINITY);
         for _ in 0..MAX_NEWTON_ITERATIONS {
             let f = self.theta_d(theta) - rho;
             if f == T::zero() {
@@ -162,7 +163,7 @@ impl<T: Real> Lens<T> for Equidistant<T> {
             let mut next = theta - f / self.theta_d_slope(theta);
             let newton = next > lo && next < hi;
             if !newton {
-                next = (lo + hi) * real(0.5);
+                next = (lo + hi) * T::of(0.5);
             }
             last_step = (next - theta).abs();
             theta = next;
@@ -178,10 +179,10 @@ impl<T: Real> Lens<T> for Equidistant<T> {
         }
         Err(CameraError::NotConverged {
             lens: "equidistant",
-            xd: wide(xd),
-            yd: wide(yd),
+            xd: xd.as_f64(),
+            yd: yd.as_f64(),
             iterations: MAX_NEWTON_ITERATIONS,
-            last_step: wide(last_step),
+            last_step: last_step.as_f64(),
         })
     }
 }

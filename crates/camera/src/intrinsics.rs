@@ -1,7 +1,7 @@
 //! The intrinsic parameters: focal lengths and principal point (math §14.1).
 
 use crate::CameraError;
-use crate::lens::{Real, wide};
+use vislink_core::Scalar;
 
 /// The intrinsics of a calibrated camera: focal lengths `fx, fy` and principal point
 /// `(u0, v0)`, all in pixels (OpenCV's and ROS's `fx, fy, cx, cy`, the camera matrix
@@ -11,24 +11,24 @@ use crate::lens::{Real, wide};
 /// `(u, v) = (fx xd + u0, fy yd + v0)` (math §14.1), with `u` to the right and `v` down from
 /// the image's top-left corner.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Intrinsics<T: Real = f64> {
+pub struct Intrinsics<T: Scalar = f64> {
     fx: T,
     fy: T,
     u0: T,
     v0: T,
 }
 
-impl<T: Real> Intrinsics<T> {
+impl<T: Scalar> Intrinsics<T> {
     /// Intrinsics of focal lengths `fx, fy` and principal point `(u0, v0)`, pixels.
     ///
     /// # Errors
     /// [`CameraError::InvalidParameter`] if `fx` or `fy` is not finite and positive, or `u0`
     /// or `v0` is not finite.
     pub fn new(fx: T, fy: T, u0: T, v0: T) -> Result<Self, CameraError> {
-        CameraError::check_positive("focal length fx (px)", wide(fx))?;
-        CameraError::check_positive("focal length fy (px)", wide(fy))?;
-        CameraError::check_finite("principal point u0 (px)", wide(u0))?;
-        CameraError::check_finite("principal point v0 (px)", wide(v0))?;
+        CameraError::check_positive("focal length fx (px)", fx.as_f64())?;
+        CameraError::check_positive("focal length fy (px)", fy.as_f64())?;
+        CameraError::check_finite("principal point u0 (px)", u0.as_f64())?;
+        CameraError::check_finite("principal point v0 (px)", v0.as_f64())?;
         Ok(Intrinsics { fx, fy, u0, v0 })
     }
 

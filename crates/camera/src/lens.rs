@@ -2,23 +2,8 @@
 
 use crate::CameraError;
 use crate::error::RegionLimit;
-use num_traits::Float;
 use std::fmt::Debug;
-
-/// The scalars a camera computes in: `f64` (the default everywhere) or `f32`.
-pub trait Real: Float + nalgebra::Scalar + Send + Sync {}
-
-impl<T: Float + nalgebra::Scalar + Send + Sync> Real for T {}
-
-/// Converts an `f64` constant to the scalar type (exact for the constants of this crate).
-pub(crate) fn real<T: Real>(value: f64) -> T {
-    T::from(value).unwrap_or_else(T::nan)
-}
-
-/// Converts a scalar to `f64` for an error message.
-pub(crate) fn wide<T: Real>(value: T) -> f64 {
-    value.to_f64().unwrap_or(f64::NAN)
-}
+use vislink_core::Scalar;
 
 /// Iteration cap of [`newton_undistort`].
 pub const MAX_NEWTON_ITERATIONS: usize = 50;
@@ -33,7 +18,7 @@ pub const MIN_RADIAL_SLOPE: f64 = 0.05;
 /// The disc of undistorted normalized image coordinates `r = sqrt(x² + y²) <= radius` in which
 /// a lens model is trusted and invertible (math §14.3).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct InvertibleRegion<T: Real = f64> {
+pub struct InvertibleRegion<T: Scalar = f64> {
     /// Largest undistorted normalized radius `r`; infinite when unbounded.
     pub radius: T,
     /// Distorted normalized radius reached at `radius` by the radial part of the model
@@ -43,12 +28,12 @@ pub struct InvertibleRegion<T: Real = f64> {
     pub limit: RegionLimit,
 }
 
-impl<T: Real> InvertibleRegion<T> {
+impl<T: Scalar> InvertibleRegion<T> {
     /// The whole plane: `radius = distorted_radius = ∞`.
     pub fn unbounded() -> Self {
         InvertibleRegion {
-            radius: T::infinity(),
-            distorted_radius: T::infinity(),
+            radius: T::of(f64::INFINITY),
+            distorted_radius: T::of(f64::INFINITY),
             limit: RegionLimit::Unbounded,
         }
     }
@@ -56,7 +41,7 @@ impl<T: Real> InvertibleRegion<T> {
     /// Whether the undistorted normalized point `(x, y)` lies in the region, allowing a
     /// relative rounding margin of 16 ε on the radius.
     pub fn contains(&self, x: T, y: T) -> bool {
-        x.hypot(y) <= self.radius * (T::one() + real::<T>(16.0) * T::epsilon())
+        x.hypot(y) <= self.radius * (T::one() + T::of(16.0) * T::default_epsilon())
     }
 }
 
@@ -81,7 +66,7 @@ impl<T: Real> InvertibleRegion<T> {
 /// assert!((x - 0.3).abs() < 1e-12 && (y + 0.2).abs() < 1e-12);
 /// # Ok::<(), vislink_camera::CameraError>(())
 /// ```
-pub trait Lens<T: Real = f64>: Send + Sync + Debug {
+pub trait Lens<T: Scalar = f64>: Send + Sync + Debug {
     /// The model's name, as in a ROS camera_info file (`"plumb_bob"`, `"equidistant"`).
     fn name(&self) -> &'static str;
 
@@ -110,12 +95,12 @@ pub trait Lens<T: Real = f64>: Send + Sync + Debug {
 }
 
 /// Largest component magnitude.
-fn norm_inf<T: Real>(a: T, b: T) -> T {
+fn norm_inf<T: Scalar>(a: T, b: T) -> T {
     a.abs().max(b.abs())
 }
 
 /// The error for a point outside `region` of `lens`.
-pub(crate) fn outside<T: Real, L: Lens<T> + ?Sized>(
+pub(crate) fn outside<T: Scalar, L: Lens<T> + ?Sized>(
     lens: &L,
     radius: T,
     distorted_radius: T,
@@ -123,10 +108,10 @@ pub(crate) fn outside<T: Real, L: Lens<T> + ?Sized>(
     let region = lens.region();
     CameraError::OutsideRegion {
         lens: lens.name(),
-        radius: wide(radius),
-        distorted_radius: wide(distorted_radius),
-        limit_radius: wide(region.radius),
-        limit_distorted_radius: wide(region.distorted_radius),
+        radius: radius.as_f64(),
+        distorted_radius: distorted_radius.as_f64(),
+        limit_radius: region.radius.as_f64(),
+        limit_distorted_radius: region.distorted_radius.as_f64(),
         limit: region.limit,
     }
 }
@@ -147,7 +132,7 @@ pub(crate) fn outside<T: Real, L: Lens<T> + ?Sized>(
 /// [`CameraError::OutsideRegion`] if the answer leaves [`Lens::region`], or if the iteration
 /// fails for a point whose distorted radius exceeds the region's;
 /// [`CameraError::NotConverged`] if the cap is reached.
-pub fn newton_undistort<T: Real, L: Lens<T> + ?Sized>(
+pub fn newton_undistort<T: Scalar, L: Lens<T> + ?Sized>(
     lens: &L,
     xd: T,
     yd: T,
@@ -159,25 +144,25 @@ pub fn newton_undistort<T: Real, L: Lens<T> + ?Sized>(
 ///
 /// # Errors
 /// Those of [`newton_undistort`].
-pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
+pub fn newton_undistort_counted<T: Scalar, L: Lens<T> + ?Sized>(
     lens: &L,
     xd: T,
     yd: T,
 ) -> Result<((T, T), usize), CameraError> {
-    CameraError::check_finite("distorted normalized x", wide(xd))?;
-    CameraError::check_finite("distorted normalized y", wide(yd))?;
+    CameraError::check_finite("distorted normalized x", xd.as_f64())?;
+    CameraError::check_finite("distorted normalized y", yd.as_f64())?;
     let region = lens.region();
-    let tolerance = T::epsilon().powf(real(2.0 / 3.0));
+    let tolerance = T::default_epsilon().powf(T::of(2.0 / 3.0));
     let residual = |x: T, y: T| {
         let (u, v) = lens.distort(x, y);
         (u - xd, v - yd)
     };
     let (mut x, mut y) = (xd, yd);
     let (mut fx, mut fy) = residual(x, y);
-    let mut last_step = T::infinity();
+    let mut last_step = T::of(f64::INFINITY);
     let failure = |error: CameraError| {
         if xd.hypot(yd) > region.distorted_radius {
-            outside(lens, T::nan(), xd.hypot(yd))
+            outside(lens, T::of(f64::NAN), xd.hypot(yd))
         } else {
             error
         }
@@ -196,15 +181,15 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
         let determinant = a * d - b * c;
         let magnitude = (a.abs() + b.abs()) * (c.abs() + d.abs());
         if !determinant.is_finite()
-            || determinant.abs() <= real::<T>(16.0) * T::epsilon() * magnitude
+            || determinant.abs() <= T::of(16.0) * T::default_epsilon() * magnitude
         {
             return Err(failure(CameraError::SingularJacobian {
                 lens: lens.name(),
-                xd: wide(xd),
-                yd: wide(yd),
-                x: wide(x),
-                y: wide(y),
-                determinant: wide(determinant),
+                xd: xd.as_f64(),
+                yd: yd.as_f64(),
+                x: x.as_f64(),
+                y: y.as_f64(),
+                determinant: determinant.as_f64(),
             }));
         }
         let (dx, dy) = (
@@ -223,7 +208,7 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
                 decreased = true;
                 break;
             }
-            t = t * real(0.5);
+            t = t * T::of(0.5);
         }
         let converged = if decreased {
             last_step = t * norm_inf(dx, dy);
@@ -232,7 +217,7 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
             t == T::one() && last_step <= tolerance * scale
         } else {
             // No step along δ decreases the residual: it is at its rounding floor.
-            before <= real::<T>(1024.0) * T::epsilon() * scale
+            before <= T::of(1024.0) * T::default_epsilon() * scale
         };
         if converged {
             if !region.contains(x, y) {
@@ -246,10 +231,10 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
     }
     Err(failure(CameraError::NotConverged {
         lens: lens.name(),
-        xd: wide(xd),
-        yd: wide(yd),
+        xd: xd.as_f64(),
+        yd: yd.as_f64(),
         iterations,
-        last_step: wide(last_step),
+        last_step: last_step.as_f64(),
     }))
 }
 
@@ -257,7 +242,7 @@ pub fn newton_undistort_counted<T: Real, L: Lens<T> + ?Sized>(
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct NoDistortion;
 
-impl<T: Real> Lens<T> for NoDistortion {
+impl<T: Scalar> Lens<T> for NoDistortion {
     fn name(&self) -> &'static str {
         "none"
     }
@@ -279,8 +264,8 @@ impl<T: Real> Lens<T> for NoDistortion {
 
     /// `(x, y) = (xd, yd)`, exactly.
     fn undistort(&self, xd: T, yd: T) -> Result<(T, T), CameraError> {
-        CameraError::check_finite("distorted normalized x", wide(xd))?;
-        CameraError::check_finite("distorted normalized y", wide(yd))?;
+        CameraError::check_finite("distorted normalized x", xd.as_f64())?;
+        CameraError::check_finite("distorted normalized y", yd.as_f64())?;
         Ok((xd, yd))
     }
 }

@@ -15,7 +15,10 @@
 //! - [`CameraInfo`]: a reader of ROS camera_info YAML files;
 //! - the crate's one error type, [`CameraError`].
 //!
-//! The numeric code is generic over the scalar ([`Real`]: `f64`, the default, or `f32`).
+//! The numeric code is generic over the scalar: [`Scalar`], the one scalar trait of vislink
+//! (`vislink_core::Scalar`, re-exported here), `f64` by default or `f32`, so that a
+//! `CalibratedCamera<T>` and a `vislink_core::Feature<T>` share the same bound. The crate
+//! depends on `vislink-core` for that trait only.
 //!
 //! ```
 //! use nalgebra::Point3;
@@ -47,7 +50,8 @@ pub use equidistant::Equidistant;
 pub use error::{CameraError, RegionLimit};
 pub use intrinsics::Intrinsics;
 pub use lens::{
-    InvertibleRegion, Lens, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE, NoDistortion, Real,
+    InvertibleRegion, Lens, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE, NoDistortion,
     newton_undistort, newton_undistort_counted,
 };
 pub use plumb_bob::PlumbBob;
+pub use vislink_core::Scalar;

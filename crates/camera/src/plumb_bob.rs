@@ -2,9 +2,8 @@
 
 use crate::CameraError;
 use crate::error::RegionLimit;
-use crate::lens::{
-    InvertibleRegion, Lens, MIN_RADIAL_SLOPE, Real, first_positive_root, real, wide,
-};
+use crate::lens::{InvertibleRegion, Lens, MIN_RADIAL_SLOPE, first_positive_root};
+use vislink_core::Scalar;
 
 /// The plumb-bob lens of OpenCV and ROS, coefficients `k1 k2 p1 p2 k3` in that order (math
 /// §14.2):
@@ -20,7 +19,7 @@ use crate::lens::{
 /// [`MIN_RADIAL_SLOPE`](crate::MIN_RADIAL_SLOPE) (math §14.3). The inverse is the default
 /// Newton iteration ([`newton_undistort`](crate::newton_undistort)).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlumbBob<T: Real = f64> {
+pub struct PlumbBob<T: Scalar = f64> {
     k1: T,
     k2: T,
     p1: T,
@@ -29,7 +28,7 @@ pub struct PlumbBob<T: Real = f64> {
     region: InvertibleRegion<T>,
 }
 
-impl<T: Real> PlumbBob<T> {
+impl<T: Scalar> PlumbBob<T> {
     /// The lens of coefficients `k1 k2 p1 p2 k3` (the order of OpenCV's and ROS's `D`).
     ///
     /// # Errors
@@ -42,9 +41,9 @@ impl<T: Real> PlumbBob<T> {
             ("plumb_bob p2", p2),
             ("plumb_bob k3", k3),
         ] {
-            CameraError::check_finite(what, wide(value))?;
+            CameraError::check_finite(what, value.as_f64())?;
         }
-        let (wk1, wk2, wk3) = (wide(k1), wide(k2), wide(k3));
+        let (wk1, wk2, wk3) = (k1.as_f64(), k2.as_f64(), k3.as_f64());
         // ρ'(r) − floor as a polynomial in s = r².
         let slope = [1.0 - MIN_RADIAL_SLOPE, 3.0 * wk1, 5.0 * wk2, 7.0 * wk3];
         let region = match cauchy_bound(&slope).and_then(|hi| first_positive_root(&slope, hi)) {
@@ -52,8 +51,8 @@ impl<T: Real> PlumbBob<T> {
             Some(s) => {
                 let radius = s.sqrt();
                 InvertibleRegion {
-                    radius: real(radius),
-                    distorted_radius: real(radius * (1.0 + s * (wk1 + s * (wk2 + s * wk3)))),
+                    radius: T::of(radius),
+                    distorted_radius: T::of(radius * (1.0 + s * (wk1 + s * (wk2 + s * wk3)))),
                     limit: RegionLimit::Monotonicity,
                 }
             }
@@ -90,7 +89,7 @@ pub(crate) fn cauchy_bound(coefficients: &[f64]) -> Option<f64> {
     )
 }
 
-impl<T: Real> Lens<T> for PlumbBob<T> {
+impl<T: Scalar> Lens<T> for PlumbBob<T> {
     fn name(&self) -> &'static str {
         "plumb_bob"
     }
@@ -98,7 +97,7 @@ impl<T: Real> Lens<T> for PlumbBob<T> {
     /// `xd = x a + 2 p1 x y + p2 (r² + 2 x²)`, `yd = y a + p1 (r² + 2 y²) + 2 p2 x y`, with
     /// `a = 1 + k1 r² + k2 r⁴ + k3 r⁶` (math §14.2).
     fn distort(&self, x: T, y: T) -> (T, T) {
-        let two = real::<T>(2.0);
+        let two = T::of(2.0);
         let r2 = x * x + y * y;
         let a = T::one() + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
         (
@@ -111,11 +110,11 @@ impl<T: Real> Lens<T> for PlumbBob<T> {
     /// `∂xd/∂x = a + 2 b x² + 2 p1 y + 6 p2 x`, `∂xd/∂y = ∂yd/∂x = 2 b x y + 2 p1 x + 2 p2 y`,
     /// `∂yd/∂y = a + 2 b y² + 6 p1 y + 2 p2 x`.
     fn jacobian(&self, x: T, y: T) -> [[T; 2]; 2] {
-        let two = real::<T>(2.0);
-        let six = real::<T>(6.0);
+        let two = T::of(2.0);
+        let six = T::of(6.0);
         let r2 = x * x + y * y;
         let a = T::one() + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-        let b = self.k1 + r2 * (two * self.k2 + real::<T>(3.0) * r2 * self.k3);
+        let b = self.k1 + r2 * (two * self.k2 + T::of(3.0) * r2 * self.k3);
         let cross = two * b * x * y + two * self.p1 * x + two * self.p2 * y;
         [
             [
