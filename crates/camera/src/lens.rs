@@ -208,7 +208,7 @@ pub fn newton_undistort_counted<T: Scalar, L: Lens<T> + ?Sized>(
                 decreased = true;
                 break;
             }
-            t = t * T::of(0.5);
+            t *= T::of(0.5);
         }
         let converged = if decreased {
             last_step = t * norm_inf(dx, dy);
