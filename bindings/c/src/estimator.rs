@@ -1,0 +1,668 @@
+//! The live estimator behind an opaque handle: the points of a SETUP.toml's camera on its
+//! robot, integrated by its scheme, for a C control loop.
+
+use crate::error::{self, BindingError, VislinkStatus, fail};
+use crate::pointers::{self, expect_len, write_values};
+use std::ffi::c_char;
+use vislink_core::{CoreError, EstimateStatus, Estimator, EstimatorConfig};
+use vislink_replay::ReplaySetup;
+use vislink_tools::{Registry, noise, rules};
+
+/// A live estimator of `points` image points with their depths (opaque to C).
+///
+/// Created by [`vislink_estimator_new`], owned by the caller from then on and freed by
+/// [`vislink_estimator_free`], once. The calls of a control period allocate nothing.
+pub struct VislinkEstimator {
+    /// Set when a call panicked: the estimator may be half-updated, so it is not used again.
+    poisoned: bool,
+    live: Live,
+}
+
+/// The estimator and the buffers its calls reuse.
+struct Live {
+    estimator: Estimator,
+    points: usize,
+    /// The setup robot's starting configuration, for an initialization that gives none.
+    start: Vec<f64>,
+    /// A measurement's values and mask, in the state's layout (`X1, Y1, Z1, X2, ...`).
+    values: Vec<f64>,
+    mask: Vec<bool>,
+}
+
+/// The health of the live estimate ([`VislinkEstimateStatus::health`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VislinkHealth {
+    /// The estimate is valid and every reconstructed point is in the image.
+    Valid = 0,
+    /// The estimate is valid but a reconstructed point is outside the image (only with the
+    /// setup's `[camera] image_size`): the real point would not be seen there either.
+    OutOfView = 1,
+    /// A prediction failed (a point crossed `z = 0`, a scheme did not converge): the
+    /// estimate is invalid until the next `vislink_estimator_initialize`.
+    Invalid = 2,
+}
+
+/// The live estimate's health, as [`vislink_estimator_status`] writes it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VislinkEstimateStatus {
+    /// Valid, out of view or invalid.
+    pub health: VislinkHealth,
+    /// Out of view: the first point outside the image, from 0; otherwise 0.
+    pub point: usize,
+    /// Out of view: since when (s) some point has been outside the image. Invalid: the time
+    /// (s) of the period whose prediction failed. Valid: NaN.
+    pub since: f64,
+}
+
+/// The sizes of a live estimator's buffers ([`vislink_estimator_info`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VislinkEstimatorInfo {
+    /// Points `n`: `features` buffers hold `2 n` values, `depths` buffers `n`, the state
+    /// `3 n`.
+    pub points: usize,
+    /// The robot's inputs per control period (Super-Scout: 3, `v, omega, varpi`; free
+    /// camera: 6, `vx, vy, vz, wx, wy, wz`).
+    pub inputs: usize,
+    /// The robot's configuration (Super-Scout: 4, `x, y, theta, pan`; free camera: 7,
+    /// `tx, ty, tz, qw, qx, qy, qz`).
+    pub configuration: usize,
+    /// Sub-steps per control period.
+    pub substeps: usize,
+}
+
+impl Live {
+    /// The estimator of the setup at `setup_path` for `points` points.
+    fn create(
+        setup_path: &std::path::Path,
+        points: usize,
+        scheme: Option<String>,
+        substeps: usize,
+    ) -> Result<Live, BindingError> {
+        if points == 0 || points > vislink_replay::MAX_POINTS {
+            return Err(BindingError::invalid(
+                "points",
+                format!("must be 1 to {}, got {points}", vislink_replay::MAX_POINTS),
+            ));
+        }
+        if substeps > rules::MAX_SUBSTEPS {
+            return Err(BindingError::invalid(
+                "substeps_or_0",
+                format!("must be at most {}, got {substeps}", rules::MAX_SUBSTEPS),
+            ));
+        }
+        let setup = ReplaySetup::from_file_with(setup_path, &Registry::builtin())?;
+        if setup.feature_kind != "points" {
+            return Err(BindingError::Unsupported(format!(
+                "{}: the live estimator of the C binding takes `points`, not the feature \
+                 kind `{}`",
+                setup.file, setup.feature_kind
+            )));
+        }
+        let scheme = match scheme.or_else(|| setup.scheme.clone()) {
+            Some(s) => s,
+            None => {
+                return Err(BindingError::invalid(
+                    "scheme_or_null",
+                    format!(
+                        "{} names no `[estimator] scheme`: pass a scheme name",
+                        setup.file
+                    ),
+                ));
+            }
+        };
+        if noise::predictor(&scheme).is_some() {
+            return Err(BindingError::Unsupported(format!(
+                "scheme `{scheme}` is a filter: the live estimator of the C binding takes a \
+                 plain scheme (the replay takes filters)"
+            )));
+        }
+        let integrator = setup
+            .registry
+            .scheme(&scheme)
+            .map_err(|e| BindingError::invalid("scheme_or_null", e.to_string()))?;
+        // The columns a log of these points has: the feature sizes itself from them, as in a
+        // replay.
+        let columns: Vec<String> = (1..=points)
+            .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
+            .collect();
+        let feature = setup.feature(&columns)?;
+        if feature.dim() != 3 * points {
+            return Err(BindingError::Unsupported(format!(
+                "the setup's feature has {} components, not 3 per point",
+                feature.dim()
+            )));
+        }
+        let config = EstimatorConfig {
+            substeps: if substeps == 0 {
+                setup.substeps
+            } else {
+                substeps
+            },
+            twist_mode: setup.twist_mode,
+        };
+        let kinematics = Box::new(setup.robot.kinematics.clone());
+        let estimator = Estimator::new(feature, kinematics, integrator, config)
+            .map_err(|e| BindingError::invalid("substeps_or_0", e.to_string()))?;
+        Ok(Live {
+            estimator,
+            points,
+            start: setup.robot.start.clone(),
+            values: vec![0.0; 3 * points],
+            mask: vec![false; 3 * points],
+        })
+    }
+
+    /// The estimator's error, in the feature's terms.
+    fn refused(&self, source: CoreError) -> BindingError {
+        let message = source.describe(self.estimator.feature());
+        BindingError::Estimator { source, message }
+    }
+
+    fn initialize(
+        &mut self,
+        t: f64,
+        features: &[f64],
+        depths: &[f64],
+        configuration: Option<&[f64]>,
+    ) -> Result<(), BindingError> {
+        expect_len("features_length", 2 * self.points, features.len())?;
+        expect_len("depths_length", self.points, depths.len())?;
+        let configuration = configuration.unwrap_or(&self.start);
+        let expected = self.estimator.kinematics().configuration_dim();
+        expect_len("configuration_length", expected, configuration.len())?;
+        for ((state, xy), z) in self
+            .values
+            .chunks_exact_mut(3)
+            .zip(features.chunks_exact(2))
+            .zip(depths)
+        {
+            state.copy_from_slice(&[xy[0], xy[1], *z]);
+        }
+        self.estimator
+            .initialize(t, &self.values, configuration)
+            .map_err(|e| self.refused(e))
+    }
+
+    fn measure(&mut self, features: &[f64], visible: Option<&[u8]>) -> Result<(), BindingError> {
+        expect_len("features_length", 2 * self.points, features.len())?;
+        if let Some(visible) = visible {
+            expect_len("visible_length", self.points, visible.len())?;
+        }
+        self.values.copy_from_slice(self.estimator.state());
+        let mut any = false;
+        for (i, xy) in features.chunks_exact(2).enumerate() {
+            let seen = visible.is_none_or(|v| v[i] != 0);
+            any |= seen;
+            self.values[3 * i] = xy[0];
+            self.values[3 * i + 1] = xy[1];
+            self.mask[3 * i] = seen;
+            self.mask[3 * i + 1] = seen;
+            self.mask[3 * i + 2] = false;
+        }
+        if !any {
+            // Nothing seen: nothing to re-anchor (a multistep scheme keeps its history).
+            return match self.estimator.is_initialized() {
+                true => Ok(()),
+                false => Err(self.refused(CoreError::NotInitialized)),
+            };
+        }
+        self.estimator
+            .reanchor(&self.values, &self.mask)
+            .map_err(|e| self.refused(e))
+    }
+}
+
+/// Checks the handle pointer and runs `body` on its estimator inside the boundary's guard.
+///
+/// # Safety
+/// `handle` is null or a pointer returned by [`vislink_estimator_new`] and not freed, used
+/// by no other thread during the call.
+unsafe fn with_live(
+    handle: *mut VislinkEstimator,
+    body: impl FnOnce(&mut Live) -> Result<(), BindingError>,
+) -> VislinkStatus {
+    if handle.is_null() || !handle.is_aligned() {
+        return fail(&BindingError::NullPointer("estimator"));
+    }
+    // SAFETY: non-null and aligned; the caller guarantees a live handle from
+    // `vislink_estimator_new`, used by no one else meanwhile.
+    let VislinkEstimator { poisoned, live } = unsafe { &mut *handle };
+    error::guard_poisoning(poisoned, || body(live))
+}
+
+/// Like [`with_live`] for a call that only reads the estimator.
+///
+/// # Safety
+/// `handle` is null or a pointer returned by [`vislink_estimator_new`] and not freed, that
+/// no other thread writes through during the call.
+unsafe fn with_live_ref(
+    handle: *const VislinkEstimator,
+    body: impl FnOnce(&Live) -> Result<(), BindingError>,
+) -> VislinkStatus {
+    if handle.is_null() || !handle.is_aligned() {
+        return fail(&BindingError::NullPointer("estimator"));
+    }
+    // SAFETY: non-null and aligned; the caller guarantees a live handle from
+    // `vislink_estimator_new`, not written meanwhile.
+    let VislinkEstimator { poisoned, live } = unsafe { &*handle };
+    let mut poisoned = *poisoned;
+    // A read changes nothing, so a panic in it leaves nothing half-updated to poison.
+    error::guard_poisoning(&mut poisoned, || body(live))
+}
+
+/// Creates a live estimator of `points` image points (with their depths) from the setup at
+/// `setup_path` (a SETUP.toml, as `vislink replay` reads it: its `[robot]`, `[camera]` and
+/// `[estimator]` scheme, sub-steps and twist mode; its `[feature]` must be `points`, the
+/// default). `scheme_or_null` replaces the setup's scheme when not null (a plain scheme:
+/// `euler`, `rk4`, `abm4`, `bdf4`, `held-twist`, `exact`, ...); `substeps_or_0` replaces its
+/// sub-steps when not 0.
+///
+/// On success `*out` is the new handle, owned by the caller, to be freed once with
+/// `vislink_estimator_free`; on failure `*out` is NULL. This call allocates (once); the
+/// calls of a control period do not. The handle is not yet initialized.
+///
+/// # Safety
+/// `setup_path` is null or a NUL-terminated string; `scheme_or_null` is null or a
+/// NUL-terminated string; `out` is null or points to a writable `VislinkEstimator *`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_new(
+    setup_path: *const c_char,
+    points: usize,
+    scheme_or_null: *const c_char,
+    substeps_or_0: usize,
+    out: *mut *mut VislinkEstimator,
+) -> VislinkStatus {
+    if out.is_null() || !out.is_aligned() {
+        return fail(&BindingError::NullPointer("out"));
+    }
+    // SAFETY: `out` is non-null, aligned and (the caller guarantees) writable.
+    unsafe { out.write(std::ptr::null_mut()) };
+    error::guard(|| {
+        // SAFETY: forwarded from this function's contract.
+        let (path, scheme) = unsafe {
+            (
+                pointers::path(setup_path, "setup_path")?,
+                pointers::optional_name(scheme_or_null, "scheme_or_null")?,
+            )
+        };
+        let live = Live::create(&path, points, scheme, substeps_or_0)?;
+        let handle = Box::into_raw(Box::new(VislinkEstimator {
+            poisoned: false,
+            live,
+        }));
+        // SAFETY: as above; the handle's ownership passes to the caller.
+        unsafe { out.write(handle) };
+        Ok(())
+    })
+}
+
+/// Frees a handle from `vislink_estimator_new`; NULL is ignored. The handle must not be
+/// used afterwards, nor freed twice.
+///
+/// # Safety
+/// `estimator` is null or a handle from `vislink_estimator_new` not yet freed, used by no
+/// other thread.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_free(estimator: *mut VislinkEstimator) {
+    if estimator.is_null() || !estimator.is_aligned() {
+        return;
+    }
+    // A panic while dropping cannot happen for these plain buffers, but must not unwind
+    // into C if it did.
+    // Nothing is used after a panic here: the handle is gone either way.
+    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        // SAFETY: the caller guarantees a live handle created by `Box::into_raw` in
+        // `vislink_estimator_new`, freed only here and only once.
+        drop(unsafe { Box::from_raw(estimator) });
+    }));
+}
+
+/// Writes the sizes of the estimator's buffers to `*info`.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `info` is null or points to a writable
+/// `VislinkEstimatorInfo`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_info(
+    estimator: *const VislinkEstimator,
+    info: *mut VislinkEstimatorInfo,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live_ref(estimator, |live| {
+            if info.is_null() || !info.is_aligned() {
+                return Err(BindingError::NullPointer("info"));
+            }
+            let kinematics = live.estimator.kinematics();
+            let value = VislinkEstimatorInfo {
+                points: live.points,
+                inputs: kinematics.input_dim(),
+                configuration: kinematics.configuration_dim(),
+                substeps: live.estimator.config().substeps,
+            };
+            // SAFETY: non-null, aligned and (the caller guarantees) writable.
+            info.write(value);
+            Ok(())
+        })
+    }
+}
+
+/// Starts (or restarts) the estimation at time `t` (s) from a full image: `features` holds
+/// the `2 n` pixel coordinates `X1, Y1, X2, Y2, ...` (relative to the principal point) and
+/// `depths` the `n` depths `Z1, Z2, ...` (m, positive). `configuration_or_null` is the
+/// robot's configuration (`configuration_length` values, see `VislinkEstimatorInfo`); NULL
+/// starts from the setup robot's own start (zeros for the Super-Scout, the identity pose for
+/// the free camera) and then `configuration_length` must be 0.
+///
+/// # Safety
+/// `estimator` is null or a live handle; every pointer is null or points to as many
+/// doubles as its length says.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_initialize(
+    estimator: *mut VislinkEstimator,
+    t: f64,
+    features: *const f64,
+    features_length: usize,
+    depths: *const f64,
+    depths_length: usize,
+    configuration_or_null: *const f64,
+    configuration_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live(estimator, |live| {
+            let features = pointers::input(features, features_length, "features")?;
+            let depths = pointers::input(depths, depths_length, "depths")?;
+            let configuration = if configuration_or_null.is_null() {
+                expect_len("configuration_length", 0, configuration_length)?;
+                None
+            } else {
+                Some(pointers::input(
+                    configuration_or_null,
+                    configuration_length,
+                    "configuration_or_null",
+                )?)
+            };
+            live.initialize(t, features, depths, configuration)
+        })
+    }
+}
+
+/// Predicts one control period of `period` seconds under the robot's `inputs` held over it
+/// (`inputs_length` values, see `VislinkEstimatorInfo`): the points and their depths move
+/// from `t_k` to `t_k + period`. Call it every period, image or not; then, when an image
+/// came, `vislink_estimator_measure`. Allocates nothing. On failure nothing changes; a
+/// failure inside the integration marks the estimate invalid (see
+/// `vislink_estimator_status`).
+///
+/// # Safety
+/// `estimator` is null or a live handle; `inputs` is null or points to `inputs_length`
+/// doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_predict(
+    estimator: *mut VislinkEstimator,
+    inputs: *const f64,
+    inputs_length: usize,
+    period: f64,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live(estimator, |live| {
+            let inputs = pointers::input(inputs, inputs_length, "inputs")?;
+            let expected = live.estimator.kinematics().input_dim();
+            expect_len("inputs_length", expected, inputs_length)?;
+            live.estimator
+                .predict(inputs, period)
+                .map_err(|e| live.refused(e))
+        })
+    }
+}
+
+/// Re-anchors the points seen in an image: `features` holds the `2 n` measured pixel
+/// coordinates `X1, Y1, X2, Y2, ...`; `visible_or_null`, when not NULL, holds `n` flags
+/// (non-zero: point `i` was seen; the coordinates of an unseen point are ignored), and then
+/// `visible_length` is `n`; NULL means every point was seen (`visible_length` 0). The depths
+/// keep their reconstructed values. An image where no point was seen changes nothing.
+/// Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `features` is null or points to `features_length`
+/// doubles; `visible_or_null` is null or points to `visible_length` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_measure(
+    estimator: *mut VislinkEstimator,
+    features: *const f64,
+    features_length: usize,
+    visible_or_null: *const u8,
+    visible_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live(estimator, |live| {
+            let features = pointers::input(features, features_length, "features")?;
+            let visible = if visible_or_null.is_null() {
+                expect_len("visible_length", 0, visible_length)?;
+                None
+            } else {
+                Some(pointers::input(
+                    visible_or_null,
+                    visible_length,
+                    "visible_or_null",
+                )?)
+            };
+            live.measure(features, visible)
+        })
+    }
+}
+
+/// Replaces the robot's configuration by a measured one (`configuration_length` values, see
+/// `VislinkEstimatorInfo`; e.g. the Super-Scout's `x, y, theta, pan` with the pan encoder's
+/// reading). Read the current one with `vislink_estimator_configuration` to change a single
+/// entry. Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `configuration` is null or points to
+/// `configuration_length` doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_set_configuration(
+    estimator: *mut VislinkEstimator,
+    configuration: *const f64,
+    configuration_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live(estimator, |live| {
+            let q = pointers::input(configuration, configuration_length, "configuration")?;
+            let expected = live.estimator.kinematics().configuration_dim();
+            expect_len("configuration_length", expected, q.len())?;
+            live.estimator
+                .set_configuration(q)
+                .map_err(|e| live.refused(e))
+        })
+    }
+}
+
+/// Writes `values` of the estimator to the caller's `out` buffer of `out_length` doubles.
+///
+/// # Safety
+/// As every reader: `estimator` is null or a live handle; `out` is null or points to
+/// `out_length` writable doubles.
+unsafe fn read_into(
+    estimator: *const VislinkEstimator,
+    out: *mut f64,
+    out_length: usize,
+    values: fn(&Live) -> &[f64],
+    count: fn(&Live) -> usize,
+    index: fn(usize) -> usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live_ref(estimator, |live| {
+            let values = values(live);
+            let picked = (0..count(live)).map(|i| values[index(i)]);
+            write_values(out, out_length, "out", picked)
+        })
+    }
+}
+
+/// Writes the reconstructed (or last measured) pixel coordinates `X1, Y1, X2, Y2, ...`
+/// (`2 n` values, relative to the principal point) at the estimator's current time to
+/// `out` (`out_length` must be `2 n`). Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_features(
+    estimator: *const VislinkEstimator,
+    out: *mut f64,
+    out_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        read_into(
+            estimator,
+            out,
+            out_length,
+            |live| live.estimator.state(),
+            |live| 2 * live.points,
+            |i| 3 * (i / 2) + i % 2,
+        )
+    }
+}
+
+/// Writes the reconstructed depths `Z1, Z2, ...` (`n` values, m) to `out` (`out_length`
+/// must be `n`). Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_depths(
+    estimator: *const VislinkEstimator,
+    out: *mut f64,
+    out_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        read_into(
+            estimator,
+            out,
+            out_length,
+            |live| live.estimator.state(),
+            |live| live.points,
+            |i| 3 * i + 2,
+        )
+    }
+}
+
+/// Writes the whole state `X1, Y1, Z1, X2, Y2, Z2, ...` (`3 n` values) to `out`
+/// (`out_length` must be `3 n`). Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_state(
+    estimator: *const VislinkEstimator,
+    out: *mut f64,
+    out_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        read_into(
+            estimator,
+            out,
+            out_length,
+            |live| live.estimator.state(),
+            |live| live.estimator.state().len(),
+            |i| i,
+        )
+    }
+}
+
+/// Writes the robot's configuration at the estimator's current time to `out`
+/// (`out_length` must be `VislinkEstimatorInfo::configuration`). Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// doubles.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_configuration(
+    estimator: *const VislinkEstimator,
+    out: *mut f64,
+    out_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        read_into(
+            estimator,
+            out,
+            out_length,
+            |live| live.estimator.configuration(),
+            |live| live.estimator.configuration().len(),
+            |i| i,
+        )
+    }
+}
+
+/// Writes the estimator's current time `t_k` (s) to `*t`.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `t` is null or points to a writable double.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_time(
+    estimator: *const VislinkEstimator,
+    t: *mut f64,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live_ref(estimator, |live| {
+            write_values(t, 1, "t", std::iter::once(live.estimator.time()))
+        })
+    }
+}
+
+/// Writes the estimate's health to `*status`: valid, a point out of the image (which, since
+/// when), or invalid since a failed prediction.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `status` is null or points to a writable
+/// `VislinkEstimateStatus`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_status(
+    estimator: *const VislinkEstimator,
+    status: *mut VislinkEstimateStatus,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live_ref(estimator, |live| {
+            if status.is_null() || !status.is_aligned() {
+                return Err(BindingError::NullPointer("status"));
+            }
+            let value = match live.estimator.status() {
+                EstimateStatus::Valid => VislinkEstimateStatus {
+                    health: VislinkHealth::Valid,
+                    point: 0,
+                    since: f64::NAN,
+                },
+                EstimateStatus::OutOfView { component, since } => VislinkEstimateStatus {
+                    health: VislinkHealth::OutOfView,
+                    point: component / 3,
+                    since: *since,
+                },
+                EstimateStatus::Invalid { since, .. } => VislinkEstimateStatus {
+                    health: VislinkHealth::Invalid,
+                    point: 0,
+                    since: *since,
+                },
+            };
+            // SAFETY: non-null, aligned and (the caller guarantees) writable.
+            status.write(value);
+            Ok(())
+        })
+    }
+}
