@@ -7,7 +7,7 @@ use vislink_core::CoreError;
 use vislink_replay::ReplayError;
 
 /// What a call returns: `VISLINK_STATUS_OK` (0) on success, else the kind of failure; the
-/// failure's text is then [`vislink_last_error_message`](crate::vislink_last_error_message).
+/// failure's text is then `vislink_last_error_message`.
 ///
 /// Returned only (never read from C), so a C caller may compare it with any `int`.
 #[repr(C)]

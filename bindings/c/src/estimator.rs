@@ -10,8 +10,8 @@ use vislink_tools::{Registry, noise, rules};
 
 /// A live estimator of `points` image points with their depths (opaque to C).
 ///
-/// Created by [`vislink_estimator_new`], owned by the caller from then on and freed by
-/// [`vislink_estimator_free`], once. The calls of a control period allocate nothing.
+/// Created by `vislink_estimator_new`, owned by the caller from then on and freed by
+/// `vislink_estimator_free`, once. The calls of a control period allocate nothing.
 pub struct VislinkEstimator {
     /// Set when a call panicked: the estimator may be half-updated, so it is not used again.
     poisoned: bool,
@@ -29,7 +29,7 @@ struct Live {
     mask: Vec<bool>,
 }
 
-/// The health of the live estimate ([`VislinkEstimateStatus::health`]).
+/// The health of the live estimate (`VislinkEstimateStatus::health`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VislinkHealth {
@@ -43,7 +43,7 @@ pub enum VislinkHealth {
     Invalid = 2,
 }
 
-/// The live estimate's health, as [`vislink_estimator_status`] writes it.
+/// The live estimate's health, as `vislink_estimator_status` writes it.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VislinkEstimateStatus {
@@ -56,7 +56,7 @@ pub struct VislinkEstimateStatus {
     pub since: f64,
 }
 
-/// The sizes of a live estimator's buffers ([`vislink_estimator_info`]).
+/// The sizes of a live estimator's buffers (`vislink_estimator_info`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct VislinkEstimatorInfo {
@@ -186,24 +186,32 @@ impl Live {
             .map_err(|e| self.refused(e))
     }
 
-    fn measure(&mut self, features: &[f64], visible: Option<&[u8]>) -> Result<(), BindingError> {
-        expect_len("features_length", 2 * self.points, features.len())?;
-        if let Some(visible) = visible {
-            expect_len("visible_length", self.points, visible.len())?;
+    /// Re-anchors the components `offset..offset + width` of every point flagged in
+    /// `flags` (every point without flags) to `values` (`width` per point).
+    fn reanchor(
+        &mut self,
+        values: &[f64],
+        flags: Option<&[u8]>,
+        (offset, width): (usize, usize),
+        (values_what, flags_what): (&'static str, &'static str),
+    ) -> Result<(), BindingError> {
+        expect_len(values_what, width * self.points, values.len())?;
+        if let Some(flags) = flags {
+            expect_len(flags_what, self.points, flags.len())?;
         }
         self.values.copy_from_slice(self.estimator.state());
+        self.mask.fill(false);
         let mut any = false;
-        for (i, xy) in features.chunks_exact(2).enumerate() {
-            let seen = visible.is_none_or(|v| v[i] != 0);
+        for (i, given) in values.chunks_exact(width).enumerate() {
+            let seen = flags.is_none_or(|f| f[i] != 0);
             any |= seen;
-            self.values[3 * i] = xy[0];
-            self.values[3 * i + 1] = xy[1];
-            self.mask[3 * i] = seen;
-            self.mask[3 * i + 1] = seen;
-            self.mask[3 * i + 2] = false;
+            for (k, v) in given.iter().enumerate() {
+                self.values[3 * i + offset + k] = *v;
+                self.mask[3 * i + offset + k] = seen;
+            }
         }
         if !any {
-            // Nothing seen: nothing to re-anchor (a multistep scheme keeps its history).
+            // Nothing given: nothing to re-anchor (a multistep scheme keeps its history).
             return match self.estimator.is_initialized() {
                 true => Ok(()),
                 false => Err(self.refused(CoreError::NotInitialized)),
@@ -453,7 +461,49 @@ pub unsafe extern "C" fn vislink_estimator_measure(
                     "visible_or_null",
                 )?)
             };
-            live.measure(features, visible)
+            live.reanchor(
+                features,
+                visible,
+                (0, 2),
+                ("features_length", "visible_length"),
+            )
+        })
+    }
+}
+
+/// Re-anchors measured depths (a depth sensor, a pose estimate): `depths` holds the `n`
+/// depths `Z1, Z2, ...` (m); `known_or_null`, when not NULL, holds `n` flags (non-zero:
+/// depth `i` was measured; the others are ignored), and then `known_length` is `n`; NULL
+/// means every depth was measured (`known_length` 0). The image coordinates keep their
+/// values. Call it after `vislink_estimator_measure` when both came at the same instant.
+/// Allocates nothing.
+///
+/// # Safety
+/// `estimator` is null or a live handle; `depths` is null or points to `depths_length`
+/// doubles; `known_or_null` is null or points to `known_length` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn vislink_estimator_measure_depths(
+    estimator: *mut VislinkEstimator,
+    depths: *const f64,
+    depths_length: usize,
+    known_or_null: *const u8,
+    known_length: usize,
+) -> VislinkStatus {
+    // SAFETY: forwarded from this function's contract.
+    unsafe {
+        with_live(estimator, |live| {
+            let depths = pointers::input(depths, depths_length, "depths")?;
+            let known = if known_or_null.is_null() {
+                expect_len("known_length", 0, known_length)?;
+                None
+            } else {
+                Some(pointers::input(
+                    known_or_null,
+                    known_length,
+                    "known_or_null",
+                )?)
+            };
+            live.reanchor(depths, known, (2, 1), ("depths_length", "known_length"))
         })
     }
 }

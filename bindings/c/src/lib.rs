@@ -43,9 +43,9 @@ pub use estimator::{
     VislinkEstimateStatus, VislinkEstimator, VislinkEstimatorInfo, VislinkHealth,
     vislink_estimator_configuration, vislink_estimator_depths, vislink_estimator_features,
     vislink_estimator_free, vislink_estimator_info, vislink_estimator_initialize,
-    vislink_estimator_measure, vislink_estimator_new, vislink_estimator_predict,
-    vislink_estimator_set_configuration, vislink_estimator_state, vislink_estimator_status,
-    vislink_estimator_time,
+    vislink_estimator_measure, vislink_estimator_measure_depths, vislink_estimator_new,
+    vislink_estimator_predict, vislink_estimator_set_configuration, vislink_estimator_state,
+    vislink_estimator_status, vislink_estimator_time,
 };
 
 use std::ffi::c_char;
