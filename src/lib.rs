@@ -110,6 +110,8 @@ pub mod book {
     pub struct AddingARobot;
     #[doc = include_str!("../book/src/performance.md")]
     pub struct Performance;
+    #[doc = include_str!("../book/src/c-binding.md")]
+    pub struct CBinding;
     #[doc = include_str!("../book/src/noise-depth-faults.md")]
     pub struct NoiseDepthFaults;
     #[doc = include_str!("../book/src/architecture.md")]

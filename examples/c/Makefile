@@ -1,7 +1,7 @@
 # Builds the C example against the shared library and runs it on the bundled replay
 # example. `make` from this directory; TARGET is cargo's target directory.
 ROOT := ../..
-TARGET ?= $(ROOT)/target
+TARGET ?= $(or $(CARGO_TARGET_DIR),$(ROOT)/target)
 LIBDIR := $(TARGET)/release
 CC ?= cc
 CFLAGS ?= -std=c11 -O2 -Wall -Wextra -Werror -pedantic

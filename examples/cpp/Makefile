@@ -2,7 +2,7 @@
 # directory; TARGET is cargo's target directory. With ViSP installed (pkg-config visp) the
 # program says so; it runs its own simulator either way.
 ROOT := ../..
-TARGET ?= $(ROOT)/target
+TARGET ?= $(or $(CARGO_TARGET_DIR),$(ROOT)/target)
 LIBDIR := $(TARGET)/release
 CXX ?= c++
 CXXFLAGS ?= -std=c++17 -O2 -Wall -Wextra -Werror -pedantic

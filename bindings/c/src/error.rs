@@ -164,3 +164,36 @@ pub(crate) fn guard_poisoning(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn last() -> String {
+        with_last_error(str::to_string)
+    }
+
+    #[test]
+    fn a_panic_becomes_the_internal_code_and_poisons_what_it_was_updating() {
+        let status = guard(|| panic!("the scheme broke"));
+        assert_eq!(status, VislinkStatus::Internal);
+        assert!(last().contains("the scheme broke"), "{}", last());
+        let mut poisoned = false;
+        let status = guard_poisoning(&mut poisoned, || panic!("half-way"));
+        assert_eq!(status, VislinkStatus::Internal);
+        assert!(poisoned);
+        // A poisoned value is not used again, even by a body that would succeed.
+        let status = guard_poisoning(&mut poisoned, || Ok(()));
+        assert_eq!(status, VislinkStatus::InvalidArgument);
+        assert!(last().contains("poisoned"), "{}", last());
+    }
+
+    #[test]
+    fn an_error_is_recorded_and_a_success_leaves_the_last_one() {
+        let status = guard(|| Err(BindingError::NullPointer("features")));
+        assert_eq!(status, VislinkStatus::NullPointer);
+        assert_eq!(last(), "argument `features` is a null or misaligned pointer");
+        assert_eq!(guard(|| Ok(())), VislinkStatus::Ok);
+        assert!(last().contains("features"));
+    }
+}
