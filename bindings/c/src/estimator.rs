@@ -18,6 +18,13 @@ pub struct VislinkEstimator {
     live: Live,
 }
 
+// A handle may move between threads (one at a time): the feature, robot and scheme traits
+// require `Send`, and this fails to compile if the handle ever stops being `Send`.
+const _: fn() = || {
+    fn movable_between_threads<T: Send>() {}
+    movable_between_threads::<VislinkEstimator>();
+};
+
 /// The estimator and the buffers its calls reuse.
 struct Live {
     estimator: Estimator,

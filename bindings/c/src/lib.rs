@@ -1,7 +1,7 @@
 //! # vislink-c
 //!
 //! vislink's C ABI, for C and C++ control loops: the replay of a recorded log
-//! ([`vislink_replay`], the same function as `vislink replay`, so EST.csv is the same file
+//! ([`vislink_replay`](fn@vislink_replay), the same function as `vislink replay`, so EST.csv is the same file
 //! byte for byte) and the live estimator behind an opaque handle
 //! ([`VislinkEstimator`]: create it from a SETUP.toml, initialize, then predict and measure
 //! every control period). The header `include/vislink.h` is generated from this crate by
