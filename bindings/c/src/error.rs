@@ -192,7 +192,10 @@ mod tests {
     fn an_error_is_recorded_and_a_success_leaves_the_last_one() {
         let status = guard(|| Err(BindingError::NullPointer("features")));
         assert_eq!(status, VislinkStatus::NullPointer);
-        assert_eq!(last(), "argument `features` is a null or misaligned pointer");
+        assert_eq!(
+            last(),
+            "argument `features` is a null or misaligned pointer"
+        );
         assert_eq!(guard(|| Ok(())), VislinkStatus::Ok);
         assert!(last().contains("features"));
     }

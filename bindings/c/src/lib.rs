@@ -1,8 +1,8 @@
 //! # vislink-c
 //!
 //! vislink's C ABI, for C and C++ control loops: the replay of a recorded log
-//! ([`vislink_replay`](fn@vislink_replay), the same function as `vislink replay`, so EST.csv is the same file
-//! byte for byte) and the live estimator behind an opaque handle
+//! ([`vislink_replay`](fn@vislink_replay), the same function as `vislink replay`, so EST.csv
+//! is the same file byte for byte) and the live estimator behind an opaque handle
 //! ([`VislinkEstimator`]: create it from a SETUP.toml, initialize, then predict and measure
 //! every control period). The header `include/vislink.h` is generated from this crate by
 //! cbindgen (`cbindgen.toml`); a test fails when the checked-in copy is stale.
