@@ -138,3 +138,42 @@ fn with_precision_in_f64_is_new() {
     .unwrap();
     assert_eq!(worst(&m, &truth, generic), worst(&m, &truth, plain));
 }
+
+/// The f32 control period allocates nothing after setup, as the f64 one (counting
+/// allocator): every f32 scheme, 10 points and 400 (chunked periods), predicting and
+/// measuring.
+#[test]
+fn an_f32_control_period_allocates_nothing() {
+    use crate::support::alloc_counter::count_allocations;
+    for m in [
+        convergence::paper_like_motion().unwrap(),
+        convergence::dense_plane_motion(400).unwrap(),
+    ] {
+        let truth = convergence::truth(&m).unwrap();
+        let mut states = vec![vec![0.0f32; truth[0].len()]; truth.len()];
+        for (s, t) in states.iter_mut().zip(&truth) {
+            convert(t, s).unwrap();
+        }
+        let inputs: Vec<Vec<f32>> = m
+            .inputs
+            .iter()
+            .map(|u| u.iter().map(|&x| x as f32).collect())
+            .collect();
+        for (name, scheme) in schemes::<f32>() {
+            let mut e = estimator(&m, robot::<f32>(), scheme);
+            let start: Vec<f32> = m.start.iter().map(|&x| x as f32).collect();
+            e.initialize(0.0, &states[0], &start).unwrap();
+            let (count, result) = count_allocations(|| {
+                for (k, (u, image)) in inputs.iter().zip(&states[1..]).enumerate().take(6) {
+                    e.predict(u, m.period)?;
+                    if k % 2 == 1 {
+                        e.measure(image)?;
+                    }
+                }
+                Ok::<(), vislink::CoreError>(())
+            });
+            result.unwrap();
+            assert_eq!(count, 0, "{name} (f32) allocated {count} times");
+        }
+    }
+}

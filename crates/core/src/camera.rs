@@ -1,5 +1,8 @@
 //! The pinhole camera.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::{CoreError, Scalar};
 use nalgebra::{Point3, Vector3};
 

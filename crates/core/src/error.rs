@@ -1,5 +1,8 @@
 //! The one error type of vislink-core.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::text::Short;
 use thiserror::Error;
 

@@ -1,5 +1,8 @@
 //! The `Estimator`: the paper's Algorithm 4, wiring a feature, a robot and a scheme.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::kernels::{self, PeriodEnd};
 use crate::{
     Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, Scalar,
@@ -399,8 +402,8 @@ impl<T: Scalar> Estimator<T> {
                 return Err(reason);
             }
         };
-        std::mem::swap(&mut self.state, &mut self.work);
-        std::mem::swap(&mut self.configuration, &mut self.next_configuration);
+        core::mem::swap(&mut self.state, &mut self.work);
+        core::mem::swap(&mut self.configuration, &mut self.next_configuration);
         self.time += period;
         self.last_inputs.copy_from_slice(inputs);
         self.has_last_inputs = true;
@@ -536,7 +539,7 @@ impl<T: Scalar> Estimator<T> {
 
     fn commit_reanchor(&mut self) -> Result<(), CoreError> {
         self.feature.check_state(&self.work)?;
-        std::mem::swap(&mut self.state, &mut self.work);
+        core::mem::swap(&mut self.state, &mut self.work);
         self.integrator.restart();
         self.update_view_status();
         Ok(())

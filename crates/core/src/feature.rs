@@ -1,5 +1,8 @@
 //! The `Feature` trait: one visual primitive and the state that makes it integrable.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::kernels::FeatureKernels;
 use crate::{CoreError, Scalar, Twist};
 use nalgebra::{Isometry3, Point3};
@@ -342,5 +345,5 @@ macro_rules! forward_feature {
     };
 }
 
-forward_feature!(std::sync::Arc<F>);
+forward_feature!(alloc::sync::Arc<F>);
 forward_feature!(Box<F>);

@@ -1,5 +1,8 @@
 //! A set of features is itself a feature.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::{BlockLayout, ComponentKind, CoreError, Feature, Scalar, Twist};
 use nalgebra::Isometry3;
 
@@ -107,7 +110,7 @@ impl<T: Scalar> FeatureSet<T> {
     }
 
     /// The state range of member `k`.
-    pub fn range(&self, k: usize) -> std::ops::Range<usize> {
+    pub fn range(&self, k: usize) -> core::ops::Range<usize> {
         self.offsets[k]..self.offsets[k + 1]
     }
 

@@ -1,5 +1,8 @@
 //! A fixed-capacity history of state-sized vectors, for multistep schemes.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::Scalar;
 
 /// The last `capacity` vectors of dimension `dim` (states `ψ_n` or rates `φ_n`), newest

@@ -1,5 +1,8 @@
 //! The `Integrator` trait: one scheme advancing a [`System`] by one sub-step.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::kernels::IntegratorKernels;
 use crate::{CoreError, Scalar, System};
 

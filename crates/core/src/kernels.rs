@@ -19,6 +19,9 @@
 //! one and the reference otherwise, so that a plug-in without kernels is never a special
 //! case.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::{CoreError, Feature, Flow, Integrator, Scalar, System, Twist};
 use nalgebra::Isometry3;
 

@@ -1,5 +1,8 @@
 //! The `Kinematics` trait: one robot carrying the camera.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::{CoreError, Scalar, Twist};
 use nalgebra::Isometry3;
 
@@ -221,7 +224,7 @@ macro_rules! forward_kinematics {
     };
 }
 
-forward_kinematics!(std::sync::Arc<K>);
+forward_kinematics!(alloc::sync::Arc<K>);
 forward_kinematics!(Box<K>);
 
 /// The most inputs for which [`Kinematics::twist`]'s default forms `J q_dot` on the stack.

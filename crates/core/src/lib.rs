@@ -19,6 +19,33 @@
 //!
 //! Conventions (math §0): camera frame x right, y down, z forward; pixel coordinates
 //! relative to the principal point; twists in the camera frame; SI units.
+//!
+//! Everything is generic over the scalar ([`Scalar`]: `f64`, the default, or `f32`).
+//!
+//! # Without the standard library
+//!
+//! The crate is `no_std` with `alloc` when its default feature `std` is off
+//! (`default-features = false`): for a controller on a microcontroller with a
+//! single-precision FPU. `std` adds the `std::error::Error` impls through the standard
+//! library's error trait and nalgebra's standard-library math; without it, nalgebra's
+//! `libm` carries the transcendental functions.
+
+#![cfg_attr(not(feature = "std"), no_std)]
+
+extern crate alloc;
+
+/// What the standard prelude gives, from `alloc`, for the `no_std` build.
+mod prelude {
+    #[allow(unused_imports)]
+    pub(crate) use alloc::{
+        borrow::ToOwned,
+        boxed::Box,
+        format,
+        string::{String, ToString},
+        vec,
+        vec::Vec,
+    };
+}
 
 mod camera;
 mod error;

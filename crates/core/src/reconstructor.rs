@@ -3,6 +3,9 @@
 //! traits (e.g. `vislink_filter::Ekf`). The tools (simulation, replay, studies) hold a
 //! `Box<dyn Reconstructor>` and do not care which.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::{CoreError, Feature, Scalar};
 
 /// What an [`apply_measurement`](Reconstructor::apply_measurement) did with the values it

@@ -1,5 +1,8 @@
 //! Exact rigid motion: the SE(3) exponential of a body twist (math §3.5).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::{Scalar, Twist};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 

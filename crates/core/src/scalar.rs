@@ -1,5 +1,8 @@
 //! The scalar type of states, twists and geometry: `f64` (the default) or `f32`.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use nalgebra::RealField;
 
 /// A floating-point scalar that vislink's traits, buffers and estimator are generic over:

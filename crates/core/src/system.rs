@@ -1,9 +1,12 @@
 //! The generic system `ψ_dot = φ(ψ, t)` that integrators advance, and its feature form.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::kernels::{self, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
 use crate::{BlockLayout, CoreError, Feature, Kinematics, Scalar, Twist, se3_exp};
+use core::sync::atomic::{AtomicUsize, Ordering};
 use nalgebra::Isometry3;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Which rigid flow a closed-form solver asks a [`System`] for (see [`System::flow`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -257,7 +260,7 @@ pub struct FeatureSystem<'a, T: Scalar = f64> {
     scratch: &'a mut SystemScratch<T>,
     evaluations: u64,
     /// Evaluations made through [`StageRates`] (from several threads).
-    stage_evaluations: AtomicU64,
+    stage_evaluations: AtomicUsize,
     /// Where the last twist was found in `scratch.twists` (the period's table of evaluated
     /// stage times, searched from there: RK4's two half-step stages share one time, and a
     /// chunked step or period visits the same sequence of times once per chunk, so the
@@ -310,7 +313,7 @@ impl<'a, T: Scalar> FeatureSystem<'a, T> {
             start_twist,
             scratch,
             evaluations: 0,
-            stage_evaluations: AtomicU64::new(0),
+            stage_evaluations: AtomicUsize::new(0),
             cursor: 0,
             replace: 0,
             latest: f64::NEG_INFINITY,
@@ -364,7 +367,7 @@ impl<'a, T: Scalar> FeatureSystem<'a, T> {
     /// Number of evaluations of `φ` so far (calls of [`System::rate`], chunked ones counted
     /// at their first chunk, through [`SystemKernels::stage_rates`](crate::SystemKernels::stage_rates) included).
     pub fn evaluations(&self) -> u64 {
-        self.evaluations + self.stage_evaluations.load(Ordering::Relaxed)
+        self.evaluations + self.stage_evaluations.load(Ordering::Relaxed) as u64
     }
 
     /// The camera's displacement over `[t, t + h]` for a closed-form flow.

@@ -5,7 +5,10 @@
 //! `String` as it is (a 200 MB header name, a NUL byte). [`Short`] prints a number in the
 //! shorter of the plain and the exponent form; [`echo`] bounds and escapes a quoted text.
 
-use std::fmt;
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use core::fmt;
 
 /// How many characters of an echoed text a message shows ([`echo`]).
 pub const ECHO_CHARS: usize = 80;

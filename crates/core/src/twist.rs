@@ -1,5 +1,8 @@
 //! The camera's kinematic screw (body twist).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::Scalar;
 use nalgebra::{Vector3, Vector6};
 

@@ -1,5 +1,8 @@
 //! The fourth-order Adams–Bashforth–Moulton predictor-corrector (PECE).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::multistep::{HistoryPolicy, StepGrid};
 #[cfg(feature = "parallel")]
 use crate::rk4::stage_times;
@@ -219,7 +222,7 @@ impl<T: Scalar> Abm4<T> {
         }
         self.estimate = Some(MILNE * difference);
         self.multistep_steps += 1;
-        std::mem::swap(&mut self.last_state, &mut self.next_state);
+        core::mem::swap(&mut self.last_state, &mut self.next_state);
         Ok(true)
     }
 }
@@ -228,8 +231,8 @@ impl<T: Scalar> Abm4<T> {
 /// where the history holds no such entry. The pattern repeats every 4 steps once the
 /// history is full (from step 3 on), so 8 rows describe any period.
 fn slot_rows<T: Scalar>(rates: &History<T>) -> [[usize; 4]; 8] {
-    std::array::from_fn(|i| {
-        std::array::from_fn(|age| rates.slot_after(i + 1, age).unwrap_or(usize::MAX))
+    core::array::from_fn(|i| {
+        core::array::from_fn(|age| rates.slot_after(i + 1, age).unwrap_or(usize::MAX))
     })
 }
 
@@ -277,7 +280,7 @@ impl<T: Scalar> Abm4<T> {
             ..
         } = self;
         let mut storage = rates.slots_mut();
-        let slots: [&mut [T]; 4] = std::array::from_fn(|_| storage.next().unwrap_or_default());
+        let slots: [&mut [T]; 4] = core::array::from_fn(|_| storage.next().unwrap_or_default());
         let rate = |_: usize, time: f64, offset: usize, psi: &[T], out: &mut [T]| {
             system.rate_range(time, offset, psi, out)
         };
@@ -449,7 +452,7 @@ fn span_period<T: Scalar>(
     let mut difference = 0.0f64;
     for start in (0..y.len()).step_by(len) {
         let range = start..(start + len).min(y.len());
-        let mut piece: [&mut [T]; 4] = std::array::from_fn(|_| <&mut [T]>::default());
+        let mut piece: [&mut [T]; 4] = core::array::from_fn(|_| <&mut [T]>::default());
         for (p, slot) in piece.iter_mut().zip(slots.iter_mut()) {
             *p = &mut slot[range.clone()];
         }
@@ -541,7 +544,7 @@ impl<T: Scalar> Abm4<T> {
         let span = chunks.div_ceil(spans) * len;
         let mut storage = rates.slots_mut();
         let [s0, s1, s2, s3]: [&mut [T]; 4] =
-            std::array::from_fn(|_| storage.next().unwrap_or_default());
+            core::array::from_fn(|_| storage.next().unwrap_or_default());
         let outcome = pool.install(|| {
             psi.par_chunks_mut(span)
                 .zip(from.par_chunks(span))
@@ -588,7 +591,7 @@ impl<T: Scalar> Abm4<T> {
 fn split_rates<'s, T>(
     slots: &'s mut [&mut [T]; 4],
     row: [usize; 4],
-    range: std::ops::Range<usize>,
+    range: core::ops::Range<usize>,
 ) -> (&'s mut [T], [&'s [T]; 3]) {
     let mut newest: &mut [T] = &mut [];
     let mut by_slot: [&[T]; 4] = [&[]; 4];

@@ -1,5 +1,8 @@
 //! The fourth-order backward differentiation formula, solved by Newton iterations.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use crate::linear::{solve_block_diagonal, solve_uniform_blocks};
 use crate::multistep::{HistoryPolicy, StepGrid};
 use crate::rk4::Rk4;
@@ -312,7 +315,7 @@ impl Bdf4 {
             for i in 0..self.dim {
                 self.delta[i] = -(self.y[i] - self.r[i] - bh * self.rate[i]);
             }
-            let y = std::mem::take(&mut self.y);
+            let y = core::mem::take(&mut self.y);
             let jacobian = self.jacobian_at(system, t1, &y);
             self.y = y;
             jacobian?;

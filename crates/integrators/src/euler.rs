@@ -1,5 +1,8 @@
 //! The explicit Euler scheme.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use vislink_core::{CoreError, Integrator, Scalar, System};
 
 /// Explicit Euler (`euler`, order 1): `ψ_{n+1} = ψ_n + h φ(ψ_n, t_n)` (math §7.2).

@@ -44,8 +44,25 @@
 //! separable system on a caller-provided rayon pool, through the system's thread-shareable
 //! rates at the period's stage times ([`vislink_core::SystemKernels::stage_rates`]); the result
 //! equals the serial one bit for bit.
+//!
+//! ## Without the standard library
+//!
+//! With `default-features = false` the crate is `no_std` with `alloc`: Euler, RK4 and ABM4,
+//! in `f64` or `f32`. BDF4 (an implicit `f64` scheme for stiff systems, with Newton solves
+//! and a stiffness estimate from the standard library's math) and `parallel` need `std`.
+
+#![cfg_attr(not(feature = "std"), no_std)]
+
+extern crate alloc;
+
+/// What the standard prelude gives, from `alloc`, for the `no_std` build.
+mod prelude {
+    #[allow(unused_imports)]
+    pub(crate) use alloc::{boxed::Box, format, string::String, vec, vec::Vec};
+}
 
 mod abm4;
+#[cfg(feature = "std")]
 mod bdf4;
 mod euler;
 pub mod linear;
@@ -53,6 +70,7 @@ mod multistep;
 mod rk4;
 
 pub use abm4::Abm4;
+#[cfg(feature = "std")]
 pub use bdf4::Bdf4;
 pub use euler::Euler;
 pub use multistep::HistoryPolicy;

@@ -1,6 +1,9 @@
 //! Small dense linear solves without allocation: LU with partial pivoting on caller-owned
 //! storage, block by block for block-diagonal matrices (BDF4's Newton matrix, math §7.2).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use vislink_core::CoreError;
 
 /// Solves `A x = b` in place for one dense `n × n` block: `a` (row-major, at least `n²`

@@ -1,6 +1,9 @@
 //! What the multistep schemes share: the history policy across control periods and the
 //! constant-step check (math §7.3).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 /// How a multistep scheme treats its history at a control-period boundary where the inputs
 /// changed (math §7.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -1,5 +1,8 @@
 //! The classical fourth-order Runge–Kutta scheme.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
 use vislink_core::{CoreError, Integrator, Scalar, System};
 

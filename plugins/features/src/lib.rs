@@ -21,24 +21,54 @@
 //!   need no division.
 //!
 //! One error type, [`FeatureError`], converts into [`vislink_core::CoreError`].
+//!
+//! With `default-features = false` the crate is `no_std` with `alloc` and holds [`Points`]
+//! (in `f64` or `f32`) and [`FeatureError`]: what a controller on a microcontroller needs.
+//! The other features use the standard library's math and come with the `std` feature (on
+//! by default).
 
+#![cfg_attr(not(feature = "std"), no_std)]
+
+extern crate alloc;
+
+/// What the standard prelude gives, from `alloc`, for the `no_std` build.
+mod prelude {
+    #[allow(unused_imports)]
+    pub(crate) use alloc::{boxed::Box, format, string::String, vec, vec::Vec};
+}
+
+#[cfg(feature = "std")]
 mod cloud;
+#[cfg(feature = "std")]
 pub mod ellipse;
 mod error;
+#[cfg(feature = "std")]
 mod inverse_depth;
+#[cfg(feature = "std")]
 pub mod line;
+#[cfg(feature = "std")]
 mod lstsq;
+#[cfg(feature = "std")]
 pub mod moments;
+#[cfg(feature = "std")]
 pub mod plane;
+#[cfg(feature = "std")]
 pub mod point3d;
 mod points;
 
+#[cfg(feature = "std")]
 pub use cloud::{LANES, PointCloud};
+#[cfg(feature = "std")]
 pub use ellipse::{EllipseCentred, EllipsePlane, EllipseQuadric, PlanarEllipse};
 pub use error::FeatureError;
+#[cfg(feature = "std")]
 pub use inverse_depth::InverseDepthCloud;
+#[cfg(feature = "std")]
 pub use line::{PlanarLine, image_line, line_interaction};
+#[cfg(feature = "std")]
 pub use moments::{ImageMoments, Polygon, PolygonMoments};
+#[cfg(feature = "std")]
 pub use plane::{Plane, PlaneDynamics, PlaneEstimate, PlaneFit};
+#[cfg(feature = "std")]
 pub use point3d::CameraPoints;
 pub use points::Points;

@@ -1,5 +1,8 @@
 //! Image points with depth (math §1; the paper's §2.1.1, eqs. 3, 4 and 13, corrected).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use nalgebra::{Isometry3, Point3};
 use vislink_core::{
     BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
@@ -195,6 +198,7 @@ impl<T: Scalar> RateCoefficients<T> {
     /// `PLANAR`, only if [`planar`](RateCoefficients::planar), where the terms that are
     /// exact zeros are left out).
     #[inline(always)]
+    #[cfg_attr(not(feature = "std"), allow(dead_code))]
     pub(crate) fn rate_inverse<const PLANAR: bool>(&self, x: T, y: T, rho: T) -> [T; 3] {
         if PLANAR {
             let b = rho * self.vz - x * self.wy_f;
