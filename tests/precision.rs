@@ -177,3 +177,89 @@ fn an_f32_control_period_allocates_nothing() {
         }
     }
 }
+
+/// The replay example's setup with `extra` (e.g. `precision = "f32"`) in its `[estimator]`
+/// table, written into `dir` as `name`.
+fn single_setup(dir: &crate::replay::TempDir, name: &str, extra: &str) -> std::path::PathBuf {
+    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/replay-example");
+    let text = std::fs::read_to_string(example.join("setup.toml")).unwrap();
+    let text = text.replace(
+        "twist = \"varying\"",
+        &format!("twist = \"varying\"\n{extra}"),
+    );
+    let path = dir.path(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn replay(
+    setup: &std::path::Path,
+    out: &std::path::Path,
+    scheme: Option<&str>,
+) -> Result<String, String> {
+    let log =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/replay-example/log.csv");
+    vislink::replay::replay_files(
+        &vislink::Registry::builtin(),
+        setup,
+        &log,
+        out,
+        &vislink::replay::ReplayOverrides {
+            scheme: scheme.map(String::from),
+            ..Default::default()
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(std::fs::read_to_string(out).unwrap())
+}
+
+/// `[estimator] precision = "f32"` replays the bundled example in single precision: the
+/// same columns and rows as in f64, every number within 1e-3 of the f64 replay's (pixels
+/// and metres), and not equal to it (the run really is f32).
+#[test]
+fn a_replay_in_f32_follows_the_f64_replay() {
+    let dir = crate::replay::TempDir::new("f32");
+    let double = single_setup(&dir, "double.toml", "");
+    let single = single_setup(&dir, "single.toml", "precision = \"f32\"");
+    for scheme in ["rk4", "exact", "abm4"] {
+        let a = replay(&double, &dir.path("a.csv"), Some(scheme)).unwrap();
+        let b = replay(&single, &dir.path("b.csv"), Some(scheme)).unwrap();
+        let (mut worst, mut differ) = (0.0f64, false);
+        let (la, lb): (Vec<&str>, Vec<&str>) = (a.lines().collect(), b.lines().collect());
+        assert_eq!(la.len(), lb.len(), "{scheme}: rows");
+        assert_eq!(la[0], lb[0], "{scheme}: header");
+        for (x, y) in la[1..].iter().zip(&lb[1..]) {
+            for (u, v) in x.split(',').zip(y.split(',')) {
+                match (u.parse::<f64>(), v.parse::<f64>()) {
+                    (Ok(u), Ok(v)) => {
+                        worst = worst.max((u - v).abs());
+                        differ |= u != v;
+                    }
+                    _ => assert_eq!(u, v, "{scheme}"),
+                }
+            }
+        }
+        println!("replay {scheme}: f32 against f64, largest difference {worst:.3e}");
+        assert!(worst < 1e-3, "{scheme}: {worst}");
+        assert!(differ, "{scheme}: the f32 replay equals the f64 one");
+    }
+}
+
+/// What has no f32 version is refused by name: BDF4, the filter, a bad precision name
+/// (placed at its key and line).
+#[test]
+fn what_f32_cannot_run_is_refused_clearly() {
+    let dir = crate::replay::TempDir::new("f32-refused");
+    let single = single_setup(&dir, "single.toml", "precision = \"f32\"");
+    let e = replay(&single, &dir.path("o.csv"), Some("bdf4")).unwrap_err();
+    assert!(e.contains("`bdf4` has no f32 version"), "{e}");
+    let e = replay(&single, &dir.path("o.csv"), Some("ekf")).unwrap_err();
+    assert!(e.contains("`ekf`") && e.contains("no f32 version"), "{e}");
+    let bad = single_setup(&dir, "bad.toml", "precision = \"f16\"");
+    let e = replay(&bad, &dir.path("o.csv"), None).unwrap_err();
+    assert!(e.contains("precision") && e.contains("f16"), "{e}");
+    assert!(
+        e.contains(":17:") || e.contains(":18:") || e.contains(":19:"),
+        "{e}"
+    );
+}

@@ -159,6 +159,7 @@ use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::{CoreError, EstimatorConfig, Feature, Reconstructor};
 use vislink_io::{Input, Output};
+use vislink_tools::precision::{self, Precision};
 use vislink_tools::{memory, noise};
 
 /// The command line's overrides of the setup: `--scheme NAME` and `--substeps N`.
@@ -680,15 +681,18 @@ fn build_reconstructor(
         twist_mode: setup.twist_mode,
     };
     let kinematics = Box::new(setup.robot.kinematics.clone());
-    noise::reconstructor(
-        &setup.registry,
-        scheme_name,
-        feature,
-        kinematics,
-        config,
-        setup.noise.as_ref(),
-    )
-    .map_err(|e| match e {
+    let built = match setup.precision {
+        Precision::F64 => noise::reconstructor(
+            &setup.registry,
+            scheme_name,
+            feature,
+            kinematics,
+            config,
+            setup.noise.as_ref(),
+        ),
+        Precision::F32 => single_precision(setup, scheme_name, feature, config),
+    };
+    built.map_err(|e| match e {
         vislink_tools::ToolsError::FilterNeedsNoise { .. } => {
             // Placed at the scheme's key if the setup names it, else at the file's start.
             let (line, column, from) = match setup.scheme_origin {
@@ -722,4 +726,24 @@ fn build_reconstructor(
             source: Box::new(other),
         },
     })
+}
+
+/// The `f32` reconstructor of a setup with `precision = "f32"`: the built-in points and
+/// plain schemes on the robot's single-precision version.
+fn single_precision(
+    setup: &ReplaySetup,
+    scheme_name: &str,
+    feature: Box<dyn Feature>,
+    config: EstimatorConfig,
+) -> Result<Box<dyn Reconstructor>, vislink_tools::ToolsError> {
+    vislink_tools::noise::check_scheme(&setup.registry, scheme_name)?;
+    let single = precision::single_points(&setup.feature_kind, &setup.camera, feature.dim())?;
+    precision::single_reconstructor(
+        scheme_name,
+        &setup.robot_kind,
+        &setup.robot,
+        feature,
+        single,
+        config,
+    )
 }

@@ -9,6 +9,7 @@ use toml::de::DeTable;
 use vislink_core::text::bounded;
 use vislink_core::{Camera, Feature, TwistMode};
 use vislink_tools::noise::{Noise, RawNoise};
+use vislink_tools::precision::Precision;
 use vislink_tools::toml_text::{self, line_column};
 use vislink_tools::toml_values::Exactly;
 use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, rules};
@@ -185,6 +186,15 @@ struct EstimatorSection {
     scheme: Option<Spanned<String>>,
     substeps: Option<Spanned<i64>>,
     twist: Option<TwistSetting>,
+    precision: Option<PrecisionSetting>,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+enum PrecisionSetting {
+    #[serde(rename = "f64")]
+    F64,
+    #[serde(rename = "f32")]
+    F32,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -227,6 +237,8 @@ pub(crate) enum Origin {
 /// scheme = "rk4"        # any registered scheme (or --scheme)
 /// substeps = 10         # N sub-steps per log row (or --substeps), 1..=10000; default 10
 /// twist = "varying"     # or "constant"; default "varying"
+/// precision = "f64"     # or "f32" (the built-in points, robots and plain schemes in
+///                       # single precision); default "f64"
 ///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
 /// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)
@@ -268,6 +280,8 @@ pub struct ReplaySetup {
     pub substeps: usize,
     /// Twist held per row or re-evaluated per sub-step (default: re-evaluated).
     pub twist_mode: TwistMode,
+    /// The estimator's precision (`[estimator] precision`, default `f64`).
+    pub precision: Precision,
     /// The `[noise]` table, if any (its `seed` is always 0: a replay adds no noise). The
     /// filter schemes need it; the plain schemes ignore it.
     pub noise: Option<Noise>,
@@ -424,6 +438,10 @@ impl ReplaySetup {
             Some(TwistSetting::Constant) => TwistMode::Constant,
             Some(TwistSetting::Varying) | None => TwistMode::Varying,
         };
+        let precision = match e.precision {
+            Some(PrecisionSetting::F32) => Precision::F32,
+            Some(PrecisionSetting::F64) | None => Precision::F64,
+        };
         let noise = setup
             .noise
             .as_ref()
@@ -441,6 +459,7 @@ impl ReplaySetup {
             scheme_origin,
             substeps,
             twist_mode,
+            precision,
             noise,
         })
     }

@@ -77,7 +77,10 @@ fn superscout(p: SuperScoutParams) -> Result<Robot, ParamError> {
     // x, y, θ are not logged: they start at 0 and are dead-reckoned. Neither J (a function of
     // the pan angle alone) nor the camera's displacement over a period (relative to its pose
     // at the period's start) depends on them. The pan encoder re-anchors entry 3.
-    Ok(Robot::new(SuperScout::new(dx, cx, cy, height)?).logging(vec![3]))
+    let single = SuperScout::new(dx as f32, cx as f32, cy as f32, height as f32)?;
+    Ok(Robot::new(SuperScout::new(dx, cx, cy, height)?)
+        .logging(vec![3])
+        .with_single_precision(single))
 }
 
 /// `[robot] kind = "camera"`: a free-flying camera, no parameters.
@@ -87,7 +90,9 @@ struct NoParams {}
 
 fn free_camera(_: NoParams) -> Result<Robot, ParamError> {
     // The pose is not logged; it starts at the identity (J = I does not depend on it).
-    Ok(Robot::new(FreeCamera).starting_at(vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    Ok(Robot::new(FreeCamera)
+        .starting_at(vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        .with_single_precision(FreeCamera))
 }
 
 /// `[robot] kind = "arm"`: a serial arm with an eye-in-hand camera ([`vislink_arm::Arm`]),

@@ -71,6 +71,19 @@ pub enum ToolsError {
         /// The scheme's name.
         name: String,
     },
+    /// A plug-in that has no single-precision version was asked for in `f32`.
+    #[error(
+        "{what} `{}` has no f32 version (precision = \"f32\" takes the built-in points, the \
+         robots superscout and camera, and the plain schemes euler, rk4, abm4, abm4-cont, \
+         held-twist and exact)",
+        echo(.name)
+    )]
+    NoSinglePrecision {
+        /// What: `scheme`, `robot kind`, `feature`.
+        what: &'static str,
+        /// Its name.
+        name: String,
+    },
     /// An error of the filter while it was built.
     #[error(transparent)]
     Filter(#[from] FilterError),

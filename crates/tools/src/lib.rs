@@ -29,6 +29,7 @@ mod builtin;
 mod error;
 pub mod memory;
 pub mod noise;
+pub mod precision;
 mod registry;
 pub mod rules;
 pub mod schemes;

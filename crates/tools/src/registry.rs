@@ -20,6 +20,9 @@ pub struct Robot {
     pub start: Vec<f64>,
     /// The configuration entries a log gives at every row (required columns of a replay).
     pub logged: Vec<usize>,
+    /// The same robot in `f32`, for runs with `precision = "f32"` (`None`: the robot has no
+    /// single-precision version, and such runs are refused).
+    pub single: Option<Arc<dyn Kinematics<f32>>>,
 }
 
 impl Robot {
@@ -30,7 +33,14 @@ impl Robot {
             kinematics: Arc::new(kinematics),
             start,
             logged: Vec::new(),
+            single: None,
         }
+    }
+
+    /// The robot with its `f32` version `single` (the same model and parameters).
+    pub fn with_single_precision(mut self, single: impl Kinematics<f32> + 'static) -> Self {
+        self.single = Some(Arc::new(single));
+        self
     }
 
     /// The robot started at `start` (a replay's configuration before the first row).

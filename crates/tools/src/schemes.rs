@@ -25,3 +25,34 @@ pub const VARIANTS: [&str; 2] = ["abm4-cont", "bdf4-cont"];
 pub fn by_name(name: &str) -> Result<Box<dyn Integrator>, ToolsError> {
     Registry::builtin().scheme(name)
 }
+
+/// The built-in plain scheme `name` in `f32`: `euler`, `rk4`, `abm4`, `abm4-cont`,
+/// `held-twist`, `exact` (BDF4 and the filters are `f64` only).
+///
+/// ```
+/// let rk4 = vislink_tools::schemes::single("rk4")?;
+/// assert_eq!(rk4.name(), "rk4");
+/// assert!(vislink_tools::schemes::single("bdf4").is_err());
+/// # Ok::<(), vislink_tools::ToolsError>(())
+/// ```
+///
+/// # Errors
+/// [`ToolsError::NoSinglePrecision`] for any other name.
+pub fn single(name: &str) -> Result<Box<dyn vislink_core::Integrator<f32>>, ToolsError> {
+    use vislink_closed_form::{ExactMotion, HeldTwist};
+    use vislink_integrators::{Abm4, Euler, Rk4};
+    Ok(match name {
+        "euler" => Box::new(Euler::<f32>::new()),
+        "rk4" => Box::new(Rk4::<f32>::new()),
+        "abm4" => Box::new(Abm4::<f32>::new()),
+        "abm4-cont" => Box::new(Abm4::<f32>::carried()),
+        "held-twist" => Box::new(HeldTwist),
+        "exact" => Box::new(ExactMotion),
+        _ => {
+            return Err(ToolsError::NoSinglePrecision {
+                what: "scheme",
+                name: name.to_string(),
+            });
+        }
+    })
+}
