@@ -112,6 +112,8 @@ pub mod book {
     pub struct AddingARobot;
     #[doc = include_str!("../book/src/performance.md")]
     pub struct Performance;
+    #[doc = include_str!("../book/src/precision.md")]
+    pub struct Precision;
     #[doc = include_str!("../book/src/c-binding.md")]
     pub struct CBinding;
     #[doc = include_str!("../book/src/noise-depth-faults.md")]
