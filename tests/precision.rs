@@ -263,3 +263,62 @@ fn what_f32_cannot_run_is_refused_clearly() {
         "{e}"
     );
 }
+
+/// The paper's scenario text with `precision = "f32"` and the schemes that have an f32
+/// version.
+fn paper_in_f32(schemes: &str) -> String {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper.toml"),
+    )
+    .unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        if line.starts_with("schemes = ") {
+            out.push_str(&format!("schemes = {schemes}\nprecision = \"f32\"\n"));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// `precision = "f32"` in a scenario runs the paper's experiment with f32 estimators: every
+/// reconstruction converges, RK4 and ABM4 stay under 0.01 px over the 17.5 s blackout.
+#[test]
+fn the_papers_experiment_runs_with_f32_estimators() {
+    use vislink::sim::scenario::Scenario;
+    use vislink::sim::simulate::{self, Method, Outcome};
+    let text = paper_in_f32(r#"["euler", "rk4", "abm4", "exact"]"#);
+    let scenario = Scenario::from_toml(&text, "paper-f32.toml").unwrap();
+    let runs = simulate::run_all(&scenario, &mut |_, _| {});
+    for (method, result) in &runs {
+        let Method::Scheme(name) = method else {
+            continue;
+        };
+        let run = result.as_ref().unwrap();
+        let m = &run.metrics;
+        println!(
+            "f32 paper {name}: max {:.3e} px, {:.3e} mm",
+            m.s_max_px, m.z_max_mm
+        );
+        assert_eq!(run.outcome, Outcome::Converged, "{name}");
+        if ["rk4", "abm4"].contains(&name.as_str()) {
+            assert!(m.s_max_px < 1e-2, "{name}: {} px", m.s_max_px);
+        }
+    }
+}
+
+/// A scenario in f32 that lists a scheme without an f32 version is refused at `precision`.
+#[test]
+fn an_f32_scenario_with_bdf4_is_refused_at_its_precision_key() {
+    let text = paper_in_f32(r#"["rk4", "bdf4"]"#);
+    let e = vislink::sim::scenario::Scenario::from_toml(&text, "paper-f32.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("paper-f32.toml:") && e.contains("precision"),
+        "{e}"
+    );
+    assert!(e.contains("`bdf4` has no f32 version"), "{e}");
+}

@@ -353,13 +353,17 @@ pub fn write_table(
 ) -> std::io::Result<()> {
     writeln!(
         out,
-        "Scenario `{}` ({}): {} points, {} periods of Ts = {} s, N = {} sub-steps, {}.",
+        "Scenario `{}` ({}): {} points, {} periods of Ts = {} s, N = {} sub-steps{}, {}.",
         scenario.name,
         scenario.source,
         scenario.landmarks().len(),
         scenario.steps,
         scenario.period,
         scenario.substeps,
+        match scenario.precision {
+            vislink_tools::precision::Precision::F64 => "",
+            vislink_tools::precision::Precision::F32 => ", estimators in f32",
+        },
         scenario.failure.describe()
     )?;
     writeln!(

@@ -35,6 +35,7 @@ use crate::reconstruct::Tracker;
 use crate::scenario::{Baseline, Scenario};
 use vislink_core::{EstimatorConfig, Feature, Kinematics, Reconstructor};
 use vislink_tools::noise::{self, Noise};
+use vislink_tools::precision::{self, Precision};
 
 mod trace;
 
@@ -291,14 +292,30 @@ impl<'a> ClosedLoop<'a> {
         let filter = scheme.is_some_and(|name| noise::predictor(name).is_some());
         let reconstructor = match scheme {
             Some(name) => Some(
-                noise::reconstructor(
-                    &scenario.registry,
-                    name,
-                    Box::new(points),
-                    Box::new(scenario.robot.kinematics.clone()),
-                    config,
-                    scenario.noise.as_ref(),
-                )
+                match scenario.precision {
+                    Precision::F64 => noise::reconstructor(
+                        &scenario.registry,
+                        name,
+                        Box::new(points),
+                        Box::new(scenario.robot.kinematics.clone()),
+                        config,
+                        scenario.noise.as_ref(),
+                    ),
+                    Precision::F32 => {
+                        precision::single_points("points", &scenario.world.camera, dim).and_then(
+                            |single| {
+                                precision::single_reconstructor(
+                                    name,
+                                    &scenario.robot_kind,
+                                    &scenario.robot,
+                                    Box::new(points),
+                                    single,
+                                    config,
+                                )
+                            },
+                        )
+                    }
+                }
                 .map_err(|e| match e {
                     vislink_tools::ToolsError::Core(e) => SimError::Core(e),
                     vislink_tools::ToolsError::Filter(e) => SimError::Filter(e),

@@ -34,6 +34,7 @@ use vislink_core::TwistMode;
 use vislink_core::text::echo;
 use vislink_features::Points;
 use vislink_tools::noise::Noise;
+use vislink_tools::precision::Precision;
 use vislink_tools::{Registry, Robot, rules};
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
@@ -113,6 +114,10 @@ pub struct Scenario {
     pub substeps: usize,
     /// Twist held over the period or re-evaluated per sub-step.
     pub twist_mode: TwistMode,
+    /// The estimators' precision (`precision`, default `f64`): with `f32`, every scheme's
+    /// estimator runs in single precision (the controller, the world and the tables stay
+    /// `f64`).
+    pub precision: Precision,
     /// Scheme names, in table order (registered schemes, `ekf`, `ekf:<scheme>`).
     pub schemes: Vec<String>,
     /// Runs without reconstruction, reported alongside.

@@ -20,6 +20,8 @@ pub(super) struct RawScenario {
     pub(super) substeps: i64,
     #[serde(default)]
     pub(super) twist: RawTwist,
+    #[serde(default)]
+    pub(super) precision: RawPrecision,
     pub(super) schemes: Option<Vec<String>>,
     #[serde(default)]
     pub(super) baselines: Vec<Baseline>,
@@ -61,6 +63,16 @@ pub(super) enum RawTwist {
     Constant,
     #[default]
     Varying,
+}
+
+/// `precision`: the estimators' scalar.
+#[derive(Deserialize, Default, Clone, Copy)]
+pub(super) enum RawPrecision {
+    #[default]
+    #[serde(rename = "f64")]
+    F64,
+    #[serde(rename = "f32")]
+    F32,
 }
 
 /// `[camera]`: the focal length and the image size, pixels.

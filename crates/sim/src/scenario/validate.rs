@@ -4,7 +4,9 @@
 //! faults and the baselines; then the views from the start and the goal.
 
 use super::parser::Parser;
-use super::raw::{RawBlackout, RawCamera, RawEllipse, RawPoint, RawScenario, RawTwist};
+use super::raw::{
+    RawBlackout, RawCamera, RawEllipse, RawPoint, RawPrecision, RawScenario, RawTwist,
+};
 use super::{Baseline, Scenario};
 use crate::SimError;
 use crate::noise::{ImageFault, RawFault};
@@ -13,9 +15,10 @@ use nalgebra::{Point3, Vector3};
 use vislink_core::text::echo;
 use vislink_core::{Camera, TwistMode};
 use vislink_tools::noise::{Noise, RawNoise};
+use vislink_tools::precision::Precision;
 use vislink_tools::toml_text::{KeyPath, in_table, top};
 use vislink_tools::toml_values::Exactly;
-use vislink_tools::{ToolsError, rules};
+use vislink_tools::{Robot, ToolsError, rules};
 
 /// The run's timing: the control period (s), the number of periods, the sub-steps per
 /// period and how the twist is held over a period.
@@ -39,6 +42,7 @@ impl Parser<'_> {
         let noise = self.noise(raw.noise.as_ref())?;
 
         let (robot_kind, robot, start, goal) = self.robot()?;
+        let precision = self.precision(raw.precision, &schemes, &robot_kind, &robot)?;
 
         let camera = self.camera(&raw.camera)?;
         let landmarks = self.landmarks(&raw.ellipse, &raw.point)?;
@@ -65,6 +69,7 @@ impl Parser<'_> {
             steps,
             substeps,
             twist_mode,
+            precision,
             schemes,
             baselines: raw.baselines,
             registry: self.registry.clone(),
@@ -113,6 +118,36 @@ impl Parser<'_> {
             substeps,
             twist_mode,
         })
+    }
+
+    /// `precision`: with `f32`, every listed scheme and the robot must have an `f32`
+    /// version.
+    fn precision(
+        &self,
+        raw: RawPrecision,
+        schemes: &[String],
+        robot_kind: &str,
+        robot: &Robot,
+    ) -> Result<Precision, SimError> {
+        if let RawPrecision::F64 = raw {
+            return Ok(Precision::F64);
+        }
+        let refused = schemes
+            .iter()
+            .find_map(|name| vislink_tools::schemes::single(name).err())
+            .or_else(|| {
+                robot
+                    .single
+                    .is_none()
+                    .then(|| ToolsError::NoSinglePrecision {
+                        what: "robot kind",
+                        name: robot_kind.to_string(),
+                    })
+            });
+        match refused {
+            Some(e) => Err(self.error(top("precision"), e.to_string())),
+            None => Ok(Precision::F32),
+        }
     }
 
     /// `schemes` (the registry's defaults when absent): each registered and listed once, and
