@@ -2,11 +2,13 @@
 //! (computed in `f64`), on the paper-like scenario. What `f32` costs in accuracy, measured.
 
 use vislink::closed_form::ExactMotion;
-use vislink::core::{Scalar, convert};
+use vislink::core::{FeatureKernels, Scalar, convert};
+use vislink::features::PointCloud;
+use vislink::nalgebra::{Isometry3, Vector3};
 use vislink::sim::convergence::{self, Motion};
 use vislink::{
-    Abm4, Estimator, EstimatorConfig, Euler, Integrator, Kinematics, Points, Rk4, SuperScout,
-    TwistMode,
+    Abm4, Estimator, EstimatorConfig, Euler, Feature, Integrator, InverseDepthCloud, Kinematics,
+    Points, Rk4, SuperScout, TwistMode,
 };
 
 /// The largest feature (px) and depth (m) errors against the truth over the motion, without
@@ -137,4 +139,262 @@ fn with_precision_in_f64_is_new() {
     )
     .unwrap();
     assert_eq!(worst(&m, &truth, generic), worst(&m, &truth, plain));
+}
+
+/// A feature whose state holds `Points`' `(X, Y, z)` triples in its own order (and with
+/// `ρ = 1/z` for the inverse-depth cloud): a state's conversions from and to `Points'`
+/// interleaved layout, in the feature's precision.
+trait Layout<T: Scalar>: Feature<T> + Clone + 'static {
+    fn from_points(&self, interleaved: &[T], state: &mut [T]);
+    fn to_points(&self, state: &[T], interleaved: &mut [T]);
+}
+
+impl<T: Scalar> Layout<T> for Points<T> {
+    fn from_points(&self, interleaved: &[T], state: &mut [T]) {
+        state.copy_from_slice(interleaved);
+    }
+    fn to_points(&self, state: &[T], interleaved: &mut [T]) {
+        interleaved.copy_from_slice(state);
+    }
+}
+
+impl<T: Scalar> Layout<T> for PointCloud<T> {
+    fn from_points(&self, interleaved: &[T], state: &mut [T]) {
+        self.from_interleaved(interleaved, state).unwrap();
+    }
+    fn to_points(&self, state: &[T], interleaved: &mut [T]) {
+        self.to_interleaved(state, interleaved).unwrap();
+    }
+}
+
+impl<T: Scalar> Layout<T> for InverseDepthCloud<T> {
+    fn from_points(&self, interleaved: &[T], state: &mut [T]) {
+        self.from_interleaved(interleaved, state).unwrap();
+    }
+    fn to_points(&self, state: &[T], interleaved: &mut [T]) {
+        self.to_interleaved(state, interleaved).unwrap();
+    }
+}
+
+/// The states at `t_1 .. t_K` of a run of `feature` (precision `T`, `substeps` sub-steps of
+/// `scheme` per period) through the motion without image, from the truth `start` at `t_0`:
+/// in `Points`' layout, widened to `f64`.
+fn trajectory<T: Scalar, F: Layout<T>>(
+    m: &Motion,
+    start: &[f64],
+    feature: F,
+    scheme: Box<dyn Integrator<T>>,
+    substeps: usize,
+) -> Vec<Vec<f64>> {
+    let mut interleaved = vec![T::zero(); start.len()];
+    let mut state = vec![T::zero(); start.len()];
+    let mut q = vec![T::zero(); m.start.len()];
+    convert(start, &mut interleaved).unwrap();
+    feature.from_points(&interleaved, &mut state);
+    convert(&m.start, &mut q).unwrap();
+    let config = EstimatorConfig {
+        substeps,
+        twist_mode: TwistMode::Varying,
+    };
+    let mut estimator =
+        Estimator::with_precision(Box::new(feature.clone()), robot::<T>(), scheme, config).unwrap();
+    estimator.initialize(0.0, &state, &q).unwrap();
+    let mut inputs = vec![T::zero(); m.inputs[0].len()];
+    m.inputs
+        .iter()
+        .map(|u| {
+            convert(u, &mut inputs).unwrap();
+            estimator.predict(&inputs, m.period).unwrap();
+            feature.to_points(estimator.state(), &mut interleaved);
+            let mut wide = vec![0.0; start.len()];
+            convert(&interleaved, &mut wide).unwrap();
+            wide
+        })
+        .collect()
+}
+
+/// The largest distances (`‖s − s̃‖` in px, `‖z − z̃‖` in m) between two runs' states, or
+/// a run's and the truth's at `t_1 .. t_K`.
+fn largest(a: &[Vec<f64>], b: &[Vec<f64>]) -> (f64, f64) {
+    a.iter().zip(b).fold((0.0f64, 0.0f64), |(px, m), (a, b)| {
+        let e = convergence::state_error(a, b);
+        (px.max(e.features_px), m.max(e.depth_m))
+    })
+}
+
+/// The largest distance of one point (`|(X, Y) − (X̃, Ỹ)|` in px, `|z − z̃|` in m) between
+/// two runs' states, or a run's and the truth's, over `t_1 .. t_K` and every point.
+fn worst_point(a: &[Vec<f64>], b: &[Vec<f64>]) -> (f64, f64) {
+    let pairs = a
+        .iter()
+        .zip(b)
+        .flat_map(|(a, b)| a.chunks(3).zip(b.chunks(3)));
+    pairs.fold((0.0f64, 0.0f64), |(px, m), (p, q)| {
+        let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+        (px.max(d), m.max((p[2] - q[2]).abs()))
+    })
+}
+
+/// RK4 or the exact solver in precision `T`.
+fn scheme<T: Scalar>(name: &str) -> Box<dyn Integrator<T>> {
+    match name {
+        "rk4" => Box::new(Rk4::<T>::new()),
+        "exact" => Box::new(ExactMotion),
+        other => panic!("no scheme {other}"),
+    }
+}
+
+/// The three layouts of points with depth in precision `T`: `Points`, `PointCloud` and
+/// `InverseDepthCloud`, each run through the dense motion by `name` (`N = 10`).
+fn three_layouts<T: Scalar>(m: &Motion, start: &[f64], name: &str) -> [Vec<Vec<f64>>; 3] {
+    let camera = m.world.camera.cast::<T>().unwrap();
+    let n = m.world.landmarks.len();
+    [
+        trajectory(m, start, Points::new(camera, n), scheme::<T>(name), 10),
+        trajectory(
+            m,
+            start,
+            PointCloud::with_precision(camera, n),
+            scheme::<T>(name),
+            10,
+        ),
+        trajectory(
+            m,
+            start,
+            InverseDepthCloud::with_precision(camera, n),
+            scheme::<T>(name),
+            10,
+        ),
+    ]
+}
+
+/// The batch clouds in `f32` on a dense plane (1000 points, 20 periods without image, RK4
+/// and the exact solver at `N = 10`): every point within a hundredth of a pixel of the
+/// `f64` truth, as with `f32` `Points`. RK4's `f32` cloud is `f32` `Points` bit for bit
+/// (the same rate operations, as in `f64`); the exact solver's block moves and the
+/// inverse-depth coordinates differ from `Points`' by `f32` rounding, the size of the
+/// error itself. In `f64` the three layouts agree far below a nanopixel.
+#[test]
+fn f32_clouds_reconstruct_a_dense_plane_as_f32_points_do() {
+    let m = convergence::dense_plane_motion(1000).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let labels = ["points", "cloud", "inverse"];
+    for name in ["rk4", "exact"] {
+        let single = three_layouts::<f32>(&m, &truth[0], name);
+        let double = three_layouts::<f64>(&m, &truth[0], name);
+        for (label, (s, d)) in labels.iter().zip(single.iter().zip(&double)) {
+            let (px32, z32) = worst_point(&truth[1..], s);
+            let (px64, z64) = worst_point(&truth[1..], d);
+            let (norm32, _) = largest(&truth[1..], s);
+            println!(
+                "dense plane, {name} {label}: worst point f32 {px32:.3e} px, {z32:.3e} m \
+                 (norm over the points {norm32:.3e} px); f64 {px64:.3e} px, {z64:.3e} m"
+            );
+            assert!(px32 < 1e-2, "{name} {label} f32: {px32} px");
+            assert!(z32 < 1e-4, "{name} {label} f32: {z32} m");
+            assert!(
+                px32 > 10.0 * px64,
+                "{name} {label}: f32 {px32} px vs f64 {px64} px"
+            );
+        }
+        for (label, (s, d)) in labels.iter().zip(single.iter().zip(&double)).skip(1) {
+            let (px32, z32) = worst_point(&single[0], s);
+            let (px64, z64) = worst_point(&double[0], d);
+            println!(
+                "dense plane, {name} {label} vs points: f32 {px32:.3e} px, {z32:.3e} m; \
+                 f64 {px64:.3e} px, {z64:.3e} m"
+            );
+            assert!(
+                px32 < 1e-2 && z32 < 1e-4,
+                "{name} {label} f32: {px32} px, {z32} m"
+            );
+            assert!(
+                px64 < 1e-9 && z64 < 1e-11,
+                "{name} {label} f64: {px64} px, {z64} m"
+            );
+        }
+        if name == "rk4" {
+            assert_eq!(single[1], single[0], "rk4: f32 cloud vs f32 points");
+            assert_eq!(double[1], double[0], "rk4: f64 cloud vs f64 points");
+        }
+    }
+}
+/// A long blackout in `f32` (the Super-Scout's 200 periods of 0.1 s, 8 landmarks, `N = 10`,
+/// `Points<f32>`), against the `f64` truth: RK4 stays within a thousandth of a pixel
+/// (4.6e-4 px), the exact solver within a few hundredths (1.5e-2 px: its `f32` rounding
+/// builds up over 2000 rigid moves, one reprojection each). Their `f64` errors are printed
+/// beside (`--nocapture`); the bounds are loose.
+#[test]
+fn f32_points_through_a_long_blackout() {
+    let m = convergence::long_superscout_motion().unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let n = m.world.landmarks.len();
+    for name in ["rk4", "exact"] {
+        let single = trajectory(
+            &m,
+            &truth[0],
+            Points::new(m.world.camera.cast::<f32>().unwrap(), n),
+            scheme::<f32>(name),
+            10,
+        );
+        let double = trajectory(
+            &m,
+            &truth[0],
+            Points::new(m.world.camera, n),
+            scheme::<f64>(name),
+            10,
+        );
+        let (px32, z32) = largest(&truth[1..], &single);
+        let (px64, z64) = largest(&truth[1..], &double);
+        println!(
+            "long blackout, {name}: f32 {px32:.3e} px, {z32:.3e} m; f64 {px64:.3e} px, {z64:.3e} m"
+        );
+        assert!(px32 < 0.1, "{name}: {px32} px in f32");
+        assert!(z32 < 1e-3, "{name}: {z32} m in f32");
+    }
+}
+
+/// An `f32` cloud on a caller's pool (2 threads, 20 000 points) equals the serial `f32`
+/// cloud bit for bit: rates, a rigid move, and a period's sequence of 16 moves (320 000
+/// point moves, on the pool).
+#[test]
+fn parallel_f32_cloud_equals_serial_f32_cloud() {
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    );
+    let m = convergence::dense_plane_motion(20_000).unwrap();
+    let truth = convergence::truth(&m).unwrap();
+    let camera = m.world.camera.cast::<f32>().unwrap();
+    let n = m.world.landmarks.len();
+    let serial = PointCloud::with_precision(camera, n);
+    let parallel = PointCloud::with_pool(camera, n, pool);
+    let mut interleaved = vec![0.0f32; 3 * n];
+    convert(&truth[0], &mut interleaved).unwrap();
+    let mut state = vec![0.0f32; 3 * n];
+    serial.from_interleaved(&interleaved, &mut state).unwrap();
+    let twist = vislink::Twist::from_array([0.3f32, 0.05, 0.8, -0.02, 0.1, 0.04]);
+    let (mut a, mut b) = (vec![0.0f32; 3 * n], vec![0.0f32; 3 * n]);
+    serial.rate(&state, &twist, &mut a).unwrap();
+    parallel.rate(&state, &twist, &mut b).unwrap();
+    assert_eq!(a, b, "rates");
+    let motion = Isometry3::new(
+        Vector3::new(0.01f32, -0.005, 0.03),
+        Vector3::new(0.002f32, 0.01, -0.003),
+    );
+    let (mut a, mut b) = (state.clone(), state.clone());
+    serial.displace(&mut a, &motion).unwrap();
+    parallel.displace(&mut b, &motion).unwrap();
+    assert_eq!(a, b, "displace");
+    let motions = vec![motion; 16];
+    let (mut a, mut b) = (vec![0.0f32; 3 * n], vec![0.0f32; 3 * n]);
+    let sa = serial
+        .displace_sequence_in_view(&state, &mut a, &motions)
+        .unwrap();
+    let sb = parallel
+        .displace_sequence_in_view(&state, &mut b, &motions)
+        .unwrap();
+    assert_eq!((a, sa), (b, sb), "sequence of moves");
 }

@@ -9,7 +9,9 @@ use crate::cloud::{
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Twist};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
+};
 
 /// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
 /// points: block `b` holds `(X_{8b} .., Y_{8b} .., ρ_{8b} ..)`, `X_i, Y_i` pixels relative
@@ -62,17 +64,17 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Featu
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
 #[derive(Clone, PartialEq)]
-pub struct InverseDepthCloud {
+pub struct InverseDepthCloud<T: Scalar = f64> {
     /// [`PointCloud`]'s layout, bounds and Jacobian blocks.
-    layout: CloudLayout,
+    layout: CloudLayout<T>,
 }
 
-impl std::fmt::Debug for InverseDepthCloud {
+impl<T: Scalar> std::fmt::Debug for InverseDepthCloud<T> {
     /// The layout as a [`PointCloud`] without a pool shows it.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         /// The layout, formatted as a pool-less `PointCloud`.
-        struct AsCloud<'a>(&'a CloudLayout);
-        impl std::fmt::Debug for AsCloud<'_> {
+        struct AsCloud<'a, T: Scalar>(&'a CloudLayout<T>);
+        impl<T: Scalar> std::fmt::Debug for AsCloud<'_, T> {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
                 self.0.fmt_as_cloud(None, f)
             }
@@ -85,16 +87,16 @@ impl std::fmt::Debug for InverseDepthCloud {
 
 /// The rates of math §1.3 in inverse depth, for [`rate_blocks`].
 #[derive(Debug, Clone, Copy)]
-struct InverseRate(RateCoefficients);
+struct InverseRate<T: Scalar>(RateCoefficients<T>);
 
-impl PointRate for InverseRate {
+impl<T: Scalar> PointRate<T> for InverseRate<T> {
     #[inline(always)]
     fn planar(&self) -> bool {
         self.0.planar()
     }
 
     #[inline(always)]
-    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, rho: f64) -> [f64; 3] {
+    fn rate<const PLANAR: bool>(&self, x: T, y: T, rho: T) -> [T; 3] {
         self.0.rate_inverse::<PLANAR>(x, y, rho)
     }
 }
@@ -122,8 +124,32 @@ fn rho_error(error: CoreError) -> CoreError {
 
 impl InverseDepthCloud {
     /// `count` points seen by `camera` (the image bounds, if any, as for
-    /// [`PointCloud::new`]). Allocates the block layout once.
+    /// [`PointCloud::new`]), in `f64` (the default precision;
+    /// [`InverseDepthCloud::with_precision`] builds one in any precision). Allocates the
+    /// block layout once.
     pub fn new(camera: Camera, count: usize) -> Self {
+        Self::with_precision(camera, count)
+    }
+}
+
+impl<T: Scalar> InverseDepthCloud<T> {
+    /// [`new`](InverseDepthCloud::new) in the precision `T` of `camera`
+    /// (`camera.cast::<f32>()?` for an `f32` cloud).
+    ///
+    /// ```
+    /// use vislink_core::{Camera, Feature, Twist};
+    /// use vislink_features::InverseDepthCloud;
+    ///
+    /// let camera = Camera::new(800.0)?.cast::<f32>()?;
+    /// let cloud = InverseDepthCloud::with_precision(camera, 1);
+    /// // A point on the optical axis, 2 m ahead (ρ = 0.5 /m); forward at 1 m/s.
+    /// let mut rate = [0.0f32; 3];
+    /// let twist = Twist::from_array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    /// cloud.rate(&[0.0, 0.0, 0.5], &twist, &mut rate)?;
+    /// assert_eq!(rate, [0.0, 0.0, 0.25]);
+    /// # Ok::<(), vislink_core::CoreError>(())
+    /// ```
+    pub fn with_precision(camera: Camera<T>, count: usize) -> Self {
         InverseDepthCloud {
             layout: CloudLayout::new(camera, count),
         }
@@ -135,7 +161,7 @@ impl InverseDepthCloud {
     }
 
     /// Focal length `f`, pixels.
-    pub fn focal_px(&self) -> f64 {
+    pub fn focal_px(&self) -> T {
         self.layout.focal_px()
     }
 
@@ -157,11 +183,11 @@ impl InverseDepthCloud {
     ///
     /// # Errors
     /// Wrong lengths.
-    pub fn from_interleaved(&self, interleaved: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    pub fn from_interleaved(&self, interleaved: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.layout.interleaved_into_blocks(interleaved, out)?;
         for block in out.chunks_mut(3 * LANES) {
             let k = block.len() / 3;
-            block[2 * k..].iter_mut().for_each(|w| *w = 1.0 / *w);
+            block[2 * k..].iter_mut().for_each(|w| *w = T::one() / *w);
         }
         Ok(())
     }
@@ -171,9 +197,9 @@ impl InverseDepthCloud {
     ///
     /// # Errors
     /// Wrong lengths.
-    pub fn to_interleaved(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    pub fn to_interleaved(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.layout.blocks_into_interleaved(state, out)?;
-        out.chunks_exact_mut(3).for_each(|p| p[2] = 1.0 / p[2]);
+        out.chunks_exact_mut(3).for_each(|p| p[2] = T::one() / p[2]);
         Ok(())
     }
 }
@@ -182,7 +208,7 @@ impl InverseDepthCloud {
 /// `(X, Y, 1)` scaled by `ρ`: `M = diag(f, f, 1) R diag(1/f, 1/f, 1)` and
 /// `u = (f t_x, f t_y, t_z)`, so that `q = M (X, Y, 1) + ρ u` is `ρ (f x', f y', z')` of
 /// the moved point `p_new = (x', y', z')`.
-fn transform(f: f64, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+fn transform<T: Scalar>(f: T, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>) {
     let inverse = motion.inverse();
     let r = inverse.rotation.to_rotation_matrix().into_inner();
     let t = inverse.translation.vector;
@@ -204,7 +230,7 @@ fn transform(f: f64, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
 /// `q = M (X, Y, 1) + ρ u`, then `X = q_x/q_z`, `Y = q_y/q_z`, `ρ = ρ/q_z` (one division,
 /// no projection of the 3D point).
 #[inline(always)]
-fn displace_rho(m: &Matrix3<f64>, u: &Vector3<f64>, state: &mut [f64]) {
+fn displace_rho<T: Scalar>(m: &Matrix3<T>, u: &Vector3<T>, state: &mut [T]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, rho) = rest.split_at_mut(k);
@@ -216,7 +242,7 @@ fn displace_rho(m: &Matrix3<f64>, u: &Vector3<f64>, state: &mut [f64]) {
         let qx = m00 * px + m01 * py + m02 + w * u.x;
         let qy = m10 * px + m11 * py + m12 + w * u.y;
         let qz = m20 * px + m21 * py + m22 + w * u.z;
-        let s = 1.0 / qz;
+        let s = T::one() / qz;
         *x = qx * s;
         *y = qy * s;
         *rho = w * s;
@@ -225,20 +251,20 @@ fn displace_rho(m: &Matrix3<f64>, u: &Vector3<f64>, state: &mut [f64]) {
 
 /// [`displace_rho`] on a full block (a constant trip count the compiler vectorizes).
 #[inline(always)]
-fn displace_rho_full(m: &Matrix3<f64>, u: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+fn displace_rho_full<T: Scalar>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T; 3 * LANES]) {
     displace_rho(m, u, s.as_mut_slice());
 }
 
 /// [`displace_rho`] on one block of any size.
 #[inline(always)]
-fn displace_rho_any(m: &Matrix3<f64>, u: &Vector3<f64>, s: &mut [f64]) {
-    match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+fn displace_rho_any<T: Scalar>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T]) {
+    match <&mut [T; 3 * LANES]>::try_from(&mut *s) {
         Ok(full) => displace_rho_full(m, u, full),
         Err(_) => displace_rho(m, u, s),
     }
 }
 
-impl Feature for InverseDepthCloud {
+impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
     fn name(&self) -> String {
         format!("inverse-depth-cloud({})", self.count())
     }
@@ -259,22 +285,18 @@ impl Feature for InverseDepthCloud {
     }
 
     /// The points' `X, Y` and `ρ = 1/z` in this feature's block layout.
-    fn observe(
-        &self,
-        points: &[nalgebra::Point3<f64>],
-        state: &mut [f64],
-    ) -> Result<(), CoreError> {
-        self.layout.observe(points, state, |z| 1.0 / z)
+    fn observe(&self, points: &[nalgebra::Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
+        self.layout.observe(points, state, |z| T::one() / z)
     }
 
     /// Length, finiteness and `ρ > 0`, in one branch-free pass.
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+    fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         self.layout.check_state(state).map_err(rho_error)
     }
 
     /// The rates of the type's documentation, 8 points at a time with no branch and no
     /// division in the loop (`ρ > 0` checked per block before).
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
         let c = InverseRate(RateCoefficients::new(
@@ -286,24 +308,24 @@ impl Feature for InverseDepthCloud {
     }
 
     /// The rows of the type's documentation, in `(X, Y, ρ)`.
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
         self.check_state(state)?;
-        let f = self.focal_px();
+        let (f, zero) = (self.focal_px(), T::zero());
         for i in 0..self.count() {
             let (ix, iy, ir) = (self.index(i, 0), self.index(i, 1), self.index(i, 2));
             let (x, y, rho) = (state[ix], state[iy], state[ir]);
             out[6 * ix..6 * ix + 6].copy_from_slice(&[
                 -f * rho,
-                0.0,
+                zero,
                 x * rho,
                 x * y / f,
                 -(f + x * x / f),
                 y,
             ]);
             out[6 * iy..6 * iy + 6].copy_from_slice(&[
-                0.0,
+                zero,
                 -f * rho,
                 y * rho,
                 f + y * y / f,
@@ -311,12 +333,12 @@ impl Feature for InverseDepthCloud {
                 -x,
             ]);
             out[6 * ir..6 * ir + 6].copy_from_slice(&[
-                0.0,
-                0.0,
+                zero,
+                zero,
                 rho * rho,
                 rho * y / f,
                 -rho * x / f,
-                0.0,
+                zero,
             ]);
         }
         Ok(())
@@ -335,41 +357,42 @@ impl Feature for InverseDepthCloud {
     /// type's rates differentiated), placed in each block of points' dense block.
     fn rate_jacobian(
         &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        _scratch: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
+        _scratch: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
         self.check_state(state)?;
         let f = self.focal_px();
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let two = T::of(2.0);
         place_point_blocks(state, out, |x, y, rho| {
             let a = (x * wy - y * wx) / f;
             [
-                rho * vz - (2.0 * x * wy - y * wx) / f,
+                rho * vz - (two * x * wy - y * wx) / f,
                 x * wx / f + wz,
                 x * vz - f * vx,
                 -y * wy / f - wz,
-                rho * vz - (x * wy - 2.0 * y * wx) / f,
+                rho * vz - (x * wy - two * y * wx) / f,
                 y * vz - f * vy,
                 -rho * wy / f,
                 rho * wx / f,
-                2.0 * rho * vz - a,
+                two * rho * vz - a,
             ]
         });
         Ok(())
     }
 
     /// [`PointCloud`]'s (it reads `X, Y` only).
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+    fn out_of_view(&self, state: &[T]) -> Option<usize> {
         self.layout.out_of_view(state)
     }
 
     /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, in homogeneous coordinates
     /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         let (m, u) = transform(self.focal_px(), motion);
         for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
@@ -384,12 +407,12 @@ impl Feature for InverseDepthCloud {
         Ok(())
     }
 
-    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
         Some(self)
     }
 }
 
-impl FeatureKernels for InverseDepthCloud {
+impl<T: Scalar> FeatureKernels<T> for InverseDepthCloud<T> {
     /// Blocks of 8 points are separable: chunks of 24 components.
     fn independent_block_len(&self) -> Option<usize> {
         Some(3 * LANES)
@@ -398,9 +421,9 @@ impl FeatureKernels for InverseDepthCloud {
     fn rate_range(
         &self,
         offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         let first = check_block_range(self.dim(), offset, state, out)?;
         let c = InverseRate(RateCoefficients::new(
@@ -412,7 +435,7 @@ impl FeatureKernels for InverseDepthCloud {
     }
 
     /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+    fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         self.layout.check_state_in_view(state).map_err(rho_error)
     }
 
@@ -423,9 +446,9 @@ impl FeatureKernels for InverseDepthCloud {
     /// error.
     fn displace_sequence(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
     ) -> Result<(), CoreError> {
         self.sequence(state, out, motions, false).map(|_| ())
     }
@@ -435,23 +458,23 @@ impl FeatureKernels for InverseDepthCloud {
     /// last move, while it is in cache: one pass over the state for the whole period.
     fn displace_sequence_in_view(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
     ) -> Result<Option<usize>, CoreError> {
         self.sequence(state, out, motions, true)
     }
 }
 
-impl InverseDepthCloud {
+impl<T: Scalar> InverseDepthCloud<T> {
     /// [`FeatureKernels::displace_sequence`], and with `check` the end state's
     /// [`FeatureKernels::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
     /// [`PointCloud`]'s pass with the inverse-depth move.
     fn sequence(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
         check: bool,
     ) -> Result<Option<usize>, CoreError> {
         let mover = RhoMove { f: self.focal_px() };
@@ -461,20 +484,20 @@ impl InverseDepthCloud {
 }
 
 /// The move of `(X, Y, ρ)` blocks ([`transform`], [`displace_rho`]).
-struct RhoMove {
-    f: f64,
+struct RhoMove<T: Scalar> {
+    f: T,
 }
 
-impl BlockMove for RhoMove {
-    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+impl<T: Scalar> BlockMove<T> for RhoMove<T> {
+    fn transform(&self, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>) {
         transform(self.f, motion)
     }
     #[inline(always)]
-    fn full(&self, m: &Matrix3<f64>, u: &Vector3<f64>, block: &mut [f64; 3 * LANES]) {
+    fn full(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T; 3 * LANES]) {
         displace_rho_full(m, u, block);
     }
     #[inline(always)]
-    fn partial(&self, m: &Matrix3<f64>, u: &Vector3<f64>, block: &mut [f64]) {
+    fn partial(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T]) {
         displace_rho(m, u, block);
     }
 }

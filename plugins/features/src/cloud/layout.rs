@@ -3,33 +3,39 @@
 
 #[cfg(doc)]
 use crate::PointCloud;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Scalar};
 
-/// Points per block of a [`PointCloud`]'s state.
+/// Points per block of a [`PointCloud`]'s (and an
+/// [`InverseDepthCloud`](crate::InverseDepthCloud)'s) state, in both precisions. One
+/// component of a block is one AVX-512 register or two AVX2 registers of `f64`, and one
+/// AVX2 register of `f32`: 16 lanes would fill AVX-512 registers with `f32` too, but the
+/// lane count is the state's layout (the component order of every state, rate and
+/// Jacobian block), so it stays 8 for both precisions, and an `f32` cloud's state is its
+/// `f64` twin's, rounded.
 pub const LANES: usize = 8;
 
 /// The block layout shared by [`PointCloud`] and
 /// [`InverseDepthCloud`](crate::InverseDepthCloud): the number of points, the camera's focal
 /// length and image bounds, and the rate Jacobian's block sizes. Block `b` holds points
 /// `8b .. 8b + k` (`k = 8`, or fewer in the last block) as `(X.., Y.., w..)`, `w` the
-/// depth or the inverse depth.
+/// depth or the inverse depth. Generic over the scalar `T` of the states.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct CloudLayout {
+pub(crate) struct CloudLayout<T: Scalar = f64> {
     /// Focal length `f`, pixels.
-    focal_px: f64,
+    focal_px: T,
     /// `1/f`, so that a rate evaluation multiplies instead of dividing.
-    inverse_focal: f64,
+    inverse_focal: T,
     /// Number of points.
     count: usize,
     /// `(u0, v0, width, height)` when the camera has an image size.
-    bounds: Option<[f64; 4]>,
+    bounds: Option<[T; 4]>,
     /// Jacobian block sizes: `3 · (points in the block)`.
     blocks: Vec<usize>,
 }
 
-impl CloudLayout {
+impl<T: Scalar> CloudLayout<T> {
     /// The layout of `count` points seen by `camera`. Allocates the block sizes once.
-    pub(crate) fn new(camera: Camera, count: usize) -> Self {
+    pub(crate) fn new(camera: Camera<T>, count: usize) -> Self {
         let (u0, v0) = camera.principal_point();
         let mut blocks = vec![3 * LANES; count / LANES];
         if !count.is_multiple_of(LANES) {
@@ -37,7 +43,7 @@ impl CloudLayout {
         }
         CloudLayout {
             focal_px: camera.focal_px(),
-            inverse_focal: 1.0 / camera.focal_px(),
+            inverse_focal: T::one() / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
             blocks,
@@ -70,17 +76,17 @@ impl CloudLayout {
     }
 
     /// Focal length `f`, pixels.
-    pub(crate) fn focal_px(&self) -> f64 {
+    pub(crate) fn focal_px(&self) -> T {
         self.focal_px
     }
 
     /// `1/f`, computed once.
-    pub(crate) fn inverse_focal(&self) -> f64 {
+    pub(crate) fn inverse_focal(&self) -> T {
         self.inverse_focal
     }
 
     /// `(u0, v0, width, height)` when the camera has an image size.
-    pub(crate) fn bounds(&self) -> Option<[f64; 4]> {
+    pub(crate) fn bounds(&self) -> Option<[T; 4]> {
         self.bounds
     }
 
@@ -97,9 +103,9 @@ impl CloudLayout {
     /// not positive (named by its point).
     pub(crate) fn observe(
         &self,
-        points: &[nalgebra::Point3<f64>],
-        state: &mut [f64],
-        depth: impl Fn(f64) -> f64,
+        points: &[nalgebra::Point3<T>],
+        state: &mut [T],
+        depth: impl Fn(T) -> T,
     ) -> Result<(), CoreError> {
         if points.len() != self.count() {
             return Err(CoreError::DimensionMismatch {
@@ -111,10 +117,10 @@ impl CloudLayout {
         CoreError::check_len("state", self.dim(), state)?;
         let f = self.focal_px();
         for (i, p) in points.iter().enumerate() {
-            if p.z.is_nan() || p.z <= 0.0 {
+            if p.z.is_nan() || p.z <= T::zero() {
                 return Err(CoreError::NonPositiveDepth {
                     index: i,
-                    depth: p.z,
+                    depth: p.z.as_f64(),
                 });
             }
             state[self.index(i, 0)] = f * p.x / p.z;
@@ -151,8 +157,8 @@ impl CloudLayout {
     /// Wrong lengths.
     pub(crate) fn interleaved_into_blocks(
         &self,
-        interleaved: &[f64],
-        out: &mut [f64],
+        interleaved: &[T],
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("interleaved state", 3 * self.count, interleaved)?;
         CoreError::check_len("point-cloud state", 3 * self.count, out)?;
@@ -170,8 +176,8 @@ impl CloudLayout {
     /// Wrong lengths.
     pub(crate) fn blocks_into_interleaved(
         &self,
-        state: &[f64],
-        out: &mut [f64],
+        state: &[T],
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("point-cloud state", 3 * self.count, state)?;
         CoreError::check_len("interleaved state", 3 * self.count, out)?;
@@ -184,7 +190,7 @@ impl CloudLayout {
     }
 
     /// The first point whose depth is not strictly positive (or NaN), as a typed error.
-    pub(crate) fn check_depths(&self, state: &[f64]) -> Result<(), CoreError> {
+    pub(crate) fn check_depths(&self, state: &[T]) -> Result<(), CoreError> {
         match state
             .chunks(3 * LANES)
             .position(|block| !depths_positive(block))
@@ -210,7 +216,7 @@ impl CloudLayout {
 
     /// Length, finiteness and positive third components, in one branch-free pass (the
     /// offender is searched only on failure).
-    pub(crate) fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+    pub(crate) fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         let valid = state.chunks(3 * LANES).fold(true, |ok, block| {
             let finite = block.iter().fold(true, |ok, v| ok & v.is_finite());
@@ -225,7 +231,7 @@ impl CloudLayout {
 
     /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
     /// the camera has an image size.
-    pub(crate) fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+    pub(crate) fn out_of_view(&self, state: &[T]) -> Option<usize> {
         let bounds = self.bounds?;
         if state.len() != self.dim() {
             return None;
@@ -239,7 +245,7 @@ impl CloudLayout {
     /// One pass over the blocks for both checks (each block's finiteness, depths and
     /// bounds while it is in cache); only a state failing one of them is looked at again,
     /// by [`check_state`](CloudLayout::check_state) and [`out_of_view`](CloudLayout::out_of_view).
-    pub(crate) fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+    pub(crate) fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         let Some(bounds) = self.bounds else {
             self.check_state(state)?;
             return Ok(None);
@@ -250,7 +256,7 @@ impl CloudLayout {
         let (valid, first_out) = state.chunks(3 * LANES).enumerate().fold(
             (true, usize::MAX),
             |(ok, first_out), (b, block)| {
-                let (valid, in_view) = match <&[f64; 3 * LANES]>::try_from(block) {
+                let (valid, in_view) = match <&[T; 3 * LANES]>::try_from(block) {
                     Ok(full) => full_block_checks(full, bounds),
                     Err(_) => (
                         block.iter().fold(true, |ok, v| ok & v.is_finite())
@@ -275,13 +281,13 @@ impl CloudLayout {
 
     /// The first component out of view, looking from block `block` on (every block before
     /// it known to be in view); `state` of the cloud's length, the camera with bounds.
-    pub(crate) fn first_out_of_view_from(&self, state: &[f64], block: usize) -> Option<usize> {
+    pub(crate) fn first_out_of_view_from(&self, state: &[T], block: usize) -> Option<usize> {
         let [u0, v0, w, h] = self.bounds?;
         (LANES * block..self.count).find_map(|i| {
             let (ix, iy) = (self.index(i, 0), self.index(i, 1));
-            if !(0.0..w).contains(&(state[ix] + u0)) {
+            if !(T::zero()..w).contains(&(state[ix] + u0)) {
                 Some(ix)
-            } else if !(0.0..h).contains(&(state[iy] + v0)) {
+            } else if !(T::zero()..h).contains(&(state[iy] + v0)) {
                 Some(iy)
             } else {
                 None
@@ -293,44 +299,46 @@ impl CloudLayout {
 /// Whether every depth of one block (`3k` numbers, `z` last) is strictly positive: a
 /// branch-free reduction, false on NaN.
 #[inline(always)]
-pub(crate) fn depths_positive(block: &[f64]) -> bool {
+pub(crate) fn depths_positive<T: Scalar>(block: &[T]) -> bool {
     let k = block.len() / 3;
-    block[2 * k..].iter().fold(true, |ok, &z| ok & (z > 0.0))
+    block[2 * k..]
+        .iter()
+        .fold(true, |ok, &z| ok & (z > T::zero()))
 }
 
 /// The error for the first bad depth of block `b` (which has one), named by point and
 /// state index.
 #[cold]
-pub(crate) fn depth_error(b: usize, rest: &[f64]) -> CoreError {
+pub(crate) fn depth_error<T: Scalar>(b: usize, rest: &[T]) -> CoreError {
     let block = &rest[..rest.len().min(3 * LANES)];
     let k = block.len() / 3;
     let lane = block[2 * k..]
         .iter()
-        .position(|z| *z <= 0.0 || z.is_nan())
+        .position(|z| *z <= T::zero() || z.is_nan())
         .unwrap_or(0);
     let depth = block[2 * k + lane];
     if depth.is_nan() {
         CoreError::NonFinite {
             what: "state",
             index: 3 * LANES * b + 2 * k + lane,
-            value: depth,
+            value: depth.as_f64(),
         }
     } else {
         CoreError::NonPositiveDepth {
             index: LANES * b + lane,
-            depth,
+            depth: depth.as_f64(),
         }
     }
 }
 
 /// Whether every `X, Y` of one block lies in `[0, w) × [0, h)` after adding `(u0, v0)`.
 #[inline(always)]
-pub(crate) fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
+pub(crate) fn block_in_view<T: Scalar>(block: &[T], [u0, v0, w, h]: [T; 4]) -> bool {
     let k = block.len() / 3;
     let (x, y) = (&block[..k], &block[k..2 * k]);
     x.iter().zip(y).fold(true, |ok, (&x, &y)| {
         let (u, v) = (x + u0, y + v0);
-        ok & (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h)
+        ok & (u >= T::zero()) & (u < w) & (v >= T::zero()) & (v < h)
     })
 }
 
@@ -338,13 +346,16 @@ pub(crate) fn block_in_view(block: &[f64], [u0, v0, w, h]: [f64; 4]) -> bool {
 /// branch (packed comparisons): whether every number is finite and every depth strictly
 /// positive, and whether every point is in view ([`block_in_view`]'s comparisons).
 #[inline(always)]
-pub(crate) fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) -> (bool, bool) {
+pub(crate) fn full_block_checks<T: Scalar>(
+    b: &[T; 3 * LANES],
+    [u0, v0, w, h]: [T; 4],
+) -> (bool, bool) {
     let (mut valid, mut in_view) = ([true; LANES], [true; LANES]);
     for j in 0..LANES {
         let (x, y, z) = (b[j], b[LANES + j], b[2 * LANES + j]);
-        valid[j] = x.is_finite() & y.is_finite() & z.is_finite() & (z > 0.0);
+        valid[j] = x.is_finite() & y.is_finite() & z.is_finite() & (z > T::zero());
         let (u, v) = (x + u0, y + v0);
-        in_view[j] = (u >= 0.0) & (u < w) & (v >= 0.0) & (v < h);
+        in_view[j] = (u >= T::zero()) & (u < w) & (v >= T::zero()) & (v < h);
     }
     (
         valid.iter().fold(true, |a, &b| a & b),
@@ -355,11 +366,11 @@ pub(crate) fn full_block_checks(b: &[f64; 3 * LANES], [u0, v0, w, h]: [f64; 4]) 
 /// Checks a [`FeatureKernels::rate_range`](vislink_core::FeatureKernels::rate_range) call on a batch layout of `dim` numbers: the range
 /// `offset .. offset + state.len()` is whole blocks inside the state (the last block may be
 /// short at the state's end) and `out` has its length. Returns the range's first block.
-pub(crate) fn check_block_range(
+pub(crate) fn check_block_range<T: Scalar>(
     dim: usize,
     offset: usize,
-    state: &[f64],
-    out: &[f64],
+    state: &[T],
+    out: &[T],
 ) -> Result<usize, CoreError> {
     let end = offset.saturating_add(state.len());
     let aligned =
@@ -376,7 +387,7 @@ pub(crate) fn check_block_range(
 }
 
 /// Checks that a rate Jacobian's output holds the `needed` numbers of its block storage.
-pub(crate) fn check_block_storage(needed: usize, out: &[f64]) -> Result<(), CoreError> {
+pub(crate) fn check_block_storage<T: Scalar>(needed: usize, out: &[T]) -> Result<(), CoreError> {
     if out.len() < needed {
         return Err(CoreError::DimensionMismatch {
             what: "rate Jacobian output",
@@ -391,17 +402,17 @@ pub(crate) fn check_block_storage(needed: usize, out: &[f64]) -> Result<(), Core
 /// `3k × 3k` block (row-major, zero between different points), with point `lane`'s `3 × 3`
 /// derivatives `entries(c0, c1, c2)` (row-major, from its three components) placed at its
 /// interleaved rows and columns `c k + lane`.
-pub(crate) fn place_point_blocks(
-    state: &[f64],
-    out: &mut [f64],
-    entries: impl Fn(f64, f64, f64) -> [f64; 9],
+pub(crate) fn place_point_blocks<T: Scalar>(
+    state: &[T],
+    out: &mut [T],
+    entries: impl Fn(T, T, T) -> [T; 9],
 ) {
     let mut start = 0;
     for s in state.chunks(3 * LANES) {
         let k = s.len() / 3;
         let n = 3 * k;
         let m = &mut out[start..start + n * n];
-        m.fill(0.0);
+        m.fill(T::zero());
         for lane in 0..k {
             let e = entries(s[lane], s[k + lane], s[2 * k + lane]);
             for row in 0..3 {

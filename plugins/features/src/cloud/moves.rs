@@ -9,11 +9,11 @@ use super::pool::Pool;
 use super::pool::{PARALLEL_MIN_MOVES, fold_in_parallel};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::kernels::displace_stepwise;
-use vislink_core::{CoreError, FeatureKernels};
+use vislink_core::{CoreError, FeatureKernels, Scalar};
 
 /// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn displace_full(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * LANES]) {
+fn displace_full<T: Scalar>(f: T, m: &Matrix3<T>, t: &Vector3<T>, s: &mut [T; 3 * LANES]) {
     displace_lanes(f, m, t, None, s);
 }
 
@@ -21,12 +21,12 @@ fn displace_full(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, s: &mut [f64; 3 * L
 /// `dst` itself (`None`, in place): the same operations either way (the choice is a
 /// constant where it is inlined).
 #[inline(always)]
-fn displace_lanes(
-    f: f64,
-    m: &Matrix3<f64>,
-    t: &Vector3<f64>,
-    src: Option<&[f64; 3 * LANES]>,
-    dst: &mut [f64; 3 * LANES],
+fn displace_lanes<T: Scalar>(
+    f: T,
+    m: &Matrix3<T>,
+    t: &Vector3<T>,
+    src: Option<&[T; 3 * LANES]>,
+    dst: &mut [T; 3 * LANES],
 ) {
     for j in 0..LANES {
         let s = src.unwrap_or(dst);
@@ -40,18 +40,18 @@ fn displace_lanes(
 
 /// Moves whole blocks (the first being block `first`) by `p_new = R p + t` and reprojects
 /// them; each block's depths are checked before and after its move, while it is in cache.
-pub(crate) fn displace_blocks(
-    f: f64,
-    r: &Matrix3<f64>,
-    t: &Vector3<f64>,
+pub(crate) fn displace_blocks<T: Scalar>(
+    f: T,
+    r: &Matrix3<T>,
+    t: &Vector3<T>,
     first: usize,
-    state: &mut [f64],
+    state: &mut [T],
 ) -> Result<(), CoreError> {
     for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
         if !depths_positive(s) {
             return Err(depth_error(first + b, s));
         }
-        match <&mut [f64; 3 * LANES]>::try_from(&mut *s) {
+        match <&mut [T; 3 * LANES]>::try_from(&mut *s) {
             Ok(full) => displace_full(f, r, t, full),
             Err(_) => displace_block(f, r, t, s),
         }
@@ -64,23 +64,23 @@ pub(crate) fn displace_blocks(
 
 /// [`displace_full`] from `src` into `dst` (the same operations).
 #[inline(always)]
-fn displace_full_from(
-    f: f64,
-    m: &Matrix3<f64>,
-    t: &Vector3<f64>,
-    src: &[f64; 3 * LANES],
-    dst: &mut [f64; 3 * LANES],
+fn displace_full_from<T: Scalar>(
+    f: T,
+    m: &Matrix3<T>,
+    t: &Vector3<T>,
+    src: &[T; 3 * LANES],
+    dst: &mut [T; 3 * LANES],
 ) {
     displace_lanes(f, m, t, Some(src), dst);
 }
 
 /// [`displace_blocks`] from `state` into `out` (equal lengths), block by block.
-pub(crate) fn displace_blocks_from(
-    f: f64,
-    r: &Matrix3<f64>,
-    t: &Vector3<f64>,
-    state: &[f64],
-    out: &mut [f64],
+pub(crate) fn displace_blocks_from<T: Scalar>(
+    f: T,
+    r: &Matrix3<T>,
+    t: &Vector3<T>,
+    state: &[T],
+    out: &mut [T],
 ) -> Result<(), CoreError> {
     let blocks = state.chunks(3 * LANES).zip(out.chunks_mut(3 * LANES));
     for (b, (s, o)) in blocks.enumerate() {
@@ -88,8 +88,8 @@ pub(crate) fn displace_blocks_from(
             return Err(depth_error(b, s));
         }
         match (
-            <&[f64; 3 * LANES]>::try_from(s),
-            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+            <&[T; 3 * LANES]>::try_from(s),
+            <&mut [T; 3 * LANES]>::try_from(&mut *o),
         ) {
             (Ok(src), Ok(dst)) => displace_full_from(f, r, t, src, dst),
             _ => {
@@ -110,7 +110,7 @@ const SEQUENCE: usize = 16;
 /// The rigid transform `p_new = R p + t` of a motion (the inverse of the camera's), as
 /// `(M, t)` with `M = R diag(1/f, 1/f, 1)`: a point `(X, Y, z)` of the image moves to
 /// `q = z M (X, Y, 1) + t` ([`moved`]), since `p = z (X/f, Y/f, 1)`.
-pub(crate) fn transform(motion: &Isometry3<f64>, f: f64) -> (Matrix3<f64>, Vector3<f64>) {
+pub(crate) fn transform<T: Scalar>(motion: &Isometry3<T>, f: T) -> (Matrix3<T>, Vector3<T>) {
     let inverse = motion.inverse();
     let r = inverse.rotation.to_rotation_matrix().into_inner();
     let m = Matrix3::new(
@@ -130,7 +130,7 @@ pub(crate) fn transform(motion: &Isometry3<f64>, f: f64) -> (Matrix3<f64>, Vecto
 /// The moved 3D point `q = z M (X, Y, 1) + t` of the image point `(X, Y, z)` ([`transform`]'s
 /// `(M, t)`): 11 operations, against 14 for projecting out `p` first.
 #[inline(always)]
-fn moved(m: &Matrix3<f64>, t: &Vector3<f64>, x: f64, y: f64, z: f64) -> [f64; 3] {
+fn moved<T: Scalar>(m: &Matrix3<T>, t: &Vector3<T>, x: T, y: T, z: T) -> [T; 3] {
     let ux = m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)];
     let uy = m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)];
     let uz = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
@@ -168,54 +168,54 @@ impl PassChecks {
 /// per-motion transform `(M, t)` and its application to a full block, out of place, and
 /// to a short last block. `PointCloud`'s `(X, Y, z)` blocks ([`DepthMove`]) and
 /// `InverseDepthCloud`'s `(X, Y, ρ)` blocks share the pass, its checks and its pool.
-pub(crate) trait BlockMove: Sync {
+pub(crate) trait BlockMove<T: Scalar>: Sync {
     /// The transform of one motion (the inverse of the camera's).
-    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>);
+    fn transform(&self, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>);
     /// Moves a full block in place.
-    fn full(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64; 3 * LANES]);
+    fn full(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]);
     /// Moves `src` into `dst` (the operations of a copy, then [`full`](BlockMove::full)).
     #[inline(always)]
     fn full_from(
         &self,
-        m: &Matrix3<f64>,
-        t: &Vector3<f64>,
-        src: &[f64; 3 * LANES],
-        dst: &mut [f64; 3 * LANES],
+        m: &Matrix3<T>,
+        t: &Vector3<T>,
+        src: &[T; 3 * LANES],
+        dst: &mut [T; 3 * LANES],
     ) {
         *dst = *src;
         self.full(m, t, dst);
     }
     /// Moves a short block (fewer than [`LANES`] points) in place.
-    fn partial(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64]);
+    fn partial(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]);
 }
 
 /// `PointCloud`'s move of `(X, Y, z)` blocks for a camera of focal length `f` ([`transform`],
 /// [`moved`]).
-pub(crate) struct DepthMove {
+pub(crate) struct DepthMove<T: Scalar> {
     /// Focal length `f`, pixels.
-    pub(crate) f: f64,
+    pub(crate) f: T,
 }
 
-impl BlockMove for DepthMove {
-    fn transform(&self, motion: &Isometry3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+impl<T: Scalar> BlockMove<T> for DepthMove<T> {
+    fn transform(&self, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>) {
         transform(motion, self.f)
     }
     #[inline(always)]
-    fn full(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64; 3 * LANES]) {
+    fn full(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]) {
         displace_full(self.f, m, t, block);
     }
     #[inline(always)]
     fn full_from(
         &self,
-        m: &Matrix3<f64>,
-        t: &Vector3<f64>,
-        src: &[f64; 3 * LANES],
-        dst: &mut [f64; 3 * LANES],
+        m: &Matrix3<T>,
+        t: &Vector3<T>,
+        src: &[T; 3 * LANES],
+        dst: &mut [T; 3 * LANES],
     ) {
         displace_full_from(self.f, m, t, src, dst);
     }
     #[inline(always)]
-    fn partial(&self, m: &Matrix3<f64>, t: &Vector3<f64>, block: &mut [f64]) {
+    fn partial(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]) {
         displace_block(self.f, m, t, block);
     }
 }
@@ -225,12 +225,12 @@ impl BlockMove for DepthMove {
 /// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
 /// checks each moved block as [`FeatureKernels::check_state_in_view`] does (`Some(bounds)` of
 /// the image, or `None` for the state's validity alone) while it is in cache.
-fn displace_sequence_blocks<M: BlockMove>(
+fn displace_sequence_blocks<T: Scalar, M: BlockMove<T>>(
     mover: &M,
-    transforms: &[(Matrix3<f64>, Vector3<f64>)],
-    state: Option<&[f64]>,
-    out: &mut [f64],
-    end: Option<Option<[f64; 4]>>,
+    transforms: &[(Matrix3<T>, Vector3<T>)],
+    state: Option<&[T]>,
+    out: &mut [T],
+    end: Option<Option<[T; 4]>>,
     first_block: usize,
 ) -> PassChecks {
     let mut found = PassChecks::ALL;
@@ -239,9 +239,9 @@ fn displace_sequence_blocks<M: BlockMove>(
         let start = 3 * LANES * b;
         let s = state.map(|s| &s[start..start + o.len()]);
         let mut moves = transforms.iter();
-        match <&mut [f64; 3 * LANES]>::try_from(&mut *o) {
+        match <&mut [T; 3 * LANES]>::try_from(&mut *o) {
             Ok(dst) => {
-                if let Some(src) = s.and_then(|s| <&[f64; 3 * LANES]>::try_from(s).ok()) {
+                if let Some(src) = s.and_then(|s| <&[T; 3 * LANES]>::try_from(s).ok()) {
                     found.moved &= depths_positive(src);
                     if let Some((r, t)) = moves.next() {
                         mover.full_from(r, t, src, dst);
@@ -255,8 +255,10 @@ fn displace_sequence_blocks<M: BlockMove>(
                     found.moved &= depths_positive(dst);
                 }
                 if let Some(bounds) = end {
-                    let (valid, in_view) =
-                        full_block_checks(dst, bounds.unwrap_or([0.0, 0.0, 1.0, 1.0]));
+                    let (valid, in_view) = full_block_checks(
+                        dst,
+                        bounds.unwrap_or([T::zero(), T::zero(), T::one(), T::one()]),
+                    );
                     found.valid &= valid;
                     if !(in_view | bounds.is_none()) {
                         found.first_out = found.first_out.min(block);
@@ -289,7 +291,7 @@ fn displace_sequence_blocks<M: BlockMove>(
 
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
 #[inline(always)]
-fn displace_block(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64]) {
+fn displace_block<T: Scalar>(f: T, m: &Matrix3<T>, t: &Vector3<T>, state: &mut [T]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, z) = rest.split_at_mut(k);
@@ -302,21 +304,21 @@ fn displace_block(f: f64, m: &Matrix3<f64>, t: &Vector3<f64>, state: &mut [f64])
     }
 }
 
-impl CloudLayout {
+impl<T: Scalar> CloudLayout<T> {
     /// The period's moves of `feature`, a feature in this layout whose blocks `mover` moves
     /// (on the pool for a large cloud): [`FeatureKernels::displace_sequence`], and with `check`
     /// the end state's [`FeatureKernels::check_state_in_view`], in one pass per 16 motions. The
     /// stepwise fallback and the errors are `feature`'s; `pool`, if any, is the caller's
     /// (feature `parallel`).
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn sequence_with<M: BlockMove, F: FeatureKernels + ?Sized>(
+    pub(crate) fn sequence_with<M: BlockMove<T>, F: FeatureKernels<T> + ?Sized>(
         &self,
         pool: Option<&Pool>,
         mover: &M,
         feature: &F,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
         check: bool,
     ) -> Result<Option<usize>, CoreError> {
         CoreError::check_len("state", self.dim(), state)?;

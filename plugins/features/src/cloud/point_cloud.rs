@@ -12,7 +12,9 @@ use super::pool::{in_parallel, in_parallel_in_place};
 use super::rates::rate_blocks;
 use crate::points::RateCoefficients;
 use nalgebra::Isometry3;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Twist};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
+};
 
 /// `n` image points with their depths, stored in blocks of [`LANES`] = 8 points interleaved
 /// by component: block `b` holds points `8b .. 8b + k` (`k = 8`, or fewer in the last block)
@@ -55,14 +57,14 @@ use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Featu
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
 #[derive(Clone, PartialEq)]
-pub struct PointCloud {
+pub struct PointCloud<T: Scalar = f64> {
     /// The block layout, the camera's focal length and image bounds.
-    layout: CloudLayout,
+    layout: CloudLayout<T>,
     #[cfg(feature = "parallel")]
     pool: Option<Pool>,
 }
 
-impl std::fmt::Debug for PointCloud {
+impl<T: Scalar> std::fmt::Debug for PointCloud<T> {
     /// The layout's fields, then the pool (feature `parallel`).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         self.layout.fmt_as_cloud(self.pool(), f)
@@ -71,8 +73,32 @@ impl std::fmt::Debug for PointCloud {
 
 impl PointCloud {
     /// `count` points seen by `camera` (see [`Points::new`](crate::Points::new) for the
-    /// image bounds used by [`Feature::out_of_view`]). Allocates the block layout once.
+    /// image bounds used by [`Feature::out_of_view`]), in `f64` (the default precision;
+    /// [`PointCloud::with_precision`] builds one in any precision). Allocates the block
+    /// layout once.
     pub fn new(camera: Camera, count: usize) -> Self {
+        Self::with_precision(camera, count)
+    }
+}
+
+impl<T: Scalar> PointCloud<T> {
+    /// [`new`](PointCloud::new) in the precision `T` of `camera`
+    /// (`camera.cast::<f32>()?` for an `f32` cloud).
+    ///
+    /// ```
+    /// use vislink_core::{Camera, Feature, Twist};
+    /// use vislink_features::PointCloud;
+    ///
+    /// let camera = Camera::new(800.0)?.cast::<f32>()?;
+    /// let cloud = PointCloud::with_precision(camera, 1);
+    /// // A point on the optical axis, 2 m ahead; the camera moves forward at 1 m/s.
+    /// let mut rate = [0.0f32; 3];
+    /// let twist = Twist::from_array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    /// cloud.rate(&[0.0, 0.0, 2.0], &twist, &mut rate)?;
+    /// assert_eq!(rate, [0.0, 0.0, -1.0]);
+    /// # Ok::<(), vislink_core::CoreError>(())
+    /// ```
+    pub fn with_precision(camera: Camera<T>, count: usize) -> Self {
         PointCloud {
             layout: CloudLayout::new(camera, count),
             #[cfg(feature = "parallel")]
@@ -80,7 +106,8 @@ impl PointCloud {
         }
     }
 
-    /// Like [`new`](PointCloud::new), with whole-state rates ([`Feature::rate`]) and rigid
+    /// Like [`with_precision`](PointCloud::with_precision) (in `f64`,
+    /// [`new`](PointCloud::new)), with whole-state rates ([`Feature::rate`]) and rigid
     /// transforms ([`Feature::displace`], and a period's sequence of moves from
     /// 200 000 point moves on: below, waking the threads costs more) of large clouds spread
     /// over `pool` (feature
@@ -112,13 +139,13 @@ impl PointCloud {
     /// ```
     #[cfg(feature = "parallel")]
     pub fn with_pool(
-        camera: Camera,
+        camera: Camera<T>,
         count: usize,
         pool: std::sync::Arc<rayon::ThreadPool>,
     ) -> Self {
         PointCloud {
             pool: Some(Pool(pool)),
-            ..Self::new(camera, count)
+            ..Self::with_precision(camera, count)
         }
     }
 
@@ -142,7 +169,7 @@ impl PointCloud {
     }
 
     /// Focal length `f`, pixels.
-    pub fn focal_px(&self) -> f64 {
+    pub fn focal_px(&self) -> T {
         self.layout.focal_px()
     }
 
@@ -162,7 +189,7 @@ impl PointCloud {
     ///
     /// # Errors
     /// Wrong lengths.
-    pub fn from_interleaved(&self, interleaved: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    pub fn from_interleaved(&self, interleaved: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.layout.interleaved_into_blocks(interleaved, out)
     }
 
@@ -170,7 +197,7 @@ impl PointCloud {
     ///
     /// # Errors
     /// Wrong lengths.
-    pub fn to_interleaved(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    pub fn to_interleaved(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         self.layout.blocks_into_interleaved(state, out)
     }
 
@@ -179,9 +206,9 @@ impl PointCloud {
     fn rate_blocks(
         &self,
         first: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         rate_blocks(
             RateCoefficients::new(self.layout.focal_px(), self.layout.inverse_focal(), twist),
@@ -192,7 +219,7 @@ impl PointCloud {
     }
 }
 
-impl Feature for PointCloud {
+impl<T: Scalar> Feature<T> for PointCloud<T> {
     fn name(&self) -> String {
         format!("point-cloud({})", self.count())
     }
@@ -211,21 +238,17 @@ impl Feature for PointCloud {
     }
 
     /// The points' `X, Y` and `z` in this feature's block layout.
-    fn observe(
-        &self,
-        points: &[nalgebra::Point3<f64>],
-        state: &mut [f64],
-    ) -> Result<(), CoreError> {
+    fn observe(&self, points: &[nalgebra::Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
         self.layout.observe(points, state, |z| z)
     }
 
     /// Length, finiteness and positive depths, in one branch-free pass (the offender is
     /// searched only on failure).
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+    fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         self.layout.check_state(state)
     }
 
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
+    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
         #[cfg(feature = "parallel")]
@@ -237,31 +260,38 @@ impl Feature for PointCloud {
         self.rate_blocks(0, state, twist, out)
     }
 
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+    fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
         self.layout.check_depths(state)?;
-        let f = self.focal_px();
+        let (f, zero) = (self.focal_px(), T::zero());
         for i in 0..self.count() {
             let (ix, iy, iz) = (self.index(i, 0), self.index(i, 1), self.index(i, 2));
             let (x, y, z) = (state[ix], state[iy], state[iz]);
             out[6 * ix..6 * ix + 6].copy_from_slice(&[
                 -f / z,
-                0.0,
+                zero,
                 x / z,
                 x * y / f,
                 -(f + x * x / f),
                 y,
             ]);
             out[6 * iy..6 * iy + 6].copy_from_slice(&[
-                0.0,
+                zero,
                 -f / z,
                 y / z,
                 f + y * y / f,
                 -x * y / f,
                 -x,
             ]);
-            out[6 * iz..6 * iz + 6].copy_from_slice(&[0.0, 0.0, -1.0, -z * y / f, z * x / f, 0.0]);
+            out[6 * iz..6 * iz + 6].copy_from_slice(&[
+                zero,
+                zero,
+                -T::one(),
+                -z * y / f,
+                z * x / f,
+                zero,
+            ]);
         }
         Ok(())
     }
@@ -278,24 +308,25 @@ impl Feature for PointCloud {
     /// `3k × 3k` block (zero between different points).
     fn rate_jacobian(
         &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        _scratch: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
+        _scratch: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
         self.layout.check_depths(state)?;
         let f = self.focal_px();
         let [vx, vy, vz, wx, wy, wz] = twist.to_array();
+        let two = T::of(2.0);
         place_point_blocks(state, out, |x, y, z| {
             let z2 = z * z;
             [
-                vz / z + y * wx / f - 2.0 * x * wy / f,
+                vz / z + y * wx / f - two * x * wy / f,
                 x * wx / f + wz,
                 (f * vx - x * vz) / z2,
                 -y * wy / f - wz,
-                vz / z + 2.0 * y * wx / f - x * wy / f,
+                vz / z + two * y * wx / f - x * wy / f,
                 (f * vy - y * vz) / z2,
                 z * wy / f,
                 -z * wx / f,
@@ -307,13 +338,13 @@ impl Feature for PointCloud {
 
     /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
     /// the camera has an image size.
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
+    fn out_of_view(&self, state: &[T]) -> Option<usize> {
         self.layout.out_of_view(state)
     }
 
     /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, and reprojects (one rigid
     /// transform per point, 8 points at a time).
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         let f = self.focal_px();
         let (r, t) = transform(motion, f);
@@ -326,12 +357,12 @@ impl Feature for PointCloud {
         displace_blocks(f, &r, &t, 0, state)
     }
 
-    fn kernels(&self) -> Option<&dyn FeatureKernels> {
+    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
         Some(self)
     }
 }
 
-impl FeatureKernels for PointCloud {
+impl<T: Scalar> FeatureKernels<T> for PointCloud<T> {
     /// Blocks of 8 points are separable: chunks of 24 components.
     fn independent_block_len(&self) -> Option<usize> {
         Some(3 * LANES)
@@ -340,9 +371,9 @@ impl FeatureKernels for PointCloud {
     fn rate_range(
         &self,
         offset: usize,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
+        state: &[T],
+        twist: &Twist<T>,
+        out: &mut [T],
     ) -> Result<(), CoreError> {
         let first = check_block_range(self.dim(), offset, state, out)?;
         self.rate_blocks(first, state, twist, out)
@@ -351,7 +382,7 @@ impl FeatureKernels for PointCloud {
     /// One pass over the blocks for both checks (each block's finiteness, depths and
     /// bounds while it is in cache); only a state failing one of them is looked at again,
     /// by [`check_state`](Feature::check_state) and [`out_of_view`](Feature::out_of_view).
-    fn check_state_in_view(&self, state: &[f64]) -> Result<Option<usize>, CoreError> {
+    fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         self.layout.check_state_in_view(state)
     }
 
@@ -360,9 +391,9 @@ impl FeatureKernels for PointCloud {
     /// the copy and the parallel [`displace`](Feature::displace).
     fn displace_from(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motion: &Isometry3<f64>,
+        state: &[T],
+        out: &mut [T],
+        motion: &Isometry3<T>,
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("displaced state", self.dim(), out)?;
@@ -382,9 +413,9 @@ impl FeatureKernels for PointCloud {
     /// ([`displace_stepwise`](vislink_core::kernels::displace_stepwise)) for the stepwise error.
     fn displace_sequence(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
     ) -> Result<(), CoreError> {
         self.sequence(state, out, motions, false).map(|_| ())
     }
@@ -393,22 +424,22 @@ impl FeatureKernels for PointCloud {
     /// each is in cache: one pass over the state for the whole period.
     fn displace_sequence_in_view(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
     ) -> Result<Option<usize>, CoreError> {
         self.sequence(state, out, motions, true)
     }
 }
 
-impl PointCloud {
+impl<T: Scalar> PointCloud<T> {
     /// [`FeatureKernels::displace_sequence`], and with `check` the end state's
     /// [`FeatureKernels::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
     fn sequence(
         &self,
-        state: &[f64],
-        out: &mut [f64],
-        motions: &[Isometry3<f64>],
+        state: &[T],
+        out: &mut [T],
+        motions: &[Isometry3<T>],
         check: bool,
     ) -> Result<Option<usize>, CoreError> {
         let mover = DepthMove { f: self.focal_px() };

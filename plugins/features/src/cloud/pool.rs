@@ -1,13 +1,15 @@
 //! The glue to a caller-provided rayon thread pool (feature `parallel`): whole-state passes
 //! split into fixed pieces of blocks, whatever the thread count, so that every block is
-//! computed exactly as serially and an error is the first failing piece's.
+//! computed exactly as serially and an error is the first failing piece's. The pieces are
+//! of either precision (the same blocks, half the bytes in `f32`).
 
 #[cfg(feature = "parallel")]
 use super::layout::LANES;
 #[cfg(feature = "parallel")]
-use vislink_core::CoreError;
+use vislink_core::{CoreError, Scalar};
 
-/// Blocks of points per task of a parallel evaluation (24 576 numbers, 192 KiB).
+/// Blocks of points per task of a parallel evaluation (24 576 numbers: 192 KiB of `f64`,
+/// 96 KiB of `f32`).
 #[cfg(feature = "parallel")]
 pub(crate) const PARALLEL_BLOCKS: usize = 1024;
 
@@ -66,11 +68,11 @@ fn first_error(found: Option<(usize, CoreError)>) -> Result<(), CoreError> {
 /// Runs `task(first block, piece)` on every piece of `PARALLEL_BLOCKS` blocks of `state`
 /// (and of `out`) on `pool`; the error of the first failing piece, if any.
 #[cfg(feature = "parallel")]
-pub(crate) fn in_parallel(
+pub(crate) fn in_parallel<T: Scalar>(
     pool: &rayon::ThreadPool,
-    state: &[f64],
-    out: &mut [f64],
-    task: impl Fn(usize, &[f64], &mut [f64]) -> Result<(), CoreError> + Sync,
+    state: &[T],
+    out: &mut [T],
+    task: impl Fn(usize, &[T], &mut [T]) -> Result<(), CoreError> + Sync,
 ) -> Result<(), CoreError> {
     use rayon::prelude::*;
     first_error(pool.install(|| {
@@ -86,10 +88,10 @@ pub(crate) fn in_parallel(
 /// Runs `task(first block, piece)` in place on every piece of `PARALLEL_BLOCKS` blocks of
 /// `state` on `pool`; the error of the first failing piece, if any.
 #[cfg(feature = "parallel")]
-pub(crate) fn in_parallel_in_place(
+pub(crate) fn in_parallel_in_place<T: Scalar>(
     pool: &rayon::ThreadPool,
-    state: &mut [f64],
-    task: impl Fn(usize, &mut [f64]) -> Result<(), CoreError> + Sync,
+    state: &mut [T],
+    task: impl Fn(usize, &mut [T]) -> Result<(), CoreError> + Sync,
 ) -> Result<(), CoreError> {
     use rayon::prelude::*;
     first_error(pool.install(|| {
@@ -105,14 +107,14 @@ pub(crate) fn in_parallel_in_place(
 /// `PARALLEL_BLOCKS` blocks of `out` (and of `source`, if given) on `pool`, and combines
 /// the pieces' results by `combine` (from `identity()`).
 #[cfg(feature = "parallel")]
-pub(crate) fn fold_in_parallel<T: Send>(
+pub(crate) fn fold_in_parallel<T: Scalar, R: Send>(
     pool: &rayon::ThreadPool,
-    source: Option<&[f64]>,
-    out: &mut [f64],
-    identity: impl Fn() -> T + Sync + Send,
-    combine: impl Fn(T, T) -> T + Sync + Send,
-    task: impl Fn(usize, Option<&[f64]>, &mut [f64]) -> T + Sync,
-) -> T {
+    source: Option<&[T]>,
+    out: &mut [T],
+    identity: impl Fn() -> R + Sync + Send,
+    combine: impl Fn(R, R) -> R + Sync + Send,
+    task: impl Fn(usize, Option<&[T]>, &mut [T]) -> R + Sync,
+) -> R {
     use rayon::prelude::*;
     pool.install(|| {
         out.par_chunks_mut(SPAN)

@@ -5,26 +5,26 @@ use super::layout::{LANES, depth_error, depths_positive};
 #[cfg(doc)]
 use crate::PointCloud;
 use crate::points::RateCoefficients;
-use vislink_core::CoreError;
+use vislink_core::{CoreError, Scalar};
 
 /// One point's three rates from its three state components `(X, Y, w)` (`w` the depth
 /// `z` or the inverse depth `ρ`), for the block loops shared by [`PointCloud`] and
-/// [`InverseDepthCloud`](crate::InverseDepthCloud).
-pub(crate) trait PointRate: Copy {
+/// [`InverseDepthCloud`](crate::InverseDepthCloud), in precision `T`.
+pub(crate) trait PointRate<T: Scalar>: Copy {
     /// Whether [`rate`](PointRate::rate) may be called with `PLANAR = true`.
     fn planar(&self) -> bool;
     /// The rates of one point; with `PLANAR`, without the terms that are exact zeros.
-    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, w: f64) -> [f64; 3];
+    fn rate<const PLANAR: bool>(&self, x: T, y: T, w: T) -> [T; 3];
 }
 
-impl PointRate for RateCoefficients {
+impl<T: Scalar> PointRate<T> for RateCoefficients<T> {
     #[inline(always)]
     fn planar(&self) -> bool {
         RateCoefficients::planar(self)
     }
 
     #[inline(always)]
-    fn rate<const PLANAR: bool>(&self, x: f64, y: f64, z: f64) -> [f64; 3] {
+    fn rate<const PLANAR: bool>(&self, x: T, y: T, z: T) -> [T; 3] {
         RateCoefficients::rate::<PLANAR>(self, x, y, z)
     }
 }
@@ -32,11 +32,11 @@ impl PointRate for RateCoefficients {
 /// The rates `c` of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
 /// starting at block `first`; each block's third components (depths) are checked just
 /// before its rates (while it is in cache), the rate loop itself has no branch.
-pub(crate) fn rate_blocks<C: PointRate>(
+pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
     c: C,
     first: usize,
-    state: &[f64],
-    out: &mut [f64],
+    state: &[T],
+    out: &mut [T],
 ) -> Result<(), CoreError> {
     for (b, (s, o)) in state
         .chunks(3 * LANES)
@@ -46,16 +46,18 @@ pub(crate) fn rate_blocks<C: PointRate>(
         // Full blocks as fixed-size arrays: a constant trip count the compiler vectorizes
         // (the depth check too).
         let checked = match (
-            <&[f64; 3 * LANES]>::try_from(s),
-            <&mut [f64; 3 * LANES]>::try_from(&mut *o),
+            <&[T; 3 * LANES]>::try_from(s),
+            <&mut [T; 3 * LANES]>::try_from(&mut *o),
         ) {
             (Ok(s), Ok(o)) => {
-                let positive = s[2 * LANES..].iter().fold(true, |ok, &z| ok & (z > 0.0));
+                let positive = s[2 * LANES..]
+                    .iter()
+                    .fold(true, |ok, &z| ok & (z > T::zero()));
                 if positive {
                     if c.planar() {
-                        rate_full::<true, C>(c, s, o);
+                        rate_full::<true, T, C>(c, s, o);
                     } else {
-                        rate_full::<false, C>(c, s, o);
+                        rate_full::<false, T, C>(c, s, o);
                     }
                 }
                 positive
@@ -64,9 +66,9 @@ pub(crate) fn rate_blocks<C: PointRate>(
                 let positive = depths_positive(s);
                 if positive {
                     if c.planar() {
-                        rate_block::<true, C>(c, s, o);
+                        rate_block::<true, T, C>(c, s, o);
                     } else {
-                        rate_block::<false, C>(c, s, o);
+                        rate_block::<false, T, C>(c, s, o);
                     }
                 }
                 positive
@@ -81,7 +83,7 @@ pub(crate) fn rate_blocks<C: PointRate>(
 
 /// The rates `c` of the `k` points of one block (math §1.3), branch-free.
 #[inline(always)]
-fn rate_block<const PLANAR: bool, C: PointRate>(c: C, state: &[f64], out: &mut [f64]) {
+fn rate_block<const PLANAR: bool, T: Scalar, C: PointRate<T>>(c: C, state: &[T], out: &mut [T]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at(k);
     let (y, z) = rest.split_at(k);
@@ -95,10 +97,10 @@ fn rate_block<const PLANAR: bool, C: PointRate>(c: C, state: &[f64], out: &mut [
 
 /// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn rate_full<const PLANAR: bool, C: PointRate>(
+fn rate_full<const PLANAR: bool, T: Scalar, C: PointRate<T>>(
     c: C,
-    s: &[f64; 3 * LANES],
-    o: &mut [f64; 3 * LANES],
+    s: &[T; 3 * LANES],
+    o: &mut [T; 3 * LANES],
 ) {
     for j in 0..LANES {
         let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[j], s[LANES + j], s[2 * LANES + j]);
