@@ -36,6 +36,14 @@ use vislink_core::{
 /// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
 /// point `ρ P = (X/f, Y/f, 1)` to `R (ρ P) + ρ t = ρ P_new`, one division per point.
 ///
+/// Generic over the scalar `T` of its states, `f64` by default
+/// ([`with_precision`](InverseDepthCloud::with_precision) builds an `f32` cloud from a
+/// `Camera<f32>`), with [`PointCloud`]'s blocks of [`LANES`] = 8 points in both precisions
+/// and the same operations in the same order. `f32` halves the bytes per block and pays in
+/// accuracy: on a dense plane of 1000 points through 20 periods without image (`N = 10`),
+/// the worst point is 4.7e-4 px from the exact world with RK4 and 3.4e-3 px with the exact
+/// solver (about [`PointCloud`]'s in `f32`; 9.3e-11 px and 3.2e-12 px in `f64`).
+///
 /// ```
 /// use vislink_core::{Camera, Feature, Twist};
 /// use vislink_features::{InverseDepthCloud, PointCloud};

@@ -16,9 +16,10 @@
 //!   Algorithm 2 ([`PolygonMoments`], math §6).
 //! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).
 //! - [`PointCloud`]: many points in a struct-of-arrays layout (blocks of [`LANES`] points),
-//!   whose rate loop vectorizes, for dense point sets such as a depth image.
+//!   whose rate loop vectorizes, for dense point sets such as a depth image; in `f64` or
+//!   `f32`.
 //! - [`InverseDepthCloud`]: the same layout with inverse depths `ρ = 1/z`, whose rates
-//!   need no division.
+//!   need no division; in `f64` or `f32`.
 //!
 //! One error type, [`FeatureError`], converts into [`vislink_core::CoreError`].
 

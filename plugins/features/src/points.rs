@@ -20,6 +20,11 @@ use vislink_core::{
 /// The points are decoupled: the rate Jacobian is block-diagonal with 3×3 blocks
 /// ([`BlockLayout::Uniform`]`(3)`), given analytically.
 ///
+/// Generic over the scalar `T` of its states, `f64` by default (`Points::new` of a
+/// `Camera<f32>` is an `f32` feature). `f32` pays in accuracy: over the 200 periods of a
+/// 20 s blackout of 8 points (`N = 10`), 4.6e-4 px from the exact world with RK4 and
+/// 1.5e-2 px with the exact solver, against 1e-9 px and 1.5e-11 px in `f64`.
+///
 /// ```
 /// use vislink_core::{Camera, Feature, Twist};
 /// use vislink_features::Points;

@@ -1,6 +1,7 @@
 //! Image points in a struct-of-arrays layout, for large point sets (dense depth images):
 //! the block layout and its checks ([`layout`]), the rate loops ([`rates`]), the rigid moves
-//! ([`moves`]), the thread-pool glue ([`pool`]), and the [`PointCloud`] feature.
+//! ([`moves`]), the thread-pool glue ([`pool`]), and the [`PointCloud`] feature; all generic
+//! over the scalar (`f64` or `f32`), with the same block layout in both.
 
 mod layout;
 mod moves;

@@ -34,6 +34,17 @@ use vislink_core::{
 /// an implicit scheme on a large cloud, [`Points`](crate::Points) and its `3 × 3` blocks are
 /// the cheaper choice.
 ///
+/// Generic over the scalar `T` of its states, `f64` by default
+/// ([`with_precision`](PointCloud::with_precision) builds an `f32` cloud from a
+/// `Camera<f32>`, [`with_pool`](PointCloud::with_pool) takes either): the same operations
+/// in the same order in both precisions, and the same blocks of [`LANES`] = 8 points. An
+/// `f32` cloud holds them in half the bytes (half the memory traffic of a rate or move
+/// pass, one AVX2 register per component of a block instead of two) and pays in accuracy:
+/// on a dense plane of 1000 points through 20 periods without image (`N = 10`), its worst
+/// point is 4.6e-4 px from the exact world with RK4 (equal to `f32`
+/// [`Points`](crate::Points) bit for bit) and 2.6e-3 px with the exact solver, against
+/// 1.2e-10 px and 2.6e-12 px in `f64`.
+///
 /// ```
 /// use vislink_core::{Camera, Feature, Twist};
 /// use vislink_features::{PointCloud, Points};
