@@ -145,33 +145,33 @@ fn with_precision_in_f64_is_new() {
 /// `ρ = 1/z` for the inverse-depth cloud): a state's conversions from and to `Points'`
 /// interleaved layout, in the feature's precision.
 trait Layout<T: Scalar>: Feature<T> + Clone + 'static {
-    fn from_points(&self, interleaved: &[T], state: &mut [T]);
-    fn to_points(&self, state: &[T], interleaved: &mut [T]);
+    fn state_of_points(&self, interleaved: &[T], state: &mut [T]);
+    fn points_of_state(&self, state: &[T], interleaved: &mut [T]);
 }
 
 impl<T: Scalar> Layout<T> for Points<T> {
-    fn from_points(&self, interleaved: &[T], state: &mut [T]) {
+    fn state_of_points(&self, interleaved: &[T], state: &mut [T]) {
         state.copy_from_slice(interleaved);
     }
-    fn to_points(&self, state: &[T], interleaved: &mut [T]) {
+    fn points_of_state(&self, state: &[T], interleaved: &mut [T]) {
         interleaved.copy_from_slice(state);
     }
 }
 
 impl<T: Scalar> Layout<T> for PointCloud<T> {
-    fn from_points(&self, interleaved: &[T], state: &mut [T]) {
+    fn state_of_points(&self, interleaved: &[T], state: &mut [T]) {
         self.from_interleaved(interleaved, state).unwrap();
     }
-    fn to_points(&self, state: &[T], interleaved: &mut [T]) {
+    fn points_of_state(&self, state: &[T], interleaved: &mut [T]) {
         self.to_interleaved(state, interleaved).unwrap();
     }
 }
 
 impl<T: Scalar> Layout<T> for InverseDepthCloud<T> {
-    fn from_points(&self, interleaved: &[T], state: &mut [T]) {
+    fn state_of_points(&self, interleaved: &[T], state: &mut [T]) {
         self.from_interleaved(interleaved, state).unwrap();
     }
-    fn to_points(&self, state: &[T], interleaved: &mut [T]) {
+    fn points_of_state(&self, state: &[T], interleaved: &mut [T]) {
         self.to_interleaved(state, interleaved).unwrap();
     }
 }
@@ -190,7 +190,7 @@ fn trajectory<T: Scalar, F: Layout<T>>(
     let mut state = vec![T::zero(); start.len()];
     let mut q = vec![T::zero(); m.start.len()];
     convert(start, &mut interleaved).unwrap();
-    feature.from_points(&interleaved, &mut state);
+    feature.state_of_points(&interleaved, &mut state);
     convert(&m.start, &mut q).unwrap();
     let config = EstimatorConfig {
         substeps,
@@ -205,7 +205,7 @@ fn trajectory<T: Scalar, F: Layout<T>>(
         .map(|u| {
             convert(u, &mut inputs).unwrap();
             estimator.predict(&inputs, m.period).unwrap();
-            feature.to_points(estimator.state(), &mut interleaved);
+            feature.points_of_state(estimator.state(), &mut interleaved);
             let mut wide = vec![0.0; start.len()];
             convert(&interleaved, &mut wide).unwrap();
             wide
