@@ -42,7 +42,10 @@ use vislink_core::{
 /// and the same operations in the same order. `f32` halves the bytes per block and pays in
 /// accuracy: on a dense plane of 1000 points through 20 periods without image (`N = 10`),
 /// the worst point is 4.7e-4 px from the exact world with RK4 and 3.4e-3 px with the exact
-/// solver (about [`PointCloud`]'s in `f32`; 9.3e-11 px and 3.2e-12 px in `f64`).
+/// solver (about [`PointCloud`]'s in `f32`; 9.3e-11 px and 3.2e-12 px in `f64`). On a
+/// VGA depth image (307 200 points, one thread, the baseline x86-64 target) an `f32` rate
+/// evaluation takes 1.4 ns per point against 1.8, and a period's moves 1.6 ns per point and
+/// move against 2.3.
 ///
 /// ```
 /// use vislink_core::{Camera, Feature, Twist};

@@ -36,14 +36,16 @@ use vislink_core::{
 ///
 /// Generic over the scalar `T` of its states, `f64` by default
 /// ([`with_precision`](PointCloud::with_precision) builds an `f32` cloud from a
-/// `Camera<f32>`, [`with_pool`](PointCloud::with_pool) takes either): the same operations
+/// `Camera<f32>`, and `with_pool` (feature `parallel`) takes either): the same operations
 /// in the same order in both precisions, and the same blocks of [`LANES`] = 8 points. An
 /// `f32` cloud holds them in half the bytes (half the memory traffic of a rate or move
 /// pass, one AVX2 register per component of a block instead of two) and pays in accuracy:
 /// on a dense plane of 1000 points through 20 periods without image (`N = 10`), its worst
 /// point is 4.6e-4 px from the exact world with RK4 (equal to `f32`
 /// [`Points`](crate::Points) bit for bit) and 2.6e-3 px with the exact solver, against
-/// 1.2e-10 px and 2.6e-12 px in `f64`.
+/// 1.2e-10 px and 2.6e-12 px in `f64`. On a VGA depth image (307 200 points, one thread,
+/// the baseline x86-64 target) an `f32` rate evaluation takes 1.9 ns per point against
+/// 2.1 ns, and a period's moves 1.7 ns per point and move against 2.6.
 ///
 /// ```
 /// use vislink_core::{Camera, Feature, Twist};
