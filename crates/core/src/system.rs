@@ -3,7 +3,7 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::kernels::{self, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
+use crate::kernels::{self, FeatureKernels, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
 use crate::{BlockLayout, CoreError, Feature, Kinematics, Scalar, Twist, se3_exp};
 use core::sync::atomic::{AtomicUsize, Ordering};
 use nalgebra::Isometry3;
@@ -251,6 +251,11 @@ fn check_consistency<T: Scalar>(
 /// With [`TwistMode::Constant`] the twist is `v_c(t_k)` throughout.
 pub struct FeatureSystem<'a, T: Scalar = f64> {
     feature: &'a dyn Feature<T>,
+    /// The feature's kernels, looked up once ([`Feature::kernels`]).
+    feature_kernels: Option<&'a dyn FeatureKernels<T>>,
+    /// Their independent block length, unless the consistency check is on (it needs whole
+    /// evaluations).
+    block_len: Option<usize>,
     kinematics: &'a dyn Kinematics<T>,
     start_configuration: &'a [T],
     inputs: &'a [T],
@@ -303,8 +308,15 @@ impl<'a, T: Scalar> FeatureSystem<'a, T> {
         }
         let start_twist = kinematics.twist(start_configuration, inputs)?;
         scratch.twists.clear();
+        let feature_kernels = feature.kernels();
+        let block_len = match scratch.consistency_tolerance {
+            None => feature_kernels.and_then(|k| k.independent_block_len()),
+            Some(_) => None,
+        };
         Ok(FeatureSystem {
             feature,
+            feature_kernels,
+            block_len,
             kinematics,
             start_configuration,
             inputs,
@@ -440,10 +452,7 @@ impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
     /// The feature's independent block length, unless the consistency check is on (it needs
     /// whole evaluations).
     fn independent_block_len(&self) -> Option<usize> {
-        match self.scratch.consistency_tolerance {
-            None => kernels::feature_block_len(self.feature),
-            Some(_) => None,
-        }
+        self.block_len
     }
 
     /// One piece of `φ`; the piece at `offset = 0` counts as one evaluation.
@@ -458,7 +467,7 @@ impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
             self.evaluations += 1;
         }
         let twist = self.twist_at(t)?;
-        feature_rate_range(self.feature, offset, psi, &twist, out)
+        feature_rate_range(self.feature, self.feature_kernels, offset, psi, &twist, out)
     }
 
     /// The twists of `times` computed now (the values [`FeatureSystem::twist_at`] gives the
@@ -552,12 +561,13 @@ impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
 /// [`FeatureKernels::rate_range`](crate::kernels::FeatureKernels::rate_range) of a feature, or the error that it offers none.
 fn feature_rate_range<T: Scalar>(
     feature: &dyn Feature<T>,
+    kernels: Option<&dyn FeatureKernels<T>>,
     offset: usize,
     psi: &[T],
     twist: &Twist<T>,
     out: &mut [T],
 ) -> Result<(), CoreError> {
-    match feature.kernels() {
+    match kernels {
         Some(kernels) => kernels.rate_range(offset, psi, twist, out),
         None => Err(CoreError::Unsupported {
             what: "chunked rate evaluation",
@@ -595,6 +605,6 @@ impl<T: Scalar> StageRates<T> for FeatureSystem<'_, T> {
             let count = self.stage_evaluations.load(Ordering::Relaxed);
             self.stage_evaluations.store(count + 1, Ordering::Relaxed);
         }
-        feature_rate_range(self.feature, offset, psi, twist, out)
+        feature_rate_range(self.feature, self.feature_kernels, offset, psi, twist, out)
     }
 }
