@@ -1,0 +1,325 @@
+//! `vislink.Estimator`: the live estimator of a SETUP.toml's points, for a Python control
+//! loop.
+
+use crate::fail;
+use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard};
+use vislink_core::{CoreError, EstimateStatus, EstimatorConfig};
+use vislink_replay::ReplaySetup;
+use vislink_tools::{Registry, noise, rules};
+
+/// The estimator and the buffers its calls reuse.
+struct Live {
+    estimator: vislink_core::Estimator,
+    points: usize,
+    /// The setup robot's starting configuration, for an initialization that gives none.
+    start: Vec<f64>,
+    /// A measurement's values and mask, in the state's layout.
+    values: Vec<f64>,
+    mask: Vec<bool>,
+}
+
+impl Live {
+    /// The estimator's error, in the feature's terms (`X2`, `point 3`).
+    fn refused(&self, source: CoreError) -> PyErr {
+        fail(source.describe(self.estimator.feature()))
+    }
+}
+
+/// The values of a 1-D array-like (a numpy array, a list, ...) of `expected` floats named
+/// `what`.
+fn values(
+    array: &PyArrayLike1<'_, f64, AllowTypeChange>,
+    what: &str,
+    expected: usize,
+) -> PyResult<Vec<f64>> {
+    let view = array.as_array();
+    if view.len() != expected {
+        return Err(fail(format!(
+            "`{what}` has {} values, {expected} expected",
+            view.len()
+        )));
+    }
+    Ok(view.iter().copied().collect())
+}
+
+/// The live estimator of a SETUP.toml's image points with their depths: its `[robot]`,
+/// `[camera]` and `[estimator]` scheme, sub-steps and twist mode, as `vislink replay` reads
+/// them (the setup's `[feature]` must be `points`, the default).
+///
+/// The state is `X1, Y1, Z1, X2, Y2, Z2, ...`: pixels relative to the principal point
+/// (`X = f x / z`, camera frame x right, y down, z forward) and depths in metres. Every
+/// control period: `predict(inputs, period)`, then, when an image came, `measure(state)`
+/// with NaN where nothing was measured. Driven row by row over a log, it gives the replay's
+/// estimates bit for bit.
+#[pyclass(module = "vislink")]
+pub(crate) struct Estimator {
+    // A pyclass may be shared between Python threads: the lock makes the estimator `Sync`.
+    live: Mutex<Live>,
+}
+
+impl Estimator {
+    fn live(&self) -> MutexGuard<'_, Live> {
+        // A panic in a call (a bug) leaves the estimator as it was at the panic: the next
+        // call's checks see it.
+        self.live.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+#[pymethods]
+impl Estimator {
+    /// `Estimator(setup, points, scheme=None, substeps=None)`: the estimator of `points`
+    /// image points of the setup file `setup`. `scheme` replaces the setup's scheme (a plain
+    /// scheme of `vislink.schemes()`: the filter is not live here); `substeps` its sub-steps
+    /// per control period. Not initialized yet.
+    #[new]
+    #[pyo3(signature = (setup, points, scheme=None, substeps=None))]
+    fn new(
+        setup: PathBuf,
+        points: usize,
+        scheme: Option<String>,
+        substeps: Option<usize>,
+    ) -> PyResult<Self> {
+        if points == 0 || points > vislink_replay::MAX_POINTS {
+            return Err(fail(format!(
+                "`points` must be 1 to {}, got {points}",
+                vislink_replay::MAX_POINTS
+            )));
+        }
+        if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
+            return Err(fail(format!(
+                "`substeps` must be 1 to {}, got {}",
+                rules::MAX_SUBSTEPS,
+                substeps.unwrap_or(0)
+            )));
+        }
+        let setup = ReplaySetup::from_file_with(&setup, &Registry::builtin()).map_err(fail)?;
+        if setup.feature_kind != "points" {
+            return Err(fail(format!(
+                "{}: the live estimator takes `points`, not the feature kind `{}`",
+                setup.file, setup.feature_kind
+            )));
+        }
+        let Some(scheme) = scheme.or_else(|| setup.scheme.clone()) else {
+            return Err(fail(format!(
+                "{} names no `[estimator] scheme`: pass a scheme name",
+                setup.file
+            )));
+        };
+        if noise::predictor(&scheme).is_some() {
+            return Err(fail(format!(
+                "scheme `{scheme}` is a filter: the live estimator takes a plain scheme (the \
+                 replay takes filters)"
+            )));
+        }
+        let integrator = setup.registry.scheme(&scheme).map_err(fail)?;
+        // The columns a log of these points has: the feature sizes itself from them, as in a
+        // replay.
+        let columns: Vec<String> = (1..=points)
+            .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
+            .collect();
+        let feature = setup.feature(&columns).map_err(fail)?;
+        let config = EstimatorConfig {
+            substeps: substeps.unwrap_or(setup.substeps),
+            twist_mode: setup.twist_mode,
+        };
+        let kinematics = Box::new(setup.robot.kinematics.clone());
+        let estimator =
+            vislink_core::Estimator::new(feature, kinematics, integrator, config).map_err(fail)?;
+        Ok(Estimator {
+            live: Mutex::new(Live {
+                estimator,
+                points,
+                start: setup.robot.start.clone(),
+                values: vec![0.0; 3 * points],
+                mask: vec![false; 3 * points],
+            }),
+        })
+    }
+
+    /// Starts (or restarts) the estimation at time `t` (s) from a full image: `state` holds
+    /// `X1, Y1, Z1, X2, ...` (`3 n` values). `configuration` is the robot's configuration
+    /// (Super-Scout: `x, y, theta, pan`; free camera: `tx, ty, tz, qw, qx, qy, qz`); None
+    /// starts from the setup robot's own start.
+    #[pyo3(signature = (t, state, configuration=None))]
+    fn initialize(
+        &self,
+        t: f64,
+        state: PyArrayLike1<'_, f64, AllowTypeChange>,
+        configuration: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
+    ) -> PyResult<()> {
+        let mut live = self.live();
+        let state = values(&state, "state", 3 * live.points)?;
+        let dim = live.estimator.kinematics().configuration_dim();
+        let configuration = match configuration {
+            Some(q) => values(&q, "configuration", dim)?,
+            None => live.start.clone(),
+        };
+        let result = live.estimator.initialize(t, &state, &configuration);
+        result.map_err(|e| live.refused(e))
+    }
+
+    /// Predicts one control period of `period` seconds under the robot's `inputs` held over
+    /// it (Super-Scout: `v, omega, varpi`; free camera: `vx, vy, vz, wx, wy, wz`). Call it
+    /// every period, image or not. On failure nothing changes; a failure inside the
+    /// integration marks the estimate invalid (`status`).
+    fn predict(&self, inputs: PyArrayLike1<'_, f64, AllowTypeChange>, period: f64) -> PyResult<()> {
+        let mut live = self.live();
+        let dim = live.estimator.kinematics().input_dim();
+        let view = inputs.as_array();
+        if view.len() != dim {
+            return Err(fail(format!(
+                "`inputs` has {} values, {dim} expected",
+                view.len()
+            )));
+        }
+        let result = match view.as_slice() {
+            Some(u) => live.estimator.predict(u, period),
+            None => live.estimator.predict(&view.to_vec(), period),
+        };
+        result.map_err(|e| live.refused(e))
+    }
+
+    /// Re-anchors what an image (and a depth sensor) measured: `state` holds `X1, Y1, Z1,
+    /// X2, ...` (`3 n` values) with NaN where nothing was measured, as a log's empty cells: a
+    /// point whose `X`, `Y` are given gets them, a given `Z` re-anchors that depth, the rest
+    /// keeps its reconstructed value. A measurement with nothing given changes nothing.
+    fn measure(&self, state: PyArrayLike1<'_, f64, AllowTypeChange>) -> PyResult<()> {
+        let mut live = self.live();
+        let view = state.as_array();
+        let dim = 3 * live.points;
+        if view.len() != dim {
+            return Err(fail(format!(
+                "`state` has {} values, {dim} expected",
+                view.len()
+            )));
+        }
+        let Live {
+            estimator,
+            values,
+            mask,
+            ..
+        } = &mut *live;
+        values.copy_from_slice(estimator.state());
+        let mut any = false;
+        for ((value, given), &v) in values.iter_mut().zip(mask.iter_mut()).zip(view.iter()) {
+            *given = !v.is_nan();
+            if *given {
+                *value = v;
+                any = true;
+            }
+        }
+        if !any {
+            // Nothing given: nothing to re-anchor (a multistep scheme keeps its history).
+            return match live.estimator.is_initialized() {
+                true => Ok(()),
+                false => Err(live.refused(CoreError::NotInitialized)),
+            };
+        }
+        let result = {
+            let Live {
+                estimator,
+                values,
+                mask,
+                ..
+            } = &mut *live;
+            estimator.reanchor(values, mask)
+        };
+        result.map_err(|e| live.refused(e))
+    }
+
+    /// Replaces the robot's configuration by a measured one (e.g. the Super-Scout's
+    /// `x, y, theta, pan` with the pan encoder's reading).
+    fn set_configuration(
+        &self,
+        configuration: PyArrayLike1<'_, f64, AllowTypeChange>,
+    ) -> PyResult<()> {
+        let mut live = self.live();
+        let dim = live.estimator.kinematics().configuration_dim();
+        let q = values(&configuration, "configuration", dim)?;
+        let result = live.estimator.set_configuration(&q);
+        result.map_err(|e| live.refused(e))
+    }
+
+    /// The state `X1, Y1, Z1, X2, ...` at the current time (a new float64 array).
+    #[getter]
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.live().estimator.state())
+    }
+
+    /// The robot's configuration at the current time (a new float64 array).
+    #[getter]
+    fn configuration<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.live().estimator.configuration())
+    }
+
+    /// The current time `t_k` (s).
+    #[getter]
+    fn time(&self) -> f64 {
+        self.live().estimator.time()
+    }
+
+    /// Whether `initialize` has been called.
+    #[getter]
+    fn initialized(&self) -> bool {
+        self.live().estimator.is_initialized()
+    }
+
+    /// The number of points `n`.
+    #[getter]
+    fn points(&self) -> usize {
+        self.live().points
+    }
+
+    /// The number of the robot's inputs per period.
+    #[getter]
+    fn inputs(&self) -> usize {
+        self.live().estimator.kinematics().input_dim()
+    }
+
+    /// The sub-steps per control period.
+    #[getter]
+    fn substeps(&self) -> usize {
+        self.live().estimator.config().substeps
+    }
+
+    /// The estimate's health, a dict: `health` is `"valid"`, `"out-of-view"` (a
+    /// reconstructed point outside the setup's `[camera] image_size`; `point` is the first
+    /// one, from 0, and `since` since when, s) or `"invalid"` (a prediction failed at
+    /// `since`; `reason` says why) until the next `initialize`.
+    #[getter]
+    fn status<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let live = self.live();
+        let out = PyDict::new(py);
+        match live.estimator.status() {
+            EstimateStatus::Valid => {
+                out.set_item("health", "valid")?;
+            }
+            EstimateStatus::OutOfView { component, since } => {
+                out.set_item("health", "out-of-view")?;
+                out.set_item("point", component / 3)?;
+                out.set_item("since", *since)?;
+            }
+            EstimateStatus::Invalid { since, reason } => {
+                out.set_item("health", "invalid")?;
+                out.set_item("since", *since)?;
+                out.set_item("reason", reason.describe(live.estimator.feature()))?;
+            }
+        }
+        Ok(out)
+    }
+
+    fn __repr__(&self) -> String {
+        let live = self.live();
+        format!(
+            "Estimator(points={}, scheme={:?}, substeps={}, t={})",
+            live.points,
+            live.estimator.integrator().name(),
+            live.estimator.config().substeps,
+            live.estimator.time()
+        )
+    }
+}

@@ -1,0 +1,88 @@
+//! # vislink (Python)
+//!
+//! vislink's Python binding, the `vislink` extension module built by maturin over PyO3 and
+//! rust-numpy (`pip install ./python`). It calls the same Rust functions as the command
+//! line, so its numbers are the CLI's bit for bit:
+//! - `vislink.replay(setup, log, scheme=None, substeps=None)`: EST.csv's columns as a dict
+//!   of numpy arrays ([`vislink_replay::replay`], the function behind `vislink replay`);
+//! - `vislink.simulate(scenario=None, bundled=None)`: the summary rows of `vislink
+//!   simulate` (one dict per scheme and baseline, as its `summary.json`);
+//! - `vislink.Estimator`: the live estimator of a SETUP.toml's points, for a Python control
+//!   loop;
+//! - `vislink.schemes()`, `vislink.robots()`, `vislink.features()`: the built-in names.
+//!
+//! Every failure raises `vislink.VislinkError` (a `ValueError`) carrying the Rust error's
+//! text. Replays and simulations release the GIL while they run.
+
+// PyO3's macros expand to `unsafe` FFI glue (module init, method trampolines) that the
+// workspace denies elsewhere; this crate writes no `unsafe` of its own.
+#![allow(unsafe_code)]
+
+mod estimator;
+mod replay;
+mod simulate;
+
+use pyo3::prelude::*;
+use vislink_tools::Registry;
+
+pyo3::create_exception!(
+    vislink,
+    VislinkError,
+    pyo3::exceptions::PyValueError,
+    "A vislink call failed: an unreadable or invalid setup, log or scenario (the message \
+     names the file, line, column or key), an unknown name, or an estimator that refused a \
+     call. A subclass of ValueError; its message is the Rust error's text, as the command \
+     line prints it."
+);
+
+/// The error of a failed call, as a `VislinkError` with `error`'s text.
+pub(crate) fn fail(error: impl std::fmt::Display) -> PyErr {
+    VislinkError::new_err(error.to_string())
+}
+
+/// The names of the built-in schemes (`euler`, `rk4`, ...), as `--scheme` and a scenario's
+/// `schemes` take them; the filter is `ekf` or `ekf:<scheme>`.
+#[pyfunction]
+fn schemes() -> Vec<String> {
+    Registry::builtin()
+        .scheme_names()
+        .into_iter()
+        .map(String::from)
+        .collect()
+}
+
+/// The built-in robot kinds (`[robot] kind`: `superscout`, `camera`, `arm`).
+#[pyfunction]
+fn robots() -> Vec<String> {
+    Registry::builtin()
+        .robot_kinds()
+        .into_iter()
+        .map(String::from)
+        .collect()
+}
+
+/// The built-in feature kinds (`[feature] kind`: `points`, `lines`, ...).
+#[pyfunction]
+fn features() -> Vec<String> {
+    Registry::builtin()
+        .feature_names()
+        .into_iter()
+        .map(String::from)
+        .collect()
+}
+
+/// vislink: keeps a vision-based robot task running when the camera image is lost, by
+/// integrating the vision/motion link. The replay of a recorded log, the simulations and
+/// the live estimator, with numpy arrays in and out.
+#[pymodule]
+fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("VislinkError", m.py().get_type::<VislinkError>())?;
+    m.add_function(wrap_pyfunction!(schemes, m)?)?;
+    m.add_function(wrap_pyfunction!(robots, m)?)?;
+    m.add_function(wrap_pyfunction!(features, m)?)?;
+    m.add_function(wrap_pyfunction!(replay::replay, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_class::<estimator::Estimator>()?;
+    Ok(())
+}
