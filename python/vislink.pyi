@@ -1,0 +1,96 @@
+"""vislink: keeps a vision-based robot task running when the camera image is lost, by
+integrating the vision/motion link. The replay of a recorded log, the simulations and the
+live estimator, with numpy arrays in and out; the same Rust functions as the command line,
+so the same numbers bit for bit."""
+
+import os
+from typing import Any, Dict, List, Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+_Path = Union[str, "os.PathLike[str]"]
+_Floats = Union[npt.ArrayLike, Sequence[float]]
+
+class VislinkError(ValueError):
+    """A vislink call failed: an unreadable or invalid setup, log or scenario (the message
+    names the file, line, column or key), an unknown name, or an estimator that refused a
+    call. Its message is the Rust error's text, as the command line prints it."""
+
+def schemes() -> List[str]:
+    """The built-in schemes' names (`euler`, `rk4`, `abm4`, `bdf4`, `held-twist`, `exact`,
+    ...); the filter is `ekf` or `ekf:<scheme>`."""
+
+def robots() -> List[str]:
+    """The built-in robot kinds (`superscout`, `camera`, `arm`)."""
+
+def features() -> List[str]:
+    """The built-in feature kinds (`points`, `lines`, `inverse-depth-points`)."""
+
+def replay(
+    setup: _Path,
+    log: _Path,
+    scheme: Optional[str] = None,
+    substeps: Optional[int] = None,
+) -> Dict[str, npt.NDArray[np.float64]]:
+    """Replays LOG.csv with SETUP.toml: EST.csv's columns (`t`, `X1`, `Y1`, `Z1`, ...,
+    `measured`, the filter's and the image's columns when there are) as 1-D float64 arrays,
+    in the file's column order, equal bit for bit to what `vislink replay` writes. An empty
+    cell is NaN. `scheme` and `substeps` override the setup's `[estimator]`. Releases the
+    GIL. Raises VislinkError with the command line's message."""
+
+def simulate(
+    scenario: Optional[_Path] = None, bundled: Optional[str] = None
+) -> List[Dict[str, Any]]:
+    """Runs every scheme and baseline of a scenario (a file, a bundled name, or by default
+    the bundled `paper`) in closed loop, as `vislink simulate` does: one dict per run, the
+    objects of its `summary.json` (NaN metrics are None). Releases the GIL."""
+
+class Estimator:
+    """The live estimator of a SETUP.toml's image points with their depths. The state is
+    `X1, Y1, Z1, X2, ...` (pixels relative to the principal point, depths in metres).
+    Every control period: `predict(inputs, period)`, then, when an image came,
+    `measure(state)` with NaN where nothing was measured."""
+
+    def __init__(
+        self,
+        setup: _Path,
+        points: int,
+        scheme: Optional[str] = None,
+        substeps: Optional[int] = None,
+    ) -> None: ...
+    def initialize(
+        self, t: float, state: _Floats, configuration: Optional[_Floats] = None
+    ) -> None:
+        """Starts at time `t` from a full state (`3 n` values); `configuration` None is the
+        setup robot's start."""
+    def predict(self, inputs: _Floats, period: float) -> None:
+        """One control period of `period` s under the robot's `inputs`."""
+    def measure(self, state: _Floats) -> None:
+        """Re-anchors the given components (`3 n` values, NaN where not measured)."""
+    def set_configuration(self, configuration: _Floats) -> None:
+        """Replaces the robot's configuration by a measured one."""
+    @property
+    def state(self) -> npt.NDArray[np.float64]:
+        """The state at the current time (a copy)."""
+    @property
+    def configuration(self) -> npt.NDArray[np.float64]:
+        """The robot's configuration at the current time (a copy)."""
+    @property
+    def time(self) -> float:
+        """The current time (s)."""
+    @property
+    def initialized(self) -> bool: ...
+    @property
+    def points(self) -> int: ...
+    @property
+    def inputs(self) -> int:
+        """The robot's inputs per period."""
+    @property
+    def substeps(self) -> int: ...
+    @property
+    def status(self) -> Dict[str, Any]:
+        """`{"health": "valid"}`, `{"health": "out-of-view", "point": i, "since": t}` or
+        `{"health": "invalid", "since": t, "reason": text}`."""
