@@ -33,12 +33,35 @@ def assert_same(columns, header, rows):
             assert bits(array[r]) == bits(expected), (name, r, array[r], row[column])
 
 
+def noisy(tmp_path):
+    """The example's setup with a [noise] table, which the filter needs."""
+    setup = tmp_path / "noisy.toml"
+    text = (EXAMPLE / "setup.toml").read_text()
+    setup.write_text(text + "\n[noise]\nfeatures_px = 0.5\ninputs_rel = 0.02\ndepth_rel = 0.05\n")
+    return setup
+
+
+def depths_first_row_only(tmp_path):
+    """The example's log with the depths of the first row only: the filter estimates them
+    afterwards (a depth on a later row is refused, not silently dropped)."""
+    header, rows = read_csv(EXAMPLE / "log.csv")
+    depth = [c for c, name in enumerate(header) if name.startswith("Z")]
+    lines = [",".join(header)]
+    for r, row in enumerate(rows):
+        lines.append(",".join("" if r > 0 and c in depth else v for c, v in enumerate(row)))
+    log = tmp_path / "filter-log.csv"
+    log.write_text("\n".join(lines) + "\n")
+    return log
+
+
 @pytest.mark.parametrize(
     "extra",
     [(), ("--scheme", "euler", "--substeps", "3"), ("--scheme", "abm4"), ("--scheme", "ekf")],
 )
 def test_replay_equals_the_command_lines_file_bit_for_bit(tmp_path, example, extra):
     setup, log = example
+    if "ekf" in extra:
+        setup, log = noisy(tmp_path), depths_first_row_only(tmp_path)
     header, rows = cli_estimates(tmp_path, setup, log, *extra)
     options = dict(zip(extra[::2], extra[1::2]))
     columns = vislink.replay(
@@ -51,8 +74,8 @@ def test_replay_equals_the_command_lines_file_bit_for_bit(tmp_path, example, ext
     assert columns["measured"].sum() > 0 and columns["measured"].sum() < len(rows)
 
 
-def test_the_filter_adds_its_columns(example):
-    columns = vislink.replay(*example, scheme="ekf")
+def test_the_filter_adds_its_columns(tmp_path, example):
+    columns = vislink.replay(noisy(tmp_path), depths_first_row_only(tmp_path), scheme="ekf")
     assert "sigmaX1" in columns and "nis" in columns and "fault" in columns
     # Nothing is measured on the first row: its nis is empty, NaN here.
     assert np.isnan(columns["nis"][0])
