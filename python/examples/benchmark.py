@@ -9,8 +9,10 @@ sub-step's cost `s` and what is left is the Python side (argument conversion, th
 lock, the error check). Numbers are medians of several repetitions.
 """
 
+import os
 import pathlib
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -52,82 +54,98 @@ def estimator(substeps):
     return e
 
 
-def period_costs(periods=2000):
-    inputs = np.array([0.1, 0.05, -0.05])
+def period_costs(periods=5000):
+    """Seconds per call of the calls of a control period, and of calls that do (almost)
+    nothing in Rust, which is the Python side's cost."""
     image = initial_state()
-    results = {}
-    for substeps in (1, 10):
-        e = estimator(substeps)
-
-        def step():
-            # One period: predict, re-anchor to the image (back to the start, so the run
-            # does not drift out of view), read the state.
-            e.predict(inputs, PERIOD)
-            e.measure(image)
-            return e.state
-
-        results[substeps] = {
-            "predict": per_call(lambda: e.predict(inputs, PERIOD) or e.measure(image), periods),
-            "period": per_call(step, periods),
-        }
+    still = np.array([1e-4, 1e-4, 0.0])
+    moving = np.array([0.1, 0.05, -0.05])
+    q = np.zeros(4)
     e = estimator(10)
-    results["getter"] = per_call(lambda: e.time, 20 * periods)
-    results["state"] = per_call(lambda: e.state, 20 * periods)
-    results["measure"] = per_call(lambda: e.measure(image), periods)
+    costs = {
+        # A call whose Rust side is a length check and a copy of 4 numbers: the binding's
+        # own cost for one numpy argument (conversion, lock, error check, return).
+        "call": per_call(lambda: e.set_configuration(q), 20 * periods),
+        "getter": per_call(lambda: e.time, 20 * periods),
+        "state": per_call(lambda: e.state, 20 * periods),
+        # Prediction alone, under inputs so small that the points stay in view.
+        "predict": per_call(lambda: e.predict(still, PERIOD), periods),
+    }
+
+    def period():
+        # One period: predict, re-anchor to the image (back to the start, so the run does
+        # not drift out of view), read the state.
+        e.predict(moving, PERIOD)
+        e.measure(image)
+        return e.state
+
+    e = estimator(10)
+    costs["period"] = per_call(period, periods)
     listed = [0.1, 0.05, -0.05]
-    results["predict_list"] = per_call(lambda: e.predict(listed, PERIOD) or e.measure(image), periods)
-    return results
+    costs["period_list"] = per_call(lambda: e.predict(listed, PERIOD) or e.measure(image) or e.state, periods)
+    return costs
 
 
 def write_log(path, rows):
-    """A Super-Scout log of 10 points: images in blocks of 20 rows, lost in the next 20."""
+    """A Super-Scout log of 10 points: an image (with depths) in blocks of 20 rows, lost
+    in the next 20."""
     state = initial_state()
     names = [f"{a}{i}" for i in range(1, POINTS + 1) for a in "XYZ"]
-    seen = ",".join(repr(float(v)) if k % 3 != 2 or k < 3 * POINTS else "" for k, v in enumerate(state))
-    seen = ",".join(repr(float(v)) if k % 3 != 2 else "" for k, v in enumerate(state))
+    seen = ",".join(repr(float(v)) for v in state)
     lost = "," * (3 * POINTS - 1)
-    first = ",".join(repr(float(v)) for v in state)
     with open(path, "w") as f:
         f.write("t,v,omega,varpi,pan," + ",".join(names) + "\n")
         for k in range(rows):
-            cells = first if k == 0 else (seen if (k // 20) % 2 == 0 else lost)
+            cells = seen if (k // 20) % 2 == 0 else lost
             f.write(f"{k * PERIOD!r},0.1,0.05,0,0,{cells}\n")
 
 
 def replay_throughput(rows):
+    """Seconds to write the log, to replay it from Python (best of 3), and with the command
+    line named by $VISLINK_CLI if set (best of 3, its EST.csv written to a file)."""
     with tempfile.TemporaryDirectory() as d:
         log = pathlib.Path(d) / "log.csv"
         started = time.perf_counter()
         write_log(log, rows)
         written = time.perf_counter() - started
-        samples = []
+        python = []
         for _ in range(3):
             started = time.perf_counter()
             est = vislink.replay(SETUP, log)
-            samples.append(time.perf_counter() - started)
+            python.append(time.perf_counter() - started)
         assert len(est["t"]) == rows
-        return written, min(samples), log.stat().st_size if log.exists() else 0
+        del est
+        cli = []
+        if os.environ.get("VISLINK_CLI"):
+            for _ in range(3):
+                started = time.perf_counter()
+                subprocess.run(
+                    [os.environ["VISLINK_CLI"], "replay", "--setup", SETUP, "--log", log,
+                     "--out", pathlib.Path(d) / "est.csv"],
+                    check=True, capture_output=True,
+                )
+                cli.append(time.perf_counter() - started)
+        return written, min(python), min(cli) if cli else None, log.stat().st_size
 
 
 def main(argv):
     rows = int(argv[1]) if len(argv) > 1 else 200_000
     c = period_costs()
-    substep = (c[10]["predict"] - c[1]["predict"]) / 9.0
-    rust = 10.0 * substep
     us = 1e6
-    print(f"10 points, RK4, N = 10 sub-steps (superscout, varying twist):")
-    print(f"  predict + measure from Python:        {c[10]['predict'] * us:7.2f} us/period")
-    print(f"  period with state read:               {c[10]['period'] * us:7.2f} us/period")
-    print(f"  of which Rust (10 sub-steps):         {rust * us:7.2f} us")
-    print(f"  Python side of predict + measure:     {(c[10]['predict'] - rust) * us:7.2f} us")
-    print(f"  Python side of a whole period:        {(c[10]['period'] - rust) * us:7.2f} us")
-    print(f"  an empty getter (e.time):             {c['getter'] * us:7.3f} us")
-    print(f"  reading e.state (new array):          {c['state'] * us:7.3f} us")
-    print(f"  measure alone:                        {c['measure'] * us:7.3f} us")
-    print(f"  predict + measure, inputs as a list:  {c['predict_list'] * us:7.2f} us")
-    written, seconds, _ = replay_throughput(rows)
-    print(f"replay of {rows} rows x 10 points: {seconds:.3f} s, {rows / seconds:,.0f} rows/s "
-          f"(log written in {written:.2f} s)")
+    print("10 points, RK4, N = 10 sub-steps (superscout, varying twist), from Python:")
+    print(f"  a call with one numpy argument (set_configuration): {c['call'] * us:6.3f} us")
+    print(f"  a getter (e.time):                                  {c['getter'] * us:6.3f} us")
+    print(f"  reading e.state (a new array):                      {c['state'] * us:6.3f} us")
+    print(f"  predict alone:                                      {c['predict'] * us:6.3f} us")
+    print(f"  a period (predict, measure, state):                 {c['period'] * us:6.3f} us")
+    print(f"  the same, inputs as a list:                         {c['period_list'] * us:6.3f} us")
+    python_side = 2 * c["call"] + c["state"]
+    print(f"  Python side of a period (2 calls + state read):     {python_side * us:6.3f} us")
+    written, python, cli, size = replay_throughput(rows)
+    print(f"replay of {rows} rows x 10 points ({size / 1e6:.0f} MB, written in {written:.1f} s):")
+    print(f"  vislink.replay: {python:.3f} s, {rows / python:,.0f} rows/s")
+    if cli is not None:
+        print(f"  command line:   {cli:.3f} s, {rows / cli:,.0f} rows/s")
     return 0
 
 
