@@ -61,6 +61,19 @@ class Estimator:
         scheme: Optional[str] = None,
         substeps: Optional[int] = None,
     ) -> None: ...
+    @staticmethod
+    def from_names(
+        robot: str,
+        points: int,
+        scheme: str,
+        f: float,
+        substeps: int = 1,
+        twist: str = "varying",
+        **robot_params: Any,
+    ) -> "Estimator":
+        """The estimator of `points` points on the robot kind `robot` with its `[robot]`
+        parameters, a camera of focal length `f` (px) and the scheme `scheme`, without a
+        setup file."""
     def initialize(
         self, t: float, state: _Floats, configuration: Optional[_Floats] = None
     ) -> None:

@@ -46,6 +46,35 @@ fn values(
     Ok(view.iter().copied().collect())
 }
 
+/// A TOML basic string of `text` (JSON's escapes are TOML's).
+fn toml_string(text: &str) -> String {
+    serde_json::Value::String(text.to_string()).to_string()
+}
+
+/// A robot parameter as a TOML value: a bool, an int, a float, a string or a list of them.
+fn toml_value(value: &Bound<'_, PyAny>) -> PyResult<String> {
+    if let Ok(b) = value.extract::<bool>() {
+        return Ok(b.to_string());
+    }
+    if let Ok(i) = value.extract::<i64>() {
+        return Ok(i.to_string());
+    }
+    if let Ok(f) = value.extract::<f64>() {
+        return Ok(format!("{f:?}"));
+    }
+    if let Ok(s) = value.extract::<String>() {
+        return Ok(toml_string(&s));
+    }
+    if let Ok(items) = value.extract::<Vec<Bound<'_, PyAny>>>() {
+        let items: PyResult<Vec<String>> = items.iter().map(toml_value).collect();
+        return Ok(format!("[{}]", items?.join(", ")));
+    }
+    Err(fail(format!(
+        "a robot parameter must be a number, a string, a bool or a list of them, not {}",
+        value.get_type().name()?
+    )))
+}
+
 /// The live estimator of a SETUP.toml's image points with their depths: its `[robot]`,
 /// `[camera]` and `[estimator]` scheme, sub-steps and twist mode, as `vislink replay` reads
 /// them (the setup's `[feature]` must be `points`, the default).
@@ -67,18 +96,11 @@ impl Estimator {
         // call's checks see it.
         self.live.lock().unwrap_or_else(|p| p.into_inner())
     }
-}
 
-#[pymethods]
-impl Estimator {
-    /// `Estimator(setup, points, scheme=None, substeps=None)`: the estimator of `points`
-    /// image points of the setup file `setup`. `scheme` replaces the setup's scheme (a plain
-    /// scheme of `vislink.schemes()`: the filter is not live here); `substeps` its sub-steps
-    /// per control period. Not initialized yet.
-    #[new]
-    #[pyo3(signature = (setup, points, scheme=None, substeps=None))]
-    fn new(
-        setup: PathBuf,
+    /// The estimator of `points` points of `setup`, its scheme and sub-steps replaced when
+    /// given.
+    fn of_setup(
+        setup: &ReplaySetup,
         points: usize,
         scheme: Option<String>,
         substeps: Option<usize>,
@@ -89,14 +111,6 @@ impl Estimator {
                 vislink_replay::MAX_POINTS
             )));
         }
-        if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
-            return Err(fail(format!(
-                "`substeps` must be 1 to {}, got {}",
-                rules::MAX_SUBSTEPS,
-                substeps.unwrap_or(0)
-            )));
-        }
-        let setup = ReplaySetup::from_file_with(&setup, &Registry::builtin()).map_err(fail)?;
         if setup.feature_kind != "points" {
             return Err(fail(format!(
                 "{}: the live estimator takes `points`, not the feature kind `{}`",
@@ -138,6 +152,73 @@ impl Estimator {
                 mask: vec![false; 3 * points],
             }),
         })
+    }
+}
+
+#[pymethods]
+impl Estimator {
+    /// `Estimator(setup, points, scheme=None, substeps=None)`: the estimator of `points`
+    /// image points of the setup file `setup`. `scheme` replaces the setup's scheme (a plain
+    /// scheme of `vislink.schemes()`: the filter is not live here); `substeps` its sub-steps
+    /// per control period. Not initialized yet.
+    #[new]
+    #[pyo3(signature = (setup, points, scheme=None, substeps=None))]
+    fn new(
+        setup: PathBuf,
+        points: usize,
+        scheme: Option<String>,
+        substeps: Option<usize>,
+    ) -> PyResult<Self> {
+        if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
+            return Err(fail(format!(
+                "`substeps` must be 1 to {}, got {}",
+                rules::MAX_SUBSTEPS,
+                substeps.unwrap_or(0)
+            )));
+        }
+        let setup = ReplaySetup::from_file_with(&setup, &Registry::builtin()).map_err(fail)?;
+        Self::of_setup(&setup, points, scheme, substeps)
+    }
+
+    /// `Estimator.from_names(robot, points, scheme, f, substeps=1, twist="varying",
+    /// **robot_params)`: the estimator of `points` image points on the robot kind `robot`
+    /// (`vislink.robots()`) with its parameters (the `[robot]` keys of a setup: `dx`, `cx`,
+    /// `cy`, `height` for `superscout`; none for `camera`), a camera of focal length `f`
+    /// (px) and the scheme `scheme`, without a setup file. The same as a SETUP.toml with
+    /// these tables.
+    #[staticmethod]
+    #[pyo3(signature = (robot, points, scheme, f, substeps=1, twist="varying", **robot_params))]
+    fn from_names(
+        robot: &str,
+        points: usize,
+        scheme: &str,
+        f: f64,
+        substeps: usize,
+        twist: &str,
+        robot_params: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let mut text = format!("[robot]\nkind = {}\n", toml_string(robot));
+        if let Some(params) = robot_params {
+            for (key, value) in params.iter() {
+                let key: String = key.extract()?;
+                if key.is_empty()
+                    || !key
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                {
+                    return Err(fail(format!("`{key}` is not a robot parameter's name")));
+                }
+                text.push_str(&format!("{key} = {}\n", toml_value(&value)?));
+            }
+        }
+        text.push_str(&format!(
+            "[camera]\nf = {f:?}\n[estimator]\nscheme = {}\nsubsteps = {substeps}\ntwist = {}\n",
+            toml_string(scheme),
+            toml_string(twist)
+        ));
+        let setup = ReplaySetup::from_toml_str_with(&text, "<from_names>", &Registry::builtin())
+            .map_err(fail)?;
+        Self::of_setup(&setup, points, None, None)
     }
 
     /// Starts (or restarts) the estimation at time `t` (s) from a full image: `state` holds

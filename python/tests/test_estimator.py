@@ -47,6 +47,25 @@ def test_the_estimator_through_a_blackout_matches_the_replay(example):
     assert estimator.status == {"health": "valid"}
 
 
+def test_an_estimator_from_names_is_the_setups(example):
+    setup, log = example
+    header, rows = read_csv(log)
+    names = [f"{a}{i}" for i in range(1, 7) for a in "XYZ"]
+    a = vislink.Estimator(setup, 6)
+    b = vislink.Estimator.from_names(
+        "superscout", 6, "rk4", 800.0, substeps=10, dx=0.1, cx=0.05, cy=0.02, height=0.5
+    )
+    for e in (a, b):
+        row = rows[0]
+        e.initialize(0.0, [cell(header, row, c) for c in names], [0, 0, 0, cell(header, row, "pan")])
+        e.predict([cell(header, row, c) for c in ("v", "omega", "varpi")], 0.5)
+    assert np.array_equal(a.state, b.state)
+    with pytest.raises(vislink.VislinkError, match="no-such-robot"):
+        vislink.Estimator.from_names("no-such-robot", 1, "rk4", 800.0)
+    with pytest.raises(vislink.VislinkError, match="wheelbase"):
+        vislink.Estimator.from_names("superscout", 1, "rk4", 800.0, wheelbase=0.3)
+
+
 def test_bad_calls_raise_with_the_estimators_message(example):
     setup, _ = example
     with pytest.raises(vislink.VislinkError, match="filter"):
