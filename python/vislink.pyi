@@ -107,3 +107,34 @@ class Estimator:
     def status(self) -> Dict[str, Any]:
         """`{"health": "valid"}`, `{"health": "out-of-view", "point": i, "since": t}` or
         `{"health": "invalid", "since": t, "reason": text}`."""
+
+class Filter:
+    """The live filter of a SETUP.toml's points (`ekf`, `ekf:<scheme>`, or any plain
+    scheme), with the setup's `[noise]` table, as `vislink replay --scheme ekf` runs it.
+    Used from the thread that created it."""
+
+    def __init__(
+        self,
+        setup: _Path,
+        points: int,
+        scheme: Optional[str] = None,
+        substeps: Optional[int] = None,
+    ) -> None: ...
+    def initialize(
+        self, t: float, state: _Floats, configuration: Optional[_Floats] = None
+    ) -> None: ...
+    def predict(self, inputs: _Floats, period: float) -> None: ...
+    def measure(self, state: _Floats) -> Dict[str, Any]:
+        """Fuses the given components (NaN where not measured): `{"flagged": k, "nis": x}`."""
+    def set_configuration(self, configuration: _Floats) -> None: ...
+    @property
+    def state(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def sigma(self) -> npt.NDArray[np.float64]:
+        """The 1-sigma of every component, EST.csv's `sigma...` columns."""
+    @property
+    def covariance(self) -> Optional[npt.NDArray[np.float64]]: ...
+    @property
+    def configuration(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def time(self) -> float: ...

@@ -9,6 +9,8 @@
 //!   simulate` (one dict per scheme and baseline, as its `summary.json`);
 //! - `vislink.Estimator`: the live estimator of a SETUP.toml's points, for a Python control
 //!   loop;
+//! - `vislink.Filter`: the live reconstructor of a setup's scheme, the extended Kalman
+//!   filter (`ekf`) with its covariance, fault flags and innovations;
 //! - `vislink.schemes()`, `vislink.robots()`, `vislink.features()`: the built-in names.
 //!
 //! Every failure raises `vislink.VislinkError` (a `ValueError`) carrying the Rust error's
@@ -19,6 +21,7 @@
 #![allow(unsafe_code)]
 
 mod estimator;
+mod filter;
 mod replay;
 mod simulate;
 
@@ -84,5 +87,6 @@ fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(replay::replay, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_class::<estimator::Estimator>()?;
+    m.add_class::<filter::Filter>()?;
     Ok(())
 }
