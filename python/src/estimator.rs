@@ -293,23 +293,18 @@ impl Estimator {
                 any = true;
             }
         }
+        let refused = |e: CoreError, estimator: &vislink_core::Estimator| {
+            fail(e.describe(estimator.feature()))
+        };
         if !any {
             // Nothing given: nothing to re-anchor (a multistep scheme keeps its history).
-            return match live.estimator.is_initialized() {
+            return match estimator.is_initialized() {
                 true => Ok(()),
-                false => Err(live.refused(CoreError::NotInitialized)),
+                false => Err(refused(CoreError::NotInitialized, estimator)),
             };
         }
-        let result = {
-            let Live {
-                estimator,
-                values,
-                mask,
-                ..
-            } = &mut *live;
-            estimator.reanchor(values, mask)
-        };
-        result.map_err(|e| live.refused(e))
+        let result = estimator.reanchor(values, mask);
+        result.map_err(|e| refused(e, estimator))
     }
 
     /// Replaces the robot's configuration by a measured one (e.g. the Super-Scout's
