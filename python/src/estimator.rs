@@ -31,7 +31,7 @@ impl Live {
 
 /// The values of a 1-D array-like (a numpy array, a list, ...) of `expected` floats named
 /// `what`.
-fn values(
+pub(crate) fn values(
     array: &PyArrayLike1<'_, f64, AllowTypeChange>,
     what: &str,
     expected: usize,
@@ -44,6 +44,41 @@ fn values(
         )));
     }
     Ok(view.iter().copied().collect())
+}
+
+/// `points` is 1 to the replay's limit.
+pub(crate) fn check_points(points: usize) -> PyResult<()> {
+    if points == 0 || points > vislink_replay::MAX_POINTS {
+        return Err(fail(format!(
+            "`points` must be 1 to {}, got {points}",
+            vislink_replay::MAX_POINTS
+        )));
+    }
+    Ok(())
+}
+
+/// `substeps`, if given, is 1 to the tools' limit.
+pub(crate) fn check_substeps(substeps: Option<usize>) -> PyResult<()> {
+    if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
+        return Err(fail(format!(
+            "`substeps` must be 1 to {}, got {}",
+            rules::MAX_SUBSTEPS,
+            substeps.unwrap_or(0)
+        )));
+    }
+    Ok(())
+}
+
+/// The setup's feature is the image points the live classes take (`what`: `estimator`,
+/// `filter`).
+pub(crate) fn check_points_feature(setup: &ReplaySetup, what: &str) -> PyResult<()> {
+    if setup.feature_kind != "points" {
+        return Err(fail(format!(
+            "{}: the live {what} takes `points`, not the feature kind `{}`",
+            setup.file, setup.feature_kind
+        )));
+    }
+    Ok(())
 }
 
 /// A TOML basic string of `text` (JSON's escapes are TOML's).
@@ -105,18 +140,8 @@ impl Estimator {
         scheme: Option<String>,
         substeps: Option<usize>,
     ) -> PyResult<Self> {
-        if points == 0 || points > vislink_replay::MAX_POINTS {
-            return Err(fail(format!(
-                "`points` must be 1 to {}, got {points}",
-                vislink_replay::MAX_POINTS
-            )));
-        }
-        if setup.feature_kind != "points" {
-            return Err(fail(format!(
-                "{}: the live estimator takes `points`, not the feature kind `{}`",
-                setup.file, setup.feature_kind
-            )));
-        }
+        check_points(points)?;
+        check_points_feature(setup, "estimator")?;
         let Some(scheme) = scheme.or_else(|| setup.scheme.clone()) else {
             return Err(fail(format!(
                 "{} names no `[estimator] scheme`: pass a scheme name",
@@ -169,13 +194,7 @@ impl Estimator {
         scheme: Option<String>,
         substeps: Option<usize>,
     ) -> PyResult<Self> {
-        if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
-            return Err(fail(format!(
-                "`substeps` must be 1 to {}, got {}",
-                rules::MAX_SUBSTEPS,
-                substeps.unwrap_or(0)
-            )));
-        }
+        check_substeps(substeps)?;
         let setup = ReplaySetup::from_file_with(&setup, &Registry::builtin()).map_err(fail)?;
         Self::of_setup(&setup, points, scheme, substeps)
     }

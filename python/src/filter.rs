@@ -1,6 +1,7 @@
 //! `vislink.Filter`: the live reconstructor of a setup's scheme, the extended Kalman filter
 //! (`ekf`, `ekf:<scheme>`) with its covariance, fault flags and innovations.
 
+use crate::estimator::{check_points, check_points_feature, check_substeps, values};
 use crate::fail;
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1};
 use pyo3::prelude::*;
@@ -8,23 +9,7 @@ use pyo3::types::PyDict;
 use std::path::PathBuf;
 use vislink_core::{EstimatorConfig, Reconstructor};
 use vislink_replay::ReplaySetup;
-use vislink_tools::{Registry, noise, rules};
-
-/// The values of a 1-D array-like of `expected` floats named `what`.
-fn values(
-    array: &PyArrayLike1<'_, f64, AllowTypeChange>,
-    what: &str,
-    expected: usize,
-) -> PyResult<Vec<f64>> {
-    let view = array.as_array();
-    if view.len() != expected {
-        return Err(fail(format!(
-            "`{what}` has {} values, {expected} expected",
-            view.len()
-        )));
-    }
-    Ok(view.iter().copied().collect())
-}
+use vislink_tools::{Registry, noise};
 
 /// The live filter of a SETUP.toml's image points with their depths, as the replay runs it
 /// with `--scheme ekf`: the setup's `[noise]` table (required for a filter), robot, camera,
@@ -57,26 +42,10 @@ impl Filter {
         scheme: Option<String>,
         substeps: Option<usize>,
     ) -> PyResult<Self> {
-        if points == 0 || points > vislink_replay::MAX_POINTS {
-            return Err(fail(format!(
-                "`points` must be 1 to {}, got {points}",
-                vislink_replay::MAX_POINTS
-            )));
-        }
-        if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
-            return Err(fail(format!(
-                "`substeps` must be 1 to {}, got {}",
-                rules::MAX_SUBSTEPS,
-                substeps.unwrap_or(0)
-            )));
-        }
+        check_points(points)?;
+        check_substeps(substeps)?;
         let setup = ReplaySetup::from_file_with(&setup, &Registry::builtin()).map_err(fail)?;
-        if setup.feature_kind != "points" {
-            return Err(fail(format!(
-                "{}: the live filter takes `points`, not the feature kind `{}`",
-                setup.file, setup.feature_kind
-            )));
-        }
+        check_points_feature(&setup, "filter")?;
         let scheme = scheme
             .or_else(|| setup.scheme.clone())
             .unwrap_or_else(|| "ekf".into());
