@@ -83,11 +83,14 @@ proptest! {
     /// ϑ_dot = ϖ), for random parameters, configurations and inputs.
     #[test]
     fn superscout_jacobian_matches_forward_kinematics(
-        params in proptest::array::uniform3(-0.3..0.3f64),
+        params in proptest::array::uniform4(-0.3..0.3f64),
         q in (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
         u in proptest::array::uniform3(-1.0..1.0f64),
     ) {
-        let robot = SuperScout::new(params[0], params[1], params[2], 0.5).unwrap();
+        let robot = SuperScout::new(params[0], params[1], params[2], 0.5)
+            .unwrap()
+            .with_dy(params[3])
+            .unwrap();
         let q = [q.0, q.1, q.2, q.3];
         let tangent = [u[0] * q[2].cos(), u[0] * q[2].sin(), u[1], u[2]];
         let pose = |d: f64| {
@@ -134,8 +137,9 @@ proptest! {
         q in (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
         u in (-1.0..1.0f64, prop_oneof![Just(0.0), -1.0..1.0f64], -1.0..1.0f64),
         tau in 0.0..2.0f64,
+        dy in prop_oneof![Just(0.0), -0.3..0.3f64],
     ) {
-        let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5).unwrap();
+        let robot = SuperScout::new(0.1, 0.05, 0.02, 0.5).unwrap().with_dy(dy).unwrap();
         let q = [q.0, q.1, q.2, q.3];
         let u = [u.0, u.1, u.2];
         let mut q1 = [0.0; 4];
@@ -234,7 +238,7 @@ fn unit_motions_are_the_matrix_exponential() {
 /// along and `Cy` to the left of the platform's heading, at height `h`, its optical axis (z)
 /// along that heading and its y axis pointing down (x to the right).
 fn superscout_pose_from_parts(
-    [dx, cx, cy, height]: [f64; 4],
+    [dx, dy, cx, cy, height]: [f64; 5],
     [x, y, theta, pan]: [f64; 4],
 ) -> Isometry3<f64> {
     let vertical = Vector3::z_axis();
@@ -243,7 +247,7 @@ fn superscout_pose_from_parts(
         UnitQuaternion::from_axis_angle(&vertical, theta),
     );
     let cart_platform = Isometry3::from_parts(
-        Translation3::new(dx, 0.0, 0.0),
+        Translation3::new(dx, dy, 0.0),
         UnitQuaternion::from_axis_angle(&vertical, pan),
     );
     // Looking along the platform's x, the camera's y along the platform's −z (down).
@@ -318,27 +322,33 @@ fn assert_isometry_close(
 }
 
 /// The Super-Scout's parameters `(Dx, Cx, Cy, h)` and a configuration `(x, y, θ, pan)`.
-fn superscout_parts() -> impl Strategy<Value = ([f64; 4], [f64; 4])> {
+fn superscout_parts() -> impl Strategy<Value = ([f64; 5], [f64; 4])> {
     (
-        (-0.3..0.3f64, -0.3..0.3f64, -0.3..0.3f64, 0.1..1.5f64),
+        (
+            -0.3..0.3f64,
+            prop_oneof![Just(0.0), -0.3..0.3f64],
+            -0.3..0.3f64,
+            -0.3..0.3f64,
+            0.1..1.5f64,
+        ),
         (-5.0..5.0f64, -5.0..5.0f64, -3.2..3.2f64, -1.6..1.6f64),
     )
-        .prop_map(|(p, q)| ([p.0, p.1, p.2, p.3], [q.0, q.1, q.2, q.3]))
+        .prop_map(|(p, q)| ([p.0, p.1, p.2, p.3, p.4], [q.0, q.1, q.2, q.3]))
 }
 
 proptest! {
     #![proptest_config(support::config(1000))]
 
     /// The Super-Scout's camera pose is the composition of its rigid parts (cart, pan
-    /// platform, camera mount) for random parameters and configurations, and its twist
+    /// platform with its lateral offset `Dy`, camera mount) for random parameters and configurations, and its twist
     /// `J(pan) q_dot` is the body twist of that composed pose along the unicycle's motion.
     #[test]
     fn superscout_camera_pose_is_its_rigid_parts(
         (params, q) in superscout_parts(),
         u in proptest::array::uniform3(-1.0..1.0f64),
     ) {
-        let [dx, cx, cy, height] = params;
-        let robot = SuperScout::new(dx, cx, cy, height).unwrap();
+        let [dx, dy, cx, cy, height] = params;
+        let robot = SuperScout::new(dx, cx, cy, height).unwrap().with_dy(dy).unwrap();
         let parts = superscout_pose_from_parts(params, q);
         assert_isometry_close("camera pose", &robot.camera_pose(&q).unwrap(), &parts, 1e-14, 1e-13);
         // The parts mean what they say: the camera at height h, looking horizontally along
@@ -374,8 +384,8 @@ proptest! {
     ) {
         // NaN: the pan turns back against the cart (ω + ϖ = 0: the camera does not rotate).
         let varpi = if varpi.is_nan() { -omega } else { varpi };
-        let [dx, cx, cy, height] = params;
-        let robot = SuperScout::new(dx, cx, cy, height).unwrap();
+        let [dx, dy, cx, cy, height] = params;
+        let robot = SuperScout::new(dx, cx, cy, height).unwrap().with_dy(dy).unwrap();
         let u = [v, omega, varpi];
         let (x1, y1, theta1) = unicycle(q[0], q[1], q[2], v, omega, tau);
         let q1 = [x1, y1, theta1, q[3] + varpi * tau];
@@ -562,4 +572,45 @@ fn exponential_coefficients_are_accurate_at_every_angle() {
     }
     println!("worst relative error of the exponential's coefficients: {worst:e}");
     assert!(worst < 1e-14, "{worst:e}");
+}
+
+/// A setup's `[robot] dy` reaches the Super-Scout (and its f32 twin): the twist of the robot
+/// read from the file is the one of `SuperScout::with_dy`; a non-finite or huge `dy` is
+/// refused at its key.
+#[test]
+fn the_setup_key_dy_is_the_pan_centres_lateral_offset() {
+    use vislink::replay::ReplaySetup;
+    let setup = |dy: &str| {
+        format!(
+            "[robot]\nkind = \"superscout\"\ndx = 0.1\n{dy}\ncx = 0.05\ncy = 0.02\n\n\
+             [camera]\nf = 800.0\n\n[estimator]\nscheme = \"rk4\"\n"
+        )
+    };
+    let read = ReplaySetup::from_toml_str(&setup("dy = -0.04"), "setup.toml").unwrap();
+    let reference = SuperScout::new(0.1, 0.05, 0.02, 0.0)
+        .unwrap()
+        .with_dy(-0.04)
+        .unwrap();
+    let (q, u) = ([0.0, 0.0, 0.3, 0.7], [0.4, -0.2, 0.3]);
+    assert_eq!(
+        read.robot.kinematics.twist(&q, &u).unwrap(),
+        reference.twist(&q, &u).unwrap()
+    );
+    // Dy moves the camera: the twist differs from the robot without it.
+    let plain = ReplaySetup::from_toml_str(&setup(""), "setup.toml").unwrap();
+    assert_ne!(
+        plain.robot.kinematics.twist(&q, &u).unwrap(),
+        reference.twist(&q, &u).unwrap()
+    );
+    let single = read.robot.single.as_ref().unwrap();
+    let (qs, us) = (q.map(|x| x as f32), u.map(|x| x as f32));
+    let a = single.twist(&qs, &us).unwrap().to_array();
+    let b = reference.twist(&q, &u).unwrap().to_array();
+    for (a, b) in a.iter().zip(&b) {
+        assert!((*a as f64 - b).abs() < 1e-6, "f32 twin: {a} vs {b}");
+    }
+    let e = ReplaySetup::from_toml_str(&setup("dy = 1e9"), "setup.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("setup.toml:4") && e.contains("dy"), "{e}");
 }

@@ -61,6 +61,7 @@ pub(crate) fn register(registry: &mut Registry) {
 #[serde(deny_unknown_fields)]
 struct SuperScoutParams {
     dx: f64,
+    dy: Option<f64>,
     cx: f64,
     cy: f64,
     height: Option<f64>,
@@ -74,13 +75,20 @@ fn superscout(p: SuperScoutParams) -> Result<Robot, ParamError> {
         Some(h) => rules::offset(h).map_err(|m| ParamError::at("height", m))?,
         None => 0.0,
     };
+    let dy = match p.dy {
+        Some(d) => rules::offset(d).map_err(|m| ParamError::at("dy", m))?,
+        None => 0.0,
+    };
     // x, y, θ are not logged: they start at 0 and are dead-reckoned. Neither J (a function of
     // the pan angle alone) nor the camera's displacement over a period (relative to its pose
     // at the period's start) depends on them. The pan encoder re-anchors entry 3.
-    let single = SuperScout::new(dx as f32, cx as f32, cy as f32, height as f32)?;
-    Ok(Robot::new(SuperScout::new(dx, cx, cy, height)?)
-        .logging(vec![3])
-        .with_single_precision(single))
+    let single =
+        SuperScout::new(dx as f32, cx as f32, cy as f32, height as f32)?.with_dy(dy as f32)?;
+    Ok(
+        Robot::new(SuperScout::new(dx, cx, cy, height)?.with_dy(dy)?)
+            .logging(vec![3])
+            .with_single_precision(single),
+    )
 }
 
 /// `[robot] kind = "camera"`: a free-flying camera, no parameters.

@@ -10,18 +10,19 @@ use vislink_core::{CoreError, Kinematics, Scalar, Twist, sinc};
 ///   heading `θ`, and the pan angle `ϑ` (`pan`) relative to the base.
 /// - Inputs `q_dot = (v, ω, ϖ)`: the cart's linear and angular velocities and the pan
 ///   platform's angular velocity (`v`, `omega`, `varpi`).
-/// - Parameters: `Dx`, the distance from `M` to the pan centre `P` along the heading; `Cx`,
-///   `Cy`, the camera centre in the pan frame (along / left of the camera heading); the
-///   camera height `h`.
+/// - Parameters: `Dx`, the distance from `M` to the pan centre `P` along the heading; `Dy`,
+///   its lateral offset to the left of the heading ([`SuperScout::with_dy`], 0 by default:
+///   the `y` translation of ViSP's Pioneer-with-pan `mMp`); `Cx`, `Cy`, the camera centre in
+///   the pan frame (along / left of the camera heading); the camera height `h`.
 ///
 /// The camera looks horizontally along `φ = θ + ϑ`. Its Jacobian depends only on `ϑ`
 /// (math §2.2):
 ///
 /// ```text
-///          v          ω                 ϖ
-/// Vx  = [  sin ϑ,   −(Dx cos ϑ + Cx),   −Cx ]
-/// Vy  = [  0,         0,                 0  ]
-/// Vz  = [  cos ϑ,     Dx sin ϑ − Cy,    −Cy ]
+///          v          ω                          ϖ
+/// Vx  = [  sin ϑ,   −(Dx cos ϑ + Dy sin ϑ + Cx),   −Cx ]
+/// Vy  = [  0,         0,                            0  ]
+/// Vz  = [  cos ϑ,     Dx sin ϑ − Dy cos ϑ − Cy,    −Cy ]
 /// Ωx  = [  0,         0,                 0  ]
 /// Ωy  = [  0,        −1,                −1  ]
 /// Ωz  = [  0,         0,                 0  ]
@@ -33,6 +34,7 @@ use vislink_core::{CoreError, Kinematics, Scalar, Twist, sinc};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SuperScout<T: Scalar = f64> {
     dx: T,
+    dy: T,
     cx: T,
     cy: T,
     height: T,
@@ -60,12 +62,34 @@ impl<T: Scalar> SuperScout<T> {
             "Super-Scout parameters (dx, cx, cy, height)",
             &[dx, cx, cy, height],
         )?;
-        Ok(SuperScout { dx, cx, cy, height })
+        Ok(SuperScout {
+            dx,
+            dy: T::zero(),
+            cx,
+            cy,
+            height,
+        })
     }
 
     /// `Dx`, metres.
     pub fn dx(&self) -> T {
         self.dx
+    }
+
+    /// The robot with the pan centre `Dy` metres to the left of the heading (right if
+    /// negative): `P = M + Dx u(θ) + Dy u⊥(θ)` (math §2.1).
+    ///
+    /// # Errors
+    /// [`CoreError::NonFinite`] if `dy` is not finite.
+    pub fn with_dy(mut self, dy: T) -> Result<Self, CoreError> {
+        CoreError::check_finite("Super-Scout parameter dy", &[dy])?;
+        self.dy = dy;
+        Ok(self)
+    }
+
+    /// `Dy`, metres: the pan centre's lateral offset, left of the heading.
+    pub fn dy(&self) -> T {
+        self.dy
     }
 
     /// `Cx`, metres.
@@ -97,8 +121,8 @@ impl<T: Scalar> SuperScout<T> {
     pub fn reduced_jacobian(&self, pan: T) -> [[T; 3]; 3] {
         let (s, c) = pan.sin_cos();
         [
-            [s, -(self.dx * c + self.cx), -self.cx],
-            [c, self.dx * s - self.cy, -self.cy],
+            [s, -(self.dx * c + self.cx) - self.dy * s, -self.cx],
+            [c, self.dx * s - self.cy - self.dy * c, -self.cy],
             [T::zero(), -T::one(), -T::one()],
         ]
     }
@@ -122,8 +146,8 @@ impl<T: Scalar> SuperScout<T> {
         let (sp, cp) = phi.sin_cos();
         let (st, ct) = theta.sin_cos();
         let centre = Vector3::new(
-            x + self.dx * ct + self.cx * cp - self.cy * sp,
-            y + self.dx * st + self.cx * sp + self.cy * cp,
+            x + self.dx * ct + self.cx * cp - self.cy * sp - self.dy * st,
+            y + self.dx * st + self.cx * sp + self.cy * cp + self.dy * ct,
             self.height,
         );
         let heading = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi);
