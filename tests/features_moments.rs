@@ -290,3 +290,61 @@ proptest! {
         closed_rows.check("closed form", &feature_names[..3]);
     }
 }
+
+proptest! {
+    #![proptest_config(support::config(300))]
+
+    /// The discrete moments of a point set (math §6.5): every row `L_mij`, `i + j ≤ 3`, equals
+    /// the central difference of the exact moments of the points moved rigidly (the matrix
+    /// exponential of the twist) and reprojected, for random sets of 1 to 12 visible points
+    /// at their own depths and random twists.
+    #[test]
+    fn point_set_moment_rates_match_exact_motion(
+        points in proptest::collection::vec(support::visible_point(), 1..12),
+        twist in support::twist(),
+    ) {
+        use vislink::features::PointSetMoments;
+        let set = PointSetMoments::new(Camera::new(F).unwrap(), points.len());
+        let state_of = |tau: f64| -> Vec<f64> {
+            points
+                .iter()
+                .flat_map(|p| {
+                    let q = support::moved_point(p, &twist, tau);
+                    [F * q.x / q.z, F * q.y / q.z, q.z]
+                })
+                .collect()
+        };
+        let (now, plus, minus) = (state_of(0.0), state_of(STEP), state_of(-STEP));
+        let v = twist.to_array();
+        for order in 0..=3usize {
+            for i in 0..=order {
+                let j = order - i;
+                let rate = (set.moment(&plus, i, j).unwrap() - set.moment(&minus, i, j).unwrap())
+                    / (2.0 * STEP);
+                let row = set.moment_interaction(&now, i, j).unwrap();
+                let predicted: f64 = row.iter().zip(&v).map(|(l, v)| l * v).sum();
+                assert_close(
+                    &format!("m{i}{j} rate"),
+                    &[predicted],
+                    &[rate],
+                    1e-6,
+                    1e-3,
+                );
+            }
+        }
+        // m00 is the count, and it does not move.
+        prop_assert_eq!(set.moment(&now, 0, 0).unwrap(), points.len() as f64);
+        prop_assert_eq!(set.moment_interaction(&now, 0, 0).unwrap(), [0.0; 6]);
+    }
+}
+
+/// A point set's moments refuse an invalid state by name (a point behind the camera).
+#[test]
+fn point_set_moments_refuse_a_point_behind_the_camera() {
+    let set = vislink::features::PointSetMoments::new(Camera::new(F).unwrap(), 2);
+    let e = set
+        .moment(&[10.0, 0.0, 2.0, 5.0, 5.0, -1.0], 1, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("point 2") || e.contains("depth"), "{e}");
+}

@@ -15,6 +15,8 @@
 //! - [`moments`]: exact polygon moments ([`Polygon`]), moment rates, and the paper's
 //!   Algorithm 2 ([`PolygonMoments`], math §6).
 //! - [`point3d`]: 3D points in the camera frame ([`CameraPoints`]).
+//! - [`PointSetMoments`]: the discrete moments of a set of points (ViSP's discrete moment
+//!   objects) and their interaction matrix, from the points with their depths (math §6.5).
 //! - [`PointCloud`]: many points in a struct-of-arrays layout (blocks of [`LANES`] points),
 //!   whose rate loop vectorizes, for dense point sets such as a depth image; in `f64` or
 //!   `f32`.
@@ -55,6 +57,8 @@ pub mod moments;
 pub mod plane;
 #[cfg(feature = "std")]
 pub mod point3d;
+#[cfg(feature = "std")]
+mod point_moments;
 mod points;
 
 #[cfg(feature = "std")]
@@ -70,6 +74,8 @@ pub use line::{PlanarLine, image_line, line_interaction};
 pub use moments::{ImageMoments, Polygon, PolygonMoments};
 #[cfg(feature = "std")]
 pub use plane::{Plane, PlaneDynamics, PlaneEstimate, PlaneFit};
+#[cfg(feature = "std")]
+pub use point_moments::PointSetMoments;
 #[cfg(feature = "std")]
 pub use point3d::CameraPoints;
 pub use points::Points;
