@@ -52,13 +52,17 @@ pub(crate) fn command(
     )?;
     writeln!(
         out,
-        "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`, {} sub-steps per row, \
-         t = {} .. {} s; estimates written to {}",
+        "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`{}, {} sub-steps per \
+         row, t = {} .. {} s; estimates written to {}",
         summary.rows,
         summary.measured_rows,
         summary.points,
         summary.robot,
         summary.scheme,
+        match summary.precision {
+            vislink_tools::precision::Precision::F64 => "",
+            vislink_tools::precision::Precision::F32 => " in f32",
+        },
         summary.substeps,
         summary.t_first,
         summary.t_last,

@@ -192,6 +192,8 @@ pub struct ReplaySummary {
     pub scheme: String,
     /// Sub-steps per row.
     pub substeps: usize,
+    /// The estimator's precision (`[estimator] precision`).
+    pub precision: Precision,
     /// `t` of the first row, seconds.
     pub t_first: f64,
     /// `t` of the last row, seconds.
@@ -625,6 +627,7 @@ pub fn replay<R: Read, W: Write>(
             robot: setup.robot_kind.clone(),
             scheme: scheme_name,
             substeps,
+            precision: setup.precision,
             t_first: 0.0,
             t_last: 0.0,
             evaluations: 0,
