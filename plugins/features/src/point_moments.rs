@@ -3,14 +3,13 @@
 //! interaction matrix, the sum of the points' contributions.
 
 use crate::{FeatureError, Points};
-use nalgebra::Isometry3;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{Camera, Feature};
 
-/// `n` image points with their depths, whose discrete moments a controller uses: the state
-/// is [`Points`]' (`X, Y, z` per point, reconstructed by any scheme), and
-/// [`moment`](PointSetMoments::moment) and
+/// The discrete moments of `n` image points with their depths, for a controller that servos
+/// on them: the estimator integrates the points ([`points`](PointSetMoments::points), a
+/// [`Points`] feature, `X, Y, z` per point), and [`moment`](PointSetMoments::moment) and
 /// [`moment_interaction`](PointSetMoments::moment_interaction) give `m_ij` and its row of
-/// the interaction matrix at a state (math §6.5).
+/// the interaction matrix at any state it reconstructs (math §6.5).
 ///
 /// Unlike a region's moments (math §6.2), a point set's are exact without a plane: every
 /// point's depth is in the state, so the row `L_mij = Σ_k (i x^(i−1) y^j L_x,k +
@@ -105,60 +104,4 @@ impl PointSetMoments {
 /// `x^n` by repeated multiplication (`x^0 = 1`).
 fn power(x: f64, n: usize) -> f64 {
     (0..n).fold(1.0, |p, _| p * x)
-}
-
-impl Feature for PointSetMoments {
-    fn name(&self) -> String {
-        format!("point-set-moments({})", self.points.count())
-    }
-
-    fn dim(&self) -> usize {
-        self.points.dim()
-    }
-
-    fn component_kind(&self, index: usize) -> ComponentKind {
-        self.points.component_kind(index)
-    }
-
-    fn component_name(&self, index: usize) -> String {
-        self.points.component_name(index)
-    }
-
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
-        self.points.check_state(state)
-    }
-
-    fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
-        self.points.rate(state, twist, out)
-    }
-
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.points.interaction(state, out)
-    }
-
-    fn jacobian_layout(&self) -> BlockLayout<'_> {
-        self.points.jacobian_layout()
-    }
-
-    fn rate_jacobian_scratch(&self) -> usize {
-        self.points.rate_jacobian_scratch()
-    }
-
-    fn rate_jacobian(
-        &self,
-        state: &[f64],
-        twist: &Twist,
-        out: &mut [f64],
-        scratch: &mut [f64],
-    ) -> Result<(), CoreError> {
-        self.points.rate_jacobian(state, twist, out, scratch)
-    }
-
-    fn out_of_view(&self, state: &[f64]) -> Option<usize> {
-        self.points.out_of_view(state)
-    }
-
-    fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
-        self.points.displace(state, motion)
-    }
 }
