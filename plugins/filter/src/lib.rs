@@ -5,7 +5,7 @@
 //! The filter's state is the feature state `ψ` of any [`Feature`] (for
 //! [`Points`](https://docs.rs/vislink-features): `X_i, Y_i` in pixels, `z_i` in metres), seen
 //! by a camera on any [`Kinematics`], and it is advanced by any [`Integrator`] — the same
-//! traits as the plain [`Estimator`](vislink_core::Estimator), so every plug-in works here.
+//! traits as the plain [`Estimator`], so every plug-in works here.
 //!
 //! * [`Ekf::predict`] integrates the mean over one control period with the caller's scheme
 //!   (`N` sub-steps, as Algorithm 4), and propagates the covariance `P` by the transition
