@@ -62,6 +62,24 @@ class Estimator:
         substeps: Optional[int] = None,
     ) -> None: ...
     @staticmethod
+    def with_feature(
+        feature: Any,
+        robot: str,
+        scheme: str,
+        substeps: int = 10,
+        twist: str = "varying",
+        **robot_params: Any,
+    ) -> "Estimator":
+        """The estimator of a feature written in Python: an object with `dim` (int),
+        `rate(state, twist)` (dim values; twist = [Vx, Vy, Vz, Wx, Wy, Wz], camera frame)
+        and `interaction(state)` (a dim x 6 array); optionally `hidden` (indices of the
+        components the image does not measure), `names` and `check_state(state)` (raising
+        on a state outside the feature's domain). Each rate evaluation is one Python call
+        (see examples/numpy_feature.py)."""
+    @property
+    def dim(self) -> int:
+        """The state's dimension (3 n for points; a Python feature's dim)."""
+    @staticmethod
     def from_names(
         robot: str,
         points: int,

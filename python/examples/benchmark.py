@@ -83,6 +83,15 @@ def period_costs(periods=5000):
     costs["period"] = per_call(period, periods)
     listed = [0.1, 0.05, -0.05]
     costs["period_list"] = per_call(lambda: e.predict(listed, PERIOD) or e.measure(image) or e.state, periods)
+    # The same points written in numpy (examples/numpy_feature.py): 40 Python rate calls a
+    # period (RK4's 4 stages times N = 10).
+    from numpy_feature import NumpyPoints
+
+    p = vislink.Estimator.with_feature(
+        NumpyPoints(POINTS), "superscout", "rk4", substeps=10, dx=0.1, cx=0.05, cy=0.02, height=0.5
+    )
+    p.initialize(0.0, initial_state(), [0.0, 0.0, 0.0, 0.0])
+    costs["python_feature"] = per_call(lambda: p.predict(still, PERIOD), periods // 10)
     return costs
 
 
@@ -139,6 +148,7 @@ def main(argv):
     print(f"  predict alone:                                      {c['predict'] * us:6.3f} us")
     print(f"  a period (predict, measure, state):                 {c['period'] * us:6.3f} us")
     print(f"  the same, inputs as a list:                         {c['period_list'] * us:6.3f} us")
+    print(f"  predict with the points written in numpy:           {c['python_feature'] * us:6.3f} us")
     python_side = 2 * c["call"] + c["state"]
     print(f"  Python side of a period (2 calls + state read):     {python_side * us:6.3f} us")
     written, python, cli, size = replay_throughput(rows)

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
-use vislink_core::{CoreError, EstimateStatus, EstimatorConfig};
+use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise, rules};
 
@@ -79,6 +79,38 @@ pub(crate) fn check_points_feature(setup: &ReplaySetup, what: &str) -> PyResult<
         )));
     }
     Ok(())
+}
+
+/// The setup text of a robot kind with its parameters, a camera of focal length `f` and a
+/// scheme: what `from_names` and `with_feature` build their estimator from.
+fn setup_text(
+    robot: &str,
+    scheme: &str,
+    f: f64,
+    substeps: usize,
+    twist: &str,
+    robot_params: Option<&Bound<'_, PyDict>>,
+) -> PyResult<String> {
+    let mut text = format!("[robot]\nkind = {}\n", toml_string(robot));
+    if let Some(params) = robot_params {
+        for (key, value) in params.iter() {
+            let key: String = key.extract()?;
+            if key.is_empty()
+                || !key
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            {
+                return Err(fail(format!("`{key}` is not a robot parameter's name")));
+            }
+            text.push_str(&format!("{key} = {}\n", toml_value(&value)?));
+        }
+    }
+    text.push_str(&format!(
+        "[camera]\nf = {f:?}\n[estimator]\nscheme = {}\nsubsteps = {substeps}\ntwist = {}\n",
+        toml_string(scheme),
+        toml_string(twist)
+    ));
+    Ok(text)
 }
 
 /// A TOML basic string of `text` (JSON's escapes are TOML's).
@@ -216,28 +248,56 @@ impl Estimator {
         twist: &str,
         robot_params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let mut text = format!("[robot]\nkind = {}\n", toml_string(robot));
-        if let Some(params) = robot_params {
-            for (key, value) in params.iter() {
-                let key: String = key.extract()?;
-                if key.is_empty()
-                    || !key
-                        .chars()
-                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-                {
-                    return Err(fail(format!("`{key}` is not a robot parameter's name")));
-                }
-                text.push_str(&format!("{key} = {}\n", toml_value(&value)?));
-            }
-        }
-        text.push_str(&format!(
-            "[camera]\nf = {f:?}\n[estimator]\nscheme = {}\nsubsteps = {substeps}\ntwist = {}\n",
-            toml_string(scheme),
-            toml_string(twist)
-        ));
+        let text = setup_text(robot, scheme, f, substeps, twist, robot_params)?;
         let setup = ReplaySetup::from_toml_str_with(&text, "<from_names>", &Registry::builtin())
             .map_err(fail)?;
         Self::of_setup(&setup, points, None, None)
+    }
+
+    /// `Estimator.with_feature(feature, robot, scheme, substeps=10, twist="varying",
+    /// **robot_params)`: the estimator of a feature implemented in Python (an object with
+    /// `dim`, `rate(state, twist)` and `interaction(state)`; optionally `hidden`, `names`
+    /// and `check_state`) on the robot kind `robot` with its parameters, integrated by the
+    /// plain scheme `scheme`. Each evaluation of the rate is one Python call.
+    #[staticmethod]
+    #[pyo3(signature = (feature, robot, scheme, substeps=10, twist="varying", **robot_params))]
+    fn with_feature(
+        feature: &Bound<'_, PyAny>,
+        robot: &str,
+        scheme: &str,
+        substeps: usize,
+        twist: &str,
+        robot_params: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        check_substeps(Some(substeps))?;
+        let text = setup_text(robot, scheme, 1.0, substeps, twist, robot_params)?;
+        let setup = ReplaySetup::from_toml_str_with(&text, "<with_feature>", &Registry::builtin())
+            .map_err(fail)?;
+        if noise::predictor(scheme).is_some() {
+            return Err(fail(format!(
+                "scheme `{scheme}` is a filter: the live estimator takes a plain scheme"
+            )));
+        }
+        let feature = crate::py_feature::PyFeature::new(feature)?;
+        let dim = feature.dim();
+        let integrator = setup.registry.scheme(scheme).map_err(fail)?;
+        let config = EstimatorConfig {
+            substeps: setup.substeps,
+            twist_mode: setup.twist_mode,
+        };
+        let kinematics = Box::new(setup.robot.kinematics.clone());
+        let estimator =
+            vislink_core::Estimator::new(Box::new(feature), kinematics, integrator, config)
+                .map_err(fail)?;
+        Ok(Estimator {
+            live: Mutex::new(Live {
+                estimator,
+                points: dim / 3,
+                start: setup.robot.start.clone(),
+                values: vec![0.0; dim],
+                mask: vec![false; dim],
+            }),
+        })
     }
 
     /// Starts (or restarts) the estimation at time `t` (s) from a full image: `state` holds
@@ -252,7 +312,8 @@ impl Estimator {
         configuration: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
     ) -> PyResult<()> {
         let mut live = self.live();
-        let state = values(&state, "state", 3 * live.points)?;
+        let dim = live.estimator.feature().dim();
+        let state = values(&state, "state", dim)?;
         let dim = live.estimator.kinematics().configuration_dim();
         let configuration = match configuration {
             Some(q) => values(&q, "configuration", dim)?,
@@ -290,7 +351,7 @@ impl Estimator {
     fn measure(&self, state: PyArrayLike1<'_, f64, AllowTypeChange>) -> PyResult<()> {
         let mut live = self.live();
         let view = state.as_array();
-        let dim = 3 * live.points;
+        let dim = live.estimator.feature().dim();
         if view.len() != dim {
             return Err(fail(format!(
                 "`state` has {} values, {dim} expected",
@@ -363,10 +424,16 @@ impl Estimator {
         self.live().estimator.is_initialized()
     }
 
-    /// The number of points `n`.
+    /// The number of points `n` (for a Python feature, its `dim` / 3).
     #[getter]
     fn points(&self) -> usize {
         self.live().points
+    }
+
+    /// The state's dimension (`3 n` for points; a Python feature's `dim`).
+    #[getter]
+    fn dim(&self) -> usize {
+        self.live().estimator.feature().dim()
     }
 
     /// The number of the robot's inputs per period.

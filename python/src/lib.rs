@@ -22,6 +22,7 @@
 
 mod estimator;
 mod filter;
+mod py_feature;
 mod replay;
 mod simulate;
 

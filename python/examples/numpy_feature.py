@@ -1,0 +1,59 @@
+"""A feature written in Python: image points with depth, in numpy, integrated by vislink's
+schemes through `vislink.Estimator.with_feature` (the book's Python chapter). Run it to see
+it follow the built-in points through a blackout."""
+
+import numpy as np
+
+import vislink
+
+F = 800.0
+
+
+class NumpyPoints:
+    """Image points with depth (X, Y, z per point, pixels and metres), in numpy."""
+
+    def __init__(self, n, f=F):
+        self.f = f
+        self.dim = 3 * n
+        self.hidden = [3 * i + 2 for i in range(n)]
+        self.names = [f"{a}{i + 1}" for i in range(n) for a in "XYZ"]
+
+    def check_state(self, state):
+        if np.any(state[2::3] <= 0):
+            raise ValueError("a point is behind the camera")
+
+    def rate(self, state, twist):
+        f = self.f
+        x, y, z = state[0::3], state[1::3], state[2::3]
+        vx, vy, vz, wx, wy, wz = twist
+        out = np.empty_like(state)
+        out[0::3] = -f * vx / z + x * vz / z + x * y / f * wx - (f + x * x / f) * wy + y * wz
+        out[1::3] = -f * vy / z + y * vz / z + (f + y * y / f) * wx - x * y / f * wy - x * wz
+        out[2::3] = -vz - z * y / f * wx + z * x / f * wy
+        return out
+
+    def interaction(self, state):
+        f = self.f
+        rows = []
+        for x, y, z in state.reshape(-1, 3):
+            rows.append([-f / z, 0, x / z, x * y / f, -(f + x * x / f), y])
+            rows.append([0, -f / z, y / z, f + y * y / f, -x * y / f, -x])
+            rows.append([0, 0, -1, -z * y / f, z * x / f, 0])
+        return np.array(rows)
+
+
+def main():
+    robot = dict(dx=0.1, cx=0.05, cy=0.02, height=0.5)
+    state = np.array([-60.0, 25.0, 3.0, 40.0, 15.0, 3.5])
+    python = vislink.Estimator.with_feature(NumpyPoints(2), "superscout", "rk4", **robot)
+    built_in = vislink.Estimator.from_names("superscout", 2, "rk4", F, substeps=10, **robot)
+    for e in (python, built_in):
+        e.initialize(0.0, state, [0.0, 0.0, 0.0, 0.0])
+        for _ in range(20):
+            e.predict([0.4, 0.1, -0.05], 0.05)
+    print("numpy feature:", python.state)
+    print("built-in:     ", built_in.state)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,70 @@
+"""A feature implemented in Python (numpy) is integrated like a built-in one: the same
+points written in numpy follow the built-in `points` feature through a blackout; its
+errors reach the caller as VislinkError with the Python message."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vislink
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+from numpy_feature import NumpyPoints  # noqa: E402
+
+F = 800.0
+ROBOT = dict(dx=0.1, cx=0.05, cy=0.02, height=0.5)
+
+
+def test_a_numpy_feature_follows_the_built_in_points():
+    n = 4
+    state = np.array([[40.0 * i - 60, 25.0 - 10 * i, 3.0 + 0.5 * i] for i in range(n)]).ravel()
+    built_in = vislink.Estimator.from_names("superscout", n, "rk4", F, substeps=10, **ROBOT)
+    python = vislink.Estimator.with_feature(NumpyPoints(n), "superscout", "rk4", substeps=10, **ROBOT)
+    assert python.dim == 3 * n
+    for e in (built_in, python):
+        e.initialize(0.0, state, [0.0, 0.0, 0.0, 0.1])
+    for k in range(20):
+        inputs = [0.4, 0.1 * np.sin(k), -0.05]
+        built_in.predict(inputs, 0.05)
+        python.predict(inputs, 0.05)
+    a, b = built_in.state, python.state
+    # The same equations in another order of operations: equal to rounding.
+    np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-9)
+    assert not np.array_equal(a, state)
+    # An image re-anchors the measured components (X, Y), not the hidden depths.
+    image = a.copy()
+    image[0] += 1.0
+    image[2] = np.nan
+    python.measure(image)
+    assert python.state[0] == image[0]
+
+
+class Failing(NumpyPoints):
+    def rate(self, state, twist):
+        raise RuntimeError("the tracker model diverged")
+
+
+def test_a_python_error_reaches_the_caller():
+    e = vislink.Estimator.with_feature(Failing(1), "superscout", "rk4", **ROBOT)
+    e.initialize(0.0, [10.0, 5.0, 2.0], [0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(vislink.VislinkError, match="the tracker model diverged"):
+        e.predict([0.3, 0.0, 0.0], 0.05)
+    assert e.status["health"] == "invalid"
+
+
+def test_a_state_outside_the_python_domain_is_refused():
+    e = vislink.Estimator.with_feature(NumpyPoints(1), "superscout", "rk4", **ROBOT)
+    with pytest.raises(vislink.VislinkError, match="behind the camera"):
+        e.initialize(0.0, [10.0, 5.0, -2.0], [0.0, 0.0, 0.0, 0.0])
+
+
+def test_an_object_that_is_not_a_feature_is_refused():
+    class NoRate:
+        dim = 3
+
+    with pytest.raises(vislink.VislinkError, match="no method `rate`"):
+        vislink.Estimator.with_feature(NoRate(), "superscout", "rk4", **ROBOT)
+    with pytest.raises(vislink.VislinkError, match="integer `dim`"):
+        vislink.Estimator.with_feature(object(), "superscout", "rk4", **ROBOT)
