@@ -64,7 +64,7 @@ class Estimator:
     @staticmethod
     def with_feature(
         feature: Any,
-        robot: str,
+        robot: Any,
         scheme: str,
         substeps: int = 10,
         twist: str = "varying",
@@ -74,7 +74,10 @@ class Estimator:
         `rate(state, twist)` (dim values; twist = [Vx, Vy, Vz, Wx, Wy, Wz], camera frame)
         and `interaction(state)` (a dim x 6 array); optionally `hidden` (indices of the
         components the image does not measure), `names` and `check_state(state)` (raising
-        on a state outside the feature's domain). Each rate evaluation is one Python call
+        on a state outside the feature's domain). `robot` is a robot kind's name with its
+        parameters, or a robot written in Python: `inputs` and `configuration` (lists of
+        names), `jacobian(q)` (the 6 x m camera Jacobian), `advance(q, q_dot, dt)`, and
+        optionally `camera_pose(q)` (a 4 x 4 matrix). Each evaluation is one Python call
         (see examples/numpy_feature.py)."""
     @property
     def dim(self) -> int:

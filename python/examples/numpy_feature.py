@@ -42,6 +42,32 @@ class NumpyPoints:
         return np.array(rows)
 
 
+class NumpySuperScout:
+    """The Super-Scout cart with its pan camera (the book's math reference, section 2), in
+    numpy: inputs v, omega, varpi; configuration x, y, theta, pan."""
+
+    inputs = ["v", "omega", "varpi"]
+    configuration = ["x", "y", "theta", "pan"]
+
+    def __init__(self, dx, cx, cy):
+        self.dx, self.cx, self.cy = dx, cx, cy
+
+    def jacobian(self, q):
+        s, c = np.sin(q[3]), np.cos(q[3])
+        j = np.zeros((6, 3))
+        j[0] = [s, -(self.dx * c + self.cx), -self.cx]
+        j[2] = [c, self.dx * s - self.cy, -self.cy]
+        j[4] = [0.0, -1.0, -1.0]
+        return j
+
+    def advance(self, q, u, dt):
+        v, w, p = u
+        half = 0.5 * w * dt
+        chord = v * dt * (np.sin(half) / half if abs(half) > 1e-12 else 1.0)
+        mid = q[2] + half
+        return np.array([q[0] + chord * np.cos(mid), q[1] + chord * np.sin(mid), q[2] + w * dt, q[3] + p * dt])
+
+
 def main():
     robot = dict(dx=0.1, cx=0.05, cy=0.02, height=0.5)
     state = np.array([-60.0, 25.0, 3.0, 40.0, 15.0, 3.5])

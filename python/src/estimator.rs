@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
-use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature};
+use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics, TwistMode};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise, rules};
 
@@ -257,35 +257,75 @@ impl Estimator {
     /// `Estimator.with_feature(feature, robot, scheme, substeps=10, twist="varying",
     /// **robot_params)`: the estimator of a feature implemented in Python (an object with
     /// `dim`, `rate(state, twist)` and `interaction(state)`; optionally `hidden`, `names`
-    /// and `check_state`) on the robot kind `robot` with its parameters, integrated by the
-    /// plain scheme `scheme`. Each evaluation of the rate is one Python call.
+    /// and `check_state`) on `robot`, integrated by the plain scheme `scheme`. `robot` is a
+    /// robot kind's name with its parameters, or a robot implemented in Python (`inputs` and
+    /// `configuration`, lists of names; `jacobian(q)`, the 6 × m camera Jacobian;
+    /// `advance(q, q_dot, dt)`; optionally `camera_pose(q)`, a 4 × 4 matrix). Each
+    /// evaluation is one Python call.
     #[staticmethod]
     #[pyo3(signature = (feature, robot, scheme, substeps=10, twist="varying", **robot_params))]
     fn with_feature(
         feature: &Bound<'_, PyAny>,
-        robot: &str,
+        robot: &Bound<'_, PyAny>,
         scheme: &str,
         substeps: usize,
         twist: &str,
         robot_params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         check_substeps(Some(substeps))?;
-        let text = setup_text(robot, scheme, 1.0, substeps, twist, robot_params)?;
-        let setup = ReplaySetup::from_toml_str_with(&text, "<with_feature>", &Registry::builtin())
-            .map_err(fail)?;
         if noise::predictor(scheme).is_some() {
             return Err(fail(format!(
                 "scheme `{scheme}` is a filter: the live estimator takes a plain scheme"
             )));
         }
+        // A robot kind's name, read through a setup as the tools read it, or a Python robot.
+        let (kinematics, start, config): (Box<dyn Kinematics>, Vec<f64>, EstimatorConfig) =
+            match robot.extract::<String>() {
+                Ok(kind) => {
+                    let text = setup_text(&kind, scheme, 1.0, substeps, twist, robot_params)?;
+                    let setup = ReplaySetup::from_toml_str_with(
+                        &text,
+                        "<with_feature>",
+                        &Registry::builtin(),
+                    )
+                    .map_err(fail)?;
+                    let config = EstimatorConfig {
+                        substeps: setup.substeps,
+                        twist_mode: setup.twist_mode,
+                    };
+                    (
+                        Box::new(setup.robot.kinematics.clone()),
+                        setup.robot.start.clone(),
+                        config,
+                    )
+                }
+                Err(_) => {
+                    if robot_params.is_some_and(|p| !p.is_empty()) {
+                        return Err(fail(
+                            "a Python robot takes no robot parameters (its object holds them)",
+                        ));
+                    }
+                    let twist_mode = match twist {
+                        "varying" => TwistMode::Varying,
+                        "constant" => TwistMode::Constant,
+                        other => {
+                            return Err(fail(format!(
+                                "`twist` is \"varying\" or \"constant\", not {other:?}"
+                            )));
+                        }
+                    };
+                    let robot = crate::py_feature::PyRobot::new(robot)?;
+                    let start = vec![0.0; robot.configuration_dim()];
+                    let config = EstimatorConfig {
+                        substeps,
+                        twist_mode,
+                    };
+                    (Box::new(robot), start, config)
+                }
+            };
         let feature = crate::py_feature::PyFeature::new(feature)?;
         let dim = feature.dim();
-        let integrator = setup.registry.scheme(scheme).map_err(fail)?;
-        let config = EstimatorConfig {
-            substeps: setup.substeps,
-            twist_mode: setup.twist_mode,
-        };
-        let kinematics = Box::new(setup.robot.kinematics.clone());
+        let integrator = Registry::builtin().scheme(scheme).map_err(fail)?;
         let estimator =
             vislink_core::Estimator::new(Box::new(feature), kinematics, integrator, config)
                 .map_err(fail)?;
@@ -293,7 +333,7 @@ impl Estimator {
             live: Mutex::new(Live {
                 estimator,
                 points: dim / 3,
-                start: setup.robot.start.clone(),
+                start,
                 values: vec![0.0; dim],
                 mask: vec![false; dim],
             }),

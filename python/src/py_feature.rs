@@ -187,3 +187,159 @@ impl Feature for PyFeature {
         })
     }
 }
+
+/// A Python object as a robot ([`Kinematics`](vislink_core::Kinematics)): `inputs` and
+/// `configuration` (lists of names, one per input and configuration variable),
+/// `jacobian(q)` (the `6 × m` camera Jacobian, rows `Vx, Vy, Vz, Ωx, Ωy, Ωz` in the camera
+/// frame) and `advance(q, q_dot, dt)` (the configuration after `dt` seconds under held
+/// inputs); optionally `camera_pose(q)` (a 4 × 4 homogeneous matrix, camera to world),
+/// which only a simulation's truth needs. Each call is one Python call.
+pub(crate) struct PyRobot {
+    object: Py<PyAny>,
+    name: String,
+    inputs: Vec<String>,
+    configuration: Vec<String>,
+}
+
+impl PyRobot {
+    /// Reads the object's description once.
+    pub(crate) fn new(object: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let fail = |what: &str| crate::fail(format!("the Python robot {what}"));
+        let names = |attribute: &str| -> PyResult<Vec<String>> {
+            object
+                .getattr(attribute)
+                .and_then(|n| n.extract())
+                .map_err(|_| fail(&format!("has no `{attribute}` list of names")))
+        };
+        let (inputs, configuration) = (names("inputs")?, names("configuration")?);
+        if inputs.is_empty() || inputs.len() > vislink_core::DEFAULT_TWIST_INPUTS {
+            return Err(fail(&format!(
+                "has {} inputs: 1 to {} are taken",
+                inputs.len(),
+                vislink_core::DEFAULT_TWIST_INPUTS
+            )));
+        }
+        for method in ["jacobian", "advance"] {
+            if !object.hasattr(method)? {
+                return Err(fail(&format!("has no method `{method}`")));
+            }
+        }
+        let name = object
+            .get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "robot".into());
+        Ok(PyRobot {
+            object: object.clone().unbind(),
+            name: format!("python:{name}"),
+            inputs,
+            configuration,
+        })
+    }
+
+    fn refused(&self, method: &str, error: impl std::fmt::Display) -> CoreError {
+        CoreError::Reconstruction {
+            by: format!("{}.{method}", self.name),
+            message: error.to_string(),
+        }
+    }
+
+    /// Calls `method` and copies the `len` values it returns (any shape) into `out`.
+    fn call_into(
+        &self,
+        method: &str,
+        args: impl for<'py> FnOnce(Python<'py>) -> Vec<Bound<'py, PyAny>>,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        Python::attach(|py| {
+            let args =
+                pyo3::types::PyTuple::new(py, args(py)).map_err(|e| self.refused(method, e))?;
+            let result = self
+                .object
+                .bind(py)
+                .call_method1(method, args)
+                .map_err(|e| self.refused(method, e))?;
+            let array: numpy::PyArrayLikeDyn<'_, f64, AllowTypeChange> =
+                result.extract().map_err(|e| self.refused(method, e))?;
+            let view = array.as_array();
+            if view.len() != out.len() {
+                return Err(self.refused(
+                    method,
+                    format!("returned {} values, {} expected", view.len(), out.len()),
+                ));
+            }
+            for (o, v) in out.iter_mut().zip(view.iter()) {
+                *o = *v;
+            }
+            Ok(())
+        })
+    }
+}
+
+impl vislink_core::Kinematics for PyRobot {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn input_dim(&self) -> usize {
+        self.inputs.len()
+    }
+
+    fn configuration_dim(&self) -> usize {
+        self.configuration.len()
+    }
+
+    fn input_name(&self, index: usize) -> String {
+        self.inputs[index].clone()
+    }
+
+    fn configuration_name(&self, index: usize) -> String {
+        self.configuration[index].clone()
+    }
+
+    fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.check_configuration(q)?;
+        CoreError::check_len("Jacobian output", 6 * self.inputs.len(), out)?;
+        self.call_into(
+            "jacobian",
+            |py| vec![PyArray1::from_slice(py, q).into_any()],
+            out,
+        )
+    }
+
+    fn advance(&self, q: &[f64], q_dot: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
+        self.check_configuration(q)?;
+        self.check_inputs(q_dot)?;
+        CoreError::check_finite("duration", &[dt])?;
+        CoreError::check_len("advanced configuration", self.configuration.len(), out)?;
+        self.call_into(
+            "advance",
+            |py| {
+                vec![
+                    PyArray1::from_slice(py, q).into_any(),
+                    PyArray1::from_slice(py, q_dot).into_any(),
+                    pyo3::types::PyFloat::new(py, dt).into_any(),
+                ]
+            },
+            out,
+        )
+    }
+
+    fn camera_pose(&self, q: &[f64]) -> Result<nalgebra::Isometry3<f64>, CoreError> {
+        self.check_configuration(q)?;
+        let mut m = [0.0; 16];
+        self.call_into(
+            "camera_pose",
+            |py| vec![PyArray1::from_slice(py, q).into_any()],
+            &mut m,
+        )?;
+        let matrix = nalgebra::Matrix4::from_row_slice(&m);
+        let rotation =
+            nalgebra::Rotation3::from_matrix(&matrix.fixed_view::<3, 3>(0, 0).into_owned());
+        let translation = nalgebra::Translation3::new(m[3], m[7], m[11]);
+        Ok(nalgebra::Isometry3::from_parts(
+            translation,
+            nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+        ))
+    }
+}

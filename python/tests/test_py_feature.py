@@ -11,7 +11,7 @@ import pytest
 import vislink
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-from numpy_feature import NumpyPoints  # noqa: E402
+from numpy_feature import NumpyPoints, NumpySuperScout  # noqa: E402
 
 F = 800.0
 ROBOT = dict(dx=0.1, cx=0.05, cy=0.02, height=0.5)
@@ -68,3 +68,41 @@ def test_an_object_that_is_not_a_feature_is_refused():
         vislink.Estimator.with_feature(NoRate(), "superscout", "rk4", **ROBOT)
     with pytest.raises(vislink.VislinkError, match="integer `dim`"):
         vislink.Estimator.with_feature(object(), "superscout", "rk4", **ROBOT)
+
+
+def test_a_numpy_robot_follows_the_built_in_superscout():
+    n = 3
+    state = np.array([[30.0 * i - 40, 20.0 - 5 * i, 2.5 + 0.4 * i] for i in range(n)]).ravel()
+    built_in = vislink.Estimator.with_feature(NumpyPoints(n), "superscout", "rk4", dx=0.1, cx=0.05, cy=0.02)
+    python = vislink.Estimator.with_feature(NumpyPoints(n), NumpySuperScout(0.1, 0.05, 0.02), "rk4")
+    for e in (built_in, python):
+        e.initialize(0.0, state, [0.0, 0.0, 0.0, 0.2])
+    for k in range(20):
+        inputs = [0.3, 0.2 * np.cos(k), 0.1]
+        built_in.predict(inputs, 0.05)
+        python.predict(inputs, 0.05)
+    np.testing.assert_allclose(python.state, built_in.state, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(python.configuration, built_in.configuration, rtol=1e-12, atol=1e-12)
+
+
+def test_a_python_robot_is_checked():
+    class NoAdvance:
+        inputs = ["v"]
+        configuration = ["s"]
+
+        def jacobian(self, q):
+            return np.zeros((6, 1))
+
+    with pytest.raises(vislink.VislinkError, match="no method `advance`"):
+        vislink.Estimator.with_feature(NumpyPoints(1), NoAdvance(), "rk4")
+    with pytest.raises(vislink.VislinkError, match="no robot parameters"):
+        vislink.Estimator.with_feature(NumpyPoints(1), NumpySuperScout(0.1, 0, 0), "rk4", dx=0.2)
+
+    class WrongJacobian(NumpySuperScout):
+        def jacobian(self, q):
+            return np.zeros((6, 2))
+
+    e = vislink.Estimator.with_feature(NumpyPoints(1), WrongJacobian(0.1, 0.0, 0.0), "rk4")
+    e.initialize(0.0, [10.0, 5.0, 2.0], [0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(vislink.VislinkError, match="returned 12 values, 18 expected"):
+        e.predict([0.3, 0.0, 0.0], 0.05)
