@@ -163,6 +163,7 @@ pub(crate) fn arm_motion() -> Motion {
         kinematics: Arc::new(arm),
         world: World {
             camera: Camera::new(800.0).unwrap(),
+            calibrated: None,
             landmarks,
         },
         start,

@@ -542,6 +542,7 @@ fn square_target(m: &Motion) -> Motion {
     let mut m = m.clone();
     m.world = World {
         camera: m.world.camera,
+        calibrated: None,
         landmarks: vec![
             Point3::new(6.5, 0.3, 0.2),
             Point3::new(6.5, -0.3, 0.2),

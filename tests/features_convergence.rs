@@ -123,7 +123,7 @@ fn algorithm1(m: &Motion, scheme: &str, n: usize) -> EllipseError {
     let (circle, frames) = (Circle::new(), frames(m));
     let contour = circle.contour(POINTS);
     let feature = PlanarEllipse::with_points(m.world.camera, POINTS, PlaneFit::default());
-    let mut est = estimator(m, Box::new(feature), scheme, n);
+    let mut est = estimator(m, Box::new(feature.clone()), scheme, n);
     let mut start = circle.image(&frames[0], f).e.to_vec();
     start.extend(points_state(&contour, &frames[0], f));
     est.initialize(0.0, &start, &m.start).unwrap();
@@ -244,7 +244,7 @@ fn algorithm2(m: &Motion, scheme: &str, n: usize) -> (f64, f64) {
     let f = m.world.camera.focal_px();
     let (vertices, frames) = (hexagon(), frames(m));
     let feature = PolygonMoments::new(m.world.camera, vertices.len(), PlaneFit::default());
-    let mut est = estimator(m, Box::new(feature), scheme, n);
+    let mut est = estimator(m, Box::new(feature.clone()), scheme, n);
     est.initialize(0.0, &points_state(&vertices, &frames[0], f), &m.start)
         .unwrap();
     let (mut worst, mut worst_centre) = (0.0f64, 0.0f64);
@@ -356,7 +356,7 @@ fn propagated_plane_ellipse_converges_at_order_four() {
         s
     };
     let run = |scheme: &str, n: usize| {
-        let mut est = estimator(&m, Box::new(feature), scheme, n);
+        let mut est = estimator(&m, Box::new(feature.clone()), scheme, n);
         est.initialize(0.0, &state_at(&frames[0]), &m.start)
             .unwrap();
         let mut worst = EllipseError {

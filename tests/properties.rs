@@ -41,6 +41,7 @@ fn superscout_motion() -> impl Strategy<Value = Motion> {
             kinematics: Arc::new(SuperScout::new(0.1, 0.05, 0.02, 0.5).unwrap()),
             world: World {
                 camera: Camera::new(800.0).unwrap(),
+                calibrated: None,
                 landmarks,
             },
             start: vec![0.0, 0.0, 0.0, pan],
@@ -115,6 +116,7 @@ proptest! {
         let moved = Motion {
             world: World {
                 camera: motion.world.camera,
+                calibrated: None,
                 landmarks: motion.world.landmarks.iter().map(|p| planar * p).collect(),
             },
             start: vec![base.x, base.y, q[2] + angle, q[3]],
@@ -128,8 +130,8 @@ proptest! {
         let g = Isometry3::new(Vector3::from(translation), Vector3::from(axis_angle));
         let camera = FreeCamera;
         let start = Isometry3::new(Vector3::new(0.0, 0.0, -5.0), Vector3::zeros());
-        let world = World { camera: Camera::new(800.0).unwrap(), landmarks: vec![Point3::new(0.3, -0.2, 1.0), Point3::new(-0.5, 0.4, 2.0)] };
-        let moved_world = World { camera: world.camera, landmarks: world.landmarks.iter().map(|p| g * p).collect() };
+        let world = World { camera: Camera::new(800.0).unwrap(), calibrated: None, landmarks: vec![Point3::new(0.3, -0.2, 1.0), Point3::new(-0.5, 0.4, 2.0)] };
+        let moved_world = World { camera: world.camera, calibrated: None, landmarks: world.landmarks.iter().map(|p| g * p).collect() };
         let (mut sa, mut sb) = ([0.0; 6], [0.0; 6]);
         world.observe(&camera, &FreeCamera::configuration(&start), 0.0, &mut sa).unwrap();
         moved_world.observe(&camera, &FreeCamera::configuration(&(g * start)), 0.0, &mut sb).unwrap();

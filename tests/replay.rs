@@ -389,6 +389,7 @@ fn camera_replay_is_the_estimator_fed_the_same_inputs() {
     let camera = Camera::new(600.0).unwrap();
     let world = World {
         camera,
+        calibrated: None,
         landmarks: vec![
             Point3::new(0.3, -0.2, 4.0),
             Point3::new(-0.5, 0.4, 5.0),

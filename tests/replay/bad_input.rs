@@ -320,8 +320,10 @@ fn an_empty_log_is_refused() {
 
 #[test]
 fn setup_errors_name_the_file_the_key_and_the_position() {
+    let f = fails(&SETUP.replace("f = 800.0", "g = 800.0"), LOG);
+    assert_setup_error(&f, 8, 1, "camera.g", "unknown field `g`");
     let f = fails(&SETUP.replace("f = 800.0", "fx = 800.0"), LOG);
-    assert_setup_error(&f, 8, 1, "camera.fx", "unknown field `fx`");
+    assert_setup_error(&f, 7, 1, "camera.fy", "missing field `fy`");
     let f = fails(&SETUP.replace("f = 800.0", "f = \"800\""), LOG);
     assert_setup_error(&f, 8, 5, "camera.f", "invalid type: string");
     let f = fails(&SETUP.replace("f = 800.0", "f = -800.0"), LOG);

@@ -4,7 +4,7 @@ use crate::error::RegionLimit;
 use crate::lens::{InvertibleRegion, Lens};
 use crate::{CameraError, Intrinsics};
 use nalgebra::Point3;
-use vislink_core::Scalar;
+use vislink_core::{Camera, ImageView, Scalar};
 
 /// A calibrated camera: [`Intrinsics`], a [`Lens`] and optionally the image size.
 ///
@@ -13,10 +13,12 @@ use vislink_core::Scalar;
 /// - **raw pixels** `(u, v)`: what the camera records, origin at the image's top-left corner;
 /// - **normalized** `(x, y) = (X_c / Z_c, Y_c / Z_c)`: the undistorted pinhole image of a
 ///   camera-frame point on the plane `z = 1`;
-/// - **feature state** `(X, Y) = (fx x, fy y)`: the normalized point scaled by the focal
-///   lengths, so pixels relative to the principal point of the undistorted image. With
-///   `fx = fy = f` and no distortion this is the paper's `X = f x/z, Y = f y/z` (math §1.1),
-///   and the feature states, noise levels and tolerances of vislink keep their pixel units.
+/// - **feature state** `(X, Y) = (fx x, fx y)`: the normalized point scaled by the one focal
+///   length `fx`, so pixels of the ideal pinhole camera of focal length `f = fx`
+///   ([`CalibratedCamera::feature_camera`]) relative to its principal point. Every feature's
+///   interaction matrix is then the ideal camera's (math §1.1) unchanged, ellipses and
+///   moments included, and the noise levels and tolerances keep their pixel units. With
+///   `fx = fy = f` and no distortion this is the paper's `X = f x/z, Y = f y/z`.
 ///
 /// The camera's invertible region is the lens's, cut at the farthest image corner when the
 /// image size is known and the corners are nearer (math §14.3): the calibration saw no point
@@ -164,26 +166,41 @@ impl<T: Scalar> CalibratedCamera<T> {
         Ok((x, y))
     }
 
-    /// The feature state `(X, Y) = (fx x, fy y)` of the raw pixel `(u, v)`, where `(x, y)` is
+    /// The feature state `(X, Y) = (fx x, fx y)` of the raw pixel `(u, v)`, where `(x, y)` is
     /// [`CalibratedCamera::raw_to_normalized`] (math §14.5).
     ///
     /// # Errors
     /// Those of [`CalibratedCamera::raw_to_normalized`].
     pub fn raw_to_state(&self, u: T, v: T) -> Result<(T, T), CameraError> {
         let (x, y) = self.raw_to_normalized(u, v)?;
-        Ok((self.intrinsics.fx() * x, self.intrinsics.fy() * y))
+        let f = self.intrinsics.fx();
+        Ok((f * x, f * y))
     }
 
-    /// The raw pixel of the feature state `(X, Y)`: the normalized point `(X / fx, Y / fy)`
+    /// The raw pixel of the feature state `(X, Y)`: the normalized point `(X / fx, Y / fx)`
     /// distorted back into the raw image (math §14.5).
     ///
     /// # Errors
     /// Those of [`CalibratedCamera::normalized_to_raw`].
     pub fn state_to_raw(&self, state_x: T, state_y: T) -> Result<(T, T), CameraError> {
-        self.normalized_to_raw(
-            state_x / self.intrinsics.fx(),
-            state_y / self.intrinsics.fy(),
-        )
+        let f = self.intrinsics.fx();
+        self.normalized_to_raw(state_x / f, state_y / f)
+    }
+
+    /// The ideal pinhole camera that the feature states are written in: focal length `fx`,
+    /// principal point at the origin, no image size (the view is this camera's, through
+    /// its [`ImageView`]). Features built on it with their `with_view` constructor and this
+    /// camera as the view see the raw image through the lens (math §14.5).
+    ///
+    /// # Errors
+    /// [`CameraError::InvalidParameter`] if the focal length is not a valid
+    /// [`Camera`]'s (never for a camera built by [`CalibratedCamera::new`]).
+    pub fn feature_camera(&self) -> Result<Camera<T>, CameraError> {
+        Camera::new(self.intrinsics.fx()).map_err(|_| CameraError::InvalidParameter {
+            what: "focal length fx (px)",
+            value: self.intrinsics.fx().as_f64(),
+            requirement: "must be finite and positive",
+        })
     }
 
     /// Whether the raw pixel `(u, v)` is inside the image `[0, width) × [0, height)`; always
@@ -192,6 +209,31 @@ impl<T: Scalar> CalibratedCamera<T> {
         match self.image_size {
             None => u.is_finite() && v.is_finite(),
             Some((width, height)) => u >= T::zero() && u < width && v >= T::zero() && v < height,
+        }
+    }
+}
+
+/// A calibrated camera's image seen from the feature state: the point `(X, Y)` goes to raw
+/// pixels through [`CalibratedCamera::state_to_raw`] and is in view when
+/// [`CalibratedCamera::is_visible`]. A point outside the lens's invertible region has no
+/// trusted raw pixel and is out of view (`Some(0)`), as is one whose raw `u` is outside the
+/// image; `Some(1)` when only `v` is.
+impl<T: Scalar> ImageView<T> for CalibratedCamera<T> {
+    fn leaves(&self, x: T, y: T) -> Option<usize> {
+        let Ok((u, v)) = self.state_to_raw(x, y) else {
+            return Some(0);
+        };
+        match self.image_size {
+            None => None,
+            Some((width, height)) => {
+                if !(u >= T::zero() && u < width) {
+                    Some(0)
+                } else if !(v >= T::zero() && v < height) {
+                    Some(1)
+                } else {
+                    None
+                }
+            }
         }
     }
 }

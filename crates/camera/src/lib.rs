@@ -11,7 +11,7 @@
 //!   and ROS's radial-tangential `k1 k2 p1 p2 k3`) and [`Equidistant`] (OpenCV's fisheye
 //!   `k1 k2 k3 k4`);
 //! - [`CalibratedCamera`]: projection of camera-frame points to raw pixels, raw pixels to
-//!   normalized coordinates and to the feature state `(X, Y) = (fx x, fy y)`, visibility;
+//!   normalized coordinates and to the feature state `(X, Y) = (fx x, fx y)`, visibility;
 //! - [`CameraInfo`]: a reader of ROS camera_info YAML files;
 //! - the crate's one error type, [`CameraError`].
 //!

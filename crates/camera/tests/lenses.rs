@@ -273,14 +273,14 @@ fn the_ideal_camera_gives_the_pinhole_state() {
 }
 
 #[test]
-fn the_state_is_the_normalized_point_scaled_by_fx_and_fy() {
+fn the_state_is_the_normalized_point_scaled_by_fx() {
     let camera = plumb_bob_camera();
-    let [fx, fy, ..] = PLUMB_BOB_INTRINSICS;
+    let [fx, ..] = PLUMB_BOB_INTRINSICS;
     let p = Point3::new(0.12, -0.07, 1.3);
     let (u, v) = camera.project(&p).unwrap();
     let (x_px, y_px) = camera.raw_to_state(u, v).unwrap();
     assert!((x_px - fx * p.x / p.z).abs() <= 1e-9);
-    assert!((y_px - fy * p.y / p.z).abs() <= 1e-9);
+    assert!((y_px - fx * p.y / p.z).abs() <= 1e-9);
     let (bu, bv) = camera.state_to_raw(x_px, y_px).unwrap();
     assert!((bu - u).abs() <= 1e-9 && (bv - v).abs() <= 1e-9);
 }

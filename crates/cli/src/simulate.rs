@@ -22,7 +22,7 @@ pub(crate) struct SimulateArgs {
     /// scenario.
     scenario: Option<PathBuf>,
     /// A bundled scenario by name instead of a file: paper, four-points, blackout,
-    /// slow-camera, ellipse, moments, noisy, faults, unknown-depth.
+    /// slow-camera, ellipse, moments, noisy, faults, unknown-depth, paper-distorted.
     #[arg(long, conflicts_with = "scenario", value_name = "NAME")]
     bundled: Option<String>,
     /// Writes summary.json, one CSV trace per scheme and SVG plots into this directory.

@@ -129,3 +129,35 @@ impl<T: Scalar> Camera<T> {
         Ok(camera)
     }
 }
+
+/// Where a point of a feature's state falls in the image: the test behind a point feature's
+/// [`Feature::out_of_view`](crate::Feature::out_of_view), for cameras whose image is not the
+/// rectangle of an ideal [`Camera`].
+///
+/// A point's state is `(X, Y)`, pixels of the ideal camera relative to its principal point
+/// (`X = f x / z`, `Y = f y / z`, math §1.1). The ideal camera's image is the rectangle
+/// `X + u0 ∈ [0, width)`, `Y + v0 ∈ [0, height)`, which the point features test themselves.
+/// A calibrated camera with lens distortion (`vislink-camera`'s `CalibratedCamera`) maps the
+/// point through its lens to raw pixels first and tests those (math §14): that camera is an
+/// `ImageView`, handed to a point feature by its `with_view` constructor.
+pub trait ImageView<T: Scalar = f64>: Send + Sync + core::fmt::Debug {
+    /// `None` if the point of state `(X, Y)` is in view; otherwise the coordinate that leaves
+    /// the image: `0` for `X` (raw `u` outside, or the point not imaged at all), `1` for `Y`
+    /// (only raw `v` outside).
+    fn leaves(&self, x: T, y: T) -> Option<usize>;
+}
+
+impl<T: Scalar> ImageView<T> for Camera<T> {
+    /// The ideal camera's rectangle; every point is in view without an image size.
+    fn leaves(&self, x: T, y: T) -> Option<usize> {
+        let (w, h) = self.image_size?;
+        let (u0, v0) = self.principal_point;
+        if !(T::zero()..w).contains(&(x + u0)) {
+            Some(0)
+        } else if !(T::zero()..h).contains(&(y + v0)) {
+            Some(1)
+        } else {
+            None
+        }
+    }
+}

@@ -63,7 +63,7 @@ mod system;
 pub mod text;
 mod twist;
 
-pub use camera::Camera;
+pub use camera::{Camera, ImageView};
 pub use error::CoreError;
 pub use estimator::{EstimateStatus, Estimator, EstimatorConfig, SubStep, SubStepObserver};
 pub use feature::{BlockLayout, ComponentKind, Feature, finite_difference_jacobian};

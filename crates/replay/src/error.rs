@@ -109,6 +109,28 @@ pub enum LogProblem {
          (every X<i> and Y<i> of points)"
     )]
     NoStartFeature,
+    /// A log gives points both in raw pixels (`u<i>, v<i>`) and as feature states (`X<i>,
+    /// Y<i>`).
+    #[error(
+        "the log mixes raw pixels (`{raw}`) and feature states (`{state}`): give every point \
+         as `u<i>, v<i>` (raw pixels) or every point as `X<i>, Y<i>`, never both"
+    )]
+    MixedPixelColumns {
+        /// The first raw-pixel column.
+        raw: String,
+        /// The first state column.
+        state: String,
+    },
+    /// A raw pixel the camera's lens cannot undistort (outside its invertible region).
+    #[error("the raw pixel ({u}, {v}) cannot be undistorted: {message}")]
+    NotInvertible {
+        /// Raw `u`, pixels.
+        u: f64,
+        /// Raw `v`, pixels.
+        v: f64,
+        /// The camera's error.
+        message: String,
+    },
     /// Some of a group's measured columns (a point's `X<i>`, `Y<i>`) are given, not all.
     #[error("{} must be both given or both empty", and_list(columns))]
     HalfMeasured {

@@ -1,6 +1,6 @@
 //! EST.csv, the replay's estimates: its header, then one row per log row.
 
-use crate::log::{Layout, write_number};
+use crate::log::{Layout, Pixel, write_number};
 use crate::{Fusion, OutOfView, ReplayError, ReplaySetup, Run};
 use std::io::Write;
 use vislink_core::Feature;
@@ -10,8 +10,8 @@ pub(crate) struct EstimateWriter<W: Write> {
     csv: csv::Writer<W>,
     name: String,
     text: String,
-    /// The image bounds `(u0, v0, width, height)` when the setup gives an image size.
-    image: Option<(f64, f64, f64, f64)>,
+    /// The image size `(width, height)` when the setup gives one (the `out_of_view` column).
+    image: Option<(f64, f64)>,
     filter: bool,
 }
 
@@ -26,10 +26,10 @@ impl<W: Write> EstimateWriter<W> {
         filter: bool,
         setup: &ReplaySetup,
     ) -> Result<Self, ReplayError> {
-        let image = setup.camera.image_size().map(|(w, h)| {
-            let (u0, v0) = setup.camera.principal_point();
-            (u0, v0, w, h)
-        });
+        let image = match &setup.calibrated {
+            Some(camera) => camera.image_size(),
+            None => setup.camera.image_size(),
+        };
         let mut w = EstimateWriter {
             csv: csv::Writer::from_writer(out),
             name: name.into(),
@@ -39,7 +39,7 @@ impl<W: Write> EstimateWriter<W> {
         };
         let dim = layout.dim();
         let mut header = vec!["t".to_string()];
-        header.extend((0..dim).map(|c| feature.component_name(c)));
+        header.extend((0..dim).map(|c| layout.estimate_name(feature, c)));
         header.push("measured".into());
         if filter {
             header.extend((0..dim).map(|c| format!("sigma{}", feature.component_name(c))));
@@ -71,8 +71,18 @@ impl<W: Write> EstimateWriter<W> {
         let result = (|| {
             let state = run.reconstructor.state();
             write_number(&mut self.csv, &mut self.text, run.row.t)?;
-            for &v in state {
-                write_number(&mut self.csv, &mut self.text, v)?;
+            for (c, &v) in state.iter().enumerate() {
+                // A raw-pixel log's points are answered in raw pixels: the state distorted
+                // back, or empty cells where the lens gives no pixel (out of view).
+                let value = match (run.layout.pixel(c), run.layout.raw_image()) {
+                    (Pixel::U { partner }, Some(image)) => image.to_raw(v, state[partner]).map(|p| p.0),
+                    (Pixel::V { partner }, Some(image)) => image.to_raw(state[partner], v).map(|p| p.1),
+                    _ => Some(v),
+                };
+                match value {
+                    Some(v) => write_number(&mut self.csv, &mut self.text, v)?,
+                    None => self.csv.write_field("")?,
+                }
             }
             self.csv.write_field(if measured { "1" } else { "0" })?;
             if self.filter {

@@ -561,7 +561,15 @@ pub fn replay<R: Read, W: Write>(
     reader.get_mut().set_max_cells(header.len());
     // The header is the first non-empty line (empty lines before it are skipped).
     let header_line = record_line(&reader, embedded_newlines(&header));
-    let names: Vec<String> = header.iter().map(|n| n.trim().to_string()).collect();
+    // The feature sizes itself from its state columns: raw pixels `u<i>, v<i>` count as
+    // the `X<i>, Y<i>` they stand for.
+    let names: Vec<String> = header
+        .iter()
+        .map(|n| {
+            let n = n.trim();
+            log::state_name(n).unwrap_or_else(|| n.to_string())
+        })
+        .collect();
     let feature = setup.feature(&names)?;
     let log_error = |line: u64, (column, problem): (Option<Column>, LogProblem)| ReplayError::Log {
         file: log_name.into(),
@@ -574,8 +582,8 @@ pub fn replay<R: Read, W: Write>(
         &setup.robot,
         &setup.robot_kind,
         &setup.registry,
-        feature.as_ref(),
-        &setup.feature_kind,
+        (feature.as_ref(), &setup.feature_kind),
+        setup.raw_image(),
     )
     .map_err(|p| log_error(header_line, p))?;
     let filter = noise::predictor(&scheme_name).is_some();
@@ -740,7 +748,13 @@ fn single_precision(
     config: EstimatorConfig,
 ) -> Result<Box<dyn Reconstructor>, vislink_tools::ToolsError> {
     vislink_tools::noise::check_scheme(&setup.registry, scheme_name)?;
-    let single = precision::single_points(&setup.feature_kind, &setup.camera, feature.dim())?;
+    let view = setup.view();
+    let single = precision::single_points(
+        &setup.feature_kind,
+        &setup.camera,
+        view.as_ref(),
+        feature.dim(),
+    )?;
     precision::single_reconstructor(
         scheme_name,
         &setup.robot_kind,

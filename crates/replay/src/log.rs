@@ -4,6 +4,8 @@ use crate::{Column, LogProblem, ReplayError};
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::io::Write;
+use std::sync::Arc;
+use vislink_camera::CalibratedCamera;
 use vislink_core::{ComponentKind, Feature};
 use vislink_tools::{Registry, Robot};
 
@@ -16,6 +18,77 @@ enum Role {
     Configuration(usize),
     /// The feature's state component.
     Component(usize),
+}
+
+/// The raw image a log's `u<i>, v<i>` columns are pixels of.
+#[derive(Debug, Clone)]
+pub(crate) enum RawImage {
+    /// The ideal camera: `X = u − u0`, `Y = v − v0`.
+    Ideal { u0: f64, v0: f64 },
+    /// A calibrated camera: undistorted into the state, distorted back (math §14.5).
+    Calibrated(Arc<CalibratedCamera>),
+}
+
+impl RawImage {
+    /// The feature state `(X, Y)` of the raw pixel `(u, v)`.
+    fn to_state(&self, u: f64, v: f64) -> Result<(f64, f64), LogProblem> {
+        match self {
+            RawImage::Ideal { u0, v0 } => Ok((u - u0, v - v0)),
+            RawImage::Calibrated(camera) => camera
+                .raw_to_state(u, v)
+                .map_err(|e| LogProblem::NotInvertible {
+                    u,
+                    v,
+                    message: e.to_string(),
+                }),
+        }
+    }
+
+    /// The raw pixel of the state `(X, Y)`, or `None` if the lens gives none (a point outside
+    /// its invertible region).
+    pub(crate) fn to_raw(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        match self {
+            RawImage::Ideal { u0, v0 } => Some((x + u0, y + v0)),
+            RawImage::Calibrated(camera) => camera.state_to_raw(x, y).ok(),
+        }
+    }
+}
+
+/// How a state component appears in the log and in EST.csv.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Pixel {
+    /// As the state component itself.
+    State,
+    /// A point's `X` given as raw `u`; the point's `Y` (raw `v`) is component `partner`.
+    U { partner: usize },
+    /// A point's `Y` given as raw `v`; the point's `X` (raw `u`) is component `partner`.
+    V { partner: usize },
+}
+
+/// The raw-pixel column name of the state column `name`: `X<i>` → `u<i>`, `Y<i>` → `v<i>`.
+pub(crate) fn raw_name(name: &str) -> Option<String> {
+    let (axis, digits) = name.split_at_checked(1)?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    match axis {
+        "X" => Some(format!("u{digits}")),
+        "Y" => Some(format!("v{digits}")),
+        _ => None,
+    }
+}
+
+/// The state column name of the raw-pixel column `name`: `u<i>` → `X<i>`, `v<i>` → `Y<i>`.
+pub(crate) fn state_name(name: &str) -> Option<String> {
+    let (axis, digits) = name.split_at_checked(1)?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    match axis {
+        "u" => Some(format!("X{digits}")),
+        "v" => Some(format!("Y{digits}")),
+        _ => None,
+    }
 }
 
 /// The header of a log: the role of every column, and where each of the feature's
@@ -32,6 +105,12 @@ pub(crate) struct Layout {
     groups: Vec<(usize, usize)>,
     inputs: usize,
     configuration: usize,
+    /// How each component is logged (all [`Pixel::State`] for a log of `X<i>, Y<i>`).
+    pixels: Vec<Pixel>,
+    /// The raw image of a log in raw pixels `u<i>, v<i>`.
+    raw: Option<RawImage>,
+    /// The `(X, Y)` components of every point logged in raw pixels.
+    raw_pairs: Vec<(usize, usize)>,
 }
 
 /// The columns of `feature`, for messages: `X1, Y1, Z1, ..., Z6` (the first three and the
@@ -51,15 +130,17 @@ fn feature_columns(feature: &dyn Feature) -> String {
 impl Layout {
     /// The layout of `header` for `robot` (of kind `kind`, looked up among `registry`'s for
     /// a column of another kind) and `feature` (of kind `feature_kind`), or the first problem
-    /// (with its column, if one).
+    /// (with its column, if one). A feature's point columns `X<i>, Y<i>` may be logged as
+    /// raw pixels `u<i>, v<i>` of `image` instead (all of them, never both forms).
     pub(crate) fn new(
         header: &csv::StringRecord,
         robot: &Robot,
         kind: &str,
         registry: &Registry,
-        feature: &dyn Feature,
-        feature_kind: &str,
+        feature: (&dyn Feature, &str),
+        image: RawImage,
     ) -> Result<Self, (Option<Column>, LogProblem)> {
+        let (feature, feature_kind) = feature;
         if header.is_empty() || (header.len() == 1 && header[0].trim().is_empty()) {
             return Err((None, LogProblem::NoHeader));
         }
@@ -78,6 +159,8 @@ impl Layout {
             (0..dim).map(|c| (feature.component_name(c), c)).collect();
         let mut seen: HashMap<&str, usize> = HashMap::new();
         let mut roles = Vec::with_capacity(header.len());
+        // The first column of each form of a point's image position, to refuse a mix.
+        let (mut first_raw, mut first_state): (Option<Column>, Option<Column>) = (None, None);
         for (j, name) in header.iter().map(str::trim).enumerate() {
             let column = || Column {
                 index: j + 1,
@@ -93,6 +176,14 @@ impl Layout {
             } else if let Some(i) = logged.iter().position(|c| c == name) {
                 Role::Configuration(i)
             } else if let Some(&c) = components.get(name) {
+                if raw_name(name).is_some() && first_state.is_none() {
+                    first_state = Some(column());
+                }
+                Role::Component(c)
+            } else if let Some(&c) = state_name(name).and_then(|n| components.get(&n)) {
+                if first_raw.is_none() {
+                    first_raw = Some(column());
+                }
                 Role::Component(c)
             } else if let Some(other) = registry.kind_with_log_column(kind, name) {
                 return Err((
@@ -122,6 +213,17 @@ impl Layout {
                 return Err((None, LogProblem::MissingColumn(name.clone())));
             }
         }
+        if let (Some(raw), Some(state)) = (&first_raw, &first_state) {
+            let later = if raw.index > state.index { raw } else { state };
+            return Err((
+                Some(later.clone()),
+                LogProblem::MixedPixelColumns {
+                    raw: raw.name.clone(),
+                    state: state.name.clone(),
+                },
+            ));
+        }
+        let is_raw = first_raw.is_some();
         if dim == 0 {
             return Err((
                 None,
@@ -146,7 +248,31 @@ impl Layout {
             }
         }
         if let Some(c) = component_columns.iter().position(|&j| j == usize::MAX) {
-            return Err((None, LogProblem::MissingColumn(feature.component_name(c))));
+            let name = feature.component_name(c);
+            let name = match raw_name(&name) {
+                Some(raw) if is_raw => raw,
+                _ => name,
+            };
+            return Err((None, LogProblem::MissingColumn(name)));
+        }
+        let mut pixels = vec![Pixel::State; dim];
+        let mut raw_pairs = Vec::new();
+        if is_raw {
+            for c in 0..dim {
+                let name = feature.component_name(c);
+                let Some(y_name) = name.strip_prefix('X').map(|digits| format!("Y{digits}")) else {
+                    continue;
+                };
+                if raw_name(&name).is_none() {
+                    continue;
+                }
+                let Some(&partner) = components.get(&y_name) else {
+                    continue;
+                };
+                pixels[c] = Pixel::U { partner };
+                pixels[partner] = Pixel::V { partner: c };
+                raw_pairs.push((c, partner));
+            }
         }
         let mut groups = Vec::new();
         feature
@@ -165,7 +291,30 @@ impl Layout {
             groups,
             inputs: inputs.len(),
             configuration: logged.len(),
+            pixels,
+            raw: is_raw.then_some(image),
+            raw_pairs,
         })
+    }
+
+    /// How component `c` is logged.
+    pub(crate) fn pixel(&self, c: usize) -> Pixel {
+        self.pixels[c]
+    }
+
+    /// The raw image, for a log in raw pixels.
+    pub(crate) fn raw_image(&self) -> Option<&RawImage> {
+        self.raw.as_ref()
+    }
+
+    /// Component `c`'s column name in EST.csv: the log's form (`u<i>` for `X<i>` in a
+    /// raw-pixel log).
+    pub(crate) fn estimate_name(&self, feature: &dyn Feature, c: usize) -> String {
+        let name = feature.component_name(c);
+        match self.pixels[c] {
+            Pixel::State => name,
+            Pixel::U { .. } | Pixel::V { .. } => raw_name(&name).unwrap_or(name),
+        }
     }
 
     /// The feature's state dimension.
@@ -283,6 +432,17 @@ impl Row {
                     Some(layout.component_column(missing)),
                     LogProblem::HalfMeasured { columns: names },
                 ));
+            }
+        }
+        if let Some(image) = &layout.raw {
+            for &(cx, cy) in &layout.raw_pairs {
+                if self.mask[cx] && self.mask[cy] {
+                    let (x, y) = image
+                        .to_state(self.values[cx], self.values[cy])
+                        .map_err(|p| (Some(layout.component_column(cx)), p))?;
+                    self.values[cx] = x;
+                    self.values[cy] = y;
+                }
             }
         }
         Ok(())

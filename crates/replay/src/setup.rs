@@ -1,17 +1,20 @@
 //! SETUP.toml: the robot, the camera, the feature and the estimator of a replay.
 
 use crate::ReplayError;
+use crate::log::RawImage;
 use serde::Deserialize;
 use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
 use toml::de::DeTable;
 use vislink_core::text::bounded;
-use vislink_core::{Camera, Feature, TwistMode};
+use std::sync::Arc;
+use vislink_camera::CalibratedCamera;
+use vislink_core::{Camera, Feature, ImageView, TwistMode};
+use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
 use vislink_tools::toml_text::{self, line_column};
-use vislink_tools::toml_values::Exactly;
 use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, rules};
 
 /// A problem in a setup, before it is placed in its file: a message, the byte span it is
@@ -83,20 +86,13 @@ pub(crate) fn setup_error(e: ToolsError) -> ReplayError {
     }
 }
 
-/// `value` at `key` checked by one of the shared [`rules`], its message placed at the value.
-pub(crate) fn rule(
-    key: &str,
-    value: &Spanned<f64>,
-    check: fn(f64) -> Result<f64, String>,
-) -> Result<f64, SetupProblem> {
-    check(*value.get_ref()).map_err(|m| SetupProblem::at(key.into(), value.span(), m))
-}
-
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SetupFile {
     robot: KindHead,
-    camera: CameraSection,
+    /// Read by [`read_camera`] from the document (its keys depend on the kind of camera).
+    #[serde(rename = "camera")]
+    _camera: serde::de::IgnoredAny,
     #[serde(default)]
     estimator: EstimatorSection,
     noise: Option<NoiseSection>,
@@ -167,18 +163,19 @@ struct KindHead {
 }
 
 /// The `[feature]` table as far as the registry needs it: its `kind` (default `points`).
+/// What the setup's tables built before the rest is validated.
+struct Parts {
+    robot_kind: String,
+    robot: Robot,
+    camera: CameraModel,
+    feature_kind: String,
+}
+
 #[derive(Deserialize)]
 struct FeatureHead {
     kind: Option<Spanned<String>>,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraSection {
-    f: Spanned<f64>,
-    principal_point: Option<Spanned<Exactly<2>>>,
-    image_size: Option<Spanned<Exactly<2>>>,
-}
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -228,6 +225,12 @@ pub(crate) enum Origin {
 /// f = 800.0                       # focal length, px
 /// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it)
 /// image_size = [640.0, 480.0]       # optional, px
+/// # or a calibrated camera (math §14): the log may then give raw pixels u<i>, v<i>
+/// # fx = 812.4, fy = 809.1, u0 = 331.7, v0 = 244.2   # px
+/// # model = "plumb_bob"      # "none" (default), "plumb_bob" or "equidistant"
+/// # d = [-0.28, 0.09, 0.001, -0.0005, -0.01]         # k1 k2 p1 p2 k3 (equidistant: k1..k4)
+/// # width = 640, height = 480                         # optional, px
+/// # or only: calibration = "camera.yaml"  (a ROS camera_info file, relative to the setup)
 ///
 /// [feature]             # optional: the logged feature, default `points`
 /// kind = "points"       # or "lines", "inverse-depth-points", or a registered plug-in;
@@ -264,10 +267,16 @@ pub struct ReplaySetup {
     pub robot_kind: String,
     /// The robot.
     pub robot: Robot,
-    /// The camera. Its focal length enters the reconstruction; the principal point and image
-    /// size tell where the image is (the log's `X`, `Y` are relative to the principal point;
-    /// a point reconstructed outside the image is flagged).
+    /// The camera the feature states are written in. Its focal length enters the
+    /// reconstruction; the principal point and image size tell where the image is (the
+    /// log's `X`, `Y` are relative to the principal point; a point reconstructed outside the
+    /// image is flagged). For a calibrated camera it is its
+    /// [`feature_camera`](vislink_camera::CalibratedCamera::feature_camera).
     pub camera: Camera,
+    /// The calibrated camera (`fx, fy, u0, v0`, a lens, `width, height`, or a camera_info
+    /// file), if the setup gives one: raw-pixel logs are undistorted through it, and the
+    /// reconstruction is distorted back (math §14.5).
+    pub calibrated: Option<Arc<CalibratedCamera>>,
     /// The logged feature's kind (`points` by default).
     pub feature_kind: String,
     /// The setup's text (the feature is built from its `[feature]` table once the log's
@@ -304,7 +313,8 @@ impl ReplaySetup {
     /// As [`ReplaySetup::from_file`].
     pub fn from_file_with(path: &Path, registry: &Registry) -> Result<Self, ReplayError> {
         let text = vislink_io::read_text(path, "setup file", rules::MAX_TOML_BYTES)?;
-        Self::from_toml_str_with(&text, &path.display().to_string(), registry)
+        let base = path.parent().unwrap_or(Path::new(""));
+        Self::parse(&text, &path.display().to_string(), registry, Some(base))
     }
 
     /// Parses and validates the setup `text`, naming it `file` in messages, with the
@@ -317,7 +327,8 @@ impl ReplaySetup {
     }
 
     /// Parses and validates the setup `text`, naming it `file` in messages, its robot kind,
-    /// feature and schemes looked up in `registry`.
+    /// feature and schemes looked up in `registry`. A `calibration` file must be named by an
+    /// absolute path (there is no setup directory to be relative to).
     ///
     /// # Errors
     /// [`ReplayError::Setup`] with the file, key, line and column.
@@ -326,7 +337,27 @@ impl ReplaySetup {
         file: &str,
         registry: &Registry,
     ) -> Result<Self, ReplayError> {
-        Self::parse(text, file, registry)
+        Self::parse(text, file, registry, None)
+    }
+
+    /// The calibrated camera's image as the point features test it, if the setup gives a
+    /// calibrated camera.
+    pub fn view(&self) -> Option<Arc<dyn ImageView>> {
+        self.calibrated
+            .as_ref()
+            .map(|c| Arc::clone(c) as Arc<dyn ImageView>)
+    }
+
+    /// The raw image that a log's `u<i>, v<i>` columns are pixels of: the calibrated
+    /// camera, or the ideal camera's principal point.
+    pub(crate) fn raw_image(&self) -> RawImage {
+        match &self.calibrated {
+            Some(camera) => RawImage::Calibrated(Arc::clone(camera)),
+            None => {
+                let (u0, v0) = self.camera.principal_point();
+                RawImage::Ideal { u0, v0 }
+            }
+        }
     }
 
     /// The logged feature, built from the `[feature]` table for a log of `columns`.
@@ -343,10 +374,12 @@ impl ReplaySetup {
             None => Table::empty(source, "feature"),
         };
         let kind = table.take("kind").map(|v| v.span());
+        let view = self.view();
         let context = FeatureContext {
             camera: self.camera,
             columns: Some(columns),
             points: None,
+            view: view.as_ref(),
         };
         self.registry
             .feature(&self.feature_kind, &table, &context)
@@ -360,7 +393,12 @@ impl ReplaySetup {
             })
     }
 
-    fn parse(text: &str, file: &str, registry: &Registry) -> Result<Self, ReplayError> {
+    fn parse(
+        text: &str,
+        file: &str,
+        registry: &Registry,
+        base: Option<&Path>,
+    ) -> Result<Self, ReplayError> {
         let problem = |p: SetupProblem| p.into_error(file, text);
         let setup: SetupFile = toml::from_str(text).map_err(|e| problem(e.into()))?;
         let source = Source::new(text, file);
@@ -380,11 +418,21 @@ impl ReplaySetup {
             )),
             e => setup_error(e),
         })?;
+        let camera_table = Table::of_document(source, &document, "camera")
+            .unwrap_or_else(|| Ok(Table::empty(source, "camera")))
+            .map_err(setup_error)?;
+        let camera = read_camera(&camera_table, IdealKeys::Setup, base).map_err(setup_error)?;
         let feature_kind = match setup.feature.as_ref().and_then(|f| f.kind.as_ref()) {
             Some(k) => k.get_ref().clone(),
             None => "points".to_string(),
         };
-        Self::parse_rest(setup, text, file, registry, kind, robot, feature_kind).map_err(problem)
+        let parts = Parts {
+            robot_kind: kind,
+            robot,
+            camera,
+            feature_kind,
+        };
+        Self::parse_rest(setup, text, file, registry, parts).map_err(problem)
     }
 
     fn parse_rest(
@@ -392,35 +440,8 @@ impl ReplaySetup {
         text: &str,
         file: &str,
         registry: &Registry,
-        robot_kind: String,
-        robot: Robot,
-        feature_kind: String,
+        parts: Parts,
     ) -> Result<Self, SetupProblem> {
-        let c = &setup.camera;
-        let f = rule("camera.f", &c.f, rules::focal_length)?;
-        let mut camera = Camera::new(f)
-            .map_err(|e| SetupProblem::at("camera.f".into(), c.f.span(), e.to_string()))?;
-        if let Some(pp) = &c.principal_point {
-            let [u0, v0] = pp.get_ref().0;
-            for c in [u0, v0] {
-                rules::principal_point(c)
-                    .map_err(|m| SetupProblem::at("camera.principal_point".into(), pp.span(), m))?;
-            }
-            camera = camera.with_principal_point(u0, v0).map_err(|e| {
-                SetupProblem::at("camera.principal_point".into(), pp.span(), e.to_string())
-            })?;
-        }
-        if let Some(size) = &c.image_size {
-            let [w, h] = size.get_ref().0;
-            for v in [w, h] {
-                rules::image_dimension(v)
-                    .map_err(|m| SetupProblem::at("camera.image_size".into(), size.span(), m))?;
-            }
-            camera = camera.with_image_size(w, h).map_err(|e| {
-                SetupProblem::at("camera.image_size".into(), size.span(), e.to_string())
-            })?;
-        }
-
         let e = &setup.estimator;
         let (scheme, scheme_origin) = match &e.scheme {
             Some(s) => {
@@ -450,10 +471,11 @@ impl ReplaySetup {
         Ok(ReplaySetup {
             file: file.into(),
             registry: registry.clone(),
-            robot_kind,
-            robot,
-            camera,
-            feature_kind,
+            robot_kind: parts.robot_kind,
+            robot: parts.robot,
+            camera: parts.camera.camera,
+            calibrated: parts.camera.calibrated,
+            feature_kind: parts.feature_kind,
             text: text.to_string(),
             scheme,
             scheme_origin,

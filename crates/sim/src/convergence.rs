@@ -232,7 +232,7 @@ pub fn strong_superscout_motion() -> Result<Motion, SimError> {
     ];
     Ok(Motion {
         kinematics: Arc::new(robot),
-        world: World { camera, landmarks },
+        world: World::new(camera, landmarks),
         start: vec![0.0, 0.0, 0.0, 0.0],
         inputs: inputs.iter().map(|u| u.to_vec()).collect(),
         period: 0.5,
@@ -306,7 +306,7 @@ pub fn long_superscout_motion() -> Result<Motion, SimError> {
     }
     Ok(Motion {
         kinematics: Arc::new(robot),
-        world: World { camera, landmarks },
+        world: World::new(camera, landmarks),
         start: start.to_vec(),
         inputs,
         period,
@@ -355,7 +355,7 @@ pub fn paper_like_motion() -> Result<Motion, SimError> {
         .collect();
     Ok(Motion {
         kinematics: Arc::new(robot),
-        world: World { camera, landmarks },
+        world: World::new(camera, landmarks),
         start: vec![0.0, 0.0, 0.0, 0.0],
         inputs: paper_like_inputs(),
         period: 0.05,

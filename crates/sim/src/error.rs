@@ -101,4 +101,8 @@ pub enum SimError {
     /// An error from the core (feature, robot, scheme, estimator).
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// A calibrated camera's error (its message): a noisy raw pixel its lens cannot
+    /// undistort.
+    #[error("the simulated camera: {0}")]
+    Camera(String),
 }

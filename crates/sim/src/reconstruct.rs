@@ -212,11 +212,11 @@ impl Tracker {
         let (feature, ellipse, moments): (Box<dyn Feature>, _, _) = match &reconstruct.kind {
             FeatureKind::Ellipse => {
                 let f = PlanarEllipse::with_points(camera, count, PlaneFit::default());
-                (Box::new(f), Some(f), None)
+                (Box::new(f.clone()), Some(f), None)
             }
             FeatureKind::Moments => {
                 let f = PolygonMoments::new(camera, count, PlaneFit::default());
-                (Box::new(f), None, Some(f))
+                (Box::new(f.clone()), None, Some(f))
             }
             FeatureKind::Registered(name) => {
                 let f = reconstruct.feature.clone().ok_or_else(|| {

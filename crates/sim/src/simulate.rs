@@ -33,6 +33,8 @@ use crate::metrics::{Metrics, NoiseMetrics, Statistic};
 use crate::noise::{ImageFault, Rng};
 use crate::reconstruct::Tracker;
 use crate::scenario::{Baseline, Scenario};
+use std::sync::Arc;
+use vislink_camera::CalibratedCamera;
 use vislink_core::{EstimatorConfig, Feature, Kinematics, Reconstructor};
 use vislink_tools::noise::{self, Noise};
 use vislink_tools::precision::{self, Precision};
@@ -164,16 +166,35 @@ pub fn reference(scenario: &Scenario) -> Result<Run, SimError> {
 struct NoiseSource {
     rng: Rng,
     noise: Noise,
+    /// A calibrated camera: the noise is drawn on its raw pixels.
+    lens: Option<Arc<CalibratedCamera>>,
 }
 
 impl NoiseSource {
     /// `frame`'s `X, Y` plus the image noise (the depths untouched); drawn at every step.
-    fn image(&mut self, frame: &mut [f64]) {
+    /// With a calibrated camera the noise is added to the raw pixels of the exact image
+    /// (the state distorted into the raw image), which are then undistorted, as a tracker's
+    /// pixels would be.
+    ///
+    /// # Errors
+    /// A noisy raw pixel that the lens cannot undistort.
+    fn image(&mut self, frame: &mut [f64]) -> Result<(), SimError> {
         let sigma = self.noise.model.features_px;
         for p in frame.chunks_exact_mut(3) {
-            p[0] += sigma * self.rng.normal();
-            p[1] += sigma * self.rng.normal();
+            let (du, dv) = (sigma * self.rng.normal(), sigma * self.rng.normal());
+            match &self.lens {
+                None => {
+                    p[0] += du;
+                    p[1] += dv;
+                }
+                Some(camera) => {
+                    let error = |e: vislink_camera::CameraError| SimError::Camera(e.to_string());
+                    let (u, v) = camera.state_to_raw(p[0], p[1]).map_err(error)?;
+                    (p[0], p[1]) = camera.raw_to_state(u + du, v + dv).map_err(error)?;
+                }
+            }
         }
+        Ok(())
     }
 
     /// The inputs `u` as odometry reports them, into `out`: each off by `inputs_rel |u_i|`
@@ -296,19 +317,25 @@ impl<'a> ClosedLoop<'a> {
                     Precision::F64 => noise::reconstructor(
                         &scenario.registry,
                         name,
-                        Box::new(points),
+                        Box::new(points.clone()),
                         Box::new(scenario.robot.kinematics.clone()),
                         config,
                         scenario.noise.as_ref(),
                     ),
                     Precision::F32 => {
-                        precision::single_points("points", &scenario.world.camera, dim).and_then(
+                        precision::single_points(
+                            "points",
+                            &scenario.world.camera,
+                            scenario.world.view().as_ref(),
+                            dim,
+                        )
+                        .and_then(
                             |single| {
                                 precision::single_reconstructor(
                                     name,
                                     &scenario.robot_kind,
                                     &scenario.robot,
-                                    Box::new(points),
+                                    Box::new(points.clone()),
                                     single,
                                     config,
                                 )
@@ -354,6 +381,7 @@ impl<'a> ClosedLoop<'a> {
             source: scenario.noise.map(|noise| NoiseSource {
                 rng: Rng::new(noise.seed),
                 noise,
+                lens: scenario.world.calibrated.clone(),
             }),
             // Whether the depths are known (the paper's assumption): the images then carry
             // them.
@@ -394,7 +422,7 @@ impl<'a> ClosedLoop<'a> {
         world.observe(self.kinematics, &b.q, 0.0, &mut b.truth)?;
         b.frame.copy_from_slice(&b.truth);
         if let Some(source) = self.source.as_mut() {
-            source.image(&mut b.frame);
+            source.image(&mut b.frame)?;
         }
         if let Some(g) = self.depth_guess {
             for p in b.frame.chunks_exact_mut(3) {
@@ -441,7 +469,7 @@ impl<'a> ClosedLoop<'a> {
         }
         b.frame.copy_from_slice(&b.truth);
         if let Some(source) = self.source.as_mut() {
-            source.image(&mut b.frame);
+            source.image(&mut b.frame)?;
         }
         let faults: &[ImageFault] = &self.scenario.faults;
         while let Some(fault) = faults.get(self.next_fault).filter(|f| f.step() <= k) {

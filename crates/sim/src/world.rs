@@ -2,18 +2,63 @@
 
 use crate::SimError;
 use nalgebra::{Point3, Vector3};
-use vislink_core::{Camera, Kinematics};
+use std::sync::Arc;
+use vislink_camera::CalibratedCamera;
+use vislink_core::{Camera, ImageView, Kinematics};
+use vislink_tools::camera::CameraModel;
 
 /// Fixed 3D landmarks (world frame) seen by a camera.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct World {
-    /// The camera (intrinsics).
+    /// The camera the feature states are written in (for a calibrated camera, its
+    /// [`feature_camera`](CalibratedCamera::feature_camera)).
     pub camera: Camera,
+    /// The calibrated camera, if the scenario has one: the exact world projects through its
+    /// lens into its raw image (visibility, and the image noise in raw pixels).
+    pub calibrated: Option<Arc<CalibratedCamera>>,
     /// Landmark points, world frame, metres.
     pub landmarks: Vec<Point3<f64>>,
 }
 
+/// The same camera parameters (the same calibrated camera object) and landmarks.
+impl PartialEq for World {
+    fn eq(&self, other: &Self) -> bool {
+        let same_lens = match (&self.calibrated, &other.calibrated) {
+            (None, None) => true,
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        };
+        self.camera == other.camera && same_lens && self.landmarks == other.landmarks
+    }
+}
+
 impl World {
+    /// The landmarks seen by the ideal camera `camera`.
+    pub fn new(camera: Camera, landmarks: Vec<Point3<f64>>) -> Self {
+        World {
+            camera,
+            calibrated: None,
+            landmarks,
+        }
+    }
+
+    /// The landmarks seen by the camera of a `[camera]` table.
+    pub fn calibrated(model: CameraModel, landmarks: Vec<Point3<f64>>) -> Self {
+        World {
+            camera: model.camera,
+            calibrated: model.calibrated,
+            landmarks,
+        }
+    }
+
+    /// The image view of a calibrated camera, for the point features (`None` for the ideal
+    /// camera, whose rectangle they test themselves).
+    pub fn view(&self) -> Option<Arc<dyn ImageView>> {
+        self.calibrated
+            .as_ref()
+            .map(|c| Arc::clone(c) as Arc<dyn ImageView>)
+    }
+
     /// The points-with-depth state `(X_i, Y_i, z_i)` of every landmark seen from the camera
     /// of `kinematics` in configuration `q`: the landmarks expressed in the camera frame by
     /// the forward kinematics `T_wc(q)⁻¹`, then projected exactly (math §1.1).
@@ -99,11 +144,20 @@ impl World {
         let (u0, v0) = self.camera.principal_point();
         for (index, landmark) in self.landmarks.iter().enumerate() {
             let p = world_to_camera * landmark;
-            if !self.camera.is_visible(&p) {
-                let (u, v) = match self.camera.project(&p) {
-                    Some((x, y)) => (x + u0, y + v0),
-                    None => (f64::NAN, f64::NAN),
-                };
+            let (visible, (u, v)) = match &self.calibrated {
+                Some(camera) => match camera.project(&p) {
+                    Ok((u, v)) => (camera.is_visible(u, v), (u, v)),
+                    Err(_) => (false, (f64::NAN, f64::NAN)),
+                },
+                None => (
+                    self.camera.is_visible(&p),
+                    match self.camera.project(&p) {
+                        Some((x, y)) => (x + u0, y + v0),
+                        None => (f64::NAN, f64::NAN),
+                    },
+                ),
+            };
+            if !visible {
                 return Err(SimError::LandmarkOutOfView {
                     index,
                     step,

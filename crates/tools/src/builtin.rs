@@ -7,6 +7,7 @@ use crate::toml_values::Exactly;
 use crate::{FeatureContext, Registry, Robot};
 use nalgebra::{Isometry3, Vector3};
 use serde::Deserialize;
+use std::sync::Arc;
 use vislink_arm::{Arm, JointKind};
 use vislink_closed_form::{ExactMotion, HeldTwist};
 use vislink_core::{Feature, FeatureSet, Integrator};
@@ -227,7 +228,10 @@ fn count(
 /// `points` (the default feature): points with their depth `X<i>, Y<i>, Z<i>` (math §1).
 fn points(p: CountParams, context: &FeatureContext<'_>) -> Result<Box<dyn Feature>, ParamError> {
     let n = count(&p, context, &["X", "Y", "Z"], 3);
-    Ok(Box::new(Points::new(context.camera, n)))
+    Ok(match context.view {
+        Some(view) => Box::new(Points::with_view(context.camera, n, Arc::clone(view))),
+        None => Box::new(Points::new(context.camera, n)),
+    })
 }
 
 /// `lines`: image lines with the plane of their 3D line, `rho<i>, theta<i>, a<i>, b<i>, c<i>`
@@ -246,5 +250,12 @@ fn inverse_depth_points(
     context: &FeatureContext<'_>,
 ) -> Result<Box<dyn Feature>, ParamError> {
     let n = count(&p, context, &["X", "Y", "rho"], 3);
-    Ok(Box::new(InverseDepthCloud::new(context.camera, n)))
+    Ok(match context.view {
+        Some(view) => Box::new(InverseDepthCloud::with_view(
+            context.camera,
+            n,
+            Arc::clone(view),
+        )),
+        None => Box::new(InverseDepthCloud::new(context.camera, n)),
+    })
 }

@@ -26,6 +26,7 @@
 //! ```
 
 mod builtin;
+pub mod camera;
 mod error;
 pub mod memory;
 pub mod noise;

@@ -2,9 +2,10 @@
 //! reconstructor the tools drive like the `f64` one.
 
 use crate::ToolsError;
+use std::sync::Arc;
 use vislink_core::{
-    CoreError, Estimator, EstimatorConfig, Feature, Integrator, Kinematics, MeasurementReport,
-    Reconstructor, convert,
+    CoreError, Estimator, EstimatorConfig, Feature, ImageView, Integrator, Kinematics,
+    MeasurementReport, Reconstructor, convert,
 };
 
 /// The scalar a run's estimator computes in.
@@ -190,7 +191,9 @@ pub fn single_reconstructor(
     )?))
 }
 
-/// The built-in points feature in `f32`: `dim / 3` points seen by `camera` rounded to `f32`.
+/// The built-in points feature in `f32`: `dim / 3` points seen by `camera` rounded to `f32`,
+/// in view where `view` says so (a calibrated camera's lens and raw image, tested in `f64`
+/// on the `f32` state widened).
 ///
 /// # Errors
 /// `feature` is not `"points"` ([`ToolsError::NoSinglePrecision`]), or the camera does not
@@ -198,6 +201,7 @@ pub fn single_reconstructor(
 pub fn single_points(
     feature: &str,
     camera: &vislink_core::Camera,
+    view: Option<&Arc<dyn ImageView>>,
     dim: usize,
 ) -> Result<Box<dyn Feature<f32>>, ToolsError> {
     if feature != "points" {
@@ -206,8 +210,23 @@ pub fn single_points(
             name: feature.to_string(),
         });
     }
-    Ok(Box::new(vislink_features::Points::new(
-        camera.cast::<f32>()?,
-        dim / 3,
-    )))
+    let camera = camera.cast::<f32>()?;
+    Ok(match view {
+        Some(view) => Box::new(vislink_features::Points::with_view(
+            camera,
+            dim / 3,
+            Arc::new(WidenedView(Arc::clone(view))),
+        )),
+        None => Box::new(vislink_features::Points::new(camera, dim / 3)),
+    })
+}
+
+/// An `f64` image view asked about `f32` states.
+#[derive(Debug)]
+struct WidenedView(Arc<dyn ImageView>);
+
+impl ImageView<f32> for WidenedView {
+    fn leaves(&self, x: f32, y: f32) -> Option<usize> {
+        self.0.leaves(f64::from(x), f64::from(y))
+    }
 }

@@ -6,7 +6,7 @@ use crate::ToolsError;
 use crate::table::{ParamError, Table};
 use serde::de::DeserializeOwned;
 use std::sync::Arc;
-use vislink_core::{Camera, Feature, Integrator, Kinematics};
+use vislink_core::{Camera, Feature, ImageView, Integrator, Kinematics};
 
 /// A robot as the tools drive it: its kinematics, the configuration a replay starts from,
 /// and which configuration entries a log re-anchors at every row (an encoder's reading,
@@ -77,6 +77,10 @@ pub struct FeatureContext<'a> {
     pub columns: Option<&'a [String]>,
     /// A simulation: the number of points of the feature's target.
     pub points: Option<usize>,
+    /// The camera's image as a point feature tests it, when it is not the ideal camera's
+    /// rectangle: a calibrated camera's lens and raw image (math §14.5). A point feature
+    /// takes it with its `with_view` constructor (`Points::with_view`).
+    pub view: Option<&'a Arc<dyn ImageView>>,
 }
 
 type SchemeBuild = Arc<dyn Fn() -> Box<dyn Integrator> + Send + Sync>;

@@ -265,6 +265,18 @@ impl<'a> Table<'a> {
         )
     }
 
+    /// A missing key `key`, placed at the table's header, with `message` (which says what
+    /// to give instead).
+    pub fn missing_because(&self, key: &str, message: &str) -> ToolsError {
+        self.source
+            .error_at(self.span.start, Some(self.dotted(key)), message)
+    }
+
+    /// A problem with the value of `key` that starts at byte `offset` of the file.
+    pub fn error_at_value(&self, key: &str, offset: usize, message: &str) -> ToolsError {
+        self.source.error_at(offset, Some(self.dotted(key)), message)
+    }
+
     /// `key` dotted under this table (`robot.dx`).
     pub fn dotted(&self, key: &str) -> String {
         format!("{}.{key}", self.name)

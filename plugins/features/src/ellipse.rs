@@ -374,7 +374,7 @@ pub enum EllipsePlane {
 /// ellipse moves **through its conic**, `Q' = Gᵀ Q G` with the homography induced by the
 /// plane (fitted from the points before the motion) — no re-fit of the ellipse from points,
 /// so the closed-form solvers propagate an ellipse that is exact whenever the plane is.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PlanarEllipse {
     focal_px: f64,
     plane: EllipsePlane,

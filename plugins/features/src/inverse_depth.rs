@@ -166,6 +166,19 @@ impl<T: Scalar> InverseDepthCloud<T> {
         }
     }
 
+    /// `count` points seen by `camera` (its focal length), in view where `view` says so (as
+    /// [`Points::with_view`](crate::Points::with_view): a calibrated camera's lens and raw
+    /// image bounds).
+    pub fn with_view(
+        camera: Camera<T>,
+        count: usize,
+        view: std::sync::Arc<dyn vislink_core::ImageView<T>>,
+    ) -> Self {
+        InverseDepthCloud {
+            layout: CloudLayout::new(camera, count).with_view(view),
+        }
+    }
+
     /// Number of points.
     pub fn count(&self) -> usize {
         self.layout.count()

@@ -372,7 +372,7 @@ pub(crate) fn centre_rows(centre: [f64; 2], n: [f64; 3], plane: &Plane) -> [[f64
 ///
 /// The moments are those of the polygon of the points: for a curved contour they
 /// underestimate the region (math §6.3 caveat).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PolygonMoments {
     focal_px: f64,
     points: Points,

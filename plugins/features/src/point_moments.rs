@@ -29,7 +29,7 @@ use vislink_core::{Camera, Feature};
 /// assert!((row[2] - (0.1 / 2.0 - 0.05 / 4.0)).abs() < 1e-15);
 /// # Ok::<(), vislink_features::FeatureError>(())
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PointSetMoments {
     focal_px: f64,
     points: Points,

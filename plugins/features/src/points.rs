@@ -3,9 +3,11 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
+use alloc::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView, Scalar,
+    Twist,
 };
 
 /// `n` image points with their depths: state `ψ = (X_1, Y_1, z_1, ..., X_n, Y_n, z_n)`,
@@ -39,14 +41,31 @@ use vislink_core::{
 /// assert_eq!(rate, [0.0, 0.0, -1.0]);
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Points<T: Scalar = f64> {
     focal_px: T,
     /// `1/f`, so that a rate evaluation multiplies instead of dividing.
     inverse_focal: T,
     count: usize,
-    /// `(u0, v0, width, height)` when the camera has an image size.
+    /// `(u0, v0, width, height)` when the camera has an image size (and no `view`).
     bounds: Option<[T; 4]>,
+    /// The image of a camera that is not the ideal rectangle ([`Points::with_view`]).
+    view: Option<Arc<dyn ImageView<T>>>,
+}
+
+/// Equal parameters, and the same [`ImageView`] object (or none).
+impl<T: Scalar> PartialEq for Points<T> {
+    fn eq(&self, other: &Self) -> bool {
+        let same_view = match (&self.view, &other.view) {
+            (None, None) => true,
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        };
+        self.focal_px == other.focal_px
+            && self.count == other.count
+            && self.bounds == other.bounds
+            && same_view
+    }
 }
 
 impl<T: Scalar> Points<T> {
@@ -60,6 +79,19 @@ impl<T: Scalar> Points<T> {
             inverse_focal: T::one() / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
+            view: None,
+        }
+    }
+
+    /// `count` points seen by `camera` (its focal length), in view where `view` says so:
+    /// [`Feature::out_of_view`] reports the first point whose state `(X, Y)`
+    /// [`ImageView::leaves`] the image. This is how a calibrated camera's lens and raw image
+    /// bounds enter (math §14.5); the camera's own image size, if any, is not used.
+    pub fn with_view(camera: Camera<T>, count: usize, view: Arc<dyn ImageView<T>>) -> Self {
+        Points {
+            bounds: None,
+            view: Some(view),
+            ..Points::new(camera, count)
         }
     }
 
@@ -357,6 +389,12 @@ impl<T: Scalar> Feature<T> for Points<T> {
     /// The `X` (or `Y`) component of the first point outside the image, if the camera has
     /// an image size.
     fn out_of_view(&self, state: &[T]) -> Option<usize> {
+        if let Some(view) = &self.view {
+            return state
+                .chunks_exact(3)
+                .enumerate()
+                .find_map(|(i, s)| view.leaves(s[0], s[1]).map(|c| 3 * i + c));
+        }
         let [u0, v0, w, h] = self.bounds?;
         state.chunks_exact(3).enumerate().find_map(|(i, s)| {
             if !(T::zero()..w).contains(&(s[0] + u0)) {
@@ -465,7 +503,7 @@ impl<T: Scalar> FeatureKernels<T> for Points<T> {
     fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         let Some([u0, v0, w, h]) = self.bounds else {
             self.check_state(state)?;
-            return Ok(None);
+            return Ok(self.out_of_view(state));
         };
         CoreError::check_len("state", self.dim(), state)?;
         let (valid, in_view) = state.chunks_exact(3).fold((true, true), |(ok, seen), s| {

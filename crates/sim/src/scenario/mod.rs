@@ -38,7 +38,7 @@ use vislink_tools::precision::Precision;
 use vislink_tools::{Registry, Robot, rules};
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
-pub const BUNDLED: [(&str, &str); 9] = [
+pub const BUNDLED: [(&str, &str); 10] = [
     ("paper", include_str!("../../../../scenarios/paper.toml")),
     (
         "four-points",
@@ -65,6 +65,10 @@ pub const BUNDLED: [(&str, &str); 9] = [
     (
         "unknown-depth",
         include_str!("../../../../scenarios/unknown-depth.toml"),
+    ),
+    (
+        "paper-distorted",
+        include_str!("../../../../scenarios/paper-distorted.toml"),
     ),
 ];
 
@@ -211,6 +215,17 @@ impl Scenario {
         file: &str,
         registry: &Registry,
     ) -> Result<Scenario, SimError> {
+        Scenario::parse(text, file, registry, None)
+    }
+
+    /// Parses and validates `text`; a relative `[camera] calibration` file is relative to
+    /// `base` (refused without one).
+    fn parse(
+        text: &str,
+        file: &str,
+        registry: &Registry,
+        base: Option<&std::path::Path>,
+    ) -> Result<Scenario, SimError> {
         // A syntax error first (its position is not a key's), then the schema.
         let document = match DeTable::parse(text) {
             Ok(d) => d.into_inner(),
@@ -220,6 +235,7 @@ impl Scenario {
                     file,
                     registry,
                     document: DeTable::new(),
+                    base,
                 };
                 return Err(parser.toml_error(&e));
             }
@@ -229,6 +245,7 @@ impl Scenario {
             file,
             registry,
             document,
+            base,
         };
         let raw: RawScenario = toml::from_str(text).map_err(|e| parser.toml_error(&e))?;
         parser.validate(raw)
@@ -251,7 +268,8 @@ impl Scenario {
                     message: e.to_string(),
                 }
             })?;
-        Scenario::from_toml_with(&text, &file, registry)
+        let base = path.parent().unwrap_or(std::path::Path::new(""));
+        Scenario::parse(&text, &file, registry, Some(base))
     }
 
     /// The bundled scenario called `name` (see [`BUNDLED`]) with the robots, schemes and
@@ -273,7 +291,10 @@ impl Scenario {
 
     /// The point feature of the scenario's landmarks.
     pub fn points(&self) -> Points {
-        Points::new(self.world.camera, self.world.landmarks.len())
+        match self.world.view() {
+            Some(view) => Points::with_view(self.world.camera, self.world.landmarks.len(), view),
+            None => Points::new(self.world.camera, self.world.landmarks.len()),
+        }
     }
 
     /// The state `(X*_i, Y*_i, z*_i)` seen from the goal configuration.

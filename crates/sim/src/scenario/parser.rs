@@ -11,11 +11,12 @@ use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use toml::de::DeTable;
 use vislink_core::text::{Short, bounded, echo};
-use vislink_core::{Camera, Kinematics};
+use vislink_core::Kinematics;
 use vislink_tools::toml_text::{
     KeyPath, MESSAGE_CHARS, error_key, find_key, in_table, line_column, top,
 };
 use vislink_tools::toml_values::Exactly;
+use vislink_tools::camera::CameraModel;
 use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError};
 
 /// A value as a message quotes it (a number in its short form, [`Short`]).
@@ -43,6 +44,8 @@ pub(super) struct Parser<'a> {
     pub(super) file: &'a str,
     pub(super) registry: &'a Registry,
     pub(super) document: DeTable<'a>,
+    /// The scenario file's directory (a relative calibration file is relative to it).
+    pub(super) base: Option<&'a std::path::Path>,
 }
 
 impl Parser<'_> {
@@ -264,8 +267,10 @@ impl Parser<'_> {
     pub(super) fn reconstruct(
         &self,
         ellipses: &[RawEllipse],
-        camera: Camera,
+        model: &CameraModel,
     ) -> Result<Reconstruct, SimError> {
+        let camera = model.camera;
+        let view = model.view();
         let at = |key: &'static str| in_table("reconstruct", key);
         let mut table = self.table("reconstruct")?;
         let feature = table
@@ -318,6 +323,7 @@ impl Parser<'_> {
                     camera,
                     columns: None,
                     points: Some(points),
+                    view: view.as_ref(),
                 };
                 let f = self
                     .registry
@@ -368,7 +374,7 @@ impl Parser<'_> {
         Ok(Reconstruct {
             kind,
             target: EllipseTarget::new(centre, facing, semi_axes).map_err(located)?,
-            world: World { camera, landmarks },
+            world: World::new(camera, landmarks),
             feature: built,
         })
     }

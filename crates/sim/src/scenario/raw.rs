@@ -28,7 +28,10 @@ pub(super) struct RawScenario {
     /// Read from the document by the registry's robot ([`Parser::robot`](super::parser::Parser::robot)).
     #[serde(rename = "robot")]
     _robot: IgnoredAny,
-    pub(super) camera: RawCamera,
+    /// Read from the document by `vislink_tools::camera::read_camera` (its keys depend on
+    /// the kind of camera).
+    #[serde(rename = "camera")]
+    pub(super) _camera: serde::de::IgnoredAny,
     #[serde(default)]
     pub(super) ellipse: Vec<RawEllipse>,
     #[serde(default)]
@@ -73,15 +76,6 @@ pub(super) enum RawPrecision {
     F64,
     #[serde(rename = "f32")]
     F32,
-}
-
-/// `[camera]`: the focal length and the image size, pixels.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(super) struct RawCamera {
-    pub(super) f: f64,
-    pub(super) width: f64,
-    pub(super) height: f64,
 }
 
 /// `[[ellipse]]`: a planar elliptic target sampled as landmark points.

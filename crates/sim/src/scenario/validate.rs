@@ -5,7 +5,7 @@
 
 use super::parser::Parser;
 use super::raw::{
-    RawBlackout, RawCamera, RawEllipse, RawPoint, RawPrecision, RawScenario, RawTwist,
+    RawBlackout, RawEllipse, RawPoint, RawPrecision, RawScenario, RawTwist,
 };
 use super::{Baseline, Scenario};
 use crate::SimError;
@@ -13,11 +13,12 @@ use crate::noise::{ImageFault, RawFault};
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use vislink_core::text::echo;
-use vislink_core::{Camera, TwistMode};
+use vislink_core::TwistMode;
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
 use vislink_tools::toml_text::{KeyPath, in_table, top};
 use vislink_tools::toml_values::Exactly;
+use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::{Robot, ToolsError, rules};
 
 /// The run's timing: the control period (s), the number of periods, the sub-steps per
@@ -44,14 +45,14 @@ impl Parser<'_> {
         let (robot_kind, robot, start, goal) = self.robot()?;
         let precision = self.precision(raw.precision, &schemes, &robot_kind, &robot)?;
 
-        let camera = self.camera(&raw.camera)?;
+        let model = self.camera()?;
         let landmarks = self.landmarks(&raw.ellipse, &raw.point)?;
         let landmarks_len = landmarks.len();
-        let world = World { camera, landmarks };
         let reconstruct = match &raw.reconstruct {
-            Some(_) => Some(self.reconstruct(&raw.ellipse, camera)?),
+            Some(_) => Some(self.reconstruct(&raw.ellipse, &model)?),
             None => None,
         };
+        let world = World::calibrated(model, landmarks);
 
         let (lambda, saturation, sigma, tolerance_px) =
             self.controller(robot.kinematics.as_ref())?;
@@ -195,16 +196,11 @@ impl Parser<'_> {
         }
     }
 
-    /// The `[camera]` table: the focal length and the image size, the principal point at
-    /// the image's centre.
-    fn camera(&self, c: &RawCamera) -> Result<Camera, SimError> {
-        let f = self.rule(in_table("camera", "f"), rules::focal_length(c.f))?;
-        for (key, v) in [("width", c.width), ("height", c.height)] {
-            self.rule(in_table("camera", key), rules::image_dimension(v))?;
-        }
-        Ok(Camera::new(f)?
-            .with_principal_point(c.width / 2.0, c.height / 2.0)?
-            .with_image_size(c.width, c.height)?)
+    /// The `[camera]` table: the ideal camera (`f`, `width`, `height`, the principal point
+    /// at the image's centre) or a calibrated one (inline keys or a camera_info file).
+    fn camera(&self) -> Result<CameraModel, SimError> {
+        let table = self.table("camera")?;
+        read_camera(&table, IdealKeys::Scenario, self.base).map_err(|e| self.located(e))
     }
 
     /// The landmarks: the points of every `[[ellipse]]`, then every `[[point]]`; at least 2.

@@ -3,7 +3,8 @@
 
 #[cfg(doc)]
 use crate::PointCloud;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Scalar};
+use std::sync::Arc;
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, ImageView, Scalar};
 
 /// Points per block of a [`PointCloud`]'s (and an
 /// [`InverseDepthCloud`](crate::InverseDepthCloud)'s) state, in both precisions. One
@@ -19,7 +20,7 @@ pub const LANES: usize = 8;
 /// length and image bounds, and the rate Jacobian's block sizes. Block `b` holds points
 /// `8b .. 8b + k` (`k = 8`, or fewer in the last block) as `(X.., Y.., w..)`, `w` the
 /// depth or the inverse depth. Generic over the scalar `T` of the states.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub(crate) struct CloudLayout<T: Scalar = f64> {
     /// Focal length `f`, pixels.
     focal_px: T,
@@ -27,10 +28,27 @@ pub(crate) struct CloudLayout<T: Scalar = f64> {
     inverse_focal: T,
     /// Number of points.
     count: usize,
-    /// `(u0, v0, width, height)` when the camera has an image size.
+    /// `(u0, v0, width, height)` when the camera has an image size (and no `view`).
     bounds: Option<[T; 4]>,
+    /// The image of a camera that is not the ideal rectangle (a cloud's `with_view`).
+    view: Option<Arc<dyn ImageView<T>>>,
     /// Jacobian block sizes: `3 · (points in the block)`.
     blocks: Vec<usize>,
+}
+
+/// Equal parameters, and the same [`ImageView`] object (or none).
+impl<T: Scalar> PartialEq for CloudLayout<T> {
+    fn eq(&self, other: &Self) -> bool {
+        let same_view = match (&self.view, &other.view) {
+            (None, None) => true,
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        };
+        self.focal_px == other.focal_px
+            && self.count == other.count
+            && self.bounds == other.bounds
+            && same_view
+    }
 }
 
 impl<T: Scalar> CloudLayout<T> {
@@ -46,8 +64,24 @@ impl<T: Scalar> CloudLayout<T> {
             inverse_focal: T::one() / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
+            view: None,
             blocks,
         }
+    }
+
+    /// The layout with `view` deciding which points are in view instead of the camera's
+    /// image rectangle.
+    pub(crate) fn with_view(self, view: Arc<dyn ImageView<T>>) -> Self {
+        CloudLayout {
+            bounds: None,
+            view: Some(view),
+            ..self
+        }
+    }
+
+    /// Whether a [`ImageView`] decides the view (the checks then visit every point).
+    pub(crate) fn has_view(&self) -> bool {
+        self.view.is_some()
     }
 
     /// Writes the layout's fields as a `PointCloud`'s `Debug` shows them, with `pool`
@@ -64,6 +98,7 @@ impl<T: Scalar> CloudLayout<T> {
             .field("inverse_focal", &self.inverse_focal)
             .field("count", &self.count)
             .field("bounds", &self.bounds)
+            .field("view", &self.view)
             .field("blocks", &self.blocks);
         #[cfg(feature = "parallel")]
         s.field("pool", &pool);
@@ -232,10 +267,17 @@ impl<T: Scalar> CloudLayout<T> {
     /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
     /// the camera has an image size.
     pub(crate) fn out_of_view(&self, state: &[T]) -> Option<usize> {
-        let bounds = self.bounds?;
         if state.len() != self.dim() {
             return None;
         }
+        if let Some(view) = &self.view {
+            return (0..self.count).find_map(|i| {
+                let (ix, iy) = (self.index(i, 0), self.index(i, 1));
+                view.leaves(state[ix], state[iy])
+                    .map(|axis| if axis == 0 { ix } else { iy })
+            });
+        }
+        let bounds = self.bounds?;
         let first = state
             .chunks(3 * LANES)
             .position(|block| !block_in_view(block, bounds))?;
@@ -248,7 +290,7 @@ impl<T: Scalar> CloudLayout<T> {
     pub(crate) fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         let Some(bounds) = self.bounds else {
             self.check_state(state)?;
-            return Ok(None);
+            return Ok(self.out_of_view(state));
         };
         CoreError::check_len("state", self.dim(), state)?;
         // The first block with a point out of view is kept, so that finding the point

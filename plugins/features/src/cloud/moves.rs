@@ -373,6 +373,9 @@ impl<T: Scalar> CloudLayout<T> {
         if !found.valid {
             feature.check_state(out)?;
         }
+        if self.has_view() {
+            return Ok(self.out_of_view(out));
+        }
         Ok(match found.first_out {
             usize::MAX => None,
             block => self.first_out_of_view_from(out, block),

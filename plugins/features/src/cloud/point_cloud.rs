@@ -119,6 +119,21 @@ impl<T: Scalar> PointCloud<T> {
         }
     }
 
+    /// `count` points seen by `camera` (its focal length), in view where `view` says so (as
+    /// [`Points::with_view`](crate::Points::with_view): a calibrated camera's lens and raw
+    /// image bounds).
+    pub fn with_view(
+        camera: Camera<T>,
+        count: usize,
+        view: std::sync::Arc<dyn vislink_core::ImageView<T>>,
+    ) -> Self {
+        PointCloud {
+            layout: CloudLayout::new(camera, count).with_view(view),
+            #[cfg(feature = "parallel")]
+            pool: None,
+        }
+    }
+
     /// Like [`with_precision`](PointCloud::with_precision) (in `f64`,
     /// [`new`](PointCloud::new)), with whole-state rates ([`Feature::rate`]) and rigid
     /// transforms ([`Feature::displace`], and a period's sequence of moves from
