@@ -168,7 +168,9 @@ int main(int argc, char** argv) {
     return 2;
   }
 #ifdef VISLINK_HAVE_VISP
-  std::printf("ViSP (libvisp-dev) found; this example still runs its self-contained simulator\n");
+  std::printf(
+      "ViSP (libvisp-dev) found; this example runs its self-contained simulator (the ViSP "
+      "client is visp_pioneer.cpp)\n");
 #else
   std::printf("ViSP (libvisp-dev) not found: running the self-contained simulator\n");
 #endif
