@@ -2,8 +2,12 @@
 //! for this test (the C one against the shared library, the C++ one against the static
 //! one), run, and say what they should: the C example's EST.csv is the command line's, its
 //! blackout reconstruction is exact; the C++ servoing loop reaches its goal through the
-//! camera failure. Skipped, saying so, where gcc or g++ is missing.
+//! camera failure; where ViSP is installed (`pkg-config visp`, Debian's libvisp-dev), the
+//! ViSP client's vpServo brings ViSP's simulated Pioneer-with-pan to its goal through a
+//! camera failure on vislink's reconstructed features. Skipped, saying so, where gcc, g++ or
+//! ViSP is missing.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -122,6 +126,29 @@ fn the_c_example_builds_replays_like_the_command_line_and_bridges_a_blackout() {
     );
 }
 
+/// Whether ViSP is installed for pkg-config (Debian's libvisp-dev).
+fn have_visp() -> bool {
+    Command::new("pkg-config")
+        .args(["--exists", "visp"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// The output of `pkg-config ARGS visp`, split into arguments.
+fn pkg_config_visp(args: &[&str]) -> Vec<String> {
+    let output = Command::new("pkg-config")
+        .args(args)
+        .arg("visp")
+        .output()
+        .expect("pkg-config runs");
+    assert!(output.status.success(), "pkg-config {args:?} visp failed");
+    String::from_utf8(output.stdout)
+        .unwrap()
+        .split_whitespace()
+        .map(String::from)
+        .collect()
+}
+
 #[test]
 fn the_cpp_servoing_example_builds_and_reaches_its_goal_through_the_camera_failure() {
     if !available("g++") {
@@ -130,10 +157,7 @@ fn the_cpp_servoing_example_builds_and_reaches_its_goal_through_the_camera_failu
     let (root, libs) = (root(), library_dir());
     let dir = tempfile::tempdir().unwrap();
     let exe = dir.path().join("vislink_ibvs");
-    let visp = Command::new("pkg-config")
-        .args(["--exists", "visp"])
-        .status()
-        .is_ok_and(|s| s.success());
+    let visp = have_visp();
     let mut compile = Command::new("g++");
     compile.args([
         "-std=c++17",
@@ -166,4 +190,68 @@ fn the_cpp_servoing_example_builds_and_reaches_its_goal_through_the_camera_failu
     assert!(stdout.starts_with(banner), "{stdout}");
     assert!(stdout.contains("camera failure"), "{stdout}");
     assert!(stdout.ends_with("reached the goal\n"), "{stdout}");
+}
+
+#[test]
+fn the_visp_client_servos_the_pioneer_through_the_camera_failure_on_reconstructed_features() {
+    if !have_visp() {
+        // Written to the terminal, not to the test's captured output, so that a passing run
+        // says what it did not check.
+        let _ = writeln!(
+            std::io::stderr(),
+            "skipped: ViSP (libvisp-dev, `pkg-config visp`) is not installed: the ViSP client \
+             examples/cpp/visp_pioneer.cpp is neither built nor run"
+        );
+        return;
+    }
+    if !available("g++") {
+        return;
+    }
+    let (root, libs) = (root(), library_dir());
+    let dir = tempfile::tempdir().unwrap();
+    let exe = dir.path().join("vislink_visp_pioneer");
+    let mut compile = Command::new("g++");
+    compile.args([
+        "-std=c++17",
+        "-O2",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-pedantic",
+    ]);
+    // ViSP's include directories as system ones: -Werror applies to the example only.
+    for flag in pkg_config_visp(&["--cflags"]) {
+        match flag.strip_prefix("-I") {
+            Some(dir) => compile.args(["-isystem", dir]),
+            None => compile.arg(flag),
+        };
+    }
+    compile
+        .arg("-I")
+        .arg(root.join("include"))
+        .arg(root.join("examples/cpp/visp_pioneer.cpp"))
+        .arg("-o")
+        .arg(&exe)
+        .args(pkg_config_visp(&["--libs"]))
+        .arg(libs.join("libvislink_c.a"))
+        .args(["-lpthread", "-ldl", "-lm"]);
+    run(&mut compile, "g++ examples/cpp/visp_pioneer.cpp");
+    let stdout = run(
+        Command::new(&exe).arg(root.join("examples/cpp/pioneer-pan.toml")),
+        "the ViSP client",
+    );
+    assert!(stdout.starts_with("ViSP 3."), "{stdout}");
+    assert!(stdout.contains("camera failure"), "{stdout}");
+    // The reconstruction follows ViSP's simulator to rounding through the 38 s blackout.
+    let reconstruction = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("reconstruction error at the end of the 38.0 s blackout: "))
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|px| px.parse::<f64>().ok())
+        .unwrap_or_else(|| panic!("no reconstruction error:\n{stdout}"));
+    assert!(reconstruction < 1e-6, "{reconstruction} px:\n{stdout}");
+    assert!(
+        stdout.ends_with("vpServo reached the goal on reconstructed features\n"),
+        "{stdout}"
+    );
 }
