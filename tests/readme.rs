@@ -129,6 +129,24 @@ fn readme_result_table_is_the_programs_output() {
     assert_table("result", &kept[0], &fresh[0], "vislink");
 }
 
+/// The calibrated-camera table ("Through a real lens") is what
+/// `vislink simulate --bundled paper-distorted` prints, exactly.
+#[test]
+fn readme_calibrated_camera_table_is_the_programs_output() {
+    let text = printed(&["simulate", "--bundled", "paper-distorted"]);
+    let fresh = tables(&text);
+    assert_eq!(fresh.len(), 1, "{text}");
+    let readme = readme();
+    let kept = tables(section(&readme, "### Through a real lens"));
+    assert_eq!(kept.len(), 1, "one table under \"Through a real lens\"");
+    assert_table(
+        "calibrated camera",
+        &kept[0],
+        &fresh[0],
+        "vislink simulate --bundled paper-distorted",
+    );
+}
+
 /// The ellipse and moments tables (the paper's Tables 2 and 3) are what
 /// `vislink simulate scenarios/{ellipse,moments}.toml` prints, exactly; both print the
 /// points' table of the main result first (the same task).

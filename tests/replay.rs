@@ -4,6 +4,7 @@
 //! input is refused with the file, line and column.
 
 mod bad_input;
+mod calibrated;
 mod ekf;
 
 use crate::support::alloc_counter::count_allocations;

@@ -75,8 +75,12 @@ impl<W: Write> EstimateWriter<W> {
                 // A raw-pixel log's points are answered in raw pixels: the state distorted
                 // back, or empty cells where the lens gives no pixel (out of view).
                 let value = match (run.layout.pixel(c), run.layout.raw_image()) {
-                    (Pixel::U { partner }, Some(image)) => image.to_raw(v, state[partner]).map(|p| p.0),
-                    (Pixel::V { partner }, Some(image)) => image.to_raw(state[partner], v).map(|p| p.1),
+                    (Pixel::U { partner }, Some(image)) => {
+                        image.to_raw(v, state[partner]).map(|p| p.0)
+                    }
+                    (Pixel::V { partner }, Some(image)) => {
+                        image.to_raw(state[partner], v).map(|p| p.1)
+                    }
                     _ => Some(v),
                 };
                 match value {
@@ -129,11 +133,22 @@ fn out_of_view(run: &mut Run<'_>, line: u64) -> bool {
     }
     run.summary.out_of_view_rows += 1;
     if run.summary.first_out_of_view.is_none() {
+        let feature = run.reconstructor.feature();
+        // A raw-pixel log's point is named and valued as EST.csv gives it.
+        let value = match (run.layout.pixel(component), run.layout.raw_image()) {
+            (Pixel::U { partner }, Some(image)) => image
+                .to_raw(state[component], state[partner])
+                .map_or(f64::NAN, |p| p.0),
+            (Pixel::V { partner }, Some(image)) => image
+                .to_raw(state[partner], state[component])
+                .map_or(f64::NAN, |p| p.1),
+            _ => state[component],
+        };
         run.summary.first_out_of_view = Some(OutOfView {
             line,
             t: run.row.t,
-            column: run.reconstructor.feature().component_name(component),
-            value: state[component],
+            column: run.layout.estimate_name(feature, component),
+            value,
         });
     }
     true

@@ -34,13 +34,15 @@ impl RawImage {
     fn to_state(&self, u: f64, v: f64) -> Result<(f64, f64), LogProblem> {
         match self {
             RawImage::Ideal { u0, v0 } => Ok((u - u0, v - v0)),
-            RawImage::Calibrated(camera) => camera
-                .raw_to_state(u, v)
-                .map_err(|e| LogProblem::NotInvertible {
-                    u,
-                    v,
-                    message: e.to_string(),
-                }),
+            RawImage::Calibrated(camera) => {
+                camera
+                    .raw_to_state(u, v)
+                    .map_err(|e| LogProblem::NotInvertible {
+                        u,
+                        v,
+                        message: e.to_string(),
+                    })
+            }
         }
     }
 

@@ -5,11 +5,11 @@ use crate::log::RawImage;
 use serde::Deserialize;
 use std::ops::Range;
 use std::path::Path;
+use std::sync::Arc;
 use toml::Spanned;
 use toml::de::DeTable;
-use vislink_core::text::bounded;
-use std::sync::Arc;
 use vislink_camera::CalibratedCamera;
+use vislink_core::text::bounded;
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::noise::{Noise, RawNoise};
@@ -175,7 +175,6 @@ struct Parts {
 struct FeatureHead {
     kind: Option<Spanned<String>>,
 }
-
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]

@@ -322,26 +322,22 @@ impl<'a> ClosedLoop<'a> {
                         config,
                         scenario.noise.as_ref(),
                     ),
-                    Precision::F32 => {
-                        precision::single_points(
-                            "points",
-                            &scenario.world.camera,
-                            scenario.world.view().as_ref(),
-                            dim,
+                    Precision::F32 => precision::single_points(
+                        "points",
+                        &scenario.world.camera,
+                        scenario.world.view().as_ref(),
+                        dim,
+                    )
+                    .and_then(|single| {
+                        precision::single_reconstructor(
+                            name,
+                            &scenario.robot_kind,
+                            &scenario.robot,
+                            Box::new(points.clone()),
+                            single,
+                            config,
                         )
-                        .and_then(
-                            |single| {
-                                precision::single_reconstructor(
-                                    name,
-                                    &scenario.robot_kind,
-                                    &scenario.robot,
-                                    Box::new(points.clone()),
-                                    single,
-                                    config,
-                                )
-                            },
-                        )
-                    }
+                    }),
                 }
                 .map_err(|e| match e {
                     vislink_tools::ToolsError::Core(e) => SimError::Core(e),

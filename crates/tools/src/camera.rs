@@ -6,9 +6,9 @@ use crate::rules;
 use crate::toml_values::Exactly;
 use crate::{Table, ToolsError};
 use serde::Deserialize;
-use toml::Spanned;
 use std::path::Path;
 use std::sync::Arc;
+use toml::Spanned;
 use vislink_camera::{CalibratedCamera, CameraInfo, Intrinsics, LensModel};
 use vislink_core::{Camera, ImageView};
 
@@ -234,7 +234,9 @@ pub fn read_camera(
                 for v in [w, h] {
                     rules::image_dimension(v).map_err(|m| at("image_size", m))?;
                 }
-                camera = camera.with_image_size(w, h).map_err(located("image_size"))?;
+                camera = camera
+                    .with_image_size(w, h)
+                    .map_err(located("image_size"))?;
             }
         }
         IdealKeys::Scenario => {
@@ -261,10 +263,10 @@ pub fn read_camera(
 /// `width` and `height`, both required.
 fn size(keys: &Keys, at: &impl Fn(&str, String) -> ToolsError) -> Result<(f64, f64), ToolsError> {
     let mut out = [0.0; 2];
-    for (slot, (key, given)) in out
-        .iter_mut()
-        .zip([("width", value(&keys.width)), ("height", value(&keys.height))])
-    {
+    for (slot, (key, given)) in out.iter_mut().zip([
+        ("width", value(&keys.width)),
+        ("height", value(&keys.height)),
+    ]) {
         let value = given.ok_or_else(|| {
             at(
                 key,
@@ -309,7 +311,8 @@ fn inline(
         (IdealKeys::Scenario, _) | (IdealKeys::Setup, true) => Some(size(keys, at)?),
         (IdealKeys::Setup, false) => None,
     };
-    let camera_error = |key: &'static str| move |e: vislink_camera::CameraError| at(key, e.to_string());
+    let camera_error =
+        |key: &'static str| move |e: vislink_camera::CameraError| at(key, e.to_string());
     let intrinsics = Intrinsics::new(fx, fy, u0, v0).map_err(camera_error("fx"))?;
     let lens = lens.lens().map_err(camera_error("d"))?;
     let calibrated =
@@ -318,10 +321,7 @@ fn inline(
 }
 
 /// The lens of `model` and its coefficients `d`; an error names the key.
-fn lens_model(
-    model: Option<&str>,
-    d: Option<&[f64]>,
-) -> Result<LensModel, (&'static str, String)> {
+fn lens_model(model: Option<&str>, d: Option<&[f64]>) -> Result<LensModel, (&'static str, String)> {
     let model = model.unwrap_or("none");
     let expected = match model {
         "none" => 0,
@@ -400,6 +400,8 @@ fn from_file(file: &str, base: Option<&Path>) -> Result<CameraModel, String> {
         }
     };
     let info = CameraInfo::from_file(&path).map_err(|e| e.to_string())?;
-    let camera = info.camera().map_err(|e| format!("{}: {e}", path.display()))?;
+    let camera = info
+        .camera()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     CameraModel::calibrated(camera).map_err(|e| format!("{}: {e}", path.display()))
 }

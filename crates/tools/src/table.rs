@@ -274,7 +274,8 @@ impl<'a> Table<'a> {
 
     /// A problem with the value of `key` that starts at byte `offset` of the file.
     pub fn error_at_value(&self, key: &str, offset: usize, message: &str) -> ToolsError {
-        self.source.error_at(offset, Some(self.dotted(key)), message)
+        self.source
+            .error_at(offset, Some(self.dotted(key)), message)
     }
 
     /// `key` dotted under this table (`robot.dx`).

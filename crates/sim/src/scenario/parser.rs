@@ -10,13 +10,13 @@ use crate::reconstruct::{EllipseTarget, FeatureKind, Reconstruct};
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use toml::de::DeTable;
-use vislink_core::text::{Short, bounded, echo};
 use vislink_core::Kinematics;
+use vislink_core::text::{Short, bounded, echo};
+use vislink_tools::camera::CameraModel;
 use vislink_tools::toml_text::{
     KeyPath, MESSAGE_CHARS, error_key, find_key, in_table, line_column, top,
 };
 use vislink_tools::toml_values::Exactly;
-use vislink_tools::camera::CameraModel;
 use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError};
 
 /// A value as a message quotes it (a number in its short form, [`Short`]).

@@ -4,21 +4,19 @@
 //! faults and the baselines; then the views from the start and the goal.
 
 use super::parser::Parser;
-use super::raw::{
-    RawBlackout, RawEllipse, RawPoint, RawPrecision, RawScenario, RawTwist,
-};
+use super::raw::{RawBlackout, RawEllipse, RawPoint, RawPrecision, RawScenario, RawTwist};
 use super::{Baseline, Scenario};
 use crate::SimError;
 use crate::noise::{ImageFault, RawFault};
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
-use vislink_core::text::echo;
 use vislink_core::TwistMode;
+use vislink_core::text::echo;
+use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
 use vislink_tools::toml_text::{KeyPath, in_table, top};
 use vislink_tools::toml_values::Exactly;
-use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::{Robot, ToolsError, rules};
 
 /// The run's timing: the control period (s), the number of periods, the sub-steps per
