@@ -66,6 +66,7 @@ pub use vislink_io as io;
 pub use vislink_replay as replay;
 pub use vislink_robots as robots;
 pub use vislink_sim as sim;
+pub use vislink_stream as stream;
 pub use vislink_tools as tools;
 
 /// nalgebra, whose types the traits' signatures use (`Isometry3`, `Point3`, `Vector3`): a

@@ -37,5 +37,6 @@ mod replay;
 mod scenario_errors;
 mod simulate;
 mod simulate_features;
+mod streams;
 mod twist_check;
 mod user_crate;

@@ -1,6 +1,7 @@
 //! `vislink replay --setup SETUP.toml --log LOG.csv --out EST.csv [--scheme NAME]
 //! [--substeps N]`: the features reconstructed over a recorded robot log, streaming
-//! ([`vislink_replay`]).
+//! ([`vislink_replay`]); or `--inputs INPUTS.csv --tracks TRACKS.csv` instead of `--log`:
+//! the stream replay of the robot's inputs and the tracker's observations as two files.
 
 use crate::{CliError, Context, write_error};
 use std::io::Write;
@@ -15,9 +16,17 @@ pub(crate) struct ReplayArgs {
     /// The setup: robot, camera, estimator (TOML; architecture, "Replay format").
     #[arg(long, value_name = "SETUP.toml")]
     setup: PathBuf,
-    /// The recorded log (CSV with a header row).
-    #[arg(long, value_name = "LOG.csv")]
-    log: PathBuf,
+    /// The recorded log (CSV with a header row): one table of inputs and features.
+    #[arg(long, value_name = "LOG.csv", required_unless_present = "inputs", conflicts_with_all = ["inputs", "tracks"])]
+    log: Option<PathBuf>,
+    /// The robot's inputs as a stream (t, the inputs, logged configuration columns, at any
+    /// rate), with --tracks instead of --log.
+    #[arg(long, value_name = "INPUTS.csv", requires = "tracks")]
+    inputs: Option<PathBuf>,
+    /// The tracker's observations, one row each: t,id,X,Y[,Z] or t,id,u,v[,z] (raw pixels of
+    /// a calibrated camera), optional arrival (s, when it reached the controller).
+    #[arg(long, value_name = "TRACKS.csv", requires = "inputs")]
+    tracks: Option<PathBuf>,
     /// Where to write the estimates (written to a temporary file beside it, then renamed).
     #[arg(long, value_name = "EST.csv")]
     out: PathBuf,
@@ -43,13 +52,18 @@ pub(crate) fn command(
         substeps: args.substeps,
         memory_limit: Some(context.limit),
     };
-    let summary = replay::replay_files(
-        context.registry,
-        &args.setup,
-        &args.log,
-        &args.out,
-        &overrides,
-    )?;
+    let log = match (&args.log, &args.inputs, &args.tracks) {
+        (Some(log), _, _) => log,
+        (None, Some(inputs), Some(tracks)) => {
+            return streams(args, inputs, tracks, &overrides, out, context);
+        }
+        _ => {
+            return Err(CliError::Arguments(
+                "give --log LOG.csv, or --inputs INPUTS.csv with --tracks TRACKS.csv".into(),
+            ));
+        }
+    };
+    let summary = replay::replay_files(context.registry, &args.setup, log, &args.out, &overrides)?;
     writeln!(
         out,
         "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`{}, {} sub-steps per \
@@ -90,4 +104,52 @@ pub(crate) fn command(
         .map_err(|e| write_error(Path::new("standard output"), e))?;
     }
     Ok(())
+}
+
+/// The stream replay of `inputs` and `tracks`, its summary on `out`.
+fn streams(
+    args: &ReplayArgs,
+    inputs: &Path,
+    tracks: &Path,
+    overrides: &ReplayOverrides,
+    out: &mut dyn Write,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
+    let s = replay::replay_stream_files(
+        context.registry,
+        &args.setup,
+        inputs,
+        tracks,
+        &args.out,
+        overrides,
+    )?;
+    let skipped = [
+        (s.too_old_images, "images older than the history skipped"),
+        (s.unlabelled, "unlabelled detections not fused"),
+        (s.after_end, "images after the last input row not fused"),
+    ]
+    .iter()
+    .filter(|(n, _)| *n > 0)
+    .map(|(n, what)| format!("; {n} {what}"))
+    .collect::<String>();
+    writeln!(
+        out,
+        "replayed {} input rows and {} images ({} observations, {} late images fused at their \
+         exposure time), scheme `{}`, {} sub-steps per stretch, t = {} .. {} s: {} tracks born, \
+         {} died, at most {} live{skipped}; {} estimates written to {}",
+        s.input_rows,
+        s.images,
+        s.observations,
+        s.late_images,
+        s.scheme,
+        s.substeps,
+        s.t_first,
+        s.t_last,
+        s.births,
+        s.deaths,
+        s.max_live,
+        s.estimate_rows,
+        args.out.display()
+    )
+    .map_err(|e| write_error(Path::new("standard output"), e))
 }

@@ -162,6 +162,50 @@ pub enum LogProblem {
         /// The 1-based cell (of the row at the error's line) where the quote opens.
         cell: u64,
     },
+    /// An observation's time goes back (TRACKS.csv: `t` non-decreasing, or `arrival`
+    /// non-decreasing when the file has that column).
+    #[error(
+        "{what} = {} s goes back (previous row: {what} = {} s): TRACKS.csv is in the order the \
+         observations came ({what} non-decreasing)",
+        Short(*.t),
+        Short(*.previous)
+    )]
+    TimeBackwards {
+        /// The column (`t` or `arrival`).
+        what: &'static str,
+        /// This row's value.
+        t: f64,
+        /// The previous row's.
+        previous: f64,
+    },
+    /// An observation that arrived before it was taken.
+    #[error("arrival = {} s is before the exposure t = {} s", Short(*.arrival), Short(*.t))]
+    ArrivalBeforeExposure {
+        /// The arrival time.
+        arrival: f64,
+        /// The exposure time.
+        t: f64,
+    },
+    /// Two rows of one image (equal `t`, consecutive) with different arrival times.
+    #[error(
+        "the rows of the image at t = {} s arrive at different times ({} and {} s): an \
+         image arrives whole",
+        Short(*.t),
+        Short(*.first),
+        Short(*.arrival)
+    )]
+    ImageArrivalDiffers {
+        /// The image's time.
+        t: f64,
+        /// Its first row's arrival.
+        first: f64,
+        /// This row's.
+        arrival: f64,
+    },
+    /// The stream estimator refused an input or an image (a track born without depth, a
+    /// label twice in one image, too many tracks, a failed integration).
+    #[error("{0}")]
+    Stream(vislink_stream::StreamError),
     /// The CSV itself is malformed (e.g. a row with the wrong number of cells).
     #[error("{0}")]
     Csv(String),
@@ -242,6 +286,14 @@ pub enum ReplayError {
         /// The lookup's error (boxed: errors travel by value).
         #[source]
         source: Box<ToolsError>,
+    },
+    /// A setting the stream replay cannot run (a filter scheme), named where it came from.
+    #[error("{origin}: {message}")]
+    StreamSetting {
+        /// Where the setting came from (`FILE:LINE:COLUMN: key ...`, or the flag).
+        origin: String,
+        /// What is wrong.
+        message: String,
     },
     /// LOG.csv is invalid at a line (and column, if known).
     #[error("{file}: line {line}{}: {problem}", column.as_ref().map(|c| format!(", {c}")).unwrap_or_default())]

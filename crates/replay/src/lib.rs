@@ -146,10 +146,12 @@ mod error;
 mod estimates;
 mod log;
 mod setup;
+mod streams;
 
 pub use error::{Column, LogProblem, ReplayError};
 pub use log::{LogWriter, MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
 pub use setup::ReplaySetup;
+pub use streams::{STREAM_CAPACITY, StreamSummary, replay_stream_files, replay_streams};
 
 use estimates::EstimateWriter;
 use log::{Layout, Recent, Row, embedded_newlines, record_line};
@@ -257,7 +259,7 @@ pub fn replay_files(
 
 /// A failed read of the log: the record [`Recent`] refused as it streamed by (its own line),
 /// else the csv error placed at the line of the faulty row.
-fn read_failed<R: Read>(
+pub(crate) fn read_failed<R: Read>(
     reader: &csv::Reader<Recent<R>>,
     e: &csv::Error,
     file: &str,
@@ -310,7 +312,7 @@ fn csv_error(file: &str, e: &csv::Error, line: u64) -> ReplayError {
 
 /// The scheme of a replay (`--scheme`, else the setup's) and where its name came from, for
 /// messages.
-fn scheme_of(
+pub(crate) fn scheme_of(
     setup: &ReplaySetup,
     overrides: &ReplayOverrides,
 ) -> Result<(String, String), ReplayError> {
@@ -336,7 +338,10 @@ fn scheme_of(
 }
 
 /// The sub-steps per row (`--substeps`, else the setup's).
-fn substeps_of(setup: &ReplaySetup, overrides: &ReplayOverrides) -> Result<usize, ReplayError> {
+pub(crate) fn substeps_of(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+) -> Result<usize, ReplayError> {
     match overrides.substeps {
         Some(0) => Err(ReplayError::Flag {
             flag: "--substeps",

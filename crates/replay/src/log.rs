@@ -31,7 +31,7 @@ pub(crate) enum RawImage {
 
 impl RawImage {
     /// The feature state `(X, Y)` of the raw pixel `(u, v)`.
-    fn to_state(&self, u: f64, v: f64) -> Result<(f64, f64), LogProblem> {
+    pub(crate) fn to_state(&self, u: f64, v: f64) -> Result<(f64, f64), LogProblem> {
         match self {
             RawImage::Ideal { u0, v0 } => Ok((u - u0, v - v0)),
             RawImage::Calibrated(camera) => {

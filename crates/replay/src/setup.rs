@@ -183,6 +183,7 @@ struct EstimatorSection {
     substeps: Option<Spanned<i64>>,
     twist: Option<TwistSetting>,
     precision: Option<PrecisionSetting>,
+    history: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -241,6 +242,8 @@ pub(crate) enum Origin {
 /// twist = "varying"     # or "constant"; default "varying"
 /// precision = "f64"     # or "f32" (the built-in points, robots and plain schemes in
 ///                       # single precision); default "f64"
+/// history = 1.0         # s: how late an image of a stream replay (--tracks with an
+///                       # `arrival` column) may come and still be fused; default 1
 ///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
 /// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)
@@ -290,6 +293,9 @@ pub struct ReplaySetup {
     pub twist_mode: TwistMode,
     /// The estimator's precision (`[estimator] precision`, default `f64`).
     pub precision: Precision,
+    /// How late an image of a stream replay may arrive and still be fused at its exposure
+    /// time, seconds (`[estimator] history`, 0..=60, default 1).
+    pub history: f64,
     /// The `[noise]` table, if any (its `seed` is always 0: a replay adds no noise). The
     /// filter schemes need it; the plain schemes ignore it.
     pub noise: Option<Noise>,
@@ -458,6 +464,23 @@ impl ReplaySetup {
             Some(TwistSetting::Constant) => TwistMode::Constant,
             Some(TwistSetting::Varying) | None => TwistMode::Varying,
         };
+        let history = match &e.history {
+            Some(h) => {
+                let v = *h.get_ref();
+                if !(v.is_finite() && (0.0..=60.0).contains(&v)) {
+                    return Err(SetupProblem::at(
+                        "estimator.history".into(),
+                        h.span(),
+                        format!(
+                            "{v} is out of range: the history of late images is 0 to 60 \
+                             seconds"
+                        ),
+                    ));
+                }
+                v
+            }
+            None => 1.0,
+        };
         let precision = match e.precision {
             Some(PrecisionSetting::F32) => Precision::F32,
             Some(PrecisionSetting::F64) | None => Precision::F64,
@@ -481,6 +504,7 @@ impl ReplaySetup {
             substeps,
             twist_mode,
             precision,
+            history,
             noise,
         })
     }

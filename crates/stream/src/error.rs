@@ -1,0 +1,100 @@
+//! The one error type of vislink-stream.
+
+use thiserror::Error;
+use vislink_core::CoreError;
+use vislink_core::text::echo;
+
+/// What can go wrong feeding a [`StreamEstimator`](crate::StreamEstimator).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum StreamError {
+    /// An input or an image before [`start`](crate::StreamEstimator::start).
+    #[error("the stream estimator is not started: call start(t0, configuration) first")]
+    NotStarted,
+    /// Inputs or an advance to a time before the estimator's present (only an image may be
+    /// late).
+    #[error(
+        "{what} at t = {t} s is before the estimator's present t = {now} s (inputs come in \
+         time order; only images may arrive late)"
+    )]
+    TimeBackwards {
+        /// What was fed.
+        what: &'static str,
+        /// Its time, s.
+        t: f64,
+        /// The estimator's time, s.
+        now: f64,
+    },
+    /// A time that is not finite.
+    #[error("{what}: the time {t} is not finite")]
+    NonFiniteTime {
+        /// What was fed.
+        what: &'static str,
+        /// The time.
+        t: f64,
+    },
+    /// A new track's first observation has no depth, which the plain schemes need.
+    #[error(
+        "track `{}` is born at t = {t} s without a depth: its first observation needs `z` \
+         (the plain schemes integrate the depth, they cannot estimate it)",
+        echo(.id)
+    )]
+    NoDepth {
+        /// The track's label.
+        id: String,
+        /// The observation's time, s.
+        t: f64,
+    },
+    /// An observation's value is not a finite number, or a depth not positive.
+    #[error("track `{}` at t = {t} s: {what} = {value} {requirement}", echo(.id))]
+    BadObservation {
+        /// The track's label.
+        id: String,
+        /// The observation's time, s.
+        t: f64,
+        /// Which value (`X`, `Y`, `z`).
+        what: &'static str,
+        /// The value.
+        value: f64,
+        /// What it must be.
+        requirement: &'static str,
+    },
+    /// One image names a track twice.
+    #[error("track `{}` is observed twice in the image at t = {t} s", echo(.id))]
+    DuplicateTrack {
+        /// The track's label.
+        id: String,
+        /// The image's time, s.
+        t: f64,
+    },
+    /// An empty track label.
+    #[error("an observation at t = {t} s has an empty track label")]
+    EmptyLabel {
+        /// The image's time, s.
+        t: f64,
+    },
+    /// More live tracks than the capacity reserved.
+    #[error(
+        "{live} live tracks would exceed the capacity of {capacity} reserved \
+         (StreamConfig::capacity)"
+    )]
+    Capacity {
+        /// The tracks that would be live.
+        live: usize,
+        /// The capacity.
+        capacity: usize,
+    },
+    /// An invalid setting.
+    #[error("{what} = {value} {requirement}")]
+    InvalidSetting {
+        /// The setting.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        requirement: &'static str,
+    },
+    /// The robot, the scheme or a reconstructed point failed (a point crossing `z = 0`).
+    #[error(transparent)]
+    Core(#[from] CoreError),
+}

@@ -1,0 +1,797 @@
+//! The stream estimator: a changing set of point tracks, integrated between asynchronous
+//! inputs and images, with a bounded history to fuse late images at their exposure time.
+
+use crate::StreamError;
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::sync::Arc;
+use vislink_core::{
+    Boundary, Camera, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch, TwistMode,
+    kernels,
+};
+use vislink_features::Points;
+
+/// The settings of a [`StreamEstimator`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamConfig {
+    /// Sub-steps `N` of every stretch integrated at once: from one event (inputs, image) to
+    /// the next, `h = Δt / N`. Default 10.
+    pub substeps: usize,
+    /// The twist held over a stretch or re-evaluated at every sub-step. Default varying.
+    pub twist_mode: TwistMode,
+    /// How far back an image may have been taken and still be fused at its exposure time,
+    /// seconds (the history of inputs and states kept). Default 1 s; 0 keeps none.
+    pub history: f64,
+    /// The most live tracks: their state buffers are reserved for this many at the start,
+    /// so that births and deaths up to it allocate no state memory. Default 1024.
+    pub capacity: usize,
+}
+
+impl Default for StreamConfig {
+    fn default() -> Self {
+        StreamConfig {
+            substeps: 10,
+            twist_mode: TwistMode::Varying,
+            history: 1.0,
+            capacity: 1024,
+        }
+    }
+}
+
+/// One observation of a track in an image: its label and its feature state `(X, Y)`
+/// (pixels of the ideal camera relative to the principal point, math §1.1; a calibrated
+/// camera's raw pixels undistorted, math §14.5), and its depth if known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation<'a> {
+    /// The track's label.
+    pub id: &'a str,
+    /// `X`, pixels.
+    pub x: f64,
+    /// `Y`, pixels.
+    pub y: f64,
+    /// The depth `z`, metres, if the image gives it (required at a track's birth).
+    pub z: Option<f64>,
+}
+
+/// A live track.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    id: Arc<str>,
+    born: f64,
+    last_seen: f64,
+}
+
+impl Track {
+    /// The track's label.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// When it was born (its first observation), s.
+    pub fn born(&self) -> f64 {
+        self.born
+    }
+
+    /// When it was last observed, s.
+    pub fn last_seen(&self) -> f64 {
+        self.last_seen
+    }
+}
+
+/// What feeding one image did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImageReport {
+    /// Observations fused into live tracks.
+    pub fused: usize,
+    /// Tracks born.
+    pub born: usize,
+    /// The image was older than the estimator's present: it was fused at its exposure time
+    /// and the history re-integrated to the present.
+    pub late: bool,
+    /// The image was older than the history: skipped, nothing fused.
+    pub too_old: bool,
+}
+
+/// Counts over the estimator's life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StreamCounters {
+    /// Images fed.
+    pub images: u64,
+    /// Late images fused at their exposure time.
+    pub late_images: u64,
+    /// Images older than the history, skipped.
+    pub too_old_images: u64,
+    /// Tracks born (a label seen again after its track died counts again).
+    pub births: u64,
+    /// Tracks that died: reconstructed out of the image.
+    pub deaths: u64,
+}
+
+/// The estimate at one time: the time, the robot's configuration, the inputs held since the
+/// last input event, the live tracks and their states `(X, Y, z)` in track order.
+#[derive(Debug, Default)]
+struct Now {
+    time: f64,
+    q: Vec<f64>,
+    inputs: Vec<f64>,
+    /// Whether the inputs changed since the last integrated stretch (a multistep history
+    /// restarts there).
+    inputs_changed: bool,
+    tracks: Vec<Track>,
+    state: Vec<f64>,
+}
+
+impl Now {
+    /// Copies `other` into `self`, reusing the buffers.
+    fn copy_from(&mut self, other: &Now) {
+        self.time = other.time;
+        self.q.clone_from(&other.q);
+        self.inputs.clone_from(&other.inputs);
+        self.inputs_changed = other.inputs_changed;
+        self.tracks.clone_from(&other.tracks);
+        self.state.clone_from(&other.state);
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Inputs,
+    Image,
+    Advance,
+}
+
+/// An observation kept in the history.
+#[derive(Debug, Clone)]
+struct Stored {
+    id: Arc<str>,
+    x: f64,
+    y: f64,
+    z: Option<f64>,
+}
+
+/// One event as fed, with its buffers reused from entry to entry.
+#[derive(Debug)]
+struct Event {
+    kind: Kind,
+    t: f64,
+    inputs: Vec<f64>,
+    configuration: Vec<(usize, f64)>,
+    observations: Vec<Stored>,
+}
+
+/// An event and the estimate right after it.
+#[derive(Debug)]
+struct Entry {
+    event: Event,
+    after: Now,
+}
+
+impl Entry {
+    fn empty() -> Self {
+        Entry {
+            event: Event {
+                kind: Kind::Advance,
+                t: 0.0,
+                inputs: Vec::new(),
+                configuration: Vec::new(),
+                observations: Vec::new(),
+            },
+            after: Now::default(),
+        }
+    }
+}
+
+/// Reconstructs a changing set of point tracks seen by a camera on a robot, fed the robot's
+/// inputs and the images as they come, at their own instants (the live API of the stream
+/// replay).
+///
+/// - [`input`](StreamEstimator::input) at `t`: integrates the held inputs up to `t`, then
+///   holds the new ones (and re-anchors logged configuration entries);
+/// - [`image`](StreamEstimator::image) taken at `t`: integrates up to `t` if it is in the
+///   future, then fuses it: a known live track is re-anchored (its `X, Y`, and its depth if
+///   given), a new label is born (its first observation must give its depth), a track not in
+///   the image goes on predicted. An image older than the present (it arrived late) is fused
+///   **at its exposure time**: the estimator goes back to its state at the last event before
+///   `t`, fuses, and re-integrates the events since (inputs, other images) up to the
+///   present, so the estimate at every later instant is what it would have been had the
+///   image arrived at once. An image older than [`StreamConfig::history`] is skipped and
+///   counted ([`ImageReport::too_old`]), never fused at a wrong time;
+/// - [`advance`](StreamEstimator::advance) to `t`: integrates to `t` (to read the estimate
+///   there).
+///
+/// A track dies when its reconstructed point leaves the image (the camera's image size or
+/// a calibrated camera's raw image, [`ImageView`]); its label seen again later starts a new
+/// track, whose first observation must then give its depth again.
+///
+/// Every stretch between two events is integrated with `N` sub-steps by the scheme, on the
+/// built-in points feature of the live tracks (`Points`). The scheme's history
+/// (ABM4, BDF4) restarts at a stretch of another length, at a re-anchored state and at a
+/// birth or death. State buffers are reserved for [`StreamConfig::capacity`] tracks: no
+/// stretch, image or input allocates in the steady state; a birth allocates its label once,
+/// and the multistep schemes re-size their histories when the number of tracks changes.
+/// The history keeps one copy of the estimate per event over [`StreamConfig::history`]
+/// seconds (reused from event to event).
+pub struct StreamEstimator {
+    camera: Camera,
+    /// A calibrated camera's view, given to the points feature.
+    lens_view: Option<Arc<dyn ImageView>>,
+    /// The image a reconstructed track dies outside of, if the camera has one.
+    death_view: Option<Arc<dyn ImageView>>,
+    kinematics: Arc<dyn Kinematics>,
+    integrator: Box<dyn Integrator>,
+    prepared: Option<usize>,
+    config: StreamConfig,
+    scratch: SystemScratch,
+    now: Now,
+    work: Vec<f64>,
+    next_q: Vec<f64>,
+    started: bool,
+    /// The estimate before the first entry of `entries`.
+    base: Now,
+    entries: VecDeque<Entry>,
+    spare: Vec<Entry>,
+    /// The entries re-applied by a rewind.
+    redo: VecDeque<Entry>,
+    labels: HashSet<Arc<str>>,
+    index: HashMap<Arc<str>, usize>,
+    counters: StreamCounters,
+}
+
+impl std::fmt::Debug for StreamEstimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamEstimator")
+            .field("kinematics", &self.kinematics.name())
+            .field("integrator", &self.integrator.name())
+            .field("config", &self.config)
+            .field("time", &self.now.time)
+            .field("tracks", &self.now.tracks.len())
+            .finish()
+    }
+}
+
+impl StreamEstimator {
+    /// An estimator of tracks seen by `camera` (the ideal camera the feature states are
+    /// written in; with `view`, a calibrated camera's raw image decides what is in view),
+    /// on `kinematics`, integrated by `integrator`.
+    ///
+    /// # Errors
+    /// [`StreamError::InvalidSetting`] for zero sub-steps, a history that is negative or not
+    /// finite, or a zero capacity.
+    pub fn new(
+        camera: Camera,
+        view: Option<Arc<dyn ImageView>>,
+        kinematics: Arc<dyn Kinematics>,
+        integrator: Box<dyn Integrator>,
+        config: StreamConfig,
+    ) -> Result<Self, StreamError> {
+        let setting = |what, value: f64, requirement| StreamError::InvalidSetting {
+            what,
+            value,
+            requirement,
+        };
+        if config.substeps == 0 {
+            return Err(setting("substeps", 0.0, "must be at least 1"));
+        }
+        if !(config.history.is_finite() && config.history >= 0.0) {
+            return Err(setting(
+                "history (s)",
+                config.history,
+                "must be finite and non-negative",
+            ));
+        }
+        if config.capacity == 0 {
+            return Err(setting("capacity (tracks)", 0.0, "must be at least 1"));
+        }
+        let death_view = match &view {
+            Some(v) => Some(Arc::clone(v)),
+            None => camera
+                .image_size()
+                .map(|_| Arc::new(camera) as Arc<dyn ImageView>),
+        };
+        let scratch = SystemScratch::new(&Points::new(camera, 1), kinematics.as_ref());
+        let dim = 3 * config.capacity;
+        let reserved = || Now {
+            state: Vec::with_capacity(dim),
+            tracks: Vec::with_capacity(config.capacity),
+            ..Now::default()
+        };
+        Ok(StreamEstimator {
+            camera,
+            lens_view: view,
+            death_view,
+            kinematics,
+            integrator,
+            prepared: None,
+            config,
+            scratch,
+            now: reserved(),
+            work: Vec::with_capacity(dim),
+            next_q: Vec::new(),
+            started: false,
+            base: reserved(),
+            entries: VecDeque::new(),
+            spare: Vec::new(),
+            redo: VecDeque::new(),
+            labels: HashSet::new(),
+            index: HashMap::with_capacity(config.capacity),
+            counters: StreamCounters::default(),
+        })
+    }
+
+    /// Starts at time `t0` in configuration `configuration`, with zero inputs and no track.
+    ///
+    /// # Errors
+    /// A configuration the robot refuses; a time that is not finite.
+    pub fn start(&mut self, t0: f64, configuration: &[f64]) -> Result<(), StreamError> {
+        finite("start", t0)?;
+        self.kinematics.check_configuration(configuration)?;
+        self.now.time = t0;
+        self.now.q.clear();
+        self.now.q.extend_from_slice(configuration);
+        self.next_q.clone_from(&self.now.q);
+        self.now.inputs.clear();
+        self.now.inputs.resize(self.kinematics.input_dim(), 0.0);
+        self.now.inputs_changed = true;
+        self.now.tracks.clear();
+        self.now.state.clear();
+        self.index.clear();
+        self.integrator.restart();
+        self.spare.extend(self.entries.drain(..));
+        self.base.copy_from(&self.now);
+        self.counters = StreamCounters::default();
+        self.started = true;
+        Ok(())
+    }
+
+    /// The estimator's present, s.
+    pub fn time(&self) -> f64 {
+        self.now.time
+    }
+
+    /// The robot's configuration at the present.
+    pub fn configuration(&self) -> &[f64] {
+        &self.now.q
+    }
+
+    /// The live tracks, in birth order.
+    pub fn tracks(&self) -> &[Track] {
+        &self.now.tracks
+    }
+
+    /// The tracks' states `(X_i, Y_i, z_i)`, in the order of [`tracks`](Self::tracks).
+    pub fn state(&self) -> &[f64] {
+        &self.now.state
+    }
+
+    /// The state `[X, Y, z]` of live track `id`, if there is one.
+    pub fn track(&self, id: &str) -> Option<[f64; 3]> {
+        let &i = self.index.get(id)?;
+        let s = &self.now.state[3 * i..3 * i + 3];
+        Some([s[0], s[1], s[2]])
+    }
+
+    /// The counts so far.
+    pub fn counters(&self) -> StreamCounters {
+        self.counters
+    }
+
+    /// The settings.
+    pub fn config(&self) -> StreamConfig {
+        self.config
+    }
+
+    /// The inputs `inputs` from `t` on: integrates the held inputs up to `t`, re-anchors
+    /// the configuration entries `configuration` (`(index, value)`: a logged joint, e.g. the
+    /// pan angle), and holds `inputs` until the next input event.
+    ///
+    /// # Errors
+    /// [`StreamError::TimeBackwards`] before the present; inputs the robot refuses; a failed
+    /// integration (the estimate stays at the last good time).
+    pub fn input(
+        &mut self,
+        t: f64,
+        inputs: &[f64],
+        configuration: &[(usize, f64)],
+    ) -> Result<(), StreamError> {
+        self.ready("inputs", t)?;
+        self.kinematics.check_inputs(inputs)?;
+        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        entry.event.kind = Kind::Inputs;
+        entry.event.t = t;
+        entry.event.inputs.clear();
+        entry.event.inputs.extend_from_slice(inputs);
+        entry.event.configuration.clear();
+        entry.event.configuration.extend_from_slice(configuration);
+        entry.event.observations.clear();
+        self.apply_and_record(entry).map(drop)
+    }
+
+    /// Integrates the held inputs up to `t` (to read the estimate there).
+    ///
+    /// # Errors
+    /// [`StreamError::TimeBackwards`] before the present; a failed integration.
+    pub fn advance(&mut self, t: f64) -> Result<(), StreamError> {
+        self.ready("an advance", t)?;
+        if t == self.now.time {
+            return Ok(());
+        }
+        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        entry.event.kind = Kind::Advance;
+        entry.event.t = t;
+        self.apply_and_record(entry).map(drop)
+    }
+
+    /// The image taken at `t` with `observations`: fused now if `t` is the present or
+    /// later, at its exposure time through the history if it is earlier (see the type's
+    /// documentation).
+    ///
+    /// # Errors
+    /// A track born without a depth, an observation that is not finite or a depth that is
+    /// not positive, a label twice in the image or empty, more tracks than the capacity; a
+    /// failed integration. A failed image changes nothing.
+    pub fn image(
+        &mut self,
+        t: f64,
+        observations: &[Observation<'_>],
+    ) -> Result<ImageReport, StreamError> {
+        if !self.started {
+            return Err(StreamError::NotStarted);
+        }
+        finite("an image", t)?;
+        self.check_observations(t, observations)?;
+        self.counters.images += 1;
+        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        entry.event.kind = Kind::Image;
+        entry.event.t = t;
+        entry.event.observations.clear();
+        for o in observations {
+            let id = match self.labels.get(o.id) {
+                Some(id) => Arc::clone(id),
+                None => {
+                    let id: Arc<str> = Arc::from(o.id);
+                    self.labels.insert(Arc::clone(&id));
+                    id
+                }
+            };
+            entry.event.observations.push(Stored {
+                id,
+                x: o.x,
+                y: o.y,
+                z: o.z,
+            });
+        }
+        if t >= self.now.time {
+            return self.apply_and_record(entry);
+        }
+        if self.config.history == 0.0 || t < self.base.time {
+            self.counters.too_old_images += 1;
+            self.spare.push(entry);
+            return Ok(ImageReport {
+                too_old: true,
+                ..ImageReport::default()
+            });
+        }
+        self.rewind(entry)
+    }
+
+    /// Fuses the late image `entry` at its time: back to the estimate after the last event
+    /// at or before it, the image, then the later events again up to the present.
+    fn rewind(&mut self, entry: Entry) -> Result<ImageReport, StreamError> {
+        let t = entry.event.t;
+        let present = self.now.time;
+        let k = self.entries.partition_point(|e| e.event.t <= t);
+        self.redo.extend(self.entries.drain(k..));
+        match self.entries.back() {
+            Some(last) => self.now.copy_from(&last.after),
+            None => self.now.copy_from(&self.base),
+        }
+        self.after_restore();
+        let result = (|| {
+            let mut report = self.apply_and_record(entry)?;
+            report.late = true;
+            while let Some(later) = self.redo.pop_front() {
+                self.apply_and_record(later)?;
+            }
+            if self.now.time < present {
+                self.advance(present)?;
+            }
+            Ok(report)
+        })();
+        // An error leaves the estimate where the re-integration stopped; the events not
+        // re-applied are dropped with their estimates.
+        self.spare.extend(self.redo.drain(..));
+        if result.is_ok() {
+            self.counters.late_images += 1;
+        }
+        result
+    }
+
+    /// Applies `entry`'s event, then keeps it with the estimate after it in the history.
+    fn apply_and_record(&mut self, mut entry: Entry) -> Result<ImageReport, StreamError> {
+        let report = match self.apply(&entry.event) {
+            Ok(report) => report,
+            Err(e) => {
+                self.spare.push(entry);
+                return Err(e);
+            }
+        };
+        if self.config.history > 0.0 {
+            entry.after.copy_from(&self.now);
+            self.entries.push_back(entry);
+            self.prune();
+        } else {
+            self.spare.push(entry);
+            self.base.copy_from(&self.now);
+        }
+        Ok(report)
+    }
+
+    /// Drops the history older than [`StreamConfig::history`]: the newest estimate at or
+    /// before `present − history` becomes the base.
+    fn prune(&mut self) {
+        let horizon = self.now.time - self.config.history;
+        while self
+            .entries
+            .front()
+            .is_some_and(|e| e.after.time <= horizon)
+        {
+            if let Some(front) = self.entries.pop_front() {
+                self.base.copy_from(&front.after);
+                self.spare.push(front);
+            }
+        }
+    }
+
+    /// The event's effect on the present estimate.
+    fn apply(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
+        self.advance_to(event.t)?;
+        match event.kind {
+            Kind::Advance => Ok(ImageReport::default()),
+            Kind::Inputs => {
+                for &(i, value) in &event.configuration {
+                    if let Some(q) = self.now.q.get_mut(i) {
+                        *q = value;
+                    }
+                }
+                if !event.configuration.is_empty() {
+                    self.kinematics.check_configuration(&self.now.q)?;
+                    // The link's Jacobian moved with the configuration.
+                    self.integrator.restart();
+                }
+                if self.now.inputs != event.inputs {
+                    self.now.inputs.clone_from(&event.inputs);
+                    self.now.inputs_changed = true;
+                }
+                Ok(ImageReport::default())
+            }
+            Kind::Image => self.fuse(event),
+        }
+    }
+
+    /// Re-anchors the live tracks an image observes and gives birth to the new ones.
+    fn fuse(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
+        let t = event.t;
+        let mut report = ImageReport::default();
+        let births = event
+            .observations
+            .iter()
+            .filter(|o| !self.index.contains_key(&*o.id))
+            .count();
+        let live = self.now.tracks.len() + births;
+        if live > self.config.capacity {
+            return Err(StreamError::Capacity {
+                live,
+                capacity: self.config.capacity,
+            });
+        }
+        if let Some(o) = event
+            .observations
+            .iter()
+            .find(|o| o.z.is_none() && !self.index.contains_key(&*o.id))
+        {
+            return Err(StreamError::NoDepth {
+                id: o.id.to_string(),
+                t,
+            });
+        }
+        for o in &event.observations {
+            match self.index.get(&*o.id) {
+                Some(&i) => {
+                    let s = &mut self.now.state[3 * i..3 * i + 3];
+                    s[0] = o.x;
+                    s[1] = o.y;
+                    if let Some(z) = o.z {
+                        s[2] = z;
+                    }
+                    self.now.tracks[i].last_seen = t;
+                    report.fused += 1;
+                }
+                None => {
+                    let i = self.now.tracks.len();
+                    self.now.tracks.push(Track {
+                        id: Arc::clone(&o.id),
+                        born: t,
+                        last_seen: t,
+                    });
+                    self.now.state.extend([o.x, o.y, o.z.unwrap_or(1.0)]);
+                    self.index.insert(Arc::clone(&o.id), i);
+                    report.born += 1;
+                    self.counters.births += 1;
+                }
+            }
+        }
+        // The state was re-anchored: a multistep history starts afresh.
+        self.integrator.restart();
+        Ok(report)
+    }
+
+    /// Integrates the present estimate to `t` (no-op at the present) and lets the tracks
+    /// reconstructed out of the image die.
+    fn advance_to(&mut self, t: f64) -> Result<(), StreamError> {
+        let dt = t - self.now.time;
+        if dt <= 0.0 {
+            return Ok(());
+        }
+        let n = self.now.tracks.len();
+        if n == 0 {
+            self.kinematics
+                .advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)?;
+        } else {
+            self.integrate_tracks(n, dt)?;
+        }
+        self.kinematics.check_configuration(&self.next_q)?;
+        std::mem::swap(&mut self.now.q, &mut self.next_q);
+        self.now.time = t;
+        self.now.inputs_changed = false;
+        self.bury();
+        Ok(())
+    }
+
+    /// One stretch of `dt` seconds of the `n` live tracks by the scheme, `N` sub-steps; the
+    /// configuration at its end into `next_q`.
+    fn integrate_tracks(&mut self, n: usize, dt: f64) -> Result<(), StreamError> {
+        if self.prepared != Some(n) {
+            self.integrator.prepare(3 * n);
+            self.integrator.restart();
+            self.prepared = Some(n);
+        }
+        let points = match &self.lens_view {
+            Some(view) => Points::with_view(self.camera, n, Arc::clone(view)),
+            None => Points::new(self.camera, n),
+        };
+        self.integrator.begin_period(if self.now.inputs_changed {
+            Boundary::InputsChanged
+        } else {
+            Boundary::InputsUnchanged
+        });
+        self.work.resize(3 * n, 0.0);
+        let substeps = self.config.substeps;
+        let result = (|| {
+            let mut system = FeatureSystem::new(
+                &points,
+                self.kinematics.as_ref(),
+                self.now.time,
+                &self.now.q,
+                &self.now.inputs,
+                self.config.twist_mode,
+                &mut self.scratch,
+            )?;
+            kernels::step_period(
+                self.integrator.as_mut(),
+                &mut system,
+                self.now.time,
+                dt / substeps as f64,
+                substeps,
+                &self.now.state,
+                &mut self.work,
+            )?;
+            self.kinematics
+                .advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)
+        })();
+        if let Err(e) = result {
+            self.integrator.restart();
+            return Err(e.into());
+        }
+        std::mem::swap(&mut self.now.state, &mut self.work);
+        Ok(())
+    }
+
+    /// Removes the tracks whose reconstructed point has left the image.
+    fn bury(&mut self) {
+        let Some(view) = &self.death_view else {
+            return;
+        };
+        let before = self.now.tracks.len();
+        let mut kept = 0;
+        for i in 0..before {
+            let (x, y) = (self.now.state[3 * i], self.now.state[3 * i + 1]);
+            if view.leaves(x, y).is_none() {
+                if kept != i {
+                    self.now.tracks.swap(kept, i);
+                    self.now.state.copy_within(3 * i..3 * i + 3, 3 * kept);
+                }
+                kept += 1;
+            }
+        }
+        if kept == before {
+            return;
+        }
+        self.counters.deaths += (before - kept) as u64;
+        self.now.tracks.truncate(kept);
+        self.now.state.truncate(3 * kept);
+        self.reindex();
+    }
+
+    /// Rebuilds the label index of the live tracks.
+    fn reindex(&mut self) {
+        self.index.clear();
+        for (i, track) in self.now.tracks.iter().enumerate() {
+            self.index.insert(Arc::clone(&track.id), i);
+        }
+    }
+
+    /// After the present estimate was restored from the history.
+    fn after_restore(&mut self) {
+        self.reindex();
+        self.integrator.restart();
+        self.next_q.clone_from(&self.now.q);
+    }
+
+    fn ready(&self, what: &'static str, t: f64) -> Result<(), StreamError> {
+        if !self.started {
+            return Err(StreamError::NotStarted);
+        }
+        finite(what, t)?;
+        if t < self.now.time {
+            return Err(StreamError::TimeBackwards {
+                what,
+                t,
+                now: self.now.time,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_observations(
+        &self,
+        t: f64,
+        observations: &[Observation<'_>],
+    ) -> Result<(), StreamError> {
+        for (k, o) in observations.iter().enumerate() {
+            if o.id.is_empty() {
+                return Err(StreamError::EmptyLabel { t });
+            }
+            let bad = |what, value, requirement| StreamError::BadObservation {
+                id: o.id.to_string(),
+                t,
+                what,
+                value,
+                requirement,
+            };
+            for (what, v) in [("X", o.x), ("Y", o.y)] {
+                if !v.is_finite() {
+                    return Err(bad(what, v, "is not finite"));
+                }
+            }
+            if let Some(z) = o.z
+                && !(z.is_finite() && z > 0.0)
+            {
+                return Err(bad("z", z, "must be finite and positive"));
+            }
+            if observations[..k].iter().any(|p| p.id == o.id) {
+                return Err(StreamError::DuplicateTrack {
+                    id: o.id.to_string(),
+                    t,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn finite(what: &'static str, t: f64) -> Result<(), StreamError> {
+    if t.is_finite() {
+        Ok(())
+    } else {
+        Err(StreamError::NonFiniteTime { what, t })
+    }
+}

@@ -1,0 +1,437 @@
+//! The stream replay (INPUTS.csv and TRACKS.csv, architecture "Logs as streams") and its
+//! live API (`vislink::stream::StreamEstimator`), checked against the exact world: a free
+//! camera moved exactly under held inputs, every landmark projected at every instant an
+//! image or an estimate is taken.
+
+use crate::replay::TempDir;
+use nalgebra::{Isometry3, Point3};
+use std::sync::Arc;
+use vislink::replay::{self, ReplayOverrides};
+use vislink::stream::{Observation, StreamConfig, StreamEstimator};
+use vislink::{Camera, FreeCamera, Kinematics};
+
+const F: f64 = 800.0;
+
+/// The world: fixed landmarks, the camera's inputs held per INPUTS row.
+struct Recording {
+    landmarks: Vec<Point3<f64>>,
+    /// `(t_k, inputs held from t_k, configuration at t_k)`.
+    rows: Vec<(f64, [f64; 6], Vec<f64>)>,
+}
+
+impl Recording {
+    /// 300 INPUTS rows at 100 Hz (every tenth 3 ms late, so the rate is uneven), the
+    /// camera's twist changing every row.
+    fn new() -> Self {
+        let landmarks = (0..8)
+            .map(|i| {
+                let a = i as f64 * 0.8;
+                Point3::new(0.6 * a.cos(), 0.4 * a.sin(), 3.0 + 0.3 * (i % 3) as f64)
+            })
+            .collect();
+        let mut rows = Vec::new();
+        let mut q = FreeCamera::configuration(&Isometry3::identity()).to_vec();
+        let mut t = 0.0;
+        for k in 0..300 {
+            let s = k as f64 * 0.01;
+            let u = [
+                0.10 * (1.3 * s).sin(),
+                0.05 * (0.7 * s).cos(),
+                0.25,
+                0.04 * (0.9 * s).sin(),
+                -0.05 * (1.1 * s).cos(),
+                0.06 * (0.5 * s).sin(),
+            ];
+            rows.push((t, u, q.clone()));
+            let dt = if k % 10 == 9 { 0.013 } else { 0.01 };
+            let mut next = vec![0.0; 7];
+            FreeCamera.advance(&q, &u, dt, &mut next).unwrap();
+            q = next;
+            t += dt;
+        }
+        Recording { landmarks, rows }
+    }
+
+    /// The camera's configuration at `t` (within the rows): the last row's, advanced
+    /// exactly under its held inputs.
+    fn configuration(&self, t: f64) -> Vec<f64> {
+        let k = self.rows.partition_point(|r| r.0 <= t) - 1;
+        let (tk, u, q) = &self.rows[k];
+        let mut out = vec![0.0; 7];
+        FreeCamera.advance(q, u, t - tk, &mut out).unwrap();
+        out
+    }
+
+    /// The exact `(X, Y, z)` of landmark `i` at `t`.
+    fn truth(&self, i: usize, t: f64) -> [f64; 3] {
+        let q = self.configuration(t);
+        let p = FreeCamera.camera_pose(&q).unwrap().inverse() * self.landmarks[i];
+        [F * p.x / p.z, F * p.y / p.z, p.z]
+    }
+
+    fn inputs_csv(&self) -> String {
+        let mut out = String::from("t,vx,vy,vz,wx,wy,wz\n");
+        for (t, u, _) in &self.rows {
+            out += &format!(
+                "{t},{},{},{},{},{},{}\n",
+                u[0], u[1], u[2], u[3], u[4], u[5]
+            );
+        }
+        out
+    }
+}
+
+/// One image: its exposure time, arrival time and `(landmark, with depth)` observations in
+/// the order the tracker lists them.
+struct Shot {
+    t: f64,
+    arrival: f64,
+    seen: Vec<(usize, bool)>,
+}
+
+/// Images at 30 Hz, between the input rows, over [0, 2.9] s: labels listed in a shuffled
+/// order, each landmark occluded in some images, landmark 7 born at t ≈ 1.0 s, each depth
+/// given only at its track's first observation; `delay(k)` after exposure they arrive.
+fn shots(delay: impl Fn(usize) -> f64) -> Vec<Shot> {
+    let mut out = Vec::new();
+    let mut born = [false; 8];
+    let mut k = 0;
+    loop {
+        let t = 0.004 + k as f64 / 30.0;
+        if t > 2.9 {
+            break;
+        }
+        let mut seen = Vec::new();
+        for j in 0..8 {
+            // A deterministic shuffle of the order, and occlusions by point and image.
+            let i = (j * 5 + k * 3) % 8;
+            let occluded = k > 0 && (i * 7 + k) % 5 == 0;
+            let late_birth = i == 7 && t < 1.0;
+            if occluded || late_birth {
+                continue;
+            }
+            let first = !born[i];
+            born[i] = true;
+            seen.push((i, first));
+        }
+        out.push(Shot {
+            t,
+            arrival: t + delay(k),
+            seen,
+        });
+        k += 1;
+    }
+    out.sort_by(|a, b| a.arrival.total_cmp(&b.arrival));
+    out
+}
+
+fn tracks_csv(rec: &Recording, shots: &[Shot], arrival: bool) -> String {
+    let mut out = String::from(if arrival {
+        "t,id,X,Y,Z,arrival\n"
+    } else {
+        "t,id,X,Y,Z\n"
+    });
+    for s in shots {
+        for &(i, depth) in &s.seen {
+            let [x, y, z] = rec.truth(i, s.t);
+            let z = if depth { format!("{z}") } else { String::new() };
+            out += &format!("{},p{i},{x},{y},{z}", s.t);
+            if arrival {
+                out += &format!(",{}", s.arrival);
+            }
+            out += "\n";
+        }
+    }
+    out
+}
+
+/// EST.csv's rows: `(t, id, X, Y, Z, measured)`.
+fn read_est(text: &str) -> Vec<(f64, String, [f64; 3], bool)> {
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "t,id,X,Y,Z,measured");
+    lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            let n = |i: usize| c[i].parse::<f64>().unwrap();
+            (n(0), c[1].to_string(), [n(2), n(3), n(4)], c[5] == "1")
+        })
+        .collect()
+}
+
+fn run(setup: &str, inputs: &str, tracks: &str, scheme: &str) -> Result<String, String> {
+    let dir = TempDir::new("streams");
+    let (s, i, t, o) = (
+        dir.path("setup.toml"),
+        dir.path("inputs.csv"),
+        dir.path("tracks.csv"),
+        dir.path("est.csv"),
+    );
+    std::fs::write(&s, setup).unwrap();
+    std::fs::write(&i, inputs).unwrap();
+    std::fs::write(&t, tracks).unwrap();
+    let overrides = ReplayOverrides {
+        scheme: Some(scheme.into()),
+        ..ReplayOverrides::default()
+    };
+    match replay::replay_stream_files(&vislink::Registry::builtin(), &s, &i, &t, &o, &overrides) {
+        Ok(_) => Ok(std::fs::read_to_string(&o).unwrap()),
+        Err(e) => {
+            assert!(!o.exists(), "no EST.csv after an error");
+            Err(e.to_string())
+        }
+    }
+}
+
+const SETUP: &str = "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n";
+
+/// The worst `|estimate − truth|` over EST.csv (pixels for `X, Y`, metres for `z`), and the
+/// number of rows.
+fn worst(rec: &Recording, est: &str) -> (f64, f64, usize) {
+    let rows = read_est(est);
+    let (mut px, mut m) = (0.0f64, 0.0f64);
+    for (t, id, s, _) in &rows {
+        let i: usize = id[1..].parse().unwrap();
+        let truth = rec.truth(i, *t);
+        px = px.max((s[0] - truth[0]).hypot(s[1] - truth[1]));
+        m = m.max((s[2] - truth[2]).abs());
+    }
+    (px, m, rows.len())
+}
+
+#[test]
+fn a_stream_with_changing_tracks_reproduces_the_exact_world() {
+    let rec = Recording::new();
+    let shots = shots(|_| 0.0);
+    let tracks = tracks_csv(&rec, &shots, false);
+    for (scheme, bound) in [("exact", 1e-9), ("rk4", 1e-9)] {
+        let est = run(SETUP, &rec.inputs_csv(), &tracks, scheme).unwrap();
+        let (px, m, rows) = worst(&rec, &est);
+        eprintln!("{scheme}: {px:.1e} px, {m:.1e} m over {rows} estimates");
+        assert!(
+            px < bound && m < bound * 1e-2,
+            "{scheme}: {px:e} px, {m:e} m"
+        );
+        // Seven tracks from the first image, the eighth from t = 1 s on.
+        let est = read_est(&est);
+        let at = |k: usize| est.iter().filter(|r| r.0 == rec.rows[k].0).count();
+        assert_eq!(at(45), 7);
+        assert_eq!(at(200), 8);
+        assert!(est.iter().any(|r| !r.3), "some estimates are predicted");
+    }
+}
+
+/// Images arriving 50 to 120 ms after they were taken, fused at their exposure time: the
+/// estimates at the control instants are still exact. Fused at their arrival instead (as if
+/// taken then), they would be off by the motion over the latency: the check can fail.
+#[test]
+fn late_images_fused_at_their_exposure_time_keep_the_estimate_exact() {
+    let rec = Recording::new();
+    let delay = |k: usize| 0.05 + 0.07 * ((k * 37 % 11) as f64 / 10.0);
+    let shots = shots(delay);
+    assert!(
+        shots.windows(2).any(|w| w[1].t < w[0].t),
+        "delays reorder some images"
+    );
+    let tracks = tracks_csv(&rec, &shots, true);
+    for scheme in ["exact", "rk4"] {
+        let est = run(SETUP, &rec.inputs_csv(), &tracks, scheme).unwrap();
+        let (px, m, _) = worst(&rec, &est);
+        eprintln!("late images, {scheme}: {px:.1e} px, {m:.1e} m");
+        assert!(px < 1e-9 && m < 1e-11, "{scheme}: {px:e} px, {m:e} m");
+    }
+    // The same images stamped with their arrival time: fused at the wrong instant.
+    let stamped: Vec<Shot> = shots
+        .iter()
+        .map(|s| Shot {
+            t: s.arrival,
+            arrival: s.arrival,
+            seen: s.seen.clone(),
+        })
+        .collect();
+    let mut wrong = String::from("t,id,X,Y,Z\n");
+    for (s, exposed) in stamped.iter().zip(&shots) {
+        for &(i, depth) in &s.seen {
+            let [x, y, z] = rec.truth(i, exposed.t);
+            let z = if depth { format!("{z}") } else { String::new() };
+            wrong += &format!("{},p{i},{x},{y},{z}\n", s.t);
+        }
+    }
+    let est = run(SETUP, &rec.inputs_csv(), &wrong, "exact").unwrap();
+    let (px, _, _) = worst(&rec, &est);
+    eprintln!("late images fused at arrival: {px:.2} px");
+    assert!(px > 0.5, "the latency matters: {px} px");
+}
+
+/// The live API fed the same events in the same order gives the replay's numbers, bit for
+/// bit.
+#[test]
+fn the_live_api_gives_the_replays_numbers() {
+    let rec = Recording::new();
+    let shots = shots(|k| 0.05 + 0.01 * (k % 7) as f64);
+    let tracks = tracks_csv(&rec, &shots, true);
+    let est = read_est(&run(SETUP, &rec.inputs_csv(), &tracks, "rk4").unwrap());
+    let mut live = StreamEstimator::new(
+        Camera::new(F).unwrap(),
+        None,
+        Arc::new(FreeCamera),
+        vislink::Registry::builtin().scheme("rk4").unwrap(),
+        StreamConfig::default(),
+    )
+    .unwrap();
+    live.start(0.0, &rec.rows[0].2).unwrap();
+    let mut next = 0;
+    let mut got = Vec::new();
+    for (t, u, _) in &rec.rows {
+        while next < shots.len() && shots[next].arrival <= *t {
+            let s = &shots[next];
+            let ids: Vec<String> = s.seen.iter().map(|(i, _)| format!("p{i}")).collect();
+            let obs: Vec<Observation<'_>> = s
+                .seen
+                .iter()
+                .zip(&ids)
+                .map(|(&(i, depth), id)| {
+                    let [x, y, z] = rec.truth(i, s.t);
+                    Observation {
+                        id,
+                        x,
+                        y,
+                        z: depth.then_some(z),
+                    }
+                })
+                .collect();
+            live.image(s.t, &obs).unwrap();
+            next += 1;
+        }
+        live.input(*t, u, &[]).unwrap();
+        for (track, s) in live.tracks().iter().zip(live.state().chunks_exact(3)) {
+            got.push((*t, track.id().to_string(), [s[0], s[1], s[2]]));
+        }
+    }
+    assert_eq!(got.len(), est.len());
+    for (a, b) in got.iter().zip(&est) {
+        assert_eq!((a.0, &a.1, a.2), (b.0, &b.1, b.2));
+    }
+    assert!(live.counters().late_images > 0);
+}
+
+/// A track whose reconstruction leaves the image dies; its label seen again starts a new
+/// track, which needs its depth again.
+#[test]
+fn tracks_die_out_of_the_image_and_are_born_again() {
+    let mut live = StreamEstimator::new(
+        Camera::new(F)
+            .unwrap()
+            .with_image_size(640.0, 480.0)
+            .unwrap()
+            .with_principal_point(320.0, 240.0)
+            .unwrap(),
+        None,
+        Arc::new(FreeCamera),
+        Box::new(vislink::Rk4::new()),
+        StreamConfig::default(),
+    )
+    .unwrap();
+    live.start(0.0, &FreeCamera::configuration(&Isometry3::identity()))
+        .unwrap();
+    // Sliding right at 1 m/s: a point 2 m ahead at X = 250 px moves left in the image.
+    live.input(0.0, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], &[])
+        .unwrap();
+    let at = |x: f64| Observation {
+        id: "a",
+        x,
+        y: 0.0,
+        z: Some(2.0),
+    };
+    live.image(0.0, &[at(250.0)]).unwrap();
+    live.advance(0.5).unwrap();
+    // X = 250 − 800 · 0.5 / 2 = 50 px: still in the image.
+    assert!((live.track("a").unwrap()[0] - 50.0).abs() < 1e-9);
+    live.advance(1.0).unwrap();
+    // X = −150 px, u = 170: in view; at t = 2 s X = −550, u = −230: gone.
+    live.advance(2.0).unwrap();
+    assert!(live.track("a").is_none());
+    assert_eq!(live.counters().deaths, 1);
+    let e = live
+        .image(2.1, &[Observation { z: None, ..at(0.0) }])
+        .unwrap_err();
+    assert!(e.to_string().contains("without a depth"), "{e}");
+    live.image(2.1, &[at(0.0)]).unwrap();
+    assert_eq!(live.counters().births, 2);
+}
+
+#[test]
+fn bad_streams_fail_clearly() {
+    let rec = Recording::new();
+    let shots = shots(|_| 0.0);
+    let tracks = tracks_csv(&rec, &shots, false);
+    let inputs = rec.inputs_csv();
+    let fails =
+        |setup: &str, inputs: &str, tracks: &str| run(setup, inputs, tracks, "rk4").unwrap_err();
+    // Observation times going back (no arrival column).
+    let mut lines: Vec<&str> = tracks.lines().collect();
+    lines.swap(3, 20);
+    let m = fails(SETUP, &inputs, &(lines.join("\n") + "\n"));
+    assert!(
+        m.contains("tracks.csv: line") && m.contains("goes back"),
+        "{m}"
+    );
+    // A track born without its depth.
+    let no_depth = tracks.replacen(
+        &tracks.lines().nth(1).unwrap().to_string(),
+        "0.004,p0,1,2,",
+        1,
+    );
+    let m = fails(SETUP, &inputs, &no_depth);
+    assert!(
+        m.contains("tracks.csv: line 2") && m.contains("without a depth"),
+        "{m}"
+    );
+    // Input rows out of order.
+    let mut rows: Vec<&str> = inputs.lines().collect();
+    rows.swap(5, 6);
+    let m = fails(SETUP, &(rows.join("\n") + "\n"), &tracks);
+    assert!(
+        m.contains("inputs.csv: line 7") && m.contains("does not increase"),
+        "{m}"
+    );
+    // An unknown column; NaN; raw pixels mixed with states; an arrival before its exposure.
+    let m = fails(SETUP, &inputs.replacen("wz", "wq", 1), &tracks);
+    assert!(m.contains("unknown column") && m.contains("wq"), "{m}");
+    let nan: Vec<String> = tracks
+        .lines()
+        .map(|l| {
+            let mut c: Vec<&str> = l.split(',').collect();
+            if c[1] == "p1" {
+                c[2] = "NaN";
+            }
+            c.join(",")
+        })
+        .collect();
+    let m = fails(SETUP, &inputs, &(nan.join("\n") + "\n"));
+    assert!(
+        m.contains("not finite") || m.contains("not a number"),
+        "{m}"
+    );
+    let m = fails(
+        SETUP,
+        &inputs,
+        &tracks.replacen("t,id,X,Y,Z", "t,id,X,v,Z", 1),
+    );
+    assert!(
+        m.contains("mixes raw pixels") || m.contains("missing column"),
+        "{m}"
+    );
+    let with_arrival = tracks_csv(&rec, &shots, true);
+    let bad = with_arrival.replacen(",0.004\n", ",0.001\n", 1);
+    let m = fails(SETUP, &inputs, &bad);
+    assert!(m.contains("before the exposure"), "{m}");
+    // The filter is not a stream scheme (yet): refused, naming where the name came from.
+    let m = run(
+        &format!("{SETUP}[noise]\nfeatures_px = 0.5\n"),
+        &inputs,
+        &tracks,
+        "ekf",
+    )
+    .unwrap_err();
+    assert!(m.contains("plain schemes"), "{m}");
+}
