@@ -62,10 +62,15 @@ impl Recording {
         out
     }
 
+    /// Landmark `i` in the camera frame at `t`.
+    fn point(&self, i: usize, t: f64) -> Point3<f64> {
+        let q = self.configuration(t);
+        FreeCamera.camera_pose(&q).unwrap().inverse() * self.landmarks[i]
+    }
+
     /// The exact `(X, Y, z)` of landmark `i` at `t`.
     fn truth(&self, i: usize, t: f64) -> [f64; 3] {
-        let q = self.configuration(t);
-        let p = FreeCamera.camera_pose(&q).unwrap().inverse() * self.landmarks[i];
+        let p = self.point(i, t);
         [F * p.x / p.z, F * p.y / p.z, p.z]
     }
 
@@ -434,4 +439,116 @@ fn bad_streams_fail_clearly() {
     )
     .unwrap_err();
     assert!(m.contains("plain schemes"), "{m}");
+}
+
+/// Once every track is born and the history is full, inputs, images on time and late images
+/// (rewinds) allocate nothing: the history's entries are reused.
+#[test]
+fn the_steady_state_allocates_nothing() {
+    use crate::support::alloc_counter::count_allocations;
+    let rec = Recording::new();
+    for delay in [0.0, 0.06] {
+        let shots = shots(|_| delay);
+        // Every event of the run, with the observations' labels and values computed first.
+        let ids: Vec<Vec<String>> = shots
+            .iter()
+            .map(|s| s.seen.iter().map(|(i, _)| format!("p{i}")).collect())
+            .collect();
+        let values: Vec<Vec<(f64, f64, Option<f64>)>> = shots
+            .iter()
+            .map(|s| {
+                s.seen
+                    .iter()
+                    .map(|&(i, depth)| {
+                        let [x, y, z] = rec.truth(i, s.t);
+                        (x, y, depth.then_some(z))
+                    })
+                    .collect()
+            })
+            .collect();
+        let observations: Vec<Vec<Observation<'_>>> = ids
+            .iter()
+            .zip(&values)
+            .map(|(ids, values)| {
+                ids.iter()
+                    .zip(values)
+                    .map(|(id, &(x, y, z))| Observation { id, x, y, z })
+                    .collect()
+            })
+            .collect();
+        let mut live = StreamEstimator::new(
+            Camera::new(F).unwrap(),
+            None,
+            Arc::new(FreeCamera),
+            Box::new(vislink::Rk4::new()),
+            StreamConfig::default(),
+        )
+        .unwrap();
+        live.start(0.0, &rec.rows[0].2).unwrap();
+        let mut next = 0;
+        let mut feed = |rows: std::ops::Range<usize>, live: &mut StreamEstimator| {
+            for (t, u, _) in &rec.rows[rows] {
+                while next < shots.len() && shots[next].arrival <= *t {
+                    live.image(shots[next].t, &observations[next]).unwrap();
+                    next += 1;
+                }
+                live.input(*t, u, &[]).unwrap();
+            }
+        };
+        // Warm-up: every track born (by t = 1 s), and the 1 s history turned over once since
+        // (its copies of the estimate grown to hold every track).
+        feed(0..220, &mut live);
+        assert_eq!(live.tracks().len(), 8);
+        let (allocations, ()) = count_allocations(|| feed(220..300, &mut live));
+        assert_eq!(allocations, 0, "delay {delay} s");
+        if delay > 0.0 {
+            assert!(live.counters().late_images > 60);
+        }
+    }
+}
+
+/// TRACKS.csv in raw pixels `u, v` of a calibrated camera with lens distortion: undistorted
+/// in, EST.csv distorted back out, exact against the exact world's raw pixels.
+#[test]
+fn raw_pixel_tracks_of_a_calibrated_camera_replay_at_rounding() {
+    let rec = Recording::new();
+    let lens = vislink_camera::CalibratedCamera::new(
+        vislink_camera::Intrinsics::new(812.4, 809.1, 331.7, 244.2).unwrap(),
+        Box::new(vislink_camera::PlumbBob::new(-0.28, 0.09, 0.001, -0.0005, -0.01).unwrap()),
+        Some((640.0, 480.0)),
+    )
+    .unwrap();
+    let setup = "[robot]\nkind = \"camera\"\n[camera]\nfx = 812.4\nfy = 809.1\nu0 = 331.7\n\
+                 v0 = 244.2\nmodel = \"plumb_bob\"\nd = [-0.28, 0.09, 0.001, -0.0005, -0.01]\n\
+                 width = 640\nheight = 480\n";
+    let shots = shots(|_| 0.03);
+    let mut tracks = String::from("t,id,u,v,z,arrival\n");
+    for s in &shots {
+        for &(i, depth) in &s.seen {
+            let p = rec.point(i, s.t);
+            let (u, v) = lens.project(&p).unwrap();
+            let z = if depth {
+                format!("{}", p.z)
+            } else {
+                String::new()
+            };
+            tracks += &format!("{},p{i},{u},{v},{z},{}\n", s.t, s.arrival);
+        }
+    }
+    let est = run(setup, &rec.inputs_csv(), &tracks, "exact").unwrap();
+    let mut lines = est.lines();
+    assert_eq!(lines.next().unwrap(), "t,id,u,v,z,measured");
+    let mut worst = 0.0f64;
+    let mut rows = 0;
+    for l in lines {
+        let c: Vec<&str> = l.split(',').collect();
+        let t: f64 = c[0].parse().unwrap();
+        let i: usize = c[1][1..].parse().unwrap();
+        let (u, v) = lens.project(&rec.point(i, t)).unwrap();
+        let (eu, ev): (f64, f64) = (c[2].parse().unwrap(), c[3].parse().unwrap());
+        worst = worst.max((eu - u).hypot(ev - v));
+        rows += 1;
+    }
+    eprintln!("raw pixels through the lens: {worst:.1e} px over {rows} estimates");
+    assert!(rows > 2000 && worst < 1e-9, "{worst:e} px over {rows} rows");
 }

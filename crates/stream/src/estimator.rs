@@ -206,10 +206,12 @@ impl Entry {
 /// built-in points feature of the live tracks (`Points`). The scheme's history
 /// (ABM4, BDF4) restarts at a stretch of another length, at a re-anchored state and at a
 /// birth or death. State buffers are reserved for [`StreamConfig::capacity`] tracks: no
-/// stretch, image or input allocates in the steady state; a birth allocates its label once,
-/// and the multistep schemes re-size their histories when the number of tracks changes.
-/// The history keeps one copy of the estimate per event over [`StreamConfig::history`]
-/// seconds (reused from event to event).
+/// stretch, image or input allocates in the steady state, late images included; a birth
+/// allocates its label once, and the multistep schemes re-size their histories when the
+/// number of tracks changes. The history keeps one copy of the estimate per event over
+/// [`StreamConfig::history`] seconds, reused from event to event: after a birth each copy
+/// grows once to hold the new track, so the steady state begins one history length after
+/// the last birth.
 pub struct StreamEstimator {
     camera: Camera,
     /// A calibrated camera's view, given to the points feature.
@@ -233,6 +235,9 @@ pub struct StreamEstimator {
     redo: VecDeque<Entry>,
     labels: HashSet<Arc<str>>,
     index: HashMap<Arc<str>, usize>,
+    /// The most observations an image has had: every history entry is given room for them,
+    /// so that an entry reused for an image does not grow.
+    widest_image: usize,
     counters: StreamCounters,
 }
 
@@ -313,6 +318,7 @@ impl StreamEstimator {
             redo: VecDeque::new(),
             labels: HashSet::new(),
             index: HashMap::with_capacity(config.capacity),
+            widest_image: 0,
             counters: StreamCounters::default(),
         })
     }
@@ -394,7 +400,7 @@ impl StreamEstimator {
     ) -> Result<(), StreamError> {
         self.ready("inputs", t)?;
         self.kinematics.check_inputs(inputs)?;
-        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        let mut entry = self.entry();
         entry.event.kind = Kind::Inputs;
         entry.event.t = t;
         entry.event.inputs.clear();
@@ -414,7 +420,7 @@ impl StreamEstimator {
         if t == self.now.time {
             return Ok(());
         }
-        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        let mut entry = self.entry();
         entry.event.kind = Kind::Advance;
         entry.event.t = t;
         self.apply_and_record(entry).map(drop)
@@ -439,7 +445,8 @@ impl StreamEstimator {
         finite("an image", t)?;
         self.check_observations(t, observations)?;
         self.counters.images += 1;
-        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        self.widest_image = self.widest_image.max(observations.len());
+        let mut entry = self.entry();
         entry.event.kind = Kind::Image;
         entry.event.t = t;
         entry.event.observations.clear();
@@ -471,6 +478,29 @@ impl StreamEstimator {
             });
         }
         self.rewind(entry)
+    }
+
+    /// A history entry to fill: a spare one, with room for the widest image. When none is
+    /// left, the pool grows by a quarter of the history at once (at least 4 entries), each
+    /// sized for the present estimate, so that the jitter of the events per history window
+    /// does not allocate again and again.
+    fn entry(&mut self) -> Entry {
+        if self.spare.is_empty() {
+            let more = (self.entries.len() / 4).max(4);
+            self.spare.reserve(more + self.entries.len());
+            self.entries.reserve(more);
+            for _ in 0..more {
+                let mut entry = Entry::empty();
+                entry.after.copy_from(&self.now);
+                entry.event.inputs.reserve(self.now.inputs.len());
+                entry.event.configuration.reserve(self.now.q.len());
+                self.spare.push(entry);
+            }
+        }
+        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
+        entry.event.observations.clear();
+        entry.event.observations.reserve(self.widest_image);
+        entry
     }
 
     /// Fuses the late image `entry` at its time: back to the estimate after the last event
