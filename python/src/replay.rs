@@ -122,6 +122,7 @@ pub(crate) fn replay<'py>(
         scheme,
         substeps,
         memory_limit: Some(memory::DEFAULT_LIMIT),
+        progress: None,
     };
     let (names, values) = py.detach(|| run(&setup, &log, &overrides)).map_err(fail)?;
     let out = PyDict::new(py);

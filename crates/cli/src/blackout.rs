@@ -72,7 +72,10 @@ pub(crate) fn command(
         limit,
     )?;
     let started = std::time::Instant::now();
-    let study = blackout::study(&scenario, &args.lengths, &names)?;
+    let bar = crate::progress::Bar::start(&vislink_io::Progress::new(), "schemes");
+    let study = blackout::study_counted(&scenario, &args.lengths, &names, Some(bar.count()));
+    drop(bar);
+    let study = study?;
     let elapsed = started.elapsed();
     let io = |e: std::io::Error| write_error(Path::new("standard output"), e);
     write_table(&scenario, &study, out).map_err(io)?;

@@ -31,6 +31,7 @@
 mod blackout;
 mod noise;
 mod plots;
+mod progress;
 mod replay;
 mod simulate;
 

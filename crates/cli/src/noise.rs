@@ -57,7 +57,10 @@ pub(crate) fn command(
         CliError::Arguments(format!("error: --seeds {} is too many here\n", args.seeds))
     })?;
     let started = std::time::Instant::now();
-    let study = noise_study::study(&scenario, seeds)?;
+    let bar = crate::progress::Bar::start(&vislink_io::Progress::new(), "seeds");
+    let study = noise_study::study_counted(&scenario, seeds, Some(bar.count()));
+    drop(bar);
+    let study = study?;
     let elapsed = started.elapsed();
     let io = |e: std::io::Error| write_error(Path::new("standard output"), e);
     let noise = scenario

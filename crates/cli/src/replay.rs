@@ -47,15 +47,17 @@ pub(crate) fn command(
     out: &mut dyn Write,
     context: &Context<'_>,
 ) -> Result<(), CliError> {
+    let bar = crate::progress::Bar::start(&vislink_io::Progress::new(), "rows");
     let overrides = ReplayOverrides {
         scheme: args.scheme.clone(),
         substeps: args.substeps,
         memory_limit: Some(context.limit),
+        progress: Some(bar.count().clone()),
     };
     let log = match (&args.log, &args.inputs, &args.tracks) {
         (Some(log), _, _) => log,
         (None, Some(inputs), Some(tracks)) => {
-            return streams(args, inputs, tracks, &overrides, out, context);
+            return streams(args, (inputs, tracks), &overrides, bar, out, context);
         }
         _ => {
             return Err(CliError::Arguments(
@@ -109,9 +111,9 @@ pub(crate) fn command(
 /// The stream replay of `inputs` and `tracks`, its summary on `out`.
 fn streams(
     args: &ReplayArgs,
-    inputs: &Path,
-    tracks: &Path,
+    (inputs, tracks): (&Path, &Path),
     overrides: &ReplayOverrides,
+    bar: crate::progress::Bar,
     out: &mut dyn Write,
     context: &Context<'_>,
 ) -> Result<(), CliError> {
@@ -122,7 +124,10 @@ fn streams(
         tracks,
         &args.out,
         overrides,
-    )?;
+    );
+    // The bar (shared through `overrides`) is cleared before the summary is printed.
+    drop(bar);
+    let s = s?;
     let skipped = [
         (s.too_old_images, "images older than the history skipped"),
         (s.unlabelled, "unlabelled detections not fused"),

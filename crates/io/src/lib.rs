@@ -34,7 +34,9 @@
 mod error;
 mod input;
 mod output;
+mod progress;
 
 pub use error::FileError;
 pub use input::read_text;
 pub use output::{Input, Output, remove_pending_then};
+pub use progress::Progress;

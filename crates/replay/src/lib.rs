@@ -176,6 +176,9 @@ pub struct ReplayOverrides {
     /// filter's dense covariance algebra grows with the square of the point count, and a log
     /// whose header asks for more is refused before anything is allocated.
     pub memory_limit: Option<u64>,
+    /// Where to count the rows replayed as they go (INPUTS.csv rows for a stream replay),
+    /// for a progress display.
+    pub progress: Option<vislink_io::Progress>,
 }
 
 /// What a replay did.
@@ -673,6 +676,9 @@ pub fn replay<R: Read, W: Write>(
         run.previous_line = line;
         std::mem::swap(&mut run.previous_inputs, &mut run.row.inputs);
         writer.write_row(&mut run, line, measured, &fusion)?;
+        if let Some(progress) = &overrides.progress {
+            progress.add(1);
+        }
     }
     if run.summary.rows == 0 {
         return Err(log_error(header_line + 1, (None, LogProblem::NoRows)));

@@ -656,6 +656,9 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         est.write(t, &stream, previous)?;
         previous = Some(t);
         summary.input_rows += 1;
+        if let Some(progress) = &overrides.progress {
+            progress.add(1);
+        }
         summary.t_last = t;
     }
     if summary.input_rows == 0 {

@@ -114,6 +114,22 @@ pub fn study(
     lengths: &[f64],
     names: &[&str],
 ) -> Result<BlackoutStudy, SimError> {
+    study_counted(scenario, lengths, names, None)
+}
+
+/// [`study`], counting the schemes done in `progress` (its total set to their number).
+///
+/// # Errors
+/// As [`study`].
+pub fn study_counted(
+    scenario: &Scenario,
+    lengths: &[f64],
+    names: &[&str],
+    progress: Option<&vislink_io::Progress>,
+) -> Result<BlackoutStudy, SimError> {
+    if let Some(p) = progress {
+        p.set_total(names.len() as u64);
+    }
     let period = scenario.period;
     let lengths = sorted_lengths(lengths, period)?;
     let total = steps_of(lengths[lengths.len() - 1], period);
@@ -126,6 +142,9 @@ pub fn study(
         results.push(scheme_blackout(
             scenario, name, &lengths, &motion, &truth, t0,
         )?);
+        if let Some(p) = progress {
+            p.add(1);
+        }
     }
     Ok(BlackoutStudy {
         scenario: scenario.name.clone(),

@@ -89,6 +89,18 @@ pub struct NoiseStudy {
 /// [`SimError::InvalidNoiseStudy`] for a scenario without `[noise]` table or zero seeds; an
 /// error that prevents a run from starting (an unknown scheme).
 pub fn study(scenario: &Scenario, seeds: usize) -> Result<NoiseStudy, SimError> {
+    study_counted(scenario, seeds, None)
+}
+
+/// [`study`], counting the seeds run in `progress` (its total set to `seeds`).
+///
+/// # Errors
+/// As [`study`].
+pub fn study_counted(
+    scenario: &Scenario,
+    seeds: usize,
+    progress: Option<&vislink_io::Progress>,
+) -> Result<NoiseStudy, SimError> {
     let Some(noise) = scenario.noise else {
         return Err(SimError::InvalidNoiseStudy(format!(
             "scenario `{}` has no [noise] table: nothing to vary over seeds",
@@ -100,6 +112,9 @@ pub fn study(scenario: &Scenario, seeds: usize) -> Result<NoiseStudy, SimError> 
     }
     let methods = simulate::methods(scenario);
     let reference = simulate::reference(scenario)?;
+    if let Some(p) = progress {
+        p.set_total(seeds as u64);
+    }
     // Per method, per completed run: (during, after, final error).
     let mut samples: Vec<Vec<[f64; 3]>> = vec![Vec::with_capacity(seeds); methods.len()];
     let mut converged = vec![0; methods.len()];
@@ -119,6 +134,9 @@ pub fn study(scenario: &Scenario, seeds: usize) -> Result<NoiseStudy, SimError> 
                     converged[i] += usize::from(m.converged);
                 }
             }
+        }
+        if let Some(p) = progress {
+            p.add(1);
         }
     }
     let rows = methods
