@@ -552,3 +552,68 @@ fn raw_pixel_tracks_of_a_calibrated_camera_replay_at_rounding() {
     eprintln!("raw pixels through the lens: {worst:.1e} px over {rows} estimates");
     assert!(rows > 2000 && worst < 1e-9, "{worst:e} px over {rows} rows");
 }
+
+/// `vislink replay --inputs --tracks --plot`: the stream replay from the command line, its
+/// summary, and the SVG of every track over the image; `--plot` never writes over an input.
+#[test]
+fn the_command_line_replays_streams_and_plots_them() {
+    let rec = Recording::new();
+    let shots = shots(|k| 0.04 + 0.01 * (k % 3) as f64);
+    let dir = TempDir::new("streams-cli");
+    let files = [
+        (
+            "setup.toml",
+            format!("{SETUP}[estimator]\nscheme = \"rk4\"\n"),
+        ),
+        ("inputs.csv", rec.inputs_csv()),
+        ("tracks.csv", tracks_csv(&rec, &shots, true)),
+    ];
+    for (name, text) in &files {
+        std::fs::write(dir.path(name), text).unwrap();
+    }
+    let vislink = |plot: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
+            .args(["replay", "--setup"])
+            .arg(dir.path("setup.toml"))
+            .arg("--inputs")
+            .arg(dir.path("inputs.csv"))
+            .arg("--tracks")
+            .arg(dir.path("tracks.csv"))
+            .arg("--out")
+            .arg(dir.path("est.csv"))
+            .arg("--plot")
+            .arg(dir.path(plot))
+            .output()
+            .unwrap()
+    };
+    let out = vislink("tracks.svg");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("replayed 300 input rows") && stdout.contains("late images fused"),
+        "{stdout}"
+    );
+    assert!(
+        out.stderr.is_empty(),
+        "no progress bar when stderr is not a terminal"
+    );
+    let svg = std::fs::read_to_string(dir.path("tracks.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("Tracks in the image"));
+    for i in [0, 7] {
+        assert!(
+            svg.contains(&format!("\np{i}\n")),
+            "track p{i} in the legend"
+        );
+    }
+    // A plot over an input is refused, and the input is left intact.
+    let out = vislink("tracks.csv");
+    assert!(!out.status.success());
+    assert_eq!(
+        std::fs::read_to_string(dir.path("tracks.csv")).unwrap(),
+        files[2].1
+    );
+}

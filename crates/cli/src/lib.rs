@@ -33,6 +33,7 @@ mod noise;
 mod plots;
 mod progress;
 mod replay;
+mod replay_plot;
 mod simulate;
 
 use clap::{Parser, Subcommand};

@@ -38,6 +38,11 @@ pub(crate) struct ReplayArgs {
     /// Sub-steps per row replacing the setup's `[estimator] substeps`.
     #[arg(long, value_name = "N")]
     substeps: Option<usize>,
+    /// Also draws the estimates into this SVG: every point track over the image plane
+    /// (measured dots, reconstructed stretches dashed), and with the filter its 1-sigma
+    /// over time.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
 }
 
 /// Runs `vislink replay`: the replay of the log through the setup, its summary on `out`
@@ -65,7 +70,11 @@ pub(crate) fn command(
             ));
         }
     };
-    let summary = replay::replay_files(context.registry, &args.setup, log, &args.out, &overrides)?;
+    let summary = replay::replay_files(context.registry, &args.setup, log, &args.out, &overrides);
+    // The bar (shared through `overrides`) is cleared before the summary is printed.
+    drop(bar);
+    let summary = summary?;
+    plot(args, &[log])?;
     writeln!(
         out,
         "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`{}, {} sub-steps per \
@@ -128,6 +137,7 @@ fn streams(
     // The bar (shared through `overrides`) is cleared before the summary is printed.
     drop(bar);
     let s = s?;
+    plot(args, &[inputs, tracks])?;
     let skipped = [
         (s.too_old_images, "images older than the history skipped"),
         (s.unlabelled, "unlabelled detections not fused"),
@@ -157,4 +167,22 @@ fn streams(
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))
+}
+
+/// With `--plot`, draws the estimates just written (never over an input or the estimates).
+fn plot(args: &ReplayArgs, logs: &[&Path]) -> Result<(), CliError> {
+    let Some(path) = &args.plot else {
+        return Ok(());
+    };
+    let setup = replay::ReplaySetup::from_file(&args.setup)?;
+    let image = match &setup.calibrated {
+        Some(camera) => camera.image_size(),
+        None => setup.camera.image_size(),
+    };
+    let mut inputs = vec![
+        vislink_io::Input::new(&args.setup, "setup"),
+        vislink_io::Input::new(&args.out, "estimates"),
+    ];
+    inputs.extend(logs.iter().map(|l| vislink_io::Input::new(l, "log")));
+    crate::replay_plot::write(&args.out, path, &inputs, image)
 }
