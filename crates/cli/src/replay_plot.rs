@@ -37,12 +37,15 @@ struct Estimates {
     raw: bool,
 }
 
-/// The columns of a one-table EST.csv: per point, its `X`/`u` and `Y`/`v` columns and its
-/// σ columns.
+/// One point of a one-table EST.csv: its name, its `X`/`u` and `Y`/`v` columns and, with the
+/// filter, its `sigmaX`, `sigmaY` columns.
+type PointColumns = (String, usize, usize, Option<(usize, usize)>);
+
+/// The columns of a one-table EST.csv.
 struct WideColumns {
     t: usize,
     measured: usize,
-    points: Vec<(String, usize, usize, Option<(usize, usize)>)>,
+    points: Vec<PointColumns>,
 }
 
 /// Reads EST.csv at `path` (one-table or long form), keeping at most [`MOST_POINTS`] samples
