@@ -105,8 +105,8 @@ fn run(input_rows: u64) {
         &ReplayOverrides::default(),
         (inputs, "INPUTS.csv"),
         (tracks, "TRACKS.csv"),
-        std::io::sink(),
-        "EST.csv",
+        (std::io::sink(), "EST.csv"),
+        None,
     )
     .expect("replay");
     let seconds = started.elapsed().as_secs_f64();

@@ -153,7 +153,7 @@ fn tracks_csv(rec: &Recording, shots: &[Shot], arrival: bool) -> String {
 /// EST.csv's rows: `(t, id, X, Y, Z, measured)`.
 fn read_est(text: &str) -> Vec<(f64, String, [f64; 3], bool)> {
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t,id,X,Y,Z,measured");
+    assert_eq!(lines.next().unwrap(), "t,id,X,Y,Z,measured,associated");
     lines
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
@@ -178,7 +178,14 @@ fn run(setup: &str, inputs: &str, tracks: &str, scheme: &str) -> Result<String, 
         scheme: Some(scheme.into()),
         ..ReplayOverrides::default()
     };
-    match replay::replay_stream_files(&vislink::Registry::builtin(), &s, &i, &t, &o, &overrides) {
+    match replay::replay_stream_files(
+        &vislink::Registry::builtin(),
+        &s,
+        &i,
+        &t,
+        (&o, None),
+        &overrides,
+    ) {
         Ok(_) => Ok(std::fs::read_to_string(&o).unwrap()),
         Err(e) => {
             assert!(!o.exists(), "no EST.csv after an error");
@@ -537,7 +544,7 @@ fn raw_pixel_tracks_of_a_calibrated_camera_replay_at_rounding() {
     }
     let est = run(setup, &rec.inputs_csv(), &tracks, "exact").unwrap();
     let mut lines = est.lines();
-    assert_eq!(lines.next().unwrap(), "t,id,u,v,z,measured");
+    assert_eq!(lines.next().unwrap(), "t,id,u,v,z,measured,associated");
     let mut worst = 0.0f64;
     let mut rows = 0;
     for l in lines {

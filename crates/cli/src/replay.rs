@@ -27,6 +27,11 @@ pub(crate) struct ReplayArgs {
     /// a calibrated camera), optional arrival (s, when it reached the controller).
     #[arg(long, value_name = "TRACKS.csv", requires = "inputs")]
     tracks: Option<PathBuf>,
+    /// With --tracks: also writes how every unlabelled detection (a TRACKS.csv row with an
+    /// empty id) was associated: its line, time, the track it was given (empty: none), its
+    /// distance and the common image motion corrected there.
+    #[arg(long, value_name = "A.csv", requires = "tracks")]
+    associations: Option<PathBuf>,
     /// Where to write the estimates (written to a temporary file beside it, then renamed).
     #[arg(long, value_name = "EST.csv")]
     out: PathBuf,
@@ -131,7 +136,7 @@ fn streams(
         &args.setup,
         inputs,
         tracks,
-        &args.out,
+        (&args.out, args.associations.as_deref()),
         overrides,
     );
     // The bar (shared through `overrides`) is cleared before the summary is printed.
@@ -140,7 +145,6 @@ fn streams(
     plot(args, &[inputs, tracks])?;
     let skipped = [
         (s.too_old_images, "images older than the history skipped"),
-        (s.unlabelled, "unlabelled detections not fused"),
         (s.after_end, "images after the last input row not fused"),
     ]
     .iter()
@@ -166,7 +170,20 @@ fn streams(
         s.estimate_rows,
         args.out.display()
     )
-    .map_err(|e| write_error(Path::new("standard output"), e))
+    .map_err(|e| write_error(Path::new("standard output"), e))?;
+    if s.unlabelled > 0 {
+        writeln!(
+            out,
+            "re-acquisition: {} unlabelled detections, {} given to a track, {} left unassigned; \
+             the largest common image motion corrected: {} px",
+            s.unlabelled,
+            s.associated,
+            s.unassigned,
+            Short(s.largest_correction_px)
+        )
+        .map_err(|e| write_error(Path::new("standard output"), e))?;
+    }
+    Ok(())
 }
 
 /// With `--plot`, draws the estimates just written (never over an input or the estimates).

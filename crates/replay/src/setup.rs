@@ -11,6 +11,7 @@ use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
 use vislink_core::text::bounded;
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
+use vislink_stream::{AssociationConfig, CommonMotion};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
@@ -97,6 +98,63 @@ struct SetupFile {
     estimator: EstimatorSection,
     noise: Option<NoiseSection>,
     feature: Option<FeatureHead>,
+    association: Option<AssociationSection>,
+}
+
+/// `[association]`: how a stream replay gives unlabelled detections their labels.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AssociationSection {
+    gate_px: Option<Spanned<f64>>,
+    motion: Option<MotionSetting>,
+    hypotheses: Option<Spanned<i64>>,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+enum MotionSetting {
+    #[serde(rename = "none")]
+    None,
+    #[serde(rename = "translation")]
+    Translation,
+    #[serde(rename = "similarity")]
+    Similarity,
+}
+
+impl AssociationSection {
+    /// Validates the table; a problem names `association.<key>` at its value.
+    fn validate(&self) -> Result<AssociationConfig, SetupProblem> {
+        let mut config = AssociationConfig::default();
+        if let Some(g) = &self.gate_px {
+            let v = *g.get_ref();
+            if !(v.is_finite() && v > 0.0 && v <= 1e4) {
+                return Err(SetupProblem::at(
+                    "association.gate_px".into(),
+                    g.span(),
+                    format!("{v} is out of range: the gate is a distance in (0, 1e4] pixels"),
+                ));
+            }
+            config.gate_px = v;
+        }
+        if let Some(m) = self.motion {
+            config.motion = match m {
+                MotionSetting::None => CommonMotion::None,
+                MotionSetting::Translation => CommonMotion::Translation,
+                MotionSetting::Similarity => CommonMotion::Similarity,
+            };
+        }
+        if let Some(h) = &self.hypotheses {
+            let v = *h.get_ref();
+            if !(1..=1_000_000).contains(&v) {
+                return Err(SetupProblem::at(
+                    "association.hypotheses".into(),
+                    h.span(),
+                    format!("{v} is out of range: 1 to 1000000 motion hypotheses"),
+                ));
+            }
+            config.hypotheses = v as usize;
+        }
+        Ok(config)
+    }
 }
 
 /// The `[noise]` table with the keys' spans (the values are validated by
@@ -245,6 +303,13 @@ pub(crate) enum Origin {
 /// history = 1.0         # s: how late an image of a stream replay (--tracks with an
 ///                       # `arrival` column) may come and still be fused; default 1
 ///
+/// [association]         # optional: re-acquisition of a stream replay's unlabelled
+///                       # detections (TRACKS.csv rows with an empty id)
+/// gate_px = 15.0        # px: a detection is given to a track within this distance of its
+///                       # prediction corrected by the common image motion; default 15
+/// motion = "similarity" # or "translation", "none": the common motion; default similarity
+/// hypotheses = 4000     # the most motion hypotheses tried (RANSAC); default 4000
+///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
 /// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)
 /// inputs_rel = 0.02     # odometry noise, relative to |q_dot_i| (0..=10); default 0
@@ -296,6 +361,9 @@ pub struct ReplaySetup {
     /// How late an image of a stream replay may arrive and still be fused at its exposure
     /// time, seconds (`[estimator] history`, 0..=60, default 1).
     pub history: f64,
+    /// How a stream replay gives unlabelled detections their labels (`[association]`:
+    /// `gate_px`, `motion`, `hypotheses`; the defaults of [`AssociationConfig`]).
+    pub association: AssociationConfig,
     /// The `[noise]` table, if any (its `seed` is always 0: a replay adds no noise). The
     /// filter schemes need it; the plain schemes ignore it.
     pub noise: Option<Noise>,
@@ -490,6 +558,12 @@ impl ReplaySetup {
             .as_ref()
             .map(NoiseSection::validate)
             .transpose()?;
+        let association = setup
+            .association
+            .as_ref()
+            .map(AssociationSection::validate)
+            .transpose()?
+            .unwrap_or_default();
         Ok(ReplaySetup {
             file: file.into(),
             registry: registry.clone(),
@@ -505,6 +579,7 @@ impl ReplaySetup {
             twist_mode,
             precision,
             history,
+            association,
             noise,
         })
     }

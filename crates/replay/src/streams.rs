@@ -29,8 +29,16 @@ pub struct StreamSummary {
     pub late_images: u64,
     /// Images older than the history, skipped.
     pub too_old_images: u64,
-    /// Unlabelled detections (an empty `id`), not fused: re-acquisition gives them labels.
+    /// Unlabelled detections (an empty `id`), given to live tracks by re-acquisition or
+    /// left unassigned.
     pub unlabelled: u64,
+    /// Unlabelled detections given to a live track.
+    pub associated: u64,
+    /// Unlabelled detections left unassigned (clutter), not fused.
+    pub unassigned: u64,
+    /// The largest common image motion that re-acquisition corrected, pixels: the shift of
+    /// the correction at the centroid of the image's unlabelled detections.
+    pub largest_correction_px: f64,
     /// Images that arrive after the last INPUTS row, not fused.
     pub after_end: u64,
     /// The most tracks live at once.
@@ -52,10 +60,11 @@ pub struct StreamSummary {
 pub const STREAM_CAPACITY: usize = 100_000;
 
 /// Replays `inputs` (INPUTS.csv) and `tracks` (TRACKS.csv) with the setup at `setup_path`,
-/// writing the long-form estimates to `out` (EST.csv: `t,id,X,Y,Z,measured`, or
-/// `t,id,u,v,z,measured` for raw pixels): one row per live track at every INPUTS row.
-/// EST.csv appears only complete: it is written aside and renamed at the end, and removed
-/// on an error.
+/// writing the long-form estimates to `out` (EST.csv: `t,id,X,Y,Z,measured,associated`, or
+/// `t,id,u,v,z,measured,associated` for raw pixels): one row per live track at every INPUTS
+/// row; with `associations`, the association of every unlabelled detection there
+/// (`line,t,track,distance_px,correction_px`). The outputs appear only complete: each is
+/// written aside and renamed at the end, and removed on an error.
 ///
 /// # Errors
 /// The setup's; a file that cannot be read; an invalid row of either file (file, line,
@@ -66,7 +75,7 @@ pub fn replay_stream_files(
     setup_path: &Path,
     inputs: &Path,
     tracks: &Path,
-    out: &Path,
+    (out, associations): (&Path, Option<&Path>),
     overrides: &ReplayOverrides,
 ) -> Result<StreamSummary, ReplayError> {
     let setup = ReplaySetup::from_file_with(setup_path, registry)?;
@@ -87,15 +96,28 @@ pub fn replay_stream_files(
         Input::new(tracks, "tracks"),
     ];
     let mut output = Output::create(out, &guarded)?;
+    let mut audit = match associations {
+        Some(path) => {
+            let mut guarded = guarded.to_vec();
+            guarded.push(Input::new(out, "estimates"));
+            Some((Output::create(path, &guarded)?, path.display().to_string()))
+        }
+        None => None,
+    };
     let summary = replay_streams(
         &setup,
         overrides,
         (inputs_file, &inputs.display().to_string()),
         (tracks_file, &tracks.display().to_string()),
-        &mut output,
-        &out.display().to_string(),
+        (&mut output, &out.display().to_string()),
+        audit
+            .as_mut()
+            .map(|(o, name)| (o as &mut dyn Write, name.as_str())),
     )?;
     output.commit()?;
+    if let Some((audit, _)) = audit {
+        audit.commit()?;
+    }
     Ok(summary)
 }
 
@@ -234,9 +256,10 @@ struct Image {
     arrival: f64,
     /// The TRACKS.csv line of its first row.
     line: u64,
+    /// Every row's label (empty for an unlabelled detection), values and line.
     ids: Vec<String>,
     values: Vec<(f64, f64, Option<f64>)>,
-    unlabelled: u64,
+    lines: Vec<u64>,
 }
 
 /// Reads TRACKS.csv image by image.
@@ -370,10 +393,10 @@ impl<R: Read> Images<R> {
             None => None,
         };
         let (x, y) = match &c.raw {
-            Some(image) if !id.is_empty() => image
+            Some(image) => image
                 .to_state(a, b)
                 .map_err(|p| table.error(Some(c.x), p))?,
-            _ => (a, b),
+            None => (a, b),
         };
         Ok(Some(Row {
             t,
@@ -396,7 +419,7 @@ impl<R: Read> Images<R> {
         }
         image.ids.clear();
         image.values.clear();
-        image.unlabelled = 0;
+        image.lines.clear();
         let mut first = true;
         while let Some(row) = self.pending.take() {
             if !first && row.t != image.t {
@@ -421,12 +444,9 @@ impl<R: Read> Images<R> {
                     },
                 ));
             }
-            if row.id.is_empty() {
-                image.unlabelled += 1;
-            } else {
-                image.ids.push(row.id);
-                image.values.push(row.value);
-            }
+            image.ids.push(row.id);
+            image.values.push(row.value);
+            image.lines.push(row.line);
             self.pending = self.row()?;
         }
         Ok(true)
@@ -451,10 +471,10 @@ impl<W: Write> Estimates<W> {
             raw,
             rows: 0,
         };
-        let header: [&str; 6] = if w.raw.is_some() {
-            ["t", "id", "u", "v", "z", "measured"]
+        let header: [&str; 7] = if w.raw.is_some() {
+            ["t", "id", "u", "v", "z", "measured", "associated"]
         } else {
-            ["t", "id", "X", "Y", "Z", "measured"]
+            ["t", "id", "X", "Y", "Z", "measured", "associated"]
         };
         w.csv.write_record(header).map_err(|e| w.failed(e))?;
         Ok(w)
@@ -468,7 +488,8 @@ impl<W: Write> Estimates<W> {
     }
 
     /// One row per live track at `t`; `measured` where the track was observed since
-    /// `since` (the previous INPUTS row).
+    /// `since` (the previous INPUTS row), `associated` where that observation was an
+    /// unlabelled detection given to it.
     fn write(
         &mut self,
         t: f64,
@@ -501,6 +522,8 @@ impl<W: Write> Estimates<W> {
                     None => track.last_seen() == t,
                 };
                 self.csv.write_field(if measured { "1" } else { "0" })?;
+                let associated = measured && track.associated();
+                self.csv.write_field(if associated { "1" } else { "0" })?;
                 self.csv.write_record(std::iter::empty::<&[u8]>())?;
                 self.rows += 1;
             }
@@ -520,9 +543,12 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
     overrides: &ReplayOverrides,
     inputs: (R1, &str),
     tracks: (R2, &str),
-    out: W,
-    out_name: &str,
+    (out, out_name): (W, &str),
+    associations: Option<(&mut dyn Write, &str)>,
 ) -> Result<StreamSummary, ReplayError> {
+    let mut associations = associations
+        .map(|(out, name)| Associations::new(out, name))
+        .transpose()?;
     let (scheme_name, origin) = crate::scheme_of(setup, overrides)?;
     let substeps = crate::substeps_of(setup, overrides)?;
     if noise::predictor(&scheme_name).is_some() {
@@ -547,6 +573,7 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         twist_mode: setup.twist_mode,
         history: setup.history,
         capacity: STREAM_CAPACITY,
+        association: setup.association,
     };
     let mut stream = StreamEstimator::new(
         setup.camera,
@@ -574,6 +601,9 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         late_images: 0,
         too_old_images: 0,
         unlabelled: 0,
+        associated: 0,
+        unassigned: 0,
+        largest_correction_px: 0.0,
         after_end: 0,
         max_live: 0,
         estimate_rows: 0,
@@ -591,7 +621,7 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         line: 0,
         ids: Vec::new(),
         values: Vec::new(),
-        unlabelled: 0,
+        lines: Vec::new(),
     };
     let mut previous: Option<f64> = None;
     while inputs.next()? {
@@ -637,17 +667,28 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         // Every image that reached the controller by this row, in arrival order.
         while images.next_until(t, &mut image)? {
             summary.images += 1;
-            summary.unlabelled += image.unlabelled;
             let obs: Vec<Observation<'_>> = image
                 .ids
                 .iter()
                 .zip(&image.values)
                 .map(|(id, &(x, y, z))| Observation { id, x, y, z })
                 .collect();
-            summary.observations += obs.len() as u64;
-            stream
+            let unlabelled = image.ids.iter().filter(|id| id.is_empty()).count();
+            summary.observations += (obs.len() - unlabelled) as u64;
+            summary.unlabelled += unlabelled as u64;
+            let report = stream
                 .image(image.t, &obs)
                 .map_err(|e| stream_error(&images.table.name, image.line, e))?;
+            if unlabelled > 0 && !report.too_old {
+                let a = stream.last_association();
+                if let Some(c) = a.correction {
+                    let shift = correction_at_centroid(&c, &obs);
+                    summary.largest_correction_px = summary.largest_correction_px.max(shift);
+                }
+                if let Some(out) = associations.as_mut() {
+                    out.write(&image, a)?;
+                }
+            }
         }
         stream
             .input(t, &values, &logged)
@@ -676,13 +717,94 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         file: est.name.clone(),
         message: e.to_string(),
     })?;
+    if let Some(a) = associations.as_mut() {
+        a.csv.flush().map_err(|e| ReplayError::Output {
+            file: a.name.clone(),
+            message: e.to_string(),
+        })?;
+    }
     let counters = stream.counters();
     summary.births = counters.births;
     summary.deaths = counters.deaths;
     summary.late_images = counters.late_images;
     summary.too_old_images = counters.too_old_images;
+    summary.associated = counters.associated;
+    summary.unassigned = counters.unassigned;
     summary.estimate_rows = est.rows;
     Ok(summary)
+}
+
+/// The shift of correction `c` at the centroid of the unlabelled detections of `obs`.
+fn correction_at_centroid(c: &vislink_stream::Correction, obs: &[Observation<'_>]) -> f64 {
+    let detections = obs.iter().filter(|o| o.id.is_empty());
+    let (n, x, y) = detections.fold((0.0, 0.0, 0.0), |(n, x, y), o| (n + 1.0, x + o.x, y + o.y));
+    if n == 0.0 {
+        return 0.0;
+    }
+    c.shift((x / n, y / n))
+}
+
+/// `--associations A.csv`: every unlabelled detection's TRACKS.csv line, its time, the track
+/// it was given (empty: none) and its distance to the corrected prediction.
+struct Associations<'w> {
+    csv: csv::Writer<&'w mut dyn Write>,
+    name: String,
+    text: String,
+}
+
+impl<'w> Associations<'w> {
+    fn new(out: &'w mut dyn Write, name: &str) -> Result<Self, ReplayError> {
+        let mut a = Associations {
+            csv: csv::Writer::from_writer(out),
+            name: name.to_string(),
+            text: String::new(),
+        };
+        a.csv
+            .write_record(["line", "t", "track", "distance_px", "correction_px"])
+            .map_err(|e| a.failed(e))?;
+        Ok(a)
+    }
+
+    fn failed(&self, e: csv::Error) -> ReplayError {
+        ReplayError::Output {
+            file: self.name.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    fn write(
+        &mut self,
+        image: &Image,
+        report: &vislink_stream::AssociationReport,
+    ) -> Result<(), ReplayError> {
+        let result = (|| {
+            let rows = image
+                .ids
+                .iter()
+                .zip(&image.values)
+                .zip(&image.lines)
+                .filter(|((id, _), _)| id.is_empty());
+            for (((_, &(x, y, _)), &line), given) in rows.zip(&report.detections) {
+                write_number(&mut self.csv, &mut self.text, line as f64)?;
+                write_number(&mut self.csv, &mut self.text, image.t)?;
+                match given {
+                    Some((id, distance)) => {
+                        self.csv.write_field(&**id)?;
+                        write_number(&mut self.csv, &mut self.text, *distance)?;
+                    }
+                    None => {
+                        self.csv.write_field("")?;
+                        self.csv.write_field("")?;
+                    }
+                }
+                let shift = report.correction.map_or(0.0, |c| c.shift((x, y)));
+                write_number(&mut self.csv, &mut self.text, shift)?;
+                self.csv.write_record(std::iter::empty::<&[u8]>())?;
+            }
+            Ok(())
+        })();
+        result.map_err(|e| self.failed(e))
+    }
 }
 
 /// The stream estimator's refusal at a line of a file.

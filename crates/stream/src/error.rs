@@ -67,12 +67,6 @@ pub enum StreamError {
         /// The image's time, s.
         t: f64,
     },
-    /// An empty track label.
-    #[error("an observation at t = {t} s has an empty track label")]
-    EmptyLabel {
-        /// The image's time, s.
-        t: f64,
-    },
     /// More live tracks than the capacity reserved.
     #[error(
         "{live} live tracks would exceed the capacity of {capacity} reserved \

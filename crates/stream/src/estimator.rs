@@ -2,6 +2,7 @@
 //! inputs and images, with a bounded history to fuse late images at their exposure time.
 
 use crate::StreamError;
+use crate::association::{self, AssociationConfig, Correction};
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
 use vislink_core::{
@@ -24,6 +25,9 @@ pub struct StreamConfig {
     /// The most live tracks: their state buffers are reserved for this many at the start,
     /// so that births and deaths up to it allocate no state memory. Default 1024.
     pub capacity: usize,
+    /// How unlabelled detections are given the labels of the live tracks
+    /// ([`association`](crate::association)).
+    pub association: AssociationConfig,
 }
 
 impl Default for StreamConfig {
@@ -33,13 +37,15 @@ impl Default for StreamConfig {
             twist_mode: TwistMode::Varying,
             history: 1.0,
             capacity: 1024,
+            association: AssociationConfig::default(),
         }
     }
 }
 
 /// One observation of a track in an image: its label and its feature state `(X, Y)`
 /// (pixels of the ideal camera relative to the principal point, math §1.1; a calibrated
-/// camera's raw pixels undistorted, math §14.5), and its depth if known.
+/// camera's raw pixels undistorted, math §14.5), and its depth if known. An empty label is
+/// an unlabelled detection, to be associated with a live track (re-acquisition).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observation<'a> {
     /// The track's label.
@@ -58,6 +64,8 @@ pub struct Track {
     id: Arc<str>,
     born: f64,
     last_seen: f64,
+    /// Whether the last observation was an unlabelled detection given to this track.
+    associated: bool,
 }
 
 impl Track {
@@ -75,6 +83,27 @@ impl Track {
     pub fn last_seen(&self) -> f64 {
         self.last_seen
     }
+
+    /// Whether its last observation was an unlabelled detection associated with it.
+    pub fn associated(&self) -> bool {
+        self.associated
+    }
+}
+
+/// The association of one image's unlabelled detections.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct AssociationReport {
+    /// The image's time, s.
+    pub t: f64,
+    /// The common image motion found ([`Correction`]), if the image had detections and
+    /// tracks to give them to.
+    pub correction: Option<Correction>,
+    /// For each observation of the image in order, if it was an unlabelled detection: the
+    /// label it was given and its distance to the corrected prediction (pixels), or `None`
+    /// (unassigned: clutter, or a feature the estimator does not track). `None` entries of
+    /// labelled observations are left out: `detections[k]` is the image's `k`-th
+    /// observation with an empty label.
+    pub detections: Vec<Option<(Arc<str>, f64)>>,
 }
 
 /// What feeding one image did.
@@ -89,6 +118,10 @@ pub struct ImageReport {
     pub late: bool,
     /// The image was older than the history: skipped, nothing fused.
     pub too_old: bool,
+    /// Unlabelled detections given to a live track.
+    pub associated: usize,
+    /// Unlabelled detections left unassigned (not fused).
+    pub unassigned: usize,
 }
 
 /// Counts over the estimator's life.
@@ -104,6 +137,11 @@ pub struct StreamCounters {
     pub births: u64,
     /// Tracks that died: reconstructed out of the image.
     pub deaths: u64,
+    /// Unlabelled detections given to a live track (counted again when a late image
+    /// re-associates a later one).
+    pub associated: u64,
+    /// Unlabelled detections left unassigned.
+    pub unassigned: u64,
 }
 
 /// The estimate at one time: the time, the robot's configuration, the inputs held since the
@@ -238,6 +276,12 @@ pub struct StreamEstimator {
     /// The most observations an image has had: every history entry is given room for them,
     /// so that an entry reused for an image does not grow.
     widest_image: usize,
+    /// The association of the last image fused that had unlabelled detections.
+    last_association: AssociationReport,
+    /// Scratch of the association: the candidates' indices and predictions, the detections.
+    candidates: Vec<usize>,
+    predicted: Vec<(f64, f64)>,
+    detections: Vec<(f64, f64)>,
     counters: StreamCounters,
 }
 
@@ -319,6 +363,10 @@ impl StreamEstimator {
             labels: HashSet::new(),
             index: HashMap::with_capacity(config.capacity),
             widest_image: 0,
+            last_association: AssociationReport::default(),
+            candidates: Vec::new(),
+            predicted: Vec::new(),
+            detections: Vec::new(),
             counters: StreamCounters::default(),
         })
     }
@@ -373,6 +421,12 @@ impl StreamEstimator {
         let &i = self.index.get(id)?;
         let s = &self.now.state[3 * i..3 * i + 3];
         Some([s[0], s[1], s[2]])
+    }
+
+    /// The association of the last image fused that had unlabelled detections (for a late
+    /// image, as made at its exposure time).
+    pub fn last_association(&self) -> &AssociationReport {
+        &self.last_association
     }
 
     /// The counts so far.
@@ -597,13 +651,16 @@ impl StreamEstimator {
         }
     }
 
-    /// Re-anchors the live tracks an image observes and gives birth to the new ones.
+    /// Re-anchors the live tracks an image observes and gives birth to the new ones; its
+    /// unlabelled detections are first associated with the live tracks it does not name.
     fn fuse(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
         let t = event.t;
         let mut report = ImageReport::default();
+        let labelled = |o: &&Stored| !o.id.is_empty();
         let births = event
             .observations
             .iter()
+            .filter(labelled)
             .filter(|o| !self.index.contains_key(&*o.id))
             .count();
         let live = self.now.tracks.len() + births;
@@ -616,6 +673,7 @@ impl StreamEstimator {
         if let Some(o) = event
             .observations
             .iter()
+            .filter(labelled)
             .find(|o| o.z.is_none() && !self.index.contains_key(&*o.id))
         {
             return Err(StreamError::NoDepth {
@@ -623,35 +681,100 @@ impl StreamEstimator {
                 t,
             });
         }
-        for o in &event.observations {
-            match self.index.get(&*o.id) {
-                Some(&i) => {
-                    let s = &mut self.now.state[3 * i..3 * i + 3];
-                    s[0] = o.x;
-                    s[1] = o.y;
-                    if let Some(z) = o.z {
-                        s[2] = z;
-                    }
-                    self.now.tracks[i].last_seen = t;
-                    report.fused += 1;
-                }
-                None => {
-                    let i = self.now.tracks.len();
-                    self.now.tracks.push(Track {
-                        id: Arc::clone(&o.id),
-                        born: t,
-                        last_seen: t,
-                    });
-                    self.now.state.extend([o.x, o.y, o.z.unwrap_or(1.0)]);
-                    self.index.insert(Arc::clone(&o.id), i);
-                    report.born += 1;
-                    self.counters.births += 1;
-                }
-            }
+        if event.observations.iter().any(|o| o.id.is_empty()) {
+            self.associate(event, &mut report);
+        }
+        for o in event.observations.iter().filter(labelled) {
+            self.observe(&o.id, o, t, false, &mut report);
         }
         // The state was re-anchored: a multistep history starts afresh.
         self.integrator.restart();
         Ok(report)
+    }
+
+    /// Re-anchors live track `id` to `o`, or gives it birth.
+    fn observe(
+        &mut self,
+        id: &Arc<str>,
+        o: &Stored,
+        t: f64,
+        associated: bool,
+        report: &mut ImageReport,
+    ) {
+        match self.index.get(&**id) {
+            Some(&i) => {
+                let s = &mut self.now.state[3 * i..3 * i + 3];
+                s[0] = o.x;
+                s[1] = o.y;
+                if let Some(z) = o.z {
+                    s[2] = z;
+                }
+                let track = &mut self.now.tracks[i];
+                track.last_seen = t;
+                track.associated = associated;
+                report.fused += 1;
+            }
+            None => {
+                let i = self.now.tracks.len();
+                self.now.tracks.push(Track {
+                    id: Arc::clone(id),
+                    born: t,
+                    last_seen: t,
+                    associated,
+                });
+                self.now.state.extend([o.x, o.y, o.z.unwrap_or(1.0)]);
+                self.index.insert(Arc::clone(id), i);
+                report.born += 1;
+                self.counters.births += 1;
+            }
+        }
+    }
+
+    /// Gives the event's unlabelled detections to the live tracks it does not name
+    /// ([`association::associate`]) and fuses those assigned.
+    fn associate(&mut self, event: &Event, report: &mut ImageReport) {
+        self.candidates.clear();
+        self.predicted.clear();
+        for (i, track) in self.now.tracks.iter().enumerate() {
+            let named = event.observations.iter().any(|o| o.id == track.id);
+            if !named {
+                self.candidates.push(i);
+                self.predicted
+                    .push((self.now.state[3 * i], self.now.state[3 * i + 1]));
+            }
+        }
+        self.detections.clear();
+        self.detections.extend(
+            event
+                .observations
+                .iter()
+                .filter(|o| o.id.is_empty())
+                .map(|o| (o.x, o.y)),
+        );
+        let outcome =
+            association::associate(&self.predicted, &self.detections, &self.config.association);
+        let mut result = std::mem::take(&mut self.last_association);
+        result.t = event.t;
+        result.correction = (!self.predicted.is_empty()).then_some(outcome.correction);
+        result.detections.clear();
+        let detections = event.observations.iter().filter(|o| o.id.is_empty());
+        for (o, assigned) in detections.zip(&outcome.assigned) {
+            match assigned {
+                Some((k, distance)) => {
+                    let id = Arc::clone(&self.now.tracks[self.candidates[*k]].id);
+                    self.observe(&id, o, event.t, true, report);
+                    result.detections.push(Some((id, *distance)));
+                    report.associated += 1;
+                }
+                None => {
+                    result.detections.push(None);
+                    report.unassigned += 1;
+                }
+            }
+        }
+        self.counters.associated += report.associated as u64;
+        self.counters.unassigned += report.unassigned as u64;
+        self.last_association = result;
     }
 
     /// Integrates the present estimate to `t` (no-op at the present) and lets the tracks
@@ -787,9 +910,6 @@ impl StreamEstimator {
         observations: &[Observation<'_>],
     ) -> Result<(), StreamError> {
         for (k, o) in observations.iter().enumerate() {
-            if o.id.is_empty() {
-                return Err(StreamError::EmptyLabel { t });
-            }
             let bad = |what, value, requirement| StreamError::BadObservation {
                 id: o.id.to_string(),
                 t,
@@ -807,7 +927,7 @@ impl StreamEstimator {
             {
                 return Err(bad("z", z, "must be finite and positive"));
             }
-            if observations[..k].iter().any(|p| p.id == o.id) {
+            if !o.id.is_empty() && observations[..k].iter().any(|p| p.id == o.id) {
                 return Err(StreamError::DuplicateTrack {
                     id: o.id.to_string(),
                     t,

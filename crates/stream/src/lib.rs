@@ -39,10 +39,13 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod association;
 mod error;
 mod estimator;
 
+pub use association::{AssociationConfig, CommonMotion, Correction};
 pub use error::StreamError;
 pub use estimator::{
-    ImageReport, Observation, StreamConfig, StreamCounters, StreamEstimator, Track,
+    AssociationReport, ImageReport, Observation, StreamConfig, StreamCounters, StreamEstimator,
+    Track,
 };

@@ -1,0 +1,516 @@
+//! Re-acquisition: unlabelled detections given the labels of the live tracks they are.
+//!
+//! After a blackout every reconstructed point has drifted with the odometry's error, by about
+//! the same image motion, often by more than the distance between two features: matching each
+//! detection to its nearest prediction would swap features. So the common image motion of
+//! the constellation is estimated first, robustly (RANSAC over candidate pairs: a
+//! translation, or a similarity), the predictions are corrected by it, and the detections are
+//! then assigned to the tracks **globally** (the optimal assignment over the whole image,
+//! Hungarian algorithm) within a pixel gate. A detection farther than the gate from every
+//! corrected prediction stays unassigned (clutter), a track without a detection stays
+//! predicted.
+//!
+//! The assignment is written here rather than taken from a crate: the well-kept assignment
+//! crates solve integer or `Ord` costs, and the gate needs a rectangular problem with a
+//! "none" option on both sides; the O(n³) shortest-augmenting-path form of the Hungarian
+//! algorithm below is 60 lines and tested against brute force.
+
+/// The model of the common image motion estimated before the assignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CommonMotion {
+    /// None: detections are assigned to the predictions as they are.
+    None,
+    /// A translation of the whole image.
+    Translation,
+    /// A similarity: a rotation about the optical axis, a scale and a translation (the
+    /// default; it also absorbs a depth error along the optical axis).
+    #[default]
+    Similarity,
+}
+
+/// The settings of the association.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AssociationConfig {
+    /// The gate, pixels: a detection is given to a track only within this distance of its
+    /// prediction corrected by the common motion (also the inlier radius of the motion's
+    /// estimation). Default 15 px.
+    pub gate_px: f64,
+    /// The common-motion model. Default [`CommonMotion::Similarity`].
+    pub motion: CommonMotion,
+    /// The most motion hypotheses tried (all of them when the candidate pairs are fewer).
+    /// Default 4000.
+    pub hypotheses: usize,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        AssociationConfig {
+            gate_px: 15.0,
+            motion: CommonMotion::Similarity,
+            hypotheses: 4000,
+        }
+    }
+}
+
+/// The common image motion found: a predicted point `p` is corrected to
+/// `s R(θ) p + (dx, dy)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correction {
+    /// Translation along `X`, pixels.
+    pub dx: f64,
+    /// Translation along `Y`, pixels.
+    pub dy: f64,
+    /// Scale.
+    pub scale: f64,
+    /// Rotation about the optical axis, rad.
+    pub rotation: f64,
+    /// Predictions with a detection within the gate after the correction.
+    pub inliers: usize,
+}
+
+impl Correction {
+    /// No correction.
+    pub const IDENTITY: Correction = Correction {
+        dx: 0.0,
+        dy: 0.0,
+        scale: 1.0,
+        rotation: 0.0,
+        inliers: 0,
+    };
+
+    /// The corrected point.
+    pub fn apply(&self, (x, y): (f64, f64)) -> (f64, f64) {
+        let (c, s) = (
+            self.scale * self.rotation.cos(),
+            self.scale * self.rotation.sin(),
+        );
+        (c * x - s * y + self.dx, s * x + c * y + self.dy)
+    }
+
+    /// How far the correction moves the point `p`, pixels.
+    pub fn shift(&self, p: (f64, f64)) -> f64 {
+        let q = self.apply(p);
+        (q.0 - p.0).hypot(q.1 - p.1)
+    }
+
+    /// The similarity mapping `(p1, p2)` to `(d1, d2)` (`p1 ≠ p2`), as complex numbers:
+    /// `z = (d2 − d1)/(p2 − p1)`, `t = d1 − z p1`.
+    fn through(p1: (f64, f64), p2: (f64, f64), d1: (f64, f64), d2: (f64, f64)) -> Option<Self> {
+        let (ax, ay) = (p2.0 - p1.0, p2.1 - p1.1);
+        let (bx, by) = (d2.0 - d1.0, d2.1 - d1.1);
+        let n = ax * ax + ay * ay;
+        if n < 1e-12 {
+            return None;
+        }
+        let (zr, zi) = ((bx * ax + by * ay) / n, (by * ax - bx * ay) / n);
+        Some(Correction {
+            dx: d1.0 - (zr * p1.0 - zi * p1.1),
+            dy: d1.1 - (zi * p1.0 + zr * p1.1),
+            scale: zr.hypot(zi),
+            rotation: zi.atan2(zr),
+            inliers: 0,
+        })
+    }
+
+    /// The least-squares correction of `model` mapping each `p` to its `d`.
+    fn fit(model: CommonMotion, pairs: &[((f64, f64), (f64, f64))]) -> Self {
+        let n = pairs.len() as f64;
+        if pairs.is_empty() || model == CommonMotion::None {
+            return Correction::IDENTITY;
+        }
+        let mean =
+            |f: &dyn Fn(&((f64, f64), (f64, f64))) -> f64| pairs.iter().map(f).sum::<f64>() / n;
+        let (px, py, dx, dy) = (
+            mean(&|q| q.0.0),
+            mean(&|q| q.0.1),
+            mean(&|q| q.1.0),
+            mean(&|q| q.1.1),
+        );
+        if model == CommonMotion::Translation || pairs.len() < 2 {
+            return Correction {
+                dx: dx - px,
+                dy: dy - py,
+                ..Correction::IDENTITY
+            };
+        }
+        // Procrustes in the complex plane: z = Σ (d − d̄)(p − p̄)* / Σ |p − p̄|².
+        let (mut zr, mut zi, mut norm) = (0.0, 0.0, 0.0);
+        for ((x, y), (u, v)) in pairs {
+            let (ax, ay, bx, by) = (x - px, y - py, u - dx, v - dy);
+            zr += bx * ax + by * ay;
+            zi += by * ax - bx * ay;
+            norm += ax * ax + ay * ay;
+        }
+        if norm < 1e-12 {
+            return Correction {
+                dx: dx - px,
+                dy: dy - py,
+                ..Correction::IDENTITY
+            };
+        }
+        let (zr, zi) = (zr / norm, zi / norm);
+        Correction {
+            dx: dx - (zr * px - zi * py),
+            dy: dy - (zi * px + zr * py),
+            scale: zr.hypot(zi),
+            rotation: zi.atan2(zr),
+            inliers: 0,
+        }
+    }
+}
+
+/// The outcome of one association.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Association {
+    /// The common motion found.
+    pub correction: Correction,
+    /// For each detection, in order: the index of the prediction it was given and its
+    /// distance after the correction (pixels), or `None`.
+    pub assigned: Vec<Option<(usize, f64)>>,
+}
+
+/// A small deterministic generator for the hypotheses' samples (xorshift64*).
+struct Sampler(u64);
+
+impl Sampler {
+    fn below(&mut self, n: usize) -> usize {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as usize % n.max(1)
+    }
+}
+
+/// Assigns `detections` to `predicted` points: the common motion first (see the module's
+/// documentation), then the optimal assignment within the gate.
+pub fn associate(
+    predicted: &[(f64, f64)],
+    detections: &[(f64, f64)],
+    config: &AssociationConfig,
+) -> Association {
+    let correction = common_motion(predicted, detections, config);
+    let corrected: Vec<(f64, f64)> = predicted.iter().map(|&p| correction.apply(p)).collect();
+    let gate = config.gate_px;
+    let cost = |i: usize, j: usize| {
+        let (p, d) = (corrected[i], detections[j]);
+        (p.0 - d.0).hypot(p.1 - d.1)
+    };
+    let rows = assign(predicted.len(), detections.len(), gate, &cost);
+    let mut assigned = vec![None; detections.len()];
+    for (i, j) in rows.into_iter().enumerate() {
+        if let Some(j) = j {
+            assigned[j] = Some((i, cost(i, j)));
+        }
+    }
+    Association {
+        correction,
+        assigned,
+    }
+}
+
+/// The inliers of `c`: every prediction whose nearest detection after `c` is within the
+/// gate, and the sum of those distances.
+fn score(
+    c: &Correction,
+    predicted: &[(f64, f64)],
+    detections: &[(f64, f64)],
+    gate: f64,
+) -> (usize, f64) {
+    let mut inliers = 0;
+    let mut residual = 0.0;
+    for &p in predicted {
+        let q = c.apply(p);
+        let nearest = detections
+            .iter()
+            .map(|d| (q.0 - d.0).hypot(q.1 - d.1))
+            .fold(f64::INFINITY, f64::min);
+        if nearest <= gate {
+            inliers += 1;
+            residual += nearest;
+        }
+    }
+    (inliers, residual)
+}
+
+/// The common motion: the hypothesis with the most inliers (then the least residual), among
+/// no motion and the model's hypotheses from candidate pairs, refined by least squares on
+/// its inliers.
+fn common_motion(
+    predicted: &[(f64, f64)],
+    detections: &[(f64, f64)],
+    config: &AssociationConfig,
+) -> Correction {
+    let gate = config.gate_px;
+    let better = |a: (usize, f64), b: (usize, f64)| a.0 > b.0 || (a.0 == b.0 && a.1 < b.1);
+    let mut best = Correction::IDENTITY;
+    let mut best_score = score(&best, predicted, detections, gate);
+    let (n, m) = (predicted.len(), detections.len());
+    if config.motion != CommonMotion::None && n > 0 && m > 0 {
+        let mut sampler = Sampler(0x9E37_79B9_7F4A_7C15 ^ (n as u64) << 32 ^ m as u64);
+        let mut consider = |c: Correction| {
+            let s = score(&c, predicted, detections, gate);
+            if better(s, best_score) {
+                best = c;
+                best_score = s;
+            }
+        };
+        match config.motion {
+            CommonMotion::Translation if n * m <= config.hypotheses => {
+                for p in predicted {
+                    for d in detections {
+                        consider(Correction {
+                            dx: d.0 - p.0,
+                            dy: d.1 - p.1,
+                            ..Correction::IDENTITY
+                        });
+                    }
+                }
+            }
+            CommonMotion::Translation => {
+                for _ in 0..config.hypotheses {
+                    let (p, d) = (predicted[sampler.below(n)], detections[sampler.below(m)]);
+                    consider(Correction {
+                        dx: d.0 - p.0,
+                        dy: d.1 - p.1,
+                        ..Correction::IDENTITY
+                    });
+                }
+            }
+            _ if n >= 2 && m >= 2 => {
+                for _ in 0..config.hypotheses {
+                    let (i1, i2) = (sampler.below(n), sampler.below(n));
+                    let (j1, j2) = (sampler.below(m), sampler.below(m));
+                    if i1 == i2 || j1 == j2 {
+                        continue;
+                    }
+                    let pair = (predicted[i1], predicted[i2]);
+                    if let Some(c) =
+                        Correction::through(pair.0, pair.1, detections[j1], detections[j2])
+                            // A plausible image motion: no mirror, a bounded zoom.
+                            .filter(|c| (0.5..2.0).contains(&c.scale))
+                    {
+                        consider(c);
+                    }
+                }
+            }
+            _ => {}
+        }
+        // Refinement: least squares on the inliers, twice.
+        for _ in 0..2 {
+            let pairs: Vec<((f64, f64), (f64, f64))> = predicted
+                .iter()
+                .filter_map(|&p| {
+                    let q = best.apply(p);
+                    detections
+                        .iter()
+                        .map(|&d| (d, (q.0 - d.0).hypot(q.1 - d.1)))
+                        .filter(|(_, e)| *e <= gate)
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                        .map(|(d, _)| (p, d))
+                })
+                .collect();
+            let refined = Correction::fit(config.motion, &pairs);
+            let s = score(&refined, predicted, detections, gate);
+            if !better(best_score, s) {
+                best = refined;
+                best_score = s;
+            }
+        }
+    }
+    Correction {
+        inliers: best_score.0,
+        ..best
+    }
+}
+
+/// The optimal assignment of `n` rows to `m` columns of cost `cost(i, j)`, a pair allowed
+/// only within `gate`, each row and column also free to stay unassigned at cost `gate`:
+/// `out[i]` is row `i`'s column. The square problem of size `n + m` (rows, then one "none"
+/// row per column; columns, then one "none" column per row) is solved by the shortest
+/// augmenting path form of the Hungarian algorithm with potentials, O((n + m)³).
+pub fn assign(
+    n: usize,
+    m: usize,
+    gate: f64,
+    cost: &dyn Fn(usize, usize) -> f64,
+) -> Vec<Option<usize>> {
+    let size = n + m;
+    // Forbidden pairs cost more than any solution that leaves everything unassigned.
+    let forbidden = 1.0 + 2.0 * gate * size as f64;
+    let c = |i: usize, j: usize| -> f64 {
+        match (i < n, j < m) {
+            (true, true) => {
+                let d = cost(i, j);
+                if d <= gate { d } else { forbidden }
+            }
+            (true, false) | (false, true) => gate,
+            (false, false) => 0.0,
+        }
+    };
+    // 1-based arrays, column 0 the virtual start (the classic formulation).
+    let mut u = vec![0.0; size + 1];
+    let mut v = vec![0.0; size + 1];
+    let mut row_of = vec![0usize; size + 1];
+    let mut way = vec![0usize; size + 1];
+    for i in 1..=size {
+        row_of[0] = i;
+        let mut j0 = 0;
+        let mut min_to = vec![f64::INFINITY; size + 1];
+        let mut used = vec![false; size + 1];
+        loop {
+            used[j0] = true;
+            let i0 = row_of[j0];
+            let (mut delta, mut j1) = (f64::INFINITY, 0);
+            for j in 1..=size {
+                if !used[j] {
+                    let reduced = c(i0 - 1, j - 1) - u[i0] - v[j];
+                    if reduced < min_to[j] {
+                        min_to[j] = reduced;
+                        way[j] = j0;
+                    }
+                    if min_to[j] < delta {
+                        delta = min_to[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=size {
+                if used[j] {
+                    u[row_of[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    min_to[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if row_of[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            row_of[j0] = row_of[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut out = vec![None; n];
+    for j in 1..=m {
+        let i = row_of[j];
+        if (1..=n).contains(&i) && cost(i - 1, j - 1) <= gate {
+            out[i - 1] = Some(j - 1);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every assignment of the rows (each to a column or none, columns used once), by brute
+    /// force: the least total cost, a pair within the gate, "none" costing the gate on both
+    /// sides.
+    fn brute(n: usize, m: usize, gate: f64, cost: &dyn Fn(usize, usize) -> f64) -> f64 {
+        fn go(
+            i: usize,
+            n: usize,
+            m: usize,
+            used: &mut Vec<bool>,
+            gate: f64,
+            cost: &dyn Fn(usize, usize) -> f64,
+        ) -> f64 {
+            if i == n {
+                return gate * used.iter().filter(|u| !**u).count() as f64;
+            }
+            let mut best = gate + go(i + 1, n, m, used, gate, cost);
+            for j in 0..m {
+                if !used[j] && cost(i, j) <= gate {
+                    used[j] = true;
+                    best = best.min(cost(i, j) + go(i + 1, n, m, used, gate, cost));
+                    used[j] = false;
+                }
+            }
+            best
+        }
+        go(0, n, m, &mut vec![false; m], gate, cost)
+    }
+
+    #[test]
+    fn the_assignment_is_optimal() {
+        let mut s = Sampler(7);
+        for case in 0..200 {
+            let (n, m) = (1 + case % 5, 1 + (case / 5) % 6);
+            let costs: Vec<f64> = (0..n * m).map(|_| s.below(1000) as f64 / 50.0).collect();
+            let cost = |i: usize, j: usize| costs[i * m + j];
+            let gate = 8.0;
+            let out = assign(n, m, gate, &cost);
+            let mut used = vec![false; m];
+            let mut total = 0.0;
+            for (i, j) in out.iter().enumerate() {
+                match j {
+                    Some(j) => {
+                        assert!(!used[*j] && cost(i, *j) <= gate);
+                        used[*j] = true;
+                        total += cost(i, *j);
+                    }
+                    None => total += gate,
+                }
+            }
+            total += gate * used.iter().filter(|u| !**u).count() as f64;
+            let best = brute(n, m, gate, &cost);
+            assert!(
+                (total - best).abs() < 1e-9,
+                "case {case}: {total} vs {best}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_shifted_rotated_constellation_is_recovered_with_clutter() {
+        // A grid of points 40 px apart, moved by a similarity of 90 px: nearest neighbours
+        // would swap them all.
+        let predicted: Vec<(f64, f64)> = (0..12)
+            .map(|k| {
+                (
+                    -100.0 + 40.0 * (k % 4) as f64,
+                    -60.0 + 40.0 * (k / 4) as f64,
+                )
+            })
+            .collect();
+        let truth = Correction {
+            dx: 70.0,
+            dy: -55.0,
+            scale: 1.04,
+            rotation: 0.05,
+            inliers: 0,
+        };
+        let mut detections: Vec<(f64, f64)> =
+            predicted.iter().rev().map(|&p| truth.apply(p)).collect();
+        detections.extend([(200.0, 150.0), (-250.0, 10.0), (5.0, 190.0)]);
+        let a = associate(&predicted, &detections, &AssociationConfig::default());
+        for (j, got) in a.assigned.iter().enumerate() {
+            match j {
+                0..12 => assert_eq!(got.map(|g| g.0), Some(11 - j), "detection {j}"),
+                _ => assert_eq!(*got, None, "clutter {j}"),
+            }
+        }
+        assert!(
+            (a.correction.dx - 70.0).abs() < 1e-6 && (a.correction.rotation - 0.05).abs() < 1e-9
+        );
+        // Nearest neighbours alone would not do.
+        let plain = AssociationConfig {
+            motion: CommonMotion::None,
+            ..AssociationConfig::default()
+        };
+        let a = associate(&predicted, &detections, &plain);
+        assert!(
+            a.assigned[..12]
+                .iter()
+                .enumerate()
+                .any(|(j, g)| g.map(|g| g.0) != Some(11 - j))
+        );
+    }
+}
