@@ -23,6 +23,11 @@ impl Recording {
     /// 300 INPUTS rows at 100 Hz (every tenth 3 ms late, so the rate is uneven), the
     /// camera's twist changing every row.
     fn new() -> Self {
+        Recording::with_rows(300)
+    }
+
+    /// [`Recording::new`] over `count` rows.
+    fn with_rows(count: usize) -> Self {
         let landmarks = (0..8)
             .map(|i| {
                 let a = i as f64 * 0.8;
@@ -32,7 +37,7 @@ impl Recording {
         let mut rows = Vec::new();
         let mut q = FreeCamera::configuration(&Isometry3::identity()).to_vec();
         let mut t = 0.0;
-        for k in 0..300 {
+        for k in 0..count {
             let s = k as f64 * 0.01;
             let u = [
                 0.10 * (1.3 * s).sin(),
@@ -623,4 +628,183 @@ fn the_command_line_replays_streams_and_plots_them() {
         std::fs::read_to_string(dir.path("tracks.csv")).unwrap(),
         files[2].1
     );
+}
+
+/// Re-acquisition after a 2 s blackout on biased odometry (a gyro bias of 0.1 rad/s and a
+/// speed 10 % high): every reconstructed point has drifted by more than the spacing between
+/// points; every image after the blackout is unlabelled, with 3 clutter detections. With
+/// the default `[association]`, every detection gets its right label in every image, no
+/// clutter is fused, and the tracks re-anchor.
+#[test]
+fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
+    let rec = Recording::with_rows(420);
+    let (blackout, end) = ((0.8, 2.8), 4.0);
+    // The odometry as logged: biased.
+    let mut inputs = String::from("t,vx,vy,vz,wx,wy,wz\n");
+    for (t, u, _) in &rec.rows {
+        inputs += &format!(
+            "{t},{},{},{},{},{},{}\n",
+            u[0],
+            u[1],
+            1.1 * u[2],
+            u[3],
+            u[4] + 0.1,
+            u[5]
+        );
+    }
+    let mut tracks = String::from("t,id,X,Y,Z\n");
+    // Per line of TRACKS.csv: the landmark it is (None: clutter), for unlabelled rows.
+    let mut truth_of_line: Vec<(u64, Option<usize>)> = Vec::new();
+    let mut line = 1u64;
+    let mut clutter = 12345u64;
+    let mut next = || {
+        clutter ^= clutter << 13;
+        clutter ^= clutter >> 7;
+        clutter ^= clutter << 17;
+        (clutter % 10_000) as f64 / 10_000.0
+    };
+    let mut k = 0;
+    loop {
+        let t = 0.004 + k as f64 / 30.0;
+        k += 1;
+        if t > end {
+            break;
+        }
+        if (blackout.0..blackout.1).contains(&t) {
+            continue;
+        }
+        let labelled = t < blackout.0;
+        for j in 0..8 {
+            let i = (j * 5 + k * 3) % 8;
+            let [x, y, z] = rec.truth(i, t);
+            line += 1;
+            if labelled {
+                let z = if k == 1 {
+                    format!("{z}")
+                } else {
+                    String::new()
+                };
+                tracks += &format!("{t},p{i},{x},{y},{z}\n");
+            } else {
+                tracks += &format!("{t},,{x},{y},\n");
+                truth_of_line.push((line, Some(i)));
+            }
+        }
+        if !labelled {
+            for _ in 0..3 {
+                let (x, y) = (-320.0 + 640.0 * next(), -240.0 + 480.0 * next());
+                line += 1;
+                tracks += &format!("{t},,{x},{y},\n");
+                truth_of_line.push((line, None));
+            }
+        }
+    }
+    let dir = TempDir::new("reacquisition");
+    let setup = format!("{SETUP}[estimator]\nscheme = \"rk4\"\n");
+    for (name, text) in [
+        ("setup.toml", &setup),
+        ("inputs.csv", &inputs),
+        ("tracks.csv", &tracks),
+    ] {
+        std::fs::write(dir.path(name), text).unwrap();
+    }
+    let summary = replay::replay_stream_files(
+        &vislink::Registry::builtin(),
+        &dir.path("setup.toml"),
+        &dir.path("inputs.csv"),
+        &dir.path("tracks.csv"),
+        (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
+        &ReplayOverrides::default(),
+    )
+    .unwrap();
+    // The drift at the end of the blackout, against the spacing of the points.
+    let est = read_est(&std::fs::read_to_string(dir.path("est.csv")).unwrap());
+    let last_dark = rec
+        .rows
+        .iter()
+        .map(|r| r.0)
+        .filter(|&t| t < blackout.1)
+        .last()
+        .unwrap();
+    let drift = est
+        .iter()
+        .filter(|r| r.0 == last_dark)
+        .map(|(t, id, s, _)| {
+            let truth = rec.truth(id[1..].parse().unwrap(), *t);
+            (s[0] - truth[0]).hypot(s[1] - truth[1])
+        })
+        .fold(f64::INFINITY, f64::min);
+    let points: Vec<[f64; 3]> = (0..8).map(|i| rec.truth(i, last_dark)).collect();
+    let spacing = (0..8)
+        .flat_map(|a| (0..8).filter(move |&b| b != a).map(move |b| (a, b)))
+        .map(|(a, b)| (points[a][0] - points[b][0]).hypot(points[a][1] - points[b][1]))
+        .fold(f64::INFINITY, f64::min);
+    eprintln!("drift {drift:.1} px (every point), spacing {spacing:.1} px");
+    assert!(
+        drift > spacing,
+        "every point drifted by more than the spacing"
+    );
+    // Every decision of the audit file is right.
+    let audit = std::fs::read_to_string(dir.path("associations.csv")).unwrap();
+    let mut lines = audit.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "line,t,track,distance_px,correction_px"
+    );
+    let decisions: Vec<(u64, String)> = lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].parse().unwrap(), c[2].to_string())
+        })
+        .collect();
+    assert_eq!(decisions.len(), truth_of_line.len());
+    for ((line, given), (expected_line, landmark)) in decisions.iter().zip(&truth_of_line) {
+        assert_eq!(line, expected_line);
+        let expected = landmark.map_or(String::new(), |i| format!("p{i}"));
+        assert_eq!(given, &expected, "TRACKS.csv line {line}");
+    }
+    assert_eq!(summary.unassigned, summary.unlabelled - summary.associated);
+    assert!(summary.largest_correction_px > spacing, "{summary:?}");
+    // The tracks re-anchored: right after the first image back, the drift is gone.
+    let first_back = rec
+        .rows
+        .iter()
+        .map(|r| r.0)
+        .find(|&t| t > blackout.1 + 0.04)
+        .unwrap();
+    let after = est
+        .iter()
+        .filter(|r| r.0 == first_back)
+        .map(|(t, id, s, _)| {
+            let truth = rec.truth(id[1..].parse().unwrap(), *t);
+            (s[0] - truth[0]).hypot(s[1] - truth[1])
+        })
+        .fold(0.0, f64::max);
+    eprintln!("after re-acquisition: {after:.2} px");
+    assert!(after < drift / 10.0, "{after} px after, {drift} px before");
+    // Without the common motion, nearest neighbours within a gate as wide as the drift
+    // swap points: the check can fail.
+    let nearest = format!("{setup}[association]\nmotion = \"none\"\ngate_px = 200.0\n");
+    std::fs::write(dir.path("setup.toml"), nearest).unwrap();
+    replay::replay_stream_files(
+        &vislink::Registry::builtin(),
+        &dir.path("setup.toml"),
+        &dir.path("inputs.csv"),
+        &dir.path("tracks.csv"),
+        (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
+        &ReplayOverrides::default(),
+    )
+    .unwrap();
+    let audit = std::fs::read_to_string(dir.path("associations.csv")).unwrap();
+    let wrong = audit
+        .lines()
+        .skip(1)
+        .zip(&truth_of_line)
+        .filter(|(l, (_, landmark))| {
+            let given = l.split(',').nth(2).unwrap_or("");
+            given != landmark.map_or(String::new(), |i| format!("p{i}"))
+        })
+        .count();
+    eprintln!("nearest neighbours: {wrong} of {} decisions wrong", truth_of_line.len());
+    assert!(wrong > 0);
 }
