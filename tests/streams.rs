@@ -723,8 +723,7 @@ fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
         .rows
         .iter()
         .map(|r| r.0)
-        .filter(|&t| t < blackout.1)
-        .last()
+        .rfind(|&t| t < blackout.1)
         .unwrap();
     let drift = est
         .iter()
@@ -805,6 +804,9 @@ fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
             given != landmark.map_or(String::new(), |i| format!("p{i}"))
         })
         .count();
-    eprintln!("nearest neighbours: {wrong} of {} decisions wrong", truth_of_line.len());
+    eprintln!(
+        "nearest neighbours: {wrong} of {} decisions wrong",
+        truth_of_line.len()
+    );
     assert!(wrong > 0);
 }

@@ -113,13 +113,12 @@ impl Correction {
     }
 
     /// The least-squares correction of `model` mapping each `p` to its `d`.
-    fn fit(model: CommonMotion, pairs: &[((f64, f64), (f64, f64))]) -> Self {
+    fn fit(model: CommonMotion, pairs: &[Pair]) -> Self {
         let n = pairs.len() as f64;
         if pairs.is_empty() || model == CommonMotion::None {
             return Correction::IDENTITY;
         }
-        let mean =
-            |f: &dyn Fn(&((f64, f64), (f64, f64))) -> f64| pairs.iter().map(f).sum::<f64>() / n;
+        let mean = |f: &dyn Fn(&Pair) -> f64| pairs.iter().map(f).sum::<f64>() / n;
         let (px, py, dx, dy) = (
             mean(&|q| q.0.0),
             mean(&|q| q.0.1),
@@ -158,6 +157,9 @@ impl Correction {
         }
     }
 }
+
+/// A prediction and the detection matched to it.
+type Pair = ((f64, f64), (f64, f64));
 
 /// The outcome of one association.
 #[derive(Debug, Clone, PartialEq)]
@@ -297,7 +299,7 @@ fn common_motion(
         }
         // Refinement: least squares on the inliers, twice.
         for _ in 0..2 {
-            let pairs: Vec<((f64, f64), (f64, f64))> = predicted
+            let pairs: Vec<Pair> = predicted
                 .iter()
                 .filter_map(|&p| {
                     let q = best.apply(p);
@@ -397,8 +399,7 @@ pub fn assign(
         }
     }
     let mut out = vec![None; n];
-    for j in 1..=m {
-        let i = row_of[j];
+    for (j, &i) in row_of.iter().enumerate().take(m + 1).skip(1) {
         if (1..=n).contains(&i) && cost(i - 1, j - 1) <= gate {
             out[i - 1] = Some(j - 1);
         }
