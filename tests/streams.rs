@@ -810,3 +810,33 @@ fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
     );
     assert!(wrong > 0);
 }
+
+/// The book's re-acquisition table and figure are what `vislink reacquire` prints and draws.
+#[test]
+fn the_books_reacquisition_study_is_the_programs_output() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = TempDir::new("reacquire");
+    let args = ["reacquire", "--out"].map(String::from);
+    let mut args = args.to_vec();
+    args.push(dir.path("").display().to_string());
+    let mut printed = Vec::new();
+    vislink_cli::run(&args, &mut printed).expect("vislink reacquire");
+    let printed = String::from_utf8(printed).unwrap();
+    let book = std::fs::read_to_string(root.join("book/src/reacquisition.md")).unwrap();
+    for row in printed.lines().filter(|l| l.starts_with('|')) {
+        assert!(
+            book.contains(row),
+            "book/src/reacquisition.md lacks `{row}`"
+        );
+    }
+    let fresh = std::fs::read_to_string(dir.path("reacquire.svg")).unwrap();
+    let path = root.join("docs/figures/reacquire.svg");
+    if std::env::var_os("VISLINK_BLESS").is_some() {
+        std::fs::write(&path, &fresh).unwrap();
+    }
+    assert!(
+        std::fs::read_to_string(&path).unwrap_or_default() == fresh,
+        "docs/figures/reacquire.svg is stale: VISLINK_BLESS=1 cargo test --test integration \
+         reacquisition"
+    );
+}

@@ -32,6 +32,7 @@ mod blackout;
 mod noise;
 mod plots;
 mod progress;
+mod reacquire;
 mod replay;
 mod replay_plot;
 mod simulate;
@@ -135,6 +136,9 @@ enum Command {
     /// reconstruction against the filter's (`ekf`), during and after the blackout: mean and
     /// 95th percentile.
     Noise(noise::NoiseArgs),
+    /// Measures re-acquisition after blackouts of growing length on biased odometry, with
+    /// clutter: the detections given their right label and the clutter rejected, per scheme.
+    Reacquire(reacquire::ReacquireArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -272,6 +276,7 @@ fn run_with(
         Some(Command::Replay(a)) => replay::command(&a, out, &context),
         Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
+        Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }

@@ -1,0 +1,364 @@
+//! `vislink reacquire [--lengths 0.5,1,2,...] [--schemes rk4,...] [--out DIR]`: how well
+//! re-acquisition gives the features their labels back after blackouts of growing length on
+//! biased odometry, with clutter.
+//!
+//! The world: a free camera sways in front of eight landmarks 4 to 5 m away (its twist a sum
+//! of slow sines); the odometry it logs at 100 Hz is biased (a gyro bias of 0.05 rad/s about
+//! the camera's vertical axis, the forward speed read 10 % high). Images come at 30 Hz,
+//! labelled by the tracker until the blackout starts at t = 0.8 s; after the blackout, for
+//! 1.2 s, every image lists the eight landmarks **without labels**, in a shuffled order, plus
+//! 3 clutter detections spread over the image. The stream replay ([`vislink_replay`], its
+//! `[association]` at the defaults) gives each detection a label or none; the study counts,
+//! per scheme and blackout length, the detections given their right label and the clutter
+//! left unassigned.
+
+use crate::{CliError, Context, write_error};
+use nalgebra::Point3;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use vislink_core::text::Short;
+use vislink_replay::{ReplayOverrides, ReplaySetup};
+
+// `vislink reacquire`'s arguments; a plain comment, since a doc comment would become clap's
+// help text.
+#[derive(clap::Args, Debug)]
+pub(crate) struct ReacquireArgs {
+    /// Blackout lengths, s (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,6,8,12")]
+    lengths: Vec<f64>,
+    /// Plain schemes to compare (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "euler,rk4,exact")]
+    schemes: Vec<String>,
+    /// Writes reacquire.svg (the fraction of right labels against the blackout's length)
+    /// into this folder.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// The blackout's start, s, and how long unlabelled images come after it.
+const START: f64 = 0.8;
+const AFTER: f64 = 1.2;
+const CLUTTER: usize = 3;
+const POINTS: usize = 8;
+
+/// One cell of the study.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    /// Fraction of the landmarks' detections given their right label.
+    right: f64,
+    /// Fraction of the clutter left unassigned.
+    rejected: f64,
+    /// The drift of the reconstruction at the end of the blackout (its smallest over the
+    /// points), pixels.
+    drift: f64,
+}
+
+/// The camera's true twist at `s` (camera frame): slow sines, no net forward motion.
+fn twist(s: f64) -> [f64; 6] {
+    [
+        0.15 * (0.9 * s).sin(),
+        0.05 * (0.7 * s).cos(),
+        0.15 * (0.5 * s).sin(),
+        0.02 * (0.6 * s).sin(),
+        0.04 * (0.45 * s).cos(),
+        0.05 * (0.35 * s).sin(),
+    ]
+}
+
+/// The study of one scheme and blackout length.
+fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError> {
+    cell_in(setup, scheme, length).map_err(|e| match e {
+        Failure::Cli(e) => e,
+        Failure::Core(e) => CliError::Sim(e.into()),
+    })
+}
+
+/// What can go wrong in a cell: the replay's error, or the world's (the robot's motion).
+enum Failure {
+    Cli(CliError),
+    Core(vislink_core::CoreError),
+}
+
+impl From<vislink_core::CoreError> for Failure {
+    fn from(e: vislink_core::CoreError) -> Self {
+        Failure::Core(e)
+    }
+}
+
+impl From<vislink_replay::ReplayError> for Failure {
+    fn from(e: vislink_replay::ReplayError) -> Self {
+        Failure::Cli(e.into())
+    }
+}
+
+fn cell_in(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, Failure> {
+    let k = setup.robot.kinematics.as_ref();
+    let landmarks: Vec<Point3<f64>> = (0..POINTS)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / POINTS as f64;
+            Point3::new(0.9 * a.cos(), 0.6 * a.sin(), 4.0 + 0.15 * (i % 4) as f64)
+        })
+        .collect();
+    let end = START + length + AFTER;
+    let dt = 0.01;
+    let rows = (end / dt).ceil() as usize + 1;
+    let mut q = setup.robot.start.clone();
+    let mut configurations = Vec::with_capacity(rows);
+    let mut inputs = String::from("t,vx,vy,vz,wx,wy,wz\n");
+    for r in 0..rows {
+        let t = r as f64 * dt;
+        let u = twist(t);
+        configurations.push(q.clone());
+        inputs += &format!(
+            "{t},{},{},{},{},{},{}\n",
+            u[0],
+            u[1],
+            1.1 * u[2],
+            u[3],
+            u[4] + 0.05,
+            u[5]
+        );
+        let mut next = vec![0.0; q.len()];
+        k.advance(&q, &u, dt, &mut next)?;
+        q = next;
+    }
+    let f = setup.camera.focal_px();
+    let truth = |i: usize, t: f64| -> Result<(f64, f64, f64), Failure> {
+        let r = ((t / dt).floor() as usize).min(rows - 1);
+        let mut q = vec![0.0; configurations[r].len()];
+        k.advance(
+            &configurations[r],
+            &twist(r as f64 * dt),
+            t - r as f64 * dt,
+            &mut q,
+        )?;
+        let p = k.camera_pose(&q)?.inverse() * landmarks[i];
+        Ok((f * p.x / p.z, f * p.y / p.z, p.z))
+    };
+    let mut tracks = String::from("t,id,X,Y,Z\n");
+    // Per unlabelled row, the landmark it is (None: clutter).
+    let mut expected: Vec<Option<usize>> = Vec::new();
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % 1_000_000) as f64 / 1_000_000.0
+    };
+    let mut image = 0;
+    loop {
+        let t = 0.004 + image as f64 / 30.0;
+        image += 1;
+        if t > end - dt {
+            break;
+        }
+        if (START..START + length).contains(&t) {
+            continue;
+        }
+        let labelled = t < START;
+        for j in 0..POINTS {
+            let i = (j * 5 + image * 3) % POINTS;
+            let (x, y, z) = truth(i, t)?;
+            if labelled {
+                let z = if image == 1 {
+                    format!("{z}")
+                } else {
+                    String::new()
+                };
+                tracks += &format!("{t},p{i},{x},{y},{z}\n");
+            } else {
+                tracks += &format!("{t},,{x},{y},\n");
+                expected.push(Some(i));
+            }
+        }
+        if !labelled {
+            for _ in 0..CLUTTER {
+                let (x, y) = (-320.0 + 640.0 * uniform(), -240.0 + 480.0 * uniform());
+                tracks += &format!("{t},,{x},{y},\n");
+                expected.push(None);
+            }
+        }
+    }
+    let overrides = ReplayOverrides {
+        scheme: Some(scheme.to_string()),
+        ..ReplayOverrides::default()
+    };
+    let mut est = Vec::new();
+    let mut audit = Vec::new();
+    vislink_replay::replay_streams(
+        setup,
+        &overrides,
+        (inputs.as_bytes(), "INPUTS.csv"),
+        (tracks.as_bytes(), "TRACKS.csv"),
+        (&mut est, "EST.csv"),
+        Some((&mut audit, "associations.csv")),
+    )?;
+    let audit = String::from_utf8_lossy(&audit);
+    let given: Vec<String> = audit
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap_or("").to_string())
+        .collect();
+    let (mut right, mut landmarks_seen, mut rejected, mut clutter) = (0, 0, 0, 0);
+    for (e, g) in expected.iter().zip(&given) {
+        match e {
+            Some(i) => {
+                landmarks_seen += 1;
+                right += usize::from(*g == format!("p{i}"));
+            }
+            None => {
+                clutter += 1;
+                rejected += usize::from(g.is_empty());
+            }
+        }
+    }
+    // The drift at the last INPUTS row before the blackout ends.
+    let last_dark = ((START + length) / dt).floor() * dt;
+    let est = String::from_utf8_lossy(&est);
+    let mut drift = f64::INFINITY;
+    for line in est.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        let t: f64 = c[0].parse().unwrap_or(f64::NAN);
+        if (t - last_dark).abs() > 1e-9 {
+            continue;
+        }
+        let i: usize = c[1][1..].parse().unwrap_or(0);
+        let (x, y, _) = truth(i, t)?;
+        let (ex, ey): (f64, f64) = (
+            c[2].parse().unwrap_or(f64::NAN),
+            c[3].parse().unwrap_or(f64::NAN),
+        );
+        drift = drift.min((ex - x).hypot(ey - y));
+    }
+    Ok(Cell {
+        right: right as f64 / landmarks_seen.max(1) as f64,
+        rejected: rejected as f64 / clutter.max(1) as f64,
+        drift,
+    })
+}
+
+/// Runs `vislink reacquire`: the table, and the plot with `--out`.
+pub(crate) fn command(
+    args: &ReacquireArgs,
+    out: &mut dyn Write,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
+    if args.lengths.is_empty()
+        || args
+            .lengths
+            .iter()
+            .any(|l| !(l.is_finite() && (0.05..=60.0).contains(l)))
+    {
+        return Err(CliError::Arguments(
+            "error: --lengths takes blackout lengths in [0.05, 60] s\n".into(),
+        ));
+    }
+    let setup = ReplaySetup::from_toml_str_with(
+        "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nsubsteps = 10\n",
+        "<reacquire setup>",
+        context.registry,
+    )?;
+    let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
+    for scheme in &args.schemes {
+        let cells = args
+            .lengths
+            .iter()
+            .map(|&l| cell(&setup, scheme, l))
+            .collect::<Result<Vec<_>, _>>()?;
+        rows.push((scheme.clone(), cells));
+    }
+    let io = |e: std::io::Error| write_error(Path::new("standard output"), e);
+    writeln!(
+        out,
+        "Re-acquisition after a blackout on biased odometry (gyro bias 0.05 rad/s, speed 10 % \
+         high): {POINTS} landmarks, then {AFTER} s of unlabelled images at 30 Hz with \
+         {CLUTTER} clutter detections each; [association] at its defaults.\n\
+         Per cell: right labels / clutter rejected (%), and the drift at the end of the \
+         blackout (px, the smallest over the points).\n"
+    )
+    .map_err(io)?;
+    let mut header = String::from("| scheme |");
+    let mut rule = String::from("|---|");
+    for l in &args.lengths {
+        header += &format!(" {} s |", Short(*l));
+        rule += "---|";
+    }
+    writeln!(out, "{header}\n{rule}").map_err(io)?;
+    for (scheme, cells) in &rows {
+        let mut line = format!("| {scheme} |");
+        for c in cells {
+            line += &format!(
+                " {:.0} / {:.0} ({:.0} px) |",
+                100.0 * c.right,
+                100.0 * c.rejected,
+                c.drift
+            );
+        }
+        writeln!(out, "{line}").map_err(io)?;
+    }
+    for (scheme, cells) in &rows {
+        let fails = args
+            .lengths
+            .iter()
+            .zip(cells)
+            .find(|(_, c)| c.right < 1.0 || c.rejected < 1.0);
+        let text = match fails {
+            Some((l, _)) => format!("labelling starts to fail at {} s", Short(*l)),
+            None => "every label right at every length".into(),
+        };
+        writeln!(out, "\n{scheme}: {text}").map_err(io)?;
+    }
+    if let Some(dir) = &args.out {
+        crate::create_folder(dir)?;
+        let path = dir.join("reacquire.svg");
+        let mut svg = String::new();
+        plot(&args.lengths, &rows, &mut svg).map_err(|e| crate::plots::plot_error(&path, e))?;
+        crate::write_file(&path, &[], svg.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn plot(
+    lengths: &[f64],
+    rows: &[(String, Vec<Cell>)],
+    svg: &mut String,
+) -> crate::plots::Result2<()> {
+    use plotters::prelude::*;
+    let area = crate::plots::root(svg);
+    area.fill(&WHITE)?;
+    let longest = lengths.iter().copied().fold(0.0, f64::max);
+    let mut chart = ChartBuilder::on(&area)
+        .caption(
+            "Re-acquisition: detections given their right label against the blackout's length",
+            ("sans-serif", 16),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..longest * 1.05, 0.0..105.0)?;
+    chart
+        .configure_mesh()
+        .x_desc("blackout (s)")
+        .y_desc("right labels (%)")
+        .draw()?;
+    for (k, (scheme, cells)) in rows.iter().enumerate() {
+        let c = crate::plots::colour(k);
+        let points: Vec<(f64, f64)> = lengths
+            .iter()
+            .zip(cells)
+            .map(|(l, cell)| (*l, 100.0 * cell.right))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(points.clone(), c.stroke_width(2)))?
+            .label(scheme.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, c.filled())))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    area.present()?;
+    Ok(())
+}
