@@ -24,11 +24,15 @@ use vislink_replay::{ReplayOverrides, ReplaySetup};
 #[derive(clap::Args, Debug)]
 pub(crate) struct ReacquireArgs {
     /// Blackout lengths, s (comma-separated).
-    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,6,8,12")]
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8,12,16")]
     lengths: Vec<f64>,
     /// Plain schemes to compare (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "euler,rk4,exact")]
     schemes: Vec<String>,
+    /// The common-motion model of the association (homography, similarity, translation,
+    /// none); default: the `[association]` default, homography.
+    #[arg(long, value_name = "MODEL")]
+    motion: Option<String>,
     /// Writes reacquire.svg (the fraction of right labels against the blackout's length)
     /// into this folder.
     #[arg(long, value_name = "DIR")]
@@ -253,11 +257,13 @@ pub(crate) fn command(
             "error: --lengths takes blackout lengths in [0.05, 60] s\n".into(),
         ));
     }
-    let setup = ReplaySetup::from_toml_str_with(
+    let mut text = String::from(
         "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nsubsteps = 10\n",
-        "<reacquire setup>",
-        context.registry,
-    )?;
+    );
+    if let Some(model) = &args.motion {
+        text += &format!("[association]\nmotion = \"{}\"\n", model.replace('"', ""));
+    }
+    let setup = ReplaySetup::from_toml_str_with(&text, "<reacquire setup>", context.registry)?;
     let mut rows: Vec<(String, Vec<Cell>)> = Vec::new();
     for scheme in &args.schemes {
         let cells = args
@@ -272,9 +278,10 @@ pub(crate) fn command(
         out,
         "Re-acquisition after a blackout on biased odometry (gyro bias 0.05 rad/s, speed 10 % \
          high): {POINTS} landmarks, then {AFTER} s of unlabelled images at 30 Hz with \
-         {CLUTTER} clutter detections each; [association] at its defaults.\n\
+         {CLUTTER} clutter detections each; [association] motion = {}.\n\
          Per cell: right labels / clutter rejected (%), and the drift at the end of the \
-         blackout (px, the smallest over the points).\n"
+         blackout (px, the smallest over the points).\n",
+        args.motion.as_deref().unwrap_or("homography (the default)")
     )
     .map_err(io)?;
     let mut header = String::from("| scheme |");

@@ -118,6 +118,8 @@ enum MotionSetting {
     Translation,
     #[serde(rename = "similarity")]
     Similarity,
+    #[serde(rename = "homography")]
+    Homography,
 }
 
 impl AssociationSection {
@@ -140,6 +142,7 @@ impl AssociationSection {
                 MotionSetting::None => CommonMotion::None,
                 MotionSetting::Translation => CommonMotion::Translation,
                 MotionSetting::Similarity => CommonMotion::Similarity,
+                MotionSetting::Homography => CommonMotion::Homography,
             };
         }
         if let Some(h) = &self.hypotheses {
@@ -307,7 +310,8 @@ pub(crate) enum Origin {
 ///                       # detections (TRACKS.csv rows with an empty id)
 /// gate_px = 15.0        # px: a detection is given to a track within this distance of its
 ///                       # prediction corrected by the common image motion; default 15
-/// motion = "similarity" # or "translation", "none": the common motion; default similarity
+/// motion = "homography" # or "similarity", "translation", "none": the common motion;
+///                       # default homography
 /// hypotheses = 4000     # the most motion hypotheses tried (RANSAC); default 4000
 ///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`

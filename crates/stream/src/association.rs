@@ -4,7 +4,8 @@
 //! the same image motion, often by more than the distance between two features: matching each
 //! detection to its nearest prediction would swap features. So the common image motion of
 //! the constellation is estimated first, robustly (RANSAC over candidate pairs: a
-//! translation, or a similarity), the predictions are corrected by it, and the detections are
+//! translation, a similarity, or a homography refined from the best similarity), the
+//! predictions are corrected by it, and the detections are
 //! then assigned to the tracks **globally** (the optimal assignment over the whole image,
 //! Hungarian algorithm) within a pixel gate. A detection farther than the gate from every
 //! corrected prediction stays unassigned (clutter), a track without a detection stays
@@ -22,10 +23,14 @@ pub enum CommonMotion {
     None,
     /// A translation of the whole image.
     Translation,
-    /// A similarity: a rotation about the optical axis, a scale and a translation (the
-    /// default; it also absorbs a depth error along the optical axis).
-    #[default]
+    /// A similarity: a rotation about the optical axis, a scale and a translation (it also
+    /// absorbs a depth error along the optical axis).
     Similarity,
+    /// A homography: the image motion of a rotation of the camera exactly, and of a planar
+    /// constellation's motion; started from the best similarity and refined on its inliers
+    /// (direct linear transform on normalized coordinates). The default.
+    #[default]
+    Homography,
 }
 
 /// The settings of the association.
@@ -35,7 +40,7 @@ pub struct AssociationConfig {
     /// prediction corrected by the common motion (also the inlier radius of the motion's
     /// estimation). Default 15 px.
     pub gate_px: f64,
-    /// The common-motion model. Default [`CommonMotion::Similarity`].
+    /// The common-motion model. Default [`CommonMotion::Homography`].
     pub motion: CommonMotion,
     /// The most motion hypotheses tried (all of them when the candidate pairs are fewer).
     /// Default 4000.
@@ -46,24 +51,24 @@ impl Default for AssociationConfig {
     fn default() -> Self {
         AssociationConfig {
             gate_px: 15.0,
-            motion: CommonMotion::Similarity,
+            motion: CommonMotion::Homography,
             hypotheses: 4000,
         }
     }
 }
 
-/// The common image motion found: a predicted point `p` is corrected to
-/// `s R(θ) p + (dx, dy)`.
+/// The largest roll about the optical axis a common-motion hypothesis may have, rad (60°):
+/// a blackout long enough for the camera to roll farther is not a re-acquisition problem, and
+/// a constellation symmetric under a half turn would otherwise match itself turned over.
+pub const MAX_ROLL: f64 = std::f64::consts::FRAC_PI_3;
+
+/// The common image motion found, as a homography `H` (row-major, `h[8] = 1` up to scale):
+/// a predicted point `p` is corrected to `H (p, 1)`, dehomogenized. A translation and a
+/// similarity are its special cases.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Correction {
-    /// Translation along `X`, pixels.
-    pub dx: f64,
-    /// Translation along `Y`, pixels.
-    pub dy: f64,
-    /// Scale.
-    pub scale: f64,
-    /// Rotation about the optical axis, rad.
-    pub rotation: f64,
+    /// `H`, row-major.
+    pub h: [f64; 9],
     /// Predictions with a detection within the gate after the correction.
     pub inliers: usize,
 }
@@ -71,20 +76,34 @@ pub struct Correction {
 impl Correction {
     /// No correction.
     pub const IDENTITY: Correction = Correction {
-        dx: 0.0,
-        dy: 0.0,
-        scale: 1.0,
-        rotation: 0.0,
+        h: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
         inliers: 0,
     };
 
+    /// The translation by `(dx, dy)`.
+    pub fn translation(dx: f64, dy: f64) -> Self {
+        Correction {
+            h: [1.0, 0.0, dx, 0.0, 1.0, dy, 0.0, 0.0, 1.0],
+            inliers: 0,
+        }
+    }
+
+    /// The similarity `p ↦ z p + t` in the complex plane, `z = zr + i zi`.
+    pub fn similarity(zr: f64, zi: f64, tx: f64, ty: f64) -> Self {
+        Correction {
+            h: [zr, -zi, tx, zi, zr, ty, 0.0, 0.0, 1.0],
+            inliers: 0,
+        }
+    }
+
     /// The corrected point.
     pub fn apply(&self, (x, y): (f64, f64)) -> (f64, f64) {
-        let (c, s) = (
-            self.scale * self.rotation.cos(),
-            self.scale * self.rotation.sin(),
-        );
-        (c * x - s * y + self.dx, s * x + c * y + self.dy)
+        let h = &self.h;
+        let w = h[6] * x + h[7] * y + h[8];
+        (
+            (h[0] * x + h[1] * y + h[2]) / w,
+            (h[3] * x + h[4] * y + h[5]) / w,
+        )
     }
 
     /// How far the correction moves the point `p`, pixels.
@@ -103,20 +122,25 @@ impl Correction {
             return None;
         }
         let (zr, zi) = ((bx * ax + by * ay) / n, (by * ax - bx * ay) / n);
-        Some(Correction {
-            dx: d1.0 - (zr * p1.0 - zi * p1.1),
-            dy: d1.1 - (zi * p1.0 + zr * p1.1),
-            scale: zr.hypot(zi),
-            rotation: zi.atan2(zr),
-            inliers: 0,
-        })
+        // A plausible image motion: a bounded zoom and roll (a constellation symmetric
+        // under a half turn would otherwise match itself turned over).
+        if !(0.25..4.0).contains(&(zr * zr + zi * zi)) || zi.atan2(zr).abs() > MAX_ROLL {
+            return None;
+        }
+        Some(Correction::similarity(
+            zr,
+            zi,
+            d1.0 - (zr * p1.0 - zi * p1.1),
+            d1.1 - (zi * p1.0 + zr * p1.1),
+        ))
     }
 
-    /// The least-squares correction of `model` mapping each `p` to its `d`.
-    fn fit(model: CommonMotion, pairs: &[Pair]) -> Self {
+    /// The least-squares correction of `model` mapping each `p` to its `d` (the homography
+    /// by the normalized direct linear transform, which is exact for four pairs).
+    fn fit(model: CommonMotion, pairs: &[Pair]) -> Option<Self> {
         let n = pairs.len() as f64;
         if pairs.is_empty() || model == CommonMotion::None {
-            return Correction::IDENTITY;
+            return Some(Correction::IDENTITY);
         }
         let mean = |f: &dyn Fn(&Pair) -> f64| pairs.iter().map(f).sum::<f64>() / n;
         let (px, py, dx, dy) = (
@@ -125,37 +149,102 @@ impl Correction {
             mean(&|q| q.1.0),
             mean(&|q| q.1.1),
         );
-        if model == CommonMotion::Translation || pairs.len() < 2 {
-            return Correction {
-                dx: dx - px,
-                dy: dy - py,
-                ..Correction::IDENTITY
-            };
-        }
-        // Procrustes in the complex plane: z = Σ (d − d̄)(p − p̄)* / Σ |p − p̄|².
-        let (mut zr, mut zi, mut norm) = (0.0, 0.0, 0.0);
-        for ((x, y), (u, v)) in pairs {
-            let (ax, ay, bx, by) = (x - px, y - py, u - dx, v - dy);
-            zr += bx * ax + by * ay;
-            zi += by * ax - bx * ay;
-            norm += ax * ax + ay * ay;
-        }
-        if norm < 1e-12 {
-            return Correction {
-                dx: dx - px,
-                dy: dy - py,
-                ..Correction::IDENTITY
-            };
-        }
-        let (zr, zi) = (zr / norm, zi / norm);
-        Correction {
-            dx: dx - (zr * px - zi * py),
-            dy: dy - (zi * px + zr * py),
-            scale: zr.hypot(zi),
-            rotation: zi.atan2(zr),
-            inliers: 0,
+        let translation = Correction::translation(dx - px, dy - py);
+        match model {
+            CommonMotion::None => Some(Correction::IDENTITY),
+            CommonMotion::Translation => Some(translation),
+            _ if pairs.len() < 2 => Some(translation),
+            CommonMotion::Homography if pairs.len() >= 4 => homography(pairs),
+            _ => {
+                // Procrustes in the complex plane: z = Σ (d − d̄)(p − p̄)* / Σ |p − p̄|².
+                let (mut zr, mut zi, mut norm) = (0.0, 0.0, 0.0);
+                for ((x, y), (u, v)) in pairs {
+                    let (ax, ay, bx, by) = (x - px, y - py, u - dx, v - dy);
+                    zr += bx * ax + by * ay;
+                    zi += by * ax - bx * ay;
+                    norm += ax * ax + ay * ay;
+                }
+                if norm < 1e-12 {
+                    return Some(translation);
+                }
+                let (zr, zi) = (zr / norm, zi / norm);
+                Some(Correction::similarity(
+                    zr,
+                    zi,
+                    dx - (zr * px - zi * py),
+                    dy - (zi * px + zr * py),
+                ))
+            }
         }
     }
+}
+
+/// The homography mapping each `p` of `pairs` (at least 4) to its `d` in the least-squares
+/// sense of the normalized direct linear transform: both point sets centred and scaled to a
+/// mean distance of √2, the stacked constraints' null vector by SVD, then denormalized.
+/// `None` for a degenerate configuration (collinear points) or a map that reverses the
+/// image (no camera motion does).
+fn homography(pairs: &[Pair]) -> Option<Correction> {
+    let normalizer = |points: &mut dyn Iterator<Item = (f64, f64)>| -> [f64; 9] {
+        let points: Vec<(f64, f64)> = points.collect();
+        let n = points.len() as f64;
+        let (cx, cy) = points
+            .iter()
+            .fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
+        let spread = points
+            .iter()
+            .map(|p| (p.0 - cx).hypot(p.1 - cy))
+            .sum::<f64>()
+            / n;
+        let s = if spread > 1e-12 {
+            std::f64::consts::SQRT_2 / spread
+        } else {
+            1.0
+        };
+        [s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0]
+    };
+    let tp = normalizer(&mut pairs.iter().map(|q| q.0));
+    let td = normalizer(&mut pairs.iter().map(|q| q.1));
+    let at = |t: &[f64; 9], (x, y): (f64, f64)| (t[0] * x + t[2], t[4] * y + t[5]);
+    let mut a = nalgebra::DMatrix::<f64>::zeros(2 * pairs.len().max(5), 9);
+    for (k, &(p, d)) in pairs.iter().enumerate() {
+        let ((x, y), (u, v)) = (at(&tp, p), at(&td, d));
+        let rows = [
+            [-x, -y, -1.0, 0.0, 0.0, 0.0, u * x, u * y, u],
+            [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v],
+        ];
+        for (r, row) in rows.iter().enumerate() {
+            for (c, value) in row.iter().enumerate() {
+                a[(2 * k + r, c)] = *value;
+            }
+        }
+    }
+    let svd = a.svd(false, true);
+    let v_t = svd.v_t?;
+    let (smallest, _) = svd
+        .singular_values
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))?;
+    let hn: Vec<f64> = v_t.row(smallest).iter().copied().collect();
+    // H = Td⁻¹ Hn Tp.
+    let mat = |m: &[f64]| nalgebra::Matrix3::from_row_slice(m);
+    let h = mat(&td).try_inverse()? * mat(&hn) * mat(&tp);
+    let scale = h[(2, 2)];
+    if !scale.is_finite() || scale.abs() < 1e-15 {
+        return None;
+    }
+    let h = h / scale;
+    let linear = h[(0, 0)] * h[(1, 1)] - h[(0, 1)] * h[(1, 0)];
+    let roll = (h[(1, 0)] - h[(0, 1)]).atan2(h[(0, 0)] + h[(1, 1)]);
+    if !(linear.is_finite() && (0.0625..16.0).contains(&linear)) || roll.abs() > MAX_ROLL {
+        return None;
+    }
+    let mut out = [0.0; 9];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = h[(k / 3, k % 3)];
+    }
+    Some(Correction { h: out, inliers: 0 })
 }
 
 /// A prediction and the detection matched to it.
@@ -260,45 +349,42 @@ fn common_motion(
             CommonMotion::Translation if n * m <= config.hypotheses => {
                 for p in predicted {
                     for d in detections {
-                        consider(Correction {
-                            dx: d.0 - p.0,
-                            dy: d.1 - p.1,
-                            ..Correction::IDENTITY
-                        });
+                        consider(Correction::translation(d.0 - p.0, d.1 - p.1));
                     }
                 }
             }
             CommonMotion::Translation => {
                 for _ in 0..config.hypotheses {
                     let (p, d) = (predicted[sampler.below(n)], detections[sampler.below(m)]);
-                    consider(Correction {
-                        dx: d.0 - p.0,
-                        dy: d.1 - p.1,
-                        ..Correction::IDENTITY
-                    });
+                    consider(Correction::translation(d.0 - p.0, d.1 - p.1));
                 }
             }
-            _ if n >= 2 && m >= 2 => {
+            // A homography needs four right pairs at once, which random samples of the
+            // candidate pairs rarely give: it starts from the best similarity (two pairs)
+            // and is refined on the inliers below.
+            CommonMotion::Similarity | CommonMotion::Homography if n >= 2 && m >= 2 => {
                 for _ in 0..config.hypotheses {
                     let (i1, i2) = (sampler.below(n), sampler.below(n));
                     let (j1, j2) = (sampler.below(m), sampler.below(m));
                     if i1 == i2 || j1 == j2 {
                         continue;
                     }
-                    let pair = (predicted[i1], predicted[i2]);
-                    if let Some(c) =
-                        Correction::through(pair.0, pair.1, detections[j1], detections[j2])
-                            // A plausible image motion: no mirror, a bounded zoom.
-                            .filter(|c| (0.5..2.0).contains(&c.scale))
-                    {
+                    let (p1, p2) = (predicted[i1], predicted[i2]);
+                    if let Some(c) = Correction::through(p1, p2, detections[j1], detections[j2]) {
                         consider(c);
                     }
                 }
             }
             _ => {}
         }
-        // Refinement: least squares on the inliers, twice.
-        for _ in 0..2 {
+        // Refinement: least squares on the inliers, twice (a homography, whose inliers grow
+        // as it bends to the constellation, up to six times).
+        let rounds = if config.motion == CommonMotion::Homography {
+            6
+        } else {
+            2
+        };
+        for _ in 0..rounds {
             let pairs: Vec<Pair> = predicted
                 .iter()
                 .filter_map(|&p| {
@@ -311,7 +397,9 @@ fn common_motion(
                         .map(|(d, _)| (p, d))
                 })
                 .collect();
-            let refined = Correction::fit(config.motion, &pairs);
+            let Some(refined) = Correction::fit(config.motion, &pairs) else {
+                break;
+            };
             let s = score(&refined, predicted, detections, gate);
             if !better(best_score, s) {
                 best = refined;
@@ -469,6 +557,57 @@ mod tests {
         }
     }
 
+    /// A camera's rotation moves the image by a homography: started from the best
+    /// similarity and refined on its inliers, it is found exactly among clutter, and the
+    /// assignment follows, where the similarity alone mislabels points.
+    #[test]
+    fn a_homography_is_recovered_among_clutter() {
+        let f = 800.0;
+        let predicted: Vec<(f64, f64)> = (0..10)
+            .map(|k| {
+                (
+                    -250.0 + 55.0 * k as f64,
+                    -150.0 + 33.0 * ((k * 7) % 10) as f64,
+                )
+            })
+            .collect();
+        // The image motion of a rotation of 0.3 rad about the camera's y axis: a
+        // homography K R K⁻¹, not a similarity.
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        let rotate = |(x, y): (f64, f64)| {
+            let (px, py, pz) = (x / f, y / f, 1.0);
+            let (qx, qz) = (c * px + s * pz, -s * px + c * pz);
+            (f * qx / qz, f * py / qz)
+        };
+        let mut detections: Vec<(f64, f64)> = predicted.iter().map(|&p| rotate(p)).collect();
+        detections.reverse();
+        detections.extend([(100.0, 100.0), (-200.0, 30.0), (40.0, -180.0)]);
+        let similarity = associate(
+            &predicted,
+            &detections,
+            &AssociationConfig {
+                motion: CommonMotion::Similarity,
+                ..AssociationConfig::default()
+            },
+        );
+        let homography = associate(&predicted, &detections, &AssociationConfig::default());
+        let right = |a: &Association| {
+            (0..10)
+                .filter(|&j| a.assigned[j].map(|g| g.0) == Some(9 - j))
+                .count()
+        };
+        assert_eq!(right(&homography), 10);
+        assert!(homography.assigned[10..].iter().all(Option::is_none));
+        for p in &predicted {
+            let (got, want) = (homography.correction.apply(*p), rotate(*p));
+            assert!((got.0 - want.0).hypot(got.1 - want.1) < 1e-6);
+        }
+        assert!(
+            right(&similarity) < 10,
+            "a similarity cannot match a 0.3 rad turn"
+        );
+    }
+
     #[test]
     fn a_shifted_rotated_constellation_is_recovered_with_clutter() {
         // A grid of points 40 px apart, moved by a similarity of 90 px: nearest neighbours
@@ -481,13 +620,9 @@ mod tests {
                 )
             })
             .collect();
-        let truth = Correction {
-            dx: 70.0,
-            dy: -55.0,
-            scale: 1.04,
-            rotation: 0.05,
-            inliers: 0,
-        };
+        let (scale, rotation) = (1.04f64, 0.05f64);
+        let truth =
+            Correction::similarity(scale * rotation.cos(), scale * rotation.sin(), 70.0, -55.0);
         let mut detections: Vec<(f64, f64)> =
             predicted.iter().rev().map(|&p| truth.apply(p)).collect();
         detections.extend([(200.0, 150.0), (-250.0, 10.0), (5.0, 190.0)]);
@@ -498,9 +633,10 @@ mod tests {
                 _ => assert_eq!(*got, None, "clutter {j}"),
             }
         }
-        assert!(
-            (a.correction.dx - 70.0).abs() < 1e-6 && (a.correction.rotation - 0.05).abs() < 1e-9
-        );
+        for p in &predicted {
+            let (got, want) = (a.correction.apply(*p), truth.apply(*p));
+            assert!((got.0 - want.0).hypot(got.1 - want.1) < 1e-9);
+        }
         // Nearest neighbours alone would not do.
         let plain = AssociationConfig {
             motion: CommonMotion::None,
