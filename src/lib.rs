@@ -99,6 +99,8 @@ pub mod book {
     pub struct GettingStarted;
     #[doc = include_str!("../book/src/replaying-a-log.md")]
     pub struct ReplayingALog;
+    #[doc = include_str!("../book/src/control-loop.md")]
+    pub struct ControlLoop;
     #[doc = include_str!("../book/src/plugins-in-the-tools.md")]
     pub struct PluginsInTheTools;
     #[doc = include_str!("../book/src/choosing-a-method.md")]

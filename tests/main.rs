@@ -11,6 +11,7 @@ mod batch;
 mod blackout;
 mod book_links;
 mod closed_form;
+mod control_loop;
 mod convergence;
 mod features_convergence;
 mod features_ellipse;
