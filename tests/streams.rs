@@ -833,9 +833,15 @@ fn the_books_reacquisition_study_is_the_programs_output() {
     let mut similarity = Vec::new();
     vislink_cli::run(&args, &mut similarity).expect("vislink reacquire --motion similarity");
     let similarity = String::from_utf8(similarity).unwrap();
-    let row = similarity.lines().find(|l| l.starts_with("| rk4 |")).unwrap();
+    let row = similarity
+        .lines()
+        .find(|l| l.starts_with("| rk4 |"))
+        .unwrap();
     let row = row.replacen("| rk4 |", "| rk4, similarity |", 1);
-    assert!(book.contains(&row), "book/src/reacquisition.md lacks `{row}`");
+    assert!(
+        book.contains(&row),
+        "book/src/reacquisition.md lacks `{row}`"
+    );
     let fresh = std::fs::read_to_string(dir.path("reacquire.svg")).unwrap();
     let path = root.join("docs/figures/reacquire.svg");
     if std::env::var_os("VISLINK_BLESS").is_some() {
