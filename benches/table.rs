@@ -4,7 +4,8 @@
 //! Medians of repeated single-period timings (each period after an untimed
 //! re-initialization).
 //!
-//! `cargo bench --bench table` (set `VISLINK_TABLE_QUICK=1` for fewer samples)
+//! `cargo bench --bench table` (set `VISLINK_TABLE_QUICK=1` for fewer samples,
+//! `VISLINK_TABLE_ONLY=simd` for the SIMD section alone)
 
 mod common;
 
@@ -12,8 +13,12 @@ use common::{Case, Layout, OdeSystem, median};
 use std::collections::HashMap;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
+use vislink::core::convert;
+use vislink::core::simd::{self, SimdPath};
+use vislink::features::{InverseDepthCloud, PointCloud};
 use vislink::sim::convergence;
 use vislink::tools::schemes;
+use vislink::{Estimator, EstimatorConfig, Feature, Integrator, Rk4, SuperScout, TwistMode};
 
 fn us(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6
@@ -45,6 +50,17 @@ fn main() {
     let quick = std::env::var_os("VISLINK_TABLE_QUICK").is_some();
     let small_samples = if quick { 2_000 } else { 20_000 };
     let mut verdict = Verdict(Vec::new());
+    println!(
+        "batch kernels: {} (the CPU's best: {}; the rows below but the SIMD section's run on it)",
+        SimdPath::for_len(usize::MAX).name(),
+        SimdPath::best().name()
+    );
+    println!();
+    if std::env::var("VISLINK_TABLE_ONLY").as_deref() == Ok("simd") {
+        simd_section(quick, &mut verdict);
+        print_verdicts(&verdict);
+        return;
+    }
 
     // --- The paper scenario: 10 points, N = 10.
     let m = convergence::paper_like_motion().expect("paper-like motion");
@@ -64,10 +80,264 @@ fn main() {
     }
 
     println!();
+    simd_section(quick, &mut verdict);
+    print_verdicts(&verdict);
+}
+
+fn print_verdicts(verdict: &Verdict) {
+    println!();
     println!("targets:");
     for (what, ok) in &verdict.0 {
         println!("  [{}] {what}", if *ok { "met" } else { "NOT met" });
     }
+}
+
+/// Reorders an `f32` cloud state into `(X, Y, z)` per point.
+type ToPoints = Box<dyn Fn(&[f32], &mut [f32])>;
+
+/// One period of a precision-`f32` estimator on a dense cloud, re-initialized before each
+/// timed period, and its exact end (interleaved `(X, Y, z)`, in `f64`).
+struct SingleCase {
+    estimator: Estimator<f32>,
+    feature: ToPoints,
+    start: Vec<f32>,
+    configuration: Vec<f32>,
+    inputs: Vec<f32>,
+    period: f64,
+    exact_end: Vec<f64>,
+}
+
+impl SingleCase {
+    /// RK4 in `f32` on `m` in `layout` (`Cloud` or `InverseCloud`), `N = 10`.
+    fn rk4(m: &convergence::Motion, layout: common::Layout) -> SingleCase {
+        let truth = convergence::truth(m).expect("truth");
+        let n = m.world.landmarks.len();
+        let camera = m.world.camera.cast::<f32>().expect("camera");
+        let mut interleaved = vec![0.0f32; 3 * n];
+        convert(&truth[0], &mut interleaved).expect("convert");
+        let mut start = vec![0.0f32; 3 * n];
+        let (feature, to_points): (Box<dyn Feature<f32>>, ToPoints) = match layout {
+            Layout::InverseCloud => {
+                let cloud = InverseDepthCloud::with_precision(camera, n);
+                cloud
+                    .from_interleaved(&interleaved, &mut start)
+                    .expect("reorder");
+                let back = cloud.clone();
+                (
+                    Box::new(cloud),
+                    Box::new(move |s, o| back.to_interleaved(s, o).expect("reorder")),
+                )
+            }
+            _ => {
+                let cloud = PointCloud::with_precision(camera, n);
+                cloud
+                    .from_interleaved(&interleaved, &mut start)
+                    .expect("reorder");
+                let back = cloud.clone();
+                (
+                    Box::new(cloud),
+                    Box::new(move |s, o| back.to_interleaved(s, o).expect("reorder")),
+                )
+            }
+        };
+        let robot = SuperScout::new(0.1f32, 0.05, 0.02, 0.5).expect("robot");
+        let scheme: Box<dyn Integrator<f32>> = Box::new(Rk4::<f32>::new());
+        let config = EstimatorConfig {
+            substeps: 10,
+            twist_mode: TwistMode::Varying,
+        };
+        let estimator =
+            Estimator::with_precision(feature, Box::new(robot), scheme, config).expect("estimator");
+        let mut configuration = vec![0.0f32; m.start.len()];
+        convert(&m.start, &mut configuration).expect("convert");
+        let mut inputs = vec![0.0f32; m.inputs[0].len()];
+        convert(&m.inputs[0], &mut inputs).expect("convert");
+        SingleCase {
+            estimator,
+            feature: to_points,
+            start,
+            configuration,
+            inputs,
+            period: m.period,
+            exact_end: truth[1].clone(),
+        }
+    }
+
+    fn time_period_cpu(&mut self) -> (Duration, Duration) {
+        self.estimator
+            .initialize(0.0, &self.start, &self.configuration)
+            .expect("initialize");
+        let (c0, t0) = (common::cpu_time(), Instant::now());
+        self.estimator
+            .predict(black_box(&self.inputs), self.period)
+            .expect("predict");
+        let (elapsed, c1) = (t0.elapsed(), common::cpu_time());
+        black_box(self.estimator.state()[0]);
+        (elapsed, c1.saturating_sub(c0))
+    }
+
+    /// Max-norm error of one period against the exact world (pixels and metres, in `f64`).
+    fn error(&mut self) -> f64 {
+        self.time_period_cpu();
+        let mut points = vec![0.0f32; self.start.len()];
+        (self.feature)(self.estimator.state(), &mut points);
+        let mut wide = vec![0.0; points.len()];
+        convert(&points, &mut wide).expect("convert");
+        common::max_error(&wide, &self.exact_end)
+    }
+}
+
+/// A timed period on the SIMD section's cases: `f64` ([`Case`]) or `f32`.
+enum AnyCase {
+    Double(Case),
+    Single(SingleCase),
+}
+
+impl AnyCase {
+    fn time(&mut self) -> (Duration, Duration) {
+        match self {
+            AnyCase::Double(c) => c.time_period_cpu(),
+            AnyCase::Single(c) => c.time_period_cpu(),
+        }
+    }
+
+    fn error(&mut self) -> f64 {
+        match self {
+            AnyCase::Double(c) => c.error(),
+            AnyCase::Single(c) => c.error(),
+        }
+    }
+}
+
+/// The SIMD section: at `n = 307200` on one thread, RK4 (`f64` in both cloud layouts,
+/// `f32`) and the exact solver moving the cloud every sub-step, each on the portable
+/// kernels (rows `portable`), AVX2 without FMA (`avx2`) and AVX2+FMA (`avx2-fma`). The
+/// paths of one scheme and layout are timed alternately, period by period, so that they
+/// see the host in the same state; medians of the wall times, the thread's CPU time
+/// beside. Returns nothing: the verdicts go to `verdict`.
+fn simd_section(quick: bool, verdict: &mut Verdict) {
+    let n = 307_200;
+    let samples = if quick { 3 } else { 11 };
+    let m = convergence::dense_plane_motion(n).expect("dense motion");
+    println!(
+        "SIMD kernels: n = {n}, N = 10, varying twist, one thread (CPU's best path: {})",
+        SimdPath::best().name()
+    );
+    println!(
+        "{:<16} {:>6} {:>10} {:>10} {:>12} {:>12} {:>11} {:>9}",
+        "scheme", "scalar", "layout", "kernels", "ms/period", "ns/pt/step", "max error", "cpu ms"
+    );
+    let paths = [SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx2Fma];
+    type Make<'a> = Box<dyn Fn() -> AnyCase + 'a>;
+    let rows: [(&str, &str, Layout, Make<'_>); 5] = [
+        (
+            "rk4",
+            "f64",
+            Layout::Cloud,
+            Box::new(|| AnyCase::Double(Case::new(&m, "rk4", Layout::Cloud, 10))),
+        ),
+        (
+            "rk4",
+            "f64",
+            Layout::InverseCloud,
+            Box::new(|| AnyCase::Double(Case::new(&m, "rk4", Layout::InverseCloud, 10))),
+        ),
+        (
+            "rk4",
+            "f32",
+            Layout::Cloud,
+            Box::new(|| AnyCase::Single(SingleCase::rk4(&m, Layout::Cloud))),
+        ),
+        (
+            "rk4",
+            "f32",
+            Layout::InverseCloud,
+            Box::new(|| AnyCase::Single(SingleCase::rk4(&m, Layout::InverseCloud))),
+        ),
+        (
+            "exact",
+            "f64",
+            Layout::Cloud,
+            Box::new(|| AnyCase::Double(Case::new(&m, "exact", Layout::Cloud, 10))),
+        ),
+    ];
+    // (scheme, scalar, layout, path) -> ms
+    let mut times: HashMap<(&str, &str, Layout, SimdPath), f64> = HashMap::new();
+    let mut errors: HashMap<(&str, &str, Layout, SimdPath), f64> = HashMap::new();
+    for (scheme, scalar, layout, make) in &rows {
+        let mut cases: Vec<AnyCase> = paths.iter().map(|_| make()).collect();
+        let mut samples_of = vec![Vec::new(); paths.len()];
+        for (case, path) in cases.iter_mut().zip(paths) {
+            let error = simd::with_path(path, || case.error());
+            errors.insert((scheme, scalar, *layout, path), error);
+        }
+        for _ in 0..samples {
+            for ((case, path), s) in cases.iter_mut().zip(paths).zip(&mut samples_of) {
+                s.push(simd::with_path(path, || case.time()));
+            }
+        }
+        for (path, s) in paths.iter().zip(samples_of) {
+            let (mut wall, mut cpu): (Vec<Duration>, Vec<Duration>) = s.into_iter().unzip();
+            wall.sort();
+            cpu.sort();
+            let (t, c) = (wall[wall.len() / 2], cpu[cpu.len() / 2]);
+            times.insert((scheme, scalar, *layout, *path), ms(t));
+            println!(
+                "{:<16} {:>6} {:>10} {:>10} {:>12.3} {:>12.2} {:>11.2e} {:>9.3}",
+                scheme,
+                scalar,
+                layout.name(),
+                path.name(),
+                ms(t),
+                per_point_step(t, n, 10),
+                errors[&(*scheme, *scalar, *layout, *path)],
+                ms(c)
+            );
+        }
+    }
+    let fastest = |scheme: &'static str, scalar: &'static str, path: SimdPath| {
+        [Layout::Cloud, Layout::InverseCloud]
+            .into_iter()
+            .filter_map(|l| times.get(&(scheme, scalar, l, path)).map(|&t| (t, l)))
+            .fold((f64::INFINITY, Layout::Cloud), |a, b| {
+                if b.0 < a.0 { b } else { a }
+            })
+    };
+    let best = SimdPath::best();
+    let (portable, portable_layout) = fastest("rk4", "f64", SimdPath::Portable);
+    let (fast, fast_layout) = fastest("rk4", "f64", best);
+    verdict.check(
+        format!(
+            "rk4 f64, n = 307200, one thread: {} {fast:.2} ms ({}) vs portable {portable:.2} ms ({}) = {:.2}x >= 1.8x",
+            best.name(),
+            fast_layout.name(),
+            portable_layout.name(),
+            portable / fast
+        ),
+        portable / fast >= 1.8,
+    );
+    let (single, single_layout) = fastest("rk4", "f32", best);
+    let single_error = errors[&("rk4", "f32", single_layout, best)];
+    verdict.check(
+        format!(
+            "rk4 f32, n = 307200, one thread: {} {single:.2} ms ({}, max error {single_error:.2e} against the exact world) vs portable f64 {portable:.2} ms ({}) = {:.2}x >= 3.5x",
+            best.name(),
+            single_layout.name(),
+            portable_layout.name(),
+            portable / single
+        ),
+        portable / single >= 3.5,
+    );
+    let exact_portable = times[&("exact", "f64", Layout::Cloud, SimdPath::Portable)];
+    let exact_fast = times[&("exact", "f64", Layout::Cloud, best)];
+    verdict.check(
+        format!(
+            "exact every sub-step, n = 307200, one thread: {} {exact_fast:.2} ms vs portable {exact_portable:.2} ms = {:.2}x >= 1.8x",
+            best.name(),
+            exact_portable / exact_fast
+        ),
+        exact_portable / exact_fast >= 1.8,
+    );
 }
 
 /// Every scheme on the paper's motion, in every layout; returns the best time of `rk4`

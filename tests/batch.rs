@@ -5,6 +5,7 @@
 use crate::support::{self, ContractOnly, assert_close, matrix_exponential_motion, visible_point};
 use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
+use vislink::core::simd::{self, SimdPath};
 use vislink::core::{BlockLayout, FeatureKernels, se3_exp};
 use vislink::features::PointCloud;
 use vislink::sim::convergence;
@@ -247,8 +248,10 @@ fn integrate(
 }
 
 /// A state large enough for chunked steps (n = 1000 points): RK4 and ABM4 chunked equal the
-/// whole-state steps bit for bit, for both layouts; the cloud equals points; BDF4 and the
-/// exact solver agree across layouts to rounding.
+/// whole-state steps bit for bit, for both layouts; the cloud equals points bit for bit
+/// without fused multiply-adds (the AVX2 path, or the portable one on a CPU without it)
+/// and to rounding with them (the default AVX2+FMA path); BDF4 and the exact solver agree
+/// across layouts to rounding.
 #[test]
 fn chunked_integration_equals_whole_state_integration() {
     let m = convergence::dense_plane_motion(1000).unwrap();
@@ -272,7 +275,15 @@ fn chunked_integration_equals_whole_state_integration() {
         assert_eq!(points, points_whole, "{scheme}: points chunked vs whole");
         let mut back = vec![0.0; 3 * n];
         cloud.to_interleaved(&chunked, &mut back).unwrap();
-        assert_eq!(back, points, "{scheme}: cloud vs points");
+        assert_close(scheme, &back, &points, 1e-13, 1.0);
+        let (unfused, points_unfused) = simd::with_path(SimdPath::Avx2, || {
+            (
+                integrate(Box::new(cloud.clone()), &m, scheme, &start),
+                integrate(Box::new(Points::new(camera, n)), &m, scheme, &truth[0]),
+            )
+        });
+        cloud.to_interleaved(&unfused, &mut back).unwrap();
+        assert_eq!(back, points_unfused, "{scheme}: cloud vs points, no FMA");
         let error = convergence::state_error(&truth[5], &points);
         assert!(
             error.features_px < 1e-7 && error.depth_m < 1e-10,

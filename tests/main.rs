@@ -35,6 +35,7 @@ mod properties;
 mod readme;
 mod replay;
 mod scenario_errors;
+mod simd;
 mod simulate;
 mod simulate_features;
 mod twist_check;

@@ -2,6 +2,7 @@
 //! (computed in `f64`), on the paper-like scenario. What `f32` costs in accuracy, measured.
 
 use vislink::closed_form::ExactMotion;
+use vislink::core::simd::{self, SimdPath};
 use vislink::core::{FeatureKernels, Scalar, convert};
 use vislink::features::PointCloud;
 use vislink::nalgebra::{Isometry3, Vector3};
@@ -455,7 +456,9 @@ fn three_layouts<T: Scalar>(m: &Motion, start: &[f64], name: &str) -> [Vec<Vec<f
 /// The batch clouds in `f32` on a dense plane (1000 points, 20 periods without image, RK4
 /// and the exact solver at `N = 10`): every point within a hundredth of a pixel of the
 /// `f64` truth, as with `f32` `Points`. RK4's `f32` cloud is `f32` `Points` bit for bit
-/// (the same rate operations, as in `f64`); the exact solver's block moves and the
+/// (the same rate operations, as in `f64`) without fused multiply-adds (the AVX2 path, or
+/// the portable one), and to rounding on the default AVX2+FMA path (the bounds below
+/// hold for both); the exact solver's block moves and the
 /// inverse-depth coordinates differ from `Points`' by `f32` rounding, the size of the
 /// error itself. In `f64` the three layouts agree far below a nanopixel.
 #[test]
@@ -498,6 +501,12 @@ fn f32_clouds_reconstruct_a_dense_plane_as_f32_points_do() {
             );
         }
         if name == "rk4" {
+            let (single, double) = simd::with_path(SimdPath::Avx2, || {
+                (
+                    three_layouts::<f32>(&m, &truth[0], name),
+                    three_layouts::<f64>(&m, &truth[0], name),
+                )
+            });
             assert_eq!(single[1], single[0], "rk4: f32 cloud vs f32 points");
             assert_eq!(double[1], double[0], "rk4: f64 cloud vs f64 points");
         }

@@ -59,6 +59,7 @@ mod kinematics;
 mod reconstructor;
 mod rigid;
 mod scalar;
+pub mod simd;
 mod system;
 pub mod text;
 mod twist;

@@ -44,6 +44,14 @@ pub trait Scalar: RealField + Copy + Default {
     fn is_nan(self) -> bool {
         self.partial_cmp(&self).is_none()
     }
+
+    /// `self · a + b` rounded once (the fused multiply-add), for the kernels of the
+    /// AVX2+FMA path ([`crate::simd`]), where it compiles to one packed FMA instruction.
+    /// Without the standard library it is nalgebra's software `mul_add`.
+    #[inline(always)]
+    fn fused_mul_add(self, a: Self, b: Self) -> Self {
+        nalgebra::ComplexField::mul_add(self, a, b)
+    }
 }
 
 impl Scalar for f64 {
@@ -58,6 +66,12 @@ impl Scalar for f64 {
     fn as_f64(self) -> f64 {
         self
     }
+
+    #[cfg(feature = "std")]
+    #[inline(always)]
+    fn fused_mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
+    }
 }
 
 impl Scalar for f32 {
@@ -71,6 +85,12 @@ impl Scalar for f32 {
     #[inline(always)]
     fn as_f64(self) -> f64 {
         self as f64
+    }
+
+    #[cfg(feature = "std")]
+    #[inline(always)]
+    fn fused_mul_add(self, a: Self, b: Self) -> Self {
+        f32::mul_add(self, a, b)
     }
 }
 

@@ -8,6 +8,7 @@ use crate::multistep::{HistoryPolicy, StepGrid};
 use crate::rk4::stage_times;
 use crate::rk4::{CHUNK, Rk4, Stage, pieces, step_with};
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
+use vislink_core::simd::Unfused;
 use vislink_core::{Boundary, CoreError, History, Integrator, Scalar, System};
 
 /// Milne's factor for ABM4: the corrector's local error is about `−19/270 (ψ_C − ψ_P)`
@@ -384,7 +385,7 @@ fn piece_period<T: Scalar>(
                 };
                 rate(2 * i + stage as usize, time, p, o)
             };
-            step_with(starter, h, y, stages)?;
+            step_with::<T, Unfused>(starter, h, y, stages)?;
             continue;
         }
         let (f0, [f1, f2, f3]) = split_rates(&mut slots, row, 0..n);

@@ -4,6 +4,7 @@
 use crate::prelude::*;
 
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
+use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{CoreError, Integrator, Scalar, System};
 
 /// Classical RK4 (`rk4`, order 4), math §7.2:
@@ -26,6 +27,13 @@ use vislink_core::{CoreError, Integrator, Scalar, System};
 /// about twenty times. Every component gets exactly the same operations in the same order:
 /// the result is identical, bit for bit, to the unchunked step. (If a rate fails, the error
 /// is the first failing chunk's.)
+///
+/// The stage updates of a state of at least [`MIN_DIM`](vislink_core::simd::MIN_DIM)
+/// components run on the [`SimdPath`] chosen once per step or period
+/// ([`SimdPath::for_len`]): on the AVX2+FMA path each update is one fused multiply-add
+/// per component, and the result agrees with the portable one to rounding (bit for bit on
+/// the AVX2 path without FMA). [`Rk4::step_on`], the multistep schemes' starter, keeps the
+/// portable updates, as those schemes' own combinations do.
 #[derive(Debug, Clone, Default)]
 pub struct Rk4<T: Scalar = f64> {
     k: [Vec<T>; 4],
@@ -74,20 +82,22 @@ pub(crate) fn pieces<T: Scalar>(
     Some((kernels, len))
 }
 
-/// `probe = y + c k`, element by element.
+/// `probe = y + c k`, element by element (`c k + y` with multiply-add `A`: with
+/// [`Unfused`](vislink_core::simd::Unfused), the same two roundings).
 #[inline(always)]
-fn stage_probe<T: Scalar>(probe: &mut [T], y: &[T], c: T, k: &[T]) {
+fn stage_probe<T: Scalar, A: MulAdd>(probe: &mut [T], y: &[T], c: T, k: &[T]) {
     for ((p, y), k) in probe.iter_mut().zip(y).zip(k) {
-        *p = *y + c * *k;
+        *p = A::mul_add(c, *k, *y);
     }
 }
 
-/// `y += (h/6)(k1 + 2(k2 + k3) + k4)`, element by element.
+/// `y += (h/6)(k1 + 2(k2 + k3) + k4)`, element by element (the last product and sum as
+/// multiply-add `A`).
 #[inline(always)]
-fn combine<T: Scalar>(y: &mut [T], sixth: T, k1: &[T], k2: &[T], k3: &[T], k4: &[T]) {
+fn combine<T: Scalar, A: MulAdd>(y: &mut [T], sixth: T, k1: &[T], k2: &[T], k3: &[T], k4: &[T]) {
     let stages = k1.iter().zip(k2).zip(k3).zip(k4);
     for (y, (((k1, k2), k3), k4)) in y.iter_mut().zip(stages) {
-        *y += sixth * (*k1 + T::of(2.0) * (*k2 + *k3) + *k4);
+        *y = A::mul_add(sixth, *k1 + T::of(2.0) * (*k2 + *k3) + *k4, *y);
     }
 }
 
@@ -113,9 +123,9 @@ pub(crate) fn stage_times(
 
 /// One RK4 step of a piece `y` of the state (`stages`: `k1 .. k4` and the probe, of `y`'s
 /// length), `rate(stage, ψ, out)` evaluating that piece's rates: the operations of the
-/// whole-state step on these components.
+/// whole-state step on these components, the stage updates with multiply-add `A`.
 #[inline(always)]
-pub(crate) fn step_with<T: Scalar>(
+pub(crate) fn step_with<T: Scalar, A: MulAdd>(
     mut rate: impl FnMut(Stage, &[T], &mut [T]) -> Result<(), CoreError>,
     h: f64,
     y: &mut [T],
@@ -124,20 +134,21 @@ pub(crate) fn step_with<T: Scalar>(
     let [k1, k2, k3, k4, probe] = stages;
     let half = T::of(0.5 * h);
     rate(Stage::Start, y, k1)?;
-    stage_probe(probe, y, half, k1);
+    stage_probe::<T, A>(probe, y, half, k1);
     rate(Stage::Half, probe, k2)?;
-    stage_probe(probe, y, half, k2);
+    stage_probe::<T, A>(probe, y, half, k2);
     rate(Stage::Half, probe, k3)?;
-    stage_probe(probe, y, T::of(h), k3);
+    stage_probe::<T, A>(probe, y, T::of(h), k3);
     rate(Stage::End, probe, k4)?;
-    combine(y, T::of(h / 6.0), k1, k2, k3, k4);
+    combine::<T, A>(y, T::of(h / 6.0), k1, k2, k3, k4);
     Ok(())
 }
 
 /// One RK4 step of the piece `y` of the state at `offset` (`stages`: `k1 .. k4` and the
-/// probe, of `y`'s length): the operations of the whole-state step on these components.
+/// probe, of `y`'s length): the operations of the whole-state step on these components,
+/// the stage updates with multiply-add `A`.
 #[inline(always)]
-pub(crate) fn chunk_step<T: Scalar>(
+pub(crate) fn chunk_step<T: Scalar, A: MulAdd>(
     system: &mut dyn SystemKernels<T>,
     t: f64,
     h: f64,
@@ -151,7 +162,7 @@ pub(crate) fn chunk_step<T: Scalar>(
         Stage::Half => t + half,
         Stage::End => t + h,
     };
-    step_with(
+    step_with::<T, A>(
         |stage, psi, out| system.rate_range(time(stage), offset, psi, out),
         h,
         y,
@@ -226,37 +237,25 @@ impl<T: Scalar> Rk4<T> {
         let mut times = [0.0; TWIST_TABLE];
         let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
         let span = chunks.div_ceil(spans) * len;
+        let path = SimdPath::for_len(psi.len());
         let first_error = pool.install(|| {
             psi.par_chunks_mut(span)
                 .zip(from.par_chunks(span))
                 .zip(scratch.par_chunks_mut(5 * CHUNK))
                 .enumerate()
                 .filter_map(|(s, ((ys, y0s), buffers))| {
-                    let (c1, rest) = buffers.split_at_mut(CHUNK);
-                    let (c2, rest) = rest.split_at_mut(CHUNK);
-                    let (c3, rest) = rest.split_at_mut(CHUNK);
-                    let (c4, cp) = rest.split_at_mut(CHUNK);
-                    for (index, (y, y0)) in ys.chunks_mut(len).zip(y0s.chunks(len)).enumerate() {
-                        let offset = s * span + index * len;
-                        let n = y.len();
-                        y.copy_from_slice(y0);
-                        for i in 0..substeps {
-                            let stages = [
-                                &mut c1[..n],
-                                &mut c2[..n],
-                                &mut c3[..n],
-                                &mut c4[..n],
-                                &mut cp[..n],
-                            ];
-                            let rate = |stage: Stage, p: &[T], o: &mut [T]| {
-                                rates.rate_at_stage(2 * i + stage as usize, offset, p, o)
-                            };
-                            if let Err(e) = step_with(rate, h, y, stages) {
-                                return Some((s, e));
-                            }
-                        }
-                    }
-                    None
+                    path.run(StagedPeriod {
+                        rates,
+                        offset: s * span,
+                        len,
+                        h,
+                        substeps,
+                        from: y0s,
+                        psi: ys,
+                        buffers,
+                    })
+                    .err()
+                    .map(|e| (s, e))
                 })
                 .min_by_key(|(s, _)| *s)
         });
@@ -276,11 +275,12 @@ impl<T: Scalar> Rk4<T> {
         h: f64,
         psi: &mut [T],
     ) -> Result<(), CoreError> {
-        self.step_any(system, t, h, psi, true)
+        self.step_any(system, t, h, psi, true, SimdPath::Portable)
     }
 
     /// One step, piece by piece on a large separable system, else on the whole state; with
-    /// `keep_first_stage`, the first stage is kept for [`Rk4::first_stage`].
+    /// `keep_first_stage`, the first stage is kept for [`Rk4::first_stage`]; the stage
+    /// updates on `path`.
     fn step_any(
         &mut self,
         system: &mut dyn System<T>,
@@ -288,6 +288,7 @@ impl<T: Scalar> Rk4<T> {
         h: f64,
         psi: &mut [T],
         keep_first_stage: bool,
+        path: SimdPath,
     ) -> Result<(), CoreError> {
         CoreError::check_len(
             "state (RK4 was prepared for another size)",
@@ -295,34 +296,27 @@ impl<T: Scalar> Rk4<T> {
             psi,
         )?;
         match pieces(system, psi.len()) {
-            Some((kernels, len)) => self.step_chunked(kernels, t, h, psi, len, keep_first_stage),
-            None => self.step_whole(system, t, h, psi),
+            Some((kernels, len)) => {
+                self.step_chunked(kernels, t, h, psi, len, keep_first_stage, path)
+            }
+            None => {
+                let [k1, k2, k3, k4] = &mut self.k;
+                let stages = [&mut k1[..], k2, k3, k4, &mut self.probe];
+                path.run(WholeStep {
+                    system,
+                    t,
+                    h,
+                    psi,
+                    stages,
+                })
+            }
         }
     }
 
-    fn step_whole(
-        &mut self,
-        system: &mut dyn System<T>,
-        t: f64,
-        h: f64,
-        psi: &mut [T],
-    ) -> Result<(), CoreError> {
-        let [k1, k2, k3, k4] = &mut self.k;
-        let probe = &mut self.probe;
-        let half = 0.5 * h;
-        system.rate(t, psi, k1)?;
-        stage_probe(probe, psi, T::of(half), k1);
-        system.rate(t + half, probe, k2)?;
-        stage_probe(probe, psi, T::of(half), k2);
-        system.rate(t + half, probe, k3)?;
-        stage_probe(probe, psi, T::of(h), k3);
-        system.rate(t + h, probe, k4)?;
-        combine(psi, T::of(h / 6.0), k1, k2, k3, k4);
-        Ok(())
-    }
-
     /// The chunked step: every stage of one piece of `len` components, then the next piece.
-    /// With `keep_first_stage`, the first stages are stored for [`Rk4::first_stage`].
+    /// With `keep_first_stage`, the first stages are stored for [`Rk4::first_stage`]. The
+    /// stage updates on `path`.
+    #[allow(clippy::too_many_arguments)]
     fn step_chunked(
         &mut self,
         system: &mut dyn SystemKernels<T>,
@@ -331,24 +325,17 @@ impl<T: Scalar> Rk4<T> {
         psi: &mut [T],
         len: usize,
         keep_first_stage: bool,
+        path: SimdPath,
     ) -> Result<(), CoreError> {
-        let (c1, rest) = self.chunk.split_at_mut(CHUNK);
-        let (c2, rest) = rest.split_at_mut(CHUNK);
-        let (c3, rest) = rest.split_at_mut(CHUNK);
-        let (c4, cp) = rest.split_at_mut(CHUNK);
-        let first = &mut self.k[0];
-        for (index, y) in psi.chunks_mut(len).enumerate() {
-            let offset = index * len;
-            let n = y.len();
-            let k1 = if keep_first_stage {
-                &mut first[offset..offset + n]
-            } else {
-                &mut c1[..n]
-            };
-            let stages = [k1, &mut c2[..n], &mut c3[..n], &mut c4[..n], &mut cp[..n]];
-            chunk_step(system, t, h, offset, y, stages)?;
-        }
-        Ok(())
+        path.run(ChunkedStep {
+            system,
+            t,
+            h,
+            psi,
+            len,
+            first: keep_first_stage.then_some(&mut self.k[0][..]),
+            buffers: &mut self.chunk,
+        })
     }
 
     /// The whole period piece by piece: every sub-step of one piece of `len` components
@@ -365,28 +352,50 @@ impl<T: Scalar> Rk4<T> {
         psi: &mut [T],
         len: usize,
     ) -> Result<(), CoreError> {
-        let (c1, rest) = self.chunk.split_at_mut(CHUNK);
-        let (c2, rest) = rest.split_at_mut(CHUNK);
-        let (c3, rest) = rest.split_at_mut(CHUNK);
-        let (c4, cp) = rest.split_at_mut(CHUNK);
-        for (index, (y, y0)) in psi.chunks_mut(len).zip(from.chunks(len)).enumerate() {
-            let offset = index * len;
-            let n = y.len();
-            y.copy_from_slice(y0);
-            let mut ti = t;
-            for _ in 0..substeps {
-                let stages = [
-                    &mut c1[..n],
-                    &mut c2[..n],
-                    &mut c3[..n],
-                    &mut c4[..n],
-                    &mut cp[..n],
-                ];
-                chunk_step(system, ti, h, offset, y, stages)?;
-                ti += h;
-            }
+        SimdPath::for_len(psi.len()).run(ChunkedPeriod {
+            system,
+            t,
+            h,
+            substeps,
+            from,
+            psi,
+            len,
+            buffers: &mut self.chunk,
+        })
+    }
+
+    /// The chunked period through the system's [`SystemKernels::stage_rates`] (the period's
+    /// twists computed once, indexed by stage instead of looked up by time at every rate of
+    /// every piece): the parallel period's pieces on the calling thread, whose numbers are
+    /// the serial ones bit for bit. `None` if the system offers no stage rates or the
+    /// period has more sub-steps than its twist table.
+    #[allow(clippy::too_many_arguments)]
+    fn period_staged_chunked(
+        &mut self,
+        system: &mut dyn SystemKernels<T>,
+        t: f64,
+        h: f64,
+        substeps: usize,
+        from: &[T],
+        psi: &mut [T],
+        len: usize,
+    ) -> Option<Result<(), CoreError>> {
+        use vislink_core::TWIST_TABLE;
+        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE {
+            return None;
         }
-        Ok(())
+        let mut times = [0.0; TWIST_TABLE];
+        let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
+        Some(SimdPath::for_len(psi.len()).run(StagedPeriod {
+            rates,
+            offset: 0,
+            len,
+            h,
+            substeps,
+            from,
+            psi,
+            buffers: &mut self.chunk,
+        }))
     }
 
     /// A small separable system's period at once through [`SystemKernels::stage_rates`] (the
@@ -410,24 +419,16 @@ impl<T: Scalar> Rk4<T> {
             .kernels()?
             .stage_rates(stage_times(t, h, substeps, &mut times))?;
         let [k1, k2, k3, k4] = &mut self.k;
-        let probe = &mut self.probe;
-        psi.copy_from_slice(from);
-        for i in 0..substeps {
-            let stages = [
-                &mut k1[..],
-                &mut k2[..],
-                &mut k3[..],
-                &mut k4[..],
-                &mut probe[..],
-            ];
-            let rate = |stage: Stage, p: &[T], o: &mut [T]| {
-                rates.rate_at_stage(2 * i + stage as usize, 0, p, o)
-            };
-            if let Err(e) = step_with(rate, h, psi, stages) {
-                return Some(Err(e));
-            }
-        }
-        Some(Ok(()))
+        let stages = [&mut k1[..], k2, k3, k4, &mut self.probe];
+        let path = SimdPath::for_len(psi.len());
+        Some(path.run(WholePeriod {
+            rates,
+            h,
+            substeps,
+            from,
+            psi,
+            stages,
+        }))
     }
 
     /// `φ(ψ_n, t_n)` of the last step (its first stage).
@@ -468,7 +469,8 @@ impl<T: Scalar> Integrator<T> for Rk4<T> {
         psi: &mut [T],
     ) -> Result<(), CoreError> {
         // Nobody reads the first stage back: it stays in the chunk buffers.
-        self.step_any(system, t, h, psi, false)
+        let path = SimdPath::for_len(psi.len());
+        self.step_any(system, t, h, psi, false, path)
     }
 
     fn kernels(&mut self) -> Option<&mut dyn IntegratorKernels<T>> {
@@ -505,7 +507,10 @@ impl<T: Scalar> IntegratorKernels<T> for Rk4<T> {
                         .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
                         .map(|()| PeriodEnd::Unchecked);
                 }
-                self.period_chunked(kernels, t, h, substeps, from, psi, len)
+                match self.period_staged_chunked(kernels, t, h, substeps, from, psi, len) {
+                    Some(result) => result,
+                    None => self.period_chunked(kernels, t, h, substeps, from, psi, len),
+                }
             }
             None => match self.period_staged(system, t, h, substeps, from, psi) {
                 Some(result) => result,
@@ -518,5 +523,216 @@ impl<T: Scalar> IntegratorKernels<T> for Rk4<T> {
         result
             .or_else(|_| stepwise_period(self, system, t, h, substeps, from, psi))
             .map(|()| PeriodEnd::Unchecked)
+    }
+}
+
+/// The four stage buffers and the probe of one piece of `n` components, cut from `buffers`
+/// (five of [`CHUNK`] components).
+#[inline(always)]
+fn piece_stages<T>(buffers: &mut [T], n: usize) -> [&mut [T]; 5] {
+    let (c1, rest) = buffers.split_at_mut(CHUNK);
+    let (c2, rest) = rest.split_at_mut(CHUNK);
+    let (c3, rest) = rest.split_at_mut(CHUNK);
+    let (c4, cp) = rest.split_at_mut(CHUNK);
+    [
+        &mut c1[..n],
+        &mut c2[..n],
+        &mut c3[..n],
+        &mut c4[..n],
+        &mut cp[..n],
+    ]
+}
+
+/// One step on the whole state through the system's rates ([`Rk4::step_any`] without
+/// pieces), as a kernel of the SIMD paths.
+struct WholeStep<'a, T: Scalar> {
+    system: &'a mut dyn System<T>,
+    t: f64,
+    h: f64,
+    psi: &'a mut [T],
+    stages: [&'a mut [T]; 5],
+}
+
+impl<T: Scalar> SimdKernel for WholeStep<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let WholeStep {
+            system,
+            t,
+            h,
+            psi,
+            stages,
+        } = self;
+        let half = 0.5 * h;
+        let time = |stage| match stage {
+            Stage::Start => t,
+            Stage::Half => t + half,
+            Stage::End => t + h,
+        };
+        step_with::<T, A>(|stage, p, o| system.rate(time(stage), p, o), h, psi, stages)
+    }
+}
+
+/// One chunked step ([`Rk4::step_chunked`]): every stage of one piece of `len` components,
+/// then the next; the first stages kept in `first` if given. A kernel of the SIMD paths.
+struct ChunkedStep<'a, T: Scalar> {
+    system: &'a mut dyn SystemKernels<T>,
+    t: f64,
+    h: f64,
+    psi: &'a mut [T],
+    len: usize,
+    first: Option<&'a mut [T]>,
+    buffers: &'a mut [T],
+}
+
+impl<T: Scalar> SimdKernel for ChunkedStep<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let ChunkedStep {
+            system,
+            t,
+            h,
+            psi,
+            len,
+            mut first,
+            buffers,
+        } = self;
+        for (index, y) in psi.chunks_mut(len).enumerate() {
+            let offset = index * len;
+            let n = y.len();
+            let [c1, c2, c3, c4, cp] = piece_stages(buffers, n);
+            let k1 = match first.as_deref_mut() {
+                Some(first) => &mut first[offset..offset + n],
+                None => c1,
+            };
+            chunk_step::<T, A>(system, t, h, offset, y, [k1, c2, c3, c4, cp])?;
+        }
+        Ok(())
+    }
+}
+
+/// The chunked period ([`Rk4::period_chunked`]): every sub-step of one piece of `len`
+/// components, then the next. A kernel of the SIMD paths.
+struct ChunkedPeriod<'a, T: Scalar> {
+    system: &'a mut dyn SystemKernels<T>,
+    t: f64,
+    h: f64,
+    substeps: usize,
+    from: &'a [T],
+    psi: &'a mut [T],
+    len: usize,
+    buffers: &'a mut [T],
+}
+
+impl<T: Scalar> SimdKernel for ChunkedPeriod<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let ChunkedPeriod {
+            system,
+            t,
+            h,
+            substeps,
+            from,
+            psi,
+            len,
+            buffers,
+        } = self;
+        for (index, (y, y0)) in psi.chunks_mut(len).zip(from.chunks(len)).enumerate() {
+            let offset = index * len;
+            let n = y.len();
+            y.copy_from_slice(y0);
+            let mut ti = t;
+            for _ in 0..substeps {
+                chunk_step::<T, A>(system, ti, h, offset, y, piece_stages(buffers, n))?;
+                ti += h;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A period through a system's stage rates on the pieces of `len` components of `psi`
+/// (from `from`; `psi` starting at component `offset` of the state): every sub-step of
+/// one piece, then the next ([`Rk4`]'s chunked periods, serial and parallel). A kernel of
+/// the SIMD paths.
+struct StagedPeriod<'a, T: Scalar> {
+    rates: &'a dyn vislink_core::StageRates<T>,
+    offset: usize,
+    len: usize,
+    h: f64,
+    substeps: usize,
+    from: &'a [T],
+    psi: &'a mut [T],
+    buffers: &'a mut [T],
+}
+
+impl<T: Scalar> SimdKernel for StagedPeriod<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let StagedPeriod {
+            rates,
+            offset,
+            len,
+            h,
+            substeps,
+            from,
+            psi,
+            buffers,
+        } = self;
+        for (index, (y, y0)) in psi.chunks_mut(len).zip(from.chunks(len)).enumerate() {
+            let offset = offset + index * len;
+            y.copy_from_slice(y0);
+            for i in 0..substeps {
+                let rate = |stage: Stage, p: &[T], o: &mut [T]| {
+                    rates.rate_at_stage(2 * i + stage as usize, offset, p, o)
+                };
+                step_with::<T, A>(rate, h, y, piece_stages(buffers, y.len()))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A small system's period through its stage rates on the whole state
+/// ([`Rk4::period_staged`]). A kernel of the SIMD paths.
+struct WholePeriod<'a, T: Scalar> {
+    rates: &'a dyn vislink_core::StageRates<T>,
+    h: f64,
+    substeps: usize,
+    from: &'a [T],
+    psi: &'a mut [T],
+    stages: [&'a mut [T]; 5],
+}
+
+impl<T: Scalar> SimdKernel for WholePeriod<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let WholePeriod {
+            rates,
+            h,
+            substeps,
+            from,
+            psi,
+            stages: [k1, k2, k3, k4, probe],
+        } = self;
+        psi.copy_from_slice(from);
+        for i in 0..substeps {
+            let rate = |stage: Stage, p: &[T], o: &mut [T]| {
+                rates.rate_at_stage(2 * i + stage as usize, 0, p, o)
+            };
+            let stages = [&mut *k1, &mut *k2, &mut *k3, &mut *k4, &mut *probe];
+            step_with::<T, A>(rate, h, psi, stages)?;
+        }
+        Ok(())
     }
 }

@@ -5,10 +5,11 @@
 use crate::PointCloud;
 use crate::cloud::{
     BlockMove, CloudLayout, LANES, PointRate, check_block_range, check_block_storage, depth_error,
-    depths_positive, place_point_blocks, rate_blocks,
+    depths_positive, lanes, place_point_blocks, rate_blocks,
 };
 use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
+use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{
     BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
 };
@@ -107,8 +108,8 @@ impl<T: Scalar> PointRate<T> for InverseRate<T> {
     }
 
     #[inline(always)]
-    fn rate<const PLANAR: bool>(&self, x: T, y: T, rho: T) -> [T; 3] {
-        self.0.rate_inverse::<PLANAR>(x, y, rho)
+    fn rate<const PLANAR: bool, M: MulAdd>(&self, x: T, y: T, rho: T) -> [T; 3] {
+        self.0.rate_inverse_with::<PLANAR, M>(x, y, rho)
     }
 }
 
@@ -252,39 +253,89 @@ fn transform<T: Scalar>(f: T, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>)
 
 /// Moves the `k` points of one block (`3k` numbers) by the move `(m, u)` of [`transform`]:
 /// `q = M (X, Y, 1) + ρ u`, then `X = q_x/q_z`, `Y = q_y/q_z`, `ρ = ρ/q_z` (one division,
-/// no projection of the 3D point).
+/// no projection of the 3D point), with multiply-add `A` (with
+/// [`Unfused`](vislink_core::simd::Unfused), `m00 X + m01 Y + m02 + ρ u_x` exactly).
 #[inline(always)]
-fn displace_rho<T: Scalar>(m: &Matrix3<T>, u: &Vector3<T>, state: &mut [T]) {
+fn displace_rho<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, state: &mut [T]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, rho) = rest.split_at_mut(k);
-    let (m00, m01, m02) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
-    let (m10, m11, m12) = (m[(1, 0)], m[(1, 1)], m[(1, 2)]);
-    let (m20, m21, m22) = (m[(2, 0)], m[(2, 1)], m[(2, 2)]);
     for ((x, y), rho) in x.iter_mut().zip(y.iter_mut()).zip(rho.iter_mut()) {
-        let (px, py, w) = (*x, *y, *rho);
-        let qx = m00 * px + m01 * py + m02 + w * u.x;
-        let qy = m10 * px + m11 * py + m12 + w * u.y;
-        let qz = m20 * px + m21 * py + m22 + w * u.z;
-        let s = T::one() / qz;
-        *x = qx * s;
-        *y = qy * s;
-        *rho = w * s;
+        [*x, *y, *rho] = moved_rho::<T, A>(m, u, *x, *y, *rho);
     }
 }
 
-/// [`displace_rho`] on a full block (a constant trip count the compiler vectorizes).
+/// One point `(X, Y, ρ)` moved by `(m, u)` ([`displace_rho`]).
 #[inline(always)]
-fn displace_rho_full<T: Scalar>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T; 3 * LANES]) {
-    displace_rho(m, u, s.as_mut_slice());
+fn moved_rho<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, px: T, py: T, w: T) -> [T; 3] {
+    let qx = A::mul_add(
+        w,
+        u.x,
+        A::mul_add(m[(0, 1)], py, m[(0, 0)] * px) + m[(0, 2)],
+    );
+    let qy = A::mul_add(
+        w,
+        u.y,
+        A::mul_add(m[(1, 1)], py, m[(1, 0)] * px) + m[(1, 2)],
+    );
+    let qz = A::mul_add(
+        w,
+        u.z,
+        A::mul_add(m[(2, 1)], py, m[(2, 0)] * px) + m[(2, 2)],
+    );
+    let s = T::one() / qz;
+    [qx * s, qy * s, w * s]
+}
+
+/// [`displace_rho`] on a full block, read into and written from one array per component
+/// (the form in which the compiler packs the eight lanes at the path's width).
+#[inline(always)]
+fn displace_rho_full<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T; 3 * LANES]) {
+    let [x, y, rho] = lanes(s);
+    let mut moved = [[T::zero(); LANES]; 3];
+    for j in 0..LANES {
+        let [mx, my, mr] = moved_rho::<T, A>(m, u, x[j], y[j], rho[j]);
+        moved[0][j] = mx;
+        moved[1][j] = my;
+        moved[2][j] = mr;
+    }
+    for (d, r) in s.chunks_exact_mut(LANES).zip(&moved) {
+        d.copy_from_slice(r);
+    }
 }
 
 /// [`displace_rho`] on one block of any size.
 #[inline(always)]
-fn displace_rho_any<T: Scalar>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T]) {
+fn displace_rho_any<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T]) {
     match <&mut [T; 3 * LANES]>::try_from(&mut *s) {
-        Ok(full) => displace_rho_full(m, u, full),
-        Err(_) => displace_rho(m, u, s),
+        Ok(full) => displace_rho_full::<T, A>(m, u, full),
+        Err(_) => displace_rho::<T, A>(m, u, s),
+    }
+}
+
+/// A whole state's move by `(m, u)` ([`transform`]), block by block, each block's `ρ`
+/// checked before and after its move: a kernel of the SIMD paths.
+struct DisplaceRho<'a, T: Scalar> {
+    m: &'a Matrix3<T>,
+    u: &'a Vector3<T>,
+    state: &'a mut [T],
+}
+
+impl<T: Scalar> SimdKernel for DisplaceRho<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        for (b, s) in self.state.chunks_mut(3 * LANES).enumerate() {
+            if !depths_positive(s) {
+                return Err(rho_error(depth_error(b, s)));
+            }
+            displace_rho_any::<T, A>(self.m, self.u, s);
+            if !depths_positive(s) {
+                return Err(rho_error(depth_error(b, s)));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -328,7 +379,7 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
             self.layout.inverse_focal(),
             twist,
         ));
-        rate_blocks(c, 0, state, out).map_err(rho_error)
+        rate_blocks(SimdPath::for_len(self.dim()), c, 0, state, out).map_err(rho_error)
     }
 
     /// The rows of the type's documentation, in `(X, Y, ρ)`.
@@ -419,16 +470,11 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         let (m, u) = transform(self.focal_px(), motion);
-        for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
-            if !depths_positive(s) {
-                return Err(rho_error(depth_error(b, s)));
-            }
-            displace_rho_any(&m, &u, s);
-            if !depths_positive(s) {
-                return Err(rho_error(depth_error(b, s)));
-            }
-        }
-        Ok(())
+        SimdPath::for_len(self.dim()).run(DisplaceRho {
+            m: &m,
+            u: &u,
+            state,
+        })
     }
 
     fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
@@ -455,7 +501,7 @@ impl<T: Scalar> FeatureKernels<T> for InverseDepthCloud<T> {
             self.layout.inverse_focal(),
             twist,
         ));
-        rate_blocks(c, first, state, out).map_err(rho_error)
+        rate_blocks(SimdPath::for_len(self.dim()), c, first, state, out).map_err(rho_error)
     }
 
     /// [`PointCloud`]'s one pass (finiteness, `ρ > 0`, bounds).
@@ -517,11 +563,11 @@ impl<T: Scalar> BlockMove<T> for RhoMove<T> {
         transform(self.f, motion)
     }
     #[inline(always)]
-    fn full(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T; 3 * LANES]) {
-        displace_rho_full(m, u, block);
+    fn full<A: MulAdd>(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T; 3 * LANES]) {
+        displace_rho_full::<T, A>(m, u, block);
     }
     #[inline(always)]
-    fn partial(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T]) {
-        displace_rho(m, u, block);
+    fn partial<A: MulAdd>(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T]) {
+        displace_rho::<T, A>(m, u, block);
     }
 }

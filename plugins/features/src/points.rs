@@ -5,6 +5,7 @@ use crate::prelude::*;
 
 use alloc::sync::Arc;
 use nalgebra::{Isometry3, Point3};
+use vislink_core::simd::{MulAdd, Unfused};
 use vislink_core::{
     BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView, Scalar,
     Twist,
@@ -211,20 +212,43 @@ impl<T: Scalar> RateCoefficients<T> {
     /// [`planar`](RateCoefficients::planar)), without the terms that are exact zeros.
     #[inline(always)]
     pub(crate) fn rate<const PLANAR: bool>(&self, x: T, y: T, z: T) -> [T; 3] {
+        self.rate_with::<PLANAR, Unfused>(x, y, z)
+    }
+
+    /// [`rate`](RateCoefficients::rate) with multiply-add `M`: with [`Unfused`] exactly
+    /// its operations (each `M` call is the plain expression it names), with
+    /// [`Fused`](vislink_core::simd::Fused) the same formula with its products fused into
+    /// the additions that follow them (the batch kernels' FMA path).
+    #[inline(always)]
+    pub(crate) fn rate_with<const PLANAR: bool, M: MulAdd>(&self, x: T, y: T, z: T) -> [T; 3] {
         let inv_z = T::one() / z;
         if PLANAR {
             let a = x * self.wy_f;
             return [
-                (x * self.vz - self.f_vx) * inv_z - x * a - self.f_wy,
-                y * self.vz * inv_z - y * a,
-                z * a - self.vz,
+                // (x Vz − f Vx)/z − x a − f Ωy
+                M::neg_mul_add(x, a, M::mul_sub(x, self.vz, self.f_vx) * inv_z) - self.f_wy,
+                // y Vz / z − y a
+                M::neg_mul_add(y, a, y * self.vz * inv_z),
+                // z a − Vz
+                M::mul_sub(z, a, self.vz),
             ];
         }
-        let a = x * self.wy_f - y * self.wx_f;
+        let a = M::neg_mul_add(y, self.wx_f, x * self.wy_f);
         [
-            (x * self.vz - self.f_vx) * inv_z - x * a - self.f_wy + y * self.wz,
-            (y * self.vz - self.f_vy) * inv_z - y * a + self.f_wx - x * self.wz,
-            z * a - self.vz,
+            // (x Vz − f Vx)/z − x a − f Ωy + y Ωz
+            M::mul_add(
+                y,
+                self.wz,
+                M::neg_mul_add(x, a, M::mul_sub(x, self.vz, self.f_vx) * inv_z) - self.f_wy,
+            ),
+            // (y Vz − f Vy)/z − y a + f Ωx − x Ωz
+            M::neg_mul_add(
+                x,
+                self.wz,
+                M::neg_mul_add(y, a, M::mul_sub(y, self.vz, self.f_vy) * inv_z) + self.f_wx,
+            ),
+            // z a − Vz
+            M::mul_sub(z, a, self.vz),
         ]
     }
 
@@ -233,18 +257,36 @@ impl<T: Scalar> RateCoefficients<T> {
     /// `X_dot = X b − f Vx ρ − f Ωy + Y Ωz`, `Y_dot = Y b − f Vy ρ + f Ωx − X Ωz`,
     /// `ρ_dot = ρ b` (math §1.3 with `1/z = ρ`, regrouped: 18 operations, 9 with
     /// `PLANAR`, only if [`planar`](RateCoefficients::planar), where the terms that are
-    /// exact zeros are left out).
+    /// exact zeros are left out), with multiply-add `M` (as in
+    /// [`rate_with`](RateCoefficients::rate_with)).
     #[inline(always)]
     #[cfg_attr(not(feature = "std"), allow(dead_code))]
-    pub(crate) fn rate_inverse<const PLANAR: bool>(&self, x: T, y: T, rho: T) -> [T; 3] {
+    pub(crate) fn rate_inverse_with<const PLANAR: bool, M: MulAdd>(
+        &self,
+        x: T,
+        y: T,
+        rho: T,
+    ) -> [T; 3] {
         if PLANAR {
-            let b = rho * self.vz - x * self.wy_f;
-            return [x * b - self.f_vx * rho - self.f_wy, y * b, rho * b];
+            let b = M::neg_mul_add(x, self.wy_f, rho * self.vz);
+            return [
+                M::neg_mul_add(self.f_vx, rho, x * b) - self.f_wy,
+                y * b,
+                rho * b,
+            ];
         }
-        let b = rho * self.vz - (x * self.wy_f - y * self.wx_f);
+        let b = M::mul_sub(rho, self.vz, M::neg_mul_add(y, self.wx_f, x * self.wy_f));
         [
-            x * b - self.f_vx * rho - self.f_wy + y * self.wz,
-            y * b - self.f_vy * rho + self.f_wx - x * self.wz,
+            M::mul_add(
+                y,
+                self.wz,
+                M::neg_mul_add(self.f_vx, rho, x * b) - self.f_wy,
+            ),
+            M::neg_mul_add(
+                x,
+                self.wz,
+                M::neg_mul_add(self.f_vy, rho, y * b) + self.f_wx,
+            ),
             rho * b,
         ]
     }

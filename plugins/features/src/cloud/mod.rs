@@ -17,4 +17,4 @@ pub(crate) use layout::{
     place_point_blocks,
 };
 pub(crate) use moves::BlockMove;
-pub(crate) use rates::{PointRate, rate_blocks};
+pub(crate) use rates::{PointRate, lanes, rate_blocks};

@@ -7,40 +7,98 @@ use super::layout::{
 use super::pool::Pool;
 #[cfg(feature = "parallel")]
 use super::pool::{PARALLEL_MIN_MOVES, fold_in_parallel};
+use super::rates::lanes;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::kernels::displace_stepwise;
+use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{CoreError, FeatureKernels, Scalar};
 
 /// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
-fn displace_full<T: Scalar>(f: T, m: &Matrix3<T>, t: &Vector3<T>, s: &mut [T; 3 * LANES]) {
-    displace_lanes(f, m, t, None, s);
+fn displace_full<T: Scalar, A: MulAdd>(
+    f: T,
+    m: &Matrix3<T>,
+    t: &Vector3<T>,
+    s: &mut [T; 3 * LANES],
+) {
+    displace_lanes::<T, A>(f, m, t, None, s);
 }
 
 /// A full block moved and reprojected into `dst`, read from `src` (out of place) or from
 /// `dst` itself (`None`, in place): the same operations either way (the choice is a
 /// constant where it is inlined).
 #[inline(always)]
-fn displace_lanes<T: Scalar>(
+fn displace_lanes<T: Scalar, A: MulAdd>(
     f: T,
     m: &Matrix3<T>,
     t: &Vector3<T>,
     src: Option<&[T; 3 * LANES]>,
     dst: &mut [T; 3 * LANES],
 ) {
+    // One array per component in and out (see `rate_full`): packed instructions of the
+    // path's width.
+    let [x, y, z] = lanes(src.unwrap_or(dst));
+    let mut moved_lanes = [[T::zero(); LANES]; 3];
     for j in 0..LANES {
-        let s = src.unwrap_or(dst);
-        let [qx, qy, qz] = moved(m, t, s[j], s[LANES + j], s[2 * LANES + j]);
+        let [qx, qy, qz] = moved::<T, A>(m, t, x[j], y[j], z[j]);
         let scale = f / qz;
-        dst[j] = qx * scale;
-        dst[LANES + j] = qy * scale;
-        dst[2 * LANES + j] = qz;
+        moved_lanes[0][j] = qx * scale;
+        moved_lanes[1][j] = qy * scale;
+        moved_lanes[2][j] = qz;
+    }
+    for (d, r) in dst.chunks_exact_mut(LANES).zip(&moved_lanes) {
+        d.copy_from_slice(r);
     }
 }
 
 /// Moves whole blocks (the first being block `first`) by `p_new = R p + t` and reprojects
-/// them; each block's depths are checked before and after its move, while it is in cache.
+/// them, on `path` (the whole state's, chosen by the caller); each block's depths are
+/// checked before and after its move, while it is in cache.
 pub(crate) fn displace_blocks<T: Scalar>(
+    path: SimdPath,
+    f: T,
+    r: &Matrix3<T>,
+    t: &Vector3<T>,
+    first: usize,
+    state: &mut [T],
+) -> Result<(), CoreError> {
+    path.run(DisplaceBlocks {
+        f,
+        r,
+        t,
+        first,
+        state,
+    })
+}
+
+/// [`displace_blocks`]' arguments, as a kernel of the SIMD paths.
+struct DisplaceBlocks<'a, T: Scalar> {
+    f: T,
+    r: &'a Matrix3<T>,
+    t: &'a Vector3<T>,
+    first: usize,
+    state: &'a mut [T],
+}
+
+impl<T: Scalar> SimdKernel for DisplaceBlocks<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let DisplaceBlocks {
+            f,
+            r,
+            t,
+            first,
+            state,
+        } = self;
+        displace_blocks_with::<T, A>(f, r, t, first, state)
+    }
+}
+
+/// [`displace_blocks`] with multiply-add `A`.
+#[inline(always)]
+fn displace_blocks_with<T: Scalar, A: MulAdd>(
     f: T,
     r: &Matrix3<T>,
     t: &Vector3<T>,
@@ -52,8 +110,8 @@ pub(crate) fn displace_blocks<T: Scalar>(
             return Err(depth_error(first + b, s));
         }
         match <&mut [T; 3 * LANES]>::try_from(&mut *s) {
-            Ok(full) => displace_full(f, r, t, full),
-            Err(_) => displace_block(f, r, t, s),
+            Ok(full) => displace_full::<T, A>(f, r, t, full),
+            Err(_) => displace_block::<T, A>(f, r, t, s),
         }
         if !depths_positive(s) {
             return Err(depth_error(first + b, s));
@@ -64,18 +122,62 @@ pub(crate) fn displace_blocks<T: Scalar>(
 
 /// [`displace_full`] from `src` into `dst` (the same operations).
 #[inline(always)]
-fn displace_full_from<T: Scalar>(
+fn displace_full_from<T: Scalar, A: MulAdd>(
     f: T,
     m: &Matrix3<T>,
     t: &Vector3<T>,
     src: &[T; 3 * LANES],
     dst: &mut [T; 3 * LANES],
 ) {
-    displace_lanes(f, m, t, Some(src), dst);
+    displace_lanes::<T, A>(f, m, t, Some(src), dst);
 }
 
-/// [`displace_blocks`] from `state` into `out` (equal lengths), block by block.
+/// [`displace_blocks`] from `state` into `out` (equal lengths), block by block, on `path`.
 pub(crate) fn displace_blocks_from<T: Scalar>(
+    path: SimdPath,
+    f: T,
+    r: &Matrix3<T>,
+    t: &Vector3<T>,
+    state: &[T],
+    out: &mut [T],
+) -> Result<(), CoreError> {
+    path.run(DisplaceBlocksFrom {
+        f,
+        r,
+        t,
+        state,
+        out,
+    })
+}
+
+/// [`displace_blocks_from`]' arguments, as a kernel of the SIMD paths.
+struct DisplaceBlocksFrom<'a, T: Scalar> {
+    f: T,
+    r: &'a Matrix3<T>,
+    t: &'a Vector3<T>,
+    state: &'a [T],
+    out: &'a mut [T],
+}
+
+impl<T: Scalar> SimdKernel for DisplaceBlocksFrom<'_, T> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> Self::Output {
+        let DisplaceBlocksFrom {
+            f,
+            r,
+            t,
+            state,
+            out,
+        } = self;
+        displace_blocks_from_with::<T, A>(f, r, t, state, out)
+    }
+}
+
+/// [`displace_blocks_from`] with multiply-add `A`.
+#[inline(always)]
+fn displace_blocks_from_with<T: Scalar, A: MulAdd>(
     f: T,
     r: &Matrix3<T>,
     t: &Vector3<T>,
@@ -91,10 +193,10 @@ pub(crate) fn displace_blocks_from<T: Scalar>(
             <&[T; 3 * LANES]>::try_from(s),
             <&mut [T; 3 * LANES]>::try_from(&mut *o),
         ) {
-            (Ok(src), Ok(dst)) => displace_full_from(f, r, t, src, dst),
+            (Ok(src), Ok(dst)) => displace_full_from::<T, A>(f, r, t, src, dst),
             _ => {
                 o.copy_from_slice(s);
-                displace_block(f, r, t, o);
+                displace_block::<T, A>(f, r, t, o);
             }
         }
         if !depths_positive(o) {
@@ -128,13 +230,19 @@ pub(crate) fn transform<T: Scalar>(motion: &Isometry3<T>, f: T) -> (Matrix3<T>, 
 }
 
 /// The moved 3D point `q = z M (X, Y, 1) + t` of the image point `(X, Y, z)` ([`transform`]'s
-/// `(M, t)`): 11 operations, against 14 for projecting out `p` first.
+/// `(M, t)`): 11 operations, against 14 for projecting out `p` first; with multiply-add
+/// `A` (with [`Unfused`](vislink_core::simd::Unfused), `m00 x + m01 y + m02` and
+/// `z u + t` exactly).
 #[inline(always)]
-fn moved<T: Scalar>(m: &Matrix3<T>, t: &Vector3<T>, x: T, y: T, z: T) -> [T; 3] {
-    let ux = m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)];
-    let uy = m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)];
-    let uz = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
-    [z * ux + t.x, z * uy + t.y, z * uz + t.z]
+fn moved<T: Scalar, A: MulAdd>(m: &Matrix3<T>, t: &Vector3<T>, x: T, y: T, z: T) -> [T; 3] {
+    let ux = A::mul_add(m[(0, 1)], y, m[(0, 0)] * x) + m[(0, 2)];
+    let uy = A::mul_add(m[(1, 1)], y, m[(1, 0)] * x) + m[(1, 2)];
+    let uz = A::mul_add(m[(2, 1)], y, m[(2, 0)] * x) + m[(2, 2)];
+    [
+        A::mul_add(z, ux, t.x),
+        A::mul_add(z, uy, t.y),
+        A::mul_add(z, uz, t.z),
+    ]
 }
 
 /// What one pass of a sequence of moves found: every depth strictly positive before and
@@ -171,11 +279,11 @@ impl PassChecks {
 pub(crate) trait BlockMove<T: Scalar>: Sync {
     /// The transform of one motion (the inverse of the camera's).
     fn transform(&self, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>);
-    /// Moves a full block in place.
-    fn full(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]);
+    /// Moves a full block in place, with multiply-add `A`.
+    fn full<A: MulAdd>(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]);
     /// Moves `src` into `dst` (the operations of a copy, then [`full`](BlockMove::full)).
     #[inline(always)]
-    fn full_from(
+    fn full_from<A: MulAdd>(
         &self,
         m: &Matrix3<T>,
         t: &Vector3<T>,
@@ -183,10 +291,10 @@ pub(crate) trait BlockMove<T: Scalar>: Sync {
         dst: &mut [T; 3 * LANES],
     ) {
         *dst = *src;
-        self.full(m, t, dst);
+        self.full::<A>(m, t, dst);
     }
     /// Moves a short block (fewer than [`LANES`] points) in place.
-    fn partial(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]);
+    fn partial<A: MulAdd>(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]);
 }
 
 /// `PointCloud`'s move of `(X, Y, z)` blocks for a camera of focal length `f` ([`transform`],
@@ -201,22 +309,22 @@ impl<T: Scalar> BlockMove<T> for DepthMove<T> {
         transform(motion, self.f)
     }
     #[inline(always)]
-    fn full(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]) {
-        displace_full(self.f, m, t, block);
+    fn full<A: MulAdd>(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]) {
+        displace_full::<T, A>(self.f, m, t, block);
     }
     #[inline(always)]
-    fn full_from(
+    fn full_from<A: MulAdd>(
         &self,
         m: &Matrix3<T>,
         t: &Vector3<T>,
         src: &[T; 3 * LANES],
         dst: &mut [T; 3 * LANES],
     ) {
-        displace_full_from(self.f, m, t, src, dst);
+        displace_full_from::<T, A>(self.f, m, t, src, dst);
     }
     #[inline(always)]
-    fn partial(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]) {
-        displace_block(self.f, m, t, block);
+    fn partial<A: MulAdd>(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]) {
+        displace_block::<T, A>(self.f, m, t, block);
     }
 }
 
@@ -224,8 +332,57 @@ impl<T: Scalar> BlockMove<T> for DepthMove<T> {
 /// cache for all of them), reading each block first from `state` if given (the
 /// operations of [`displace_blocks_from`], then of [`displace_blocks`]); with `end`, also
 /// checks each moved block as [`FeatureKernels::check_state_in_view`] does (`Some(bounds)` of
-/// the image, or `None` for the state's validity alone) while it is in cache.
+/// the image, or `None` for the state's validity alone) while it is in cache. On `path`
+/// (the whole state's, chosen by the caller).
 fn displace_sequence_blocks<T: Scalar, M: BlockMove<T>>(
+    path: SimdPath,
+    mover: &M,
+    transforms: &[(Matrix3<T>, Vector3<T>)],
+    state: Option<&[T]>,
+    out: &mut [T],
+    end: Option<Option<[T; 4]>>,
+    first_block: usize,
+) -> PassChecks {
+    path.run(SequenceBlocks {
+        mover,
+        transforms,
+        state,
+        out,
+        end,
+        first_block,
+    })
+}
+
+/// [`displace_sequence_blocks`]' arguments, as a kernel of the SIMD paths.
+struct SequenceBlocks<'a, T: Scalar, M> {
+    mover: &'a M,
+    transforms: &'a [(Matrix3<T>, Vector3<T>)],
+    state: Option<&'a [T]>,
+    out: &'a mut [T],
+    end: Option<Option<[T; 4]>>,
+    first_block: usize,
+}
+
+impl<T: Scalar, M: BlockMove<T>> SimdKernel for SequenceBlocks<'_, T, M> {
+    type Output = PassChecks;
+
+    #[inline(always)]
+    fn run<A: MulAdd>(self) -> PassChecks {
+        let SequenceBlocks {
+            mover,
+            transforms,
+            state,
+            out,
+            end,
+            first_block,
+        } = self;
+        sequence_blocks_with::<T, M, A>(mover, transforms, state, out, end, first_block)
+    }
+}
+
+/// [`displace_sequence_blocks`] with multiply-add `A`.
+#[inline(always)]
+fn sequence_blocks_with<T: Scalar, M: BlockMove<T>, A: MulAdd>(
     mover: &M,
     transforms: &[(Matrix3<T>, Vector3<T>)],
     state: Option<&[T]>,
@@ -244,14 +401,14 @@ fn displace_sequence_blocks<T: Scalar, M: BlockMove<T>>(
                 if let Some(src) = s.and_then(|s| <&[T; 3 * LANES]>::try_from(s).ok()) {
                     found.moved &= depths_positive(src);
                     if let Some((r, t)) = moves.next() {
-                        mover.full_from(r, t, src, dst);
+                        mover.full_from::<A>(r, t, src, dst);
                         found.moved &= depths_positive(dst);
                     }
                 } else {
                     found.moved &= depths_positive(dst);
                 }
                 for (r, t) in moves {
-                    mover.full(r, t, dst);
+                    mover.full::<A>(r, t, dst);
                     found.moved &= depths_positive(dst);
                 }
                 if let Some(bounds) = end {
@@ -271,7 +428,7 @@ fn displace_sequence_blocks<T: Scalar, M: BlockMove<T>>(
                 }
                 found.moved &= depths_positive(o);
                 for (r, t) in moves {
-                    mover.partial(r, t, o);
+                    mover.partial::<A>(r, t, o);
                     found.moved &= depths_positive(o);
                 }
                 if let Some(bounds) = end {
@@ -291,12 +448,12 @@ fn displace_sequence_blocks<T: Scalar, M: BlockMove<T>>(
 
 /// Moves the `k` points of one block by `p_new = R p + t` and reprojects them.
 #[inline(always)]
-fn displace_block<T: Scalar>(f: T, m: &Matrix3<T>, t: &Vector3<T>, state: &mut [T]) {
+fn displace_block<T: Scalar, A: MulAdd>(f: T, m: &Matrix3<T>, t: &Vector3<T>, state: &mut [T]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, z) = rest.split_at_mut(k);
     for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
-        let [qx, qy, qz] = moved(m, t, *x, *y, *z);
+        let [qx, qy, qz] = moved::<T, A>(m, t, *x, *y, *z);
         let s = f / qz;
         *x = qx * s;
         *y = qy * s;
@@ -333,6 +490,7 @@ impl<T: Scalar> CloudLayout<T> {
                 Ok(None)
             };
         }
+        let path = SimdPath::for_len(self.dim());
         let mut found = PassChecks::ALL;
         let groups = motions.len().div_ceil(SEQUENCE).max(1);
         for g in 0..groups {
@@ -356,12 +514,14 @@ impl<T: Scalar> CloudLayout<T> {
                     out,
                     || PassChecks::ALL,
                     PassChecks::and,
-                    |first, s, o| displace_sequence_blocks(mover, transforms, s, o, end, first),
+                    |first, s, o| {
+                        displace_sequence_blocks(path, mover, transforms, s, o, end, first)
+                    },
                 ));
                 continue;
             }
             found = found.and(displace_sequence_blocks(
-                mover, transforms, source, out, end, 0,
+                path, mover, transforms, source, out, end, 0,
             ));
         }
         if !found.moved {

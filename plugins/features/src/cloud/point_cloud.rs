@@ -12,6 +12,7 @@ use super::pool::{in_parallel, in_parallel_in_place};
 use super::rates::rate_blocks;
 use crate::points::RateCoefficients;
 use nalgebra::Isometry3;
+use vislink_core::simd::SimdPath;
 use vislink_core::{
     BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
 };
@@ -230,15 +231,18 @@ impl<T: Scalar> PointCloud<T> {
     }
 
     /// The rates of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
-    /// starting at block `first` ([`rate_blocks`](super::rates::rate_blocks) with math §1.3's rates).
+    /// starting at block `first` ([`rate_blocks`](super::rates::rate_blocks) with math §1.3's
+    /// rates), on the whole state's `path`.
     fn rate_blocks(
         &self,
+        path: SimdPath,
         first: usize,
         state: &[T],
         twist: &Twist<T>,
         out: &mut [T],
     ) -> Result<(), CoreError> {
         rate_blocks(
+            path,
             RateCoefficients::new(self.layout.focal_px(), self.layout.inverse_focal(), twist),
             first,
             state,
@@ -279,13 +283,14 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
     fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate output", self.dim(), out)?;
+        let path = SimdPath::for_len(self.dim());
         #[cfg(feature = "parallel")]
         if let Some(pool) = self.pool_for(state.len()) {
             return in_parallel(pool, state, out, |first, s, o| {
-                self.rate_blocks(first, s, twist, o)
+                self.rate_blocks(path, first, s, twist, o)
             });
         }
-        self.rate_blocks(0, state, twist, out)
+        self.rate_blocks(path, 0, state, twist, out)
     }
 
     fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
@@ -376,13 +381,14 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
         CoreError::check_len("state", self.dim(), state)?;
         let f = self.focal_px();
         let (r, t) = transform(motion, f);
+        let path = SimdPath::for_len(self.dim());
         #[cfg(feature = "parallel")]
         if let Some(pool) = self.pool_for(state.len()) {
             return in_parallel_in_place(pool, state, |first, s| {
-                displace_blocks(f, &r, &t, first, s)
+                displace_blocks(path, f, &r, &t, first, s)
             });
         }
-        displace_blocks(f, &r, &t, 0, state)
+        displace_blocks(path, f, &r, &t, 0, state)
     }
 
     fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
@@ -404,7 +410,7 @@ impl<T: Scalar> FeatureKernels<T> for PointCloud<T> {
         out: &mut [T],
     ) -> Result<(), CoreError> {
         let first = check_block_range(self.dim(), offset, state, out)?;
-        self.rate_blocks(first, state, twist, out)
+        self.rate_blocks(SimdPath::for_len(self.dim()), first, state, twist, out)
     }
 
     /// One pass over the blocks for both checks (each block's finiteness, depths and
@@ -431,7 +437,14 @@ impl<T: Scalar> FeatureKernels<T> for PointCloud<T> {
             return self.displace(out, motion);
         }
         let (r, t) = transform(motion, self.focal_px());
-        displace_blocks_from(self.focal_px(), &r, &t, state, out)
+        displace_blocks_from(
+            SimdPath::for_len(self.dim()),
+            self.focal_px(),
+            &r,
+            &t,
+            state,
+            out,
+        )
     }
 
     /// Every motion of one block of 8 points while it is in cache, then the next block

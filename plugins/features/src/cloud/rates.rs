@@ -5,6 +5,7 @@ use super::layout::{LANES, depth_error, depths_positive};
 #[cfg(doc)]
 use crate::PointCloud;
 use crate::points::RateCoefficients;
+use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{CoreError, Scalar};
 
 /// One point's three rates from its three state components `(X, Y, w)` (`w` the depth
@@ -13,8 +14,9 @@ use vislink_core::{CoreError, Scalar};
 pub(crate) trait PointRate<T: Scalar>: Copy {
     /// Whether [`rate`](PointRate::rate) may be called with `PLANAR = true`.
     fn planar(&self) -> bool;
-    /// The rates of one point; with `PLANAR`, without the terms that are exact zeros.
-    fn rate<const PLANAR: bool>(&self, x: T, y: T, w: T) -> [T; 3];
+    /// The rates of one point; with `PLANAR`, without the terms that are exact zeros; with
+    /// multiply-add `M` (the portable operations with [`Unfused`](vislink_core::simd::Unfused)).
+    fn rate<const PLANAR: bool, M: MulAdd>(&self, x: T, y: T, w: T) -> [T; 3];
 }
 
 impl<T: Scalar> PointRate<T> for RateCoefficients<T> {
@@ -24,15 +26,51 @@ impl<T: Scalar> PointRate<T> for RateCoefficients<T> {
     }
 
     #[inline(always)]
-    fn rate<const PLANAR: bool>(&self, x: T, y: T, z: T) -> [T; 3] {
-        RateCoefficients::rate::<PLANAR>(self, x, y, z)
+    fn rate<const PLANAR: bool, M: MulAdd>(&self, x: T, y: T, z: T) -> [T; 3] {
+        RateCoefficients::rate_with::<PLANAR, M>(self, x, y, z)
     }
 }
 
 /// The rates `c` of whole blocks (`state`, `out`: equal lengths, whole blocks but the last)
-/// starting at block `first`; each block's third components (depths) are checked just
-/// before its rates (while it is in cache), the rate loop itself has no branch.
+/// starting at block `first`, on `path` (the whole state's [`SimdPath::for_len`], chosen
+/// by the caller once per whole-state call); each block's third components (depths) are
+/// checked just before its rates (while it is in cache), the rate loop itself has no
+/// branch.
 pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
+    path: SimdPath,
+    c: C,
+    first: usize,
+    state: &[T],
+    out: &mut [T],
+) -> Result<(), CoreError> {
+    path.run(RateBlocks {
+        c,
+        first,
+        state,
+        out,
+    })
+}
+
+/// [`rate_blocks`]' arguments, as a kernel of the SIMD paths.
+struct RateBlocks<'a, T: Scalar, C> {
+    c: C,
+    first: usize,
+    state: &'a [T],
+    out: &'a mut [T],
+}
+
+impl<T: Scalar, C: PointRate<T>> SimdKernel for RateBlocks<'_, T, C> {
+    type Output = Result<(), CoreError>;
+
+    #[inline(always)]
+    fn run<M: MulAdd>(self) -> Self::Output {
+        rate_blocks_with::<T, C, M>(self.c, self.first, self.state, self.out)
+    }
+}
+
+/// [`rate_blocks`] with multiply-add `M`, inlined into the path's function.
+#[inline(always)]
+fn rate_blocks_with<T: Scalar, C: PointRate<T>, M: MulAdd>(
     c: C,
     first: usize,
     state: &[T],
@@ -55,9 +93,9 @@ pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
                     .fold(true, |ok, &z| ok & (z > T::zero()));
                 if positive {
                     if c.planar() {
-                        rate_full::<true, T, C>(c, s, o);
+                        rate_full::<true, T, C, M>(c, s, o);
                     } else {
-                        rate_full::<false, T, C>(c, s, o);
+                        rate_full::<false, T, C, M>(c, s, o);
                     }
                 }
                 positive
@@ -66,9 +104,9 @@ pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
                 let positive = depths_positive(s);
                 if positive {
                     if c.planar() {
-                        rate_block::<true, T, C>(c, s, o);
+                        rate_block::<true, T, C, M>(c, s, o);
                     } else {
-                        rate_block::<false, T, C>(c, s, o);
+                        rate_block::<false, T, C, M>(c, s, o);
                     }
                 }
                 positive
@@ -83,7 +121,11 @@ pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
 
 /// The rates `c` of the `k` points of one block (math §1.3), branch-free.
 #[inline(always)]
-fn rate_block<const PLANAR: bool, T: Scalar, C: PointRate<T>>(c: C, state: &[T], out: &mut [T]) {
+fn rate_block<const PLANAR: bool, T: Scalar, C: PointRate<T>, M: MulAdd>(
+    c: C,
+    state: &[T],
+    out: &mut [T],
+) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at(k);
     let (y, z) = rest.split_at(k);
@@ -91,21 +133,39 @@ fn rate_block<const PLANAR: bool, T: Scalar, C: PointRate<T>>(c: C, state: &[T],
     let (oy, oz) = rest.split_at_mut(k);
     let lanes = x.iter().zip(y).zip(z).zip(ox).zip(oy).zip(oz);
     for (((((&x, &y), &z), ox), oy), oz) in lanes {
-        [*ox, *oy, *oz] = c.rate::<PLANAR>(x, y, z);
+        [*ox, *oy, *oz] = c.rate::<PLANAR, M>(x, y, z);
     }
 }
 
-/// [`rate_block`] on a full block of [`LANES`] points, with the same operations.
+/// [`rate_block`] on a full block of [`LANES`] points, with the same operations. The lanes
+/// are read from and written to one array per component (the rates gathered on the
+/// stack, then copied out whole), the form in which the compiler turns the eight lanes
+/// into packed instructions of the path's width.
 #[inline(always)]
-fn rate_full<const PLANAR: bool, T: Scalar, C: PointRate<T>>(
+fn rate_full<const PLANAR: bool, T: Scalar, C: PointRate<T>, M: MulAdd>(
     c: C,
     s: &[T; 3 * LANES],
     o: &mut [T; 3 * LANES],
 ) {
+    let [x, y, w] = lanes(s);
+    let mut rates = [[T::zero(); LANES]; 3];
     for j in 0..LANES {
-        let [x_dot, y_dot, z_dot] = c.rate::<PLANAR>(s[j], s[LANES + j], s[2 * LANES + j]);
-        o[j] = x_dot;
-        o[LANES + j] = y_dot;
-        o[2 * LANES + j] = z_dot;
+        let [x_dot, y_dot, w_dot] = c.rate::<PLANAR, M>(x[j], y[j], w[j]);
+        rates[0][j] = x_dot;
+        rates[1][j] = y_dot;
+        rates[2][j] = w_dot;
     }
+    for (o, r) in o.chunks_exact_mut(LANES).zip(&rates) {
+        o.copy_from_slice(r);
+    }
+}
+
+/// The three components of a full block, one array of [`LANES`] each.
+#[inline(always)]
+pub(crate) fn lanes<T: Scalar>(s: &[T; 3 * LANES]) -> [[T; LANES]; 3] {
+    let mut out = [[T::zero(); LANES]; 3];
+    for (o, s) in out.iter_mut().zip(s.chunks_exact(LANES)) {
+        o.copy_from_slice(s);
+    }
+    out
 }
