@@ -263,6 +263,7 @@ fn simd_section(quick: bool, verdict: &mut Verdict) {
     ];
     // (scheme, scalar, layout, path) -> ms
     let mut times: HashMap<(&str, &str, Layout, SimdPath), f64> = HashMap::new();
+    let mut cpu_times: HashMap<(&str, &str, Layout, SimdPath), f64> = HashMap::new();
     let mut errors: HashMap<(&str, &str, Layout, SimdPath), f64> = HashMap::new();
     for (scheme, scalar, layout, make) in &rows {
         let mut cases: Vec<AnyCase> = paths.iter().map(|_| make()).collect();
@@ -282,6 +283,7 @@ fn simd_section(quick: bool, verdict: &mut Verdict) {
             cpu.sort();
             let (t, c) = (wall[wall.len() / 2], cpu[cpu.len() / 2]);
             times.insert((scheme, scalar, *layout, *path), ms(t));
+            cpu_times.insert((scheme, scalar, *layout, *path), ms(c));
             println!(
                 "{:<16} {:>6} {:>10} {:>10} {:>12.3} {:>12.2} {:>11.2e} {:>9.3}",
                 scheme,
@@ -304,15 +306,22 @@ fn simd_section(quick: bool, verdict: &mut Verdict) {
             })
     };
     let best = SimdPath::best();
+    // The same ratio in the thread's CPU time (on a shared host the wall time also counts
+    // the waits for a core).
+    let cpu_ratio = |a: (&'static str, &'static str, Layout),
+                     b: (&'static str, &'static str, Layout)| {
+        cpu_times[&(a.0, a.1, a.2, SimdPath::Portable)] / cpu_times[&(b.0, b.1, b.2, best)]
+    };
     let (portable, portable_layout) = fastest("rk4", "f64", SimdPath::Portable);
     let (fast, fast_layout) = fastest("rk4", "f64", best);
     verdict.check(
         format!(
-            "rk4 f64, n = 307200, one thread: {} {fast:.2} ms ({}) vs portable {portable:.2} ms ({}) = {:.2}x >= 1.8x",
+            "rk4 f64, n = 307200, one thread: {} {fast:.2} ms ({}) vs portable {portable:.2} ms ({}) = {:.2}x >= 1.8x (cpu time: {:.2}x)",
             best.name(),
             fast_layout.name(),
             portable_layout.name(),
-            portable / fast
+            portable / fast,
+            cpu_ratio(("rk4", "f64", portable_layout), ("rk4", "f64", fast_layout))
         ),
         portable / fast >= 1.8,
     );
@@ -320,11 +329,12 @@ fn simd_section(quick: bool, verdict: &mut Verdict) {
     let single_error = errors[&("rk4", "f32", single_layout, best)];
     verdict.check(
         format!(
-            "rk4 f32, n = 307200, one thread: {} {single:.2} ms ({}, max error {single_error:.2e} against the exact world) vs portable f64 {portable:.2} ms ({}) = {:.2}x >= 3.5x",
+            "rk4 f32, n = 307200, one thread: {} {single:.2} ms ({}, max error {single_error:.2e} against the exact world) vs portable f64 {portable:.2} ms ({}) = {:.2}x >= 3.5x (cpu time: {:.2}x)",
             best.name(),
             single_layout.name(),
             portable_layout.name(),
-            portable / single
+            portable / single,
+            cpu_ratio(("rk4", "f64", portable_layout), ("rk4", "f32", single_layout))
         ),
         portable / single >= 3.5,
     );
@@ -332,9 +342,10 @@ fn simd_section(quick: bool, verdict: &mut Verdict) {
     let exact_fast = times[&("exact", "f64", Layout::Cloud, best)];
     verdict.check(
         format!(
-            "exact every sub-step, n = 307200, one thread: {} {exact_fast:.2} ms vs portable {exact_portable:.2} ms = {:.2}x >= 1.8x",
+            "exact every sub-step, n = 307200, one thread: {} {exact_fast:.2} ms vs portable {exact_portable:.2} ms = {:.2}x >= 1.8x (cpu time: {:.2}x)",
             best.name(),
-            exact_portable / exact_fast
+            exact_portable / exact_fast,
+            cpu_ratio(("exact", "f64", Layout::Cloud), ("exact", "f64", Layout::Cloud))
         ),
         exact_portable / exact_fast >= 1.8,
     );
