@@ -36,6 +36,7 @@ mod properties;
 mod readme;
 mod replay;
 mod scenario_errors;
+mod simd;
 mod simulate;
 mod simulate_features;
 mod streams;
