@@ -1,6 +1,7 @@
 //! EST.csv, the replay's estimates: its header, then one row per log row.
 
-use crate::log::{Layout, Pixel, write_number};
+use crate::log::{Layout, write_number};
+use crate::pixels::Pixel;
 use crate::{Fusion, OutOfView, ReplayError, ReplaySetup, Run};
 use std::io::Write;
 use vislink_core::Feature;

@@ -145,11 +145,14 @@
 mod error;
 mod estimates;
 mod log;
+mod log_writer;
+mod pixels;
 mod setup;
 mod streams;
 
 pub use error::{Column, LogProblem, ReplayError};
-pub use log::{LogWriter, MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
+pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
+pub use log_writer::LogWriter;
 pub use setup::ReplaySetup;
 pub use streams::{STREAM_CAPACITY, StreamSummary, replay_stream_files, replay_streams};
 
@@ -575,7 +578,7 @@ pub fn replay<R: Read, W: Write>(
         .iter()
         .map(|n| {
             let n = n.trim();
-            log::state_name(n).unwrap_or_else(|| n.to_string())
+            pixels::state_name(n).unwrap_or_else(|| n.to_string())
         })
         .collect();
     let feature = setup.feature(&names)?;

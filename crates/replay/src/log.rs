@@ -1,11 +1,10 @@
 //! LOG.csv: its header layout, one reusable row buffer, and a writer of logs.
 
-use crate::{Column, LogProblem, ReplayError};
+use crate::pixels::{Pixel, RawImage, raw_name, state_name};
+use crate::{Column, LogProblem};
 use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::io::Write;
-use std::sync::Arc;
-use vislink_camera::CalibratedCamera;
 use vislink_core::{ComponentKind, Feature};
 use vislink_tools::{Registry, Robot};
 
@@ -18,79 +17,6 @@ enum Role {
     Configuration(usize),
     /// The feature's state component.
     Component(usize),
-}
-
-/// The raw image a log's `u<i>, v<i>` columns are pixels of.
-#[derive(Debug, Clone)]
-pub(crate) enum RawImage {
-    /// The ideal camera: `X = u − u0`, `Y = v − v0`.
-    Ideal { u0: f64, v0: f64 },
-    /// A calibrated camera: undistorted into the state, distorted back (math §14.5).
-    Calibrated(Arc<CalibratedCamera>),
-}
-
-impl RawImage {
-    /// The feature state `(X, Y)` of the raw pixel `(u, v)`.
-    pub(crate) fn to_state(&self, u: f64, v: f64) -> Result<(f64, f64), LogProblem> {
-        match self {
-            RawImage::Ideal { u0, v0 } => Ok((u - u0, v - v0)),
-            RawImage::Calibrated(camera) => {
-                camera
-                    .raw_to_state(u, v)
-                    .map_err(|e| LogProblem::NotInvertible {
-                        u,
-                        v,
-                        message: e.to_string(),
-                    })
-            }
-        }
-    }
-
-    /// The raw pixel of the state `(X, Y)`, or `None` if the lens gives none (a point outside
-    /// its invertible region).
-    pub(crate) fn to_raw(&self, x: f64, y: f64) -> Option<(f64, f64)> {
-        match self {
-            RawImage::Ideal { u0, v0 } => Some((x + u0, y + v0)),
-            RawImage::Calibrated(camera) => camera.state_to_raw(x, y).ok(),
-        }
-    }
-}
-
-/// How a state component appears in the log and in EST.csv.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum Pixel {
-    /// As the state component itself.
-    State,
-    /// A point's `X` given as raw `u`; the point's `Y` (raw `v`) is component `partner`.
-    U { partner: usize },
-    /// A point's `Y` given as raw `v`; the point's `X` (raw `u`) is component `partner`.
-    V { partner: usize },
-}
-
-/// The raw-pixel column name of the state column `name`: `X<i>` → `u<i>`, `Y<i>` → `v<i>`.
-pub(crate) fn raw_name(name: &str) -> Option<String> {
-    let (axis, digits) = name.split_at_checked(1)?;
-    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    match axis {
-        "X" => Some(format!("u{digits}")),
-        "Y" => Some(format!("v{digits}")),
-        _ => None,
-    }
-}
-
-/// The state column name of the raw-pixel column `name`: `u<i>` → `X<i>`, `v<i>` → `Y<i>`.
-pub(crate) fn state_name(name: &str) -> Option<String> {
-    let (axis, digits) = name.split_at_checked(1)?;
-    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    match axis {
-        "u" => Some(format!("X{digits}")),
-        "v" => Some(format!("Y{digits}")),
-        _ => None,
-    }
 }
 
 /// The header of a log: the role of every column, and where each of the feature's
@@ -113,6 +39,36 @@ pub(crate) struct Layout {
     raw: Option<RawImage>,
     /// The `(X, Y)` components of every point logged in raw pixels.
     raw_pairs: Vec<(usize, usize)>,
+}
+
+/// How each component of `feature` is logged, and the `(X, Y)` components of every point,
+/// for a log in raw pixels (`is_raw`); all [`Pixel::State`] otherwise.
+fn raw_pairs(
+    feature: &dyn Feature,
+    components: &HashMap<String, usize>,
+    is_raw: bool,
+) -> (Vec<Pixel>, Vec<(usize, usize)>) {
+    let dim = feature.dim();
+    let mut pixels = vec![Pixel::State; dim];
+    let mut raw_pairs = Vec::new();
+    if is_raw {
+        for c in 0..dim {
+            let name = feature.component_name(c);
+            let Some(y_name) = name.strip_prefix('X').map(|digits| format!("Y{digits}")) else {
+                continue;
+            };
+            if raw_name(&name).is_none() {
+                continue;
+            }
+            let Some(&partner) = components.get(&y_name) else {
+                continue;
+            };
+            pixels[c] = Pixel::U { partner };
+            pixels[partner] = Pixel::V { partner: c };
+            raw_pairs.push((c, partner));
+        }
+    }
+    (pixels, raw_pairs)
 }
 
 /// The columns of `feature`, for messages: `X1, Y1, Z1, ..., Z6` (the first three and the
@@ -257,25 +213,7 @@ impl Layout {
             };
             return Err((None, LogProblem::MissingColumn(name)));
         }
-        let mut pixels = vec![Pixel::State; dim];
-        let mut raw_pairs = Vec::new();
-        if is_raw {
-            for c in 0..dim {
-                let name = feature.component_name(c);
-                let Some(y_name) = name.strip_prefix('X').map(|digits| format!("Y{digits}")) else {
-                    continue;
-                };
-                if raw_name(&name).is_none() {
-                    continue;
-                }
-                let Some(&partner) = components.get(&y_name) else {
-                    continue;
-                };
-                pixels[c] = Pixel::U { partner };
-                pixels[partner] = Pixel::V { partner: c };
-                raw_pairs.push((c, partner));
-            }
-        }
+        let (pixels, raw_pairs) = raw_pairs(feature, &components, is_raw);
         let mut groups = Vec::new();
         feature
             .jacobian_layout()
@@ -470,143 +408,6 @@ pub(crate) fn write_number<W: Write>(
     // Writing to a String cannot fail.
     let _ = write!(buf, "{v}");
     csv.write_field(buf.as_bytes())
-}
-
-/// Writes a LOG.csv in the replay format (architecture, "Replay format"), e.g. from a
-/// simulation: header `t`, the robot's input columns, its logged configuration columns, then
-/// the feature's columns (`X<i>, Y<i>, Z<i>` for every point); one row per
-/// [`write_row`](LogWriter::write_row).
-/// Numbers are written as the shortest decimal that reads back to the same `f64`, so a
-/// replay sees exactly the values given here.
-pub struct LogWriter<W: Write> {
-    csv: csv::Writer<W>,
-    buf: String,
-    name: String,
-    inputs: usize,
-    configuration: usize,
-    cells: usize,
-}
-
-impl<W: Write> LogWriter<W> {
-    /// A writer of a log for `robot` and `points` points to `out` (named `name` in
-    /// messages); writes the header.
-    ///
-    /// # Errors
-    /// [`ReplayError::Output`] if the header cannot be written.
-    pub fn new(out: W, name: &str, robot: &Robot, points: usize) -> Result<Self, ReplayError> {
-        let columns = (1..=points)
-            .flat_map(|i| [format!("X{i}"), format!("Y{i}"), format!("Z{i}")])
-            .collect();
-        Self::with_columns(out, name, robot, columns)
-    }
-
-    /// A writer of a log for `robot` and `feature` (its columns are the feature's component
-    /// names, [`Feature::component_name`]) to `out`; writes the header.
-    ///
-    /// # Errors
-    /// [`ReplayError::Output`] if the header cannot be written.
-    pub fn for_feature(
-        out: W,
-        name: &str,
-        robot: &Robot,
-        feature: &dyn Feature,
-    ) -> Result<Self, ReplayError> {
-        let columns = (0..feature.dim())
-            .map(|c| feature.component_name(c))
-            .collect();
-        Self::with_columns(out, name, robot, columns)
-    }
-
-    fn with_columns(
-        out: W,
-        name: &str,
-        robot: &Robot,
-        columns: Vec<String>,
-    ) -> Result<Self, ReplayError> {
-        let k = robot.kinematics.as_ref();
-        let mut header = vec!["t".to_string()];
-        header.extend((0..k.input_dim()).map(|i| k.input_name(i)));
-        header.extend(robot.logged.iter().map(|&i| k.configuration_name(i)));
-        let cells = columns.len();
-        header.extend(columns);
-        let mut csv = csv::Writer::from_writer(out);
-        let fail = |e: csv::Error| ReplayError::Output {
-            file: name.into(),
-            message: e.to_string(),
-        };
-        csv.write_record(&header).map_err(fail)?;
-        Ok(LogWriter {
-            csv,
-            buf: String::new(),
-            name: name.into(),
-            inputs: k.input_dim(),
-            configuration: robot.logged.len(),
-            cells,
-        })
-    }
-
-    /// Writes one row: time `t` (s), the inputs held from `t` to the next row's time, the
-    /// logged configuration entries at `t` (the robot's `logged` entries, e.g. the pan
-    /// angle), and `cells` = the feature's components `(X_1, Y_1, Z_1, ...)` with `None` for
-    /// an empty cell.
-    ///
-    /// # Errors
-    /// [`ReplayError::Output`] on wrong lengths or a failed write.
-    pub fn write_row(
-        &mut self,
-        t: f64,
-        inputs: &[f64],
-        configuration: &[f64],
-        cells: &[Option<f64>],
-    ) -> Result<(), ReplayError> {
-        if inputs.len() != self.inputs
-            || configuration.len() != self.configuration
-            || cells.len() != self.cells
-        {
-            return Err(ReplayError::Output {
-                file: self.name.clone(),
-                message: format!(
-                    "row of {} inputs, {} configuration entries and {} point cells; the log \
-                     has {}, {} and {}",
-                    inputs.len(),
-                    configuration.len(),
-                    cells.len(),
-                    self.inputs,
-                    self.configuration,
-                    self.cells
-                ),
-            });
-        }
-        let result = (|| {
-            write_number(&mut self.csv, &mut self.buf, t)?;
-            for &v in inputs.iter().chain(configuration) {
-                write_number(&mut self.csv, &mut self.buf, v)?;
-            }
-            for cell in cells {
-                match cell {
-                    Some(v) => write_number(&mut self.csv, &mut self.buf, *v)?,
-                    None => self.csv.write_field(b"")?,
-                }
-            }
-            self.csv.write_record(std::iter::empty::<&[u8]>())
-        })();
-        result.map_err(|e| ReplayError::Output {
-            file: self.name.clone(),
-            message: e.to_string(),
-        })
-    }
-
-    /// Flushes and returns the underlying writer.
-    ///
-    /// # Errors
-    /// [`ReplayError::Output`] if the flush fails.
-    pub fn finish(self) -> Result<W, ReplayError> {
-        let name = self.name;
-        self.csv.into_inner().map_err(|e| ReplayError::Output {
-            file: name,
-            message: e.error().to_string(),
-        })
-    }
 }
 
 /// The CSV reader's buffer, bytes (set explicitly: [`Recent`] must hold more than it).

@@ -1,7 +1,7 @@
 //! SETUP.toml: the robot, the camera, the feature and the estimator of a replay.
 
 use crate::ReplayError;
-use crate::log::RawImage;
+use crate::pixels::RawImage;
 use serde::Deserialize;
 use std::ops::Range;
 use std::path::Path;

@@ -1,8 +1,12 @@
 //! The stream estimator: a changing set of point tracks, integrated between asynchronous
 //! inputs and images, with a bounded history to fuse late images at their exposure time.
 
+mod fusion;
+mod history;
+
 use crate::StreamError;
-use crate::association::{self, AssociationConfig, Correction};
+use crate::association::{AssociationConfig, Correction};
+use history::{Entry, Event, Kind, Now, Stored};
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
 use vislink_core::{
@@ -142,80 +146,6 @@ pub struct StreamCounters {
     pub associated: u64,
     /// Unlabelled detections left unassigned.
     pub unassigned: u64,
-}
-
-/// The estimate at one time: the time, the robot's configuration, the inputs held since the
-/// last input event, the live tracks and their states `(X, Y, z)` in track order.
-#[derive(Debug, Default)]
-struct Now {
-    time: f64,
-    q: Vec<f64>,
-    inputs: Vec<f64>,
-    /// Whether the inputs changed since the last integrated stretch (a multistep history
-    /// restarts there).
-    inputs_changed: bool,
-    tracks: Vec<Track>,
-    state: Vec<f64>,
-}
-
-impl Now {
-    /// Copies `other` into `self`, reusing the buffers.
-    fn copy_from(&mut self, other: &Now) {
-        self.time = other.time;
-        self.q.clone_from(&other.q);
-        self.inputs.clone_from(&other.inputs);
-        self.inputs_changed = other.inputs_changed;
-        self.tracks.clone_from(&other.tracks);
-        self.state.clone_from(&other.state);
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Kind {
-    Inputs,
-    Image,
-    Advance,
-}
-
-/// An observation kept in the history.
-#[derive(Debug, Clone)]
-struct Stored {
-    id: Arc<str>,
-    x: f64,
-    y: f64,
-    z: Option<f64>,
-}
-
-/// One event as fed, with its buffers reused from entry to entry.
-#[derive(Debug)]
-struct Event {
-    kind: Kind,
-    t: f64,
-    inputs: Vec<f64>,
-    configuration: Vec<(usize, f64)>,
-    observations: Vec<Stored>,
-}
-
-/// An event and the estimate right after it.
-#[derive(Debug)]
-struct Entry {
-    event: Event,
-    after: Now,
-}
-
-impl Entry {
-    fn empty() -> Self {
-        Entry {
-            event: Event {
-                kind: Kind::Advance,
-                t: 0.0,
-                inputs: Vec::new(),
-                configuration: Vec::new(),
-                observations: Vec::new(),
-            },
-            after: Now::default(),
-        }
-    }
 }
 
 /// Reconstructs a changing set of point tracks seen by a camera on a robot, fed the robot's
@@ -534,97 +464,6 @@ impl StreamEstimator {
         self.rewind(entry)
     }
 
-    /// A history entry to fill: a spare one, with room for the widest image. When none is
-    /// left, the pool grows by a quarter of the history at once (at least 4 entries), each
-    /// sized for the present estimate, so that the jitter of the events per history window
-    /// does not allocate again and again.
-    fn entry(&mut self) -> Entry {
-        if self.spare.is_empty() {
-            let more = (self.entries.len() / 4).max(4);
-            self.spare.reserve(more + self.entries.len());
-            self.entries.reserve(more);
-            for _ in 0..more {
-                let mut entry = Entry::empty();
-                entry.after.copy_from(&self.now);
-                entry.event.inputs.reserve(self.now.inputs.len());
-                entry.event.configuration.reserve(self.now.q.len());
-                self.spare.push(entry);
-            }
-        }
-        let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
-        entry.event.observations.clear();
-        entry.event.observations.reserve(self.widest_image);
-        entry
-    }
-
-    /// Fuses the late image `entry` at its time: back to the estimate after the last event
-    /// at or before it, the image, then the later events again up to the present.
-    fn rewind(&mut self, entry: Entry) -> Result<ImageReport, StreamError> {
-        let t = entry.event.t;
-        let present = self.now.time;
-        let k = self.entries.partition_point(|e| e.event.t <= t);
-        self.redo.extend(self.entries.drain(k..));
-        match self.entries.back() {
-            Some(last) => self.now.copy_from(&last.after),
-            None => self.now.copy_from(&self.base),
-        }
-        self.after_restore();
-        let result = (|| {
-            let mut report = self.apply_and_record(entry)?;
-            report.late = true;
-            while let Some(later) = self.redo.pop_front() {
-                self.apply_and_record(later)?;
-            }
-            if self.now.time < present {
-                self.advance(present)?;
-            }
-            Ok(report)
-        })();
-        // An error leaves the estimate where the re-integration stopped; the events not
-        // re-applied are dropped with their estimates.
-        self.spare.extend(self.redo.drain(..));
-        if result.is_ok() {
-            self.counters.late_images += 1;
-        }
-        result
-    }
-
-    /// Applies `entry`'s event, then keeps it with the estimate after it in the history.
-    fn apply_and_record(&mut self, mut entry: Entry) -> Result<ImageReport, StreamError> {
-        let report = match self.apply(&entry.event) {
-            Ok(report) => report,
-            Err(e) => {
-                self.spare.push(entry);
-                return Err(e);
-            }
-        };
-        if self.config.history > 0.0 {
-            entry.after.copy_from(&self.now);
-            self.entries.push_back(entry);
-            self.prune();
-        } else {
-            self.spare.push(entry);
-            self.base.copy_from(&self.now);
-        }
-        Ok(report)
-    }
-
-    /// Drops the history older than [`StreamConfig::history`]: the newest estimate at or
-    /// before `present − history` becomes the base.
-    fn prune(&mut self) {
-        let horizon = self.now.time - self.config.history;
-        while self
-            .entries
-            .front()
-            .is_some_and(|e| e.after.time <= horizon)
-        {
-            if let Some(front) = self.entries.pop_front() {
-                self.base.copy_from(&front.after);
-                self.spare.push(front);
-            }
-        }
-    }
-
     /// The event's effect on the present estimate.
     fn apply(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
         self.advance_to(event.t)?;
@@ -649,132 +488,6 @@ impl StreamEstimator {
             }
             Kind::Image => self.fuse(event),
         }
-    }
-
-    /// Re-anchors the live tracks an image observes and gives birth to the new ones; its
-    /// unlabelled detections are first associated with the live tracks it does not name.
-    fn fuse(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
-        let t = event.t;
-        let mut report = ImageReport::default();
-        let labelled = |o: &&Stored| !o.id.is_empty();
-        let births = event
-            .observations
-            .iter()
-            .filter(labelled)
-            .filter(|o| !self.index.contains_key(&*o.id))
-            .count();
-        let live = self.now.tracks.len() + births;
-        if live > self.config.capacity {
-            return Err(StreamError::Capacity {
-                live,
-                capacity: self.config.capacity,
-            });
-        }
-        if let Some(o) = event
-            .observations
-            .iter()
-            .filter(labelled)
-            .find(|o| o.z.is_none() && !self.index.contains_key(&*o.id))
-        {
-            return Err(StreamError::NoDepth {
-                id: o.id.to_string(),
-                t,
-            });
-        }
-        if event.observations.iter().any(|o| o.id.is_empty()) {
-            self.associate(event, &mut report);
-        }
-        for o in event.observations.iter().filter(labelled) {
-            self.observe(&o.id, o, t, false, &mut report);
-        }
-        // The state was re-anchored: a multistep history starts afresh.
-        self.integrator.restart();
-        Ok(report)
-    }
-
-    /// Re-anchors live track `id` to `o`, or gives it birth.
-    fn observe(
-        &mut self,
-        id: &Arc<str>,
-        o: &Stored,
-        t: f64,
-        associated: bool,
-        report: &mut ImageReport,
-    ) {
-        match self.index.get(&**id) {
-            Some(&i) => {
-                let s = &mut self.now.state[3 * i..3 * i + 3];
-                s[0] = o.x;
-                s[1] = o.y;
-                if let Some(z) = o.z {
-                    s[2] = z;
-                }
-                let track = &mut self.now.tracks[i];
-                track.last_seen = t;
-                track.associated = associated;
-                report.fused += 1;
-            }
-            None => {
-                let i = self.now.tracks.len();
-                self.now.tracks.push(Track {
-                    id: Arc::clone(id),
-                    born: t,
-                    last_seen: t,
-                    associated,
-                });
-                self.now.state.extend([o.x, o.y, o.z.unwrap_or(1.0)]);
-                self.index.insert(Arc::clone(id), i);
-                report.born += 1;
-                self.counters.births += 1;
-            }
-        }
-    }
-
-    /// Gives the event's unlabelled detections to the live tracks it does not name
-    /// ([`association::associate`]) and fuses those assigned.
-    fn associate(&mut self, event: &Event, report: &mut ImageReport) {
-        self.candidates.clear();
-        self.predicted.clear();
-        for (i, track) in self.now.tracks.iter().enumerate() {
-            let named = event.observations.iter().any(|o| o.id == track.id);
-            if !named {
-                self.candidates.push(i);
-                self.predicted
-                    .push((self.now.state[3 * i], self.now.state[3 * i + 1]));
-            }
-        }
-        self.detections.clear();
-        self.detections.extend(
-            event
-                .observations
-                .iter()
-                .filter(|o| o.id.is_empty())
-                .map(|o| (o.x, o.y)),
-        );
-        let outcome =
-            association::associate(&self.predicted, &self.detections, &self.config.association);
-        let mut result = std::mem::take(&mut self.last_association);
-        result.t = event.t;
-        result.correction = (!self.predicted.is_empty()).then_some(outcome.correction);
-        result.detections.clear();
-        let detections = event.observations.iter().filter(|o| o.id.is_empty());
-        for (o, assigned) in detections.zip(&outcome.assigned) {
-            match assigned {
-                Some((k, distance)) => {
-                    let id = Arc::clone(&self.now.tracks[self.candidates[*k]].id);
-                    self.observe(&id, o, event.t, true, report);
-                    result.detections.push(Some((id, *distance)));
-                    report.associated += 1;
-                }
-                None => {
-                    result.detections.push(None);
-                    report.unassigned += 1;
-                }
-            }
-        }
-        self.counters.associated += report.associated as u64;
-        self.counters.unassigned += report.unassigned as u64;
-        self.last_association = result;
     }
 
     /// Integrates the present estimate to `t` (no-op at the present) and lets the tracks
@@ -846,40 +559,6 @@ impl StreamEstimator {
         }
         std::mem::swap(&mut self.now.state, &mut self.work);
         Ok(())
-    }
-
-    /// Removes the tracks whose reconstructed point has left the image.
-    fn bury(&mut self) {
-        let Some(view) = &self.death_view else {
-            return;
-        };
-        let before = self.now.tracks.len();
-        let mut kept = 0;
-        for i in 0..before {
-            let (x, y) = (self.now.state[3 * i], self.now.state[3 * i + 1]);
-            if view.leaves(x, y).is_none() {
-                if kept != i {
-                    self.now.tracks.swap(kept, i);
-                    self.now.state.copy_within(3 * i..3 * i + 3, 3 * kept);
-                }
-                kept += 1;
-            }
-        }
-        if kept == before {
-            return;
-        }
-        self.counters.deaths += (before - kept) as u64;
-        self.now.tracks.truncate(kept);
-        self.now.state.truncate(3 * kept);
-        self.reindex();
-    }
-
-    /// Rebuilds the label index of the live tracks.
-    fn reindex(&mut self) {
-        self.index.clear();
-        for (i, track) in self.now.tracks.iter().enumerate() {
-            self.index.insert(Arc::clone(&track.id), i);
-        }
     }
 
     /// After the present estimate was restored from the history.

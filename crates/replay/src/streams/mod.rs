@@ -1,0 +1,359 @@
+//! The stream replay: the robot's inputs (INPUTS.csv) and the image observations
+//! (TRACKS.csv) as two files, as they come out of a recording (architecture, "Logs as
+//! streams"), fed to a [`StreamEstimator`] in the order a live loop would have received them.
+
+mod read;
+mod write;
+
+use crate::{LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+use read::{Image, Images, Table, input_columns, problem};
+use std::fs::File;
+use std::io::{Read, Write};
+use std::path::Path;
+use vislink_core::text::echo;
+use vislink_io::{Input, Output};
+use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator};
+use vislink_tools::noise;
+use write::{Associations, Estimates};
+
+/// What a stream replay did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamSummary {
+    /// INPUTS.csv rows replayed (EST.csv has one row per live track at each).
+    pub input_rows: u64,
+    /// Images fed (groups of TRACKS.csv rows of one exposure time).
+    pub images: u64,
+    /// Labelled observations fed.
+    pub observations: u64,
+    /// Tracks born.
+    pub births: u64,
+    /// Tracks that died (reconstructed out of the image).
+    pub deaths: u64,
+    /// Late images fused at their exposure time (TRACKS.csv with `arrival`).
+    pub late_images: u64,
+    /// Images older than the history, skipped.
+    pub too_old_images: u64,
+    /// Unlabelled detections (an empty `id`), given to live tracks by re-acquisition or
+    /// left unassigned.
+    pub unlabelled: u64,
+    /// Unlabelled detections given to a live track.
+    pub associated: u64,
+    /// Unlabelled detections left unassigned (clutter), not fused.
+    pub unassigned: u64,
+    /// The largest common image motion that re-acquisition corrected, pixels: the shift of
+    /// the correction at the centroid of the image's unlabelled detections.
+    pub largest_correction_px: f64,
+    /// Images that arrive after the last INPUTS row, not fused.
+    pub after_end: u64,
+    /// The most tracks live at once.
+    pub max_live: usize,
+    /// EST.csv rows written.
+    pub estimate_rows: u64,
+    /// The scheme.
+    pub scheme: String,
+    /// Sub-steps per stretch between events.
+    pub substeps: usize,
+    /// The first and last INPUTS times, s.
+    pub t_first: f64,
+    /// The last INPUTS time, s.
+    pub t_last: f64,
+}
+
+impl StreamSummary {
+    /// Nothing replayed yet, with `scheme` and its sub-steps.
+    fn empty(scheme: String, substeps: usize) -> Self {
+        StreamSummary {
+            input_rows: 0,
+            images: 0,
+            observations: 0,
+            births: 0,
+            deaths: 0,
+            late_images: 0,
+            too_old_images: 0,
+            unlabelled: 0,
+            associated: 0,
+            unassigned: 0,
+            largest_correction_px: 0.0,
+            after_end: 0,
+            max_live: 0,
+            estimate_rows: 0,
+            scheme,
+            substeps,
+            t_first: 0.0,
+            t_last: 0.0,
+        }
+    }
+}
+
+/// The stream estimator of `setup` with the overrides' scheme and sub-steps, the scheme's
+/// name and the sub-steps; a filter scheme is refused where its name came from.
+fn stream_estimator(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+) -> Result<(StreamEstimator, String, usize), ReplayError> {
+    let (scheme_name, origin) = crate::scheme_of(setup, overrides)?;
+    let substeps = crate::substeps_of(setup, overrides)?;
+    if noise::predictor(&scheme_name).is_some() {
+        return Err(ReplayError::StreamSetting {
+            origin,
+            message: format!(
+                "the stream replay (--inputs, --tracks) runs the plain schemes; the filter \
+                 `{}` replays one-table logs (--log)",
+                echo(&scheme_name)
+            ),
+        });
+    }
+    let integrator = setup
+        .registry
+        .scheme(&scheme_name)
+        .map_err(|e| ReplayError::Scheme {
+            origin: origin.clone(),
+            source: Box::new(e),
+        })?;
+    let config = StreamConfig {
+        substeps,
+        twist_mode: setup.twist_mode,
+        history: setup.history,
+        capacity: STREAM_CAPACITY,
+        association: setup.association,
+    };
+    let stream = StreamEstimator::new(
+        setup.camera,
+        setup.view(),
+        setup.robot.kinematics.clone(),
+        integrator,
+        config,
+    )
+    .map_err(|e| ReplayError::StreamSetting {
+        origin: origin.clone(),
+        message: e.to_string(),
+    })?;
+
+    Ok((stream, scheme_name, substeps))
+}
+
+/// The tracks reserved by a stream replay: a state buffer for this many live tracks is
+/// allocated at the start; more are refused with the row that would exceed it.
+pub const STREAM_CAPACITY: usize = 100_000;
+
+/// Replays `inputs` (INPUTS.csv) and `tracks` (TRACKS.csv) with the setup at `setup_path`,
+/// writing the long-form estimates to `out` (EST.csv: `t,id,X,Y,Z,measured,associated`, or
+/// `t,id,u,v,z,measured,associated` for raw pixels): one row per live track at every INPUTS
+/// row; with `associations`, the association of every unlabelled detection there
+/// (`line,t,track,distance_px,correction_px`). The outputs appear only complete: each is
+/// written aside and renamed at the end, and removed on an error.
+///
+/// # Errors
+/// The setup's; a file that cannot be read; an invalid row of either file (file, line,
+/// column); a filter scheme (the stream replay runs the plain schemes); the estimator's
+/// refusal of an observation (a track born without depth) at its TRACKS.csv line.
+pub fn replay_stream_files(
+    registry: &vislink_tools::Registry,
+    setup_path: &Path,
+    inputs: &Path,
+    tracks: &Path,
+    (out, associations): (&Path, Option<&Path>),
+    overrides: &ReplayOverrides,
+) -> Result<StreamSummary, ReplayError> {
+    let setup = ReplaySetup::from_file_with(setup_path, registry)?;
+    let open = |path: &Path, action| {
+        File::open(path).map_err(|source| ReplayError::Io {
+            path: path.display().to_string(),
+            action,
+            source,
+        })
+    };
+    let (inputs_file, tracks_file) = (
+        open(inputs, "open the inputs")?,
+        open(tracks, "open the tracks")?,
+    );
+    let guarded = [
+        Input::new(setup_path, "setup"),
+        Input::new(inputs, "inputs"),
+        Input::new(tracks, "tracks"),
+    ];
+    let mut output = Output::create(out, &guarded)?;
+    let mut audit = match associations {
+        Some(path) => {
+            let mut guarded = guarded.to_vec();
+            guarded.push(Input::new(out, "estimates"));
+            Some((Output::create(path, &guarded)?, path.display().to_string()))
+        }
+        None => None,
+    };
+    let summary = replay_streams(
+        &setup,
+        overrides,
+        (inputs_file, &inputs.display().to_string()),
+        (tracks_file, &tracks.display().to_string()),
+        (&mut output, &out.display().to_string()),
+        audit
+            .as_mut()
+            .map(|(o, name)| (o as &mut dyn Write, name.as_str())),
+    )?;
+    output.commit()?;
+    if let Some((audit, _)) = audit {
+        audit.commit()?;
+    }
+    Ok(summary)
+}
+
+/// The streaming core of [`replay_stream_files`]: `inputs` and `tracks` are the files'
+/// readers with their names for messages; the estimates go to `out`.
+///
+/// # Errors
+/// As [`replay_stream_files`]; the output may then be partial (the file version removes it).
+pub fn replay_streams<R1: Read, R2: Read, W: Write>(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+    inputs: (R1, &str),
+    tracks: (R2, &str),
+    (out, out_name): (W, &str),
+    associations: Option<(&mut dyn Write, &str)>,
+) -> Result<StreamSummary, ReplayError> {
+    let mut associations = associations
+        .map(|(out, name)| Associations::new(out, name))
+        .transpose()?;
+    let (mut stream, scheme_name, substeps) = stream_estimator(setup, overrides)?;
+    let mut inputs = Table::open(inputs.0, inputs.1)?;
+    let columns = input_columns(&inputs, setup)?;
+    let mut images = Images::new(Table::open(tracks.0, tracks.1)?, setup)?;
+    let raw = images.columns.raw.clone();
+    let mut est = Estimates::new(out, out_name, raw)?;
+    let mut summary = StreamSummary::empty(scheme_name, substeps);
+    let k = setup.robot.kinematics.as_ref();
+    let mut values = vec![0.0; columns.inputs.len()];
+    let mut logged: Vec<(usize, f64)> = Vec::with_capacity(columns.logged.len());
+    let mut image = Image {
+        t: 0.0,
+        arrival: 0.0,
+        line: 0,
+        ids: Vec::new(),
+        values: Vec::new(),
+        lines: Vec::new(),
+    };
+    let mut previous: Option<f64> = None;
+    while inputs.next()? {
+        let t = inputs.number(columns.t)?;
+        if let Some(before) = previous
+            && t <= before
+        {
+            return Err(inputs.error(
+                Some(columns.t),
+                LogProblem::TimeNotIncreasing {
+                    t,
+                    previous: before,
+                },
+            ));
+        }
+        for (v, &j) in values.iter_mut().zip(&columns.inputs) {
+            *v = inputs.number(j)?;
+        }
+        logged.clear();
+        for &(j, i) in &columns.logged {
+            logged.push((i, inputs.number(j)?));
+        }
+        let line = inputs.line;
+        if previous.is_none() {
+            let mut q = setup.robot.start.clone();
+            for &(i, v) in &logged {
+                q[i] = v;
+            }
+            k.check_configuration(&q).map_err(|e| {
+                inputs.error(
+                    None,
+                    LogProblem::Refused {
+                        message: e.to_string(),
+                        error: e,
+                    },
+                )
+            })?;
+            stream
+                .start(t, &q)
+                .map_err(|e| stream_error(&inputs.name, line, e))?;
+            summary.t_first = t;
+        }
+        // Every image that reached the controller by this row, in arrival order.
+        while images.next_until(t, &mut image)? {
+            summary.images += 1;
+            let obs: Vec<Observation<'_>> = image
+                .ids
+                .iter()
+                .zip(&image.values)
+                .map(|(id, &(x, y, z))| Observation { id, x, y, z })
+                .collect();
+            let unlabelled = image.ids.iter().filter(|id| id.is_empty()).count();
+            summary.observations += (obs.len() - unlabelled) as u64;
+            summary.unlabelled += unlabelled as u64;
+            let report = stream
+                .image(image.t, &obs)
+                .map_err(|e| stream_error(&images.table.name, image.line, e))?;
+            if unlabelled > 0 && !report.too_old {
+                let a = stream.last_association();
+                if let Some(c) = a.correction {
+                    let shift = correction_at_centroid(&c, &obs);
+                    summary.largest_correction_px = summary.largest_correction_px.max(shift);
+                }
+                if let Some(out) = associations.as_mut() {
+                    out.write(&image, a)?;
+                }
+            }
+        }
+        stream
+            .input(t, &values, &logged)
+            .map_err(|e| stream_error(&inputs.name, line, e))?;
+        summary.max_live = summary.max_live.max(stream.tracks().len());
+        est.write(t, &stream, previous)?;
+        previous = Some(t);
+        summary.input_rows += 1;
+        if let Some(progress) = &overrides.progress {
+            progress.add(1);
+        }
+        summary.t_last = t;
+    }
+    if summary.input_rows == 0 {
+        return Err(problem(
+            &inputs.name,
+            inputs.line + 1,
+            None,
+            LogProblem::NoRows,
+        ));
+    }
+    while images.next_until(f64::INFINITY, &mut image)? {
+        summary.after_end += 1;
+    }
+    est.csv.flush().map_err(|e| ReplayError::Output {
+        file: est.name.clone(),
+        message: e.to_string(),
+    })?;
+    if let Some(a) = associations.as_mut() {
+        a.csv.flush().map_err(|e| ReplayError::Output {
+            file: a.name.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let counters = stream.counters();
+    summary.births = counters.births;
+    summary.deaths = counters.deaths;
+    summary.late_images = counters.late_images;
+    summary.too_old_images = counters.too_old_images;
+    summary.associated = counters.associated;
+    summary.unassigned = counters.unassigned;
+    summary.estimate_rows = est.rows;
+    Ok(summary)
+}
+
+/// The shift of correction `c` at the centroid of the unlabelled detections of `obs`.
+fn correction_at_centroid(c: &vislink_stream::Correction, obs: &[Observation<'_>]) -> f64 {
+    let detections = obs.iter().filter(|o| o.id.is_empty());
+    let (n, x, y) = detections.fold((0.0, 0.0, 0.0), |(n, x, y), o| (n + 1.0, x + o.x, y + o.y));
+    if n == 0.0 {
+        return 0.0;
+    }
+    c.shift((x / n, y / n))
+}
+
+/// The stream estimator's refusal at a line of a file.
+fn stream_error(file: &str, line: u64, e: StreamError) -> ReplayError {
+    problem(file, line, None, LogProblem::Stream(e))
+}

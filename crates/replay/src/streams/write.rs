@@ -1,0 +1,151 @@
+//! Writing the stream replay's outputs: the long-form EST.csv and the associations.
+
+use super::read::Image;
+use crate::ReplayError;
+use crate::log::write_number;
+use crate::pixels::RawImage;
+use std::io::Write;
+use vislink_stream::StreamEstimator;
+
+/// The long-form EST.csv.
+pub(super) struct Estimates<W: Write> {
+    pub(super) csv: csv::Writer<W>,
+    pub(super) name: String,
+    pub(super) text: String,
+    pub(super) raw: Option<RawImage>,
+    pub(super) rows: u64,
+}
+
+impl<W: Write> Estimates<W> {
+    pub(super) fn new(out: W, name: &str, raw: Option<RawImage>) -> Result<Self, ReplayError> {
+        let mut w = Estimates {
+            csv: csv::Writer::from_writer(out),
+            name: name.to_string(),
+            text: String::new(),
+            raw,
+            rows: 0,
+        };
+        let header: [&str; 7] = if w.raw.is_some() {
+            ["t", "id", "u", "v", "z", "measured", "associated"]
+        } else {
+            ["t", "id", "X", "Y", "Z", "measured", "associated"]
+        };
+        w.csv.write_record(header).map_err(|e| w.failed(e))?;
+        Ok(w)
+    }
+
+    pub(super) fn failed(&self, e: csv::Error) -> ReplayError {
+        ReplayError::Output {
+            file: self.name.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    /// One row per live track at `t`; `measured` where the track was observed since
+    /// `since` (the previous INPUTS row), `associated` where that observation was an
+    /// unlabelled detection given to it.
+    pub(super) fn write(
+        &mut self,
+        t: f64,
+        stream: &StreamEstimator,
+        since: Option<f64>,
+    ) -> Result<(), ReplayError> {
+        let result = (|| {
+            for (track, s) in stream.tracks().iter().zip(stream.state().chunks_exact(3)) {
+                write_number(&mut self.csv, &mut self.text, t)?;
+                self.csv.write_field(track.id())?;
+                match &self.raw {
+                    None => {
+                        write_number(&mut self.csv, &mut self.text, s[0])?;
+                        write_number(&mut self.csv, &mut self.text, s[1])?;
+                    }
+                    Some(image) => match image.to_raw(s[0], s[1]) {
+                        Some((u, v)) => {
+                            write_number(&mut self.csv, &mut self.text, u)?;
+                            write_number(&mut self.csv, &mut self.text, v)?;
+                        }
+                        None => {
+                            self.csv.write_field("")?;
+                            self.csv.write_field("")?;
+                        }
+                    },
+                }
+                write_number(&mut self.csv, &mut self.text, s[2])?;
+                let measured = match since {
+                    Some(since) => track.last_seen() > since,
+                    None => track.last_seen() == t,
+                };
+                self.csv.write_field(if measured { "1" } else { "0" })?;
+                let associated = measured && track.associated();
+                self.csv.write_field(if associated { "1" } else { "0" })?;
+                self.csv.write_record(std::iter::empty::<&[u8]>())?;
+                self.rows += 1;
+            }
+            Ok(())
+        })();
+        result.map_err(|e| self.failed(e))
+    }
+}
+
+/// `--associations A.csv`: every unlabelled detection's TRACKS.csv line, its time, the track
+/// it was given (empty: none) and its distance to the corrected prediction.
+pub(super) struct Associations<'w> {
+    pub(super) csv: csv::Writer<&'w mut dyn Write>,
+    pub(super) name: String,
+    pub(super) text: String,
+}
+
+impl<'w> Associations<'w> {
+    pub(super) fn new(out: &'w mut dyn Write, name: &str) -> Result<Self, ReplayError> {
+        let mut a = Associations {
+            csv: csv::Writer::from_writer(out),
+            name: name.to_string(),
+            text: String::new(),
+        };
+        a.csv
+            .write_record(["line", "t", "track", "distance_px", "correction_px"])
+            .map_err(|e| a.failed(e))?;
+        Ok(a)
+    }
+
+    pub(super) fn failed(&self, e: csv::Error) -> ReplayError {
+        ReplayError::Output {
+            file: self.name.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    pub(super) fn write(
+        &mut self,
+        image: &Image,
+        report: &vislink_stream::AssociationReport,
+    ) -> Result<(), ReplayError> {
+        let result = (|| {
+            let rows = image
+                .ids
+                .iter()
+                .zip(&image.values)
+                .zip(&image.lines)
+                .filter(|((id, _), _)| id.is_empty());
+            for (((_, &(x, y, _)), &line), given) in rows.zip(&report.detections) {
+                write_number(&mut self.csv, &mut self.text, line as f64)?;
+                write_number(&mut self.csv, &mut self.text, image.t)?;
+                match given {
+                    Some((id, distance)) => {
+                        self.csv.write_field(&**id)?;
+                        write_number(&mut self.csv, &mut self.text, *distance)?;
+                    }
+                    None => {
+                        self.csv.write_field("")?;
+                        self.csv.write_field("")?;
+                    }
+                }
+                let shift = report.correction.map_or(0.0, |c| c.shift((x, y)));
+                write_number(&mut self.csv, &mut self.text, shift)?;
+                self.csv.write_record(std::iter::empty::<&[u8]>())?;
+            }
+            Ok(())
+        })();
+        result.map_err(|e| self.failed(e))
+    }
+}

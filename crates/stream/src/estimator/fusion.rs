@@ -1,0 +1,170 @@
+//! How an image enters a stream estimator: labelled observations re-anchor or give birth,
+//! unlabelled detections are associated first; and how tracks die.
+
+use super::history::{Event, Stored};
+use super::{ImageReport, StreamEstimator, Track};
+use crate::StreamError;
+use crate::association;
+use std::sync::Arc;
+
+impl StreamEstimator {
+    /// Re-anchors the live tracks an image observes and gives birth to the new ones; its
+    /// unlabelled detections are first associated with the live tracks it does not name.
+    pub(super) fn fuse(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
+        let t = event.t;
+        let mut report = ImageReport::default();
+        let labelled = |o: &&Stored| !o.id.is_empty();
+        let births = event
+            .observations
+            .iter()
+            .filter(labelled)
+            .filter(|o| !self.index.contains_key(&*o.id))
+            .count();
+        let live = self.now.tracks.len() + births;
+        if live > self.config.capacity {
+            return Err(StreamError::Capacity {
+                live,
+                capacity: self.config.capacity,
+            });
+        }
+        if let Some(o) = event
+            .observations
+            .iter()
+            .filter(labelled)
+            .find(|o| o.z.is_none() && !self.index.contains_key(&*o.id))
+        {
+            return Err(StreamError::NoDepth {
+                id: o.id.to_string(),
+                t,
+            });
+        }
+        if event.observations.iter().any(|o| o.id.is_empty()) {
+            self.associate(event, &mut report);
+        }
+        for o in event.observations.iter().filter(labelled) {
+            self.observe(&o.id, o, t, false, &mut report);
+        }
+        // The state was re-anchored: a multistep history starts afresh.
+        self.integrator.restart();
+        Ok(report)
+    }
+
+    /// Re-anchors live track `id` to `o`, or gives it birth.
+    pub(super) fn observe(
+        &mut self,
+        id: &Arc<str>,
+        o: &Stored,
+        t: f64,
+        associated: bool,
+        report: &mut ImageReport,
+    ) {
+        match self.index.get(&**id) {
+            Some(&i) => {
+                let s = &mut self.now.state[3 * i..3 * i + 3];
+                s[0] = o.x;
+                s[1] = o.y;
+                if let Some(z) = o.z {
+                    s[2] = z;
+                }
+                let track = &mut self.now.tracks[i];
+                track.last_seen = t;
+                track.associated = associated;
+                report.fused += 1;
+            }
+            None => {
+                let i = self.now.tracks.len();
+                self.now.tracks.push(Track {
+                    id: Arc::clone(id),
+                    born: t,
+                    last_seen: t,
+                    associated,
+                });
+                self.now.state.extend([o.x, o.y, o.z.unwrap_or(1.0)]);
+                self.index.insert(Arc::clone(id), i);
+                report.born += 1;
+                self.counters.births += 1;
+            }
+        }
+    }
+
+    /// Gives the event's unlabelled detections to the live tracks it does not name
+    /// ([`association::associate`]) and fuses those assigned.
+    pub(super) fn associate(&mut self, event: &Event, report: &mut ImageReport) {
+        self.candidates.clear();
+        self.predicted.clear();
+        for (i, track) in self.now.tracks.iter().enumerate() {
+            let named = event.observations.iter().any(|o| o.id == track.id);
+            if !named {
+                self.candidates.push(i);
+                self.predicted
+                    .push((self.now.state[3 * i], self.now.state[3 * i + 1]));
+            }
+        }
+        self.detections.clear();
+        self.detections.extend(
+            event
+                .observations
+                .iter()
+                .filter(|o| o.id.is_empty())
+                .map(|o| (o.x, o.y)),
+        );
+        let outcome =
+            association::associate(&self.predicted, &self.detections, &self.config.association);
+        let mut result = std::mem::take(&mut self.last_association);
+        result.t = event.t;
+        result.correction = (!self.predicted.is_empty()).then_some(outcome.correction);
+        result.detections.clear();
+        let detections = event.observations.iter().filter(|o| o.id.is_empty());
+        for (o, assigned) in detections.zip(&outcome.assigned) {
+            match assigned {
+                Some((k, distance)) => {
+                    let id = Arc::clone(&self.now.tracks[self.candidates[*k]].id);
+                    self.observe(&id, o, event.t, true, report);
+                    result.detections.push(Some((id, *distance)));
+                    report.associated += 1;
+                }
+                None => {
+                    result.detections.push(None);
+                    report.unassigned += 1;
+                }
+            }
+        }
+        self.counters.associated += report.associated as u64;
+        self.counters.unassigned += report.unassigned as u64;
+        self.last_association = result;
+    }
+
+    /// Removes the tracks whose reconstructed point has left the image.
+    pub(super) fn bury(&mut self) {
+        let Some(view) = &self.death_view else {
+            return;
+        };
+        let before = self.now.tracks.len();
+        let mut kept = 0;
+        for i in 0..before {
+            let (x, y) = (self.now.state[3 * i], self.now.state[3 * i + 1]);
+            if view.leaves(x, y).is_none() {
+                if kept != i {
+                    self.now.tracks.swap(kept, i);
+                    self.now.state.copy_within(3 * i..3 * i + 3, 3 * kept);
+                }
+                kept += 1;
+            }
+        }
+        if kept == before {
+            return;
+        }
+        self.counters.deaths += (before - kept) as u64;
+        self.now.tracks.truncate(kept);
+        self.now.state.truncate(3 * kept);
+        self.reindex();
+    }
+
+    /// Rebuilds the label index of the live tracks.
+    pub(super) fn reindex(&mut self) {
+        self.index.clear();
+        for (i, track) in self.now.tracks.iter().enumerate() {
+            self.index.insert(Arc::clone(&track.id), i);
+        }
+    }
+}
