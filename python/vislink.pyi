@@ -1,10 +1,10 @@
 """vislink: keeps a vision-based robot task running when the camera image is lost, by
-integrating the vision/motion link. The replay of a recorded log, the simulations and the
-live estimator, with numpy arrays in and out; the same Rust functions as the command line,
-so the same numbers bit for bit."""
+integrating the vision/motion link. The replay of a recorded log (one table or two
+streams), the simulations, the live estimator and the calibrated cameras, with numpy arrays
+in and out; the same Rust functions as the command line, so the same numbers bit for bit."""
 
 import os
-from typing import Any, Dict, List, Optional, Sequence, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -40,6 +40,101 @@ def replay(
     in the file's column order, equal bit for bit to what `vislink replay` writes. An empty
     cell is NaN. `scheme` and `substeps` override the setup's `[estimator]`. Releases the
     GIL. Raises VislinkError with the command line's message."""
+
+def replay_streams(
+    setup: _Path,
+    inputs: _Path,
+    tracks: _Path,
+    scheme: Optional[str] = None,
+    substeps: Optional[int] = None,
+    associations: bool = False,
+) -> Union[
+    Dict[str, npt.NDArray[Any]],
+    Tuple[Dict[str, npt.NDArray[Any]], Dict[str, npt.NDArray[Any]]],
+]:
+    """Replays a recording as two streams, the robot's INPUTS.csv and the image
+    observations TRACKS.csv (`t,id,X,Y[,Z]` or raw pixels `t,id,u,v[,z]`, an optional
+    `arrival`), with SETUP.toml, as `vislink replay --inputs --tracks` does: the long
+    EST.csv's columns (`t, id, X, Y, Z, measured, associated`, or `t, id, u, v, z, ...` for
+    raw pixels; one row per live track at every input row) as a dict, `id` a numpy array of
+    str and every other column a 1-D float64 array, equal bit for bit to the file the
+    command line writes. An empty cell is NaN. With `associations`, returns `(estimates,
+    associations)`, the second the table of `--associations` (`line, t, track,
+    distance_px, correction_px`; `track` str). `scheme` and `substeps` override the
+    setup's `[estimator]` (plain schemes only). Releases the GIL. Raises VislinkError with
+    the command line's message (file, line, column)."""
+
+class CalibratedCamera:
+    """A calibrated camera: focal lengths `fx, fy` and principal point `u0, v0` (pixels;
+    OpenCV's and ROS's `fx, fy, cx, cy`), a lens model and optionally the image size.
+
+    Lens models (`d`, the coefficients in OpenCV's and ROS's order): `"none"` (no
+    coefficients), `"plumb_bob"` (`[k1, k2, p1, p2, k3]`, OpenCV's default model) and
+    `"equidistant"` (`[k1, k2, k3, k4]`, OpenCV's fisheye).
+
+    Coordinates: raw pixels `(u, v)` as the camera records them; undistorted normalized
+    `(x, y) = (X/Z, Y/Z)`; the feature state `(X, Y) = (fx x, fx y)` that vislink's
+    estimates are written in. Every conversion takes an N x 2 (or N x 3) array, or one point
+    of 2 (or 3) values, and returns the same shape. A point the model cannot handle (behind
+    the camera, outside the region where the lens is invertible, not finite) raises
+    VislinkError naming the point (its row and coordinates) and the reason."""
+
+    def __init__(
+        self,
+        fx: float,
+        fy: float,
+        u0: float,
+        v0: float,
+        model: str = "none",
+        d: Sequence[float] = (),
+        width: Optional[float] = None,
+        height: Optional[float] = None,
+    ) -> None:
+        """A camera of these intrinsics and lens, with the image `[0, width) x [0, height)`
+        if both are given (the lens's trusted region is then cut at the farthest image
+        corner). Raises VislinkError for a non-positive focal length, a coefficient that is
+        not finite, the wrong number of coefficients or an unknown model."""
+    @staticmethod
+    def from_camera_info(path: _Path) -> "CalibratedCamera":
+        """The camera of a ROS camera_info YAML file (`camera_calibration`'s format, as a
+        setup's `[camera] calibration` reads it). Raises VislinkError with the file, line
+        and key of what is wrong."""
+    @property
+    def fx(self) -> float:
+        """The horizontal focal length, pixels."""
+    @property
+    def fy(self) -> float:
+        """The vertical focal length, pixels."""
+    @property
+    def u0(self) -> float:
+        """The principal point's column, pixels."""
+    @property
+    def v0(self) -> float:
+        """The principal point's row, pixels."""
+    @property
+    def model(self) -> str:
+        """The lens model: `"none"`, `"plumb_bob"` or `"equidistant"`."""
+    @property
+    def coefficients(self) -> npt.NDArray[np.float64]:
+        """The lens's coefficients, in the order of `d`."""
+    @property
+    def image_size(self) -> Optional[Tuple[float, float]]:
+        """`(width, height)`, pixels, or None if unknown."""
+    def project(self, points: _Floats) -> npt.NDArray[np.float64]:
+        """Raw pixels `(u, v)` (N x 2) of camera-frame points `(X, Y, Z)` (N x 3, metres,
+        `Z > 0`), through the lens: OpenCV's `projectPoints` with zero pose."""
+    def undistort(self, uv: _Floats) -> npt.NDArray[np.float64]:
+        """Undistorted normalized coordinates `(x, y)` (N x 2) of raw pixels `(u, v)`:
+        OpenCV's `undistortPoints` (a Newton inverse converged to about 1e-15)."""
+    def distort(self, xy: _Floats) -> npt.NDArray[np.float64]:
+        """Raw pixels `(u, v)` (N x 2) of undistorted normalized coordinates `(x, y)`."""
+    def raw_to_state(self, uv: _Floats) -> npt.NDArray[np.float64]:
+        """Feature states `(X, Y) = (fx x, fx y)` (N x 2) of raw pixels `(u, v)`."""
+    def state_to_raw(self, states: _Floats) -> npt.NDArray[np.float64]:
+        """Raw pixels `(u, v)` (N x 2) of feature states `(X, Y)`."""
+    def is_visible(self, uv: _Floats) -> npt.NDArray[np.bool_]:
+        """Whether each raw pixel is inside the image `[0, width) x [0, height)` (always
+        True for finite pixels when the image size is unknown): N bools."""
 
 def simulate(
     scenario: Optional[_Path] = None, bundled: Optional[str] = None

@@ -5,12 +5,18 @@
 //! line, so its numbers are the CLI's bit for bit:
 //! - `vislink.replay(setup, log, scheme=None, substeps=None)`: EST.csv's columns as a dict
 //!   of numpy arrays ([`vislink_replay::replay`], the function behind `vislink replay`);
+//! - `vislink.replay_streams(setup, inputs, tracks, ...)`: the stream replay of a
+//!   recording's INPUTS.csv and TRACKS.csv, the long EST.csv (and the associations) as
+//!   numpy arrays ([`vislink_replay::replay_streams`]);
 //! - `vislink.simulate(scenario=None, bundled=None)`: the summary rows of `vislink
 //!   simulate` (one dict per scheme and baseline, as its `summary.json`);
 //! - `vislink.Estimator`: the live estimator of a SETUP.toml's points, for a Python control
 //!   loop;
 //! - `vislink.Filter`: the live reconstructor of a setup's scheme, the extended Kalman
 //!   filter (`ekf`) with its covariance, fault flags and innovations;
+//! - `vislink.CalibratedCamera`: a calibrated camera (intrinsics, lens distortion, image
+//!   size) converting arrays of points between camera frame, raw pixels, normalized
+//!   coordinates and feature states (`vislink_camera::CalibratedCamera`);
 //! - `vislink.schemes()`, `vislink.robots()`, `vislink.features()`: the built-in names.
 //!
 //! Every failure raises `vislink.VislinkError` (a `ValueError`) carrying the Rust error's
@@ -20,11 +26,13 @@
 // workspace denies elsewhere; this crate writes no `unsafe` of its own.
 #![allow(unsafe_code)]
 
+mod camera;
 mod estimator;
 mod filter;
 mod py_feature;
 mod replay;
 mod simulate;
+mod streams;
 
 use pyo3::prelude::*;
 use vislink_tools::Registry;
@@ -76,8 +84,8 @@ fn features() -> Vec<String> {
 }
 
 /// vislink: keeps a vision-based robot task running when the camera image is lost, by
-/// integrating the vision/motion link. The replay of a recorded log, the simulations and
-/// the live estimator, with numpy arrays in and out.
+/// integrating the vision/motion link. The replay of a recorded log, the simulations, the
+/// live estimator and the calibrated cameras, with numpy arrays in and out.
 #[pymodule]
 fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -86,8 +94,10 @@ fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(robots, m)?)?;
     m.add_function(wrap_pyfunction!(features, m)?)?;
     m.add_function(wrap_pyfunction!(replay::replay, m)?)?;
+    m.add_function(wrap_pyfunction!(streams::replay_streams, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_class::<estimator::Estimator>()?;
     m.add_class::<filter::Filter>()?;
+    m.add_class::<camera::PyCalibratedCamera>()?;
     Ok(())
 }

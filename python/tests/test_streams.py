@@ -1,0 +1,132 @@
+"""vislink.replay_streams gives the command line's long EST.csv (and associations table) bit
+for bit; its errors raise."""
+
+import numpy as np
+import pytest
+
+import vislink
+from conftest import EXAMPLE, ROOT, read_csv, run_cli
+from test_replay import bits
+
+CALIBRATED = ROOT / "scenarios" / "calibrated-example"
+
+
+def streams_of(tmp_path, directory, inputs, coordinates, unlabelled=False):
+    """INPUTS.csv and TRACKS.csv cut from a one-table log: the input columns `inputs` at
+    every row, and one observation per point and row where the log measured it (labelled
+    `p<i>`, depth where the log gives it), until an image measures others without it (the
+    point left the view and its track died: a new one would need a depth the log does not
+    give). `coordinates` is the log's three column prefixes and TRACKS.csv's three names.
+    With `unlabelled`, the last point comes without its label in every image after the
+    first."""
+    header, rows = read_csv(directory / "log.csv")
+    (a, b, z), names = coordinates
+    inputs_path, tracks_path = tmp_path / "inputs.csv", tmp_path / "tracks.csv"
+    columns = [header.index(name) for name in ["t"] + inputs]
+    inputs_path.write_text(
+        "\n".join([",".join(["t"] + inputs)] + [",".join(r[c] for c in columns) for r in rows])
+        + "\n"
+    )
+    points = sum(1 for name in header if name.startswith(a) and name[1:].isdigit())
+    lines = ["t,id," + ",".join(names)]
+    gone = set()
+    for r, row in enumerate(rows):
+        seen = [row[header.index(f"{a}{i}")] != "" for i in range(1, points + 1)]
+        for i in range(1, points + 1):
+            cells = [row[header.index(f"{name}{i}")] for name in (a, b, z)]
+            if not seen[i - 1]:
+                if any(seen):
+                    gone.add(i)
+                continue
+            if i in gone:
+                continue
+            if unlabelled and r > 0 and i == points:
+                lines.append(",".join([row[0], "", cells[0], cells[1], ""]))
+            else:
+                lines.append(",".join([row[0], f"p{i}"] + cells))
+    tracks_path.write_text("\n".join(lines) + "\n")
+    return inputs_path, tracks_path
+
+
+def example_streams(tmp_path, unlabelled=False):
+    return streams_of(
+        tmp_path, EXAMPLE, ["v", "omega", "varpi", "pan"], ("XYZ", "XYZ"), unlabelled
+    )
+
+
+def calibrated_streams(tmp_path):
+    return streams_of(
+        tmp_path, CALIBRATED, ["vx", "vy", "vz", "wx", "wy", "wz"], (("u", "v", "Z"), "uvz")
+    )
+
+
+def assert_same(columns, path):
+    """`columns` is the CSV file at `path`, cell for cell (numbers by their bits)."""
+    header, rows = read_csv(path)
+    assert list(columns) == header
+    for name, array in columns.items():
+        assert array.shape == (len(rows),), name
+        c = header.index(name)
+        if name in ("id", "track"):
+            assert array.dtype.kind == "U", name
+            assert array.tolist() == [row[c] for row in rows], name
+            continue
+        assert array.dtype == np.float64
+        for r, row in enumerate(rows):
+            expected = float(row[c]) if row[c] else float("nan")
+            assert bits(array[r]) == bits(expected), (name, r, array[r], row[c])
+
+
+@pytest.mark.parametrize("extra", [(), ("--scheme", "euler", "--substeps", "3")])
+def test_equal_to_the_cli_bit_for_bit(tmp_path, extra):
+    inputs, tracks = example_streams(tmp_path)
+    out = tmp_path / "est.csv"
+    setup = EXAMPLE / "setup.toml"
+    done = run_cli("replay", "--setup", setup, "--inputs", inputs, "--tracks", tracks,
+                   "--out", out, *extra)
+    assert done.returncode == 0, done.stderr
+    overrides = {"scheme": extra[1], "substeps": int(extra[3])} if extra else {}
+    est = vislink.replay_streams(setup, inputs, tracks, **overrides)
+    assert list(est)[:2] == ["t", "id"]
+    assert set(est["id"]) == {f"p{i}" for i in range(1, 7)}
+    assert_same(est, out)
+
+
+def test_associations_equal_to_the_cli(tmp_path):
+    inputs, tracks = example_streams(tmp_path, unlabelled=True)
+    out, audit = tmp_path / "est.csv", tmp_path / "associations.csv"
+    setup = EXAMPLE / "setup.toml"
+    done = run_cli("replay", "--setup", setup, "--inputs", inputs, "--tracks", tracks,
+                   "--out", out, "--associations", audit)
+    assert done.returncode == 0, done.stderr
+    est, associations = vislink.replay_streams(setup, inputs, tracks, associations=True)
+    assert_same(est, out)
+    assert_same(associations, audit)
+    assert len(associations["line"]) > 0
+
+
+def test_raw_pixels_of_a_calibrated_camera_equal_the_cli(tmp_path):
+    inputs, tracks = calibrated_streams(tmp_path)
+    out = tmp_path / "est.csv"
+    setup = CALIBRATED / "setup.toml"
+    done = run_cli("replay", "--setup", setup, "--inputs", inputs, "--tracks", tracks,
+                   "--out", out)
+    assert done.returncode == 0, done.stderr
+    est = vislink.replay_streams(setup, inputs, tracks)
+    assert list(est)[:5] == ["t", "id", "u", "v", "z"]
+    assert_same(est, out)
+
+
+def test_errors_raise_with_the_file_and_line(tmp_path):
+    inputs, tracks = example_streams(tmp_path)
+    setup = EXAMPLE / "setup.toml"
+    with pytest.raises(vislink.VislinkError, match="missing.csv"):
+        vislink.replay_streams(setup, inputs, tmp_path / "missing.csv")
+    with pytest.raises(vislink.VislinkError, match="plain schemes"):
+        vislink.replay_streams(setup, inputs, tracks, scheme="ekf")
+    # A track born without its depth is refused at its line.
+    text = tracks.read_text().splitlines()
+    text[1] = ",".join(text[1].split(",")[:4] + [""])
+    tracks.write_text("\n".join(text) + "\n")
+    with pytest.raises(vislink.VislinkError, match=r"tracks\.csv.*line 2"):
+        vislink.replay_streams(setup, inputs, tracks)
