@@ -64,6 +64,77 @@ def replay_streams(
     setup's `[estimator]` (plain schemes only). Releases the GIL. Raises VislinkError with
     the command line's message (file, line, column)."""
 
+class StreamEstimator:
+    """The live estimator of a SETUP.toml's labelled tracks fed by events, the core of
+    `replay_streams`, for a Python control loop: `start(t0)`, then, in the order they reach
+    the controller, `input(t, inputs)` (the inputs held from `t` on) and `image(t, ids, xy,
+    z)` (an image taken at `t`, fused at its exposure time even when it comes late, through
+    `[estimator] history`). A track is born at its first observation (which needs a depth),
+    goes on predicted while occluded, dies when reconstructed out of the image; an empty
+    label is an unlabelled detection given to a live track by re-acquisition
+    (`[association]`). Driven over a recording's streams as the replay does, it gives
+    `replay_streams`'s estimates bit for bit. Plain schemes only. Raises VislinkError with
+    the reason (the track's label, the time)."""
+
+    def __init__(
+        self, setup: _Path, scheme: Optional[str] = None, substeps: Optional[int] = None
+    ) -> None:
+        """The estimator of the setup's robot, camera (a calibrated camera's raw image
+        decides what is in view), scheme, sub-steps per stretch, twist mode, history and
+        association settings; `scheme` and `substeps` override the setup's."""
+    def start(
+        self,
+        t0: float,
+        configuration: Optional[_Floats] = None,
+        logged: Optional[Dict[str, float]] = None,
+    ) -> None:
+        """Starts at `t0` with no track and zero inputs, in `configuration` (None: the
+        setup robot's start), the entries named in `logged` replaced (`{"pan": 0.1}`)."""
+    def input(
+        self, t: float, inputs: _Floats, logged: Optional[Dict[str, float]] = None
+    ) -> None:
+        """The robot's inputs from `t` on (the held ones are integrated up to `t` first);
+        `logged` re-anchors configuration entries by name, as INPUTS.csv's `pan`."""
+    def image(
+        self,
+        t: float,
+        ids: Sequence[str],
+        xy: npt.ArrayLike,
+        z: Optional[_Floats] = None,
+    ) -> Dict[str, Any]:
+        """The image taken at `t`: labels `ids` (empty: unlabelled), feature states `xy`
+        (N x 2, pixels relative to the principal point; a calibrated camera's
+        `raw_to_state`), depths `z` (N, NaN where unknown). Returns `{"fused", "born",
+        "late", "too_old", "associated", "unassigned"}`. A failed image changes nothing."""
+    def advance(self, t: float) -> None:
+        """Integrates the held inputs up to `t`, to read the estimate there."""
+    @property
+    def ids(self) -> List[str]:
+        """The live tracks' labels, in birth order (the rows of `state`)."""
+    @property
+    def state(self) -> npt.NDArray[np.float64]:
+        """The live tracks' `(X, Y, z)`, one row per track (a new N x 3 array)."""
+    def track(self, id: str) -> Optional[npt.NDArray[np.float64]]:
+        """The state `[X, Y, z]` of the live track `id`, or None."""
+    @property
+    def tracks(self) -> List[Dict[str, Any]]:
+        """The live tracks: `{"id", "born", "last_seen", "associated"}` each, in birth
+        order. EST.csv's `measured` at an input row is `last_seen` after the previous row."""
+    @property
+    def time(self) -> float:
+        """The estimator's present, s."""
+    @property
+    def configuration(self) -> npt.NDArray[np.float64]:
+        """The robot's configuration at the present (a new array)."""
+    @property
+    def counters(self) -> Dict[str, int]:
+        """`images`, `late_images`, `too_old_images`, `births`, `deaths`, `associated`,
+        `unassigned` so far."""
+    @property
+    def last_association(self) -> Dict[str, Any]:
+        """The last image with unlabelled detections: `{"t": t, "detections": [(label,
+        distance_px) or None, ...]}`, one entry per unlabelled detection in order."""
+
 class CalibratedCamera:
     """A calibrated camera: focal lengths `fx, fy` and principal point `u0, v0` (pixels;
     OpenCV's and ROS's `fx, fy, cx, cy`), a lens model and optionally the image size.

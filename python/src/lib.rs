@@ -14,6 +14,8 @@
 //!   loop;
 //! - `vislink.Filter`: the live reconstructor of a setup's scheme, the extended Kalman
 //!   filter (`ekf`) with its covariance, fault flags and innovations;
+//! - `vislink.StreamEstimator`: the live estimator of labelled tracks fed by events (inputs,
+//!   images, late images), the stream replay's core (`vislink_stream::StreamEstimator`);
 //! - `vislink.CalibratedCamera`: a calibrated camera (intrinsics, lens distortion, image
 //!   size) converting arrays of points between camera frame, raw pixels, normalized
 //!   coordinates and feature states (`vislink_camera::CalibratedCamera`);
@@ -32,6 +34,7 @@ mod filter;
 mod py_feature;
 mod replay;
 mod simulate;
+mod stream;
 mod streams;
 
 use pyo3::prelude::*;
@@ -99,5 +102,6 @@ fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<estimator::Estimator>()?;
     m.add_class::<filter::Filter>()?;
     m.add_class::<camera::PyCalibratedCamera>()?;
+    m.add_class::<stream::PyStreamEstimator>()?;
     Ok(())
 }

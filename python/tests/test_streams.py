@@ -130,3 +130,74 @@ def test_errors_raise_with_the_file_and_line(tmp_path):
     tracks.write_text("\n".join(text) + "\n")
     with pytest.raises(vislink.VislinkError, match=r"tracks\.csv.*line 2"):
         vislink.replay_streams(setup, inputs, tracks)
+
+
+def drive(setup, inputs, tracks, input_names, logged_names):
+    """Drives a vislink.StreamEstimator over INPUTS.csv and TRACKS.csv (no `arrival`) as the
+    stream replay does: before each input row, the images taken by then; after it, one
+    estimate row per live track (`t, id, X, Y, Z, measured, associated`)."""
+    header, rows = read_csv(inputs)
+    theader, trows = read_csv(tracks)
+    images = {}
+    for row in trows:
+        images.setdefault(float(row[0]), []).append(row)
+    times = sorted(images)
+    e = vislink.StreamEstimator(setup)
+    out = {name: [] for name in ["t", "id", "X", "Y", "Z", "measured", "associated"]}
+    previous = None
+    for row in rows:
+        t = float(row[0])
+        values = {name: float(row[header.index(name)]) for name in input_names + logged_names}
+        logged = {n: values[n] for n in logged_names}
+        if previous is None:
+            e.start(t, logged=logged)
+        while times and times[0] <= t:
+            image = images[times.pop(0)]
+            ids = [r[1] for r in image]
+            xy = np.array([[float(r[2]), float(r[3])] for r in image])
+            z = np.array([float(r[4]) if r[4] else np.nan for r in image])
+            e.image(float(image[0][0]), ids, xy, z)
+        e.input(t, [values[n] for n in input_names], logged)
+        for track, state in zip(e.tracks, e.state):
+            seen = track["last_seen"] > previous if previous is not None else track["last_seen"] == t
+            out["t"].append(t)
+            out["id"].append(track["id"])
+            out["X"].append(state[0])
+            out["Y"].append(state[1])
+            out["Z"].append(state[2])
+            out["measured"].append(1.0 if seen else 0.0)
+            out["associated"].append(1.0 if seen and track["associated"] else 0.0)
+        previous = t
+    return out
+
+
+@pytest.mark.parametrize("unlabelled", [False, True])
+def test_the_live_stream_estimator_gives_the_replay(tmp_path, unlabelled):
+    inputs, tracks = example_streams(tmp_path, unlabelled)
+    setup = EXAMPLE / "setup.toml"
+    est = vislink.replay_streams(setup, inputs, tracks)
+    live = drive(setup, inputs, tracks, ["v", "omega", "varpi"], ["pan"])
+    assert list(est) == list(live)
+    assert est["id"].tolist() == live["id"]
+    for name in ["t", "X", "Y", "Z", "measured", "associated"]:
+        assert [bits(x) for x in est[name]] == [bits(x) for x in live[name]], name
+
+
+def test_the_live_stream_estimator_refuses_with_the_reason():
+    e = vislink.StreamEstimator(EXAMPLE / "setup.toml")
+    with pytest.raises(vislink.VislinkError, match="not started"):
+        e.image(0.0, ["a"], [[1.0, 2.0]], [3.0])
+    e.start(0.0)
+    assert e.ids == [] and e.state.shape == (0, 3) and e.track("a") is None
+    with pytest.raises(vislink.VislinkError, match="`a`"):
+        e.image(0.0, ["a"], [[1.0, 2.0]])
+    report = e.image(0.0, ["a"], [[1.0, 2.0]], [3.0])
+    assert report["born"] == 1 and e.ids == ["a"]
+    assert e.track("a").tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(vislink.VislinkError, match="not a configuration entry"):
+        e.input(0.1, [0.1, 0.0, 0.0], {"tilt": 0.0})
+    e.input(0.1, [0.1, 0.0, 0.0], {"pan": 0.0})
+    e.advance(0.5)
+    assert e.time == 0.5 and e.counters["births"] == 1
+    with pytest.raises(vislink.VislinkError, match="plain schemes"):
+        vislink.StreamEstimator(EXAMPLE / "setup.toml", scheme="ekf")
