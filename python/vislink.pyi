@@ -148,7 +148,8 @@ class CalibratedCamera:
     estimates are written in. Every conversion takes an N x 2 (or N x 3) array, or one point
     of 2 (or 3) values, and returns the same shape. A point the model cannot handle (behind
     the camera, outside the region where the lens is invertible, not finite) raises
-    VislinkError naming the point (its row and coordinates) and the reason."""
+    VislinkError naming the point (its row index, from 0, and its coordinates) and the
+    reason."""
 
     def __init__(
         self,

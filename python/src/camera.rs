@@ -101,8 +101,9 @@ fn array_of<'py, T: numpy::Element>(
 }
 
 impl PyCalibratedCamera {
-    /// Applies `convert` to each row of `input` (`width_in` coordinates) with the GIL
-    /// released; the first failure names its point (its row and coordinates).
+    /// Applies `convert` to each row of `input` (`IN` coordinates) with the GIL
+    /// released; the first failure names its point (its row index, from 0 as numpy counts,
+    /// and its coordinates).
     fn map<const IN: usize>(
         &self,
         py: Python<'_>,
