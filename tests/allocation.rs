@@ -253,3 +253,51 @@ fn periods_at_once_with_repeated_inputs_allocate_nothing() {
         }
     }
 }
+
+/// The filter's fast algebra (from 64 states: the structured prediction, faer's update)
+/// allocates nothing per period either, with and without inverse depth, once its first
+/// period has run (faer's kernels set up their per-thread buffers at their first call).
+#[test]
+fn a_large_filters_periods_allocate_nothing() {
+    use vislink::filter::{Ekf, EkfConfig, FilterError, NoiseModel};
+    let points = 40;
+    let m = convergence::dense_plane_motion(points).expect("dense plane");
+    let truth = convergence::truth(&m).expect("truth");
+    for inverse_depth in [true, false] {
+        let mut ekf = Ekf::new(
+            Box::new(Points::new(m.world.camera, points)),
+            Box::new(m.kinematics.clone()),
+            schemes::by_name("rk4").expect("scheme"),
+            EkfConfig {
+                substeps: 10,
+                twist_mode: TwistMode::Varying,
+                inverse_depth,
+                ..EkfConfig::default()
+            },
+            NoiseModel {
+                features_px: 0.5,
+                inputs_rel: 0.02,
+                depth_rel: Some(0.5),
+            },
+        )
+        .expect("filter");
+        ekf.initialize(0.0, &truth[0], &m.start)
+            .expect("initialize");
+        ekf.predict(&m.inputs[0], m.period).expect("predict");
+        ekf.update(&truth[1], None).expect("update");
+        let mask: Vec<bool> = (0..3 * points).map(|i| i % 6 < 3).collect();
+        let (count, result) = count_allocations(|| {
+            for k in 1..5 {
+                ekf.predict(&m.inputs[k], m.period)?;
+                let mask = (k % 2 == 0).then_some(&mask[..]);
+                ekf.update(&truth[k + 1], mask)?;
+            }
+            Ok::<(), FilterError>(())
+        });
+        result.expect("periods");
+        assert_eq!(
+            count, 0,
+            "{count} allocations in 4 periods (inverse depth {inverse_depth})"
+        );
+    }
+}

@@ -3,7 +3,7 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::linear::{solve_block_diagonal, solve_uniform_blocks};
+use crate::linear::{FAER_LU_FROM, FaerLu, lu_solve, solve_block_diagonal, solve_uniform_blocks};
 use crate::multistep::{HistoryPolicy, StepGrid};
 use crate::rk4::Rk4;
 use vislink_core::{BlockLayout, Boundary, CoreError, History, Integrator, System};
@@ -47,8 +47,10 @@ const CONTEXT: &str = "BDF4 Newton matrix I - (12/25) h dphi/dpsi";
 /// [`Integrator::prepare`]. Each block of the Newton matrix is solved by LU with partial
 /// pivoting ([`crate::linear`]) on storage allocated in `prepare` (room for any layout whose
 /// blocks have at most 64 components, or any layout if the dimension is at most 64; a larger
-/// dense block grows the storage once, at its first step). A singular block is
-/// [`CoreError::Singular`].
+/// dense block grows the storage once, at its first step): by the hand-written
+/// [`lu_solve`](crate::linear::lu_solve) up to [`FAER_LU_FROM`](crate::linear::FAER_LU_FROM)
+/// components, by faer's blocked LU ([`FaerLu`](crate::linear::FaerLu)) above. A singular
+/// block is [`CoreError::Singular`].
 ///
 /// History (states `ψ_n .. ψ_{n−3}`, a fixed-capacity [`History`]): after a (re)start the
 /// first 3 sub-steps are RK4 steps ([`Rk4::step_on`]). So that a stiff system cannot blow up
@@ -94,6 +96,8 @@ pub struct Bdf4 {
     delta: Vec<f64>,
     jacobian: Vec<f64>,
     pivots: Vec<usize>,
+    /// faer's LU of the blocks larger than [`FAER_LU_FROM`] (grown at the first one).
+    large: FaerLu,
     blocks: Vec<usize>,
     /// `Some(b)` when the last Jacobian's layout was `Uniform(b)`: the Newton matrix is then
     /// formed and solved block by block without the size list (3×3 blocks unrolled).
@@ -142,6 +146,7 @@ impl Bdf4 {
             delta: Vec::new(),
             jacobian: Vec::new(),
             pivots: Vec::new(),
+            large: FaerLu::new(),
             blocks: Vec::new(),
             uniform: None,
             probe: Vec::new(),
@@ -329,14 +334,23 @@ impl Bdf4 {
                         *v = if col == diagonal { 1.0 } else { 0.0 } - bh * *v;
                     }
                 }
-                solve_uniform_blocks(
-                    b,
-                    &mut self.jacobian[..used],
-                    &mut self.pivots,
-                    &mut self.delta,
-                    reference,
-                    CONTEXT,
-                )?;
+                if b > FAER_LU_FROM {
+                    let blocks = self.jacobian[..used]
+                        .chunks_exact(b * b)
+                        .zip(self.delta.chunks_exact_mut(b));
+                    for (block, rhs) in blocks {
+                        self.large.solve(block, b, rhs, reference, CONTEXT)?;
+                    }
+                } else {
+                    solve_uniform_blocks(
+                        b,
+                        &mut self.jacobian[..used],
+                        &mut self.pivots,
+                        &mut self.delta,
+                        reference,
+                        CONTEXT,
+                    )?;
+                }
             } else {
                 let mut start = 0;
                 for &b in &self.blocks {
@@ -349,14 +363,29 @@ impl Bdf4 {
                     }
                     start += b * b;
                 }
-                solve_block_diagonal(
-                    &self.blocks,
-                    &mut self.jacobian,
-                    &mut self.pivots,
-                    &mut self.delta,
-                    reference,
-                    CONTEXT,
-                )?;
+                if self.blocks.iter().any(|&b| b > FAER_LU_FROM) {
+                    let (mut offset, mut start) = (0, 0);
+                    for &b in &self.blocks {
+                        let block = &mut self.jacobian[start..start + b * b];
+                        let rhs = &mut self.delta[offset..offset + b];
+                        if b > FAER_LU_FROM {
+                            self.large.solve(block, b, rhs, reference, CONTEXT)?;
+                        } else {
+                            lu_solve(block, b, &mut self.pivots, rhs, reference, CONTEXT)?;
+                        }
+                        offset += b;
+                        start += b * b;
+                    }
+                } else {
+                    solve_block_diagonal(
+                        &self.blocks,
+                        &mut self.jacobian,
+                        &mut self.pivots,
+                        &mut self.delta,
+                        reference,
+                        CONTEXT,
+                    )?;
+                }
             }
             correction = 0.0;
             for i in 0..self.dim {
@@ -515,6 +544,85 @@ impl Integrator for Bdf4 {
 #[cfg(test)]
 mod tests {
     use super::spectral_bound;
+    use crate::Bdf4;
+    use vislink_core::{BlockLayout, CoreError, Integrator, System};
+
+    /// `y' = A y`, `A` two decoupled 50 × 50 blocks (damped, coupled within each block),
+    /// declared either as one dense 100 × 100 block (solved by faer's LU) or as its two
+    /// blocks (solved by the hand-written LU).
+    struct Linear {
+        dense: bool,
+        a: Vec<f64>,
+    }
+
+    impl Linear {
+        fn new(dense: bool) -> Self {
+            let n = 100;
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    if i / 50 == j / 50 {
+                        let x = ((i * 31 + j * 17) % 23) as f64 / 23.0 - 0.5;
+                        a[i * n + j] = if i == j { -2.0 - x } else { 0.05 * x };
+                    }
+                }
+            }
+            Linear { dense, a }
+        }
+    }
+
+    impl System for Linear {
+        fn dim(&self) -> usize {
+            100
+        }
+        fn rate(&mut self, _t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+            for (o, row) in out.iter_mut().zip(self.a.chunks_exact(100)) {
+                *o = row.iter().zip(y).map(|(a, y)| a * y).sum();
+            }
+            Ok(())
+        }
+        fn jacobian_layout(&self) -> BlockLayout<'_> {
+            if self.dense {
+                BlockLayout::Uniform(100)
+            } else {
+                BlockLayout::Uniform(50)
+            }
+        }
+        fn rate_jacobian(&mut self, _t: f64, _y: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+            if self.dense {
+                out.copy_from_slice(&self.a);
+            } else {
+                for b in 0..2 {
+                    for r in 0..50 {
+                        for c in 0..50 {
+                            out[b * 2500 + r * 50 + c] = self.a[(50 * b + r) * 100 + 50 * b + c];
+                        }
+                    }
+                }
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn faer_lu_of_a_large_dense_block_agrees_with_the_hand_written_blocks() {
+        let mut results = Vec::new();
+        for dense in [true, false] {
+            let mut system = Linear::new(dense);
+            let mut bdf = Bdf4::new();
+            bdf.prepare(100);
+            let mut y: Vec<f64> = (0..100).map(|i| 1.0 + 0.01 * i as f64).collect();
+            for n in 0..20 {
+                bdf.step(&mut system, n as f64 * 0.05, 0.05, &mut y)
+                    .unwrap();
+            }
+            assert!(bdf.multistep_steps() > 10);
+            results.push(y);
+        }
+        for (a, b) in results[0].iter().zip(&results[1]) {
+            assert!((a - b).abs() <= 1e-13 * b.abs().max(1e-3), "{a} vs {b}");
+        }
+    }
 
     #[test]
     fn balancing_removes_the_units_from_the_spectral_bound() {

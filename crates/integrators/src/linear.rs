@@ -1,5 +1,8 @@
-//! Small dense linear solves without allocation: LU with partial pivoting on caller-owned
+//! Dense linear solves without allocation: LU with partial pivoting on caller-owned
 //! storage, block by block for block-diagonal matrices (BDF4's Newton matrix, math §7.2).
+//! Small blocks go through the hand-written [`lu_solve`]; a block larger than
+//! [`FAER_LU_FROM`] components (with `std`) through faer's blocked LU ([`FaerLu`]), `O(n³/3)`
+//! either way but at the speed of matrix products.
 
 #[allow(unused_imports)]
 use crate::prelude::*;
@@ -189,6 +192,164 @@ pub fn solve_uniform_blocks(
     Ok(())
 }
 
+/// Blocks of more components than this are solved by [`FaerLu`] in BDF4's Newton steps;
+/// smaller ones by [`lu_solve`], whose plain loops are faster there (and whose results the
+/// small systems keep bit for bit).
+#[cfg(feature = "std")]
+pub const FAER_LU_FROM: usize = 64;
+
+/// LU with partial pivoting of one dense `n × n` block on faer, with its workspace: the
+/// block copied to column-major storage, factored `P A = L U` by faer's blocked recursive
+/// algorithm, `A x = b` solved by the permutation and the two triangular solves. The same
+/// singularity test as [`lu_solve`]: a pivot `|U_kk|` not larger than
+/// `n ε max(reference, max|a_ij|)`, or a non-finite entry, is [`CoreError::Singular`].
+///
+/// The storage grows to the largest block seen (once), and is reused: a solve of a block no
+/// larger allocates nothing.
+///
+/// ```
+/// use vislink_integrators::linear::FaerLu;
+/// // [[0, 2], [1, 1]] x = [2, 3]  →  x = [2, 1] (needs a row interchange).
+/// let mut lu = FaerLu::new();
+/// let mut b = [2.0, 3.0];
+/// lu.solve(&[0.0, 2.0, 1.0, 1.0], 2, &mut b, 0.0, "example")?;
+/// assert!((b[0] - 2.0).abs() < 1e-15 && (b[1] - 1.0).abs() < 1e-15);
+/// # Ok::<(), vislink_core::CoreError>(())
+/// ```
+#[cfg(feature = "std")]
+pub struct FaerLu {
+    /// The largest block the storage holds.
+    capacity: usize,
+    /// The block, column-major, overwritten by `L` (strictly below the diagonal) and `U`.
+    factors: Vec<f64>,
+    /// The row permutation and its inverse.
+    perm: Vec<usize>,
+    perm_inv: Vec<usize>,
+    /// faer's workspace for the factorization and the solve.
+    stack: faer::dyn_stack::MemBuffer,
+}
+
+#[cfg(feature = "std")]
+impl Default for FaerLu {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[cfg(feature = "std")]
+impl Clone for FaerLu {
+    /// A workspace of the same capacity (the contents are scratch).
+    fn clone(&self) -> Self {
+        let mut lu = Self::new();
+        lu.reserve(self.capacity);
+        lu
+    }
+}
+
+#[cfg(feature = "std")]
+impl core::fmt::Debug for FaerLu {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FaerLu")
+            .field("capacity", &self.capacity)
+            .finish_non_exhaustive()
+    }
+}
+
+#[cfg(feature = "std")]
+impl FaerLu {
+    /// An empty workspace (it grows at the first solve).
+    pub fn new() -> Self {
+        FaerLu {
+            capacity: 0,
+            factors: Vec::new(),
+            perm: Vec::new(),
+            perm_inv: Vec::new(),
+            stack: faer::dyn_stack::MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
+        }
+    }
+
+    /// Grows the storage to blocks of `n` components (nothing if it is large enough).
+    pub fn reserve(&mut self, n: usize) {
+        use faer::Par;
+        use faer::linalg::lu::partial_pivoting::{factor, solve};
+        if n <= self.capacity {
+            return;
+        }
+        self.capacity = n;
+        self.factors.resize(n * n, 0.0);
+        self.perm.resize(n, 0);
+        self.perm_inv.resize(n, 0);
+        let req = factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default())
+            .or(solve::solve_in_place_scratch::<usize, f64>(n, 1, Par::Seq));
+        self.stack = faer::dyn_stack::MemBuffer::new(req);
+    }
+
+    /// Solves `A x = b` in place for the row-major `n × n` block `a` (read, not changed)
+    /// and `rhs` (length `n`, overwritten by `x`), `reference` and `context` as in
+    /// [`lu_solve`].
+    ///
+    /// # Errors
+    /// [`CoreError::DimensionMismatch`] for too short buffers, [`CoreError::Singular`] for
+    /// a (numerically) singular block.
+    pub fn solve(
+        &mut self,
+        a: &[f64],
+        n: usize,
+        rhs: &mut [f64],
+        reference: f64,
+        context: &'static str,
+    ) -> Result<(), CoreError> {
+        use faer::linalg::lu::partial_pivoting::{factor, solve};
+        use faer::{MatMut, MatRef, Par};
+        if a.len() < n * n {
+            return Err(CoreError::DimensionMismatch {
+                what: "LU block storage",
+                expected: n * n,
+                got: a.len(),
+            });
+        }
+        CoreError::check_len("LU right-hand side", n, rhs)?;
+        self.reserve(n);
+        let mut scale = reference.abs();
+        for v in &a[..n * n] {
+            if !v.is_finite() {
+                return Err(CoreError::Singular { size: n, context });
+            }
+            scale = scale.max(v.abs());
+        }
+        let threshold = n as f64 * f64::EPSILON * scale;
+        // The transpose of the row-major block is its column-major storage: copy it across.
+        let factors = &mut self.factors[..n * n];
+        for (i, row) in a[..n * n].chunks_exact(n).enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                factors[j * n + i] = v;
+            }
+        }
+        let stack = faer::dyn_stack::MemStack::new(&mut self.stack);
+        let (_, perm) = factor::lu_in_place(
+            MatMut::from_column_major_slice_mut(&mut *factors, n, n),
+            &mut self.perm[..n],
+            &mut self.perm_inv[..n],
+            Par::Seq,
+            &mut *stack,
+            Default::default(),
+        );
+        if scale == 0.0 || (0..n).any(|k| !(factors[k * n + k].abs() > threshold)) {
+            return Err(CoreError::Singular { size: n, context });
+        }
+        let lu = MatRef::from_column_major_slice(&*factors, n, n);
+        solve::solve_in_place(
+            lu,
+            lu,
+            perm,
+            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            Par::Seq,
+            stack,
+        );
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -254,6 +415,41 @@ mod tests {
                 assert!((lhs - rhs[3 * k + row]).abs() < 1e-12);
             }
         }
+    }
+
+    /// faer's LU against the hand-written one on a 150 × 150 system, and the same
+    /// singularity verdict.
+    #[cfg(feature = "std")]
+    #[test]
+    fn faer_lu_agrees_with_the_hand_written_lu() {
+        let n = 150;
+        let a: Vec<f64> = (0..n * n)
+            .map(|k| {
+                let (i, j) = (k / n, k % n);
+                ((i * 37 + j * 11) % 101) as f64 / 50.0 - 1.0 + if i == j { 3.0 } else { 0.0 }
+            })
+            .collect();
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin()).collect();
+        let (mut x, mut y) = (b.clone(), b.clone());
+        lu_solve(&mut a.clone(), n, &mut vec![0; n], &mut x, 0.0, "test").unwrap();
+        let mut lu = FaerLu::new();
+        lu.solve(&a, n, &mut y, 0.0, "test").unwrap();
+        for (u, v) in x.iter().zip(&y) {
+            assert!((u - v).abs() < 1e-11 * u.abs().max(1.0), "{u} vs {v}");
+        }
+        // A repeated row: singular for both.
+        let mut s = a.clone();
+        let row: Vec<f64> = s[..n].to_vec();
+        s[n..2 * n].copy_from_slice(&row);
+        let expected = Err(CoreError::Singular {
+            size: n,
+            context: "test",
+        });
+        assert_eq!(lu.solve(&s, n, &mut y, 0.0, "test"), expected);
+        assert_eq!(
+            lu_solve(&mut s, n, &mut vec![0; n], &mut x, 0.0, "test"),
+            expected
+        );
     }
 
     #[test]

@@ -52,7 +52,10 @@
 //!
 //! Everything is allocated in [`Ekf::new`]; `predict` and `update` allocate nothing. The
 //! matrices are dense row-major `Vec<f64>` (the transition is kept in the feature's
-//! Jacobian blocks), which is right for the tens of states of a point target.
+//! Jacobian blocks). Up to 63 states (21 points) the covariance algebra is a set of small
+//! hand-written loops, right for the tens of states of a point target; from 64 states on
+//! the prediction goes block pair by block pair (`O(n²)`, see [`Ekf`]) and the update's
+//! Cholesky factorization, gain and Joseph form run on faer's blocked kernels.
 
 #![forbid(unsafe_code)]
 
@@ -61,14 +64,41 @@ mod error;
 mod linalg;
 mod predict;
 mod reconstructor;
+mod structured;
 mod update;
 
 pub use config::{EkfConfig, NoiseModel, UpdateReport, chi_square_2dof};
 pub use error::FilterError;
 
+use faer::dyn_stack::MemBuffer;
 use vislink_core::{
     ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Integrator, Kinematics,
 };
+
+/// The state dimension from which [`Algebra::Auto`] runs the structured prediction and
+/// faer's update: below it the small hand-written loops are faster, and they keep the
+/// figures of the small scenarios (the paper's 10 points, 30 states) as they were.
+#[doc(hidden)]
+pub const FAST_ALGEBRA_FROM_DIM: usize = 64;
+
+/// Which implementation of the covariance algebra a filter runs (both compute the same
+/// formulas of [`Ekf`], and agree to rounding); a switch for the tests and the benchmark,
+/// which measure one against the other.
+#[doc(hidden)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Algebra {
+    /// The hand-written loops below [`FAST_ALGEBRA_FROM_DIM`] states, the fast path from there.
+    #[default]
+    Auto,
+    /// The hand-written reference at every size: `Φ` applied to the rows then to the
+    /// columns of `P`, the input term entry by entry (`O(n² (b + m))`, `b` the block size,
+    /// `m` the inputs), and the update's Cholesky, gain and Joseph form as plain loops
+    /// (`O(n² k)`, `k` the fused components).
+    HandWritten,
+    /// The fast path at every size: the prediction block pair by block pair over the
+    /// upper triangle, the update's dense algebra on faer.
+    Fast,
+}
 
 /// An extended Kalman filter of a feature state `ψ` seen by a camera on a robot.
 ///
@@ -129,8 +159,14 @@ pub struct Ekf {
     /// The covariance `P` in the filter's coordinates `w` (hidden components inverted if
     /// `inverse_depth`), `n × n` row-major.
     filter_covariance: Vec<f64>,
-    /// The covariance `P` in the state's coordinates `ψ` (what [`Ekf::covariance`] shows).
+    /// The covariance `P` in the state's coordinates `ψ` (what [`Ekf::covariance`] shows),
+    /// unless `state_is_filter`.
     state_covariance: Vec<f64>,
+    /// Whether the state's covariance is `filter_covariance` itself (the fast path without
+    /// inverse depth, where `T = I`: no copy), rather than `state_covariance`.
+    state_is_filter: bool,
+    /// Which implementation of the covariance algebra runs.
+    algebra: Algebra,
     /// Buffers allocated once, so that `predict` and `update` allocate nothing.
     scratch: Workspace,
 }
@@ -184,6 +220,17 @@ struct Workspace {
     innovation: Vec<f64>,
     /// `S⁻¹ ν`, or a row of `(M P)` at the selected columns in the Joseph form.
     solved: Vec<f64>,
+    /// The structured prediction's products of one block pair (two `max block²` blocks).
+    pair_product: Vec<f64>,
+    /// `Γ Σ_u` in the filter's coordinates, for the structured prediction (`n × m`).
+    weighted_input_transition: Vec<f64>,
+    /// The fast update's `H P` (the selected rows of `P`), then `r K − (M P) Hᵀ`
+    /// (`m_sel × n`).
+    selected_rows: Vec<f64>,
+    /// `1 / scale` at the end of a structured prediction (`n`).
+    inverse_scale: Vec<f64>,
+    /// faer's workspace for the Cholesky factorization of `S` (allocated once).
+    stack: MemBuffer,
 }
 
 impl Ekf {
@@ -254,6 +301,8 @@ impl Ekf {
             group_flagged: vec![false; ngroups],
             filter_covariance: vec![0.0; dim * dim],
             state_covariance: vec![0.0; dim * dim],
+            state_is_filter: false,
+            algebra: Algebra::Auto,
             scratch: Workspace {
                 updated_state: vec![0.0; dim],
                 all_components: vec![true; dim],
@@ -277,16 +326,38 @@ impl Ekf {
                 gain_transposed: vec![0.0; dim * dim],
                 innovation: vec![0.0; dim],
                 solved: vec![0.0; dim],
+                pair_product: vec![0.0; 2 * max_block * max_block],
+                weighted_input_transition: vec![0.0; dim * input_dim],
+                selected_rows: vec![0.0; dim * dim],
+                inverse_scale: vec![1.0; dim],
+                stack: MemBuffer::new(update::faer_scratch(dim)),
             },
         })
     }
 
+    /// Chooses the implementation of the covariance algebra (the default is
+    /// [`Algebra::Auto`]); both agree to rounding.
+    #[doc(hidden)]
+    pub fn set_algebra(&mut self, algebra: Algebra) {
+        self.algebra = algebra;
+    }
+
+    /// Whether the structured prediction and faer's update run.
+    fn fast_algebra(&self) -> bool {
+        match self.algebra {
+            Algebra::Auto => self.dim >= FAST_ALGEBRA_FROM_DIM,
+            Algebra::HandWritten => false,
+            Algebra::Fast => true,
+        }
+    }
+
     /// The memory a filter of `feature` on a robot of `inputs` inputs holds, in bytes: the
-    /// five dense `dim × dim` matrices of [`Ekf::new`] (the covariance in the filter's
-    /// coordinates and in the state's, a scratch copy, the innovation covariance and the
-    /// gain), the feature's Jacobian blocks and every `dim`-sized buffer. A tool checks it
-    /// against its memory limit before it builds a filter: at `n` points (`dim = 3n`) the
-    /// dense part is `360 n²` bytes, 36 GB at 10,000 points.
+    /// six dense `dim × dim` matrices of [`Ekf::new`] (the covariance in the filter's
+    /// coordinates and in the state's, a scratch copy, the innovation covariance, the gain
+    /// and the selected rows of the fast update), faer's Cholesky workspace, the feature's
+    /// Jacobian blocks and every `dim`-sized buffer. A tool checks it against its memory
+    /// limit before it builds a filter: at `n` points (`dim = 3n`) the dense part is
+    /// `432 n²` bytes, 43 GB at 10,000 points.
     pub fn memory_bytes(feature: &dyn Feature, inputs: usize) -> u64 {
         let dim = feature.dim() as u128;
         let (mut storage, mut max_block) = (0u128, 0u128);
@@ -297,13 +368,14 @@ impl Ekf {
                 max_block = max_block.max(size as u128);
             });
         let u = inputs as u128;
-        let words = 5 * dim * dim
+        let words = 6 * dim * dim
             + 2 * storage
-            + 3 * max_block * max_block
+            + 5 * max_block * max_block
             + max_block * dim.max(max_block)
-            + dim * (6 + 2 * u + 12)
+            + dim * (6 + 3 * u + 13)
             + max_block * u;
-        u64::try_from(8 * words).unwrap_or(u64::MAX)
+        let stack = update::faer_scratch(feature.dim()).size_bytes() as u128;
+        u64::try_from(8 * words + stack).unwrap_or(u64::MAX)
     }
 
     /// Starts (or restarts) the filter at time `t` (s) from a state guess and the robot's
@@ -436,6 +508,7 @@ impl Ekf {
 
     /// `filter_covariance ← T state_covariance T` at the current state (`T = diag(scale)`).
     fn load_state_covariance(&mut self) {
+        self.state_is_filter = false;
         self.scale_at_state();
         congruence(
             &self.state_covariance,
@@ -447,6 +520,7 @@ impl Ekf {
 
     /// `state_covariance ← T⁻¹ filter_covariance T⁻¹` at the current state.
     fn refresh_state_covariance(&mut self) {
+        self.state_is_filter = false;
         self.scale_at_state();
         congruence(
             &self.filter_covariance,
@@ -454,6 +528,26 @@ impl Ekf {
             &self.scratch.scale,
             |si, p, sj| p / (si * sj),
         );
+    }
+
+    /// [`refresh_state_covariance`](Self::refresh_state_covariance), or with `fast` and
+    /// without inverse depth (`T = I`) nothing: the state's covariance is then the
+    /// filter's (the same numbers, without a pass over `n²` entries).
+    fn refresh_state_covariance_with(&mut self, fast: bool) {
+        if fast && !self.config.inverse_depth {
+            self.state_is_filter = true;
+        } else {
+            self.refresh_state_covariance();
+        }
+    }
+
+    /// The covariance of the state `ψ`, wherever it is kept.
+    fn state_covariance(&self) -> &[f64] {
+        if self.state_is_filter {
+            &self.filter_covariance
+        } else {
+            &self.state_covariance
+        }
     }
 
     /// The state estimate `ψ` (feature units: pixels, metres).
@@ -465,14 +559,14 @@ impl Ekf {
     /// components' product). With [`EkfConfig::inverse_depth`] the filter keeps it in inverse
     /// depth and this is its first-order image in `ψ` (`σ_z = z² σ_ρ`).
     pub fn covariance(&self) -> &[f64] {
-        &self.state_covariance
+        self.state_covariance()
     }
 
     /// The standard deviation `sqrt(P_ii)` of state component `index` (its units), or `None`
     /// for an index out of range.
     pub fn std_dev(&self, index: usize) -> Option<f64> {
         (index < self.dim).then(|| {
-            self.state_covariance[index * self.dim + index]
+            self.state_covariance()[index * self.dim + index]
                 .max(0.0)
                 .sqrt()
         })
@@ -481,7 +575,7 @@ impl Ekf {
     /// The trace of `P` (sum of the variances; mixed units, for monitoring).
     pub fn covariance_trace(&self) -> f64 {
         (0..self.dim)
-            .map(|i| self.state_covariance[i * self.dim + i])
+            .map(|i| self.state_covariance()[i * self.dim + i])
             .sum()
     }
 

@@ -1,7 +1,7 @@
 //! The prediction: the mean by the plain estimator, the covariance by the transition of the
 //! linearized link accumulated after every sub-step.
 
-use crate::{Ekf, EkfConfig, FilterError, NoiseModel, Workspace, linalg};
+use crate::{Ekf, EkfConfig, FilterError, NoiseModel, Workspace, linalg, structured};
 use vislink_core::{CoreError, SubStep, SubStepObserver};
 
 impl Ekf {
@@ -18,6 +18,7 @@ impl Ekf {
     /// initialized again (as the plain estimator's after a failed integration).
     pub fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), FilterError> {
         self.check_initialized()?;
+        let fast = self.fast_algebra();
         let Ekf {
             mean,
             config,
@@ -48,6 +49,7 @@ impl Ekf {
             blocks,
             covariance: filter_covariance,
             hidden,
+            fast,
             scratch,
         };
         mean.predict_sub_steps(inputs, period, &mut linearization)?;
@@ -55,7 +57,13 @@ impl Ekf {
             &mut self.filter_covariance,
             &mut self.scratch.next_covariance,
         );
-        self.refresh_state_covariance();
+        if fast && self.config.inverse_depth {
+            // The structured prediction wrote the state's covariance alongside.
+            std::mem::swap(&mut self.state_covariance, &mut self.scratch.selected_rows);
+            self.state_is_filter = false;
+        } else {
+            self.refresh_state_covariance_with(fast);
+        }
         Ok(())
     }
 }
@@ -76,6 +84,9 @@ struct Linearization<'a> {
     covariance: &'a [f64],
     /// Whether each state component is hidden.
     hidden: &'a [bool],
+    /// Whether the covariance is predicted block pair by block pair
+    /// ([`structured::predict_covariance`]) rather than by the hand-written passes.
+    fast: bool,
     /// The filter's buffers, `Φ` and `Γ` among them.
     scratch: &'a mut Workspace,
 }
@@ -116,34 +127,65 @@ impl SubStepObserver for Linearization<'_> {
             .jacobian(sub_configuration, robot_jacobian)?;
         step.feature.interaction(midpoint, interaction)?;
         linalg::mul(interaction, robot_jacobian, input_gain, n, 6, m);
-        for &(offset, size, at) in blocks.iter() {
-            let a = &jacobian[at..at + size * size];
-            let bb = size * size;
-            let (stepped, rest) = step_matrices.split_at_mut(bb);
-            let (a2, a3) = rest.split_at_mut(bb);
-            let a3 = &mut a3[..bb];
-            // step = I + h A + h²/2 A² + h³/6 A³ (midpoint A: third order per sub-step).
-            linalg::mul(a, a, a2, size, size, size);
-            linalg::mul(a2, a, a3, size, size, size);
-            for r in 0..size {
-                for c in 0..size {
-                    let k = r * size + c;
-                    let id = if r == c { 1.0 } else { 0.0 };
-                    stepped[k] = id + h * a[k] + h * h / 2.0 * a2[k] + h * h * h / 6.0 * a3[k];
-                    // a2 ← I + h A / 2, the midpoint's transition to the sub-step's end.
-                    a2[k] = id + 0.5 * h * a[k];
+        if self.fast && m == 3 && blocks.iter().all(|b| b.1 == 3) {
+            // The points' 3 × 3 blocks under 3 inputs: the loop below on fixed-size arrays.
+            for &(offset, _, at) in blocks.iter() {
+                let a = structured::block3(&jacobian[at..at + 9]);
+                let a2 = structured::mul3(&a, &a);
+                let a3 = structured::mul3(&a2, &a);
+                let (mut stepped, mut half) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+                for r in 0..3 {
+                    for c in 0..3 {
+                        let id = if r == c { 1.0 } else { 0.0 };
+                        stepped[r][c] =
+                            id + h * a[r][c] + h * h / 2.0 * a2[r][c] + h * h * h / 6.0 * a3[r][c];
+                        half[r][c] = id + 0.5 * h * a[r][c];
+                    }
+                }
+                let phi = structured::mul3(&stepped, &structured::block3(&transition[at..at + 9]));
+                let rows = offset * 3..offset * 3 + 9;
+                let g = structured::mul3(
+                    &stepped,
+                    &structured::block3(&input_transition[rows.clone()]),
+                );
+                let gain = structured::mul3(&half, &structured::block3(&input_gain[rows.clone()]));
+                for r in 0..3 {
+                    for c in 0..3 {
+                        transition[at + 3 * r + c] = phi[r][c];
+                        input_transition[offset * 3 + 3 * r + c] = g[r][c] + h * gain[r][c];
+                    }
                 }
             }
-            let tmp = &mut block_product[..bb];
-            linalg::mul(stepped, &transition[at..at + bb], tmp, size, size, size);
-            transition[at..at + bb].copy_from_slice(tmp);
-            let rows = offset * m..(offset + size) * m;
-            let gt = &mut input_transition_block[..size * m];
-            linalg::mul(stepped, &input_transition[rows.clone()], gt, size, size, m);
-            input_transition[rows.clone()].copy_from_slice(gt);
-            linalg::mul(a2, &input_gain[rows.clone()], gt, size, size, m);
-            for (g, b) in input_transition[rows].iter_mut().zip(gt.iter()) {
-                *g += h * b;
+        } else {
+            for &(offset, size, at) in blocks.iter() {
+                let a = &jacobian[at..at + size * size];
+                let bb = size * size;
+                let (stepped, rest) = step_matrices.split_at_mut(bb);
+                let (a2, a3) = rest.split_at_mut(bb);
+                let a3 = &mut a3[..bb];
+                // step = I + h A + h²/2 A² + h³/6 A³ (midpoint A: third order per sub-step).
+                linalg::mul(a, a, a2, size, size, size);
+                linalg::mul(a2, a, a3, size, size, size);
+                for r in 0..size {
+                    for c in 0..size {
+                        let k = r * size + c;
+                        let id = if r == c { 1.0 } else { 0.0 };
+                        stepped[k] = id + h * a[k] + h * h / 2.0 * a2[k] + h * h * h / 6.0 * a3[k];
+                        // a2 ← I + h A / 2, the midpoint's transition to the sub-step's end.
+                        a2[k] = id + 0.5 * h * a[k];
+                    }
+                }
+                let tmp = &mut block_product[..bb];
+                linalg::mul(stepped, &transition[at..at + bb], tmp, size, size, size);
+                transition[at..at + bb].copy_from_slice(tmp);
+                let rows = offset * m..(offset + size) * m;
+                let gt = &mut input_transition_block[..size * m];
+                linalg::mul(stepped, &input_transition[rows.clone()], gt, size, size, m);
+                input_transition[rows.clone()].copy_from_slice(gt);
+                linalg::mul(a2, &input_gain[rows.clone()], gt, size, size, m);
+                for (g, b) in input_transition[rows].iter_mut().zip(gt.iter()) {
+                    *g += h * b;
+                }
             }
         }
         if step.index + 1 == step.count {
@@ -157,7 +199,9 @@ impl SubStepObserver for Linearization<'_> {
 
 impl Linearization<'_> {
     /// `next_covariance ← Φ P Φᵀ + Γ Σ Γᵀ` in the filter's coordinates (`Φ`
-    /// block-diagonal), with the period's end state `end`.
+    /// block-diagonal), with the period's end state `end`: block pair by block pair if
+    /// `fast`, else by the hand-written reference (`Φ` on the rows, then on the columns,
+    /// then the input term entry by entry).
     ///
     /// # Errors
     /// A predicted covariance that is not finite.
@@ -169,6 +213,7 @@ impl Linearization<'_> {
             blocks,
             covariance,
             hidden,
+            fast,
             scratch,
             ..
         } = self;
@@ -180,6 +225,10 @@ impl Linearization<'_> {
             next_covariance,
             scale,
             scale_start,
+            pair_product,
+            weighted_input_transition,
+            selected_rows,
+            inverse_scale,
             ..
         } = &mut **scratch;
         // To the filter's coordinates: Φ_w = T(ψ_end) Φ T(ψ_start)⁻¹, Γ_w = T(ψ_end) Γ.
@@ -193,6 +242,36 @@ impl Linearization<'_> {
                     *g *= scale[offset + r];
                 }
             }
+        }
+        for (var, u) in input_variance.iter_mut().zip(inputs) {
+            let sigma = noise.inputs_rel * u.abs() + config.input_floor;
+            *var = sigma * sigma;
+        }
+        if *fast {
+            let finite = structured::predict_covariance(
+                n,
+                m,
+                blocks,
+                transition,
+                input_transition,
+                input_variance,
+                covariance,
+                next_covariance,
+                weighted_input_transition,
+                pair_product,
+                config.inverse_depth.then(|| {
+                    // The state's covariance `T⁻¹ P T⁻¹` at the end, swapped in on success.
+                    for (t, s) in inverse_scale.iter_mut().zip(scale.iter()) {
+                        *t = 1.0 / *s;
+                    }
+                    (&mut selected_rows[..n * n], &inverse_scale[..])
+                }),
+            );
+            if finite {
+                return Ok(());
+            }
+            return Ekf::check_covariance("predicted covariance", next_covariance)
+                .map_err(FilterError::into_core);
         }
         next_covariance.copy_from_slice(covariance);
         for &(offset, size, at) in blocks.iter() {
@@ -214,10 +293,6 @@ impl Linearization<'_> {
                 }
                 row.copy_from_slice(tmp);
             }
-        }
-        for (var, u) in input_variance.iter_mut().zip(inputs) {
-            let sigma = noise.inputs_rel * u.abs() + config.input_floor;
-            *var = sigma * sigma;
         }
         for r in 0..n {
             for c in r..n {

@@ -80,6 +80,6 @@ impl Reconstructor for Ekf {
     }
 
     fn covariance(&self) -> Option<&[f64]> {
-        Some(&self.state_covariance)
+        Some(self.state_covariance())
     }
 }

@@ -1,8 +1,18 @@
 //! The update with an image: the per-group fault test, then the fusion of the groups not
-//! flagged (Joseph form).
+//! flagged (Joseph form), by hand-written loops or on faer's blocked kernels.
 
 use crate::{Ekf, FilterError, UpdateReport, linalg};
+use faer::dyn_stack::{MemStack, StackReq};
+use faer::linalg::cholesky::llt;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 use vislink_core::CoreError;
+
+/// faer's workspace for the fast update of a `dim`-state filter: the Cholesky factorization
+/// of an innovation covariance of up to `dim` components (the triangular solves need none).
+pub(crate) fn faer_scratch(dim: usize) -> StackReq {
+    llt::factor::cholesky_in_place_scratch::<f64>(dim, Par::Seq, Default::default())
+}
 
 impl Ekf {
     /// Fuses an image: `measurement` has the state's length, its measured components (kind
@@ -79,19 +89,35 @@ impl Ekf {
         if self.scratch.selected.is_empty() {
             return Ok(report);
         }
-        report.nis = self.nis_of(0, measurement, r)?;
-        // Kᵀ = S⁻¹ H P (S factored by nis_of), m × n.
+        let fast = self.fast_algebra();
+        report.nis = if fast {
+            self.nis_fast(measurement, r)?
+        } else {
+            self.nis_of(0, measurement, r)?
+        };
+        // Kᵀ = S⁻¹ H P (S factored by nis_of or nis_fast), m × n.
         let (m, sel) = (self.scratch.selected.len(), &self.scratch.selected);
         for (a, &i) in sel.iter().enumerate() {
             self.scratch.gain_transposed[a * n..(a + 1) * n]
                 .copy_from_slice(&self.filter_covariance[i * n..(i + 1) * n]);
         }
-        linalg::cholesky_solve(
-            &self.scratch.innovation_covariance[..m * m],
-            &mut self.scratch.gain_transposed[..m * n],
-            m,
-            n,
-        );
+        if fast {
+            self.scratch.selected_rows[..m * n]
+                .copy_from_slice(&self.scratch.gain_transposed[..m * n]);
+            // The factor is faer's lower triangle of the column-major view.
+            let l =
+                MatRef::from_column_major_slice(&self.scratch.innovation_covariance[..m * m], m, m);
+            let rhs =
+                MatMut::from_row_major_slice_mut(&mut self.scratch.gain_transposed[..m * n], m, n);
+            llt::solve::solve_in_place(l, rhs, Par::Seq, MemStack::new(&mut self.scratch.stack));
+        } else {
+            linalg::cholesky_solve(
+                &self.scratch.innovation_covariance[..m * m],
+                &mut self.scratch.gain_transposed[..m * n],
+                m,
+                n,
+            );
+        }
         // Mean.
         // In the filter's coordinates (w = ψ, or 1/ψ for an inverted hidden component).
         let inverse = self.config.inverse_depth;
@@ -123,7 +149,29 @@ impl Ekf {
         self.mean
             .feature()
             .check_state(&self.scratch.updated_state)?;
-        // Joseph form: M = I − K H; P ← M P Mᵀ + r K Kᵀ.
+        if fast {
+            self.joseph_fast(r);
+        } else {
+            self.joseph_hand_written(r);
+        }
+        Self::check_covariance("updated covariance", &self.scratch.next_covariance)?;
+        // The mean takes the updated state (and restarts its scheme's history).
+        self.mean
+            .reanchor(&self.scratch.updated_state, &self.scratch.all_components)?;
+        std::mem::swap(
+            &mut self.filter_covariance,
+            &mut self.scratch.next_covariance,
+        );
+        self.refresh_state_covariance_with(fast);
+        Ok(report)
+    }
+
+    /// `next_covariance ← M P Mᵀ + r K Kᵀ`, `M = I − K H` (the Joseph form), by hand-written
+    /// loops: `(M P)_ij = P_ij − Σ_a Kᵀ_ai P_{sel_a j}`, then each row of `(M P) Mᵀ`, then
+    /// the symmetrized sum with `r K Kᵀ` (`O(n² k)` for `k` fused components).
+    fn joseph_hand_written(&mut self, r: f64) {
+        let n = self.dim;
+        let (m, sel) = (self.scratch.selected.len(), &self.scratch.selected);
         let (p, tmp, kt) = (
             &self.filter_covariance,
             &mut self.scratch.next_covariance,
@@ -153,27 +201,96 @@ impl Ekf {
                 tmp[j * n + i] = v;
             }
         }
-        Self::check_covariance("updated covariance", &self.scratch.next_covariance)?;
-        // The mean takes the updated state (and restarts its scheme's history).
-        self.mean
-            .reanchor(&self.scratch.updated_state, &self.scratch.all_components)?;
-        std::mem::swap(
-            &mut self.filter_covariance,
-            &mut self.scratch.next_covariance,
-        );
-        self.refresh_state_covariance();
-        Ok(report)
     }
 
-    /// NIS of the selected components `selected[first..]`: forms `S` (factored in place in
-    /// `innovation_covariance`) and the innovation `ν` (in `innovation`).
-    fn nis_of(&mut self, first: usize, measurement: &[f64], r: f64) -> Result<f64, FilterError> {
+    /// The Joseph form of [`joseph_hand_written`](Self::joseph_hand_written) as two matrix
+    /// products on faer, `B = H P` (in `selected_rows`), `K` (`n × k`, the column-major view
+    /// of `Kᵀ`):
+    ///
+    /// ```text
+    /// C = P − K B = M P,   E = r K − C Hᵀ,   M P Mᵀ + r K Kᵀ = C − C Hᵀ Kᵀ + r K Kᵀ = C + E Kᵀ,
+    /// ```
+    ///
+    /// then symmetrized, `(X + Xᵀ)/2` (`4 n² k` flops in blocked kernels). `C` is kept in
+    /// the column-major view of `next_covariance`, so that its columns `C Hᵀ` are contiguous.
+    fn joseph_fast(&mut self, r: f64) {
         let n = self.dim;
-        let sel = &self.scratch.selected[first..];
-        let m = sel.len();
+        let (m, sel) = (self.scratch.selected.len(), &self.scratch.selected);
+        let next = &mut self.scratch.next_covariance[..n * n];
+        // P is symmetric: its row-major storage is its column-major view too.
+        next.copy_from_slice(&self.filter_covariance);
+        let k = MatRef::from_column_major_slice(&self.scratch.gain_transposed[..m * n], n, m);
+        {
+            let b = MatRef::from_row_major_slice(&self.scratch.selected_rows[..m * n], m, n);
+            let c = MatMut::from_column_major_slice_mut(&mut *next, n, n);
+            matmul(c, Accum::Add, k, b, -1.0, Par::Seq);
+        }
+        let e = &mut self.scratch.selected_rows[..m * n];
+        for (a, &j) in sel.iter().enumerate() {
+            let column = &next[j * n..(j + 1) * n];
+            let gain = &self.scratch.gain_transposed[a * n..(a + 1) * n];
+            for ((ev, cv), kv) in e[a * n..(a + 1) * n].iter_mut().zip(column).zip(gain) {
+                *ev = r * kv - cv;
+            }
+        }
+        let e = MatRef::from_column_major_slice(&*e, n, m);
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut *next, n, n),
+            Accum::Add,
+            e,
+            k.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        for i in 0..n {
+            for j in i + 1..n {
+                let v = 0.5 * (next[i * n + j] + next[j * n + i]);
+                next[i * n + j] = v;
+                next[j * n + i] = v;
+            }
+        }
+    }
+
+    /// The NIS of every selected component at once, as [`nis_of`](Self::nis_of) with
+    /// `first = 0`, `S` factored by faer (`S = L Lᵀ`, `L` the lower triangle of the
+    /// column-major view of `innovation_covariance`). A pivot that fails is reported as the
+    /// hand-written factorization finds it.
+    fn nis_fast(&mut self, measurement: &[f64], r: f64) -> Result<f64, FilterError> {
+        let m = self.scratch.selected.len();
         if m == 0 {
             return Ok(0.0);
         }
+        self.innovation_covariance_of(0, measurement, r);
+        let s = &mut self.scratch.innovation_covariance[..m * m];
+        let factored = llt::factor::cholesky_in_place(
+            MatMut::from_column_major_slice_mut(s, m, m),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.scratch.stack),
+            Default::default(),
+        );
+        if factored.is_err() {
+            // The hand-written factorization names the failing component and its pivot.
+            return self.nis_of(0, measurement, r);
+        }
+        self.scratch.solved[..m].copy_from_slice(&self.scratch.innovation[..m]);
+        llt::solve::solve_in_place(
+            MatRef::from_column_major_slice(&self.scratch.innovation_covariance[..m * m], m, m),
+            MatMut::from_column_major_slice_mut(&mut self.scratch.solved[..m], m, 1),
+            Par::Seq,
+            MemStack::new(&mut self.scratch.stack),
+        );
+        Ok((0..m)
+            .map(|a| self.scratch.innovation[a] * self.scratch.solved[a])
+            .sum::<f64>())
+    }
+
+    /// Forms `S = H P Hᵀ + R` of the selected components `selected[first..]` (row-major, in
+    /// `innovation_covariance`) and their innovation `ν` (in `innovation`).
+    fn innovation_covariance_of(&mut self, first: usize, measurement: &[f64], r: f64) {
+        let n = self.dim;
+        let sel = &self.scratch.selected[first..];
+        let m = sel.len();
         for (a, &i) in sel.iter().enumerate() {
             for (b, &j) in sel.iter().enumerate() {
                 self.scratch.innovation_covariance[a * m + b] =
@@ -181,6 +298,17 @@ impl Ekf {
             }
             self.scratch.innovation[a] = measurement[i] - self.mean.state()[i];
         }
+    }
+
+    /// NIS of the selected components `selected[first..]`: forms `S` (factored in place in
+    /// `innovation_covariance`) and the innovation `ν` (in `innovation`).
+    fn nis_of(&mut self, first: usize, measurement: &[f64], r: f64) -> Result<f64, FilterError> {
+        let m = self.scratch.selected.len() - first;
+        if m == 0 {
+            return Ok(0.0);
+        }
+        self.innovation_covariance_of(first, measurement, r);
+        let sel = &self.scratch.selected[first..];
         if let Err((a, pivot)) =
             linalg::cholesky(&mut self.scratch.innovation_covariance[..m * m], m)
         {
