@@ -334,7 +334,12 @@ impl FaerLu {
             &mut *stack,
             Default::default(),
         );
-        if scale == 0.0 || (0..n).any(|k| !(factors[k * n + k].abs() > threshold)) {
+        // A zero pivot left NaN or infinite factors behind it: not a number is singular too.
+        let small = |k: usize| {
+            let pivot = factors[k * n + k].abs();
+            pivot.is_nan() || pivot <= threshold
+        };
+        if scale == 0.0 || (0..n).any(small) {
             return Err(CoreError::Singular { size: n, context });
         }
         let lu = MatRef::from_column_major_slice(&*factors, n, n);

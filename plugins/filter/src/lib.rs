@@ -127,6 +127,12 @@ pub enum Algebra {
 /// (`ρ = 1/z`): `Φ` and `Γ` are mapped by `T = diag(dw/dψ)` at both ends of the period, and
 /// [`covariance`](Ekf::covariance) maps `P` back to `ψ` (first order).
 ///
+/// From 64 states on, the prediction uses that structure: every block
+/// pair `I ≤ J` of the new covariance is `P_IJ ← Φ_I P_IJ Φ_Jᵀ + (Γ_I Σ_u) Γ_Jᵀ` (mirrored to
+/// `P_JI`, symmetrized on the diagonal), one pass over the upper triangle, `O(n² (b + m))`
+/// for blocks of size `b` and `m` inputs; the update's Cholesky factorization, gain and
+/// Joseph form (below) run on faer's blocked kernels.
+///
 /// **Update** with an image: `H` selects the measured components (optionally masked),
 /// `R = features_px² I`. The measured components are grouped by the feature's Jacobian blocks
 /// (a point's `X, Y`); each group `g` is first tested alone, `d_g² = ν_gᵀ S_g⁻¹ ν_g` with
@@ -212,7 +218,9 @@ struct Workspace {
     /// The measured components an update tests or fuses.
     selected: Vec<usize>,
     /// The innovation covariance `S = H P Hᵀ + R` of the selected components, factored in
-    /// place (`m_sel × m_sel`).
+    /// place (`m_sel × m_sel`); after the gain, the fast update's `H P` and `r K − (M P) Hᵀ`
+    /// (`m_sel × n`); in a structured prediction with inverse depth, the state's covariance,
+    /// swapped in on success (`n × n`).
     innovation_covariance: Vec<f64>,
     /// The transposed gain `Kᵀ = S⁻¹ H P` (`m_sel × n`).
     gain_transposed: Vec<f64>,
@@ -224,9 +232,6 @@ struct Workspace {
     pair_product: Vec<f64>,
     /// `Γ Σ_u` in the filter's coordinates, for the structured prediction (`n × m`).
     weighted_input_transition: Vec<f64>,
-    /// The fast update's `H P` (the selected rows of `P`), then `r K − (M P) Hᵀ`
-    /// (`m_sel × n`).
-    selected_rows: Vec<f64>,
     /// `1 / scale` at the end of a structured prediction (`n`).
     inverse_scale: Vec<f64>,
     /// faer's workspace for the Cholesky factorization of `S` (allocated once).
@@ -328,7 +333,6 @@ impl Ekf {
                 solved: vec![0.0; dim],
                 pair_product: vec![0.0; 2 * max_block * max_block],
                 weighted_input_transition: vec![0.0; dim * input_dim],
-                selected_rows: vec![0.0; dim * dim],
                 inverse_scale: vec![1.0; dim],
                 stack: MemBuffer::new(update::faer_scratch(dim)),
             },
@@ -352,12 +356,12 @@ impl Ekf {
     }
 
     /// The memory a filter of `feature` on a robot of `inputs` inputs holds, in bytes: the
-    /// six dense `dim × dim` matrices of [`Ekf::new`] (the covariance in the filter's
-    /// coordinates and in the state's, a scratch copy, the innovation covariance, the gain
-    /// and the selected rows of the fast update), faer's Cholesky workspace, the feature's
-    /// Jacobian blocks and every `dim`-sized buffer. A tool checks it against its memory
-    /// limit before it builds a filter: at `n` points (`dim = 3n`) the dense part is
-    /// `432 n²` bytes, 43 GB at 10,000 points.
+    /// five dense `dim × dim` matrices of [`Ekf::new`] (the covariance in the filter's
+    /// coordinates and in the state's, a scratch copy, the innovation covariance and the
+    /// gain), faer's Cholesky workspace, the feature's Jacobian blocks and every
+    /// `dim`-sized buffer. A tool checks it against its memory limit before it builds a
+    /// filter: at `n` points (`dim = 3n`) the dense part is `360 n²` bytes, 36 GB at 10,000
+    /// points.
     pub fn memory_bytes(feature: &dyn Feature, inputs: usize) -> u64 {
         let dim = feature.dim() as u128;
         let (mut storage, mut max_block) = (0u128, 0u128);
@@ -368,7 +372,7 @@ impl Ekf {
                 max_block = max_block.max(size as u128);
             });
         let u = inputs as u128;
-        let words = 6 * dim * dim
+        let words = 5 * dim * dim
             + 2 * storage
             + 5 * max_block * max_block
             + max_block * dim.max(max_block)

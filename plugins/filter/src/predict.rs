@@ -59,7 +59,10 @@ impl Ekf {
         );
         if fast && self.config.inverse_depth {
             // The structured prediction wrote the state's covariance alongside.
-            std::mem::swap(&mut self.state_covariance, &mut self.scratch.selected_rows);
+            std::mem::swap(
+                &mut self.state_covariance,
+                &mut self.scratch.innovation_covariance,
+            );
             self.state_is_filter = false;
         } else {
             self.refresh_state_covariance_with(fast);
@@ -227,7 +230,7 @@ impl Linearization<'_> {
             scale_start,
             pair_product,
             weighted_input_transition,
-            selected_rows,
+            innovation_covariance,
             inverse_scale,
             ..
         } = &mut **scratch;
@@ -264,7 +267,7 @@ impl Linearization<'_> {
                     for (t, s) in inverse_scale.iter_mut().zip(scale.iter()) {
                         *t = 1.0 / *s;
                     }
-                    (&mut selected_rows[..n * n], &inverse_scale[..])
+                    (&mut innovation_covariance[..n * n], &inverse_scale[..])
                 }),
             );
             if finite {

@@ -48,7 +48,7 @@ pub(crate) fn predict_covariance(
     };
     // The points' 3 × 3 blocks under 3 inputs: fixed-size arrays, kept in registers.
     if m == 3 && blocks.iter().all(|b| b.1 == 3) {
-        // `x − x` is 0 for a finite `x`, NaN otherwise: the sum says whether all are finite.
+        // `0 x` is 0 for a finite `x`, NaN otherwise: the sum says whether all are finite.
         let mut finite = 0.0;
         // Tiles of TILE × TILE block pairs: the mirrored writes of a tile stay within
         // `3 TILE` rows (a few pages), where a whole column of blocks would stride over
@@ -79,7 +79,7 @@ pub(crate) fn predict_covariance(
                             }
                         }
                         for row in &x {
-                            finite += (row[0] - row[0]) + (row[1] - row[1]) + (row[2] - row[2]);
+                            finite += row[0] * 0.0 + row[1] * 0.0 + row[2] * 0.0;
                         }
                         put3(next, n, oi, oj, &x);
                         if let Some((out, inverse_scale)) = state.as_mut() {
@@ -133,9 +133,10 @@ fn put3(to: &mut [f64], n: usize, oi: usize, oj: usize, x: &[[f64; 3]; 3]) {
         to[(oi + r) * n + oj..(oi + r) * n + oj + 3].copy_from_slice(row);
     }
     if oi != oj {
-        for c in 0..3 {
-            let at = (oj + c) * n + oi;
-            to[at..at + 3].copy_from_slice(&[x[0][c], x[1][c], x[2][c]]);
+        let [a, b, c] = x;
+        for (k, ((&a, &b), &c)) in a.iter().zip(b).zip(c).enumerate() {
+            let at = (oj + k) * n + oi;
+            to[at..at + 3].copy_from_slice(&[a, b, c]);
         }
     }
 }

@@ -102,8 +102,6 @@ impl Ekf {
                 .copy_from_slice(&self.filter_covariance[i * n..(i + 1) * n]);
         }
         if fast {
-            self.scratch.selected_rows[..m * n]
-                .copy_from_slice(&self.scratch.gain_transposed[..m * n]);
             // The factor is faer's lower triangle of the column-major view.
             let l =
                 MatRef::from_column_major_slice(&self.scratch.innovation_covariance[..m * m], m, m);
@@ -204,7 +202,8 @@ impl Ekf {
     }
 
     /// The Joseph form of [`joseph_hand_written`](Self::joseph_hand_written) as two matrix
-    /// products on faer, `B = H P` (in `selected_rows`), `K` (`n × k`, the column-major view
+    /// products on faer, `B = H P` (in `innovation_covariance`, whose factor of `S` is no
+    /// longer needed), `K` (`n × k`, the column-major view
     /// of `Kᵀ`):
     ///
     /// ```text
@@ -220,12 +219,15 @@ impl Ekf {
         // P is symmetric: its row-major storage is its column-major view too.
         next.copy_from_slice(&self.filter_covariance);
         let k = MatRef::from_column_major_slice(&self.scratch.gain_transposed[..m * n], n, m);
+        let e = &mut self.scratch.innovation_covariance[..m * n];
+        for (a, &i) in sel.iter().enumerate() {
+            e[a * n..(a + 1) * n].copy_from_slice(&self.filter_covariance[i * n..(i + 1) * n]);
+        }
         {
-            let b = MatRef::from_row_major_slice(&self.scratch.selected_rows[..m * n], m, n);
+            let b = MatRef::from_row_major_slice(&*e, m, n);
             let c = MatMut::from_column_major_slice_mut(&mut *next, n, n);
             matmul(c, Accum::Add, k, b, -1.0, Par::Seq);
         }
-        let e = &mut self.scratch.selected_rows[..m * n];
         for (a, &j) in sel.iter().enumerate() {
             let column = &next[j * n..(j + 1) * n];
             let gain = &self.scratch.gain_transposed[a * n..(a + 1) * n];
