@@ -181,9 +181,9 @@ pub struct StreamCounters {
 /// grows once to hold the new track, so the steady state begins one history length after
 /// the last birth.
 pub struct StreamEstimator {
+    /// The camera the tracks are integrated with: its focal length only. The view is
+    /// tested once per stretch, by the death test (`death_view`), not also in the period.
     camera: Camera,
-    /// A calibrated camera's view, given to the points feature.
-    lens_view: Option<Arc<dyn ImageView>>,
     /// The image a reconstructed track dies outside of, if the camera has one.
     death_view: Option<Arc<dyn ImageView>>,
     kinematics: Arc<dyn Kinematics>,
@@ -274,8 +274,7 @@ impl StreamEstimator {
             ..Now::default()
         };
         Ok(StreamEstimator {
-            camera,
-            lens_view: view,
+            camera: Camera::new(camera.focal_px())?,
             death_view,
             kinematics,
             integrator,
@@ -520,10 +519,7 @@ impl StreamEstimator {
             self.integrator.restart();
             self.prepared = Some(n);
         }
-        let points = match &self.lens_view {
-            Some(view) => Points::with_view(self.camera, n, Arc::clone(view)),
-            None => Points::new(self.camera, n),
-        };
+        let points = Points::new(self.camera, n);
         self.integrator.begin_period(if self.now.inputs_changed {
             Boundary::InputsChanged
         } else {
