@@ -69,33 +69,13 @@ fn twist(s: f64) -> [f64; 6] {
     ]
 }
 
+/// An error of the simulated world (the robot's motion), as the command's.
+fn world(e: vislink_core::CoreError) -> CliError {
+    CliError::Sim(e.into())
+}
+
 /// The study of one scheme and blackout length.
 fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError> {
-    cell_in(setup, scheme, length).map_err(|e| match e {
-        Failure::Cli(e) => e,
-        Failure::Core(e) => CliError::Sim(e.into()),
-    })
-}
-
-/// What can go wrong in a cell: the replay's error, or the world's (the robot's motion).
-enum Failure {
-    Cli(CliError),
-    Core(vislink_core::CoreError),
-}
-
-impl From<vislink_core::CoreError> for Failure {
-    fn from(e: vislink_core::CoreError) -> Self {
-        Failure::Core(e)
-    }
-}
-
-impl From<vislink_replay::ReplayError> for Failure {
-    fn from(e: vislink_replay::ReplayError) -> Self {
-        Failure::Cli(e.into())
-    }
-}
-
-fn cell_in(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, Failure> {
     let k = setup.robot.kinematics.as_ref();
     let landmarks: Vec<Point3<f64>> = (0..POINTS)
         .map(|i| {
@@ -123,11 +103,11 @@ fn cell_in(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, Failu
             u[5]
         );
         let mut next = vec![0.0; q.len()];
-        k.advance(&q, &u, dt, &mut next)?;
+        k.advance(&q, &u, dt, &mut next).map_err(world)?;
         q = next;
     }
     let f = setup.camera.focal_px();
-    let truth = |i: usize, t: f64| -> Result<(f64, f64, f64), Failure> {
+    let truth = |i: usize, t: f64| -> Result<(f64, f64, f64), CliError> {
         let r = ((t / dt).floor() as usize).min(rows - 1);
         let mut q = vec![0.0; configurations[r].len()];
         k.advance(
@@ -135,8 +115,9 @@ fn cell_in(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, Failu
             &twist(r as f64 * dt),
             t - r as f64 * dt,
             &mut q,
-        )?;
-        let p = k.camera_pose(&q)?.inverse() * landmarks[i];
+        )
+        .map_err(world)?;
+        let p = k.camera_pose(&q).map_err(world)?.inverse() * landmarks[i];
         Ok((f * p.x / p.z, f * p.y / p.z, p.z))
     };
     let mut tracks = String::from("t,id,X,Y,Z\n");
