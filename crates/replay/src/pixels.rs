@@ -52,28 +52,23 @@ pub(crate) enum Pixel {
     V { partner: usize },
 }
 
-/// The raw-pixel column name of the state column `name`: `X<i>` → `u<i>`, `Y<i>` → `v<i>`.
-pub(crate) fn raw_name(name: &str) -> Option<String> {
+/// `name` with its one-letter axis renamed by `axes` (`[(from, to); 2]`), if it is such an
+/// axis followed by a point number (`X3` → `u3`).
+fn renamed(name: &str, axes: [(&str, char); 2]) -> Option<String> {
     let (axis, digits) = name.split_at_checked(1)?;
     if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
-    match axis {
-        "X" => Some(format!("u{digits}")),
-        "Y" => Some(format!("v{digits}")),
-        _ => None,
-    }
+    let (_, to) = axes.iter().find(|(from, _)| *from == axis)?;
+    Some(format!("{to}{digits}"))
+}
+
+/// The raw-pixel column name of the state column `name`: `X<i>` → `u<i>`, `Y<i>` → `v<i>`.
+pub(crate) fn raw_name(name: &str) -> Option<String> {
+    renamed(name, [("X", 'u'), ("Y", 'v')])
 }
 
 /// The state column name of the raw-pixel column `name`: `u<i>` → `X<i>`, `v<i>` → `Y<i>`.
 pub(crate) fn state_name(name: &str) -> Option<String> {
-    let (axis, digits) = name.split_at_checked(1)?;
-    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    match axis {
-        "u" => Some(format!("X{digits}")),
-        "v" => Some(format!("Y{digits}")),
-        _ => None,
-    }
+    renamed(name, [("u", 'X'), ("v", 'Y')])
 }
