@@ -624,6 +624,19 @@ impl<T: Scalar> Estimator<T> {
     pub fn evaluations(&self) -> u64 {
         self.evaluations
     }
+
+    /// The feature, the robot and the scheme back, e.g. to build an estimator of another
+    /// feature (a point set that gained or lost points) with the same robot and scheme.
+    #[allow(clippy::type_complexity)]
+    pub fn into_parts(
+        self,
+    ) -> (
+        Box<dyn Feature<T>>,
+        Box<dyn Kinematics<T>>,
+        Box<dyn Integrator<T>>,
+    ) {
+        (self.feature, self.kinematics, self.integrator)
+    }
 }
 
 impl<T: Scalar> crate::Reconstructor<T> for Estimator<T> {

@@ -7,9 +7,11 @@
 //! translation, a similarity, or a homography refined from the best similarity), the
 //! predictions are corrected by it, and the detections are
 //! then assigned to the tracks **globally** (the optimal assignment over the whole image,
-//! Hungarian algorithm) within a pixel gate. A detection farther than the gate from every
-//! corrected prediction stays unassigned (clutter), a track without a detection stays
-//! predicted.
+//! Hungarian algorithm) within a gate: a pixel radius for the plain schemes, or, with the
+//! filter, the Mahalanobis distance of each detection to its track's corrected prediction
+//! under the track's own uncertainty ([`Gate::Mahalanobis`]). A detection outside the gate
+//! of every corrected prediction stays unassigned (clutter), a track without a detection
+//! stays predicted.
 //!
 //! The assignment is written here rather than taken from a crate: the well-kept assignment
 //! crates solve integer or `Ord` costs, and the gate needs a rectangular problem with a
@@ -45,6 +47,11 @@ pub struct AssociationConfig {
     /// The most motion hypotheses tried (all of them when the candidate pairs are fewer).
     /// Default 4000.
     pub hypotheses: usize,
+    /// With the filter: the probability that a feature's detection falls inside its
+    /// track's gate, the chi-square quantile of 2 degrees of freedom of the squared
+    /// Mahalanobis distance, `d² ≤ −2 ln(1 − p)` ([`chi_square_gate`]). Default 0.999
+    /// (`d² ≤ 13.8`).
+    pub gate_probability: f64,
 }
 
 impl Default for AssociationConfig {
@@ -53,8 +60,31 @@ impl Default for AssociationConfig {
             gate_px: 15.0,
             motion: CommonMotion::Homography,
             hypotheses: 4000,
+            gate_probability: 0.999,
         }
     }
+}
+
+/// The squared Mahalanobis distance within which a 2-dof Gaussian falls with probability
+/// `p`: `−2 ln(1 − p)` (the chi-square distribution of 2 degrees of freedom is exponential
+/// with mean 2).
+pub fn chi_square_gate(p: f64) -> f64 {
+    -2.0 * (-p).ln_1p()
+}
+
+/// How a detection is tested against a track's corrected prediction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Gate<'a> {
+    /// Within [`AssociationConfig::gate_px`] pixels (the plain schemes).
+    Pixels,
+    /// Within the chi-square gate of [`AssociationConfig::gate_probability`] of the squared
+    /// Mahalanobis distance `d² = νᵀ S⁻¹ ν`, `ν` the detection minus the corrected
+    /// prediction and `S` the prediction's covariance plus the image noise (the filter).
+    /// `inverse[i] = [a, b, c]` is `S⁻¹ = [[a, b], [b, c]]` of prediction `i`.
+    Mahalanobis {
+        /// `S⁻¹` of every prediction.
+        inverse: &'a [[f64; 3]],
+    },
 }
 
 /// The largest roll about the optical axis a common-motion hypothesis may have, rad (60°):
@@ -258,6 +288,10 @@ pub struct Association {
     /// For each detection, in order: the index of the prediction it was given and its
     /// distance after the correction (pixels), or `None`.
     pub assigned: Vec<Option<(usize, f64)>>,
+    /// For each detection, with [`Gate::Mahalanobis`]: its squared Mahalanobis distance to
+    /// the corrected prediction it was given (`None` when unassigned or with the pixel
+    /// gate).
+    pub mahalanobis: Vec<Option<f64>>,
 }
 
 /// A small deterministic generator for the hypotheses' samples (xorshift64*).
@@ -279,23 +313,56 @@ pub fn associate(
     detections: &[(f64, f64)],
     config: &AssociationConfig,
 ) -> Association {
+    associate_gated(predicted, detections, config, Gate::Pixels)
+}
+
+/// [`associate`] with the gate `gate`: with [`Gate::Mahalanobis`] the assignment minimizes
+/// the sum of the Mahalanobis distances `d` (each within `sqrt` of the chi-square gate), the
+/// common motion is estimated as with the pixel gate.
+pub fn associate_gated(
+    predicted: &[(f64, f64)],
+    detections: &[(f64, f64)],
+    config: &AssociationConfig,
+    gate: Gate<'_>,
+) -> Association {
     let correction = common_motion(predicted, detections, config);
     let corrected: Vec<(f64, f64)> = predicted.iter().map(|&p| correction.apply(p)).collect();
-    let gate = config.gate_px;
-    let cost = |i: usize, j: usize| {
+    let pixels = |i: usize, j: usize| {
         let (p, d) = (corrected[i], detections[j]);
         (p.0 - d.0).hypot(p.1 - d.1)
     };
-    let rows = assign(predicted.len(), detections.len(), gate, &cost);
+    let squared = |i: usize, j: usize, inverse: &[[f64; 3]]| {
+        let (p, d) = (corrected[i], detections[j]);
+        let (dx, dy) = (d.0 - p.0, d.1 - p.1);
+        let [a, b, c] = inverse[i];
+        a * dx * dx + 2.0 * b * dx * dy + c * dy * dy
+    };
+    let rows = match gate {
+        Gate::Pixels => assign(predicted.len(), detections.len(), config.gate_px, &pixels),
+        Gate::Mahalanobis { inverse } => {
+            let limit = chi_square_gate(config.gate_probability).sqrt();
+            // A distance that is not a number (a degenerate covariance) is out of the gate.
+            let cost = |i: usize, j: usize| match squared(i, j, inverse) {
+                d if d >= 0.0 => d.sqrt(),
+                _ => f64::INFINITY,
+            };
+            assign(predicted.len(), detections.len(), limit, &cost)
+        }
+    };
     let mut assigned = vec![None; detections.len()];
+    let mut mahalanobis = vec![None; detections.len()];
     for (i, j) in rows.into_iter().enumerate() {
         if let Some(j) = j {
-            assigned[j] = Some((i, cost(i, j)));
+            assigned[j] = Some((i, pixels(i, j)));
+            if let Gate::Mahalanobis { inverse } = gate {
+                mahalanobis[j] = Some(squared(i, j, inverse));
+            }
         }
     }
     Association {
         correction,
         assigned,
+        mahalanobis,
     }
 }
 

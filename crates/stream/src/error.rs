@@ -3,6 +3,7 @@
 use thiserror::Error;
 use vislink_core::CoreError;
 use vislink_core::text::echo;
+use vislink_filter::FilterError;
 
 /// What can go wrong feeding a [`StreamEstimator`](crate::StreamEstimator).
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -40,6 +41,35 @@ pub enum StreamError {
         echo(.id)
     )]
     NoDepth {
+        /// The track's label.
+        id: String,
+        /// The observation's time, s.
+        t: f64,
+    },
+    /// With the filter, a new track's first observation has no depth and there is none to
+    /// start it at.
+    #[error(
+        "track `{}` is born at t = {t} s without a depth, and the filter cannot start it: \
+         {reason}",
+        echo(.id)
+    )]
+    NoBirthDepth {
+        /// The track's label.
+        id: String,
+        /// The observation's time, s.
+        t: f64,
+        /// What is missing.
+        reason: &'static str,
+    },
+    /// With the filter, a depth observed for a live track: the filter's measurement model
+    /// is the image, and dropping the depth silently would hide data.
+    #[error(
+        "track `{}` at t = {t} s: a depth is given for a live track, which the filter does \
+         not fuse (its measurement model is the image; give a depth only at a track's \
+         first observation, or replay with a plain scheme, which re-anchors it)",
+        echo(.id)
+    )]
+    DepthNotFused {
         /// The track's label.
         id: String,
         /// The observation's time, s.
@@ -91,4 +121,8 @@ pub enum StreamError {
     /// The robot, the scheme or a reconstructed point failed (a point crossing `z = 0`).
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// The filter failed (an invalid noise model or setting, a singular innovation
+    /// covariance).
+    #[error(transparent)]
+    Filter(#[from] FilterError),
 }

@@ -43,9 +43,9 @@ pub mod association;
 mod error;
 mod estimator;
 
-pub use association::{AssociationConfig, CommonMotion, Correction};
+pub use association::{AssociationConfig, CommonMotion, Correction, Gate};
 pub use error::StreamError;
 pub use estimator::{
     AssociationReport, ImageReport, Observation, StreamConfig, StreamCounters, StreamEstimator,
-    Track,
+    StreamFilter, Track,
 };

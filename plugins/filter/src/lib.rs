@@ -609,6 +609,19 @@ impl Ekf {
         &self.noise
     }
 
+    /// The settings.
+    pub fn config(&self) -> EkfConfig {
+        self.config
+    }
+
+    /// The feature, the robot and the mean's scheme back, e.g. to build the filter of a
+    /// point set that gained or lost points with [`Ekf::new`] and carry the estimate over
+    /// ([`initialize`](Ekf::initialize), then [`set_covariance`](Ekf::set_covariance)).
+    #[allow(clippy::type_complexity)]
+    pub fn into_parts(self) -> (Box<dyn Feature>, Box<dyn Kinematics>, Box<dyn Integrator>) {
+        self.mean.into_parts()
+    }
+
     /// The number of groups of measured components (for points: the number of points).
     pub fn group_count(&self) -> usize {
         self.groups.len()

@@ -45,7 +45,7 @@ impl StreamEstimator {
             self.observe(&o.id, o, t, false, &mut report);
         }
         // The state was re-anchored: a multistep history starts afresh.
-        self.integrator.restart();
+        self.restart_scheme();
         Ok(report)
     }
 
@@ -90,6 +90,22 @@ impl StreamEstimator {
     /// Gives the event's unlabelled detections to the live tracks it does not name
     /// ([`association::associate`]) and fuses those assigned.
     pub(super) fn associate(&mut self, event: &Event, report: &mut ImageReport) {
+        self.collect_candidates(event);
+        let outcome =
+            association::associate(&self.predicted, &self.detections, &self.config.association);
+        let detections = event.observations.iter().filter(|o| o.id.is_empty());
+        for (o, assigned) in detections.zip(&outcome.assigned) {
+            if let Some((k, _)) = assigned {
+                let id = Arc::clone(&self.now.tracks[self.candidates[*k]].id);
+                self.observe(&id, o, event.t, true, report);
+            }
+        }
+        self.record_association(event, &outcome, report);
+    }
+
+    /// The live tracks the event does not name (`candidates`) with their predictions, and
+    /// the event's unlabelled detections.
+    pub(super) fn collect_candidates(&mut self, event: &Event) {
         self.candidates.clear();
         self.predicted.clear();
         for (i, track) in self.now.tracks.iter().enumerate() {
@@ -108,18 +124,25 @@ impl StreamEstimator {
                 .filter(|o| o.id.is_empty())
                 .map(|o| (o.x, o.y)),
         );
-        let outcome =
-            association::associate(&self.predicted, &self.detections, &self.config.association);
+    }
+
+    /// Keeps the association of the event's detections (`outcome`, over `candidates`) as
+    /// the last one, and counts it.
+    pub(super) fn record_association(
+        &mut self,
+        event: &Event,
+        outcome: &association::Association,
+        report: &mut ImageReport,
+    ) {
         let mut result = std::mem::take(&mut self.last_association);
         result.t = event.t;
         result.correction = (!self.predicted.is_empty()).then_some(outcome.correction);
         result.detections.clear();
-        let detections = event.observations.iter().filter(|o| o.id.is_empty());
-        for (o, assigned) in detections.zip(&outcome.assigned) {
+        result.mahalanobis.clone_from(&outcome.mahalanobis);
+        for assigned in &outcome.assigned {
             match assigned {
                 Some((k, distance)) => {
                     let id = Arc::clone(&self.now.tracks[self.candidates[*k]].id);
-                    self.observe(&id, o, event.t, true, report);
                     result.detections.push(Some((id, *distance)));
                     report.associated += 1;
                 }
@@ -134,12 +157,16 @@ impl StreamEstimator {
         self.last_association = result;
     }
 
-    /// Removes the tracks whose reconstructed point has left the image.
-    pub(super) fn bury(&mut self) {
+    /// Removes the tracks whose reconstructed point has left the image (with the filter,
+    /// their rows and columns of the covariance too, and the filter is resized).
+    pub(super) fn bury(&mut self) -> Result<(), StreamError> {
         let Some(view) = &self.death_view else {
-            return;
+            return Ok(());
         };
         let before = self.now.tracks.len();
+        if let Some(f) = self.filter.as_mut() {
+            f.kept.clear();
+        }
         let mut kept = 0;
         for i in 0..before {
             let (x, y) = (self.now.state[3 * i], self.now.state[3 * i + 1]);
@@ -148,16 +175,21 @@ impl StreamEstimator {
                     self.now.tracks.swap(kept, i);
                     self.now.state.copy_within(3 * i..3 * i + 3, 3 * kept);
                 }
+                // The kept tracks' old indices, for the covariance's compaction.
+                if let Some(f) = self.filter.as_mut() {
+                    f.kept.push(i);
+                }
                 kept += 1;
             }
         }
         if kept == before {
-            return;
+            return Ok(());
         }
         self.counters.deaths += (before - kept) as u64;
         self.now.tracks.truncate(kept);
         self.now.state.truncate(3 * kept);
         self.reindex();
+        self.filter_compact()
     }
 
     /// Rebuilds the label index of the live tracks.

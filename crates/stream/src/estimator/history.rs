@@ -17,6 +17,9 @@ pub(super) struct Now {
     pub(super) inputs_changed: bool,
     pub(super) tracks: Vec<Track>,
     pub(super) state: Vec<f64>,
+    /// With the filter, the covariance of `state` (`3n × 3n` row-major, the state's units);
+    /// empty for the plain schemes.
+    pub(super) covariance: Vec<f64>,
 }
 
 impl Now {
@@ -28,6 +31,7 @@ impl Now {
         self.inputs_changed = other.inputs_changed;
         self.tracks.clone_from(&other.tracks);
         self.state.clone_from(&other.state);
+        self.covariance.clone_from(&other.covariance);
     }
 }
 
@@ -114,8 +118,8 @@ impl StreamEstimator {
             Some(last) => self.now.copy_from(&last.after),
             None => self.now.copy_from(&self.base),
         }
-        self.after_restore();
         let result = (|| {
+            self.after_restore()?;
             let mut report = self.apply_and_record(entry)?;
             report.late = true;
             while let Some(later) = self.redo.pop_front() {

@@ -1,11 +1,14 @@
 //! The stream estimator: a changing set of point tracks, integrated between asynchronous
 //! inputs and images, with a bounded history to fuse late images at their exposure time.
 
+mod filtered;
 mod fusion;
 mod history;
 
 use crate::StreamError;
 use crate::association::{AssociationConfig, Correction};
+use filtered::Filtering;
+pub use filtered::StreamFilter;
 use history::{Entry, Event, Kind, Now, Stored};
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
@@ -108,6 +111,11 @@ pub struct AssociationReport {
     /// labelled observations are left out: `detections[k]` is the image's `k`-th
     /// observation with an empty label.
     pub detections: Vec<Option<(Arc<str>, f64)>>,
+    /// With the filter, for each unlabelled detection as in `detections`: the squared
+    /// Mahalanobis distance to the corrected prediction of the track it was given
+    /// ([`Gate::Mahalanobis`](crate::association::Gate::Mahalanobis)), `None` if
+    /// unassigned; empty for the plain schemes.
+    pub mahalanobis: Vec<Option<f64>>,
 }
 
 /// What feeding one image did.
@@ -126,6 +134,9 @@ pub struct ImageReport {
     pub associated: usize,
     /// Unlabelled detections left unassigned (not fused).
     pub unassigned: usize,
+    /// With the filter: observations of live tracks (labelled or associated) flagged by the
+    /// fault test (their innovation over the gate) and not fused.
+    pub flagged: usize,
 }
 
 /// Counts over the estimator's life.
@@ -146,6 +157,8 @@ pub struct StreamCounters {
     pub associated: u64,
     /// Unlabelled detections left unassigned.
     pub unassigned: u64,
+    /// With the filter: observations flagged by the fault test, not fused.
+    pub flagged: u64,
 }
 
 /// Reconstructs a changing set of point tracks seen by a camera on a robot, fed the robot's
@@ -187,8 +200,11 @@ pub struct StreamEstimator {
     /// The image a reconstructed track dies outside of, if the camera has one.
     death_view: Option<Arc<dyn ImageView>>,
     kinematics: Arc<dyn Kinematics>,
-    integrator: Box<dyn Integrator>,
+    /// The scheme of the plain estimator; with the filter it is the filter's own.
+    integrator: Option<Box<dyn Integrator>>,
     prepared: Option<usize>,
+    /// The filter of the live tracks, if the estimator runs one.
+    filter: Option<Box<Filtering>>,
     config: StreamConfig,
     scratch: SystemScratch,
     now: Now,
@@ -219,7 +235,8 @@ impl std::fmt::Debug for StreamEstimator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("StreamEstimator")
             .field("kinematics", &self.kinematics.name())
-            .field("integrator", &self.integrator.name())
+            .field("integrator", &self.integrator.as_ref().map(|i| i.name()))
+            .field("filter", &self.filter.is_some())
             .field("config", &self.config)
             .field("time", &self.now.time)
             .field("tracks", &self.now.tracks.len())
@@ -277,8 +294,9 @@ impl StreamEstimator {
             camera: Camera::new(camera.focal_px())?,
             death_view,
             kinematics,
-            integrator,
+            integrator: Some(integrator),
             prepared: None,
+            filter: None,
             config,
             scratch,
             now: reserved(),
@@ -316,8 +334,9 @@ impl StreamEstimator {
         self.now.inputs_changed = true;
         self.now.tracks.clear();
         self.now.state.clear();
+        self.now.covariance.clear();
         self.index.clear();
-        self.integrator.restart();
+        self.restart_scheme();
         self.spare.extend(self.entries.drain(..));
         self.base.copy_from(&self.now);
         self.counters = StreamCounters::default();
@@ -350,6 +369,31 @@ impl StreamEstimator {
         let &i = self.index.get(id)?;
         let s = &self.now.state[3 * i..3 * i + 3];
         Some([s[0], s[1], s[2]])
+    }
+
+    /// With the filter, the covariance of [`state`](Self::state) (`3n × 3n` row-major, the
+    /// state's units: px², px·m, m²); `None` for the plain schemes.
+    pub fn covariance(&self) -> Option<&[f64]> {
+        self.filter.as_ref().map(|_| &self.now.covariance[..])
+    }
+
+    /// With the filter, the 1-sigma `[σ_X, σ_Y, σ_z]` of live track `id` (px, px, m);
+    /// `None` for the plain schemes or a label that is not live.
+    pub fn track_sigma(&self, id: &str) -> Option<[f64; 3]> {
+        self.sigma(*self.index.get(id)?)
+    }
+
+    /// With the filter, the 1-sigma of the live track at `index` (in [`tracks`](Self::tracks)
+    /// order).
+    pub fn sigma(&self, index: usize) -> Option<[f64; 3]> {
+        self.filter.as_ref()?;
+        let dim = self.now.state.len();
+        (index < self.now.tracks.len()).then(|| {
+            std::array::from_fn(|k| {
+                let i = 3 * index + k;
+                self.now.covariance[i * dim + i].max(0.0).sqrt()
+            })
+        })
     }
 
     /// The association of the last image fused that had unlabelled detections (for a late
@@ -477,7 +521,8 @@ impl StreamEstimator {
                 if !event.configuration.is_empty() {
                     self.kinematics.check_configuration(&self.now.q)?;
                     // The link's Jacobian moved with the configuration.
-                    self.integrator.restart();
+                    self.restart_scheme();
+                    self.filter_configuration()?;
                 }
                 if self.now.inputs != event.inputs {
                     self.now.inputs.clone_from(&event.inputs);
@@ -485,6 +530,7 @@ impl StreamEstimator {
                 }
                 Ok(ImageReport::default())
             }
+            Kind::Image if self.filter.is_some() => self.fuse_filtered(event),
             Kind::Image => self.fuse(event),
         }
     }
@@ -500,6 +546,8 @@ impl StreamEstimator {
         if n == 0 {
             self.kinematics
                 .advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)?;
+        } else if self.filter.is_some() {
+            self.filter_predict(dt)?;
         } else {
             self.integrate_tracks(n, dt)?;
         }
@@ -507,20 +555,22 @@ impl StreamEstimator {
         std::mem::swap(&mut self.now.q, &mut self.next_q);
         self.now.time = t;
         self.now.inputs_changed = false;
-        self.bury();
-        Ok(())
+        self.bury()
     }
 
     /// One stretch of `dt` seconds of the `n` live tracks by the scheme, `N` sub-steps; the
     /// configuration at its end into `next_q`.
     fn integrate_tracks(&mut self, n: usize, dt: f64) -> Result<(), StreamError> {
+        let Some(integrator) = self.integrator.as_mut() else {
+            return Ok(());
+        };
         if self.prepared != Some(n) {
-            self.integrator.prepare(3 * n);
-            self.integrator.restart();
+            integrator.prepare(3 * n);
+            integrator.restart();
             self.prepared = Some(n);
         }
         let points = Points::new(self.camera, n);
-        self.integrator.begin_period(if self.now.inputs_changed {
+        integrator.begin_period(if self.now.inputs_changed {
             Boundary::InputsChanged
         } else {
             Boundary::InputsUnchanged
@@ -538,7 +588,7 @@ impl StreamEstimator {
                 &mut self.scratch,
             )?;
             kernels::step_period(
-                self.integrator.as_mut(),
+                integrator.as_mut(),
                 &mut system,
                 self.now.time,
                 dt / substeps as f64,
@@ -550,7 +600,7 @@ impl StreamEstimator {
                 .advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)
         })();
         if let Err(e) = result {
-            self.integrator.restart();
+            integrator.restart();
             return Err(e.into());
         }
         std::mem::swap(&mut self.now.state, &mut self.work);
@@ -558,10 +608,19 @@ impl StreamEstimator {
     }
 
     /// After the present estimate was restored from the history.
-    fn after_restore(&mut self) {
+    fn after_restore(&mut self) -> Result<(), StreamError> {
         self.reindex();
-        self.integrator.restart();
+        self.restart_scheme();
         self.next_q.clone_from(&self.now.q);
+        self.filter_load()
+    }
+
+    /// Restarts the plain scheme's history (a multistep scheme's past rates no longer
+    /// apply); the filter restarts its own when its estimate is reloaded.
+    fn restart_scheme(&mut self) {
+        if let Some(integrator) = self.integrator.as_mut() {
+            integrator.restart();
+        }
     }
 
     fn ready(&self, what: &'static str, t: f64) -> Result<(), StreamError> {
