@@ -158,7 +158,11 @@ fn tracks_csv(rec: &Recording, shots: &[Shot], arrival: bool) -> String {
 /// EST.csv's rows: `(t, id, X, Y, Z, measured)`.
 fn read_est(text: &str) -> Vec<(f64, String, [f64; 3], bool)> {
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t,id,X,Y,Z,measured,associated");
+    let header = lines.next().unwrap();
+    assert!(
+        header.starts_with("t,id,X,Y,Z,measured,associated"),
+        "{header}"
+    );
     lines
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
@@ -235,6 +239,130 @@ fn a_stream_with_changing_tracks_reproduces_the_exact_world() {
         assert_eq!(at(200), 8);
         assert!(est.iter().any(|r| !r.3), "some estimates are predicted");
     }
+}
+
+/// With the filter (`ekf`), only the first track's depth given, the others born at
+/// `birth_depth` = 2 m (the truth is 2.6 to 3.6 m) and estimated from the motion; late
+/// images (50 to 120 ms) give at the end the estimate of the same images on time, and every
+/// estimate carries its 1-sigma.
+#[test]
+fn the_filter_estimates_the_depths_of_tracks_born_without_one() {
+    let rec = Recording::new();
+    let setup = format!(
+        "{SETUP}[noise]\nfeatures_px = 0.5\ninputs_rel = 0.02\ndepth_rel = 0.5\n\
+         birth_depth = 2.0\n"
+    );
+    let one_depth = |text: String| {
+        let mut out = String::new();
+        for (k, line) in text.lines().enumerate() {
+            let mut c: Vec<String> = line.split(',').map(String::from).collect();
+            if k > 0 && c[1] != "p0" {
+                c[4].clear();
+            }
+            out += &(c.join(",") + "\n");
+        }
+        out
+    };
+    let late_shots = shots(|k| 0.05 + 0.07 * ((k * 7) % 11) as f64 / 10.0);
+    let late = run(
+        &setup,
+        &rec.inputs_csv(),
+        &one_depth(tracks_csv(&rec, &late_shots, true)),
+        "ekf",
+    )
+    .unwrap();
+    let header = late.lines().next().unwrap();
+    assert_eq!(
+        header,
+        "t,id,X,Y,Z,measured,associated,sigma_X,sigma_Y,sigma_Z"
+    );
+    // The images the late replay has fused by its last row, on time.
+    let end = rec.rows.last().unwrap().0;
+    let arrived: Vec<Shot> = late_shots
+        .into_iter()
+        .filter(|s| s.arrival <= end)
+        .map(|s| Shot { arrival: s.t, ..s })
+        .collect();
+    let on_time = run(
+        &setup,
+        &rec.inputs_csv(),
+        &one_depth(tracks_csv(&rec, &arrived, false)),
+        "ekf",
+    )
+    .unwrap();
+    let last = |text: &str| -> Vec<Vec<f64>> {
+        let rows: Vec<Vec<f64>> = text
+            .lines()
+            .skip(1)
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .map(|(j, c)| {
+                        if j == 1 {
+                            c[1..].parse().unwrap()
+                        } else {
+                            c.parse().unwrap()
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let t = rows.last().unwrap()[0];
+        rows.into_iter().filter(|r| r[0] == t).collect()
+    };
+    let (a, b) = (last(&late), last(&on_time));
+    assert_eq!(a.len(), 8);
+    let gap = a
+        .iter()
+        .zip(&b)
+        .flat_map(|(p, q)| {
+            p.iter()
+                .zip(q)
+                .map(|(x, y)| (x - y).abs() / x.abs().max(1.0))
+        })
+        .fold(0.0, f64::max);
+    eprintln!("late against on time at the end: {gap:.1e} (relative)");
+    assert!(gap < 1e-12, "{gap}");
+    for r in &a {
+        let i = r[1] as usize;
+        let truth = rec.truth(i, r[0]);
+        let (dz, sz) = (r[4] - truth[2], r[9]);
+        eprintln!(
+            "p{i}: depth {:.4} m (true {:.4}, sigma {sz:.4}), {:.3} px off",
+            r[4],
+            truth[2],
+            (r[2] - truth[0]).hypot(r[3] - truth[1])
+        );
+        assert!(dz.abs() < 0.02 * truth[2], "p{i}: {dz} m off");
+        assert!(dz.abs() < 3.0 * sz, "p{i}: {dz} m off, sigma {sz}");
+        assert!((r[2] - truth[0]).hypot(r[3] - truth[1]) < 1.0, "p{i}");
+        assert!(
+            r[7] > 0.0 && r[7] < 0.5 && r[8] > 0.0 && r[8] < 0.5,
+            "{r:?}"
+        );
+    }
+    // A depth given for a live track is refused at its line.
+    let mut twice = tracks_csv(&rec, &shots(|_| 0.0), false);
+    let second = twice
+        .lines()
+        .skip(1)
+        .position(|l| l.contains(",p3,"))
+        .unwrap();
+    let mut lines: Vec<String> = twice.lines().map(String::from).collect();
+    let again = lines[1..]
+        .iter()
+        .skip(second + 1)
+        .position(|l| l.contains(",p3,"))
+        .unwrap()
+        + second
+        + 2;
+    lines[again] += "2.5";
+    twice = lines.join("\n") + "\n";
+    let e = run(&setup, &rec.inputs_csv(), &twice, "ekf")
+        .map(drop)
+        .unwrap_err();
+    assert!(e.contains("does not fuse"), "{e}");
+    assert!(e.contains(&format!("line {}", again + 1)), "{e}");
 }
 
 /// Images arriving 50 to 120 ms after they were taken, fused at their exposure time: the
@@ -442,15 +570,43 @@ fn bad_streams_fail_clearly() {
     let bad = with_arrival.replacen(",0.004\n", ",0.001\n", 1);
     let m = fails(SETUP, &inputs, &bad);
     assert!(m.contains("before the exposure"), "{m}");
-    // The filter is not a stream scheme (yet): refused, naming where the name came from.
+    // The filter needs a noise model, and a birth without depth a depth uncertainty.
+    let m = run(SETUP, &inputs, &tracks, "ekf").unwrap_err();
+    assert!(m.contains("needs a [noise] table"), "{m}");
+    let blind: String = tracks
+        .lines()
+        .map(|l| {
+            let mut c: Vec<&str> = l.split(',').collect();
+            if c.len() > 4 && c[0] != "t" {
+                c[4] = "";
+            }
+            c.join(",") + "\n"
+        })
+        .collect();
     let m = run(
         &format!("{SETUP}[noise]\nfeatures_px = 0.5\n"),
         &inputs,
-        &tracks,
+        &blind,
         "ekf",
     )
     .unwrap_err();
-    assert!(m.contains("plain schemes"), "{m}");
+    assert!(
+        m.contains("without a depth") && m.contains("depth_rel") && m.contains("line 2"),
+        "{m}"
+    );
+    for (table, key) in [
+        (
+            "[noise]\nfeatures_px = 0.5\nbirth_depth = -1.0\n",
+            "birth_depth",
+        ),
+        (
+            "[association]\ngate_probability = 1.0\n",
+            "gate_probability",
+        ),
+    ] {
+        let m = run(&format!("{SETUP}{table}"), &inputs, &tracks, "rk4").unwrap_err();
+        assert!(m.contains(key) && m.contains("out of range"), "{m}");
+    }
 }
 
 /// Once every track is born and the history is full, inputs, images on time and late images
@@ -459,7 +615,7 @@ fn bad_streams_fail_clearly() {
 fn the_steady_state_allocates_nothing() {
     use crate::support::alloc_counter::count_allocations;
     let rec = Recording::new();
-    for delay in [0.0, 0.06] {
+    for (delay, filtered) in [(0.0, false), (0.06, false), (0.0, true), (0.06, true)] {
         let shots = shots(|_| delay);
         // Every event of the run, with the observations' labels and values computed first.
         let ids: Vec<Vec<String>> = shots
@@ -488,13 +644,22 @@ fn the_steady_state_allocates_nothing() {
                     .collect()
             })
             .collect();
-        let mut live = StreamEstimator::new(
+        let (camera, robot, rk4) = (
             Camera::new(F).unwrap(),
-            None,
             Arc::new(FreeCamera),
             Box::new(vislink::Rk4::new()),
-            StreamConfig::default(),
-        )
+        );
+        let mut live = if filtered {
+            let noise = vislink::filter::NoiseModel {
+                features_px: 0.5,
+                inputs_rel: 0.02,
+                depth_rel: Some(0.2),
+            };
+            let filter = vislink::stream::StreamFilter::new(noise);
+            StreamEstimator::with_filter(camera, None, robot, rk4, StreamConfig::default(), filter)
+        } else {
+            StreamEstimator::new(camera, None, robot, rk4, StreamConfig::default())
+        }
         .unwrap();
         live.start(0.0, &rec.rows[0].2).unwrap();
         let mut next = 0;
@@ -512,7 +677,7 @@ fn the_steady_state_allocates_nothing() {
         feed(0..220, &mut live);
         assert_eq!(live.tracks().len(), 8);
         let (allocations, ()) = count_allocations(|| feed(220..300, &mut live));
-        assert_eq!(allocations, 0, "delay {delay} s");
+        assert_eq!(allocations, 0, "delay {delay} s, filter {filtered}");
         if delay > 0.0 {
             assert!(live.counters().late_images > 60);
         }
@@ -575,7 +740,10 @@ fn the_command_line_replays_streams_and_plots_them() {
     let files = [
         (
             "setup.toml",
-            format!("{SETUP}[estimator]\nscheme = \"rk4\"\n"),
+            format!(
+                "{SETUP}[estimator]\nscheme = \"rk4\"\n[noise]\nfeatures_px = 0.5\n\
+                 depth_rel = 0.2\n"
+            ),
         ),
         ("inputs.csv", rec.inputs_csv()),
         ("tracks.csv", tracks_csv(&rec, &shots, true)),
@@ -583,7 +751,7 @@ fn the_command_line_replays_streams_and_plots_them() {
     for (name, text) in &files {
         std::fs::write(dir.path(name), text).unwrap();
     }
-    let vislink = |plot: &str| {
+    let vislink_with = |plot: &str, more: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
             .args(["replay", "--setup"])
             .arg(dir.path("setup.toml"))
@@ -595,9 +763,11 @@ fn the_command_line_replays_streams_and_plots_them() {
             .arg(dir.path("est.csv"))
             .arg("--plot")
             .arg(dir.path(plot))
+            .args(more)
             .output()
             .unwrap()
     };
+    let vislink = |plot: &str| vislink_with(plot, &[]);
     let out = vislink("tracks.svg");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -621,6 +791,16 @@ fn the_command_line_replays_streams_and_plots_them() {
             "track p{i} in the legend"
         );
     }
+    assert!(!svg.contains("1-σ"), "no 1-sigma without the filter");
+    // With the filter, the 1-sigma of every track over time.
+    let out = vislink_with("filter.svg", &["--scheme", "ekf"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let svg = std::fs::read_to_string(dir.path("filter.svg")).unwrap();
+    assert!(svg.contains("Tracks in the image") && svg.contains("1-σ"));
     // A plot over an input is refused, and the input is left intact.
     let out = vislink("tracks.csv");
     assert!(!out.status.success());
@@ -637,6 +817,33 @@ fn the_command_line_replays_streams_and_plots_them() {
 /// clutter is fused, and the tracks re-anchor.
 #[test]
 fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
+    let setup = format!("{SETUP}[estimator]\nscheme = \"rk4\"\n");
+    let nearest = reacquire_after_a_blackout(&setup);
+    // Without the common motion, nearest neighbours within a gate as wide as the drift
+    // swap points: the check can fail.
+    let nearest = nearest(&format!(
+        "{setup}[association]\nmotion = \"none\"\ngate_px = 200.0\n"
+    ));
+    assert!(nearest > 0);
+}
+
+/// The same with the filter: its gate is each track's Mahalanobis distance, under a noise
+/// model that says the odometry is uncertain by 10 %.
+#[test]
+fn after_a_blackout_the_filter_gives_every_detection_its_label_back() {
+    let setup = format!(
+        "{SETUP}[estimator]\nscheme = \"ekf\"\n[noise]\nfeatures_px = 0.5\n\
+         inputs_rel = 1.0\ndepth_rel = 0.3\n"
+    );
+    let other = reacquire_after_a_blackout(&setup);
+    // The gate is the filter's: one too narrow for its uncertainty rejects true detections.
+    let narrow = other(&format!("{setup}[association]\ngate_probability = 0.01\n"));
+    assert!(narrow > 0);
+}
+
+/// Re-acquisition after the blackout with `setup`, checked; returns a replay of the same
+/// streams with another setup that counts its wrong decisions.
+fn reacquire_after_a_blackout(setup: &str) -> impl Fn(&str) -> usize {
     let rec = Recording::with_rows(420);
     let (blackout, end) = ((0.8, 2.8), 4.0);
     // The odometry as logged: biased.
@@ -700,7 +907,7 @@ fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
         }
     }
     let dir = TempDir::new("reacquisition");
-    let setup = format!("{SETUP}[estimator]\nscheme = \"rk4\"\n");
+    let setup = setup.to_string();
     for (name, text) in [
         ("setup.toml", &setup),
         ("inputs.csv", &inputs),
@@ -746,9 +953,10 @@ fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
     // Every decision of the audit file is right.
     let audit = std::fs::read_to_string(dir.path("associations.csv")).unwrap();
     let mut lines = audit.lines();
-    assert_eq!(
-        lines.next().unwrap(),
-        "line,t,track,distance_px,correction_px"
+    let header = lines.next().unwrap();
+    assert!(
+        header.starts_with("line,t,track,distance_px,correction_px"),
+        "{header}"
     );
     let decisions: Vec<(u64, String)> = lines
         .map(|l| {
@@ -781,34 +989,34 @@ fn after_a_blackout_on_biased_odometry_every_detection_gets_its_label_back() {
         .fold(0.0, f64::max);
     eprintln!("after re-acquisition: {after:.2} px");
     assert!(after < drift / 10.0, "{after} px after, {drift} px before");
-    // Without the common motion, nearest neighbours within a gate as wide as the drift
-    // swap points: the check can fail.
-    let nearest = format!("{setup}[association]\nmotion = \"none\"\ngate_px = 200.0\n");
-    std::fs::write(dir.path("setup.toml"), nearest).unwrap();
-    replay::replay_stream_files(
-        &vislink::Registry::builtin(),
-        &dir.path("setup.toml"),
-        &dir.path("inputs.csv"),
-        &dir.path("tracks.csv"),
-        (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
-        &ReplayOverrides::default(),
-    )
-    .unwrap();
-    let audit = std::fs::read_to_string(dir.path("associations.csv")).unwrap();
-    let wrong = audit
-        .lines()
-        .skip(1)
-        .zip(&truth_of_line)
-        .filter(|(l, (_, landmark))| {
-            let given = l.split(',').nth(2).unwrap_or("");
-            given != landmark.map_or(String::new(), |i| format!("p{i}"))
-        })
-        .count();
-    eprintln!(
-        "nearest neighbours: {wrong} of {} decisions wrong",
-        truth_of_line.len()
-    );
-    assert!(wrong > 0);
+    assert_eq!(summary.flagged, 0, "{summary:?}");
+    move |other: &str| {
+        std::fs::write(dir.path("setup.toml"), other).unwrap();
+        replay::replay_stream_files(
+            &vislink::Registry::builtin(),
+            &dir.path("setup.toml"),
+            &dir.path("inputs.csv"),
+            &dir.path("tracks.csv"),
+            (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
+            &ReplayOverrides::default(),
+        )
+        .unwrap();
+        let audit = std::fs::read_to_string(dir.path("associations.csv")).unwrap();
+        let wrong = audit
+            .lines()
+            .skip(1)
+            .zip(&truth_of_line)
+            .filter(|(l, (_, landmark))| {
+                let given = l.split(',').nth(2).unwrap_or("");
+                given != landmark.map_or(String::new(), |i| format!("p{i}"))
+            })
+            .count();
+        eprintln!(
+            "other setup: {wrong} of {} decisions wrong",
+            truth_of_line.len()
+        );
+        wrong
+    }
 }
 
 /// The book's re-acquisition table and figure are what `vislink reacquire` prints and draws.

@@ -146,6 +146,10 @@ fn streams(
     let skipped = [
         (s.too_old_images, "images older than the history skipped"),
         (s.after_end, "images after the last input row not fused"),
+        (
+            s.flagged,
+            "observations flagged by the filter's fault test, not fused",
+        ),
     ]
     .iter()
     .filter(|(n, _)| *n > 0)

@@ -94,6 +94,12 @@ fn read(path: &Path) -> Result<Estimates, String> {
             column(y)?,
             column("measured")?,
         );
+        let (su, sv) = if raw {
+            ("sigma_u", "sigma_v")
+        } else {
+            ("sigma_X", "sigma_Y")
+        };
+        let sigma = find(su).zip(find(sv));
         let mut index: HashMap<String, (usize, usize)> = HashMap::new();
         while reader.read_record(&mut record).map_err(|e| e.to_string())? {
             let name = record.get(id).unwrap_or("").to_string();
@@ -111,7 +117,7 @@ fn read(path: &Path) -> Result<Estimates, String> {
                     x: number(&record, x),
                     y: number(&record, y),
                     measured: record.get(measured) == Some("1"),
-                    sigma: None,
+                    sigma: sigma.map(|(sx, sy)| (number(&record, sx), number(&record, sy))),
                 });
             }
             *seen += 1;

@@ -31,6 +31,26 @@ impl RawImage {
         }
     }
 
+    /// The 1-sigma `(σ_u, σ_v)` of the raw pixel of the state `(X, Y)` whose covariance is
+    /// `[P_XX, P_XY, P_YY]`, to first order through the lens: `A P Aᵀ` with
+    /// `A = ∂(u, v)/∂(X, Y) = diag(1, fy/fx) D`, `D` the lens's Jacobian at `(X, Y)/fx`
+    /// (identity for the ideal camera); `None` where the lens gives no pixel.
+    pub(crate) fn sigma_raw(&self, x: f64, y: f64, p: [f64; 3]) -> Option<(f64, f64)> {
+        let a = match self {
+            RawImage::Ideal { .. } => [[1.0, 0.0], [0.0, 1.0]],
+            RawImage::Calibrated(camera) => {
+                camera.state_to_raw(x, y).ok()?;
+                let fx = camera.intrinsics().fx();
+                let fy = camera.intrinsics().fy();
+                let d = camera.lens().jacobian(x / fx, y / fx);
+                [d[0], [fy / fx * d[1][0], fy / fx * d[1][1]]]
+            }
+        };
+        let [pxx, pxy, pyy] = p;
+        let var = |r: [f64; 2]| r[0] * r[0] * pxx + 2.0 * r[0] * r[1] * pxy + r[1] * r[1] * pyy;
+        Some((var(a[0]).max(0.0).sqrt(), var(a[1]).max(0.0).sqrt()))
+    }
+
     /// The raw pixel of the state `(X, Y)`, or `None` if the lens gives none (a point outside
     /// its invertible region).
     pub(crate) fn to_raw(&self, x: f64, y: f64) -> Option<(f64, f64)> {

@@ -108,6 +108,7 @@ struct AssociationSection {
     gate_px: Option<Spanned<f64>>,
     motion: Option<MotionSetting>,
     hypotheses: Option<Spanned<i64>>,
+    gate_probability: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -156,6 +157,20 @@ impl AssociationSection {
             }
             config.hypotheses = v as usize;
         }
+        if let Some(p) = &self.gate_probability {
+            let v = *p.get_ref();
+            if !(v > 0.0 && v < 1.0) {
+                return Err(SetupProblem::at(
+                    "association.gate_probability".into(),
+                    p.span(),
+                    format!(
+                        "{v} is out of range: the probability that a feature's detection falls \
+                         in its gate is in (0, 1)"
+                    ),
+                ));
+            }
+            config.gate_probability = v;
+        }
         Ok(config)
     }
 }
@@ -172,9 +187,26 @@ struct NoiseSection {
     seed: Option<Spanned<serde::de::IgnoredAny>>,
     depth_guess: Option<Spanned<serde::de::IgnoredAny>>,
     false_alarm: Option<Spanned<f64>>,
+    birth_depth: Option<Spanned<f64>>,
 }
 
 impl NoiseSection {
+    /// `birth_depth`, validated.
+    fn birth_depth(&self) -> Result<Option<f64>, SetupProblem> {
+        let Some(b) = &self.birth_depth else {
+            return Ok(None);
+        };
+        let v = *b.get_ref();
+        if !(v.is_finite() && v > 0.0 && v <= 1e6) {
+            return Err(SetupProblem::at(
+                "noise.birth_depth".into(),
+                b.span(),
+                format!("{v} is out of range: a depth in (0, 1e6] metres"),
+            ));
+        }
+        Ok(Some(v))
+    }
+
     /// Validates the table; a problem names `noise.<key>` at its value.
     fn validate(&self) -> Result<Noise, SetupProblem> {
         if let Some(seed) = &self.seed {
@@ -313,6 +345,9 @@ pub(crate) enum Origin {
 /// motion = "homography" # or "similarity", "translation", "none": the common motion;
 ///                       # default homography
 /// hypotheses = 4000     # the most motion hypotheses tried (RANSAC); default 4000
+/// gate_probability = 0.999  # with the filter: the gate is the Mahalanobis distance of
+///                       # each detection within which a feature falls with this
+///                       # probability (chi-square, 2 dof); default 0.999
 ///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
 /// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)
@@ -321,6 +356,9 @@ pub(crate) enum Origin {
 ///                       # (0 < depth_rel <= 10); absent: they are known exactly
 /// false_alarm = 1e-6    # optional: the fault gate's false-alarm probability per point and
 ///                       # image, in (0, 1); default 1e-6 (gate d² = 27.6)
+/// birth_depth = 2.0     # optional, stream replays: the depth (m) a track born without one
+///                       # starts at, uncertain by depth_rel (needed then); default the
+///                       # live tracks' mean depth
 /// ```
 ///
 /// `[noise]` is the table of scenario files ([`vislink_tools::noise`]) except `seed`, which
@@ -371,6 +409,9 @@ pub struct ReplaySetup {
     /// The `[noise]` table, if any (its `seed` is always 0: a replay adds no noise). The
     /// filter schemes need it; the plain schemes ignore it.
     pub noise: Option<Noise>,
+    /// `[noise] birth_depth`: with the filter, the depth (m) a stream replay's track born
+    /// without one starts at; `None`: the live tracks' mean depth.
+    pub birth_depth: Option<f64>,
 }
 
 impl ReplaySetup {
@@ -562,6 +603,10 @@ impl ReplaySetup {
             .as_ref()
             .map(NoiseSection::validate)
             .transpose()?;
+        let birth_depth = match &setup.noise {
+            Some(n) => n.birth_depth()?,
+            None => None,
+        };
         let association = setup
             .association
             .as_ref()
@@ -585,6 +630,7 @@ impl ReplaySetup {
             history,
             association,
             noise,
+            birth_depth,
         })
     }
 }

@@ -12,7 +12,7 @@ use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::text::echo;
 use vislink_io::{Input, Output};
-use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator};
+use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter};
 use vislink_tools::noise;
 use write::{Associations, Estimates};
 
@@ -40,6 +40,8 @@ pub struct StreamSummary {
     pub associated: u64,
     /// Unlabelled detections left unassigned (clutter), not fused.
     pub unassigned: u64,
+    /// With the filter: observations flagged by the fault test, not fused.
+    pub flagged: u64,
     /// The largest common image motion that re-acquisition corrected, pixels: the shift of
     /// the correction at the centroid of the image's unlabelled detections.
     pub largest_correction_px: f64,
@@ -73,6 +75,7 @@ impl StreamSummary {
             unlabelled: 0,
             associated: 0,
             unassigned: 0,
+            flagged: 0,
             largest_correction_px: 0.0,
             after_end: 0,
             max_live: 0,
@@ -85,27 +88,36 @@ impl StreamSummary {
     }
 }
 
-/// The stream estimator of `setup` with the overrides' scheme and sub-steps, the scheme's
-/// name and the sub-steps; a filter scheme is refused where its name came from.
+/// The stream estimator of `setup` with the overrides' scheme and sub-steps (with the filter
+/// for `ekf`, `ekf:<scheme>`), the scheme's name and the sub-steps.
 fn stream_estimator(
     setup: &ReplaySetup,
     overrides: &ReplayOverrides,
 ) -> Result<(StreamEstimator, String, usize), ReplayError> {
     let (scheme_name, origin) = crate::scheme_of(setup, overrides)?;
     let substeps = crate::substeps_of(setup, overrides)?;
-    if noise::predictor(&scheme_name).is_some() {
-        return Err(ReplayError::StreamSetting {
-            origin,
-            message: format!(
-                "the stream replay (--inputs, --tracks) runs the plain schemes; the filter \
-                 `{}` replays one-table logs (--log)",
-                echo(&scheme_name)
-            ),
-        });
-    }
+    let predictor = noise::predictor(&scheme_name);
+    let filter = match (predictor, &setup.noise) {
+        (None, _) => None,
+        (Some(_), None) => {
+            return Err(ReplayError::StreamSetting {
+                origin,
+                message: format!(
+                    "scheme `{}` is a filter and needs a [noise] table (at least \
+                     `features_px`, the image noise in px)",
+                    echo(&scheme_name)
+                ),
+            });
+        }
+        (Some(_), Some(n)) => Some(StreamFilter {
+            noise: n.model,
+            ekf: n.filter_config(substeps, setup.twist_mode),
+            birth_depth: setup.birth_depth,
+        }),
+    };
     let integrator = setup
         .registry
-        .scheme(&scheme_name)
+        .scheme(predictor.unwrap_or(&scheme_name))
         .map_err(|e| ReplayError::Scheme {
             origin: origin.clone(),
             source: Box::new(e),
@@ -117,13 +129,23 @@ fn stream_estimator(
         capacity: STREAM_CAPACITY,
         association: setup.association,
     };
-    let stream = StreamEstimator::new(
-        setup.camera,
-        setup.view(),
-        setup.robot.kinematics.clone(),
-        integrator,
-        config,
-    )
+    let stream = match filter {
+        None => StreamEstimator::new(
+            setup.camera,
+            setup.view(),
+            setup.robot.kinematics.clone(),
+            integrator,
+            config,
+        ),
+        Some(filter) => StreamEstimator::with_filter(
+            setup.camera,
+            setup.view(),
+            setup.robot.kinematics.clone(),
+            integrator,
+            config,
+            filter,
+        ),
+    }
     .map_err(|e| ReplayError::StreamSetting {
         origin: origin.clone(),
         message: e.to_string(),
@@ -145,8 +167,9 @@ pub const STREAM_CAPACITY: usize = 100_000;
 ///
 /// # Errors
 /// The setup's; a file that cannot be read; an invalid row of either file (file, line,
-/// column); a filter scheme (the stream replay runs the plain schemes); the estimator's
-/// refusal of an observation (a track born without depth) at its TRACKS.csv line.
+/// column); a filter scheme without a `[noise]` table; the estimator's refusal of an
+/// observation (a track born without depth for a plain scheme, a depth for a live track
+/// with the filter) at its TRACKS.csv line.
 pub fn replay_stream_files(
     registry: &vislink_tools::Registry,
     setup_path: &Path,
@@ -211,15 +234,16 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
     (out, out_name): (W, &str),
     associations: Option<(&mut dyn Write, &str)>,
 ) -> Result<StreamSummary, ReplayError> {
-    let mut associations = associations
-        .map(|(out, name)| Associations::new(out, name))
-        .transpose()?;
     let (mut stream, scheme_name, substeps) = stream_estimator(setup, overrides)?;
+    let mut associations = associations
+        .map(|(out, name)| Associations::new(out, name, stream.covariance().is_some()))
+        .transpose()?;
     let mut inputs = Table::open(inputs.0, inputs.1)?;
     let columns = input_columns(&inputs, setup)?;
     let mut images = Images::new(Table::open(tracks.0, tracks.1)?, setup)?;
     let raw = images.columns.raw.clone();
-    let mut est = Estimates::new(out, out_name, raw)?;
+    let filtered = stream.covariance().is_some();
+    let mut est = Estimates::new(out, out_name, raw, filtered)?;
     let mut summary = StreamSummary::empty(scheme_name, substeps);
     let k = setup.robot.kinematics.as_ref();
     let mut values = vec![0.0; columns.inputs.len()];
@@ -339,6 +363,7 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
     summary.too_old_images = counters.too_old_images;
     summary.associated = counters.associated;
     summary.unassigned = counters.unassigned;
+    summary.flagged = counters.flagged;
     summary.estimate_rows = est.rows;
     Ok(summary)
 }

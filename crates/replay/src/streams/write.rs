@@ -13,23 +13,40 @@ pub(super) struct Estimates<W: Write> {
     pub(super) name: String,
     pub(super) text: String,
     pub(super) raw: Option<RawImage>,
+    /// Whether the estimator runs the filter: the 1-sigma columns follow.
+    pub(super) filtered: bool,
     pub(super) rows: u64,
 }
 
 impl<W: Write> Estimates<W> {
-    pub(super) fn new(out: W, name: &str, raw: Option<RawImage>) -> Result<Self, ReplayError> {
+    /// The writer of EST.csv to `out`, its header written: `t,id,X,Y,Z,measured,associated`
+    /// (`u,v,z` for raw pixels), and with the filter `sigma_X,sigma_Y,sigma_Z`
+    /// (`sigma_u,sigma_v,sigma_z`).
+    pub(super) fn new(
+        out: W,
+        name: &str,
+        raw: Option<RawImage>,
+        filtered: bool,
+    ) -> Result<Self, ReplayError> {
         let mut w = Estimates {
             csv: csv::Writer::from_writer(out),
             name: name.to_string(),
             text: String::new(),
             raw,
+            filtered,
             rows: 0,
         };
-        let header: [&str; 7] = if w.raw.is_some() {
-            ["t", "id", "u", "v", "z", "measured", "associated"]
+        let (names, sigmas) = if w.raw.is_some() {
+            (["u", "v", "z"], ["sigma_u", "sigma_v", "sigma_z"])
         } else {
-            ["t", "id", "X", "Y", "Z", "measured", "associated"]
+            (["X", "Y", "Z"], ["sigma_X", "sigma_Y", "sigma_Z"])
         };
+        let mut header = vec!["t", "id"];
+        header.extend(names);
+        header.extend(["measured", "associated"]);
+        if filtered {
+            header.extend(sigmas);
+        }
         w.csv.write_record(header).map_err(|e| w.failed(e))?;
         Ok(w)
     }
@@ -43,7 +60,9 @@ impl<W: Write> Estimates<W> {
 
     /// One row per live track at `t`; `measured` where the track was observed since
     /// `since` (the previous INPUTS row), `associated` where that observation was an
-    /// unlabelled detection given to it.
+    /// unlabelled detection given to it; with the filter the track's 1-sigma (for raw
+    /// pixels, `σ_u, σ_v` of the covariance of `X, Y` through the lens to first order, empty
+    /// where the lens gives no pixel).
     pub(super) fn write(
         &mut self,
         t: f64,
@@ -51,7 +70,13 @@ impl<W: Write> Estimates<W> {
         since: Option<f64>,
     ) -> Result<(), ReplayError> {
         let result = (|| {
-            for (track, s) in stream.tracks().iter().zip(stream.state().chunks_exact(3)) {
+            let dim = stream.state().len();
+            for (i, (track, s)) in stream
+                .tracks()
+                .iter()
+                .zip(stream.state().chunks_exact(3))
+                .enumerate()
+            {
                 write_number(&mut self.csv, &mut self.text, t)?;
                 self.csv.write_field(track.id())?;
                 match &self.raw {
@@ -78,6 +103,26 @@ impl<W: Write> Estimates<W> {
                 self.csv.write_field(if measured { "1" } else { "0" })?;
                 let associated = measured && track.associated();
                 self.csv.write_field(if associated { "1" } else { "0" })?;
+                if let (true, Some(p), Some(sigma)) =
+                    (self.filtered, stream.covariance(), stream.sigma(i))
+                {
+                    let at = |a: usize, b: usize| p[(3 * i + a) * dim + 3 * i + b];
+                    let image = match &self.raw {
+                        None => Some((sigma[0], sigma[1])),
+                        Some(raw) => raw.sigma_raw(s[0], s[1], [at(0, 0), at(0, 1), at(1, 1)]),
+                    };
+                    match image {
+                        Some((su, sv)) => {
+                            write_number(&mut self.csv, &mut self.text, su)?;
+                            write_number(&mut self.csv, &mut self.text, sv)?;
+                        }
+                        None => {
+                            self.csv.write_field("")?;
+                            self.csv.write_field("")?;
+                        }
+                    }
+                    write_number(&mut self.csv, &mut self.text, sigma[2])?;
+                }
                 self.csv.write_record(std::iter::empty::<&[u8]>())?;
                 self.rows += 1;
             }
@@ -93,18 +138,30 @@ pub(super) struct Associations<'w> {
     pub(super) csv: csv::Writer<&'w mut dyn Write>,
     pub(super) name: String,
     pub(super) text: String,
+    /// With the filter, a last column: the squared Mahalanobis distance.
+    pub(super) filtered: bool,
 }
 
 impl<'w> Associations<'w> {
-    pub(super) fn new(out: &'w mut dyn Write, name: &str) -> Result<Self, ReplayError> {
+    /// The writer of the associations to `out`, its header written:
+    /// `line,t,track,distance_px,correction_px`, and with the filter `mahalanobis2` (the
+    /// squared Mahalanobis distance the gate tested).
+    pub(super) fn new(
+        out: &'w mut dyn Write,
+        name: &str,
+        filtered: bool,
+    ) -> Result<Self, ReplayError> {
         let mut a = Associations {
             csv: csv::Writer::from_writer(out),
             name: name.to_string(),
             text: String::new(),
+            filtered,
         };
-        a.csv
-            .write_record(["line", "t", "track", "distance_px", "correction_px"])
-            .map_err(|e| a.failed(e))?;
+        let mut header = vec!["line", "t", "track", "distance_px", "correction_px"];
+        if filtered {
+            header.push("mahalanobis2");
+        }
+        a.csv.write_record(header).map_err(|e| a.failed(e))?;
         Ok(a)
     }
 
@@ -127,7 +184,7 @@ impl<'w> Associations<'w> {
                 .zip(&image.values)
                 .zip(&image.lines)
                 .filter(|((id, _), _)| id.is_empty());
-            for (((_, &(x, y, _)), &line), given) in rows.zip(&report.detections) {
+            for (k, (((_, &(x, y, _)), &line), given)) in rows.zip(&report.detections).enumerate() {
                 write_number(&mut self.csv, &mut self.text, line as f64)?;
                 write_number(&mut self.csv, &mut self.text, image.t)?;
                 match given {
@@ -142,6 +199,12 @@ impl<'w> Associations<'w> {
                 }
                 let shift = report.correction.map_or(0.0, |c| c.shift((x, y)));
                 write_number(&mut self.csv, &mut self.text, shift)?;
+                if self.filtered {
+                    match report.mahalanobis.get(k).copied().flatten() {
+                        Some(d2) => write_number(&mut self.csv, &mut self.text, d2)?,
+                        None => self.csv.write_field("")?,
+                    }
+                }
                 self.csv.write_record(std::iter::empty::<&[u8]>())?;
             }
             Ok(())
