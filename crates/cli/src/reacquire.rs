@@ -26,8 +26,10 @@ pub(crate) struct ReacquireArgs {
     /// Blackout lengths, s (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8,12,16")]
     lengths: Vec<f64>,
-    /// Plain schemes to compare (comma-separated).
-    #[arg(long, value_delimiter = ',', default_value = "euler,rk4,exact")]
+    /// Schemes to compare (comma-separated): plain schemes, or the filter `ekf`,
+    /// `ekf:<scheme>` (its noise model: 0.5 px images, odometry uncertain by 100 %, depths
+    /// by 30 %).
+    #[arg(long, value_delimiter = ',', default_value = "euler,rk4,exact,ekf")]
     schemes: Vec<String>,
     /// The common-motion model of the association (homography, similarity, translation,
     /// none); default: the `[association]` default, homography.
@@ -239,7 +241,8 @@ pub(crate) fn command(
         ));
     }
     let mut text = String::from(
-        "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nsubsteps = 10\n",
+        "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nsubsteps = 10\n\
+         [noise]\nfeatures_px = 0.5\ninputs_rel = 1.0\ndepth_rel = 0.3\n",
     );
     if let Some(model) = &args.motion {
         text += &format!("[association]\nmotion = \"{}\"\n", model.replace('"', ""));

@@ -8,7 +8,7 @@ use crate::association::{self, Gate};
 use std::sync::Arc;
 use vislink_core::{Camera, CoreError, ImageView, Integrator, Kinematics};
 use vislink_features::Points;
-use vislink_filter::{Ekf, EkfConfig, NoiseModel};
+use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel};
 
 /// The filter of a [`StreamEstimator`]: an extended Kalman filter of the live tracks
 /// (`vislink_filter::Ekf`), whose state and covariance grow and shrink with them.
@@ -28,10 +28,15 @@ use vislink_filter::{Ekf, EkfConfig, NoiseModel};
 /// - A depth observed for a live track is refused ([`StreamError::DepthNotFused`]): the
 ///   measurement model is the image.
 /// - Re-acquisition gates each detection by its Mahalanobis distance to the track's
-///   prediction corrected by the common image motion ([`Gate::Mahalanobis`]); the tracks
-///   given a detection have their mean moved by the correction before the update, so the
-///   fault test judges the detection against the corrected prediction. A track left without
-///   a detection stays predicted.
+///   prediction corrected by the common image motion ([`Gate::Mahalanobis`]). A detection
+///   given to a track **re-anchors** it: its `X, Y` become the detection's, with the image
+///   noise `σ²` as their variance and no correlation with anything else; its depth and the
+///   depth's covariance with the other tracks are kept. After a blackout the prediction has
+///   drifted by the odometry's error, and a Kalman update linearized at the drifted state
+///   can throw a depth behind the camera; the association has already judged the detection
+///   against the corrected prediction. A track left without a detection stays predicted.
+/// - An update that would move a depth on or behind the camera (a linearization too far
+///   off) is not applied: the image's observations are flagged, not fused.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StreamFilter {
     /// The noise of the images, the inputs and the depths at birth.
@@ -317,15 +322,30 @@ impl StreamEstimator {
                 self.stage(i, o.x, o.y, false);
             }
         }
+        if moved {
+            self.filter_load()?;
+        }
         let staged = self.filter.as_ref().is_some_and(|f| !f.staged.is_empty());
         if staged {
-            if moved {
-                self.filter_load()?;
-            }
             self.filter_update(t, &mut report)?;
         }
         self.give_birth(event, &mut report)?;
         Ok(report)
+    }
+
+    /// Re-anchors live track `i` to the image point `(x, y)` of variance `r` (px²): its
+    /// `X, Y` rows and columns of the covariance cleared, `r` on their diagonal.
+    fn reanchor(&mut self, i: usize, x: f64, y: f64, r: f64) {
+        let dim = self.now.state.len();
+        self.now.state[3 * i] = x;
+        self.now.state[3 * i + 1] = y;
+        for c in [3 * i, 3 * i + 1] {
+            self.now.covariance[c * dim..(c + 1) * dim].fill(0.0);
+            for row in 0..dim {
+                self.now.covariance[row * dim + c] = 0.0;
+            }
+            self.now.covariance[c * dim + c] = r;
+        }
     }
 
     /// Stages the observation `(x, y)` of live track `i` for the update.
@@ -344,15 +364,18 @@ impl StreamEstimator {
     fn filter_update(&mut self, t: f64, report: &mut ImageReport) -> Result<(), StreamError> {
         let mut f = self.filter.take().ok_or(StreamError::NotStarted)?;
         let result = match f.ekf.as_mut() {
-            Some(ekf) => ekf
-                .update(&f.measurement, Some(&f.mask))
-                .map_err(Into::into),
+            Some(ekf) => match ekf.update(&f.measurement, Some(&f.mask)) {
+                // Not applied: every observation of the image is flagged.
+                Err(FilterError::Core(CoreError::NonPositiveDepth { .. })) => Ok(true),
+                Ok(_) => Ok(false),
+                Err(e) => Err(StreamError::from(e)),
+            },
             None => Err(lost()),
         };
-        if let (Ok(_), Some(ekf)) = (&result, f.ekf.as_ref()) {
+        if let (Ok(refused), Some(ekf)) = (&result, f.ekf.as_ref()) {
             let flagged = ekf.group_flagged();
             for &(i, associated) in &f.staged {
-                if flagged[i] {
+                if *refused || flagged[i] {
                     report.flagged += 1;
                 } else {
                     let track = &mut self.now.tracks[i];
@@ -421,8 +444,7 @@ impl StreamEstimator {
     }
 
     /// The association of the event's unlabelled detections with the filter's gate; the
-    /// tracks given one are staged, their mean moved by the common-motion correction.
-    /// Returns whether a mean moved.
+    /// tracks given one are re-anchored to it. Returns whether a track was.
     fn associate_filtered(&mut self, event: &Event, report: &mut ImageReport) -> bool {
         self.collect_candidates(event);
         let dim = self.now.state.len();
@@ -456,12 +478,12 @@ impl StreamEstimator {
         let detections = event.observations.iter().filter(|o| o.id.is_empty());
         for (o, track) in detections.zip(&assigned) {
             if let Some(i) = *track {
-                let corrected = outcome
-                    .correction
-                    .apply((self.now.state[3 * i], self.now.state[3 * i + 1]));
-                moved |= corrected != (self.now.state[3 * i], self.now.state[3 * i + 1]);
-                (self.now.state[3 * i], self.now.state[3 * i + 1]) = corrected;
-                self.stage(i, o.x, o.y, true);
+                self.reanchor(i, o.x, o.y, r);
+                let track = &mut self.now.tracks[i];
+                track.last_seen = event.t;
+                track.associated = true;
+                report.fused += 1;
+                moved = true;
             }
         }
         self.record_association(event, &outcome, report);

@@ -157,20 +157,27 @@ impl StreamEstimator {
         self.last_association = result;
     }
 
-    /// Removes the tracks whose reconstructed point has left the image (with the filter,
-    /// their rows and columns of the covariance too, and the filter is resized).
+    /// Removes the tracks whose reconstructed point has left the image.
     pub(super) fn bury(&mut self) -> Result<(), StreamError> {
-        let Some(view) = &self.death_view else {
+        let Some(view) = self.death_view.clone() else {
             return Ok(());
         };
+        self.drop_tracks(|_, s| view.leaves(s[0], s[1]).is_some())
+    }
+
+    /// Removes the tracks `dead(index, state)` names (with the filter, their rows and
+    /// columns of the covariance too, and the filter is resized); each counts as a death.
+    pub(super) fn drop_tracks(
+        &mut self,
+        dead: impl Fn(usize, &[f64]) -> bool,
+    ) -> Result<(), StreamError> {
         let before = self.now.tracks.len();
         if let Some(f) = self.filter.as_mut() {
             f.kept.clear();
         }
         let mut kept = 0;
         for i in 0..before {
-            let (x, y) = (self.now.state[3 * i], self.now.state[3 * i + 1]);
-            if view.leaves(x, y).is_none() {
+            if !dead(i, &self.now.state[3 * i..3 * i + 3]) {
                 if kept != i {
                     self.now.tracks.swap(kept, i);
                     self.now.state.copy_within(3 * i..3 * i + 3, 3 * kept);

@@ -13,10 +13,11 @@ use history::{Entry, Event, Kind, Now, Stored};
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
 use vislink_core::{
-    Boundary, Camera, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch, TwistMode,
-    kernels,
+    Boundary, Camera, CoreError, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch,
+    TwistMode, kernels,
 };
 use vislink_features::Points;
+use vislink_filter::FilterError;
 
 /// The settings of a [`StreamEstimator`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -542,14 +543,26 @@ impl StreamEstimator {
         if dt <= 0.0 {
             return Ok(());
         }
-        let n = self.now.tracks.len();
-        if n == 0 {
-            self.kinematics
-                .advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)?;
-        } else if self.filter.is_some() {
-            self.filter_predict(dt)?;
-        } else {
-            self.integrate_tracks(n, dt)?;
+        loop {
+            let n = self.now.tracks.len();
+            let result = if n == 0 {
+                self.kinematics
+                    .advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)
+                    .map_err(StreamError::from)
+            } else if self.filter.is_some() {
+                self.filter_predict(dt)
+            } else {
+                self.integrate_tracks(n, dt)
+            };
+            // A track reconstructed behind the camera has left every view: it dies, and the
+            // stretch is integrated again without it.
+            match result {
+                Err(e) if behind_camera(&e).is_some_and(|i| i < n) => {
+                    let i = behind_camera(&e).unwrap_or(n);
+                    self.drop_tracks(|k, _| k == i)?;
+                }
+                other => break other?,
+            }
         }
         self.kinematics.check_configuration(&self.next_q)?;
         std::mem::swap(&mut self.now.q, &mut self.next_q);
@@ -669,6 +682,17 @@ impl StreamEstimator {
             }
         }
         Ok(())
+    }
+}
+
+/// The track a failed stretch reconstructed on or behind the camera, if that is the failure.
+fn behind_camera(e: &StreamError) -> Option<usize> {
+    match e {
+        StreamError::Core(CoreError::NonPositiveDepth { index, .. })
+        | StreamError::Filter(FilterError::Core(CoreError::NonPositiveDepth { index, .. })) => {
+            Some(*index)
+        }
+        _ => None,
     }
 }
 
