@@ -728,6 +728,20 @@ fn raw_pixel_tracks_of_a_calibrated_camera_replay_at_rounding() {
     }
     eprintln!("raw pixels through the lens: {worst:.1e} px over {rows} estimates");
     assert!(rows > 2000 && worst < 1e-9, "{worst:e} px over {rows} rows");
+    // With the filter, the 1-sigma in raw pixels (the state's through the lens): finite,
+    // positive, below the image noise's 1 px once fused.
+    let setup = format!("{setup}[noise]\nfeatures_px = 0.5\ndepth_rel = 0.2\n");
+    let est = run(&setup, &rec.inputs_csv(), &tracks, "ekf").unwrap();
+    let mut lines = est.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,id,u,v,z,measured,associated,sigma_u,sigma_v,sigma_z"
+    );
+    for l in lines {
+        let c: Vec<f64> = l.split(',').skip(7).map(|c| c.parse().unwrap()).collect();
+        assert!(c.iter().all(|s| s.is_finite() && *s > 0.0), "{l}");
+        assert!(c[0] < 1.0 && c[1] < 1.0, "{l}");
+    }
 }
 
 /// `vislink replay --inputs --tracks --plot`: the stream replay from the command line, its

@@ -92,3 +92,45 @@ pub(crate) fn raw_name(name: &str) -> Option<String> {
 pub(crate) fn state_name(name: &str) -> Option<String> {
     renamed(name, [("u", 'X'), ("v", 'Y')])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vislink_camera::{Intrinsics, PlumbBob};
+
+    /// The raw 1-sigma of a calibrated camera is the covariance pushed through the
+    /// derivative of the state-to-raw map, checked here against central differences of
+    /// that map (the lens's own distortion, not its Jacobian).
+    #[test]
+    fn raw_sigmas_follow_the_lens_to_first_order() {
+        let camera = Arc::new(
+            CalibratedCamera::new(
+                Intrinsics::new(812.4, 809.1, 331.7, 244.2).unwrap(),
+                Box::new(PlumbBob::new(-0.28, 0.09, 0.001, -0.0005, -0.01).unwrap()),
+                Some((640.0, 480.0)),
+            )
+            .unwrap(),
+        );
+        let raw = RawImage::Calibrated(Arc::clone(&camera));
+        let (x, y) = (210.0, -140.0);
+        let p = [4.0, 1.5, 2.25];
+        let (su, sv) = raw.sigma_raw(x, y, p).unwrap();
+        let h = 1e-3;
+        let d = |dx: f64, dy: f64| {
+            let a = camera.state_to_raw(x + dx, y + dy).unwrap();
+            let b = camera.state_to_raw(x - dx, y - dy).unwrap();
+            ((a.0 - b.0) / (2.0 * h), (a.1 - b.1) / (2.0 * h))
+        };
+        let (ux, vx) = d(h, 0.0);
+        let (uy, vy) = d(0.0, h);
+        let var = |a: f64, b: f64| a * a * p[0] + 2.0 * a * b * p[1] + b * b * p[2];
+        assert!((su - var(ux, uy).sqrt()).abs() < 1e-6 * su, "{su}");
+        assert!((sv - var(vx, vy).sqrt()).abs() < 1e-6 * sv, "{sv}");
+        // The ideal camera: the state's own sigmas.
+        let ideal = RawImage::Ideal {
+            u0: 320.0,
+            v0: 240.0,
+        };
+        assert_eq!(ideal.sigma_raw(x, y, p), Some((2.0, 1.5)));
+    }
+}

@@ -236,3 +236,57 @@ fn a_birth_without_depth_needs_a_depth_to_start_at() {
     assert!(e.contains("does not fuse"), "{e}");
     assert_eq!(stream.state(), &before[..]);
 }
+
+/// A track reconstructed on or behind the camera has left every view: it dies (even without
+/// an image size), and the others go on, with the plain scheme and with the filter.
+#[test]
+fn a_track_passed_by_the_camera_dies() {
+    let noise = NoiseModel {
+        features_px: 0.5,
+        inputs_rel: 0.0,
+        depth_rel: Some(0.1),
+    };
+    for filtered in [false, true] {
+        let (camera, robot, rk4) = (
+            Camera::new(F).unwrap(),
+            Arc::new(FreeCamera),
+            Box::new(Rk4::new()),
+        );
+        let mut stream = if filtered {
+            let filter = StreamFilter::new(noise);
+            StreamEstimator::with_filter(camera, None, robot, rk4, StreamConfig::default(), filter)
+        } else {
+            StreamEstimator::new(camera, None, robot, rk4, StreamConfig::default())
+        }
+        .unwrap();
+        stream
+            .start(0.0, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+            .unwrap();
+        stream
+            .input(0.0, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0], &[])
+            .unwrap();
+        let near = Observation {
+            id: "near",
+            x: 80.0,
+            y: 0.0,
+            z: Some(1.0),
+        };
+        let far = Observation {
+            id: "far",
+            x: -40.0,
+            y: 20.0,
+            z: Some(5.0),
+        };
+        stream.image(0.0, &[near, far]).unwrap();
+        stream.advance(1.5).unwrap();
+        assert_eq!(stream.counters().deaths, 1, "filter {filtered}");
+        assert!(stream.track("near").is_none());
+        let [x, y, z] = stream.track("far").unwrap();
+        // Exactly: the point (−0.25, 0.125, 5) m seen from 1.5 m ahead.
+        assert!((z - 3.5).abs() < 1e-9, "{z}");
+        assert!((x - F * -0.25 / 3.5).abs() < 1e-6 && (y - F * 0.125 / 3.5).abs() < 1e-6);
+        if filtered {
+            assert_eq!(stream.covariance().unwrap().len(), 9);
+        }
+    }
+}
