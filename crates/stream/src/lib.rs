@@ -6,7 +6,10 @@
 //! that reach the controller late. [`StreamEstimator`] integrates the vision/motion link of
 //! the live tracks between events, fuses every image at the instant it was taken, and keeps
 //! a bounded history so that a late image is fused at its exposure time and the estimate
-//! re-integrated to the present (book: "In the control loop").
+//! re-integrated to the present (book: "In the control loop"). With a [`StreamFilter`]
+//! ([`StreamEstimator::with_filter`]) it runs the extended Kalman filter of the live tracks
+//! instead of the plain scheme: a covariance that grows and shrinks with them, births without
+//! depth, the fault test, and a Mahalanobis gate for re-acquisition.
 //!
 //! It is the live API of a control loop and the engine of `vislink replay --inputs INPUTS.csv
 //! --tracks TRACKS.csv`: the replay feeds it the files' events in the order a live loop would
