@@ -60,8 +60,9 @@ def replay_streams(
     str and every other column a 1-D float64 array, equal bit for bit to the file the
     command line writes. An empty cell is NaN. With `associations`, returns `(estimates,
     associations)`, the second the table of `--associations` (`line, t, track,
-    distance_px, correction_px`; `track` str). `scheme` and `substeps` override the
-    setup's `[estimator]` (plain schemes only). Releases the GIL. Raises VislinkError with
+    distance_px, correction_px`, and with the filter `mahalanobis2`; `track` str). `scheme`
+    and `substeps` override the setup's `[estimator]`; with the filter (`ekf`,
+    `ekf:<scheme>`) EST.csv has `sigma_X, sigma_Y, sigma_Z` too. Releases the GIL. Raises VislinkError with
     the command line's message (file, line, column)."""
 
 class StreamEstimator:
@@ -73,8 +74,10 @@ class StreamEstimator:
     goes on predicted while occluded, dies when reconstructed out of the image; an empty
     label is an unlabelled detection given to a live track by re-acquisition
     (`[association]`). Driven over a recording's streams as the replay does, it gives
-    `replay_streams`'s estimates bit for bit. Plain schemes only. Raises VislinkError with
-    the reason (the track's label, the time)."""
+    `replay_streams`'s estimates bit for bit. With the filter (`ekf`, `ekf:<scheme>`, the
+    setup's `[noise]`), every track has a covariance (`sigma`, `covariance`), may be born
+    without a depth (at `[noise] birth_depth`), and re-acquisition gates by the Mahalanobis
+    distance. Raises VislinkError with the reason (the track's label, the time)."""
 
     def __init__(
         self, setup: _Path, scheme: Optional[str] = None, substeps: Optional[int] = None
@@ -105,7 +108,7 @@ class StreamEstimator:
         """The image taken at `t`: labels `ids` (empty: unlabelled), feature states `xy`
         (N x 2, pixels relative to the principal point; a calibrated camera's
         `raw_to_state`), depths `z` (N, NaN where unknown). Returns `{"fused", "born",
-        "late", "too_old", "associated", "unassigned"}`. A failed image changes nothing."""
+        "late", "too_old", "associated", "unassigned", "flagged"}`. A failed image changes nothing."""
     def advance(self, t: float) -> None:
         """Integrates the held inputs up to `t`, to read the estimate there."""
     @property
@@ -127,9 +130,17 @@ class StreamEstimator:
     def configuration(self) -> npt.NDArray[np.float64]:
         """The robot's configuration at the present (a new array)."""
     @property
+    def sigma(self) -> Optional[npt.NDArray[np.float64]]:
+        """With the filter, every live track's 1-sigma `[σ_X, σ_Y, σ_z]` (px, px, m), one
+        row per track in birth order; None for the plain schemes."""
+    @property
+    def covariance(self) -> Optional[npt.NDArray[np.float64]]:
+        """With the filter, the covariance of `state` flattened by track (3N x 3N); None
+        for the plain schemes."""
+    @property
     def counters(self) -> Dict[str, int]:
         """`images`, `late_images`, `too_old_images`, `births`, `deaths`, `associated`,
-        `unassigned` so far."""
+        `unassigned`, `flagged` (the filter's fault test) so far."""
     @property
     def last_association(self) -> Dict[str, Any]:
         """The last image with unlabelled detections: `{"t": t, "detections": [(label,

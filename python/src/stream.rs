@@ -9,9 +9,9 @@ use pyo3::types::PyDict;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
-use vislink_replay::{ReplaySetup, STREAM_CAPACITY};
-use vislink_stream::{Observation, StreamConfig};
-use vislink_tools::{Registry, noise};
+use vislink_replay::{ReplayOverrides, ReplaySetup, stream_estimator};
+use vislink_stream::Observation;
+use vislink_tools::Registry;
 
 /// The stream estimator and what its calls need from the setup.
 struct Live {
@@ -66,44 +66,25 @@ impl PyStreamEstimator {
 impl PyStreamEstimator {
     /// The stream estimator of `setup` (its robot, camera, scheme, sub-steps per stretch,
     /// twist mode, history and `[association]`), its scheme and sub-steps replaced when
-    /// given. The plain schemes only.
+    /// given. With the filter (`ekf`, `ekf:<scheme>`, the setup's `[noise]`), every track has
+    /// a covariance (`sigma`), may be born without a depth, and re-acquisition gates by the
+    /// Mahalanobis distance.
     #[new]
     #[pyo3(signature = (setup, scheme=None, substeps=None))]
     fn new(setup: PathBuf, scheme: Option<String>, substeps: Option<usize>) -> PyResult<Self> {
         check_substeps(substeps)?;
         let registry = Registry::builtin();
         let setup = ReplaySetup::from_file_with(&setup, &registry).map_err(fail)?;
-        let Some(scheme) = scheme.or_else(|| setup.scheme.clone()) else {
-            return Err(fail(format!(
-                "{}: no scheme: give `scheme` in [estimator] or the `scheme` argument",
-                setup.file
-            )));
+        let overrides = ReplayOverrides {
+            scheme,
+            substeps,
+            ..ReplayOverrides::default()
         };
-        if noise::predictor(&scheme).is_some() {
-            return Err(fail(format!(
-                "the stream estimator runs the plain schemes, not the filter `{scheme}`"
-            )));
-        }
-        let integrator = setup.registry.scheme(&scheme).map_err(fail)?;
-        let config = StreamConfig {
-            substeps: substeps.unwrap_or(setup.substeps),
-            twist_mode: setup.twist_mode,
-            history: setup.history,
-            capacity: STREAM_CAPACITY,
-            association: setup.association,
-        };
-        let kinematics = setup.robot.kinematics.clone();
+        let (stream, _, _) = stream_estimator(&setup, &overrides).map_err(fail)?;
+        let kinematics = setup.robot.kinematics.as_ref();
         let configuration_names = (0..kinematics.configuration_dim())
             .map(|i| kinematics.configuration_name(i))
             .collect();
-        let stream = vislink_stream::StreamEstimator::new(
-            setup.camera,
-            setup.view(),
-            kinematics,
-            integrator,
-            config,
-        )
-        .map_err(fail)?;
         Ok(PyStreamEstimator {
             live: Mutex::new(Live {
                 stream,
@@ -159,7 +140,7 @@ impl PyStreamEstimator {
     /// detection), the feature states `xy` (N x 2, pixels relative to the principal point;
     /// a calibrated camera's `CalibratedCamera.raw_to_state`), and the depths `z` (N, NaN
     /// where unknown; required at a track's birth), None if none is known. Returns what it
-    /// did: `{"fused", "born", "late", "too_old", "associated", "unassigned"}`.
+    /// did: `{"fused", "born", "late", "too_old", "associated", "unassigned", "flagged"}`.
     #[pyo3(signature = (t, ids, xy, z=None))]
     fn image<'py>(
         &self,
@@ -212,6 +193,7 @@ impl PyStreamEstimator {
         out.set_item("too_old", report.too_old)?;
         out.set_item("associated", report.associated)?;
         out.set_item("unassigned", report.unassigned)?;
+        out.set_item("flagged", report.flagged)?;
         Ok(out)
     }
 
@@ -249,6 +231,33 @@ impl PyStreamEstimator {
         Some(PyArray1::from_slice(py, &state))
     }
 
+    /// With the filter, every live track's 1-sigma `[σ_X, σ_Y, σ_z]` (px, px, m) in birth
+    /// order, an `n × 3` array; None for the plain schemes.
+    #[getter]
+    fn sigma<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        let live = self.live();
+        if live.stream.covariance().is_none() {
+            return Ok(None);
+        }
+        let n = live.stream.tracks().len();
+        let flat: Vec<f64> = (0..n)
+            .flat_map(|i| live.stream.sigma(i).unwrap_or([f64::NAN; 3]))
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([n, 3]).map(Some)
+    }
+
+    /// With the filter, the covariance of `state` flattened (`3n × 3n`, row-major by
+    /// track); None for the plain schemes.
+    #[getter]
+    fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        let live = self.live();
+        let Some(p) = live.stream.covariance() else {
+            return Ok(None);
+        };
+        let dim = live.stream.state().len();
+        PyArray1::from_slice(py, p).reshape([dim, dim]).map(Some)
+    }
+
     /// The live tracks in birth order: one dict per track, `{"id", "born", "last_seen",
     /// "associated"}` (times in s; `associated`: the last observation was an unlabelled
     /// detection given to it). EST.csv's `measured` at an input row is `last_seen` after the
@@ -283,7 +292,7 @@ impl PyStreamEstimator {
     }
 
     /// The counts so far: `images`, `late_images`, `too_old_images`, `births`, `deaths`,
-    /// `associated`, `unassigned`.
+    /// `associated`, `unassigned`, and `flagged` (the filter's fault test).
     #[getter]
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = self.live().stream.counters();
@@ -295,6 +304,7 @@ impl PyStreamEstimator {
         out.set_item("deaths", c.deaths)?;
         out.set_item("associated", c.associated)?;
         out.set_item("unassigned", c.unassigned)?;
+        out.set_item("flagged", c.flagged)?;
         Ok(out)
     }
 

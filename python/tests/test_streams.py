@@ -122,7 +122,7 @@ def test_errors_raise_with_the_file_and_line(tmp_path):
     setup = EXAMPLE / "setup.toml"
     with pytest.raises(vislink.VislinkError, match="missing.csv"):
         vislink.replay_streams(setup, inputs, tmp_path / "missing.csv")
-    with pytest.raises(vislink.VislinkError, match="plain schemes"):
+    with pytest.raises(vislink.VislinkError, match=r"needs a \[noise\] table"):
         vislink.replay_streams(setup, inputs, tracks, scheme="ekf")
     # A track born without its depth is refused at its line.
     text = tracks.read_text().splitlines()
@@ -144,6 +144,9 @@ def drive(setup, inputs, tracks, input_names, logged_names):
     times = sorted(images)
     e = vislink.StreamEstimator(setup)
     out = {name: [] for name in ["t", "id", "X", "Y", "Z", "measured", "associated"]}
+    filtered = e.sigma is not None
+    if filtered:
+        out.update({name: [] for name in ["sigma_X", "sigma_Y", "sigma_Z"]})
     previous = None
     for row in rows:
         t = float(row[0])
@@ -167,6 +170,10 @@ def drive(setup, inputs, tracks, input_names, logged_names):
             out["Z"].append(state[2])
             out["measured"].append(1.0 if seen else 0.0)
             out["associated"].append(1.0 if seen and track["associated"] else 0.0)
+        if filtered:
+            for sigma in e.sigma:
+                for name, value in zip(["sigma_X", "sigma_Y", "sigma_Z"], sigma):
+                    out[name].append(value)
         previous = t
     return out
 
@@ -199,5 +206,28 @@ def test_the_live_stream_estimator_refuses_with_the_reason():
     e.input(0.1, [0.1, 0.0, 0.0], {"pan": 0.0})
     e.advance(0.5)
     assert e.time == 0.5 and e.counters["births"] == 1
-    with pytest.raises(vislink.VislinkError, match="plain schemes"):
+    with pytest.raises(vislink.VislinkError, match=r"needs a \[noise\] table"):
         vislink.StreamEstimator(EXAMPLE / "setup.toml", scheme="ekf")
+    assert e.sigma is None and e.covariance is None
+
+
+def test_the_filter_streams_equal_to_the_cli_and_to_the_live_estimator(tmp_path):
+    inputs, tracks = example_streams(tmp_path)
+    out = tmp_path / "est.csv"
+    setup = EXAMPLE / "noisy-setup.toml"
+    done = run_cli("replay", "--setup", setup, "--inputs", inputs, "--tracks", tracks,
+                   "--out", out)
+    assert done.returncode == 0, done.stderr
+    est = vislink.replay_streams(setup, inputs, tracks)
+    assert list(est)[-3:] == ["sigma_X", "sigma_Y", "sigma_Z"]
+    assert_same(est, out)
+    assert np.all(est["sigma_X"] > 0) and np.all(est["sigma_Z"] > 0)
+    live = drive(setup, inputs, tracks, ["v", "omega", "varpi"], ["pan"])
+    assert list(est) == list(live)
+    for name in ["t", "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z"]:
+        assert [bits(x) for x in est[name]] == [bits(x) for x in live[name]], name
+    e = vislink.StreamEstimator(setup)
+    e.start(0.0)
+    e.image(0.0, ["a"], [[10.0, -5.0]], [3.0])
+    assert e.sigma.shape == (1, 3) and e.covariance.shape == (3, 3)
+    assert abs(e.sigma[0, 0] - 0.5) < 1e-12 and abs(e.sigma[0, 2] - 0.6) < 1e-12

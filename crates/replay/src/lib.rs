@@ -154,7 +154,9 @@ pub use error::{Column, LogProblem, ReplayError};
 pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
 pub use log_writer::LogWriter;
 pub use setup::ReplaySetup;
-pub use streams::{STREAM_CAPACITY, StreamSummary, replay_stream_files, replay_streams};
+pub use streams::{
+    STREAM_CAPACITY, StreamSummary, replay_stream_files, replay_streams, stream_estimator,
+};
 
 use estimates::EstimateWriter;
 use log::{Layout, Recent, Row, embedded_newlines, record_line};

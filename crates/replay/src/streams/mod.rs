@@ -89,8 +89,13 @@ impl StreamSummary {
 }
 
 /// The stream estimator of `setup` with the overrides' scheme and sub-steps (with the filter
-/// for `ekf`, `ekf:<scheme>`), the scheme's name and the sub-steps.
-fn stream_estimator(
+/// for `ekf`, `ekf:<scheme>`, from the setup's `[noise]`), as the stream replay builds it;
+/// with the scheme's name and the sub-steps.
+///
+/// # Errors
+/// No scheme, an unknown one, a filter without a `[noise]` table, sub-steps out of range,
+/// placed where the setting came from.
+pub fn stream_estimator(
     setup: &ReplaySetup,
     overrides: &ReplayOverrides,
 ) -> Result<(StreamEstimator, String, usize), ReplayError> {
