@@ -986,6 +986,21 @@ fn reacquire_after_a_blackout(setup: &str) -> impl Fn(&str) -> usize {
     }
     assert_eq!(summary.unassigned, summary.unlabelled - summary.associated);
     assert!(summary.largest_correction_px > spacing, "{summary:?}");
+    // With the filter, each decision's squared Mahalanobis distance, within the gate of
+    // probability 0.999 (d² ≤ −2 ln 0.001 = 13.8); empty where unassigned.
+    if summary.scheme.starts_with("ekf") {
+        assert!(header.ends_with(",mahalanobis2"), "{header}");
+        for l in audit.lines().skip(1) {
+            let c: Vec<&str> = l.split(',').collect();
+            match c[2] {
+                "" => assert_eq!(c[5], "", "{l}"),
+                _ => {
+                    let d2: f64 = c[5].parse().unwrap();
+                    assert!((0.0..=-2.0 * 0.001f64.ln()).contains(&d2), "{l}");
+                }
+            }
+        }
+    }
     // The tracks re-anchored: right after the first image back, the drift is gone.
     let first_back = rec
         .rows

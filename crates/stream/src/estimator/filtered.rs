@@ -244,9 +244,9 @@ impl StreamEstimator {
         self.filter_load()
     }
 
-    /// The depth a track born without one starts at: the setting, else the live tracks'
-    /// mean depth.
-    fn birth_depth(&self, id: &str, t: f64) -> Result<f64, StreamError> {
+    /// The depth a track born without one starts at: the setting, else the mean depth of
+    /// the first `live` tracks (those live before the image).
+    fn birth_depth(&self, id: &str, t: f64, live: usize) -> Result<f64, StreamError> {
         let no = |reason| StreamError::NoBirthDepth {
             id: id.to_string(),
             t,
@@ -262,13 +262,12 @@ impl StreamEstimator {
         if let Some(z) = f.settings.birth_depth {
             return Ok(z);
         }
-        let n = self.now.tracks.len();
-        if n == 0 {
+        if live == 0 {
             return Err(no(
                 "no birth depth is set and no track is live to take the mean depth of",
             ));
         }
-        Ok((0..n).map(|i| self.now.state[3 * i + 2]).sum::<f64>() / n as f64)
+        Ok((0..live).map(|i| self.now.state[3 * i + 2]).sum::<f64>() / live as f64)
     }
 
     /// Fuses an image with the filter: its unlabelled detections associated with the live
@@ -299,7 +298,7 @@ impl StreamEstimator {
                     });
                 }
                 (false, None) => {
-                    self.birth_depth(&o.id, t)?;
+                    self.birth_depth(&o.id, t, self.now.tracks.len())?;
                 }
                 _ => {}
             }
@@ -396,13 +395,16 @@ impl StreamEstimator {
     fn give_birth(&mut self, event: &Event, report: &mut ImageReport) -> Result<(), StreamError> {
         let t = event.t;
         let old = self.now.tracks.len();
+        // The start of the image's births without depth, from the tracks live before it.
+        let mut start = None;
         for o in event.observations.iter().filter(|o| !o.id.is_empty()) {
             if self.index.contains_key(&*o.id) {
                 continue;
             }
-            let z = match o.z {
-                Some(z) => z,
-                None => self.birth_depth(&o.id, t)?,
+            let z = match (o.z, start) {
+                (Some(z), _) => z,
+                (None, Some(z)) => z,
+                (None, None) => *start.insert(self.birth_depth(&o.id, t, old)?),
             };
             let i = self.now.tracks.len();
             self.now.tracks.push(Track {
