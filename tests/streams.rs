@@ -929,15 +929,18 @@ fn reacquire_after_a_blackout(setup: &str) -> impl Fn(&str) -> usize {
     ] {
         std::fs::write(dir.path(name), text).unwrap();
     }
-    let summary = replay::replay_stream_files(
-        &vislink::Registry::builtin(),
-        &dir.path("setup.toml"),
-        &dir.path("inputs.csv"),
-        &dir.path("tracks.csv"),
-        (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
-        &ReplayOverrides::default(),
-    )
-    .unwrap();
+    let replay_in = |dir: &TempDir| {
+        replay::replay_stream_files(
+            &vislink::Registry::builtin(),
+            &dir.path("setup.toml"),
+            &dir.path("inputs.csv"),
+            &dir.path("tracks.csv"),
+            (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
+            &ReplayOverrides::default(),
+        )
+        .unwrap()
+    };
+    let summary = replay_in(&dir);
     // The drift at the end of the blackout, against the spacing of the points.
     let est = read_est(&std::fs::read_to_string(dir.path("est.csv")).unwrap());
     let last_dark = rec
@@ -1021,15 +1024,7 @@ fn reacquire_after_a_blackout(setup: &str) -> impl Fn(&str) -> usize {
     assert_eq!(summary.flagged, 0, "{summary:?}");
     move |other: &str| {
         std::fs::write(dir.path("setup.toml"), other).unwrap();
-        replay::replay_stream_files(
-            &vislink::Registry::builtin(),
-            &dir.path("setup.toml"),
-            &dir.path("inputs.csv"),
-            &dir.path("tracks.csv"),
-            (&dir.path("est.csv"), Some(&dir.path("associations.csv"))),
-            &ReplayOverrides::default(),
-        )
-        .unwrap();
+        replay_in(&dir);
         let audit = std::fs::read_to_string(dir.path("associations.csv")).unwrap();
         let wrong = audit
             .lines()

@@ -31,12 +31,17 @@ fn ids() -> [String; 4] {
     std::array::from_fn(|i| format!("p{i}"))
 }
 
-fn filtered(history: f64, birth_depth: Option<f64>) -> StreamEstimator {
-    let noise = NoiseModel {
+/// Images of 0.5 px, exact odometry, depths uncertain by `depth_rel`.
+fn noise(depth_rel: f64) -> NoiseModel {
+    NoiseModel {
         features_px: 0.5,
         inputs_rel: 0.0,
-        depth_rel: Some(0.5),
-    };
+        depth_rel: Some(depth_rel),
+    }
+}
+
+fn filtered(history: f64, birth_depth: Option<f64>) -> StreamEstimator {
+    let noise = noise(0.5);
     let mut stream = StreamEstimator::with_filter(
         Camera::new(F).unwrap(),
         None,
@@ -189,11 +194,7 @@ fn late_images_give_the_estimates_of_images_on_time() {
 
 #[test]
 fn a_birth_without_depth_needs_a_depth_to_start_at() {
-    let noise = NoiseModel {
-        features_px: 0.5,
-        inputs_rel: 0.0,
-        depth_rel: Some(0.5),
-    };
+    let noise = noise(0.5);
     let mut stream = StreamEstimator::with_filter(
         Camera::new(F).unwrap(),
         None,
@@ -241,11 +242,7 @@ fn a_birth_without_depth_needs_a_depth_to_start_at() {
 /// an image size), and the others go on, with the plain scheme and with the filter.
 #[test]
 fn a_track_passed_by_the_camera_dies() {
-    let noise = NoiseModel {
-        features_px: 0.5,
-        inputs_rel: 0.0,
-        depth_rel: Some(0.1),
-    };
+    let noise = noise(0.1);
     for filtered in [false, true] {
         let (camera, robot, rk4) = (
             Camera::new(F).unwrap(),

@@ -276,19 +276,7 @@ impl StreamEstimator {
     pub(super) fn fuse_filtered(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
         let t = event.t;
         let labelled = |o: &&Stored| !o.id.is_empty();
-        let births = event
-            .observations
-            .iter()
-            .filter(labelled)
-            .filter(|o| !self.index.contains_key(&*o.id))
-            .count();
-        let live = self.now.tracks.len() + births;
-        if live > self.config.capacity {
-            return Err(StreamError::Capacity {
-                live,
-                capacity: self.config.capacity,
-            });
-        }
+        self.check_capacity(event)?;
         for o in event.observations.iter().filter(labelled) {
             match (self.index.contains_key(&*o.id), o.z) {
                 (true, Some(_)) => {

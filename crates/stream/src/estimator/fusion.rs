@@ -14,19 +14,7 @@ impl StreamEstimator {
         let t = event.t;
         let mut report = ImageReport::default();
         let labelled = |o: &&Stored| !o.id.is_empty();
-        let births = event
-            .observations
-            .iter()
-            .filter(labelled)
-            .filter(|o| !self.index.contains_key(&*o.id))
-            .count();
-        let live = self.now.tracks.len() + births;
-        if live > self.config.capacity {
-            return Err(StreamError::Capacity {
-                live,
-                capacity: self.config.capacity,
-            });
-        }
+        self.check_capacity(event)?;
         if let Some(o) = event
             .observations
             .iter()
@@ -47,6 +35,24 @@ impl StreamEstimator {
         // The state was re-anchored: a multistep history starts afresh.
         self.restart_scheme();
         Ok(report)
+    }
+
+    /// The tracks live after the event's births within the capacity, else
+    /// [`StreamError::Capacity`].
+    pub(super) fn check_capacity(&self, event: &Event) -> Result<(), StreamError> {
+        let births = event
+            .observations
+            .iter()
+            .filter(|o| !o.id.is_empty() && !self.index.contains_key(&*o.id))
+            .count();
+        let live = self.now.tracks.len() + births;
+        if live > self.config.capacity {
+            return Err(StreamError::Capacity {
+                live,
+                capacity: self.config.capacity,
+            });
+        }
+        Ok(())
     }
 
     /// Re-anchors live track `id` to `o`, or gives it birth.
