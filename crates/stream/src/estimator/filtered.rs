@@ -37,6 +37,39 @@ use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel};
 ///   against the corrected prediction. A track left without a detection stays predicted.
 /// - An update that would move a depth on or behind the camera (a linearization too far
 ///   off) is not applied: the image's observations are flagged, not fused.
+///
+/// ```
+/// use std::sync::Arc;
+/// use vislink_core::Camera;
+/// use vislink_filter::NoiseModel;
+/// use vislink_integrators::Rk4;
+/// use vislink_robots::FreeCamera;
+/// use vislink_stream::{Observation, StreamConfig, StreamEstimator, StreamFilter};
+///
+/// let noise = NoiseModel { features_px: 0.5, inputs_rel: 0.02, depth_rel: Some(0.5) };
+/// let filter = StreamFilter { birth_depth: Some(2.0), ..StreamFilter::new(noise) };
+/// let mut stream = StreamEstimator::with_filter(
+///     Camera::new(800.0)?,
+///     None,
+///     Arc::new(FreeCamera),
+///     Box::new(Rk4::new()),
+///     StreamConfig::default(),
+///     filter,
+/// )?;
+/// stream.start(0.0, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])?;
+/// // Moving sideways at 0.2 m/s past a point 3 m ahead whose depth the image does not give.
+/// stream.input(0.0, &[0.2, 0.0, 0.0, 0.0, 0.0, 0.0], &[])?;
+/// for k in 0..=30 {
+///     let t = k as f64 / 30.0;
+///     let x = 800.0 * (0.5 - 0.2 * t) / 3.0;
+///     stream.image(t, &[Observation { id: "a", x, y: 0.0, z: None }])?;
+/// }
+/// // Born at 2 m ± 1 m; after one second of parallax, within a few centimetres of 3 m.
+/// let [_, _, z] = stream.track("a").unwrap();
+/// let [_, _, sigma_z] = stream.track_sigma("a").unwrap();
+/// assert!((z - 3.0).abs() < 0.05 && sigma_z < 0.1, "{z} ± {sigma_z}");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StreamFilter {
     /// The noise of the images, the inputs and the depths at birth.
