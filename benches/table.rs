@@ -5,7 +5,8 @@
 //! re-initialization).
 //!
 //! `cargo bench --bench table` (set `VISLINK_TABLE_QUICK=1` for fewer samples,
-//! `VISLINK_TABLE_ONLY=simd` for the SIMD section alone)
+//! `VISLINK_TABLE_ONLY=simd` for the SIMD section alone, `VISLINK_TABLE_ONLY=paper` for
+//! the paper scenario alone)
 
 mod common;
 
@@ -66,6 +67,10 @@ fn main() {
     let m = convergence::paper_like_motion().expect("paper-like motion");
     let (rk4_small, rk4_error) = paper_schemes(&m, small_samples);
     paper_ode_solvers(&m, small_samples, rk4_small, rk4_error, &mut verdict);
+    if std::env::var("VISLINK_TABLE_ONLY").as_deref() == Ok("paper") {
+        print_verdicts(&verdict);
+        return;
+    }
 
     // --- Dense point sets.
     println!();
@@ -214,7 +219,10 @@ impl AnyCase {
 /// kernels (rows `portable`), AVX2 without FMA (`avx2`) and AVX2+FMA (`avx2-fma`). The
 /// paths of one scheme and layout are timed alternately, period by period, so that they
 /// see the host in the same state; medians of the wall times, the thread's CPU time
-/// beside. Returns nothing: the verdicts go to `verdict`.
+/// beside. Then diffsol's Tsit45 on the same inverse-depth cloud, at the accuracy of RK4.
+/// The verdicts compare the thread's CPU times (the serial rows' work, without the waits
+/// for a core of a shared host), the wall-time ratios printed beside. Returns nothing:
+/// the verdicts go to `verdict`.
 fn simd_section(quick: bool, verdict: &mut Verdict) {
     let n = 307_200;
     let samples = if quick { 3 } else { 11 };
@@ -314,41 +322,178 @@ fn simd_section(quick: bool, verdict: &mut Verdict) {
     };
     let (portable, portable_layout) = fastest("rk4", "f64", SimdPath::Portable);
     let (fast, fast_layout) = fastest("rk4", "f64", best);
+    let rk4_speedup = cpu_ratio(("rk4", "f64", portable_layout), ("rk4", "f64", fast_layout));
+    let peer = diffsol_peer(
+        &m,
+        samples,
+        errors[&("rk4", "f64", Layout::InverseCloud, best)],
+    );
+    let rk4_rho = (
+        times[&("rk4", "f64", Layout::InverseCloud, best)],
+        cpu_times[&("rk4", "f64", Layout::InverseCloud, best)],
+    );
     verdict.check(
         format!(
-            "rk4 f64, n = 307200, one thread: {} {fast:.2} ms ({}) vs portable {portable:.2} ms ({}) = {:.2}x >= 1.8x (cpu time: {:.2}x)",
+            "rk4 f64, n = 307200, one thread, against diffsol's Tsit45: {} {:.2} ms (cloud-rho; cpu {:.2} ms) vs Tsit45 {:.2} ms (cpu {:.2} ms; {}, rtol = atol = {:.0e}, {} steps, max error {:.2e}{}): {:.2}x in cpu time >= 5x (wall: {:.2}x)",
+            best.name(),
+            rk4_rho.0,
+            rk4_rho.1,
+            peer.wall_ms,
+            peer.cpu_ms,
+            peer.backend.name(),
+            peer.tol,
+            peer.steps,
+            peer.error,
+            if peer.matched { "" } else { ", RK4's error not reached at any tolerance tried" },
+            peer.cpu_ms / rk4_rho.1,
+            peer.wall_ms / rk4_rho.0,
+        ),
+        peer.cpu_ms / rk4_rho.1 >= 5.0,
+    );
+    verdict.check(
+        format!(
+            "rk4 f64, n = 307200, one thread: {} {fast:.2} ms ({}) vs portable {portable:.2} ms ({}): {:.2}x in cpu time >= 1.8x (wall: {:.2}x)",
             best.name(),
             fast_layout.name(),
             portable_layout.name(),
+            rk4_speedup,
             portable / fast,
-            cpu_ratio(("rk4", "f64", portable_layout), ("rk4", "f64", fast_layout))
         ),
-        portable / fast >= 1.8,
+        rk4_speedup >= 1.8,
     );
     let (single, single_layout) = fastest("rk4", "f32", best);
+    let single_speedup = cpu_ratio(
+        ("rk4", "f64", portable_layout),
+        ("rk4", "f32", single_layout),
+    );
     let single_error = errors[&("rk4", "f32", single_layout, best)];
     verdict.check(
         format!(
-            "rk4 f32, n = 307200, one thread: {} {single:.2} ms ({}, max error {single_error:.2e} against the exact world) vs portable f64 {portable:.2} ms ({}) = {:.2}x >= 3.5x (cpu time: {:.2}x)",
+            "rk4 f32, n = 307200, one thread: {} {single:.2} ms ({}, max error {single_error:.2e} against the exact world) vs portable f64 {portable:.2} ms ({}): {:.2}x in cpu time >= 3.5x (wall: {:.2}x)",
             best.name(),
             single_layout.name(),
             portable_layout.name(),
+            single_speedup,
             portable / single,
-            cpu_ratio(("rk4", "f64", portable_layout), ("rk4", "f32", single_layout))
         ),
-        portable / single >= 3.5,
+        single_speedup >= 3.5,
     );
     let exact_portable = times[&("exact", "f64", Layout::Cloud, SimdPath::Portable)];
     let exact_fast = times[&("exact", "f64", Layout::Cloud, best)];
+    let exact_speedup = cpu_ratio(
+        ("exact", "f64", Layout::Cloud),
+        ("exact", "f64", Layout::Cloud),
+    );
     verdict.check(
         format!(
-            "exact every sub-step, n = 307200, one thread: {} {exact_fast:.2} ms vs portable {exact_portable:.2} ms = {:.2}x >= 1.8x (cpu time: {:.2}x)",
+            "exact every sub-step, n = 307200, one thread: {} {exact_fast:.2} ms vs portable {exact_portable:.2} ms: {:.2}x in cpu time >= 1.8x (wall: {:.2}x)",
             best.name(),
+            exact_speedup,
             exact_portable / exact_fast,
-            cpu_ratio(("exact", "f64", Layout::Cloud), ("exact", "f64", Layout::Cloud))
         ),
-        exact_portable / exact_fast >= 1.8,
+        exact_speedup >= 1.8,
     );
+}
+
+/// diffsol's Tsit45 row of the SIMD section (its faster backend).
+struct PeerRow {
+    /// The backend of the row.
+    backend: common::DiffsolBackend,
+    /// The tolerance chosen (relative and absolute).
+    tol: f64,
+    /// Its max-norm error against the exact world.
+    error: f64,
+    /// Whether that error is at most the target's.
+    matched: bool,
+    /// Accepted steps of the period.
+    steps: usize,
+    wall_ms: f64,
+    cpu_ms: f64,
+}
+
+/// diffsol's `Tsit45` on the inverse-depth cloud of `m` (one thread; its rates are
+/// vislink's, on the default kernels), on both its backends, each at the loosest
+/// tolerance `10^-k` (`k = 3 .. 14`) whose error against the exact world is at most
+/// `target_error` (RK4's), else the tightest tried; prints the calibrations and the rows,
+/// and returns the faster backend's (CPU time).
+fn diffsol_peer(m: &convergence::Motion, samples: usize, target_error: f64) -> PeerRow {
+    let case = Case::new(m, "rk4", Layout::InverseCloud, 10);
+    let feature = Layout::InverseCloud.feature(m);
+    let cloud = case.inverse.clone().expect("inverse-depth cloud");
+    let sys = OdeSystem {
+        feature: feature.as_ref(),
+        robot: m.kinematics.as_ref(),
+        configuration: &case.configuration,
+        inputs: &case.inputs,
+    };
+    let n = case.start.len();
+    let mut exact = vec![0.0; n];
+    cloud
+        .to_interleaved(&case.exact_end, &mut exact)
+        .expect("reorder");
+    let error_of = |end: &[f64]| {
+        let mut points = vec![0.0; n];
+        cloud.to_interleaved(end, &mut points).expect("reorder");
+        common::max_error(&points, &exact)
+    };
+    let mut rows = Vec::new();
+    for backend in [
+        common::DiffsolBackend::Nalgebra,
+        common::DiffsolBackend::Faer,
+    ] {
+        let mut calibration = Vec::new();
+        let mut chosen = None;
+        for k in 3..=14 {
+            let tol = 10f64.powi(-k);
+            let run = common::diffsol_tsit45(backend, &sys, &case.start, m.period, tol);
+            let error = error_of(&run.end);
+            calibration.push(format!("{tol:.0e}: {error:.2e} ({} steps)", run.steps));
+            if error <= target_error || k == 14 {
+                chosen = Some((tol, error, error <= target_error));
+                break;
+            }
+        }
+        let (tol, error, matched) = chosen.expect("a tolerance");
+        println!(
+            "diffsol Tsit45 ({}) calibration, tolerance: max error (steps), target {target_error:.2e}: {}",
+            backend.name(),
+            calibration.join(", ")
+        );
+        let mut steps = 0;
+        let (wall, cpu) = common::median_pair(samples, || {
+            let run = common::diffsol_tsit45(backend, &sys, &case.start, m.period, tol);
+            steps = run.steps;
+            (run.wall, run.cpu)
+        });
+        rows.push(PeerRow {
+            backend,
+            tol,
+            error,
+            matched,
+            steps,
+            wall_ms: ms(wall),
+            cpu_ms: ms(cpu),
+        });
+    }
+    for row in &rows {
+        println!(
+            "{:<16} {:>6} {:>10} {:>10} {:>12.3} {:>12.2} {:>11.2e} {:>9.3}   ({}; rtol = atol = {:.0e}, {} steps; the steps timed, the solver made untimed)",
+            "diffsol Tsit45",
+            "f64",
+            "cloud-rho",
+            SimdPath::for_len(n).name(),
+            row.wall_ms,
+            row.wall_ms * 1e6 / (n / 3 * 10) as f64,
+            row.error,
+            row.cpu_ms,
+            row.backend.name(),
+            row.tol,
+            row.steps,
+        );
+    }
+    rows.into_iter()
+        .min_by(|a, b| a.cpu_ms.total_cmp(&b.cpu_ms))
+        .expect("two backends")
 }
 
 /// Every scheme on the paper's motion, in every layout; returns the best time of `rk4`
@@ -477,6 +622,28 @@ fn paper_ode_solvers(
         } else {
             " (Dopri5 does not reach RK4's error at any tolerance tried)"
         }
+    );
+    // The ratio to ode_solvers' fastest form, timed period by period alternately so that
+    // both see the host in the same state.
+    let mut vislink_rk4 = Case::new(m, "rk4", Layout::Points, 10);
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    for _ in 0..small_samples {
+        ours.push(vislink_rk4.time_period());
+        theirs.push(timed(|| {
+            black_box(common::ode_rk4_svector(sys(), &case.start, m.period, 10));
+        }));
+    }
+    ours.sort();
+    theirs.sort();
+    let (ours, theirs) = (ours[ours.len() / 2], theirs[theirs.len() / 2]);
+    verdict.check(
+        format!(
+            "ratio to ode_solvers Rk4, n = 10: vislink rk4 (points) {:.3} us vs ode_solvers Rk4 (svector) {:.3} us, alternating: {:.2}x >= 4x",
+            us(ours),
+            us(theirs),
+            us(theirs) / us(ours)
+        ),
+        us(theirs) / us(ours) >= 4.0,
     );
     verdict.check(
         format!("rk4, paper scenario: {rk4_small:.3} us <= 1.0 us"),

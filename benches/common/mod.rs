@@ -237,7 +237,8 @@ pub struct OdeSystem<'a> {
 }
 
 impl OdeSystem<'_> {
-    fn twist(&self, t: f64) -> Twist {
+    /// The twist at `t` after the period start, as `FeatureSystem` computes it.
+    pub fn twist(&self, t: f64) -> Twist {
         let mut scratch = [0.0; 8];
         let q = self.robot.configuration_dim();
         self.robot
@@ -327,4 +328,85 @@ pub fn median_pair(
     wall.sort();
     cpu.sort();
     (wall[wall.len() / 2], cpu[cpu.len() / 2])
+}
+
+/// One control period of diffsol's adaptive Tsit45 on a [`Case`]'s point system: the end
+/// state, the number of accepted steps, and the wall and CPU time of the steps alone.
+pub struct DiffsolPeriod {
+    pub end: Vec<f64>,
+    pub steps: usize,
+    pub wall: Duration,
+    pub cpu: Duration,
+}
+
+/// diffsol's dense matrix (and vector) backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiffsolBackend {
+    /// `NalgebraMat<f64>`: nalgebra's `DVector` states.
+    Nalgebra,
+    /// `FaerMat<f64>`: faer's `Col` states.
+    Faer,
+}
+
+impl DiffsolBackend {
+    pub fn name(self) -> &'static str {
+        match self {
+            DiffsolBackend::Nalgebra => "nalgebra",
+            DiffsolBackend::Faer => "faer",
+        }
+    }
+}
+
+/// One control period by diffsol's `Tsit45` on `backend` at relative and absolute
+/// tolerance `tol`, driven its fastest way: the rate closure reads diffsol's state and
+/// writes its output as slices (no copy), the twist comes from the same `twist_after` as
+/// vislink's; the problem and the solver (its state vectors, the first rate and its
+/// initial step size) are made before the clock starts, and the steps up to the stop
+/// time `period` are timed.
+pub fn diffsol_tsit45(
+    backend: DiffsolBackend,
+    sys: &OdeSystem<'_>,
+    y0: &[f64],
+    period: f64,
+    tol: f64,
+) -> DiffsolPeriod {
+    macro_rules! run {
+        ($matrix:ty) => {{
+            use diffsol::{OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+            let problem = OdeBuilder::<$matrix>::new()
+                .rtol(tol)
+                .atol([tol])
+                .rhs(|x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
+                    let twist = sys.twist(t);
+                    sys.feature.rate(x, &twist, y).expect("rate");
+                })
+                .init(
+                    |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(y0),
+                    y0.len(),
+                )
+                .build()
+                .expect("diffsol problem");
+            let mut solver = problem.tsit45().expect("diffsol tsit45");
+            solver.set_stop_time(period).expect("stop time");
+            let (c0, t0) = (cpu_time(), Instant::now());
+            let mut steps = 0;
+            loop {
+                steps += 1;
+                if let OdeSolverStopReason::TstopReached = solver.step().expect("diffsol step") {
+                    break;
+                }
+            }
+            let (wall, c1) = (t0.elapsed(), cpu_time());
+            DiffsolPeriod {
+                end: solver.state().y.clone_as_vec(),
+                steps,
+                wall,
+                cpu: c1.saturating_sub(c0),
+            }
+        }};
+    }
+    match backend {
+        DiffsolBackend::Nalgebra => run!(diffsol::NalgebraMat<f64>),
+        DiffsolBackend::Faer => run!(diffsol::FaerMat<f64>),
+    }
 }
