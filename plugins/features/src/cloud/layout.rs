@@ -348,6 +348,18 @@ pub(crate) fn depths_positive<T: Scalar>(block: &[T]) -> bool {
         .fold(true, |ok, &z| ok & (z > T::zero()))
 }
 
+/// Whether every depth (third component) of a full block is strictly positive, false on
+/// NaN: each lane's depth if positive, else zero (a packed comparison and `and`), then
+/// their minimum (packed minima) compared with zero once.
+#[inline(always)]
+pub(crate) fn depths_positive_full<T: Scalar>(s: &[T; 3 * LANES]) -> bool {
+    let smallest = s[2 * LANES..].iter().fold(T::one(), |m, &w| {
+        let w = if w > T::zero() { w } else { T::zero() };
+        if w < m { w } else { m }
+    });
+    smallest > T::zero()
+}
+
 /// The error for the first bad depth of block `b` (which has one), named by point and
 /// state index.
 #[cold]

@@ -1,7 +1,7 @@
 //! The rate loops over whole blocks of points: branch-free, a constant trip count on full
 //! blocks, so that they compile to packed floating-point instructions.
 
-use super::layout::{LANES, depth_error, depths_positive};
+use super::layout::{LANES, depth_error, depths_positive, depths_positive_full};
 #[cfg(doc)]
 use crate::PointCloud;
 use crate::points::RateCoefficients;
@@ -44,6 +44,7 @@ pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
     out: &mut [T],
 ) -> Result<(), CoreError> {
     path.run(RateBlocks {
+        portable: path == SimdPath::Portable,
         c,
         first,
         state,
@@ -53,6 +54,8 @@ pub(crate) fn rate_blocks<T: Scalar, C: PointRate<T>>(
 
 /// [`rate_blocks`]' arguments, as a kernel of the SIMD paths.
 struct RateBlocks<'a, T: Scalar, C> {
+    /// Whether the path is the portable one (its loop kept as the reference).
+    portable: bool,
     c: C,
     first: usize,
     state: &'a [T],
@@ -64,13 +67,58 @@ impl<T: Scalar, C: PointRate<T>> SimdKernel for RateBlocks<'_, T, C> {
 
     #[inline(always)]
     fn run<M: MulAdd>(self) -> Self::Output {
-        rate_blocks_with::<T, C, M>(self.c, self.first, self.state, self.out)
+        if self.portable {
+            rate_blocks_checked_first::<T, C, M>(self.c, self.first, self.state, self.out)
+        } else {
+            rate_blocks_with::<T, C, M>(self.c, self.first, self.state, self.out)
+        }
     }
 }
 
-/// [`rate_blocks`] with multiply-add `M`, inlined into the path's function.
+/// The SIMD paths' [`rate_blocks`] with multiply-add `M`, inlined into the path's
+/// function: the same operations as the portable loop, in fewer instructions. The full
+/// blocks are constant-size arrays (no length arithmetic per block), and each block's
+/// depth check is a packed comparison and a minimum over its lanes
+/// ([`depths_positive_full`]) before its rates; the short last block is checked and
+/// computed on its own.
 #[inline(always)]
 fn rate_blocks_with<T: Scalar, C: PointRate<T>, M: MulAdd>(
+    c: C,
+    first: usize,
+    state: &[T],
+    out: &mut [T],
+) -> Result<(), CoreError> {
+    CoreError::check_len("rate output", state.len(), out)?;
+    let (full, rest) = state.as_chunks::<{ 3 * LANES }>();
+    let (full_out, rest_out) = out.as_chunks_mut::<{ 3 * LANES }>();
+    let planar = c.planar();
+    for (b, (s, o)) in full.iter().zip(full_out.iter_mut()).enumerate() {
+        if !depths_positive_full(s) {
+            return Err(depth_error(first + b, s));
+        }
+        if planar {
+            rate_full::<true, T, C, M>(c, s, o);
+        } else {
+            rate_full::<false, T, C, M>(c, s, o);
+        }
+    }
+    if !rest.is_empty() {
+        if !depths_positive(rest) {
+            return Err(depth_error(first + full.len(), rest));
+        }
+        if planar {
+            rate_block::<true, T, C, M>(c, rest, rest_out);
+        } else {
+            rate_block::<false, T, C, M>(c, rest, rest_out);
+        }
+    }
+    Ok(())
+}
+
+/// The portable path's [`rate_blocks`] (the `portable` rows of the benchmarks): each
+/// block's depths checked just before its rates, the loop stopping at the first bad one.
+#[inline(always)]
+fn rate_blocks_checked_first<T: Scalar, C: PointRate<T>, M: MulAdd>(
     c: C,
     first: usize,
     state: &[T],
