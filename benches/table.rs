@@ -764,21 +764,28 @@ fn dense_steady(m: &convergence::Motion, n: usize, samples: usize) -> Steady {
         let mut parallel = Case::new(m, two, two_layout, substeps);
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for _ in 0..2 * samples + 1 {
-            a.push(serial.time_steady_period().0);
-            b.push(parallel.time_steady_period().0);
+            a.push(serial.time_steady_period());
+            b.push(parallel.time_steady_period());
         }
-        a.sort();
-        b.sort();
-        let (a, b) = (a[a.len() / 2], b[b.len() / 2]);
+        let (a, a_cpu) = common::median_pair(a.len(), {
+            let mut a = a.into_iter();
+            move || a.next().expect("a sample")
+        });
+        let (b, b_cpu) = common::median_pair(b.len(), {
+            let mut b = b.into_iter();
+            move || b.next().expect("a sample")
+        });
         steady.insert(label, (ms(a), ms(b)));
-        for (name, layout, t) in [(one, one_layout, a), (two, two_layout, b)] {
+        for (name, layout, t, cpu) in [(one, one_layout, a, a_cpu), (two, two_layout, b, b_cpu)] {
             println!(
-                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (steady, alternating)",
+                "{:>8} {:<24} {:>8} {:>12.3} {:>12.2} {:>11} {:>9.3}   (steady, alternating; cpu: the process's, every thread)",
                 n,
                 if substeps == 1 { label } else { name },
                 layout.name(),
                 ms(t),
                 per_point_step(t, n, 10),
+                "",
+                ms(cpu),
             );
         }
     }

@@ -168,6 +168,8 @@ impl Case {
     /// state is then where the period's own threads left it, as in a running control loop
     /// (after a re-initialization on the calling thread, a state that fits in one core's
     /// cache sits in that core's cache, and a pool's other thread fetches it from there).
+    /// Returns the wall time and the process's CPU time over the period (every thread's,
+    /// the pool's included).
     pub fn time_steady_period(&mut self) -> (Duration, Duration) {
         self.estimator
             .initialize(0.0, &self.start, &self.configuration)
@@ -175,11 +177,11 @@ impl Case {
         self.estimator
             .predict(&self.inputs, self.period)
             .expect("predict");
-        let (c0, t0) = (cpu_time(), Instant::now());
+        let (c0, t0) = (process_cpu_time(), Instant::now());
         self.estimator
             .predict(std::hint::black_box(&self.inputs), self.period)
             .expect("predict");
-        let (elapsed, c1) = (t0.elapsed(), cpu_time());
+        let (elapsed, c1) = (t0.elapsed(), process_cpu_time());
         std::hint::black_box(self.estimator.state()[0]);
         (elapsed, c1.saturating_sub(c0))
     }
@@ -313,6 +315,22 @@ pub fn cpu_time() -> Duration {
     };
     // SAFETY: `clock_gettime` writes one `timespec` into `ts`, a valid exclusive borrow.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// The process's CPU time so far, all its threads
+/// (`clock_gettime(CLOCK_PROCESS_CPUTIME_ID)`); zero if the clock is unavailable.
+#[allow(unsafe_code)]
+pub fn process_cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `clock_gettime` writes one `timespec` into `ts`, a valid exclusive borrow.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
     if rc != 0 {
         return Duration::ZERO;
     }
