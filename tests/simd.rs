@@ -175,3 +175,59 @@ fn paths_are_chosen_by_size_thread_and_cpu() {
     assert_eq!(SimdPath::from_name("avx512"), None);
     assert!(SimdPath::Avx2Fma.fused() && !SimdPath::Avx2.fused());
 }
+
+/// A bad depth (zero, negative, NaN) in a cloud large enough for the SIMD paths is named
+/// the same way on every path, in a full block and in the short last block: the first bad
+/// point (a second one later is not the one named), with the portable path's error.
+#[test]
+fn a_bad_depth_is_named_the_same_on_every_path() {
+    use vislink::core::CoreError;
+    let n = 1003; // 125 full blocks of 8 and a short block of 3: 3009 components
+    let camera = vislink::Camera::new(800.0).unwrap();
+    let interleaved: Vec<f64> = (0..n)
+        .flat_map(|i| {
+            let (u, v) = ((i % 40) as f64 * 8.0 - 160.0, (i / 40) as f64 * 8.0 - 100.0);
+            [u, v, 4.0 + 0.001 * u]
+        })
+        .collect();
+    let twist = vislink::Twist::from_array([0.5, 0.0, 0.2, 0.0, 0.1, 0.0]);
+    let cloud = PointCloud::new(camera, n);
+    let inverse = InverseDepthCloud::new(camera, n);
+    let (mut depth_state, mut rho_state) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    cloud
+        .from_interleaved(&interleaved, &mut depth_state)
+        .unwrap();
+    inverse
+        .from_interleaved(&interleaved, &mut rho_state)
+        .unwrap();
+    for (point, bad) in [(517, 0.0), (600, -1.0), (700, f64::NAN), (1001, -2.0)] {
+        let (mut a, mut b) = (depth_state.clone(), rho_state.clone());
+        a[cloud.index(point, 2)] = bad;
+        b[inverse.index(point, 2)] = bad;
+        if point < 1000 {
+            a[cloud.index(1000, 2)] = -3.0;
+            b[inverse.index(1000, 2)] = -3.0;
+        }
+        let cases: [(&dyn Feature, &[f64]); 2] = [(&cloud, &a), (&inverse, &b)];
+        for (feature, state) in cases {
+            let mut out = vec![0.0; 3 * n];
+            let portable =
+                simd::with_path(SimdPath::Portable, || feature.rate(state, &twist, &mut out));
+            match &portable {
+                Err(CoreError::NonPositiveDepth { index, .. }) => assert_eq!(*index, point),
+                Err(_) => {}
+                Ok(()) => panic!("point {point}: a bad depth passed"),
+            }
+            for path in [SimdPath::Avx2, SimdPath::Avx2Fma] {
+                let result = simd::with_path(path, || feature.rate(state, &twist, &mut out));
+                // Compared as printed: a NaN depth's error carries the NaN.
+                assert_eq!(
+                    format!("{result:?}"),
+                    format!("{portable:?}"),
+                    "point {point}, {}",
+                    path.name()
+                );
+            }
+        }
+    }
+}
