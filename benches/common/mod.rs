@@ -168,6 +168,8 @@ impl Case {
     /// state is then where the period's own threads left it, as in a running control loop
     /// (after a re-initialization on the calling thread, a state that fits in one core's
     /// cache sits in that core's cache, and a pool's other thread fetches it from there).
+    /// Returns the wall time and the process's CPU time over the period (every thread's,
+    /// the pool's included).
     pub fn time_steady_period(&mut self) -> (Duration, Duration) {
         self.estimator
             .initialize(0.0, &self.start, &self.configuration)
@@ -175,11 +177,11 @@ impl Case {
         self.estimator
             .predict(&self.inputs, self.period)
             .expect("predict");
-        let (c0, t0) = (cpu_time(), Instant::now());
+        let (c0, t0) = (process_cpu_time(), Instant::now());
         self.estimator
             .predict(std::hint::black_box(&self.inputs), self.period)
             .expect("predict");
-        let (elapsed, c1) = (t0.elapsed(), cpu_time());
+        let (elapsed, c1) = (t0.elapsed(), process_cpu_time());
         std::hint::black_box(self.estimator.state()[0]);
         (elapsed, c1.saturating_sub(c0))
     }
@@ -237,7 +239,8 @@ pub struct OdeSystem<'a> {
 }
 
 impl OdeSystem<'_> {
-    fn twist(&self, t: f64) -> Twist {
+    /// The twist at `t` after the period start, as `FeatureSystem` computes it.
+    pub fn twist(&self, t: f64) -> Twist {
         let mut scratch = [0.0; 8];
         let q = self.robot.configuration_dim();
         self.robot
@@ -318,6 +321,22 @@ pub fn cpu_time() -> Duration {
     Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
+/// The process's CPU time so far, all its threads
+/// (`clock_gettime(CLOCK_PROCESS_CPUTIME_ID)`); zero if the clock is unavailable.
+#[allow(unsafe_code)]
+pub fn process_cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `clock_gettime` writes one `timespec` into `ts`, a valid exclusive borrow.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
 /// Medians of `samples` (wall, CPU) timings of `f`.
 pub fn median_pair(
     samples: usize,
@@ -327,4 +346,85 @@ pub fn median_pair(
     wall.sort();
     cpu.sort();
     (wall[wall.len() / 2], cpu[cpu.len() / 2])
+}
+
+/// One control period of diffsol's adaptive Tsit45 on a [`Case`]'s point system: the end
+/// state, the number of accepted steps, and the wall and CPU time of the steps alone.
+pub struct DiffsolPeriod {
+    pub end: Vec<f64>,
+    pub steps: usize,
+    pub wall: Duration,
+    pub cpu: Duration,
+}
+
+/// diffsol's dense matrix (and vector) backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiffsolBackend {
+    /// `NalgebraMat<f64>`: nalgebra's `DVector` states.
+    Nalgebra,
+    /// `FaerMat<f64>`: faer's `Col` states.
+    Faer,
+}
+
+impl DiffsolBackend {
+    pub fn name(self) -> &'static str {
+        match self {
+            DiffsolBackend::Nalgebra => "nalgebra",
+            DiffsolBackend::Faer => "faer",
+        }
+    }
+}
+
+/// One control period by diffsol's `Tsit45` on `backend` at relative and absolute
+/// tolerance `tol`, driven its fastest way: the rate closure reads diffsol's state and
+/// writes its output as slices (no copy), the twist comes from the same `twist_after` as
+/// vislink's; the problem and the solver (its state vectors, the first rate and its
+/// initial step size) are made before the clock starts, and the steps up to the stop
+/// time `period` are timed.
+pub fn diffsol_tsit45(
+    backend: DiffsolBackend,
+    sys: &OdeSystem<'_>,
+    y0: &[f64],
+    period: f64,
+    tol: f64,
+) -> DiffsolPeriod {
+    macro_rules! run {
+        ($matrix:ty) => {{
+            use diffsol::{OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+            let problem = OdeBuilder::<$matrix>::new()
+                .rtol(tol)
+                .atol([tol])
+                .rhs(|x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
+                    let twist = sys.twist(t);
+                    sys.feature.rate(x, &twist, y).expect("rate");
+                })
+                .init(
+                    |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(y0),
+                    y0.len(),
+                )
+                .build()
+                .expect("diffsol problem");
+            let mut solver = problem.tsit45().expect("diffsol tsit45");
+            solver.set_stop_time(period).expect("stop time");
+            let (c0, t0) = (cpu_time(), Instant::now());
+            let mut steps = 0;
+            loop {
+                steps += 1;
+                if let OdeSolverStopReason::TstopReached = solver.step().expect("diffsol step") {
+                    break;
+                }
+            }
+            let (wall, c1) = (t0.elapsed(), cpu_time());
+            DiffsolPeriod {
+                end: solver.state().y.clone_as_vec(),
+                steps,
+                wall,
+                cpu: c1.saturating_sub(c0),
+            }
+        }};
+    }
+    match backend {
+        DiffsolBackend::Nalgebra => run!(diffsol::NalgebraMat<f64>),
+        DiffsolBackend::Faer => run!(diffsol::FaerMat<f64>),
+    }
 }
