@@ -52,10 +52,7 @@ impl<W: Write> Estimates<W> {
     }
 
     pub(super) fn failed(&self, e: csv::Error) -> ReplayError {
-        ReplayError::Output {
-            file: self.name.clone(),
-            message: e.to_string(),
-        }
+        output_error(&self.name, e)
     }
 
     /// One row per live track at `t`; `measured` where the track was observed since
@@ -166,10 +163,7 @@ impl<'w> Associations<'w> {
     }
 
     pub(super) fn failed(&self, e: csv::Error) -> ReplayError {
-        ReplayError::Output {
-            file: self.name.clone(),
-            message: e.to_string(),
-        }
+        output_error(&self.name, e)
     }
 
     pub(super) fn write(
@@ -210,5 +204,13 @@ impl<'w> Associations<'w> {
             Ok(())
         })();
         result.map_err(|e| self.failed(e))
+    }
+}
+
+/// A write error of the output `file`.
+fn output_error(file: &str, e: csv::Error) -> ReplayError {
+    ReplayError::Output {
+        file: file.to_string(),
+        message: e.to_string(),
     }
 }

@@ -102,8 +102,9 @@ pub(super) struct Filtering {
     /// An update's measurement and mask over the live tracks' states.
     measurement: Vec<f64>,
     mask: Vec<bool>,
-    /// The tracks an update observes, and whether through an association.
-    staged: Vec<(usize, bool)>,
+    /// The tracks an update observes (labelled observations; associated detections
+    /// re-anchor instead).
+    staged: Vec<usize>,
     /// The covariance re-laid out at a birth or a death.
     relaid: Vec<f64>,
     /// The tracks kept by a death test, by their index before it.
@@ -339,7 +340,7 @@ impl StreamEstimator {
         }
         for o in event.observations.iter().filter(labelled) {
             if let Some(&i) = self.index.get(&*o.id) {
-                self.stage(i, o.x, o.y, false);
+                self.stage(i, o.x, o.y);
             }
         }
         if moved {
@@ -369,13 +370,13 @@ impl StreamEstimator {
     }
 
     /// Stages the observation `(x, y)` of live track `i` for the update.
-    fn stage(&mut self, i: usize, x: f64, y: f64, associated: bool) {
+    fn stage(&mut self, i: usize, x: f64, y: f64) {
         if let Some(f) = self.filter.as_mut() {
             f.measurement[3 * i] = x;
             f.measurement[3 * i + 1] = y;
             f.mask[3 * i] = true;
             f.mask[3 * i + 1] = true;
-            f.staged.push((i, associated));
+            f.staged.push(i);
         }
     }
 
@@ -394,13 +395,13 @@ impl StreamEstimator {
         };
         if let (Ok(refused), Some(ekf)) = (&result, f.ekf.as_ref()) {
             let flagged = ekf.group_flagged();
-            for &(i, associated) in &f.staged {
+            for &i in &f.staged {
                 if *refused || flagged[i] {
                     report.flagged += 1;
                 } else {
                     let track = &mut self.now.tracks[i];
                     track.last_seen = t;
-                    track.associated = associated;
+                    track.associated = false;
                     report.fused += 1;
                 }
             }

@@ -556,12 +556,10 @@ impl StreamEstimator {
             };
             // A track reconstructed behind the camera has left every view: it dies, and the
             // stretch is integrated again without it.
-            match result {
-                Err(e) if behind_camera(&e).is_some_and(|i| i < n) => {
-                    let i = behind_camera(&e).unwrap_or(n);
-                    self.drop_tracks(|k, _| k == i)?;
-                }
-                other => break other?,
+            let Err(e) = result else { break };
+            match behind_camera(&e) {
+                Some(i) if i < n => self.drop_tracks(|k, _| k == i)?,
+                _ => return Err(e),
             }
         }
         self.kinematics.check_configuration(&self.next_q)?;
