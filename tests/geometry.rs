@@ -5,7 +5,7 @@
 use crate::support::{self, assert_close, body_twist_fd, moved_point, visible_point};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use vislink::core::{BlockLayout, se3_exp};
+use vislink::core::{BlockLayout, log_coefficient, se3_exp, se3_log, twist_between};
 use vislink::{Camera, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist};
 
 const F: f64 = 800.0;
@@ -166,6 +166,49 @@ proptest! {
         let p = Point3::new(0.3, -0.2, 2.0);
         let (a, b) = (ours * p, reference * p);
         assert_close("exp(τξ) p", a.coords.as_slice(), b.coords.as_slice(), 1e-12, 1.0);
+    }
+
+    /// vislink's SE(3) logarithm inverts the exponential: the twist it finds, moved by
+    /// nalgebra's general matrix exponential (not by `se3_exp`), lands on the pose it was
+    /// given, for rotations from zero to nearly a half turn and at every time step.
+    #[test]
+    fn se3_logarithm_is_undone_by_the_matrix_exponential(
+        axis in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+        angle in prop_oneof![0.0..3.1f64, Just(0.0), Just(1e-9), Just(1e-5), Just(0.49), Just(0.51)],
+        translation in (-2.0..2.0f64, -2.0..2.0f64, -2.0..2.0f64),
+        tau in prop_oneof![0.01..1.0f64, -1.0..-0.01f64],
+    ) {
+        let axis = Vector3::new(axis.0, axis.1, axis.2 + 1e-3);
+        let rotation = UnitQuaternion::from_scaled_axis(axis.normalize() * angle);
+        let pose = Isometry3::from_parts(
+            Translation3::new(translation.0, translation.1, translation.2),
+            rotation,
+        );
+        let twist = se3_log(&pose, tau);
+        let reference = support::matrix_exponential_motion(&twist, tau);
+        for p in [Point3::new(0.3, -0.2, 2.0), Point3::new(-1.0, 0.5, 0.1)] {
+            let (a, b) = (pose * p, reference * p);
+            assert_close("exp(τ log(D)/τ) p", a.coords.as_slice(), b.coords.as_slice(), 1e-11, 1.0);
+        }
+    }
+
+    /// The twist between two world poses of a camera moves a fixed world point, seen from
+    /// the camera, from where the first pose sees it to where the second does.
+    #[test]
+    fn twist_between_poses_reproduces_the_second_pose(
+        a in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+        b in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+        tau in 0.001..0.1f64,
+    ) {
+        let from = Isometry3::new(Vector3::new(1.0, 2.0, 0.5), Vector3::new(a.0, a.1, a.2));
+        let to = Isometry3::new(Vector3::new(1.1, 1.9, 0.6), Vector3::new(b.0, b.1, b.2));
+        let twist = twist_between(&from, &to, tau);
+        let landmark = Point3::new(2.0, 1.0, 3.0);
+        let seen = from.inverse_transform_point(&landmark);
+        let moved = se3_exp(&twist, tau).inverse_transform_point(&seen);
+        let expected = to.inverse_transform_point(&landmark);
+        assert_close("point seen from the second pose", moved.coords.as_slice(),
+            expected.coords.as_slice(), 1e-11, 1.0);
     }
 
     /// The free camera's J is the identity and its motion is the matrix exponential.
@@ -613,4 +656,20 @@ fn the_setup_key_dy_is_the_pan_centres_lateral_offset() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("setup.toml:4") && e.contains("dy"), "{e}");
+}
+
+/// The logarithm's `W²` coefficient is continuous where its series hands over to the closed
+/// form, and equals `1/12` at zero (its limit: `(1 − x cot x)/(4x²) → 1/12`).
+#[test]
+fn log_coefficient_is_continuous_at_the_hand_over() {
+    let below = log_coefficient(vislink::core::SMALL_ANGLE * (1.0 - 1e-12));
+    let above = log_coefficient(vislink::core::SMALL_ANGLE * (1.0 + 1e-12));
+    assert!(
+        (below - above).abs() <= 5e-14 * above,
+        "{below} against {above}"
+    );
+    assert!((log_coefficient(0.0_f64) - 1.0 / 12.0).abs() < 1e-17);
+    // At a half turn cot(π/2) = 0: the coefficient is 1/π².
+    let half_turn: f64 = log_coefficient(std::f64::consts::PI);
+    assert!((half_turn - 1.0 / (std::f64::consts::PI * std::f64::consts::PI)).abs() < 1e-15);
 }

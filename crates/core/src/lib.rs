@@ -74,7 +74,9 @@ pub use integrator::{Boundary, Integrator};
 pub use kernels::{FeatureKernels, IntegratorKernels, PeriodEnd, StageRates, SystemKernels};
 pub use kinematics::{DEFAULT_TWIST_INPUTS, Kinematics, check_twist};
 pub use reconstructor::{MeasurementReport, Reconstructor};
-pub use rigid::{SMALL_ANGLE, exp_coefficients, se3_exp, sinc};
+pub use rigid::{
+    SMALL_ANGLE, exp_coefficients, log_coefficient, se3_exp, se3_log, sinc, twist_between,
+};
 pub use scalar::{Scalar, convert};
 pub use system::{
     FLOW_PERIOD_SUBSTEPS, FeatureSystem, Flow, FnSystem, System, SystemScratch, TWIST_TABLE,

@@ -1,4 +1,5 @@
-//! Exact rigid motion: the SE(3) exponential of a body twist (math §3.5).
+//! Exact rigid motion: the SE(3) exponential of a body twist and its inverse, the logarithm
+//! (math §3.5).
 
 #[allow(unused_imports)]
 use crate::prelude::*;
@@ -74,5 +75,67 @@ pub fn sinc<T: Scalar>(u: T) -> T {
         T::one() - u2 / T::of(6.0) + u2 * u2 / T::of(120.0)
     } else {
         u.sin() / u
+    }
+}
+
+/// The constant body twist that takes a camera through the displacement `motion` in `tau`
+/// seconds: the inverse of [`se3_exp`], `ξ = log(D)/τ`, so that
+/// `se3_exp(&se3_log(&d, τ), τ) = d` for every rotation angle below π.
+///
+/// `motion` is the new pose in the old camera frame, `D = T_wc(t)⁻¹ T_wc(t + τ)`, as
+/// [`se3_exp`] returns it; the twist is expressed in the camera frame at `t` (the body twist
+/// of math §3.5). With `Ω τ = θ a` the rotation's scaled axis (`θ ∈ [0, π]`) and
+/// `W = [Ω τ]×`, the translation is `V τ = J⁻¹ t`, where
+/// `J⁻¹ = I − W/2 + ((1 − (θ/2) cot(θ/2))/θ²) W²` inverts the `J` of [`se3_exp`]
+/// ([`log_coefficient`]). At `θ = π` the axis's sign is nalgebra's choice: a half turn
+/// is reached both ways.
+///
+/// `tau` must be non-zero (a time step between two poses); the result is then finite.
+pub fn se3_log<T: Scalar>(motion: &Isometry3<T>, tau: T) -> Twist<T> {
+    let w = motion.rotation.scaled_axis();
+    let theta = w.norm();
+    let wx = w.cross_matrix();
+    let j_inv = Matrix3::identity() - wx * T::of(0.5) + wx * wx * log_coefficient(theta);
+    let v: Vector3<T> = j_inv * motion.translation.vector;
+    Twist::new(v / tau, w / tau)
+}
+
+/// The body twist, in the frame of the first pose, that takes `from` to `to` (two poses of
+/// the camera in one fixed frame, `T_wc`) in `tau` seconds: `se3_log(from⁻¹ · to, τ)`. This
+/// is how a camera's inputs are built from a motion-capture or odometry trajectory: each
+/// held twist reproduces the next pose exactly under [`se3_exp`].
+pub fn twist_between<T: Scalar>(from: &Isometry3<T>, to: &Isometry3<T>, tau: T) -> Twist<T> {
+    se3_log(&(from.inverse() * to), tau)
+}
+
+/// `(1 − (θ/2) cot(θ/2))/θ²`, the `W²` coefficient of the inverse of the SE(3)
+/// exponential's translation map, accurate to rounding for `θ ∈ [0, π]`: below
+/// [`SMALL_ANGLE`] by the series `Σ_n 2^(2n) |B_2n| x^(2n−2) / (4 (2n)!)` in `x = θ/2`
+/// (Bernoulli numbers; seven terms, the next below 1e-16 relative there), the closed form
+/// above it (its cancellation costs about `4ε/θ²` per rounding of `x cot x`: below 5e-14
+/// relative at the hand-over, and less above it).
+pub fn log_coefficient<T: Scalar>(theta: T) -> T {
+    if theta < T::of(SMALL_ANGLE) {
+        // 2^(2n) |B_2n| / (2n)!, n = 1..7: 1/3, 1/45, 2/945, 1/4725, 2/93555,
+        // 1382/638512875, 4/18243225.
+        const SERIES: [f64; 7] = [
+            1.0 / 3.0,
+            1.0 / 45.0,
+            2.0 / 945.0,
+            1.0 / 4725.0,
+            2.0 / 93555.0,
+            1382.0 / 638_512_875.0,
+            4.0 / 18_243_225.0,
+        ];
+        let x = T::of(0.5) * theta;
+        let x2 = x * x;
+        let sum = SERIES
+            .iter()
+            .rev()
+            .fold(T::zero(), |sum, &c| sum * x2 + T::of(c));
+        sum * T::of(0.25)
+    } else {
+        let x = T::of(0.5) * theta;
+        (T::one() - x * x.cos() / x.sin()) / (theta * theta)
     }
 }
