@@ -61,6 +61,17 @@ pub(super) struct Event {
     pub(super) observations: Vec<Stored>,
 }
 
+impl Event {
+    /// Copies `other` into `self`, reusing the buffers.
+    pub(super) fn copy_from(&mut self, other: &Event) {
+        self.kind = other.kind;
+        self.t = other.t;
+        self.inputs.clone_from(&other.inputs);
+        self.configuration.clone_from(&other.configuration);
+        self.observations.clone_from(&other.observations);
+    }
+}
+
 /// An event and the estimate right after it.
 #[derive(Debug)]
 pub(super) struct Entry {
@@ -108,35 +119,59 @@ impl StreamEstimator {
     }
 
     /// Fuses the late image `entry` at its time: back to the estimate after the last event
-    /// at or before it, the image, then the later events again up to the present.
+    /// at or before it, the image, then the later events again up to the present. The later
+    /// events are re-applied into new entries, so that an error puts the history and the
+    /// estimate back as they were.
     pub(super) fn rewind(&mut self, entry: Entry) -> Result<ImageReport, StreamError> {
         let t = entry.event.t;
         let present = self.now.time;
         let k = self.entries.partition_point(|e| e.event.t <= t);
         self.redo.extend(self.entries.drain(k..));
+        self.restore_last();
+        let result = self.after_restore().and_then(|()| {
+            let mut report = self.apply_and_record(entry)?;
+            report.late = true;
+            self.reapply(present)?;
+            Ok(report)
+        });
+        match result {
+            Ok(report) => {
+                self.spare.extend(self.redo.drain(..));
+                self.counters.late_images += 1;
+                Ok(report)
+            }
+            Err(e) => {
+                while self.entries.len() > k {
+                    if let Some(new) = self.entries.pop_back() {
+                        self.spare.push(new);
+                    }
+                }
+                self.entries.extend(self.redo.drain(..));
+                Err(e)
+            }
+        }
+    }
+
+    /// The events of `redo` applied again, each into a new entry, then the estimate advanced
+    /// to `present`.
+    fn reapply(&mut self, present: f64) -> Result<(), StreamError> {
+        for i in 0..self.redo.len() {
+            let mut again = self.entry();
+            again.event.copy_from(&self.redo[i].event);
+            self.apply_and_record(again)?;
+        }
+        if self.now.time < present {
+            self.advance(present)?;
+        }
+        Ok(())
+    }
+
+    /// The present estimate back to the one after the last event kept (the base if none).
+    pub(super) fn restore_last(&mut self) {
         match self.entries.back() {
             Some(last) => self.now.copy_from(&last.after),
             None => self.now.copy_from(&self.base),
         }
-        let result = (|| {
-            self.after_restore()?;
-            let mut report = self.apply_and_record(entry)?;
-            report.late = true;
-            while let Some(later) = self.redo.pop_front() {
-                self.apply_and_record(later)?;
-            }
-            if self.now.time < present {
-                self.advance(present)?;
-            }
-            Ok(report)
-        })();
-        // An error leaves the estimate where the re-integration stopped; the events not
-        // re-applied are dropped with their estimates.
-        self.spare.extend(self.redo.drain(..));
-        if result.is_ok() {
-            self.counters.late_images += 1;
-        }
-        result
     }
 
     /// Applies `entry`'s event, then keeps it with the estimate after it in the history.

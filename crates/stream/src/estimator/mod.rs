@@ -225,6 +225,8 @@ pub struct StreamEstimator {
     widest_image: usize,
     /// The association of the last image fused that had unlabelled detections.
     last_association: AssociationReport,
+    /// The last association kept while an image is fused, put back if it fails.
+    association_before: AssociationReport,
     /// Scratch of the association: the candidates' indices and predictions, the detections.
     candidates: Vec<usize>,
     predicted: Vec<(f64, f64)>,
@@ -312,6 +314,7 @@ impl StreamEstimator {
             index: HashMap::with_capacity(config.capacity),
             widest_image: 0,
             last_association: AssociationReport::default(),
+            association_before: AssociationReport::default(),
             candidates: Vec::new(),
             predicted: Vec::new(),
             detections: Vec::new(),
@@ -461,7 +464,9 @@ impl StreamEstimator {
     /// # Errors
     /// A track born without a depth, an observation that is not finite or a depth that is
     /// not positive, a label twice in the image or empty, more tracks than the capacity; a
-    /// failed integration. A failed image changes nothing.
+    /// failed integration. A failed image changes nothing: the estimate, its time, the
+    /// history and the counts are those before it (a multistep scheme's history restarts,
+    /// as at any re-anchoring), so an input earlier than the refused image is still accepted.
     pub fn image(
         &mut self,
         t: f64,
@@ -472,6 +477,32 @@ impl StreamEstimator {
         }
         finite("an image", t)?;
         self.check_observations(t, observations)?;
+        let (counters, widest) = (self.counters, self.widest_image);
+        let detections = observations.iter().any(|o| o.id.is_empty());
+        if detections {
+            self.association_before.clone_from(&self.last_association);
+        }
+        let result = self.image_unchecked(t, observations);
+        if result.is_err() {
+            // All or nothing: the estimate, the history and the counts as before the image.
+            self.counters = counters;
+            self.widest_image = widest;
+            if detections {
+                std::mem::swap(&mut self.last_association, &mut self.association_before);
+            }
+            self.restore_last();
+            self.after_restore()?;
+        }
+        result
+    }
+
+    /// [`image`](Self::image) after the checks of its observations; on an error the caller
+    /// restores the estimate.
+    fn image_unchecked(
+        &mut self,
+        t: f64,
+        observations: &[Observation<'_>],
+    ) -> Result<ImageReport, StreamError> {
         self.counters.images += 1;
         self.widest_image = self.widest_image.max(observations.len());
         let mut entry = self.entry();
