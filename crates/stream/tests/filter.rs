@@ -152,8 +152,11 @@ fn births_without_depth_are_estimated_from_the_motion() {
     }
     assert_eq!(stream.counters().births, 4);
     assert_eq!(stream.counters().flagged, 0);
-    let dim = 3 * stream.tracks().len();
-    assert_eq!(stream.covariance().unwrap().len(), dim * dim);
+    // One 3 × 3 block per live track.
+    assert_eq!(
+        stream.covariance().unwrap().len(),
+        9 * stream.tracks().len()
+    );
 }
 
 /// A late image is fused at its exposure time: once it has arrived, the estimate is the one

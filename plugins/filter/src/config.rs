@@ -93,7 +93,12 @@ impl Default for EkfConfig {
 }
 
 impl EkfConfig {
-    pub(crate) fn validate(&self) -> Result<(), FilterError> {
+    /// Checks the settings: at least one sub-step, a finite positive gate, a finite
+    /// non-negative input floor.
+    ///
+    /// # Errors
+    /// [`CoreError::ZeroSubsteps`] or [`FilterError::InvalidSetting`] naming the setting.
+    pub fn validate(&self) -> Result<(), FilterError> {
         if self.substeps == 0 {
             return Err(CoreError::ZeroSubsteps.into());
         }

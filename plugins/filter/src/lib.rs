@@ -65,10 +65,15 @@ mod linalg;
 mod predict;
 mod reconstructor;
 mod structured;
+mod tracks;
 mod update;
 
 pub use config::{EkfConfig, NoiseModel, UpdateReport, chi_square_2dof};
 pub use error::FilterError;
+pub use tracks::{
+    TRACK_BLOCK, TrackLinearization, TrackUpdate, birth_block, track_words, tracks_memory_bytes,
+    update_track,
+};
 
 use faer::dyn_stack::MemBuffer;
 use vislink_core::{

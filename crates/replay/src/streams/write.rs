@@ -67,7 +67,6 @@ impl<W: Write> Estimates<W> {
         since: Option<f64>,
     ) -> Result<(), ReplayError> {
         let result = (|| {
-            let dim = stream.state().len();
             for (i, (track, s)) in stream
                 .tracks()
                 .iter()
@@ -103,7 +102,7 @@ impl<W: Write> Estimates<W> {
                 if let (true, Some(p), Some(sigma)) =
                     (self.filtered, stream.covariance(), stream.sigma(i))
                 {
-                    let at = |a: usize, b: usize| p[(3 * i + a) * dim + 3 * i + b];
+                    let at = |a: usize, b: usize| p[9 * i + 3 * a + b];
                     let image = match &self.raw {
                         None => Some((sigma[0], sigma[1])),
                         Some(raw) => raw.sigma_raw(s[0], s[1], [at(0, 0), at(0, 1), at(1, 1)]),

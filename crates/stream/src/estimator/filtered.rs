@@ -1,27 +1,35 @@
-//! The stream estimator with the filter: the extended Kalman filter of the live tracks,
-//! resized as tracks are born and die, its covariance carried through the history.
+//! The stream estimator with the filter: an extended Kalman filter of the live tracks with
+//! one covariance block per track, so that births, deaths, predictions and updates cost
+//! `O(n)` in the live tracks and the history keeps `9n` covariance entries per event.
 
 use super::history::{Event, Stored};
 use super::{ImageReport, StreamEstimator, Track};
 use crate::StreamError;
 use crate::association::{self, Gate};
 use std::sync::Arc;
-use vislink_core::{Camera, CoreError, ImageView, Integrator, Kinematics};
+use vislink_core::{
+    Boundary, Camera, FeatureSystem, ImageView, Integrator, Kinematics, SubStep, SubStepObserver,
+    kernels,
+};
 use vislink_features::Points;
-use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel};
+use vislink_filter::{
+    EkfConfig, FilterError, NoiseModel, TRACK_BLOCK, TrackLinearization, birth_block, update_track,
+};
 
-/// The filter of a [`StreamEstimator`]: an extended Kalman filter of the live tracks
-/// (`vislink_filter::Ekf`), whose state and covariance grow and shrink with them.
+/// The filter of a [`StreamEstimator`]: an extended Kalman filter of the live tracks whose
+/// covariance is kept as one `3 × 3` block per track (`X, Y, z`), the cross-covariances
+/// between tracks dropped (`vislink_filter::TrackLinearization`; the book's chapter on noise,
+/// depth and faults measures this approximation against the dense filter).
 ///
-/// - Between events the tracks' mean is predicted by the scheme and their covariance by the
-///   linearized link and the input noise ([`Ekf::predict`], one control period per stretch
-///   between two events: the inputs' error is held over each stretch).
-/// - An image's observations of live tracks (labelled, or unlabelled detections associated
-///   with a track) are fused at once ([`Ekf::update`]), each point tested first by its
-///   normalized innovation squared against `ekf.gate`: a point over it is flagged and not
-///   fused ([`ImageReport::flagged`]).
-/// - A track is born with the covariance `diag(σ², σ², σ_z²)`, `σ = features_px`, uncorrelated
-///   with the others: with its observed depth `z` (`σ_z = depth_rel · z`, zero without
+/// - Between events the tracks' mean is predicted by the scheme, sub-step by sub-step, and
+///   each track's covariance block by the linearized link and the input noise
+///   (`P_i ← Φ_i P_i Φ_iᵀ + Γ_i Σ_u Γ_iᵀ`, one control period per stretch between two
+///   events: the inputs' error is held over each stretch).
+/// - An image's observations of live tracks (labelled) are fused track by track
+///   (`vislink_filter::update_track`), each first tested by its normalized innovation
+///   squared against `ekf.gate`: a point over it is flagged and not fused
+///   ([`ImageReport::flagged`]).
+/// - A track is born with the covariance block `diag(σ², σ², σ_z²)`, `σ = features_px`: with its observed depth `z` (`σ_z = depth_rel · z`, zero without
 ///   `depth_rel`), or, without one, at the depth [`birth_depth`](Self::birth_depth) (or the
 ///   mean depth of the live tracks) with `σ_z = depth_rel · z`: the depth is then estimated
 ///   from the motion, as the image positions it predicts are fused.
@@ -30,13 +38,13 @@ use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel};
 /// - Re-acquisition gates each detection by its Mahalanobis distance to the track's
 ///   prediction corrected by the common image motion ([`Gate::Mahalanobis`]). A detection
 ///   given to a track **re-anchors** it: its `X, Y` become the detection's, with the image
-///   noise `σ²` as their variance and no correlation with anything else; its depth and the
-///   depth's covariance with the other tracks are kept. After a blackout the prediction has
+///   noise `σ²` as their variance and no correlation with its depth; its depth's variance is
+///   kept. After a blackout the prediction has
 ///   drifted by the odometry's error, and a Kalman update linearized at the drifted state
 ///   can throw a depth behind the camera; the association has already judged the detection
 ///   against the corrected prediction. A track left without a detection stays predicted.
 /// - An update that would move a depth on or behind the camera (a linearization too far
-///   off) is not applied: the image's observations are flagged, not fused.
+///   off) is not applied: that track's observation is flagged, not fused.
 ///
 /// ```
 /// use std::sync::Arc;
@@ -96,17 +104,18 @@ impl StreamFilter {
 /// The filter's part of a stream estimator.
 pub(super) struct Filtering {
     settings: StreamFilter,
-    /// The filter of the live tracks, sized for `size` tracks (stale while none lives).
-    ekf: Option<Ekf>,
-    size: usize,
-    /// An update's measurement and mask over the live tracks' states.
-    measurement: Vec<f64>,
-    mask: Vec<bool>,
-    /// The tracks an update observes (labelled observations; associated detections
-    /// re-anchor instead).
-    staged: Vec<usize>,
-    /// The covariance re-laid out at a birth or a death.
-    relaid: Vec<f64>,
+    /// Each period's linearization, track by track.
+    linearization: TrackLinearization,
+    /// The state before each sub-step of a prediction.
+    previous: Vec<f64>,
+    /// A prediction's or an update's covariance blocks, swapped in on success.
+    next_covariance: Vec<f64>,
+    /// The observations of live tracks an update fuses: the track and `(x, y)`.
+    staged: Vec<(usize, f64, f64)>,
+    /// The states after an update, swapped in on success.
+    next_state: Vec<f64>,
+    /// Whether each staged observation passed the fault test and was fused.
+    fused: Vec<bool>,
     /// The tracks kept by a death test, by their index before it.
     pub(super) kept: Vec<usize>,
     /// `S⁻¹` of the association's candidates.
@@ -115,10 +124,10 @@ pub(super) struct Filtering {
 
 impl StreamEstimator {
     /// A stream estimator that runs the filter `filter` ([`StreamFilter`]) instead of the
-    /// plain scheme: the same events, with a covariance for every live track
-    /// ([`covariance`](Self::covariance), [`sigma`](Self::sigma)), births without a depth,
-    /// and the fault test and the Mahalanobis gate on every image. `integrator` predicts the
-    /// mean.
+    /// plain scheme: the same events, with a covariance block for every live track
+    /// ([`track_covariance`](Self::track_covariance), [`sigma`](Self::sigma)), births
+    /// without a depth, and the fault test and the Mahalanobis gate on every image.
+    /// `integrator` predicts the mean.
     ///
     /// # Errors
     /// As [`new`](Self::new); an invalid noise model or filter setting, or a birth depth that
@@ -149,133 +158,157 @@ impl StreamEstimator {
             },
             ..filter
         };
-        let integrator = stream.integrator.take().ok_or(StreamError::NotStarted)?;
-        let ekf = Ekf::new(
-            Box::new(Points::new(stream.camera, 1)),
-            Box::new(kinematics),
-            integrator,
-            settings.ekf,
-            settings.noise,
-        )?;
+        settings.noise.validate()?;
+        settings.ekf.validate()?;
+        let capacity = config.capacity;
         stream.filter = Some(Box::new(Filtering {
             settings,
-            ekf: Some(ekf),
-            size: 1,
-            measurement: Vec::with_capacity(3 * config.capacity),
-            mask: Vec::with_capacity(3 * config.capacity),
-            staged: Vec::with_capacity(config.capacity),
-            relaid: Vec::new(),
-            kept: Vec::with_capacity(config.capacity),
+            linearization: TrackLinearization::new(
+                kinematics.input_dim(),
+                kinematics.configuration_dim(),
+                capacity,
+            ),
+            previous: Vec::with_capacity(3 * capacity),
+            next_covariance: Vec::with_capacity(TRACK_BLOCK * capacity),
+            staged: Vec::with_capacity(capacity),
+            next_state: Vec::with_capacity(3 * capacity),
+            fused: Vec::with_capacity(capacity),
+            kept: Vec::with_capacity(capacity),
             inverse: Vec::new(),
         }));
         Ok(stream)
     }
 
-    /// The filter of `n ≥ 1` live tracks, rebuilt for them if it has another size.
-    fn sized_filter(&mut self, n: usize) -> Result<&mut Ekf, StreamError> {
-        let camera = self.camera;
-        let f = self.filter.as_mut().ok_or(StreamError::NotStarted)?;
-        if f.size != n || f.ekf.is_none() {
-            let ekf = f.ekf.take().ok_or_else(lost)?;
-            let (_, kinematics, integrator) = ekf.into_parts();
-            f.ekf = Some(Ekf::new(
-                Box::new(Points::new(camera, n)),
-                kinematics,
-                integrator,
-                f.settings.ekf,
-                f.settings.noise,
-            )?);
-            f.size = n;
-        }
-        f.ekf.as_mut().ok_or_else(lost)
+    /// With the filter, the covariance block of the live track at `index` (in
+    /// [`tracks`](Self::tracks) order): `3 × 3` row-major over `(X, Y, z)`, the state's units
+    /// (px², px·m, m²); `None` for the plain schemes or an index out of range.
+    pub fn track_covariance(&self, index: usize) -> Option<[f64; TRACK_BLOCK]> {
+        self.filter.as_ref()?;
+        let block = self
+            .now
+            .covariance
+            .get(TRACK_BLOCK * index..TRACK_BLOCK * (index + 1))?;
+        block.try_into().ok()
     }
 
-    /// Loads the present estimate (state and covariance) into the filter, resized to the
-    /// live tracks: after a restore, a birth, a death or a correction of the mean.
+    /// Kept for the estimator's events: the filter's estimate is the present itself (the
+    /// state and the covariance blocks), so a restore, a birth or a death has nothing to load.
     pub(super) fn filter_load(&mut self) -> Result<(), StreamError> {
-        let n = self.now.tracks.len();
-        if self.filter.is_none() || n == 0 {
-            return Ok(());
-        }
-        let (t, state, q, covariance) = (
-            self.now.time,
-            std::mem::take(&mut self.now.state),
-            std::mem::take(&mut self.now.q),
-            std::mem::take(&mut self.now.covariance),
-        );
-        let result = self.sized_filter(n).and_then(|ekf| {
-            ekf.initialize(t, &state, &q)?;
-            ekf.set_covariance(&covariance)?;
-            Ok(())
-        });
-        (self.now.state, self.now.q, self.now.covariance) = (state, q, covariance);
-        result
-    }
-
-    /// The filter's estimate back into the present (state, covariance; the configuration
-    /// into `next_q`).
-    fn filter_store(&mut self) -> Result<(), StreamError> {
-        let f = self.filter.as_ref().ok_or(StreamError::NotStarted)?;
-        let ekf = f.ekf.as_ref().ok_or_else(lost)?;
-        self.now.state.copy_from_slice(ekf.state());
-        self.now.covariance.copy_from_slice(ekf.covariance());
-        self.next_q.copy_from_slice(ekf.configuration());
         Ok(())
     }
 
-    /// One stretch of `dt` seconds of the live tracks by the filter; the configuration at
-    /// its end into `next_q`. On error the filter is reloaded from the present.
+    /// One stretch of `dt` seconds of the live tracks by the filter: the mean by the scheme
+    /// sub-step by sub-step, each track's covariance block by its linearization; the
+    /// configuration at its end into `next_q`. On error nothing changes.
     pub(super) fn filter_predict(&mut self, dt: f64) -> Result<(), StreamError> {
         let n = self.now.tracks.len();
-        let inputs = std::mem::take(&mut self.now.inputs);
-        let result = self
-            .sized_filter(n)
-            .and_then(|ekf| Ok(ekf.predict(&inputs, dt)?));
-        self.now.inputs = inputs;
-        match result {
-            Ok(()) => self.filter_store(),
-            Err(e) => {
-                self.filter_load()?;
-                Err(e)
-            }
+        let mut f = self.filter.take().ok_or(StreamError::NotStarted)?;
+        let result = self.predict_tracks(&mut f, n, dt);
+        if result.is_ok() {
+            std::mem::swap(&mut self.now.state, &mut self.work);
+            std::mem::swap(&mut self.now.covariance, &mut f.next_covariance);
+        } else if let Some(integrator) = self.integrator.as_mut() {
+            integrator.restart();
         }
-    }
-
-    /// The present configuration into the filter (a logged joint re-anchored).
-    pub(super) fn filter_configuration(&mut self) -> Result<(), StreamError> {
-        let n = self.now.tracks.len();
-        if self.filter.is_none() || n == 0 {
-            return Ok(());
-        }
-        let q = std::mem::take(&mut self.now.q);
-        let result = self
-            .sized_filter(n)
-            .and_then(|ekf| Ok(ekf.set_configuration(&q)?));
-        self.now.q = q;
+        self.filter = Some(f);
         result
     }
 
-    /// After the death test: the covariance of the kept tracks (`filter.kept`, their old
-    /// indices), and the filter resized.
+    /// [`filter_predict`](Self::filter_predict)'s work: the end state into `work`, the
+    /// covariance into `f.next_covariance`.
+    fn predict_tracks(&mut self, f: &mut Filtering, n: usize, dt: f64) -> Result<(), StreamError> {
+        let integrator = self.integrator.as_mut().ok_or(StreamError::NotStarted)?;
+        if self.prepared != Some(n) {
+            integrator.prepare(3 * n);
+            integrator.restart();
+            self.prepared = Some(n);
+        }
+        integrator.begin_period(if self.now.inputs_changed {
+            Boundary::InputsChanged
+        } else {
+            Boundary::InputsUnchanged
+        });
+        let points = Points::new(self.camera, n);
+        let kinematics = self.kinematics.as_ref();
+        let substeps = self.config.substeps;
+        let h = dt / substeps as f64;
+        self.work.resize(3 * n, 0.0);
+        f.previous.resize(3 * n, 0.0);
+        f.linearization.begin(n);
+        let mut system = FeatureSystem::new(
+            &points,
+            kinematics,
+            self.now.time,
+            &self.now.q,
+            &self.now.inputs,
+            self.config.twist_mode,
+            &mut self.scratch,
+        )?;
+        // The times of the plain estimator's sub-steps: `t_{i+1} = t_i + h`.
+        let mut t = self.now.time;
+        for i in 0..substeps {
+            if i == 0 {
+                f.previous.copy_from_slice(&self.now.state);
+                kernels::step_from(
+                    integrator.as_mut(),
+                    &mut system,
+                    t,
+                    h,
+                    &self.now.state,
+                    &mut self.work,
+                )?;
+            } else {
+                f.previous.copy_from_slice(&self.work);
+                integrator.step(&mut system, t, h, &mut self.work)?;
+            }
+            f.linearization.sub_step(SubStep {
+                system: &mut system,
+                feature: &points,
+                kinematics,
+                configuration: &self.now.q,
+                inputs: &self.now.inputs,
+                start: self.now.time,
+                t,
+                h,
+                index: i,
+                count: substeps,
+                before: &f.previous,
+                after: &self.work,
+            })?;
+            t += h;
+        }
+        f.next_covariance.clone_from(&self.now.covariance);
+        f.linearization.predict(
+            &mut f.next_covariance,
+            &self.now.inputs,
+            &f.settings.noise,
+            &f.settings.ekf,
+        )?;
+        kinematics.advance(&self.now.q, &self.now.inputs, dt, &mut self.next_q)?;
+        Ok(())
+    }
+
+    /// Kept for the estimator's events: the configuration is the present's own, which the
+    /// next prediction reads.
+    pub(super) fn filter_configuration(&mut self) -> Result<(), StreamError> {
+        Ok(())
+    }
+
+    /// After the death test: the covariance blocks of the kept tracks (`filter.kept`, their
+    /// old indices), in place.
     pub(super) fn filter_compact(&mut self) -> Result<(), StreamError> {
-        let Some(f) = self.filter.as_mut() else {
+        let Some(f) = self.filter.as_ref() else {
             return Ok(());
         };
-        let old = self.now.covariance.len().isqrt();
-        let dim = 3 * f.kept.len();
-        f.relaid.clear();
-        f.relaid.resize(dim * dim, 0.0);
         for (a, &i) in f.kept.iter().enumerate() {
-            for r in 0..3 {
-                let row = &self.now.covariance[(3 * i + r) * old..(3 * i + r + 1) * old];
-                for (b, &j) in f.kept.iter().enumerate() {
-                    let to = (3 * a + r) * dim + 3 * b;
-                    f.relaid[to..to + 3].copy_from_slice(&row[3 * j..3 * j + 3]);
-                }
+            if a != i {
+                self.now
+                    .covariance
+                    .copy_within(TRACK_BLOCK * i..TRACK_BLOCK * (i + 1), TRACK_BLOCK * a);
             }
         }
-        std::mem::swap(&mut self.now.covariance, &mut f.relaid);
-        self.filter_load()
+        self.now.covariance.truncate(TRACK_BLOCK * f.kept.len());
+        Ok(())
     }
 
     /// The depth a track born without one starts at: the setting, else the mean depth of
@@ -306,7 +339,7 @@ impl StreamEstimator {
 
     /// Fuses an image with the filter: its unlabelled detections associated with the live
     /// tracks it does not name (Mahalanobis gate), every observation of a live track fused
-    /// at once, then the new tracks born.
+    /// into its own block, then the new tracks born.
     pub(super) fn fuse_filtered(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
         let t = event.t;
         let labelled = |o: &&Stored| !o.id.is_empty();
@@ -326,94 +359,84 @@ impl StreamEstimator {
             }
         }
         let mut report = ImageReport::default();
-        let n = self.now.tracks.len();
         let mut f = self.filter.take().ok_or(StreamError::NotStarted)?;
-        f.measurement.clear();
-        f.measurement.resize(3 * n, 0.0);
-        f.mask.clear();
-        f.mask.resize(3 * n, false);
         f.staged.clear();
+        for o in event.observations.iter().filter(labelled) {
+            if let Some(&i) = self.index.get(&*o.id) {
+                f.staged.push((i, o.x, o.y));
+            }
+        }
+        let updated = self.update_tracks(&mut f);
         self.filter = Some(f);
+        updated?;
         let mut moved = false;
         if event.observations.iter().any(|o| o.id.is_empty()) {
             moved = self.associate_filtered(event, &mut report);
         }
-        for o in event.observations.iter().filter(labelled) {
-            if let Some(&i) = self.index.get(&*o.id) {
-                self.stage(i, o.x, o.y);
+        if let Some(f) = self.filter.as_ref() {
+            for (&(i, _, _), &fused) in f.staged.iter().zip(&f.fused) {
+                if fused {
+                    let track = &mut self.now.tracks[i];
+                    track.last_seen = t;
+                    track.associated = false;
+                    report.fused += 1;
+                    moved = true;
+                } else {
+                    report.flagged += 1;
+                }
             }
         }
+        self.counters.flagged += report.flagged as u64;
         if moved {
-            self.filter_load()?;
-        }
-        let staged = self.filter.as_ref().is_some_and(|f| !f.staged.is_empty());
-        if staged {
-            self.filter_update(t, &mut report)?;
+            // The mean moved: a multistep scheme's past rates no longer apply.
+            self.restart_scheme();
         }
         self.give_birth(event, &mut report)?;
         Ok(report)
     }
 
+    /// Fuses the staged observations into their tracks' states and blocks, all or nothing;
+    /// `f.fused` says which passed the fault test. A track's observation is fused alone
+    /// (the blocks are independent).
+    fn update_tracks(&mut self, f: &mut Filtering) -> Result<(), StreamError> {
+        f.next_state.clone_from(&self.now.state);
+        f.next_covariance.clone_from(&self.now.covariance);
+        f.fused.clear();
+        for &(i, x, y) in &f.staged {
+            let update = update_track(
+                &mut f.next_state[3 * i..3 * i + 3],
+                &mut f.next_covariance[TRACK_BLOCK * i..TRACK_BLOCK * (i + 1)],
+                (x, y),
+                &f.settings.noise,
+                &f.settings.ekf,
+            )
+            .map_err(|e| match e {
+                FilterError::SingularInnovation { pivot, .. } => {
+                    StreamError::Filter(FilterError::SingularInnovation {
+                        component: 3 * i,
+                        pivot,
+                    })
+                }
+                other => other.into(),
+            })?;
+            f.fused.push(update.fused);
+        }
+        std::mem::swap(&mut self.now.state, &mut f.next_state);
+        std::mem::swap(&mut self.now.covariance, &mut f.next_covariance);
+        Ok(())
+    }
+
     /// Re-anchors live track `i` to the image point `(x, y)` of variance `r` (px²): its
-    /// `X, Y` rows and columns of the covariance cleared, `r` on their diagonal.
+    /// `X, Y` rows and columns of its block cleared, `r` on their diagonal.
     fn reanchor(&mut self, i: usize, x: f64, y: f64, r: f64) {
-        let dim = self.now.state.len();
         self.now.state[3 * i] = x;
         self.now.state[3 * i + 1] = y;
-        for c in [3 * i, 3 * i + 1] {
-            self.now.covariance[c * dim..(c + 1) * dim].fill(0.0);
-            for row in 0..dim {
-                self.now.covariance[row * dim + c] = 0.0;
-            }
-            self.now.covariance[c * dim + c] = r;
-        }
+        let block = &mut self.now.covariance[TRACK_BLOCK * i..TRACK_BLOCK * (i + 1)];
+        let depth = block[8];
+        block.copy_from_slice(&[r, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, depth]);
     }
 
-    /// Stages the observation `(x, y)` of live track `i` for the update.
-    fn stage(&mut self, i: usize, x: f64, y: f64) {
-        if let Some(f) = self.filter.as_mut() {
-            f.measurement[3 * i] = x;
-            f.measurement[3 * i + 1] = y;
-            f.mask[3 * i] = true;
-            f.mask[3 * i + 1] = true;
-            f.staged.push(i);
-        }
-    }
-
-    /// Fuses the staged observations; the tracks whose observation passed the fault test
-    /// are marked seen.
-    fn filter_update(&mut self, t: f64, report: &mut ImageReport) -> Result<(), StreamError> {
-        let mut f = self.filter.take().ok_or(StreamError::NotStarted)?;
-        let result = match f.ekf.as_mut() {
-            Some(ekf) => match ekf.update(&f.measurement, Some(&f.mask)) {
-                // Not applied: every observation of the image is flagged.
-                Err(FilterError::Core(CoreError::NonPositiveDepth { .. })) => Ok(true),
-                Ok(_) => Ok(false),
-                Err(e) => Err(StreamError::from(e)),
-            },
-            None => Err(lost()),
-        };
-        if let (Ok(refused), Some(ekf)) = (&result, f.ekf.as_ref()) {
-            let flagged = ekf.group_flagged();
-            for &i in &f.staged {
-                if *refused || flagged[i] {
-                    report.flagged += 1;
-                } else {
-                    let track = &mut self.now.tracks[i];
-                    track.last_seen = t;
-                    track.associated = false;
-                    report.fused += 1;
-                }
-            }
-        }
-        self.filter = Some(f);
-        result?;
-        self.counters.flagged += report.flagged as u64;
-        self.filter_store()
-    }
-
-    /// The image's new labelled tracks, born with their covariance block; the filter
-    /// resized.
+    /// The image's new labelled tracks, born with their covariance blocks.
     fn give_birth(&mut self, event: &Event, report: &mut ImageReport) -> Result<(), StreamError> {
         let t = event.t;
         let old = self.now.tracks.len();
@@ -436,50 +459,29 @@ impl StreamEstimator {
                 associated: false,
             });
             self.now.state.extend([o.x, o.y, z]);
+            if let Some(f) = self.filter.as_ref() {
+                let block = birth_block(&f.settings.noise, z);
+                self.now.covariance.extend_from_slice(&block);
+            }
             self.index.insert(Arc::clone(&o.id), i);
             report.born += 1;
             self.counters.births += 1;
         }
-        let n = self.now.tracks.len();
-        if n == old {
-            return Ok(());
-        }
-        let Some(f) = self.filter.as_mut() else {
-            return Ok(());
-        };
-        let (from, dim) = (3 * old, 3 * n);
-        f.relaid.clear();
-        f.relaid.resize(dim * dim, 0.0);
-        for r in 0..from {
-            f.relaid[r * dim..r * dim + from]
-                .copy_from_slice(&self.now.covariance[r * from..(r + 1) * from]);
-        }
-        let noise = f.settings.noise;
-        let pixel = noise.features_px * noise.features_px;
-        for i in old..n {
-            let depth = noise.depth_rel.unwrap_or(0.0) * self.now.state[3 * i + 2];
-            for (k, variance) in [pixel, pixel, depth * depth].into_iter().enumerate() {
-                let c = 3 * i + k;
-                f.relaid[c * dim + c] = variance;
-            }
-        }
-        std::mem::swap(&mut self.now.covariance, &mut f.relaid);
-        self.filter_load()
+        Ok(())
     }
 
     /// The association of the event's unlabelled detections with the filter's gate; the
     /// tracks given one are re-anchored to it. Returns whether a track was.
     fn associate_filtered(&mut self, event: &Event, report: &mut ImageReport) -> bool {
         self.collect_candidates(event);
-        let dim = self.now.state.len();
         let Some(mut f) = self.filter.take() else {
             return false;
         };
         let r = f.settings.noise.features_px * f.settings.noise.features_px;
         f.inverse.clear();
         for &i in &self.candidates {
-            let at = |a: usize, b: usize| self.now.covariance[(3 * i + a) * dim + 3 * i + b];
-            let (a, b, c) = (at(0, 0) + r, at(0, 1), at(1, 1) + r);
+            let block = &self.now.covariance[TRACK_BLOCK * i..TRACK_BLOCK * (i + 1)];
+            let (a, b, c) = (block[0] + r, block[1], block[4] + r);
             let det = a * c - b * b;
             // A degenerate covariance gates everything out (its distances are not numbers).
             f.inverse.push([c / det, -b / det, a / det]);
@@ -513,13 +515,4 @@ impl StreamEstimator {
         self.record_association(event, &outcome, report);
         moved
     }
-}
-
-/// The filter's estimate was lost with a failed rebuild (not reached: the settings were
-/// validated when the filter was first built).
-fn lost() -> StreamError {
-    StreamError::Core(CoreError::Reconstruction {
-        by: "the stream filter".into(),
-        message: "the filter could not be rebuilt for the live tracks".into(),
-    })
 }

@@ -17,8 +17,9 @@ pub(super) struct Now {
     pub(super) inputs_changed: bool,
     pub(super) tracks: Vec<Track>,
     pub(super) state: Vec<f64>,
-    /// With the filter, the covariance of `state` (`3n × 3n` row-major, the state's units);
-    /// empty for the plain schemes.
+    /// With the filter, the covariance of `state`: one `3 × 3` row-major block per track
+    /// (`9n` entries, the state's units; the filter keeps no cross-covariance, so a history
+    /// entry grows linearly in the tracks); empty for the plain schemes.
     pub(super) covariance: Vec<f64>,
 }
 

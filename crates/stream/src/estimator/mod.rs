@@ -372,8 +372,9 @@ impl StreamEstimator {
         Some([s[0], s[1], s[2]])
     }
 
-    /// With the filter, the covariance of [`state`](Self::state) (`3n × 3n` row-major, the
-    /// state's units: px², px·m, m²); `None` for the plain schemes.
+    /// With the filter, the covariance blocks of [`state`](Self::state): one `3 × 3`
+    /// row-major block per track in track order (`9n` entries, the state's units: px², px·m,
+    /// m²; the tracks are uncorrelated, see [`StreamFilter`]); `None` for the plain schemes.
     pub fn covariance(&self) -> Option<&[f64]> {
         self.filter.as_ref().map(|_| &self.now.covariance[..])
     }
@@ -387,14 +388,8 @@ impl StreamEstimator {
     /// With the filter, the 1-sigma of the live track at `index` (in [`tracks`](Self::tracks)
     /// order).
     pub fn sigma(&self, index: usize) -> Option<[f64; 3]> {
-        self.filter.as_ref()?;
-        let dim = self.now.state.len();
-        (index < self.now.tracks.len()).then(|| {
-            std::array::from_fn(|k| {
-                let i = 3 * index + k;
-                self.now.covariance[i * dim + i].max(0.0).sqrt()
-            })
-        })
+        let block = self.track_covariance(index)?;
+        Some(std::array::from_fn(|k| block[4 * k].max(0.0).sqrt()))
     }
 
     /// The association of the last image fused that had unlabelled detections (for a late
