@@ -191,6 +191,41 @@ impl StreamEstimator {
         block.try_into().ok()
     }
 
+    /// An upper estimate of the heap a stream estimator holds with `tracks` live tracks on a
+    /// robot of `inputs` inputs and `configuration` configuration entries, its history
+    /// keeping `history_events` events (inputs and images over
+    /// [`StreamConfig::history`](super::StreamConfig::history)), with the filter
+    /// (`filtered`) or the plain scheme, in bytes: a tool checks it against its memory limit
+    /// before a run. Every history entry keeps the estimate after its event (per track its
+    /// label, `(X, Y, z)` and, with the filter, its `3 × 3` covariance block: linear in the
+    /// tracks) and room for an image of every track; the pool of entries runs up to a
+    /// quarter over the history; the filter adds its per-track linearization
+    /// ([`vislink_filter::track_words`]) and its update's buffers.
+    pub fn memory_bytes(
+        tracks: usize,
+        inputs: usize,
+        configuration: usize,
+        history_events: usize,
+        filtered: bool,
+    ) -> u64 {
+        let n = tracks as u128;
+        let per_track = std::mem::size_of::<Track>() as u128
+            + 24
+            + if filtered { 8 * TRACK_BLOCK as u128 } else { 0 };
+        let estimate = n * per_track + 16 * (inputs + configuration) as u128;
+        let entry = estimate + n * std::mem::size_of::<Stored>() as u128;
+        let entries = history_events as u128 + history_events as u128 / 4 + 8;
+        // The label index and set, the association's and the scheme's buffers.
+        let index = n * 96;
+        let filter = if filtered {
+            8 * n * (vislink_filter::track_words(inputs) + 2 * TRACK_BLOCK + 9) as u128
+        } else {
+            0
+        };
+        let bytes = entries * entry + 3 * estimate + index + filter + 8 * 48 * n + (1 << 20);
+        u64::try_from(bytes).unwrap_or(u64::MAX)
+    }
+
     /// Kept for the estimator's events: the filter's estimate is the present itself (the
     /// state and the covariance blocks), so a restore, a birth or a death has nothing to load.
     pub(super) fn filter_load(&mut self) -> Result<(), StreamError> {
