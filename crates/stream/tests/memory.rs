@@ -1,7 +1,8 @@
 //! The stream filter's memory: 600 tracks under inputs at 500 Hz for 1.1 s (a 1 s history of
-//! about 550 events, each keeping the estimate after it) stay under 64 MB of heap, and under
-//! the estimate [`StreamEstimator::memory_bytes`] a tool checks against its limit up front;
-//! the history's copies grow linearly in the tracks (one 3 × 3 covariance block per track).
+//! about 550 events, the images' and one every 50 ms keeping the whole estimate) stay under
+//! 64 MB of heap, and under the estimate [`StreamEstimator::memory_bytes`] a tool checks
+//! against its limit up front; the history's copies grow linearly in the tracks (one 3 × 3
+//! covariance block per track).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::Arc;
@@ -107,8 +108,8 @@ fn six_hundred_filter_tracks_under_fast_inputs_stay_under_64_mb() {
     }
     assert_eq!(stream.tracks().len(), TRACKS);
     let peak = PEAK.load(Ordering::Relaxed) - before;
-    let events = (config.history * (INPUT_RATE + 30.0)).ceil() as usize;
-    let estimate = StreamEstimator::memory_bytes(TRACKS, 6, 7, events, true);
+    let estimate =
+        StreamEstimator::memory_bytes(TRACKS, (6, 7), config.history, INPUT_RATE, 30.0, true);
     println!(
         "{TRACKS} filter tracks, inputs at {INPUT_RATE} Hz for 1.1 s: peak heap {:.1} MB, \
          estimate {:.1} MB",

@@ -192,38 +192,53 @@ impl StreamEstimator {
     }
 
     /// An upper estimate of the heap a stream estimator holds with `tracks` live tracks on a
-    /// robot of `inputs` inputs and `configuration` configuration entries, its history
-    /// keeping `history_events` events (inputs and images over
-    /// [`StreamConfig::history`](super::StreamConfig::history)), with the filter
+    /// robot of `inputs` inputs and `configuration` configuration entries, fed inputs at
+    /// `input_hz` and images at `image_hz` over a history of `history` seconds
+    /// ([`StreamConfig::history`](super::StreamConfig::history)), with the filter
     /// (`filtered`) or the plain scheme, in bytes: a tool checks it against its memory limit
-    /// before a run. Every history entry keeps the estimate after its event (per track its
-    /// label, `(X, Y, z)` and, with the filter, its `3 × 3` covariance block: linear in the
-    /// tracks) and room for an image of every track; the pool of entries runs up to a
+    /// before a run. Every history entry keeps its event's time, configuration and inputs
+    /// and room for an image of every track; the entries of images, and one every 50 ms of
+    /// inputs, keep the whole estimate (per track its label, `(X, Y, z)` and, with the filter,
+    /// its `3 × 3` covariance block: linear in the tracks); the pool of entries runs up to a
     /// quarter over the history; the filter adds its per-track linearization
     /// ([`vislink_filter::track_words`]) and its update's buffers.
     pub fn memory_bytes(
         tracks: usize,
-        inputs: usize,
-        configuration: usize,
-        history_events: usize,
+        (inputs, configuration): (usize, usize),
+        history: f64,
+        input_hz: f64,
+        image_hz: f64,
         filtered: bool,
     ) -> u64 {
-        let n = tracks as u128;
-        let per_track = std::mem::size_of::<Track>() as u128
-            + 24
-            + if filtered { 8 * TRACK_BLOCK as u128 } else { 0 };
-        let estimate = n * per_track + 16 * (inputs + configuration) as u128;
-        let entry = estimate + n * std::mem::size_of::<Stored>() as u128;
-        let entries = history_events as u128 + history_events as u128 / 4 + 8;
+        let n = tracks as f64;
+        let per_track = std::mem::size_of::<Track>() as f64
+            + 24.0
+            + if filtered {
+                8.0 * TRACK_BLOCK as f64
+            } else {
+                0.0
+            };
+        let light = 16.0 * (inputs + configuration) as f64 + 64.0;
+        let estimate = n * per_track + light;
+        let events = (history * (input_hz + image_hz)).ceil();
+        let full = events.min((history * (image_hz + 1.0 / super::history::SNAPSHOT_GAP)).ceil());
+        let room = n * std::mem::size_of::<Stored>() as f64;
+        let entries = 1.25 * events + 8.0;
+        let history_bytes = entries * (light + room) + (full + 9.0) * n * per_track;
         // The label index and set, the association's and the scheme's buffers.
-        let index = n * 96;
+        let index = n * 96.0;
         let filter = if filtered {
-            8 * n * (vislink_filter::track_words(inputs) + 2 * TRACK_BLOCK + 9) as u128
+            8.0 * n * (vislink_filter::track_words(inputs) + 2 * TRACK_BLOCK + 9) as f64
         } else {
-            0
+            0.0
         };
-        let bytes = entries * entry + 3 * estimate + index + filter + 8 * 48 * n + (1 << 20);
-        u64::try_from(bytes).unwrap_or(u64::MAX)
+        let bytes = history_bytes + 3.0 * estimate + index + filter + 8.0 * 48.0 * n;
+        if bytes.is_finite() {
+            // Saturating: a non-finite or huge estimate is `u64::MAX`.
+            (bytes + f64::from(1 << 20)) as u64
+        } else {
+            u64::MAX
+        }
     }
 
     /// Kept for the estimator's events: the filter's estimate is the present itself (the

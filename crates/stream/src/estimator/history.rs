@@ -26,15 +26,54 @@ pub(super) struct Now {
 impl Now {
     /// Copies `other` into `self`, reusing the buffers.
     pub(super) fn copy_from(&mut self, other: &Now) {
-        self.time = other.time;
-        self.q.clone_from(&other.q);
-        self.inputs.clone_from(&other.inputs);
-        self.inputs_changed = other.inputs_changed;
+        self.copy_light_from(other);
         self.tracks.clone_from(&other.tracks);
         self.state.clone_from(&other.state);
         self.covariance.clone_from(&other.covariance);
     }
+
+    /// Copies `other`'s time, configuration and inputs, without its tracks (left empty).
+    fn copy_light_from(&mut self, other: &Now) {
+        self.time = other.time;
+        self.q.clone_from(&other.q);
+        self.inputs.clone_from(&other.inputs);
+        self.inputs_changed = other.inputs_changed;
+        self.tracks.clear();
+        self.state.clear();
+        self.covariance.clear();
+    }
+
+    /// Whether the buffers that grow with the tracks hold memory.
+    fn holds_tracks(&self) -> bool {
+        self.tracks.capacity() + self.state.capacity() + self.covariance.capacity() > 0
+    }
+
+    /// The buffers that grow with the tracks, moved out (`self` keeps none).
+    fn take_tracks(&mut self) -> TrackBuffers {
+        TrackBuffers {
+            tracks: std::mem::take(&mut self.tracks),
+            state: std::mem::take(&mut self.state),
+            covariance: std::mem::take(&mut self.covariance),
+        }
+    }
 }
+
+/// The buffers of an estimate that grow with the tracks (labels, states, covariance blocks),
+/// kept apart while the history entry that held them keeps no snapshot.
+#[derive(Debug, Default)]
+pub(super) struct TrackBuffers {
+    tracks: Vec<Track>,
+    state: Vec<f64>,
+    covariance: Vec<f64>,
+}
+
+/// The longest stretch of history without a full snapshot of the estimate, s: an image's
+/// entry always keeps one, and inputs or advances keep one when the last is this old, so
+/// that a rewind re-applies at most this long a stretch of events before the late image.
+pub(super) const SNAPSHOT_GAP: f64 = 0.05;
+
+/// The most spare track buffers kept for later snapshots; more are freed.
+const SPARE_TRACK_BUFFERS: usize = 8;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum Kind {
@@ -62,11 +101,14 @@ pub(super) struct Event {
     pub(super) observations: Vec<Stored>,
 }
 
-/// An event and the estimate right after it.
+/// An event and the estimate right after it: in full (`full`: the tracks, their states and
+/// covariance), or only its time, configuration and inputs, the rest re-derived by a rewind
+/// from the last full snapshot before it.
 #[derive(Debug)]
 pub(super) struct Entry {
     pub(super) event: Event,
     pub(super) after: Now,
+    pub(super) full: bool,
 }
 
 impl Entry {
@@ -80,6 +122,7 @@ impl Entry {
                 observations: Vec::new(),
             },
             after: Now::default(),
+            full: false,
         }
     }
 }
@@ -95,8 +138,9 @@ impl StreamEstimator {
             self.spare.reserve(more + self.entries.len());
             self.entries.reserve(more);
             for _ in 0..more {
+                // The buffers that grow with the tracks come with a first snapshot.
                 let mut entry = Entry::empty();
-                entry.after.copy_from(&self.now);
+                entry.after.copy_light_from(&self.now);
                 entry.event.inputs.reserve(self.now.inputs.len());
                 entry.event.configuration.reserve(self.now.q.len());
                 self.spare.push(entry);
@@ -108,19 +152,27 @@ impl StreamEstimator {
         entry
     }
 
-    /// Fuses the late image `entry` at its time: back to the estimate after the last event
-    /// at or before it, the image, then the later events again up to the present.
+    /// Fuses the late image `entry` at its time: back to the last full snapshot at or
+    /// before it, the events from there to the image again, the image, then the later events
+    /// again up to the present.
     pub(super) fn rewind(&mut self, entry: Entry) -> Result<ImageReport, StreamError> {
         let t = entry.event.t;
         let present = self.now.time;
         let k = self.entries.partition_point(|e| e.event.t <= t);
-        self.redo.extend(self.entries.drain(k..));
+        let snapshot = self.entries.range(..k).rposition(|e| e.full);
+        let from = snapshot.map_or(0, |j| j + 1);
+        self.redo.extend(self.entries.drain(from..));
         match self.entries.back() {
             Some(last) => self.now.copy_from(&last.after),
             None => self.now.copy_from(&self.base),
         }
         let result = (|| {
             self.after_restore()?;
+            for _ in from..k {
+                if let Some(earlier) = self.redo.pop_front() {
+                    self.apply_and_record(earlier)?;
+                }
+            }
             let mut report = self.apply_and_record(entry)?;
             report.late = true;
             while let Some(later) = self.redo.pop_front() {
@@ -153,7 +205,7 @@ impl StreamEstimator {
             }
         };
         if self.config.history > 0.0 {
-            entry.after.copy_from(&self.now);
+            self.snapshot(&mut entry);
             self.entries.push_back(entry);
             self.prune();
         } else {
@@ -163,17 +215,57 @@ impl StreamEstimator {
         Ok(report)
     }
 
-    /// Drops the history older than [`StreamConfig::history`]: the newest estimate at or
-    /// before `present − history` becomes the base.
+    /// Keeps the present in `entry`: in full after an image or when the last full snapshot
+    /// is [`SNAPSHOT_GAP`] old, else only its time, configuration and inputs (the track
+    /// buffers it held set aside for a later snapshot).
+    fn snapshot(&mut self, entry: &mut Entry) {
+        let last = self
+            .entries
+            .iter()
+            .rev()
+            .find(|e| e.full)
+            .map_or(self.base.time, |e| e.after.time);
+        entry.full = entry.event.kind == Kind::Image || self.now.time - last >= SNAPSHOT_GAP;
+        if entry.full {
+            if !entry.after.holds_tracks()
+                && let Some(buffers) = self.spare_tracks.pop()
+            {
+                entry.after.tracks = buffers.tracks;
+                entry.after.state = buffers.state;
+                entry.after.covariance = buffers.covariance;
+            }
+            entry.after.copy_from(&self.now);
+        } else {
+            if entry.after.holds_tracks() && self.spare_tracks.len() < SPARE_TRACK_BUFFERS {
+                self.spare_tracks.push(entry.after.take_tracks());
+            }
+            // Beyond the spare buffers kept, the entry's own are freed.
+            entry.after.take_tracks();
+            entry.after.copy_light_from(&self.now);
+        }
+    }
+
+    /// Drops the history older than [`StreamConfig::history`]: the newest full snapshot at
+    /// or before `present − history` becomes the base, with every entry up to it (the
+    /// entries after it are kept, older than the horizon by less than [`SNAPSHOT_GAP`]).
     pub(super) fn prune(&mut self) {
         let horizon = self.now.time - self.config.history;
-        while self
+        let Some(last) = self
             .entries
-            .front()
-            .is_some_and(|e| e.after.time <= horizon)
-        {
+            .iter()
+            .take_while(|e| e.after.time <= horizon)
+            .enumerate()
+            .filter(|(_, e)| e.full)
+            .map(|(i, _)| i)
+            .last()
+        else {
+            return;
+        };
+        for i in 0..=last {
             if let Some(front) = self.entries.pop_front() {
-                self.base.copy_from(&front.after);
+                if i == last {
+                    self.base.copy_from(&front.after);
+                }
                 self.spare.push(front);
             }
         }

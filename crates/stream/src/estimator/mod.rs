@@ -216,6 +216,8 @@ pub struct StreamEstimator {
     base: Now,
     entries: VecDeque<Entry>,
     spare: Vec<Entry>,
+    /// Track buffers of history entries that keep no full snapshot, for later ones.
+    spare_tracks: Vec<history::TrackBuffers>,
     /// The entries re-applied by a rewind.
     redo: VecDeque<Entry>,
     labels: HashSet<Arc<str>>,
@@ -307,6 +309,7 @@ impl StreamEstimator {
             base: reserved(),
             entries: VecDeque::new(),
             spare: Vec::new(),
+            spare_tracks: Vec::new(),
             redo: VecDeque::new(),
             labels: HashSet::new(),
             index: HashMap::with_capacity(config.capacity),
