@@ -214,8 +214,12 @@ pub struct StreamEstimator {
     started: bool,
     /// The estimate before the first entry of `entries`.
     base: Now,
+    /// The present estimate kept while an image is fused, put back if it fails.
+    before: Now,
     entries: VecDeque<Entry>,
     spare: Vec<Entry>,
+    /// Track buffers of history entries that keep no full snapshot, for later ones.
+    spare_tracks: Vec<history::TrackBuffers>,
     /// The entries re-applied by a rewind.
     redo: VecDeque<Entry>,
     labels: HashSet<Arc<str>>,
@@ -307,8 +311,10 @@ impl StreamEstimator {
             next_q: Vec::new(),
             started: false,
             base: reserved(),
+            before: reserved(),
             entries: VecDeque::new(),
             spare: Vec::new(),
+            spare_tracks: Vec::new(),
             redo: VecDeque::new(),
             labels: HashSet::new(),
             index: HashMap::with_capacity(config.capacity),
@@ -375,8 +381,9 @@ impl StreamEstimator {
         Some([s[0], s[1], s[2]])
     }
 
-    /// With the filter, the covariance of [`state`](Self::state) (`3n × 3n` row-major, the
-    /// state's units: px², px·m, m²); `None` for the plain schemes.
+    /// With the filter, the covariance blocks of [`state`](Self::state): one `3 × 3`
+    /// row-major block per track in track order (`9n` entries, the state's units: px², px·m,
+    /// m²; the tracks are uncorrelated, see [`StreamFilter`]); `None` for the plain schemes.
     pub fn covariance(&self) -> Option<&[f64]> {
         self.filter.as_ref().map(|_| &self.now.covariance[..])
     }
@@ -390,14 +397,8 @@ impl StreamEstimator {
     /// With the filter, the 1-sigma of the live track at `index` (in [`tracks`](Self::tracks)
     /// order).
     pub fn sigma(&self, index: usize) -> Option<[f64; 3]> {
-        self.filter.as_ref()?;
-        let dim = self.now.state.len();
-        (index < self.now.tracks.len()).then(|| {
-            std::array::from_fn(|k| {
-                let i = 3 * index + k;
-                self.now.covariance[i * dim + i].max(0.0).sqrt()
-            })
-        })
+        let block = self.track_covariance(index)?;
+        Some(std::array::from_fn(|k| block[4 * k].max(0.0).sqrt()))
     }
 
     /// The association of the last image fused that had unlabelled detections (for a late
@@ -482,6 +483,7 @@ impl StreamEstimator {
         if detections {
             self.association_before.clone_from(&self.last_association);
         }
+        self.before.copy_from(&self.now);
         let result = self.image_unchecked(t, observations);
         if result.is_err() {
             // All or nothing: the estimate, the history and the counts as before the image.
@@ -490,7 +492,7 @@ impl StreamEstimator {
             if detections {
                 std::mem::swap(&mut self.last_association, &mut self.association_before);
             }
-            self.restore_last();
+            self.now.copy_from(&self.before);
             self.after_restore()?;
         }
         result
