@@ -71,6 +71,20 @@ pub(crate) fn command(
         vislink_sim::memory::blackout(&scenario, longest, names.len()),
         limit,
     )?;
+    let inputs: Vec<Input<'_>> = args
+        .scenario
+        .iter()
+        .map(|p| Input::new(p, "scenario"))
+        .collect();
+    // Both files opened (and so checked) before the study, committed together after it.
+    let files = match &args.out {
+        Some(dir) => Some(crate::files::FolderOutputs::open(
+            dir,
+            &["blackout.csv".into(), "blackout.svg".into()],
+            &inputs,
+        )?),
+        None => None,
+    };
     let started = std::time::Instant::now();
     let bar = crate::progress::Bar::start(&vislink_io::Progress::new(), "schemes");
     let study = blackout::study_counted(&scenario, &args.lengths, &names, Some(bar.count()));
@@ -87,22 +101,12 @@ pub(crate) fn command(
         elapsed.as_secs_f64()
     )
     .map_err(io)?;
-    if let Some(dir) = &args.out {
-        crate::create_folder(dir)?;
-        let inputs: Vec<Input<'_>> = args
-            .scenario
-            .iter()
-            .map(|p| Input::new(p, "scenario"))
-            .collect();
-        crate::write_file(
-            &dir.join("blackout.csv"),
-            &inputs,
-            study.to_csv().as_bytes(),
-        )?;
-        let path = dir.join("blackout.svg");
+    if let (Some(dir), Some(mut files)) = (&args.out, files) {
+        files.write("blackout.csv", study.to_csv().as_bytes())?;
         let mut svg = String::new();
-        plot(&study, &mut svg).map_err(|e| plot_error(&path, e))?;
-        crate::write_file(&path, &inputs, svg.as_bytes())?;
+        plot(&study, &mut svg).map_err(|e| plot_error(&files.path("blackout.svg"), e))?;
+        files.write("blackout.svg", svg.as_bytes())?;
+        files.commit()?;
         writeln!(
             out,
             "Wrote blackout.csv and blackout.svg to {}.",

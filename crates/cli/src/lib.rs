@@ -29,6 +29,7 @@
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
 mod blackout;
+mod files;
 mod noise;
 mod plots;
 mod progress;
@@ -103,7 +104,7 @@ pub enum CliError {
     long_about = "Keeps a vision-based robot task running when the camera image is lost.\n\
                   Without a command, runs `vislink simulate` on the bundled paper scenario."
 )]
-#[command(args_conflicts_with_subcommands = true)]
+#[command(subcommand_precedence_over_arg = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -267,6 +268,13 @@ fn run_with(
                     _ => CliError::Arguments(text),
                 }
             })?;
+    if cli.command.is_some() && cli.simulate.any() {
+        return Err(CliError::Arguments(
+            "error: a scenario, --bundled, --out or --baseline before a command belongs to \
+             `vislink simulate`: write them after the command\n"
+                .into(),
+        ));
+    }
     let context = Context {
         registry,
         limit: cli.max_memory,

@@ -11,10 +11,10 @@
 //! - `reconstruction-error.svg`: `‖s − s̃‖` over the steps without image per run, log scale.
 
 use crate::CliError;
+use crate::files::FolderOutputs;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
-use vislink_io::Input;
 use vislink_sim::SimError;
 use vislink_sim::scenario::Scenario;
 use vislink_sim::simulate::{Method, Run};
@@ -42,20 +42,30 @@ pub(crate) fn colour(i: usize) -> RGBColor {
     COLOURS[i % COLOURS.len()]
 }
 
-/// Writes every plot of the runs that completed into `dir` (each file atomically, none over
-/// one of `inputs`).
+/// The plots [`write_all`] may write for the methods `methods`, file names in the folder.
+pub(crate) fn names(methods: &[Method]) -> Vec<String> {
+    let mut names: Vec<String> = ["path.svg", "task-error.svg", "reconstruction-error.svg"]
+        .map(String::from)
+        .to_vec();
+    names.extend(
+        methods
+            .iter()
+            .map(|m| format!("features-{}.svg", crate::file_part(m))),
+    );
+    names
+}
+
+/// Writes every plot of the runs that completed into the folder's files.
 pub(crate) fn write_all(
     scenario: &Scenario,
     runs: &[(Method, Result<Run, SimError>)],
-    dir: &Path,
-    inputs: &[Input<'_>],
+    files: &mut FolderOutputs,
 ) -> Result<(), CliError> {
     let done: Vec<&Run> = runs.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
-    let plot = |name: String, draw: &dyn Fn(&mut String) -> Result2<()>| {
-        let path = dir.join(name);
+    let mut plot = |name: String, draw: &dyn Fn(&mut String) -> Result2<()>| {
         let mut svg = String::new();
-        draw(&mut svg).map_err(|e| plot_error(&path, e))?;
-        crate::write_file(&path, inputs, svg.as_bytes())
+        draw(&mut svg).map_err(|e| plot_error(&files.path(&name), e))?;
+        files.write(&name, svg.as_bytes())
     };
     plot("path.svg".into(), &|svg| robot_path(scenario, &done, svg))?;
     plot("task-error.svg".into(), &|svg| {

@@ -50,6 +50,58 @@ pub(crate) struct ReplayArgs {
     plot: Option<PathBuf>,
 }
 
+/// The outputs of a replay, opened together before it runs: the estimates, with `--tracks`
+/// the associations, the plot; each a different file and none an input.
+struct ReplayOutputs {
+    set: vislink_io::Outputs,
+    est: usize,
+    associations: Option<usize>,
+    plot: Option<usize>,
+}
+
+impl ReplayOutputs {
+    fn open(args: &ReplayArgs, inputs: &[vislink_io::Input<'_>]) -> Result<Self, CliError> {
+        let mut set = vislink_io::Outputs::new();
+        let est = set.add(&args.out, "estimates", inputs)?;
+        let associations = match &args.associations {
+            Some(path) => Some(set.add(path, "associations", inputs)?),
+            None => None,
+        };
+        let plot = match &args.plot {
+            Some(path) => Some(set.add(path, "plot", inputs)?),
+            None => None,
+        };
+        if plot.is_some() && set.get(est).is_stream() {
+            return Err(CliError::Arguments(format!(
+                "error: --plot draws the estimates read back from --out, which is a pipe or a \
+                 terminal ({}); give --out a file\n",
+                args.out.display()
+            )));
+        }
+        Ok(ReplayOutputs {
+            set,
+            est,
+            associations,
+            plot,
+        })
+    }
+
+    /// Draws the plot (if asked) from the estimates written, then commits every output.
+    fn finish(mut self, image: Option<(f64, f64)>) -> Result<(), CliError> {
+        if let Some(plot) = self.plot {
+            let est = self.set.get(self.est);
+            est.flush()
+                .map_err(|e| write_error(&PathBuf::from(est.name()), e))?;
+            let written = est.written().map(Path::to_path_buf);
+            if let Some(path) = written {
+                crate::replay_plot::write(&path, self.set.get(plot), image)?;
+            }
+        }
+        self.set.commit()?;
+        Ok(())
+    }
+}
+
 /// Runs `vislink replay`: the replay of the log through the setup, its summary on `out`
 /// and a warning on stderr when the feature left the image.
 pub(crate) fn command(
@@ -75,11 +127,25 @@ pub(crate) fn command(
             ));
         }
     };
-    let summary = replay::replay_files(context.registry, &args.setup, log, &args.out, &overrides);
+    let setup = replay::ReplaySetup::from_file_with(&args.setup, context.registry)?;
+    let guarded = [
+        vislink_io::Input::new(&args.setup, "setup"),
+        vislink_io::Input::new(log, "log"),
+    ];
+    let mut outputs = ReplayOutputs::open(args, &guarded)?;
+    let input = open(log, "open the log")?;
+    let summary = replay::replay(
+        &setup,
+        &overrides,
+        input,
+        &log.display().to_string(),
+        outputs.set.get(outputs.est),
+        &args.out.display().to_string(),
+    );
     // The bar (shared through `overrides`) is cleared before the summary is printed.
     drop(bar);
     let summary = summary?;
-    plot(args, &[log])?;
+    outputs.finish(image_size(&setup))?;
     writeln!(
         out,
         "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`{}, {} sub-steps per \
@@ -131,18 +197,43 @@ fn streams(
     out: &mut dyn Write,
     context: &Context<'_>,
 ) -> Result<(), CliError> {
-    let s = replay::replay_stream_files(
-        context.registry,
-        &args.setup,
-        inputs,
-        tracks,
-        (&args.out, args.associations.as_deref()),
+    let setup = replay::ReplaySetup::from_file_with(&args.setup, context.registry)?;
+    let guarded = [
+        vislink_io::Input::new(&args.setup, "setup"),
+        vislink_io::Input::new(inputs, "inputs"),
+        vislink_io::Input::new(tracks, "tracks"),
+    ];
+    let mut outputs = ReplayOutputs::open(args, &guarded)?;
+    let (inputs_file, tracks_file) = (
+        open(inputs, "open the inputs")?,
+        open(tracks, "open the tracks")?,
+    );
+    let (est_name, audit_name) = (
+        args.out.display().to_string(),
+        args.associations
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
+    );
+    let (est, audit) = match outputs.associations {
+        Some(a) => {
+            let (est, audit) = outputs.set.pair(outputs.est, a);
+            (est, Some((audit as &mut dyn Write, audit_name.as_str())))
+        }
+        None => (outputs.set.get(outputs.est), None),
+    };
+    let s = replay::replay_streams(
+        &setup,
         overrides,
+        (inputs_file, &inputs.display().to_string()),
+        (tracks_file, &tracks.display().to_string()),
+        (est, &est_name),
+        audit,
     );
     // The bar (shared through `overrides`) is cleared before the summary is printed.
     drop(bar);
     let s = s?;
-    plot(args, &[inputs, tracks])?;
+    outputs.finish(image_size(&setup))?;
     let skipped = [
         (s.too_old_images, "images older than the history skipped"),
         (s.after_end, "images after the last input row not fused"),
@@ -190,20 +281,21 @@ fn streams(
     Ok(())
 }
 
-/// With `--plot`, draws the estimates just written (never over an input or the estimates).
-fn plot(args: &ReplayArgs, logs: &[&Path]) -> Result<(), CliError> {
-    let Some(path) = &args.plot else {
-        return Ok(());
-    };
-    let setup = replay::ReplaySetup::from_file(&args.setup)?;
-    let image = match &setup.calibrated {
+/// The image of the setup's camera, width × height pixels, where it is known.
+fn image_size(setup: &replay::ReplaySetup) -> Option<(f64, f64)> {
+    match &setup.calibrated {
         Some(camera) => camera.image_size(),
         None => setup.camera.image_size(),
-    };
-    let mut inputs = vec![
-        vislink_io::Input::new(&args.setup, "setup"),
-        vislink_io::Input::new(&args.out, "estimates"),
-    ];
-    inputs.extend(logs.iter().map(|l| vislink_io::Input::new(l, "log")));
-    crate::replay_plot::write(&args.out, path, &inputs, image)
+    }
+}
+
+/// Opens an input of the replay.
+fn open(path: &Path, action: &'static str) -> Result<std::fs::File, CliError> {
+    std::fs::File::open(path).map_err(|source| {
+        CliError::Replay(replay::ReplayError::Io {
+            path: path.display().to_string(),
+            action,
+            source,
+        })
+    })
 }

@@ -6,8 +6,9 @@ use crate::CliError;
 use crate::plots::{Result2, colour, plot_error};
 use plotters::prelude::*;
 use std::collections::HashMap;
+use std::io::Write;
 use std::path::Path;
-use vislink_io::Input;
+use vislink_io::Output;
 
 /// The most points drawn per track: a longer replay is thinned evenly (every k-th row).
 const MOST_POINTS: usize = 4000;
@@ -185,18 +186,19 @@ fn wide_columns(header: &[String], raw: bool) -> Result<WideColumns, String> {
     })
 }
 
-/// Draws EST.csv at `est` into `path` (atomically, never over one of `inputs`): the image
-/// plane of width × height pixels when known.
+/// Draws EST.csv read from `est` (the estimates' file as written so far) into `plot`, the
+/// SVG output named `name`: the image plane of width × height pixels when known.
 pub(crate) fn write(
     est: &Path,
-    path: &Path,
-    inputs: &[Input<'_>],
+    plot: &mut Output,
     image: Option<(f64, f64)>,
 ) -> Result<(), CliError> {
-    let estimates = read(est).map_err(|e| plot_error(path, e))?;
+    let path = Path::new(plot.name()).to_path_buf();
+    let estimates = read(est).map_err(|e| plot_error(&path, e))?;
     let mut svg = String::new();
-    draw(&estimates, image, &mut svg).map_err(|e| plot_error(path, e))?;
-    crate::write_file(path, inputs, svg.as_bytes())
+    draw(&estimates, image, &mut svg).map_err(|e| plot_error(&path, e))?;
+    plot.write_all(svg.as_bytes())
+        .map_err(|e| crate::write_error(&path, e))
 }
 
 fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {

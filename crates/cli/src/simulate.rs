@@ -2,13 +2,12 @@
 //! baseline of a scenario run in closed loop, the accuracy table; with `--out`,
 //! `summary.json`, one CSV trace per run and SVG plots.
 
-use crate::{
-    CliError, Context, create_folder, file_part, plots, write_error, write_file, write_table,
-};
+use crate::files::FolderOutputs;
+use crate::{CliError, Context, file_part, plots, write_error, write_table};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use vislink_core::text::echo;
-use vislink_io::{Input, Output};
+use vislink_io::Input;
 use vislink_sim::SimError;
 use vislink_sim::scenario::{Baseline, Scenario};
 use vislink_sim::simulate::{self, Method, Outcome, Run};
@@ -32,6 +31,16 @@ pub(crate) struct SimulateArgs {
     /// `hold` (keep the last features), `stop` (stop the robot) or `none`. Repeatable.
     #[arg(long, value_name = "NAME")]
     baseline: Vec<String>,
+}
+
+impl SimulateArgs {
+    /// Whether any of `simulate`'s arguments was given.
+    pub(crate) fn any(&self) -> bool {
+        self.scenario.is_some()
+            || self.bundled.is_some()
+            || self.out.is_some()
+            || !self.baseline.is_empty()
+    }
 }
 
 /// Runs `vislink simulate`: every method of the scenario, the table on `out`, with `--out`
@@ -76,6 +85,16 @@ pub(crate) fn command(
         vislink_sim::memory::simulate(&scenario),
         limit,
     )?;
+    let inputs: Vec<Input<'_>> = args
+        .scenario
+        .iter()
+        .map(|p| Input::new(p, "scenario"))
+        .collect();
+    // Every file opened (and so checked) before the runs, committed together after them.
+    let mut files = match &args.out {
+        Some(dir) => Some(FolderOutputs::open(dir, &file_names(&scenario), &inputs)?),
+        None => None,
+    };
     let started = std::time::Instant::now();
     // Drawn only for runs long enough to be watched (after 0.2 s), and only on a terminal.
     let mut bar = |done: usize, total: usize| {
@@ -106,13 +125,9 @@ pub(crate) fn command(
         elapsed.as_secs_f64()
     )
     .map_err(io)?;
-    if let Some(dir) = &args.out {
-        let inputs: Vec<Input<'_>> = args
-            .scenario
-            .iter()
-            .map(|p| Input::new(p, "scenario"))
-            .collect();
-        write_outputs(&scenario, &runs, dir, &inputs)?;
+    if let (Some(dir), Some(mut files)) = (&args.out, files.take()) {
+        write_outputs(&scenario, &runs, &mut files)?;
+        files.commit()?;
         writeln!(
             out,
             "Wrote summary.json, traces and plots to {}.",
@@ -144,29 +159,39 @@ pub(crate) fn command(
     Ok(())
 }
 
-/// Writes `summary.json`, one CSV trace per run and the plots into `dir`, refusing to
-/// overwrite one of `inputs`.
+/// Every file `vislink simulate --out` may write for `scenario`: one trace per method,
+/// `summary.json` and the plots.
+fn file_names(scenario: &Scenario) -> Vec<String> {
+    let methods = simulate::methods(scenario);
+    let mut names: Vec<String> = methods
+        .iter()
+        .map(|m| format!("trace-{}.csv", file_part(m)))
+        .collect();
+    names.push("summary.json".into());
+    names.extend(plots::names(&methods));
+    names
+}
+
+/// Writes `summary.json`, one CSV trace per run and the plots into the folder's files.
 fn write_outputs(
     scenario: &Scenario,
     runs: &[(Method, Result<Run, SimError>)],
-    dir: &Path,
-    inputs: &[Input<'_>],
+    files: &mut FolderOutputs,
 ) -> Result<(), CliError> {
-    create_folder(dir)?;
     let mut objects = Vec::new();
     for (method, result) in runs {
+        let trace = format!("trace-{}.csv", file_part(method));
         let value = match result {
             Ok(run) => {
-                let path = dir.join(format!("trace-{}.csv", file_part(method)));
-                let mut output = Output::create(&path, inputs)?;
+                let path = files.path(&trace);
                 run.trace
-                    .write_csv(&mut output)
+                    .write_csv(files.output(&trace))
                     .map_err(|e| write_error(&path, e))?;
-                output.commit()?;
-                let mut v = serde_json::to_value(&run.metrics).map_err(|e| write_error(dir, e))?;
+                let mut v =
+                    serde_json::to_value(&run.metrics).map_err(|e| write_error(&path, e))?;
                 v["scenario"] = serde_json::Value::String(scenario.name.clone());
                 v["baseline"] = serde_json::Value::Bool(matches!(method, Method::Baseline(_)));
-                v["trace"] = serde_json::Value::String(format!("trace-{}.csv", file_part(method)));
+                v["trace"] = serde_json::Value::String(trace);
                 v
             }
             Err(e) => serde_json::json!({
@@ -178,8 +203,8 @@ fn write_outputs(
         };
         objects.push(value);
     }
-    let path = dir.join("summary.json");
+    let path = files.path("summary.json");
     let text = serde_json::to_string_pretty(&objects).map_err(|e| write_error(&path, e))?;
-    write_file(&path, inputs, (text + "\n").as_bytes())?;
-    plots::write_all(scenario, runs, dir, inputs)
+    files.write("summary.json", (text + "\n").as_bytes())?;
+    plots::write_all(scenario, runs, files)
 }

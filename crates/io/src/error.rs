@@ -19,6 +19,21 @@ pub enum FileError {
         /// The input's path.
         input: String,
     },
+    /// Two outputs of one run are the same file (whatever the paths say): the second would
+    /// replace the first.
+    #[error(
+        "{path}: refusing to write the {role} there: it is the same file as the {other_role} ({other}); give each output its own file"
+    )]
+    SameOutput {
+        /// The second output's path.
+        path: String,
+        /// Its role (`associations`, `plot`).
+        role: String,
+        /// The first output's path.
+        other: String,
+        /// Its role (`estimates`).
+        other_role: String,
+    },
     /// The output exists and is not something an output may replace or stream into.
     #[error("{path}: refusing to write the output there: it is {kind}")]
     NotWritable {

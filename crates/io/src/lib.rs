@@ -10,6 +10,9 @@
 //!   a read-only file is refused; a pipe or a terminal is written into, never replaced. A
 //!   run that fails, and a process stopped by a signal (through
 //!   [`remove_pending_then`]), leave no temporary file behind.
+//! - [`Outputs`]: the outputs of one run, each a different file (compared after resolving
+//!   their folders, so that a file not created yet compares too), all opened before the run
+//!   writes anything and committed together at its end.
 //! - [`read_text`]: a text input read whole, with a bound on its size checked before it is
 //!   buffered.
 //!
@@ -34,9 +37,11 @@
 mod error;
 mod input;
 mod output;
+mod outputs;
 mod progress;
 
 pub use error::FileError;
 pub use input::read_text;
 pub use output::{Input, Output, remove_pending_then};
+pub use outputs::Outputs;
 pub use progress::Progress;

@@ -63,13 +63,13 @@ pub struct Output {
 
 /// Whether `a` and `b` are the same file.
 #[cfg(unix)]
-fn same_file(a: &Metadata, b: &Metadata) -> bool {
+pub(crate) fn same_file(a: &Metadata, b: &Metadata) -> bool {
     use std::os::unix::fs::MetadataExt;
     a.dev() == b.dev() && a.ino() == b.ino()
 }
 
 #[cfg(not(unix))]
-fn same_file(_: &Metadata, _: &Metadata) -> bool {
+pub(crate) fn same_file(_: &Metadata, _: &Metadata) -> bool {
     false
 }
 
@@ -298,6 +298,41 @@ impl Output {
     /// [`FileError::Io`] if a write, the sync or the rename fails; the target is then as it
     /// was and the temporary file is removed.
     pub fn commit(mut self) -> Result<(), FileError> {
+        self.prepare()?;
+        self.persist()
+    }
+
+    /// The file that holds what was written so far, once [`flush`](Write::flush)ed: the
+    /// temporary file beside the target (`None` for a pipe or a terminal). A run reads its
+    /// own output back through it before the outputs are committed (a plot of the
+    /// estimates).
+    pub fn written(&self) -> Option<&Path> {
+        match &self.sink {
+            Sink::Replace { temporary, .. } => Some(temporary),
+            Sink::Stream(_) => None,
+        }
+    }
+
+    /// Flushes the output and makes its temporary file durable, without renaming it.
+    pub(crate) fn prepare(&mut self) -> Result<(), FileError> {
+        let name = &self.name;
+        let io = |action, source| FileError::Io {
+            path: name.clone(),
+            action,
+            source,
+        };
+        match &mut self.sink {
+            Sink::Stream(w) => w.flush().map_err(|e| io("write the output", e)),
+            Sink::Replace { file: None, .. } => Ok(()),
+            Sink::Replace { file: Some(w), .. } => {
+                let synced = w.flush().and_then(|()| w.get_ref().as_file().sync_all());
+                synced.map_err(|e| io("write the output", e))
+            }
+        }
+    }
+
+    /// Renames the prepared temporary file onto its target.
+    pub(crate) fn persist(mut self) -> Result<(), FileError> {
         let name = self.name.clone();
         let io = |action| {
             let name = name.clone();
@@ -320,7 +355,6 @@ impl Output {
                 let temp = writer
                     .into_inner()
                     .map_err(|e| io("write the output")(e.into_error()))?;
-                temp.as_file().sync_all().map_err(io("write the output"))?;
                 let mut paths = pending();
                 // A signal handler that ran first removed the temporary file: the rename
                 // then fails and the target is untouched.

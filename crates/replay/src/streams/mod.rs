@@ -11,7 +11,7 @@ use std::fs::File;
 use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::text::echo;
-use vislink_io::{Input, Output};
+use vislink_io::Input;
 use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter};
 use vislink_tools::noise;
 use write::{Associations, Estimates};
@@ -200,29 +200,32 @@ pub fn replay_stream_files(
         Input::new(inputs, "inputs"),
         Input::new(tracks, "tracks"),
     ];
-    let mut output = Output::create(out, &guarded)?;
-    let mut audit = match associations {
-        Some(path) => {
-            let mut guarded = guarded.to_vec();
-            guarded.push(Input::new(out, "estimates"));
-            Some((Output::create(path, &guarded)?, path.display().to_string()))
-        }
+    // Both outputs opened before anything is written, never one file, committed together.
+    let mut outputs = vislink_io::Outputs::new();
+    let est = outputs.add(out, "estimates", &guarded)?;
+    let audit = match associations {
+        Some(path) => Some((
+            outputs.add(path, "associations", &guarded)?,
+            path.display().to_string(),
+        )),
         None => None,
+    };
+    let (output, audit) = match &audit {
+        Some((a, name)) => {
+            let (o, a) = outputs.pair(est, *a);
+            (o, Some((a as &mut dyn Write, name.as_str())))
+        }
+        None => (outputs.get(est), None),
     };
     let summary = replay_streams(
         &setup,
         overrides,
         (inputs_file, &inputs.display().to_string()),
         (tracks_file, &tracks.display().to_string()),
-        (&mut output, &out.display().to_string()),
-        audit
-            .as_mut()
-            .map(|(o, name)| (o as &mut dyn Write, name.as_str())),
+        (output, &out.display().to_string()),
+        audit,
     )?;
-    output.commit()?;
-    if let Some((audit, _)) = audit {
-        audit.commit()?;
-    }
+    outputs.commit()?;
     Ok(summary)
 }
 
