@@ -334,3 +334,47 @@ fn the_memory_limit_goes_before_or_after_the_command() {
     .unwrap_err();
     assert!(e.contains("belongs to `vislink simulate`"), "{e}");
 }
+
+#[test]
+fn a_stream_replay_of_600_filter_tracks_is_refused_under_64_mib_at_the_image() {
+    let f = Files::new();
+    let mut tracks = String::from("t,id,X,Y,Z\n");
+    for k in 0..3 {
+        for i in 0..600 {
+            let depth = if k == 0 { "3" } else { "" };
+            tracks += &format!(
+                "{},p{i},{},{},{depth}\n",
+                0.005 + f64::from(k) * 0.03,
+                (i % 30) * 20 - 300,
+                (i / 30) * 20 - 200
+            );
+        }
+    }
+    std::fs::write(f.path("tracks.csv"), tracks).unwrap();
+    let est = f.path("est.csv");
+    let e = f
+        .streams(&[
+            "--out".as_ref(),
+            os(&est),
+            "--scheme".as_ref(),
+            "ekf".as_ref(),
+            "--max-memory".as_ref(),
+            "64M".as_ref(),
+        ])
+        .unwrap_err();
+    assert!(
+        e.contains("tracks.csv: line 2:")
+            && e.contains("600 live tracks with the filter's covariance")
+            && e.contains("limit of 64.0 MiB"),
+        "{e}"
+    );
+    assert!(f.outputs().is_empty(), "{:?}", f.outputs());
+    // The same tracks with a plain scheme fit easily.
+    f.streams(&[
+        "--out".as_ref(),
+        os(&est),
+        "--max-memory".as_ref(),
+        "64M".as_ref(),
+    ])
+    .unwrap();
+}

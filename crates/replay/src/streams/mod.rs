@@ -265,6 +265,13 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         lines: Vec::new(),
     };
     let mut previous: Option<f64> = None;
+    let mut budget = vislink_tools::memory::StreamBudget::new(
+        overrides
+            .memory_limit
+            .unwrap_or(vislink_tools::memory::DEFAULT_LIMIT),
+        setup.history,
+        filtered.then(|| k.input_dim()),
+    );
     while inputs.next()? {
         let t = inputs.number(columns.t)?;
         if let Some(before) = previous
@@ -317,6 +324,22 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
             let unlabelled = image.ids.iter().filter(|id| id.is_empty()).count();
             summary.observations += (obs.len() - unlabelled) as u64;
             summary.unlabelled += unlabelled as u64;
+            let born = obs
+                .iter()
+                .filter(|o| !o.id.is_empty() && stream.track(o.id).is_none())
+                .count();
+            let live = stream.tracks().len();
+            budget
+                .check_image(
+                    image.t,
+                    live + born,
+                    (live, stream.covariance().map(<[f64]>::len)),
+                )
+                .map_err(|source| ReplayError::Memory {
+                    file: images.table.name.clone(),
+                    line: image.line,
+                    source: Box::new(source),
+                })?;
             let report = stream
                 .image(image.t, &obs)
                 .map_err(|e| stream_error(&images.table.name, image.line, e))?;
@@ -331,6 +354,7 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
                 }
             }
         }
+        budget.event(t);
         stream
             .input(t, &values, &logged)
             .map_err(|e| stream_error(&inputs.name, line, e))?;
