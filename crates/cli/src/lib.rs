@@ -23,6 +23,8 @@
 //!   (architecture, "Replay format"; [`vislink_replay`]);
 //! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
 //!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]);
+//! - `vislink inputs --poses POSES.txt --out INPUTS.csv` writes a free camera's inputs
+//!   from a trajectory of poses ([`vislink_tools::poses`]);
 //! - `vislink noise [SCENARIO.toml] [--seeds 100]` runs a noisy scenario over many noise
 //!   seeds: the plain reconstruction against the filter's ([`vislink_sim::noise_study`]).
 //!
@@ -30,6 +32,7 @@
 
 mod blackout;
 mod files;
+mod inputs;
 mod noise;
 mod plots;
 mod progress;
@@ -140,6 +143,9 @@ enum Command {
     /// Measures re-acquisition after blackouts of growing length on biased odometry, with
     /// clutter: the detections given their right label and the clutter rejected, per scheme.
     Reacquire(reacquire::ReacquireArgs),
+    /// Writes a free camera's INPUTS.csv from a trajectory of its poses (TUM format): the
+    /// body twist between consecutive poses, by the SE(3) logarithm.
+    Inputs(inputs::InputsArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -285,6 +291,7 @@ fn run_with(
         Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
         Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
+        Some(Command::Inputs(a)) => inputs::command(&a, out),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }

@@ -46,6 +46,14 @@ pub enum ToolsError {
         /// What is wrong.
         message: String,
     },
+    /// An output of a tool could not be written.
+    #[error("{path}: could not write it: {message}")]
+    Write {
+        /// The output's name.
+        path: String,
+        /// The system's message.
+        message: String,
+    },
     /// A run would need more memory than its limit allows; refused before it starts.
     #[error(
         "{what} needs about {} of memory, above the limit of {} (raise it with --max-memory \

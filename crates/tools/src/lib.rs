@@ -11,6 +11,7 @@
 //!   the plain estimator, or the filter for `ekf` / `ekf:<scheme>`);
 //! - the ranges the tools' files share ([`rules`]), the TOML locator ([`toml_text`]) and
 //!   the strict TOML values ([`toml_values`]), and memory limits ([`memory`]);
+//! - a free camera's inputs from a trajectory of poses ([`poses`]);
 //! - the crate's one error type, [`ToolsError`].
 //!
 //! ```
@@ -30,6 +31,7 @@ pub mod camera;
 mod error;
 pub mod memory;
 pub mod noise;
+pub mod poses;
 pub mod precision;
 mod registry;
 pub mod rules;
