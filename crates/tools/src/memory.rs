@@ -99,8 +99,7 @@ pub const STREAM_BASE_BYTES: u64 = 16 << 20;
 /// ([`STREAM_BASE_BYTES`], [`TRACK_BYTES`], [`TRACK_RECORD_BYTES`]) assuming every history
 /// entry keeps a copy of the state, of the track records and of the covariance (an upper
 /// bound where a history stores less), two spare entries beside the present one, and an
-/// eighth more for the allocator's slack (measured: a 100-track filter replay with 131
-/// entries stays 5 % under the estimate in resident memory). `c(n)` follows the covariance's own growth: `c_0 ·
+/// eighth more for the allocator's slack. `c(n)` follows the covariance's own growth: `c_0 ·
 /// n / n_0` if the covariance now holds `c_0 < 9 n_0²` numbers for `n_0` tracks (per-track
 /// blocks), the dense `9n²` otherwise, and before any track is live the growth of the
 /// filter's figure between 100 and 200 points decides (quadratic: dense).
