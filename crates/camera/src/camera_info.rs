@@ -285,7 +285,11 @@ impl CameraInfo {
             .read_to_end(&mut bytes)
             .map_err(io)?;
         if bytes.len() as u64 > MAX_CAMERA_INFO_BYTES {
-            let size = std::fs::metadata(path).map_or(bytes.len() as u64, |m| m.len());
+            // A device or a pipe has no size to report: only that it gave too much.
+            let size = std::fs::metadata(path)
+                .ok()
+                .filter(std::fs::Metadata::is_file)
+                .map(|m| m.len().max(bytes.len() as u64));
             return Err(CameraError::TooLarge {
                 path: path.to_path_buf(),
                 size,
@@ -310,7 +314,7 @@ impl CameraInfo {
         if text.len() as u64 > MAX_CAMERA_INFO_BYTES {
             return Err(CameraError::TooLarge {
                 path: PathBuf::from(path),
-                size: text.len() as u64,
+                size: Some(text.len() as u64),
                 limit: MAX_CAMERA_INFO_BYTES,
             });
         }

@@ -123,13 +123,21 @@ pub enum CameraError {
         /// What the operating system said.
         source: std::io::Error,
     },
-    /// A calibration file is larger than the reader accepts.
-    #[error("{}: {size} bytes, more than the {limit} bytes a camera_info file may have", path.display())]
+    /// A calibration file is larger than the reader accepts (or, not a regular file, gave
+    /// more bytes than that).
+    #[error(
+        "{}: {}, more than the {limit} bytes a camera_info file may have",
+        path.display(),
+        match size {
+            Some(size) => format!("{size} bytes"),
+            None => "not a regular file (a device or a pipe) that gave more bytes".to_string(),
+        }
+    )]
     TooLarge {
         /// The file.
         path: PathBuf,
-        /// Its size, bytes.
-        size: u64,
+        /// Its size, bytes, when it is a regular file (or text) with a size.
+        size: Option<u64>,
         /// The limit, bytes.
         limit: u64,
     },

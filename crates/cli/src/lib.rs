@@ -46,7 +46,7 @@ use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 use thiserror::Error;
-use vislink_core::text::echo;
+use vislink_core::text::{Short, echo};
 use vislink_io::{FileError, Input, Output};
 use vislink_replay::ReplayError;
 use vislink_sim::SimError;
@@ -380,7 +380,7 @@ pub fn write_table(
         scenario.source,
         scenario.landmarks().len(),
         scenario.steps,
-        scenario.period,
+        Short(scenario.period),
         scenario.substeps,
         match scenario.precision {
             vislink_tools::precision::Precision::F64 => "",
@@ -392,8 +392,8 @@ pub fn write_table(
         out,
         "Reconstruction errors over the steps without image; task error ‖s − s*‖ at t = {} s (tolerance {} px);\n\
          s_ref: the true features of the same task with an image at every step.\n",
-        scenario.duration(),
-        scenario.tolerance_px
+        Short(scenario.duration()),
+        Short(scenario.tolerance_px)
     )?;
     writeln!(
         out,

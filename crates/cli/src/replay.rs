@@ -160,8 +160,8 @@ pub(crate) fn command(
             vislink_tools::precision::Precision::F32 => " in f32",
         },
         summary.substeps,
-        summary.t_first,
-        summary.t_last,
+        Short(summary.t_first),
+        Short(summary.t_last),
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))?;
@@ -257,8 +257,8 @@ fn streams(
         s.late_images,
         s.scheme,
         s.substeps,
-        s.t_first,
-        s.t_last,
+        Short(s.t_first),
+        Short(s.t_last),
         s.births,
         s.deaths,
         s.max_live,

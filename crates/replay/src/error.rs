@@ -122,7 +122,11 @@ pub enum LogProblem {
         state: String,
     },
     /// A raw pixel the camera's lens cannot undistort (outside its invertible region).
-    #[error("the raw pixel ({u}, {v}) cannot be undistorted: {message}")]
+    #[error(
+        "the raw pixel ({}, {}) cannot be undistorted: {message}",
+        Short(*.u),
+        Short(*.v)
+    )]
     NotInvertible {
         /// Raw `u`, pixels.
         u: f64,

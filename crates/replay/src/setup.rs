@@ -9,7 +9,7 @@ use std::sync::Arc;
 use toml::Spanned;
 use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
-use vislink_core::text::bounded;
+use vislink_core::text::{Short, bounded};
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
 use vislink_stream::{AssociationConfig, CommonMotion};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
@@ -133,7 +133,10 @@ impl AssociationSection {
                 return Err(SetupProblem::at(
                     "association.gate_px".into(),
                     g.span(),
-                    format!("{v} is out of range: the gate is a distance in (0, 1e4] pixels"),
+                    format!(
+                        "{} is out of range: the gate is a distance in (0, 1e4] pixels",
+                        Short(v)
+                    ),
                 ));
             }
             config.gate_px = v;
@@ -201,7 +204,7 @@ impl NoiseSection {
             return Err(SetupProblem::at(
                 "noise.birth_depth".into(),
                 b.span(),
-                format!("{v} is out of range: a depth in (0, 1e6] metres"),
+                format!("{} is out of range: a depth in (0, 1e6] metres", Short(v)),
             ));
         }
         Ok(Some(v))
@@ -585,8 +588,9 @@ impl ReplaySetup {
                         "estimator.history".into(),
                         h.span(),
                         format!(
-                            "{v} is out of range: the history of late images is 0 to 60 \
-                             seconds"
+                            "{} is out of range: the history of late images is 0 to 60 \
+                             seconds",
+                            Short(v)
                         ),
                     ));
                 }

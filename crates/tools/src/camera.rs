@@ -375,7 +375,10 @@ fn lens_model(model: Option<&str>, d: Option<&[f64]>) -> Result<LensModel, (&'st
     if let Some(bad) = d.iter().find(|c| !c.is_finite() || c.abs() > 1e6) {
         return Err((
             "d",
-            format!("a distortion coefficient must be finite and at most 1e6, found {bad}"),
+            format!(
+                "a distortion coefficient must be finite and at most 1e6, found {}",
+                vislink_core::text::Short(*bad)
+            ),
         ));
     }
     Ok(match expected {

@@ -12,7 +12,10 @@ pub enum ArmError {
     #[error("an arm needs at least one joint, got none")]
     NoJoints,
     /// A Denavit–Hartenberg parameter is NaN or infinite.
-    #[error("joint {joint} (from 1): DH parameter {parameter} = {value} is not finite")]
+    #[error(
+        "joint {joint} (from 1): DH parameter {parameter} = {} is not finite",
+        vislink_core::text::Short(*.value)
+    )]
     NonFiniteParameter {
         /// Joint number, counted from 1 (base side), as in DH tables.
         joint: usize,
