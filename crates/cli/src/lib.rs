@@ -23,12 +23,16 @@
 //!   (architecture, "Replay format"; [`vislink_replay`]);
 //! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
 //!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]);
+//! - `vislink inputs --poses POSES.txt --out INPUTS.csv` writes a free camera's inputs
+//!   from a trajectory of poses ([`vislink_tools::poses`]);
 //! - `vislink noise [SCENARIO.toml] [--seeds 100]` runs a noisy scenario over many noise
 //!   seeds: the plain reconstruction against the filter's ([`vislink_sim::noise_study`]).
 //!
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
 mod blackout;
+mod files;
+mod inputs;
 mod noise;
 mod plots;
 mod progress;
@@ -42,7 +46,7 @@ use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 use thiserror::Error;
-use vislink_core::text::echo;
+use vislink_core::text::{Short, echo};
 use vislink_io::{FileError, Input, Output};
 use vislink_replay::ReplayError;
 use vislink_sim::SimError;
@@ -103,7 +107,7 @@ pub enum CliError {
     long_about = "Keeps a vision-based robot task running when the camera image is lost.\n\
                   Without a command, runs `vislink simulate` on the bundled paper scenario."
 )]
-#[command(args_conflicts_with_subcommands = true)]
+#[command(subcommand_precedence_over_arg = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -139,6 +143,9 @@ enum Command {
     /// Measures re-acquisition after blackouts of growing length on biased odometry, with
     /// clutter: the detections given their right label and the clutter rejected, per scheme.
     Reacquire(reacquire::ReacquireArgs),
+    /// Writes a free camera's INPUTS.csv from a trajectory of its poses (TUM format): the
+    /// body twist between consecutive poses, by the SE(3) logarithm.
+    Inputs(inputs::InputsArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -267,6 +274,13 @@ fn run_with(
                     _ => CliError::Arguments(text),
                 }
             })?;
+    if cli.command.is_some() && cli.simulate.any() {
+        return Err(CliError::Arguments(
+            "error: a scenario, --bundled, --out or --baseline before a command belongs to \
+             `vislink simulate`: write them after the command\n"
+                .into(),
+        ));
+    }
     let context = Context {
         registry,
         limit: cli.max_memory,
@@ -277,6 +291,7 @@ fn run_with(
         Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
         Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
+        Some(Command::Inputs(a)) => inputs::command(&a, out),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }
@@ -365,7 +380,7 @@ pub fn write_table(
         scenario.source,
         scenario.landmarks().len(),
         scenario.steps,
-        scenario.period,
+        Short(scenario.period),
         scenario.substeps,
         match scenario.precision {
             vislink_tools::precision::Precision::F64 => "",
@@ -377,8 +392,8 @@ pub fn write_table(
         out,
         "Reconstruction errors over the steps without image; task error ‖s − s*‖ at t = {} s (tolerance {} px);\n\
          s_ref: the true features of the same task with an image at every step.\n",
-        scenario.duration(),
-        scenario.tolerance_px
+        Short(scenario.duration()),
+        Short(scenario.tolerance_px)
     )?;
     writeln!(
         out,
