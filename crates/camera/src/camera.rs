@@ -1,7 +1,8 @@
 //! The calibrated camera: intrinsics, a lens and an image (math §14).
 
 use crate::error::RegionLimit;
-use crate::lens::{InvertibleRegion, Lens};
+use crate::fold::first_fold;
+use crate::lens::{InvertibleRegion, Lens, MAX_CHECKED_RADIUS};
 use crate::{CameraError, Intrinsics};
 use nalgebra::Point3;
 use vislink_core::{Camera, ImageView, Scalar};
@@ -23,7 +24,11 @@ use vislink_core::{Camera, ImageView, Scalar};
 /// The camera's invertible region is the lens's, cut at the farthest image corner when the
 /// image size is known and the corners are nearer (math §14.3): the calibration saw no point
 /// beyond the image, so the model is not trusted there. Points and pixels outside it are
-/// refused with [`CameraError::OutsideRegion`].
+/// refused with [`CameraError::OutsideRegion`]. A calibration whose distortion folds inside
+/// the image is refused when the camera is made ([`CameraError::FoldsInImage`]), and so is
+/// any lens whose distortion is not one-to-one over the region the camera would use
+/// ([`CameraError::NotOneToOne`]). Every result is finite or an error
+/// ([`CameraError::NotFinite`]).
 #[derive(Debug)]
 pub struct CalibratedCamera<T: Scalar = f64> {
     intrinsics: Intrinsics<T>,
@@ -37,9 +42,12 @@ impl<T: Scalar> CalibratedCamera<T> {
     /// pixels if `image_size = Some((width, height))`.
     ///
     /// # Errors
-    /// [`CameraError::InvalidParameter`] if a size is not finite and positive; the error of
-    /// the lens's [`Lens::undistort`] if an image corner inside its region cannot be
-    /// undistorted.
+    /// [`CameraError::InvalidParameter`] if a size is not finite and positive;
+    /// [`CameraError::FoldsInImage`] if an image corner lies beyond the lens's fold (the
+    /// calibration is not one-to-one over the image); [`CameraError::NotOneToOne`] if the
+    /// distortion folds inside the region the camera would use (a user's lens whose region
+    /// claims too much); the error of the lens's [`Lens::undistort`] if an image corner
+    /// inside its region cannot be undistorted.
     pub fn new(
         intrinsics: Intrinsics<T>,
         lens: Box<dyn Lens<T>>,
@@ -49,33 +57,13 @@ impl<T: Scalar> CalibratedCamera<T> {
         if let Some((width, height)) = image_size {
             CameraError::check_positive("image width (px)", width.as_f64())?;
             CameraError::check_positive("image height (px)", height.as_f64())?;
-            let mut corner_radius = T::zero();
-            let mut corner_distorted = T::zero();
-            let mut all_inside = true;
-            for (u, v) in [
-                (T::zero(), T::zero()),
-                (width, T::zero()),
-                (T::zero(), height),
-                (width, height),
-            ] {
-                let (xd, yd) = intrinsics.to_normalized(u, v);
-                match lens.undistort(xd, yd) {
-                    Ok((x, y)) => {
-                        corner_radius = corner_radius.max(x.hypot(y));
-                        corner_distorted = corner_distorted.max(xd.hypot(yd));
-                    }
-                    Err(CameraError::OutsideRegion { .. }) => all_inside = false,
-                    Err(error) => return Err(error),
-                }
-            }
-            if all_inside && corner_radius < region.radius {
-                region = InvertibleRegion {
-                    radius: corner_radius,
-                    distorted_radius: corner_distorted,
-                    limit: RegionLimit::ImageCorners,
-                };
+            if let Some(corners) = corner_region(&intrinsics, lens.as_ref(), width, height)?
+                && corners.radius < region.radius
+            {
+                region = corners;
             }
         }
+        check_one_to_one(lens.as_ref(), &region)?;
         Ok(CalibratedCamera {
             intrinsics,
             lens,
@@ -147,7 +135,10 @@ impl<T: Scalar> CalibratedCamera<T> {
         CameraError::check_finite("normalized y", y.as_f64())?;
         let (xd, yd) = self.lens.distort(x, y);
         self.check_region(x, y, xd.hypot(yd))?;
-        Ok(self.intrinsics.to_pixel(xd, yd))
+        let name = self.lens.name();
+        let (xd, yd) = finite("distorting the normalized point", name, (x, y), (xd, yd))?;
+        let pixel = self.intrinsics.to_pixel(xd, yd);
+        finite("the raw pixel of the normalized point", name, (x, y), pixel)
     }
 
     /// The undistorted normalized point of the raw pixel `(u, v)`: `(xd, yd) = ((u − u0) / fx,
@@ -160,8 +151,11 @@ impl<T: Scalar> CalibratedCamera<T> {
     pub fn raw_to_normalized(&self, u: T, v: T) -> Result<(T, T), CameraError> {
         CameraError::check_finite("raw pixel u", u.as_f64())?;
         CameraError::check_finite("raw pixel v", v.as_f64())?;
+        let name = self.lens.name();
         let (xd, yd) = self.intrinsics.to_normalized(u, v);
+        let (xd, yd) = finite("normalizing the raw pixel", name, (u, v), (xd, yd))?;
         let (x, y) = self.lens.undistort(xd, yd)?;
+        let (x, y) = finite("undistorting the raw pixel", name, (u, v), (x, y))?;
         self.check_region(x, y, xd.hypot(yd))?;
         Ok((x, y))
     }
@@ -174,7 +168,12 @@ impl<T: Scalar> CalibratedCamera<T> {
     pub fn raw_to_state(&self, u: T, v: T) -> Result<(T, T), CameraError> {
         let (x, y) = self.raw_to_normalized(u, v)?;
         let f = self.intrinsics.fx();
-        Ok((f * x, f * y))
+        finite(
+            "the feature state of the raw pixel",
+            self.lens.name(),
+            (u, v),
+            (f * x, f * y),
+        )
     }
 
     /// The raw pixel of the feature state `(X, Y)`: the normalized point `(X / fx, Y / fx)`
@@ -183,6 +182,8 @@ impl<T: Scalar> CalibratedCamera<T> {
     /// # Errors
     /// Those of [`CalibratedCamera::normalized_to_raw`].
     pub fn state_to_raw(&self, state_x: T, state_y: T) -> Result<(T, T), CameraError> {
+        CameraError::check_finite("feature state X (px)", state_x.as_f64())?;
+        CameraError::check_finite("feature state Y (px)", state_y.as_f64())?;
         let f = self.intrinsics.fx();
         self.normalized_to_raw(state_x / f, state_y / f)
     }
@@ -210,6 +211,104 @@ impl<T: Scalar> CalibratedCamera<T> {
             None => u.is_finite() && v.is_finite(),
             Some((width, height)) => u >= T::zero() && u < width && v >= T::zero() && v < height,
         }
+    }
+}
+
+/// The disc through the farthest image corner, or `None` if a corner lies beyond the edge of
+/// the lens's domain (a fisheye's corners beyond 90°).
+///
+/// # Errors
+/// [`CameraError::FoldsInImage`] if a corner lies beyond the lens's fold; the error of the
+/// lens's [`Lens::undistort`] if a corner inside its region cannot be undistorted.
+fn corner_region<T: Scalar>(
+    intrinsics: &Intrinsics<T>,
+    lens: &dyn Lens<T>,
+    width: T,
+    height: T,
+) -> Result<Option<InvertibleRegion<T>>, CameraError> {
+    let mut corner_radius = T::zero();
+    let mut corner_distorted = T::zero();
+    for (u, v) in [
+        (T::zero(), T::zero()),
+        (width, T::zero()),
+        (T::zero(), height),
+        (width, height),
+    ] {
+        let (xd, yd) = intrinsics.to_normalized(u, v);
+        match lens.undistort(xd, yd) {
+            Ok((x, y)) => {
+                corner_radius = corner_radius.max(x.hypot(y));
+                corner_distorted = corner_distorted.max(xd.hypot(yd));
+            }
+            Err(CameraError::OutsideRegion { limit, .. }) => {
+                let region = lens.region();
+                return match limit {
+                    RegionLimit::Monotonicity | RegionLimit::Fold { .. } => {
+                        Err(CameraError::FoldsInImage {
+                            lens: lens.name(),
+                            u: u.as_f64(),
+                            v: v.as_f64(),
+                            limit_radius: region.radius.as_f64(),
+                            limit: region.limit,
+                        })
+                    }
+                    _ => Ok(None),
+                };
+            }
+            Err(error) => return Err(error),
+        }
+    }
+    Ok(Some(InvertibleRegion {
+        radius: corner_radius,
+        distorted_radius: corner_distorted,
+        limit: RegionLimit::ImageCorners,
+    }))
+}
+
+/// Checks that any lens, a user's included, is one-to-one over the region the camera uses
+/// (out to [`MAX_CHECKED_RADIUS`] if it is unbounded): a positive Jacobian determinant and
+/// circles whose images turn around the centre (math §14.3), with no conditioning floor (a
+/// built-in lens's region already has one).
+///
+/// # Errors
+/// [`CameraError::NotOneToOne`] naming the first point where the distortion folds.
+fn check_one_to_one<T: Scalar>(
+    lens: &dyn Lens<T>,
+    region: &InvertibleRegion<T>,
+) -> Result<(), CameraError> {
+    let up_to = region.radius.as_f64().min(MAX_CHECKED_RADIUS);
+    match first_fold(lens, up_to, 0.0) {
+        None => Ok(()),
+        Some(fold) => Err(CameraError::NotOneToOne {
+            lens: lens.name(),
+            x: fold.x,
+            y: fold.y,
+            region_radius: region.radius.as_f64(),
+        }),
+    }
+}
+
+/// `output` if both its values are finite.
+///
+/// # Errors
+/// [`CameraError::NotFinite`] naming the operation, the input and the output.
+pub(crate) fn finite<T: Scalar>(
+    operation: &'static str,
+    lens: &'static str,
+    input: (T, T),
+    output: (T, T),
+) -> Result<(T, T), CameraError> {
+    if output.0.is_finite() && output.1.is_finite() {
+        Ok(output)
+    } else {
+        Err(CameraError::NotFinite {
+            operation,
+            lens,
+            input_x: input.0.as_f64(),
+            input_y: input.1.as_f64(),
+            output_x: output.0.as_f64(),
+            output_y: output.1.as_f64(),
+        })
     }
 }
 

@@ -2,9 +2,10 @@
 
 use std::path::PathBuf;
 use thiserror::Error;
+use vislink_core::text::Short;
 
 /// Which bound limits a lens's invertible region (math §14.3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RegionLimit {
     /// The model is invertible over its whole domain: every normalized point for a plumb bob,
     /// every direction up to 90° off the axis for a fisheye.
@@ -14,6 +15,19 @@ pub enum RegionLimit {
     Monotonicity,
     /// The farthest image corner: the calibration saw no point beyond the image.
     ImageCorners,
+    /// The distortion, tangential terms included, stops being one-to-one (or well
+    /// conditioned) just beyond the region: at the undistorted normalized point `(x, y)` its
+    /// Jacobian's least singular value falls below [`MIN_RADIAL_SLOPE`](crate::MIN_RADIAL_SLOPE)
+    /// or the image of the circle through it stops turning around the centre (math §14.3).
+    Fold {
+        /// Normalized `x` of the first point found where the distortion folds.
+        x: f64,
+        /// Normalized `y` of that point.
+        y: f64,
+    },
+    /// The largest radius checked for folds, [`MAX_CHECKED_RADIUS`](crate::MAX_CHECKED_RADIUS)
+    /// (89.94° off the axis): no fold was found within it, nothing beyond it is trusted.
+    CheckedRadius,
 }
 
 impl std::fmt::Display for RegionLimit {
@@ -24,8 +38,26 @@ impl std::fmt::Display for RegionLimit {
                 "the fold of the radial map (its slope falls below MIN_RADIAL_SLOPE)"
             }
             RegionLimit::ImageCorners => "the farthest image corner",
+            RegionLimit::Fold { x, y } => {
+                return write!(
+                    f,
+                    "the fold of the distortion at normalized ({}, {}) (radius {}): beyond it \
+                     two points would share a pixel",
+                    Short(rounded(*x)),
+                    Short(rounded(*y)),
+                    Short(rounded(x.hypot(*y)))
+                );
+            }
+            RegionLimit::CheckedRadius => {
+                "the largest radius checked for folds (MAX_CHECKED_RADIUS, 89.94 degrees off the axis)"
+            }
         })
     }
+}
+
+/// `x` rounded to 4 decimals (a location in a message), without a negative zero.
+fn rounded(x: f64) -> f64 {
+    (x * 1e4).round() / 1e4 + 0.0
 }
 
 /// Every error of vislink-camera: invalid parameters, points the lens cannot invert or
@@ -102,6 +134,65 @@ pub enum CameraError {
         y: f64,
         /// The Jacobian's determinant there.
         determinant: f64,
+    },
+    /// A calibration whose distortion is not one-to-one over the image: an image corner lies
+    /// beyond the lens's fold, so two points of the image would share a pixel (math §14.3).
+    #[error(
+        "the {lens} calibration folds inside the image: the image corner ({}, {}) px lies \
+         beyond {limit}; the distortion is one-to-one only for r <= {}, so the calibration is \
+         refused",
+        Short(*u), Short(*v), Short(rounded(*limit_radius))
+    )]
+    FoldsInImage {
+        /// The lens model's name.
+        lens: &'static str,
+        /// The raw pixel of the image corner beyond the fold.
+        u: f64,
+        /// See `u`.
+        v: f64,
+        /// The lens region's undistorted radius.
+        limit_radius: f64,
+        /// What sets it (where the distortion folds).
+        limit: RegionLimit,
+    },
+    /// A lens (a user's included) whose distortion is not one-to-one over the region the
+    /// camera would use: its Jacobian determinant stops being positive, or a circle's image
+    /// stops turning around the centre, at `(x, y)` (math §14.3).
+    #[error(
+        "the {lens} distortion folds at normalized ({}, {}) (radius {}), inside the region \
+         r <= {} the camera would use: two points there would share a pixel, so the lens is \
+         refused",
+        Short(rounded(*x)), Short(rounded(*y)), Short(rounded(x.hypot(*y))), Short(*region_radius)
+    )]
+    NotOneToOne {
+        /// The lens model's name.
+        lens: &'static str,
+        /// Normalized `x` of the first point found where the distortion folds.
+        x: f64,
+        /// See `x`.
+        y: f64,
+        /// The undistorted radius of the region the camera would use.
+        region_radius: f64,
+    },
+    /// A lens function's result is not finite (an overflow of a finite input far outside any
+    /// image).
+    #[error(
+        "{operation} of ({}, {}) with the {lens} lens gives the non-finite ({}, {})",
+        Short(*input_x), Short(*input_y), Short(*output_x), Short(*output_y)
+    )]
+    NotFinite {
+        /// What was computed (`"distorting the normalized point"`, ...).
+        operation: &'static str,
+        /// The lens model's name.
+        lens: &'static str,
+        /// The input.
+        input_x: f64,
+        /// See `input_x`.
+        input_y: f64,
+        /// The non-finite output.
+        output_x: f64,
+        /// See `output_x`.
+        output_y: f64,
     },
     /// A point to project is not strictly in front of the camera, or not finite.
     #[error(

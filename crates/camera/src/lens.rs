@@ -15,14 +15,19 @@ pub const MAX_NEWTON_ITERATIONS: usize = 50;
 /// falls below this floor: rounding is then amplified at most twentyfold.
 pub const MIN_RADIAL_SLOPE: f64 = 0.05;
 
+/// The largest undistorted normalized radius checked for folds when a lens with tangential
+/// terms has no radial bound: `tan 89.94°`. A lens is not trusted beyond it.
+pub const MAX_CHECKED_RADIUS: f64 = 1000.0;
+
 /// The disc of undistorted normalized image coordinates `r = sqrt(x² + y²) <= radius` in which
 /// a lens model is trusted and invertible (math §14.3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InvertibleRegion<T: Scalar = f64> {
     /// Largest undistorted normalized radius `r`; infinite when unbounded.
     pub radius: T,
-    /// Distorted normalized radius reached at `radius` by the radial part of the model
-    /// (`ρ(radius)`); infinite when unbounded.
+    /// The least distorted normalized radius on the region's boundary circle (`ρ(radius)` for
+    /// a radial model): every distorted point nearer the centre is the image of exactly one
+    /// point of the region. Infinite when unbounded.
     pub distorted_radius: T,
     /// What sets the radius.
     pub limit: RegionLimit,
@@ -131,7 +136,8 @@ pub(crate) fn outside<T: Scalar, L: Lens<T> + ?Sized>(
 /// [`CameraError::SingularJacobian`] if `|det J|` falls to rounding level;
 /// [`CameraError::OutsideRegion`] if the answer leaves [`Lens::region`], or if the iteration
 /// fails for a point whose distorted radius exceeds the region's;
-/// [`CameraError::NotConverged`] if the cap is reached.
+/// [`CameraError::NotConverged`] if the cap is reached; [`CameraError::NotFinite`] if the
+/// answer is not finite.
 pub fn newton_undistort<T: Scalar, L: Lens<T> + ?Sized>(
     lens: &L,
     xd: T,
@@ -223,6 +229,7 @@ pub fn newton_undistort_counted<T: Scalar, L: Lens<T> + ?Sized>(
             if !region.contains(x, y) {
                 return Err(outside(lens, x.hypot(y), xd.hypot(yd)));
             }
+            let (x, y) = crate::camera::finite("undistorting", lens.name(), (xd, yd), (x, y))?;
             return Ok(((x, y), iteration));
         }
         if !decreased || !last_step.is_finite() {

@@ -40,6 +40,7 @@ mod camera;
 mod camera_info;
 mod equidistant;
 mod error;
+mod fold;
 mod intrinsics;
 mod lens;
 mod plumb_bob;
@@ -50,8 +51,8 @@ pub use equidistant::Equidistant;
 pub use error::{CameraError, RegionLimit};
 pub use intrinsics::Intrinsics;
 pub use lens::{
-    InvertibleRegion, Lens, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE, NoDistortion,
-    newton_undistort, newton_undistort_counted,
+    InvertibleRegion, Lens, MAX_CHECKED_RADIUS, MAX_NEWTON_ITERATIONS, MIN_RADIAL_SLOPE,
+    NoDistortion, newton_undistort, newton_undistort_counted,
 };
 pub use plumb_bob::PlumbBob;
 pub use vislink_core::Scalar;

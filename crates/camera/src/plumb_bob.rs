@@ -2,7 +2,10 @@
 
 use crate::CameraError;
 use crate::error::RegionLimit;
-use crate::lens::{InvertibleRegion, Lens, MIN_RADIAL_SLOPE, first_positive_root};
+use crate::fold::{first_fold, inner_distorted_radius};
+use crate::lens::{
+    InvertibleRegion, Lens, MAX_CHECKED_RADIUS, MIN_RADIAL_SLOPE, first_positive_root,
+};
 use vislink_core::Scalar;
 
 /// The plumb-bob lens of OpenCV and ROS, coefficients `k1 k2 p1 p2 k3` in that order (math
@@ -14,10 +17,17 @@ use vislink_core::Scalar;
 /// yd = y a + p1 (r² + 2 y²) + 2 p2 x y
 /// ```
 ///
-/// Its invertible region is set by the radial part `ρ(r) = r a(r)`: the disc up to the first
-/// radius where `ρ'(r) = 1 + 3 k1 r² + 5 k2 r⁴ + 7 k3 r⁶` falls below
-/// [`MIN_RADIAL_SLOPE`](crate::MIN_RADIAL_SLOPE) (math §14.3). The inverse is the default
-/// Newton iteration ([`newton_undistort`](crate::newton_undistort)).
+/// Its invertible region is the disc where the whole map, tangential terms included, is
+/// one-to-one and well conditioned (math §14.3): up to the first radius where the radial
+/// slope `ρ'(r) = 1 + 3 k1 r² + 5 k2 r⁴ + 7 k3 r⁶` of `ρ(r) = r a(r)` falls below
+/// [`MIN_RADIAL_SLOPE`](crate::MIN_RADIAL_SLOPE) (found exactly, as a polynomial root), and,
+/// when `p1` or `p2` is not zero, up to the first circle where the Jacobian's least singular
+/// value falls below that floor or the circle's image stops turning around the centre
+/// (sampled, then bisected: a tangential fold, [`RegionLimit::Fold`](crate::RegionLimit::Fold),
+/// which names where). Both conditions together make the map one-to-one on the disc (the
+/// boundary-injectivity theorem). No lens is trusted beyond
+/// [`MAX_CHECKED_RADIUS`](crate::MAX_CHECKED_RADIUS) once it has tangential terms. The inverse
+/// is the default Newton iteration ([`newton_undistort`](crate::newton_undistort)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlumbBob<T: Scalar = f64> {
     k1: T,
@@ -46,7 +56,7 @@ impl<T: Scalar> PlumbBob<T> {
         let (wk1, wk2, wk3) = (k1.as_f64(), k2.as_f64(), k3.as_f64());
         // ρ'(r) − floor as a polynomial in s = r².
         let slope = [1.0 - MIN_RADIAL_SLOPE, 3.0 * wk1, 5.0 * wk2, 7.0 * wk3];
-        let region = match cauchy_bound(&slope).and_then(|hi| first_positive_root(&slope, hi)) {
+        let radial = match cauchy_bound(&slope).and_then(|hi| first_positive_root(&slope, hi)) {
             None => InvertibleRegion::unbounded(),
             Some(s) => {
                 let radius = s.sqrt();
@@ -57,14 +67,44 @@ impl<T: Scalar> PlumbBob<T> {
                 }
             }
         };
-        Ok(PlumbBob {
+        let mut lens = PlumbBob {
             k1,
             k2,
             p1,
             p2,
             k3,
-            region,
-        })
+            region: radial,
+        };
+        if p1 != T::zero() || p2 != T::zero() {
+            lens.region = lens.tangential_region();
+        }
+        Ok(lens)
+    }
+
+    /// The region once the tangential terms are counted: the radial region, cut at the first
+    /// fold of the whole map (math §14.3), and at [`MAX_CHECKED_RADIUS`] if the radial region
+    /// is unbounded.
+    fn tangential_region(&self) -> InvertibleRegion<T> {
+        let radial = self.region;
+        let up_to = radial.radius.as_f64().min(MAX_CHECKED_RADIUS);
+        match first_fold(self as &dyn Lens<T>, up_to, MIN_RADIAL_SLOPE) {
+            Some(fold) => InvertibleRegion {
+                radius: T::of(fold.radius),
+                distorted_radius: T::of(inner_distorted_radius(self as &dyn Lens<T>, fold.radius)),
+                limit: RegionLimit::Fold {
+                    x: fold.x,
+                    y: fold.y,
+                },
+            },
+            None => InvertibleRegion {
+                radius: T::of(up_to),
+                distorted_radius: T::of(inner_distorted_radius(self as &dyn Lens<T>, up_to)),
+                limit: match radial.limit {
+                    RegionLimit::Unbounded => RegionLimit::CheckedRadius,
+                    limit => limit,
+                },
+            },
+        }
     }
 
     /// The coefficients `[k1, k2, p1, p2, k3]`.

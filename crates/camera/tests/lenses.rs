@@ -80,14 +80,23 @@ fn newton_iterations_stay_few_over_the_image() {
 
 /// Lens-only round trips up to the lens's own region (no image to cut it).
 #[test]
-fn lenses_round_trip_to_1e_12_up_to_the_monotonicity_limit() {
+fn lenses_round_trip_to_1e_12_up_to_their_fold() {
     let lenses: [(&str, Box<dyn Lens>); 2] = [
         ("folding plumb_bob", Box::new(folding_plumb_bob())),
         ("folding equidistant", Box::new(folding_fisheye())),
     ];
     for (name, lens) in lenses {
         let region = lens.region();
-        assert_eq!(region.limit, RegionLimit::Monotonicity, "{name}");
+        // The folding plumb bob's small tangential terms move its fold a little inside the
+        // radial one: the limit is then the fold of the whole map.
+        assert!(
+            matches!(
+                region.limit,
+                RegionLimit::Monotonicity | RegionLimit::Fold { .. }
+            ),
+            "{name}: {}",
+            region.limit
+        );
         let mut rng = Rng::new(3);
         let mut worst: f64 = 0.0;
         for i in 0..20_000 {

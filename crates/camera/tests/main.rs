@@ -5,6 +5,7 @@
 mod support;
 
 mod camera_info;
+mod folds;
 mod lenses;
 mod opencv;
 mod region;

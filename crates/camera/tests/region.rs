@@ -95,16 +95,12 @@ fn pixels_and_points_beyond_the_fold_are_refused() {
         // A point beyond the fold cannot be projected: its pixel would also be that of a
         // point inside.
         let p = Point3::new(1.05 * region.radius, 0.0, 1.0);
-        assert_outside(
-            camera.project(&p).unwrap_err(),
-            RegionLimit::Monotonicity,
-            name,
-        );
+        assert_outside(camera.project(&p).unwrap_err(), region.limit, name);
         // A pixel whose distorted radius no point of the region reaches.
         let u = 320.0 + 300.0 * region.distorted_radius * 1.01;
         assert_outside(
             camera.raw_to_normalized(u, 240.0).unwrap_err(),
-            RegionLimit::Monotonicity,
+            region.limit,
             name,
         );
         assert_outside(
@@ -112,7 +108,7 @@ fn pixels_and_points_beyond_the_fold_are_refused() {
                 .lens()
                 .undistort(0.0, -1.01 * region.distorted_radius)
                 .unwrap_err(),
-            RegionLimit::Monotonicity,
+            region.limit,
             name,
         );
         // Just inside, both ways.
@@ -124,20 +120,28 @@ fn pixels_and_points_beyond_the_fold_are_refused() {
 }
 
 #[test]
-fn a_fold_inside_the_image_limits_the_camera() {
-    // Wide pixels: the image corners lie beyond the fold of the lens.
-    let camera = camera(
-        [300.0, 300.0, 320.0, 240.0],
-        Box::new(folding_plumb_bob()),
-        (640.0, 480.0),
-    );
-    assert_eq!(camera.region().limit, RegionLimit::Monotonicity);
-    assert_outside(
-        camera.raw_to_normalized(0.0, 0.0).unwrap_err(),
-        RegionLimit::Monotonicity,
-        "plumb_bob",
-    );
-    assert!(camera.raw_to_normalized(320.0, 240.0).is_ok());
+fn a_fold_inside_the_image_is_refused() {
+    // Wide pixels: the image corners lie beyond the fold of the lens, so two points of the
+    // image would share a pixel.
+    for lens in [
+        Box::new(folding_plumb_bob()) as Box<dyn Lens>,
+        Box::new(folding_fisheye()),
+    ] {
+        let name = lens.name();
+        let error = CalibratedCamera::new(
+            Intrinsics::new(300.0, 300.0, 320.0, 240.0).unwrap(),
+            lens,
+            Some((640.0, 480.0)),
+        )
+        .unwrap_err();
+        let message = error.to_string();
+        assert!(
+            matches!(error, CameraError::FoldsInImage { lens, .. } if lens == name),
+            "{message}"
+        );
+        assert!(message.contains("folds inside the image"), "{message}");
+        assert!(message.contains("fold of the"), "{message}");
+    }
 }
 
 #[test]
