@@ -16,8 +16,42 @@ _Floats = Union[npt.ArrayLike, Sequence[float]]
 
 class VislinkError(ValueError):
     """A vislink call failed: an unreadable or invalid setup, log or scenario (the message
-    names the file, line, column or key), an unknown name, or an estimator that refused a
-    call. Its message is the Rust error's text, as the command line prints it."""
+    names the file, line, column or key), an unknown name, a wrong shape or dtype (named
+    with the argument), or an estimator that refused a call. Its message is the Rust
+    error's text, as the command line prints it, the command line's flags named as the
+    arguments. An exception raised by a Python feature or robot is its `__cause__`."""
+
+class NotInitializedError(VislinkError, RuntimeError):
+    """A call that needs the estimator started first (`initialize`, `start`)."""
+
+class VislinkWarning(UserWarning):
+    """What the command line warns about on its standard error (a reconstructed feature
+    that left the image), given to `warnings.warn` with this category."""
+
+class DenseOutput:
+    """The estimates of a replay at any time between its first and last rows (`replay(...,
+    dense=True)`): at a row's time, that row's estimate bit for bit; between rows, the
+    scheme's prediction from the previous row's estimate under its held inputs."""
+
+    def __call__(self, t: _Floats) -> Dict[str, npt.NDArray[np.float64]]:
+        """`t` and the state's columns (`X1, Y1, Z1, ...`) at the times `t`."""
+    @property
+    def interval(self) -> Tuple[float, float]:
+        """The log's first and last times."""
+
+def check_feature(
+    feature: Any,
+    state: _Floats,
+    twists: int = 20,
+    seed: int = 0,
+    step: float = 1e-6,
+    tolerance: float = 1e-6,
+) -> Dict[str, Optional[float]]:
+    """Checks a feature written in Python at `state`: `rate(state, v)` against
+    `interaction(state) @ v` for `twists` random twists, and, when it has `displace`, every
+    column of `interaction` against central differences of `displace` under the basis
+    motions. Returns the worst relative differences (`rate`, `interaction`, None without
+    `displace`); raises VislinkError naming the worst component over `tolerance`."""
 
 def schemes() -> List[str]:
     """The built-in schemes' names (`euler`, `rk4`, `abm4`, `bdf4`, `held-twist`, `exact`,
@@ -34,12 +68,17 @@ def replay(
     log: _Path,
     scheme: Optional[str] = None,
     substeps: Optional[int] = None,
-) -> Dict[str, npt.NDArray[np.float64]]:
+    t_eval: Optional[_Floats] = None,
+    dense: bool = False,
+) -> Any:
     """Replays LOG.csv with SETUP.toml: EST.csv's columns (`t`, `X1`, `Y1`, `Z1`, ...,
-    `measured`, the filter's and the image's columns when there are) as 1-D float64 arrays,
-    in the file's column order, equal bit for bit to what `vislink replay` writes. An empty
-    cell is NaN. `scheme` and `substeps` override the setup's `[estimator]`. Releases the
-    GIL. Raises VislinkError with the command line's message."""
+    `measured`, the filter's and the image's columns, `measured1 ... measuredn`) as 1-D
+    float64 arrays, in the file's column order, equal bit for bit to what `vislink replay`
+    writes, and `measured_points`, the per-point mask (a rows x n bool array). An empty
+    cell is NaN. `scheme` and `substeps` override the setup's `[estimator]`. With `t_eval`,
+    returns instead `t` and the state's columns at those times; with `dense`, a pair
+    `(estimates, DenseOutput)`. Warns (VislinkWarning) where the command line warns.
+    Releases the GIL. Raises VislinkError with the command line's message."""
 
 def replay_streams(
     setup: _Path,
@@ -80,11 +119,19 @@ class StreamEstimator:
     distance. Raises VislinkError with the reason (the track's label, the time)."""
 
     def __init__(
-        self, setup: _Path, scheme: Optional[str] = None, substeps: Optional[int] = None
+        self,
+        setup: _Path,
+        scheme: Optional[str] = None,
+        substeps: Optional[int] = None,
+        future: str = "advance",
     ) -> None:
         """The estimator of the setup's robot, camera (a calibrated camera's raw image
         decides what is in view), scheme, sub-steps per stretch, twist mode, history and
-        association settings; `scheme` and `substeps` override the setup's."""
+        association settings; `scheme` and `substeps` override the setup's. `future` is the
+        policy for an image stamped after the present: "advance" (integrate the held inputs
+        up to it, as the stream replay does) or "refuse" (raise). An event before `start`'s
+        `t0` or at a non-finite time is refused; reads before `start` raise
+        NotInitializedError."""
     def start(
         self,
         t0: float,
@@ -101,14 +148,17 @@ class StreamEstimator:
     def image(
         self,
         t: float,
-        ids: Sequence[str],
+        ids: Union[str, Sequence[str]],
         xy: npt.ArrayLike,
         z: Optional[_Floats] = None,
     ) -> Dict[str, Any]:
-        """The image taken at `t`: labels `ids` (empty: unlabelled), feature states `xy`
-        (N x 2, pixels relative to the principal point; a calibrated camera's
-        `raw_to_state`), depths `z` (N, NaN where unknown). Returns `{"fused", "born",
+        """The image taken at `t`: labels `ids` (empty: unlabelled; one label as a str),
+        feature states `xy` ((N, 2), one point as (2,), none as []; pixels relative to the
+        principal point; a calibrated camera's `raw_to_state`), depths `z` (N, NaN where
+        unknown). Returns `{"fused", "born",
         "late", "too_old", "associated", "unassigned", "flagged"}`. A failed image changes nothing."""
+    def inputs(self, table: _Floats) -> None:
+        """Input events in one call: rows `[t, u_1, ..., u_m]`, as `input` in a loop."""
     def advance(self, t: float) -> None:
         """Integrates the held inputs up to `t`, to read the estimate there."""
     @property
@@ -252,11 +302,15 @@ class Estimator:
         `rate(state, twist)` (dim values; twist = [Vx, Vy, Vz, Wx, Wy, Wz], camera frame)
         and `interaction(state)` (a dim x 6 array); optionally `hidden` (indices of the
         components the image does not measure), `names` and `check_state(state)` (raising
-        on a state outside the feature's domain). `robot` is a robot kind's name with its
-        parameters, or a robot written in Python: `inputs` and `configuration` (lists of
-        names), `jacobian(q)` (the 6 x m camera Jacobian), `advance(q, q_dot, dt)`, and
-        optionally `camera_pose(q)` (a 4 x 4 matrix). Each evaluation is one Python call
-        (see examples/numpy_feature.py)."""
+        on a state outside the feature's domain) and `displace(state, motion)` (the state
+        after the camera's rigid motion `motion`, a 4 x 4 matrix: the new camera pose in the
+        old camera frame; what `exact` and `held-twist` need). `robot` is a robot kind's
+        name with its parameters, or a robot written in Python: `inputs` and
+        `configuration` (lists of names), `jacobian(q)` (the 6 x m camera Jacobian),
+        `advance(q, q_dot, dt)`, and optionally `camera_pose(q)` (a 4 x 4 matrix). Each
+        evaluation of the rate is one Python call for the whole feature, numpy arrays in
+        and out (see examples/numpy_feature.py). An exception raised there is the
+        `__cause__` of the VislinkError raised."""
     @property
     def dim(self) -> int:
         """The state's dimension (3 n for points; a Python feature's dim)."""
@@ -280,13 +334,19 @@ class Estimator:
         setup robot's start."""
     def predict(self, inputs: _Floats, period: float) -> None:
         """One control period of `period` s under the robot's `inputs`."""
+    def predict_many(
+        self, inputs: _Floats, periods: Union[float, _Floats]
+    ) -> npt.NDArray[np.float64]:
+        """`k` control periods in one call: `inputs` k x m (one row per period), `periods`
+        k durations or one; returns the states after each period, k x dim."""
     def measure(self, state: _Floats) -> None:
         """Re-anchors the given components (`3 n` values, NaN where not measured)."""
     def set_configuration(self, configuration: _Floats) -> None:
         """Replaces the robot's configuration by a measured one."""
     @property
     def state(self) -> npt.NDArray[np.float64]:
-        """The state at the current time (a copy)."""
+        """The state at the current time (a copy); NotInitializedError before
+        `initialize`."""
     @property
     def configuration(self) -> npt.NDArray[np.float64]:
         """The robot's configuration at the current time (a copy)."""
@@ -310,7 +370,8 @@ class Estimator:
 class Filter:
     """The live filter of a SETUP.toml's points (`ekf`, `ekf:<scheme>`, or any plain
     scheme), with the setup's `[noise]` table, as `vislink replay --scheme ekf` runs it.
-    Used from the thread that created it."""
+    May be shared between threads (its calls are serialized by a lock); every read before
+    `initialize` raises NotInitializedError."""
 
     def __init__(
         self,
@@ -319,6 +380,19 @@ class Filter:
         scheme: Optional[str] = None,
         substeps: Optional[int] = None,
     ) -> None: ...
+    @staticmethod
+    def with_feature(
+        feature: Any,
+        robot: Any,
+        scheme: str = "ekf",
+        substeps: int = 10,
+        twist: str = "varying",
+        noise: Optional[Dict[str, Any]] = None,
+        **robot_params: Any,
+    ) -> "Filter":
+        """The filter of a feature written in Python (the contract of
+        `Estimator.with_feature`); `noise` holds a setup's `[noise]` keys (`features_px`,
+        `inputs_rel`, `depth_rel`, `false_alarm`), required for the filter."""
     def initialize(
         self, t: float, state: _Floats, configuration: Optional[_Floats] = None
     ) -> None: ...
@@ -337,3 +411,7 @@ class Filter:
     def configuration(self) -> npt.NDArray[np.float64]: ...
     @property
     def time(self) -> float: ...
+    @property
+    def initialized(self) -> bool: ...
+    @property
+    def points(self) -> int: ...

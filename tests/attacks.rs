@@ -578,9 +578,13 @@ fn a_point_reconstructed_outside_the_image_is_flagged_and_warned_about() {
     );
     let text = std::fs::read_to_string(&est).unwrap();
     let rows: Vec<&str> = text.lines().collect();
-    assert!(rows[0].ends_with(",measured,out_of_view"), "{}", rows[0]);
     assert!(
-        rows[1].ends_with(",1,0") && rows[2].ends_with(",0,1") && rows[3].ends_with(",0,1"),
+        rows[0].ends_with(",measured,out_of_view,measured1"),
+        "{}",
+        rows[0]
+    );
+    assert!(
+        rows[1].ends_with(",1,0,1") && rows[2].ends_with(",0,1,0") && rows[3].ends_with(",0,1,0"),
         "{text}"
     );
 }

@@ -466,13 +466,16 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
             let n = summary.points;
             // The filter adds 3n sigmas, fault, nis and flagged.
             let filter = is_filter(setup);
-            // With an image size, the count of points reconstructed outside it comes last.
+            // With an image size, the count of points reconstructed outside it follows; the
+            // points' own `measured<i>` come last.
             let image = setup.camera.image_size().is_some();
-            let width = if filter { 6 * n + 5 } else { 3 * n + 2 } + usize::from(image);
+            let width = if filter { 6 * n + 5 } else { 3 * n + 2 } + usize::from(image) + n;
             prop_assert_eq!(header.len(), width);
             if image {
-                prop_assert_eq!(header[width - 1], "out_of_view");
+                prop_assert_eq!(header[width - 1 - n], "out_of_view");
             }
+            let each: Vec<String> = (1..=n).map(|i| format!("measured{i}")).collect();
+            prop_assert_eq!(&header[width - n..], &each[..]);
             prop_assert_eq!(header[0], "t");
             prop_assert_eq!(header[3 * n + 1], "measured");
             if filter {

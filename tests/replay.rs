@@ -199,19 +199,24 @@ fn read_estimates(text: &str, points: usize) -> Vec<(f64, Vec<f64>, bool)> {
     header.push("measured".into());
     // With an image size, the count of points reconstructed outside the image follows.
     let first = lines.next().unwrap();
-    let out_of_view = first.ends_with(",out_of_view");
+    let out_of_view = first.contains(",out_of_view,");
     if out_of_view {
         header.push("out_of_view".into());
     }
+    // Then one `measured<i>` per point.
+    header.extend((1..=points).map(|i| format!("measured{i}")));
     assert_eq!(first, header.join(","));
     lines
         .map(|l| {
             let mut cells: Vec<&str> = l.split(',').collect();
             assert_eq!(
                 cells.len(),
-                3 * points + 2 + usize::from(out_of_view),
+                3 * points + 2 + usize::from(out_of_view) + points,
                 "{l}"
             );
+            let each = cells.split_off(cells.len() - points);
+            assert!(each.iter().all(|c| *c == "0" || *c == "1"), "{l}");
+            let all = each.iter().all(|c| *c == "1");
             if out_of_view {
                 let count: usize = cells.pop().unwrap().parse().unwrap();
                 assert!(count <= points, "{l}");
@@ -225,6 +230,8 @@ fn read_estimates(text: &str, points: usize) -> Vec<(f64, Vec<f64>, bool)> {
                 "0" => false,
                 other => panic!("measured = {other}"),
             };
+            // The row is measured exactly when each of its points is.
+            assert_eq!(measured, all, "{l}");
             (values[0], values[1..].to_vec(), measured)
         })
         .collect()

@@ -34,12 +34,26 @@ class NumpyPoints:
 
     def interaction(self, state):
         f = self.f
-        rows = []
-        for x, y, z in state.reshape(-1, 3):
-            rows.append([-f / z, 0, x / z, x * y / f, -(f + x * x / f), y])
-            rows.append([0, -f / z, y / z, f + y * y / f, -x * y / f, -x])
-            rows.append([0, 0, -1, -z * y / f, z * x / f, 0])
-        return np.array(rows)
+        x, y, z = state[0::3], state[1::3], state[2::3]
+        zero, one = np.zeros_like(x), np.ones_like(x)
+        rows = np.empty((x.size, 3, 6))
+        rows[:, 0] = np.column_stack([-f / z, zero, x / z, x * y / f, -(f + x * x / f), y])
+        rows[:, 1] = np.column_stack([zero, -f / z, y / z, f + y * y / f, -x * y / f, -x])
+        rows[:, 2] = np.column_stack([zero, zero, -one, -z * y / f, z * x / f, zero])
+        return rows.reshape(-1, 6)
+
+    def displace(self, state, motion):
+        """The state after the camera moved by `motion` (4 x 4: the new camera pose in the
+        old camera frame): every point p becomes R^T (p - t)."""
+        f = self.f
+        x, y, z = state[0::3], state[1::3], state[2::3]
+        p = np.column_stack([x * z / f, y * z / f, z])
+        moved = (p - motion[:3, 3]) @ motion[:3, :3]
+        out = np.empty_like(state)
+        out[0::3] = f * moved[:, 0] / moved[:, 2]
+        out[1::3] = f * moved[:, 1] / moved[:, 2]
+        out[2::3] = moved[:, 2]
+        return out
 
 
 class NumpySuperScout:

@@ -1,13 +1,15 @@
 //! `vislink.Estimator`: the live estimator of a SETUP.toml's points, for a Python control
 //! loop.
 
-use crate::fail;
-use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
+use crate::py_feature::ErrorSlot;
+use crate::{arrays, fail};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::sync::MutexExt;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
-use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics, TwistMode};
+use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise, rules};
 
@@ -20,30 +22,34 @@ struct Live {
     /// A measurement's values and mask, in the state's layout.
     values: Vec<f64>,
     mask: Vec<bool>,
+    /// Where a Python feature or robot leaves the exception of its failed call.
+    callbacks: ErrorSlot,
 }
 
 impl Live {
     /// The estimator's error, in the feature's terms (`X2`, `point 3`).
-    fn refused(&self, source: CoreError) -> PyErr {
-        fail(source.describe(self.estimator.feature()))
+    fn refused(&self, py: Python<'_>, source: CoreError) -> PyErr {
+        refusal(py, source, self.estimator.feature(), &self.callbacks)
     }
 }
 
-/// The values of a 1-D array-like (a numpy array, a list, ...) of `expected` floats named
-/// `what`.
-pub(crate) fn values(
-    array: &PyArrayLike1<'_, f64, AllowTypeChange>,
-    what: &str,
-    expected: usize,
-) -> PyResult<Vec<f64>> {
-    let view = array.as_array();
-    if view.len() != expected {
-        return Err(fail(format!(
-            "`{what}` has {} values, {expected} expected",
-            view.len()
-        )));
+/// A reconstructor's refusal as Python's error: `NotInitializedError` for a call before
+/// the start, else `VislinkError` in the feature's terms, with the exception a Python
+/// callback raised (if one did) as its `__cause__`, traceback included.
+pub(crate) fn refusal(
+    py: Python<'_>,
+    source: CoreError,
+    feature: &dyn Feature,
+    callbacks: &ErrorSlot,
+) -> PyErr {
+    let error = match source {
+        CoreError::NotInitialized => crate::not_initialized(py, source.describe(feature)),
+        _ => fail(source.describe(feature)),
+    };
+    if let Some(cause) = crate::py_feature::take_error(callbacks) {
+        error.set_cause(py, Some(cause));
     }
-    Ok(view.iter().copied().collect())
+    error
 }
 
 /// `points` is 1 to the replay's limit.
@@ -158,10 +164,15 @@ pub(crate) struct Estimator {
 }
 
 impl Estimator {
-    fn live(&self) -> MutexGuard<'_, Live> {
+    /// The estimator, locked with the GIL released while waiting: a call that holds the lock
+    /// and waits for the GIL (a Python feature's callback) never waits on a thread that
+    /// holds the GIL and waits for the lock.
+    fn live(&self, py: Python<'_>) -> MutexGuard<'_, Live> {
         // A panic in a call (a bug) leaves the estimator as it was at the panic: the next
         // call's checks see it.
-        self.live.lock().unwrap_or_else(|p| p.into_inner())
+        self.live
+            .lock_py_attached(py)
+            .unwrap_or_else(|p| p.into_inner())
     }
 
     /// The estimator of `points` points of `setup`, its scheme and sub-steps replaced when
@@ -207,6 +218,7 @@ impl Estimator {
                 start: setup.robot.start.clone(),
                 values: vec![0.0; 3 * points],
                 mask: vec![false; 3 * points],
+                callbacks: ErrorSlot::default(),
             }),
         })
     }
@@ -249,19 +261,14 @@ impl Estimator {
         robot_params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let text = setup_text(robot, scheme, f, substeps, twist, robot_params)?;
-        let setup = ReplaySetup::from_toml_str_with(&text, "<from_names>", &Registry::builtin())
-            .map_err(fail)?;
+        let setup = ReplaySetup::from_toml_str_with(&text, SETUP_NAME, &Registry::builtin())
+            .map_err(|e| setup_error(&e, "Estimator.from_names"))?;
         Self::of_setup(&setup, points, None, None)
     }
 
     /// `Estimator.with_feature(feature, robot, scheme, substeps=10, twist="varying",
-    /// **robot_params)`: the estimator of a feature implemented in Python (an object with
-    /// `dim`, `rate(state, twist)` and `interaction(state)`; optionally `hidden`, `names`
-    /// and `check_state`) on `robot`, integrated by the plain scheme `scheme`. `robot` is a
-    /// robot kind's name with its parameters, or a robot implemented in Python (`inputs` and
-    /// `configuration`, lists of names; `jacobian(q)`, the 6 × m camera Jacobian;
-    /// `advance(q, q_dot, dt)`; optionally `camera_pose(q)`, a 4 × 4 matrix). Each
-    /// evaluation is one Python call.
+    /// **robot_params)`: the estimator of a feature implemented in Python on `robot`,
+    /// integrated by the plain scheme `scheme` (see [`python_parts`] for the contracts).
     #[staticmethod]
     #[pyo3(signature = (feature, robot, scheme, substeps=10, twist="varying", **robot_params))]
     fn with_feature(
@@ -272,229 +279,211 @@ impl Estimator {
         twist: &str,
         robot_params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        check_substeps(Some(substeps))?;
         if noise::predictor(scheme).is_some() {
             return Err(fail(format!(
-                "scheme `{scheme}` is a filter: the live estimator takes a plain scheme"
+                "scheme `{scheme}` is a filter: the live estimator takes a plain scheme \
+                 (`Filter.with_feature` takes the filter)"
             )));
         }
-        // A robot kind's name, read through a setup as the tools read it, or a Python robot.
-        let (kinematics, start, config): (Box<dyn Kinematics>, Vec<f64>, EstimatorConfig) =
-            match robot.extract::<String>() {
-                Ok(kind) => {
-                    let text = setup_text(&kind, scheme, 1.0, substeps, twist, robot_params)?;
-                    let setup = ReplaySetup::from_toml_str_with(
-                        &text,
-                        "<with_feature>",
-                        &Registry::builtin(),
-                    )
-                    .map_err(fail)?;
-                    let config = EstimatorConfig {
-                        substeps: setup.substeps,
-                        twist_mode: setup.twist_mode,
-                    };
-                    (
-                        Box::new(setup.robot.kinematics.clone()),
-                        setup.robot.start.clone(),
-                        config,
-                    )
-                }
-                Err(_) => {
-                    if robot_params.is_some_and(|p| !p.is_empty()) {
-                        return Err(fail(
-                            "a Python robot takes no robot parameters (its object holds them)",
-                        ));
-                    }
-                    let twist_mode = match twist {
-                        "varying" => TwistMode::Varying,
-                        "constant" => TwistMode::Constant,
-                        other => {
-                            return Err(fail(format!(
-                                "`twist` is \"varying\" or \"constant\", not {other:?}"
-                            )));
-                        }
-                    };
-                    let robot = crate::py_feature::PyRobot::new(robot)?;
-                    let start = vec![0.0; robot.configuration_dim()];
-                    let config = EstimatorConfig {
-                        substeps,
-                        twist_mode,
-                    };
-                    (Box::new(robot), start, config)
-                }
-            };
-        let feature = crate::py_feature::PyFeature::new(feature)?;
-        let dim = feature.dim();
+        let parts = python_parts(
+            "Estimator.with_feature",
+            feature,
+            robot,
+            (substeps, twist),
+            robot_params,
+            None,
+        )?;
+        let dim = parts.feature.dim();
         let integrator = Registry::builtin().scheme(scheme).map_err(fail)?;
         let estimator =
-            vislink_core::Estimator::new(Box::new(feature), kinematics, integrator, config)
+            vislink_core::Estimator::new(parts.feature, parts.kinematics, integrator, parts.config)
                 .map_err(fail)?;
         Ok(Estimator {
             live: Mutex::new(Live {
                 estimator,
                 points: dim / 3,
-                start,
+                start: parts.start,
                 values: vec![0.0; dim],
                 mask: vec![false; dim],
+                callbacks: parts.errors,
             }),
         })
     }
 
-    /// Starts (or restarts) the estimation at time `t` (s) from a full image: `state` holds
-    /// `X1, Y1, Z1, X2, ...` (`3 n` values). `configuration` is the robot's configuration
-    /// (Super-Scout: `x, y, theta, pan`; free camera: `tx, ty, tz, qw, qx, qy, qz`); None
-    /// starts from the setup robot's own start.
+    /// Starts (or restarts) the estimation at time `t` (s) from a full image.
     #[pyo3(signature = (t, state, configuration=None))]
     fn initialize(
         &self,
+        py: Python<'_>,
         t: f64,
-        state: PyArrayLike1<'_, f64, AllowTypeChange>,
-        configuration: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
+        state: &Bound<'_, PyAny>,
+        configuration: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let mut live = self.live();
+        let mut live = self.live(py);
         let dim = live.estimator.feature().dim();
-        let state = values(&state, "state", dim)?;
+        let state = arrays::vector(state, "state", dim)?;
         let dim = live.estimator.kinematics().configuration_dim();
         let configuration = match configuration {
-            Some(q) => values(&q, "configuration", dim)?,
+            Some(q) => arrays::vector(q, "configuration", dim)?,
             None => live.start.clone(),
         };
         let result = live.estimator.initialize(t, &state, &configuration);
-        result.map_err(|e| live.refused(e))
+        result.map_err(|e| live.refused(py, e))
     }
 
-    /// Predicts one control period of `period` seconds under the robot's `inputs` held over
-    /// it (Super-Scout: `v, omega, varpi`; free camera: `vx, vy, vz, wx, wy, wz`). Call it
-    /// every period, image or not. On failure nothing changes; a failure inside the
-    /// integration marks the estimate invalid (`status`).
-    fn predict(&self, inputs: PyArrayLike1<'_, f64, AllowTypeChange>, period: f64) -> PyResult<()> {
-        let mut live = self.live();
+    /// Predicts one control period of `period` seconds under the robot's `inputs`.
+    fn predict(&self, py: Python<'_>, inputs: &Bound<'_, PyAny>, period: f64) -> PyResult<()> {
+        let mut live = self.live(py);
         let dim = live.estimator.kinematics().input_dim();
-        let view = inputs.as_array();
-        if view.len() != dim {
-            return Err(fail(format!(
-                "`inputs` has {} values, {dim} expected",
-                view.len()
-            )));
-        }
-        let result = match view.as_slice() {
-            Some(u) => live.estimator.predict(u, period),
-            None => live.estimator.predict(&view.to_vec(), period),
-        };
-        result.map_err(|e| live.refused(e))
+        let inputs = arrays::vector(inputs, "inputs", dim)?;
+        let result = live.estimator.predict(&inputs, period);
+        result.map_err(|e| live.refused(py, e))
     }
 
-    /// Re-anchors what an image (and a depth sensor) measured: `state` holds `X1, Y1, Z1,
-    /// X2, ...` (`3 n` values) with NaN where nothing was measured, as a log's empty cells: a
-    /// point whose `X`, `Y` are given gets them, a given `Z` re-anchors that depth, the rest
-    /// keeps its reconstructed value. A measurement with nothing given changes nothing.
-    fn measure(&self, state: PyArrayLike1<'_, f64, AllowTypeChange>) -> PyResult<()> {
-        let mut live = self.live();
-        let view = state.as_array();
+    /// Predicts `k` control periods in one call: `inputs` is `k × m` (one row per period, a
+    /// single row as `(m,)`), `periods` the `k` durations or one for all. Returns the states
+    /// after each period, `k × dim`. Stops at the first refusal (the periods before it are
+    /// applied, as `k` calls of `predict` would).
+    fn predict_many<'py>(
+        &self,
+        py: Python<'py>,
+        inputs: &Bound<'_, PyAny>,
+        periods: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let mut live = self.live(py);
+        let m = live.estimator.kinematics().input_dim();
+        let (inputs, k) = arrays::rows(inputs, "inputs", m)?;
+        let periods = match arrays::floats(periods, "periods")? {
+            arrays::Floats { shape, values } if shape.is_empty() => vec![values[0]; k],
+            arrays::Floats { shape, values } if shape == [k] => values,
+            arrays::Floats { shape, .. } => {
+                return Err(fail(format!(
+                    "`periods` must be one duration or {k} (one per row of `inputs`), got \
+                     shape {}",
+                    arrays::shape_text(&shape)
+                )));
+            }
+        };
         let dim = live.estimator.feature().dim();
-        if view.len() != dim {
-            return Err(fail(format!(
-                "`state` has {} values, {dim} expected",
-                view.len()
-            )));
-        }
+        let mut states = Vec::with_capacity(k * dim);
+        let estimator = &mut live.estimator;
+        let result = py.detach(|| {
+            for (row, &period) in inputs.chunks_exact(m).zip(&periods) {
+                estimator.predict(row, period)?;
+                states.extend_from_slice(estimator.state());
+            }
+            Ok(())
+        });
+        result.map_err(|e| live.refused(py, e))?;
+        PyArray1::from_vec(py, states).reshape([k, dim])
+    }
+
+    /// Re-anchors what an image measured: NaN where nothing was measured.
+    fn measure(&self, py: Python<'_>, state: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut live = self.live(py);
+        let dim = live.estimator.feature().dim();
+        let given = arrays::vector(state, "state", dim)?;
         let Live {
             estimator,
             values,
             mask,
+            callbacks,
             ..
         } = &mut *live;
+        if !estimator.is_initialized() {
+            let error = CoreError::NotInitialized;
+            return Err(refusal(py, error, estimator.feature(), callbacks));
+        }
         values.copy_from_slice(estimator.state());
         let mut any = false;
-        for ((value, given), &v) in values.iter_mut().zip(mask.iter_mut()).zip(view.iter()) {
-            *given = !v.is_nan();
-            if *given {
+        for ((value, measured), &v) in values.iter_mut().zip(mask.iter_mut()).zip(&given) {
+            *measured = !v.is_nan();
+            if *measured {
                 *value = v;
                 any = true;
             }
         }
-        let refused = |e: CoreError, estimator: &vislink_core::Estimator| {
-            fail(e.describe(estimator.feature()))
-        };
         if !any {
             // Nothing given: nothing to re-anchor (a multistep scheme keeps its history).
-            return match estimator.is_initialized() {
-                true => Ok(()),
-                false => Err(refused(CoreError::NotInitialized, estimator)),
-            };
+            return Ok(());
         }
         let result = estimator.reanchor(values, mask);
-        result.map_err(|e| refused(e, estimator))
+        result.map_err(|e| refusal(py, e, estimator.feature(), callbacks))
     }
 
-    /// Replaces the robot's configuration by a measured one (e.g. the Super-Scout's
-    /// `x, y, theta, pan` with the pan encoder's reading).
-    fn set_configuration(
-        &self,
-        configuration: PyArrayLike1<'_, f64, AllowTypeChange>,
-    ) -> PyResult<()> {
-        let mut live = self.live();
+    /// Replaces the robot's configuration by a measured one.
+    fn set_configuration(&self, py: Python<'_>, configuration: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut live = self.live(py);
         let dim = live.estimator.kinematics().configuration_dim();
-        let q = values(&configuration, "configuration", dim)?;
+        let q = arrays::vector(configuration, "configuration", dim)?;
         let result = live.estimator.set_configuration(&q);
-        result.map_err(|e| live.refused(e))
+        result.map_err(|e| live.refused(py, e))
     }
 
-    /// The state `X1, Y1, Z1, X2, ...` at the current time (a new float64 array).
+    /// The state at the current time (a new float64 array); raises before `initialize`.
     #[getter]
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.live().estimator.state())
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let live = self.live(py);
+        if !live.estimator.is_initialized() {
+            return Err(live.refused(py, CoreError::NotInitialized));
+        }
+        Ok(PyArray1::from_slice(py, live.estimator.state()))
     }
 
-    /// The robot's configuration at the current time (a new float64 array).
+    /// The robot's configuration at the current time; raises before `initialize`.
     #[getter]
-    fn configuration<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.live().estimator.configuration())
+    fn configuration<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let live = self.live(py);
+        if !live.estimator.is_initialized() {
+            return Err(live.refused(py, CoreError::NotInitialized));
+        }
+        Ok(PyArray1::from_slice(py, live.estimator.configuration()))
     }
 
-    /// The current time `t_k` (s).
+    /// The current time `t_k` (s); raises before `initialize`.
     #[getter]
-    fn time(&self) -> f64 {
-        self.live().estimator.time()
+    fn time(&self, py: Python<'_>) -> PyResult<f64> {
+        let live = self.live(py);
+        if !live.estimator.is_initialized() {
+            return Err(live.refused(py, CoreError::NotInitialized));
+        }
+        Ok(live.estimator.time())
     }
 
     /// Whether `initialize` has been called.
     #[getter]
-    fn initialized(&self) -> bool {
-        self.live().estimator.is_initialized()
+    fn initialized(&self, py: Python<'_>) -> bool {
+        self.live(py).estimator.is_initialized()
     }
 
     /// The number of points `n` (for a Python feature, its `dim` / 3).
     #[getter]
-    fn points(&self) -> usize {
-        self.live().points
+    fn points(&self, py: Python<'_>) -> usize {
+        self.live(py).points
     }
 
     /// The state's dimension (`3 n` for points; a Python feature's `dim`).
     #[getter]
-    fn dim(&self) -> usize {
-        self.live().estimator.feature().dim()
+    fn dim(&self, py: Python<'_>) -> usize {
+        self.live(py).estimator.feature().dim()
     }
 
     /// The number of the robot's inputs per period.
     #[getter]
-    fn inputs(&self) -> usize {
-        self.live().estimator.kinematics().input_dim()
+    fn inputs(&self, py: Python<'_>) -> usize {
+        self.live(py).estimator.kinematics().input_dim()
     }
 
     /// The sub-steps per control period.
     #[getter]
-    fn substeps(&self) -> usize {
-        self.live().estimator.config().substeps
+    fn substeps(&self, py: Python<'_>) -> usize {
+        self.live(py).estimator.config().substeps
     }
 
-    /// The estimate's health, a dict: `health` is `"valid"`, `"out-of-view"` (a
-    /// reconstructed point outside the setup's `[camera] image_size`; `point` is the first
-    /// one, from 0, and `since` since when, s) or `"invalid"` (a prediction failed at
-    /// `since`; `reason` says why) until the next `initialize`.
+    /// The estimate's health, a dict (`health`: `valid`, `out-of-view`, `invalid`).
     #[getter]
     fn status<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let live = self.live();
+        let live = self.live(py);
         let out = PyDict::new(py);
         match live.estimator.status() {
             EstimateStatus::Valid => {
@@ -514,8 +503,8 @@ impl Estimator {
         Ok(out)
     }
 
-    fn __repr__(&self) -> String {
-        let live = self.live();
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let live = self.live(py);
         format!(
             "Estimator(points={}, scheme={:?}, substeps={}, t={})",
             live.points,
@@ -524,4 +513,118 @@ impl Estimator {
             live.estimator.time()
         )
     }
+}
+
+/// The name the binding gives the setup text it builds from arguments; messages citing it
+/// are rewritten in the arguments' terms ([`setup_error`]).
+const SETUP_NAME: &str = "<arguments>";
+
+/// A setup error of the text built from `call`'s arguments, in the arguments' terms: no
+/// file position, `robot.dx` as the robot parameter `dx`, `estimator.scheme` as `scheme`.
+pub(crate) fn setup_error(error: &impl std::fmt::Display, call: &str) -> PyErr {
+    let text = error.to_string();
+    let mut message = text.as_str();
+    if let Some(rest) = message.strip_prefix(SETUP_NAME) {
+        // `:line:column: ` after the name.
+        let rest = rest.trim_start_matches(|c: char| c == ':' || c.is_ascii_digit());
+        message = rest.trim_start();
+    }
+    let message = message
+        .replace("key `robot.", "robot parameter `")
+        .replace("key `camera.f`", "argument `f`")
+        .replace("key `camera.", "camera parameter `")
+        .replace("key `estimator.", "argument `")
+        .replace(SETUP_NAME, call);
+    fail(format!("{call}: {message}"))
+}
+
+/// A feature, a robot and a configuration from Python arguments.
+pub(crate) struct Parts {
+    pub(crate) feature: Box<dyn Feature>,
+    pub(crate) kinematics: Box<dyn Kinematics>,
+    pub(crate) start: Vec<f64>,
+    pub(crate) config: EstimatorConfig,
+    pub(crate) errors: ErrorSlot,
+    pub(crate) noise: Option<noise::Noise>,
+}
+
+/// The parts of `call` over a feature implemented in Python: an object with `dim`,
+/// `rate(state, twist)` (all `dim` rates in one call: numpy arrays in and out, one call
+/// per stage of the scheme) and `interaction(state)` (`dim × 6`); optionally `hidden`,
+/// `names`, `check_state(state)` and `displace(state, motion)` (the state after the rigid
+/// camera motion `motion`, a 4 × 4 matrix: the new camera pose in the old camera frame; what
+/// `exact` and `held-twist` need). `robot` is a robot kind's name with its parameters
+/// `robot_params`, or a robot implemented in Python (`inputs`, `configuration`,
+/// `jacobian(q)`, `advance(q, q_dot, dt)`; optionally `camera_pose(q)`). `noise` (a filter's
+/// `[noise]` keys) is read with the robot.
+pub(crate) fn python_parts(
+    call: &str,
+    feature: &Bound<'_, PyAny>,
+    robot: &Bound<'_, PyAny>,
+    (substeps, twist): (usize, &str),
+    robot_params: Option<&Bound<'_, PyDict>>,
+    noise: Option<&Bound<'_, PyDict>>,
+) -> PyResult<Parts> {
+    check_substeps(Some(substeps))?;
+    let errors = ErrorSlot::default();
+    let kind = robot.extract::<String>().ok();
+    let mut text = setup_text(
+        kind.as_deref().unwrap_or("camera"),
+        "rk4",
+        1.0,
+        substeps,
+        twist,
+        robot_params.filter(|_| kind.is_some()),
+    )?;
+    if let Some(noise) = noise {
+        text.push_str("[noise]\n");
+        push_table(&mut text, noise)?;
+    }
+    let setup = ReplaySetup::from_toml_str_with(&text, SETUP_NAME, &Registry::builtin())
+        .map_err(|e| setup_error(&e, call))?;
+    let config = EstimatorConfig {
+        substeps: setup.substeps,
+        twist_mode: setup.twist_mode,
+    };
+    let (kinematics, start): (Box<dyn Kinematics>, Vec<f64>) = match kind {
+        Some(_) => (
+            Box::new(setup.robot.kinematics.clone()),
+            setup.robot.start.clone(),
+        ),
+        None => {
+            if robot_params.is_some_and(|p| !p.is_empty()) {
+                return Err(fail(format!(
+                    "{call}: a Python robot takes no robot parameters (its object holds them)"
+                )));
+            }
+            let robot = crate::py_feature::PyRobot::new(robot, errors.clone())?;
+            let start = vec![0.0; robot.configuration_dim()];
+            (Box::new(robot), start)
+        }
+    };
+    let feature = crate::py_feature::PyFeature::new(feature, errors.clone())?;
+    Ok(Parts {
+        feature: Box::new(feature),
+        kinematics,
+        start,
+        config,
+        errors,
+        noise: setup.noise,
+    })
+}
+
+/// Appends the entries of `table` as TOML `key = value` lines.
+fn push_table(text: &mut String, table: &Bound<'_, PyDict>) -> PyResult<()> {
+    for (key, value) in table.iter() {
+        let key: String = key.extract()?;
+        if key.is_empty()
+            || !key
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(fail(format!("`{key}` is not a parameter's name")));
+        }
+        text.push_str(&format!("{key} = {}\n", toml_value(&value)?));
+    }
+    Ok(())
 }

@@ -1,32 +1,124 @@
 //! `vislink.Filter`: the live reconstructor of a setup's scheme, the extended Kalman filter
 //! (`ekf`, `ekf:<scheme>`) with its covariance, fault flags and innovations.
 
-use crate::estimator::{check_points, check_points_feature, check_substeps, values};
-use crate::fail;
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1};
+use crate::estimator::{Parts, check_points, check_points_feature, check_substeps, refusal};
+use crate::py_feature::ErrorSlot;
+use crate::{arrays, fail};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::sync::MutexExt;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
-use vislink_core::{EstimatorConfig, Reconstructor};
+use std::sync::{Mutex, MutexGuard};
+use vislink_core::{CoreError, EstimatorConfig, Feature, Kinematics, Reconstructor};
+use vislink_filter::Ekf;
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise};
+
+/// The reconstructor and what its calls need.
+struct Live {
+    reconstructor: Box<dyn Reconstructor + Send>,
+    points: usize,
+    start: Vec<f64>,
+    mask: Vec<bool>,
+    values: Vec<f64>,
+    /// Whether `initialize` has been called (the getters refuse before).
+    initialized: bool,
+    /// Where a Python feature or robot leaves the exception of its failed call.
+    callbacks: ErrorSlot,
+}
+
+impl Live {
+    /// The reconstructor's error, in the feature's terms.
+    fn refused(&self, py: Python<'_>, e: CoreError) -> PyErr {
+        refusal(py, e, self.reconstructor.feature(), &self.callbacks)
+    }
+
+    /// Refuses a read before `initialize`.
+    fn started(&self, py: Python<'_>) -> PyResult<&Self> {
+        match self.initialized {
+            true => Ok(self),
+            false => Err(self.refused(py, CoreError::NotInitialized)),
+        }
+    }
+}
+
+/// The reconstructor of scheme `name` (the plain estimator of a registered scheme, or the
+/// extended Kalman filter of `ekf` / `ekf:<scheme>` with `noise`), as the tools build it,
+/// kept `Send` so that the filter may be shared between Python threads behind its lock.
+fn reconstructor(
+    registry: &Registry,
+    name: &str,
+    feature: Box<dyn Feature>,
+    kinematics: Box<dyn Kinematics>,
+    config: EstimatorConfig,
+    noise: Option<&noise::Noise>,
+) -> Result<Box<dyn Reconstructor + Send>, String> {
+    match noise::predictor(name) {
+        None => {
+            let integrator = registry.scheme(name).map_err(|e| e.to_string())?;
+            let estimator = vislink_core::Estimator::new(feature, kinematics, integrator, config);
+            Ok(Box::new(estimator.map_err(|e| e.to_string())?))
+        }
+        Some(scheme) => {
+            let Some(noise) = noise else {
+                return Err(format!(
+                    "the filter `{name}` needs the `[noise]` table (at least `features_px`)"
+                ));
+            };
+            let integrator = registry.scheme(scheme).map_err(|e| e.to_string())?;
+            let ekf = Ekf::new(
+                feature,
+                kinematics,
+                integrator,
+                noise.filter_config(config.substeps, config.twist_mode),
+                noise.model,
+            );
+            Ok(Box::new(ekf.map_err(|e| e.to_string())?))
+        }
+    }
+}
 
 /// The live filter of a SETUP.toml's image points with their depths, as the replay runs it
 /// with `--scheme ekf`: the setup's `[noise]` table (required for a filter), robot, camera,
 /// sub-steps and twist mode. Any plain scheme works too (then without covariance).
 ///
 /// The state is `X1, Y1, Z1, X2, ...`. Every control period: `predict(inputs, period)`,
-/// then, when an image came, `measure(state)` with NaN where nothing was measured (a filter
-/// fuses the image's `X`, `Y` and refuses a depth after the start). Driven row by row over
-/// a log, it gives the replay's estimates and 1-σ bit for bit. Not shared between threads:
-/// use it from the thread that created it.
-#[pyclass(module = "vislink", unsendable)]
+/// then, when an image came, `measure(state)` with NaN where nothing was measured. Driven
+/// row by row over a log, it gives the replay's estimates and 1-σ bit for bit. It may be
+/// shared between threads: its calls are serialized by a lock, waited for with the GIL
+/// released.
+#[pyclass(module = "vislink")]
 pub(crate) struct Filter {
-    reconstructor: Box<dyn Reconstructor>,
-    points: usize,
-    start: Vec<f64>,
-    mask: Vec<bool>,
-    values: Vec<f64>,
+    live: Mutex<Live>,
+}
+
+impl Filter {
+    /// The filter, locked with the GIL released while waiting (see `Estimator::live`).
+    fn live(&self, py: Python<'_>) -> MutexGuard<'_, Live> {
+        self.live
+            .lock_py_attached(py)
+            .unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn of(
+        reconstructor: Box<dyn Reconstructor + Send>,
+        start: Vec<f64>,
+        callbacks: ErrorSlot,
+    ) -> Self {
+        let dim = reconstructor.feature().dim();
+        Filter {
+            live: Mutex::new(Live {
+                reconstructor,
+                points: dim / 3,
+                start,
+                mask: vec![false; dim],
+                values: vec![0.0; dim],
+                initialized: false,
+                callbacks,
+            }),
+        }
+    }
 }
 
 #[pymethods]
@@ -57,7 +149,7 @@ impl Filter {
             substeps: substeps.unwrap_or(setup.substeps),
             twist_mode: setup.twist_mode,
         };
-        let reconstructor = noise::reconstructor(
+        let reconstructor = reconstructor(
             &setup.registry,
             &scheme,
             feature,
@@ -66,139 +158,196 @@ impl Filter {
             setup.noise.as_ref(),
         )
         .map_err(|e| fail(format!("{}: scheme `{scheme}`: {e}", setup.file)))?;
-        Ok(Filter {
+        Ok(Self::of(
             reconstructor,
-            points,
-            start: setup.robot.start.clone(),
-            mask: vec![false; 3 * points],
-            values: vec![0.0; 3 * points],
-        })
+            setup.robot.start.clone(),
+            ErrorSlot::default(),
+        ))
     }
 
-    /// Starts at time `t` from a full state (`3 n` values: the image and the depths, with
-    /// the setup's `[noise]` uncertainties); `configuration` None is the setup robot's
-    /// start.
+    /// `Filter.with_feature(feature, robot, scheme="ekf", substeps=10, twist="varying",
+    /// noise=None, **robot_params)`: the filter of a feature implemented in Python (the
+    /// contract of `Estimator.with_feature`); `noise` holds the `[noise]` keys of a setup
+    /// (`features_px`, `inputs_rel`, `depth_rel`, `false_alarm`), required for a filter.
+    #[staticmethod]
+    #[pyo3(signature = (feature, robot, scheme="ekf", substeps=10, twist="varying", noise=None, **robot_params))]
+    fn with_feature(
+        feature: &Bound<'_, PyAny>,
+        robot: &Bound<'_, PyAny>,
+        scheme: &str,
+        substeps: usize,
+        twist: &str,
+        noise: Option<&Bound<'_, PyDict>>,
+        robot_params: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let call = "Filter.with_feature";
+        let Parts {
+            feature,
+            kinematics,
+            start,
+            config,
+            errors,
+            noise,
+        } = crate::estimator::python_parts(
+            call,
+            feature,
+            robot,
+            (substeps, twist),
+            robot_params,
+            noise,
+        )?;
+        let registry = Registry::builtin();
+        let reconstructor = reconstructor(
+            &registry,
+            scheme,
+            feature,
+            kinematics,
+            config,
+            noise.as_ref(),
+        )
+        .map_err(|e| fail(format!("{call}: scheme `{scheme}`: {e}")))?;
+        Ok(Self::of(reconstructor, start, errors))
+    }
+
+    /// Starts at time `t` from a full state (the image and the depths, with the setup's
+    /// `[noise]` uncertainties); `configuration` None is the setup robot's start.
     #[pyo3(signature = (t, state, configuration=None))]
     fn initialize(
-        &mut self,
+        &self,
+        py: Python<'_>,
         t: f64,
-        state: PyArrayLike1<'_, f64, AllowTypeChange>,
-        configuration: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
+        state: &Bound<'_, PyAny>,
+        configuration: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let state = values(&state, "state", 3 * self.points)?;
-        let dim = self.start.len();
+        let mut live = self.live(py);
+        let state = arrays::vector(state, "state", live.values.len())?;
         let configuration = match configuration {
-            Some(q) => values(&q, "configuration", dim)?,
-            None => self.start.clone(),
+            Some(q) => arrays::vector(q, "configuration", live.start.len())?,
+            None => live.start.clone(),
         };
-        let result = self.reconstructor.initialize(t, &state, &configuration);
-        result.map_err(|e| self.refused(e))
+        let result = live.reconstructor.initialize(t, &state, &configuration);
+        result.map_err(|e| live.refused(py, e))?;
+        live.initialized = true;
+        Ok(())
     }
 
     /// Predicts one control period of `period` s under the robot's `inputs` (the mean by
     /// the scheme, the covariance by the linearized link and the input noise).
-    fn predict(
-        &mut self,
-        inputs: PyArrayLike1<'_, f64, AllowTypeChange>,
-        period: f64,
-    ) -> PyResult<()> {
-        let view = inputs.as_array();
-        let inputs: Vec<f64> = view.iter().copied().collect();
-        let result = self.reconstructor.predict(&inputs, period);
-        result.map_err(|e| self.refused(e))
-    }
-
-    /// Fuses what was measured (`3 n` values, NaN where not measured); returns a dict:
-    /// `flagged`, the points refused as faults (innovation over the gate), and `nis`, the
-    /// largest normalized innovation squared (None for a plain scheme or nothing measured).
-    fn measure<'py>(
-        &mut self,
-        py: Python<'py>,
-        state: PyArrayLike1<'_, f64, AllowTypeChange>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let view = state.as_array();
-        if view.len() != 3 * self.points {
+    fn predict(&self, py: Python<'_>, inputs: &Bound<'_, PyAny>, period: f64) -> PyResult<()> {
+        let mut live = self.live(py);
+        let inputs = arrays::floats(inputs, "inputs")?;
+        if inputs.shape.len() != 1 {
             return Err(fail(format!(
-                "`state` has {} values, {} expected",
-                view.len(),
-                3 * self.points
+                "`inputs` must be 1-D (one value per robot input), got shape {}",
+                arrays::shape_text(&inputs.shape)
             )));
         }
-        for ((value, given), &v) in self.values.iter_mut().zip(&mut self.mask).zip(view) {
-            *given = !v.is_nan();
-            *value = if *given { v } else { 0.0 };
+        let result = live.reconstructor.predict(&inputs.values, period);
+        result.map_err(|e| live.refused(py, e))
+    }
+
+    /// Fuses what was measured (NaN where not measured); returns a dict: `flagged`, the
+    /// points refused as faults, and `nis`, the largest normalized innovation squared (None
+    /// for a plain scheme or nothing measured).
+    fn measure<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let mut live = self.live(py);
+        let given = arrays::vector(state, "state", live.values.len())?;
+        live.started(py)?;
+        let Live {
+            reconstructor,
+            mask,
+            values,
+            callbacks,
+            ..
+        } = &mut *live;
+        for ((value, measured), &v) in values.iter_mut().zip(mask.iter_mut()).zip(&given) {
+            *measured = !v.is_nan();
+            *value = if *measured { v } else { 0.0 };
         }
         let out = PyDict::new(py);
-        if !self.mask.contains(&true) {
+        if !mask.contains(&true) {
             out.set_item("flagged", 0)?;
             out.set_item("nis", py.None())?;
             return Ok(out);
         }
-        let report = self
-            .reconstructor
-            .apply_measurement(&self.values, &self.mask);
-        let report = report.map_err(|e| self.refused(e))?;
+        let report = reconstructor.apply_measurement(values, mask);
+        let report = report.map_err(|e| refusal(py, e, reconstructor.feature(), callbacks))?;
         out.set_item("flagged", report.flagged)?;
         out.set_item("nis", report.largest_nis)?;
         Ok(out)
     }
 
     /// Replaces the robot's configuration by a measured one (taken as exact).
-    fn set_configuration(
-        &mut self,
-        configuration: PyArrayLike1<'_, f64, AllowTypeChange>,
-    ) -> PyResult<()> {
-        let q = values(&configuration, "configuration", self.start.len())?;
-        let result = self.reconstructor.set_configuration(&q);
-        result.map_err(|e| self.refused(e))
+    fn set_configuration(&self, py: Python<'_>, configuration: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut live = self.live(py);
+        let q = arrays::vector(configuration, "configuration", live.start.len())?;
+        let result = live.reconstructor.set_configuration(&q);
+        result.map_err(|e| live.refused(py, e))
     }
 
-    /// The estimate `X1, Y1, Z1, X2, ...` (a new float64 array).
+    /// The estimate `X1, Y1, Z1, X2, ...` (a new float64 array); raises before
+    /// `initialize`.
     #[getter]
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.reconstructor.state())
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let live = self.live(py);
+        let live = live.started(py)?;
+        Ok(PyArray1::from_slice(py, live.reconstructor.state()))
     }
 
     /// The 1-σ of every component (px, px, m), EST.csv's `sigma…` columns; NaN without a
-    /// covariance.
+    /// covariance; raises before `initialize`.
     #[getter]
-    fn sigma<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let n = self.reconstructor.state().len();
+    fn sigma<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let live = self.live(py);
+        let live = live.started(py)?;
+        let n = live.reconstructor.state().len();
         let sigma: Vec<f64> = (0..n)
-            .map(|k| self.reconstructor.std_dev(k).unwrap_or(f64::NAN))
+            .map(|k| live.reconstructor.std_dev(k).unwrap_or(f64::NAN))
             .collect();
-        PyArray1::from_vec(py, sigma)
+        Ok(PyArray1::from_vec(py, sigma))
     }
 
-    /// The covariance of the state (`3 n × 3 n`), or None for a plain scheme.
+    /// The covariance of the state (`dim × dim`), or None for a plain scheme; raises before
+    /// `initialize`.
     #[getter]
     fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
-        let n = self.reconstructor.state().len();
-        match self.reconstructor.covariance() {
+        let live = self.live(py);
+        let live = live.started(py)?;
+        let n = live.reconstructor.state().len();
+        match live.reconstructor.covariance() {
             None => Ok(None),
-            Some(p) => {
-                let rows: Vec<Vec<f64>> = p.chunks_exact(n).map(<[f64]>::to_vec).collect();
-                Ok(Some(PyArray2::from_vec2(py, &rows).map_err(fail)?))
-            }
+            Some(p) => PyArray1::from_slice(py, p).reshape([n, n]).map(Some),
         }
     }
 
-    /// The robot's configuration at the current time (a new float64 array).
+    /// The robot's configuration at the current time; raises before `initialize`.
     #[getter]
-    fn configuration<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.reconstructor.configuration())
+    fn configuration<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let live = self.live(py);
+        let live = live.started(py)?;
+        Ok(PyArray1::from_slice(py, live.reconstructor.configuration()))
     }
 
-    /// The current time (s).
+    /// The current time (s); raises before `initialize`.
     #[getter]
-    fn time(&self) -> f64 {
-        self.reconstructor.time()
+    fn time(&self, py: Python<'_>) -> PyResult<f64> {
+        let live = self.live(py);
+        Ok(live.started(py)?.reconstructor.time())
     }
-}
 
-impl Filter {
-    /// The reconstructor's error, in the feature's terms.
-    fn refused(&self, e: vislink_core::CoreError) -> PyErr {
-        fail(e.describe(self.reconstructor.feature()))
+    /// Whether `initialize` has been called.
+    #[getter]
+    fn initialized(&self, py: Python<'_>) -> bool {
+        self.live(py).initialized
+    }
+
+    /// The number of points (a Python feature's `dim` / 3).
+    #[getter]
+    fn points(&self, py: Python<'_>) -> usize {
+        self.live(py).points
     }
 }

@@ -28,7 +28,11 @@
 // workspace denies elsewhere; this crate writes no `unsafe` of its own.
 #![allow(unsafe_code)]
 
+mod arrays;
 mod camera;
+mod check;
+mod data;
+mod dense;
 mod estimator;
 mod filter;
 mod py_feature;
@@ -38,6 +42,7 @@ mod stream;
 mod streams;
 
 use pyo3::prelude::*;
+use pyo3::types::IntoPyDict;
 use vislink_tools::Registry;
 
 pyo3::create_exception!(
@@ -50,9 +55,47 @@ pyo3::create_exception!(
      line prints it."
 );
 
-/// The error of a failed call, as a `VislinkError` with `error`'s text.
+pyo3::create_exception!(
+    vislink,
+    VislinkWarning,
+    pyo3::exceptions::PyUserWarning,
+    "What the command line warns about on its standard error (a reconstructed feature that \
+     left the image), given to Python's `warnings.warn` with this category."
+);
+
+/// The error of a failed call, as a `VislinkError` with `error`'s text, the command line's
+/// flags named as the Python arguments they are here.
 pub(crate) fn fail(error: impl std::fmt::Display) -> PyErr {
-    VislinkError::new_err(error.to_string())
+    VislinkError::new_err(pythonic(&error.to_string()))
+}
+
+/// A message of the shared Rust code in the binding's terms: the command line's
+/// `--scheme`/`--substeps` are the arguments `scheme`/`substeps` here.
+fn pythonic(message: &str) -> String {
+    message
+        .replace("--scheme", "argument `scheme`")
+        .replace("--substeps", "argument `substeps`")
+}
+
+/// The error of a call that needs the estimator started (`initialize`, `start`) first: a
+/// `NotInitializedError`, both a `VislinkError` and a `RuntimeError`.
+pub(crate) fn not_initialized(py: Python<'_>, error: impl std::fmt::Display) -> PyErr {
+    let class = py
+        .import("vislink")
+        .and_then(|m| m.getattr("NotInitializedError"))
+        .and_then(|c| c.cast_into::<pyo3::types::PyType>().map_err(PyErr::from));
+    match class {
+        Ok(class) => PyErr::from_type(class, error.to_string()),
+        Err(e) => e,
+    }
+}
+
+/// Emits `message` as a `vislink.VislinkWarning` through Python's `warnings.warn` (so a
+/// filter set to "error" raises it).
+pub(crate) fn warn(py: Python<'_>, message: &str) -> PyResult<()> {
+    let category = py.get_type::<VislinkWarning>();
+    let message = std::ffi::CString::new(message.replace('\0', " "))?;
+    PyErr::warn(py, &category, &message, 1)
 }
 
 /// The names of the built-in schemes (`euler`, `rk4`, ...), as `--scheme` and a scenario's
@@ -93,13 +136,37 @@ fn features() -> Vec<String> {
 fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("VislinkError", m.py().get_type::<VislinkError>())?;
+    m.add("VislinkWarning", m.py().get_type::<VislinkWarning>())?;
+    // A call made before the estimator started: a VislinkError (so one `except` catches every
+    // refusal) and a RuntimeError (an object in the wrong state, not a wrong value).
+    let builtins = m.py().import("builtins")?;
+    let not_initialized = builtins.getattr("type")?.call1((
+        "NotInitializedError",
+        (
+            m.py().get_type::<VislinkError>(),
+            m.py().get_type::<pyo3::exceptions::PyRuntimeError>(),
+        ),
+        [
+            ("__module__", "vislink"),
+            (
+                "__doc__",
+                "A call that needs the estimator started first (`initialize`, `start`): a \
+                 VislinkError and a RuntimeError.",
+            ),
+        ]
+        .into_py_dict(m.py())?,
+    ))?;
+    m.add("NotInitializedError", not_initialized)?;
     m.add_function(wrap_pyfunction!(schemes, m)?)?;
     m.add_function(wrap_pyfunction!(robots, m)?)?;
     m.add_function(wrap_pyfunction!(features, m)?)?;
     m.add_function(wrap_pyfunction!(replay::replay, m)?)?;
     m.add_function(wrap_pyfunction!(streams::replay_streams, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(check::check_feature, m)?)?;
+    m.add_function(wrap_pyfunction!(data::data_path, m)?)?;
     m.add_class::<estimator::Estimator>()?;
+    m.add_class::<dense::DenseOutput>()?;
     m.add_class::<filter::Filter>()?;
     m.add_class::<camera::PyCalibratedCamera>()?;
     m.add_class::<stream::PyStreamEstimator>()?;

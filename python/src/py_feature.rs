@@ -1,9 +1,37 @@
 //! A feature implemented in Python: an object with `dim`, `rate(state, twist)` and
 //! `interaction(state)`, integrated by any scheme like a built-in feature.
 
-use numpy::{AllowTypeChange, PyArray1, PyArrayLike1, PyArrayLike2};
+use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2};
 use pyo3::prelude::*;
+use std::sync::{Arc, Mutex};
 use vislink_core::{ComponentKind, CoreError, Feature, Twist};
+
+/// Where a Python feature or robot keeps the exception of its last failed call, for the
+/// estimator to chain as the `__cause__` of the error it raises (the traceback kept).
+pub(crate) type ErrorSlot = Arc<Mutex<Option<PyErr>>>;
+
+/// The exception left in `slot`, if any (the slot emptied).
+pub(crate) fn take_error(slot: &ErrorSlot) -> Option<PyErr> {
+    slot.lock().unwrap_or_else(|p| p.into_inner()).take()
+}
+
+/// Keeps `error` in `slot` for the estimator's message and returns the core's error naming
+/// `by`'s method.
+fn keep(slot: &ErrorSlot, by: &str, method: &str, error: PyErr) -> CoreError {
+    let message = Python::attach(|py| {
+        let name = error
+            .get_type(py)
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "Exception".into());
+        format!("{name}: {}", error.value(py))
+    });
+    *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(error);
+    CoreError::Reconstruction {
+        by: format!("{by}.{method}"),
+        message,
+    }
+}
 
 /// A Python object as a [`Feature`]. Every rate is one Python call (the GIL taken, two numpy
 /// arrays made, one read back): a prototype's cost, measured in the book's Python chapter.
@@ -20,11 +48,15 @@ pub(crate) struct PyFeature {
     kinds: Vec<ComponentKind>,
     names: Vec<String>,
     checks: bool,
+    /// Whether the object has `displace(state, motion)`, the exact rigid motion.
+    displaces: bool,
+    errors: ErrorSlot,
 }
 
 impl PyFeature {
-    /// Reads the object's description once.
-    pub(crate) fn new(object: &Bound<'_, PyAny>) -> PyResult<Self> {
+    /// Reads the object's description once; its failed calls leave their exception in
+    /// `errors`.
+    pub(crate) fn new(object: &Bound<'_, PyAny>, errors: ErrorSlot) -> PyResult<Self> {
         let fail = |what: &str| crate::fail(format!("the Python feature {what}"));
         let dim: usize = object
             .getattr("dim")
@@ -80,15 +112,48 @@ impl PyFeature {
             kinds,
             names,
             checks: object.hasattr("check_state")?,
+            displaces: object.hasattr("displace")?,
+            errors,
         })
     }
 
-    /// The Python error as the core's, naming the method.
+    /// A wrong result of `method`, as the core's error.
     fn refused(&self, method: &str, error: impl std::fmt::Display) -> CoreError {
         CoreError::Reconstruction {
             by: format!("{}.{method}", self.name),
             message: error.to_string(),
         }
+    }
+
+    /// An exception raised by `method`, kept for the caller's `__cause__`.
+    fn raised(&self, method: &str, error: PyErr) -> CoreError {
+        keep(&self.errors, &self.name, method, error)
+    }
+
+    /// Copies the `dim` values `result` (a 1-D array-like) of `method` into `out`.
+    fn read_state(
+        &self,
+        method: &str,
+        result: &Bound<'_, PyAny>,
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let values: PyArrayLike1<'_, f64, AllowTypeChange> =
+            result.extract().map_err(|e| self.refused(method, e))?;
+        let values = values.as_array();
+        if values.len() != self.dim {
+            return Err(self.refused(
+                method,
+                format!(
+                    "returned {} values for {} components",
+                    values.len(),
+                    self.dim
+                ),
+            ));
+        }
+        for (o, v) in out.iter_mut().zip(values.iter()) {
+            *o = *v;
+        }
+        Ok(())
     }
 }
 
@@ -121,7 +186,7 @@ impl Feature for PyFeature {
                 .bind(py)
                 .call_method1("check_state", (array,))
                 .map(|_| ())
-                .map_err(|e| self.refused("check_state", e))
+                .map_err(|e| self.raised("check_state", e))
         })
     }
 
@@ -135,23 +200,38 @@ impl Feature for PyFeature {
                 .object
                 .bind(py)
                 .call_method1("rate", (s, v))
-                .map_err(|e| self.refused("rate", e))?;
-            let values: PyArrayLike1<'_, f64, AllowTypeChange> =
-                result.extract().map_err(|e| self.refused("rate", e))?;
-            let values = values.as_array();
-            if values.len() != self.dim {
-                return Err(self.refused(
-                    "rate",
-                    format!(
-                        "returned {} values for {} components",
-                        values.len(),
-                        self.dim
-                    ),
-                ));
-            }
-            for (o, v) in out.iter_mut().zip(values.iter()) {
-                *o = *v;
-            }
+                .map_err(|e| self.raised("rate", e))?;
+            self.read_state("rate", &result, out)
+        })
+    }
+
+    fn displace(
+        &self,
+        state: &mut [f64],
+        motion: &nalgebra::Isometry3<f64>,
+    ) -> Result<(), CoreError> {
+        if !self.displaces {
+            return Err(CoreError::Unsupported {
+                what: "the exact rigid displacement (a `displace(state, motion)` method)",
+                by: self.name.clone(),
+            });
+        }
+        CoreError::check_len("state", self.dim, state)?;
+        let m = motion.to_homogeneous();
+        Python::attach(|py| {
+            let s = PyArray1::from_slice(py, state);
+            let rows: Vec<Vec<f64>> = (0..4)
+                .map(|r| (0..4).map(|c| m[(r, c)]).collect())
+                .collect();
+            let motion = PyArray2::from_vec2(py, &rows).map_err(|e| self.refused("displace", e))?;
+            let result = self
+                .object
+                .bind(py)
+                .call_method1("displace", (s, motion))
+                .map_err(|e| self.raised("displace", e))?;
+            let mut out = vec![0.0; self.dim];
+            self.read_state("displace", &result, &mut out)?;
+            state.copy_from_slice(&out);
             Ok(())
         })
     }
@@ -165,7 +245,7 @@ impl Feature for PyFeature {
                 .object
                 .bind(py)
                 .call_method1("interaction", (s,))
-                .map_err(|e| self.refused("interaction", e))?;
+                .map_err(|e| self.raised("interaction", e))?;
             let rows: PyArrayLike2<'_, f64, AllowTypeChange> = result
                 .extract()
                 .map_err(|e| self.refused("interaction", e))?;
@@ -199,11 +279,13 @@ pub(crate) struct PyRobot {
     name: String,
     inputs: Vec<String>,
     configuration: Vec<String>,
+    errors: ErrorSlot,
 }
 
 impl PyRobot {
-    /// Reads the object's description once.
-    pub(crate) fn new(object: &Bound<'_, PyAny>) -> PyResult<Self> {
+    /// Reads the object's description once; its failed calls leave their exception in
+    /// `errors`.
+    pub(crate) fn new(object: &Bound<'_, PyAny>, errors: ErrorSlot) -> PyResult<Self> {
         let fail = |what: &str| crate::fail(format!("the Python robot {what}"));
         let names = |attribute: &str| -> PyResult<Vec<String>> {
             object
@@ -234,6 +316,7 @@ impl PyRobot {
             name: format!("python:{name}"),
             inputs,
             configuration,
+            errors,
         })
     }
 
@@ -258,7 +341,7 @@ impl PyRobot {
                 .object
                 .bind(py)
                 .call_method1(method, args)
-                .map_err(|e| self.refused(method, e))?;
+                .map_err(|e| keep(&self.errors, &self.name, method, e))?;
             let array: numpy::PyArrayLikeDyn<'_, f64, AllowTypeChange> =
                 result.extract().map_err(|e| self.refused(method, e))?;
             let view = array.as_array();

@@ -1,13 +1,15 @@
 //! `vislink.replay`: the replay of a recorded log, EST.csv's columns as numpy arrays.
 
+use crate::dense::DenseOutput;
 use crate::fail;
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_replay::{ReplayError, ReplayOverrides, ReplaySetup};
+use vislink_core::text::Short;
+use vislink_replay::{ReplayError, ReplayOverrides, ReplaySetup, ReplaySummary};
 use vislink_tools::{Registry, memory};
 
 /// EST.csv's columns, parsed as the replay writes them: each number is written as the
@@ -71,13 +73,16 @@ impl Write for Columns {
     }
 }
 
+/// EST.csv's columns and the replay's summary.
+type Replayed = (Vec<String>, Vec<Vec<f64>>, ReplaySummary);
+
 /// The replay of `log` with `setup`, as `vislink replay` runs it (the same setup reading,
 /// the same streaming core, the same names in messages), into columns.
 pub(crate) fn run(
     setup: &Path,
     log: &Path,
     overrides: &ReplayOverrides,
-) -> Result<(Vec<String>, Vec<Vec<f64>>), ReplayError> {
+) -> Result<Replayed, ReplayError> {
     let registry = Registry::builtin();
     let setup_read = ReplaySetup::from_file_with(setup, &registry)?;
     let log_name = log.display().to_string();
@@ -87,7 +92,7 @@ pub(crate) fn run(
         source,
     })?;
     let mut columns = Columns::default();
-    vislink_replay::replay(
+    let summary = vislink_replay::replay(
         &setup_read,
         overrides,
         input,
@@ -95,7 +100,46 @@ pub(crate) fn run(
         &mut columns,
         "the estimates",
     )?;
-    Ok((columns.names, columns.values))
+    Ok((columns.names, columns.values, summary))
+}
+
+/// What the command line warns about after a replay, as `vislink.VislinkWarning`s.
+pub(crate) fn warn_summary(py: Python<'_>, summary: &ReplaySummary) -> PyResult<()> {
+    if let Some(o) = &summary.first_out_of_view {
+        crate::warn(
+            py,
+            &format!(
+                "the reconstructed {} = {} left the image at t = {} s (line {} of the log); {} \
+                 rows have the feature outside it (column out_of_view of the estimates): there \
+                 the reconstruction follows what the camera could not see",
+                o.column,
+                Short(o.value),
+                Short(o.t),
+                o.line,
+                summary.out_of_view_rows
+            ),
+        )?;
+    }
+    Ok(())
+}
+
+/// The per-point `measured<i>` columns as a `rows × n` boolean array (n = 0 without them).
+fn measured_points<'py>(
+    py: Python<'py>,
+    names: &[String],
+    values: &[Vec<f64>],
+) -> PyResult<Bound<'py, PyArray2<bool>>> {
+    let columns: Vec<&Vec<f64>> = (1..)
+        .map_while(|i| {
+            let name = format!("measured{i}");
+            names.iter().position(|n| *n == name).map(|j| &values[j])
+        })
+        .collect();
+    let rows = values.first().map_or(0, Vec::len);
+    let flat: Vec<bool> = (0..rows)
+        .flat_map(|r| columns.iter().map(move |c| c[r] == 1.0))
+        .collect();
+    PyArray1::from_vec(py, flat).reshape([rows, columns.len()])
 }
 
 /// Replays the recorded log `log` (LOG.csv) with the setup `setup` (SETUP.toml) and returns
@@ -108,26 +152,63 @@ pub(crate) fn run(
 /// the filter `ekf`, `ekf:<scheme>`); `substeps` replaces its `substeps`. The GIL is released
 /// while the replay runs.
 ///
-/// Raises `VislinkError` with the command line's message (file, line, column or key).
+/// `t_eval` (times within the log's) returns instead the estimates at those times (`t` and
+/// the state's columns), as `scipy.integrate.solve_ivp` does; `dense=True` returns
+/// `(estimates, sol)`, `sol` a `DenseOutput` giving them at any time (a plain scheme and a
+/// log of points; see [`DenseOutput`]).
+///
+/// The dict also holds `measured_points`, the per-point mask: a `rows × n` boolean array
+/// (the columns `measured1 … measuredn`). What the command line warns about (a point
+/// reconstructed out of the image) is given to `warnings.warn` as a `VislinkWarning`.
+///
+/// Raises `VislinkError` with the command line's message (file, line, column or key), the
+/// command line's flags named as the arguments.
 #[pyfunction]
-#[pyo3(signature = (setup, log, scheme=None, substeps=None))]
+#[pyo3(signature = (setup, log, scheme=None, substeps=None, t_eval=None, dense=false))]
 pub(crate) fn replay<'py>(
     py: Python<'py>,
     setup: PathBuf,
     log: PathBuf,
     scheme: Option<String>,
     substeps: Option<usize>,
-) -> PyResult<Bound<'py, PyDict>> {
+    t_eval: Option<&Bound<'py, PyAny>>,
+    dense: bool,
+) -> PyResult<Bound<'py, PyAny>> {
     let overrides = ReplayOverrides {
-        scheme,
+        scheme: scheme.clone(),
         substeps,
         memory_limit: Some(memory::DEFAULT_LIMIT),
         progress: None,
     };
-    let (names, values) = py.detach(|| run(&setup, &log, &overrides)).map_err(fail)?;
+    let (names, values, summary) = py.detach(|| run(&setup, &log, &overrides)).map_err(fail)?;
+    warn_summary(py, &summary)?;
+    let output = match t_eval.is_some() || dense {
+        true => Some(DenseOutput::new(
+            &setup,
+            &log,
+            (scheme.as_deref(), substeps),
+            &names,
+            &values,
+        )?),
+        false => None,
+    };
     let out = PyDict::new(py);
+    let mask = measured_points(py, &names, &values)?;
     for (name, column) in names.into_iter().zip(values) {
         out.set_item(name, PyArray1::from_vec(py, column))?;
     }
-    Ok(out)
+    out.set_item("measured_points", mask)?;
+    let Some(output) = output else {
+        return Ok(out.into_any());
+    };
+    let estimates = match t_eval {
+        Some(t) => output.__call__(py, t)?,
+        None => out,
+    };
+    match dense {
+        true => Ok((estimates, Bound::new(py, output)?)
+            .into_pyobject(py)?
+            .into_any()),
+        false => Ok(estimates.into_any()),
+    }
 }

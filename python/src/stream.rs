@@ -2,13 +2,15 @@
 //! images, possibly late), the stream replay's core, for a Python control loop.
 
 use crate::estimator::check_substeps;
-use crate::fail;
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods};
+use crate::{arrays, fail};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::sync::MutexExt;
 use pyo3::types::PyDict;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
+use vislink_core::text::Short;
 use vislink_replay::{ReplayOverrides, ReplaySetup, stream_estimator};
 use vislink_stream::Observation;
 use vislink_tools::Registry;
@@ -20,6 +22,13 @@ struct Live {
     start: Vec<f64>,
     /// The robot's configuration names, for the logged entries of `input`.
     configuration_names: Vec<String>,
+    /// The number of the robot's inputs.
+    input_dim: usize,
+    /// The time of `start`, once started.
+    t0: Option<f64>,
+    /// Whether an image stamped after the present is refused (else the held inputs are
+    /// integrated up to it).
+    refuse_future: bool,
 }
 
 /// The live estimator of a SETUP.toml's tracks fed by events, as the stream replay runs it:
@@ -54,11 +63,54 @@ impl Live {
     }
 }
 
+impl Live {
+    /// Refuses a call before `start`.
+    fn started(&self, py: Python<'_>, call: &str) -> PyResult<f64> {
+        self.t0.ok_or_else(|| {
+            crate::not_initialized(
+                py,
+                format!("StreamEstimator.{call} before `start`: call `start(t0)` first"),
+            )
+        })
+    }
+
+    /// Checks an event's time `t` (argument of `call`): finite, not before the start, and
+    /// for an image from the future, the policy.
+    fn check_time(&self, py: Python<'_>, call: &str, t: f64, image: bool) -> PyResult<()> {
+        let t0 = self.started(py, call)?;
+        if !t.is_finite() {
+            return Err(fail(format!("`t` = {t} of `{call}` is not a finite time")));
+        }
+        if t < t0 {
+            return Err(fail(format!(
+                "`t` = {} s of `{call}` is before the start t0 = {} s",
+                Short(t),
+                Short(t0)
+            )));
+        }
+        let now = self.stream.time();
+        if image && self.refuse_future && t > now {
+            return Err(fail(format!(
+                "the image at `t` = {} s is after the present {} s (an image from the \
+                 future; `future=\"refuse\"`): give the inputs up to it first",
+                Short(t),
+                Short(now)
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl PyStreamEstimator {
-    fn live(&self) -> MutexGuard<'_, Live> {
+    /// The estimator, locked with the GIL released while waiting: a call that holds the lock
+    /// with the GIL released never waits on a thread that holds the GIL and waits for the
+    /// lock.
+    fn live(&self, py: Python<'_>) -> MutexGuard<'_, Live> {
         // A panic in a call (a bug) leaves the estimator as it was at the panic: the next
         // call's checks see it.
-        self.live.lock().unwrap_or_else(|p| p.into_inner())
+        self.live
+            .lock_py_attached(py)
+            .unwrap_or_else(|p| p.into_inner())
     }
 }
 
@@ -69,10 +121,29 @@ impl PyStreamEstimator {
     /// given. With the filter (`ekf`, `ekf:<scheme>`, the setup's `[noise]`), every track has
     /// a covariance (`sigma`), may be born without a depth, and re-acquisition gates by the
     /// Mahalanobis distance.
+    ///
+    /// `future` is the policy for an image stamped after the present (the last input's or
+    /// `advance`'s time): `"advance"` (the default, as a replay of streams does) integrates
+    /// the held inputs up to it and fuses it there; `"refuse"` raises, for a controller that
+    /// must give every input first.
     #[new]
-    #[pyo3(signature = (setup, scheme=None, substeps=None))]
-    fn new(setup: PathBuf, scheme: Option<String>, substeps: Option<usize>) -> PyResult<Self> {
+    #[pyo3(signature = (setup, scheme=None, substeps=None, future="advance"))]
+    fn new(
+        setup: PathBuf,
+        scheme: Option<String>,
+        substeps: Option<usize>,
+        future: &str,
+    ) -> PyResult<Self> {
         check_substeps(substeps)?;
+        let refuse_future = match future {
+            "advance" => false,
+            "refuse" => true,
+            other => {
+                return Err(fail(format!(
+                    "`future` is \"advance\" or \"refuse\", not {other:?}"
+                )));
+            }
+        };
         let registry = Registry::builtin();
         let setup = ReplaySetup::from_file_with(&setup, &registry).map_err(fail)?;
         let overrides = ReplayOverrides {
@@ -84,12 +155,15 @@ impl PyStreamEstimator {
         let kinematics = setup.robot.kinematics.as_ref();
         let configuration_names = (0..kinematics.configuration_dim())
             .map(|i| kinematics.configuration_name(i))
-            .collect();
+            .collect::<Vec<_>>();
         Ok(PyStreamEstimator {
             live: Mutex::new(Live {
                 stream,
                 start: setup.robot.start.clone(),
                 configuration_names,
+                input_dim: kinematics.input_dim(),
+                t0: None,
+                refuse_future,
             }),
         })
     }
@@ -100,13 +174,14 @@ impl PyStreamEstimator {
     #[pyo3(signature = (t0, configuration=None, logged=None))]
     fn start(
         &self,
+        py: Python<'_>,
         t0: f64,
-        configuration: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
+        configuration: Option<&Bound<'_, PyAny>>,
         logged: Option<HashMap<String, f64>>,
     ) -> PyResult<()> {
-        let mut live = self.live();
+        let mut live = self.live(py);
         let mut q: Vec<f64> = match configuration {
-            Some(q) => q.as_array().iter().copied().collect(),
+            Some(q) => arrays::vector(q, "configuration", live.configuration_names.len())?,
             None => live.start.clone(),
         };
         for (i, value) in live.entries(logged)? {
@@ -114,7 +189,9 @@ impl PyStreamEstimator {
                 *entry = value;
             }
         }
-        live.stream.start(t0, &q).map_err(fail)
+        live.stream.start(t0, &q).map_err(fail)?;
+        live.t0 = Some(t0);
+        Ok(())
     }
 
     /// The inputs `inputs` from `t` on (the robot's inputs, in its order); the held inputs
@@ -125,15 +202,35 @@ impl PyStreamEstimator {
         &self,
         py: Python<'_>,
         t: f64,
-        inputs: PyArrayLike1<'_, f64, AllowTypeChange>,
+        inputs: &Bound<'_, PyAny>,
         logged: Option<HashMap<String, f64>>,
     ) -> PyResult<()> {
-        let inputs: Vec<f64> = inputs.as_array().iter().copied().collect();
-        let mut live = self.live();
+        let mut live = self.live(py);
+        live.check_time(py, "input", t, false)?;
+        let m = live.input_dim;
+        let inputs = arrays::vector(inputs, "inputs", m)?;
         let entries = live.entries(logged)?;
         let stream = &mut live.stream;
         py.detach(|| stream.input(t, &inputs, &entries))
             .map_err(fail)
+    }
+
+    /// A batch of input events: `table` is `k × (1 + m)`, each row `[t, u_1, ..., u_m]` (the
+    /// robot's `m` inputs held from `t` on), as `k` calls of `input` in order; stops at the
+    /// first refusal (the rows before it are applied).
+    fn inputs(&self, py: Python<'_>, table: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut live = self.live(py);
+        live.started(py, "inputs")?;
+        let m = live.input_dim;
+        let (rows, _) = arrays::rows(table, "table", 1 + m)?;
+        for (k, row) in rows.chunks_exact(1 + m).enumerate() {
+            live.check_time(py, "inputs", row[0], false)
+                .map_err(|e| fail(format!("row {k} of `table`: {e}")))?;
+            let stream = &mut live.stream;
+            py.detach(|| stream.input(row[0], &row[1..], &[]))
+                .map_err(|e| fail(format!("row {k} of `table`: {e}")))?;
+        }
+        Ok(())
     }
 
     /// The image taken at `t`: the labels `ids` (an empty label is an unlabelled
@@ -146,35 +243,47 @@ impl PyStreamEstimator {
         &self,
         py: Python<'py>,
         t: f64,
-        ids: Vec<String>,
-        xy: PyArrayLike2<'_, f64, AllowTypeChange>,
-        z: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
+        ids: &Bound<'_, PyAny>,
+        xy: &Bound<'_, PyAny>,
+        z: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let xy = xy.as_array();
-        if xy.shape() != [ids.len(), 2] {
+        let ids: Vec<String> = match ids.extract::<String>() {
+            // One label as a string, with its point as `(2,)`.
+            Ok(id) => vec![id],
+            Err(_) => ids.extract().map_err(|_| {
+                fail("`ids` must be a list of str labels (\"\" for an unlabelled detection)")
+            })?,
+        };
+        let xy = arrays::points(xy, "xy", None)?;
+        if xy.len() != ids.len() {
             return Err(fail(format!(
-                "`xy` must be {} x 2 (a row per label), got shape {:?}",
+                "`ids` has {} label(s) and `xy` {} point(s): one label per point",
                 ids.len(),
-                xy.shape()
+                xy.len()
             )));
         }
-        let depths: Vec<Option<f64>> = match &z {
+        let depths: Vec<Option<f64>> = match z {
             None => vec![None; ids.len()],
             Some(z) => {
-                let z = z.as_array();
-                if z.len() != ids.len() {
+                let z = arrays::floats(z, "z")?;
+                let single = z.shape.is_empty() && ids.len() == 1;
+                if !single && z.shape != [ids.len()] {
                     return Err(fail(format!(
-                        "`z` has {} values, {} expected (one per label)",
-                        z.len(),
-                        ids.len()
+                        "`z` must have shape ({},) (one depth per label, NaN where unknown), \
+                         got shape {}",
+                        ids.len(),
+                        arrays::shape_text(&z.shape)
                     )));
                 }
-                z.iter().map(|&d| (!d.is_nan()).then_some(d)).collect()
+                z.values
+                    .iter()
+                    .map(|&d| (!d.is_nan()).then_some(d))
+                    .collect()
             }
         };
         let observations: Vec<Observation<'_>> = ids
             .iter()
-            .zip(xy.rows())
+            .zip(&xy)
             .zip(depths)
             .map(|((id, p), z)| Observation {
                 id,
@@ -183,7 +292,8 @@ impl PyStreamEstimator {
                 z,
             })
             .collect();
-        let mut live = self.live();
+        let mut live = self.live(py);
+        live.check_time(py, "image", t, true)?;
         let stream = &mut live.stream;
         let report = py.detach(|| stream.image(t, &observations)).map_err(fail)?;
         let out = PyDict::new(py);
@@ -199,15 +309,16 @@ impl PyStreamEstimator {
 
     /// Integrates the held inputs up to `t`, to read the estimate there.
     fn advance(&self, py: Python<'_>, t: f64) -> PyResult<()> {
-        let mut live = self.live();
+        let mut live = self.live(py);
+        live.check_time(py, "advance", t, false)?;
         let stream = &mut live.stream;
         py.detach(|| stream.advance(t)).map_err(fail)
     }
 
     /// The live tracks' labels, in birth order (the rows of `state`).
     #[getter]
-    fn ids(&self) -> Vec<String> {
-        self.live()
+    fn ids(&self, py: Python<'_>) -> Vec<String> {
+        self.live(py)
             .stream
             .tracks()
             .iter()
@@ -218,24 +329,29 @@ impl PyStreamEstimator {
     /// The live tracks' states `(X, Y, z)`, one row per track of `ids` (a new array).
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let live = self.live();
+        let live = self.live(py);
+        live.started(py, "state")?;
         let state = live.stream.state();
         let rows = state.len() / 3;
         PyArray1::from_slice(py, state).reshape([rows, 3])
     }
 
     /// The state `[X, Y, z]` of the live track `id`, or None if there is none.
-    fn track<'py>(&self, py: Python<'py>, id: &str) -> Option<Bound<'py, PyArray1<f64>>> {
-        let live = self.live();
-        let state = live.stream.track(id)?;
-        Some(PyArray1::from_slice(py, &state))
+    fn track<'py>(&self, py: Python<'py>, id: &str) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let live = self.live(py);
+        live.started(py, "track")?;
+        Ok(live
+            .stream
+            .track(id)
+            .map(|state| PyArray1::from_slice(py, &state)))
     }
 
     /// With the filter, every live track's 1-sigma `[σ_X, σ_Y, σ_z]` (px, px, m) in birth
     /// order, an `n × 3` array; None for the plain schemes.
     #[getter]
     fn sigma<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
-        let live = self.live();
+        let live = self.live(py);
+        live.started(py, "sigma")?;
         if live.stream.covariance().is_none() {
             return Ok(None);
         }
@@ -250,7 +366,8 @@ impl PyStreamEstimator {
     /// track); None for the plain schemes.
     #[getter]
     fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
-        let live = self.live();
+        let live = self.live(py);
+        live.started(py, "covariance")?;
         let Some(p) = live.stream.covariance() else {
             return Ok(None);
         };
@@ -264,7 +381,7 @@ impl PyStreamEstimator {
     /// previous input row, its `associated` the same and `associated`.
     #[getter]
     fn tracks<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        let live = self.live();
+        let live = self.live(py);
         live.stream
             .tracks()
             .iter()
@@ -281,21 +398,25 @@ impl PyStreamEstimator {
 
     /// The estimator's present, s.
     #[getter]
-    fn time(&self) -> f64 {
-        self.live().stream.time()
+    fn time(&self, py: Python<'_>) -> PyResult<f64> {
+        let live = self.live(py);
+        live.started(py, "time")?;
+        Ok(live.stream.time())
     }
 
     /// The robot's configuration at the present (a new array).
     #[getter]
-    fn configuration<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.live().stream.configuration())
+    fn configuration<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let live = self.live(py);
+        live.started(py, "configuration")?;
+        Ok(PyArray1::from_slice(py, live.stream.configuration()))
     }
 
     /// The counts so far: `images`, `late_images`, `too_old_images`, `births`, `deaths`,
     /// `associated`, `unassigned`, and `flagged` (the filter's fault test).
     #[getter]
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let c = self.live().stream.counters();
+        let c = self.live(py).stream.counters();
         let out = PyDict::new(py);
         out.set_item("images", c.images)?;
         out.set_item("late_images", c.late_images)?;
@@ -313,7 +434,7 @@ impl PyStreamEstimator {
     /// detection of that image in order (None: left unassigned).
     #[getter]
     fn last_association<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let live = self.live();
+        let live = self.live(py);
         let report = live.stream.last_association();
         let detections: Vec<Option<(String, f64)>> = report
             .detections

@@ -22,6 +22,7 @@ def cli_estimates(tmp_path, setup, log, *extra):
 
 
 def assert_same(columns, header, rows):
+    columns = {name: array for name, array in columns.items() if name != "measured_points"}
     assert list(columns) == header
     for name, array in columns.items():
         assert array.dtype == np.float64 and array.shape == (len(rows),)

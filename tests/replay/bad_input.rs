@@ -147,10 +147,11 @@ fn the_good_log_replays() {
     assert_eq!((summary.rows, summary.measured_rows), (3, 1));
     let est = std::fs::read_to_string(&o).unwrap();
     let lines: Vec<&str> = est.lines().collect();
-    assert_eq!(lines[0], "t,X1,Y1,Z1,X2,Y2,Z2,measured");
-    assert_eq!(lines[1], "0,10,-5,2,-30,12,3,1");
+    assert_eq!(lines[0], "t,X1,Y1,Z1,X2,Y2,Z2,measured,measured1,measured2");
+    assert_eq!(lines[1], "0,10,-5,2,-30,12,3,1,1,1");
+    // The last row measures point 1 only: not a full image, point 1 measured.
     assert!(
-        lines[2].ends_with(",0") && lines[3].ends_with(",0"),
+        lines[2].ends_with(",0,0,0") && lines[3].ends_with(",0,1,0"),
         "{est}"
     );
     assert!(lines[3].starts_with("0.2,11,-5,"), "{est}");

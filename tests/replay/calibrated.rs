@@ -252,10 +252,11 @@ fn out_of_view_is_decided_on_the_raw_image() {
     let setup = format!("[robot]\nkind = \"camera\"\n[camera]\n{PLUMB_BOB}");
     let est = replay_text(&setup, &log, &[], "exact");
     let mut lines = est.lines();
-    assert!(lines.next().unwrap().ends_with(",out_of_view"));
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = header.iter().position(|c| *c == "out_of_view").unwrap();
     let got: Vec<usize> = lines
         .enumerate()
-        .filter(|(_, l)| l.ends_with(",1"))
+        .filter(|(_, l)| l.split(',').nth(column) == Some("1"))
         .map(|(r, _)| r)
         .collect();
     assert_eq!(got, flagged);

@@ -203,10 +203,12 @@ fn read_estimates(text: &str, n: usize, filter: bool) -> Vec<Estimate> {
     }
     // With an image size, the count of points reconstructed outside the image follows.
     let first = lines.next().unwrap();
-    let out_of_view = first.ends_with(",out_of_view");
+    let out_of_view = first.contains(",out_of_view,");
     if out_of_view {
         header.push("out_of_view".into());
     }
+    // Then one `measured<i>` per point.
+    header.extend((1..=n).map(|i| format!("measured{i}")));
     assert_eq!(first, header.join(","));
     lines
         .map(|l| {

@@ -14,11 +14,15 @@ pub(crate) struct EstimateWriter<W: Write> {
     /// The image size `(width, height)` when the setup gives one (the `out_of_view` column).
     image: Option<(f64, f64)>,
     filter: bool,
+    /// The feature's elements (a point's `X, Y, Z`), as `(offset, size)` in the state: one
+    /// `measured<i>` column each.
+    groups: Vec<(usize, usize)>,
 }
 
 impl<W: Write> EstimateWriter<W> {
-    /// Writes the header: `t`, the feature's columns, `measured`, the filter's columns, and
-    /// `out_of_view` with an image size.
+    /// Writes the header: `t`, the feature's columns, `measured`, the filter's columns,
+    /// `out_of_view` with an image size, and `measured1 … measuredn`, one per element of the
+    /// feature (a point): 1 when the row measured all of its measured components.
     pub(crate) fn new(
         out: W,
         name: &str,
@@ -37,6 +41,7 @@ impl<W: Write> EstimateWriter<W> {
             text: String::new(),
             image,
             filter,
+            groups: layout.groups().to_vec(),
         };
         let dim = layout.dim();
         let mut header = vec!["t".to_string()];
@@ -49,6 +54,7 @@ impl<W: Write> EstimateWriter<W> {
         if image.is_some() {
             header.push("out_of_view".into());
         }
+        header.extend((1..=w.groups.len()).map(|i| format!("measured{i}")));
         w.csv.write_record(&header).map_err(|e| w.failed(e))?;
         Ok(w)
     }
@@ -106,6 +112,11 @@ impl<W: Write> EstimateWriter<W> {
             if self.image.is_some() {
                 let outside = out_of_view(run, line);
                 write_number(&mut self.csv, &mut self.text, f64::from(u8::from(outside)))?;
+            }
+            for &(offset, size) in &self.groups {
+                let given =
+                    (offset..offset + size).all(|c| run.row.mask[c] || !run.layout.is_measured(c));
+                self.csv.write_field(if given { "1" } else { "0" })?;
             }
             self.csv.write_record(std::iter::empty::<&[u8]>())
         })();

@@ -104,12 +104,16 @@
 //!   nothing was measured; `inf` for a measurement so far off that its statistic overflows;
 //! - `flagged`: the number of points flagged on the row.
 //!
-//! With `[camera] image_size`, a last column `out_of_view` is 1 on a row where the feature,
+//! With `[camera] image_size`, a column `out_of_view` is 1 on a row where the feature,
 //! reconstructed where the row did not measure it, lies outside the image
 //! ([`Feature::out_of_view`]: for points, `(X + u0, Y + v0)` outside
 //! `[0, width) × [0, height)`), else 0:
 //! the estimate then follows a point the camera could not have seen (the summary names the
 //! first, [`ReplaySummary::first_out_of_view`], and the command line warns).
+//!
+//! The last columns are `measured1 … measuredn`, one per element of the feature (a point, a
+//! line): 1 when the row measured all of that element's measured components (a point's `X`,
+//! `Y`), else 0; `measured` is 1 exactly when all of them are.
 //!
 //! # Bounds
 //! A row longer than [`MAX_ROW_BYTES`], a row with more cells than the header, a header of
@@ -138,7 +142,7 @@
 //! let mut out = Vec::new();
 //! let summary = replay(&setup, &ReplayOverrides::default(), log.as_bytes(), "log.csv", &mut out, "est.csv")?;
 //! assert_eq!(summary.rows, 2);
-//! assert_eq!(String::from_utf8(out).unwrap(), "t,X1,Y1,Z1,measured\n0,0,0,2,1\n1,0,0,1.5,0\n");
+//! assert_eq!(String::from_utf8(out).unwrap(), "t,X1,Y1,Z1,measured,measured1\n0,0,0,2,1,1\n1,0,0,1.5,0,0\n");
 //! # Ok::<(), vislink_replay::ReplayError>(())
 //! ```
 
