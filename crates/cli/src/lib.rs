@@ -28,6 +28,7 @@
 //!
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
+mod bag;
 mod blackout;
 mod noise;
 mod plots;
@@ -76,6 +77,9 @@ pub enum CliError {
     /// a directory, a device, read-only; its folder is missing; the disk is full).
     #[error(transparent)]
     File(#[from] FileError),
+    /// A ROS 2 bag error: the bag (topic, log time), its `[bag]` table, the output bag.
+    #[error(transparent)]
+    Bag(#[from] vislink_bag::BagError),
     /// Writing an output failed.
     #[error("cannot write {path}: {message}")]
     Write {
@@ -139,6 +143,9 @@ enum Command {
     /// Measures re-acquisition after blackouts of growing length on biased odometry, with
     /// clutter: the detections given their right label and the clutter rejected, per scheme.
     Reacquire(reacquire::ReacquireArgs),
+    /// ROS 2 bags: `vislink bag info BAG` lists the topics and suggests the setup's [bag]
+    /// table.
+    Bag(bag::BagArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -277,6 +284,7 @@ fn run_with(
         Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
         Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
+        Some(Command::Bag(a)) => bag::command(&a, out),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }

@@ -17,15 +17,31 @@ pub(crate) struct ReplayArgs {
     #[arg(long, value_name = "SETUP.toml")]
     setup: PathBuf,
     /// The recorded log (CSV with a header row): one table of inputs and features.
-    #[arg(long, value_name = "LOG.csv", required_unless_present = "inputs", conflicts_with_all = ["inputs", "tracks"])]
+    #[arg(long, value_name = "LOG.csv", required_unless_present_any = ["inputs", "bag"], conflicts_with_all = ["inputs", "tracks", "bag"])]
     log: Option<PathBuf>,
     /// The robot's inputs as a stream (t, the inputs, logged configuration columns, at any
     /// rate), with --tracks instead of --log.
-    #[arg(long, value_name = "INPUTS.csv", requires = "tracks")]
+    #[arg(
+        long,
+        value_name = "INPUTS.csv",
+        requires = "tracks",
+        conflicts_with = "bag"
+    )]
     inputs: Option<PathBuf>,
+    /// A ROS 2 bag (rosbag2 directory or .mcap file) whose motion topic, named by the
+    /// setup's [bag] table, gives the inputs, with --tracks.
+    #[arg(long, value_name = "BAG", requires = "tracks")]
+    bag: Option<PathBuf>,
+    /// With --bag: also writes the estimates as a bag (rosbag2/MCAP) at the image stamps:
+    /// foxglove_msgs/msg/ImageAnnotations and sensor_msgs/msg/PointCloud2.
+    #[arg(long, value_name = "OUT", requires = "bag")]
+    out_bag: Option<PathBuf>,
+    /// With --out-bag: copies the input images into the output bag.
+    #[arg(long, requires = "out_bag")]
+    copy_images: bool,
     /// The tracker's observations, one row each: t,id,X,Y[,Z] or t,id,u,v[,z] (raw pixels of
     /// a calibrated camera), optional arrival (s, when it reached the controller).
-    #[arg(long, value_name = "TRACKS.csv", requires = "inputs")]
+    #[arg(long, value_name = "TRACKS.csv")]
     tracks: Option<PathBuf>,
     /// With --tracks: also writes how every unlabelled detection (a TRACKS.csv row with an
     /// empty id) was associated: its line, time, the track it was given (empty: none), its
@@ -64,6 +80,18 @@ pub(crate) fn command(
         memory_limit: Some(context.limit),
         progress: Some(bar.count().clone()),
     };
+    if let (Some(bag), Some(tracks)) = (&args.bag, &args.tracks) {
+        let paths = (
+            args.setup.as_path(),
+            bag.as_path(),
+            tracks.as_path(),
+            args.out.as_path(),
+        );
+        let out_bag = args.out_bag.as_deref().map(|p| (p, args.copy_images));
+        let result = crate::bag::replay(paths, out_bag, &overrides, out, context);
+        drop(bar);
+        return result;
+    }
     let log = match (&args.log, &args.inputs, &args.tracks) {
         (Some(log), _, _) => log,
         (None, Some(inputs), Some(tracks)) => {
@@ -71,7 +99,9 @@ pub(crate) fn command(
         }
         _ => {
             return Err(CliError::Arguments(
-                "give --log LOG.csv, or --inputs INPUTS.csv with --tracks TRACKS.csv".into(),
+                "give --log LOG.csv, or --inputs INPUTS.csv (or --bag BAG) with --tracks \
+                 TRACKS.csv"
+                    .into(),
             ));
         }
     };

@@ -99,6 +99,9 @@ struct SetupFile {
     noise: Option<NoiseSection>,
     feature: Option<FeatureHead>,
     association: Option<AssociationSection>,
+    /// The topics of a ROS 2 bag, read by vislink-bag (`vislink replay --bag`).
+    #[serde(rename = "bag")]
+    _bag: Option<serde::de::IgnoredAny>,
 }
 
 /// `[association]`: how a stream replay gives unlabelled detections their labels.
