@@ -30,6 +30,7 @@
 //!
 //! A progress line is drawn on stderr while the runs go, only when stderr is a terminal.
 
+mod bag;
 mod blackout;
 mod files;
 mod inputs;
@@ -80,6 +81,9 @@ pub enum CliError {
     /// a directory, a device, read-only; its folder is missing; the disk is full).
     #[error(transparent)]
     File(#[from] FileError),
+    /// A ROS 2 bag error: the bag (topic, log time), its `[bag]` table, the output bag.
+    #[error(transparent)]
+    Bag(#[from] vislink_bag::BagError),
     /// Writing an output failed.
     #[error("cannot write {path}: {message}")]
     Write {
@@ -146,6 +150,9 @@ enum Command {
     /// Writes a free camera's INPUTS.csv from a trajectory of its poses (TUM format): the
     /// body twist between consecutive poses, by the SE(3) logarithm.
     Inputs(inputs::InputsArgs),
+    /// ROS 2 bags: `vislink bag info BAG` lists the topics and suggests the setup's [bag]
+    /// table.
+    Bag(bag::BagArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -292,6 +299,7 @@ fn run_with(
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
         Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
         Some(Command::Inputs(a)) => inputs::command(&a, out),
+        Some(Command::Bag(a)) => bag::command(&a, out),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }
