@@ -1,0 +1,254 @@
+"""The stream filter against the plain scheme on a real recording (TUM RGB-D fr1/rpy).
+
+OpenCV's KLT tracks the raw grey images (corners re-detected to keep about 300 tracks,
+a forward-backward check drops the lost ones), the registered depth image gives each
+track's depth where it has one, the motion capture's poses give the camera's body twist
+(the SE(3) logarithm of consecutive poses over their interval) as INPUTS.csv. Every
+`--period` seconds the images of `--blackout` seconds are withheld from vislink (KLT keeps
+tracking): the error of a track is the distance, at the first image after the blackout,
+between vislink's reconstruction (raw pixels, through the calibrated lens) and where KLT
+found the point. Observations without a depth are left out, so that the plain scheme gets a
+depth at every birth; the filter gets each label's depth only at its first observation.
+
+    python3 python/examples/tum_blackouts.py [DATA] [--vislink PATH] [--noise PX,REL ...]
+
+DATA defaults to the repository's excerpt `data/tum-fr1-rpy` (1.3 s); give the full sample's
+folder for the figures of the book. It prints, per scheme (and per noise setting of the
+filter), the median and 90th percentile of the blackout error and the share of
+observations the filter's fault test flagged.
+"""
+
+import argparse
+import pathlib
+import re
+import subprocess
+import sys
+import tempfile
+
+import cv2
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def camera_matrix(folder):
+    """The calibration's `K` and distortion from the ROS camera_info file."""
+    text = (folder / "camera_info.yaml").read_text()
+
+    def data(key):
+        block = text[text.index(key) :]
+        numbers = re.search(r"data:\s*\[([^\]]*)\]", block).group(1)
+        return np.array([float(v) for v in numbers.split(",")])
+
+    return data("camera_matrix").reshape(3, 3), data("distortion_coefficients")
+
+
+def quaternion_matrix(q):
+    """Rotation of the unit quaternion `(qx, qy, qz, qw)`."""
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def se3_log(r, t):
+    """The twist `(v, w)` with `exp([v, w]^) = (r, t)` (the SE(3) logarithm)."""
+    cos = np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)
+    theta = np.arccos(cos)
+    skew = (r - r.T) / 2
+    if theta < 1e-9:
+        w_hat = skew
+    else:
+        w_hat = skew * theta / np.sin(theta)
+    w = np.array([w_hat[2, 1], w_hat[0, 2], w_hat[1, 0]])
+    if theta < 1e-9:
+        v_inv = np.eye(3) - w_hat / 2
+    else:
+        a = (1 - theta * np.sin(theta) / (2 * (1 - np.cos(theta)))) / theta**2
+        v_inv = np.eye(3) - w_hat / 2 + a * (w_hat @ w_hat)
+    return np.concatenate([v_inv @ t, w])
+
+
+def inputs_rows(folder, times):
+    """INPUTS.csv rows: the body twist between consecutive poses, held from the first; a
+    row also at every image time (same twist) so that EST.csv has a row there."""
+    poses = np.loadtxt(folder / "groundtruth.txt", comments="#")
+    rows = []
+    for a, b in zip(poses[:-1], poses[1:]):
+        ra, rb = quaternion_matrix(a[4:8]), quaternion_matrix(b[4:8])
+        rel_r = ra.T @ rb
+        rel_t = ra.T @ (b[1:4] - a[1:4])
+        twist = se3_log(rel_r, rel_t) / (b[0] - a[0])
+        rows.append((a[0], twist))
+    out = []
+    images = sorted(times)
+    k = 0
+    for i, (t, twist) in enumerate(rows):
+        end = rows[i + 1][0] if i + 1 < len(rows) else t + 0.01
+        out.append((t, twist))
+        while k < len(images) and images[k] < end:
+            # Just before the image: the estimate before it is fused.
+            if images[k] - 1e-4 > t:
+                out.append((images[k] - 1e-4, twist))
+            k += 1
+    return out
+
+
+def klt(folder, frames):
+    """KLT tracks: per frame `{label: (u, v)}` of raw pixels."""
+    tracks, previous, points, labels, next_label = [], None, None, [], 0
+    for path in frames:
+        grey = cv2.imread(str(folder / path), cv2.IMREAD_GRAYSCALE)
+        if previous is not None and len(labels):
+            moved, ok, _ = cv2.calcOpticalFlowPyrLK(previous, grey, points, None)
+            back, ok_back, _ = cv2.calcOpticalFlowPyrLK(grey, previous, moved, None)
+            good = (
+                (ok[:, 0] == 1)
+                & (ok_back[:, 0] == 1)
+                & (np.linalg.norm((back - points).reshape(-1, 2), axis=1) < 1.0)
+            )
+            points = moved[good]
+            labels = [label for label, g in zip(labels, good) if g]
+        if len(labels) < 250:
+            mask = np.full(grey.shape, 255, np.uint8)
+            for u, v in (points.reshape(-1, 2) if len(labels) else []):
+                cv2.circle(mask, (int(u), int(v)), 10, 0, -1)
+            found = cv2.goodFeaturesToTrack(grey, 300 - len(labels), 0.01, 10, mask=mask)
+            if found is not None:
+                points = found if not len(labels) else np.vstack([points, found])
+                labels = labels + list(range(next_label, next_label + len(found)))
+                next_label += len(found)
+        tracks.append({label: tuple(p) for label, p in zip(labels, points.reshape(-1, 2))})
+        previous = grey
+    return tracks
+
+
+def depth_at(folder, path, u, v):
+    depth = cv2.imread(str(folder / path), cv2.IMREAD_UNCHANGED)
+    r, c = int(round(v)), int(round(u))
+    if 0 <= r < depth.shape[0] and 0 <= c < depth.shape[1] and depth[r, c] > 0:
+        return depth[r, c] / 5000.0
+    return None
+
+
+def replay(vislink, work, setup, scheme):
+    est = work / f"est-{scheme}.csv"
+    done = subprocess.run(
+        [
+            vislink,
+            "replay",
+            "--setup",
+            str(setup),
+            "--inputs",
+            str(work / "inputs.csv"),
+            "--tracks",
+            str(work / f"tracks-{scheme.split(':')[0]}.csv"),
+            "--out",
+            str(est),
+            "--scheme",
+            scheme,
+        ],
+        capture_output=True,
+        text=True,
+    )
+    if done.returncode != 0:
+        sys.exit(f"vislink replay --scheme {scheme} failed:\n{done.stderr}")
+    estimates = {}
+    for line in est.read_text().splitlines()[1:]:
+        c = line.split(",")
+        if c[2] and c[3]:
+            estimates[(round(float(c[0]), 6), c[1])] = (float(c[2]), float(c[3]))
+    flagged = re.search(r"(\d+) (?:observations )?flagged", done.stderr)
+    return estimates, int(flagged.group(1)) if flagged else 0
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("data", nargs="?", default=ROOT / "data" / "tum-fr1-rpy")
+    parser.add_argument("--vislink", default="vislink")
+    parser.add_argument("--blackout", type=float, default=0.5)
+    parser.add_argument("--period", type=float, default=1.0)
+    parser.add_argument("--noise", nargs="*", default=["1,0.05", "2,0.1", "3,0.2"])
+    args = parser.parse_args()
+    folder = pathlib.Path(args.data)
+    pairs = [
+        line.split()
+        for line in (folder / "associations.txt").read_text().splitlines()
+        if line and not line.startswith("#")
+    ]
+    times = [float(p[0]) for p in pairs]
+    t0 = times[0]
+    tracks = klt(folder, [p[1] for p in pairs])
+    starts = np.arange(0.3, times[-1] - t0 - args.blackout, args.period)
+    lost = lambda t: any(s < t - t0 <= s + args.blackout for s in starts)
+    work = pathlib.Path(tempfile.mkdtemp(prefix="tum-blackouts-"))
+    with open(work / "inputs.csv", "w") as out:
+        out.write("t,vx,vy,vz,wx,wy,wz\n")
+        for t, w in inputs_rows(folder, times):
+            if t >= t0 - 1e-3:
+                out.write(f"{t - t0:.6f}," + ",".join(f"{x:.9g}" for x in w) + "\n")
+    observations = 0
+    born = set()
+    with open(work / "tracks-rk4.csv", "w") as plain, open(work / "tracks-ekf.csv", "w") as ekf:
+        plain.write("t,id,u,v,z\n")
+        ekf.write("t,id,u,v,z\n")
+        for (t, seen), pair in zip(zip(times, tracks), pairs):
+            if lost(t):
+                continue
+            for label, (u, v) in seen.items():
+                z = depth_at(folder, pair[3], u, v)
+                if z is None:
+                    continue
+                observations += 1
+                plain.write(f"{t - t0:.6f},k{label},{u:.4f},{v:.4f},{z:.4f}\n")
+                first = label not in born
+                born.add(label)
+                ekf.write(f"{t - t0:.6f},k{label},{u:.4f},{v:.4f},{z if first else ''}\n")
+    setup = work / "setup.toml"
+    calibration = (folder / "camera_info.yaml").resolve()
+    base = f'[robot]\nkind = "camera"\n[camera]\ncalibration = "{calibration}"\n'
+    # The KLT positions at the first image after each blackout, of tracks seen before it.
+    checks = []
+    for s in starts:
+        before = [k for k, t in enumerate(times) if t - t0 <= s]
+        after = [k for k, t in enumerate(times) if t - t0 > s + args.blackout]
+        if not before or not after:
+            continue
+        kb, ka = before[-1], after[0]
+        for label in tracks[kb].keys() & tracks[ka].keys():
+            checks.append((round(times[ka] - t0 - 1e-4, 6), f"k{label}", tracks[ka][label]))
+
+    def errors(estimates):
+        e = [
+            np.hypot(*(np.array(estimates[(t, id)]) - klt_at))
+            for t, id, klt_at in checks
+            if (t, id) in estimates
+        ]
+        return np.array(e)
+
+    setup.write_text(base)
+    runs = [("rk4", None)] + [("ekf", n) for n in args.noise]
+    print(f"{len(times)} images, {observations} observations with depth, "
+          f"{len(starts)} blackouts of {args.blackout} s, {len(checks)} checks")
+    for scheme, noise in runs:
+        if noise:
+            px, rel = noise.split(",")
+            setup.write_text(
+                base + f"[noise]\nfeatures_px = {px}\ninputs_rel = {rel}\ndepth_rel = 0.3\n"
+            )
+        estimates, flagged = replay(args.vislink, work, setup, scheme)
+        e = errors(estimates)
+        label = scheme if not noise else f"ekf (features_px = {px}, inputs_rel = {rel})"
+        print(
+            f"{label}: blackout error median {np.median(e):.2f} px, p90 "
+            f"{np.percentile(e, 90):.2f} px over {len(e)} tracks; flagged {flagged} of "
+            f"{observations} observations ({100 * flagged / observations:.1f} %)"
+        )
+
+
+if __name__ == "__main__":
+    main()
