@@ -12,15 +12,28 @@
 //! covariance by the sub-stepped transition), one update with a full image (the per-point
 //! fault tests, then the fusion, Joseph form), next to the plain `rk4` estimator's period.
 //!
+//! Last, the stream filter over a tracker's cloud at a real recording's scale
+//! ([`cloud`]: 24 s, about 4,900 tracks born and up to about 570 live, images at 30 Hz, the
+//! twist at 100 Hz): the whole run timed on one core against real time (the target: under
+//! 24 s) and its peak heap measured (the target: under 200 MB), next to the plain `rk4`
+//! stream over the same events, then criterion on the filter's whole run.
+//!
 //! `cargo bench --bench filter` (set `VISLINK_FILTER_QUICK=1` for fewer samples)
 
+mod cloud;
 mod common;
 
 use criterion::Criterion;
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
+use vislink::Camera;
+use vislink::FreeCamera;
 use vislink::filter::{Algebra, Ekf, EkfConfig, NoiseModel};
 use vislink::sim::convergence;
+use vislink::stream::{Observation, StreamConfig, StreamEstimator, StreamFilter};
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
 
@@ -318,9 +331,178 @@ fn filter(c: &mut Criterion) {
     group.finish();
 }
 
+/// The heap's live bytes and their peak since the last [`reset_peak`].
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+/// The system allocator, tracking the live heap and its peak.
+struct PeakAllocator;
+
+#[allow(unsafe_code)]
+// SAFETY: forwards every call to the system allocator unchanged.
+unsafe impl GlobalAlloc for PeakAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let live = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
+        PEAK.fetch_max(live, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if new_size >= layout.size() {
+            let live = LIVE.fetch_add(new_size - layout.size(), Ordering::Relaxed)
+                + (new_size - layout.size());
+            PEAK.fetch_max(live, Ordering::Relaxed);
+        } else {
+            LIVE.fetch_sub(layout.size() - new_size, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: PeakAllocator = PeakAllocator;
+
+/// The live heap now, the peak restarted from it.
+fn reset_peak() -> usize {
+    let live = LIVE.load(Ordering::Relaxed);
+    PEAK.store(live, Ordering::Relaxed);
+    live
+}
+
+/// What one run over the cloud did.
+struct CloudRun {
+    timing: Timing,
+    /// The peak heap above the heap before the run (the estimator and its history), bytes.
+    heap: usize,
+    births: u64,
+    max_live: usize,
+    flagged: u64,
+    observations: u64,
+}
+
+/// The stream estimator over the whole cloud: with the filter (`filtered`) or plain `rk4`.
+fn run_cloud(cloud: &cloud::Cloud, filtered: bool) -> CloudRun {
+    let before = reset_peak();
+    let (t0, c0) = (Instant::now(), common::cpu_time());
+    let camera = Camera::new(cloud::FOCAL)
+        .and_then(|c| c.with_image_size(cloud::WIDTH, cloud::HEIGHT))
+        .and_then(|c| c.with_principal_point(cloud::WIDTH / 2.0, cloud::HEIGHT / 2.0))
+        .expect("camera");
+    let integrator = schemes::by_name("rk4").expect("scheme");
+    let config = StreamConfig::default();
+    let mut stream = if filtered {
+        let noise = NoiseModel {
+            features_px: 1.0,
+            inputs_rel: 0.05,
+            depth_rel: Some(0.3),
+        };
+        StreamEstimator::with_filter(
+            camera,
+            None,
+            Arc::new(FreeCamera),
+            integrator,
+            config,
+            StreamFilter {
+                birth_depth: Some(3.0),
+                ..StreamFilter::new(noise)
+            },
+        )
+    } else {
+        StreamEstimator::new(camera, None, Arc::new(FreeCamera), integrator, config)
+    }
+    .expect("stream");
+    stream
+        .start(0.0, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        .expect("start");
+    let (mut max_live, mut observations, mut image) = (0, 0u64, Vec::new());
+    for event in &cloud.events {
+        match event {
+            cloud::Event::Input { t, twist } => stream.input(*t, twist, &[]).expect("input"),
+            cloud::Event::Image {
+                t,
+                observations: seen,
+            } => {
+                image.clear();
+                image.extend(seen.iter().map(|&(label, x, y, z, at_birth)| Observation {
+                    id: &cloud.labels[label],
+                    x,
+                    y,
+                    // The plain scheme takes every observation's depth (a track it buried
+                    // may be seen again), the filter a birth's, where there is one.
+                    z: if filtered { at_birth } else { Some(z) },
+                }));
+                observations += image.len() as u64;
+                stream.image(*t, &image).expect("image");
+                max_live = max_live.max(stream.tracks().len());
+            }
+        }
+    }
+    let counters = stream.counters();
+    let timing = Timing {
+        wall: t0.elapsed(),
+        cpu: common::cpu_time() - c0,
+    };
+    drop(stream);
+    CloudRun {
+        timing,
+        heap: PEAK.load(Ordering::Relaxed) - before,
+        births: counters.births,
+        max_live,
+        flagged: counters.flagged,
+        observations,
+    }
+}
+
+/// The stream filter over the cloud, against real time and the memory budget.
+fn cloud_figures(c: &mut Criterion, quick: bool) {
+    const DURATION: f64 = 24.0;
+    let cloud = cloud::cloud(DURATION);
+    let verdict = |met: bool| if met { "[met]" } else { "[NOT met]" };
+    for filtered in [true, false] {
+        let run = run_cloud(&cloud, filtered);
+        let name = if filtered { "ekf" } else { "rk4" };
+        let (wall, cpu) = (run.timing.wall.as_secs_f64(), run.timing.cpu.as_secs_f64());
+        let mb = run.heap as f64 / 1e6;
+        println!(
+            "cloud of {DURATION} s, {name}: {} births, up to {} live, {} observations ({} \
+             flagged): {wall:.2} s wall, {cpu:.2} s CPU, {mb:.1} MB peak heap",
+            run.births, run.max_live, run.observations, run.flagged
+        );
+        if filtered {
+            println!(
+                "  ekf faster than real time (CPU < {DURATION} s): {}; under 200 MB: {}",
+                verdict(cpu < DURATION),
+                verdict(mb < 200.0)
+            );
+        }
+    }
+    let mut group = c.benchmark_group("ekf stream cloud 24 s");
+    group.sample_size(10);
+    if quick {
+        group.measurement_time(Duration::from_secs(1));
+    }
+    group.bench_function("whole run", |b| {
+        b.iter(|| black_box(run_cloud(&cloud, true).births))
+    });
+    group.finish();
+}
+
 fn main() {
-    at_scale(std::env::var_os("VISLINK_FILTER_QUICK").is_some());
+    let quick = std::env::var_os("VISLINK_FILTER_QUICK").is_some();
+    let cloud_only = std::env::var_os("VISLINK_FILTER_CLOUD_ONLY").is_some();
     let mut c = Criterion::default().configure_from_args();
-    filter(&mut c);
+    if !cloud_only {
+        at_scale(quick);
+        filter(&mut c);
+    }
+    cloud_figures(&mut c, quick);
     c.final_summary();
 }
