@@ -6,9 +6,14 @@
  * Every call that can fail returns a VislinkStatus (VISLINK_STATUS_OK is 0); the text of
  * the failure is vislink_last_error_message(), per thread. The caller owns every buffer and
  * string it passes (read or written during the call only); the library owns the handles it
- * creates, which the caller frees once with vislink_estimator_free(). A null pointer or a
- * buffer of the wrong length is an error, never undefined behaviour. No Rust panic crosses
- * this boundary. Pixels are relative to the principal point, depths in metres, times in
+ * creates, which the caller frees with vislink_estimator_free(). A handle is a token of the
+ * library's registry of live handles, never dereferenced: a freed (use after free, double
+ * free) or made-up handle is refused with VISLINK_STATUS_INVALID_HANDLE. Before
+ * vislink_estimator_initialize() every getter returns VISLINK_STATUS_NOT_INITIALIZED. A
+ * prediction to a state the link cannot go on from (not finite) is refused at that call.
+ * Calls on one handle from several threads are serialized. A null pointer or a buffer of
+ * the wrong length is an error, never undefined behaviour. No Rust panic crosses this
+ * boundary. Pixels are relative to the principal point, depths in metres, times in
  * seconds.
  */
 
@@ -45,6 +50,9 @@ typedef enum {
   // An internal error (a Rust panic) was caught at the boundary. A handle it happened in
   // is poisoned: every later call on it but `vislink_estimator_free` fails.
   VISLINK_STATUS_INTERNAL = 7,
+  // The handle is not a live one: already freed (a use after free, a double free), or not
+  // created by `vislink_estimator_new`. Nothing was done.
+  VISLINK_STATUS_INVALID_HANDLE = 8,
 } VislinkStatus;
 
 // The health of the live estimate (`VislinkEstimateStatus::health`).
@@ -62,7 +70,10 @@ typedef enum {
 // A live estimator of `points` image points with their depths (opaque to C).
 //
 // Created by `vislink_estimator_new`, owned by the caller from then on and freed by
-// `vislink_estimator_free`, once. The calls of a control period allocate nothing.
+// `vislink_estimator_free`. What the caller holds is a tagged token of the binding's
+// registry of live handles, never dereferenced: a freed, doubly freed or made-up handle is
+// refused with `VISLINK_STATUS_INVALID_HANDLE`. Calls on one handle from several threads are
+// serialized by its own lock. The calls of a control period allocate nothing.
 typedef struct VislinkEstimator VislinkEstimator;
 
 // The sizes of a live estimator's buffers (`vislink_estimator_info`).
@@ -153,20 +164,23 @@ VislinkStatus vislink_estimator_new(const char *setup_path,
                                     size_t substeps_or_0,
                                     VislinkEstimator **out);
 
-// Frees a handle from `vislink_estimator_new`; NULL is ignored. The handle must not be
-// used afterwards, nor freed twice.
+// Frees a handle from `vislink_estimator_new`; NULL is ignored (`VISLINK_STATUS_OK`). A
+// handle already freed (a double free), or one `vislink_estimator_new` did not create, is
+// refused with `VISLINK_STATUS_INVALID_HANDLE` and nothing happens; so is any later call
+// with a freed handle.
 //
 // # Safety
-// `estimator` is null or a handle from `vislink_estimator_new` not yet freed, used by no
-// other thread.
-void vislink_estimator_free(VislinkEstimator *estimator);
+// None beyond the C types: the handle is looked up in the binding's registry, never
+// dereferenced.
+VislinkStatus vislink_estimator_free(VislinkEstimator *estimator);
 
 // Writes the sizes of the estimator's buffers to `*info`.
 //
 // # Safety
-// `estimator` is null or a live handle; `info` is null or points to a writable
+// `estimator` may be any value (it is looked up, never dereferenced); `info` is null or points to a writable
 // `VislinkEstimatorInfo`.
-VislinkStatus vislink_estimator_info(const VislinkEstimator *estimator, VislinkEstimatorInfo *info);
+VislinkStatus vislink_estimator_info(const VislinkEstimator *estimator,
+                                     VislinkEstimatorInfo *info);
 
 // Starts (or restarts) the estimation at time `t` (s) from a full image: `features` holds
 // the `2 n` pixel coordinates `X1, Y1, X2, Y2, ...` (relative to the principal point) and
@@ -176,7 +190,7 @@ VislinkStatus vislink_estimator_info(const VislinkEstimator *estimator, VislinkE
 // the free camera) and then `configuration_length` must be 0.
 //
 // # Safety
-// `estimator` is null or a live handle; every pointer is null or points to as many
+// `estimator` may be any value (it is looked up, never dereferenced); every pointer is null or points to as many
 // doubles as its length says.
 VislinkStatus vislink_estimator_initialize(VislinkEstimator *estimator,
                                            double t,
@@ -192,10 +206,13 @@ VislinkStatus vislink_estimator_initialize(VislinkEstimator *estimator,
 // from `t_k` to `t_k + period`. Call it every period, image or not; then, when an image
 // came, `vislink_estimator_measure`. Allocates nothing. On failure nothing changes; a
 // failure inside the integration marks the estimate invalid (see
-// `vislink_estimator_status`).
+// `vislink_estimator_status`), and so does an end state the link cannot go on from (a
+// state, configuration or interaction matrix that is not finite, e.g. a point pushed to
+// `X = 4e301` px by `vx = 1e300`): refused at this call with `VISLINK_STATUS_ESTIMATOR`, the
+// state left as it was, invalid until the next `vislink_estimator_initialize`.
 //
 // # Safety
-// `estimator` is null or a live handle; `inputs` is null or points to `inputs_length`
+// `estimator` may be any value (it is looked up, never dereferenced); `inputs` is null or points to `inputs_length`
 // doubles.
 VislinkStatus vislink_estimator_predict(VislinkEstimator *estimator,
                                         const double *inputs,
@@ -210,7 +227,7 @@ VislinkStatus vislink_estimator_predict(VislinkEstimator *estimator,
 // Allocates nothing.
 //
 // # Safety
-// `estimator` is null or a live handle; `features` is null or points to `features_length`
+// `estimator` may be any value (it is looked up, never dereferenced); `features` is null or points to `features_length`
 // doubles; `visible_or_null` is null or points to `visible_length` bytes.
 VislinkStatus vislink_estimator_measure(VislinkEstimator *estimator,
                                         const double *features,
@@ -226,7 +243,7 @@ VislinkStatus vislink_estimator_measure(VislinkEstimator *estimator,
 // Allocates nothing.
 //
 // # Safety
-// `estimator` is null or a live handle; `depths` is null or points to `depths_length`
+// `estimator` may be any value (it is looked up, never dereferenced); `depths` is null or points to `depths_length`
 // doubles; `known_or_null` is null or points to `known_length` bytes.
 VislinkStatus vislink_estimator_measure_depths(VislinkEstimator *estimator,
                                                const double *depths,
@@ -240,7 +257,7 @@ VislinkStatus vislink_estimator_measure_depths(VislinkEstimator *estimator,
 // entry. Allocates nothing.
 //
 // # Safety
-// `estimator` is null or a live handle; `configuration` is null or points to
+// `estimator` may be any value (it is looked up, never dereferenced); `configuration` is null or points to
 // `configuration_length` doubles.
 VislinkStatus vislink_estimator_set_configuration(VislinkEstimator *estimator,
                                                   const double *configuration,
@@ -248,30 +265,34 @@ VislinkStatus vislink_estimator_set_configuration(VislinkEstimator *estimator,
 
 // Writes the reconstructed (or last measured) pixel coordinates `X1, Y1, X2, Y2, ...`
 // (`2 n` values, relative to the principal point) at the estimator's current time to
-// `out` (`out_length` must be `2 n`). Allocates nothing.
+// `out` (`out_length` must be `2 n`). Allocates nothing. Before the first
+// `vislink_estimator_initialize` (as every getter of the estimate):
+// `VISLINK_STATUS_NOT_INITIALIZED`, nothing written.
 //
 // # Safety
-// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 // doubles.
 VislinkStatus vislink_estimator_features(const VislinkEstimator *estimator,
                                          double *out,
                                          size_t out_length);
 
 // Writes the reconstructed depths `Z1, Z2, ...` (`n` values, m) to `out` (`out_length`
-// must be `n`). Allocates nothing.
+// must be `n`). Allocates nothing. `VISLINK_STATUS_NOT_INITIALIZED` before the first
+// initialization.
 //
 // # Safety
-// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 // doubles.
 VislinkStatus vislink_estimator_depths(const VislinkEstimator *estimator,
                                        double *out,
                                        size_t out_length);
 
 // Writes the whole state `X1, Y1, Z1, X2, Y2, Z2, ...` (`3 n` values) to `out`
-// (`out_length` must be `3 n`). Allocates nothing.
+// (`out_length` must be `3 n`). Allocates nothing. `VISLINK_STATUS_NOT_INITIALIZED` before
+// the first initialization.
 //
 // # Safety
-// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 // doubles.
 VislinkStatus vislink_estimator_state(const VislinkEstimator *estimator,
                                       double *out,
@@ -279,25 +300,29 @@ VislinkStatus vislink_estimator_state(const VislinkEstimator *estimator,
 
 // Writes the robot's configuration at the estimator's current time to `out`
 // (`out_length` must be `VislinkEstimatorInfo::configuration`). Allocates nothing.
+// `VISLINK_STATUS_NOT_INITIALIZED` before the first initialization.
 //
 // # Safety
-// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 // doubles.
 VislinkStatus vislink_estimator_configuration(const VislinkEstimator *estimator,
                                               double *out,
                                               size_t out_length);
 
-// Writes the estimator's current time `t_k` (s) to `*t`.
+// Writes the estimator's current time `t_k` (s) to `*t`; `VISLINK_STATUS_NOT_INITIALIZED`
+// before the first initialization.
 //
 // # Safety
-// `estimator` is null or a live handle; `t` is null or points to a writable double.
-VislinkStatus vislink_estimator_time(const VislinkEstimator *estimator, double *t);
+// `estimator` may be any value (it is looked up, never dereferenced); `t` is null or points to a writable double.
+VislinkStatus vislink_estimator_time(const VislinkEstimator *estimator,
+                                     double *t);
 
 // Writes the estimate's health to `*status`: valid, a point out of the image (which, since
-// when), or invalid since a failed prediction.
+// when), or invalid since a failed or refused prediction; `VISLINK_STATUS_NOT_INITIALIZED`
+// before the first initialization.
 //
 // # Safety
-// `estimator` is null or a live handle; `status` is null or points to a writable
+// `estimator` may be any value (it is looked up, never dereferenced); `status` is null or points to a writable
 // `VislinkEstimateStatus`.
 VislinkStatus vislink_estimator_status(const VislinkEstimator *estimator,
                                        VislinkEstimateStatus *status);

@@ -35,6 +35,9 @@ pub enum VislinkStatus {
     /// An internal error (a Rust panic) was caught at the boundary. A handle it happened in
     /// is poisoned: every later call on it but `vislink_estimator_free` fails.
     Internal = 7,
+    /// The handle is not a live one: already freed (a use after free, a double free), or not
+    /// created by `vislink_estimator_new`. Nothing was done.
+    InvalidHandle = 8,
 }
 
 /// Why a call of the binding failed: the Rust error behind a [`VislinkStatus`].
@@ -64,6 +67,14 @@ pub enum BindingError {
         /// Its text, with the feature's component names.
         message: String,
     },
+    /// A handle that is not live (freed, or never created).
+    #[error("argument `{what}`: the handle {message}")]
+    InvalidHandle {
+        /// The argument's name in the C declaration.
+        what: &'static str,
+        /// Why it is not live.
+        message: &'static str,
+    },
     /// Not available through the binding.
     #[error("{0}")]
     Unsupported(String),
@@ -84,6 +95,7 @@ impl BindingError {
                 ..
             } => VislinkStatus::NotInitialized,
             BindingError::Estimator { .. } => VislinkStatus::Estimator,
+            BindingError::InvalidHandle { .. } => VislinkStatus::InvalidHandle,
             BindingError::Unsupported(_) => VislinkStatus::Unsupported,
             BindingError::Internal(_) => VislinkStatus::Internal,
         }

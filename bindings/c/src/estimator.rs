@@ -2,8 +2,10 @@
 //! robot, integrated by its scheme, for a C control loop.
 
 use crate::error::{self, BindingError, VislinkStatus, fail};
+use crate::handles::{self, Handles};
 use crate::pointers::{self, expect_len, write_values};
 use std::ffi::c_char;
+use vislink_core::text::Short;
 use vislink_core::{CoreError, EstimateStatus, Estimator, EstimatorConfig};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise, rules};
@@ -11,7 +13,10 @@ use vislink_tools::{Registry, noise, rules};
 /// A live estimator of `points` image points with their depths (opaque to C).
 ///
 /// Created by `vislink_estimator_new`, owned by the caller from then on and freed by
-/// `vislink_estimator_free`, once. The calls of a control period allocate nothing.
+/// `vislink_estimator_free`. What the caller holds is a tagged token of the binding's
+/// registry of live handles, never dereferenced: a freed, doubly freed or made-up handle is
+/// refused with `VISLINK_STATUS_INVALID_HANDLE`. Calls on one handle from several threads are
+/// serialized by its own lock. The calls of a control period allocate nothing.
 pub struct VislinkEstimator {
     /// Set when a call panicked: the estimator may be half-updated, so it is not used again.
     poisoned: bool,
@@ -25,6 +30,9 @@ const _: fn() = || {
     movable_between_threads::<VislinkEstimator>();
 };
 
+/// The live handles.
+static ESTIMATORS: Handles<VislinkEstimator> = Handles::new();
+
 /// The estimator and the buffers its calls reuse.
 struct Live {
     estimator: Estimator,
@@ -34,6 +42,16 @@ struct Live {
     /// A measurement's values and mask, in the state's layout (`X1, Y1, Z1, X2, ...`).
     values: Vec<f64>,
     mask: Vec<bool>,
+    /// The state, configuration and time before a prediction, to restore when its end
+    /// state is refused.
+    before: Vec<f64>,
+    before_configuration: Vec<f64>,
+    /// The interaction matrix at a predicted state (`3 n x 6`), to check that the link can
+    /// still be evaluated there.
+    interaction: Vec<f64>,
+    /// Set when a prediction was refused for its end state: since when, and why. The
+    /// estimate is invalid until the next initialization, as after a failed integration.
+    refused: Option<(f64, String)>,
 }
 
 /// The health of the live estimate (`VislinkEstimateStatus::health`).
@@ -153,13 +171,99 @@ impl Live {
         let kinematics = Box::new(setup.robot.kinematics.clone());
         let estimator = Estimator::new(feature, kinematics, integrator, config)
             .map_err(|e| BindingError::invalid("substeps_or_0", e.to_string()))?;
+        let configuration = setup.robot.start.len();
         Ok(Live {
             estimator,
             points,
             start: setup.robot.start.clone(),
             values: vec![0.0; 3 * points],
             mask: vec![false; 3 * points],
+            before: vec![0.0; 3 * points],
+            before_configuration: vec![0.0; configuration],
+            interaction: vec![0.0; 18 * points],
+            refused: None,
         })
+    }
+
+    /// Refuses a getter before the first initialization.
+    fn initialized(&self) -> Result<(), BindingError> {
+        if self.estimator.is_initialized() {
+            Ok(())
+        } else {
+            Err(self.refused(CoreError::NotInitialized))
+        }
+    }
+
+    /// Refuses a prediction or a measurement while a refused prediction has left the
+    /// estimate invalid.
+    fn usable(&self) -> Result<(), BindingError> {
+        match &self.refused {
+            None => Ok(()),
+            Some((since, reason)) => Err(self.refused(CoreError::EstimateInvalid {
+                since: *since,
+                reason: reason.clone(),
+            })),
+        }
+    }
+
+    /// Predicts one period and refuses an end state the link cannot go on from: a state or
+    /// configuration that is not finite, or one whose interaction matrix is not (a point
+    /// pushed to `X = 1e301` px by an input of `1e300` m/s, whose `X²` overflows). The
+    /// estimate is then restored to where it was and marked invalid since the period's
+    /// start, as after a failed integration.
+    fn predict(&mut self, inputs: &[f64], period: f64) -> Result<(), BindingError> {
+        self.usable()?;
+        let start = self.estimator.time();
+        if self.estimator.is_initialized() {
+            self.before.copy_from_slice(self.estimator.state());
+            self.before_configuration
+                .copy_from_slice(self.estimator.configuration());
+        }
+        self.estimator
+            .predict(inputs, period)
+            .map_err(|e| self.refused(e))?;
+        let Err(reason) = self.check_end_state() else {
+            return Ok(());
+        };
+        let message = reason.describe(self.estimator.feature());
+        self.estimator
+            .initialize(start, &self.before, &self.before_configuration)
+            .map_err(|e| self.refused(e))?;
+        let text = format!(
+            "the prediction from t = {} s would leave the estimate where the link cannot be \
+             evaluated ({message}); the estimate is restored to t = {} s and invalid until \
+             the next vislink_estimator_initialize",
+            Short(start),
+            Short(start)
+        );
+        self.refused = Some((start, message));
+        Err(BindingError::Estimator {
+            source: reason,
+            message: text,
+        })
+    }
+
+    /// Whether the link can go on from the estimator's state: state and configuration
+    /// finite, and the interaction matrix there finite.
+    fn check_end_state(&mut self) -> Result<(), CoreError> {
+        let non_finite = |what, values: &[f64]| {
+            values
+                .iter()
+                .position(|v| !v.is_finite())
+                .map_or(Ok(()), |index| {
+                    Err(CoreError::NonFinite {
+                        what,
+                        index,
+                        value: values[index],
+                    })
+                })
+        };
+        non_finite("state", self.estimator.state())?;
+        non_finite("configuration", self.estimator.configuration())?;
+        self.estimator
+            .feature()
+            .interaction(self.estimator.state(), &mut self.interaction)?;
+        non_finite("interaction matrix", &self.interaction)
     }
 
     /// The estimator's error, in the feature's terms.
@@ -180,6 +284,7 @@ impl Live {
         let configuration = configuration.unwrap_or(&self.start);
         let expected = self.estimator.kinematics().configuration_dim();
         expect_len("configuration_length", expected, configuration.len())?;
+        self.refused = None;
         for ((state, xy), z) in self
             .values
             .chunks_exact_mut(3)
@@ -206,6 +311,7 @@ impl Live {
         if let Some(flags) = flags {
             expect_len(flags_what, self.points, flags.len())?;
         }
+        self.usable()?;
         self.values.copy_from_slice(self.estimator.state());
         self.mask.fill(false);
         let mut any = false;
@@ -230,42 +336,30 @@ impl Live {
     }
 }
 
-/// Checks the handle pointer and runs `body` on its estimator inside the boundary's guard.
-///
-/// # Safety
-/// `handle` is null or a pointer returned by [`vislink_estimator_new`] and not freed, used
-/// by no other thread during the call.
-unsafe fn with_live(
-    handle: *mut VislinkEstimator,
+/// Finds the live handle `handle` in the registry and runs `body` on its estimator inside
+/// the boundary's guard, under the handle's lock.
+fn with_live(
+    handle: *const VislinkEstimator,
     body: impl FnOnce(&mut Live) -> Result<(), BindingError>,
 ) -> VislinkStatus {
-    if handle.is_null() || !handle.is_aligned() {
+    if handle.is_null() {
         return fail(&BindingError::NullPointer("estimator"));
     }
-    // SAFETY: non-null and aligned; the caller guarantees a live handle from
-    // `vislink_estimator_new`, used by no one else meanwhile.
-    let VislinkEstimator { poisoned, live } = unsafe { &mut *handle };
-    error::guard_poisoning(poisoned, || body(live))
+    let slot = match ESTIMATORS.get(handle.addr(), "estimator") {
+        Ok(slot) => slot,
+        Err(error) => return fail(&error),
+    };
+    handles::with(&slot, |VislinkEstimator { poisoned, live }| {
+        error::guard_poisoning(poisoned, || body(live))
+    })
 }
 
 /// Like [`with_live`] for a call that only reads the estimator.
-///
-/// # Safety
-/// `handle` is null or a pointer returned by [`vislink_estimator_new`] and not freed, that
-/// no other thread writes through during the call.
-unsafe fn with_live_ref(
+fn with_live_ref(
     handle: *const VislinkEstimator,
     body: impl FnOnce(&Live) -> Result<(), BindingError>,
 ) -> VislinkStatus {
-    if handle.is_null() || !handle.is_aligned() {
-        return fail(&BindingError::NullPointer("estimator"));
-    }
-    // SAFETY: non-null and aligned; the caller guarantees a live handle from
-    // `vislink_estimator_new`, not written meanwhile.
-    let VislinkEstimator { poisoned, live } = unsafe { &*handle };
-    let mut poisoned = *poisoned;
-    // A read changes nothing, so a panic in it leaves nothing half-updated to poison.
-    error::guard_poisoning(&mut poisoned, || body(live))
+    with_live(handle, |live| body(live))
 }
 
 /// Creates a live estimator of `points` image points (with their depths) from the setup at
@@ -304,41 +398,42 @@ pub unsafe extern "C" fn vislink_estimator_new(
             )
         };
         let live = Live::create(&path, points, scheme, substeps_or_0)?;
-        let handle = Box::into_raw(Box::new(VislinkEstimator {
+        let token = ESTIMATORS.insert(VislinkEstimator {
             poisoned: false,
             live,
-        }));
-        // SAFETY: as above; the handle's ownership passes to the caller.
-        unsafe { out.write(handle) };
+        })?;
+        // SAFETY: as above; the handle (a token, never dereferenced) passes to the caller.
+        unsafe { out.write(std::ptr::without_provenance_mut(token)) };
         Ok(())
     })
 }
 
-/// Frees a handle from `vislink_estimator_new`; NULL is ignored. The handle must not be
-/// used afterwards, nor freed twice.
+/// Frees a handle from `vislink_estimator_new`; NULL is ignored (`VISLINK_STATUS_OK`). A
+/// handle already freed (a double free), or one `vislink_estimator_new` did not create, is
+/// refused with `VISLINK_STATUS_INVALID_HANDLE` and nothing happens; so is any later call
+/// with a freed handle.
 ///
 /// # Safety
-/// `estimator` is null or a handle from `vislink_estimator_new` not yet freed, used by no
-/// other thread.
+/// None beyond the C types: the handle is looked up in the binding's registry, never
+/// dereferenced.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn vislink_estimator_free(estimator: *mut VislinkEstimator) {
-    if estimator.is_null() || !estimator.is_aligned() {
-        return;
+pub unsafe extern "C" fn vislink_estimator_free(estimator: *mut VislinkEstimator) -> VislinkStatus {
+    if estimator.is_null() {
+        return VislinkStatus::Ok;
     }
-    // A panic while dropping cannot happen for these plain buffers, but must not unwind
-    // into C if it did.
-    // Nothing is used after a panic here: the handle is gone either way.
-    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        // SAFETY: the caller guarantees a live handle created by `Box::into_raw` in
-        // `vislink_estimator_new`, freed only here and only once.
-        drop(unsafe { Box::from_raw(estimator) });
-    }));
+    error::guard(|| {
+        let slot = ESTIMATORS.remove(estimator.addr(), "estimator")?;
+        // Dropped outside the registry's lock; another thread still in a call on this
+        // handle holds its own share, and the estimator is dropped when that call ends.
+        drop(slot);
+        Ok(())
+    })
 }
 
 /// Writes the sizes of the estimator's buffers to `*info`.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `info` is null or points to a writable
+/// `estimator` may be any value (it is looked up, never dereferenced); `info` is null or points to a writable
 /// `VislinkEstimatorInfo`.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_info(
@@ -373,7 +468,7 @@ pub unsafe extern "C" fn vislink_estimator_info(
 /// the free camera) and then `configuration_length` must be 0.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; every pointer is null or points to as many
+/// `estimator` may be any value (it is looked up, never dereferenced); every pointer is null or points to as many
 /// doubles as its length says.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_initialize(
@@ -411,10 +506,13 @@ pub unsafe extern "C" fn vislink_estimator_initialize(
 /// from `t_k` to `t_k + period`. Call it every period, image or not; then, when an image
 /// came, `vislink_estimator_measure`. Allocates nothing. On failure nothing changes; a
 /// failure inside the integration marks the estimate invalid (see
-/// `vislink_estimator_status`).
+/// `vislink_estimator_status`), and so does an end state the link cannot go on from (a
+/// state, configuration or interaction matrix that is not finite, e.g. a point pushed to
+/// `X = 4e301` px by `vx = 1e300`): refused at this call with `VISLINK_STATUS_ESTIMATOR`, the
+/// state left as it was, invalid until the next `vislink_estimator_initialize`.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `inputs` is null or points to `inputs_length`
+/// `estimator` may be any value (it is looked up, never dereferenced); `inputs` is null or points to `inputs_length`
 /// doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_predict(
@@ -429,9 +527,7 @@ pub unsafe extern "C" fn vislink_estimator_predict(
             let inputs = pointers::input(inputs, inputs_length, "inputs")?;
             let expected = live.estimator.kinematics().input_dim();
             expect_len("inputs_length", expected, inputs_length)?;
-            live.estimator
-                .predict(inputs, period)
-                .map_err(|e| live.refused(e))
+            live.predict(inputs, period)
         })
     }
 }
@@ -444,7 +540,7 @@ pub unsafe extern "C" fn vislink_estimator_predict(
 /// Allocates nothing.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `features` is null or points to `features_length`
+/// `estimator` may be any value (it is looked up, never dereferenced); `features` is null or points to `features_length`
 /// doubles; `visible_or_null` is null or points to `visible_length` bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_measure(
@@ -486,7 +582,7 @@ pub unsafe extern "C" fn vislink_estimator_measure(
 /// Allocates nothing.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `depths` is null or points to `depths_length`
+/// `estimator` may be any value (it is looked up, never dereferenced); `depths` is null or points to `depths_length`
 /// doubles; `known_or_null` is null or points to `known_length` bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_measure_depths(
@@ -521,7 +617,7 @@ pub unsafe extern "C" fn vislink_estimator_measure_depths(
 /// entry. Allocates nothing.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `configuration` is null or points to
+/// `estimator` may be any value (it is looked up, never dereferenced); `configuration` is null or points to
 /// `configuration_length` doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_set_configuration(
@@ -545,7 +641,7 @@ pub unsafe extern "C" fn vislink_estimator_set_configuration(
 /// Writes `values` of the estimator to the caller's `out` buffer of `out_length` doubles.
 ///
 /// # Safety
-/// As every reader: `estimator` is null or a live handle; `out` is null or points to
+/// As every reader: `estimator` may be any value; `out` is null or points to
 /// `out_length` writable doubles.
 unsafe fn read_into(
     estimator: *const VislinkEstimator,
@@ -558,6 +654,7 @@ unsafe fn read_into(
     // SAFETY: forwarded from this function's contract.
     unsafe {
         with_live_ref(estimator, |live| {
+            live.initialized()?;
             let values = values(live);
             let picked = (0..count(live)).map(|i| values[index(i)]);
             write_values(out, out_length, "out", picked)
@@ -567,10 +664,12 @@ unsafe fn read_into(
 
 /// Writes the reconstructed (or last measured) pixel coordinates `X1, Y1, X2, Y2, ...`
 /// (`2 n` values, relative to the principal point) at the estimator's current time to
-/// `out` (`out_length` must be `2 n`). Allocates nothing.
+/// `out` (`out_length` must be `2 n`). Allocates nothing. Before the first
+/// `vislink_estimator_initialize` (as every getter of the estimate):
+/// `VISLINK_STATUS_NOT_INITIALIZED`, nothing written.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 /// doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_features(
@@ -592,10 +691,11 @@ pub unsafe extern "C" fn vislink_estimator_features(
 }
 
 /// Writes the reconstructed depths `Z1, Z2, ...` (`n` values, m) to `out` (`out_length`
-/// must be `n`). Allocates nothing.
+/// must be `n`). Allocates nothing. `VISLINK_STATUS_NOT_INITIALIZED` before the first
+/// initialization.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 /// doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_depths(
@@ -617,10 +717,11 @@ pub unsafe extern "C" fn vislink_estimator_depths(
 }
 
 /// Writes the whole state `X1, Y1, Z1, X2, Y2, Z2, ...` (`3 n` values) to `out`
-/// (`out_length` must be `3 n`). Allocates nothing.
+/// (`out_length` must be `3 n`). Allocates nothing. `VISLINK_STATUS_NOT_INITIALIZED` before
+/// the first initialization.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 /// doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_state(
@@ -643,9 +744,10 @@ pub unsafe extern "C" fn vislink_estimator_state(
 
 /// Writes the robot's configuration at the estimator's current time to `out`
 /// (`out_length` must be `VislinkEstimatorInfo::configuration`). Allocates nothing.
+/// `VISLINK_STATUS_NOT_INITIALIZED` before the first initialization.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `out` is null or points to `out_length` writable
+/// `estimator` may be any value (it is looked up, never dereferenced); `out` is null or points to `out_length` writable
 /// doubles.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_configuration(
@@ -666,10 +768,11 @@ pub unsafe extern "C" fn vislink_estimator_configuration(
     }
 }
 
-/// Writes the estimator's current time `t_k` (s) to `*t`.
+/// Writes the estimator's current time `t_k` (s) to `*t`; `VISLINK_STATUS_NOT_INITIALIZED`
+/// before the first initialization.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `t` is null or points to a writable double.
+/// `estimator` may be any value (it is looked up, never dereferenced); `t` is null or points to a writable double.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_time(
     estimator: *const VislinkEstimator,
@@ -678,16 +781,18 @@ pub unsafe extern "C" fn vislink_estimator_time(
     // SAFETY: forwarded from this function's contract.
     unsafe {
         with_live_ref(estimator, |live| {
+            live.initialized()?;
             write_values(t, 1, "t", std::iter::once(live.estimator.time()))
         })
     }
 }
 
 /// Writes the estimate's health to `*status`: valid, a point out of the image (which, since
-/// when), or invalid since a failed prediction.
+/// when), or invalid since a failed or refused prediction; `VISLINK_STATUS_NOT_INITIALIZED`
+/// before the first initialization.
 ///
 /// # Safety
-/// `estimator` is null or a live handle; `status` is null or points to a writable
+/// `estimator` may be any value (it is looked up, never dereferenced); `status` is null or points to a writable
 /// `VislinkEstimateStatus`.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn vislink_estimator_status(
@@ -700,21 +805,29 @@ pub unsafe extern "C" fn vislink_estimator_status(
             if status.is_null() || !status.is_aligned() {
                 return Err(BindingError::NullPointer("status"));
             }
-            let value = match live.estimator.status() {
-                EstimateStatus::Valid => VislinkEstimateStatus {
-                    health: VislinkHealth::Valid,
-                    point: 0,
-                    since: f64::NAN,
-                },
-                EstimateStatus::OutOfView { component, since } => VislinkEstimateStatus {
-                    health: VislinkHealth::OutOfView,
-                    point: component / 3,
-                    since: *since,
-                },
-                EstimateStatus::Invalid { since, .. } => VislinkEstimateStatus {
+            live.initialized()?;
+            let value = match (&live.refused, live.estimator.status()) {
+                (Some((since, _)), _) => VislinkEstimateStatus {
                     health: VislinkHealth::Invalid,
                     point: 0,
                     since: *since,
+                },
+                (None, status) => match status {
+                    EstimateStatus::Valid => VislinkEstimateStatus {
+                        health: VislinkHealth::Valid,
+                        point: 0,
+                        since: f64::NAN,
+                    },
+                    EstimateStatus::OutOfView { component, since } => VislinkEstimateStatus {
+                        health: VislinkHealth::OutOfView,
+                        point: component / 3,
+                        since: *since,
+                    },
+                    EstimateStatus::Invalid { since, .. } => VislinkEstimateStatus {
+                        health: VislinkHealth::Invalid,
+                        point: 0,
+                        since: *since,
+                    },
                 },
             };
             // SAFETY: non-null, aligned and (the caller guarantees) writable.

@@ -18,9 +18,22 @@
 //!   side: a pointer must point to as many values as its length says.
 //! - **Ownership.** The caller owns every buffer and string it passes; the binding reads
 //!   or writes them during the call only and keeps no pointer to them. The binding owns the
-//!   handles it creates; the caller frees each once with [`vislink_estimator_free`].
+//!   handles it creates; the caller frees each with [`vislink_estimator_free`].
 //!   Strings the binding returns ([`vislink_version`]) are static.
-//! - **Threads.** A handle may move between threads but must not be used by two at once.
+//! - **Handles.** A handle is a tagged token of the binding's registry of live handles,
+//!   never an address the binding dereferences: a handle already freed (a use after free,
+//!   a double free) or never created is refused with `VISLINK_STATUS_INVALID_HANDLE` and
+//!   nothing happens. Tokens are never reused, so a freed handle never reaches a newer one.
+//! - **Initialization.** Before [`vislink_estimator_initialize`], every getter of the
+//!   estimate (features, depths, state, configuration, time, status) and every prediction
+//!   or measurement returns `VISLINK_STATUS_NOT_INITIALIZED`; only the sizes
+//!   ([`vislink_estimator_info`]) are known from the creation on.
+//! - **Finite estimates.** A prediction whose end state the link cannot go on from (a
+//!   state, configuration or interaction matrix that is not finite) is refused at that call
+//!   (`VISLINK_STATUS_ESTIMATOR`): the state stays the one before, and the estimate is
+//!   invalid until the next initialization.
+//! - **Threads.** A handle may move between threads and be used from several: calls on one
+//!   handle are serialized by its own lock, calls on different handles run in parallel.
 //! - **Real time.** After [`vislink_estimator_new`], the calls of a control period
 //!   (predict, measure, reading the state) allocate nothing, except to record an error's
 //!   message when they fail.
@@ -36,6 +49,7 @@
 
 mod error;
 mod estimator;
+mod handles;
 mod pointers;
 
 pub use error::{BindingError, VislinkStatus};

@@ -449,12 +449,15 @@ fn the_live_estimator_refuses_bad_calls_with_their_codes() {
             vislink_estimator_depths(handle, depths.as_mut_ptr(), 1),
             VislinkStatus::InvalidArgument
         );
-        vislink_estimator_free(handle);
+        assert_eq!(vislink_estimator_free(handle), VislinkStatus::Ok);
         assert_eq!(
             vislink_estimator_status(std::ptr::null(), &mut status),
             VislinkStatus::NullPointer
         );
-        vislink_estimator_free(std::ptr::null_mut());
+        assert_eq!(
+            vislink_estimator_free(std::ptr::null_mut()),
+            VislinkStatus::Ok
+        );
     }
 }
 
@@ -463,4 +466,260 @@ fn the_version_is_the_crates() {
     // SAFETY: a static NUL-terminated string.
     let version = unsafe { std::ffi::CStr::from_ptr(vislink_version()) };
     assert_eq!(version.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
+}
+
+/// A live estimator of the C example's free camera (inputs `vx, vy, vz, wx, wy, wz`).
+fn free_camera(points: usize) -> *mut VislinkEstimator {
+    let setup = c_path(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/c/free-camera.toml"),
+    );
+    let mut handle = std::ptr::null_mut();
+    // SAFETY: a NUL-terminated string and a writable handle pointer.
+    let status =
+        unsafe { vislink_estimator_new(setup.as_ptr(), points, std::ptr::null(), 0, &mut handle) };
+    assert_eq!(status, VislinkStatus::Ok, "{}", last_error());
+    handle
+}
+
+const FEATURES: [f64; 4] = [10.0, 20.0, -30.0, 5.0];
+const DEPTHS: [f64; 2] = [2.0, 3.0];
+
+/// Initializes `handle` (two points) at `t`.
+fn initialize(handle: *mut VislinkEstimator, t: f64) -> VislinkStatus {
+    // SAFETY: a live handle and buffers of the lengths passed.
+    unsafe {
+        vislink_estimator_initialize(
+            handle,
+            t,
+            FEATURES.as_ptr(),
+            4,
+            DEPTHS.as_ptr(),
+            2,
+            std::ptr::null(),
+            0,
+        )
+    }
+}
+
+/// Every getter of a handle, with buffers of the right lengths for two points.
+fn getters(handle: *mut VislinkEstimator) -> Vec<(&'static str, VislinkStatus)> {
+    let (mut xy, mut z, mut state, mut q, mut t) = ([0.0; 4], [0.0; 2], [0.0; 6], [0.0; 7], 0.0);
+    let mut status = VislinkEstimateStatus {
+        health: VislinkHealth::Valid,
+        point: 0,
+        since: 0.0,
+    };
+    // SAFETY: a handle (live or not: it is looked up, never dereferenced) and buffers of the
+    // lengths passed.
+    unsafe {
+        vec![
+            (
+                "features",
+                vislink_estimator_features(handle, xy.as_mut_ptr(), 4),
+            ),
+            (
+                "depths",
+                vislink_estimator_depths(handle, z.as_mut_ptr(), 2),
+            ),
+            (
+                "state",
+                vislink_estimator_state(handle, state.as_mut_ptr(), 6),
+            ),
+            (
+                "configuration",
+                vislink_estimator_configuration(handle, q.as_mut_ptr(), 7),
+            ),
+            ("time", vislink_estimator_time(handle, &mut t)),
+            ("status", vislink_estimator_status(handle, &mut status)),
+        ]
+    }
+}
+
+#[test]
+fn every_getter_before_initialize_is_not_initialized() {
+    let handle = free_camera(2);
+    for (getter, status) in getters(handle) {
+        assert_eq!(status, VislinkStatus::NotInitialized, "{getter}");
+        assert!(
+            last_error().contains("initialize"),
+            "{getter}: {}",
+            last_error()
+        );
+    }
+    // The sizes are known from the creation on.
+    let mut info = VislinkEstimatorInfo {
+        points: 0,
+        inputs: 0,
+        configuration: 0,
+        substeps: 0,
+    };
+    // SAFETY: a live handle and a writable info.
+    assert_eq!(
+        unsafe { vislink_estimator_info(handle, &mut info) },
+        VislinkStatus::Ok
+    );
+    assert_eq!((info.points, info.inputs, info.configuration), (2, 6, 7));
+    assert_eq!(initialize(handle, 0.0), VislinkStatus::Ok);
+    for (getter, status) in getters(handle) {
+        assert_eq!(status, VislinkStatus::Ok, "{getter}: {}", last_error());
+    }
+    // SAFETY: a live handle.
+    assert_eq!(unsafe { vislink_estimator_free(handle) }, VislinkStatus::Ok);
+}
+
+#[test]
+fn a_prediction_to_a_state_the_link_cannot_go_on_from_is_refused_at_that_call() {
+    let handle = free_camera(2);
+    assert_eq!(initialize(handle, 0.0), VislinkStatus::Ok);
+    let mut before = [0.0; 6];
+    let mut after = [0.0; 6];
+    let mut status = VislinkEstimateStatus {
+        health: VislinkHealth::Valid,
+        point: 0,
+        since: 0.0,
+    };
+    let fast = [1e300, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let turn = [0.1, 0.0, 0.0, 0.0, 0.2, 0.0];
+    // SAFETY: a live handle and buffers of the lengths passed.
+    unsafe {
+        assert_eq!(
+            vislink_estimator_state(handle, before.as_mut_ptr(), 6),
+            VislinkStatus::Ok
+        );
+        // vx = 1e300 m/s would push X1 to about -4e301 px, whose square overflows: refused
+        // now, not at the next period.
+        assert_eq!(
+            vislink_estimator_predict(handle, fast.as_ptr(), 6, 0.1),
+            VislinkStatus::Estimator
+        );
+        let message = last_error();
+        assert!(message.contains("cannot be evaluated"), "{message}");
+        assert!(message.contains("interaction matrix"), "{message}");
+        // Nothing changed but the health: the state is the one before, the estimate invalid
+        // since the period's start.
+        assert_eq!(
+            vislink_estimator_state(handle, after.as_mut_ptr(), 6),
+            VislinkStatus::Ok
+        );
+        assert_eq!(before, after);
+        assert!(after.iter().all(|v| v.is_finite()));
+        let mut t = f64::NAN;
+        assert_eq!(vislink_estimator_time(handle, &mut t), VislinkStatus::Ok);
+        assert_eq!(t, 0.0);
+        assert_eq!(
+            vislink_estimator_status(handle, &mut status),
+            VislinkStatus::Ok
+        );
+        assert_eq!(status.health, VislinkHealth::Invalid);
+        assert_eq!(status.since, 0.0);
+        // Until the next initialization, predictions and measurements are refused.
+        assert_eq!(
+            vislink_estimator_predict(handle, turn.as_ptr(), 6, 0.1),
+            VislinkStatus::Estimator
+        );
+        assert!(
+            last_error().contains("invalid since t = 0 s"),
+            "{}",
+            last_error()
+        );
+        assert_eq!(
+            vislink_estimator_measure(handle, FEATURES.as_ptr(), 4, std::ptr::null(), 0),
+            VislinkStatus::Estimator
+        );
+        assert_eq!(initialize(handle, 0.5), VislinkStatus::Ok);
+        assert_eq!(
+            vislink_estimator_predict(handle, turn.as_ptr(), 6, 0.1),
+            VislinkStatus::Ok,
+            "{}",
+            last_error()
+        );
+        assert_eq!(
+            vislink_estimator_status(handle, &mut status),
+            VislinkStatus::Ok
+        );
+        assert_eq!(status.health, VislinkHealth::Valid);
+        assert_eq!(vislink_estimator_free(handle), VislinkStatus::Ok);
+    }
+}
+
+#[test]
+fn freed_and_made_up_handles_are_refused_with_an_error_code() {
+    let handle = free_camera(2);
+    assert_eq!(initialize(handle, 0.0), VislinkStatus::Ok);
+    // SAFETY: handles are looked up in the registry, never dereferenced.
+    unsafe {
+        assert_eq!(vislink_estimator_free(handle), VislinkStatus::Ok);
+        // A double free.
+        assert_eq!(vislink_estimator_free(handle), VislinkStatus::InvalidHandle);
+        assert!(last_error().contains("was freed"), "{}", last_error());
+        // Another handle made meanwhile does not take the freed one's place.
+        let other = free_camera(2);
+        assert_ne!(other, handle);
+        assert_eq!(initialize(other, 0.0), VislinkStatus::Ok);
+        // A use after free, by every call.
+        for (getter, status) in getters(handle) {
+            assert_eq!(status, VislinkStatus::InvalidHandle, "{getter}");
+            assert!(
+                last_error().contains("was freed"),
+                "{getter}: {}",
+                last_error()
+            );
+        }
+        let inputs = [0.0; 6];
+        assert_eq!(
+            vislink_estimator_predict(handle, inputs.as_ptr(), 6, 0.1),
+            VislinkStatus::InvalidHandle
+        );
+        assert_eq!(initialize(handle, 0.0), VislinkStatus::InvalidHandle);
+        // Pointers that were never handles: a local's address, a small integer.
+        let mut local = [0u64; 64];
+        for fake in [
+            local.as_mut_ptr().cast::<VislinkEstimator>(),
+            std::ptr::without_provenance_mut(0x1000),
+        ] {
+            assert_eq!(initialize(fake, 0.0), VislinkStatus::InvalidHandle);
+            assert!(last_error().contains("is not a handle"), "{}", last_error());
+            assert_eq!(vislink_estimator_free(fake), VislinkStatus::InvalidHandle);
+        }
+        assert_eq!(local, [0; 64]);
+        // The other handle is untouched by all of it.
+        for (getter, status) in getters(other) {
+            assert_eq!(status, VislinkStatus::Ok, "{getter}: {}", last_error());
+        }
+        assert_eq!(vislink_estimator_free(other), VislinkStatus::Ok);
+    }
+}
+
+/// Raw handles are plain tokens: sending one to another thread is what a C caller does.
+#[derive(Clone, Copy)]
+struct Shared(*mut VislinkEstimator);
+// SAFETY: the handle is a token looked up in the binding's registry, whose estimators are
+// behind their own locks.
+unsafe impl Send for Shared {}
+
+#[test]
+fn calls_on_one_handle_from_two_threads_are_serialized() {
+    let handle = Shared(free_camera(2));
+    assert_eq!(initialize(handle.0, 0.0), VislinkStatus::Ok);
+    let inputs = [0.01, 0.0, 0.0, 0.0, 0.01, 0.0];
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(move || {
+                let handle = handle;
+                for _ in 0..50 {
+                    // SAFETY: a live handle and an input buffer of 6 doubles.
+                    let status =
+                        unsafe { vislink_estimator_predict(handle.0, inputs.as_ptr(), 6, 0.01) };
+                    assert_eq!(status, VislinkStatus::Ok, "{}", last_error());
+                }
+            });
+        }
+    });
+    let mut t = 0.0;
+    // SAFETY: a live handle and a writable double.
+    unsafe {
+        assert_eq!(vislink_estimator_time(handle.0, &mut t), VislinkStatus::Ok);
+        assert!((t - 1.0).abs() < 1e-9, "{t}");
+        assert_eq!(vislink_estimator_free(handle.0), VislinkStatus::Ok);
+    }
 }
