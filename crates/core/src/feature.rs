@@ -107,10 +107,7 @@ impl BlockLayout<'_> {
 ///         CoreError::check_len("state", 1, state)?;
 ///         CoreError::check_finite("state", state)
 ///     }
-///     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
-///         out[0] = state[0] * state[0] * twist.linear.z;
-///         Ok(())
-///     }
+///     // `rate` comes from `interaction` (override it with a fused one on a hot path).
 ///     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
 ///         out.copy_from_slice(&[0.0, 0.0, state[0] * state[0], 0.0, 0.0, 0.0]);
 ///         Ok(())
@@ -146,9 +143,16 @@ pub trait Feature<T: Scalar = f64>: Send + Sync {
     /// positive, ...), naming the first offending component.
     fn check_state(&self, state: &[T]) -> Result<(), CoreError>;
 
-    /// Writes `ψ_dot = L(ψ) v_c` into `out` (length [`dim`](Feature::dim)), without forming
-    /// `L`. Returns an error if `state` is outside the feature's domain (e.g. `z ≤ 0`).
-    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError>;
+    /// Writes `ψ_dot = L(ψ) v_c` into `out` (length [`dim`](Feature::dim)). Returns an error
+    /// if `state` is outside the feature's domain (e.g. `z ≤ 0`).
+    ///
+    /// Default: [`rate_from_interaction`], the interaction matrix times the twist (on the
+    /// stack for `dim <=` [`RATE_STACK_DIM`], else in a buffer allocated per call). A feature
+    /// on the per-control-period path overrides it with a fused rate that never forms `L`
+    /// (every built-in feature does, and its tests check it equal to the default).
+    fn rate(&self, state: &[T], twist: &Twist<T>, out: &mut [T]) -> Result<(), CoreError> {
+        rate_from_interaction(self, state, twist, out)
+    }
 
     /// Writes the interaction matrix `L(ψ)` (`dim × 6`, row-major, columns
     /// `Vx, Vy, Vz, Ωx, Ωy, Ωz`) into `out`, for controllers and checks.
@@ -224,6 +228,50 @@ pub trait Feature<T: Scalar = f64>: Send + Sync {
     /// `None`.
     fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
         None
+    }
+}
+
+/// The largest state dimension whose interaction matrix [`rate_from_interaction`] forms on
+/// the stack (`6 × 16` numbers); a larger one takes a buffer allocated per call.
+pub const RATE_STACK_DIM: usize = 16;
+
+/// `ψ_dot = L(ψ) v_c` from the feature's [`interaction`](Feature::interaction) matrix: the
+/// default of [`Feature::rate`], and the reference a fused rate is checked against.
+///
+/// # Errors
+/// [`CoreError::DimensionMismatch`] if `out` is not [`dim`](Feature::dim) long; the error of
+/// `interaction`.
+pub fn rate_from_interaction<T: Scalar, F: Feature<T> + ?Sized>(
+    feature: &F,
+    state: &[T],
+    twist: &Twist<T>,
+    out: &mut [T],
+) -> Result<(), CoreError> {
+    let dim = feature.dim();
+    CoreError::check_len("rate", dim, out)?;
+    let v = [
+        twist.linear.x,
+        twist.linear.y,
+        twist.linear.z,
+        twist.angular.x,
+        twist.angular.y,
+        twist.angular.z,
+    ];
+    let mut multiply = |l: &mut [T]| {
+        feature.interaction(state, l)?;
+        for (rate, row) in out.iter_mut().zip(l.chunks_exact(6)) {
+            *rate = row
+                .iter()
+                .zip(&v)
+                .fold(T::zero(), |sum, (&lij, &vj)| sum + lij * vj);
+        }
+        Ok(())
+    };
+    if dim <= RATE_STACK_DIM {
+        let mut l = [T::zero(); 6 * RATE_STACK_DIM];
+        multiply(&mut l[..6 * dim])
+    } else {
+        multiply(&mut vec![T::zero(); 6 * dim])
     }
 }
 
@@ -347,3 +395,107 @@ macro_rules! forward_feature {
 
 forward_feature!(alloc::sync::Arc<F>);
 forward_feature!(Box<F>);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` image points `(X, Y, Z)` of the pinhole of focal length `f` (math §1.1), written
+    /// with `interaction` only: `rate` is the default.
+    struct InteractionOnly {
+        n: usize,
+        f: f64,
+    }
+
+    impl Feature for InteractionOnly {
+        fn name(&self) -> String {
+            "interaction-only points".into()
+        }
+        fn dim(&self) -> usize {
+            3 * self.n
+        }
+        fn component_kind(&self, _: usize) -> ComponentKind {
+            ComponentKind::Measured
+        }
+        fn component_name(&self, index: usize) -> String {
+            format!("c{index}")
+        }
+        fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+            CoreError::check_len("state", self.dim(), state)
+        }
+        fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+            let f = self.f;
+            for (p, l) in state.chunks_exact(3).zip(out.chunks_exact_mut(18)) {
+                let (x, y, z) = (p[0], p[1], p[2]);
+                l.copy_from_slice(&[
+                    -f / z,
+                    0.0,
+                    x / z,
+                    x * y / f,
+                    -(f + x * x / f),
+                    y,
+                    0.0,
+                    -f / z,
+                    y / z,
+                    f + y * y / f,
+                    -x * y / f,
+                    -x,
+                    0.0,
+                    0.0,
+                    -1.0,
+                    -y * z / f,
+                    x * z / f,
+                    0.0,
+                ]);
+            }
+            Ok(())
+        }
+    }
+
+    /// The rate of the exact rigid motion: a camera-frame point moves as `Ṗ = −V − Ω × P`
+    /// under the camera's twist, and `X = f Px / Pz` differentiates by the quotient rule.
+    fn geometric_rate(f: f64, state: &[f64], twist: &Twist) -> Vec<f64> {
+        state
+            .chunks_exact(3)
+            .flat_map(|p| {
+                let point = nalgebra::Vector3::new(p[0] * p[2] / f, p[1] * p[2] / f, p[2]);
+                let velocity = -twist.linear - twist.angular.cross(&point);
+                let z = point.z;
+                [
+                    f * (velocity.x * z - point.x * velocity.z) / (z * z),
+                    f * (velocity.y * z - point.y * velocity.z) / (z * z),
+                    velocity.z,
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_default_rate_is_the_interaction_times_the_twist_and_the_rigid_motions() {
+        let twist = Twist::from_array([0.3, -0.2, 0.5, 0.1, -0.4, 0.25]);
+        // On the stack (2 points) and in a buffer (7 points, 21 > RATE_STACK_DIM).
+        for n in [2, 7] {
+            let feature = InteractionOnly { n, f: 800.0 };
+            let state: Vec<f64> = (0..n)
+                .flat_map(|i| {
+                    let i = i as f64;
+                    [40.0 * i - 100.0, 25.0 - 30.0 * i, 1.0 + 0.4 * i]
+                })
+                .collect();
+            let mut rate = vec![0.0; 3 * n];
+            feature.rate(&state, &twist, &mut rate).unwrap();
+            let exact = geometric_rate(800.0, &state, &twist);
+            for (got, want) in rate.iter().zip(&exact) {
+                assert!(
+                    (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                    "{got} {want}"
+                );
+            }
+            let mut wrong = vec![0.0; 3 * n + 1];
+            assert!(matches!(
+                feature.rate(&state, &twist, &mut wrong),
+                Err(CoreError::DimensionMismatch { .. })
+            ));
+        }
+    }
+}

@@ -67,7 +67,10 @@ mod twist;
 pub use camera::{Camera, ImageView};
 pub use error::CoreError;
 pub use estimator::{EstimateStatus, Estimator, EstimatorConfig, SubStep, SubStepObserver};
-pub use feature::{BlockLayout, ComponentKind, Feature, finite_difference_jacobian};
+pub use feature::{
+    BlockLayout, ComponentKind, Feature, RATE_STACK_DIM, finite_difference_jacobian,
+    rate_from_interaction,
+};
 pub use feature_set::FeatureSet;
 pub use history::History;
 pub use integrator::{Boundary, Integrator};

@@ -79,3 +79,46 @@ pub use point_moments::PointSetMoments;
 #[cfg(feature = "std")]
 pub use point3d::CameraPoints;
 pub use points::Points;
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+    use vislink_core::{Camera, Feature, Twist, rate_from_interaction};
+
+    /// Every point-based feature's fused `rate` equals the default one, the interaction
+    /// matrix times the twist, on the states of the same camera-frame points.
+    #[test]
+    fn fused_rates_equal_the_interaction_times_the_twist() {
+        let camera = Camera::new(800.0).unwrap();
+        let points: Vec<Point3<f64>> = (0..11)
+            .map(|i| {
+                let i = f64::from(i);
+                Point3::new(0.3 * (i * 0.7).sin(), -0.2 * (i * 1.3).cos(), 1.5 + 0.2 * i)
+            })
+            .collect();
+        let features: Vec<Box<dyn Feature>> = vec![
+            Box::new(Points::new(camera, points.len())),
+            Box::new(PointCloud::new(camera, points.len())),
+            Box::new(InverseDepthCloud::new(camera, points.len())),
+            Box::new(CameraPoints::new(points.len())),
+        ];
+        let twist = Twist::from_array([0.3, -0.2, 0.5, 0.1, -0.4, 0.25]);
+        for feature in features {
+            let mut state = vec![0.0; feature.dim()];
+            feature.observe(&points, &mut state).unwrap();
+            let mut fused = vec![0.0; feature.dim()];
+            let mut from_l = vec![0.0; feature.dim()];
+            feature.rate(&state, &twist, &mut fused).unwrap();
+            rate_from_interaction(feature.as_ref(), &state, &twist, &mut from_l).unwrap();
+            for (i, (a, b)) in fused.iter().zip(&from_l).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                    "{} {}: {a} {b}",
+                    feature.name(),
+                    feature.component_name(i)
+                );
+            }
+        }
+    }
+}
