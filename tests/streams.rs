@@ -996,9 +996,9 @@ fn reacquire_after_a_blackout(setup: &str) -> impl Fn(&str) -> usize {
         for l in audit.lines().skip(1) {
             let c: Vec<&str> = l.split(',').collect();
             match c[2] {
-                "" => assert_eq!(c[5], "", "{l}"),
+                "" => assert_eq!(c[8], "", "{l}"),
                 _ => {
-                    let d2: f64 = c[5].parse().unwrap();
+                    let d2: f64 = c[8].parse().unwrap();
                     assert!((0.0..=-2.0 * 0.001f64.ln()).contains(&d2), "{l}");
                 }
             }

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use toml::Spanned;
 use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
-use vislink_core::text::bounded;
+use vislink_core::text::{Short, bounded};
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
 use vislink_stream::{AssociationConfig, CommonMotion};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
@@ -109,6 +109,10 @@ struct AssociationSection {
     motion: Option<MotionSetting>,
     hypotheses: Option<Spanned<i64>>,
     gate_probability: Option<Spanned<f64>>,
+    drift_px: Option<Spanned<f64>>,
+    drift_px_per_s: Option<Spanned<f64>>,
+    margin: Option<Spanned<f64>>,
+    ambiguity_ratio: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize, Clone, Copy)]
@@ -171,7 +175,60 @@ impl AssociationSection {
             }
             config.gate_probability = v;
         }
+        self.validate_prior(&mut config)?;
         Ok(config)
+    }
+
+    /// The drift prior, the margin and the ratio test's keys.
+    fn validate_prior(&self, config: &mut AssociationConfig) -> Result<(), SetupProblem> {
+        let keys = [
+            (
+                &self.drift_px,
+                "drift_px",
+                1e-3,
+                1e5,
+                "the drift prior is in [1e-3, 1e5] px",
+            ),
+            (
+                &self.drift_px_per_s,
+                "drift_px_per_s",
+                0.0,
+                1e5,
+                "the drift prior's growth is in [0, 1e5] px/s",
+            ),
+            (
+                &self.margin,
+                "margin",
+                0.0,
+                1e6,
+                "the margin is in [0, 1e6]",
+            ),
+            (
+                &self.ambiguity_ratio,
+                "ambiguity_ratio",
+                0.01,
+                1.0,
+                "the ratio test's ratio is in [0.01, 1] (1: off)",
+            ),
+        ];
+        for (value, key, low, high, range) in keys {
+            let Some(s) = value else { continue };
+            let v = *s.get_ref();
+            if !(v.is_finite() && (low..=high).contains(&v)) {
+                return Err(SetupProblem::at(
+                    format!("association.{key}"),
+                    s.span(),
+                    format!("{} is out of range: {range}", Short(v)),
+                ));
+            }
+            match key {
+                "drift_px" => config.drift_px = v,
+                "drift_px_per_s" => config.drift_px_per_s = v,
+                "margin" => config.margin = v,
+                _ => config.ambiguity_ratio = v,
+            }
+        }
+        Ok(())
     }
 }
 
@@ -348,6 +405,13 @@ pub(crate) enum Origin {
 /// gate_probability = 0.999  # with the filter: the gate is the Mahalanobis distance of
 ///                       # each detection within which a feature falls with this
 ///                       # probability (chi-square, 2 dof); default 0.999
+/// drift_px = 10.0       # the drift prior (plain schemes): a prediction may have drifted
+/// drift_px_per_s = 50.0 # by about drift_px + drift_px_per_s * (time since its track was
+///                       # last seen), px; defaults 10 and 50
+/// margin = 3.0          # a common-motion correction is applied only if it beats no
+///                       # correction by this much (negative log-likelihood); default 3
+/// ambiguity_ratio = 0.8 # a pair is left unassigned if a rival detection or prediction
+///                       # costs less than its cost / ratio; 1 turns it off; default 0.8
 ///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
 /// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)

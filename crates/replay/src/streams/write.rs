@@ -141,8 +141,10 @@ pub(super) struct Associations<'w> {
 
 impl<'w> Associations<'w> {
     /// The writer of the associations to `out`, its header written:
-    /// `line,t,track,distance_px,correction_px`, and with the filter `mahalanobis2` (the
-    /// squared Mahalanobis distance the gate tested).
+    /// `line,t,track,distance_px,correction_px,corrected,identity_score,correction_score`
+    /// (whether the image's common-motion correction was applied, and the scores of the
+    /// identity and of the best correction that chose it), and with the filter
+    /// `mahalanobis2` (the squared Mahalanobis distance the gate tested).
     pub(super) fn new(
         out: &'w mut dyn Write,
         name: &str,
@@ -154,7 +156,16 @@ impl<'w> Associations<'w> {
             text: String::new(),
             filtered,
         };
-        let mut header = vec!["line", "t", "track", "distance_px", "correction_px"];
+        let mut header = vec![
+            "line",
+            "t",
+            "track",
+            "distance_px",
+            "correction_px",
+            "corrected",
+            "identity_score",
+            "correction_score",
+        ];
         if filtered {
             header.push("mahalanobis2");
         }
@@ -193,6 +204,7 @@ impl<'w> Associations<'w> {
                 }
                 let shift = report.correction.map_or(0.0, |c| c.shift((x, y)));
                 write_number(&mut self.csv, &mut self.text, shift)?;
+                self.write_choice(report.correction.as_ref())?;
                 if self.filtered {
                     match report.mahalanobis.get(k).copied().flatten() {
                         Some(d2) => write_number(&mut self.csv, &mut self.text, d2)?,
@@ -204,6 +216,30 @@ impl<'w> Associations<'w> {
             Ok(())
         })();
         result.map_err(|e| self.failed(e))
+    }
+}
+
+impl Associations<'_> {
+    /// The common-motion choice: `corrected` (1 or 0) and the two scores (empty where no
+    /// hypothesis was scored).
+    fn write_choice(
+        &mut self,
+        correction: Option<&vislink_stream::Correction>,
+    ) -> Result<(), csv::Error> {
+        let Some(c) = correction else {
+            for _ in 0..3 {
+                self.csv.write_field("")?;
+            }
+            return Ok(());
+        };
+        self.csv.write_field(if c.corrected { "1" } else { "0" })?;
+        for score in [c.scores.identity, c.scores.correction] {
+            match score.is_finite() {
+                true => write_number(&mut self.csv, &mut self.text, score)?,
+                false => self.csv.write_field("")?,
+            }
+        }
+        Ok(())
     }
 }
 

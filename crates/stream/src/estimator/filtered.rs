@@ -490,6 +490,7 @@ impl StreamEstimator {
             &self.config.association,
             Gate::Mahalanobis {
                 inverse: &f.inverse,
+                age_s: &self.candidate_ages(event.t),
             },
         );
         self.filter = Some(f);

@@ -94,11 +94,18 @@ impl StreamEstimator {
     }
 
     /// Gives the event's unlabelled detections to the live tracks it does not name
-    /// ([`association::associate`]) and fuses those assigned.
+    /// ([`association::associate_gated`], the drift prior growing with the time since each
+    /// track was last seen) and fuses those assigned.
     pub(super) fn associate(&mut self, event: &Event, report: &mut ImageReport) {
         self.collect_candidates(event);
-        let outcome =
-            association::associate(&self.predicted, &self.detections, &self.config.association);
+        let outcome = association::associate_gated(
+            &self.predicted,
+            &self.detections,
+            &self.config.association,
+            association::Gate::Aged {
+                age_s: &self.candidate_ages(event.t),
+            },
+        );
         let detections = event.observations.iter().filter(|o| o.id.is_empty());
         for (o, assigned) in detections.zip(&outcome.assigned) {
             if let Some((k, _)) = assigned {
@@ -109,18 +116,31 @@ impl StreamEstimator {
         self.record_association(event, &outcome, report);
     }
 
-    /// The live tracks the event does not name (`candidates`) with their predictions, and
-    /// the event's unlabelled detections.
+    /// The time since each candidate's track was last seen, at `t`, s: what its drift
+    /// prior grows with.
+    pub(super) fn candidate_ages(&self, t: f64) -> Vec<f64> {
+        self.candidates
+            .iter()
+            .map(|&i| t - self.now.tracks[i].last_seen)
+            .collect()
+    }
+
+    /// The re-acquisition candidates (`candidates`): the live tracks the event does not
+    /// name, with their predictions; and the event's unlabelled detections. O(n + k) in the
+    /// live tracks and the event's observations.
     pub(super) fn collect_candidates(&mut self, event: &Event) {
+        let mut named = vec![false; self.now.tracks.len()];
+        for o in event.observations.iter().filter(|o| !o.id.is_empty()) {
+            if let Some(&i) = self.index.get(&*o.id) {
+                named[i] = true;
+            }
+        }
         self.candidates.clear();
         self.predicted.clear();
-        for (i, track) in self.now.tracks.iter().enumerate() {
-            let named = event.observations.iter().any(|o| o.id == track.id);
-            if !named {
-                self.candidates.push(i);
-                self.predicted
-                    .push((self.now.state[3 * i], self.now.state[3 * i + 1]));
-            }
+        for (i, _) in named.iter().enumerate().filter(|(_, n)| !**n) {
+            self.candidates.push(i);
+            self.predicted
+                .push((self.now.state[3 * i], self.now.state[3 * i + 1]));
         }
         self.detections.clear();
         self.detections.extend(

@@ -1,0 +1,583 @@
+//! The common image motion of the predictions: hypotheses, their scores, the choice.
+//!
+//! Each hypothesis `H` is scored by a robust negative log-likelihood (MSAC) over the
+//! detections: a detection whose nearest prediction corrected by `H` is `eⱼ` pixels away,
+//! within the gate `g` and unambiguous (every other corrected prediction farther than
+//! `eⱼ / ambiguity_ratio`), costs `½ eⱼ²/σₑ²` with `g = 3σₑ`; any other detection costs the
+//! gate's 4.5. Counted per detection and only where unambiguous, a hypothesis gains nothing
+//! from pushing many stale predictions into the detections' neighbourhood (a shrinking
+//! map over a dense cloud of predictions would otherwise find many inliers). The correction
+//! itself costs `½ mean_i sᵢᵀ Wᵢ sᵢ`, `sᵢ = H pᵢ − pᵢ` its shift at prediction `i` and `Wᵢ`
+//! the inverse covariance of what the drift can be there: with the filter `(S + σᵢ² I)⁻¹`,
+//! else `I / σᵢ²`, with the drift prior `σᵢ = drift_px + drift_px_per_s · ageᵢ` (`ageᵢ` the
+//! time since track `i` was last seen).
+//! The identity is always a hypothesis, scored the same way (its shift is zero); the best
+//! correction replaces it only if its score is lower by [`AssociationConfig::margin`].
+
+use super::grid::Grid;
+use super::{AssociationConfig, CommonMotion};
+
+/// The largest roll about the optical axis a common-motion hypothesis may have, rad (60°):
+/// a blackout long enough for the camera to roll farther is not a re-acquisition problem, and
+/// a constellation symmetric under a half turn would otherwise match itself turned over.
+pub const MAX_ROLL: f64 = std::f64::consts::FRAC_PI_3;
+
+/// The common image motion found, as a homography `H` (row-major, `h[8] = 1` up to scale):
+/// a predicted point `p` is corrected to `H (p, 1)`, dehomogenized. A translation and a
+/// similarity are its special cases.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correction {
+    /// `H`, row-major.
+    pub h: [f64; 9],
+    /// Predictions with a detection within the gate after the correction.
+    pub inliers: usize,
+    /// Whether a correction was applied: it beat the identity by the margin
+    /// ([`AssociationConfig::margin`]); `false` means `h` is the identity.
+    pub corrected: bool,
+    /// The score of the identity (no correction), and of the best correction found, even
+    /// when it lost ([`Scores`]).
+    pub scores: Scores,
+}
+
+/// The scores of the common-motion hypotheses (lower is better): the negative
+/// log-likelihood `Σᵢ ½ min(eᵢ², g²)/σₑ² + ½ mean_i sᵢᵀ Wᵢ sᵢ` (see the module's
+/// documentation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scores {
+    /// The identity's score.
+    pub identity: f64,
+    /// The best correction's score (NaN if no hypothesis was tried).
+    pub correction: f64,
+}
+
+impl Scores {
+    /// No scores: no hypothesis was tried.
+    pub const NONE: Scores = Scores {
+        identity: f64::NAN,
+        correction: f64::NAN,
+    };
+}
+
+impl Correction {
+    /// No correction.
+    pub const IDENTITY: Correction = Correction {
+        h: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        inliers: 0,
+        corrected: false,
+        scores: Scores::NONE,
+    };
+
+    /// The translation by `(dx, dy)`.
+    pub fn translation(dx: f64, dy: f64) -> Self {
+        Correction {
+            h: [1.0, 0.0, dx, 0.0, 1.0, dy, 0.0, 0.0, 1.0],
+            ..Correction::IDENTITY
+        }
+    }
+
+    /// The similarity `p ↦ z p + t` in the complex plane, `z = zr + i zi`.
+    pub fn similarity(zr: f64, zi: f64, tx: f64, ty: f64) -> Self {
+        Correction {
+            h: [zr, -zi, tx, zi, zr, ty, 0.0, 0.0, 1.0],
+            ..Correction::IDENTITY
+        }
+    }
+
+    /// The corrected point.
+    pub fn apply(&self, (x, y): (f64, f64)) -> (f64, f64) {
+        let h = &self.h;
+        let w = h[6] * x + h[7] * y + h[8];
+        (
+            (h[0] * x + h[1] * y + h[2]) / w,
+            (h[3] * x + h[4] * y + h[5]) / w,
+        )
+    }
+
+    /// The inverse map, if `H` is invertible.
+    pub fn inverse(&self) -> Option<Correction> {
+        let h = nalgebra::Matrix3::from_row_slice(&self.h).try_inverse()?;
+        let scale = h[(2, 2)];
+        if !scale.is_finite() || scale.abs() < 1e-15 {
+            return None;
+        }
+        let mut out = [0.0; 9];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = h[(k / 3, k % 3)] / scale;
+        }
+        Some(Correction {
+            h: out,
+            ..Correction::IDENTITY
+        })
+    }
+
+    /// How far the correction moves the point `p`, pixels.
+    pub fn shift(&self, p: (f64, f64)) -> f64 {
+        let q = self.apply(p);
+        (q.0 - p.0).hypot(q.1 - p.1)
+    }
+
+    /// The similarity mapping `(p1, p2)` to `(d1, d2)` (`p1 ≠ p2`), as complex numbers:
+    /// `z = (d2 − d1)/(p2 − p1)`, `t = d1 − z p1`.
+    pub(crate) fn through(
+        p1: (f64, f64),
+        p2: (f64, f64),
+        d1: (f64, f64),
+        d2: (f64, f64),
+    ) -> Option<Self> {
+        let (ax, ay) = (p2.0 - p1.0, p2.1 - p1.1);
+        let (bx, by) = (d2.0 - d1.0, d2.1 - d1.1);
+        let n = ax * ax + ay * ay;
+        if n < 1e-12 {
+            return None;
+        }
+        let (zr, zi) = ((bx * ax + by * ay) / n, (by * ax - bx * ay) / n);
+        // A plausible image motion: a bounded zoom and roll (a constellation symmetric
+        // under a half turn would otherwise match itself turned over).
+        if !(0.25..4.0).contains(&(zr * zr + zi * zi)) || zi.atan2(zr).abs() > MAX_ROLL {
+            return None;
+        }
+        Some(Correction::similarity(
+            zr,
+            zi,
+            d1.0 - (zr * p1.0 - zi * p1.1),
+            d1.1 - (zi * p1.0 + zr * p1.1),
+        ))
+    }
+
+    /// The least-squares correction of `model` mapping each `p` to its `d` (the homography
+    /// by the normalized direct linear transform, which is exact for four pairs).
+    pub(crate) fn fit(model: CommonMotion, pairs: &[Pair]) -> Option<Self> {
+        let n = pairs.len() as f64;
+        if pairs.is_empty() || model == CommonMotion::None {
+            return Some(Correction::IDENTITY);
+        }
+        let mean = |f: &dyn Fn(&Pair) -> f64| pairs.iter().map(f).sum::<f64>() / n;
+        let (px, py, dx, dy) = (
+            mean(&|q| q.0.0),
+            mean(&|q| q.0.1),
+            mean(&|q| q.1.0),
+            mean(&|q| q.1.1),
+        );
+        let translation = Correction::translation(dx - px, dy - py);
+        match model {
+            CommonMotion::None => Some(Correction::IDENTITY),
+            CommonMotion::Translation => Some(translation),
+            _ if pairs.len() < 2 => Some(translation),
+            CommonMotion::Homography if pairs.len() >= 4 => homography(pairs),
+            _ => {
+                // Procrustes in the complex plane: z = Σ (d − d̄)(p − p̄)* / Σ |p − p̄|².
+                let (mut zr, mut zi, mut norm) = (0.0, 0.0, 0.0);
+                for ((x, y), (u, v)) in pairs {
+                    let (ax, ay, bx, by) = (x - px, y - py, u - dx, v - dy);
+                    zr += bx * ax + by * ay;
+                    zi += by * ax - bx * ay;
+                    norm += ax * ax + ay * ay;
+                }
+                if norm < 1e-12 {
+                    return Some(translation);
+                }
+                let (zr, zi) = (zr / norm, zi / norm);
+                Some(Correction::similarity(
+                    zr,
+                    zi,
+                    dx - (zr * px - zi * py),
+                    dy - (zi * px + zr * py),
+                ))
+            }
+        }
+    }
+}
+
+/// The homography mapping each `p` of `pairs` (at least 4) to its `d` in the least-squares
+/// sense of the normalized direct linear transform: both point sets centred and scaled to a
+/// mean distance of √2, the stacked constraints' null vector by SVD, then denormalized.
+/// `None` for a degenerate configuration (collinear points) or a map that reverses the
+/// image (no camera motion does).
+fn homography(pairs: &[Pair]) -> Option<Correction> {
+    let normalizer = |points: &mut dyn Iterator<Item = (f64, f64)>| -> [f64; 9] {
+        let points: Vec<(f64, f64)> = points.collect();
+        let n = points.len() as f64;
+        let (cx, cy) = points
+            .iter()
+            .fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
+        let spread = points
+            .iter()
+            .map(|p| (p.0 - cx).hypot(p.1 - cy))
+            .sum::<f64>()
+            / n;
+        let s = if spread > 1e-12 {
+            std::f64::consts::SQRT_2 / spread
+        } else {
+            1.0
+        };
+        [s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0]
+    };
+    let tp = normalizer(&mut pairs.iter().map(|q| q.0));
+    let td = normalizer(&mut pairs.iter().map(|q| q.1));
+    let at = |t: &[f64; 9], (x, y): (f64, f64)| (t[0] * x + t[2], t[4] * y + t[5]);
+    let mut a = nalgebra::DMatrix::<f64>::zeros(2 * pairs.len().max(5), 9);
+    for (k, &(p, d)) in pairs.iter().enumerate() {
+        let ((x, y), (u, v)) = (at(&tp, p), at(&td, d));
+        let rows = [
+            [-x, -y, -1.0, 0.0, 0.0, 0.0, u * x, u * y, u],
+            [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v],
+        ];
+        for (r, row) in rows.iter().enumerate() {
+            for (c, value) in row.iter().enumerate() {
+                a[(2 * k + r, c)] = *value;
+            }
+        }
+    }
+    let svd = a.svd(false, true);
+    let v_t = svd.v_t?;
+    let (smallest, _) = svd
+        .singular_values
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))?;
+    let hn: Vec<f64> = v_t.row(smallest).iter().copied().collect();
+    // H = Td⁻¹ Hn Tp.
+    let mat = |m: &[f64]| nalgebra::Matrix3::from_row_slice(m);
+    let h = mat(&td).try_inverse()? * mat(&hn) * mat(&tp);
+    let scale = h[(2, 2)];
+    if !scale.is_finite() || scale.abs() < 1e-15 {
+        return None;
+    }
+    let h = h / scale;
+    let linear = h[(0, 0)] * h[(1, 1)] - h[(0, 1)] * h[(1, 0)];
+    let roll = (h[(1, 0)] - h[(0, 1)]).atan2(h[(0, 0)] + h[(1, 1)]);
+    if !(linear.is_finite() && (0.0625..16.0).contains(&linear)) || roll.abs() > MAX_ROLL {
+        return None;
+    }
+    let mut out = [0.0; 9];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = h[(k / 3, k % 3)];
+    }
+    Some(Correction {
+        h: out,
+        ..Correction::IDENTITY
+    })
+}
+
+/// A prediction and the detection matched to it.
+pub(crate) type Pair = ((f64, f64), (f64, f64));
+
+/// The most predictions a hypothesis is scored on while sampling (a fixed stride through
+/// them); the identity and the refined best are then scored on all of them.
+pub const SCORED_PREDICTIONS: usize = 256;
+
+/// The inverse covariance of the drift at each prediction (see the module's documentation).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Drift<'a> {
+    /// `W = I / σᵢ²`, `σᵢ` given per prediction, pixels.
+    Isotropic(&'a [f64]),
+    /// `W = S⁻¹ = [[a, b], [b, c]]` per prediction.
+    Inverse(&'a [[f64; 3]]),
+}
+
+impl Drift<'_> {
+    /// `sᵀ Wᵢ s` (infinite where the weight is not a number).
+    fn mahalanobis2(&self, i: usize, (dx, dy): (f64, f64)) -> f64 {
+        let d2 = match self {
+            Drift::Isotropic(sigma) => (dx * dx + dy * dy) / (sigma[i] * sigma[i]),
+            Drift::Inverse(w) => {
+                let [a, b, c] = w[i];
+                a * dx * dx + 2.0 * b * dx * dy + c * dy * dy
+            }
+        };
+        if d2 >= 0.0 { d2 } else { f64::INFINITY }
+    }
+
+    /// The standard deviation of the drift along its widest direction at prediction `i`,
+    /// pixels (`1/√λ_min(W)`), infinite for a degenerate weight.
+    pub(crate) fn widest(&self, i: usize) -> f64 {
+        let s = match self {
+            Drift::Isotropic(sigma) => sigma[i],
+            Drift::Inverse(w) => {
+                let [a, b, c] = w[i];
+                let smallest = 0.5 * (a + c) - (0.25 * (a - c) * (a - c) + b * b).sqrt();
+                1.0 / smallest.sqrt()
+            }
+        };
+        if s.is_finite() && s > 0.0 {
+            s
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// The data of one common-motion search.
+pub(crate) struct Search<'a> {
+    pub(crate) predicted: &'a [(f64, f64)],
+    pub(crate) detections: &'a [(f64, f64)],
+    /// The predictions' grid, cells of the gate.
+    pub(crate) grid: &'a Grid,
+    pub(crate) drift: Drift<'a>,
+    pub(crate) config: &'a AssociationConfig,
+}
+
+/// A hypothesis's score and inliers.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    score: f64,
+    inliers: usize,
+}
+
+/// The most a hypothesis may shrink the image locally (the similarities' zoom is at least
+/// 1/2): a detection's predictions are searched within `2 × gate / ambiguity_ratio` of its
+/// back-projection `H⁻¹ d`.
+const SHRINK: f64 = 2.0;
+
+impl Search<'_> {
+    /// The unambiguous match of detection `j` under `c` (`inverse` = `c⁻¹`): its nearest
+    /// corrected prediction `i` and their distance `e`, if `e` is within the gate and every
+    /// other corrected prediction is farther than `e / ambiguity_ratio`.
+    fn matched(&self, c: &Correction, inverse: &Correction, j: usize) -> Option<(usize, f64)> {
+        let g = self.config.gate_px;
+        let ratio = self.config.ambiguity_ratio;
+        let d = self.detections[j];
+        let (mut first, mut second) = ((usize::MAX, f64::INFINITY), f64::INFINITY);
+        self.grid
+            .within(inverse.apply(d), SHRINK * g / ratio, |i, _| {
+                let q = c.apply(self.predicted[i]);
+                let e = (q.0 - d.0).hypot(q.1 - d.1);
+                if e < first.1 {
+                    second = first.1;
+                    first = (i, e);
+                } else if e < second {
+                    second = e;
+                }
+            });
+        (first.1 <= g && (ratio >= 1.0 || first.1 < ratio * second)).then_some(first)
+    }
+
+    /// The score of `c` over the detections `which` (see the module's documentation): each
+    /// detection unambiguously matched costs `4.5 e²/g²`, any other 4.5, plus the prior
+    /// over the predictions.
+    fn score(&self, c: &Correction, which: impl Iterator<Item = usize>) -> Scored {
+        let g = self.config.gate_px;
+        let outlier = 4.5;
+        let Some(inverse) = c.inverse() else {
+            return Scored {
+                score: f64::INFINITY,
+                inliers: 0,
+            };
+        };
+        let (mut data, mut inliers) = (0.0, 0usize);
+        for j in which {
+            data += match self.matched(c, &inverse, j) {
+                Some((_, e)) => {
+                    inliers += 1;
+                    outlier * (e / g).powi(2)
+                }
+                None => outlier,
+            };
+        }
+        let score = data + self.prior(c);
+        Scored {
+            score: if score.is_nan() { f64::INFINITY } else { score },
+            inliers,
+        }
+    }
+
+    /// `½ mean_i sᵢᵀ Wᵢ sᵢ` over at most [`SCORED_PREDICTIONS`] predictions (a stride).
+    fn prior(&self, c: &Correction) -> f64 {
+        if c.h == Correction::IDENTITY.h {
+            return 0.0;
+        }
+        let n = self.predicted.len();
+        let k = n.min(SCORED_PREDICTIONS);
+        let sum: f64 = (0..k)
+            .map(|s| {
+                let i = s * n / k;
+                let p = self.predicted[i];
+                let q = c.apply(p);
+                self.drift.mahalanobis2(i, (q.0 - p.0, q.1 - p.1))
+            })
+            .sum();
+        0.5 * sum / k.max(1) as f64
+    }
+
+    fn score_all(&self, c: &Correction) -> Scored {
+        self.score(c, 0..self.detections.len())
+    }
+
+    /// The detections scored while sampling: at most [`SCORED_PREDICTIONS`], a stride.
+    fn subset(&self) -> impl Iterator<Item = usize> + Clone {
+        let m = self.detections.len();
+        let k = m.min(SCORED_PREDICTIONS);
+        (0..k).map(move |s| s * m / k)
+    }
+
+    /// The unambiguous pairs of `c`, (prediction, detection) points, whose distance is at
+    /// most three times their median (at least 1 px): the fit's inliers, with the pairs a
+    /// rough hypothesis matched by chance among dense predictions left out.
+    fn pairs(&self, c: &Correction) -> Vec<Pair> {
+        let Some(inverse) = c.inverse() else {
+            return Vec::new();
+        };
+        let matched: Vec<(usize, usize, f64)> = (0..self.detections.len())
+            .filter_map(|j| self.matched(c, &inverse, j).map(|(i, e)| (i, j, e)))
+            .collect();
+        let mut distances: Vec<f64> = matched.iter().map(|m| m.2).collect();
+        distances.sort_unstable_by(f64::total_cmp);
+        let limit = distances
+            .get(distances.len() / 2)
+            .map_or(0.0, |median| (3.0 * median).max(1.0));
+        matched
+            .iter()
+            .filter(|m| m.2 <= limit)
+            .map(|&(i, j, _)| (self.predicted[i], self.detections[j]))
+            .collect()
+    }
+
+    /// Least squares on the unambiguous pairs of `start`, repeated (a homography, whose
+    /// pairs grow as it bends to the constellation, up to six times), each kept if its full
+    /// score is lower; the best and its score.
+    fn refine(&self, start: Correction) -> (Correction, Scored) {
+        let mut best = start;
+        let mut best_score = self.score_all(&best);
+        let rounds = if self.config.motion == CommonMotion::Homography {
+            6
+        } else {
+            2
+        };
+        for _ in 0..rounds {
+            let Some(refined) = Correction::fit(self.config.motion, &self.pairs(&best)) else {
+                break;
+            };
+            let s = self.score_all(&refined);
+            if s.score < best_score.score {
+                best = refined;
+                best_score = s;
+            } else {
+                break;
+            }
+        }
+        (best, best_score)
+    }
+}
+
+/// A small deterministic generator for the hypotheses' samples (xorshift64*).
+pub(crate) struct Sampler(pub(crate) u64);
+
+impl Sampler {
+    /// Uniform in `0..n` (0 if `n` is 0).
+    pub(crate) fn below(&mut self, n: usize) -> usize {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as usize % n.max(1)
+    }
+}
+
+/// The common motion: the identity, or the best correction if it beats the identity by the
+/// margin. Hypotheses come from candidate pairs found through the predictions' grid (a
+/// detection and a prediction within three drift deviations of it give a translation; for a
+/// similarity, a second detection and the prediction nearest to where that translation puts
+/// it back give a similarity too), at most
+/// [`AssociationConfig::hypotheses`] of them, each scored on at most
+/// [`SCORED_PREDICTIONS`] predictions; the best and the identity are then refined by least
+/// squares on their inliers (so a small consistent correction can win too).
+pub(crate) fn common_motion(search: &Search<'_>) -> Correction {
+    let (n, m) = (search.predicted.len(), search.detections.len());
+    let identity = search.score_all(&Correction::IDENTITY);
+    if search.config.motion == CommonMotion::None || n == 0 || m == 0 {
+        return Correction {
+            inliers: identity.inliers,
+            scores: Scores {
+                identity: identity.score,
+                correction: f64::NAN,
+            },
+            ..Correction::IDENTITY
+        };
+    }
+    let sampled = sample(search);
+    let (mut best, mut best_score) = search.refine(Correction::IDENTITY);
+    if best.h == Correction::IDENTITY.h {
+        best_score.score = f64::INFINITY;
+    }
+    if let Some(c) = sampled {
+        let (c, s) = search.refine(c);
+        if s.score < best_score.score {
+            (best, best_score) = (c, s);
+        }
+    }
+    let scores = Scores {
+        identity: identity.score,
+        correction: best_score.score,
+    };
+    if best_score.score + search.config.margin < identity.score {
+        Correction {
+            inliers: best_score.inliers,
+            corrected: true,
+            scores,
+            ..best
+        }
+    } else {
+        Correction {
+            inliers: identity.inliers,
+            scores,
+            ..Correction::IDENTITY
+        }
+    }
+}
+
+/// The best sampled hypothesis by its score on the subset, if any was formed.
+fn sample(search: &Search<'_>) -> Option<Correction> {
+    let (predicted, detections) = (search.predicted, search.detections);
+    let (n, m) = (predicted.len(), detections.len());
+    let config = search.config;
+    let gate = config.gate_px;
+    let predictions = search.grid;
+    let reach = 3.0
+        * (0..n)
+            .map(|i| search.drift.widest(i))
+            .fold(0.0, f64::max)
+            .min(1e6);
+    let mut sampler = Sampler(0x9E37_79B9_7F4A_7C15 ^ ((n as u64) << 32) ^ m as u64);
+    let mut near = Vec::new();
+    let mut best: Option<(Correction, f64)> = None;
+    let mut pick = |around: (f64, f64), radius: f64, except: usize, s: &mut Sampler| {
+        near.clear();
+        predictions.within(around, radius, |i, _| {
+            if i != except {
+                near.push(i);
+            }
+        });
+        (!near.is_empty()).then(|| near[s.below(near.len())])
+    };
+    for _ in 0..config.hypotheses {
+        let j1 = sampler.below(m);
+        let d1 = detections[j1];
+        let Some(i1) = pick(d1, reach, usize::MAX, &mut sampler) else {
+            continue;
+        };
+        let p1 = predicted[i1];
+        // The translation of the pair, and for a similarity a second pair: a random
+        // detection and the prediction nearest to where the translation puts it back.
+        let mut hypotheses = [
+            Some(Correction::translation(d1.0 - p1.0, d1.1 - p1.1)),
+            None,
+        ];
+        if config.motion != CommonMotion::Translation && m >= 2 && n >= 2 {
+            let d2 = detections[sampler.below(m)];
+            let base = (d2.0 - d1.0).hypot(d2.1 - d1.1);
+            let target = (p1.0 + d2.0 - d1.0, p1.1 + d2.1 - d1.1);
+            if base > gate
+                && let Some((i2, _)) = predictions.nearest(target, gate + 0.3 * base)
+                && i2 != i1
+            {
+                hypotheses[1] = Correction::through(p1, predicted[i2], d1, d2);
+            }
+        }
+        for c in hypotheses.into_iter().flatten() {
+            let s = search.score(&c, search.subset()).score;
+            if best.is_none_or(|b| s < b.1) {
+                best = Some((c, s));
+            }
+        }
+    }
+    best.map(|b| b.0)
+}
