@@ -443,17 +443,17 @@ impl Search<'_> {
         } else {
             2
         };
+        let mut current = start;
         for _ in 0..rounds {
-            let Some(refined) = Correction::fit(self.config.motion, &self.pairs(&best)) else {
+            let Some(refined) = Correction::fit(self.config.motion, &self.pairs(&current)) else {
                 break;
             };
             let s = self.score_all(&refined);
             if s.score < best_score.score {
                 best = refined;
                 best_score = s;
-            } else {
-                break;
             }
+            current = refined;
         }
         (best, best_score)
     }
