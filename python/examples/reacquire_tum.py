@@ -177,7 +177,13 @@ def blackout(data, frames, tracks, poses, k, d, start, args, work):
                     "--tracks", "TRACKS.csv", "--out", "EST.csv", "--associations", "A.csv"],
                    cwd=work, check=True, stdout=subprocess.DEVNULL)
     with open(os.path.join(work, "A.csv")) as f:
-        given = [r["track"] for r in csv.DictReader(f)]
+        audit = list(csv.DictReader(f))
+    given = [r["track"] for r in audit]
+    if audit:
+        a = audit[0]
+        print(f"  corrected {a['corrected']}: identity score {a['identity_score']}, best "
+              f"correction {a['correction_score'] or '-'}, largest shift "
+              f"{max(float(r['correction_px']) for r in audit):.1f} px")
     found = sum(1 for e in truth if e is not None)
     right = sum(1 for e, g in zip(truth, given) if g and g == e)
     wrong = sum(1 for e, g in zip(truth, given) if g and e is not None and g != e)
