@@ -162,7 +162,8 @@ fn run(
 /// INPUTS --tracks TRACKS --out EST.csv` writes. An empty cell is NaN.
 ///
 /// With `associations`, returns `(estimates, associations)`, the second the table of
-/// `--associations A.csv` (`line, t, track, distance_px, correction_px`; `track` str).
+/// `--associations A.csv` (`line, t, track, distance_px, correction_px, corrected,
+/// identity_score, correction_score`; `track` str).
 ///
 /// `scheme` replaces the setup's `[estimator] scheme`, `substeps` its `substeps`. The GIL is
 /// released while the replay runs.
