@@ -36,6 +36,7 @@ mod reacquire;
 mod replay;
 mod replay_plot;
 mod simulate;
+mod track;
 
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
@@ -76,6 +77,9 @@ pub enum CliError {
     /// a directory, a device, read-only; its folder is missing; the disk is full).
     #[error(transparent)]
     File(#[from] FileError),
+    /// The image front end's error (`vislink track`).
+    #[error(transparent)]
+    Vision(#[from] vislink_vision::VisionError),
     /// Writing an output failed.
     #[error("cannot write {path}: {message}")]
     Write {
@@ -139,6 +143,10 @@ enum Command {
     /// Measures re-acquisition after blackouts of growing length on biased odometry, with
     /// clutter: the detections given their right label and the clutter rejected, per scheme.
     Reacquire(reacquire::ReacquireArgs),
+    /// Tracks features in images (a TUM RGB-D folder, or images with timestamps and
+    /// inputs), each search started from the reconstruction's prediction, carried through
+    /// blackouts and re-acquired by appearance; writes TRACKS.csv for `vislink replay`.
+    Track(track::TrackArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -277,6 +285,7 @@ fn run_with(
         Some(Command::Blackout(a)) => blackout::command(&a, out, &context),
         Some(Command::Noise(a)) => noise::command(&a, out, &context),
         Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
+        Some(Command::Track(a)) => track::command(&a, out, &context),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }

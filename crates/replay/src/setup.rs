@@ -99,6 +99,9 @@ struct SetupFile {
     noise: Option<NoiseSection>,
     feature: Option<FeatureHead>,
     association: Option<AssociationSection>,
+    /// `[tracker]`: the image front end's settings, read by `vislink track` (vislink-vision).
+    #[serde(rename = "tracker")]
+    _tracker: Option<serde::de::IgnoredAny>,
 }
 
 /// `[association]`: how a stream replay gives unlabelled detections their labels.

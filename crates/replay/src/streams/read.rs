@@ -130,6 +130,8 @@ pub(super) struct TrackColumns {
     pub(super) y: usize,
     pub(super) z: Option<usize>,
     pub(super) arrival: Option<usize>,
+    /// `source` (written by `vislink track`): its `predicted` rows are not observations.
+    pub(super) source: Option<usize>,
     /// The raw image, for `u, v` columns.
     pub(super) raw: Option<RawImage>,
 }
@@ -202,6 +204,7 @@ impl<R: Read> Images<R> {
             (has("Z"), "Z")
         };
         let arrival = has("arrival");
+        let source = has("source");
         let mut known: Vec<String> = ["t", "id"].map(String::from).to_vec();
         known.extend(
             if raw.is_some() {
@@ -213,6 +216,8 @@ impl<R: Read> Images<R> {
         );
         known.push(depth_name.into());
         known.push("arrival".into());
+        // Written by `vislink track` (tracked, predicted, reacquired): `predicted` rows skipped.
+        known.push("source".into());
         table.only(&known)?;
         Ok(Images {
             table,
@@ -223,6 +228,7 @@ impl<R: Read> Images<R> {
                 y,
                 z: depth,
                 arrival,
+                source,
                 raw,
             },
             pending: None,
@@ -237,6 +243,15 @@ impl<R: Read> Images<R> {
         if self.done || !self.table.next()? {
             self.done = true;
             return Ok(None);
+        }
+        // A row the front end predicted during a blackout carries no measurement.
+        while let Some(j) = self.columns.source
+            && self.table.record.get(j).unwrap_or("").trim() == "predicted"
+        {
+            if !self.table.next()? {
+                self.done = true;
+                return Ok(None);
+            }
         }
         let c = &self.columns;
         let table = &self.table;

@@ -1,0 +1,329 @@
+//! The front end's settings: the `[tracker]` table of SETUP.toml, every key with a default.
+
+use crate::VisionError;
+use serde::Deserialize;
+use toml::Spanned;
+use vislink_tools::toml_text::line_column;
+
+/// Where each track's Lucas–Kanade search starts in a new frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Guess {
+    /// At the raw pixel the reconstruction predicts for the frame's instant.
+    Prediction,
+    /// At the track's last position (plain KLT).
+    Last,
+}
+
+/// The front end's settings (`[tracker]`):
+///
+/// ```toml
+/// [tracker]
+/// window = 21            # Lucas–Kanade window side, px (odd, 5..=63)
+/// levels = 3             # pyramid levels, full resolution included (OpenCV maxLevel + 1)
+/// iterations = 30        # most iterations per level
+/// fb_px = 1.0            # forward-backward round trip allowed, px
+/// max_tracks = 150       # most live tracks
+/// grid = [8, 6]          # detection cells (columns, rows): new corners where few are
+/// min_distance_px = 10   # spacing of corners, px
+/// quality = 0.01         # Shi-Tomasi quality, a fraction of the strongest corner
+/// depth_scale = 5000.0   # depth image units per metre (TUM: 5000, mm: 1000)
+/// depth_window = 5       # side of the window the birth depth is the median of, px
+/// guess = "prediction"   # or "last": where each search starts
+/// max_gap_s = 0.1        # a longer gap between frames is a blackout
+/// blank_std = 2.0        # an image whose grey levels vary less is blank
+/// frozen_diff = 0.25     # an image this close to the last one (mean |difference|) is frozen
+/// search_px = 12.0       # re-acquisition window radius at least, px
+/// search_px_per_s = 40.0 # and growing by this per second unseen (plain schemes)
+/// search_sigmas = 3.0    # with the filter: this many 1-sigma of the prediction
+/// ncc_min = 0.8          # the least normalized cross-correlation of a re-acquisition
+/// template = 21          # side of the appearance template, px (odd)
+/// retire_frames = 30     # a track unmatched this many frames after a blackout is retired
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerConfig {
+    /// Lucas–Kanade window side, px.
+    pub window: usize,
+    /// Pyramid levels (full resolution included).
+    pub levels: usize,
+    /// Most iterations per level.
+    pub iterations: usize,
+    /// Forward-backward threshold, px.
+    pub fb_px: f64,
+    /// Most live tracks.
+    pub max_tracks: usize,
+    /// Detection grid (columns, rows).
+    pub grid: (u32, u32),
+    /// Corner spacing, px.
+    pub min_distance_px: u32,
+    /// Shi-Tomasi quality level.
+    pub quality: f64,
+    /// Depth units per metre.
+    pub depth_scale: f64,
+    /// Median window side for a birth's depth, px.
+    pub depth_window: usize,
+    /// Where the search starts.
+    pub guess: Guess,
+    /// Longest gap between frames that is not a blackout, s.
+    pub max_gap_s: f64,
+    /// Standard deviation of grey levels below which an image is blank.
+    pub blank_std: f64,
+    /// Mean absolute difference to the last image below which an image is frozen.
+    pub frozen_diff: f64,
+    /// Least re-acquisition search radius, px.
+    pub search_px: f64,
+    /// Growth of the search radius per second unseen, px/s (plain schemes).
+    pub search_px_per_s: f64,
+    /// Search radius in 1-sigma of the prediction (filter).
+    pub search_sigmas: f64,
+    /// Least NCC score of a re-acquisition.
+    pub ncc_min: f64,
+    /// Appearance template side, px.
+    pub template: usize,
+    /// Frames after which an unmatched track is retired.
+    pub retire_frames: usize,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            window: 21,
+            levels: 3,
+            iterations: 30,
+            fb_px: 1.0,
+            max_tracks: 150,
+            grid: (8, 6),
+            min_distance_px: 10,
+            quality: 0.01,
+            depth_scale: 5000.0,
+            depth_window: 5,
+            guess: Guess::Prediction,
+            max_gap_s: 0.1,
+            blank_std: 2.0,
+            frozen_diff: 0.25,
+            search_px: 12.0,
+            search_px_per_s: 40.0,
+            search_sigmas: 3.0,
+            ncc_min: 0.8,
+            template: 21,
+            retire_frames: 30,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct File {
+    tracker: Option<Section>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Section {
+    window: Option<Spanned<i64>>,
+    levels: Option<Spanned<i64>>,
+    iterations: Option<Spanned<i64>>,
+    fb_px: Option<Spanned<f64>>,
+    max_tracks: Option<Spanned<i64>>,
+    grid: Option<Spanned<[i64; 2]>>,
+    min_distance_px: Option<Spanned<i64>>,
+    quality: Option<Spanned<f64>>,
+    depth_scale: Option<Spanned<f64>>,
+    depth_window: Option<Spanned<i64>>,
+    guess: Option<Spanned<String>>,
+    max_gap_s: Option<Spanned<f64>>,
+    blank_std: Option<Spanned<f64>>,
+    frozen_diff: Option<Spanned<f64>>,
+    search_px: Option<Spanned<f64>>,
+    search_px_per_s: Option<Spanned<f64>>,
+    search_sigmas: Option<Spanned<f64>>,
+    ncc_min: Option<Spanned<f64>>,
+    template: Option<Spanned<i64>>,
+    retire_frames: Option<Spanned<i64>>,
+}
+
+/// Reads one key: `Ok(None)` if absent, the value if `ok` accepts it, else an error at its
+/// place naming the requirement.
+fn key<T: Copy + std::fmt::Display>(
+    (file, text): (&str, &str),
+    name: &str,
+    v: &Option<Spanned<T>>,
+    ok: impl Fn(T) -> bool,
+    requirement: &str,
+) -> Result<Option<T>, VisionError> {
+    let Some(s) = v else { return Ok(None) };
+    let value = *s.get_ref();
+    if ok(value) {
+        return Ok(Some(value));
+    }
+    let (line, column) = line_column(text, s.span().start);
+    Err(VisionError::setting(
+        format!("{file}:{line}:{column}: tracker.{name}"),
+        format!("{value} is out of range: {requirement}"),
+    ))
+}
+
+impl TrackerConfig {
+    /// The `[tracker]` table of the setup `text` (named `file` in messages), over `defaults`.
+    ///
+    /// # Errors
+    /// An unknown key, a value of the wrong type or out of range, with its line and column.
+    pub fn from_setup(text: &str, file: &str, defaults: Self) -> Result<Self, VisionError> {
+        let parsed: File = toml::from_str(text).map_err(|e| {
+            let (line, column) = line_column(text, e.span().map_or(0, |s| s.start));
+            VisionError::setting(format!("{file}:{line}:{column}: [tracker]"), e.message())
+        })?;
+        let mut c = defaults;
+        let Some(s) = parsed.tracker else {
+            return Ok(c);
+        };
+        let at = (file, text);
+        let odd = |lo: i64, hi: i64| move |v: i64| v % 2 == 1 && (lo..=hi).contains(&v);
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        if let Some(v) = key(at, "window", &s.window, odd(5, 63), "odd, 5 to 63 px")? {
+            c.window = v as usize;
+        }
+        if let Some(v) = key(at, "levels", &s.levels, |v| (1..=8).contains(&v), "1 to 8")? {
+            c.levels = v as usize;
+        }
+        let iterations = |v| (1..=1000).contains(&v);
+        if let Some(v) = key(at, "iterations", &s.iterations, iterations, "1 to 1000")? {
+            c.iterations = v as usize;
+        }
+        if let Some(v) = key(at, "fb_px", &s.fb_px, pos, "a distance > 0 px")? {
+            c.fb_px = v;
+        }
+        let tracks = |v| (1..=100_000).contains(&v);
+        if let Some(v) = key(at, "max_tracks", &s.max_tracks, tracks, "1 to 100000")? {
+            c.max_tracks = v as usize;
+        }
+        if let Some(g) = &s.grid {
+            let [a, b] = *g.get_ref();
+            if !((1..=256).contains(&a) && (1..=256).contains(&b)) {
+                let (line, column) = line_column(text, g.span().start);
+                return Err(VisionError::setting(
+                    format!("{file}:{line}:{column}: tracker.grid"),
+                    format!("[{a}, {b}] is out of range: 1 to 256 cells each way"),
+                ));
+            }
+            c.grid = (a as u32, b as u32);
+        }
+        let spacing = |v| (0..=1000).contains(&v);
+        if let Some(v) = key(
+            at,
+            "min_distance_px",
+            &s.min_distance_px,
+            spacing,
+            "0 to 1000",
+        )? {
+            c.min_distance_px = v as u32;
+        }
+        let fraction = |v: f64| v > 0.0 && v < 1.0;
+        if let Some(v) = key(at, "quality", &s.quality, fraction, "in (0, 1)")? {
+            c.quality = v;
+        }
+        if let Some(v) = key(
+            at,
+            "depth_scale",
+            &s.depth_scale,
+            pos,
+            "units per metre > 0",
+        )? {
+            c.depth_scale = v;
+        }
+        if let Some(v) = key(
+            at,
+            "depth_window",
+            &s.depth_window,
+            odd(1, 31),
+            "odd, 1 to 31",
+        )? {
+            c.depth_window = v as usize;
+        }
+        if let Some(g) = &s.guess {
+            c.guess = match g.get_ref().as_str() {
+                "prediction" => Guess::Prediction,
+                "last" => Guess::Last,
+                other => {
+                    let (line, column) = line_column(text, g.span().start);
+                    return Err(VisionError::setting(
+                        format!("{file}:{line}:{column}: tracker.guess"),
+                        format!(
+                            "`{}`: expected \"prediction\" or \"last\"",
+                            vislink_core::text::echo(other)
+                        ),
+                    ));
+                }
+            };
+        }
+        Self::rest(at, &s, c, pos, nonneg)
+    }
+
+    /// The blackout and re-acquisition keys.
+    fn rest(
+        at: (&str, &str),
+        s: &Section,
+        mut c: Self,
+        pos: impl Fn(f64) -> bool + Copy,
+        nonneg: impl Fn(f64) -> bool + Copy,
+    ) -> Result<Self, VisionError> {
+        if let Some(v) = key(at, "max_gap_s", &s.max_gap_s, pos, "a time > 0 s")? {
+            c.max_gap_s = v;
+        }
+        if let Some(v) = key(at, "blank_std", &s.blank_std, nonneg, "grey levels >= 0")? {
+            c.blank_std = v;
+        }
+        if let Some(v) = key(
+            at,
+            "frozen_diff",
+            &s.frozen_diff,
+            nonneg,
+            "grey levels >= 0",
+        )? {
+            c.frozen_diff = v;
+        }
+        if let Some(v) = key(at, "search_px", &s.search_px, pos, "a radius > 0 px")? {
+            c.search_px = v;
+        }
+        let rate = "a growth >= 0 px/s";
+        if let Some(v) = key(at, "search_px_per_s", &s.search_px_per_s, nonneg, rate)? {
+            c.search_px_per_s = v;
+        }
+        if let Some(v) = key(at, "search_sigmas", &s.search_sigmas, pos, "> 0")? {
+            c.search_sigmas = v;
+        }
+        let ncc = |v: f64| v > -1.0 && v < 1.0;
+        if let Some(v) = key(at, "ncc_min", &s.ncc_min, ncc, "in (-1, 1)")? {
+            c.ncc_min = v;
+        }
+        let odd = |v: i64| v % 2 == 1 && (5..=63).contains(&v);
+        if let Some(v) = key(at, "template", &s.template, odd, "odd, 5 to 63 px")? {
+            c.template = v as usize;
+        }
+        let frames = |v| (1..=100_000).contains(&v);
+        if let Some(v) = key(at, "retire_frames", &s.retire_frames, frames, "1 to 100000")? {
+            c.retire_frames = v as usize;
+        }
+        Ok(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_overridden_and_errors_placed() {
+        let text = "[robot]\nkind = \"camera\"\n[tracker]\nwindow = 15\nguess = \"last\"\n";
+        let c = TrackerConfig::from_setup(text, "s.toml", TrackerConfig::default()).unwrap();
+        assert_eq!((c.window, c.guess, c.levels), (15, Guess::Last, 3));
+        let bad = "[tracker]\nwindow = 14\n";
+        let e = TrackerConfig::from_setup(bad, "s.toml", TrackerConfig::default()).unwrap_err();
+        assert!(
+            e.to_string().starts_with("s.toml:2:10: tracker.window"),
+            "{e}"
+        );
+        let unknown = "[tracker]\nwindw = 15\n";
+        let e = TrackerConfig::from_setup(unknown, "s.toml", TrackerConfig::default());
+        assert!(e.unwrap_err().to_string().contains("windw"));
+    }
+}

@@ -1,0 +1,742 @@
+//! The live front end: [`Tracker`] takes the camera's inputs and its images (with depth) at
+//! their instants, tracks features with Lucas–Kanade searches started from the
+//! reconstruction's predictions, reconstructs every track through a blackout, and gives the
+//! tracks lost in it their labels back by appearance.
+
+use crate::appearance::{self, Candidate};
+use crate::config::{Guess, TrackerConfig};
+use crate::depth::{depth_at, grey_std, mean_abs_difference};
+use crate::lens::RawCamera;
+use crate::source::{DepthImage, InputSample};
+use crate::{VisionError, motion::camera_motion};
+use image::GrayImage;
+use optical_flow_lk::{DetectorContext, Grid, TrackParams, TrackStatus, TrackerContext};
+use std::sync::Arc;
+use vislink_replay::{ReplayOverrides, ReplaySetup};
+use vislink_stream::{Observation, StreamEstimator};
+
+/// Where a row of the tracks comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowSource {
+    /// Measured by Lucas–Kanade from the previous frame.
+    Tracked,
+    /// Reconstructed: the frame is missing, blank or frozen, or the track is unmatched.
+    Predicted,
+    /// Found again by appearance after a blackout.
+    Reacquired,
+}
+
+impl RowSource {
+    /// The name written in TRACKS.csv's `source` column.
+    pub fn name(self) -> &'static str {
+        match self {
+            RowSource::Tracked => "tracked",
+            RowSource::Predicted => "predicted",
+            RowSource::Reacquired => "reacquired",
+        }
+    }
+}
+
+/// One track at one frame: TRACKS.csv's row `t,id,u,v,z,source`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackRow {
+    /// The frame's time, s.
+    pub t: f64,
+    /// The track's label.
+    pub id: Arc<str>,
+    /// Raw pixel.
+    pub u: f64,
+    /// Raw pixel.
+    pub v: f64,
+    /// The reconstruction's depth, m.
+    pub z: f64,
+    /// Where it comes from.
+    pub source: RowSource,
+    /// With the filter, the 1-sigma of the prediction, px (`σ_X`, `σ_Y`); `None` otherwise.
+    pub sigma: Option<(f64, f64)>,
+}
+
+/// Counts over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackerCounters {
+    /// Frames given (blackout frames included).
+    pub frames: u64,
+    /// Frames of a blackout: dropped, blank, frozen.
+    pub blackout_frames: u64,
+    /// Blank frames detected.
+    pub blank: u64,
+    /// Frozen frames detected.
+    pub frozen: u64,
+    /// Gaps in the timestamps longer than `max_gap_s`.
+    pub gaps: u64,
+    /// Tracks born.
+    pub births: u64,
+    /// Observations tracked frame to frame.
+    pub tracked: u64,
+    /// Tracks whose Lucas–Kanade search failed while their prediction was in view.
+    pub lost_in_view: u64,
+    /// Tracks given their label back by appearance.
+    pub reacquired: u64,
+    /// Tracks retired unmatched, or lost.
+    pub retired: u64,
+    /// The sum over ended tracks of the frames each was tracked in (for the mean life).
+    pub life_frames: u64,
+    /// Tracks ended (lost, retired, out of view).
+    pub ended: u64,
+}
+
+impl TrackerCounters {
+    /// The mean number of frames a track was observed in, over the tracks that ended.
+    pub fn mean_life(&self) -> f64 {
+        if self.ended == 0 {
+            0.0
+        } else {
+            self.life_frames as f64 / self.ended as f64
+        }
+    }
+}
+
+/// A track's last sight: where, how deep, in which image.
+#[derive(Debug, Clone)]
+struct Sight {
+    t: f64,
+    uv: (f64, f64),
+    z: f64,
+    image: Arc<GrayImage>,
+}
+
+#[derive(Debug, Clone)]
+struct Track {
+    id: Arc<str>,
+    uv: (f64, f64),
+    /// Frames since the last sight (0: seen in the last good frame).
+    missed: usize,
+    /// Frames observed.
+    life: u64,
+    sight: Sight,
+    /// How it was found in the last good frame, `None` if it was not.
+    found: Option<RowSource>,
+}
+
+/// The image front end over a [`StreamEstimator`] (see the module documentation).
+pub struct Tracker {
+    config: TrackerConfig,
+    camera: RawCamera,
+    stream: StreamEstimator,
+    filtered: bool,
+    start: Vec<f64>,
+    klt: TrackerContext,
+    detector: DetectorContext,
+    tracks: Vec<Track>,
+    next_id: u64,
+    inputs: Vec<InputSample>,
+    last_good: Option<(f64, Arc<GrayImage>)>,
+    /// A blackout happened since the last good frame.
+    in_blackout: bool,
+    started: bool,
+    size: Option<(u32, u32)>,
+    counters: TrackerCounters,
+    rows: Vec<TrackRow>,
+}
+
+impl std::fmt::Debug for Tracker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tracker")
+            .field("config", &self.config)
+            .field("tracks", &self.tracks.len())
+            .field("counters", &self.counters)
+            .finish()
+    }
+}
+
+/// What the tracker does with a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Good,
+    Blank,
+    Frozen,
+}
+
+impl Tracker {
+    /// A tracker of the camera of `setup` (its calibration, its robot, its scheme: a plain
+    /// scheme, or the filter with the setup's `[noise]`), with `config`.
+    ///
+    /// # Errors
+    /// The estimator's setting errors (a filter without `[noise]`, an unknown scheme).
+    pub fn new(setup: &ReplaySetup, config: TrackerConfig) -> Result<Self, VisionError> {
+        let (stream, _, _) = vislink_replay::stream_estimator(setup, &ReplayOverrides::default())?;
+        let filtered = stream.covariance().is_some();
+        Ok(Tracker {
+            config,
+            camera: RawCamera::new(&setup.camera, setup.calibrated.as_ref()),
+            stream,
+            filtered,
+            start: setup.robot.start.clone(),
+            klt: TrackerContext::new(),
+            detector: DetectorContext::new(),
+            tracks: Vec::new(),
+            next_id: 0,
+            inputs: Vec::new(),
+            last_good: None,
+            in_blackout: false,
+            started: false,
+            size: None,
+            counters: TrackerCounters::default(),
+            rows: Vec::new(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// The estimator underneath.
+    pub fn stream(&self) -> &StreamEstimator {
+        &self.stream
+    }
+
+    /// The counts so far.
+    pub fn counters(&self) -> TrackerCounters {
+        self.counters
+    }
+
+    /// The raw camera.
+    pub fn camera(&self) -> &RawCamera {
+        &self.camera
+    }
+
+    fn stream_error(t: f64) -> impl Fn(vislink_stream::StreamError) -> VisionError {
+        move |source| VisionError::Stream { t, source }
+    }
+
+    fn ensure_started(&mut self, t: f64) -> Result<(), VisionError> {
+        if !self.started {
+            self.stream
+                .start(t, &self.start)
+                .map_err(Self::stream_error(t))?;
+            self.started = true;
+        }
+        Ok(())
+    }
+
+    /// The camera's body twist `[vx, vy, vz, wx, wy, wz]` from `t` on (its optical frame).
+    ///
+    /// # Errors
+    /// A time before the present, a twist that is not finite.
+    pub fn input(&mut self, t: f64, twist: [f64; 6]) -> Result<(), VisionError> {
+        self.ensure_started(t)?;
+        self.stream
+            .input(t, &twist, &[])
+            .map_err(Self::stream_error(t))?;
+        self.inputs.push(InputSample { t, twist });
+        Ok(())
+    }
+
+    /// The predicted raw pixel, depth and (with the filter) 1-sigma of live track `id`.
+    fn predict(&self, id: &str) -> Option<Prediction> {
+        let [x, y, z] = self.stream.track(id)?;
+        let uv = self.camera.state_to_raw(x, y)?;
+        let sigma = self.stream.track_sigma(id).map(|s| (s[0], s[1]));
+        Some((uv, z, sigma))
+    }
+
+    fn in_view(&self, (u, v): (f64, f64), margin: f64) -> bool {
+        let Some((w, h)) = self.size else {
+            return false;
+        };
+        u >= margin
+            && v >= margin
+            && u < f64::from(w) - 1.0 - margin
+            && v < f64::from(h) - 1.0 - margin
+    }
+
+    /// A frame that does not come (dropped, or lost in transmission) at `t`: every live
+    /// track reconstructed there (rows of source `predicted`).
+    ///
+    /// # Errors
+    /// The estimator's refusal (a time before the present).
+    pub fn missing_frame(&mut self, t: f64) -> Result<&[TrackRow], VisionError> {
+        self.ensure_started(t)?;
+        self.counters.frames += 1;
+        self.counters.blackout_frames += 1;
+        self.blackout_rows(t)
+    }
+
+    fn blackout_rows(&mut self, t: f64) -> Result<&[TrackRow], VisionError> {
+        if t > self.stream.time() {
+            self.stream.advance(t).map_err(Self::stream_error(t))?;
+        }
+        self.in_blackout = true;
+        self.sync_deaths();
+        self.rows.clear();
+        for i in 0..self.tracks.len() {
+            if let Some((uv, z, sigma)) = self.predict(&self.tracks[i].id) {
+                self.tracks[i].uv = uv;
+                let id = Arc::clone(&self.tracks[i].id);
+                self.rows.push(TrackRow {
+                    t,
+                    id,
+                    u: uv.0,
+                    v: uv.1,
+                    z,
+                    source: RowSource::Predicted,
+                    sigma,
+                });
+            }
+        }
+        Ok(&self.rows)
+    }
+
+    /// Drops the tracks the estimator no longer has (their point left the image).
+    fn sync_deaths(&mut self) {
+        let before = self.tracks.len();
+        let stream = &self.stream;
+        let mut ended = 0;
+        let mut life = 0;
+        self.tracks.retain(|tr| {
+            let live = stream.track(&tr.id).is_some();
+            if !live {
+                ended += 1;
+                life += tr.life;
+            }
+            live
+        });
+        debug_assert!(self.tracks.len() + ended == before);
+        self.counters.ended += ended as u64;
+        self.counters.life_frames += life;
+    }
+
+    /// The image `gray` taken at `t`, with its registered `depth` if any: tracks, re-acquires
+    /// after a blackout, detects new features where the image has few, fuses, and returns
+    /// every live track's row at `t`. A blank or frozen image is a blackout frame.
+    ///
+    /// # Errors
+    /// An image of another size than the first; the estimator's refusal.
+    pub fn frame(
+        &mut self,
+        t: f64,
+        gray: &GrayImage,
+        depth: Option<&DepthImage>,
+    ) -> Result<&[TrackRow], VisionError> {
+        self.ensure_started(t)?;
+        self.counters.frames += 1;
+        match self.size {
+            Some(s) if s != gray.dimensions() => {
+                return Err(VisionError::Image {
+                    path: format!("the image at t = {t} s"),
+                    message: format!(
+                        "{}x{}, but the first image was {}x{}",
+                        gray.width(),
+                        gray.height(),
+                        s.0,
+                        s.1
+                    ),
+                });
+            }
+            _ => self.size = Some(gray.dimensions()),
+        }
+        match self.classify(gray) {
+            Kind::Blank => {
+                self.counters.blank += 1;
+                self.counters.blackout_frames += 1;
+                return self.blackout_rows(t);
+            }
+            Kind::Frozen => {
+                self.counters.frozen += 1;
+                self.counters.blackout_frames += 1;
+                return self.blackout_rows(t);
+            }
+            Kind::Good => {}
+        }
+        if let Some((t_last, _)) = &self.last_good
+            && t - t_last > self.config.max_gap_s
+        {
+            self.counters.gaps += 1;
+            self.in_blackout = true;
+        }
+        if t > self.stream.time() {
+            self.stream.advance(t).map_err(Self::stream_error(t))?;
+        }
+        self.sync_deaths();
+        self.klt.advance(gray, self.config.levels);
+        let mut sources = vec![None; self.tracks.len()];
+        if !self.in_blackout {
+            self.track_klt(&mut sources);
+        }
+        self.reacquire(t, gray, &mut sources);
+        self.fuse(t, gray, depth, &sources)
+    }
+
+    fn classify(&self, gray: &GrayImage) -> Kind {
+        if grey_std(gray) < self.config.blank_std {
+            return Kind::Blank;
+        }
+        match &self.last_good {
+            Some((_, last)) if mean_abs_difference(gray, last) < self.config.frozen_diff => {
+                Kind::Frozen
+            }
+            _ => Kind::Good,
+        }
+    }
+
+    fn params(&self) -> TrackParams {
+        TrackParams {
+            window_size: self.config.window,
+            max_iterations: self.config.iterations,
+            min_eigen_threshold: optical_flow_lk::DEFAULT_MIN_EIGEN_THRESHOLD,
+        }
+    }
+
+    /// Lucas–Kanade from the last good frame for the tracks seen there, each started at its
+    /// prediction (or its last position), with the forward-backward check; a track that
+    /// fails is ended (counted lost in view if its prediction is in view).
+    fn track_klt(&mut self, sources: &mut Vec<Located>) {
+        let seen: Vec<usize> = (0..self.tracks.len())
+            .filter(|&i| self.tracks[i].missed == 0)
+            .collect();
+        if seen.is_empty() {
+            return;
+        }
+        let prev: Vec<(f32, f32)> = seen
+            .iter()
+            .map(|&i| {
+                let (u, v) = self.tracks[i].uv;
+                (u as f32, v as f32)
+            })
+            .collect();
+        let predicted: Vec<Option<(f64, f64)>> = seen
+            .iter()
+            .map(|&i| self.predict(&self.tracks[i].id).map(|p| p.0))
+            .collect();
+        let guesses: Vec<(f32, f32)> = predicted
+            .iter()
+            .zip(&prev)
+            .map(|(p, &last)| p.map_or(last, |(u, v)| (u as f32, v as f32)))
+            .collect();
+        let guess = match self.config.guess {
+            Guess::Prediction => Some(&guesses[..]),
+            Guess::Last => None,
+        };
+        let params = self.params();
+        let fb = self.config.fb_px as f32;
+        let results = self.klt.track_fb(&prev, guess, params, fb).to_vec();
+        let margin = (self.config.window / 2) as f64;
+        let mut lost = Vec::new();
+        for (k, &i) in seen.iter().enumerate() {
+            let r = results[k];
+            let uv = (f64::from(r.pos.0), f64::from(r.pos.1));
+            if r.status == TrackStatus::Tracked && self.in_view(uv, 0.0) {
+                sources[i] = Some((uv, RowSource::Tracked));
+            } else {
+                if predicted[k].is_some_and(|p| self.in_view(p, margin)) {
+                    self.counters.lost_in_view += 1;
+                }
+                lost.push(i);
+            }
+        }
+        self.end_tracks(&lost, sources);
+    }
+
+    /// Ends the tracks at `indices` (sorted), keeping `sources` aligned.
+    fn end_tracks(&mut self, indices: &[usize], sources: &mut Vec<Located>) {
+        for &i in indices.iter().rev() {
+            let tr = self.tracks.remove(i);
+            sources.remove(i);
+            self.counters.ended += 1;
+            self.counters.retired += 1;
+            self.counters.life_frames += tr.life;
+        }
+    }
+}
+
+/// A track's predicted raw pixel, depth (m) and, with the filter, 1-sigma (px).
+type Prediction = ((f64, f64), f64, Option<(f64, f64)>);
+
+/// A track searched for by appearance: its index, prediction, template, candidates.
+type Pending = (usize, (f64, f64), appearance::Template, Vec<Candidate>);
+
+/// Where a track was found in a frame, and how; `None`: not found.
+type Located = Option<((f64, f64), RowSource)>;
+
+/// The search radius of a track unseen for `dt` seconds.
+fn radius(config: &TrackerConfig, dt: f64, sigma: Option<(f64, f64)>) -> f64 {
+    let r = match sigma {
+        Some((sx, sy)) => config.search_sigmas * sx.max(sy),
+        None => config.search_px_per_s * dt,
+    };
+    r.max(config.search_px).min(80.0)
+}
+
+impl Tracker {
+    /// Re-acquisition by appearance of every track not tracked in this frame: the warped
+    /// template searched around the prediction, a global assignment of the candidates
+    /// consistent with the common image motion, then a translational Lucas–Kanade.
+    fn reacquire(&mut self, t: f64, gray: &GrayImage, sources: &mut [Located]) {
+        let side = self.config.template;
+        let margin = (side / 2 + 1) as f64;
+        let mut pending: Vec<Pending> = Vec::new();
+        for (i, found) in sources.iter().enumerate() {
+            if found.is_some() {
+                continue;
+            }
+            let Some((p, _, sigma)) = self.predict(&self.tracks[i].id) else {
+                continue;
+            };
+            if !self.in_view(p, margin) {
+                continue;
+            }
+            let s = &self.tracks[i].sight;
+            let motion = camera_motion(&self.inputs, s.t, t);
+            let Some(tpl) =
+                appearance::warp_template(&s.image, &self.camera, (s.uv, s.z), &motion, p, side)
+            else {
+                continue;
+            };
+            let r = radius(&self.config, t - s.t, sigma);
+            let c = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 3);
+            if !c.is_empty() {
+                pending.push((i, p, tpl, c));
+            }
+        }
+        if pending.is_empty() {
+            return;
+        }
+        // The common image motion: the median shift of every track's best candidate.
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let (ox, oy) = if pending.len() >= 3 {
+            (
+                median(pending.iter().map(|p| p.3[0].uv.0 - p.1.0).collect()),
+                median(pending.iter().map(|p| p.3[0].uv.1 - p.1.1).collect()),
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let gate_px = (self.config.search_px / 2.0).max(4.0);
+        // Columns: the distinct candidate positions.
+        let mut columns: Vec<(f64, f64)> = Vec::new();
+        let mut of: Vec<Vec<(usize, f64)>> = Vec::with_capacity(pending.len());
+        let ncc_min = self.config.ncc_min;
+        for (_, p, _, cands) in &pending {
+            let mut list = Vec::new();
+            for c in cands {
+                let e = (c.uv.0 - p.0 - ox).hypot(c.uv.1 - p.1 - oy);
+                if e > gate_px {
+                    continue;
+                }
+                let j = match columns
+                    .iter()
+                    .position(|q| (q.0 - c.uv.0).hypot(q.1 - c.uv.1) < 1.5)
+                {
+                    Some(j) => j,
+                    None => {
+                        columns.push(c.uv);
+                        columns.len() - 1
+                    }
+                };
+                let cost = 0.5 * (1.0 - f64::from(c.score)) / (1.0 - ncc_min)
+                    + 0.5 * (e / gate_px).powi(2);
+                list.push((j, cost));
+            }
+            of.push(list);
+        }
+        let cost =
+            |i: usize, j: usize| -> f64 { of[i].iter().find(|c| c.0 == j).map_or(2.0, |c| c.1) };
+        let assigned =
+            vislink_stream::association::assign(pending.len(), columns.len(), 1.0, &cost);
+        for (k, a) in assigned.iter().enumerate() {
+            let Some(j) = *a else { continue };
+            let (i, _, tpl, _) = &pending[k];
+            let start = columns[j];
+            let uv = appearance::refine(gray, tpl, start).unwrap_or(start);
+            sources[*i] = Some((uv, RowSource::Reacquired));
+            self.counters.reacquired += 1;
+        }
+    }
+}
+
+impl Tracker {
+    /// Fuses the frame: the tracks found (with their depth for the plain schemes), the
+    /// births of new corners where the image has few (with a depth, or for the filter
+    /// without), the estimator's image event; then the rows, the last sights, the
+    /// retirements.
+    fn fuse(
+        &mut self,
+        t: f64,
+        gray: &GrayImage,
+        depth: Option<&DepthImage>,
+        sources: &[Located],
+    ) -> Result<&[TrackRow], VisionError> {
+        let c = self.config;
+        let measured =
+            |uv: (f64, f64)| depth.and_then(|d| depth_at(d, uv, c.depth_window, c.depth_scale));
+        let mut obs_ids: Vec<Arc<str>> = Vec::new();
+        let mut obs: Vec<(f64, f64, Option<f64>)> = Vec::new();
+        for (i, s) in sources.iter().enumerate() {
+            if let Some((uv, _)) = s
+                && let Some((x, y)) = self.camera.raw_to_state(uv.0, uv.1)
+            {
+                obs_ids.push(Arc::clone(&self.tracks[i].id));
+                let z = if self.filtered { None } else { measured(*uv) };
+                obs.push((x, y, z));
+            }
+        }
+        // Births where the image has few tracks: every live track's position (tracked or
+        // predicted) holds its place.
+        let existing: Vec<(f32, f32)> = self
+            .tracks
+            .iter()
+            .enumerate()
+            .map(|(i, tr)| {
+                let (u, v) = sources[i].map_or(tr.uv, |s| s.0);
+                (u as f32, v as f32)
+            })
+            .collect();
+        let room = c.max_tracks.saturating_sub(self.tracks.len());
+        let mut born: Vec<((f64, f64), Option<f64>)> = Vec::new();
+        if room > 0 {
+            let cells = c.grid.0 * c.grid.1;
+            let grid = Grid {
+                cols: c.grid.0,
+                rows: c.grid.1,
+                max_per_cell: (c.max_tracks as u32).div_ceil(cells).max(1),
+            };
+            let margin = (c.window / 2) as f64;
+            let corners = self
+                .detector
+                .detect_grid(gray, grid, c.quality as f32, c.min_distance_px, &existing)
+                .to_vec();
+            for corner in corners {
+                if born.len() >= room {
+                    break;
+                }
+                let uv = (f64::from(corner.x), f64::from(corner.y));
+                if !self.in_view(uv, margin) {
+                    continue;
+                }
+                let z = measured(uv);
+                if z.is_none() && !self.filtered {
+                    continue;
+                }
+                born.push((uv, z));
+            }
+        }
+        let first_new = self.next_id;
+        let mut born_ids = Vec::with_capacity(born.len());
+        for ((u, v), z) in &born {
+            if let Some((x, y)) = self.camera.raw_to_state(*u, *v) {
+                let id: Arc<str> = Arc::from(format!("f{}", self.next_id));
+                self.next_id += 1;
+                obs_ids.push(Arc::clone(&id));
+                obs.push((x, y, *z));
+                born_ids.push((id, (*u, *v)));
+            }
+        }
+        let observations: Vec<Observation<'_>> = obs_ids
+            .iter()
+            .zip(&obs)
+            .map(|(id, &(x, y, z))| Observation { id, x, y, z })
+            .collect();
+        self.stream
+            .image(t, &observations)
+            .map_err(Self::stream_error(t))?;
+        let image = Arc::new(gray.clone());
+        self.update_tracks(t, sources, &image);
+        debug_assert!(self.next_id >= first_new);
+        for (id, uv) in born_ids {
+            self.counters.births += 1;
+            let z = self.stream.track(&id).map_or(0.0, |s| s[2]);
+            self.tracks.push(Track {
+                id,
+                uv,
+                missed: 0,
+                life: 1,
+                sight: Sight {
+                    t,
+                    uv,
+                    z,
+                    image: Arc::clone(&image),
+                },
+                found: Some(RowSource::Tracked),
+            });
+        }
+        self.sync_deaths();
+        self.last_good = Some((t, image));
+        self.in_blackout = false;
+        self.write_rows(t);
+        Ok(&self.rows)
+    }
+
+    /// The tracks after the frame: found ones take their position and a new last sight,
+    /// unfound ones their prediction and one more miss; those missed too long are retired.
+    fn update_tracks(&mut self, t: f64, sources: &[Located], image: &Arc<GrayImage>) {
+        let mut retire = Vec::new();
+        for (i, s) in sources.iter().enumerate() {
+            let z = self.stream.track(&self.tracks[i].id).map(|s| s[2]);
+            let tr = &mut self.tracks[i];
+            match s {
+                Some((uv, source)) => {
+                    tr.found = Some(*source);
+                    tr.uv = *uv;
+                    tr.missed = 0;
+                    tr.life += 1;
+                    tr.sight = Sight {
+                        t,
+                        uv: *uv,
+                        z: z.unwrap_or(tr.sight.z),
+                        image: Arc::clone(image),
+                    };
+                    if *source == RowSource::Tracked {
+                        self.counters.tracked += 1;
+                    }
+                }
+                None => {
+                    tr.found = None;
+                    tr.missed += 1;
+                    if tr.missed > self.config.retire_frames {
+                        retire.push(i);
+                    }
+                }
+            }
+        }
+        for &i in retire.iter().rev() {
+            let tr = self.tracks.remove(i);
+            self.counters.retired += 1;
+            self.counters.ended += 1;
+            self.counters.life_frames += tr.life;
+        }
+    }
+
+    /// The rows of every live track at `t`: found ones as found, the others predicted.
+    fn write_rows(&mut self, t: f64) {
+        self.rows.clear();
+        for tr in self.tracks.iter_mut() {
+            let source = tr.found;
+            let Some([x, y, z]) = self.stream.track(&tr.id) else {
+                continue;
+            };
+            let sigma = self.stream.track_sigma(&tr.id).map(|s| (s[0], s[1]));
+            let (uv, source) = match source {
+                Some(s) => (tr.uv, s),
+                None => {
+                    if let Some(uv) = self.camera.state_to_raw(x, y) {
+                        tr.uv = uv;
+                    }
+                    (tr.uv, RowSource::Predicted)
+                }
+            };
+            self.rows.push(TrackRow {
+                t,
+                id: Arc::clone(&tr.id),
+                u: uv.0,
+                v: uv.1,
+                z,
+                source,
+                sigma,
+            });
+        }
+    }
+}
