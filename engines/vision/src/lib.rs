@@ -29,6 +29,7 @@ pub mod motion;
 pub mod overlay;
 pub mod run;
 pub mod source;
+pub mod study;
 mod tracker;
 
 pub use config::{Guess, TrackerConfig};
