@@ -132,15 +132,12 @@ fn tracks_get_their_labels_back_after_a_60_degree_roll_in_a_blackout() {
                         continue;
                     }
                     back_in_view += 1;
-                    match found.get(id.as_str()) {
-                        Some(&(fu, fv, RowSource::Reacquired)) => {
-                            if (fu - u).hypot(fv - v) <= 2.0 {
-                                right += 1;
-                            } else {
-                                wrong += 1;
-                            }
+                    if let Some(&(fu, fv, RowSource::Reacquired)) = found.get(id.as_str()) {
+                        if (fu - u).hypot(fv - v) <= 2.0 {
+                            right += 1;
+                        } else {
+                            wrong += 1;
                         }
-                        _ => {}
                     }
                 }
             }
@@ -167,5 +164,36 @@ fn tracks_get_their_labels_back_after_a_60_degree_roll_in_a_blackout() {
     assert!(
         f64::from(wrong) <= 0.02 * n,
         "{wrong} of {back_in_view} a wrong one"
+    );
+}
+
+/// With 3 frames in 4 dropped, the prediction-aided tracker loses at least 25 % fewer
+/// tracks in view than the same tracker started from the last positions (the committed
+/// recording).
+#[test]
+fn predictions_lose_fewer_tracks_with_three_frames_in_four_dropped() {
+    use vislink_vision::Guess;
+    use vislink_vision::study::lost_tracks;
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/tum-fr1-rpy");
+    let last = lost_tracks(&dir, 4, Guess::Last).unwrap();
+    let predicted = lost_tracks(&dir, 4, Guess::Prediction).unwrap();
+    println!(
+        "1 frame in 4: lost in view {} from last positions, {} from predictions; mean life \
+         {:.2} and {:.2} frames",
+        last.lost_in_view,
+        predicted.lost_in_view,
+        last.mean_life(),
+        predicted.mean_life()
+    );
+    assert!(
+        last.lost_in_view > 20,
+        "too few losses to compare: {}",
+        last.lost_in_view
+    );
+    assert!(
+        predicted.lost_in_view as f64 <= 0.75 * last.lost_in_view as f64,
+        "{} against {}",
+        predicted.lost_in_view,
+        last.lost_in_view
     );
 }
