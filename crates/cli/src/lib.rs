@@ -41,6 +41,7 @@ mod reacquire;
 mod replay;
 mod replay_plot;
 mod simulate;
+mod track;
 
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
@@ -84,6 +85,9 @@ pub enum CliError {
     /// A ROS 2 bag error: the bag (topic, log time), its `[bag]` table, the output bag.
     #[error(transparent)]
     Bag(#[from] vislink_bag::BagError),
+    /// The image front end's error (`vislink track`).
+    #[error(transparent)]
+    Vision(#[from] vislink_vision::VisionError),
     /// Writing an output failed.
     #[error("cannot write {path}: {message}")]
     Write {
@@ -153,6 +157,10 @@ enum Command {
     /// ROS 2 bags: `vislink bag info BAG` lists the topics and suggests the setup's [bag]
     /// table.
     Bag(bag::BagArgs),
+    /// Tracks features in images (a TUM RGB-D folder, or images with timestamps and
+    /// inputs), each search started from the reconstruction's prediction, carried through
+    /// blackouts and re-acquired by appearance; writes TRACKS.csv for `vislink replay`.
+    Track(track::TrackArgs),
 }
 
 /// The most bytes of an error message printed on standard error: a message quotes parts of
@@ -300,6 +308,7 @@ fn run_with(
         Some(Command::Reacquire(a)) => reacquire::command(&a, out, &context),
         Some(Command::Inputs(a)) => inputs::command(&a, out),
         Some(Command::Bag(a)) => bag::command(&a, out),
+        Some(Command::Track(a)) => track::command(&a, out, &context),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }

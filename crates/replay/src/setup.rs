@@ -102,6 +102,9 @@ struct SetupFile {
     /// The topics of a ROS 2 bag, read by vislink-bag (`vislink replay --bag`).
     #[serde(rename = "bag")]
     _bag: Option<serde::de::IgnoredAny>,
+    /// `[tracker]`: the image front end's settings, read by `vislink track` (vislink-vision).
+    #[serde(rename = "tracker")]
+    _tracker: Option<serde::de::IgnoredAny>,
 }
 
 /// `[association]`: how a stream replay gives unlabelled detections their labels.
