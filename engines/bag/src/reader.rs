@@ -351,8 +351,9 @@ struct Current {
     reader: IndexedReader,
     /// The file's channels: topic and type by channel id, only the wanted ones.
     channels: HashMap<u16, (String, String)>,
-    /// Chunk record offsets and CRCs by the offset of their compressed data.
-    chunks: HashMap<u64, (u64, String)>,
+    /// Chunk record offsets, compressions and channels by the offset of their compressed
+    /// data.
+    chunks: HashMap<u64, (u64, String, Vec<u16>)>,
 }
 
 /// The messages of a bag in log-time order ([`Bag::messages`]); a lending stream: each
@@ -408,7 +409,8 @@ impl Messages<'_> {
         let mut chunks = HashMap::with_capacity(f.summary.chunk_indexes.len());
         for c in &f.summary.chunk_indexes {
             if let Ok(at) = c.compressed_data_offset() {
-                chunks.insert(at, (c.chunk_start_offset, c.compression.clone()));
+                let ids = c.message_index_offsets.keys().copied().collect();
+                chunks.insert(at, (c.chunk_start_offset, c.compression.clone(), ids));
             }
         }
         self.current = Some(Current {
@@ -488,7 +490,7 @@ impl Messages<'_> {
     fn load_chunk(&mut self, offset: u64, length: usize) -> Result<(), BagError> {
         let path = self.bag.files[self.file_index].path.clone();
         let cur = self.current.as_mut().expect("open");
-        let Some((start, compression)) = cur.chunks.get(&offset).cloned() else {
+        let Some((start, compression, ids)) = cur.chunks.get(&offset).cloned() else {
             return Err(self.damaged(&path, format!("no chunk index at offset {offset}")));
         };
         let head = (offset - start) as usize;
@@ -519,7 +521,7 @@ impl Messages<'_> {
         if compression.is_empty() && crc != 0 {
             let computed = crc32fast::hash(data);
             if computed != crc {
-                let topics = chunk_topics(&cur.channels);
+                let topics = chunk_topics(&cur.channels, &ids);
                 return Err(BagError::Mcap {
                     path: path.display().to_string(),
                     topic: Some(topics),
@@ -536,9 +538,14 @@ impl Messages<'_> {
     }
 }
 
-/// The wanted topics of a file, for a damaged chunk's message.
-fn chunk_topics(channels: &HashMap<u16, (String, String)>) -> String {
-    let names: BTreeSet<&str> = channels.values().map(|(t, _)| t.as_str()).collect();
+/// The wanted topics of a chunk (of the file if its index lists no channel), for a damaged
+/// chunk's message.
+fn chunk_topics(channels: &HashMap<u16, (String, String)>, ids: &[u16]) -> String {
+    let names: BTreeSet<&str> = channels
+        .iter()
+        .filter(|(id, _)| ids.is_empty() || ids.contains(id))
+        .map(|(_, (t, _))| t.as_str())
+        .collect();
     names.into_iter().collect::<Vec<_>>().join(", ")
 }
 
