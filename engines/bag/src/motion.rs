@@ -131,8 +131,8 @@ impl TfTree {
     }
 
     /// The pose of `frame` in the root of its tree, and the root, through the links
-    /// (static ones only if `static_only`); `None` through a loop or a dynamic link when
-    /// static only.
+    /// (static ones only if `static_only`: the walk then stops below the first dynamic link,
+    /// at the root of the static part); `None` through a loop.
     fn to_root(&self, frame: &str, static_only: bool) -> Option<(String, Isometry3<f64>)> {
         let mut pose = Isometry3::identity();
         let mut cur = frame.to_string();
@@ -141,7 +141,7 @@ impl TfTree {
                 None => return Some((cur, pose)),
                 Some((parent, x, is_static)) => {
                     if static_only && !is_static {
-                        return None;
+                        return Some((cur, pose));
                     }
                     pose = x * pose;
                     cur = parent.clone();
@@ -475,4 +475,97 @@ impl<'b> MotionStream<'b> {
 /// A ROS vector as nalgebra's.
 fn vector(v: &msgs::Vector3) -> Vector3<f64> {
     Vector3::new(v.x, v.y, v.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vislink_core::se3_exp;
+
+    /// A frame S moving with a constant body twist carries the camera at `T_SC`: the camera's
+    /// exact poses, `T_WS(t) T_SC`, differ by the exponential of the twist `twist_in_camera`
+    /// gives, for any rotation and lever arm.
+    #[test]
+    fn the_carried_twist_moves_the_camera_exactly() {
+        let xi_s = Twist::new(Vector3::new(0.3, -0.2, 0.5), Vector3::new(0.7, 0.4, -1.1));
+        let s_c = Isometry3::from_parts(
+            Translation3::new(0.12, -0.05, 0.3),
+            UnitQuaternion::from_euler_angles(0.4, -1.2, 2.0),
+        );
+        let tau = 0.37;
+        let w_c0 = s_c;
+        let w_c1 = se3_exp(&xi_s, tau) * s_c;
+        let from_poses = twist_between(&w_c0, &w_c1, tau);
+        let carried = twist_in_camera(&s_c, xi_s.linear, xi_s.angular);
+        assert!((from_poses.linear - carried.linear).norm() < 1e-12);
+        assert!((from_poses.angular - carried.angular).norm() < 1e-12);
+        // A lever arm matters: without the translation the linear part is wrong.
+        let rotated = twist_in_camera(
+            &Isometry3::from_parts(Translation3::identity(), s_c.rotation),
+            xi_s.linear,
+            xi_s.angular,
+        );
+        assert!((rotated.linear - carried.linear).norm() > 0.05);
+    }
+
+    /// Poses compose along the tree, between any two connected frames, static links only
+    /// when asked.
+    #[test]
+    fn the_tree_composes_poses_between_frames() {
+        let link =
+            |parent: &str, child: &str, t: [f64; 3], q: UnitQuaternion<f64>| TransformStamped {
+                header: Header {
+                    stamp: Time::default(),
+                    frame_id: parent.into(),
+                },
+                child_frame_id: child.into(),
+                transform: msgs::Transform {
+                    translation: msgs::Vector3 {
+                        x: t[0],
+                        y: t[1],
+                        z: t[2],
+                    },
+                    rotation: msgs::Quaternion {
+                        x: q.i,
+                        y: q.j,
+                        z: q.k,
+                        w: q.w,
+                    },
+                },
+            };
+        let qa = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3);
+        let qb = UnitQuaternion::from_euler_angles(-0.5, 0.9, 0.0);
+        let qc = UnitQuaternion::from_euler_angles(1.5, 0.0, -0.7);
+        let mut tree = TfTree::default();
+        tree.add(
+            &TfMessage {
+                transforms: vec![
+                    link("base", "camera_link", [0.1, 0.0, 0.2], qa),
+                    link("camera_link", "optical", [0.0, -0.02, 0.0], qb),
+                    link("base", "imu", [-0.3, 0.1, 0.0], qc),
+                ],
+            },
+            true,
+        );
+        tree.add(
+            &TfMessage {
+                transforms: vec![link("world", "base", [1.0, 2.0, 3.0], qc)],
+            },
+            false,
+        );
+        let iso = |t: [f64; 3], q| Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), q);
+        let b_o = iso([0.1, 0.0, 0.2], qa) * iso([0.0, -0.02, 0.0], qb);
+        let b_i = iso([-0.3, 0.1, 0.0], qc);
+        let i_o = tree.pose("imu", "optical", true).unwrap();
+        assert!((i_o.to_homogeneous() - (b_i.inverse() * b_o).to_homogeneous()).norm() < 1e-14);
+        let w_o = tree.pose("world", "optical", false).unwrap();
+        let expected = iso([1.0, 2.0, 3.0], qc) * b_o;
+        assert!((w_o.to_homogeneous() - expected.to_homogeneous()).norm() < 1e-14);
+        assert!(
+            tree.pose("world", "optical", true).is_none(),
+            "a dynamic link on the way"
+        );
+        assert_eq!(tree.root("optical").as_deref(), Some("world"));
+        assert!(tree.pose("optical", "elsewhere", false).is_none());
+    }
 }
