@@ -89,3 +89,92 @@ pub(crate) fn replay(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use vislink_bag::msgs::{self, Header, Image, Time, TwistStamped};
+
+    /// A bag of 3 mono8 images and 10 twists, written by vislink-bag.
+    fn small_bag(path: &std::path::Path) {
+        let mut w = vislink_bag::BagWriter::create(path).unwrap();
+        let image = w
+            .add_topic("/cam/image", "sensor_msgs/msg/Image", b"")
+            .unwrap();
+        let twist = w
+            .add_topic("/cam/twist", "geometry_msgs/msg/TwistStamped", b"")
+            .unwrap();
+        let pixels = [7u8; 12];
+        for k in 0..10i64 {
+            let stamp = Time::from_nanoseconds(5_000_000_000 + k * 10_000_000).unwrap();
+            let m = TwistStamped {
+                header: Header {
+                    stamp,
+                    frame_id: "cam".into(),
+                },
+                twist: Default::default(),
+            };
+            w.write(twist, stamp, &msgs::encode(&m).unwrap()).unwrap();
+            if k % 4 == 0 {
+                let m = Image {
+                    header: Header {
+                        stamp,
+                        frame_id: "cam_optical".into(),
+                    },
+                    height: 3,
+                    width: 4,
+                    encoding: "mono8".into(),
+                    is_bigendian: 0,
+                    step: 4,
+                    data: &pixels,
+                };
+                w.write(image, stamp, &msgs::encode(&m).unwrap()).unwrap();
+            }
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn bag_info_lists_the_topics_and_suggests_the_table() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("small");
+        small_bag(&path);
+        let mut out = Vec::new();
+        crate::run(["bag", "info", path.to_str().unwrap()], &mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.contains("Messages:       13"), "{text}");
+        assert!(
+            text.contains(
+                "/cam/image  sensor_msgs/msg/Image  3 msgs  25.00 Hz (mono8, frame cam_optical)"
+            ),
+            "{text}"
+        );
+        assert!(text.contains("/cam/twist  geometry_msgs/msg/TwistStamped  10 msgs  100.00 Hz"));
+        assert!(text.contains(
+            "[bag]\nimage = \"/cam/image\"\nmotion = \"/cam/twist\"\ncamera_frame = \"cam_optical\"\n"
+        ), "{text}");
+        let e = crate::run(["bag", "info", "/nonexistent/bag"], &mut Vec::new()).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/bag"), "{e}");
+    }
+
+    #[test]
+    fn out_bag_needs_bag() {
+        let e = crate::run(
+            [
+                "replay",
+                "--setup",
+                "s.toml",
+                "--inputs",
+                "i.csv",
+                "--tracks",
+                "t.csv",
+                "--out",
+                "e.csv",
+                "--out-bag",
+                "o",
+            ],
+            &mut Vec::new(),
+        )
+        .unwrap_err();
+        assert!(matches!(e, crate::CliError::Arguments(_)), "{e}");
+    }
+}

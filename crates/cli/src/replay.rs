@@ -80,6 +80,11 @@ pub(crate) fn command(
         memory_limit: Some(context.limit),
         progress: Some(bar.count().clone()),
     };
+    if args.out_bag.is_some() && args.bag.is_none() {
+        return Err(CliError::Arguments(
+            "--out-bag writes the estimates at a bag's image stamps: it needs --bag BAG".into(),
+        ));
+    }
     if let (Some(bag), Some(tracks)) = (&args.bag, &args.tracks) {
         let paths = (
             args.setup.as_path(),
