@@ -133,6 +133,11 @@ pub fn decode_image(m: &Image<'_>) -> Result<Decoded, String> {
         ));
     }
     let rows = (0..h).map(|r| &m.data[r * m.step as usize..r * m.step as usize + row]);
+    Ok(convert(m, rows, w * h))
+}
+
+/// The pixels of `m`'s rows (padding cut off) as a grey or depth image of `n` pixels.
+fn convert<'d>(m: &Image<'_>, rows: impl Iterator<Item = &'d [u8]>, n: usize) -> Decoded {
     let big = m.is_bigendian != 0;
     let u16_of = |p: &[u8]| {
         let b = [p[0], p[1]];
@@ -160,8 +165,8 @@ pub fn decode_image(m: &Image<'_>) -> Result<Decoded, String> {
             values,
         })
     };
-    let mut out = Vec::with_capacity(w * h);
-    Ok(match m.encoding.as_str() {
+    let mut out = Vec::with_capacity(n);
+    match m.encoding.as_str() {
         "mono8" | "8UC1" => {
             rows.for_each(|r| out.extend_from_slice(r));
             grey(out)
@@ -187,7 +192,7 @@ pub fn decode_image(m: &Image<'_>) -> Result<Decoded, String> {
             grey(out)
         }
         "16UC1" => {
-            let mut values = Vec::with_capacity(w * h);
+            let mut values = Vec::with_capacity(n);
             rows.for_each(|r| values.extend(r.chunks_exact(2).map(u16_of)));
             depth(DepthValues::Integer {
                 values,
@@ -195,7 +200,7 @@ pub fn decode_image(m: &Image<'_>) -> Result<Decoded, String> {
             })
         }
         _ => {
-            let mut values = Vec::with_capacity(w * h);
+            let mut values = Vec::with_capacity(n);
             rows.for_each(|r| {
                 values.extend(r.chunks_exact(4).map(|p| {
                     let b = [p[0], p[1], p[2], p[3]];
@@ -208,7 +213,7 @@ pub fn decode_image(m: &Image<'_>) -> Result<Decoded, String> {
             });
             depth(DepthValues::Metres(values))
         }
-    })
+    }
 }
 
 /// Decodes a `sensor_msgs/msg/CompressedImage` (`format` naming `png` or `jpeg`/`jpg`, as
