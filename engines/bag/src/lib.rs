@@ -7,7 +7,8 @@
 //!
 //! - [`Bag`] opens a rosbag2 directory (with its `metadata.yaml`) or an `.mcap` file and
 //!   streams its messages in log-time order, chunk by chunk, with flat memory whatever the
-//!   bag's size ([`reader`]); CRCs are checked, a truncated file is refused.
+//!   bag's size ([`reader`]); the CRCs of uncompressed chunks are checked, a truncated
+//!   file is refused.
 //! - [`msgs`] holds the messages as typed Rust structs decoded from CDR by `cdr-encoding`.
 //! - [`FrameStream`] gives the decoded frames of an image topic (grey 8-bit; `mono8`,
 //!   `mono16`, `rgb8`, `bgr8`, png, jpeg) with the depth image nearest in time (`16UC1` in

@@ -5,9 +5,10 @@
 //! chunk indexes, statistics) is read from the end of the file, then every chunk is read
 //! when the log-time order reaches it and dropped once its messages are out, so memory holds
 //! one chunk (or the few that overlap in time) whatever the bag's size. The CRC of every
-//! uncompressed chunk (rosbags' and rosbag2's default) is checked against its record; a
-//! compressed chunk is checked by its decompressor (zstd and LZ4 frames carry their own
-//! checks).
+//! uncompressed chunk (rosbag2's default) is checked against its record when the writer
+//! computed one (rosbags writes 0: not computed). The CRC of a compressed chunk is not
+//! checked: the `mcap` crate's indexed reader decompresses it without handing the result
+//! out, and most damage fails the decompression itself.
 
 use crate::BagError;
 use crate::error::seconds;
