@@ -48,6 +48,11 @@ pub(crate) struct ReplayArgs {
     /// over time.
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
+    /// With --tracks: refuse, at its TRACKS.csv line, the first track born without a depth
+    /// (plain schemes) or label seen again after its track ended; without it the birth waits
+    /// for a depth, the label is born again, and both are counted in the summary.
+    #[arg(long, requires = "tracks")]
+    strict: bool,
 }
 
 /// Runs `vislink replay`: the replay of the log through the setup, its summary on `out`
@@ -131,13 +136,16 @@ fn streams(
     out: &mut dyn Write,
     context: &Context<'_>,
 ) -> Result<(), CliError> {
-    let s = replay::replay_stream_files(
+    let s = replay::replay_stream_files_with(
         context.registry,
         &args.setup,
         inputs,
         tracks,
         (&args.out, args.associations.as_deref()),
         overrides,
+        replay::StreamOptions {
+            strict: args.strict,
+        },
     );
     // The bar (shared through `overrides`) is cleared before the summary is printed.
     drop(bar);
@@ -175,6 +183,23 @@ fn streams(
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))?;
+    let at = |line: Option<u64>| {
+        line.map(|l| format!(" (first at {} line {l})", tracks.display()))
+            .unwrap_or_default()
+    };
+    if s.waiting + s.reborn + s.retired > 0 {
+        writeln!(
+            out,
+            "track lifecycle: {} observations of tracks waiting for a depth{}, {} tracks born \
+             again after theirs ended{}, {} retired after their misses",
+            s.waiting,
+            at(s.first_waiting_line),
+            s.reborn,
+            at(s.first_reborn_line),
+            s.retired
+        )
+        .map_err(|e| write_error(Path::new("standard output"), e))?;
+    }
     if s.unlabelled > 0 {
         writeln!(
             out,

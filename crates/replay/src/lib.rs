@@ -153,9 +153,12 @@ mod streams;
 pub use error::{Column, LogProblem, ReplayError};
 pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
 pub use log_writer::LogWriter;
-pub use setup::ReplaySetup;
+pub use setup::{
+    DEFAULT_MARGIN_PX, DEFAULT_MAX_MISSED, DEFAULT_MAX_MISSED_S, ReplaySetup, TrackLifecycle,
+};
 pub use streams::{
-    STREAM_CAPACITY, StreamSummary, replay_stream_files, replay_streams, stream_estimator,
+    STREAM_CAPACITY, StreamOptions, StreamSummary, replay_stream_files, replay_stream_files_with,
+    replay_streams, replay_streams_with, stream_estimator,
 };
 
 use estimates::EstimateWriter;

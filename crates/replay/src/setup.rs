@@ -99,6 +99,88 @@ struct SetupFile {
     noise: Option<NoiseSection>,
     feature: Option<FeatureHead>,
     association: Option<AssociationSection>,
+    tracks: Option<TracksSection>,
+}
+
+/// `[tracks]`: a stream replay's track lifecycle.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TracksSection {
+    max_missed: Option<Spanned<i64>>,
+    max_missed_s: Option<Spanned<f64>>,
+    margin_px: Option<Spanned<f64>>,
+}
+
+/// The default `[tracks] max_missed`: images in a row that miss a track before it is
+/// retired (the book's "Track lifecycle" gives the measurement behind it).
+pub const DEFAULT_MAX_MISSED: usize = 3;
+/// The default `[tracks] max_missed_s`, s.
+pub const DEFAULT_MAX_MISSED_S: f64 = 0.2;
+/// The default `[tracks] margin_px`: how far a reconstructed point not listed by an image
+/// may leave it before its track dies, px.
+pub const DEFAULT_MARGIN_PX: f64 = 10.0;
+
+/// A stream replay's track lifecycle (`[tracks]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackLifecycle {
+    /// Images in a row that miss a track before it is retired; `None` (0 in the file):
+    /// never by count.
+    pub max_missed: Option<usize>,
+    /// Seconds of misses before a track is retired; `None` (0 in the file): never by time.
+    pub max_missed_s: Option<f64>,
+    /// The death test's margin, px.
+    pub margin_px: f64,
+}
+
+impl Default for TrackLifecycle {
+    fn default() -> Self {
+        TrackLifecycle {
+            max_missed: Some(DEFAULT_MAX_MISSED),
+            max_missed_s: Some(DEFAULT_MAX_MISSED_S),
+            margin_px: DEFAULT_MARGIN_PX,
+        }
+    }
+}
+
+impl TracksSection {
+    /// Validates the table; a problem names `tracks.<key>` at its value.
+    fn validate(&self) -> Result<TrackLifecycle, SetupProblem> {
+        let mut config = TrackLifecycle::default();
+        if let Some(m) = &self.max_missed {
+            let v = *m.get_ref();
+            if !(0..=1_000_000).contains(&v) {
+                return Err(SetupProblem::at(
+                    "tracks.max_missed".into(),
+                    m.span(),
+                    format!("{v} is out of range: 0 (never) to 1000000 images"),
+                ));
+            }
+            config.max_missed = (v > 0).then_some(v as usize);
+        }
+        if let Some(m) = &self.max_missed_s {
+            let v = *m.get_ref();
+            if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
+                return Err(SetupProblem::at(
+                    "tracks.max_missed_s".into(),
+                    m.span(),
+                    format!("{v} is out of range: 0 (never) to 3600 seconds"),
+                ));
+            }
+            config.max_missed_s = (v > 0.0).then_some(v);
+        }
+        if let Some(m) = &self.margin_px {
+            let v = *m.get_ref();
+            if !(v.is_finite() && (0.0..=1e4).contains(&v)) {
+                return Err(SetupProblem::at(
+                    "tracks.margin_px".into(),
+                    m.span(),
+                    format!("{v} is out of range: 0 to 1e4 pixels"),
+                ));
+            }
+            config.margin_px = v;
+        }
+        Ok(config)
+    }
 }
 
 /// `[association]`: how a stream replay gives unlabelled detections their labels.
@@ -349,6 +431,13 @@ pub(crate) enum Origin {
 ///                       # each detection within which a feature falls with this
 ///                       # probability (chi-square, 2 dof); default 0.999
 ///
+/// [tracks]              # optional: a stream replay's track lifecycle
+/// max_missed = 3        # a track missed by this many images in a row (images that list
+///                       # other tracks) is retired; 0: never; default 3
+/// max_missed_s = 0.2    # ... or missed for this long, s; 0: never; default 0.2
+/// margin_px = 10.0      # a track no image lists dies when its reconstructed point is
+///                       # this far out of the image, px; default 10
+///
 /// [noise]               # optional; required by the filter schemes `ekf`, `ekf:<scheme>`
 /// features_px = 0.5     # image noise of every logged X, Y, px (> 0, at most 1e4)
 /// inputs_rel = 0.02     # odometry noise, relative to |q_dot_i| (0..=10); default 0
@@ -412,6 +501,8 @@ pub struct ReplaySetup {
     /// `[noise] birth_depth`: with the filter, the depth (m) a stream replay's track born
     /// without one starts at; `None`: the live tracks' mean depth.
     pub birth_depth: Option<f64>,
+    /// A stream replay's track lifecycle (`[tracks]`).
+    pub tracks: TrackLifecycle,
 }
 
 impl ReplaySetup {
@@ -613,6 +704,12 @@ impl ReplaySetup {
             .map(AssociationSection::validate)
             .transpose()?
             .unwrap_or_default();
+        let tracks = setup
+            .tracks
+            .as_ref()
+            .map(TracksSection::validate)
+            .transpose()?
+            .unwrap_or_default();
         Ok(ReplaySetup {
             file: file.into(),
             registry: registry.clone(),
@@ -631,6 +728,7 @@ impl ReplaySetup {
             association,
             noise,
             birth_depth,
+            tracks,
         })
     }
 }

@@ -34,17 +34,40 @@ pub enum StreamError {
         /// The time.
         t: f64,
     },
-    /// A new track's first observation has no depth, which the plain schemes need.
+    /// A new track's first observation has no depth, which the plain schemes need (a strict
+    /// replay's refusal; otherwise the birth waits for an observation with one).
     #[error(
-        "track `{}` is born at t = {t} s without a depth: its first observation needs `z` \
-         (the plain schemes integrate the depth, they cannot estimate it)",
-        echo(.id)
+        "track `{}` {} at t = {t} s without a depth: a new track's first observation needs \
+         `z` (the plain schemes integrate the depth, they cannot estimate it; without \
+         --strict the birth waits for the track's first observation with a depth)",
+        echo(.id),
+        if *.returned { "ended earlier and is seen again" } else { "is born" }
     )]
     NoDepth {
         /// The track's label.
         id: String,
         /// The observation's time, s.
         t: f64,
+        /// The observation's index in the image.
+        index: usize,
+        /// Whether the label had a track before that ended (it left the image or was
+        /// retired).
+        returned: bool,
+    },
+    /// A label whose earlier track ended (it left the image or was retired), seen again (a
+    /// strict replay's refusal; otherwise a new track is born).
+    #[error(
+        "track `{}` ended earlier (its point left the image, or it was retired after its \
+         misses) and is seen again at t = {t} s: without --strict a new track is born",
+        echo(.id)
+    )]
+    Reborn {
+        /// The track's label.
+        id: String,
+        /// The observation's time, s.
+        t: f64,
+        /// The observation's index in the image.
+        index: usize,
     },
     /// With the filter, a new track's first observation has no depth and there is none to
     /// start it at.
@@ -88,14 +111,23 @@ pub enum StreamError {
         value: f64,
         /// What it must be.
         requirement: &'static str,
+        /// The observation's index in the image.
+        index: usize,
     },
     /// One image names a track twice.
-    #[error("track `{}` is observed twice in the image at t = {t} s", echo(.id))]
+    #[error(
+        "track `{}` is observed twice in the image at t = {t} s (observations {} and {})",
+        echo(.id), .first + 1, .index + 1
+    )]
     DuplicateTrack {
         /// The track's label.
         id: String,
         /// The image's time, s.
         t: f64,
+        /// The index in the image of its first observation.
+        first: usize,
+        /// The index in the image of the observation that repeats it.
+        index: usize,
     },
     /// More live tracks than the capacity reserved.
     #[error(
@@ -107,6 +139,8 @@ pub enum StreamError {
         live: usize,
         /// The capacity.
         capacity: usize,
+        /// The index in the image of the first observation over the capacity, if known.
+        index: Option<usize>,
     },
     /// An invalid setting.
     #[error("{what} = {value} {requirement}")]
@@ -118,6 +152,18 @@ pub enum StreamError {
         /// What it must be.
         requirement: &'static str,
     },
+    /// Integrating the inputs held since the last input event up to the next event (an
+    /// image, inputs, an advance) failed: the held inputs are the likely cause, not the
+    /// event.
+    #[error("integrating the inputs held since t = {from} s up to t = {to} s: {source}")]
+    Integration {
+        /// The time of the estimate the integration started from, s.
+        from: f64,
+        /// The event's time, s.
+        to: f64,
+        /// What failed.
+        source: Box<StreamError>,
+    },
     /// The robot, the scheme or a reconstructed point failed (a point crossing `z = 0`).
     #[error(transparent)]
     Core(#[from] CoreError),
@@ -125,4 +171,32 @@ pub enum StreamError {
     /// covariance).
     #[error(transparent)]
     Filter(#[from] FilterError),
+}
+
+impl StreamError {
+    /// The index in the image of the observation an image's refusal is about, if it names
+    /// one (to cite the observation's own line of a file).
+    pub fn observation(&self) -> Option<usize> {
+        match self {
+            StreamError::NoDepth { index, .. }
+            | StreamError::Reborn { index, .. }
+            | StreamError::BadObservation { index, .. }
+            | StreamError::DuplicateTrack { index, .. } => Some(*index),
+            StreamError::Capacity { index, .. } => *index,
+            _ => None,
+        }
+    }
+
+    /// The label of the track an image's refusal is about, if it names one.
+    pub fn track(&self) -> Option<&str> {
+        match self {
+            StreamError::NoDepth { id, .. }
+            | StreamError::Reborn { id, .. }
+            | StreamError::NoBirthDepth { id, .. }
+            | StreamError::DepthNotFused { id, .. }
+            | StreamError::BadObservation { id, .. }
+            | StreamError::DuplicateTrack { id, .. } => Some(id),
+            _ => None,
+        }
+    }
 }

@@ -50,5 +50,5 @@ pub use association::{AssociationConfig, CommonMotion, Correction, Gate};
 pub use error::StreamError;
 pub use estimator::{
     AssociationReport, ImageReport, Observation, StreamConfig, StreamCounters, StreamEstimator,
-    StreamFilter, Track,
+    StreamFilter, Track, TrackEvent, TrackEventKind,
 };

@@ -116,7 +116,7 @@ fn check(filter: bool, refuse: impl Fn(&mut StreamEstimator) -> String, expected
 }
 
 /// An image at `t` of every point, `p2` born among them, each with depth `depth`, and one more
-/// new label than the capacity allows if `overfull`.
+/// new label than the capacity allows if `overfull` (refused before any work).
 fn refused_image(s: &mut StreamEstimator, t: f64, overfull: bool, depth: bool) -> String {
     let mut obs: Vec<Observation<'_>> = (0..3)
         .map(|i| {
@@ -165,16 +165,28 @@ fn a_depth_the_filter_does_not_fuse_changes_nothing() {
     );
 }
 
+/// Two births at `t` that, with the two live tracks, exceed the capacity of 3: refused after
+/// the estimator has integrated to the image (a late one: after the rewind).
+fn births_over_the_capacity(s: &mut StreamEstimator, t: f64) -> String {
+    let obs: Vec<Observation<'_>> = ["p2", "p3"]
+        .iter()
+        .map(|id| {
+            let [x, y, z] = truth(2, t);
+            Observation {
+                id,
+                x,
+                y,
+                z: Some(z),
+            }
+        })
+        .collect();
+    s.image(t, &obs).unwrap_err().to_string()
+}
+
 #[test]
-fn a_birth_the_plain_scheme_cannot_start_changes_nothing() {
-    check(
-        false,
-        |s| refused_image(s, 0.5, false, false),
-        "without a depth",
-    );
-    check(
-        false,
-        |s| refused_image(s, 0.35, false, false),
-        "without a depth",
-    );
+fn births_over_the_capacity_after_the_integration_change_nothing() {
+    for filter in [false, true] {
+        check(filter, |s| births_over_the_capacity(s, 0.5), "capacity");
+        check(filter, |s| births_over_the_capacity(s, 0.35), "capacity");
+    }
 }

@@ -12,7 +12,9 @@ use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::text::echo;
 use vislink_io::{Input, Output};
-use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter};
+use vislink_stream::{
+    Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter, TrackEventKind,
+};
 use vislink_tools::noise;
 use write::{Associations, Estimates};
 
@@ -42,6 +44,16 @@ pub struct StreamSummary {
     pub unassigned: u64,
     /// With the filter: observations flagged by the fault test, not fused.
     pub flagged: u64,
+    /// Observations of tracks waiting for a depth to be born (plain schemes), not fused.
+    pub waiting: u64,
+    /// The TRACKS.csv line of the first observation that waited, if any.
+    pub first_waiting_line: Option<u64>,
+    /// Tracks born again: labels seen after their earlier track ended.
+    pub reborn: u64,
+    /// The TRACKS.csv line of the first label born again, if any.
+    pub first_reborn_line: Option<u64>,
+    /// Tracks retired after their misses (`[tracks] max_missed`, `max_missed_s`).
+    pub retired: u64,
     /// The largest common image motion that re-acquisition corrected, pixels: the shift of
     /// the correction at the centroid of the image's unlabelled detections.
     pub largest_correction_px: f64,
@@ -76,6 +88,11 @@ impl StreamSummary {
             associated: 0,
             unassigned: 0,
             flagged: 0,
+            waiting: 0,
+            first_waiting_line: None,
+            reborn: 0,
+            first_reborn_line: None,
+            retired: 0,
             largest_correction_px: 0.0,
             after_end: 0,
             max_live: 0,
@@ -133,6 +150,9 @@ pub fn stream_estimator(
         history: setup.history,
         capacity: STREAM_CAPACITY,
         association: setup.association,
+        max_missed: setup.tracks.max_missed,
+        max_missed_s: setup.tracks.max_missed_s,
+        view_margin_px: setup.tracks.margin_px,
     };
     let stream = match filter {
         None => StreamEstimator::new(
@@ -163,6 +183,38 @@ pub fn stream_estimator(
 /// allocated at the start; more are refused with the row that would exceed it.
 pub const STREAM_CAPACITY: usize = 100_000;
 
+/// How a stream replay treats a tracker's normal output.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StreamOptions {
+    /// Refuse, at its TRACKS.csv line, the first observation of a track born without a
+    /// depth (plain schemes) or of a label whose earlier track ended; otherwise the birth
+    /// waits for a depth, the label is born again, and both are counted.
+    pub strict: bool,
+}
+
+/// [`replay_stream_files_with`] with the default options (not strict).
+///
+/// # Errors
+/// As [`replay_stream_files_with`].
+pub fn replay_stream_files(
+    registry: &vislink_tools::Registry,
+    setup_path: &Path,
+    inputs: &Path,
+    tracks: &Path,
+    outputs: (&Path, Option<&Path>),
+    overrides: &ReplayOverrides,
+) -> Result<StreamSummary, ReplayError> {
+    replay_stream_files_with(
+        registry,
+        setup_path,
+        inputs,
+        tracks,
+        outputs,
+        overrides,
+        StreamOptions::default(),
+    )
+}
+
 /// Replays `inputs` (INPUTS.csv) and `tracks` (TRACKS.csv) with the setup at `setup_path`,
 /// writing the long-form estimates to `out` (EST.csv: `t,id,X,Y,Z,measured,associated`, or
 /// `t,id,u,v,z,measured,associated` for raw pixels): one row per live track at every INPUTS
@@ -173,15 +225,18 @@ pub const STREAM_CAPACITY: usize = 100_000;
 /// # Errors
 /// The setup's; a file that cannot be read; an invalid row of either file (file, line,
 /// column); a filter scheme without a `[noise]` table; the estimator's refusal of an
-/// observation (a track born without depth for a plain scheme, a depth for a live track
-/// with the filter) at its TRACKS.csv line.
-pub fn replay_stream_files(
+/// observation (a repeated label, a depth for a live track with the filter; with
+/// `options.strict`, a track born without depth for a plain scheme or a label born again)
+/// at its own TRACKS.csv line; a failed integration at the INPUTS.csv line whose inputs
+/// were held.
+pub fn replay_stream_files_with(
     registry: &vislink_tools::Registry,
     setup_path: &Path,
     inputs: &Path,
     tracks: &Path,
     (out, associations): (&Path, Option<&Path>),
     overrides: &ReplayOverrides,
+    options: StreamOptions,
 ) -> Result<StreamSummary, ReplayError> {
     let setup = ReplaySetup::from_file_with(setup_path, registry)?;
     let open = |path: &Path, action| {
@@ -209,9 +264,10 @@ pub fn replay_stream_files(
         }
         None => None,
     };
-    let summary = replay_streams(
+    let summary = replay_streams_with(
         &setup,
         overrides,
+        options,
         (inputs_file, &inputs.display().to_string()),
         (tracks_file, &tracks.display().to_string()),
         (&mut output, &out.display().to_string()),
@@ -226,14 +282,32 @@ pub fn replay_stream_files(
     Ok(summary)
 }
 
-/// The streaming core of [`replay_stream_files`]: `inputs` and `tracks` are the files'
-/// readers with their names for messages; the estimates go to `out`.
+/// [`replay_streams_with`] with the default options (not strict).
 ///
 /// # Errors
-/// As [`replay_stream_files`]; the output may then be partial (the file version removes it).
+/// As [`replay_streams_with`].
 pub fn replay_streams<R1: Read, R2: Read, W: Write>(
     setup: &ReplaySetup,
     overrides: &ReplayOverrides,
+    inputs: (R1, &str),
+    tracks: (R2, &str),
+    out: (W, &str),
+    associations: Option<(&mut dyn Write, &str)>,
+) -> Result<StreamSummary, ReplayError> {
+    let options = StreamOptions::default();
+    replay_streams_with(setup, overrides, options, inputs, tracks, out, associations)
+}
+
+/// The streaming core of [`replay_stream_files_with`]: `inputs` and `tracks` are the files'
+/// readers with their names for messages; the estimates go to `out`.
+///
+/// # Errors
+/// As [`replay_stream_files_with`]; the output may then be partial (the file version
+/// removes it).
+pub fn replay_streams_with<R1: Read, R2: Read, W: Write>(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+    options: StreamOptions,
     inputs: (R1, &str),
     tracks: (R2, &str),
     (out, out_name): (W, &str),
@@ -262,6 +336,8 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         lines: Vec::new(),
     };
     let mut previous: Option<f64> = None;
+    // The INPUTS.csv line whose inputs the estimator holds (0 before the first).
+    let mut held = 0;
     while inputs.next()? {
         let t = inputs.number(columns.t)?;
         if let Some(before) = previous
@@ -305,18 +381,35 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
         // Every image that reached the controller by this row, in arrival order.
         while images.next_until(t, &mut image)? {
             summary.images += 1;
+            // The filter fuses the image positions of its live tracks, not their depths: an
+            // RGB-D tracker's depth of a live track is left out rather than refused.
             let obs: Vec<Observation<'_>> = image
                 .ids
                 .iter()
                 .zip(&image.values)
-                .map(|(id, &(x, y, z))| Observation { id, x, y, z })
+                .map(|(id, &(x, y, z))| {
+                    let z = z.filter(|_| !(filtered && stream.track(id).is_some()));
+                    Observation { id, x, y, z }
+                })
                 .collect();
             let unlabelled = image.ids.iter().filter(|id| id.is_empty()).count();
             summary.observations += (obs.len() - unlabelled) as u64;
             summary.unlabelled += unlabelled as u64;
             let report = stream
                 .image(image.t, &obs)
-                .map_err(|e| stream_error(&images.table.name, image.line, e))?;
+                .map_err(|e| image_error(&images.table.name, &image, (&inputs.name, held), e))?;
+            for event in stream.track_events() {
+                let line = image.lines.get(event.index).copied().unwrap_or(image.line);
+                if options.strict {
+                    let e = event.error(image.t);
+                    return Err(stream_error(&images.table.name, line, e));
+                }
+                let first = match event.kind {
+                    TrackEventKind::WaitsForDepth => &mut summary.first_waiting_line,
+                    TrackEventKind::Reborn => &mut summary.first_reborn_line,
+                };
+                first.get_or_insert(line);
+            }
             if unlabelled > 0 && !report.too_old {
                 let a = stream.last_association();
                 if let Some(c) = a.correction {
@@ -328,9 +421,11 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
                 }
             }
         }
-        stream
-            .input(t, &values, &logged)
-            .map_err(|e| stream_error(&inputs.name, line, e))?;
+        stream.input(t, &values, &logged).map_err(|e| match e {
+            StreamError::Integration { .. } if held > 0 => stream_error(&inputs.name, held, e),
+            e => stream_error(&inputs.name, line, e),
+        })?;
+        held = line;
         summary.max_live = summary.max_live.max(stream.tracks().len());
         est.write(t, &stream, previous)?;
         previous = Some(t);
@@ -369,6 +464,9 @@ pub fn replay_streams<R1: Read, R2: Read, W: Write>(
     summary.associated = counters.associated;
     summary.unassigned = counters.unassigned;
     summary.flagged = counters.flagged;
+    summary.waiting = counters.waiting;
+    summary.reborn = counters.reborn;
+    summary.retired = counters.retired;
     summary.estimate_rows = est.rows;
     Ok(summary)
 }
@@ -381,6 +479,25 @@ fn correction_at_centroid(c: &vislink_stream::Correction, obs: &[Observation<'_>
         return 0.0;
     }
     c.shift((x / n, y / n))
+}
+
+/// The estimator's refusal of `image` at the line of the observation it names (its own row),
+/// else at the image's first row; a failed integration up to the image at the INPUTS.csv
+/// line `inputs` whose inputs were held.
+fn image_error(file: &str, image: &Image, inputs: (&str, u64), e: StreamError) -> ReplayError {
+    if let StreamError::Integration { .. } = e
+        && inputs.1 > 0
+    {
+        return stream_error(inputs.0, inputs.1, e);
+    }
+    let index = e.observation().or_else(|| {
+        let id = e.track()?;
+        image.ids.iter().position(|i| i == id)
+    });
+    let line = index
+        .and_then(|k| image.lines.get(k).copied())
+        .unwrap_or(image.line);
+    stream_error(file, line, e)
 }
 
 /// The stream estimator's refusal at a line of a file.

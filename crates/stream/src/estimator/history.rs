@@ -1,7 +1,7 @@
 //! The history of a stream estimator: every event with the estimate after it, over the last
 //! `history` seconds, and the rewind that fuses a late image at its exposure time.
 
-use super::{ImageReport, StreamEstimator, Track};
+use super::{ImageReport, StreamCounters, StreamEstimator, Track};
 use crate::StreamError;
 use std::sync::Arc;
 
@@ -16,6 +16,8 @@ pub(super) struct Now {
     /// restarts there).
     pub(super) inputs_changed: bool,
     pub(super) tracks: Vec<Track>,
+    /// For each track: the images in a row that missed it, and the time of the first.
+    pub(super) misses: Vec<(usize, f64)>,
     pub(super) state: Vec<f64>,
     /// With the filter, the covariance of `state` (`3n × 3n` row-major, the state's units);
     /// empty for the plain schemes.
@@ -30,6 +32,7 @@ impl Now {
         self.inputs.clone_from(&other.inputs);
         self.inputs_changed = other.inputs_changed;
         self.tracks.clone_from(&other.tracks);
+        self.misses.clone_from(&other.misses);
         self.state.clone_from(&other.state);
         self.covariance.clone_from(&other.covariance);
     }
@@ -77,6 +80,8 @@ impl Event {
 pub(super) struct Entry {
     pub(super) event: Event,
     pub(super) after: Now,
+    /// The counts after the event.
+    pub(super) counters: StreamCounters,
 }
 
 impl Entry {
@@ -90,13 +95,13 @@ impl Entry {
                 observations: Vec::new(),
             },
             after: Now::default(),
+            counters: StreamCounters::default(),
         }
     }
 }
 
 impl StreamEstimator {
-    /// A history entry to fill: a spare one, with room for the widest image. When none is
-    /// left, the pool grows by a quarter of the history at once (at least 4 entries), each
+    /// A history entry to fill: a spare one. When none is left, the pool grows by a quarter of the history at once (at least 4 entries), each
     /// sized for the present estimate, so that the jitter of the events per history window
     /// does not allocate again and again.
     pub(super) fn entry(&mut self) -> Entry {
@@ -114,7 +119,6 @@ impl StreamEstimator {
         }
         let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
         entry.event.observations.clear();
-        entry.event.observations.reserve(self.widest_image);
         entry
     }
 
@@ -128,6 +132,16 @@ impl StreamEstimator {
         let k = self.entries.partition_point(|e| e.event.t <= t);
         self.redo.extend(self.entries.drain(k..));
         self.restore_last();
+        // The counts of the timeline from there on are those of the events re-applied; the
+        // images fed stay counted.
+        let session = self.counters;
+        self.counters = self
+            .entries
+            .back()
+            .map_or(self.base_counters, |e| e.counters);
+        self.counters.images = session.images;
+        self.counters.late_images = session.late_images;
+        self.counters.too_old_images = session.too_old_images;
         let result = self.after_restore().and_then(|()| {
             let mut report = self.apply_and_record(entry)?;
             report.late = true;
@@ -188,11 +202,13 @@ impl StreamEstimator {
         };
         if self.config.history > 0.0 {
             entry.after.copy_from(&self.now);
+            entry.counters = self.counters;
             self.entries.push_back(entry);
             self.prune();
         } else {
-            self.spare.push(entry);
+            self.recycle(entry);
             self.base.copy_from(&self.now);
+            self.base_counters = self.counters;
         }
         Ok(report)
     }
@@ -208,8 +224,34 @@ impl StreamEstimator {
         {
             if let Some(front) = self.entries.pop_front() {
                 self.base.copy_from(&front.after);
-                self.spare.push(front);
+                self.base_counters = front.counters;
+                self.recycle(front);
             }
         }
+    }
+
+    /// Puts `entry` back in the pool, its buffers shrunk if a spike (an image or a track
+    /// count far above the present ones) left them more than four times too large, so that
+    /// one huge image does not make every later entry hold its size.
+    fn recycle(&mut self, mut entry: Entry) {
+        let room = |now: usize| (4 * now).max(64);
+        let observations = self
+            .entries
+            .back()
+            .map_or(0, |e| e.event.observations.len());
+        if entry.event.observations.capacity() > room(observations) {
+            entry.event.observations.clear();
+            entry.event.observations.shrink_to(observations);
+        }
+        let n = self.now.tracks.len();
+        if entry.after.tracks.capacity() > room(n) {
+            entry.after.tracks.clear();
+            entry.after.tracks.shrink_to(n);
+            entry.after.misses.clear();
+            entry.after.misses.shrink_to(n);
+            entry.after.state.clear();
+            entry.after.state.shrink_to(3 * n);
+        }
+        self.spare.push(entry);
     }
 }

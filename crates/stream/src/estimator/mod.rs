@@ -10,7 +10,7 @@ use crate::association::{AssociationConfig, Correction};
 use filtered::Filtering;
 pub use filtered::StreamFilter;
 use history::{Entry, Event, Kind, Now, Stored};
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use vislink_core::{
     Boundary, Camera, CoreError, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch,
@@ -36,6 +36,18 @@ pub struct StreamConfig {
     /// How unlabelled detections are given the labels of the live tracks
     /// ([`association`](crate::association)).
     pub association: AssociationConfig,
+    /// A track missed by this many images in a row is retired: an image that lists other
+    /// tracks (an observation at all) but not it, neither by its label nor by an associated
+    /// detection. An image with no observation (a blackout) misses nobody. `None`: never by
+    /// count. Default `None`.
+    pub max_missed: Option<usize>,
+    /// A track missed for this long is retired: from the first image of its misses to an
+    /// image that misses it again, s. `None`: never by time. Default `None`.
+    pub max_missed_s: Option<f64>,
+    /// The margin of the death test, pixels: a track not listed by an image dies when its
+    /// reconstructed point is more than this far out of the image (the state moved this far
+    /// towards the principal point in each axis still leaves). Default 0.
+    pub view_margin_px: f64,
 }
 
 impl Default for StreamConfig {
@@ -46,6 +58,9 @@ impl Default for StreamConfig {
             history: 1.0,
             capacity: 1024,
             association: AssociationConfig::default(),
+            max_missed: None,
+            max_missed_s: None,
+            view_margin_px: 0.0,
         }
     }
 }
@@ -98,6 +113,50 @@ impl Track {
     }
 }
 
+/// What a tracker's normal output made the estimator do with one observation, that a strict
+/// consumer may refuse ([`TrackEvent::error`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackEventKind {
+    /// A label with no live track, observed without a depth: with a plain scheme its birth
+    /// waits for its first observation with one (the observation is not fused).
+    WaitsForDepth,
+    /// A label whose earlier track ended (it left the image or was retired), seen again:
+    /// a new track is born.
+    Reborn,
+}
+
+/// One [`TrackEventKind`] of an image, at its observation `index`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackEvent {
+    /// What happened.
+    pub kind: TrackEventKind,
+    /// The observation's index in the image.
+    pub index: usize,
+    /// The track's label.
+    pub id: Arc<str>,
+    /// Whether the label had a track before that ended.
+    pub returned: bool,
+}
+
+impl TrackEvent {
+    /// The event as the refusal a strict replay makes of it, at the image's time `t`.
+    pub fn error(&self, t: f64) -> StreamError {
+        match self.kind {
+            TrackEventKind::WaitsForDepth => StreamError::NoDepth {
+                id: self.id.to_string(),
+                t,
+                index: self.index,
+                returned: self.returned,
+            },
+            TrackEventKind::Reborn => StreamError::Reborn {
+                id: self.id.to_string(),
+                t,
+                index: self.index,
+            },
+        }
+    }
+}
+
 /// The association of one image's unlabelled detections.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct AssociationReport {
@@ -138,6 +197,12 @@ pub struct ImageReport {
     /// With the filter: observations of live tracks (labelled or associated) flagged by the
     /// fault test (their innovation over the gate) and not fused.
     pub flagged: usize,
+    /// Observations of tracks waiting for a depth to be born (plain schemes), not fused.
+    pub waiting: usize,
+    /// Tracks born again: labels whose earlier track ended.
+    pub reborn: usize,
+    /// Tracks retired after their misses ([`StreamConfig::max_missed`]).
+    pub retired: usize,
 }
 
 /// Counts over the estimator's life.
@@ -149,17 +214,24 @@ pub struct StreamCounters {
     pub late_images: u64,
     /// Images older than the history, skipped.
     pub too_old_images: u64,
-    /// Tracks born (a label seen again after its track died counts again).
+    /// Tracks born (a label seen again after its track died counts again). A late image
+    /// re-applies the later events: the counts of births, deaths, associations and flags
+    /// are those of the events as last applied, not counted again.
     pub births: u64,
     /// Tracks that died: reconstructed out of the image.
     pub deaths: u64,
-    /// Unlabelled detections given to a live track (counted again when a late image
-    /// re-associates a later one).
+    /// Unlabelled detections given to a live track.
     pub associated: u64,
     /// Unlabelled detections left unassigned.
     pub unassigned: u64,
     /// With the filter: observations flagged by the fault test, not fused.
     pub flagged: u64,
+    /// Observations of tracks waiting for a depth to be born (plain schemes), not fused.
+    pub waiting: u64,
+    /// Tracks born again (counted in `births` too): labels whose earlier track ended.
+    pub reborn: u64,
+    /// Tracks retired after their misses (not counted in `deaths`).
+    pub retired: u64,
 }
 
 /// Reconstructs a changing set of point tracks seen by a camera on a robot, fed the robot's
@@ -170,8 +242,9 @@ pub struct StreamCounters {
 ///   holds the new ones (and re-anchors logged configuration entries);
 /// - [`image`](StreamEstimator::image) taken at `t`: integrates up to `t` if it is in the
 ///   future, then fuses it: a known live track is re-anchored (its `X, Y`, and its depth if
-///   given), a new label is born (its first observation must give its depth), a track not in
-///   the image goes on predicted. An image older than the present (it arrived late) is fused
+///   given), a new label is born (with a plain scheme, at its first observation with a depth:
+///   until then it waits, [`TrackEventKind::WaitsForDepth`]), a track not in the image goes
+///   on predicted. An image older than the present (it arrived late) is fused
 ///   **at its exposure time**: the estimator goes back to its state at the last event before
 ///   `t`, fuses, and re-integrates the events since (inputs, other images) up to the
 ///   present, so the estimate at every later instant is what it would have been had the
@@ -180,9 +253,19 @@ pub struct StreamCounters {
 /// - [`advance`](StreamEstimator::advance) to `t`: integrates to `t` (to read the estimate
 ///   there).
 ///
-/// A track dies when its reconstructed point leaves the image (the camera's image size or
-/// a calibrated camera's raw image, [`ImageView`]); its label seen again later starts a new
-/// track, whose first observation must then give its depth again.
+/// The track lifecycle of a real tracker's output:
+/// - a track not listed by an image (by its label, or by a detection associated with it)
+///   that lists others is *missed*; after [`StreamConfig::max_missed`] images or
+///   [`StreamConfig::max_missed_s`] seconds of misses in a row it is retired: it leaves the
+///   estimate (and the filter's state) and is no candidate for re-acquisition. An image
+///   with no observation at all (a blackout) misses nobody;
+/// - a track not listed by an image dies when its reconstructed point leaves the image by
+///   more than [`StreamConfig::view_margin_px`] (the camera's image size or a calibrated
+///   camera's raw image, [`ImageView`]); an image that lists it keeps it, whatever its
+///   prediction says;
+/// - a label seen again after its track ended starts a new track
+///   ([`TrackEventKind::Reborn`]; with a plain scheme, at its first observation with a
+///   depth). [`track_events`](Self::track_events) names each such event of an image.
 ///
 /// Every stretch between two events is integrated with `N` sub-steps by the scheme, on the
 /// built-in points feature of the live tracks (`Points`). The scheme's history
@@ -218,11 +301,17 @@ pub struct StreamEstimator {
     spare: Vec<Entry>,
     /// The entries re-applied by a rewind.
     redo: VecDeque<Entry>,
-    labels: HashSet<Arc<str>>,
+    /// Every label seen, with the time of its first track's birth (infinite if none yet).
+    labels: HashMap<Arc<str>, f64>,
+    /// The track events of the last image.
+    events: Vec<TrackEvent>,
     index: HashMap<Arc<str>, usize>,
-    /// The most observations an image has had: every history entry is given room for them,
-    /// so that an entry reused for an image does not grow.
-    widest_image: usize,
+    /// The counts at `base`.
+    base_counters: StreamCounters,
+    /// Scratch of the image checks: the indices of the labelled observations.
+    order: Vec<usize>,
+    /// Scratch of the association: which live tracks the image names.
+    named: Vec<bool>,
     /// The association of the last image fused that had unlabelled detections.
     last_association: AssociationReport,
     /// The last association kept while an image is fused, put back if it fails.
@@ -291,6 +380,7 @@ impl StreamEstimator {
         let reserved = || Now {
             state: Vec::with_capacity(dim),
             tracks: Vec::with_capacity(config.capacity),
+            misses: Vec::with_capacity(config.capacity),
             ..Now::default()
         };
         Ok(StreamEstimator {
@@ -310,9 +400,12 @@ impl StreamEstimator {
             entries: VecDeque::new(),
             spare: Vec::new(),
             redo: VecDeque::new(),
-            labels: HashSet::new(),
+            labels: HashMap::new(),
+            events: Vec::new(),
             index: HashMap::with_capacity(config.capacity),
-            widest_image: 0,
+            base_counters: StreamCounters::default(),
+            order: Vec::new(),
+            named: Vec::with_capacity(config.capacity),
             last_association: AssociationReport::default(),
             association_before: AssociationReport::default(),
             candidates: Vec::new(),
@@ -337,6 +430,7 @@ impl StreamEstimator {
         self.now.inputs.resize(self.kinematics.input_dim(), 0.0);
         self.now.inputs_changed = true;
         self.now.tracks.clear();
+        self.now.misses.clear();
         self.now.state.clear();
         self.now.covariance.clear();
         self.index.clear();
@@ -344,6 +438,7 @@ impl StreamEstimator {
         self.spare.extend(self.entries.drain(..));
         self.base.copy_from(&self.now);
         self.counters = StreamCounters::default();
+        self.base_counters = self.counters;
         self.started = true;
         Ok(())
     }
@@ -406,6 +501,12 @@ impl StreamEstimator {
         &self.last_association
     }
 
+    /// What the tracker's output made the last image do (births waiting for a depth, labels
+    /// born again), in observation order; for a late image, as fused at its exposure time.
+    pub fn track_events(&self) -> &[TrackEvent] {
+        &self.events
+    }
+
     /// The counts so far.
     pub fn counters(&self) -> StreamCounters {
         self.counters
@@ -462,9 +563,11 @@ impl StreamEstimator {
     /// documentation).
     ///
     /// # Errors
-    /// A track born without a depth, an observation that is not finite or a depth that is
-    /// not positive, a label twice in the image or empty, more tracks than the capacity; a
-    /// failed integration. A failed image changes nothing: the estimate, its time, the
+    /// An observation that is not finite or a depth that is not positive, a label twice in
+    /// the image, more tracks than the capacity (checked before any work for the image's
+    /// labels alone); with the filter, a depth for a live track or a birth it cannot start;
+    /// a failed integration ([`StreamError::Integration`]). The refusals about one
+    /// observation name it ([`StreamError::observation`]). A failed image changes nothing: the estimate, its time, the
     /// history and the counts are those before it (a multistep scheme's history restarts,
     /// as at any re-anchoring), so an input earlier than the refused image is still accepted.
     pub fn image(
@@ -477,7 +580,7 @@ impl StreamEstimator {
         }
         finite("an image", t)?;
         self.check_observations(t, observations)?;
-        let (counters, widest) = (self.counters, self.widest_image);
+        let counters = self.counters;
         let detections = observations.iter().any(|o| o.id.is_empty());
         if detections {
             self.association_before.clone_from(&self.last_association);
@@ -486,7 +589,6 @@ impl StreamEstimator {
         if result.is_err() {
             // All or nothing: the estimate, the history and the counts as before the image.
             self.counters = counters;
-            self.widest_image = widest;
             if detections {
                 std::mem::swap(&mut self.last_association, &mut self.association_before);
             }
@@ -504,17 +606,18 @@ impl StreamEstimator {
         observations: &[Observation<'_>],
     ) -> Result<ImageReport, StreamError> {
         self.counters.images += 1;
-        self.widest_image = self.widest_image.max(observations.len());
+        self.events.clear();
         let mut entry = self.entry();
+        entry.event.observations.reserve(observations.len());
         entry.event.kind = Kind::Image;
         entry.event.t = t;
         entry.event.observations.clear();
         for o in observations {
-            let id = match self.labels.get(o.id) {
-                Some(id) => Arc::clone(id),
+            let id = match self.labels.get_key_value(o.id) {
+                Some((id, _)) => Arc::clone(id),
                 None => {
                     let id: Arc<str> = Arc::from(o.id);
-                    self.labels.insert(Arc::clone(&id));
+                    self.labels.insert(Arc::clone(&id), f64::INFINITY);
                     id
                 }
             };
@@ -539,9 +642,17 @@ impl StreamEstimator {
         self.rewind(entry)
     }
 
-    /// The event's effect on the present estimate.
+    /// The event's effect on the present estimate. A failed integration up to the event is
+    /// told as one ([`StreamError::Integration`]): the held inputs are the likely cause.
     fn apply(&mut self, event: &Event) -> Result<ImageReport, StreamError> {
-        self.advance_to(event.t)?;
+        let from = self.now.time;
+        let listed = (event.kind == Kind::Image).then_some(event);
+        self.advance_to(event.t, listed)
+            .map_err(|e| StreamError::Integration {
+                from,
+                to: event.t,
+                source: Box::new(e),
+            })?;
         match event.kind {
             Kind::Advance => Ok(ImageReport::default()),
             Kind::Inputs => {
@@ -562,14 +673,23 @@ impl StreamEstimator {
                 }
                 Ok(ImageReport::default())
             }
-            Kind::Image if self.filter.is_some() => self.fuse_filtered(event),
-            Kind::Image => self.fuse(event),
+            Kind::Image => {
+                let before = self.now.tracks.len();
+                let mut report = if self.filter.is_some() {
+                    self.fuse_filtered(event)?
+                } else {
+                    self.fuse(event)?
+                };
+                self.note_births(event, before, &mut report);
+                self.miss(event, &mut report)?;
+                Ok(report)
+            }
         }
     }
 
     /// Integrates the present estimate to `t` (no-op at the present) and lets the tracks
     /// reconstructed out of the image die.
-    fn advance_to(&mut self, t: f64) -> Result<(), StreamError> {
+    fn advance_to(&mut self, t: f64, listed: Option<&Event>) -> Result<(), StreamError> {
         let dt = t - self.now.time;
         if dt <= 0.0 {
             return Ok(());
@@ -589,7 +709,7 @@ impl StreamEstimator {
             // stretch is integrated again without it.
             let Err(e) = result else { break };
             match behind_camera(&e) {
-                Some(i) if i < n => self.drop_tracks(|k, _| k == i)?,
+                Some(i) if i < n => self.counters.deaths += self.drop_tracks(|k, _| k == i)?,
                 _ => return Err(e),
             }
         }
@@ -597,7 +717,7 @@ impl StreamEstimator {
         std::mem::swap(&mut self.now.q, &mut self.next_q);
         self.now.time = t;
         self.now.inputs_changed = false;
-        self.bury()
+        self.bury(listed)
     }
 
     /// One stretch of `dt` seconds of the `n` live tracks by the scheme, `N` sub-steps; the
@@ -680,18 +800,35 @@ impl StreamEstimator {
         Ok(())
     }
 
+    /// The image's observations checked before any work: at most the capacity of labels
+    /// (each label once, so more labels are more tracks), finite values, positive depths,
+    /// no label twice (by sorting the labels' indices: `O(k log k)`).
     fn check_observations(
-        &self,
+        &mut self,
         t: f64,
         observations: &[Observation<'_>],
     ) -> Result<(), StreamError> {
-        for (k, o) in observations.iter().enumerate() {
+        let capacity = self.config.capacity;
+        if let Some((index, _)) = observations
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| !o.id.is_empty())
+            .nth(capacity)
+        {
+            return Err(StreamError::Capacity {
+                live: capacity + 1,
+                capacity,
+                index: Some(index),
+            });
+        }
+        for (index, o) in observations.iter().enumerate() {
             let bad = |what, value, requirement| StreamError::BadObservation {
                 id: o.id.to_string(),
                 t,
                 what,
                 value,
                 requirement,
+                index,
             };
             for (what, v) in [("X", o.x), ("Y", o.y)] {
                 if !v.is_finite() {
@@ -703,12 +840,25 @@ impl StreamEstimator {
             {
                 return Err(bad("z", z, "must be finite and positive"));
             }
-            if !o.id.is_empty() && observations[..k].iter().any(|p| p.id == o.id) {
-                return Err(StreamError::DuplicateTrack {
-                    id: o.id.to_string(),
-                    t,
-                });
-            }
+        }
+        self.order.clear();
+        self.order
+            .extend((0..observations.len()).filter(|&k| !observations[k].id.is_empty()));
+        // By label, then by position: the second of each run of a label repeats it.
+        self.order
+            .sort_unstable_by(|&a, &b| observations[a].id.cmp(observations[b].id).then(a.cmp(&b)));
+        let repeat = self
+            .order
+            .windows(2)
+            .filter(|w| observations[w[0]].id == observations[w[1]].id)
+            .min_by_key(|w| w[1]);
+        if let Some(w) = repeat {
+            return Err(StreamError::DuplicateTrack {
+                id: observations[w[1]].id.to_string(),
+                t,
+                first: w[0],
+                index: w[1],
+            });
         }
         Ok(())
     }
