@@ -496,12 +496,19 @@ fn tracks_die_out_of_the_image_and_are_born_again() {
     live.advance(2.0).unwrap();
     assert!(live.track("a").is_none());
     assert_eq!(live.counters().deaths, 1);
-    let e = live
+    // Seen again without a depth: its new track waits for one, told as a return.
+    let report = live
         .image(2.1, &[Observation { z: None, ..at(0.0) }])
-        .unwrap_err();
-    assert!(e.to_string().contains("without a depth"), "{e}");
+        .unwrap();
+    assert_eq!((report.waiting, report.born), (1, 0));
+    let e = live.track_events()[0].error(2.1).to_string();
+    assert!(
+        e.contains("ended earlier") && e.contains("without a depth"),
+        "{e}"
+    );
     live.image(2.1, &[at(0.0)]).unwrap();
-    assert_eq!(live.counters().births, 2);
+    let c = live.counters();
+    assert_eq!((c.births, c.reborn), (2, 1));
 }
 
 #[test]
@@ -526,7 +533,28 @@ fn bad_streams_fail_clearly() {
         "0.004,p0,1,2,",
         1,
     );
-    let m = fails(SETUP, &inputs, &no_depth);
+    // It waits for a depth (the summary counts it); --strict refuses it at its line.
+    assert!(run(SETUP, &inputs, &no_depth, "rk4").is_ok());
+    let dir = TempDir::new("strict");
+    let (s, i, t, o) = (
+        dir.path("setup.toml"),
+        dir.path("inputs.csv"),
+        dir.path("tracks.csv"),
+        dir.path("est.csv"),
+    );
+    std::fs::write(&s, SETUP).unwrap();
+    std::fs::write(&i, &inputs).unwrap();
+    std::fs::write(&t, &no_depth).unwrap();
+    let overrides = ReplayOverrides {
+        scheme: Some("rk4".into()),
+        ..ReplayOverrides::default()
+    };
+    let options = replay::StreamOptions { strict: true };
+    let registry = vislink::Registry::builtin();
+    let m =
+        replay::replay_stream_files_with(&registry, &s, &i, &t, (&o, None), &overrides, options)
+            .unwrap_err()
+            .to_string();
     assert!(
         m.contains("tracks.csv: line 2") && m.contains("without a depth"),
         "{m}"

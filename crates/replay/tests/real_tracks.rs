@@ -84,6 +84,10 @@ fn every_plain_scheme_replays_real_klt_tracks_to_the_end() {
     assert!(waits > 100 && births > 100, "{waits} {births}");
     for scheme in ["euler", "rk4", "abm4", "bdf4", "held-twist", "exact"] {
         let s = replay(scheme, &fixture("TRACKS.csv"), false).unwrap();
+        println!(
+            "{scheme}: {} born, {} waiting, {} born again, {} retired, {} died, at most {} live",
+            s.births, s.waiting, s.reborn, s.retired, s.deaths, s.max_live
+        );
         // KLT never gives a lost label back, and a track an image lists is kept: no label
         // is born again, every label born once at its first depth.
         assert_eq!((s.births, s.reborn), (births, 0), "{scheme}: {s:?}");
@@ -116,6 +120,7 @@ fn the_filter_replays_real_klt_tracks_to_the_end() {
     // With the filter a birth without a depth starts at the birth depth: every label born
     // at its first row, nothing waits.
     let s = replay("ekf", &fixture("TRACKS.csv"), false).unwrap();
+    println!("ekf: {s:?}");
     assert_eq!(s.waiting, 0, "{s:?}");
     // The observations the fault test flags are not fused: a track KLT still lists can
     // drift out of the image and end, and is born again when seen next.
