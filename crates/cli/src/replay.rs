@@ -64,6 +64,11 @@ pub(crate) struct ReplayArgs {
     /// over time.
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
+    /// With --tracks: refuse, at its TRACKS.csv line, the first track born without a depth
+    /// (plain schemes) or label seen again after its track ended; without it the birth waits
+    /// for a depth, the label is born again, and both are counted in the summary.
+    #[arg(long, requires = "tracks")]
+    strict: bool,
 }
 
 /// The outputs of a replay, opened together before it runs: the estimates, with `--tracks`
@@ -257,9 +262,12 @@ fn streams(
         }
         None => (outputs.set.get(outputs.est), None),
     };
-    let s = replay::replay_streams(
+    let s = replay::replay_streams_with(
         &setup,
         overrides,
+        replay::StreamOptions {
+            strict: args.strict,
+        },
         (inputs_file, &inputs.display().to_string()),
         (tracks_file, &tracks.display().to_string()),
         (est, &est_name),
@@ -301,6 +309,23 @@ fn streams(
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))?;
+    let at = |line: Option<u64>| {
+        line.map(|l| format!(" (first at {} line {l})", tracks.display()))
+            .unwrap_or_default()
+    };
+    if s.waiting + s.reborn + s.retired > 0 {
+        writeln!(
+            out,
+            "track lifecycle: {} observations of tracks waiting for a depth{}, {} tracks born \
+             again after theirs ended{}, {} retired after their misses",
+            s.waiting,
+            at(s.first_waiting_line),
+            s.reborn,
+            at(s.first_reborn_line),
+            s.retired
+        )
+        .map_err(|e| write_error(Path::new("standard output"), e))?;
+    }
     if s.unlabelled > 0 {
         writeln!(
             out,

@@ -543,10 +543,13 @@ impl Tracker {
             }
             of.push(list);
         }
-        let cost =
-            |i: usize, j: usize| -> f64 { of[i].iter().find(|c| c.0 == j).map_or(2.0, |c| c.1) };
+        let pairs: Vec<(usize, usize, f64)> = of
+            .iter()
+            .enumerate()
+            .flat_map(|(i, list)| list.iter().map(move |&(j, c)| (i, j, c)))
+            .collect();
         let assigned =
-            vislink_stream::association::assign(pending.len(), columns.len(), 1.0, &cost);
+            vislink_stream::association::assign_pairs(pending.len(), columns.len(), &pairs, 1.0);
         for (k, a) in assigned.iter().enumerate() {
             let Some(j) = *a else { continue };
             let (i, _, tpl, _) = &pending[k];

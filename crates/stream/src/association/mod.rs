@@ -46,6 +46,32 @@ use assign::Edge;
 use grid::Grid;
 use motion::{Drift, Search};
 
+/// The minimum-cost assignment of `detections` to `predictions` over the gated `pairs`
+/// `(prediction, detection, cost)`: a pair of cost above `gate` is no candidate, and leaving
+/// a prediction or a detection unassigned costs `gate` each. Solved per connected component
+/// of the gate graph, as the re-acquisition does. Returns, for each prediction, the
+/// detection it was given.
+pub fn assign_pairs(
+    predictions: usize,
+    detections: usize,
+    pairs: &[(usize, usize, f64)],
+    gate: f64,
+) -> Vec<Option<usize>> {
+    let edges: Vec<assign::Edge> = pairs
+        .iter()
+        .copied()
+        .filter(|&(i, j, c)| i < predictions && j < detections && c.is_finite() && c <= gate)
+        .collect();
+    let assigned = assign::assign_sparse(predictions, detections, &edges, gate, 1.0);
+    let mut of_prediction = vec![None; predictions];
+    for (j, i) in assigned.of_detection.iter().enumerate() {
+        if let Some(i) = *i {
+            of_prediction[i] = Some(j);
+        }
+    }
+    of_prediction
+}
+
 /// The most gated detections kept per prediction (its nearest): beyond a few, more
 /// candidates in one gate only make the pair ambiguous.
 pub const MAX_CANDIDATES: usize = 8;

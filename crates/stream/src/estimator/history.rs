@@ -1,7 +1,7 @@
 //! The history of a stream estimator: every event with the estimate after it, over the last
 //! `history` seconds, and the rewind that fuses a late image at its exposure time.
 
-use super::{ImageReport, StreamEstimator, Track};
+use super::{ImageReport, StreamCounters, StreamEstimator, Track};
 use crate::StreamError;
 use std::sync::Arc;
 
@@ -16,6 +16,8 @@ pub(super) struct Now {
     /// restarts there).
     pub(super) inputs_changed: bool,
     pub(super) tracks: Vec<Track>,
+    /// For each track: the images in a row that missed it, and the time of the first.
+    pub(super) misses: Vec<(usize, f64)>,
     pub(super) state: Vec<f64>,
     /// With the filter, the covariance of `state`: one `3 × 3` row-major block per track
     /// (`9n` entries, the state's units; the filter keeps no cross-covariance, so a history
@@ -28,6 +30,7 @@ impl Now {
     pub(super) fn copy_from(&mut self, other: &Now) {
         self.copy_light_from(other);
         self.tracks.clone_from(&other.tracks);
+        self.misses.clone_from(&other.misses);
         self.state.clone_from(&other.state);
         self.covariance.clone_from(&other.covariance);
     }
@@ -39,19 +42,25 @@ impl Now {
         self.inputs.clone_from(&other.inputs);
         self.inputs_changed = other.inputs_changed;
         self.tracks.clear();
+        self.misses.clear();
         self.state.clear();
         self.covariance.clear();
     }
 
     /// Whether the buffers that grow with the tracks hold memory.
     fn holds_tracks(&self) -> bool {
-        self.tracks.capacity() + self.state.capacity() + self.covariance.capacity() > 0
+        self.tracks.capacity()
+            + self.misses.capacity()
+            + self.state.capacity()
+            + self.covariance.capacity()
+            > 0
     }
 
     /// The buffers that grow with the tracks, moved out (`self` keeps none).
     fn take_tracks(&mut self) -> TrackBuffers {
         TrackBuffers {
             tracks: std::mem::take(&mut self.tracks),
+            misses: std::mem::take(&mut self.misses),
             state: std::mem::take(&mut self.state),
             covariance: std::mem::take(&mut self.covariance),
         }
@@ -63,6 +72,7 @@ impl Now {
 #[derive(Debug, Default)]
 pub(super) struct TrackBuffers {
     tracks: Vec<Track>,
+    misses: Vec<(usize, f64)>,
     state: Vec<f64>,
     covariance: Vec<f64>,
 }
@@ -120,6 +130,8 @@ pub(super) struct Entry {
     pub(super) event: Event,
     pub(super) after: Now,
     pub(super) full: bool,
+    /// The counts after the event.
+    pub(super) counters: StreamCounters,
 }
 
 impl Entry {
@@ -134,13 +146,13 @@ impl Entry {
             },
             after: Now::default(),
             full: false,
+            counters: StreamCounters::default(),
         }
     }
 }
 
 impl StreamEstimator {
-    /// A history entry to fill: a spare one, with room for the widest image. When none is
-    /// left, the pool grows by a quarter of the history at once (at least 4 entries), each
+    /// A history entry to fill: a spare one. When none is left, the pool grows by a quarter of the history at once (at least 4 entries), each
     /// sized for the present estimate, so that the jitter of the events per history window
     /// does not allocate again and again.
     pub(super) fn entry(&mut self) -> Entry {
@@ -159,7 +171,6 @@ impl StreamEstimator {
         }
         let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
         entry.event.observations.clear();
-        entry.event.observations.reserve(self.widest_image);
         entry
     }
 
@@ -175,6 +186,16 @@ impl StreamEstimator {
         let from = snapshot.map_or(0, |j| j + 1);
         self.redo.extend(self.entries.drain(from..));
         self.restore_last();
+        // The counts of the timeline from there on are those of the events re-applied; the
+        // images fed stay counted.
+        let session = self.counters;
+        self.counters = self
+            .entries
+            .back()
+            .map_or(self.base_counters, |e| e.counters);
+        self.counters.images = session.images;
+        self.counters.late_images = session.late_images;
+        self.counters.too_old_images = session.too_old_images;
         let result = self.after_restore().and_then(|()| {
             self.reapply(0..k - from)?;
             let mut report = self.apply_and_record(entry)?;
@@ -236,11 +257,13 @@ impl StreamEstimator {
         };
         if self.config.history > 0.0 {
             self.snapshot(&mut entry);
+            entry.counters = self.counters;
             self.entries.push_back(entry);
             self.prune();
         } else {
-            self.spare.push(entry);
+            self.recycle(entry);
             self.base.copy_from(&self.now);
+            self.base_counters = self.counters;
         }
         Ok(report)
     }
@@ -261,6 +284,7 @@ impl StreamEstimator {
                 && let Some(buffers) = self.spare_tracks.pop()
             {
                 entry.after.tracks = buffers.tracks;
+                entry.after.misses = buffers.misses;
                 entry.after.state = buffers.state;
                 entry.after.covariance = buffers.covariance;
             }
@@ -295,9 +319,37 @@ impl StreamEstimator {
             if let Some(front) = self.entries.pop_front() {
                 if i == last {
                     self.base.copy_from(&front.after);
+                    self.base_counters = front.counters;
                 }
-                self.spare.push(front);
+                self.recycle(front);
             }
         }
+    }
+
+    /// Puts `entry` back in the pool, its buffers shrunk if a spike (an image or a track
+    /// count far above the present ones) left them more than four times too large, so that
+    /// one huge image does not make every later entry hold its size.
+    fn recycle(&mut self, mut entry: Entry) {
+        let room = |now: usize| (4 * now).max(64);
+        let observations = self
+            .entries
+            .back()
+            .map_or(0, |e| e.event.observations.len());
+        if entry.event.observations.capacity() > room(observations) {
+            entry.event.observations.clear();
+            entry.event.observations.shrink_to(observations);
+        }
+        let n = self.now.tracks.len();
+        if entry.after.tracks.capacity() > room(n) {
+            entry.after.tracks.clear();
+            entry.after.tracks.shrink_to(n);
+            entry.after.misses.clear();
+            entry.after.misses.shrink_to(n);
+            entry.after.state.clear();
+            entry.after.state.shrink_to(3 * n);
+            entry.after.covariance.clear();
+            entry.after.covariance.shrink_to(9 * n);
+        }
+        self.spare.push(entry);
     }
 }
