@@ -162,7 +162,7 @@ def replay(vislink, work, setup, scheme):
         c = line.split(",")
         if c[2] and c[3]:
             estimates[(round(float(c[0]), 6), c[1])] = (float(c[2]), float(c[3]))
-    flagged = re.search(r"(\d+) (?:observations )?flagged", done.stderr)
+    flagged = re.search(r"(\d+) observations flagged", done.stdout + done.stderr)
     return estimates, int(flagged.group(1)) if flagged else 0
 
 
