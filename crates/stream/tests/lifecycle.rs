@@ -265,11 +265,12 @@ fn the_filter_drops_retired_tracks_from_its_state() {
     // Births without a depth are the filter's as before: born at the birth depth.
     let report = s.image(0.0, &shot(0.0, &[0, 1, 2], |i| i == 0)).unwrap();
     assert_eq!((report.born, report.waiting), (3, 0));
-    assert_eq!(s.covariance().unwrap().len(), 81);
+    // One 3 x 3 covariance block per track.
+    assert_eq!(s.covariance().unwrap().len(), 27);
     for t in [0.1, 0.2] {
         s.image(t, &shot(t, &[0, 2], |_| false)).unwrap();
     }
     assert_eq!(ids(&s), ["p0", "p2"]);
-    assert_eq!(s.covariance().unwrap().len(), 36);
+    assert_eq!(s.covariance().unwrap().len(), 18);
     assert_eq!(s.counters().retired, 1);
 }
