@@ -222,9 +222,11 @@ impl StreamEstimator {
         let estimate = n * per_track + light;
         let events = (history * (input_hz + image_hz)).ceil();
         let full = events.min((history * (image_hz + 1.0 / super::history::SNAPSHOT_GAP)).ceil());
+        // Only an image's entry holds observations (room for one per track).
         let room = n * std::mem::size_of::<Stored>() as f64;
         let entries = 1.25 * events + 8.0;
-        let history_bytes = entries * (light + room) + (full + 9.0) * n * per_track;
+        let images = 1.25 * (history * image_hz).ceil() + 8.0;
+        let history_bytes = entries * light + images * room + (full + 9.0) * n * per_track;
         // The label index and set, the association's and the scheme's buffers.
         let index = n * 96.0;
         let filter = if filtered {
@@ -232,7 +234,7 @@ impl StreamEstimator {
         } else {
             0.0
         };
-        let bytes = history_bytes + 3.0 * estimate + index + filter + 8.0 * 48.0 * n;
+        let bytes = history_bytes + 4.0 * estimate + index + filter + 8.0 * 48.0 * n;
         if bytes.is_finite() {
             // Saturating: a non-finite or huge estimate is `u64::MAX`.
             (bytes + f64::from(1 << 20)) as u64
