@@ -138,7 +138,7 @@ impl StreamEstimator {
         self.predicted.clear();
         self.named.clear();
         self.named.resize(self.now.tracks.len(), false);
-        for o in &event.observations {
+        for o in event.observations.iter().filter(|o| !o.id.is_empty()) {
             if let Some(&i) = self.index.get(&*o.id) {
                 self.named[i] = true;
             }
@@ -213,7 +213,8 @@ impl StreamEstimator {
     fn mark_named(&self, event: Option<&Event>, named: &mut Vec<bool>) {
         named.clear();
         named.resize(self.now.tracks.len(), false);
-        for o in event.map_or(&[][..], |e| &e.observations) {
+        let labelled = event.map_or(&[][..], |e| &e.observations);
+        for o in labelled.iter().filter(|o| !o.id.is_empty()) {
             if let Some(&i) = self.index.get(&*o.id) {
                 named[i] = true;
             }

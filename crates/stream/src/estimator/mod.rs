@@ -11,6 +11,7 @@ use filtered::Filtering;
 pub use filtered::StreamFilter;
 use history::{Entry, Event, Kind, Now, Stored};
 use std::collections::{HashMap, VecDeque};
+use std::hash::BuildHasher;
 use std::sync::Arc;
 use vislink_core::{
     Boundary, Camera, CoreError, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch,
@@ -305,11 +306,13 @@ pub struct StreamEstimator {
     labels: HashMap<Arc<str>, f64>,
     /// The track events of the last image.
     events: Vec<TrackEvent>,
+    /// The empty label of every unlabelled detection.
+    unlabelled: Arc<str>,
     index: HashMap<Arc<str>, usize>,
     /// The counts at `base`.
     base_counters: StreamCounters,
-    /// Scratch of the image checks: the indices of the labelled observations.
-    order: Vec<usize>,
+    /// Scratch of the image checks: the labelled observations' hashes and indices.
+    order: Vec<(u64, usize)>,
     /// Scratch of the association: which live tracks the image names.
     named: Vec<bool>,
     /// The association of the last image fused that had unlabelled detections.
@@ -402,6 +405,7 @@ impl StreamEstimator {
             redo: VecDeque::new(),
             labels: HashMap::new(),
             events: Vec::new(),
+            unlabelled: Arc::from(""),
             index: HashMap::with_capacity(config.capacity),
             base_counters: StreamCounters::default(),
             order: Vec::new(),
@@ -614,6 +618,7 @@ impl StreamEstimator {
         entry.event.observations.clear();
         for o in observations {
             let id = match self.labels.get_key_value(o.id) {
+                _ if o.id.is_empty() => Arc::clone(&self.unlabelled),
                 Some((id, _)) => Arc::clone(id),
                 None => {
                     let id: Arc<str> = Arc::from(o.id);
@@ -802,7 +807,7 @@ impl StreamEstimator {
 
     /// The image's observations checked before any work: at most the capacity of labels
     /// (each label once, so more labels are more tracks), finite values, positive depths,
-    /// no label twice (by sorting the labels' indices: `O(k log k)`).
+    /// no label twice (by sorting the labels' hashes: `O(k log k)`).
     fn check_observations(
         &mut self,
         t: f64,
@@ -841,23 +846,40 @@ impl StreamEstimator {
                 return Err(bad("z", z, "must be finite and positive"));
             }
         }
+        // The labels' hashes sorted with their positions: a repeated label is in a run of
+        // equal hashes (almost always of one), compared there.
+        let hasher =
+            std::hash::BuildHasherDefault::<std::collections::hash_map::DefaultHasher>::default();
         self.order.clear();
-        self.order
-            .extend((0..observations.len()).filter(|&k| !observations[k].id.is_empty()));
-        // By label, then by position: the second of each run of a label repeats it.
-        self.order
-            .sort_unstable_by(|&a, &b| observations[a].id.cmp(observations[b].id).then(a.cmp(&b)));
-        let repeat = self
+        self.order.extend(
+            (0..observations.len())
+                .filter(|&k| !observations[k].id.is_empty())
+                .map(|k| (hasher.hash_one(observations[k].id), k)),
+        );
+        self.order.sort_unstable();
+        let mut repeat: Option<(usize, usize)> = None;
+        for run in self
             .order
-            .windows(2)
-            .filter(|w| observations[w[0]].id == observations[w[1]].id)
-            .min_by_key(|w| w[1]);
-        if let Some(w) = repeat {
+            .chunk_by(|a, b| a.0 == b.0)
+            .filter(|r| r.len() > 1)
+        {
+            for (j, &(_, b)) in run.iter().enumerate() {
+                let same = run[..j]
+                    .iter()
+                    .find(|(_, a)| observations[*a].id == observations[b].id);
+                if let Some(&(_, a)) = same
+                    && repeat.is_none_or(|(_, r)| b < r)
+                {
+                    repeat = Some((a, b));
+                }
+            }
+        }
+        if let Some((first, index)) = repeat {
             return Err(StreamError::DuplicateTrack {
-                id: observations[w[1]].id.to_string(),
+                id: observations[index].id.to_string(),
                 t,
-                first: w[0],
-                index: w[1],
+                first,
+                index,
             });
         }
         Ok(())
