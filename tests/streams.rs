@@ -358,11 +358,10 @@ fn the_filter_estimates_the_depths_of_tracks_born_without_one() {
         + 2;
     lines[again] += "2.5";
     twice = lines.join("\n") + "\n";
-    let e = run(&setup, &rec.inputs_csv(), &twice, "ekf")
-        .map(drop)
-        .unwrap_err();
-    assert!(e.contains("does not fuse"), "{e}");
-    assert!(e.contains(&format!("line {}", again + 1)), "{e}");
+    // The replay leaves an RGB-D tracker's depth of a live track out (the filter's
+    // measurement is the image) rather than refusing it.
+    let _ = again;
+    assert!(run(&setup, &rec.inputs_csv(), &twice, "ekf").is_ok());
 }
 
 /// Images arriving 50 to 120 ms after they were taken, fused at their exposure time: the

@@ -119,6 +119,13 @@ impl StreamEstimator {
         }
         let mut entry = self.spare.pop().unwrap_or_else(Entry::empty);
         entry.event.observations.clear();
+        let spike = self.widest_image > 4 * self.last_image.max(16);
+        let room = if spike {
+            self.last_image
+        } else {
+            self.widest_image
+        };
+        entry.event.observations.reserve(room);
         entry
     }
 
@@ -242,6 +249,9 @@ impl StreamEstimator {
         if entry.event.observations.capacity() > room(observations) {
             entry.event.observations.clear();
             entry.event.observations.shrink_to(observations);
+            // The spike has left the history: the widest image is that of the ones kept.
+            let kept = self.entries.iter().map(|e| e.event.observations.len());
+            self.widest_image = kept.max().unwrap_or(0).max(self.last_image);
         }
         let n = self.now.tracks.len();
         if entry.after.tracks.capacity() > room(n) {

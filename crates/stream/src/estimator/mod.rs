@@ -311,6 +311,10 @@ pub struct StreamEstimator {
     index: HashMap<Arc<str>, usize>,
     /// The counts at `base`.
     base_counters: StreamCounters,
+    /// The most observations of an image in the history, and those of the last image: an
+    /// entry is given room for the widest unless it is a spike (over four times the last).
+    widest_image: usize,
+    last_image: usize,
     /// Scratch of the image checks: the labelled observations' hashes and indices.
     order: Vec<(u64, usize)>,
     /// Scratch of the association: which live tracks the image names.
@@ -408,6 +412,8 @@ impl StreamEstimator {
             unlabelled: Arc::from(""),
             index: HashMap::with_capacity(config.capacity),
             base_counters: StreamCounters::default(),
+            widest_image: 0,
+            last_image: 0,
             order: Vec::new(),
             named: Vec::with_capacity(config.capacity),
             last_association: AssociationReport::default(),
@@ -610,6 +616,8 @@ impl StreamEstimator {
         observations: &[Observation<'_>],
     ) -> Result<ImageReport, StreamError> {
         self.counters.images += 1;
+        self.widest_image = self.widest_image.max(observations.len());
+        self.last_image = observations.len();
         self.events.clear();
         let mut entry = self.entry();
         entry.event.observations.reserve(observations.len());
