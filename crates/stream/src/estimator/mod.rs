@@ -11,6 +11,7 @@ use filtered::Filtering;
 pub use filtered::StreamFilter;
 use history::{Entry, Event, Kind, Now, Stored};
 use std::collections::{HashMap, VecDeque};
+use std::hash::BuildHasher;
 use std::sync::Arc;
 use vislink_core::{
     Boundary, Camera, CoreError, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch,
@@ -309,11 +310,17 @@ pub struct StreamEstimator {
     labels: HashMap<Arc<str>, f64>,
     /// The track events of the last image.
     events: Vec<TrackEvent>,
+    /// The empty label of every unlabelled detection.
+    unlabelled: Arc<str>,
     index: HashMap<Arc<str>, usize>,
     /// The counts at `base`.
     base_counters: StreamCounters,
-    /// Scratch of the image checks: the indices of the labelled observations.
-    order: Vec<usize>,
+    /// The most observations of an image in the history, and those of the last image: an
+    /// entry is given room for the widest unless it is a spike (over four times the last).
+    widest_image: usize,
+    last_image: usize,
+    /// Scratch of the image checks: the labelled observations' hashes and indices.
+    order: Vec<(u64, usize)>,
     /// Scratch of the association: which live tracks the image names.
     named: Vec<bool>,
     /// The association of the last image fused that had unlabelled detections.
@@ -408,8 +415,11 @@ impl StreamEstimator {
             redo: VecDeque::new(),
             labels: HashMap::new(),
             events: Vec::new(),
+            unlabelled: Arc::from(""),
             index: HashMap::with_capacity(config.capacity),
             base_counters: StreamCounters::default(),
+            widest_image: 0,
+            last_image: 0,
             order: Vec::new(),
             named: Vec::with_capacity(config.capacity),
             last_association: AssociationReport::default(),
@@ -608,6 +618,8 @@ impl StreamEstimator {
         observations: &[Observation<'_>],
     ) -> Result<ImageReport, StreamError> {
         self.counters.images += 1;
+        self.widest_image = self.widest_image.max(observations.len());
+        self.last_image = observations.len();
         self.events.clear();
         let mut entry = self.entry();
         entry.event.observations.reserve(observations.len());
@@ -616,6 +628,7 @@ impl StreamEstimator {
         entry.event.observations.clear();
         for o in observations {
             let id = match self.labels.get_key_value(o.id) {
+                _ if o.id.is_empty() => Arc::clone(&self.unlabelled),
                 Some((id, _)) => Arc::clone(id),
                 None => {
                     let id: Arc<str> = Arc::from(o.id);
@@ -804,7 +817,7 @@ impl StreamEstimator {
 
     /// The image's observations checked before any work: at most the capacity of labels
     /// (each label once, so more labels are more tracks), finite values, positive depths,
-    /// no label twice (by sorting the labels' indices: `O(k log k)`).
+    /// no label twice (by sorting the labels' hashes: `O(k log k)`).
     fn check_observations(
         &mut self,
         t: f64,
@@ -843,23 +856,40 @@ impl StreamEstimator {
                 return Err(bad("z", z, "must be finite and positive"));
             }
         }
+        // The labels' hashes sorted with their positions: a repeated label is in a run of
+        // equal hashes (almost always of one), compared there.
+        let hasher =
+            std::hash::BuildHasherDefault::<std::collections::hash_map::DefaultHasher>::default();
         self.order.clear();
-        self.order
-            .extend((0..observations.len()).filter(|&k| !observations[k].id.is_empty()));
-        // By label, then by position: the second of each run of a label repeats it.
-        self.order
-            .sort_unstable_by(|&a, &b| observations[a].id.cmp(observations[b].id).then(a.cmp(&b)));
-        let repeat = self
+        self.order.extend(
+            (0..observations.len())
+                .filter(|&k| !observations[k].id.is_empty())
+                .map(|k| (hasher.hash_one(observations[k].id), k)),
+        );
+        self.order.sort_unstable();
+        let mut repeat: Option<(usize, usize)> = None;
+        for run in self
             .order
-            .windows(2)
-            .filter(|w| observations[w[0]].id == observations[w[1]].id)
-            .min_by_key(|w| w[1]);
-        if let Some(w) = repeat {
+            .chunk_by(|a, b| a.0 == b.0)
+            .filter(|r| r.len() > 1)
+        {
+            for (j, &(_, b)) in run.iter().enumerate() {
+                let same = run[..j]
+                    .iter()
+                    .find(|(_, a)| observations[*a].id == observations[b].id);
+                if let Some(&(_, a)) = same
+                    && repeat.is_none_or(|(_, r)| b < r)
+                {
+                    repeat = Some((a, b));
+                }
+            }
+        }
+        if let Some((first, index)) = repeat {
             return Err(StreamError::DuplicateTrack {
-                id: observations[w[1]].id.to_string(),
+                id: observations[index].id.to_string(),
                 t,
-                first: w[0],
-                index: w[1],
+                first,
+                index,
             });
         }
         Ok(())
