@@ -4,12 +4,31 @@ streams), the simulations, the live estimator and the calibrated cameras, with n
 in and out; the same Rust functions as the command line, so the same numbers bit for bit."""
 
 import os
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
+__all__ = [
+    "__version__",
+    "VislinkError",
+    "VislinkWarning",
+    "NotInitializedError",
+    "schemes",
+    "robots",
+    "features",
+    "replay",
+    "replay_streams",
+    "simulate",
+    "check_feature",
+    "data_path",
+    "Estimator",
+    "DenseOutput",
+    "Filter",
+    "CalibratedCamera",
+    "StreamEstimator",
+]
 
 _Path = Union[str, "os.PathLike[str]"]
 _Floats = Union[npt.ArrayLike, Sequence[float]]
@@ -28,6 +47,7 @@ class VislinkWarning(UserWarning):
     """What the command line warns about on its standard error (a reconstructed feature
     that left the image), given to `warnings.warn` with this category."""
 
+@final
 class DenseOutput:
     """The estimates of a replay at any time between its first and last rows (`replay(...,
     dense=True)`): at a row's time, that row's estimate bit for bit; between rows, the
@@ -38,6 +58,12 @@ class DenseOutput:
     @property
     def interval(self) -> Tuple[float, float]:
         """The log's first and last times."""
+
+def data_path(example: str = "replay-example") -> "os.PathLike[str]":
+    """The folder of a bundled example ("replay-example": the Super-Scout log and setup,
+    and the noisy pair for the filter; "calibrated-example": a free camera in raw pixels
+    with its camera.yaml), written on the first call under the user's cache folder, so that
+    examples run from any directory. A pathlib.Path."""
 
 def check_feature(
     feature: Any,
@@ -104,6 +130,7 @@ def replay_streams(
     `ekf:<scheme>`) EST.csv has `sigma_X, sigma_Y, sigma_Z` too. Releases the GIL. Raises VislinkError with
     the command line's message (file, line, column)."""
 
+@final
 class StreamEstimator:
     """The live estimator of a SETUP.toml's labelled tracks fed by events, the core of
     `replay_streams`, for a Python control loop: `start(t0)`, then, in the order they reach
@@ -118,13 +145,13 @@ class StreamEstimator:
     without a depth (at `[noise] birth_depth`), and re-acquisition gates by the Mahalanobis
     distance. Raises VislinkError with the reason (the track's label, the time)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         setup: _Path,
         scheme: Optional[str] = None,
         substeps: Optional[int] = None,
         future: str = "advance",
-    ) -> None:
+    ) -> "StreamEstimator":
         """The estimator of the setup's robot, camera (a calibrated camera's raw image
         decides what is in view), scheme, sub-steps per stretch, twist mode, history and
         association settings; `scheme` and `substeps` override the setup's. `future` is the
@@ -196,6 +223,7 @@ class StreamEstimator:
         """The last image with unlabelled detections: `{"t": t, "detections": [(label,
         distance_px) or None, ...]}`, one entry per unlabelled detection in order."""
 
+@final
 class CalibratedCamera:
     """A calibrated camera: focal lengths `fx, fy` and principal point `u0, v0` (pixels;
     OpenCV's and ROS's `fx, fy, cx, cy`), a lens model and optionally the image size.
@@ -212,17 +240,17 @@ class CalibratedCamera:
     VislinkError naming the point (its row index, from 0, and its coordinates) and the
     reason."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         fx: float,
         fy: float,
         u0: float,
         v0: float,
         model: str = "none",
-        d: Sequence[float] = (),
+        d: Sequence[float] = ...,
         width: Optional[float] = None,
         height: Optional[float] = None,
-    ) -> None:
+    ) -> "CalibratedCamera":
         """A camera of these intrinsics and lens, with the image `[0, width) x [0, height)`
         if both are given (the lens's trusted region is then cut at the farthest image
         corner). Raises VislinkError for a non-positive focal length, a coefficient that is
@@ -276,19 +304,20 @@ def simulate(
     the bundled `paper`) in closed loop, as `vislink simulate` does: one dict per run, the
     objects of its `summary.json` (NaN metrics are None). Releases the GIL."""
 
+@final
 class Estimator:
     """The live estimator of a SETUP.toml's image points with their depths. The state is
     `X1, Y1, Z1, X2, ...` (pixels relative to the principal point, depths in metres).
     Every control period: `predict(inputs, period)`, then, when an image came,
     `measure(state)` with NaN where nothing was measured."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         setup: _Path,
         points: int,
         scheme: Optional[str] = None,
         substeps: Optional[int] = None,
-    ) -> None: ...
+    ) -> "Estimator": ...
     @staticmethod
     def with_feature(
         feature: Any,
@@ -367,19 +396,20 @@ class Estimator:
         """`{"health": "valid"}`, `{"health": "out-of-view", "point": i, "since": t}` or
         `{"health": "invalid", "since": t, "reason": text}`."""
 
+@final
 class Filter:
     """The live filter of a SETUP.toml's points (`ekf`, `ekf:<scheme>`, or any plain
     scheme), with the setup's `[noise]` table, as `vislink replay --scheme ekf` runs it.
     May be shared between threads (its calls are serialized by a lock); every read before
     `initialize` raises NotInitializedError."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         setup: _Path,
         points: int,
         scheme: Optional[str] = None,
         substeps: Optional[int] = None,
-    ) -> None: ...
+    ) -> "Filter": ...
     @staticmethod
     def with_feature(
         feature: Any,

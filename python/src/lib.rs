@@ -19,10 +19,16 @@
 //! - `vislink.CalibratedCamera`: a calibrated camera (intrinsics, lens distortion, image
 //!   size) converting arrays of points between camera frame, raw pixels, normalized
 //!   coordinates and feature states (`vislink_camera::CalibratedCamera`);
-//! - `vislink.schemes()`, `vislink.robots()`, `vislink.features()`: the built-in names.
+//! - `vislink.schemes()`, `vislink.robots()`, `vislink.features()`: the built-in names;
+//! - `vislink.check_feature(f, state)`: a Python feature's rate against its interaction
+//!   matrix, and the matrix against finite differences of its rigid motion;
+//! - `vislink.data_path()`: the bundled examples, for code that runs from any directory.
 //!
 //! Every failure raises `vislink.VislinkError` (a `ValueError`) carrying the Rust error's
-//! text. Replays and simulations release the GIL while they run.
+//! text; a call before the start raises `vislink.NotInitializedError` (also a
+//! `RuntimeError`); the command line's warnings are `vislink.VislinkWarning`s. Replays and
+//! simulations release the GIL while they run; the live classes may be shared between
+//! threads (their locks are waited for with the GIL released).
 
 // PyO3's macros expand to `unsafe` FFI glue (module init, method trampolines) that the
 // workspace denies elsewhere; this crate writes no `unsafe` of its own.

@@ -69,7 +69,7 @@ impl Live {
         self.t0.ok_or_else(|| {
             crate::not_initialized(
                 py,
-                format!("StreamEstimator.{call} before `start`: call `start(t0)` first"),
+                format!("StreamEstimator.{call}: not started: call `start(t0)` first"),
             )
         })
     }
@@ -351,7 +351,6 @@ impl PyStreamEstimator {
     #[getter]
     fn sigma<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
         let live = self.live(py);
-        live.started(py, "sigma")?;
         if live.stream.covariance().is_none() {
             return Ok(None);
         }
@@ -367,7 +366,6 @@ impl PyStreamEstimator {
     #[getter]
     fn covariance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
         let live = self.live(py);
-        live.started(py, "covariance")?;
         let Some(p) = live.stream.covariance() else {
             return Ok(None);
         };

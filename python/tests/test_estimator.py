@@ -75,7 +75,7 @@ def test_bad_calls_raise_with_the_estimators_message(example):
     estimator = vislink.Estimator(setup, 2, scheme="rk4")
     with pytest.raises(vislink.VislinkError, match="initialize|initialized"):
         estimator.predict([0.1, 0.0, 0.0], 0.1)
-    with pytest.raises(vislink.VislinkError, match="3 values, 6 expected"):
+    with pytest.raises(vislink.VislinkError, match=r"must have shape \(6,\), got shape \(3,\)"):
         estimator.initialize(0.0, [0.0, 0.0, 2.0])
     with pytest.raises(vislink.VislinkError, match="point 2: depth z = -1 m"):
         estimator.initialize(0.0, [0.0, 0.0, 2.0, 10.0, 5.0, -1.0])

@@ -59,4 +59,5 @@ def test_the_filter_needs_noise_and_refuses_a_late_depth(tmp_path, example):
         f.measure([10.0, 5.0, 2.9])
     assert f.measure([math.nan] * 3) == {"flagged": 0, "nis": None}
     plain = vislink.Filter(setup, 1, scheme="rk4")
+    plain.initialize(0.0, [10.0, 5.0, 3.0])
     assert plain.covariance is None

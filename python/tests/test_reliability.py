@@ -143,7 +143,7 @@ def test_the_estimator_refuses_reads_before_initialize(name):
         e.predict([0.1, 0.0, 0.0], 0.1)
 
 
-@pytest.mark.parametrize("name", ["state", "sigma", "time", "configuration"])
+@pytest.mark.parametrize("name", ["state", "time", "configuration"])
 def test_the_stream_estimator_refuses_reads_before_start(name):
     s = vislink.StreamEstimator(SETUP)
     with pytest.raises(vislink.NotInitializedError, match="start"):
