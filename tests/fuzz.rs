@@ -479,7 +479,10 @@ fn check_replay(setup: &ReplaySetup, log: &[u8]) -> Result<(), TestCaseError> {
             prop_assert_eq!(header[0], "t");
             prop_assert_eq!(header[3 * n + 1], "measured");
             if filter {
-                prop_assert_eq!(&header[6 * n + 2..], &["fault", "nis", "flagged"][..]);
+                prop_assert_eq!(
+                    &header[6 * n + 2..6 * n + 5],
+                    &["fault", "nis", "flagged"][..]
+                );
             }
             let number = |cell: &str| -> Result<f64, TestCaseError> {
                 let v: f64 = cell

@@ -504,7 +504,7 @@ fn the_noisy_setup_replays_with_the_filter() {
     assert!(
         est.starts_with(
             "t,X1,Y1,Z1,X2,Y2,Z2,measured,sigmaX1,sigmaY1,sigmaZ1,sigmaX2,sigmaY2,sigmaZ2,\
-             fault,nis,flagged\n"
+             fault,nis,flagged,measured1,measured2\n"
         ),
         "{est}"
     );

@@ -223,7 +223,8 @@ fn raw_pixels_of_the_ideal_camera_are_offset_by_the_principal_point() {
     let est = replay_text(&setup, &raw, &[], "exact");
     let worst = worst_raw_error(&est, &rec, &ideal, |r| r > 0);
     assert!(worst < 1e-8, "{worst:e} px");
-    assert_eq!(est.lines().next().unwrap().split(',').count(), 3 * n + 2);
+    // `t`, the states, `measured`, and one `measured<i>` per point.
+    assert_eq!(est.lines().next().unwrap().split(',').count(), 4 * n + 2);
 }
 
 /// The out-of-view test uses the raw image: a point whose distorted pixel leaves the
