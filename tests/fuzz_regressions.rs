@@ -170,7 +170,8 @@ fn a_wild_measurement_is_flagged_with_an_infinite_statistic() {
         "t,vx,vy,vz,wx,wy,wz,X1,Y1,Z1\n0,0,0,0.1,0,0,0,10,-20,2\n0.25,0,0,0.1,0,0,0,1e308,-20,\n";
     let est = replay_log(&setup, log, &ReplayOverrides::default()).unwrap();
     let last = est.lines().last().unwrap();
-    assert!(last.ends_with(",1,inf,1"), "{est}");
+    // fault, nis, flagged, then the point's own `measured1`.
+    assert!(last.ends_with(",1,inf,1,1"), "{est}");
 }
 
 /// Inputs of 1e150 m/s overflowed the predicted covariance, and the next row showed a

@@ -1,6 +1,6 @@
 //! # vislink-bag
 //!
-//! ROS 2 bags in and out (architecture, "Real recordings: tracks, front end, bags"): a
+//! ROS 2 bags in and out (the book's chapter "From a ROS 2 bag"): a
 //! rosbag2 recording with MCAP storage (the default since ROS 2 Iron) read as it was
 //! recorded, and vislink's answer written back as a bag that Foxglove, RViz and `ros2 bag
 //! play` open.
