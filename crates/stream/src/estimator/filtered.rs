@@ -222,11 +222,10 @@ impl StreamEstimator {
         let estimate = n * per_track + light;
         let events = (history * (input_hz + image_hz)).ceil();
         let full = events.min((history * (image_hz + 1.0 / super::history::SNAPSHOT_GAP)).ceil());
-        // Only an image's entry holds observations (room for one per track).
+        // Every entry is given room for the widest image's observations.
         let room = n * std::mem::size_of::<Stored>() as f64;
         let entries = 1.25 * events + 8.0;
-        let images = 1.25 * (history * image_hz).ceil() + 8.0;
-        let history_bytes = entries * light + images * room + (full + 9.0) * n * per_track;
+        let history_bytes = entries * (light + room) + (full + 9.0) * n * per_track;
         // The label index and set, the association's and the scheme's buffers.
         let index = n * 96.0;
         let filter = if filtered {
