@@ -68,7 +68,7 @@ fn rounded(x: f64) -> f64 {
 #[non_exhaustive]
 pub enum CameraError {
     /// A parameter is out of its domain (not finite, a non-positive focal length, ...).
-    #[error("{what} = {value}: {requirement}")]
+    #[error("{what} = {}: {requirement}", Short(*value))]
     InvalidParameter {
         /// What the parameter is.
         what: &'static str,
@@ -81,9 +81,10 @@ pub enum CameraError {
     /// undistorted normalized radius `r = sqrt(x² + y²)` exceeds the region's radius, or its
     /// distorted radius exceeds the region's and no undistorted point was found.
     #[error(
-        "normalized radius {radius} (distorted {distorted_radius}) is outside the invertible \
-         region r <= {limit_radius} (distorted <= {limit_distorted_radius}) of the {lens} \
-         lens, set by {limit}"
+        "normalized radius {} (distorted {}) is outside the invertible region r <= {} \
+         (distorted <= {}) of the {lens} lens, set by {limit}",
+        Short(*radius), Short(*distorted_radius), Short(*limit_radius),
+        Short(*limit_distorted_radius)
     )]
     OutsideRegion {
         /// The lens model's name.
@@ -101,8 +102,9 @@ pub enum CameraError {
     },
     /// The Newton iteration of an undistortion did not converge within its iteration cap.
     #[error(
-        "undistorting ({xd}, {yd}) with the {lens} lens did not converge in {iterations} \
-         iterations (last step {last_step} in normalized units)"
+        "undistorting ({}, {}) with the {lens} lens did not converge in {iterations} \
+         iterations (last step {} in normalized units)",
+        Short(*xd), Short(*yd), Short(*last_step)
     )]
     NotConverged {
         /// The lens model's name.
@@ -118,8 +120,9 @@ pub enum CameraError {
     },
     /// The lens Jacobian became singular during an undistortion.
     #[error(
-        "undistorting ({xd}, {yd}) with the {lens} lens: the Jacobian is singular at \
-         ({x}, {y}) (determinant {determinant})"
+        "undistorting ({}, {}) with the {lens} lens: the Jacobian is singular at ({}, {}) \
+         (determinant {})",
+        Short(*xd), Short(*yd), Short(*x), Short(*y), Short(*determinant)
     )]
     SingularJacobian {
         /// The lens model's name.
@@ -196,7 +199,8 @@ pub enum CameraError {
     },
     /// A point to project is not strictly in front of the camera, or not finite.
     #[error(
-        "camera-frame point ({x}, {y}, {z}) m is not finite and in front of the camera (z > 0)"
+        "camera-frame point ({}, {}, {}) m is not finite and in front of the camera (z > 0)",
+        Short(*x), Short(*y), Short(*z)
     )]
     NotInFront {
         /// Camera-frame coordinates, metres.

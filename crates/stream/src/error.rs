@@ -2,6 +2,7 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
+use vislink_core::text::Short;
 use vislink_core::text::echo;
 use vislink_filter::FilterError;
 
@@ -16,8 +17,7 @@ pub enum StreamError {
     /// late).
     #[error(
         "{what} at t = {t} s is before the estimator's present t = {now} s (inputs come in \
-         time order; only images may arrive late)"
-    )]
+         time order; only images may arrive late)", t = Short(*t), now = Short(*now))]
     TimeBackwards {
         /// What was fed.
         what: &'static str,
@@ -27,7 +27,7 @@ pub enum StreamError {
         now: f64,
     },
     /// A time that is not finite.
-    #[error("{what}: the time {t} is not finite")]
+    #[error("{what}: the time {t} is not finite", t = Short(*t))]
     NonFiniteTime {
         /// What was fed.
         what: &'static str,
@@ -41,8 +41,7 @@ pub enum StreamError {
          `z` (the plain schemes integrate the depth, they cannot estimate it; without \
          --strict the birth waits for the track's first observation with a depth)",
         echo(.id),
-        if *.returned { "ended earlier and is seen again" } else { "is born" }
-    )]
+        if *.returned { "ended earlier and is seen again" } else { "is born" }, t = Short(*t))]
     NoDepth {
         /// The track's label.
         id: String,
@@ -59,8 +58,7 @@ pub enum StreamError {
     #[error(
         "track `{}` ended earlier (its point left the image, or it was retired after its \
          misses) and is seen again at t = {t} s: without --strict a new track is born",
-        echo(.id)
-    )]
+        echo(.id), t = Short(*t))]
     Reborn {
         /// The track's label.
         id: String,
@@ -74,8 +72,7 @@ pub enum StreamError {
     #[error(
         "track `{}` is born at t = {t} s without a depth, and the filter cannot start it: \
          {reason}",
-        echo(.id)
-    )]
+        echo(.id), t = Short(*t))]
     NoBirthDepth {
         /// The track's label.
         id: String,
@@ -90,8 +87,7 @@ pub enum StreamError {
         "track `{}` at t = {t} s: a depth is given for a live track, which the filter does \
          not fuse (its measurement model is the image; give a depth only at a track's \
          first observation, or replay with a plain scheme, which re-anchors it)",
-        echo(.id)
-    )]
+        echo(.id), t = Short(*t))]
     DepthNotFused {
         /// The track's label.
         id: String,
@@ -99,7 +95,8 @@ pub enum StreamError {
         t: f64,
     },
     /// An observation's value is not a finite number, or a depth not positive.
-    #[error("track `{}` at t = {t} s: {what} = {value} {requirement}", echo(.id))]
+    #[error("track `{}` at t = {t} s: {what} = {value} {requirement}", echo(.id), t = Short(*t),
+        value = Short(*value))]
     BadObservation {
         /// The track's label.
         id: String,
@@ -117,8 +114,7 @@ pub enum StreamError {
     /// One image names a track twice.
     #[error(
         "track `{}` is observed twice in the image at t = {t} s (observations {} and {})",
-        echo(.id), .first + 1, .index + 1
-    )]
+        echo(.id), .first + 1, .index + 1, t = Short(*t))]
     DuplicateTrack {
         /// The track's label.
         id: String,
@@ -143,7 +139,7 @@ pub enum StreamError {
         index: Option<usize>,
     },
     /// An invalid setting.
-    #[error("{what} = {value} {requirement}")]
+    #[error("{what} = {value} {requirement}", value = Short(*value))]
     InvalidSetting {
         /// The setting.
         what: &'static str,
