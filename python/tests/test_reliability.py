@@ -108,16 +108,18 @@ def test_a_filter_works_from_another_thread():
     assert np.array_equal(f.state, g.state)
 
 
-def test_a_refused_image_changes_nothing():
-    s = vislink.StreamEstimator(SETUP)
+def test_a_refused_image_changes_nothing(tmp_path):
+    # The filter refuses a depth given for a live track, after it has integrated to the image.
+    setup = tmp_path / "setup.toml"
+    setup.write_text(SETUP.read_text() + "\n[noise]\nfeatures_px = 1.0\n")
+    s = vislink.StreamEstimator(setup, scheme="ekf")
     s.start(0.0, [0.0, 0.0, 0.0, 0.0])
     s.image(0.0, ["a"], [10.0, 5.0], [3.0])
     s.input(0.0, [0.2, 0.05, 0.0])
     s.input(0.2, [0.2, 0.05, 0.0])
     before = (s.time, s.state.copy(), s.counters, s.configuration.copy())
-    # A new track without a depth: refused.
-    with pytest.raises(vislink.VislinkError, match="depth"):
-        s.image(0.3, ["a", "b"], [[11.0, 5.0], [20.0, 5.0]])
+    with pytest.raises(vislink.VislinkError, match="does not"):
+        s.image(0.3, ["a"], [[11.0, 5.0]], [3.0])
     after = (s.time, s.state, s.counters, s.configuration)
     assert after[0] == before[0] and after[2] == before[2]
     assert np.array_equal(after[1], before[1]) and np.array_equal(after[3], before[3])

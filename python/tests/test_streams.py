@@ -124,9 +124,10 @@ def test_errors_raise_with_the_file_and_line(tmp_path):
         vislink.replay_streams(setup, inputs, tmp_path / "missing.csv")
     with pytest.raises(vislink.VislinkError, match=r"needs a \[noise\] table"):
         vislink.replay_streams(setup, inputs, tracks, scheme="ekf")
-    # A track born without its depth is refused at its line.
+    # A malformed number is refused at its line and column.
     text = tracks.read_text().splitlines()
-    text[1] = ",".join(text[1].split(",")[:4] + [""])
+    cells = text[1].split(",")
+    text[1] = ",".join(cells[:2] + ["1.2.3"] + cells[3:])
     tracks.write_text("\n".join(text) + "\n")
     with pytest.raises(vislink.VislinkError, match=r"tracks\.csv.*line 2"):
         vislink.replay_streams(setup, inputs, tracks)
@@ -196,8 +197,9 @@ def test_the_live_stream_estimator_refuses_with_the_reason():
         e.image(0.0, ["a"], [[1.0, 2.0]], [3.0])
     e.start(0.0)
     assert e.ids == [] and e.state.shape == (0, 3) and e.track("a") is None
-    with pytest.raises(vislink.VislinkError, match="`a`"):
-        e.image(0.0, ["a"], [[1.0, 2.0]])
+    # A birth without a depth waits for an observation that has one.
+    report = e.image(0.0, ["a"], [[1.0, 2.0]])
+    assert report["born"] == 0 and e.ids == []
     report = e.image(0.0, ["a"], [[1.0, 2.0]], [3.0])
     assert report["born"] == 1 and e.ids == ["a"]
     assert e.track("a").tolist() == [1.0, 2.0, 3.0]
