@@ -85,6 +85,23 @@ pub enum LogProblem {
     /// A cell that is NaN or infinite.
     #[error("{} is not finite", Short(*.0))]
     NonFinite(f64),
+    /// An image position farther from the principal point than any camera sees: `|X|` or
+    /// `|Y|` over [`MAX_FOCAL_LENGTHS`](crate::MAX_FOCAL_LENGTHS) focal lengths (a ray within
+    /// a microradian of the image plane), where the feature's rates would overflow.
+    #[error(
+        "{what} = {} px is beyond any image: |{what}| must be at most {} px ({} focal lengths)",
+        Short(*.value),
+        Short(*.limit),
+        Short(crate::MAX_FOCAL_LENGTHS)
+    )]
+    BeyondAnyImage {
+        /// Which coordinate (`X`, `Y`).
+        what: &'static str,
+        /// Its value, pixels (after undistortion, for a raw pixel).
+        value: f64,
+        /// The largest accepted, pixels.
+        limit: f64,
+    },
     /// `t` does not increase strictly.
     #[error(
         "t = {} s does not increase strictly (previous row: t = {} s)",

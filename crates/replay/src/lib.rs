@@ -156,6 +156,12 @@ mod streams;
 
 pub use error::{Column, LogProblem, ReplayError};
 pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
+
+/// The farthest an observed image position may be from the principal point, in focal
+/// lengths: `10⁶` (a ray a microradian from the image plane). Beyond it no camera sees a
+/// point, and the feature's rates (`X²/f`, `XY/f`) approach overflow; a TRACKS.csv row
+/// beyond it is refused at its cell.
+pub const MAX_FOCAL_LENGTHS: f64 = 1e6;
 pub use log_writer::LogWriter;
 pub use setup::{
     DEFAULT_MARGIN_PX, DEFAULT_MAX_MISSED, DEFAULT_MAX_MISSED_S, ReplaySetup, TrackLifecycle,
@@ -166,7 +172,7 @@ pub use streams::{
 };
 
 use estimates::EstimateWriter;
-use log::{Layout, Recent, Row, embedded_newlines, record_line};
+use log::{Layout, LogRecords, Recent, Row, record_line};
 use setup::Origin;
 use std::fs::File;
 use std::io::{Read, Write};
@@ -397,14 +403,59 @@ struct Fusion {
 }
 
 impl<'s> Run<'s> {
-    /// A problem of the log at `line`.
-    fn log_error(&self, line: u64, (column, problem): (Option<Column>, LogProblem)) -> ReplayError {
-        ReplayError::Log {
-            file: self.log_name.into(),
-            line,
-            column,
-            problem: Box::new(problem),
+    /// A replay of the log `log_name` laid out as `layout` by `reconstructor` (the filter,
+    /// if `filter`), nothing read yet.
+    fn new(
+        setup: &'s ReplaySetup,
+        log_name: &'s str,
+        layout: Layout,
+        reconstructor: Box<dyn Reconstructor>,
+        filter: bool,
+        mut summary: ReplaySummary,
+    ) -> Self {
+        let row = Row::new(&layout);
+        summary.points = layout.groups().len();
+        Run {
+            setup,
+            log_name,
+            previous_inputs: vec![0.0; row.inputs.len()],
+            configuration: setup.robot.start.clone(),
+            row,
+            layout,
+            reconstructor,
+            filter,
+            previous_line: 0,
+            summary,
         }
+    }
+
+    /// Replays the row just read at `line` (the first starts the reconstructor) and
+    /// writes its estimates.
+    fn replay_row<W: Write>(
+        &mut self,
+        line: u64,
+        writer: &mut EstimateWriter<W>,
+    ) -> Result<(), ReplayError> {
+        let fusion = if self.summary.rows == 0 {
+            self.start(line)?;
+            Fusion::default()
+        } else {
+            self.advance(line)?
+        };
+        let measured = self.row.fully_measured(&self.layout);
+        let summary = &mut self.summary;
+        summary.rows += 1;
+        summary.measured_rows += u64::from(measured);
+        summary.t_last = self.row.t;
+        summary.fault_rows += u64::from(fusion.flagged > 0);
+        self.previous_line = line;
+        std::mem::swap(&mut self.previous_inputs, &mut self.row.inputs);
+        writer.write_row(self, line, measured, &fusion)
+    }
+
+    /// A problem of the log at `line`.
+    fn log_error(&self, line: u64, problem: (Option<Column>, LogProblem)) -> ReplayError {
+        log_error(self.log_name, line, problem)
     }
 
     /// The row's values refused by the reconstructor (a state it cannot take), in the log's
@@ -555,6 +606,68 @@ impl<'s> Run<'s> {
     }
 }
 
+/// A problem of the log `file` at `line`, in the given column if one.
+fn log_error(
+    file: &str,
+    line: u64,
+    (column, problem): (Option<Column>, LogProblem),
+) -> ReplayError {
+    ReplayError::Log {
+        file: file.into(),
+        line,
+        column,
+        problem: Box::new(problem),
+    }
+}
+
+/// Refuses, at the header's line, a filter scheme whose working memory over `feature`
+/// exceeds the overrides' limit.
+fn check_filter_memory(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+    scheme_name: &str,
+    feature: &dyn Feature,
+    (log_name, header_line): (&str, u64),
+) -> Result<(), ReplayError> {
+    let needed = vislink_filter::Ekf::memory_bytes(feature, setup.robot.kinematics.input_dim());
+    memory::check(
+        || {
+            format!(
+                "the filter `{scheme_name}` over {} state components",
+                feature.dim()
+            )
+        },
+        needed,
+        overrides.memory_limit.unwrap_or(memory::DEFAULT_LIMIT),
+    )
+    .map_err(|source| ReplayError::Memory {
+        file: log_name.into(),
+        line: header_line,
+        source: Box::new(source),
+    })
+}
+
+impl ReplaySummary {
+    /// Nothing replayed yet: `setup`'s robot and precision, the scheme and its sub-steps.
+    fn empty(setup: &ReplaySetup, scheme: String, substeps: usize) -> Self {
+        ReplaySummary {
+            rows: 0,
+            measured_rows: 0,
+            points: 0,
+            robot: setup.robot_kind.clone(),
+            scheme,
+            substeps,
+            precision: setup.precision,
+            t_first: 0.0,
+            t_last: 0.0,
+            evaluations: 0,
+            fault_rows: 0,
+            out_of_view_rows: 0,
+            first_out_of_view: None,
+        }
+    }
+}
+
 /// The streaming core of [`replay_files`]: reads the log from `log` (named `log_name` in
 /// messages), writes the estimates to `out` (named `out_name`), one row at a time.
 ///
@@ -570,130 +683,32 @@ pub fn replay<R: Read, W: Write>(
 ) -> Result<ReplaySummary, ReplayError> {
     let (scheme_name, origin) = scheme_of(setup, overrides)?;
     let substeps = substeps_of(setup, overrides)?;
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .buffer_capacity(log::CSV_BUFFER)
-        .from_reader(Recent::new(log));
-    let header = reader
-        .headers()
-        .cloned()
-        .map_err(|e| read_failed(&reader, &e, log_name, None))?;
-    reader.get_mut().set_max_cells(header.len());
-    // The header is the first non-empty line (empty lines before it are skipped).
-    let header_line = record_line(&reader, embedded_newlines(&header));
-    // The feature sizes itself from its state columns: raw pixels `u<i>, v<i>` count as
-    // the `X<i>, Y<i>` they stand for.
-    let names: Vec<String> = header
-        .iter()
-        .map(|n| {
-            let n = n.trim();
-            pixels::state_name(n).unwrap_or_else(|| n.to_string())
-        })
-        .collect();
-    let feature = setup.feature(&names)?;
-    let log_error = |line: u64, (column, problem): (Option<Column>, LogProblem)| ReplayError::Log {
-        file: log_name.into(),
-        line,
-        column,
-        problem: Box::new(problem),
-    };
-    let layout = Layout::new(
-        &header,
-        &setup.robot,
-        &setup.robot_kind,
-        &setup.registry,
-        (feature.as_ref(), &setup.feature_kind),
-        setup.raw_image(),
-    )
-    .map_err(|p| log_error(header_line, p))?;
+    let mut records = LogRecords::open(log, log_name)?;
+    let feature = setup.feature(&records.state_names())?;
+    let layout = records.layout(setup, feature.as_ref())?;
     let filter = noise::predictor(&scheme_name).is_some();
     if filter {
-        let needed =
-            vislink_filter::Ekf::memory_bytes(feature.as_ref(), setup.robot.kinematics.input_dim());
-        memory::check(
-            || {
-                format!(
-                    "the filter `{scheme_name}` over {} state components",
-                    feature.dim()
-                )
-            },
-            needed,
-            overrides.memory_limit.unwrap_or(memory::DEFAULT_LIMIT),
-        )
-        .map_err(|source| ReplayError::Memory {
-            file: log_name.into(),
-            line: header_line,
-            source: Box::new(source),
-        })?;
+        let at = (log_name, records.header_line());
+        check_filter_memory(setup, overrides, &scheme_name, feature.as_ref(), at)?;
     }
     let reconstructor =
         build_reconstructor(setup, overrides, &scheme_name, origin, substeps, feature)?;
-
-    let mut writer = EstimateWriter::new(
-        out,
-        out_name,
-        &layout,
-        reconstructor.feature(),
-        filter,
-        setup,
-    )?;
-    let row = Row::new(&layout);
-    let mut run = Run {
-        setup,
-        log_name,
-        previous_inputs: vec![0.0; row.inputs.len()],
-        configuration: setup.robot.start.clone(),
-        row,
-        layout,
-        reconstructor,
-        filter,
-        previous_line: 0,
-        summary: ReplaySummary {
-            rows: 0,
-            measured_rows: 0,
-            points: 0,
-            robot: setup.robot_kind.clone(),
-            scheme: scheme_name,
-            substeps,
-            precision: setup.precision,
-            t_first: 0.0,
-            t_last: 0.0,
-            evaluations: 0,
-            fault_rows: 0,
-            out_of_view_rows: 0,
-            first_out_of_view: None,
-        },
-    };
-    run.summary.points = run.layout.groups().len();
-    let mut record = csv::StringRecord::new();
-    while reader
-        .read_record(&mut record)
-        .map_err(|e| read_failed(&reader, &e, log_name, Some(&header)))?
-    {
-        let line = record_line(&reader, embedded_newlines(&record));
+    let feature = reconstructor.feature();
+    let mut writer = EstimateWriter::new(out, out_name, &layout, feature, filter, setup)?;
+    let summary = ReplaySummary::empty(setup, scheme_name, substeps);
+    let mut run = Run::new(setup, log_name, layout, reconstructor, filter, summary);
+    while let Some(line) = records.next_record()? {
         run.row
-            .read(&record, &run.layout)
-            .map_err(|p| log_error(line, p))?;
-        let fusion = if run.summary.rows == 0 {
-            run.start(line)?;
-            Fusion::default()
-        } else {
-            run.advance(line)?
-        };
-        let measured = run.row.fully_measured(&run.layout);
-        run.summary.rows += 1;
-        run.summary.measured_rows += u64::from(measured);
-        run.summary.t_last = run.row.t;
-        run.summary.fault_rows += u64::from(fusion.flagged > 0);
-        run.previous_line = line;
-        std::mem::swap(&mut run.previous_inputs, &mut run.row.inputs);
-        writer.write_row(&mut run, line, measured, &fusion)?;
+            .read(records.record(), &run.layout)
+            .map_err(|p| log_error(log_name, line, p))?;
+        run.replay_row(line, &mut writer)?;
         if let Some(progress) = &overrides.progress {
             progress.add(1);
         }
     }
     if run.summary.rows == 0 {
-        return Err(log_error(header_line + 1, (None, LogProblem::NoRows)));
+        let line = records.header_line() + 1;
+        return Err(log_error(log_name, line, (None, LogProblem::NoRows)));
     }
     writer.finish()?;
     run.summary.evaluations = run.reconstructor.evaluations();

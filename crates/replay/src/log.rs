@@ -85,6 +85,196 @@ fn feature_columns(feature: &dyn Feature) -> String {
     names.join(", ")
 }
 
+/// A problem of the header, with its column if one.
+type HeaderProblem = (Option<Column>, LogProblem);
+
+/// What a log's header may hold for a robot and a feature: `t`, the robot's inputs and
+/// logged configuration entries (all required), the feature's components by name.
+struct Expected<'a> {
+    inputs: Vec<String>,
+    logged: Vec<String>,
+    components: HashMap<String, usize>,
+    kind: &'a str,
+    registry: &'a Registry,
+    feature: &'a dyn Feature,
+    feature_kind: &'a str,
+}
+
+/// The first column of each form of a point's image position (raw `u<i>` or state
+/// `X<i>`), to refuse a mix.
+#[derive(Default)]
+struct PixelForms {
+    raw: Option<Column>,
+    state: Option<Column>,
+}
+
+impl<'a> Expected<'a> {
+    fn new(
+        robot: &Robot,
+        (kind, registry): (&'a str, &'a Registry),
+        (feature, feature_kind): (&'a dyn Feature, &'a str),
+    ) -> Self {
+        let k = robot.kinematics.as_ref();
+        Expected {
+            inputs: (0..k.input_dim()).map(|i| k.input_name(i)).collect(),
+            logged: robot
+                .logged
+                .iter()
+                .map(|&i| k.configuration_name(i))
+                .collect(),
+            components: (0..feature.dim())
+                .map(|c| (feature.component_name(c), c))
+                .collect(),
+            kind,
+            registry,
+            feature,
+            feature_kind,
+        }
+    }
+
+    /// The required columns: `t`, the inputs, the logged configuration entries.
+    fn required(&self) -> Vec<String> {
+        let mut expected = vec!["t".to_string()];
+        expected.extend(self.inputs.iter().cloned());
+        expected.extend(self.logged.iter().cloned());
+        expected
+    }
+
+    /// The role of the column `name` (`column()` for messages), noting the pixel forms.
+    fn role(
+        &self,
+        name: &str,
+        column: impl Fn() -> Column,
+        forms: &mut PixelForms,
+    ) -> Result<Role, HeaderProblem> {
+        if name == "t" {
+            Ok(Role::Time)
+        } else if let Some(i) = self.inputs.iter().position(|c| c == name) {
+            Ok(Role::Input(i))
+        } else if let Some(i) = self.logged.iter().position(|c| c == name) {
+            Ok(Role::Configuration(i))
+        } else if let Some(&c) = self.components.get(name) {
+            if raw_name(name).is_some() && forms.state.is_none() {
+                forms.state = Some(column());
+            }
+            Ok(Role::Component(c))
+        } else if let Some(&c) = state_name(name).and_then(|n| self.components.get(&n)) {
+            forms.raw.get_or_insert_with(&column);
+            Ok(Role::Component(c))
+        } else if let Some(other) = self.registry.kind_with_log_column(self.kind, name) {
+            let problem = LogProblem::WrongRobotKind {
+                expected: self.kind.into(),
+                found: other.into(),
+                columns: self.required().join(", "),
+            };
+            Err((Some(column()), problem))
+        } else {
+            let expected = format!(
+                "{}, and the columns of the feature `{}`: {}",
+                self.required()[1..].join(", "),
+                self.feature_kind,
+                feature_columns(self.feature)
+            );
+            Err((Some(column()), LogProblem::UnknownColumn { expected }))
+        }
+    }
+
+    /// The role of every column of `header`, and the pixel forms seen: no column twice,
+    /// none unknown, every required one present.
+    fn roles(&self, header: &csv::StringRecord) -> Result<(Vec<Role>, PixelForms), HeaderProblem> {
+        let mut seen: HashMap<&str, usize> = HashMap::new();
+        let mut roles = Vec::with_capacity(header.len());
+        let mut forms = PixelForms::default();
+        for (j, name) in header.iter().map(str::trim).enumerate() {
+            let column = || Column {
+                index: j + 1,
+                name: name.to_string(),
+            };
+            if let Some(first) = seen.insert(name, j + 1) {
+                return Err((Some(column()), LogProblem::DuplicateColumn { first }));
+            }
+            roles.push(self.role(name, column, &mut forms)?);
+        }
+        for name in self.required() {
+            if !seen.contains_key(name.as_str()) {
+                return Err((None, LogProblem::MissingColumn(name)));
+            }
+        }
+        Ok((roles, forms))
+    }
+}
+
+impl PixelForms {
+    /// Whether the points are logged in raw pixels; a mix of both forms refused at the later
+    /// one's first column.
+    fn is_raw(self) -> Result<bool, HeaderProblem> {
+        if let (Some(raw), Some(state)) = (&self.raw, &self.state) {
+            let later = if raw.index > state.index { raw } else { state };
+            let problem = LogProblem::MixedPixelColumns {
+                raw: raw.name.clone(),
+                state: state.name.clone(),
+            };
+            return Err((Some(later.clone()), problem));
+        }
+        Ok(self.raw.is_some())
+    }
+}
+
+/// Refuses a feature of no component, or of more than [`MAX_COMPONENTS`].
+fn check_dim(dim: usize, feature_kind: &str) -> Result<(), HeaderProblem> {
+    if dim == 0 {
+        let feature = feature_kind.into();
+        return Err((None, LogProblem::NoFeatureColumns { feature }));
+    }
+    if dim > MAX_COMPONENTS {
+        let limit = MAX_COMPONENTS;
+        let problem = LogProblem::TooManyComponents {
+            components: dim,
+            limit,
+        };
+        return Err((None, problem));
+    }
+    Ok(())
+}
+
+/// The 0-based column of every state component of `feature`; a component without one
+/// refused, named in the log's form (`u<i>` in a raw-pixel log).
+fn component_columns(
+    roles: &[Role],
+    feature: &dyn Feature,
+    is_raw: bool,
+) -> Result<Vec<usize>, HeaderProblem> {
+    let mut columns = vec![usize::MAX; feature.dim()];
+    for (j, role) in roles.iter().enumerate() {
+        if let Role::Component(c) = *role {
+            columns[c] = j;
+        }
+    }
+    if let Some(c) = columns.iter().position(|&j| j == usize::MAX) {
+        let name = feature.component_name(c);
+        let name = match raw_name(&name) {
+            Some(raw) if is_raw => raw,
+            _ => name,
+        };
+        return Err((None, LogProblem::MissingColumn(name)));
+    }
+    Ok(columns)
+}
+
+/// The feature's groups of components (its Jacobian blocks), or one group of all if its
+/// blocks do not cover the state.
+fn groups(feature: &dyn Feature) -> Vec<(usize, usize)> {
+    let dim = feature.dim();
+    let mut groups = Vec::new();
+    feature
+        .jacobian_layout()
+        .for_each_block(dim, |offset, size| groups.push((offset, size)));
+    if groups.iter().map(|g| g.1).sum::<usize>() != dim {
+        groups = vec![(0, dim)];
+    }
+    groups
+}
+
 impl Layout {
     /// The layout of `header` for `robot` (of kind `kind`, looked up among `registry`'s for
     /// a column of another kind) and `feature` (of kind `feature_kind`), or the first problem
@@ -97,130 +287,18 @@ impl Layout {
         registry: &Registry,
         feature: (&dyn Feature, &str),
         image: RawImage,
-    ) -> Result<Self, (Option<Column>, LogProblem)> {
-        let (feature, feature_kind) = feature;
+    ) -> Result<Self, HeaderProblem> {
         if header.is_empty() || (header.len() == 1 && header[0].trim().is_empty()) {
             return Err((None, LogProblem::NoHeader));
         }
-        let k = robot.kinematics.as_ref();
-        let inputs: Vec<String> = (0..k.input_dim()).map(|i| k.input_name(i)).collect();
-        let logged: Vec<String> = robot
-            .logged
-            .iter()
-            .map(|&i| k.configuration_name(i))
-            .collect();
-        let mut expected = vec!["t".to_string()];
-        expected.extend(inputs.iter().cloned());
-        expected.extend(logged.iter().cloned());
+        let expected = Expected::new(robot, (kind, registry), feature);
+        let (roles, forms) = expected.roles(header)?;
+        let is_raw = forms.is_raw()?;
+        let (feature, feature_kind) = feature;
         let dim = feature.dim();
-        let components: HashMap<String, usize> =
-            (0..dim).map(|c| (feature.component_name(c), c)).collect();
-        let mut seen: HashMap<&str, usize> = HashMap::new();
-        let mut roles = Vec::with_capacity(header.len());
-        // The first column of each form of a point's image position, to refuse a mix.
-        let (mut first_raw, mut first_state): (Option<Column>, Option<Column>) = (None, None);
-        for (j, name) in header.iter().map(str::trim).enumerate() {
-            let column = || Column {
-                index: j + 1,
-                name: name.to_string(),
-            };
-            if let Some(first) = seen.insert(name, j + 1) {
-                return Err((Some(column()), LogProblem::DuplicateColumn { first }));
-            }
-            let role = if name == "t" {
-                Role::Time
-            } else if let Some(i) = inputs.iter().position(|c| c == name) {
-                Role::Input(i)
-            } else if let Some(i) = logged.iter().position(|c| c == name) {
-                Role::Configuration(i)
-            } else if let Some(&c) = components.get(name) {
-                if raw_name(name).is_some() && first_state.is_none() {
-                    first_state = Some(column());
-                }
-                Role::Component(c)
-            } else if let Some(&c) = state_name(name).and_then(|n| components.get(&n)) {
-                if first_raw.is_none() {
-                    first_raw = Some(column());
-                }
-                Role::Component(c)
-            } else if let Some(other) = registry.kind_with_log_column(kind, name) {
-                return Err((
-                    Some(column()),
-                    LogProblem::WrongRobotKind {
-                        expected: kind.into(),
-                        found: other.into(),
-                        columns: expected.join(", "),
-                    },
-                ));
-            } else {
-                return Err((
-                    Some(column()),
-                    LogProblem::UnknownColumn {
-                        expected: format!(
-                            "{}, and the columns of the feature `{feature_kind}`: {}",
-                            expected[1..].join(", "),
-                            feature_columns(feature)
-                        ),
-                    },
-                ));
-            };
-            roles.push(role);
-        }
-        for name in &expected {
-            if !seen.contains_key(name.as_str()) {
-                return Err((None, LogProblem::MissingColumn(name.clone())));
-            }
-        }
-        if let (Some(raw), Some(state)) = (&first_raw, &first_state) {
-            let later = if raw.index > state.index { raw } else { state };
-            return Err((
-                Some(later.clone()),
-                LogProblem::MixedPixelColumns {
-                    raw: raw.name.clone(),
-                    state: state.name.clone(),
-                },
-            ));
-        }
-        let is_raw = first_raw.is_some();
-        if dim == 0 {
-            return Err((
-                None,
-                LogProblem::NoFeatureColumns {
-                    feature: feature_kind.into(),
-                },
-            ));
-        }
-        if dim > MAX_COMPONENTS {
-            return Err((
-                None,
-                LogProblem::TooManyComponents {
-                    components: dim,
-                    limit: MAX_COMPONENTS,
-                },
-            ));
-        }
-        let mut component_columns = vec![usize::MAX; dim];
-        for (j, role) in roles.iter().enumerate() {
-            if let Role::Component(c) = *role {
-                component_columns[c] = j;
-            }
-        }
-        if let Some(c) = component_columns.iter().position(|&j| j == usize::MAX) {
-            let name = feature.component_name(c);
-            let name = match raw_name(&name) {
-                Some(raw) if is_raw => raw,
-                _ => name,
-            };
-            return Err((None, LogProblem::MissingColumn(name)));
-        }
-        let (pixels, raw_pairs) = raw_pairs(feature, &components, is_raw);
-        let mut groups = Vec::new();
-        feature
-            .jacobian_layout()
-            .for_each_block(dim, |offset, size| groups.push((offset, size)));
-        if groups.iter().map(|g| g.1).sum::<usize>() != dim {
-            groups = vec![(0, dim)];
-        }
+        check_dim(dim, feature_kind)?;
+        let component_columns = component_columns(&roles, feature, is_raw)?;
+        let (pixels, raw_pairs) = raw_pairs(feature, &expected.components, is_raw);
         Ok(Layout {
             roles,
             names: header.iter().map(|n| n.trim().to_string()).collect(),
@@ -228,9 +306,9 @@ impl Layout {
             measured: (0..dim)
                 .map(|c| feature.component_kind(c) == ComponentKind::Measured)
                 .collect(),
-            groups,
-            inputs: inputs.len(),
-            configuration: logged.len(),
+            groups: groups(feature),
+            inputs: expected.inputs.len(),
+            configuration: expected.logged.len(),
             pixels,
             raw: is_raw.then_some(image),
             raw_pairs,
@@ -666,4 +744,86 @@ pub(crate) fn embedded_newlines(record: &csv::StringRecord) -> u64 {
         .iter()
         .map(|cell| cell.bytes().filter(|&b| b == b'\n').count() as u64)
         .sum()
+}
+
+/// A log's records read one at a time through [`Recent`], each with its line: the header
+/// first (the first non-empty line), then the rows.
+pub(crate) struct LogRecords<R> {
+    reader: csv::Reader<Recent<R>>,
+    file: String,
+    header: csv::StringRecord,
+    header_line: u64,
+    record: csv::StringRecord,
+}
+
+impl<R: std::io::Read> LogRecords<R> {
+    /// The log `log` (named `file` in messages), its header read.
+    pub(crate) fn open(log: R, file: &str) -> Result<Self, crate::ReplayError> {
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .buffer_capacity(CSV_BUFFER)
+            .from_reader(Recent::new(log));
+        let header = reader
+            .headers()
+            .cloned()
+            .map_err(|e| crate::read_failed(&reader, &e, file, None))?;
+        reader.get_mut().set_max_cells(header.len());
+        // Empty lines before the header are skipped.
+        let header_line = record_line(&reader, embedded_newlines(&header));
+        Ok(LogRecords {
+            reader,
+            file: file.to_string(),
+            header,
+            header_line,
+            record: csv::StringRecord::new(),
+        })
+    }
+
+    /// The header's line.
+    pub(crate) fn header_line(&self) -> u64 {
+        self.header_line
+    }
+
+    /// The header's names as the feature sizes itself from them: raw pixels `u<i>, v<i>`
+    /// counted as the `X<i>, Y<i>` they stand for.
+    pub(crate) fn state_names(&self) -> Vec<String> {
+        self.header
+            .iter()
+            .map(|n| {
+                let n = n.trim();
+                state_name(n).unwrap_or_else(|| n.to_string())
+            })
+            .collect()
+    }
+
+    /// The header's layout for `setup`'s robot and `feature`, refused at the header's line.
+    pub(crate) fn layout(
+        &self,
+        setup: &crate::ReplaySetup,
+        feature: &dyn Feature,
+    ) -> Result<Layout, crate::ReplayError> {
+        Layout::new(
+            &self.header,
+            &setup.robot,
+            &setup.robot_kind,
+            &setup.registry,
+            (feature, &setup.feature_kind),
+            setup.raw_image(),
+        )
+        .map_err(|p| crate::log_error(&self.file, self.header_line, p))
+    }
+
+    /// Reads the next row: its line, or `None` at the end.
+    pub(crate) fn next_record(&mut self) -> Result<Option<u64>, crate::ReplayError> {
+        let more = self
+            .reader
+            .read_record(&mut self.record)
+            .map_err(|e| crate::read_failed(&self.reader, &e, &self.file, Some(&self.header)))?;
+        Ok(more.then(|| record_line(&self.reader, embedded_newlines(&self.record))))
+    }
+
+    /// The row just read.
+    pub(crate) fn record(&self) -> &csv::StringRecord {
+        &self.record
+    }
 }

@@ -77,3 +77,31 @@ fn inputs_no_integration_survives_are_cited_at_their_row() {
         "{m}"
     );
 }
+
+#[test]
+fn an_image_position_beyond_any_image_is_refused_at_its_cell() {
+    // f = 800 px: beyond 10^6 focal lengths (8e8 px) no camera sees a point.
+    for (odd, column) in [
+        ("0.05,p500,1e300,1,2", "column 3 `X`"),
+        ("0.05,p500,1,-1e300,2", "column 4 `Y`"),
+        ("0.05,p500,8.1e8,1,2", "column 3 `X`"),
+    ] {
+        let m = replay(INPUTS, &tracks(600, 500, odd));
+        assert!(
+            m.contains("tracks.csv: line 502")
+                && m.contains(column)
+                && m.contains("beyond any image"),
+            "{m}"
+        );
+        assert!(!m.contains("000000000"), "{m}");
+    }
+    // Raw pixels of the ideal camera: u = 1e300 is refused at its own cell too.
+    let raw = "t,id,u,v,z\n0.05,a,1,1,2\n0.05,b,1e300,1,2\n";
+    let m = replay(INPUTS, raw);
+    assert!(
+        m.contains("tracks.csv: line 3") && m.contains("column 3 `u`") && m.contains("beyond"),
+        "{m}"
+    );
+    // Within the bound, a far point is a point (accepted, not refused).
+    assert!(run(INPUTS, &tracks(3, 1, "0.05,p1,7.9e8,1,2"), false).is_ok());
+}

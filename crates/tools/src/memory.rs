@@ -73,128 +73,97 @@ pub fn check(what: impl FnOnce() -> String, needed: u64, limit: u64) -> Result<(
     }
 }
 
-/// Bytes a live track of a stream replay holds besides its state: its record (label,
-/// birth and last-seen times, flags) and its entry in the label index.
-pub const TRACK_BYTES: u64 = 192;
-
-/// Bytes a track's record takes in each history entry (the entry's copy of the live
-/// tracks).
-pub const TRACK_RECORD_BYTES: u64 = 64;
-
 /// Bytes a stream replay holds whatever its tracks: the program, its libraries, the readers'
 /// and writers' buffers (a replay refused at its first image stays near 13 MiB resident).
 pub const STREAM_BASE_BYTES: u64 = 16 << 20;
 
+/// The stream estimator's own estimate of its heap: `(live tracks, input rate in Hz, image
+/// rate in Hz) -> bytes` (the replay passes `vislink_stream::StreamEstimator::memory_bytes`
+/// with its robot's sizes, history and scheme).
+pub type StreamEstimate = Box<dyn Fn(usize, f64, f64) -> u64 + Send + Sync>;
+
 /// What a stream replay holds as tracks come and go, checked against its limit before each
-/// image is fused: an estimate from what the stream estimator shows of itself (its live
-/// tracks, the length of its covariance) and the filter's own figure
-/// ([`vislink_filter::Ekf::memory_bytes`] of the live tracks as points).
-///
-/// With `n` live tracks after the image (those live now and every label of the image not
-/// live yet), `E` events (input rows and images) within the last `history` seconds, and
-/// `c(n)` the covariance's length:
-///
-/// `bytes = BASE + n · TRACK_BYTES + 9/8 · (E + 3) · (8 · (3n + c(n)) + n · RECORD) + filter(n)`,
-///
-/// ([`STREAM_BASE_BYTES`], [`TRACK_BYTES`], [`TRACK_RECORD_BYTES`]) assuming every history
-/// entry keeps a copy of the state, of the track records and of the covariance (an upper
-/// bound where a history stores less), two spare entries beside the present one, and an
-/// eighth more for the allocator's slack. `c(n)` follows the covariance's own growth: `c_0 ·
-/// n / n_0` if the covariance now holds `c_0 < 9 n_0²` numbers for `n_0` tracks (per-track
-/// blocks), the dense `9n²` otherwise, and before any track is live the growth of the
-/// filter's figure between 100 and 200 points decides (quadratic: dense).
-#[derive(Debug, Clone)]
+/// image is fused: [`STREAM_BASE_BYTES`] plus the stream estimator's own estimate
+/// ([`StreamEstimate`]) at the tracks live after the image (those live now and every label
+/// of the image not live yet), and the rates of the input rows and images seen within the
+/// last `history` seconds (the history's entries are what the rates fill it with).
 pub struct StreamBudget {
     limit: u64,
     history: f64,
-    /// With the filter: the robot's input count.
-    filter_inputs: Option<usize>,
-    /// The instants of the events within the history, oldest first.
-    events: std::collections::VecDeque<f64>,
+    estimate: StreamEstimate,
+    /// The instants of the input rows and of the images within the history, oldest first.
+    inputs: std::collections::VecDeque<f64>,
+    images: std::collections::VecDeque<f64>,
 }
 
-/// The filter's working memory at `tracks` live tracks, bytes.
-fn filter_bytes(tracks: usize, inputs: usize) -> u64 {
-    let Ok(camera) = vislink_core::Camera::new(1.0) else {
-        return 0;
-    };
-    vislink_filter::Ekf::memory_bytes(&vislink_features::Points::new(camera, tracks), inputs)
+impl std::fmt::Debug for StreamBudget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamBudget")
+            .field("limit", &self.limit)
+            .field("history", &self.history)
+            .field("inputs", &self.inputs.len())
+            .field("images", &self.images.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Forgets the instants of `events` older than `history` before `t`, then notes `t`.
+fn note(events: &mut std::collections::VecDeque<f64>, history: f64, t: f64) {
+    while events.front().is_some_and(|&old| old < t - history) {
+        events.pop_front();
+    }
+    events.push_back(t);
 }
 
 impl StreamBudget {
-    /// The budget of a replay under `limit` bytes keeping `history` seconds of events, with
-    /// the filter on a robot of `filter_inputs` inputs (`None` for a plain scheme).
-    pub fn new(limit: u64, history: f64, filter_inputs: Option<usize>) -> Self {
+    /// The budget of a replay under `limit` bytes keeping `history` seconds of events, the
+    /// estimator's heap given by `estimate`.
+    pub fn new(limit: u64, history: f64, estimate: StreamEstimate) -> Self {
         StreamBudget {
             limit,
             history,
-            filter_inputs,
-            events: std::collections::VecDeque::new(),
+            estimate,
+            inputs: std::collections::VecDeque::new(),
+            images: std::collections::VecDeque::new(),
         }
     }
 
-    /// Notes an event (an input row, an image) at `t`, forgetting those older than the
-    /// history.
-    pub fn event(&mut self, t: f64) {
-        while self
-            .events
-            .front()
-            .is_some_and(|&old| old < t - self.history)
-        {
-            self.events.pop_front();
-        }
-        self.events.push_back(t);
+    /// Notes an input row at `t`, forgetting the events older than the history.
+    pub fn input(&mut self, t: f64) {
+        note(&mut self.inputs, self.history, t);
     }
 
-    /// The estimate at `tracks` live tracks, given the tracks live now and the covariance's
-    /// length now (`None` for a plain scheme), bytes.
-    pub fn bytes(&self, tracks: usize, (live, covariance): (usize, Option<usize>)) -> u64 {
-        let n = tracks as u128;
-        let c = match (covariance, self.filter_inputs) {
-            (None, _) | (_, None) => 0,
-            (Some(c0), Some(_)) if live > 0 && (c0 as u128) < 9 * (live as u128).pow(2) => {
-                c0 as u128 * n / live as u128
-            }
-            (Some(_), Some(_)) if live > 0 => 9 * n * n,
-            (Some(_), Some(inputs)) => {
-                let (a, b) = (filter_bytes(100, inputs), filter_bytes(200, inputs));
-                if b > 3 * a { 9 * n * n } else { 9 * n }
-            }
-        };
-        let entries = self.events.len() as u128 + 3;
-        let filter = self.filter_inputs.map_or(0, |u| filter_bytes(tracks, u));
-        let history = entries * (8 * (3 * n + c) + n * u128::from(TRACK_RECORD_BYTES));
-        let total = u128::from(STREAM_BASE_BYTES)
-            + n * u128::from(TRACK_BYTES)
-            + history * 9 / 8
-            + u128::from(filter);
-        u64::try_from(total).unwrap_or(u64::MAX)
+    /// The rate of `count` events within the history, Hz (none without a history).
+    fn rate(&self, count: usize) -> f64 {
+        if self.history > 0.0 {
+            count as f64 / self.history
+        } else {
+            0.0
+        }
+    }
+
+    /// The estimate at `tracks` live tracks and the rates seen so far, bytes.
+    pub fn bytes(&self, tracks: usize) -> u64 {
+        let input_hz = self.rate(self.inputs.len());
+        let image_hz = self.rate(self.images.len());
+        STREAM_BASE_BYTES.saturating_add((self.estimate)(tracks, input_hz, image_hz))
     }
 
     /// Notes the image at `t` and refuses it if the replay would then hold more than the
-    /// limit ([`bytes`](Self::bytes)).
+    /// limit ([`bytes`](Self::bytes)) with `tracks` live tracks.
     ///
     /// # Errors
-    /// [`ToolsError::TooMuchMemory`], naming the tracks and the history entries.
-    pub fn check_image(
-        &mut self,
-        t: f64,
-        tracks: usize,
-        now: (usize, Option<usize>),
-    ) -> Result<(), ToolsError> {
-        self.event(t);
-        let needed = self.bytes(tracks, now);
+    /// [`ToolsError::TooMuchMemory`], naming the tracks and the history's events.
+    pub fn check_image(&mut self, t: f64, tracks: usize) -> Result<(), ToolsError> {
+        note(&mut self.images, self.history, t);
+        let needed = self.bytes(tracks);
         check(
             || {
                 format!(
-                    "the stream replay at this image ({tracks} live tracks{}, {} history \
-                     entries within {} s)",
-                    if self.filter_inputs.is_some() {
-                        " with the filter's covariance"
-                    } else {
-                        ""
-                    },
-                    self.events.len(),
+                    "the stream replay at this image ({tracks} live tracks, {} input rows and \
+                     {} images within the history of {} s)",
+                    self.inputs.len(),
+                    self.images.len(),
                     vislink_core::text::Short(self.history)
                 )
             },
@@ -223,30 +192,27 @@ mod tests {
     }
 
     #[test]
-    fn the_stream_budget_grows_with_the_tracks_and_the_history() {
-        let mut b = StreamBudget::new(64 << 20, 1.0, Some(6));
-        // Before any track: the filter's figure says dense (quadratic).
-        b.event(0.0);
-        let dense = b.bytes(600, (0, Some(0)));
-        // 600 tracks, a 1800 × 1800 covariance kept twice (now, one history entry) and the
-        // filter's five dense matrices: well over 64 MiB.
-        assert!(dense > 2 * 8 * 1800 * 1800 + 5 * 8 * 1800 * 1800, "{dense}");
-        // Per-track blocks (9 numbers a track, 10 live) grow linearly: the two estimates
-        // differ by the covariance's two copies exactly.
-        let blocks = b.bytes(600, (10, Some(90)));
-        assert_eq!(dense - blocks, 4 * 8 * (9 * 600 * 600 - 9 * 600) * 9 / 8);
-        assert!(b.check_image(0.01, 600, (0, Some(0))).is_err());
-        assert!(b.check_image(0.02, 10, (0, Some(0))).is_ok());
-        // Events older than the history are forgotten.
+    fn the_stream_budget_follows_the_estimate_at_the_rates_seen() {
+        // An estimate that shows its arguments: 1000 bytes a track, 10 a hertz of inputs,
+        // 100 a hertz of images.
+        let estimate: StreamEstimate = Box::new(|n, inputs, images| {
+            (1000.0 * n as f64 + 10.0 * inputs + 100.0 * images) as u64
+        });
+        let mut b = StreamBudget::new(STREAM_BASE_BYTES + 1_000_000, 1.0, estimate);
         for k in 0..1000 {
-            b.event(f64::from(k) * 0.01);
+            b.input(f64::from(k) * 0.01);
         }
-        assert_eq!(b.events.len(), 101);
-        let plain = StreamBudget::new(64 << 20, 1.0, None);
-        let record = 8 * 30 + 10 * TRACK_RECORD_BYTES;
-        assert_eq!(
-            plain.bytes(10, (0, None)),
-            STREAM_BASE_BYTES + 10 * TRACK_BYTES + 3 * record * 9 / 8
+        // Events older than the history are forgotten: 101 inputs within the last second.
+        assert_eq!(b.inputs.len(), 101);
+        assert!(b.check_image(9.99, 10).is_ok());
+        assert_eq!(b.bytes(10), STREAM_BASE_BYTES + 10_000 + 1010 + 100);
+        let e = b.check_image(9.995, 999).unwrap_err().to_string();
+        assert!(
+            e.contains("999 live tracks") && e.contains("2 images"),
+            "{e}"
         );
+        // Without a history the rates are zero.
+        let plain = StreamBudget::new(0, 0.0, Box::new(|n, a, b| (n as f64 + a + b) as u64));
+        assert_eq!(plain.bytes(7), STREAM_BASE_BYTES + 7);
     }
 }

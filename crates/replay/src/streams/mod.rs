@@ -3,20 +3,18 @@
 //! streams"), fed to a [`StreamEstimator`] in the order a live loop would have received them.
 
 mod read;
+mod run;
 mod write;
 
 use crate::{LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
-use read::{Image, Images, Table, input_columns, problem};
+use read::{Image, problem};
 use std::fs::File;
 use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::text::echo;
 use vislink_io::Input;
-use vislink_stream::{
-    Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter, TrackEventKind,
-};
+use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter};
 use vislink_tools::noise;
-use write::{Associations, Estimates};
 
 /// What a stream replay did.
 #[derive(Debug, Clone, PartialEq)]
@@ -313,189 +311,20 @@ pub fn replay_streams_with<R1: Read, R2: Read, W: Write>(
     options: StreamOptions,
     inputs: (R1, &str),
     tracks: (R2, &str),
-    (out, out_name): (W, &str),
+    out: (W, &str),
     associations: Option<(&mut dyn Write, &str)>,
 ) -> Result<StreamSummary, ReplayError> {
-    let (mut stream, scheme_name, substeps) = stream_estimator(setup, overrides)?;
-    let mut associations = associations
-        .map(|(out, name)| Associations::new(out, name, stream.covariance().is_some()))
-        .transpose()?;
-    let mut inputs = Table::open(inputs.0, inputs.1)?;
-    let columns = input_columns(&inputs, setup)?;
-    let mut images = Images::new(Table::open(tracks.0, tracks.1)?, setup)?;
-    let raw = images.columns.raw.clone();
-    let filtered = stream.covariance().is_some();
-    let mut est = Estimates::new(out, out_name, raw, filtered)?;
-    let mut summary = StreamSummary::empty(scheme_name, substeps);
-    let k = setup.robot.kinematics.as_ref();
-    let mut values = vec![0.0; columns.inputs.len()];
-    let mut logged: Vec<(usize, f64)> = Vec::with_capacity(columns.logged.len());
-    let mut image = Image {
-        t: 0.0,
-        arrival: 0.0,
-        line: 0,
-        ids: Vec::new(),
-        values: Vec::new(),
-        lines: Vec::new(),
+    let files = run::Files {
+        inputs,
+        tracks,
+        out,
+        associations,
     };
-    let mut previous: Option<f64> = None;
-    let mut budget = vislink_tools::memory::StreamBudget::new(
-        overrides
-            .memory_limit
-            .unwrap_or(vislink_tools::memory::DEFAULT_LIMIT),
-        setup.history,
-        filtered.then(|| k.input_dim()),
-    );
-    // The INPUTS.csv line whose inputs the estimator holds (0 before the first).
-    let mut held = 0;
-    while inputs.next()? {
-        let t = inputs.number(columns.t)?;
-        if let Some(before) = previous
-            && t <= before
-        {
-            return Err(inputs.error(
-                Some(columns.t),
-                LogProblem::TimeNotIncreasing {
-                    t,
-                    previous: before,
-                },
-            ));
-        }
-        for (v, &j) in values.iter_mut().zip(&columns.inputs) {
-            *v = inputs.number(j)?;
-        }
-        logged.clear();
-        for &(j, i) in &columns.logged {
-            logged.push((i, inputs.number(j)?));
-        }
-        let line = inputs.line;
-        if previous.is_none() {
-            let mut q = setup.robot.start.clone();
-            for &(i, v) in &logged {
-                q[i] = v;
-            }
-            k.check_configuration(&q).map_err(|e| {
-                inputs.error(
-                    None,
-                    LogProblem::Refused {
-                        message: e.to_string(),
-                        error: e,
-                    },
-                )
-            })?;
-            stream
-                .start(t, &q)
-                .map_err(|e| stream_error(&inputs.name, line, e))?;
-            summary.t_first = t;
-        }
-        // Every image that reached the controller by this row, in arrival order.
-        while images.next_until(t, &mut image)? {
-            summary.images += 1;
-            // The filter fuses the image positions of its live tracks, not their depths: an
-            // RGB-D tracker's depth of a live track is left out rather than refused.
-            let obs: Vec<Observation<'_>> = image
-                .ids
-                .iter()
-                .zip(&image.values)
-                .map(|(id, &(x, y, z))| {
-                    let z = z.filter(|_| !(filtered && stream.track(id).is_some()));
-                    Observation { id, x, y, z }
-                })
-                .collect();
-            let unlabelled = image.ids.iter().filter(|id| id.is_empty()).count();
-            summary.observations += (obs.len() - unlabelled) as u64;
-            summary.unlabelled += unlabelled as u64;
-            let born = obs
-                .iter()
-                .filter(|o| !o.id.is_empty() && stream.track(o.id).is_none())
-                .count();
-            let live = stream.tracks().len();
-            budget
-                .check_image(
-                    image.t,
-                    live + born,
-                    (live, stream.covariance().map(<[f64]>::len)),
-                )
-                .map_err(|source| ReplayError::Memory {
-                    file: images.table.name.clone(),
-                    line: image.line,
-                    source: Box::new(source),
-                })?;
-            let report = stream
-                .image(image.t, &obs)
-                .map_err(|e| image_error(&images.table.name, &image, (&inputs.name, held), e))?;
-            for event in stream.track_events() {
-                let line = image.lines.get(event.index).copied().unwrap_or(image.line);
-                if options.strict {
-                    let e = event.error(image.t);
-                    return Err(stream_error(&images.table.name, line, e));
-                }
-                let first = match event.kind {
-                    TrackEventKind::WaitsForDepth => &mut summary.first_waiting_line,
-                    TrackEventKind::Reborn => &mut summary.first_reborn_line,
-                };
-                first.get_or_insert(line);
-            }
-            if unlabelled > 0 && !report.too_old {
-                let a = stream.last_association();
-                if let Some(c) = a.correction {
-                    let shift = correction_at_centroid(&c, &obs);
-                    summary.largest_correction_px = summary.largest_correction_px.max(shift);
-                }
-                if let Some(out) = associations.as_mut() {
-                    out.write(&image, a)?;
-                }
-            }
-        }
-        budget.event(t);
-        stream.input(t, &values, &logged).map_err(|e| match e {
-            StreamError::Integration { .. } if held > 0 => stream_error(&inputs.name, held, e),
-            e => stream_error(&inputs.name, line, e),
-        })?;
-        held = line;
-        summary.max_live = summary.max_live.max(stream.tracks().len());
-        est.write(t, &stream, previous)?;
-        previous = Some(t);
-        summary.input_rows += 1;
-        if let Some(progress) = &overrides.progress {
-            progress.add(1);
-        }
-        summary.t_last = t;
+    let mut run = run::Run::open(setup, overrides, options, files)?;
+    while run.next_input_row()? {
+        run.replay_input_row()?;
     }
-    if summary.input_rows == 0 {
-        return Err(problem(
-            &inputs.name,
-            inputs.line + 1,
-            None,
-            LogProblem::NoRows,
-        ));
-    }
-    while images.next_until(f64::INFINITY, &mut image)? {
-        summary.after_end += 1;
-    }
-    est.csv.flush().map_err(|e| ReplayError::Output {
-        file: est.name.clone(),
-        message: e.to_string(),
-    })?;
-    if let Some(a) = associations.as_mut() {
-        a.csv.flush().map_err(|e| ReplayError::Output {
-            file: a.name.clone(),
-            message: e.to_string(),
-        })?;
-    }
-    let counters = stream.counters();
-    summary.births = counters.births;
-    summary.deaths = counters.deaths;
-    summary.late_images = counters.late_images;
-    summary.too_old_images = counters.too_old_images;
-    summary.associated = counters.associated;
-    summary.unassigned = counters.unassigned;
-    summary.flagged = counters.flagged;
-    summary.waiting = counters.waiting;
-    summary.reborn = counters.reborn;
-    summary.retired = counters.retired;
-    summary.estimate_rows = est.rows;
-    Ok(summary)
+    run.finish()
 }
 
 /// The shift of correction `c` at the centroid of the unlabelled detections of `obs`.

@@ -134,6 +134,9 @@ pub(super) struct TrackColumns {
     pub(super) source: Option<usize>,
     /// The raw image, for `u, v` columns.
     pub(super) raw: Option<RawImage>,
+    /// The largest `|X|`, `|Y|` accepted, pixels ([`crate::MAX_FOCAL_LENGTHS`] focal
+    /// lengths).
+    pub(super) limit: f64,
 }
 
 /// One image: the observations of one exposure time, in file order.
@@ -230,6 +233,7 @@ impl<R: Read> Images<R> {
                 arrival,
                 source,
                 raw,
+                limit: crate::MAX_FOCAL_LENGTHS * setup.camera.focal_px(),
             },
             pending: None,
             done: false,
@@ -297,6 +301,13 @@ impl<R: Read> Images<R> {
                 .map_err(|p| table.error(Some(c.x), p))?,
             None => (a, b),
         };
+        for (what, value) in [("X", x), ("Y", y)] {
+            if !(value.abs() <= c.limit) {
+                let j = if what == "X" { c.x } else { c.y };
+                let limit = c.limit;
+                return Err(table.error(Some(j), LogProblem::BeyondAnyImage { what, value, limit }));
+            }
+        }
         Ok(Some(Row {
             t,
             arrival,
