@@ -153,6 +153,7 @@ mod log_writer;
 mod pixels;
 mod setup;
 mod streams;
+mod tables;
 
 pub use error::{Column, LogProblem, ReplayError};
 pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
@@ -167,9 +168,11 @@ pub use setup::{
     DEFAULT_MARGIN_PX, DEFAULT_MAX_MISSED, DEFAULT_MAX_MISSED_S, ReplaySetup, TrackLifecycle,
 };
 pub use streams::{
-    STREAM_CAPACITY, StreamOptions, StreamSummary, replay_stream_files, replay_stream_files_with,
-    replay_streams, replay_streams_with, stream_estimator,
+    STREAM_CAPACITY, StreamOptions, StreamSummary, TracksTable, capacity_under, read_tracks,
+    replay_stream_files, replay_stream_files_with, replay_streams, replay_streams_with,
+    stream_estimator, write_tracks,
 };
+pub use tables::{LogTable, read_log, write_log};
 
 use estimates::EstimateWriter;
 use log::{Layout, LogRecords, Recent, Row, record_line};
@@ -494,16 +497,8 @@ impl<'s> Run<'s> {
 
     /// The first row: every component given, the reconstructor started there.
     fn start(&mut self, line: u64) -> Result<(), ReplayError> {
-        let dim = self.layout.dim();
-        for c in 0..dim {
-            if !self.row.mask[c] {
-                let problem = if self.layout.is_measured(c) {
-                    LogProblem::NoStartFeature
-                } else {
-                    LogProblem::NoStartDepth
-                };
-                return Err(self.log_error(line, (Some(self.layout.component_column(c)), problem)));
-            }
+        if let Some(problem) = self.layout.missing_at_start(&self.row) {
+            return Err(self.log_error(line, problem));
         }
         for (v, &index) in self.row.configuration.iter().zip(&self.setup.robot.logged) {
             self.configuration[index] = *v;

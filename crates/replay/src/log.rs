@@ -207,7 +207,7 @@ impl<'a> Expected<'a> {
 impl PixelForms {
     /// Whether the points are logged in raw pixels; a mix of both forms refused at the later
     /// one's first column.
-    fn is_raw(self) -> Result<bool, HeaderProblem> {
+    fn into_is_raw(self) -> Result<bool, HeaderProblem> {
         if let (Some(raw), Some(state)) = (&self.raw, &self.state) {
             let later = if raw.index > state.index { raw } else { state };
             let problem = LogProblem::MixedPixelColumns {
@@ -293,7 +293,7 @@ impl Layout {
         }
         let expected = Expected::new(robot, (kind, registry), feature);
         let (roles, forms) = expected.roles(header)?;
-        let is_raw = forms.is_raw()?;
+        let is_raw = forms.into_is_raw()?;
         let (feature, feature_kind) = feature;
         let dim = feature.dim();
         check_dim(dim, feature_kind)?;
@@ -313,6 +313,23 @@ impl Layout {
             raw: is_raw.then_some(image),
             raw_pairs,
         })
+    }
+
+    /// The header's names, trimmed.
+    pub(crate) fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The first component a first row must give and `row` does not: a measured one
+    /// ([`LogProblem::NoStartFeature`]) or a hidden one ([`LogProblem::NoStartDepth`]).
+    pub(crate) fn missing_at_start(&self, row: &Row) -> Option<HeaderProblem> {
+        let c = (0..self.dim()).find(|&c| !row.mask[c])?;
+        let problem = if self.is_measured(c) {
+            LogProblem::NoStartFeature
+        } else {
+            LogProblem::NoStartDepth
+        };
+        Some((Some(self.component_column(c)), problem))
     }
 
     /// How component `c` is logged.

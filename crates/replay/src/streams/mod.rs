@@ -4,7 +4,10 @@
 
 mod read;
 mod run;
+mod tracks_table;
 mod write;
+
+pub use tracks_table::{TracksTable, read_tracks, write_tracks};
 
 use crate::{LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use read::{Image, problem};
@@ -142,11 +145,15 @@ pub fn stream_estimator(
             origin: origin.clone(),
             source: Box::new(e),
         })?;
+    let limit = overrides
+        .memory_limit
+        .unwrap_or(vislink_tools::memory::DEFAULT_LIMIT);
+    let reserve = reserved_bytes(setup, filter.is_some());
     let config = StreamConfig {
         substeps,
         twist_mode: setup.twist_mode,
         history: setup.history,
-        capacity: STREAM_CAPACITY,
+        capacity: capacity_under(limit, reserve),
         association: setup.association,
         max_missed: setup.tracks.max_missed,
         max_missed_s: setup.tracks.max_missed_s,
@@ -177,9 +184,43 @@ pub fn stream_estimator(
     Ok((stream, scheme_name, substeps))
 }
 
-/// The tracks reserved by a stream replay: a state buffer for this many live tracks is
-/// allocated at the start; more are refused with the row that would exceed it.
+/// The most tracks reserved by a stream replay: state buffers for this many live tracks
+/// are allocated at the start (fewer under a memory limit too small for them,
+/// [`capacity_under`]); more are refused with the row that would exceed it.
 pub const STREAM_CAPACITY: usize = 100_000;
+
+/// The heap a stream estimator of `setup` (with the filter if `filtered`) reserves for a
+/// capacity of `n` tracks: its own estimate at `n` tracks with no event in its history
+/// ([`StreamEstimator::memory_bytes`]).
+pub(crate) fn reserved_bytes(setup: &ReplaySetup, filtered: bool) -> impl Fn(usize) -> u64 {
+    let k = setup.robot.kinematics.as_ref();
+    let sizes = (k.input_dim(), k.configuration_dim());
+    let history = setup.history;
+    move |n| StreamEstimator::memory_bytes(n, sizes, history, 0.0, 0.0, filtered)
+}
+
+/// The capacity of a stream replay under the memory limit `limit`: [`STREAM_CAPACITY`], or
+/// the largest below it whose reservation (`reserve(n)`, bytes) takes at most a quarter of
+/// what the limit leaves beside
+/// [`STREAM_BASE_BYTES`](vislink_tools::memory::STREAM_BASE_BYTES) (the rest for the live
+/// tracks and the history's entries), and at least one track.
+pub fn capacity_under(limit: u64, reserve: impl Fn(usize) -> u64) -> usize {
+    let room = limit.saturating_sub(vislink_tools::memory::STREAM_BASE_BYTES) / 4;
+    if reserve(STREAM_CAPACITY) <= room {
+        return STREAM_CAPACITY;
+    }
+    // The reservation grows with the tracks: the largest n with reserve(n) <= room.
+    let (mut fits, mut over) = (0, STREAM_CAPACITY);
+    while over - fits > 1 {
+        let mid = fits + (over - fits) / 2;
+        if reserve(mid) <= room {
+            fits = mid;
+        } else {
+            over = mid;
+        }
+    }
+    fits.max(1)
+}
 
 /// How a stream replay treats a tracker's normal output.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -242,21 +242,30 @@ impl<R: Read> Images<R> {
     }
 
     /// The next row, checked: times in order, the arrival after the exposure, a raw pixel
-    /// undistorted.
+    /// undistorted; rows the front end predicted skipped.
     pub(super) fn row(&mut self) -> Result<Option<Row>, ReplayError> {
-        if self.done || !self.table.next()? {
-            self.done = true;
-            return Ok(None);
-        }
-        // A row the front end predicted during a blackout carries no measurement.
-        while let Some(j) = self.columns.source
-            && self.table.record.get(j).unwrap_or("").trim() == "predicted"
-        {
-            if !self.table.next()? {
+        loop {
+            if self.done || !self.table.next()? {
                 self.done = true;
                 return Ok(None);
             }
+            // A row the front end predicted during a blackout carries no measurement.
+            if !self.predicted() {
+                return self.checked_row().map(Some);
+            }
         }
+    }
+
+    /// Whether the current row is one the front end predicted (`source` = `predicted`).
+    pub(super) fn predicted(&self) -> bool {
+        self.columns
+            .source
+            .is_some_and(|j| self.table.record.get(j).unwrap_or("").trim() == "predicted")
+    }
+
+    /// The current row, checked: times in order, the arrival after the exposure, a raw
+    /// pixel undistorted, the position within any image.
+    pub(super) fn checked_row(&mut self) -> Result<Row, ReplayError> {
         let c = &self.columns;
         let table = &self.table;
         let t = table.number(c.t)?;
@@ -302,19 +311,19 @@ impl<R: Read> Images<R> {
             None => (a, b),
         };
         for (what, value) in [("X", x), ("Y", y)] {
-            if !(value.abs() <= c.limit) {
+            if value.abs() > c.limit || value.is_nan() {
                 let j = if what == "X" { c.x } else { c.y };
                 let limit = c.limit;
                 return Err(table.error(Some(j), LogProblem::BeyondAnyImage { what, value, limit }));
             }
         }
-        Ok(Some(Row {
+        Ok(Row {
             t,
             arrival,
             line: table.line,
             id,
             value: (x, y, z),
-        }))
+        })
     }
 
     /// The next image whose arrival is at or before `until`, into `image`; `false` if the

@@ -4,8 +4,8 @@
 use super::read::{Image, Images, InputColumns, Table, input_columns, problem};
 use super::write::{Associations, Estimates};
 use super::{
-    StreamOptions, StreamSummary, correction_at_centroid, image_error, stream_error,
-    stream_estimator,
+    StreamOptions, StreamSummary, correction_at_centroid, image_error, reserved_bytes,
+    stream_error, stream_estimator,
 };
 use crate::{LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use std::io::{Read, Write};
@@ -45,17 +45,26 @@ pub(super) struct Run<'a, 'w, R1: Read, R2: Read, W: Write> {
     previous: Option<f64>,
 }
 
-/// The memory budget of a replay of `stream` under the overrides' limit: the stream
-/// estimator's own estimate at the setup's robot, history and scheme.
-fn budget(setup: &ReplaySetup, overrides: &ReplayOverrides, filtered: bool) -> StreamBudget {
+/// The memory budget of a replay of `stream` under the overrides' limit: the reservation
+/// of the estimator's capacity, and the stream estimator's own estimate at the live tracks,
+/// the setup's robot, history and scheme, and the rates of the events seen.
+fn budget(
+    setup: &ReplaySetup,
+    overrides: &ReplayOverrides,
+    stream: &StreamEstimator,
+) -> StreamBudget {
+    let filtered = stream.covariance().is_some();
     let k = setup.robot.kinematics.as_ref();
     let sizes = (k.input_dim(), k.configuration_dim());
     let history = setup.history;
+    let reserved = reserved_bytes(setup, filtered)(stream.config().capacity);
     StreamBudget::new(
         overrides.memory_limit.unwrap_or(DEFAULT_LIMIT),
         history,
         Box::new(move |tracks, input_hz, image_hz| {
-            StreamEstimator::memory_bytes(tracks, sizes, history, input_hz, image_hz, filtered)
+            let estimate =
+                StreamEstimator::memory_bytes(tracks, sizes, history, input_hz, image_hz, filtered);
+            estimate.saturating_add(reserved)
         }),
     )
 }
@@ -80,7 +89,9 @@ impl<'a, 'w, R1: Read, R2: Read, W: Write> Run<'a, 'w, R1, R2, W> {
         let images = Images::new(Table::open(files.tracks.0, files.tracks.1)?, setup)?;
         let raw = images.columns.raw.clone();
         let est = Estimates::new(files.out.0, files.out.1, raw, filtered)?;
+        let budget = budget(setup, overrides, &stream);
         Ok(Run {
+            budget,
             setup,
             overrides,
             options,
@@ -101,7 +112,6 @@ impl<'a, 'w, R1: Read, R2: Read, W: Write> Run<'a, 'w, R1, R2, W> {
                 values: Vec::new(),
                 lines: Vec::new(),
             },
-            budget: budget(setup, overrides, filtered),
             held: 0,
             previous: None,
         })
