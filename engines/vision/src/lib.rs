@@ -22,6 +22,7 @@
 
 pub mod appearance;
 mod config;
+pub mod consensus;
 pub mod depth;
 mod error;
 mod lens;
@@ -34,6 +35,9 @@ mod tracker;
 
 pub use config::{Guess, TrackerConfig};
 pub use error::VisionError;
+/// The image crate the frames are given in ([`GrayImage`], [`DepthImage`]).
+pub use image;
+pub use image::GrayImage;
 pub use lens::RawCamera;
 pub use source::{DepthImage, Frame, FrameSource, ImageDirSource, InputSample, TumSource};
 pub use tracker::{RowSource, TrackRow, Tracker, TrackerCounters};

@@ -218,11 +218,66 @@ pub fn read_groundtruth(path: &Path) -> Result<Vec<(f64, Isometry3<f64>)>, Visio
 /// inputs there).
 #[derive(Debug)]
 pub struct TumSource {
+    listing: Listing,
+}
+
+/// What both folder sources are: a frame list read in order, and the inputs known at
+/// opening.
+#[derive(Debug)]
+struct Listing {
     dir: PathBuf,
     frames: Vec<Listed>,
     next: usize,
     inputs: Vec<InputSample>,
 }
+
+impl FrameSource for Listing {
+    fn name(&self) -> String {
+        self.dir.display().to_string()
+    }
+
+    fn inputs(&self) -> &[InputSample] {
+        &self.inputs
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+        let Some(listed) = self.frames.get(self.next) else {
+            return Ok(None);
+        };
+        self.next += 1;
+        load(listed).map(Some)
+    }
+
+    fn len_hint(&self) -> Option<usize> {
+        Some(self.frames.len())
+    }
+}
+
+/// A [`FrameSource`] that is its `listing`'s.
+macro_rules! listing_source {
+    ($source:ty) => {
+        impl FrameSource for $source {
+            fn name(&self) -> String {
+                self.listing.name()
+            }
+
+            fn inputs(&self) -> &[InputSample] {
+                self.listing.inputs()
+            }
+
+            fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
+                self.listing.next_frame()
+            }
+
+            fn len_hint(&self) -> Option<usize> {
+                self.listing.len_hint()
+            }
+        }
+    };
+}
+
+listing_source!(TumSource);
+listing_source!(ImageDirSource);
 
 impl TumSource {
     /// Opens the recording in `dir`.
@@ -246,10 +301,12 @@ impl TumSource {
             .filter(|f| f.t >= t0 && f.t <= t1)
             .collect();
         Ok(TumSource {
-            dir: dir.to_path_buf(),
-            frames,
-            next: 0,
-            inputs: inputs_from_poses(&poses),
+            listing: Listing {
+                dir: dir.to_path_buf(),
+                frames,
+                next: 0,
+                inputs: inputs_from_poses(&poses),
+            },
         })
     }
 
@@ -328,37 +385,12 @@ fn load(listed: &Listed) -> Result<Frame, VisionError> {
     })
 }
 
-impl FrameSource for TumSource {
-    fn name(&self) -> String {
-        self.dir.display().to_string()
-    }
-
-    fn inputs(&self) -> &[InputSample] {
-        &self.inputs
-    }
-
-    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
-        let Some(listed) = self.frames.get(self.next) else {
-            return Ok(None);
-        };
-        self.next += 1;
-        load(listed).map(Some)
-    }
-
-    fn len_hint(&self) -> Option<usize> {
-        Some(self.frames.len())
-    }
-}
-
 /// Any camera: a folder of images, a timestamps CSV `t,image[,depth]` (paths relative to
 /// the folder, times increasing) and an inputs CSV `t,vx,vy,vz,wx,wy,wz` (the camera's body
 /// twist in its optical frame, held from each row's time).
 #[derive(Debug)]
 pub struct ImageDirSource {
-    dir: PathBuf,
-    frames: Vec<Listed>,
-    next: usize,
-    inputs: Vec<InputSample>,
+    listing: Listing,
 }
 
 impl ImageDirSource {
@@ -404,33 +436,13 @@ impl ImageDirSource {
             });
         }
         Ok(ImageDirSource {
-            dir: dir.to_path_buf(),
-            frames,
-            next: 0,
-            inputs: read_inputs(inputs)?,
+            listing: Listing {
+                dir: dir.to_path_buf(),
+                frames,
+                next: 0,
+                inputs: read_inputs(inputs)?,
+            },
         })
-    }
-}
-
-impl FrameSource for ImageDirSource {
-    fn name(&self) -> String {
-        self.dir.display().to_string()
-    }
-
-    fn inputs(&self) -> &[InputSample] {
-        &self.inputs
-    }
-
-    fn next_frame(&mut self) -> Result<Option<Frame>, VisionError> {
-        let Some(listed) = self.frames.get(self.next) else {
-            return Ok(None);
-        };
-        self.next += 1;
-        load(listed).map(Some)
-    }
-
-    fn len_hint(&self) -> Option<usize> {
-        Some(self.frames.len())
     }
 }
 

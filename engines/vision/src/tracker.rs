@@ -5,6 +5,7 @@
 
 use crate::appearance::{self, Candidate};
 use crate::config::{Guess, TrackerConfig};
+use crate::consensus::ImageMotion;
 use crate::depth::{depth_at, grey_std, mean_abs_difference};
 use crate::lens::RawCamera;
 use crate::source::{DepthImage, InputSample};
@@ -241,14 +242,8 @@ impl Tracker {
         Some((uv, z, sigma))
     }
 
-    fn in_view(&self, (u, v): (f64, f64), margin: f64) -> bool {
-        let Some((w, h)) = self.size else {
-            return false;
-        };
-        u >= margin
-            && v >= margin
-            && u < f64::from(w) - 1.0 - margin
-            && v < f64::from(h) - 1.0 - margin
+    fn in_view(&self, uv: (f64, f64), margin: f64) -> bool {
+        in_view(self.size, uv, margin)
     }
 
     /// A frame that does not come (dropped, or lost in transmission) at `t`: every live
@@ -450,6 +445,14 @@ impl Tracker {
     }
 }
 
+/// Whether the raw pixel `(u, v)` is at least `margin` px inside an image of `size`.
+fn in_view(size: Option<(u32, u32)>, (u, v): (f64, f64), margin: f64) -> bool {
+    let Some((w, h)) = size else {
+        return false;
+    };
+    u >= margin && v >= margin && u < f64::from(w) - 1.0 - margin && v < f64::from(h) - 1.0 - margin
+}
+
 /// A track's predicted raw pixel, depth (m) and, with the filter, 1-sigma (px).
 type Prediction = ((f64, f64), f64, Option<(f64, f64)>);
 
@@ -473,81 +476,14 @@ impl Tracker {
     /// template searched around the prediction, a global assignment of the candidates
     /// consistent with the common image motion, then a translational Lucas–Kanade.
     fn reacquire(&mut self, t: f64, gray: &GrayImage, sources: &mut [Located]) {
-        let side = self.config.template;
-        let margin = (side / 2 + 1) as f64;
-        let mut pending: Vec<Pending> = Vec::new();
-        for (i, found) in sources.iter().enumerate() {
-            if found.is_some() {
-                continue;
-            }
-            let Some((p, _, sigma)) = self.predict(&self.tracks[i].id) else {
-                continue;
-            };
-            if !self.in_view(p, margin) {
-                continue;
-            }
-            let s = &self.tracks[i].sight;
-            let motion = camera_motion(&self.inputs, s.t, t);
-            let Some(tpl) =
-                appearance::warp_template(&s.image, &self.camera, (s.uv, s.z), &motion, p, side)
-            else {
-                continue;
-            };
-            let r = radius(&self.config, t - s.t, sigma);
-            let c = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 3);
-            if !c.is_empty() {
-                pending.push((i, p, tpl, c));
-            }
-        }
+        let pending = self.search_lost(t, gray, sources);
         if pending.is_empty() {
             return;
         }
-        // The common image motion: the median shift of every track's best candidate.
-        let median = |mut v: Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        let (ox, oy) = if pending.len() >= 3 {
-            (
-                median(pending.iter().map(|p| p.3[0].uv.0 - p.1.0).collect()),
-                median(pending.iter().map(|p| p.3[0].uv.1 - p.1.1).collect()),
-            )
-        } else {
-            (0.0, 0.0)
-        };
+        let common =
+            ImageMotion::fit(&pending.iter().map(|p| (p.1, p.3[0].uv)).collect::<Vec<_>>());
         let gate_px = (self.config.search_px / 2.0).max(4.0);
-        // Columns: the distinct candidate positions.
-        let mut columns: Vec<(f64, f64)> = Vec::new();
-        let mut of: Vec<Vec<(usize, f64)>> = Vec::with_capacity(pending.len());
-        let ncc_min = self.config.ncc_min;
-        for (_, p, _, cands) in &pending {
-            let mut list = Vec::new();
-            for c in cands {
-                let e = (c.uv.0 - p.0 - ox).hypot(c.uv.1 - p.1 - oy);
-                if e > gate_px {
-                    continue;
-                }
-                let j = match columns
-                    .iter()
-                    .position(|q| (q.0 - c.uv.0).hypot(q.1 - c.uv.1) < 1.5)
-                {
-                    Some(j) => j,
-                    None => {
-                        columns.push(c.uv);
-                        columns.len() - 1
-                    }
-                };
-                let cost = 0.5 * (1.0 - f64::from(c.score)) / (1.0 - ncc_min)
-                    + 0.5 * (e / gate_px).powi(2);
-                list.push((j, cost));
-            }
-            of.push(list);
-        }
-        let pairs: Vec<(usize, usize, f64)> = of
-            .iter()
-            .enumerate()
-            .flat_map(|(i, list)| list.iter().map(move |&(j, c)| (i, j, c)))
-            .collect();
+        let (columns, pairs) = candidate_pairs(&pending, &common, gate_px, self.config.ncc_min);
         let assigned =
             vislink_stream::association::assign_pairs(pending.len(), columns.len(), &pairs, 1.0);
         for (k, a) in assigned.iter().enumerate() {
@@ -559,6 +495,84 @@ impl Tracker {
             self.counters.reacquired += 1;
         }
     }
+
+    /// The appearance search of every track not found in this frame whose prediction is in
+    /// view: its last-sight template warped by the predicted motion, its NCC candidates.
+    fn search_lost(&self, t: f64, gray: &GrayImage, sources: &[Located]) -> Vec<Pending> {
+        let side = self.config.template;
+        let margin = (side / 2 + 1) as f64;
+        let mut pending: Vec<Pending> = Vec::new();
+        let mut motions: Vec<(f64, nalgebra::Isometry3<f64>)> = Vec::new();
+        for (i, found) in sources.iter().enumerate() {
+            if found.is_some() {
+                continue;
+            }
+            let Some((p, _, sigma)) = self.predict(&self.tracks[i].id) else {
+                continue;
+            };
+            if !self.in_view(p, margin) {
+                continue;
+            }
+            let s = &self.tracks[i].sight;
+            // Tracks last seen in the same frame share the camera's motion since.
+            let motion = match motions.iter().find(|m| m.0 == s.t) {
+                Some(m) => m.1,
+                None => {
+                    let m = camera_motion(&self.inputs, s.t, t);
+                    motions.push((s.t, m));
+                    m
+                }
+            };
+            let Some(tpl) =
+                appearance::warp_template(&s.image, &self.camera, (s.uv, s.z), &motion, p, side)
+            else {
+                continue;
+            };
+            let r = radius(&self.config, t - s.t, sigma);
+            let c = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 3);
+            if !c.is_empty() {
+                pending.push((i, p, tpl, c));
+            }
+        }
+        pending
+    }
+}
+
+/// The assignment problem of a re-acquisition: the distinct candidate positions (columns)
+/// and, per pending track (row), its candidates within `gate_px` of its prediction moved by
+/// the common image motion, each with its cost: half the NCC's shortfall from 1 (scaled by
+/// `1 − ncc_min`), half the squared residual (scaled by the gate).
+fn candidate_pairs(
+    pending: &[Pending],
+    common: &ImageMotion,
+    gate_px: f64,
+    ncc_min: f64,
+) -> (Vec<(f64, f64)>, Vec<(usize, usize, f64)>) {
+    let mut columns: Vec<(f64, f64)> = Vec::new();
+    let mut pairs = Vec::new();
+    for (row, (_, p, _, cands)) in pending.iter().enumerate() {
+        let moved = common.apply(*p);
+        for c in cands {
+            let e = (c.uv.0 - moved.0).hypot(c.uv.1 - moved.1);
+            if e > gate_px {
+                continue;
+            }
+            let j = match columns
+                .iter()
+                .position(|q| (q.0 - c.uv.0).hypot(q.1 - c.uv.1) < 1.5)
+            {
+                Some(j) => j,
+                None => {
+                    columns.push(c.uv);
+                    columns.len() - 1
+                }
+            };
+            let cost =
+                0.5 * (1.0 - f64::from(c.score)) / (1.0 - ncc_min) + 0.5 * (e / gate_px).powi(2);
+            pairs.push((row, j, cost));
+        }
+    }
+    (columns, pairs)
 }
 
 impl Tracker {
@@ -587,46 +601,7 @@ impl Tracker {
                 obs.push((x, y, z));
             }
         }
-        // Births where the image has few tracks: every live track's position (tracked or
-        // predicted) holds its place.
-        let existing: Vec<(f32, f32)> = self
-            .tracks
-            .iter()
-            .enumerate()
-            .map(|(i, tr)| {
-                let (u, v) = sources[i].map_or(tr.uv, |s| s.0);
-                (u as f32, v as f32)
-            })
-            .collect();
-        let room = c.max_tracks.saturating_sub(self.tracks.len());
-        let mut born: Vec<((f64, f64), Option<f64>)> = Vec::new();
-        if room > 0 {
-            let cells = c.grid.0 * c.grid.1;
-            let grid = Grid {
-                cols: c.grid.0,
-                rows: c.grid.1,
-                max_per_cell: (c.max_tracks as u32).div_ceil(cells).max(1),
-            };
-            let margin = (c.window / 2) as f64;
-            let corners = self
-                .detector
-                .detect_grid(gray, grid, c.quality as f32, c.min_distance_px, &existing)
-                .to_vec();
-            for corner in corners {
-                if born.len() >= room {
-                    break;
-                }
-                let uv = (f64::from(corner.x), f64::from(corner.y));
-                if !self.in_view(uv, margin) {
-                    continue;
-                }
-                let z = measured(uv);
-                if z.is_none() && !self.filtered {
-                    continue;
-                }
-                born.push((uv, z));
-            }
-        }
+        let born = self.births(gray, sources, &measured);
         let first_new = self.next_id;
         let mut born_ids = Vec::with_capacity(born.len());
         for ((u, v), z) in &born {
@@ -671,6 +646,57 @@ impl Tracker {
         self.in_blackout = false;
         self.write_rows(t);
         Ok(&self.rows)
+    }
+
+    /// New corners where the image has few tracks (every live track's position, tracked or
+    /// predicted, holds its place), as many as there is room for, in view, each with its
+    /// depth from `measured` (the plain schemes skip a corner without one).
+    fn births(
+        &mut self,
+        gray: &GrayImage,
+        sources: &[Located],
+        measured: &dyn Fn((f64, f64)) -> Option<f64>,
+    ) -> Vec<((f64, f64), Option<f64>)> {
+        let c = self.config;
+        let room = c.max_tracks.saturating_sub(self.tracks.len());
+        let mut born: Vec<((f64, f64), Option<f64>)> = Vec::new();
+        if room == 0 {
+            return born;
+        }
+        let existing: Vec<(f32, f32)> = self
+            .tracks
+            .iter()
+            .enumerate()
+            .map(|(i, tr)| {
+                let (u, v) = sources[i].map_or(tr.uv, |s| s.0);
+                (u as f32, v as f32)
+            })
+            .collect();
+        let cells = c.grid.0 * c.grid.1;
+        let grid = Grid {
+            cols: c.grid.0,
+            rows: c.grid.1,
+            max_per_cell: (c.max_tracks as u32).div_ceil(cells).max(1),
+        };
+        let margin = (c.window / 2) as f64;
+        let corners =
+            self.detector
+                .detect_grid(gray, grid, c.quality as f32, c.min_distance_px, &existing);
+        for corner in corners {
+            if born.len() >= room {
+                break;
+            }
+            let uv = (f64::from(corner.x), f64::from(corner.y));
+            if !in_view(self.size, uv, margin) {
+                continue;
+            }
+            let z = measured(uv);
+            if z.is_none() && !self.filtered {
+                continue;
+            }
+            born.push((uv, z));
+        }
+        born
     }
 
     /// The tracks after the frame: found ones take their position and a new last sight,
