@@ -218,12 +218,11 @@ fn dense_blackout(seed: u64) -> (usize, usize, usize, usize) {
 }
 
 /// The goal for dense features: at least 80 % of the tracks seen just before the blackout
-/// get their right label, at most 3 % of the assignments are wrong. Not met yet (run with
-/// `--ignored --nocapture` for the figures): the drift of a gyro bias is a rotation's
-/// homography, which the hypotheses (translations and similarities refined by least squares)
-/// do not reach among ten times more stale predictions than live ones.
+/// get their right label, at most 3 % of the assignments are wrong (`--nocapture` prints the
+/// figures). The drift of a gyro bias is a rotation's homography: the rotation hypotheses
+/// reach it among ten times more stale predictions than live ones, and the gate set by the
+/// residuals keeps the clutter from the stale tracks.
 #[test]
-#[ignore = "the dense re-acquisition goal is not met yet"]
 fn dense_features_among_ten_times_more_stale_tracks_are_reacquired() {
     let (mut live, mut right, mut wrong, mut given) = (0, 0, 0, 0);
     for seed in [5, 17, 29] {

@@ -40,7 +40,7 @@ mod grid;
 pub mod motion;
 
 pub use assign::MAX_COMPONENT;
-pub use motion::{Correction, MAX_ROLL, SCORED_PREDICTIONS, Scores};
+pub use motion::{Correction, MAX_ROLL, MIN_GATE_PX, RESIDUAL_MATCHES, SCORED_PREDICTIONS, Scores};
 
 use assign::Edge;
 use grid::Grid;
@@ -123,6 +123,14 @@ pub struct AssociationConfig {
     /// detection of its prediction, or another gated prediction of its detection, costs
     /// less than `c / ambiguity_ratio`. 1 turns the test off. Default 0.8.
     pub ambiguity_ratio: f64,
+    /// The focal length, pixels, of the camera the predictions and detections are written
+    /// in (centred pixels, math §1.1). With it, the homography model also tries the image
+    /// motion of a pure camera rotation, `H = K R K⁻¹`, from one pair (the smallest turn)
+    /// and from two (Kabsch), and refines it as a rotation: the drift of a biased gyro,
+    /// which a similarity does not reach and a homography's eight parameters fit only from
+    /// many right pairs. The stream estimator sets its camera's when this is `None`.
+    /// Default `None`.
+    pub focal_px: Option<f64>,
 }
 
 impl Default for AssociationConfig {
@@ -136,6 +144,7 @@ impl Default for AssociationConfig {
             drift_px_per_s: 50.0,
             margin: 3.0,
             ambiguity_ratio: 0.8,
+            focal_px: None,
         }
     }
 }
@@ -193,6 +202,10 @@ pub struct Association {
     /// Detections left unassigned because their component of the gate graph had more than
     /// [`MAX_COMPONENT`] points.
     pub crowded: usize,
+    /// The pixel gate the assignment used: [`AssociationConfig::gate_px`], or tighter where
+    /// the common motion's residuals show more precise predictions
+    /// (see [`motion`]).
+    pub gate_px: f64,
 }
 
 /// Assigns `detections` to `predicted` points with the pixel gate: the common motion first
@@ -222,6 +235,7 @@ pub fn associate_gated(
         mahalanobis: vec![None; m],
         ambiguous: 0,
         crowded: 0,
+        gate_px: config.gate_px,
     };
     if n == 0 || m == 0 {
         return out;
@@ -251,6 +265,13 @@ pub fn associate_gated(
         config,
     };
     out.correction = motion::common_motion(&search);
+    if !matches!(gate, Gate::Mahalanobis { .. }) {
+        out.gate_px = search.residual_gate(&out.correction);
+    }
+    let config = &AssociationConfig {
+        gate_px: out.gate_px,
+        ..*config
+    };
     let grid = Grid::new(detections, config.gate_px);
     let corrected: Vec<(f64, f64)> = predicted.iter().map(|&p| out.correction.apply(p)).collect();
     let (edges, limit) = gated_pairs(&corrected, &grid, config, gate);
@@ -385,6 +406,38 @@ mod tests {
             right(&similarity) < 10,
             "a similarity cannot match a 0.3 rad turn"
         );
+    }
+
+    /// A camera turned by `R` sees the camera-frame point `c` at `R c`: its image motion is
+    /// [`Correction::rotation`] exactly, recovered by Kabsch from two pairs, and the
+    /// smallest turn maps its pair exactly.
+    #[test]
+    fn a_pure_rotation_is_recovered_from_two_pairs() {
+        let f = 500.0;
+        let r = nalgebra::Rotation3::from_euler_angles(0.04, 0.13, -0.03);
+        let points = [
+            nalgebra::Point3::new(-1.2, 0.4, 3.5),
+            nalgebra::Point3::new(0.9, -0.7, 5.0),
+            nalgebra::Point3::new(0.2, 0.8, 4.2),
+            nalgebra::Point3::new(-0.3, -1.1, 6.1),
+        ];
+        let image = |c: &nalgebra::Point3<f64>| (f * c.x / c.z, f * c.y / c.z);
+        let pairs: Vec<motion::Pair> = points.iter().map(|c| (image(c), image(&(r * c)))).collect();
+        let exact = Correction::rotation(&r, f).unwrap();
+        let fitted = Correction::rotation_fit(&pairs[..2], f).unwrap();
+        for &(p, d) in &pairs {
+            for c in [exact, fitted] {
+                let q = c.apply(p);
+                assert!((q.0 - d.0).hypot(q.1 - d.1) < 1e-9, "{q:?} against {d:?}");
+            }
+        }
+        let (p, d) = pairs[2];
+        let q = Correction::turning(p, d, f).unwrap().apply(p);
+        assert!((q.0 - d.0).hypot(q.1 - d.1) < 1e-9);
+        // One pair does not fix a rotation, and a half turn is no re-acquisition.
+        assert_eq!(Correction::rotation_fit(&pairs[..1], f), None);
+        let half = nalgebra::Rotation3::from_euler_angles(0.0, 1.7, 0.0);
+        assert_eq!(Correction::rotation(&half, f), None);
     }
 
     #[test]

@@ -13,6 +13,18 @@
 //! time since track `i` was last seen).
 //! The identity is always a hypothesis, scored the same way (its shift is zero); the best
 //! correction replaces it only if its score is lower by [`AssociationConfig::margin`].
+//!
+//! With the focal length ([`AssociationConfig::focal_px`]) the hypotheses include the image
+//! motions of pure camera rotations, `H = K R K⁻¹` (`K = diag(f, f, 1)` on centred pixels):
+//! the smallest turn of one pair, and Kabsch's rotation of two, refined by Kabsch on the
+//! inliers. A biased gyro drifts every prediction by such a rotation; a similarity only
+//! approximates it, off by tens of pixels at the image's edges after a turn of a few degrees.
+//!
+//! The assignment's pixel gate is then three standard deviations of the winner's residual
+//! (estimated from the median distance of its unambiguous matches, between [`MIN_GATE_PX`]
+//! and [`AssociationConfig::gate_px`], from at least [`RESIDUAL_MATCHES`] of them): where the
+//! corrected predictions are precise, a detection far from every one of them, clutter or a
+//! point whose track is stale, is not given a label by the chance of a wide gate.
 
 use super::grid::Grid;
 use super::{AssociationConfig, CommonMotion};
@@ -188,6 +200,70 @@ impl Correction {
     }
 }
 
+/// The bearing of the centred pixel `(x, y)` of a camera of focal length `f`: the unit
+/// vector along `(x/f, y/f, 1)`.
+fn bearing((x, y): (f64, f64), f: f64) -> nalgebra::Vector3<f64> {
+    nalgebra::Vector3::new(x / f, y / f, 1.0).normalize()
+}
+
+impl Correction {
+    /// The image motion of a pure rotation `R` of a camera of focal length `f` (centred
+    /// pixels): the homography `H = K R K⁻¹`, `K = diag(f, f, 1)`, scaled to `h[8] = 1`. `None`
+    /// if the rotation turns the optical axis by 90° or more (`r₂₂ ≤ 0`), or by more than
+    /// [`MAX_ROLL`] in all (no re-acquisition after so large a turn).
+    pub fn rotation(r: &nalgebra::Rotation3<f64>, f: f64) -> Option<Self> {
+        let m = r.matrix();
+        if m[(2, 2)] < 1e-6 || r.angle() > MAX_ROLL || !(f.is_finite() && f > 0.0) {
+            return None;
+        }
+        let h = [
+            m[(0, 0)],
+            m[(0, 1)],
+            f * m[(0, 2)],
+            m[(1, 0)],
+            m[(1, 1)],
+            f * m[(1, 2)],
+            m[(2, 0)] / f,
+            m[(2, 1)] / f,
+            m[(2, 2)],
+        ];
+        Some(Correction {
+            h: h.map(|v| v / m[(2, 2)]),
+            ..Correction::IDENTITY
+        })
+    }
+
+    /// The smallest rotation (about `a × b`) turning the bearing of `p` onto that of `d`.
+    pub(crate) fn turning(p: (f64, f64), d: (f64, f64), f: f64) -> Option<Self> {
+        let r = nalgebra::Rotation3::rotation_between(&bearing(p, f), &bearing(d, f))?;
+        Correction::rotation(&r, f)
+    }
+
+    /// The rotation whose image motion best maps each `p` of `pairs` (at least 2 not on one
+    /// ray) to its `d`: Kabsch's least squares on the bearings, `R = U diag(1, 1, det(U Vᵀ))
+    /// Vᵀ` from the SVD `U Σ Vᵀ = Σₖ bₖ aₖᵀ` (exact for two pairs whose bearings keep their
+    /// angle, as a rotation does).
+    pub(crate) fn rotation_fit(pairs: &[Pair], f: f64) -> Option<Self> {
+        if pairs.len() < 2 {
+            return None;
+        }
+        let m: nalgebra::Matrix3<f64> = pairs
+            .iter()
+            .map(|&(p, d)| bearing(d, f) * bearing(p, f).transpose())
+            .sum();
+        let svd = m.svd(true, true);
+        let (u, v_t) = (svd.u?, svd.v_t?);
+        // Two bearings span a plane only: the third singular value is then zero, and the
+        // sign fixes the third axis.
+        if svd.singular_values[1] < 1e-12 {
+            return None;
+        }
+        let sign = (u * v_t).determinant().signum();
+        let r = u * nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, sign)) * v_t;
+        Correction::rotation(&nalgebra::Rotation3::from_matrix_unchecked(r), f)
+    }
+}
+
 /// The homography mapping each `p` of `pairs` (at least 4) to its `d` in the least-squares
 /// sense of the normalized direct linear transform: both point sets centred and scaled to a
 /// mean distance of √2, the stacked constraints' null vector by SVD, then denormalized.
@@ -324,6 +400,13 @@ struct Scored {
     inliers: usize,
 }
 
+/// The fewest unambiguous matches the assignment's gate is estimated from (see the
+/// module's documentation).
+pub const RESIDUAL_MATCHES: usize = 8;
+
+/// The tightest assignment gate the residuals may set, pixels: a detector's own error.
+pub const MIN_GATE_PX: f64 = 2.0;
+
 /// The most a hypothesis may shrink the image locally (the similarities' zoom is at least
 /// 1/2): a detection's predictions are searched within `2 × gate / ambiguity_ratio` of its
 /// back-projection `H⁻¹ d`.
@@ -432,6 +515,29 @@ impl Search<'_> {
             .collect()
     }
 
+    /// The pixel gate of the assignment after the correction `c`: three standard deviations
+    /// of its residual, `σ̂ = median(eⱼ) / √(2 ln 2)` over the detections it matches
+    /// unambiguously (the median of a 2-D Gaussian's distance is `σ √(2 ln 2)`), at least
+    /// [`MIN_GATE_PX`] and at most the configured gate; the configured gate with fewer than
+    /// [`RESIDUAL_MATCHES`] matches. Precise predictions thus gate out the clutter and the
+    /// stale predictions that a wide gate would give a detection by chance.
+    pub(crate) fn residual_gate(&self, c: &Correction) -> f64 {
+        let g = self.config.gate_px;
+        let Some(inverse) = c.inverse() else {
+            return g;
+        };
+        let mut e: Vec<f64> = (0..self.detections.len())
+            .filter_map(|j| self.matched(c, &inverse, j).map(|m| m.1))
+            .collect();
+        if e.len() < RESIDUAL_MATCHES {
+            return g;
+        }
+        let half = e.len() / 2;
+        let (_, median, _) = e.select_nth_unstable_by(half, f64::total_cmp);
+        let sigma = *median / (2.0 * std::f64::consts::LN_2).sqrt();
+        (3.0 * sigma).clamp(MIN_GATE_PX.min(g), g)
+    }
+
     /// Least squares on the unambiguous pairs of `start`, repeated (a homography, whose
     /// pairs grow as it bends to the constellation, up to six times), each kept if its full
     /// score is lower; the best and its score.
@@ -443,12 +549,27 @@ impl Search<'_> {
         } else {
             2
         };
+        let focal = self
+            .config
+            .focal_px
+            .filter(|_| self.config.motion == CommonMotion::Homography);
         let mut current = start;
         for _ in 0..rounds {
-            let Some(refined) = Correction::fit(self.config.motion, &self.pairs(&current)) else {
+            let pairs = self.pairs(&current);
+            // The model's fit and, with the focal length, the rotation's: the better one
+            // is refined on.
+            let fits = [
+                Correction::fit(self.config.motion, &pairs),
+                focal.and_then(|f| Correction::rotation_fit(&pairs, f)),
+            ];
+            let Some((refined, s)) = fits
+                .into_iter()
+                .flatten()
+                .map(|c| (c, self.score_all(&c)))
+                .min_by(|a, b| a.1.score.total_cmp(&b.1.score))
+            else {
                 break;
             };
-            let s = self.score_all(&refined);
             if s.score < best_score.score {
                 best = refined;
                 best_score = s;
@@ -456,6 +577,43 @@ impl Search<'_> {
             current = refined;
         }
         (best, best_score)
+    }
+}
+
+impl Search<'_> {
+    /// The hypotheses of the pair (prediction `i1`, detection `d1`): its translation and,
+    /// with the focal length, its smallest camera turn; with a second detection `d2`, a
+    /// second pair for each (the prediction nearest to where that motion puts `d2` back)
+    /// and the similarity and the rotation through both pairs.
+    fn hypotheses(
+        &self,
+        (i1, d1): (usize, (f64, f64)),
+        d2: Option<(f64, f64)>,
+    ) -> [Option<Correction>; 4] {
+        let gate = self.config.gate_px;
+        let p1 = self.predicted[i1];
+        let focal = self
+            .config
+            .focal_px
+            .filter(|_| self.config.motion == CommonMotion::Homography);
+        let shift = Correction::translation(d1.0 - p1.0, d1.1 - p1.1);
+        let turn = focal.and_then(|f| Correction::turning(p1, d1, f));
+        let mut out = [Some(shift), None, turn, None];
+        let Some(d2) = d2 else {
+            return out;
+        };
+        let base = (d2.0 - d1.0).hypot(d2.1 - d1.1);
+        let second = |c: &Correction| {
+            let back = c.inverse()?.apply(d2);
+            let (i2, _) = self.grid.nearest(back, gate + 0.3 * base)?;
+            (base > gate && i2 != i1).then_some(self.predicted[i2])
+        };
+        out[1] = second(&shift).and_then(|p2| Correction::through(p1, p2, d1, d2));
+        if let (Some(f), Some(turn)) = (focal, turn) {
+            out[3] =
+                second(&turn).and_then(|p2| Correction::rotation_fit(&[(p1, d1), (p2, d2)], f));
+        }
+        out
     }
 }
 
@@ -529,7 +687,6 @@ fn sample(search: &Search<'_>) -> Option<Correction> {
     let (predicted, detections) = (search.predicted, search.detections);
     let (n, m) = (predicted.len(), detections.len());
     let config = search.config;
-    let gate = config.gate_px;
     let predictions = search.grid;
     let reach = 3.0
         * (0..n)
@@ -554,25 +711,9 @@ fn sample(search: &Search<'_>) -> Option<Correction> {
         let Some(i1) = pick(d1, reach, usize::MAX, &mut sampler) else {
             continue;
         };
-        let p1 = predicted[i1];
-        // The translation of the pair, and for a similarity a second pair: a random
-        // detection and the prediction nearest to where the translation puts it back.
-        let mut hypotheses = [
-            Some(Correction::translation(d1.0 - p1.0, d1.1 - p1.1)),
-            None,
-        ];
-        if config.motion != CommonMotion::Translation && m >= 2 && n >= 2 {
-            let d2 = detections[sampler.below(m)];
-            let base = (d2.0 - d1.0).hypot(d2.1 - d1.1);
-            let target = (p1.0 + d2.0 - d1.0, p1.1 + d2.1 - d1.1);
-            if base > gate
-                && let Some((i2, _)) = predictions.nearest(target, gate + 0.3 * base)
-                && i2 != i1
-            {
-                hypotheses[1] = Correction::through(p1, predicted[i2], d1, d2);
-            }
-        }
-        for c in hypotheses.into_iter().flatten() {
+        let d2 = (config.motion != CommonMotion::Translation && m >= 2 && n >= 2)
+            .then(|| detections[sampler.below(m)]);
+        for c in search.hypotheses((i1, d1), d2).into_iter().flatten() {
             let s = search.score(&c, search.subset()).score;
             if best.is_none_or(|b| s < b.1) {
                 best = Some((c, s));

@@ -540,7 +540,7 @@ impl StreamEstimator {
         let outcome = association::associate_gated(
             &self.predicted,
             &self.detections,
-            &self.config.association,
+            &self.association_config(),
             Gate::Mahalanobis {
                 inverse: &f.inverse,
                 age_s: &self.candidate_ages(event.t),

@@ -115,7 +115,7 @@ impl StreamEstimator {
         let outcome = association::associate_gated(
             &self.predicted,
             &self.detections,
-            &self.config.association,
+            &self.association_config(),
             association::Gate::Aged {
                 age_s: &self.candidate_ages(event.t),
             },
@@ -128,6 +128,13 @@ impl StreamEstimator {
             }
         }
         self.record_association(event, &outcome, report);
+    }
+
+    /// The association's settings, with the camera's focal length where they give none.
+    pub(super) fn association_config(&self) -> association::AssociationConfig {
+        let mut config = self.config.association;
+        config.focal_px = config.focal_px.or(Some(self.camera.focal_px()));
+        config
     }
 
     /// The time since each candidate's track was last seen, at `t`, s: what its drift
