@@ -243,6 +243,64 @@ struct Workspace {
     stack: MemBuffer,
 }
 
+/// The measured components of `feature` block by block (`blocks` as [`Ekf`] keeps them),
+/// and the groups `(start, len)` of that list that a fault test judges together: one per
+/// block with a measured component.
+fn measured_groups(
+    feature: &dyn Feature,
+    blocks: &[(usize, usize, usize)],
+) -> (Vec<usize>, Vec<(usize, usize)>) {
+    let mut measured = Vec::with_capacity(feature.dim());
+    let mut groups = Vec::new();
+    for &(offset, size, _) in blocks {
+        let start = measured.len();
+        measured.extend(
+            (offset..offset + size)
+                .filter(|&i| feature.component_kind(i) == ComponentKind::Measured),
+        );
+        if measured.len() > start {
+            groups.push((start, measured.len() - start));
+        }
+    }
+    (measured, groups)
+}
+
+impl Workspace {
+    /// The buffers of a `dim`-state filter under `input_dim` inputs, `qdim` configuration
+    /// components, Jacobian blocks of `storage` numbers in all and at most `max_block`
+    /// components each: every one allocated here, once.
+    fn new(dim: usize, input_dim: usize, qdim: usize, storage: usize, max_block: usize) -> Self {
+        Workspace {
+            updated_state: vec![0.0; dim],
+            all_components: vec![true; dim],
+            sub_configuration: vec![0.0; qdim],
+            jacobian: vec![0.0; storage],
+            transition: vec![0.0; storage],
+            step_matrices: vec![0.0; 3 * max_block * max_block],
+            block_product: vec![0.0; max_block * dim.max(max_block)],
+            interaction: vec![0.0; 6 * dim],
+            robot_jacobian: vec![0.0; 6 * input_dim],
+            input_gain: vec![0.0; dim * input_dim],
+            input_transition: vec![0.0; dim * input_dim],
+            input_transition_block: vec![0.0; max_block * input_dim],
+            input_variance: vec![0.0; input_dim],
+            next_covariance: vec![0.0; dim * dim],
+            scale: vec![1.0; dim],
+            scale_start: vec![1.0; dim],
+            midpoint: vec![0.0; dim],
+            selected: Vec::with_capacity(dim),
+            innovation_covariance: vec![0.0; dim * dim],
+            gain_transposed: vec![0.0; dim * dim],
+            innovation: vec![0.0; dim],
+            solved: vec![0.0; dim],
+            pair_product: vec![0.0; 2 * max_block * max_block],
+            weighted_input_transition: vec![0.0; dim * input_dim],
+            inverse_scale: vec![1.0; dim],
+            stack: MemBuffer::new(update::faer_scratch(dim)),
+        }
+    }
+}
+
 impl Ekf {
     /// A filter of `feature` seen by a camera on `kinematics`, its mean integrated by
     /// `integrator` (any scheme, e.g. `vislink_tools::schemes::by_name("rk4")`).
@@ -272,18 +330,7 @@ impl Ekf {
             storage += size * size;
         });
         let max_block = blocks.iter().map(|b| b.1).max().unwrap_or(0);
-        let mut measured = Vec::with_capacity(dim);
-        let mut groups = Vec::new();
-        for &(offset, size, _) in &blocks {
-            let start = measured.len();
-            measured.extend(
-                (offset..offset + size)
-                    .filter(|&i| feature.component_kind(i) == ComponentKind::Measured),
-            );
-            if measured.len() > start {
-                groups.push((start, measured.len() - start));
-            }
-        }
+        let (measured, groups) = measured_groups(&*feature, &blocks);
         let hidden = (0..dim)
             .map(|i| feature.component_kind(i) == ComponentKind::Hidden)
             .collect();
@@ -313,34 +360,7 @@ impl Ekf {
             state_covariance: vec![0.0; dim * dim],
             state_is_filter: false,
             algebra: Algebra::Auto,
-            scratch: Workspace {
-                updated_state: vec![0.0; dim],
-                all_components: vec![true; dim],
-                sub_configuration: vec![0.0; qdim],
-                jacobian: vec![0.0; storage],
-                transition: vec![0.0; storage],
-                step_matrices: vec![0.0; 3 * max_block * max_block],
-                block_product: vec![0.0; max_block * dim.max(max_block)],
-                interaction: vec![0.0; 6 * dim],
-                robot_jacobian: vec![0.0; 6 * input_dim],
-                input_gain: vec![0.0; dim * input_dim],
-                input_transition: vec![0.0; dim * input_dim],
-                input_transition_block: vec![0.0; max_block * input_dim],
-                input_variance: vec![0.0; input_dim],
-                next_covariance: vec![0.0; dim * dim],
-                scale: vec![1.0; dim],
-                scale_start: vec![1.0; dim],
-                midpoint: vec![0.0; dim],
-                selected: Vec::with_capacity(dim),
-                innovation_covariance: vec![0.0; dim * dim],
-                gain_transposed: vec![0.0; dim * dim],
-                innovation: vec![0.0; dim],
-                solved: vec![0.0; dim],
-                pair_product: vec![0.0; 2 * max_block * max_block],
-                weighted_input_transition: vec![0.0; dim * input_dim],
-                inverse_scale: vec![1.0; dim],
-                stack: MemBuffer::new(update::faer_scratch(dim)),
-            },
+            scratch: Workspace::new(dim, input_dim, qdim, storage, max_block),
         })
     }
 

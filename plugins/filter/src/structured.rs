@@ -11,10 +11,10 @@
 /// ```
 ///
 /// `Φ_I` the `b_I × b_I` block of `I` (`blocks[I] = (offset, size, at)`, stored row-major at
-/// `phi[at..]`), `Γ_I` its `b_I × m` rows of `gamma` (`n × m`), `Σ_u = diag(variance)`.
+/// `inputs.phi[at..]`), `Γ_I` its `b_I × m` rows of `inputs.gamma` (`n × m`), `Σ_u = diag(variance)`.
 /// Each pair costs `b_I b_J (b_I + b_J + m)` multiply-adds, `O(n² (b + m) / 2)` in all, and
 /// reads and writes only its own blocks (the hand-written order's column passes stride
-/// over the whole matrix). `weighted` (`n × m`) receives `Γ Σ_u`, `pair` (`2 b_max²`) the
+/// over the whole matrix). `inputs.weighted` is `Γ Σ_u` ([`weight_inputs`]), `pair` (`2 b_max²`) the
 /// products of one pair. `p` must be symmetric; the result is symmetric exactly. With
 /// `state = Some((out, inverse_scale))` the same covariance in the state's coordinates is
 /// written to `out` on the way, `out_ij = next_ij t_i t_j` with `t = inverse_scale`
@@ -25,88 +25,31 @@ pub(crate) fn predict_covariance(
     n: usize,
     m: usize,
     blocks: &[(usize, usize, usize)],
-    phi: &[f64],
-    gamma: &[f64],
-    variance: &[f64],
+    inputs: Inputs<'_>,
     p: &[f64],
     next: &mut [f64],
-    weighted: &mut [f64],
     pair: &mut [f64],
-    mut state: Option<(&mut [f64], &[f64])>,
+    state: Option<(&mut [f64], &[f64])>,
 ) -> bool {
-    for (w_row, g_row) in weighted.chunks_exact_mut(m).zip(gamma.chunks_exact(m)) {
-        for ((w, g), v) in w_row.iter_mut().zip(g_row).zip(variance) {
-            *w = g * v;
-        }
+    // The points' 3 × 3 blocks under 3 inputs: fixed-size arrays, kept in registers.
+    if m == 3 && blocks.iter().all(|b| b.1 == 3) {
+        return predict_covariance3(n, blocks, &inputs, p, next, state);
     }
-    let weighted = &*weighted;
     let ctx = Pair {
         n,
         p,
-        gamma,
-        weighted,
+        gamma: inputs.gamma,
+        weighted: inputs.weighted,
     };
-    // The points' 3 × 3 blocks under 3 inputs: fixed-size arrays, kept in registers.
-    if m == 3 && blocks.iter().all(|b| b.1 == 3) {
-        // `0 x` is 0 for a finite `x`, NaN otherwise: the sum says whether all are finite.
-        let mut finite = 0.0;
-        // Tiles of TILE × TILE block pairs: the mirrored writes of a tile stay within
-        // `3 TILE` rows (a few pages), where a whole column of blocks would stride over
-        // the matrix.
-        const TILE: usize = 16;
-        let count = blocks.len();
-        for ti in (0..count).step_by(TILE) {
-            for tj in (ti..count).step_by(TILE) {
-                for index in ti..(ti + TILE).min(count) {
-                    let (oi, _, ai) = blocks[index];
-                    let phi_i = block3(&phi[ai..ai + 9]);
-                    let w_i = block3(&weighted[oi * 3..oi * 3 + 9]);
-                    for &(oj, _, aj) in &blocks[index.max(tj)..(tj + TILE).min(count)] {
-                        let phi_j = block3(&phi[aj..aj + 9]);
-                        let g_j = block3(&gamma[oj * 3..oj * 3 + 9]);
-                        let mut p_ij = [[0.0; 3]; 3];
-                        for (l, row) in p_ij.iter_mut().enumerate() {
-                            let at = (oi + l) * n + oj;
-                            row.copy_from_slice(&p[at..at + 3]);
-                        }
-                        let mut x = pair3(&phi_i, &p_ij, &phi_j, &w_i, &g_j);
-                        if oi == oj {
-                            let y = x;
-                            for r in 0..3 {
-                                for c in 0..3 {
-                                    x[r][c] = 0.5 * (y[r][c] + y[c][r]);
-                                }
-                            }
-                        }
-                        for row in &x {
-                            finite += row[0] * 0.0 + row[1] * 0.0 + row[2] * 0.0;
-                        }
-                        put3(next, n, oi, oj, &x);
-                        if let Some((out, inverse_scale)) = state.as_mut() {
-                            let inv_i = &inverse_scale[oi..oi + 3];
-                            let inv_j = &inverse_scale[oj..oj + 3];
-                            for (r, row) in x.iter_mut().enumerate() {
-                                for (c, v) in row.iter_mut().enumerate() {
-                                    *v *= inv_i[r] * inv_j[c];
-                                }
-                            }
-                            put3(out, n, oi, oj, &x);
-                        }
-                    }
-                }
-            }
-        }
-        return finite == 0.0;
-    }
     for (index, &(oi, si, ai)) in blocks.iter().enumerate() {
         let rows = Block {
             offset: oi,
-            phi: &phi[ai..ai + si * si],
+            phi: &inputs.phi[ai..ai + si * si],
         };
         for &(oj, sj, aj) in &blocks[index..] {
             let cols = Block {
                 offset: oj,
-                phi: &phi[aj..aj + sj * sj],
+                phi: &inputs.phi[aj..aj + sj * sj],
             };
             form_pair(&ctx, &rows, &cols, si, sj, m, pair, next);
         }
@@ -123,6 +66,91 @@ pub(crate) fn predict_covariance(
         }
     }
     next.iter().all(|v| v.is_finite())
+}
+
+/// The linearized period's transition and input terms a covariance prediction reads: `Φ`'s
+/// diagonal blocks (stored one after the other), `Γ` (`n × m`) and `Γ Σ_u` (`n × m`, from
+/// [`weight_inputs`]).
+pub(crate) struct Inputs<'a> {
+    pub(crate) phi: &'a [f64],
+    pub(crate) gamma: &'a [f64],
+    pub(crate) weighted: &'a [f64],
+}
+
+/// `weighted ← Γ Σ_u` (`n × m`, row-major), `Σ_u = diag(variance)`: the input term's left
+/// factor, shared by the structured and the hand-written prediction.
+pub(crate) fn weight_inputs(m: usize, gamma: &[f64], variance: &[f64], weighted: &mut [f64]) {
+    for (w_row, g_row) in weighted.chunks_exact_mut(m).zip(gamma.chunks_exact(m)) {
+        for ((w, g), v) in w_row.iter_mut().zip(g_row).zip(variance) {
+            *w = g * v;
+        }
+    }
+}
+
+/// [`predict_covariance`] for the points' 3 × 3 blocks under 3 inputs, on fixed-size
+/// arrays, in tiles of block pairs.
+fn predict_covariance3(
+    n: usize,
+    blocks: &[(usize, usize, usize)],
+    inputs: &Inputs<'_>,
+    p: &[f64],
+    next: &mut [f64],
+    mut state: Option<(&mut [f64], &[f64])>,
+) -> bool {
+    let Inputs {
+        phi,
+        gamma,
+        weighted,
+    } = *inputs;
+    // `0 x` is 0 for a finite `x`, NaN otherwise: the sum says whether all are finite.
+    let mut finite = 0.0;
+    // Tiles of TILE × TILE block pairs: the mirrored writes of a tile stay within
+    // `3 TILE` rows (a few pages), where a whole column of blocks would stride over
+    // the matrix.
+    const TILE: usize = 16;
+    let count = blocks.len();
+    for ti in (0..count).step_by(TILE) {
+        for tj in (ti..count).step_by(TILE) {
+            for index in ti..(ti + TILE).min(count) {
+                let (oi, _, ai) = blocks[index];
+                let phi_i = block3(&phi[ai..ai + 9]);
+                let w_i = block3(&weighted[oi * 3..oi * 3 + 9]);
+                for &(oj, _, aj) in &blocks[index.max(tj)..(tj + TILE).min(count)] {
+                    let phi_j = block3(&phi[aj..aj + 9]);
+                    let g_j = block3(&gamma[oj * 3..oj * 3 + 9]);
+                    let mut p_ij = [[0.0; 3]; 3];
+                    for (l, row) in p_ij.iter_mut().enumerate() {
+                        let at = (oi + l) * n + oj;
+                        row.copy_from_slice(&p[at..at + 3]);
+                    }
+                    let mut x = pair3(&phi_i, &p_ij, &phi_j, &w_i, &g_j);
+                    if oi == oj {
+                        let y = x;
+                        for r in 0..3 {
+                            for c in 0..3 {
+                                x[r][c] = 0.5 * (y[r][c] + y[c][r]);
+                            }
+                        }
+                    }
+                    for row in &x {
+                        finite += row[0] * 0.0 + row[1] * 0.0 + row[2] * 0.0;
+                    }
+                    put3(next, n, oi, oj, &x);
+                    if let Some((out, inverse_scale)) = state.as_mut() {
+                        let inv_i = &inverse_scale[oi..oi + 3];
+                        let inv_j = &inverse_scale[oj..oj + 3];
+                        for (r, row) in x.iter_mut().enumerate() {
+                            for (c, v) in row.iter_mut().enumerate() {
+                                *v *= inv_i[r] * inv_j[c];
+                            }
+                        }
+                        put3(out, n, oi, oj, &x);
+                    }
+                }
+            }
+        }
+    }
+    finite == 0.0
 }
 
 /// Writes the 3 × 3 block `x` at `(oi, oj)` of the `n × n` row-major `to`, and its

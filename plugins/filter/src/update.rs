@@ -1,5 +1,6 @@
 //! The update with an image: the per-group fault test, then the fusion of the groups not
-//! flagged (Joseph form), by hand-written loops or on faer's blocked kernels.
+//! flagged (Joseph form): `S` factored by faer's Cholesky, the Joseph form by plain loops
+//! or on faer's blocked kernels.
 
 use crate::{Ekf, FilterError, UpdateReport, linalg};
 use faer::dyn_stack::{MemStack, StackReq};
@@ -32,121 +33,19 @@ impl Ekf {
         mask: Option<&[bool]>,
     ) -> Result<UpdateReport, FilterError> {
         self.check_initialized()?;
-        let n = self.dim;
-        CoreError::check_len("measurement", n, measurement)?;
-        if let Some(mask) = mask
-            && mask.len() != n
-        {
-            return Err(CoreError::DimensionMismatch {
-                what: "measurement mask",
-                expected: n,
-                got: mask.len(),
-            }
-            .into());
-        }
-        let used = |i: usize| mask.is_none_or(|m| m[i]);
-        for &i in &self.measured {
-            if used(i) && !measurement[i].is_finite() {
-                return Err(CoreError::NonFinite {
-                    what: "measurement",
-                    index: i,
-                    value: measurement[i],
-                }
-                .into());
-            }
-        }
+        self.check_measurement(measurement, mask)?;
         let r = self.noise.features_px * self.noise.features_px;
-        let mut report = UpdateReport {
-            nis: 0.0,
-            dof: 0,
-            fault: false,
-            flagged: 0,
-            first_flagged: None,
-        };
-        // Per-group tests.
-        self.scratch.selected.clear();
-        for g in 0..self.groups.len() {
-            let (start, len) = self.groups[g];
-            let first = self.scratch.selected.len();
-            for &i in &self.measured[start..start + len] {
-                if used(i) {
-                    self.scratch.selected.push(i);
-                }
-            }
-            let nis = self.nis_of(first, measurement, r)?;
-            self.group_nis[g] = nis;
-            // A NaN statistic (an overflowing innovation) is flagged too.
-            let flagged = nis.is_nan() || nis > self.config.gate;
-            self.group_flagged[g] = flagged;
-            if flagged {
-                self.scratch.selected.truncate(first);
-                report.flagged += 1;
-                report.first_flagged.get_or_insert(g);
-            }
-        }
-        report.fault = report.flagged > 0;
-        report.dof = self.scratch.selected.len();
+        let mut report = self.test_groups(measurement, mask, r)?;
         if self.scratch.selected.is_empty() {
             return Ok(report);
         }
-        let fast = self.fast_algebra();
-        report.nis = if fast {
-            self.nis_fast(measurement, r)?
-        } else {
-            self.nis_of(0, measurement, r)?
-        };
-        // Kᵀ = S⁻¹ H P (S factored by nis_of or nis_fast), m × n.
-        let (m, sel) = (self.scratch.selected.len(), &self.scratch.selected);
-        for (a, &i) in sel.iter().enumerate() {
-            self.scratch.gain_transposed[a * n..(a + 1) * n]
-                .copy_from_slice(&self.filter_covariance[i * n..(i + 1) * n]);
-        }
-        if fast {
-            // The factor is faer's lower triangle of the column-major view.
-            let l =
-                MatRef::from_column_major_slice(&self.scratch.innovation_covariance[..m * m], m, m);
-            let rhs =
-                MatMut::from_row_major_slice_mut(&mut self.scratch.gain_transposed[..m * n], m, n);
-            llt::solve::solve_in_place(l, rhs, Par::Seq, MemStack::new(&mut self.scratch.stack));
-        } else {
-            linalg::cholesky_solve(
-                &self.scratch.innovation_covariance[..m * m],
-                &mut self.scratch.gain_transposed[..m * n],
-                m,
-                n,
-            );
-        }
-        // Mean.
-        // In the filter's coordinates (w = ψ, or 1/ψ for an inverted hidden component).
-        let inverse = self.config.inverse_depth;
-        for ((w, &x), &h) in self
-            .scratch
-            .updated_state
-            .iter_mut()
-            .zip(self.mean.state())
-            .zip(&self.hidden)
-        {
-            *w = if inverse && h { 1.0 / x } else { x };
-        }
-        for a in 0..m {
-            let nu = self.scratch.innovation[a];
-            for (w, k) in self
-                .scratch
-                .updated_state
-                .iter_mut()
-                .zip(&self.scratch.gain_transposed[a * n..(a + 1) * n])
-            {
-                *w += k * nu;
-            }
-        }
-        for (w, &h) in self.scratch.updated_state.iter_mut().zip(&self.hidden) {
-            if inverse && h {
-                *w = 1.0 / *w;
-            }
-        }
+        report.nis = self.nis_of(0, measurement, r)?;
+        self.gain();
+        self.updated_state();
         self.mean
             .feature()
             .check_state(&self.scratch.updated_state)?;
+        let fast = self.fast_algebra();
         if fast {
             self.joseph_fast(r);
         } else {
@@ -162,6 +61,128 @@ impl Ekf {
         );
         self.refresh_state_covariance_with(fast);
         Ok(report)
+    }
+
+    /// Checks an update's `measurement` and `mask` lengths and that every used measured
+    /// component is finite.
+    fn check_measurement(
+        &self,
+        measurement: &[f64],
+        mask: Option<&[bool]>,
+    ) -> Result<(), FilterError> {
+        let n = self.dim;
+        CoreError::check_len("measurement", n, measurement)?;
+        if let Some(mask) = mask
+            && mask.len() != n
+        {
+            return Err(CoreError::DimensionMismatch {
+                what: "measurement mask",
+                expected: n,
+                got: mask.len(),
+            }
+            .into());
+        }
+        for &i in &self.measured {
+            if mask.is_none_or(|m| m[i]) && !measurement[i].is_finite() {
+                return Err(CoreError::NonFinite {
+                    what: "measurement",
+                    index: i,
+                    value: measurement[i],
+                }
+                .into());
+            }
+        }
+        Ok(())
+    }
+
+    /// The per-group fault tests: selects the used measured components of every group whose
+    /// NIS passes the gate (a NaN statistic, an overflowing innovation, is flagged too), and
+    /// reports the flagged ones (`nis` still 0).
+    fn test_groups(
+        &mut self,
+        measurement: &[f64],
+        mask: Option<&[bool]>,
+        r: f64,
+    ) -> Result<UpdateReport, FilterError> {
+        let mut report = UpdateReport {
+            nis: 0.0,
+            dof: 0,
+            fault: false,
+            flagged: 0,
+            first_flagged: None,
+        };
+        self.scratch.selected.clear();
+        for g in 0..self.groups.len() {
+            let (start, len) = self.groups[g];
+            let first = self.scratch.selected.len();
+            for &i in &self.measured[start..start + len] {
+                if mask.is_none_or(|m| m[i]) {
+                    self.scratch.selected.push(i);
+                }
+            }
+            let nis = self.nis_of(first, measurement, r)?;
+            self.group_nis[g] = nis;
+            let flagged = nis.is_nan() || nis > self.config.gate;
+            self.group_flagged[g] = flagged;
+            if flagged {
+                self.scratch.selected.truncate(first);
+                report.flagged += 1;
+                report.first_flagged.get_or_insert(g);
+            }
+        }
+        report.fault = report.flagged > 0;
+        report.dof = self.scratch.selected.len();
+        Ok(report)
+    }
+
+    /// The transposed gain `Kᵀ = S⁻¹ H P` (`m × n`, in `gain_transposed`), `S` as factored by
+    /// [`nis_of`](Self::nis_of) of every selected component.
+    fn gain(&mut self) {
+        let n = self.dim;
+        let (m, sel) = (self.scratch.selected.len(), &self.scratch.selected);
+        for (a, &i) in sel.iter().enumerate() {
+            self.scratch.gain_transposed[a * n..(a + 1) * n]
+                .copy_from_slice(&self.filter_covariance[i * n..(i + 1) * n]);
+        }
+        linalg::cholesky_solve(
+            &self.scratch.innovation_covariance[..m * m],
+            &mut self.scratch.gain_transposed[..m * n],
+            m,
+            n,
+            MemStack::new(&mut self.scratch.stack),
+        );
+    }
+
+    /// The updated mean `w + K ν` in the filter's coordinates (`w = ψ`, or `1/ψ` for an
+    /// inverted hidden component), mapped back to the state (in `updated_state`).
+    fn updated_state(&mut self) {
+        let n = self.dim;
+        let inverse = self.config.inverse_depth;
+        for ((w, &x), &h) in self
+            .scratch
+            .updated_state
+            .iter_mut()
+            .zip(self.mean.state())
+            .zip(&self.hidden)
+        {
+            *w = if inverse && h { 1.0 / x } else { x };
+        }
+        for a in 0..self.scratch.selected.len() {
+            let nu = self.scratch.innovation[a];
+            for (w, k) in self
+                .scratch
+                .updated_state
+                .iter_mut()
+                .zip(&self.scratch.gain_transposed[a * n..(a + 1) * n])
+            {
+                *w += k * nu;
+            }
+        }
+        for (w, &h) in self.scratch.updated_state.iter_mut().zip(&self.hidden) {
+            if inverse && h {
+                *w = 1.0 / *w;
+            }
+        }
     }
 
     /// `next_covariance ← M P Mᵀ + r K Kᵀ`, `M = I − K H` (the Joseph form), by hand-written
@@ -253,40 +274,6 @@ impl Ekf {
         }
     }
 
-    /// The NIS of every selected component at once, as [`nis_of`](Self::nis_of) with
-    /// `first = 0`, `S` factored by faer (`S = L Lᵀ`, `L` the lower triangle of the
-    /// column-major view of `innovation_covariance`). A pivot that fails is reported as the
-    /// hand-written factorization finds it.
-    fn nis_fast(&mut self, measurement: &[f64], r: f64) -> Result<f64, FilterError> {
-        let m = self.scratch.selected.len();
-        if m == 0 {
-            return Ok(0.0);
-        }
-        self.innovation_covariance_of(0, measurement, r);
-        let s = &mut self.scratch.innovation_covariance[..m * m];
-        let factored = llt::factor::cholesky_in_place(
-            MatMut::from_column_major_slice_mut(s, m, m),
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.scratch.stack),
-            Default::default(),
-        );
-        if factored.is_err() {
-            // The hand-written factorization names the failing component and its pivot.
-            return self.nis_of(0, measurement, r);
-        }
-        self.scratch.solved[..m].copy_from_slice(&self.scratch.innovation[..m]);
-        llt::solve::solve_in_place(
-            MatRef::from_column_major_slice(&self.scratch.innovation_covariance[..m * m], m, m),
-            MatMut::from_column_major_slice_mut(&mut self.scratch.solved[..m], m, 1),
-            Par::Seq,
-            MemStack::new(&mut self.scratch.stack),
-        );
-        Ok((0..m)
-            .map(|a| self.scratch.innovation[a] * self.scratch.solved[a])
-            .sum::<f64>())
-    }
-
     /// Forms `S = H P Hᵀ + R` of the selected components `selected[first..]` (row-major, in
     /// `innovation_covariance`) and their innovation `ν` (in `innovation`).
     fn innovation_covariance_of(&mut self, first: usize, measurement: &[f64], r: f64) {
@@ -302,20 +289,31 @@ impl Ekf {
         }
     }
 
-    /// NIS of the selected components `selected[first..]`: forms `S` (factored in place in
-    /// `innovation_covariance`) and the innovation `ν` (in `innovation`).
+    /// NIS `νᵀ S⁻¹ ν` of the selected components `selected[first..]`: forms `S` (factored
+    /// in place in `innovation_covariance`, [`linalg::cholesky`]) and the innovation `ν` (in
+    /// `innovation`).
+    ///
+    /// # Errors
+    /// [`FilterError::SingularInnovation`] naming the component whose pivot fails, and the
+    /// pivot.
     fn nis_of(&mut self, first: usize, measurement: &[f64], r: f64) -> Result<f64, FilterError> {
         let m = self.scratch.selected.len() - first;
         if m == 0 {
             return Ok(0.0);
         }
         self.innovation_covariance_of(first, measurement, r);
-        let sel = &self.scratch.selected[first..];
-        if let Err((a, pivot)) =
-            linalg::cholesky(&mut self.scratch.innovation_covariance[..m * m], m)
-        {
+        let s = &mut self.scratch.innovation_covariance[..m * m];
+        if let Err(j) = linalg::cholesky(s, m, MemStack::new(&mut self.scratch.stack)) {
+            self.innovation_covariance_of(first, measurement, r);
+            let pivot = linalg::failed_pivot(
+                &mut self.scratch.innovation_covariance[..m * m],
+                m,
+                j,
+                &mut self.scratch.solved,
+                MemStack::new(&mut self.scratch.stack),
+            );
             return Err(FilterError::SingularInnovation {
-                component: sel[a],
+                component: self.scratch.selected[first + j],
                 pivot,
             });
         }
@@ -325,6 +323,7 @@ impl Ekf {
             &mut self.scratch.solved[..m],
             m,
             1,
+            MemStack::new(&mut self.scratch.stack),
         );
         Ok((0..m)
             .map(|a| self.scratch.innovation[a] * self.scratch.solved[a])
