@@ -194,6 +194,41 @@ pub trait Feature<T: Scalar = f64>: Send + Sync {
         None
     }
 
+    /// What the feature calls one of its parts, the groups of its state in
+    /// [`jacobian_layout`](Feature::jacobian_layout)'s blocks: `("point", "points")`,
+    /// `("segment", "segments")`. Messages and summaries speak of the feature with it
+    /// (`1 segment`, `point 3 left the image`). Default: `("part", "parts")`.
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("part", "parts")
+    }
+
+    /// The feature's image points in `state`, centred pixels: `visit(part, X, Y)` for every
+    /// point the camera sees of it, `part` the 0-based block of
+    /// [`jacobian_layout`](Feature::jacobian_layout) it belongs to (a point's own `(X, Y)`;
+    /// a segment's two ends). The tools test these against the image bounds
+    /// ([`first_outside`]).
+    ///
+    /// Default: the measured components taken two by two as `(X, Y)` (a point layout); a
+    /// feature whose measured components are not image positions (a segment's length and
+    /// angle) overrides it.
+    fn image_points(&self, state: &[T], visit: &mut dyn FnMut(usize, T, T)) {
+        let mut part = 0;
+        self.jacobian_layout()
+            .for_each_block(state.len().min(self.dim()), |offset, size| {
+                let mut pending = None;
+                for c in offset..offset + size {
+                    if self.component_kind(c) != ComponentKind::Measured {
+                        continue;
+                    }
+                    match pending.take() {
+                        None => pending = Some(state[c]),
+                        Some(x) => visit(part, x, state[c]),
+                    }
+                }
+                part += 1;
+            });
+    }
+
     /// The feature's state seen from `points`, the camera-frame positions (metres) of the
     /// points that make up its target (a point's own position, a contour's points): what a
     /// simulation's exact world gives as the truth of a feature reconstructed alongside.
@@ -229,6 +264,49 @@ pub trait Feature<T: Scalar = f64>: Send + Sync {
     fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
         None
     }
+}
+
+/// The noun of a feature's parts, singular and plural ([`Feature::part_noun`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PartNoun {
+    /// One part: `"point"`.
+    pub one: &'static str,
+    /// Several: `"points"`.
+    pub many: &'static str,
+}
+
+impl PartNoun {
+    /// The noun `one`, plural `many`.
+    pub const fn new(one: &'static str, many: &'static str) -> Self {
+        PartNoun { one, many }
+    }
+
+    /// `count` parts in words: `"1 segment"`, `"3 points"`.
+    pub fn count(&self, count: usize) -> String {
+        format!("{count} {}", if count == 1 { self.one } else { self.many })
+    }
+
+    /// Part `index` (0-based), for a message: `"point 3"`, 1-based as the component names
+    /// (`X3`).
+    pub fn nth(&self, index: usize) -> String {
+        format!("{} {}", self.one, index + 1)
+    }
+}
+
+/// The first of the feature's [image points](Feature::image_points) in `state` for which
+/// `outside(X, Y)` holds: its part and the point. The tools call it with the image's bounds.
+pub fn first_outside<T: Scalar, F: Feature<T> + ?Sized>(
+    feature: &F,
+    state: &[T],
+    outside: impl Fn(T, T) -> bool,
+) -> Option<(usize, T, T)> {
+    let mut first = None;
+    feature.image_points(state, &mut |part, x, y| {
+        if first.is_none() && outside(x, y) {
+            first = Some((part, x, y));
+        }
+    });
+    first
 }
 
 /// The largest state dimension whose interaction matrix [`rate_from_interaction`] forms on
@@ -379,6 +457,12 @@ macro_rules! forward_feature {
             }
             fn out_of_view(&self, state: &[T]) -> Option<usize> {
                 (**self).out_of_view(state)
+            }
+            fn part_noun(&self) -> PartNoun {
+                (**self).part_noun()
+            }
+            fn image_points(&self, state: &[T], visit: &mut dyn FnMut(usize, T, T)) {
+                (**self).image_points(state, visit)
             }
             fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
                 (**self).observe(points, state)

@@ -68,8 +68,8 @@ pub use camera::{Camera, ImageView};
 pub use error::CoreError;
 pub use estimator::{EstimateStatus, Estimator, EstimatorConfig, SubStep, SubStepObserver};
 pub use feature::{
-    BlockLayout, ComponentKind, Feature, RATE_STACK_DIM, finite_difference_jacobian,
-    rate_from_interaction,
+    BlockLayout, ComponentKind, Feature, PartNoun, RATE_STACK_DIM, finite_difference_jacobian,
+    first_outside, rate_from_interaction,
 };
 pub use feature_set::FeatureSet;
 pub use history::History;

@@ -4,7 +4,7 @@ use crate::log::{Layout, write_number};
 use crate::pixels::Pixel;
 use crate::{Fusion, OutOfView, ReplayError, ReplaySetup, Run};
 use std::io::Write;
-use vislink_core::Feature;
+use vislink_core::{Feature, ImageView, first_outside};
 
 /// EST.csv as the replay writes it, one row per log row, through reused buffers.
 pub(crate) struct EstimateWriter<W: Write> {
@@ -132,19 +132,17 @@ impl<W: Write> EstimateWriter<W> {
     }
 }
 
-/// Whether the feature, reconstructed where the row did not measure it, has left the image
-/// ([`Feature::out_of_view`], with the setup's image size); the first such row is kept in
-/// the summary.
+/// Whether the feature, reconstructed where the row did not measure it, has left the image:
+/// [`Feature::out_of_view`] (a built-in feature given the setup's image), else its
+/// [image points](Feature::image_points) against the setup's image. The first such row is
+/// kept in the summary, naming the part by the feature's noun (`point 3`, `segment 1`).
 fn out_of_view(run: &mut Run<'_>, line: u64) -> bool {
-    let state = run.reconstructor.state();
-    let Some(component) = run.reconstructor.feature().out_of_view(state) else {
+    let Some((part, component)) = outside(run) else {
         return false;
     };
-    if run.row.mask.get(component).copied().unwrap_or(false) {
-        return false;
-    }
     run.summary.out_of_view_rows += 1;
     if run.summary.first_out_of_view.is_none() {
+        let state = run.reconstructor.state();
         let feature = run.reconstructor.feature();
         // A raw-pixel log's point is named and valued as EST.csv gives it.
         let value = match (run.layout.pixel(component), run.layout.raw_image()) {
@@ -159,9 +157,38 @@ fn out_of_view(run: &mut Run<'_>, line: u64) -> bool {
         run.summary.first_out_of_view = Some(OutOfView {
             line,
             t: run.row.t,
+            part: feature.part_noun().nth(part),
             column: run.layout.estimate_name(feature, component),
             value,
         });
     }
     true
+}
+
+/// The part (block of the layout) out of the image that the row did not measure, and the
+/// component that tells it (the one outside, or the part's first measured component).
+fn outside(run: &Run<'_>) -> Option<(usize, usize)> {
+    let state = run.reconstructor.state();
+    let feature = run.reconstructor.feature();
+    let groups = run.layout.groups();
+    let part_of = |c: usize| groups.iter().position(|&(o, n)| (o..o + n).contains(&c));
+    let (part, component) = match feature.out_of_view(state) {
+        Some(component) => (part_of(component).unwrap_or(0), component),
+        None => {
+            let calibrated = run.setup.view();
+            let view: &dyn ImageView = match &calibrated {
+                Some(view) => view.as_ref(),
+                None => &run.setup.camera,
+            };
+            let (part, _, _) = first_outside(feature, state, |x, y| view.leaves(x, y).is_some())?;
+            let &(offset, size) = groups.get(part)?;
+            let first = (offset..offset + size).find(|&c| run.layout.is_measured(c));
+            (part, first.unwrap_or(offset))
+        }
+    };
+    let (offset, size) = groups.get(part).copied().unwrap_or((component, 1));
+    let measured = (offset..offset + size)
+        .filter(|&c| run.layout.is_measured(c))
+        .any(|c| run.row.mask.get(c).copied().unwrap_or(false));
+    (!measured).then_some((part, component))
 }

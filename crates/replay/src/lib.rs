@@ -203,6 +203,9 @@ pub struct ReplaySummary {
     /// Number of the feature's elements: its groups of components (for points, the points;
     /// for lines, the lines).
     pub points: usize,
+    /// What the feature calls its elements ([`Feature::part_noun`]): the summary's
+    /// `3 points`, `1 segment`.
+    pub part_noun: vislink_core::PartNoun,
     /// The robot kind.
     pub robot: String,
     /// The scheme's name.
@@ -234,8 +237,10 @@ pub struct OutOfView {
     pub line: u64,
     /// The row's `t`, seconds.
     pub t: f64,
-    /// The first component out of the image (e.g. `X3`: the feature's name for it, the
-    /// log's column).
+    /// The part of the feature out of the image, in the feature's words
+    /// ([`PartNoun::nth`](vislink_core::PartNoun::nth)): `point 3`, `segment 1`.
+    pub part: String,
+    /// The component that tells it (e.g. `X3`: the feature's name for it, the log's column).
     pub column: String,
     /// Its reconstructed value (pixels relative to the principal point, for a point).
     pub value: f64,
@@ -638,6 +643,7 @@ pub fn replay<R: Read, W: Write>(
         setup,
     )?;
     let row = Row::new(&layout);
+    let part_noun = reconstructor.feature().part_noun();
     let mut run = Run {
         setup,
         log_name,
@@ -652,6 +658,7 @@ pub fn replay<R: Read, W: Write>(
             rows: 0,
             measured_rows: 0,
             points: 0,
+            part_noun,
             robot: setup.robot_kind.clone(),
             scheme: scheme_name,
             substeps,

@@ -464,7 +464,8 @@ pub(crate) enum Origin {
 ///
 /// [camera]
 /// f = 800.0                       # focal length, px
-/// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it)
+/// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it;
+///                                   # default: the centre of image_size, else [0, 0])
 /// image_size = [640.0, 480.0]       # optional, px
 /// # or a calibrated camera (math §14): the log may then give raw pixels u<i>, v<i>
 /// # fx = 812.4, fy = 809.1, u0 = 331.7, v0 = 244.2   # px

@@ -237,6 +237,12 @@ pub fn read_camera(
                 camera = camera
                     .with_image_size(w, h)
                     .map_err(located("image_size"))?;
+                // An image without its principal point has it at its centre.
+                if keys.principal_point.is_none() {
+                    camera = camera
+                        .with_principal_point(w / 2.0, h / 2.0)
+                        .map_err(located("image_size"))?;
+                }
             }
         }
         IdealKeys::Scenario => {

@@ -6,7 +6,7 @@
 use crate::lstsq::{Condition, StreamingQr};
 use crate::{FeatureError, Plane, PlaneFit, Points};
 use nalgebra::{Isometry3, Matrix2, Matrix3, Vector2, Vector3};
-use vislink_core::{Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
 
 /// An image ellipse in the paper's quadric form (math §5.1):
 /// `X² + E1 Y² + E2 X Y + E3 X + 2 E4 Y + E5 = 0`, i.e. `s̄ᵀ Q s̄ = 0` with `s̄ = (X, Y, 1)`,
@@ -425,6 +425,13 @@ impl PlanarEllipse {
 }
 
 impl Feature for PlanarEllipse {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("ellipse", "ellipses")
+    }
+
+    /// None: the measured components are the ellipse's moments, not image positions.
+    fn image_points(&self, _state: &[f64], _visit: &mut dyn FnMut(usize, f64, f64)) {}
+
     fn name(&self) -> String {
         match self.plane {
             EllipsePlane::FromPoints { count, .. } => format!("planar-ellipse(points {count})"),

@@ -11,7 +11,7 @@ use crate::points::RateCoefficients;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, PartNoun, Scalar, Twist,
 };
 
 /// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
@@ -340,6 +340,10 @@ impl<T: Scalar> SimdKernel for DisplaceRho<'_, T> {
 }
 
 impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("point", "points")
+    }
+
     fn name(&self) -> String {
         format!("inverse-depth-cloud({})", self.count())
     }

@@ -23,7 +23,7 @@
 use crate::{FeatureError, Plane};
 use nalgebra::{Isometry3, Point3, Vector3};
 use std::f64::consts::PI;
-use vislink_core::{Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
 
 /// The image `(ρ, θ)` (pixels, radians) of the 3D line through `point` with direction
 /// `direction` (camera frame, metres), for a camera of focal length `focal_px`.
@@ -165,6 +165,13 @@ impl PlanarLine {
 }
 
 impl Feature for PlanarLine {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("line", "lines")
+    }
+
+    /// None: the measured components are the line's parameters, not image positions.
+    fn image_points(&self, _state: &[f64], _visit: &mut dyn FnMut(usize, f64, f64)) {}
+
     fn name(&self) -> String {
         "planar-line".into()
     }

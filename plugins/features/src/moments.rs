@@ -11,7 +11,7 @@
 
 use crate::{FeatureError, Plane, PlaneFit, Points};
 use nalgebra::Isometry3;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
 
 fn binomial(n: usize, k: usize) -> f64 {
     let k = k.min(n - k);
@@ -423,6 +423,13 @@ impl PolygonMoments {
 }
 
 impl Feature for PolygonMoments {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("polygon", "polygons")
+    }
+
+    /// None: the measured components are the polygon's moments, not image positions.
+    fn image_points(&self, _state: &[f64], _visit: &mut dyn FnMut(usize, f64, f64)) {}
+
     fn name(&self) -> String {
         format!("polygon-moments({})", self.points.count())
     }

@@ -4,7 +4,7 @@
 use crate::FeatureError;
 use crate::lstsq::{Condition, StreamingQr};
 use nalgebra::{Isometry3, Vector3};
-use vislink_core::{Camera, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
 
 /// A plane not through the optical centre, as the inverse-depth model
 /// `1/z = a x_n + b y_n + c` in **normalized** image coordinates (`x_n = X/f`); `(a, b, c) =
@@ -303,6 +303,10 @@ impl PlaneDynamics {
 }
 
 impl Feature for PlaneDynamics {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("plane", "planes")
+    }
+
     fn name(&self) -> String {
         "plane".into()
     }

@@ -2,7 +2,7 @@
 //! added through the public [`Feature`] trait only.
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use vislink_core::{BlockLayout, ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{BlockLayout, ComponentKind, CoreError, Feature, PartNoun, Twist};
 
 /// `n` points given by their camera-frame coordinates `(x, y, z)` (metres), e.g. from a pose
 /// estimate or a depth camera: state `(x_1, y_1, z_1, ..., x_n, y_n, z_n)`, all measured.
@@ -28,6 +28,13 @@ impl CameraPoints {
 }
 
 impl Feature for CameraPoints {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("point", "points")
+    }
+
+    /// None: the measured components are camera-frame coordinates in metres, not pixels.
+    fn image_points(&self, _state: &[f64], _visit: &mut dyn FnMut(usize, f64, f64)) {}
+
     fn name(&self) -> String {
         format!("camera-points({})", self.count)
     }

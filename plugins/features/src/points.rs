@@ -7,8 +7,8 @@ use alloc::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 use vislink_core::simd::{MulAdd, Unfused};
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView, Scalar,
-    Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView, PartNoun,
+    Scalar, Twist,
 };
 
 /// `n` image points with their depths: state `ψ = (X_1, Y_1, z_1, ..., X_n, Y_n, z_n)`,
@@ -346,6 +346,10 @@ impl<T: Scalar> Points<T> {
 }
 
 impl<T: Scalar> Feature<T> for Points<T> {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("point", "points")
+    }
+
     fn name(&self) -> String {
         format!("points({})", self.count)
     }

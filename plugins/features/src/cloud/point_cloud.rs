@@ -14,7 +14,7 @@ use crate::points::RateCoefficients;
 use nalgebra::Isometry3;
 use vislink_core::simd::SimdPath;
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, Scalar, Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, PartNoun, Scalar, Twist,
 };
 
 /// `n` image points with their depths, stored in blocks of [`LANES`] = 8 points interleaved
@@ -252,6 +252,10 @@ impl<T: Scalar> PointCloud<T> {
 }
 
 impl<T: Scalar> Feature<T> for PointCloud<T> {
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("point", "points")
+    }
+
     fn name(&self) -> String {
         format!("point-cloud({})", self.count())
     }
