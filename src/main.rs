@@ -1,5 +1,5 @@
 //! The `vislink` binary: see `vislink-cli`.
 
-fn main() {
-    std::process::exit(vislink_cli::main());
+fn main() -> std::process::ExitCode {
+    vislink_cli::main()
 }

@@ -572,8 +572,8 @@ fn a_point_reconstructed_outside_the_image_is_flagged_and_warned_about() {
     let o = ends_with(&mut replay(&setup, &log, &est), 0);
     let message = stderr(&o);
     assert!(
-        message.contains("warning: the reconstructed X1 = ")
-            && message.contains("left the image at t = 0.5 s (line 3 of the log)"),
+        message.contains("warning: the reconstructed point 1 left the image at t = 0.5 s")
+            && message.contains("(line 3 of the log, X1 = "),
         "{message}"
     );
     let text = std::fs::read_to_string(&est).unwrap();

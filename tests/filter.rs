@@ -61,7 +61,7 @@ fn paper_truth(steps: usize) -> Truth {
         .iter()
         .enumerate()
         .map(|(k, q)| {
-            let mut s = vec![0.0; 3 * scenario.landmarks().len()];
+            let mut s = vec![0.0; 3 * scenario.world.landmarks.len()];
             let t = k as f64 * scenario.period;
             scenario.world.observe(&robot, q, t, &mut s).unwrap();
             s

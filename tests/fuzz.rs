@@ -345,9 +345,10 @@ fn check_scenario(text: &str) -> Result<(), TestCaseError> {
     match result {
         Ok(s) => {
             prop_assert!(s.period.is_finite() && s.period > 0.0 && s.steps >= 1);
-            prop_assert!(s.landmarks().len() >= 2);
+            prop_assert!(s.world.landmarks.len() >= 2);
             prop_assert!(
-                s.landmarks()
+                s.world
+                    .landmarks
                     .iter()
                     .all(|p| p.coords.iter().all(|c| c.is_finite()))
             );

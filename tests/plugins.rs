@@ -356,9 +356,23 @@ fn the_example_binary_runs_every_command_with_its_plug_ins() {
     };
     let (code, help, _) = run(&["--help"]);
     assert_eq!(code, Some(0));
-    for command in ["simulate", "replay", "blackout", "noise"] {
+    for command in ["simulate", "replay", "blackout", "noise", "convergence"] {
         assert!(help.contains(command), "{help}");
     }
+    // The help and the messages name the user's binary, not `vislink`.
+    assert!(help.contains("Usage: custom_tools"), "{help}");
+    assert!(!help.contains("vislink"), "{help}");
+    let (code, _, err) = run(&[
+        "replay",
+        "--setup",
+        "missing.toml",
+        "--log",
+        "l",
+        "--out",
+        "o",
+    ]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.starts_with("custom_tools: "), "{err}");
     let (code, table, err) = run(&["simulate", "scenarios/custom-tools.toml"]);
     assert_eq!(code, Some(0), "{err}");
     assert!(
@@ -381,4 +395,50 @@ fn the_example_binary_runs_every_command_with_its_plug_ins() {
     assert_eq!(code, Some(0), "{err}");
     let estimates = std::fs::read_to_string(&out).unwrap();
     assert_eq!(estimates.lines().count(), 10, "{estimates}");
+}
+
+/// The orders of a `vislink convergence` table: `(scheme, N, order)` per row with an order.
+fn orders(table: &str) -> Vec<(String, usize, f64)> {
+    table
+        .lines()
+        .filter_map(|line| {
+            let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+            let [_, scheme, n, _, order, _] = cells[..] else {
+                return None;
+            };
+            Some((scheme.to_string(), n.parse().ok()?, order.parse().ok()?))
+        })
+        .collect()
+}
+
+/// `convergence --feature` measures the book's inverse-depth point (one landmark, the strong
+/// Super-Scout motion, no image): RK4 is fourth order and the example's `ralston3` third,
+/// against the feature's exact value seen from the landmark moved by the robot.
+#[test]
+fn convergence_measures_the_orders_of_a_plug_in_feature() {
+    let (result, table) = cli(&[
+        "convergence",
+        "--feature",
+        "inverse-depth-point",
+        "--points",
+        "1",
+        "--schemes",
+        "rk4,ralston3,euler",
+        "--substeps",
+        "4,8,16",
+    ]);
+    result.unwrap();
+    println!("{table}");
+    assert!(table.contains("`inverse-depth point` (1 point)"), "{table}");
+    let orders = orders(&table);
+    let order = |scheme: &str| {
+        orders
+            .iter()
+            .rfind(|(s, ..)| s == scheme)
+            .map(|o| o.2)
+            .unwrap_or_else(|| panic!("no {scheme} row with an order: {table}"))
+    };
+    assert!((order("rk4") - 4.0).abs() < 0.1, "{table}");
+    assert!((order("ralston3") - 3.0).abs() < 0.1, "{table}");
+    assert!((order("euler") - 1.0).abs() < 0.1, "{table}");
 }

@@ -835,7 +835,7 @@ fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
     );
     let setup_path = dir.path("setup.toml");
     std::fs::write(&setup_path, setup).unwrap();
-    let n = scenario.landmarks().len();
+    let n = scenario.world.landmarks.len();
     let mut compared = 0;
     for name in schemes::NAMES {
         let run = simulate::run(&scenario, &Method::Scheme(name.into())).unwrap();

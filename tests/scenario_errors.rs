@@ -48,7 +48,10 @@ fn assert_names(message: &str, key: &str, line: Option<usize>) {
 #[test]
 fn the_bundled_paper_scenario_is_valid() {
     let s = Scenario::from_toml(PAPER, FILE).unwrap();
-    assert_eq!((s.steps, s.substeps, s.landmarks().len()), (400, 10, 10));
+    assert_eq!(
+        (s.steps, s.substeps, s.world.landmarks.len()),
+        (400, 10, 10)
+    );
     assert_eq!(s.period, 0.05);
 }
 

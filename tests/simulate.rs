@@ -211,7 +211,7 @@ fn the_controller_imposes_an_exponential_decrease_of_the_task() {
     let scenario = Scenario::bundled("paper").unwrap();
     let mut controller = scenario.controller().unwrap();
     let robot = scenario.robot.kinematics.as_ref();
-    let n = scenario.landmarks().len();
+    let n = scenario.world.landmarks.len();
     for q in [
         [0.0, 0.0, 0.0, 0.22],
         [1.0, 0.4, 0.3, -0.2],
@@ -371,7 +371,7 @@ fn the_controller_and_the_truth_allocate_nothing_per_period() {
     let scenario = Scenario::bundled("paper").unwrap();
     let mut controller = scenario.controller().unwrap();
     let robot = scenario.robot.kinematics.as_ref();
-    let mut s = vec![0.0; 3 * scenario.landmarks().len()];
+    let mut s = vec![0.0; 3 * scenario.world.landmarks.len()];
     let mut q = scenario.start.to_vec();
     let mut next = vec![0.0; 4];
     let mut u = [0.0; 3];

@@ -84,7 +84,10 @@ fn the_bundled_feature_scenarios_are_the_papers_task_with_the_papers_point_count
         let s = Scenario::bundled(name).unwrap();
         let r = s.reconstruct.as_ref().unwrap();
         assert_eq!((r.kind.clone(), r.world.landmarks.len()), (kind, points));
-        assert_eq!(s.landmarks(), paper.landmarks(), "{name}: the same task");
+        assert_eq!(
+            s.world.landmarks, paper.world.landmarks,
+            "{name}: the same task"
+        );
         assert_eq!(
             (&s.start, &s.goal, s.steps),
             (&paper.start, &paper.goal, paper.steps)

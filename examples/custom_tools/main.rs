@@ -16,12 +16,12 @@
 
 mod plugins;
 
-fn main() {
+fn main() -> std::process::ExitCode {
     match plugins::registry() {
-        Ok(registry) => std::process::exit(vislink::cli::main_with(registry)),
+        Ok(registry) => vislink::cli::main_with(registry),
         Err(e) => {
             eprintln!("custom_tools: {e}");
-            std::process::exit(1);
+            std::process::ExitCode::FAILURE
         }
     }
 }

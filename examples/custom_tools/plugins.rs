@@ -3,7 +3,7 @@
 // by the book's chapter "Your plug-ins in every tool").
 
 use serde::Deserialize;
-use vislink::core::{System, sinc};
+use vislink::core::{PartNoun, System, sinc};
 use vislink::nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
 };
@@ -177,6 +177,10 @@ impl Feature for InverseDepthPoint {
     fn component_name(&self, i: usize) -> String {
         ["X", "Y", "rho"][i].into()
     }
+    // Messages and summaries speak of it as "1 point", "point 1 left the image".
+    fn part_noun(&self) -> PartNoun {
+        PartNoun::new("point", "points")
+    }
     fn check_state(&self, s: &[f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", 3, s)?;
         CoreError::check_finite("state", s)?;
@@ -189,14 +193,7 @@ impl Feature for InverseDepthPoint {
         }
         Ok(())
     }
-    fn rate(&self, s: &[f64], v: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
-        let (f, x, y, rho) = (self.f, s[0], s[1], s[2]);
-        let [vx, vy, vz, wx, wy, wz] = v.to_array();
-        out[0] = (x * vz - f * vx) * rho + x * y / f * wx - (f + x * x / f) * wy + y * wz;
-        out[1] = (y * vz - f * vy) * rho + (f + y * y / f) * wx - x * y / f * wy - x * wz;
-        out[2] = rho * rho * vz + rho * (y * wx - x * wy) / f;
-        Ok(())
-    }
+    // `rate` is the trait's default, `L v` from `interaction`.
     fn interaction(&self, s: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         let (f, x, y, rho) = (self.f, s[0], s[1], s[2]);
         out.copy_from_slice(&[

@@ -21,7 +21,7 @@ fn rows(scenario: &Scenario) -> Result<Vec<Value>, SimError> {
                 vislink_core::text::echo(&scenario.name),
                 methods(scenario).len() + 1,
                 scenario.steps,
-                scenario.landmarks().len()
+                scenario.world.landmarks.len()
             )
         },
         vislink_sim::memory::simulate(scenario),

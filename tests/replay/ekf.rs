@@ -44,7 +44,7 @@ fn truth() -> &'static Truth {
     TRUTH.get_or_init(|| {
         let scenario = Scenario::bundled("blackout").unwrap();
         let trace = simulate::reference(&scenario).unwrap().trace;
-        let n = scenario.landmarks().len();
+        let n = scenario.world.landmarks.len();
         let col = |c: &str| trace.column(c).unwrap();
         let rows: Vec<&[f64]> = trace.rows().take(ROWS).collect();
         assert_eq!(rows.len(), ROWS);

@@ -82,9 +82,9 @@ pub(crate) fn replay(
     }
     if s.calibration_changes > 0 {
         eprintln!(
-            "vislink: warning: the calibration changed in {} messages of the bag; the first one \
+            "{}: warning: the calibration changed in {} messages of the bag; the first one \
              was used throughout",
-            s.calibration_changes
+            context.program, s.calibration_changes
         );
     }
     Ok(())

@@ -117,6 +117,31 @@ pub(crate) fn command(
     Ok(())
 }
 
+/// The table of the scenario's registered `[reconstruct]` feature, if it has one: its
+/// largest error per scheme and length.
+fn write_feature_table(
+    study: &BlackoutStudy,
+    header: &[String],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    let Some(feature) = &study.feature else {
+        return Ok(());
+    };
+    writeln!(
+        out,
+        "\nThe feature `{}` reconstructed alongside ([reconstruct]), max error of its measured \
+         components against blackout length:\n",
+        echo(feature)
+    )?;
+    writeln!(out, "| scheme | {} |", header.join(" | "))?;
+    writeln!(out, "{}|", "|---".repeat(header.len() + 1))?;
+    for s in &study.schemes {
+        let cells: Vec<String> = s.feature_max.iter().map(|v| number(*v)).collect();
+        writeln!(out, "| {} | {} |", s.scheme, cells.join(" | "))?;
+    }
+    Ok(())
+}
+
 /// A number in the table: 3 significant digits, `—` where not measured.
 fn number(x: f64) -> String {
     if x.is_nan() {
@@ -145,7 +170,7 @@ fn write_table(
          ({} s of them), then the persistent sway of vislink_sim::blackout; max over the blackout.",
         study.scenario,
         scenario.source,
-        scenario.landmarks().len(),
+        scenario.world.landmarks.len(),
         study.period,
         scenario.substeps,
         study.start_s,
@@ -189,6 +214,7 @@ fn write_table(
         };
         writeln!(out, "| {} | {} | {under} |", s.scheme, cells.join(" | "))?;
     }
+    write_feature_table(study, &header, out)?;
     let rule = "|---".repeat(header.len() + 1);
     writeln!(out, "\nmax ‖z − z̃‖ (mm) against blackout length:\n")?;
     writeln!(out, "| scheme | {} |", header.join(" | "))?;

@@ -6,10 +6,16 @@
 //! with its plug-ins:
 //!
 //! ```no_run
-//! let mut registry = vislink_tools::Registry::builtin();
-//! // registry.add_scheme("ralston3", || Box::new(Ralston3::default()))?; ...
-//! std::process::exit(vislink_cli::main_with(registry));
+//! fn main() -> std::process::ExitCode {
+//!     let registry = vislink_tools::Registry::builtin();
+//!     // registry.add_scheme("ralston3", || Box::new(Ralston3::default()))?; ...
+//!     vislink_cli::main_with(registry)
+//! }
 //! ```
+//!
+//! The help, the usage lines and every message name the binary as it was started (its file
+//! name, from the process's first argument), so a user's binary speaks of itself;
+//! [`main_as`] names it explicitly.
 //!
 //! The commands:
 //!
@@ -32,6 +38,7 @@
 
 mod bag;
 mod blackout;
+mod convergence;
 mod files;
 mod inputs;
 mod noise;
@@ -43,10 +50,12 @@ mod replay_plot;
 mod simulate;
 mod track;
 
+use clap::{CommandFactory, FromArgMatches};
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
+use std::process::ExitCode;
 use thiserror::Error;
 use vislink_core::text::{Short, echo};
 use vislink_io::{FileError, Input, Output};
@@ -154,12 +163,15 @@ enum Command {
     /// Writes a free camera's INPUTS.csv from a trajectory of its poses (TUM format): the
     /// body twist between consecutive poses, by the SE(3) logarithm.
     Inputs(inputs::InputsArgs),
-    /// ROS 2 bags: `vislink bag info BAG` lists the topics and suggests the setup's [bag]
+    /// ROS 2 bags: `bag info BAG` lists the topics and suggests the setup's [bag]
     /// table.
     Bag(bag::BagArgs),
+    /// Measures the empirical order of every scheme on any registered feature (`--feature
+    /// NAME`) through a blackout of the strong Super-Scout motion; prints the table.
+    Convergence(convergence::ConvergenceArgs),
     /// Tracks features in images (a TUM RGB-D folder, or images with timestamps and
     /// inputs), each search started from the reconstruction's prediction, carried through
-    /// blackouts and re-acquired by appearance; writes TRACKS.csv for `vislink replay`.
+    /// blackouts and re-acquired by appearance; writes TRACKS.csv for `replay`.
     Track(track::TrackArgs),
 }
 
@@ -171,35 +183,57 @@ const MESSAGE_BYTES: usize = 8 * 1024;
 /// returns the exit code: 0, 1 for a failed run, 2 for bad arguments. `SIGINT`, `SIGTERM`
 /// and `SIGHUP` remove the temporary file of an output being written before the process
 /// ends by the signal.
-pub fn main() -> i32 {
+pub fn main() -> ExitCode {
     main_with(Registry::builtin())
 }
 
 /// Runs the command line with the process arguments and the schemes, robots and features of
 /// `registry` (a user's plug-ins next to the built-ins); returns the exit code, as [`main`].
-pub fn main_with(registry: Registry) -> i32 {
+/// The help and the messages name the binary by the file name it was started as (`vislink`
+/// if the process gives none).
+pub fn main_with(registry: Registry) -> ExitCode {
+    let program = std::env::args_os()
+        .next()
+        .and_then(|arg0| {
+            Path::new(&arg0)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+        })
+        .filter(|name| !name.is_empty())
+        .unwrap_or_else(|| "vislink".into());
+    main_as(registry, &program)
+}
+
+/// [`main_with`], the help and the messages naming the binary `program`.
+pub fn main_as(registry: Registry, program: &str) -> ExitCode {
     remove_outputs_on_signals();
     let args: Vec<OsString> = std::env::args_os().skip(1).collect();
     let mut stdout = std::io::stdout().lock();
     let progress = std::io::stderr().is_terminal();
-    let (code, message) = exit(run_with(&args, &mut stdout, progress, &registry));
+    let result = run_with(&args, &mut stdout, progress, &registry, program);
+    let (code, message) = exit_as(result, program);
     match code {
         0 => print!("{message}"),
         _ => eprint!("{message}"),
     }
-    code
+    ExitCode::from(code)
 }
 
 /// How a run of the command line ends: its exit code (0; 1 for a failed run; 2 for bad
 /// arguments) and the text to print (the help on standard output for code 0, the message on
 /// standard error otherwise: its control characters other than line ends and tabs
-/// escaped, at most 8 KiB).
-pub fn exit(result: Result<(), CliError>) -> (i32, String) {
+/// escaped, at most 8 KiB), for the binary `vislink`.
+pub fn exit(result: Result<(), CliError>) -> (u8, String) {
+    exit_as(result, "vislink")
+}
+
+/// [`exit`] for the binary `program`: a failed run's message starts with its name.
+pub fn exit_as(result: Result<(), CliError>, program: &str) -> (u8, String) {
     match result {
         Ok(()) => (0, String::new()),
         Err(CliError::Help(text)) => (0, text),
         Err(CliError::Arguments(message)) => (2, printable(&message)),
-        Err(e) => (1, format!("vislink: {}\n", printable(&e.to_string()))),
+        Err(e) => (1, format!("{program}: {}\n", printable(&e.to_string()))),
     }
 }
 
@@ -270,7 +304,50 @@ where
     T: Into<OsString> + Clone,
 {
     let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
-    run_with(&args, out, false, registry)
+    run_with(&args, out, false, registry, "vislink")
+}
+
+/// [`run_registered`] for the binary `program`: the help, the usage lines and the warnings
+/// name it.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_as<I, T>(
+    args: I,
+    out: &mut dyn Write,
+    registry: &Registry,
+    program: &str,
+) -> Result<(), CliError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    run_with(&args, out, false, registry, program)
+}
+
+/// The arguments parsed by clap, the help and usage naming the binary `program`.
+fn parse(args: &[OsString], program: &str) -> Result<Cli, CliError> {
+    let command = Cli::command()
+        .bin_name(program.to_owned())
+        .display_name(program.to_owned())
+        .long_about(format!(
+            "Keeps a vision-based robot task running when the camera image is lost.\n\
+             Without a command, runs `{program} simulate` on the bundled paper scenario."
+        ));
+    let all = std::iter::once(OsString::from(program)).chain(args.iter().cloned());
+    command
+        .try_get_matches_from(all)
+        .and_then(|matches| Cli::from_arg_matches(&matches))
+        .map_err(|e| {
+            let text = e.render().to_string();
+            match e.kind() {
+                clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion => {
+                    CliError::Help(text)
+                }
+                _ => CliError::Arguments(text),
+            }
+        })
 }
 
 fn run_with(
@@ -278,27 +355,19 @@ fn run_with(
     out: &mut dyn Write,
     progress: bool,
     registry: &Registry,
+    program: &str,
 ) -> Result<(), CliError> {
-    let cli =
-        Cli::try_parse_from(std::iter::once(OsString::from("vislink")).chain(args.iter().cloned()))
-            .map_err(|e| {
-                let text = e.render().to_string();
-                match e.kind() {
-                    clap::error::ErrorKind::DisplayHelp
-                    | clap::error::ErrorKind::DisplayVersion => CliError::Help(text),
-                    _ => CliError::Arguments(text),
-                }
-            })?;
+    let cli = parse(args, program)?;
     if cli.command.is_some() && cli.simulate.any() {
-        return Err(CliError::Arguments(
+        return Err(CliError::Arguments(format!(
             "error: a scenario, --bundled, --out or --baseline before a command belongs to \
-             `vislink simulate`: write them after the command\n"
-                .into(),
-        ));
+             `{program} simulate`: write them after the command\n"
+        )));
     }
     let context = Context {
         registry,
         limit: cli.max_memory,
+        program,
     };
     match cli.command {
         Some(Command::Simulate(a)) => simulate::command(&a, out, progress, &context),
@@ -309,14 +378,17 @@ fn run_with(
         Some(Command::Inputs(a)) => inputs::command(&a, out),
         Some(Command::Bag(a)) => bag::command(&a, out),
         Some(Command::Track(a)) => track::command(&a, out, &context),
+        Some(Command::Convergence(a)) => convergence::command(&a, out, &context),
         None => simulate::command(&cli.simulate, out, progress, &context),
     }
 }
 
-/// What every command runs with: the registry and the memory limit.
+/// What every command runs with: the registry, the memory limit and the binary's name (for
+/// its warnings).
 pub(crate) struct Context<'a> {
     pub(crate) registry: &'a Registry,
     pub(crate) limit: u64,
+    pub(crate) program: &'a str,
 }
 
 /// Creates the output folder `dir` (and its parents) if it is not there.
@@ -395,7 +467,7 @@ pub fn write_table(
         "Scenario `{}` ({}): {} points, {} periods of Ts = {} s, N = {} sub-steps{}, {}.",
         scenario.name,
         scenario.source,
-        scenario.landmarks().len(),
+        scenario.world.landmarks.len(),
         scenario.steps,
         Short(scenario.period),
         scenario.substeps,

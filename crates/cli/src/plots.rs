@@ -109,12 +109,12 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<(
     let xs = runs
         .iter()
         .flat_map(|r| r.trace.series("x").unwrap_or_default())
-        .chain(scenario.landmarks().iter().map(|p| p.x))
+        .chain(scenario.world.landmarks.iter().map(|p| p.x))
         .chain([scenario.start[0], scenario.goal[0]]);
     let ys = runs
         .iter()
         .flat_map(|r| r.trace.series("y").unwrap_or_default())
-        .chain(scenario.landmarks().iter().map(|p| p.y))
+        .chain(scenario.world.landmarks.iter().map(|p| p.y))
         .chain([scenario.start[1], scenario.goal[1]]);
     let ((x0, x1), (y0, y1)) = (span(xs), span(ys));
     // Equal scales on both axes, with a margin.
@@ -166,7 +166,8 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<(
     chart
         .draw_series(
             scenario
-                .landmarks()
+                .world
+                .landmarks
                 .iter()
                 .map(|p| Circle::new((p.x, p.y), 3, BLACK.filled())),
         )?
@@ -297,7 +298,7 @@ fn features(scenario: &Scenario, run: &Run, svg: &mut String) -> Result2<()> {
     let camera = scenario.world.camera;
     let (width, height) = camera.image_size().unwrap_or((640.0, 480.0));
     let (u0, v0) = camera.principal_point();
-    let magnify = ellipse_magnification(run, scenario.landmarks().len());
+    let magnify = ellipse_magnification(run, scenario.world.landmarks.len());
     let mut chart = ChartBuilder::on(&area)
         .caption(
             format!(
@@ -325,7 +326,7 @@ fn features(scenario: &Scenario, run: &Run, svg: &mut String) -> Result2<()> {
         .y_desc("v (px)")
         .draw()?;
     let image = run.trace.series("image").unwrap_or_default();
-    let n = scenario.landmarks().len();
+    let n = scenario.world.landmarks.len();
     let goal = scenario.goal_state()?;
     for i in 0..n {
         let c = colour(i);

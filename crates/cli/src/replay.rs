@@ -188,11 +188,11 @@ pub(crate) fn command(
     outputs.finish(image_size(&setup))?;
     writeln!(
         out,
-        "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`{}, {} sub-steps per \
+        "replayed {} rows ({} measured), {}, robot `{}`, scheme `{}`{}, {} sub-steps per \
          row, t = {} .. {} s; estimates written to {}",
         summary.rows,
         summary.measured_rows,
-        summary.points,
+        summary.part_noun.count(summary.points),
         summary.robot,
         summary.scheme,
         match summary.precision {
@@ -207,13 +207,15 @@ pub(crate) fn command(
     .map_err(|e| write_error(Path::new("standard output"), e))?;
     if let Some(o) = &summary.first_out_of_view {
         eprintln!(
-            "vislink: warning: the reconstructed {} = {} left the image at t = {} s (line {} of \
-             the log); {} rows have the feature outside it (column out_of_view of the \
+            "{}: warning: the reconstructed {} left the image at t = {} s (line {} of the log, \
+             {} = {}); {} rows have the feature outside it (column out_of_view of the \
              estimates): there the reconstruction follows what the camera could not see",
-            echo(&o.column),
-            Short(o.value),
+            context.program,
+            o.part,
             Short(o.t),
             o.line,
+            echo(&o.column),
+            Short(o.value),
             summary.out_of_view_rows
         );
     }

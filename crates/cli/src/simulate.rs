@@ -79,7 +79,7 @@ pub(crate) fn command(
                 echo(&scenario.name),
                 simulate::methods(&scenario).len() + 1,
                 scenario.steps,
-                scenario.landmarks().len()
+                scenario.world.landmarks.len()
             )
         },
         vislink_sim::memory::simulate(&scenario),

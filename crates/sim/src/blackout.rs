@@ -30,6 +30,7 @@
 //! goes behind the camera, where the study stops ([`BlackoutStudy::measured_until`]).
 
 use crate::SimError;
+use crate::feature_convergence;
 use crate::scenario::Scenario;
 use crate::simulate;
 use vislink_core::text::{Short, echo};
@@ -69,6 +70,11 @@ pub struct SchemeBlackout {
     pub never_reached: bool,
     /// If the estimator failed: the time since the last image and the error.
     pub failed: Option<(f64, SimError)>,
+    /// Per length: the largest error (its measured components, pixels for image positions)
+    /// of the scenario's registered `[reconstruct]` feature run alongside by the same
+    /// scheme from its exact value at the last image; NaN where not measured. Empty without
+    /// such a feature.
+    pub feature_max: Vec<f64>,
 }
 
 /// The blackout study of a scenario.
@@ -91,6 +97,9 @@ pub struct BlackoutStudy {
     pub out_of_view: Option<OutOfView>,
     /// One entry per scheme, in the order asked.
     pub schemes: Vec<SchemeBlackout>,
+    /// The name of the registered `[reconstruct]` feature measured alongside
+    /// ([`SchemeBlackout::feature_max`]), if the scenario has one.
+    pub feature: Option<String>,
 }
 
 /// The sway's inputs `τ` seconds after the recorded inputs end: `a_i sin(2π τ / P_i)` for
@@ -155,6 +164,11 @@ pub fn study_counted(
         measured_until: truth.measured as f64 * period,
         out_of_view: truth.out_of_view,
         schemes: results,
+        feature: scenario
+            .reconstruct
+            .as_ref()
+            .and_then(|r| r.feature.as_ref())
+            .map(|f| f.name()),
     })
 }
 
@@ -393,7 +407,49 @@ fn scheme_blackout(
         under_threshold_s: crossing.unwrap_or(valid) as f64 * period,
         never_reached: crossing.is_none(),
         failed,
+        feature_max: feature_blackout(scenario, name, lengths, motion)?,
     })
+}
+
+/// The scenario's registered `[reconstruct]` feature (a plug-in's, `points`, ...) run by the
+/// scheme `name` over the motion from its exact value at the last image, seen from the
+/// target's points: its largest error per blackout length (NaN past a failure). Empty
+/// without such a feature.
+fn feature_blackout(
+    scenario: &Scenario,
+    name: &str,
+    lengths: &[f64],
+    motion: &Motion,
+) -> Result<Vec<f64>, SimError> {
+    let Some(reconstruct) = &scenario.reconstruct else {
+        return Ok(Vec::new());
+    };
+    let Some(feature) = &reconstruct.feature else {
+        return Ok(Vec::new());
+    };
+    let exact = crate::convergence::Motion {
+        kinematics: scenario.robot.kinematics.clone(),
+        world: reconstruct.world.clone(),
+        start: motion.start.clone(),
+        inputs: motion.inputs.clone(),
+        period: scenario.period,
+    };
+    let points = reconstruct.world.landmarks.len();
+    let truth = feature_convergence::truth(&exact, feature.as_ref(), points)?;
+    let (errors, _) = feature_convergence::errors(
+        &exact,
+        &truth,
+        Box::new(feature.clone()),
+        scenario.registry.scheme(name)?,
+        (scenario.substeps, scenario.twist_mode),
+    );
+    Ok(lengths
+        .iter()
+        .map(|l| match errors.get(..steps_of(*l, scenario.period)) {
+            Some(errors) => errors.iter().fold(0.0, |m: f64, e| m.max(*e)),
+            None => f64::NAN,
+        })
+        .collect())
 }
 
 impl BlackoutStudy {

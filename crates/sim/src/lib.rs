@@ -29,6 +29,7 @@ pub mod controller;
 pub mod convergence;
 mod error;
 pub mod failure;
+pub mod feature_convergence;
 pub mod memory;
 pub mod metrics;
 pub mod noise;

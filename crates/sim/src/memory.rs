@@ -20,7 +20,7 @@ fn words(factors: &[u64]) -> u64 {
 /// The trace of one closed-loop run of `scenario` by `method`: one row per control instant
 /// of [`simulate::trace_width`] numbers.
 fn trace_bytes(scenario: &Scenario, method: &Method) -> u64 {
-    let points = scenario.landmarks().len();
+    let points = scenario.world.landmarks.len();
     let filter = matches!(method, Method::Scheme(name) if predictor(name).is_some());
     let k = scenario.robot.kinematics.as_ref();
     words(&[
@@ -66,7 +66,7 @@ pub fn blackout(scenario: &Scenario, longest: f64, schemes: usize) -> u64 {
     } else {
         0
     };
-    let dim = 3 * scenario.landmarks().len() as u64;
+    let dim = 3 * scenario.world.landmarks.len() as u64;
     let reference = trace_bytes(scenario, &Method::Baseline(crate::scenario::Baseline::Stop));
     reference
         .saturating_add(words(&[periods.saturating_add(1), dim]))

@@ -1,6 +1,6 @@
 //! Scenario files (TOML): the robot, the camera, the landmarks, the controller, the failure
-//! schedule and the schemes of a closed-loop run. The schema is documented in
-//! `scenarios/README.md`.
+//! schedule and the schemes of a closed-loop run. The schema is documented in the book's
+//! chapter "Scenario files" (`book/src/scenario-schema.md`).
 //!
 //! Every error names the file and the key (dotted from the document's root), and the line
 //! and column where they are known: syntax errors, unknown keys and wrong types come with
@@ -9,7 +9,7 @@
 //! ```
 //! use vislink_sim::scenario::Scenario;
 //! let paper = Scenario::bundled("paper")?;
-//! assert_eq!(paper.landmarks().len(), 10);
+//! assert_eq!(paper.world.landmarks.len(), 10);
 //! let err = Scenario::from_toml("perod = 0.05\n", "mine.toml").unwrap_err().to_string();
 //! assert!(err.starts_with("mine.toml:1:1: key `perod`"), "{err}");
 //! # Ok::<(), vislink_sim::SimError>(())
@@ -25,7 +25,6 @@ use crate::failure::FailureSchedule;
 use crate::noise::ImageFault;
 use crate::reconstruct::Reconstruct;
 use crate::world::World;
-use nalgebra::Point3;
 use parser::Parser;
 use raw::RawScenario;
 use serde::Deserialize;
@@ -282,11 +281,6 @@ impl Scenario {
             Some((n, text)) => Scenario::from_toml_with(text, &format!("<bundled {n}>"), registry),
             None => Scenario::bundled(name),
         }
-    }
-
-    /// The landmarks, world frame, metres.
-    pub fn landmarks(&self) -> &[Point3<f64>] {
-        &self.world.landmarks
     }
 
     /// The point feature of the scenario's landmarks.
