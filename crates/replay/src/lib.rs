@@ -212,6 +212,9 @@ pub struct ReplaySummary {
     /// Number of the feature's elements: its groups of components (for points, the points;
     /// for lines, the lines).
     pub points: usize,
+    /// What the feature calls its elements ([`Feature::part_noun`]): the summary's
+    /// `3 points`, `1 segment`.
+    pub part_noun: vislink_core::PartNoun,
     /// The robot kind.
     pub robot: String,
     /// The scheme's name.
@@ -243,8 +246,10 @@ pub struct OutOfView {
     pub line: u64,
     /// The row's `t`, seconds.
     pub t: f64,
-    /// The first component out of the image (e.g. `X3`: the feature's name for it, the
-    /// log's column).
+    /// The part of the feature out of the image, in the feature's words
+    /// ([`PartNoun::nth`](vislink_core::PartNoun::nth)): `point 3`, `segment 1`.
+    pub part: String,
+    /// The component that tells it (e.g. `X3`: the feature's name for it, the log's column).
     pub column: String,
     /// Its reconstructed value (pixels relative to the principal point, for a point).
     pub value: f64,
@@ -644,11 +649,17 @@ fn check_filter_memory(
 
 impl ReplaySummary {
     /// Nothing replayed yet: `setup`'s robot and precision, the scheme and its sub-steps.
-    fn empty(setup: &ReplaySetup, scheme: String, substeps: usize) -> Self {
+    fn empty(
+        setup: &ReplaySetup,
+        scheme: String,
+        substeps: usize,
+        part_noun: vislink_core::PartNoun,
+    ) -> Self {
         ReplaySummary {
             rows: 0,
             measured_rows: 0,
             points: 0,
+            part_noun,
             robot: setup.robot_kind.clone(),
             scheme,
             substeps,
@@ -690,7 +701,7 @@ pub fn replay<R: Read, W: Write>(
         build_reconstructor(setup, overrides, &scheme_name, origin, substeps, feature)?;
     let feature = reconstructor.feature();
     let mut writer = EstimateWriter::new(out, out_name, &layout, feature, filter, setup)?;
-    let summary = ReplaySummary::empty(setup, scheme_name, substeps);
+    let summary = ReplaySummary::empty(setup, scheme_name, substeps, feature.part_noun());
     let mut run = Run::new(setup, log_name, layout, reconstructor, filter, summary);
     while let Some(line) = records.next_record()? {
         run.row
