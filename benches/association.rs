@@ -8,7 +8,7 @@
 //! - `reacquire/800x800-drifted`: the same 800 detections moved by a common 40 px shift and
 //!   a 2° roll, which the common motion must find.
 //!
-//! `cargo bench --bench association`
+//! `cargo bench -p vislink-benches --bench association`
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use std::sync::Arc;

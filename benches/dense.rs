@@ -3,7 +3,7 @@
 //! end of period only), next to `ode_solvers`' RK4 on the identical system. Throughput is
 //! per point per sub-step.
 //!
-//! `cargo bench --bench dense`
+//! `cargo bench -p vislink-benches --bench dense`
 
 mod common;
 
@@ -11,7 +11,7 @@ use common::{Case, Layout, OdeSystem};
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use vislink::sim::convergence;
+use vislink_sim::convergence;
 
 const SIZES: [usize; 4] = [1_000, 10_000, 100_000, 307_200];
 

@@ -18,7 +18,7 @@
 //! 24 s) and its peak heap measured (the target: under 200 MB), next to the plain `rk4`
 //! stream over the same events, then criterion on the filter's whole run.
 //!
-//! `cargo bench --bench filter` (set `VISLINK_FILTER_QUICK=1` for fewer samples)
+//! `cargo bench -p vislink-benches --bench filter` (set `VISLINK_FILTER_QUICK=1` for fewer samples)
 
 mod cloud;
 mod common;
@@ -32,10 +32,10 @@ use std::time::{Duration, Instant};
 use vislink::Camera;
 use vislink::FreeCamera;
 use vislink::filter::{Algebra, Ekf, EkfConfig, NoiseModel};
-use vislink::sim::convergence;
 use vislink::stream::{Observation, StreamConfig, StreamEstimator, StreamFilter};
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink_sim::convergence;
 
 /// One timing: the wall-clock time and the thread's CPU time ([`common::cpu_time`]).
 #[derive(Clone, Copy)]

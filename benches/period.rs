@@ -3,7 +3,7 @@
 //! scenario (10 points on an elliptic planar target, slow inputs, Ts = 0.05 s) with both
 //! point layouts, next to `ode_solvers` on the identical point system.
 //!
-//! `cargo bench --bench period`
+//! `cargo bench -p vislink-benches --bench period`
 
 mod common;
 
@@ -11,9 +11,9 @@ use common::{Case, Layout, OdeSystem};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use vislink::sim::convergence;
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink_sim::convergence;
 
 fn one_period(c: &mut Criterion) {
     let m = convergence::strong_superscout_motion().expect("built-in motion");

@@ -3,12 +3,12 @@
 //! Printed per size: the time, the rows and observations per second, and the process's peak
 //! resident memory after the run, to show that it stays flat as the recording grows.
 //!
-//! `cargo bench --bench streams` (the full size takes about a minute; `VISLINK_BENCH_QUICK=1`
+//! `cargo bench -p vislink-benches --bench streams` (the full size takes about a minute; `VISLINK_BENCH_QUICK=1`
 //! runs the two small sizes only).
 
 use std::io::Read;
 use std::time::Instant;
-use vislink::replay::{ReplayOverrides, ReplaySetup, replay_streams};
+use vislink_replay::{ReplayOverrides, ReplaySetup, replay_streams};
 
 /// A CSV text made row by row on demand: `header`, then `row(k, &mut text)` for
 /// `k = 0..rows`.

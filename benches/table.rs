@@ -4,7 +4,7 @@
 //! Medians of repeated single-period timings (each period after an untimed
 //! re-initialization).
 //!
-//! `cargo bench --bench table` (set `VISLINK_TABLE_QUICK=1` for fewer samples,
+//! `cargo bench -p vislink-benches --bench table` (set `VISLINK_TABLE_QUICK=1` for fewer samples,
 //! `VISLINK_TABLE_ONLY=simd` for the SIMD section alone, `VISLINK_TABLE_ONLY=paper` for
 //! the paper scenario alone)
 
@@ -17,9 +17,9 @@ use std::time::{Duration, Instant};
 use vislink::core::convert;
 use vislink::core::simd::{self, SimdPath};
 use vislink::features::{InverseDepthCloud, PointCloud};
-use vislink::sim::convergence;
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Integrator, Rk4, SuperScout, TwistMode};
+use vislink_sim::convergence;
 
 fn us(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6

@@ -5,11 +5,11 @@
 //! `cargo run --release --example choose`
 
 use std::time::Instant;
-use vislink::sim::convergence;
-use vislink::sim::scenario::Scenario;
-use vislink::sim::simulate::{self, Method};
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink_sim::convergence;
+use vislink_sim::scenario::Scenario;
+use vislink_sim::simulate::{self, Method};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let paper = Scenario::bundled("paper")?;

@@ -32,6 +32,11 @@
 //!
 //! The most used items are also at the top level.
 //!
+//! The facade is the library only: the simulator (`vislink-sim`), the replay of recorded
+//! logs (`vislink-replay`, which reads CSV) and the command line (`vislink-cli`, the
+//! `vislink` binary, with its plots and progress bars) are crates of their own, so that a
+//! program embedding the estimator compiles none of them.
+//!
 //! ```
 //! use vislink::{Camera, Estimator, EstimatorConfig, Points, SuperScout};
 //!
@@ -56,16 +61,13 @@
 
 pub use vislink_arm as arm;
 pub use vislink_camera as camera;
-pub use vislink_cli as cli;
 pub use vislink_closed_form as closed_form;
 pub use vislink_core as core;
 pub use vislink_features as features;
 pub use vislink_filter as filter;
 pub use vislink_integrators as integrators;
 pub use vislink_io as io;
-pub use vislink_replay as replay;
 pub use vislink_robots as robots;
-pub use vislink_sim as sim;
 pub use vislink_stream as stream;
 pub use vislink_tools as tools;
 

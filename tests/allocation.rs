@@ -4,9 +4,9 @@
 
 use crate::support::alloc_counter::count_allocations;
 use vislink::features::PointCloud;
-use vislink::sim::convergence;
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, TwistMode};
+use vislink_sim::convergence;
 
 /// Counts the allocations of at most `periods` control periods (predict, and measure the
 /// truth every other period) after setup, for `scheme` on `motion` with `Points` or, if

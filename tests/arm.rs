@@ -9,10 +9,10 @@ use proptest::prelude::*;
 use std::f64::consts::PI;
 use std::sync::Arc;
 use vislink::arm::{ArmError, DhJoint, JointKind};
-use vislink::sim::convergence::{self, Motion, OrderRow};
-use vislink::sim::world::World;
 use vislink::tools::schemes;
 use vislink::{Arm, Camera, CoreError, Kinematics, TwistMode};
+use vislink_sim::convergence::{self, Motion, OrderRow};
+use vislink_sim::world::World;
 
 const STEP: f64 = 1e-4;
 

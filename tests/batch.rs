@@ -8,11 +8,11 @@ use proptest::prelude::*;
 use vislink::core::simd::{self, SimdPath};
 use vislink::core::{BlockLayout, FeatureKernels, se3_exp};
 use vislink::features::PointCloud;
-use vislink::sim::convergence;
 use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode,
 };
+use vislink_sim::convergence;
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-4;

@@ -3,11 +3,11 @@
 //! when its sub-step halves (the error is the scheme's, not the harness's), bad studies are
 //! refused, and the command prints the table and writes its files.
 
-use vislink::sim::SimError;
-use vislink::sim::blackout::{self, THRESHOLD_PX};
-use vislink::sim::failure::FailureSchedule;
-use vislink::sim::scenario::Scenario;
 use vislink::tools::schemes;
+use vislink_sim::SimError;
+use vislink_sim::blackout::{self, THRESHOLD_PX};
+use vislink_sim::failure::FailureSchedule;
+use vislink_sim::scenario::Scenario;
 
 const LENGTHS: [f64; 4] = [1.0, 2.0, 5.0, 20.0];
 

@@ -8,13 +8,13 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
 use vislink::core::{BlockLayout, SMALL_ANGLE};
-use vislink::sim::convergence::{self, Motion, RunError};
-use vislink::sim::world::{World, configurations};
 use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics,
     Points, TwistMode,
 };
+use vislink_sim::convergence::{self, Motion, RunError};
+use vislink_sim::world::{World, configurations};
 
 const F: f64 = 800.0;
 

@@ -1,9 +1,9 @@
 //! Empirical orders against the exact world (math §7.5), with the reusable harness of
-//! `vislink::sim::convergence`, and the cost of holding the twist for the whole period.
+//! `vislink_sim::convergence`, and the cost of holding the twist for the whole period.
 
 use vislink::TwistMode;
-use vislink::sim::convergence::{self, Motion, OrderRow};
 use vislink::tools::schemes;
+use vislink_sim::convergence::{self, Motion, OrderRow};
 
 fn motion() -> Motion {
     convergence::strong_superscout_motion().unwrap()

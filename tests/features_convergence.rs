@@ -7,13 +7,13 @@
 use crate::support::alloc_counter::count_allocations;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use vislink::features::{EllipseQuadric, ImageMoments, image_line};
-use vislink::sim::convergence::{self, Motion};
-use vislink::sim::world::configurations;
 use vislink::tools::schemes;
 use vislink::{
     CameraPoints, Estimator, EstimatorConfig, Feature, PlanarEllipse, PlanarLine, PlaneFit, Points,
     PolygonMoments, TwistMode,
 };
+use vislink_sim::convergence::{self, Motion};
+use vislink_sim::world::configurations;
 
 const POINTS: usize = 6;
 

@@ -25,9 +25,9 @@ use crate::support::alloc_counter::measure_allocations;
 use crate::support::{self, case, counted};
 use proptest::prelude::*;
 use proptest::sample::{Index, select};
-use vislink::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
-use vislink::sim::SimError;
-use vislink::sim::scenario::{BUNDLED, Scenario};
+use vislink_replay::{self as replay, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink_sim::SimError;
+use vislink_sim::scenario::{BUNDLED, Scenario};
 
 /// The bundled replay example (a Super-Scout, 6 points).
 pub(crate) const SETUP: &str = include_str!("../scenarios/replay-example/setup.toml");

@@ -1,7 +1,7 @@
 //! Inputs the fuzzer (`tests/fuzz.rs`) found that crashed, hung or misreported, minimized,
 //! each named after what it guards.
 
-use vislink::replay::{self, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
+use vislink_replay::{self as replay, LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 
 const SETUP: &str = "[robot]\nkind = \"camera\"\n[camera]\nf = 800.0\n[estimator]\nscheme = \"rk4\"\nsubsteps = 4\n";
 

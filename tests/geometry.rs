@@ -622,7 +622,7 @@ fn exponential_coefficients_are_accurate_at_every_angle() {
 /// refused at its key.
 #[test]
 fn the_setup_key_dy_is_the_pan_centres_lateral_offset() {
-    use vislink::replay::ReplaySetup;
+    use vislink_replay::ReplaySetup;
     let setup = |dy: &str| {
         format!(
             "[robot]\nkind = \"superscout\"\ndx = 0.1\n{dy}\ncx = 0.05\ncy = 0.02\n\n\

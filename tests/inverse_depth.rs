@@ -9,12 +9,12 @@ use proptest::prelude::*;
 use vislink::core::FeatureKernels;
 use vislink::core::se3_exp;
 use vislink::features::PointCloud;
-use vislink::sim::convergence;
 use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, InverseDepthCloud,
     Twist, TwistMode,
 };
+use vislink_sim::convergence;
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-4;

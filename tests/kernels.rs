@@ -6,9 +6,9 @@
 use crate::period_fusion::layout;
 use crate::support::ContractOnly;
 use vislink::features::PointCloud;
-use vislink::sim::convergence;
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Kinematics, Points, TwistMode};
+use vislink_sim::convergence;
 
 fn feature(m: &convergence::Motion, cloud: bool, bounded: bool) -> Box<dyn Feature> {
     let n = m.world.landmarks.len();

@@ -5,7 +5,6 @@ mod support;
 
 mod allocation;
 mod arm;
-mod attacks;
 mod bad_input;
 mod batch;
 mod blackout;

@@ -5,11 +5,11 @@
 use crate::support::alloc_counter::count_allocations;
 use vislink::core::{BlockLayout, FeatureSystem, FnSystem, SystemScratch};
 use vislink::integrators::{Abm4, Bdf4};
-use vislink::sim::convergence::{self, Motion, OrderRow};
 use vislink::tools::schemes;
 use vislink::{
     Boundary, CoreError, Estimator, EstimatorConfig, Integrator, Points, System, TwistMode,
 };
+use vislink_sim::convergence::{self, Motion, OrderRow};
 
 const SUBSTEPS: [usize; 5] = [5, 10, 20, 40, 80];
 

@@ -3,11 +3,11 @@
 //! `[[fault]]` tables' errors, the 1-σ ellipses. The truth is the exact world of the
 //! simulator (landmarks reprojected exactly under the exact motion).
 
-use vislink::sim::SimError;
-use vislink::sim::noise::{self, sigma_ellipse};
-use vislink::sim::noise_study::{self, Spread};
-use vislink::sim::scenario::Scenario;
-use vislink::sim::simulate::{self, Method, Run};
+use vislink_sim::SimError;
+use vislink_sim::noise::{self, sigma_ellipse};
+use vislink_sim::noise_study::{self, Spread};
+use vislink_sim::scenario::Scenario;
+use vislink_sim::simulate::{self, Method, Run};
 
 const NOISY: &str = include_str!("../scenarios/noisy.toml");
 const SEEDS: usize = 100;

@@ -10,24 +10,24 @@
 pub(crate) mod custom_tools;
 
 use vislink::Registry;
-use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
-use vislink::sim::convergence;
+use vislink_replay::{self as replay, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink_sim::convergence;
 
 fn registry() -> Registry {
     custom_tools::registry().expect("the example's plug-ins register")
 }
 
 /// Runs the command line with the example's registry; `(result, standard output)`.
-fn cli(args: &[&str]) -> (Result<(), vislink::cli::CliError>, String) {
+fn cli(args: &[&str]) -> (Result<(), vislink_cli::CliError>, String) {
     let mut out = Vec::new();
-    let result = vislink::cli::run_registered(args, &mut out, &registry());
+    let result = vislink_cli::run_registered(args, &mut out, &registry());
     (result, String::from_utf8(out).unwrap())
 }
 
 #[test]
 fn the_example_lists_the_usual_commands() {
     let (result, _) = cli(&["--help"]);
-    let Err(vislink::cli::CliError::Help(text)) = result else {
+    let Err(vislink_cli::CliError::Help(text)) = result else {
         panic!("--help: {result:?}");
     };
     for command in ["simulate", "replay", "blackout", "noise"] {
@@ -41,7 +41,7 @@ fn strong_log(setup: &ReplaySetup) -> (String, Vec<Vec<f64>>) {
     let m = convergence::strong_superscout_motion().unwrap();
     let truth = convergence::truth(&m).unwrap();
     let configurations =
-        vislink::sim::world::configurations(&m.kinematics, &m.start, &m.inputs, m.period).unwrap();
+        vislink_sim::world::configurations(&m.kinematics, &m.start, &m.inputs, m.period).unwrap();
     let n = m.world.landmarks.len();
     let mut w = LogWriter::new(Vec::new(), "log", &setup.robot, n).unwrap();
     for (r, (q, exact)) in configurations.iter().zip(&truth).enumerate() {
@@ -150,8 +150,8 @@ fn the_builtins_replay_as_the_vislink_binary_does() {
     };
     for scheme in ["rk4", "exact", "abm4"] {
         let mut sink = Vec::new();
-        vislink::cli::run_registered(args(&ours, scheme), &mut sink, &registry()).unwrap();
-        vislink::cli::run(args(&theirs, scheme), &mut sink).unwrap();
+        vislink_cli::run_registered(args(&ours, scheme), &mut sink, &registry()).unwrap();
+        vislink_cli::run(args(&theirs, scheme), &mut sink).unwrap();
         assert_eq!(
             std::fs::read(&ours).unwrap(),
             std::fs::read(&theirs).unwrap(),
@@ -160,7 +160,7 @@ fn the_builtins_replay_as_the_vislink_binary_does() {
     }
     // And ralston3 through the same command, on the bundled example.
     let mut sink = Vec::new();
-    vislink::cli::run_registered(args(&ours, "ralston3"), &mut sink, &registry()).unwrap();
+    vislink_cli::run_registered(args(&ours, "ralston3"), &mut sink, &registry()).unwrap();
     let out = String::from_utf8(sink).unwrap();
     assert!(out.contains("scheme `ralston3`"), "{out}");
 }
@@ -170,7 +170,7 @@ fn a_scenario_naming_the_three_plug_ins_runs() {
     let (result, out) = cli(&["simulate", "scenarios/custom-tools.toml"]);
     // The `hold` baseline loses the target: a run that stops, reported after the table.
     match result {
-        Err(vislink::cli::CliError::RunsStopped { .. }) | Ok(()) => {}
+        Err(vislink_cli::CliError::RunsStopped { .. }) | Ok(()) => {}
         Err(e) => panic!("{e}\n{out}"),
     }
     let row = |scheme: &str| {
@@ -214,7 +214,7 @@ fn unknown_plug_in_names_list_the_registered_ones() {
             "known features: ellipse, moments, points, lines, inverse-depth-points, inverse-depth-point",
         ),
     ] {
-        let e = vislink::sim::scenario::Scenario::from_toml_with(
+        let e = vislink_sim::scenario::Scenario::from_toml_with(
             &scenario.replace(from, to),
             "custom.toml",
             &registry,
@@ -268,7 +268,7 @@ fn a_plug_in_parameter_error_is_placed_at_its_file_line_column_and_key() {
     ] {
         let text = scenario.replacen(from, to, 1);
         let at = line_of(&text, to.split('=').next().unwrap());
-        let e = vislink::sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
+        let e = vislink_sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
             .unwrap_err()
             .to_string();
         assert!(
@@ -279,7 +279,7 @@ fn a_plug_in_parameter_error_is_placed_at_its_file_line_column_and_key() {
     }
     // A missing key of the plug-in's, at its table.
     let text = scenario.replacen("d = 0.05 ", "", 1);
-    let e = vislink::sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
+    let e = vislink_sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
         .unwrap_err()
         .to_string();
     assert!(
@@ -289,7 +289,7 @@ fn a_plug_in_parameter_error_is_placed_at_its_file_line_column_and_key() {
     // The feature's table refuses a key it does not take.
     let text = scenario.replacen("points = 1\n", "points = 1\nradius = 2.0\n", 1);
     let at = line_of(&text, "radius");
-    let e = vislink::sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
+    let e = vislink_sim::scenario::Scenario::from_toml_with(&text, "custom.toml", &registry)
         .unwrap_err()
         .to_string();
     assert!(

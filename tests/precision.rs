@@ -6,11 +6,11 @@ use vislink::core::simd::{self, SimdPath};
 use vislink::core::{FeatureKernels, Scalar, convert};
 use vislink::features::PointCloud;
 use vislink::nalgebra::{Isometry3, Vector3};
-use vislink::sim::convergence::{self, Motion};
 use vislink::{
     Abm4, Estimator, EstimatorConfig, Euler, Feature, Integrator, InverseDepthCloud, Kinematics,
     Points, Rk4, SuperScout, TwistMode,
 };
+use vislink_sim::convergence::{self, Motion};
 
 /// The largest feature (px) and depth (m) errors against the truth over the motion, without
 /// image, for an estimator of precision `T` built by `make`.
@@ -202,12 +202,12 @@ fn replay(
 ) -> Result<String, String> {
     let log =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/replay-example/log.csv");
-    vislink::replay::replay_files(
+    vislink_replay::replay_files(
         &vislink::Registry::builtin(),
         setup,
         &log,
         out,
-        &vislink::replay::ReplayOverrides {
+        &vislink_replay::ReplayOverrides {
             scheme: scheme.map(String::from),
             ..Default::default()
         },
@@ -290,8 +290,8 @@ fn paper_in_f32(schemes: &str) -> String {
 /// reconstruction converges, RK4 and ABM4 stay under 0.01 px over the 17.5 s blackout.
 #[test]
 fn the_papers_experiment_runs_with_f32_estimators() {
-    use vislink::sim::scenario::Scenario;
-    use vislink::sim::simulate::{self, Method, Outcome};
+    use vislink_sim::scenario::Scenario;
+    use vislink_sim::simulate::{self, Method, Outcome};
     let text = paper_in_f32(r#"["euler", "rk4", "abm4", "exact"]"#);
     let scenario = Scenario::from_toml(&text, "paper-f32.toml").unwrap();
     let runs = simulate::run_all(&scenario, &mut |_, _| {});
@@ -316,7 +316,7 @@ fn the_papers_experiment_runs_with_f32_estimators() {
 #[test]
 fn an_f32_scenario_with_bdf4_is_refused_at_its_precision_key() {
     let text = paper_in_f32(r#"["rk4", "bdf4"]"#);
-    let e = vislink::sim::scenario::Scenario::from_toml(&text, "paper-f32.toml")
+    let e = vislink_sim::scenario::Scenario::from_toml(&text, "paper-f32.toml")
         .unwrap_err()
         .to_string();
     assert!(

@@ -6,13 +6,13 @@ use crate::support::{self, assert_close};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
-use vislink::sim::convergence::{self, Motion};
-use vislink::sim::world::World;
 use vislink::tools::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FeatureSet, FreeCamera, Integrator, Kinematics,
     Points, SuperScout, Twist, TwistMode,
 };
+use vislink_sim::convergence::{self, Motion};
+use vislink_sim::world::World;
 
 /// Every table scheme, by its table name: each of them must build.
 fn built_schemes() -> Vec<&'static str> {

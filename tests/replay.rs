@@ -13,11 +13,11 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
-use vislink::sim::convergence;
-use vislink::sim::world::World;
 use vislink::tools::schemes;
 use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points};
+use vislink_replay::{self as replay, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink_sim::convergence;
+use vislink_sim::world::World;
 
 /// A fresh, empty folder under the system's temporary folder, removed on drop.
 pub(crate) struct TempDir(PathBuf);
@@ -70,7 +70,7 @@ struct Recording {
 }
 
 /// Moves the robot exactly under held inputs over uneven periods and reprojects the
-/// landmarks at every row (the world of `vislink::sim::world`).
+/// landmarks at every row (the world of `vislink_sim::world`).
 fn record(
     kinematics: Arc<dyn Kinematics>,
     world: &World,
@@ -748,7 +748,7 @@ fn the_replay_command_runs_and_refuses_bad_logs() {
     let example = example_dir();
     let out = dir.path("est.csv");
     let vislink = |args: &[&std::ffi::OsStr]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
+        crate::support::command::Vislink::new()
             .args(args)
             .output()
             .expect("the vislink binary runs")
@@ -815,8 +815,8 @@ fn the_replay_command_runs_and_refuses_bad_logs() {
 /// replay it, and get the simulator's own reconstruction, for every scheme.
 #[test]
 fn a_simulated_run_replays_to_the_simulators_own_reconstruction() {
-    use vislink::sim::scenario::Scenario;
-    use vislink::sim::simulate::{self, Method};
+    use vislink_sim::scenario::Scenario;
+    use vislink_sim::simulate::{self, Method};
     let scenario = Scenario::bundled("blackout").unwrap();
     let dir = TempDir::new("simulated");
     let twist = match scenario.twist_mode {
@@ -918,7 +918,7 @@ fn a_log_of_lines_replays_against_exact_geometry() {
     use vislink::{PlanarLine, Plane};
     let m = convergence::strong_superscout_motion().unwrap();
     let configurations =
-        vislink::sim::world::configurations(&m.kinematics, &m.start, &m.inputs, m.period).unwrap();
+        vislink_sim::world::configurations(&m.kinematics, &m.start, &m.inputs, m.period).unwrap();
     // Three 3D lines ahead of the robot (world frame, z up), each on a plane that does not
     // hold the optical centre: a vertical edge, a horizontal one, a slanted one.
     let lines = [

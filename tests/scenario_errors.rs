@@ -1,8 +1,8 @@
 //! Bad scenario files end with a message naming the file, the key and (where the TOML
 //! parser gives it, or the key can be found) the line and column; never a panic.
 
-use vislink::sim::SimError;
-use vislink::sim::scenario::Scenario;
+use vislink_sim::SimError;
+use vislink_sim::scenario::Scenario;
 
 const PAPER: &str = include_str!("../scenarios/paper.toml");
 const FILE: &str = "bad.toml";

@@ -8,11 +8,11 @@ use vislink::closed_form::ExactMotion;
 use vislink::core::simd::{self, SimdPath};
 use vislink::core::{Scalar, convert};
 use vislink::features::PointCloud;
-use vislink::sim::convergence::{self, Motion};
 use vislink::{
     Abm4, Estimator, EstimatorConfig, Feature, Integrator, InverseDepthCloud, Rk4, SuperScout,
     TwistMode,
 };
+use vislink_sim::convergence::{self, Motion};
 
 /// The periods of `m` run by each test (its first inputs, no image).
 const PERIODS: usize = 3;

@@ -3,12 +3,12 @@
 //! the slow camera, and the command line's outputs.
 
 use std::sync::OnceLock;
-use vislink::sim::SimError;
-use vislink::sim::controller::{Ibvs, Saturation};
-use vislink::sim::scenario::{Baseline, Scenario};
-use vislink::sim::simulate::{self, Method, Outcome, Run};
 use vislink::tools::schemes;
 use vislink::{Camera, Kinematics, Points, SuperScout};
+use vislink_sim::SimError;
+use vislink_sim::controller::{Ibvs, Saturation};
+use vislink_sim::scenario::{Baseline, Scenario};
+use vislink_sim::simulate::{self, Method, Outcome, Run};
 
 type Runs = Vec<(Method, Result<Run, SimError>)>;
 
@@ -172,7 +172,7 @@ fn with_a_slow_camera_reconstruction_refreshes_the_control_between_frames() {
 
 #[test]
 fn every_bundled_scenario_loads_and_its_reconstructions_converge() {
-    for (name, _) in vislink::sim::scenario::BUNDLED {
+    for (name, _) in vislink_sim::scenario::BUNDLED {
         let mut scenario = Scenario::bundled(name).unwrap();
         // A noisy scenario's task is run on the filter (tests/noise.rs has the rest).
         let scheme = if scenario.noise.is_some() {
@@ -395,7 +395,7 @@ fn a_smooth_sigma_blends_measured_and_reconstructed_features_after_a_blackout() 
     let mut scenario = Scenario::bundled("blackout").unwrap();
     scenario.schemes = vec!["euler".into()];
     scenario.baselines.clear();
-    scenario.sigma = vislink::sim::controller::Sigma::Ramp { seconds: 0.5 };
+    scenario.sigma = vislink_sim::controller::Sigma::Ramp { seconds: 0.5 };
     let run = find(&simulate::run_all(&scenario, &mut |_, _| {}), "euler").clone();
     let sigma = run.trace.series("sigma").unwrap();
     let s_error = run.trace.series("s_error_px").unwrap();
@@ -448,7 +448,7 @@ fn the_command_line_fails_when_a_reconstruction_run_loses_the_landmarks() {
 #[test]
 fn ellipse_targets_are_sampled_on_their_plane_and_ellipse() {
     use nalgebra::{Point3, Vector3};
-    use vislink::sim::world::ellipse_points;
+    use vislink_sim::world::ellipse_points;
     let centre = Point3::new(4.0, -1.0, 0.6);
     let facing = Vector3::new(-0.8, 0.6, 0.0);
     let (a, b) = (0.3, 0.2);

@@ -6,13 +6,13 @@
 //! integrated ellipse; bad `[reconstruct]` keys are refused with file and key.
 
 use std::sync::OnceLock;
-use vislink::sim::SimError;
-use vislink::sim::failure::FailureSchedule;
-use vislink::sim::metrics::{EllipseMetrics, MomentMetrics};
-use vislink::sim::reconstruct::{EllipseTarget, FeatureKind};
-use vislink::sim::scenario::Scenario;
-use vislink::sim::simulate::{self, Method, Outcome, Run};
 use vislink::{EllipseQuadric, Kinematics};
+use vislink_sim::SimError;
+use vislink_sim::failure::FailureSchedule;
+use vislink_sim::metrics::{EllipseMetrics, MomentMetrics};
+use vislink_sim::reconstruct::{EllipseTarget, FeatureKind};
+use vislink_sim::scenario::Scenario;
+use vislink_sim::simulate::{self, Method, Outcome, Run};
 
 type Runs = Vec<(Method, Result<Run, SimError>)>;
 

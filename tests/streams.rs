@@ -6,9 +6,9 @@
 use crate::replay::TempDir;
 use nalgebra::{Isometry3, Point3};
 use std::sync::Arc;
-use vislink::replay::{self, ReplayOverrides};
 use vislink::stream::{Observation, StreamConfig, StreamEstimator};
 use vislink::{Camera, FreeCamera, Kinematics};
+use vislink_replay::{self as replay, ReplayOverrides};
 
 const F: f64 = 800.0;
 
@@ -793,7 +793,7 @@ fn the_command_line_replays_streams_and_plots_them() {
         std::fs::write(dir.path(name), text).unwrap();
     }
     let vislink_with = |plot: &str, more: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
+        crate::support::command::Vislink::new()
             .args(["replay", "--setup"])
             .arg(dir.path("setup.toml"))
             .arg("--inputs")

@@ -6,9 +6,9 @@
 use std::time::{Duration, Instant};
 use vislink::core::Kinematics;
 use vislink::features::{InverseDepthCloud, PointCloud};
-use vislink::sim::convergence::Motion;
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode};
+use vislink_sim::convergence::Motion;
 
 /// Which feature carries the points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -14,8 +14,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vislink::Kinematics;
 use vislink::Rk4;
-use vislink::sim::scenario::Scenario;
 use vislink::stream::{Observation, StreamConfig, StreamEstimator};
+use vislink_sim::scenario::Scenario;
 
 /// The loop's timing: control period, camera, latency, blackout.
 #[derive(Debug, Clone, Copy, PartialEq)]

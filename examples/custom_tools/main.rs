@@ -18,7 +18,7 @@ mod plugins;
 
 fn main() {
     match plugins::registry() {
-        Ok(registry) => std::process::exit(vislink::cli::main_with(registry)),
+        Ok(registry) => std::process::exit(vislink_cli::main_with(registry)),
         Err(e) => {
             eprintln!("custom_tools: {e}");
             std::process::exit(1);

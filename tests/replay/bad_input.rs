@@ -3,7 +3,7 @@
 //! existing output untouched.
 
 use super::TempDir;
-use vislink::replay::{self, LogProblem, ReplayError, ReplayOverrides};
+use vislink_replay::{self as replay, LogProblem, ReplayError, ReplayOverrides};
 
 const SETUP: &str = "[robot]
 kind = \"superscout\"

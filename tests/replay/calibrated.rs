@@ -5,10 +5,10 @@
 use super::{TempDir, record};
 use nalgebra::{Isometry3, Point3};
 use std::sync::Arc;
-use vislink::replay::{self, ReplayOverrides};
-use vislink::sim::world::World;
 use vislink::{Camera, FreeCamera};
 use vislink_camera::{CalibratedCamera, CameraInfo};
+use vislink_replay::{self as replay, ReplayOverrides};
+use vislink_sim::world::World;
 
 /// A plumb-bob camera inline (the `[camera]` keys) and its calibrated camera.
 const PLUMB_BOB: &str = "fx = 812.4\nfy = 809.1\nu0 = 331.7\nv0 = 244.2\n\

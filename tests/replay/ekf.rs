@@ -13,12 +13,12 @@ use super::TempDir;
 use std::ops::Range;
 use std::sync::OnceLock;
 use vislink::filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
-use vislink::replay::{self, LogWriter, ReplayOverrides, ReplaySetup};
-use vislink::sim::noise::Rng;
-use vislink::sim::scenario::Scenario;
-use vislink::sim::simulate;
 use vislink::tools::schemes;
 use vislink::{Points, TwistMode};
+use vislink_replay::{self as replay, LogWriter, ReplayOverrides, ReplaySetup};
+use vislink_sim::noise::Rng;
+use vislink_sim::scenario::Scenario;
+use vislink_sim::simulate;
 
 /// Rows of the log (6 s of the blackout scenario's 20 ms... 50 ms periods).
 const ROWS: usize = 120;
@@ -552,7 +552,7 @@ fn the_replay_command_runs_the_filter() {
     let log_path = dir.path("log.csv");
     std::fs::write(&log_path, noisy_log(&spec, &setup).1).unwrap();
     let out = dir.path("est.csv");
-    let output = std::process::Command::new(env!("CARGO_BIN_EXE_vislink"))
+    let output = crate::support::command::Vislink::new()
         .arg("replay")
         .arg("--setup")
         .arg(&setup_path)

@@ -4,6 +4,7 @@
 #![allow(dead_code)]
 
 pub mod alloc_counter;
+pub mod command;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use proptest::prelude::*;
@@ -229,22 +230,34 @@ pub fn case() {
 
 /// Runs the property test `test` (a `proptest!` function without `#[test]`, whose body
 /// calls [`case`]) and prints one line: its name, the number of cases it ran and the time
-/// (seen with `cargo test -- --nocapture`). The runner calls the body on this thread.
+/// (seen with `cargo test -- --nocapture`), and appends it to the file named by the
+/// environment variable `VISLINK_CASES_FILE` when it is set (CI prints that file after the
+/// one test run). The runner calls the body on this thread.
 pub fn counted(name: &str, test: impl FnOnce()) {
     CASES.with(|c| c.set(0));
     let started = std::time::Instant::now();
     test();
     let cases = CASES.with(|c| c.get());
-    println!(
+    let line = format!(
         "{name}: {cases} cases in {:.2} s",
         started.elapsed().as_secs_f64()
     );
+    println!("{line}");
+    if let Some(path) = std::env::var_os("VISLINK_CASES_FILE") {
+        use std::io::Write;
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .unwrap_or_else(|e| panic!("VISLINK_CASES_FILE {}: {e}", path.display()));
+        writeln!(file, "{line}").expect("VISLINK_CASES_FILE is writable");
+    }
 }
 
 /// The number at `key` of the `[robot]` table of the bundled scenario `name` (its
 /// Super-Scout's `dx`, `cx`, `cy`, `height`), for a replay setup of the same robot.
 pub fn bundled_robot_key(name: &str, key: &str) -> f64 {
-    let text = vislink::sim::scenario::BUNDLED
+    let text = vislink_sim::scenario::BUNDLED
         .iter()
         .find(|(n, _)| *n == name)
         .unwrap_or_else(|| panic!("no bundled scenario {name}"))

@@ -1,9 +1,9 @@
 //! The checked-in header `include/vislink.h` is what cbindgen makes of the crate today.
-//! `VISLINK_BLESS=1 cargo test -p vislink-c --test header` rewrites it.
+//! `VISLINK_BLESS=1 cargo test -p vislink-c --test c header` rewrites it.
 
 use std::path::PathBuf;
 
-const REFRESH: &str = "VISLINK_BLESS=1 cargo test -p vislink-c --test header";
+const REFRESH: &str = "VISLINK_BLESS=1 cargo test -p vislink-c --test c header";
 
 #[test]
 fn the_checked_in_header_is_up_to_date() {

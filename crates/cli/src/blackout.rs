@@ -101,20 +101,31 @@ pub(crate) fn command(
         elapsed.as_secs_f64()
     )
     .map_err(io)?;
-    if let (Some(dir), Some(mut files)) = (&args.out, files) {
-        files.write("blackout.csv", study.to_csv().as_bytes())?;
-        let mut svg = String::new();
-        plot(&study, &mut svg).map_err(|e| plot_error(&files.path("blackout.svg"), e))?;
-        files.write("blackout.svg", svg.as_bytes())?;
-        files.commit()?;
-        writeln!(
-            out,
-            "Wrote blackout.csv and blackout.svg to {}.",
-            dir.display()
-        )
-        .map_err(io)?;
+    if let (Some(dir), Some(files)) = (&args.out, files) {
+        write_files(&study, dir, files, out)?;
     }
     Ok(())
+}
+
+/// Writes `blackout.csv` and `blackout.svg` of `study` into `files` (opened in `dir`),
+/// commits both together and says so on `out`.
+fn write_files(
+    study: &BlackoutStudy,
+    dir: &Path,
+    mut files: crate::files::FolderOutputs,
+    out: &mut dyn Write,
+) -> Result<(), CliError> {
+    files.write("blackout.csv", study.to_csv().as_bytes())?;
+    let mut svg = String::new();
+    plot(study, &mut svg).map_err(|e| plot_error(&files.path("blackout.svg"), e))?;
+    files.write("blackout.svg", svg.as_bytes())?;
+    files.commit()?;
+    writeln!(
+        out,
+        "Wrote blackout.csv and blackout.svg to {}.",
+        dir.display()
+    )
+    .map_err(|e| write_error(Path::new("standard output"), e))
 }
 
 /// A number in the table: 3 significant digits, `—` where not measured.

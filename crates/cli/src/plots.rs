@@ -103,9 +103,16 @@ fn first_loss_step(scenario: &Scenario) -> Option<usize> {
     scenario.failure.first_loss(scenario.steps)
 }
 
-fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<()> {
-    let area = root(svg);
-    area.fill(&WHITE)?;
+/// A chart of metres on both axes, as the robot's path is drawn.
+type PlaneChart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The ranges of the path plot: every run's path, the landmarks, the start and the goal,
+/// with equal scales on both axes and a margin.
+fn path_ranges(scenario: &Scenario, runs: &[&Run]) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     let xs = runs
         .iter()
         .flat_map(|r| r.trace.series("x").unwrap_or_default())
@@ -121,6 +128,15 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<(
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     let half = ((x1 - x0).max((y1 - y0) * SIZE.0 as f64 / SIZE.1 as f64) / 2.0 + 0.3).max(0.5);
     let half_y = half * SIZE.1 as f64 / SIZE.0 as f64;
+    ((cx - half)..(cx + half), (cy - half_y)..(cy + half_y))
+}
+
+/// `path.svg`: the robot's path (base point `M`) per run, the image loss marked, with the
+/// landmarks, the start and the goal.
+fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<()> {
+    let area = root(svg);
+    area.fill(&WHITE)?;
+    let (x_range, y_range) = path_ranges(scenario, runs);
     let caption = match first_loss_step(scenario) {
         Some(k) => format!(
             "Robot path (base point M): {}; image lost at t = {} s (marked)",
@@ -134,7 +150,7 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<(
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d((cx - half)..(cx + half), (cy - half_y)..(cy + half_y))?;
+        .build_cartesian_2d(x_range, y_range)?;
     chart
         .configure_mesh()
         .x_desc("x (m)")
@@ -163,6 +179,20 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<(
             )))?;
         }
     }
+    draw_landmarks_start_goal(&mut chart, scenario)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    area.present()?;
+    Ok(())
+}
+
+/// The landmarks (dots), the start (triangle) and the goal (circle) on the path plot, each
+/// with its legend entry.
+fn draw_landmarks_start_goal(chart: &mut PlaneChart<'_, '_>, scenario: &Scenario) -> Result2<()> {
     chart
         .draw_series(
             scenario
@@ -188,28 +218,20 @@ fn robot_path(scenario: &Scenario, runs: &[&Run], svg: &mut String) -> Result2<(
         )))?
         .label("goal")
         .legend(|(a, b)| Circle::new((a + 10, b), 5, BLACK.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
-    area.present()?;
     Ok(())
 }
 
-fn error_over_time(
-    scenario: &Scenario,
+/// The smallest error drawn on the log scale (an exact reconstruction's zero sits there).
+const ERROR_FLOOR: f64 = 1e-14;
+
+/// Per run, its name and the points `(t, error)` of the trace's `column` (only the steps
+/// without image if `only_without_image`), each at least [`ERROR_FLOOR`].
+fn error_series(
     runs: &[&Run],
-    svg: &mut String,
     column: &str,
     only_without_image: bool,
-) -> Result2<()> {
-    let area = root(svg);
-    area.fill(&WHITE)?;
-    const FLOOR: f64 = 1e-14;
-    let series: Vec<(String, Vec<(f64, f64)>)> = runs
-        .iter()
+) -> Vec<(String, Vec<(f64, f64)>)> {
+    runs.iter()
         .map(|r| {
             let t = r.trace.series("t").unwrap_or_default();
             let e = r.trace.series(column).unwrap_or_default();
@@ -219,14 +241,28 @@ fn error_over_time(
                 .zip(e)
                 .zip(image)
                 .filter(|(_, im)| !only_without_image || *im == 0.0)
-                .map(|((t, e), _)| (t, e.max(FLOOR)))
+                .map(|((t, e), _)| (t, e.max(ERROR_FLOOR)))
                 .collect();
             (r.method.name().to_string(), points)
         })
-        .collect();
+        .collect()
+}
+
+/// `task-error.svg` (the trace's `column` over the whole run) or, if `only_without_image`,
+/// `reconstruction-error.svg` (over the steps without image), log scale, one series per run.
+fn error_over_time(
+    scenario: &Scenario,
+    runs: &[&Run],
+    svg: &mut String,
+    column: &str,
+    only_without_image: bool,
+) -> Result2<()> {
+    let area = root(svg);
+    area.fill(&WHITE)?;
+    let series = error_series(runs, column, only_without_image);
     let (lo, hi) = span(series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)));
     // Room below the data for the legend (about 4 decades).
-    let (lo, hi) = (lo.max(FLOOR) / 1e4, hi.max(lo * 10.0) * 3.0);
+    let (lo, hi) = (lo.max(ERROR_FLOOR) / 1e4, hi.max(lo * 10.0) * 3.0);
     let (title, y_desc) = if only_without_image {
         (
             format!(
@@ -299,21 +335,7 @@ fn features(scenario: &Scenario, run: &Run, svg: &mut String) -> Result2<()> {
     let (u0, v0) = camera.principal_point();
     let magnify = ellipse_magnification(run, scenario.landmarks().len());
     let mut chart = ChartBuilder::on(&area)
-        .caption(
-            format!(
-                "Features in the image ({}): true (solid), {} while lost (dashed), goal (x){}",
-                run.method.name(),
-                match run.method {
-                    Method::Scheme(_) => "reconstructed",
-                    Method::Baseline(_) => "used by the controller",
-                },
-                match magnify {
-                    Some(m) => format!(", 1-σ ellipses ×{m}"),
-                    None => String::new(),
-                }
-            ),
-            ("sans-serif", 16),
-        )
+        .caption(features_caption(run, magnify), ("sans-serif", 16))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -355,32 +377,63 @@ fn features(scenario: &Scenario, run: &Run, svg: &mut String) -> Result2<()> {
             c.stroke_width(2),
         )))?;
     }
-    if let Some(magnify) = ellipse_magnification(run, n) {
-        for i in 0..n {
-            let get = |name: String| run.trace.series(&name).unwrap_or_default();
-            let columns = [
-                get(format!("X{}_est", i + 1)),
-                get(format!("Y{}_est", i + 1)),
-                get(format!("sigmaX{}", i + 1)),
-                get(format!("sigmaY{}", i + 1)),
-                get(format!("covXY{}", i + 1)),
-            ];
-            let lost_steps = image.iter().enumerate().filter(|(_, im)| **im == 0.0);
-            for (k, _) in lost_steps.step_by(ELLIPSE_EVERY) {
-                let [x, y, sx, sy, cxy] = columns.each_ref().map(|c| c[k]);
-                let outline = vislink_sim::noise::sigma_ellipse(
-                    (x + u0, y + v0),
-                    [sx * sx, cxy, sy * sy],
-                    magnify,
-                );
-                chart.draw_series(std::iter::once(PathElement::new(
-                    outline,
-                    colour(i).stroke_width(1),
-                )))?;
-            }
-        }
+    if let Some(magnify) = magnify {
+        draw_sigma_ellipses(&mut chart, run, n, (u0, v0), magnify)?;
     }
     area.present()?;
+    Ok(())
+}
+
+/// The caption of `features-<scheme>.svg`.
+fn features_caption(run: &Run, magnify: Option<f64>) -> String {
+    format!(
+        "Features in the image ({}): true (solid), {} while lost (dashed), goal (x){}",
+        run.method.name(),
+        match run.method {
+            Method::Scheme(_) => "reconstructed",
+            Method::Baseline(_) => "used by the controller",
+        },
+        match magnify {
+            Some(m) => format!(", 1-σ ellipses ×{m}"),
+            None => String::new(),
+        }
+    )
+}
+
+/// A filter's 1-σ ellipses of every reconstructed point, every [`ELLIPSE_EVERY`] steps
+/// without image, magnified `magnify` times, on the image chart (principal point `(u0, v0)`),
+/// for the run's first `points` points.
+fn draw_sigma_ellipses(
+    chart: &mut PlaneChart<'_, '_>,
+    run: &Run,
+    points: usize,
+    (u0, v0): (f64, f64),
+    magnify: f64,
+) -> Result2<()> {
+    let image = run.trace.series("image").unwrap_or_default();
+    for i in 0..points {
+        let get = |name: String| run.trace.series(&name).unwrap_or_default();
+        let columns = [
+            get(format!("X{}_est", i + 1)),
+            get(format!("Y{}_est", i + 1)),
+            get(format!("sigmaX{}", i + 1)),
+            get(format!("sigmaY{}", i + 1)),
+            get(format!("covXY{}", i + 1)),
+        ];
+        let lost_steps = image.iter().enumerate().filter(|(_, im)| **im == 0.0);
+        for (k, _) in lost_steps.step_by(ELLIPSE_EVERY) {
+            let [x, y, sx, sy, cxy] = columns.each_ref().map(|c| c[k]);
+            let outline = vislink_sim::noise::sigma_ellipse(
+                (x + u0, y + v0),
+                [sx * sx, cxy, sy * sy],
+                magnify,
+            );
+            chart.draw_series(std::iter::once(PathElement::new(
+                outline,
+                colour(i).stroke_width(1),
+            )))?;
+        }
+    }
     Ok(())
 }
 

@@ -76,23 +76,57 @@ fn world(e: vislink_core::CoreError) -> CliError {
     CliError::Sim(e.into())
 }
 
-/// The study of one scheme and blackout length.
-fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError> {
-    let k = setup.robot.kinematics.as_ref();
-    let landmarks: Vec<Point3<f64>> = (0..POINTS)
+/// The control period of the simulated odometry (100 Hz), s.
+const DT: f64 = 0.01;
+
+/// The eight landmarks: a ring 0.9 m by 0.6 m, 4 to 4.45 m ahead.
+fn ring_landmarks() -> Vec<Point3<f64>> {
+    (0..POINTS)
         .map(|i| {
             let a = i as f64 * std::f64::consts::TAU / POINTS as f64;
             Point3::new(0.9 * a.cos(), 0.6 * a.sin(), 4.0 + 0.15 * (i % 4) as f64)
         })
-        .collect();
-    let end = START + length + AFTER;
-    let dt = 0.01;
-    let rows = (end / dt).ceil() as usize + 1;
+        .collect()
+}
+
+/// The simulated world of one blackout: the robot's configuration at every odometry row and
+/// the landmarks, seen by a camera of focal length `focal` pixels.
+struct World<'a> {
+    kinematics: &'a dyn vislink_core::Kinematics,
+    configurations: Vec<Vec<f64>>,
+    landmarks: Vec<Point3<f64>>,
+    focal: f64,
+}
+
+impl World<'_> {
+    /// The true image point `(X, Y)` and depth of landmark `i` at time `t`: the robot moved
+    /// exactly from its last odometry row by the true twist.
+    fn truth(&self, i: usize, t: f64) -> Result<(f64, f64, f64), CliError> {
+        let k = self.kinematics;
+        let r = ((t / DT).floor() as usize).min(self.configurations.len() - 1);
+        let mut q = vec![0.0; self.configurations[r].len()];
+        k.advance(
+            &self.configurations[r],
+            &twist(r as f64 * DT),
+            t - r as f64 * DT,
+            &mut q,
+        )
+        .map_err(world)?;
+        let p = k.camera_pose(&q).map_err(world)?.inverse() * self.landmarks[i];
+        Ok((self.focal * p.x / p.z, self.focal * p.y / p.z, p.z))
+    }
+}
+
+/// Drives the robot by the true twist until `end` and logs its biased odometry (the third
+/// speed 10 % high, a gyro bias of 0.05 rad/s): the world and INPUTS.csv.
+fn drive<'a>(setup: &'a ReplaySetup, end: f64) -> Result<(World<'a>, String), CliError> {
+    let k = setup.robot.kinematics.as_ref();
+    let rows = (end / DT).ceil() as usize + 1;
     let mut q = setup.robot.start.clone();
     let mut configurations = Vec::with_capacity(rows);
     let mut inputs = String::from("t,vx,vy,vz,wx,wy,wz\n");
     for r in 0..rows {
-        let t = r as f64 * dt;
+        let t = r as f64 * DT;
         let u = twist(t);
         configurations.push(q.clone());
         inputs += &format!(
@@ -105,26 +139,30 @@ fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError
             u[5]
         );
         let mut next = vec![0.0; q.len()];
-        k.advance(&q, &u, dt, &mut next).map_err(world)?;
+        k.advance(&q, &u, DT, &mut next).map_err(world)?;
         q = next;
     }
-    let f = setup.camera.focal_px();
-    let truth = |i: usize, t: f64| -> Result<(f64, f64, f64), CliError> {
-        let r = ((t / dt).floor() as usize).min(rows - 1);
-        let mut q = vec![0.0; configurations[r].len()];
-        k.advance(
-            &configurations[r],
-            &twist(r as f64 * dt),
-            t - r as f64 * dt,
-            &mut q,
-        )
-        .map_err(world)?;
-        let p = k.camera_pose(&q).map_err(world)?.inverse() * landmarks[i];
-        Ok((f * p.x / p.z, f * p.y / p.z, p.z))
+    let world = World {
+        kinematics: k,
+        configurations,
+        landmarks: ring_landmarks(),
+        focal: setup.camera.focal_px(),
     };
+    Ok((world, inputs))
+}
+
+/// TRACKS.csv of the images at 30 Hz until `end`: labelled before the blackout (the depth
+/// in the first image only), none during it, unlabelled and shuffled after it with
+/// [`CLUTTER`] clutter detections each; and per unlabelled row, the landmark it is (`None`:
+/// clutter).
+fn detections(
+    world: &World<'_>,
+    length: f64,
+    end: f64,
+) -> Result<(String, Vec<Option<usize>>), CliError> {
     let mut tracks = String::from("t,id,X,Y,Z\n");
-    // Per unlabelled row, the landmark it is (None: clutter).
     let mut expected: Vec<Option<usize>> = Vec::new();
+    // A xorshift generator: the clutter's positions, the same on every run.
     let mut state = 0x2545_F491_4F6C_DD1Du64;
     let mut uniform = || {
         state ^= state << 13;
@@ -136,7 +174,7 @@ fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError
     loop {
         let t = 0.004 + image as f64 / 30.0;
         image += 1;
-        if t > end - dt {
+        if t > end - DT {
             break;
         }
         if (START..START + length).contains(&t) {
@@ -145,7 +183,7 @@ fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError
         let labelled = t < START;
         for j in 0..POINTS {
             let i = (j * 5 + image * 3) % POINTS;
-            let (x, y, z) = truth(i, t)?;
+            let (x, y, z) = world.truth(i, t)?;
             if labelled {
                 let z = if image == 1 {
                     format!("{z}")
@@ -166,6 +204,14 @@ fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError
             }
         }
     }
+    Ok((tracks, expected))
+}
+
+/// The study of one scheme and blackout length.
+fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError> {
+    let end = START + length + AFTER;
+    let (world, inputs) = drive(setup, end)?;
+    let (tracks, expected) = detections(&world, length, end)?;
     let overrides = ReplayOverrides {
         scheme: Some(scheme.to_string()),
         ..ReplayOverrides::default()
@@ -180,11 +226,24 @@ fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError
         (&mut est, "EST.csv"),
         Some((&mut audit, "associations.csv")),
     )?;
-    let audit = String::from_utf8_lossy(&audit);
-    let given: Vec<String> = audit
+    let (right, rejected) = label_scores(&expected, &String::from_utf8_lossy(&audit));
+    // The drift at the last INPUTS row before the blackout ends.
+    let last_dark = ((START + length) / DT).floor() * DT;
+    let drift = drift_at(&world, &String::from_utf8_lossy(&est), last_dark)?;
+    Ok(Cell {
+        right,
+        rejected,
+        drift,
+    })
+}
+
+/// From associations.csv: the fraction of the landmarks' detections given their right label
+/// and the fraction of the clutter left unassigned (`expected` per unlabelled row).
+fn label_scores(expected: &[Option<usize>], audit: &str) -> (f64, f64) {
+    let given: Vec<&str> = audit
         .lines()
         .skip(1)
-        .map(|l| l.split(',').nth(2).unwrap_or("").to_string())
+        .map(|l| l.split(',').nth(2).unwrap_or(""))
         .collect();
     let (mut right, mut landmarks_seen, mut rejected, mut clutter) = (0, 0, 0, 0);
     for (e, g) in expected.iter().zip(&given) {
@@ -199,29 +258,31 @@ fn cell(setup: &ReplaySetup, scheme: &str, length: f64) -> Result<Cell, CliError
             }
         }
     }
-    // The drift at the last INPUTS row before the blackout ends.
-    let last_dark = ((START + length) / dt).floor() * dt;
-    let est = String::from_utf8_lossy(&est);
+    (
+        right as f64 / landmarks_seen.max(1) as f64,
+        rejected as f64 / clutter.max(1) as f64,
+    )
+}
+
+/// The smallest distance, pixels, between a point's estimate in EST.csv (`est`, long form)
+/// at time `t` and its true image position.
+fn drift_at(world: &World<'_>, est: &str, t: f64) -> Result<f64, CliError> {
     let mut drift = f64::INFINITY;
     for line in est.lines().skip(1) {
         let c: Vec<&str> = line.split(',').collect();
-        let t: f64 = c[0].parse().unwrap_or(f64::NAN);
-        if (t - last_dark).abs() > 1e-9 {
+        let row_t: f64 = c[0].parse().unwrap_or(f64::NAN);
+        if (row_t - t).abs() > 1e-9 {
             continue;
         }
         let i: usize = c[1][1..].parse().unwrap_or(0);
-        let (x, y, _) = truth(i, t)?;
+        let (x, y, _) = world.truth(i, row_t)?;
         let (ex, ey): (f64, f64) = (
             c[2].parse().unwrap_or(f64::NAN),
             c[3].parse().unwrap_or(f64::NAN),
         );
         drift = drift.min((ex - x).hypot(ey - y));
     }
-    Ok(Cell {
-        right: right as f64 / landmarks_seen.max(1) as f64,
-        rejected: rejected as f64 / clutter.max(1) as f64,
-        drift,
-    })
+    Ok(drift)
 }
 
 /// Runs `vislink reacquire`: the table, and the plot with `--out`.
@@ -257,6 +318,24 @@ pub(crate) fn command(
             .collect::<Result<Vec<_>, _>>()?;
         rows.push((scheme.clone(), cells));
     }
+    write_report(args, &rows, out)?;
+    if let Some(dir) = &args.out {
+        crate::create_folder(dir)?;
+        let path = dir.join("reacquire.svg");
+        let mut svg = String::new();
+        plot(&args.lengths, &rows, &mut svg).map_err(|e| crate::plots::plot_error(&path, e))?;
+        crate::write_file(&path, &[], svg.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The study's table on `out`, one row per scheme and one column per blackout length, and
+/// per scheme the first length where labelling fails.
+fn write_report(
+    args: &ReacquireArgs,
+    rows: &[(String, Vec<Cell>)],
+    out: &mut dyn Write,
+) -> Result<(), CliError> {
     let io = |e: std::io::Error| write_error(Path::new("standard output"), e);
     writeln!(
         out,
@@ -275,7 +354,7 @@ pub(crate) fn command(
         rule += "---|";
     }
     writeln!(out, "{header}\n{rule}").map_err(io)?;
-    for (scheme, cells) in &rows {
+    for (scheme, cells) in rows {
         let mut line = format!("| {scheme} |");
         for c in cells {
             line += &format!(
@@ -287,7 +366,7 @@ pub(crate) fn command(
         }
         writeln!(out, "{line}").map_err(io)?;
     }
-    for (scheme, cells) in &rows {
+    for (scheme, cells) in rows {
         let fails = args
             .lengths
             .iter()
@@ -298,13 +377,6 @@ pub(crate) fn command(
             None => "every label right at every length".into(),
         };
         writeln!(out, "\n{scheme}: {text}").map_err(io)?;
-    }
-    if let Some(dir) = &args.out {
-        crate::create_folder(dir)?;
-        let path = dir.join("reacquire.svg");
-        let mut svg = String::new();
-        plot(&args.lengths, &rows, &mut svg).map_err(|e| crate::plots::plot_error(&path, e))?;
-        crate::write_file(&path, &[], svg.as_bytes())?;
     }
     Ok(())
 }

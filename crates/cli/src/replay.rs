@@ -167,6 +167,18 @@ pub(crate) fn command(
             ));
         }
     };
+    log_replay(args, log, &overrides, bar, out, context)
+}
+
+/// The replay of the recorded log `log`, its summary on `out`.
+fn log_replay(
+    args: &ReplayArgs,
+    log: &Path,
+    overrides: &ReplayOverrides,
+    bar: crate::progress::Bar,
+    out: &mut dyn Write,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
     let setup = replay::ReplaySetup::from_file_with(&args.setup, context.registry)?;
     let guarded = [
         vislink_io::Input::new(&args.setup, "setup"),
@@ -176,7 +188,7 @@ pub(crate) fn command(
     let input = open(log, "open the log")?;
     let summary = replay::replay(
         &setup,
-        &overrides,
+        overrides,
         input,
         &log.display().to_string(),
         outputs.set.get(outputs.est),
@@ -186,6 +198,16 @@ pub(crate) fn command(
     drop(bar);
     let summary = summary?;
     outputs.finish(image_size(&setup))?;
+    print_log_summary(&summary, args, out)
+}
+
+/// The summary of a log's replay on `out`; a warning on stderr where the reconstructed
+/// feature left the image.
+fn print_log_summary(
+    summary: &replay::ReplaySummary,
+    args: &ReplayArgs,
+    out: &mut dyn Write,
+) -> Result<(), CliError> {
     writeln!(
         out,
         "replayed {} rows ({} measured), {} points, robot `{}`, scheme `{}`{}, {} sub-steps per \
@@ -277,6 +299,17 @@ fn streams(
     drop(bar);
     let s = s?;
     outputs.finish(image_size(&setup))?;
+    print_stream_summary(&s, args, tracks, out)
+}
+
+/// The summary of a stream replay on `out`: the counts, the tracks' lifecycle and the
+/// re-acquisition, each line where it has something to say.
+fn print_stream_summary(
+    s: &replay::StreamSummary,
+    args: &ReplayArgs,
+    tracks: &Path,
+    out: &mut dyn Write,
+) -> Result<(), CliError> {
     let skipped = [
         (s.too_old_images, "images older than the history skipped"),
         (s.after_end, "images after the last input row not fused"),

@@ -51,7 +51,6 @@ pub(crate) fn command(
     progress: bool,
     context: &Context<'_>,
 ) -> Result<(), CliError> {
-    let limit = context.limit;
     let mut scenario = crate::load_scenario(
         args.scenario.as_deref(),
         args.bundled.as_deref(),
@@ -59,32 +58,9 @@ pub(crate) fn command(
         context.registry,
     )?;
     if !args.baseline.is_empty() {
-        scenario.baselines.clear();
-        for name in &args.baseline {
-            match (name.as_str(), Baseline::by_name(name)) {
-                ("none", _) => {}
-                (_, Some(b)) => scenario.baselines.push(b),
-                (_, None) => {
-                    return Err(CliError::Arguments(format!(
-                        "error: unknown baseline `{name}` for --baseline (known: hold, stop, none)\n"
-                    )));
-                }
-            }
-        }
+        scenario.baselines = baselines_by_name(&args.baseline)?;
     }
-    memory::check(
-        || {
-            format!(
-                "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
-                echo(&scenario.name),
-                simulate::methods(&scenario).len() + 1,
-                scenario.steps,
-                scenario.landmarks().len()
-            )
-        },
-        vislink_sim::memory::simulate(&scenario),
-        limit,
-    )?;
+    check_memory(&scenario, context.limit)?;
     let inputs: Vec<Input<'_>> = args
         .scenario
         .iter()
@@ -96,22 +72,7 @@ pub(crate) fn command(
         None => None,
     };
     let started = std::time::Instant::now();
-    // Drawn only for runs long enough to be watched (after 0.2 s), and only on a terminal.
-    let mut bar = |done: usize, total: usize| {
-        if progress && started.elapsed().as_secs_f64() > 0.2 {
-            let width = 30;
-            let filled = done * width / total.max(1);
-            eprint!(
-                "\r[{}{}] {done}/{total} runs",
-                "#".repeat(filled),
-                " ".repeat(width - filled)
-            );
-            if done == total {
-                eprint!("\r{}\r", " ".repeat(width + 20));
-            }
-        }
-    };
-    let runs = simulate::run_all(&scenario, &mut bar);
+    let runs = simulate::run_all(&scenario, &mut progress_bar(progress, started));
     let elapsed = started.elapsed();
     let io = |e: std::io::Error| CliError::Write {
         path: "standard output".into(),
@@ -135,6 +96,67 @@ pub(crate) fn command(
         )
         .map_err(io)?;
     }
+    runs_outcome(&runs)
+}
+
+/// The baselines named by `--baseline` (`hold`, `stop`; `none` adds none), replacing the
+/// scenario's list.
+fn baselines_by_name(names: &[String]) -> Result<Vec<Baseline>, CliError> {
+    let mut baselines = Vec::new();
+    for name in names {
+        match (name.as_str(), Baseline::by_name(name)) {
+            ("none", _) => {}
+            (_, Some(b)) => baselines.push(b),
+            (_, None) => {
+                return Err(CliError::Arguments(format!(
+                    "error: unknown baseline `{name}` for --baseline (known: hold, stop, none)\n"
+                )));
+            }
+        }
+    }
+    Ok(baselines)
+}
+
+/// Refuses a scenario whose runs and kept traces would need more than `limit` bytes.
+fn check_memory(scenario: &Scenario, limit: u64) -> Result<(), CliError> {
+    memory::check(
+        || {
+            format!(
+                "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
+                echo(&scenario.name),
+                simulate::methods(scenario).len() + 1,
+                scenario.steps,
+                scenario.landmarks().len()
+            )
+        },
+        vislink_sim::memory::simulate(scenario),
+        limit,
+    )?;
+    Ok(())
+}
+
+/// The progress bar of the runs on stderr: drawn only if `progress` (a terminal) and only for
+/// runs long enough to be watched (0.2 s after `started`).
+fn progress_bar(progress: bool, started: std::time::Instant) -> impl FnMut(usize, usize) {
+    move |done: usize, total: usize| {
+        if progress && started.elapsed().as_secs_f64() > 0.2 {
+            let width = 30;
+            let filled = done * width / total.max(1);
+            eprint!(
+                "\r[{}{}] {done}/{total} runs",
+                "#".repeat(filled),
+                " ".repeat(width - filled)
+            );
+            if done == total {
+                eprint!("\r{}\r", " ".repeat(width + 20));
+            }
+        }
+    }
+}
+
+/// The command's end after its table: an error naming the schemes whose runs stopped early
+/// (a lost target, a diverged estimate), or the first scheme whose run failed.
+fn runs_outcome(runs: &[(Method, Result<Run, SimError>)]) -> Result<(), CliError> {
     let stopped: Vec<String> = runs
         .iter()
         .filter_map(|(m, r)| match (m, r) {
@@ -151,7 +173,7 @@ pub(crate) fn command(
             details: stopped.join("; "),
         });
     }
-    for (m, r) in &runs {
+    for (m, r) in runs {
         if let (Method::Scheme(_), Err(e)) = (m, r) {
             return Err(CliError::Sim(e.clone()));
         }

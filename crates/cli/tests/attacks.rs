@@ -8,8 +8,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-const SETUP: &str = include_str!("../scenarios/replay-example/setup.toml");
-const LOG: &str = include_str!("../scenarios/replay-example/log.csv");
+const SETUP: &str = include_str!("../../../scenarios/replay-example/setup.toml");
+const LOG: &str = include_str!("../../../scenarios/replay-example/log.csv");
 
 /// Every failing command must stay under this on standard error.
 const STDERR_BOUND: usize = 10 * 1024;
@@ -318,7 +318,7 @@ fn a_filter_over_10000_points_is_refused_before_it_allocates() {
 fn a_scenario_inside_every_range_states_its_memory_before_it_starts() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("huge.toml");
-    let paper = include_str!("../scenarios/paper.toml");
+    let paper = include_str!("../../../scenarios/paper.toml");
     // 1e6 periods of 1000 points: every key within its documented range.
     let text = paper
         .replace("duration = 20.0", "duration = 50000.0")
@@ -508,7 +508,7 @@ fn a_missing_output_folder_is_named_not_a_temporary_file() {
 #[test]
 fn toml_errors_name_their_key_and_arrays_have_their_length() {
     let dir = tempfile::tempdir().unwrap();
-    let paper = include_str!("../scenarios/paper.toml");
+    let paper = include_str!("../../../scenarios/paper.toml");
     let path = dir.path().join("s.toml");
     let cases = [
         (
@@ -594,7 +594,11 @@ fn simulate_writes_every_output_whole_and_never_over_its_scenario() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let scenario = dir.path().join("four.toml");
-    std::fs::write(&scenario, include_str!("../scenarios/four-points.toml")).unwrap();
+    std::fs::write(
+        &scenario,
+        include_str!("../../../scenarios/four-points.toml"),
+    )
+    .unwrap();
     ends_with(
         vislink()
             .arg("simulate")
@@ -626,7 +630,7 @@ fn simulate_writes_every_output_whole_and_never_over_its_scenario() {
     );
     assert_eq!(
         std::fs::read_to_string(&scenario).unwrap(),
-        include_str!("../scenarios/four-points.toml")
+        include_str!("../../../scenarios/four-points.toml")
     );
     assert!(others(&out, &[]).iter().all(|n| !n.ends_with(".tmp")));
 }
