@@ -18,7 +18,7 @@ mod plugins;
 
 fn main() -> std::process::ExitCode {
     match plugins::registry() {
-        Ok(registry) => vislink::cli::main_with(registry),
+        Ok(registry) => vislink_cli::main_with(registry),
         Err(e) => {
             eprintln!("custom_tools: {e}");
             std::process::ExitCode::FAILURE
