@@ -48,7 +48,7 @@ impl Vislink {
             _ => stderr.extend_from_slice(message.as_bytes()),
         }
         Ok(Output {
-            status: ExitStatus::from_raw(code << 8),
+            status: ExitStatus::from_raw(i32::from(code) << 8),
             stdout,
             stderr,
         })

@@ -198,7 +198,7 @@ fn log_replay(
     drop(bar);
     let summary = summary?;
     outputs.finish(image_size(&setup))?;
-    print_log_summary(&summary, args, out)
+    print_log_summary(&summary, args, out, context.program)
 }
 
 /// The summary of a log's replay on `out`; a warning on stderr where the reconstructed
@@ -207,6 +207,7 @@ fn print_log_summary(
     summary: &replay::ReplaySummary,
     args: &ReplayArgs,
     out: &mut dyn Write,
+    program: &str,
 ) -> Result<(), CliError> {
     writeln!(
         out,
@@ -232,7 +233,7 @@ fn print_log_summary(
             "{}: warning: the reconstructed {} left the image at t = {} s (line {} of the log, \
              {} = {}); {} rows have the feature outside it (column out_of_view of the \
              estimates): there the reconstruction follows what the camera could not see",
-            context.program,
+            program,
             o.part,
             Short(o.t),
             o.line,
