@@ -1,12 +1,14 @@
 //! `vislink track --setup SETUP.toml --tum DIR | --images DIR --timestamps T.csv --inputs
-//! INPUTS.csv --out TRACKS.csv [--est EST.csv] [--drop A:B]... [--overlay DIR]`: the image
+//! INPUTS.csv | --bag BAG --out TRACKS.csv [--est EST.csv] [--drop A:B]... [--overlay DIR]`: the image
 //! front end ([`vislink_vision`]): tracks from images, carried through blackouts by the
 //! reconstruction, in the stream replay's format.
 
 use crate::{CliError, Context};
 use std::io::Write;
 use std::path::PathBuf;
-use vislink_vision::run::{DropWindow, SourcePaths, TrackFiles, track_files};
+use vislink_vision::run::{
+    DropWindow, RunSummary, SourcePaths, TrackFiles, TrackOutputs, track_files,
+};
 
 // `vislink track`'s arguments; a plain comment, since a doc comment would become clap's
 // help text.
@@ -21,10 +23,14 @@ pub(crate) struct TrackArgs {
     #[arg(
         long,
         value_name = "DIR",
-        required_unless_present = "images",
-        conflicts_with = "images"
+        required_unless_present_any = ["images", "bag"],
+        conflicts_with_all = ["images", "bag"]
     )]
     tum: Option<PathBuf>,
+    /// A ROS 2 bag (its directory with metadata.yaml, or the .mcap file), its topics named
+    /// by the setup's [bag] table.
+    #[arg(long, value_name = "BAG", conflicts_with = "images")]
+    bag: Option<PathBuf>,
     /// A folder of images, with --timestamps and --inputs.
     #[arg(long, value_name = "DIR", requires_all = ["timestamps", "inputs"])]
     images: Option<PathBuf>,
@@ -55,6 +61,9 @@ pub(crate) fn command(
     out: &mut dyn Write,
     context: &Context<'_>,
 ) -> Result<(), CliError> {
+    if let Some(bag) = &args.bag {
+        return track_bag(args, bag, out, context);
+    }
     let source = match (&args.tum, &args.images, &args.timestamps, &args.inputs) {
         (Some(dir), _, _, _) => SourcePaths::Tum(dir),
         (None, Some(dir), Some(timestamps), Some(inputs)) => SourcePaths::Images {
@@ -64,7 +73,8 @@ pub(crate) fn command(
         },
         _ => {
             return Err(CliError::Arguments(
-                "give --tum DIR, or --images DIR with --timestamps T.csv and --inputs INPUTS.csv"
+                "give --tum DIR, --bag BAG, or --images DIR with --timestamps T.csv and \
+                 --inputs INPUTS.csv"
                     .into(),
             ));
         }
@@ -77,6 +87,44 @@ pub(crate) fn command(
         overlay: args.overlay.as_deref(),
     };
     let s = track_files(context.registry, files, &args.drops)?;
+    summary(args, &s, out)
+}
+
+/// `vislink track --bag BAG`.
+fn track_bag(
+    args: &TrackArgs,
+    bag: &std::path::Path,
+    out: &mut dyn Write,
+    context: &Context<'_>,
+) -> Result<(), CliError> {
+    let files = vislink_bag::source::BagTrackFiles {
+        setup: &args.setup,
+        bag,
+        outputs: TrackOutputs {
+            out: &args.out,
+            est: args.est.as_deref(),
+            overlay: args.overlay.as_deref(),
+        },
+    };
+    let s = vislink_bag::source::track_bag(context.registry, files, &args.drops)?;
+    if s.skipped > 0 {
+        eprintln!(
+            "vislink: {} frames outside the motion's time span were skipped",
+            s.skipped
+        );
+    }
+    if s.calibration_changes > 0 {
+        eprintln!(
+            "vislink: warning: the calibration changed in {} messages of the bag; the first one \
+             was used throughout",
+            s.calibration_changes
+        );
+    }
+    summary(args, &s.run, out)
+}
+
+/// Prints a run's summary.
+fn summary(args: &TrackArgs, s: &RunSummary, out: &mut dyn Write) -> Result<(), CliError> {
     let c = s.counters;
     let text = format!(
         "tracked {} frames ({:.3} s to {:.3} s): {} rows to {}\n\

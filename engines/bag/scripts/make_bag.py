@@ -4,6 +4,7 @@
 make their bags.
 
     python3 make_bag.py TUM_DIR OUT_BAG [--storage mcap|sqlite3] [--frames N]
+        [--depth 16UC1|32FC1] [--tf chain|direct]
 
 TUM_DIR is laid out as the dataset ships it (here the committed excerpt data/tum-fr1-rpy):
 associations.txt (t_grey gray/FILE t_depth depth/FILE), grey and depth PNGs (depth in metres
@@ -12,11 +13,14 @@ world) and camera_info.yaml. The bag holds:
 
 - /camera/rgb/image_raw          sensor_msgs/msg/Image mono8, frame camera_rgb_optical_frame
 - /camera/depth_registered/image_raw  sensor_msgs/msg/Image 16UC1, millimetres (the TUM
-  value / 5, rounded)
+  value / 5, rounded); with --depth 32FC1, metres (the TUM value / 5000 as float32)
 - /camera/rgb/camera_info        sensor_msgs/msg/CameraInfo at every grey image
 - /tf_static                     camera_link -> camera_rgb_optical_frame (the ROS optical
   rotation and a 2.5 cm offset)
 - /tf                            world -> camera_link at every ground-truth pose
+  (with --tf direct: /tf is world -> camera_rgb_optical_frame, the ground-truth line's
+  numbers as they are, and /tf_static the inverse link, camera_rgb_optical_frame ->
+  camera_link)
 - /camera/twist                  geometry_msgs/msg/TwistStamped in camera_link: the body
   twist between consecutive ground-truth poses (SE(3) logarithm, computed here with numpy),
   stamped at the first of the two, carried from the optical frame to camera_link by the
@@ -101,13 +105,14 @@ def se3_log(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v_inv @ t, w
 
 
-def read_groundtruth(path: Path) -> list[tuple[float, np.ndarray]]:
+def read_groundtruth(path: Path) -> list[tuple[float, np.ndarray, list[float]]]:
+    """(t, pose, [tx ty tz qx qy qz qw] as written) per line."""
     out = []
     for line in path.read_text().splitlines():
         if not line.strip() or line.startswith("#"):
             continue
         f = [float(x) for x in line.split()]
-        out.append((f[0], pose(np.array(f[1:4]), np.array(f[4:8]))))
+        out.append((f[0], pose(np.array(f[1:4]), np.array(f[4:8])), f[1:8]))
     return out
 
 
@@ -147,6 +152,8 @@ def main() -> None:
     p.add_argument("out", type=Path)
     p.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     p.add_argument("--frames", type=int, default=0, help="the first N frames only (0: all)")
+    p.add_argument("--depth", choices=["16UC1", "32FC1"], default="16UC1")
+    p.add_argument("--tf", choices=["chain", "direct"], default="chain")
     a = p.parse_args()
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
@@ -189,7 +196,12 @@ def main() -> None:
         t_grey, grey_file, t_depth, depth_file = float(f[0]), f[1], float(f[2]), f[3]
         grey = np.asarray(PilImage.open(a.tum / grey_file).convert("L"), dtype=np.uint8)
         depth = np.asarray(PilImage.open(a.tum / depth_file), dtype=np.uint16)
-        mm = np.round(depth.astype(np.float64) / 5.0).astype(np.uint16)
+        if a.depth == "32FC1":
+            depth_data = (depth.astype(np.float64) / 5000.0).astype("<f4")
+            step_depth = 4 * depth.shape[1]
+        else:
+            depth_data = np.round(depth.astype(np.float64) / 5.0).astype("<u2")
+            step_depth = 2 * depth.shape[1]
         h, w = grey.shape
         messages.append(
             (ns(t_grey), "image", Image(
@@ -200,8 +212,8 @@ def main() -> None:
         messages.append(
             (ns(t_depth), "depth", Image(
                 header=Header(stamp=stamp(ts, t_depth), frame_id=OPTICAL),
-                height=h, width=w, encoding="16UC1", is_bigendian=0, step=2 * w,
-                data=mm.reshape(-1).view(np.uint8)))
+                height=h, width=w, encoding=a.depth, is_bigendian=0, step=step_depth,
+                data=depth_data.reshape(-1).view(np.uint8)))
         )
         messages.append(
             (ns(t_grey), "info", CameraInfo(
@@ -218,15 +230,20 @@ def main() -> None:
                 roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0,
                                      do_rectify=False)))
         )
-    for k, (t, world_optical) in enumerate(gt):
-        world_link = world_optical @ optical_link
-        messages.append(
-            (ns(t), "tf", TFMessage(transforms=[TransformStamped(
-                header=Header(stamp=stamp(ts, t), frame_id=WORLD),
-                child_frame_id=LINK, transform=transform(world_link))]))
-        )
+    for k, (t, world_optical, written) in enumerate(gt):
+        if a.tf == "direct":
+            tx, ty, tz, qx, qy, qz, qw = written
+            tf = TransformStamped(
+                header=Header(stamp=stamp(ts, t), frame_id=WORLD), child_frame_id=OPTICAL,
+                transform=Transform(translation=Vector3(x=tx, y=ty, z=tz),
+                                    rotation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
+        else:
+            tf = TransformStamped(
+                header=Header(stamp=stamp(ts, t), frame_id=WORLD), child_frame_id=LINK,
+                transform=transform(world_optical @ optical_link))
+        messages.append((ns(t), "tf", TFMessage(transforms=[tf])))
         if k + 1 < len(gt):
-            t1, world_optical1 = gt[k + 1]
+            t1, world_optical1, _ = gt[k + 1]
             v, wv = se3_log(np.linalg.inv(world_optical) @ world_optical1)
             tau = t1 - t
             v, wv = v / tau, wv / tau
@@ -241,9 +258,15 @@ def main() -> None:
                                 angular=Vector3(x=w_l[0], y=w_l[1], z=w_l[2]))))
             )
     t0 = min(m[0] for m in messages)
-    static = TFMessage(transforms=[TransformStamped(
-        header=Header(stamp=stamp(ts, t0 * 1e-9), frame_id=LINK),
-        child_frame_id=OPTICAL, transform=transform(link_optical))])
+    if a.tf == "direct":
+        static_link = TransformStamped(
+            header=Header(stamp=stamp(ts, t0 * 1e-9), frame_id=OPTICAL),
+            child_frame_id=LINK, transform=transform(optical_link))
+    else:
+        static_link = TransformStamped(
+            header=Header(stamp=stamp(ts, t0 * 1e-9), frame_id=LINK),
+            child_frame_id=OPTICAL, transform=transform(link_optical))
+    static = TFMessage(transforms=[static_link])
 
     storage = StoragePlugin.MCAP if a.storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(a.out, version=8, storage_plugin=storage) as w:

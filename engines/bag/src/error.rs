@@ -70,6 +70,9 @@ pub enum BagError {
     /// The replay of the bag failed.
     #[error(transparent)]
     Replay(#[from] vislink_replay::ReplayError),
+    /// The image front end failed (`vislink track --bag`).
+    #[error(transparent)]
+    Vision(#[from] vislink_vision::VisionError),
     /// An output could not be created (it is an input, its folder is missing, ...).
     #[error(transparent)]
     File(#[from] vislink_io::FileError),

@@ -21,6 +21,8 @@
 //!   [`replay`] the stream replay of a bag's motion beside a TRACKS.csv, and the output bag
 //!   of `--out-bag` ([`BagWriter`]: `foxglove_msgs/msg/ImageAnnotations` and
 //!   `sensor_msgs/msg/PointCloud2` at the image stamps).
+//! - [`BagSource`] is a bag as the image front end's frame source
+//!   ([`vislink_vision::FrameSource`]); [`source::track_bag`] is `vislink track --bag`.
 
 pub mod config;
 mod error;
@@ -30,6 +32,7 @@ pub mod motion;
 pub mod msgs;
 pub mod reader;
 pub mod replay;
+pub mod source;
 pub mod stream;
 pub mod writer;
 
@@ -39,5 +42,6 @@ pub use frames::{Decoded, DepthFrame, DepthValues, GreyFrame};
 pub use info::{BagInfo, info};
 pub use motion::{JointSample, MotionSample, MotionSource, MotionStream, TwistSample};
 pub use reader::{Bag, RawMessage, TopicInfo};
+pub use source::BagSource;
 pub use stream::{Frame, FrameStream, camera_info};
 pub use writer::BagWriter;

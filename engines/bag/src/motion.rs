@@ -21,8 +21,8 @@
 //! `camera_frame` up to `fixed_frame` (each link the latest transform received for it, static
 //! or not) at every `/tf` message that changes a link of the chain; the twist held between two
 //! consecutive poses is [`twist_between`] (the SE(3) logarithm of `T_FC(t_k)⁻¹ T_FC(t_k+1)`
-//! over `t_k+1 − t_k`: each held twist reproduces the next pose exactly under the
-//! exponential).
+//! over `t_k+1 − t_k`, the stamps taken as seconds, the time base in which the twist is
+//! held: each held twist reproduces the next pose exactly under the exponential).
 //!
 //! # Times
 //! Every sample is stamped with its header stamp (for `/tf`, the stamp of the transform that
@@ -230,9 +230,9 @@ enum Kind {
 }
 
 /// The camera's motion samples, streamed in stamp order from a bag.
-pub struct MotionStream<'b> {
-    bag: &'b Bag,
-    messages: Messages<'b>,
+pub struct MotionStream {
+    bag: Bag,
+    messages: Messages,
     kind: Kind,
     topic: String,
     camera_frame: Option<String>,
@@ -248,14 +248,14 @@ pub struct MotionStream<'b> {
     done: bool,
 }
 
-impl<'b> MotionStream<'b> {
+impl MotionStream {
     /// The motion of `source` in `bag`, its twists brought into `camera_frame` (or, for a
     /// twist topic without one, left in the message's frame) through `/tf_static`.
     ///
     /// # Errors
     /// A missing topic, a type that is not a motion type, `/tf` without `fixed_frame` and
     /// `camera_frame`, a damaged bag.
-    pub fn open(bag: &'b Bag, source: &MotionSource) -> Result<Self, BagError> {
+    pub fn open(bag: &Bag, source: &MotionSource) -> Result<Self, BagError> {
         let info = bag.topic(&source.topic, &MOTION_TYPES)?;
         let kind = match info.type_name.as_str() {
             "geometry_msgs/msg/TwistStamped" => Kind::Twist,
@@ -281,7 +281,7 @@ impl<'b> MotionStream<'b> {
             _ => String::new(),
         };
         Ok(MotionStream {
-            bag,
+            bag: bag.clone(),
             messages: bag.messages(&[source.topic.as_str()])?,
             kind,
             topic: source.topic.clone(),
@@ -465,7 +465,10 @@ impl<'b> MotionStream<'b> {
         let Some((t0, p0)) = self.pose.replace((stamp, pose)) else {
             return Ok(None);
         };
-        let tau = (stamp.nanoseconds() - t0.nanoseconds()) as f64 * 1e-9;
+        // The interval in the samples' own time base (the stamps as seconds), over which
+        // the front end and the replay hold the twist: the held twist then carries the
+        // pose exactly to the next one there.
+        let tau = stamp.seconds() - t0.seconds();
         let twist = twist_between(&p0, &pose, tau);
         self.last_twist = twist;
         Ok(Some(MotionSample::Twist(TwistSample { stamp: t0, twist })))

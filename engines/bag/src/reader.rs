@@ -49,10 +49,14 @@ struct McapFile {
 
 /// A rosbag2 recording with MCAP storage: a directory with `metadata.yaml` and its `.mcap`
 /// files (read in the order `metadata.yaml` lists them), or one `.mcap` file.
+///
+/// A clone is cheap (the summaries are shared): the message streams hold one, so that they
+/// can outlive the borrow of the bag they were opened from.
+#[derive(Clone)]
 pub struct Bag {
     path: PathBuf,
-    files: Vec<McapFile>,
-    topics: Vec<TopicInfo>,
+    files: std::sync::Arc<[McapFile]>,
+    topics: std::sync::Arc<[TopicInfo]>,
     /// The first and last log times over the bag, ns (from the statistics).
     span: Option<(u64, u64)>,
 }
@@ -107,8 +111,8 @@ impl Bag {
         let (topics, span) = topics_of(&files);
         Ok(Bag {
             path,
-            files,
-            topics,
+            files: files.into(),
+            topics: topics.into(),
             span,
         })
     }
@@ -170,10 +174,10 @@ impl Bag {
     ///
     /// # Errors
     /// Those of opening the first file.
-    pub fn messages(&self, topics: &[&str]) -> Result<Messages<'_>, BagError> {
+    pub fn messages(&self, topics: &[&str]) -> Result<Messages, BagError> {
         let wanted: BTreeSet<String> = topics.iter().map(|t| t.to_string()).collect();
         let mut m = Messages {
-            bag: self,
+            bag: self.clone(),
             wanted,
             file_index: 0,
             current: None,
@@ -359,8 +363,8 @@ struct Current {
 
 /// The messages of a bag in log-time order ([`Bag::messages`]); a lending stream: each
 /// message borrows the stream until the next call.
-pub struct Messages<'b> {
-    bag: &'b Bag,
+pub struct Messages {
+    bag: Bag,
     wanted: BTreeSet<String>,
     file_index: usize,
     current: Option<Current>,
@@ -372,7 +376,7 @@ pub struct Messages<'b> {
     log_time: u64,
 }
 
-impl Messages<'_> {
+impl Messages {
     /// Opens the `index`-th file of the bag (nothing past the last).
     fn open_file(&mut self, index: usize) -> Result<(), BagError> {
         self.file_index = index;

@@ -45,9 +45,9 @@ enum Columns {
 }
 
 /// The INPUTS.csv text of a bag's motion, produced row by row as it is read.
-pub struct InputsReader<'b> {
-    motion: MotionStream<'b>,
-    images: Messages<'b>,
+pub struct InputsReader {
+    motion: MotionStream,
+    images: Messages,
     image_topic: String,
     columns: Columns,
     current: Option<MotionSample>,
@@ -61,7 +61,7 @@ pub struct InputsReader<'b> {
     failure: Rc<RefCell<Option<BagError>>>,
 }
 
-impl<'b> InputsReader<'b> {
+impl InputsReader {
     /// The INPUTS stream of `motion` with rows at the stamps of `image_topic` too, for the
     /// robot of `setup`.
     ///
@@ -69,8 +69,8 @@ impl<'b> InputsReader<'b> {
     /// A robot whose inputs are not those of the motion kind (a twist for `camera`, joint
     /// velocities for an arm); a damaged bag.
     pub fn new(
-        bag: &'b Bag,
-        motion: MotionStream<'b>,
+        bag: &Bag,
+        motion: MotionStream,
         image_topic: &str,
         setup: &ReplaySetup,
         joints: bool,
@@ -253,7 +253,7 @@ fn set_stamp(s: &mut MotionSample, t: Time) {
     }
 }
 
-impl Read for InputsReader<'_> {
+impl Read for InputsReader {
     fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
         if self.at >= self.buffer.len() {
             let row = self.next_row().and_then(|r| match r {
@@ -336,7 +336,7 @@ pub fn bag_setup(
 }
 
 /// The frame of the first image of `topic`, if it has one.
-fn first_image_frame(bag: &Bag, topic: &str) -> Result<Option<String>, BagError> {
+pub(crate) fn first_image_frame(bag: &Bag, topic: &str) -> Result<Option<String>, BagError> {
     let mut m = bag.messages(&[topic])?;
     Ok(match m.next_message()? {
         Some(raw) => image_header(raw.type_name, raw.data)

@@ -37,9 +37,9 @@ fn decode_any(type_name: &str, data: &[u8]) -> Result<Decoded, String> {
 /// paired with the depth image nearest in stamp (the depth topic read alongside, in one
 /// log-time stream). Memory holds the current image, the depth images around it and at
 /// most [`MAX_PENDING`] images waiting for a later depth.
-pub struct FrameStream<'b> {
-    bag: &'b Bag,
-    messages: Messages<'b>,
+pub struct FrameStream {
+    bag: Bag,
+    messages: Messages,
     image: String,
     depth: Option<String>,
     pending: std::collections::VecDeque<GreyFrame>,
@@ -52,13 +52,13 @@ pub struct FrameStream<'b> {
 /// The most images held while waiting for a depth image after them.
 pub const MAX_PENDING: usize = 16;
 
-impl<'b> FrameStream<'b> {
+impl FrameStream {
     /// The frames of `image` (an `Image` or `CompressedImage` topic) with the depth of
     /// `depth`.
     ///
     /// # Errors
     /// A topic missing or of another type; a damaged bag.
-    pub fn open(bag: &'b Bag, image: &str, depth: Option<&str>) -> Result<Self, BagError> {
+    pub fn open(bag: &Bag, image: &str, depth: Option<&str>) -> Result<Self, BagError> {
         bag.topic(image, &IMAGE_TYPES)?;
         if let Some(d) = depth {
             bag.topic(d, &IMAGE_TYPES)?;
@@ -66,7 +66,7 @@ impl<'b> FrameStream<'b> {
         let mut topics = vec![image];
         topics.extend(depth);
         Ok(FrameStream {
-            bag,
+            bag: bag.clone(),
             messages: bag.messages(&topics)?,
             image: image.to_string(),
             depth: depth.map(String::from),

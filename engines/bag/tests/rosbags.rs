@@ -174,20 +174,11 @@ fn tf_poses_and_twists_give_the_ground_truth_motion() {
     let dir = tempfile::tempdir().unwrap();
     let bag = Bag::open(tum_bag(dir.path())).unwrap();
     let gt = groundtruth();
-    // The twists of make_bag.py hold over the text's f64 time steps; those of /tf over the
-    // steps between the stamps (whole nanoseconds): at 1.3e9 s an f64 time is only good to
-    // 2e-7 s, which is 2e-5 of a 10 ms step.
+    // Both the twists of make_bag.py and those of /tf hold over the f64 time steps between
+    // the stamps in seconds, the time base in which the front end and the replay hold them.
     let expected: Vec<_> = gt
         .windows(2)
         .map(|w| twist_between(&w[0].1, &w[1].1, w[1].0 - w[0].0))
-        .collect();
-    let ns = |t: f64| {
-        let sec = t.floor();
-        sec as i64 * 1_000_000_000 + ((t - sec) * 1e9).round() as i64
-    };
-    let expected_tf: Vec<_> = gt
-        .windows(2)
-        .map(|w| twist_between(&w[0].1, &w[1].1, (ns(w[1].0) - ns(w[0].0)) as f64 * 1e-9))
         .collect();
     let optical = Some("camera_rgb_optical_frame".to_string());
     for (topic, fixed) in [("/tf", Some("world".to_string())), ("/camera/twist", None)] {
@@ -204,11 +195,7 @@ fn tf_poses_and_twists_give_the_ground_truth_motion() {
             };
             assert!((s.stamp.seconds() - gt[k].0).abs() < 1e-6);
             if k < expected.len() {
-                let e = if topic == "/tf" {
-                    &expected_tf[k]
-                } else {
-                    &expected[k]
-                };
+                let e = &expected[k];
                 let dv = (s.twist.linear - e.linear).norm();
                 let dw = (s.twist.angular - e.angular).norm();
                 assert!(dv < 1e-9 && dw < 1e-9, "{topic} sample {k}: {dv:e} {dw:e}");

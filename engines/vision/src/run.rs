@@ -251,10 +251,37 @@ impl FrameObserver for Observers<'_> {
     }
 }
 
+/// The outputs of `vislink track`.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackOutputs<'a> {
+    /// TRACKS.csv.
+    pub out: &'a Path,
+    /// EST.csv, if asked.
+    pub est: Option<&'a Path>,
+    /// The overlay folder, if asked.
+    pub overlay: Option<&'a Path>,
+}
+
+/// The tracker's settings of the setup file `setup` (its `[tracker]` table over
+/// `defaults`), with the setup's text.
+///
+/// # Errors
+/// A file that cannot be read; an invalid `[tracker]` table.
+pub fn tracker_config(
+    setup: &Path,
+    defaults: crate::TrackerConfig,
+) -> Result<crate::TrackerConfig, VisionError> {
+    let text = std::fs::read_to_string(setup).map_err(|e| VisionError::Io {
+        path: setup.display().to_string(),
+        action: "read",
+        message: e.to_string(),
+    })?;
+    crate::TrackerConfig::from_setup(&text, &setup.display().to_string(), defaults)
+}
+
 /// `vislink track`: reads the setup (its `[tracker]` table over the defaults, the depth
-/// unit 1/5000 m for a TUM folder and 1/1000 m otherwise), opens the source, runs it
-/// through a [`Tracker`] and writes TRACKS.csv (and EST.csv, the overlays). The outputs
-/// appear only complete (written aside and renamed).
+/// unit 1/5000 m for a TUM folder and 1/1000 m otherwise), opens the source and runs it
+/// ([`track_source`]).
 ///
 /// # Errors
 /// The setup's, the source's, the tracker's, an output's.
@@ -263,13 +290,7 @@ pub fn track_files(
     files: TrackFiles<'_>,
     drops: &[DropWindow],
 ) -> Result<RunSummary, VisionError> {
-    use vislink_io::{Input, Output};
     let setup = vislink_replay::ReplaySetup::from_file_with(files.setup, registry)?;
-    let text = std::fs::read_to_string(files.setup).map_err(|e| VisionError::Io {
-        path: files.setup.display().to_string(),
-        action: "read",
-        message: e.to_string(),
-    })?;
     let mut defaults = crate::TrackerConfig::default();
     let mut source: Box<dyn FrameSource> = match files.source {
         SourcePaths::Tum(dir) => Box::new(crate::TumSource::open(dir)?),
@@ -282,18 +303,40 @@ pub fn track_files(
             Box::new(crate::ImageDirSource::open(dir, timestamps, inputs)?)
         }
     };
-    let config =
-        crate::TrackerConfig::from_setup(&text, &files.setup.display().to_string(), defaults)?;
-    let mut tracker = Tracker::new(&setup, config)?;
-    let guarded = [Input::new(files.setup, "setup")];
+    let config = tracker_config(files.setup, defaults)?;
+    let outputs = TrackOutputs {
+        out: files.out,
+        est: files.est,
+        overlay: files.overlay,
+    };
+    let guarded = [vislink_io::Input::new(files.setup, "setup")];
+    track_source(&setup, config, source.as_mut(), outputs, &guarded, drops)
+}
+
+/// Runs `source` through a [`Tracker`] of `setup` and `config` and writes TRACKS.csv (and
+/// EST.csv, the overlays). The outputs appear only complete (written aside and renamed),
+/// and none of them may be one of `guarded`.
+///
+/// # Errors
+/// The source's, the tracker's, an output's.
+pub fn track_source(
+    setup: &vislink_replay::ReplaySetup,
+    config: crate::TrackerConfig,
+    source: &mut dyn FrameSource,
+    files: TrackOutputs<'_>,
+    guarded: &[vislink_io::Input<'_>],
+    drops: &[DropWindow],
+) -> Result<RunSummary, VisionError> {
+    use vislink_io::Output;
+    let mut tracker = Tracker::new(setup, config)?;
     let file_error = |e: vislink_io::FileError| VisionError::Write {
         path: String::new(),
         message: e.to_string(),
     };
-    let mut out = Output::create(files.out, &guarded).map_err(file_error)?;
+    let mut out = Output::create(files.out, guarded).map_err(file_error)?;
     let mut est = match files.est {
         Some(p) => {
-            let mut o = Output::create(p, &guarded).map_err(file_error)?;
+            let mut o = Output::create(p, guarded).map_err(file_error)?;
             writeln!(o, "t,id,u,v,z,source,sigma_u,sigma_v").map_err(|e| VisionError::Write {
                 path: p.display().to_string(),
                 message: e.to_string(),
@@ -315,7 +358,7 @@ pub fn track_files(
     };
     let name = files.out.display().to_string();
     let summary = run(
-        source.as_mut(),
+        source,
         &mut tracker,
         drops,
         (&mut out, &name),
