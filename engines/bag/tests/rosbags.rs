@@ -415,3 +415,61 @@ fn encodings_padding_byte_order_and_refusals() {
         "{e}"
     );
 }
+
+/// The held-out layout: the camera's pose on `/tf` as world -> camera_link with the static
+/// camera_link -> optical frame on `/tf_static` gives the motion of the direct chain world ->
+/// optical frame (the ground truth's numbers as written), sample for sample, to 1e-9.
+#[test]
+fn a_static_link_in_the_tf_chain_gives_the_direct_chains_motion() {
+    if !rosbags() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let chain = tum_bag(dir.path());
+    let direct = dir.path().join("direct");
+    python(&[
+        script("make_bag.py").as_os_str(),
+        tum().as_os_str(),
+        direct.as_os_str(),
+        "--tf".as_ref(),
+        "direct".as_ref(),
+    ]);
+    let source = MotionSource {
+        topic: "/tf".into(),
+        camera_frame: Some("camera_rgb_optical_frame".into()),
+        fixed_frame: Some("world".into()),
+    };
+    let samples = |path: &Path| {
+        let bag = Bag::open(path).unwrap();
+        let mut m = MotionStream::open(&bag, &source).unwrap();
+        let mut out = Vec::new();
+        while let Some(MotionSample::Twist(s)) = m.next_sample().unwrap() {
+            out.push(s);
+        }
+        out
+    };
+    let (a, b) = (samples(&chain), samples(&direct));
+    assert_eq!(a.len(), groundtruth().len());
+    assert_eq!(a.len(), b.len());
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.stamp, y.stamp);
+        let d =
+            (x.twist.linear - y.twist.linear).norm() + (x.twist.angular - y.twist.angular).norm();
+        worst = worst.max(d);
+    }
+    println!("largest twist difference, chain against direct: {worst:e}");
+    assert!(worst < 1e-9, "{worst:e}");
+    // The chain is not the direct pose under another name: camera_link is 2.5 cm aside and
+    // rotated, so its own motion differs.
+    let link = MotionSource {
+        camera_frame: Some("camera_link".into()),
+        ..source.clone()
+    };
+    let bag = Bag::open(&chain).unwrap();
+    let mut m = MotionStream::open(&bag, &link).unwrap();
+    let Some(MotionSample::Twist(first)) = m.next_sample().unwrap() else {
+        panic!("a twist")
+    };
+    assert!((first.twist.angular - a[0].twist.angular).norm() > 0.1);
+}
