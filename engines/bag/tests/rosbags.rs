@@ -174,20 +174,11 @@ fn tf_poses_and_twists_give_the_ground_truth_motion() {
     let dir = tempfile::tempdir().unwrap();
     let bag = Bag::open(tum_bag(dir.path())).unwrap();
     let gt = groundtruth();
-    // The twists of make_bag.py hold over the text's f64 time steps; those of /tf over the
-    // steps between the stamps (whole nanoseconds): at 1.3e9 s an f64 time is only good to
-    // 2e-7 s, which is 2e-5 of a 10 ms step.
+    // Both the twists of make_bag.py and those of /tf hold over the f64 time steps between
+    // the stamps in seconds, the time base in which the front end and the replay hold them.
     let expected: Vec<_> = gt
         .windows(2)
         .map(|w| twist_between(&w[0].1, &w[1].1, w[1].0 - w[0].0))
-        .collect();
-    let ns = |t: f64| {
-        let sec = t.floor();
-        sec as i64 * 1_000_000_000 + ((t - sec) * 1e9).round() as i64
-    };
-    let expected_tf: Vec<_> = gt
-        .windows(2)
-        .map(|w| twist_between(&w[0].1, &w[1].1, (ns(w[1].0) - ns(w[0].0)) as f64 * 1e-9))
         .collect();
     let optical = Some("camera_rgb_optical_frame".to_string());
     for (topic, fixed) in [("/tf", Some("world".to_string())), ("/camera/twist", None)] {
@@ -204,11 +195,7 @@ fn tf_poses_and_twists_give_the_ground_truth_motion() {
             };
             assert!((s.stamp.seconds() - gt[k].0).abs() < 1e-6);
             if k < expected.len() {
-                let e = if topic == "/tf" {
-                    &expected_tf[k]
-                } else {
-                    &expected[k]
-                };
+                let e = &expected[k];
                 let dv = (s.twist.linear - e.linear).norm();
                 let dw = (s.twist.angular - e.angular).norm();
                 assert!(dv < 1e-9 && dw < 1e-9, "{topic} sample {k}: {dv:e} {dw:e}");
@@ -427,4 +414,62 @@ fn encodings_padding_byte_order_and_refusals() {
         e.contains("/back") && e.contains("time goes back") && e.contains("200.000000002 s"),
         "{e}"
     );
+}
+
+/// The held-out layout: the camera's pose on `/tf` as world -> camera_link with the static
+/// camera_link -> optical frame on `/tf_static` gives the motion of the direct chain world ->
+/// optical frame (the ground truth's numbers as written), sample for sample, to 1e-9.
+#[test]
+fn a_static_link_in_the_tf_chain_gives_the_direct_chains_motion() {
+    if !rosbags() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let chain = tum_bag(dir.path());
+    let direct = dir.path().join("direct");
+    python(&[
+        script("make_bag.py").as_os_str(),
+        tum().as_os_str(),
+        direct.as_os_str(),
+        "--tf".as_ref(),
+        "direct".as_ref(),
+    ]);
+    let source = MotionSource {
+        topic: "/tf".into(),
+        camera_frame: Some("camera_rgb_optical_frame".into()),
+        fixed_frame: Some("world".into()),
+    };
+    let samples = |path: &Path| {
+        let bag = Bag::open(path).unwrap();
+        let mut m = MotionStream::open(&bag, &source).unwrap();
+        let mut out = Vec::new();
+        while let Some(MotionSample::Twist(s)) = m.next_sample().unwrap() {
+            out.push(s);
+        }
+        out
+    };
+    let (a, b) = (samples(&chain), samples(&direct));
+    assert_eq!(a.len(), groundtruth().len());
+    assert_eq!(a.len(), b.len());
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.stamp, y.stamp);
+        let d =
+            (x.twist.linear - y.twist.linear).norm() + (x.twist.angular - y.twist.angular).norm();
+        worst = worst.max(d);
+    }
+    println!("largest twist difference, chain against direct: {worst:e}");
+    assert!(worst < 1e-9, "{worst:e}");
+    // The chain is not the direct pose under another name: camera_link is 2.5 cm aside and
+    // rotated, so its own motion differs.
+    let link = MotionSource {
+        camera_frame: Some("camera_link".into()),
+        ..source.clone()
+    };
+    let bag = Bag::open(&chain).unwrap();
+    let mut m = MotionStream::open(&bag, &link).unwrap();
+    let Some(MotionSample::Twist(first)) = m.next_sample().unwrap() else {
+        panic!("a twist")
+    };
+    assert!((first.twist.angular - a[0].twist.angular).norm() > 0.1);
 }
