@@ -216,13 +216,13 @@ pub trait Feature<T: Scalar = f64>: Send + Sync {
         self.jacobian_layout()
             .for_each_block(state.len().min(self.dim()), |offset, size| {
                 let mut pending = None;
-                for c in offset..offset + size {
+                for (c, &value) in state.iter().enumerate().skip(offset).take(size) {
                     if self.component_kind(c) != ComponentKind::Measured {
                         continue;
                     }
                     match pending.take() {
-                        None => pending = Some(state[c]),
-                        Some(x) => visit(part, x, state[c]),
+                        None => pending = Some(value),
+                        Some(x) => visit(part, x, value),
                     }
                 }
                 part += 1;
