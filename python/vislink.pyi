@@ -23,6 +23,10 @@ __all__ = [
     "simulate",
     "check_feature",
     "data_path",
+    "read_log",
+    "write_log",
+    "read_tracks",
+    "write_tracks",
     "Estimator",
     "DenseOutput",
     "Filter",
@@ -78,6 +82,32 @@ def check_feature(
     column of `interaction` against central differences of `displace` under the basis
     motions. Returns the worst relative differences (`rate`, `interaction`, None without
     `displace`); raises VislinkError naming the worst component over `tolerance`."""
+
+def read_log(path: _Path, setup: _Path) -> Dict[str, npt.NDArray[np.float64]]:
+    """Reads LOG.csv for SETUP.toml with the checks of `vislink replay`: its columns in the
+    file's order (`t`, the robot's inputs and logged configuration entries, the feature's
+    columns; raw pixels as written) as 1-D float64 arrays, NaN for an empty cell. Raises
+    VislinkError with the command line's message (file, line, column)."""
+
+def write_log(
+    path: _Path, setup: _Path, columns: Dict[str, _Floats]
+) -> None:
+    """Writes `columns` (1-D arrays of one length, in the header's order; NaN for an empty
+    cell) as LOG.csv for SETUP.toml, numbers in the shortest form that reads back to the
+    same float64. Checked as `read_log` checks a log before the file is written (raises
+    VislinkError at the line and column it would have); the file appears only complete."""
+
+def read_tracks(path: _Path, setup: _Path) -> Dict[str, Any]:
+    """Reads TRACKS.csv for SETUP.toml with the checks of `vislink replay --tracks`: its
+    columns in the file's order, `id` (and `source`) as lists of str, the others (`t`,
+    `X, Y` or `u, v`, the depth, `arrival`) 1-D float64 arrays, NaN for an empty cell.
+    Raises VislinkError with the command line's message (file, line, column)."""
+
+def write_tracks(path: _Path, setup: _Path, tracks: Dict[str, Any]) -> None:
+    """Writes `tracks` (as `read_tracks` returns: `id`, `source` sequences of str, the
+    other columns 1-D arrays, in the header's order) as TRACKS.csv for SETUP.toml, numbers
+    in the shortest form that reads back to the same float64; checked as `read_tracks`
+    checks it before the file is written; the file appears only complete."""
 
 def schemes() -> List[str]:
     """The built-in schemes' names (`euler`, `rk4`, `abm4`, `bdf4`, `held-twist`, `exact`,

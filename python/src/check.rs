@@ -67,6 +67,87 @@ fn refused(py: Python<'_>, feature: &PyFeature, errors: &ErrorSlot, e: CoreError
     error
 }
 
+/// The worst relative difference of `rate(state, v)` from `l v` over `twists` random twists
+/// `v` (`l` the interaction matrix at `state`, row-major `dim x 6`); raises naming the worst
+/// component and twist above `tolerance`.
+fn check_rate(
+    f: &PyFeature,
+    (state, l): (&[f64], &[f64]),
+    (twists, seed, tolerance): (usize, u64, f64),
+    no: &dyn Fn(CoreError) -> PyErr,
+) -> PyResult<f64> {
+    let dim = state.len();
+    let mut random = SplitMix(seed);
+    let (mut rate_worst, mut rate_at) = (0.0f64, (0, [0.0; 6]));
+    let (mut rate, mut want) = (vec![0.0; dim], vec![0.0; dim]);
+    for _ in 0..twists {
+        let v: [f64; 6] = std::array::from_fn(|_| random.next());
+        f.rate(state, &Twist::from_array(v), &mut rate)
+            .map_err(no)?;
+        for (i, w) in want.iter_mut().enumerate() {
+            *w = (0..6).map(|j| l[6 * i + j] * v[j]).sum();
+        }
+        let (d, i) = worst(&rate, &want);
+        if d > rate_worst || d.is_nan() {
+            (rate_worst, rate_at) = (d, (i, v));
+        }
+    }
+    if rate_worst > tolerance || rate_worst.is_nan() {
+        let (i, v) = rate_at;
+        return Err(fail(format!(
+            "check_feature: `rate` differs from `interaction` times the twist by {rate_worst:.3e} \
+             (relative) at component {i} (`{}`) for the twist {v:?}",
+            f.component_name(i)
+        )));
+    }
+    Ok(rate_worst)
+}
+
+/// The worst relative difference of every column `j` of `l` (the interaction matrix at
+/// `state`) from the central difference of `displace` along the basis motion `exp(±h e_j)`;
+/// raises naming the worst entry above the tolerance (at least the difference's own error).
+fn check_interaction(
+    f: &PyFeature,
+    (state, l): (&[f64], &[f64]),
+    (step, tolerance): (f64, f64),
+    no: &dyn Fn(CoreError) -> PyErr,
+) -> PyResult<f64> {
+    let dim = state.len();
+    let mut displaced = [state.to_vec(), state.to_vec()];
+    let (mut fd_worst, mut fd_at) = (0.0f64, (0, 0));
+    let mut column = vec![0.0; dim];
+    for j in 0..6 {
+        for (s, sign) in displaced.iter_mut().zip([1.0, -1.0]) {
+            s.copy_from_slice(state);
+            f.displace(s, &basis_motion(j, sign * step)).map_err(no)?;
+        }
+        let difference: Vec<f64> = displaced[0]
+            .iter()
+            .zip(&displaced[1])
+            .map(|(a, b)| (a - b) / (2.0 * step))
+            .collect();
+        for (i, c) in column.iter_mut().enumerate() {
+            *c = l[6 * i + j];
+        }
+        let (d, i) = worst(&column, &difference);
+        if d > fd_worst || d.is_nan() {
+            (fd_worst, fd_at) = (d, (i, j));
+        }
+    }
+    // A central difference is exact to O(h²) plus rounding O(ε / h).
+    let allowed = tolerance.max(10.0 * step * step + 1e3 * f64::EPSILON / step);
+    if fd_worst > allowed || fd_worst.is_nan() {
+        let (i, j) = fd_at;
+        let axis = ["Vx", "Vy", "Vz", "Ωx", "Ωy", "Ωz"][j];
+        return Err(fail(format!(
+            "check_feature: `interaction`[{i}, {j}] (`{}` by {axis}) differs from the finite \
+             difference of `displace` by {fd_worst:.3e} (relative)",
+            f.component_name(i)
+        )));
+    }
+    Ok(fd_worst)
+}
+
 /// Checks a feature written in Python at `state`: its `rate(state, v)` against
 /// `interaction(state) @ v` for `twists` random twists `v` (components in `[-1, 1)`), and,
 /// when it has `displace`, each column `j` of `interaction(state)` against the central
@@ -95,69 +176,14 @@ pub(crate) fn check_feature<'py>(
     f.check_state(&state).map_err(no)?;
     let mut l = vec![0.0; 6 * dim];
     f.interaction(&state, &mut l).map_err(no)?;
-    let mut random = SplitMix(seed);
-    let (mut rate_worst, mut rate_at) = (0.0f64, (0, [0.0; 6]));
-    let (mut rate, mut want) = (vec![0.0; dim], vec![0.0; dim]);
-    for _ in 0..twists {
-        let v: [f64; 6] = std::array::from_fn(|_| random.next());
-        f.rate(&state, &Twist::from_array(v), &mut rate)
-            .map_err(no)?;
-        for (i, w) in want.iter_mut().enumerate() {
-            *w = (0..6).map(|j| l[6 * i + j] * v[j]).sum();
-        }
-        let (d, i) = worst(&rate, &want);
-        if d > rate_worst || d.is_nan() {
-            (rate_worst, rate_at) = (d, (i, v));
-        }
-    }
-    let name = |i: usize| f.component_name(i);
-    if rate_worst > tolerance || rate_worst.is_nan() {
-        let (i, v) = rate_at;
-        return Err(fail(format!(
-            "check_feature: `rate` differs from `interaction` times the twist by {rate_worst:.3e} \
-             (relative) at component {i} (`{}`) for the twist {v:?}",
-            name(i)
-        )));
-    }
+    let rate_worst = check_rate(&f, (&state, &l), (twists, seed, tolerance), &no)?;
     let out = PyDict::new(py);
     out.set_item("rate", rate_worst)?;
-    let mut displaced = [state.clone(), state.clone()];
-    let has_displace = feature.hasattr("displace")?;
-    if !has_displace {
+    if !feature.hasattr("displace")? {
         out.set_item("interaction", py.None())?;
         return Ok(out);
     }
-    let (mut fd_worst, mut fd_at) = (0.0f64, (0, 0));
-    let mut column = vec![0.0; dim];
-    for j in 0..6 {
-        for (s, sign) in displaced.iter_mut().zip([1.0, -1.0]) {
-            s.copy_from_slice(&state);
-            f.displace(s, &basis_motion(j, sign * step)).map_err(no)?;
-        }
-        let difference: Vec<f64> = displaced[0]
-            .iter()
-            .zip(&displaced[1])
-            .map(|(a, b)| (a - b) / (2.0 * step))
-            .collect();
-        for (i, c) in column.iter_mut().enumerate() {
-            *c = l[6 * i + j];
-        }
-        let (d, i) = worst(&column, &difference);
-        if d > fd_worst || d.is_nan() {
-            (fd_worst, fd_at) = (d, (i, j));
-        }
-    }
-    // A central difference is exact to O(h²) plus rounding O(ε / h).
-    let allowed = tolerance.max(10.0 * step * step + 1e3 * f64::EPSILON / step);
-    if fd_worst > allowed || fd_worst.is_nan() {
-        let (i, j) = fd_at;
-        let axis = ["Vx", "Vy", "Vz", "Ωx", "Ωy", "Ωz"][j];
-        return Err(fail(format!(
-            "check_feature: `interaction`[{i}, {j}] (`{}` by {axis}) differs from the finite \
-             difference of `displace` by {fd_worst:.3e} (relative)",
-            name(i)
-        )));
-    }
+    let fd_worst = check_interaction(&f, (&state, &l), (step, tolerance), &no)?;
     out.set_item("interaction", fd_worst)?;
     Ok(out)
 }

@@ -46,6 +46,7 @@ mod replay;
 mod simulate;
 mod stream;
 mod streams;
+mod tables;
 
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
@@ -171,6 +172,10 @@ fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(check::check_feature, m)?)?;
     m.add_function(wrap_pyfunction!(data::data_path, m)?)?;
+    m.add_function(wrap_pyfunction!(tables::read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(tables::write_log, m)?)?;
+    m.add_function(wrap_pyfunction!(tables::read_tracks, m)?)?;
+    m.add_function(wrap_pyfunction!(tables::write_tracks, m)?)?;
     m.add_class::<estimator::Estimator>()?;
     m.add_class::<dense::DenseOutput>()?;
     m.add_class::<filter::Filter>()?;
