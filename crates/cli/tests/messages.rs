@@ -75,6 +75,18 @@ fn hostile_numbers_are_printed_short() {
             inputs.into(),
             tracks.into(),
         ),
+        // A raw pixel u = 1e300 through a calibrated camera: the lens's refusal.
+        (
+            CAMERA.replace("f = 800.0", "fx = 800.0\nfy = 800.0\nu0 = 320.0\nv0 = 240.0\nmodel = \"plumb_bob\"\nd = [-0.1, 0.01, 0, 0, 0]"),
+            inputs.into(),
+            "t,id,u,v,z\n0.05,a,1e300,20,2\n".into(),
+        ),
+        // The same pixel of the ideal camera: beyond any image.
+        (
+            CAMERA.into(),
+            inputs.into(),
+            "t,id,u,v,z\n0.05,a,1e300,20,2\n".into(),
+        ),
         (
             format!("{CAMERA}history = 1e300\n"),
             inputs.into(),
@@ -107,6 +119,11 @@ fn hostile_numbers_are_printed_short() {
         }
     }
     assert!(long.is_empty(), "{long:#?}");
+    // The raw pixel u = 1e300 is refused (not replayed), at its own cell.
+    for setup in [&cases[6].0, &cases[7].0] {
+        let e = streams(d, setup, inputs, "t,id,u,v,z\n0.05,a,1e300,20,2\n").unwrap_err();
+        assert!(e.contains("line 2") && e.contains("`u`"), "{e}");
+    }
 }
 
 #[cfg(unix)]
