@@ -3,7 +3,7 @@
 //! First, at scale: a filter of 300 tracked points (900 states, a full image of 300
 //! points), the structured prediction and faer's update against the hand-written
 //! reference of the same filter ([`Algebra::HandWritten`]), and BDF4's Newton solve of a
-//! large dense block by faer's LU against `vislink_integrators::linear::lu_solve`, all in one
+//! large dense block by faer's LU against nalgebra's, all in one
 //! run, with the verdicts of the performance targets (`[met]` / `[NOT met]`): the
 //! prediction at least 10 times faster, the update at least 4 times.
 //!
@@ -203,9 +203,10 @@ fn at_scale(quick: bool) {
 }
 
 /// BDF4's Newton solve of one large dense block `I − β h J` (the layout of a system
-/// without blocks, e.g. `FnSystem`), hand-written LU against faer's.
+/// without blocks, e.g. `FnSystem`): faer's blocked LU (the scheme's) against nalgebra's
+/// dynamic LU (which allocates its matrix: the textbook loop order, for scale).
 fn newton_solve(quick: bool) {
-    use vislink::integrators::linear::{FaerLu, lu_solve};
+    use vislink::integrators::linear::FaerLu;
     const N: usize = 600;
     let (beta_h, samples) = (12.0 / 25.0 * 0.005, if quick { 3 } else { 11 });
     let jacobian: Vec<f64> = (0..N * N)
@@ -215,15 +216,18 @@ fn newton_solve(quick: bool) {
         .map(|k| if k / N == k % N { 1.0 } else { 0.0 } - beta_h * jacobian[k])
         .collect();
     let rhs: Vec<f64> = (0..N).map(|i| (i as f64 * 0.1).sin()).collect();
-    let mut hand = (matrix.clone(), rhs.clone(), vec![0; N]);
+    let mut hand = (
+        nalgebra::DMatrix::from_row_slice(N, N, &matrix),
+        rhs.clone(),
+    );
     let reference = median_of(
         samples,
         &mut hand,
-        |(a, x, _)| {
-            a.copy_from_slice(&matrix);
-            x.copy_from_slice(&rhs);
+        |(_, x)| x.copy_from_slice(&rhs),
+        |(a, x)| {
+            let mut b = nalgebra::DVectorViewMut::from_slice(x, N);
+            assert!(a.clone().lu().solve_mut(&mut b), "nalgebra lu");
         },
-        |(a, x, pivots)| lu_solve(a, N, pivots, x, 1.0, "bench").expect("lu"),
     );
     let mut faer = (FaerLu::new(), rhs.clone());
     let fast = median_of(
@@ -234,7 +238,7 @@ fn newton_solve(quick: bool) {
     );
     let (x, y) = (&hand.1, &faer.1);
     println!(
-        "bdf4 Newton solve, one dense {N} x {N} block: hand-written LU {:.3} ms, faer LU {:.3} ms (CPU), \
+        "bdf4 Newton solve, one dense {N} x {N} block: nalgebra LU {:.3} ms, faer LU {:.3} ms (CPU), \
          {:.1}x faster (wall {:.3} and {:.3} ms); solutions agree to {:.1e}",
         ms(reference.cpu),
         ms(fast.cpu),

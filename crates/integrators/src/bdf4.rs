@@ -3,10 +3,10 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::linear::{FAER_LU_FROM, FaerLu, lu_solve, solve_block_diagonal, solve_uniform_blocks};
+use crate::linear::{FaerLu, solve_block_diagonal};
 use crate::multistep::{HistoryPolicy, StepGrid};
 use crate::rk4::Rk4;
-use vislink_core::{BlockLayout, Boundary, CoreError, History, Integrator, System};
+use vislink_core::{Boundary, CoreError, History, Integrator, System};
 
 /// BDF4's `β = 12/25`.
 const BETA: f64 = 12.0 / 25.0;
@@ -47,10 +47,9 @@ const CONTEXT: &str = "BDF4 Newton matrix I - (12/25) h dphi/dpsi";
 /// [`Integrator::prepare`]. Each block of the Newton matrix is solved by LU with partial
 /// pivoting ([`crate::linear`]) on storage allocated in `prepare` (room for any layout whose
 /// blocks have at most 64 components, or any layout if the dimension is at most 64; a larger
-/// dense block grows the storage once, at its first step): by the hand-written
-/// [`lu_solve`](crate::linear::lu_solve) up to [`FAER_LU_FROM`](crate::linear::FAER_LU_FROM)
-/// components, by faer's blocked LU ([`FaerLu`](crate::linear::FaerLu)) above. A singular
-/// block is [`CoreError::Singular`].
+/// dense block grows the storage once, at its first step): the points' 3 × 3 blocks by
+/// nalgebra's fixed-size LU, every other block by faer's blocked LU
+/// ([`FaerLu`](crate::linear::FaerLu)). A singular block is [`CoreError::Singular`].
 ///
 /// History (states `ψ_n .. ψ_{n−3}`, a fixed-capacity [`History`]): after a (re)start the
 /// first 3 sub-steps are RK4 steps ([`Rk4::step_on`]). So that a stiff system cannot blow up
@@ -95,13 +94,9 @@ pub struct Bdf4 {
     rate: Vec<f64>,
     delta: Vec<f64>,
     jacobian: Vec<f64>,
-    pivots: Vec<usize>,
-    /// faer's LU of the blocks larger than [`FAER_LU_FROM`] (grown at the first one).
-    large: FaerLu,
+    /// faer's LU of the Newton matrix's blocks other than 3 × 3 (reserved in `prepare`).
+    lu: FaerLu,
     blocks: Vec<usize>,
-    /// `Some(b)` when the last Jacobian's layout was `Uniform(b)`: the Newton matrix is then
-    /// formed and solved block by block without the size list (3×3 blocks unrolled).
-    uniform: Option<usize>,
     probe: Vec<f64>,
     plus: Vec<f64>,
     minus: Vec<f64>,
@@ -145,10 +140,8 @@ impl Bdf4 {
             rate: Vec::new(),
             delta: Vec::new(),
             jacobian: Vec::new(),
-            pivots: Vec::new(),
-            large: FaerLu::new(),
+            lu: FaerLu::new(),
             blocks: Vec::new(),
-            uniform: None,
             probe: Vec::new(),
             plus: Vec::new(),
             minus: Vec::new(),
@@ -201,10 +194,6 @@ impl Bdf4 {
     fn jacobian_at(&mut self, system: &mut dyn System, t: f64, y: &[f64]) -> Result<(), CoreError> {
         let layout = system.jacobian_layout();
         layout.check(self.dim)?;
-        self.uniform = match layout {
-            BlockLayout::Uniform(b) if b > 0 => Some(b),
-            _ => None,
-        };
         self.blocks.clear();
         let mut largest = 0;
         // `blocks` has capacity `dim`, and there are at most `dim` non-empty blocks.
@@ -217,9 +206,6 @@ impl Bdf4 {
         let needed = layout.storage_len(self.dim);
         if self.jacobian.len() < needed {
             self.jacobian.resize(needed, 0.0);
-        }
-        if self.pivots.len() < largest {
-            self.pivots.resize(largest, 0);
         }
         if !self.no_analytic_jacobian {
             match system.rate_jacobian(t, y, &mut self.jacobian[..needed]) {
@@ -298,22 +284,11 @@ impl Bdf4 {
         Ok(())
     }
 
+    /// One BDF4 step's Newton iterations on `y = r + β h φ(y, t + h)`, from the extrapolated
+    /// history (the result in `self.y`).
     fn newton(&mut self, system: &mut dyn System, t: f64, h: f64) -> Result<(), CoreError> {
-        let (p0, p1, p2, p3) = match (
-            self.states.get(0),
-            self.states.get(1),
-            self.states.get(2),
-            self.states.get(3),
-        ) {
-            (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
-            _ => unreachable!("four states are stored after three starter steps"),
-        };
-        for i in 0..self.dim {
-            self.r[i] = (48.0 * p0[i] - 36.0 * p1[i] + 16.0 * p2[i] - 3.0 * p3[i]) / 25.0;
-            self.y[i] = 4.0 * p0[i] - 6.0 * p1[i] + 4.0 * p2[i] - p3[i];
-        }
-        let t1 = t + h;
-        let bh = BETA * h;
+        self.start_newton();
+        let (t1, bh) = (t + h, BETA * h);
         let mut correction = f64::NAN;
         for iteration in 1..=MAX_ITERATIONS {
             system.rate(t1, &self.y, &mut self.rate)?;
@@ -324,79 +299,16 @@ impl Bdf4 {
             let jacobian = self.jacobian_at(system, t1, &y);
             self.y = y;
             jacobian?;
-            let mut reference = 1.0f64;
-            if let Some(b) = self.uniform {
-                let used = self.dim / b * b * b;
-                for (index, row) in self.jacobian[..used].chunks_exact_mut(b).enumerate() {
-                    let diagonal = index % b;
-                    for (col, v) in row.iter_mut().enumerate() {
-                        reference = reference.max(1.0 + (bh * *v).abs());
-                        *v = if col == diagonal { 1.0 } else { 0.0 } - bh * *v;
-                    }
-                }
-                if b > FAER_LU_FROM {
-                    let blocks = self.jacobian[..used]
-                        .chunks_exact(b * b)
-                        .zip(self.delta.chunks_exact_mut(b));
-                    for (block, rhs) in blocks {
-                        self.large.solve(block, b, rhs, reference, CONTEXT)?;
-                    }
-                } else {
-                    solve_uniform_blocks(
-                        b,
-                        &mut self.jacobian[..used],
-                        &mut self.pivots,
-                        &mut self.delta,
-                        reference,
-                        CONTEXT,
-                    )?;
-                }
-            } else {
-                let mut start = 0;
-                for &b in &self.blocks {
-                    for row in 0..b {
-                        for col in 0..b {
-                            let v = &mut self.jacobian[start + row * b + col];
-                            reference = reference.max(1.0 + (bh * *v).abs());
-                            *v = if row == col { 1.0 } else { 0.0 } - bh * *v;
-                        }
-                    }
-                    start += b * b;
-                }
-                if self.blocks.iter().any(|&b| b > FAER_LU_FROM) {
-                    let (mut offset, mut start) = (0, 0);
-                    for &b in &self.blocks {
-                        let block = &mut self.jacobian[start..start + b * b];
-                        let rhs = &mut self.delta[offset..offset + b];
-                        if b > FAER_LU_FROM {
-                            self.large.solve(block, b, rhs, reference, CONTEXT)?;
-                        } else {
-                            lu_solve(block, b, &mut self.pivots, rhs, reference, CONTEXT)?;
-                        }
-                        offset += b;
-                        start += b * b;
-                    }
-                } else {
-                    solve_block_diagonal(
-                        &self.blocks,
-                        &mut self.jacobian,
-                        &mut self.pivots,
-                        &mut self.delta,
-                        reference,
-                        CONTEXT,
-                    )?;
-                }
-            }
-            correction = 0.0;
-            for i in 0..self.dim {
-                self.y[i] += self.delta[i];
-                let scaled = self.delta[i].abs() / (1.0 + self.y[i].abs());
-                correction = if scaled.is_nan() {
-                    f64::NAN
-                } else {
-                    correction.max(scaled)
-                };
-            }
+            let reference = self.newton_matrix(bh);
+            solve_block_diagonal(
+                &self.blocks,
+                &self.jacobian,
+                &mut self.lu,
+                &mut self.delta,
+                reference,
+                CONTEXT,
+            )?;
+            correction = self.apply_correction();
             if correction.is_nan() {
                 return Err(CoreError::NewtonDidNotConverge {
                     iterations: iteration,
@@ -417,6 +329,57 @@ impl Bdf4 {
             correction,
             tolerance: TOLERANCE,
         })
+    }
+
+    /// The step's constant part `r = (48 ψ_n − 36 ψ_{n−1} + 16 ψ_{n−2} − 3 ψ_{n−3})/25` and
+    /// Newton's starting guess, the cubic extrapolation
+    /// `y = 4 ψ_n − 6 ψ_{n−1} + 4 ψ_{n−2} − ψ_{n−3}`.
+    fn start_newton(&mut self) {
+        let (p0, p1, p2, p3) = match (
+            self.states.get(0),
+            self.states.get(1),
+            self.states.get(2),
+            self.states.get(3),
+        ) {
+            (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
+            _ => unreachable!("four states are stored after three starter steps"),
+        };
+        for i in 0..self.dim {
+            self.r[i] = (48.0 * p0[i] - 36.0 * p1[i] + 16.0 * p2[i] - 3.0 * p3[i]) / 25.0;
+            self.y[i] = 4.0 * p0[i] - 6.0 * p1[i] + 4.0 * p2[i] - p3[i];
+        }
+    }
+
+    /// Overwrites the Jacobian's blocks by the Newton matrix `I − β h J` (`bh = β h`) and
+    /// returns the magnitude its entries were formed from, `max(1, 1 + |β h J_ij|)`, for the
+    /// singularity test.
+    fn newton_matrix(&mut self, bh: f64) -> f64 {
+        let mut reference = 1.0f64;
+        let mut start = 0;
+        for &b in &self.blocks {
+            for (index, v) in self.jacobian[start..start + b * b].iter_mut().enumerate() {
+                reference = reference.max(1.0 + (bh * *v).abs());
+                *v = if index / b == index % b { 1.0 } else { 0.0 } - bh * *v;
+            }
+            start += b * b;
+        }
+        reference
+    }
+
+    /// `y ← y + Δ`; returns the largest scaled correction `|Δ_i| / (1 + |y_i|)` (NaN if any is
+    /// not a number).
+    fn apply_correction(&mut self) -> f64 {
+        let mut correction = 0.0f64;
+        for i in 0..self.dim {
+            self.y[i] += self.delta[i];
+            let scaled = self.delta[i].abs() / (1.0 + self.y[i].abs());
+            correction = if scaled.is_nan() {
+                f64::NAN
+            } else {
+                correction.max(scaled)
+            };
+        }
+        correction
     }
 }
 
@@ -486,7 +449,7 @@ impl Integrator for Bdf4 {
         }
         let reserved = dim.min(RESERVED_BLOCK);
         self.jacobian.resize(dim * reserved, 0.0);
-        self.pivots.resize(reserved, 0);
+        self.lu.reserve(reserved);
         self.blocks = Vec::with_capacity(dim);
         self.no_analytic_jacobian = false;
         self.restart();

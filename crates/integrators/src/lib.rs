@@ -16,8 +16,8 @@
 //!   ```
 //!
 //! - [`Bdf4`] (`bdf4`, order 4): the implicit backward differentiation formula, solved by
-//!   Newton iterations with the block-diagonal Jacobian of `φ` ([`linear`] solves the
-//!   blocks):
+//!   Newton iterations with the block-diagonal Jacobian of `φ` (`linear` solves the
+//!   blocks, with `std`):
 //!
 //!   ```text
 //!   ψ_{n+1} = (48 ψ_n − 36 ψ_{n−1} + 16 ψ_{n−2} − 3 ψ_{n−3})/25 + (12/25) h φ(ψ_{n+1}, t_{n+1})
@@ -65,6 +65,7 @@ mod abm4;
 #[cfg(feature = "std")]
 mod bdf4;
 mod euler;
+#[cfg(feature = "std")]
 pub mod linear;
 mod multistep;
 mod rk4;
