@@ -51,7 +51,9 @@ impl NoiseModel {
 /// innovation exceeds with probability `false_alarm`: `d² = −2 ln(false_alarm)` (the
 /// chi-square distribution with 2 dof is exponential with mean 2). `chi_square_2dof(1e-3)`
 /// is `13.82` (the 99.9 % gate). `false_alarm` must be in `(0, 1)` (else the result is not a
-/// valid gate, which [`Ekf::new`] refuses).
+/// valid gate, which [`Ekf::new`] refuses). The one chi-square gate of the workspace: the
+/// filter's fault test and the stream's association (a detection within probability `p` of
+/// its track, `chi_square_2dof(1 − p)`) both use it.
 pub fn chi_square_2dof(false_alarm: f64) -> f64 {
     -2.0 * false_alarm.ln()
 }

@@ -106,7 +106,8 @@ pub struct AssociationConfig {
     pub hypotheses: usize,
     /// With the filter: the probability that a feature's detection falls inside its
     /// track's gate, the chi-square quantile of 2 degrees of freedom of the squared
-    /// Mahalanobis distance, `d² ≤ −2 ln(1 − p)` ([`chi_square_gate`]). Default 0.999
+    /// Mahalanobis distance, `d² ≤ −2 ln(1 − p)` (the filter's
+    /// [`chi_square_2dof`](vislink_filter::chi_square_2dof) of `1 − p`). Default 0.999
     /// (`d² ≤ 13.8`).
     pub gate_probability: f64,
     /// The drift prior of the plain schemes: the standard deviation of a prediction's
@@ -138,13 +139,6 @@ impl Default for AssociationConfig {
             ambiguity_ratio: 0.8,
         }
     }
-}
-
-/// The squared Mahalanobis distance within which a 2-dof Gaussian falls with probability
-/// `p`: `−2 ln(1 − p)` (the chi-square distribution of 2 degrees of freedom is exponential
-/// with mean 2).
-pub fn chi_square_gate(p: f64) -> f64 {
-    -2.0 * (-p).ln_1p()
 }
 
 /// How a detection is tested against a track's corrected prediction, and what the drift
@@ -302,7 +296,9 @@ fn gated_pairs(
     gate: Gate<'_>,
 ) -> (Vec<Edge>, f64) {
     let limit = match gate {
-        Gate::Mahalanobis { .. } => chi_square_gate(config.gate_probability).sqrt(),
+        Gate::Mahalanobis { .. } => {
+            vislink_filter::chi_square_2dof(1.0 - config.gate_probability).sqrt()
+        }
         _ => config.gate_px,
     };
     let mut edges = Vec::new();
