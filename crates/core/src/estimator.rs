@@ -444,8 +444,7 @@ impl<T: Scalar> Estimator<T> {
             config.twist_mode,
             scratch,
         )?;
-        let n = config.substeps;
-        let h = period / n as f64;
+        let (n, h) = (config.substeps, period / config.substeps as f64);
         let end = match observer {
             // From the state into `work`: the state is left unchanged if the period fails,
             // without a separate copy.
