@@ -2,7 +2,7 @@
 //! (BDF4's Newton matrix, math §7.2), by LU with partial pivoting from the workspace's
 //! linear-algebra crates: the points' 3 × 3 blocks by nalgebra's fixed-size LU (on the stack,
 //! unrolled by the compiler), every other block by faer's blocked LU ([`FaerLu`], on storage
-//! reserved once). Both apply one singularity test ([`singularity_threshold`]).
+//! reserved once). Both apply one singularity test: a pivot within `n ε max(reference, max|a_ij|)`.
 
 use vislink_core::CoreError;
 
