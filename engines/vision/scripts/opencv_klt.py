@@ -10,8 +10,9 @@ time FRAMES.txt [--points 150] [--window 21] [--levels 3] [--iterations 30] [--r
     Per frame, as a front end runs: goodFeaturesToTrack (the strongest `points` corners,
     quality 0.01, 10 px apart) on the last frame; calcOpticalFlowPyrLK forward and back
     (the forward-backward check) on the two images (OpenCV's Python binding takes no
-    prebuilt pyramid: each call builds both). Prints the median milliseconds per frame of
-    the tracking alone and of detection plus tracking.
+    prebuilt pyramid: each call builds both). Prints the median wall-clock milliseconds
+    per frame of the tracking alone and of detection plus tracking, and the mean CPU time
+    of the calling thread (the figure a loaded machine does not inflate).
 
 `levels` counts the full-resolution image: OpenCV's maxLevel is levels - 1.
 """
@@ -71,22 +72,30 @@ def timing(argv):
     cv2.setNumThreads(1)
     images = frames(rest[0])
     params = lk_params(o)
-    track_ms, total_ms = [], []
+    # Wall-clock and this thread's CPU time (the figure that a loaded machine does not
+    # inflate; OpenCV runs on the calling thread with one thread set).
+    wall = {"track": [], "total": []}
+    cpu = {"track": [], "total": []}
     for _ in range(o["repeat"]):
         for a, b in zip(images[:-1], images[1:]):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             pts = cv2.goodFeaturesToTrack(a, o["points"], 0.01, 10)
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.thread_time()
             nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts, None, **params)
             back, st2, _ = cv2.calcOpticalFlowPyrLK(
                 b, a, nxt, pts.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **params)
-            t2 = time.perf_counter()
-            track_ms.append((t2 - t1) * 1e3)
-            total_ms.append((t2 - t0) * 1e3)
+            t2, c2 = time.perf_counter(), time.thread_time()
+            wall["track"].append((t2 - t1) * 1e3)
+            wall["total"].append((t2 - t0) * 1e3)
+            cpu["track"].append((c2 - c1) * 1e3)
+            cpu["total"].append((c2 - c0) * 1e3)
+    n = len(wall["track"])
     print(f"opencv {cv2.__version__} threads {cv2.getNumThreads()}: "
-          f"track {np.median(track_ms):.3f} ms, detect+track {np.median(total_ms):.3f} ms "
-          f"per frame pair ({len(track_ms)} pairs, {o['points']} points, window {o['window']}, "
+          f"track {np.median(wall['track']):.3f} ms, detect+track {np.median(wall['total']):.3f} ms "
+          f"per frame pair, wall-clock median ({n} pairs, {o['points']} points, window {o['window']}, "
           f"levels {o['levels']}, iterations {o['iterations']})")
+    print(f"opencv CPU time: track {np.mean(cpu['track']):.3f} ms, detect+track "
+          f"{np.mean(cpu['total']):.3f} ms per frame pair (mean of this thread's CPU time)")
 
 
 if __name__ == "__main__":

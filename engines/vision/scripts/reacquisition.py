@@ -83,7 +83,8 @@ def follow(images, first, last, points):
 
 def judge(frames, images, tracks, a, b, tol):
     """Counts for the blackout a <= t - t0 < b."""
-    t0 = frames[0][0]
+    # `+A:+B` counts from the first frame the tracker was given (the first row's time).
+    t0 = min(tracks)
     times = [t for t, _ in frames]
     before = max(k for k, t in enumerate(times) if t - t0 < a)
     after = min(k for k, t in enumerate(times) if t - t0 >= b)

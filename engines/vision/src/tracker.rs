@@ -132,6 +132,9 @@ pub struct Tracker {
     next_id: u64,
     inputs: Vec<InputSample>,
     last_good: Option<(f64, Arc<GrayImage>)>,
+    /// The images kept as last sights, reused once no track and no frame holds them (a
+    /// frame copies into one instead of allocating).
+    sights: Vec<Arc<GrayImage>>,
     /// A blackout happened since the last good frame.
     in_blackout: bool,
     started: bool,
@@ -179,6 +182,7 @@ impl Tracker {
             next_id: 0,
             inputs: Vec::new(),
             last_good: None,
+            sights: Vec::new(),
             in_blackout: false,
             started: false,
             size: None,
@@ -621,7 +625,7 @@ impl Tracker {
         self.stream
             .image(t, &observations)
             .map_err(Self::stream_error(t))?;
-        let image = Arc::new(gray.clone());
+        let image = self.sight_image(gray);
         self.update_tracks(t, sources, &image);
         debug_assert!(self.next_id >= first_new);
         for (id, uv) in born_ids {
@@ -646,6 +650,24 @@ impl Tracker {
         self.in_blackout = false;
         self.write_rows(t);
         Ok(&self.rows)
+    }
+
+    /// A shared copy of `gray` for the last sights: an image of the pool no one holds any
+    /// more, overwritten, or a new one added to the pool.
+    fn sight_image(&mut self, gray: &GrayImage) -> Arc<GrayImage> {
+        // The previous frame's image is still held by `last_good` until it is replaced.
+        self.last_good = None;
+        for held in &mut self.sights {
+            if held.dimensions() == gray.dimensions()
+                && let Some(image) = Arc::get_mut(held)
+            {
+                image.copy_from_slice(gray.as_raw());
+                return Arc::clone(held);
+            }
+        }
+        let image = Arc::new(gray.clone());
+        self.sights.push(Arc::clone(&image));
+        image
     }
 
     /// New corners where the image has few tracks (every live track's position, tracked or

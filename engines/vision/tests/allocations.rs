@@ -77,12 +77,13 @@ fn the_steady_frame_path_allocates_a_bounded_amount() {
         c.births,
         c.tracked
     );
-    // Bounded: no more per frame late in the run than early in it, and at most a few
-    // blocks per live track and birth.
+    // Bounded: no more per frame late in the run than early in it, and under 3 blocks per
+    // track of the most the tracker keeps (150): the estimator's image event, the births'
+    // labels and the frame's small lists, not the image or the pyramids.
     let (early, late) = steady.split_at(steady.len() / 2);
     let avg = |s: &[u64]| s.iter().sum::<u64>() as f64 / s.len() as f64;
     assert!(avg(late) <= 1.5 * avg(early) + 16.0, "{per_frame:?}");
-    assert!(most < 4000, "{per_frame:?}");
+    assert!(most < 3 * 150, "{per_frame:?}");
 
     // The Lucas–Kanade core itself: the pyramid and the forward-backward search of 150
     // points allocate nothing once warm.
