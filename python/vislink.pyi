@@ -28,6 +28,7 @@ __all__ = [
     "Filter",
     "CalibratedCamera",
     "StreamEstimator",
+    "Tracker",
 ]
 
 _Path = Union[str, "os.PathLike[str]"]
@@ -445,3 +446,37 @@ class Filter:
     def initialized(self) -> bool: ...
     @property
     def points(self) -> int: ...
+
+@final
+class Tracker:
+    """The image front end of a SETUP.toml's camera (`vislink track` live): `input(t,
+    twist)` (the camera's body twist held from `t` on), then `frame(t, image, depth)` at
+    each image and `missing_frame(t)` for one that does not come. Each Lucas-Kanade search
+    starts where the reconstruction predicts the point; a blackout's tracks are
+    reconstructed, and given their labels back by appearance when the image returns.
+    Raises VislinkError with the reason (the argument, the key, the time)."""
+
+    def __new__(cls, setup: _Path) -> "Tracker":
+        """The front end of the setup's camera (`[robot] kind = "camera"`, `[camera]`, its
+        scheme), its `[tracker]` table over the defaults (depth in millimetres unless
+        `depth_scale` says otherwise)."""
+    def input(self, t: float, twist: _Floats) -> None:
+        """The camera's body twist `[vx, vy, vz, wx, wy, wz]` (m/s, rad/s, its optical frame)
+        from `t` on."""
+    def frame(
+        self,
+        t: float,
+        image: npt.NDArray[np.uint8],
+        depth: Optional[npt.NDArray[np.uint16]] = None,
+    ) -> Dict[str, Any]:
+        """The image taken at `t` (height x width, uint8 grey) with its registered depth
+        (the same shape, uint16, the sensor's unit, 0 where unknown): every live track's
+        row at `t`, as columns "id" and "source" ("tracked", "predicted", "reacquired";
+        lists of str), "u", "v" (raw pixels), "z" (m), "sigma_u", "sigma_v" (px, NaN
+        without the filter; float64 arrays)."""
+    def missing_frame(self, t: float) -> Dict[str, Any]:
+        """A frame that does not come at `t`: every live track reconstructed there, as
+        `frame`'s columns."""
+    def counters(self) -> Dict[str, int]:
+        """The counts so far: frames, blackout_frames, blank, frozen, gaps, births, tracked,
+        lost_in_view, reacquired, retired."""

@@ -46,6 +46,7 @@ mod replay;
 mod simulate;
 mod stream;
 mod streams;
+mod tracker;
 
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
@@ -176,5 +177,6 @@ fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<filter::Filter>()?;
     m.add_class::<camera::PyCalibratedCamera>()?;
     m.add_class::<stream::PyStreamEstimator>()?;
+    m.add_class::<tracker::PyTracker>()?;
     Ok(())
 }
