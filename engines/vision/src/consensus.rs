@@ -15,6 +15,9 @@ pub struct ImageMotion {
     pub m: [f64; 6],
 }
 
+/// A prediction and its best candidate, raw pixels.
+pub type Pair = ((f64, f64), (f64, f64));
+
 /// Pairs a residual must be under to count as explained, px.
 const INLIER_PX: f64 = 2.0;
 /// The least number of pairs for an affine fit (three determine it; more to trim).
@@ -34,12 +37,12 @@ impl ImageMotion {
         (m[0] * u + m[1] * v + m[2], m[3] * u + m[4] * v + m[5])
     }
 
-    fn residual(&self, (p, c): ((f64, f64), (f64, f64))) -> f64 {
+    fn residual(&self, (p, c): Pair) -> f64 {
         let q = self.apply(p);
         (q.0 - c.0).hypot(q.1 - c.1)
     }
 
-    fn inliers(&self, pairs: &[((f64, f64), (f64, f64))]) -> usize {
+    fn inliers(&self, pairs: &[Pair]) -> usize {
         pairs
             .iter()
             .filter(|&&pc| self.residual(pc) < INLIER_PX)
@@ -49,7 +52,7 @@ impl ImageMotion {
     /// The common motion taking each prediction `p` to its best candidate `c` of `pairs`:
     /// the identity below 3 pairs, the median shift below [`AFFINE_MIN`], else the trimmed
     /// affine fit when it explains more pairs (within 2 px) than the median shift.
-    pub fn fit(pairs: &[((f64, f64), (f64, f64))]) -> Self {
+    pub fn fit(pairs: &[Pair]) -> Self {
         if pairs.len() < 3 {
             return ImageMotion::shift(0.0, 0.0);
         }
@@ -88,7 +91,7 @@ impl ImageMotion {
 /// The least-squares affine map of `pairs` (the normal equations of `[u v 1]`, solved for
 /// both output coordinates; coordinates centred for conditioning); `None` if degenerate
 /// (the points on a line).
-fn affine_least_squares(pairs: &[((f64, f64), (f64, f64))]) -> Option<ImageMotion> {
+fn affine_least_squares(pairs: &[Pair]) -> Option<ImageMotion> {
     let n = pairs.len() as f64;
     if pairs.len() < 3 {
         return None;

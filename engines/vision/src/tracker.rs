@@ -542,6 +542,9 @@ impl Tracker {
     }
 }
 
+/// The distinct candidate positions, and the `(row, column, cost)` pairs.
+type CandidatePairs = (Vec<(f64, f64)>, Vec<(usize, usize, f64)>);
+
 /// The assignment problem of a re-acquisition: the distinct candidate positions (columns)
 /// and, per pending track (row), its candidates within `gate_px` of its prediction moved by
 /// the common image motion, each with its cost: half the NCC's shortfall from 1 (scaled by
@@ -551,7 +554,7 @@ fn candidate_pairs(
     common: &ImageMotion,
     gate_px: f64,
     ncc_min: f64,
-) -> (Vec<(f64, f64)>, Vec<(usize, usize, f64)>) {
+) -> CandidatePairs {
     let mut columns: Vec<(f64, f64)> = Vec::new();
     let mut pairs = Vec::new();
     for (row, (_, p, _, cands)) in pending.iter().enumerate() {
