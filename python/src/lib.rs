@@ -47,6 +47,7 @@ mod simulate;
 mod stream;
 mod streams;
 mod tables;
+mod tracker;
 
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
@@ -181,5 +182,6 @@ fn vislink(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<filter::Filter>()?;
     m.add_class::<camera::PyCalibratedCamera>()?;
     m.add_class::<stream::PyStreamEstimator>()?;
+    m.add_class::<tracker::PyTracker>()?;
     Ok(())
 }
