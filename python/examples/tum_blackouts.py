@@ -15,7 +15,9 @@ depth at every birth; the filter gets each label's depth only at its first obser
 DATA defaults to the repository's excerpt `data/tum-fr1-rpy` (1.3 s); give the full sample's
 folder for the figures of the book. It prints, per scheme (and per noise setting of the
 filter), the median and 90th percentile of the blackout error and the share of
-observations the filter's fault test flagged.
+observations the filter's fault test flagged, and the error of holding each track's last
+pixel before the blackout (what a consumer without a reconstruction has). With `--plot
+OUT.svg` it draws the sorted errors of the plain scheme and of holding (matplotlib).
 """
 
 import argparse
@@ -166,6 +168,28 @@ def replay(vislink, work, setup, scheme):
     return estimates, int(flagged.group(1)) if flagged else 0
 
 
+def plot(path, reconstructed, held, blackout):
+    """The sorted blackout errors of the reconstruction and of holding the last pixel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams["svg.hashsalt"] = "vislink"
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for e, label in [(reconstructed, "vislink rk4"), (held, "holding the last pixel")]:
+        e = np.sort(e)
+        ax.plot(e, np.arange(1, len(e) + 1) / len(e), label=f"{label} (median {np.median(e):.1f} px)")
+    ax.set_xscale("log")
+    ax.set_xlabel(f"distance to where KLT found the point after a {blackout} s blackout, px")
+    ax.set_ylabel("share of the tracks")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, metadata={"Date": None})
+    print(f"wrote {path}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("data", nargs="?", default=ROOT / "data" / "tum-fr1-rpy")
@@ -173,6 +197,7 @@ def main():
     parser.add_argument("--blackout", type=float, default=0.5)
     parser.add_argument("--period", type=float, default=1.0)
     parser.add_argument("--noise", nargs="*", default=["1,0.05", "2,0.1", "3,0.2"])
+    parser.add_argument("--plot", help="write the sorted errors of rk4 and holding, SVG")
     args = parser.parse_args()
     folder = pathlib.Path(args.data)
     pairs = [
@@ -212,7 +237,7 @@ def main():
     calibration = (folder / "camera_info.yaml").resolve()
     base = f'[robot]\nkind = "camera"\n[camera]\ncalibration = "{calibration}"\n'
     # The KLT positions at the first image after each blackout, of tracks seen before it.
-    checks = []
+    checks, held = [], []
     for s in starts:
         before = [k for k, t in enumerate(times) if t - t0 <= s]
         after = [k for k, t in enumerate(times) if t - t0 > s + args.blackout]
@@ -221,14 +246,13 @@ def main():
         kb, ka = before[-1], after[0]
         for label in tracks[kb].keys() & tracks[ka].keys():
             checks.append((round(times[ka] - t0 - 1e-4, 6), f"k{label}", tracks[ka][label]))
+            held.append(np.hypot(*(np.array(tracks[kb][label]) - tracks[ka][label])))
 
     def errors(estimates):
-        e = [
-            np.hypot(*(np.array(estimates[(t, id)]) - klt_at))
-            for t, id, klt_at in checks
-            if (t, id) in estimates
-        ]
-        return np.array(e)
+        """The reconstruction's errors, and holding's on the same tracks."""
+        kept = [k for k, (t, id, _) in enumerate(checks) if (t, id) in estimates]
+        e = [np.hypot(*(np.array(estimates[checks[k][:2]]) - checks[k][2])) for k in kept]
+        return np.array(e), np.array([held[k] for k in kept])
 
     setup.write_text(base)
     runs = [("rk4", None)] + [("ekf", n) for n in args.noise]
@@ -241,13 +265,18 @@ def main():
                 base + f"[noise]\nfeatures_px = {px}\ninputs_rel = {rel}\ndepth_rel = 0.3\n"
             )
         estimates, flagged = replay(args.vislink, work, setup, scheme)
-        e = errors(estimates)
+        e, h = errors(estimates)
         label = scheme if not noise else f"ekf (features_px = {px}, inputs_rel = {rel})"
         print(
             f"{label}: blackout error median {np.median(e):.2f} px, p90 "
             f"{np.percentile(e, 90):.2f} px over {len(e)} tracks; flagged {flagged} of "
             f"{observations} observations ({100 * flagged / observations:.1f} %)"
         )
+        if scheme == "rk4":
+            print(f"holding the last pixel, the same tracks: median {np.median(h):.2f} px, "
+                  f"p90 {np.percentile(h, 90):.2f} px")
+            if args.plot:
+                plot(args.plot, e, h, args.blackout)
 
 
 if __name__ == "__main__":
