@@ -3,68 +3,18 @@
 use crate::ReplayError;
 use crate::pixels::RawImage;
 use serde::Deserialize;
-use std::ops::Range;
 use std::path::Path;
 use std::sync::Arc;
 use toml::Spanned;
 use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
-use vislink_core::text::{Short, bounded};
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
 use vislink_stream::{AssociationConfig, CommonMotion};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
+use vislink_tools::config::{checked, line_column};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
-use vislink_tools::toml_text::{self, line_column};
 use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, rules};
-
-/// A problem in a setup, before it is placed in its file: a message, the byte span it is
-/// about (toml's spans) and, where known, the key.
-#[derive(Debug)]
-pub(crate) struct SetupProblem {
-    span: Option<Range<usize>>,
-    key: Option<String>,
-    message: String,
-}
-
-impl SetupProblem {
-    pub(crate) fn at(key: String, span: Range<usize>, message: String) -> Self {
-        SetupProblem {
-            span: Some(span),
-            key: Some(key),
-            message,
-        }
-    }
-
-    /// Places the problem in `file` whose text is `text`: line and column (1-based, in
-    /// characters) of the span's start, and the key it is about if none was given
-    /// ([`toml_text::key_for`]).
-    pub(crate) fn into_error(self, file: &str, text: &str) -> ReplayError {
-        let start = self.span.as_ref().map_or(0, |s| s.start);
-        let (line, column) = line_column(text, start);
-        let key = self.key.or_else(|| {
-            self.span
-                .and_then(|span| toml_text::key_for(text, span, &self.message))
-        });
-        ReplayError::Setup {
-            file: file.into(),
-            line,
-            column,
-            key: key.unwrap_or_else(|| "(top level)".into()),
-            message: bounded(&self.message, toml_text::MESSAGE_CHARS),
-        }
-    }
-}
-
-impl From<toml::de::Error> for SetupProblem {
-    fn from(e: toml::de::Error) -> Self {
-        SetupProblem {
-            span: e.span(),
-            key: None,
-            message: e.message().trim_end().to_string(),
-        }
-    }
-}
 
 /// A tools error of the setup as a replay error: one placed at a key of the file is the
 /// setup's own kind of error ([`ReplayError::Setup`]).
@@ -85,6 +35,12 @@ pub(crate) fn setup_error(e: ToolsError) -> ReplayError {
         },
         other => ReplayError::Tools(other),
     }
+}
+
+/// A toml parser's or serde's error of the setup, placed in it (at its start when toml
+/// gives no place).
+fn toml_error(source: &Source<'_>, e: &toml::de::Error) -> ReplayError {
+    setup_error(source.problem(Some(e.span().unwrap_or(0..0)), e.message()))
 }
 
 #[derive(Deserialize)]
@@ -148,41 +104,33 @@ impl Default for TrackLifecycle {
     }
 }
 
+/// A finite value in `low..=high`.
+fn within(low: f64, high: f64) -> impl Fn(f64) -> bool {
+    move |v| v.is_finite() && (low..=high).contains(&v)
+}
+
 impl TracksSection {
     /// Validates the table; a problem names `tracks.<key>` at its value.
-    fn validate(&self) -> Result<TrackLifecycle, SetupProblem> {
+    fn validate(&self, s: &Source<'_>) -> Result<TrackLifecycle, ToolsError> {
         let mut config = TrackLifecycle::default();
-        if let Some(m) = &self.max_missed {
-            let v = *m.get_ref();
-            if !(0..=1_000_000).contains(&v) {
-                return Err(SetupProblem::at(
-                    "tracks.max_missed".into(),
-                    m.span(),
-                    format!("{v} is out of range: 0 (never) to 1000000 images"),
-                ));
-            }
+        let count = |v| (0..=1_000_000).contains(&v);
+        let what = "0 (never) to 1000000 images";
+        if let Some(v) = checked(s, "tracks.max_missed", &self.max_missed, count, what)? {
             config.max_missed = (v > 0).then_some(v as usize);
         }
-        if let Some(m) = &self.max_missed_s {
-            let v = *m.get_ref();
-            if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
-                return Err(SetupProblem::at(
-                    "tracks.max_missed_s".into(),
-                    m.span(),
-                    format!("{v} is out of range: 0 (never) to 3600 seconds"),
-                ));
-            }
+        let what = "0 (never) to 3600 seconds";
+        let seconds = within(0.0, 3600.0);
+        if let Some(v) = checked(s, "tracks.max_missed_s", &self.max_missed_s, seconds, what)? {
             config.max_missed_s = (v > 0.0).then_some(v);
         }
-        if let Some(m) = &self.margin_px {
-            let v = *m.get_ref();
-            if !(v.is_finite() && (0.0..=1e4).contains(&v)) {
-                return Err(SetupProblem::at(
-                    "tracks.margin_px".into(),
-                    m.span(),
-                    format!("{v} is out of range: 0 to 1e4 pixels"),
-                ));
-            }
+        let what = "0 to 1e4 pixels";
+        if let Some(v) = checked(
+            s,
+            "tracks.margin_px",
+            &self.margin_px,
+            within(0.0, 1e4),
+            what,
+        )? {
             config.margin_px = v;
         }
         Ok(config)
@@ -204,75 +152,43 @@ struct AssociationSection {
 }
 
 #[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "lowercase")]
 enum MotionSetting {
-    #[serde(rename = "none")]
     None,
-    #[serde(rename = "translation")]
     Translation,
-    #[serde(rename = "similarity")]
     Similarity,
-    #[serde(rename = "homography")]
     Homography,
 }
 
 impl AssociationSection {
     /// Validates the table; a problem names `association.<key>` at its value.
-    fn validate(&self) -> Result<AssociationConfig, SetupProblem> {
-        let mut config = AssociationConfig::default();
-        if let Some(g) = &self.gate_px {
-            let v = *g.get_ref();
-            if !(v.is_finite() && v > 0.0 && v <= 1e4) {
-                return Err(SetupProblem::at(
-                    "association.gate_px".into(),
-                    g.span(),
-                    format!(
-                        "{} is out of range: the gate is a distance in (0, 1e4] pixels",
-                        Short(v)
-                    ),
-                ));
-            }
-            config.gate_px = v;
+    fn validate(&self, s: &Source<'_>) -> Result<AssociationConfig, ToolsError> {
+        let mut c = AssociationConfig::default();
+        let key = |name: &str| format!("association.{name}");
+        let what = "the gate is a distance in (0, 1e4] pixels";
+        let gate = |v: f64| v.is_finite() && v > 0.0 && v <= 1e4;
+        if let Some(v) = checked(s, &key("gate_px"), &self.gate_px, gate, what)? {
+            c.gate_px = v;
         }
         if let Some(m) = self.motion {
-            config.motion = match m {
+            c.motion = match m {
                 MotionSetting::None => CommonMotion::None,
                 MotionSetting::Translation => CommonMotion::Translation,
                 MotionSetting::Similarity => CommonMotion::Similarity,
                 MotionSetting::Homography => CommonMotion::Homography,
             };
         }
-        if let Some(h) = &self.hypotheses {
-            let v = *h.get_ref();
-            if !(1..=1_000_000).contains(&v) {
-                return Err(SetupProblem::at(
-                    "association.hypotheses".into(),
-                    h.span(),
-                    format!("{v} is out of range: 1 to 1000000 motion hypotheses"),
-                ));
-            }
-            config.hypotheses = v as usize;
+        let what = "1 to 1000000 motion hypotheses";
+        let count = |v| (1..=1_000_000).contains(&v);
+        if let Some(v) = checked(s, &key("hypotheses"), &self.hypotheses, count, what)? {
+            c.hypotheses = v as usize;
         }
-        if let Some(p) = &self.gate_probability {
-            let v = *p.get_ref();
-            if !(v > 0.0 && v < 1.0) {
-                return Err(SetupProblem::at(
-                    "association.gate_probability".into(),
-                    p.span(),
-                    format!(
-                        "{v} is out of range: the probability that a feature's detection falls \
-                         in its gate is in (0, 1)"
-                    ),
-                ));
-            }
-            config.gate_probability = v;
+        let what = "the probability that a feature's detection falls in its gate is in (0, 1)";
+        let p = |v: f64| v > 0.0 && v < 1.0;
+        if let Some(v) = checked(s, &key("gate_probability"), &self.gate_probability, p, what)? {
+            c.gate_probability = v;
         }
-        self.validate_prior(&mut config)?;
-        Ok(config)
-    }
-
-    /// The drift prior, the margin and the ratio test's keys.
-    fn validate_prior(&self, config: &mut AssociationConfig) -> Result<(), SetupProblem> {
-        let keys = [
+        let prior = [
             (
                 &self.drift_px,
                 "drift_px",
@@ -302,24 +218,18 @@ impl AssociationSection {
                 "the ratio test's ratio is in [0.01, 1] (1: off)",
             ),
         ];
-        for (value, key, low, high, range) in keys {
-            let Some(s) = value else { continue };
-            let v = *s.get_ref();
-            if !(v.is_finite() && (low..=high).contains(&v)) {
-                return Err(SetupProblem::at(
-                    format!("association.{key}"),
-                    s.span(),
-                    format!("{} is out of range: {range}", Short(v)),
-                ));
-            }
-            match key {
-                "drift_px" => config.drift_px = v,
-                "drift_px_per_s" => config.drift_px_per_s = v,
-                "margin" => config.margin = v,
-                _ => config.ambiguity_ratio = v,
+        let slots = [
+            &mut c.drift_px,
+            &mut c.drift_px_per_s,
+            &mut c.margin,
+            &mut c.ambiguity_ratio,
+        ];
+        for ((value, name, low, high, what), slot) in prior.into_iter().zip(slots) {
+            if let Some(v) = checked(s, &key(name), value, within(low, high), what)? {
+                *slot = v;
             }
         }
-        Ok(())
+        Ok(c)
     }
 }
 
@@ -340,58 +250,48 @@ struct NoiseSection {
 
 impl NoiseSection {
     /// `birth_depth`, validated.
-    fn birth_depth(&self) -> Result<Option<f64>, SetupProblem> {
-        let Some(b) = &self.birth_depth else {
-            return Ok(None);
-        };
-        let v = *b.get_ref();
-        if !(v.is_finite() && v > 0.0 && v <= 1e6) {
-            return Err(SetupProblem::at(
-                "noise.birth_depth".into(),
-                b.span(),
-                format!("{} is out of range: a depth in (0, 1e6] metres", Short(v)),
-            ));
-        }
-        Ok(Some(v))
+    fn birth_depth(&self, s: &Source<'_>) -> Result<Option<f64>, ToolsError> {
+        let depth = |v: f64| v.is_finite() && v > 0.0 && v <= 1e6;
+        let what = "a depth in (0, 1e6] metres";
+        checked(s, "noise.birth_depth", &self.birth_depth, depth, what)
     }
 
     /// Validates the table; a problem names `noise.<key>` at its value.
-    fn validate(&self) -> Result<Noise, SetupProblem> {
+    fn validate(&self, s: &Source<'_>) -> Result<Noise, ToolsError> {
         if let Some(seed) = &self.seed {
-            return Err(SetupProblem::at(
-                "noise.seed".into(),
-                seed.span(),
+            return Err(s.error_at_value(
+                "noise.seed",
+                seed,
                 "`seed` means nothing in a replay: no noise is added to logged data (it seeds \
-                 a simulation's noise generator); remove it"
-                    .into(),
+                 a simulation's noise generator); remove it",
             ));
         }
         if let Some(guess) = &self.depth_guess {
-            return Err(SetupProblem::at(
-                "noise.depth_guess".into(),
-                guess.span(),
+            return Err(s.error_at_value(
+                "noise.depth_guess",
+                guess,
                 "`depth_guess` means nothing in a replay: the first row's Z<i> are the depth \
-                 guess (give their uncertainty with `depth_rel`); remove it"
-                    .into(),
+                 guess (give their uncertainty with `depth_rel`); remove it",
             ));
         }
+        let value = |v: &Option<Spanned<f64>>| v.as_ref().map(|v| *v.get_ref());
         let raw = RawNoise {
             depth_guess: None,
             features_px: *self.features_px.get_ref(),
-            inputs_rel: self.inputs_rel.as_ref().map_or(0.0, |v| *v.get_ref()),
-            depth_rel: self.depth_rel.as_ref().map(|v| *v.get_ref()),
+            inputs_rel: value(&self.inputs_rel).unwrap_or(0.0),
+            depth_rel: value(&self.depth_rel),
             seed: None,
-            false_alarm: self.false_alarm.as_ref().map(|v| *v.get_ref()),
+            false_alarm: value(&self.false_alarm),
         };
         raw.validate().map_err(|p| {
-            let span = match p.key {
-                "inputs_rel" => self.inputs_rel.as_ref().map(Spanned::span),
-                "depth_rel" => self.depth_rel.as_ref().map(Spanned::span),
-                "false_alarm" => self.false_alarm.as_ref().map(Spanned::span),
+            let spanned = match p.key {
+                "inputs_rel" => self.inputs_rel.as_ref(),
+                "depth_rel" => self.depth_rel.as_ref(),
+                "false_alarm" => self.false_alarm.as_ref(),
                 _ => None,
-            }
-            .unwrap_or_else(|| self.features_px.span());
-            SetupProblem::at(format!("noise.{}", p.key), span, p.message)
+            };
+            let spanned = spanned.unwrap_or(&self.features_px);
+            s.error_at_value(&format!("noise.{}", p.key), spanned, &p.message)
         })
     }
 }
@@ -464,7 +364,8 @@ pub(crate) enum Origin {
 ///
 /// [camera]
 /// f = 800.0                       # focal length, px
-/// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it)
+/// principal_point = [320.0, 240.0]  # optional, raw px (the log's X, Y are relative to it);
+///                                   # default: the centre of image_size, if given
 /// image_size = [640.0, 480.0]       # optional, px
 /// # or a calibrated camera (math §14): the log may then give raw pixels u<i>, v<i>
 /// # fx = 812.4, fy = 809.1, u0 = 331.7, v0 = 244.2   # px
@@ -649,13 +550,10 @@ impl ReplaySetup {
     pub fn feature(&self, columns: &[String]) -> Result<Box<dyn Feature>, ReplayError> {
         let source = Source::new(&self.text, &self.file);
         let document = DeTable::parse(&self.text)
-            .map_err(|e| setup_error(source.toml_error(&e)))?
+            .map_err(|e| toml_error(&source, &e))?
             .into_inner();
-        let mut table = match Table::of_document(source, &document, "feature") {
-            Some(table) => table.map_err(setup_error)?,
-            None => Table::empty(source, "feature"),
-        };
-        let kind = table.take("kind").map(|v| v.span());
+        let mut table = Table::in_document(source, &document, "feature").map_err(setup_error)?;
+        let kind = table.take("kind");
         let view = self.view();
         let context = FeatureContext {
             camera: self.camera,
@@ -666,11 +564,9 @@ impl ReplaySetup {
         self.registry
             .feature(&self.feature_kind, &table, &context)
             .map_err(|e| match (e, kind) {
-                (e @ ToolsError::UnknownName { .. }, Some(span)) => setup_error(source.error_at(
-                    span.start,
-                    Some("feature.kind".into()),
-                    &e.to_string(),
-                )),
+                (e @ ToolsError::UnknownName { .. }, Some(kind)) => {
+                    setup_error(source.error_at_value("feature.kind", &kind, &e.to_string()))
+                }
                 (e, _) => setup_error(e),
             })
     }
@@ -681,128 +577,121 @@ impl ReplaySetup {
         registry: &Registry,
         base: Option<&Path>,
     ) -> Result<Self, ReplayError> {
-        let problem = |p: SetupProblem| p.into_error(file, text);
-        let setup: SetupFile = toml::from_str(text).map_err(|e| problem(e.into()))?;
         let source = Source::new(text, file);
+        let setup: SetupFile = toml::from_str(text).map_err(|e| toml_error(&source, &e))?;
         let document = DeTable::parse(text)
-            .map_err(|e| setup_error(source.toml_error(&e)))?
+            .map_err(|e| toml_error(&source, &e))?
             .into_inner();
-        let kind = setup.robot.kind.get_ref().clone();
-        let mut table = Table::of_document(source, &document, "robot")
-            .unwrap_or_else(|| Ok(Table::empty(source, "robot")))
-            .map_err(setup_error)?;
+        let kind = &setup.robot.kind;
+        let mut table = Table::in_document(source, &document, "robot").map_err(setup_error)?;
         table.take("kind");
-        let robot = registry.robot(&kind, &table).map_err(|e| match e {
-            e @ ToolsError::UnknownName { .. } => setup_error(source.error_at(
-                setup.robot.kind.span().start,
-                Some("robot.kind".into()),
-                &e.to_string(),
-            )),
-            e => setup_error(e),
-        })?;
-        let camera_table = Table::of_document(source, &document, "camera")
-            .unwrap_or_else(|| Ok(Table::empty(source, "camera")))
-            .map_err(setup_error)?;
+        let robot = registry
+            .robot(kind.get_ref(), &table)
+            .map_err(|e| match e {
+                e @ ToolsError::UnknownName { .. } => {
+                    setup_error(source.error_at_value("robot.kind", kind, &e.to_string()))
+                }
+                e => setup_error(e),
+            })?;
+        let camera_table = Table::in_document(source, &document, "camera").map_err(setup_error)?;
         let camera = read_camera(&camera_table, IdealKeys::Setup, base).map_err(setup_error)?;
         let feature_kind = match setup.feature.as_ref().and_then(|f| f.kind.as_ref()) {
             Some(k) => k.get_ref().clone(),
             None => "points".to_string(),
         };
         let parts = Parts {
-            robot_kind: kind,
+            robot_kind: kind.get_ref().clone(),
             robot,
             camera,
             feature_kind,
         };
-        Self::parse_rest(setup, text, file, registry, parts).map_err(problem)
+        Self::parse_rest(setup, source, registry, parts).map_err(setup_error)
     }
 
     fn parse_rest(
         setup: SetupFile,
-        text: &str,
-        file: &str,
+        source: Source<'_>,
         registry: &Registry,
         parts: Parts,
-    ) -> Result<Self, SetupProblem> {
-        let e = &setup.estimator;
-        let (scheme, scheme_origin) = match &e.scheme {
-            Some(s) => {
-                let (line, column) = line_column(text, s.span().start);
-                (Some(s.get_ref().clone()), Origin::Setup { line, column })
-            }
-            None => (None, Origin::Default),
-        };
-        let substeps = match &e.substeps {
-            Some(n) => rules::substeps(*n.get_ref())
-                .map_err(|m| SetupProblem::at("estimator.substeps".into(), n.span(), m))?,
-            None => 10,
-        };
-        let twist_mode = match e.twist {
-            Some(TwistSetting::Constant) => TwistMode::Constant,
-            Some(TwistSetting::Varying) | None => TwistMode::Varying,
-        };
-        let history = match &e.history {
-            Some(h) => {
-                let v = *h.get_ref();
-                if !(v.is_finite() && (0.0..=60.0).contains(&v)) {
-                    return Err(SetupProblem::at(
-                        "estimator.history".into(),
-                        h.span(),
-                        format!(
-                            "{} is out of range: the history of late images is 0 to 60 \
-                             seconds",
-                            Short(v)
-                        ),
-                    ));
-                }
-                v
-            }
-            None => 1.0,
-        };
-        let precision = match e.precision {
-            Some(PrecisionSetting::F32) => Precision::F32,
-            Some(PrecisionSetting::F64) | None => Precision::F64,
-        };
-        let noise = setup
-            .noise
-            .as_ref()
-            .map(NoiseSection::validate)
-            .transpose()?;
+    ) -> Result<Self, ToolsError> {
+        let s = &source;
+        let estimator = setup.estimator.validate(s)?;
+        let noise = setup.noise.as_ref().map(|n| n.validate(s)).transpose()?;
         let birth_depth = match &setup.noise {
-            Some(n) => n.birth_depth()?,
+            Some(n) => n.birth_depth(s)?,
             None => None,
         };
-        let association = setup
-            .association
-            .as_ref()
-            .map(AssociationSection::validate)
-            .transpose()?
-            .unwrap_or_default();
-        let tracks = setup
-            .tracks
-            .as_ref()
-            .map(TracksSection::validate)
-            .transpose()?
-            .unwrap_or_default();
+        let association = setup.association.as_ref().map(|a| a.validate(s));
+        let tracks = setup.tracks.as_ref().map(|t| t.validate(s));
         Ok(ReplaySetup {
-            file: file.into(),
+            file: source.file.into(),
             registry: registry.clone(),
             robot_kind: parts.robot_kind,
             robot: parts.robot,
             camera: parts.camera.camera,
             calibrated: parts.camera.calibrated,
             feature_kind: parts.feature_kind,
-            text: text.to_string(),
+            text: source.text.to_string(),
+            scheme: estimator.scheme,
+            scheme_origin: estimator.scheme_origin,
+            substeps: estimator.substeps,
+            twist_mode: estimator.twist_mode,
+            precision: estimator.precision,
+            history: estimator.history,
+            association: association.transpose()?.unwrap_or_default(),
+            noise,
+            birth_depth,
+            tracks: tracks.transpose()?.unwrap_or_default(),
+        })
+    }
+}
+
+/// The `[estimator]` table's settings, validated.
+struct EstimatorSettings {
+    scheme: Option<String>,
+    scheme_origin: Origin,
+    substeps: usize,
+    twist_mode: TwistMode,
+    precision: Precision,
+    history: f64,
+}
+
+impl EstimatorSection {
+    /// Validates the table; a problem names `estimator.<key>` at its value.
+    fn validate(&self, s: &Source<'_>) -> Result<EstimatorSettings, ToolsError> {
+        let (scheme, scheme_origin) = match &self.scheme {
+            Some(name) => {
+                let (line, column) = line_column(s.text, name.span().start);
+                (Some(name.get_ref().clone()), Origin::Setup { line, column })
+            }
+            None => (None, Origin::Default),
+        };
+        let substeps = match &self.substeps {
+            Some(n) => rules::substeps(*n.get_ref())
+                .map_err(|m| s.error_at_value("estimator.substeps", n, &m))?,
+            None => 10,
+        };
+        let what = "the history of late images is 0 to 60 seconds";
+        let history = checked(
+            s,
+            "estimator.history",
+            &self.history,
+            within(0.0, 60.0),
+            what,
+        )?;
+        Ok(EstimatorSettings {
             scheme,
             scheme_origin,
             substeps,
-            twist_mode,
-            precision,
-            history,
-            association,
-            noise,
-            birth_depth,
-            tracks,
+            twist_mode: match self.twist {
+                Some(TwistSetting::Constant) => TwistMode::Constant,
+                Some(TwistSetting::Varying) | None => TwistMode::Varying,
+            },
+            precision: match self.precision {
+                Some(PrecisionSetting::F32) => Precision::F32,
+                Some(PrecisionSetting::F64) | None => Precision::F64,
+            },
+            history: history.unwrap_or(1.0),
         })
     }
 }

@@ -201,6 +201,20 @@ pub fn read_camera(
         return inline(&keys, ideal, &at);
     }
 
+    ideal_camera(&keys, table, ideal, &ideal_keys, &size_keys, &at)
+}
+
+/// The ideal camera of the keys `f` and, in a setup, `principal_point` and `image_size`
+/// (the principal point defaults to the image's centre when only the size is given), or in
+/// a scenario `width` and `height` (the principal point at the image's centre).
+fn ideal_camera(
+    keys: &Keys,
+    table: &Table<'_>,
+    ideal: IdealKeys,
+    ideal_keys: &[&str],
+    size_keys: &[&str],
+    at: &impl Fn(&str, String) -> ToolsError,
+) -> Result<CameraModel, ToolsError> {
     let Some(f) = value(&keys.f) else {
         return Err(table.missing_because(
             "f",
@@ -210,8 +224,8 @@ pub fn read_camera(
     };
     let f = rules::focal_length(f).map_err(|m| at("f", m))?;
     let located = |key: &'static str| move |e: vislink_core::CoreError| at(key, e.to_string());
-    let mut camera = Camera::new(f).map_err(located("f"))?;
-    match ideal {
+    let camera = Camera::new(f).map_err(located("f"))?;
+    let (principal_point, image_size) = match ideal {
         IdealKeys::Setup => {
             if let Some(key) = size_keys.first() {
                 return Err(at(
@@ -222,22 +236,21 @@ pub fn read_camera(
                     ),
                 ));
             }
-            if let Some(Exactly([u0, v0])) = value(&keys.principal_point) {
-                for c in [u0, v0] {
-                    rules::principal_point(c).map_err(|m| at("principal_point", m))?;
-                }
-                camera = camera
-                    .with_principal_point(u0, v0)
-                    .map_err(located("principal_point"))?;
+            let principal_point = value(&keys.principal_point).map(|Exactly(p)| p);
+            for c in principal_point.iter().flatten() {
+                rules::principal_point(*c).map_err(|m| at("principal_point", m))?;
             }
-            if let Some(Exactly([w, h])) = value(&keys.image_size) {
-                for v in [w, h] {
-                    rules::image_dimension(v).map_err(|m| at("image_size", m))?;
-                }
-                camera = camera
-                    .with_image_size(w, h)
-                    .map_err(located("image_size"))?;
+            let size = value(&keys.image_size).map(|Exactly(s)| s);
+            for v in size.iter().flatten() {
+                rules::image_dimension(*v).map_err(|m| at("image_size", m))?;
             }
+            let centre = size.map(|[w, h]| [w / 2.0, h / 2.0]);
+            let key = if principal_point.is_some() {
+                "principal_point"
+            } else {
+                "image_size"
+            };
+            (principal_point.or(centre).map(|p| (key, p)), size)
         }
         IdealKeys::Scenario => {
             if let Some(key) = ideal_keys.iter().find(|k| **k != "f") {
@@ -249,14 +262,23 @@ pub fn read_camera(
                     ),
                 ));
             }
-            let (w, h) = size(&keys, &at)?;
-            camera = camera
-                .with_principal_point(w / 2.0, h / 2.0)
-                .map_err(located("width"))?
-                .with_image_size(w, h)
-                .map_err(located("width"))?;
+            let (w, h) = size(keys, at)?;
+            (Some(("width", [w / 2.0, h / 2.0])), Some([w, h]))
         }
-    }
+    };
+    let camera = match principal_point {
+        Some((key, [u0, v0])) => camera.with_principal_point(u0, v0).map_err(located(key))?,
+        None => camera,
+    };
+    let size_key = if ideal == IdealKeys::Setup {
+        "image_size"
+    } else {
+        "width"
+    };
+    let camera = match image_size {
+        Some([w, h]) => camera.with_image_size(w, h).map_err(located(size_key))?,
+        None => camera,
+    };
     Ok(CameraModel::ideal(camera))
 }
 

@@ -9,8 +9,9 @@
 //!   with every error placed at `file:line:column` and key ([`ParamError`]);
 //! - the `[noise]` table and the reconstructor of a scheme name ([`noise::reconstructor`]:
 //!   the plain estimator, or the filter for `ekf` / `ekf:<scheme>`);
-//! - the ranges the tools' files share ([`rules`]), the TOML locator ([`toml_text`]) and
-//!   the strict TOML values ([`toml_values`]), and memory limits ([`memory`]);
+//! - the one configuration layer of every TOML file ([`config`]: typed serde tables, every
+//!   error at `file:line:column` and key from `toml`'s spans), the ranges the files share
+//!   ([`rules`]), the strict TOML values ([`toml_values`]), and memory limits ([`memory`]);
 //! - a free camera's inputs from a trajectory of poses ([`poses`]);
 //! - the crate's one error type, [`ToolsError`].
 //!
@@ -28,6 +29,7 @@
 
 mod builtin;
 pub mod camera;
+pub mod config;
 mod error;
 pub mod memory;
 pub mod noise;
@@ -37,9 +39,9 @@ mod registry;
 pub mod rules;
 pub mod schemes;
 mod table;
-pub mod toml_text;
 pub mod toml_values;
 
+pub use config::Source;
 pub use error::{ToolsError, located};
 pub use registry::{FeatureContext, Registry, Robot};
-pub use table::{ParamError, Source, Table};
+pub use table::{ParamError, Table};

@@ -141,81 +141,48 @@ impl RawNoise {
     /// # Errors
     /// The first key out of its range.
     pub fn validate(&self) -> Result<Noise, NoiseProblem> {
-        let problem = |key, message: String| Err(NoiseProblem { key, message });
-        let f = self.features_px;
-        if !(f.is_finite() && (1e-6..=1e4).contains(&f)) {
-            return problem(
-                "features_px",
-                format!(
-                    "{} is out of range: the image noise must be in [1e-6, 1e4] px (below \
-                     1e-6 px the filter's innovation covariance is singular at rounding; \
-                     leave the table out for noiseless images)",
-                    Short(f)
-                ),
-            );
-        }
-        let i = self.inputs_rel;
-        if !(i.is_finite() && (0.0..=10.0).contains(&i)) {
-            return problem(
-                "inputs_rel",
-                format!(
-                    "{} is out of range: the relative input noise must be in [0, 10]",
-                    Short(i)
-                ),
-            );
-        }
-        if let Some(d) = self.depth_rel
-            && !(d.is_finite() && d > 0.0 && d <= 10.0)
-        {
-            return problem(
+        let f = in_range(
+            "features_px",
+            self.features_px,
+            |f| (1e-6..=1e4).contains(&f),
+            "the image noise must be in [1e-6, 1e4] px (below 1e-6 px the filter's \
+             innovation covariance is singular at rounding; leave the table out for \
+             noiseless images)",
+        )?;
+        let i = in_range(
+            "inputs_rel",
+            self.inputs_rel,
+            |i| (0.0..=10.0).contains(&i),
+            "the relative input noise must be in [0, 10]",
+        )?;
+        if let Some(d) = self.depth_rel {
+            in_range(
                 "depth_rel",
-                format!(
-                    "{} is out of range: the relative depth uncertainty must be in (0, 10] \
-                     (leave it out when the depth is known)",
-                    Short(d)
-                ),
-            );
+                d,
+                |d| d > 0.0 && d <= 10.0,
+                "the relative depth uncertainty must be in (0, 10] (leave it out when the \
+                 depth is known)",
+            )?;
         }
         let seed = match self.seed {
             None => 0,
             Some(s) if s >= 0 => s as u64,
-            Some(s) => return problem("seed", format!("{s} is out of range: must be >= 0")),
-        };
-        let false_alarm = self.false_alarm.unwrap_or(DEFAULT_FALSE_ALARM);
-        if !(false_alarm.is_finite() && false_alarm > 0.0 && false_alarm < 1.0) {
-            return problem(
-                "false_alarm",
-                format!(
-                    "{} is out of range: a probability in (0, 1)",
-                    Short(false_alarm)
-                ),
-            );
-        }
-        let depth_guess = match (self.depth_rel, self.depth_guess) {
-            (None, Some(g)) => {
-                return problem(
-                    "depth_guess",
-                    format!(
-                        "{}: a depth guess needs `depth_rel`, the depth's uncertainty",
-                        Short(g)
-                    ),
-                );
-            }
-            (None, None) => None,
-            (Some(d), None) => Some(1.0 + d),
-            (Some(_), Some(g)) if g.is_finite() && g > 0.0 && g <= 100.0 => Some(g),
-            (Some(_), Some(g)) => {
-                return problem(
-                    "depth_guess",
-                    format!(
-                        "{} is out of range: the guess's factor must be in (0, 100]",
-                        Short(g)
-                    ),
-                );
+            Some(s) => {
+                let message = format!("{s} is out of range: must be >= 0");
+                return Err(NoiseProblem {
+                    key: "seed",
+                    message,
+                });
             }
         };
+        let false_alarm = in_range(
+            "false_alarm",
+            self.false_alarm.unwrap_or(DEFAULT_FALSE_ALARM),
+            |p| p > 0.0 && p < 1.0,
+            "a probability in (0, 1)",
+        )?;
         Ok(Noise {
-            depth_guess,
+            depth_guess: self.depth_guess()?,
             model: NoiseModel {
                 features_px: f,
                 inputs_rel: i,
@@ -225,6 +192,43 @@ impl RawNoise {
             false_alarm,
         })
     }
+
+    /// The depth guess's factor: `depth_guess`, or `1 + depth_rel` by default.
+    fn depth_guess(&self) -> Result<Option<f64>, NoiseProblem> {
+        match (self.depth_rel, self.depth_guess) {
+            (None, Some(g)) => Err(NoiseProblem {
+                key: "depth_guess",
+                message: format!(
+                    "{}: a depth guess needs `depth_rel`, the depth's uncertainty",
+                    Short(g)
+                ),
+            }),
+            (None, None) => Ok(None),
+            (Some(d), None) => Ok(Some(1.0 + d)),
+            (Some(_), Some(g)) => in_range(
+                "depth_guess",
+                g,
+                |g| g > 0.0 && g <= 100.0,
+                "the guess's factor must be in (0, 100]",
+            )
+            .map(Some),
+        }
+    }
+}
+
+/// `value` if it is finite and `ok` accepts it, else "`value` is out of range:
+/// `requirement`" about `key`.
+fn in_range(
+    key: &'static str,
+    value: f64,
+    ok: impl Fn(f64) -> bool,
+    requirement: &str,
+) -> Result<f64, NoiseProblem> {
+    if value.is_finite() && ok(value) {
+        return Ok(value);
+    }
+    let message = format!("{} is out of range: {requirement}", Short(value));
+    Err(NoiseProblem { key, message })
 }
 
 /// The reconstructor of scheme `name` for `feature` seen from `kinematics`: the plain

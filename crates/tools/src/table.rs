@@ -3,57 +3,11 @@
 //! `file:line:column` and key exactly as a built-in's.
 
 use crate::ToolsError;
-use crate::toml_text::{self, KeyPath, MESSAGE_CHARS, find_key, line_column};
+use crate::config::{Source, missing_field};
 use serde::de::DeserializeOwned;
 use std::ops::Range;
 use toml::Spanned;
 use toml::de::{DeTable, DeValue, ValueDeserializer};
-use vislink_core::text::bounded;
-
-/// The text of a tools file and its name in messages.
-#[derive(Debug, Clone, Copy)]
-pub struct Source<'a> {
-    /// The file's whole text.
-    pub text: &'a str,
-    /// Its name in messages (a path, or `<bundled NAME>`).
-    pub file: &'a str,
-}
-
-impl<'a> Source<'a> {
-    /// The source `text`, named `file` in messages.
-    pub fn new(text: &'a str, file: &'a str) -> Self {
-        Source { text, file }
-    }
-
-    /// A problem `message` at byte `offset` of the text, about `key` (dotted) if known.
-    pub fn error_at(&self, offset: usize, key: Option<String>, message: &str) -> ToolsError {
-        let (line, column) = line_column(self.text, offset);
-        ToolsError::Located {
-            file: self.file.to_string(),
-            line: Some(line),
-            column: Some(column),
-            key,
-            message: bounded(message, MESSAGE_CHARS),
-        }
-    }
-
-    /// A toml parser's error, placed at its span, with the key it is about.
-    pub fn toml_error(&self, error: &toml::de::Error) -> ToolsError {
-        match error.span() {
-            Some(span) => {
-                let key = toml_text::key_for(self.text, span.clone(), error.message());
-                self.error_at(span.start, key, error.message().trim_end())
-            }
-            None => ToolsError::Located {
-                file: self.file.to_string(),
-                line: None,
-                column: None,
-                key: None,
-                message: bounded(error.message().trim_end(), MESSAGE_CHARS),
-            },
-        }
-    }
-}
 
 /// A plug-in's parameter error: what is wrong, and the key it is about if one is (the table's
 /// header is named otherwise). A plug-in returns it from its constructor; the tools place it
@@ -140,6 +94,19 @@ impl<'a> Table<'a> {
         })
     }
 
+    /// The top-level table `name` of the parsed `document` of `source`, or an empty table
+    /// of that name (its defaults) when the document has none.
+    ///
+    /// # Errors
+    /// A value `name` that is not a table, placed at it.
+    pub fn in_document(
+        source: Source<'a>,
+        document: &DeTable<'a>,
+        name: &str,
+    ) -> Result<Table<'a>, ToolsError> {
+        Self::of_document(source, document, name).unwrap_or_else(|| Ok(Self::empty(source, name)))
+    }
+
     /// An empty table named `name` (a plug-in without a table in the file: its defaults).
     pub fn empty(source: Source<'a>, name: &str) -> Table<'a> {
         Table {
@@ -212,7 +179,7 @@ impl<'a> Table<'a> {
     pub fn deserialize<P: DeserializeOwned>(&self) -> Result<P, ToolsError> {
         let value = Spanned::new(self.span.clone(), DeValue::Table(self.table.clone()));
         P::deserialize(ValueDeserializer::from(value)).map_err(|e| {
-            let missing = toml_text::missing_field(e.message());
+            let missing = missing_field(e.message());
             match (e.span(), missing) {
                 // A missing key: named in this table, placed at its header.
                 (_, Some(field)) => self.source.error_at(
@@ -286,26 +253,11 @@ impl<'a> Table<'a> {
     /// A plug-in's parameter error placed in the file: at its key if it names one of the
     /// table, else at the table's header.
     pub fn error(&self, e: ParamError) -> ToolsError {
-        let (line, column) = match &e.key {
-            Some(key) => find_key(
-                self.source.text,
-                &KeyPath {
-                    table: Some((self.name.as_str(), None)),
-                    key,
-                },
-            ),
-            None => None,
-        }
-        .unwrap_or_else(|| line_column(self.source.text, self.span.start));
-        ToolsError::Located {
-            file: self.source.file.to_string(),
-            line: Some(line),
-            column: Some(column),
-            key: Some(match &e.key {
-                Some(key) => self.dotted(key),
-                None => self.name.clone(),
-            }),
-            message: bounded(&e.message, MESSAGE_CHARS),
-        }
+        let key = match &e.key {
+            Some(key) => self.dotted(key),
+            None => self.name.clone(),
+        };
+        let offset = self.source.position_of(&key).unwrap_or(self.span.start);
+        self.source.error_at(offset, Some(key), &e.message)
     }
 }

@@ -49,12 +49,28 @@ impl BagTable {
     ///
     /// # Errors
     /// [`BagError::Setup`] for a setup without `[bag]`, an unknown key, a value of the wrong
-    /// type (with toml's line and column).
+    /// type (at its line, column and key).
     pub fn from_setup(text: &str, file: &str) -> Result<BagTable, BagError> {
-        let doc: Document = toml::from_str(text).map_err(|e| BagError::Setup {
-            file: file.to_string(),
-            key: "(table)".into(),
-            message: e.to_string().trim_end().to_string(),
+        let source = vislink_tools::Source::new(text, file);
+        let doc: Document = toml::from_str(text).map_err(|e| match source.toml_error(&e) {
+            vislink_tools::ToolsError::Located {
+                file,
+                line,
+                column,
+                key,
+                message,
+            } => BagError::Setup {
+                file: vislink_tools::located(&file, line, column, None, "")
+                    .trim_end_matches([':', ' '])
+                    .to_string(),
+                key: key.unwrap_or_else(|| "(table)".into()),
+                message,
+            },
+            other => BagError::Setup {
+                file: file.to_string(),
+                key: "(table)".into(),
+                message: other.to_string(),
+            },
         })?;
         doc.bag.ok_or_else(|| BagError::Setup {
             file: file.to_string(),

@@ -3,7 +3,8 @@
 use crate::VisionError;
 use serde::Deserialize;
 use toml::Spanned;
-use vislink_tools::toml_text::line_column;
+use vislink_tools::config::{Quoted, checked};
+use vislink_tools::{Source, ToolsError};
 
 /// Where each track's Lucas–Kanade search starts in a new frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -140,25 +141,38 @@ struct Section {
     retire_frames: Option<Spanned<i64>>,
 }
 
-/// Reads one key: `Ok(None)` if absent, the value if `ok` accepts it, else an error at its
-/// place naming the requirement.
-fn key<T: Copy + std::fmt::Display>(
-    (file, text): (&str, &str),
+/// A problem of the setup as a setting's error: `file:line:column: tracker.key` and what is
+/// wrong.
+fn setting(e: ToolsError) -> VisionError {
+    match e {
+        ToolsError::Located {
+            file,
+            line,
+            column,
+            key,
+            message,
+        } => {
+            let place = match (line, column) {
+                (Some(l), Some(c)) => format!("{file}:{l}:{c}"),
+                _ => file,
+            };
+            let key = key.unwrap_or_else(|| "[tracker]".into());
+            VisionError::setting(format!("{place}: {key}"), message)
+        }
+        other => VisionError::setting("[tracker]", other.to_string()),
+    }
+}
+
+/// Reads one key of `[tracker]` ([`checked`]): `Ok(None)` if absent, the value if `ok`
+/// accepts it, else an error at its place naming the requirement.
+fn key<T: Quoted>(
+    source: &Source<'_>,
     name: &str,
     v: &Option<Spanned<T>>,
     ok: impl Fn(T) -> bool,
     requirement: &str,
 ) -> Result<Option<T>, VisionError> {
-    let Some(s) = v else { return Ok(None) };
-    let value = *s.get_ref();
-    if ok(value) {
-        return Ok(Some(value));
-    }
-    let (line, column) = line_column(text, s.span().start);
-    Err(VisionError::setting(
-        format!("{file}:{line}:{column}: tracker.{name}"),
-        format!("{value} is out of range: {requirement}"),
-    ))
+    checked(source, &format!("tracker.{name}"), v, ok, requirement).map_err(setting)
 }
 
 impl TrackerConfig {
@@ -167,18 +181,19 @@ impl TrackerConfig {
     /// # Errors
     /// An unknown key, a value of the wrong type or out of range, with its line and column.
     pub fn from_setup(text: &str, file: &str, defaults: Self) -> Result<Self, VisionError> {
-        let parsed: File = toml::from_str(text).map_err(|e| {
-            let (line, column) = line_column(text, e.span().map_or(0, |s| s.start));
-            VisionError::setting(format!("{file}:{line}:{column}: [tracker]"), e.message())
-        })?;
-        let mut c = defaults;
+        let source = Source::new(text, file);
+        let parsed: File = toml::from_str(text).map_err(|e| setting(source.toml_error(&e)))?;
         let Some(s) = parsed.tracker else {
-            return Ok(c);
+            return Ok(defaults);
         };
-        let at = (file, text);
+        let c = Self::tracking(&source, &s, defaults)?;
+        Self::rest(&source, &s, c)
+    }
+
+    /// The Lucas–Kanade, detection and depth keys.
+    fn tracking(at: &Source<'_>, s: &Section, mut c: Self) -> Result<Self, VisionError> {
         let odd = |lo: i64, hi: i64| move |v: i64| v % 2 == 1 && (lo..=hi).contains(&v);
         let pos = |v: f64| v.is_finite() && v > 0.0;
-        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
         if let Some(v) = key(at, "window", &s.window, odd(5, 63), "odd, 5 to 63 px")? {
             c.window = v as usize;
         }
@@ -199,44 +214,26 @@ impl TrackerConfig {
         if let Some(g) = &s.grid {
             let [a, b] = *g.get_ref();
             if !((1..=256).contains(&a) && (1..=256).contains(&b)) {
-                let (line, column) = line_column(text, g.span().start);
-                return Err(VisionError::setting(
-                    format!("{file}:{line}:{column}: tracker.grid"),
-                    format!("[{a}, {b}] is out of range: 1 to 256 cells each way"),
-                ));
+                let message = format!("[{a}, {b}] is out of range: 1 to 256 cells each way");
+                return Err(setting(at.error_at_value("tracker.grid", g, &message)));
             }
             c.grid = (a as u32, b as u32);
         }
         let spacing = |v| (0..=1000).contains(&v);
-        if let Some(v) = key(
-            at,
-            "min_distance_px",
-            &s.min_distance_px,
-            spacing,
-            "0 to 1000",
-        )? {
+        let distance = &s.min_distance_px;
+        if let Some(v) = key(at, "min_distance_px", distance, spacing, "0 to 1000")? {
             c.min_distance_px = v as u32;
         }
         let fraction = |v: f64| v > 0.0 && v < 1.0;
         if let Some(v) = key(at, "quality", &s.quality, fraction, "in (0, 1)")? {
             c.quality = v;
         }
-        if let Some(v) = key(
-            at,
-            "depth_scale",
-            &s.depth_scale,
-            pos,
-            "units per metre > 0",
-        )? {
+        let what = "units per metre > 0";
+        if let Some(v) = key(at, "depth_scale", &s.depth_scale, pos, what)? {
             c.depth_scale = v;
         }
-        if let Some(v) = key(
-            at,
-            "depth_window",
-            &s.depth_window,
-            odd(1, 31),
-            "odd, 1 to 31",
-        )? {
+        let what = "odd, 1 to 31";
+        if let Some(v) = key(at, "depth_window", &s.depth_window, odd(1, 31), what)? {
             c.depth_window = v as usize;
         }
         if let Some(g) = &s.guess {
@@ -244,28 +241,21 @@ impl TrackerConfig {
                 "prediction" => Guess::Prediction,
                 "last" => Guess::Last,
                 other => {
-                    let (line, column) = line_column(text, g.span().start);
-                    return Err(VisionError::setting(
-                        format!("{file}:{line}:{column}: tracker.guess"),
-                        format!(
-                            "`{}`: expected \"prediction\" or \"last\"",
-                            vislink_core::text::echo(other)
-                        ),
-                    ));
+                    let message = format!(
+                        "`{}`: expected \"prediction\" or \"last\"",
+                        vislink_core::text::echo(other)
+                    );
+                    return Err(setting(at.error_at_value("tracker.guess", g, &message)));
                 }
             };
         }
-        Self::rest(at, &s, c, pos, nonneg)
+        Ok(c)
     }
 
     /// The blackout and re-acquisition keys.
-    fn rest(
-        at: (&str, &str),
-        s: &Section,
-        mut c: Self,
-        pos: impl Fn(f64) -> bool + Copy,
-        nonneg: impl Fn(f64) -> bool + Copy,
-    ) -> Result<Self, VisionError> {
+    fn rest(at: &Source<'_>, s: &Section, mut c: Self) -> Result<Self, VisionError> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
         if let Some(v) = key(at, "max_gap_s", &s.max_gap_s, pos, "a time > 0 s")? {
             c.max_gap_s = v;
         }

@@ -11,28 +11,42 @@ use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use toml::de::DeTable;
 use vislink_core::Kinematics;
-use vislink_core::text::{Short, bounded, echo};
+use vislink_core::text::{Short, echo};
 use vislink_tools::camera::CameraModel;
-use vislink_tools::toml_text::{
-    KeyPath, MESSAGE_CHARS, error_key, find_key, in_table, line_column, top,
-};
+use vislink_tools::config::Quoted;
 use vislink_tools::toml_values::Exactly;
 use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError};
 
-/// A value as a message quotes it (a number in its short form, [`Short`]).
-pub(super) trait Quoted: Copy {
-    fn quoted(self) -> String;
+/// Where a key sits in the document: its table (and index, for an array of tables) and
+/// its name.
+pub(super) struct KeyPath<'a> {
+    /// The table and, for an array of tables, its index; `None` for the root table.
+    pub(super) table: Option<(&'a str, Option<usize>)>,
+    /// The key.
+    pub(super) key: &'a str,
 }
 
-impl Quoted for f64 {
-    fn quoted(self) -> String {
-        Short(self).to_string()
+impl KeyPath<'_> {
+    /// `key`, `table.key` or `table[i].key`.
+    fn dotted(&self) -> String {
+        match self.table {
+            None => self.key.to_string(),
+            Some((t, None)) => format!("{t}.{}", self.key),
+            Some((t, Some(i))) => format!("{t}[{i}].{}", self.key),
+        }
     }
 }
 
-impl Quoted for i64 {
-    fn quoted(self) -> String {
-        self.to_string()
+/// A key of the document's root table.
+pub(super) const fn top(key: &str) -> KeyPath<'_> {
+    KeyPath { table: None, key }
+}
+
+/// A key of table `[table]`.
+pub(super) const fn in_table<'a>(table: &'a str, key: &'a str) -> KeyPath<'a> {
+    KeyPath {
+        table: Some((table, None)),
+        key,
     }
 }
 
@@ -49,16 +63,14 @@ pub(super) struct Parser<'a> {
 }
 
 impl Parser<'_> {
-    /// An error at `path`, located by searching the document for the key.
+    /// The document's text and name.
+    fn source(&self) -> Source<'_> {
+        Source::new(self.text, self.file)
+    }
+
+    /// An error at `path`, placed where the key is written (or at its table's header).
     pub(super) fn error(&self, path: KeyPath<'_>, message: impl Into<String>) -> SimError {
-        let position = find_key(self.text, &path);
-        SimError::Scenario {
-            file: self.file.to_string(),
-            line: position.map(|p| p.0),
-            column: position.map(|p| p.1),
-            key: Some(path.dotted()),
-            message: message.into(),
-        }
+        self.located(self.source().error_at_key(&path.dotted(), &message.into()))
     }
 
     /// Checks `value` against `ok`, or reports `requirement` at `path`.
@@ -99,20 +111,7 @@ impl Parser<'_> {
     /// The parser's own error (syntax, unknown key, wrong type, a duplicate key), with its
     /// line, column and the key it is about.
     pub(super) fn toml_error(&self, e: &toml::de::Error) -> SimError {
-        let (line, column) = match e.span() {
-            Some(span) => {
-                let (line, column) = line_column(self.text, span.start);
-                (Some(line), Some(column))
-            }
-            None => (None, None),
-        };
-        SimError::Scenario {
-            file: self.file.to_string(),
-            line,
-            column,
-            key: error_key(self.text, e),
-            message: bounded(e.message().trim_end(), MESSAGE_CHARS),
-        }
+        self.located(self.source().toml_error(e))
     }
 }
 
@@ -140,8 +139,7 @@ impl Parser<'_> {
 
     /// The top-level table `name` of the document.
     pub(super) fn table(&self, name: &str) -> Result<Table<'_>, SimError> {
-        let source = Source::new(self.text, self.file);
-        match Table::of_document(source, &self.document, name) {
+        match Table::of_document(self.source(), &self.document, name) {
             Some(t) => t.map_err(|e| self.located(e)),
             None => Err(self.error(top(name), format!("missing field `{name}`"))),
         }
@@ -157,22 +155,16 @@ impl Parser<'_> {
             .ok_or_else(|| self.located(table.missing("kind")))?;
         let start = table.take("start");
         let goal = table.take("goal");
-        let robot = self
-            .registry
-            .robot(kind.get_ref(), &table)
-            .map_err(|e| match e {
-                e @ ToolsError::UnknownName { .. } => {
-                    let (line, column) = line_column(self.text, kind.span().start);
-                    SimError::Scenario {
-                        file: self.file.to_string(),
-                        line: Some(line),
-                        column: Some(column),
-                        key: Some("robot.kind".into()),
-                        message: e.to_string(),
-                    }
-                }
-                e => self.located(e),
-            })?;
+        let robot =
+            self.registry
+                .robot(kind.get_ref(), &table)
+                .map_err(|e| match e {
+                    e @ ToolsError::UnknownName { .. } => self.located(
+                        self.source()
+                            .error_at_value("robot.kind", &kind, &e.to_string()),
+                    ),
+                    e => self.located(e),
+                })?;
         let n = robot.kinematics.configuration_dim();
         let configuration = |key: &str,
                              value: Option<toml::Spanned<toml::de::DeValue<'_>>>|
@@ -289,23 +281,7 @@ impl Parser<'_> {
                 .map_err(|e| self.located(e))?,
             None => 0,
         };
-        let (kind, least, why) = match feature.get_ref().as_str() {
-            "ellipse" => (
-                FeatureKind::Ellipse,
-                5,
-                "an ellipse needs at least 5 points (a conic has 5 coefficients)",
-            ),
-            "moments" => (
-                FeatureKind::Moments,
-                3,
-                "a polygon's moments need at least 3 contour points",
-            ),
-            name => (
-                FeatureKind::Registered(name.to_string()),
-                1,
-                "a feature is seen from at least 1 point",
-            ),
-        };
+        let (kind, least, why) = feature_kind(feature.get_ref());
         if !matches!(kind, FeatureKind::Registered(_)) {
             table
                 .refuse_others(&["feature", "points", "target"].map(String::from))
@@ -357,7 +333,19 @@ impl Parser<'_> {
                 ellipses.len() - 1
             ),
         )? as usize;
-        let e = &ellipses[target];
+        self.target(&ellipses[target], target, points, kind, built, camera)
+    }
+
+    /// The reconstructed feature's target: the `target`-th ellipse sampled at `points`.
+    fn target(
+        &self,
+        e: &RawEllipse,
+        target: usize,
+        points: usize,
+        kind: FeatureKind,
+        feature: Option<std::sync::Arc<dyn vislink_core::Feature>>,
+        camera: vislink_core::Camera,
+    ) -> Result<Reconstruct, SimError> {
         let (centre, facing) = (Point3::from(e.centre), Vector3::from(e.facing));
         let semi_axes = (e.semi_axes[0], e.semi_axes[1]);
         let located = |err: SimError| {
@@ -375,7 +363,7 @@ impl Parser<'_> {
             kind,
             target: EllipseTarget::new(centre, facing, semi_axes).map_err(located)?,
             world: World::new(camera, landmarks),
-            feature: built,
+            feature,
         })
     }
 
@@ -451,5 +439,26 @@ impl Parser<'_> {
                 }
             }
         })
+    }
+}
+
+/// The kind of the reconstructed feature `name`, the fewest contour points it needs and why.
+fn feature_kind(name: &str) -> (FeatureKind, i64, &'static str) {
+    match name {
+        "ellipse" => (
+            FeatureKind::Ellipse,
+            5,
+            "an ellipse needs at least 5 points (a conic has 5 coefficients)",
+        ),
+        "moments" => (
+            FeatureKind::Moments,
+            3,
+            "a polygon's moments need at least 3 contour points",
+        ),
+        name => (
+            FeatureKind::Registered(name.to_string()),
+            1,
+            "a feature is seen from at least 1 point",
+        ),
     }
 }

@@ -4,6 +4,7 @@
 //! faults and the baselines; then the views from the start and the goal.
 
 use super::parser::Parser;
+use super::parser::{KeyPath, in_table, top};
 use super::raw::{RawBlackout, RawEllipse, RawPoint, RawPrecision, RawScenario, RawTwist};
 use super::{Baseline, Scenario};
 use crate::SimError;
@@ -15,7 +16,6 @@ use vislink_core::text::echo;
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
-use vislink_tools::toml_text::{KeyPath, in_table, top};
 use vislink_tools::toml_values::Exactly;
 use vislink_tools::{Robot, ToolsError, rules};
 
