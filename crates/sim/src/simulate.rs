@@ -293,6 +293,68 @@ enum Step {
     Done(Option<Outcome>),
 }
 
+/// The reconstructor of scheme `name` for the scenario's points, in its precision.
+fn reconstructor(
+    scenario: &Scenario,
+    name: &str,
+    config: EstimatorConfig,
+) -> Result<Box<dyn Reconstructor>, SimError> {
+    let points = scenario.points();
+    match scenario.precision {
+        Precision::F64 => noise::reconstructor(
+            &scenario.registry,
+            name,
+            Box::new(points.clone()),
+            Box::new(scenario.robot.kinematics.clone()),
+            config,
+            scenario.noise.as_ref(),
+        ),
+        Precision::F32 => precision::single_points(
+            "points",
+            &scenario.world.camera,
+            scenario.world.view().as_ref(),
+            points.dim(),
+        )
+        .and_then(|single| {
+            precision::single_reconstructor(
+                name,
+                &scenario.robot_kind,
+                &scenario.robot,
+                Box::new(points.clone()),
+                single,
+                config,
+            )
+        }),
+    }
+    .map_err(|e| match e {
+        vislink_tools::ToolsError::Core(e) => SimError::Core(e),
+        vislink_tools::ToolsError::Filter(e) => SimError::Filter(e),
+        e => SimError::Tools(e),
+    })
+}
+
+impl Buffers {
+    /// The run's buffers for the start configuration `q`, `dim` feature components and
+    /// `inputs` inputs.
+    fn new(q: Vec<f64>, dim: usize, inputs: usize) -> Self {
+        Buffers {
+            next_q: vec![0.0; q.len()],
+            q,
+            truth: vec![0.0; dim],
+            frame: vec![0.0; dim],
+            measured: vec![0.0; dim],
+            held: vec![0.0; dim],
+            estimate: vec![0.0; dim],
+            all: vec![true; dim],
+            image_only: (0..dim).map(|i| i % 3 != 2).collect(),
+            q_dot: vec![0.0; inputs],
+            odometry: vec![0.0; inputs],
+            from_image: vec![0.0; inputs],
+            from_estimate: vec![0.0; inputs],
+        }
+    }
+}
+
 impl<'a> ClosedLoop<'a> {
     fn new(
         scenario: &'a Scenario,
@@ -311,42 +373,9 @@ impl<'a> ClosedLoop<'a> {
             Method::Baseline(_) => None,
         };
         let filter = scheme.is_some_and(|name| noise::predictor(name).is_some());
-        let reconstructor = match scheme {
-            Some(name) => Some(
-                match scenario.precision {
-                    Precision::F64 => noise::reconstructor(
-                        &scenario.registry,
-                        name,
-                        Box::new(points.clone()),
-                        Box::new(scenario.robot.kinematics.clone()),
-                        config,
-                        scenario.noise.as_ref(),
-                    ),
-                    Precision::F32 => precision::single_points(
-                        "points",
-                        &scenario.world.camera,
-                        scenario.world.view().as_ref(),
-                        dim,
-                    )
-                    .and_then(|single| {
-                        precision::single_reconstructor(
-                            name,
-                            &scenario.robot_kind,
-                            &scenario.robot,
-                            Box::new(points.clone()),
-                            single,
-                            config,
-                        )
-                    }),
-                }
-                .map_err(|e| match e {
-                    vislink_tools::ToolsError::Core(e) => SimError::Core(e),
-                    vislink_tools::ToolsError::Filter(e) => SimError::Filter(e),
-                    e => SimError::Tools(e),
-                })?,
-            ),
-            None => None,
-        };
+        let reconstructor = scheme
+            .map(|name| reconstructor(scenario, name, config))
+            .transpose()?;
         let inputs = kinematics.input_dim();
         let q = scenario.start.clone();
         let trace = Trace::new(&points, kinematics, scenario.steps + 1, filter);
@@ -385,21 +414,7 @@ impl<'a> ClosedLoop<'a> {
             tracker,
             trace,
             base,
-            b: Buffers {
-                next_q: vec![0.0; q.len()],
-                q,
-                truth: vec![0.0; dim],
-                frame: vec![0.0; dim],
-                measured: vec![0.0; dim],
-                held: vec![0.0; dim],
-                estimate: vec![0.0; dim],
-                all: vec![true; dim],
-                image_only: (0..dim).map(|i| i % 3 != 2).collect(),
-                q_dot: vec![0.0; inputs],
-                odometry: vec![0.0; inputs],
-                from_image: vec![0.0; inputs],
-                from_estimate: vec![0.0; inputs],
-            },
+            b: Buffers::new(q, dim, inputs),
             tally: Tally {
                 max_inputs: vec![0.0; inputs],
                 ..Tally::default()

@@ -127,7 +127,7 @@ impl<'a> Source<'a> {
         if whole_document {
             return None;
         }
-        key_at(self.text, &entries, span.start)
+        key_at(self.text, &entries, span)
     }
 }
 
@@ -151,7 +151,8 @@ fn entries(text: &str) -> Vec<Entry> {
 /// The keys of `table` under `prefix`, recursively: sub-tables and arrays of tables
 /// (`fault[1].step`); an array of plain values is one key.
 fn collect(table: &DeTable<'_>, prefix: &str, out: &mut Vec<Entry>) {
-    for (key, value) in table {
+    // A key the parser could not read (`= 1`, a header `[`) names nothing.
+    for (key, value) in table.iter().filter(|(k, _)| !k.get_ref().is_empty()) {
         let path = match prefix {
             "" => key.get_ref().to_string(),
             _ => format!("{prefix}.{}", key.get_ref()),
@@ -182,23 +183,51 @@ fn collect(table: &DeTable<'_>, prefix: &str, out: &mut Vec<Entry>) {
     }
 }
 
-/// The dotted key written at byte `offset`: the narrowest key or value holding it, else the
-/// last key written before it on its line (a value the parser could not read).
-fn key_at(text: &str, entries: &[Entry], offset: usize) -> Option<String> {
+/// The dotted key a problem at `span` is about: the narrowest key or value holding its
+/// start (a table's header as `[name]`, an array of tables' as `[[name]]`), else the last key
+/// written before it on its line (a value the parser could not read), else the key the span
+/// covers (a duplicate, which the tree holds once) or the table enclosing it.
+fn key_at(text: &str, entries: &[Entry], span: Range<usize>) -> Option<String> {
+    let offset = span.start;
     let holds = |r: &Range<usize>| r.start == offset || r.contains(&offset);
     let narrowest = entries
         .iter()
-        .flat_map(|e| [(e, &e.key), (e, &e.value)])
-        .filter(|(_, r)| holds(r))
-        .min_by_key(|(_, r)| r.len());
-    if let Some((entry, _)) = narrowest {
-        return Some(entry.path.clone());
+        .flat_map(|e| {
+            let in_header = e.table && e.value.contains(&e.key.start);
+            [(e, &e.value, e.table), (e, &e.key, in_header)]
+        })
+        .filter(|(_, r, _)| holds(r))
+        .min_by_key(|(_, r, _)| r.len());
+    if let Some((entry, _, header)) = narrowest {
+        return Some(match (header, entry.path.strip_suffix(']')) {
+            (false, _) => entry.path.clone(),
+            (true, Some(element)) => format!("[[{}]]", &element[..element.rfind('[')?]),
+            (true, None) => format!("[{}]", entry.path),
+        });
     }
-    entries
+    let on_line = |start: usize| start <= offset && !text[start..offset].contains('\n');
+    if let Some(e) = entries
         .iter()
-        .filter(|e| e.key.start <= offset && !text[e.key.start..offset].contains('\n'))
+        .filter(|e| on_line(e.key.start))
         .max_by_key(|e| e.key.start)
-        .map(|e| e.path.clone())
+    {
+        return Some(e.path.clone());
+    }
+    let table = entries
+        .iter()
+        .filter(|e| e.table && e.value.start <= offset)
+        .max_by_key(|e| e.value.start)
+        .map(|e| e.path.as_str());
+    let written = text.get(span).unwrap_or("");
+    let bare = !written.is_empty()
+        && written
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    match (table, bare) {
+        (Some(table), true) => Some(format!("{table}.{written}")),
+        (None, true) => Some(written.to_string()),
+        (table, false) => table.map(String::from),
+    }
 }
 
 /// `X` from serde's "missing field `X`".
@@ -277,7 +306,11 @@ mod tests {
     fn keys_are_named_from_the_parsed_tree() {
         assert_eq!(key(DOC, "0.05").as_deref(), Some("period"));
         assert_eq!(key(DOC, "800").as_deref(), Some("camera.f"));
-        assert_eq!(key(DOC, "[camera]").as_deref(), Some("camera"));
+        assert_eq!(key(DOC, "[camera]").as_deref(), Some("[camera]"));
+        assert_eq!(
+            key(DOC, "[[fault]]\nstep = 2").as_deref(),
+            Some("[[fault]]")
+        );
         assert_eq!(key(DOC, "step = 2").as_deref(), Some("fault[1].step"));
         assert_eq!(key(DOC, "[1, 2]").as_deref(), Some("fault[1].lens.d"));
         let source = Source::new(DOC, "f");
