@@ -16,6 +16,7 @@ use vislink::Kinematics;
 use vislink::Rk4;
 use vislink::stream::{Observation, StreamConfig, StreamEstimator};
 use vislink_sim::scenario::Scenario;
+use vislink_sim::world::World;
 
 /// The loop's timing: control period, camera, latency, blackout.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -258,15 +259,7 @@ pub fn run(settings: &Settings, handling: Handling) -> Result<Run, Box<dyn Error
         late_image_times: Vec::new(),
     };
     let steps = (settings.duration / settings.period).round() as usize;
-    let mut out = Run {
-        handling,
-        t: Vec::with_capacity(steps + 1),
-        error: Vec::with_capacity(steps + 1),
-        task_error: Vec::with_capacity(steps + 1),
-        late_image_times: Vec::new(),
-        tick_times: Vec::new(),
-        left_view: None,
-    };
+    let mut out = Run::empty(handling, steps);
     // The true robot, the inputs it holds, the images on their way.
     let mut q = scenario.start.clone();
     let mut q_next = q.clone();
@@ -311,26 +304,58 @@ pub fn run(settings: &Settings, handling: Handling) -> Result<Run, Box<dyn Error
             out.tick_times.push(reading + clock.elapsed());
         }
         // The world over the period: the camera's exposures, then the robot's motion.
-        let end = t + settings.period;
-        while settings.exposure(next_frame) < end {
-            let exposure = settings.exposure(next_frame);
-            robot.advance(&q, &inputs, exposure - t, &mut q_next)?;
-            let mut state = vec![0.0; 3 * points];
-            world.observe(robot.as_ref(), &q_next, exposure, &mut state)?;
-            if !settings.lost(next_frame) {
-                in_flight.push(Frame {
-                    exposure,
-                    arrival: settings.arrival(next_frame),
-                    state,
-                });
-            }
-            next_frame += 1;
-        }
+        let held = (robot.as_ref(), q.as_slice(), inputs.as_slice());
+        expose(settings, world, held, t, &mut next_frame, &mut in_flight)?;
         robot.advance(&q, &inputs, settings.period, &mut q_next)?;
         std::mem::swap(&mut q, &mut q_next);
     }
     out.late_image_times = features.late_image_times;
     Ok(out)
+}
+
+impl Run {
+    /// A run of `handling` with room for `steps + 1` instants and nothing recorded yet.
+    fn empty(handling: Handling, steps: usize) -> Self {
+        Run {
+            handling,
+            t: Vec::with_capacity(steps + 1),
+            error: Vec::with_capacity(steps + 1),
+            task_error: Vec::with_capacity(steps + 1),
+            late_image_times: Vec::new(),
+            tick_times: Vec::new(),
+            left_view: None,
+        }
+    }
+}
+
+/// The camera's exposures during the period from `t`, while `robot` holds `inputs` from the
+/// configuration `q`: each exposed image not lost is put `in_flight` with its arrival time;
+/// `next_frame` counts the exposures.
+fn expose(
+    settings: &Settings,
+    world: &World,
+    (robot, q, inputs): (&dyn Kinematics, &[f64], &[f64]),
+    t: f64,
+    next_frame: &mut usize,
+    in_flight: &mut Vec<Frame>,
+) -> Result<(), Box<dyn Error>> {
+    let end = t + settings.period;
+    let mut q_exposed = q.to_vec();
+    while settings.exposure(*next_frame) < end {
+        let exposure = settings.exposure(*next_frame);
+        robot.advance(q, inputs, exposure - t, &mut q_exposed)?;
+        let mut state = vec![0.0; 3 * world.landmarks.len()];
+        world.observe(robot, &q_exposed, exposure, &mut state)?;
+        if !settings.lost(*next_frame) {
+            in_flight.push(Frame {
+                exposure,
+                arrival: settings.arrival(*next_frame),
+                state,
+            });
+        }
+        *next_frame += 1;
+    }
+    Ok(())
 }
 
 /// The task has converged when the final true `‖s − s*‖` is below this, pixels (the paper

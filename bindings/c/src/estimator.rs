@@ -98,6 +98,44 @@ pub struct VislinkEstimatorInfo {
     pub substeps: usize,
 }
 
+/// Refuses a point count outside `1..=MAX_POINTS` or more sub-steps than the tools allow.
+fn check_sizes(points: usize, substeps: usize) -> Result<(), BindingError> {
+    if points == 0 || points > vislink_replay::MAX_POINTS {
+        return Err(BindingError::invalid(
+            "points",
+            format!("must be 1 to {}, got {points}", vislink_replay::MAX_POINTS),
+        ));
+    }
+    if substeps > rules::MAX_SUBSTEPS {
+        return Err(BindingError::invalid(
+            "substeps_or_0",
+            format!("must be at most {}, got {substeps}", rules::MAX_SUBSTEPS),
+        ));
+    }
+    Ok(())
+}
+
+/// The scheme the caller names, else the setup's `[estimator] scheme`; a filter is refused
+/// (the live estimator integrates, the replay filters).
+fn plain_scheme(scheme: Option<String>, setup: &ReplaySetup) -> Result<String, BindingError> {
+    let Some(scheme) = scheme.or_else(|| setup.scheme.clone()) else {
+        return Err(BindingError::invalid(
+            "scheme_or_null",
+            format!(
+                "{} names no `[estimator] scheme`: pass a scheme name",
+                setup.file
+            ),
+        ));
+    };
+    if noise::predictor(&scheme).is_some() {
+        return Err(BindingError::Unsupported(format!(
+            "scheme `{scheme}` is a filter: the live estimator of the C binding takes a \
+             plain scheme (the replay takes filters)"
+        )));
+    }
+    Ok(scheme)
+}
+
 impl Live {
     /// The estimator of the setup at `setup_path` for `points` points.
     fn create(
@@ -106,18 +144,7 @@ impl Live {
         scheme: Option<String>,
         substeps: usize,
     ) -> Result<Live, BindingError> {
-        if points == 0 || points > vislink_replay::MAX_POINTS {
-            return Err(BindingError::invalid(
-                "points",
-                format!("must be 1 to {}, got {points}", vislink_replay::MAX_POINTS),
-            ));
-        }
-        if substeps > rules::MAX_SUBSTEPS {
-            return Err(BindingError::invalid(
-                "substeps_or_0",
-                format!("must be at most {}, got {substeps}", rules::MAX_SUBSTEPS),
-            ));
-        }
+        check_sizes(points, substeps)?;
         let setup = ReplaySetup::from_file_with(setup_path, &Registry::builtin())?;
         if setup.feature_kind != "points" {
             return Err(BindingError::Unsupported(format!(
@@ -126,24 +153,7 @@ impl Live {
                 setup.file, setup.feature_kind
             )));
         }
-        let scheme = match scheme.or_else(|| setup.scheme.clone()) {
-            Some(s) => s,
-            None => {
-                return Err(BindingError::invalid(
-                    "scheme_or_null",
-                    format!(
-                        "{} names no `[estimator] scheme`: pass a scheme name",
-                        setup.file
-                    ),
-                ));
-            }
-        };
-        if noise::predictor(&scheme).is_some() {
-            return Err(BindingError::Unsupported(format!(
-                "scheme `{scheme}` is a filter: the live estimator of the C binding takes a \
-                 plain scheme (the replay takes filters)"
-            )));
-        }
+        let scheme = plain_scheme(scheme, &setup)?;
         let integrator = setup
             .registry
             .scheme(&scheme)

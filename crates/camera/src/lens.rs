@@ -183,44 +183,14 @@ pub fn newton_undistort_counted<T: Scalar, L: Lens<T> + ?Sized>(
             }
             return Ok(((x, y), iteration - 1));
         }
-        let [[a, b], [c, d]] = lens.jacobian(x, y);
-        let determinant = a * d - b * c;
-        let magnitude = (a.abs() + b.abs()) * (c.abs() + d.abs());
-        if !determinant.is_finite()
-            || determinant.abs() <= T::of(16.0) * T::default_epsilon() * magnitude
-        {
-            return Err(failure(CameraError::SingularJacobian {
-                lens: lens.name(),
-                xd: xd.as_f64(),
-                yd: yd.as_f64(),
-                x: x.as_f64(),
-                y: y.as_f64(),
-                determinant: determinant.as_f64(),
-            }));
-        }
-        let (dx, dy) = (
-            (d * fx - b * fy) / determinant,
-            (a * fy - c * fx) / determinant,
-        );
         let before = norm_inf(fx, fy);
         let scale = T::one().max(norm_inf(x, y));
-        let mut t = T::one();
-        let mut decreased = false;
-        let (mut nx, mut ny, mut gx, mut gy) = (x, y, fx, fy);
-        for _ in 0..30 {
-            (nx, ny) = (x - t * dx, y - t * dy);
-            (gx, gy) = residual(nx, ny);
-            if norm_inf(gx, gy) < before {
-                decreased = true;
-                break;
-            }
-            t *= T::of(0.5);
-        }
-        let converged = if decreased {
-            last_step = t * norm_inf(dx, dy);
-            (x, y, fx, fy) = (nx, ny, gx, gy);
+        let step = damped_step(lens, (xd, yd), (x, y), (fx, fy)).map_err(failure)?;
+        let converged = if let Some(step) = &step {
+            last_step = step.t * step.length;
+            ((x, y), (fx, fy)) = (step.point, step.residual);
             // Only a full Newton step measures the distance to the root.
-            t == T::one() && last_step <= tolerance * scale
+            step.t == T::one() && last_step <= tolerance * scale
         } else {
             // No step along δ decreases the residual: it is at its rounding floor.
             before <= T::of(1024.0) * T::default_epsilon() * scale
@@ -232,7 +202,7 @@ pub fn newton_undistort_counted<T: Scalar, L: Lens<T> + ?Sized>(
             let (x, y) = crate::camera::finite("undistorting", lens.name(), (xd, yd), (x, y))?;
             return Ok(((x, y), iteration));
         }
-        if !decreased || !last_step.is_finite() {
+        if step.is_none() || !last_step.is_finite() {
             break;
         }
     }
@@ -243,6 +213,66 @@ pub fn newton_undistort_counted<T: Scalar, L: Lens<T> + ?Sized>(
         iterations,
         last_step: last_step.as_f64(),
     }))
+}
+
+/// A damped Newton step of the undistortion: the new point and its residual, the damping
+/// `t` and the full step's length `|δ|∞`.
+struct DampedStep<T> {
+    point: (T, T),
+    residual: (T, T),
+    t: T,
+    length: T,
+}
+
+/// One Newton step of `distort(x, y) = (xd, yd)` from `(x, y)`, whose residual is
+/// `(fx, fy)`: the direction `δ = J⁻¹ f`, then `t` halved from 1 (at most 30 times) until the
+/// residual's max norm decreases; `None` if it never does.
+///
+/// # Errors
+/// [`CameraError::SingularJacobian`] where the Jacobian's determinant is not finite or
+/// below 16 ε of its scale.
+fn damped_step<T: Scalar, L: Lens<T> + ?Sized>(
+    lens: &L,
+    (xd, yd): (T, T),
+    (x, y): (T, T),
+    (fx, fy): (T, T),
+) -> Result<Option<DampedStep<T>>, CameraError> {
+    let [[a, b], [c, d]] = lens.jacobian(x, y);
+    let determinant = a * d - b * c;
+    let magnitude = (a.abs() + b.abs()) * (c.abs() + d.abs());
+    if !determinant.is_finite()
+        || determinant.abs() <= T::of(16.0) * T::default_epsilon() * magnitude
+    {
+        return Err(CameraError::SingularJacobian {
+            lens: lens.name(),
+            xd: xd.as_f64(),
+            yd: yd.as_f64(),
+            x: x.as_f64(),
+            y: y.as_f64(),
+            determinant: determinant.as_f64(),
+        });
+    }
+    let (dx, dy) = (
+        (d * fx - b * fy) / determinant,
+        (a * fy - c * fx) / determinant,
+    );
+    let before = norm_inf(fx, fy);
+    let mut t = T::one();
+    for _ in 0..30 {
+        let (nx, ny) = (x - t * dx, y - t * dy);
+        let (u, v) = lens.distort(nx, ny);
+        let (gx, gy) = (u - xd, v - yd);
+        if norm_inf(gx, gy) < before {
+            return Ok(Some(DampedStep {
+                point: (nx, ny),
+                residual: (gx, gy),
+                t,
+                length: norm_inf(dx, dy),
+            }));
+        }
+        t *= T::of(0.5);
+    }
+    Ok(None)
 }
 
 /// The identity lens: `(xd, yd) = (x, y)`, the ideal pinhole.

@@ -131,10 +131,6 @@ impl Output {
     /// [`FileError::Io`] if the temporary file cannot be created.
     pub fn create(path: &Path, inputs: &[Input<'_>]) -> Result<Output, FileError> {
         let name = path.display().to_string();
-        let not_writable = |kind| FileError::NotWritable {
-            path: name.clone(),
-            kind,
-        };
         if path.as_os_str().is_empty() {
             return Err(FileError::NoFolder {
                 path: "''".into(),
@@ -143,83 +139,99 @@ impl Output {
             });
         }
         match std::fs::metadata(path) {
-            Ok(meta) => {
-                for input in inputs {
-                    if let Ok(m) = std::fs::metadata(input.path)
-                        && same_file(&m, &meta)
-                    {
-                        return Err(FileError::IsInput {
-                            path: name,
-                            role: input.role.to_string(),
-                            input: input.path.display().to_string(),
-                        });
-                    }
-                }
-                if meta.is_dir() {
-                    Err(not_writable("a directory"))
-                } else if meta.is_file() {
-                    if meta.permissions().readonly() {
-                        return Err(not_writable("a read-only file"));
-                    }
-                    let target = if path.is_symlink() {
-                        std::fs::canonicalize(path).map_err(|source| FileError::Io {
-                            path: name.clone(),
-                            action: "follow the symbolic link",
-                            source,
-                        })?
-                    } else {
-                        path.to_path_buf()
-                    };
-                    Output::replacing(target, name, Some(meta.permissions()))
-                } else if is_fifo(&meta) {
-                    Output::streaming(path, name)
-                } else if is_char_device(&meta) {
-                    let output = Output::streaming(path, name.clone())?;
-                    match &output.sink {
-                        Sink::Stream(w) if w.get_ref().is_terminal() => Ok(output),
-                        _ => Err(not_writable(
-                            "a device, not a regular file, a pipe or a terminal",
-                        )),
-                    }
-                } else {
-                    Err(not_writable(
-                        "not a regular file, a pipe or a terminal (a socket or a block device)",
-                    ))
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                if path.is_symlink() {
-                    return Err(not_writable("a symbolic link to a missing file"));
-                }
-                let folder = match path.parent() {
-                    Some(p) if !p.as_os_str().is_empty() => p,
-                    _ => Path::new("."),
-                };
-                match std::fs::metadata(folder) {
-                    Ok(m) if m.is_dir() => {}
-                    Ok(_) => {
-                        return Err(FileError::NoFolder {
-                            path: name,
-                            folder: folder.display().to_string(),
-                            problem: "is not a folder",
-                        });
-                    }
-                    Err(_) => {
-                        return Err(FileError::NoFolder {
-                            path: name,
-                            folder: folder.display().to_string(),
-                            problem: "does not exist",
-                        });
-                    }
-                }
-                Output::replacing(path.to_path_buf(), name, new_file_permissions())
-            }
+            Ok(meta) => Output::over_existing(path, name, &meta, inputs),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Output::new_file(path, name),
             Err(source) => Err(FileError::Io {
                 path: name,
                 action: "look at the output",
                 source,
             }),
         }
+    }
+
+    /// [`create`](Output::create) where something exists at `path` (its metadata `meta`):
+    /// refused if it is one of the `inputs`, a directory, a read-only file or neither a
+    /// regular file, a pipe nor a terminal.
+    fn over_existing(
+        path: &Path,
+        name: String,
+        meta: &std::fs::Metadata,
+        inputs: &[Input<'_>],
+    ) -> Result<Output, FileError> {
+        let not_writable = |kind| FileError::NotWritable {
+            path: name.clone(),
+            kind,
+        };
+        for input in inputs {
+            if let Ok(m) = std::fs::metadata(input.path)
+                && same_file(&m, meta)
+            {
+                return Err(FileError::IsInput {
+                    path: name,
+                    role: input.role.to_string(),
+                    input: input.path.display().to_string(),
+                });
+            }
+        }
+        if meta.is_dir() {
+            Err(not_writable("a directory"))
+        } else if meta.is_file() {
+            if meta.permissions().readonly() {
+                return Err(not_writable("a read-only file"));
+            }
+            let target = if path.is_symlink() {
+                std::fs::canonicalize(path).map_err(|source| FileError::Io {
+                    path: name.clone(),
+                    action: "follow the symbolic link",
+                    source,
+                })?
+            } else {
+                path.to_path_buf()
+            };
+            Output::replacing(target, name, Some(meta.permissions()))
+        } else if is_fifo(meta) {
+            Output::streaming(path, name)
+        } else if is_char_device(meta) {
+            let output = Output::streaming(path, name.clone())?;
+            match &output.sink {
+                Sink::Stream(w) if w.get_ref().is_terminal() => Ok(output),
+                _ => Err(not_writable(
+                    "a device, not a regular file, a pipe or a terminal",
+                )),
+            }
+        } else {
+            Err(not_writable(
+                "not a regular file, a pipe or a terminal (a socket or a block device)",
+            ))
+        }
+    }
+
+    /// [`create`](Output::create) where nothing exists at `path`: its folder must exist and
+    /// `path` must not be a dangling symbolic link.
+    fn new_file(path: &Path, name: String) -> Result<Output, FileError> {
+        if path.is_symlink() {
+            return Err(FileError::NotWritable {
+                path: name,
+                kind: "a symbolic link to a missing file",
+            });
+        }
+        let folder = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let problem = match std::fs::metadata(folder) {
+            Ok(m) if m.is_dir() => None,
+            Ok(_) => Some("is not a folder"),
+            Err(_) => Some("does not exist"),
+        };
+        if let Some(problem) = problem {
+            return Err(FileError::NoFolder {
+                path: name,
+                folder: folder.display().to_string(),
+                problem,
+            });
+        }
+        Output::replacing(path.to_path_buf(), name, new_file_permissions())
     }
 
     fn replacing(

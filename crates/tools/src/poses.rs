@@ -169,65 +169,12 @@ pub fn write_inputs(
     };
     let mut buffer = Vec::with_capacity(256);
     let mut line = 0;
-    loop {
-        buffer.clear();
-        let read = std::io::Read::take(&mut *poses, MAX_LINE as u64 + 1)
-            .read_until(b'\n', &mut buffer)
-            .map_err(|e| error(file, line + 1, None, format!("could not read it: {e}")))?;
-        if read == 0 {
-            break;
-        }
-        line += 1;
-        if buffer.len() > MAX_LINE {
-            return Err(error(
-                file,
-                line,
-                None,
-                format!("the line is longer than {MAX_LINE} bytes"),
-            ));
-        }
-        let text = std::str::from_utf8(&buffer).map_err(|e| {
-            error(
-                file,
-                line,
-                None,
-                format!("not UTF-8 text (byte {})", e.valid_up_to() + 1),
-            )
-        })?;
-        let text = text.trim_end_matches(['\n', '\r']);
-        if text.trim().is_empty() || text.trim_start().starts_with('#') {
-            continue;
-        }
+    while let Some(text) = next_pose_line(poses, &mut buffer, file, &mut line)? {
         let pose = parse(file, line, text)?;
         match &previous {
             None => summary.t_first = pose.t,
             Some(p) => {
-                if pose.t <= p.t {
-                    return Err(error(
-                        file,
-                        line,
-                        Some(column_of(text, 0)),
-                        format!(
-                            "t = {} s does not increase (line {}: t = {} s)",
-                            Short(pose.t),
-                            p.line,
-                            Short(p.t)
-                        ),
-                    ));
-                }
-                let twist = twist_between(&p.pose, &pose.pose, pose.t - p.t);
-                if !(twist.linear.iter().chain(twist.angular.iter())).all(|x| x.is_finite()) {
-                    return Err(error(
-                        file,
-                        line,
-                        None,
-                        format!(
-                            "the twist from line {} is not finite (a time step of {} s)",
-                            p.line,
-                            Short(pose.t - p.t)
-                        ),
-                    ));
-                }
+                let twist = twist_to(p, &pose, file, (line, text))?;
                 row(out, p.t, &twist).map_err(write)?;
                 last_twist = Some(twist);
             }
@@ -251,6 +198,85 @@ pub fn write_inputs(
         }
     }
     Ok(summary)
+}
+
+/// The next line of the poses file that holds a pose (blank lines and `#` comments skipped),
+/// without its line ending; `line` counts the lines read. `None` at the end of the file.
+fn next_pose_line<'b>(
+    poses: &mut dyn BufRead,
+    buffer: &'b mut Vec<u8>,
+    file: &str,
+    line: &mut usize,
+) -> Result<Option<&'b str>, ToolsError> {
+    loop {
+        buffer.clear();
+        let read = std::io::Read::take(&mut *poses, MAX_LINE as u64 + 1)
+            .read_until(b'\n', buffer)
+            .map_err(|e| error(file, *line + 1, None, format!("could not read it: {e}")))?;
+        if read == 0 {
+            return Ok(None);
+        }
+        *line += 1;
+        if buffer.len() > MAX_LINE {
+            return Err(error(
+                file,
+                *line,
+                None,
+                format!("the line is longer than {MAX_LINE} bytes"),
+            ));
+        }
+        let text = std::str::from_utf8(buffer).map_err(|e| {
+            error(
+                file,
+                *line,
+                None,
+                format!("not UTF-8 text (byte {})", e.valid_up_to() + 1),
+            )
+        })?;
+        let text = text.trim_end_matches(['\n', '\r']);
+        if !(text.trim().is_empty() || text.trim_start().starts_with('#')) {
+            // Re-borrowed for the caller: the buffer is not touched until the next call.
+            let text = std::str::from_utf8(&buffer[..text.len()]).unwrap_or_default();
+            return Ok(Some(text));
+        }
+    }
+}
+
+/// The camera's body twist from pose `p` to `pose` (read at `line`, whose text is `text`):
+/// refused if the time does not increase or the twist is not finite.
+fn twist_to(
+    p: &Pose,
+    pose: &Pose,
+    file: &str,
+    (line, text): (usize, &str),
+) -> Result<vislink_core::Twist, ToolsError> {
+    if pose.t <= p.t {
+        return Err(error(
+            file,
+            line,
+            Some(column_of(text, 0)),
+            format!(
+                "t = {} s does not increase (line {}: t = {} s)",
+                Short(pose.t),
+                p.line,
+                Short(p.t)
+            ),
+        ));
+    }
+    let twist = twist_between(&p.pose, &pose.pose, pose.t - p.t);
+    if !(twist.linear.iter().chain(twist.angular.iter())).all(|x| x.is_finite()) {
+        return Err(error(
+            file,
+            line,
+            None,
+            format!(
+                "the twist from line {} is not finite (a time step of {} s)",
+                p.line,
+                Short(pose.t - p.t)
+            ),
+        ));
+    }
+    Ok(twist)
 }
 
 #[cfg(test)]
