@@ -336,7 +336,7 @@ fn the_memory_limit_goes_before_or_after_the_command() {
 }
 
 #[test]
-fn a_stream_replay_of_600_filter_tracks_is_refused_under_64_mib_at_the_image() {
+fn a_stream_replay_of_600_filter_tracks_fits_64_mib_and_is_refused_under_16_mib() {
     let f = Files::new();
     let mut tracks = String::from("t,id,X,Y,Z\n");
     for k in 0..3 {
@@ -359,22 +359,27 @@ fn a_stream_replay_of_600_filter_tracks_is_refused_under_64_mib_at_the_image() {
             "--scheme".as_ref(),
             "ekf".as_ref(),
             "--max-memory".as_ref(),
-            "64M".as_ref(),
+            "16M".as_ref(),
         ])
         .unwrap_err();
     assert!(
         e.contains("tracks.csv: line 2:")
-            && e.contains("600 live tracks with the filter's covariance")
-            && e.contains("limit of 64.0 MiB"),
+            && e.contains("600 live tracks")
+            && e.contains("limit of 16.0 MiB"),
         "{e}"
     );
     assert!(f.outputs().is_empty(), "{:?}", f.outputs());
-    // The same tracks with a plain scheme fit easily.
-    f.streams(&[
-        "--out".as_ref(),
-        os(&est),
-        "--max-memory".as_ref(),
-        "64M".as_ref(),
-    ])
-    .unwrap();
+    // Under 64 MiB the filter's per-track blocks fit (the replay's capacity follows the
+    // limit), and so do the same tracks with a plain scheme.
+    for scheme in ["ekf", "rk4"] {
+        f.streams(&[
+            "--out".as_ref(),
+            os(&est),
+            "--scheme".as_ref(),
+            scheme.as_ref(),
+            "--max-memory".as_ref(),
+            "64M".as_ref(),
+        ])
+        .unwrap();
+    }
 }
