@@ -26,8 +26,7 @@
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
 //! | [`filter`] | `vislink-filter` | the extended Kalman filter over the same traits |
 //! | [`tools`] | `vislink-tools` | the registry of schemes, robots and features by name; plug-in tables; the `[noise]` table |
-//! | [`replay`] | `vislink-replay` | the replay of a recorded robot log |
-//! | [`sim`] | `vislink-sim` | exact world, convergence harness, the paper's closed-loop experiment and its studies |
+//! | [`stream`] | `vislink-stream` | the live estimator of timestamped streams: tracks, images at their exposure, re-acquisition |
 //! | [`io`] | `vislink-io` | outputs written whole, never over an input; bounded reads |
 //!
 //! The most used items are also at the top level.

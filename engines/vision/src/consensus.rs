@@ -50,7 +50,7 @@ impl ImageMotion {
     }
 
     /// The common motion taking each prediction `p` to its best candidate `c` of `pairs`:
-    /// the identity below 3 pairs, the median shift below [`AFFINE_MIN`], else the trimmed
+    /// the identity below 3 pairs, the median shift below 8 pairs, else the trimmed
     /// affine fit when it explains more pairs (within 2 px) than the median shift.
     pub fn fit(pairs: &[Pair]) -> Self {
         if pairs.len() < 3 {
