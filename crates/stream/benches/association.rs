@@ -8,14 +8,14 @@
 //! - `reacquire/800x800-drifted`: the same 800 detections moved by a common 40 px shift and
 //!   a 2° roll, which the common motion must find.
 //!
-//! `cargo bench -p vislink-benches --bench association`
+//! `cargo bench -p vislink-stream --bench association`
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use std::sync::Arc;
-use vislink::Camera;
-use vislink::integrators::Rk4;
-use vislink::robots::FreeCamera;
-use vislink::stream::{Observation, StreamConfig, StreamEstimator};
+use vislink_core::Camera;
+use vislink_integrators::Rk4;
+use vislink_robots::FreeCamera;
+use vislink_stream::{Observation, StreamConfig, StreamEstimator};
 
 /// A small deterministic generator (xorshift64), uniform in [0, 1).
 struct Uniform(u64);
