@@ -62,12 +62,12 @@ const MAX_INPUT: usize = 100_000;
 /// The most allocations a reader may make on an input of `len` bytes, and the most bytes
 /// they may ask for: in proportion to the input, whatever the numbers written in it (a
 /// point column `X99999999999999` once sized a buffer by its index). Measured on the
-/// targets: about 2 allocations per byte of a TOML file (the `toml` parser's tree with its
-/// spans, parsed again to place an error at its key: 14,543 on 6,771 bytes), and 2.6 MB
-/// asked for (in total, growing strings included) on the longest inputs (50 kB); the bound
-/// leaves twice that.
+/// targets: about 2 allocations per byte of a TOML file and up to ~540 bytes asked for per
+/// byte (a file of `=` signs: the `toml` parser recovers from an error at every byte, and the
+/// tree with its spans is parsed again to place the first error at its key: 12,407
+/// allocations and 2.4 MB on 4,382 bytes); the bounds leave about twice that.
 fn allocation_bounds(len: usize) -> (u64, u64) {
-    (1_000 + 4 * len as u64, (1 << 20) + 256 * len as u64)
+    (1_000 + 4 * len as u64, (1 << 20) + 1024 * len as u64)
 }
 
 /// The most evaluations of `φ` one log row (a control period of `substeps` sub-steps) may
