@@ -420,19 +420,21 @@ impl Search<'_> {
         let g = self.config.gate_px;
         let ratio = self.config.ambiguity_ratio;
         let d = self.detections[j];
+        // Squared distances in the scan (the order is the same), one root at the end.
         let (mut first, mut second) = ((usize::MAX, f64::INFINITY), f64::INFINITY);
         self.grid
             .within(inverse.apply(d), SHRINK * g / ratio, |i, _| {
                 let q = c.apply(self.predicted[i]);
-                let e = (q.0 - d.0).hypot(q.1 - d.1);
-                if e < first.1 {
+                let e2 = (q.0 - d.0).powi(2) + (q.1 - d.1).powi(2);
+                if e2 < first.1 {
                     second = first.1;
-                    first = (i, e);
-                } else if e < second {
-                    second = e;
+                    first = (i, e2);
+                } else if e2 < second {
+                    second = e2;
                 }
             });
-        (first.1 <= g && (ratio >= 1.0 || first.1 < ratio * second)).then_some(first)
+        let (e, second) = (first.1.sqrt(), second.sqrt());
+        (e <= g && (ratio >= 1.0 || e < ratio * second)).then_some((first.0, e))
     }
 
     /// The score of `c` over the detections `which` (see the module's documentation): each
