@@ -17,7 +17,7 @@ LOGS = [
     ("scenarios/replay-example/noisy-setup.toml", "scenarios/replay-example/noisy-log.csv"),
     ("scenarios/calibrated-example/setup.toml", "scenarios/calibrated-example/log.csv"),
 ]
-TRACKS = ROOT / "crates/replay/tests/data/tum-fr1-rpy-klt"
+TRACKS = ROOT / "engines/replay/tests/data/tum-fr1-rpy-klt"
 
 
 @pytest.mark.parametrize("setup,log", LOGS)

@@ -1,6 +1,6 @@
 //! The `vislink` command line run in this process, as its binary runs it: the same
 //! arguments, exit code and the standard output and error it would print. The binary itself
-//! is run as a process by the command line's own tests (`crates/cli/tests`), the package
+//! is run as a process by the command line's own tests (`apps/cli/tests`), the package
 //! that has it.
 
 use std::ffi::{OsStr, OsString};

@@ -10,7 +10,7 @@ fn the_checked_in_header_is_up_to_date() {
     let crate_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let header = crate_dir.join("../../include/vislink.h");
     let config = cbindgen::Config::from_file(crate_dir.join("cbindgen.toml"))
-        .expect("bindings/c/cbindgen.toml is readable");
+        .expect("apps/c/cbindgen.toml is readable");
     let bindings = cbindgen::Builder::new()
         .with_crate(&crate_dir)
         .with_config(config)

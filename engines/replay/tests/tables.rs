@@ -41,7 +41,7 @@ fn every_bundled_log_round_trips_bit_for_bit() {
 
 #[test]
 fn the_bundled_tracks_round_trip_to_the_same_numbers() {
-    let dir = "crates/replay/tests/data/tum-fr1-rpy-klt";
+    let dir = "engines/replay/tests/data/tum-fr1-rpy-klt";
     let setup = ReplaySetup::from_file(&repository(&format!("{dir}/setup.toml"))).unwrap();
     let text = std::fs::read(repository(&format!("{dir}/TRACKS.csv"))).unwrap();
     let table = read_tracks(&setup, text.as_slice(), "TRACKS.csv").unwrap();
