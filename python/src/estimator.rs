@@ -10,8 +10,8 @@ use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
 use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics};
-use vislink_replay::ReplaySetup;
-use vislink_tools::{Registry, noise, rules};
+use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_points};
+use vislink_tools::{Registry, noise};
 
 /// The estimator and the buffers its calls reuse.
 struct Live {
@@ -52,39 +52,39 @@ pub(crate) fn refusal(
     error
 }
 
+/// A refusal of the shared live builder in Python's terms: the argument named as in the
+/// call (`points`, `substeps`), the message of the setup otherwise.
+fn live_error(error: ReplayError) -> PyErr {
+    match error {
+        ReplayError::LiveArgument {
+            argument: argument @ (LiveArgument::Points | LiveArgument::Substeps),
+            message,
+        } => {
+            let name = if argument == LiveArgument::Points {
+                "points"
+            } else {
+                "substeps"
+            };
+            fail(format!("`{name}` {message}"))
+        }
+        other => fail(other),
+    }
+}
+
 /// `points` is 1 to the replay's limit.
 pub(crate) fn check_points(points: usize) -> PyResult<()> {
-    if points == 0 || points > vislink_replay::MAX_POINTS {
-        return Err(fail(format!(
-            "`points` must be 1 to {}, got {points}",
-            vislink_replay::MAX_POINTS
-        )));
-    }
-    Ok(())
+    vislink_replay::check_live_points(points).map_err(live_error)
 }
 
 /// `substeps`, if given, is 1 to the tools' limit.
 pub(crate) fn check_substeps(substeps: Option<usize>) -> PyResult<()> {
-    if substeps.is_some_and(|n| n == 0 || n > rules::MAX_SUBSTEPS) {
-        return Err(fail(format!(
-            "`substeps` must be 1 to {}, got {}",
-            rules::MAX_SUBSTEPS,
-            substeps.unwrap_or(0)
-        )));
-    }
-    Ok(())
+    vislink_replay::check_live_substeps(substeps).map_err(live_error)
 }
 
 /// The setup's feature is the image points the live classes take (`what`: `estimator`,
 /// `filter`).
 pub(crate) fn check_points_feature(setup: &ReplaySetup, what: &str) -> PyResult<()> {
-    if setup.feature_kind != "points" {
-        return Err(fail(format!(
-            "{}: the live {what} takes `points`, not the feature kind `{}`",
-            setup.file, setup.feature_kind
-        )));
-    }
-    Ok(())
+    vislink_replay::check_live_feature(setup, what).map_err(live_error)
 }
 
 /// The setup text of a robot kind with its parameters, a camera of focal length `f` and a
@@ -183,39 +183,14 @@ impl Estimator {
         scheme: Option<String>,
         substeps: Option<usize>,
     ) -> PyResult<Self> {
-        check_points(points)?;
-        check_points_feature(setup, "estimator")?;
-        let Some(scheme) = scheme.or_else(|| setup.scheme.clone()) else {
-            return Err(fail(format!(
-                "{} names no `[estimator] scheme`: pass a scheme name",
-                setup.file
-            )));
-        };
-        if noise::predictor(&scheme).is_some() {
-            return Err(fail(format!(
-                "scheme `{scheme}` is a filter: the live estimator takes a plain scheme (the \
-                 replay takes filters)"
-            )));
-        }
-        let integrator = setup.registry.scheme(&scheme).map_err(fail)?;
-        // The columns a log of these points has: the feature sizes itself from them, as in a
-        // replay.
-        let columns: Vec<String> = (1..=points)
-            .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
-            .collect();
-        let feature = setup.feature(&columns).map_err(fail)?;
-        let config = EstimatorConfig {
-            substeps: substeps.unwrap_or(setup.substeps),
-            twist_mode: setup.twist_mode,
-        };
-        let kinematics = Box::new(setup.robot.kinematics.clone());
-        let estimator =
-            vislink_core::Estimator::new(feature, kinematics, integrator, config).map_err(fail)?;
+        let LivePoints {
+            estimator, start, ..
+        } = live_points(setup, points, scheme.as_deref(), substeps).map_err(live_error)?;
         Ok(Estimator {
             live: Mutex::new(Live {
                 estimator,
                 points,
-                start: setup.robot.start.clone(),
+                start,
                 values: vec![0.0; 3 * points],
                 mask: vec![false; 3 * points],
                 callbacks: ErrorSlot::default(),

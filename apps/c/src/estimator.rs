@@ -6,9 +6,9 @@ use crate::handles::{self, Handles};
 use crate::pointers::{self, expect_len, write_values};
 use std::ffi::c_char;
 use vislink_core::text::Short;
-use vislink_core::{CoreError, EstimateStatus, Estimator, EstimatorConfig};
-use vislink_replay::ReplaySetup;
-use vislink_tools::{Registry, noise, rules};
+use vislink_core::{CoreError, EstimateStatus, Estimator};
+use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_points};
+use vislink_tools::Registry;
 
 /// A live estimator of `points` image points with their depths (opaque to C).
 ///
@@ -98,42 +98,21 @@ pub struct VislinkEstimatorInfo {
     pub substeps: usize,
 }
 
-/// Refuses a point count outside `1..=MAX_POINTS` or more sub-steps than the tools allow.
-fn check_sizes(points: usize, substeps: usize) -> Result<(), BindingError> {
-    if points == 0 || points > vislink_replay::MAX_POINTS {
-        return Err(BindingError::invalid(
-            "points",
-            format!("must be 1 to {}, got {points}", vislink_replay::MAX_POINTS),
-        ));
+/// A refusal of the shared builder in the C declaration's terms: its argument names, the
+/// unsupported setups as `VISLINK_STATUS_UNSUPPORTED`.
+fn live_error(error: ReplayError) -> BindingError {
+    match error {
+        ReplayError::LiveArgument { argument, message } => BindingError::invalid(
+            match argument {
+                LiveArgument::Points => "points",
+                LiveArgument::Scheme => "scheme_or_null",
+                LiveArgument::Substeps => "substeps_or_0",
+            },
+            message,
+        ),
+        ReplayError::LiveUnsupported(message) => BindingError::Unsupported(message),
+        other => BindingError::Replay(other),
     }
-    if substeps > rules::MAX_SUBSTEPS {
-        return Err(BindingError::invalid(
-            "substeps_or_0",
-            format!("must be at most {}, got {substeps}", rules::MAX_SUBSTEPS),
-        ));
-    }
-    Ok(())
-}
-
-/// The scheme the caller names, else the setup's `[estimator] scheme`; a filter is refused
-/// (the live estimator integrates, the replay filters).
-fn plain_scheme(scheme: Option<String>, setup: &ReplaySetup) -> Result<String, BindingError> {
-    let Some(scheme) = scheme.or_else(|| setup.scheme.clone()) else {
-        return Err(BindingError::invalid(
-            "scheme_or_null",
-            format!(
-                "{} names no `[estimator] scheme`: pass a scheme name",
-                setup.file
-            ),
-        ));
-    };
-    if noise::predictor(&scheme).is_some() {
-        return Err(BindingError::Unsupported(format!(
-            "scheme `{scheme}` is a filter: the live estimator of the C binding takes a \
-             plain scheme (the replay takes filters)"
-        )));
-    }
-    Ok(scheme)
 }
 
 impl Live {
@@ -144,48 +123,19 @@ impl Live {
         scheme: Option<String>,
         substeps: usize,
     ) -> Result<Live, BindingError> {
-        check_sizes(points, substeps)?;
+        // The sizes are refused before the setup is read; 0 sub-steps are the setup's.
+        let substeps = (substeps != 0).then_some(substeps);
+        vislink_replay::check_live_points(points).map_err(live_error)?;
+        vislink_replay::check_live_substeps(substeps).map_err(live_error)?;
         let setup = ReplaySetup::from_file_with(setup_path, &Registry::builtin())?;
-        if setup.feature_kind != "points" {
-            return Err(BindingError::Unsupported(format!(
-                "{}: the live estimator of the C binding takes `points`, not the feature \
-                 kind `{}`",
-                setup.file, setup.feature_kind
-            )));
-        }
-        let scheme = plain_scheme(scheme, &setup)?;
-        let integrator = setup
-            .registry
-            .scheme(&scheme)
-            .map_err(|e| BindingError::invalid("scheme_or_null", e.to_string()))?;
-        // The columns a log of these points has: the feature sizes itself from them, as in a
-        // replay.
-        let columns: Vec<String> = (1..=points)
-            .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
-            .collect();
-        let feature = setup.feature(&columns)?;
-        if feature.dim() != 3 * points {
-            return Err(BindingError::Unsupported(format!(
-                "the setup's feature has {} components, not 3 per point",
-                feature.dim()
-            )));
-        }
-        let config = EstimatorConfig {
-            substeps: if substeps == 0 {
-                setup.substeps
-            } else {
-                substeps
-            },
-            twist_mode: setup.twist_mode,
-        };
-        let kinematics = Box::new(setup.robot.kinematics.clone());
-        let estimator = Estimator::new(feature, kinematics, integrator, config)
-            .map_err(|e| BindingError::invalid("substeps_or_0", e.to_string()))?;
-        let configuration = setup.robot.start.len();
+        let LivePoints {
+            estimator, start, ..
+        } = live_points(&setup, points, scheme.as_deref(), substeps).map_err(live_error)?;
+        let configuration = start.len();
         Ok(Live {
             estimator,
             points,
-            start: setup.robot.start.clone(),
+            start,
             values: vec![0.0; 3 * points],
             mask: vec![false; 3 * points],
             before: vec![0.0; 3 * points],

@@ -398,6 +398,19 @@ pub enum ReplayError {
         /// The writer's error.
         message: String,
     },
+    /// A live estimator's constructor argument is invalid ([`crate::live_points`]): the
+    /// binding names the argument in its own terms.
+    #[error("{message}")]
+    LiveArgument {
+        /// Which argument.
+        argument: crate::LiveArgument,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The setup asks for what a live estimator does not do (a feature other than points,
+    /// a filter scheme).
+    #[error("{0}")]
+    LiveUnsupported(String),
 }
 
 /// `A and B`, `A, B and C`.

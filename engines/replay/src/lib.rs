@@ -148,6 +148,7 @@
 
 mod error;
 mod estimates;
+mod live;
 mod log;
 mod log_writer;
 mod pixels;
@@ -156,6 +157,10 @@ mod streams;
 mod tables;
 
 pub use error::{Column, LogProblem, ReplayError};
+pub use live::{
+    LiveArgument, LivePoints, check_live_feature, check_live_points, check_live_substeps,
+    live_points,
+};
 pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
 
 /// The farthest an observed image position may be from the principal point, in focal
