@@ -25,6 +25,22 @@ fn open(path: &Path, action: &'static str) -> Result<File, ReplayError> {
     })
 }
 
+/// The table at `path` read by the replay's reader `read` for the setup at `setup`, with
+/// the GIL released.
+fn read_with<T: Send>(
+    py: Python<'_>,
+    path: &Path,
+    setup: &Path,
+    action: &'static str,
+    read: impl FnOnce(&ReplaySetup, File, &str) -> Result<T, ReplayError> + Send,
+) -> PyResult<T> {
+    py.detach(|| {
+        let setup = setup_at(setup)?;
+        read(&setup, open(path, action)?, &path.display().to_string())
+    })
+    .map_err(fail)
+}
+
 /// Writes `text` to `path` through a [`vislink_io::Output`] (written aside, renamed at the
 /// end), the setup guarded against being overwritten.
 fn write_to(
@@ -61,13 +77,7 @@ pub(crate) fn read_log<'py>(
     path: PathBuf,
     setup: PathBuf,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let table = py
-        .detach(|| {
-            let setup = setup_at(&setup)?;
-            let name = path.display().to_string();
-            vislink_replay::read_log(&setup, open(&path, "open the log")?, &name)
-        })
-        .map_err(fail)?;
+    let table = read_with(py, &path, &setup, "open the log", vislink_replay::read_log)?;
     let out = PyDict::new(py);
     let width = table.columns.len();
     for (j, name) in table.columns.iter().enumerate() {
@@ -153,13 +163,13 @@ pub(crate) fn read_tracks<'py>(
     path: PathBuf,
     setup: PathBuf,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let table = py
-        .detach(|| {
-            let setup = setup_at(&setup)?;
-            let name = path.display().to_string();
-            vislink_replay::read_tracks(&setup, open(&path, "open the tracks")?, &name)
-        })
-        .map_err(fail)?;
+    let table = read_with(
+        py,
+        &path,
+        &setup,
+        "open the tracks",
+        vislink_replay::read_tracks,
+    )?;
     let out = PyDict::new(py);
     let width = table.columns.len();
     for (j, name) in table.columns.iter().enumerate() {
