@@ -1,4 +1,4 @@
-//! Issue 11 in the closed loop: noisy images and odometry, the `ekf` scheme against the plain
+//! Noisy images and odometry in the closed loop: the `ekf` scheme against the plain
 //! reconstruction over 100 seeds, depth from motion, injected faults, the `[noise]` and
 //! `[[fault]]` tables' errors, the 1-σ ellipses. The truth is the exact world of the
 //! simulator (landmarks reprojected exactly under the exact motion).
@@ -484,4 +484,52 @@ fn the_noise_study_refuses_zero_seeds_and_a_scenario_without_noise() {
     let e = vislink_cli::run(["noise", "--seeds", "0"], &mut out).unwrap_err();
     assert!(matches!(e, vislink_cli::CliError::Arguments(_)), "{e}");
     assert!(e.to_string().contains("0 is not in 1..=100000"), "{e}");
+}
+
+/// A registered `[reconstruct]` feature alongside sees the noisy images too: each of its
+/// points' images moved by a Gaussian σ per axis (the point moved in its own depth plane),
+/// so after the last image its reconstruction starts from a feature σ off and the largest
+/// error without image follows σ: in proportion to it, for a small σ, since the propagation
+/// is smooth in its start. The study's table names the feature.
+#[test]
+fn a_registered_feature_alongside_is_re_anchored_to_the_noisy_images() {
+    let text = include_str!("../scenarios/ellipse.toml")
+        .replace(r#"feature = "ellipse""#, r#"feature = "points""#)
+        .replace("points = 25 ", "points = 10 ")
+        .replace(
+            r#"schemes = ["euler", "rk4", "abm4", "bdf4", "held-twist", "exact"]"#,
+            r#"schemes = ["rk4", "exact"]"#,
+        );
+    let study_at = |sigma: f64| {
+        let noisy = format!("{text}\n[noise]\nseed = 7\nfeatures_px = {sigma}\ninputs_rel = 0.0\n");
+        let scenario = Scenario::from_toml(&noisy, "ellipse-points.toml").unwrap();
+        noise_study::study(&scenario, 8).unwrap()
+    };
+    let (small, large) = (study_at(0.25), study_at(1.0));
+    print!("{}\n{}", small.to_markdown(), large.to_markdown());
+    assert_eq!(small.feature.as_deref(), Some("points(10)"));
+    assert!(
+        small
+            .to_markdown()
+            .contains("| points(10): largest error without image")
+    );
+    for name in ["rk4", "exact"] {
+        let (a, b) = (row(&small, name).feature_max, row(&large, name).feature_max);
+        assert_eq!(
+            (row(&small, name).completed, row(&large, name).completed),
+            (8, 8)
+        );
+        // At least the noise of one image axis, and four times as large for σ four times.
+        assert!(a.mean > 0.25 && b.mean > 1.0, "{name}: {a:?} {b:?}");
+        let ratio = b.mean / a.mean;
+        assert!(
+            (3.0..5.0).contains(&ratio),
+            "{name}: {ratio} ({a:?}, {b:?})"
+        );
+    }
+    // Without noise, the same feature is exact up to the scheme's own error.
+    let clean = Scenario::from_toml(&text, "ellipse-points.toml").unwrap();
+    let run = simulate::run(&clean, &method("exact")).unwrap();
+    let feature = run.metrics.feature.expect("the feature's metrics");
+    assert!(feature.max.iter().all(|e| *e < 1e-6), "{:?}", feature.max);
 }

@@ -68,6 +68,11 @@ pub struct MethodNoise {
     pub final_error: Spread,
     /// Runs in which the innovation test flagged a fault at least once.
     pub runs_flagged: usize,
+    /// Over the completed runs: the scenario's registered `[reconstruct]` feature's largest
+    /// component error over the steps without image (its components' units; pixels for
+    /// image positions), the feature re-anchored to noisy images; NaN without such a
+    /// feature.
+    pub feature_max: Spread,
 }
 
 /// The study's result: one row per method, in the scenario's order.
@@ -79,6 +84,9 @@ pub struct NoiseStudy {
     pub seeds: usize,
     /// The first seed.
     pub first_seed: u64,
+    /// The registered `[reconstruct]` feature measured alongside
+    /// ([`MethodNoise::feature_max`]), if the scenario has one.
+    pub feature: Option<String>,
     /// The rows.
     pub methods: Vec<MethodNoise>,
 }
@@ -115,8 +123,8 @@ pub fn study_counted(
     if let Some(p) = progress {
         p.set_total(seeds as u64);
     }
-    // Per method, per completed run: (during, after, final error).
-    let mut samples: Vec<Vec<[f64; 3]>> = vec![Vec::with_capacity(seeds); methods.len()];
+    // Per method, per completed run: (during, after, final error, the feature's largest).
+    let mut samples: Vec<Vec<[f64; 4]>> = vec![Vec::with_capacity(seeds); methods.len()];
     let mut converged = vec![0; methods.len()];
     let mut flagged = vec![0; methods.len()];
     for s in 0..seeds {
@@ -130,7 +138,11 @@ pub fn study_counted(
             if let Some(n) = &m.noise {
                 flagged[i] += usize::from(!n.flagged_steps.is_empty());
                 if run.outcome.completed() {
-                    samples[i].push([n.during_rms_px, n.after_rms_px, m.final_error_px]);
+                    let feature = m
+                        .feature
+                        .as_ref()
+                        .map_or(f64::NAN, |f| f.max.iter().fold(0.0, |a: f64, e| a.max(*e)));
+                    samples[i].push([n.during_rms_px, n.after_rms_px, m.final_error_px, feature]);
                     converged[i] += usize::from(m.converged);
                 }
             }
@@ -151,14 +163,22 @@ pub fn study_counted(
             after: Spread::of(runs.iter().map(|r| r[1])),
             final_error: Spread::of(runs.iter().map(|r| r[2])),
             runs_flagged,
+            feature_max: Spread::of(runs.iter().map(|r| r[3]).filter(|e| !e.is_nan())),
         })
         .collect();
     Ok(NoiseStudy {
         scenario: scenario.name.clone(),
         seeds,
         first_seed: noise.seed,
+        feature: registered_feature(scenario),
         methods: rows,
     })
+}
+
+/// The name of the scenario's registered `[reconstruct]` feature, if it has one.
+fn registered_feature(scenario: &Scenario) -> Option<String> {
+    let reconstruct = scenario.reconstruct.as_ref()?;
+    reconstruct.feature.as_ref().map(|f| f.name().to_string())
 }
 
 fn method_name(method: &Method) -> String {
@@ -197,6 +217,19 @@ impl NoiseStudy {
                 fmt(m.final_error.mean),
                 m.runs_flagged,
             ));
+        }
+        if let Some(feature) = &self.feature {
+            out.push_str(&format!(
+                "\n| method | {feature}: largest error without image, mean | p95 |\n|---|---|---|\n"
+            ));
+            for m in &self.methods {
+                out.push_str(&format!(
+                    "| {} | {} | {} |\n",
+                    m.method,
+                    fmt(m.feature_max.mean),
+                    fmt(m.feature_max.p95)
+                ));
+            }
         }
         out
     }

@@ -194,6 +194,41 @@ pub(crate) struct Tracker {
     polygon: [Statistic; 3],
     failed: Option<String>,
     refit_failed: Option<String>,
+    /// A registered feature's noisy images (a scenario with `[noise]`).
+    noise: Option<ImageNoise>,
+}
+
+/// The image noise of a registered feature: each of its points moved in its own depth plane
+/// so that its image moves by a Gaussian `σ` pixels per axis, and the feature observed from
+/// the moved points. Exact for any feature that [`Feature::observe`]s from points (a point's
+/// `X = f x / z` moves by `σ n` exactly), so a segment's ends, a cloud's points or a plug-in's
+/// own points are perturbed alike.
+struct ImageNoise {
+    rng: crate::noise::Rng,
+    /// `σ`, pixels of the ideal image (focal length `f`).
+    sigma_px: f64,
+    points: Vec<Point3<f64>>,
+    /// The feature observed from the moved points: what the step's image gives.
+    state: Vec<f64>,
+}
+
+impl ImageNoise {
+    /// Observes `feature` from `points` (camera frame) with their images moved by the noise.
+    fn observe(
+        &mut self,
+        feature: &dyn Feature,
+        points: &[Point3<f64>],
+        focal_px: f64,
+    ) -> Result<(), vislink_core::CoreError> {
+        self.points.clear();
+        for p in points {
+            let scale = self.sigma_px * p.z / focal_px;
+            let (dx, dy) = (self.rng.normal(), self.rng.normal());
+            self.points
+                .push(Point3::new(p.x + scale * dx, p.y + scale * dy, p.z));
+        }
+        feature.observe(&self.points, &mut self.state)
+    }
 }
 
 impl Tracker {
@@ -244,6 +279,7 @@ impl Tracker {
             polygon: Default::default(),
             failed: None,
             refit_failed: None,
+            noise: None,
         };
         tracker.observe(robot, q, 0.0)?;
         tracker.estimator.initialize(0.0, &tracker.truth, q)?;
@@ -373,12 +409,37 @@ impl Tracker {
         Ok((c.area(), c.xc, c.yc))
     }
 
-    /// Re-anchors the estimate to the exact feature (a step with an image).
+    /// Gives a registered feature noisy images: every re-anchoring then takes the feature
+    /// seen from its points with their images moved by a Gaussian `sigma_px` per axis,
+    /// drawn from the generator of `seed` (its own sequence, so the controller's points see
+    /// the same noise with or without a feature alongside). The ellipse and moment
+    /// experiments keep exact images.
+    pub(crate) fn with_image_noise(mut self, seed: u64, sigma_px: f64) -> Tracker {
+        if matches!(self.kind, FeatureKind::Registered(_)) && sigma_px > 0.0 {
+            self.noise = Some(ImageNoise {
+                rng: crate::noise::Rng::new(seed),
+                sigma_px,
+                points: Vec::with_capacity(self.camera_points.capacity()),
+                state: vec![0.0; self.truth.len()],
+            });
+        }
+        self
+    }
+
+    /// Re-anchors the estimate to the feature the step's image gives: the exact feature,
+    /// or with [`Tracker::with_image_noise`] the noisy one.
     pub(crate) fn reanchor(&mut self) {
         if self.failed.is_some() {
             return;
         }
-        if let Err(e) = self.estimator.reanchor(&self.truth, &self.all) {
+        let focal_px = self.world.camera.focal_px();
+        let anchored = match &mut self.noise {
+            Some(noise) => noise
+                .observe(self.estimator.feature(), &self.camera_points, focal_px)
+                .and_then(|()| self.estimator.reanchor(&noise.state, &self.all)),
+            None => self.estimator.reanchor(&self.truth, &self.all),
+        };
+        if let Err(e) = anchored {
             self.fail(e);
         }
     }

@@ -161,6 +161,10 @@ pub fn reference(scenario: &Scenario) -> Result<Run, SimError> {
     run_inner(&never, &Method::Baseline(Baseline::Hold), None)
 }
 
+/// Mixed into the `[noise]` seed for the generator of the `[reconstruct]` feature's image
+/// noise, so that its draws are a sequence of their own.
+const FEATURE_NOISE_STREAM: u64 = 0x5EED_F0E5_7EA7_0001;
+
 /// The noise of one run: the generator and its levels, drawn in the same order whatever
 /// the method (every method of a scenario sees the same noise sequence).
 struct NoiseSource {
@@ -383,14 +387,21 @@ impl<'a> ClosedLoop<'a> {
         let tracker = match (scheme, &scenario.reconstruct) {
             (Some(name), Some(reconstruct)) => {
                 let predictor = noise::predictor(name).unwrap_or(name);
-                Some(Tracker::new(
+                let tracker = Tracker::new(
                     reconstruct,
                     kinematics,
                     Box::new(scenario.robot.kinematics.clone()),
                     scenario.registry.scheme(predictor)?,
                     config,
                     &q,
-                )?)
+                )?;
+                Some(match scenario.noise {
+                    Some(noise) => tracker.with_image_noise(
+                        noise.seed ^ FEATURE_NOISE_STREAM,
+                        noise.model.features_px,
+                    ),
+                    None => tracker,
+                })
             }
             _ => None,
         };
