@@ -358,9 +358,10 @@ class Estimator:
         twist: str = "varying",
         **robot_params: Any,
     ) -> "Estimator":
-        """The estimator of a feature written in Python: an object with `dim` (int),
-        `rate(state, twist)` (dim values; twist = [Vx, Vy, Vz, Wx, Wy, Wz], camera frame)
-        and `interaction(state)` (a dim x 6 array); optionally `hidden` (indices of the
+        """The estimator of a feature written in Python: an object with `dim` (int) and
+        `interaction(state)` (a dim x 6 array); optionally `rate(state, twist)` (dim
+        values; twist = [Vx, Vy, Vz, Wx, Wy, Wz], camera frame; without it the rate is
+        `interaction(state) @ twist`, formed by the binding), `hidden` (indices of the
         components the image does not measure), `names` and `check_state(state)` (raising
         on a state outside the feature's domain) and `displace(state, motion)` (the state
         after the camera's rigid motion `motion`, a 4 x 4 matrix: the new camera pose in the
@@ -369,7 +370,9 @@ class Estimator:
         `configuration` (lists of names), `jacobian(q)` (the 6 x m camera Jacobian),
         `advance(q, q_dot, dt)`, and optionally `camera_pose(q)` (a 4 x 4 matrix). Each
         evaluation of the rate is one Python call for the whole feature, numpy arrays in
-        and out (see examples/numpy_feature.py). An exception raised there is the
+        and out (see examples/numpy_feature.py); the methods are looked up once, and the
+        binding reuses the arrays it hands them only while nothing else references them (an
+        array a method keeps is never written over). An exception raised there is the
         `__cause__` of the VislinkError raised."""
     @property
     def dim(self) -> int:

@@ -23,13 +23,19 @@ class NumpyPoints:
             raise ValueError("a point is behind the camera")
 
     def rate(self, state, twist):
+        """The points' rates (the book's math reference, section 1), vectorized: each line is
+        a handful of numpy operations over all points at once. The columns are views of the
+        state (`reshape(-1, 3).T`, no copy), and the rotation's two terms that share a
+        factor share it (`a = (y Ωx - x Ωy) / f`)."""
         f = self.f
-        x, y, z = state[0::3], state[1::3], state[2::3]
-        vx, vy, vz, wx, wy, wz = twist
+        x, y, z = state.reshape(-1, 3).T
+        vx, vy, vz, wx, wy, wz = twist.tolist()
+        a = (y * wx - x * wy) / f
         out = np.empty_like(state)
-        out[0::3] = -f * vx / z + x * vz / z + x * y / f * wx - (f + x * x / f) * wy + y * wz
-        out[1::3] = -f * vy / z + y * vz / z + (f + y * y / f) * wx - x * y / f * wy - x * wz
-        out[2::3] = -vz - z * y / f * wx + z * x / f * wy
+        rx, ry, rz = out.reshape(-1, 3).T
+        rx[:] = (x * vz - f * vx) / z + x * a + y * wz - f * wy
+        ry[:] = (y * vz - f * vy) / z + y * a - x * wz + f * wx
+        rz[:] = -vz - z * a
         return out
 
     def interaction(self, state):

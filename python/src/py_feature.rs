@@ -1,7 +1,10 @@
 //! A feature implemented in Python: an object with `dim`, `rate(state, twist)` and
 //! `interaction(state)`, integrated by any scheme like a built-in feature.
 
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2};
+use numpy::{
+    AllowTypeChange, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayLikeDyn, PyArrayMethods,
+    PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 use vislink_core::{ComponentKind, CoreError, Feature, Twist};
@@ -33,24 +36,78 @@ fn keep(slot: &ErrorSlot, by: &str, method: &str, error: PyErr) -> CoreError {
     }
 }
 
-/// A Python object as a [`Feature`]. Every rate is one Python call (the GIL taken, two numpy
-/// arrays made, one read back): a prototype's cost, measured in the book's Python chapter.
+/// An input array handed to a Python callback, reused from call to call while the callback
+/// keeps no reference to it (the binding's is then the only one): no array is made per call,
+/// and an array the callback kept (or a view of it, which references it) is never written.
+struct Buffer(Py<PyArray1<f64>>);
+
+impl Buffer {
+    fn new(py: Python<'_>, len: usize) -> Self {
+        Buffer(PyArray1::zeros(py, len, false).unbind())
+    }
+
+    /// The array holding `values`: the last one, written over, when only the binding
+    /// references it and it is still a writable contiguous 1-D float64 array of that length;
+    /// else a new one, kept for the next call.
+    fn fill<'py>(&mut self, py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>> {
+        let array = self.0.bind(py);
+        let alone = array.get_refcnt() == 1
+            && array.ndim() == 1
+            && array.len() == values.len()
+            && array.dtype().is_equiv_to(&numpy::dtype::<f64>(py));
+        // Refused when not writable (or borrowed, which a lone array cannot be).
+        if alone
+            && let Ok(mut data) = array.try_readwrite()
+            && let Ok(slice) = data.as_slice_mut()
+        {
+            slice.copy_from_slice(values);
+            drop(data);
+            return array.clone();
+        }
+        let fresh = PyArray1::from_slice(py, values);
+        self.0 = fresh.clone().unbind();
+        fresh
+    }
+}
+
+/// The arrays the callbacks are handed, and `L`'s buffer when the rate is formed from it.
+struct Buffers {
+    state: Buffer,
+    twist: Buffer,
+    interaction: Vec<f64>,
+}
+
+/// A Python object as a [`Feature`]. Every rate is one Python call of the object's method,
+/// read once (the GIL taken, the state and twist written into the arrays of the last call
+/// when the callback kept no reference to them, the result read in place).
 ///
-/// The object has `dim` (an int: the state's size), `rate(state, twist)` returning `dim`
-/// values (`twist` is `[Vx, Vy, Vz, Ωx, Ωy, Ωz]`, camera frame), `interaction(state)`
-/// returning a `dim × 6` array; optionally `hidden` (the indices of components the image
-/// does not measure, e.g. depths), `names` (one per component) and `check_state(state)`
-/// (raising on a state outside the feature's domain).
+/// The object has `dim` (an int: the state's size) and `interaction(state)` returning a
+/// `dim × 6` array; optionally `rate(state, twist)` returning `dim` values (`twist` is
+/// `[Vx, Vy, Vz, Ωx, Ωy, Ωz]`, camera frame; without it the rate is `interaction(state)`
+/// times the twist, formed here), `hidden` (the indices of components the image does not
+/// measure, e.g. depths), `names` (one per component) and `check_state(state)` (raising on
+/// a state outside the feature's domain).
 pub(crate) struct PyFeature {
-    object: Py<PyAny>,
     name: String,
     dim: usize,
     kinds: Vec<ComponentKind>,
     names: Vec<String>,
-    checks: bool,
-    /// Whether the object has `displace(state, motion)`, the exact rigid motion.
-    displaces: bool,
+    /// The bound methods, looked up once.
+    rate: Option<Py<PyAny>>,
+    interaction: Py<PyAny>,
+    check: Option<Py<PyAny>>,
+    /// `displace(state, motion)`, the exact rigid motion, if the object has it.
+    displace: Option<Py<PyAny>>,
+    buffers: Mutex<Buffers>,
     errors: ErrorSlot,
+}
+
+/// The object's bound method `name`, if it has one.
+fn method(object: &Bound<'_, PyAny>, name: &str) -> PyResult<Option<Py<PyAny>>> {
+    Ok(match object.hasattr(name)? {
+        true => Some(object.getattr(name)?.unbind()),
+        false => None,
+    })
 }
 
 impl PyFeature {
@@ -68,23 +125,9 @@ impl PyFeature {
                 3 * vislink_replay::MAX_POINTS
             )));
         }
-        for method in ["rate", "interaction"] {
-            if !object.hasattr(method)? {
-                return Err(fail(&format!("has no method `{method}`")));
-            }
-        }
-        let mut kinds = vec![ComponentKind::Measured; dim];
-        if let Ok(hidden) = object.getattr("hidden") {
-            let hidden: Vec<usize> = hidden
-                .extract()
-                .map_err(|_| fail("has a `hidden` that is not a list of indices"))?;
-            for i in hidden {
-                *kinds
-                    .get_mut(i)
-                    .ok_or_else(|| fail(&format!("hides component {i} of {dim}")))? =
-                    ComponentKind::Hidden;
-            }
-        }
+        let interaction =
+            method(object, "interaction")?.ok_or_else(|| fail("has no method `interaction`"))?;
+        let kinds = hidden_kinds(object, dim).map_err(|e| fail(&e))?;
         let names = match object.getattr("names") {
             Ok(names) => {
                 let names: Vec<String> = names
@@ -105,14 +148,21 @@ impl PyFeature {
             .name()
             .map(|n| n.to_string())
             .unwrap_or_else(|_| "feature".into());
+        let py = object.py();
         Ok(PyFeature {
-            object: object.clone().unbind(),
             name: format!("python:{name}"),
             dim,
             kinds,
             names,
-            checks: object.hasattr("check_state")?,
-            displaces: object.hasattr("displace")?,
+            rate: method(object, "rate")?,
+            interaction,
+            check: method(object, "check_state")?,
+            displace: method(object, "displace")?,
+            buffers: Mutex::new(Buffers {
+                state: Buffer::new(py, dim),
+                twist: Buffer::new(py, 6),
+                interaction: vec![0.0; 6 * dim],
+            }),
             errors,
         })
     }
@@ -130,31 +180,103 @@ impl PyFeature {
         keep(&self.errors, &self.name, method, error)
     }
 
-    /// Copies the `dim` values `result` (a 1-D array-like) of `method` into `out`.
-    fn read_state(
+    /// The input arrays of the calls (a poisoned lock, left by a panic between two calls,
+    /// holds buffers as good as any).
+    fn buffers(&self) -> std::sync::MutexGuard<'_, Buffers> {
+        self.buffers.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Calls `callable` with the state (and the twist, if given) in the reused arrays.
+    fn call<'py>(
+        &self,
+        py: Python<'py>,
+        (callable, method): (&Py<PyAny>, &str),
+        state: &[f64],
+        twist: Option<&Twist>,
+    ) -> Result<Bound<'py, PyAny>, CoreError> {
+        let mut buffers = self.buffers();
+        let s = buffers.state.fill(py, state);
+        let called = match twist {
+            Some(twist) => {
+                let v = buffers.twist.fill(py, &twist.to_array());
+                drop(buffers);
+                callable.bind(py).call1((s, v))
+            }
+            None => {
+                drop(buffers);
+                callable.bind(py).call1((s,))
+            }
+        };
+        called.map_err(|e| self.raised(method, e))
+    }
+
+    /// Copies the `out.len()` values of `result`, an array of shape `shape`, into `out`:
+    /// read in place when it is a float64 array, else converted (an int array, a list).
+    fn read(
         &self,
         method: &str,
         result: &Bound<'_, PyAny>,
+        shape: &[usize],
         out: &mut [f64],
     ) -> Result<(), CoreError> {
-        let values: PyArrayLike1<'_, f64, AllowTypeChange> =
+        let wrong = |got: &[usize]| {
+            let message = match (shape, got) {
+                ([n], [m]) => format!("returned {m} values for {n} components"),
+                ([n], _) => format!("returned shape {got:?}, ({n},) expected"),
+                (_, _) => format!("returned shape {got:?}, ({}, 6) expected", self.dim),
+            };
+            self.refused(method, message)
+        };
+        if let Ok(array) = result.cast::<numpy::PyArrayDyn<f64>>() {
+            if array.shape() != shape {
+                return Err(wrong(array.shape()));
+            }
+            if let Ok(values) = array.try_readonly() {
+                for (o, v) in out.iter_mut().zip(values.as_array().iter()) {
+                    *o = *v;
+                }
+                return Ok(());
+            }
+        }
+        let values: PyArrayLikeDyn<'_, f64, AllowTypeChange> =
             result.extract().map_err(|e| self.refused(method, e))?;
         let values = values.as_array();
-        if values.len() != self.dim {
-            return Err(self.refused(
-                method,
-                format!(
-                    "returned {} values for {} components",
-                    values.len(),
-                    self.dim
-                ),
-            ));
+        if values.shape() != shape {
+            return Err(wrong(values.shape()));
         }
         for (o, v) in out.iter_mut().zip(values.iter()) {
             *o = *v;
         }
         Ok(())
     }
+
+    /// `L(state)` from the object's `interaction`, into `out` (`dim × 6`, row-major).
+    fn interaction_into(
+        &self,
+        py: Python<'_>,
+        state: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CoreError> {
+        let result = self.call(py, (&self.interaction, "interaction"), state, None)?;
+        self.read("interaction", &result, &[self.dim, 6], out)
+    }
+}
+
+/// The component kinds of a feature of `dim` components whose `hidden` attribute (optional)
+/// lists the hidden ones.
+fn hidden_kinds(object: &Bound<'_, PyAny>, dim: usize) -> Result<Vec<ComponentKind>, String> {
+    let mut kinds = vec![ComponentKind::Measured; dim];
+    if let Ok(hidden) = object.getattr("hidden") {
+        let hidden: Vec<usize> = hidden
+            .extract()
+            .map_err(|_| "has a `hidden` that is not a list of indices".to_string())?;
+        for i in hidden {
+            *kinds
+                .get_mut(i)
+                .ok_or_else(|| format!("hides component {i} of {dim}"))? = ComponentKind::Hidden;
+        }
+    }
+    Ok(kinds)
 }
 
 impl Feature for PyFeature {
@@ -177,31 +299,35 @@ impl Feature for PyFeature {
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         CoreError::check_finite("state", state)?;
-        if !self.checks {
+        let Some(check) = &self.check else {
             return Ok(());
-        }
+        };
         Python::attach(|py| {
-            let array = PyArray1::from_slice(py, state);
-            self.object
-                .bind(py)
-                .call_method1("check_state", (array,))
+            self.call(py, (check, "check_state"), state, None)
                 .map(|_| ())
-                .map_err(|e| self.raised("check_state", e))
         })
     }
 
     fn rate(&self, state: &[f64], twist: &Twist, out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         CoreError::check_len("rate output", self.dim, out)?;
-        Python::attach(|py| {
-            let s = PyArray1::from_slice(py, state);
-            let v = PyArray1::from_slice(py, &twist.to_array());
-            let result = self
-                .object
-                .bind(py)
-                .call_method1("rate", (s, v))
-                .map_err(|e| self.raised("rate", e))?;
-            self.read_state("rate", &result, out)
+        Python::attach(|py| match &self.rate {
+            Some(rate) => {
+                let result = self.call(py, (rate, "rate"), state, Some(twist))?;
+                self.read("rate", &result, &[self.dim], out)
+            }
+            None => {
+                let mut l = std::mem::take(&mut self.buffers().interaction);
+                let formed = self.interaction_into(py, state, &mut l);
+                if formed.is_ok() {
+                    let v = twist.to_array();
+                    for (o, row) in out.iter_mut().zip(l.chunks_exact(6)) {
+                        *o = row.iter().zip(&v).map(|(a, b)| a * b).sum();
+                    }
+                }
+                self.buffers().interaction = l;
+                formed
+            }
         })
     }
 
@@ -210,12 +336,12 @@ impl Feature for PyFeature {
         state: &mut [f64],
         motion: &nalgebra::Isometry3<f64>,
     ) -> Result<(), CoreError> {
-        if !self.displaces {
+        let Some(displace) = &self.displace else {
             return Err(CoreError::Unsupported {
                 what: "the exact rigid displacement (a `displace(state, motion)` method)",
                 by: self.name.clone(),
             });
-        }
+        };
         CoreError::check_len("state", self.dim, state)?;
         let m = motion.to_homogeneous();
         Python::attach(|py| {
@@ -224,13 +350,12 @@ impl Feature for PyFeature {
                 .map(|r| (0..4).map(|c| m[(r, c)]).collect())
                 .collect();
             let motion = PyArray2::from_vec2(py, &rows).map_err(|e| self.refused("displace", e))?;
-            let result = self
-                .object
+            let result = displace
                 .bind(py)
-                .call_method1("displace", (s, motion))
+                .call1((s, motion))
                 .map_err(|e| self.raised("displace", e))?;
             let mut out = vec![0.0; self.dim];
-            self.read_state("displace", &result, &mut out)?;
+            self.read("displace", &result, &[self.dim], &mut out)?;
             state.copy_from_slice(&out);
             Ok(())
         })
@@ -239,32 +364,7 @@ impl Feature for PyFeature {
     fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         CoreError::check_len("interaction output", 6 * self.dim, out)?;
-        Python::attach(|py| {
-            let s = PyArray1::from_slice(py, state);
-            let result = self
-                .object
-                .bind(py)
-                .call_method1("interaction", (s,))
-                .map_err(|e| self.raised("interaction", e))?;
-            let rows: PyArrayLike2<'_, f64, AllowTypeChange> = result
-                .extract()
-                .map_err(|e| self.refused("interaction", e))?;
-            let rows = rows.as_array();
-            if rows.shape() != [self.dim, 6] {
-                return Err(self.refused(
-                    "interaction",
-                    format!(
-                        "returned shape {:?}, ({}, 6) expected",
-                        rows.shape(),
-                        self.dim
-                    ),
-                ));
-            }
-            for (o, v) in out.iter_mut().zip(rows.iter()) {
-                *o = *v;
-            }
-            Ok(())
-        })
+        Python::attach(|py| self.interaction_into(py, state, out))
     }
 }
 

@@ -41,6 +41,92 @@ def test_a_numpy_feature_follows_the_built_in_points():
     assert python.state[0] == image[0]
 
 
+class InteractionOnly:
+    """The numpy points without `rate`: the binding forms the rate `L v`."""
+
+    def __init__(self, n):
+        self.points = NumpyPoints(n)
+        self.dim, self.hidden = self.points.dim, self.points.hidden
+
+    def interaction(self, state):
+        return self.points.interaction(state)
+
+
+def test_a_feature_with_interaction_only_follows_the_built_in_points():
+    n = 3
+    state = np.array([[40.0 * i - 60, 25.0 - 10 * i, 3.0 + 0.5 * i] for i in range(n)]).ravel()
+    built_in = vislink.Estimator.from_names("superscout", n, "rk4", F, substeps=10, **ROBOT)
+    python = vislink.Estimator.with_feature(InteractionOnly(n), "superscout", "rk4", substeps=10, **ROBOT)
+    for e in (built_in, python):
+        e.initialize(0.0, state, [0.0, 0.0, 0.0, 0.1])
+        for k in range(20):
+            e.predict([0.4, 0.1 * np.sin(k), -0.05], 0.05)
+    np.testing.assert_allclose(python.state, built_in.state, rtol=1e-12, atol=1e-9)
+    assert vislink.check_feature(InteractionOnly(n), state)["rate"] == 0.0
+
+
+class Keeping(NumpyPoints):
+    """Keeps the arrays it is handed (and a view of one) with a copy of their values."""
+
+    def __init__(self, n):
+        super().__init__(n)
+        self.kept = []
+
+    def rate(self, state, twist):
+        if len(self.kept) < 6:
+            self.kept.append((state, state.copy(), twist, twist.copy(), state[2::3], state[2::3].copy()))
+        return super().rate(state, twist)
+
+
+def test_arrays_a_callback_keeps_are_never_written_over():
+    keeping, plain = Keeping(2), NumpyPoints(2)
+    finals = []
+    for feature in (keeping, plain):
+        e = vislink.Estimator.with_feature(feature, "superscout", "rk4", **ROBOT)
+        e.initialize(0.0, [-60.0, 25.0, 3.0, 40.0, 15.0, 3.5], [0.0, 0.0, 0.0, 0.0])
+        for _ in range(3):
+            e.predict([0.4, 0.1, -0.05], 0.05)
+        finals.append(e.state)
+    assert len(keeping.kept) == 6
+    for state, state_then, twist, twist_then, depths, depths_then in keeping.kept:
+        assert np.array_equal(state, state_then) and np.array_equal(twist, twist_then)
+        assert np.array_equal(depths, depths_then)
+    # Six distinct stage states were kept, each in its own array.
+    assert len({s.tobytes() for s, *_ in keeping.kept}) == 6
+    assert len({id(s) for s, *_ in keeping.kept}) == 6
+    # Keeping the arrays changes nothing in the integration.
+    assert np.array_equal(finals[0], finals[1])
+
+
+class Returning(NumpyPoints):
+    """A rate returned as another type or shape than a 1-D float64 array."""
+
+    def __init__(self, n, how):
+        super().__init__(n)
+        self.how = how
+
+    def rate(self, state, twist):
+        return self.how(super().rate(state, twist))
+
+
+def test_a_rate_of_another_type_is_read_and_a_wrong_shape_refused():
+    state = [-60.0, 25.0, 3.0, 40.0, 15.0, 3.5]
+    finals = []
+    for how in (lambda r: r, list, lambda r: r.astype(np.float32).astype(np.float64), lambda r: r[::-1][::-1]):
+        e = vislink.Estimator.with_feature(Returning(2, how), "superscout", "rk4", **ROBOT)
+        e.initialize(0.0, state, [0.0, 0.0, 0.0, 0.0])
+        e.predict([0.4, 0.1, -0.05], 0.05)
+        finals.append(e.state)
+    assert np.array_equal(finals[0], finals[1]) and np.array_equal(finals[0], finals[3])
+    np.testing.assert_allclose(finals[2], finals[0], rtol=1e-6)
+    for how, message in ((lambda r: r.reshape(-1, 3), r"returned shape \[2, 3\], \(6,\) expected"),
+                         (lambda r: r[:4], "returned 4 values for 6 components")):
+        e = vislink.Estimator.with_feature(Returning(2, how), "superscout", "rk4", **ROBOT)
+        e.initialize(0.0, state, [0.0, 0.0, 0.0, 0.0])
+        with pytest.raises(vislink.VislinkError, match=message):
+            e.predict([0.4, 0.1, -0.05], 0.05)
+
+
 class Failing(NumpyPoints):
     def rate(self, state, twist):
         raise RuntimeError("the tracker model diverged")
@@ -61,11 +147,14 @@ def test_a_state_outside_the_python_domain_is_refused():
 
 
 def test_an_object_that_is_not_a_feature_is_refused():
-    class NoRate:
+    class NoInteraction:
         dim = 3
 
-    with pytest.raises(vislink.VislinkError, match="no method `rate`"):
-        vislink.Estimator.with_feature(NoRate(), "superscout", "rk4", **ROBOT)
+        def rate(self, state, twist):
+            return state
+
+    with pytest.raises(vislink.VislinkError, match="no method `interaction`"):
+        vislink.Estimator.with_feature(NoInteraction(), "superscout", "rk4", **ROBOT)
     with pytest.raises(vislink.VislinkError, match="integer `dim`"):
         vislink.Estimator.with_feature(object(), "superscout", "rk4", **ROBOT)
 
