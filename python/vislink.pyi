@@ -370,9 +370,8 @@ class Estimator:
         `configuration` (lists of names), `jacobian(q)` (the 6 x m camera Jacobian),
         `advance(q, q_dot, dt)`, and optionally `camera_pose(q)` (a 4 x 4 matrix). Each
         evaluation of the rate is one Python call for the whole feature, numpy arrays in
-        and out (see examples/numpy_feature.py); the methods are looked up once, and the
-        binding reuses the arrays it hands them only while nothing else references them (an
-        array a method keeps is never written over). An exception raised there is the
+        and out (see examples/numpy_feature.py); the methods are looked up once, when the
+        estimator is built, and each call gets new arrays (a method may keep them). An exception raised there is the
         `__cause__` of the VislinkError raised."""
     @property
     def dim(self) -> int:

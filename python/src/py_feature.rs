@@ -1,9 +1,8 @@
-//! A feature implemented in Python: an object with `dim`, `rate(state, twist)` and
-//! `interaction(state)`, integrated by any scheme like a built-in feature.
+//! A feature implemented in Python: an object with `dim` and `interaction(state)` (and
+//! optionally `rate(state, twist)`), integrated by any scheme like a built-in feature.
 
 use numpy::{
-    AllowTypeChange, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayLikeDyn, PyArrayMethods,
-    PyUntypedArrayMethods,
+    AllowTypeChange, PyArray1, PyArray2, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
@@ -36,50 +35,11 @@ fn keep(slot: &ErrorSlot, by: &str, method: &str, error: PyErr) -> CoreError {
     }
 }
 
-/// An input array handed to a Python callback, reused from call to call while the callback
-/// keeps no reference to it (the binding's is then the only one): no array is made per call,
-/// and an array the callback kept (or a view of it, which references it) is never written.
-struct Buffer(Py<PyArray1<f64>>);
-
-impl Buffer {
-    fn new(py: Python<'_>, len: usize) -> Self {
-        Buffer(PyArray1::zeros(py, len, false).unbind())
-    }
-
-    /// The array holding `values`: the last one, written over, when only the binding
-    /// references it and it is still a writable contiguous 1-D float64 array of that length;
-    /// else a new one, kept for the next call.
-    fn fill<'py>(&mut self, py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>> {
-        let array = self.0.bind(py);
-        let alone = array.get_refcnt() == 1
-            && array.ndim() == 1
-            && array.len() == values.len()
-            && array.dtype().is_equiv_to(&numpy::dtype::<f64>(py));
-        // Refused when not writable (or borrowed, which a lone array cannot be).
-        if alone
-            && let Ok(mut data) = array.try_readwrite()
-            && let Ok(slice) = data.as_slice_mut()
-        {
-            slice.copy_from_slice(values);
-            drop(data);
-            return array.clone();
-        }
-        let fresh = PyArray1::from_slice(py, values);
-        self.0 = fresh.clone().unbind();
-        fresh
-    }
-}
-
-/// The arrays the callbacks are handed, and `L`'s buffer when the rate is formed from it.
-struct Buffers {
-    state: Buffer,
-    twist: Buffer,
-    interaction: Vec<f64>,
-}
-
 /// A Python object as a [`Feature`]. Every rate is one Python call of the object's method,
-/// read once (the GIL taken, the state and twist written into the arrays of the last call
-/// when the callback kept no reference to them, the result read in place).
+/// looked up once (the GIL taken, the state and the twist handed over as new arrays, a
+/// float64 result read in place). New arrays cost less than reusing the last call's: the
+/// checks that an array is no longer referenced and the borrow of its data for writing cost
+/// more than making one.
 ///
 /// The object has `dim` (an int: the state's size) and `interaction(state)` returning a
 /// `dim × 6` array; optionally `rate(state, twist)` returning `dim` values (`twist` is
@@ -98,7 +58,8 @@ pub(crate) struct PyFeature {
     check: Option<Py<PyAny>>,
     /// `displace(state, motion)`, the exact rigid motion, if the object has it.
     displace: Option<Py<PyAny>>,
-    buffers: Mutex<Buffers>,
+    /// `L`'s buffer when the rate is formed from it.
+    interaction_buffer: Mutex<Vec<f64>>,
     errors: ErrorSlot,
 }
 
@@ -148,7 +109,6 @@ impl PyFeature {
             .name()
             .map(|n| n.to_string())
             .unwrap_or_else(|_| "feature".into());
-        let py = object.py();
         Ok(PyFeature {
             name: format!("python:{name}"),
             dim,
@@ -158,11 +118,7 @@ impl PyFeature {
             interaction,
             check: method(object, "check_state")?,
             displace: method(object, "displace")?,
-            buffers: Mutex::new(Buffers {
-                state: Buffer::new(py, dim),
-                twist: Buffer::new(py, 6),
-                interaction: vec![0.0; 6 * dim],
-            }),
+            interaction_buffer: Mutex::new(vec![0.0; 6 * dim]),
             errors,
         })
     }
@@ -180,13 +136,15 @@ impl PyFeature {
         keep(&self.errors, &self.name, method, error)
     }
 
-    /// The input arrays of the calls (a poisoned lock, left by a panic between two calls,
-    /// holds buffers as good as any).
-    fn buffers(&self) -> std::sync::MutexGuard<'_, Buffers> {
-        self.buffers.lock().unwrap_or_else(|p| p.into_inner())
+    /// `L`'s buffer (a poisoned lock, left by a panic between two calls, holds a buffer as
+    /// good as any).
+    fn interaction_buffer(&self) -> std::sync::MutexGuard<'_, Vec<f64>> {
+        self.interaction_buffer
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Calls `callable` with the state (and the twist, if given) in the reused arrays.
+    /// Calls `callable` with the state (and the twist, if given) as new arrays.
     fn call<'py>(
         &self,
         py: Python<'py>,
@@ -194,18 +152,13 @@ impl PyFeature {
         state: &[f64],
         twist: Option<&Twist>,
     ) -> Result<Bound<'py, PyAny>, CoreError> {
-        let mut buffers = self.buffers();
-        let s = buffers.state.fill(py, state);
+        let s = PyArray1::from_slice(py, state);
         let called = match twist {
             Some(twist) => {
-                let v = buffers.twist.fill(py, &twist.to_array());
-                drop(buffers);
+                let v = PyArray1::from_slice(py, &twist.to_array());
                 callable.bind(py).call1((s, v))
             }
-            None => {
-                drop(buffers);
-                callable.bind(py).call1((s,))
-            }
+            None => callable.bind(py).call1((s,)),
         };
         called.map_err(|e| self.raised(method, e))
     }
@@ -317,7 +270,7 @@ impl Feature for PyFeature {
                 self.read("rate", &result, &[self.dim], out)
             }
             None => {
-                let mut l = std::mem::take(&mut self.buffers().interaction);
+                let mut l = std::mem::take(&mut *self.interaction_buffer());
                 let formed = self.interaction_into(py, state, &mut l);
                 if formed.is_ok() {
                     let v = twist.to_array();
@@ -325,7 +278,7 @@ impl Feature for PyFeature {
                         *o = row.iter().zip(&v).map(|(a, b)| a * b).sum();
                     }
                 }
-                self.buffers().interaction = l;
+                *self.interaction_buffer() = l;
                 formed
             }
         })
