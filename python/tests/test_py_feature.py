@@ -195,3 +195,16 @@ def test_a_python_robot_is_checked():
     e.initialize(0.0, [10.0, 5.0, 2.0], [0.0, 0.0, 0.0, 0.0])
     with pytest.raises(vislink.VislinkError, match="returned 12 values, 18 expected"):
         e.predict([0.3, 0.0, 0.0], 0.05)
+
+
+def test_the_benchmark_counts_one_python_call_per_stage():
+    """RK4 with N = 10 evaluates the rate 4 N times a period: one Python call each, whether
+    the feature gives `rate` or only `interaction`, and one state check at the period's end."""
+    import feature_benchmark as bench
+
+    assert bench.calls_per_predict(NumpyPoints(3), "rk4", 3) == {"rate": 40, "check_state": 1}
+    assert bench.calls_per_predict(bench.interaction_only(3), "rk4", 3) == {
+        "interaction": 40,
+        "check_state": 1,
+    }
+    assert bench.calls_per_predict(bench.empty_callback(3), "rk4", 3) == {"rate": 40}
