@@ -441,6 +441,21 @@ impl Search<'_> {
     /// detection unambiguously matched costs `4.5 e²/g²`, any other 4.5, plus the prior
     /// over the predictions.
     fn score(&self, c: &Correction, which: impl Iterator<Item = usize>) -> Scored {
+        self.score_below(c, which, f64::INFINITY)
+    }
+
+    /// [`Search::score`], abandoned as soon as the partial score reaches `bound`: every
+    /// term is non-negative, so the detections scored so far are a lower bound of the full
+    /// score, and a hypothesis abandoned cannot score below `bound` (branch and bound: the
+    /// best hypothesis found is the same, and a hopeless one costs a few detections instead
+    /// of all, and no prior). An abandoned score is at least `bound`; its inliers are those
+    /// counted when it was abandoned.
+    fn score_below(
+        &self,
+        c: &Correction,
+        which: impl Iterator<Item = usize>,
+        bound: f64,
+    ) -> Scored {
         let g = self.config.gate_px;
         let outlier = 4.5;
         let Some(inverse) = c.inverse() else {
@@ -449,8 +464,13 @@ impl Search<'_> {
                 inliers: 0,
             };
         };
+        // The data term summed first and the prior added after, as the full score is: the
+        // partial sum is then a lower bound of it in floating point too.
         let (mut data, mut inliers) = (0.0, 0usize);
         for j in which {
+            if data >= bound {
+                break;
+            }
             data += match self.matched(c, &inverse, j) {
                 Some((_, e)) => {
                     inliers += 1;
@@ -459,7 +479,11 @@ impl Search<'_> {
                 None => outlier,
             };
         }
-        let score = data + self.prior(c);
+        let score = if data >= bound {
+            data
+        } else {
+            data + self.prior(c)
+        };
         Scored {
             score: if score.is_nan() { f64::INFINITY } else { score },
             inliers,
@@ -716,7 +740,8 @@ fn sample(search: &Search<'_>) -> Option<Correction> {
         let d2 = (config.motion != CommonMotion::Translation && m >= 2 && n >= 2)
             .then(|| detections[sampler.below(m)]);
         for c in search.hypotheses((i1, d1), d2).into_iter().flatten() {
-            let s = search.score(&c, search.subset()).score;
+            let bound = best.map_or(f64::INFINITY, |b| b.1);
+            let s = search.score_below(&c, search.subset(), bound).score;
             if best.is_none_or(|b| s < b.1) {
                 best = Some((c, s));
             }
