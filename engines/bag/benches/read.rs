@@ -1,6 +1,6 @@
 //! Reading a large bag: a 2 GB rosbag2/MCAP bag generated here (in a temporary directory,
 //! never committed: 640 × 480 `mono8` images at 30 Hz and a `TwistStamped` at 100 Hz, as a
-//! camera records them) read through in log-time order with every image decoded; the read
+//! camera records them) read through in log-time order with every message decoded; the read
 //! throughput (MB/s of the bag's size) and the resident memory the reading adds (the peak,
 //! `VmHWM` of `/proc/self/status`, after resetting it), then the same bag read by the Python
 //! `rosbags` package (`scripts/read_bag.py`) for comparison, when it is installed.
@@ -10,8 +10,9 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::path::Path;
+use vislink_bag::frames::decode_image;
 use vislink_bag::msgs::{self, Header, Image, Time, TwistStamped};
-use vislink_bag::{Bag, BagWriter, FrameStream};
+use vislink_bag::{Bag, BagWriter, Decoded};
 
 /// The image width, height and rate of the generated bag.
 const WIDTH: u32 = 640;
@@ -83,18 +84,24 @@ fn generate(path: &Path, mb: u64) -> u64 {
         .sum()
 }
 
-/// Reads every frame; returns the pixel sum (so nothing is optimized away).
+/// Reads every message in one log-time pass, as `rosbags` does, each decoded (the images to
+/// grey pixels, the twists to their struct); returns a sum of pixels and stamps (so that
+/// nothing is optimized away).
 fn read_all(path: &Path) -> u64 {
     let bag = Bag::open(path).expect("open");
-    let mut frames = FrameStream::open(&bag, "/camera/image", None).expect("frames");
+    let mut messages = bag.messages(&[]).expect("messages");
     let mut sum = 0u64;
-    while let Some(f) = frames.next_frame().expect("frame") {
-        sum += u64::from(f.grey.pixels[f.grey.pixels.len() / 2]);
-    }
-    let mut twists = bag.messages(&["/camera/twist"]).expect("twists");
-    while let Some(m) = twists.next_message().expect("twist") {
-        let t: TwistStamped = msgs::decode(m.data).expect("decode");
-        sum += t.header.stamp.nanosec as u64 % 2;
+    while let Some(m) = messages.next_message().expect("message") {
+        if m.type_name == "sensor_msgs/msg/Image" {
+            let image: Image<'_> = msgs::decode(m.data).expect("decode");
+            let Decoded::Grey(f) = decode_image(&image).expect("mono8") else {
+                panic!("a grey image");
+            };
+            sum += u64::from(f.pixels[f.pixels.len() / 2]);
+        } else {
+            let t: TwistStamped = msgs::decode(m.data).expect("decode");
+            sum += t.header.stamp.nanosec as u64 % 2;
+        }
     }
     sum
 }

@@ -28,13 +28,14 @@ impl GreyFrame {
 /// The values of a depth image as the sensor wrote them.
 #[derive(Debug, Clone, PartialEq)]
 pub enum DepthValues {
-    /// Integers of `scale` metres each (`16UC1`, `mono16`: millimetres, `scale = 0.001`);
+    /// Integers of `1 / per_metre` metres each (`16UC1`: millimetres, `per_metre = 1000`);
     /// 0 is no depth.
     Integer {
         /// The values, row-major.
         values: Vec<u16>,
-        /// Metres per unit.
-        scale: f64,
+        /// Units per metre: a value `k` is `k / per_metre` metres, the correctly rounded
+        /// quotient (so that `k` mm and `5k` TUM units of 1/5000 m give the same `f64`).
+        per_metre: f64,
     },
     /// Metres (`32FC1`); NaN, infinities and 0 are no depth.
     Metres(Vec<f32>),
@@ -69,9 +70,9 @@ impl DepthFrame {
         }
         let i = y as usize * self.width as usize + x as usize;
         match &self.values {
-            DepthValues::Integer { values, scale } => {
+            DepthValues::Integer { values, per_metre } => {
                 let v = values[i];
-                (v != 0).then(|| f64::from(v) * scale)
+                (v != 0).then(|| f64::from(v) / per_metre)
             }
             DepthValues::Metres(values) => {
                 let v = f64::from(values[i]);
@@ -196,7 +197,7 @@ fn convert<'d>(m: &Image<'_>, rows: impl Iterator<Item = &'d [u8]>, n: usize) ->
             rows.for_each(|r| values.extend(r.chunks_exact(2).map(u16_of)));
             depth(DepthValues::Integer {
                 values,
-                scale: 0.001,
+                per_metre: 1000.0,
             })
         }
         _ => {
@@ -256,7 +257,7 @@ pub fn decode_compressed(m: &CompressedImage<'_>) -> Result<Decoded, String> {
             height,
             values: DepthValues::Integer {
                 values,
-                scale: 0.001,
+                per_metre: 1000.0,
             },
         }));
     }

@@ -4,12 +4,12 @@
 //! The reading is the `mcap` crate's sans-io indexed reader: the summary (channels, schemas,
 //! chunk indexes, statistics) is read from the end of the file, then every chunk is read
 //! when the log-time order reaches it and dropped once its messages are out, so memory holds
-//! one chunk (or the few that overlap in time) whatever the bag's size. The CRC of every
-//! uncompressed chunk (rosbag2's default) is checked against its record when the writer
-//! computed one (rosbags writes 0: not computed). The CRC of a compressed chunk is not
-//! checked: the `mcap` crate's indexed reader decompresses it without handing the result
-//! out, and most damage fails the decompression itself.
-
+//! one chunk (or the few that overlap in time) whatever the bag's size. A compressed chunk
+//! (`zstd`, `lz4`) is decompressed here, by the `zstd` and `lz4` crates the `mcap` crate
+//! itself uses, and handed to the reader as if it were stored uncompressed (its index
+//! rewritten so), because the reader does not give out the data it decompresses: that way
+//! the CRC-32 of the uncompressed records that the chunk record carries is checked on every
+//! chunk, compressed or not, when the writer computed one (rosbags writes 0: not computed).
 use crate::BagError;
 use crate::error::seconds;
 use mcap::sans_io::{
@@ -182,6 +182,7 @@ impl Bag {
             file_index: 0,
             current: None,
             chunk: Vec::new(),
+            plain: Vec::new(),
             data: Vec::new(),
             last: None,
             channel: 0,
@@ -350,15 +351,36 @@ fn topics_of(files: &[McapFile]) -> (Vec<TopicInfo>, Option<(u64, u64)>) {
     (topics.into_values().collect(), span)
 }
 
+/// Where a chunk is in its file and what it holds, from its chunk index.
+#[derive(Debug, Clone)]
+struct ChunkAt {
+    /// The chunk record's offset.
+    start: u64,
+    /// The offset of its (compressed) data.
+    data_at: u64,
+    /// Its compression (empty: none).
+    compression: String,
+    /// Its data's size in the file.
+    compressed_size: u64,
+    /// Its records' size once decompressed.
+    uncompressed_size: u64,
+    /// The first and last log times of its messages, ns.
+    log_times: (u64, u64),
+    /// Its channels (from the message index offsets).
+    channels: Vec<u16>,
+}
+
 /// The open MCAP file of a [`Messages`] stream.
 struct Current {
     file: File,
     reader: IndexedReader,
     /// The file's channels: topic and type by channel id, only the wanted ones.
     channels: HashMap<u16, (String, String)>,
-    /// Chunk record offsets, compressions and channels by the offset of their compressed
-    /// data.
-    chunks: HashMap<u64, (u64, String, Vec<u16>)>,
+    /// The chunks by the offset the reader asks for (that of their data as if stored
+    /// uncompressed).
+    chunks: HashMap<u64, ChunkAt>,
+    /// The zstd decompression context, kept from chunk to chunk.
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
 }
 
 /// The messages of a bag in log-time order ([`Bag::messages`]); a lending stream: each
@@ -368,7 +390,10 @@ pub struct Messages {
     wanted: BTreeSet<String>,
     file_index: usize,
     current: Option<Current>,
+    /// The chunk record as read from the file.
     chunk: Vec<u8>,
+    /// A compressed chunk's records, decompressed.
+    plain: Vec<u8>,
     data: Vec<u8>,
     /// The topic and log time of the last message, for messages about damage.
     last: Option<(String, u64)>,
@@ -409,20 +434,15 @@ impl Messages {
         if !self.wanted.is_empty() {
             options = options.include_topics(self.wanted.iter().cloned());
         }
-        let reader = IndexedReader::new_with_options(&f.summary, options)
+        let (summary, chunks) = as_uncompressed(&f.summary);
+        let reader = IndexedReader::new_with_options(&summary, options)
             .map_err(|e| self.damaged(&f.path, e.to_string()))?;
-        let mut chunks = HashMap::with_capacity(f.summary.chunk_indexes.len());
-        for c in &f.summary.chunk_indexes {
-            if let Ok(at) = c.compressed_data_offset() {
-                let ids = c.message_index_offsets.keys().copied().collect();
-                chunks.insert(at, (c.chunk_start_offset, c.compression.clone(), ids));
-            }
-        }
         self.current = Some(Current {
             file,
             reader,
             channels,
             chunks,
+            zstd: None,
         });
         Ok(())
     }
@@ -454,9 +474,7 @@ impl Messages {
                     let path = self.bag.files[self.file_index].path.clone();
                     return Err(self.damaged(&path, e.to_string()));
                 }
-                Some(Ok(IndexedReadEvent::ReadChunkRequest { offset, length })) => {
-                    Some((offset, length))
-                }
+                Some(Ok(IndexedReadEvent::ReadChunkRequest { offset, .. })) => Some(offset),
                 Some(Ok(IndexedReadEvent::Message { header, data })) => {
                     if !cur.channels.contains_key(&header.channel_id) {
                         continue;
@@ -470,7 +488,7 @@ impl Messages {
             };
             match request {
                 None => self.open_file(self.file_index + 1)?,
-                Some((offset, length)) => self.load_chunk(offset, length)?,
+                Some(offset) => self.load_chunk(offset)?,
             }
         }
         let cur = self
@@ -490,56 +508,169 @@ impl Messages {
         }))
     }
 
-    /// Reads the chunk whose compressed data is at `offset` (`length` bytes), checks the
-    /// CRC of an uncompressed one, and gives it to the reader.
-    fn load_chunk(&mut self, offset: u64, length: usize) -> Result<(), BagError> {
+    /// Reads the chunk the reader asks for at `offset` (its data's offset as if stored
+    /// uncompressed), decompresses it, checks its CRC, and gives it to the reader.
+    fn load_chunk(&mut self, offset: u64) -> Result<(), BagError> {
         let path = self.bag.files[self.file_index].path.clone();
         let cur = self.current.as_mut().expect("open");
-        let Some((start, compression, ids)) = cur.chunks.get(&offset).cloned() else {
+        let Some(at) = cur.chunks.get(&offset).cloned() else {
             return Err(self.damaged(&path, format!("no chunk index at offset {offset}")));
         };
-        let head = (offset - start) as usize;
-        let total = head as u64 + length as u64;
-        if total > MAX_CHUNK_BYTES {
+        let head = at.data_at - at.start;
+        let total = head + at.compressed_size;
+        let largest = total.max(at.uncompressed_size);
+        if largest > MAX_CHUNK_BYTES {
             return Err(self.damaged(
                 &path,
-                format!("a chunk of {total} bytes is larger than the {MAX_CHUNK_BYTES} read"),
+                format!("a chunk of {largest} bytes is larger than the {MAX_CHUNK_BYTES} read"),
             ));
         }
         self.chunk.resize(total as usize, 0);
         let read = cur
             .file
-            .seek(SeekFrom::Start(start))
+            .seek(SeekFrom::Start(at.start))
             .and_then(|_| cur.file.read_exact(&mut self.chunk));
         if let Err(e) = read {
             let message = if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                format!("the chunk at offset {start} is cut short: the file is truncated")
+                format!(
+                    "the chunk at offset {} is cut short: the file is truncated",
+                    at.start
+                )
             } else {
-                format!("cannot read the chunk at offset {start}: {e}")
+                format!("cannot read the chunk at offset {}: {e}", at.start)
             };
             return Err(self.damaged(&path, message));
         }
+        let last = self.last.as_ref().map(|l| l.1);
+        let stored = &self.chunk[head as usize..];
+        let data = if at.compression.is_empty() {
+            stored
+        } else {
+            let done = decompress(&mut cur.zstd, &at, stored, &mut self.plain);
+            if let Err(message) = done {
+                return Err(chunk_error(&path, cur, &at, last, message));
+            }
+            &self.plain[..]
+        };
         // The chunk record: opcode, length (8), start and end times (8 + 8), uncompressed
         // size (8), then the CRC-32 of the uncompressed records (0: not computed).
         let crc = u32::from_le_bytes(self.chunk[33..37].try_into().expect("4 bytes"));
-        let data = &self.chunk[head..];
-        if compression.is_empty() && crc != 0 {
+        if crc != 0 {
             let computed = crc32fast::hash(data);
             if computed != crc {
-                let topics = chunk_topics(&cur.channels, &ids);
-                return Err(BagError::Mcap {
-                    path: path.display().to_string(),
-                    topic: Some(topics),
-                    log_time: self.last.as_ref().map(|l| l.1),
-                    message: format!(
-                        "CRC mismatch in the chunk at offset {start}: the record says \
-                         {crc:08X}, its data gives {computed:08X}"
-                    ),
-                });
+                let message = format!(
+                    "CRC mismatch: the record says {crc:08X}, its {} gives {computed:08X}",
+                    if at.compression.is_empty() {
+                        "data".to_string()
+                    } else {
+                        format!("decompressed {} data", at.compression)
+                    }
+                );
+                return Err(chunk_error(&path, cur, &at, last, message));
             }
         }
         let result = cur.reader.insert_chunk_record_data(offset, data);
         result.map_err(|e| self.damaged(&path, e.to_string()))
+    }
+}
+
+/// A copy of `summary` whose chunks are all indexed as stored uncompressed (the reader is
+/// given them decompressed), and where each chunk really is, by the offset the reader will
+/// ask for.
+fn as_uncompressed(summary: &mcap::Summary) -> (mcap::Summary, HashMap<u64, ChunkAt>) {
+    let mut out = summary.clone();
+    let mut chunks = HashMap::with_capacity(out.chunk_indexes.len());
+    for c in &mut out.chunk_indexes {
+        let Ok(data_at) = c.compressed_data_offset() else {
+            continue;
+        };
+        let at = ChunkAt {
+            start: c.chunk_start_offset,
+            data_at,
+            compression: std::mem::take(&mut c.compression),
+            compressed_size: c.compressed_size,
+            uncompressed_size: c.uncompressed_size,
+            log_times: (c.message_start_time, c.message_end_time),
+            channels: c.message_index_offsets.keys().copied().collect(),
+        };
+        c.compressed_size = c.uncompressed_size;
+        if let Ok(asked) = c.compressed_data_offset() {
+            chunks.insert(asked, at);
+        }
+    }
+    (out, chunks)
+}
+
+/// Decompresses the chunk `at`'s `stored` data into `out` (exactly its uncompressed size).
+///
+/// # Errors
+/// An unknown compression, data that does not decompress or gives another size.
+fn decompress(
+    zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
+    at: &ChunkAt,
+    stored: &[u8],
+    out: &mut Vec<u8>,
+) -> Result<(), String> {
+    let size = at.uncompressed_size as usize;
+    out.clear();
+    let got = match at.compression.as_str() {
+        "zstd" => {
+            if zstd.is_none() {
+                *zstd = Some(zstd::bulk::Decompressor::new().map_err(|e| e.to_string())?);
+            }
+            let d = zstd.as_mut().expect("just made");
+            out.reserve(size);
+            d.decompress_to_buffer(stored, out)
+                .map_err(|e| format!("the zstd data does not decompress: {e}"))?
+        }
+        "lz4" => {
+            out.resize(size, 0);
+            let mut d = lz4::Decoder::new(stored).map_err(|e| e.to_string())?;
+            d.read_exact(out)
+                .map_err(|e| format!("the lz4 data does not decompress: {e}"))?;
+            let mut rest = [0u8; 1];
+            match d.read(&mut rest) {
+                Ok(0) => size,
+                Ok(_) => size + 1,
+                Err(e) => return Err(format!("the lz4 data does not decompress: {e}")),
+            }
+        }
+        other => return Err(format!("unknown chunk compression `{other}` (zstd, lz4)")),
+    };
+    if got != size {
+        return Err(format!(
+            "the {} data decompresses to {}{got} bytes, the index says {size}",
+            at.compression,
+            if got > size { "more than " } else { "" }
+        ));
+    }
+    Ok(())
+}
+
+/// A damaged chunk's error: the file, the chunk's wanted topics, its offset and log times.
+/// `last` is the log time of the last message read before it, if any.
+fn chunk_error(
+    path: &Path,
+    cur: &Current,
+    at: &ChunkAt,
+    last: Option<u64>,
+    message: String,
+) -> BagError {
+    BagError::Mcap {
+        path: path.display().to_string(),
+        topic: Some(chunk_topics(&cur.channels, &at.channels)),
+        log_time: last,
+        message: format!(
+            "the {}chunk at offset {} (log times {} to {}): {message}",
+            if at.compression.is_empty() {
+                String::new()
+            } else {
+                format!("{} ", at.compression)
+            },
+            at.start,
+            seconds(at.log_times.0),
+            seconds(at.log_times.1)
+        ),
     }
 }
 

@@ -103,10 +103,12 @@ impl BagSource {
 }
 
 /// A depth image as 16-bit units of `1 / scale` metres (see the module's notes); `None` if
-/// it holds fewer values than its size.
+/// it holds fewer values than its size. Integer depths in the same unit pass through;
+/// in another unit they become `round(v · scale / per_metre)` (exact for mm to 1/5000 m:
+/// `v · 5000` and its quotient by 1000 are integers).
 pub fn depth_image(d: &DepthFrame, scale: f64) -> Option<DepthImage> {
-    let unit = |metres: f64| -> u16 {
-        let u = (metres * scale).round();
+    let unit = |scaled: f64| -> u16 {
+        let u = scaled.round();
         if u.is_finite() && u > 0.0 && u <= f64::from(u16::MAX) {
             u as u16
         } else {
@@ -114,14 +116,18 @@ pub fn depth_image(d: &DepthFrame, scale: f64) -> Option<DepthImage> {
         }
     };
     let values: Vec<u16> = match &d.values {
-        DepthValues::Integer { values, scale: s } if (s * scale - 1.0).abs() < 1e-12 => {
-            values.clone()
-        }
-        DepthValues::Integer { values, scale: s } => values
+        DepthValues::Integer { values, per_metre } if *per_metre == scale => values.clone(),
+        DepthValues::Integer { values, per_metre } => values
             .iter()
-            .map(|&v| if v == 0 { 0 } else { unit(f64::from(v) * s) })
+            .map(|&v| {
+                if v == 0 {
+                    0
+                } else {
+                    unit(f64::from(v) * scale / per_metre)
+                }
+            })
             .collect(),
-        DepthValues::Metres(values) => values.iter().map(|&m| unit(f64::from(m))).collect(),
+        DepthValues::Metres(values) => values.iter().map(|&m| unit(f64::from(m) * scale)).collect(),
     };
     DepthImage::from_raw(d.width, d.height, values)
 }
@@ -263,7 +269,7 @@ mod tests {
         }
         let mm = || DepthValues::Integer {
             values: vec![1234, 0, 65535],
-            scale: 0.001,
+            per_metre: 1000.0,
         };
         let same = depth_image(&frame(mm()), 1000.0).unwrap().into_raw();
         assert_eq!(same, vec![1234, 0, 65535]);

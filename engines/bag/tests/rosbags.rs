@@ -145,10 +145,10 @@ fn the_tum_bag_reads_back_field_by_field() {
         let d = f.depth.expect("a depth image paired");
         assert!((d.t() - t_depth).abs() < 1e-6);
         let png = image::open(tum().join(&depth_file)).unwrap().into_luma16();
-        let DepthValues::Integer { values, scale } = &d.values else {
+        let DepthValues::Integer { values, per_metre } = &d.values else {
             panic!("16UC1 is integer depth");
         };
-        assert_eq!(*scale, 0.001);
+        assert_eq!(*per_metre, 1000.0);
         let mm: Vec<u16> = png
             .into_raw()
             .iter()
