@@ -106,6 +106,18 @@ fn read_all(path: &Path) -> u64 {
     sum
 }
 
+/// The CPU time this thread has run, seconds (`/proc/thread-self/schedstat`, ns): the
+/// machine may be shared, and the wall time then counts the others' turns too.
+fn cpu_seconds() -> f64 {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap_or_default();
+    let ns: f64 = text
+        .split_whitespace()
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN);
+    ns * 1e-9
+}
+
 /// A `/proc/self/status` entry in kB.
 fn status_kb(key: &str) -> Option<u64> {
     let text = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -131,13 +143,18 @@ fn bench(c: &mut Criterion) {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
     let before = status_kb("VmRSS:").unwrap_or(0);
     let started = std::time::Instant::now();
+    let cpu = cpu_seconds();
     black_box(read_all(&path));
+    let cpu = cpu_seconds() - cpu;
     let seconds = started.elapsed().as_secs_f64();
     let peak = status_kb("VmHWM:").unwrap_or(0);
     println!(
-        "one read: {:.1} MB/s; resident memory {:.1} MB before, peak {:.1} MB while reading \
-         (goal: under 100 MB)",
+        "one read: {:.1} MB/s ({:.2} s), {:.1} MB per CPU second ({:.2} s of CPU); resident \
+         memory {:.1} MB before, peak {:.1} MB while reading (goal: under 100 MB)",
         bytes as f64 / 1e6 / seconds,
+        seconds,
+        bytes as f64 / 1e6 / cpu,
+        cpu,
         before as f64 / 1024.0,
         peak as f64 / 1024.0
     );
