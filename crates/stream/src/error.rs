@@ -138,6 +138,36 @@ pub enum StreamError {
         /// The index in the image of the first observation over the capacity, if known.
         index: Option<usize>,
     },
+    /// An image's exposure instants do not match its observations one to one.
+    #[error(
+        "the image at t = {t} s has {observations} observations but {exposures} exposure \
+         instants (one per observation)", t = Short(*t))]
+    ExposureCount {
+        /// The image's time, s.
+        t: f64,
+        /// Its observations.
+        observations: usize,
+        /// The exposure instants given.
+        exposures: usize,
+    },
+    /// An observation exposed before the oldest estimate the history keeps: its motion to
+    /// the image's time is not known.
+    #[error(
+        "track `{}`: exposed at t = {at} s, before the oldest estimate kept (t = {oldest} s) \
+         of the image at t = {t} s: the history must reach back over the image's readout",
+        echo(.id), at = Short(*at), oldest = Short(*oldest), t = Short(*t))]
+    ExposureBeyondHistory {
+        /// The track's label.
+        id: String,
+        /// The image's time, s.
+        t: f64,
+        /// The observation's exposure instant, s.
+        at: f64,
+        /// The oldest estimate kept, s.
+        oldest: f64,
+        /// The observation's index in the image.
+        index: usize,
+    },
     /// An invalid setting.
     #[error("{what} = {value} {requirement}", value = Short(*value))]
     InvalidSetting {
@@ -177,7 +207,8 @@ impl StreamError {
             StreamError::NoDepth { index, .. }
             | StreamError::Reborn { index, .. }
             | StreamError::BadObservation { index, .. }
-            | StreamError::DuplicateTrack { index, .. } => Some(*index),
+            | StreamError::DuplicateTrack { index, .. }
+            | StreamError::ExposureBeyondHistory { index, .. } => Some(*index),
             StreamError::Capacity { index, .. } => *index,
             _ => None,
         }
@@ -191,7 +222,8 @@ impl StreamError {
             | StreamError::NoBirthDepth { id, .. }
             | StreamError::DepthNotFused { id, .. }
             | StreamError::BadObservation { id, .. }
-            | StreamError::DuplicateTrack { id, .. } => Some(id),
+            | StreamError::DuplicateTrack { id, .. }
+            | StreamError::ExposureBeyondHistory { id, .. } => Some(id),
             _ => None,
         }
     }

@@ -364,7 +364,7 @@ impl StreamEstimator {
 
     /// The depth a track born without one starts at: the setting, else the mean depth of
     /// the first `live` tracks (those live before the image).
-    fn birth_depth(&self, id: &str, t: f64, live: usize) -> Result<f64, StreamError> {
+    pub(super) fn birth_depth(&self, id: &str, t: f64, live: usize) -> Result<f64, StreamError> {
         let no = |reason| StreamError::NoBirthDepth {
             id: id.to_string(),
             t,
@@ -497,7 +497,7 @@ impl StreamEstimator {
             if self.index.contains_key(&*o.id) {
                 continue;
             }
-            let z = match (o.z, start) {
+            let z = match (o.carried_z.or(o.z), start) {
                 (Some(z), _) => z,
                 (None, Some(z)) => z,
                 (None, None) => *start.insert(self.birth_depth(&o.id, t, old)?),

@@ -82,7 +82,7 @@ impl StreamEstimator {
                 let s = &mut self.now.state[3 * i..3 * i + 3];
                 s[0] = o.x;
                 s[1] = o.y;
-                if let Some(z) = o.z {
+                if let Some(z) = o.carried_z.or(o.z) {
                     s[2] = z;
                 }
                 let track = &mut self.now.tracks[i];
@@ -99,7 +99,9 @@ impl StreamEstimator {
                     associated,
                 });
                 self.now.misses.push((0, t));
-                self.now.state.extend([o.x, o.y, o.z.unwrap_or(1.0)]);
+                self.now
+                    .state
+                    .extend([o.x, o.y, o.carried_z.or(o.z).unwrap_or(1.0)]);
                 self.index.insert(Arc::clone(id), i);
                 report.born += 1;
                 self.counters.births += 1;

@@ -99,6 +99,13 @@ pub(super) struct Stored {
     pub(super) x: f64,
     pub(super) y: f64,
     pub(super) z: Option<f64>,
+    /// The instant the observation was exposed at, s: the image's time, or earlier for a
+    /// rolling shutter's row ([`StreamEstimator::image_exposed`]).
+    pub(super) at: f64,
+    /// For an observation exposed before its image's time, once carried to it: the depth
+    /// there of the point observed (its own depth, or its track's predicted depth at the
+    /// exposure instant, moved with the robot's motion).
+    pub(super) carried_z: Option<f64>,
 }
 
 /// One event as fed, with its buffers reused from entry to entry.

@@ -1,6 +1,7 @@
 //! The stream estimator: a changing set of point tracks, integrated between asynchronous
 //! inputs and images, with a bounded history to fuse late images at their exposure time.
 
+mod exposure;
 mod filtered;
 mod fusion;
 mod history;
@@ -332,6 +333,12 @@ pub struct StreamEstimator {
     predicted: Vec<(f64, f64)>,
     detections: Vec<(f64, f64)>,
     counters: StreamCounters,
+    /// Scratch of an image exposed over its readout: its observations carried to its time.
+    carried: Event,
+    /// Scratch of the carry: the configuration and inputs of a stretch, and its end.
+    carry_q: Vec<f64>,
+    carry_inputs: Vec<f64>,
+    carry_next: Vec<f64>,
 }
 
 impl std::fmt::Debug for StreamEstimator {
@@ -428,6 +435,10 @@ impl StreamEstimator {
             predicted: Vec::new(),
             detections: Vec::new(),
             counters: StreamCounters::default(),
+            carried: history::Entry::empty().event,
+            carry_q: Vec::new(),
+            carry_inputs: Vec::new(),
+            carry_next: Vec::new(),
         })
     }
 
@@ -586,18 +597,69 @@ impl StreamEstimator {
         t: f64,
         observations: &[Observation<'_>],
     ) -> Result<ImageReport, StreamError> {
+        self.image_with(t, observations, None)
+    }
+
+    /// The image of time `t` whose observation `k` was exposed at its own instant
+    /// `exposures[k] <= t` (a rolling shutter's rows, read out one after the other; the
+    /// image's time is then that of its last row, when it is whole): every observation is
+    /// fused at its own instant, and the image's lifecycle (misses, retirements, deaths,
+    /// re-acquisition) is that of one image at `t`, as with [`image`](Self::image).
+    ///
+    /// The tracks evolve independently given the robot's motion, so fusing an observation
+    /// at its instant and carrying it to `t` is carrying the measurement: the point observed
+    /// at `exposures[k]` (with its own depth, or its track's depth predicted there) is moved
+    /// to `t` by the robot's inputs and configuration over `[exposures[k], t]`, as the
+    /// history recorded them, by the scheme; the track is then re-anchored there (the
+    /// plain schemes), or updated by the filter with the carried position (the image noise
+    /// unchanged: the carry over a readout is close to the identity, and the process noise
+    /// over it is counted before the update rather than after). Unlabelled detections are
+    /// associated with the predictions at `t` and fused there.
+    ///
+    /// # Errors
+    /// As [`image`](Self::image); [`StreamError::ExposureCount`] unless there is one instant
+    /// per observation; an instant not finite or after `t`
+    /// ([`StreamError::BadObservation`]); an instant before the oldest estimate the history
+    /// keeps ([`StreamError::ExposureBeyondHistory`]: [`StreamConfig::history`] must cover
+    /// the readout).
+    pub fn image_exposed(
+        &mut self,
+        t: f64,
+        observations: &[Observation<'_>],
+        exposures: &[f64],
+    ) -> Result<ImageReport, StreamError> {
+        if exposures.len() != observations.len() {
+            return Err(StreamError::ExposureCount {
+                t,
+                observations: observations.len(),
+                exposures: exposures.len(),
+            });
+        }
+        self.image_with(t, observations, Some(exposures))
+    }
+
+    /// [`image`](Self::image), each observation exposed at its own instant if `exposures`.
+    fn image_with(
+        &mut self,
+        t: f64,
+        observations: &[Observation<'_>],
+        exposures: Option<&[f64]>,
+    ) -> Result<ImageReport, StreamError> {
         if !self.started {
             return Err(StreamError::NotStarted);
         }
         finite("an image", t)?;
         self.check_observations(t, observations)?;
+        if let Some(exposures) = exposures {
+            check_exposures(t, observations, exposures)?;
+        }
         let counters = self.counters;
         let detections = observations.iter().any(|o| o.id.is_empty());
         if detections {
             self.association_before.clone_from(&self.last_association);
         }
         self.before.copy_from(&self.now);
-        let result = self.image_unchecked(t, observations);
+        let result = self.image_unchecked(t, observations, exposures);
         if result.is_err() {
             // All or nothing: the estimate, the history and the counts as before the image.
             self.counters = counters;
@@ -616,6 +678,7 @@ impl StreamEstimator {
         &mut self,
         t: f64,
         observations: &[Observation<'_>],
+        exposures: Option<&[f64]>,
     ) -> Result<ImageReport, StreamError> {
         self.counters.images += 1;
         self.widest_image = self.widest_image.max(observations.len());
@@ -626,7 +689,7 @@ impl StreamEstimator {
         entry.event.kind = Kind::Image;
         entry.event.t = t;
         entry.event.observations.clear();
-        for o in observations {
+        for (k, o) in observations.iter().enumerate() {
             let id = match self.labels.get_key_value(o.id) {
                 _ if o.id.is_empty() => Arc::clone(&self.unlabelled),
                 Some((id, _)) => Arc::clone(id),
@@ -641,6 +704,8 @@ impl StreamEstimator {
                 x: o.x,
                 y: o.y,
                 z: o.z,
+                at: exposures.map_or(t, |e| e[k]),
+                carried_z: None,
             });
         }
         if t >= self.now.time {
@@ -690,11 +755,17 @@ impl StreamEstimator {
             }
             Kind::Image => {
                 let before = self.now.tracks.len();
+                let carried = self.carry_event(event)?;
+                let fused = carried.as_ref().unwrap_or(event);
                 let mut report = if self.filter.is_some() {
-                    self.fuse_filtered(event)?
+                    self.fuse_filtered(fused)?
                 } else {
-                    self.fuse(event)?
+                    self.fuse(fused)?
                 };
+                if let Some(carried) = carried {
+                    // Its buffers, for the next image exposed over its readout.
+                    self.carried = carried;
+                }
                 self.note_births(event, before, &mut report);
                 self.miss(event, &mut report)?;
                 Ok(report)
@@ -893,6 +964,28 @@ impl StreamEstimator {
             });
         }
         Ok(())
+    }
+}
+
+/// Each observation's exposure instant finite and not after the image's time `t`.
+fn check_exposures(
+    t: f64,
+    observations: &[Observation<'_>],
+    exposures: &[f64],
+) -> Result<(), StreamError> {
+    let bad = exposures
+        .iter()
+        .position(|&at| !(at.is_finite() && at <= t));
+    match bad {
+        Some(index) => Err(StreamError::BadObservation {
+            id: observations[index].id.to_string(),
+            t,
+            what: "the exposure instant",
+            value: exposures[index],
+            requirement: "must be finite and not after the image's time",
+            index,
+        }),
+        None => Ok(()),
     }
 }
 
