@@ -75,9 +75,10 @@ def se3_log(r, t):
     return np.concatenate([v_inv @ t, w])
 
 
-def inputs_rows(folder, times):
+def inputs_rows(folder, times, extra=()):
     """INPUTS.csv rows: the body twist between consecutive poses, held from the first; a
-    row also at every image time (same twist) so that EST.csv has a row there."""
+    row also just before every image time and at every `extra` time (same twist) so that
+    EST.csv has a row there."""
     poses = np.loadtxt(folder / "groundtruth.txt", comments="#")
     rows = []
     for a, b in zip(poses[:-1], poses[1:]):
@@ -87,15 +88,15 @@ def inputs_rows(folder, times):
         twist = se3_log(rel_r, rel_t) / (b[0] - a[0])
         rows.append((a[0], twist))
     out = []
-    images = sorted(times)
+    # Just before each image: the estimate before it is fused.
+    marks = sorted({t - 1e-4 for t in times} | set(extra))
     k = 0
     for i, (t, twist) in enumerate(rows):
         end = rows[i + 1][0] if i + 1 < len(rows) else t + 0.01
         out.append((t, twist))
-        while k < len(images) and images[k] < end:
-            # Just before the image: the estimate before it is fused.
-            if images[k] - 1e-4 > t:
-                out.append((images[k] - 1e-4, twist))
+        while k < len(marks) and marks[k] < end:
+            if marks[k] > t:
+                out.append((marks[k], twist))
             k += 1
     return out
 
@@ -198,6 +199,12 @@ def main():
     parser.add_argument("--period", type=float, default=1.0)
     parser.add_argument("--noise", nargs="*", default=["1,0.05", "2,0.1", "3,0.2"])
     parser.add_argument("--plot", help="write the sorted errors of rk4 and holding, SVG")
+    parser.add_argument(
+        "--readout",
+        type=float,
+        default=0.0,
+        help="[camera] readout, s: each row fused, and each check made, at its own instant",
+    )
     args = parser.parse_args()
     folder = pathlib.Path(args.data)
     pairs = [
@@ -211,9 +218,25 @@ def main():
     starts = np.arange(0.3, times[-1] - t0 - args.blackout, args.period)
     lost = lambda t: any(s < t - t0 <= s + args.blackout for s in starts)
     work = pathlib.Path(tempfile.mkdtemp(prefix="tum-blackouts-"))
+    height = float(re.search(r"image_height:\s*(\d+)", (folder / "camera_info.yaml").read_text())[1])
+    # With a rolling shutter, a point at row v of the image of time t was seen at
+    # t + (v/height - 1/2) readout: the reconstruction is checked there, just before.
+    at = lambda t, v: float(f"{t + (v / height - 0.5) * args.readout - 1e-4 - t0:.6f}")
+    # The KLT positions at the first image after each blackout, of tracks seen before it.
+    checks, held = [], []
+    for s in starts:
+        before = [k for k, t in enumerate(times) if t - t0 <= s]
+        after = [k for k, t in enumerate(times) if t - t0 > s + args.blackout]
+        if not before or not after:
+            continue
+        kb, ka = before[-1], after[0]
+        for label in tracks[kb].keys() & tracks[ka].keys():
+            u, v = tracks[ka][label]
+            checks.append((at(times[ka], v), f"k{label}", (u, v)))
+            held.append(np.hypot(*(np.array(tracks[kb][label]) - tracks[ka][label])))
     with open(work / "inputs.csv", "w") as out:
         out.write("t,vx,vy,vz,wx,wy,wz\n")
-        for t, w in inputs_rows(folder, times):
+        for t, w in inputs_rows(folder, times, [c[0] + t0 for c in checks]):
             if t >= t0 - 1e-3:
                 out.write(f"{t - t0:.6f}," + ",".join(f"{x:.9g}" for x in w) + "\n")
     observations = 0
@@ -236,17 +259,8 @@ def main():
     setup = work / "setup.toml"
     calibration = (folder / "camera_info.yaml").resolve()
     base = f'[robot]\nkind = "camera"\n[camera]\ncalibration = "{calibration}"\n'
-    # The KLT positions at the first image after each blackout, of tracks seen before it.
-    checks, held = [], []
-    for s in starts:
-        before = [k for k, t in enumerate(times) if t - t0 <= s]
-        after = [k for k, t in enumerate(times) if t - t0 > s + args.blackout]
-        if not before or not after:
-            continue
-        kb, ka = before[-1], after[0]
-        for label in tracks[kb].keys() & tracks[ka].keys():
-            checks.append((round(times[ka] - t0 - 1e-4, 6), f"k{label}", tracks[ka][label]))
-            held.append(np.hypot(*(np.array(tracks[kb][label]) - tracks[ka][label])))
+    if args.readout:
+        base += f"readout = {args.readout}\n"
 
     def errors(estimates):
         """The reconstruction's errors, and holding's on the same tracks."""
@@ -257,7 +271,8 @@ def main():
     setup.write_text(base)
     runs = [("rk4", None)] + [("ekf", n) for n in args.noise]
     print(f"{len(times)} images, {observations} observations with depth, "
-          f"{len(starts)} blackouts of {args.blackout} s, {len(checks)} checks")
+          f"{len(starts)} blackouts of {args.blackout} s, {len(checks)} checks, "
+          f"readout {args.readout} s")
     for scheme, noise in runs:
         if noise:
             px, rel = noise.split(",")

@@ -152,6 +152,20 @@ pub enum LogProblem {
         /// The camera's error.
         message: String,
     },
+    /// A point whose raw row the camera's lens does not give, needed for its instant
+    /// within a rolling shutter's readout.
+    #[error(
+        "the point (X, Y) = ({}, {}) has no raw pixel through the camera's lens: its row's \
+         exposure instant within the readout ([camera] readout) is unknown",
+        Short(*.x),
+        Short(*.y)
+    )]
+    NoRawRow {
+        /// `X`, pixels.
+        x: f64,
+        /// `Y`, pixels.
+        y: f64,
+    },
     /// Some of a group's measured columns (a point's `X<i>`, `Y<i>`) are given, not all.
     #[error("{} must be both given or both empty", and_list(columns))]
     HalfMeasured {

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use toml::Spanned;
 use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
+use vislink_core::text::Short;
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
 use vislink_stream::{AssociationConfig, CommonMotion};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
@@ -373,6 +374,13 @@ pub(crate) enum Origin {
 /// # d = [-0.28, 0.09, 0.001, -0.0005, -0.01]         # k1 k2 p1 p2 k3 (equidistant: k1..k4)
 /// # width = 640, height = 480                         # optional, px
 /// # or only: calibration = "camera.yaml"  (a ROS camera_info file, relative to the setup)
+/// readout = 0.025       # optional, s: a rolling shutter's readout time, top row to bottom
+///                       # (0 to 1, needs the image's height): the observation at raw row v
+///                       # of an image of time t is fused at t + (v/height - 1/2) readout;
+///                       # default 0 (a global shutter)
+/// time_offset = 0.0     # optional, s: the images' clock against the inputs': an image
+///                       # stamped t (and its arrival) is at t + time_offset on the inputs'
+///                       # clock; default 0
 ///
 /// [feature]             # optional: the logged feature, default `points`
 /// kind = "points"       # or "lines", "inverse-depth-points", or a registered plug-in;
@@ -477,6 +485,14 @@ pub struct ReplaySetup {
     pub birth_depth: Option<f64>,
     /// A stream replay's track lifecycle (`[tracks]`).
     pub tracks: TrackLifecycle,
+    /// `[camera] readout`: a rolling shutter's readout time, top row to bottom, s (0: a
+    /// global shutter). A stream replay fuses the observation at raw row `v` of an image of
+    /// time `t` at `t + (v/height − 1/2) · readout`, the image whole at
+    /// `t + readout/2`.
+    pub readout: f64,
+    /// `[camera] time_offset`: the images' clock against the inputs', s: an image stamped
+    /// `t` (and its arrival) is at `t + time_offset` on the inputs' clock.
+    pub time_offset: f64,
 }
 
 impl ReplaySetup {
@@ -529,6 +545,15 @@ impl ReplaySetup {
         self.calibrated
             .as_ref()
             .map(|c| Arc::clone(c) as Arc<dyn ImageView>)
+    }
+
+    /// The raw image's height, pixels, if known: the calibrated camera's, or the ideal
+    /// camera's.
+    pub fn image_height(&self) -> Option<f64> {
+        match &self.calibrated {
+            Some(camera) => camera.image_size().map(|(_, h)| h),
+            None => self.camera.image_size().map(|(_, h)| h),
+        }
     }
 
     /// The raw image that a log's `u<i>, v<i>` columns are pixels of: the calibrated
@@ -623,6 +648,18 @@ impl ReplaySetup {
         };
         let association = setup.association.as_ref().map(|a| a.validate(s));
         let tracks = setup.tracks.as_ref().map(|t| t.validate(s));
+        let readout = parts.camera.readout;
+        if let Some(h) = &setup.estimator.history
+            && readout > estimator.history
+        {
+            let message = format!(
+                "the history ({} s) must cover the camera's readout ({} s): a rolling \
+                 shutter's first rows are fused at their instants, that far back",
+                Short(estimator.history),
+                Short(readout)
+            );
+            return Err(s.error_at_value("estimator.history", h, &message));
+        }
         Ok(ReplaySetup {
             file: source.file.into(),
             registry: registry.clone(),
@@ -642,6 +679,8 @@ impl ReplaySetup {
             noise,
             birth_depth,
             tracks: tracks.transpose()?.unwrap_or_default(),
+            readout,
+            time_offset: parts.camera.time_offset,
         })
     }
 }

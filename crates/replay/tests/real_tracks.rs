@@ -57,6 +57,16 @@ fn scratch(what: &str) -> PathBuf {
 }
 
 fn replay(scheme: &str, tracks: &Path, strict: bool) -> Result<StreamSummary, String> {
+    replay_with(&fixture("setup.toml"), scheme, tracks, strict).map(|(s, _)| s)
+}
+
+/// The replay of `tracks` with `setup` and `scheme`: its summary and EST.csv.
+fn replay_with(
+    setup: &Path,
+    scheme: &str,
+    tracks: &Path,
+    strict: bool,
+) -> Result<(StreamSummary, String), String> {
     let dir = scratch("real-tracks");
     let overrides = ReplayOverrides {
         scheme: Some(scheme.into()),
@@ -64,16 +74,51 @@ fn replay(scheme: &str, tracks: &Path, strict: bool) -> Result<StreamSummary, St
     };
     let result = replay_stream_files_with(
         &vislink_tools::Registry::builtin(),
-        &fixture("setup.toml"),
+        setup,
         &fixture("INPUTS.csv"),
         tracks,
         (&dir.join("est.csv"), None),
         &overrides,
         StreamOptions { strict },
     )
-    .map_err(|e| e.to_string());
+    .map_err(|e| e.to_string())
+    .map(|s| (s, std::fs::read_to_string(dir.join("est.csv")).unwrap()));
     let _ = std::fs::remove_dir_all(&dir);
     result
+}
+
+#[test]
+fn real_klt_tracks_replay_with_a_rolling_shutter() {
+    // The fixture's setup with the Kinect's rows read over 25 ms and a 2 ms clock offset.
+    let dir = scratch("rolling-shutter");
+    let calibration = fixture("camera_info.yaml");
+    let text = std::fs::read_to_string(fixture("setup.toml")).unwrap();
+    let timed = format!(
+        "calibration = {:?}\nreadout = 0.025\ntime_offset = 0.002",
+        calibration.to_str().unwrap()
+    );
+    let text = text.replace("calibration = \"camera_info.yaml\"", &timed);
+    assert!(text.contains("readout"), "{text}");
+    let setup = dir.join("setup.toml");
+    std::fs::write(&setup, text).unwrap();
+    let tracks = fixture("TRACKS.csv");
+    for scheme in ["rk4", "exact", "ekf"] {
+        let (plain, est) = replay_with(&fixture("setup.toml"), scheme, &tracks, false).unwrap();
+        let (timed, timed_est) = replay_with(&setup, scheme, &tracks, false).unwrap();
+        println!("{scheme}, readout 25 ms: {timed:?}");
+        // The same observations, born and waiting alike; fused at other instants.
+        assert_eq!(timed.observations, plain.observations, "{scheme}");
+        assert_eq!(timed.after_end, 0, "{scheme}");
+        if scheme != "ekf" {
+            assert_eq!(
+                (timed.births, timed.waiting, timed.first_waiting_line),
+                (plain.births, plain.waiting, plain.first_waiting_line),
+                "{scheme}"
+            );
+        }
+        assert_ne!(est, timed_est, "{scheme}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

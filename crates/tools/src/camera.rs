@@ -31,6 +31,13 @@ pub struct CameraModel {
     pub camera: Camera,
     /// The calibrated camera, when the table gives one.
     pub calibrated: Option<Arc<CalibratedCamera>>,
+    /// `readout`: the rolling shutter's readout time, top row to bottom, s (0: a global
+    /// shutter). The observation at raw row `v` of an image of time `t` is exposed at
+    /// `t + (v/height − 1/2) · readout`.
+    pub readout: f64,
+    /// `time_offset`: the images' clock against the inputs', s: an image stamped `t` was
+    /// taken at `t + time_offset` on the inputs' clock.
+    pub time_offset: f64,
 }
 
 impl CameraModel {
@@ -39,6 +46,8 @@ impl CameraModel {
         CameraModel {
             camera,
             calibrated: None,
+            readout: 0.0,
+            time_offset: 0.0,
         }
     }
 
@@ -50,6 +59,8 @@ impl CameraModel {
         Ok(CameraModel {
             camera: calibrated.feature_camera()?,
             calibrated: Some(Arc::new(calibrated)),
+            readout: 0.0,
+            time_offset: 0.0,
         })
     }
 
@@ -88,6 +99,8 @@ struct Keys {
     width: Option<Spanned<f64>>,
     height: Option<Spanned<f64>>,
     calibration: Option<Spanned<String>>,
+    readout: Option<Spanned<f64>>,
+    time_offset: Option<Spanned<f64>>,
 }
 
 impl Keys {
@@ -107,6 +120,8 @@ impl Keys {
             "width" => self.width.as_ref().map(Spanned::span),
             "height" => self.height.as_ref().map(Spanned::span),
             "calibration" => self.calibration.as_ref().map(Spanned::span),
+            "readout" => self.readout.as_ref().map(Spanned::span),
+            "time_offset" => self.time_offset.as_ref().map(Spanned::span),
             _ => None,
         })
     }
@@ -126,7 +141,12 @@ fn value<T: Clone>(v: &Option<Spanned<T>>) -> Option<T> {
 /// - `fx, fy, u0, v0`, optional `model` (`"none"`, `"plumb_bob"` with
 ///   `d = [k1, k2, p1, p2, k3]`, `"equidistant"` with `d = [k1, k2, k3, k4]`) and `width,
 ///   height` (required in a scenario): a calibrated camera;
-/// - `calibration = "camera.yaml"` alone: the calibrated camera of a ROS camera_info file.
+/// - `calibration = "camera.yaml"` alone: the calibrated camera of a ROS camera_info file;
+///
+/// and, in a setup, with any of them: `readout` (s, a rolling shutter's readout time top row
+/// to bottom, finite, 0 to 1, default 0; it needs the image's height) and `time_offset` (s,
+/// the images' clock against the inputs': an image stamped `t` was taken at
+/// `t + time_offset` on the inputs' clock; finite, at most 60 in magnitude, default 0).
 ///
 /// # Errors
 /// [`ToolsError::Located`] at the key: a wrong type, an unknown key, keys of two kinds of
@@ -144,6 +164,78 @@ pub fn read_camera(
         Some(offset) => table.error_at_value(key, offset, &message),
         None => table.missing_because(key, &message),
     };
+    let model = camera_of(&keys, table, ideal, base, &at)?;
+    with_timing(&keys, ideal, model, &at)
+}
+
+/// The rolling shutter's readout and the images' time offset of the keys, checked, on
+/// `model`: readout in `[0, 1]` s and only with an image height, the offset finite and at
+/// most 60 s in magnitude; neither in a scenario (the simulator's images are exposed at
+/// once, on the inputs' clock).
+fn with_timing(
+    keys: &Keys,
+    ideal: IdealKeys,
+    mut model: CameraModel,
+    at: &impl Fn(&str, String) -> ToolsError,
+) -> Result<CameraModel, ToolsError> {
+    for (key, given) in [
+        ("readout", &keys.readout),
+        ("time_offset", &keys.time_offset),
+    ] {
+        if given.is_some() && ideal == IdealKeys::Scenario {
+            return Err(at(
+                key,
+                format!(
+                    "`{key}` is a replay setup's key: a scenario's images are exposed at once, \
+                     on the inputs' clock"
+                ),
+            ));
+        }
+    }
+    if let Some(r) = value(&keys.readout) {
+        if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
+            return Err(at(
+                "readout",
+                format!(
+                    "the readout time must be finite, 0 to 1 s, found {}",
+                    vislink_core::text::Short(r)
+                ),
+            ));
+        }
+        if r > 0.0 && model.image_size().is_none() {
+            return Err(at(
+                "readout",
+                "a rolling shutter's readout needs the image's height, which gives each \
+                 row's instant: add `image_size = [width, height]` (the ideal camera) or \
+                 `width, height` (a calibrated camera)"
+                    .to_string(),
+            ));
+        }
+        model.readout = r;
+    }
+    if let Some(dt) = value(&keys.time_offset) {
+        if !(dt.is_finite() && dt.abs() <= 60.0) {
+            return Err(at(
+                "time_offset",
+                format!(
+                    "the time offset must be finite, at most 60 s in magnitude, found {}",
+                    vislink_core::text::Short(dt)
+                ),
+            ));
+        }
+        model.time_offset = dt;
+    }
+    Ok(model)
+}
+
+/// The camera of the keys, without its timing ([`read_camera`]).
+fn camera_of(
+    keys: &Keys,
+    table: &Table<'_>,
+    ideal: IdealKeys,
+    base: Option<&Path>,
+    at: &impl Fn(&str, String) -> ToolsError,
+) -> Result<CameraModel, ToolsError> {
     let given = |names: &[(&'static str, bool)]| -> Vec<&'static str> {
         names
             .iter()
@@ -198,10 +290,10 @@ pub fn read_camera(
                 ),
             ));
         }
-        return inline(&keys, ideal, &at);
+        return inline(keys, ideal, at);
     }
 
-    ideal_camera(&keys, table, ideal, &ideal_keys, &size_keys, &at)
+    ideal_camera(keys, table, ideal, &ideal_keys, &size_keys, at)
 }
 
 /// The ideal camera of the keys `f` and, in a setup, `principal_point` and `image_size`

@@ -134,6 +134,10 @@ pub(super) struct TrackColumns {
     pub(super) source: Option<usize>,
     /// The raw image, for `u, v` columns.
     pub(super) raw: Option<RawImage>,
+    /// The setup's rolling-shutter readout and images' time offset, s: a row's arrival is
+    /// taken on the inputs' clock, at the earliest when its image's readout ends.
+    pub(super) readout: f64,
+    pub(super) time_offset: f64,
     /// The largest `|X|`, `|Y|` accepted, pixels ([`crate::MAX_FOCAL_LENGTHS`] focal
     /// lengths).
     pub(super) limit: f64,
@@ -141,7 +145,9 @@ pub(super) struct TrackColumns {
 
 /// One image: the observations of one exposure time, in file order.
 pub(super) struct Image {
+    /// The image's time as stamped (the images' clock).
     pub(super) t: f64,
+    /// When it reached the controller, on the inputs' clock.
     pub(super) arrival: f64,
     /// The TRACKS.csv line of its first row.
     pub(super) line: u64,
@@ -233,6 +239,8 @@ impl<R: Read> Images<R> {
                 arrival,
                 source,
                 raw,
+                readout: setup.readout,
+                time_offset: setup.time_offset,
                 limit: crate::MAX_FOCAL_LENGTHS * setup.camera.focal_px(),
             },
             pending: None,
@@ -317,6 +325,8 @@ impl<R: Read> Images<R> {
                 return Err(table.error(Some(j), LogProblem::BeyondAnyImage { what, value, limit }));
             }
         }
+        // On the inputs' clock, and not before the image is whole (its readout ended).
+        let arrival = arrival.max(t + c.readout / 2.0) + c.time_offset;
         Ok(Row {
             t,
             arrival,

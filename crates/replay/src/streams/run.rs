@@ -7,6 +7,7 @@ use super::{
     StreamOptions, StreamSummary, correction_at_centroid, image_error, reserved_bytes,
     stream_error, stream_estimator,
 };
+use crate::pixels::RawImage;
 use crate::{LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use std::io::{Read, Write};
 use vislink_stream::{Observation, StreamError, StreamEstimator, TrackEventKind};
@@ -43,6 +44,40 @@ pub(super) struct Run<'a, 'w, R1: Read, R2: Read, W: Write> {
     held: u64,
     /// The previous INPUTS.csv row's time.
     previous: Option<f64>,
+    /// The raw image, for a rolling shutter's rows.
+    raw: RawImage,
+    /// The exposure instants of the image being fused (a rolling shutter).
+    exposures: Vec<f64>,
+}
+
+/// With a rolling shutter (`[camera] readout`), the instant each observation of `image` was
+/// exposed at on the inputs' clock into `exposures` — `t + time_offset + (v/height − 1/2) ·
+/// readout`, `v` its raw row clamped to the image, and not before the replay's `start` (the
+/// motion before the first inputs is unknown) — and the instant the image is whole, its
+/// readout's end; `None` for a global shutter. A point the lens gives no raw row is refused
+/// at its line.
+fn exposures(
+    setup: &ReplaySetup,
+    raw: &RawImage,
+    image: &Image,
+    start: f64,
+    exposures: &mut Vec<f64>,
+) -> Result<Option<f64>, (u64, LogProblem)> {
+    let readout = setup.readout;
+    let Some(height) = setup.image_height().filter(|_| readout > 0.0) else {
+        return Ok(None);
+    };
+    let centre = image.t + setup.time_offset;
+    exposures.clear();
+    for (k, &(x, y, _)) in image.values.iter().enumerate() {
+        let Some((_, v)) = raw.to_raw(x, y) else {
+            let line = image.lines.get(k).copied().unwrap_or(image.line);
+            return Err((line, LogProblem::NoRawRow { x, y }));
+        };
+        let row = v.clamp(0.0, height) / height - 0.5;
+        exposures.push((centre + row * readout).max(start));
+    }
+    Ok(Some((centre + readout / 2.0).max(start)))
 }
 
 /// The memory budget of a replay of `stream` under the overrides' limit: the reservation
@@ -114,6 +149,8 @@ impl<'a, 'w, R1: Read, R2: Read, W: Write> Run<'a, 'w, R1, R2, W> {
             },
             held: 0,
             previous: None,
+            raw: setup.raw_image(),
+            exposures: Vec::new(),
         })
     }
 
@@ -238,9 +275,14 @@ impl<'a, 'w, R1: Read, R2: Read, W: Write> Run<'a, 'w, R1, R2, W> {
                 line: image.line,
                 source: Box::new(source),
             })?;
-        let report = stream
-            .image(image.t, &obs)
-            .map_err(|e| image_error(tracks_file, image, (&self.inputs.name, self.held), e))?;
+        let start = summary.t_first;
+        let exposed = exposures(self.setup, &self.raw, image, start, &mut self.exposures)
+            .map_err(|(line, p)| problem(tracks_file, line, None, p))?;
+        let report = match exposed {
+            Some(whole) => stream.image_exposed(whole, &obs, &self.exposures),
+            None => stream.image(image.t + self.setup.time_offset, &obs),
+        }
+        .map_err(|e| image_error(tracks_file, image, (&self.inputs.name, self.held), e))?;
         for event in stream.track_events() {
             let line = image.lines.get(event.index).copied().unwrap_or(image.line);
             if self.options.strict {

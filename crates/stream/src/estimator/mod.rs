@@ -620,8 +620,9 @@ impl StreamEstimator {
     /// As [`image`](Self::image); [`StreamError::ExposureCount`] unless there is one instant
     /// per observation; an instant not finite or after `t`
     /// ([`StreamError::BadObservation`]); an instant before the oldest estimate the history
-    /// keeps ([`StreamError::ExposureBeyondHistory`]: [`StreamConfig::history`] must cover
-    /// the readout).
+    /// keeps, in an image that is not late ([`StreamError::ExposureBeyondHistory`]:
+    /// [`StreamConfig::history`] must cover the readout; a late image with such a row is
+    /// too old, skipped and counted as with [`image`](Self::image)).
     pub fn image_exposed(
         &mut self,
         t: f64,
@@ -711,7 +712,9 @@ impl StreamEstimator {
         if t >= self.now.time {
             return self.apply_and_record(entry);
         }
-        if self.config.history == 0.0 || t < self.base.time {
+        // A late image is too old if any of its rows was exposed before the history.
+        let oldest = exposures.map_or(t, |e| e.iter().fold(t, |m, &a| m.min(a)));
+        if self.config.history == 0.0 || oldest < self.base.time {
             self.counters.too_old_images += 1;
             self.spare.push(entry);
             return Ok(ImageReport {
