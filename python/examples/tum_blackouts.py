@@ -21,6 +21,7 @@ OUT.svg` it draws the sorted errors of the plain scheme and of holding (matplotl
 """
 
 import argparse
+import functools
 import pathlib
 import re
 import subprocess
@@ -130,8 +131,14 @@ def klt(folder, frames):
     return tracks
 
 
+@functools.lru_cache(maxsize=2)
+def depth_image(path):
+    """The depth image at `path`, read once for all of its frame's tracks."""
+    return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+
+
 def depth_at(folder, path, u, v):
-    depth = cv2.imread(str(folder / path), cv2.IMREAD_UNCHANGED)
+    depth = depth_image(folder / path)
     r, c = int(round(v)), int(round(u))
     if 0 <= r < depth.shape[0] and 0 <= c < depth.shape[1] and depth[r, c] > 0:
         return depth[r, c] / 5000.0
