@@ -7,7 +7,10 @@ use crate::cloud::{
     BlockMove, CloudLayout, LANES, PointRate, check_block_range, check_block_storage, depth_error,
     depths_positive, lanes, place_point_blocks, rate_blocks,
 };
-use crate::points::RateCoefficients;
+use crate::point::{
+    JacobianCoefficients, RateCoefficients, inverse_interaction_rows, inverse_transform,
+    moved_inverse,
+};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{
@@ -229,62 +232,16 @@ impl<T: Scalar> InverseDepthCloud<T> {
     }
 }
 
-/// The move `p_new = R p + t` of a camera motion (its inverse), as it acts on a point's
-/// `(X, Y, 1)` scaled by `ρ`: `M = diag(f, f, 1) R diag(1/f, 1/f, 1)` and
-/// `u = (f t_x, f t_y, t_z)`, so that `q = M (X, Y, 1) + ρ u` is `ρ (f x', f y', z')` of
-/// the moved point `p_new = (x', y', z')`.
-fn transform<T: Scalar>(f: T, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>) {
-    let inverse = motion.inverse();
-    let r = inverse.rotation.to_rotation_matrix().into_inner();
-    let t = inverse.translation.vector;
-    let m = Matrix3::new(
-        r[(0, 0)],
-        r[(0, 1)],
-        f * r[(0, 2)],
-        r[(1, 0)],
-        r[(1, 1)],
-        f * r[(1, 2)],
-        r[(2, 0)] / f,
-        r[(2, 1)] / f,
-        r[(2, 2)],
-    );
-    (m, Vector3::new(f * t.x, f * t.y, t.z))
-}
-
-/// Moves the `k` points of one block (`3k` numbers) by the move `(m, u)` of [`transform`]:
-/// `q = M (X, Y, 1) + ρ u`, then `X = q_x/q_z`, `Y = q_y/q_z`, `ρ = ρ/q_z` (one division,
-/// no projection of the 3D point), with multiply-add `A` (with
-/// [`Unfused`](vislink_core::simd::Unfused), `m00 X + m01 Y + m02 + ρ u_x` exactly).
+/// Moves the `k` points of one block (`3k` numbers) by [`inverse_transform`]'s `(m, u)`
+/// ([`moved_inverse`]), with multiply-add `A`.
 #[inline(always)]
 fn displace_rho<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, state: &mut [T]) {
     let k = state.len() / 3;
     let (x, rest) = state.split_at_mut(k);
     let (y, rho) = rest.split_at_mut(k);
     for ((x, y), rho) in x.iter_mut().zip(y.iter_mut()).zip(rho.iter_mut()) {
-        [*x, *y, *rho] = moved_rho::<T, A>(m, u, *x, *y, *rho);
+        [*x, *y, *rho] = moved_inverse::<T, A>(m, u, *x, *y, *rho);
     }
-}
-
-/// One point `(X, Y, ρ)` moved by `(m, u)` ([`displace_rho`]).
-#[inline(always)]
-fn moved_rho<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, px: T, py: T, w: T) -> [T; 3] {
-    let qx = A::mul_add(
-        w,
-        u.x,
-        A::mul_add(m[(0, 1)], py, m[(0, 0)] * px) + m[(0, 2)],
-    );
-    let qy = A::mul_add(
-        w,
-        u.y,
-        A::mul_add(m[(1, 1)], py, m[(1, 0)] * px) + m[(1, 2)],
-    );
-    let qz = A::mul_add(
-        w,
-        u.z,
-        A::mul_add(m[(2, 1)], py, m[(2, 0)] * px) + m[(2, 2)],
-    );
-    let s = T::one() / qz;
-    [qx * s, qy * s, w * s]
 }
 
 /// [`displace_rho`] on a full block, read into and written from one array per component
@@ -294,7 +251,7 @@ fn displace_rho_full<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, s: &m
     let [x, y, rho] = lanes(s);
     let mut moved = [[T::zero(); LANES]; 3];
     for j in 0..LANES {
-        let [mx, my, mr] = moved_rho::<T, A>(m, u, x[j], y[j], rho[j]);
+        let [mx, my, mr] = moved_inverse::<T, A>(m, u, x[j], y[j], rho[j]);
         moved[0][j] = mx;
         moved[1][j] = my;
         moved[2][j] = mr;
@@ -313,7 +270,7 @@ fn displace_rho_any<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, s: &mu
     }
 }
 
-/// A whole state's move by `(m, u)` ([`transform`]), block by block, each block's `ρ`
+/// A whole state's move by `(m, u)` ([`inverse_transform`]), block by block, each block's `ρ`
 /// checked before and after its move: a kernel of the SIMD paths.
 struct DisplaceRho<'a, T: Scalar> {
     m: &'a Matrix3<T>,
@@ -391,35 +348,10 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
         self.check_state(state)?;
-        let (f, zero) = (self.focal_px(), T::zero());
-        for i in 0..self.count() {
-            let (ix, iy, ir) = (self.index(i, 0), self.index(i, 1), self.index(i, 2));
-            let (x, y, rho) = (state[ix], state[iy], state[ir]);
-            out[6 * ix..6 * ix + 6].copy_from_slice(&[
-                -f * rho,
-                zero,
-                x * rho,
-                x * y / f,
-                -(f + x * x / f),
-                y,
-            ]);
-            out[6 * iy..6 * iy + 6].copy_from_slice(&[
-                zero,
-                -f * rho,
-                y * rho,
-                f + y * y / f,
-                -x * y / f,
-                -x,
-            ]);
-            out[6 * ir..6 * ir + 6].copy_from_slice(&[
-                zero,
-                zero,
-                rho * rho,
-                rho * y / f,
-                -rho * x / f,
-                zero,
-            ]);
-        }
+        let f = self.focal_px();
+        self.layout.place_interaction(state, out, |x, y, rho| {
+            inverse_interaction_rows(f, x, y, rho)
+        });
         Ok(())
     }
 
@@ -444,23 +376,8 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
         CoreError::check_len("state", self.dim(), state)?;
         check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
         self.check_state(state)?;
-        let f = self.focal_px();
-        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let two = T::of(2.0);
-        place_point_blocks(state, out, |x, y, rho| {
-            let a = (x * wy - y * wx) / f;
-            [
-                rho * vz - (two * x * wy - y * wx) / f,
-                x * wx / f + wz,
-                x * vz - f * vx,
-                -y * wy / f - wz,
-                rho * vz - (x * wy - two * y * wx) / f,
-                y * vz - f * vy,
-                -rho * wy / f,
-                rho * wx / f,
-                two * rho * vz - a,
-            ]
-        });
+        let c = JacobianCoefficients::new(self.focal_px(), twist);
+        place_point_blocks(state, out, |x, y, rho| c.inverse_block(x, y, rho));
         Ok(())
     }
 
@@ -473,7 +390,7 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
     /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let (m, u) = transform(self.focal_px(), motion);
+        let (m, u) = inverse_transform(motion, self.focal_px());
         SimdPath::for_len(self.dim()).run(DisplaceRho {
             m: &m,
             u: &u,
@@ -557,14 +474,14 @@ impl<T: Scalar> InverseDepthCloud<T> {
     }
 }
 
-/// The move of `(X, Y, ρ)` blocks ([`transform`], [`displace_rho`]).
+/// The move of `(X, Y, ρ)` blocks ([`inverse_transform`], [`displace_rho`]).
 struct RhoMove<T: Scalar> {
     f: T,
 }
 
 impl<T: Scalar> BlockMove<T> for RhoMove<T> {
     fn transform(&self, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>) {
-        transform(self.f, motion)
+        inverse_transform(motion, self.f)
     }
     #[inline(always)]
     fn full<A: MulAdd>(&self, m: &Matrix3<T>, u: &Vector3<T>, block: &mut [T; 3 * LANES]) {

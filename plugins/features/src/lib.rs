@@ -55,6 +55,7 @@ mod lstsq;
 pub mod moments;
 #[cfg(feature = "std")]
 pub mod plane;
+mod point;
 #[cfg(feature = "std")]
 pub mod point3d;
 #[cfg(feature = "std")]

@@ -2,6 +2,7 @@
 //! points' normalized coordinates, as ViSP's discrete moment objects define them, and their
 //! interaction matrix, the sum of the points' contributions.
 
+use crate::point::interaction_rows;
 use crate::{FeatureError, Points};
 use vislink_core::{Camera, Feature};
 
@@ -91,8 +92,8 @@ impl PointSetMoments {
             } else {
                 j as f64 * power(x, i) * power(y, j - 1)
             };
-            let lx = [-1.0 / z, 0.0, x / z, x * y, -(1.0 + x * x), y];
-            let ly = [0.0, -1.0 / z, y / z, 1.0 + y * y, -x * y, -x];
+            // The normalized point's rows: the pixel rows with f = 1.
+            let [lx, ly, _] = interaction_rows(1.0, x, y, z);
             for ((r, a), b) in row.iter_mut().zip(lx).zip(ly) {
                 *r += dx * a + dy * b;
             }

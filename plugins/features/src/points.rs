@@ -3,9 +3,11 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
+use crate::point::{
+    JacobianCoefficients, RateCoefficients, image_of_point, interaction_rows, point_of_image,
+};
 use alloc::sync::Arc;
 use nalgebra::{Isometry3, Point3};
-use vislink_core::simd::{MulAdd, Unfused};
 use vislink_core::{
     BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView, PartNoun,
     Scalar, Twist,
@@ -126,9 +128,7 @@ impl<T: Scalar> Points<T> {
                     depth: p.z.as_f64(),
                 });
             }
-            s[0] = self.focal_px * p.x / p.z;
-            s[1] = self.focal_px * p.y / p.z;
-            s[2] = p.z;
+            s.copy_from_slice(&image_of_point(self.focal_px, p));
         }
         Ok(())
     }
@@ -136,8 +136,16 @@ impl<T: Scalar> Points<T> {
     /// The camera-frame point `(X z/f, Y z/f, z)` of point `index` of `state`.
     pub fn point(&self, state: &[T], index: usize) -> Point3<T> {
         let s = &state[3 * index..3 * index + 3];
-        let k = s[2] / self.focal_px;
-        Point3::new(s[0] * k, s[1] * k, s[2])
+        point_of_image(self.focal_px, s[0], s[1], s[2])
+    }
+
+    /// Point `index`, `(X, Y, z)` in `s`, moved rigidly by `inverse` (`p_new = inverse p`,
+    /// math §1.1 both ways), its depth checked before and after the move.
+    fn moved(&self, index: usize, inverse: &Isometry3<T>, s: &[T]) -> Result<[T; 3], CoreError> {
+        Self::check_depth(index, s[2])?;
+        let p = inverse * point_of_image(self.focal_px, s[0], s[1], s[2]);
+        Self::check_depth(index, p.z)?;
+        Ok(image_of_point(self.focal_px, &p))
     }
 
     fn check_depth(index: usize, z: T) -> Result<(), CoreError> {
@@ -155,140 +163,6 @@ impl<T: Scalar> Points<T> {
                 depth: z.as_f64(),
             })
         }
-    }
-}
-
-/// The per-evaluation constants of the point rate (math §1.3), shared by [`Points`] and
-/// [`PointCloud`](crate::PointCloud) so that both compute the same numbers, bit for bit.
-///
-/// With `a = (x Ωy − y Ωx)/f` the rates of §1.3 factor as
-/// `X_dot = (x Vz − f Vx)/z − x a − f Ωy + y Ωz`,
-/// `Y_dot = (y Vz − f Vy)/z − y a + f Ωx − x Ωz`, `z_dot = z a − Vz`
-/// (21 operations and one division per point). When the twist has `Vy = Ωx = Ωz = 0`
-/// exactly (a camera moving in a horizontal plane about a vertical axis, such as the
-/// Super-Scout's), [`RateCoefficients::planar`] is true and the terms that vanish are left
-/// out: `X_dot = (x Vz − f Vx)/z − x a − f Ωy`, `Y_dot = (y Vz)/z − y a`, `a = x Ωy / f`
-/// (13 operations and one division), the same values (the dropped terms are exact zeros).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct RateCoefficients<T: Scalar = f64> {
-    planar: bool,
-    vz: T,
-    wz: T,
-    f_vx: T,
-    f_vy: T,
-    f_wx: T,
-    f_wy: T,
-    wx_f: T,
-    wy_f: T,
-}
-
-impl<T: Scalar> RateCoefficients<T> {
-    /// The coefficients for a camera of focal length `f` (`inverse_f = 1/f`, kept by the
-    /// feature so that no evaluation divides by `f`).
-    pub(crate) fn new(f: T, inverse_f: T, twist: &Twist<T>) -> Self {
-        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let zero = T::zero();
-        RateCoefficients {
-            planar: vy == zero && wx == zero && wz == zero,
-            vz,
-            wz,
-            f_vx: f * vx,
-            f_vy: f * vy,
-            f_wx: f * wx,
-            f_wy: f * wy,
-            wx_f: wx * inverse_f,
-            wy_f: wy * inverse_f,
-        }
-    }
-
-    /// Whether `Vy = Ωx = Ωz = 0`: [`rate`](RateCoefficients::rate) may then be called
-    /// with `PLANAR = true`.
-    #[inline(always)]
-    pub(crate) fn planar(&self) -> bool {
-        self.planar
-    }
-
-    /// `(X_dot, Y_dot, z_dot)` of one point; with `PLANAR` (only if
-    /// [`planar`](RateCoefficients::planar)), without the terms that are exact zeros.
-    #[inline(always)]
-    pub(crate) fn rate<const PLANAR: bool>(&self, x: T, y: T, z: T) -> [T; 3] {
-        self.rate_with::<PLANAR, Unfused>(x, y, z)
-    }
-
-    /// [`rate`](RateCoefficients::rate) with multiply-add `M`: with [`Unfused`] exactly
-    /// its operations (each `M` call is the plain expression it names), with
-    /// [`Fused`](vislink_core::simd::Fused) the same formula with its products fused into
-    /// the additions that follow them (the batch kernels' FMA path).
-    #[inline(always)]
-    pub(crate) fn rate_with<const PLANAR: bool, M: MulAdd>(&self, x: T, y: T, z: T) -> [T; 3] {
-        let inv_z = T::one() / z;
-        if PLANAR {
-            let a = x * self.wy_f;
-            return [
-                // (x Vz − f Vx)/z − x a − f Ωy
-                M::neg_mul_add(x, a, M::mul_sub(x, self.vz, self.f_vx) * inv_z) - self.f_wy,
-                // y Vz / z − y a
-                M::neg_mul_add(y, a, y * self.vz * inv_z),
-                // z a − Vz
-                M::mul_sub(z, a, self.vz),
-            ];
-        }
-        let a = M::neg_mul_add(y, self.wx_f, x * self.wy_f);
-        [
-            // (x Vz − f Vx)/z − x a − f Ωy + y Ωz
-            M::mul_add(
-                y,
-                self.wz,
-                M::neg_mul_add(x, a, M::mul_sub(x, self.vz, self.f_vx) * inv_z) - self.f_wy,
-            ),
-            // (y Vz − f Vy)/z − y a + f Ωx − x Ωz
-            M::neg_mul_add(
-                x,
-                self.wz,
-                M::neg_mul_add(y, a, M::mul_sub(y, self.vz, self.f_vy) * inv_z) + self.f_wx,
-            ),
-            // z a − Vz
-            M::mul_sub(z, a, self.vz),
-        ]
-    }
-
-    /// `(X_dot, Y_dot, ρ_dot)` of one point held with its inverse depth `ρ = 1/z`, no
-    /// division: with `a = (X Ωy − Y Ωx)/f` and `b = ρ Vz − a` (`= ρ̇/ρ = −ż/z`),
-    /// `X_dot = X b − f Vx ρ − f Ωy + Y Ωz`, `Y_dot = Y b − f Vy ρ + f Ωx − X Ωz`,
-    /// `ρ_dot = ρ b` (math §1.3 with `1/z = ρ`, regrouped: 18 operations, 9 with
-    /// `PLANAR`, only if [`planar`](RateCoefficients::planar), where the terms that are
-    /// exact zeros are left out), with multiply-add `M` (as in
-    /// [`rate_with`](RateCoefficients::rate_with)).
-    #[inline(always)]
-    #[cfg_attr(not(feature = "std"), allow(dead_code))]
-    pub(crate) fn rate_inverse_with<const PLANAR: bool, M: MulAdd>(
-        &self,
-        x: T,
-        y: T,
-        rho: T,
-    ) -> [T; 3] {
-        if PLANAR {
-            let b = M::neg_mul_add(x, self.wy_f, rho * self.vz);
-            return [
-                M::neg_mul_add(self.f_vx, rho, x * b) - self.f_wy,
-                y * b,
-                rho * b,
-            ];
-        }
-        let b = M::mul_sub(rho, self.vz, M::neg_mul_add(y, self.wx_f, x * self.wy_f));
-        [
-            M::mul_add(
-                y,
-                self.wz,
-                M::neg_mul_add(self.f_vx, rho, x * b) - self.f_wy,
-            ),
-            M::neg_mul_add(
-                x,
-                self.wz,
-                M::neg_mul_add(self.f_vy, rho, y * b) + self.f_wx,
-            ),
-            rho * b,
-        ]
     }
 }
 
@@ -393,37 +267,16 @@ impl<T: Scalar> Feature<T> for Points<T> {
     fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
-        let (f, zero) = (self.focal_px, T::zero());
         for (i, (s, rows)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(18))
             .enumerate()
         {
-            let (x, y, z) = (s[0], s[1], s[2]);
-            Self::check_depth(i, z)?;
-            rows.copy_from_slice(&[
-                // L_X
-                -f / z,
-                zero,
-                x / z,
-                x * y / f,
-                -(f + x * x / f),
-                y,
-                // L_Y
-                zero,
-                -f / z,
-                y / z,
-                f + y * y / f,
-                -x * y / f,
-                -x,
-                // L_z
-                zero,
-                zero,
-                -T::one(),
-                -z * y / f,
-                z * x / f,
-                zero,
-            ]);
+            Self::check_depth(i, s[2])?;
+            let [lx, ly, lz] = interaction_rows(self.focal_px, s[0], s[1], s[2]);
+            rows[..6].copy_from_slice(&lx);
+            rows[6..12].copy_from_slice(&ly);
+            rows[12..].copy_from_slice(&lz);
         }
         Ok(())
     }
@@ -467,31 +320,14 @@ impl<T: Scalar> Feature<T> for Points<T> {
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("rate Jacobian output", 9 * self.count, out)?;
-        let f = self.focal_px;
-        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let (wx_f, wy_f, two) = (wx / f, wy / f, T::of(2.0));
+        let c = JacobianCoefficients::new(self.focal_px, twist);
         for (i, (s, b)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(9))
             .enumerate()
         {
-            let (x, y, z) = (s[0], s[1], s[2]);
-            Self::check_depth(i, z)?;
-            // One division per point: the twist's rotation is scaled by 1/f once.
-            let inv_z = T::one() / z;
-            let vz_z = vz * inv_z;
-            let inv_z2 = inv_z * inv_z;
-            b.copy_from_slice(&[
-                vz_z + y * wx_f - two * x * wy_f,
-                x * wx_f + wz,
-                (f * vx - x * vz) * inv_z2,
-                -y * wy_f - wz,
-                vz_z + two * y * wx_f - x * wy_f,
-                (f * vy - y * vz) * inv_z2,
-                z * wy_f,
-                -z * wx_f,
-                x * wy_f - y * wx_f,
-            ]);
+            Self::check_depth(i, s[2])?;
+            b.copy_from_slice(&c.depth_block(s[0], s[1], s[2]));
         }
         Ok(())
     }
@@ -499,16 +335,10 @@ impl<T: Scalar> Feature<T> for Points<T> {
     /// Moves every point rigidly: `p_new = motion⁻¹ p_old`, then reprojects.
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let f = self.focal_px;
         let inverse = motion.inverse();
         for (i, s) in state.chunks_exact_mut(3).enumerate() {
-            Self::check_depth(i, s[2])?;
-            let k = s[2] / f;
-            let p = inverse * Point3::new(s[0] * k, s[1] * k, s[2]);
-            Self::check_depth(i, p.z)?;
-            s[0] = f * p.x / p.z;
-            s[1] = f * p.y / p.z;
-            s[2] = p.z;
+            let moved = self.moved(i, &inverse, s)?;
+            s.copy_from_slice(&moved);
         }
         Ok(())
     }
@@ -580,20 +410,13 @@ impl<T: Scalar> FeatureKernels<T> for Points<T> {
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("displaced state", self.dim(), out)?;
-        let f = self.focal_px;
         let inverse = motion.inverse();
         for (i, (s, o)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(3))
             .enumerate()
         {
-            Self::check_depth(i, s[2])?;
-            let k = s[2] / f;
-            let p = inverse * Point3::new(s[0] * k, s[1] * k, s[2]);
-            Self::check_depth(i, p.z)?;
-            o[0] = f * p.x / p.z;
-            o[1] = f * p.y / p.z;
-            o[2] = p.z;
+            o.copy_from_slice(&self.moved(i, &inverse, s)?);
         }
         Ok(())
     }

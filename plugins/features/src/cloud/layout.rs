@@ -3,6 +3,7 @@
 
 #[cfg(doc)]
 use crate::PointCloud;
+use crate::point::image_of_point;
 use std::sync::Arc;
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, ImageView, Scalar};
 
@@ -158,11 +159,30 @@ impl<T: Scalar> CloudLayout<T> {
                     depth: p.z.as_f64(),
                 });
             }
-            state[self.index(i, 0)] = f * p.x / p.z;
-            state[self.index(i, 1)] = f * p.y / p.z;
-            state[self.index(i, 2)] = depth(p.z);
+            let [x, y, z] = image_of_point(f, p);
+            state[self.index(i, 0)] = x;
+            state[self.index(i, 1)] = y;
+            state[self.index(i, 2)] = depth(z);
         }
         Ok(())
+    }
+
+    /// Writes the interaction matrix of a state in this layout (`6 × dim`, row-major): each
+    /// point's three rows `rows(X, Y, w)` (`w` its depth or inverse depth) at the rows of
+    /// its three components.
+    pub(crate) fn place_interaction(
+        &self,
+        state: &[T],
+        out: &mut [T],
+        rows: impl Fn(T, T, T) -> [[T; 6]; 3],
+    ) {
+        for i in 0..self.count() {
+            let index = [self.index(i, 0), self.index(i, 1), self.index(i, 2)];
+            let point_rows = rows(state[index[0]], state[index[1]], state[index[2]]);
+            for (k, row) in index.into_iter().zip(point_rows) {
+                out[6 * k..6 * k + 6].copy_from_slice(&row);
+            }
+        }
     }
 
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.

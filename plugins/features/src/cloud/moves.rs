@@ -8,6 +8,7 @@ use super::pool::Pool;
 #[cfg(feature = "parallel")]
 use super::pool::{PARALLEL_MIN_MOVES, fold_in_parallel};
 use super::rates::lanes;
+use crate::point::{depth_transform, moved_depth};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::kernels::displace_stepwise;
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
@@ -40,11 +41,10 @@ fn displace_lanes<T: Scalar, A: MulAdd>(
     let [x, y, z] = lanes(src.unwrap_or(dst));
     let mut moved_lanes = [[T::zero(); LANES]; 3];
     for j in 0..LANES {
-        let [qx, qy, qz] = moved::<T, A>(m, t, x[j], y[j], z[j]);
-        let scale = f / qz;
-        moved_lanes[0][j] = qx * scale;
-        moved_lanes[1][j] = qy * scale;
-        moved_lanes[2][j] = qz;
+        let [mx, my, mz] = moved_depth::<T, A>(f, m, t, x[j], y[j], z[j]);
+        moved_lanes[0][j] = mx;
+        moved_lanes[1][j] = my;
+        moved_lanes[2][j] = mz;
     }
     for (d, r) in dst.chunks_exact_mut(LANES).zip(&moved_lanes) {
         d.copy_from_slice(r);
@@ -209,42 +209,6 @@ fn displace_blocks_from_with<T: Scalar, A: MulAdd>(
 /// Motions per pass of [`displace_sequence_blocks`] (their matrices are kept on the stack).
 const SEQUENCE: usize = 16;
 
-/// The rigid transform `p_new = R p + t` of a motion (the inverse of the camera's), as
-/// `(M, t)` with `M = R diag(1/f, 1/f, 1)`: a point `(X, Y, z)` of the image moves to
-/// `q = z M (X, Y, 1) + t` ([`moved`]), since `p = z (X/f, Y/f, 1)`.
-pub(crate) fn transform<T: Scalar>(motion: &Isometry3<T>, f: T) -> (Matrix3<T>, Vector3<T>) {
-    let inverse = motion.inverse();
-    let r = inverse.rotation.to_rotation_matrix().into_inner();
-    let m = Matrix3::new(
-        r[(0, 0)] / f,
-        r[(0, 1)] / f,
-        r[(0, 2)],
-        r[(1, 0)] / f,
-        r[(1, 1)] / f,
-        r[(1, 2)],
-        r[(2, 0)] / f,
-        r[(2, 1)] / f,
-        r[(2, 2)],
-    );
-    (m, inverse.translation.vector)
-}
-
-/// The moved 3D point `q = z M (X, Y, 1) + t` of the image point `(X, Y, z)` ([`transform`]'s
-/// `(M, t)`): 11 operations, against 14 for projecting out `p` first; with multiply-add
-/// `A` (with [`Unfused`](vislink_core::simd::Unfused), `m00 x + m01 y + m02` and
-/// `z u + t` exactly).
-#[inline(always)]
-fn moved<T: Scalar, A: MulAdd>(m: &Matrix3<T>, t: &Vector3<T>, x: T, y: T, z: T) -> [T; 3] {
-    let ux = A::mul_add(m[(0, 1)], y, m[(0, 0)] * x) + m[(0, 2)];
-    let uy = A::mul_add(m[(1, 1)], y, m[(1, 0)] * x) + m[(1, 2)];
-    let uz = A::mul_add(m[(2, 1)], y, m[(2, 0)] * x) + m[(2, 2)];
-    [
-        A::mul_add(z, ux, t.x),
-        A::mul_add(z, uy, t.y),
-        A::mul_add(z, uz, t.z),
-    ]
-}
-
 /// What one pass of a sequence of moves found: every depth strictly positive before and
 /// after each move (`moved`), and, if asked, the end state's checks
 /// ([`full_block_checks`]: `valid`, and the first block with a point out of view,
@@ -297,8 +261,8 @@ pub(crate) trait BlockMove<T: Scalar>: Sync {
     fn partial<A: MulAdd>(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T]);
 }
 
-/// `PointCloud`'s move of `(X, Y, z)` blocks for a camera of focal length `f` ([`transform`],
-/// [`moved`]).
+/// `PointCloud`'s move of `(X, Y, z)` blocks for a camera of focal length `f` ([`depth_transform`],
+/// [`moved_depth`]).
 pub(crate) struct DepthMove<T: Scalar> {
     /// Focal length `f`, pixels.
     pub(crate) f: T,
@@ -306,7 +270,7 @@ pub(crate) struct DepthMove<T: Scalar> {
 
 impl<T: Scalar> BlockMove<T> for DepthMove<T> {
     fn transform(&self, motion: &Isometry3<T>) -> (Matrix3<T>, Vector3<T>) {
-        transform(motion, self.f)
+        depth_transform(motion, self.f)
     }
     #[inline(always)]
     fn full<A: MulAdd>(&self, m: &Matrix3<T>, t: &Vector3<T>, block: &mut [T; 3 * LANES]) {
@@ -453,11 +417,7 @@ fn displace_block<T: Scalar, A: MulAdd>(f: T, m: &Matrix3<T>, t: &Vector3<T>, st
     let (x, rest) = state.split_at_mut(k);
     let (y, z) = rest.split_at_mut(k);
     for ((x, y), z) in x.iter_mut().zip(y.iter_mut()).zip(z.iter_mut()) {
-        let [qx, qy, qz] = moved::<T, A>(m, t, *x, *y, *z);
-        let s = f / qz;
-        *x = qx * s;
-        *y = qy * s;
-        *z = qz;
+        [*x, *y, *z] = moved_depth::<T, A>(f, m, t, *x, *y, *z);
     }
 }
 

@@ -5,12 +5,12 @@
 use super::layout::{
     CloudLayout, LANES, check_block_range, check_block_storage, place_point_blocks,
 };
-use super::moves::{DepthMove, displace_blocks, displace_blocks_from, transform};
+use super::moves::{DepthMove, displace_blocks, displace_blocks_from};
 use super::pool::Pool;
 #[cfg(feature = "parallel")]
 use super::pool::{in_parallel, in_parallel_in_place};
 use super::rates::rate_blocks;
-use crate::points::RateCoefficients;
+use crate::point::{JacobianCoefficients, RateCoefficients, depth_transform, interaction_rows};
 use nalgebra::Isometry3;
 use vislink_core::simd::SimdPath;
 use vislink_core::{
@@ -301,35 +301,9 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_len("interaction output", 6 * self.dim(), out)?;
         self.layout.check_depths(state)?;
-        let (f, zero) = (self.focal_px(), T::zero());
-        for i in 0..self.count() {
-            let (ix, iy, iz) = (self.index(i, 0), self.index(i, 1), self.index(i, 2));
-            let (x, y, z) = (state[ix], state[iy], state[iz]);
-            out[6 * ix..6 * ix + 6].copy_from_slice(&[
-                -f / z,
-                zero,
-                x / z,
-                x * y / f,
-                -(f + x * x / f),
-                y,
-            ]);
-            out[6 * iy..6 * iy + 6].copy_from_slice(&[
-                zero,
-                -f / z,
-                y / z,
-                f + y * y / f,
-                -x * y / f,
-                -x,
-            ]);
-            out[6 * iz..6 * iz + 6].copy_from_slice(&[
-                zero,
-                zero,
-                -T::one(),
-                -z * y / f,
-                z * x / f,
-                zero,
-            ]);
-        }
+        let f = self.focal_px();
+        self.layout
+            .place_interaction(state, out, |x, y, z| interaction_rows(f, x, y, z));
         Ok(())
     }
 
@@ -353,23 +327,8 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
         CoreError::check_len("state", self.dim(), state)?;
         check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
         self.layout.check_depths(state)?;
-        let f = self.focal_px();
-        let [vx, vy, vz, wx, wy, wz] = twist.to_array();
-        let two = T::of(2.0);
-        place_point_blocks(state, out, |x, y, z| {
-            let z2 = z * z;
-            [
-                vz / z + y * wx / f - two * x * wy / f,
-                x * wx / f + wz,
-                (f * vx - x * vz) / z2,
-                -y * wy / f - wz,
-                vz / z + two * y * wx / f - x * wy / f,
-                (f * vy - y * vz) / z2,
-                z * wy / f,
-                -z * wx / f,
-                (x * wy - y * wx) / f,
-            ]
-        });
+        let c = JacobianCoefficients::new(self.focal_px(), twist);
+        place_point_blocks(state, out, |x, y, z| c.depth_block(x, y, z));
         Ok(())
     }
 
@@ -384,7 +343,7 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         let f = self.focal_px();
-        let (r, t) = transform(motion, f);
+        let (r, t) = depth_transform(motion, f);
         let path = SimdPath::for_len(self.dim());
         #[cfg(feature = "parallel")]
         if let Some(pool) = self.pool_for(state.len()) {
@@ -440,7 +399,7 @@ impl<T: Scalar> FeatureKernels<T> for PointCloud<T> {
             out.copy_from_slice(state);
             return self.displace(out, motion);
         }
-        let (r, t) = transform(motion, self.focal_px());
+        let (r, t) = depth_transform(motion, self.focal_px());
         displace_blocks_from(
             SimdPath::for_len(self.dim()),
             self.focal_px(),

@@ -4,7 +4,7 @@
 use super::layout::{LANES, depth_error, depths_positive, depths_positive_full};
 #[cfg(doc)]
 use crate::PointCloud;
-use crate::points::RateCoefficients;
+use crate::point::RateCoefficients;
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{CoreError, Scalar};
 
