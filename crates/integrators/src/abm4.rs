@@ -5,8 +5,10 @@ use crate::prelude::*;
 
 use crate::multistep::{HistoryPolicy, StepGrid};
 #[cfg(feature = "parallel")]
-use crate::rk4::stage_times;
-use crate::rk4::{CHUNK, Rk4, Stage, pieces, step_with};
+use crate::period::period_stage_rates;
+use crate::period::{PieceRate, PieceSteps, piece_periods};
+use crate::rk4::{CHUNK, Rk4, period_step, pieces};
+use core::ops::Range;
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
 use vislink_core::simd::Unfused;
 use vislink_core::{Boundary, CoreError, History, Integrator, Scalar, System};
@@ -282,18 +284,21 @@ impl<T: Scalar> Abm4<T> {
         } = self;
         let mut storage = rates.slots_mut();
         let slots: [&mut [T]; 4] = core::array::from_fn(|_| storage.next().unwrap_or_default());
-        let rate = |_: usize, time: f64, offset: usize, psi: &[T], out: &mut [T]| {
-            system.rate_range(time, offset, psi, out)
-        };
-        let span = Span {
-            offset: 0,
-            from,
+        let mut steps = Abm4Steps {
+            rate: |_: usize, time: f64, offset: usize, p: &[T], o: &mut [T]| {
+                system.rate_range(time, offset, p, o)
+            },
             last: last_state,
-            y: psi,
             slots,
             buffers: chunk,
+            rows: &rows,
+            h,
+            substeps,
+            starters,
+            continuing,
+            difference: 0.0,
         };
-        match span_period(rate, span, len, &rows, t, h, substeps, starters, continuing)? {
+        match span_period(&mut steps, 0, len, t, substeps, from, psi)? {
             Some(difference) => Ok(self.finish_period(t, h, substeps, starters, difference)),
             None => Ok(false),
         }
@@ -320,166 +325,98 @@ impl<T: Scalar> Abm4<T> {
     }
 }
 
-/// One piece of the state through a period: its part of the state `y` (to start from
-/// `from`), of the last result and of the history's four slots, and four buffers of
-/// [`CHUNK`] numbers.
-struct Piece<'a, T> {
-    from: &'a [T],
+/// ABM4's sub-steps of a period's pieces ([`piece_periods`]) over a span of the state: its
+/// part of the last result and of the history's four slots (`rows`: the slots of each
+/// sub-step, [`slot_rows`]), four buffers of [`CHUNK`] numbers, and the largest
+/// `|ψ_C − ψ_P|` of the last sub-steps so far (0 after a starter). The first `starters`
+/// sub-steps are RK4 steps, whose first stages are the history's newest rates; with
+/// `continuing`, a piece starts only from the last result.
+struct Abm4Steps<'a, 'r, T, R> {
+    rate: R,
     last: &'a mut [T],
-    y: &'a mut [T],
     slots: [&'a mut [T]; 4],
     buffers: &'a mut [T],
-}
-
-/// Every sub-step of one piece (RK4 starters, then PECE steps), `rate(stage, time, ψ, out)`
-/// evaluating the piece's rates at stage `stage` of the period (`2i` at `t_i`, `2i + 1`
-/// at `t_i + h/2`, `2i + 2` at `t_i + h`; `t_{i+1} = t_i + h`). `Ok(None)` if `continuing`
-/// and the piece of `from` is not the last result; otherwise the largest
-/// `|ψ_C − ψ_P|` of the last sub-step (0 after a starter).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn piece_period<T: Scalar>(
-    mut rate: impl FnMut(usize, f64, &[T], &mut [T]) -> Result<(), CoreError>,
-    piece: Piece<'_, T>,
-    rows: &[[usize; 4]; 8],
-    t: f64,
+    rows: &'r [[usize; 4]; 8],
     h: f64,
     substeps: usize,
     starters: usize,
     continuing: bool,
-) -> Result<Option<f64>, CoreError> {
-    let Piece {
-        from,
-        last,
-        y,
-        mut slots,
-        buffers,
-    } = piece;
-    let n = y.len();
-    if continuing && from != &*last {
-        return Ok(None);
+    difference: f64,
+}
+
+impl<T: Scalar, R: PieceRate<T>> PieceSteps<T> for Abm4Steps<'_, '_, T, R> {
+    #[inline(always)]
+    fn begin(&mut self, range: Range<usize>, from: &[T]) -> bool {
+        !self.continuing || from == &self.last[range]
     }
-    y.copy_from_slice(from);
-    let (b1, rest) = buffers.split_at_mut(CHUNK);
-    let (b2, rest) = rest.split_at_mut(CHUNK);
-    let (b3, b4) = rest.split_at_mut(CHUNK);
-    let (c, half) = (T::of(h / 24.0), 0.5 * h);
-    let mut difference = 0.0f64;
-    let mut ti = t;
-    for i in 0..substeps {
-        if i > 0 {
-            // Accumulated, as in `stepwise_period`: each step starts where the previous
-            // one's last stage ended (`t_i + h`).
-            ti += h;
-        }
-        let row = rows[if i < 8 { i } else { 4 + i % 4 }];
-        if i < starters {
+
+    #[inline(always)]
+    fn step(
+        &mut self,
+        i: usize,
+        ti: f64,
+        at: usize,
+        range: Range<usize>,
+        y: &mut [T],
+    ) -> Result<(), CoreError> {
+        let (n, h) = (y.len(), self.h);
+        let row = self.rows[if i < 8 { i } else { 4 + i % 4 }];
+        let (b1, rest) = self.buffers.split_at_mut(CHUNK);
+        let (b2, rest) = rest.split_at_mut(CHUNK);
+        let (b3, b4) = rest.split_at_mut(CHUNK);
+        if i < self.starters {
             // An RK4 starter: its first stage is the history's newest rate.
-            let k1 = &mut *slots[row[0]];
+            let k1 = &mut self.slots[row[0]][range];
             let stages = [k1, &mut b1[..n], &mut b2[..n], &mut b3[..n], &mut b4[..n]];
-            let starter = |stage: Stage, p: &[T], o: &mut [T]| {
-                let time = match stage {
-                    Stage::Start => ti,
-                    Stage::Half => ti + half,
-                    Stage::End => ti + h,
-                };
-                rate(2 * i + stage as usize, time, p, o)
-            };
-            step_with::<T, Unfused>(starter, h, y, stages)?;
-            continue;
+            return period_step::<T, Unfused>(&mut self.rate, i, ti, h, at, y, stages);
         }
-        let (f0, [f1, f2, f3]) = split_rates(&mut slots, row, 0..n);
+        let (f0, [f1, f2, f3]) = split_rates(&mut self.slots, row, range);
         let (p, r) = (&mut b1[..n], &mut b2[..n]);
+        let c = T::of(h / 24.0);
         // The deferred second E of the previous step: φ_n on this step's system.
-        rate(2 * i, ti, y, f0)?;
+        (self.rate)(2 * i, ti, at, y, f0)?;
         let past = f0.iter().zip(f1).zip(f2).zip(f3);
         for ((p, y), (((f0, f1), f2), f3)) in p.iter_mut().zip(&*y).zip(past) {
             *p = *y
                 + c * (T::of(55.0) * *f0 - T::of(59.0) * *f1 + T::of(37.0) * *f2
                     - T::of(9.0) * *f3);
         }
-        rate(2 * i + 2, ti + h, p, r)?;
+        (self.rate)(2 * i + 2, ti + h, at, p, r)?;
         let rates = r.iter().zip(&*f0).zip(f1).zip(f2);
         for (y, (((r, f0), f1), f2)) in y.iter_mut().zip(rates) {
             *y += c * (T::of(9.0) * *r + T::of(19.0) * *f0 - T::of(5.0) * *f1 + *f2);
         }
-        if i + 1 == substeps {
-            difference = y
+        if i + 1 == self.substeps {
+            self.difference = y
                 .iter()
                 .zip(&*p)
-                .fold(difference, |d, (y, p)| d.max((*y - *p).abs().as_f64()));
+                .fold(self.difference, |d, (y, p)| d.max((*y - *p).abs().as_f64()));
         }
+        Ok(())
     }
-    last.copy_from_slice(y);
-    Ok(Some(difference))
+
+    #[inline(always)]
+    fn end(&mut self, range: Range<usize>, y: &[T]) {
+        self.last[range].copy_from_slice(y);
+    }
 }
 
-/// A span of whole chunks of the state starting at component `offset`: its part of the
-/// state, of the last result and of the history's four slots, and the buffers of
-/// [`piece_period`].
-struct Span<'a, T> {
-    offset: usize,
-    from: &'a [T],
-    last: &'a mut [T],
-    y: &'a mut [T],
-    slots: [&'a mut [T]; 4],
-    buffers: &'a mut [T],
-}
-
-/// Every piece of `len` components of a span through the period, in order, with
-/// [`piece_period`] (`rate(stage, time, offset, ψ, out)` evaluating a piece at offset
-/// `offset` of the state): the first piece's event (`Ok(None)`, an error) ends it;
-/// otherwise the largest difference of its pieces.
+/// A span of the state starting at component `offset` through the period, piece by piece
+/// of `len` components ([`piece_periods`] with `steps`): `Ok(None)` if a piece of `from` is
+/// not the last result (with `continuing`), otherwise the largest difference of its pieces.
 #[allow(clippy::too_many_arguments)]
-fn span_period<T: Scalar>(
-    mut rate: impl FnMut(usize, f64, usize, &[T], &mut [T]) -> Result<(), CoreError>,
-    span: Span<'_, T>,
+fn span_period<T: Scalar, R: PieceRate<T>>(
+    steps: &mut Abm4Steps<'_, '_, T, R>,
+    offset: usize,
     len: usize,
-    rows: &[[usize; 4]; 8],
     t: f64,
-    h: f64,
     substeps: usize,
-    starters: usize,
-    continuing: bool,
+    from: &[T],
+    y: &mut [T],
 ) -> Result<Option<f64>, CoreError> {
-    let Span {
-        offset,
-        from,
-        last,
-        y,
-        mut slots,
-        buffers,
-    } = span;
-    let mut difference = 0.0f64;
-    for start in (0..y.len()).step_by(len) {
-        let range = start..(start + len).min(y.len());
-        let mut piece: [&mut [T]; 4] = core::array::from_fn(|_| <&mut [T]>::default());
-        for (p, slot) in piece.iter_mut().zip(slots.iter_mut()) {
-            *p = &mut slot[range.clone()];
-        }
-        let at = offset + start;
-        let found = piece_period(
-            |stage, time, p: &[T], o: &mut [T]| rate(stage, time, at, p, o),
-            Piece {
-                from: &from[range.clone()],
-                last: &mut last[range.clone()],
-                y: &mut y[range],
-                slots: piece,
-                buffers: &mut *buffers,
-            },
-            rows,
-            t,
-            h,
-            substeps,
-            starters,
-            continuing,
-        )?;
-        match found {
-            Some(d) => difference = difference.max(d),
-            None => return Ok(None),
-        }
-    }
-    Ok(Some(difference))
+    let h = steps.h;
+    let whole = piece_periods(steps, offset, len, t, h, substeps, from, y)?;
+    Ok(whole.then_some(steps.difference))
 }
 
 /// What one span of a parallel period found first (in the serial order of its chunks),
@@ -526,7 +463,6 @@ impl<T: Scalar> Abm4<T> {
         starters: usize,
     ) -> Option<Result<Option<f64>, CoreError>> {
         use rayon::prelude::*;
-        use vislink_core::TWIST_TABLE;
         let rows = slot_rows(&self.rates);
         let Abm4 {
             rates,
@@ -537,11 +473,10 @@ impl<T: Scalar> Abm4<T> {
         let (pool, scratch) = pool.as_mut()?;
         let spans = scratch.len() / (4 * CHUNK);
         let chunks = psi.len().div_ceil(len);
-        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE || spans < 2 || chunks < 2 * spans {
+        if spans < 2 || chunks < 2 * spans {
             return None;
         }
-        let mut times = [0.0; TWIST_TABLE];
-        let stage_rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
+        let stage_rates = period_stage_rates(system, t, h, substeps)?;
         let span = chunks.div_ceil(spans) * len;
         let mut storage = rates.slots_mut();
         let [s0, s1, s2, s3]: [&mut [T]; 4] =
@@ -557,20 +492,21 @@ impl<T: Scalar> Abm4<T> {
                 .zip(scratch.par_chunks_mut(4 * CHUNK))
                 .enumerate()
                 .map(|(s, (((((((ys, fs), ls), a), b), c), d), buffers))| {
-                    let rate = |stage: usize, _: f64, offset: usize, p: &[T], o: &mut [T]| {
-                        stage_rates.rate_at_stage(stage, offset, p, o)
-                    };
-                    let span_state = Span {
-                        offset: s * span,
-                        from: fs,
+                    let mut steps = Abm4Steps {
+                        rate: |stage: usize, _: f64, offset: usize, p: &[T], o: &mut [T]| {
+                            stage_rates.rate_at_stage(stage, offset, p, o)
+                        },
                         last: ls,
-                        y: ys,
                         slots: [a, b, c, d],
                         buffers,
+                        rows: &rows,
+                        h,
+                        substeps,
+                        starters,
+                        continuing,
+                        difference: 0.0,
                     };
-                    let found = span_period(
-                        rate, span_state, len, &rows, t, h, substeps, starters, continuing,
-                    );
+                    let found = span_period(&mut steps, s * span, len, t, substeps, fs, ys);
                     match found {
                         Ok(Some(difference)) => Outcome::Done(difference),
                         Ok(None) => Outcome::Event(s, Ok(())),

@@ -68,6 +68,7 @@ mod euler;
 #[cfg(feature = "std")]
 pub mod linear;
 mod multistep;
+mod period;
 mod rk4;
 
 pub use abm4::Abm4;

@@ -3,7 +3,10 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
+use crate::period::{PieceRate, PieceSteps, period_stage_rates, piece_periods};
+use vislink_core::kernels::{
+    IntegratorKernels, PeriodEnd, StageRates, SystemKernels, stepwise_period,
+};
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{CoreError, Integrator, Scalar, System};
 
@@ -101,26 +104,6 @@ fn combine<T: Scalar, A: MulAdd>(y: &mut [T], sixth: T, k1: &[T], k2: &[T], k3: 
     }
 }
 
-/// The stage times of a period of `substeps` steps of `h` from `t` (at most
-/// `(TWIST_TABLE - 1) / 2` steps, checked by the callers), in `times`: stage `2i` is
-/// `t_i`, `2i + 1` is `t_i + h/2`, `2i + 2` is `t_i + h = t_{i+1}`, with the serial
-/// period's accumulated `t_{i+1} = t_i + h`.
-pub(crate) fn stage_times(
-    t: f64,
-    h: f64,
-    substeps: usize,
-    times: &mut [f64; vislink_core::TWIST_TABLE],
-) -> &[f64] {
-    let mut ti = t;
-    for i in 0..substeps {
-        times[2 * i] = ti;
-        times[2 * i + 1] = ti + 0.5 * h;
-        ti += h;
-    }
-    times[2 * substeps] = ti;
-    &times[..2 * substeps + 1]
-}
-
 /// One RK4 step of a piece `y` of the state (`stages`: `k1 .. k4` and the probe, of `y`'s
 /// length), `rate(stage, ψ, out)` evaluating that piece's rates: the operations of the
 /// whole-state step on these components, the stage updates with multiply-add `A`.
@@ -156,18 +139,10 @@ pub(crate) fn chunk_step<T: Scalar, A: MulAdd>(
     y: &mut [T],
     stages: [&mut [T]; 5],
 ) -> Result<(), CoreError> {
-    let half = 0.5 * h;
-    let time = |stage| match stage {
-        Stage::Start => t,
-        Stage::Half => t + half,
-        Stage::End => t + h,
+    let mut rate = |_: usize, time: f64, offset: usize, p: &[T], o: &mut [T]| {
+        system.rate_range(time, offset, p, o)
     };
-    step_with::<T, A>(
-        |stage, psi, out| system.rate_range(time(stage), offset, psi, out),
-        h,
-        y,
-        stages,
-    )
+    period_step::<T, A>(&mut rate, 0, t, h, offset, y, stages)
 }
 
 impl<T: Scalar> Rk4<T> {
@@ -227,15 +202,13 @@ impl<T: Scalar> Rk4<T> {
         len: usize,
     ) -> Option<Result<(), CoreError>> {
         use rayon::prelude::*;
-        use vislink_core::TWIST_TABLE;
         let (pool, scratch) = self.pool.as_mut()?;
         let spans = scratch.len() / (5 * CHUNK);
         let chunks = psi.len().div_ceil(len);
-        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE || spans < 2 || chunks < 2 * spans {
+        if spans < 2 || chunks < 2 * spans {
             return None;
         }
-        let mut times = [0.0; TWIST_TABLE];
-        let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
+        let rates = period_stage_rates(system, t, h, substeps)?;
         let span = chunks.div_ceil(spans) * len;
         let path = SimdPath::for_len(psi.len());
         let first_error = pool.install(|| {
@@ -244,15 +217,16 @@ impl<T: Scalar> Rk4<T> {
                 .zip(scratch.par_chunks_mut(5 * CHUNK))
                 .enumerate()
                 .filter_map(|(s, ((ys, y0s), buffers))| {
-                    path.run(StagedPeriod {
-                        rates,
+                    path.run(Period {
+                        rate: staged(rates),
                         offset: s * span,
                         len,
+                        t,
                         h,
                         substeps,
                         from: y0s,
                         psi: ys,
-                        buffers,
+                        stages: Stages::Pieces(buffers),
                     })
                     .err()
                     .map(|e| (s, e))
@@ -352,15 +326,18 @@ impl<T: Scalar> Rk4<T> {
         psi: &mut [T],
         len: usize,
     ) -> Result<(), CoreError> {
-        SimdPath::for_len(psi.len()).run(ChunkedPeriod {
-            system,
+        SimdPath::for_len(psi.len()).run(Period {
+            rate: |_: usize, time: f64, offset: usize, p: &[T], o: &mut [T]| {
+                system.rate_range(time, offset, p, o)
+            },
+            offset: 0,
+            len,
             t,
             h,
             substeps,
             from,
             psi,
-            len,
-            buffers: &mut self.chunk,
+            stages: Stages::Pieces(&mut self.chunk),
         })
     }
 
@@ -380,21 +357,17 @@ impl<T: Scalar> Rk4<T> {
         psi: &mut [T],
         len: usize,
     ) -> Option<Result<(), CoreError>> {
-        use vislink_core::TWIST_TABLE;
-        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE {
-            return None;
-        }
-        let mut times = [0.0; TWIST_TABLE];
-        let rates = system.stage_rates(stage_times(t, h, substeps, &mut times))?;
-        Some(SimdPath::for_len(psi.len()).run(StagedPeriod {
-            rates,
+        let rates = period_stage_rates(system, t, h, substeps)?;
+        Some(SimdPath::for_len(psi.len()).run(Period {
+            rate: staged(rates),
             offset: 0,
             len,
+            t,
             h,
             substeps,
             from,
             psi,
-            buffers: &mut self.chunk,
+            stages: Stages::Pieces(&mut self.chunk),
         }))
     }
 
@@ -410,24 +383,19 @@ impl<T: Scalar> Rk4<T> {
         from: &[T],
         psi: &mut [T],
     ) -> Option<Result<(), CoreError>> {
-        use vislink_core::TWIST_TABLE;
-        if substeps == 0 || 2 * substeps + 1 > TWIST_TABLE {
-            return None;
-        }
-        let mut times = [0.0; TWIST_TABLE];
-        let rates = system
-            .kernels()?
-            .stage_rates(stage_times(t, h, substeps, &mut times))?;
+        let rates = period_stage_rates(system.kernels()?, t, h, substeps)?;
         let [k1, k2, k3, k4] = &mut self.k;
         let stages = [&mut k1[..], k2, k3, k4, &mut self.probe];
-        let path = SimdPath::for_len(psi.len());
-        Some(path.run(WholePeriod {
-            rates,
+        Some(SimdPath::for_len(psi.len()).run(Period {
+            rate: staged(rates),
+            offset: 0,
+            len: psi.len(),
+            t,
             h,
             substeps,
             from,
             psi,
-            stages,
+            stages: Stages::Whole(stages),
         }))
     }
 
@@ -565,13 +533,9 @@ impl<T: Scalar> SimdKernel for WholeStep<'_, T> {
             psi,
             stages,
         } = self;
-        let half = 0.5 * h;
-        let time = |stage| match stage {
-            Stage::Start => t,
-            Stage::Half => t + half,
-            Stage::End => t + h,
-        };
-        step_with::<T, A>(|stage, p, o| system.rate(time(stage), p, o), h, psi, stages)
+        let mut rate =
+            |_: usize, time: f64, _: usize, p: &[T], o: &mut [T]| system.rate(time, p, o);
+        period_step::<T, A>(&mut rate, 0, t, h, 0, psi, stages)
     }
 }
 
@@ -615,124 +579,111 @@ impl<T: Scalar> SimdKernel for ChunkedStep<'_, T> {
     }
 }
 
-/// The chunked period ([`Rk4::period_chunked`]): every sub-step of one piece of `len`
-/// components, then the next. A kernel of the SIMD paths.
-struct ChunkedPeriod<'a, T: Scalar> {
-    system: &'a mut dyn SystemKernels<T>,
+/// The stage buffers of a period: five of [`CHUNK`] components cut for each piece
+/// ([`piece_stages`]), or the whole state's `k1 .. k4` and probe (one piece).
+enum Stages<'a, T> {
+    Pieces(&'a mut [T]),
+    Whole([&'a mut [T]; 5]),
+}
+
+/// A period's rate through the system's stage rates (the time is the stage's).
+#[inline(always)]
+fn staged<T: Scalar>(rates: &dyn StageRates<T>) -> impl PieceRate<T> + '_ {
+    move |stage: usize, _: f64, offset: usize, p: &[T], o: &mut [T]| {
+        rates.rate_at_stage(stage, offset, p, o)
+    }
+}
+
+/// RK4's sub-steps of a period's pieces ([`piece_periods`]), the stage updates with
+/// multiply-add `A`.
+struct Rk4Steps<'a, T, R, A> {
+    rate: R,
+    h: f64,
+    stages: Stages<'a, T>,
+    path: core::marker::PhantomData<A>,
+}
+
+impl<T: Scalar, R: PieceRate<T>, A: MulAdd> PieceSteps<T> for Rk4Steps<'_, T, R, A> {
+    #[inline(always)]
+    fn step(
+        &mut self,
+        i: usize,
+        ti: f64,
+        at: usize,
+        _: core::ops::Range<usize>,
+        y: &mut [T],
+    ) -> Result<(), CoreError> {
+        let stages = match &mut self.stages {
+            Stages::Pieces(buffers) => piece_stages(buffers, y.len()),
+            Stages::Whole([k1, k2, k3, k4, probe]) => {
+                [&mut **k1, &mut **k2, &mut **k3, &mut **k4, &mut **probe]
+            }
+        };
+        period_step::<T, A>(&mut self.rate, i, ti, self.h, at, y, stages)
+    }
+}
+
+/// Sub-step `i` (from `t_i = ti`) of a period's RK4 step of the piece `y` at offset `at`,
+/// through the period's `rate` (stages `2i`, `2i + 1`, `2i + 2`), the stage updates with
+/// multiply-add `A`: [`step_with`] at the stage times `t_i`, `t_i + h/2`, `t_i + h`.
+#[inline(always)]
+pub(crate) fn period_step<T: Scalar, A: MulAdd>(
+    rate: &mut impl PieceRate<T>,
+    i: usize,
+    ti: f64,
+    h: f64,
+    at: usize,
+    y: &mut [T],
+    stages: [&mut [T]; 5],
+) -> Result<(), CoreError> {
+    let half = 0.5 * h;
+    let time = |stage| match stage {
+        Stage::Start => ti,
+        Stage::Half => ti + half,
+        Stage::End => ti + h,
+    };
+    let rate =
+        |stage: Stage, p: &[T], o: &mut [T]| rate(2 * i + stage as usize, time(stage), at, p, o);
+    step_with::<T, A>(rate, h, y, stages)
+}
+
+/// A period of RK4 steps over the pieces of `len` components of `psi` (from `from`; `psi`
+/// starting at component `offset` of the state), through `rate`: [`Rk4`]'s chunked,
+/// staged, whole-state and parallel periods. A kernel of the SIMD paths.
+struct Period<'a, T: Scalar, R> {
+    rate: R,
+    offset: usize,
+    len: usize,
     t: f64,
     h: f64,
     substeps: usize,
     from: &'a [T],
     psi: &'a mut [T],
-    len: usize,
-    buffers: &'a mut [T],
+    stages: Stages<'a, T>,
 }
 
-impl<T: Scalar> SimdKernel for ChunkedPeriod<'_, T> {
+impl<T: Scalar, R: PieceRate<T>> SimdKernel for Period<'_, T, R> {
     type Output = Result<(), CoreError>;
 
     #[inline(always)]
     fn run<A: MulAdd>(self) -> Self::Output {
-        let ChunkedPeriod {
-            system,
+        let Period {
+            rate,
+            offset,
+            len,
             t,
             h,
             substeps,
             from,
             psi,
-            len,
-            buffers,
+            stages,
         } = self;
-        for (index, (y, y0)) in psi.chunks_mut(len).zip(from.chunks(len)).enumerate() {
-            let offset = index * len;
-            let n = y.len();
-            y.copy_from_slice(y0);
-            let mut ti = t;
-            for _ in 0..substeps {
-                chunk_step::<T, A>(system, ti, h, offset, y, piece_stages(buffers, n))?;
-                ti += h;
-            }
-        }
-        Ok(())
-    }
-}
-
-/// A period through a system's stage rates on the pieces of `len` components of `psi`
-/// (from `from`; `psi` starting at component `offset` of the state): every sub-step of
-/// one piece, then the next ([`Rk4`]'s chunked periods, serial and parallel). A kernel of
-/// the SIMD paths.
-struct StagedPeriod<'a, T: Scalar> {
-    rates: &'a dyn vislink_core::StageRates<T>,
-    offset: usize,
-    len: usize,
-    h: f64,
-    substeps: usize,
-    from: &'a [T],
-    psi: &'a mut [T],
-    buffers: &'a mut [T],
-}
-
-impl<T: Scalar> SimdKernel for StagedPeriod<'_, T> {
-    type Output = Result<(), CoreError>;
-
-    #[inline(always)]
-    fn run<A: MulAdd>(self) -> Self::Output {
-        let StagedPeriod {
-            rates,
-            offset,
-            len,
+        let mut steps = Rk4Steps {
+            rate,
             h,
-            substeps,
-            from,
-            psi,
-            buffers,
-        } = self;
-        for (index, (y, y0)) in psi.chunks_mut(len).zip(from.chunks(len)).enumerate() {
-            let offset = offset + index * len;
-            y.copy_from_slice(y0);
-            for i in 0..substeps {
-                let rate = |stage: Stage, p: &[T], o: &mut [T]| {
-                    rates.rate_at_stage(2 * i + stage as usize, offset, p, o)
-                };
-                step_with::<T, A>(rate, h, y, piece_stages(buffers, y.len()))?;
-            }
-        }
-        Ok(())
-    }
-}
-
-/// A small system's period through its stage rates on the whole state
-/// ([`Rk4::period_staged`]). A kernel of the SIMD paths.
-struct WholePeriod<'a, T: Scalar> {
-    rates: &'a dyn vislink_core::StageRates<T>,
-    h: f64,
-    substeps: usize,
-    from: &'a [T],
-    psi: &'a mut [T],
-    stages: [&'a mut [T]; 5],
-}
-
-impl<T: Scalar> SimdKernel for WholePeriod<'_, T> {
-    type Output = Result<(), CoreError>;
-
-    #[inline(always)]
-    fn run<A: MulAdd>(self) -> Self::Output {
-        let WholePeriod {
-            rates,
-            h,
-            substeps,
-            from,
-            psi,
-            stages: [k1, k2, k3, k4, probe],
-        } = self;
-        psi.copy_from_slice(from);
-        for i in 0..substeps {
-            let rate = |stage: Stage, p: &[T], o: &mut [T]| {
-                rates.rate_at_stage(2 * i + stage as usize, 0, p, o)
-            };
-            let stages = [&mut *k1, &mut *k2, &mut *k3, &mut *k4, &mut *probe];
-            step_with::<T, A>(rate, h, psi, stages)?;
-        }
-        Ok(())
+            stages,
+            path: core::marker::PhantomData::<A>,
+        };
+        piece_periods(&mut steps, offset, len, t, h, substeps, from, psi).map(|_| ())
     }
 }
