@@ -34,7 +34,7 @@ use vislink::FreeCamera;
 use vislink::filter::{Algebra, Ekf, EkfConfig, NoiseModel};
 use vislink::stream::{Observation, StreamConfig, StreamEstimator, StreamFilter};
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 
 /// One timing: the wall-clock time and the thread's CPU time ([`common::cpu_time`]).

@@ -12,7 +12,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 
 fn one_period(c: &mut Criterion) {

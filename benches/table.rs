@@ -18,7 +18,9 @@ use vislink::core::convert;
 use vislink::core::simd::{self, SimdPath};
 use vislink::features::{InverseDepthCloud, PointCloud};
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Feature, Integrator, Rk4, SuperScout, TwistMode};
+use vislink::{
+    Estimator, EstimatorConfig, Feature, Integrator, Reconstructor, Rk4, SuperScout, TwistMode,
+};
 use vislink_sim::convergence;
 
 fn us(d: Duration) -> f64 {

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Points, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 use vislink_sim::scenario::Scenario;
 use vislink_sim::simulate::{self, Method};

@@ -37,7 +37,7 @@
 //! program embedding the estimator compiles none of them.
 //!
 //! ```
-//! use vislink::{Camera, Estimator, EstimatorConfig, Points, SuperScout};
+//! use vislink::{Camera, Estimator, EstimatorConfig, Points, SuperScout, Reconstructor};
 //!
 //! // Ten points seen by the Super-Scout's pan camera, reconstructed by RK4.
 //! let camera = Camera::new(800.0)?;

@@ -5,7 +5,7 @@
 use crate::support::alloc_counter::count_allocations;
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Feature, Points, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Feature, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 
 /// Counts the allocations of at most `periods` control periods (predict, and measure the

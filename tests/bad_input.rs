@@ -4,7 +4,8 @@ use proptest::prelude::*;
 use vislink::core::CoreError;
 use vislink::tools::schemes;
 use vislink::{
-    Camera, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist,
+    Camera, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics, Points, Reconstructor,
+    SuperScout, Twist,
 };
 
 fn estimator(substeps: usize) -> Result<Estimator, CoreError> {

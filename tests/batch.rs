@@ -10,7 +10,8 @@ use vislink::core::{BlockLayout, FeatureKernels, se3_exp};
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
 use vislink::{
-    Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode,
+    Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Points, Reconstructor,
+    Twist, TwistMode,
 };
 use vislink_sim::convergence;
 

@@ -11,7 +11,7 @@ use vislink::core::{BlockLayout, SMALL_ANGLE};
 use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics,
-    Points, TwistMode,
+    Points, Reconstructor, TwistMode,
 };
 use vislink_sim::convergence::{self, Motion, RunError};
 use vislink_sim::world::{World, configurations};

@@ -1,6 +1,7 @@
 //! Empirical orders against the exact world (math §7.5), with the reusable harness of
 //! `vislink_sim::convergence`, and the cost of holding the twist for the whole period.
 
+use vislink::Reconstructor;
 use vislink::TwistMode;
 use vislink::tools::schemes;
 use vislink_sim::convergence::{self, Motion, OrderRow};

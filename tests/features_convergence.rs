@@ -10,7 +10,7 @@ use vislink::features::{EllipseQuadric, ImageMoments, image_line};
 use vislink::tools::schemes;
 use vislink::{
     CameraPoints, Estimator, EstimatorConfig, Feature, PlanarEllipse, PlanarLine, PlaneFit, Points,
-    PolygonMoments, TwistMode,
+    PolygonMoments, Reconstructor, TwistMode,
 };
 use vislink_sim::convergence::{self, Motion};
 use vislink_sim::world::configurations;

@@ -12,7 +12,7 @@ use vislink::features::PointCloud;
 use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, InverseDepthCloud,
-    Twist, TwistMode,
+    Reconstructor, Twist, TwistMode,
 };
 use vislink_sim::convergence;
 

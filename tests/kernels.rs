@@ -7,7 +7,7 @@ use crate::period_fusion::layout;
 use crate::support::ContractOnly;
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Feature, Kinematics, Points, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Feature, Kinematics, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 
 fn feature(m: &convergence::Motion, cloud: bool, bounded: bool) -> Box<dyn Feature> {

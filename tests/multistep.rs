@@ -7,7 +7,8 @@ use vislink::core::{BlockLayout, FeatureSystem, FnSystem, SystemScratch};
 use vislink::integrators::{Abm4, Bdf4};
 use vislink::tools::schemes;
 use vislink::{
-    Boundary, CoreError, Estimator, EstimatorConfig, Integrator, Points, System, TwistMode,
+    Boundary, CoreError, Estimator, EstimatorConfig, Integrator, Points, Reconstructor, System,
+    TwistMode,
 };
 use vislink_sim::convergence::{self, Motion, OrderRow};
 

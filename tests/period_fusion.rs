@@ -6,7 +6,9 @@
 use vislink::core::FeatureKernels;
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
-use vislink::{CoreError, Estimator, EstimatorConfig, Feature, Kinematics, Points, TwistMode};
+use vislink::{
+    CoreError, Estimator, EstimatorConfig, Feature, Kinematics, Points, Reconstructor, TwistMode,
+};
 use vislink_sim::convergence;
 
 /// 403 points: 1209 components, three chunks of 480, 480 and 249 (a short last block of

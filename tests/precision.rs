@@ -8,7 +8,7 @@ use vislink::features::PointCloud;
 use vislink::nalgebra::{Isometry3, Vector3};
 use vislink::{
     Abm4, Estimator, EstimatorConfig, Euler, Feature, Integrator, InverseDepthCloud, Kinematics,
-    Points, Rk4, SuperScout, TwistMode,
+    Points, Reconstructor, Rk4, SuperScout, TwistMode,
 };
 use vislink_sim::convergence::{self, Motion};
 

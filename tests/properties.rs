@@ -9,7 +9,7 @@ use std::sync::Arc;
 use vislink::tools::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FeatureSet, FreeCamera, Integrator, Kinematics,
-    Points, SuperScout, Twist, TwistMode,
+    Points, Reconstructor, SuperScout, Twist, TwistMode,
 };
 use vislink_sim::convergence::{self, Motion};
 use vislink_sim::world::World;

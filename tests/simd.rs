@@ -9,8 +9,8 @@ use vislink::core::simd::{self, SimdPath};
 use vislink::core::{Scalar, convert};
 use vislink::features::PointCloud;
 use vislink::{
-    Abm4, Estimator, EstimatorConfig, Feature, Integrator, InverseDepthCloud, Rk4, SuperScout,
-    TwistMode,
+    Abm4, Estimator, EstimatorConfig, Feature, Integrator, InverseDepthCloud, Reconstructor, Rk4,
+    SuperScout, TwistMode,
 };
 use vislink_sim::convergence::{self, Motion};
 

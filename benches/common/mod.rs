@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use vislink::core::Kinematics;
 use vislink::features::{InverseDepthCloud, PointCloud};
 use vislink::tools::schemes;
-use vislink::{Estimator, EstimatorConfig, Feature, Points, Twist, TwistMode};
+use vislink::{Estimator, EstimatorConfig, Feature, Points, Reconstructor, Twist, TwistMode};
 use vislink_sim::convergence::Motion;
 
 /// Which feature carries the points.

@@ -15,7 +15,7 @@ use pyo3::sync::MutexExt;
 use pyo3::types::PyDict;
 use std::path::Path;
 use std::sync::Mutex;
-use vislink_core::{Estimator, EstimatorConfig};
+use vislink_core::{Estimator, EstimatorConfig, Reconstructor};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise};
 

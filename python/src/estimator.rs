@@ -9,7 +9,9 @@ use pyo3::sync::MutexExt;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
-use vislink_core::{CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics};
+use vislink_core::{
+    CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics, Reconstructor,
+};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise, rules};
 

@@ -6,7 +6,7 @@ use crate::handles::{self, Handles};
 use crate::pointers::{self, expect_len, write_values};
 use std::ffi::c_char;
 use vislink_core::text::Short;
-use vislink_core::{CoreError, EstimateStatus, Estimator, EstimatorConfig};
+use vislink_core::{CoreError, EstimateStatus, Estimator, EstimatorConfig, Reconstructor};
 use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise, rules};
 

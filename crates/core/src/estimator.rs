@@ -26,7 +26,7 @@ pub enum EstimateStatus {
     /// A prediction failed at `since` (a reconstructed point crossing `z = 0`, a scheme that
     /// did not converge, ...): the estimate is invalid from then on. `predict`, `measure` and
     /// `reanchor` refuse with [`CoreError::EstimateInvalid`] until
-    /// [`initialize`](Estimator::initialize) is called again.
+    /// [`initialize`](crate::Reconstructor::initialize) is called again.
     Invalid {
         /// Time of the failure, seconds (the start of the failed period).
         since: f64,
@@ -116,9 +116,9 @@ impl Default for EstimatorConfig {
 /// integrating the vision/motion link `ψ_dot = L(ψ) J(q) q_dot` (the paper's Algorithm 4).
 ///
 /// Each control period `[t_k, t_k + Ts)`:
-/// 1. [`predict`](Estimator::predict) integrates `N` sub-steps with the held inputs
-///    `q_dot_k`, the twist held or re-evaluated per sub-step ([`TwistMode`]), and advances
-///    the robot's configuration;
+/// 1. [`predict`](crate::Reconstructor::predict) integrates `N` sub-steps with the held
+///    inputs `q_dot_k`, the twist held or re-evaluated per sub-step ([`TwistMode`]), and
+///    advances the robot's configuration;
 /// 2. if an image arrived at `t_{k+1}`, [`measure`](Estimator::measure) re-anchors the
 ///    measured components (a point's `X`, `Y`) while the hidden ones (its depth `z`) keep
 ///    their integrated values; while the image is lost, nothing is re-anchored and the whole
@@ -173,7 +173,7 @@ impl<T: Scalar> Estimator<T> {
     /// `Estimator::<f32>::with_precision(...)` for a single-precision controller.
     ///
     /// ```
-    /// use vislink_core::{Camera, Estimator, EstimatorConfig, Twist};
+    /// use vislink_core::{Camera, Estimator, EstimatorConfig, Twist, Reconstructor};
     /// # use vislink_core::{ComponentKind, CoreError, Feature, Integrator, Kinematics, System};
     /// # struct Still;
     /// # impl Kinematics<f32> for Still {
@@ -258,31 +258,6 @@ impl<T: Scalar> Estimator<T> {
         })
     }
 
-    /// Starts (or restarts) the estimation at time `t` from a full state (measured features
-    /// and hidden components such as depth) and the robot's configuration.
-    ///
-    /// # Errors
-    /// A non-finite `t`, or an invalid state or configuration (named by component).
-    pub fn initialize(
-        &mut self,
-        t: f64,
-        state: &[T],
-        configuration: &[T],
-    ) -> Result<(), CoreError> {
-        CoreError::check_finite("initial time", &[t])?;
-        self.feature.check_state(state)?;
-        self.kinematics.check_configuration(configuration)?;
-        self.state.copy_from_slice(state);
-        self.configuration.copy_from_slice(configuration);
-        self.time = t;
-        self.has_last_inputs = false;
-        self.integrator.restart();
-        self.initialized = true;
-        self.status = EstimateStatus::Valid;
-        self.update_view_status();
-        Ok(())
-    }
-
     /// Refuses to go on from an invalid estimate.
     fn check_usable(&self) -> Result<(), CoreError> {
         if !self.initialized {
@@ -323,23 +298,7 @@ impl<T: Scalar> Estimator<T> {
         };
     }
 
-    /// Integrates one control period of length `period` under the held `inputs`: the state
-    /// and configuration move from `t_k` to `t_k + period`.
-    ///
-    /// # Errors
-    /// [`CoreError::NotInitialized`], an invalid `period` (not finite and positive) or
-    /// `inputs`, a failure of the scheme, or a reconstructed state that leaves the
-    /// feature's domain (e.g. a point crossing `z = 0`). On error nothing changes.
-    ///
-    /// Only the end state is needed, so the scheme takes the whole period at once
-    /// ([`kernels::step_period`]: on a large separable feature, every sub-step of one
-    /// piece of the state while it is in cache), with the same result as
-    /// [`predict_observed`](Estimator::predict_observed).
-    pub fn predict(&mut self, inputs: &[T], period: f64) -> Result<(), CoreError> {
-        self.predict_with(inputs, period, None)
-    }
-
-    /// Like [`predict`](Estimator::predict), and calls `observer(t_n, ψ_n)` after every
+    /// Like [`predict`](crate::Reconstructor::predict), and calls `observer(t_n, ψ_n)` after every
     /// sub-step with the reconstructed state at `t_n = t_k + n h`, `n = 1..N`.
     pub fn predict_observed(
         &mut self,
@@ -350,14 +309,14 @@ impl<T: Scalar> Estimator<T> {
         self.predict_with(inputs, period, Some(&mut EndStates(observer)))
     }
 
-    /// Like [`predict`](Estimator::predict), sub-step by sub-step, showing `observer` every
+    /// Like [`predict`](crate::Reconstructor::predict), sub-step by sub-step, showing `observer` every
     /// sub-step with the period's system ([`SubStep`]): what a filter built on the
     /// estimator needs to linearize the link along the predicted mean. An error of the
     /// observer ends the prediction (nothing changes, the estimate is invalid as after any
     /// failed integration).
     ///
     /// # Errors
-    /// As [`predict`](Estimator::predict), or the observer's.
+    /// As [`predict`](crate::Reconstructor::predict), or the observer's.
     pub fn predict_sub_steps(
         &mut self,
         inputs: &[T],
@@ -367,7 +326,7 @@ impl<T: Scalar> Estimator<T> {
         self.predict_with(inputs, period, Some(observer))
     }
 
-    /// [`predict`](Estimator::predict) (no observer: the period at once) or sub-step by
+    /// [`predict`](crate::Reconstructor::predict) (no observer: the period at once) or sub-step by
     /// sub-step with an observer.
     fn predict_with(
         &mut self,
@@ -544,19 +503,6 @@ impl<T: Scalar> Estimator<T> {
         Ok(())
     }
 
-    /// Replaces the robot's configuration by a measured one (e.g. the pan encoder reading).
-    ///
-    /// # Errors
-    /// An invalid configuration; on error nothing changes.
-    pub fn set_configuration(&mut self, configuration: &[T]) -> Result<(), CoreError> {
-        self.kinematics.check_configuration(configuration)?;
-        if self.configuration != configuration {
-            self.configuration.copy_from_slice(configuration);
-            self.integrator.restart();
-        }
-        Ok(())
-    }
-
     /// Switches on (`Some(tolerance)`) or off the debug-mode check that the feature's `rate`
     /// agrees with its `interaction` matrix at every evaluation (see
     /// [`SystemScratch::set_consistency_check`]). Off by default; meant for developing a
@@ -569,7 +515,7 @@ impl<T: Scalar> Estimator<T> {
             .set_consistency_check(self.feature.as_ref(), tolerance)
     }
 
-    /// Whether [`initialize`](Estimator::initialize) has been called.
+    /// Whether [`initialize`](crate::Reconstructor::initialize) has been called.
     pub fn is_initialized(&self) -> bool {
         self.initialized
     }
@@ -577,26 +523,6 @@ impl<T: Scalar> Estimator<T> {
     /// The health of the reconstruction: valid, out of view, or invalid since a failure.
     pub fn status(&self) -> &EstimateStatus {
         &self.status
-    }
-
-    /// The reconstructed state at [`time`](Estimator::time).
-    pub fn state(&self) -> &[T] {
-        &self.state
-    }
-
-    /// The current time `t_k`, seconds.
-    pub fn time(&self) -> f64 {
-        self.time
-    }
-
-    /// The robot's configuration at [`time`](Estimator::time).
-    pub fn configuration(&self) -> &[T] {
-        &self.configuration
-    }
-
-    /// The feature.
-    pub fn feature(&self) -> &dyn Feature<T> {
-        self.feature.as_ref()
     }
 
     /// The robot.
@@ -619,11 +545,6 @@ impl<T: Scalar> Estimator<T> {
         &self.measured
     }
 
-    /// Total number of evaluations of `φ` since construction (a cost counter).
-    pub fn evaluations(&self) -> u64 {
-        self.evaluations
-    }
-
     /// The feature, the robot and the scheme back, e.g. to build an estimator of another
     /// feature (a point set that gained or lost points) with the same robot and scheme.
     #[allow(clippy::type_complexity)]
@@ -638,17 +559,56 @@ impl<T: Scalar> Estimator<T> {
     }
 }
 
+/// The estimator's interface to the tools (its only home: call these with
+/// [`Reconstructor`](crate::Reconstructor) in scope).
 impl<T: Scalar> crate::Reconstructor<T> for Estimator<T> {
+    /// Starts (or restarts) the estimation at time `t` from a full state (measured features
+    /// and hidden components such as depth) and the robot's configuration.
+    ///
+    /// # Errors
+    /// A non-finite `t`, or an invalid state or configuration (named by component).
     fn initialize(&mut self, t: f64, state: &[T], configuration: &[T]) -> Result<(), CoreError> {
-        Estimator::initialize(self, t, state, configuration)
+        CoreError::check_finite("initial time", &[t])?;
+        self.feature.check_state(state)?;
+        self.kinematics.check_configuration(configuration)?;
+        self.state.copy_from_slice(state);
+        self.configuration.copy_from_slice(configuration);
+        self.time = t;
+        self.has_last_inputs = false;
+        self.integrator.restart();
+        self.initialized = true;
+        self.status = EstimateStatus::Valid;
+        self.update_view_status();
+        Ok(())
     }
 
+    /// Integrates one control period of length `period` under the held `inputs`: the state
+    /// and configuration move from `t_k` to `t_k + period`.
+    ///
+    /// # Errors
+    /// [`CoreError::NotInitialized`], an invalid `period` (not finite and positive) or
+    /// `inputs`, a failure of the scheme, or a reconstructed state that leaves the
+    /// feature's domain (e.g. a point crossing `z = 0`). On error nothing changes.
+    ///
+    /// Only the end state is needed, so the scheme takes the whole period at once
+    /// ([`kernels::step_period`]: on a large separable feature, every sub-step of one
+    /// piece of the state while it is in cache), with the same result as
+    /// [`predict_observed`](Estimator::predict_observed).
     fn predict(&mut self, inputs: &[T], period: f64) -> Result<(), CoreError> {
-        Estimator::predict(self, inputs, period)
+        self.predict_with(inputs, period, None)
     }
 
+    /// Replaces the robot's configuration by a measured one (e.g. the pan encoder reading).
+    ///
+    /// # Errors
+    /// An invalid configuration; on error nothing changes.
     fn set_configuration(&mut self, configuration: &[T]) -> Result<(), CoreError> {
-        Estimator::set_configuration(self, configuration)
+        self.kinematics.check_configuration(configuration)?;
+        if self.configuration != configuration {
+            self.configuration.copy_from_slice(configuration);
+            self.integrator.restart();
+        }
+        Ok(())
     }
 
     /// Re-anchors the entries where `mask` is true ([`Estimator::reanchor`]).
@@ -661,22 +621,27 @@ impl<T: Scalar> crate::Reconstructor<T> for Estimator<T> {
         Ok(crate::MeasurementReport::default())
     }
 
+    /// The reconstructed state at [`time`](crate::Reconstructor::time).
     fn state(&self) -> &[T] {
         &self.state
     }
 
+    /// The robot's configuration at [`time`](crate::Reconstructor::time).
     fn configuration(&self) -> &[T] {
         &self.configuration
     }
 
+    /// The current time `t_k`, seconds.
     fn time(&self) -> f64 {
         self.time
     }
 
+    /// The feature.
     fn feature(&self) -> &dyn Feature<T> {
         self.feature.as_ref()
     }
 
+    /// Total number of evaluations of `φ` since construction (a cost counter).
     fn evaluations(&self) -> u64 {
         self.evaluations
     }

@@ -34,7 +34,7 @@ use crate::feature_convergence;
 use crate::scenario::Scenario;
 use crate::simulate;
 use vislink_core::text::{Short, echo};
-use vislink_core::{Estimator, EstimatorConfig};
+use vislink_core::{Estimator, EstimatorConfig, Reconstructor};
 
 /// The default blackout lengths of `vislink blackout`, seconds.
 pub const DEFAULT_LENGTHS: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0];

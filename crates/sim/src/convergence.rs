@@ -23,7 +23,9 @@ use crate::SimError;
 use crate::world::{World, configurations};
 use nalgebra::Point3;
 use std::sync::Arc;
-use vislink_core::{Camera, Estimator, EstimatorConfig, Integrator, Kinematics, TwistMode};
+use vislink_core::{
+    Camera, Estimator, EstimatorConfig, Integrator, Kinematics, Reconstructor, TwistMode,
+};
 use vislink_features::Points;
 use vislink_robots::SuperScout;
 

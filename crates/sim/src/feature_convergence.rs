@@ -29,7 +29,9 @@ use crate::SimError;
 use crate::convergence::Motion;
 use crate::world::configurations;
 use nalgebra::Point3;
-use vislink_core::{ComponentKind, Estimator, EstimatorConfig, Feature, Integrator, TwistMode};
+use vislink_core::{
+    ComponentKind, Estimator, EstimatorConfig, Feature, Integrator, Reconstructor, TwistMode,
+};
 
 /// One row of a feature's convergence study.
 #[derive(Debug, Clone, Copy, PartialEq)]

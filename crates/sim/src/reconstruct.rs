@@ -32,7 +32,7 @@ use crate::metrics::{
 use crate::world::World;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use std::sync::Arc;
-use vislink_core::{Estimator, EstimatorConfig, Feature, Integrator, Kinematics};
+use vislink_core::{Estimator, EstimatorConfig, Feature, Integrator, Kinematics, Reconstructor};
 use vislink_features::{EllipseQuadric, PlanarEllipse, PlaneFit, PolygonMoments};
 
 /// Which feature is reconstructed alongside the points.

@@ -45,7 +45,7 @@
 //! Both give the same `ψ(t_{k+1})` to rounding; no separate scheme name is needed.
 //!
 //! ```
-//! use vislink_core::{Camera, Estimator, EstimatorConfig};
+//! use vislink_core::{Camera, Estimator, EstimatorConfig, Reconstructor};
 //! use vislink_features::Points;
 //! use vislink_robots::SuperScout;
 //! use vislink_closed_form::ExactMotion;
@@ -87,7 +87,7 @@ use vislink_core::{CoreError, Flow, Integrator, Scalar, System};
 ///   is the exact flow of the held-period model, `exp(Ts ξ^(v_c(t_k)))`, for any `N`.
 ///
 /// ```
-/// use vislink_core::{Camera, Estimator, EstimatorConfig};
+/// use vislink_core::{Camera, Estimator, EstimatorConfig, Reconstructor};
 /// use vislink_features::Points;
 /// use vislink_robots::FreeCamera;
 /// use vislink_closed_form::HeldTwist;
@@ -120,7 +120,7 @@ pub struct HeldTwist;
 /// this solver follows the robot's true motion, not a held-twist model.
 ///
 /// ```
-/// use vislink_core::{Camera, Estimator, EstimatorConfig};
+/// use vislink_core::{Camera, Estimator, EstimatorConfig, Reconstructor};
 /// use vislink_features::Points;
 /// use vislink_robots::SuperScout;
 /// use vislink_closed_form::ExactMotion;

@@ -78,6 +78,7 @@ pub use tracks::{
 use faer::dyn_stack::MemBuffer;
 use vislink_core::{
     ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Integrator, Kinematics,
+    Reconstructor,
 };
 
 /// The state dimension from which [`Algebra::Auto`] runs the structured prediction and

@@ -2,7 +2,7 @@
 //! linearized link accumulated after every sub-step.
 
 use crate::{Ekf, EkfConfig, FilterError, NoiseModel, Workspace, linalg, structured};
-use vislink_core::{CoreError, SubStep, SubStepObserver};
+use vislink_core::{CoreError, Reconstructor, SubStep, SubStepObserver};
 
 impl Ekf {
     /// Predicts one control period of length `period` (s) under the held `inputs`: the mean

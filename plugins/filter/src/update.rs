@@ -7,7 +7,7 @@ use faer::dyn_stack::{MemStack, StackReq};
 use faer::linalg::cholesky::llt;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
-use vislink_core::CoreError;
+use vislink_core::{CoreError, Reconstructor};
 
 /// faer's workspace for the fast update of a `dim`-state filter: the Cholesky factorization
 /// of an innovation covariance of up to `dim` components (the triangular solves need none).

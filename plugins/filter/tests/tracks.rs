@@ -5,7 +5,7 @@
 //! fixed points (moved exactly by the SE(3) exponential, reprojected), noisy images, noisy
 //! odometry and depths unknown at the start, then a blackout.
 
-use vislink_core::{Camera, Estimator, EstimatorConfig, Kinematics};
+use vislink_core::{Camera, Estimator, EstimatorConfig, Kinematics, Reconstructor};
 use vislink_features::Points;
 use vislink_filter::{
     Ekf, EkfConfig, NoiseModel, TRACK_BLOCK, TrackLinearization, birth_block, update_track,
