@@ -6,7 +6,7 @@ use crate::handles::{self, Handles};
 use crate::pointers::{self, expect_len, write_values};
 use std::ffi::c_char;
 use vislink_core::text::Short;
-use vislink_core::{CoreError, EstimateStatus, Estimator};
+use vislink_core::{CoreError, EstimateStatus, Estimator, Reconstructor};
 use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_points};
 use vislink_tools::Registry;
 
