@@ -4,13 +4,15 @@
 //!
 //! The truth is the paper scenario's reference motion (image at every step): its inputs are
 //! replayed on the exact robot (`world::configurations`) and the landmarks reprojected
-//! exactly (`World::observe`). Noise comes from a seeded xorshift generator (Box–Muller).
+//! exactly (`World::observe`). Noise comes from the simulator's seeded generator
+//! (`vislink_sim::noise::Rng`: xorshift64*, Box–Muller).
 
 use crate::support::alloc_counter::count_allocations;
 use vislink::tools::schemes;
 use vislink_core::{CoreError, Kinematics, Reconstructor};
 use vislink_features::Points;
 use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel, chi_square_2dof};
+use vislink_sim::noise::Rng;
 use vislink_sim::scenario::Scenario;
 use vislink_sim::simulate;
 use vislink_sim::world::configurations;
@@ -19,26 +21,6 @@ use vislink_sim::world::configurations;
 const BLACKOUT: usize = 50;
 /// Control periods of blackout over which the reconstruction is compared (1 s).
 const HORIZON: usize = 20;
-
-/// xorshift64* with Box–Muller normals: a small deterministic generator for the tests.
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Rng {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-}
 
 /// The paper scenario's truth for the first `steps` periods: the robot, the inputs held per
 /// period, and the exact state `(X_i, Y_i, z_i)` at `t_0 .. t_steps`.
