@@ -9,14 +9,22 @@ seconds after the first frame) and judges its TRACKS.csv against OpenCV: every t
 (`tracked` or `reacquired`) in the last frame before the blackout is followed by OpenCV's
 pyramidal Lucas-Kanade frame by frame through every frame of the recording, the dropped
 ones included (21 x 21 windows, 3 levels, 30 iterations, a forward-backward check of
-1 px), to the first frame after the blackout. A point OpenCV keeps and finds in view
-(10 px from the borders) is "back in view"; its label is
+1 px), to the first frame after the blackout. A track chained over 15-30 frames of fast
+motion drifts by a few pixels, so its end is then anchored to the last sight: OpenCV's
+Lucas-Kanade from the image before the blackout straight to the image after, started at
+the chained end, kept when its own forward-backward round trip is within 1 px (else the
+chained end stands). A point OpenCV keeps and finds in view (10 px from the borders) is
+"back in view"; its label is
 
 - right when vislink's row of the same label at that frame is `reacquired` (or `tracked`)
   within `tol` px of OpenCV's position;
 - wrong when vislink observes the same label more than `tol` px away, or observes another
   label of a track seen before the blackout within `tol` px of it;
 - not found otherwise (the track stays predicted).
+
+With `--detail`, the not-found are split into tracks vislink no longer has at that frame
+(ended during the blackout) and tracks it still predicts, with the distance of the
+prediction from OpenCV's position (median, 90th percentile), on standard error.
 
 Prints one line per blackout and the totals. The setup defaults to the minimal one of the
 folder's camera_info.yaml with the exact scheme.
@@ -78,6 +86,15 @@ def follow(images, first, last, points):
         fb = np.linalg.norm((back - pts).reshape(-1, 2), axis=1)
         alive &= (st.reshape(-1) == 1) & (st2.reshape(-1) == 1) & (fb < 1.0)
         pts = nxt
+    start = np.asarray(points, np.float32).reshape(-1, 1, 2)
+    flags = dict(LK, maxLevel=1, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+    a, b = images[first], images[last]
+    anchored, st, _ = cv2.calcOpticalFlowPyrLK(a, b, start, pts.copy(), **flags)
+    back, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, anchored, start.copy(), **flags)
+    ok = (st.reshape(-1) == 1) & (st2.reshape(-1) == 1)
+    ok &= np.linalg.norm((back - start).reshape(-1, 2), axis=1) < 1.0
+    ok &= np.linalg.norm((anchored - pts).reshape(-1, 2), axis=1) < 8.0
+    pts = np.where(ok.reshape(-1, 1, 1), anchored, pts)
     return pts.reshape(-1, 2), alive
 
 
@@ -97,7 +114,7 @@ def judge(frames, images, tracks, a, b, tol):
     ends, alive = follow(images, before, after, [seen[l][:2] for l in labels])
     h, w = images[0].shape
     observed = {l: r for l, r in rows_after.items() if r[2] != "predicted" and l in seen}
-    c = dict(back=0, right=0, wrong=0, missing=0)
+    c = dict(back=0, right=0, wrong=0, missing=0, ended=0, miss_err=[])
     for label, q, ok in zip(labels, ends, alive):
         if not ok or not (10 <= q[0] < w - 10 and 10 <= q[1] < h - 10):
             continue
@@ -108,13 +125,26 @@ def judge(frames, images, tracks, a, b, tol):
             for l, r in observed.items()
             if l != label and np.hypot(r[0] - q[0], r[1] - q[1]) < tol
         ]
+        row = rows_after.get(label)
+        err = None if row is None else float(np.hypot(row[0] - q[0], row[1] - q[1]))
         if own is not None and np.hypot(own[0] - q[0], own[1] - q[1]) < tol:
             c["right"] += 1
         elif own is not None or others:
             c["wrong"] += 1
         else:
             c["missing"] += 1
+            if row is None:
+                c["ended"] += 1
+            else:
+                c["miss_err"].append(err)
     return c
+
+
+def detail(c):
+    """The breakdown of the not-found (see --detail)."""
+    e = np.asarray(c["miss_err"])
+    spread = f"median {np.median(e):.1f} px, p90 {np.percentile(e, 90):.1f} px" if len(e) else "-"
+    return f"  not found: {c['ended']} ended, {len(e)} predicted ({spread} from OpenCV)"
 
 
 def main():
@@ -126,6 +156,7 @@ def main():
     p.add_argument("--tol", type=float, default=3.0)
     p.add_argument("--setup")
     p.add_argument("--keep")
+    p.add_argument("--detail", action="store_true")
     o = p.parse_args()
     cv2.setNumThreads(1)
     frames = frames_of(o.dir)
@@ -141,7 +172,7 @@ def main():
                 f'[robot]\nkind = "camera"\n[camera]\ncalibration = "{cal}"\n'
                 '[estimator]\nscheme = "exact"\n'
             )
-    total = dict(back=0, right=0, wrong=0, missing=0)
+    total = dict(back=0, right=0, wrong=0, missing=0, ended=0, miss_err=[])
     print(f"| blackout (s after the first frame) | back in view | own label | wrong | not found |")
     print("|---|---:|---:|---:|---:|")
     for a in [float(s) for s in o.starts.split(",")]:
@@ -156,9 +187,13 @@ def main():
         n = max(c["back"], 1)
         print(f"| {a:g} to {b:g} | {c['back']} | {c['right']} ({100 * c['right'] / n:.1f} %) "
               f"| {c['wrong']} ({100 * c['wrong'] / n:.1f} %) | {c['missing']} |")
+        if o.detail:
+            print(detail(c), file=sys.stderr)
     n = max(total["back"], 1)
     print(f"| all | {total['back']} | {total['right']} ({100 * total['right'] / n:.1f} %) "
           f"| {total['wrong']} ({100 * total['wrong'] / n:.1f} %) | {total['missing']} |")
+    if o.detail:
+        print(detail(total), file=sys.stderr)
 
 
 if __name__ == "__main__":

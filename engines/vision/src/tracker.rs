@@ -137,6 +137,9 @@ pub struct Tracker {
     sights: Vec<Arc<GrayImage>>,
     /// A blackout happened since the last good frame.
     in_blackout: bool,
+    /// How far out of the image, px, an unfound track's prediction may be at a good frame
+    /// before the track ends (the setup's `[tracks] margin_px`).
+    view_margin_px: f64,
     started: bool,
     size: Option<(u32, u32)>,
     counters: TrackerCounters,
@@ -168,7 +171,14 @@ impl Tracker {
     /// # Errors
     /// The estimator's setting errors (a filter without `[noise]`, an unknown scheme).
     pub fn new(setup: &ReplaySetup, config: TrackerConfig) -> Result<Self, VisionError> {
-        let (stream, _, _) = vislink_replay::stream_estimator(setup, &ReplayOverrides::default())?;
+        // A point the reconstruction carries out of the image during a blackout may come
+        // back before the image does: the estimator lets no track die of leaving the view,
+        // and the tracker ends the unfound tracks out of view at the good frames itself.
+        let view_margin_px = setup.tracks.margin_px;
+        let mut carried = setup.clone();
+        carried.tracks.margin_px = f64::MAX;
+        let (stream, _, _) =
+            vislink_replay::stream_estimator(&carried, &ReplayOverrides::default())?;
         let filtered = stream.covariance().is_some();
         Ok(Tracker {
             config,
@@ -184,6 +194,7 @@ impl Tracker {
             last_good: None,
             sights: Vec::new(),
             in_blackout: false,
+            view_margin_px,
             started: false,
             size: None,
             counters: TrackerCounters::default(),
@@ -725,9 +736,19 @@ impl Tracker {
     }
 
     /// The tracks after the frame: found ones take their position and a new last sight,
-    /// unfound ones their prediction and one more miss; those missed too long are retired.
+    /// unfound ones their prediction and one more miss; those missed too long, or predicted
+    /// more than the view margin out of the image, are retired.
     fn update_tracks(&mut self, t: f64, sources: &[Located], image: &Arc<GrayImage>) {
         let mut retire = Vec::new();
+        let margin = -self.view_margin_px;
+        let predicted_in_view: Vec<bool> = (0..self.tracks.len())
+            .map(|i| {
+                sources[i].is_some()
+                    || self
+                        .predict(&self.tracks[i].id)
+                        .is_some_and(|p| self.in_view(p.0, margin))
+            })
+            .collect();
         for (i, s) in sources.iter().enumerate() {
             let z = self.stream.track(&self.tracks[i].id).map(|s| s[2]);
             let tr = &mut self.tracks[i];
@@ -750,7 +771,8 @@ impl Tracker {
                 None => {
                     tr.found = None;
                     tr.missed += 1;
-                    if tr.missed > self.config.retire_frames {
+                    let out = !predicted_in_view[i];
+                    if out || tr.missed > self.config.retire_frames {
                         retire.push(i);
                     }
                 }
