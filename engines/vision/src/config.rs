@@ -34,7 +34,7 @@ pub enum Guess {
 /// blank_std = 2.0        # an image whose grey levels vary less is blank
 /// frozen_diff = 0.25     # an image this close to the last one (mean |difference|) is frozen
 /// search_px = 12.0       # re-acquisition window radius at least, px
-/// search_px_per_s = 40.0 # and growing by this per second unseen (plain schemes)
+/// search_px_per_s = 80.0 # and growing by this per second unseen (plain schemes)
 /// search_sigmas = 3.0    # with the filter: this many 1-sigma of the prediction
 /// ncc_min = 0.8          # the least normalized cross-correlation of a re-acquisition
 /// template = 21          # side of the appearance template, px (odd)
@@ -102,7 +102,7 @@ impl Default for TrackerConfig {
             blank_std: 2.0,
             frozen_diff: 0.25,
             search_px: 12.0,
-            search_px_per_s: 40.0,
+            search_px_per_s: 80.0,
             search_sigmas: 3.0,
             ncc_min: 0.8,
             template: 21,
