@@ -11,12 +11,15 @@ found the point. Observations without a depth are left out, so that the plain sc
 depth at every birth; the filter gets each label's depth only at its first observation.
 
     python3 python/examples/tum_blackouts.py [DATA] [--vislink PATH] [--noise PX,REL ...]
+        [--readout S]
 
 DATA defaults to the repository's excerpt `data/tum-fr1-rpy` (1.3 s); give the full sample's
 folder for the figures of the book. It prints, per scheme (and per noise setting of the
 filter), the median and 90th percentile of the blackout error and the share of
 observations the filter's fault test flagged, and the error of holding each track's last
-pixel before the blackout (what a consumer without a reconstruction has). With `--plot
+pixel before the blackout (what a consumer without a reconstruction has). With
+`--readout S` the setup gets `[camera] readout = S` (a rolling shutter, rows read top to
+bottom over S seconds) and each track is checked at its own row's instant. With `--plot
 OUT.svg` it draws the sorted errors of the plain scheme and of holding (matplotlib).
 """
 
@@ -228,7 +231,8 @@ def main():
     height = float(re.search(r"image_height:\s*(\d+)", (folder / "camera_info.yaml").read_text())[1])
     # With a rolling shutter, a point at row v of the image of time t was seen at
     # t + (v/height - 1/2) readout: the reconstruction is checked there, just before.
-    at = lambda t, v: float(f"{t + (v / height - 0.5) * args.readout - 1e-4 - t0:.6f}")
+    # (KLT's pixels are float32: in float64 first, so that the Unix times keep their digits.)
+    at = lambda t, v: float(f"{t + (float(v) / height - 0.5) * args.readout - 1e-4 - t0:.6f}")
     # The KLT positions at the first image after each blackout, of tracks seen before it.
     checks, held = [], []
     for s in starts:
@@ -243,9 +247,12 @@ def main():
             held.append(np.hypot(*(np.array(tracks[kb][label]) - tracks[ka][label])))
     with open(work / "inputs.csv", "w") as out:
         out.write("t,vx,vy,vz,wx,wy,wz\n")
+        written = None
         for t, w in inputs_rows(folder, times, [c[0] + t0 for c in checks]):
-            if t >= t0 - 1e-3:
-                out.write(f"{t - t0:.6f}," + ",".join(f"{x:.9g}" for x in w) + "\n")
+            # A check's row that rounds onto another row's time is that row.
+            if t >= t0 - 1e-3 and f"{t - t0:.6f}" != written:
+                written = f"{t - t0:.6f}"
+                out.write(f"{written}," + ",".join(f"{x:.9g}" for x in w) + "\n")
     observations = 0
     born = set()
     with open(work / "tracks-rk4.csv", "w") as plain, open(work / "tracks-ekf.csv", "w") as ekf:
