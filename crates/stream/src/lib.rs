@@ -6,7 +6,9 @@
 //! that reach the controller late. [`StreamEstimator`] integrates the vision/motion link of
 //! the live tracks between events, fuses every image at the instant it was taken, and keeps
 //! a bounded history so that a late image is fused at its exposure time and the estimate
-//! re-integrated to the present (book: "In the control loop"). With a [`StreamFilter`]
+//! re-integrated to the present (book: "In the control loop"); an image read out row by row
+//! (a rolling shutter) has each observation fused at its own row's instant
+//! ([`StreamEstimator::image_exposed`]). With a [`StreamFilter`]
 //! ([`StreamEstimator::with_filter`]) it runs the extended Kalman filter of the live tracks
 //! instead of the plain scheme: a covariance that grows and shrinks with them, births without
 //! depth, the fault test, and a Mahalanobis gate for re-acquisition.

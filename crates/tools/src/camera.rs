@@ -522,3 +522,36 @@ fn from_file(file: &str, base: Option<&Path>) -> Result<CameraModel, String> {
         .map_err(|e| format!("{}: {e}", path.display()))?;
     CameraModel::calibrated(camera).map_err(|e| format!("{}: {e}", path.display()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Source;
+    use toml::de::DeTable;
+
+    fn read(text: &str, ideal: IdealKeys) -> Result<CameraModel, ToolsError> {
+        let source = Source::new(text, "t.toml");
+        let document = DeTable::parse(text).unwrap().into_inner();
+        let table = Table::in_document(source, &document, "camera")?;
+        read_camera(&table, ideal, None)
+    }
+
+    #[test]
+    fn the_readout_and_the_time_offset_belong_to_a_setup() {
+        let setup =
+            "[camera]\nf = 500\nimage_size = [640, 480]\nreadout = 0.02\ntime_offset = -0.1\n";
+        let model = read(setup, IdealKeys::Setup).unwrap();
+        assert_eq!((model.readout, model.time_offset), (0.02, -0.1));
+        let scenario = "[camera]\nf = 500\nwidth = 640\nheight = 480\nreadout = 0.02\n";
+        let e = read(scenario, IdealKeys::Scenario).unwrap_err().to_string();
+        assert!(
+            e.contains("t.toml:5:") && e.contains("replay setup's key"),
+            "{e}"
+        );
+        let inline = "[camera]\nfx = 500\nfy = 500\nu0 = 320\nv0 = 240\nreadout = 0.02\n";
+        let e = read(inline, IdealKeys::Setup).unwrap_err().to_string();
+        assert!(e.contains("readout") && e.contains("height"), "{e}");
+        let sized = format!("{inline}width = 640\nheight = 480\n");
+        assert_eq!(read(&sized, IdealKeys::Setup).unwrap().readout, 0.02);
+    }
+}

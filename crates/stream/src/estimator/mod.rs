@@ -252,6 +252,8 @@ pub struct StreamCounters {
 ///   present, so the estimate at every later instant is what it would have been had the
 ///   image arrived at once. An image older than [`StreamConfig::history`] is skipped and
 ///   counted ([`ImageReport::too_old`]), never fused at a wrong time;
+/// - [`image_exposed`](StreamEstimator::image_exposed): an image whose observations were
+///   exposed at their own instants (a rolling shutter's rows), each fused at its instant;
 /// - [`advance`](StreamEstimator::advance) to `t`: integrates to `t` (to read the estimate
 ///   there).
 ///
