@@ -10,17 +10,20 @@ between vislink's reconstruction (raw pixels, through the calibrated lens) and w
 found the point. Observations without a depth are left out, so that the plain scheme gets a
 depth at every birth; the filter gets each label's depth only at its first observation.
 
-    python3 python/examples/tum_blackouts.py [DATA] [--vislink PATH] [--noise PX,REL ...]
+    python3 python/examples/tum_blackouts.py [DATA] [--vislink PATH] [--schemes rk4,exact]
+        [--noise PX,REL ...]
 
 DATA defaults to the repository's excerpt `data/tum-fr1-rpy` (1.3 s); give the full sample's
-folder for the figures of the book. It prints, per scheme (and per noise setting of the
-filter), the median and 90th percentile of the blackout error and the share of
-observations the filter's fault test flagged, and the error of holding each track's last
+folder for the figures of the book. It prints, per scheme (`--schemes`, the plain ones, and
+the filter per noise setting), the median and 90th percentile of the blackout error, the
+share of observations the filter's fault test flagged, the replay's CPU time (user + system)
+and largest resident set, and the error of holding each track's last
 pixel before the blackout (what a consumer without a reconstruction has). With `--plot
 OUT.svg` it draws the sorted errors of the plain scheme and of holding (matplotlib).
 """
 
 import argparse
+import os
 import pathlib
 import re
 import subprocess
@@ -138,8 +141,12 @@ def depth_at(folder, path, u, v):
 
 
 def replay(vislink, work, setup, scheme):
+    """The estimates `{(t, id): (u, v)}`, the observations flagged, and the replay's CPU
+    time (user + system, s) and largest resident set (MB), from the kernel's accounting of
+    the child process (`wait4`)."""
     est = work / f"est-{scheme}.csv"
-    done = subprocess.run(
+    log = tempfile.TemporaryFile()
+    child = subprocess.Popen(
         [
             vislink,
             "replay",
@@ -148,24 +155,31 @@ def replay(vislink, work, setup, scheme):
             "--inputs",
             str(work / "inputs.csv"),
             "--tracks",
-            str(work / f"tracks-{scheme.split(':')[0]}.csv"),
+            str(work / ("tracks-ekf.csv" if scheme == "ekf" else "tracks-plain.csv")),
             "--out",
             str(est),
             "--scheme",
             scheme,
         ],
-        capture_output=True,
-        text=True,
+        stdout=log,
+        stderr=subprocess.STDOUT,
     )
-    if done.returncode != 0:
-        sys.exit(f"vislink replay --scheme {scheme} failed:\n{done.stderr}")
+    # Reaped here, not by Popen, to read the child's own resource usage.
+    _, status, usage = os.wait4(child.pid, 0)
+    child.returncode = os.waitstatus_to_exitcode(status)
+    log.seek(0)
+    output = log.read().decode()
+    if child.returncode != 0:
+        sys.exit(f"vislink replay --scheme {scheme} failed:\n{output}")
     estimates = {}
     for line in est.read_text().splitlines()[1:]:
         c = line.split(",")
         if c[2] and c[3]:
             estimates[(round(float(c[0]), 6), c[1])] = (float(c[2]), float(c[3]))
-    flagged = re.search(r"(\d+) observations flagged", done.stdout + done.stderr)
-    return estimates, int(flagged.group(1)) if flagged else 0
+    flagged = re.search(r"(\d+) observations flagged", output)
+    cpu = usage.ru_utime + usage.ru_stime
+    # ru_maxrss is in kilobytes on Linux.
+    return estimates, int(flagged.group(1)) if flagged else 0, cpu, usage.ru_maxrss / 1024
 
 
 def plot(path, reconstructed, held, blackout):
@@ -197,6 +211,7 @@ def main():
     parser.add_argument("--blackout", type=float, default=0.5)
     parser.add_argument("--period", type=float, default=1.0)
     parser.add_argument("--noise", nargs="*", default=["1,0.05", "2,0.1", "3,0.2"])
+    parser.add_argument("--schemes", default="rk4,exact", help="the plain schemes run")
     parser.add_argument("--plot", help="write the sorted errors of rk4 and holding, SVG")
     args = parser.parse_args()
     folder = pathlib.Path(args.data)
@@ -218,7 +233,7 @@ def main():
                 out.write(f"{t - t0:.6f}," + ",".join(f"{x:.9g}" for x in w) + "\n")
     observations = 0
     born = set()
-    with open(work / "tracks-rk4.csv", "w") as plain, open(work / "tracks-ekf.csv", "w") as ekf:
+    with open(work / "tracks-plain.csv", "w") as plain, open(work / "tracks-ekf.csv", "w") as ekf:
         plain.write("t,id,u,v,z\n")
         ekf.write("t,id,u,v,z\n")
         for (t, seen), pair in zip(zip(times, tracks), pairs):
@@ -255,7 +270,7 @@ def main():
         return np.array(e), np.array([held[k] for k in kept])
 
     setup.write_text(base)
-    runs = [("rk4", None)] + [("ekf", n) for n in args.noise]
+    runs = [(s, None) for s in args.schemes.split(",")] + [("ekf", n) for n in args.noise]
     print(f"{len(times)} images, {observations} observations with depth, "
           f"{len(starts)} blackouts of {args.blackout} s, {len(checks)} checks")
     for scheme, noise in runs:
@@ -264,13 +279,14 @@ def main():
             setup.write_text(
                 base + f"[noise]\nfeatures_px = {px}\ninputs_rel = {rel}\ndepth_rel = 0.3\n"
             )
-        estimates, flagged = replay(args.vislink, work, setup, scheme)
+        estimates, flagged, cpu, rss = replay(args.vislink, work, setup, scheme)
         e, h = errors(estimates)
         label = scheme if not noise else f"ekf (features_px = {px}, inputs_rel = {rel})"
         print(
             f"{label}: blackout error median {np.median(e):.2f} px, p90 "
             f"{np.percentile(e, 90):.2f} px over {len(e)} tracks; flagged {flagged} of "
-            f"{observations} observations ({100 * flagged / observations:.1f} %)"
+            f"{observations} observations ({100 * flagged / observations:.1f} %); "
+            f"{cpu:.2f} s CPU for {times[-1] - t0:.2f} s of recording, {rss:.0f} MB resident"
         )
         if scheme == "rk4":
             print(f"holding the last pixel, the same tracks: median {np.median(h):.2f} px, "

@@ -749,3 +749,71 @@ fn sample(search: &Search<'_>) -> Option<Correction> {
     }
     best.map(|b| b.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bounded score is the full score bit for bit wherever the full score is below the
+    /// bound, and at least the bound elsewhere: the best hypothesis of the branch and bound
+    /// is the one of scoring every hypothesis in full.
+    #[test]
+    fn bounded_scores_are_exact_below_the_bound() {
+        let mut s = Sampler(0x0DDB_1A5E_5BAD_5EED);
+        let mut uniform = |scale: f64| (s.below(1 << 20) as f64 / (1 << 20) as f64 - 0.5) * scale;
+        let predicted: Vec<(f64, f64)> =
+            (0..300).map(|_| (uniform(640.0), uniform(480.0))).collect();
+        let truth = Correction::similarity(0.999, 0.035, 30.0, -12.0);
+        let mut detections: Vec<(f64, f64)> = predicted
+            .iter()
+            .step_by(2)
+            .map(|&p| truth.apply(p))
+            .map(|(x, y)| (x + uniform(1.0), y + uniform(1.0)))
+            .collect();
+        detections.extend((0..40).map(|_| (uniform(640.0), uniform(480.0))));
+        let config = AssociationConfig::default();
+        let sigma = vec![25.0; predicted.len()];
+        let search = Search {
+            predicted: &predicted,
+            detections: &detections,
+            grid: &Grid::new(&predicted, config.gate_px),
+            drift: Drift::Isotropic(&sigma),
+            config: &config,
+        };
+        let (mut below, mut above) = (0, 0);
+        for k in 0..200 {
+            // Hypotheses near the truth (scores low) and far from it (scores high).
+            let spread = if k % 2 == 0 { 2.0 } else { 80.0 };
+            let c = Correction::similarity(
+                0.999 + uniform(0.01),
+                0.035 + uniform(0.01),
+                30.0 + uniform(spread),
+                -12.0 + uniform(spread),
+            );
+            let full = search.score(&c, search.subset());
+            for bound in [
+                0.0,
+                0.5 * full.score,
+                full.score,
+                1.5 * full.score,
+                40.0,
+                400.0,
+            ] {
+                let bounded = search.score_below(&c, search.subset(), bound);
+                if full.score < bound {
+                    below += 1;
+                    assert_eq!(
+                        bounded.score.to_bits(),
+                        full.score.to_bits(),
+                        "{c:?} {bound}"
+                    );
+                    assert_eq!(bounded.inliers, full.inliers);
+                } else {
+                    above += 1;
+                    assert!(bounded.score >= bound, "{c:?}: {} < {bound}", bounded.score);
+                }
+            }
+        }
+        assert!(below > 200 && above > 200, "{below} below, {above} above");
+    }
+}
