@@ -99,6 +99,7 @@ fn plain_scheme(setup: &ReplaySetup, scheme: Option<&str>) -> Result<String, Rep
 /// the setup's feature errors as in a replay.
 ///
 /// ```
+/// use vislink_core::Reconstructor;
 /// use vislink_replay::{ReplaySetup, live_points};
 ///
 /// let setup = ReplaySetup::from_file(std::path::Path::new(concat!(
