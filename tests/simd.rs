@@ -159,19 +159,22 @@ fn f32_simd_paths_agree_with_the_portable_one() {
 /// closure (also after a panic) and never exceeds what the CPU has.
 #[test]
 fn paths_are_chosen_by_size_thread_and_cpu() {
-    assert_eq!(SimdPath::for_len(simd::MIN_DIM - 1), SimdPath::Portable);
-    let before = SimdPath::for_len(simd::MIN_DIM);
+    assert_eq!(
+        SimdPath::for_len(simd::SIMD_MIN_DIM - 1),
+        SimdPath::Portable
+    );
+    let before = SimdPath::for_len(simd::SIMD_MIN_DIM);
     assert!(before <= SimdPath::best());
     for path in [SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx2Fma] {
         assert_eq!(SimdPath::from_name(path.name()), Some(path));
-        let inside = simd::with_path(path, || SimdPath::for_len(simd::MIN_DIM));
+        let inside = simd::with_path(path, || SimdPath::for_len(simd::SIMD_MIN_DIM));
         assert_eq!(inside, path.min(SimdPath::best()));
     }
     let caught = std::panic::catch_unwind(|| {
         simd::with_path(SimdPath::Portable, || panic!("inside"));
     });
     assert!(caught.is_err());
-    assert_eq!(SimdPath::for_len(simd::MIN_DIM), before);
+    assert_eq!(SimdPath::for_len(simd::SIMD_MIN_DIM), before);
     assert_eq!(SimdPath::from_name("avx512"), None);
     assert!(SimdPath::Avx2Fma.fused() && !SimdPath::Avx2.fused());
 }

@@ -16,7 +16,7 @@ use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_po
 use vislink_tools::{Registry, noise};
 
 /// The estimator and the buffers its calls reuse.
-struct Live {
+struct LiveEstimator {
     estimator: vislink_core::Estimator,
     points: usize,
     /// The setup robot's starting configuration, for an initialization that gives none.
@@ -28,7 +28,7 @@ struct Live {
     callbacks: ErrorSlot,
 }
 
-impl Live {
+impl LiveEstimator {
     /// The estimator's error, in the feature's terms (`X2`, `point 3`).
     fn refused(&self, py: Python<'_>, source: CoreError) -> PyErr {
         refusal(py, source, self.estimator.feature(), &self.callbacks)
@@ -162,14 +162,14 @@ fn toml_value(value: &Bound<'_, PyAny>) -> PyResult<String> {
 #[pyclass(module = "vislink")]
 pub(crate) struct Estimator {
     // A pyclass may be shared between Python threads: the lock makes the estimator `Sync`.
-    live: Mutex<Live>,
+    live: Mutex<LiveEstimator>,
 }
 
 impl Estimator {
     /// The estimator, locked with the GIL released while waiting: a call that holds the lock
     /// and waits for the GIL (a Python feature's callback) never waits on a thread that
     /// holds the GIL and waits for the lock.
-    fn live(&self, py: Python<'_>) -> MutexGuard<'_, Live> {
+    fn live(&self, py: Python<'_>) -> MutexGuard<'_, LiveEstimator> {
         // A panic in a call (a bug) leaves the estimator as it was at the panic: the next
         // call's checks see it.
         self.live
@@ -189,7 +189,7 @@ impl Estimator {
             estimator, start, ..
         } = live_points(setup, points, scheme.as_deref(), substeps).map_err(live_error)?;
         Ok(Estimator {
-            live: Mutex::new(Live {
+            live: Mutex::new(LiveEstimator {
                 estimator,
                 points,
                 start,
@@ -276,7 +276,7 @@ impl Estimator {
             vislink_core::Estimator::new(parts.feature, parts.kinematics, integrator, parts.config)
                 .map_err(fail)?;
         Ok(Estimator {
-            live: Mutex::new(Live {
+            live: Mutex::new(LiveEstimator {
                 estimator,
                 points: dim / 3,
                 start: parts.start,
@@ -360,7 +360,7 @@ impl Estimator {
         let mut live = self.live(py);
         let dim = live.estimator.feature().dim();
         let given = arrays::vector(state, "state", dim)?;
-        let Live {
+        let LiveEstimator {
             estimator,
             values,
             mask,

@@ -16,7 +16,7 @@ use vislink_replay::ReplaySetup;
 use vislink_tools::{Registry, noise};
 
 /// The reconstructor and what its calls need.
-struct Live {
+struct LiveEstimator {
     reconstructor: Box<dyn Reconstructor + Send>,
     points: usize,
     start: Vec<f64>,
@@ -28,7 +28,7 @@ struct Live {
     callbacks: ErrorSlot,
 }
 
-impl Live {
+impl LiveEstimator {
     /// The reconstructor's error, in the feature's terms.
     fn refused(&self, py: Python<'_>, e: CoreError) -> PyErr {
         refusal(py, e, self.reconstructor.feature(), &self.callbacks)
@@ -90,12 +90,12 @@ fn reconstructor(
 /// released.
 #[pyclass(module = "vislink")]
 pub(crate) struct Filter {
-    live: Mutex<Live>,
+    live: Mutex<LiveEstimator>,
 }
 
 impl Filter {
     /// The filter, locked with the GIL released while waiting (see `Estimator::live`).
-    fn live(&self, py: Python<'_>) -> MutexGuard<'_, Live> {
+    fn live(&self, py: Python<'_>) -> MutexGuard<'_, LiveEstimator> {
         self.live
             .lock_py_attached(py)
             .unwrap_or_else(|p| p.into_inner())
@@ -108,7 +108,7 @@ impl Filter {
     ) -> Self {
         let dim = reconstructor.feature().dim();
         Filter {
-            live: Mutex::new(Live {
+            live: Mutex::new(LiveEstimator {
                 reconstructor,
                 points: dim / 3,
                 start,
@@ -257,7 +257,7 @@ impl Filter {
         let mut live = self.live(py);
         let given = arrays::vector(state, "state", live.values.len())?;
         live.started(py)?;
-        let Live {
+        let LiveEstimator {
             reconstructor,
             mask,
             values,

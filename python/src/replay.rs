@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_replay::{ReplayError, ReplayOverrides, ReplaySetup, ReplaySummary};
 use vislink_tools::{Registry, memory};
 
@@ -113,8 +113,8 @@ pub(crate) fn warn_summary(py: Python<'_>, summary: &ReplaySummary) -> PyResult<
                  rows have the feature outside it (column out_of_view of the estimates): there \
                  the reconstruction follows what the camera could not see",
                 o.column,
-                Short(o.value),
-                Short(o.t),
+                ShortNumber(o.value),
+                ShortNumber(o.t),
                 o.line,
                 summary.out_of_view_rows
             ),

@@ -18,7 +18,7 @@ fn rows(scenario: &Scenario) -> Result<Vec<Value>, SimError> {
         || {
             format!(
                 "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
-                vislink_core::text::echo(&scenario.name),
+                vislink_core::text::quote(&scenario.name),
                 methods(scenario).len() + 1,
                 scenario.steps,
                 scenario.world.landmarks.len()

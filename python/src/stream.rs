@@ -10,13 +10,13 @@ use pyo3::types::PyDict;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_replay::{ReplayOverrides, ReplaySetup, stream_estimator};
 use vislink_stream::Observation;
 use vislink_tools::Registry;
 
 /// The stream estimator and what its calls need from the setup.
-struct Live {
+struct LiveEstimator {
     stream: vislink_stream::StreamEstimator,
     /// The setup robot's starting configuration, for a start that gives none.
     start: Vec<f64>,
@@ -41,10 +41,10 @@ struct Live {
 #[pyclass(name = "StreamEstimator", module = "vislink")]
 pub(crate) struct PyStreamEstimator {
     // A pyclass may be shared between Python threads: the lock makes the estimator `Sync`.
-    live: Mutex<Live>,
+    live: Mutex<LiveEstimator>,
 }
 
-impl Live {
+impl LiveEstimator {
     /// The configuration entries named in `logged`, as `(index, value)` in the robot's
     /// order (the order a replay gives them).
     fn entries(&self, logged: Option<HashMap<String, f64>>) -> PyResult<Vec<(usize, f64)>> {
@@ -63,7 +63,7 @@ impl Live {
     }
 }
 
-impl Live {
+impl LiveEstimator {
     /// Refuses a call before `start`.
     fn started(&self, py: Python<'_>, call: &str) -> PyResult<f64> {
         self.t0.ok_or_else(|| {
@@ -84,8 +84,8 @@ impl Live {
         if t < t0 {
             return Err(fail(format!(
                 "`t` = {} s of `{call}` is before the start t0 = {} s",
-                Short(t),
-                Short(t0)
+                ShortNumber(t),
+                ShortNumber(t0)
             )));
         }
         let now = self.stream.time();
@@ -93,8 +93,8 @@ impl Live {
             return Err(fail(format!(
                 "the image at `t` = {} s is after the present {} s (an image from the \
                  future; `future=\"refuse\"`): give the inputs up to it first",
-                Short(t),
-                Short(now)
+                ShortNumber(t),
+                ShortNumber(now)
             )));
         }
         Ok(())
@@ -105,7 +105,7 @@ impl PyStreamEstimator {
     /// The estimator, locked with the GIL released while waiting: a call that holds the lock
     /// with the GIL released never waits on a thread that holds the GIL and waits for the
     /// lock.
-    fn live(&self, py: Python<'_>) -> MutexGuard<'_, Live> {
+    fn live(&self, py: Python<'_>) -> MutexGuard<'_, LiveEstimator> {
         // A panic in a call (a bug) leaves the estimator as it was at the panic: the next
         // call's checks see it.
         self.live
@@ -157,7 +157,7 @@ impl PyStreamEstimator {
             .map(|i| kinematics.configuration_name(i))
             .collect::<Vec<_>>();
         Ok(PyStreamEstimator {
-            live: Mutex::new(Live {
+            live: Mutex::new(LiveEstimator {
                 stream,
                 start: setup.robot.start.clone(),
                 configuration_names,

@@ -5,7 +5,7 @@ use crate::error::{self, BindingError, VislinkStatus, fail};
 use crate::handles::{self, Handles};
 use crate::pointers::{self, expect_len, write_values};
 use std::ffi::c_char;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_core::{CoreError, EstimateStatus, Estimator, Reconstructor};
 use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_points};
 use vislink_tools::Registry;
@@ -20,7 +20,7 @@ use vislink_tools::Registry;
 pub struct VislinkEstimator {
     /// Set when a call panicked: the estimator may be half-updated, so it is not used again.
     poisoned: bool,
-    live: Live,
+    live: LiveEstimator,
 }
 
 // A handle may move between threads (one at a time): the feature, robot and scheme traits
@@ -34,7 +34,7 @@ const _: fn() = || {
 static ESTIMATORS: Handles<VislinkEstimator> = Handles::new();
 
 /// The estimator and the buffers its calls reuse.
-struct Live {
+struct LiveEstimator {
     estimator: Estimator,
     points: usize,
     /// The setup robot's starting configuration, for an initialization that gives none.
@@ -115,14 +115,14 @@ fn live_error(error: ReplayError) -> BindingError {
     }
 }
 
-impl Live {
+impl LiveEstimator {
     /// The estimator of the setup at `setup_path` for `points` points.
     fn create(
         setup_path: &std::path::Path,
         points: usize,
         scheme: Option<String>,
         substeps: usize,
-    ) -> Result<Live, BindingError> {
+    ) -> Result<LiveEstimator, BindingError> {
         // The sizes are refused before the setup is read; 0 sub-steps are the setup's.
         let substeps = (substeps != 0).then_some(substeps);
         vislink_replay::check_live_points(points).map_err(live_error)?;
@@ -132,7 +132,7 @@ impl Live {
             estimator, start, ..
         } = live_points(&setup, points, scheme.as_deref(), substeps).map_err(live_error)?;
         let configuration = start.len();
-        Ok(Live {
+        Ok(LiveEstimator {
             estimator,
             points,
             start,
@@ -193,8 +193,8 @@ impl Live {
             "the prediction from t = {} s would leave the estimate where the link cannot be \
              evaluated ({message}); the estimate is restored to t = {} s and invalid until \
              the next vislink_estimator_initialize",
-            Short(start),
-            Short(start)
+            ShortNumber(start),
+            ShortNumber(start)
         );
         self.refused = Some((start, message));
         Err(BindingError::Estimator {
@@ -300,7 +300,7 @@ impl Live {
 /// the boundary's guard, under the handle's lock.
 fn with_live(
     handle: *const VislinkEstimator,
-    body: impl FnOnce(&mut Live) -> Result<(), BindingError>,
+    body: impl FnOnce(&mut LiveEstimator) -> Result<(), BindingError>,
 ) -> VislinkStatus {
     if handle.is_null() {
         return fail(&BindingError::NullPointer("estimator"));
@@ -317,7 +317,7 @@ fn with_live(
 /// Like [`with_live`] for a call that only reads the estimator.
 fn with_live_ref(
     handle: *const VislinkEstimator,
-    body: impl FnOnce(&Live) -> Result<(), BindingError>,
+    body: impl FnOnce(&LiveEstimator) -> Result<(), BindingError>,
 ) -> VislinkStatus {
     with_live(handle, |live| body(live))
 }
@@ -357,7 +357,7 @@ pub unsafe extern "C" fn vislink_estimator_new(
                 pointers::optional_name(scheme_or_null, "scheme_or_null")?,
             )
         };
-        let live = Live::create(&path, points, scheme, substeps_or_0)?;
+        let live = LiveEstimator::create(&path, points, scheme, substeps_or_0)?;
         let token = ESTIMATORS.insert(VislinkEstimator {
             poisoned: false,
             live,
@@ -607,8 +607,8 @@ unsafe fn read_into(
     estimator: *const VislinkEstimator,
     out: *mut f64,
     out_length: usize,
-    values: fn(&Live) -> &[f64],
-    count: fn(&Live) -> usize,
+    values: fn(&LiveEstimator) -> &[f64],
+    count: fn(&LiveEstimator) -> usize,
     index: fn(usize) -> usize,
 ) -> VislinkStatus {
     // SAFETY: forwarded from this function's contract.

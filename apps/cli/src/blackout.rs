@@ -8,7 +8,7 @@ use crate::{CliError, write_error};
 use plotters::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_io::Input;
 use vislink_sim::blackout::{self, BlackoutStudy, DEFAULT_LENGTHS, THRESHOLD_PX};
 use vislink_sim::scenario::Scenario;
@@ -64,8 +64,8 @@ pub(crate) fn command(
         || {
             format!(
                 "the blackout study of scenario `{}` up to {} s",
-                echo(&scenario.name),
-                Short(longest)
+                quote(&scenario.name),
+                ShortNumber(longest)
             )
         },
         vislink_sim::memory::blackout(&scenario, longest, names.len()),
@@ -121,7 +121,7 @@ fn write_feature_table(
         out,
         "\nThe feature `{}` reconstructed alongside ([reconstruct]), max error of its measured \
          components against blackout length:\n",
-        echo(feature)
+        quote(feature)
     )?;
     writeln!(out, "| scheme | {} |", header.join(" | "))?;
     writeln!(out, "{}|", "|---".repeat(header.len() + 1))?;

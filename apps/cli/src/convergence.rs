@@ -6,7 +6,7 @@
 use crate::{CliError, Context, write_error};
 use std::io::Write;
 use std::path::Path;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_core::{Feature, TwistMode};
 use vislink_sim::SimError;
 use vislink_sim::convergence::{Motion, strong_superscout_motion};
@@ -65,10 +65,10 @@ pub(crate) fn command(
     let mut text = format!(
         "Convergence of `{}` ({}) through {} periods of Ts = {} s without image (the strong \
          Super-Scout motion):\n\n| scheme | N | max error | order |\n|---|---|---|---|\n",
-        echo(&name),
+        quote(&name),
         noun.count(args.points),
         motion.inputs.len(),
-        Short(motion.period),
+        ShortNumber(motion.period),
     );
     for scheme in &names {
         let make = || registry.scheme(scheme);
@@ -117,7 +117,10 @@ fn rows(scheme: &str, study: Result<Vec<FeatureOrderRow>, SimError>) -> String {
                 )
             })
             .collect(),
-        Err(e) => format!("| {scheme} | — | refused: {} | — |\n", echo(&e.to_string())),
+        Err(e) => format!(
+            "| {scheme} | — | refused: {} | — |\n",
+            quote(&e.to_string())
+        ),
     }
 }
 

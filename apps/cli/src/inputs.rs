@@ -5,7 +5,7 @@
 use crate::{CliError, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 
 // `vislink inputs`'s arguments; a plain comment, since a doc comment would become clap's
 // help text.
@@ -41,8 +41,8 @@ pub(crate) fn command(args: &InputsArgs, out: &mut dyn Write) -> Result<(), CliE
         out,
         "{} poses, t = {} .. {} s: the camera's twists written to {}",
         summary.poses,
-        Short(summary.t_first),
-        Short(summary.t_last),
+        ShortNumber(summary.t_first),
+        ShortNumber(summary.t_last),
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))

@@ -57,7 +57,7 @@ use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::process::ExitCode;
 use thiserror::Error;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_io::{FileError, Input, Output};
 use vislink_replay::ReplayError;
 use vislink_sim::SimError;
@@ -469,7 +469,7 @@ pub fn write_table(
         scenario.source,
         scenario.world.landmarks.len(),
         scenario.steps,
-        Short(scenario.period),
+        ShortNumber(scenario.period),
         scenario.substeps,
         match scenario.precision {
             vislink_tools::precision::Precision::F64 => "",
@@ -481,8 +481,8 @@ pub fn write_table(
         out,
         "Reconstruction errors over the steps without image; task error ‖s − s*‖ at t = {} s (tolerance {} px);\n\
          s_ref: the true features of the same task with an image at every step.\n",
-        Short(scenario.duration()),
-        Short(scenario.tolerance_px)
+        ShortNumber(scenario.duration()),
+        ShortNumber(scenario.tolerance_px)
     )?;
     writeln!(
         out,
@@ -668,7 +668,7 @@ fn write_feature_table(
         out,
         "Feature `{}` reconstructed alongside, seen from {} target point(s): \
          |ψ_i − ψ̃_i| per component over the steps without image (the component's units).\n",
-        echo(reconstruct.kind.name()),
+        quote(reconstruct.kind.name()),
         reconstruct.world.landmarks.len()
     )?;
     writeln!(out, "| scheme | component | std | max |")?;
@@ -683,7 +683,7 @@ fn write_feature_table(
                 out,
                 "| {} | {} | {} | {} |",
                 run.method.name(),
-                echo(name),
+                quote(name),
                 sci(m.std[i]),
                 sci(m.max[i])
             )?;

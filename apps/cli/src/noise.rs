@@ -5,7 +5,7 @@
 use crate::{CliError, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_core::text::echo;
+use vislink_core::text::quote;
 use vislink_sim::noise_study;
 use vislink_tools::memory;
 
@@ -46,7 +46,7 @@ pub(crate) fn command(
         || {
             format!(
                 "the noise study of scenario `{}` over {} seeds",
-                echo(&scenario.name),
+                quote(&scenario.name),
                 args.seeds
             )
         },

@@ -16,7 +16,7 @@ use crate::{CliError, Context, write_error};
 use nalgebra::Point3;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_replay::{ReplayOverrides, ReplaySetup};
 
 // `vislink reacquire`'s arguments; a plain comment, since a doc comment would become clap's
@@ -350,7 +350,7 @@ fn write_report(
     let mut header = String::from("| scheme |");
     let mut rule = String::from("|---|");
     for l in &args.lengths {
-        header += &format!(" {} s |", Short(*l));
+        header += &format!(" {} s |", ShortNumber(*l));
         rule += "---|";
     }
     writeln!(out, "{header}\n{rule}").map_err(io)?;
@@ -373,7 +373,7 @@ fn write_report(
             .zip(cells)
             .find(|(_, c)| c.right < 1.0 || c.rejected < 1.0);
         let text = match fails {
-            Some((l, _)) => format!("labelling starts to fail at {} s", Short(*l)),
+            Some((l, _)) => format!("labelling starts to fail at {} s", ShortNumber(*l)),
             None => "every label right at every length".into(),
         };
         writeln!(out, "\n{scheme}: {text}").map_err(io)?;

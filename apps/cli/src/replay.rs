@@ -6,7 +6,7 @@
 use crate::{CliError, Context, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_replay::{self as replay, ReplayOverrides};
 
 // `vislink replay`'s arguments; a plain comment, since a doc comment would become clap's
@@ -223,8 +223,8 @@ fn print_log_summary(
             vislink_tools::precision::Precision::F32 => " in f32",
         },
         summary.substeps,
-        Short(summary.t_first),
-        Short(summary.t_last),
+        ShortNumber(summary.t_first),
+        ShortNumber(summary.t_last),
         args.out.display()
     )
     .map_err(|e| write_error(Path::new("standard output"), e))?;
@@ -235,10 +235,10 @@ fn print_log_summary(
              estimates): there the reconstruction follows what the camera could not see",
             program,
             o.part,
-            Short(o.t),
+            ShortNumber(o.t),
             o.line,
-            echo(&o.column),
-            Short(o.value),
+            quote(&o.column),
+            ShortNumber(o.value),
             summary.out_of_view_rows
         );
     }
@@ -336,8 +336,8 @@ fn print_stream_summary(
         s.late_images,
         s.scheme,
         s.substeps,
-        Short(s.t_first),
-        Short(s.t_last),
+        ShortNumber(s.t_first),
+        ShortNumber(s.t_last),
         s.births,
         s.deaths,
         s.max_live,
@@ -370,7 +370,7 @@ fn print_stream_summary(
             s.unlabelled,
             s.associated,
             s.unassigned,
-            Short(s.largest_correction_px)
+            ShortNumber(s.largest_correction_px)
         )
         .map_err(|e| write_error(Path::new("standard output"), e))?;
     }

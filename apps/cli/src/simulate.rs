@@ -6,7 +6,7 @@ use crate::files::FolderOutputs;
 use crate::{CliError, Context, file_part, plots, write_error, write_table};
 use std::io::Write;
 use std::path::PathBuf;
-use vislink_core::text::echo;
+use vislink_core::text::quote;
 use vislink_io::Input;
 use vislink_sim::SimError;
 use vislink_sim::scenario::{Baseline, Scenario};
@@ -123,7 +123,7 @@ fn check_memory(scenario: &Scenario, limit: u64) -> Result<(), CliError> {
         || {
             format!(
                 "scenario `{}` ({} runs of {} steps × {} points, their traces kept)",
-                echo(&scenario.name),
+                quote(&scenario.name),
                 simulate::methods(scenario).len() + 1,
                 scenario.steps,
                 scenario.world.landmarks.len()

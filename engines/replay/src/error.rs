@@ -3,7 +3,7 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_tools::ToolsError;
 
 /// A column of the log: its 1-based index and its header name.
@@ -17,7 +17,7 @@ pub struct Column {
 
 impl std::fmt::Display for Column {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "column {} `{}`", self.index, echo(&self.name))
+        write!(f, "column {} `{}`", self.index, quote(&self.name))
     }
 }
 
@@ -80,19 +80,19 @@ pub enum LogProblem {
     #[error("empty cell: a value is required here")]
     EmptyCell,
     /// A cell that is not a number.
-    #[error("`{}` is not a number", echo(.0))]
+    #[error("`{}` is not a number", quote(.0))]
     NotANumber(String),
     /// A cell that is NaN or infinite.
-    #[error("{} is not finite", Short(*.0))]
+    #[error("{} is not finite", ShortNumber(*.0))]
     NonFinite(f64),
     /// An image position farther from the principal point than any camera sees: `|X|` or
     /// `|Y|` over [`MAX_FOCAL_LENGTHS`](crate::MAX_FOCAL_LENGTHS) focal lengths (a ray within
     /// a microradian of the image plane), where the feature's rates would overflow.
     #[error(
         "{what} = {} px is beyond any image: |{what}| must be at most {} px ({} focal lengths)",
-        Short(*.value),
-        Short(*.limit),
-        Short(crate::MAX_FOCAL_LENGTHS)
+        ShortNumber(*.value),
+        ShortNumber(*.limit),
+        ShortNumber(crate::MAX_FOCAL_LENGTHS)
     )]
     BeyondAnyImage {
         /// Which coordinate (`X`, `Y`).
@@ -105,8 +105,8 @@ pub enum LogProblem {
     /// `t` does not increase strictly.
     #[error(
         "t = {} s does not increase strictly (previous row: t = {} s)",
-        Short(*.t),
-        Short(*.previous)
+        ShortNumber(*.t),
+        ShortNumber(*.previous)
     )]
     TimeNotIncreasing {
         /// This row's t.
@@ -141,8 +141,8 @@ pub enum LogProblem {
     /// A raw pixel the camera's lens cannot undistort (outside its invertible region).
     #[error(
         "the raw pixel ({}, {}) cannot be undistorted: {message}",
-        Short(*.u),
-        Short(*.v)
+        ShortNumber(*.u),
+        ShortNumber(*.v)
     )]
     NotInvertible {
         /// Raw `u`, pixels.
@@ -157,8 +157,8 @@ pub enum LogProblem {
     #[error(
         "the point (X, Y) = ({}, {}) has no raw pixel through the camera's lens: its row's \
          exposure instant within the readout ([camera] readout) is unknown",
-        Short(*.x),
-        Short(*.y)
+        ShortNumber(*.x),
+        ShortNumber(*.y)
     )]
     NoRawRow {
         /// `X`, pixels.
@@ -202,8 +202,8 @@ pub enum LogProblem {
     #[error(
         "{what} = {} s goes back (previous row: {what} = {} s): TRACKS.csv is in the order the \
          observations came ({what} non-decreasing)",
-        Short(*.t),
-        Short(*.previous)
+        ShortNumber(*.t),
+        ShortNumber(*.previous)
     )]
     TimeBackwards {
         /// The column (`t` or `arrival`).
@@ -214,7 +214,7 @@ pub enum LogProblem {
         previous: f64,
     },
     /// An observation that arrived before it was taken.
-    #[error("arrival = {} s is before the exposure t = {} s", Short(*.arrival), Short(*.t))]
+    #[error("arrival = {} s is before the exposure t = {} s", ShortNumber(*.arrival), ShortNumber(*.t))]
     ArrivalBeforeExposure {
         /// The arrival time.
         arrival: f64,
@@ -225,9 +225,9 @@ pub enum LogProblem {
     #[error(
         "the rows of the image at t = {} s arrive at different times ({} and {} s): an \
          image arrives whole",
-        Short(*.t),
-        Short(*.first),
-        Short(*.arrival)
+        ShortNumber(*.t),
+        ShortNumber(*.first),
+        ShortNumber(*.arrival)
     )]
     ImageArrivalDiffers {
         /// The image's time.
@@ -292,7 +292,7 @@ pub enum ReplayError {
     #[error(transparent)]
     File(#[from] vislink_io::FileError),
     /// SETUP.toml is invalid.
-    #[error("{file}:{line}:{column}: key `{}`: {message}", echo(.key))]
+    #[error("{file}:{line}:{column}: key `{}`: {message}", quote(.key))]
     Setup {
         /// The setup's file name.
         file: String,
@@ -347,8 +347,8 @@ pub enum ReplayError {
     #[error(
         "{file}: line {line}: the estimator failed over t = {t_start} .. {t_end} s \
          (inputs of line {inputs_line}): {message}",
-        t_start = Short(*.t_start),
-        t_end = Short(*.t_end)
+        t_start = ShortNumber(*.t_start),
+        t_end = ShortNumber(*.t_end)
     )]
     Estimator {
         /// The log's file name.
@@ -431,11 +431,11 @@ pub enum ReplayError {
 fn and_list(names: &[String]) -> String {
     match names {
         [] => String::new(),
-        [one] => echo(one),
+        [one] => quote(one),
         [rest @ .., last] => format!(
             "{} and {}",
-            rest.iter().map(|n| echo(n)).collect::<Vec<_>>().join(", "),
-            echo(last)
+            rest.iter().map(|n| quote(n)).collect::<Vec<_>>().join(", "),
+            quote(last)
         ),
     }
 }

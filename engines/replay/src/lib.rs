@@ -120,7 +120,7 @@
 //! more than [`MAX_POINTS`] points and a quote left open are refused as the log streams in,
 //! before the CSV reader buffers them; a filter whose covariance algebra would exceed the
 //! memory limit ([`ReplayOverrides::memory_limit`]) is refused before it is built. Quoted
-//! input in messages is bounded ([`vislink_core::text::echo`]).
+//! input in messages is bounded ([`vislink_core::text::quote`]).
 //!
 //! The output is written to a temporary file with an unpredictable name, created
 //! exclusively beside it, and renamed on success; on error it is removed, so no half-written
@@ -381,11 +381,11 @@ pub(crate) fn substeps_of(
             flag: "--substeps",
             message: "must be at least 1, got 0".into(),
         }),
-        Some(n) if n > vislink_tools::rules::MAX_SUBSTEPS => Err(ReplayError::Flag {
+        Some(n) if n > vislink_tools::ranges::MAX_SUBSTEPS => Err(ReplayError::Flag {
             flag: "--substeps",
             message: format!(
                 "must be at most {}, got {n}",
-                vislink_tools::rules::MAX_SUBSTEPS
+                vislink_tools::ranges::MAX_SUBSTEPS
             ),
         }),
         Some(n) => Ok(n),
@@ -769,7 +769,7 @@ fn build_reconstructor(
                 message: format!(
                     "scheme `{}`{from} is a filter and needs a [noise] table (at least \
                      `features_px`, the image noise in px)",
-                    vislink_core::text::echo(scheme_name)
+                    vislink_core::text::quote(scheme_name)
                 ),
             }
         }

@@ -4,7 +4,7 @@
 
 use crate::{MAX_POINTS, ReplayError, ReplaySetup};
 use vislink_core::{Estimator, EstimatorConfig};
-use vislink_tools::{noise, rules};
+use vislink_tools::{noise, ranges};
 
 /// The constructor argument a refusal of [`live_points`] is about, so that each binding
 /// names it in its own terms (`points`, `scheme_or_null` in C; `points`, `scheme` in
@@ -43,12 +43,12 @@ pub fn check_live_points(points: usize) -> Result<(), ReplayError> {
     Ok(())
 }
 
-/// Refuses sub-steps, when given, outside `1..=rules::MAX_SUBSTEPS`.
+/// Refuses sub-steps, when given, outside `1..=ranges::MAX_SUBSTEPS`.
 pub fn check_live_substeps(substeps: Option<usize>) -> Result<(), ReplayError> {
     match substeps {
-        Some(n) if n == 0 || n > rules::MAX_SUBSTEPS => Err(ReplayError::LiveArgument {
+        Some(n) if n == 0 || n > ranges::MAX_SUBSTEPS => Err(ReplayError::LiveArgument {
             argument: LiveArgument::Substeps,
-            message: format!("must be 1 to {}, got {n}", rules::MAX_SUBSTEPS),
+            message: format!("must be 1 to {}, got {n}", ranges::MAX_SUBSTEPS),
         }),
         _ => Ok(()),
     }

@@ -8,14 +8,14 @@ use std::sync::Arc;
 use toml::Spanned;
 use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
 use vislink_stream::{AssociationConfig, CommonMotion};
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::config::{checked, line_column};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
-use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, rules};
+use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, ranges};
 
 /// A tools error of the setup as a replay error: one placed at a key of the file is the
 /// setup's own kind of error ([`ReplayError::Setup`]).
@@ -500,7 +500,7 @@ impl ReplaySetup {
     ///
     /// # Errors
     /// [`ReplayError::File`] if it cannot be read or is larger than
-    /// [`rules::MAX_TOML_BYTES`], [`ReplayError::Setup`] if it is invalid.
+    /// [`ranges::MAX_TOML_BYTES`], [`ReplayError::Setup`] if it is invalid.
     pub fn from_file(path: &Path) -> Result<Self, ReplayError> {
         Self::from_file_with(path, &Registry::builtin())
     }
@@ -511,7 +511,7 @@ impl ReplaySetup {
     /// # Errors
     /// As [`ReplaySetup::from_file`].
     pub fn from_file_with(path: &Path, registry: &Registry) -> Result<Self, ReplayError> {
-        let text = vislink_io::read_text(path, "setup file", rules::MAX_TOML_BYTES)?;
+        let text = vislink_io::read_text(path, "setup file", ranges::MAX_TOML_BYTES)?;
         let base = path.parent().unwrap_or(Path::new(""));
         Self::parse(&text, &path.display().to_string(), registry, Some(base))
     }
@@ -655,8 +655,8 @@ impl ReplaySetup {
             let message = format!(
                 "the history ({} s) must cover the camera's readout ({} s): a rolling \
                  shutter's first rows are fused at their instants, that far back",
-                Short(estimator.history),
-                Short(readout)
+                ShortNumber(estimator.history),
+                ShortNumber(readout)
             );
             return Err(s.error_at_value("estimator.history", h, &message));
         }
@@ -706,7 +706,7 @@ impl EstimatorSection {
             None => (None, Origin::Default),
         };
         let substeps = match &self.substeps {
-            Some(n) => rules::substeps(*n.get_ref())
+            Some(n) => ranges::substeps(*n.get_ref())
                 .map_err(|m| s.error_at_value("estimator.substeps", n, &m))?,
             None => 10,
         };

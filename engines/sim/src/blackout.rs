@@ -33,7 +33,7 @@ use crate::SimError;
 use crate::feature_convergence;
 use crate::scenario::Scenario;
 use crate::simulate;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_core::{Estimator, EstimatorConfig, Reconstructor};
 
 /// The default blackout lengths of `vislink blackout`, seconds.
@@ -190,8 +190,8 @@ fn sorted_lengths(lengths: &[f64], period: f64) -> Result<Vec<f64>, SimError> {
         return Err(SimError::InvalidBlackout(format!(
             "blackout length {} s: it must be at least one control period ({} s) and at most \
              1e6 periods",
-            Short(*l),
-            Short(period)
+            ShortNumber(*l),
+            ShortNumber(period)
         )));
     }
     let mut lengths = lengths.to_vec();
@@ -205,7 +205,7 @@ fn last_image(scenario: &Scenario) -> Result<usize, SimError> {
     let failure = scenario.failure.first_loss(scenario.steps).ok_or_else(|| {
         SimError::InvalidBlackout(format!(
             "scenario `{}`: the camera never fails, so there is no blackout to start from",
-            echo(&scenario.name)
+            quote(&scenario.name)
         ))
     })?;
     if failure == 0 {
@@ -266,8 +266,8 @@ fn motion(
         return Err(SimError::InvalidBlackout(format!(
             "blackout length {} s goes past the scenario's recorded motion ({} s after the last \
              image): give the scenario a `[blackout] sway` to go on",
-            Short(longest),
-            Short(recorded_steps as f64 * period)
+            ShortNumber(longest),
+            ShortNumber(recorded_steps as f64 * period)
         )));
     }
     let sway_terms = scenario.sway.as_deref().unwrap_or(&[]);

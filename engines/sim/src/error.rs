@@ -2,7 +2,7 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_filter::FilterError;
 
 /// What can go wrong in a simulation, a study or a convergence run.
@@ -12,8 +12,8 @@ pub enum SimError {
     /// A landmark is not visible (behind the camera) where the truth needs it.
     #[error(
         "landmark {index} is not in front of the camera at t = {} s (depth {} m)",
-        Short(*.t),
-        Short(*.depth)
+        ShortNumber(*.t),
+        ShortNumber(*.depth)
     )]
     LandmarkBehindCamera {
         /// Index of the landmark.

@@ -2,8 +2,8 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
-use vislink_core::text::Short;
-use vislink_core::text::echo;
+use vislink_core::text::ShortNumber;
+use vislink_core::text::quote;
 use vislink_filter::FilterError;
 
 /// What can go wrong feeding a [`StreamEstimator`](crate::StreamEstimator).
@@ -17,7 +17,7 @@ pub enum StreamError {
     /// late).
     #[error(
         "{what} at t = {t} s is before the estimator's present t = {now} s (inputs come in \
-         time order; only images may arrive late)", t = Short(*t), now = Short(*now))]
+         time order; only images may arrive late)", t = ShortNumber(*t), now = ShortNumber(*now))]
     TimeBackwards {
         /// What was fed.
         what: &'static str,
@@ -27,7 +27,7 @@ pub enum StreamError {
         now: f64,
     },
     /// A time that is not finite.
-    #[error("{what}: the time {t} is not finite", t = Short(*t))]
+    #[error("{what}: the time {t} is not finite", t = ShortNumber(*t))]
     NonFiniteTime {
         /// What was fed.
         what: &'static str,
@@ -40,8 +40,8 @@ pub enum StreamError {
         "track `{}` {} at t = {t} s without a depth: a new track's first observation needs \
          `z` (the plain schemes integrate the depth, they cannot estimate it; without \
          --strict the birth waits for the track's first observation with a depth)",
-        echo(.id),
-        if *.returned { "ended earlier and is seen again" } else { "is born" }, t = Short(*t))]
+        quote(.id),
+        if *.returned { "ended earlier and is seen again" } else { "is born" }, t = ShortNumber(*t))]
     NoDepth {
         /// The track's label.
         id: String,
@@ -58,7 +58,7 @@ pub enum StreamError {
     #[error(
         "track `{}` ended earlier (its point left the image, or it was retired after its \
          misses) and is seen again at t = {t} s: without --strict a new track is born",
-        echo(.id), t = Short(*t))]
+        quote(.id), t = ShortNumber(*t))]
     Reborn {
         /// The track's label.
         id: String,
@@ -72,7 +72,7 @@ pub enum StreamError {
     #[error(
         "track `{}` is born at t = {t} s without a depth, and the filter cannot start it: \
          {reason}",
-        echo(.id), t = Short(*t))]
+        quote(.id), t = ShortNumber(*t))]
     NoBirthDepth {
         /// The track's label.
         id: String,
@@ -87,7 +87,7 @@ pub enum StreamError {
         "track `{}` at t = {t} s: a depth is given for a live track, which the filter does \
          not fuse (its measurement model is the image; give a depth only at a track's \
          first observation, or replay with a plain scheme, which re-anchors it)",
-        echo(.id), t = Short(*t))]
+        quote(.id), t = ShortNumber(*t))]
     DepthNotFused {
         /// The track's label.
         id: String,
@@ -95,8 +95,8 @@ pub enum StreamError {
         t: f64,
     },
     /// An observation's value is not a finite number, or a depth not positive.
-    #[error("track `{}` at t = {t} s: {what} = {value} {requirement}", echo(.id), t = Short(*t),
-        value = Short(*value))]
+    #[error("track `{}` at t = {t} s: {what} = {value} {requirement}", quote(.id), t = ShortNumber(*t),
+        value = ShortNumber(*value))]
     BadObservation {
         /// The track's label.
         id: String,
@@ -114,7 +114,7 @@ pub enum StreamError {
     /// One image names a track twice.
     #[error(
         "track `{}` is observed twice in the image at t = {t} s (observations {} and {})",
-        echo(.id), .first + 1, .index + 1, t = Short(*t))]
+        quote(.id), .first + 1, .index + 1, t = ShortNumber(*t))]
     DuplicateTrack {
         /// The track's label.
         id: String,
@@ -141,7 +141,7 @@ pub enum StreamError {
     /// An image's exposure instants do not match its observations one to one.
     #[error(
         "the image at t = {t} s has {observations} observations but {exposures} exposure \
-         instants (one per observation)", t = Short(*t))]
+         instants (one per observation)", t = ShortNumber(*t))]
     ExposureCount {
         /// The image's time, s.
         t: f64,
@@ -155,7 +155,7 @@ pub enum StreamError {
     #[error(
         "track `{}`: exposed at t = {at} s, before the oldest estimate kept (t = {oldest} s) \
          of the image at t = {t} s: the history must reach back over the image's readout",
-        echo(.id), at = Short(*at), oldest = Short(*oldest), t = Short(*t))]
+        quote(.id), at = ShortNumber(*at), oldest = ShortNumber(*oldest), t = ShortNumber(*t))]
     ExposureBeyondHistory {
         /// The track's label.
         id: String,
@@ -169,7 +169,7 @@ pub enum StreamError {
         index: usize,
     },
     /// An invalid setting.
-    #[error("{what} = {value} {requirement}", value = Short(*value))]
+    #[error("{what} = {value} {requirement}", value = ShortNumber(*value))]
     InvalidSetting {
         /// The setting.
         what: &'static str,

@@ -1,7 +1,7 @@
 //! vislink's own schemes, robots and features, registered through the public calls of
 //! [`Registry`] as a user's plug-ins are.
 
-use crate::rules;
+use crate::ranges;
 use crate::table::ParamError;
 use crate::toml_values::Exactly;
 use crate::{FeatureContext, Registry, Robot};
@@ -69,15 +69,15 @@ struct SuperScoutParams {
 }
 
 fn superscout(p: SuperScoutParams) -> Result<Robot, ParamError> {
-    let dx = rules::superscout_dx(p.dx).map_err(|m| ParamError::at("dx", m))?;
-    let cx = rules::offset(p.cx).map_err(|m| ParamError::at("cx", m))?;
-    let cy = rules::offset(p.cy).map_err(|m| ParamError::at("cy", m))?;
+    let dx = ranges::superscout_dx(p.dx).map_err(|m| ParamError::at("dx", m))?;
+    let cx = ranges::offset(p.cx).map_err(|m| ParamError::at("cx", m))?;
+    let cy = ranges::offset(p.cy).map_err(|m| ParamError::at("cy", m))?;
     let height = match p.height {
-        Some(h) => rules::offset(h).map_err(|m| ParamError::at("height", m))?,
+        Some(h) => ranges::offset(h).map_err(|m| ParamError::at("height", m))?,
         None => 0.0,
     };
     let dy = match p.dy {
-        Some(d) => rules::offset(d).map_err(|m| ParamError::at("dy", m))?,
+        Some(d) => ranges::offset(d).map_err(|m| ParamError::at("dy", m))?,
         None => 0.0,
     };
     // x, y, θ are not logged: they start at 0 and are dead-reckoned. Neither J (a function of
@@ -131,7 +131,7 @@ fn arm(p: ArmParams) -> Result<Robot, ParamError> {
                     "model",
                     format!(
                         "unknown arm model `{}` (known: ur5-like)",
-                        vislink_core::text::echo(other)
+                        vislink_core::text::quote(other)
                     ),
                 ));
             }
@@ -148,7 +148,7 @@ fn arm(p: ArmParams) -> Result<Robot, ParamError> {
                             "joints",
                             format!(
                                 "unknown joint kind `{}` (known: revolute, prismatic)",
-                                vislink_core::text::echo(other)
+                                vislink_core::text::quote(other)
                             ),
                         )),
                     })

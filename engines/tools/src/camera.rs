@@ -2,7 +2,7 @@
 //! `f`, or a calibrated camera (intrinsics, lens distortion, image size) given inline or by a
 //! ROS camera_info YAML file (math §14).
 
-use crate::rules;
+use crate::ranges;
 use crate::toml_values::Exactly;
 use crate::{Table, ToolsError};
 use serde::Deserialize;
@@ -198,7 +198,7 @@ fn with_timing(
                 "readout",
                 format!(
                     "the readout time must be finite, 0 to 1 s, found {}",
-                    vislink_core::text::Short(r)
+                    vislink_core::text::ShortNumber(r)
                 ),
             ));
         }
@@ -219,7 +219,7 @@ fn with_timing(
                 "time_offset",
                 format!(
                     "the time offset must be finite, at most 60 s in magnitude, found {}",
-                    vislink_core::text::Short(dt)
+                    vislink_core::text::ShortNumber(dt)
                 ),
             ));
         }
@@ -314,7 +314,7 @@ fn ideal_camera(
              camera), or `calibration` (a ROS camera_info file)",
         ));
     };
-    let f = rules::focal_length(f).map_err(|m| at("f", m))?;
+    let f = ranges::focal_length(f).map_err(|m| at("f", m))?;
     let located = |key: &'static str| move |e: vislink_core::CoreError| at(key, e.to_string());
     let camera = Camera::new(f).map_err(located("f"))?;
     let (principal_point, image_size) = match ideal {
@@ -330,11 +330,11 @@ fn ideal_camera(
             }
             let principal_point = value(&keys.principal_point).map(|Exactly(p)| p);
             for c in principal_point.iter().flatten() {
-                rules::principal_point(*c).map_err(|m| at("principal_point", m))?;
+                ranges::principal_point(*c).map_err(|m| at("principal_point", m))?;
             }
             let size = value(&keys.image_size).map(|Exactly(s)| s);
             for v in size.iter().flatten() {
-                rules::image_dimension(*v).map_err(|m| at("image_size", m))?;
+                ranges::image_dimension(*v).map_err(|m| at("image_size", m))?;
             }
             let centre = size.map(|[w, h]| [w / 2.0, h / 2.0]);
             let key = if principal_point.is_some() {
@@ -387,7 +387,7 @@ fn size(keys: &Keys, at: &impl Fn(&str, String) -> ToolsError) -> Result<(f64, f
                 format!("missing field `{key}` (the image size, pixels)"),
             )
         })?;
-        *slot = rules::image_dimension(value).map_err(|m| at(key, m))?;
+        *slot = ranges::image_dimension(value).map_err(|m| at(key, m))?;
     }
     Ok((out[0], out[1]))
 }
@@ -412,9 +412,9 @@ fn inline(
             )
         })?;
         *slot = if key.starts_with('f') {
-            rules::focal_length(value)
+            ranges::focal_length(value)
         } else {
-            rules::principal_point(value)
+            ranges::principal_point(value)
         }
         .map_err(|m| at(key, m))?;
     }
@@ -447,7 +447,7 @@ fn lens_model(model: Option<&str>, d: Option<&[f64]>) -> Result<LensModel, (&'st
                 format!(
                     "unknown lens model `{}`; known: none, plumb_bob (d = [k1, k2, p1, p2, \
                      k3]), equidistant (d = [k1, k2, k3, k4])",
-                    vislink_core::text::echo(other)
+                    vislink_core::text::quote(other)
                 ),
             ));
         }
@@ -491,7 +491,7 @@ fn lens_model(model: Option<&str>, d: Option<&[f64]>) -> Result<LensModel, (&'st
             "d",
             format!(
                 "a distortion coefficient must be finite and at most 1e6, found {}",
-                vislink_core::text::Short(*bad)
+                vislink_core::text::ShortNumber(*bad)
             ),
         ));
     }
@@ -512,7 +512,7 @@ fn from_file(file: &str, base: Option<&Path>) -> Result<CameraModel, String> {
             return Err(format!(
                 "a bundled file cannot name a calibration file (`{}`); write the setup or \
                  scenario to a file next to it",
-                vislink_core::text::echo(file)
+                vislink_core::text::quote(file)
             ));
         }
     };

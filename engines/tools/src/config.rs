@@ -13,7 +13,7 @@ use crate::ToolsError;
 use std::ops::Range;
 use toml::Spanned;
 use toml::de::{DeTable, DeValue};
-use vislink_core::text::{Short, bounded};
+use vislink_core::text::{ShortNumber, quote_at_most};
 
 /// The most characters of a toml parser's message a tool's error shows (the parser may quote
 /// a value of the file).
@@ -42,7 +42,7 @@ impl<'a> Source<'a> {
             line: Some(line),
             column: Some(column),
             key,
-            message: bounded(message, MESSAGE_CHARS),
+            message: quote_at_most(message, MESSAGE_CHARS),
         }
     }
 
@@ -70,7 +70,7 @@ impl<'a> Source<'a> {
                 line: None,
                 column: None,
                 key: None,
-                message: bounded(message, MESSAGE_CHARS),
+                message: quote_at_most(message, MESSAGE_CHARS),
             },
         }
     }
@@ -91,7 +91,7 @@ impl<'a> Source<'a> {
             line,
             column,
             key: Some(key.to_string()),
-            message: bounded(message, MESSAGE_CHARS),
+            message: quote_at_most(message, MESSAGE_CHARS),
         }
     }
 
@@ -248,7 +248,7 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, before[line_start..].chars().count() + 1)
 }
 
-/// A value as a range message quotes it (a number in its short form, [`Short`]).
+/// A value as a range message quotes it (a number in its short form, [`ShortNumber`]).
 pub trait Quoted: Copy {
     /// The value as a message shows it.
     fn quoted(self) -> String;
@@ -256,7 +256,7 @@ pub trait Quoted: Copy {
 
 impl Quoted for f64 {
     fn quoted(self) -> String {
-        Short(self).to_string()
+        ShortNumber(self).to_string()
     }
 }
 

@@ -2,7 +2,7 @@
 
 use thiserror::Error;
 use vislink_core::CoreError;
-use vislink_core::text::echo;
+use vislink_core::text::quote;
 use vislink_filter::FilterError;
 
 /// What can go wrong looking up or building a plug-in: an unknown or taken name, a
@@ -12,7 +12,7 @@ use vislink_filter::FilterError;
 #[non_exhaustive]
 pub enum ToolsError {
     /// No plug-in of that name is registered.
-    #[error("unknown {what} `{}`; known {what}s: {known}", echo(.name))]
+    #[error("unknown {what} `{}`; known {what}s: {known}", quote(.name))]
     UnknownName {
         /// What was looked up: `scheme`, `robot kind`, `feature`.
         what: &'static str,
@@ -22,7 +22,7 @@ pub enum ToolsError {
         known: String,
     },
     /// A name that is taken, or that cannot be a name.
-    #[error("cannot register {what} `{}`: {reason}", echo(.name))]
+    #[error("cannot register {what} `{}`: {reason}", quote(.name))]
     BadName {
         /// What was registered: `scheme`, `robot kind`, `feature`.
         what: &'static str,
@@ -73,7 +73,7 @@ pub enum ToolsError {
     #[error(
         "scheme `{}` is a filter and needs a [noise] table (at least `features_px`, the image \
          noise in px)",
-        echo(.name)
+        quote(.name)
     )]
     FilterNeedsNoise {
         /// The scheme's name.
@@ -84,7 +84,7 @@ pub enum ToolsError {
         "{what} `{}` has no f32 version (precision = \"f32\" takes the built-in points, the \
          robots superscout and camera, and the plain schemes euler, rk4, abm4, abm4-cont, \
          held-twist and exact)",
-        echo(.name)
+        quote(.name)
     )]
     NoSinglePrecision {
         /// What: `scheme`, `robot kind`, `feature`.
@@ -118,7 +118,7 @@ pub fn located(
     }
     out.push_str(": ");
     if let Some(key) = key {
-        out.push_str(&format!("key `{}`: ", echo(key)));
+        out.push_str(&format!("key `{}`: ", quote(key)));
     }
     out.push_str(message);
     out

@@ -11,7 +11,7 @@
 //!   the plain estimator, or the filter for `ekf` / `ekf:<scheme>`);
 //! - the one configuration layer of every TOML file ([`config`]: typed serde tables, every
 //!   error at `file:line:column` and key from `toml`'s spans), the ranges the files share
-//!   ([`rules`]), the strict TOML values ([`toml_values`]), and memory limits ([`memory`]);
+//!   ([`ranges`]), the strict TOML values ([`toml_values`]), and memory limits ([`memory`]);
 //! - a free camera's inputs from a trajectory of poses ([`poses`]);
 //! - the crate's one error type, [`ToolsError`].
 //!
@@ -35,8 +35,8 @@ pub mod memory;
 pub mod noise;
 pub mod poses;
 pub mod precision;
+pub mod ranges;
 mod registry;
-pub mod rules;
 pub mod schemes;
 mod table;
 pub mod toml_values;

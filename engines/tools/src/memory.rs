@@ -43,18 +43,18 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
         _ => {
             return Err(format!(
                 "`{}` is not a size: write a whole number of bytes, optionally followed by K, M, G or T",
-                vislink_core::text::echo(text)
+                vislink_core::text::quote(text)
             ));
         }
     };
     let n: u64 = number.parse().map_err(|_| {
         format!(
             "`{}` is not a size: write a whole number of bytes, optionally followed by K, M, G or T",
-            vislink_core::text::echo(text)
+            vislink_core::text::quote(text)
         )
     })?;
     n.checked_mul(1u64 << shift)
-        .ok_or_else(|| format!("`{}` is too large a size", vislink_core::text::echo(text)))
+        .ok_or_else(|| format!("`{}` is too large a size", vislink_core::text::quote(text)))
 }
 
 /// Refuses a run whose estimate `needed` exceeds `limit`, naming `what` and both figures.
@@ -164,7 +164,7 @@ impl StreamBudget {
                      {} images within the history of {} s)",
                     self.inputs.len(),
                     self.images.len(),
-                    vislink_core::text::Short(self.history)
+                    vislink_core::text::ShortNumber(self.history)
                 )
             },
             needed,

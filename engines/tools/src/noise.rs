@@ -24,7 +24,7 @@
 
 use crate::{Registry, ToolsError};
 use serde::Deserialize;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 use vislink_core::{Estimator, EstimatorConfig, Feature, Kinematics, Reconstructor, TwistMode};
 use vislink_filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
 
@@ -200,7 +200,7 @@ impl RawNoise {
                 key: "depth_guess",
                 message: format!(
                     "{}: a depth guess needs `depth_rel`, the depth's uncertainty",
-                    Short(g)
+                    ShortNumber(g)
                 ),
             }),
             (None, None) => Ok(None),
@@ -227,7 +227,7 @@ fn in_range(
     if value.is_finite() && ok(value) {
         return Ok(value);
     }
-    let message = format!("{} is out of range: {requirement}", Short(value));
+    let message = format!("{} is out of range: {requirement}", ShortNumber(value));
     Err(NoiseProblem { key, message })
 }
 

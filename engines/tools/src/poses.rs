@@ -15,7 +15,7 @@
 use crate::ToolsError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::io::{BufRead, Write};
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_core::twist_between;
 
 /// The longest line of a poses file, bytes: a TUM line is under 200.
@@ -76,7 +76,7 @@ fn parse(file: &str, line: usize, text: &str) -> Result<Pose, ToolsError> {
                 file,
                 line,
                 Some(column),
-                format!("`{}` is not a number", echo(field)),
+                format!("`{}` is not a number", quote(field)),
             )
         })?;
         if !value.is_finite() {
@@ -84,7 +84,7 @@ fn parse(file: &str, line: usize, text: &str) -> Result<Pose, ToolsError> {
                 file,
                 line,
                 Some(column),
-                format!("{} is not finite", echo(field)),
+                format!("{} is not finite", quote(field)),
             ));
         }
         values[count] = value;
@@ -257,9 +257,9 @@ fn twist_to(
             Some(column_of(text, 0)),
             format!(
                 "t = {} s does not increase (line {}: t = {} s)",
-                Short(pose.t),
+                ShortNumber(pose.t),
                 p.line,
-                Short(p.t)
+                ShortNumber(p.t)
             ),
         ));
     }
@@ -272,7 +272,7 @@ fn twist_to(
             format!(
                 "the twist from line {} is not finite (a time step of {} s)",
                 p.line,
-                Short(pose.t - p.t)
+                ShortNumber(pose.t - p.t)
             ),
         ));
     }

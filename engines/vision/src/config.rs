@@ -243,7 +243,7 @@ impl TrackerConfig {
                 other => {
                     let message = format!(
                         "`{}`: expected \"prediction\" or \"last\"",
-                        vislink_core::text::echo(other)
+                        vislink_core::text::quote(other)
                     );
                     return Err(setting(at.error_at_value("tracker.guess", g, &message)));
                 }

@@ -113,7 +113,7 @@ fn number(file: &Path, line: usize, f: &[String], j: usize) -> Result<f64, Visio
             j + 1,
             format!(
                 "`{}` is not a finite number",
-                vislink_core::text::echo(&f[j])
+                vislink_core::text::quote(&f[j])
             ),
         )),
     }
@@ -492,7 +492,7 @@ fn csv_number(
             j + 1,
             format!(
                 "`{}` is not a finite number",
-                vislink_core::text::echo(cell)
+                vislink_core::text::quote(cell)
             ),
         )),
     }

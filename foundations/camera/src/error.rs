@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use thiserror::Error;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 
 /// Which bound limits a lens's invertible region (math §14.3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,9 +43,9 @@ impl std::fmt::Display for RegionLimit {
                     f,
                     "the fold of the distortion at normalized ({}, {}) (radius {}): beyond it \
                      two points would share a pixel",
-                    Short(rounded(*x)),
-                    Short(rounded(*y)),
-                    Short(rounded(x.hypot(*y)))
+                    ShortNumber(rounded(*x)),
+                    ShortNumber(rounded(*y)),
+                    ShortNumber(rounded(x.hypot(*y)))
                 );
             }
             RegionLimit::CheckedRadius => {
@@ -68,7 +68,7 @@ fn rounded(x: f64) -> f64 {
 #[non_exhaustive]
 pub enum CameraError {
     /// A parameter is out of its domain (not finite, a non-positive focal length, ...).
-    #[error("{what} = {}: {requirement}", Short(*value))]
+    #[error("{what} = {}: {requirement}", ShortNumber(*value))]
     InvalidParameter {
         /// What the parameter is.
         what: &'static str,
@@ -83,8 +83,8 @@ pub enum CameraError {
     #[error(
         "normalized radius {} (distorted {}) is outside the invertible region r <= {} \
          (distorted <= {}) of the {lens} lens, set by {limit}",
-        Short(*radius), Short(*distorted_radius), Short(*limit_radius),
-        Short(*limit_distorted_radius)
+        ShortNumber(*radius), ShortNumber(*distorted_radius), ShortNumber(*limit_radius),
+        ShortNumber(*limit_distorted_radius)
     )]
     OutsideRegion {
         /// The lens model's name.
@@ -104,7 +104,7 @@ pub enum CameraError {
     #[error(
         "undistorting ({}, {}) with the {lens} lens did not converge in {iterations} \
          iterations (last step {} in normalized units)",
-        Short(*xd), Short(*yd), Short(*last_step)
+        ShortNumber(*xd), ShortNumber(*yd), ShortNumber(*last_step)
     )]
     NotConverged {
         /// The lens model's name.
@@ -122,7 +122,7 @@ pub enum CameraError {
     #[error(
         "undistorting ({}, {}) with the {lens} lens: the Jacobian is singular at ({}, {}) \
          (determinant {})",
-        Short(*xd), Short(*yd), Short(*x), Short(*y), Short(*determinant)
+        ShortNumber(*xd), ShortNumber(*yd), ShortNumber(*x), ShortNumber(*y), ShortNumber(*determinant)
     )]
     SingularJacobian {
         /// The lens model's name.
@@ -144,7 +144,7 @@ pub enum CameraError {
         "the {lens} calibration folds inside the image: the image corner ({}, {}) px lies \
          beyond {limit}; the distortion is one-to-one only for r <= {}, so the calibration is \
          refused",
-        Short(*u), Short(*v), Short(rounded(*limit_radius))
+        ShortNumber(*u), ShortNumber(*v), ShortNumber(rounded(*limit_radius))
     )]
     FoldsInImage {
         /// The lens model's name.
@@ -165,7 +165,7 @@ pub enum CameraError {
         "the {lens} distortion folds at normalized ({}, {}) (radius {}), inside the region \
          r <= {} the camera would use: two points there would share a pixel, so the lens is \
          refused",
-        Short(rounded(*x)), Short(rounded(*y)), Short(rounded(x.hypot(*y))), Short(*region_radius)
+        ShortNumber(rounded(*x)), ShortNumber(rounded(*y)), ShortNumber(rounded(x.hypot(*y))), ShortNumber(*region_radius)
     )]
     NotOneToOne {
         /// The lens model's name.
@@ -181,7 +181,7 @@ pub enum CameraError {
     /// image).
     #[error(
         "{operation} of ({}, {}) with the {lens} lens gives the non-finite ({}, {})",
-        Short(*input_x), Short(*input_y), Short(*output_x), Short(*output_y)
+        ShortNumber(*input_x), ShortNumber(*input_y), ShortNumber(*output_x), ShortNumber(*output_y)
     )]
     NotFinite {
         /// What was computed (`"distorting the normalized point"`, ...).
@@ -200,7 +200,7 @@ pub enum CameraError {
     /// A point to project is not strictly in front of the camera, or not finite.
     #[error(
         "camera-frame point ({}, {}, {}) m is not finite and in front of the camera (z > 0)",
-        Short(*x), Short(*y), Short(*z)
+        ShortNumber(*x), ShortNumber(*y), ShortNumber(*z)
     )]
     NotInFront {
         /// Camera-frame coordinates, metres.

@@ -3,7 +3,7 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::text::Short;
+use crate::text::ShortNumber;
 use thiserror::Error;
 
 /// Everything that can go wrong in the core: bad input to a feature, a robot, an integrator
@@ -17,7 +17,7 @@ pub enum CoreError {
     /// so it cannot be projected (math §1.1 needs `z > 0`).
     #[error(
         "point {index}: depth z = {} m is not positive (the point is on or behind the camera)",
-        Short(*.depth)
+        ShortNumber(*.depth)
     )]
     NonPositiveDepth {
         /// Index of the point within its feature.
@@ -26,7 +26,7 @@ pub enum CoreError {
         depth: f64,
     },
     /// A value that must be finite is NaN or infinite.
-    #[error("{what}[{index}] = {} is not finite", Short(*.value))]
+    #[error("{what}[{index}] = {} is not finite", ShortNumber(*.value))]
     NonFinite {
         /// What the value is (e.g. "state", "inputs", "configuration").
         what: &'static str,
@@ -46,7 +46,7 @@ pub enum CoreError {
         got: usize,
     },
     /// A scalar parameter is out of its valid range.
-    #[error("{what} = {} is invalid: {requirement}", Short(*.value))]
+    #[error("{what} = {} is invalid: {requirement}", ShortNumber(*.value))]
     InvalidParameter {
         /// The parameter's name.
         what: &'static str,
@@ -73,7 +73,7 @@ pub enum CoreError {
     /// crossing `z = 0`) and cannot be advanced or re-anchored until it is re-initialized.
     #[error(
         "the estimate has been invalid since t = {} s ({reason}); re-initialize it from a full measurement",
-        Short(*.since)
+        ShortNumber(*.since)
     )]
     EstimateInvalid {
         /// Time of the failure, seconds.
@@ -85,7 +85,7 @@ pub enum CoreError {
     #[error(
         "Newton iteration did not converge in {iterations} iterations at t = {} s \
          (last correction {correction:e}, tolerance {tolerance:e})",
-        Short(*.t)
+        ShortNumber(*.t)
     )]
     NewtonDidNotConverge {
         /// Iterations performed.
@@ -119,8 +119,8 @@ pub enum CoreError {
     #[error(
         "feature `{feature}`, component {component}: rate gives {}, \
          but its interaction matrix gives L v = {}",
-        Short(*.from_rate),
-        Short(*.from_interaction)
+        ShortNumber(*.from_rate),
+        ShortNumber(*.from_interaction)
     )]
     InconsistentFeature {
         /// The feature's name.
@@ -137,8 +137,8 @@ pub enum CoreError {
     #[error(
         "robot `{robot}`, twist component {component}: twist gives {}, \
          but its Jacobian gives J q_dot = {}",
-        Short(*.from_twist),
-        Short(*.from_jacobian)
+        ShortNumber(*.from_twist),
+        ShortNumber(*.from_jacobian)
     )]
     InconsistentKinematics {
         /// The robot's name.
@@ -216,12 +216,12 @@ impl CoreError {
             } if *index < feature.dim() => format!(
                 "{} = {} is not finite",
                 feature.component_name(*index),
-                Short(*value)
+                ShortNumber(*value)
             ),
             CoreError::NonPositiveDepth { index, depth } => format!(
                 "point {}: depth z = {} m is not positive (the point is on or behind the camera)",
                 index + 1,
-                Short(*depth)
+                ShortNumber(*depth)
             ),
             CoreError::InconsistentFeature {
                 feature: name,
@@ -232,8 +232,8 @@ impl CoreError {
                 "feature `{name}`, component {}: rate gives {}, but its interaction matrix gives \
                  L v = {}",
                 feature.component_name(*component),
-                Short(*from_rate),
-                Short(*from_interaction)
+                ShortNumber(*from_rate),
+                ShortNumber(*from_interaction)
             ),
             other => other.to_string(),
         }

@@ -22,7 +22,7 @@
 //!
 //! The path is chosen once per call of a whole-state kernel ([`SimdPath::for_len`]) and
 //! handed to every piece of that call, pool threads included, so that all the pieces of
-//! one result come from one path. States of fewer than [`MIN_DIM`] components (a few
+//! one result come from one path. States of fewer than [`SIMD_MIN_DIM`] components (a few
 //! hundred points) always take the portable path: the small feature sets, and every
 //! figure of the README, keep their numbers.
 //!
@@ -45,7 +45,7 @@ use crate::Scalar;
 
 /// The smallest state (components) that the SIMD paths serve: more than 960 components
 /// (320 points), the size from which RK4 steps a separable state piece by piece.
-pub const MIN_DIM: usize = 961;
+pub const SIMD_MIN_DIM: usize = 961;
 
 /// A multiply-add of the kernels: `a · b + c`, `a · b − c` and `c − a · b`, rounded twice
 /// ([`Unfused`], the portable arithmetic) or once ([`Fused`]). The unfused forms are
@@ -159,12 +159,12 @@ impl SimdPath {
     }
 
     /// The path the calling thread takes for a whole-state kernel on `dim` components:
-    /// [`SimdPath::Portable`] below [`MIN_DIM`], else the thread's [`with_path`] choice or
+    /// [`SimdPath::Portable`] below [`SIMD_MIN_DIM`], else the thread's [`with_path`] choice or
     /// the process's (`VISLINK_SIMD`, or the best the CPU has), never above
     /// [`SimdPath::best`].
     #[inline]
     pub fn for_len(dim: usize) -> SimdPath {
-        if dim < MIN_DIM {
+        if dim < SIMD_MIN_DIM {
             return SimdPath::Portable;
         }
         chosen().min(SimdPath::best())

@@ -31,7 +31,7 @@ use vislink_core::{CoreError, Integrator, Scalar, System};
 /// the result is identical, bit for bit, to the unchunked step. (If a rate fails, the error
 /// is the first failing chunk's.)
 ///
-/// The stage updates of a state of at least [`MIN_DIM`](vislink_core::simd::MIN_DIM)
+/// The stage updates of a state of at least [`SIMD_MIN_DIM`](vislink_core::simd::SIMD_MIN_DIM)
 /// components run on the [`SimdPath`] chosen once per step or period
 /// ([`SimdPath::for_len`]): on the AVX2+FMA path each update is one fused multiply-add
 /// per component, and the result agrees with the portable one to rounding (bit for bit on

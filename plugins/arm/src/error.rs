@@ -14,7 +14,7 @@ pub enum ArmError {
     /// A Denavit–Hartenberg parameter is NaN or infinite.
     #[error(
         "joint {joint} (from 1): DH parameter {parameter} = {} is not finite",
-        vislink_core::text::Short(*.value)
+        vislink_core::text::ShortNumber(*.value)
     )]
     NonFiniteParameter {
         /// Joint number, counted from 1 (base side), as in DH tables.

@@ -4,7 +4,7 @@ use thiserror::Error;
 use vislink_core::CoreError;
 #[cfg(doc)]
 use vislink_core::Reconstructor;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 
 /// Everything that can go wrong in the filter: an invalid noise model or setting, a singular
 /// innovation covariance, or any error of the core (a bad state, inputs of the wrong length,
@@ -13,7 +13,7 @@ use vislink_core::text::Short;
 #[non_exhaustive]
 pub enum FilterError {
     /// A noise level of the [`NoiseModel`](crate::NoiseModel) is negative or not finite.
-    #[error("noise model: {what} = {value} is invalid: {requirement}", value = Short(*value))]
+    #[error("noise model: {what} = {value} is invalid: {requirement}", value = ShortNumber(*value))]
     InvalidNoise {
         /// The field (e.g. "features_px").
         what: &'static str,
@@ -23,7 +23,7 @@ pub enum FilterError {
         requirement: &'static str,
     },
     /// A setting of the [`EkfConfig`](crate::EkfConfig) is out of range.
-    #[error("filter setting {what} = {value} is invalid: {requirement}", value = Short(*value))]
+    #[error("filter setting {what} = {value} is invalid: {requirement}", value = ShortNumber(*value))]
     InvalidSetting {
         /// The setting (e.g. "gate").
         what: &'static str,
@@ -46,7 +46,7 @@ pub enum FilterError {
     },
     /// A covariance given to [`Ekf::set_covariance`](crate::Ekf::set_covariance) is not
     /// symmetric with finite entries and a non-negative diagonal.
-    #[error("covariance entry ({row}, {column}) = {value} is invalid: {requirement}", value = Short(*value))]
+    #[error("covariance entry ({row}, {column}) = {value} is invalid: {requirement}", value = ShortNumber(*value))]
     InvalidCovariance {
         /// Row of the offending entry.
         row: usize,

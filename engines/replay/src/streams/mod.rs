@@ -14,7 +14,7 @@ use read::{Image, problem};
 use std::fs::File;
 use std::io::{Read, Write};
 use std::path::Path;
-use vislink_core::text::echo;
+use vislink_core::text::quote;
 use vislink_io::Input;
 use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter};
 use vislink_tools::noise;
@@ -128,7 +128,7 @@ pub fn stream_estimator(
                 message: format!(
                     "scheme `{}` is a filter and needs a [noise] table (at least \
                      `features_px`, the image noise in px)",
-                    echo(&scheme_name)
+                    quote(&scheme_name)
                 ),
             });
         }

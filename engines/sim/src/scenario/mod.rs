@@ -30,11 +30,11 @@ use raw::RawScenario;
 use serde::Deserialize;
 use toml::de::DeTable;
 use vislink_core::TwistMode;
-use vislink_core::text::echo;
+use vislink_core::text::quote;
 use vislink_features::Points;
 use vislink_tools::noise::Noise;
 use vislink_tools::precision::Precision;
-use vislink_tools::{Registry, Robot, rules};
+use vislink_tools::{Registry, Robot, ranges};
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
 pub const BUNDLED: [(&str, &str); 10] = [
@@ -166,7 +166,7 @@ impl Scenario {
     /// Reads and validates the scenario file at `path`.
     ///
     /// # Errors
-    /// [`SimError::Io`] if it cannot be read or is larger than [`rules::MAX_TOML_BYTES`],
+    /// [`SimError::Io`] if it cannot be read or is larger than [`ranges::MAX_TOML_BYTES`],
     /// [`SimError::Scenario`] if it is invalid.
     pub fn from_file(path: &std::path::Path) -> Result<Scenario, SimError> {
         Scenario::from_file_with(path, &Registry::builtin())
@@ -180,7 +180,7 @@ impl Scenario {
         match BUNDLED.iter().find(|(n, _)| *n == name) {
             Some((n, text)) => Scenario::from_toml(text, &format!("<bundled {n}>")),
             None => Err(SimError::Scenario {
-                file: format!("<bundled {}>", echo(name)),
+                file: format!("<bundled {}>", quote(name)),
                 line: None,
                 column: None,
                 key: None,
@@ -261,7 +261,7 @@ impl Scenario {
     ) -> Result<Scenario, SimError> {
         let file = path.display().to_string();
         let text =
-            vislink_io::read_text(path, "scenario file", rules::MAX_TOML_BYTES).map_err(|e| {
+            vislink_io::read_text(path, "scenario file", ranges::MAX_TOML_BYTES).map_err(|e| {
                 SimError::Io {
                     file: file.clone(),
                     message: e.to_string(),

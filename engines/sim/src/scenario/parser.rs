@@ -11,7 +11,7 @@ use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use toml::de::DeTable;
 use vislink_core::Kinematics;
-use vislink_core::text::{Short, echo};
+use vislink_core::text::{ShortNumber, quote};
 use vislink_tools::camera::CameraModel;
 use vislink_tools::config::Quoted;
 use vislink_tools::toml_values::Exactly;
@@ -91,7 +91,7 @@ impl Parser<'_> {
         }
     }
 
-    /// The outcome of a shared rule ([`vislink_tools::rules`]), its message placed at `path`.
+    /// The outcome of a shared rule ([`vislink_tools::ranges`]), its message placed at `path`.
     pub(super) fn rule<T>(
         &self,
         path: KeyPath<'_>,
@@ -104,7 +104,7 @@ impl Parser<'_> {
     pub(super) fn finite(&self, path: KeyPath<'_>, values: &[f64]) -> Result<(), SimError> {
         match values.iter().find(|v| !v.is_finite()) {
             None => Ok(()),
-            Some(v) => Err(self.error(path, format!("{} is not a finite number", Short(*v)))),
+            Some(v) => Err(self.error(path, format!("{} is not a finite number", ShortNumber(*v)))),
         }
     }
 
@@ -309,7 +309,7 @@ impl Parser<'_> {
                             at("feature"),
                             format!(
                                 "unknown feature `{}`; known features: ellipse, moments, {known}",
-                                echo(name)
+                                quote(name)
                             ),
                         ),
                         e => self.located(e),

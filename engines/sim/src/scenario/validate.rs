@@ -12,12 +12,12 @@ use crate::noise::{ImageFault, RawFault};
 use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use vislink_core::TwistMode;
-use vislink_core::text::echo;
+use vislink_core::text::quote;
 use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
 use vislink_tools::noise::{Noise, RawNoise};
 use vislink_tools::precision::Precision;
 use vislink_tools::toml_values::Exactly;
-use vislink_tools::{Robot, ToolsError, rules};
+use vislink_tools::{Robot, ToolsError, ranges};
 
 /// The run's timing: the control period (s), the number of periods, the sub-steps per
 /// period and how the twist is held over a period.
@@ -106,7 +106,7 @@ impl Parser<'_> {
             "the duration must be at least one period and at most 1e6 periods",
         )?;
         let steps = (duration / period).round() as usize;
-        let substeps = self.rule(top("substeps"), rules::substeps(raw.substeps))?;
+        let substeps = self.rule(top("substeps"), ranges::substeps(raw.substeps))?;
         let twist_mode = match raw.twist {
             RawTwist::Constant => TwistMode::Constant,
             RawTwist::Varying => TwistMode::Varying,
@@ -169,7 +169,7 @@ impl Parser<'_> {
             if schemes[..i].contains(name) {
                 return Err(self.error(
                     top("schemes"),
-                    format!("scheme `{}` is listed twice", echo(name)),
+                    format!("scheme `{}` is listed twice", quote(name)),
                 ));
             }
             vislink_tools::noise::check_scheme(self.registry, name)

@@ -5,7 +5,7 @@
 //! caller places it at its key, line and column).
 
 use std::ops::RangeInclusive;
-use vislink_core::text::Short;
+use vislink_core::text::ShortNumber;
 
 /// The largest scenario or setup file a tool reads, bytes (1 MiB: the bundled scenarios are
 /// a few kB; a larger file is refused before it is buffered).
@@ -18,12 +18,15 @@ pub const MAX_SUBSTEPS: usize = 10_000;
 pub const SUBSTEPS: RangeInclusive<usize> = 1..=MAX_SUBSTEPS;
 
 fn out_of_range(value: f64, requirement: &str) -> String {
-    format!("{} is out of range: {requirement}", Short(value))
+    format!("{} is out of range: {requirement}", ShortNumber(value))
 }
 
 fn within(value: f64, ok: bool, requirement: &str) -> Result<f64, String> {
     if !value.is_finite() {
-        Err(format!("{} is not finite: {requirement}", Short(value)))
+        Err(format!(
+            "{} is not finite: {requirement}",
+            ShortNumber(value)
+        ))
     } else if ok {
         Ok(value)
     } else {
