@@ -1,4 +1,4 @@
-//! The extended Kalman filter (vislink-filter, issue 11) on the paper scenario: unknown depth
+//! The extended Kalman filter (vislink-filter) on the paper scenario: unknown depth
 //! recovered from motion, noisy images and odometry, fault detection, allocation, and the
 //! covariance's growth through a blackout.
 //!

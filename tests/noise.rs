@@ -26,7 +26,7 @@ fn row<'a>(study: &'a noise_study::NoiseStudy, name: &str) -> &'a noise_study::M
     study.methods.iter().find(|m| m.method == name).unwrap()
 }
 
-/// The "must show" on noise: 0.5 px on the features, 2 % on the velocities, the
+/// What must show on noise: 0.5 px on the features, 2 % on the velocities, the
 /// filter's reconstruction error over the blackout is smaller than the plain scheme's
 /// (re-anchored to every noisy image, so started at the blackout from a single noisy frame)
 /// in mean and in the 95th percentile over 100 seeds; after the blackout the features the
@@ -123,7 +123,7 @@ fn nees(run: &Run, k: usize) -> f64 {
         / points as f64
 }
 
-/// The "must show" on faults: every injected fault (two swaps, a 6 px jump) is
+/// What must show on faults: every injected fault (two swaps, a 6 px jump) is
 /// flagged in the image it corrupts, in each of 100 seeds, and nothing else is flagged.
 #[test]
 fn injected_faults_are_flagged_in_their_own_image_and_nothing_else_is() {
