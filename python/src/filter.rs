@@ -141,10 +141,9 @@ impl Filter {
         let scheme = scheme
             .or_else(|| setup.scheme.clone())
             .unwrap_or_else(|| "ekf".into());
-        let columns: Vec<String> = (1..=points)
-            .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
-            .collect();
-        let feature = setup.feature(&columns).map_err(fail)?;
+        let feature = setup
+            .feature(&vislink_replay::point_columns(points))
+            .map_err(fail)?;
         let config = EstimatorConfig {
             substeps: substeps.unwrap_or(setup.substeps),
             twist_mode: setup.twist_mode,

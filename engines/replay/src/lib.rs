@@ -159,7 +159,7 @@ mod tables;
 pub use error::{Column, LogProblem, ReplayError};
 pub use live::{
     LiveArgument, LivePoints, check_live_feature, check_live_points, check_live_substeps,
-    live_points,
+    live_points, point_columns,
 };
 pub use log::{MAX_COMPONENTS, MAX_POINTS, MAX_ROW_BYTES};
 

@@ -32,6 +32,14 @@ pub struct LivePoints {
     pub scheme: String,
 }
 
+/// The columns a log of `points` points has, `X1, Y1, Z1, X2, ...`: a live class's feature
+/// sizes itself from them, as in a replay.
+pub fn point_columns(points: usize) -> Vec<String> {
+    (1..=points)
+        .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
+        .collect()
+}
+
 /// Refuses a point count outside `1..=MAX_POINTS`.
 pub fn check_live_points(points: usize) -> Result<(), ReplayError> {
     if points == 0 || points > MAX_POINTS {
@@ -130,12 +138,7 @@ pub fn live_points(
             argument: LiveArgument::Scheme,
             message: e.to_string(),
         })?;
-    // The columns a log of these points has: the feature sizes itself from them, as in a
-    // replay.
-    let columns: Vec<String> = (1..=points)
-        .flat_map(|i| ["X", "Y", "Z"].map(|axis| format!("{axis}{i}")))
-        .collect();
-    let feature = setup.feature(&columns)?;
+    let feature = setup.feature(&point_columns(points))?;
     if feature.dim() != 3 * points {
         return Err(ReplayError::LiveUnsupported(format!(
             "{}: the setup's feature has {} components, not 3 per point",
