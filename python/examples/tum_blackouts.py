@@ -29,6 +29,7 @@ import functools
 import os
 import pathlib
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -150,31 +151,36 @@ def depth_at(folder, path, u, v):
     return None
 
 
-def replay(vislink, work, setup, scheme):
+def gnu_time():
+    """The path of GNU time, if this machine has it."""
+    path = shutil.which("time") or "/usr/bin/time"
+    try:
+        version = subprocess.run([path, "--version"], capture_output=True, text=True)
+    except OSError:
+        return None
+    return path if "GNU" in version.stdout + version.stderr else None
+
+
+GNU_TIME = gnu_time()
+
+
+def replay(vislink, work, setup, scheme, tracks):
     """The estimates `{(t, id): (u, v)}`, the observations flagged, and the replay's CPU
-    time (user + system, s) and largest resident set (MB), from the kernel's accounting of
-    the child process (`wait4`)."""
+    time (user + system, s) and largest resident set (MB, `None` without GNU time).
+
+    The figures are GNU time's (`/usr/bin/time`), a small process of its own: a child forked
+    from this script would count this script's pages in its `ru_maxrss`, since the kernel keeps
+    the largest resident set across `exec`. Without GNU time, the CPU time comes from `wait4`
+    and the resident set is not reported."""
     est = work / f"est-{scheme}.csv"
+    usage_file = work / "usage.txt"
+    command = [vislink, "replay", "--setup", str(setup), "--inputs", str(work / "inputs.csv"),
+               "--tracks", str(work / tracks), "--out", str(est), "--scheme", scheme]
+    if GNU_TIME:
+        command = [GNU_TIME, "-f", "%U %S %M", "-o", str(usage_file)] + command
     log = tempfile.TemporaryFile()
-    child = subprocess.Popen(
-        [
-            vislink,
-            "replay",
-            "--setup",
-            str(setup),
-            "--inputs",
-            str(work / "inputs.csv"),
-            "--tracks",
-            str(work / ("tracks-ekf.csv" if scheme == "ekf" else "tracks-plain.csv")),
-            "--out",
-            str(est),
-            "--scheme",
-            scheme,
-        ],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-    # Reaped here, not by Popen, to read the child's own resource usage.
+    child = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    # Reaped here, not by Popen, to read the child's own CPU time.
     _, status, usage = os.wait4(child.pid, 0)
     child.returncode = os.waitstatus_to_exitcode(status)
     log.seek(0)
@@ -182,14 +188,39 @@ def replay(vislink, work, setup, scheme):
     if child.returncode != 0:
         sys.exit(f"vislink replay --scheme {scheme} failed:\n{output}")
     estimates = {}
-    for line in est.read_text().splitlines()[1:]:
-        c = line.split(",")
-        if c[2] and c[3]:
-            estimates[(round(float(c[0]), 6), c[1])] = (float(c[2]), float(c[3]))
+    with open(est) as rows:
+        next(rows)
+        for line in rows:
+            c = line.split(",")
+            if c[2] and c[3]:
+                estimates[(round(float(c[0]), 6), c[1])] = (float(c[2]), float(c[3]))
     flagged = re.search(r"(\d+) observations flagged", output)
-    cpu = usage.ru_utime + usage.ru_stime
-    # ru_maxrss is in kilobytes on Linux.
-    return estimates, int(flagged.group(1)) if flagged else 0, cpu, usage.ru_maxrss / 1024
+    if GNU_TIME:
+        user, system, kb = usage_file.read_text().split()[-3:]
+        cpu, rss = float(user) + float(system), int(kb) / 1024
+    else:
+        cpu, rss = usage.ru_utime + usage.ru_stime, None
+    return estimates, int(flagged.group(1)) if flagged else 0, cpu, rss
+
+
+def tile(work, names, times, t0, copies):
+    """Writes each CSV of `names` (in `work`) `copies` times end to end, as a recording
+    `copies` times as long: copy `k` shifted by `k` times the sample's length, its labels
+    renamed (`k12` becomes `k12.3`), so that every copy's tracks are born anew and the last
+    copy's die of their misses. The error checks stay on the first copy."""
+    length = round(times[-1] - t0 + 2 * (times[-1] - times[0]) / (len(times) - 1), 6)
+    for name in names:
+        lines = (work / name).read_text().splitlines()
+        with open(work / name, "w") as out:
+            out.write(lines[0] + "\n")
+            for k in range(copies):
+                for line in lines[1:]:
+                    t, rest = line.split(",", 1)
+                    if k and name.startswith("tracks"):
+                        label, rest = rest.split(",", 1)
+                        rest = f"{label}.{k},{rest}"
+                    out.write(f"{float(t) + k * length:.6f},{rest}\n")
+    return length * copies
 
 
 def plot(path, reconstructed, held, blackout):
@@ -228,6 +259,13 @@ def main():
         type=float,
         default=0.0,
         help="[camera] readout, s: each row fused, and each check made, at its own instant",
+    )
+    parser.add_argument(
+        "--tile",
+        type=int,
+        default=1,
+        help="replay the sample this many times end to end (labels renamed per copy), to "
+        "measure time and memory over a longer recording",
     )
     args = parser.parse_args()
     folder = pathlib.Path(args.data)
@@ -284,6 +322,10 @@ def main():
                 first = label not in born
                 born.add(label)
                 ekf.write(f"{t - t0:.6f},k{label},{u:.4f},{v:.4f},{z if first else ''}\n")
+    duration = times[-1] - t0
+    if args.tile > 1:
+        names = ["inputs.csv", "tracks-plain.csv", "tracks-ekf.csv"]
+        duration = tile(work, names, times, t0, args.tile)
     setup = work / "setup.toml"
     calibration = (folder / "camera_info.yaml").resolve()
     base = f'[robot]\nkind = "camera"\n[camera]\ncalibration = "{calibration}"\n'
@@ -307,14 +349,17 @@ def main():
             setup.write_text(
                 base + f"[noise]\nfeatures_px = {px}\ninputs_rel = {rel}\ndepth_rel = 0.3\n"
             )
-        estimates, flagged, cpu, rss = replay(args.vislink, work, setup, scheme)
+        tracks = "tracks-ekf.csv" if scheme == "ekf" else "tracks-plain.csv"
+        estimates, flagged, cpu, rss = replay(args.vislink, work, setup, scheme, tracks)
         e, h = errors(estimates)
         label = scheme if not noise else f"ekf (features_px = {px}, inputs_rel = {rel})"
         print(
             f"{label}: blackout error median {np.median(e):.2f} px, p90 "
             f"{np.percentile(e, 90):.2f} px over {len(e)} tracks; flagged {flagged} of "
-            f"{observations} observations ({100 * flagged / observations:.1f} %); "
-            f"{cpu:.2f} s CPU for {times[-1] - t0:.2f} s of recording, {rss:.0f} MB resident"
+            f"{args.tile * observations} observations "
+            f"({100 * flagged / (args.tile * observations):.1f} %); {cpu:.2f} s CPU for "
+            f"{duration:.2f} s of recording, "
+            + (f"{rss:.1f} MB resident" if rss is not None else "resident set unknown")
         )
         if scheme == "rk4":
             print(f"holding the last pixel, the same tracks: median {np.median(h):.2f} px, "
