@@ -506,6 +506,10 @@ class Tracker:
         row at `t`, as columns "id" and "source" ("tracked", "predicted", "reacquired";
         lists of str), "u", "v" (raw pixels), "z" (m), "sigma_u", "sigma_v" (px, NaN
         without the filter; float64 arrays)."""
+    def image_instant(self, t: float) -> float:
+        """The instant, on the inputs' clock, at which the frame stamped `t` is whole:
+        `t + time_offset + readout/2` (the setup's `[camera]`). Give the inputs up to it
+        before the frame."""
     def missing_frame(self, t: float) -> Dict[str, Any]:
         """A frame that does not come at `t`: every live track reconstructed there, as
         `frame`'s columns."""

@@ -175,6 +175,13 @@ impl PyTracker {
         columns(py, &rows)
     }
 
+    /// The instant, on the inputs' clock, at which the frame stamped `t` is whole:
+    /// `t + time_offset + readout/2` (the setup's `[camera]`). Give the inputs up to it
+    /// before the frame.
+    fn image_instant(&self, py: Python<'_>, t: f64) -> f64 {
+        self.live(py).image_instant(t)
+    }
+
     /// A frame that does not come at `t` (a blackout): every live track reconstructed
     /// there, as `frame`'s columns.
     fn missing_frame<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyDict>> {

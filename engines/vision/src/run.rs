@@ -108,7 +108,8 @@ pub fn run(
         if summary.counters.frames == 0 {
             summary.t_first = t;
         }
-        while next_input < inputs.len() && inputs[next_input].t <= t {
+        let instant = tracker.image_instant(t);
+        while next_input < inputs.len() && inputs[next_input].t <= instant {
             let s = inputs[next_input];
             tracker.input(s.t, s.twist)?;
             next_input += 1;

@@ -125,6 +125,11 @@ pub struct Tracker {
     camera: RawCamera,
     stream: StreamEstimator,
     filtered: bool,
+    /// `[camera] time_offset`, s: a frame stamped `t` is at `t + time_offset` on the inputs'
+    /// clock.
+    time_offset: f64,
+    /// `[camera] readout`, s: a rolling shutter's rows are read top to bottom over it.
+    readout: f64,
     start: Vec<f64>,
     klt: TrackerContext,
     detector: DetectorContext,
@@ -185,6 +190,8 @@ impl Tracker {
             camera: RawCamera::new(&setup.camera, setup.calibrated.as_ref()),
             stream,
             filtered,
+            time_offset: setup.time_offset,
+            readout: setup.readout,
             start: setup.robot.start.clone(),
             klt: TrackerContext::new(),
             detector: DetectorContext::new(),
@@ -220,6 +227,21 @@ impl Tracker {
     /// The raw camera.
     pub fn camera(&self) -> &RawCamera {
         &self.camera
+    }
+
+    /// The instant, on the inputs' clock, at which the frame stamped `t` is whole:
+    /// `t + time_offset + readout/2` (`[camera] time_offset` and `readout`; the stamp is the
+    /// middle row's exposure). Give the inputs up to it before the frame.
+    pub fn image_instant(&self, t: f64) -> f64 {
+        t + self.time_offset + self.readout / 2.0
+    }
+
+    /// The instant, on the inputs' clock, at which row `v` (raw pixels) of the frame stamped
+    /// `t` of `height` rows was exposed: `t + time_offset + (v/height − 1/2) · readout`, the
+    /// row clamped to the image.
+    fn row_instant(&self, t: f64, v: f64, height: u32) -> f64 {
+        let row = (v / f64::from(height.max(1))).clamp(0.0, 1.0) - 0.5;
+        t + self.time_offset + row * self.readout
     }
 
     fn stream_error(t: f64) -> impl Fn(vislink_stream::StreamError) -> VisionError {
@@ -267,15 +289,17 @@ impl Tracker {
     /// # Errors
     /// The estimator's refusal (a time before the present).
     pub fn missing_frame(&mut self, t: f64) -> Result<&[TrackRow], VisionError> {
-        self.ensure_started(t)?;
+        self.ensure_started(t + self.time_offset)?;
         self.counters.frames += 1;
         self.counters.blackout_frames += 1;
         self.blackout_rows(t)
     }
 
+    /// Every live track predicted at the frame stamped `t`: at its middle row's instant.
     fn blackout_rows(&mut self, t: f64) -> Result<&[TrackRow], VisionError> {
-        if t > self.stream.time() {
-            self.stream.advance(t).map_err(Self::stream_error(t))?;
+        let at = t + self.time_offset;
+        if at > self.stream.time() {
+            self.stream.advance(at).map_err(Self::stream_error(at))?;
         }
         self.in_blackout = true;
         self.sync_deaths();
@@ -329,7 +353,7 @@ impl Tracker {
         gray: &GrayImage,
         depth: Option<&DepthImage>,
     ) -> Result<&[TrackRow], VisionError> {
-        self.ensure_started(t)?;
+        self.ensure_started(self.image_instant(t))?;
         self.counters.frames += 1;
         match self.size {
             Some(s) if s != gray.dimensions() => {
@@ -365,8 +389,11 @@ impl Tracker {
             self.counters.gaps += 1;
             self.in_blackout = true;
         }
-        if t > self.stream.time() {
-            self.stream.advance(t).map_err(Self::stream_error(t))?;
+        let whole = self.image_instant(t);
+        if whole > self.stream.time() {
+            self.stream
+                .advance(whole)
+                .map_err(Self::stream_error(whole))?;
         }
         self.sync_deaths();
         self.klt.advance(gray, self.config.levels);
@@ -610,6 +637,7 @@ impl Tracker {
             |uv: (f64, f64)| depth.and_then(|d| depth_at(d, uv, c.depth_window, c.depth_scale));
         let mut obs_ids: Vec<Arc<str>> = Vec::new();
         let mut obs: Vec<(f64, f64, Option<f64>)> = Vec::new();
+        let mut rows: Vec<f64> = Vec::new();
         for (i, s) in sources.iter().enumerate() {
             if let Some((uv, _)) = s
                 && let Some((x, y)) = self.camera.raw_to_state(uv.0, uv.1)
@@ -617,6 +645,7 @@ impl Tracker {
                 obs_ids.push(Arc::clone(&self.tracks[i].id));
                 let z = if self.filtered { None } else { measured(*uv) };
                 obs.push((x, y, z));
+                rows.push(uv.1);
             }
         }
         let born = self.births(gray, sources, &measured);
@@ -628,6 +657,7 @@ impl Tracker {
                 self.next_id += 1;
                 obs_ids.push(Arc::clone(&id));
                 obs.push((x, y, *z));
+                rows.push(*v);
                 born_ids.push((id, (*u, *v)));
             }
         }
@@ -636,9 +666,7 @@ impl Tracker {
             .zip(&obs)
             .map(|(id, &(x, y, z))| Observation { id, x, y, z })
             .collect();
-        self.stream
-            .image(t, &observations)
-            .map_err(Self::stream_error(t))?;
+        self.fuse_at(t, gray.height(), &observations, &rows)?;
         let image = self.sight_image(gray);
         self.update_tracks(t, sources, &image);
         debug_assert!(self.next_id >= first_new);
@@ -664,6 +692,29 @@ impl Tracker {
         self.in_blackout = false;
         self.write_rows(t);
         Ok(&self.rows)
+    }
+
+    /// The estimator's image event of the frame stamped `t`, `height` rows high, whose
+    /// observation `k` is on raw row `rows[k]`: at the instant the frame is whole, each
+    /// observation fused at its own row's instant with a rolling shutter.
+    fn fuse_at(
+        &mut self,
+        t: f64,
+        height: u32,
+        observations: &[Observation<'_>],
+        rows: &[f64],
+    ) -> Result<(), VisionError> {
+        let whole = self.image_instant(t);
+        let fused = if self.readout > 0.0 {
+            let exposures: Vec<f64> = rows
+                .iter()
+                .map(|&v| self.row_instant(t, v, height).min(whole))
+                .collect();
+            self.stream.image_exposed(whole, observations, &exposures)
+        } else {
+            self.stream.image(whole, observations)
+        };
+        fused.map(|_| ()).map_err(Self::stream_error(whole))
     }
 
     /// A shared copy of `gray` for the last sights: an image of the pool no one holds any
