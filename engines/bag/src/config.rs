@@ -82,7 +82,7 @@ impl BagTable {
     }
 
     /// The motion source, its camera frame `camera_frame` or else `image_frame`.
-    pub fn motion_source(&self, image_frame: Option<&str>) -> MotionSource {
+    pub(crate) fn motion_source(&self, image_frame: Option<&str>) -> MotionSource {
         MotionSource {
             topic: self.motion.clone(),
             camera_frame: self

@@ -224,7 +224,7 @@ fn convert<'d>(m: &Image<'_>, rows: impl Iterator<Item = &'d [u8]>, n: usize) ->
 ///
 /// # Errors
 /// A format naming neither png nor jpeg; data that does not decode.
-pub fn decode_compressed(m: &CompressedImage<'_>) -> Result<Decoded, String> {
+pub(crate) fn decode_compressed(m: &CompressedImage<'_>) -> Result<Decoded, String> {
     let format = m.format.to_ascii_lowercase();
     let depth_header = format.contains("compresseddepth");
     let data = if depth_header {

@@ -38,7 +38,7 @@ use std::collections::HashMap;
 use vislink_core::{Twist, twist_between};
 
 /// The motion message types read, with the kind each is.
-pub const MOTION_TYPES: [&str; 5] = [
+pub(crate) const MOTION_TYPES: [&str; 5] = [
     "geometry_msgs/msg/TwistStamped",
     "nav_msgs/msg/Odometry",
     "sensor_msgs/msg/Imu",
@@ -104,7 +104,7 @@ pub fn isometry(t: &msgs::Transform) -> Isometry3<f64> {
 /// The camera's body twist from the body twist `(v, ω)` of a frame `S` that carries it, with
 /// `s_c` the camera's pose in `S`: `ω_C = Rᵀ ω`, `v_C = Rᵀ (v + ω × p)` (the adjoint of
 /// `T_SC⁻¹`).
-pub fn twist_in_camera(s_c: &Isometry3<f64>, v: Vector3<f64>, w: Vector3<f64>) -> Twist {
+pub(crate) fn twist_in_camera(s_c: &Isometry3<f64>, v: Vector3<f64>, w: Vector3<f64>) -> Twist {
     let rt = s_c.rotation.inverse();
     let p = s_c.translation.vector;
     Twist::new(rt * (v + w.cross(&p)), rt * w)
@@ -112,7 +112,7 @@ pub fn twist_in_camera(s_c: &Isometry3<f64>, v: Vector3<f64>, w: Vector3<f64>) -
 
 /// The transforms received, one per child frame: the latest of each.
 #[derive(Debug, Clone, Default)]
-pub struct TfTree {
+pub(crate) struct TfTree {
     links: HashMap<String, (String, Isometry3<f64>, bool)>,
 }
 
@@ -188,7 +188,7 @@ impl TfTree {
 ///
 /// # Errors
 /// A damaged bag; a message that does not decode.
-pub fn static_transforms(bag: &Bag) -> Result<TfTree, BagError> {
+pub(crate) fn static_transforms(bag: &Bag) -> Result<TfTree, BagError> {
     let mut tree = TfTree::default();
     if !bag.topics().iter().any(|t| t.name == "/tf_static") {
         return Ok(tree);

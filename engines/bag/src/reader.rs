@@ -26,7 +26,7 @@ const MAX_METADATA_BYTES: u64 = 16 << 20;
 
 /// The largest chunk read, bytes (a chunk holds at least one message; a 4K RGB image is
 /// 25 MB).
-pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+pub(crate) const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
 /// One topic of a bag, over all its files.
 #[derive(Debug, Clone, PartialEq)]

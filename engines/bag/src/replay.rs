@@ -45,7 +45,7 @@ enum Columns {
 }
 
 /// The INPUTS.csv text of a bag's motion, produced row by row as it is read.
-pub struct InputsReader {
+pub(crate) struct InputsReader {
     motion: MotionStream,
     images: Messages,
     image_topic: String,
@@ -308,7 +308,7 @@ pub struct BagReplayPaths<'a> {
 ///
 /// # Errors
 /// The setup's and the `[bag]` table's; a calibration topic missing, invalid or changing.
-pub fn bag_setup(
+pub(crate) fn bag_setup(
     registry: &vislink_tools::Registry,
     setup_path: &Path,
     bag: &Bag,

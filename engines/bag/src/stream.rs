@@ -8,7 +8,8 @@ use crate::{BagError, error::seconds};
 use vislink_camera::{CameraInfo, Intrinsics, LensModel};
 
 /// The image types read.
-pub const IMAGE_TYPES: [&str; 2] = ["sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"];
+pub(crate) const IMAGE_TYPES: [&str; 2] =
+    ["sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"];
 
 /// The largest stamp difference, seconds, at which a depth image is paired with an intensity
 /// image (the TUM benchmark's `associate.py` default, 20 ms).

@@ -271,7 +271,7 @@ pub mod schemas {
     );
 
     /// `foxglove_msgs/msg/ImageAnnotations`.
-    pub fn image_annotations() -> String {
+    pub(crate) fn image_annotations() -> String {
         join(&[
             (
                 "",
@@ -288,7 +288,7 @@ pub mod schemas {
     }
 
     /// `sensor_msgs/msg/PointCloud2`.
-    pub fn point_cloud2() -> String {
+    pub(crate) fn point_cloud2() -> String {
         join(&[
             (
                 "",

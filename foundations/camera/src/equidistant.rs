@@ -90,7 +90,7 @@ impl<T: Scalar> Equidistant<T> {
     }
 
     /// `dθd/dθ = 1 + 3 k1 θ² + 5 k2 θ⁴ + 7 k3 θ⁶ + 9 k4 θ⁸`.
-    pub fn theta_d_slope(&self, theta: T) -> T {
+    pub(crate) fn theta_d_slope(&self, theta: T) -> T {
         let [k1, k2, k3, k4] = self.k;
         let t = theta * theta;
         T::one()

@@ -7,7 +7,7 @@ use crate::multistep::{HistoryPolicy, StepGrid};
 #[cfg(feature = "parallel")]
 use crate::period::period_stage_rates;
 use crate::period::{PieceRate, PieceSteps, piece_periods};
-use crate::rk4::{CHUNK, Rk4, period_step, pieces};
+use crate::rk4::{CHUNK, Rk4, period_step, separable_chunks};
 use core::ops::Range;
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
 use vislink_core::simd::Unfused;
@@ -608,7 +608,7 @@ impl<T: Scalar> Integrator<T> for Abm4<T> {
         let continuing = self
             .grid
             .is_some_and(|g| g.continues(t, h) && self.rates.len() >= 3);
-        if let Some((kernels, len)) = pieces(system, psi.len()).filter(|_| continuing) {
+        if let Some((kernels, len)) = separable_chunks(system, psi.len()).filter(|_| continuing) {
             // Any failure below leaves a history that must not be reused.
             self.grid = None;
             self.estimate = None;
@@ -702,7 +702,7 @@ impl<T: Scalar> IntegratorKernels<T> for Abm4<T> {
             psi,
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
-        let (kernels, len) = match pieces(system, psi.len()) {
+        let (kernels, len) = match separable_chunks(system, psi.len()) {
             Some(pieces) if substeps > 0 && self.rates.capacity() == 4 => pieces,
             _ => {
                 stepwise_period(self, system, t, h, substeps, from, psi)?;

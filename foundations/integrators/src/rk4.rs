@@ -76,7 +76,7 @@ pub(crate) fn chunk_len(block: Option<usize>, dim: usize) -> Option<usize> {
 /// The system's kernels and the piece length, if `system` is separable
 /// ([`SystemKernels::independent_block_len`]) and its state of length `dim` large enough to
 /// be stepped piece by piece.
-pub(crate) fn pieces<T: Scalar>(
+pub(crate) fn separable_chunks<T: Scalar>(
     system: &mut dyn System<T>,
     dim: usize,
 ) -> Option<(&mut dyn SystemKernels<T>, usize)> {
@@ -269,7 +269,7 @@ impl<T: Scalar> Rk4<T> {
             self.probe.len(),
             psi,
         )?;
-        match pieces(system, psi.len()) {
+        match separable_chunks(system, psi.len()) {
             Some((kernels, len)) => {
                 self.step_chunked(kernels, t, h, psi, len, keep_first_stage, path)
             }
@@ -466,7 +466,7 @@ impl<T: Scalar> IntegratorKernels<T> for Rk4<T> {
             psi,
         )?;
         CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
-        let result = match pieces(system, psi.len()) {
+        let result = match separable_chunks(system, psi.len()) {
             Some((kernels, len)) => {
                 #[cfg(feature = "parallel")]
                 if let Some(result) = self.period_parallel(kernels, t, h, substeps, from, psi, len)

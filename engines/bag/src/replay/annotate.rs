@@ -29,9 +29,9 @@ use std::path::Path;
 use vislink_replay::ReplaySetup;
 
 /// The topic of the annotations.
-pub const ANNOTATIONS_TOPIC: &str = "/vislink/annotations";
+pub(crate) const ANNOTATIONS_TOPIC: &str = "/vislink/annotations";
 /// The topic of the point clouds.
-pub const POINTS_TOPIC: &str = "/vislink/points";
+pub(crate) const POINTS_TOPIC: &str = "/vislink/points";
 
 /// The colour of tracked points.
 pub const TRACKED: Color = Color {
@@ -41,14 +41,14 @@ pub const TRACKED: Color = Color {
     a: 1.0,
 };
 /// The colour of predicted points and their 1-σ circles.
-pub const PREDICTED: Color = Color {
+pub(crate) const PREDICTED: Color = Color {
     r: 1.0,
     g: 0.6,
     b: 0.0,
     a: 1.0,
 };
 /// The colour of re-acquired points.
-pub const REACQUIRED: Color = Color {
+pub(crate) const REACQUIRED: Color = Color {
     r: 0.2,
     g: 0.5,
     b: 1.0,
@@ -61,7 +61,7 @@ const SAME_TIME: f64 = 1e-6;
 
 /// A point's category in the annotations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Category {
+pub(crate) enum Category {
     /// Measured by the image.
     Tracked,
     /// Reconstructed, not measured.
