@@ -32,6 +32,7 @@ mod period_fusion;
 mod plugins;
 mod precision;
 mod properties;
+mod public_face;
 mod readme;
 mod replay;
 mod scenario_errors;
