@@ -137,14 +137,7 @@ fn blackout_error(readout: f64) -> (f64, usize) {
     .unwrap();
     let mut tracker = Tracker::new(&setup, TrackerConfig::default()).unwrap();
     let xi = twist();
-    let inputs = [
-        xi.linear.x,
-        xi.linear.y,
-        xi.linear.z,
-        xi.angular.x,
-        xi.angular.y,
-        xi.angular.z,
-    ];
+    let inputs = xi.to_array();
     tracker.input(0.0, inputs).unwrap();
     let mut points = std::collections::HashMap::new();
     let mut errors = Vec::new();

@@ -96,14 +96,7 @@ fn tracks_get_their_labels_back_after_a_60_degree_roll_in_a_blackout() {
     for k in 0..=66 {
         let t = k as f64 * dt;
         let xi = twist(t + 1e-9);
-        let inputs = [
-            xi.linear.x,
-            xi.linear.y,
-            xi.linear.z,
-            xi.angular.x,
-            xi.angular.y,
-            xi.angular.z,
-        ];
+        let inputs = xi.to_array();
         let in_blackout = (1.0..2.0).contains(&(t + 1e-9));
         if in_blackout {
             tracker.missing_frame(t).unwrap();
