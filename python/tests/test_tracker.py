@@ -160,3 +160,16 @@ def test_wrong_arrays_are_refused_with_their_argument(tracker, tmp_path):
     )
     with pytest.raises(vislink.VislinkError, match="window"):
         vislink.Tracker(bad)
+
+
+def test_the_image_instant_is_on_the_inputs_clock(tmp_path):
+    # A frame stamped t is whole at t + time_offset + readout/2 on the inputs' clock.
+    calibration = (DATA / "camera_info.yaml").resolve()
+    setup = tmp_path / "rolling.toml"
+    setup.write_text(
+        '[robot]\nkind = "camera"\n'
+        f'[camera]\ncalibration = "{calibration}"\nreadout = 0.03\ntime_offset = -0.011\n'
+        '[estimator]\nscheme = "exact"\n'
+    )
+    rolling = vislink.Tracker(setup)
+    assert rolling.image_instant(10.0) == pytest.approx(10.0 - 0.011 + 0.015, abs=1e-12)
