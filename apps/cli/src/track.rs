@@ -129,7 +129,7 @@ fn summary(args: &TrackArgs, s: &RunSummary, out: &mut dyn Write) -> Result<(), 
     let text = format!(
         "tracked {} frames ({:.3} s to {:.3} s): {} rows to {}\n\
          blackout frames {} (dropped {}, blank {}, frozen {}; gaps {})\n\
-         births {}, tracked {}, lost in view {}, re-acquired {}, retired {}; mean track life {:.1} frames\n",
+         births {}, tracked {}, lost in view {}, re-acquired {} (refused as ambiguous {}), retired {}; mean track life {:.1} frames\n",
         c.frames,
         s.t_first,
         s.t_last,
@@ -144,6 +144,7 @@ fn summary(args: &TrackArgs, s: &RunSummary, out: &mut dyn Write) -> Result<(), 
         c.tracked,
         c.lost_in_view,
         c.reacquired,
+        c.ambiguous,
         c.retired,
         c.mean_life(),
     );

@@ -36,7 +36,8 @@ pub enum Guess {
 /// search_px = 12.0       # re-acquisition window radius at least, px
 /// search_px_per_s = 80.0 # and growing by this per second unseen (plain schemes)
 /// search_sigmas = 3.0    # with the filter: this many 1-sigma of the prediction
-/// ncc_min = 0.8          # the least normalized cross-correlation of a re-acquisition
+/// ncc_min = 0.7          # the least normalized cross-correlation of a re-acquisition
+/// ncc_margin = 0.02      # a rival candidate nearby this close in NCC leaves the track unmatched
 /// template = 21          # side of the appearance template, px (odd)
 /// retire_frames = 30     # a track unmatched this many frames after a blackout is retired
 /// ```
@@ -78,6 +79,10 @@ pub struct TrackerConfig {
     pub search_sigmas: f64,
     /// Least NCC score of a re-acquisition.
     pub ncc_min: f64,
+    /// How far above every rival candidate near it (a distinct NCC peak within twice the
+    /// assignment's gate) a re-acquisition's NCC must be; otherwise the track stays
+    /// unmatched (the ratio test of appearance matching, as a difference of scores).
+    pub ncc_margin: f64,
     /// Appearance template side, px.
     pub template: usize,
     /// Frames after which an unmatched track is retired.
@@ -104,7 +109,8 @@ impl Default for TrackerConfig {
             search_px: 12.0,
             search_px_per_s: 80.0,
             search_sigmas: 3.0,
-            ncc_min: 0.8,
+            ncc_min: 0.7,
+            ncc_margin: 0.02,
             template: 21,
             retire_frames: 30,
         }
@@ -137,6 +143,7 @@ struct Section {
     search_px_per_s: Option<Spanned<f64>>,
     search_sigmas: Option<Spanned<f64>>,
     ncc_min: Option<Spanned<f64>>,
+    ncc_margin: Option<Spanned<f64>>,
     template: Option<Spanned<i64>>,
     retire_frames: Option<Spanned<i64>>,
 }
@@ -284,6 +291,10 @@ impl TrackerConfig {
         let ncc = |v: f64| v > -1.0 && v < 1.0;
         if let Some(v) = key(at, "ncc_min", &s.ncc_min, ncc, "in (-1, 1)")? {
             c.ncc_min = v;
+        }
+        let margin = |v: f64| (0.0..1.0).contains(&v);
+        if let Some(v) = key(at, "ncc_margin", &s.ncc_margin, margin, "in [0, 1)")? {
+            c.ncc_margin = v;
         }
         let odd = |v: i64| v % 2 == 1 && (5..=63).contains(&v);
         if let Some(v) = key(at, "template", &s.template, odd, "odd, 5 to 63 px")? {

@@ -78,6 +78,8 @@ pub struct TrackerCounters {
     pub lost_in_view: u64,
     /// Tracks given their label back by appearance.
     pub reacquired: u64,
+    /// Re-acquisitions refused as ambiguous: a rival candidate nearby looks as alike.
+    pub ambiguous: u64,
     /// Tracks retired unmatched, or lost.
     pub retired: u64,
     /// The sum over ended tracks of the frames each was tracked in (for the mean life).
@@ -489,7 +491,8 @@ fn radius(config: &TrackerConfig, dt: f64, sigma: Option<(f64, f64)>) -> f64 {
 impl Tracker {
     /// Re-acquisition by appearance of every track not tracked in this frame: the warped
     /// template searched around the prediction, a global assignment of the candidates
-    /// consistent with the common image motion, then a translational Lucas–Kanade.
+    /// consistent with the common image motion, a refusal of the ambiguous ones (a rival
+    /// peak nearby as alike, see [`ambiguous`]), then a translational Lucas–Kanade.
     fn reacquire(&mut self, t: f64, gray: &GrayImage, sources: &mut [Located]) {
         let pending = self.search_lost(t, gray, sources);
         if pending.is_empty() {
@@ -498,13 +501,18 @@ impl Tracker {
         let common =
             ImageMotion::fit(&pending.iter().map(|p| (p.1, p.3[0].uv)).collect::<Vec<_>>());
         let gate_px = (self.config.search_px / 2.0).max(4.0);
+        let margin = self.config.ncc_margin as f32;
         let (columns, pairs) = candidate_pairs(&pending, &common, gate_px, self.config.ncc_min);
         let assigned =
             vislink_stream::association::assign_pairs(pending.len(), columns.len(), &pairs, 1.0);
         for (k, a) in assigned.iter().enumerate() {
             let Some(j) = *a else { continue };
-            let (i, _, tpl, _) = &pending[k];
+            let (i, _, tpl, cands) = &pending[k];
             let start = columns[j];
+            if ambiguous(cands, start, 2.0 * gate_px, margin) {
+                self.counters.ambiguous += 1;
+                continue;
+            }
             let uv = appearance::refine(gray, tpl, start).unwrap_or(start);
             sources[*i] = Some((uv, RowSource::Reacquired));
             self.counters.reacquired += 1;
@@ -544,13 +552,31 @@ impl Tracker {
                 continue;
             };
             let r = radius(&self.config, t - s.t, sigma);
-            let c = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 3);
+            // The best 8 peaks: the assignment's choices, and the rivals the choice is
+            // checked against.
+            let c = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 8);
             if !c.is_empty() {
                 pending.push((i, p, tpl, c));
             }
         }
         pending
     }
+}
+
+/// Whether the candidate of a track at `chosen` has a rival: another of its candidates
+/// (a distinct peak, more than 2 px away) within `radius` px whose NCC is at most `margin`
+/// below the chosen one's. Along an edge, a blurred stripe or a repeated texture the
+/// appearance cannot tell such peaks apart, and the common motion, whose error after a
+/// blackout is a few pixels, cannot either: the track is better left unassigned.
+fn ambiguous(cands: &[Candidate], chosen: (f64, f64), radius: f64, margin: f32) -> bool {
+    let dist = |c: &Candidate| (c.uv.0 - chosen.0).hypot(c.uv.1 - chosen.1);
+    let Some(own) = cands.iter().min_by(|a, b| dist(a).total_cmp(&dist(b))) else {
+        return false;
+    };
+    cands.iter().any(|c| {
+        let d = dist(c);
+        d > 2.0 && d <= radius && c.score >= own.score - margin
+    })
 }
 
 /// The distinct candidate positions, and the `(row, column, cost)` pairs.
@@ -814,5 +840,33 @@ impl Tracker {
                 sigma,
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(u: f64, v: f64, score: f32) -> Candidate {
+        Candidate { uv: (u, v), score }
+    }
+
+    /// A rival peak nearby as alike makes the choice ambiguous; a far one, a clearly
+    /// weaker one or a neighbour of the same peak does not.
+    #[test]
+    fn a_rival_as_alike_nearby_makes_a_candidate_ambiguous() {
+        let chosen = (100.0, 50.0);
+        let own = at(100.2, 50.1, 0.95);
+        let near_alike = [own, at(107.0, 50.0, 0.94)];
+        assert!(ambiguous(&near_alike, chosen, 12.0, 0.02));
+        // The chosen one need not be the best: a better rival nearby is ambiguous too.
+        assert!(ambiguous(&[own, at(95.0, 52.0, 0.99)], chosen, 12.0, 0.02));
+        let far_alike = [own, at(120.0, 50.0, 0.95)];
+        assert!(!ambiguous(&far_alike, chosen, 12.0, 0.02));
+        let near_weaker = [own, at(107.0, 50.0, 0.92)];
+        assert!(!ambiguous(&near_weaker, chosen, 12.0, 0.02));
+        let same_peak = [own, at(101.5, 50.5, 0.95)];
+        assert!(!ambiguous(&same_peak, chosen, 12.0, 0.02));
+        assert!(!ambiguous(&[], chosen, 12.0, 0.02));
     }
 }
