@@ -323,6 +323,13 @@ mod tests {
             e.to_string().starts_with("s.toml:2:10: tracker.window"),
             "{e}"
         );
+        let margin = "[tracker]\nncc_margin = 1.5\n";
+        let e = TrackerConfig::from_setup(margin, "s.toml", TrackerConfig::default());
+        let e = e.unwrap_err().to_string();
+        assert!(
+            e.contains("tracker.ncc_margin") && e.contains("[0, 1)"),
+            "{e}"
+        );
         let unknown = "[tracker]\nwindw = 15\n";
         let e = TrackerConfig::from_setup(unknown, "s.toml", TrackerConfig::default());
         assert!(e.unwrap_err().to_string().contains("windw"));
