@@ -515,4 +515,5 @@ class Tracker:
         `frame`'s columns."""
     def counters(self) -> Dict[str, int]:
         """The counts so far: frames, blackout_frames, blank, frozen, gaps, births, tracked,
-        lost_in_view, reacquired, retired."""
+        lost_in_view, reacquired, ambiguous (candidates refused for a rival of nearly the
+        same score), retired."""

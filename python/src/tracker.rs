@@ -194,7 +194,8 @@ impl PyTracker {
     }
 
     /// The counts so far: frames, blackout_frames, blank, frozen, gaps, births, tracked,
-    /// lost_in_view, reacquired, retired.
+    /// lost_in_view, reacquired, ambiguous (candidates refused for a rival of nearly the same
+    /// score), retired.
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = self.live(py).counters();
         let out = PyDict::new(py);
@@ -208,6 +209,7 @@ impl PyTracker {
             ("tracked", c.tracked),
             ("lost_in_view", c.lost_in_view),
             ("reacquired", c.reacquired),
+            ("ambiguous", c.ambiguous),
             ("retired", c.retired),
         ] {
             out.set_item(name, value)?;
