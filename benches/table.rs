@@ -794,7 +794,7 @@ fn dense_steady(m: &convergence::Motion, n: usize, samples: usize) -> Steady {
     steady
 }
 
-/// The bare rigid transform, one per point: `Feature::displace` on the cloud alone, without
+/// The bare rigid transform, one per point: `RigidFeature::displace` on the cloud alone, without
 /// the estimator's copy for an all-or-nothing update and its checks.
 fn dense_displace(m: &convergence::Motion, n: usize, samples: usize) -> Duration {
     let cloud = Layout::Cloud.feature(m);
@@ -807,7 +807,7 @@ fn dense_displace(m: &convergence::Motion, n: usize, samples: usize) -> Duration
         timed(|| cloud.displace(&mut moving, &motion).expect("displace"))
     });
     println!(
-        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (Feature::displace alone, per period)",
+        "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (RigidFeature::displace alone, per period)",
         n,
         "one rigid transform",
         "cloud",

@@ -54,8 +54,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let micros = started.elapsed().as_secs_f64() * 1e6 / repetitions as f64;
         let needs = match name {
-            "held-twist" => "features with `displace` (made of points); any robot",
-            "exact" => "features with `displace`; robots with `displacement`",
+            "held-twist" => "rigid features (`RigidFeature`: made of points); any robot",
+            "exact" => "rigid features; robots with `ExactKinematics`",
             "bdf4" => "any feature (Jacobian analytic or by differences); any robot; stiff-stable",
             _ => "any feature; any robot",
         };

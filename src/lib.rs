@@ -78,8 +78,8 @@ pub use vislink_arm::Arm;
 pub use vislink_closed_form::{ExactMotion, HeldTwist};
 pub use vislink_core::{
     Boundary, Camera, ComponentKind, CoreError, EstimateStatus, Estimator, EstimatorConfig,
-    Feature, FeatureSet, History, Integrator, Kinematics, MeasurementReport, Reconstructor, Scalar,
-    System, Twist, TwistMode,
+    ExactKinematics, Feature, FeatureSet, History, Integrator, Kinematics, MeasurementReport,
+    ObservableFeature, Reconstructor, RigidFeature, Scalar, System, Twist, TwistMode,
 };
 pub use vislink_features::InverseDepthCloud;
 pub use vislink_features::Points;

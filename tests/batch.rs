@@ -6,7 +6,7 @@ use crate::support::{self, ContractOnly, assert_close, matrix_exponential_motion
 use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
 use vislink::core::simd::{self, SimdPath};
-use vislink::core::{BlockLayout, FeatureKernels, se3_exp};
+use vislink::core::{BlockLayout, FeatureKernels, RigidFeature, se3_exp};
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
 use vislink::{
@@ -429,7 +429,7 @@ proptest! {
         }
         // Long moves (tau up to 3 s at up to 1 m/s) carry some points behind the camera.
         let motion = se3_exp(&Twist::from_array(twist), tau);
-        let features: [(&dyn FeatureKernels, &[f64]); 2] =
+        let features: [(&dyn RigidFeature, &[f64]); 2] =
             [(&points, &interleaved), (&cloud, &state)];
         for (feature, start) in features {
             let mut in_place = start.to_vec();

@@ -7,11 +7,11 @@ use crate::support::{self, assert_close, matrix_exponential_motion};
 use nalgebra::{Isometry3, Point3, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
-use vislink::core::{BlockLayout, SMALL_ANGLE};
+use vislink::core::{BlockLayout, Capability, SMALL_ANGLE};
 use vislink::tools::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics,
-    Points, Reconstructor, TwistMode,
+    Points, Reconstructor, RigidFeature, TwistMode,
 };
 use vislink_sim::convergence::{self, Motion, RunError};
 use vislink_sim::world::{World, configurations};
@@ -500,12 +500,19 @@ impl Feature for Polygon {
     ) -> Result<(), CoreError> {
         self.vertices.rate_jacobian(state, twist, out, scratch)
     }
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
+    }
+}
+
+/// A user's polygon moves as its vertices do.
+impl RigidFeature for Polygon {
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         self.vertices.displace(state, motion)
     }
 }
 
-/// The same polygon without `displace`: the closed-form solvers must refuse it by name.
+/// The same polygon without its rigid move: the closed-form solvers must refuse it by name.
 struct RatesOnlyPolygon(Polygon);
 
 impl Feature for RatesOnlyPolygon {
@@ -605,31 +612,49 @@ fn a_users_polygon_is_propagated_by_both_closed_forms() {
     );
     assert!((order - 1.0).abs() < 0.1);
 
-    // Without `displace`, the closed forms refuse the feature by its name.
+    // Without a rigid move, the closed forms refuse the feature by its name when the
+    // estimator is built, before any step.
     for scheme in ["exact", "held-twist"] {
-        let truth = convergence::truth(&turning).unwrap();
-        let mut est = estimator(
+        let err = Estimator::new(
             Box::new(RatesOnlyPolygon(Polygon::new(turning.world.camera, 4))),
             Box::new(turning.kinematics.clone()),
-            scheme,
-            4,
-            TwistMode::Varying,
-        );
-        est.initialize(0.0, &truth[0], &turning.start).unwrap();
-        let err = est.predict(&turning.inputs[0], turning.period).unwrap_err();
+            schemes::by_name(scheme).unwrap(),
+            EstimatorConfig::default(),
+        )
+        .err()
+        .expect("refused when built");
         assert!(
-            matches!(&err, CoreError::Unsupported { by, .. } if by == "rates-only polygon"),
+            matches!(
+                &err,
+                CoreError::MissingCapability { capability: Capability::RigidDisplacement, plugin, .. }
+                    if plugin == "feature `rates-only polygon`"
+            ),
             "{err}"
         );
         assert_eq!(
-            est.state(),
-            truth[0].as_slice(),
-            "a failed predict changes nothing"
+            err.to_string(),
+            format!(
+                "feature `rates-only polygon` does not offer exact rigid displacement \
+                 (implement `RigidFeature` and return it from `Feature::rigid`), which the \
+                 `{scheme}` scheme needs"
+            )
         );
     }
+    // The numerical schemes need only the rates: the same feature runs.
+    let truth = convergence::truth(&turning).unwrap();
+    let mut est = estimator(
+        Box::new(RatesOnlyPolygon(Polygon::new(turning.world.camera, 4))),
+        Box::new(turning.kinematics.clone()),
+        "rk4",
+        4,
+        TwistMode::Varying,
+    );
+    est.initialize(0.0, &truth[0], &turning.start).unwrap();
+    est.predict(&turning.inputs[0], turning.period).unwrap();
 }
 
-/// `exact` needs the robot's displacement: a robot without it is refused by name, while
+/// `exact` needs the robot's displacement: a robot without it is refused by name when the
+/// estimator is built, while
 /// `held-twist` (which only needs the twist) runs on it.
 #[test]
 fn exact_solver_refuses_a_robot_without_displacement() {
@@ -667,18 +692,19 @@ fn exact_solver_refuses_a_robot_without_displacement() {
     let s0 = state_of(&[Point3::new(0.2, 0.1, 4.0)]);
     let q0 = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
     let u = [0.1, 0.0, 0.3, 0.0, 0.2, 0.0];
-    let mut exact = estimator(
+    let err = Estimator::new(
         Box::new(Points::new(Camera::new(F).unwrap(), 1)),
         Box::new(robot.clone()),
-        "exact",
-        2,
-        TwistMode::Varying,
-    );
-    exact.initialize(0.0, &s0, &q0).unwrap();
-    let err = exact.predict(&u, 0.1).unwrap_err();
-    assert!(
-        matches!(&err, CoreError::Unsupported { by, .. } if by == "twist-only camera"),
-        "{err}"
+        schemes::by_name("exact").unwrap(),
+        EstimatorConfig::default(),
+    )
+    .err()
+    .expect("refused when built");
+    assert_eq!(
+        err.to_string(),
+        "robot `twist-only camera` does not offer the exact camera displacement (implement \
+         `ExactKinematics` and return it from `Kinematics::exact`), which the `exact` scheme \
+         needs"
     );
     let mut held = estimator(
         Box::new(Points::new(Camera::new(F).unwrap(), 1)),

@@ -8,7 +8,9 @@ use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use proptest::prelude::*;
 use std::ops::Range;
 use vislink::features::{EllipsePlane, EllipseQuadric};
-use vislink::{Camera, Feature, ImageMoments, PlanarEllipse, Plane, PlaneFit, Polygon, Twist};
+use vislink::{
+    Camera, Feature, ImageMoments, PlanarEllipse, Plane, PlaneFit, Polygon, RigidFeature, Twist,
+};
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-5;

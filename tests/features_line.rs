@@ -6,7 +6,7 @@ use crate::support::{self, assert_close, matrix_exponential_motion, moved_point,
 use nalgebra::{Isometry3, Point3, Vector3};
 use proptest::prelude::*;
 use vislink::features::image_line;
-use vislink::{Camera, Feature, PlanarLine, Plane, Twist};
+use vislink::{Camera, Feature, PlanarLine, Plane, RigidFeature, Twist};
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-4;

@@ -8,7 +8,7 @@ use crate::support::{
 use nalgebra::{Isometry3, Point3};
 use proptest::prelude::*;
 use vislink::core::finite_difference_jacobian;
-use vislink::{CameraPoints, Feature, Twist};
+use vislink::{CameraPoints, Feature, RigidFeature, Twist};
 
 const STEP: f64 = 1e-4;
 

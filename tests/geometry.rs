@@ -6,7 +6,9 @@ use crate::support::{self, assert_close, body_twist_fd, moved_point, visible_poi
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use vislink::core::{BlockLayout, log_coefficient, se3_exp, se3_log, twist_between};
-use vislink::{Camera, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist};
+use vislink::{
+    Camera, ExactKinematics, Feature, FreeCamera, Kinematics, Points, SuperScout, Twist,
+};
 
 const F: f64 = 800.0;
 const STEP: f64 = 1e-4;

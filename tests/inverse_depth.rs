@@ -6,8 +6,8 @@ use crate::support::alloc_counter::count_allocations;
 use crate::support::{self, assert_close, matrix_exponential_motion, unit_motion, visible_point};
 use nalgebra::Point3;
 use proptest::prelude::*;
-use vislink::core::FeatureKernels;
 use vislink::core::se3_exp;
+use vislink::core::{FeatureKernels, RigidFeature};
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
 use vislink::{

@@ -9,6 +9,7 @@ mod bad_input;
 mod batch;
 mod blackout;
 mod book_links;
+mod capabilities;
 mod closed_form;
 mod control_loop;
 mod convergence;

@@ -3,7 +3,7 @@
 
 use vislink::closed_form::ExactMotion;
 use vislink::core::simd::{self, SimdPath};
-use vislink::core::{FeatureKernels, Scalar, convert};
+use vislink::core::{RigidFeature, Scalar, convert};
 use vislink::features::PointCloud;
 use vislink::nalgebra::{Isometry3, Vector3};
 use vislink::{

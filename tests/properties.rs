@@ -6,6 +6,7 @@ use crate::support::{self, assert_close};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
+use vislink::RigidFeature;
 use vislink::tools::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FeatureSet, FreeCamera, Integrator, Kinematics,

@@ -130,9 +130,6 @@ impl Kinematics for TiltRail {
     fn camera_pose(&self, _: &[f64]) -> Result<Isometry3<f64>, CoreError> {
         Ok(Isometry3::identity())
     }
-    fn displacement(&self, _: &[f64], _: &[f64], _: f64) -> Result<Isometry3<f64>, CoreError> {
-        Ok(Isometry3::identity())
-    }
 }
 
 /// The rail with the trait's own `twist`.
@@ -162,9 +159,6 @@ impl Kinematics for DefaultTwist {
     }
     fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
         self.0.camera_pose(q)
-    }
-    fn displacement(&self, q: &[f64], u: &[f64], t: f64) -> Result<Isometry3<f64>, CoreError> {
-        self.0.displacement(q, u, t)
     }
 }
 

@@ -8,8 +8,8 @@ use vislink::nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
 };
 use vislink::{
-    ComponentKind, CoreError, Feature, FeatureContext, Integrator, Kinematics, ParamError,
-    Registry, Robot, Twist,
+    ComponentKind, CoreError, ExactKinematics, Feature, FeatureContext, Integrator, Kinematics,
+    ObservableFeature, ParamError, Registry, RigidFeature, Robot, Twist,
 };
 
 /// Ralston's RK3 (book: "Swapping integrators").
@@ -147,6 +147,13 @@ impl Kinematics for PanTiltBase {
         let centre = Vector3::new(q[0], q[1], self.h) + rotation * Vector3::new(0.0, 0.0, self.d);
         Ok(Isometry3::from_parts(Translation3::from(centre), rotation))
     }
+
+    fn exact(&self) -> Option<&dyn ExactKinematics> {
+        Some(self)
+    }
+}
+
+impl ExactKinematics for PanTiltBase {
     fn displacement(&self, q: &[f64], q_dot: &[f64], t: f64) -> Result<Isometry3<f64>, CoreError> {
         let mut end = [0.0; 5];
         self.advance(q, q_dot, t, &mut end)?;
@@ -218,17 +225,17 @@ impl Feature for InverseDepthPoint {
         ]);
         Ok(())
     }
-    fn observe(&self, points: &[Point3<f64>], s: &mut [f64]) -> Result<(), CoreError> {
-        let [p] = points else {
-            return Err(CoreError::DimensionMismatch {
-                what: "points",
-                expected: 1,
-                got: points.len(),
-            });
-        };
-        s.copy_from_slice(&[self.f * p.x / p.z, self.f * p.y / p.z, 1.0 / p.z]);
-        Ok(())
+
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
     }
+
+    fn observable(&self) -> Option<&dyn ObservableFeature> {
+        Some(self)
+    }
+}
+
+impl RigidFeature for InverseDepthPoint {
     fn displace(&self, s: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         let z = 1.0 / s[2];
         let p =
@@ -239,6 +246,20 @@ impl Feature for InverseDepthPoint {
                 depth: p.z,
             });
         }
+        s.copy_from_slice(&[self.f * p.x / p.z, self.f * p.y / p.z, 1.0 / p.z]);
+        Ok(())
+    }
+}
+
+impl ObservableFeature for InverseDepthPoint {
+    fn observe(&self, points: &[Point3<f64>], s: &mut [f64]) -> Result<(), CoreError> {
+        let [p] = points else {
+            return Err(CoreError::DimensionMismatch {
+                what: "points",
+                expected: 1,
+                got: points.len(),
+            });
+        };
         s.copy_from_slice(&[self.f * p.x / p.z, self.f * p.y / p.z, 1.0 / p.z]);
         Ok(())
     }

@@ -8,7 +8,7 @@ use crate::py_feature::{ErrorSlot, PyFeature, take_error};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use vislink_core::{CoreError, Feature, Twist};
+use vislink_core::{CoreError, Feature, RigidFeature, Twist};
 
 /// A small deterministic generator (SplitMix64) for the random twists: the check must give
 /// the same verdict on every run, and needs no statistical quality beyond spread.

@@ -6,7 +6,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
-use vislink_core::{ComponentKind, CoreError, Feature, Twist};
+use vislink_core::{ComponentKind, CoreError, Feature, RigidFeature, Twist, capability};
 
 /// Where a Python feature or robot keeps the exception of its last failed call, for the
 /// estimator to chain as the `__cause__` of the error it raises (the traceback kept).
@@ -284,16 +284,28 @@ impl Feature for PyFeature {
         })
     }
 
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim, state)?;
+        CoreError::check_len("interaction output", 6 * self.dim, out)?;
+        Python::attach(|py| self.interaction_into(py, state, out))
+    }
+
+    /// Rigid when the object has `displace(state, motion)`.
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        self.displace.as_ref().map(|_| self as &dyn RigidFeature)
+    }
+}
+
+/// The object's `displace(state, motion)`, `motion` a 4 × 4 homogeneous matrix.
+impl RigidFeature for PyFeature {
     fn displace(
         &self,
         state: &mut [f64],
         motion: &nalgebra::Isometry3<f64>,
     ) -> Result<(), CoreError> {
         let Some(displace) = &self.displace else {
-            return Err(CoreError::Unsupported {
-                what: "the exact rigid displacement (a `displace(state, motion)` method)",
-                by: self.name.clone(),
-            });
+            // Only a direct call reaches it: `rigid` offers the capability only with the method.
+            return capability::rigid(self, "a `displace(state, motion)` call").map(|_| ());
         };
         CoreError::check_len("state", self.dim, state)?;
         let m = motion.to_homogeneous();
@@ -312,12 +324,6 @@ impl Feature for PyFeature {
             state.copy_from_slice(&out);
             Ok(())
         })
-    }
-
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim, state)?;
-        CoreError::check_len("interaction output", 6 * self.dim, out)?;
-        Python::attach(|py| self.interaction_into(py, state, out))
     }
 }
 

@@ -9,8 +9,8 @@ pub mod command;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
-use vislink::core::BlockLayout;
-use vislink::{ComponentKind, CoreError, Feature, Twist};
+use vislink::core::{BlockLayout, capability};
+use vislink::{ComponentKind, CoreError, Feature, ObservableFeature, RigidFeature, Twist};
 
 /// A proptest configuration with a fixed seed (reproducible) and `cases` cases.
 pub fn config(cases: u32) -> Config {
@@ -323,10 +323,23 @@ impl<F: Feature> Feature for ContractOnly<F> {
     fn out_of_view(&self, state: &[f64]) -> Option<usize> {
         self.0.out_of_view(state)
     }
-    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
-        self.0.observe(points, state)
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        self.0.rigid().map(|_| self as &dyn RigidFeature)
     }
+    fn observable(&self) -> Option<&dyn ObservableFeature> {
+        self.0.observable().map(|_| self as &dyn ObservableFeature)
+    }
+}
+
+/// The member's rigid move alone: the one-pass moves are the trait's references.
+impl<F: Feature> RigidFeature for ContractOnly<F> {
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
-        self.0.displace(state, motion)
+        capability::rigid(&self.0, "a contract-only feature")?.displace(state, motion)
+    }
+}
+
+impl<F: Feature> ObservableFeature for ContractOnly<F> {
+    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+        capability::observable(&self.0, "a contract-only feature")?.observe(points, state)
     }
 }

@@ -7,7 +7,7 @@ use crate::{CliError, Context, write_error};
 use std::io::Write;
 use std::path::Path;
 use vislink_core::text::{ShortNumber, quote};
-use vislink_core::{Feature, TwistMode};
+use vislink_core::{Feature, TwistMode, capability};
 use vislink_sim::SimError;
 use vislink_sim::convergence::{Motion, strong_superscout_motion};
 use vislink_sim::feature_convergence::{self, FeatureOrderRow};
@@ -60,8 +60,11 @@ pub(crate) fn command(
     };
     let motion = strong_superscout_motion()?;
     let build = || feature(&motion, &args.feature, args.points, context);
-    let name = build()?.name();
-    let noun = build()?.part_noun();
+    let built = build()?;
+    // Its truth is observed from the motion's landmarks: refused before any run without it.
+    capability::observable(built.as_ref(), "`vislink convergence` (its truth)")
+        .map_err(SimError::from)?;
+    let (name, noun) = (built.name(), built.part_noun());
     let mut text = format!(
         "Convergence of `{}` ({}) through {} periods of Ts = {} s without image (the strong \
          Super-Scout motion):\n\n| scheme | N | max error | order |\n|---|---|---|---|\n",

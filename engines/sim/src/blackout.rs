@@ -31,6 +31,7 @@
 
 use crate::SimError;
 use crate::feature_convergence;
+use crate::reconstruct::TRUTH;
 use crate::scenario::Scenario;
 use crate::simulate;
 use vislink_core::text::{ShortNumber, quote};
@@ -413,7 +414,7 @@ fn scheme_blackout(
 
 /// The scenario's registered `[reconstruct]` feature (a plug-in's, `points`, ...) run by the
 /// scheme `name` over the motion from its exact value at the last image, seen from the
-/// target's points: its largest error per blackout length (NaN past a failure). Empty
+/// target's points (an [`ObservableFeature`](vislink_core::ObservableFeature)): its largest error per blackout length (NaN past a failure). Empty
 /// without such a feature.
 fn feature_blackout(
     scenario: &Scenario,
@@ -435,7 +436,8 @@ fn feature_blackout(
         period: scenario.period,
     };
     let points = reconstruct.world.landmarks.len();
-    let truth = feature_convergence::truth(&exact, feature.as_ref(), points)?;
+    let observable = vislink_core::capability::observable(feature.as_ref(), TRUTH)?;
+    let truth = feature_convergence::truth(&exact, observable, points)?;
     let (errors, _) = feature_convergence::errors(
         &exact,
         &truth,

@@ -3,7 +3,7 @@
 //! empirical order of a scheme by halving the sub-step (math §7.5).
 //!
 //! The truth at every control instant is the feature's state seen from the motion's
-//! landmarks in the camera frame ([`Feature::observe`]), the robot moved exactly. With
+//! landmarks in the camera frame ([`ObservableFeature::observe`]), the robot moved exactly. With
 //! `e(N) = max_k ‖ψ_k − ψ̃_k‖` over the feature's measured components (pixels, for image
 //! positions), the order between `N` and `2N` sub-steps is `log2(e(N) / e(2N))`.
 //!
@@ -30,7 +30,8 @@ use crate::convergence::Motion;
 use crate::world::configurations;
 use nalgebra::Point3;
 use vislink_core::{
-    ComponentKind, Estimator, EstimatorConfig, Feature, Integrator, Reconstructor, TwistMode,
+    ComponentKind, Estimator, EstimatorConfig, Feature, Integrator, ObservableFeature,
+    Reconstructor, TwistMode, capability,
 };
 
 /// One row of a feature's convergence study.
@@ -52,10 +53,10 @@ pub type FeatureBuild<'a> = dyn Fn() -> Result<Box<dyn Feature>, SimError> + 'a;
 ///
 /// # Errors
 /// `points` more than the motion's landmarks; the feature's own refusal of the points (its
-/// `observe`, e.g. a feature that cannot be observed from 3D points); a robot error.
+/// [`observe`](ObservableFeature::observe)); a robot error.
 pub fn truth(
     motion: &Motion,
-    feature: &dyn Feature,
+    feature: &dyn ObservableFeature,
     points: usize,
 ) -> Result<Vec<Vec<f64>>, SimError> {
     let landmarks = motion.world.landmarks.get(..points).ok_or_else(|| {
@@ -142,9 +143,10 @@ fn run(
 /// the empirical orders between consecutive rows.
 ///
 /// # Errors
-/// Fewer than two sub-step counts, a zero; the truth's errors ([`truth`]); any error of a
-/// run (a scheme that needs what the feature does not give, e.g. `exact` and a feature
-/// without `displace`).
+/// Fewer than two sub-step counts, a zero; a feature that is not an [`ObservableFeature`]
+/// (refused before any run, naming the capability); the truth's errors ([`truth`]); any
+/// error of a run (a closed-form scheme and a feature or a robot without what its flow
+/// needs, refused when the run's estimator is built).
 pub fn study<E: Into<SimError>>(
     motion: &Motion,
     feature: &FeatureBuild<'_>,
@@ -158,7 +160,9 @@ pub fn study<E: Into<SimError>>(
             "need at least two positive sub-step counts, got {substeps:?}"
         )));
     }
-    let truth = truth(motion, feature()?.as_ref(), points)?;
+    let built = feature()?;
+    let observable = capability::observable(built.as_ref(), "the convergence study's truth")?;
+    let truth = truth(motion, observable, points)?;
     let mut rows: Vec<FeatureOrderRow> = Vec::with_capacity(substeps.len());
     for &n in substeps {
         let scheme = make_scheme().map_err(Into::into)?;

@@ -21,7 +21,7 @@
 //!   the error of that polygon with respect to the true ellipse (area, centre) is measured
 //!   too, to show how much of a moment error is the polygon's and not the scheme's;
 //! - **a registered feature** (a plug-in's, or a built-in such as `points`): its truth is
-//!   the feature seen from the target's contour points ([`Feature::observe`]); its error is
+//!   the feature seen from the target's contour points ([`ObservableFeature::observe`](vislink_core::ObservableFeature::observe)); its error is
 //!   `|ψ_i − ψ̃_i|` per component, standard deviation and maximum over the steps without
 //!   image ([`FeatureMetrics`]).
 
@@ -32,7 +32,13 @@ use crate::metrics::{
 use crate::world::World;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use std::sync::Arc;
-use vislink_core::{Estimator, EstimatorConfig, Feature, Integrator, Kinematics, Reconstructor};
+use vislink_core::{
+    Estimator, EstimatorConfig, Feature, Integrator, Kinematics, Reconstructor, capability,
+};
+
+/// What needs a registered feature's observation from points: the truth and the image noise
+/// of a simulation (checked when the tracker is built).
+pub(crate) const TRUTH: &str = "a simulation's truth of its `[reconstruct]` feature";
 use vislink_features::{EllipseQuadric, PlanarEllipse, PlaneFit, PolygonMoments};
 
 /// Which feature is reconstructed alongside the points.
@@ -200,7 +206,8 @@ pub(crate) struct Tracker {
 
 /// The image noise of a registered feature: each of its points moved in its own depth plane
 /// so that its image moves by a Gaussian `σ` pixels per axis, and the feature observed from
-/// the moved points. Exact for any feature that [`Feature::observe`]s from points (a point's
+/// the moved points. Exact for any feature that observes from points
+/// ([`ObservableFeature`](vislink_core::ObservableFeature)) (a point's
 /// `X = f x / z` moves by `σ n` exactly), so a segment's ends, a cloud's points or a plug-in's
 /// own points are perturbed alike.
 struct ImageNoise {
@@ -227,7 +234,7 @@ impl ImageNoise {
             self.points
                 .push(Point3::new(p.x + scale * dx, p.y + scale * dy, p.z));
         }
-        feature.observe(&self.points, &mut self.state)
+        capability::observable(feature, TRUTH)?.observe(&self.points, &mut self.state)
     }
 }
 
@@ -257,6 +264,7 @@ impl Tracker {
                 let f = reconstruct.feature.clone().ok_or_else(|| {
                     SimError::InvalidTarget(format!("the feature `{name}` was not built"))
                 })?;
+                capability::observable(f.as_ref(), TRUTH)?;
                 (Box::new(f), None, None)
             }
         };
@@ -307,8 +315,7 @@ impl Tracker {
                         .iter()
                         .map(|p| world_to_camera.transform_point(p)),
                 );
-                self.estimator
-                    .feature()
+                capability::observable(self.estimator.feature(), TRUTH)?
                     .observe(&self.camera_points, &mut self.truth)?;
                 return Ok(());
             }

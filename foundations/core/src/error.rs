@@ -66,6 +66,17 @@ pub enum CoreError {
         /// The feature, robot or system that cannot do it.
         by: String,
     },
+    /// A plug-in lacks a [capability](crate::capability) that a scheme or a tool needs: found
+    /// when the scheme or the tool is built, never in the middle of a run.
+    #[error("{plugin} does not offer {capability}, which {needed_by} needs")]
+    MissingCapability {
+        /// The capability.
+        capability: crate::capability::Capability,
+        /// The plug-in, with its kind: "feature `segment`", "robot `rail`".
+        plugin: String,
+        /// What needs it: "the `exact` scheme".
+        needed_by: String,
+    },
     /// The estimator was asked to predict before it was given an initial state.
     #[error("the estimator has no state yet: call `initialize` first")]
     NotInitialized,

@@ -3,6 +3,7 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
+use crate::capability;
 use crate::kernels::{self, PeriodEnd};
 use crate::{
     Boundary, ComponentKind, CoreError, Feature, FeatureSystem, Integrator, Kinematics, Scalar,
@@ -219,7 +220,10 @@ impl<T: Scalar> Estimator<T> {
     /// ```
     ///
     /// # Errors
-    /// [`CoreError::ZeroSubsteps`] if `config.substeps == 0`.
+    /// [`CoreError::ZeroSubsteps`] if `config.substeps == 0`;
+    /// [`CoreError::MissingCapability`] for a closed-form scheme
+    /// ([`Integrator::rigid_flow`]) on a feature or a robot that lacks what its flow needs
+    /// ([`capability::check_flow`]).
     pub fn with_precision(
         feature: Box<dyn Feature<T>>,
         kinematics: Box<dyn Kinematics<T>>,
@@ -228,6 +232,10 @@ impl<T: Scalar> Estimator<T> {
     ) -> Result<Self, CoreError> {
         if config.substeps == 0 {
             return Err(CoreError::ZeroSubsteps);
+        }
+        if let Some(kind) = integrator.rigid_flow() {
+            let needed_by = format!("the `{}` scheme", integrator.name());
+            capability::check_flow(kind, feature.as_ref(), kinematics.as_ref(), &needed_by)?;
         }
         let dim = feature.dim();
         integrator.prepare(dim);

@@ -3,9 +3,9 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
+use crate::capability::{ObservableFeature, RigidFeature};
 use crate::kernels::FeatureKernels;
 use crate::{CoreError, Scalar, Twist};
-use nalgebra::{Isometry3, Point3};
 
 /// Whether a state component is measured in the image or hidden (integrated only).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -229,35 +229,24 @@ pub trait Feature<T: Scalar = f64>: Send + Sync {
             });
     }
 
-    /// The feature's state seen from `points`, the camera-frame positions (metres) of the
-    /// points that make up its target (a point's own position, a contour's points): what a
-    /// simulation's exact world gives as the truth of a feature reconstructed alongside.
-    /// Features made of points implement it; default: unsupported.
-    fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
-        let _ = (points, state);
-        Err(CoreError::Unsupported {
-            what: "the state seen from camera-frame points",
-            by: self.name(),
-        })
+    /// The feature's exact rigid move ([`RigidFeature`]), if it offers one: what the
+    /// closed-form schemes need, asked once when their estimator is built. A feature that
+    /// implements [`RigidFeature`] returns `Some(self)`. Default: `None`.
+    fn rigid(&self) -> Option<&dyn RigidFeature<T>> {
+        None
     }
 
-    /// Moves the state exactly under a rigid displacement of the camera: `motion` is the new
-    /// camera pose in the old camera frame (`T_wc(new) = T_wc(old) · motion`), so a fixed
-    /// point moves as `p_new = motion⁻¹ p_old`.
-    ///
-    /// This is what the closed-form solvers use; features made of points (an ellipse's
-    /// contour, a polygon) implement it through their points. Default: unsupported.
-    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
-        let _ = (state, motion);
-        Err(CoreError::Unsupported {
-            what: "exact rigid displacement",
-            by: self.name(),
-        })
+    /// The feature's observation from camera-frame points ([`ObservableFeature`]), if it
+    /// offers one: what a simulation's truth, its image noise and a feature's convergence
+    /// study need, asked once when they are built. A feature that implements
+    /// [`ObservableFeature`] returns `Some(self)`. Default: `None`.
+    fn observable(&self) -> Option<&dyn ObservableFeature<T>> {
+        None
     }
 
     /// The feature's fused kernels, if it offers any ([`FeatureKernels`]): rates piece by
-    /// piece of a separable state, rigid moves by a whole period's motions in one pass, the
-    /// end state's check in the same pass. Schemes and the estimator use them through the
+    /// piece of a separable state, the state's check and its view test in one pass (the
+    /// fused rigid moves are [`RigidFeature`]'s). Schemes and the estimator use them through the
     /// functions of [`kernels`](crate::kernels), which fall back to the contract methods
     /// above. A feature that implements [`FeatureKernels`] returns `Some(self)`. Default:
     /// `None`.
@@ -464,11 +453,11 @@ macro_rules! forward_feature {
             fn image_points(&self, state: &[T], visit: &mut dyn FnMut(usize, T, T)) {
                 (**self).image_points(state, visit)
             }
-            fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
-                (**self).observe(points, state)
+            fn rigid(&self) -> Option<&dyn RigidFeature<T>> {
+                (**self).rigid()
             }
-            fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
-                (**self).displace(state, motion)
+            fn observable(&self) -> Option<&dyn ObservableFeature<T>> {
+                (**self).observable()
             }
             fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
                 (**self).kernels()

@@ -3,6 +3,7 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
+use crate::capability::{self, RigidFeature};
 use crate::{BlockLayout, ComponentKind, CoreError, Feature, Scalar, Twist};
 use nalgebra::Isometry3;
 
@@ -211,11 +212,24 @@ impl<T: Scalar> Feature<T> for FeatureSet<T> {
         })
     }
 
+    /// Rigid when every member is.
+    fn rigid(&self) -> Option<&dyn RigidFeature<T>> {
+        self.members
+            .iter()
+            .all(|m| m.rigid().is_some())
+            .then_some(self as &dyn RigidFeature<T>)
+    }
+}
+
+/// Every member moved by its own rigid move ([`Feature::rigid`] is `Some` only when every
+/// member has one).
+impl<T: Scalar> RigidFeature<T> for FeatureSet<T> {
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim, state)?;
         for (k, m) in self.members.iter().enumerate() {
             let r = self.range(k);
-            m.displace(&mut state[r], motion)?;
+            capability::rigid(m.as_ref(), "a rigid move of its set")?
+                .displace(&mut state[r], motion)?;
         }
         Ok(())
     }

@@ -4,7 +4,7 @@
 use crate::prelude::*;
 
 use crate::kernels::IntegratorKernels;
-use crate::{CoreError, Scalar, System};
+use crate::{CoreError, Flow, Scalar, System};
 
 /// What happened at a control-period boundary, as the [`Estimator`](crate::Estimator) tells
 /// an integrator before the first sub-step of each period.
@@ -95,6 +95,15 @@ pub trait Integrator<T: Scalar = f64>: Send {
         psi: &mut [T],
     ) -> Result<(), CoreError>;
 
+    /// The rigid flow the scheme moves the state by, if it is a closed-form solver: the
+    /// [`Estimator`](crate::Estimator) then checks, when it is built, that the feature and
+    /// the robot offer what that flow needs ([`capability::check_flow`](crate::capability::check_flow)),
+    /// and refuses them by name otherwise. Default: `None` (a numerical scheme, which only
+    /// evaluates rates).
+    fn rigid_flow(&self) -> Option<Flow> {
+        None
+    }
+
     /// A local error estimate of the last step, if the scheme gives one (e.g. ABM4's
     /// predictor-corrector difference, Milne's device). Default: `None`.
     fn local_error_estimate(&self) -> Option<f64> {
@@ -136,6 +145,9 @@ impl<T: Scalar, I: Integrator<T> + ?Sized> Integrator<T> for Box<I> {
         psi: &mut [T],
     ) -> Result<(), CoreError> {
         (**self).step(system, t, h, psi)
+    }
+    fn rigid_flow(&self) -> Option<Flow> {
+        (**self).rigid_flow()
     }
     fn local_error_estimate(&self) -> Option<f64> {
         (**self).local_error_estimate()

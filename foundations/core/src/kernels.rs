@@ -10,7 +10,9 @@
 //!
 //! - [`FeatureKernels`], offered by a feature through [`Feature::kernels`];
 //! - [`SystemKernels`], offered by a system through [`System::kernels`];
-//! - [`IntegratorKernels`], offered by a scheme through [`Integrator::kernels`].
+//! - [`IntegratorKernels`], offered by a scheme through [`Integrator::kernels`];
+//! - and a rigid feature's moves by a sequence of motions, the provided methods of its
+//!   capability [`RigidFeature`].
 //!
 //! Every provided method of these traits is the reference composition of contract calls,
 //! and an override must give the same numbers and the same first error, bit for bit (the
@@ -22,7 +24,7 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::{CoreError, Feature, Flow, Integrator, Scalar, System, Twist};
+use crate::{CoreError, Feature, Flow, Integrator, RigidFeature, Scalar, System, Twist};
 use nalgebra::Isometry3;
 
 /// What a control period's last operation knows of the state it wrote: returned by
@@ -120,45 +122,6 @@ pub trait FeatureKernels<T: Scalar = f64>: Feature<T> {
     /// error, the same component. Default: the two calls.
     fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         check_then_view(self, state)
-    }
-
-    /// [`displace`](Feature::displace) out of place: `out` becomes `state` moved by
-    /// `motion` (equal lengths), in one pass. The result, and the error if any, equal
-    /// copying then displacing. Default: exactly the copy and the displacement.
-    fn displace_from(
-        &self,
-        state: &[T],
-        out: &mut [T],
-        motion: &Isometry3<T>,
-    ) -> Result<(), CoreError> {
-        copy_then_displace(self, state, out, motion)
-    }
-
-    /// The sub-steps of the exact solver over one period: `out` becomes `state` moved by
-    /// `motions[0]`, then by `motions[1]`, and so on, each piece of the state moved by every
-    /// motion while it is in cache. The result, and the error if any, equal
-    /// [`displace_stepwise`]'s. Default: [`displace_stepwise`].
-    fn displace_sequence(
-        &self,
-        state: &[T],
-        out: &mut [T],
-        motions: &[Isometry3<T>],
-    ) -> Result<(), CoreError> {
-        displace_stepwise(self, state, out, motions)
-    }
-
-    /// [`displace_sequence`](FeatureKernels::displace_sequence), then the end state's
-    /// [`check_state_in_view`](FeatureKernels::check_state_in_view), the checks made in the
-    /// same pass as the last moves: its result, and the error of either. Default: the two
-    /// calls.
-    fn displace_sequence_in_view(
-        &self,
-        state: &[T],
-        out: &mut [T],
-        motions: &[Isometry3<T>],
-    ) -> Result<Option<usize>, CoreError> {
-        self.displace_sequence(state, out, motions)?;
-        self.check_state_in_view(out)
     }
 }
 
@@ -311,43 +274,6 @@ pub fn check_state_in_view<T: Scalar, F: Feature<T> + ?Sized>(
     }
 }
 
-/// [`FeatureKernels::displace_from`] when the feature offers kernels, else a copy and
-/// [`Feature::displace`].
-///
-/// # Errors
-/// Unequal lengths, or the displacement's error.
-pub fn displace_from<T: Scalar, F: Feature<T> + ?Sized>(
-    feature: &F,
-    state: &[T],
-    out: &mut [T],
-    motion: &Isometry3<T>,
-) -> Result<(), CoreError> {
-    match feature.kernels() {
-        Some(kernels) => kernels.displace_from(state, out, motion),
-        None => copy_then_displace(feature, state, out, motion),
-    }
-}
-
-/// [`FeatureKernels::displace_sequence_in_view`] when the feature offers kernels, else
-/// [`displace_stepwise`] then [`check_state_in_view`].
-///
-/// # Errors
-/// The first failing displacement's error, or the end state's.
-pub fn displace_sequence_in_view<T: Scalar, F: Feature<T> + ?Sized>(
-    feature: &F,
-    state: &[T],
-    out: &mut [T],
-    motions: &[Isometry3<T>],
-) -> Result<Option<usize>, CoreError> {
-    match feature.kernels() {
-        Some(kernels) => kernels.displace_sequence_in_view(state, out, motions),
-        None => {
-            displace_stepwise(feature, state, out, motions)?;
-            check_then_view(feature, out)
-        }
-    }
-}
-
 /// The feature's independent block length ([`FeatureKernels::independent_block_len`]), or
 /// `None` for a feature without kernels.
 pub fn feature_block_len<T: Scalar, F: Feature<T> + ?Sized>(feature: &F) -> Option<usize> {
@@ -449,13 +375,13 @@ pub fn step_period<T: Scalar, I: Integrator<T> + ?Sized>(
     }
 }
 
-/// The reference of [`FeatureKernels::displace_sequence`]: `out` becomes `state` moved by
-/// each motion in turn, one [`displace_from`] then one [`Feature::displace`] per further
-/// motion (with no motion, a copy).
+/// The reference of [`RigidFeature::displace_sequence`]: `out` becomes `state` moved by
+/// each motion in turn, one [`RigidFeature::displace_from`] then one
+/// [`RigidFeature::displace`] per further motion (with no motion, a copy).
 ///
 /// # Errors
 /// Unequal lengths, or the first failing displacement's error.
-pub fn displace_stepwise<T: Scalar, F: Feature<T> + ?Sized>(
+pub fn displace_stepwise<T: Scalar, F: RigidFeature<T> + ?Sized>(
     feature: &F,
     state: &[T],
     out: &mut [T],
@@ -466,7 +392,7 @@ pub fn displace_stepwise<T: Scalar, F: Feature<T> + ?Sized>(
         out.copy_from_slice(state);
         return Ok(());
     };
-    displace_from(feature, state, out, first)?;
+    feature.displace_from(state, out, first)?;
     for motion in rest {
         feature.displace(out, motion)?;
     }
@@ -567,17 +493,6 @@ fn check_then_view<T: Scalar, F: Feature<T> + ?Sized>(
 ) -> Result<Option<usize>, CoreError> {
     feature.check_state(state)?;
     Ok(feature.out_of_view(state))
-}
-
-fn copy_then_displace<T: Scalar, F: Feature<T> + ?Sized>(
-    feature: &F,
-    state: &[T],
-    out: &mut [T],
-    motion: &Isometry3<T>,
-) -> Result<(), CoreError> {
-    CoreError::check_len("displaced state", state.len(), out)?;
-    out.copy_from_slice(state);
-    feature.displace(out, motion)
 }
 
 fn copy_then_flow<T: Scalar, S: System<T> + ?Sized>(

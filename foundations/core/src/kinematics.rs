@@ -3,12 +3,14 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
+use crate::capability::ExactKinematics;
 use crate::{CoreError, Scalar, Twist};
 use nalgebra::Isometry3;
 
 /// One robot: maps its held inputs `q_dot` to the camera twist through its Jacobian
 /// `v_c = J(q) q_dot`, advances its configuration `q` under held inputs, and gives the
-/// camera's pose and, where it can, the camera's exact displacement under held inputs.
+/// camera's pose and, where it can, the camera's exact displacement under held inputs (the
+/// [`ExactKinematics`] capability, returned by [`exact`](Kinematics::exact)).
 ///
 /// The trait is object-safe and writes into caller-owned buffers.
 ///
@@ -20,7 +22,7 @@ use nalgebra::Isometry3;
 ///
 /// ```
 /// use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-/// use vislink_core::{CoreError, Kinematics, Twist, check_twist};
+/// use vislink_core::{CoreError, ExactKinematics, Kinematics, Twist, check_twist};
 ///
 /// struct Rail;
 ///
@@ -42,6 +44,11 @@ use nalgebra::Isometry3;
 ///     fn camera_pose(&self, q: &[f64]) -> Result<Isometry3<f64>, CoreError> {
 ///         Ok(Isometry3::from_parts(Translation3::new(0.0, 0.0, q[0]), UnitQuaternion::identity()))
 ///     }
+///     // The `exact` scheme needs the exact displacement: the rail offers it.
+///     fn exact(&self) -> Option<&dyn ExactKinematics> { Some(self) }
+/// }
+///
+/// impl ExactKinematics for Rail {
 ///     fn displacement(&self, _q: &[f64], q_dot: &[f64], tau: f64) -> Result<Isometry3<f64>, CoreError> {
 ///         Ok(Isometry3::translation(0.0, 0.0, q_dot[0] * tau))
 ///     }
@@ -53,6 +60,9 @@ use nalgebra::Isometry3;
 /// assert_eq!(q[0], 2.0);
 /// assert_eq!(robot.twist(&q, &[0.5])?, Twist::from_array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0]));
 /// check_twist(robot.as_ref(), &q, &[0.5], 1e-15)?;
+/// let exact = vislink_core::capability::exact(robot.as_ref(), "the `exact` scheme")?;
+/// let d = exact.displacement(&q, &[0.5], 2.0)?;
+/// assert_eq!(d.translation.z, 1.0);
 /// # Ok::<(), CoreError>(())
 /// ```
 pub trait Kinematics<T: Scalar = f64>: Send + Sync {
@@ -149,18 +159,11 @@ pub trait Kinematics<T: Scalar = f64>: Send + Sync {
     /// the optical centre.
     fn camera_pose(&self, q: &[T]) -> Result<Isometry3<T>, CoreError>;
 
-    /// The exact camera displacement over `tau` seconds from configuration `q` under the held
-    /// inputs `q_dot`: the camera pose at `t + τ` expressed in the camera frame at `t`,
-    /// `D = T_wc(q(t))⁻¹ T_wc(q(t + τ))`. A fixed point moves as `p_new = D⁻¹ p_old`.
-    ///
-    /// Robots that cannot give it leave the default, which reports it unsupported; the
-    /// `exact` solver then refuses them by name.
-    fn displacement(&self, q: &[T], q_dot: &[T], tau: T) -> Result<Isometry3<T>, CoreError> {
-        let _ = (q, q_dot, tau);
-        Err(CoreError::Unsupported {
-            what: "exact camera displacement",
-            by: self.name(),
-        })
+    /// The robot's exact camera displacement under held inputs ([`ExactKinematics`]), if it
+    /// gives one: what the `exact` scheme needs, asked once when its estimator is built. A
+    /// robot that implements [`ExactKinematics`] returns `Some(self)`. Default: `None`.
+    fn exact(&self) -> Option<&dyn ExactKinematics<T>> {
+        None
     }
 }
 
@@ -212,13 +215,8 @@ macro_rules! forward_kinematics {
             fn camera_pose(&self, q: &[T]) -> Result<Isometry3<T>, CoreError> {
                 (**self).camera_pose(q)
             }
-            fn displacement(
-                &self,
-                q: &[T],
-                q_dot: &[T],
-                tau: T,
-            ) -> Result<Isometry3<T>, CoreError> {
-                (**self).displacement(q, q_dot, tau)
+            fn exact(&self) -> Option<&dyn ExactKinematics<T>> {
+                (**self).exact()
             }
         }
     };

@@ -9,6 +9,8 @@
 //! - [`Twist`] (the camera's body twist) and [`Camera`] (pinhole, pixels);
 //! - the three traits: [`Feature`] (a visual primitive and its state), [`Kinematics`] (a robot
 //!   carrying the camera) and [`Integrator`] (a scheme);
+//! - the [capabilities](capability) that some schemes and tools need beyond them, said in the
+//!   types: [`RigidFeature`], [`ObservableFeature`], [`ExactKinematics`];
 //! - the generic system `ψ_dot = φ(ψ, t)` ([`System`]) and its feature form
 //!   ([`FeatureSystem`]);
 //! - a fixed-capacity [`History`] for multistep schemes;
@@ -48,6 +50,7 @@ mod prelude {
 }
 
 mod camera;
+pub mod capability;
 mod error;
 mod estimator;
 mod feature;
@@ -65,6 +68,7 @@ pub mod text;
 mod twist;
 
 pub use camera::{Camera, ImageView};
+pub use capability::{Capability, ExactKinematics, ObservableFeature, RigidFeature};
 pub use error::CoreError;
 pub use estimator::{EstimateStatus, Estimator, EstimatorConfig, SubStep, SubStepObserver};
 pub use feature::{

@@ -3,7 +3,8 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::kernels::{self, FeatureKernels, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
+use crate::capability::{self, ExactKinematics, RigidFeature};
+use crate::kernels::{FeatureKernels, PeriodEnd, StageRates, SystemKernels, flow_stepwise};
 use crate::{BlockLayout, CoreError, Feature, Kinematics, Scalar, Twist, se3_exp};
 use core::sync::atomic::{AtomicUsize, Ordering};
 use nalgebra::Isometry3;
@@ -99,7 +100,9 @@ pub trait System<T: Scalar = f64> {
     }
 
     /// Moves `psi` from `t` to `t + h` by an exact rigid flow, for the closed-form solvers.
-    /// Default: unsupported (a plain ODE has no camera).
+    /// Default: unsupported (a plain ODE has no camera). A [`FeatureSystem`] flows a
+    /// [`RigidFeature`] (and, for [`Flow::ExactMotion`], on an [`ExactKinematics`]): the
+    /// estimator checks both when it is built ([`capability::check_flow`]).
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [T]) -> Result<(), CoreError> {
         let _ = (kind, t, h, psi);
         Err(CoreError::Unsupported {
@@ -253,6 +256,10 @@ pub struct FeatureSystem<'a, T: Scalar = f64> {
     feature: &'a dyn Feature<T>,
     /// The feature's kernels, looked up once ([`Feature::kernels`]).
     feature_kernels: Option<&'a dyn FeatureKernels<T>>,
+    /// The feature's rigid move, looked up once ([`Feature::rigid`]).
+    rigid: Option<&'a dyn RigidFeature<T>>,
+    /// The robot's exact displacement, looked up once ([`Kinematics::exact`]).
+    exact: Option<&'a dyn ExactKinematics<T>>,
     /// Their independent block length, unless the consistency check is on (it needs whole
     /// evaluations).
     block_len: Option<usize>,
@@ -316,6 +323,8 @@ impl<'a, T: Scalar> FeatureSystem<'a, T> {
         Ok(FeatureSystem {
             feature,
             feature_kernels,
+            rigid: feature.rigid(),
+            exact: kinematics.exact(),
             block_len,
             kinematics,
             start_configuration,
@@ -387,11 +396,22 @@ impl<'a, T: Scalar> FeatureSystem<'a, T> {
         Ok(match kind {
             Flow::HeldTwist => se3_exp(&self.twist_at(t)?, T::of(h)),
             Flow::ExactMotion => {
+                let exact = match self.exact {
+                    Some(exact) => exact,
+                    None => capability::exact(self.kinematics, "the exact-motion flow")?,
+                };
                 self.advance_configuration(t)?;
-                self.kinematics
-                    .displacement(&self.scratch.configuration, self.inputs, T::of(h))?
+                exact.displacement(&self.scratch.configuration, self.inputs, T::of(h))?
             }
         })
+    }
+
+    /// The feature's rigid move, or the error naming the capability it lacks.
+    fn rigid(&self) -> Result<&'a dyn RigidFeature<T>, CoreError> {
+        match self.rigid {
+            Some(rigid) => Ok(rigid),
+            None => capability::rigid(self.feature, "a closed-form flow"),
+        }
     }
 
     fn advance_configuration(&mut self, t: f64) -> Result<(), CoreError> {
@@ -437,8 +457,9 @@ impl<T: Scalar> System<T> for FeatureSystem<'_, T> {
     }
 
     fn flow(&mut self, kind: Flow, t: f64, h: f64, psi: &mut [T]) -> Result<(), CoreError> {
+        let rigid = self.rigid()?;
         let motion = self.motion(kind, t, h)?;
-        self.feature.displace(psi, &motion)
+        rigid.displace(psi, &motion)
     }
 
     /// Always offered: the rates piece by piece when the feature is separable, and the
@@ -499,7 +520,7 @@ impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
         Some(self)
     }
 
-    /// Through [`kernels::displace_from`]: one pass over the state.
+    /// Through [`RigidFeature::displace_from`]: one pass over the state.
     fn flow_from(
         &mut self,
         kind: Flow,
@@ -508,12 +529,13 @@ impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
         from: &[T],
         psi: &mut [T],
     ) -> Result<(), CoreError> {
+        let rigid = self.rigid()?;
         let motion = self.motion(kind, t, h)?;
-        kernels::displace_from(self.feature, from, psi, &motion)
+        rigid.displace_from(from, psi, &motion)
     }
 
     /// The period's motions computed first (up to [`FLOW_PERIOD_SUBSTEPS`] sub-steps; beyond,
-    /// [`flow_stepwise`]), then [`kernels::displace_sequence_in_view`]: for point features,
+    /// [`flow_stepwise`]), then [`RigidFeature::displace_sequence_in_view`]: for point features,
     /// one pass over the state per period, the end state's check included (returned as
     /// [`PeriodEnd::Checked`]). If anything fails, the period is flowed again stepwise (from
     /// the unchanged `from`), so that the error is the stepwise one.
@@ -544,7 +566,8 @@ impl<T: Scalar> SystemKernels<T> for FeatureSystem<'_, T> {
             ti += h;
         }
         let fused = fused.and_then(|()| {
-            kernels::displace_sequence_in_view(self.feature, from, psi, &self.scratch.motions)
+            self.rigid()?
+                .displace_sequence_in_view(from, psi, &self.scratch.motions)
         });
         match fused {
             Ok(out_of_view) => Ok(PeriodEnd::Checked { out_of_view }),

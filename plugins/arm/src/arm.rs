@@ -3,7 +3,7 @@
 use crate::ArmError;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::FRAC_PI_2;
-use vislink_core::{CoreError, Kinematics, Twist};
+use vislink_core::{CoreError, ExactKinematics, Kinematics, Twist};
 
 /// Tolerance on `|q| − 1` for the unit quaternions of the base pose and the camera mount.
 const UNIT_TOLERANCE: f64 = 1e-9;
@@ -135,7 +135,7 @@ impl DhJoint {
 ///
 /// [`jacobian`](Kinematics::jacobian), [`twist`](Kinematics::twist),
 /// [`advance`](Kinematics::advance), [`camera_pose`](Kinematics::camera_pose) and
-/// [`displacement`](Kinematics::displacement) work in place on the stored chain and
+/// [`displacement`](ExactKinematics::displacement) work in place on the stored chain and
 /// allocate nothing.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arm {
@@ -388,6 +388,12 @@ impl Kinematics for Arm {
         Ok(self.base * self.flange(|i| q[i]) * self.hand_to_camera)
     }
 
+    fn exact(&self) -> Option<&dyn ExactKinematics> {
+        Some(self)
+    }
+}
+
+impl ExactKinematics for Arm {
     /// `T_fc⁻¹ F(q)⁻¹ F(q + q_dot τ) T_fc`, `F` the flange pose in the base frame (the base
     /// pose cancels, so large world coordinates add no rounding).
     fn displacement(

@@ -10,7 +10,7 @@
 //! - Its Jacobian is the geometric one (joint axes and origins from the forward kinematics),
 //!   expressed as the camera's body twist in the camera frame; under held joint velocities
 //!   the joints move linearly, so [`Kinematics::advance`](vislink_core::Kinematics::advance)
-//!   and [`Kinematics::displacement`](vislink_core::Kinematics::displacement) are exact and
+//!   and [`ExactKinematics::displacement`](vislink_core::ExactKinematics::displacement) are exact and
 //!   the `exact` solver applies (math §3.3 for an arm: forward kinematics of
 //!   `q + q_dot τ`).
 //! - [`Arm::ur5_like`]: a 6-DOF arm with the UR5's published DH table (illustrative).

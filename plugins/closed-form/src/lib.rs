@@ -3,7 +3,7 @@
 //! Closed-form solvers, chosen by name exactly like the numerical schemes: each is an
 //! [`Integrator`] that moves the state by an exact rigid flow of the camera
 //! ([`System::flow`]), applied to the feature through
-//! [`Feature::displace`](vislink_core::Feature::displace). The estimator, the simulator and
+//! [`RigidFeature::displace`](vislink_core::RigidFeature::displace). The estimator, the simulator and
 //! the command line drive them like any scheme (`N` sub-steps per control period).
 //!
 //! - [`HeldTwist`] (`held-twist`): the twist at the start of each sub-step held over the
@@ -11,21 +11,57 @@
 //!   constant"; math §3.5). Exact when the twist is constant over the period (a free
 //!   camera; the Super-Scout with `ϖ = 0`), first order in `h = Ts/N` otherwise.
 //! - [`ExactMotion`] (`exact`): the robot's exact camera displacement under its held inputs
-//!   ([`Kinematics::displacement`](vislink_core::Kinematics::displacement): the
+//!   ([`ExactKinematics::displacement`](vislink_core::ExactKinematics::displacement): the
 //!   Super-Scout's arc and pan, math §3.3; the free camera's exponential; an arm's
 //!   forward kinematics at `q + q_dot τ`). The paper's "analytic, v_c variable" solution,
 //!   for every robot that gives its displacement, exact at every sub-step.
 //!
 //! ## Which features they propagate
 //!
-//! Any feature that implements [`Feature::displace`](vislink_core::Feature::displace):
-//! moving the state under a rigid motion of the camera. Features made of points (an
-//! ellipse's contour, a polygon for image moments) implement it by keeping their points'
-//! `(X, Y, z)` in their state and delegating to `vislink_features::Points::displace`; a
-//! feature that cannot (no exact motion known) keeps the default, and both solvers then
-//! fail with [`CoreError::Unsupported`] naming it, instead of returning a wrong number. A
-//! robot without [`Kinematics::displacement`](vislink_core::Kinematics::displacement) is
-//! refused by `exact` the same way (`held-twist` only needs its twist).
+//! Any feature that offers exact rigid displacement, the capability
+//! [`RigidFeature`](vislink_core::RigidFeature) returned by
+//! [`Feature::rigid`](vislink_core::Feature::rigid): moving the state under a rigid motion of
+//! the camera. Features made of points (an ellipse's contour, a polygon for image moments)
+//! offer it by keeping their points' `(X, Y, z)` in their state and moving them as
+//! `vislink_features::Points` does. `exact` also needs the robot's exact displacement, the
+//! capability [`ExactKinematics`](vislink_core::ExactKinematics) returned by
+//! [`Kinematics::exact`](vislink_core::Kinematics::exact) (`held-twist` only needs its
+//! twist). Each solver says its flow ([`Integrator::rigid_flow`]), and the estimator checks
+//! both capabilities when it is built: a feature or a robot that lacks one is refused then
+//! with [`CoreError::MissingCapability`], naming the capability, the plug-in and the scheme,
+//! never in the middle of a run.
+//!
+//! ```
+//! use vislink_core::{Camera, CoreError, Estimator, EstimatorConfig};
+//! use vislink_features::Points;
+//! use vislink_closed_form::ExactMotion;
+//! # use vislink_core::Kinematics;
+//! # struct Rail;
+//! # impl Kinematics for Rail {
+//! #     fn name(&self) -> String { "rail".into() }
+//! #     fn input_dim(&self) -> usize { 1 }
+//! #     fn configuration_dim(&self) -> usize { 1 }
+//! #     fn input_name(&self, _: usize) -> String { "u".into() }
+//! #     fn configuration_name(&self, _: usize) -> String { "s".into() }
+//! #     fn jacobian(&self, _: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+//! #         out.copy_from_slice(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]); Ok(()) }
+//! #     fn advance(&self, q: &[f64], u: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
+//! #         out[0] = q[0] + u[0] * dt; Ok(()) }
+//! #     fn camera_pose(&self, q: &[f64]) -> Result<nalgebra::Isometry3<f64>, CoreError> {
+//! #         Ok(nalgebra::Isometry3::translation(0.0, 0.0, q[0])) }
+//! # }
+//! // A robot with its twist but no exact displacement: `exact` refuses it when built.
+//! let refused = Estimator::new(
+//!     Box::new(Points::new(Camera::new(800.0)?, 1)),
+//!     Box::new(Rail),
+//!     Box::new(ExactMotion),
+//!     EstimatorConfig::default(),
+//! );
+//! let message = refused.err().unwrap().to_string();
+//! assert!(message.starts_with("robot `rail` does not offer the exact camera displacement"));
+//! assert!(message.ends_with("which the `exact` scheme needs"));
+//! # Ok::<(), CoreError>(())
+//! ```
 //!
 //! Neither solver keeps a buffer or a history: a step allocates nothing.
 //!
@@ -114,7 +150,7 @@ pub struct HeldTwist;
 /// The exact-motion closed form (`exact`): over each sub-step `[t_n, t_n + h]` the state is
 /// moved rigidly by the robot's exact camera displacement under the held inputs,
 /// `D = T_wc(q(t_n))⁻¹ T_wc(q(t_n + h))` from
-/// [`Kinematics::displacement`](vislink_core::Kinematics::displacement) at the configuration
+/// [`ExactKinematics::displacement`](vislink_core::ExactKinematics::displacement) at the configuration
 /// advanced to `t_n` (math §3.3). The result is exact at every sub-step instant (the
 /// sub-steps only serve observers, e.g. `Estimator::predict_observed`), for any twist mode:
 /// this solver follows the robot's true motion, not a held-twist model.
@@ -157,6 +193,12 @@ macro_rules! closed_form_integrator {
             #[doc = $order_doc]
             fn order(&self) -> Option<u32> {
                 $order
+            }
+
+            /// The flow it moves the state by: the estimator refuses, when it is built, a
+            /// feature or a robot that lacks what the flow needs.
+            fn rigid_flow(&self) -> Option<Flow> {
+                Some($flow)
             }
 
             fn prepare(&mut self, _dim: usize) {}

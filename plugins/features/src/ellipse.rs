@@ -6,7 +6,7 @@
 use crate::lstsq::{Condition, StreamingQr};
 use crate::{FeatureError, Plane, PlaneFit, Points};
 use nalgebra::{Isometry3, Matrix2, Matrix3, Vector2, Vector3};
-use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
+use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, RigidFeature, Twist};
 
 /// An image ellipse in the paper's quadric form (math §5.1):
 /// `X² + E1 Y² + E2 X Y + E3 X + 2 E4 Y + E5 = 0`, i.e. `s̄ᵀ Q s̄ = 0` with `s̄ = (X, Y, 1)`,
@@ -370,7 +370,7 @@ pub enum EllipsePlane {
 ///
 /// `E` and the points' `X, Y` are measured; depths and the plane are hidden.
 ///
-/// [`displace`](Feature::displace) is exact: the points (or the plane) move rigidly and the
+/// [`displace`](RigidFeature::displace) is exact: the points (or the plane) move rigidly and the
 /// ellipse moves **through its conic**, `Q' = Gᵀ Q G` with the homography induced by the
 /// plane (fitted from the points before the motion) — no re-fit of the ellipse from points,
 /// so the closed-form solvers propagate an ellipse that is exact whenever the plane is.
@@ -512,6 +512,12 @@ impl Feature for PlanarEllipse {
         Ok(())
     }
 
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
+    }
+}
+
+impl RigidFeature for PlanarEllipse {
     /// Exact: points (or plane) moved rigidly, the ellipse through its conic
     /// ([`EllipseQuadric::displaced`]) with the plane before the motion.
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {

@@ -14,7 +14,8 @@ use crate::point::{
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, PartNoun, Scalar, Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ObservableFeature,
+    PartNoun, RigidFeature, Scalar, Twist,
 };
 
 /// `n` image points with their inverse depths, in [`PointCloud`]'s blocks of [`LANES`] = 8
@@ -37,7 +38,7 @@ use vislink_core::{
 /// `PointCloud::with_pool`). The interaction rows are
 /// `[−f ρ, 0, X ρ, XY/f, −(f + X²/f), Y]`, `[0, −f ρ, Y ρ, f + Y²/f, −XY/f, −X]` and
 /// `[0, 0, ρ², ρ Y/f, −ρ X/f, 0]`; the rate Jacobian is analytic, in [`PointCloud`]'s
-/// dense `24 × 24` blocks. Rigid motions ([`Feature::displace`]) move the homogeneous
+/// dense `24 × 24` blocks. Rigid motions ([`RigidFeature::displace`]) move the homogeneous
 /// point `ρ P = (X/f, Y/f, 1)` to `R (ρ P) + ρ t = ρ P_new`, one division per point.
 ///
 /// Generic over the scalar `T` of its states, `f64` by default
@@ -320,11 +321,6 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
         format!("{}{}", ["X", "Y", "rho"][axis.min(2)], point + 1)
     }
 
-    /// The points' `X, Y` and `ρ = 1/z` in this feature's block layout.
-    fn observe(&self, points: &[nalgebra::Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
-        self.layout.observe(points, state, |z| T::one() / z)
-    }
-
     /// Length, finiteness and `ρ > 0`, in one branch-free pass.
     fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         self.layout.check_state(state).map_err(rho_error)
@@ -386,19 +382,15 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
         self.layout.out_of_view(state)
     }
 
-    /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, in homogeneous coordinates
-    /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
-    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        let (m, u) = inverse_transform(motion, self.focal_px());
-        SimdPath::for_len(self.dim()).run(DisplaceRho {
-            m: &m,
-            u: &u,
-            state,
-        })
+    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
+        Some(self)
     }
 
-    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
+    fn rigid(&self) -> Option<&dyn RigidFeature<T>> {
+        Some(self)
+    }
+
+    fn observable(&self) -> Option<&dyn ObservableFeature<T>> {
         Some(self)
     }
 }
@@ -429,6 +421,20 @@ impl<T: Scalar> FeatureKernels<T> for InverseDepthCloud<T> {
     fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         self.layout.check_state_in_view(state).map_err(rho_error)
     }
+}
+
+impl<T: Scalar> RigidFeature<T> for InverseDepthCloud<T> {
+    /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, in homogeneous coordinates
+    /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let (m, u) = inverse_transform(motion, self.focal_px());
+        SimdPath::for_len(self.dim()).run(DisplaceRho {
+            m: &m,
+            u: &u,
+            state,
+        })
+    }
 
     /// Every motion of one block of 8 points while it is in cache (the block read from
     /// `state` first), then the next block: one pass over the state for up to 16 motions,
@@ -444,7 +450,7 @@ impl<T: Scalar> FeatureKernels<T> for InverseDepthCloud<T> {
         self.sequence(state, out, motions, false).map(|_| ())
     }
 
-    /// [`displace_sequence`](vislink_core::FeatureKernels::displace_sequence) with the end state's
+    /// [`displace_sequence`](vislink_core::RigidFeature::displace_sequence) with the end state's
     /// [`check_state_in_view`](vislink_core::FeatureKernels::check_state_in_view) made on each block after its
     /// last move, while it is in cache: one pass over the state for the whole period.
     fn displace_sequence_in_view(
@@ -457,8 +463,15 @@ impl<T: Scalar> FeatureKernels<T> for InverseDepthCloud<T> {
     }
 }
 
+impl<T: Scalar> ObservableFeature<T> for InverseDepthCloud<T> {
+    /// The points' `X, Y` and `ρ = 1/z` in this feature's block layout.
+    fn observe(&self, points: &[nalgebra::Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
+        self.layout.observe(points, state, |z| T::one() / z)
+    }
+}
+
 impl<T: Scalar> InverseDepthCloud<T> {
-    /// [`FeatureKernels::displace_sequence`], and with `check` the end state's
+    /// [`RigidFeature::displace_sequence`], and with `check` the end state's
     /// [`FeatureKernels::check_state_in_view`] in the same pass (`Ok(None)` without `check`):
     /// [`PointCloud`]'s pass with the inverse-depth move.
     fn sequence(

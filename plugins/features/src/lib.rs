@@ -107,7 +107,11 @@ mod tests {
         let twist = Twist::from_array([0.3, -0.2, 0.5, 0.1, -0.4, 0.25]);
         for feature in features {
             let mut state = vec![0.0; feature.dim()];
-            feature.observe(&points, &mut state).unwrap();
+            feature
+                .observable()
+                .unwrap()
+                .observe(&points, &mut state)
+                .unwrap();
             let mut fused = vec![0.0; feature.dim()];
             let mut from_l = vec![0.0; feature.dim()];
             feature.rate(&state, &twist, &mut fused).unwrap();

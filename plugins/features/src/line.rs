@@ -23,7 +23,7 @@
 use crate::{FeatureError, Plane};
 use nalgebra::{Isometry3, Point3, Vector3};
 use std::f64::consts::PI;
-use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
+use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, RigidFeature, Twist};
 
 /// The image `(ρ, θ)` (pixels, radians) of the 3D line through `point` with direction
 /// `direction` (camera frame, metres), for a camera of focal length `focal_px`.
@@ -229,6 +229,12 @@ impl Feature for PlanarLine {
         Ok(())
     }
 
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
+    }
+}
+
+impl RigidFeature for PlanarLine {
     /// Exact: the 3D line (intersection of the interpretation plane and the plane) and the
     /// plane are moved rigidly, then reprojected, `θ` kept continuous.
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {

@@ -11,7 +11,9 @@
 
 use crate::{FeatureError, Plane, PlaneFit, Points};
 use nalgebra::Isometry3;
-use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
+use vislink_core::{
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, PartNoun, RigidFeature, Twist,
+};
 
 fn binomial(n: usize, k: usize) -> f64 {
     let k = k.min(n - k);
@@ -478,6 +480,12 @@ impl Feature for PolygonMoments {
         self.points.rate_jacobian(state, twist, out, scratch)
     }
 
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
+    }
+}
+
+impl RigidFeature for PolygonMoments {
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         self.points.displace(state, motion)
     }

@@ -4,7 +4,7 @@
 use crate::FeatureError;
 use crate::lstsq::{Condition, StreamingQr};
 use nalgebra::{Isometry3, Vector3};
-use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, Twist};
+use vislink_core::{Camera, ComponentKind, CoreError, Feature, PartNoun, RigidFeature, Twist};
 
 /// A plane not through the optical centre, as the inverse-depth model
 /// `1/z = a x_n + b y_n + c` in **normalized** image coordinates (`x_n = X/f`); `(a, b, c) =
@@ -346,6 +346,12 @@ impl Feature for PlaneDynamics {
         Ok(())
     }
 
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
+    }
+}
+
+impl RigidFeature for PlaneDynamics {
     /// Exact: `π' = Rᵀ π / (1 − π·t)` ([`Plane::displaced`]).
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         CoreError::check_len("state", 3, state)?;

@@ -2,14 +2,17 @@
 //! added through the public [`Feature`] trait only.
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use vislink_core::{BlockLayout, ComponentKind, CoreError, Feature, PartNoun, Twist};
+use vislink_core::{
+    BlockLayout, ComponentKind, CoreError, Feature, ObservableFeature, PartNoun, RigidFeature,
+    Twist,
+};
 
 /// `n` points given by their camera-frame coordinates `(x, y, z)` (metres), e.g. from a pose
 /// estimate or a depth camera: state `(x_1, y_1, z_1, ..., x_n, y_n, z_n)`, all measured.
 ///
 /// A world-fixed point moves as `ṗ = −V − Ω × p` (math eq. 0.1), so
 /// `L = [−I₃ | [p]×]` and `∂ṗ/∂p = −[Ω]×` (3×3 blocks, [`BlockLayout::Uniform`]`(3)`).
-/// [`displace`](Feature::displace) is exact: `p_new = motion⁻¹ p_old`.
+/// [`displace`](RigidFeature::displace) is exact: `p_new = motion⁻¹ p_old`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraPoints {
     count: usize,
@@ -49,22 +52,6 @@ impl Feature for CameraPoints {
 
     fn component_name(&self, index: usize) -> String {
         format!("{}{}", ["x", "y", "z"][index % 3], index / 3 + 1)
-    }
-
-    /// The points' coordinates themselves.
-    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
-        if points.len() != self.count {
-            return Err(CoreError::DimensionMismatch {
-                what: "camera-frame points",
-                expected: self.count,
-                got: points.len(),
-            });
-        }
-        CoreError::check_len("state", self.dim(), state)?;
-        for (p, s) in points.iter().zip(state.chunks_exact_mut(3)) {
-            s.copy_from_slice(&[p.x, p.y, p.z]);
-        }
-        Ok(())
     }
 
     fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
@@ -122,11 +109,39 @@ impl Feature for CameraPoints {
         Ok(())
     }
 
+    fn rigid(&self) -> Option<&dyn RigidFeature> {
+        Some(self)
+    }
+
+    fn observable(&self) -> Option<&dyn ObservableFeature> {
+        Some(self)
+    }
+}
+
+impl RigidFeature for CameraPoints {
     fn displace(&self, state: &mut [f64], motion: &Isometry3<f64>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         for s in state.chunks_exact_mut(3) {
             let p = motion.inverse_transform_point(&Point3::new(s[0], s[1], s[2]));
             s.copy_from_slice(p.coords.as_slice());
+        }
+        Ok(())
+    }
+}
+
+impl ObservableFeature for CameraPoints {
+    /// The points' coordinates themselves.
+    fn observe(&self, points: &[Point3<f64>], state: &mut [f64]) -> Result<(), CoreError> {
+        if points.len() != self.count {
+            return Err(CoreError::DimensionMismatch {
+                what: "camera-frame points",
+                expected: self.count,
+                got: points.len(),
+            });
+        }
+        CoreError::check_len("state", self.dim(), state)?;
+        for (p, s) in points.iter().zip(state.chunks_exact_mut(3)) {
+            s.copy_from_slice(&[p.x, p.y, p.z]);
         }
         Ok(())
     }

@@ -9,8 +9,8 @@ use crate::point::{
 use alloc::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView, PartNoun,
-    Scalar, Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ImageView,
+    ObservableFeature, PartNoun, RigidFeature, Scalar, Twist,
 };
 
 /// `n` image points with their depths: state `ψ = (X_1, Y_1, z_1, ..., X_n, Y_n, z_n)`,
@@ -245,10 +245,6 @@ impl<T: Scalar> Feature<T> for Points<T> {
         format!("{axis}{}", index / 3 + 1)
     }
 
-    fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
-        self.state_from_points(points, state)
-    }
-
     fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
         CoreError::check_finite("state", state)?;
@@ -332,15 +328,12 @@ impl<T: Scalar> Feature<T> for Points<T> {
         Ok(())
     }
 
-    /// Moves every point rigidly: `p_new = motion⁻¹ p_old`, then reprojects.
-    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        let inverse = motion.inverse();
-        for (i, s) in state.chunks_exact_mut(3).enumerate() {
-            let moved = self.moved(i, &inverse, s)?;
-            s.copy_from_slice(&moved);
-        }
-        Ok(())
+    fn rigid(&self) -> Option<&dyn RigidFeature<T>> {
+        Some(self)
+    }
+
+    fn observable(&self) -> Option<&dyn ObservableFeature<T>> {
+        Some(self)
     }
 
     fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
@@ -399,8 +392,21 @@ impl<T: Scalar> FeatureKernels<T> for Points<T> {
             self.out_of_view(state)
         })
     }
+}
 
-    /// [`displace`](Feature::displace) reading `state` and writing `out` in one pass (the
+impl<T: Scalar> RigidFeature<T> for Points<T> {
+    /// Moves every point rigidly: `p_new = motion⁻¹ p_old`, then reprojects.
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let inverse = motion.inverse();
+        for (i, s) in state.chunks_exact_mut(3).enumerate() {
+            let moved = self.moved(i, &inverse, s)?;
+            s.copy_from_slice(&moved);
+        }
+        Ok(())
+    }
+
+    /// [`displace`](RigidFeature::displace) reading `state` and writing `out` in one pass (the
     /// same operations, the same checks in the same order).
     fn displace_from(
         &self,
@@ -419,5 +425,11 @@ impl<T: Scalar> FeatureKernels<T> for Points<T> {
             o.copy_from_slice(&self.moved(i, &inverse, s)?);
         }
         Ok(())
+    }
+}
+
+impl<T: Scalar> ObservableFeature<T> for Points<T> {
+    fn observe(&self, points: &[Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
+        self.state_from_points(points, state)
     }
 }

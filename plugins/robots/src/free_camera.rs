@@ -1,7 +1,7 @@
 //! A free-flying camera driven by its own body twist.
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use vislink_core::{CoreError, Kinematics, Scalar, Twist, se3_exp};
+use vislink_core::{CoreError, ExactKinematics, Kinematics, Scalar, Twist, se3_exp};
 
 /// Tolerance on `|q| − 1` for the configuration's unit quaternion.
 const UNIT_TOLERANCE: f64 = 1e-9;
@@ -17,7 +17,7 @@ fn unit_tolerance<T: Scalar>() -> T {
 /// Configuration: the camera pose `T_wc` as `(tx, ty, tz, qw, qx, qy, qz)` (translation, then
 /// a unit quaternion). Under a held twist the pose moves exactly as
 /// `T_wc(t + τ) = T_wc(t) · exp(τ ξ^)` (math §3.5), so
-/// [`displacement`](Kinematics::displacement) is the SE(3) exponential itself.
+/// [`displacement`](ExactKinematics::displacement) is the SE(3) exponential itself.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct FreeCamera;
 
@@ -119,6 +119,12 @@ impl<T: Scalar> Kinematics<T> for FreeCamera {
         Ok(Self::pose(q))
     }
 
+    fn exact(&self) -> Option<&dyn ExactKinematics<T>> {
+        Some(self)
+    }
+}
+
+impl<T: Scalar> ExactKinematics<T> for FreeCamera {
     fn displacement(&self, q: &[T], q_dot: &[T], tau: T) -> Result<Isometry3<T>, CoreError> {
         let twist = self.twist(q, q_dot)?;
         CoreError::check_finite("duration", &[tau])?;

@@ -1,7 +1,7 @@
 //! The Super-Scout II: a unicycle cart with a camera on a pan platform.
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use vislink_core::{CoreError, Kinematics, Scalar, Twist, sinc};
+use vislink_core::{CoreError, ExactKinematics, Kinematics, Scalar, Twist, sinc};
 
 /// The Super-Scout II cart with a camera on a pan platform (the paper's §3.1, Fig. 2;
 /// math §2).
@@ -30,7 +30,7 @@ use vislink_core::{CoreError, Kinematics, Scalar, Twist, sinc};
 ///
 /// Under held inputs the base follows a circular arc (a line when `ω = 0`), evaluated in the
 /// cancellation-free sinc form of math §3.1, and the pan angle grows linearly; both
-/// [`advance`](Kinematics::advance) and [`displacement`](Kinematics::displacement) are exact.
+/// [`advance`](Kinematics::advance) and [`displacement`](ExactKinematics::displacement) are exact.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SuperScout<T: Scalar = f64> {
     dx: T,
@@ -228,6 +228,12 @@ impl<T: Scalar> Kinematics<T> for SuperScout<T> {
         Ok(self.pose(q[0], q[1], q[2], q[3]))
     }
 
+    fn exact(&self) -> Option<&dyn ExactKinematics<T>> {
+        Some(self)
+    }
+}
+
+impl<T: Scalar> ExactKinematics<T> for SuperScout<T> {
     /// math §3.3: the base frame at `t_k` is taken as the world, so the result depends
     /// only on `ϑ_k`, the inputs and `τ`, and carries no rounding from large world
     /// coordinates.

@@ -253,6 +253,33 @@ impl Parser<'_> {
         Ok((lambda, Saturation { limits }, sigma, tolerance_px))
     }
 
+    /// The registered feature `name`, built from the `[reconstruct]` table; refused at its
+    /// `feature` key unless it observes from points (the truth and the image noise need it).
+    fn registered_feature(
+        &self,
+        name: &str,
+        table: &Table<'_>,
+        context: &FeatureContext<'_>,
+    ) -> Result<std::sync::Arc<dyn vislink_core::Feature>, SimError> {
+        let at = || in_table("reconstruct", "feature");
+        let f = self
+            .registry
+            .feature(name, table, context)
+            .map_err(|e| match e {
+                ToolsError::UnknownName { known, .. } => self.error(
+                    at(),
+                    format!(
+                        "unknown feature `{}`; known features: ellipse, moments, {known}",
+                        quote(name)
+                    ),
+                ),
+                e => self.located(e),
+            })?;
+        vislink_core::capability::observable(f.as_ref(), crate::reconstruct::TRUTH)
+            .map_err(|e| self.error(at(), e.to_string()))?;
+        Ok(std::sync::Arc::from(f))
+    }
+
     /// The `[reconstruct]` table: `feature` (`ellipse`, `moments`, or a registered feature,
     /// which reads the rest of the table), the number of `points` on the target's contour
     /// and the `target` ellipse.
@@ -301,20 +328,7 @@ impl Parser<'_> {
                     points: Some(points),
                     view: view.as_ref(),
                 };
-                let f = self
-                    .registry
-                    .feature(name, &table, &context)
-                    .map_err(|e| match e {
-                        ToolsError::UnknownName { known, .. } => self.error(
-                            at("feature"),
-                            format!(
-                                "unknown feature `{}`; known features: ellipse, moments, {known}",
-                                quote(name)
-                            ),
-                        ),
-                        e => self.located(e),
-                    })?;
-                Some(std::sync::Arc::from(f))
+                Some(self.registered_feature(name, &table, &context)?)
             }
             _ => None,
         };

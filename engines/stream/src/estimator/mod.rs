@@ -16,7 +16,7 @@ use std::hash::BuildHasher;
 use std::sync::Arc;
 use vislink_core::{
     Boundary, Camera, CoreError, FeatureSystem, ImageView, Integrator, Kinematics, SystemScratch,
-    TwistMode, kernels,
+    TwistMode, capability, kernels,
 };
 use vislink_features::Points;
 use vislink_filter::FilterError;
@@ -356,6 +356,22 @@ impl std::fmt::Debug for StreamEstimator {
     }
 }
 
+/// Refuses a closed-form scheme on a robot without what its flow needs (the tracks are
+/// points, which move rigidly), when the estimator is built.
+fn check_scheme(
+    integrator: &dyn Integrator,
+    camera: Camera,
+    kinematics: &dyn Kinematics,
+) -> Result<(), CoreError> {
+    match integrator.rigid_flow() {
+        Some(kind) => {
+            let needed_by = format!("the `{}` scheme", integrator.name());
+            capability::check_flow(kind, &Points::new(camera, 1), kinematics, &needed_by)
+        }
+        None => Ok(()),
+    }
+}
+
 impl StreamEstimator {
     /// An estimator of tracks seen by `camera` (the ideal camera the feature states are
     /// written in; with `view`, a calibrated camera's raw image decides what is in view),
@@ -363,7 +379,8 @@ impl StreamEstimator {
     ///
     /// # Errors
     /// [`StreamError::InvalidSetting`] for zero sub-steps, a history that is negative or not
-    /// finite, or a zero capacity.
+    /// finite, or a zero capacity; [`CoreError::MissingCapability`](vislink_core::CoreError)
+    /// for the `exact` scheme on a robot without its exact displacement.
     pub fn new(
         camera: Camera,
         view: Option<Arc<dyn ImageView>>,
@@ -395,6 +412,7 @@ impl StreamEstimator {
                 .image_size()
                 .map(|_| Arc::new(camera) as Arc<dyn ImageView>),
         };
+        check_scheme(integrator.as_ref(), camera, kinematics.as_ref())?;
         let scratch = SystemScratch::new(&Points::new(camera, 1), kinematics.as_ref());
         let dim = 3 * config.capacity;
         let reserved = || Now {

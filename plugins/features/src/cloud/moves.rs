@@ -12,7 +12,7 @@ use crate::point::{depth_transform, moved_depth};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use vislink_core::kernels::displace_stepwise;
 use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
-use vislink_core::{CoreError, FeatureKernels, Scalar};
+use vislink_core::{CoreError, FeatureKernels, RigidFeature, Scalar};
 
 /// [`displace_block`] on a full block of [`LANES`] points, with the same operations.
 #[inline(always)]
@@ -423,12 +423,15 @@ fn displace_block<T: Scalar, A: MulAdd>(f: T, m: &Matrix3<T>, t: &Vector3<T>, st
 
 impl<T: Scalar> CloudLayout<T> {
     /// The period's moves of `feature`, a feature in this layout whose blocks `mover` moves
-    /// (on the pool for a large cloud): [`FeatureKernels::displace_sequence`], and with `check`
+    /// (on the pool for a large cloud): [`RigidFeature::displace_sequence`], and with `check`
     /// the end state's [`FeatureKernels::check_state_in_view`], in one pass per 16 motions. The
     /// stepwise fallback and the errors are `feature`'s; `pool`, if any, is the caller's
     /// (feature `parallel`).
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn sequence_with<M: BlockMove<T>, F: FeatureKernels<T> + ?Sized>(
+    pub(crate) fn sequence_with<
+        M: BlockMove<T>,
+        F: FeatureKernels<T> + RigidFeature<T> + ?Sized,
+    >(
         &self,
         pool: Option<&Pool>,
         mover: &M,

@@ -14,7 +14,8 @@ use crate::point::{JacobianCoefficients, RateCoefficients, depth_transform, inte
 use nalgebra::Isometry3;
 use vislink_core::simd::SimdPath;
 use vislink_core::{
-    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, PartNoun, Scalar, Twist,
+    BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ObservableFeature,
+    PartNoun, RigidFeature, Scalar, Twist,
 };
 
 /// `n` image points with their depths, stored in blocks of [`LANES`] = 8 points interleaved
@@ -137,7 +138,7 @@ impl<T: Scalar> PointCloud<T> {
 
     /// Like [`with_precision`](PointCloud::with_precision) (in `f64`,
     /// [`new`](PointCloud::new)), with whole-state rates ([`Feature::rate`]) and rigid
-    /// transforms ([`Feature::displace`], and a period's sequence of moves from
+    /// transforms ([`RigidFeature::displace`], and a period's sequence of moves from
     /// 200 000 point moves on: below, waking the threads costs more) of large clouds spread
     /// over `pool` (feature
     /// `parallel`). The thread count is the pool's, chosen by the caller
@@ -273,11 +274,6 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
         format!("{}{}", ["X", "Y", "Z"][axis.min(2)], point + 1)
     }
 
-    /// The points' `X, Y` and `z` in this feature's block layout.
-    fn observe(&self, points: &[nalgebra::Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
-        self.layout.observe(points, state, |z| z)
-    }
-
     /// Length, finiteness and positive depths, in one branch-free pass (the offender is
     /// searched only on failure).
     fn check_state(&self, state: &[T]) -> Result<(), CoreError> {
@@ -338,23 +334,15 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
         self.layout.out_of_view(state)
     }
 
-    /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, and reprojects (one rigid
-    /// transform per point, 8 points at a time).
-    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        let f = self.focal_px();
-        let (r, t) = depth_transform(motion, f);
-        let path = SimdPath::for_len(self.dim());
-        #[cfg(feature = "parallel")]
-        if let Some(pool) = self.pool_for(state.len()) {
-            return in_parallel_in_place(pool, state, |first, s| {
-                displace_blocks(path, f, &r, &t, first, s)
-            });
-        }
-        displace_blocks(path, f, &r, &t, 0, state)
+    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
+        Some(self)
     }
 
-    fn kernels(&self) -> Option<&dyn FeatureKernels<T>> {
+    fn rigid(&self) -> Option<&dyn RigidFeature<T>> {
+        Some(self)
+    }
+
+    fn observable(&self) -> Option<&dyn ObservableFeature<T>> {
         Some(self)
     }
 }
@@ -382,10 +370,28 @@ impl<T: Scalar> FeatureKernels<T> for PointCloud<T> {
     fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
         self.layout.check_state_in_view(state)
     }
+}
 
-    /// [`displace`](Feature::displace) reading `state` and writing `out` in one pass (the
+impl<T: Scalar> RigidFeature<T> for PointCloud<T> {
+    /// Moves every point rigidly, `p_new = motion⁻¹ p_old`, and reprojects (one rigid
+    /// transform per point, 8 points at a time).
+    fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        let f = self.focal_px();
+        let (r, t) = depth_transform(motion, f);
+        let path = SimdPath::for_len(self.dim());
+        #[cfg(feature = "parallel")]
+        if let Some(pool) = self.pool_for(state.len()) {
+            return in_parallel_in_place(pool, state, |first, s| {
+                displace_blocks(path, f, &r, &t, first, s)
+            });
+        }
+        displace_blocks(path, f, &r, &t, 0, state)
+    }
+
+    /// [`displace`](RigidFeature::displace) reading `state` and writing `out` in one pass (the
     /// same operations and checks, block by block). With a thread pool on a large cloud:
-    /// the copy and the parallel [`displace`](Feature::displace).
+    /// the copy and the parallel [`displace`](RigidFeature::displace).
     fn displace_from(
         &self,
         state: &[T],
@@ -436,8 +442,15 @@ impl<T: Scalar> FeatureKernels<T> for PointCloud<T> {
     }
 }
 
+impl<T: Scalar> ObservableFeature<T> for PointCloud<T> {
+    /// The points' `X, Y` and `z` in this feature's block layout.
+    fn observe(&self, points: &[nalgebra::Point3<T>], state: &mut [T]) -> Result<(), CoreError> {
+        self.layout.observe(points, state, |z| z)
+    }
+}
+
 impl<T: Scalar> PointCloud<T> {
-    /// [`FeatureKernels::displace_sequence`], and with `check` the end state's
+    /// [`RigidFeature::displace_sequence`], and with `check` the end state's
     /// [`FeatureKernels::check_state_in_view`] in the same pass (`Ok(None)` without `check`).
     fn sequence(
         &self,

@@ -14,7 +14,7 @@ use vislink_core::{CoreError, Scalar};
 pub(crate) const PARALLEL_BLOCKS: usize = 1024;
 
 /// Fewest point moves (points times motions) for which a period's sequence of moves
-/// ([`FeatureKernels::displace_sequence`](vislink_core::FeatureKernels::displace_sequence)) goes to the
+/// ([`RigidFeature::displace_sequence`](vislink_core::RigidFeature::displace_sequence)) goes to the
 /// pool: below, the fork-join (waking the pool's threads) costs more than it saves.
 #[cfg(feature = "parallel")]
 pub(crate) const PARALLEL_MIN_MOVES: usize = 200_000;
