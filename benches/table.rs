@@ -14,8 +14,8 @@ use common::{Case, Layout, OdeSystem, median};
 use std::collections::HashMap;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use vislink::core::convert;
 use vislink::core::simd::{self, SimdPath};
+use vislink::core::{capability, convert};
 use vislink::features::{InverseDepthCloud, PointCloud};
 use vislink::tools::schemes;
 use vislink::{
@@ -799,12 +799,13 @@ fn dense_steady(m: &convergence::Motion, n: usize, samples: usize) -> Steady {
 fn dense_displace(m: &convergence::Motion, n: usize, samples: usize) -> Duration {
     let cloud = Layout::Cloud.feature(m);
     let (mut moving, _) = common::exact_states(m, Layout::Cloud);
-    let motion = m
-        .kinematics
+    let exact = capability::exact(m.kinematics.as_ref(), "the bench").expect("exact robot");
+    let motion = exact
         .displacement(&m.start, &m.inputs[0], m.period)
         .expect("displacement");
+    let rigid = capability::rigid(cloud.as_ref(), "the bench").expect("rigid cloud");
     let bare = median(samples, || {
-        timed(|| cloud.displace(&mut moving, &motion).expect("displace"))
+        timed(|| rigid.displace(&mut moving, &motion).expect("displace"))
     });
     println!(
         "{:>8} {:<24} {:>8} {:>12.3} {:>12.2}   (RigidFeature::displace alone, per period)",
