@@ -185,6 +185,23 @@ def test_a_python_feature_with_displace_runs_under_the_closed_form_schemes(schem
     assert not np.allclose(python, STATE)
 
 
+class RatesOnly(NumpyPoints):
+    """The numpy points without `displace`: no exact rigid move."""
+
+    displace = property(lambda self: (_ for _ in ()).throw(AttributeError("displace")))
+
+
+@pytest.mark.parametrize("scheme", ["exact", "held-twist"])
+def test_a_python_feature_without_displace_is_refused_when_the_estimator_is_built(scheme):
+    assert not hasattr(RatesOnly(1), "displace")
+    with pytest.raises(vislink.VislinkError) as raised:
+        vislink.Estimator.with_feature(RatesOnly(1), "superscout", scheme, **ROBOT)
+    message = str(raised.value)
+    assert "does not offer exact rigid displacement" in message, message
+    assert f"which the `{scheme}` scheme needs" in message, message
+    vislink.Estimator.with_feature(RatesOnly(1), "superscout", "rk4", **ROBOT)
+
+
 def test_the_filter_over_a_python_feature_is_the_built_in_filter(tmp_path):
     noise = dict(features_px=0.5, inputs_rel=0.02, depth_rel=0.05)
     setup = tmp_path / "noisy.toml"
