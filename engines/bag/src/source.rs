@@ -181,7 +181,7 @@ impl FrameSource for BagSource {
             return Ok(Some(Frame {
                 t,
                 gray,
-                depth,
+                depth: depth.into(),
                 name,
             }));
         }

@@ -1,26 +1,34 @@
-//! The front end's speed, side by side with OpenCV on one thread.
+//! The front end's speed, side by side with OpenCV on one thread, in one run.
 //!
+//! - At the start, `scripts/opencv_klt.py time` runs OpenCV on the same frames with
+//!   `cv2.setNumThreads(1)` (skipped with a reason when python3 or cv2 is missing): per
+//!   frame pair, `goodFeaturesToTrack` (the 150 strongest corners, quality 0.01, 10 px
+//!   apart) on the last frame, then `calcOpticalFlowPyrLK` forward and back (21 × 21
+//!   windows, 3 levels, 30 iterations; its Python binding builds both pyramids each call).
+//!   Then the same work with `optical-flow-lk` over every frame pair, timed by this
+//!   thread's CPU clock, and both printed side by side (`ours` and `opencv` lines, ms of
+//!   CPU a frame pair, tracking alone and detection plus tracking).
 //! - `per_frame/optical-flow-lk`: per frame of the recording, the new frame's pyramid and
-//!   the forward-backward Lucas–Kanade of the 150 strongest Shi–Tomasi corners of the
-//!   last frame (21 × 21 windows, 3 levels, 30 iterations), as the tracker runs it;
+//!   the forward-backward Lucas–Kanade of the 150 strongest Shi–Tomasi corners of the last
+//!   frame, as the tracker runs it (one pyramid a frame, the last one reused);
 //!   `per_frame/optical-flow-lk, both pyramids` builds both frames' pyramids as OpenCV's
-//!   Python binding must. OpenCV's `calcOpticalFlowPyrLK` (forward and back, the same
-//!   window, levels, iterations) is timed by `scripts/opencv_klt.py time` at the start of
-//!   the run with `cv2.setNumThreads(1)`, its figures printed beside (skipped with a
-//!   reason when python3 or cv2 is missing).
+//!   Python binding must; `per_frame/optical-flow-lk, detect and track` adds the
+//!   detection on the last frame.
 //! - `end_to_end`: the whole recording through `vislink track`'s pipeline (decoding the
-//!   PNGs, tracking, detection, the exact reconstruction), and its multiple of real time.
+//!   PNGs, tracking, detection, the exact reconstruction, TRACKS.csv), and its multiple of
+//!   real time in CPU time of this thread and in wall-clock time.
 //!
 //! The recording is the committed excerpt, or the TUM folder in `VISLINK_BENCH_TUM`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use image::GrayImage;
 use optical_flow_lk::{
-    DEFAULT_MIN_EIGEN_THRESHOLD, TrackParams, TrackerContext, good_features_to_track,
+    DEFAULT_MIN_EIGEN_THRESHOLD, DetectorContext, TrackParams, TrackerContext,
+    good_features_to_track,
 };
 use std::hint::black_box;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use vislink_vision::run::{SourcePaths, TrackFiles};
 
 fn recording() -> PathBuf {
@@ -46,6 +54,63 @@ const PARAMS: TrackParams = TrackParams {
     min_eigen_threshold: DEFAULT_MIN_EIGEN_THRESHOLD,
 };
 const LEVELS: usize = 3;
+const POINTS: usize = 150;
+
+/// This thread's CPU time so far (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`): on a shared
+/// machine, wall-clock time includes the time the thread waited for a core.
+#[allow(unsafe_code)]
+fn cpu_time() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `clock_gettime` writes one `timespec` into `ts`, a valid exclusive borrow.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// The 150 strongest corners of `frame`, as OpenCV's `goodFeaturesToTrack(frame, 150, 0.01,
+/// 10)` picks them.
+fn strongest(detector: &mut DetectorContext, frame: &GrayImage) -> Vec<(f32, f32)> {
+    let corners = detector.detect(frame, 0.01, 10);
+    corners.iter().take(POINTS).map(|c| c.position()).collect()
+}
+
+/// Our side of the side-by-side figures: over every frame pair, as the OpenCV script does,
+/// the mean CPU time of the tracking alone (the new frame's pyramid and the
+/// forward-backward search) and of the detection on the last frame plus the tracking.
+fn ours_side_by_side(frames: &[GrayImage], repeat: usize) {
+    let mut detector = DetectorContext::new();
+    let mut ctx = TrackerContext::new();
+    let (mut track, mut total, mut pairs) = (Duration::ZERO, Duration::ZERO, 0u32);
+    for _ in 0..repeat {
+        ctx.advance(&frames[0], LEVELS);
+        for w in frames.windows(2) {
+            let c0 = cpu_time();
+            let points = strongest(&mut detector, &w[0]);
+            let c1 = cpu_time();
+            ctx.advance(&w[1], LEVELS);
+            black_box(ctx.track_fb(&points, None, PARAMS, 1.0));
+            let c2 = cpu_time();
+            track += c2 - c1;
+            total += c2 - c0;
+            pairs += 1;
+        }
+    }
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / f64::from(pairs.max(1));
+    println!(
+        "ours optical-flow-lk CPU time: track {:.3} ms, detect+track {:.3} ms per frame pair \
+         (mean over {pairs} pairs, {POINTS} points, window {}, levels {LEVELS}, iterations {}; \
+         one pyramid a frame, the last one reused)",
+        ms(track),
+        ms(total),
+        PARAMS.window_size,
+        PARAMS.max_iterations
+    );
+}
 
 fn opencv_side_by_side(files: &[PathBuf]) {
     let list =
@@ -82,11 +147,12 @@ fn per_frame(c: &mut Criterion) {
         .iter()
         .map(|f| image::open(f).expect("a frame").into_luma8())
         .collect();
+    ours_side_by_side(&frames, 3);
     let points: Vec<Vec<(f32, f32)>> = frames
         .iter()
         .map(|f| {
             let mut c = good_features_to_track(f, 0.01, 10);
-            c.truncate(150);
+            c.truncate(POINTS);
             c.iter().map(|c| c.position()).collect()
         })
         .collect();
@@ -104,6 +170,23 @@ fn per_frame(c: &mut Criterion) {
             }
             ctx.advance(&frames[next], LEVELS);
             black_box(ctx.track_fb(&points[k], None, PARAMS, 1.0));
+            k = next;
+        });
+    });
+    group.bench_function("optical-flow-lk, detect and track", |b| {
+        let (mut ctx, mut detector) = (TrackerContext::new(), DetectorContext::new());
+        let mut k = 0;
+        ctx.advance(&frames[0], LEVELS);
+        b.iter(|| {
+            let next = (k + 1) % frames.len();
+            if next == 0 {
+                ctx.advance(&frames[0], LEVELS);
+                k = 0;
+                return;
+            }
+            let points = strongest(&mut detector, &frames[k]);
+            ctx.advance(&frames[next], LEVELS);
+            black_box(ctx.track_fb(&points, None, PARAMS, 1.0));
             k = next;
         });
     });
@@ -139,15 +222,20 @@ fn end_to_end(c: &mut Criterion) {
         est: None,
         overlay: None,
     };
-    let start = Instant::now();
+    let (start, c0) = (Instant::now(), cpu_time());
     let s = vislink_vision::run::track_files(&registry, files, &[]).expect("a run");
-    let took = start.elapsed().as_secs_f64();
+    let (took, cpu) = (
+        start.elapsed().as_secs_f64(),
+        (cpu_time() - c0).as_secs_f64(),
+    );
+    let span = s.t_last - s.t_first;
     println!(
-        "end to end: {} frames, {:.3} s of recording in {:.3} s: {:.1}x real time",
+        "end to end: {} frames, {span:.3} s of recording in {cpu:.3} s of CPU ({:.2} ms a \
+         frame): {:.1}x real time on one core ({took:.3} s wall-clock: {:.1}x)",
         s.counters.frames,
-        s.t_last - s.t_first,
-        took,
-        (s.t_last - s.t_first) / took
+        cpu * 1e3 / s.counters.frames.max(1) as f64,
+        span / cpu,
+        span / took
     );
     let mut group = c.benchmark_group("end_to_end");
     group.sample_size(10);

@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             next += 1;
         }
         let t = Instant::now();
-        let rows = tracker.frame(frame.t, &frame.gray, frame.depth.as_ref())?;
+        let rows = tracker.frame_lazy(frame.t, &frame.gray, &frame.depth)?;
         frame_ms += ms(t);
         let live: Vec<(f32, f32)> = rows.iter().map(|r| (r.u as f32, r.v as f32)).collect();
         frames.push((frame.gray, live));

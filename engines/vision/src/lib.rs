@@ -39,5 +39,7 @@ pub use error::VisionError;
 pub use image;
 pub use image::GrayImage;
 pub use lens::RawCamera;
-pub use source::{DepthImage, Frame, FrameSource, ImageDirSource, InputSample, TumSource};
+pub use source::{
+    DepthImage, Frame, FrameDepth, FrameSource, ImageDirSource, InputSample, TumSource,
+};
 pub use tracker::{RowSource, TrackRow, Tracker, TrackerCounters};

@@ -118,7 +118,7 @@ pub fn run(
             summary.dropped += 1;
             tracker.missing_frame(t)?
         } else {
-            tracker.frame(t, &frame.gray, frame.depth.as_ref())?
+            tracker.frame_lazy(t, &frame.gray, &frame.depth)?
         };
         for r in rows {
             writeln!(

@@ -18,10 +18,97 @@ pub struct Frame {
     pub t: f64,
     /// The image, 8-bit grey, raw (distorted) pixels.
     pub gray: GrayImage,
-    /// The registered depth, if any.
-    pub depth: Option<DepthImage>,
+    /// The registered depth, if any, decoded when first asked for.
+    pub depth: FrameDepth,
     /// Where the frame came from (a file), for messages.
     pub name: String,
+}
+
+/// A frame's registered depth image: none, an image already in memory, or a file decoded
+/// the first time [`get`](FrameDepth::get) asks for it and kept for the frame's later
+/// calls. The front end reads a depth only where a track is born or found again, so most
+/// frames of a recording never decode their depth file.
+#[derive(Debug, Clone, Default)]
+pub struct FrameDepth(DepthState);
+
+#[derive(Debug, Clone, Default)]
+enum DepthState {
+    #[default]
+    None,
+    Image(DepthImage),
+    File {
+        path: PathBuf,
+        size: (u32, u32),
+        decoded: std::cell::OnceCell<DepthImage>,
+    },
+}
+
+impl FrameDepth {
+    /// No depth.
+    pub fn none() -> Self {
+        FrameDepth(DepthState::None)
+    }
+
+    /// The depth file `path`, to be decoded when first asked for; it must hold a depth
+    /// image of `size` (the grey image's).
+    pub fn file(path: PathBuf, size: (u32, u32)) -> Self {
+        FrameDepth(DepthState::File {
+            path,
+            size,
+            decoded: std::cell::OnceCell::new(),
+        })
+    }
+
+    /// Whether the frame has a depth (decoded or not).
+    pub fn is_some(&self) -> bool {
+        !matches!(self.0, DepthState::None)
+    }
+
+    /// Whether the depth is in memory (given decoded, or decoded by an earlier
+    /// [`get`](FrameDepth::get)).
+    pub fn is_decoded(&self) -> bool {
+        match &self.0 {
+            DepthState::None => false,
+            DepthState::Image(_) => true,
+            DepthState::File { decoded, .. } => decoded.get().is_some(),
+        }
+    }
+
+    /// The depth image, decoding its file on the first call (once per frame: later calls
+    /// return the same image); `None` if the frame has no depth.
+    ///
+    /// # Errors
+    /// The file cannot be read or decoded, or its size is not the grey image's (the error
+    /// names the file).
+    pub fn get(&self) -> Result<Option<&DepthImage>, VisionError> {
+        match &self.0 {
+            DepthState::None => Ok(None),
+            DepthState::Image(d) => Ok(Some(d)),
+            DepthState::File {
+                path,
+                size,
+                decoded,
+            } => {
+                if let Some(d) = decoded.get() {
+                    return Ok(Some(d));
+                }
+                let d = decode_depth(path, *size)?;
+                Ok(Some(decoded.get_or_init(|| d)))
+            }
+        }
+    }
+}
+
+impl From<DepthImage> for FrameDepth {
+    fn from(image: DepthImage) -> Self {
+        FrameDepth(DepthState::Image(image))
+    }
+}
+
+impl From<Option<DepthImage>> for FrameDepth {
+    fn from(image: Option<DepthImage>) -> Self {
+        image.map_or_else(FrameDepth::none, FrameDepth::from)
+    }
 }
 
 /// The camera's inputs from `t` on: its body twist `[vx, vy, vz, wx, wy, wz]` (m/s, rad/s,
@@ -41,7 +128,8 @@ pub struct InputSample {
 /// return those it has read so far, as long as every sample up to a frame's time is there
 /// when the frame is returned); [`next_frame`](FrameSource::next_frame) returns the frames
 /// in non-decreasing time, `None` at the end; each frame's depth image, if any, has the
-/// grey image's size. Times are seconds in one time base shared by frames and inputs.
+/// grey image's size (a depth decoded when asked for checks it then). Times are seconds in
+/// one time base shared by frames and inputs.
 pub trait FrameSource {
     /// A short description for messages (the folder or file).
     fn name(&self) -> String;
@@ -50,7 +138,8 @@ pub trait FrameSource {
     /// The next frame, or `None` at the end.
     ///
     /// # Errors
-    /// A file that cannot be read or decoded, a depth image of another size.
+    /// A file that cannot be read or decoded, a depth image of another size (or, for a
+    /// depth decoded when asked for, from [`FrameDepth::get`]).
     fn next_frame(&mut self) -> Result<Option<Frame>, VisionError>;
     /// The number of frames, if known (for progress and studies).
     fn len_hint(&self) -> Option<usize> {
@@ -348,34 +437,43 @@ impl TumSource {
     }
 }
 
-/// Loads a listed frame.
-fn load(listed: &Listed) -> Result<Frame, VisionError> {
-    let io = |path: &Path, e: image::ImageError| VisionError::Io {
+/// The error of an image file that cannot be read or decoded.
+fn decode_error(path: &Path, e: image::ImageError) -> VisionError {
+    VisionError::Io {
         path: path.display().to_string(),
         action: "decode",
         message: e.to_string(),
-    };
+    }
+}
+
+/// Decodes the depth file `path`, which must hold an image of `size`.
+fn decode_depth(path: &Path, size: (u32, u32)) -> Result<DepthImage, VisionError> {
+    let d = image::open(path)
+        .map_err(|e| decode_error(path, e))?
+        .into_luma16();
+    if d.dimensions() != size {
+        return Err(VisionError::Image {
+            path: path.display().to_string(),
+            message: format!(
+                "depth image {}x{} does not match its image {}x{}",
+                d.width(),
+                d.height(),
+                size.0,
+                size.1
+            ),
+        });
+    }
+    Ok(d)
+}
+
+/// Loads a listed frame: its grey image now, its depth when first asked for.
+fn load(listed: &Listed) -> Result<Frame, VisionError> {
     let gray = image::open(&listed.image)
-        .map_err(|e| io(&listed.image, e))?
+        .map_err(|e| decode_error(&listed.image, e))?
         .into_luma8();
     let depth = match &listed.depth {
-        Some(p) => {
-            let d = image::open(p).map_err(|e| io(p, e))?.into_luma16();
-            if d.dimensions() != gray.dimensions() {
-                return Err(VisionError::Image {
-                    path: p.display().to_string(),
-                    message: format!(
-                        "depth image {}x{} does not match its image {}x{}",
-                        d.width(),
-                        d.height(),
-                        gray.width(),
-                        gray.height()
-                    ),
-                });
-            }
-            Some(d)
-        }
-        None => None,
+        Some(p) => FrameDepth::file(p.clone(), gray.dimensions()),
+        None => FrameDepth::none(),
     };
     Ok(Frame {
         t: listed.t,

@@ -54,7 +54,7 @@ pub fn lost_tracks(
             tracker.input(inputs[next].t, inputs[next].twist)?;
             next += 1;
         }
-        tracker.frame(frame.t, &frame.gray, frame.depth.as_ref())?;
+        tracker.frame_lazy(frame.t, &frame.gray, &frame.depth)?;
     }
     Ok(tracker.counters())
 }

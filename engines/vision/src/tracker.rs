@@ -8,7 +8,7 @@ use crate::config::{Guess, TrackerConfig};
 use crate::consensus::ImageMotion;
 use crate::depth::{depth_at, grey_std, mean_abs_difference};
 use crate::lens::RawCamera;
-use crate::source::{DepthImage, InputSample};
+use crate::source::{DepthImage, FrameDepth, InputSample};
 use crate::{VisionError, motion::camera_motion};
 use image::GrayImage;
 use optical_flow_lk::{DetectorContext, Grid, TrackParams, TrackStatus, TrackerContext};
@@ -329,6 +329,29 @@ impl Tracker {
         gray: &GrayImage,
         depth: Option<&DepthImage>,
     ) -> Result<&[TrackRow], VisionError> {
+        self.frame_with(t, gray, DepthRef::Given(depth))
+    }
+
+    /// [`frame`](Tracker::frame) with a depth decoded only if the frame needs one (a birth,
+    /// a re-acquisition, a tracked observation of a plain scheme), at most once.
+    ///
+    /// # Errors
+    /// As [`frame`](Tracker::frame), and the depth's decoding error (naming its file).
+    pub fn frame_lazy(
+        &mut self,
+        t: f64,
+        gray: &GrayImage,
+        depth: &FrameDepth,
+    ) -> Result<&[TrackRow], VisionError> {
+        self.frame_with(t, gray, DepthRef::Lazy(depth))
+    }
+
+    fn frame_with(
+        &mut self,
+        t: f64,
+        gray: &GrayImage,
+        depth: DepthRef<'_>,
+    ) -> Result<&[TrackRow], VisionError> {
         self.ensure_started(t)?;
         self.counters.frames += 1;
         match self.size {
@@ -459,6 +482,30 @@ impl Tracker {
         }
     }
 }
+
+/// A frame's depth as the tracker reads it: given (decoded or absent), or decoded when
+/// first needed.
+#[derive(Debug, Clone, Copy)]
+enum DepthRef<'a> {
+    Given(Option<&'a DepthImage>),
+    Lazy(&'a FrameDepth),
+}
+
+impl<'a> DepthRef<'a> {
+    fn get(self) -> Result<Option<&'a DepthImage>, VisionError> {
+        match self {
+            DepthRef::Given(d) => Ok(d),
+            DepthRef::Lazy(d) => d.get(),
+        }
+    }
+}
+
+/// The depth image's robust value at a raw pixel (metres), `None` where it has none; the
+/// error of a depth that cannot be decoded.
+type DepthAt<'a> = dyn Fn((f64, f64)) -> Result<Option<f64>, VisionError> + 'a;
+
+/// A new corner: its raw pixel and its depth (m), if the depth image has one there.
+type Birth = ((f64, f64), Option<f64>);
 
 /// Whether the raw pixel `(u, v)` is at least `margin` px inside an image of `size`.
 fn in_view(size: Option<(u32, u32)>, (u, v): (f64, f64), margin: f64) -> bool {
@@ -602,12 +649,15 @@ impl Tracker {
         &mut self,
         t: f64,
         gray: &GrayImage,
-        depth: Option<&DepthImage>,
+        depth: DepthRef<'_>,
         sources: &[Located],
     ) -> Result<&[TrackRow], VisionError> {
         let c = self.config;
-        let measured =
-            |uv: (f64, f64)| depth.and_then(|d| depth_at(d, uv, c.depth_window, c.depth_scale));
+        let measured = |uv: (f64, f64)| -> Result<Option<f64>, VisionError> {
+            Ok(depth
+                .get()?
+                .and_then(|d| depth_at(d, uv, c.depth_window, c.depth_scale)))
+        };
         let mut obs_ids: Vec<Arc<str>> = Vec::new();
         let mut obs: Vec<(f64, f64, Option<f64>)> = Vec::new();
         for (i, s) in sources.iter().enumerate() {
@@ -615,11 +665,11 @@ impl Tracker {
                 && let Some((x, y)) = self.camera.raw_to_state(uv.0, uv.1)
             {
                 obs_ids.push(Arc::clone(&self.tracks[i].id));
-                let z = if self.filtered { None } else { measured(*uv) };
+                let z = if self.filtered { None } else { measured(*uv)? };
                 obs.push((x, y, z));
             }
         }
-        let born = self.births(gray, sources, &measured);
+        let born = self.births(gray, sources, &measured)?;
         let first_new = self.next_id;
         let mut born_ids = Vec::with_capacity(born.len());
         for ((u, v), z) in &born {
@@ -691,13 +741,13 @@ impl Tracker {
         &mut self,
         gray: &GrayImage,
         sources: &[Located],
-        measured: &dyn Fn((f64, f64)) -> Option<f64>,
-    ) -> Vec<((f64, f64), Option<f64>)> {
+        measured: &DepthAt<'_>,
+    ) -> Result<Vec<Birth>, VisionError> {
         let c = self.config;
         let room = c.max_tracks.saturating_sub(self.tracks.len());
-        let mut born: Vec<((f64, f64), Option<f64>)> = Vec::new();
+        let mut born: Vec<Birth> = Vec::new();
         if room == 0 {
-            return born;
+            return Ok(born);
         }
         let existing: Vec<(f32, f32)> = self
             .tracks
@@ -726,13 +776,13 @@ impl Tracker {
             if !in_view(self.size, uv, margin) {
                 continue;
             }
-            let z = measured(uv);
+            let z = measured(uv)?;
             if z.is_none() && !self.filtered {
                 continue;
             }
             born.push((uv, z));
         }
-        born
+        Ok(born)
     }
 
     /// The tracks after the frame: found ones take their position and a new last sight,

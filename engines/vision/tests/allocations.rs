@@ -59,10 +59,11 @@ fn the_steady_frame_path_allocates_a_bounded_amount() {
             tracker.input(inputs[next].t, inputs[next].twist).unwrap();
             next += 1;
         }
+        // The depth file decoded before the count: its decoder's buffers are the source's,
+        // not the tracker's.
+        let depth = frame.depth.get().unwrap().cloned();
         let before = blocks();
-        tracker
-            .frame(frame.t, &frame.gray, frame.depth.as_ref())
-            .unwrap();
+        tracker.frame(frame.t, &frame.gray, depth.as_ref()).unwrap();
         per_frame.push(blocks() - before);
         frames.push(frame.gray);
     }

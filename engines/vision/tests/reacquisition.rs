@@ -60,7 +60,7 @@ fn tracks_are_reacquired_after_a_half_second_blackout() {
             continue;
         }
         let rows = tracker
-            .frame(frame.t, &frame.gray, frame.depth.as_ref())
+            .frame_lazy(frame.t, &frame.gray, &frame.depth)
             .unwrap();
         if rel < 0.3 {
             before = rows
