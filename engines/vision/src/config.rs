@@ -27,6 +27,7 @@ pub enum Guess {
 /// grid = [8, 6]          # detection cells (columns, rows): new corners where few are
 /// min_distance_px = 10   # spacing of corners, px
 /// quality = 0.01         # Shi-Tomasi quality, a fraction of the strongest corner
+/// detect_every = 1       # detect (and give births) every this many good frames
 /// depth_scale = 5000.0   # depth image units per metre (TUM: 5000, mm: 1000)
 /// depth_window = 5       # side of the window the birth depth is the median of, px
 /// guess = "prediction"   # or "last": where each search starts
@@ -58,6 +59,9 @@ pub struct TrackerConfig {
     pub min_distance_px: u32,
     /// Shi-Tomasi quality level.
     pub quality: f64,
+    /// Good frames from one detection to the next (1: every frame); a tracker with no
+    /// track detects at once.
+    pub detect_every: usize,
     /// Depth units per metre.
     pub depth_scale: f64,
     /// Median window side for a birth's depth, px.
@@ -95,6 +99,7 @@ impl Default for TrackerConfig {
             grid: (8, 6),
             min_distance_px: 10,
             quality: 0.01,
+            detect_every: 1,
             depth_scale: 5000.0,
             depth_window: 5,
             guess: Guess::Prediction,
@@ -127,6 +132,7 @@ struct Section {
     grid: Option<Spanned<[i64; 2]>>,
     min_distance_px: Option<Spanned<i64>>,
     quality: Option<Spanned<f64>>,
+    detect_every: Option<Spanned<i64>>,
     depth_scale: Option<Spanned<f64>>,
     depth_window: Option<Spanned<i64>>,
     guess: Option<Spanned<String>>,
@@ -228,6 +234,16 @@ impl TrackerConfig {
         if let Some(v) = key(at, "quality", &s.quality, fraction, "in (0, 1)")? {
             c.quality = v;
         }
+        let every = &s.detect_every;
+        if let Some(v) = key(
+            at,
+            "detect_every",
+            every,
+            |v| (1..=1000).contains(&v),
+            "1 to 1000",
+        )? {
+            c.detect_every = v as usize;
+        }
         let what = "units per metre > 0";
         if let Some(v) = key(at, "depth_scale", &s.depth_scale, pos, what)? {
             c.depth_scale = v;
@@ -312,6 +328,12 @@ mod tests {
             e.to_string().starts_with("s.toml:2:10: tracker.window"),
             "{e}"
         );
+        let every = "[tracker]\ndetect_every = 0\n";
+        let e = TrackerConfig::from_setup(every, "s.toml", TrackerConfig::default()).unwrap_err();
+        assert!(e.to_string().contains("detect_every"), "{e}");
+        let text = "[tracker]\ndetect_every = 3\n";
+        let c = TrackerConfig::from_setup(text, "s.toml", TrackerConfig::default()).unwrap();
+        assert_eq!(c.detect_every, 3);
         let unknown = "[tracker]\nwindw = 15\n";
         let e = TrackerConfig::from_setup(unknown, "s.toml", TrackerConfig::default());
         assert!(e.unwrap_err().to_string().contains("windw"));

@@ -140,6 +140,8 @@ pub struct Tracker {
     /// How far out of the image, px, an unfound track's prediction may be at a good frame
     /// before the track ends (the setup's `[tracks] margin_px`).
     view_margin_px: f64,
+    /// Good frames since the last detection.
+    since_detection: usize,
     started: bool,
     size: Option<(u32, u32)>,
     counters: TrackerCounters,
@@ -195,6 +197,7 @@ impl Tracker {
             sights: Vec::new(),
             in_blackout: false,
             view_margin_px,
+            since_detection: 0,
             started: false,
             size: None,
             counters: TrackerCounters::default(),
@@ -661,11 +664,14 @@ impl Tracker {
         let mut obs_ids: Vec<Arc<str>> = Vec::new();
         let mut obs: Vec<(f64, f64, Option<f64>)> = Vec::new();
         for (i, s) in sources.iter().enumerate() {
-            if let Some((uv, _)) = s
+            if let Some((uv, how)) = s
                 && let Some((x, y)) = self.camera.raw_to_state(uv.0, uv.1)
             {
                 obs_ids.push(Arc::clone(&self.tracks[i].id));
-                let z = if self.filtered { None } else { measured(*uv)? };
+                // A track followed frame to frame keeps its reconstructed depth; one found
+                // again after a blackout takes the depth image's (plain schemes).
+                let remeasure = !self.filtered && *how == RowSource::Reacquired;
+                let z = if remeasure { measured(*uv)? } else { None };
                 obs.push((x, y, z));
             }
         }
@@ -746,9 +752,12 @@ impl Tracker {
         let c = self.config;
         let room = c.max_tracks.saturating_sub(self.tracks.len());
         let mut born: Vec<Birth> = Vec::new();
-        if room == 0 {
+        self.since_detection += 1;
+        let due = self.since_detection >= c.detect_every || self.tracks.is_empty();
+        if room == 0 || !due {
             return Ok(born);
         }
+        self.since_detection = 0;
         let existing: Vec<(f32, f32)> = self
             .tracks
             .iter()

@@ -58,6 +58,42 @@ fn only_frames_that_need_a_depth_decode_it() {
     );
 }
 
+/// With detections every third frame, the frames between them track without a depth: the
+/// tracks followed frame to frame keep their reconstructed depth, so only the frames with
+/// births decode theirs.
+#[test]
+fn frames_between_detections_decode_no_depth() {
+    let dir = recording();
+    let setup = tum_setup(&dir).unwrap();
+    let config = TrackerConfig {
+        detect_every: 3,
+        ..TrackerConfig::default()
+    };
+    let mut tracker = Tracker::new(&setup, config).unwrap();
+    let mut source = TumSource::open(&dir).unwrap();
+    let inputs = source.inputs().to_vec();
+    let (mut next, mut frames, mut decoded) = (0, 0, 0);
+    while let Some(frame) = source.next_frame().unwrap() {
+        while next < inputs.len() && inputs[next].t <= frame.t {
+            tracker.input(inputs[next].t, inputs[next].twist).unwrap();
+            next += 1;
+        }
+        let births = tracker.counters().births;
+        tracker
+            .frame_lazy(frame.t, &frame.gray, &frame.depth)
+            .unwrap();
+        let born = tracker.counters().births > births;
+        assert_eq!(frame.depth.is_decoded(), born, "frame {frames}");
+        assert!(!born || frames % 3 == 0, "births at frame {frames}");
+        frames += 1;
+        decoded += usize::from(born);
+    }
+    assert!(
+        decoded > 0 && 3 * decoded <= frames + 2,
+        "{decoded} of {frames}"
+    );
+}
+
 #[test]
 fn a_depth_is_decoded_once_and_its_errors_name_the_file() {
     let work = tempfile::tempdir().unwrap();
