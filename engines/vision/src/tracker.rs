@@ -644,10 +644,11 @@ fn candidate_pairs(
 }
 
 impl Tracker {
-    /// Fuses the frame: the tracks found (with their depth for the plain schemes), the
-    /// births of new corners where the image has few (with a depth, or for the filter
-    /// without), the estimator's image event; then the rows, the last sights, the
-    /// retirements.
+    /// Fuses the frame: the tracks found (those re-acquired with the depth image's depth
+    /// for the plain schemes, those tracked with their reconstructed one), the births of
+    /// new corners where the image has few (with a depth, or for the filter without), the
+    /// estimator's image event; then the rows, the last sights, the retirements. The
+    /// frame's depth is read only if a re-acquisition or a birth needs it.
     fn fuse(
         &mut self,
         t: f64,
