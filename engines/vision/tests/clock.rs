@@ -31,7 +31,7 @@ fn tum_rows(offset: f64) -> Vec<(f64, String, f64, f64, f64, RowSource)> {
             tracker.missing_frame(frame.t).unwrap()
         } else {
             tracker
-                .frame(frame.t, &frame.gray, frame.depth.as_ref())
+                .frame_lazy(frame.t, &frame.gray, &frame.depth)
                 .unwrap()
         };
         all.extend(
