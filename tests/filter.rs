@@ -5,7 +5,7 @@
 //! The truth is the paper scenario's reference motion (image at every step): its inputs are
 //! replayed on the exact robot (`world::configurations`) and the landmarks reprojected
 //! exactly (`World::observe`). Noise comes from the simulator's seeded generator
-//! (`vislink_sim::noise::Rng`: xorshift64*, Box–Muller).
+//! (`vislink_sim::noise::Rng`: xoshiro256++, ziggurat normals).
 
 use crate::support::alloc_counter::count_allocations;
 use vislink::tools::schemes;
@@ -217,8 +217,10 @@ fn percentile(values: &mut [f64], p: f64) -> f64 {
     values[rank - 1]
 }
 
+/// Seeds of the blackout comparison: enough that its 95th percentile is not the largest
+/// error of a few runs (with 12 it would be the worst run alone).
 #[cfg(debug_assertions)]
-const SEEDS: u64 = 12;
+const SEEDS: u64 = 40;
 #[cfg(not(debug_assertions))]
 const SEEDS: u64 = 100;
 

@@ -904,13 +904,8 @@ fn reacquire_after_a_blackout(setup: &str) -> impl Fn(&str) -> usize {
     // Per line of TRACKS.csv: the landmark it is (None: clutter), for unlabelled rows.
     let mut truth_of_line: Vec<(u64, Option<usize>)> = Vec::new();
     let mut line = 1u64;
-    let mut clutter = 12345u64;
-    let mut next = || {
-        clutter ^= clutter << 13;
-        clutter ^= clutter >> 7;
-        clutter ^= clutter << 17;
-        (clutter % 10_000) as f64 / 10_000.0
-    };
+    let mut clutter = vislink_sim::noise::Rng::new(12345);
+    let mut next = || clutter.uniform();
     let mut k = 0;
     loop {
         let t = 0.004 + k as f64 / 30.0;

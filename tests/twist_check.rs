@@ -9,34 +9,20 @@ use vislink::arm::JointKind;
 use vislink::core::check_twist;
 use vislink::nalgebra::{Isometry3, Vector3};
 use vislink::{Arm, CoreError, FreeCamera, Kinematics, SuperScout, Twist};
-
-/// SplitMix64: reproducible samples without a generator crate.
-struct Samples(u64);
-
-impl Samples {
-    /// Uniform in `[lo, hi)`.
-    fn in_range(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        lo + (hi - lo) * (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use vislink_sim::noise::Rng;
 
 /// A random configuration of `robot` (a unit quaternion where the free camera has one) and
 /// random inputs.
-fn sample(robot: &dyn Kinematics, rng: &mut Samples) -> (Vec<f64>, Vec<f64>) {
+fn sample(robot: &dyn Kinematics, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
     let mut q: Vec<f64> = (0..robot.configuration_dim())
-        .map(|_| rng.in_range(-3.0, 3.0))
+        .map(|_| -3.0 + 6.0 * rng.uniform())
         .collect();
     if robot.configuration_dim() == 7 {
         let norm = q[3..7].iter().map(|v| v * v).sum::<f64>().sqrt();
         q[3..7].iter_mut().for_each(|v| *v /= norm);
     }
     let q_dot = (0..robot.input_dim())
-        .map(|_| rng.in_range(-2.0, 2.0))
+        .map(|_| -2.0 + 4.0 * rng.uniform())
         .collect();
     (q, q_dot)
 }
@@ -67,7 +53,7 @@ fn every_robot_s_twist_is_its_jacobian_times_the_inputs() {
         ),
         Box::new(custom_tools::PanTiltBase { h: 0.5, d: 0.05 }),
     ];
-    let mut rng = Samples(7);
+    let mut rng = Rng::new(7);
     for robot in &robots {
         for _ in 0..1000 {
             let (q, q_dot) = sample(robot.as_ref(), &mut rng);

@@ -10,6 +10,7 @@
 
 use vislink::FreeCamera;
 use vislink::core::Kinematics;
+use vislink_sim::noise::Rng;
 
 /// The camera: focal length and image (px), principal point at the centre.
 pub const FOCAL: f64 = 525.0;
@@ -33,23 +34,6 @@ pub enum Event {
 pub struct Cloud {
     pub events: Vec<Event>,
     pub labels: Vec<String>,
-}
-
-/// xorshift64* with Box–Muller normals.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
 }
 
 /// The true body twist at `t`: a roll, pitch and yaw back and forth, a slow sway.
@@ -115,7 +99,7 @@ pub fn cloud(duration: f64) -> Cloud {
     const TRACKED: usize = 300;
     const LIFETIME: f64 = 1.4;
     let camera = FreeCamera;
-    let mut rng = Rng(0x5EED_C10D);
+    let mut rng = Rng::new(0x5EED_C10D);
     let mut pose = vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
     let (mut events, mut labels) = (Vec::new(), Vec::new());
     // The tracker's tracks: label, world point, when the tracker drops it.

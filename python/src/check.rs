@@ -9,22 +9,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use vislink_core::{CoreError, Feature, Twist};
-
-/// A small deterministic generator (SplitMix64) for the random twists: the check must give
-/// the same verdict on every run, and needs no statistical quality beyond spread.
-struct SplitMix(u64);
-
-impl SplitMix {
-    /// A uniform value in `[-1, 1)`.
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
+use vislink_sim::noise::Rng;
 
 /// The largest relative difference between `got` and `want` (scaled by `want`'s largest
 /// magnitude, at least 1) and its component.
@@ -77,11 +62,12 @@ fn check_rate(
     no: &dyn Fn(CoreError) -> PyErr,
 ) -> PyResult<f64> {
     let dim = state.len();
-    let mut random = SplitMix(seed);
+    // Seeded: the check gives the same verdict on every run.
+    let mut random = Rng::new(seed);
     let (mut rate_worst, mut rate_at) = (0.0f64, (0, [0.0; 6]));
     let (mut rate, mut want) = (vec![0.0; dim], vec![0.0; dim]);
     for _ in 0..twists {
-        let v: [f64; 6] = std::array::from_fn(|_| random.next());
+        let v: [f64; 6] = std::array::from_fn(|_| 2.0 * random.uniform() - 1.0);
         f.rate(state, &Twist::from_array(v), &mut rate)
             .map_err(no)?;
         for (i, w) in want.iter_mut().enumerate() {

@@ -18,6 +18,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use vislink_core::text::ShortNumber;
 use vislink_replay::{ReplayOverrides, ReplaySetup};
+use vislink_sim::noise::Rng;
 
 // `vislink reacquire`'s arguments; a plain comment, since a doc comment would become clap's
 // help text.
@@ -162,14 +163,9 @@ fn detections(
 ) -> Result<(String, Vec<Option<usize>>), CliError> {
     let mut tracks = String::from("t,id,X,Y,Z\n");
     let mut expected: Vec<Option<usize>> = Vec::new();
-    // A xorshift generator: the clutter's positions, the same on every run.
-    let mut state = 0x2545_F491_4F6C_DD1Du64;
-    let mut uniform = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state % 1_000_000) as f64 / 1_000_000.0
-    };
+    // The clutter's positions, seeded: the same on every run.
+    let mut rng = Rng::new(0x2545_F491_4F6C_DD1D);
+    let mut uniform = || rng.uniform();
     let mut image = 0;
     loop {
         let t = 0.004 + image as f64 / 30.0;

@@ -2,12 +2,22 @@
 //! faults of a scenario's `[[fault]]` tables, and the outline of a 1-σ ellipse for plots.
 //! The `[noise]` table itself and the filter are [`vislink_tools::noise`]'s.
 
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Open01, StandardNormal};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Deserialize;
 use vislink_tools::noise::NoiseProblem;
 use vislink_tools::toml_values::Exactly;
 
-/// A small deterministic noise generator: xorshift64* for uniforms, Box–Muller for normals.
-/// The same seed gives the same sequence on every machine.
+/// The simulation's seeded generator: xoshiro256++ ([`rand_xoshiro`], seeded through
+/// SplitMix64) for uniforms, [`rand_distr::StandardNormal`] (ziggurat) for normals. The
+/// algorithms are fixed and portable, so the same seed gives the same sequence on every
+/// machine while these crates keep their minor versions.
+///
+/// A thin wrapper rather than the crate's type: the simulator's public API (and its
+/// scenarios' `[noise] seed`) names no version of `rand`, and its callers draw the two
+/// numbers a simulation needs without importing `rand`'s traits. Code that does not go
+/// through the simulator calls the same crates directly.
 ///
 /// ```
 /// use vislink_sim::noise::Rng;
@@ -17,27 +27,22 @@ use vislink_tools::toml_values::Exactly;
 /// assert!(u > 0.0 && u < 1.0);
 /// ```
 #[derive(Debug, Clone)]
-pub struct Rng(u64);
+pub struct Rng(Xoshiro256PlusPlus);
 
 impl Rng {
     /// The generator of `seed` (any value, 0 included).
     pub fn new(seed: u64) -> Rng {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+        Rng(Xoshiro256PlusPlus::seed_from_u64(seed))
     }
 
-    /// A uniform number in the open interval `(0, 1)`.
+    /// A uniform number in the open interval `(0, 1)` ([`Open01`]).
     pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        self.0.sample(Open01)
     }
 
-    /// A standard normal number (mean 0, variance 1), Box–Muller.
+    /// A standard normal number (mean 0, variance 1).
     pub fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        self.0.sample(StandardNormal)
     }
 }
 

@@ -11,23 +11,13 @@
 //! `cargo bench -p vislink-stream --bench association`
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
 use vislink_core::Camera;
 use vislink_integrators::Rk4;
 use vislink_robots::FreeCamera;
 use vislink_stream::{Observation, StreamConfig, StreamEstimator};
-
-/// A small deterministic generator (xorshift64), uniform in [0, 1).
-struct Uniform(u64);
-
-impl Uniform {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 fn estimator() -> StreamEstimator {
     let mut stream = StreamEstimator::new(
@@ -49,9 +39,14 @@ fn estimator() -> StreamEstimator {
 
 /// `n` points spread over a 640 x 480 image.
 fn points(n: usize, seed: u64) -> Vec<(f64, f64)> {
-    let mut s = Uniform(seed);
+    let mut s = Xoshiro256PlusPlus::seed_from_u64(seed);
     (0..n)
-        .map(|_| (640.0 * s.next() - 320.0, 480.0 * s.next() - 240.0))
+        .map(|_| {
+            (
+                640.0 * s.random::<f64>() - 320.0,
+                480.0 * s.random::<f64>() - 240.0,
+            )
+        })
         .collect()
 }
 
@@ -99,10 +94,10 @@ fn association(c: &mut Criterion) {
     });
     let tracks = points(800, 7);
     let ids: Vec<String> = (0..tracks.len()).map(|i| format!("t{i}")).collect();
-    let mut s = Uniform(19);
+    let mut s = Xoshiro256PlusPlus::seed_from_u64(19);
     let back: Vec<(f64, f64)> = (0..tracks.len())
         .map(|k| tracks[(k * 7) % tracks.len()])
-        .map(|(x, y)| (x + s.next() - 0.5, y + s.next() - 0.5))
+        .map(|(x, y)| (x + s.random::<f64>() - 0.5, y + s.random::<f64>() - 0.5))
         .collect();
     let (c2, s2) = (2f64.to_radians().cos(), 2f64.to_radians().sin());
     let drifted: Vec<(f64, f64)> = back

@@ -4,6 +4,8 @@
 //! stale tracks.
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
 use vislink_core::{Camera, Twist, se3_exp};
 use vislink_integrators::Rk4;
@@ -17,18 +19,6 @@ const TRUE_TWIST: [f64; 6] = [0.0, 0.0, 0.2, 0.0, 0.1, 0.0];
 /// What the odometry reads: a gyro bias of 0.25 rad/s about the vertical axis and the
 /// forward speed 10 % high (0.5 s of blackout drift the image by about 60 px).
 const LOGGED_TWIST: [f64; 6] = [0.0, 0.0, 0.22, 0.0, 0.35, 0.0];
-
-/// A small deterministic generator (xorshift64), uniform in [0, 1).
-struct Uniform(u64);
-
-impl Uniform {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 fn estimator(capacity: usize) -> StreamEstimator {
     let mut stream = StreamEstimator::new(
@@ -69,9 +59,14 @@ fn project(p: &Point3<f64>, t: f64) -> (f64, f64, f64) {
 #[test]
 fn thousands_of_detections_with_no_track_are_left_unassigned() {
     let mut stream = estimator(100_000);
-    let mut s = Uniform(3);
+    let mut s = Xoshiro256PlusPlus::seed_from_u64(3);
     let points: Vec<(f64, f64)> = (0..4000)
-        .map(|_| (640.0 * s.next() - 320.0, 480.0 * s.next() - 240.0))
+        .map(|_| {
+            (
+                640.0 * s.random::<f64>() - 320.0,
+                480.0 * s.random::<f64>() - 240.0,
+            )
+        })
         .collect();
     let observations: Vec<Observation<'_>> = points
         .iter()
@@ -93,9 +88,14 @@ fn as_many_detections_as_tracks_get_their_labels() {
     // order: every detection gets its own label or (a near rival) none, never a wrong one.
     let n = 300;
     let mut stream = estimator(100_000);
-    let mut s = Uniform(11);
+    let mut s = Xoshiro256PlusPlus::seed_from_u64(11);
     let points: Vec<(f64, f64)> = (0..n)
-        .map(|_| (640.0 * s.next() - 320.0, 480.0 * s.next() - 240.0))
+        .map(|_| {
+            (
+                640.0 * s.random::<f64>() - 320.0,
+                480.0 * s.random::<f64>() - 240.0,
+            )
+        })
         .collect();
     let ids: Vec<String> = (0..n).map(|i| format!("t{i}")).collect();
     let labelled: Vec<Observation<'_>> = points
@@ -115,8 +115,8 @@ fn as_many_detections_as_tracks_get_their_labels() {
         .iter()
         .map(|&i| Observation {
             id: "",
-            x: points[i].0 + s.next() - 0.5,
-            y: points[i].1 + s.next() - 0.5,
+            x: points[i].0 + s.random::<f64>() - 0.5,
+            y: points[i].1 + s.random::<f64>() - 0.5,
             z: None,
         })
         .collect();
@@ -142,17 +142,20 @@ fn dense_blackout(seed: u64) -> (usize, usize, usize, usize) {
     const LIVE: usize = 60;
     const STALE: usize = 600;
     const BLACKOUT: (f64, f64) = (1.0, 1.5);
-    let mut s = Uniform(seed);
+    let mut s = Xoshiro256PlusPlus::seed_from_u64(seed);
     // Points 3 to 6 m ahead, spread over the image at t = 0.
     let points: Vec<Point3<f64>> = (0..LIVE + STALE)
         .map(|_| {
-            let z = 3.0 + 3.0 * s.next();
-            let (x, y) = (560.0 * s.next() - 280.0, 400.0 * s.next() - 200.0);
+            let z = 3.0 + 3.0 * s.random::<f64>();
+            let (x, y) = (
+                560.0 * s.random::<f64>() - 280.0,
+                400.0 * s.random::<f64>() - 200.0,
+            );
             Point3::new(x * z / F, y * z / F, z)
         })
         .collect();
     // The stale tracks are dropped by the tracker between 0.1 s and 0.9 s.
-    let dropped: Vec<f64> = (0..STALE).map(|_| 0.1 + 0.8 * s.next()).collect();
+    let dropped: Vec<f64> = (0..STALE).map(|_| 0.1 + 0.8 * s.random::<f64>()).collect();
     let ids: Vec<String> = (0..points.len()).map(|i| format!("p{i}")).collect();
     let mut stream = estimator(10_000);
     let mut truth_of = Vec::new();
@@ -186,11 +189,14 @@ fn dense_blackout(seed: u64) -> (usize, usize, usize, usize) {
     for k in 0..LIVE {
         let i = (k * 37) % LIVE;
         let (x, y, _) = project(&points[i], t);
-        detections.push((x + s.next() - 0.5, y + s.next() - 0.5));
+        detections.push((x + s.random::<f64>() - 0.5, y + s.random::<f64>() - 0.5));
         truth_of.push(Some(i));
     }
     for _ in 0..6 {
-        detections.push((600.0 * s.next() - 300.0, 440.0 * s.next() - 220.0));
+        detections.push((
+            600.0 * s.random::<f64>() - 300.0,
+            440.0 * s.random::<f64>() - 220.0,
+        ));
         truth_of.push(None);
     }
     let observations: Vec<Observation<'_>> = detections

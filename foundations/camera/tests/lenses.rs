@@ -11,7 +11,7 @@ use vislink_camera::{
 /// camera's whole region (at most 85° off the axis); returns the largest error in normalized
 /// units, relative to `max(1, r)`.
 fn round_trip_error(camera: &CalibratedCamera, seed: u64, count: usize) -> f64 {
-    let mut rng = Rng::new(seed);
+    let mut rng = Rng::seed_from_u64(seed);
     let radius = sampling_radius(camera.region().radius);
     let mut worst: f64 = 0.0;
     for i in 0..count {
@@ -60,7 +60,7 @@ fn projected_points_undistort_to_1e_12_over_the_image() {
 #[test]
 fn newton_iterations_stay_few_over_the_image() {
     let camera = plumb_bob_camera();
-    let mut rng = Rng::new(11);
+    let mut rng = Rng::seed_from_u64(11);
     let (mut total, mut most) = (0, 0);
     let count = 10_000;
     for _ in 0..count {
@@ -97,7 +97,7 @@ fn lenses_round_trip_to_1e_12_up_to_their_fold() {
             "{name}: {}",
             region.limit
         );
-        let mut rng = Rng::new(3);
+        let mut rng = Rng::seed_from_u64(3);
         let mut worst: f64 = 0.0;
         for i in 0..20_000 {
             let (x, y) = if i == 0 {
@@ -123,11 +123,11 @@ fn lenses_round_trip_to_1e_12_up_to_their_fold() {
 fn the_fisheye_inverts_up_to_nearly_90_degrees() {
     let lens = fisheye();
     assert_eq!(lens.region().limit, RegionLimit::Unbounded);
-    let mut rng = Rng::new(5);
+    let mut rng = Rng::seed_from_u64(5);
     let mut worst: f64 = 0.0;
     for _ in 0..20_000 {
-        let theta = rng.range(0.0, 89.9_f64.to_radians());
-        let a = rng.range(0.0, std::f64::consts::TAU);
+        let theta = rng.random_range(0.0..89.9_f64.to_radians());
+        let a = rng.random_range(0.0..std::f64::consts::TAU);
         let r = theta.tan();
         let (x, y) = (r * a.cos(), r * a.sin());
         let (xd, yd) = lens.distort(x, y);
@@ -150,7 +150,7 @@ fn lens_jacobians_match_central_differences() {
     let step = 1e-6;
     for (name, lens) in lenses {
         let radius = lens.region().radius.min(2.0);
-        let mut rng = Rng::new(9);
+        let mut rng = Rng::seed_from_u64(9);
         let mut worst: f64 = 0.0;
         for i in 0..2000 {
             let (x, y) = match i {
@@ -195,12 +195,12 @@ fn f32_cameras_round_trip_at_f32_precision() {
     )
     .unwrap();
     for (name, camera) in [("plumb_bob", plumb), ("equidistant", fish)] {
-        let mut rng = Rng::new(13);
+        let mut rng = Rng::seed_from_u64(13);
         let radius = sampling_radius(f64::from(camera.region().radius));
         let mut worst: f64 = 0.0;
         for _ in 0..10_000 {
             let (x, y) = normalized_in_disc(&mut rng, radius * 0.999);
-            let z = rng.range(0.3, 8.0) as f32;
+            let z = rng.random_range(0.3..8.0) as f32;
             let p = Point3::new(x as f32 * z, y as f32 * z, z);
             let (u, v) = camera.project(&p).unwrap();
             let (bx, by) = camera.raw_to_normalized(u, v).unwrap();
@@ -268,7 +268,7 @@ fn the_ideal_camera_gives_the_pinhole_state() {
     let f = 800.0;
     let camera = camera([f, f, 320.0, 240.0], Box::new(NoDistortion), (640.0, 480.0));
     assert_eq!(camera.region().limit, RegionLimit::ImageCorners);
-    let mut rng = Rng::new(23);
+    let mut rng = Rng::seed_from_u64(23);
     for _ in 0..1000 {
         let n = normalized_in_disc(&mut rng, 0.4);
         let p = point_at(&mut rng, n);

@@ -104,7 +104,7 @@ fn compare(
     coefficients: &[f64],
     max_angle: f64,
 ) -> (f64, f64) {
-    let mut rng = Rng::new(31);
+    let mut rng = Rng::seed_from_u64(31);
     let radius = camera.region().radius.min(max_angle.to_radians().tan());
     let points: Vec<Point3<f64>> = (0..2000)
         .map(|_| {

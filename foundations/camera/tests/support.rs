@@ -3,27 +3,10 @@
 use nalgebra::Point3;
 use vislink_camera::{CalibratedCamera, Equidistant, Intrinsics, Lens, PlumbBob};
 
-/// xorshift64*, seeded: every run draws the same points.
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-
-    /// A uniform draw in `[0, 1)`.
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// A uniform draw in `[lo, hi)`.
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-}
+/// The seeded generator (every run draws the same points): the workspace's one generator,
+/// xoshiro256++, called directly.
+pub use rand::{RngExt, SeedableRng};
+pub use rand_xoshiro::Xoshiro256PlusPlus as Rng;
 
 /// The plumb-bob calibration of the design example: a 640×480 camera with barrel distortion.
 pub const PLUMB_BOB_K: [f64; 5] = [-0.28, 0.09, 0.001, -0.0005, -0.01];
@@ -80,14 +63,14 @@ pub fn fisheye_camera() -> CalibratedCamera {
 /// A normalized point drawn uniformly in the disc of radius `radius` (its centre included:
 /// the first point is the optical axis).
 pub fn normalized_in_disc(rng: &mut Rng, radius: f64) -> (f64, f64) {
-    let r = radius * rng.uniform().sqrt();
-    let a = rng.range(0.0, std::f64::consts::TAU);
+    let r = radius * rng.random::<f64>().sqrt();
+    let a = rng.random_range(0.0..std::f64::consts::TAU);
     (r * a.cos(), r * a.sin())
 }
 
 /// A camera-frame point at depth `z` in `[0.3, 8)` m seen at the normalized point `(x, y)`.
 pub fn point_at(rng: &mut Rng, (x, y): (f64, f64)) -> Point3<f64> {
-    let z = rng.range(0.3, 8.0);
+    let z = rng.random_range(0.3..8.0);
     Point3::new(x * z, y * z, z)
 }
 

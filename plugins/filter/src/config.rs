@@ -58,6 +58,23 @@ pub fn chi_square_2dof(false_alarm: f64) -> f64 {
     -2.0 * false_alarm.ln()
 }
 
+/// The gate's test: whether a normalized innovation squared (a squared Mahalanobis distance)
+/// `d2` is within the gate `gate`, `0 ≤ d² ≤ gate`. A statistic that is not a number (an
+/// overflowing innovation, a degenerate covariance) or negative (a covariance that is not
+/// positive definite) is outside. The one gate test of the workspace: the filter's fault
+/// tests (a point outside is flagged and not fused) and the stream's association (a
+/// detection outside is not a candidate) both use it.
+///
+/// ```
+/// use vislink_filter::{chi_square_2dof, within_gate};
+/// let gate = chi_square_2dof(1e-3);
+/// assert!(within_gate(13.8, gate) && !within_gate(13.9, gate));
+/// assert!(!within_gate(f64::NAN, gate) && !within_gate(-1e-9, gate));
+/// ```
+pub fn within_gate(d2: f64, gate: f64) -> bool {
+    (0.0..=gate).contains(&d2)
+}
+
 /// Settings of an [`Ekf`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EkfConfig {

@@ -68,7 +68,7 @@ mod structured;
 mod tracks;
 mod update;
 
-pub use config::{EkfConfig, NoiseModel, UpdateReport, chi_square_2dof};
+pub use config::{EkfConfig, NoiseModel, UpdateReport, chi_square_2dof, within_gate};
 pub use error::FilterError;
 pub use tracks::{
     TRACK_BLOCK, TrackLinearization, TrackUpdate, birth_block, track_words, tracks_memory_bytes,

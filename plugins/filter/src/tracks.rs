@@ -301,7 +301,7 @@ pub fn update_track(
         inverse_s[2] * nu[0] + inverse_s[3] * nu[1],
     ];
     let nis = nu[0] * solved[0] + nu[1] * solved[1];
-    if nis.is_nan() || nis > config.gate {
+    if !crate::within_gate(nis, config.gate) {
         return Ok(TrackUpdate { nis, fused: false });
     }
     // K = P Hᵀ S⁻¹ (3 × 2).

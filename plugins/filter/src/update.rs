@@ -122,7 +122,7 @@ impl Ekf {
             }
             let nis = self.nis_of(first, measurement, r)?;
             self.group_nis[g] = nis;
-            let flagged = nis.is_nan() || nis > self.config.gate;
+            let flagged = !crate::within_gate(nis, self.config.gate);
             self.group_flagged[g] = flagged;
             if flagged {
                 self.scratch.selected.truncate(first);

@@ -3,6 +3,8 @@
 //! points over several periods, with a dense covariance, the input noise and the hidden
 //! depths (also in inverse depth), full, partial and faulty images.
 
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use vislink_core::Camera;
 use vislink_features::Points;
 use vislink_filter::{Algebra, Ekf, EkfConfig, FilterError, NoiseModel};
@@ -14,19 +16,6 @@ const NOISE: NoiseModel = NoiseModel {
     inputs_rel: 0.02,
     depth_rel: Some(0.5),
 };
-
-/// A small deterministic generator (xorshift64*), uniform in `[-1, 1)`.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((x >> 11) as f64 / (1u64 << 52) as f64) - 1.0
-    }
-}
 
 /// `points` points on a grid of the image, 3 to 5 m deep.
 fn state(points: usize) -> Vec<f64> {
@@ -63,14 +52,14 @@ fn filter(points: usize, algebra: Algebra, config: EkfConfig, noise: NoiseModel)
 /// so that every block pair is non-zero.
 fn dense_covariance(diagonal: &[f64], seed: u64) -> Vec<f64> {
     let n = (diagonal.len() as f64).sqrt().round() as usize;
-    let mut rng = Rng(seed);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut p = vec![0.0; n * n];
     for i in 0..n {
         p[i * n + i] = diagonal[i * n + i];
     }
     for _ in 0..4 {
         let u: Vec<f64> = (0..n)
-            .map(|i| rng.next() * diagonal[i * n + i].sqrt() * 0.3)
+            .map(|i| rng.random_range(-1.0..1.0) * diagonal[i * n + i].sqrt() * 0.3)
             .collect();
         for i in 0..n {
             for j in 0..n {
@@ -147,14 +136,14 @@ fn faer_update_equals_the_hand_written_one_to_rounding() {
         };
         let (mut reference, mut fast) = pair(points, config, NOISE);
         let n = 3 * points;
-        let mut rng = Rng(7);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         for k in 0..4 {
             reference.predict(&inputs(k), 0.05).unwrap();
             fast.predict(&inputs(k), 0.05).unwrap();
             let mut image: Vec<f64> = reference
                 .state()
                 .iter()
-                .map(|x| x + 0.5 * rng.next())
+                .map(|x| x + 0.5 * rng.random_range(-1.0..1.0))
                 .collect();
             // A swapped point in period 2 (flagged), a partial image in period 3.
             if k == 2 {

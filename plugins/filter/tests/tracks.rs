@@ -5,6 +5,9 @@
 //! fixed points (moved exactly by the SE(3) exponential, reprojected), noisy images, noisy
 //! odometry and depths unknown at the start, then a blackout.
 
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_xoshiro::Xoshiro256PlusPlus;
 use vislink_core::{Camera, Estimator, EstimatorConfig, Kinematics, Reconstructor};
 use vislink_features::Points;
 use vislink_filter::{
@@ -16,21 +19,9 @@ use vislink_robots::FreeCamera;
 const F: f64 = 500.0;
 const PERIOD: f64 = 1.0 / 30.0;
 
-/// xorshift64* with Box–Muller normals.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let x = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
+/// A standard normal draw of the seeded generator.
+fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    rng.sample(StandardNormal)
 }
 
 /// The camera's body twist `(V, Ω)` held over period `k` (m/s, rad/s): a hand-held roll.
@@ -307,15 +298,15 @@ fn run(seed: u64, noise: NoiseModel, seen: usize, blackout: usize) -> [Figures; 
     let count = 40;
     let points = world(count);
     let truth = poses(seen + blackout);
-    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let exact =
         |k: usize| -> Vec<f64> { points.iter().flat_map(|&p| observe(&truth[k], p)).collect() };
     // Noisy first image, every depth 40 % off (either way).
     let mut start = exact(0);
     for p in start.chunks_exact_mut(3) {
-        p[0] += noise.features_px * rng.normal();
-        p[1] += noise.features_px * rng.normal();
-        p[2] *= if rng.uniform() < 0.5 { 0.6 } else { 1.4 };
+        p[0] += noise.features_px * normal(&mut rng);
+        p[1] += noise.features_px * normal(&mut rng);
+        p[2] *= if rng.random_bool(0.5) { 0.6 } else { 1.4 };
     }
     let config = config(true);
     let mut blocks = PerTrack::new(count, noise, config, &start);
@@ -324,15 +315,15 @@ fn run(seed: u64, noise: NoiseModel, seen: usize, blackout: usize) -> [Figures; 
     for k in 1..=seen + blackout {
         let u: Vec<f64> = twist(k - 1)
             .iter()
-            .map(|u| u * (1.0 + noise.inputs_rel * rng.normal()))
+            .map(|u| u * (1.0 + noise.inputs_rel * normal(&mut rng)))
             .collect();
         blocks.predict(&u);
         ekf.predict(&u, PERIOD).unwrap();
         let mut image = exact(k);
         if k <= seen {
             for p in image.chunks_exact_mut(3) {
-                p[0] += noise.features_px * rng.normal();
-                p[1] += noise.features_px * rng.normal();
+                p[0] += noise.features_px * normal(&mut rng);
+                p[1] += noise.features_px * normal(&mut rng);
             }
             blocks.update(&image);
             ekf.update(&image, None).unwrap();
@@ -392,7 +383,7 @@ fn the_per_track_approximation_against_the_dense_filter_on_the_exact_world() {
     );
     // The approximation's cost is the depth: without the cross-covariances the shared
     // odometry noise no longer ties the tracks' depths together, so they converge more
-    // slowly (4.5 % against 1.0 % here); bounded, not hidden.
+    // slowly (4.1 % against 0.97 % here); bounded, not hidden.
     assert!(
         blocks.depth_rel <= 5.0 * dense.depth_rel,
         "{blocks:?} {dense:?}"

@@ -180,6 +180,8 @@ fn ratio_test(n: usize, edges: &[Edge], ratio: f64, out: &mut Assigned) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     /// The least total cost of every assignment of the rows (each to a column or none,
     /// columns used once), by brute force: a pair within the gate, "none" costing the gate
@@ -210,13 +212,8 @@ mod tests {
 
     #[test]
     fn the_sparse_assignment_is_optimal() {
-        let mut s = 7u64;
-        let mut below = |k: u64| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s % k
-        };
+        let mut s = Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut below = |k: u64| s.random_range(0..k);
         for case in 0..300 {
             let (n, m) = (1 + case % 6, 1 + (case / 6) % 7);
             // Costs up to twice the gate: about half the pairs are gated, so the gate graph

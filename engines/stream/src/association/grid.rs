@@ -108,16 +108,13 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
 
     #[test]
     fn radius_queries_match_brute_force() {
-        let mut s = 0x1234_5678_9abc_def1u64;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s % 100_000) as f64 / 100.0 - 500.0
-        };
+        let mut s = Xoshiro256PlusPlus::seed_from_u64(0x1234_5678_9abc_def1);
+        let mut next = || s.random_range(0..100_000) as f64 / 100.0 - 500.0;
         let points: Vec<(f64, f64)> = (0..400).map(|_| (next(), next())).collect();
         for cell in [3.0, 15.0, 400.0] {
             let grid = Grid::new(&points, cell);

@@ -298,8 +298,9 @@ fn drift_inverse([a, b, c]: [f64; 3], sigma: f64) -> [f64; 3] {
     }
 }
 
-/// `νᵀ S⁻¹ ν`, `ν = d − p`, `S⁻¹ = [[a, b], [b, c]]`.
-fn squared_mahalanobis([a, b, c]: [f64; 3], p: (f64, f64), d: (f64, f64)) -> f64 {
+/// `νᵀ S⁻¹ ν`, `ν = d − p`, `S⁻¹ = [[a, b], [b, c]]`: the squared Mahalanobis distance that
+/// the gate tests, and the drift prior's weight ([`Drift`]).
+pub(crate) fn squared_mahalanobis([a, b, c]: [f64; 3], p: (f64, f64), d: (f64, f64)) -> f64 {
     let (dx, dy) = (d.0 - p.0, d.1 - p.1);
     a * dx * dx + 2.0 * b * dx * dy + c * dy * dy
 }
@@ -316,10 +317,9 @@ fn gated_pairs(
     config: &AssociationConfig,
     gate: Gate<'_>,
 ) -> (Vec<Edge>, f64) {
+    let chi_square = vislink_filter::chi_square_2dof(1.0 - config.gate_probability);
     let limit = match gate {
-        Gate::Mahalanobis { .. } => {
-            vislink_filter::chi_square_2dof(1.0 - config.gate_probability).sqrt()
-        }
+        Gate::Mahalanobis { .. } => chi_square.sqrt(),
         _ => config.gate_px,
     };
     let mut edges = Vec::new();
@@ -331,7 +331,7 @@ fn gated_pairs(
                 let radius = limit * Drift::Inverse(inverse).widest(i);
                 grid.within(p, radius, |j, _| {
                     let d2 = squared_mahalanobis(inverse[i], p, grid.point(j));
-                    if d2 >= 0.0 && d2.sqrt() <= limit {
+                    if vislink_filter::within_gate(d2, chi_square) {
                         near.push((d2.sqrt(), j));
                     }
                 });

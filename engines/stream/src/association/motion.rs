@@ -28,6 +28,8 @@
 
 use super::grid::Grid;
 use super::{AssociationConfig, CommonMotion};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// The largest roll about the optical axis a common-motion hypothesis may have, rad (60°):
 /// a blackout long enough for the camera to roll farther is not a re-acquisition problem, and
@@ -356,10 +358,7 @@ impl Drift<'_> {
     fn mahalanobis2(&self, i: usize, (dx, dy): (f64, f64)) -> f64 {
         let d2 = match self {
             Drift::Isotropic(sigma) => (dx * dx + dy * dy) / (sigma[i] * sigma[i]),
-            Drift::Inverse(w) => {
-                let [a, b, c] = w[i];
-                a * dx * dx + 2.0 * b * dx * dy + c * dy * dy
-            }
+            Drift::Inverse(w) => super::squared_mahalanobis(w[i], (0.0, 0.0), (dx, dy)),
         };
         if d2 >= 0.0 { d2 } else { f64::INFINITY }
     }
@@ -643,19 +642,6 @@ impl Search<'_> {
     }
 }
 
-/// A small deterministic generator for the hypotheses' samples (xorshift64*).
-pub(crate) struct Sampler(pub(crate) u64);
-
-impl Sampler {
-    /// Uniform in `0..n` (0 if `n` is 0).
-    pub(crate) fn below(&mut self, n: usize) -> usize {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as usize % n.max(1)
-    }
-}
-
 /// The common motion: the identity, or the best correction if it beats the identity by the
 /// margin. Hypotheses come from candidate pairs found through the predictions' grid (a
 /// detection and a prediction within three drift deviations of it give a translation; for a
@@ -719,26 +705,27 @@ fn sample(search: &Search<'_>) -> Option<Correction> {
             .map(|i| search.drift.widest(i))
             .fold(0.0, f64::max)
             .min(1e6);
-    let mut sampler = Sampler(0x9E37_79B9_7F4A_7C15 ^ ((n as u64) << 32) ^ m as u64);
+    // The hypotheses' samples: seeded by the problem's size, so that a run is reproducible.
+    let mut sampler = Xoshiro256PlusPlus::seed_from_u64(((n as u64) << 32) ^ m as u64);
     let mut near = Vec::new();
     let mut best: Option<(Correction, f64)> = None;
-    let mut pick = |around: (f64, f64), radius: f64, except: usize, s: &mut Sampler| {
+    let mut pick = |around: (f64, f64), radius: f64, except: usize, s: &mut Xoshiro256PlusPlus| {
         near.clear();
         predictions.within(around, radius, |i, _| {
             if i != except {
                 near.push(i);
             }
         });
-        (!near.is_empty()).then(|| near[s.below(near.len())])
+        (!near.is_empty()).then(|| near[s.random_range(0..near.len())])
     };
     for _ in 0..config.hypotheses {
-        let j1 = sampler.below(m);
+        let j1 = sampler.random_range(0..m);
         let d1 = detections[j1];
         let Some(i1) = pick(d1, reach, usize::MAX, &mut sampler) else {
             continue;
         };
         let d2 = (config.motion != CommonMotion::Translation && m >= 2 && n >= 2)
-            .then(|| detections[sampler.below(m)]);
+            .then(|| detections[sampler.random_range(0..m)]);
         for c in search.hypotheses((i1, d1), d2).into_iter().flatten() {
             let bound = best.map_or(f64::INFINITY, |b| b.1);
             let s = search.score_below(&c, search.subset(), bound).score;
@@ -759,8 +746,8 @@ mod tests {
     /// is the one of scoring every hypothesis in full.
     #[test]
     fn bounded_scores_are_exact_below_the_bound() {
-        let mut s = Sampler(0x0DDB_1A5E_5BAD_5EED);
-        let mut uniform = |scale: f64| (s.below(1 << 20) as f64 / (1 << 20) as f64 - 0.5) * scale;
+        let mut s = Xoshiro256PlusPlus::seed_from_u64(0x0DDB_1A5E_5BAD_5EED);
+        let mut uniform = |scale: f64| s.random_range(-0.5..0.5) * scale;
         let predicted: Vec<(f64, f64)> =
             (0..300).map(|_| (uniform(640.0), uniform(480.0))).collect();
         let truth = Correction::similarity(0.999, 0.035, 30.0, -12.0);
