@@ -193,7 +193,10 @@ fn every_bundled_scenario_loads_and_its_reconstructions_converge() {
         if scenario.noise.is_none() {
             assert!(exact.metrics.s_max_px < 1e-9, "{name}");
         }
-        if scenario.failure.first_loss(scenario.steps).is_some() {
+        // Without noise, stopping at the loss ends farther from the target. With noise both
+        // tasks can end within the image noise of it, so one seed's comparison says nothing
+        // (tests/noise.rs compares the methods over 100 seeds).
+        if scenario.noise.is_none() && scenario.failure.first_loss(scenario.steps).is_some() {
             let stop = find(&runs, "stop");
             assert!(
                 stop.metrics.final_error_px > exact.metrics.final_error_px,
