@@ -122,61 +122,9 @@ fn the_closed_forms_refuse_a_feature_without_a_rigid_move_when_built() {
     support::assert_close("rk4, rates only", &bare, &built_in, 1e-12, 1.0);
 }
 
-/// Exact displacement: `exact` refuses a robot without it when built, naming the robot;
-/// `held-twist` needs only the twist.
-#[test]
-fn exact_refuses_a_robot_without_its_displacement_when_built() {
-    struct TwistOnly;
-    impl Kinematics for TwistOnly {
-        fn name(&self) -> String {
-            "twist-only".into()
-        }
-        fn input_dim(&self) -> usize {
-            6
-        }
-        fn configuration_dim(&self) -> usize {
-            7
-        }
-        fn input_name(&self, i: usize) -> String {
-            Kinematics::<f64>::input_name(&FreeCamera, i)
-        }
-        fn configuration_name(&self, i: usize) -> String {
-            Kinematics::<f64>::configuration_name(&FreeCamera, i)
-        }
-        fn jacobian(&self, q: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-            FreeCamera.jacobian(q, out)
-        }
-        fn advance(&self, q: &[f64], u: &[f64], dt: f64, out: &mut [f64]) -> Result<(), CoreError> {
-            FreeCamera.advance(q, u, dt, out)
-        }
-        fn camera_pose(&self, q: &[f64]) -> Result<nalgebra::Isometry3<f64>, CoreError> {
-            FreeCamera.camera_pose(q)
-        }
-    }
-    let camera = Camera::new(800.0).unwrap();
-    let build = |scheme: &str| {
-        Estimator::new(
-            Box::new(Points::new(camera, 1)),
-            Box::new(TwistOnly),
-            schemes::by_name(scheme).unwrap(),
-            EstimatorConfig::default(),
-        )
-    };
-    let err = build("exact").err().expect("refused when built");
-    assert!(
-        matches!(
-            &err,
-            CoreError::MissingCapability { capability: Capability::ExactDisplacement, plugin, .. }
-                if plugin == "robot `twist-only`"
-        ),
-        "{err}"
-    );
-    assert!(
-        err.to_string().ends_with("which the `exact` scheme needs"),
-        "{err}"
-    );
-    build("held-twist").unwrap();
-}
+// Exact displacement: `closed_form::exact_solver_refuses_a_robot_without_displacement`
+// checks that `exact` refuses a robot without it when built, naming the robot, and that
+// `held-twist` runs on it against the exact motion.
 
 /// Observation from points: a scenario whose `[reconstruct]` feature lacks it is refused when
 /// it is read, at the key, before any simulation.
