@@ -9,37 +9,20 @@ use vislink::arm::DhJoint;
 use vislink::core::{Capability, capability};
 use vislink::tools::schemes;
 use vislink::{
-    Arm, Camera, CameraPoints, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature,
-    FreeCamera, InverseDepthCloud, Kinematics, PlanarEllipse, PlanarLine, Plane, PlaneDynamics,
-    PlaneFit, Points, PolygonMoments, Reconstructor, Registry, SuperScout,
+    Arm, Camera, CameraPoints, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera,
+    InverseDepthCloud, Kinematics, PlanarEllipse, PlanarLine, Plane, PlaneDynamics, PlaneFit,
+    Points, PolygonMoments, Reconstructor, Registry, SuperScout,
 };
 use vislink_sim::SimError;
 use vislink_sim::convergence::strong_superscout_motion;
 use vislink_sim::feature_convergence;
 use vislink_sim::scenario::Scenario;
 
-/// Image points written from the book alone, interaction matrix only: no rigid move, no
-/// observation from points (`rate` is the trait's default, `L v`).
-struct RatesOnly(Points);
-
-impl Feature for RatesOnly {
-    fn name(&self) -> String {
-        "rates-only points".into()
-    }
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn component_kind(&self, index: usize) -> ComponentKind {
-        self.0.component_kind(index)
-    }
-    fn component_name(&self, index: usize) -> String {
-        self.0.component_name(index)
-    }
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
-        self.0.check_state(state)
-    }
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.0.interaction(state, out)
+/// Image points under the name `rates-only points`, interaction matrix only.
+fn rates_only(points: Points) -> support::InteractionOnly<Points> {
+    support::InteractionOnly {
+        name: "rates-only points",
+        inner: points,
     }
 }
 
@@ -56,7 +39,7 @@ fn registry() -> Registry {
             "rates-only",
             |_: NoParams, c: &vislink::FeatureContext<'_>| {
                 let points = c.points.unwrap_or(1);
-                Ok(Box::new(RatesOnly(Points::new(c.camera, points))))
+                Ok(Box::new(rates_only(Points::new(c.camera, points))))
             },
         )
         .unwrap();
@@ -74,7 +57,7 @@ fn the_closed_forms_refuse_a_feature_without_a_rigid_move_when_built() {
     let camera = Camera::new(800.0).unwrap();
     for scheme in ["exact", "held-twist"] {
         let err = Estimator::new(
-            Box::new(RatesOnly(Points::new(camera, 2))),
+            Box::new(rates_only(Points::new(camera, 2))),
             Box::new(FreeCamera),
             schemes::by_name(scheme).unwrap(),
             EstimatorConfig::default(),
@@ -116,7 +99,7 @@ fn the_closed_forms_refuse_a_feature_without_a_rigid_move_when_built() {
         e.state().to_vec()
     };
     let (bare, built_in) = (
-        run(Box::new(RatesOnly(Points::new(camera, 2)))),
+        run(Box::new(rates_only(Points::new(camera, 2)))),
         run(Box::new(Points::new(camera, 2))),
     );
     support::assert_close("rk4, rates only", &bare, &built_in, 1e-12, 1.0);
@@ -152,7 +135,7 @@ fn the_convergence_study_refuses_a_feature_without_observation_before_any_run() 
     let motion = strong_superscout_motion().unwrap();
     let camera = motion.world.camera;
     let build = || -> Result<Box<dyn Feature>, SimError> {
-        Ok(Box::new(RatesOnly(Points::new(camera, 2))))
+        Ok(Box::new(rates_only(Points::new(camera, 2))))
     };
     let built = Cell::new(0);
     let make = || {

@@ -513,34 +513,10 @@ impl RigidFeature for Polygon {
 }
 
 /// The same polygon without its rigid move: the closed-form solvers must refuse it by name.
-struct RatesOnlyPolygon(Polygon);
-
-impl Feature for RatesOnlyPolygon {
-    fn name(&self) -> String {
-        "rates-only polygon".into()
-    }
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn component_kind(&self, index: usize) -> ComponentKind {
-        self.0.component_kind(index)
-    }
-    fn component_name(&self, index: usize) -> String {
-        self.0.component_name(index)
-    }
-    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
-        self.0.check_state(state)
-    }
-    fn rate(
-        &self,
-        state: &[f64],
-        twist: &vislink::Twist,
-        out: &mut [f64],
-    ) -> Result<(), CoreError> {
-        self.0.rate(state, twist, out)
-    }
-    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
-        self.0.interaction(state, out)
+fn rates_only_polygon(polygon: Polygon) -> support::InteractionOnly<Polygon> {
+    support::InteractionOnly {
+        name: "rates-only polygon",
+        inner: polygon,
     }
 }
 
@@ -616,7 +592,7 @@ fn a_users_polygon_is_propagated_by_both_closed_forms() {
     // estimator is built, before any step.
     for scheme in ["exact", "held-twist"] {
         let err = Estimator::new(
-            Box::new(RatesOnlyPolygon(Polygon::new(turning.world.camera, 4))),
+            Box::new(rates_only_polygon(Polygon::new(turning.world.camera, 4))),
             Box::new(turning.kinematics.clone()),
             schemes::by_name(scheme).unwrap(),
             EstimatorConfig::default(),
@@ -643,7 +619,7 @@ fn a_users_polygon_is_propagated_by_both_closed_forms() {
     // The numerical schemes need only the rates: the same feature runs.
     let truth = convergence::truth(&turning).unwrap();
     let mut est = estimator(
-        Box::new(RatesOnlyPolygon(Polygon::new(turning.world.camera, 4))),
+        Box::new(rates_only_polygon(Polygon::new(turning.world.camera, 4))),
         Box::new(turning.kinematics.clone()),
         "rk4",
         4,

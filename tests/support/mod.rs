@@ -279,6 +279,37 @@ pub fn bundled_robot_key(name: &str, key: &str) -> f64 {
     panic!("{name}: no robot.{key}")
 }
 
+/// A feature written from the book alone, under its own `name`: the contract's
+/// interaction matrix and nothing else (`rate` the trait's default `L v`, no kernels, no
+/// rigid move, no observation from points), what a plug-in without capabilities looks like.
+pub struct InteractionOnly<F> {
+    /// The name the feature gives (messages must speak of it).
+    pub name: &'static str,
+    /// The feature whose contract it forwards.
+    pub inner: F,
+}
+
+impl<F: Feature> Feature for InteractionOnly<F> {
+    fn name(&self) -> String {
+        self.name.into()
+    }
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn component_kind(&self, index: usize) -> ComponentKind {
+        self.inner.component_kind(index)
+    }
+    fn component_name(&self, index: usize) -> String {
+        self.inner.component_name(index)
+    }
+    fn check_state(&self, state: &[f64]) -> Result<(), CoreError> {
+        self.inner.check_state(state)
+    }
+    fn interaction(&self, state: &[f64], out: &mut [f64]) -> Result<(), CoreError> {
+        self.inner.interaction(state, out)
+    }
+}
+
 /// A feature's contract and nothing else (no kernels: its separability and one-pass moves
 /// hidden), what a user's feature without kernels looks like.
 pub struct ContractOnly<F>(pub F);
