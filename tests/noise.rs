@@ -30,7 +30,8 @@ fn row<'a>(study: &'a noise_study::NoiseStudy, name: &str) -> &'a noise_study::M
 /// filter's reconstruction error over the blackout is smaller than the plain scheme's
 /// (re-anchored to every noisy image, so started at the blackout from a single noisy frame)
 /// in mean and in the 95th percentile over 100 seeds; after the blackout the features the
-/// controller runs on are better too; and no clean run raises a false alarm.
+/// controller runs on are better too; and no clean run raises a false alarm. The same study
+/// is README.md's noise table, row for row.
 #[test]
 fn over_100_seeds_the_filter_beats_the_plain_reconstruction_during_and_after_the_blackout() {
     let scenario = Scenario::bundled("noisy").unwrap();
@@ -55,17 +56,11 @@ fn over_100_seeds_the_filter_beats_the_plain_reconstruction_during_and_after_the
     // Without reconstruction the target leaves the image in every seed.
     let hold = row(&study, "hold (no reconstruction)");
     assert_eq!(hold.completed, 0);
-}
-
-/// README.md's noise table is `vislink noise`'s output (100 seeds).
-#[test]
-fn the_readme_noise_table_is_the_commands_output() {
-    let mut out = Vec::new();
-    vislink_cli::run(&["noise".to_string()], &mut out).unwrap();
-    let printed = String::from_utf8(out).unwrap();
+    // `vislink noise` prints this study's table (checked below): README.md shows it.
     let readme =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
-    let rows: Vec<&str> = printed.lines().filter(|l| l.starts_with('|')).collect();
+    let markdown = study.to_markdown();
+    let rows: Vec<&str> = markdown.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(rows.len(), 5);
     for row in rows {
         assert!(
@@ -73,6 +68,20 @@ fn the_readme_noise_table_is_the_commands_output() {
             "README.md lacks the row `{row}` of `vislink noise`; paste the command's table"
         );
     }
+}
+
+/// `vislink noise` prints the noise study of the bundled `noisy` scenario, row for row (on
+/// 3 seeds here; the 100 seeds of its default are README.md's table, checked above).
+#[test]
+fn vislink_noise_prints_the_study_of_the_noisy_scenario() {
+    let mut out = Vec::new();
+    vislink_cli::run(["noise", "--seeds", "3"], &mut out).unwrap();
+    let printed = String::from_utf8(out).unwrap();
+    let study = noise_study::study(&Scenario::bundled("noisy").unwrap(), 3).unwrap();
+    let markdown = study.to_markdown();
+    let expected: Vec<&str> = markdown.lines().filter(|l| l.starts_with('|')).collect();
+    let rows: Vec<&str> = printed.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows, expected);
 }
 
 /// The filter's covariance is consistent with its errors over the blackout: the normalized
