@@ -23,6 +23,7 @@
 pub mod appearance;
 mod config;
 pub mod consensus;
+mod decode;
 pub mod depth;
 mod error;
 mod lens;

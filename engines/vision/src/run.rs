@@ -140,6 +140,7 @@ pub fn run(
         }
         summary.counters = tracker.counters();
         summary.t_last = t;
+        source.recycle(frame);
     }
     Ok(summary)
 }

@@ -2,6 +2,7 @@
 //! RGB-D ([`TumSource`]) and image-folder ([`ImageDirSource`]) implementations.
 
 use crate::VisionError;
+use crate::decode::Decoder;
 use image::{GrayImage, ImageBuffer, Luma};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::path::{Path, PathBuf};
@@ -40,7 +41,16 @@ enum DepthState {
         path: PathBuf,
         size: (u32, u32),
         decoded: std::cell::OnceCell<DepthImage>,
+        buffers: std::cell::RefCell<DepthBuffers>,
     },
+}
+
+/// What a depth file is decoded with: the reader's buffers and, if an earlier frame left
+/// one, an image to decode into.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct DepthBuffers {
+    decoder: Decoder,
+    spare: Option<DepthImage>,
 }
 
 impl FrameDepth {
@@ -52,11 +62,34 @@ impl FrameDepth {
     /// The depth file `path`, to be decoded when first asked for; it must hold a depth
     /// image of `size` (the grey image's).
     pub fn file(path: PathBuf, size: (u32, u32)) -> Self {
+        Self::file_with(path, size, DepthBuffers::default())
+    }
+
+    /// [`file`](FrameDepth::file), decoded with `buffers` (those of an earlier frame).
+    pub(crate) fn file_with(path: PathBuf, size: (u32, u32), buffers: DepthBuffers) -> Self {
         FrameDepth(DepthState::File {
             path,
             size,
             decoded: std::cell::OnceCell::new(),
+            buffers: std::cell::RefCell::new(buffers),
         })
+    }
+
+    /// The buffers of a depth file, its decoded image as the spare, to decode the next
+    /// frame's depth with; `None` for a depth that is no file.
+    pub(crate) fn into_buffers(self) -> Option<DepthBuffers> {
+        match self.0 {
+            DepthState::File {
+                decoded, buffers, ..
+            } => {
+                let mut b = buffers.into_inner();
+                if let Some(d) = decoded.into_inner() {
+                    b.spare = Some(d);
+                }
+                Some(b)
+            }
+            _ => None,
+        }
     }
 
     /// Whether the frame has a depth (decoded or not).
@@ -88,11 +121,12 @@ impl FrameDepth {
                 path,
                 size,
                 decoded,
+                buffers,
             } => {
                 if let Some(d) = decoded.get() {
                     return Ok(Some(d));
                 }
-                let d = decode_depth(path, *size)?;
+                let d = decode_depth(&mut buffers.borrow_mut(), path, *size)?;
                 Ok(Some(decoded.get_or_init(|| d)))
             }
         }
@@ -144,6 +178,11 @@ pub trait FrameSource {
     /// The number of frames, if known (for progress and studies).
     fn len_hint(&self) -> Option<usize> {
         None
+    }
+    /// Gives back a frame the caller is done with, so that the source can decode the next
+    /// frames into its buffers (the default drops it).
+    fn recycle(&mut self, frame: Frame) {
+        drop(frame);
     }
 }
 
@@ -318,6 +357,28 @@ struct Listing {
     frames: Vec<Listed>,
     next: usize,
     inputs: Vec<InputSample>,
+    buffers: FrameBuffers,
+}
+
+/// The buffers a folder source decodes its frames with, reused from frame to frame.
+#[derive(Debug, Default)]
+struct FrameBuffers {
+    gray: Decoder,
+    spare_gray: Option<GrayImage>,
+    depth: Option<DepthBuffers>,
+}
+
+impl Listing {
+    /// The listing of `frames` in `dir`, with `inputs`.
+    fn new(dir: &Path, frames: Vec<Listed>, inputs: Vec<InputSample>) -> Self {
+        Listing {
+            dir: dir.to_path_buf(),
+            frames,
+            next: 0,
+            inputs,
+            buffers: FrameBuffers::default(),
+        }
+    }
 }
 
 impl FrameSource for Listing {
@@ -334,11 +395,18 @@ impl FrameSource for Listing {
             return Ok(None);
         };
         self.next += 1;
-        load(listed).map(Some)
+        load(listed, &mut self.buffers).map(Some)
     }
 
     fn len_hint(&self) -> Option<usize> {
         Some(self.frames.len())
+    }
+
+    fn recycle(&mut self, frame: Frame) {
+        self.buffers.spare_gray = Some(frame.gray);
+        if let Some(b) = frame.depth.into_buffers() {
+            self.buffers.depth = Some(b);
+        }
     }
 }
 
@@ -360,6 +428,10 @@ macro_rules! listing_source {
 
             fn len_hint(&self) -> Option<usize> {
                 self.listing.len_hint()
+            }
+
+            fn recycle(&mut self, frame: Frame) {
+                self.listing.recycle(frame)
             }
         }
     };
@@ -390,12 +462,7 @@ impl TumSource {
             .filter(|f| f.t >= t0 && f.t <= t1)
             .collect();
         Ok(TumSource {
-            listing: Listing {
-                dir: dir.to_path_buf(),
-                frames,
-                next: 0,
-                inputs: inputs_from_poses(&poses),
-            },
+            listing: Listing::new(dir, frames, inputs_from_poses(&poses)),
         })
     }
 
@@ -437,20 +504,13 @@ impl TumSource {
     }
 }
 
-/// The error of an image file that cannot be read or decoded.
-fn decode_error(path: &Path, e: image::ImageError) -> VisionError {
-    VisionError::Io {
-        path: path.display().to_string(),
-        action: "decode",
-        message: e.to_string(),
-    }
-}
-
-/// Decodes the depth file `path`, which must hold an image of `size`.
-fn decode_depth(path: &Path, size: (u32, u32)) -> Result<DepthImage, VisionError> {
-    let d = image::open(path)
-        .map_err(|e| decode_error(path, e))?
-        .into_luma16();
+/// Decodes the depth file `path` with `buffers`; it must hold an image of `size`.
+fn decode_depth(
+    buffers: &mut DepthBuffers,
+    path: &Path,
+    size: (u32, u32),
+) -> Result<DepthImage, VisionError> {
+    let d = buffers.decoder.depth(path, buffers.spare.take())?;
     if d.dimensions() != size {
         return Err(VisionError::Image {
             path: path.display().to_string(),
@@ -466,13 +526,18 @@ fn decode_depth(path: &Path, size: (u32, u32)) -> Result<DepthImage, VisionError
     Ok(d)
 }
 
-/// Loads a listed frame: its grey image now, its depth when first asked for.
-fn load(listed: &Listed) -> Result<Frame, VisionError> {
-    let gray = image::open(&listed.image)
-        .map_err(|e| decode_error(&listed.image, e))?
-        .into_luma8();
+/// Loads a listed frame with `buffers`: its grey image now, its depth when first asked
+/// for.
+fn load(listed: &Listed, buffers: &mut FrameBuffers) -> Result<Frame, VisionError> {
+    let gray = buffers
+        .gray
+        .gray(&listed.image, buffers.spare_gray.take())?;
     let depth = match &listed.depth {
-        Some(p) => FrameDepth::file(p.clone(), gray.dimensions()),
+        Some(p) => FrameDepth::file_with(
+            p.clone(),
+            gray.dimensions(),
+            buffers.depth.take().unwrap_or_default(),
+        ),
         None => FrameDepth::none(),
     };
     Ok(Frame {
@@ -534,12 +599,7 @@ impl ImageDirSource {
             });
         }
         Ok(ImageDirSource {
-            listing: Listing {
-                dir: dir.to_path_buf(),
-                frames,
-                next: 0,
-                inputs: read_inputs(inputs)?,
-            },
+            listing: Listing::new(dir, frames, read_inputs(inputs)?),
         })
     }
 }

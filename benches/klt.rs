@@ -1,6 +1,6 @@
 //! The front end's speed, side by side with OpenCV on one thread, in one run.
 //!
-//! - At the start, `scripts/opencv_klt.py time` runs OpenCV on the same frames with
+//! - At the start, `engines/vision/scripts/opencv_klt.py time` runs OpenCV on the same frames with
 //!   `cv2.setNumThreads(1)` (skipped with a reason when python3 or cv2 is missing): per
 //!   frame pair, `goodFeaturesToTrack` (the 150 strongest corners, quality 0.01, 10 px
 //!   apart) on the last frame, then `calcOpticalFlowPyrLK` forward and back (21 × 21
@@ -20,6 +20,9 @@
 //!
 //! The recording is the committed excerpt, or the TUM folder in `VISLINK_BENCH_TUM`.
 
+mod common;
+
+use common::cpu_time;
 use criterion::{Criterion, criterion_group, criterion_main};
 use image::GrayImage;
 use optical_flow_lk::{
@@ -33,7 +36,7 @@ use vislink_vision::run::{SourcePaths, TrackFiles};
 
 fn recording() -> PathBuf {
     std::env::var_os("VISLINK_BENCH_TUM").map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/tum-fr1-rpy"),
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/tum-fr1-rpy"),
         PathBuf::from,
     )
 }
@@ -55,22 +58,6 @@ const PARAMS: TrackParams = TrackParams {
 };
 const LEVELS: usize = 3;
 const POINTS: usize = 150;
-
-/// This thread's CPU time so far (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`): on a shared
-/// machine, wall-clock time includes the time the thread waited for a core.
-#[allow(unsafe_code)]
-fn cpu_time() -> Duration {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `clock_gettime` writes one `timespec` into `ts`, a valid exclusive borrow.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return Duration::ZERO;
-    }
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
 
 /// The 150 strongest corners of `frame`, as OpenCV's `goodFeaturesToTrack(frame, 150, 0.01,
 /// 10)` picks them.
@@ -120,7 +107,8 @@ fn opencv_side_by_side(files: &[PathBuf]) {
         println!("opencv: skipped (cannot write the frame list)");
         return;
     }
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/opencv_klt.py");
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../engines/vision/scripts/opencv_klt.py");
     match std::process::Command::new("python3")
         .arg(&script)
         .arg("time")
@@ -214,7 +202,7 @@ fn end_to_end(c: &mut Criterion) {
     );
     std::fs::write(&setup, text).expect("the setup");
     let out = work.path().join("tracks.csv");
-    let registry = vislink_tools::Registry::builtin();
+    let registry = vislink::tools::Registry::builtin();
     let files = TrackFiles {
         setup: &setup,
         source: SourcePaths::Tum(&dir),
