@@ -1,7 +1,8 @@
 //! Where the front end's time goes on a TUM RGB-D folder, by stage, with timers:
 //! `cargo run --release -p vislink-vision --example profile -- [DIR]` (DIR defaults to the
-//! committed excerpt). Prints the milliseconds per frame of decoding the grey and the
-//! depth PNGs, of the tracker's frame (Lucas–Kanade, detection, fusion), and of the
+//! committed excerpt). Prints the milliseconds per frame of reading the frames (their grey
+//! PNGs; the same files through `image::open` beside it), of the tracker's frame
+//! (Lucas–Kanade, detection, fusion, the depth PNGs it decodes), and of the
 //! stages alone (the pyramid, the forward-backward search of the live tracks, the grid
 //! detection), and the whole run as a multiple of real time.
 
@@ -29,6 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut next, mut n) = (0, 0usize);
     let (mut decode, mut frame_ms) = (0.0, 0.0);
     let mut frames = Vec::new();
+    let mut names = Vec::new();
     let start = Instant::now();
     let (mut t_first, mut t_last) = (None, 0.0);
     loop {
@@ -47,6 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let rows = tracker.frame_lazy(frame.t, &frame.gray, &frame.depth)?;
         frame_ms += ms(t);
         let live: Vec<(f32, f32)> = rows.iter().map(|r| (r.u as f32, r.v as f32)).collect();
+        names.push(frame.name.clone());
         frames.push((frame.gray, live));
         n += 1;
     }
@@ -58,9 +61,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         span / total
     );
     println!(
-        "per frame: decoding (grey + depth PNG) {:.3} ms, the tracker's frame {:.3} ms",
+        "per frame: reading the frame (its grey PNG) {:.3} ms, the tracker's frame {:.3} ms \
+         (with the depth PNGs it decodes)",
         per(decode),
         per(frame_ms)
+    );
+    let t = Instant::now();
+    for name in &names {
+        std::hint::black_box(image::open(name)?.into_luma8());
+    }
+    println!(
+        "the same grey PNGs through image::open(..).into_luma8(): {:.3} ms a frame",
+        per(ms(t))
     );
     stages(&frames);
     Ok(())

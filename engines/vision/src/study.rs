@@ -48,6 +48,7 @@ pub fn lost_tracks(
     while let Some(frame) = source.next_frame()? {
         k += 1;
         if (k - 1) % keep_every != 0 {
+            source.recycle(frame);
             continue;
         }
         while next < inputs.len() && inputs[next].t <= frame.t {
@@ -55,6 +56,7 @@ pub fn lost_tracks(
             next += 1;
         }
         tracker.frame_lazy(frame.t, &frame.gray, &frame.depth)?;
+        source.recycle(frame);
     }
     Ok(tracker.counters())
 }
