@@ -122,6 +122,118 @@ fn affine_least_squares(pairs: &[Pair]) -> Option<ImageMotion> {
     m.iter().all(|v| v.is_finite()).then_some(ImageMotion { m })
 }
 
+/// A prediction with its depth and a candidate, in undistorted normalized coordinates:
+/// the predicted point `p`, its predicted depth `z` (m), the candidate `c`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthPair {
+    /// The predicted point, normalized.
+    pub p: (f64, f64),
+    /// The predicted depth, m.
+    pub z: f64,
+    /// The candidate, normalized.
+    pub c: (f64, f64),
+}
+
+/// A small correction `δ = (δv, δω)` (m, rad; the new camera's frame) of the camera pose
+/// predicted through a blackout: the camera is really at the predicted pose moved by
+/// `exp(δ)`, so to first order each point's normalized image moves by `L(x, y, z) δ` with
+/// the point's own depth (the interaction matrix, math §1.2, normalized rows
+/// `[−1/z, 0, x/z, xy, −(1+x²), y]`, `[0, −1/z, y/z, 1+y², −xy, −x]`). After a blackout
+/// the predictions' error is mostly that of the integrated camera motion, shared by every
+/// point but with the parallax of its depth, which no map of the image has.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseCorrection {
+    /// `[δvx, δvy, δvz, δωx, δωy, δωz]`.
+    pub delta: [f64; 6],
+}
+
+/// The least number of pairs for a pose fit (six unknowns; more to trim).
+const POSE_MIN: usize = 10;
+
+/// The two normalized interaction rows of the point `(x, y)` at depth `z` (math §1.2).
+fn interaction((x, y): (f64, f64), z: f64) -> [[f64; 6]; 2] {
+    [
+        [-1.0 / z, 0.0, x / z, x * y, -(1.0 + x * x), y],
+        [0.0, -1.0 / z, y / z, 1.0 + y * y, -x * y, -x],
+    ]
+}
+
+impl PoseCorrection {
+    /// No correction.
+    pub fn none() -> Self {
+        PoseCorrection { delta: [0.0; 6] }
+    }
+
+    /// The corrected normalized point of the prediction `p` at depth `z`: `p + L(p, z) δ`.
+    pub fn apply(&self, p: (f64, f64), z: f64) -> (f64, f64) {
+        let l = interaction(p, z);
+        let dot = |row: &[f64; 6]| row.iter().zip(&self.delta).map(|(a, b)| a * b).sum::<f64>();
+        (p.0 + dot(&l[0]), p.1 + dot(&l[1]))
+    }
+
+    /// The residual of a pair, px (normalized distance times `focal`).
+    fn residual(&self, pair: &DepthPair, focal: f64) -> f64 {
+        let q = self.apply(pair.p, pair.z);
+        focal * (q.0 - pair.c.0).hypot(q.1 - pair.c.1)
+    }
+
+    /// The robust fit of the correction taking each prediction to its candidate: from the
+    /// residuals `start` (px) of a first model, rounds of least squares on the pairs within
+    /// a gate that halves from 32 px to 2 px, each round's gate on the previous round's
+    /// residuals. `None` with fewer than 10 pairs in a round, or a degenerate geometry.
+    pub fn fit(pairs: &[DepthPair], start: &[f64], focal: f64) -> Option<Self> {
+        let mut residuals = start.to_vec();
+        let mut model = None;
+        for gate in [32.0, 16.0, 8.0, 4.0, INLIER_PX] {
+            let kept: Vec<DepthPair> = pairs
+                .iter()
+                .zip(&residuals)
+                .filter(|(_, r)| **r < gate)
+                .map(|(p, _)| *p)
+                .collect();
+            if kept.len() < POSE_MIN {
+                break;
+            }
+            let m = pose_least_squares(&kept)?;
+            residuals = pairs.iter().map(|p| m.residual(p, focal)).collect();
+            model = Some(m);
+        }
+        model
+    }
+
+    /// How many of `pairs` the correction explains within 2 px.
+    pub fn inliers(&self, pairs: &[DepthPair], focal: f64) -> usize {
+        pairs
+            .iter()
+            .filter(|p| self.residual(p, focal) < INLIER_PX)
+            .count()
+    }
+}
+
+/// The least-squares correction of `pairs`: the normal equations `Σ LᵀL δ = Σ Lᵀ (c − p)`,
+/// with a ridge of 1e-6 of their mean diagonal so that a combination the points cannot
+/// tell apart (a sideways translation and a pan, for points at one depth) stays small
+/// rather than large and opposite; `None` if singular or not finite.
+fn pose_least_squares(pairs: &[DepthPair]) -> Option<PoseCorrection> {
+    let mut ata = nalgebra::Matrix6::<f64>::zeros();
+    let mut atb = nalgebra::Vector6::<f64>::zeros();
+    for pair in pairs {
+        let l = interaction(pair.p, pair.z);
+        let r = [pair.c.0 - pair.p.0, pair.c.1 - pair.p.1];
+        for (row, e) in l.iter().zip(r) {
+            let a = nalgebra::Vector6::from_row_slice(row);
+            ata += a * a.transpose();
+            atb += a * e;
+        }
+    }
+    let ridge = 1e-6 * ata.trace() / 6.0;
+    ata += nalgebra::Matrix6::identity() * ridge;
+    let delta = ata.cholesky()?.solve(&atb);
+    delta.iter().all(|v| v.is_finite()).then(|| PoseCorrection {
+        delta: [delta[0], delta[1], delta[2], delta[3], delta[4], delta[5]],
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,5 +275,76 @@ mod tests {
         let med = ImageMotion::fit(&pairs[..7]);
         assert_eq!(med.m[0], 1.0, "below the affine minimum: a shift");
         assert_eq!(ImageMotion::fit(&pairs[..2]), ImageMotion::shift(0.0, 0.0));
+    }
+    /// A camera whose pose after a blackout is off by a known small twist, over points at
+    /// depths from 0.8 m to 4 m: the true images are the exact rigid-body reprojections
+    /// (the points moved by `exp(δ)⁻¹`), a quarter of the candidates are look-alikes 7 px
+    /// off. The pose fit recovers the twist and puts every right candidate within 0.25 px
+    /// (the first-order model's remainder, of errors up to 30 px); the affine map of the
+    /// image cannot follow the parallax and leaves some over 1 px.
+    #[test]
+    fn a_camera_pose_error_is_recovered_with_parallax() {
+        use vislink_core::{Twist, se3_exp};
+        let f = 525.0;
+        let truth = [0.03, -0.02, 0.025, 0.012, -0.009, 0.015];
+        let motion = se3_exp(
+            &Twist {
+                linear: nalgebra::Vector3::new(truth[0], truth[1], truth[2]),
+                angular: nalgebra::Vector3::new(truth[3], truth[4], truth[5]),
+            },
+            1.0,
+        );
+        let mut pairs = Vec::new();
+        let mut right = Vec::new();
+        for k in 0..60 {
+            let p = (
+                -0.5 + 0.13 * f64::from(k % 8),
+                -0.38 + 0.1 * f64::from(k / 8),
+            );
+            let z = 0.8 + 3.2 * f64::from((k * 7) % 11) / 10.0;
+            let moved = motion.inverse_transform_point(&nalgebra::Point3::new(p.0 * z, p.1 * z, z));
+            let mut c = (moved.x / moved.z, moved.y / moved.z);
+            let look_alike = k % 4 == 1;
+            if look_alike {
+                c.0 += 7.0 / f;
+            }
+            pairs.push(DepthPair { p, z, c });
+            right.push(!look_alike);
+        }
+        let start: Vec<f64> = pairs
+            .iter()
+            .map(|q| f * (q.c.0 - q.p.0).hypot(q.c.1 - q.p.1))
+            .collect();
+        assert!(
+            start.iter().cloned().fold(0.0, f64::max) > 20.0,
+            "a large error to correct"
+        );
+        let fit = PoseCorrection::fit(&pairs, &start, f).unwrap();
+        for (a, b) in fit.delta.iter().zip(&truth) {
+            assert!((a - b).abs() < 2e-3, "{:?} against {truth:?}", fit.delta);
+        }
+        let worst = pairs
+            .iter()
+            .zip(&right)
+            .filter(|(_, r)| **r)
+            .map(|(q, _)| fit.residual(q, f))
+            .fold(0.0, f64::max);
+        assert!(worst < 0.25, "worst right residual {worst} px");
+        assert_eq!(fit.inliers(&pairs, f), 45);
+        let raw: Vec<Pair> = pairs
+            .iter()
+            .map(|q| ((f * q.p.0, f * q.p.1), (f * q.c.0, f * q.c.1)))
+            .collect();
+        let affine = ImageMotion::fit(&raw);
+        let affine_worst = raw
+            .iter()
+            .zip(&right)
+            .filter(|(_, r)| **r)
+            .map(|(&pc, _)| affine.residual(pc))
+            .fold(0.0, f64::max);
+        assert!(
+            affine_worst > 1.0,
+            "the affine map's worst right residual {affine_worst} px"
+        );
     }
 }

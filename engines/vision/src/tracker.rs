@@ -5,12 +5,13 @@
 
 use crate::appearance::{self, Candidate};
 use crate::config::{Guess, TrackerConfig};
-use crate::consensus::ImageMotion;
+use crate::consensus::{DepthPair, ImageMotion, Pair, PoseCorrection};
 use crate::depth::{depth_at, grey_std, mean_abs_difference};
 use crate::lens::RawCamera;
 use crate::source::{DepthImage, FrameDepth, InputSample};
 use crate::{VisionError, motion::camera_motion};
 use image::GrayImage;
+use nalgebra::Isometry3;
 use optical_flow_lk::{DetectorContext, Grid, TrackParams, TrackStatus, TrackerContext};
 use std::sync::Arc;
 use vislink_replay::{ReplayOverrides, ReplaySetup};
@@ -550,8 +551,22 @@ fn in_view(size: Option<(u32, u32)>, (u, v): (f64, f64), margin: f64) -> bool {
 /// A track's predicted raw pixel, depth (m) and, with the filter, 1-sigma (px).
 type Prediction = ((f64, f64), f64, Option<(f64, f64)>);
 
-/// A track searched for by appearance: its index, prediction, template, candidates.
-type Pending = (usize, (f64, f64), appearance::Template, Vec<Candidate>);
+/// A track searched for by appearance.
+#[derive(Debug, Clone)]
+struct Pending {
+    /// Its index among the tracks.
+    i: usize,
+    /// Its predicted raw pixel.
+    p: (f64, f64),
+    /// Its predicted depth, m.
+    z: f64,
+    /// The camera's predicted motion since its last sight.
+    motion: Isometry3<f64>,
+    /// Its last-sight template warped by that motion.
+    tpl: appearance::Template,
+    /// Its candidates, best first.
+    cands: Vec<Candidate>,
+}
 
 /// Where a track was found in a frame, and how; `None`: not found.
 type Located = Option<((f64, f64), RowSource)>;
@@ -567,47 +582,173 @@ fn radius(config: &TrackerConfig, dt: f64, sigma: Option<(f64, f64)>) -> f64 {
 
 impl Tracker {
     /// Re-acquisition by appearance of every track not tracked in this frame: the warped
-    /// template searched around the prediction, a global assignment of the candidates
-    /// consistent with the common image motion, a refusal of the ambiguous ones (a rival
-    /// peak nearby as alike, see [`ambiguous`]), then a translational Lucas–Kanade.
+    /// template searched around the prediction; the common motion of the predictions
+    /// (a correction of the camera pose, with each point's parallax, or a map of the
+    /// image, whichever explains more best candidates; see [`Common`]); a global
+    /// assignment of the candidates consistent with it; a refusal of the ambiguous ones (a
+    /// rival peak nearby as alike, see [`ambiguous`]); then a second, tighter search of
+    /// the tracks left around their corrected predictions; a translational Lucas–Kanade
+    /// refines each.
     fn reacquire(&mut self, t: f64, gray: &GrayImage, sources: &mut [Located]) {
         let pending = self.search_lost(t, gray, sources);
-        if pending.is_empty() {
+        if pending.iter().all(|p| p.cands.is_empty()) {
             return;
         }
-        let common =
-            ImageMotion::fit(&pending.iter().map(|p| (p.1, p.3[0].uv)).collect::<Vec<_>>());
+        let common = self.common_motion(&pending);
+        let moved: Vec<(f64, f64)> = pending
+            .iter()
+            .map(|p| common.moved(&self.camera, p.p, p.z))
+            .collect();
         let gate_px = (self.config.search_px / 2.0).max(4.0);
         let margin = self.config.ncc_margin as f32;
-        let (columns, pairs) = candidate_pairs(&pending, &common, gate_px, self.config.ncc_min);
+        let (columns, pairs) = candidate_pairs(&pending, &moved, gate_px, self.config.ncc_min);
         let assigned =
             vislink_stream::association::assign_pairs(pending.len(), columns.len(), &pairs, 1.0);
+        let mut open = Vec::new();
+        let mut taken = Vec::new();
         for (k, a) in assigned.iter().enumerate() {
-            let Some(j) = *a else { continue };
-            let (i, _, tpl, cands) = &pending[k];
+            let Some(j) = *a else {
+                open.push(k);
+                continue;
+            };
+            let p = &pending[k];
             let start = columns[j];
-            if ambiguous(cands, start, 2.0 * gate_px, margin) {
+            if ambiguous(&p.cands, start, 2.0 * gate_px, margin) {
                 self.counters.ambiguous += 1;
                 continue;
             }
-            let uv = appearance::refine(gray, tpl, start).unwrap_or(start);
-            sources[*i] = Some((uv, RowSource::Reacquired));
+            let uv = appearance::refine(gray, &p.tpl, start).unwrap_or(start);
+            sources[p.i] = Some((uv, RowSource::Reacquired));
+            taken.push(uv);
+            self.counters.reacquired += 1;
+        }
+        if matches!(common, Common::Pose(_)) {
+            self.research(gray, &pending, &moved, &open, &taken, sources);
+        }
+    }
+
+    /// The common motion of the predictions to their best candidates: the robust fit of a
+    /// camera pose correction ([`PoseCorrection`], started from the residuals of the image
+    /// map) if it explains (within 2 px) at least as many as the map ([`ImageMotion`]),
+    /// else the map.
+    fn common_motion(&self, pending: &[Pending]) -> Common {
+        let cam = &self.camera;
+        let mut raw: Vec<Pair> = Vec::new();
+        let mut depth: Vec<DepthPair> = Vec::new();
+        for p in pending.iter().filter(|p| !p.cands.is_empty()) {
+            let c = p.cands[0].uv;
+            if let (Some(np), Some(nc)) = (
+                cam.raw_to_normalized(p.p.0, p.p.1),
+                cam.raw_to_normalized(c.0, c.1),
+            ) {
+                raw.push((p.p, c));
+                depth.push(DepthPair {
+                    p: np,
+                    z: p.z,
+                    c: nc,
+                });
+            }
+        }
+        let image = Common::Image(ImageMotion::fit(&raw));
+        let residual = |m: &Common, (p, c): (&Pair, &DepthPair)| {
+            let q = m.moved(cam, p.0, c.z);
+            (q.0 - p.1.0).hypot(q.1 - p.1.1)
+        };
+        let start: Vec<f64> = raw
+            .iter()
+            .zip(&depth)
+            .map(|pc| residual(&image, pc))
+            .collect();
+        let Some(pose) = PoseCorrection::fit(&depth, &start, cam.focal()) else {
+            return image;
+        };
+        let pose = Common::Pose(pose);
+        let inliers = |m: &Common| {
+            raw.iter()
+                .zip(&depth)
+                .filter(|&pc| residual(m, pc) < 2.0)
+                .count()
+        };
+        if inliers(&pose) >= inliers(&image) {
+            pose
+        } else {
+            image
+        }
+    }
+
+    /// The second search, of the tracks `open` (indices into `pending`) left unassigned by
+    /// the first: each track's template placed at its corrected prediction `moved`,
+    /// searched within twice [`TIGHT_PX`], its candidates within [`TIGHT_PX`] of the
+    /// corrected prediction and not on a position already `taken` assigned globally,
+    /// ambiguous ones refused as in the first search.
+    fn research(
+        &mut self,
+        gray: &GrayImage,
+        pending: &[Pending],
+        moved: &[(f64, f64)],
+        open: &[usize],
+        taken: &[(f64, f64)],
+        sources: &mut [Located],
+    ) {
+        let side = self.config.template;
+        let mut second: Vec<Pending> = Vec::new();
+        let mut at: Vec<(f64, f64)> = Vec::new();
+        for &k in open {
+            let p = &pending[k];
+            let s = &self.tracks[p.i].sight;
+            let q = moved[k];
+            let Some(tpl) =
+                appearance::warp_template(&s.image, &self.camera, (s.uv, s.z), &p.motion, q, side)
+            else {
+                continue;
+            };
+            let near_taken = |c: &Candidate| {
+                taken
+                    .iter()
+                    .any(|u| (u.0 - c.uv.0).hypot(u.1 - c.uv.1) < 2.0)
+            };
+            let mut cands =
+                appearance::search(gray, &tpl, 2.0 * TIGHT_PX, self.config.ncc_min as f32, 8);
+            cands.retain(|c| !near_taken(c));
+            if !cands.is_empty() {
+                second.push(Pending {
+                    cands,
+                    tpl,
+                    ..p.clone()
+                });
+                at.push(q);
+            }
+        }
+        let (columns, pairs) = candidate_pairs(&second, &at, TIGHT_PX, self.config.ncc_min);
+        let assigned =
+            vislink_stream::association::assign_pairs(second.len(), columns.len(), &pairs, 1.0);
+        let margin = self.config.ncc_margin as f32;
+        for (p, a) in second.iter().zip(&assigned) {
+            let Some(j) = *a else { continue };
+            let start = columns[j];
+            if ambiguous(&p.cands, start, 2.0 * TIGHT_PX, margin) {
+                self.counters.ambiguous += 1;
+                continue;
+            }
+            let uv = appearance::refine(gray, &p.tpl, start).unwrap_or(start);
+            sources[p.i] = Some((uv, RowSource::Reacquired));
             self.counters.reacquired += 1;
         }
     }
 
     /// The appearance search of every track not found in this frame whose prediction is in
-    /// view: its last-sight template warped by the predicted motion, its NCC candidates.
+    /// view: its last-sight template warped by the predicted motion, its NCC candidates
+    /// (none, if none scores `ncc_min`).
     fn search_lost(&self, t: f64, gray: &GrayImage, sources: &[Located]) -> Vec<Pending> {
         let side = self.config.template;
         let margin = (side / 2 + 1) as f64;
         let mut pending: Vec<Pending> = Vec::new();
-        let mut motions: Vec<(f64, nalgebra::Isometry3<f64>)> = Vec::new();
+        let mut motions: Vec<(f64, Isometry3<f64>)> = Vec::new();
         for (i, found) in sources.iter().enumerate() {
             if found.is_some() {
                 continue;
             }
-            let Some((p, _, sigma)) = self.predict(&self.tracks[i].id) else {
+            let Some((p, z, sigma)) = self.predict(&self.tracks[i].id) else {
                 continue;
             };
             if !self.in_view(p, margin) {
@@ -631,12 +772,46 @@ impl Tracker {
             let r = radius(&self.config, t - s.t, sigma);
             // The best 8 peaks: the assignment's choices, and the rivals the choice is
             // checked against.
-            let c = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 8);
-            if !c.is_empty() {
-                pending.push((i, p, tpl, c));
-            }
+            let cands = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 8);
+            pending.push(Pending {
+                i,
+                p,
+                z,
+                motion,
+                tpl,
+                cands,
+            });
         }
         pending
+    }
+}
+
+/// How far from its corrected prediction the second search takes a track's candidate, px:
+/// after a pose correction the right candidates lie within a pixel or two of it.
+const TIGHT_PX: f64 = 3.0;
+
+/// The common motion of a re-acquisition's predictions.
+#[derive(Debug, Clone, Copy)]
+enum Common {
+    /// A map of the image (raw pixels).
+    Image(ImageMotion),
+    /// A correction of the camera pose (each point with its depth).
+    Pose(PoseCorrection),
+}
+
+impl Common {
+    /// Where the prediction `p` (raw pixel) of a point at depth `z` moves.
+    fn moved(&self, camera: &RawCamera, p: (f64, f64), z: f64) -> (f64, f64) {
+        match self {
+            Common::Image(m) => m.apply(p),
+            Common::Pose(c) => camera
+                .raw_to_normalized(p.0, p.1)
+                .and_then(|n| {
+                    let q = c.apply(n, z);
+                    camera.normalized_to_raw(q.0, q.1)
+                })
+                .unwrap_or(p),
+        }
     }
 }
 
@@ -661,19 +836,19 @@ type CandidatePairs = (Vec<(f64, f64)>, Vec<(usize, usize, f64)>);
 
 /// The assignment problem of a re-acquisition: the distinct candidate positions (columns)
 /// and, per pending track (row), its candidates within `gate_px` of its prediction moved by
-/// the common image motion, each with its cost: half the NCC's shortfall from 1 (scaled by
-/// `1 − ncc_min`), half the squared residual (scaled by the gate).
+/// the common motion (`moved`, one per pending track), each with its cost: half the NCC's
+/// shortfall from 1 (scaled by `1 − ncc_min`), half the squared residual (scaled by the
+/// gate).
 fn candidate_pairs(
     pending: &[Pending],
-    common: &ImageMotion,
+    moved: &[(f64, f64)],
     gate_px: f64,
     ncc_min: f64,
 ) -> CandidatePairs {
     let mut columns: Vec<(f64, f64)> = Vec::new();
     let mut pairs = Vec::new();
-    for (row, (_, p, _, cands)) in pending.iter().enumerate() {
-        let moved = common.apply(*p);
-        for c in cands {
+    for (row, (p, moved)) in pending.iter().zip(moved).enumerate() {
+        for c in &p.cands {
             let e = (c.uv.0 - moved.0).hypot(c.uv.1 - moved.1);
             if e > gate_px {
                 continue;
