@@ -1,6 +1,7 @@
 //! The front end's settings: the `[tracker]` table of SETUP.toml, every key with a default.
 
 use crate::VisionError;
+use crate::consensus::CommonMotion;
 use serde::Deserialize;
 use toml::Spanned;
 use vislink_tools::config::{Quoted, checked};
@@ -40,6 +41,7 @@ pub enum Guess {
 /// ncc_min = 0.7          # the least normalized cross-correlation of a re-acquisition
 /// ncc_margin = 0.02      # a rival candidate nearby this close in NCC leaves the track unmatched
 /// template = 21          # side of the appearance template, px (odd)
+/// common_motion = "image" # or "pose": the predictions' common correction at a re-acquisition
 /// retire_frames = 30     # a track unmatched this many frames after a blackout is retired
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -89,6 +91,8 @@ pub struct TrackerConfig {
     pub ncc_margin: f64,
     /// Appearance template side, px.
     pub template: usize,
+    /// The common motion the predictions are corrected by at a re-acquisition.
+    pub common_motion: CommonMotion,
     /// Frames after which an unmatched track is retired.
     pub retire_frames: usize,
 }
@@ -117,6 +121,7 @@ impl Default for TrackerConfig {
             ncc_min: 0.7,
             ncc_margin: 0.02,
             template: 21,
+            common_motion: CommonMotion::Image,
             retire_frames: 30,
         }
     }
@@ -151,6 +156,7 @@ struct Section {
     ncc_min: Option<Spanned<f64>>,
     ncc_margin: Option<Spanned<f64>>,
     template: Option<Spanned<i64>>,
+    common_motion: Option<Spanned<String>>,
     retire_frames: Option<Spanned<i64>>,
 }
 
@@ -320,6 +326,23 @@ impl TrackerConfig {
         if let Some(v) = key(at, "retire_frames", &s.retire_frames, frames, "1 to 100000")? {
             c.retire_frames = v as usize;
         }
+        if let Some(g) = &s.common_motion {
+            c.common_motion = match g.get_ref().as_str() {
+                "image" => CommonMotion::Image,
+                "pose" => CommonMotion::Pose,
+                other => {
+                    let message = format!(
+                        "`{}`: expected \"image\" or \"pose\"",
+                        vislink_core::text::quote(other)
+                    );
+                    return Err(setting(at.error_at_value(
+                        "tracker.common_motion",
+                        g,
+                        &message,
+                    )));
+                }
+            };
+        }
         Ok(c)
     }
 }
@@ -355,5 +378,20 @@ mod tests {
         let unknown = "[tracker]\nwindw = 15\n";
         let e = TrackerConfig::from_setup(unknown, "s.toml", TrackerConfig::default());
         assert!(e.unwrap_err().to_string().contains("windw"));
+    }
+
+    #[test]
+    fn the_common_motion_is_read_and_checked() {
+        assert_eq!(TrackerConfig::default().common_motion, CommonMotion::Image);
+        let text = "[tracker]\ncommon_motion = \"pose\"\n";
+        let c = TrackerConfig::from_setup(text, "s.toml", TrackerConfig::default()).unwrap();
+        assert_eq!(c.common_motion, CommonMotion::Pose);
+        let bad = "[tracker]\ncommon_motion = \"affine\"\n";
+        let e = TrackerConfig::from_setup(bad, "s.toml", TrackerConfig::default()).unwrap_err();
+        let e = e.to_string();
+        assert!(
+            e.starts_with("s.toml:2:17: tracker.common_motion") && e.contains("\"pose\""),
+            "{e}"
+        );
     }
 }

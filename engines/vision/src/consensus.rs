@@ -122,6 +122,19 @@ fn affine_least_squares(pairs: &[Pair]) -> Option<ImageMotion> {
     m.iter().all(|v| v.is_finite()).then_some(ImageMotion { m })
 }
 
+/// The common motion a re-acquisition corrects its predictions by (`[tracker]
+/// common_motion`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommonMotion {
+    /// An affine map of the image ([`ImageMotion`]): it also follows the shear of a
+    /// rolling shutter under rotation, which a rigid correction cannot.
+    Image,
+    /// A camera pose correction ([`PoseCorrection`], each point with its parallax), used
+    /// when it explains (within 2 px) at least as many best candidates as the image map,
+    /// else the map: for a global-shutter camera with good depths.
+    Pose,
+}
+
 /// A prediction with its depth and a candidate, in undistorted normalized coordinates:
 /// the predicted point `p`, its predicted depth `z` (m), the candidate `c`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,7 +5,7 @@
 
 use crate::appearance::{self, Candidate};
 use crate::config::{Guess, TrackerConfig};
-use crate::consensus::{DepthPair, ImageMotion, Pair, PoseCorrection};
+use crate::consensus::{CommonMotion, DepthPair, ImageMotion, Pair, PoseCorrection};
 use crate::depth::{depth_at, grey_std, mean_abs_difference};
 use crate::lens::RawCamera;
 use crate::source::{DepthImage, FrameDepth, InputSample};
@@ -552,7 +552,7 @@ fn in_view(size: Option<(u32, u32)>, (u, v): (f64, f64), margin: f64) -> bool {
 type Prediction = ((f64, f64), f64, Option<(f64, f64)>);
 
 /// A track searched for by appearance.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct Pending {
     /// Its index among the tracks.
     i: usize,
@@ -560,8 +560,6 @@ struct Pending {
     p: (f64, f64),
     /// Its predicted depth, m.
     z: f64,
-    /// The camera's predicted motion since its last sight.
-    motion: Isometry3<f64>,
     /// Its last-sight template warped by that motion.
     tpl: appearance::Template,
     /// Its candidates, best first.
@@ -583,15 +581,13 @@ fn radius(config: &TrackerConfig, dt: f64, sigma: Option<(f64, f64)>) -> f64 {
 impl Tracker {
     /// Re-acquisition by appearance of every track not tracked in this frame: the warped
     /// template searched around the prediction; the common motion of the predictions
-    /// (a correction of the camera pose, with each point's parallax, or a map of the
-    /// image, whichever explains more best candidates; see [`Common`]); a global
-    /// assignment of the candidates consistent with it; a refusal of the ambiguous ones (a
-    /// rival peak nearby as alike, see [`ambiguous`]); then a second, tighter search of
-    /// the tracks left around their corrected predictions; a translational Lucas–Kanade
-    /// refines each.
+    /// (a map of the image, or with `common_motion = "pose"` a correction of the camera
+    /// pose if it explains as many best candidates; see [`Common`]); a global assignment
+    /// of the candidates consistent with it; a refusal of the ambiguous ones (a rival peak
+    /// nearby as alike, see [`ambiguous`]); then a translational Lucas–Kanade.
     fn reacquire(&mut self, t: f64, gray: &GrayImage, sources: &mut [Located]) {
         let pending = self.search_lost(t, gray, sources);
-        if pending.iter().all(|p| p.cands.is_empty()) {
+        if pending.is_empty() {
             return;
         }
         let common = self.common_motion(&pending);
@@ -604,13 +600,8 @@ impl Tracker {
         let (columns, pairs) = candidate_pairs(&pending, &moved, gate_px, self.config.ncc_min);
         let assigned =
             vislink_stream::association::assign_pairs(pending.len(), columns.len(), &pairs, 1.0);
-        let mut open = Vec::new();
-        let mut taken = Vec::new();
         for (k, a) in assigned.iter().enumerate() {
-            let Some(j) = *a else {
-                open.push(k);
-                continue;
-            };
+            let Some(j) = *a else { continue };
             let p = &pending[k];
             let start = columns[j];
             if ambiguous(&p.cands, start, 2.0 * gate_px, margin) {
@@ -619,23 +610,19 @@ impl Tracker {
             }
             let uv = appearance::refine(gray, &p.tpl, start).unwrap_or(start);
             sources[p.i] = Some((uv, RowSource::Reacquired));
-            taken.push(uv);
             self.counters.reacquired += 1;
-        }
-        if matches!(common, Common::Pose(_)) {
-            self.research(gray, &pending, &moved, &open, &taken, sources);
         }
     }
 
-    /// The common motion of the predictions to their best candidates: the robust fit of a
-    /// camera pose correction ([`PoseCorrection`], started from the residuals of the image
-    /// map) if it explains (within 2 px) at least as many as the map ([`ImageMotion`]),
-    /// else the map.
+    /// The common motion of the predictions to their best candidates: the map of the
+    /// image ([`ImageMotion`]); with [`CommonMotion::Pose`], the robust fit of a camera
+    /// pose correction ([`PoseCorrection`], started from the map's residuals) if it
+    /// explains (within 2 px) at least as many as the map.
     fn common_motion(&self, pending: &[Pending]) -> Common {
         let cam = &self.camera;
         let mut raw: Vec<Pair> = Vec::new();
         let mut depth: Vec<DepthPair> = Vec::new();
-        for p in pending.iter().filter(|p| !p.cands.is_empty()) {
+        for p in pending {
             let c = p.cands[0].uv;
             if let (Some(np), Some(nc)) = (
                 cam.raw_to_normalized(p.p.0, p.p.1),
@@ -650,6 +637,9 @@ impl Tracker {
             }
         }
         let image = Common::Image(ImageMotion::fit(&raw));
+        if self.config.common_motion == CommonMotion::Image {
+            return image;
+        }
         let residual = |m: &Common, (p, c): (&Pair, &DepthPair)| {
             let q = m.moved(cam, p.0, c.z);
             (q.0 - p.1.0).hypot(q.1 - p.1.1)
@@ -676,69 +666,8 @@ impl Tracker {
         }
     }
 
-    /// The second search, of the tracks `open` (indices into `pending`) left unassigned by
-    /// the first: each track's template placed at its corrected prediction `moved`,
-    /// searched within twice [`TIGHT_PX`], its candidates within [`TIGHT_PX`] of the
-    /// corrected prediction and not on a position already `taken` assigned globally,
-    /// ambiguous ones refused as in the first search.
-    fn research(
-        &mut self,
-        gray: &GrayImage,
-        pending: &[Pending],
-        moved: &[(f64, f64)],
-        open: &[usize],
-        taken: &[(f64, f64)],
-        sources: &mut [Located],
-    ) {
-        let side = self.config.template;
-        let mut second: Vec<Pending> = Vec::new();
-        let mut at: Vec<(f64, f64)> = Vec::new();
-        for &k in open {
-            let p = &pending[k];
-            let s = &self.tracks[p.i].sight;
-            let q = moved[k];
-            let Some(tpl) =
-                appearance::warp_template(&s.image, &self.camera, (s.uv, s.z), &p.motion, q, side)
-            else {
-                continue;
-            };
-            let near_taken = |c: &Candidate| {
-                taken
-                    .iter()
-                    .any(|u| (u.0 - c.uv.0).hypot(u.1 - c.uv.1) < 2.0)
-            };
-            let mut cands =
-                appearance::search(gray, &tpl, 2.0 * TIGHT_PX, self.config.ncc_min as f32, 8);
-            cands.retain(|c| !near_taken(c));
-            if !cands.is_empty() {
-                second.push(Pending {
-                    cands,
-                    tpl,
-                    ..p.clone()
-                });
-                at.push(q);
-            }
-        }
-        let (columns, pairs) = candidate_pairs(&second, &at, TIGHT_PX, self.config.ncc_min);
-        let assigned =
-            vislink_stream::association::assign_pairs(second.len(), columns.len(), &pairs, 1.0);
-        let margin = self.config.ncc_margin as f32;
-        for (p, a) in second.iter().zip(&assigned) {
-            let Some(j) = *a else { continue };
-            let start = columns[j];
-            if ambiguous(&p.cands, start, 2.0 * TIGHT_PX, margin) {
-                self.counters.ambiguous += 1;
-                continue;
-            }
-            let uv = appearance::refine(gray, &p.tpl, start).unwrap_or(start);
-            sources[p.i] = Some((uv, RowSource::Reacquired));
-            self.counters.reacquired += 1;
-        }
-    }
-
     /// The appearance search of every track not found in this frame whose prediction is in
-    /// view: its last-sight template warped by the predicted motion, its NCC candidates
-    /// (none, if none scores `ncc_min`).
+    /// view: its last-sight template warped by the predicted motion, its NCC candidates.
     fn search_lost(&self, t: f64, gray: &GrayImage, sources: &[Located]) -> Vec<Pending> {
         let side = self.config.template;
         let margin = (side / 2 + 1) as f64;
@@ -773,22 +702,19 @@ impl Tracker {
             // The best 8 peaks: the assignment's choices, and the rivals the choice is
             // checked against.
             let cands = appearance::search(gray, &tpl, r, self.config.ncc_min as f32, 8);
-            pending.push(Pending {
-                i,
-                p,
-                z,
-                motion,
-                tpl,
-                cands,
-            });
+            if !cands.is_empty() {
+                pending.push(Pending {
+                    i,
+                    p,
+                    z,
+                    tpl,
+                    cands,
+                });
+            }
         }
         pending
     }
 }
-
-/// How far from its corrected prediction the second search takes a track's candidate, px:
-/// after a pose correction the right candidates lie within a pixel or two of it.
-const TIGHT_PX: f64 = 3.0;
 
 /// The common motion of a re-acquisition's predictions.
 #[derive(Debug, Clone, Copy)]

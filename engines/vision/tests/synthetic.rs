@@ -9,6 +9,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use std::collections::HashMap;
 use vislink_core::{Twist, se3_exp};
 use vislink_replay::ReplaySetup;
+use vislink_vision::consensus::CommonMotion;
 use vislink_vision::{DepthImage, RowSource, Tracker, TrackerConfig};
 
 const F: f64 = 500.0;
@@ -79,15 +80,16 @@ fn project(pose: &Isometry3<f64>, p: &Point3<f64>) -> (f64, f64) {
     (F * q.x / q.z + U0, F * q.y / q.z + V0)
 }
 
-#[test]
-fn tracks_get_their_labels_back_after_a_60_degree_roll_in_a_blackout() {
+/// The tracks back in view after the blackout, those with their own label, those with a
+/// wrong one, under `config`.
+fn roll_in_a_blackout(config: TrackerConfig) -> (u32, u32, u32) {
     let setup = ReplaySetup::from_toml_str(
         "[robot]\nkind = \"camera\"\n[camera]\nf = 500.0\nprincipal_point = [320.0, 240.0]\n\
          image_size = [640.0, 480.0]\n[estimator]\nscheme = \"exact\"\n",
         "synthetic.toml",
     )
     .unwrap();
-    let mut tracker = Tracker::new(&setup, TrackerConfig::default()).unwrap();
+    let mut tracker = Tracker::new(&setup, config).unwrap();
     let dt = 1.0 / 30.0;
     let mut pose = Isometry3::identity();
     // Each track's point, from its last tracked position before the blackout.
@@ -139,10 +141,28 @@ fn tracks_get_their_labels_back_after_a_60_degree_roll_in_a_blackout() {
         tracker.input(t, inputs).unwrap();
         pose *= se3_exp(&xi, dt);
     }
+    (back_in_view, right, wrong)
+}
+
+/// The same with either common motion of the predictions: the map of the image (the
+/// default) and the camera pose correction.
+#[test]
+fn tracks_get_their_labels_back_after_a_60_degree_roll_in_a_blackout() {
+    for common_motion in [CommonMotion::Image, CommonMotion::Pose] {
+        let config = TrackerConfig {
+            common_motion,
+            ..TrackerConfig::default()
+        };
+        let (back_in_view, right, wrong) = roll_in_a_blackout(config);
+        check_roll(common_motion, back_in_view, right, wrong);
+    }
+}
+
+fn check_roll(common_motion: CommonMotion, back_in_view: u32, right: u32, wrong: u32) {
     let n = f64::from(back_in_view);
     println!(
-        "synthetic 60 deg roll in a 1 s blackout: {back_in_view} tracks back in view, \
-         {right} their own label ({:.1} %), {wrong} a wrong one ({:.1} %)",
+        "synthetic 60 deg roll in a 1 s blackout, {common_motion:?}: {back_in_view} tracks \
+         back in view, {right} their own label ({:.1} %), {wrong} a wrong one ({:.1} %)",
         100.0 * f64::from(right) / n,
         100.0 * f64::from(wrong) / n
     );
