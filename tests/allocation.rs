@@ -2,7 +2,7 @@
 //! scheme by name (table schemes and variants), both twist modes, both point layouts, on a
 //! small set and on a set large enough for chunked steps.
 
-use crate::support::alloc_counter::count_allocations;
+use crate::support::{self, alloc_counter::count_allocations};
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, Reconstructor, TwistMode};
@@ -101,19 +101,11 @@ fn chunked_control_periods_allocate_nothing() {
 /// after the first period.
 #[test]
 fn parallel_exact_periods_allocate_nothing() {
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();
     let cloud = PointCloud::with_pool(m.world.camera, n, pool);
-    let mut exact = vec![0.0; 3 * n];
-    m.world
-        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
-        .unwrap();
+    let exact = support::exact_start(&m);
     let mut start = vec![0.0; 3 * n];
     cloud.from_interleaved(&exact, &mut start).unwrap();
     let mut e = Estimator::new(
@@ -144,18 +136,10 @@ fn parallel_exact_periods_allocate_nothing() {
 /// the first period.
 #[test]
 fn parallel_rk4_and_abm4_periods_allocate_nothing() {
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();
-    let mut exact = vec![0.0; 3 * n];
-    m.world
-        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
-        .unwrap();
+    let exact = support::exact_start(&m);
     for (kind, name) in (0..3).flat_map(|k| [(k, "rk4"), (k, "abm4")]) {
         let mut start = vec![0.0; 3 * n];
         let feature: Box<dyn Feature> = match kind {

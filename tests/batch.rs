@@ -304,12 +304,7 @@ fn chunked_integration_equals_whole_state_integration() {
 /// bit: rates, rigid transforms, a whole exact-solver run, and the first failing point.
 #[test]
 fn parallel_cloud_equals_serial_cloud() {
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     // 20 000 points: three parallel tasks of 8192 points.
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();

@@ -3,6 +3,7 @@
 //! piece); `predict_observed` goes sub-step by sub-step. Both must give the same states,
 //! histories, error estimates, evaluation counts and errors, bit for bit.
 
+use crate::support;
 use vislink::core::FeatureKernels;
 use vislink::features::PointCloud;
 use vislink::tools::schemes;
@@ -176,18 +177,10 @@ fn a_failing_period_at_once_reports_the_stepwise_error() {
 /// once equals the stepwise period and the serial cloud's, bit for bit.
 #[test]
 fn a_parallel_exact_period_at_once_equals_the_serial_stepwise_one() {
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();
-    let mut exact = vec![0.0; 3 * n];
-    m.world
-        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
-        .unwrap();
+    let exact = support::exact_start(&m);
     let start = layout(&m, true, &exact);
     for substeps in [1, 10, 20] {
         let make = |parallel: bool| {
@@ -321,18 +314,10 @@ fn pooled(
 #[test]
 fn a_parallel_period_equals_the_serial_one() {
     use vislink::features::InverseDepthCloud;
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let n = m.world.landmarks.len();
-    let mut exact = vec![0.0; 3 * n];
-    m.world
-        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
-        .unwrap();
+    let exact = support::exact_start(&m);
     let h = m.period / 10.0;
     let inputs = [0.8, 0.0, 0.0];
     let vz = m.kinematics.twist(&m.start, &inputs).unwrap().to_array()[2];
@@ -488,12 +473,7 @@ impl FeatureKernels for Recording {
 /// a small one's on the caller's.
 #[test]
 fn a_parallel_period_runs_on_the_pool() {
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     for (name, n, expected) in [
         ("rk4", 20_000, true),
         ("rk4", N, false),
@@ -501,10 +481,7 @@ fn a_parallel_period_runs_on_the_pool() {
         ("abm4-cont", N, false),
     ] {
         let m = convergence::dense_plane_motion(n).unwrap();
-        let mut exact = vec![0.0; 3 * n];
-        m.world
-            .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
-            .unwrap();
+        let exact = support::exact_start(&m);
         let start = layout(&m, true, &exact);
         let feature = std::sync::Arc::new(Recording {
             inner: PointCloud::new(m.world.camera, n),

@@ -1,6 +1,7 @@
 //! Single precision: the same schemes, points and robot in `f32`, against the exact world
 //! (computed in `f64`), on the paper-like scenario. What `f32` costs in accuracy, measured.
 
+use crate::support;
 use vislink::closed_form::ExactMotion;
 use vislink::core::simd::{self, SimdPath};
 use vislink::core::{RigidFeature, Scalar, convert};
@@ -552,12 +553,7 @@ fn f32_points_through_a_long_blackout() {
 /// point moves, on the pool).
 #[test]
 fn parallel_f32_cloud_equals_serial_f32_cloud() {
-    let pool = std::sync::Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap(),
-    );
+    let pool = support::pool_of_two();
     let m = convergence::dense_plane_motion(20_000).unwrap();
     let truth = convergence::truth(&m).unwrap();
     let camera = m.world.camera.cast::<f32>().unwrap();

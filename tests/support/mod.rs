@@ -374,3 +374,23 @@ impl<F: Feature> ObservableFeature for ContractOnly<F> {
         capability::observable(&self.0, "a contract-only feature")?.observe(points, state)
     }
 }
+
+/// The pool of two threads the parallel tests run on.
+pub fn pool_of_two() -> std::sync::Arc<rayon::ThreadPool> {
+    std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    )
+}
+
+/// The exact state of the motion's points at its start, `X1, Y1, Z1, X2, ...` (from the
+/// world's geometry).
+pub fn exact_start(m: &vislink_sim::convergence::Motion) -> Vec<f64> {
+    let mut exact = vec![0.0; 3 * m.world.landmarks.len()];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+        .unwrap();
+    exact
+}

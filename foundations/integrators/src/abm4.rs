@@ -6,7 +6,7 @@ use crate::prelude::*;
 use crate::multistep::{HistoryPolicy, StepGrid};
 #[cfg(feature = "parallel")]
 use crate::period::period_stage_rates;
-use crate::period::{PieceRate, PieceSteps, piece_periods};
+use crate::period::{PieceRate, PieceSteps, check_period_lengths, piece_periods};
 use crate::rk4::{CHUNK, Rk4, period_step, separable_chunks};
 use core::ops::Range;
 use vislink_core::kernels::{IntegratorKernels, PeriodEnd, SystemKernels, stepwise_period};
@@ -545,18 +545,11 @@ fn split_rates<'s, T>(
 
 impl<T: Scalar> Integrator<T> for Abm4<T> {
     fn name(&self) -> String {
-        match self.policy {
-            HistoryPolicy::RestartEachPeriod => "abm4",
-            HistoryPolicy::CarryAcrossPeriods => "abm4-cont",
-        }
-        .into()
+        self.policy.scheme_name("abm4")
     }
 
     fn order(&self) -> Option<u32> {
-        Some(match self.policy {
-            HistoryPolicy::RestartEachPeriod => 4,
-            HistoryPolicy::CarryAcrossPeriods => 1,
-        })
+        Some(self.policy.order(4))
     }
 
     fn prepare(&mut self, dim: usize) {
@@ -588,7 +581,7 @@ impl<T: Scalar> Integrator<T> for Abm4<T> {
     }
 
     fn begin_period(&mut self, boundary: Boundary) {
-        if boundary == Boundary::InputsChanged && self.policy == HistoryPolicy::RestartEachPeriod {
+        if self.policy.restarts_at(boundary) {
             self.restart();
         }
     }
@@ -696,12 +689,12 @@ impl<T: Scalar> IntegratorKernels<T> for Abm4<T> {
         from: &[T],
         psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
-        CoreError::check_len(
+        check_period_lengths(
             "state (ABM4 was prepared for another size)",
             self.last_state.len(),
+            from,
             psi,
         )?;
-        CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
         let (kernels, len) = match separable_chunks(system, psi.len()) {
             Some(pieces) if substeps > 0 && self.rates.capacity() == 4 => pieces,
             _ => {

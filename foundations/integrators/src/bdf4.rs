@@ -416,18 +416,11 @@ fn spectral_bound(a: &mut [f64], b: usize) -> f64 {
 
 impl Integrator for Bdf4 {
     fn name(&self) -> String {
-        match self.policy {
-            HistoryPolicy::RestartEachPeriod => "bdf4",
-            HistoryPolicy::CarryAcrossPeriods => "bdf4-cont",
-        }
-        .into()
+        self.policy.scheme_name("bdf4")
     }
 
     fn order(&self) -> Option<u32> {
-        Some(match self.policy {
-            HistoryPolicy::RestartEachPeriod => 4,
-            HistoryPolicy::CarryAcrossPeriods => 1,
-        })
+        Some(self.policy.order(4))
     }
 
     fn prepare(&mut self, dim: usize) {
@@ -461,7 +454,7 @@ impl Integrator for Bdf4 {
     }
 
     fn begin_period(&mut self, boundary: Boundary) {
-        if boundary == Boundary::InputsChanged && self.policy == HistoryPolicy::RestartEachPeriod {
+        if self.policy.restarts_at(boundary) {
             self.restart();
         }
     }

@@ -3,6 +3,7 @@
 
 #[allow(unused_imports)]
 use crate::prelude::*;
+use vislink_core::Boundary;
 
 /// How a multistep scheme treats its history at a control-period boundary where the inputs
 /// changed (math §7.3).
@@ -20,6 +21,32 @@ pub enum HistoryPolicy {
     /// system of the new period); BDF4 keeps its past states. A history straddling the jump
     /// drops both schemes to **order 1**; provided to show that loss, not for use.
     CarryAcrossPeriods,
+}
+
+impl HistoryPolicy {
+    /// The name of the multistep scheme `base` (`abm4`, `bdf4`) under this policy: `base`,
+    /// or `base-cont` for the carried history.
+    pub(crate) fn scheme_name(self, base: &str) -> String {
+        match self {
+            HistoryPolicy::RestartEachPeriod => base.into(),
+            HistoryPolicy::CarryAcrossPeriods => format!("{base}-cont"),
+        }
+    }
+
+    /// The order of a scheme of order `order` under this policy: `order`, or 1 for the
+    /// carried history (it straddles the inputs' jumps).
+    pub(crate) fn order(self, order: u32) -> u32 {
+        match self {
+            HistoryPolicy::RestartEachPeriod => order,
+            HistoryPolicy::CarryAcrossPeriods => 1,
+        }
+    }
+
+    /// Whether the history restarts at `boundary`: where the inputs changed, under
+    /// [`HistoryPolicy::RestartEachPeriod`].
+    pub(crate) fn restarts_at(self, boundary: Boundary) -> bool {
+        boundary == Boundary::InputsChanged && self == HistoryPolicy::RestartEachPeriod
+    }
 }
 
 /// The constant-step grid of the stored history: the history is reused only by a step that

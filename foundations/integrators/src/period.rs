@@ -46,6 +46,19 @@ pub(crate) trait PieceSteps<T: Scalar> {
     }
 }
 
+/// Refuses a period whose state `psi` is not of the length the scheme was prepared for
+/// (`prepared`; `what` names the scheme's refusal) or whose start `from` is not of the
+/// state's length: the checks every scheme's fused period starts with.
+pub(crate) fn check_period_lengths<T>(
+    what: &'static str,
+    prepared: usize,
+    from: &[T],
+    psi: &[T],
+) -> Result<(), CoreError> {
+    CoreError::check_len(what, prepared, psi)?;
+    CoreError::check_len("state (out-of-place period)", psi.len(), from)
+}
+
 /// The period of `substeps` sub-steps of `h` from `t` over a span `psi` of the state
 /// starting at component `offset` (from `from`, of equal length), piece by piece of `len`
 /// components (the last may be shorter): each piece is copied from `from`, stepped through

@@ -3,7 +3,9 @@
 #[allow(unused_imports)]
 use crate::prelude::*;
 
-use crate::period::{PieceRate, PieceSteps, period_stage_rates, piece_periods};
+use crate::period::{
+    PieceRate, PieceSteps, check_period_lengths, period_stage_rates, piece_periods,
+};
 use vislink_core::kernels::{
     IntegratorKernels, PeriodEnd, StageRates, SystemKernels, stepwise_period,
 };
@@ -125,24 +127,6 @@ pub(crate) fn step_with<T: Scalar, A: MulAdd>(
     rate(Stage::End, probe, k4)?;
     combine::<T, A>(y, T::of(h / 6.0), k1, k2, k3, k4);
     Ok(())
-}
-
-/// One RK4 step of the piece `y` of the state at `offset` (`stages`: `k1 .. k4` and the
-/// probe, of `y`'s length): the operations of the whole-state step on these components,
-/// the stage updates with multiply-add `A`.
-#[inline(always)]
-pub(crate) fn chunk_step<T: Scalar, A: MulAdd>(
-    system: &mut dyn SystemKernels<T>,
-    t: f64,
-    h: f64,
-    offset: usize,
-    y: &mut [T],
-    stages: [&mut [T]; 5],
-) -> Result<(), CoreError> {
-    let mut rate = |_: usize, time: f64, offset: usize, p: &[T], o: &mut [T]| {
-        system.rate_range(time, offset, p, o)
-    };
-    period_step::<T, A>(&mut rate, 0, t, h, offset, y, stages)
 }
 
 impl<T: Scalar> Rk4<T> {
@@ -270,46 +254,32 @@ impl<T: Scalar> Rk4<T> {
             psi,
         )?;
         match separable_chunks(system, psi.len()) {
-            Some((kernels, len)) => {
-                self.step_chunked(kernels, t, h, psi, len, keep_first_stage, path)
-            }
+            // The chunked step: every stage of one piece of `len` components, then the next.
+            Some((kernels, len)) => path.run(Step {
+                rate: ranged(kernels),
+                t,
+                h,
+                psi,
+                len,
+                first: keep_first_stage.then_some(&mut self.k[0][..]),
+                stages: Stages::Pieces(&mut self.chunk),
+            }),
             None => {
                 let [k1, k2, k3, k4] = &mut self.k;
-                let stages = [&mut k1[..], k2, k3, k4, &mut self.probe];
-                path.run(WholeStep {
-                    system,
+                let len = psi.len();
+                path.run(Step {
+                    rate: move |_: usize, time: f64, _: usize, p: &[T], o: &mut [T]| {
+                        system.rate(time, p, o)
+                    },
                     t,
                     h,
                     psi,
-                    stages,
+                    len,
+                    first: None,
+                    stages: Stages::Whole([&mut k1[..], k2, k3, k4, &mut self.probe]),
                 })
             }
         }
-    }
-
-    /// The chunked step: every stage of one piece of `len` components, then the next piece.
-    /// With `keep_first_stage`, the first stages are stored for [`Rk4::first_stage`]. The
-    /// stage updates on `path`.
-    #[allow(clippy::too_many_arguments)]
-    fn step_chunked(
-        &mut self,
-        system: &mut dyn SystemKernels<T>,
-        t: f64,
-        h: f64,
-        psi: &mut [T],
-        len: usize,
-        keep_first_stage: bool,
-        path: SimdPath,
-    ) -> Result<(), CoreError> {
-        path.run(ChunkedStep {
-            system,
-            t,
-            h,
-            psi,
-            len,
-            first: keep_first_stage.then_some(&mut self.k[0][..]),
-            buffers: &mut self.chunk,
-        })
     }
 
     /// The whole period piece by piece: every sub-step of one piece of `len` components
@@ -327,9 +297,7 @@ impl<T: Scalar> Rk4<T> {
         len: usize,
     ) -> Result<(), CoreError> {
         SimdPath::for_len(psi.len()).run(Period {
-            rate: |_: usize, time: f64, offset: usize, p: &[T], o: &mut [T]| {
-                system.rate_range(time, offset, p, o)
-            },
+            rate: ranged(system),
             offset: 0,
             len,
             t,
@@ -460,12 +428,12 @@ impl<T: Scalar> IntegratorKernels<T> for Rk4<T> {
         from: &[T],
         psi: &mut [T],
     ) -> Result<PeriodEnd, CoreError> {
-        CoreError::check_len(
+        check_period_lengths(
             "state (RK4 was prepared for another size)",
             self.probe.len(),
+            from,
             psi,
         )?;
-        CoreError::check_len("state (out-of-place period)", psi.len(), from)?;
         let result = match separable_chunks(system, psi.len()) {
             Some((kernels, len)) => {
                 #[cfg(feature = "parallel")]
@@ -511,71 +479,42 @@ fn piece_stages<T>(buffers: &mut [T], n: usize) -> [&mut [T]; 5] {
     ]
 }
 
-/// One step on the whole state through the system's rates ([`Rk4::step_any`] without
-/// pieces), as a kernel of the SIMD paths.
-struct WholeStep<'a, T: Scalar> {
-    system: &'a mut dyn System<T>,
-    t: f64,
-    h: f64,
-    psi: &'a mut [T],
-    stages: [&'a mut [T]; 5],
-}
-
-impl<T: Scalar> SimdKernel for WholeStep<'_, T> {
-    type Output = Result<(), CoreError>;
-
-    #[inline(always)]
-    fn run<A: MulAdd>(self) -> Self::Output {
-        let WholeStep {
-            system,
-            t,
-            h,
-            psi,
-            stages,
-        } = self;
-        let mut rate =
-            |_: usize, time: f64, _: usize, p: &[T], o: &mut [T]| system.rate(time, p, o);
-        period_step::<T, A>(&mut rate, 0, t, h, 0, psi, stages)
-    }
-}
-
-/// One chunked step ([`Rk4::step_chunked`]): every stage of one piece of `len` components,
-/// then the next; the first stages kept in `first` if given. A kernel of the SIMD paths.
-struct ChunkedStep<'a, T: Scalar> {
-    system: &'a mut dyn SystemKernels<T>,
+/// One RK4 step of `psi` piece by piece ([`Rk4::step_any`]): every stage of one piece of
+/// `len` components, then the next (one piece, the whole state, when `len` is its length),
+/// through `rate`; the first stages kept in `first` if given. A kernel of the SIMD paths.
+struct Step<'a, T: Scalar, R> {
+    rate: R,
     t: f64,
     h: f64,
     psi: &'a mut [T],
     len: usize,
     first: Option<&'a mut [T]>,
-    buffers: &'a mut [T],
+    stages: Stages<'a, T>,
 }
 
-impl<T: Scalar> SimdKernel for ChunkedStep<'_, T> {
+impl<T: Scalar, R: PieceRate<T>> SimdKernel for Step<'_, T, R> {
     type Output = Result<(), CoreError>;
 
     #[inline(always)]
-    fn run<A: MulAdd>(self) -> Self::Output {
-        let ChunkedStep {
-            system,
-            t,
-            h,
-            psi,
-            len,
-            mut first,
-            buffers,
-        } = self;
-        for (index, y) in psi.chunks_mut(len).enumerate() {
-            let offset = index * len;
-            let n = y.len();
-            let [c1, c2, c3, c4, cp] = piece_stages(buffers, n);
-            let k1 = match first.as_deref_mut() {
-                Some(first) => &mut first[offset..offset + n],
-                None => c1,
+    fn run<A: MulAdd>(mut self) -> Self::Output {
+        let dim = self.psi.len();
+        let mut start = 0;
+        // At least one piece: an empty state is stepped once, as a whole.
+        loop {
+            let end = (start + self.len).min(dim);
+            let y = &mut self.psi[start..end];
+            let [k1, k2, k3, k4, probe] = self.stages.cut(y.len());
+            let k1 = match self.first.as_deref_mut() {
+                Some(first) => &mut first[start..end],
+                None => k1,
             };
-            chunk_step::<T, A>(system, t, h, offset, y, [k1, c2, c3, c4, cp])?;
+            let stages = [k1, k2, k3, k4, probe];
+            period_step::<T, A>(&mut self.rate, 0, self.t, self.h, start, y, stages)?;
+            if end >= dim {
+                return Ok(());
+            }
+            start = end;
         }
-        Ok(())
     }
 }
 
@@ -584,6 +523,28 @@ impl<T: Scalar> SimdKernel for ChunkedStep<'_, T> {
 enum Stages<'a, T> {
     Pieces(&'a mut [T]),
     Whole([&'a mut [T]; 5]),
+}
+
+impl<T> Stages<'_, T> {
+    /// The stage buffers `k1 .. k4` and the probe of a piece of `n` components (the whole
+    /// state's, of its length, for [`Stages::Whole`]).
+    #[inline(always)]
+    fn cut(&mut self, n: usize) -> [&mut [T]; 5] {
+        match self {
+            Stages::Pieces(buffers) => piece_stages(buffers, n),
+            Stages::Whole([k1, k2, k3, k4, probe]) => {
+                [&mut **k1, &mut **k2, &mut **k3, &mut **k4, &mut **probe]
+            }
+        }
+    }
+}
+
+/// A piece's rate through the system's [`SystemKernels::rate_range`] at the stage's time.
+#[inline(always)]
+fn ranged<T: Scalar>(system: &mut dyn SystemKernels<T>) -> impl PieceRate<T> + '_ {
+    move |_: usize, time: f64, offset: usize, p: &[T], o: &mut [T]| {
+        system.rate_range(time, offset, p, o)
+    }
 }
 
 /// A period's rate through the system's stage rates (the time is the stage's).
@@ -613,12 +574,7 @@ impl<T: Scalar, R: PieceRate<T>, A: MulAdd> PieceSteps<T> for Rk4Steps<'_, T, R,
         _: core::ops::Range<usize>,
         y: &mut [T],
     ) -> Result<(), CoreError> {
-        let stages = match &mut self.stages {
-            Stages::Pieces(buffers) => piece_stages(buffers, y.len()),
-            Stages::Whole([k1, k2, k3, k4, probe]) => {
-                [&mut **k1, &mut **k2, &mut **k3, &mut **k4, &mut **probe]
-            }
-        };
+        let stages = self.stages.cut(y.len());
         period_step::<T, A>(&mut self.rate, i, ti, self.h, at, y, stages)
     }
 }

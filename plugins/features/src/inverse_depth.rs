@@ -4,15 +4,15 @@
 #[cfg(doc)]
 use crate::PointCloud;
 use crate::cloud::{
-    BlockMove, CloudLayout, LANES, PointRate, check_block_range, check_block_storage, depth_error,
-    depths_positive, lanes, place_point_blocks, rate_blocks,
+    BlockMove, CloudLayout, LANES, PointRate, check_block_range, displace_blocks, lanes,
+    rate_blocks,
 };
 use crate::point::{
     JacobianCoefficients, RateCoefficients, inverse_interaction_rows, inverse_transform,
     moved_inverse,
 };
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use vislink_core::simd::{MulAdd, SimdKernel, SimdPath};
+use vislink_core::simd::{MulAdd, SimdPath};
 use vislink_core::{
     BlockLayout, Camera, ComponentKind, CoreError, Feature, FeatureKernels, ObservableFeature,
     PartNoun, RigidFeature, Scalar, Twist,
@@ -262,41 +262,6 @@ fn displace_rho_full<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, s: &m
     }
 }
 
-/// [`displace_rho`] on one block of any size.
-#[inline(always)]
-fn displace_rho_any<T: Scalar, A: MulAdd>(m: &Matrix3<T>, u: &Vector3<T>, s: &mut [T]) {
-    match <&mut [T; 3 * LANES]>::try_from(&mut *s) {
-        Ok(full) => displace_rho_full::<T, A>(m, u, full),
-        Err(_) => displace_rho::<T, A>(m, u, s),
-    }
-}
-
-/// A whole state's move by `(m, u)` ([`inverse_transform`]), block by block, each block's `ρ`
-/// checked before and after its move: a kernel of the SIMD paths.
-struct DisplaceRho<'a, T: Scalar> {
-    m: &'a Matrix3<T>,
-    u: &'a Vector3<T>,
-    state: &'a mut [T],
-}
-
-impl<T: Scalar> SimdKernel for DisplaceRho<'_, T> {
-    type Output = Result<(), CoreError>;
-
-    #[inline(always)]
-    fn run<A: MulAdd>(self) -> Self::Output {
-        for (b, s) in self.state.chunks_mut(3 * LANES).enumerate() {
-            if !depths_positive(s) {
-                return Err(rho_error(depth_error(b, s)));
-            }
-            displace_rho_any::<T, A>(self.m, self.u, s);
-            if !depths_positive(s) {
-                return Err(rho_error(depth_error(b, s)));
-            }
-        }
-        Ok(())
-    }
-}
-
 impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
     fn part_noun(&self) -> PartNoun {
         PartNoun::new("point", "points")
@@ -341,14 +306,12 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
 
     /// The rows of the type's documentation, in `(X, Y, ρ)`.
     fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        CoreError::check_len("interaction output", 6 * self.dim(), out)?;
-        self.check_state(state)?;
         let f = self.focal_px();
-        self.layout.place_interaction(state, out, |x, y, rho| {
-            inverse_interaction_rows(f, x, y, rho)
-        });
-        Ok(())
+        let check = |s: &[T]| self.check_state(s);
+        self.layout
+            .place_interaction(state, out, check, |x, y, rho| {
+                inverse_interaction_rows(f, x, y, rho)
+            })
     }
 
     /// [`PointCloud`]'s: one dense `3k × 3k` block per block of points.
@@ -369,12 +332,10 @@ impl<T: Scalar> Feature<T> for InverseDepthCloud<T> {
         out: &mut [T],
         _scratch: &mut [T],
     ) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
-        self.check_state(state)?;
         let c = JacobianCoefficients::new(self.focal_px(), twist);
-        place_point_blocks(state, out, |x, y, rho| c.inverse_block(x, y, rho));
-        Ok(())
+        let check = |s: &[T]| self.check_state(s);
+        self.layout
+            .place_rate_jacobian(state, out, check, |x, y, rho| c.inverse_block(x, y, rho))
     }
 
     /// [`PointCloud`]'s (it reads `X, Y` only).
@@ -428,12 +389,10 @@ impl<T: Scalar> RigidFeature<T> for InverseDepthCloud<T> {
     /// (see [`InverseDepthCloud`]); each block's `ρ` checked before and after its move.
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let (m, u) = inverse_transform(motion, self.focal_px());
-        SimdPath::for_len(self.dim()).run(DisplaceRho {
-            m: &m,
-            u: &u,
-            state,
-        })
+        let mover = RhoMove { f: self.focal_px() };
+        let (m, u) = mover.transform(motion);
+        let path = SimdPath::for_len(self.dim());
+        displace_blocks(path, &mover, (&m, &u), 0, None, state).map_err(rho_error)
     }
 
     /// Every motion of one block of 8 points while it is in cache (the block read from

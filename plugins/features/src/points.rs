@@ -44,20 +44,29 @@ use vislink_core::{
 /// assert_eq!(rate, [0.0, 0.0, -1.0]);
 /// # Ok::<(), vislink_core::CoreError>(())
 /// ```
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Points<T: Scalar = f64> {
-    focal_px: T,
+    sight: PointSight<T>,
+}
+
+/// What every point layout ([`Points`], the batch layouts) knows of its camera and its
+/// points: the focal length and its inverse, the number of points and where the image is.
+#[derive(Debug, Clone)]
+pub(crate) struct PointSight<T: Scalar> {
+    /// Focal length `f`, pixels.
+    pub(crate) focal_px: T,
     /// `1/f`, so that a rate evaluation multiplies instead of dividing.
-    inverse_focal: T,
-    count: usize,
+    pub(crate) inverse_focal: T,
+    /// Number of points.
+    pub(crate) count: usize,
     /// `(u0, v0, width, height)` when the camera has an image size (and no `view`).
-    bounds: Option<[T; 4]>,
-    /// The image of a camera that is not the ideal rectangle ([`Points::with_view`]).
-    view: Option<Arc<dyn ImageView<T>>>,
+    pub(crate) bounds: Option<[T; 4]>,
+    /// The image of a camera that is not the ideal rectangle (`with_view`).
+    pub(crate) view: Option<Arc<dyn ImageView<T>>>,
 }
 
 /// Equal parameters, and the same [`ImageView`] object (or none).
-impl<T: Scalar> PartialEq for Points<T> {
+impl<T: Scalar> PartialEq for PointSight<T> {
     fn eq(&self, other: &Self) -> bool {
         let same_view = match (&self.view, &other.view) {
             (None, None) => true,
@@ -71,18 +80,36 @@ impl<T: Scalar> PartialEq for Points<T> {
     }
 }
 
-impl<T: Scalar> Points<T> {
-    /// `count` points seen by `camera`. Only its focal length matters to the rates; if the
-    /// camera has an image size, [`Feature::out_of_view`] reports points that project
-    /// outside `[0, width) × [0, height)` (raw pixels, `X + u0`, `Y + v0`).
-    pub fn new(camera: Camera<T>, count: usize) -> Self {
+impl<T: Scalar> PointSight<T> {
+    /// `count` points seen by `camera`, in view inside its image rectangle if it has one.
+    pub(crate) fn new(camera: Camera<T>, count: usize) -> Self {
         let (u0, v0) = camera.principal_point();
-        Points {
+        PointSight {
             focal_px: camera.focal_px(),
             inverse_focal: T::one() / camera.focal_px(),
             count,
             bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
             view: None,
+        }
+    }
+
+    /// The same points in view where `view` says so (the camera's image size unused).
+    pub(crate) fn with_view(self, view: Arc<dyn ImageView<T>>) -> Self {
+        PointSight {
+            bounds: None,
+            view: Some(view),
+            ..self
+        }
+    }
+}
+
+impl<T: Scalar> Points<T> {
+    /// `count` points seen by `camera`. Only its focal length matters to the rates; if the
+    /// camera has an image size, [`Feature::out_of_view`] reports points that project
+    /// outside `[0, width) × [0, height)` (raw pixels, `X + u0`, `Y + v0`).
+    pub fn new(camera: Camera<T>, count: usize) -> Self {
+        Points {
+            sight: PointSight::new(camera, count),
         }
     }
 
@@ -92,20 +119,18 @@ impl<T: Scalar> Points<T> {
     /// bounds enter (math §14.5); the camera's own image size, if any, is not used.
     pub fn with_view(camera: Camera<T>, count: usize, view: Arc<dyn ImageView<T>>) -> Self {
         Points {
-            bounds: None,
-            view: Some(view),
-            ..Points::new(camera, count)
+            sight: PointSight::new(camera, count).with_view(view),
         }
     }
 
     /// Number of points.
     pub fn count(&self) -> usize {
-        self.count
+        self.sight.count
     }
 
     /// Focal length `f`, pixels.
     pub fn focal_px(&self) -> T {
-        self.focal_px
+        self.sight.focal_px
     }
 
     /// The state of camera-frame points: `(f x/z, f y/z, z)` each.
@@ -113,14 +138,14 @@ impl<T: Scalar> Points<T> {
     /// # Errors
     /// A wrong output length, or a point not strictly in front of the camera.
     pub fn state_from_points(&self, points: &[Point3<T>], out: &mut [T]) -> Result<(), CoreError> {
-        if points.len() != self.count {
+        if points.len() != self.sight.count {
             return Err(CoreError::DimensionMismatch {
                 what: "camera-frame points",
-                expected: self.count,
+                expected: self.sight.count,
                 got: points.len(),
             });
         }
-        CoreError::check_len("state", 3 * self.count, out)?;
+        CoreError::check_len("state", 3 * self.sight.count, out)?;
         for (i, (p, s)) in points.iter().zip(out.chunks_exact_mut(3)).enumerate() {
             if p.z.is_nan() || p.z <= T::zero() {
                 return Err(CoreError::NonPositiveDepth {
@@ -128,7 +153,7 @@ impl<T: Scalar> Points<T> {
                     depth: p.z.as_f64(),
                 });
             }
-            s.copy_from_slice(&image_of_point(self.focal_px, p));
+            s.copy_from_slice(&image_of_point(self.sight.focal_px, p));
         }
         Ok(())
     }
@@ -136,16 +161,16 @@ impl<T: Scalar> Points<T> {
     /// The camera-frame point `(X z/f, Y z/f, z)` of point `index` of `state`.
     pub fn point(&self, state: &[T], index: usize) -> Point3<T> {
         let s = &state[3 * index..3 * index + 3];
-        point_of_image(self.focal_px, s[0], s[1], s[2])
+        point_of_image(self.sight.focal_px, s[0], s[1], s[2])
     }
 
     /// Point `index`, `(X, Y, z)` in `s`, moved rigidly by `inverse` (`p_new = inverse p`,
     /// math §1.1 both ways), its depth checked before and after the move.
     fn moved(&self, index: usize, inverse: &Isometry3<T>, s: &[T]) -> Result<[T; 3], CoreError> {
         Self::check_depth(index, s[2])?;
-        let p = inverse * point_of_image(self.focal_px, s[0], s[1], s[2]);
+        let p = inverse * point_of_image(self.sight.focal_px, s[0], s[1], s[2]);
         Self::check_depth(index, p.z)?;
-        Ok(image_of_point(self.focal_px, &p))
+        Ok(image_of_point(self.sight.focal_px, &p))
     }
 
     fn check_depth(index: usize, z: T) -> Result<(), CoreError> {
@@ -209,7 +234,7 @@ impl<T: Scalar> Points<T> {
                 e => e,
             });
         }
-        let c = RateCoefficients::new(self.focal_px, self.inverse_focal, twist);
+        let c = RateCoefficients::new(self.sight.focal_px, self.sight.inverse_focal, twist);
         if c.planar() {
             rate_interleaved::<T, true>(c, state, out);
         } else {
@@ -225,11 +250,11 @@ impl<T: Scalar> Feature<T> for Points<T> {
     }
 
     fn name(&self) -> String {
-        format!("points({})", self.count)
+        format!("points({})", self.sight.count)
     }
 
     fn dim(&self) -> usize {
-        3 * self.count
+        3 * self.sight.count
     }
 
     fn component_kind(&self, index: usize) -> ComponentKind {
@@ -269,7 +294,7 @@ impl<T: Scalar> Feature<T> for Points<T> {
             .enumerate()
         {
             Self::check_depth(i, s[2])?;
-            let [lx, ly, lz] = interaction_rows(self.focal_px, s[0], s[1], s[2]);
+            let [lx, ly, lz] = interaction_rows(self.sight.focal_px, s[0], s[1], s[2]);
             rows[..6].copy_from_slice(&lx);
             rows[6..12].copy_from_slice(&ly);
             rows[12..].copy_from_slice(&lz);
@@ -284,13 +309,13 @@ impl<T: Scalar> Feature<T> for Points<T> {
     /// The `X` (or `Y`) component of the first point outside the image, if the camera has
     /// an image size.
     fn out_of_view(&self, state: &[T]) -> Option<usize> {
-        if let Some(view) = &self.view {
+        if let Some(view) = &self.sight.view {
             return state
                 .chunks_exact(3)
                 .enumerate()
                 .find_map(|(i, s)| view.leaves(s[0], s[1]).map(|c| 3 * i + c));
         }
-        let [u0, v0, w, h] = self.bounds?;
+        let [u0, v0, w, h] = self.sight.bounds?;
         state.chunks_exact(3).enumerate().find_map(|(i, s)| {
             if !(T::zero()..w).contains(&(s[0] + u0)) {
                 Some(3 * i)
@@ -315,8 +340,8 @@ impl<T: Scalar> Feature<T> for Points<T> {
         _scratch: &mut [T],
     ) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        CoreError::check_len("rate Jacobian output", 9 * self.count, out)?;
-        let c = JacobianCoefficients::new(self.focal_px, twist);
+        CoreError::check_len("rate Jacobian output", 9 * self.sight.count, out)?;
+        let c = JacobianCoefficients::new(self.sight.focal_px, twist);
         for (i, (s, b)) in state
             .chunks_exact(3)
             .zip(out.chunks_exact_mut(9))
@@ -370,7 +395,7 @@ impl<T: Scalar> FeatureKernels<T> for Points<T> {
     /// state failing one of them is looked at again, by [`check_state`](Feature::check_state)
     /// and [`out_of_view`](Feature::out_of_view).
     fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
-        let Some([u0, v0, w, h]) = self.bounds else {
+        let Some([u0, v0, w, h]) = self.sight.bounds else {
             self.check_state(state)?;
             return Ok(self.out_of_view(state));
         };

@@ -4,6 +4,7 @@
 #[cfg(doc)]
 use crate::PointCloud;
 use crate::point::image_of_point;
+use crate::points::PointSight;
 use std::sync::Arc;
 use vislink_core::{BlockLayout, Camera, ComponentKind, CoreError, ImageView, Scalar};
 
@@ -23,16 +24,8 @@ pub const LANES: usize = 8;
 /// depth or the inverse depth. Generic over the scalar `T` of the states.
 #[derive(Debug, Clone)]
 pub(crate) struct CloudLayout<T: Scalar = f64> {
-    /// Focal length `f`, pixels.
-    focal_px: T,
-    /// `1/f`, so that a rate evaluation multiplies instead of dividing.
-    inverse_focal: T,
-    /// Number of points.
-    count: usize,
-    /// `(u0, v0, width, height)` when the camera has an image size (and no `view`).
-    bounds: Option<[T; 4]>,
-    /// The image of a camera that is not the ideal rectangle (a cloud's `with_view`).
-    view: Option<Arc<dyn ImageView<T>>>,
+    /// The camera's focal length, the number of points and where the image is.
+    sight: PointSight<T>,
     /// Jacobian block sizes: `3 · (points in the block)`.
     blocks: Vec<usize>,
 }
@@ -40,32 +33,19 @@ pub(crate) struct CloudLayout<T: Scalar = f64> {
 /// Equal parameters, and the same [`ImageView`] object (or none).
 impl<T: Scalar> PartialEq for CloudLayout<T> {
     fn eq(&self, other: &Self) -> bool {
-        let same_view = match (&self.view, &other.view) {
-            (None, None) => true,
-            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
-            _ => false,
-        };
-        self.focal_px == other.focal_px
-            && self.count == other.count
-            && self.bounds == other.bounds
-            && same_view
+        self.sight == other.sight
     }
 }
 
 impl<T: Scalar> CloudLayout<T> {
     /// The layout of `count` points seen by `camera`. Allocates the block sizes once.
     pub(crate) fn new(camera: Camera<T>, count: usize) -> Self {
-        let (u0, v0) = camera.principal_point();
         let mut blocks = vec![3 * LANES; count / LANES];
         if !count.is_multiple_of(LANES) {
             blocks.push(3 * (count % LANES));
         }
         CloudLayout {
-            focal_px: camera.focal_px(),
-            inverse_focal: T::one() / camera.focal_px(),
-            count,
-            bounds: camera.image_size().map(|(w, h)| [u0, v0, w, h]),
-            view: None,
+            sight: PointSight::new(camera, count),
             blocks,
         }
     }
@@ -74,15 +54,14 @@ impl<T: Scalar> CloudLayout<T> {
     /// image rectangle.
     pub(crate) fn with_view(self, view: Arc<dyn ImageView<T>>) -> Self {
         CloudLayout {
-            bounds: None,
-            view: Some(view),
+            sight: self.sight.with_view(view),
             ..self
         }
     }
 
     /// Whether a [`ImageView`] decides the view (the checks then visit every point).
     pub(crate) fn has_view(&self) -> bool {
-        self.view.is_some()
+        self.sight.view.is_some()
     }
 
     /// Writes the layout's fields as a `PointCloud`'s `Debug` shows them, with `pool`
@@ -95,11 +74,11 @@ impl<T: Scalar> CloudLayout<T> {
         #[cfg(not(feature = "parallel"))]
         let _ = pool;
         let mut s = f.debug_struct("PointCloud");
-        s.field("focal_px", &self.focal_px)
-            .field("inverse_focal", &self.inverse_focal)
-            .field("count", &self.count)
-            .field("bounds", &self.bounds)
-            .field("view", &self.view)
+        s.field("focal_px", &self.sight.focal_px)
+            .field("inverse_focal", &self.sight.inverse_focal)
+            .field("count", &self.sight.count)
+            .field("bounds", &self.sight.bounds)
+            .field("view", &self.sight.view)
             .field("blocks", &self.blocks);
         #[cfg(feature = "parallel")]
         s.field("pool", &pool);
@@ -108,27 +87,27 @@ impl<T: Scalar> CloudLayout<T> {
 
     /// Number of points.
     pub(crate) fn count(&self) -> usize {
-        self.count
+        self.sight.count
     }
 
     /// Focal length `f`, pixels.
     pub(crate) fn focal_px(&self) -> T {
-        self.focal_px
+        self.sight.focal_px
     }
 
     /// `1/f`, computed once.
     pub(crate) fn inverse_focal(&self) -> T {
-        self.inverse_focal
+        self.sight.inverse_focal
     }
 
     /// `(u0, v0, width, height)` when the camera has an image size.
     pub(crate) fn bounds(&self) -> Option<[T; 4]> {
-        self.bounds
+        self.sight.bounds
     }
 
     /// The state's length, `3 · count`.
     pub(crate) fn dim(&self) -> usize {
-        3 * self.count
+        3 * self.sight.count
     }
 
     /// Writes the state of camera-frame `points` in this layout: `X = f x / z`,
@@ -167,15 +146,19 @@ impl<T: Scalar> CloudLayout<T> {
         Ok(())
     }
 
-    /// Writes the interaction matrix of a state in this layout (`6 × dim`, row-major): each
-    /// point's three rows `rows(X, Y, w)` (`w` its depth or inverse depth) at the rows of
-    /// its three components.
+    /// Writes the interaction matrix of a state in this layout (`6 × dim`, row-major), the
+    /// lengths checked, then the state by `check`: each point's three rows `rows(X, Y, w)`
+    /// (`w` its depth or inverse depth) at the rows of its three components.
     pub(crate) fn place_interaction(
         &self,
         state: &[T],
         out: &mut [T],
+        check: impl FnOnce(&[T]) -> Result<(), CoreError>,
         rows: impl Fn(T, T, T) -> [[T; 6]; 3],
-    ) {
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        CoreError::check_len("interaction output", 6 * self.dim(), out)?;
+        check(state)?;
         for i in 0..self.count() {
             let index = [self.index(i, 0), self.index(i, 1), self.index(i, 2)];
             let point_rows = rows(state[index[0]], state[index[1]], state[index[2]]);
@@ -183,6 +166,25 @@ impl<T: Scalar> CloudLayout<T> {
                 out[6 * k..6 * k + 6].copy_from_slice(&row);
             }
         }
+        Ok(())
+    }
+
+    /// Writes the rate Jacobian of a state in this layout (the storage of
+    /// [`jacobian_layout`](CloudLayout::jacobian_layout)), the lengths checked, then the
+    /// state by `check`: each point's analytic `3 × 3` derivatives `entries(X, Y, w)` placed
+    /// in its block of points' dense block ([`place_point_blocks`]).
+    pub(crate) fn place_rate_jacobian(
+        &self,
+        state: &[T],
+        out: &mut [T],
+        check: impl FnOnce(&[T]) -> Result<(), CoreError>,
+        entries: impl Fn(T, T, T) -> [T; 9],
+    ) -> Result<(), CoreError> {
+        CoreError::check_len("state", self.dim(), state)?;
+        check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
+        check(state)?;
+        place_point_blocks(state, out, entries);
+        Ok(())
     }
 
     /// The state index of component `axis` (0 = `X`, 1 = `Y`, 2 = `z`) of point `point`.
@@ -202,7 +204,7 @@ impl<T: Scalar> CloudLayout<T> {
     }
 
     fn block_points(&self, block: usize) -> usize {
-        (self.count - (LANES * block).min(self.count)).min(LANES)
+        (self.sight.count - (LANES * block).min(self.sight.count)).min(LANES)
     }
 
     /// Reorders a state in [`Points`](crate::Points)' layout `(X_1, Y_1, z_1, ...)` into this
@@ -215,8 +217,8 @@ impl<T: Scalar> CloudLayout<T> {
         interleaved: &[T],
         out: &mut [T],
     ) -> Result<(), CoreError> {
-        CoreError::check_len("interleaved state", 3 * self.count, interleaved)?;
-        CoreError::check_len("point-cloud state", 3 * self.count, out)?;
+        CoreError::check_len("interleaved state", 3 * self.sight.count, interleaved)?;
+        CoreError::check_len("point-cloud state", 3 * self.sight.count, out)?;
         for (i, p) in interleaved.chunks_exact(3).enumerate() {
             for (axis, &v) in p.iter().enumerate() {
                 out[self.index(i, axis)] = v;
@@ -234,8 +236,8 @@ impl<T: Scalar> CloudLayout<T> {
         state: &[T],
         out: &mut [T],
     ) -> Result<(), CoreError> {
-        CoreError::check_len("point-cloud state", 3 * self.count, state)?;
-        CoreError::check_len("interleaved state", 3 * self.count, out)?;
+        CoreError::check_len("point-cloud state", 3 * self.sight.count, state)?;
+        CoreError::check_len("interleaved state", 3 * self.sight.count, out)?;
         for (i, p) in out.chunks_exact_mut(3).enumerate() {
             for (axis, v) in p.iter_mut().enumerate() {
                 *v = state[self.index(i, axis)];
@@ -290,14 +292,14 @@ impl<T: Scalar> CloudLayout<T> {
         if state.len() != self.dim() {
             return None;
         }
-        if let Some(view) = &self.view {
-            return (0..self.count).find_map(|i| {
+        if let Some(view) = &self.sight.view {
+            return (0..self.sight.count).find_map(|i| {
                 let (ix, iy) = (self.index(i, 0), self.index(i, 1));
                 view.leaves(state[ix], state[iy])
                     .map(|axis| if axis == 0 { ix } else { iy })
             });
         }
-        let bounds = self.bounds?;
+        let bounds = self.sight.bounds?;
         let first = state
             .chunks(3 * LANES)
             .position(|block| !block_in_view(block, bounds))?;
@@ -308,7 +310,7 @@ impl<T: Scalar> CloudLayout<T> {
     /// bounds while it is in cache); only a state failing one of them is looked at again,
     /// by [`check_state`](CloudLayout::check_state) and [`out_of_view`](CloudLayout::out_of_view).
     pub(crate) fn check_state_in_view(&self, state: &[T]) -> Result<Option<usize>, CoreError> {
-        let Some(bounds) = self.bounds else {
+        let Some(bounds) = self.sight.bounds else {
             self.check_state(state)?;
             return Ok(self.out_of_view(state));
         };
@@ -344,8 +346,8 @@ impl<T: Scalar> CloudLayout<T> {
     /// The first component out of view, looking from block `block` on (every block before
     /// it known to be in view); `state` of the cloud's length, the camera with bounds.
     pub(crate) fn first_out_of_view_from(&self, state: &[T], block: usize) -> Option<usize> {
-        let [u0, v0, w, h] = self.bounds?;
-        (LANES * block..self.count).find_map(|i| {
+        let [u0, v0, w, h] = self.sight.bounds?;
+        (LANES * block..self.sight.count).find_map(|i| {
             let (ix, iy) = (self.index(i, 0), self.index(i, 1));
             if !(T::zero()..w).contains(&(state[ix] + u0)) {
                 Some(ix)
@@ -461,7 +463,7 @@ pub(crate) fn check_block_range<T: Scalar>(
 }
 
 /// Checks that a rate Jacobian's output holds the `needed` numbers of its block storage.
-pub(crate) fn check_block_storage<T: Scalar>(needed: usize, out: &[T]) -> Result<(), CoreError> {
+fn check_block_storage<T: Scalar>(needed: usize, out: &[T]) -> Result<(), CoreError> {
     if out.len() < needed {
         return Err(CoreError::DimensionMismatch {
             what: "rate Jacobian output",
@@ -476,11 +478,7 @@ pub(crate) fn check_block_storage<T: Scalar>(needed: usize, out: &[T]) -> Result
 /// `3k × 3k` block (row-major, zero between different points), with point `lane`'s `3 × 3`
 /// derivatives `entries(c0, c1, c2)` (row-major, from its three components) placed at its
 /// interleaved rows and columns `c k + lane`.
-pub(crate) fn place_point_blocks<T: Scalar>(
-    state: &[T],
-    out: &mut [T],
-    entries: impl Fn(T, T, T) -> [T; 9],
-) {
+fn place_point_blocks<T: Scalar>(state: &[T], out: &mut [T], entries: impl Fn(T, T, T) -> [T; 9]) {
     let mut start = 0;
     for s in state.chunks(3 * LANES) {
         let k = s.len() / 3;

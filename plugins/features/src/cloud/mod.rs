@@ -12,9 +12,6 @@ mod rates;
 pub use layout::LANES;
 pub use point_cloud::PointCloud;
 
-pub(crate) use layout::{
-    CloudLayout, check_block_range, check_block_storage, depth_error, depths_positive,
-    place_point_blocks,
-};
-pub(crate) use moves::BlockMove;
+pub(crate) use layout::{CloudLayout, check_block_range};
+pub(crate) use moves::{BlockMove, displace_blocks};
 pub(crate) use rates::{PointRate, lanes, rate_blocks};

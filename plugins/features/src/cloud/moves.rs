@@ -51,73 +51,77 @@ fn displace_lanes<T: Scalar, A: MulAdd>(
     }
 }
 
-/// Moves whole blocks (the first being block `first`) by `p_new = R p + t` and reprojects
-/// them, on `path` (the whole state's, chosen by the caller); each block's depths are
-/// checked before and after its move, while it is in cache.
-pub(crate) fn displace_blocks<T: Scalar>(
+/// Moves the whole blocks of `out` (the first being block `first`) by the transform
+/// `(m, t)` of `mover`, reading each block first from `state` if given (out of place, equal
+/// lengths) or from `out` itself (in place), on `path` (the whole state's, chosen by the
+/// caller); each block's depths are checked before and after its move, while it is in
+/// cache, and the first failing block is named. Both batch layouts' single moves.
+pub(crate) fn displace_blocks<T: Scalar, M: BlockMove<T>>(
     path: SimdPath,
-    f: T,
-    r: &Matrix3<T>,
-    t: &Vector3<T>,
+    mover: &M,
+    (m, t): (&Matrix3<T>, &Vector3<T>),
     first: usize,
-    state: &mut [T],
+    state: Option<&[T]>,
+    out: &mut [T],
 ) -> Result<(), CoreError> {
     path.run(DisplaceBlocks {
-        f,
-        r,
+        mover,
+        m,
         t,
         first,
         state,
+        out,
     })
 }
 
 /// [`displace_blocks`]' arguments, as a kernel of the SIMD paths.
-struct DisplaceBlocks<'a, T: Scalar> {
-    f: T,
-    r: &'a Matrix3<T>,
+struct DisplaceBlocks<'a, T: Scalar, M> {
+    mover: &'a M,
+    m: &'a Matrix3<T>,
     t: &'a Vector3<T>,
     first: usize,
-    state: &'a mut [T],
+    state: Option<&'a [T]>,
+    out: &'a mut [T],
 }
 
-impl<T: Scalar> SimdKernel for DisplaceBlocks<'_, T> {
+impl<T: Scalar, M: BlockMove<T>> SimdKernel for DisplaceBlocks<'_, T, M> {
     type Output = Result<(), CoreError>;
 
     #[inline(always)]
     fn run<A: MulAdd>(self) -> Self::Output {
         let DisplaceBlocks {
-            f,
-            r,
+            mover,
+            m,
             t,
             first,
             state,
+            out,
         } = self;
-        displace_blocks_with::<T, A>(f, r, t, first, state)
+        for (b, o) in out.chunks_mut(3 * LANES).enumerate() {
+            let start = 3 * LANES * b;
+            let s = state.map(|s| &s[start..start + o.len()]);
+            let before = s.unwrap_or(&*o);
+            if !depths_positive(before) {
+                return Err(depth_error(first + b, before));
+            }
+            match <&mut [T; 3 * LANES]>::try_from(&mut *o) {
+                Ok(dst) => match s.and_then(|s| <&[T; 3 * LANES]>::try_from(s).ok()) {
+                    Some(src) => mover.full_from::<A>(m, t, src, dst),
+                    None => mover.full::<A>(m, t, dst),
+                },
+                Err(_) => {
+                    if let Some(s) = s {
+                        o.copy_from_slice(s);
+                    }
+                    mover.partial::<A>(m, t, o);
+                }
+            }
+            if !depths_positive(o) {
+                return Err(depth_error(first + b, o));
+            }
+        }
+        Ok(())
     }
-}
-
-/// [`displace_blocks`] with multiply-add `A`.
-#[inline(always)]
-fn displace_blocks_with<T: Scalar, A: MulAdd>(
-    f: T,
-    r: &Matrix3<T>,
-    t: &Vector3<T>,
-    first: usize,
-    state: &mut [T],
-) -> Result<(), CoreError> {
-    for (b, s) in state.chunks_mut(3 * LANES).enumerate() {
-        if !depths_positive(s) {
-            return Err(depth_error(first + b, s));
-        }
-        match <&mut [T; 3 * LANES]>::try_from(&mut *s) {
-            Ok(full) => displace_full::<T, A>(f, r, t, full),
-            Err(_) => displace_block::<T, A>(f, r, t, s),
-        }
-        if !depths_positive(s) {
-            return Err(depth_error(first + b, s));
-        }
-    }
-    Ok(())
 }
 
 /// [`displace_full`] from `src` into `dst` (the same operations).
@@ -130,80 +134,6 @@ fn displace_full_from<T: Scalar, A: MulAdd>(
     dst: &mut [T; 3 * LANES],
 ) {
     displace_lanes::<T, A>(f, m, t, Some(src), dst);
-}
-
-/// [`displace_blocks`] from `state` into `out` (equal lengths), block by block, on `path`.
-pub(crate) fn displace_blocks_from<T: Scalar>(
-    path: SimdPath,
-    f: T,
-    r: &Matrix3<T>,
-    t: &Vector3<T>,
-    state: &[T],
-    out: &mut [T],
-) -> Result<(), CoreError> {
-    path.run(DisplaceBlocksFrom {
-        f,
-        r,
-        t,
-        state,
-        out,
-    })
-}
-
-/// [`displace_blocks_from`]' arguments, as a kernel of the SIMD paths.
-struct DisplaceBlocksFrom<'a, T: Scalar> {
-    f: T,
-    r: &'a Matrix3<T>,
-    t: &'a Vector3<T>,
-    state: &'a [T],
-    out: &'a mut [T],
-}
-
-impl<T: Scalar> SimdKernel for DisplaceBlocksFrom<'_, T> {
-    type Output = Result<(), CoreError>;
-
-    #[inline(always)]
-    fn run<A: MulAdd>(self) -> Self::Output {
-        let DisplaceBlocksFrom {
-            f,
-            r,
-            t,
-            state,
-            out,
-        } = self;
-        displace_blocks_from_with::<T, A>(f, r, t, state, out)
-    }
-}
-
-/// [`displace_blocks_from`] with multiply-add `A`.
-#[inline(always)]
-fn displace_blocks_from_with<T: Scalar, A: MulAdd>(
-    f: T,
-    r: &Matrix3<T>,
-    t: &Vector3<T>,
-    state: &[T],
-    out: &mut [T],
-) -> Result<(), CoreError> {
-    let blocks = state.chunks(3 * LANES).zip(out.chunks_mut(3 * LANES));
-    for (b, (s, o)) in blocks.enumerate() {
-        if !depths_positive(s) {
-            return Err(depth_error(b, s));
-        }
-        match (
-            <&[T; 3 * LANES]>::try_from(s),
-            <&mut [T; 3 * LANES]>::try_from(&mut *o),
-        ) {
-            (Ok(src), Ok(dst)) => displace_full_from::<T, A>(f, r, t, src, dst),
-            _ => {
-                o.copy_from_slice(s);
-                displace_block::<T, A>(f, r, t, o);
-            }
-        }
-        if !depths_positive(o) {
-            return Err(depth_error(b, o));
-        }
-    }
-    Ok(())
 }
 
 /// Motions per pass of [`displace_sequence_blocks`] (their matrices are kept on the stack).

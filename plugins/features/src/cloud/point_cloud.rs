@@ -2,15 +2,13 @@
 //! vision/motion link as [`Points`](crate::Points) (math §1.3), with loops the compiler
 //! vectorizes, optionally spread over a caller's thread pool.
 
-use super::layout::{
-    CloudLayout, LANES, check_block_range, check_block_storage, place_point_blocks,
-};
-use super::moves::{DepthMove, displace_blocks, displace_blocks_from};
+use super::layout::{CloudLayout, LANES, check_block_range};
+use super::moves::{BlockMove, DepthMove, displace_blocks};
 use super::pool::Pool;
 #[cfg(feature = "parallel")]
 use super::pool::{in_parallel, in_parallel_in_place};
 use super::rates::rate_blocks;
-use crate::point::{JacobianCoefficients, RateCoefficients, depth_transform, interaction_rows};
+use crate::point::{JacobianCoefficients, RateCoefficients, interaction_rows};
 use nalgebra::Isometry3;
 use vislink_core::simd::SimdPath;
 use vislink_core::{
@@ -294,13 +292,10 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
     }
 
     fn interaction(&self, state: &[T], out: &mut [T]) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        CoreError::check_len("interaction output", 6 * self.dim(), out)?;
-        self.layout.check_depths(state)?;
         let f = self.focal_px();
+        let check = |s: &[T]| self.layout.check_depths(s);
         self.layout
-            .place_interaction(state, out, |x, y, z| interaction_rows(f, x, y, z));
-        Ok(())
+            .place_interaction(state, out, check, |x, y, z| interaction_rows(f, x, y, z))
     }
 
     fn jacobian_layout(&self) -> BlockLayout<'_> {
@@ -320,12 +315,10 @@ impl<T: Scalar> Feature<T> for PointCloud<T> {
         out: &mut [T],
         _scratch: &mut [T],
     ) -> Result<(), CoreError> {
-        CoreError::check_len("state", self.dim(), state)?;
-        check_block_storage(self.jacobian_layout().storage_len(self.dim()), out)?;
-        self.layout.check_depths(state)?;
         let c = JacobianCoefficients::new(self.focal_px(), twist);
-        place_point_blocks(state, out, |x, y, z| c.depth_block(x, y, z));
-        Ok(())
+        let check = |s: &[T]| self.layout.check_depths(s);
+        self.layout
+            .place_rate_jacobian(state, out, check, |x, y, z| c.depth_block(x, y, z))
     }
 
     /// The `X` (or `Y`) component of the first point (in point order) outside the image, if
@@ -377,16 +370,16 @@ impl<T: Scalar> RigidFeature<T> for PointCloud<T> {
     /// transform per point, 8 points at a time).
     fn displace(&self, state: &mut [T], motion: &Isometry3<T>) -> Result<(), CoreError> {
         CoreError::check_len("state", self.dim(), state)?;
-        let f = self.focal_px();
-        let (r, t) = depth_transform(motion, f);
+        let mover = DepthMove { f: self.focal_px() };
+        let (r, t) = mover.transform(motion);
         let path = SimdPath::for_len(self.dim());
         #[cfg(feature = "parallel")]
         if let Some(pool) = self.pool_for(state.len()) {
             return in_parallel_in_place(pool, state, |first, s| {
-                displace_blocks(path, f, &r, &t, first, s)
+                displace_blocks(path, &mover, (&r, &t), first, None, s)
             });
         }
-        displace_blocks(path, f, &r, &t, 0, state)
+        displace_blocks(path, &mover, (&r, &t), 0, None, state)
     }
 
     /// [`displace`](RigidFeature::displace) reading `state` and writing `out` in one pass (the
@@ -405,15 +398,10 @@ impl<T: Scalar> RigidFeature<T> for PointCloud<T> {
             out.copy_from_slice(state);
             return self.displace(out, motion);
         }
-        let (r, t) = depth_transform(motion, self.focal_px());
-        displace_blocks_from(
-            SimdPath::for_len(self.dim()),
-            self.focal_px(),
-            &r,
-            &t,
-            state,
-            out,
-        )
+        let mover = DepthMove { f: self.focal_px() };
+        let (r, t) = mover.transform(motion);
+        let path = SimdPath::for_len(self.dim());
+        displace_blocks(path, &mover, (&r, &t), 0, Some(state), out)
     }
 
     /// Every motion of one block of 8 points while it is in cache, then the next block
