@@ -598,26 +598,55 @@ pub unsafe extern "C" fn vislink_estimator_set_configuration(
     }
 }
 
-/// Writes `values` of the estimator to the caller's `out` buffer of `out_length` doubles.
+/// What a reader of the estimate writes: the image points' `X, Y`, their depths, the whole
+/// state or the robot's configuration. The one home of the state's layout
+/// (`X1, Y1, Z1, X2, ...`) for the readers.
+#[derive(Debug, Clone, Copy)]
+enum Reading {
+    /// `X1, Y1, X2, Y2, ...` (`2 n` values).
+    Features,
+    /// `Z1, Z2, ...` (`n` values).
+    Depths,
+    /// `X1, Y1, Z1, X2, ...` (`3 n` values).
+    State,
+    /// The robot's configuration.
+    Configuration,
+}
+
+impl Reading {
+    /// The values this reading picks from the estimator, in order.
+    fn values(self, live: &LiveEstimator) -> impl ExactSizeIterator<Item = f64> + '_ {
+        let state = live.estimator.state();
+        let (source, count, index): (&[f64], usize, fn(usize) -> usize) = match self {
+            Reading::Features => (state, 2 * live.points, |i| 3 * (i / 2) + i % 2),
+            Reading::Depths => (state, live.points, |i| 3 * i + 2),
+            Reading::State => (state, state.len(), |i| i),
+            Reading::Configuration => {
+                let q = live.estimator.configuration();
+                (q, q.len(), |i| i)
+            }
+        };
+        (0..count).map(move |i| source[index(i)])
+    }
+}
+
+/// Writes the reading `what` of the estimator to the caller's `out` buffer of `out_length`
+/// doubles, after the first initialization.
 ///
 /// # Safety
 /// As every reader: `estimator` may be any value; `out` is null or points to
 /// `out_length` writable doubles.
 unsafe fn read_into(
     estimator: *const VislinkEstimator,
+    what: Reading,
     out: *mut f64,
     out_length: usize,
-    values: fn(&LiveEstimator) -> &[f64],
-    count: fn(&LiveEstimator) -> usize,
-    index: fn(usize) -> usize,
 ) -> VislinkStatus {
     // SAFETY: forwarded from this function's contract.
     unsafe {
         with_live_ref(estimator, |live| {
             live.initialized()?;
-            let values = values(live);
-            let picked = (0..count(live)).map(|i| values[index(i)]);
-            write_values(out, out_length, "out", picked)
+            write_values(out, out_length, "out", what.values(live))
         })
     }
 }
@@ -638,16 +667,7 @@ pub unsafe extern "C" fn vislink_estimator_features(
     out_length: usize,
 ) -> VislinkStatus {
     // SAFETY: forwarded from this function's contract.
-    unsafe {
-        read_into(
-            estimator,
-            out,
-            out_length,
-            |live| live.estimator.state(),
-            |live| 2 * live.points,
-            |i| 3 * (i / 2) + i % 2,
-        )
-    }
+    unsafe { read_into(estimator, Reading::Features, out, out_length) }
 }
 
 /// Writes the reconstructed depths `Z1, Z2, ...` (`n` values, m) to `out` (`out_length`
@@ -664,16 +684,7 @@ pub unsafe extern "C" fn vislink_estimator_depths(
     out_length: usize,
 ) -> VislinkStatus {
     // SAFETY: forwarded from this function's contract.
-    unsafe {
-        read_into(
-            estimator,
-            out,
-            out_length,
-            |live| live.estimator.state(),
-            |live| live.points,
-            |i| 3 * i + 2,
-        )
-    }
+    unsafe { read_into(estimator, Reading::Depths, out, out_length) }
 }
 
 /// Writes the whole state `X1, Y1, Z1, X2, Y2, Z2, ...` (`3 n` values) to `out`
@@ -690,16 +701,7 @@ pub unsafe extern "C" fn vislink_estimator_state(
     out_length: usize,
 ) -> VislinkStatus {
     // SAFETY: forwarded from this function's contract.
-    unsafe {
-        read_into(
-            estimator,
-            out,
-            out_length,
-            |live| live.estimator.state(),
-            |live| live.estimator.state().len(),
-            |i| i,
-        )
-    }
+    unsafe { read_into(estimator, Reading::State, out, out_length) }
 }
 
 /// Writes the robot's configuration at the estimator's current time to `out`
@@ -716,16 +718,7 @@ pub unsafe extern "C" fn vislink_estimator_configuration(
     out_length: usize,
 ) -> VislinkStatus {
     // SAFETY: forwarded from this function's contract.
-    unsafe {
-        read_into(
-            estimator,
-            out,
-            out_length,
-            |live| live.estimator.configuration(),
-            |live| live.estimator.configuration().len(),
-            |i| i,
-        )
-    }
+    unsafe { read_into(estimator, Reading::Configuration, out, out_length) }
 }
 
 /// Writes the estimator's current time `t_k` (s) to `*t`; `VISLINK_STATUS_NOT_INITIALIZED`
