@@ -49,13 +49,9 @@ proptest! {
             matrix_exponential_motion(&twist, STEP),
             matrix_exponential_motion(&twist, -STEP),
         );
-        for (i, p) in points.iter().enumerate() {
-            let plus = project(&plus.inverse_transform_point(p));
-            let minus = project(&minus.inverse_transform_point(p));
-            let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
-            let got: Vec<f64> = (0..3).map(|a| rate[cloud.index(i, a)]).collect();
-            assert_close(&format!("point {i}"), &got, &exact, 1e-6, 1e-3);
-        }
+        let label = |i| format!("point {i}");
+        let got = |i, a| rate[cloud.index(i, a)];
+        support::assert_follows_motion(label, &points, (&plus, &minus), STEP, project, got);
     }
 
     /// The cloud computes exactly `Points`' rates (same formulas, another order), and its

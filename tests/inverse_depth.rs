@@ -54,13 +54,9 @@ proptest! {
         for column in 0..6 {
             // The exact motion of the unit twist over ±STEP, once for every point.
             let (plus, minus) = (unit_motion(column, STEP), unit_motion(column, -STEP));
-            for (i, p) in points.iter().enumerate() {
-                let plus = project(&plus.inverse_transform_point(p));
-                let minus = project(&minus.inverse_transform_point(p));
-                let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
-                let got: Vec<f64> = (0..3).map(|a| l[6 * cloud.index(i, a) + column]).collect();
-                assert_close(&format!("point {i}, column {column}"), &got, &exact, 1e-6, 1e-3);
-            }
+            let label = |i| format!("point {i}, column {column}");
+            let got = |i, a| l[6 * cloud.index(i, a) + column];
+            support::assert_follows_motion(label, &points, (&plus, &minus), STEP, project, got);
         }
         let mut rate = vec![0.0; 3 * n];
         cloud.rate(&state, &twist, &mut rate).unwrap();
@@ -83,13 +79,9 @@ proptest! {
             matrix_exponential_motion(&twist, STEP),
             matrix_exponential_motion(&twist, -STEP),
         );
-        for (i, p) in points.iter().enumerate() {
-            let plus = project(&plus.inverse_transform_point(p));
-            let minus = project(&minus.inverse_transform_point(p));
-            let exact: Vec<f64> = (0..3).map(|a| (plus[a] - minus[a]) / (2.0 * STEP)).collect();
-            let got: Vec<f64> = (0..3).map(|a| rate[cloud.index(i, a)]).collect();
-            assert_close(&format!("rate of point {i}"), &got, &exact, 1e-6, 1e-3);
-        }
+        let label = |i| format!("rate of point {i}");
+        let got = |i, a| rate[cloud.index(i, a)];
+        support::assert_follows_motion(label, &points, (&plus, &minus), STEP, project, got);
     }
 
     /// The analytic Jacobian blocks equal central differences of the rate, in the layout

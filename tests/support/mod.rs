@@ -394,3 +394,26 @@ pub fn exact_start(m: &vislink_sim::convergence::Motion) -> Vec<f64> {
         .unwrap();
     exact
 }
+
+/// Asserts that `got(i, axis)`, a derivative of point `i`'s state along a motion, equals the
+/// central difference of `project` (the state of a camera-frame point) between the point
+/// seen after the camera's exact motions `plus` and `minus` (over `±step`), to `1e-6`
+/// relative or `1e-3`: the geometry's judgement of a rate or of an interaction column.
+pub fn assert_follows_motion(
+    label: impl Fn(usize) -> String,
+    points: &[Point3<f64>],
+    (plus, minus): (&Isometry3<f64>, &Isometry3<f64>),
+    step: f64,
+    project: impl Fn(&Point3<f64>) -> [f64; 3],
+    got: impl Fn(usize, usize) -> f64,
+) {
+    for (i, p) in points.iter().enumerate() {
+        let plus = project(&plus.inverse_transform_point(p));
+        let minus = project(&minus.inverse_transform_point(p));
+        let exact: Vec<f64> = (0..3)
+            .map(|a| (plus[a] - minus[a]) / (2.0 * step))
+            .collect();
+        let got: Vec<f64> = (0..3).map(|a| got(i, a)).collect();
+        assert_close(&label(i), &got, &exact, 1e-6, 1e-3);
+    }
+}
