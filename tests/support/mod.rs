@@ -374,3 +374,46 @@ impl<F: Feature> ObservableFeature for ContractOnly<F> {
         capability::observable(&self.0, "a contract-only feature")?.observe(points, state)
     }
 }
+
+/// The pool of two threads the parallel tests run on.
+pub fn pool_of_two() -> std::sync::Arc<rayon::ThreadPool> {
+    std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap(),
+    )
+}
+
+/// The exact state of the motion's points at its start, `X1, Y1, Z1, X2, ...` (from the
+/// world's geometry).
+pub fn exact_start(m: &vislink_sim::convergence::Motion) -> Vec<f64> {
+    let mut exact = vec![0.0; 3 * m.world.landmarks.len()];
+    m.world
+        .observe(m.kinematics.as_ref(), &m.start, 0.0, &mut exact)
+        .unwrap();
+    exact
+}
+
+/// Asserts that `got(i, axis)`, a derivative of point `i`'s state along a motion, equals the
+/// central difference of `project` (the state of a camera-frame point) between the point
+/// seen after the camera's exact motions `plus` and `minus` (over `±step`), to `1e-6`
+/// relative or `1e-3`: the geometry's judgement of a rate or of an interaction column.
+pub fn assert_follows_motion(
+    label: impl Fn(usize) -> String,
+    points: &[Point3<f64>],
+    (plus, minus): (&Isometry3<f64>, &Isometry3<f64>),
+    step: f64,
+    project: impl Fn(&Point3<f64>) -> [f64; 3],
+    got: impl Fn(usize, usize) -> f64,
+) {
+    for (i, p) in points.iter().enumerate() {
+        let plus = project(&plus.inverse_transform_point(p));
+        let minus = project(&minus.inverse_transform_point(p));
+        let exact: Vec<f64> = (0..3)
+            .map(|a| (plus[a] - minus[a]) / (2.0 * step))
+            .collect();
+        let got: Vec<f64> = (0..3).map(|a| got(i, a)).collect();
+        assert_close(&label(i), &got, &exact, 1e-6, 1e-3);
+    }
+}
