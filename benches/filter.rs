@@ -32,8 +32,8 @@ use std::time::{Duration, Instant};
 use vislink::Camera;
 use vislink::FreeCamera;
 use vislink::filter::{Algebra, Ekf, EkfConfig, NoiseModel};
+use vislink::registry::schemes;
 use vislink::stream::{Observation, StreamConfig, StreamEstimator, StreamFilter};
-use vislink::tools::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 

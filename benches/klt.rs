@@ -202,7 +202,7 @@ fn end_to_end(c: &mut Criterion) {
     );
     std::fs::write(&setup, text).expect("the setup");
     let out = work.path().join("tracks.csv");
-    let registry = vislink::tools::Registry::builtin();
+    let registry = vislink::registry::Registry::builtin();
     let files = TrackFiles {
         setup: &setup,
         source: SourcePaths::Tum(&dir),

@@ -11,7 +11,7 @@ use common::{Case, Layout, OdeSystem};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 

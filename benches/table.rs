@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use vislink::core::simd::{self, SimdPath};
 use vislink::core::{capability, convert};
 use vislink::features::{InverseDepthCloud, PointCloud};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Estimator, EstimatorConfig, Feature, Integrator, Reconstructor, Rk4, SuperScout, TwistMode,
 };

@@ -5,7 +5,7 @@
 //! `cargo run --release --example choose`
 
 use std::time::Instant;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Estimator, EstimatorConfig, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 use vislink_sim::scenario::Scenario;

@@ -25,7 +25,7 @@
 //! | [`camera`] | `vislink-camera` | calibrated cameras: intrinsics, lens models and their inverses, ROS camera_info |
 //! | [`closed_form`] | `vislink-closed-form` | held-twist and exact-motion solvers |
 //! | [`filter`] | `vislink-filter` | the extended Kalman filter over the same traits |
-//! | [`tools`] | `vislink-tools` | the registry of schemes, robots and features by name; plug-in tables; the `[noise]` table |
+//! | [`registry`] | `vislink-registry` | the registry of schemes, robots and features by name; plug-in tables; the `[noise]` table |
 //! | [`stream`] | `vislink-stream` | the live estimator of timestamped streams: tracks, images at their exposure, re-acquisition |
 //! | [`io`] | `vislink-io` | outputs written whole, never over an input; bounded reads |
 //!
@@ -66,9 +66,9 @@ pub use vislink_features as features;
 pub use vislink_filter as filter;
 pub use vislink_integrators as integrators;
 pub use vislink_io as io;
+pub use vislink_registry as registry;
 pub use vislink_robots as robots;
 pub use vislink_stream as stream;
-pub use vislink_tools as tools;
 
 /// nalgebra, whose types the traits' signatures use (`Isometry3`, `Point3`, `Vector3`): a
 /// user's crate needs no direct dependency on it to implement a feature or a robot.
@@ -88,8 +88,8 @@ pub use vislink_features::{
     PlanarLine, Plane, PlaneDynamics, PlaneFit, Polygon, PolygonMoments,
 };
 pub use vislink_integrators::{Abm4, Bdf4, Euler, Rk4};
+pub use vislink_registry::{FeatureContext, ParamError, Registry, Robot};
 pub use vislink_robots::{FreeCamera, SuperScout};
-pub use vislink_tools::{FeatureContext, ParamError, Registry, Robot};
 
 /// The book's chapters, compiled and run as doc-tests so that no example can rot.
 #[cfg(doctest)]

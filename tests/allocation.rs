@@ -4,7 +4,7 @@
 
 use crate::support::{self, alloc_counter::count_allocations};
 use vislink::features::PointCloud;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 

@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use std::f64::consts::PI;
 use std::sync::Arc;
 use vislink::arm::{ArmError, DhJoint, JointKind};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Arm, Camera, CoreError, ExactKinematics, Kinematics, Reconstructor, TwistMode};
 use vislink_sim::convergence::{self, Motion, OrderRow};
 use vislink_sim::world::World;

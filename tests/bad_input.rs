@@ -2,7 +2,7 @@
 
 use proptest::prelude::*;
 use vislink::core::CoreError;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics, Points, Reconstructor,
     SuperScout, Twist,
@@ -153,7 +153,7 @@ fn bad_parameters_are_refused() {
         .unwrap_err();
     assert!(err.to_string().contains("quaternion"), "{err}");
     match schemes::by_name("rk5") {
-        Err(vislink::tools::ToolsError::UnknownName { what, name, known }) => {
+        Err(vislink::registry::RegistryError::UnknownName { what, name, known }) => {
             assert_eq!((what, name.as_str()), ("scheme", "rk5"));
             assert!(known.contains("rk4") && known.contains("exact"));
         }

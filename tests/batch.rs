@@ -8,7 +8,7 @@ use proptest::prelude::*;
 use vislink::core::simd::{self, SimdPath};
 use vislink::core::{BlockLayout, FeatureKernels, RigidFeature, se3_exp};
 use vislink::features::PointCloud;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, Points, Reconstructor,
     Twist, TwistMode,

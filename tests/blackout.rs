@@ -3,7 +3,7 @@
 //! when its sub-step halves (the error is the scheme's, not the harness's), bad studies are
 //! refused, and the command prints the table and writes its files.
 
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink_sim::SimError;
 use vislink_sim::blackout::{self, THRESHOLD_PX};
 use vislink_sim::failure::FailureSchedule;
@@ -112,7 +112,7 @@ fn a_study_without_lengths_or_failure_is_refused() {
     assert!(matches!(
         blackout::study(&paper, &[1.0], &["rk5"]),
         Err(SimError::Tools(
-            vislink::tools::ToolsError::UnknownName { .. }
+            vislink::registry::RegistryError::UnknownName { .. }
         ))
     ));
 }

@@ -7,7 +7,7 @@ use serde::Deserialize;
 use std::cell::Cell;
 use vislink::arm::DhJoint;
 use vislink::core::{Capability, capability};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Arm, Camera, CameraPoints, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera,
     InverseDepthCloud, Kinematics, PlanarEllipse, PlanarLine, Plane, PlaneDynamics, PlaneFit,

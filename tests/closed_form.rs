@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
 use vislink::core::{BlockLayout, Capability, SMALL_ANGLE};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, FreeCamera, Kinematics,
     Points, Reconstructor, RigidFeature, TwistMode,

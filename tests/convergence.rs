@@ -3,7 +3,7 @@
 
 use vislink::Reconstructor;
 use vislink::TwistMode;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink_sim::convergence::{self, Motion, OrderRow};
 
 fn motion() -> Motion {

@@ -7,7 +7,7 @@
 use crate::support::alloc_counter::count_allocations;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use vislink::features::{EllipseQuadric, ImageMoments, image_line};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     CameraPoints, Estimator, EstimatorConfig, Feature, PlanarEllipse, PlanarLine, PlaneFit, Points,
     PolygonMoments, Reconstructor, TwistMode,

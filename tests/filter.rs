@@ -8,7 +8,7 @@
 //! (`vislink_sim::noise::Rng`: xoshiro256++, ziggurat normals).
 
 use crate::support::alloc_counter::count_allocations;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink_core::{CoreError, Kinematics, Reconstructor};
 use vislink_features::Points;
 use vislink_filter::{Ekf, EkfConfig, FilterError, NoiseModel, chi_square_2dof};

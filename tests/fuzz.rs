@@ -429,7 +429,7 @@ fn is_filter(setup: &ReplaySetup) -> bool {
     setup
         .scheme
         .as_deref()
-        .is_some_and(|s| vislink::tools::noise::predictor(s).is_some())
+        .is_some_and(|s| vislink::registry::noise::predictor(s).is_some())
 }
 
 /// The streaming replay of `log` with `setup`: an accepted log gives one well-formed CSV

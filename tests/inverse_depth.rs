@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use vislink::core::se3_exp;
 use vislink::core::{FeatureKernels, RigidFeature};
 use vislink::features::PointCloud;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Camera, ComponentKind, CoreError, Estimator, EstimatorConfig, Feature, InverseDepthCloud,
     Reconstructor, Twist, TwistMode,

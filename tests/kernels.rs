@@ -6,7 +6,7 @@
 use crate::period_fusion::layout;
 use crate::support::ContractOnly;
 use vislink::features::PointCloud;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Kinematics, Points, Reconstructor, TwistMode};
 use vislink_sim::convergence;
 

@@ -5,7 +5,7 @@
 use crate::support::alloc_counter::count_allocations;
 use vislink::core::{BlockLayout, FeatureSystem, FnSystem, SystemScratch};
 use vislink::integrators::{Abm4, Bdf4};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Boundary, CoreError, Estimator, EstimatorConfig, Integrator, Points, Reconstructor, System,
     TwistMode,

@@ -417,7 +417,10 @@ fn bad_noise_and_fault_tables_name_the_file_line_and_key() {
             "{m}"
         );
     }
-    assert_eq!(vislink::tools::noise::predictor("ekf:bdf4"), Some("bdf4"));
+    assert_eq!(
+        vislink::registry::noise::predictor("ekf:bdf4"),
+        Some("bdf4")
+    );
 }
 
 /// The 1-σ ellipse drawn in the image plots: every outline point `p` satisfies

@@ -6,7 +6,7 @@
 use crate::support;
 use vislink::core::FeatureKernels;
 use vislink::features::PointCloud;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     CoreError, Estimator, EstimatorConfig, Feature, Kinematics, Points, Reconstructor, TwistMode,
 };

@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use std::sync::Arc;
 use vislink::RigidFeature;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{
     Camera, Estimator, EstimatorConfig, Feature, FeatureSet, FreeCamera, Integrator, Kinematics,
     Points, Reconstructor, SuperScout, Twist, TwistMode,

@@ -15,7 +15,7 @@ const CRATES: &[(&str, &str)] = &[
     ("vislink-arm", "plugins/arm"),
     ("vislink-closed-form", "plugins/closed-form"),
     ("vislink-filter", "plugins/filter"),
-    ("vislink-tools", "engines/tools"),
+    ("vislink-registry", "engines/registry"),
     ("vislink-stream", "engines/stream"),
     ("vislink-replay", "engines/replay"),
     ("vislink-sim", "engines/sim"),

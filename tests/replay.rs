@@ -13,7 +13,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Camera, Estimator, EstimatorConfig, FreeCamera, Kinematics, Points, Reconstructor};
 use vislink_replay::{self as replay, LogWriter, ReplayOverrides, ReplaySetup};
 use vislink_sim::convergence;

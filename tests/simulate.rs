@@ -3,7 +3,7 @@
 //! the slow camera, and the command line's outputs.
 
 use std::sync::OnceLock;
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Camera, Kinematics, Points, SuperScout};
 use vislink_sim::SimError;
 use vislink_sim::controller::{Ibvs, Saturation};

@@ -74,16 +74,16 @@ fn the_tutorials_build_in_a_crate_of_their_own() {
          serde = {{ version = \"1\", features = [\"derive\"] }}\n\n[workspace]\n",
         root.display().to_string()
     );
-    // The workspace's profiles too: the dependencies then compile as the tests' did, and are
-    // reused from the target directory rather than built again.
-    let workspace = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
-    let profiles = &workspace[workspace
-        .find("[profile.")
-        .expect("the workspace's profiles")..];
-    let manifest = format!("{manifest}\n{profiles}");
+    // The crate resolves its own features, as a user's does (only the facade's normal
+    // dependencies, none of the workspace's dev-dependencies), so it shares few compiled
+    // dependencies with the tests' build (faer, nalgebra and vislink's crates are built
+    // again): matching the workspace's features would hide the very gap this test looks
+    // for. It only has to build, so its profile is the quickest: no optimization, no debug
+    // information.
+    let manifest = format!("{manifest}\n[profile.dev]\ndebug = false\n");
     std::fs::write(krate.join("Cargo.toml"), manifest).unwrap();
-    // The workspace's lock file, so that the same versions are resolved (and reused from the
-    // target directory) without reaching a registry.
+    // The workspace's lock file, so that the same versions are resolved without reaching a
+    // registry.
     std::fs::copy(root.join("Cargo.lock"), krate.join("Cargo.lock")).unwrap();
     let mut build = Command::new(env!("CARGO"));
     build

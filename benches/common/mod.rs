@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 use vislink::core::Kinematics;
 use vislink::features::{InverseDepthCloud, PointCloud};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Estimator, EstimatorConfig, Feature, Points, Reconstructor, Twist, TwistMode};
 use vislink_sim::convergence::Motion;
 

@@ -281,7 +281,7 @@ struct PanTiltParams {
 struct NoParams {}
 
 /// The built-ins and the three plug-ins, under the names the tools know them by.
-pub fn registry() -> Result<Registry, vislink::tools::ToolsError> {
+pub fn registry() -> Result<Registry, vislink::registry::RegistryError> {
     let mut registry = Registry::builtin();
     registry.add_scheme("ralston3", || Box::new(Ralston3::default()))?;
     registry.add_robot("pan-tilt", |p: PanTiltParams| {

@@ -16,8 +16,8 @@ use pyo3::types::PyDict;
 use std::path::Path;
 use std::sync::Mutex;
 use vislink_core::{Estimator, EstimatorConfig, Reconstructor};
+use vislink_registry::{Registry, noise};
 use vislink_replay::ReplaySetup;
-use vislink_tools::{Registry, noise};
 
 /// One row of the log as the dense output restarts from it.
 struct Row {

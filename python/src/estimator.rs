@@ -12,8 +12,8 @@ use std::sync::{Mutex, MutexGuard};
 use vislink_core::{
     CoreError, EstimateStatus, EstimatorConfig, Feature, Kinematics, Reconstructor,
 };
+use vislink_registry::{Registry, noise};
 use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_points};
-use vislink_tools::{Registry, noise};
 
 /// The estimator and the buffers its calls reuse.
 struct LiveEstimator {

@@ -12,8 +12,8 @@ use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
 use vislink_core::{CoreError, EstimatorConfig, Feature, Kinematics, Reconstructor};
 use vislink_filter::Ekf;
+use vislink_registry::{Registry, noise};
 use vislink_replay::ReplaySetup;
-use vislink_tools::{Registry, noise};
 
 /// The reconstructor and what its calls need.
 struct LiveEstimator {

@@ -51,7 +51,7 @@ mod tracker;
 
 use pyo3::prelude::*;
 use pyo3::types::IntoPyDict;
-use vislink_tools::Registry;
+use vislink_registry::Registry;
 
 pyo3::create_exception!(
     vislink,

@@ -9,8 +9,8 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use vislink_core::text::ShortNumber;
+use vislink_registry::{Registry, memory};
 use vislink_replay::{ReplayError, ReplayOverrides, ReplaySetup, ReplaySummary};
-use vislink_tools::{Registry, memory};
 
 /// EST.csv's columns, parsed as the replay writes them: each number is written as the
 /// shortest decimal that reads back to the same `f64`, so parsing it again gives the

@@ -7,10 +7,10 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use serde_json::Value;
 use std::path::PathBuf;
+use vislink_registry::{Registry, memory};
 use vislink_sim::SimError;
 use vislink_sim::scenario::Scenario;
 use vislink_sim::simulate::{Method, methods, run_all};
-use vislink_tools::{Registry, memory};
 
 /// The rows of `vislink simulate --out DIR`'s `summary.json`, one per run, as JSON values.
 fn rows(scenario: &Scenario) -> Result<Vec<Value>, SimError> {

@@ -11,9 +11,9 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
 use vislink_core::text::ShortNumber;
+use vislink_registry::Registry;
 use vislink_replay::{ReplayOverrides, ReplaySetup, stream_estimator};
 use vislink_stream::Observation;
-use vislink_tools::Registry;
 
 /// The stream estimator and what its calls need from the setup.
 struct LiveEstimator {

@@ -8,8 +8,8 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use vislink_registry::{Registry, memory};
 use vislink_replay::{ReplayError, ReplayOverrides, ReplaySetup};
-use vislink_tools::{Registry, memory};
 
 /// The columns of the tables whose cells are text (the tracks' labels); every other cell is
 /// a number.

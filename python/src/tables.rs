@@ -8,8 +8,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use vislink_registry::Registry;
 use vislink_replay::{LogTable, ReplayError, ReplaySetup, TracksTable};
-use vislink_tools::Registry;
 
 /// The setup at `path`, read as the command line reads it.
 fn setup_at(path: &Path) -> Result<ReplaySetup, ReplayError> {

@@ -7,8 +7,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard};
+use vislink_registry::Registry;
 use vislink_replay::ReplaySetup;
-use vislink_tools::Registry;
 use vislink_vision::image;
 use vislink_vision::{DepthImage, GrayImage, TrackRow, TrackerConfig};
 

@@ -13,7 +13,7 @@ use super::TempDir;
 use std::ops::Range;
 use std::sync::OnceLock;
 use vislink::filter::{Ekf, EkfConfig, NoiseModel, chi_square_2dof};
-use vislink::tools::schemes;
+use vislink::registry::schemes;
 use vislink::{Points, TwistMode};
 use vislink_replay::{self as replay, LogWriter, ReplayOverrides, ReplaySetup};
 use vislink_sim::noise::Rng;

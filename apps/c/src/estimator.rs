@@ -7,8 +7,8 @@ use crate::pointers::{self, expect_len, write_values};
 use std::ffi::c_char;
 use vislink_core::text::ShortNumber;
 use vislink_core::{CoreError, EstimateStatus, Estimator, Reconstructor};
+use vislink_registry::Registry;
 use vislink_replay::{LiveArgument, LivePoints, ReplayError, ReplaySetup, live_points};
-use vislink_tools::Registry;
 
 /// A live estimator of `points` image points with their depths (opaque to C).
 ///

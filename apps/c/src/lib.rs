@@ -139,10 +139,10 @@ pub unsafe extern "C" fn vislink_replay(
         let overrides = ReplayOverrides {
             scheme,
             substeps: (substeps_or_0 > 0).then_some(substeps_or_0),
-            memory_limit: Some(vislink_tools::memory::DEFAULT_LIMIT),
+            memory_limit: Some(vislink_registry::memory::DEFAULT_LIMIT),
             progress: None,
         };
-        let registry = vislink_tools::Registry::builtin();
+        let registry = vislink_registry::Registry::builtin();
         vislink_replay::replay_files(&registry, &setup, &log, &out, &overrides)?;
         Ok(())
     })

@@ -10,9 +10,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use vislink_core::text::{ShortNumber, quote};
 use vislink_io::Input;
+use vislink_registry::memory;
 use vislink_sim::blackout::{self, BlackoutStudy, DEFAULT_LENGTHS, THRESHOLD_PX};
 use vislink_sim::scenario::Scenario;
-use vislink_tools::memory;
 
 /// The most blackout lengths one study may measure.
 pub(crate) const MAX_LENGTHS: usize = 1000;
@@ -55,7 +55,7 @@ pub(crate) fn command(
     // The table schemes, then the scenario's own plain schemes (a plug-in's).
     let mut names: Vec<&str> = context.registry.default_schemes();
     for name in &scenario.schemes {
-        if vislink_tools::noise::predictor(name).is_none() && !names.contains(&name.as_str()) {
+        if vislink_registry::noise::predictor(name).is_none() && !names.contains(&name.as_str()) {
             names.push(name);
         }
     }

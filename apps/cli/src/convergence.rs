@@ -8,10 +8,10 @@ use std::io::Write;
 use std::path::Path;
 use vislink_core::text::{ShortNumber, quote};
 use vislink_core::{Feature, TwistMode, capability};
+use vislink_registry::{FeatureContext, Source, Table};
 use vislink_sim::SimError;
 use vislink_sim::convergence::{Motion, strong_superscout_motion};
 use vislink_sim::feature_convergence::{self, FeatureOrderRow};
-use vislink_tools::{FeatureContext, Source, Table};
 
 /// The most sub-step counts one study may run.
 const MAX_SUBSTEPS: usize = 16;
@@ -52,7 +52,7 @@ pub(crate) fn command(
     let names: Vec<String> = if args.schemes.is_empty() {
         let plain = registry.scheme_names().into_iter();
         plain
-            .filter(|n| vislink_tools::noise::predictor(n).is_none())
+            .filter(|n| vislink_registry::noise::predictor(n).is_none())
             .map(String::from)
             .collect()
     } else {

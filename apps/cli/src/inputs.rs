@@ -1,6 +1,6 @@
 //! `vislink inputs --poses POSES.txt --out INPUTS.csv`: a free camera's INPUTS.csv from a
 //! trajectory of poses (TUM RGB-D format), the body twist between consecutive poses by the
-//! SE(3) logarithm ([`vislink_tools::poses`]).
+//! SE(3) logarithm ([`vislink_registry::poses`]).
 
 use crate::{CliError, write_error};
 use std::io::Write;
@@ -31,7 +31,7 @@ pub(crate) fn command(args: &InputsArgs, out: &mut dyn Write) -> Result<(), CliE
         source,
     })?;
     let mut reader = std::io::BufReader::new(file);
-    let summary = vislink_tools::poses::write_inputs(
+    let summary = vislink_registry::poses::write_inputs(
         &mut reader,
         &args.poses.display().to_string(),
         (outputs.get(index), &args.out.display().to_string()),

@@ -7,7 +7,7 @@
 //!
 //! ```no_run
 //! fn main() -> std::process::ExitCode {
-//!     let registry = vislink_tools::Registry::builtin();
+//!     let registry = vislink_registry::Registry::builtin();
 //!     // registry.add_scheme("ralston3", || Box::new(Ralston3::default()))?; ...
 //!     vislink_cli::main_with(registry)
 //! }
@@ -30,7 +30,7 @@
 //! - `vislink blackout [SCENARIO.toml] [--lengths 1,2,5,...] [--out DIR]` measures every
 //!   scheme's reconstruction error against the blackout length ([`vislink_sim::blackout`]);
 //! - `vislink inputs --poses POSES.txt --out INPUTS.csv` writes a free camera's inputs
-//!   from a trajectory of poses ([`vislink_tools::poses`]);
+//!   from a trajectory of poses ([`vislink_registry::poses`]);
 //! - `vislink noise [SCENARIO.toml] [--seeds 100]` runs a noisy scenario over many noise
 //!   seeds: the plain reconstruction against the filter's ([`vislink_sim::noise_study`]).
 //!
@@ -59,14 +59,14 @@ use std::process::ExitCode;
 use thiserror::Error;
 use vislink_core::text::{ShortNumber, quote};
 use vislink_io::{FileError, Input, Output};
+use vislink_registry::Registry;
+use vislink_registry::memory;
 use vislink_replay::ReplayError;
 use vislink_sim::SimError;
 use vislink_sim::metrics::MomentErrors;
 use vislink_sim::reconstruct::{FeatureKind, Reconstruct};
 use vislink_sim::scenario::Scenario;
 use vislink_sim::simulate::{Method, Run};
-use vislink_tools::Registry;
-use vislink_tools::memory;
 
 /// Errors of the command line: bad arguments, a bad scenario, a failed run, a failed write.
 #[derive(Debug, Error)]
@@ -83,7 +83,7 @@ pub enum CliError {
     Sim(#[from] SimError),
     /// An error of the tools' shared layer (a memory limit, an unknown plug-in).
     #[error(transparent)]
-    Tools(#[from] vislink_tools::ToolsError),
+    Tools(#[from] vislink_registry::RegistryError),
     /// A replay error: the setup, the log (file, line, column), the estimator, the output.
     #[error(transparent)]
     Replay(#[from] ReplayError),
@@ -472,8 +472,8 @@ pub fn write_table(
         ShortNumber(scenario.period),
         scenario.substeps,
         match scenario.precision {
-            vislink_tools::precision::Precision::F64 => "",
-            vislink_tools::precision::Precision::F32 => ", estimators in f32",
+            vislink_registry::precision::Precision::F64 => "",
+            vislink_registry::precision::Precision::F32 => ", estimators in f32",
         },
         scenario.failure.describe()
     )?;
@@ -528,7 +528,7 @@ pub fn write_table(
 /// first loss, during the blackout and after it, the depth error when the image is lost and
 /// the steps the innovation test flagged.
 fn write_noise_table(
-    noise: &vislink_tools::noise::Noise,
+    noise: &vislink_registry::noise::Noise,
     runs: &[(Method, Result<Run, SimError>)],
     out: &mut dyn Write,
 ) -> std::io::Result<()> {

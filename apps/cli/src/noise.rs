@@ -6,8 +6,8 @@ use crate::{CliError, write_error};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use vislink_core::text::quote;
+use vislink_registry::memory;
 use vislink_sim::noise_study;
-use vislink_tools::memory;
 
 /// The default number of seeds.
 pub(crate) const DEFAULT_SEEDS: u64 = 100;

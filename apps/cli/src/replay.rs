@@ -219,8 +219,8 @@ fn print_log_summary(
         summary.robot,
         summary.scheme,
         match summary.precision {
-            vislink_tools::precision::Precision::F64 => "",
-            vislink_tools::precision::Precision::F32 => " in f32",
+            vislink_registry::precision::Precision::F64 => "",
+            vislink_registry::precision::Precision::F32 => " in f32",
         },
         summary.substeps,
         ShortNumber(summary.t_first),
@@ -242,7 +242,7 @@ fn print_log_summary(
             summary.out_of_view_rows
         );
     }
-    if vislink_tools::noise::predictor(&summary.scheme).is_some() {
+    if vislink_registry::noise::predictor(&summary.scheme).is_some() {
         writeln!(
             out,
             "the filter flagged a fault on {} of {} rows",

@@ -8,10 +8,10 @@ use std::io::Write;
 use std::path::PathBuf;
 use vislink_core::text::quote;
 use vislink_io::Input;
+use vislink_registry::memory;
 use vislink_sim::SimError;
 use vislink_sim::scenario::{Baseline, Scenario};
 use vislink_sim::simulate::{self, Method, Outcome, Run};
-use vislink_tools::memory;
 
 // `vislink simulate`'s arguments (and `vislink`'s without a command); a plain comment,
 // since a doc comment would become clap's help text.

@@ -51,16 +51,16 @@ impl BagTable {
     /// [`BagError::Setup`] for a setup without `[bag]`, an unknown key, a value of the wrong
     /// type (at its line, column and key).
     pub fn from_setup(text: &str, file: &str) -> Result<BagTable, BagError> {
-        let source = vislink_tools::Source::new(text, file);
+        let source = vislink_registry::Source::new(text, file);
         let doc: Document = toml::from_str(text).map_err(|e| match source.toml_error(&e) {
-            vislink_tools::ToolsError::Located {
+            vislink_registry::RegistryError::Located {
                 file,
                 line,
                 column,
                 key,
                 message,
             } => BagError::Setup {
-                file: vislink_tools::located(&file, line, column, None, "")
+                file: vislink_registry::located(&file, line, column, None, "")
                     .trim_end_matches([':', ' '])
                     .to_string(),
                 key: key.unwrap_or_else(|| "(table)".into()),

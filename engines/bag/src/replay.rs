@@ -309,7 +309,7 @@ pub struct BagReplayPaths<'a> {
 /// # Errors
 /// The setup's and the `[bag]` table's; a calibration topic missing, invalid or changing.
 pub(crate) fn bag_setup(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     setup_path: &Path,
     bag: &Bag,
 ) -> Result<(ReplaySetup, BagTable, u64), BagError> {
@@ -354,7 +354,7 @@ pub(crate) fn first_image_frame(bag: &Bag, topic: &str) -> Result<Option<String>
 /// The setup's, the bag's (a missing topic, a damaged file, a stamp that goes back, with the
 /// topic and log time), the replay's.
 pub fn replay_bag(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     paths: BagReplayPaths<'_>,
     overrides: &ReplayOverrides,
 ) -> Result<BagReplaySummary, BagError> {

@@ -218,7 +218,7 @@ pub struct BagTrackSummary {
 /// # Errors
 /// The setup's, the bag's, the tracker's, an output's.
 pub fn track_bag(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     files: BagTrackFiles<'_>,
     drops: &[DropWindow],
 ) -> Result<BagTrackSummary, BagError> {

@@ -181,7 +181,7 @@ fn a_compressed_chunk_failing_its_crc_is_refused_and_nothing_is_written() {
             overlay: None,
         },
     };
-    let e = track_bag(&vislink_tools::Registry::builtin(), files, &[])
+    let e = track_bag(&vislink_registry::Registry::builtin(), files, &[])
         .unwrap_err()
         .to_string();
     assert!(

@@ -161,7 +161,7 @@ fn a_bag_replay_bridges_the_blackout_and_its_output_bag_reads_back() {
         out_bag: Some((&d.join("out"), true)),
     };
     let s = replay_bag(
-        &vislink_tools::Registry::builtin(),
+        &vislink_registry::Registry::builtin(),
         paths,
         &Default::default(),
     )

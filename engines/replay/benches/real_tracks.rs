@@ -17,7 +17,7 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn real_tracks(c: &mut Criterion) {
-    let registry = vislink_tools::Registry::builtin();
+    let registry = vislink_registry::Registry::builtin();
     let out = std::env::temp_dir().join(format!("vislink-bench-real-{}", std::process::id()));
     std::fs::create_dir_all(&out).expect("scratch folder");
     let est = out.join("est.csv");

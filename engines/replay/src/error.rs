@@ -4,7 +4,7 @@
 use thiserror::Error;
 use vislink_core::CoreError;
 use vislink_core::text::{ShortNumber, quote};
-use vislink_tools::ToolsError;
+use vislink_registry::RegistryError;
 
 /// A column of the log: its 1-based index and its header name.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -286,7 +286,7 @@ pub enum ReplayError {
     /// A scheme, robot kind or feature that is not registered, a plug-in's parameter error
     /// not placed at a key, a memory limit.
     #[error(transparent)]
-    Tools(#[from] ToolsError),
+    Tools(#[from] RegistryError),
     /// An input could not be read or the output could not be written safely (it is an input
     /// of the run, a directory, a device, read-only; its folder is missing).
     #[error(transparent)]
@@ -320,7 +320,7 @@ pub enum ReplayError {
         origin: String,
         /// The lookup's error (boxed: errors travel by value).
         #[source]
-        source: Box<ToolsError>,
+        source: Box<RegistryError>,
     },
     /// A setting the stream replay cannot run (a filter scheme), named where it came from.
     #[error("{origin}: {message}")]
@@ -400,9 +400,9 @@ pub enum ReplayError {
         file: String,
         /// 1-based line of the header.
         line: u64,
-        /// The estimate and the limit ([`ToolsError::TooMuchMemory`]).
+        /// The estimate and the limit ([`RegistryError::TooMuchMemory`]).
         #[source]
-        source: Box<ToolsError>,
+        source: Box<RegistryError>,
     },
     /// The estimates could not be written.
     #[error("{file}: could not write the estimates: {message}")]

@@ -2,7 +2,7 @@
 //!
 //! Replay: reconstructs the features over a recorded robot log (architecture, "Replay
 //! format"; the `vislink replay` command), with any robot, feature and scheme of a
-//! [`Registry`](vislink_tools::Registry): the built-ins or a user's plug-ins.
+//! [`Registry`](vislink_registry::Registry): the built-ins or a user's plug-ins.
 //!
 //! [`replay_files`] reads a SETUP.toml ([`ReplaySetup`]) and streams a LOG.csv into an
 //! EST.csv; [`replay`] is the same core on any [`Read`] and [`Write`]. Memory does not grow
@@ -80,13 +80,13 @@
 //!
 //! # Robots, features and schemes
 //! `[robot] kind`, `[feature] kind` and the scheme name are looked up in the setup's
-//! [`Registry`](vislink_tools::Registry): the built-ins (`superscout` with `dx`, `cx`,
+//! [`Registry`](vislink_registry::Registry): the built-ins (`superscout` with `dx`, `cx`,
 //! `cy`, optional `height`; `camera`, a free-flying camera, no parameter; `arm`; the
 //! features `points`, `lines`, `inverse-depth-points`; every built-in scheme) and a user's
 //! plug-ins, each reading its own table's keys (the tools take out `kind`) through a serde
 //! struct of its own, its errors placed at `file:line:column` and key. The input columns are
 //! the robot's [`Kinematics::input_name`](vislink_core::Kinematics::input_name)s, its
-//! logged configuration the [`Robot::logged`](vislink_tools::Robot::logged) entries' names.
+//! logged configuration the [`Robot::logged`](vislink_registry::Robot::logged) entries' names.
 //!
 //! # EST.csv
 //! `t`, the estimated `X<i>, Y<i>, Z<i>` after the row's re-anchoring (so measured values
@@ -187,8 +187,8 @@ use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::{CoreError, EstimatorConfig, Feature, Reconstructor};
 use vislink_io::{Input, Output};
-use vislink_tools::precision::{self, Precision};
-use vislink_tools::{memory, noise};
+use vislink_registry::precision::{self, Precision};
+use vislink_registry::{memory, noise};
 
 /// The command line's overrides of the setup: `--scheme NAME` and `--substeps N`.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -270,7 +270,7 @@ pub struct OutOfView {
 /// Any [`ReplayError`]: an unreadable file, an invalid setup (file, key, line, column), an
 /// invalid log (file, line, column), an estimator failure (file, line), a failed write.
 pub fn replay_files(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     setup_path: &Path,
     log: &Path,
     out: &Path,
@@ -381,11 +381,11 @@ pub(crate) fn substeps_of(
             flag: "--substeps",
             message: "must be at least 1, got 0".into(),
         }),
-        Some(n) if n > vislink_tools::ranges::MAX_SUBSTEPS => Err(ReplayError::Flag {
+        Some(n) if n > vislink_registry::ranges::MAX_SUBSTEPS => Err(ReplayError::Flag {
             flag: "--substeps",
             message: format!(
                 "must be at most {}, got {n}",
-                vislink_tools::ranges::MAX_SUBSTEPS
+                vislink_registry::ranges::MAX_SUBSTEPS
             ),
         }),
         Some(n) => Ok(n),
@@ -753,7 +753,7 @@ fn build_reconstructor(
         Precision::F32 => single_precision(setup, scheme_name, feature, config),
     };
     built.map_err(|e| match e {
-        vislink_tools::ToolsError::FilterNeedsNoise { .. } => {
+        vislink_registry::RegistryError::FilterNeedsNoise { .. } => {
             // Placed at the scheme's key if the setup names it, else at the file's start.
             let (line, column, from) = match setup.scheme_origin {
                 Origin::Setup { line, column } if overrides.scheme.is_none() => {
@@ -773,11 +773,11 @@ fn build_reconstructor(
                 ),
             }
         }
-        e @ vislink_tools::ToolsError::UnknownName { .. } => ReplayError::Scheme {
+        e @ vislink_registry::RegistryError::UnknownName { .. } => ReplayError::Scheme {
             origin,
             source: Box::new(e),
         },
-        vislink_tools::ToolsError::Core(source) => ReplayError::Build {
+        vislink_registry::RegistryError::Core(source) => ReplayError::Build {
             file: setup.file.clone(),
             source,
         },
@@ -795,8 +795,8 @@ fn single_precision(
     scheme_name: &str,
     feature: Box<dyn Feature>,
     config: EstimatorConfig,
-) -> Result<Box<dyn Reconstructor>, vislink_tools::ToolsError> {
-    vislink_tools::noise::check_scheme(&setup.registry, scheme_name)?;
+) -> Result<Box<dyn Reconstructor>, vislink_registry::RegistryError> {
+    vislink_registry::noise::check_scheme(&setup.registry, scheme_name)?;
     let view = setup.view();
     let single = precision::single_points(
         &setup.feature_kind,

@@ -4,7 +4,7 @@
 
 use crate::{MAX_POINTS, ReplayError, ReplaySetup};
 use vislink_core::{Estimator, EstimatorConfig};
-use vislink_tools::{noise, ranges};
+use vislink_registry::{noise, ranges};
 
 /// The constructor argument a refusal of [`live_points`] is about, so that each binding
 /// names it in its own terms (`points`, `scheme_or_null` in C; `points`, `scheme` in

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::io::Write;
 use vislink_core::{ComponentKind, Feature};
-use vislink_tools::{Registry, Robot};
+use vislink_registry::{Registry, Robot};
 
 /// What a log column holds.
 #[derive(Debug, Clone, Copy, PartialEq)]

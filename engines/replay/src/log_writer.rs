@@ -4,7 +4,7 @@ use crate::ReplayError;
 use crate::log::write_number;
 use std::io::Write;
 use vislink_core::Feature;
-use vislink_tools::Robot;
+use vislink_registry::Robot;
 
 /// Writes a LOG.csv in the replay format (architecture, "Replay format"), e.g. from a
 /// simulation: header `t`, the robot's input columns, its logged configuration columns, then

@@ -10,18 +10,18 @@ use toml::de::DeTable;
 use vislink_camera::CalibratedCamera;
 use vislink_core::text::ShortNumber;
 use vislink_core::{Camera, Feature, ImageView, TwistMode};
+use vislink_registry::camera::{CameraModel, IdealKeys, read_camera};
+use vislink_registry::config::{checked, line_column};
+use vislink_registry::noise::{Noise, RawNoise};
+use vislink_registry::precision::Precision;
+use vislink_registry::{FeatureContext, Registry, RegistryError, Robot, Source, Table, ranges};
 use vislink_stream::{AssociationConfig, CommonMotion};
-use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
-use vislink_tools::config::{checked, line_column};
-use vislink_tools::noise::{Noise, RawNoise};
-use vislink_tools::precision::Precision;
-use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError, ranges};
 
 /// A tools error of the setup as a replay error: one placed at a key of the file is the
 /// setup's own kind of error ([`ReplayError::Setup`]).
-pub(crate) fn setup_error(e: ToolsError) -> ReplayError {
+pub(crate) fn setup_error(e: RegistryError) -> ReplayError {
     match e {
-        ToolsError::Located {
+        RegistryError::Located {
             file,
             line: Some(line),
             column: Some(column),
@@ -112,7 +112,7 @@ fn within(low: f64, high: f64) -> impl Fn(f64) -> bool {
 
 impl TracksSection {
     /// Validates the table; a problem names `tracks.<key>` at its value.
-    fn validate(&self, s: &Source<'_>) -> Result<TrackLifecycle, ToolsError> {
+    fn validate(&self, s: &Source<'_>) -> Result<TrackLifecycle, RegistryError> {
         let mut config = TrackLifecycle::default();
         let count = |v| (0..=1_000_000).contains(&v);
         let what = "0 (never) to 1000000 images";
@@ -163,7 +163,7 @@ enum MotionSetting {
 
 impl AssociationSection {
     /// Validates the table; a problem names `association.<key>` at its value.
-    fn validate(&self, s: &Source<'_>) -> Result<AssociationConfig, ToolsError> {
+    fn validate(&self, s: &Source<'_>) -> Result<AssociationConfig, RegistryError> {
         let mut c = AssociationConfig::default();
         let key = |name: &str| format!("association.{name}");
         let what = "the gate is a distance in (0, 1e4] pixels";
@@ -251,14 +251,14 @@ struct NoiseSection {
 
 impl NoiseSection {
     /// `birth_depth`, validated.
-    fn birth_depth(&self, s: &Source<'_>) -> Result<Option<f64>, ToolsError> {
+    fn birth_depth(&self, s: &Source<'_>) -> Result<Option<f64>, RegistryError> {
         let depth = |v: f64| v.is_finite() && v > 0.0 && v <= 1e6;
         let what = "a depth in (0, 1e6] metres";
         checked(s, "noise.birth_depth", &self.birth_depth, depth, what)
     }
 
     /// Validates the table; a problem names `noise.<key>` at its value.
-    fn validate(&self, s: &Source<'_>) -> Result<Noise, ToolsError> {
+    fn validate(&self, s: &Source<'_>) -> Result<Noise, RegistryError> {
         if let Some(seed) = &self.seed {
             return Err(s.error_at_value(
                 "noise.seed",
@@ -432,7 +432,7 @@ pub(crate) enum Origin {
 ///                       # live tracks' mean depth
 /// ```
 ///
-/// `[noise]` is the table of scenario files ([`vislink_tools::noise`]) except `seed`, which
+/// `[noise]` is the table of scenario files ([`vislink_registry::noise`]) except `seed`, which
 /// is refused: a replay adds no noise to logged data. The plain schemes accept the table and
 /// ignore it. Unknown keys are refused; every error names the file, the key and its line
 /// and column. Robot kinds, features and schemes are looked up in the setup's
@@ -589,7 +589,7 @@ impl ReplaySetup {
         self.registry
             .feature(&self.feature_kind, &table, &context)
             .map_err(|e| match (e, kind) {
-                (e @ ToolsError::UnknownName { .. }, Some(kind)) => {
+                (e @ RegistryError::UnknownName { .. }, Some(kind)) => {
                     setup_error(source.error_at_value("feature.kind", &kind, &e.to_string()))
                 }
                 (e, _) => setup_error(e),
@@ -613,7 +613,7 @@ impl ReplaySetup {
         let robot = registry
             .robot(kind.get_ref(), &table)
             .map_err(|e| match e {
-                e @ ToolsError::UnknownName { .. } => {
+                e @ RegistryError::UnknownName { .. } => {
                     setup_error(source.error_at_value("robot.kind", kind, &e.to_string()))
                 }
                 e => setup_error(e),
@@ -638,7 +638,7 @@ impl ReplaySetup {
         source: Source<'_>,
         registry: &Registry,
         parts: Parts,
-    ) -> Result<Self, ToolsError> {
+    ) -> Result<Self, RegistryError> {
         let s = &source;
         let estimator = setup.estimator.validate(s)?;
         let noise = setup.noise.as_ref().map(|n| n.validate(s)).transpose()?;
@@ -697,7 +697,7 @@ struct EstimatorSettings {
 
 impl EstimatorSection {
     /// Validates the table; a problem names `estimator.<key>` at its value.
-    fn validate(&self, s: &Source<'_>) -> Result<EstimatorSettings, ToolsError> {
+    fn validate(&self, s: &Source<'_>) -> Result<EstimatorSettings, RegistryError> {
         let (scheme, scheme_origin) = match &self.scheme {
             Some(name) => {
                 let (line, column) = line_column(s.text, name.span().start);

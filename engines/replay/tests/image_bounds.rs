@@ -6,8 +6,8 @@
 use std::collections::HashMap;
 use std::path::Path;
 use vislink_core::{ComponentKind, CoreError, Feature, PartNoun};
+use vislink_registry::{FeatureContext, Registry};
 use vislink_replay::{ReplayOverrides, ReplaySetup, ReplaySummary, replay};
-use vislink_tools::{FeatureContext, Registry};
 
 fn example(name: &str) -> String {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/replay-example");

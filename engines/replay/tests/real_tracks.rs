@@ -73,7 +73,7 @@ fn replay_with(
         ..ReplayOverrides::default()
     };
     let result = replay_stream_files_with(
-        &vislink_tools::Registry::builtin(),
+        &vislink_registry::Registry::builtin(),
         setup,
         &fixture("INPUTS.csv"),
         tracks,

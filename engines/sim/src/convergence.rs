@@ -10,7 +10,7 @@
 //! ```
 //! use vislink_core::TwistMode;
 //! use vislink_sim::convergence;
-//! use vislink_tools::schemes;
+//! use vislink_registry::schemes;
 //!
 //! let motion = convergence::strong_superscout_motion()?;
 //! let rows = convergence::study(&motion, &|| schemes::by_name("rk4"), &[4, 8], TwistMode::Varying)?;

@@ -38,7 +38,7 @@ pub enum SimError {
     InvalidTarget(String),
     /// A scenario file is invalid: a syntax error, an unknown key, a value of the wrong type
     /// or out of its range. Names the file, the key and, where known, the line and column.
-    #[error("{}", vislink_tools::located(file, *line, *column, key.as_deref(), message))]
+    #[error("{}", vislink_registry::located(file, *line, *column, key.as_deref(), message))]
     Scenario {
         /// The scenario file (its path, or `<bundled NAME>`).
         file: String,
@@ -94,7 +94,7 @@ pub enum SimError {
     /// An error of the tools' shared layer: an unknown scheme, robot kind or feature (with
     /// the registered names), a plug-in's parameters, a memory limit.
     #[error(transparent)]
-    Tools(#[from] vislink_tools::ToolsError),
+    Tools(#[from] vislink_registry::RegistryError),
     /// An error of the extended Kalman filter (the `ekf` scheme).
     #[error(transparent)]
     Filter(#[from] FilterError),

@@ -11,7 +11,7 @@
 //! use vislink_core::TwistMode;
 //! use vislink_features::Points;
 //! use vislink_sim::{convergence, feature_convergence};
-//! use vislink_tools::schemes;
+//! use vislink_registry::schemes;
 //!
 //! let motion = convergence::strong_superscout_motion()?;
 //! let camera = motion.world.camera;

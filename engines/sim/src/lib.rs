@@ -3,7 +3,7 @@
 //! The exact world simulation every scheme is scored against, the convergence harness, and
 //! the closed-loop experiment of the paper's §3 (a robot servoing its camera to a landmark
 //! while the camera fails: the paper's Super-Scout, or any registered robot), with the
-//! schemes, robots and features of a [`vislink_tools::Registry`].
+//! schemes, robots and features of a [`vislink_registry::Registry`].
 //!
 //! - [`world`]: fixed 3D landmarks (points, planar ellipse-shaped targets sampled as points),
 //!   a robot moved exactly under held inputs, exact projection and visibility: the truth.
@@ -19,7 +19,7 @@
 //! - [`reconstruct`]: an ellipse or moment feature reconstructed alongside the points (the
 //!   paper's Tables 2 and 3).
 //! - [`noise`]: a simulation's seeded noise generator and image faults (the `[noise]` table
-//!   and the filter are [`vislink_tools::noise`]'s).
+//!   and the filter are [`vislink_registry::noise`]'s).
 //! - [`noise_study`]: a noisy scenario over many seeds, the plain reconstruction against the
 //!   filter's, during and after the blackout.
 //! - [`memory`]: what a simulation or study will hold in memory, before it starts.

@@ -1,5 +1,5 @@
 //! What a simulation's run will hold in memory, estimated before it starts (and checked
-//! against a limit by [`vislink_tools::memory::check`]): a scenario inside every documented
+//! against a limit by [`vislink_registry::memory::check`]): a scenario inside every documented
 //! range (1e6 periods of 1,000 points) asks for tens of gigabytes, and is refused with the
 //! figure instead of ending in an aborted allocation.
 //!
@@ -10,7 +10,7 @@
 use crate::scenario::Scenario;
 use crate::simulate::{self, Method};
 use vislink_core::Feature;
-use vislink_tools::noise::predictor;
+use vislink_registry::noise::predictor;
 
 /// `a × b × c ...` in bytes of `f64`, saturating.
 fn words(factors: &[u64]) -> u64 {

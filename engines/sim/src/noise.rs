@@ -1,13 +1,13 @@
 //! A simulation's noise: the seeded generator of its noisy images and odometry, the image
 //! faults of a scenario's `[[fault]]` tables, and the outline of a 1-σ ellipse for plots.
-//! The `[noise]` table itself and the filter are [`vislink_tools::noise`]'s.
+//! The `[noise]` table itself and the filter are [`vislink_registry::noise`]'s.
 
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Open01, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Deserialize;
-use vislink_tools::noise::NoiseProblem;
-use vislink_tools::toml_values::Exactly;
+use vislink_registry::noise::NoiseProblem;
+use vislink_registry::toml_values::Exactly;
 
 /// The simulation's seeded generator: xoshiro256++ ([`rand_xoshiro`], seeded through
 /// SplitMix64) for uniforms, [`rand_distr::StandardNormal`] (ziggurat) for normals. The

@@ -36,8 +36,8 @@ use crate::scenario::{Baseline, Scenario};
 use std::sync::Arc;
 use vislink_camera::CalibratedCamera;
 use vislink_core::{EstimatorConfig, Feature, Kinematics, Reconstructor};
-use vislink_tools::noise::{self, Noise};
-use vislink_tools::precision::{self, Precision};
+use vislink_registry::noise::{self, Noise};
+use vislink_registry::precision::{self, Precision};
 
 mod trace;
 
@@ -331,8 +331,8 @@ fn reconstructor(
         }),
     }
     .map_err(|e| match e {
-        vislink_tools::ToolsError::Core(e) => SimError::Core(e),
-        vislink_tools::ToolsError::Filter(e) => SimError::Filter(e),
+        vislink_registry::RegistryError::Core(e) => SimError::Core(e),
+        vislink_registry::RegistryError::Filter(e) => SimError::Filter(e),
         e => SimError::Tools(e),
     })
 }

@@ -5,7 +5,7 @@ use nalgebra::{Point3, Vector3};
 use std::sync::Arc;
 use vislink_camera::CalibratedCamera;
 use vislink_core::{Camera, ImageView, Kinematics};
-use vislink_tools::camera::CameraModel;
+use vislink_registry::camera::CameraModel;
 
 /// Fixed 3D landmarks (world frame) seen by a camera.
 #[derive(Debug, Clone)]

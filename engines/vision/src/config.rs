@@ -4,8 +4,8 @@ use crate::VisionError;
 use crate::consensus::CommonMotion;
 use serde::Deserialize;
 use toml::Spanned;
-use vislink_tools::config::{Quoted, checked};
-use vislink_tools::{Source, ToolsError};
+use vislink_registry::config::{Quoted, checked};
+use vislink_registry::{RegistryError, Source};
 
 /// Where each track's Lucas–Kanade search starts in a new frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -162,9 +162,9 @@ struct Section {
 
 /// A problem of the setup as a setting's error: `file:line:column: tracker.key` and what is
 /// wrong.
-fn setting(e: ToolsError) -> VisionError {
+fn setting(e: RegistryError) -> VisionError {
     match e {
-        ToolsError::Located {
+        RegistryError::Located {
             file,
             line,
             column,

@@ -288,7 +288,7 @@ pub fn tracker_config(
 /// # Errors
 /// The setup's, the source's, the tracker's, an output's.
 pub fn track_files(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     files: TrackFiles<'_>,
     drops: &[DropWindow],
 ) -> Result<RunSummary, VisionError> {

@@ -304,7 +304,7 @@ impl Workspace {
 
 impl Ekf {
     /// A filter of `feature` seen by a camera on `kinematics`, its mean integrated by
-    /// `integrator` (any scheme, e.g. `vislink_tools::schemes::by_name("rk4")`).
+    /// `integrator` (any scheme, e.g. `vislink_registry::schemes::by_name("rk4")`).
     ///
     /// # Errors
     /// An invalid `noise` or `config` ([`FilterError::InvalidNoise`],

@@ -16,8 +16,8 @@ use std::io::{Read, Write};
 use std::path::Path;
 use vislink_core::text::quote;
 use vislink_io::Input;
+use vislink_registry::noise;
 use vislink_stream::{Observation, StreamConfig, StreamError, StreamEstimator, StreamFilter};
-use vislink_tools::noise;
 
 /// What a stream replay did.
 #[derive(Debug, Clone, PartialEq)]
@@ -147,7 +147,7 @@ pub fn stream_estimator(
         })?;
     let limit = overrides
         .memory_limit
-        .unwrap_or(vislink_tools::memory::DEFAULT_LIMIT);
+        .unwrap_or(vislink_registry::memory::DEFAULT_LIMIT);
     let reserve = reserved_bytes(setup, filter.is_some());
     let config = StreamConfig {
         substeps,
@@ -202,10 +202,10 @@ pub(crate) fn reserved_bytes(setup: &ReplaySetup, filtered: bool) -> impl Fn(usi
 /// The capacity of a stream replay under the memory limit `limit`: [`STREAM_CAPACITY`], or
 /// the largest below it whose reservation (`reserve(n)`, bytes) takes at most a quarter of
 /// what the limit leaves beside
-/// [`STREAM_BASE_BYTES`](vislink_tools::memory::STREAM_BASE_BYTES) (the rest for the live
+/// [`STREAM_BASE_BYTES`](vislink_registry::memory::STREAM_BASE_BYTES) (the rest for the live
 /// tracks and the history's entries), and at least one track.
 pub fn capacity_under(limit: u64, reserve: impl Fn(usize) -> u64) -> usize {
-    let room = limit.saturating_sub(vislink_tools::memory::STREAM_BASE_BYTES) / 4;
+    let room = limit.saturating_sub(vislink_registry::memory::STREAM_BASE_BYTES) / 4;
     if reserve(STREAM_CAPACITY) <= room {
         return STREAM_CAPACITY;
     }
@@ -236,7 +236,7 @@ pub struct StreamOptions {
 /// # Errors
 /// As [`replay_stream_files_with`].
 pub fn replay_stream_files(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     setup_path: &Path,
     inputs: &Path,
     tracks: &Path,
@@ -269,7 +269,7 @@ pub fn replay_stream_files(
 /// at its own TRACKS.csv line; a failed integration at the INPUTS.csv line whose inputs
 /// were held.
 pub fn replay_stream_files_with(
-    registry: &vislink_tools::Registry,
+    registry: &vislink_registry::Registry,
     setup_path: &Path,
     inputs: &Path,
     tracks: &Path,

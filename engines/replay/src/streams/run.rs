@@ -10,8 +10,8 @@ use super::{
 use crate::pixels::RawImage;
 use crate::{LogProblem, ReplayError, ReplayOverrides, ReplaySetup};
 use std::io::{Read, Write};
+use vislink_registry::memory::{DEFAULT_LIMIT, StreamBudget};
 use vislink_stream::{Observation, StreamError, StreamEstimator, TrackEventKind};
-use vislink_tools::memory::{DEFAULT_LIMIT, StreamBudget};
 
 /// The files of a stream replay: the two readers and the outputs, each with its name for
 /// messages.

@@ -32,9 +32,9 @@ use toml::de::DeTable;
 use vislink_core::TwistMode;
 use vislink_core::text::quote;
 use vislink_features::Points;
-use vislink_tools::noise::Noise;
-use vislink_tools::precision::Precision;
-use vislink_tools::{Registry, Robot, ranges};
+use vislink_registry::noise::Noise;
+use vislink_registry::precision::Precision;
+use vislink_registry::{Registry, Robot, ranges};
 
 /// The bundled scenarios, by name: `(name, TOML text)`. `paper` is the default.
 pub const BUNDLED: [(&str, &str); 10] = [

@@ -12,10 +12,10 @@ use nalgebra::{Point3, Vector3};
 use toml::de::DeTable;
 use vislink_core::Kinematics;
 use vislink_core::text::{ShortNumber, quote};
-use vislink_tools::camera::CameraModel;
-use vislink_tools::config::Quoted;
-use vislink_tools::toml_values::Exactly;
-use vislink_tools::{FeatureContext, Registry, Robot, Source, Table, ToolsError};
+use vislink_registry::camera::CameraModel;
+use vislink_registry::config::Quoted;
+use vislink_registry::toml_values::Exactly;
+use vislink_registry::{FeatureContext, Registry, RegistryError, Robot, Source, Table};
 
 /// Where a key sits in the document: its table (and index, for an array of tables) and
 /// its name.
@@ -91,7 +91,7 @@ impl Parser<'_> {
         }
     }
 
-    /// The outcome of a shared rule ([`vislink_tools::ranges`]), its message placed at `path`.
+    /// The outcome of a shared rule ([`vislink_registry::ranges`]), its message placed at `path`.
     pub(super) fn rule<T>(
         &self,
         path: KeyPath<'_>,
@@ -118,9 +118,9 @@ impl Parser<'_> {
 impl Parser<'_> {
     /// A tools error of this file as the scenario's own: placed at a key, it is a
     /// [`SimError::Scenario`].
-    pub(super) fn located(&self, e: ToolsError) -> SimError {
+    pub(super) fn located(&self, e: RegistryError) -> SimError {
         match e {
-            ToolsError::Located {
+            RegistryError::Located {
                 file,
                 line,
                 column,
@@ -155,16 +155,16 @@ impl Parser<'_> {
             .ok_or_else(|| self.located(table.missing("kind")))?;
         let start = table.take("start");
         let goal = table.take("goal");
-        let robot =
-            self.registry
-                .robot(kind.get_ref(), &table)
-                .map_err(|e| match e {
-                    e @ ToolsError::UnknownName { .. } => self.located(
-                        self.source()
-                            .error_at_value("robot.kind", &kind, &e.to_string()),
-                    ),
-                    e => self.located(e),
-                })?;
+        let robot = self
+            .registry
+            .robot(kind.get_ref(), &table)
+            .map_err(|e| match e {
+                e @ RegistryError::UnknownName { .. } => self.located(
+                    self.source()
+                        .error_at_value("robot.kind", &kind, &e.to_string()),
+                ),
+                e => self.located(e),
+            })?;
         let n = robot.kinematics.configuration_dim();
         let configuration = |key: &str,
                              value: Option<toml::Spanned<toml::de::DeValue<'_>>>|
@@ -266,7 +266,7 @@ impl Parser<'_> {
             .registry
             .feature(name, table, context)
             .map_err(|e| match e {
-                ToolsError::UnknownName { known, .. } => self.error(
+                RegistryError::UnknownName { known, .. } => self.error(
                     at(),
                     format!(
                         "unknown feature `{}`; known features: ellipse, moments, {known}",

@@ -5,8 +5,8 @@ use super::Baseline;
 use crate::noise::RawFault;
 use serde::Deserialize;
 use serde::de::IgnoredAny;
-use vislink_tools::noise::RawNoise;
-use vislink_tools::toml_values::{Exactly, exactly};
+use vislink_registry::noise::RawNoise;
+use vislink_registry::toml_values::{Exactly, exactly};
 
 /// The file's top level.
 #[derive(Deserialize)]
@@ -28,7 +28,7 @@ pub(super) struct RawScenario {
     /// Read from the document by the registry's robot ([`Parser::robot`](super::parser::Parser::robot)).
     #[serde(rename = "robot")]
     _robot: IgnoredAny,
-    /// Read from the document by `vislink_tools::camera::read_camera` (its keys depend on
+    /// Read from the document by `vislink_registry::camera::read_camera` (its keys depend on
     /// the kind of camera).
     #[serde(rename = "camera")]
     pub(super) _camera: serde::de::IgnoredAny,

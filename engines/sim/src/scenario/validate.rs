@@ -13,11 +13,11 @@ use crate::world::{World, ellipse_points};
 use nalgebra::{Point3, Vector3};
 use vislink_core::TwistMode;
 use vislink_core::text::quote;
-use vislink_tools::camera::{CameraModel, IdealKeys, read_camera};
-use vislink_tools::noise::{Noise, RawNoise};
-use vislink_tools::precision::Precision;
-use vislink_tools::toml_values::Exactly;
-use vislink_tools::{Robot, ToolsError, ranges};
+use vislink_registry::camera::{CameraModel, IdealKeys, read_camera};
+use vislink_registry::noise::{Noise, RawNoise};
+use vislink_registry::precision::Precision;
+use vislink_registry::toml_values::Exactly;
+use vislink_registry::{RegistryError, Robot, ranges};
 
 /// The run's timing: the control period (s), the number of periods, the sub-steps per
 /// period and how the twist is held over a period.
@@ -133,12 +133,12 @@ impl Parser<'_> {
         }
         let refused = schemes
             .iter()
-            .find_map(|name| vislink_tools::schemes::single(name).err())
+            .find_map(|name| vislink_registry::schemes::single(name).err())
             .or_else(|| {
                 robot
                     .single
                     .is_none()
-                    .then(|| ToolsError::NoSinglePrecision {
+                    .then(|| RegistryError::NoSinglePrecision {
                         what: "robot kind",
                         name: robot_kind.to_string(),
                     })
@@ -172,10 +172,10 @@ impl Parser<'_> {
                     format!("scheme `{}` is listed twice", quote(name)),
                 ));
             }
-            vislink_tools::noise::check_scheme(self.registry, name)
+            vislink_registry::noise::check_scheme(self.registry, name)
                 .map_err(|e| self.error(top("schemes"), e.to_string()))?;
-            if noiseless && vislink_tools::noise::predictor(name).is_some() {
-                let e = ToolsError::FilterNeedsNoise { name: name.clone() };
+            if noiseless && vislink_registry::noise::predictor(name).is_some() {
+                let e = RegistryError::FilterNeedsNoise { name: name.clone() };
                 return Err(self.error(top("schemes"), e.to_string()));
             }
         }

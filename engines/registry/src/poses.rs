@@ -12,7 +12,7 @@
 //! `t,vx,vy,vz,wx,wy,wz`; the last pose's row repeats the last twist (a replay ends at its
 //! last input row, so that twist is never integrated).
 
-use crate::ToolsError;
+use crate::RegistryError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::io::{BufRead, Write};
 use vislink_core::text::{ShortNumber, quote};
@@ -36,8 +36,8 @@ pub struct PosesSummary {
 }
 
 /// An error at `line` (and `column`) of the poses file `file`.
-fn error(file: &str, line: usize, column: Option<usize>, message: String) -> ToolsError {
-    ToolsError::Located {
+fn error(file: &str, line: usize, column: Option<usize>, message: String) -> RegistryError {
+    RegistryError::Located {
         file: file.to_string(),
         line: Some(line),
         column,
@@ -54,7 +54,7 @@ struct Pose {
 }
 
 /// The pose of one line's eight fields, or why not.
-fn parse(file: &str, line: usize, text: &str) -> Result<Pose, ToolsError> {
+fn parse(file: &str, line: usize, text: &str) -> Result<Pose, RegistryError> {
     let mut values = [0.0; 8];
     let mut count = 0;
     let mut position = 0;
@@ -146,16 +146,16 @@ fn row(out: &mut dyn Write, t: f64, twist: &vislink_core::Twist) -> std::io::Res
 /// INPUTS.csv to `out`, streaming: one row per pose, the twist held from it to the next.
 ///
 /// # Errors
-/// [`ToolsError::Located`] at the poses file's line (and column) for a line that is not 8
+/// [`RegistryError::Located`] at the poses file's line (and column) for a line that is not 8
 /// finite numbers, a quaternion of norm (near) zero, a time that does not increase, a line
 /// longer than [`MAX_LINE`], bytes that are not UTF-8, fewer than two poses;
-/// [`ToolsError::Write`] if `out` fails.
+/// [`RegistryError::Write`] if `out` fails.
 pub fn write_inputs(
     poses: &mut dyn BufRead,
     file: &str,
     (out, out_name): (&mut dyn Write, &str),
-) -> Result<PosesSummary, ToolsError> {
-    let write = |e: std::io::Error| ToolsError::Write {
+) -> Result<PosesSummary, RegistryError> {
+    let write = |e: std::io::Error| RegistryError::Write {
         path: out_name.to_string(),
         message: e.to_string(),
     };
@@ -207,7 +207,7 @@ fn next_pose_line<'b>(
     buffer: &'b mut Vec<u8>,
     file: &str,
     line: &mut usize,
-) -> Result<Option<&'b str>, ToolsError> {
+) -> Result<Option<&'b str>, RegistryError> {
     loop {
         buffer.clear();
         let read = std::io::Read::take(&mut *poses, MAX_LINE as u64 + 1)
@@ -249,7 +249,7 @@ fn twist_to(
     pose: &Pose,
     file: &str,
     (line, text): (usize, &str),
-) -> Result<vislink_core::Twist, ToolsError> {
+) -> Result<vislink_core::Twist, RegistryError> {
     if pose.t <= p.t {
         return Err(error(
             file,

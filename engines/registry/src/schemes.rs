@@ -1,7 +1,7 @@
 //! vislink's built-in schemes by name, without a registry at hand: what
 //! [`Registry::builtin`](crate::Registry::builtin) registers.
 
-use crate::{Registry, ToolsError};
+use crate::{Registry, RegistryError};
 use vislink_core::Integrator;
 
 /// The table schemes, in table order: what a scenario runs when it names none.
@@ -14,15 +14,15 @@ pub const VARIANTS: [&str; 2] = ["abm4-cont", "bdf4-cont"];
 /// A new instance of built-in scheme `name` (one of [`NAMES`] or [`VARIANTS`]).
 ///
 /// # Errors
-/// [`ToolsError::UnknownName`], listing the known names.
+/// [`RegistryError::UnknownName`], listing the known names.
 ///
 /// ```
-/// let rk4 = vislink_tools::schemes::by_name("rk4")?;
+/// let rk4 = vislink_registry::schemes::by_name("rk4")?;
 /// assert_eq!(rk4.name(), "rk4");
-/// assert!(vislink_tools::schemes::by_name("rk5").is_err());
-/// # Ok::<(), vislink_tools::ToolsError>(())
+/// assert!(vislink_registry::schemes::by_name("rk5").is_err());
+/// # Ok::<(), vislink_registry::RegistryError>(())
 /// ```
-pub fn by_name(name: &str) -> Result<Box<dyn Integrator>, ToolsError> {
+pub fn by_name(name: &str) -> Result<Box<dyn Integrator>, RegistryError> {
     Registry::builtin().scheme(name)
 }
 
@@ -30,15 +30,15 @@ pub fn by_name(name: &str) -> Result<Box<dyn Integrator>, ToolsError> {
 /// `held-twist`, `exact` (BDF4 and the filters are `f64` only).
 ///
 /// ```
-/// let rk4 = vislink_tools::schemes::single("rk4")?;
+/// let rk4 = vislink_registry::schemes::single("rk4")?;
 /// assert_eq!(rk4.name(), "rk4");
-/// assert!(vislink_tools::schemes::single("bdf4").is_err());
-/// # Ok::<(), vislink_tools::ToolsError>(())
+/// assert!(vislink_registry::schemes::single("bdf4").is_err());
+/// # Ok::<(), vislink_registry::RegistryError>(())
 /// ```
 ///
 /// # Errors
-/// [`ToolsError::NoSinglePrecision`] for any other name.
-pub fn single(name: &str) -> Result<Box<dyn vislink_core::Integrator<f32>>, ToolsError> {
+/// [`RegistryError::NoSinglePrecision`] for any other name.
+pub fn single(name: &str) -> Result<Box<dyn vislink_core::Integrator<f32>>, RegistryError> {
     use vislink_closed_form::{ExactMotion, HeldTwist};
     use vislink_integrators::{Abm4, Euler, Rk4};
     Ok(match name {
@@ -49,7 +49,7 @@ pub fn single(name: &str) -> Result<Box<dyn vislink_core::Integrator<f32>>, Tool
         "held-twist" => Box::new(HeldTwist),
         "exact" => Box::new(ExactMotion),
         _ => {
-            return Err(ToolsError::NoSinglePrecision {
+            return Err(RegistryError::NoSinglePrecision {
                 what: "scheme",
                 name: name.to_string(),
             });

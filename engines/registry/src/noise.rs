@@ -22,7 +22,7 @@
 //! registered scheme (e.g. `ekf:exact`, or a plug-in's). The other schemes ignore the
 //! table's filter settings; in a simulation they see the same noisy images and odometry.
 
-use crate::{Registry, ToolsError};
+use crate::{Registry, RegistryError};
 use serde::Deserialize;
 use vislink_core::text::ShortNumber;
 use vislink_core::{Estimator, EstimatorConfig, Feature, Kinematics, Reconstructor, TwistMode};
@@ -44,7 +44,7 @@ pub const DEFAULT_FALSE_ALARM: f64 = 1e-6;
 /// not checked here ([`reconstructor`] does).
 ///
 /// ```
-/// use vislink_tools::noise::predictor;
+/// use vislink_registry::noise::predictor;
 /// assert_eq!(predictor("ekf"), Some("rk4"));
 /// assert_eq!(predictor("ekf:exact"), Some("exact"));
 /// assert_eq!(predictor("rk4"), None);
@@ -61,8 +61,8 @@ pub fn predictor(name: &str) -> Option<&str> {
 /// scheme.
 ///
 /// # Errors
-/// [`ToolsError::UnknownName`] listing the known names.
-pub fn check_scheme(registry: &Registry, name: &str) -> Result<(), ToolsError> {
+/// [`RegistryError::UnknownName`] listing the known names.
+pub fn check_scheme(registry: &Registry, name: &str) -> Result<(), RegistryError> {
     let inner = predictor(name).unwrap_or(name);
     // `ekf:ekf`: a filter cannot predict a filter.
     if predictor(inner).is_some() || !registry.has_scheme(inner) {
@@ -236,7 +236,7 @@ fn in_range(
 /// `ekf:<scheme>` (its mean predicted by that scheme, its settings from `noise`).
 ///
 /// # Errors
-/// [`ToolsError::UnknownName`] for a name not registered, [`ToolsError::FilterNeedsNoise`]
+/// [`RegistryError::UnknownName`] for a name not registered, [`RegistryError::FilterNeedsNoise`]
 /// for a filter without `noise`, the estimator's or filter's own refusal.
 pub fn reconstructor(
     registry: &Registry,
@@ -245,7 +245,7 @@ pub fn reconstructor(
     kinematics: Box<dyn Kinematics>,
     config: EstimatorConfig,
     noise: Option<&Noise>,
-) -> Result<Box<dyn Reconstructor>, ToolsError> {
+) -> Result<Box<dyn Reconstructor>, RegistryError> {
     check_scheme(registry, name)?;
     match predictor(name) {
         None => Ok(Box::new(Estimator::new(
@@ -255,7 +255,7 @@ pub fn reconstructor(
             config,
         )?)),
         Some(scheme) => {
-            let noise = noise.ok_or_else(|| ToolsError::FilterNeedsNoise {
+            let noise = noise.ok_or_else(|| RegistryError::FilterNeedsNoise {
                 name: name.to_string(),
             })?;
             Ok(Box::new(Ekf::new(

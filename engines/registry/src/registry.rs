@@ -2,7 +2,7 @@
 //! studies, the command line). The built-ins are registered by [`Registry::builtin`], through
 //! the same calls a user makes for a plug-in of their own.
 
-use crate::ToolsError;
+use crate::RegistryError;
 use crate::table::{ParamError, Table};
 use serde::de::DeserializeOwned;
 use std::sync::Arc;
@@ -84,9 +84,11 @@ pub struct FeatureContext<'a> {
 }
 
 type SchemeBuild = Arc<dyn Fn() -> Box<dyn Integrator> + Send + Sync>;
-type RobotBuild = Arc<dyn Fn(&Table<'_>) -> Result<Robot, ToolsError> + Send + Sync>;
+type RobotBuild = Arc<dyn Fn(&Table<'_>) -> Result<Robot, RegistryError> + Send + Sync>;
 type FeatureBuild = Arc<
-    dyn Fn(&Table<'_>, &FeatureContext<'_>) -> Result<Box<dyn Feature>, ToolsError> + Send + Sync,
+    dyn Fn(&Table<'_>, &FeatureContext<'_>) -> Result<Box<dyn Feature>, RegistryError>
+        + Send
+        + Sync,
 >;
 
 #[derive(Clone)]
@@ -123,7 +125,7 @@ struct FeatureEntry {
 /// ```
 /// use serde::Deserialize;
 /// use vislink_robots::SuperScout;
-/// use vislink_tools::{ParamError, Registry, Robot};
+/// use vislink_registry::{ParamError, Registry, Robot};
 ///
 /// #[derive(Deserialize)]
 /// #[serde(deny_unknown_fields)]
@@ -139,7 +141,7 @@ struct FeatureEntry {
 /// assert!(registry.robot_kinds().contains(&"short-scout"));
 /// // A name that is taken is refused.
 /// assert!(registry.add_scheme("rk4", || Box::new(vislink_integrators::Rk4::new())).is_err());
-/// # Ok::<(), vislink_tools::ToolsError>(())
+/// # Ok::<(), vislink_registry::RegistryError>(())
 /// ```
 #[derive(Clone, Default)]
 pub struct Registry {
@@ -160,9 +162,9 @@ impl std::fmt::Debug for Registry {
 
 /// Refuses a name that cannot be one: empty, with a blank, a comma or a colon (`ekf:<scheme>`
 /// names a filter's scheme after a colon), the filter's own name, or one already `taken`.
-fn check_name(what: &'static str, name: &str, taken: bool) -> Result<(), ToolsError> {
+fn check_name(what: &'static str, name: &str, taken: bool) -> Result<(), RegistryError> {
     let bad = |reason: &str| {
-        Err(ToolsError::BadName {
+        Err(RegistryError::BadName {
             what,
             name: name.to_string(),
             reason: reason.to_string(),
@@ -202,8 +204,8 @@ impl Registry {
     /// Registers scheme `name`, built by `build` for every run that names it.
     ///
     /// # Errors
-    /// [`ToolsError::BadName`]: taken, empty, or holding a blank, comma or colon.
-    pub fn add_scheme<F>(&mut self, name: &str, build: F) -> Result<&mut Self, ToolsError>
+    /// [`RegistryError::BadName`]: taken, empty, or holding a blank, comma or colon.
+    pub fn add_scheme<F>(&mut self, name: &str, build: F) -> Result<&mut Self, RegistryError>
     where
         F: Fn() -> Box<dyn Integrator> + Send + Sync + 'static,
     {
@@ -223,7 +225,7 @@ impl Registry {
         name: &str,
         build: SchemeBuild,
         default: bool,
-    ) -> Result<&mut Self, ToolsError> {
+    ) -> Result<&mut Self, RegistryError> {
         check_name("scheme", name, self.has_scheme(name))?;
         self.schemes.push(SchemeEntry {
             name: name.to_string(),
@@ -238,8 +240,8 @@ impl Registry {
     /// scenario's `start` and `goal`).
     ///
     /// # Errors
-    /// [`ToolsError::BadName`].
-    pub fn add_robot<P, F>(&mut self, name: &str, build: F) -> Result<&mut Self, ToolsError>
+    /// [`RegistryError::BadName`].
+    pub fn add_robot<P, F>(&mut self, name: &str, build: F) -> Result<&mut Self, RegistryError>
     where
         P: DeserializeOwned,
         F: Fn(P) -> Result<Robot, ParamError> + Send + Sync + 'static,
@@ -270,8 +272,8 @@ impl Registry {
     /// keys) and the [`FeatureContext`] of the run.
     ///
     /// # Errors
-    /// [`ToolsError::BadName`].
-    pub fn add_feature<P, F>(&mut self, name: &str, build: F) -> Result<&mut Self, ToolsError>
+    /// [`RegistryError::BadName`].
+    pub fn add_feature<P, F>(&mut self, name: &str, build: F) -> Result<&mut Self, RegistryError>
     where
         P: DeserializeOwned,
         F: Fn(P, &FeatureContext<'_>) -> Result<Box<dyn Feature>, ParamError>
@@ -299,8 +301,8 @@ impl Registry {
     /// A new instance of scheme `name`.
     ///
     /// # Errors
-    /// [`ToolsError::UnknownName`], listing every registered scheme and the filter's names.
-    pub fn scheme(&self, name: &str) -> Result<Box<dyn Integrator>, ToolsError> {
+    /// [`RegistryError::UnknownName`], listing every registered scheme and the filter's names.
+    pub fn scheme(&self, name: &str) -> Result<Box<dyn Integrator>, RegistryError> {
         match self.schemes.iter().find(|e| e.name == name) {
             Some(e) => Ok((e.build)()),
             None => Err(self.unknown_scheme(name)),
@@ -308,10 +310,10 @@ impl Registry {
     }
 
     /// The error for an unknown scheme `name`.
-    pub(crate) fn unknown_scheme(&self, name: &str) -> ToolsError {
+    pub(crate) fn unknown_scheme(&self, name: &str) -> RegistryError {
         let mut known = self.scheme_names().join(", ");
         known.push_str(&format!(", {f}, {f}:<scheme>", f = crate::noise::FILTER));
-        ToolsError::UnknownName {
+        RegistryError::UnknownName {
             what: "scheme",
             name: name.to_string(),
             known,
@@ -339,12 +341,12 @@ impl Registry {
     /// Builds robot kind `kind` from its table (the tools' keys taken out).
     ///
     /// # Errors
-    /// [`ToolsError::UnknownName`] (placed at `kind_at` by the caller), or the robot's own
+    /// [`RegistryError::UnknownName`] (placed at `kind_at` by the caller), or the robot's own
     /// parameter errors, placed in the file.
-    pub fn robot(&self, kind: &str, table: &Table<'_>) -> Result<Robot, ToolsError> {
+    pub fn robot(&self, kind: &str, table: &Table<'_>) -> Result<Robot, RegistryError> {
         let entry = self
             .robot_entry(kind)
-            .ok_or_else(|| ToolsError::UnknownName {
+            .ok_or_else(|| RegistryError::UnknownName {
                 what: "robot kind",
                 name: kind.to_string(),
                 known: self.robot_kinds().join(", "),
@@ -373,16 +375,16 @@ impl Registry {
     /// context.
     ///
     /// # Errors
-    /// [`ToolsError::UnknownName`], or the feature's own parameter errors, placed in the file.
+    /// [`RegistryError::UnknownName`], or the feature's own parameter errors, placed in the file.
     pub fn feature(
         &self,
         name: &str,
         table: &Table<'_>,
         context: &FeatureContext<'_>,
-    ) -> Result<Box<dyn Feature>, ToolsError> {
+    ) -> Result<Box<dyn Feature>, RegistryError> {
         let entry = self
             .feature_entry(name)
-            .ok_or_else(|| ToolsError::UnknownName {
+            .ok_or_else(|| RegistryError::UnknownName {
                 what: "feature",
                 name: name.to_string(),
                 known: self.feature_names().join(", "),

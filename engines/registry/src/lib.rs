@@ -1,4 +1,4 @@
-//! # vislink-tools
+//! # vislink-registry
 //!
 //! What every vislink tool shares (the simulation, the replay, the studies, the command
 //! line), so that a user's own feature, robot and scheme reach all of them:
@@ -13,10 +13,10 @@
 //!   error at `file:line:column` and key from `toml`'s spans), the ranges the files share
 //!   ([`ranges`]), the strict TOML values ([`toml_values`]), and memory limits ([`memory`]);
 //! - a free camera's inputs from a trajectory of poses ([`poses`]);
-//! - the crate's one error type, [`ToolsError`].
+//! - the crate's one error type, [`RegistryError`].
 //!
 //! ```
-//! use vislink_tools::Registry;
+//! use vislink_registry::Registry;
 //!
 //! let registry = Registry::builtin();
 //! let rk4 = registry.scheme("rk4")?;
@@ -24,7 +24,7 @@
 //! assert_eq!(registry.default_schemes(), ["euler", "rk4", "abm4", "bdf4", "held-twist", "exact"]);
 //! let e = registry.scheme("rk5").map(|_| ()).unwrap_err();
 //! assert!(e.to_string().starts_with("unknown scheme `rk5`; known schemes: euler, rk4"));
-//! # Ok::<(), vislink_tools::ToolsError>(())
+//! # Ok::<(), vislink_registry::RegistryError>(())
 //! ```
 
 mod builtin;
@@ -42,6 +42,6 @@ mod table;
 pub mod toml_values;
 
 pub use config::Source;
-pub use error::{ToolsError, located};
+pub use error::{RegistryError, located};
 pub use registry::{FeatureContext, Registry, Robot};
 pub use table::{ParamError, Table};

@@ -9,7 +9,7 @@
 //! serde error (which has a span and a message) and a value that fails a range check
 //! (read as [`Spanned`]) are named alike. No line of the text is scanned by hand.
 
-use crate::ToolsError;
+use crate::RegistryError;
 use std::ops::Range;
 use toml::Spanned;
 use toml::de::{DeTable, DeValue};
@@ -35,9 +35,9 @@ impl<'a> Source<'a> {
     }
 
     /// A problem `message` at byte `offset` of the text, about `key` (dotted) if known.
-    pub fn error_at(&self, offset: usize, key: Option<String>, message: &str) -> ToolsError {
+    pub fn error_at(&self, offset: usize, key: Option<String>, message: &str) -> RegistryError {
         let (line, column) = line_column(self.text, offset);
-        ToolsError::Located {
+        RegistryError::Located {
             file: self.file.to_string(),
             line: Some(line),
             column: Some(column),
@@ -47,25 +47,25 @@ impl<'a> Source<'a> {
     }
 
     /// A problem with the value `value` of the dotted key `key`, placed at the value.
-    pub fn error_at_value<T>(&self, key: &str, value: &Spanned<T>, message: &str) -> ToolsError {
+    pub fn error_at_value<T>(&self, key: &str, value: &Spanned<T>, message: &str) -> RegistryError {
         self.error_at(value.span().start, Some(key.to_string()), message)
     }
 
     /// A toml parser's or serde's error, placed at its span, with the key it is about.
-    pub fn toml_error(&self, error: &toml::de::Error) -> ToolsError {
+    pub fn toml_error(&self, error: &toml::de::Error) -> RegistryError {
         self.problem(error.span(), error.message())
     }
 
     /// A problem `message` about the bytes `span` (toml's span of a key, a value or a
     /// table), named by the key it is about ([`Source::key_for`]).
-    pub fn problem(&self, span: Option<Range<usize>>, message: &str) -> ToolsError {
+    pub fn problem(&self, span: Option<Range<usize>>, message: &str) -> RegistryError {
         let message = message.trim_end();
         match span {
             Some(span) => {
                 let key = self.key_for(span.clone(), message);
                 self.error_at(span.start, key, message)
             }
-            None => ToolsError::Located {
+            None => RegistryError::Located {
                 file: self.file.to_string(),
                 line: None,
                 column: None,
@@ -78,7 +78,7 @@ impl<'a> Source<'a> {
     /// A problem about the dotted key `key` (`robot.dx`, `fault[1].step`): placed at the
     /// key where it is written, else at its table's header (a missing key), else with no
     /// place.
-    pub fn error_at_key(&self, key: &str, message: &str) -> ToolsError {
+    pub fn error_at_key(&self, key: &str, message: &str) -> RegistryError {
         let (line, column) = match self.position_of(key) {
             Some(offset) => {
                 let (line, column) = line_column(self.text, offset);
@@ -86,7 +86,7 @@ impl<'a> Source<'a> {
             }
             None => (None, None),
         };
-        ToolsError::Located {
+        RegistryError::Located {
             file: self.file.to_string(),
             line,
             column,
@@ -271,14 +271,14 @@ impl Quoted for i64 {
 /// named `key` (dotted from the root).
 ///
 /// # Errors
-/// [`ToolsError::Located`] at the value.
+/// [`RegistryError::Located`] at the value.
 pub fn checked<T: Quoted>(
     source: &Source<'_>,
     key: &str,
     value: &Option<Spanned<T>>,
     ok: impl Fn(T) -> bool,
     requirement: &str,
-) -> Result<Option<T>, ToolsError> {
+) -> Result<Option<T>, RegistryError> {
     let Some(spanned) = value else {
         return Ok(None);
     };

@@ -4,7 +4,7 @@
 
 use crate::ranges;
 use crate::toml_values::Exactly;
-use crate::{Table, ToolsError};
+use crate::{RegistryError, Table};
 use serde::Deserialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -149,7 +149,7 @@ fn value<T: Clone>(v: &Option<Spanned<T>>) -> Option<T> {
 /// `t + time_offset` on the inputs' clock; finite, at most 60 in magnitude, default 0).
 ///
 /// # Errors
-/// [`ToolsError::Located`] at the key: a wrong type, an unknown key, keys of two kinds of
+/// [`RegistryError::Located`] at the key: a wrong type, an unknown key, keys of two kinds of
 /// camera mixed, a missing key, a value out of range, the wrong number of coefficients, an
 /// unknown model, a calibration file that cannot be read or is invalid (its own file, line
 /// and key in the message).
@@ -157,7 +157,7 @@ pub fn read_camera(
     table: &Table<'_>,
     ideal: IdealKeys,
     base: Option<&Path>,
-) -> Result<CameraModel, ToolsError> {
+) -> Result<CameraModel, RegistryError> {
     let keys: Keys = table.deserialize()?;
     // A problem with a given key is placed at its value; a missing key at the header.
     let at = |key: &str, message: String| match keys.offset(key) {
@@ -176,8 +176,8 @@ fn with_timing(
     keys: &Keys,
     ideal: IdealKeys,
     mut model: CameraModel,
-    at: &impl Fn(&str, String) -> ToolsError,
-) -> Result<CameraModel, ToolsError> {
+    at: &impl Fn(&str, String) -> RegistryError,
+) -> Result<CameraModel, RegistryError> {
     for (key, given) in [
         ("readout", &keys.readout),
         ("time_offset", &keys.time_offset),
@@ -234,8 +234,8 @@ fn camera_of(
     table: &Table<'_>,
     ideal: IdealKeys,
     base: Option<&Path>,
-    at: &impl Fn(&str, String) -> ToolsError,
-) -> Result<CameraModel, ToolsError> {
+    at: &impl Fn(&str, String) -> RegistryError,
+) -> Result<CameraModel, RegistryError> {
     let given = |names: &[(&'static str, bool)]| -> Vec<&'static str> {
         names
             .iter()
@@ -305,8 +305,8 @@ fn ideal_camera(
     ideal: IdealKeys,
     ideal_keys: &[&str],
     size_keys: &[&str],
-    at: &impl Fn(&str, String) -> ToolsError,
-) -> Result<CameraModel, ToolsError> {
+    at: &impl Fn(&str, String) -> RegistryError,
+) -> Result<CameraModel, RegistryError> {
     let Some(f) = value(&keys.f) else {
         return Err(table.missing_because(
             "f",
@@ -375,7 +375,10 @@ fn ideal_camera(
 }
 
 /// `width` and `height`, both required.
-fn size(keys: &Keys, at: &impl Fn(&str, String) -> ToolsError) -> Result<(f64, f64), ToolsError> {
+fn size(
+    keys: &Keys,
+    at: &impl Fn(&str, String) -> RegistryError,
+) -> Result<(f64, f64), RegistryError> {
     let mut out = [0.0; 2];
     for (slot, (key, given)) in out.iter_mut().zip([
         ("width", value(&keys.width)),
@@ -396,8 +399,8 @@ fn size(keys: &Keys, at: &impl Fn(&str, String) -> ToolsError) -> Result<(f64, f
 fn inline(
     keys: &Keys,
     ideal: IdealKeys,
-    at: &impl Fn(&str, String) -> ToolsError,
-) -> Result<CameraModel, ToolsError> {
+    at: &impl Fn(&str, String) -> RegistryError,
+) -> Result<CameraModel, RegistryError> {
     let mut values = [0.0; 4];
     for (slot, (key, given)) in values.iter_mut().zip([
         ("fx", value(&keys.fx)),
@@ -529,7 +532,7 @@ mod tests {
     use crate::Source;
     use toml::de::DeTable;
 
-    fn read(text: &str, ideal: IdealKeys) -> Result<CameraModel, ToolsError> {
+    fn read(text: &str, ideal: IdealKeys) -> Result<CameraModel, RegistryError> {
         let source = Source::new(text, "t.toml");
         let document = DeTable::parse(text).unwrap().into_inner();
         let table = Table::in_document(source, &document, "camera")?;

@@ -1,4 +1,4 @@
-//! The one error type of vislink-tools.
+//! The one error type of vislink-registry.
 
 use thiserror::Error;
 use vislink_core::CoreError;
@@ -10,7 +10,7 @@ use vislink_filter::FilterError;
 /// would not fit its memory limit, a filter without its noise table.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
-pub enum ToolsError {
+pub enum RegistryError {
     /// No plug-in of that name is registered.
     #[error("unknown {what} `{}`; known {what}s: {known}", quote(.name))]
     UnknownName {

@@ -1,7 +1,7 @@
 //! The precision of a run (`[estimator] precision = "f64" | "f32"`) and the single-precision
 //! reconstructor the tools drive like the `f64` one.
 
-use crate::ToolsError;
+use crate::RegistryError;
 use std::sync::Arc;
 use vislink_core::{
     CoreError, Estimator, EstimatorConfig, Feature, ImageView, Integrator, Kinematics,
@@ -66,7 +66,7 @@ impl SinglePrecision {
         kinematics: Box<dyn Kinematics<f32>>,
         scheme: Box<dyn Integrator<f32>>,
         config: EstimatorConfig,
-    ) -> Result<Self, ToolsError> {
+    ) -> Result<Self, RegistryError> {
         let dim = feature.dim();
         if single.dim() != dim {
             return Err(CoreError::DimensionMismatch {
@@ -164,7 +164,7 @@ impl Reconstructor for SinglePrecision {
 /// the robot's `f32` version, integrating `single`, with `feature` its `f64` twin.
 ///
 /// # Errors
-/// [`ToolsError::NoSinglePrecision`] for a filter, a scheme without an `f32` version or a
+/// [`RegistryError::NoSinglePrecision`] for a filter, a scheme without an `f32` version or a
 /// robot without one (`robot_kind` names it); the estimator's own refusal.
 pub fn single_reconstructor(
     scheme: &str,
@@ -173,11 +173,11 @@ pub fn single_reconstructor(
     feature: Box<dyn Feature>,
     single: Box<dyn Feature<f32>>,
     config: EstimatorConfig,
-) -> Result<Box<dyn Reconstructor>, ToolsError> {
+) -> Result<Box<dyn Reconstructor>, RegistryError> {
     let kinematics = robot
         .single
         .clone()
-        .ok_or_else(|| ToolsError::NoSinglePrecision {
+        .ok_or_else(|| RegistryError::NoSinglePrecision {
             what: "robot kind",
             name: robot_kind.to_string(),
         })?;
@@ -196,16 +196,16 @@ pub fn single_reconstructor(
 /// on the `f32` state widened).
 ///
 /// # Errors
-/// `feature` is not `"points"` ([`ToolsError::NoSinglePrecision`]), or the camera does not
+/// `feature` is not `"points"` ([`RegistryError::NoSinglePrecision`]), or the camera does not
 /// fit in `f32`.
 pub fn single_points(
     feature: &str,
     camera: &vislink_core::Camera,
     view: Option<&Arc<dyn ImageView>>,
     dim: usize,
-) -> Result<Box<dyn Feature<f32>>, ToolsError> {
+) -> Result<Box<dyn Feature<f32>>, RegistryError> {
     if feature != "points" {
-        return Err(ToolsError::NoSinglePrecision {
+        return Err(RegistryError::NoSinglePrecision {
             what: "feature",
             name: feature.to_string(),
         });

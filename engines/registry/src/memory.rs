@@ -2,7 +2,7 @@
 //! and is refused above its limit ([`check`]), naming both figures; sizes read and printed
 //! in binary units.
 
-use crate::ToolsError;
+use crate::RegistryError;
 
 /// The default memory limit of a run, bytes: 4 GiB. The command line's `--max-memory`
 /// raises (or lowers) it.
@@ -60,12 +60,12 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
 /// Refuses a run whose estimate `needed` exceeds `limit`, naming `what` and both figures.
 ///
 /// # Errors
-/// [`ToolsError::TooMuchMemory`].
-pub fn check(what: impl FnOnce() -> String, needed: u64, limit: u64) -> Result<(), ToolsError> {
+/// [`RegistryError::TooMuchMemory`].
+pub fn check(what: impl FnOnce() -> String, needed: u64, limit: u64) -> Result<(), RegistryError> {
     if needed <= limit {
         Ok(())
     } else {
-        Err(ToolsError::TooMuchMemory {
+        Err(RegistryError::TooMuchMemory {
             what: what(),
             needed,
             limit,
@@ -153,8 +153,8 @@ impl StreamBudget {
     /// limit ([`bytes`](Self::bytes)) with `tracks` live tracks.
     ///
     /// # Errors
-    /// [`ToolsError::TooMuchMemory`], naming the tracks and the history's events.
-    pub fn check_image(&mut self, t: f64, tracks: usize) -> Result<(), ToolsError> {
+    /// [`RegistryError::TooMuchMemory`], naming the tracks and the history's events.
+    pub fn check_image(&mut self, t: f64, tracks: usize) -> Result<(), RegistryError> {
         note(&mut self.images, self.history, t);
         let needed = self.bytes(tracks);
         check(

@@ -2,7 +2,7 @@
 //! places of its keys in the file, so that a plug-in's parameter error is reported at
 //! `file:line:column` and key exactly as a built-in's.
 
-use crate::ToolsError;
+use crate::RegistryError;
 use crate::config::{Source, missing_field};
 use serde::de::DeserializeOwned;
 use std::ops::Range;
@@ -14,7 +14,7 @@ use toml::de::{DeTable, DeValue, ValueDeserializer};
 /// in the file.
 ///
 /// ```
-/// use vislink_tools::ParamError;
+/// use vislink_registry::ParamError;
 /// let e = ParamError::at("h", "the head height must be positive");
 /// assert_eq!(e.to_string(), "key `h`: the head height must be positive");
 /// ```
@@ -77,7 +77,7 @@ impl<'a> Table<'a> {
         source: Source<'a>,
         document: &DeTable<'a>,
         name: &str,
-    ) -> Option<Result<Table<'a>, ToolsError>> {
+    ) -> Option<Result<Table<'a>, RegistryError>> {
         let value = document.get(name)?;
         Some(match value.get_ref() {
             DeValue::Table(t) => Ok(Table {
@@ -103,7 +103,7 @@ impl<'a> Table<'a> {
         source: Source<'a>,
         document: &DeTable<'a>,
         name: &str,
-    ) -> Result<Table<'a>, ToolsError> {
+    ) -> Result<Table<'a>, RegistryError> {
         Self::of_document(source, document, name).unwrap_or_else(|| Ok(Self::empty(source, name)))
     }
 
@@ -137,7 +137,7 @@ impl<'a> Table<'a> {
     ///
     /// # Errors
     /// A value at `key` that is not a string, placed at it.
-    pub fn take_string(&mut self, key: &str) -> Result<Option<Spanned<String>>, ToolsError> {
+    pub fn take_string(&mut self, key: &str) -> Result<Option<Spanned<String>>, RegistryError> {
         match self.take(key) {
             None => Ok(None),
             Some(v) => match v.get_ref().as_str() {
@@ -160,7 +160,7 @@ impl<'a> Table<'a> {
         &self,
         key: &str,
         value: Spanned<DeValue<'a>>,
-    ) -> Result<T, ToolsError> {
+    ) -> Result<T, RegistryError> {
         let start = value.span().start;
         T::deserialize(ValueDeserializer::from(value)).map_err(|e| match e.span() {
             Some(_) => self.source.toml_error(&e),
@@ -175,8 +175,8 @@ impl<'a> Table<'a> {
     /// with the key.
     ///
     /// # Errors
-    /// [`ToolsError::Located`].
-    pub fn deserialize<P: DeserializeOwned>(&self) -> Result<P, ToolsError> {
+    /// [`RegistryError::Located`].
+    pub fn deserialize<P: DeserializeOwned>(&self) -> Result<P, RegistryError> {
         let value = Spanned::new(self.span.clone(), DeValue::Table(self.table.clone()));
         P::deserialize(ValueDeserializer::from(value)).map_err(|e| {
             let missing = missing_field(e.message());
@@ -201,8 +201,8 @@ impl<'a> Table<'a> {
     /// placed at it, with the keys the table takes, as serde's `deny_unknown_fields` says it.
     ///
     /// # Errors
-    /// [`ToolsError::Located`] at the first key left.
-    pub fn refuse_others(&self, known: &[String]) -> Result<(), ToolsError> {
+    /// [`RegistryError::Located`] at the first key left.
+    pub fn refuse_others(&self, known: &[String]) -> Result<(), RegistryError> {
         match self.table.iter().next() {
             None => Ok(()),
             Some((key, _)) => {
@@ -224,7 +224,7 @@ impl<'a> Table<'a> {
     }
 
     /// The table's header position (its span's start), for a key that is missing.
-    pub fn missing(&self, key: &str) -> ToolsError {
+    pub fn missing(&self, key: &str) -> RegistryError {
         self.source.error_at(
             self.span.start,
             Some(self.dotted(key)),
@@ -234,13 +234,13 @@ impl<'a> Table<'a> {
 
     /// A missing key `key`, placed at the table's header, with `message` (which says what
     /// to give instead).
-    pub fn missing_because(&self, key: &str, message: &str) -> ToolsError {
+    pub fn missing_because(&self, key: &str, message: &str) -> RegistryError {
         self.source
             .error_at(self.span.start, Some(self.dotted(key)), message)
     }
 
     /// A problem with the value of `key` that starts at byte `offset` of the file.
-    pub fn error_at_value(&self, key: &str, offset: usize, message: &str) -> ToolsError {
+    pub fn error_at_value(&self, key: &str, offset: usize, message: &str) -> RegistryError {
         self.source
             .error_at(offset, Some(self.dotted(key)), message)
     }
@@ -252,7 +252,7 @@ impl<'a> Table<'a> {
 
     /// A plug-in's parameter error placed in the file: at its key if it names one of the
     /// table, else at the table's header.
-    pub fn error(&self, e: ParamError) -> ToolsError {
+    pub fn error(&self, e: ParamError) -> RegistryError {
         let key = match &e.key {
             Some(key) => self.dotted(key),
             None => self.name.clone(),
