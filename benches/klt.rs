@@ -128,6 +128,24 @@ fn opencv_side_by_side(files: &[PathBuf]) {
     let _ = std::fs::remove_file(&list);
 }
 
+/// One frame pair of the per-frame benches, as the tracker runs them: the next frame's
+/// pyramid is built over the last one's, then `work(ctx, k)` runs on the pair `(k, k + 1)`
+/// (the tracks of frame `k` into frame `k + 1`); after the last frame the loop starts again
+/// from the first, without work.
+fn next_pair(
+    ctx: &mut TrackerContext,
+    frames: &[GrayImage],
+    k: &mut usize,
+    work: impl FnOnce(&mut TrackerContext, usize),
+) {
+    let next = (*k + 1) % frames.len();
+    ctx.advance(&frames[next], LEVELS);
+    if next != 0 {
+        work(ctx, *k);
+    }
+    *k = next;
+}
+
 fn per_frame(c: &mut Criterion) {
     let files = frame_files();
     opencv_side_by_side(&files);
@@ -150,15 +168,9 @@ fn per_frame(c: &mut Criterion) {
         let mut k = 0;
         ctx.advance(&frames[0], LEVELS);
         b.iter(|| {
-            let next = (k + 1) % frames.len();
-            if next == 0 {
-                ctx.advance(&frames[0], LEVELS);
-                k = 0;
-                return;
-            }
-            ctx.advance(&frames[next], LEVELS);
-            black_box(ctx.track_fb(&points[k], None, PARAMS, 1.0));
-            k = next;
+            next_pair(&mut ctx, &frames, &mut k, |ctx, k| {
+                black_box(ctx.track_fb(&points[k], None, PARAMS, 1.0));
+            })
         });
     });
     group.bench_function("optical-flow-lk, detect and track", |b| {
@@ -166,16 +178,10 @@ fn per_frame(c: &mut Criterion) {
         let mut k = 0;
         ctx.advance(&frames[0], LEVELS);
         b.iter(|| {
-            let next = (k + 1) % frames.len();
-            if next == 0 {
-                ctx.advance(&frames[0], LEVELS);
-                k = 0;
-                return;
-            }
-            let points = strongest(&mut detector, &frames[k]);
-            ctx.advance(&frames[next], LEVELS);
-            black_box(ctx.track_fb(&points, None, PARAMS, 1.0));
-            k = next;
+            next_pair(&mut ctx, &frames, &mut k, |ctx, k| {
+                let points = strongest(&mut detector, &frames[k]);
+                black_box(ctx.track_fb(&points, None, PARAMS, 1.0));
+            })
         });
     });
     group.bench_function("optical-flow-lk, both pyramids", |b| {
