@@ -80,6 +80,25 @@ impl Decoder {
         Ok(Some(header))
     }
 
+    /// Reads `path` and, if it is a PNG file whose header `accept` takes, decodes it into
+    /// `raw` and gives its header; otherwise `None`, the file's bytes left for
+    /// [`Decoder::through_image`].
+    fn read_png(
+        &mut self,
+        path: &Path,
+        accept: fn(PngHeader) -> bool,
+    ) -> Result<Option<PngHeader>, VisionError> {
+        match self.read(path)? {
+            true => self.decode_png(path, accept),
+            false => Ok(None),
+        }
+    }
+
+    /// The file buffer decoded by `image`: the files [`Decoder::read_png`] does not take.
+    fn through_image(&self, path: &Path) -> Result<image::DynamicImage, VisionError> {
+        image::load_from_memory(&self.file).map_err(|e| decode_error(path, e))
+    }
+
     /// The 8-bit grey image of the file `path`, decoded into `reuse`'s buffer if given: the
     /// pixels of `image::open(path)?.into_luma8()`.
     ///
@@ -90,14 +109,8 @@ impl Decoder {
         path: &Path,
         reuse: Option<GrayImage>,
     ) -> Result<GrayImage, VisionError> {
-        let header = match self.read(path)? {
-            true => self.decode_png(path, PngHeader::gray8)?,
-            false => None,
-        };
-        let Some(h) = header else {
-            return Ok(image::load_from_memory(&self.file)
-                .map_err(|e| decode_error(path, e))?
-                .into_luma8());
+        let Some(h) = self.read_png(path, PngHeader::gray8)? else {
+            return Ok(self.through_image(path)?.into_luma8());
         };
         let n = h.width as usize * h.height as usize;
         let mut pixels = reuse.map(GrayImage::into_raw).unwrap_or_default();
@@ -117,14 +130,8 @@ impl Decoder {
         path: &Path,
         reuse: Option<DepthImage>,
     ) -> Result<DepthImage, VisionError> {
-        let header = match self.read(path)? {
-            true => self.decode_png(path, PngHeader::gray16)?,
-            false => None,
-        };
-        let Some(h) = header else {
-            return Ok(image::load_from_memory(&self.file)
-                .map_err(|e| decode_error(path, e))?
-                .into_luma16());
+        let Some(h) = self.read_png(path, PngHeader::gray16)? else {
+            return Ok(self.through_image(path)?.into_luma16());
         };
         let mut pixels = reuse.map(DepthImage::into_raw).unwrap_or_default();
         pixels.clear();
